@@ -1,0 +1,11 @@
+// The `vlaf` subcommands. Each Add* registers one stage's subcommands on `app`; the callbacks
+// parse options, call that stage's library and print. No logic lives in cli/.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace vlaf::cli {
+
+void AddStoreCommands(CLI::App& app);
+
+}  // namespace vlaf::cli

@@ -1,0 +1,47 @@
+// vlaf: the command-line front end. Exit codes: 0 success, 1 runtime error, 2 usage error.
+// Logs go to stderr; stdout carries only what a command was asked to print.
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
+
+#include "cli/commands.h"
+#include "util/error.h"
+
+int main(int argc, char** argv) {
+  auto logger = spdlog::stderr_color_mt("vlaf");
+  spdlog::set_default_logger(logger);
+  spdlog::set_pattern("[%H:%M:%S] [%^%l%$] %v");
+
+  CLI::App app{"vlaforget: curate demonstrations and unlearn behaviours from VLA robot policies"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "vlaf 0.1.0");
+  bool verbose = false;
+  app.add_flag("-v,--verbose", verbose, "Debug logging on stderr");
+  app.parse_complete_callback([&] {
+    spdlog::set_level(verbose ? spdlog::level::debug : spdlog::level::info);
+  });
+  vlaf::cli::AddStoreCommands(app);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return 2;
+  } catch (const vlaf::Error& e) {
+    spdlog::error("{}", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    spdlog::error("internal error: {}", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,167 @@
+#include <bit>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "store/store.h"
+#include "store/store_files.h"
+#include "util/error.h"
+#include "util/hash.h"
+#include "util/mapped_file.h"
+
+static_assert(std::endian::native == std::endian::little,
+              "the store is little-endian and read in place");
+
+namespace vlaf::store {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+template <typename T>
+T Load(const uint8_t* p) {
+  T v;
+  std::memcpy(&v, p, sizeof(T));
+  return v;
+}
+
+}  // namespace
+
+uint32_t FrameView::episode() const { return Load<uint32_t>(row_ + layout_->episode); }
+uint32_t FrameView::step() const { return Load<uint32_t>(row_ + layout_->step); }
+uint32_t FrameView::instruction() const { return Load<uint32_t>(row_ + layout_->instruction); }
+uint32_t FrameView::flags() const { return Load<uint32_t>(row_ + layout_->flags); }
+float FrameView::reward() const { return Load<float>(row_ + layout_->reward); }
+const float* FrameView::action() const {
+  return reinterpret_cast<const float*>(row_ + layout_->action);
+}
+const float* FrameView::state() const {
+  return reinterpret_cast<const float*>(row_ + layout_->state);
+}
+uint64_t FrameView::image_offset(int c) const {
+  return Load<uint64_t>(row_ + layout_->image_offset + 8 * static_cast<size_t>(c));
+}
+uint64_t FrameView::image_size(int c) const {
+  return Load<uint64_t>(row_ + layout_->image_size + 8 * static_cast<size_t>(c));
+}
+
+struct Store::Files {
+  MappedFile episodes, frames, images, strings, strings_idx;
+};
+
+Manifest ReadManifest(const fs::path& dir) {
+  fs::path path = dir / kManifestFile;
+  if (!fs::is_directory(dir)) Fail("{}: not a store directory (does not exist)", dir.string());
+  std::ifstream in(path, std::ios::binary);
+  if (!in) Fail("{}: cannot read manifest (is this a store?)", path.string());
+  std::stringstream buf;
+  buf << in.rdbuf();
+  std::string text = buf.str();
+  fs::path sum_path = dir / kManifestHashFile;
+  std::ifstream sum_in(sum_path);
+  std::string expected;
+  if (!(sum_in >> expected)) Fail("{}: cannot read manifest checksum", sum_path.string());
+  std::string actual = HexDigest(Hash64(text.data(), text.size()));
+  if (expected != actual) {
+    Fail("{}: xxh64 mismatch (manifest.xxh64 says {}, file hashes to {}): the manifest is corrupt",
+         path.string(), expected, actual);
+  }
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+  } catch (const nlohmann::json::parse_error& e) {
+    Fail("{}: invalid JSON: {}", path.string(), e.what());
+  }
+  return ManifestFromJson(j, path.string());
+}
+
+std::unique_ptr<Store> Store::Open(const fs::path& dir) {
+  Manifest m = ReadManifest(dir);
+  auto files = std::make_unique<Files>(Files{
+      MappedFile(dir / kEpisodesFile), MappedFile(dir / kFramesFile),
+      MappedFile(dir / kImagesFile), MappedFile(dir / kStringsFile),
+      MappedFile(dir / kStringsIndexFile)});
+  FrameLayout layout(m.schema.action_dim(), m.schema.state_dim(),
+                     static_cast<int>(m.schema.cameras.size()));
+  auto expect_size = [](const MappedFile& f, uint64_t bytes) {
+    if (f.size() != bytes) {
+      Fail("{}: size is {} bytes, the manifest implies {}: truncated or not this store's file",
+           f.path().string(), f.size(), bytes);
+    }
+  };
+  expect_size(files->episodes, m.num_episodes * sizeof(EpisodeRecord));
+  expect_size(files->frames, m.num_frames * layout.stride);
+  expect_size(files->images, m.image_bytes);
+  expect_size(files->strings_idx, (m.num_strings + 1ull) * 8);
+  auto* offs = reinterpret_cast<const uint64_t*>(files->strings_idx.data());
+  if (offs[m.num_strings] != files->strings.size()) {
+    Fail("{}: last offset {} does not match strings.bin size {}",
+         files->strings_idx.path().string(), offs[m.num_strings], files->strings.size());
+  }
+  return std::unique_ptr<Store>(new Store(dir, std::move(m), std::move(files)));
+}
+
+Store::Store(fs::path dir, Manifest manifest, std::unique_ptr<Files> files)
+    : dir_(std::move(dir)),
+      manifest_(std::move(manifest)),
+      layout_(manifest_.schema.action_dim(), manifest_.schema.state_dim(),
+              static_cast<int>(manifest_.schema.cameras.size())),
+      files_(std::move(files)) {}
+
+Store::~Store() = default;
+
+const EpisodeRecord& Store::episode(uint64_t i) const {
+  if (i >= num_episodes()) Fail("{}: episode {} out of range ({} episodes)", dir_.string(), i,
+                                num_episodes());
+  return reinterpret_cast<const EpisodeRecord*>(files_->episodes.data())[i];
+}
+
+FrameView Store::frame(uint64_t j) const {
+  if (j >= num_frames()) Fail("{}: frame {} out of range ({} frames)", dir_.string(), j,
+                              num_frames());
+  return FrameView(files_->frames.data() + j * layout_.stride, &layout_);
+}
+
+std::span<const uint8_t> Store::image(uint64_t j, int c) const {
+  if (c < 0 || c >= num_cameras()) Fail("{}: camera {} out of range", dir_.string(), c);
+  FrameView f = frame(j);
+  uint64_t off = f.image_offset(c), size = f.image_size(c);
+  if (off > files_->images.size() || size > files_->images.size() - off) {
+    Fail("{}: frame {} camera {} points past the end of images.bin", dir_.string(), j, c);
+  }
+  return files_->images.bytes().subspan(off, size);
+}
+
+std::string_view Store::str(uint32_t id) const {
+  if (id >= num_strings()) Fail("{}: string {} out of range", dir_.string(), id);
+  auto* offs = reinterpret_cast<const uint64_t*>(files_->strings_idx.data());
+  uint64_t begin = offs[id], end = offs[id + 1];
+  if (begin > end || end > files_->strings.size()) {
+    Fail("{}: string {} has a bad offset", files_->strings_idx.path().string(), id);
+  }
+  return {reinterpret_cast<const char*>(files_->strings.data()) + begin, end - begin};
+}
+
+void Store::CopyActions(uint64_t first, uint64_t n, float* out) const {
+  if (first + n > num_frames()) Fail("{}: frames [{}, {}) out of range", dir_.string(), first,
+                                     first + n);
+  const size_t a = static_cast<size_t>(action_dim());
+  for (uint64_t k = 0; k < n; ++k) {
+    std::memcpy(out + k * a, files_->frames.data() + (first + k) * layout_.stride + layout_.action,
+                a * sizeof(float));
+  }
+}
+
+void Store::CopyStates(uint64_t first, uint64_t n, float* out) const {
+  if (first + n > num_frames()) Fail("{}: frames [{}, {}) out of range", dir_.string(), first,
+                                     first + n);
+  const size_t s = static_cast<size_t>(state_dim());
+  for (uint64_t k = 0; k < n; ++k) {
+    std::memcpy(out + k * s, files_->frames.data() + (first + k) * layout_.stride + layout_.state,
+                s * sizeof(float));
+  }
+}
+
+}  // namespace vlaf::store

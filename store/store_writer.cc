@@ -1,0 +1,348 @@
+#include <cstring>
+#include <unordered_map>
+
+#include <nlohmann/json.hpp>
+
+#include "store/stats.h"
+#include "store/store.h"
+#include "store/store_files.h"
+#include "util/atomic_dir.h"
+#include "util/error.h"
+#include "util/file_writer.h"
+#include "util/hash.h"
+#include "util/mapped_file.h"
+
+namespace vlaf::store {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Dataset {
+  DatasetInfo info;
+  FrameLayout local;              // staging rows in the dataset's own dims
+  std::vector<int> camera_index;  // dataset camera k -> store camera
+  std::unique_ptr<FileWriter> staging;
+  fs::path staging_path;
+};
+
+}  // namespace
+
+// Frames are staged per dataset in the dataset's own dims, because the store's row width (the
+// widest action, state and camera set of all datasets) is known only when the last dataset is in.
+struct StoreWriter::Impl {
+  AtomicDir out;
+  Schema schema;
+  std::vector<Dataset> datasets;
+  std::unordered_map<std::string, uint32_t> string_ids;
+  std::unique_ptr<FileWriter> strings, images, episodes;
+  std::vector<uint64_t> string_offsets;
+  uint64_t num_episodes = 0, num_frames = 0;
+  bool committed = false;
+
+  explicit Impl(const fs::path& dir) : out(dir) {
+    strings = std::make_unique<FileWriter>(out.path() / kStringsFile);
+    images = std::make_unique<FileWriter>(out.path() / kImagesFile);
+    episodes = std::make_unique<FileWriter>(out.path() / kEpisodesFile);
+    string_offsets.push_back(0);
+    Intern("");
+  }
+
+  uint32_t Intern(std::string_view s) {
+    auto it = string_ids.find(std::string(s));
+    if (it != string_ids.end()) return it->second;
+    uint32_t id = static_cast<uint32_t>(string_offsets.size() - 1);
+    strings->Append(s);
+    string_offsets.push_back(strings->size());
+    string_ids.emplace(std::string(s), id);
+    return id;
+  }
+
+  void StageRow(Dataset& d, uint32_t episode, uint32_t step, uint32_t instruction,
+                uint32_t flags, float reward, const float* action, const float* state,
+                const uint64_t* img_off, const uint64_t* img_size) {
+    std::vector<uint8_t> row(d.local.stride, 0);
+    std::memcpy(&row[d.local.episode], &episode, 4);
+    std::memcpy(&row[d.local.step], &step, 4);
+    std::memcpy(&row[d.local.instruction], &instruction, 4);
+    std::memcpy(&row[d.local.flags], &flags, 4);
+    std::memcpy(&row[d.local.reward], &reward, 4);
+    std::memcpy(&row[d.local.action], action, 4 * static_cast<size_t>(d.local.action_dim));
+    std::memcpy(&row[d.local.state], state, 4 * static_cast<size_t>(d.local.state_dim));
+    std::memcpy(&row[d.local.image_offset], img_off, 8 * static_cast<size_t>(d.local.num_cameras));
+    std::memcpy(&row[d.local.image_size], img_size, 8 * static_cast<size_t>(d.local.num_cameras));
+    d.staging->Append(row.data(), row.size());
+  }
+
+  uint32_t AddDataset(const DatasetSpec& spec);
+  uint64_t AddEpisode(uint32_t dataset, const EpisodeData& e);
+  void CopyBase(const Store& base);
+  void BuildFrames();
+  void ComputeStats(Manifest* m);
+};
+
+StoreWriter::StoreWriter(const fs::path& dir, const Store* base)
+    : impl_(std::make_unique<Impl>(dir)) {
+  if (base != nullptr) impl_->CopyBase(*base);
+}
+
+StoreWriter::~StoreWriter() = default;
+
+uint32_t StoreWriter::AddDataset(const DatasetSpec& spec) { return impl_->AddDataset(spec); }
+
+uint64_t StoreWriter::AddEpisode(uint32_t dataset, const EpisodeData& e) {
+  return impl_->AddEpisode(dataset, e);
+}
+
+uint32_t StoreWriter::Impl::AddDataset(const DatasetSpec& spec) {
+  Impl& w = *this;
+  if (w.committed) Fail("{}: AddDataset after Commit", w.out.final_path().string());
+  for (const auto& d : w.datasets) {
+    if (d.info.spec.name == spec.name) {
+      Fail("{}: dataset \"{}\" is already in the store", w.out.final_path().string(), spec.name);
+    }
+  }
+  Dataset d;
+  d.info.spec = spec;
+  d.local = FrameLayout(static_cast<int>(spec.action_names.size()),
+                        static_cast<int>(spec.state_names.size()),
+                        static_cast<int>(spec.cameras.size()));
+  for (size_t i = w.schema.action_names.size(); i < spec.action_names.size(); ++i) {
+    w.schema.action_names.push_back(spec.action_names[i]);
+  }
+  for (size_t i = w.schema.state_names.size(); i < spec.state_names.size(); ++i) {
+    w.schema.state_names.push_back(spec.state_names[i]);
+  }
+  for (const auto& cam : spec.cameras) {
+    if (cam.codec != "jpeg" && cam.codec != "png") {
+      Fail("dataset \"{}\": camera \"{}\" has codec \"{}\"; the store keeps jpeg or png bytes",
+           spec.name, cam.name, cam.codec);
+    }
+    int index = -1;
+    for (size_t c = 0; c < w.schema.cameras.size(); ++c) {
+      const CameraSpec& have = w.schema.cameras[c];
+      if (have.name != cam.name) continue;
+      if (have.height != cam.height || have.width != cam.width ||
+          have.channels != cam.channels || have.codec != cam.codec) {
+        Fail("dataset \"{}\": camera \"{}\" is {}x{}x{} {} but the store already has it as "
+             "{}x{}x{} {}",
+             spec.name, cam.name, cam.height, cam.width, cam.channels, cam.codec, have.height,
+             have.width, have.channels, have.codec);
+      }
+      index = static_cast<int>(c);
+    }
+    if (index < 0) {
+      index = static_cast<int>(w.schema.cameras.size());
+      w.schema.cameras.push_back(cam);
+    }
+    d.camera_index.push_back(index);
+  }
+  uint32_t id = static_cast<uint32_t>(w.datasets.size());
+  d.staging_path = w.out.path() / ("frames." + std::to_string(id) + ".staging");
+  d.staging = std::make_unique<FileWriter>(d.staging_path);
+  w.datasets.push_back(std::move(d));
+  return id;
+}
+
+uint64_t StoreWriter::Impl::AddEpisode(uint32_t dataset, const EpisodeData& e) {
+  Impl& w = *this;
+  if (w.committed) Fail("{}: AddEpisode after Commit", w.out.final_path().string());
+  if (dataset >= w.datasets.size()) Fail("AddEpisode: no dataset {}", dataset);
+  Dataset& d = w.datasets[dataset];
+  const size_t t = e.num_steps();
+  const size_t a = static_cast<size_t>(d.local.action_dim);
+  const size_t s = static_cast<size_t>(d.local.state_dim);
+  const size_t c = static_cast<size_t>(d.local.num_cameras);
+  auto check = [&](const char* what, size_t have, size_t want) {
+    if (have != want) {
+      Fail("{} record {}: {} has {} values, expected {} ({} steps)", e.source_file,
+           e.source_record, what, have, want, t);
+    }
+  };
+  check("instructions", e.instructions.size(), t);
+  check("actions", e.actions.size(), t * a);
+  check("states", e.states.size(), t * s);
+  check("flags", e.flags.size(), t);
+  check("images", e.images.size(), t * c);
+  if (t == 0) Fail("{} record {}: episode has no steps", e.source_file, e.source_record);
+  if (t > UINT32_MAX) Fail("{} record {}: episode too long", e.source_file, e.source_record);
+
+  Hasher64 content;
+  content.Update(e.actions.data(), e.actions.size() * sizeof(float));
+  EpisodeRecord rec{};
+  rec.id = w.num_episodes;
+  rec.dataset = dataset;
+  rec.source_file = w.Intern(e.source_file);
+  rec.source_record = e.source_record;
+  rec.instruction = w.Intern(e.instructions[0]);
+  rec.task = w.Intern(e.task);
+  rec.first_frame = w.num_frames;
+  rec.length = static_cast<uint32_t>(t);
+  std::vector<uint64_t> off(c), size(c);
+  for (size_t i = 0; i < t; ++i) {
+    for (size_t k = 0; k < c; ++k) {
+      const std::string& img = e.images[i * c + k];
+      off[k] = w.images->size();
+      size[k] = img.size();
+      w.images->Append(img);
+      content.Update(img.data(), img.size());
+    }
+    w.StageRow(d, static_cast<uint32_t>(rec.id), static_cast<uint32_t>(i),
+               w.Intern(e.instructions[i]), e.flags[i], e.rewards[i], e.actions.data() + i * a,
+               e.states.data() + i * s, off.data(), size.data());
+  }
+  rec.content_hash = content.digest();
+  w.episodes->AppendPod(rec);
+  d.info.episodes += 1;
+  d.info.frames += t;
+  w.num_frames += t;
+  return w.num_episodes++;
+}
+
+void StoreWriter::Impl::CopyBase(const Store& base) {
+  const Manifest& bm = base.manifest();
+  for (uint32_t i = 0; i < base.num_strings(); ++i) {
+    if (Intern(base.str(i)) != i) Fail("{}: duplicate string {} in base", base.dir().string(), i);
+  }
+  // Datasets go in in the base's order, so the camera union comes out in the base's order too
+  // and a dataset's camera_index addresses the base's cameras as well.
+  for (const auto& info : bm.datasets) AddDataset(info.spec);
+  for (uint64_t ep = 0; ep < base.num_episodes(); ++ep) {
+    EpisodeRecord rec = base.episode(ep);
+    const uint64_t base_first = rec.first_frame;
+    Dataset& d = datasets[rec.dataset];
+    rec.first_frame = num_frames;
+    const size_t c = static_cast<size_t>(d.local.num_cameras);
+    std::vector<uint64_t> off(c), size(c);
+    for (uint32_t i = 0; i < rec.length; ++i) {
+      FrameView f = base.frame(base_first + i);
+      for (size_t k = 0; k < c; ++k) {
+        auto img = base.image(base_first + i, d.camera_index[k]);
+        off[k] = images->size();
+        size[k] = img.size();
+        images->Append(img);
+      }
+      StageRow(d, static_cast<uint32_t>(ep), f.step(), f.instruction(), f.flags(), f.reward(),
+               f.action(), f.state(), off.data(), size.data());
+    }
+    episodes->AppendPod(rec);
+    d.info.episodes += 1;
+    d.info.frames += rec.length;
+    num_frames += rec.length;
+    ++num_episodes;
+  }
+}
+
+void StoreWriter::Impl::BuildFrames() {
+  FrameLayout g(schema.action_dim(), schema.state_dim(), static_cast<int>(schema.cameras.size()));
+  std::vector<MappedFile> staged;
+  for (auto& d : datasets) staged.emplace_back(d.staging_path);
+  std::vector<uint64_t> cursor(datasets.size(), 0);
+  MappedFile eps(out.path() / kEpisodesFile);
+  auto* recs = reinterpret_cast<const EpisodeRecord*>(eps.data());
+  FileWriter frames(out.path() / kFramesFile);
+  std::vector<uint8_t> row(g.stride);
+  for (uint64_t ep = 0; ep < num_episodes; ++ep) {
+    const Dataset& d = datasets[recs[ep].dataset];
+    const FrameLayout& l = d.local;
+    for (uint32_t i = 0; i < recs[ep].length; ++i) {
+      const uint8_t* src = staged[recs[ep].dataset].data() + cursor[recs[ep].dataset]++ * l.stride;
+      std::fill(row.begin(), row.end(), 0);
+      std::memcpy(&row[0], src, l.action);  // episode, step, instruction, flags, reward
+      std::memcpy(&row[g.action], src + l.action, 4 * static_cast<size_t>(l.action_dim));
+      std::memcpy(&row[g.state], src + l.state, 4 * static_cast<size_t>(l.state_dim));
+      for (int k = 0; k < l.num_cameras; ++k) {
+        size_t to = static_cast<size_t>(d.camera_index[static_cast<size_t>(k)]);
+        std::memcpy(&row[g.image_offset + 8 * to], src + l.image_offset + 8 * k, 8);
+        std::memcpy(&row[g.image_size + 8 * to], src + l.image_size + 8 * k, 8);
+      }
+      frames.Append(row.data(), row.size());
+    }
+  }
+  frames.Close();
+  staged.clear();
+  for (auto& d : datasets) fs::remove(d.staging_path);
+}
+
+void StoreWriter::Impl::ComputeStats(Manifest* m) {
+  FrameLayout g(schema.action_dim(), schema.state_dim(), static_cast<int>(schema.cameras.size()));
+  MappedFile frames(out.path() / kFramesFile);
+  MappedFile eps(out.path() / kEpisodesFile);
+  auto* recs = reinterpret_cast<const EpisodeRecord*>(eps.data());
+  // One dimension at a time keeps memory at one column of floats.
+  auto column = [&](size_t field, int dim, DimStats DatasetInfo::*which, DimStats* total,
+                    auto dataset_dims) {
+    std::vector<std::vector<float>> per(datasets.size());
+    for (uint64_t ep = 0; ep < num_episodes; ++ep) {
+      uint32_t ds = recs[ep].dataset;
+      if (dim >= dataset_dims(datasets[ds])) continue;
+      for (uint64_t f = recs[ep].first_frame; f < recs[ep].first_frame + recs[ep].length; ++f) {
+        float v;
+        std::memcpy(&v, frames.data() + f * g.stride + field + 4 * static_cast<size_t>(dim), 4);
+        per[ds].push_back(v);
+      }
+    }
+    std::vector<float> all;
+    for (size_t ds = 0; ds < datasets.size(); ++ds) {
+      all.insert(all.end(), per[ds].begin(), per[ds].end());
+      if (dim < dataset_dims(datasets[ds])) AppendDimStats(per[ds], &(datasets[ds].info.*which));
+    }
+    AppendDimStats(all, total);
+  };
+  for (int i = 0; i < g.action_dim; ++i) {
+    column(g.action, i, &DatasetInfo::action_stats, &m->action_stats,
+           [](const Dataset& d) { return d.local.action_dim; });
+  }
+  for (int i = 0; i < g.state_dim; ++i) {
+    column(g.state, i, &DatasetInfo::state_stats, &m->state_stats,
+           [](const Dataset& d) { return d.local.state_dim; });
+  }
+}
+
+void StoreWriter::Commit() {
+  Impl& w = *impl_;
+  if (w.committed) Fail("{}: Commit called twice", w.out.final_path().string());
+  for (auto& d : w.datasets) d.staging->Close();
+  w.strings->Close();
+  w.images->Close();
+  w.episodes->Close();
+  {
+    FileWriter idx(w.out.path() / kStringsIndexFile);
+    idx.Append(w.string_offsets.data(), w.string_offsets.size() * sizeof(uint64_t));
+    idx.Close();
+  }
+  w.BuildFrames();
+
+  Manifest m;
+  m.schema = w.schema;
+  m.num_episodes = w.num_episodes;
+  m.num_frames = w.num_frames;
+  m.num_strings = static_cast<uint32_t>(w.string_offsets.size() - 1);
+  m.image_bytes = w.images->size();
+  w.ComputeStats(&m);
+  for (auto& d : w.datasets) m.datasets.push_back(d.info);
+  Hasher64 content;
+  for (const char* name :
+       {kEpisodesFile, kFramesFile, kImagesFile, kStringsFile, kStringsIndexFile}) {
+    fs::path p = w.out.path() / name;
+    FileEntry e{name, fs::file_size(p), HashFile(p)};
+    content.Update(&e.xxh64, sizeof(e.xxh64));
+    m.files.push_back(e);
+  }
+  m.content_hash = content.digest();
+  std::string text = ToJson(m).dump(1) + "\n";
+  {
+    FileWriter f(w.out.path() / kManifestFile);
+    f.Append(text);
+    f.Close();
+  }
+  {
+    FileWriter f(w.out.path() / kManifestHashFile);
+    f.Append(HexDigest(Hash64(text.data(), text.size())) + "\n");
+    f.Close();
+  }
+  w.out.Commit();
+  w.committed = true;
+}
+
+}  // namespace vlaf::store
