@@ -4,3 +4,17 @@ include(GoogleTest)
 add_executable(store_test store_test.cc atomic_dir_test.cc)
 target_link_libraries(store_test PRIVATE vlaf_store GTest::gtest_main)
 gtest_discover_tests(store_test DISCOVERY_TIMEOUT 60)
+
+add_executable(make_synthetic_store make_synthetic_store.cc)
+target_link_libraries(make_synthetic_store PRIVATE vlaf_store)
+
+add_executable(cli_test cli_test.cc)
+target_link_libraries(cli_test PRIVATE vlaf_store GTest::gtest_main nlohmann_json::nlohmann_json)
+target_compile_definitions(cli_test PRIVATE VLAF_BIN="$<TARGET_FILE:vlaf>")
+add_dependencies(cli_test vlaf)
+gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60)
+
+# The numpy snippet in docs/store-format.md, run verbatim against a store vlaf wrote.
+add_test(NAME store_numpy_snippet
+  COMMAND sh -c "rm -rf numpy_store && $<TARGET_FILE:make_synthetic_store> numpy_store 40 && /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/store_numpy_test.py ${CMAKE_SOURCE_DIR}/docs/store-format.md $<TARGET_FILE:vlaf> numpy_store"
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

@@ -1,0 +1,111 @@
+// End-to-end tests of the vlaf executable: exit codes, --help, stdout/stderr discipline.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "tests/synthetic_store.h"
+
+namespace vlaf {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Result {
+  int code;
+  std::string out;
+  std::string err;
+};
+
+Result Vlaf(const std::string& args) {
+  static int counter = 0;
+  fs::path err_file = fs::temp_directory_path() /
+                      ("vlaf-cli-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
+  std::string cmd = std::string(VLAF_BIN) + " " + args + " 2>" + err_file.string();
+  FILE* p = ::popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf{};
+  size_t n;
+  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  int status = ::pclose(p);
+  std::ifstream in(err_file);
+  std::string err((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  fs::remove(err_file);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out, err};
+}
+
+TEST(Cli, HelpEverywhereExitsZero) {
+  for (const char* args : {"--help", "store --help", "store info --help", "store verify --help",
+                           "ingest --help", "ingest rlds --help"}) {
+    SCOPED_TRACE(args);
+    Result r = Vlaf(args);
+    EXPECT_EQ(r.code, 0) << r.err;
+    std::string words = std::string(args).substr(0, std::string(args).size() - 6);
+    std::string usage = "Usage: " + std::string(VLAF_BIN) + " " + words;
+    if (words.empty()) usage.pop_back();
+    EXPECT_NE(r.out.find(usage), std::string::npos) << r.out;
+  }
+}
+
+TEST(Cli, UsageErrorsExitTwo) {
+  EXPECT_EQ(Vlaf("").code, 2);
+  EXPECT_EQ(Vlaf("no-such-command").code, 2);
+  EXPECT_EQ(Vlaf("store info").code, 2);
+  EXPECT_EQ(Vlaf("store info /tmp --no-such-flag").code, 2);
+}
+
+TEST(Cli, InfoJsonOnStdoutOnly) {
+  testing::TempDir tmp;
+  fs::path store = tmp.path() / "s";
+  testing::WriteSyntheticStore(store, 12);
+  Result r = Vlaf("store info " + store.string() + " --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["episodes"], 12);
+  EXPECT_EQ(j["action_dim"], 7);
+  EXPECT_EQ(j["state_dim"], 4);
+  EXPECT_EQ(j["datasets"], (nlohmann::json{"synthetic_a", "synthetic_b"}));
+  ASSERT_EQ(j["cameras"].size(), 2u);
+  EXPECT_EQ(j["cameras"][0]["name"], "image_0");
+  EXPECT_EQ(j["cameras"][0]["height"], 8);
+  EXPECT_EQ(j["cameras"][1]["codec"], "png");
+  for (const char* key : {"min", "max", "mean", "std", "q01", "q99"}) {
+    EXPECT_EQ(j["stats"]["action"][key].size(), 7u) << key;
+    EXPECT_EQ(j["stats"]["state"][key].size(), 4u) << key;
+  }
+  Result text = Vlaf("store info " + store.string());
+  EXPECT_EQ(text.code, 0);
+  EXPECT_NE(text.out.find("12 episodes"), std::string::npos) << text.out;
+}
+
+TEST(Cli, VerifyFailsNamingTheFlippedFile) {
+  testing::TempDir tmp;
+  fs::path store = tmp.path() / "s";
+  testing::WriteSyntheticStore(store, 8);
+  Result ok = Vlaf("store verify " + store.string());
+  EXPECT_EQ(ok.code, 0) << ok.err;
+  {
+    std::fstream f(store / "episodes.bin", std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(100);
+    f.put('\x7f');
+  }
+  Result bad = Vlaf("store verify " + store.string());
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.err.find((store / "episodes.bin").string()), std::string::npos) << bad.err;
+  EXPECT_EQ(bad.out, "");
+  Result json = Vlaf("store verify " + store.string() + " --json");
+  EXPECT_EQ(json.code, 1);
+  EXPECT_EQ(nlohmann::json::parse(json.out)["ok"], false);
+}
+
+TEST(Cli, MissingStoreIsARuntimeError) {
+  Result r = Vlaf("store info /nonexistent/store");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("/nonexistent/store"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace vlaf

@@ -1,0 +1,47 @@
+"""Runs the numpy snippet of docs/store-format.md on a store and checks it against vlaf.
+
+usage: store_numpy_test.py DOC VLAF STORE
+The actions the snippet reads must give exactly the statistics `vlaf store info --json` prints,
+and every episode's frames must point back at it.
+"""
+import json
+import re
+import subprocess
+import sys
+
+import numpy as np
+
+doc, vlaf, store = sys.argv[1:4]
+blocks = re.findall(r"```python\n(.*?)```", open(doc).read(), re.S)
+assert len(blocks) == 1, f"{doc}: expected one python block, found {len(blocks)}"
+namespace = {}
+exec(blocks[0], namespace)
+manifest, episodes, frames, images, string = namespace["open_store"](store)
+
+info = json.loads(subprocess.run([vlaf, "store", "info", store, "--json"], check=True,
+                                 capture_output=True, text=True).stdout)
+assert len(episodes) == info["episodes"], (len(episodes), info["episodes"])
+assert len(frames) == info["frames"]
+actions = np.asarray(frames["action"], dtype=np.float64)
+assert actions.shape == (info["frames"], info["action_dim"]), actions.shape
+
+# Dims a dataset lacks are padding; the store's stats count only frames that have the dim.
+dataset_dims = np.array([len(d["action_names"]) for d in manifest["datasets"]])
+frame_dims = dataset_dims[episodes["dataset"][frames["episode"]]]
+for d in range(info["action_dim"]):
+    col = actions[frame_dims > d, d]
+    st = info["stats"]["action"]
+    for key, want in (("min", col.min()), ("max", col.max()), ("mean", col.mean()),
+                      ("std", col.std()), ("q01", np.quantile(col, 0.01)),
+                      ("q99", np.quantile(col, 0.99))):
+        assert abs(st[key][d] - want) <= 1e-6 * max(1.0, abs(want)), (key, d, st[key][d], want)
+
+for i, ep in enumerate(episodes):
+    ids = frames["episode"][ep["first_frame"]:ep["first_frame"] + ep["length"]]
+    assert (ids == i).all(), f"episode {i}: frames point elsewhere"
+    steps = frames["step"][ep["first_frame"]:ep["first_frame"] + ep["length"]]
+    assert (steps == np.arange(ep["length"])).all()
+assert string(0) == ""
+total = int(frames["image_size"].sum())
+assert total == info["image_bytes"] == len(images), (total, info["image_bytes"], len(images))
+print(f"numpy read {len(episodes)} episodes, {len(frames)} frames; stats match vlaf")
