@@ -21,6 +21,7 @@ include_directories(${CMAKE_SOURCE_DIR})
 # Stages, in the direction data flows. Each folder is one library with one public header.
 add_subdirectory(util)
 add_subdirectory(store)
+add_subdirectory(ingest)
 add_subdirectory(cli)
 
 include(CTest)

@@ -7,5 +7,6 @@
 namespace vlaf::cli {
 
 void AddStoreCommands(CLI::App& app);
+void AddIngestCommands(CLI::App& app);
 
 }  // namespace vlaf::cli

@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   app.parse_complete_callback([&] {
     spdlog::set_level(verbose ? spdlog::level::debug : spdlog::level::info);
   });
+  vlaf::cli::AddIngestCommands(app);
   vlaf::cli::AddStoreCommands(app);
 
   try {

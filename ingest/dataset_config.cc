@@ -1,0 +1,143 @@
+#include "ingest/dataset_config.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+
+#include "util/error.h"
+
+namespace vlaf::ingest {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+template <typename T>
+T Required(const YAML::Node& node, const char* key, const fs::path& file) {
+  if (!node[key]) Fail("{}: missing required key \"{}\"", file.string(), key);
+  try {
+    return node[key].as<T>();
+  } catch (const YAML::Exception& e) {
+    Fail("{}: key \"{}\": {}", file.string(), key, e.what());
+  }
+}
+
+template <typename T>
+T Optional(const YAML::Node& node, const char* key, T fallback, const fs::path& file) {
+  if (!node[key]) return fallback;
+  return Required<T>(node, key, file);
+}
+
+GripperEncoding ParseGripper(const std::string& s, const fs::path& file) {
+  if (s == "open_1_closed_0") return GripperEncoding::kOpen1Closed0;
+  if (s == "closed_1_open_0") return GripperEncoding::kClosed1Open0;
+  if (s == "open_1_closed_minus1") return GripperEncoding::kOpen1ClosedMinus1;
+  if (s == "closed_1_open_minus1") return GripperEncoding::kClosed1OpenMinus1;
+  if (s == "relative_close_1_open_minus1") return GripperEncoding::kRelativeClose1OpenMinus1;
+  Fail("{}: gripper.encoding \"{}\" is not one of open_1_closed_0, closed_1_open_0, "
+       "open_1_closed_minus1, closed_1_open_minus1, relative_close_1_open_minus1",
+       file.string(), s);
+}
+
+}  // namespace
+
+DatasetConfig LoadDatasetConfig(const fs::path& path) {
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path.string());
+  } catch (const YAML::Exception& e) {
+    Fail("{}: cannot parse YAML: {}", path.string(), e.what());
+  }
+  DatasetConfig c;
+  c.file = path;
+  c.name = Required<std::string>(root, "name", path);
+  c.aliases = Optional<std::vector<std::string>>(root, "aliases", {}, path);
+  YAML::Node action = root["action"];
+  if (!action) Fail("{}: missing required key \"action\"", path.string());
+  c.action_keys = Required<std::vector<std::string>>(action, "keys", path);
+  c.action_names = Required<std::vector<std::string>>(action, "names", path);
+  if (YAML::Node state = root["state"]) {
+    c.state_keys = Required<std::vector<std::string>>(state, "keys", path);
+    c.state_names = Required<std::vector<std::string>>(state, "names", path);
+  }
+  if (YAML::Node cams = root["cameras"]) {
+    for (const auto& cam : cams) {
+      c.cameras.push_back({Required<std::string>(cam, "key", path),
+                           Required<std::string>(cam, "name", path)});
+    }
+  }
+  if (YAML::Node instr = root["instruction"]) {
+    c.instruction_key = Required<std::string>(instr, "key", path);
+    std::string enc = Optional<std::string>(instr, "encoding", "text", path);
+    if (enc != "text" && enc != "codepoints") {
+      Fail("{}: instruction.encoding \"{}\" is not text or codepoints", path.string(), enc);
+    }
+    c.instruction_codepoints = enc == "codepoints";
+    c.task_from_instruction = Optional<bool>(instr, "is_task", false, path);
+  }
+  c.reward_key = Optional<std::string>(root, "reward", "", path);
+  if (YAML::Node g = root["gripper"]) {
+    c.gripper_dim = Required<int>(g, "action_dim", path);
+    c.gripper = ParseGripper(Required<std::string>(g, "encoding", path), path);
+  }
+  c.fps = Optional<double>(root, "fps", 0.0, path);
+  if (c.gripper_dim >= static_cast<int>(c.action_names.size())) {
+    Fail("{}: gripper.action_dim {} is outside the {} action names", path.string(),
+         c.gripper_dim, c.action_names.size());
+  }
+  return c;
+}
+
+std::optional<DatasetConfig> FindDatasetConfig(const fs::path& dir,
+                                               const std::string& dataset_name) {
+  std::error_code ec;
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    if (e.path().extension() == ".yaml") files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());
+  for (const auto& f : files) {
+    DatasetConfig c = LoadDatasetConfig(f);
+    if (c.name == dataset_name ||
+        std::find(c.aliases.begin(), c.aliases.end(), dataset_name) != c.aliases.end()) {
+      return c;
+    }
+  }
+  return std::nullopt;
+}
+
+void NormalizeGripper(const DatasetConfig& c, size_t steps, std::vector<float>* actions) {
+  if (c.gripper_dim < 0) return;
+  const size_t a = c.action_names.size(), g = static_cast<size_t>(c.gripper_dim);
+  auto at = [&](size_t t) -> float& { return (*actions)[t * a + g]; };
+  switch (c.gripper) {
+    case GripperEncoding::kOpen1Closed0:
+      return;
+    case GripperEncoding::kClosed1Open0:
+      for (size_t t = 0; t < steps; ++t) at(t) = 1.0f - at(t);
+      return;
+    case GripperEncoding::kOpen1ClosedMinus1:
+      for (size_t t = 0; t < steps; ++t) at(t) = (at(t) + 1.0f) / 2.0f;
+      return;
+    case GripperEncoding::kClosed1OpenMinus1:
+      for (size_t t = 0; t < steps; ++t) at(t) = (1.0f - at(t)) / 2.0f;
+      return;
+    case GripperEncoding::kRelativeClose1OpenMinus1: {
+      // Before the first command the gripper is in the state opposite to it; a step without a
+      // command (|g| <= 0.1) keeps the previous state.
+      float state = 1.0f;
+      for (size_t t = 0; t < steps; ++t) {
+        if (at(t) > 0.1f) { state = 1.0f; break; }
+        if (at(t) < -0.1f) { state = 0.0f; break; }
+      }
+      for (size_t t = 0; t < steps; ++t) {
+        if (at(t) > 0.1f) state = 0.0f;
+        else if (at(t) < -0.1f) state = 1.0f;
+        at(t) = state;
+      }
+      return;
+    }
+  }
+}
+
+}  // namespace vlaf::ingest

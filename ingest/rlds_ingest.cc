@@ -1,0 +1,377 @@
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+#include <zlib.h>
+
+#include <cstring>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <unordered_map>
+
+#include "ingest/dataset_config.h"
+#include "ingest/example.pb.h"
+#include "ingest/ingest.h"
+#include "ingest/tfds_features.h"
+#include "ingest/tfrecord_reader.h"
+#include "util/error.h"
+#include "util/progress.h"
+
+namespace vlaf::ingest {
+
+namespace fs = std::filesystem;
+using FeatureMap = google::protobuf::Map<std::string, tf::Feature>;
+
+fs::path DefaultConfigDir() {
+  if (const char* env = std::getenv("VLAF_CONFIG_DIR")) return env;
+  return fs::path(VLAF_SOURCE_DIR) / "configs";
+}
+
+namespace {
+
+struct Shard {
+  std::string split;
+  fs::path path;
+  uint64_t records;
+};
+
+std::vector<Shard> ListShards(const fs::path& dir, const std::string& only_split,
+                              std::string* name, std::string* version) {
+  fs::path info_path = dir / "dataset_info.json";
+  std::ifstream in(info_path);
+  if (!in) Fail("{}: cannot open (is {} a TFDS dataset directory?)", info_path.string(),
+                dir.string());
+  nlohmann::json info;
+  try {
+    info = nlohmann::json::parse(in);
+    *name = info.at("name").get<std::string>();
+    *version = info.value("version", "");
+  } catch (const nlohmann::json::exception& e) {
+    Fail("{}: {}", info_path.string(), e.what());
+  }
+  std::string format = info.value("fileFormat", "tfrecord");
+  if (format != "tfrecord") Fail("{}: fileFormat \"{}\" is not supported", info_path.string(),
+                                 format);
+  std::vector<Shard> shards;
+  bool found = false;
+  for (const auto& split : info.value("splits", nlohmann::json::array())) {
+    std::string split_name = split.value("name", "");
+    if (!only_split.empty() && split_name != only_split) continue;
+    found = true;
+    std::string tmpl = split.value("filepathTemplate", "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}");
+    const auto& lengths = split.value("shardLengths", nlohmann::json::array());
+    for (size_t i = 0; i < lengths.size(); ++i) {
+      std::string file = tmpl;
+      auto sub = [&](const std::string& k, const std::string& v) {
+        for (size_t p; (p = file.find(k)) != std::string::npos;) file.replace(p, k.size(), v);
+      };
+      sub("{DATASET}", *name);
+      sub("{SPLIT}", split_name);
+      sub("{FILEFORMAT}", format);
+      sub("{SHARD_X_OF_Y}", fmt::format("{:05d}-of-{:05d}", i, lengths.size()));
+      uint64_t records = 0;
+      try {
+        records = std::stoull(lengths[i].is_string() ? lengths[i].get<std::string>()
+                                                     : lengths[i].dump());
+      } catch (const std::exception&) {
+        Fail("{}: split {} shardLengths[{}] is not a number", info_path.string(), split_name, i);
+      }
+      fs::path path = dir / file;
+      if (!fs::exists(path)) {
+        Fail("{}: shard {} of split {} is missing: {}", info_path.string(), i, split_name,
+             path.string());
+      }
+      shards.push_back({split_name, path, records});
+    }
+  }
+  if (!found) {
+    Fail("{}: no split {}", info_path.string(), only_split.empty() ? "at all" : only_split);
+  }
+  return shards;
+}
+
+size_t DtypeSize(const std::string& dtype, const std::string& origin) {
+  if (dtype == "float32" || dtype == "int32" || dtype == "uint32") return 4;
+  if (dtype == "float64" || dtype == "int64" || dtype == "uint64") return 8;
+  if (dtype == "int16" || dtype == "uint16" || dtype == "float16") return 2;
+  if (dtype == "uint8" || dtype == "int8" || dtype == "bool") return 1;
+  Fail("{}: dtype {} is not supported", origin, dtype);
+}
+
+float RawToFloat(const uint8_t* p, const std::string& dtype) {
+  auto load = [p]<typename T>(T) {
+    T v;
+    std::memcpy(&v, p, sizeof(T));
+    return static_cast<float>(v);
+  };
+  if (dtype == "float32") return load(float{});
+  if (dtype == "float64") return load(double{});
+  if (dtype == "int32") return load(int32_t{});
+  if (dtype == "uint32") return load(uint32_t{});
+  if (dtype == "int64") return load(int64_t{});
+  if (dtype == "uint64") return load(uint64_t{});
+  if (dtype == "int16") return load(int16_t{});
+  if (dtype == "uint16") return load(uint16_t{});
+  if (dtype == "int8") return load(int8_t{});
+  return load(uint8_t{});  // uint8, bool
+}
+
+// Decodes a numeric feature into T x elements floats. TFDS stores "none"-encoded tensors in the
+// native lists and "zlib"/"bytes" ones as one raw little-endian byte string per step.
+std::vector<float> NumericValues(const tf::Feature& f, const FeatureLeaf& leaf, size_t steps,
+                                 const std::string& origin) {
+  const size_t per = static_cast<size_t>(leaf.elements());
+  const size_t rows = leaf.per_step ? steps : 1;
+  std::vector<float> out;
+  out.reserve(rows * per);
+  if (leaf.encoding == "none") {
+    if (f.has_float_list()) {
+      out.assign(f.float_list().value().begin(), f.float_list().value().end());
+    } else if (f.has_int64_list()) {
+      for (int64_t v : f.int64_list().value()) out.push_back(static_cast<float>(v));
+    } else {
+      Fail("{}: feature {} should be a float or int64 list", origin, leaf.key);
+    }
+  } else if (leaf.encoding == "zlib" || leaf.encoding == "bytes") {
+    if (!f.has_bytes_list()) Fail("{}: feature {} ({}-encoded) should be a bytes list", origin,
+                                  leaf.key, leaf.encoding);
+    const size_t width = DtypeSize(leaf.dtype, origin + ": feature " + leaf.key);
+    std::vector<uint8_t> raw(per * width);
+    for (int i = 0; i < f.bytes_list().value_size(); ++i) {
+      const std::string& b = f.bytes_list().value(i);
+      const uint8_t* src = reinterpret_cast<const uint8_t*>(b.data());
+      size_t n = b.size();
+      if (leaf.encoding == "zlib") {
+        uLongf dest = raw.size();
+        if (uncompress(raw.data(), &dest, src, b.size()) != Z_OK || dest != raw.size()) {
+          Fail("{}: feature {} step {}: cannot inflate to {} bytes", origin, leaf.key, i,
+               raw.size());
+        }
+        src = raw.data();
+        n = dest;
+      }
+      if (n != per * width) {
+        Fail("{}: feature {} step {}: {} bytes, expected {} ({} x {})", origin, leaf.key, i, n,
+             per * width, per, leaf.dtype);
+      }
+      for (size_t k = 0; k < per; ++k) out.push_back(RawToFloat(src + k * width, leaf.dtype));
+    }
+  } else {
+    Fail("{}: feature {} has unknown encoding {}", origin, leaf.key, leaf.encoding);
+  }
+  if (out.size() != rows * per) {
+    Fail("{}: feature {} has {} values, expected {} steps x {} = {}", origin, leaf.key,
+         out.size(), rows, per, rows * per);
+  }
+  if (!leaf.per_step && steps > 1) {  // episode-level value: the same on every step
+    std::vector<float> rep;
+    for (size_t t = 0; t < steps; ++t) rep.insert(rep.end(), out.begin(), out.end());
+    out.swap(rep);
+  }
+  return out;
+}
+
+const tf::Feature& Get(const FeatureMap& m, const std::string& key, const std::string& origin) {
+  auto it = m.find(key);
+  if (it == m.end()) Fail("{}: feature {} is missing from the record", origin, key);
+  return it->second;
+}
+
+const FeatureLeaf& Leaf(const std::vector<FeatureLeaf>& leaves, const std::string& key,
+                        const DatasetConfig& c) {
+  const FeatureLeaf* leaf = FindLeaf(leaves, key);
+  if (leaf == nullptr) Fail("{}: key {} is not in the dataset's features.json", c.file.string(),
+                            key);
+  return *leaf;
+}
+
+// Concatenates `keys` per step into T x (sum of widths) floats.
+std::vector<float> Concat(const FeatureMap& m, const std::vector<FeatureLeaf>& leaves,
+                          const DatasetConfig& c, const std::vector<std::string>& keys,
+                          size_t steps, const std::string& origin) {
+  std::vector<std::vector<float>> parts;
+  std::vector<size_t> widths;
+  size_t total = 0;
+  for (const auto& key : keys) {
+    const FeatureLeaf& leaf = Leaf(leaves, key, c);
+    parts.push_back(NumericValues(Get(m, key, origin), leaf, steps, origin));
+    widths.push_back(static_cast<size_t>(leaf.elements()));
+    total += widths.back();
+  }
+  std::vector<float> out;
+  out.reserve(steps * total);
+  for (size_t t = 0; t < steps; ++t) {
+    for (size_t k = 0; k < parts.size(); ++k) {
+      out.insert(out.end(), parts[k].begin() + t * widths[k],
+                 parts[k].begin() + (t + 1) * widths[k]);
+    }
+  }
+  return out;
+}
+
+std::vector<std::string> Instructions(const FeatureMap& m, const std::vector<FeatureLeaf>& leaves,
+                                      const DatasetConfig& c, size_t steps,
+                                      const std::string& origin) {
+  if (c.instruction_key.empty()) return std::vector<std::string>(steps);
+  const FeatureLeaf& leaf = Leaf(leaves, c.instruction_key, c);
+  const tf::Feature& f = Get(m, c.instruction_key, origin);
+  std::vector<std::string> out;
+  if (c.instruction_codepoints) {
+    std::vector<float> codes = NumericValues(f, leaf, steps, origin);
+    const size_t per = static_cast<size_t>(leaf.elements());
+    for (size_t t = 0; t < steps; ++t) {
+      std::string s;
+      for (size_t k = 0; k < per && codes[t * per + k] != 0; ++k) {
+        s.push_back(static_cast<char>(static_cast<uint8_t>(codes[t * per + k])));
+      }
+      out.push_back(std::move(s));
+    }
+    return out;
+  }
+  if (!f.has_bytes_list()) Fail("{}: feature {} should be a bytes list", origin, leaf.key);
+  out.assign(f.bytes_list().value().begin(), f.bytes_list().value().end());
+  if (!leaf.per_step && out.size() == 1) out.assign(steps, out[0]);
+  if (out.size() != steps) Fail("{}: feature {} has {} strings for {} steps", origin, leaf.key,
+                                out.size(), steps);
+  return out;
+}
+
+bool HasMagic(const std::string& img, const std::string& codec) {
+  if (codec == "jpeg") return img.size() >= 3 && static_cast<uint8_t>(img[0]) == 0xff &&
+                              static_cast<uint8_t>(img[1]) == 0xd8;
+  return img.size() >= 8 && img.compare(0, 8, "\x89PNG\r\n\x1a\n") == 0;
+}
+
+}  // namespace
+
+IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
+  std::string name, version;
+  std::vector<Shard> shards = ListShards(opt.dir, opt.split, &name, &version);
+  std::vector<FeatureLeaf> leaves = ParseFeaturesJson(opt.dir / "features.json");
+  DatasetConfig c;
+  if (!opt.config.empty()) {
+    c = LoadDatasetConfig(opt.config);
+  } else {
+    auto found = FindDatasetConfig(opt.config_dir / "datasets", name);
+    if (!found) {
+      Fail("{}: no dataset config for \"{}\" in {}; write one (see configs/datasets/README.md) "
+           "and pass --config",
+           opt.dir.string(), name, (opt.config_dir / "datasets").string());
+    }
+    c = *found;
+  }
+
+  store::DatasetSpec spec;
+  spec.name = name;
+  spec.source_format = "rlds";
+  spec.source_version = version;
+  spec.source_path = fs::weakly_canonical(opt.dir).string();
+  spec.fps = c.fps;
+  spec.action_names = c.action_names;
+  spec.state_names = c.state_names;
+  size_t action_width = 0, state_width = 0;
+  for (const auto& k : c.action_keys) action_width += Leaf(leaves, k, c).elements();
+  for (const auto& k : c.state_keys) state_width += Leaf(leaves, k, c).elements();
+  if (action_width != c.action_names.size() || state_width != c.state_names.size()) {
+    Fail("{}: the action keys give {} dims and the state keys {}, but {} action and {} state "
+         "names are given",
+         c.file.string(), action_width, state_width, c.action_names.size(),
+         c.state_names.size());
+  }
+  for (const auto& cam : c.cameras) {
+    const FeatureLeaf& leaf = Leaf(leaves, cam.key, c);
+    if (leaf.kind != FeatureLeaf::Kind::kImage || leaf.shape.size() != 3) {
+      Fail("{}: camera key {} is not an HxWxC image feature", c.file.string(), cam.key);
+    }
+    spec.cameras.push_back({cam.name, static_cast<int>(leaf.shape[0]),
+                            static_cast<int>(leaf.shape[1]), static_cast<int>(leaf.shape[2]),
+                            leaf.encoding});
+  }
+  uint32_t dataset = writer->AddDataset(spec);
+
+  IngestSummary summary;
+  summary.dataset = name;
+  summary.config = c.file;
+  uint64_t total_records = 0;
+  for (const auto& s : shards) total_records += s.records;
+  Progress progress("ingest " + name, total_records);
+  for (const Shard& shard : shards) {
+    TfRecordReader reader(shard.path, opt.verify_crc);
+    std::string file = fs::weakly_canonical(shard.path).string();
+    std::span<const uint8_t> bytes;
+    while (reader.Next(&bytes)) {
+      const uint64_t record = reader.record_index() - 1;
+      const std::string origin = fmt::format("{} record {}", shard.path.string(), record);
+      tf::Example example;
+      if (!example.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
+        Fail("{}: not a valid tf.train.Example", origin);
+      }
+      const FeatureMap& m = example.features().feature();
+      size_t steps = 0;
+      if (auto it = m.find("steps/is_first"); it != m.end()) {
+        steps = static_cast<size_t>(it->second.int64_list().value_size());
+      } else {
+        const FeatureLeaf& leaf = Leaf(leaves, c.action_keys[0], c);
+        steps = NumericValues(Get(m, leaf.key, origin), leaf, 1, origin).size() /
+                static_cast<size_t>(leaf.elements());
+      }
+      if (steps == 0) Fail("{}: episode has no steps", origin);
+
+      store::EpisodeData e;
+      e.source_file = file;
+      e.source_record = record;
+      e.actions = Concat(m, leaves, c, c.action_keys, steps, origin);
+      NormalizeGripper(c, steps, &e.actions);
+      e.states = Concat(m, leaves, c, c.state_keys, steps, origin);
+      e.instructions = Instructions(m, leaves, c, steps, origin);
+      if (c.task_from_instruction) e.task = e.instructions[0];
+      e.rewards = c.reward_key.empty()
+                      ? std::vector<float>(steps, 0.0f)
+                      : NumericValues(Get(m, c.reward_key, origin), Leaf(leaves, c.reward_key, c),
+                                      steps, origin);
+      e.flags.assign(steps, 0);
+      for (auto [key, bit] : {std::pair{"steps/is_first", store::kIsFirst},
+                              std::pair{"steps/is_last", store::kIsLast},
+                              std::pair{"steps/is_terminal", store::kIsTerminal}}) {
+        auto it = m.find(key);
+        if (it == m.end()) continue;
+        const auto& v = it->second.int64_list().value();
+        if (static_cast<size_t>(v.size()) != steps) {
+          Fail("{}: {} has {} values for {} steps", origin, key, v.size(), steps);
+        }
+        for (size_t t = 0; t < steps; ++t) {
+          if (v[static_cast<int>(t)] != 0) e.flags[t] |= bit;
+        }
+      }
+      if (m.find("steps/is_first") == m.end()) e.flags[0] |= store::kIsFirst;
+      if (m.find("steps/is_last") == m.end()) e.flags[steps - 1] |= store::kIsLast;
+      e.images.resize(steps * c.cameras.size());
+      for (size_t k = 0; k < c.cameras.size(); ++k) {
+        const tf::Feature& f = Get(m, c.cameras[k].key, origin);
+        if (f.bytes_list().value_size() != static_cast<int>(steps)) {
+          Fail("{}: camera {} has {} images for {} steps", origin, c.cameras[k].key,
+               f.bytes_list().value_size(), steps);
+        }
+        for (size_t t = 0; t < steps; ++t) {
+          const std::string& img = f.bytes_list().value(static_cast<int>(t));
+          if (!HasMagic(img, spec.cameras[k].codec)) {
+            Fail("{} step {}: camera {} is not a {} image", origin, t, c.cameras[k].key,
+                 spec.cameras[k].codec);
+          }
+          summary.image_bytes += img.size();
+          e.images[t * c.cameras.size() + k] = img;
+        }
+      }
+      writer->AddEpisode(dataset, e);
+      summary.episodes += 1;
+      summary.frames += steps;
+      progress.Advance();
+    }
+    if (reader.record_index() != shard.records) {
+      Fail("{}: holds {} records but dataset_info.json says {}", shard.path.string(),
+           reader.record_index(), shard.records);
+    }
+    summary.files.push_back(shard.path);
+  }
+  return summary;
+}
+
+}  // namespace vlaf::ingest
