@@ -1,7 +1,3 @@
-find_package(Protobuf REQUIRED)
-find_package(yaml-cpp REQUIRED)
-find_package(ZLIB REQUIRED)
-
 add_library(vlaf_ingest STATIC
   crc32c.cc dataset_config.cc rlds_ingest.cc tfds_features.cc tfrecord_reader.cc example.proto)
 protobuf_generate(TARGET vlaf_ingest IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
