@@ -35,6 +35,5 @@ endif()
 
 option(VLAF_BUILD_BENCH "Build the benchmarks in bench/" ON)
 if(VLAF_BUILD_BENCH)
-  find_package(benchmark REQUIRED)
   add_subdirectory(bench)
 endif()

@@ -10,7 +10,8 @@ target_link_libraries(make_synthetic_store PRIVATE vlaf_store)
 
 add_executable(cli_test cli_test.cc)
 target_link_libraries(cli_test PRIVATE vlaf_store GTest::gtest_main nlohmann_json::nlohmann_json)
-target_compile_definitions(cli_test PRIVATE VLAF_BIN="$<TARGET_FILE:vlaf>")
+target_compile_definitions(cli_test PRIVATE VLAF_BIN="$<TARGET_FILE:vlaf>"
+  VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 add_dependencies(cli_test vlaf)
 gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60)
 

@@ -107,5 +107,57 @@ TEST(Cli, MissingStoreIsARuntimeError) {
   EXPECT_NE(r.err.find("/nonexistent/store"), std::string::npos) << r.err;
 }
 
+const std::string kBridge = std::string(VLAF_SOURCE_DIR) + "/data/bridge_sample/bridge_dataset/1.0.0";
+
+TEST(Cli, IngestRldsThenInfoAndVerify) {
+  testing::TempDir tmp;
+  fs::path store = tmp.path() / "bridge";
+  Result r = Vlaf("ingest rlds " + kBridge + " --out " + store.string() + " --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["episodes"], 25);
+  EXPECT_EQ(j["frames"], 250);
+  EXPECT_EQ(j["ingested"][0]["dataset"], "bridge_dataset");
+  Result info = Vlaf("store info " + store.string() + " --json");
+  ASSERT_EQ(info.code, 0);
+  auto ij = nlohmann::json::parse(info.out);
+  EXPECT_EQ(ij["action_dim"], 7);
+  EXPECT_EQ(ij["cameras"].size(), 4u);
+  EXPECT_EQ(ij["cameras"][0]["codec"], "jpeg");
+  EXPECT_EQ(Vlaf("store verify " + store.string()).code, 0);
+
+  // The same dataset twice is refused, and the failed run leaves the store as it was.
+  Result twice = Vlaf("ingest rlds " + kBridge + " --out " + store.string() + " --append");
+  EXPECT_EQ(twice.code, 1);
+  EXPECT_NE(twice.err.find("already in the store"), std::string::npos) << twice.err;
+  EXPECT_EQ(Vlaf("store info " + store.string() + " --json").out, info.out);
+}
+
+TEST(Cli, FailedIngestLeavesNoStore) {
+  testing::TempDir tmp;
+  fs::path src = tmp.path() / "src";
+  fs::create_directories(src);
+  for (const char* f : {"dataset_info.json", "features.json",
+                        "bridge_dataset-train.tfrecord-00000-of-00001"}) {
+    fs::copy_file(kBridge + "/" + f, src / f);
+  }
+  {
+    std::fstream f(src / "bridge_dataset-train.tfrecord-00000-of-00001",
+                   std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(300000);
+    f.put('\x55');
+  }
+  fs::path out = tmp.path() / "out";
+  Result r = Vlaf("ingest rlds " + src.string() + " --out " + out.string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("bridge_dataset-train.tfrecord-00000-of-00001: record 2"),
+            std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("checksum mismatch"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_EQ(std::distance(fs::directory_iterator(tmp.path()), fs::directory_iterator()), 1);
+  EXPECT_EQ(Vlaf("ingest rlds " + src.string() + " --out " + out.string() + " --no-verify-crc")
+                .code, 0);
+}
+
 }  // namespace
 }  // namespace vlaf

@@ -1,0 +1,48 @@
+// Helpers shared by the benchmarks: wall-clock timing and a raw sequential-read baseline.
+#pragma once
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <vector>
+
+namespace vlaf::bench {
+
+template <typename F>
+double Seconds(F&& f) {
+  auto t0 = std::chrono::steady_clock::now();
+  f();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Best of `reps` runs: the least disturbed by the other work on the machine.
+template <typename F>
+double BestSeconds(int reps, F&& f) {
+  double best = 1e300;
+  for (int i = 0; i < reps; ++i) best = std::min(best, Seconds(f));
+  return best;
+}
+
+// Reads every file sequentially with read(2) into a 1 MiB buffer, touching each page; returns
+// the bytes read. The baseline every ingest speed is compared against.
+inline uint64_t RawRead(const std::vector<std::filesystem::path>& files, uint64_t* checksum) {
+  std::vector<char> buf(1 << 20);
+  uint64_t total = 0, sum = 0;
+  for (const auto& p : files) {
+    int fd = ::open(p.c_str(), O_RDONLY);
+    if (fd < 0) continue;
+    ssize_t n;
+    while ((n = ::read(fd, buf.data(), buf.size())) > 0) {
+      for (ssize_t i = 0; i < n; i += 4096) sum += static_cast<unsigned char>(buf[i]);
+      total += static_cast<uint64_t>(n);
+    }
+    ::close(fd);
+  }
+  *checksum = sum;
+  return total;
+}
+
+}  // namespace vlaf::bench

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# The main job on the bundled default: installs, builds, then runs every stage that exists on
+# the bundled samples. Outputs go to out/quickstart/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/build.sh >&2
+out=out/quickstart
+mkdir -p "$out"
+echo "== ingest: the bundled OXE bridge shard (data/bridge_sample) -> $out/store" >&2
+build/vlaf ingest rlds data/bridge_sample/bridge_dataset/1.0.0 --out "$out/store"
+echo "== store verify" >&2
+build/vlaf store verify "$out/store"
+echo "== store info" >&2
+build/vlaf store info "$out/store"
