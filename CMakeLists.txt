@@ -18,6 +18,9 @@ find_package(yaml-cpp REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
+pkg_check_modules(THRIFT REQUIRED IMPORTED_TARGET thrift)
+find_package(Snappy REQUIRED)
+find_package(zstd REQUIRED)
 
 include_directories(${CMAKE_SOURCE_DIR})
 

@@ -1,8 +1,16 @@
+# Parquet footer and page headers: C++ generated from the project's parquet.thrift.
+set(PARQUET_GEN ${CMAKE_BINARY_DIR}/ingest/parquet_types.cpp ${CMAKE_BINARY_DIR}/ingest/parquet_types.h)
+add_custom_command(OUTPUT ${PARQUET_GEN}
+  COMMAND thrift --gen cpp:no_skeleton -out ${CMAKE_BINARY_DIR}/ingest ${CMAKE_CURRENT_SOURCE_DIR}/parquet.thrift
+  DEPENDS parquet.thrift)
+
 add_library(vlaf_ingest STATIC
-  crc32c.cc dataset_config.cc rlds_ingest.cc tfds_features.cc tfrecord_reader.cc example.proto)
+  crc32c.cc dataset_config.cc parquet_reader.cc parquet_rle.cc rlds_ingest.cc
+  tfds_features.cc tfrecord_reader.cc example.proto ${PARQUET_GEN})
 protobuf_generate(TARGET vlaf_ingest IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
   PROTOC_OUT_DIR ${CMAKE_BINARY_DIR}/ingest)
 target_include_directories(vlaf_ingest PUBLIC ${CMAKE_BINARY_DIR})
 target_compile_definitions(vlaf_ingest PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_link_libraries(vlaf_ingest PUBLIC vlaf_store
-  PRIVATE protobuf::libprotobuf yaml-cpp ZLIB::ZLIB spdlog::spdlog)
+  PRIVATE protobuf::libprotobuf yaml-cpp ZLIB::ZLIB spdlog::spdlog PkgConfig::THRIFT
+  Snappy::snappy zstd::libzstd_shared)

@@ -24,3 +24,8 @@ add_executable(ingest_test ingest_test.cc)
 target_link_libraries(ingest_test PRIVATE vlaf_ingest protobuf::libprotobuf GTest::gtest_main)
 target_compile_definitions(ingest_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(ingest_test DISCOVERY_TIMEOUT 60)
+
+add_executable(parquet_test parquet_test.cc)
+target_link_libraries(parquet_test PRIVATE vlaf_ingest GTest::gtest_main nlohmann_json::nlohmann_json)
+target_compile_definitions(parquet_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+gtest_discover_tests(parquet_test DISCOVERY_TIMEOUT 60)
