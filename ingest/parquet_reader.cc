@@ -11,6 +11,7 @@
 
 #include <cstring>
 
+#include "ingest/parquet_delta.h"
 #include "ingest/parquet_rle.h"
 #include "ingest/parquet_types.h"
 #include "util/error.h"
@@ -259,6 +260,23 @@ struct ParquetFile::Impl {
         for (uint32_t b : bits) out->ints.push_back(b);
         return;
       }
+      case pf::Encoding::DELTA_BINARY_PACKED:
+        if (leaf.type != PhysicalType::kInt32 && leaf.type != PhysicalType::kInt64) {
+          Fail("{}: DELTA_BINARY_PACKED on a non-integer column", what);
+        }
+        DecodeDeltaBinaryPacked({p, size}, n, leaf.type == PhysicalType::kInt32, &out->ints, what);
+        return;
+      case pf::Encoding::DELTA_LENGTH_BYTE_ARRAY:
+      case pf::Encoding::DELTA_BYTE_ARRAY:
+        if (leaf.type != PhysicalType::kByteArray && leaf.type != PhysicalType::kFixedLenByteArray) {
+          Fail("{}: {} on a non-byte-array column", what, pf::to_string(encoding));
+        }
+        if (encoding == pf::Encoding::DELTA_BYTE_ARRAY) {
+          DecodeDeltaByteArray({p, size}, n, &out->bytes, what);
+        } else {
+          DecodeDeltaLengthByteArray({p, size}, n, &out->bytes, what);
+        }
+        return;
       default:
         Fail("{}: value encoding {} is not supported", what, pf::to_string(encoding));
     }

@@ -1,8 +1,8 @@
 // A reader of Apache Parquet files, written in the project because Debian 12 packages no
 // Arrow/Parquet library. It covers what robot-learning datasets (LeRobot) are written with:
-// Thrift compact footer and page headers (libthrift), PLAIN, PLAIN_DICTIONARY / RLE_DICTIONARY
-// and RLE-encoded values, RLE / bit-packed levels, DATA_PAGE v1 and v2, SNAPPY, GZIP, ZSTD or no
-// compression, REQUIRED / OPTIONAL / REPEATED fields (3-level and legacy 2-level lists, structs)
+// Thrift compact footer and page headers (libthrift); PLAIN, PLAIN_DICTIONARY / RLE_DICTIONARY,
+// RLE, DELTA_BINARY_PACKED and DELTA_(LENGTH_)BYTE_ARRAY values; RLE / bit-packed levels;
+// DATA_PAGE v1 and v2; SNAPPY, GZIP, ZSTD or no compression; REQUIRED / OPTIONAL / REPEATED fields (3-level and legacy 2-level lists, structs)
 // and every physical type. The file is memory-mapped; only the column chunks asked for are read.
 #pragma once
 
