@@ -1,4 +1,4 @@
-// vlaf ingest rlds
+// vlaf ingest rlds | lerobot
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
@@ -12,35 +12,44 @@
 namespace vlaf::cli {
 namespace {
 
-struct RldsArgs {
+// Options every ingest subcommand shares.
+struct CommonArgs {
   std::vector<std::string> dirs;
   std::string out;
-  std::string split;
-  std::string config;
-  bool no_verify_crc = false;
+  std::string on_error = "fail";
   bool append = false;
   bool json = false;
 };
 
-void RunRlds(const RldsArgs& a) {
+void AddCommonOptions(CLI::App* cmd, CommonArgs* a, const char* what) {
+  cmd->add_option("DIR", a->dirs, what)->required()->check(CLI::ExistingDirectory);
+  cmd->add_option("--out", a->out, "Store directory to write (replaced atomically)")->required();
+  cmd->add_flag("--append", a->append, "Keep the datasets already in --out and add these");
+  cmd->add_option("--on-error", a->on_error,
+                  "fail: any bad episode aborts and nothing is committed; skip: bad episodes "
+                  "are left out, counted and listed in the manifest")
+      ->check(CLI::IsMember({"fail", "skip"}));
+  cmd->add_flag("--json", a->json, "Machine-readable summary on stdout");
+}
+
+// Runs `ingest_one` on every DIR into one store and commits it once all succeeded.
+template <typename F>
+void RunIngest(const CommonArgs& a, F&& ingest_one) {
   std::unique_ptr<store::Store> base;
   if (a.append && std::filesystem::exists(a.out)) base = store::Store::Open(a.out);
   store::StoreWriter writer(a.out, base.get());
   nlohmann::json report = nlohmann::json::array();
   for (const auto& dir : a.dirs) {
-    ingest::RldsOptions opt;
-    opt.dir = dir;
-    opt.split = a.split;
-    opt.config = a.config;
-    opt.config_dir = ingest::DefaultConfigDir();
-    opt.verify_crc = !a.no_verify_crc;
-    ingest::IngestSummary s = ingest::IngestRlds(opt, &writer);
-    spdlog::info("{}: {} episodes, {} frames, {:.1f} MiB of images (config {})", s.dataset,
-                 s.episodes, s.frames, static_cast<double>(s.image_bytes) / (1 << 20),
-                 s.config.string());
+    ingest::IngestSummary s = ingest_one(dir, &writer);
+    spdlog::info("{}: {} episodes, {} frames, {:.1f} MiB of images{}{}", s.dataset, s.episodes,
+                 s.frames, static_cast<double>(s.image_bytes) / (1 << 20),
+                 s.config.empty() ? "" : " (config " + s.config.string() + ")",
+                 s.skipped.empty() ? "" : fmt::format(", {} skipped", s.skipped.size()));
+    for (const auto& why : s.skipped) spdlog::warn("skipped: {}", why);
     report.push_back({{"dataset", s.dataset}, {"source", dir}, {"config", s.config.string()},
                       {"episodes", s.episodes}, {"frames", s.frames},
-                      {"image_bytes", s.image_bytes}, {"files", s.files.size()}});
+                      {"image_bytes", s.image_bytes}, {"files", s.files.size()},
+                      {"skipped", s.skipped}});
   }
   writer.Commit();
   auto store = store::Store::Open(a.out);
@@ -64,24 +73,71 @@ void AddIngestCommands(CLI::App& app) {
   CLI::App* ingest = app.add_subcommand("ingest", "Read demonstrations into a store");
   ingest->require_subcommand(1);
 
-  auto a = std::make_shared<RldsArgs>();
+  struct RldsArgs : CommonArgs {
+    std::string split, config;
+    bool no_verify_crc = false;
+  };
+  auto r = std::make_shared<RldsArgs>();
   CLI::App* rlds = ingest->add_subcommand(
       "rlds", "Open X-Embodiment / TFDS RLDS dataset directories (TFRecord shards)");
-  rlds->add_option("DIR", a->dirs,
-                   "TFDS version directories (with dataset_info.json); each becomes a dataset")
-      ->required()
-      ->check(CLI::ExistingDirectory);
-  rlds->add_option("--out", a->out, "Store directory to write (replaced atomically)")
-      ->required();
-  rlds->add_option("--split", a->split, "Only this split (default: all splits)");
-  rlds->add_option("--config", a->config,
+  AddCommonOptions(rlds, r.get(),
+                   "TFDS version directories (with dataset_info.json); each becomes a dataset");
+  rlds->add_option("--split", r->split, "Only this split (default: all splits)");
+  rlds->add_option("--config", r->config,
                    "Dataset config YAML (default: configs/datasets/ entry matching the name)")
       ->check(CLI::ExistingFile);
-  rlds->add_flag("--no-verify-crc", a->no_verify_crc, "Skip the TFRecord CRC-32C checks");
-  rlds->add_flag("--append", a->append,
-                 "Keep the datasets already in --out and add these to them");
-  rlds->add_flag("--json", a->json, "Machine-readable summary on stdout");
-  rlds->callback([a] { RunRlds(*a); });
+  rlds->add_flag("--no-verify-crc", r->no_verify_crc, "Skip the TFRecord CRC-32C checks");
+  rlds->callback([r] {
+    RunIngest(*r, [&](const std::string& dir, store::StoreWriter* w) {
+      ingest::RldsOptions opt;
+      opt.dir = dir;
+      opt.split = r->split;
+      opt.config = r->config;
+      opt.config_dir = ingest::DefaultConfigDir();
+      opt.verify_crc = !r->no_verify_crc;
+      opt.skip_bad_episodes = r->on_error == "skip";
+      return ingest::IngestRlds(opt, w);
+    });
+  });
+
+  struct LerobotArgs : CommonArgs {
+    std::string name, cameras, instruction, video_codec = "png";
+    int jpeg_quality = 95;
+  };
+  auto l = std::make_shared<LerobotArgs>();
+  CLI::App* lerobot = ingest->add_subcommand(
+      "lerobot", "LeRobot datasets, codebase v2.0 / v2.1 / v3.0 (parquet + mp4)");
+  AddCommonOptions(lerobot, l.get(), "LeRobot dataset roots (meta/, data/, videos/)");
+  lerobot->add_option("--name", l->name, "Dataset name in the store (default: directory name)");
+  lerobot->add_option("--cameras", l->cameras,
+                      "Comma-separated camera features to ingest, or \"none\" for the tables "
+                      "alone (default: all)");
+  lerobot->add_option("--instruction", l->instruction,
+                      "Use this instruction on every step instead of the LeRobot task text");
+  lerobot->add_option("--video-codec", l->video_codec, "Store decoded video frames as png or jpeg")
+      ->check(CLI::IsMember({"png", "jpeg"}));
+  lerobot->add_option("--jpeg-quality", l->jpeg_quality, "JPEG quality for --video-codec jpeg")
+      ->check(CLI::Range(1, 100));
+  lerobot->callback([l] {
+    if (l->name.size() > 0 && l->dirs.size() > 1) {
+      throw CLI::ValidationError("--name", "give one DIR with --name");
+    }
+    RunIngest(*l, [&](const std::string& dir, store::StoreWriter* w) {
+      ingest::LerobotOptions opt;
+      opt.dir = dir;
+      opt.name = l->name;
+      for (size_t p = 0; !l->cameras.empty() && p != std::string::npos;) {
+        size_t q = l->cameras.find(',', p);
+        opt.cameras.push_back(l->cameras.substr(p, q == std::string::npos ? q : q - p));
+        p = q == std::string::npos ? q : q + 1;
+      }
+      opt.instruction = l->instruction;
+      opt.video_codec = l->video_codec;
+      opt.jpeg_quality = l->jpeg_quality;
+      opt.skip_bad_episodes = l->on_error == "skip";
+      return ingest::IngestLerobot(opt, w);
+    });
+  });
 }
 
 }  // namespace vlaf::cli

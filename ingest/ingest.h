@@ -3,6 +3,10 @@
 // RLDS / TFDS (Open X-Embodiment): TFRecord shards of tf.train.Example episodes, decoded as
 // features.json describes, mapped to store fields by a per-dataset YAML in configs/datasets/.
 // Images go into the store as the source's encoded bytes; every record's CRC is checked.
+//
+// LeRobot (codebase v2.0, v2.1, v3.0): info.json, episodes and tasks metadata, Parquet data
+// files read by the project's own Parquet reader, image features from the Parquet (bytes kept),
+// video features decoded from mp4 at each frame's timestamp and stored as PNG or JPEG.
 #pragma once
 
 #include <cstdint>
@@ -20,6 +24,18 @@ struct RldsOptions {
   std::filesystem::path config;       // dataset YAML; empty: look it up in config_dir by name
   std::filesystem::path config_dir;   // where the configs/datasets/*.yaml live
   bool verify_crc = true;
+  bool skip_bad_episodes = false;     // --on-error=skip: skip, count and list a bad episode
+};
+
+struct LerobotOptions {
+  std::filesystem::path dir;          // the dataset root (meta/, data/, videos/)
+  std::string name;                   // dataset name in the store; empty: the directory name
+  std::vector<std::string> cameras;   // empty: every camera; {"none"}: the tables alone
+  std::string instruction;            // non-empty: every step's instruction (as the paper
+                                      // injects one for PushT); else the LeRobot task text
+  std::string video_codec = "png";    // how decoded video frames are stored: "png" or "jpeg"
+  int jpeg_quality = 95;
+  bool skip_bad_episodes = false;
 };
 
 struct IngestSummary {
@@ -29,12 +45,17 @@ struct IngestSummary {
   uint64_t frames = 0;
   uint64_t image_bytes = 0;
   std::vector<std::filesystem::path> files;
+  std::vector<std::string> skipped;   // one message per skipped episode (skip_bad_episodes)
 };
 
 // Appends every episode of the RLDS dataset at `options.dir` to `writer` as one new dataset.
 // Throws Error naming the file, the record (and step) and what was wrong on any bad input;
 // the caller then abandons the writer, so no partial store is committed.
 IngestSummary IngestRlds(const RldsOptions& options, store::StoreWriter* writer);
+
+// Appends every episode of the LeRobot dataset at `options.dir` as one new dataset. Errors as
+// IngestRlds: file, row and reason.
+IngestSummary IngestLerobot(const LerobotOptions& options, store::StoreWriter* writer);
 
 // Where vlaf looks for configs/: $VLAF_CONFIG_DIR if set, else the source tree it was built
 // from.

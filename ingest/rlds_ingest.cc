@@ -2,18 +2,21 @@
 #include <spdlog/spdlog.h>
 #include <zlib.h>
 
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <unordered_map>
 
 #include "ingest/dataset_config.h"
+#include "ingest/image_codec.h"
 #include "ingest/example.pb.h"
 #include "ingest/ingest.h"
 #include "ingest/tfds_features.h"
 #include "ingest/tfrecord_reader.h"
 #include "util/error.h"
 #include "util/progress.h"
+#include "util/utf8.h"
 
 namespace vlaf::ingest {
 
@@ -234,10 +237,84 @@ std::vector<std::string> Instructions(const FeatureMap& m, const std::vector<Fea
   return out;
 }
 
-bool HasMagic(const std::string& img, const std::string& codec) {
-  if (codec == "jpeg") return img.size() >= 3 && static_cast<uint8_t>(img[0]) == 0xff &&
-                              static_cast<uint8_t>(img[1]) == 0xd8;
-  return img.size() >= 8 && img.compare(0, 8, "\x89PNG\r\n\x1a\n") == 0;
+// Decodes one tf.Example episode (record `record` of `path`) into store form.
+store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
+                                 const std::vector<FeatureLeaf>& leaves, const DatasetConfig& c,
+                                 const store::DatasetSpec& spec, const fs::path& path,
+                                 uint64_t record) {
+  const std::string origin = fmt::format("{} record {}", path.string(), record);
+  tf::Example example;
+  if (!example.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
+    Fail("{}: not a valid tf.train.Example", origin);
+  }
+  const FeatureMap& m = example.features().feature();
+  size_t steps = 0;
+  if (auto it = m.find("steps/is_first"); it != m.end()) {
+    steps = static_cast<size_t>(it->second.int64_list().value_size());
+  } else {
+    const FeatureLeaf& leaf = Leaf(leaves, c.action_keys[0], c);
+    steps = NumericValues(Get(m, leaf.key, origin), leaf, 1, origin).size() /
+            static_cast<size_t>(leaf.elements());
+  }
+  if (steps == 0) Fail("{}: episode has no steps", origin);
+
+  store::EpisodeData e;
+  e.source_record = record;
+  e.actions = Concat(m, leaves, c, c.action_keys, steps, origin);
+  NormalizeGripper(c, steps, &e.actions);
+  e.states = Concat(m, leaves, c, c.state_keys, steps, origin);
+  e.instructions = Instructions(m, leaves, c, steps, origin);
+  if (c.task_from_instruction) e.task = e.instructions[0];
+  e.rewards = c.reward_key.empty()
+                  ? std::vector<float>(steps, 0.0f)
+                  : NumericValues(Get(m, c.reward_key, origin), Leaf(leaves, c.reward_key, c),
+                                  steps, origin);
+  e.flags.assign(steps, 0);
+  for (auto [key, bit] : {std::pair{"steps/is_first", store::kIsFirst},
+                          std::pair{"steps/is_last", store::kIsLast},
+                          std::pair{"steps/is_terminal", store::kIsTerminal}}) {
+    auto it = m.find(key);
+    if (it == m.end()) continue;
+    const auto& v = it->second.int64_list().value();
+    if (static_cast<size_t>(v.size()) != steps) {
+      Fail("{}: {} has {} values for {} steps", origin, key, v.size(), steps);
+    }
+    for (size_t t = 0; t < steps; ++t) {
+      if (v[static_cast<int>(t)] != 0) e.flags[t] |= bit;
+    }
+  }
+  if (m.find("steps/is_first") == m.end()) e.flags[0] |= store::kIsFirst;
+  if (m.find("steps/is_last") == m.end()) e.flags[steps - 1] |= store::kIsLast;
+  e.images.resize(steps * c.cameras.size());
+  for (size_t k = 0; k < c.cameras.size(); ++k) {
+    const tf::Feature& f = Get(m, c.cameras[k].key, origin);
+    if (f.bytes_list().value_size() != static_cast<int>(steps)) {
+      Fail("{}: camera {} has {} images for {} steps", origin, c.cameras[k].key,
+           f.bytes_list().value_size(), steps);
+    }
+    for (size_t t = 0; t < steps; ++t) {
+      const std::string& img = f.bytes_list().value(static_cast<int>(t));
+      if (DetectImageCodec(img) != spec.cameras[k].codec) {
+        Fail("{} step {}: camera {} is not a {} image", origin, t, c.cameras[k].key,
+             spec.cameras[k].codec);
+      }
+      e.images[t * c.cameras.size() + k] = img;
+    }
+  }
+  for (size_t t = 0; t < steps; ++t) {
+    if (!IsUtf8(e.instructions[t])) Fail("{} step {}: instruction is not valid UTF-8", origin, t);
+  }
+  for (const auto* values : {&e.actions, &e.states}) {
+    for (size_t i = 0; i < values->size(); ++i) {
+      if (!std::isfinite((*values)[i])) {
+        const bool is_action = values == &e.actions;
+        const size_t width = is_action ? c.action_names.size() : c.state_names.size();
+        Fail("{} step {}: {} [{}] is {}", origin, i / width, is_action ? "action" : "state",
+             i % width, (*values)[i]);
+      }
+    }
+  }
+  return e;
 }
 
 }  // namespace
@@ -297,75 +374,34 @@ IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
     TfRecordReader reader(shard.path, opt.verify_crc);
     std::string file = fs::weakly_canonical(shard.path).string();
     std::span<const uint8_t> bytes;
-    while (reader.Next(&bytes)) {
+    bool broken = false;
+    while (true) {
+      try {
+        if (!reader.Next(&bytes)) break;
+      } catch (const Error& err) {
+        // The framing is lost: nothing after this point of the shard can be trusted.
+        if (!opt.skip_bad_episodes) throw;
+        summary.skipped.push_back(fmt::format("{} (and the rest of the shard)", err.what()));
+        writer->NoteSkipped(dataset, summary.skipped.back());
+        broken = true;
+        break;
+      }
       const uint64_t record = reader.record_index() - 1;
-      const std::string origin = fmt::format("{} record {}", shard.path.string(), record);
-      tf::Example example;
-      if (!example.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
-        Fail("{}: not a valid tf.train.Example", origin);
+      try {
+        store::EpisodeData e = DecodeEpisode(bytes, leaves, c, spec, shard.path, record);
+        e.source_file = file;
+        for (const auto& img : e.images) summary.image_bytes += img.size();
+        summary.frames += e.num_steps();
+        writer->AddEpisode(dataset, e);
+        summary.episodes += 1;
+      } catch (const Error& err) {
+        if (!opt.skip_bad_episodes) throw;
+        summary.skipped.push_back(err.what());
+        writer->NoteSkipped(dataset, err.what());
       }
-      const FeatureMap& m = example.features().feature();
-      size_t steps = 0;
-      if (auto it = m.find("steps/is_first"); it != m.end()) {
-        steps = static_cast<size_t>(it->second.int64_list().value_size());
-      } else {
-        const FeatureLeaf& leaf = Leaf(leaves, c.action_keys[0], c);
-        steps = NumericValues(Get(m, leaf.key, origin), leaf, 1, origin).size() /
-                static_cast<size_t>(leaf.elements());
-      }
-      if (steps == 0) Fail("{}: episode has no steps", origin);
-
-      store::EpisodeData e;
-      e.source_file = file;
-      e.source_record = record;
-      e.actions = Concat(m, leaves, c, c.action_keys, steps, origin);
-      NormalizeGripper(c, steps, &e.actions);
-      e.states = Concat(m, leaves, c, c.state_keys, steps, origin);
-      e.instructions = Instructions(m, leaves, c, steps, origin);
-      if (c.task_from_instruction) e.task = e.instructions[0];
-      e.rewards = c.reward_key.empty()
-                      ? std::vector<float>(steps, 0.0f)
-                      : NumericValues(Get(m, c.reward_key, origin), Leaf(leaves, c.reward_key, c),
-                                      steps, origin);
-      e.flags.assign(steps, 0);
-      for (auto [key, bit] : {std::pair{"steps/is_first", store::kIsFirst},
-                              std::pair{"steps/is_last", store::kIsLast},
-                              std::pair{"steps/is_terminal", store::kIsTerminal}}) {
-        auto it = m.find(key);
-        if (it == m.end()) continue;
-        const auto& v = it->second.int64_list().value();
-        if (static_cast<size_t>(v.size()) != steps) {
-          Fail("{}: {} has {} values for {} steps", origin, key, v.size(), steps);
-        }
-        for (size_t t = 0; t < steps; ++t) {
-          if (v[static_cast<int>(t)] != 0) e.flags[t] |= bit;
-        }
-      }
-      if (m.find("steps/is_first") == m.end()) e.flags[0] |= store::kIsFirst;
-      if (m.find("steps/is_last") == m.end()) e.flags[steps - 1] |= store::kIsLast;
-      e.images.resize(steps * c.cameras.size());
-      for (size_t k = 0; k < c.cameras.size(); ++k) {
-        const tf::Feature& f = Get(m, c.cameras[k].key, origin);
-        if (f.bytes_list().value_size() != static_cast<int>(steps)) {
-          Fail("{}: camera {} has {} images for {} steps", origin, c.cameras[k].key,
-               f.bytes_list().value_size(), steps);
-        }
-        for (size_t t = 0; t < steps; ++t) {
-          const std::string& img = f.bytes_list().value(static_cast<int>(t));
-          if (!HasMagic(img, spec.cameras[k].codec)) {
-            Fail("{} step {}: camera {} is not a {} image", origin, t, c.cameras[k].key,
-                 spec.cameras[k].codec);
-          }
-          summary.image_bytes += img.size();
-          e.images[t * c.cameras.size() + k] = img;
-        }
-      }
-      writer->AddEpisode(dataset, e);
-      summary.episodes += 1;
-      summary.frames += steps;
       progress.Advance();
     }
-    if (reader.record_index() != shard.records) {
+    if (!broken && reader.record_index() != shard.records) {
       Fail("{}: holds {} records but dataset_info.json says {}", shard.path.string(),
            reader.record_index(), shard.records);
     }

@@ -119,6 +119,7 @@ json ToJson(const Manifest& m) {
                             {"cameras", dcams},
                             {"episodes", d.episodes},
                             {"frames", d.frames},
+                            {"skipped", d.skipped},
                             {"stats", {{"action", StatsToJson(d.action_stats)},
                                        {"state", StatsToJson(d.state_stats)}}}});
   }
@@ -181,6 +182,7 @@ Manifest ManifestFromJson(const json& j, const std::string& origin) {
     }
     info.episodes = Get<uint64_t>(d, "episodes", origin);
     info.frames = Get<uint64_t>(d, "frames", origin);
+    info.skipped = Get<std::vector<std::string>>(d, "skipped", origin);
     const json& stats = Get<json>(d, "stats", origin);
     info.action_stats = StatsFromJson(Get<json>(stats, "action", origin), origin);
     info.state_stats = StatsFromJson(Get<json>(stats, "state", origin), origin);

@@ -46,6 +46,7 @@ struct DatasetInfo {
   uint64_t frames = 0;
   DimStats action_stats;
   DimStats state_stats;
+  std::vector<std::string> skipped;  // source episodes left out by --on-error=skip, and why
 };
 
 // The store-wide schema: the union of its datasets. Dimension i of the action is named after the

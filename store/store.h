@@ -143,6 +143,9 @@ class StoreWriter {
   // `data.source_file` and record) when the array sizes do not match the dataset's dims.
   uint64_t AddEpisode(uint32_t dataset, const EpisodeData& data);
 
+  // Records in the manifest that a source episode of `dataset` was left out, and why.
+  void NoteSkipped(uint32_t dataset, const std::string& reason);
+
   // Finishes the store: builds frames.bin in the store's final dimensions, computes statistics,
   // hashes every file, writes the manifest and renames into place. Throws Error on failure.
   void Commit();

@@ -199,6 +199,11 @@ uint64_t StoreWriter::Impl::AddEpisode(uint32_t dataset, const EpisodeData& e) {
   return w.num_episodes++;
 }
 
+void StoreWriter::NoteSkipped(uint32_t dataset, const std::string& reason) {
+  if (dataset >= impl_->datasets.size()) Fail("NoteSkipped: no dataset {}", dataset);
+  impl_->datasets[dataset].info.skipped.push_back(reason);
+}
+
 void StoreWriter::Impl::CopyBase(const Store& base) {
   const Manifest& bm = base.manifest();
   for (uint32_t i = 0; i < base.num_strings(); ++i) {
@@ -206,7 +211,9 @@ void StoreWriter::Impl::CopyBase(const Store& base) {
   }
   // Datasets go in in the base's order, so the camera union comes out in the base's order too
   // and a dataset's camera_index addresses the base's cameras as well.
-  for (const auto& info : bm.datasets) AddDataset(info.spec);
+  for (const auto& info : bm.datasets) {
+    datasets[AddDataset(info.spec)].info.skipped = info.skipped;
+  }
   for (uint64_t ep = 0; ep < base.num_episodes(); ++ep) {
     EpisodeRecord rec = base.episode(ep);
     const uint64_t base_first = rec.first_frame;
