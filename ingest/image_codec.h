@@ -1,5 +1,5 @@
-// Recognising encoded images by their magic bytes, so a store never holds bytes that its
-// camera's codec does not describe.
+// Recognising and checking encoded images without decoding their pixels, so a store never
+// holds bytes that its camera's codec and shape do not describe.
 #pragma once
 
 #include <string>
@@ -8,15 +8,13 @@
 namespace vlaf::ingest {
 
 // "png", "jpeg", or "" when `bytes` start like neither.
-inline std::string DetectImageCodec(std::string_view bytes) {
-  if (bytes.size() >= 8 && bytes.substr(0, 8) == std::string_view("\x89PNG\r\n\x1a\n", 8)) {
-    return "png";
-  }
-  if (bytes.size() >= 3 && static_cast<unsigned char>(bytes[0]) == 0xff &&
-      static_cast<unsigned char>(bytes[1]) == 0xd8) {
-    return "jpeg";
-  }
-  return "";
-}
+std::string DetectImageCodec(std::string_view bytes);
+
+// Checks that `bytes` are a complete `codec` image of height x width: the header parses (JPEG
+// through libjpeg-turbo's header reader, PNG's IHDR) with those dimensions and the stream ends
+// with its end marker (JPEG EOI, PNG IEND), which catches truncation. Returns "" when it holds,
+// else the reason.
+std::string ImageProblem(std::string_view bytes, const std::string& codec, int height,
+                         int width);
 
 }  // namespace vlaf::ingest

@@ -251,17 +251,23 @@ IngestSummary IngestLerobot(const LerobotOptions& opt, store::StoreWriter* write
                 Fail("{} row {}: image {} is null", path.string(), r, cam.key);
               }
               const std::string& b = col.bytes[col.offsets[r]];
-              if (DetectImageCodec(b) != spec.cameras[c].codec) {
-                Fail("{} row {}: image {} is not a {} image", path.string(), r, cam.key,
-                     spec.cameras[c].codec);
-              }
+              std::string problem = ImageProblem(b, spec.cameras[c].codec,
+                                                 spec.cameras[c].height, spec.cameras[c].width);
+              if (!problem.empty()) Fail("{} row {}: image {}: {}", path.string(), r, cam.key, problem);
               e.images[t * cameras.size() + c] = b;
             }
             continue;
           }
           const LerobotVideoRef& ref = ep->videos.at(cam.key);
           auto& reader = videos[ref.file];
-          if (!reader) reader = std::make_unique<VideoReader>(ref.file, ds.fps, encoding);
+          if (!reader) {
+            if (!fs::exists(ref.file)) {
+              Fail("{}: the video of camera {} is missing ({}); --cameras none ingests the "
+                   "tables alone",
+                   where, cam.key, ref.file.string());
+            }
+            reader = std::make_unique<VideoReader>(ref.file, ds.fps, encoding);
+          }
           std::vector<double> times;
           const auto* ts = data.get("timestamp");
           for (size_t t = 0; t < er.size(); ++t) {

@@ -294,10 +294,9 @@ store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
     }
     for (size_t t = 0; t < steps; ++t) {
       const std::string& img = f.bytes_list().value(static_cast<int>(t));
-      if (DetectImageCodec(img) != spec.cameras[k].codec) {
-        Fail("{} step {}: camera {} is not a {} image", origin, t, c.cameras[k].key,
-             spec.cameras[k].codec);
-      }
+      std::string problem = ImageProblem(img, spec.cameras[k].codec, spec.cameras[k].height,
+                                         spec.cameras[k].width);
+      if (!problem.empty()) Fail("{} step {}: camera {}: {}", origin, t, c.cameras[k].key, problem);
       e.images[t * c.cameras.size() + k] = img;
     }
   }

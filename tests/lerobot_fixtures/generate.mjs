@@ -215,20 +215,20 @@ function toArrowValue(t, v) {
   if (t instanceof arrow.List || t instanceof arrow.FixedSizeList) return v.map((x) => toArrowValue(t.children[0].type, x))
   return v
 }
-function buildTable(cols) {
+function buildTable(cols, metadata = new Map()) {
   const n = cols[0].values.length
   const fields = cols.map((c) => new arrow.Field(c.name, c.type, true))
   const children = cols.map((c) => {
     if (c.values.length !== n) throw new Error(`${c.name}: length`)
     return arrow.vectorFromArray(c.values.map((v) => toArrowValue(c.type, v)), c.type).data[0]
   })
-  const schema = new arrow.Schema(fields)
+  const schema = new arrow.Schema(fields, metadata) // pyarrow also embeds schema metadata in ARROW:schema
   return new arrow.Table(schema, [new arrow.RecordBatch(schema, arrow.makeData({ type: new arrow.Struct(fields), length: n, nullCount: 0, children }))])
 }
 
 // lerobot's ParquetWriter / HF datasets: compression="snappy", use_dictionary=True
 function writeParquet(rel, cols, { rowGroup = 1 << 20, kv }) {
-  const table = buildTable(cols)
+  const table = buildTable(cols, new Map(Object.entries(kv ?? {})))
   let b = new wasm.WriterPropertiesBuilder()
     .setCompression(wasm.Compression.SNAPPY)
     .setWriterVersion(wasm.WriterVersion.V1) // DATA_PAGE (v1) pages, as parquet-cpp writes by default
