@@ -26,6 +26,13 @@ find_package(zstd REQUIRED)
 
 include_directories(${CMAKE_SOURCE_DIR})
 
+option(VLAF_FUZZ "Build the libFuzzer targets in fuzz/ (clang)" OFF)
+if(VLAF_FUZZ)
+  # Instrument the libraries too, so the fuzzer sees coverage and sanitizers see the readers.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 # Stages, in the direction data flows. Each folder is one library with one public header.
 add_subdirectory(util)
 add_subdirectory(store)
@@ -36,6 +43,10 @@ include(CTest)
 if(BUILD_TESTING)
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+endif()
+
+if(VLAF_FUZZ)
+  add_subdirectory(fuzz)
 endif()
 
 option(VLAF_BUILD_BENCH "Build the benchmarks in bench/" ON)

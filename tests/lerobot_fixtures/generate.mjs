@@ -522,7 +522,6 @@ function maxErr(frame, rgb) {
   return m
 }
 
-const frameFields = (r) => ({ ...r })
 function expectedDataRow(ds, r, image) {
   const out = {}
   for (const [name, , , type] of featureList(ds)) {
@@ -698,8 +697,11 @@ async function main() {
     }
   }
   fs.writeFileSync(path.join(HERE, 'expected.json'), pretty(expected) + '\n')
-  fs.rmSync(TMP, { recursive: true, force: true })
   log('ok')
 }
 
-await main()
+try {
+  await main()
+} finally {
+  fs.rmSync(TMP, { recursive: true, force: true })
+}
