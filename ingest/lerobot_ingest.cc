@@ -283,9 +283,11 @@ IngestSummary IngestLerobot(const LerobotOptions& opt, store::StoreWriter* write
         summary.frames += er.size();
         for (const auto& img : e.images) summary.image_bytes += img.size();
       } catch (const Error& err) {
-        if (!opt.skip_bad_episodes) throw;
-        summary.skipped.push_back(err.what());
-        writer->NoteSkipped(dataset, err.what());
+        // Messages from the readers name the file and position; say which episode it was.
+        std::string why = fmt::format("episode {}: {}", ep->index, err.what());
+        if (!opt.skip_bad_episodes) throw Error(why);
+        summary.skipped.push_back(why);
+        writer->NoteSkipped(dataset, why);
       }
       progress.Advance();
     }

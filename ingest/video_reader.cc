@@ -34,7 +34,10 @@ struct VideoReader::Impl {
       eof = true;
       return false;
     }
-    frame_time = cap.get(cv::CAP_PROP_POS_MSEC) / 1000.0;
+    // OpenCV reports 0 ms for frames flushed out of the decoder at the end of the stream; such a
+    // frame follows its predecessor by one frame period (LeRobot videos are constant-rate).
+    const double pts = cap.get(cv::CAP_PROP_POS_MSEC) / 1000.0;
+    frame_time = (frame_time >= 0 && pts <= frame_time) ? frame_time + 1.0 / fps : pts;
     return true;
   }
 };

@@ -30,3 +30,8 @@ target_link_libraries(parquet_test PRIVATE vlaf_ingest GTest::gtest_main nlohman
 target_compile_definitions(parquet_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(parquet_test DISCOVERY_TIMEOUT 60)
 target_sources(parquet_test PRIVATE parquet_fixtures_test.cc)
+
+add_executable(lerobot_test lerobot_test.cc)
+target_link_libraries(lerobot_test PRIVATE vlaf_ingest GTest::gtest_main nlohmann_json::nlohmann_json ${OpenCV_LIBS})
+target_compile_definitions(lerobot_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+gtest_discover_tests(lerobot_test DISCOVERY_TIMEOUT 60)
