@@ -2,7 +2,9 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <iostream>
+#include <thread>
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.h"
@@ -17,6 +19,7 @@ struct CommonArgs {
   std::vector<std::string> dirs;
   std::string out;
   std::string on_error = "fail";
+  int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   bool append = false;
   bool json = false;
 };
@@ -29,6 +32,10 @@ void AddCommonOptions(CLI::App* cmd, CommonArgs* a, const char* what) {
                   "fail: any bad episode aborts and nothing is committed; skip: bad episodes "
                   "are left out, counted and listed in the manifest")
       ->check(CLI::IsMember({"fail", "skip"}));
+  cmd->add_option("--threads", a->threads,
+                  "Shards / files decoded in parallel (the store is the same for any value)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 256));
   cmd->add_flag("--json", a->json, "Machine-readable summary on stdout");
 }
 
@@ -96,6 +103,7 @@ void AddIngestCommands(CLI::App& app) {
       opt.config_dir = ingest::DefaultConfigDir();
       opt.verify_crc = !r->no_verify_crc;
       opt.skip_bad_episodes = r->on_error == "skip";
+      opt.threads = r->threads;
       return ingest::IngestRlds(opt, w);
     });
   });
@@ -135,6 +143,7 @@ void AddIngestCommands(CLI::App& app) {
       opt.video_codec = l->video_codec;
       opt.jpeg_quality = l->jpeg_quality;
       opt.skip_bad_episodes = l->on_error == "skip";
+      opt.threads = l->threads;
       return ingest::IngestLerobot(opt, w);
     });
   });

@@ -4,6 +4,7 @@
 #include <turbojpeg.h>
 
 #include <cstdint>
+#include <memory>
 
 namespace vlaf::ingest {
 
@@ -17,13 +18,19 @@ uint32_t BigEndian32(const char* p) {
 }
 
 std::string JpegProblem(std::string_view bytes, int height, int width) {
-  thread_local tjhandle tj = tjInitDecompress();
+  struct Destroy {
+    void operator()(void* h) const { tjDestroy(h); }
+  };
+  thread_local std::unique_ptr<void, Destroy> tj;
+  if (!tj) tj.reset(tjInitDecompress());
   int w = 0, h = 0, subsamp = 0, colorspace = 0;
-  if (tj == nullptr ||
-      tjDecompressHeader3(tj, reinterpret_cast<const unsigned char*>(bytes.data()),
-                          static_cast<unsigned long>(bytes.size()), &w, &h, &subsamp,
-                          &colorspace) != 0) {
-    return fmt::format("undecodable JPEG header ({})", tj ? tjGetErrorStr2(tj) : "no decoder");
+  if (!tj || tjDecompressHeader3(tj.get(), reinterpret_cast<const unsigned char*>(bytes.data()),
+                                 static_cast<unsigned long>(bytes.size()), &w, &h, &subsamp,
+                                 &colorspace) != 0) {
+    std::string why = tj ? tjGetErrorStr2(tj.get()) : "no decoder";
+    // A handle that failed keeps stale decoder state and rejects the next good image.
+    tj.reset();
+    return fmt::format("undecodable JPEG header ({})", why);
   }
   if (h != height || w != width) {
     return fmt::format("JPEG is {}x{}, the camera is {}x{}", h, w, height, width);

@@ -25,6 +25,7 @@ struct RldsOptions {
   std::filesystem::path config_dir;   // where the configs/datasets/*.yaml live
   bool verify_crc = true;
   bool skip_bad_episodes = false;     // --on-error=skip: skip, count and list a bad episode
+  int threads = 1;                    // shards decoded at once (memory: ~threads + 1 shards)
 };
 
 struct LerobotOptions {
@@ -36,6 +37,7 @@ struct LerobotOptions {
   std::string video_codec = "png";    // how decoded video frames are stored: "png" or "jpeg"
   int jpeg_quality = 95;
   bool skip_bad_episodes = false;
+  int threads = 1;                    // data files decoded at once
 };
 
 struct IngestSummary {

@@ -10,6 +10,7 @@
 #include "ingest/parquet_reader.h"
 #include "ingest/video_reader.h"
 #include "util/error.h"
+#include "util/ordered_parallel.h"
 #include "util/progress.h"
 #include "util/utf8.h"
 
@@ -149,7 +150,8 @@ IngestSummary IngestLerobot(const LerobotOptions& opt, store::StoreWriter* write
   spec.fps = ds.fps;
   spec.action_names = DimNames(*action, "action_");
   if (state != nullptr) spec.state_names = DimNames(*state, "state_");
-  std::unique_ptr<DataFile> first;
+  if (files.empty()) Fail("{}: the dataset has no episodes", opt.dir.string());
+  std::unique_ptr<DataFile> first;  // for the image codec, read from the first frame
   for (const auto* c : cameras) {
     std::string codec = opt.video_codec;
     if (c->dtype == "image") {
@@ -165,17 +167,25 @@ IngestSummary IngestLerobot(const LerobotOptions& opt, store::StoreWriter* write
     }
     spec.cameras.push_back({c->key, c->height(), c->width(), c->channels(), codec});
   }
+  first.reset();
   const uint32_t dataset = writer->AddDataset(spec);
   const size_t a_dim = spec.action_names.size(), s_dim = spec.state_names.size();
 
   IngestSummary summary;
   summary.dataset = spec.name;
   FrameEncoding encoding{opt.video_codec, opt.jpeg_quality};
-  std::map<fs::path, std::unique_ptr<VideoReader>> videos;
   Progress progress("ingest " + spec.name, ds.episodes.size());
-  for (size_t fi = 0; fi < files.size(); ++fi) {
+  // Data files decode in parallel; episodes are added in file order, so the store is the same
+  // whatever the thread count.
+  struct Decoded {
+    std::vector<store::EpisodeData> episodes;
+    std::vector<std::string> skipped;
+  };
+  std::function<Decoded(size_t)> decode = [&](size_t fi) {
     const fs::path& path = files[fi].first;
-    DataFile data = fi == 0 && first ? std::move(*first) : OpenDataFile(ds, path, image_keys);
+    Decoded out;
+    std::map<fs::path, std::unique_ptr<VideoReader>> videos;
+    DataFile data = OpenDataFile(ds, path, image_keys);
     const parquet::Column& ep_col = *data.get("episode_index");
     const parquet::Column& frame_col = *data.get("frame_index");
     std::map<int64_t, std::vector<std::pair<int64_t, size_t>>> rows;  // episode -> (frame, row)
@@ -278,21 +288,31 @@ IngestSummary IngestLerobot(const LerobotOptions& opt, store::StoreWriter* write
           std::vector<std::string> frames = reader->Frames(times, cam.height(), cam.width());
           for (size_t t = 0; t < er.size(); ++t) e.images[t * cameras.size() + c] = std::move(frames[t]);
         }
-        writer->AddEpisode(dataset, e);
-        summary.episodes += 1;
-        summary.frames += er.size();
-        for (const auto& img : e.images) summary.image_bytes += img.size();
+        out.episodes.push_back(std::move(e));
       } catch (const Error& err) {
         // Messages from the readers name the file and position; say which episode it was.
         std::string why = fmt::format("episode {}: {}", ep->index, err.what());
         if (!opt.skip_bad_episodes) throw Error(why);
-        summary.skipped.push_back(why);
-        writer->NoteSkipped(dataset, why);
+        out.skipped.push_back(why);
       }
-      progress.Advance();
     }
-    summary.files.push_back(path);
-  }
+    return out;
+  };
+  std::function<void(size_t, Decoded&&)> add = [&](size_t fi, Decoded&& d) {
+    for (store::EpisodeData& e : d.episodes) {
+      for (const auto& img : e.images) summary.image_bytes += img.size();
+      summary.frames += e.num_steps();
+      summary.episodes += 1;
+      writer->AddEpisode(dataset, e);
+    }
+    for (auto& why : d.skipped) {
+      writer->NoteSkipped(dataset, why);
+      summary.skipped.push_back(std::move(why));
+    }
+    progress.Advance(d.episodes.size() + d.skipped.size());
+    summary.files.push_back(files[fi].first);
+  };
+  OrderedParallel(files.size(), opt.threads, decode, add);
   return summary;
 }
 

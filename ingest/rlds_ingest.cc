@@ -15,6 +15,7 @@
 #include "ingest/tfds_features.h"
 #include "ingest/tfrecord_reader.h"
 #include "util/error.h"
+#include "util/ordered_parallel.h"
 #include "util/progress.h"
 #include "util/utf8.h"
 
@@ -369,43 +370,61 @@ IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
   uint64_t total_records = 0;
   for (const auto& s : shards) total_records += s.records;
   Progress progress("ingest " + name, total_records);
-  for (const Shard& shard : shards) {
+  // Shards decode in parallel; episodes are added in shard order, so the store is the same
+  // whatever the thread count.
+  struct Decoded {
+    std::vector<store::EpisodeData> episodes;
+    std::vector<std::string> skipped;
+  };
+  std::function<Decoded(size_t)> decode = [&](size_t i) {
+    const Shard& shard = shards[i];
+    Decoded out;
     TfRecordReader reader(shard.path, opt.verify_crc);
-    std::string file = fs::weakly_canonical(shard.path).string();
+    const std::string file = fs::weakly_canonical(shard.path).string();
     std::span<const uint8_t> bytes;
-    bool broken = false;
     while (true) {
       try {
         if (!reader.Next(&bytes)) break;
       } catch (const Error& err) {
-        // The framing is lost: nothing after this point of the shard can be trusted.
         if (!opt.skip_bad_episodes) throw;
-        summary.skipped.push_back(fmt::format("{} (and the rest of the shard)", err.what()));
-        writer->NoteSkipped(dataset, summary.skipped.back());
-        broken = true;
-        break;
+        if (reader.resumable()) {
+          out.skipped.push_back(err.what());
+          continue;
+        }
+        // The framing is lost: nothing after this point of the shard can be trusted.
+        out.skipped.push_back(fmt::format("{} (and the rest of the shard)", err.what()));
+        return out;
       }
       const uint64_t record = reader.record_index() - 1;
       try {
-        store::EpisodeData e = DecodeEpisode(bytes, leaves, c, spec, shard.path, record);
-        e.source_file = file;
-        for (const auto& img : e.images) summary.image_bytes += img.size();
-        summary.frames += e.num_steps();
-        writer->AddEpisode(dataset, e);
-        summary.episodes += 1;
+        out.episodes.push_back(DecodeEpisode(bytes, leaves, c, spec, shard.path, record));
+        out.episodes.back().source_file = file;
       } catch (const Error& err) {
         if (!opt.skip_bad_episodes) throw;
-        summary.skipped.push_back(err.what());
-        writer->NoteSkipped(dataset, err.what());
+        out.skipped.push_back(err.what());
       }
-      progress.Advance();
     }
-    if (!broken && reader.record_index() != shard.records) {
+    if (reader.record_index() != shard.records) {
       Fail("{}: holds {} records but dataset_info.json says {}", shard.path.string(),
            reader.record_index(), shard.records);
     }
-    summary.files.push_back(shard.path);
-  }
+    return out;
+  };
+  std::function<void(size_t, Decoded&&)> add = [&](size_t i, Decoded&& d) {
+    for (store::EpisodeData& e : d.episodes) {
+      for (const auto& img : e.images) summary.image_bytes += img.size();
+      summary.frames += e.num_steps();
+      summary.episodes += 1;
+      writer->AddEpisode(dataset, e);
+    }
+    for (auto& why : d.skipped) {
+      writer->NoteSkipped(dataset, why);
+      summary.skipped.push_back(std::move(why));
+    }
+    progress.Advance(d.episodes.size() + d.skipped.size());
+    summary.files.push_back(shards[i].path);
+  };
+  OrderedParallel(shards.size(), opt.threads, decode, add);
   return summary;
 }
 

@@ -19,6 +19,7 @@ TfRecordReader::TfRecordReader(const std::filesystem::path& path, bool verify_cr
 bool TfRecordReader::Next(std::span<const uint8_t>* record) {
   const uint64_t size = file_.size();
   if (offset_ == size) return false;
+  resumable_ = false;
   const uint8_t* p = file_.data() + offset_;
   if (size - offset_ < 12) {
     Fail("{}: record {} at byte {}: truncated header ({} bytes left, need 12)",
@@ -38,13 +39,15 @@ bool TfRecordReader::Next(std::span<const uint8_t>* record) {
   }
   uint32_t data_crc;
   std::memcpy(&data_crc, p + 12 + length, 4);
-  if (verify_crc_ && MaskCrc(Crc32c(p + 12, length)) != data_crc) {
-    Fail("{}: record {} at byte {}: data checksum mismatch (corrupt record)", path().string(),
-         index_, offset_);
-  }
-  *record = std::span<const uint8_t>(p + 12, length);
+  const uint64_t at = offset_;
   offset_ += 16 + length;
   ++index_;
+  resumable_ = true;
+  if (verify_crc_ && MaskCrc(Crc32c(p + 12, length)) != data_crc) {
+    Fail("{}: record {} at byte {}: data checksum mismatch (corrupt record)", path().string(),
+         index_ - 1, at);
+  }
+  *record = std::span<const uint8_t>(p + 12, length);
   return true;
 }
 

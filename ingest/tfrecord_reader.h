@@ -19,8 +19,11 @@ class TfRecordReader {
 
   // Sets `record` to the next record's bytes (valid while the reader lives) and returns true, or
   // returns false at a clean end of file. Throws Error naming the file, the record index and its
-  // byte offset on truncation or a checksum mismatch.
+  // byte offset on truncation or a checksum mismatch. After a data checksum mismatch the framing
+  // is intact and the reader has moved on to the next record (resumable() is true); after a bad
+  // length or a truncation nothing further can be read.
   bool Next(std::span<const uint8_t>* record);
+  bool resumable() const { return resumable_; }
 
   // Index of the record Next() returns next.
   uint64_t record_index() const { return index_; }
@@ -31,6 +34,7 @@ class TfRecordReader {
   bool verify_crc_;
   uint64_t offset_ = 0;
   uint64_t index_ = 0;
+  bool resumable_ = true;
 };
 
 }  // namespace vlaf::ingest

@@ -13,6 +13,7 @@
 #include "store/store.h"
 #include "tests/synthetic_store.h"
 #include "util/error.h"
+#include "util/ordered_parallel.h"
 
 namespace vlaf {
 namespace {
@@ -331,6 +332,92 @@ TEST(IngestRlds, FuzzedShardsNeverCrash) {
     }
   }
   EXPECT_GT(errors, 30);
+}
+
+// A TFDS directory holding `n` copies of the bridge shard as one split of n shards.
+fs::path MultiShardBridge(const fs::path& root, int n) {
+  fs::path dir = root / "bridge_dataset/1.0.0";
+  fs::create_directories(dir);
+  fs::copy_file(kBridge / "features.json", dir / "features.json");
+  std::string lengths;
+  for (int i = 0; i < n; ++i) {
+    fs::copy_file(kBridgeShard, dir / fmt::format("bridge_dataset-train.tfrecord-{:05d}-of-{:05d}", i, n));
+    lengths += std::string(i ? ", " : "") + "\"25\"";
+  }
+  std::ofstream(dir / "dataset_info.json")
+      << R"({"name": "bridge_dataset", "version": "1.0.0", "splits": [{"name": "train", )"
+      << R"("filepathTemplate": "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}", "shardLengths": [)"
+      << lengths << "]}]}";
+  return dir;
+}
+
+TEST(IngestRlds, SameStoreWhateverTheThreadCount) {
+  TempDir tmp;
+  fs::path dir = MultiShardBridge(tmp.path() / "src", 5);
+  std::vector<uint64_t> hashes;
+  for (int threads : {1, 2, 4}) {
+    fs::path out = tmp.path() / ("t" + std::to_string(threads));
+    ingest::RldsOptions o = BridgeOptions(dir);
+    o.threads = threads;
+    store::StoreWriter w(out);
+    EXPECT_EQ(ingest::IngestRlds(o, &w).episodes, 125u);
+    w.Commit();
+    hashes.push_back(store::Store::Open(out)->manifest().content_hash);
+  }
+  EXPECT_EQ(hashes[0], hashes[1]);
+  EXPECT_EQ(hashes[0], hashes[2]);
+  // With one shard corrupt, every thread count reports the same (first) bad shard.
+  {
+    std::fstream f(dir / "bridge_dataset-train.tfrecord-00003-of-00005",
+                   std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(300000);
+    f.put('\x01');
+  }
+  for (int threads : {1, 3}) {
+    ingest::RldsOptions o = BridgeOptions(dir);
+    o.threads = threads;
+    store::StoreWriter w(tmp.path() / "bad");
+    try {
+      ingest::IngestRlds(o, &w);
+      FAIL() << "corrupt shard accepted";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("00003-of-00005: record 2"), std::string::npos)
+          << e.what();
+    }
+    o.skip_bad_episodes = true;
+    store::StoreWriter w2(tmp.path() / "skip");
+    ingest::IngestSummary s = ingest::IngestRlds(o, &w2);
+    EXPECT_EQ(s.episodes, 124u);
+    ASSERT_EQ(s.skipped.size(), 1u);
+    EXPECT_NE(s.skipped[0].find("record 2"), std::string::npos);
+  }
+}
+
+TEST(OrderedParallel, ConsumesInOrderAndRethrowsTheFirstError) {
+  for (int threads : {1, 2, 5}) {
+    std::vector<size_t> seen;
+    std::function<size_t(size_t)> square = [](size_t i) { return i * i; };
+    std::function<void(size_t, size_t&&)> keep = [&](size_t i, size_t&& v) {
+      EXPECT_EQ(v, i * i);
+      seen.push_back(i);
+    };
+    OrderedParallel(50, threads, square, keep);
+    ASSERT_EQ(seen.size(), 50u);
+    for (size_t i = 0; i < 50; ++i) EXPECT_EQ(seen[i], i);
+    std::function<size_t(size_t)> fails = [](size_t i) -> size_t {
+      if (i == 7 || i == 30) Fail("item {}", i);
+      return i;
+    };
+    seen.clear();
+    std::function<void(size_t, size_t&&)> count = [&](size_t i, size_t&&) { seen.push_back(i); };
+    try {
+      OrderedParallel(50, threads, fails, count);
+      FAIL();
+    } catch (const Error& e) {
+      EXPECT_EQ(std::string(e.what()), "item 7");
+    }
+    EXPECT_EQ(seen.size(), 7u);
+  }
 }
 
 }  // namespace

@@ -97,6 +97,19 @@ TEST(IngestLerobot, V21PerEpisodeFilesAndH264Videos) { CheckDataset("v21_video")
 TEST(IngestLerobot, V20ImagesInsideTheParquet) { CheckDataset("v20_image"); }
 TEST(IngestLerobot, V30SharedFilesUnalignedRowGroupsAv1AndH264) { CheckDataset("v30_video"); }
 
+TEST(IngestLerobot, SameStoreWhateverTheThreadCount) {
+  TempDir tmp;
+  std::vector<uint64_t> hashes;
+  for (int threads : {1, 2, 3}) {
+    ingest::LerobotOptions opt;
+    opt.dir = kFixtures / "datasets/v30_video";
+    opt.threads = threads;
+    hashes.push_back(Ingest(tmp.path() / std::to_string(threads), opt)->manifest().content_hash);
+  }
+  EXPECT_EQ(hashes[0], hashes[1]);
+  EXPECT_EQ(hashes[0], hashes[2]);
+}
+
 TEST(IngestLerobot, ImageBytesArePassedThroughUnchanged) {
   TempDir tmp;
   ingest::LerobotOptions opt;
