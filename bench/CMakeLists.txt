@@ -1,3 +1,7 @@
 # Benchmarks: each prints its speed as a ratio to a baseline measured in the same run.
 add_executable(bench_store_read store_read.cc)
 target_link_libraries(bench_store_read PRIVATE vlaf_store)
+
+add_executable(bench_ingest ingest_bench.cc)
+target_link_libraries(bench_ingest PRIVATE vlaf_ingest nlohmann_json::nlohmann_json protobuf::libprotobuf)
+target_compile_definitions(bench_ingest PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

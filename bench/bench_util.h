@@ -45,4 +45,16 @@ inline uint64_t RawRead(const std::vector<std::filesystem::path>& files, uint64_
   return total;
 }
 
+// Drops the files' pages from the page cache (posix_fadvise DONTNEED; no privileges needed), so
+// the next read comes from the disk: the cold-cache baseline.
+inline void EvictFromPageCache(const std::vector<std::filesystem::path>& files) {
+  for (const auto& p : files) {
+    int fd = ::open(p.c_str(), O_RDONLY);
+    if (fd < 0) continue;
+    ::fdatasync(fd);
+    ::posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED);
+    ::close(fd);
+  }
+}
+
 }  // namespace vlaf::bench

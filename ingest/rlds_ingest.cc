@@ -288,17 +288,22 @@ store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
   if (m.find("steps/is_last") == m.end()) e.flags[steps - 1] |= store::kIsLast;
   e.images.resize(steps * c.cameras.size());
   for (size_t k = 0; k < c.cameras.size(); ++k) {
-    const tf::Feature& f = Get(m, c.cameras[k].key, origin);
+    // The parsed record dies with this call: the images are moved out of it, not copied.
+    auto found = example.mutable_features()->mutable_feature()->find(c.cameras[k].key);
+    if (found == example.mutable_features()->mutable_feature()->end()) {
+      Fail("{}: feature {} is missing from the record", origin, c.cameras[k].key);
+    }
+    tf::Feature& f = found->second;
     if (f.bytes_list().value_size() != static_cast<int>(steps)) {
       Fail("{}: camera {} has {} images for {} steps", origin, c.cameras[k].key,
            f.bytes_list().value_size(), steps);
     }
     for (size_t t = 0; t < steps; ++t) {
-      const std::string& img = f.bytes_list().value(static_cast<int>(t));
+      std::string& img = *f.mutable_bytes_list()->mutable_value(static_cast<int>(t));
       std::string problem = ImageProblem(img, spec.cameras[k].codec, spec.cameras[k].height,
                                          spec.cameras[k].width);
       if (!problem.empty()) Fail("{} step {}: camera {}: {}", origin, t, c.cameras[k].key, problem);
-      e.images[t * c.cameras.size() + k] = img;
+      e.images[t * c.cameras.size() + k] = std::move(img);
     }
   }
   for (size_t t = 0; t < steps; ++t) {
