@@ -12,6 +12,13 @@ cmake --build build-fuzz -j "$(nproc)" --target tfrecord_fuzz example_fuzz parqu
 for target in tfrecord_fuzz example_fuzz parquet_fuzz; do
   mkdir -p "build-fuzz/corpus/$target"
   echo "== $target for ${seconds}s" >&2
-  (cd build-fuzz && "./fuzz/$target" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=4096 \
-     -print_final_stats=1 "corpus/$target" "../fuzz/corpus/$target" 2>&1 | tail -12 >&2)
+  log="build-fuzz/$target.log"
+  if ! (cd build-fuzz && "./fuzz/$target" -max_total_time="$seconds" -timeout=10 \
+          -rss_limit_mb=4096 -print_final_stats=1 "corpus/$target" "../fuzz/corpus/$target") \
+          >"$log" 2>&1; then
+    tail -40 "$log" >&2
+    echo "fuzz: $target failed; the crashing input is in build-fuzz/" >&2
+    exit 1
+  fi
+  grep -E "^stat::(number_of_executed_units|peak_rss_mb)|^Done" "$log" >&2 || true
 done

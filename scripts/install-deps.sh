@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# Installs every Debian 12 package vlaforget builds, tests or benchmarks with.
+# Installs every Debian 12 package vlaforget builds, tests or benchmarks with (clang and its
+# runtime are for the libFuzzer targets; node/npm and ffmpeg, used only to regenerate test
+# fixtures, are not needed).
 # Idempotent and quiet: when everything is already installed it prints nothing and touches nothing.
 set -euo pipefail
 
@@ -12,6 +14,7 @@ packages=(
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev libyaml-cpp-dev
   libgtest-dev libbenchmark-dev libopenmpi-dev openmpi-bin libturbojpeg0-dev
   python3 python3-numpy
+  clang libclang-rt-14-dev
 )
 
 missing=()

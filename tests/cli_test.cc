@@ -39,7 +39,7 @@ Result Vlaf(const std::string& args) {
 
 TEST(Cli, HelpEverywhereExitsZero) {
   for (const char* args : {"--help", "store --help", "store info --help", "store verify --help",
-                           "ingest --help", "ingest rlds --help"}) {
+                           "ingest --help", "ingest rlds --help", "ingest lerobot --help"}) {
     SCOPED_TRACE(args);
     Result r = Vlaf(args);
     EXPECT_EQ(r.code, 0) << r.err;
@@ -157,6 +157,49 @@ TEST(Cli, FailedIngestLeavesNoStore) {
   EXPECT_EQ(std::distance(fs::directory_iterator(tmp.path()), fs::directory_iterator()), 1);
   EXPECT_EQ(Vlaf("ingest rlds " + src.string() + " --out " + out.string() + " --no-verify-crc")
                 .code, 0);
+}
+
+const std::string kFixtures = std::string(VLAF_SOURCE_DIR) + "/tests/lerobot_fixtures/datasets";
+
+TEST(Cli, IngestLerobotAndAppendRldsIntoOneStore) {
+  testing::TempDir tmp;
+  fs::path store = tmp.path() / "mix";
+  Result pusht = Vlaf("ingest lerobot " + std::string(VLAF_SOURCE_DIR) +
+                      "/data/pusht_sample --cameras none --name lerobot/pusht "
+                      "--instruction 'push the T onto the target' --out " + store.string());
+  ASSERT_EQ(pusht.code, 0) << pusht.err;
+  Result bridge = Vlaf("ingest rlds " + kBridge + " --append --out " + store.string());
+  ASSERT_EQ(bridge.code, 0) << bridge.err;
+  auto j = nlohmann::json::parse(Vlaf("store info " + store.string() + " --json").out);
+  EXPECT_EQ(j["episodes"], 206 + 25);
+  EXPECT_EQ(j["frames"], 25650 + 250);
+  EXPECT_EQ(j["datasets"], (nlohmann::json{"lerobot/pusht", "bridge_dataset"}));
+  EXPECT_EQ(j["action_dim"], 7);  // the widest dataset
+  EXPECT_EQ(j["per_dataset"][0]["action_dim"], 2);
+  EXPECT_EQ(j["stats"]["action"]["count"][0], 25650 + 250);
+  EXPECT_EQ(j["stats"]["action"]["count"][6], 250);
+  EXPECT_EQ(Vlaf("store verify " + store.string()).code, 0);
+}
+
+TEST(Cli, IngestLerobotErrorsAndSkips) {
+  testing::TempDir tmp;
+  fs::path out = tmp.path() / "s";
+  Result bad = Vlaf("ingest lerobot " + kFixtures + "/v30_broken --out " + out.string());
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.err.find("episode 3"), std::string::npos) << bad.err;
+  EXPECT_NE(bad.err.find("file-001.mp4"), std::string::npos) << bad.err;
+  EXPECT_FALSE(fs::exists(out));
+  Result skip = Vlaf("ingest lerobot " + kFixtures + "/v30_broken --on-error skip --json --out " +
+                     out.string());
+  ASSERT_EQ(skip.code, 0) << skip.err;
+  auto j = nlohmann::json::parse(skip.out);
+  EXPECT_EQ(j["episodes"], 3);
+  EXPECT_EQ(j["ingested"][0]["skipped"].size(), 1u);
+  EXPECT_NE(skip.err.find("skipped: episode 3"), std::string::npos) << skip.err;
+  EXPECT_EQ(Vlaf("ingest lerobot " + kFixtures + "/v30_video --on-error sometimes --out " +
+                 out.string()).code, 2);
+  EXPECT_EQ(Vlaf("ingest lerobot " + kFixtures + "/v30_video --threads 0 --out " + out.string())
+                .code, 2);
 }
 
 }  // namespace
