@@ -106,6 +106,82 @@ std::optional<DatasetConfig> FindDatasetConfig(const fs::path& dir,
   return std::nullopt;
 }
 
+namespace {
+
+bool IsFloat(const FeatureLeaf& l) { return l.dtype == "float32" || l.dtype == "float64"; }
+
+// Appends the leaf's dims as names "<last path component>" or "<component>_<i>".
+void AddDims(const FeatureLeaf& l, std::vector<std::string>* keys,
+             std::vector<std::string>* names) {
+  keys->push_back(l.key);
+  const std::string base = l.key.substr(l.key.rfind('/') + 1);
+  const int64_t n = l.elements();
+  for (int64_t i = 0; i < n; ++i) names->push_back(n == 1 ? base : base + "_" + std::to_string(i));
+}
+
+}  // namespace
+
+DatasetConfig InferDatasetConfig(const std::vector<FeatureLeaf>& leaves, const std::string& name) {
+  DatasetConfig c;
+  c.name = name;
+  auto static_shape = [](const FeatureLeaf& l) {
+    for (int64_t d : l.shape) {
+      if (d < 0) return false;
+    }
+    return true;
+  };
+  if (const FeatureLeaf* a = FindLeaf(leaves, "steps/action");
+      a != nullptr && a->kind == FeatureLeaf::Kind::kTensor && static_shape(*a)) {
+    AddDims(*a, &c.action_keys, &c.action_names);
+  } else {
+    for (const auto& l : leaves) {
+      if (l.per_step && l.key.rfind("steps/action/", 0) == 0 && IsFloat(l) && static_shape(l) &&
+          l.shape.size() <= 1) {
+        AddDims(l, &c.action_keys, &c.action_names);
+      }
+    }
+  }
+  if (c.action_keys.empty()) {
+    Fail("dataset {}: no config in configs/datasets/ and no float steps/action tensor to infer "
+         "one from; write a config and pass --config",
+         name);
+  }
+  for (const auto& l : leaves) {
+    if (l.per_step && l.key.rfind("steps/observation/", 0) == 0 && IsFloat(l) &&
+        l.kind == FeatureLeaf::Kind::kTensor && l.shape.size() == 1 && l.shape[0] > 0 &&
+        l.key.find("embedding") == std::string::npos) {
+      AddDims(l, &c.state_keys, &c.state_names);
+    }
+  }
+  for (const auto& l : leaves) {
+    if (l.per_step && l.kind == FeatureLeaf::Kind::kImage && l.shape.size() == 3) {
+      c.cameras.push_back({l.key, l.key.substr(l.key.rfind('/') + 1)});
+    }
+  }
+  for (const char* key : {"steps/language_instruction",
+                          "steps/observation/natural_language_instruction"}) {
+    if (FindLeaf(leaves, key) != nullptr && c.instruction_key.empty()) c.instruction_key = key;
+  }
+  if (c.instruction_key.empty()) {
+    const FeatureLeaf* codes = FindLeaf(leaves, "steps/observation/instruction");
+    if (codes != nullptr && codes->kind == FeatureLeaf::Kind::kTensor) {
+      c.instruction_key = codes->key;
+      c.instruction_codepoints = true;
+    }
+  }
+  if (c.instruction_key.empty()) {
+    for (const auto& l : leaves) {
+      if (l.kind == FeatureLeaf::Kind::kText && l.key.rfind("steps/", 0) == 0) {
+        c.instruction_key = l.key;
+        break;
+      }
+    }
+  }
+  c.task_from_instruction = !c.instruction_key.empty();
+  if (FindLeaf(leaves, "steps/reward") != nullptr) c.reward_key = "steps/reward";
+  return c;
+}
+
 void NormalizeGripper(const DatasetConfig& c, size_t steps, std::vector<float>* actions) {
   if (c.gripper_dim < 0) return;
   const size_t a = c.action_names.size(), g = static_cast<size_t>(c.gripper_dim);

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "ingest/tfds_features.h"
+
 namespace vlaf::ingest {
 
 // How a dataset encodes its gripper action. The store's convention is continuous, 1 = open and
@@ -46,6 +48,13 @@ DatasetConfig LoadDatasetConfig(const std::filesystem::path& path);
 // The config in `dir` whose name or aliases include `dataset_name`, if any.
 std::optional<DatasetConfig> FindDatasetConfig(const std::filesystem::path& dir,
                                                const std::string& dataset_name);
+
+// A mapping guessed from features.json for a dataset without a config: the action is
+// steps/action (or its float members, in order), the state the 1-D float tensors under
+// steps/observation that are not embeddings, the cameras every per-step image, the instruction
+// the first per-step text (or language_table-style code points), the reward steps/reward. The
+// gripper is left as the source encodes it. `file` is empty. Throws Error if no action is found.
+DatasetConfig InferDatasetConfig(const std::vector<FeatureLeaf>& leaves, const std::string& name);
 
 // Converts the gripper dimension of a T x A action matrix to the store's convention in place.
 void NormalizeGripper(const DatasetConfig& config, size_t steps, std::vector<float>* actions);

@@ -1,4 +1,5 @@
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
 #include <zlib.h>
 
@@ -333,12 +334,22 @@ IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
     c = LoadDatasetConfig(opt.config);
   } else {
     auto found = FindDatasetConfig(opt.config_dir / "datasets", name);
-    if (!found) {
+    if (found) {
+      c = *found;
+    } else if (opt.infer_config) {
+      c = InferDatasetConfig(leaves, name);
+      c.file = opt.dir / "features.json";
+      spdlog::warn("{}: no config for \"{}\" in {}; inferred from features.json: action {}, "
+                   "state {}, {} camera(s), instruction {}; the gripper is kept as encoded",
+                   opt.dir.string(), name, (opt.config_dir / "datasets").string(),
+                   fmt::join(c.action_keys, "+"),
+                   c.state_keys.empty() ? "none" : fmt::format("{}", fmt::join(c.state_keys, "+")),
+                   c.cameras.size(), c.instruction_key.empty() ? "none" : c.instruction_key);
+    } else {
       Fail("{}: no dataset config for \"{}\" in {}; write one (see configs/datasets/README.md) "
-           "and pass --config",
+           "and pass --config, or let ingest infer one with --infer-config",
            opt.dir.string(), name, (opt.config_dir / "datasets").string());
     }
-    c = *found;
   }
 
   store::DatasetSpec spec;
