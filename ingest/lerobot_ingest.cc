@@ -5,6 +5,7 @@
 #include <map>
 
 #include "ingest/image_codec.h"
+#include "ingest/decoded_batch.h"
 #include "ingest/ingest.h"
 #include "ingest/lerobot_dataset.h"
 #include "ingest/parquet_reader.h"
@@ -177,13 +178,9 @@ IngestSummary IngestLerobot(const LerobotOptions& opt, store::StoreWriter* write
   Progress progress("ingest " + spec.name, ds.episodes.size());
   // Data files decode in parallel; episodes are added in file order, so the store is the same
   // whatever the thread count.
-  struct Decoded {
-    std::vector<store::EpisodeData> episodes;
-    std::vector<std::string> skipped;
-  };
-  std::function<Decoded(size_t)> decode = [&](size_t fi) {
+  std::function<DecodedBatch(size_t)> decode = [&](size_t fi) {
     const fs::path& path = files[fi].first;
-    Decoded out;
+    DecodedBatch out;
     std::map<fs::path, std::unique_ptr<VideoReader>> videos;
     DataFile data = OpenDataFile(ds, path, image_keys);
     const parquet::Column& ep_col = *data.get("episode_index");
@@ -298,18 +295,8 @@ IngestSummary IngestLerobot(const LerobotOptions& opt, store::StoreWriter* write
     }
     return out;
   };
-  std::function<void(size_t, Decoded&&)> add = [&](size_t fi, Decoded&& d) {
-    for (store::EpisodeData& e : d.episodes) {
-      for (const auto& img : e.images) summary.image_bytes += img.size();
-      summary.frames += e.num_steps();
-      summary.episodes += 1;
-      writer->AddEpisode(dataset, e);
-    }
-    for (auto& why : d.skipped) {
-      writer->NoteSkipped(dataset, why);
-      summary.skipped.push_back(std::move(why));
-    }
-    progress.Advance(d.episodes.size() + d.skipped.size());
+  std::function<void(size_t, DecodedBatch&&)> add = [&](size_t fi, DecodedBatch&& d) {
+    AddBatch(std::move(d), dataset, writer, &summary, &progress);
     summary.files.push_back(files[fi].first);
   };
   OrderedParallel(files.size(), opt.threads, decode, add);

@@ -12,6 +12,7 @@
 #include "ingest/dataset_config.h"
 #include "ingest/image_codec.h"
 #include "ingest/example.pb.h"
+#include "ingest/decoded_batch.h"
 #include "ingest/ingest.h"
 #include "ingest/tfds_features.h"
 #include "ingest/tfrecord_reader.h"
@@ -388,13 +389,9 @@ IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
   Progress progress("ingest " + name, total_records);
   // Shards decode in parallel; episodes are added in shard order, so the store is the same
   // whatever the thread count.
-  struct Decoded {
-    std::vector<store::EpisodeData> episodes;
-    std::vector<std::string> skipped;
-  };
-  std::function<Decoded(size_t)> decode = [&](size_t i) {
+  std::function<DecodedBatch(size_t)> decode = [&](size_t i) {
     const Shard& shard = shards[i];
-    Decoded out;
+    DecodedBatch out;
     TfRecordReader reader(shard.path, opt.verify_crc);
     const std::string file = fs::weakly_canonical(shard.path).string();
     std::span<const uint8_t> bytes;
@@ -426,18 +423,8 @@ IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
     }
     return out;
   };
-  std::function<void(size_t, Decoded&&)> add = [&](size_t i, Decoded&& d) {
-    for (store::EpisodeData& e : d.episodes) {
-      for (const auto& img : e.images) summary.image_bytes += img.size();
-      summary.frames += e.num_steps();
-      summary.episodes += 1;
-      writer->AddEpisode(dataset, e);
-    }
-    for (auto& why : d.skipped) {
-      writer->NoteSkipped(dataset, why);
-      summary.skipped.push_back(std::move(why));
-    }
-    progress.Advance(d.episodes.size() + d.skipped.size());
+  std::function<void(size_t, DecodedBatch&&)> add = [&](size_t i, DecodedBatch&& d) {
+    AddBatch(std::move(d), dataset, writer, &summary, &progress);
     summary.files.push_back(shards[i].path);
   };
   OrderedParallel(shards.size(), opt.threads, decode, add);

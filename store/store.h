@@ -100,6 +100,7 @@ class Store {
  private:
   struct Files;
   Store(std::filesystem::path dir, Manifest manifest, std::unique_ptr<Files> files);
+  void CopyColumn(size_t offset, int dim, uint64_t first, uint64_t n, float* out) const;
 
   std::filesystem::path dir_;
   Manifest manifest_;

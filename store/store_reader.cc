@@ -144,24 +144,22 @@ std::string_view Store::str(uint32_t id) const {
   return {reinterpret_cast<const char*>(files_->strings.data()) + begin, end - begin};
 }
 
-void Store::CopyActions(uint64_t first, uint64_t n, float* out) const {
+void Store::CopyColumn(size_t offset, int dim, uint64_t first, uint64_t n, float* out) const {
   if (first + n > num_frames()) Fail("{}: frames [{}, {}) out of range", dir_.string(), first,
                                      first + n);
-  const size_t a = static_cast<size_t>(action_dim());
+  const size_t d = static_cast<size_t>(dim);
   for (uint64_t k = 0; k < n; ++k) {
-    std::memcpy(out + k * a, files_->frames.data() + (first + k) * layout_.stride + layout_.action,
-                a * sizeof(float));
+    std::memcpy(out + k * d, files_->frames.data() + (first + k) * layout_.stride + offset,
+                d * sizeof(float));
   }
 }
 
+void Store::CopyActions(uint64_t first, uint64_t n, float* out) const {
+  CopyColumn(layout_.action, action_dim(), first, n, out);
+}
+
 void Store::CopyStates(uint64_t first, uint64_t n, float* out) const {
-  if (first + n > num_frames()) Fail("{}: frames [{}, {}) out of range", dir_.string(), first,
-                                     first + n);
-  const size_t s = static_cast<size_t>(state_dim());
-  for (uint64_t k = 0; k < n; ++k) {
-    std::memcpy(out + k * s, files_->frames.data() + (first + k) * layout_.stride + layout_.state,
-                s * sizeof(float));
-  }
+  CopyColumn(layout_.state, state_dim(), first, n, out);
 }
 
 }  // namespace vlaf::store

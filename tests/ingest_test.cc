@@ -63,12 +63,7 @@ TEST(TfRecordReader, ReadsTheRealShardWithValidChecksums) {
 
 fs::path CopyWithFlip(const fs::path& src, const fs::path& dst, uint64_t at) {
   fs::copy_file(src, dst, fs::copy_options::overwrite_existing);
-  std::fstream f(dst, std::ios::in | std::ios::out | std::ios::binary);
-  f.seekg(static_cast<std::streamoff>(at));
-  char c;
-  f.get(c);
-  f.seekp(static_cast<std::streamoff>(at));
-  f.put(static_cast<char>(c ^ 1));
+  testing::FlipByte(dst, at, 1);
   return dst;
 }
 

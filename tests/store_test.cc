@@ -163,15 +163,6 @@ TEST(Stats, QuantileEdgeCases) {
   EXPECT_EQ(st.count[3], 0u);
 }
 
-void FlipByte(const fs::path& p, uint64_t at) {
-  std::fstream f(p, std::ios::in | std::ios::out | std::ios::binary);
-  f.seekg(static_cast<std::streamoff>(at));
-  char c;
-  f.get(c);
-  f.seekp(static_cast<std::streamoff>(at));
-  f.put(static_cast<char>(c ^ 0x20));
-}
-
 TEST(Store, VerifyNamesTheFileWithAFlippedByte) {
   TempDir tmp;
   fs::path dir = tmp.path() / "s";
@@ -183,7 +174,7 @@ TEST(Store, VerifyNamesTheFileWithAFlippedByte) {
     fs::path copy = tmp.path() / (std::string("copy-") + name);
     fs::copy(dir, copy);
     uint64_t size = fs::file_size(copy / name);
-    FlipByte(copy / name, size / 2);
+    testing::FlipByte(copy / name, size / 2);
     std::vector<std::string> problems = store::Verify(copy);
     ASSERT_EQ(problems.size(), 1u);
     EXPECT_NE(problems[0].find((copy / name).string()), std::string::npos) << problems[0];

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <filesystem>
+#include <fstream>
 #include <random>
 #include <string>
 #include <vector>
@@ -90,6 +91,16 @@ inline SyntheticStore WriteSyntheticStore(const std::filesystem::path& dir, size
   }
   w.Commit();
   return out;
+}
+
+// XORs byte `at` of file `p` with `mask` in place.
+inline void FlipByte(const std::filesystem::path& p, uint64_t at, char mask = 0x20) {
+  std::fstream f(p, std::ios::in | std::ios::out | std::ios::binary);
+  f.seekg(static_cast<std::streamoff>(at));
+  char c;
+  f.get(c);
+  f.seekp(static_cast<std::streamoff>(at));
+  f.put(static_cast<char>(c ^ mask));
 }
 
 // A fresh empty directory under the system temp dir, removed when the object dies.
