@@ -75,8 +75,16 @@ void PrintInfo(const store::Store& s) {
   for (const auto& c : m.schema.cameras) {
     fmt::print("camera {}: {}x{}x{} {}\n", c.name, c.height, c.width, c.channels, c.codec);
   }
-  PrintStats("action", m.schema.action_names, m.action_stats);
-  PrintStats("state", m.schema.state_names, m.state_stats);
+  // Statistics across datasets with different units mean little; show each dataset's own.
+  if (m.datasets.size() == 1) {
+    PrintStats("action", m.schema.action_names, m.action_stats);
+    PrintStats("state", m.schema.state_names, m.state_stats);
+    return;
+  }
+  for (const auto& d : m.datasets) {
+    PrintStats((d.spec.name + " action").c_str(), d.spec.action_names, d.action_stats);
+    PrintStats((d.spec.name + " state").c_str(), d.spec.state_names, d.state_stats);
+  }
 }
 
 }  // namespace

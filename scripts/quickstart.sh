@@ -8,6 +8,9 @@ out=out/quickstart
 mkdir -p "$out"
 echo "== ingest: the bundled OXE bridge shard (data/bridge_sample) -> $out/store" >&2
 build/vlaf ingest rlds data/bridge_sample/bridge_dataset/1.0.0 --out "$out/store"
+echo "== ingest: the bundled lerobot/pusht v3.0 tables, with the paper's injected instruction" >&2
+build/vlaf ingest lerobot data/pusht_sample --name lerobot/pusht --cameras none \
+  --instruction "push the T-shaped block onto the T-shaped target" --append --out "$out/store"
 echo "== store verify" >&2
 build/vlaf store verify "$out/store"
 echo "== store info" >&2
