@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <nlohmann/json.hpp>
 
 #include "ingest/image_codec.h"
 #include "ingest/decoded_batch.h"
@@ -203,6 +204,7 @@ IngestSummary IngestLerobot(const LerobotOptions& opt, store::StoreWriter* write
         store::EpisodeData e;
         e.source_file = fs::weakly_canonical(path).string();
         e.source_record = er[0].second;
+        e.metadata = nlohmann::json{{"episode_index", ep->index}, {"tasks", ep->tasks}}.dump();
         for (size_t t = 0; t < er.size(); ++t) {
           const size_t r = er[t].second;
           if (er[t].first != static_cast<int64_t>(t)) {

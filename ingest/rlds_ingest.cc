@@ -240,6 +240,38 @@ std::vector<std::string> Instructions(const FeatureMap& m, const std::vector<Fea
   return out;
 }
 
+// The episode-level (non-steps) features as a JSON object: the record's metadata, which is where
+// datasets keep labels and provenance (episode_metadata/file_path, a benchmark's slice labels).
+std::string EpisodeMetadata(const FeatureMap& m, const std::vector<FeatureLeaf>& leaves,
+                            const std::string& origin) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const FeatureLeaf& leaf : leaves) {
+    if (leaf.per_step || leaf.kind == FeatureLeaf::Kind::kImage) continue;
+    auto it = m.find(leaf.key);
+    if (it == m.end()) continue;
+    const tf::Feature& f = it->second;
+    std::string key = leaf.key.rfind("episode_metadata/", 0) == 0 ? leaf.key.substr(17) : leaf.key;
+    nlohmann::json v = nlohmann::json::array();
+    if (leaf.kind == FeatureLeaf::Kind::kText) {
+      for (const std::string& b : f.bytes_list().value()) {
+        if (!IsUtf8(b)) Fail("{}: metadata {} is not valid UTF-8", origin, leaf.key);
+        v.push_back(b);
+      }
+    } else if (f.has_int64_list()) {
+      for (int64_t x : f.int64_list().value()) {
+        if (leaf.dtype == "bool") v.push_back(x != 0);
+        else v.push_back(x);
+      }
+    } else if (f.has_float_list()) {
+      for (float x : f.float_list().value()) v.push_back(std::isfinite(x) ? nlohmann::json(x) : nlohmann::json());
+    } else {
+      continue;  // raw-byte tensors at episode level carry nothing a label needs
+    }
+    out[key] = leaf.shape.empty() && v.size() == 1 ? v[0] : v;
+  }
+  return out.dump();
+}
+
 // Decodes one tf.Example episode (record `record` of `path`) into store form.
 store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
                                  const std::vector<FeatureLeaf>& leaves, const DatasetConfig& c,
@@ -263,6 +295,7 @@ store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
 
   store::EpisodeData e;
   e.source_record = record;
+  e.metadata = EpisodeMetadata(m, leaves, origin);
   e.actions = Concat(m, leaves, c, c.action_keys, steps, origin);
   NormalizeGripper(c, steps, &e.actions);
   e.states = Concat(m, leaves, c, c.state_keys, steps, origin);

@@ -145,8 +145,12 @@ json ToJson(const Manifest& m) {
       {"tables", {{"episodes", EpisodesTable(m.num_episodes)},
                   {"frames", FramesTable(layout, m.num_frames)},
                   {"strings_index", {{"file", "strings.idx"}, {"rows", m.num_strings + 1ull},
-                                     {"stride", 8}, {"dtype", "<u8"}}}}},
-      {"blobs", {{"images", "images.bin"}, {"strings", "strings.bin"}}},
+                                     {"stride", 8}, {"dtype", "<u8"}}},
+                  {"episode_metadata_index", {{"file", "episode_meta.idx"},
+                                              {"rows", m.num_episodes + 1},
+                                              {"stride", 8}, {"dtype", "<u8"}}}}},
+      {"blobs", {{"images", "images.bin"}, {"strings", "strings.bin"},
+                 {"episode_metadata", "episode_meta.bin"}}},
       {"files", files}};
 }
 

@@ -4,7 +4,8 @@
 //
 // A store is a directory: manifest.json (schema, datasets, statistics, file hashes), fixed-width
 // little-endian tables episodes.bin and frames.bin, an image blob images.bin holding each source
-// image's encoded bytes as they were, and an interned strings table (strings.bin + strings.idx).
+// image's encoded bytes as they were, an interned strings table (strings.bin + strings.idx) and
+// per-episode metadata as JSON (episode_meta.bin + episode_meta.idx).
 //
 // Episode, frame, string and dataset ids are 0-based row indices into their tables.
 #pragma once
@@ -91,6 +92,9 @@ class Store {
   std::span<const uint8_t> image(uint64_t j, int c) const;
   // Requires id < num_strings(). Points into the mapping.
   std::string_view str(uint32_t id) const;
+  // The source's episode-level metadata of episode `i` as a JSON object text ("{}" when the
+  // source has none): RLDS episode_metadata features, LeRobot episode fields, benchmark labels.
+  std::string_view episode_metadata(uint64_t i) const;
 
   // Batch copies into compact row-major matrices: frames [first, first + n) into
   // out[n * action_dim()] (resp. state_dim()). Requires first + n <= num_frames().
@@ -119,6 +123,7 @@ struct EpisodeData {
   std::vector<float> rewards;              // T
   std::vector<uint32_t> flags;             // T, FrameFlags bits
   std::vector<std::string> images;         // T x dataset cameras, row-major; "" = no image
+  std::string metadata = "{}";             // episode-level metadata, a JSON object text
 
   size_t num_steps() const { return rewards.size(); }
 };

@@ -14,6 +14,8 @@ inline constexpr const char* kFramesFile = "frames.bin";
 inline constexpr const char* kImagesFile = "images.bin";
 inline constexpr const char* kStringsFile = "strings.bin";
 inline constexpr const char* kStringsIndexFile = "strings.idx";
+inline constexpr const char* kMetadataFile = "episode_meta.bin";
+inline constexpr const char* kMetadataIndexFile = "episode_meta.idx";
 
 // Reads and checks manifest.json against manifest.xxh64. Throws Error naming the file.
 Manifest ReadManifest(const std::filesystem::path& dir);

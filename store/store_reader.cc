@@ -2,6 +2,7 @@
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <tuple>
 
 #include <nlohmann/json.hpp>
 
@@ -48,7 +49,7 @@ uint64_t FrameView::image_size(int c) const {
 }
 
 struct Store::Files {
-  MappedFile episodes, frames, images, strings, strings_idx;
+  MappedFile episodes, frames, images, strings, strings_idx, meta, meta_idx;
 };
 
 Manifest ReadManifest(const fs::path& dir) {
@@ -82,7 +83,8 @@ std::unique_ptr<Store> Store::Open(const fs::path& dir) {
   auto files = std::make_unique<Files>(Files{
       MappedFile(dir / kEpisodesFile), MappedFile(dir / kFramesFile),
       MappedFile(dir / kImagesFile), MappedFile(dir / kStringsFile),
-      MappedFile(dir / kStringsIndexFile)});
+      MappedFile(dir / kStringsIndexFile), MappedFile(dir / kMetadataFile),
+      MappedFile(dir / kMetadataIndexFile)});
   FrameLayout layout(m.schema.action_dim(), m.schema.state_dim(),
                      static_cast<int>(m.schema.cameras.size()));
   auto expect_size = [](const MappedFile& f, uint64_t bytes) {
@@ -95,10 +97,14 @@ std::unique_ptr<Store> Store::Open(const fs::path& dir) {
   expect_size(files->frames, m.num_frames * layout.stride);
   expect_size(files->images, m.image_bytes);
   expect_size(files->strings_idx, (m.num_strings + 1ull) * 8);
-  auto* offs = reinterpret_cast<const uint64_t*>(files->strings_idx.data());
-  if (offs[m.num_strings] != files->strings.size()) {
-    Fail("{}: last offset {} does not match strings.bin size {}",
-         files->strings_idx.path().string(), offs[m.num_strings], files->strings.size());
+  expect_size(files->meta_idx, (m.num_episodes + 1ull) * 8);
+  for (auto [idx, blob, n] : {std::tuple{&files->strings_idx, &files->strings, uint64_t{m.num_strings}},
+                              std::tuple{&files->meta_idx, &files->meta, m.num_episodes}}) {
+    auto* offs = reinterpret_cast<const uint64_t*>(idx->data());
+    if (offs[n] != blob->size()) {
+      Fail("{}: last offset {} does not match {} bytes of {}", idx->path().string(), offs[n],
+           blob->size(), blob->path().filename().string());
+    }
   }
   return std::unique_ptr<Store>(new Store(dir, std::move(m), std::move(files)));
 }
@@ -142,6 +148,16 @@ std::string_view Store::str(uint32_t id) const {
     Fail("{}: string {} has a bad offset", files_->strings_idx.path().string(), id);
   }
   return {reinterpret_cast<const char*>(files_->strings.data()) + begin, end - begin};
+}
+
+std::string_view Store::episode_metadata(uint64_t i) const {
+  if (i >= num_episodes()) Fail("{}: episode {} out of range", dir_.string(), i);
+  auto* offs = reinterpret_cast<const uint64_t*>(files_->meta_idx.data());
+  uint64_t begin = offs[i], end = offs[i + 1];
+  if (begin > end || end > files_->meta.size()) {
+    Fail("{}: episode {} metadata has a bad offset", files_->meta_idx.path().string(), i);
+  }
+  return {reinterpret_cast<const char*>(files_->meta.data()) + begin, end - begin};
 }
 
 void Store::CopyColumn(size_t offset, int dim, uint64_t first, uint64_t n, float* out) const {

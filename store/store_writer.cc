@@ -35,8 +35,8 @@ struct StoreWriter::Impl {
   Schema schema;
   std::vector<Dataset> datasets;
   std::unordered_map<std::string, uint32_t> string_ids;
-  std::unique_ptr<FileWriter> strings, images, episodes;
-  std::vector<uint64_t> string_offsets;
+  std::unique_ptr<FileWriter> strings, images, episodes, meta;
+  std::vector<uint64_t> string_offsets, meta_offsets{0};
   uint64_t num_episodes = 0, num_frames = 0;
   bool committed = false;
 
@@ -44,6 +44,7 @@ struct StoreWriter::Impl {
     strings = std::make_unique<FileWriter>(out.path() / kStringsFile);
     images = std::make_unique<FileWriter>(out.path() / kImagesFile);
     episodes = std::make_unique<FileWriter>(out.path() / kEpisodesFile);
+    meta = std::make_unique<FileWriter>(out.path() / kMetadataFile);
     string_offsets.push_back(0);
     Intern("");
   }
@@ -164,6 +165,9 @@ uint64_t StoreWriter::Impl::AddEpisode(uint32_t dataset, const EpisodeData& e) {
   check("states", e.states.size(), t * s);
   check("flags", e.flags.size(), t);
   check("images", e.images.size(), t * c);
+  if (e.metadata.empty() || e.metadata.front() != '{' || e.metadata.back() != '}') {
+    Fail("{} record {}: episode metadata is not a JSON object", e.source_file, e.source_record);
+  }
   if (t == 0) Fail("{} record {}: episode has no steps", e.source_file, e.source_record);
   if (t > UINT32_MAX) Fail("{} record {}: episode too long", e.source_file, e.source_record);
 
@@ -193,6 +197,8 @@ uint64_t StoreWriter::Impl::AddEpisode(uint32_t dataset, const EpisodeData& e) {
   }
   rec.content_hash = content.digest();
   w.episodes->AppendPod(rec);
+  w.meta->Append(e.metadata);
+  w.meta_offsets.push_back(w.meta->size());
   d.info.episodes += 1;
   d.info.frames += t;
   w.num_frames += t;
@@ -233,6 +239,8 @@ void StoreWriter::Impl::CopyBase(const Store& base) {
                f.action(), f.state(), off.data(), size.data());
     }
     episodes->AppendPod(rec);
+    meta->Append(base.episode_metadata(ep));
+    meta_offsets.push_back(meta->size());
     d.info.episodes += 1;
     d.info.frames += rec.length;
     num_frames += rec.length;
@@ -313,9 +321,11 @@ void StoreWriter::Commit() {
   w.strings->Close();
   w.images->Close();
   w.episodes->Close();
-  {
-    FileWriter idx(w.out.path() / kStringsIndexFile);
-    idx.Append(w.string_offsets.data(), w.string_offsets.size() * sizeof(uint64_t));
+  w.meta->Close();
+  for (auto [name, offsets] : {std::pair{kStringsIndexFile, &w.string_offsets},
+                               std::pair{kMetadataIndexFile, &w.meta_offsets}}) {
+    FileWriter idx(w.out.path() / name);
+    idx.Append(offsets->data(), offsets->size() * sizeof(uint64_t));
     idx.Close();
   }
   w.BuildFrames();
@@ -330,7 +340,8 @@ void StoreWriter::Commit() {
   for (auto& d : w.datasets) m.datasets.push_back(d.info);
   Hasher64 content;
   for (const char* name :
-       {kEpisodesFile, kFramesFile, kImagesFile, kStringsFile, kStringsIndexFile}) {
+       {kEpisodesFile, kFramesFile, kImagesFile, kStringsFile, kStringsIndexFile, kMetadataFile,
+        kMetadataIndexFile}) {
     fs::path p = w.out.path() / name;
     FileEntry e{name, fs::file_size(p), HashFile(p)};
     content.Update(&e.xxh64, sizeof(e.xxh64));

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <set>
 
@@ -227,6 +228,10 @@ TEST(IngestRlds, BridgeSampleMatchesTheRawRecords) {
       }
     }
     instructions.insert(std::string(st->str(e.instruction)));
+    auto meta = nlohmann::json::parse(st->episode_metadata(ep));
+    EXPECT_EQ(meta["file_path"], m.at("episode_metadata/file_path").bytes_list().value(0));
+    EXPECT_EQ(meta["episode_id"], m.at("episode_metadata/episode_id").int64_list().value(0));
+    EXPECT_EQ(meta["has_image_0"], false);  // the sample's flags are all 0
     EXPECT_EQ(st->str(e.task), st->str(e.instruction));
   }
   EXPECT_TRUE(instructions.count("put cup from counter or drying rack into sink"));

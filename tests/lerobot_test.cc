@@ -58,6 +58,9 @@ void CheckDataset(const std::string& name) {
     const store::EpisodeRecord& rec = s->episode(e);
     ASSERT_EQ(rec.length, we["length"].get<uint32_t>());
     EXPECT_EQ(s->str(rec.task), we["tasks"][0]);
+    auto meta = json::parse(s->episode_metadata(e));
+    EXPECT_EQ(meta["episode_index"], we["episode_index"]);
+    EXPECT_EQ(meta["tasks"], we["tasks"]);
     for (uint32_t t = 0; t < rec.length; ++t) {
       std::string where = "episode " + std::to_string(e) + " frame " + std::to_string(t);
       store::FrameView f = s->frame(rec.first_frame + t);

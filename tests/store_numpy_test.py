@@ -16,7 +16,7 @@ blocks = re.findall(r"```python\n(.*?)```", open(doc).read(), re.S)
 assert len(blocks) == 1, f"{doc}: expected one python block, found {len(blocks)}"
 namespace = {}
 exec(blocks[0], namespace)
-manifest, episodes, frames, images, string = namespace["open_store"](store)
+manifest, episodes, frames, images, string, metadata = namespace["open_store"](store)
 
 info = json.loads(subprocess.run([vlaf, "store", "info", store, "--json"], check=True,
                                  capture_output=True, text=True).stdout)
@@ -42,6 +42,10 @@ for i, ep in enumerate(episodes):
     steps = frames["step"][ep["first_frame"]:ep["first_frame"] + ep["length"]]
     assert (steps == np.arange(ep["length"])).all()
 assert string(0) == ""
+for i in range(len(episodes)):
+    m = metadata(i)
+    assert m["record"] == episodes[i]["source_record"], (i, m)
+    assert m["slice"] == ("clean" if m["record"] % 2 else "spurious")
 total = int(frames["image_size"].sum())
 assert total == info["image_bytes"] == len(images), (total, info["image_bytes"], len(images))
 print(f"numpy read {len(episodes)} episodes, {len(frames)} frames; stats match vlaf")

@@ -32,6 +32,7 @@ void ExpectEpisodeEqual(const store::Store& s, uint64_t id, const store::Episode
   EXPECT_EQ(s.str(rec.instruction), want.instructions[0]);
   EXPECT_EQ(s.str(rec.task), want.task);
   EXPECT_EQ(rec.first_frame, want_first);
+  EXPECT_EQ(s.episode_metadata(id), want.metadata);
   ASSERT_EQ(rec.length, want.num_steps());
   Hasher64 h;
   h.Update(want.actions.data(), want.actions.size() * sizeof(float));
@@ -169,7 +170,8 @@ TEST(Store, VerifyNamesTheFileWithAFlippedByte) {
   testing::WriteSyntheticStore(dir, 12);
   ASSERT_TRUE(store::Verify(dir).empty());
   for (const char* name : {"episodes.bin", "frames.bin", "images.bin", "strings.bin",
-                           "strings.idx", "manifest.json"}) {
+                           "strings.idx", "episode_meta.bin", "episode_meta.idx",
+                           "manifest.json"}) {
     SCOPED_TRACE(name);
     fs::path copy = tmp.path() / (std::string("copy-") + name);
     fs::copy(dir, copy);
@@ -202,6 +204,10 @@ TEST(StoreWriter, RejectsMismatchedEpisodeNamingSourceAndRecord) {
   std::mt19937_64 rng(1);
   store::EpisodeData e = testing::MakeEpisode(testing::SpecA(), 4, 17, rng);
   e.actions.pop_back();
+  store::EpisodeData not_object = e;
+  not_object.actions.push_back(0);
+  not_object.metadata = "[1, 2]";
+  EXPECT_THROW(w.AddEpisode(d, not_object), Error);
   try {
     w.AddEpisode(d, e);
     FAIL();

@@ -48,6 +48,8 @@ inline store::EpisodeData MakeEpisode(const store::DatasetSpec& spec, size_t ste
   e.source_file = spec.source_path + "/shard-" + std::to_string(record % 3);
   e.source_record = record;
   e.task = "task " + std::to_string(record % 4);
+  e.metadata = "{\"slice\": \"" + std::string(record % 2 ? "clean" : "spurious") +
+               "\", \"record\": " + std::to_string(record) + "}";
   for (size_t t = 0; t < steps; ++t) {
     e.instructions.push_back(t < steps / 2 ? "pick up the blue cup"
                                            : "place it " + std::to_string(record % 5));
