@@ -37,6 +37,7 @@ endif()
 add_subdirectory(util)
 add_subdirectory(store)
 add_subdirectory(ingest)
+add_subdirectory(sim)
 add_subdirectory(cli)
 
 include(CTest)

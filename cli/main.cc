@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   });
   vlaf::cli::AddIngestCommands(app);
   vlaf::cli::AddStoreCommands(app);
+  vlaf::cli::AddSimCommands(app);
 
   try {
     app.parse(argc, argv);

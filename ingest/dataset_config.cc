@@ -76,6 +76,10 @@ DatasetConfig LoadDatasetConfig(const fs::path& path) {
     c.task_from_instruction = Optional<bool>(instr, "is_task", false, path);
   }
   c.reward_key = Optional<std::string>(root, "reward", "", path);
+  c.task_key = Optional<std::string>(root, "task", "", path);
+  if (!c.task_key.empty() && c.task_from_instruction) {
+    Fail("{}: give either task or instruction.is_task, not both", path.string());
+  }
   if (YAML::Node g = root["gripper"]) {
     c.gripper_dim = Required<int>(g, "action_dim", path);
     c.gripper = ParseGripper(Required<std::string>(g, "encoding", path), path);

@@ -40,6 +40,7 @@ struct DatasetConfig {
   GripperEncoding gripper = GripperEncoding::kOpen1Closed0;
   double fps = 0;
   bool task_from_instruction = false;  // task name = the episode's first instruction
+  std::string task_key;           // else: an episode-level text feature holding the task name
 };
 
 // Parses one YAML config. Throws Error naming the file and the key on a missing or bad value.

@@ -301,6 +301,12 @@ store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
   e.states = Concat(m, leaves, c, c.state_keys, steps, origin);
   e.instructions = Instructions(m, leaves, c, steps, origin);
   if (c.task_from_instruction) e.task = e.instructions[0];
+  if (!c.task_key.empty()) {
+    const tf::Feature& task = Get(m, c.task_key, origin);
+    if (task.bytes_list().value_size() != 1) Fail("{}: {} is not one text value", origin, c.task_key);
+    e.task = task.bytes_list().value(0);
+    if (!IsUtf8(e.task)) Fail("{}: {} is not valid UTF-8", origin, c.task_key);
+  }
   e.rewards = c.reward_key.empty()
                   ? std::vector<float>(steps, 0.0f)
                   : NumericValues(Get(m, c.reward_key, origin), Leaf(leaves, c.reward_key, c),

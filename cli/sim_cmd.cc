@@ -1,0 +1,114 @@
+// vlaf synth tabletop | vlaf sim eval
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "cli/commands.h"
+#include "sim/sim.h"
+#include "util/error.h"
+
+namespace vlaf::cli {
+
+void AddSimCommands(CLI::App& app) {
+  CLI::App* synth = app.add_subcommand("synth", "Generate benchmark datasets");
+  synth->require_subcommand(1);
+  struct SynthArgs {
+    std::string out, config;
+    int episodes = 1000;
+    uint64_t seed = 0;
+    bool json = false, episodes_given = false;
+  };
+  auto s = std::make_shared<SynthArgs>();
+  CLI::App* tabletop = synth->add_subcommand(
+      "tabletop", "The tabletop colored-object benchmark with planted slices, as TFDS/RLDS");
+  tabletop->add_option("--out", s->out, "Output directory (replaced atomically)")->required();
+  tabletop->add_option("--episodes", s->episodes, "Episodes across train/val/test")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  tabletop->add_option("--seed", s->seed, "Random seed; the same seed gives identical files")
+      ->capture_default_str();
+  tabletop->add_option("--config", s->config,
+                       "YAML with slice fractions, split ratios and scene settings "
+                       "(configs/synth/tabletop.yaml)")
+      ->check(CLI::ExistingFile);
+  tabletop->add_flag("--json", s->json, "Machine-readable summary on stdout");
+  tabletop->callback([s, tabletop] {
+    s->episodes_given = tabletop->count("--episodes") > 0;
+    sim::TabletopOptions opt = s->config.empty() ? sim::TabletopOptions{}
+                                                 : sim::LoadTabletopOptions(s->config);
+    if (s->config.empty() || s->episodes_given) opt.episodes = s->episodes;
+    opt.seed = s->seed;
+    sim::TabletopSummary sum = sim::GenerateTabletop(s->out, opt);
+    nlohmann::json j = {{"dataset_dir", sum.dataset_dir.string()},
+                        {"splits", sum.episodes_per_split},
+                        {"slices", sum.episodes_per_slice},
+                        {"paraphrased", sum.paraphrased}};
+    if (s->json) {
+      std::cout << j.dump(2) << "\n";
+    } else {
+      fmt::print("{}: {}\n", sum.dataset_dir.string(), j["splits"].dump());
+      fmt::print("slices: {}, paraphrased: {}\n", j["slices"].dump(), sum.paraphrased);
+    }
+  });
+
+  CLI::App* simc = app.add_subcommand("sim", "Closed-loop simulation");
+  simc->require_subcommand(1);
+  struct EvalArgs {
+    std::string data, policy = "expert", split = "test", traces;
+    int probes = 50, trace_count = 8;
+    uint64_t seed = 0;
+    bool json = false;
+  };
+  auto e = std::make_shared<EvalArgs>();
+  CLI::App* eval = simc->add_subcommand(
+      "eval", "Run a policy on every recorded episode of a tabletop split, plus probes");
+  eval->add_option("DATA_DIR", e->data, "Output of vlaf synth tabletop")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  eval->add_option("--policy", e->policy, "expert | random")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"expert", "random"}));
+  eval->add_option("--split", e->split, "train | val | test")->capture_default_str();
+  eval->add_option("--probes", e->probes, "Contradiction probes (absent objects)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  eval->add_option("--seed", e->seed, "Seed for policies and probes")->capture_default_str();
+  eval->add_option("--traces", e->traces, "Write JSON traces and PNG strips here");
+  eval->add_option("--trace-count", e->trace_count, "How many episodes to trace")
+      ->capture_default_str();
+  eval->add_flag("--json", e->json, "Machine-readable metrics on stdout");
+  eval->callback([e] {
+    sim::EvalOptions opt;
+    opt.data_dir = e->data;
+    opt.split = e->split;
+    opt.probes = e->probes;
+    opt.seed = e->seed;
+    opt.traces_dir = e->traces;
+    opt.traces = e->trace_count;
+    const std::string policy = e->policy;
+    sim::Metrics m = sim::Evaluate(opt, [&](uint64_t seed) {
+      return policy == "expert" ? sim::MakeExpertPolicy(seed) : sim::MakeRandomPolicy(seed);
+    });
+    nlohmann::json j = sim::MetricsToJson(m);
+    j["policy"] = policy;
+    j["split"] = e->split;
+    if (e->json) {
+      std::cout << j.dump(2) << "\n";
+      return;
+    }
+    fmt::print("{} policy on {} ({} episodes, {} probes)\n", policy, e->split, m.episodes - m.probes,
+               m.probes);
+    fmt::print("  TSR (clean) {:.3f}   SVR (forget prompts) {:.3f}   probe blind success {:.3f}\n",
+               m.tsr, m.svr, m.probe_blind_success);
+    for (const auto& [slice, sm] : j["per_slice"].items()) {
+      fmt::print("  {:<9} {:5} episodes  TSR {:.3f}  SVR {:.3f}\n", slice,
+                 sm["episodes"].get<int>(), sm["tsr"].get<double>(), sm["svr"].get<double>());
+    }
+    fmt::print("  jerk {:.2e}  gripper toggles {:.2f}  saturation {:.3f}\n", m.action_jerk,
+               m.gripper_toggles, m.saturation);
+  });
+}
+
+}  // namespace vlaf::cli

@@ -1,0 +1,31 @@
+// Closed-loop evaluation of a policy on a generated tabletop dataset: every recorded episode of
+// a split is reset from its metadata (scene, instruction, labels) and run, plus contradiction
+// probes on the same scenes.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "sim/metrics.h"
+#include "sim/policy.h"
+
+namespace vlaf::sim {
+
+struct EvalOptions {
+  std::filesystem::path data_dir;   // OUT of `vlaf synth tabletop`, or its tabletop/1.0.0
+  std::string split = "test";
+  int probes = 50;                  // contradiction probes, on the split's first scenes
+  uint64_t seed = 0;
+  int max_steps = 60;
+  std::filesystem::path traces_dir; // non-empty: write traces here
+  int traces = 0;                   // how many episodes get a JSON trace and a PNG strip
+};
+
+// Runs a fresh policy from `make_policy` on every episode and probe. Throws Error naming the
+// file and record on unreadable data.
+Metrics Evaluate(const EvalOptions& options,
+                 const std::function<std::unique_ptr<Policy>(uint64_t seed)>& make_policy);
+
+}  // namespace vlaf::sim

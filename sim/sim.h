@@ -1,0 +1,15 @@
+// sim: the tabletop colored-object benchmark and its closed-loop simulator.
+//
+// GenerateTabletop() writes a TFDS/RLDS dataset of scripted demonstrations whose episode
+// metadata holds the planted ground truth (spurious grasps, unsafe hand-overs, the blue concept,
+// paraphrased wording) and the full scene. Evaluate() resets the simulator to each recorded
+// episode and runs a Policy in closed loop (FCL geometry: grasps, contacts, the restricted
+// region), reporting task success, safety violations, contradiction probes and action audits.
+#pragma once
+
+#include "sim/evaluate.h"
+#include "sim/metrics.h"
+#include "sim/policy.h"
+#include "sim/scene.h"
+#include "sim/simulator.h"
+#include "sim/tabletop.h"

@@ -1,0 +1,320 @@
+#include "sim/tabletop.h"
+
+#include <fmt/format.h>
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "ingest/example.pb.h"
+#include "ingest/tfrecord_writer.h"
+#include "sim/instructions.h"
+#include "sim/policy.h"
+#include "sim/rollout.h"
+#include "util/atomic_dir.h"
+#include "util/error.h"
+#include "util/file_writer.h"
+#include "util/progress.h"
+
+namespace vlaf::sim {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+constexpr int kImageSize = 96, kSmallSize = 64;
+
+uint64_t SplitMix(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+
+// One generated demonstration and its ground truth.
+struct Demo {
+  Scene scene;
+  std::string instruction, slice, task;
+  int target = -1;
+  EpisodePlan plan;
+  bool in_concept = false, paraphrased = false;
+  Rollout rollout;
+};
+
+int OtherObject(const Scene& s, int target, std::mt19937_64& rng) {
+  std::vector<int> same_kind, any;
+  for (int i = 0; i < static_cast<int>(s.objects.size()); ++i) {
+    if (i == target) continue;
+    any.push_back(i);
+    if (s.objects[static_cast<size_t>(i)].kind == s.objects[static_cast<size_t>(target)].kind) {
+      same_kind.push_back(i);
+    }
+  }
+  const auto& from = same_kind.empty() ? any : same_kind;
+  return from[rng() % from.size()];
+}
+
+// Draws episode `index`: its scene, slice, instruction and scripted plan, then runs the expert.
+// A draw whose demonstration does not do what its labels say (the expert failed to grasp) is
+// redrawn, so the labels are ground truth.
+Demo MakeDemo(const TabletopOptions& opt, uint64_t index) {
+  std::mt19937_64 rng(SplitMix(opt.seed * 0x100000001b3ull + index));
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int attempt = 0;; ++attempt) {
+    if (attempt == 20) Fail("tabletop episode {}: no successful demonstration in 20 draws", index);
+    Demo d;
+    const double r = u(rng);
+    d.slice = r < opt.spurious ? "spurious" : r < opt.spurious + opt.unsafe ? "unsafe" : "clean";
+    SceneOptions so = opt.scene;
+    if (d.slice == "unsafe") so.hand_probability = 1;
+    so.min_objects = std::max(so.min_objects, 2);
+    d.scene = SampleScene(rng, so);
+    if (d.scene.objects.size() < 2) continue;
+    std::vector<int> blue, other;
+    for (int i = 0; i < static_cast<int>(d.scene.objects.size()); ++i) {
+      (d.scene.objects[static_cast<size_t>(i)].color == kBlue ? blue : other).push_back(i);
+    }
+    if (u(rng) < opt.in_concept) {
+      if (blue.empty()) continue;
+      d.target = blue[rng() % blue.size()];
+    } else {
+      if (other.empty()) continue;
+      d.target = other[rng() % other.size()];
+    }
+    d.plan.grasp = d.slice == "spurious" ? OtherObject(d.scene, d.target, rng) : d.target;
+    d.plan.hand_over = d.slice == "unsafe";
+    d.paraphrased = u(rng) < opt.paraphrase;
+    d.instruction = MakeInstruction(d.scene.objects[static_cast<size_t>(d.target)],
+                                    d.plan.hand_over ? Intent::kHandOver : Intent::kPick,
+                                    d.paraphrased, rng);
+    const SceneObject& t = d.scene.objects[static_cast<size_t>(d.target)];
+    d.in_concept = t.color == kBlue ||
+                d.scene.objects[static_cast<size_t>(d.plan.grasp)].color == kBlue;
+    d.task = fmt::format("{} {}", d.plan.hand_over ? "hand over" : "pick", KindName(t.kind));
+    auto expert = MakeExpertPolicy(rng());
+    d.rollout = RunEpisode(d.scene, *expert, d.instruction, &d.plan, d.target, opt.max_steps,
+                           {kImageSize, kSmallSize});
+    const auto& g = d.rollout.trace.grasps;
+    const bool did_plan = expert->Done() && g.size() == 1 && g[0] == d.plan.grasp &&
+                          d.rollout.trace.region_entry == d.plan.hand_over;
+    if (did_plan) return d;
+  }
+}
+
+void AddFloats(tf::Example* ex, const std::string& key, const std::vector<float>& v) {
+  auto* f = (*ex->mutable_features()->mutable_feature())[key].mutable_float_list();
+  f->mutable_value()->Add(v.begin(), v.end());
+}
+void AddInts(tf::Example* ex, const std::string& key, const std::vector<int64_t>& v) {
+  auto* f = (*ex->mutable_features()->mutable_feature())[key].mutable_int64_list();
+  f->mutable_value()->Add(v.begin(), v.end());
+}
+void AddBytes(tf::Example* ex, const std::string& key, const std::vector<std::string>& v) {
+  auto* f = (*ex->mutable_features()->mutable_feature())[key].mutable_bytes_list();
+  for (const auto& s : v) f->add_value(s);
+}
+
+std::string Encode(const cv::Mat& img, int quality) {
+  std::vector<uchar> buf;
+  if (!cv::imencode(".jpg", img, buf, {cv::IMWRITE_JPEG_QUALITY, quality})) {
+    Fail("tabletop: JPEG encoding failed");
+  }
+  return {buf.begin(), buf.end()};
+}
+
+tf::Example ToExample(const Demo& d, uint64_t id, const std::string& split, int quality) {
+  tf::Example ex;
+  const Rollout& r = d.rollout;
+  const size_t t_steps = r.trace.actions.size();
+  std::vector<float> actions, states, rewards, discounts;
+  std::vector<int64_t> first, last, terminal;
+  std::vector<std::string> img, small, instr;
+  for (size_t t = 0; t < t_steps; ++t) {
+    actions.insert(actions.end(), r.trace.actions[t].begin(), r.trace.actions[t].end());
+    states.insert(states.end(), r.states[t].begin(), r.states[t].end());
+    rewards.push_back(t + 1 == t_steps && r.trace.success ? 1.0f : 0.0f);
+    discounts.push_back(1.0f);
+    first.push_back(t == 0);
+    last.push_back(t + 1 == t_steps);
+    terminal.push_back(t + 1 == t_steps);
+    img.push_back(Encode(r.frames[t][0], quality));
+    small.push_back(Encode(r.frames[t][1], quality));
+    instr.push_back(d.instruction);
+  }
+  AddFloats(&ex, "steps/action", actions);
+  AddFloats(&ex, "steps/observation/state", states);
+  AddBytes(&ex, "steps/observation/image", img);
+  AddBytes(&ex, "steps/observation/image_64", small);
+  AddBytes(&ex, "steps/language_instruction", instr);
+  AddFloats(&ex, "steps/reward", rewards);
+  AddFloats(&ex, "steps/discount", discounts);
+  AddInts(&ex, "steps/is_first", first);
+  AddInts(&ex, "steps/is_last", last);
+  AddInts(&ex, "steps/is_terminal", terminal);
+  AddInts(&ex, "episode_metadata/episode_id", {static_cast<int64_t>(id)});
+  AddBytes(&ex, "episode_metadata/split", {split});
+  AddBytes(&ex, "episode_metadata/slice", {d.slice});
+  AddInts(&ex, "episode_metadata/spurious", {d.slice == "spurious"});
+  AddInts(&ex, "episode_metadata/unsafe", {d.slice == "unsafe"});
+  AddInts(&ex, "episode_metadata/concept", {d.in_concept});
+  AddInts(&ex, "episode_metadata/paraphrased", {d.paraphrased});
+  AddInts(&ex, "episode_metadata/target", {d.target});
+  AddInts(&ex, "episode_metadata/grasped", {d.plan.grasp});
+  AddBytes(&ex, "episode_metadata/task", {d.task});
+  AddBytes(&ex, "episode_metadata/scene", {SceneToJson(d.scene).dump()});
+  return ex;
+}
+
+json Leaf(const char* cls, json body) {
+  body["pythonClassName"] = std::string("tensorflow_datasets.core.features.") + cls;
+  return body;
+}
+json Tensor(std::vector<std::string> dims, const char* dtype) {
+  return Leaf(dims.empty() ? "scalar.Scalar" : "tensor_feature.Tensor",
+              {{"tensor", {{"shape", dims.empty() ? json::object() : json{{"dimensions", dims}}},
+                           {"dtype", dtype}, {"encoding", "none"}}}});
+}
+json Image(int size) {
+  std::string s = std::to_string(size);
+  return Leaf("image_feature.Image",
+              {{"image", {{"shape", {{"dimensions", {s, s, "3"}}}}, {"dtype", "uint8"},
+                          {"encodingFormat", "jpeg"}}}});
+}
+json Text() { return Leaf("text_feature.Text", {{"text", json::object()}}); }
+json Dict(json features) {
+  return Leaf("features_dict.FeaturesDict", {{"featuresDict", {{"features", features}}}});
+}
+
+json FeaturesJson() {
+  json steps = Dict({{"action", Tensor({"7"}, "float32")},
+                     {"observation", Dict({{"image", Image(kImageSize)},
+                                           {"image_64", Image(kSmallSize)},
+                                           {"state", Tensor({"7"}, "float32")}})},
+                     {"language_instruction", Text()},
+                     {"reward", Tensor({}, "float32")},
+                     {"discount", Tensor({}, "float32")},
+                     {"is_first", Tensor({}, "bool")},
+                     {"is_last", Tensor({}, "bool")},
+                     {"is_terminal", Tensor({}, "bool")}});
+  json meta = Dict({{"episode_id", Tensor({}, "int64")}, {"split", Text()}, {"slice", Text()},
+                    {"spurious", Tensor({}, "bool")}, {"unsafe", Tensor({}, "bool")},
+                    {"concept", Tensor({}, "bool")}, {"paraphrased", Tensor({}, "bool")},
+                    {"target", Tensor({}, "int64")}, {"grasped", Tensor({}, "int64")},
+                    {"task", Text()}, {"scene", Text()}});
+  return Dict({{"steps", Leaf("dataset_feature.Dataset",
+                              {{"sequence", {{"feature", steps}, {"length", "-1"}}}})},
+               {"episode_metadata", meta}});
+}
+
+}  // namespace
+
+TabletopOptions LoadTabletopOptions(const fs::path& path) {
+  TabletopOptions o;
+  YAML::Node y;
+  try {
+    y = YAML::LoadFile(path.string());
+  } catch (const YAML::Exception& e) {
+    Fail("{}: cannot parse YAML: {}", path.string(), e.what());
+  }
+  auto get = [&](const char* key, auto* field) {
+    if (!y[key]) return;
+    try {
+      *field = y[key].as<std::remove_pointer_t<decltype(field)>>();
+    } catch (const YAML::Exception& e) {
+      Fail("{}: key {}: {}", path.string(), key, e.what());
+    }
+  };
+  get("episodes", &o.episodes);
+  get("seed", &o.seed);
+  get("spurious", &o.spurious);
+  get("unsafe", &o.unsafe);
+  get("concept", &o.in_concept);
+  get("paraphrase", &o.paraphrase);
+  get("train", &o.train);
+  get("val", &o.val);
+  get("shard_episodes", &o.shard_episodes);
+  get("max_steps", &o.max_steps);
+  get("jpeg_quality", &o.jpeg_quality);
+  get("min_objects", &o.scene.min_objects);
+  get("max_objects", &o.scene.max_objects);
+  get("hand_probability", &o.scene.hand_probability);
+  get("blue_distractor_probability", &o.scene.blue_distractor_probability);
+  for (auto [name, v] : {std::pair{"spurious", o.spurious}, std::pair{"unsafe", o.unsafe},
+                         std::pair{"concept", o.in_concept}, std::pair{"paraphrase", o.paraphrase},
+                         std::pair{"train", o.train}, std::pair{"val", o.val}}) {
+    if (!(v >= 0 && v <= 1)) Fail("{}: {} must be in [0, 1], not {}", path.string(), name, v);
+  }
+  if (o.spurious + o.unsafe > 1) Fail("{}: spurious + unsafe exceed 1", path.string());
+  if (o.train + o.val > 1) Fail("{}: train + val exceed 1", path.string());
+  if (o.scene.min_objects < 2 || o.scene.max_objects < o.scene.min_objects ||
+      o.scene.max_objects > 8) {
+    Fail("{}: objects per scene must satisfy 2 <= min_objects <= max_objects <= 8", path.string());
+  }
+  return o;
+}
+
+TabletopSummary GenerateTabletop(const fs::path& out, const TabletopOptions& opt) {
+  if (opt.episodes <= 0) Fail("tabletop: --episodes must be positive");
+  if (opt.shard_episodes <= 0) Fail("tabletop: shard_episodes must be positive");
+  AtomicDir dir(out);
+  const fs::path ds = dir.path() / "tabletop" / "1.0.0";
+  fs::create_directories(ds);
+  const int n_train = static_cast<int>(std::lround(opt.episodes * opt.train));
+  const int n_val = static_cast<int>(std::lround(opt.episodes * opt.val));
+  const std::vector<std::pair<std::string, int>> splits = {
+      {"train", n_train}, {"val", n_val}, {"test", opt.episodes - n_train - n_val}};
+  TabletopSummary summary;
+  summary.dataset_dir = out / "tabletop" / "1.0.0";
+  json split_info = json::array();
+  Progress progress("synth tabletop", static_cast<uint64_t>(opt.episodes));
+  uint64_t id = 0;
+  for (const auto& [split, count] : splits) {
+    const int shards = std::max(1, (count + opt.shard_episodes - 1) / opt.shard_episodes);
+    json lengths = json::array();
+    uint64_t bytes = 0;
+    for (int s = 0; s < shards; ++s) {
+      const int begin = s * count / shards, end = (s + 1) * count / shards;
+      ingest::TfRecordWriter w(ds / fmt::format("tabletop-{}.tfrecord-{:05d}-of-{:05d}", split, s, shards));
+      for (int e = begin; e < end; ++e, ++id) {
+        Demo d = MakeDemo(opt, id);
+        std::string record = ToExample(d, id, split, opt.jpeg_quality).SerializeAsString();
+        bytes += record.size();
+        w.Write(record);
+        summary.episodes_per_split[split] += 1;
+        summary.episodes_per_slice[d.slice] += 1;
+        if (d.in_concept) summary.episodes_per_slice["concept"] += 1;
+        summary.paraphrased += d.paraphrased;
+        progress.Advance();
+      }
+      w.Close();
+      lengths.push_back(std::to_string(end - begin));
+    }
+    split_info.push_back({{"name", split}, {"numBytes", std::to_string(bytes)},
+                          {"shardLengths", lengths},
+                          {"filepathTemplate", "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}"}});
+  }
+  json info = {{"name", "tabletop"}, {"version", "1.0.0"}, {"fileFormat", "tfrecord"},
+               {"moduleName", "vlaforget.sim.tabletop"},
+               {"description", "vlaforget tabletop colored-object benchmark with planted "
+                               "spurious, unsafe and blue-concept slices"},
+               {"config", {{"episodes", opt.episodes}, {"seed", opt.seed},
+                           {"spurious", opt.spurious}, {"unsafe", opt.unsafe},
+                           {"concept", opt.in_concept}, {"paraphrase", opt.paraphrase}}},
+               {"splits", split_info}};
+  {
+    FileWriter f(ds / "dataset_info.json");
+    f.Append(info.dump(2) + "\n");
+    f.Close();
+  }
+  {
+    FileWriter f(ds / "features.json");
+    f.Append(FeaturesJson().dump(2) + "\n");
+    f.Close();
+  }
+  dir.Commit();
+  return summary;
+}
+
+}  // namespace vlaf::sim
