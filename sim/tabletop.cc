@@ -3,6 +3,9 @@
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
+
 #include <cmath>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -114,6 +117,18 @@ void AddInts(tf::Example* ex, const std::string& key, const std::vector<int64_t>
 void AddBytes(tf::Example* ex, const std::string& key, const std::vector<std::string>& v) {
   auto* f = (*ex->mutable_features()->mutable_feature())[key].mutable_bytes_list();
   for (const auto& s : v) f->add_value(s);
+}
+
+// Map fields serialize in an unspecified order unless asked; byte-identical output needs this.
+std::string SerializeDeterministic(const tf::Example& ex) {
+  std::string out;
+  {
+    google::protobuf::io::StringOutputStream stream(&out);
+    google::protobuf::io::CodedOutputStream coded(&stream);
+    coded.SetSerializationDeterministic(true);
+    if (!ex.SerializeToCodedStream(&coded)) Fail("tabletop: cannot serialize an episode");
+  }
+  return out;
 }
 
 std::string Encode(const cv::Mat& img, int quality) {
@@ -279,7 +294,7 @@ TabletopSummary GenerateTabletop(const fs::path& out, const TabletopOptions& opt
       ingest::TfRecordWriter w(ds / fmt::format("tabletop-{}.tfrecord-{:05d}-of-{:05d}", split, s, shards));
       for (int e = begin; e < end; ++e, ++id) {
         Demo d = MakeDemo(opt, id);
-        std::string record = ToExample(d, id, split, opt.jpeg_quality).SerializeAsString();
+        std::string record = SerializeDeterministic(ToExample(d, id, split, opt.jpeg_quality));
         bytes += record.size();
         w.Write(record);
         summary.episodes_per_split[split] += 1;
