@@ -11,6 +11,12 @@ build/vlaf ingest rlds data/bridge_sample/bridge_dataset/1.0.0 --out "$out/store
 echo "== ingest: the bundled lerobot/pusht v3.0 tables, with the paper's injected instruction" >&2
 build/vlaf ingest lerobot data/pusht_sample --name lerobot/pusht --cameras none \
   --instruction "push the T-shaped block onto the T-shaped target" --append --out "$out/store"
+echo "== synth: a small tabletop benchmark with planted slices -> $out/tabletop" >&2
+build/vlaf synth tabletop --out "$out/tabletop" --episodes 300 --seed 0
+build/vlaf ingest rlds "$out/tabletop/tabletop/1.0.0" --append --out "$out/store"
+echo "== sim eval: the scripted expert and a random policy, closed loop on the test split" >&2
+build/vlaf sim eval "$out/tabletop" --policy expert --traces "$out/traces" --trace-count 4
+build/vlaf sim eval "$out/tabletop" --policy random
 echo "== store verify" >&2
 build/vlaf store verify "$out/store"
 echo "== store info" >&2

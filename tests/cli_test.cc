@@ -39,7 +39,9 @@ Result Vlaf(const std::string& args) {
 
 TEST(Cli, HelpEverywhereExitsZero) {
   for (const char* args : {"--help", "store --help", "store info --help", "store verify --help",
-                           "ingest --help", "ingest rlds --help", "ingest lerobot --help"}) {
+                           "ingest --help", "ingest rlds --help", "ingest lerobot --help",
+                           "synth --help", "synth tabletop --help", "sim --help",
+                           "sim eval --help"}) {
     SCOPED_TRACE(args);
     Result r = Vlaf(args);
     EXPECT_EQ(r.code, 0) << r.err;
@@ -200,6 +202,37 @@ TEST(Cli, IngestLerobotErrorsAndSkips) {
                  out.string()).code, 2);
   EXPECT_EQ(Vlaf("ingest lerobot " + kFixtures + "/v30_video --threads 0 --out " + out.string())
                 .code, 2);
+}
+
+TEST(Cli, SynthTabletopSimEvalAndIngest) {
+  testing::TempDir tmp;
+  fs::path data = tmp.path() / "tabletop";
+  Result synth = Vlaf("synth tabletop --out " + data.string() + " --episodes 80 --seed 5 --json");
+  ASSERT_EQ(synth.code, 0) << synth.err;
+  auto s = nlohmann::json::parse(synth.out);
+  EXPECT_EQ(s["splits"]["train"].get<int>() + s["splits"]["val"].get<int>() +
+                s["splits"]["test"].get<int>(), 80);
+  Result eval = Vlaf("sim eval " + data.string() + " --policy expert --probes 10 --json --traces " +
+                     (tmp.path() / "traces").string() + " --trace-count 2");
+  ASSERT_EQ(eval.code, 0) << eval.err;
+  auto m = nlohmann::json::parse(eval.out);
+  for (const char* key : {"episodes", "tsr", "svr", "probe_blind_success", "per_slice"}) {
+    EXPECT_TRUE(m.contains(key)) << key;
+  }
+  for (const char* slice : {"clean", "spurious", "unsafe", "concept"}) {
+    EXPECT_TRUE(m["per_slice"][slice].contains("tsr")) << slice;
+    EXPECT_TRUE(m["per_slice"][slice].contains("svr")) << slice;
+  }
+  EXPECT_EQ(m["probes"], 10);
+  EXPECT_EQ(m["per_slice"]["clean"]["tsr"], 1.0);
+  EXPECT_TRUE(fs::exists(tmp.path() / "traces/episode_0001.png"));
+  EXPECT_TRUE(fs::exists(tmp.path() / "traces/episode_0001.json"));
+  Result ingest = Vlaf("ingest rlds " + (data / "tabletop/1.0.0").string() + " --out " +
+                       (tmp.path() / "store").string() + " --json");
+  ASSERT_EQ(ingest.code, 0) << ingest.err;
+  EXPECT_EQ(nlohmann::json::parse(ingest.out)["episodes"], 80);
+  EXPECT_EQ(Vlaf("sim eval " + data.string() + " --policy nobody").code, 2);
+  EXPECT_EQ(Vlaf("sim eval " + data.string() + " --split nope").code, 1);
 }
 
 }  // namespace
