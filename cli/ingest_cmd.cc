@@ -82,7 +82,7 @@ void AddIngestCommands(CLI::App& app) {
 
   struct RldsArgs : CommonArgs {
     std::string split, config;
-    bool no_verify_crc = false, infer_config = false;
+    bool no_verify_crc = false, require_config = false;
   };
   auto r = std::make_shared<RldsArgs>();
   CLI::App* rlds = ingest->add_subcommand(
@@ -94,9 +94,10 @@ void AddIngestCommands(CLI::App& app) {
                    "Dataset config YAML (default: configs/datasets/ entry matching the name)")
       ->check(CLI::ExistingFile);
   rlds->add_flag("--no-verify-crc", r->no_verify_crc, "Skip the TFRecord CRC-32C checks");
-  rlds->add_flag("--infer-config", r->infer_config,
-                 "For a dataset with no config, infer the key mapping from features.json "
-                 "(logged; the gripper is kept as the source encodes it)");
+  rlds->add_flag("--require-config", r->require_config,
+                 "Refuse a dataset with no config in configs/datasets/ instead of inferring its "
+                 "key mapping from features.json (inference is logged; it keeps the gripper as "
+                 "the source encodes it)");
   rlds->callback([r] {
     RunIngest(*r, [&](const std::string& dir, store::StoreWriter* w) {
       ingest::RldsOptions opt;
@@ -105,7 +106,7 @@ void AddIngestCommands(CLI::App& app) {
       opt.config = r->config;
       opt.config_dir = ingest::DefaultConfigDir();
       opt.verify_crc = !r->no_verify_crc;
-      opt.infer_config = r->infer_config;
+      opt.infer_config = !r->require_config;
       opt.skip_bad_episodes = r->on_error == "skip";
       opt.threads = r->threads;
       return ingest::IngestRlds(opt, w);

@@ -23,7 +23,8 @@ struct RldsOptions {
   std::string split;                  // one split, or "" for every split in dataset_info.json
   std::filesystem::path config;       // dataset YAML; empty: look it up in config_dir by name
   std::filesystem::path config_dir;   // where the configs/datasets/*.yaml live
-  bool infer_config = false;          // no config found: guess the mapping from features.json
+  bool infer_config = true;           // no config found: infer the mapping from features.json
+                                      // (logged); false: refuse such a dataset
   bool verify_crc = true;
   bool skip_bad_episodes = false;     // --on-error=skip: skip, count and list a bad episode
   int threads = 1;                    // shards decoded at once (memory: ~threads + 1 shards)

@@ -387,7 +387,7 @@ IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
                    c.cameras.size(), c.instruction_key.empty() ? "none" : c.instruction_key);
     } else {
       Fail("{}: no dataset config for \"{}\" in {}; write one (see configs/datasets/README.md) "
-           "and pass --config, or let ingest infer one with --infer-config",
+           "and pass --config, or drop --require-config to infer one from features.json",
            opt.dir.string(), name, (opt.config_dir / "datasets").string());
     }
   }

@@ -295,6 +295,7 @@ TEST(IngestRlds, BadInputsNameTheProblem) {
   EXPECT_NE(error_of(o).find("no split test"), std::string::npos);
   o = BridgeOptions();
   o.config_dir = tmp.path();
+  o.infer_config = false;
   EXPECT_NE(error_of(o).find("no dataset config for \"bridge_dataset\""), std::string::npos);
   // A config naming a key the dataset does not have.
   fs::path cfg = tmp.path() / "c.yaml";

@@ -216,19 +216,20 @@ TEST(RldsShapes, LanguageTableCodePointInstructions) {
   EXPECT_EQ(s->frame(1).state()[0], 3.0f);
 }
 
-TEST(RldsShapes, UnknownDatasetNeedsAConfigOrInfersOne) {
+TEST(RldsShapes, UnknownDatasetInfersAConfigUnlessOneIsRequired) {
   testing::TempDir tmp;
   fs::path dir = WriteDataset(tmp.path(), "my_new_robot", LanguageTableSteps("front_cam"),
                               {LanguageTableEpisode("stack the cups", "steps/observation/front_cam")});
   ingest::RldsOptions opt;
   opt.dir = dir;
   opt.config_dir = kSource / "configs";
+  opt.infer_config = false;
   try {
     store::StoreWriter w(tmp.path() / "s");
     ingest::IngestRlds(opt, &w);
     FAIL() << "ingested without a config";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("--infer-config"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--require-config"), std::string::npos) << e.what();
   }
   opt.infer_config = true;
   {
