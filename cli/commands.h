@@ -9,5 +9,6 @@ namespace vlaf::cli {
 void AddStoreCommands(CLI::App& app);
 void AddIngestCommands(CLI::App& app);
 void AddSimCommands(CLI::App& app);
+void AddIndexCommands(CLI::App& app);
 
 }  // namespace vlaf::cli

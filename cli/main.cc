@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   vlaf::cli::AddIngestCommands(app);
   vlaf::cli::AddStoreCommands(app);
   vlaf::cli::AddSimCommands(app);
+  vlaf::cli::AddIndexCommands(app);
 
   try {
     app.parse(argc, argv);

@@ -42,3 +42,8 @@ add_executable(sim_test sim_test.cc)
 target_link_libraries(sim_test PRIVATE vlaf_sim GTest::gtest_main)
 target_compile_definitions(sim_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(sim_test DISCOVERY_TIMEOUT 60)
+
+add_executable(index_test index_test.cc)
+target_link_libraries(index_test PRIVATE vlaf_index vlaf_sim GTest::gtest_main nlohmann_json::nlohmann_json)
+target_compile_definitions(index_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+gtest_discover_tests(index_test DISCOVERY_TIMEOUT 60)

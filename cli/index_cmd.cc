@@ -1,0 +1,117 @@
+// vlaf index embed | build | neighbours | duplicates
+#include <fmt/format.h>
+
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "cli/commands.h"
+#include "index/index.h"
+#include "store/store.h"
+#include "util/error.h"
+
+namespace vlaf::cli {
+
+void AddIndexCommands(CLI::App& app) {
+  CLI::App* idx = app.add_subcommand(
+      "index", "Visual, instruction and trajectory similarity between a store's episodes");
+  idx->require_subcommand(1);
+
+  struct Args {
+    std::string store, factory, channel = "visual";
+    std::vector<uint64_t> episodes;
+    int visual_dim = 64, instruction_dim = 128, k = 10;
+    bool json = false;
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* embed = idx->add_subcommand("embed", "Embed every episode (writes STORE.index/)");
+  embed->add_option("STORE", a->store, "Store directory")->required()->check(CLI::ExistingDirectory);
+  embed->add_option("--visual-dim", a->visual_dim, "PCA components kept")->capture_default_str();
+  embed->add_option("--instruction-dim", a->instruction_dim, "Dense instruction dimension")
+      ->capture_default_str();
+  embed->add_flag("--json", a->json, "Machine-readable summary on stdout");
+  embed->callback([a] {
+    auto s = store::Store::Open(a->store);
+    const auto dir = index::IndexDirFor(a->store);
+    index::EmbedStore(*s, dir, {a->visual_dim, a->instruction_dim});
+    if (a->json) {
+      std::cout << nlohmann::json{{"index_dir", dir.string()}, {"episodes", s->num_episodes()},
+                                  {"frames", s->num_frames()}}.dump(2) << "\n";
+    } else {
+      fmt::print("{}: embedded {} episodes, {} frames\n", dir.string(), s->num_episodes(),
+                 s->num_frames());
+    }
+  });
+
+  CLI::App* build = idx->add_subcommand("build", "Build (or extend) the FAISS index per channel");
+  build->add_option("STORE", a->store, "Store directory")->required()->check(CLI::ExistingDirectory);
+  build->add_option("--factory", a->factory,
+                    "FAISS factory string (default: Flat up to 50k episodes, HNSW32 up to 5M, "
+                    "IVF,PQ beyond)");
+  build->add_flag("--json", a->json, "Machine-readable summary on stdout");
+  build->callback([a] {
+    auto built = index::BuildIndexes(index::IndexDirFor(a->store), a->factory);
+    nlohmann::json j = nlohmann::json::array();
+    for (const auto& b : built) {
+      j.push_back({{"channel", b.channel}, {"factory", b.factory}, {"rows", b.rows},
+                   {"added", b.added}});
+    }
+    if (a->json) {
+      std::cout << j.dump(2) << "\n";
+    } else {
+      for (const auto& b : built) {
+        fmt::print("{:<12} {:<10} {} rows ({} added)\n", b.channel, b.factory, b.rows, b.added);
+      }
+    }
+  });
+
+  CLI::App* nn = idx->add_subcommand("neighbours", "The nearest episodes to some episodes");
+  nn->add_option("STORE", a->store, "Store directory")->required()->check(CLI::ExistingDirectory);
+  nn->add_option("--episode", a->episodes, "Episode id (repeatable)")->required();
+  nn->add_option("--channel", a->channel, "visual | instruction | trajectory")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"visual", "instruction", "trajectory"}));
+  nn->add_option("-k", a->k, "Neighbours per episode")->capture_default_str()->check(CLI::Range(1, 1000));
+  nn->add_flag("--json", a->json, "Machine-readable output on stdout");
+  nn->callback([a] {
+    auto s = store::Store::Open(a->store);
+    auto res = index::Neighbours(index::IndexDirFor(a->store), a->channel, a->episodes, a->k);
+    nlohmann::json j = nlohmann::json::array();
+    for (size_t i = 0; i < res.size(); ++i) {
+      nlohmann::json row = nlohmann::json::array();
+      for (const auto& n : res[i]) {
+        row.push_back({{"episode", n.episode}, {"score", n.score},
+                       {"instruction", std::string(s->str(s->episode(n.episode).instruction))}});
+      }
+      j.push_back({{"episode", a->episodes[i]},
+                   {"instruction", std::string(s->str(s->episode(a->episodes[i]).instruction))},
+                   {"neighbours", row}});
+    }
+    if (a->json) {
+      std::cout << j.dump(2) << "\n";
+      return;
+    }
+    for (const auto& q : j) {
+      fmt::print("episode {} \"{}\"\n", q["episode"].get<uint64_t>(), q["instruction"].get<std::string>());
+      for (const auto& n : q["neighbours"]) {
+        fmt::print("  {:>6}  {:8.4f}  {}\n", n["episode"].get<uint64_t>(), n["score"].get<float>(),
+                   n["instruction"].get<std::string>());
+      }
+    }
+  });
+
+  CLI::App* dup = idx->add_subcommand("duplicates", "Episodes with identical actions and images");
+  dup->add_option("STORE", a->store, "Store directory")->required()->check(CLI::ExistingDirectory);
+  dup->add_flag("--json", a->json, "Machine-readable output on stdout");
+  dup->callback([a] {
+    auto s = store::Store::Open(a->store);
+    auto groups = index::ExactDuplicates(*s);
+    if (a->json) {
+      std::cout << nlohmann::json(groups).dump(2) << "\n";
+      return;
+    }
+    fmt::print("{} group(s) of identical episodes\n", groups.size());
+    for (const auto& g : groups) fmt::print("  {}\n", nlohmann::json(g).dump());
+  });
+}
+
+}  // namespace vlaf::cli

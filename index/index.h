@@ -1,0 +1,58 @@
+// index: similarity between episodes, for boundary sets, mismatch pairs and leak checks.
+//
+// EmbedStore() computes three embeddings per episode (visual, instruction, trajectory) and
+// writes them as embedding files (embedding_file.h) in the store's index directory, STORE.index
+// next to the store. BuildIndexes() puts a FAISS index over each; Neighbours() searches them.
+// The index directory is derived data: deleting it loses nothing.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "store/store.h"
+
+namespace vlaf::index {
+
+// The channels episodes are compared on.
+inline constexpr const char* kChannels[] = {"visual", "instruction", "trajectory"};
+
+// STORE.index, beside the store (a store is replaced whole when it grows; its index is not).
+std::filesystem::path IndexDirFor(const std::filesystem::path& store_dir);
+
+struct EmbedOptions {
+  int visual_dim = 64;
+  int instruction_dim = 128;
+};
+
+// Writes visual.emb (episodes), visual_frames.emb (frames), instruction.emb, trajectory.emb
+// and embed.json (store content hash, dims) into `dir`. Throws Error naming the store and the
+// frame on an undecodable image.
+void EmbedStore(const store::Store& store, const std::filesystem::path& dir,
+                const EmbedOptions& options);
+
+struct BuiltIndex {
+  std::string channel, factory;
+  size_t rows = 0, added = 0;  // added < rows: the existing index was extended, not rebuilt
+};
+
+// Builds <channel>.faiss for each channel's episode embeddings in `dir`, with `factory` or
+// DefaultFactory(). An index built earlier with the same factory over rows that are still the
+// first rows of the embedding file (same bytes) is extended with the new rows only.
+std::vector<BuiltIndex> BuildIndexes(const std::filesystem::path& dir, const std::string& factory);
+
+struct Neighbour {
+  uint64_t episode;
+  float score;  // cosine (visual, instruction) or -squared distance (trajectory): higher is closer
+};
+
+// The k nearest episodes to each of `episodes` in `channel`, excluding the episode itself.
+std::vector<std::vector<Neighbour>> Neighbours(const std::filesystem::path& dir,
+                                               const std::string& channel,
+                                               const std::vector<uint64_t>& episodes, int k);
+
+// Groups of two or more episodes with the same content hash (same actions and images).
+std::vector<std::vector<uint64_t>> ExactDuplicates(const store::Store& store);
+
+}  // namespace vlaf::index

@@ -1,0 +1,160 @@
+#include <fmt/format.h>
+
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "index/embedding_file.h"
+#include "index/index.h"
+#include "index/instruction_embedding.h"
+#include "index/trajectory_embedding.h"
+#include "index/vector_index.h"
+#include "index/visual_embedding.h"
+#include "util/error.h"
+#include "util/file_writer.h"
+#include "util/hash.h"
+
+namespace vlaf::index {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+fs::path IndexDirFor(const fs::path& store_dir) {
+  fs::path p = store_dir;
+  if (p.filename().empty()) p = p.parent_path();
+  p += ".index";
+  return p;
+}
+
+void EmbedStore(const store::Store& store, const fs::path& dir, const EmbedOptions& opt) {
+  fs::create_directories(dir);
+  const size_t n = store.num_episodes();
+  VisualEmbeddings v = EmbedVisual(store, opt.visual_dim);
+  WriteEmbeddings(dir / "visual.emb", "visual", n, v.dim, v.episodes.data());
+  WriteEmbeddings(dir / "visual_frames.emb", "visual_frames", store.num_frames(), v.dim,
+                  v.frames.data());
+
+  std::vector<std::string> texts;
+  for (uint64_t e = 0; e < n; ++e) texts.emplace_back(store.str(store.episode(e).instruction));
+  InstructionModel model(texts);
+  std::vector<float> instr;
+  instr.reserve(n * static_cast<size_t>(opt.instruction_dim));
+  for (const auto& t : texts) {
+    std::vector<float> d = model.Dense(t, opt.instruction_dim);
+    instr.insert(instr.end(), d.begin(), d.end());
+  }
+  WriteEmbeddings(dir / "instruction.emb", "instruction", n, opt.instruction_dim, instr.data());
+
+  std::vector<float> traj;
+  traj.reserve(n * kTrajectoryPoints * 3);
+  for (uint64_t e = 0; e < n; ++e) {
+    std::vector<float> r = ResamplePath(EpisodePath(store, e));
+    traj.insert(traj.end(), r.begin(), r.end());
+  }
+  WriteEmbeddings(dir / "trajectory.emb", "trajectory", n, kTrajectoryPoints * 3, traj.data());
+
+  json meta = {{"store", store.dir().string()},
+               {"store_content_hash", fmt::format("{:016x}", store.manifest().content_hash)},
+               {"episodes", n},
+               {"frames", store.num_frames()},
+               {"visual_dim", v.dim},
+               {"instruction_dim", opt.instruction_dim},
+               {"trajectory_dim", kTrajectoryPoints * 3}};
+  WriteFileAtomic(dir / "embed.json", meta.dump(2) + "\n");
+}
+
+namespace {
+
+Metric MetricOf(const std::string& channel) {
+  return channel == "trajectory" ? Metric::kL2 : Metric::kInnerProduct;
+}
+
+}  // namespace
+
+std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const std::string& factory) {
+  std::vector<BuiltIndex> out;
+  for (const char* channel : kChannels) {
+    const fs::path emb_path = dir / (std::string(channel) + ".emb");
+    if (!fs::exists(emb_path)) Fail("{}: missing; run vlaf index embed first", emb_path.string());
+    EmbeddingMatrix emb(emb_path);
+    BuiltIndex b;
+    b.channel = channel;
+    b.rows = emb.rows();
+    b.factory = factory.empty() ? DefaultFactory(emb.rows(), emb.dim()) : factory;
+    const fs::path faiss_path = dir / (std::string(channel) + ".faiss");
+    const fs::path meta_path = dir / (std::string(channel) + ".faiss.json");
+    // Extending is only right when the rows indexed before are unchanged (re-embedding refits
+    // PCA and IDF, which moves every row): the meta file keeps a hash of them.
+    auto prefix_hash = [&](size_t rows) {
+      return HexDigest(Hash64(emb.data(), rows * static_cast<size_t>(emb.dim()) * sizeof(float)));
+    };
+    std::unique_ptr<VectorIndex> index;
+    if (fs::exists(faiss_path) && fs::exists(meta_path)) {
+      std::ifstream in(meta_path);
+      json meta = json::parse(in, nullptr, false);
+      const size_t old_rows = meta.is_discarded() ? 0 : meta.value("rows", size_t{0});
+      if (!meta.is_discarded() && meta.value("factory", "") == b.factory &&
+          old_rows <= emb.rows() && meta.value("rows_xxh64", "") == prefix_hash(old_rows)) {
+        auto old = std::make_unique<VectorIndex>(faiss_path);
+        if (old->dim() == emb.dim() && old->size() == old_rows) index = std::move(old);
+      }
+    }
+    if (index) {
+      const size_t have = index->size();
+      index->Add(emb.rows() - have, emb.row(have));
+      b.added = emb.rows() - have;
+    } else {
+      index = std::make_unique<VectorIndex>(b.factory, MetricOf(channel), emb.rows(), emb.dim(),
+                                            emb.data());
+      b.added = emb.rows();
+    }
+    index->Save(faiss_path);
+    WriteFileAtomic(meta_path, json{{"factory", b.factory}, {"rows", b.rows},
+                                    {"rows_xxh64", prefix_hash(b.rows)}}.dump() + "\n");
+    out.push_back(b);
+  }
+  return out;
+}
+
+std::vector<std::vector<Neighbour>> Neighbours(const fs::path& dir, const std::string& channel,
+                                               const std::vector<uint64_t>& episodes, int k) {
+  EmbeddingMatrix emb(dir / (channel + ".emb"));
+  VectorIndex index(dir / (channel + ".faiss"));
+  if (index.size() != emb.rows()) {
+    Fail("{}: index holds {} rows, embeddings {}; run vlaf index build", dir.string(),
+         index.size(), emb.rows());
+  }
+  std::vector<float> q;
+  for (uint64_t e : episodes) {
+    if (e >= emb.rows()) Fail("{}: episode {} is not embedded", dir.string(), e);
+    q.insert(q.end(), emb.row(e), emb.row(e) + emb.dim());
+  }
+  const int kk = k + 1;
+  std::vector<int64_t> ids(episodes.size() * static_cast<size_t>(kk));
+  std::vector<float> scores(ids.size());
+  index.Search(episodes.size(), q.data(), kk, ids.data(), scores.data());
+  std::vector<std::vector<Neighbour>> out(episodes.size());
+  for (size_t i = 0; i < episodes.size(); ++i) {
+    for (int j = 0; j < kk && static_cast<int>(out[i].size()) < k; ++j) {
+      const int64_t id = ids[i * static_cast<size_t>(kk) + static_cast<size_t>(j)];
+      if (id < 0 || static_cast<uint64_t>(id) == episodes[i]) continue;
+      float s = scores[i * static_cast<size_t>(kk) + static_cast<size_t>(j)];
+      out[i].push_back({static_cast<uint64_t>(id), MetricOf(channel) == Metric::kL2 ? -s : s});
+    }
+  }
+  return out;
+}
+
+std::vector<std::vector<uint64_t>> ExactDuplicates(const store::Store& store) {
+  std::map<uint64_t, std::vector<uint64_t>> by_hash;
+  for (uint64_t e = 0; e < store.num_episodes(); ++e) {
+    by_hash[store.episode(e).content_hash].push_back(e);
+  }
+  std::vector<std::vector<uint64_t>> out;
+  for (auto& [h, group] : by_hash) {
+    if (group.size() > 1) out.push_back(std::move(group));
+  }
+  return out;
+}
+
+}  // namespace vlaf::index

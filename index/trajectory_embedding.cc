@@ -1,0 +1,87 @@
+#include "index/trajectory_embedding.h"
+
+#include <pcl/kdtree/kdtree_flann.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+
+#include <cmath>
+
+#include "util/error.h"
+
+namespace vlaf::index {
+
+std::vector<float> EpisodePath(const store::Store& store, uint64_t e) {
+  const store::EpisodeRecord& rec = store.episode(e);
+  const store::DatasetInfo& ds = store.manifest().datasets[rec.dataset];
+  if (ds.spec.state_names.size() < 3) return {};
+  std::vector<float> out;
+  out.reserve(rec.length * 3);
+  for (uint64_t j = rec.first_frame; j < rec.first_frame + rec.length; ++j) {
+    const float* s = store.frame(j).state();
+    for (int d = 0; d < 3; ++d) {
+      const double sd = ds.state_stats.std[static_cast<size_t>(d)];
+      out.push_back(static_cast<float>((s[d] - ds.state_stats.mean[static_cast<size_t>(d)]) /
+                                       (sd > 1e-9 ? sd : 1.0)));
+    }
+  }
+  return out;
+}
+
+std::vector<float> ResamplePath(const std::vector<float>& path) {
+  std::vector<float> out(kTrajectoryPoints * 3, 0.0f);
+  const size_t n = path.size() / 3;
+  if (n == 0) return out;
+  std::vector<double> arc(n, 0.0);
+  for (size_t i = 1; i < n; ++i) {
+    double d = 0;
+    for (int k = 0; k < 3; ++k) d += std::pow(path[i * 3 + k] - path[(i - 1) * 3 + k], 2);
+    arc[i] = arc[i - 1] + std::sqrt(d);
+  }
+  const double total = arc[n - 1];
+  size_t seg = 0;
+  for (int p = 0; p < kTrajectoryPoints; ++p) {
+    const double target = total * p / (kTrajectoryPoints - 1);
+    while (seg + 1 < n - 1 && arc[seg + 1] < target) ++seg;
+    const size_t nxt = std::min(seg + 1, n - 1);
+    const double span = arc[nxt] - arc[seg];
+    const double t = span > 0 ? std::clamp((target - arc[seg]) / span, 0.0, 1.0) : 0.0;
+    for (int k = 0; k < 3; ++k) {
+      out[static_cast<size_t>(p * 3 + k)] =
+          static_cast<float>(path[seg * 3 + k] * (1 - t) + path[nxt * 3 + k] * t);
+    }
+  }
+  return out;
+}
+
+namespace {
+
+double MeanNearest(const pcl::PointCloud<pcl::PointXYZ>::Ptr& from,
+                   const pcl::KdTreeFLANN<pcl::PointXYZ>& to) {
+  std::vector<int> idx(1);
+  std::vector<float> sq(1);
+  double sum = 0;
+  for (const auto& p : from->points) {
+    to.nearestKSearch(p, 1, idx, sq);
+    sum += std::sqrt(sq[0]);
+  }
+  return sum / static_cast<double>(from->size());
+}
+
+pcl::PointCloud<pcl::PointXYZ>::Ptr Cloud(const std::vector<float>& v) {
+  auto c = std::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  for (size_t i = 0; i + 2 < v.size(); i += 3) c->push_back(pcl::PointXYZ(v[i], v[i + 1], v[i + 2]));
+  return c;
+}
+
+}  // namespace
+
+double ChamferDistance(const std::vector<float>& a, const std::vector<float>& b) {
+  if (a.size() < 3 || b.size() < 3) Fail("ChamferDistance: empty path");
+  auto ca = Cloud(a), cb = Cloud(b);
+  pcl::KdTreeFLANN<pcl::PointXYZ> ta, tb;
+  ta.setInputCloud(ca);
+  tb.setInputCloud(cb);
+  return MeanNearest(ca, tb) + MeanNearest(cb, ta);
+}
+
+}  // namespace vlaf::index

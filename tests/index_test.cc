@@ -1,0 +1,181 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "index/embedding_file.h"
+#include "index/index.h"
+#include "index/instruction_embedding.h"
+#include "index/trajectory_embedding.h"
+#include "index/vector_index.h"
+#include "ingest/ingest.h"
+#include "sim/tabletop.h"
+#include "store/store.h"
+#include "tests/synthetic_store.h"
+#include "util/error.h"
+
+namespace vlaf {
+namespace {
+
+namespace fs = std::filesystem;
+
+TEST(EmbeddingFile, RoundTripAndBadHeader) {
+  testing::TempDir tmp;
+  std::vector<float> x = {1, 2, 3, 4, 5, 6};
+  index::WriteEmbeddings(tmp.path() / "a.emb", "visual", 2, 3, x.data());
+  index::EmbeddingMatrix m(tmp.path() / "a.emb");
+  EXPECT_EQ(m.rows(), 2u);
+  EXPECT_EQ(m.dim(), 3);
+  EXPECT_EQ(m.kind(), "visual");
+  EXPECT_EQ(m.row(1)[2], 6.0f);
+  EXPECT_EQ(fs::file_size(tmp.path() / "a.emb"), 64u + 24u);
+  fs::resize_file(tmp.path() / "a.emb", 80);
+  EXPECT_THROW(index::EmbeddingMatrix(tmp.path() / "a.emb"), Error);
+  std::ofstream(tmp.path() / "b.emb") << "not an embedding file at all, long enough to have a header";
+  EXPECT_THROW(index::EmbeddingMatrix(tmp.path() / "b.emb"), Error);
+}
+
+TEST(InstructionEmbedding, WordsAndSpellingBothCount) {
+  EXPECT_EQ(index::NormalizeInstruction("  Pick up the BLUE cup!! "), "pick up the blue cup");
+  index::InstructionModel model({"pick up the blue cup", "grab the red ball", "lift the green block",
+                                 "pick up the red cup"});
+  auto a = model.Tfidf("pick up the blue cup");
+  EXPECT_NEAR(index::Cosine(a, model.Tfidf("Pick up the blue cup.")), 1.0, 1e-5);
+  const float same_object = index::Cosine(a, model.Tfidf("grab the blue cup"));
+  const float other = index::Cosine(a, model.Tfidf("lift the green block"));
+  EXPECT_GT(same_object, other);
+  // An unseen misspelling still shares character n-grams.
+  EXPECT_GT(index::Cosine(model.Tfidf("pick up the bleu cupp"), a), 0.3f);
+  auto d1 = model.Dense("pick up the blue cup", 128), d2 = model.Dense("pick up the blue cup", 128);
+  EXPECT_EQ(d1, d2);
+  double norm = 0;
+  for (float v : d1) norm += v * v;
+  EXPECT_NEAR(norm, 1.0, 1e-5);
+}
+
+TEST(Trajectory, ChamferAndResampling) {
+  std::vector<float> a = {0, 0, 0}, b = {1, 0, 0};
+  EXPECT_DOUBLE_EQ(index::ChamferDistance(a, a), 0.0);
+  EXPECT_DOUBLE_EQ(index::ChamferDistance(a, b), 2.0);
+  std::vector<float> line, denser;
+  for (int i = 0; i <= 10; ++i) line.insert(line.end(), {static_cast<float>(i), 0, 0});
+  for (int i = 0; i <= 100; ++i) denser.insert(denser.end(), {i / 10.0f, 0, 0});
+  EXPECT_LT(index::ChamferDistance(line, denser), 0.3);  // same motion, other sampling
+  std::vector<float> r = index::ResamplePath(line);
+  ASSERT_EQ(r.size(), static_cast<size_t>(index::kTrajectoryPoints * 3));
+  EXPECT_FLOAT_EQ(r[0], 0.0f);
+  EXPECT_FLOAT_EQ(r[r.size() - 3], 10.0f);
+  EXPECT_NEAR(r[3], 10.0f / (index::kTrajectoryPoints - 1), 1e-5);
+  EXPECT_THROW(index::ChamferDistance({}, a), Error);
+}
+
+TEST(VectorIndex, DefaultFactoriesAndSearch) {
+  EXPECT_EQ(index::DefaultFactory(1000, 64), "Flat");
+  EXPECT_EQ(index::DefaultFactory(1000000, 64), "HNSW32");
+  EXPECT_EQ(index::DefaultFactory(10000000, 64).rfind("IVF", 0), 0u);
+  std::vector<float> x = {1, 0, 0, 1, 0.8f, 0.6f};
+  index::VectorIndex flat("Flat", index::Metric::kInnerProduct, 3, 2, x.data());
+  int64_t ids[2];
+  float scores[2];
+  const float q[2] = {1, 0};
+  flat.Search(1, q, 2, ids, scores);
+  EXPECT_EQ(ids[0], 0);
+  EXPECT_EQ(ids[1], 2);
+  EXPECT_FLOAT_EQ(scores[1], 0.8f);
+  EXPECT_THROW(index::VectorIndex("NoSuchIndex", index::Metric::kL2, 3, 2, x.data()), Error);
+}
+
+class TabletopIndex : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    tmp_ = new testing::TempDir;
+    sim::TabletopOptions o;
+    o.episodes = 120;
+    o.seed = 21;
+    sim::GenerateTabletop(tmp_->path() / "data", o);
+    ingest::RldsOptions r;
+    r.dir = tmp_->path() / "data/tabletop/1.0.0";
+    r.config_dir = fs::path(VLAF_SOURCE_DIR) / "configs";
+    store::StoreWriter w(tmp_->path() / "store");
+    ingest::IngestRlds(r, &w);
+    w.Commit();
+  }
+  static void TearDownTestSuite() { delete tmp_; }
+  static testing::TempDir* tmp_;
+};
+testing::TempDir* TabletopIndex::tmp_ = nullptr;
+
+TEST_F(TabletopIndex, EmbedBuildAndSearch) {
+  auto s = store::Store::Open(tmp_->path() / "store");
+  const fs::path dir = index::IndexDirFor(tmp_->path() / "store");
+  EXPECT_EQ(dir.filename(), "store.index");
+  index::EmbedStore(*s, dir, {});
+  for (const char* f : {"visual.emb", "visual_frames.emb", "instruction.emb", "trajectory.emb",
+                        "embed.json"}) {
+    EXPECT_TRUE(fs::exists(dir / f)) << f;
+  }
+  EXPECT_EQ(index::EmbeddingMatrix(dir / "visual_frames.emb").rows(), s->num_frames());
+  auto built = index::BuildIndexes(dir, "");
+  ASSERT_EQ(built.size(), 3u);
+  EXPECT_EQ(built[0].factory, "Flat");
+  EXPECT_EQ(built[0].added, 120u);
+  // Built again over unchanged embeddings: nothing to add.
+  EXPECT_EQ(index::BuildIndexes(dir, "")[1].added, 0u);
+  // Instruction neighbours: an episode whose instruction occurs again finds it first.
+  for (uint64_t e = 0; e < s->num_episodes(); ++e) {
+    const std::string mine(s->str(s->episode(e).instruction));
+    uint64_t twin = e;
+    for (uint64_t f = 0; f < s->num_episodes(); ++f) {
+      if (f != e && s->str(s->episode(f).instruction) == mine) twin = f;
+    }
+    if (twin == e) continue;
+    auto nn = index::Neighbours(dir, "instruction", {e}, 3);
+    ASSERT_FALSE(nn[0].empty());
+    EXPECT_EQ(s->str(s->episode(nn[0][0].episode).instruction), mine);
+    EXPECT_NEAR(nn[0][0].score, 1.0f, 1e-4);
+    break;
+  }
+  // Visual neighbours share objects far more often than random episodes do.
+  auto colours = [&](uint64_t e) {
+    auto m = nlohmann::json::parse(s->episode_metadata(e));
+    auto scene = nlohmann::json::parse(m["scene"].get<std::string>());
+    std::set<std::string> c;
+    for (const auto& o : scene["objects"]) c.insert(o["color"].get<std::string>() + o["kind"].get<std::string>());
+    return c;
+  };
+  double near_shared = 0, random_shared = 0;
+  for (uint64_t e = 0; e < 60; ++e) {
+    auto nn = index::Neighbours(dir, "visual", {e}, 1);
+    auto mine = colours(e), near = colours(nn[0][0].episode), rnd = colours((e * 37 + 11) % 120);
+    for (const auto& c : mine) {
+      near_shared += near.count(c);
+      random_shared += rnd.count(c);
+    }
+  }
+  EXPECT_GT(near_shared, 1.5 * random_shared);
+}
+
+TEST(Duplicates, SameContentHashIsReported) {
+  testing::TempDir tmp;
+  std::mt19937_64 rng(1);
+  store::EpisodeData e = testing::MakeEpisode(testing::SpecA(), 5, 0, rng);
+  store::EpisodeData other = testing::MakeEpisode(testing::SpecA(), 5, 1, rng);
+  {
+    store::StoreWriter w(tmp.path() / "s");
+    uint32_t d = w.AddDataset(testing::SpecA());
+    w.AddEpisode(d, e);
+    w.AddEpisode(d, other);
+    e.source_record = 7;  // the same content from another record is still a duplicate
+    w.AddEpisode(d, e);
+    w.Commit();
+  }
+  auto s = store::Store::Open(tmp.path() / "s");
+  auto groups = index::ExactDuplicates(*s);
+  ASSERT_EQ(groups.size(), 1u);
+  EXPECT_EQ(groups[0], (std::vector<uint64_t>{0, 2}));
+}
+
+}  // namespace
+}  // namespace vlaf
