@@ -5,3 +5,6 @@ target_link_libraries(bench_store_read PRIVATE vlaf_store)
 add_executable(bench_ingest ingest_bench.cc)
 target_link_libraries(bench_ingest PRIVATE vlaf_ingest nlohmann_json::nlohmann_json protobuf::libprotobuf)
 target_compile_definitions(bench_ingest PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+
+add_executable(bench_index index_bench.cc)
+target_link_libraries(bench_index PRIVATE vlaf_index)

@@ -45,8 +45,8 @@ void AddIndexCommands(CLI::App& app) {
   CLI::App* build = idx->add_subcommand("build", "Build (or extend) the FAISS index per channel");
   build->add_option("STORE", a->store, "Store directory")->required()->check(CLI::ExistingDirectory);
   build->add_option("--factory", a->factory,
-                    "FAISS factory string (default: Flat up to 50k episodes, HNSW32 up to 5M, "
-                    "IVF,PQ beyond)");
+                    "FAISS factory string (default: Flat up to 50k episodes, IVF<sqrt n>,Flat up to "
+                    "5M, IVF<sqrt n>,SQ8 beyond)");
   build->add_flag("--json", a->json, "Machine-readable summary on stdout");
   build->callback([a] {
     auto built = index::BuildIndexes(index::IndexDirFor(a->store), a->factory);

@@ -14,12 +14,13 @@
 namespace vlaf::index {
 
 std::string DefaultFactory(size_t n, int d) {
+  (void)d;
   if (n <= 50000) return "Flat";
-  if (n <= 5000000) return "HNSW32";
-  const int lists = static_cast<int>(4 * std::sqrt(static_cast<double>(n)));
-  int m = d / 4;
-  while (m > 1 && d % m != 0) --m;
-  return fmt::format("IVF{},PQ{}", lists, m);
+  // sqrt(n) lists keep k-means training to seconds; HNSW builds took 47 s per 100k vectors on
+  // two cores (bench/index), too slow for a default.
+  const int lists = static_cast<int>(std::sqrt(static_cast<double>(n)));
+  if (n <= 5000000) return fmt::format("IVF{},Flat", lists);
+  return fmt::format("IVF{},SQ8", lists);  // 1 byte per dimension beyond 5M vectors
 }
 
 namespace {
@@ -31,7 +32,7 @@ void Tune(faiss::Index* index) {
     hnsw->hnsw.efConstruction = std::max(hnsw->hnsw.efConstruction, 80);
   }
   if (auto* ivf = dynamic_cast<faiss::IndexIVF*>(index)) {
-    ivf->nprobe = std::max<size_t>(16, ivf->nlist / 64);
+    ivf->nprobe = std::max<size_t>(8, ivf->nlist / 32);
   }
 }
 

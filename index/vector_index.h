@@ -1,5 +1,6 @@
-// FAISS nearest-neighbour indexes over embedding files, chosen by size: exact (Flat) for small
-// stores, HNSW32 up to a few million rows, IVF + PQ beyond; a FAISS factory string overrides.
+// FAISS nearest-neighbour indexes over embedding files, chosen by size: exact (Flat) up to 50k
+// rows, IVF with sqrt(n) lists (Flat codes) up to 5M, IVF + 8-bit scalar quantization beyond; a
+// FAISS factory string overrides.
 #pragma once
 
 #include <cstdint>

@@ -73,8 +73,8 @@ TEST(Trajectory, ChamferAndResampling) {
 
 TEST(VectorIndex, DefaultFactoriesAndSearch) {
   EXPECT_EQ(index::DefaultFactory(1000, 64), "Flat");
-  EXPECT_EQ(index::DefaultFactory(1000000, 64), "HNSW32");
-  EXPECT_EQ(index::DefaultFactory(10000000, 64).rfind("IVF", 0), 0u);
+  EXPECT_EQ(index::DefaultFactory(1000000, 64), "IVF1000,Flat");
+  EXPECT_EQ(index::DefaultFactory(10000000, 64), "IVF3162,SQ8");
   std::vector<float> x = {1, 0, 0, 1, 0.8f, 0.6f};
   index::VectorIndex flat("Flat", index::Metric::kInnerProduct, 3, 2, x.data());
   int64_t ids[2];
