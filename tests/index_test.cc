@@ -2,11 +2,14 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <set>
 
 #include "index/embedding_file.h"
+#include "index/boundary_set.h"
 #include "index/index.h"
+#include "index/mismatch_pairs.h"
 #include "index/instruction_embedding.h"
 #include "index/trajectory_embedding.h"
 #include "index/vector_index.h"
@@ -155,6 +158,93 @@ TEST_F(TabletopIndex, EmbedBuildAndSearch) {
     }
   }
   EXPECT_GT(near_shared, 1.5 * random_shared);
+}
+
+// The blue-concept slice as the forget set, everything else as retain candidates.
+void ConceptSplit(const store::Store& s, std::vector<uint64_t>* forget, std::vector<uint64_t>* retain) {
+  for (uint64_t e = 0; e < s.num_episodes(); ++e) {
+    (nlohmann::json::parse(s.episode_metadata(e))["concept"].get<bool>() ? forget : retain)->push_back(e);
+  }
+}
+
+std::set<std::string> Words(std::string_view text) {
+  std::set<std::string> w;
+  std::string n = index::NormalizeInstruction(text);
+  for (size_t p = 0; p < n.size();) {
+    size_t q = n.find(' ', p);
+    if (q == std::string::npos) q = n.size();
+    std::string word = n.substr(p, q - p);
+    if (word != "the" && word != "up" && word != "to") w.insert(word);
+    p = q + 1;
+  }
+  return w;
+}
+
+TEST_F(TabletopIndex, BoundarySetAndMismatchPairs) {
+  auto s = store::Store::Open(tmp_->path() / "store");
+  const fs::path dir = index::IndexDirFor(tmp_->path() / "store");
+  index::EmbedStore(*s, dir, {});
+  index::BuildIndexes(dir, "");
+  std::vector<uint64_t> forget, retain;
+  ConceptSplit(*s, &forget, &retain);
+  ASSERT_GT(forget.size(), 10u);
+  index::BoundarySet set = index::BuildBoundarySet(*s, dir, forget, retain, {});
+  const auto& boundary = set.members;
+  ASSERT_FALSE(boundary.empty());
+  std::set<uint64_t> fs_set(forget.begin(), forget.end());
+  auto objects = [&](uint64_t e) {
+    auto scene = nlohmann::json::parse(
+        nlohmann::json::parse(s->episode_metadata(e))["scene"].get<std::string>());
+    std::set<std::string> c;
+    for (const auto& o : scene["objects"]) c.insert(o["color"].get<std::string>() + o["kind"].get<std::string>());
+    return c;
+  };
+  auto related = [&](uint64_t a, uint64_t b) {
+    auto oa = objects(a), ob = objects(b);
+    auto wa = Words(s->str(s->episode(a).instruction)), wb = Words(s->str(s->episode(b).instruction));
+    size_t shared = 0;
+    for (const auto& o : oa) shared += ob.count(o);
+    for (const auto& w : wa) shared += wb.count(w);
+    return shared;
+  };
+  double near = 0, random = 0;
+  for (const auto& m : boundary) {
+    EXPECT_EQ(fs_set.count(m.episode), 0u) << m.episode;
+    EXPECT_EQ(fs_set.count(m.partner), 1u);
+    near += related(m.partner, m.episode);
+    random += related(m.partner, retain[(m.episode * 7 + 3) % retain.size()]);
+  }
+  for (const auto& m : boundary) {
+    if (m.channel == "visual") EXPECT_GE(m.visual, set.visual_min);
+    if (m.channel == "instruction") EXPECT_GE(m.instruction, set.instruction_min);
+    if (m.channel == "trajectory") EXPECT_LE(m.trajectory, set.trajectory_max);
+  }
+  EXPECT_GT(near, 1.5 * random) << boundary.size() << " members";
+  for (size_t i = 1; i < boundary.size(); ++i) EXPECT_LT(boundary[i - 1].episode, boundary[i].episode);
+  EXPECT_THROW(index::BuildBoundarySet(*s, dir, forget, forget, {}), Error);
+
+  std::map<std::string, int> retain_texts;
+  for (uint64_t r : retain) retain_texts[index::NormalizeInstruction(s->str(s->episode(r).instruction))]++;
+  auto pairs = index::BuildMismatchPairs(*s, dir, forget, retain, {});
+  ASSERT_EQ(pairs.size(), forget.size());
+  int same = 0;
+  for (const auto& p : pairs) {
+    EXPECT_EQ(fs_set.count(p.retain), 0u);
+    const std::string ft = index::NormalizeInstruction(s->str(s->episode(p.forget).instruction));
+    if (retain_texts.count(ft)) {
+      ++same;
+      EXPECT_EQ(p.reason, "same instruction");
+      EXPECT_EQ(index::NormalizeInstruction(s->str(s->episode(p.retain).instruction)), ft);
+    } else {
+      EXPECT_EQ(p.reason, "closest instruction-scene pair");
+    }
+  }
+  index::MismatchOptions one;
+  one.one_to_one = true;
+  auto unique = index::BuildMismatchPairs(*s, dir, forget, retain, one);
+  std::set<uint64_t> used;
+  for (const auto& p : unique) EXPECT_TRUE(used.insert(p.retain).second) << p.retain;
+  EXPECT_EQ(unique.size(), forget.size());
 }
 
 TEST(Duplicates, SameContentHashIsReported) {

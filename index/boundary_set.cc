@@ -1,0 +1,88 @@
+#include "index/boundary_set.h"
+
+#include <algorithm>
+#include <map>
+#include <random>
+#include <unordered_set>
+
+#include "index/index.h"
+#include "index/pair_scores.h"
+#include "util/error.h"
+
+namespace vlaf::index {
+
+namespace {
+
+std::unordered_set<uint64_t> Disjoint(const std::vector<uint64_t>& forget,
+                                      const std::vector<uint64_t>& retain) {
+  std::unordered_set<uint64_t> f(forget.begin(), forget.end());
+  for (uint64_t r : retain) {
+    if (f.count(r)) Fail("episode {} is both in the forget set and a retain candidate", r);
+  }
+  return f;
+}
+
+}  // namespace
+
+BoundarySet BuildBoundarySet(const store::Store& store,
+                                             const std::filesystem::path& dir,
+                                             const std::vector<uint64_t>& forget,
+                                             const std::vector<uint64_t>& retain,
+                                             const BoundaryOptions& opt) {
+  const std::unordered_set<uint64_t> forget_set = Disjoint(forget, retain);
+  const std::unordered_set<uint64_t> retain_set(retain.begin(), retain.end());
+  PairScores scores(store, dir);
+  BoundarySet out;
+  {
+    std::mt19937_64 rng(opt.seed);
+    std::vector<float> v, ins, tr;
+    for (int i = 0; i < 2000 && retain.size() > 1; ++i) {
+      const uint64_t a = retain[rng() % retain.size()], b = retain[rng() % retain.size()];
+      if (a == b) continue;
+      v.push_back(scores.Visual(a, b));
+      ins.push_back(scores.Instruction(a, b));
+      tr.push_back(scores.Chamfer(a, b));
+    }
+    auto quantile = [](std::vector<float> x, double q) {
+      if (x.empty()) return 0.0f;
+      std::sort(x.begin(), x.end());
+      return x[static_cast<size_t>(q * static_cast<double>(x.size() - 1))];
+    };
+    out.visual_min = opt.visual_min >= 0 ? opt.visual_min : quantile(v, opt.quantile);
+    out.instruction_min = opt.instruction_min >= 0 ? opt.instruction_min : quantile(ins, opt.quantile);
+    out.trajectory_max = opt.trajectory_max >= 0 ? opt.trajectory_max : quantile(tr, (1 - opt.quantile) / 4);
+  }
+  // Best margin over its channel's threshold per candidate; ties keep the first forget partner.
+  std::map<uint64_t, std::pair<float, BoundaryMember>> best;
+  // Asking for k + |forget| neighbours leaves k after the forget episodes are dropped.
+  const int ask = static_cast<int>(std::min<size_t>(store.num_episodes(), opt.k + forget.size()));
+  for (const std::string& channel : opt.channels) {
+    auto nn = Neighbours(dir, channel, forget, ask);
+    for (size_t i = 0; i < forget.size(); ++i) {
+      int kept = 0;
+      for (const Neighbour& n : nn[i]) {
+        if (kept >= opt.k) break;
+        if (forget_set.count(n.episode) || !retain_set.count(n.episode)) continue;
+        ++kept;
+        BoundaryMember m;
+        m.episode = n.episode;
+        m.partner = forget[i];
+        m.channel = channel;
+        m.visual = scores.Visual(forget[i], n.episode);
+        m.instruction = scores.Instruction(forget[i], n.episode);
+        m.trajectory = scores.Chamfer(forget[i], n.episode);
+        float margin;
+        if (channel == "visual") margin = m.visual - out.visual_min;
+        else if (channel == "instruction") margin = m.instruction - out.instruction_min;
+        else margin = out.trajectory_max - m.trajectory;
+        if (margin < 0) continue;
+        auto it = best.find(n.episode);
+        if (it == best.end() || margin > it->second.first) best[n.episode] = {margin, m};
+      }
+    }
+  }
+  for (auto& [e, v] : best) out.members.push_back(v.second);
+  return out;
+}
+
+}  // namespace vlaf::index
