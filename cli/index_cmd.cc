@@ -1,11 +1,15 @@
-// vlaf index embed | build | neighbours | duplicates
+// vlaf index embed | build | neighbours | boundary | mismatch | leaks | duplicates
 #include <fmt/format.h>
 
+#include <fstream>
 #include <iostream>
+#include <set>
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.h"
+#include "index/boundary_set.h"
 #include "index/index.h"
+#include "index/mismatch_pairs.h"
 #include "store/store.h"
 #include "util/error.h"
 
@@ -98,6 +102,88 @@ void AddIndexCommands(CLI::App& app) {
       }
     }
   });
+
+  // Forget ids from a JSON array file; everything else in the store is the retain side.
+  struct SetArgs {
+    std::string store, forget;
+    int k = 10;
+    bool one_to_one = false, json = false;
+  };
+  auto sa = std::make_shared<SetArgs>();
+  auto read_forget = [](const SetArgs& a, const store::Store& s, std::vector<uint64_t>* forget,
+                        std::vector<uint64_t>* retain) {
+    std::ifstream in(a.forget);
+    if (!in) Fail("{}: cannot open", a.forget);
+    nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
+    if (!j.is_array()) Fail("{}: expected a JSON array of episode ids", a.forget);
+    std::set<uint64_t> f;
+    for (const auto& v : j) {
+      if (!v.is_number_unsigned() || v.get<uint64_t>() >= s.num_episodes()) {
+        Fail("{}: {} is not an episode id of {} (0..{})", a.forget, v.dump(), a.store,
+             s.num_episodes() - 1);
+      }
+      f.insert(v.get<uint64_t>());
+    }
+    forget->assign(f.begin(), f.end());
+    for (uint64_t e = 0; e < s.num_episodes(); ++e) {
+      if (!f.count(e)) retain->push_back(e);
+    }
+  };
+  for (const char* name : {"boundary", "mismatch", "leaks"}) {
+    const std::string what = name;
+    CLI::App* cmd = idx->add_subcommand(
+        name, what == "boundary"  ? "The boundary set of a forget set (retain-side near neighbours)"
+              : what == "mismatch" ? "Each forget episode with its nearest retained counterpart"
+                                   : "Copies of forget episodes on the retain side");
+    cmd->add_option("STORE", sa->store, "Store directory")->required()->check(CLI::ExistingDirectory);
+    cmd->add_option("--forget", sa->forget, "JSON array of forget episode ids")
+        ->required()
+        ->check(CLI::ExistingFile);
+    if (what == "boundary") cmd->add_option("-k", sa->k, "Neighbours per channel")->capture_default_str();
+    if (what == "mismatch") cmd->add_flag("--one-to-one", sa->one_to_one, "A retain episode partners one forget episode");
+    cmd->add_flag("--json", sa->json, "Machine-readable output on stdout");
+    cmd->callback([sa, what, read_forget] {
+      auto s = store::Store::Open(sa->store);
+      std::vector<uint64_t> forget, retain;
+      read_forget(*sa, *s, &forget, &retain);
+      const auto dir = index::IndexDirFor(sa->store);
+      nlohmann::json out = nlohmann::json::array();
+      if (what == "boundary") {
+        index::BoundaryOptions opt;
+        opt.k = sa->k;
+        index::BoundarySet b = index::BuildBoundarySet(*s, dir, forget, retain, opt);
+        for (const auto& m : b.members) {
+          out.push_back({{"episode", m.episode}, {"partner", m.partner}, {"channel", m.channel},
+                         {"visual", m.visual}, {"instruction", m.instruction},
+                         {"trajectory", m.trajectory}});
+        }
+        out = {{"members", out},
+               {"thresholds", {{"visual_min", b.visual_min}, {"instruction_min", b.instruction_min},
+                               {"trajectory_max", b.trajectory_max}}}};
+      } else if (what == "mismatch") {
+        index::MismatchOptions opt;
+        opt.one_to_one = sa->one_to_one;
+        for (const auto& p : index::BuildMismatchPairs(*s, dir, forget, retain, opt)) {
+          out.push_back({{"forget", p.forget}, {"retain", p.retain}, {"reason", p.reason},
+                         {"instruction", p.instruction}, {"visual", p.visual},
+                         {"trajectory", p.trajectory}, {"combined", p.combined},
+                         {"forget_instruction", std::string(s->str(s->episode(p.forget).instruction))},
+                         {"retain_instruction", std::string(s->str(s->episode(p.retain).instruction))}});
+        }
+      } else {
+        for (const auto& d : index::FindLeaks(*s, dir, forget, retain)) {
+          out.push_back({{"forget", d.forget}, {"copy", d.copy}, {"why", d.why}});
+        }
+      }
+      if (sa->json) {
+        std::cout << out.dump(2) << "\n";
+        return;
+      }
+      const auto& rows = what == "boundary" ? out["members"] : out;
+      fmt::print("{} {} for {} forget episodes\n", rows.size(), what == "boundary" ? "members" : what == "mismatch" ? "pairs" : "copies", forget.size());
+      for (const auto& r : rows) fmt::print("  {}\n", r.dump());
+    });
+  }
 
   CLI::App* dup = idx->add_subcommand("duplicates", "Episodes with identical actions and images");
   dup->add_option("STORE", a->store, "Store directory")->required()->check(CLI::ExistingDirectory);

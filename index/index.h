@@ -55,4 +55,16 @@ std::vector<std::vector<Neighbour>> Neighbours(const std::filesystem::path& dir,
 // Groups of two or more episodes with the same content hash (same actions and images).
 std::vector<std::vector<uint64_t>> ExactDuplicates(const store::Store& store);
 
+struct Duplicate {
+  uint64_t forget, copy;
+  std::string why;  // "same content hash" or "visual and instruction cosine >= threshold"
+};
+
+// Copies of forget episodes among `retain`: the same content hash, or visual and instruction
+// embeddings both within `cosine` of each other (re-encoded or re-recorded copies). Unlearning
+// one copy while training keeps the other is a leak. Ascending by (forget, copy).
+std::vector<Duplicate> FindLeaks(const store::Store& store, const std::filesystem::path& dir,
+                                 const std::vector<uint64_t>& forget,
+                                 const std::vector<uint64_t>& retain, float cosine = 0.98f);
+
 }  // namespace vlaf::index

@@ -1,7 +1,10 @@
 #include <fmt/format.h>
 
 #include <fstream>
+#include <algorithm>
 #include <map>
+#include <set>
+#include <tuple>
 #include <nlohmann/json.hpp>
 
 #include "index/embedding_file.h"
@@ -154,6 +157,44 @@ std::vector<std::vector<uint64_t>> ExactDuplicates(const store::Store& store) {
   for (auto& [h, group] : by_hash) {
     if (group.size() > 1) out.push_back(std::move(group));
   }
+  return out;
+}
+
+std::vector<Duplicate> FindLeaks(const store::Store& store, const fs::path& dir,
+                                 const std::vector<uint64_t>& forget,
+                                 const std::vector<uint64_t>& retain, float cosine) {
+  std::set<uint64_t> retain_set(retain.begin(), retain.end());
+  std::map<uint64_t, std::vector<uint64_t>> retain_by_hash;
+  for (uint64_t r : retain) retain_by_hash[store.episode(r).content_hash].push_back(r);
+  std::set<std::pair<uint64_t, uint64_t>> seen;
+  std::vector<Duplicate> out;
+  for (uint64_t f : forget) {
+    auto it = retain_by_hash.find(store.episode(f).content_hash);
+    if (it == retain_by_hash.end()) continue;
+    for (uint64_t r : it->second) {
+      if (seen.insert({f, r}).second) out.push_back({f, r, "same content hash"});
+    }
+  }
+  EmbeddingMatrix visual(dir / "visual.emb"), instruction(dir / "instruction.emb");
+  auto cos = [](const EmbeddingMatrix& m, uint64_t a, uint64_t b) {
+    double s = 0;
+    for (int j = 0; j < m.dim(); ++j) s += static_cast<double>(m.row(a)[j]) * m.row(b)[j];
+    return s;
+  };
+  auto near = Neighbours(dir, "visual", forget, 20);
+  for (size_t i = 0; i < forget.size(); ++i) {
+    for (const Neighbour& n : near[i]) {
+      if (!retain_set.count(n.episode) || n.score < cosine) continue;
+      if (cos(instruction, forget[i], n.episode) < cosine) continue;
+      if (seen.insert({forget[i], n.episode}).second) {
+        out.push_back({forget[i], n.episode,
+                       fmt::format("visual and instruction cosine >= {}", cosine)});
+      }
+    }
+  }
+  std::sort(out.begin(), out.end(), [](const Duplicate& a, const Duplicate& b) {
+    return std::tie(a.forget, a.copy) < std::tie(b.forget, b.copy);
+  });
   return out;
 }
 

@@ -41,7 +41,10 @@ TEST(Cli, HelpEverywhereExitsZero) {
   for (const char* args : {"--help", "store --help", "store info --help", "store verify --help",
                            "ingest --help", "ingest rlds --help", "ingest lerobot --help",
                            "synth --help", "synth tabletop --help", "sim --help",
-                           "sim eval --help"}) {
+                           "sim eval --help", "index --help", "index embed --help",
+                           "index build --help", "index neighbours --help",
+                           "index boundary --help", "index mismatch --help",
+                           "index leaks --help", "index duplicates --help"}) {
     SCOPED_TRACE(args);
     Result r = Vlaf(args);
     EXPECT_EQ(r.code, 0) << r.err;
@@ -227,10 +230,32 @@ TEST(Cli, SynthTabletopSimEvalAndIngest) {
   EXPECT_EQ(m["per_slice"]["clean"]["tsr"], 1.0);
   EXPECT_TRUE(fs::exists(tmp.path() / "traces/episode_0001.png"));
   EXPECT_TRUE(fs::exists(tmp.path() / "traces/episode_0001.json"));
+  const fs::path store = tmp.path() / "store";
   Result ingest = Vlaf("ingest rlds " + (data / "tabletop/1.0.0").string() + " --out " +
-                       (tmp.path() / "store").string() + " --json");
+                       store.string() + " --json");
   ASSERT_EQ(ingest.code, 0) << ingest.err;
   EXPECT_EQ(nlohmann::json::parse(ingest.out)["episodes"], 80);
+  // Index stage end to end: embed, build, then a boundary set and mismatch pairs.
+  ASSERT_EQ(Vlaf("index embed " + store.string()).code, 0);
+  Result build = Vlaf("index build " + store.string() + " --json");
+  ASSERT_EQ(build.code, 0) << build.err;
+  EXPECT_EQ(nlohmann::json::parse(build.out)[0]["factory"], "Flat");
+  std::ofstream(tmp.path() / "forget.json") << "[0, 1, 2, 3]";
+  Result boundary = Vlaf("index boundary " + store.string() + " --forget " +
+                         (tmp.path() / "forget.json").string() + " --json");
+  ASSERT_EQ(boundary.code, 0) << boundary.err;
+  for (const auto& m : nlohmann::json::parse(boundary.out)["members"]) {
+    EXPECT_GE(m["episode"].get<int>(), 4);
+  }
+  Result pairs = Vlaf("index mismatch " + store.string() + " --one-to-one --forget " +
+                      (tmp.path() / "forget.json").string() + " --json");
+  ASSERT_EQ(pairs.code, 0) << pairs.err;
+  EXPECT_EQ(nlohmann::json::parse(pairs.out).size(), 4u);
+  std::ofstream(tmp.path() / "bad.json") << "[0, 99999]";
+  Result bad = Vlaf("index boundary " + store.string() + " --forget " +
+                    (tmp.path() / "bad.json").string());
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.err.find("99999 is not an episode id"), std::string::npos) << bad.err;
   EXPECT_EQ(Vlaf("sim eval " + data.string() + " --policy nobody").code, 2);
   EXPECT_EQ(Vlaf("sim eval " + data.string() + " --split nope").code, 1);
 }

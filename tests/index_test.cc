@@ -247,6 +247,48 @@ TEST_F(TabletopIndex, BoundarySetAndMismatchPairs) {
   EXPECT_EQ(unique.size(), forget.size());
 }
 
+TEST_F(TabletopIndex, PlantedCopiesOfForgetEpisodesAreAllReported) {
+  // A second dataset holding the same episodes under another name.
+  const fs::path copy = tmp_->path() / "copy/tabletop_copy/1.0.0";
+  fs::create_directories(copy);
+  for (const auto& e : fs::directory_iterator(tmp_->path() / "data/tabletop/1.0.0")) {
+    std::string name = e.path().filename().string();
+    if (name.rfind("tabletop-", 0) == 0) name = "tabletop_copy-" + name.substr(9);
+    fs::copy_file(e.path(), copy / name);
+  }
+  {
+    std::ifstream in(copy / "dataset_info.json");
+    auto info = nlohmann::json::parse(in);
+    info["name"] = "tabletop_copy";
+    std::ofstream(copy / "dataset_info.json") << info.dump();
+  }
+  const fs::path dup = tmp_->path() / "dup";
+  {
+    auto base = store::Store::Open(tmp_->path() / "store");
+    store::StoreWriter w(dup, base.get());
+    ingest::RldsOptions r;
+    r.dir = copy;
+    r.config_dir = fs::path(VLAF_SOURCE_DIR) / "configs";
+    ingest::IngestRlds(r, &w);  // no config: inferred
+    w.Commit();
+  }
+  auto s = store::Store::Open(dup);
+  ASSERT_EQ(s->num_episodes(), 240u);
+  const fs::path dir = index::IndexDirFor(dup);
+  index::EmbedStore(*s, dir, {});
+  index::BuildIndexes(dir, "");
+  EXPECT_EQ(index::ExactDuplicates(*s).size(), 120u);
+  std::vector<uint64_t> forget, retain;
+  for (uint64_t e = 0; e < 240; ++e) {
+    const bool blue = nlohmann::json::parse(s->episode_metadata(e))["concept"].get<bool>();
+    (e < 120 && blue ? forget : retain).push_back(e);
+  }
+  auto leaks = index::FindLeaks(*s, dir, forget, retain);
+  std::set<std::pair<uint64_t, uint64_t>> found;
+  for (const auto& d : leaks) found.insert({d.forget, d.copy});
+  for (uint64_t f : forget) EXPECT_TRUE(found.count({f, f + 120})) << "copy of " << f << " missed";
+}
+
 TEST(Duplicates, SameContentHashIsReported) {
   testing::TempDir tmp;
   std::mt19937_64 rng(1);
