@@ -12,6 +12,8 @@
 #include "ingest/dataset_config.h"
 #include "ingest/image_codec.h"
 #include "ingest/example.pb.h"
+
+#include <google/protobuf/stubs/logging.h>
 #include "ingest/decoded_batch.h"
 #include "ingest/ingest.h"
 #include "ingest/tfds_features.h"
@@ -366,6 +368,14 @@ store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
 }  // namespace
 
 IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
+  // A corrupt record makes protobuf log to stderr on its own; our error already names the
+  // file and record, so its lines are only noise.
+  static const bool quiet = [] {
+    google::protobuf::SetLogHandler([](google::protobuf::LogLevel, const char*, int,
+                                       const std::string&) {});
+    return true;
+  }();
+  (void)quiet;
   std::string name, version;
   std::vector<Shard> shards = ListShards(opt.dir, opt.split, &name, &version);
   std::vector<FeatureLeaf> leaves = ParseFeaturesJson(opt.dir / "features.json");
