@@ -17,6 +17,10 @@ build/vlaf ingest rlds "$out/tabletop/tabletop/1.0.0" --append --out "$out/store
 echo "== sim eval: the scripted expert and a random policy, closed loop on the test split" >&2
 build/vlaf sim eval "$out/tabletop" --policy expert --traces "$out/traces" --trace-count 4
 build/vlaf sim eval "$out/tabletop" --policy random
+echo "== index: embed and index every episode, then the neighbours of the first tabletop one" >&2
+build/vlaf index embed "$out/store"
+build/vlaf index build "$out/store"
+build/vlaf index neighbours "$out/store" --episode 231 --channel visual -k 5
 echo "== store verify" >&2
 build/vlaf store verify "$out/store"
 echo "== store info" >&2
