@@ -9,6 +9,7 @@
 #include <zlib.h>
 #include <zstd.h>
 
+#include <algorithm>
 #include <cstring>
 
 #include "ingest/parquet_delta.h"
@@ -352,6 +353,28 @@ struct ParquetFile::Impl {
     Column col;
     col.leaf = &leaf;
     const std::string name = fmt::format("{}", fmt::join(leaf.path, "."));
+    // Reserving up front saves the repeated regrowth of the value vectors (a third of the time
+    // on the pusht table). The footer is untrusted, so the hint is capped by the file size.
+    {
+      uint64_t values = 0;
+      for (const auto& rg : meta.row_groups) {
+        if (leaf.column < rg.columns.size() && rg.columns[leaf.column].meta_data.num_values > 0) {
+          values += static_cast<uint64_t>(rg.columns[leaf.column].meta_data.num_values);
+        }
+      }
+      const size_t hint = static_cast<size_t>(std::min<uint64_t>(values, file.size()));
+      col.valid.reserve(hint);
+      if (leaf.type == PhysicalType::kFloat || leaf.type == PhysicalType::kDouble) {
+        col.reals.reserve(hint);
+      } else if (leaf.type == PhysicalType::kBoolean || leaf.type == PhysicalType::kInt32 ||
+                 leaf.type == PhysicalType::kInt64) {
+        col.ints.reserve(hint);
+      }
+      const size_t rows = static_cast<size_t>(
+          std::min<uint64_t>(static_cast<uint64_t>(std::max<int64_t>(meta.num_rows, 0)), hint + 1));
+      col.row_null.reserve(rows);
+      col.offsets.reserve(rows + 1);
+    }
     for (size_t g = 0; g < meta.row_groups.size(); ++g) {
       const pf::RowGroup& rg = meta.row_groups[g];
       const std::string where = fmt::format("{}: column {} row group {}", Where(), name, g);
