@@ -29,7 +29,7 @@ include_directories(${CMAKE_SOURCE_DIR})
 option(VLAF_FUZZ "Build the libFuzzer targets in fuzz/ (clang)" OFF)
 if(VLAF_FUZZ)
   # Instrument the libraries too, so the fuzzer sees coverage and sanitizers see the readers.
-  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -g)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all -g)
   add_link_options(-fsanitize=address,undefined)
 endif()
 

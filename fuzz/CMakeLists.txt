@@ -4,7 +4,7 @@
 foreach(target tfrecord_fuzz example_fuzz parquet_fuzz)
   add_executable(${target} ${target}.cc)
   target_link_libraries(${target} PRIVATE vlaf_ingest)
-  target_compile_options(${target} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_compile_options(${target} PRIVATE -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all)
   target_link_options(${target} PRIVATE -fsanitize=fuzzer,address,undefined)
   target_compile_definitions(${target} PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 endforeach()

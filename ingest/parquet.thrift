@@ -1,7 +1,9 @@
 // The subset of Apache Parquet's parquet.thrift (github.com/apache/parquet-format) that a reader
 // of the footer and page headers needs. Field ids and enum values must match the specification;
 // fields left out (logical types, column indexes, bloom filters, encryption) are skipped by the
-// Thrift compact protocol when present.
+// Thrift compact protocol when present. Enum-valued fields are declared i32 (the same on the
+// wire): a damaged file can hold any number there, and a C++ enum holding a value outside its
+// range is undefined behaviour; the reader checks them against the enums below.
 namespace cpp vlaf.parquet_format
 
 enum Type {
@@ -31,14 +33,14 @@ enum PageType { DATA_PAGE = 0, INDEX_PAGE = 1, DICTIONARY_PAGE = 2, DATA_PAGE_V2
 
 struct DataPageHeader {
   1: required i32 num_values
-  2: required Encoding encoding
-  3: required Encoding definition_level_encoding
-  4: required Encoding repetition_level_encoding
+  2: required i32 encoding                      // Encoding
+  3: required i32 definition_level_encoding     // Encoding
+  4: required i32 repetition_level_encoding     // Encoding
 }
 
 struct DictionaryPageHeader {
   1: required i32 num_values
-  2: required Encoding encoding
+  2: required i32 encoding  // Encoding
   3: optional bool is_sorted
 }
 
@@ -46,14 +48,14 @@ struct DataPageHeaderV2 {
   1: required i32 num_values
   2: required i32 num_nulls
   3: required i32 num_rows
-  4: required Encoding encoding
+  4: required i32 encoding  // Encoding
   5: required i32 definition_levels_byte_length
   6: required i32 repetition_levels_byte_length
   7: optional bool is_compressed = true
 }
 
 struct PageHeader {
-  1: required PageType type
+  1: required i32 type              // PageType
   2: required i32 uncompressed_page_size
   3: required i32 compressed_page_size
   4: optional i32 crc
@@ -68,19 +70,19 @@ struct KeyValue {
 }
 
 struct SchemaElement {
-  1: optional Type type
+  1: optional i32 type                      // Type
   2: optional i32 type_length
-  3: optional FieldRepetitionType repetition_type
+  3: optional i32 repetition_type           // FieldRepetitionType
   4: required string name
   5: optional i32 num_children
-  6: optional ConvertedType converted_type
+  6: optional i32 converted_type            // ConvertedType
 }
 
 struct ColumnMetaData {
-  1: required Type type
-  2: required list<Encoding> encodings
+  1: required i32 type                      // Type
+  2: required list<i32> encodings            // Encoding
   3: required list<string> path_in_schema
-  4: required CompressionCodec codec
+  4: required i32 codec                     // CompressionCodec
   5: required i64 num_values
   6: required i64 total_uncompressed_size
   7: required i64 total_compressed_size

@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <map>
 
 #include "ingest/parquet_delta.h"
 #include "ingest/parquet_rle.h"
@@ -46,7 +47,7 @@ size_t ReadThrift(const uint8_t* data, size_t size, T* out, const std::string& w
   return size - buffer->available_read();
 }
 
-PhysicalType ToPhysical(pf::Type::type t, const std::string& what) {
+PhysicalType ToPhysical(int32_t t, const std::string& what) {
   switch (t) {
     case pf::Type::BOOLEAN: return PhysicalType::kBoolean;
     case pf::Type::INT32: return PhysicalType::kInt32;
@@ -57,7 +58,13 @@ PhysicalType ToPhysical(pf::Type::type t, const std::string& what) {
     case pf::Type::BYTE_ARRAY: return PhysicalType::kByteArray;
     case pf::Type::FIXED_LEN_BYTE_ARRAY: return PhysicalType::kFixedLenByteArray;
   }
-  Fail("{}: unknown physical type {}", what, static_cast<int>(t));
+  Fail("{}: unknown physical type {}", what, t);
+}
+
+// The name of an enum-valued field's value, or its number when it is none of the enum's.
+std::string NameOf(const std::map<int, const char*>& names, int32_t v) {
+  auto it = names.find(v);
+  return it == names.end() ? std::to_string(v) : it->second;
 }
 
 // Decoded values of one page or dictionary, in the Column's storage.
@@ -149,8 +156,12 @@ struct ParquetFile::Impl {
     if (i >= meta.schema.size()) Fail("{}: schema ends early", Where());
     const pf::SchemaElement& e = meta.schema[i];
     path.push_back(e.name);
-    auto repetition = e.__isset.repetition_type ? e.repetition_type
-                                                : pf::FieldRepetitionType::REQUIRED;
+    const int32_t repetition = e.__isset.repetition_type ? e.repetition_type
+                                                         : pf::FieldRepetitionType::REQUIRED;
+    if (repetition < pf::FieldRepetitionType::REQUIRED ||
+        repetition > pf::FieldRepetitionType::REPEATED) {
+      Fail("{}: schema element {} has repetition type {}", Where(), e.name, repetition);
+    }
     if (repetition != pf::FieldRepetitionType::REQUIRED) ++def;
     if (repetition == pf::FieldRepetitionType::REPEATED) {
       ++rep;
@@ -179,7 +190,7 @@ struct ParquetFile::Impl {
     return i + 1;
   }
 
-  std::string Decompress(pf::CompressionCodec::type codec, const uint8_t* p, size_t n,
+  std::string Decompress(int32_t codec, const uint8_t* p, size_t n,
                          size_t expected, const std::string& what) const {
     std::string out;
     switch (codec) {
@@ -223,12 +234,12 @@ struct ParquetFile::Impl {
       }
       default:
         Fail("{}: compression codec {} is not supported (SNAPPY, GZIP, ZSTD or none)", what,
-             pf::to_string(codec));
+             NameOf(pf::_CompressionCodec_VALUES_TO_NAMES, codec));
     }
   }
 
   // Decodes `n` values in `encoding` (dictionary indices resolve through `dict`).
-  void DecodeValues(const Leaf& leaf, pf::Encoding::type encoding, const uint8_t* p, size_t size,
+  void DecodeValues(const Leaf& leaf, int32_t encoding, const uint8_t* p, size_t size,
                     size_t n, const Values* dict, Values* out, const std::string& what) const {
     switch (encoding) {
       case pf::Encoding::PLAIN:
@@ -270,7 +281,8 @@ struct ParquetFile::Impl {
       case pf::Encoding::DELTA_LENGTH_BYTE_ARRAY:
       case pf::Encoding::DELTA_BYTE_ARRAY:
         if (leaf.type != PhysicalType::kByteArray && leaf.type != PhysicalType::kFixedLenByteArray) {
-          Fail("{}: {} on a non-byte-array column", what, pf::to_string(encoding));
+          Fail("{}: {} on a non-byte-array column", what,
+               NameOf(pf::_Encoding_VALUES_TO_NAMES, encoding));
         }
         if (encoding == pf::Encoding::DELTA_BYTE_ARRAY) {
           DecodeDeltaByteArray({p, size}, n, &out->bytes, what);
@@ -279,20 +291,22 @@ struct ParquetFile::Impl {
         }
         return;
       default:
-        Fail("{}: value encoding {} is not supported", what, pf::to_string(encoding));
+        Fail("{}: value encoding {} is not supported", what,
+             NameOf(pf::_Encoding_VALUES_TO_NAMES, encoding));
     }
   }
 
   // Reads `n` levels stored with a 4-byte length prefix (DATA_PAGE v1); advances *pos.
   void ReadV1Levels(const std::string& page, size_t* pos, int max_level, size_t n,
-                    pf::Encoding::type enc, std::vector<uint32_t>* out,
+                    int32_t enc, std::vector<uint32_t>* out,
                     const std::string& what) const {
     if (max_level == 0) {
       out->assign(n, 0);
       return;
     }
     if (enc != pf::Encoding::RLE) {
-      Fail("{}: level encoding {} is not supported (RLE only)", what, pf::to_string(enc));
+      Fail("{}: level encoding {} is not supported (RLE only)", what,
+           NameOf(pf::_Encoding_VALUES_TO_NAMES, enc));
     }
     if (page.size() - *pos < 4) Fail("{}: levels are truncated", what);
     uint32_t len;
