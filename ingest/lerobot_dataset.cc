@@ -7,6 +7,7 @@
 #include "ingest/parquet_reader.h"
 #include "ingest/path_template.h"
 #include "util/error.h"
+#include "util/json_field.h"
 #include "util/utf8.h"
 
 namespace vlaf::ingest {
@@ -56,16 +57,6 @@ std::vector<json> ReadJsonLines(const fs::path& p) {
   return out;
 }
 
-template <typename T>
-T Field(const json& j, const char* key, const std::string& where) {
-  auto it = j.find(key);
-  if (it == j.end()) Fail("{}: missing \"{}\"", where, key);
-  try {
-    return it->get<T>();
-  } catch (const json::exception& e) {
-    Fail("{}: \"{}\": {}", where, key, e.what());
-  }
-}
 
 std::vector<fs::path> SortedParquets(const fs::path& dir) {
   std::vector<fs::path> out;
@@ -84,7 +75,7 @@ void ReadTasks(LerobotDataset* d) {
     int line = 0;
     for (const json& j : ReadJsonLines(jsonl)) {
       std::string where = fmt::format("{} entry {}", jsonl.string(), line++);
-      d->tasks[Field<int64_t>(j, "task_index", where)] = Field<std::string>(j, "task", where);
+      d->tasks[JsonField<int64_t>(j, "task_index", where)] = JsonField<std::string>(j, "task", where);
     }
   } else if (fs::exists(parquet)) {
     parquet::ParquetFile f(parquet);
@@ -109,7 +100,7 @@ void ReadTasks(LerobotDataset* d) {
 
 void ReadEpisodesV2(const json& info, LerobotDataset* d) {
   fs::path p = d->dir / "meta/episodes.jsonl";
-  const std::string data_path = Field<std::string>(info, "data_path", "info.json");
+  const std::string data_path = JsonField<std::string>(info, "data_path", "info.json");
   const std::string video_path = info.value("video_path", json()).is_string()
                                      ? info["video_path"].get<std::string>() : "";
   const int64_t chunks_size = info.value("chunks_size", 1000);
@@ -117,9 +108,9 @@ void ReadEpisodesV2(const json& info, LerobotDataset* d) {
   for (const json& j : ReadJsonLines(p)) {
     std::string where = fmt::format("{} entry {}", p.string(), line++);
     LerobotEpisode e;
-    e.index = Field<int64_t>(j, "episode_index", where);
-    e.length = Field<int64_t>(j, "length", where);
-    e.tasks = Field<std::vector<std::string>>(j, "tasks", where);
+    e.index = JsonField<int64_t>(j, "episode_index", where);
+    e.length = JsonField<int64_t>(j, "length", where);
+    e.tasks = JsonField<std::vector<std::string>>(j, "tasks", where);
     const int64_t chunk = e.index / chunks_size;
     e.data_file = d->dir / FormatPathTemplate(data_path, {},
                                               {{"episode_chunk", chunk}, {"episode_index", e.index}});
@@ -144,7 +135,7 @@ int64_t IntAt(const parquet::ParquetFile& f, const std::string& col, size_t row,
 }
 
 void ReadEpisodesV3(const json& info, LerobotDataset* d) {
-  const std::string data_path = Field<std::string>(info, "data_path", "info.json");
+  const std::string data_path = JsonField<std::string>(info, "data_path", "info.json");
   const std::string video_path = info.value("video_path", json()).is_string()
                                      ? info["video_path"].get<std::string>() : "";
   std::vector<fs::path> files = SortedParquets(d->dir / "meta/episodes");
@@ -228,21 +219,21 @@ LerobotDataset ReadLerobotDataset(const fs::path& dir) {
   fs::path info_path = dir / "meta/info.json";
   json info = ReadJson(info_path);
   const std::string where = info_path.string();
-  d.version = Field<std::string>(info, "codebase_version", where);
+  d.version = JsonField<std::string>(info, "codebase_version", where);
   if (d.version != "v2.0" && d.version != "v2.1" && d.version != "v3.0") {
     Fail("{}: codebase_version {} is not supported (v2.0, v2.1, v3.0)", where, d.version);
   }
-  d.fps = Field<double>(info, "fps", where);
+  d.fps = JsonField<double>(info, "fps", where);
   if (!(d.fps > 0)) Fail("{}: fps must be positive", where);
   d.total_episodes = info.value("total_episodes", int64_t{-1});
   d.total_frames = info.value("total_frames", int64_t{-1});
-  const json features = Field<json>(info, "features", where);
+  const json features = JsonField<json>(info, "features", where);
   for (const auto& [key, f] : features.items()) {
     LerobotFeature feat;
     feat.key = key;
     std::string fw = where + ": feature " + key;
-    feat.dtype = Field<std::string>(f, "dtype", fw);
-    feat.shape = Field<std::vector<int64_t>>(f, "shape", fw);
+    feat.dtype = JsonField<std::string>(f, "dtype", fw);
+    feat.shape = JsonField<std::vector<int64_t>>(f, "shape", fw);
     if (f.contains("names")) FlattenNames(f["names"], &feat.names);
     if (feat.is_camera() && feat.shape.size() != 3) Fail("{}: camera shape is not 3-D", fw);
     d.features.push_back(std::move(feat));

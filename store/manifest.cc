@@ -3,6 +3,7 @@
 #include <nlohmann/json.hpp>
 
 #include "util/error.h"
+#include "util/json_field.h"
 #include "util/hash.h"
 
 namespace vlaf::store {
@@ -54,29 +55,19 @@ json CameraToJson(const CameraSpec& c) {
               {"channels", c.channels}, {"codec", c.codec}};
 }
 
-template <typename T>
-T Get(const json& j, const char* key, const std::string& origin) {
-  auto it = j.find(key);
-  if (it == j.end()) Fail("{}: manifest is missing \"{}\"", origin, key);
-  try {
-    return it->get<T>();
-  } catch (const json::exception& e) {
-    Fail("{}: manifest key \"{}\" has the wrong type: {}", origin, key, e.what());
-  }
-}
 
 CameraSpec CameraFromJson(const json& j, const std::string& origin) {
   CameraSpec c;
-  c.name = Get<std::string>(j, "name", origin);
-  c.height = Get<int>(j, "height", origin);
-  c.width = Get<int>(j, "width", origin);
-  c.channels = Get<int>(j, "channels", origin);
-  c.codec = Get<std::string>(j, "codec", origin);
+  c.name = JsonField<std::string>(j, "name", origin);
+  c.height = JsonField<int>(j, "height", origin);
+  c.width = JsonField<int>(j, "width", origin);
+  c.channels = JsonField<int>(j, "channels", origin);
+  c.codec = JsonField<std::string>(j, "codec", origin);
   return c;
 }
 
 uint64_t HexFromJson(const json& j, const char* key, const std::string& origin) {
-  std::string hex = Get<std::string>(j, key, origin);
+  std::string hex = JsonField<std::string>(j, key, origin);
   if (hex.size() != 16 || hex.find_first_not_of("0123456789abcdef") != std::string::npos) {
     Fail("{}: manifest key \"{}\" is not a 16-digit hex hash: \"{}\"", origin, key, hex);
   }
@@ -85,13 +76,13 @@ uint64_t HexFromJson(const json& j, const char* key, const std::string& origin) 
 
 DimStats StatsFromJson(const json& j, const std::string& origin) {
   DimStats s;
-  s.count = Get<std::vector<uint64_t>>(j, "count", origin);
-  s.min = Get<std::vector<double>>(j, "min", origin);
-  s.max = Get<std::vector<double>>(j, "max", origin);
-  s.mean = Get<std::vector<double>>(j, "mean", origin);
-  s.std = Get<std::vector<double>>(j, "std", origin);
-  s.q01 = Get<std::vector<double>>(j, "q01", origin);
-  s.q99 = Get<std::vector<double>>(j, "q99", origin);
+  s.count = JsonField<std::vector<uint64_t>>(j, "count", origin);
+  s.min = JsonField<std::vector<double>>(j, "min", origin);
+  s.max = JsonField<std::vector<double>>(j, "max", origin);
+  s.mean = JsonField<std::vector<double>>(j, "mean", origin);
+  s.std = JsonField<std::vector<double>>(j, "std", origin);
+  s.q01 = JsonField<std::vector<double>>(j, "q01", origin);
+  s.q99 = JsonField<std::vector<double>>(j, "q99", origin);
   return s;
 }
 
@@ -160,50 +151,50 @@ Manifest ManifestFromJson(const json& j, const std::string& origin) {
     Fail("{}: not a vlaforget store manifest (\"format\" is not \"vlaforget-store\")", origin);
   }
   Manifest m;
-  m.format_version = Get<int>(j, "format_version", origin);
+  m.format_version = JsonField<int>(j, "format_version", origin);
   if (m.format_version != kFormatVersion) {
     Fail("{}: store format version {} is not supported (this build reads {})", origin,
          m.format_version, kFormatVersion);
   }
   m.content_hash = HexFromJson(j, "content_hash", origin);
-  const json schema = Get<json>(j, "schema", origin);
-  m.schema.action_names = Get<std::vector<std::string>>(schema, "action_names", origin);
-  m.schema.state_names = Get<std::vector<std::string>>(schema, "state_names", origin);
-  for (const auto& c : Get<json>(schema, "cameras", origin)) {
+  const json schema = JsonField<json>(j, "schema", origin);
+  m.schema.action_names = JsonField<std::vector<std::string>>(schema, "action_names", origin);
+  m.schema.state_names = JsonField<std::vector<std::string>>(schema, "state_names", origin);
+  for (const auto& c : JsonField<json>(schema, "cameras", origin)) {
     m.schema.cameras.push_back(CameraFromJson(c, origin));
   }
-  for (const auto& d : Get<json>(j, "datasets", origin)) {
+  for (const auto& d : JsonField<json>(j, "datasets", origin)) {
     DatasetInfo info;
-    info.spec.name = Get<std::string>(d, "name", origin);
-    info.spec.source_format = Get<std::string>(d, "source_format", origin);
-    info.spec.source_version = Get<std::string>(d, "source_version", origin);
-    info.spec.source_path = Get<std::string>(d, "source_path", origin);
-    info.spec.fps = Get<double>(d, "fps", origin);
-    info.spec.action_names = Get<std::vector<std::string>>(d, "action_names", origin);
-    info.spec.state_names = Get<std::vector<std::string>>(d, "state_names", origin);
-    for (const auto& c : Get<json>(d, "cameras", origin)) {
+    info.spec.name = JsonField<std::string>(d, "name", origin);
+    info.spec.source_format = JsonField<std::string>(d, "source_format", origin);
+    info.spec.source_version = JsonField<std::string>(d, "source_version", origin);
+    info.spec.source_path = JsonField<std::string>(d, "source_path", origin);
+    info.spec.fps = JsonField<double>(d, "fps", origin);
+    info.spec.action_names = JsonField<std::vector<std::string>>(d, "action_names", origin);
+    info.spec.state_names = JsonField<std::vector<std::string>>(d, "state_names", origin);
+    for (const auto& c : JsonField<json>(d, "cameras", origin)) {
       info.spec.cameras.push_back(CameraFromJson(c, origin));
     }
-    info.episodes = Get<uint64_t>(d, "episodes", origin);
-    info.frames = Get<uint64_t>(d, "frames", origin);
-    info.skipped = Get<std::vector<std::string>>(d, "skipped", origin);
-    const json& stats = Get<json>(d, "stats", origin);
-    info.action_stats = StatsFromJson(Get<json>(stats, "action", origin), origin);
-    info.state_stats = StatsFromJson(Get<json>(stats, "state", origin), origin);
+    info.episodes = JsonField<uint64_t>(d, "episodes", origin);
+    info.frames = JsonField<uint64_t>(d, "frames", origin);
+    info.skipped = JsonField<std::vector<std::string>>(d, "skipped", origin);
+    const json& stats = JsonField<json>(d, "stats", origin);
+    info.action_stats = StatsFromJson(JsonField<json>(stats, "action", origin), origin);
+    info.state_stats = StatsFromJson(JsonField<json>(stats, "state", origin), origin);
     m.datasets.push_back(std::move(info));
   }
-  const json& counts = Get<json>(j, "counts", origin);
-  m.num_episodes = Get<uint64_t>(counts, "episodes", origin);
-  m.num_frames = Get<uint64_t>(counts, "frames", origin);
-  m.num_strings = Get<uint32_t>(counts, "strings", origin);
-  m.image_bytes = Get<uint64_t>(counts, "image_bytes", origin);
-  const json& stats = Get<json>(j, "stats", origin);
-  m.action_stats = StatsFromJson(Get<json>(stats, "action", origin), origin);
-  m.state_stats = StatsFromJson(Get<json>(stats, "state", origin), origin);
-  for (const auto& f : Get<json>(j, "files", origin)) {
+  const json& counts = JsonField<json>(j, "counts", origin);
+  m.num_episodes = JsonField<uint64_t>(counts, "episodes", origin);
+  m.num_frames = JsonField<uint64_t>(counts, "frames", origin);
+  m.num_strings = JsonField<uint32_t>(counts, "strings", origin);
+  m.image_bytes = JsonField<uint64_t>(counts, "image_bytes", origin);
+  const json& stats = JsonField<json>(j, "stats", origin);
+  m.action_stats = StatsFromJson(JsonField<json>(stats, "action", origin), origin);
+  m.state_stats = StatsFromJson(JsonField<json>(stats, "state", origin), origin);
+  for (const auto& f : JsonField<json>(j, "files", origin)) {
     FileEntry e;
-    e.name = Get<std::string>(f, "name", origin);
-    e.bytes = Get<uint64_t>(f, "bytes", origin);
+    e.name = JsonField<std::string>(f, "name", origin);
+    e.bytes = JsonField<uint64_t>(f, "bytes", origin);
     e.xxh64 = HexFromJson(f, "xxh64", origin);
     m.files.push_back(std::move(e));
   }
