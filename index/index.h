@@ -32,6 +32,10 @@ struct EmbedOptions {
 void EmbedStore(const store::Store& store, const std::filesystem::path& dir,
                 const EmbedOptions& options);
 
+// Throws Error unless `dir` holds a complete embedding of this very store (embed.json's content
+// hash), so a killed or stale embed is never silently used.
+void CheckEmbeddings(const store::Store& store, const std::filesystem::path& dir);
+
 struct BuiltIndex {
   std::string channel, factory;
   size_t rows = 0, added = 0;  // added < rows: the existing index was extended, not rebuilt

@@ -31,6 +31,9 @@ fs::path IndexDirFor(const fs::path& store_dir) {
 
 void EmbedStore(const store::Store& store, const fs::path& dir, const EmbedOptions& opt) {
   fs::create_directories(dir);
+  // embed.json goes first and comes back last: a run killed half-way leaves no embed.json, and
+  // CheckEmbeddings() refuses the mix of old and new files.
+  fs::remove(dir / "embed.json");
   const size_t n = store.num_episodes();
   VisualEmbeddings v = EmbedVisual(store, opt.visual_dim);
   WriteEmbeddings(dir / "visual.emb", "visual", n, v.dim, v.episodes.data());
@@ -74,7 +77,21 @@ Metric MetricOf(const std::string& channel) {
 
 }  // namespace
 
+void CheckEmbeddings(const store::Store& store, const fs::path& dir) {
+  std::ifstream in(dir / "embed.json");
+  json meta = json::parse(in, nullptr, false);
+  const std::string want = fmt::format("{:016x}", store.manifest().content_hash);
+  if (!in || meta.is_discarded() || meta.value("store_content_hash", "") != want) {
+    Fail("{}: embeddings are missing, incomplete or from another version of {}; run vlaf index "
+         "embed",
+         dir.string(), store.dir().string());
+  }
+}
+
 std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const std::string& factory) {
+  if (!fs::exists(dir / "embed.json")) {
+    Fail("{}: no complete embeddings (embed.json missing); run vlaf index embed", dir.string());
+  }
   std::vector<BuiltIndex> out;
   for (const char* channel : kChannels) {
     const fs::path emb_path = dir / (std::string(channel) + ".emb");
@@ -175,6 +192,7 @@ std::vector<Duplicate> FindLeaks(const store::Store& store, const fs::path& dir,
       if (seen.insert({f, r}).second) out.push_back({f, r, "same content hash"});
     }
   }
+  CheckEmbeddings(store, dir);
   EmbeddingMatrix visual(dir / "visual.emb"), instruction(dir / "instruction.emb");
   auto cos = [](const EmbeddingMatrix& m, uint64_t a, uint64_t b) {
     double s = 0;

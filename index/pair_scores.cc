@@ -1,12 +1,13 @@
 #include "index/pair_scores.h"
 
+#include "index/index.h"
 #include "index/trajectory_embedding.h"
 #include "util/error.h"
 
 namespace vlaf::index {
 
 PairScores::PairScores(const store::Store& store, const std::filesystem::path& dir)
-    : visual_(dir / "visual.emb") {
+    : visual_((CheckEmbeddings(store, dir), dir / "visual.emb")) {
   if (visual_.rows() != store.num_episodes()) {
     Fail("{}: embeddings cover {} episodes, the store has {}; run vlaf index embed",
          dir.string(), visual_.rows(), store.num_episodes());

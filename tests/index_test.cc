@@ -222,6 +222,15 @@ TEST_F(TabletopIndex, BoundarySetAndMismatchPairs) {
   EXPECT_GT(near, 1.5 * random) << boundary.size() << " members";
   for (size_t i = 1; i < boundary.size(); ++i) EXPECT_LT(boundary[i - 1].episode, boundary[i].episode);
   EXPECT_THROW(index::BuildBoundarySet(*s, dir, forget, forget, {}), Error);
+  // Embeddings of another store version (or a killed embed) are refused, not used.
+  {
+    auto other = store::Store::Open(tmp_->path() / "store");
+    fs::path stale = tmp_->path() / "stale.index";
+    fs::copy(dir, stale, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
+    fs::remove(stale / "embed.json");
+    EXPECT_THROW(index::BuildMismatchPairs(*other, stale, forget, retain, {}), Error);
+    EXPECT_THROW(index::BuildIndexes(stale, ""), Error);
+  }
 
   std::map<std::string, int> retain_texts;
   for (uint64_t r : retain) retain_texts[index::NormalizeInstruction(s->str(s->episode(r).instruction))]++;
