@@ -39,6 +39,7 @@ add_subdirectory(store)
 add_subdirectory(ingest)
 add_subdirectory(sim)
 add_subdirectory(index)
+add_subdirectory(splits)
 add_subdirectory(cli)
 
 include(CTest)

@@ -10,5 +10,6 @@ void AddStoreCommands(CLI::App& app);
 void AddIngestCommands(CLI::App& app);
 void AddSimCommands(CLI::App& app);
 void AddIndexCommands(CLI::App& app);
+void AddSplitsCommands(CLI::App& app);
 
 }  // namespace vlaf::cli

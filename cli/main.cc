@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   vlaf::cli::AddStoreCommands(app);
   vlaf::cli::AddSimCommands(app);
   vlaf::cli::AddIndexCommands(app);
+  vlaf::cli::AddSplitsCommands(app);
 
   try {
     app.parse(argc, argv);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <map>
 #include <random>
+#include <set>
 #include <unordered_set>
 
 #include "index/index.h"
@@ -34,11 +35,19 @@ BoundarySet BuildBoundarySet(const store::Store& store,
   PairScores scores(store, dir);
   BoundarySet out;
   {
+    // Reference pairs: a forget episode and a retain episode of one of the forget set's
+    // datasets. In a store mixing datasets, pairs across datasets are far apart on every
+    // channel and would make any same-dataset episode look near.
+    std::set<uint32_t> forget_datasets;
+    for (uint64_t f : forget) forget_datasets.insert(store.episode(f).dataset);
+    std::vector<uint64_t> pool;
+    for (uint64_t r : retain) {
+      if (forget_datasets.count(store.episode(r).dataset)) pool.push_back(r);
+    }
     std::mt19937_64 rng(opt.seed);
     std::vector<float> v, ins, tr;
-    for (int i = 0; i < 2000 && retain.size() > 1; ++i) {
-      const uint64_t a = retain[rng() % retain.size()], b = retain[rng() % retain.size()];
-      if (a == b) continue;
+    for (int i = 0; i < 2000 && !pool.empty() && !forget.empty(); ++i) {
+      const uint64_t a = forget[rng() % forget.size()], b = pool[rng() % pool.size()];
       v.push_back(scores.Visual(a, b));
       ins.push_back(scores.Instruction(a, b));
       tr.push_back(scores.Chamfer(a, b));

@@ -14,10 +14,12 @@ namespace vlaf::index {
 
 // A candidate joins when it is among the k nearest of a forget episode on a channel and closer
 // than that channel's threshold. Thresholds default to the `quantile` of the channel's score
-// over random retain pairs (so a member is closer than, say, 98% of random pairs): scores mean
-// different things in different stores; a fixed value (>= 0) overrides. The trajectory
-// threshold takes the stricter (1 - quantile) / 4 tail of Chamfer distances, because where
-// most motions look alike (every tabletop pick descends and lifts) motion alone says little.
+// over random reference pairs (a forget episode and a retain episode of one of the forget set's
+// datasets), so a member is closer to its partner than, say, 98% of same-dataset episodes are to
+// a forget episode: scores mean different things in different stores; a fixed value (>= 0)
+// overrides. The trajectory threshold takes the stricter (1 - quantile) / 4 tail of Chamfer
+// distances, because where most motions look alike (every tabletop pick descends and lifts)
+// motion alone says little.
 struct BoundaryOptions {
   int k = 10;
   double quantile = 0.98;
@@ -25,7 +27,7 @@ struct BoundaryOptions {
   float instruction_min = -1;   // cosine of TF-IDF vectors; < 0: from the quantile
   float trajectory_max = -1;    // symmetric Chamfer distance of z-scored paths; < 0: quantile
   std::vector<std::string> channels = {"visual", "instruction", "trajectory"};
-  uint64_t seed = 0;            // for the random pairs
+  uint64_t seed = 0;            // for the reference pairs
 };
 
 struct BoundaryMember {

@@ -44,7 +44,13 @@ std::vector<MismatchPair> BuildMismatchPairs(const store::Store& store,
   // Ranked candidates per forget episode: same-instruction ones (by combined score) first,
   // else the union of the instruction and visual neighbours.
   std::vector<std::vector<MismatchPair>> ranked(forget.size());
-  const int ask = static_cast<int>(std::min<size_t>(store.num_episodes(), opt.candidates + forget.size()));
+  // Neighbours come from the whole store; when the retain side is a small share of it (one
+  // split of several), ask for proportionally more so about `candidates` of them are retain.
+  const double share = static_cast<double>(retain.size() + forget.size()) /
+                       static_cast<double>(std::max<uint64_t>(1, store.num_episodes()));
+  const int ask = static_cast<int>(std::min<double>(
+      static_cast<double>(store.num_episodes()),
+      std::ceil(static_cast<double>(opt.candidates + forget.size()) / std::max(share, 1e-3))));
   auto by_instruction = Neighbours(dir, "instruction", forget, ask);
   auto by_visual = Neighbours(dir, "visual", forget, ask);
   for (size_t i = 0; i < forget.size(); ++i) {

@@ -5,28 +5,13 @@
 #include <algorithm>
 
 #include "util/error.h"
+#include "util/yaml_field.h"
 
 namespace vlaf::ingest {
 
 namespace fs = std::filesystem;
 
 namespace {
-
-template <typename T>
-T Required(const YAML::Node& node, const char* key, const fs::path& file) {
-  if (!node[key]) Fail("{}: missing required key \"{}\"", file.string(), key);
-  try {
-    return node[key].as<T>();
-  } catch (const YAML::Exception& e) {
-    Fail("{}: key \"{}\": {}", file.string(), key, e.what());
-  }
-}
-
-template <typename T>
-T Optional(const YAML::Node& node, const char* key, T fallback, const fs::path& file) {
-  if (!node[key]) return fallback;
-  return Required<T>(node, key, file);
-}
 
 GripperEncoding ParseGripper(const std::string& s, const fs::path& file) {
   if (s == "open_1_closed_0") return GripperEncoding::kOpen1Closed0;
@@ -42,49 +27,44 @@ GripperEncoding ParseGripper(const std::string& s, const fs::path& file) {
 }  // namespace
 
 DatasetConfig LoadDatasetConfig(const fs::path& path) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path.string());
-  } catch (const YAML::Exception& e) {
-    Fail("{}: cannot parse YAML: {}", path.string(), e.what());
-  }
+  const YAML::Node root = LoadYamlFile(path);
   DatasetConfig c;
   c.file = path;
-  c.name = Required<std::string>(root, "name", path);
-  c.aliases = Optional<std::vector<std::string>>(root, "aliases", {}, path);
+  c.name = YamlRequired<std::string>(root, "name", path);
+  c.aliases = YamlOptional<std::vector<std::string>>(root, "aliases", {}, path);
   YAML::Node action = root["action"];
   if (!action) Fail("{}: missing required key \"action\"", path.string());
-  c.action_keys = Required<std::vector<std::string>>(action, "keys", path);
-  c.action_names = Required<std::vector<std::string>>(action, "names", path);
+  c.action_keys = YamlRequired<std::vector<std::string>>(action, "keys", path);
+  c.action_names = YamlRequired<std::vector<std::string>>(action, "names", path);
   if (YAML::Node state = root["state"]) {
-    c.state_keys = Required<std::vector<std::string>>(state, "keys", path);
-    c.state_names = Required<std::vector<std::string>>(state, "names", path);
+    c.state_keys = YamlRequired<std::vector<std::string>>(state, "keys", path);
+    c.state_names = YamlRequired<std::vector<std::string>>(state, "names", path);
   }
   if (YAML::Node cams = root["cameras"]) {
     for (const auto& cam : cams) {
-      c.cameras.push_back({Required<std::string>(cam, "key", path),
-                           Required<std::string>(cam, "name", path)});
+      c.cameras.push_back({YamlRequired<std::string>(cam, "key", path),
+                           YamlRequired<std::string>(cam, "name", path)});
     }
   }
   if (YAML::Node instr = root["instruction"]) {
-    c.instruction_key = Required<std::string>(instr, "key", path);
-    std::string enc = Optional<std::string>(instr, "encoding", "text", path);
+    c.instruction_key = YamlRequired<std::string>(instr, "key", path);
+    std::string enc = YamlOptional<std::string>(instr, "encoding", "text", path);
     if (enc != "text" && enc != "codepoints") {
       Fail("{}: instruction.encoding \"{}\" is not text or codepoints", path.string(), enc);
     }
     c.instruction_codepoints = enc == "codepoints";
-    c.task_from_instruction = Optional<bool>(instr, "is_task", false, path);
+    c.task_from_instruction = YamlOptional<bool>(instr, "is_task", false, path);
   }
-  c.reward_key = Optional<std::string>(root, "reward", "", path);
-  c.task_key = Optional<std::string>(root, "task", "", path);
+  c.reward_key = YamlOptional<std::string>(root, "reward", "", path);
+  c.task_key = YamlOptional<std::string>(root, "task", "", path);
   if (!c.task_key.empty() && c.task_from_instruction) {
     Fail("{}: give either task or instruction.is_task, not both", path.string());
   }
   if (YAML::Node g = root["gripper"]) {
-    c.gripper_dim = Required<int>(g, "action_dim", path);
-    c.gripper = ParseGripper(Required<std::string>(g, "encoding", path), path);
+    c.gripper_dim = YamlRequired<int>(g, "action_dim", path);
+    c.gripper = ParseGripper(YamlRequired<std::string>(g, "encoding", path), path);
   }
-  c.fps = Optional<double>(root, "fps", 0.0, path);
+  c.fps = YamlOptional<double>(root, "fps", 0.0, path);
   if (c.gripper_dim >= static_cast<int>(c.action_names.size())) {
     Fail("{}: gripper.action_dim {} is outside the {} action names", path.string(),
          c.gripper_dim, c.action_names.size());

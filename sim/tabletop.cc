@@ -17,6 +17,7 @@
 #include "sim/rollout.h"
 #include "util/atomic_dir.h"
 #include "util/error.h"
+#include "util/yaml_field.h"
 #include "util/file_writer.h"
 #include "util/progress.h"
 
@@ -227,19 +228,9 @@ json FeaturesJson() {
 
 TabletopOptions LoadTabletopOptions(const fs::path& path) {
   TabletopOptions o;
-  YAML::Node y;
-  try {
-    y = YAML::LoadFile(path.string());
-  } catch (const YAML::Exception& e) {
-    Fail("{}: cannot parse YAML: {}", path.string(), e.what());
-  }
+  const YAML::Node y = LoadYamlFile(path);
   auto get = [&](const char* key, auto* field) {
-    if (!y[key]) return;
-    try {
-      *field = y[key].as<std::remove_pointer_t<decltype(field)>>();
-    } catch (const YAML::Exception& e) {
-      Fail("{}: key {}: {}", path.string(), key, e.what());
-    }
+    *field = YamlOptional(y, key, *field, path.string());
   };
   get("episodes", &o.episodes);
   get("seed", &o.seed);

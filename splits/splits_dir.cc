@@ -1,0 +1,63 @@
+#include <fstream>
+#include <sstream>
+
+#include "splits/splits.h"
+#include "util/error.h"
+#include "util/hash.h"
+#include "util/json_field.h"
+
+namespace vlaf::splits {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+SplitsDir SplitsDir::Open(const fs::path& dir) {
+  const fs::path file = dir / "splits.json";
+  std::ifstream in(file);
+  if (!in) Fail("{}: cannot open (not a splits directory?)", file.string());
+  SplitsDir s;
+  s.dir_ = dir;
+  s.info_ = json::parse(in, nullptr, false);
+  if (!s.info_.is_object() || s.info_.value("format", "") != "vlaf-splits") {
+    Fail("{}: not a vlaf splits file", file.string());
+  }
+  if (JsonField<int>(s.info_, "version", file.string()) != 1) {
+    Fail("{}: splits version {} is not supported", file.string(), s.info_["version"].dump());
+  }
+  for (const json& f : JsonField<json>(s.info_, "files", file.string())) {
+    const std::string name = JsonField<std::string>(f, "name", file.string());
+    const fs::path p = dir / name;
+    if (!fs::exists(p)) Fail("{}: {} is missing", dir.string(), name);
+    if (HexDigest(HashFile(p)) != JsonField<std::string>(f, "xxh64", file.string())) {
+      Fail("{}: {} does not match its hash in splits.json (changed or damaged)", dir.string(), name);
+    }
+  }
+  return s;
+}
+
+std::vector<uint64_t> SplitsDir::Ids(Split s, Role r) const {
+  const fs::path file = dir_ / "ids" / kSplitNames[s] / (std::string(kRoleNames[r]) + ".json");
+  std::ifstream in(file);
+  if (!in) Fail("{}: cannot open", file.string());
+  const json j = json::parse(in, nullptr, false);
+  if (!j.is_array()) Fail("{}: expected a JSON array of episode ids", file.string());
+  try {
+    return j.get<std::vector<uint64_t>>();
+  } catch (const json::exception&) {
+    Fail("{}: expected a JSON array of episode ids", file.string());
+  }
+}
+
+std::unique_ptr<store::Store> SplitsDir::OpenStore(const fs::path& store_dir) const {
+  const json& st = JsonField<json>(info_, "store", (dir_ / "splits.json").string());
+  const fs::path path = store_dir.empty() ? fs::path(JsonField<std::string>(st, "dir", dir_.string())) : store_dir;
+  auto store = store::Store::Open(path);
+  const std::string want = JsonField<std::string>(st, "content_hash", dir_.string());
+  if (HexDigest(store->manifest().content_hash) != want) {
+    Fail("{}: the splits were made from a store with content hash {}, but {} has {}", dir_.string(),
+         want, path.string(), HexDigest(store->manifest().content_hash));
+  }
+  return store;
+}
+
+}  // namespace vlaf::splits
