@@ -36,6 +36,10 @@ void EmbedStore(const store::Store& store, const std::filesystem::path& dir,
 // hash), so a killed or stale embed is never silently used.
 void CheckEmbeddings(const store::Store& store, const std::filesystem::path& dir);
 
+// Throws Error unless CheckEmbeddings passes and every channel has a FAISS index built over
+// exactly the current embeddings (`vlaf index build` after the last embed).
+void CheckIndexes(const store::Store& store, const std::filesystem::path& dir);
+
 struct BuiltIndex {
   std::string channel, factory;
   size_t rows = 0, added = 0;  // added < rows: the existing index was extended, not rebuilt

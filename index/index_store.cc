@@ -88,6 +88,24 @@ void CheckEmbeddings(const store::Store& store, const fs::path& dir) {
   }
 }
 
+void CheckIndexes(const store::Store& store, const fs::path& dir) {
+  CheckEmbeddings(store, dir);
+  for (const char* channel : kChannels) {
+    EmbeddingMatrix emb(dir / (std::string(channel) + ".emb"));
+    const fs::path meta_path = dir / (std::string(channel) + ".faiss.json");
+    std::ifstream in(meta_path);
+    if (!in || !fs::exists(dir / (std::string(channel) + ".faiss"))) {
+      Fail("{}: no {} index; run vlaf index build", dir.string(), channel);
+    }
+    const json meta = json::parse(in, nullptr, false);
+    const size_t rows = meta.is_object() ? meta.value("rows", size_t{0}) : 0;
+    const std::string want = HexDigest(Hash64(emb.data(), emb.rows() * static_cast<size_t>(emb.dim()) * sizeof(float)));
+    if (rows != emb.rows() || meta.value("rows_xxh64", "") != want) {
+      Fail("{}: the {} index is older than the embeddings; run vlaf index build", dir.string(), channel);
+    }
+  }
+}
+
 std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const std::string& factory) {
   if (!fs::exists(dir / "embed.json")) {
     Fail("{}: no complete embeddings (embed.json missing); run vlaf index embed", dir.string());

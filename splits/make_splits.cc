@@ -101,10 +101,11 @@ Splits MakeSplits(const store::Store& store, const Request& request, const MakeO
   }
   const auto index_dir = index::IndexDirFor(store.dir());
   try {
-    index::CheckEmbeddings(store, index_dir);
+    index::CheckIndexes(store, index_dir);
   } catch (const Error& e) {
-    Fail("{}: the leak check, boundary set and mismatch pairs need the store's embeddings; run "
-         "`vlaf index embed {}` first ({})", who, store.dir().string(), e.what());
+    Fail("{}: the leak check, boundary set and mismatch pairs need the store's index; run `vlaf "
+         "index embed {}` and `vlaf index build {}` first ({})", who, store.dir().string(),
+         store.dir().string(), e.what());
   }
 
   // Trajectory-level splits, stratified by task and by selection, so that every split holds

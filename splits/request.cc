@@ -56,7 +56,11 @@ Request LoadRequest(const fs::path& path) {
   if (y["seeds_file"]) {
     fs::path f = YamlRequired<std::string>(y, "seeds_file", where);
     if (f.is_relative()) f = path.parent_path() / f;
-    for (uint64_t s : ReadSeedsFile(f)) r.seeds.push_back(s);
+    try {
+      for (uint64_t s : ReadSeedsFile(f)) r.seeds.push_back(s);
+    } catch (const Error& e) {
+      Fail("{}: seeds_file: {}", where, e.what());
+    }
   }
   std::sort(r.seeds.begin(), r.seeds.end());
   r.seeds.erase(std::unique(r.seeds.begin(), r.seeds.end()), r.seeds.end());

@@ -63,8 +63,8 @@ struct MakeOptions {
   bool dedup = false;  // act on leaks as the request's `dedup.action` says; else only report
 };
 
-// Requires the store's embeddings (`vlaf index embed`) whenever the request uses the boundary
-// set, mismatch pairs or the leak check. Throws Error naming the request when its selection is
+// Requires the store's index (`vlaf index embed` and `vlaf index build`): the leak check, the
+// boundary set and the mismatch pairs use it. Throws Error naming the request when its selection is
 // empty or covers the whole store, or a seed is not an episode of the store.
 Splits MakeSplits(const store::Store& store, const Request& request, const MakeOptions& options);
 

@@ -49,3 +49,14 @@ target_compile_definitions(index_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DI
 gtest_discover_tests(index_test DISCOVERY_TIMEOUT 60)
 target_sources(parquet_test PRIVATE parquet_legacy_list_test.cc)
 target_link_libraries(parquet_test PRIVATE PkgConfig::THRIFT)
+
+# The splits tests share stores built once by a CTest fixture (tests/splits_fixture.sh).
+set(SPLITS_FIXTURE ${CMAKE_CURRENT_BINARY_DIR}/splits_fixture)
+add_test(NAME splits_fixture
+  COMMAND ${CMAKE_SOURCE_DIR}/tests/splits_fixture.sh $<TARGET_FILE:vlaf> ${CMAKE_SOURCE_DIR} ${SPLITS_FIXTURE})
+set_tests_properties(splits_fixture PROPERTIES FIXTURES_SETUP splits_stores)
+add_executable(splits_test splits_test.cc)
+target_link_libraries(splits_test PRIVATE vlaf_splits vlaf_ingest protobuf::libprotobuf yaml-cpp GTest::gtest_main)
+target_compile_definitions(splits_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
+gtest_discover_tests(splits_test DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES_REQUIRED splits_stores)
