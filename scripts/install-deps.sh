@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs every Debian 12 package vlaforget builds, tests or benchmarks with (clang and its
-# runtime are for the libFuzzer targets; node/npm and ffmpeg, used only to regenerate test
-# fixtures, are not needed).
+# runtime are for the libFuzzer targets, chromium for the report tests; node/npm and ffmpeg,
+# used only to regenerate test fixtures, are not needed).
 # Idempotent and quiet: when everything is already installed it prints nothing and touches nothing.
 set -euo pipefail
 
@@ -15,6 +15,7 @@ packages=(
   libgtest-dev libbenchmark-dev libopenmpi-dev openmpi-bin libturbojpeg0-dev
   python3 python3-numpy
   clang libclang-rt-14-dev
+  chromium
 )
 
 missing=()

@@ -219,9 +219,13 @@ function renderNeighbours() {
       ", trajectory \u2264 " + fmt(D.boundary_thresholds.trajectory_max);
   };
   pick.onchange = show;
+  if (HASH.has("forget") && forget.includes(Number(HASH.get("forget")))) pick.value = HASH.get("forget");
   if (forget.length) show();
 }
 
+// A link can open a given page of pairs or forget episode: report.html#page=3&forget=42.
+const HASH = new URLSearchParams(location.hash.slice(1));
+page = Math.max(0, (parseInt(HASH.get("page") || "1", 10) || 1) - 1);
 renderSummary();
 renderCounts();
 renderTables();

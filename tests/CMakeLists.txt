@@ -10,10 +10,6 @@ target_link_libraries(make_synthetic_store PRIVATE vlaf_store)
 
 add_executable(cli_test cli_test.cc)
 target_link_libraries(cli_test PRIVATE vlaf_store GTest::gtest_main nlohmann_json::nlohmann_json)
-target_compile_definitions(cli_test PRIVATE VLAF_BIN="$<TARGET_FILE:vlaf>"
-  VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-add_dependencies(cli_test vlaf)
-gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60)
 
 # The numpy snippet in docs/store-format.md, run verbatim against a store vlaf wrote.
 add_test(NAME store_numpy_snippet
@@ -60,3 +56,11 @@ target_link_libraries(splits_test PRIVATE vlaf_splits vlaf_ingest protobuf::libp
 target_compile_definitions(splits_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
 gtest_discover_tests(splits_test DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES_REQUIRED splits_stores)
+target_compile_definitions(cli_test PRIVATE VLAF_BIN="$<TARGET_FILE:vlaf>"
+  VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}" VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
+add_dependencies(cli_test vlaf)
+gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES_REQUIRED splits_stores)
+add_test(NAME splits_report_in_chromium
+  COMMAND ${CMAKE_SOURCE_DIR}/tests/report_browser_test.sh $<TARGET_FILE:vlaf> ${SPLITS_FIXTURE}/store
+          ${CMAKE_SOURCE_DIR}/configs/requests ${CMAKE_CURRENT_BINARY_DIR}/report_browser)
+set_tests_properties(splits_report_in_chromium PROPERTIES FIXTURES_REQUIRED splits_stores)

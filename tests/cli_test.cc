@@ -44,7 +44,9 @@ TEST(Cli, HelpEverywhereExitsZero) {
                            "sim eval --help", "index --help", "index embed --help",
                            "index build --help", "index neighbours --help",
                            "index boundary --help", "index mismatch --help",
-                           "index leaks --help", "index duplicates --help"}) {
+                           "index leaks --help", "index duplicates --help",
+                           "splits --help", "splits make --help", "splits stats --help",
+                           "splits report --help"}) {
     SCOPED_TRACE(args);
     Result r = Vlaf(args);
     EXPECT_EQ(r.code, 0) << r.err;
@@ -258,6 +260,81 @@ TEST(Cli, SynthTabletopSimEvalAndIngest) {
   EXPECT_NE(bad.err.find("99999 is not an episode id"), std::string::npos) << bad.err;
   EXPECT_EQ(Vlaf("sim eval " + data.string() + " --policy nobody").code, 2);
   EXPECT_EQ(Vlaf("sim eval " + data.string() + " --split nope").code, 1);
+}
+
+// The splits commands end to end on the shared fixture store (tests/splits_fixture.sh).
+TEST(Cli, SplitsMakeStatsReportAndNumpy) {
+  testing::TempDir tmp;
+  const std::string store = std::string(VLAF_SPLITS_FIXTURE) + "/store";
+  const std::string request = std::string(VLAF_SOURCE_DIR) + "/configs/requests/pusht_injected.yaml";
+  const fs::path out = tmp.path() / "splits";
+  Result make = Vlaf("splits make " + store + " --request " + request + " --out " + out.string() + " --json");
+  ASSERT_EQ(make.code, 0) << make.err;
+  const auto j = nlohmann::json::parse(make.out);
+  EXPECT_EQ(j["selected"], 206);
+  EXPECT_EQ(j["counts"]["all"]["total"], 431);
+  EXPECT_NEAR(j["counts"]["all"]["forget"].get<double>(), 0.3 * 206, 1.5);
+  Result text = Vlaf("splits make " + store + " --request " + request + " --out " + out.string());
+  ASSERT_EQ(text.code, 0) << text.err;
+  EXPECT_NE(text.out.find("request \"pusht-injected\", 206 selected, seed 0"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("mismatch pairs"), std::string::npos) << text.out;
+
+  Result stats = Vlaf("splits stats " + out.string() + " --json");
+  ASSERT_EQ(stats.code, 0) << stats.err;
+  EXPECT_EQ(nlohmann::json::parse(stats.out)["counts"], j["counts"]);
+  Result stats_text = Vlaf("splits stats " + out.string());
+  EXPECT_NE(stats_text.out.find("task balance"), std::string::npos) << stats_text.out;
+  EXPECT_NE(stats_text.out.find("push the T-shaped block onto the T-shaped target"), std::string::npos);
+
+  // A PyTorch script needs nothing but numpy: the .npy lists equal the JSON ones.
+  const std::string py = "/usr/bin/python3 -c \"import json, sys, numpy as np; d = sys.argv[1]; "
+                         "ok = all(np.load(f'{d}/ids/{s}/{r}.npy').tolist() == json.load(open(f'{d}/ids/{s}/{r}.json')) "
+                         "for s in ('train', 'val', 'test') for r in ('forget', 'retain', 'boundary', 'dropped')); "
+                         "m = np.load(f'{d}/ids/train/mismatch.npy'); "
+                         "sys.exit(0 if ok and m.dtype == np.int64 and m.shape[1] == 2 else 1)\" " + out.string();
+  EXPECT_EQ(std::system(py.c_str()), 0);
+
+  Result report = Vlaf("splits report " + out.string() + " --out " + (tmp.path() / "r.html").string());
+  ASSERT_EQ(report.code, 0) << report.err;
+  EXPECT_EQ(report.out, (tmp.path() / "r.html").string() + "\n");
+  std::ifstream in(tmp.path() / "r.html");
+  const std::string html((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_NE(html.find("id=\"vlaf-data\""), std::string::npos);
+  EXPECT_EQ(Vlaf("splits report " + out.string() + " --out x.html --camera nope").code, 1);
+}
+
+TEST(Cli, SplitsFailuresKeepTheGoodOutput) {
+  testing::TempDir tmp;
+  const std::string store = std::string(VLAF_SPLITS_FIXTURE) + "/store";
+  const fs::path out = tmp.path() / "splits";
+  ASSERT_EQ(Vlaf("splits make " + store + " --request " + std::string(VLAF_SOURCE_DIR) +
+                 "/configs/requests/bridge_carrot.yaml --out " + out.string()).code, 0);
+  std::ifstream in(out / "splits.json");
+  const std::string before((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::ofstream(tmp.path() / "bad.yaml") << "select: {instruction: {regex: '(carrot'}}\n";
+  Result bad = Vlaf("splits make " + store + " --request " + (tmp.path() / "bad.yaml").string() + " --out " + out.string());
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.err.find((tmp.path() / "bad.yaml").string()), std::string::npos) << bad.err;
+  EXPECT_NE(bad.err.find("bad regex"), std::string::npos) << bad.err;
+  std::ifstream again(out / "splits.json");
+  EXPECT_EQ(std::string((std::istreambuf_iterator<char>(again)), std::istreambuf_iterator<char>()), before);
+  EXPECT_EQ(bad.out, "");
+  // A store without an index: the message says what to run.
+  const fs::path bare = tmp.path() / "bare";
+  testing::WriteSyntheticStore(bare, 10);
+  std::ofstream(tmp.path() / "ep.yaml") << "select: {episodes: [0, 1]}\n";
+  Result noindex = Vlaf("splits make " + bare.string() + " --request " + (tmp.path() / "ep.yaml").string() +
+                        " --out " + (tmp.path() / "x").string());
+  EXPECT_EQ(noindex.code, 1);
+  EXPECT_NE(noindex.err.find("vlaf index embed " + bare.string()), std::string::npos) << noindex.err;
+  EXPECT_FALSE(fs::exists(tmp.path() / "x"));
+  // Damaged splits are refused by stats and report.
+  {
+    std::ofstream(out / "ids/test/forget.json", std::ios::app) << " ";
+  }
+  Result damaged = Vlaf("splits stats " + out.string());
+  EXPECT_EQ(damaged.code, 1);
+  EXPECT_NE(damaged.err.find("ids/test/forget.json does not match its hash"), std::string::npos) << damaged.err;
 }
 
 }  // namespace
