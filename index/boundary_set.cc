@@ -84,7 +84,9 @@ BoundarySet BuildBoundarySet(const store::Store& store,
         if (channel == "visual") margin = m.visual - out.visual_min;
         else if (channel == "instruction") margin = m.instruction - out.instruction_min;
         else margin = out.trajectory_max - m.trajectory;
-        if (margin < 0) continue;
+        // Strictly closer: where a channel cannot tell episodes apart (one instruction for a
+        // whole dataset, no images) the threshold is its maximum and nobody passes it.
+        if (margin <= 0) continue;
         auto it = best.find(n.episode);
         if (it == best.end() || margin > it->second.first) best[n.episode] = {margin, m};
       }

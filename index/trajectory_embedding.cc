@@ -4,6 +4,7 @@
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "util/error.h"
@@ -13,12 +14,17 @@ namespace vlaf::index {
 std::vector<float> EpisodePath(const store::Store& store, uint64_t e) {
   const store::EpisodeRecord& rec = store.episode(e);
   const store::DatasetInfo& ds = store.manifest().datasets[rec.dataset];
-  if (ds.spec.state_names.size() < 3) return {};
+  const int dims = static_cast<int>(std::min<size_t>(3, ds.spec.state_names.size()));
+  if (dims < 2) return {};
   std::vector<float> out;
   out.reserve(rec.length * 3);
   for (uint64_t j = rec.first_frame; j < rec.first_frame + rec.length; ++j) {
     const float* s = store.frame(j).state();
     for (int d = 0; d < 3; ++d) {
+      if (d >= dims) {
+        out.push_back(0.0f);  // a planar task (PushT's agent x, y) lies in z = 0
+        continue;
+      }
       const double sd = ds.state_stats.std[static_cast<size_t>(d)];
       out.push_back(static_cast<float>((s[d] - ds.state_stats.mean[static_cast<size_t>(d)]) /
                                        (sd > 1e-9 ? sd : 1.0)));

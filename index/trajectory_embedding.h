@@ -1,5 +1,5 @@
 // Trajectory geometry: an episode's state path (its first three state dimensions, the
-// end-effector position in OXE datasets, z-scored with the dataset's own statistics) as a point
+// end-effector position in OXE datasets, or two for planar tasks such as PushT, z-scored with the dataset's own statistics) as a point
 // cloud. A fixed-length resampling is the vector the index searches; the symmetric Chamfer
 // distance (PCL kd-trees) rescores candidates, so "same motion, other words" is found.
 #pragma once
@@ -12,7 +12,8 @@ namespace vlaf::index {
 
 inline constexpr int kTrajectoryPoints = 16;
 
-// The z-scored xyz path of episode `e` (length x 3). Empty when the dataset has < 3 state dims.
+// The z-scored xyz path of episode `e` (length x 3; z = 0 for a dataset with two state dims).
+// Empty when the dataset has fewer than two state dims.
 std::vector<float> EpisodePath(const store::Store& store, uint64_t e);
 
 // The path resampled at kTrajectoryPoints evenly spaced arc lengths (kTrajectoryPoints x 3).

@@ -38,6 +38,13 @@ class OutputFiles {
   json listing_ = json::array();
 };
 
+// A JSON array with one element per line: readable, diffable, and compact for long lists.
+std::string LinePerElement(const json& array) {
+  std::string out = "[";
+  for (size_t i = 0; i < array.size(); ++i) out += (i ? ",\n " : "\n ") + array[i].dump();
+  return out + (array.empty() ? "]\n" : "\n]\n");
+}
+
 json MemberJson(const index::BoundaryMember& m, Split split) {
   return {{"episode", m.episode}, {"split", kSplitNames[split]}, {"partner", m.partner},
           {"channel", m.channel}, {"visual", m.visual}, {"instruction", m.instruction},
@@ -108,7 +115,8 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
   const json thresholds = {{"visual_min", splits.boundary.visual_min},
                            {"instruction_min", splits.boundary.instruction_min},
                            {"trajectory_max", splits.boundary.trajectory_max}};
-  files.Write("boundary.json", json{{"thresholds", thresholds}, {"members", members}}.dump(1) + "\n");
+  files.Write("boundary.json", "{\"thresholds\": " + thresholds.dump() + ",\n\"members\": " +
+                                   LinePerElement(members) + "}\n");
 
   json pairs = json::array();
   std::array<std::vector<int64_t>, 3> pair_ids;
@@ -122,7 +130,7 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
     pair_ids[sp.split].push_back(static_cast<int64_t>(p.retain));
     same_instruction += p.reason.starts_with("same instruction");
   }
-  files.Write("mismatch.json", pairs.dump(1) + "\n");
+  files.Write("mismatch.json", LinePerElement(pairs));
   for (int s = 0; s < 3; ++s) {
     files.Write(fmt::format("ids/{}/mismatch.npy", kSplitNames[s]),
                 NpyInt64(pair_ids[s], {pair_ids[s].size() / 2, 2}));
@@ -135,7 +143,7 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
       if (c == '/') c = '_';
     }
     const std::string file = "sources/" + name + ".json";
-    files.Write(file, SourceIds(store, splits, d).dump(1) + "\n");
+    files.Write(file, SourceIds(store, splits, d).dump() + "\n");
     sources.push_back({{"dataset", store.manifest().datasets[d].spec.name}, {"file", file}});
   }
 
