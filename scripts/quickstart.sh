@@ -21,6 +21,9 @@ echo "== index: embed and index every episode, then the neighbours of the first 
 build/vlaf index embed "$out/store"
 build/vlaf index build "$out/store"
 build/vlaf index neighbours "$out/store" --episode 231 --channel visual -k 5
+echo "== splits: forget the tabletop benchmark's blue object; an HTML report to inspect them" >&2
+build/vlaf splits make "$out/store" --request configs/requests/tabletop_blue.yaml --out "$out/splits"
+build/vlaf splits report "$out/splits" --out "$out/splits_report.html"
 echo "== store verify" >&2
 build/vlaf store verify "$out/store"
 echo "== store info" >&2
