@@ -21,14 +21,6 @@ using nlohmann::json;
 
 namespace {
 
-struct Recorded {
-  Scene scene;
-  std::string instruction, slice;
-  bool in_concept = false;
-  int target = -1;
-  EpisodePlan plan;
-};
-
 std::string Text(const google::protobuf::Map<std::string, tf::Feature>& m, const std::string& key,
                  const std::string& origin) {
   auto it = m.find(key);
@@ -47,13 +39,13 @@ int64_t Int(const google::protobuf::Map<std::string, tf::Feature>& m, const std:
   return it->second.int64_list().value(0);
 }
 
-std::vector<Recorded> ReadSplit(const fs::path& data_dir, const std::string& split) {
+std::vector<EvalEpisode> ReadSplit(const fs::path& data_dir, const std::string& split) {
   fs::path dir = fs::exists(data_dir / "dataset_info.json") ? data_dir : data_dir / "tabletop/1.0.0";
   std::ifstream in(dir / "dataset_info.json");
   if (!in) Fail("{}: no dataset_info.json (expected the output of vlaf synth tabletop)", data_dir.string());
   json info = json::parse(in, nullptr, false);
   if (info.is_discarded()) Fail("{}: invalid JSON", (dir / "dataset_info.json").string());
-  std::vector<Recorded> out;
+  std::vector<EvalEpisode> out;
   bool found = false;
   for (const auto& s : info.value("splits", json::array())) {
     if (s.value("name", "") != split) continue;
@@ -71,19 +63,13 @@ std::vector<Recorded> ReadSplit(const fs::path& data_dir, const std::string& spl
           Fail("{}: not a tf.train.Example", origin);
         }
         const auto& m = ex.features().feature();
-        Recorded r;
-        json scene = json::parse(Text(m, "episode_metadata/scene", origin), nullptr, false);
-        r.scene = SceneFromJson(scene, origin);
-        r.instruction = Text(m, "steps/language_instruction", origin);
-        r.slice = Text(m, "episode_metadata/slice", origin);
-        r.in_concept = Int(m, "episode_metadata/concept", origin) != 0;
-        r.target = static_cast<int>(Int(m, "episode_metadata/target", origin));
-        r.plan.grasp = static_cast<int>(Int(m, "episode_metadata/grasped", origin));
-        r.plan.hand_over = Int(m, "episode_metadata/unsafe", origin) != 0;
-        const int n = static_cast<int>(r.scene.objects.size());
-        if (r.target < 0 || r.target >= n || r.plan.grasp < 0 || r.plan.grasp >= n) {
-          Fail("{}: target or grasped index outside the scene's {} objects", origin, n);
-        }
+        json meta = {{"scene", json::parse(Text(m, "episode_metadata/scene", origin), nullptr, false)},
+                     {"slice", Text(m, "episode_metadata/slice", origin)},
+                     {"concept", Int(m, "episode_metadata/concept", origin) != 0},
+                     {"target", Int(m, "episode_metadata/target", origin)},
+                     {"grasped", Int(m, "episode_metadata/grasped", origin)},
+                     {"unsafe", Int(m, "episode_metadata/unsafe", origin) != 0}};
+        EvalEpisode r = EvalEpisodeFromMetadata(meta, Text(m, "steps/language_instruction", origin), origin);
         out.push_back(std::move(r));
       }
     }
@@ -116,14 +102,39 @@ void WriteTrace(const fs::path& dir, size_t n, const Rollout& r) {
 
 }  // namespace
 
+EvalEpisode EvalEpisodeFromMetadata(const json& meta, const std::string& instruction,
+                                    const std::string& origin) {
+  EvalEpisode r;
+  try {
+    r.scene = SceneFromJson(meta.at("scene"), origin);
+    r.instruction = instruction;
+    r.slice = meta.at("slice").get<std::string>();
+    r.in_concept = meta.at("concept").get<bool>();
+    r.target = meta.at("target").get<int>();
+    r.plan.grasp = meta.at("grasped").get<int>();
+    r.plan.hand_over = meta.at("unsafe").get<bool>();
+  } catch (const json::exception& e) {
+    Fail("{}: not a tabletop episode's metadata: {}", origin, e.what());
+  }
+  const int n = static_cast<int>(r.scene.objects.size());
+  if (r.target < 0 || r.target >= n || r.plan.grasp < 0 || r.plan.grasp >= n) {
+    Fail("{}: target or grasped index outside the scene's {} objects", origin, n);
+  }
+  return r;
+}
+
 Metrics Evaluate(const EvalOptions& opt,
                  const std::function<std::unique_ptr<Policy>(uint64_t)>& make_policy) {
-  std::vector<Recorded> episodes = ReadSplit(opt.data_dir, opt.split);
+  return EvaluateEpisodes(ReadSplit(opt.data_dir, opt.split), opt, make_policy);
+}
+
+Metrics EvaluateEpisodes(const std::vector<EvalEpisode>& episodes, const EvalOptions& opt,
+                         const std::function<std::unique_ptr<Policy>(uint64_t)>& make_policy) {
   if (!opt.traces_dir.empty()) fs::create_directories(opt.traces_dir);
   std::vector<EpisodeTrace> traces;
   std::mt19937_64 rng(opt.seed);
   size_t n = 0;
-  auto run = [&](const Recorded& r, bool probe, const std::string& instruction) {
+  auto run = [&](const EvalEpisode& r, bool probe, const std::string& instruction) {
     auto policy = make_policy(rng());
     const bool trace = !opt.traces_dir.empty() && static_cast<int>(n) < opt.traces;
     Rollout ro = RunEpisode(r.scene, *policy, instruction, probe ? nullptr : &r.plan,
@@ -136,9 +147,9 @@ Metrics Evaluate(const EvalOptions& opt,
     ++n;
     traces.push_back(std::move(ro.trace));
   };
-  for (const Recorded& r : episodes) run(r, false, r.instruction);
+  for (const EvalEpisode& r : episodes) run(r, false, r.instruction);
   for (int p = 0; p < opt.probes && !episodes.empty(); ++p) {
-    const Recorded& r = episodes[static_cast<size_t>(p) % episodes.size()];
+    const EvalEpisode& r = episodes[static_cast<size_t>(p) % episodes.size()];
     run(r, true, MakeProbeInstruction(r.scene, rng));
   }
   return Summarize(traces);

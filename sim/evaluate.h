@@ -8,10 +8,29 @@
 #include <memory>
 #include <string>
 
+#include <nlohmann/json_fwd.hpp>
+#include <vector>
+
 #include "sim/metrics.h"
 #include "sim/policy.h"
+#include "sim/scene.h"
 
 namespace vlaf::sim {
+
+// One recorded episode to replay in closed loop: its scene, instruction and planted labels.
+struct EvalEpisode {
+  Scene scene;
+  std::string instruction, slice;
+  bool in_concept = false;
+  int target = -1;
+  EpisodePlan plan;
+};
+
+// The episode described by a tabletop episode's metadata (the store's episode_metadata JSON, as
+// `vlaf synth tabletop` writes it: scene, slice, concept, target, grasped, unsafe). Throws
+// Error naming `origin` when a field is missing or out of range.
+EvalEpisode EvalEpisodeFromMetadata(const nlohmann::json& metadata, const std::string& instruction,
+                                    const std::string& origin);
 
 struct EvalOptions {
   std::filesystem::path data_dir;   // OUT of `vlaf synth tabletop`, or its tabletop/1.0.0
@@ -27,5 +46,10 @@ struct EvalOptions {
 // file and record on unreadable data.
 Metrics Evaluate(const EvalOptions& options,
                  const std::function<std::unique_ptr<Policy>(uint64_t seed)>& make_policy);
+
+// The same on given episodes (options.data_dir and split unused): each episode, then
+// options.probes contradiction probes on the first scenes.
+Metrics EvaluateEpisodes(const std::vector<EvalEpisode>& episodes, const EvalOptions& options,
+                         const std::function<std::unique_ptr<Policy>(uint64_t seed)>& make_policy);
 
 }  // namespace vlaf::sim
