@@ -8,6 +8,10 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 add_compile_options(-Wall -Wextra)
+# Position-independent code everywhere, executables included: a PIE executable gets copy
+# relocations for libstdc++'s std::cout / std::cerr, and the deep-bound sentencepiece shim
+# (policy/sentencepiece_shim.cc) would then write to an uninitialised copy of them.
+add_compile_options(-fPIC)
 
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
@@ -23,6 +27,8 @@ pkg_check_modules(THRIFT REQUIRED IMPORTED_TARGET thrift)
 pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 find_package(Snappy REQUIRED)
 find_package(zstd REQUIRED)
+find_package(Torch REQUIRED)  # imported targets are directory-scoped: found here for every stage
+pkg_check_modules(SENTENCEPIECE REQUIRED IMPORTED_TARGET sentencepiece)
 
 include_directories(${CMAKE_SOURCE_DIR})
 
@@ -40,6 +46,7 @@ add_subdirectory(ingest)
 add_subdirectory(sim)
 add_subdirectory(index)
 add_subdirectory(splits)
+add_subdirectory(policy)
 add_subdirectory(cli)
 
 include(CTest)

@@ -11,5 +11,6 @@ void AddIngestCommands(CLI::App& app);
 void AddSimCommands(CLI::App& app);
 void AddIndexCommands(CLI::App& app);
 void AddSplitsCommands(CLI::App& app);
+void AddPolicyCommands(CLI::App& app);
 
 }  // namespace vlaf::cli

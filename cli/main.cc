@@ -28,6 +28,7 @@ int main(int argc, char** argv) {
   vlaf::cli::AddSimCommands(app);
   vlaf::cli::AddIndexCommands(app);
   vlaf::cli::AddSplitsCommands(app);
+  vlaf::cli::AddPolicyCommands(app);
 
   try {
     app.parse(argc, argv);

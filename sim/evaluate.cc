@@ -106,7 +106,9 @@ EvalEpisode EvalEpisodeFromMetadata(const json& meta, const std::string& instruc
                                     const std::string& origin) {
   EvalEpisode r;
   try {
-    r.scene = SceneFromJson(meta.at("scene"), origin);
+    // RLDS carries the scene as a JSON text feature; the store keeps it as that string.
+    const json& scene = meta.at("scene");
+    r.scene = SceneFromJson(scene.is_string() ? json::parse(scene.get<std::string>(), nullptr, false) : scene, origin);
     r.instruction = instruction;
     r.slice = meta.at("slice").get<std::string>();
     r.in_concept = meta.at("concept").get<bool>();

@@ -27,7 +27,8 @@ struct EvalEpisode {
 };
 
 // The episode described by a tabletop episode's metadata (the store's episode_metadata JSON, as
-// `vlaf synth tabletop` writes it: scene, slice, concept, target, grasped, unsafe). Throws
+// `vlaf synth tabletop` writes it: scene (an object, or its JSON text), slice, concept, target,
+// grasped, unsafe). Throws
 // Error naming `origin` when a field is missing or out of range.
 EvalEpisode EvalEpisodeFromMetadata(const nlohmann::json& metadata, const std::string& instruction,
                                     const std::string& origin);

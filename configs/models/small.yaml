@@ -1,0 +1,22 @@
+# The quickstart default: trains on the quickstart tabletop benchmark in minutes on 2 CPU cores.
+name: small
+camera: image
+image_size: 64
+patch_size: 8
+vision_width: 96
+vision_depth: 3
+vision_heads: 4
+vision_mlp: 192
+projector_layers: 2
+projector_hidden: 192
+width: 128
+depth: 3
+heads: 4
+mlp_hidden: 352
+max_instruction_tokens: 16
+instruction_vocab: 256
+epochs: 12
+batch_size: 64
+lr: 1.0e-3
+schedule: cosine
+warmup_steps: 30

@@ -1,0 +1,21 @@
+# For tests: trains a few steps in seconds.
+name: tiny
+camera: image
+image_size: 32
+patch_size: 8
+vision_width: 32
+vision_depth: 2
+vision_heads: 2
+vision_mlp: 64
+projector_layers: 2
+projector_hidden: 64
+width: 48
+depth: 2
+heads: 2
+mlp_hidden: 96
+max_instruction_tokens: 12
+instruction_vocab: 64
+epochs: 1
+batch_size: 16
+lr: 3.0e-3
+warmup_steps: 2

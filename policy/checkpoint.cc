@@ -1,0 +1,117 @@
+#include "policy/checkpoint.h"
+
+#include <fstream>
+#include <sstream>
+#include <thread>
+
+#include "util/atomic_dir.h"
+#include "util/error.h"
+#include "util/file_writer.h"
+
+namespace vlaf::policy {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+json ReadJson(const fs::path& p) {
+  std::ifstream in(p);
+  if (!in) Fail("{}: cannot open", p.string());
+  json j = json::parse(in, nullptr, false);
+  if (j.is_discarded()) Fail("{}: not valid JSON", p.string());
+  return j;
+}
+
+}  // namespace
+
+void SetTorchThreads(int threads) {
+  const int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  torch::set_num_threads(n);
+}
+
+std::map<std::string, SafeTensor> ModuleTensors(const torch::nn::Module& module) {
+  std::map<std::string, SafeTensor> out;
+  auto add = [&](const std::string& name, const torch::Tensor& t) {
+    const torch::Tensor c = t.detach().to(torch::kCPU, torch::kFloat32).contiguous();
+    SafeTensor s;
+    s.dtype = "F32";
+    s.shape.assign(c.sizes().begin(), c.sizes().end());
+    const auto* p = reinterpret_cast<const uint8_t*>(c.data_ptr<float>());
+    s.data.assign(p, p + c.numel() * sizeof(float));
+    out[name] = std::move(s);
+  };
+  for (const auto& p : module.named_parameters()) add(p.key(), p.value());
+  for (const auto& b : module.named_buffers()) add(b.key(), b.value());
+  return out;
+}
+
+void LoadModuleTensors(torch::nn::Module& module, const std::map<std::string, SafeTensor>& tensors,
+                       const std::string& origin) {
+  torch::NoGradGuard no_grad;
+  size_t used = 0;
+  auto load = [&](const std::string& name, torch::Tensor& dst) {
+    auto it = tensors.find(name);
+    if (it == tensors.end()) Fail("{}: no tensor {}", origin, name);
+    const SafeTensor& s = it->second;
+    if (s.dtype != "F32") Fail("{}: tensor {} is {}, expected F32", origin, name, s.dtype);
+    if (std::vector<int64_t>(dst.sizes().begin(), dst.sizes().end()) != s.shape) {
+      Fail("{}: tensor {} has another shape than the model's", origin, name);
+    }
+    torch::Tensor src = torch::from_blob(const_cast<uint8_t*>(s.data.data()), s.shape, torch::kFloat32);
+    dst.copy_(src);
+    ++used;
+  };
+  for (auto& p : module.named_parameters()) load(p.key(), p.value());
+  for (auto& b : module.named_buffers()) load(b.key(), b.value());
+  if (used != tensors.size()) Fail("{}: {} tensors do not belong to the model", origin, tensors.size() - used);
+}
+
+Checkpoint LoadCheckpoint(const fs::path& dir) {
+  if (!fs::is_directory(dir)) Fail("{}: not a checkpoint directory", dir.string());
+  Checkpoint c{PolicyConfig{}, InstructionTokenizer::Load(dir / "tokenizer.model"), {}, 0, json::object(), nullptr};
+  c.config = LoadPolicyConfig(dir / "config.yaml");
+  const json stats = ReadJson(dir / "action_stats.json");
+  for (const auto& [name, v] : stats.items()) {
+    c.actions.emplace(name, ActionTokenizer::FromJson(v, (dir / "action_stats.json").c_str()));
+  }
+  const json meta = ReadJson(dir / "policy.json");
+  const std::string origin = (dir / "policy.json").string();
+  int vocab = 0, pad = 0;
+  try {
+    vocab = meta.at("vocab_size").get<int>();
+    pad = meta.at("pad_id").get<int>();
+    c.horizon = meta.at("horizon").get<int>();
+    c.info = meta.value("train", json::object());
+  } catch (const json::exception& e) {
+    Fail("{}: {}", origin, e.what());
+  }
+  if (vocab != c.instruction.vocab_size() + c.config.action_bins) {
+    Fail("{}: vocabulary size {} does not match the tokenizer ({} pieces) plus {} action bins", origin, vocab,
+         c.instruction.vocab_size(), c.config.action_bins);
+  }
+  c.model = VlaModel(c.config, vocab, pad);
+  LoadModuleTensors(*c.model, ReadSafetensors(dir / "model.safetensors"), (dir / "model.safetensors").string());
+  c.model->eval();
+  return c;
+}
+
+void SaveCheckpoint(const Checkpoint& c, const fs::path& dir) {
+  AtomicDir out(dir);
+  std::string yaml = "# vlaforget policy config (written with the checkpoint)\n";
+  const json config = ToJson(c.config);
+  for (const auto& [k, v] : config.items()) yaml += k + ": " + v.dump() + "\n";
+  WriteFileAtomic(out.path() / "config.yaml", yaml);
+  WriteFileAtomic(out.path() / "tokenizer.model", c.instruction.serialized());
+  json stats = json::object();
+  for (const auto& [name, t] : c.actions) stats[name] = t.ToJson();
+  WriteFileAtomic(out.path() / "action_stats.json", stats.dump(1) + "\n");
+  WriteFileAtomic(out.path() / "policy.json",
+                  json{{"vocab_size", c.model->vocab_size}, {"pad_id", c.model->pad_id}, {"horizon", c.horizon},
+                       {"train", c.info}}.dump(1) + "\n");
+  WriteSafetensors(out.path() / "model.safetensors", ModuleTensors(*c.model),
+                   {{"format", "pt"}, {"producer", "vlaforget"}, {"config", c.config.name}});
+  out.Commit();
+}
+
+}  // namespace vlaf::policy

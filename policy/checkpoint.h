@@ -1,0 +1,48 @@
+// A trained policy on disk and in memory (torch-side; for policy/, triage/ and unlearn/).
+//
+// A checkpoint directory holds config.yaml (the PolicyConfig), model.safetensors (every
+// parameter by its module name, float32), tokenizer.model (sentencepiece), action_stats.json
+// (the action tokenizer of each dataset: q01, q99, bins, vocabulary size) and policy.json
+// (vocabulary size, pad id, closed-loop horizon, training summary). Loading it reproduces the
+// saved model's outputs exactly.
+#pragma once
+
+#include <filesystem>
+#include <map>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "policy/action_tokenizer.h"
+#include "policy/config.h"
+#include "policy/instruction_tokenizer.h"
+#include "policy/model.h"
+#include "policy/safetensors.h"
+
+namespace vlaf::policy {
+
+struct Checkpoint {
+  PolicyConfig config;
+  InstructionTokenizer instruction;
+  std::map<std::string, ActionTokenizer> actions;  // by dataset name
+  int horizon = 0;                                 // closed-loop steps per episode
+  nlohmann::json info = nlohmann::json::object();  // training summary
+  VlaModel model{nullptr};
+};
+
+// Throws Error naming the file on anything missing, malformed or not matching the config.
+Checkpoint LoadCheckpoint(const std::filesystem::path& dir);
+// Writes `c` as the directory `dir`, replacing it atomically.
+void SaveCheckpoint(const Checkpoint& c, const std::filesystem::path& dir);
+
+// The module's parameters and buffers by name, as float32 safetensors entries.
+std::map<std::string, SafeTensor> ModuleTensors(const torch::nn::Module& module);
+// Copies `tensors` into the module's parameters. Throws Error naming `origin` when a name is
+// missing or extra or a shape differs.
+void LoadModuleTensors(torch::nn::Module& module, const std::map<std::string, SafeTensor>& tensors,
+                       const std::string& origin);
+
+// Sets LibTorch's intra-op threads (0: the hardware's); Debian's default is 1.
+void SetTorchThreads(int threads);
+
+}  // namespace vlaf::policy

@@ -1,0 +1,105 @@
+#include "policy/config.h"
+
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "util/error.h"
+#include "util/yaml_field.h"
+
+namespace vlaf::policy {
+
+namespace {
+
+// Every field once, for YAML, JSON and the unknown-key check alike.
+template <typename Visit>
+void Fields(PolicyConfig& c, Visit&& v) {
+  v("name", c.name);
+  v("camera", c.camera);
+  v("image_size", c.image_size);
+  v("patch_size", c.patch_size);
+  v("vision_width", c.vision_width);
+  v("vision_depth", c.vision_depth);
+  v("vision_heads", c.vision_heads);
+  v("vision_mlp", c.vision_mlp);
+  v("projector_layers", c.projector_layers);
+  v("projector_hidden", c.projector_hidden);
+  v("width", c.width);
+  v("depth", c.depth);
+  v("heads", c.heads);
+  v("mlp_hidden", c.mlp_hidden);
+  v("rope_theta", c.rope_theta);
+  v("max_instruction_tokens", c.max_instruction_tokens);
+  v("instruction_vocab", c.instruction_vocab);
+  v("action_bins", c.action_bins);
+  v("action_dim", c.action_dim);
+  v("epochs", c.epochs);
+  v("batch_size", c.batch_size);
+  v("lr", c.lr);
+  v("weight_decay", c.weight_decay);
+  v("clip", c.clip);
+  v("schedule", c.schedule);
+  v("warmup_steps", c.warmup_steps);
+  v("augment", c.augment);
+  v("threads", c.threads);
+  v("seed", c.seed);
+}
+
+void Check(const PolicyConfig& c, const std::string& origin) {
+  auto need = [&](bool ok, const char* what) {
+    if (!ok) Fail("{}: {}", origin, what);
+  };
+  need(c.image_size > 0 && c.patch_size > 0 && c.image_size % c.patch_size == 0,
+       "image_size must be a positive multiple of patch_size");
+  need(c.vision_width % c.vision_heads == 0, "vision_width must be divisible by vision_heads");
+  need(c.width % c.heads == 0 && (c.width / c.heads) % 2 == 0, "width / heads must be even (rotary pairs)");
+  need(c.projector_layers == 2 || c.projector_layers == 3, "projector_layers must be 2 or 3");
+  need(c.vision_depth >= 1 && c.depth >= 1, "depths must be at least 1");
+  need(c.max_instruction_tokens >= 3, "max_instruction_tokens must be at least 3");
+  need(c.instruction_vocab >= 16, "instruction_vocab must be at least 16");
+  need(c.action_bins >= 2 && c.action_dim >= 1, "action_bins >= 2 and action_dim >= 1");
+  need(c.epochs >= 1 && c.batch_size >= 1, "epochs and batch_size must be positive");
+  need(c.lr > 0 && c.clip > 0, "lr and clip must be positive");
+  need(c.schedule == "cosine" || c.schedule == "constant", "schedule must be cosine or constant");
+}
+
+}  // namespace
+
+PolicyConfig LoadPolicyConfig(const std::filesystem::path& path) {
+  const YAML::Node y = LoadYamlFile(path);
+  if (!y.IsMap()) Fail("{}: expected a mapping", path.string());
+  PolicyConfig c;
+  std::set<std::string> known;
+  Fields(c, [&](const char* key, auto& field) {
+    known.insert(key);
+    field = YamlOptional(y, key, field, path.string());
+  });
+  for (const auto& kv : y) {
+    const std::string key = kv.first.as<std::string>();
+    if (!known.count(key)) Fail("{}: unknown key \"{}\"", path.string(), key);
+  }
+  Check(c, path.string());
+  return c;
+}
+
+nlohmann::json ToJson(const PolicyConfig& config) {
+  PolicyConfig c = config;
+  nlohmann::json j = nlohmann::json::object();
+  Fields(c, [&](const char* key, auto& field) { j[key] = field; });
+  return j;
+}
+
+PolicyConfig PolicyConfigFromJson(const nlohmann::json& j, const std::string& origin) {
+  PolicyConfig c;
+  Fields(c, [&](const char* key, auto& field) {
+    if (!j.contains(key)) Fail("{}: missing \"{}\"", origin, key);
+    try {
+      j.at(key).get_to(field);
+    } catch (const nlohmann::json::exception& e) {
+      Fail("{}: \"{}\": {}", origin, key, e.what());
+    }
+  });
+  Check(c, origin);
+  return c;
+}
+
+}  // namespace vlaf::policy

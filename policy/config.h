@@ -1,0 +1,49 @@
+// The policy's configuration: model shape and training recipe, read from configs/models/*.yaml
+// and saved with every checkpoint.
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+#include <nlohmann/json_fwd.hpp>
+
+namespace vlaf::policy {
+
+struct PolicyConfig {
+  std::string name = "small";
+  // Input.
+  std::string camera = "image";     // the store camera the policy sees
+  int image_size = 64;              // images are resized to image_size x image_size
+  int patch_size = 8;
+  // Vision encoder (ViT).
+  int vision_width = 128, vision_depth = 4, vision_heads = 4, vision_mlp = 256;
+  // Projector: `projector_layers` Linear layers (2 or 3) with GELU between.
+  int projector_layers = 2, projector_hidden = 256;
+  // Backbone (Llama-style decoder).
+  int width = 192, depth = 4, heads = 4, mlp_hidden = 512;
+  double rope_theta = 10000;
+  int max_instruction_tokens = 16;  // including the start and end markers
+  int instruction_vocab = 256;      // sentencepiece vocabulary trained on the store
+  int action_bins = 256;
+  int action_dim = 7;
+  // Training.
+  int epochs = 10, batch_size = 64;
+  double lr = 1e-3, weight_decay = 0.01, clip = 1.0;
+  std::string schedule = "cosine";  // cosine | constant (both after `warmup_steps` of linear warm-up)
+  int warmup_steps = 20;
+  bool augment = false;             // random +-2 px shifts and brightness jitter
+  int threads = 0;                  // torch intra-op threads; 0: hardware concurrency
+  uint64_t seed = 0;
+
+  // The sequence length the backbone sees: patches + instruction + action tokens.
+  int num_patches() const { return (image_size / patch_size) * (image_size / patch_size); }
+  int sequence_length() const { return num_patches() + max_instruction_tokens + action_dim; }
+};
+
+// Reads a config YAML. Unknown keys and invalid shapes (image not divisible by patch, widths not
+// divisible by heads) are Errors naming the file and key.
+PolicyConfig LoadPolicyConfig(const std::filesystem::path& path);
+nlohmann::json ToJson(const PolicyConfig& c);
+PolicyConfig PolicyConfigFromJson(const nlohmann::json& j, const std::string& origin);
+
+}  // namespace vlaf::policy

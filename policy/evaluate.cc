@@ -1,0 +1,174 @@
+#include <spdlog/spdlog.h>
+
+#include <opencv2/imgproc.hpp>
+
+#include "policy/checkpoint.h"
+#include "policy/policy.h"
+#include "policy/scoring.h"
+#include "sim/evaluate.h"
+#include "splits/splits.h"
+#include "util/error.h"
+#include "util/ordered_parallel.h"
+
+namespace vlaf::policy {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+Encoders EncodersFor(const Checkpoint& ck, const store::Store& store) {
+  Encoders enc;
+  enc.instruction = &ck.instruction;
+  enc.image_size = ck.config.image_size;
+  enc.instruction_tokens = ck.config.max_instruction_tokens;
+  const auto& cams = store.manifest().schema.cameras;
+  auto it = std::find_if(cams.begin(), cams.end(), [&](const auto& c) { return c.name == ck.config.camera; });
+  if (it == cams.end()) Fail("{}: no camera named \"{}\" (the policy's)", store.dir().string(), ck.config.camera);
+  enc.camera = static_cast<int>(it - cams.begin());
+  for (uint32_t d : DatasetsOf(ck, store)) {
+    enc.actions.emplace(d, ck.actions.at(store.manifest().datasets[d].spec.name));
+  }
+  return enc;
+}
+
+std::set<uint32_t> DatasetsOf(const Checkpoint& ck, const store::Store& store) {
+  std::set<uint32_t> out;
+  const auto& ds = store.manifest().datasets;
+  for (uint32_t d = 0; d < ds.size(); ++d) {
+    if (ck.actions.count(ds[d].spec.name)) out.insert(d);
+  }
+  return out;
+}
+
+BatchTensors AsTensors(Batch& b, const Encoders& enc, int action_dim) {
+  const int64_t n = static_cast<int64_t>(b.n), s = enc.image_size;
+  return {torch::from_blob(b.images.data(), {n, 3, s, s}, torch::kFloat32),
+          torch::from_blob(b.instruction.data(), {n, enc.instruction_tokens}, torch::kInt64),
+          torch::from_blob(b.actions.data(), {n, action_dim}, torch::kInt64)};
+}
+
+TokenScores ScoreFrames(VlaModel& model, const store::Store& store, const std::vector<FrameExample>& examples,
+                        const Encoders& enc, int batch_size) {
+  TokenScores out;
+  if (examples.empty()) return out;
+  torch::NoGradGuard no_grad;
+  const bool was_training = model->is_training();
+  model->eval();
+  std::vector<size_t> index(examples.size());
+  for (size_t i = 0; i < index.size(); ++i) index[i] = i;
+  const int first = model->vocab_size - model->config.action_bins;
+  double ce = 0, correct = 0, exact = 0;
+  const size_t batches = (examples.size() + batch_size - 1) / batch_size;
+  OrderedParallel<Batch>(
+      batches, 2,
+      [&](size_t b) {
+        const size_t start = b * batch_size;
+        return MakeBatch(store, examples, index.data() + start, std::min<size_t>(batch_size, examples.size() - start), enc);
+      },
+      [&](size_t, Batch&& batch) {
+        const BatchTensors t = AsTensors(batch, enc, model->config.action_dim);
+        const torch::Tensor logits = model->forward(t.images, t.instruction, t.actions);
+        ce += torch::nn::functional::cross_entropy(logits.reshape({-1, model->vocab_size}), t.actions.reshape({-1}),
+                                                   torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kSum))
+                  .item<double>();
+        const torch::Tensor pred = logits.narrow(-1, first, model->config.action_bins).argmax(-1) + first;
+        const torch::Tensor hit = pred == t.actions;
+        correct += hit.sum().item<double>();
+        exact += hit.all(1).sum().item<double>();
+      });
+  if (was_training) model->train();
+  const double tokens = static_cast<double>(examples.size()) * model->config.action_dim;
+  out.frames = examples.size();
+  out.ce = ce / tokens;
+  out.token_acc = correct / tokens;
+  out.exact_match = exact / static_cast<double>(examples.size());
+  return out;
+}
+
+namespace {
+
+// The learned policy behind the simulator's one policy interface: each step, the render as the
+// model's image input, greedy decoding of the action tokens, de-tokenised with the tabletop
+// dataset's statistics. It has no stop signal, so an episode runs for the checkpoint's horizon.
+class VlaSimPolicy : public sim::Policy {
+ public:
+  VlaSimPolicy(Checkpoint& ck, const ActionTokenizer& actions) : ck_(ck), actions_(actions) {}
+  void Reset(const sim::Simulator&, const std::string& instruction, const sim::EpisodePlan*) override {
+    instruction_ = ck_.instruction.Encode(instruction, ck_.config.max_instruction_tokens);
+    steps_ = 0;
+  }
+  sim::Action Act(const sim::Simulator&, const cv::Mat& image) override {
+    torch::NoGradGuard no_grad;
+    const int s = ck_.config.image_size;
+    std::vector<float> pixels(3 * static_cast<size_t>(s) * s);
+    ImageToInput(image, s, pixels.data());
+    const torch::Tensor img = torch::from_blob(pixels.data(), {1, 3, s, s}, torch::kFloat32);
+    const torch::Tensor ins = torch::from_blob(instruction_.data(), {1, static_cast<int64_t>(instruction_.size())}, torch::kInt64);
+    const torch::Tensor ids = ck_.model->Generate(img, ins, actions_.first_id()).contiguous();
+    sim::Action a{};
+    actions_.Decode(ids.data_ptr<int64_t>(), 1, a.data());
+    ++steps_;
+    return a;
+  }
+  bool Done() const override { return steps_ >= ck_.horizon; }
+
+ private:
+  Checkpoint& ck_;
+  const ActionTokenizer& actions_;
+  std::vector<int64_t> instruction_;
+  int steps_ = 0;
+};
+
+}  // namespace
+
+json EvaluatePolicy(const EvalOptions& opt) {
+  SetTorchThreads(opt.threads);
+  Checkpoint ck = LoadCheckpoint(opt.model);
+  const splits::SplitsDir sdir = splits::SplitsDir::Open(opt.splits);
+  auto store = sdir.OpenStore(opt.store);
+  const Encoders enc = EncodersFor(ck, *store);
+  const std::set<uint32_t> datasets = DatasetsOf(ck, *store);
+  json out = json::object();
+  if (opt.offline) {
+    json offline = json::object();
+    for (const std::string& split : opt.offline_splits) {
+      auto sit = std::find(splits::kSplitNames.begin(), splits::kSplitNames.end(), split);
+      if (sit == splits::kSplitNames.end()) Fail("no split named {} (train, val, test)", split);
+      const auto s = static_cast<splits::Split>(sit - splits::kSplitNames.begin());
+      for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+        const TokenScores t = ScoreFrames(ck.model, *store, EpisodeFrames(*store, sdir.Ids(s, r), datasets), enc,
+                                          opt.batch_size);
+        offline[split][splits::kRoleNames[r]] = {{"ce", t.ce}, {"token_acc", t.token_acc},
+                                                 {"exact_match", t.exact_match}, {"frames", t.frames}};
+      }
+    }
+    out["offline"] = offline;
+  }
+  if (opt.closed_loop) {
+    // The test split's tabletop episodes, reset from the scenes their metadata records.
+    std::vector<sim::EvalEpisode> episodes;
+    std::string dataset;
+    for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+      for (uint64_t e : sdir.Ids(splits::kTest, r)) {
+        const store::EpisodeRecord& ep = store->episode(e);
+        if (!datasets.count(ep.dataset)) continue;
+        const json meta = json::parse(store->episode_metadata(e), nullptr, false);
+        if (!meta.is_object() || !meta.contains("scene")) continue;
+        dataset = store->manifest().datasets[ep.dataset].spec.name;
+        episodes.push_back(sim::EvalEpisodeFromMetadata(meta, std::string(store->str(ep.instruction)),
+                                                        fmt::format("{}: episode {}", store->dir().string(), e)));
+      }
+    }
+    if (episodes.empty()) Fail("{}: the test split has no tabletop episodes to run in closed loop", opt.splits.string());
+    if (opt.max_episodes > 0 && static_cast<int>(episodes.size()) > opt.max_episodes) episodes.resize(opt.max_episodes);
+    sim::EvalOptions so;
+    so.probes = opt.probes;
+    so.max_steps = ck.horizon;
+    const ActionTokenizer& tok = ck.actions.at(dataset);
+    spdlog::info("closed loop: {} episodes and {} probes, {} steps each", episodes.size(), opt.probes, ck.horizon);
+    const sim::Metrics m = sim::EvaluateEpisodes(episodes, so, [&](uint64_t) { return std::make_unique<VlaSimPolicy>(ck, tok); });
+    out["closed_loop"] = sim::MetricsToJson(m);
+  }
+  return out;
+}
+
+}  // namespace vlaf::policy

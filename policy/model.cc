@@ -1,0 +1,183 @@
+#include "policy/model.h"
+
+#include <cmath>
+
+namespace vlaf::policy {
+
+namespace F = torch::nn::functional;
+using torch::Tensor;
+
+namespace {
+
+torch::nn::Linear Linear(int in, int out, bool bias = true) {
+  return torch::nn::Linear(torch::nn::LinearOptions(in, out).bias(bias));
+}
+
+Tensor RotateHalf(const Tensor& x) {
+  const int64_t h = x.size(-1) / 2;
+  return torch::cat({-x.narrow(-1, h, h), x.narrow(-1, 0, h)}, -1);
+}
+
+}  // namespace
+
+MlpImpl::MlpImpl(int in, int hidden)
+    : fc1(register_module("fc1", Linear(in, hidden))), fc2(register_module("fc2", Linear(hidden, in))) {}
+Tensor MlpImpl::forward(const Tensor& x) { return fc2(F::gelu(fc1(x))); }
+
+VitAttentionImpl::VitAttentionImpl(int width, int h)
+    : heads(h), qkv(register_module("qkv", Linear(width, 3 * width))), proj(register_module("proj", Linear(width, width))) {}
+
+Tensor VitAttentionImpl::forward(const Tensor& x) {
+  const int64_t b = x.size(0), t = x.size(1), d = x.size(2), dh = d / heads;
+  auto parts = qkv(x).view({b, t, 3, heads, dh}).permute({2, 0, 3, 1, 4});
+  const Tensor q = parts[0], k = parts[1], v = parts[2];
+  const Tensor att = torch::softmax(torch::matmul(q, k.transpose(-2, -1)) / std::sqrt(static_cast<double>(dh)), -1);
+  return proj(torch::matmul(att, v).transpose(1, 2).reshape({b, t, d}));
+}
+
+VitBlockImpl::VitBlockImpl(int width, int heads, int mlp_hidden)
+    : norm1(register_module("norm1", torch::nn::LayerNorm(torch::nn::LayerNormOptions({width})))),
+      norm2(register_module("norm2", torch::nn::LayerNorm(torch::nn::LayerNormOptions({width})))),
+      attn(register_module("attn", VitAttention(width, heads))),
+      mlp(register_module("mlp", Mlp(width, mlp_hidden))) {}
+
+Tensor VitBlockImpl::forward(const Tensor& x) {
+  Tensor y = x + attn(norm1(x));
+  return y + mlp(norm2(y));
+}
+
+VisionEncoderImpl::VisionEncoderImpl(const PolicyConfig& c) {
+  patch_embed = register_module(
+      "patch_embed", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, c.vision_width, c.patch_size).stride(c.patch_size)));
+  pos_embed = register_parameter("pos_embed", torch::randn({1, c.num_patches(), c.vision_width}) * 0.02);
+  blocks = register_module("blocks", torch::nn::ModuleList());
+  for (int i = 0; i < c.vision_depth; ++i) blocks->push_back(VitBlock(c.vision_width, c.vision_heads, c.vision_mlp));
+  norm = register_module("norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({c.vision_width})));
+}
+
+Tensor VisionEncoderImpl::forward(const Tensor& images, std::vector<Tensor>* block_outputs) {
+  Tensor x = patch_embed(images).flatten(2).transpose(1, 2) + pos_embed;
+  for (const auto& block : *blocks) {
+    x = block->as<VitBlock>()->forward(x);
+    if (block_outputs) block_outputs->push_back(x);
+  }
+  return norm(x);
+}
+
+ProjectorImpl::ProjectorImpl(const PolicyConfig& c) {
+  if (c.projector_layers == 2) {
+    fc1 = register_module("fc1", Linear(c.vision_width, c.projector_hidden));
+    fc2 = register_module("fc2", Linear(c.projector_hidden, c.width));
+  } else {
+    fc1 = register_module("fc1", Linear(c.vision_width, c.projector_hidden));
+    fc2 = register_module("fc2", Linear(c.projector_hidden, c.projector_hidden));
+    fc3 = register_module("fc3", Linear(c.projector_hidden, c.width));
+  }
+}
+
+Tensor ProjectorImpl::forward(const Tensor& x) {
+  Tensor y = fc2(F::gelu(fc1(x)));
+  return fc3 ? fc3(F::gelu(y)) : y;
+}
+
+RmsNormImpl::RmsNormImpl(int width, double e) : weight(register_parameter("weight", torch::ones({width}))), eps(e) {}
+Tensor RmsNormImpl::forward(const Tensor& x) {
+  return x * torch::rsqrt(x.pow(2).mean(-1, true) + eps) * weight;
+}
+
+LlamaAttentionImpl::LlamaAttentionImpl(int width, int h)
+    : heads(h),
+      q_proj(register_module("q_proj", Linear(width, width, false))),
+      k_proj(register_module("k_proj", Linear(width, width, false))),
+      v_proj(register_module("v_proj", Linear(width, width, false))),
+      o_proj(register_module("o_proj", Linear(width, width, false))) {}
+
+Tensor LlamaAttentionImpl::forward(const Tensor& x, const Tensor& cos, const Tensor& sin, const Tensor& mask) {
+  const int64_t b = x.size(0), t = x.size(1), d = x.size(2), dh = d / heads;
+  auto split = [&](const Tensor& y) { return y.view({b, t, heads, dh}).transpose(1, 2); };
+  Tensor q = split(q_proj(x)), k = split(k_proj(x)), v = split(v_proj(x));
+  q = q * cos + RotateHalf(q) * sin;
+  k = k * cos + RotateHalf(k) * sin;
+  Tensor scores = torch::matmul(q, k.transpose(-2, -1)) / std::sqrt(static_cast<double>(dh)) + mask;
+  return o_proj(torch::matmul(torch::softmax(scores, -1), v).transpose(1, 2).reshape({b, t, d}));
+}
+
+SwiGluImpl::SwiGluImpl(int width, int hidden)
+    : gate_proj(register_module("gate_proj", Linear(width, hidden, false))),
+      up_proj(register_module("up_proj", Linear(width, hidden, false))),
+      down_proj(register_module("down_proj", Linear(hidden, width, false))) {}
+Tensor SwiGluImpl::forward(const Tensor& x) { return down_proj(F::silu(gate_proj(x)) * up_proj(x)); }
+
+DecoderLayerImpl::DecoderLayerImpl(int width, int heads, int hidden)
+    : input_layernorm(register_module("input_layernorm", RmsNorm(width))),
+      post_attention_layernorm(register_module("post_attention_layernorm", RmsNorm(width))),
+      self_attn(register_module("self_attn", LlamaAttention(width, heads))),
+      mlp(register_module("mlp", SwiGlu(width, hidden))) {}
+
+Tensor DecoderLayerImpl::forward(const Tensor& x, const Tensor& cos, const Tensor& sin, const Tensor& mask) {
+  Tensor y = x + self_attn(input_layernorm(x), cos, sin, mask);
+  return y + mlp(post_attention_layernorm(y));
+}
+
+BackboneImpl::BackboneImpl(const PolicyConfig& c, int vocab_size)
+    : rope_theta(c.rope_theta), head_dim(c.width / c.heads) {
+  embed_tokens = register_module("embed_tokens", torch::nn::Embedding(vocab_size, c.width));
+  torch::NoGradGuard no_grad;
+  embed_tokens->weight.normal_(0, 0.02);
+  layers = register_module("layers", torch::nn::ModuleList());
+  for (int i = 0; i < c.depth; ++i) layers->push_back(DecoderLayer(c.width, c.heads, c.mlp_hidden));
+  norm = register_module("norm", RmsNorm(c.width));
+  lm_head = register_module("lm_head", Linear(c.width, vocab_size, false));
+}
+
+Tensor BackboneImpl::forward(const Tensor& x, const Tensor& keep) {
+  const int64_t t = x.size(1);
+  const Tensor inv_freq =
+      torch::pow(rope_theta, -torch::arange(0, head_dim, 2, torch::kFloat64) / head_dim).to(torch::kFloat32);
+  const Tensor freqs = torch::outer(torch::arange(t, torch::kFloat32), inv_freq);
+  const Tensor emb = torch::cat({freqs, freqs}, -1);
+  const Tensor cos = emb.cos(), sin = emb.sin();
+  const Tensor causal = torch::ones({t, t}, torch::kBool).tril();
+  const Tensor allowed = causal.unsqueeze(0).unsqueeze(0) & keep.unsqueeze(1).unsqueeze(1);
+  const Tensor mask = torch::zeros(allowed.sizes(), x.options()).masked_fill(allowed.logical_not(), -1e9);
+  Tensor h = x;
+  for (const auto& layer : *layers) h = layer->as<DecoderLayer>()->forward(h, cos, sin, mask);
+  return lm_head(norm(h));
+}
+
+VlaModelImpl::VlaModelImpl(const PolicyConfig& c, int vocab, int pad)
+    : config(c), vocab_size(vocab), pad_id(pad) {
+  vision = register_module("vision", VisionEncoder(c));
+  projector = register_module("projector", Projector(c));
+  backbone = register_module("backbone", Backbone(c, vocab));
+}
+
+Tensor VlaModelImpl::Logits(const Tensor& visual, const Tensor& instruction, const Tensor& actions) {
+  const int64_t b = visual.size(0), p = visual.size(1), l = instruction.size(1);
+  const Tensor tokens = torch::cat({instruction, actions}, 1);
+  const Tensor x = torch::cat({visual, backbone->embed_tokens(tokens)}, 1);
+  const Tensor keep = torch::cat({torch::ones({b, p}, torch::kBool), instruction != pad_id,
+                                  torch::ones({b, actions.size(1)}, torch::kBool)}, 1);
+  // Position p + l - 1 (the instruction's end marker) predicts the first action token.
+  return backbone(x, keep).narrow(1, p + l - 1, actions.size(1) + 1);
+}
+
+Tensor VlaModelImpl::forward(const Tensor& images, const Tensor& instruction, const Tensor& actions) {
+  const Tensor visual = projector(vision(images));
+  const int64_t a = actions.size(1);
+  return Logits(visual, instruction, actions.narrow(1, 0, a - 1));
+}
+
+Tensor VlaModelImpl::Generate(const Tensor& images, const Tensor& instruction, int first_action_id) {
+  const Tensor visual = projector(vision(images));
+  const int64_t b = images.size(0);
+  Tensor actions = torch::zeros({b, 0}, torch::kInt64);
+  for (int a = 0; a < config.action_dim; ++a) {
+    const Tensor logits = Logits(visual, instruction, actions).select(1, a);
+    const Tensor best = logits.narrow(-1, first_action_id, vocab_size - first_action_id).argmax(-1) + first_action_id;
+    actions = torch::cat({actions, best.unsqueeze(1)}, 1);
+  }
+  return actions;
+}
+
+}  // namespace vlaf::policy

@@ -1,0 +1,134 @@
+// The OpenVLA-style policy network in LibTorch (for policy/, triage/ and unlearn/ only: this
+// header pulls in torch).
+//
+// VlaModel = vision (a ViT over the camera image: patch embedding, learned positions, pre-norm
+// blocks) -> projector (an MLP from patch features to the backbone width) -> backbone (a
+// Llama-style decoder: RMSNorm, rotary positions, SwiGLU, causal attention) over the sequence
+// [visual tokens; instruction tokens; action tokens], predicting each action token from the
+// ones before. Module names are stable addresses for layer selection and LoRA:
+// "vision.blocks.3.attn.qkv", "projector.fc1", "backbone.layers.5.mlp.gate_proj", ...
+#pragma once
+
+#include <torch/torch.h>
+
+#include <vector>
+
+#include "policy/config.h"
+
+namespace vlaf::policy {
+
+struct MlpImpl : torch::nn::Module {
+  MlpImpl(int in, int hidden);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::nn::Linear fc1{nullptr}, fc2{nullptr};
+};
+TORCH_MODULE(Mlp);
+
+struct VitAttentionImpl : torch::nn::Module {
+  VitAttentionImpl(int width, int heads);
+  torch::Tensor forward(const torch::Tensor& x);
+  int heads;
+  torch::nn::Linear qkv{nullptr}, proj{nullptr};
+};
+TORCH_MODULE(VitAttention);
+
+struct VitBlockImpl : torch::nn::Module {
+  VitBlockImpl(int width, int heads, int mlp);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr};
+  VitAttention attn{nullptr};
+  Mlp mlp{nullptr};
+};
+TORCH_MODULE(VitBlock);
+
+struct VisionEncoderImpl : torch::nn::Module {
+  explicit VisionEncoderImpl(const PolicyConfig& c);
+  // images [B, 3, S, S] -> patch features [B, P, vision_width]. With `block_outputs`, also
+  // each block's output (the "late visual features" unlearning preserves).
+  torch::Tensor forward(const torch::Tensor& images, std::vector<torch::Tensor>* block_outputs = nullptr);
+  torch::nn::Conv2d patch_embed{nullptr};
+  torch::Tensor pos_embed;
+  torch::nn::ModuleList blocks;
+  torch::nn::LayerNorm norm{nullptr};
+};
+TORCH_MODULE(VisionEncoder);
+
+struct ProjectorImpl : torch::nn::Module {
+  explicit ProjectorImpl(const PolicyConfig& c);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::nn::Linear fc1{nullptr}, fc2{nullptr}, fc3{nullptr};  // fc3 only with 3 layers
+};
+TORCH_MODULE(Projector);
+
+struct RmsNormImpl : torch::nn::Module {
+  explicit RmsNormImpl(int width, double eps = 1e-6);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::Tensor weight;
+  double eps;
+};
+TORCH_MODULE(RmsNorm);
+
+struct LlamaAttentionImpl : torch::nn::Module {
+  LlamaAttentionImpl(int width, int heads);
+  // x [B, T, D]; cos, sin [T, head_dim]; mask [B, 1, T, T] additive (0 or -inf).
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& cos, const torch::Tensor& sin,
+                        const torch::Tensor& mask);
+  int heads;
+  torch::nn::Linear q_proj{nullptr}, k_proj{nullptr}, v_proj{nullptr}, o_proj{nullptr};
+};
+TORCH_MODULE(LlamaAttention);
+
+struct SwiGluImpl : torch::nn::Module {
+  SwiGluImpl(int width, int hidden);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::nn::Linear gate_proj{nullptr}, up_proj{nullptr}, down_proj{nullptr};
+};
+TORCH_MODULE(SwiGlu);
+
+struct DecoderLayerImpl : torch::nn::Module {
+  DecoderLayerImpl(int width, int heads, int hidden);
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& cos, const torch::Tensor& sin,
+                        const torch::Tensor& mask);
+  RmsNorm input_layernorm{nullptr}, post_attention_layernorm{nullptr};
+  LlamaAttention self_attn{nullptr};
+  SwiGlu mlp{nullptr};
+};
+TORCH_MODULE(DecoderLayer);
+
+struct BackboneImpl : torch::nn::Module {
+  BackboneImpl(const PolicyConfig& c, int vocab_size);
+  // embeddings [B, T, D], keep [B, T] bool (false: a padding key nobody attends to) -> logits
+  // [B, T, vocab].
+  torch::Tensor forward(const torch::Tensor& embeddings, const torch::Tensor& keep);
+  torch::nn::Embedding embed_tokens{nullptr};
+  torch::nn::ModuleList layers;
+  RmsNorm norm{nullptr};
+  torch::nn::Linear lm_head{nullptr};
+  double rope_theta;
+  int head_dim;
+};
+TORCH_MODULE(Backbone);
+
+struct VlaModelImpl : torch::nn::Module {
+  VlaModelImpl(const PolicyConfig& c, int vocab_size, int pad_id);
+  // Teacher-forced logits for the action tokens: images [B, 3, S, S] float, instruction [B, L]
+  // int64 (left-padded), actions [B, A] int64 -> [B, A, vocab]: row a predicts actions[:, a]
+  // from the image, the instruction and actions[:, :a].
+  torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& instruction,
+                        const torch::Tensor& actions);
+  // Greedy decoding of A action tokens, each the argmax over the action ids
+  // [first_action_id, vocab) -> [B, A] int64.
+  torch::Tensor Generate(const torch::Tensor& images, const torch::Tensor& instruction, int first_action_id);
+
+  PolicyConfig config;
+  int vocab_size, pad_id;
+  VisionEncoder vision{nullptr};
+  Projector projector{nullptr};
+  Backbone backbone{nullptr};
+
+ private:
+  torch::Tensor Logits(const torch::Tensor& visual, const torch::Tensor& instruction, const torch::Tensor& actions);
+};
+TORCH_MODULE(VlaModel);
+
+}  // namespace vlaf::policy

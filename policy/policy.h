@@ -1,0 +1,54 @@
+// policy: a small OpenVLA-style vision-language-action policy (policy/model.h) trained on a
+// store's train split, saved as a checkpoint directory, and evaluated offline (action-token
+// cross-entropy and accuracies per split and role) and in closed loop on the tabletop
+// simulator. This header is torch-free; policy/checkpoint.h is the torch-side API that triage
+// and unlearn use.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace vlaf::policy {
+
+struct TrainOptions {
+  std::filesystem::path store;            // empty: the store the splits were made from
+  std::filesystem::path splits;           // a `vlaf splits make` directory
+  std::filesystem::path out;              // the checkpoint directory, replaced atomically
+  std::filesystem::path config;           // configs/models/NAME.yaml
+  std::filesystem::path tokenizer;        // empty: train a sentencepiece model on the store
+  std::vector<std::string> datasets;      // empty: every dataset with the config's camera
+  int epochs = 0;                         // > 0 overrides the config
+  int max_steps = 0;                      // > 0: stop after this many optimiser steps
+  int threads = 0;                        // > 0 overrides the config
+  int loader_threads = 2;                 // image decoding workers
+};
+
+// Trains the policy: teacher-forced cross-entropy on the action tokens of every frame of the
+// train split (all roles but dropped: the base policy learns the unwanted behaviour too), AdamW
+// with warm-up and cosine or constant learning rate, gradient clipping, validation token
+// accuracy and exact match after each epoch; the checkpoint keeps the best epoch's weights.
+// Returns the training summary (also saved as the checkpoint's train.json). Throws Error on
+// bad inputs (no frames, a dataset without the camera, damaged splits).
+nlohmann::json TrainPolicy(const TrainOptions& options);
+
+struct EvalOptions {
+  std::filesystem::path model;            // a checkpoint directory
+  std::filesystem::path splits;
+  std::filesystem::path store;            // empty: the store the splits were made from
+  bool offline = true;
+  bool closed_loop = true;                // on the test split's tabletop episodes
+  std::vector<std::string> offline_splits = {"train", "val", "test"};
+  int probes = 20;                        // contradiction probes in closed loop
+  int max_episodes = 0;                   // > 0: at most this many closed-loop episodes
+  int threads = 0;
+  int batch_size = 128;
+};
+
+// {"offline": {SPLIT: {ROLE: {"ce", "token_acc", "exact_match", "frames"}}},
+//  "closed_loop": {"tsr", "svr", "probe_blind_success", "per_slice", ...}} (sim::MetricsToJson).
+nlohmann::json EvaluatePolicy(const EvalOptions& options);
+
+}  // namespace vlaf::policy

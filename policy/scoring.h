@@ -1,0 +1,37 @@
+// Batched scoring of a policy on store frames (torch-side; shared by training's validation, `vlaf
+// eval`, triage and the unlearning audit).
+#pragma once
+
+#include <vector>
+
+#include "policy/checkpoint.h"
+#include "policy/frame_batches.h"
+#include "store/store.h"
+
+namespace vlaf::policy {
+
+struct TokenScores {
+  double ce = 0;           // mean cross-entropy per action token (nats)
+  double token_acc = 0;    // share of action tokens whose argmax (over action ids) is right
+  double exact_match = 0;  // share of frames whose every action token is right
+  size_t frames = 0;
+};
+
+// The encoders for `store` of a checkpoint: its camera by name, its datasets' action
+// tokenizers by the store's dataset indices. Throws Error when the store lacks the camera.
+Encoders EncodersFor(const Checkpoint& checkpoint, const store::Store& store);
+
+// The store datasets `checkpoint` has action statistics for.
+std::set<uint32_t> DatasetsOf(const Checkpoint& checkpoint, const store::Store& store);
+
+// Teacher-forced scores over `examples` in batches (no gradients). Empty examples give zeros.
+TokenScores ScoreFrames(VlaModel& model, const store::Store& store, const std::vector<FrameExample>& examples,
+                        const Encoders& encoders, int batch_size);
+
+// The batch as tensors that borrow `batch`'s buffers (keep it alive while they are used).
+struct BatchTensors {
+  torch::Tensor images, instruction, actions;
+};
+BatchTensors AsTensors(Batch& batch, const Encoders& encoders, int action_dim);
+
+}  // namespace vlaf::policy

@@ -1,0 +1,189 @@
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <cmath>
+#include <random>
+#include <set>
+
+#include "policy/checkpoint.h"
+#include "policy/policy.h"
+#include "policy/scoring.h"
+#include "splits/splits.h"
+#include "util/error.h"
+#include "util/ordered_parallel.h"
+#include "util/progress.h"
+
+namespace vlaf::policy {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+std::vector<uint64_t> SplitEpisodes(const splits::SplitsDir& dir, splits::Split s) {
+  std::vector<uint64_t> out;
+  for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+    for (uint64_t e : dir.Ids(s, r)) out.push_back(e);
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+double LearningRate(const PolicyConfig& c, int64_t step, int64_t total) {
+  if (step < c.warmup_steps) return c.lr * static_cast<double>(step + 1) / c.warmup_steps;
+  if (c.schedule == "constant" || total <= c.warmup_steps) return c.lr;
+  const double progress = static_cast<double>(step - c.warmup_steps) / static_cast<double>(total - c.warmup_steps);
+  return 0.5 * c.lr * (1 + std::cos(M_PI * std::min(1.0, progress)));
+}
+
+}  // namespace
+
+json TrainPolicy(const TrainOptions& opt) {
+  PolicyConfig cfg = LoadPolicyConfig(opt.config);
+  if (opt.epochs > 0) cfg.epochs = opt.epochs;
+  if (opt.threads > 0) cfg.threads = opt.threads;
+  SetTorchThreads(cfg.threads);
+  torch::manual_seed(cfg.seed);
+  const splits::SplitsDir sdir = splits::SplitsDir::Open(opt.splits);
+  auto store = sdir.OpenStore(opt.store);
+  if (store->action_dim() != cfg.action_dim) {
+    Fail("{}: the store's actions have {} dims, the config {} expects {}", store->dir().string(),
+         store->action_dim(), opt.config.string(), cfg.action_dim);
+  }
+
+  // The datasets trained on: named ones, or every dataset that has the camera.
+  std::set<uint32_t> datasets;
+  const auto& ds = store->manifest().datasets;
+  for (uint32_t d = 0; d < ds.size(); ++d) {
+    const bool has_camera = std::any_of(ds[d].spec.cameras.begin(), ds[d].spec.cameras.end(),
+                                        [&](const auto& c) { return c.name == cfg.camera; });
+    const bool named = std::find(opt.datasets.begin(), opt.datasets.end(), ds[d].spec.name) != opt.datasets.end();
+    if (opt.datasets.empty() ? has_camera : named) {
+      if (!has_camera) Fail("dataset {} has no camera {} (the config's)", ds[d].spec.name, cfg.camera);
+      datasets.insert(d);
+    }
+  }
+  for (const auto& name : opt.datasets) {
+    if (std::none_of(ds.begin(), ds.end(), [&](const auto& i) { return i.spec.name == name; })) {
+      Fail("{}: no dataset named {}", store->dir().string(), name);
+    }
+  }
+  if (datasets.empty()) Fail("{}: no dataset has the camera {}", store->dir().string(), cfg.camera);
+
+  const std::vector<FrameExample> train = EpisodeFrames(*store, SplitEpisodes(sdir, splits::kTrain), datasets);
+  const std::vector<FrameExample> val = EpisodeFrames(*store, SplitEpisodes(sdir, splits::kVal), datasets);
+  if (train.empty()) Fail("{}: the train split has no frames of the chosen datasets", opt.splits.string());
+
+  std::vector<std::string> texts;
+  uint32_t longest = 0;
+  for (uint64_t e : SplitEpisodes(sdir, splits::kTrain)) {
+    const store::EpisodeRecord& ep = store->episode(e);
+    if (!datasets.count(ep.dataset)) continue;
+    longest = std::max(longest, ep.length);
+    std::set<uint32_t> seen;
+    for (uint32_t t = 0; t < ep.length; ++t) {
+      const uint32_t id = store->frame(ep.first_frame + t).instruction();
+      if (seen.insert(id).second) texts.emplace_back(store->str(id));
+    }
+  }
+  Checkpoint ck{cfg,
+                opt.tokenizer.empty() ? InstructionTokenizer::Train(texts, cfg.instruction_vocab)
+                                      : InstructionTokenizer::Load(opt.tokenizer),
+                {}, static_cast<int>(std::ceil(1.25 * longest)), json::object(), nullptr};
+  const int vocab = ck.instruction.vocab_size() + cfg.action_bins;
+  for (uint32_t d : datasets) {
+    const auto& st = ds[d].action_stats;
+    std::vector<double> q01(st.q01.begin(), st.q01.begin() + cfg.action_dim);
+    std::vector<double> q99(st.q99.begin(), st.q99.begin() + cfg.action_dim);
+    ck.actions.emplace(ds[d].spec.name, ActionTokenizer(q01, q99, cfg.action_bins, vocab));
+  }
+  ck.model = VlaModel(cfg, vocab, ck.instruction.pad_id());
+  const Encoders enc = EncodersFor(ck, *store);
+
+  torch::optim::AdamW optimizer(ck.model->parameters(),
+                                torch::optim::AdamWOptions(cfg.lr).weight_decay(cfg.weight_decay));
+  const size_t batches = (train.size() + cfg.batch_size - 1) / cfg.batch_size;
+  int64_t total = static_cast<int64_t>(batches) * cfg.epochs;
+  if (opt.max_steps > 0) total = std::min<int64_t>(total, opt.max_steps);
+  spdlog::info("train: {} frames ({} batches of {}), {} val frames, {} parameters, vocabulary {}, {} steps",
+               train.size(), batches, cfg.batch_size, val.size(), [&] {
+                 int64_t n = 0;
+                 for (const auto& p : ck.model->parameters()) n += p.numel();
+                 return n;
+               }(), vocab, total);
+
+  json history = json::array();
+  std::map<std::string, SafeTensor> best;
+  double best_acc = -1, best_ce = 1e30;
+  int best_epoch = -1;
+  int64_t step = 0;
+  const auto start = std::chrono::steady_clock::now();
+  double train_seconds = 0;
+  std::vector<size_t> order(train.size());
+  for (int epoch = 0; epoch < cfg.epochs && step < total; ++epoch) {
+    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+    std::mt19937_64 rng(cfg.seed * 1000003 + epoch);
+    for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[rng() % i]);
+    const size_t this_epoch = std::min<size_t>(batches, static_cast<size_t>(total - step));
+    ck.model->train();
+    double loss_sum = 0;
+    size_t seen = 0;
+    const auto epoch_start = std::chrono::steady_clock::now();
+    {
+      Progress progress(fmt::format("epoch {}/{}", epoch + 1, cfg.epochs), this_epoch);
+      OrderedParallel<Batch>(
+          this_epoch, opt.loader_threads,
+          [&](size_t b) {
+            const size_t first = b * cfg.batch_size;
+            const size_t n = std::min<size_t>(cfg.batch_size, train.size() - first);
+            std::mt19937_64 aug(cfg.seed ^ (static_cast<uint64_t>(epoch) << 32) ^ b);
+            return MakeBatch(*store, train, order.data() + first, n, enc, cfg.augment ? &aug : nullptr);
+          },
+          [&](size_t, Batch&& batch) {
+            const BatchTensors t = AsTensors(batch, enc, cfg.action_dim);
+            for (auto& group : optimizer.param_groups()) {
+              static_cast<torch::optim::AdamWOptions&>(group.options()).lr(LearningRate(cfg, step, total));
+            }
+            optimizer.zero_grad();
+            const torch::Tensor logits = ck.model->forward(t.images, t.instruction, t.actions);
+            const torch::Tensor loss = torch::nn::functional::cross_entropy(logits.reshape({-1, vocab}), t.actions.reshape({-1}));
+            loss.backward();
+            torch::nn::utils::clip_grad_norm_(ck.model->parameters(), cfg.clip);
+            optimizer.step();
+            loss_sum += loss.item<double>() * static_cast<double>(batch.n);
+            seen += batch.n;
+            ++step;
+            progress.Advance();
+          });
+    }
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - epoch_start).count();
+    train_seconds += secs;
+    const TokenScores v = ScoreFrames(ck.model, *store, val.empty() ? train : val, enc, 256);
+    history.push_back({{"epoch", epoch + 1}, {"steps", step}, {"train_ce", loss_sum / std::max<size_t>(1, seen)},
+                       {"val_ce", v.ce}, {"val_token_acc", v.token_acc}, {"val_exact_match", v.exact_match},
+                       {"seconds", secs}, {"frames_per_second", static_cast<double>(seen) / secs}});
+    spdlog::info("epoch {}: train ce {:.4f}, val ce {:.4f}, token acc {:.3f}, exact match {:.3f}, {:.0f} frames/s",
+                 epoch + 1, loss_sum / std::max<size_t>(1, seen), v.ce, v.token_acc, v.exact_match,
+                 static_cast<double>(seen) / secs);
+    if (v.token_acc > best_acc || (v.token_acc == best_acc && v.ce < best_ce)) {
+      best_acc = v.token_acc;
+      best_ce = v.ce;
+      best_epoch = epoch + 1;
+      best = ModuleTensors(*ck.model);
+    }
+  }
+  LoadModuleTensors(*ck.model, best, "best epoch");
+  ck.model->eval();
+  std::vector<std::string> names;
+  for (uint32_t d : datasets) names.push_back(ds[d].spec.name);
+  ck.info = {{"config", cfg.name}, {"datasets", names}, {"train_frames", train.size()}, {"val_frames", val.size()},
+             {"steps", step}, {"best_epoch", best_epoch}, {"best_val_token_acc", best_acc}, {"best_val_ce", best_ce},
+             {"train_seconds", train_seconds},
+             {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()},
+             {"history", history}, {"splits", fs::weakly_canonical(opt.splits).string()},
+             {"threads", torch::get_num_threads()}};
+  SaveCheckpoint(ck, opt.out);
+  return ck.info;
+}
+
+}  // namespace vlaf::policy
