@@ -8,3 +8,7 @@ target_compile_definitions(bench_ingest PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_
 
 add_executable(bench_index index_bench.cc)
 target_link_libraries(bench_index PRIVATE vlaf_index)
+
+add_executable(bench_train train_bench.cc)
+target_link_libraries(bench_train PRIVATE vlaf_policy)
+target_compile_definitions(bench_train PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

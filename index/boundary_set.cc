@@ -1,6 +1,7 @@
 #include "index/boundary_set.h"
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <random>
 #include <set>
@@ -80,10 +81,11 @@ BoundarySet BuildBoundarySet(const store::Store& store,
         m.visual = scores.Visual(forget[i], n.episode);
         m.instruction = scores.Instruction(forget[i], n.episode);
         m.trajectory = scores.Chamfer(forget[i], n.episode);
+        // The margin as a share of the room past the threshold, so channels compare.
         float margin;
-        if (channel == "visual") margin = m.visual - out.visual_min;
-        else if (channel == "instruction") margin = m.instruction - out.instruction_min;
-        else margin = out.trajectory_max - m.trajectory;
+        if (channel == "visual") margin = (m.visual - out.visual_min) / std::max(1e-6f, 1 - out.visual_min);
+        else if (channel == "instruction") margin = (m.instruction - out.instruction_min) / std::max(1e-6f, 1 - out.instruction_min);
+        else margin = (out.trajectory_max - m.trajectory) / std::max(1e-6f, out.trajectory_max);
         // Strictly closer: where a channel cannot tell episodes apart (one instruction for a
         // whole dataset, no images) the threshold is its maximum and nobody passes it.
         if (margin <= 0) continue;
@@ -92,7 +94,16 @@ BoundarySet BuildBoundarySet(const store::Store& store,
       }
     }
   }
-  for (auto& [e, v] : best) out.members.push_back(v.second);
+  std::vector<std::pair<float, BoundaryMember>> ranked;
+  for (auto& [e, v] : best) ranked.push_back(v);
+  const size_t budget = static_cast<size_t>(std::floor(opt.max_fraction * static_cast<double>(retain.size())));
+  if (ranked.size() > budget) {
+    std::stable_sort(ranked.begin(), ranked.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+    ranked.resize(budget);
+  }
+  for (auto& r : ranked) out.members.push_back(r.second);
+  std::sort(out.members.begin(), out.members.end(),
+            [](const BoundaryMember& a, const BoundaryMember& b) { return a.episode < b.episode; });
   return out;
 }
 

@@ -27,6 +27,11 @@ struct BoundaryOptions {
   float instruction_min = -1;   // cosine of TF-IDF vectors; < 0: from the quantile
   float trajectory_max = -1;    // symmetric Chamfer distance of z-scored paths; < 0: quantile
   std::vector<std::string> channels = {"visual", "instruction", "trajectory"};
+  // At most this share of the retain candidates become members, those closest by margin over
+  // their channel's threshold (as a share of the room past it) first: with a large forget set
+  // almost every retained episode is near some forget episode, and a boundary set that takes
+  // the whole retain side leaves nothing plain to retain. 1 keeps everyone that qualifies.
+  double max_fraction = 0.25;
   uint64_t seed = 0;            // for the reference pairs
 };
 

@@ -40,6 +40,7 @@ void Fields(PolicyConfig& c, Visit&& v) {
   v("schedule", c.schedule);
   v("warmup_steps", c.warmup_steps);
   v("augment", c.augment);
+  v("label_sigma_bins", c.label_sigma_bins);
   v("threads", c.threads);
   v("seed", c.seed);
 }
@@ -60,6 +61,7 @@ void Check(const PolicyConfig& c, const std::string& origin) {
   need(c.epochs >= 1 && c.batch_size >= 1, "epochs and batch_size must be positive");
   need(c.lr > 0 && c.clip > 0, "lr and clip must be positive");
   need(c.schedule == "cosine" || c.schedule == "constant", "schedule must be cosine or constant");
+  need(c.label_sigma_bins >= 0, "label_sigma_bins must be non-negative");
 }
 
 }  // namespace

@@ -32,6 +32,10 @@ struct PolicyConfig {
   std::string schedule = "cosine";  // cosine | constant (both after `warmup_steps` of linear warm-up)
   int warmup_steps = 20;
   bool augment = false;             // random +-2 px shifts and brightness jitter
+  // Soft targets: a Gaussian over neighbouring action bins (this many bins wide) instead of one
+  // bin; 0 is plain one-hot cross-entropy. Demonstration noise spreads a step's target over
+  // several bins, and a soft target lets nearby bins share the signal.
+  double label_sigma_bins = 0;
   int threads = 0;                  // torch intra-op threads; 0: hardware concurrency
   uint64_t seed = 0;
 

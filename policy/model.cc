@@ -130,7 +130,7 @@ BackboneImpl::BackboneImpl(const PolicyConfig& c, int vocab_size)
   lm_head = register_module("lm_head", Linear(c.width, vocab_size, false));
 }
 
-Tensor BackboneImpl::forward(const Tensor& x, const Tensor& keep) {
+Tensor BackboneImpl::forward(const Tensor& x, const Tensor& keep, int64_t first, int64_t count) {
   const int64_t t = x.size(1);
   const Tensor inv_freq =
       torch::pow(rope_theta, -torch::arange(0, head_dim, 2, torch::kFloat64) / head_dim).to(torch::kFloat32);
@@ -142,7 +142,7 @@ Tensor BackboneImpl::forward(const Tensor& x, const Tensor& keep) {
   const Tensor mask = torch::zeros(allowed.sizes(), x.options()).masked_fill(allowed.logical_not(), -1e9);
   Tensor h = x;
   for (const auto& layer : *layers) h = layer->as<DecoderLayer>()->forward(h, cos, sin, mask);
-  return lm_head(norm(h));
+  return lm_head(norm(h.narrow(1, first, count)));
 }
 
 VlaModelImpl::VlaModelImpl(const PolicyConfig& c, int vocab, int pad)
@@ -159,7 +159,7 @@ Tensor VlaModelImpl::Logits(const Tensor& visual, const Tensor& instruction, con
   const Tensor keep = torch::cat({torch::ones({b, p}, torch::kBool), instruction != pad_id,
                                   torch::ones({b, actions.size(1)}, torch::kBool)}, 1);
   // Position p + l - 1 (the instruction's end marker) predicts the first action token.
-  return backbone(x, keep).narrow(1, p + l - 1, actions.size(1) + 1);
+  return backbone(x, keep, p + l - 1, actions.size(1) + 1);
 }
 
 Tensor VlaModelImpl::forward(const Tensor& images, const Tensor& instruction, const Tensor& actions) {

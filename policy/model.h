@@ -98,8 +98,8 @@ TORCH_MODULE(DecoderLayer);
 struct BackboneImpl : torch::nn::Module {
   BackboneImpl(const PolicyConfig& c, int vocab_size);
   // embeddings [B, T, D], keep [B, T] bool (false: a padding key nobody attends to) -> logits
-  // [B, T, vocab].
-  torch::Tensor forward(const torch::Tensor& embeddings, const torch::Tensor& keep);
+  // [B, count, vocab] of positions [first, first + count) (only those go through the LM head).
+  torch::Tensor forward(const torch::Tensor& embeddings, const torch::Tensor& keep, int64_t first, int64_t count);
   torch::nn::Embedding embed_tokens{nullptr};
   torch::nn::ModuleList layers;
   RmsNorm norm{nullptr};

@@ -36,6 +36,15 @@ double LearningRate(const PolicyConfig& c, int64_t step, int64_t total) {
   return 0.5 * c.lr * (1 + std::cos(M_PI * std::min(1.0, progress)));
 }
 
+// Cross-entropy of the action logits [B, A, V] against the action ids [B, A], or against
+// `soft` rows (one per action bin) when given.
+torch::Tensor ActionLoss(const torch::Tensor& logits, const torch::Tensor& actions, const torch::Tensor& soft) {
+  const int64_t vocab = logits.size(-1);
+  if (!soft.defined()) return torch::nn::functional::cross_entropy(logits.reshape({-1, vocab}), actions.reshape({-1}));
+  const auto target = soft.index_select(0, actions.reshape({-1}) - (vocab - soft.size(0)));
+  return -(target * torch::log_softmax(logits.reshape({-1, vocab}), -1)).sum(-1).mean();
+}
+
 }  // namespace
 
 json TrainPolicy(const TrainOptions& opt) {
@@ -112,6 +121,15 @@ json TrainPolicy(const TrainOptions& opt) {
                  return n;
                }(), vocab, total);
 
+  // Row b of soft_targets: the Gaussian over action ids centred on bin b (empty: one-hot).
+  torch::Tensor soft_targets;
+  if (cfg.label_sigma_bins > 0) {
+    const auto bins = torch::arange(cfg.action_bins, torch::kFloat32);
+    const auto d = bins.unsqueeze(0) - bins.unsqueeze(1);
+    const auto w = torch::exp(-d * d / (2 * cfg.label_sigma_bins * cfg.label_sigma_bins));
+    soft_targets = torch::zeros({cfg.action_bins, vocab});
+    soft_targets.narrow(1, vocab - cfg.action_bins, cfg.action_bins).copy_(w / w.sum(1, true));
+  }
   json history = json::array();
   std::map<std::string, SafeTensor> best;
   double best_acc = -1, best_ce = 1e30;
@@ -146,7 +164,7 @@ json TrainPolicy(const TrainOptions& opt) {
             }
             optimizer.zero_grad();
             const torch::Tensor logits = ck.model->forward(t.images, t.instruction, t.actions);
-            const torch::Tensor loss = torch::nn::functional::cross_entropy(logits.reshape({-1, vocab}), t.actions.reshape({-1}));
+            const torch::Tensor loss = ActionLoss(logits, t.actions, soft_targets);
             loss.backward();
             torch::nn::utils::clip_grad_norm_(ck.model->parameters(), cfg.clip);
             optimizer.step();

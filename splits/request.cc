@@ -90,7 +90,8 @@ Request LoadRequest(const fs::path& path) {
   r.seed = YamlOptional<uint64_t>(y, "seed", 0, where);
   if (const YAML::Node b = y["boundary"]) {
     const std::string w = where + ": boundary";
-    CheckKeys(b, {"enabled", "channels", "k", "quantile", "visual_min", "instruction_min", "trajectory_max"}, w);
+    CheckKeys(b, {"enabled", "channels", "k", "quantile", "visual_min", "instruction_min", "trajectory_max",
+                  "max_fraction"}, w);
     index::BoundaryOptions& o = r.boundary_options;
     r.boundary = YamlOptional<bool>(b, "enabled", true, w);
     o.channels = YamlOptional<std::vector<std::string>>(b, "channels", o.channels, w);
@@ -106,6 +107,8 @@ Request LoadRequest(const fs::path& path) {
     o.visual_min = YamlOptional<float>(b, "visual_min", o.visual_min, w);
     o.instruction_min = YamlOptional<float>(b, "instruction_min", o.instruction_min, w);
     o.trajectory_max = YamlOptional<float>(b, "trajectory_max", o.trajectory_max, w);
+    o.max_fraction = YamlOptional<double>(b, "max_fraction", o.max_fraction, w);
+    if (!(o.max_fraction >= 0 && o.max_fraction <= 1)) Fail("{}: max_fraction must be in [0, 1]", w);
   }
   if (const YAML::Node m = y["mismatch"]) {
     const std::string w = where + ": mismatch";
@@ -147,7 +150,7 @@ json Request::ToJson() const {
       {"seed", seed},
       {"boundary", {{"enabled", boundary}, {"channels", b.channels}, {"k", b.k}, {"quantile", b.quantile},
                     {"visual_min", b.visual_min}, {"instruction_min", b.instruction_min},
-                    {"trajectory_max", b.trajectory_max}}},
+                    {"trajectory_max", b.trajectory_max}, {"max_fraction", b.max_fraction}}},
       {"mismatch", {{"enabled", mismatch},
                     {"weights", {{"instruction", m.w_instruction}, {"visual", m.w_visual},
                                  {"trajectory", m.w_trajectory}}},

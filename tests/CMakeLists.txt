@@ -64,3 +64,10 @@ add_test(NAME splits_report_in_chromium
   COMMAND ${CMAKE_SOURCE_DIR}/tests/report_browser_test.sh $<TARGET_FILE:vlaf> ${SPLITS_FIXTURE}/store
           ${CMAKE_SOURCE_DIR}/configs/requests ${CMAKE_CURRENT_BINARY_DIR}/report_browser)
 set_tests_properties(splits_report_in_chromium PROPERTIES FIXTURES_REQUIRED splits_stores)
+
+# LibTorch processes start slowly: one binary, few cases.
+add_executable(policy_test policy_test.cc)
+target_link_libraries(policy_test PRIVATE vlaf_policy GTest::gtest_main)
+target_compile_definitions(policy_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
+gtest_discover_tests(policy_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores)

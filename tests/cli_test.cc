@@ -46,7 +46,7 @@ TEST(Cli, HelpEverywhereExitsZero) {
                            "index boundary --help", "index mismatch --help",
                            "index leaks --help", "index duplicates --help",
                            "splits --help", "splits make --help", "splits stats --help",
-                           "splits report --help"}) {
+                           "splits report --help", "train --help", "eval --help"}) {
     SCOPED_TRACE(args);
     Result r = Vlaf(args);
     EXPECT_EQ(r.code, 0) << r.err;
@@ -335,6 +335,40 @@ TEST(Cli, SplitsFailuresKeepTheGoodOutput) {
   Result damaged = Vlaf("splits stats " + out.string());
   EXPECT_EQ(damaged.code, 1);
   EXPECT_NE(damaged.err.find("ids/test/forget.json does not match its hash"), std::string::npos) << damaged.err;
+}
+
+// vlaf train and vlaf eval end to end: the tiny config for a few steps on the fixture store.
+TEST(Cli, TrainAndEvalTiny) {
+  testing::TempDir tmp;
+  const std::string store = std::string(VLAF_SPLITS_FIXTURE) + "/store";
+  const fs::path splits = tmp.path() / "splits", model = tmp.path() / "model";
+  ASSERT_EQ(Vlaf("splits make " + store + " --request " + std::string(VLAF_SOURCE_DIR) +
+                 "/configs/requests/tabletop_unsafe.yaml --out " + splits.string()).code, 0);
+  Result train = Vlaf("train --splits " + splits.string() + " --out " + model.string() + " --config " +
+                      std::string(VLAF_SOURCE_DIR) + "/configs/models/tiny.yaml --max-steps 5 --threads 2 --json");
+  ASSERT_EQ(train.code, 0) << train.err;
+  const auto s = nlohmann::json::parse(train.out);
+  EXPECT_EQ(s["steps"], 5);
+  EXPECT_TRUE(fs::exists(model / "model.safetensors"));
+  Result eval = Vlaf("eval " + model.string() + " --splits " + splits.string() +
+                     " --max-episodes 2 --probes 1 --threads 2 --json");
+  ASSERT_EQ(eval.code, 0) << eval.err;
+  const auto r = nlohmann::json::parse(eval.out);
+  EXPECT_TRUE(r["offline"]["test"]["forget"].contains("token_acc"));
+  EXPECT_EQ(r["closed_loop"]["episodes"], 3);
+  Result text = Vlaf("eval " + model.string() + " --splits " + splits.string() + " --no-closed-loop --threads 2");
+  EXPECT_EQ(text.code, 0) << text.err;
+  EXPECT_NE(text.out.find("token_acc"), std::string::npos) << text.out;
+  // Bad inputs: a model directory that is not a checkpoint, a config with a typo.
+  Result bad = Vlaf("eval " + splits.string() + " --splits " + splits.string());
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.err.find("tokenizer.model"), std::string::npos) << bad.err;
+  std::ofstream(tmp.path() / "typo.yaml") << "widht: 3\n";
+  Result typo = Vlaf("train --splits " + splits.string() + " --out " + (tmp.path() / "m2").string() + " --config " +
+                     (tmp.path() / "typo.yaml").string());
+  EXPECT_EQ(typo.code, 1);
+  EXPECT_NE(typo.err.find("unknown key \"widht\""), std::string::npos) << typo.err;
+  EXPECT_FALSE(fs::exists(tmp.path() / "m2"));
 }
 
 }  // namespace

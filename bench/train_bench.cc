@@ -1,0 +1,72 @@
+// bench_train: training steps per second of the policy network (policy/model.cc) in this C++
+// code and in a Python reference with the same network, batch and optimiser
+// (bench/train_reference.py on Debian's python3-torch), measured in the same run.
+//
+// Usage: bench_train [CONFIG.yaml] [STEPS] [THREADS]
+#include <sys/resource.h>
+
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "policy/checkpoint.h"
+#include "policy/config.h"
+#include "policy/model.h"
+
+int main(int argc, char** argv) {
+  using namespace vlaf::policy;
+  const std::string config_path = argc > 1 ? argv[1] : std::string(VLAF_SOURCE_DIR) + "/configs/models/small.yaml";
+  const int steps = argc > 2 ? std::atoi(argv[2]) : 20;
+  const int threads = argc > 3 ? std::atoi(argv[3]) : 2;
+  const PolicyConfig c = LoadPolicyConfig(config_path);
+  const int vocab = c.instruction_vocab + c.action_bins;
+  SetTorchThreads(threads);
+  torch::manual_seed(static_cast<int64_t>(c.seed));
+  VlaModel model(c, vocab, 3);
+  torch::optim::AdamW opt(model->parameters(), torch::optim::AdamWOptions(c.lr).weight_decay(c.weight_decay));
+  const int64_t b = c.batch_size;
+  const auto images = torch::randn({b, 3, c.image_size, c.image_size});
+  const auto instruction = torch::randint(4, vocab - c.action_bins, {b, c.max_instruction_tokens}, torch::kInt64);
+  const auto actions = torch::randint(vocab - c.action_bins, vocab, {b, c.action_dim}, torch::kInt64);
+  auto step = [&] {
+    opt.zero_grad();
+    auto loss = torch::nn::functional::cross_entropy(model->forward(images, instruction, actions).reshape({-1, vocab}),
+                                                     actions.reshape({-1}));
+    loss.backward();
+    torch::nn::utils::clip_grad_norm_(model->parameters(), c.clip);
+    opt.step();
+    return loss.item<double>();
+  };
+  for (int i = 0; i < 3; ++i) step();
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 0; i < steps; ++i) step();
+  const double cpp = steps / std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  int64_t params = 0;
+  for (const auto& p : model->parameters()) params += p.numel();
+
+  const std::string cmd = "/usr/bin/python3 " + std::string(VLAF_SOURCE_DIR) + "/bench/train_reference.py '" +
+                          ToJson(c).dump() + "' " + std::to_string(steps) + " " + std::to_string(threads) + " " +
+                          std::to_string(vocab);
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[4096];
+  size_t n;
+  while (p && (n = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
+  if (!p || pclose(p) != 0) {
+    std::cerr << "bench_train: the Python reference failed (is python3-torch installed?)\n" << out;
+    return 1;
+  }
+  const auto py = nlohmann::json::parse(out);
+  std::printf("config %s: batch %lld, sequence %d, %lld parameters (Python: %lld), %d threads, %d steps\n",
+              c.name.c_str(), static_cast<long long>(b), c.sequence_length(), static_cast<long long>(params),
+              py["params"].get<long long>(), threads, steps);
+  std::printf("%-28s %10s %14s\n", "", "steps/s", "peak RSS MiB");
+  std::printf("%-28s %10.2f %14.0f\n", "C++ (LibTorch 1.13.1)", cpp, ru.ru_maxrss / 1024.0);
+  std::printf("%-28s %10.2f %14.0f\n", ("Python (torch " + py["torch"].get<std::string>() + ")").c_str(),
+              py["steps_per_second"].get<double>(), py["peak_rss_mb"].get<double>());
+  std::printf("C++ / Python: %.2fx\n", cpp / py["steps_per_second"].get<double>());
+  return 0;
+}

@@ -1,0 +1,243 @@
+// Tests of the policy stage. Every process linked to LibTorch takes about a second to start, so
+// the cases are few and each checks several things.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "policy/action_tokenizer.h"
+#include "policy/checkpoint.h"
+#include "policy/config.h"
+#include "policy/frame_batches.h"
+#include "policy/instruction_tokenizer.h"
+#include "policy/model.h"
+#include "policy/policy.h"
+#include "policy/safetensors.h"
+#include "policy/scoring.h"
+#include "splits/splits.h"
+#include "tests/synthetic_store.h"
+#include "util/error.h"
+
+namespace vlaf {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+const fs::path kSource = VLAF_SOURCE_DIR;
+const fs::path kFixture = VLAF_SPLITS_FIXTURE;
+
+std::string ErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(PolicyParts, ActionTokenizerConfigAndSafetensors) {
+  // Actions round-trip to within half a bin; out-of-range values clip to the end bins.
+  policy::ActionTokenizer tok({-1, 0, 5}, {1, 2, 5}, 256, 1000);
+  EXPECT_EQ(tok.first_id(), 744);
+  const std::vector<float> a = {0.3f, 1.9f, 5.0f, -7.0f, 0.0f, 5.0f};
+  std::vector<int64_t> ids(6);
+  tok.Encode(a.data(), 2, ids.data());
+  for (int64_t id : ids) {
+    EXPECT_GE(id, 744);
+    EXPECT_LT(id, 1000);
+  }
+  EXPECT_EQ(ids[3], 744);        // -7 clips to the lowest bin
+  EXPECT_EQ(ids[2], 744 + 128);  // a constant dimension sits in the middle
+  std::vector<float> back(6);
+  tok.Decode(ids.data(), 2, back.data());
+  EXPECT_NEAR(back[0], 0.3f, 1.0 / 256);
+  EXPECT_NEAR(back[1], 1.9f, 1.0 / 256);
+  EXPECT_FLOAT_EQ(back[2], 5.0f);
+  EXPECT_NEAR(back[3], -1.0f, 1.0 / 256);
+  std::vector<int64_t> bad = {3};
+  EXPECT_THROW(tok.Decode(bad.data(), 1, back.data()), Error);
+  const auto again = policy::ActionTokenizer::FromJson(tok.ToJson(), "t");
+  std::vector<int64_t> ids2(6);
+  again.Encode(a.data(), 2, ids2.data());
+  EXPECT_EQ(ids, ids2);
+
+  // Configs: the shipped ones load; bad ones name the file and the key.
+  testing::TempDir tmp;
+  for (const char* name : {"tiny", "small"}) {
+    const auto c = policy::LoadPolicyConfig(kSource / "configs/models" / (std::string(name) + ".yaml"));
+    EXPECT_EQ(c.name, name);
+    EXPECT_EQ(policy::PolicyConfigFromJson(policy::ToJson(c), "j").sequence_length(), c.sequence_length());
+  }
+  std::ofstream(tmp.path() / "a.yaml") << "image_size: 30\npatch_size: 8\n";
+  EXPECT_NE(ErrorOf([&] { policy::LoadPolicyConfig(tmp.path() / "a.yaml"); }).find("multiple of patch_size"), std::string::npos);
+  std::ofstream(tmp.path() / "b.yaml") << "widht: 64\n";
+  EXPECT_NE(ErrorOf([&] { policy::LoadPolicyConfig(tmp.path() / "b.yaml"); }).find("unknown key \"widht\""), std::string::npos);
+
+  // Safetensors: round trip, and a file numpy reads by the format's definition.
+  std::map<std::string, policy::SafeTensor> t;
+  std::vector<float> f = {1.5f, -2, 3, 4, 5, 6};
+  t["b.weight"] = {"F32", {2, 3}, std::vector<uint8_t>(reinterpret_cast<uint8_t*>(f.data()), reinterpret_cast<uint8_t*>(f.data()) + 24)};
+  std::vector<int64_t> l = {7, 8};
+  t["a.index"] = {"I64", {2}, std::vector<uint8_t>(reinterpret_cast<uint8_t*>(l.data()), reinterpret_cast<uint8_t*>(l.data()) + 16)};
+  const fs::path st = tmp.path() / "m.safetensors";
+  policy::WriteSafetensors(st, t, {{"format", "pt"}});
+  std::map<std::string, std::string> meta;
+  const auto back_t = policy::ReadSafetensors(st, &meta);
+  EXPECT_EQ(meta.at("format"), "pt");
+  ASSERT_EQ(back_t.size(), 2u);
+  EXPECT_EQ(back_t.at("b.weight").data, t["b.weight"].data);
+  EXPECT_EQ(back_t.at("b.weight").shape, (std::vector<int64_t>{2, 3}));
+  const std::string py =
+      "/usr/bin/python3 -c \"import json, struct, sys, numpy as np; b = open(sys.argv[1], 'rb').read(); "
+      "n = struct.unpack('<Q', b[:8])[0]; h = json.loads(b[8:8 + n]); e = h['b.weight']; s, t = e['data_offsets']; "
+      "w = np.frombuffer(b[8 + n + s:8 + n + t], '<f4').reshape(e['shape']); "
+      "sys.exit(0 if (n % 8 == 0 and w[0, 0] == 1.5 and w[1, 2] == 6) else 1)\" " + st.string();
+  EXPECT_EQ(std::system(py.c_str()), 0);
+  // Damage: a cut file, a header pointing past the data, an unknown dtype.
+  std::string bytes;
+  {
+    std::ifstream in(st, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  std::ofstream(tmp.path() / "cut.safetensors", std::ios::binary) << bytes.substr(0, bytes.size() - 4);
+  EXPECT_NE(ErrorOf([&] { policy::ReadSafetensors(tmp.path() / "cut.safetensors"); }).find("cut.safetensors"), std::string::npos);
+  std::string dtype = bytes;
+  dtype.replace(dtype.find("\"F32\""), 5, "\"Q32\"");
+  std::ofstream(tmp.path() / "dtype.safetensors", std::ios::binary) << dtype;
+  EXPECT_NE(ErrorOf([&] { policy::ReadSafetensors(tmp.path() / "dtype.safetensors"); }).find("unknown dtype"), std::string::npos);
+  std::ofstream(tmp.path() / "short.safetensors", std::ios::binary) << "\x10\x00\x00";
+  EXPECT_THROW(policy::ReadSafetensors(tmp.path() / "short.safetensors"), Error);
+}
+
+TEST(PolicyParts, InstructionTokenizerAndModel) {
+  const std::vector<std::string> texts = {"pick up the blue cup", "grab the red ball", "lift the green block",
+                                          "hand the yellow cup to the person", "pick up the red cup"};
+  const auto tok = policy::InstructionTokenizer::Train(texts, 64);
+  EXPECT_EQ(policy::InstructionTokenizer::Train(texts, 64).serialized(), tok.serialized());  // deterministic
+  const auto ids = tok.Encode("pick up the blue cup", 12);
+  ASSERT_EQ(ids.size(), 12u);
+  EXPECT_EQ(ids.front(), tok.pad_id());
+  EXPECT_EQ(ids.back(), tok.eos_id());
+  const auto bos = std::find(ids.begin(), ids.end(), tok.bos_id());
+  ASSERT_NE(bos, ids.end());
+  EXPECT_TRUE(std::all_of(ids.begin(), bos, [&](int64_t i) { return i == tok.pad_id(); }));
+  EXPECT_EQ(tok.Encode("a b c d e f g h i j k l m n o p", 6).size(), 6u);  // long text is cut
+  const auto loaded = policy::InstructionTokenizer::FromSerialized(tok.serialized(), "copy");
+  EXPECT_EQ(loaded.Encode("grab the red ball", 12), tok.Encode("grab the red ball", 12));
+  EXPECT_THROW(policy::InstructionTokenizer::FromSerialized("not a model", "junk"), Error);
+
+  // The model: stable module names, shapes, causality and padding masks.
+  const auto cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny.yaml");
+  torch::manual_seed(0);
+  const int vocab = tok.vocab_size() + cfg.action_bins;
+  policy::VlaModel model(cfg, vocab, tok.pad_id());
+  std::set<std::string> names;
+  for (const auto& p : model->named_parameters()) names.insert(p.key());
+  for (const char* n : {"vision.patch_embed.weight", "vision.pos_embed", "vision.blocks.1.attn.qkv.weight",
+                        "vision.blocks.1.mlp.fc2.weight", "projector.fc1.weight", "projector.fc2.bias",
+                        "backbone.embed_tokens.weight", "backbone.layers.1.self_attn.q_proj.weight",
+                        "backbone.layers.1.mlp.gate_proj.weight", "backbone.layers.0.input_layernorm.weight",
+                        "backbone.norm.weight", "backbone.lm_head.weight"}) {
+    EXPECT_TRUE(names.count(n)) << n;
+  }
+  model->eval();
+  torch::NoGradGuard no_grad;
+  const auto images = torch::randn({2, 3, cfg.image_size, cfg.image_size});
+  auto ins = torch::tensor(std::vector<int64_t>(ids.begin(), ids.end())).unsqueeze(0).repeat({2, 1});
+  const int first = vocab - cfg.action_bins;
+  auto actions = torch::randint(first, vocab, {2, cfg.action_dim}, torch::kInt64);
+  const auto logits = model->forward(images, ins, actions);
+  EXPECT_EQ(logits.sizes(), (std::vector<int64_t>{2, cfg.action_dim, vocab}));
+  // Causal: changing the last action token changes no prediction (it predicts nothing).
+  auto changed = actions.clone();
+  changed.index_put_({0, cfg.action_dim - 1}, first);
+  EXPECT_TRUE(torch::equal(model->forward(images, ins, changed), logits));
+  // ... while changing the first changes the later rows only.
+  changed = actions.clone();
+  changed.index_put_({0, 0}, (actions[0][0].item<int64_t>() - first + 1) % cfg.action_bins + first);
+  const auto after = model->forward(images, ins, changed);
+  EXPECT_TRUE(torch::allclose(after.select(1, 0), logits.select(1, 0)));
+  EXPECT_FALSE(torch::allclose(after.select(1, 1), logits.select(1, 1)));
+  // Padding is masked: a pad slot's embedding does not matter.
+  {
+    torch::NoGradGuard g;
+    model->backbone->embed_tokens->weight[tok.pad_id()].add_(1.0);
+  }
+  EXPECT_TRUE(torch::allclose(model->forward(images, ins, actions), logits, 1e-5, 1e-5));
+  const auto gen = model->Generate(images, ins, first);
+  EXPECT_EQ(gen.sizes(), (std::vector<int64_t>{2, cfg.action_dim}));
+  EXPECT_TRUE((gen >= first).all().item<bool>());
+}
+
+// Trains the tiny config on the fixture store's tabletop episodes, then reloads and evaluates it.
+TEST(PolicyTraining, TinyTrainsSavesReloadsAndEvaluates) {
+  testing::TempDir tmp;
+  auto store = store::Store::Open(kFixture / "store");
+  const splits::Request request = splits::LoadRequest(kSource / "configs/requests/tabletop_blue.yaml");
+  splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp.path() / "splits");
+  policy::TrainOptions t;
+  t.splits = tmp.path() / "splits";
+  t.out = tmp.path() / "model";
+  t.config = kSource / "configs/models/tiny.yaml";
+  t.epochs = 3;
+  t.threads = 2;
+  const json summary = policy::TrainPolicy(t);
+  ASSERT_EQ(summary["history"].size(), 3u);
+  const double first = summary["history"][0]["train_ce"], last = summary["history"][2]["train_ce"];
+  EXPECT_LT(last, first - 0.3) << summary.dump();
+  EXPECT_LT(summary["history"][2]["val_ce"].get<double>(), std::log(320.0) - 0.5);
+  EXPECT_EQ(summary["datasets"], json({"tabletop"}));  // the only dataset with camera "image"
+  for (const char* f : {"config.yaml", "model.safetensors", "tokenizer.model", "action_stats.json", "policy.json"}) {
+    EXPECT_TRUE(fs::exists(t.out / f)) << f;
+  }
+
+  // Reloading gives bit-identical outputs, and scoring matches the training summary.
+  auto a = policy::LoadCheckpoint(t.out), b = policy::LoadCheckpoint(t.out);
+  const policy::Encoders enc = policy::EncodersFor(a, *store);
+  const auto sd = splits::SplitsDir::Open(t.splits);
+  auto frames = policy::EpisodeFrames(*store, sd.Ids(splits::kVal, splits::kRetain), policy::DatasetsOf(a, *store));
+  ASSERT_GT(frames.size(), 10u);
+  frames.resize(10);
+  std::vector<size_t> idx(10);
+  for (size_t i = 0; i < 10; ++i) idx[i] = i;
+  policy::Batch batch = policy::MakeBatch(*store, frames, idx.data(), 10, enc);
+  const auto bt = policy::AsTensors(batch, enc, a.config.action_dim);
+  torch::NoGradGuard no_grad;
+  EXPECT_TRUE(torch::equal(a.model->forward(bt.images, bt.instruction, bt.actions),
+                           b.model->forward(bt.images, bt.instruction, bt.actions)));
+  const auto tensors = policy::ModuleTensors(*a.model);
+  const auto file = policy::ReadSafetensors(t.out / "model.safetensors");
+  EXPECT_EQ(tensors.size(), file.size());
+  EXPECT_EQ(tensors.at("backbone.lm_head.weight").data, file.at("backbone.lm_head.weight").data);
+
+  // The checkpoint's parts are checked: a missing tensor is named.
+  auto broken = file;
+  broken.erase("projector.fc1.weight");
+  fs::copy(t.out, tmp.path() / "broken", fs::copy_options::recursive);
+  policy::WriteSafetensors(tmp.path() / "broken/model.safetensors", broken);
+  EXPECT_NE(ErrorOf([&] { policy::LoadCheckpoint(tmp.path() / "broken"); }).find("no tensor projector.fc1.weight"),
+            std::string::npos);
+
+  policy::EvalOptions e;
+  e.model = t.out;
+  e.splits = t.splits;
+  e.max_episodes = 3;
+  e.probes = 2;
+  e.threads = 2;
+  const json r = policy::EvaluatePolicy(e);
+  for (const char* split : {"train", "val", "test"}) {
+    for (const char* role : {"forget", "retain", "boundary"}) {
+      for (const char* key : {"ce", "token_acc", "exact_match"}) {
+        EXPECT_TRUE(r["offline"][split][role].contains(key)) << split << role << key;
+      }
+    }
+  }
+  EXPECT_GT(r["offline"]["train"]["retain"]["frames"].get<int>(), 0);
+  EXPECT_EQ(r["closed_loop"]["episodes"].get<int>(), 5);  // 3 episodes + 2 probes
+  for (const char* key : {"tsr", "svr", "probe_blind_success"}) EXPECT_TRUE(r["closed_loop"].contains(key)) << key;
+}
+
+}  // namespace
+}  // namespace vlaf
