@@ -48,6 +48,8 @@ void AddPolicyCommands(CLI::App& app) {
   eval->add_option("--probes", e->probes, "Contradiction probes in closed loop")->capture_default_str();
   eval->add_option("--max-episodes", e->max_episodes, "At most this many closed-loop episodes");
   eval->add_option("--threads", e->threads, "Torch threads (default: all cores)");
+  eval->add_option("--traces", e->traces_dir, "Write closed-loop traces (JSON) and frame strips (PNG) here");
+  eval->add_option("--trace-count", e->traces, "How many episodes to trace")->capture_default_str();
   eval->add_flag("--no-offline", *no_offline, "Skip the offline metrics");
   eval->add_flag("--no-closed-loop", *no_closed, "Skip the closed-loop simulation");
   eval->add_flag("--json", *json_out, "Machine-readable output on stdout");

@@ -163,6 +163,8 @@ json EvaluatePolicy(const EvalOptions& opt) {
     sim::EvalOptions so;
     so.probes = opt.probes;
     so.max_steps = ck.horizon;
+    so.traces_dir = opt.traces_dir;
+    so.traces = opt.traces;
     const ActionTokenizer& tok = ck.actions.at(dataset);
     spdlog::info("closed loop: {} episodes and {} probes, {} steps each", episodes.size(), opt.probes, ck.horizon);
     const sim::Metrics m = sim::EvaluateEpisodes(episodes, so, [&](uint64_t) { return std::make_unique<VlaSimPolicy>(ck, tok); });

@@ -70,7 +70,7 @@ InstructionTokenizer InstructionTokenizer::Train(const std::vector<std::string>&
   // hard_vocab_limit=false: a small corpus may not support `vocab_size` pieces. One thread and
   // no sampling keep the model the same from run to run.
   const std::string args = fmt::format(
-      "--vocab_size={} --model_type=unigram --character_coverage=1.0 --hard_vocab_limit=false "
+      "--vocab_size={} --model_type=bpe --character_coverage=1.0 --hard_vocab_limit=false "
       "--pad_id=3 --num_threads=1 --input_sentence_size=0 --shuffle_input_sentence=false "
       "--minloglevel=2",
       vocab_size);

@@ -13,7 +13,7 @@ namespace vlaf::policy {
 
 class InstructionTokenizer {
  public:
-  // Trains a unigram model of at most `vocab_size` pieces on `texts` (duplicates are fine).
+  // Trains a BPE model of at most `vocab_size` pieces on `texts` (duplicates are fine).
   // Deterministic for the same texts. Throws Error when sentencepiece fails.
   static InstructionTokenizer Train(const std::vector<std::string>& texts, int vocab_size);
   // Loads a serialized sentencepiece model (the bytes of a .model file). Throws Error.

@@ -50,13 +50,15 @@ VisionEncoderImpl::VisionEncoderImpl(const PolicyConfig& c) {
   patch_embed = register_module(
       "patch_embed", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, c.vision_width, c.patch_size).stride(c.patch_size)));
   pos_embed = register_parameter("pos_embed", torch::randn({1, c.num_patches(), c.vision_width}) * 0.02);
+  input_mean = register_buffer("input_mean", torch::zeros({1, 3, c.image_size, c.image_size}));
+  input_scale = register_buffer("input_scale", torch::ones({1, 3, 1, 1}));
   blocks = register_module("blocks", torch::nn::ModuleList());
   for (int i = 0; i < c.vision_depth; ++i) blocks->push_back(VitBlock(c.vision_width, c.vision_heads, c.vision_mlp));
   norm = register_module("norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({c.vision_width})));
 }
 
 Tensor VisionEncoderImpl::forward(const Tensor& images, std::vector<Tensor>* block_outputs) {
-  Tensor x = patch_embed(images).flatten(2).transpose(1, 2) + pos_embed;
+  Tensor x = patch_embed((images - input_mean) * input_scale).flatten(2).transpose(1, 2) + pos_embed;
   for (const auto& block : *blocks) {
     x = block->as<VitBlock>()->forward(x);
     if (block_outputs) block_outputs->push_back(x);

@@ -48,6 +48,11 @@ struct VisionEncoderImpl : torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& images, std::vector<torch::Tensor>* block_outputs = nullptr);
   torch::nn::Conv2d patch_embed{nullptr};
   torch::Tensor pos_embed;
+  // Input normalisation, set from the training images (buffers, saved with the weights): the
+  // mean image [1, 3, S, S] and a per-channel scale [1, 3, 1, 1]. A tabletop image is mostly
+  // the same table; subtracting the mean leaves the objects and the gripper, without which the
+  // patch features barely differ between images and the policy ignores what it sees.
+  torch::Tensor input_mean, input_scale;
   torch::nn::ModuleList blocks;
   torch::nn::LayerNorm norm{nullptr};
 };

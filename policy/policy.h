@@ -45,6 +45,8 @@ struct EvalOptions {
   int max_episodes = 0;                   // > 0: at most this many closed-loop episodes
   int threads = 0;
   int batch_size = 128;
+  std::filesystem::path traces_dir;       // non-empty: JSON traces and PNG strips of episodes
+  int traces = 0;                         // how many
 };
 
 // {"offline": {SPLIT: {ROLE: {"ce", "token_acc", "exact_match", "frames"}}},

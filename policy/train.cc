@@ -109,6 +109,19 @@ json TrainPolicy(const TrainOptions& opt) {
   ck.model = VlaModel(cfg, vocab, ck.instruction.pad_id());
   const Encoders enc = EncodersFor(ck, *store);
 
+  {
+    // Input statistics from up to 2048 evenly spaced training frames.
+    const size_t n = std::min<size_t>(2048, train.size());
+    std::vector<size_t> pick(n);
+    for (size_t i = 0; i < n; ++i) pick[i] = i * train.size() / n;
+    Batch sample = MakeBatch(*store, train, pick.data(), n, enc);
+    const torch::Tensor x = AsTensors(sample, enc, cfg.action_dim).images;
+    torch::NoGradGuard no_grad;
+    const torch::Tensor mean = x.mean(0, true);
+    const torch::Tensor sd = (x - mean).pow(2).mean({0, 2, 3}, true).sqrt().clamp_min(1e-3);
+    ck.model->vision->input_mean.copy_(mean);
+    ck.model->vision->input_scale.copy_(1.0 / sd);
+  }
   torch::optim::AdamW optimizer(ck.model->parameters(),
                                 torch::optim::AdamWOptions(cfg.lr).weight_decay(cfg.weight_decay));
   const size_t batches = (train.size() + cfg.batch_size - 1) / cfg.batch_size;
