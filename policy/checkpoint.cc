@@ -6,24 +6,13 @@
 
 #include "util/atomic_dir.h"
 #include "util/error.h"
+#include "util/json_field.h"
 #include "util/file_writer.h"
 
 namespace vlaf::policy {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
-
-namespace {
-
-json ReadJson(const fs::path& p) {
-  std::ifstream in(p);
-  if (!in) Fail("{}: cannot open", p.string());
-  json j = json::parse(in, nullptr, false);
-  if (j.is_discarded()) Fail("{}: not valid JSON", p.string());
-  return j;
-}
-
-}  // namespace
 
 void SetTorchThreads(int threads) {
   const int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -71,11 +60,11 @@ Checkpoint LoadCheckpoint(const fs::path& dir) {
   if (!fs::is_directory(dir)) Fail("{}: not a checkpoint directory", dir.string());
   Checkpoint c{PolicyConfig{}, InstructionTokenizer::Load(dir / "tokenizer.model"), {}, 0, json::object(), nullptr};
   c.config = LoadPolicyConfig(dir / "config.yaml");
-  const json stats = ReadJson(dir / "action_stats.json");
+  const json stats = ReadJsonFile(dir / "action_stats.json");
   for (const auto& [name, v] : stats.items()) {
     c.actions.emplace(name, ActionTokenizer::FromJson(v, (dir / "action_stats.json").c_str()));
   }
-  const json meta = ReadJson(dir / "policy.json");
+  const json meta = ReadJsonFile(dir / "policy.json");
   const std::string origin = (dir / "policy.json").string();
   int vocab = 0, pad = 0;
   try {

@@ -8,6 +8,7 @@
 #include "splits/splits.h"
 #include "util/base64.h"
 #include "util/error.h"
+#include "util/json_field.h"
 #include "util/file_writer.h"
 
 namespace vlaf::splits {
@@ -16,14 +17,6 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
-
-json ReadJson(const fs::path& file) {
-  std::ifstream in(file);
-  if (!in) Fail("{}: cannot open", file.string());
-  json j = json::parse(in, nullptr, false);
-  if (j.is_discarded()) Fail("{}: not valid JSON", file.string());
-  return j;
-}
 
 // A JPEG data URI of frame `frame`'s image from `camera` (< 0: the first camera with one),
 // `size` pixels on its longer side; "" without one.
@@ -79,8 +72,8 @@ json Path2d(const store::Store& store, const store::EpisodeRecord& ep) {
 void WriteReport(const SplitsDir& splits, const store::Store& store, const fs::path& out,
                  const ReportOptions& opt) {
   if (opt.frames < 1 || opt.thumb < 8 || opt.page_size < 1) Fail("report: frames >= 1, thumb >= 8, page size >= 1");
-  const json boundary = ReadJson(splits.dir() / "boundary.json");
-  const json mismatch = ReadJson(splits.dir() / "mismatch.json");
+  const json boundary = ReadJsonFile(splits.dir() / "boundary.json");
+  const json mismatch = ReadJsonFile(splits.dir() / "mismatch.json");
   std::set<uint64_t> shown;  // episodes the page shows in detail
   json pairs = json::array();
   for (const json& p : mismatch) {

@@ -23,19 +23,11 @@ namespace vlaf {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::ErrorOf;
 using nlohmann::json;
 
 const fs::path kSource = VLAF_SOURCE_DIR;
 const fs::path kFixture = VLAF_SPLITS_FIXTURE;
-
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
 
 TEST(PolicyParts, ActionTokenizerConfigAndSafetensors) {
   // Actions round-trip to within half a bin; out-of-range values clip to the end bins.

@@ -24,6 +24,7 @@ namespace vlaf {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::ErrorOf;
 using nlohmann::json;
 
 const fs::path kFixture = VLAF_SPLITS_FIXTURE;
@@ -41,15 +42,6 @@ json Meta(const store::Store& s, uint64_t e) { return json::parse(s.episode_meta
 std::vector<uint64_t> Matching(const store::Store& s, const std::string& yaml) {
   auto sel = splits::Selector::Parse(YAML::Load(yaml), "test");
   return splits::Select(s, *sel);
-}
-
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
 }
 
 class SplitsTest : public ::testing::Test {

@@ -4,11 +4,13 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <random>
 #include <string>
 #include <vector>
 
 #include "store/store.h"
+#include "util/error.h"
 
 namespace vlaf::testing {
 
@@ -123,5 +125,15 @@ class TempDir {
  private:
   std::filesystem::path path_;
 };
+
+// The message of the vlaf::Error that `f` throws; "" when it throws none.
+inline std::string ErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
 
 }  // namespace vlaf::testing

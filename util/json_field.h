@@ -1,6 +1,8 @@
 // Reading one key of a JSON object with the context an error message needs.
 #pragma once
 
+#include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
 
@@ -18,6 +20,15 @@ T JsonField(const nlohmann::json& j, const char* key, const std::string& origin)
   } catch (const nlohmann::json::exception& e) {
     Fail("{}: \"{}\" has the wrong type: {}", origin, key, e.what());
   }
+}
+
+// The JSON document in `path`. Throws Error "<path>: cannot open" or "<path>: not valid JSON".
+inline nlohmann::json ReadJsonFile(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  if (!in) Fail("{}: cannot open", path.string());
+  nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
+  if (j.is_discarded()) Fail("{}: not valid JSON", path.string());
+  return j;
 }
 
 }  // namespace vlaf
