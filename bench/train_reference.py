@@ -95,7 +95,13 @@ class VlaModel(nn.Module):
         super().__init__()
         self.c, self.pad = c, pad
         patches = (c["image_size"] // c["patch_size"]) ** 2
-        self.patch_embed = nn.Conv2d(3, c["vision_width"], c["patch_size"], stride=c["patch_size"])
+        n, channels = c["vision_stem"], 3
+        self.stem = nn.ModuleList()
+        for i in range(n):
+            self.stem.append(nn.Conv2d(channels, c["vision_width"] >> (n - 1 - i), 3, stride=2, padding=1))
+            channels = c["vision_width"] >> (n - 1 - i)
+        span = c["patch_size"] >> n
+        self.patch_embed = nn.Conv2d(channels, c["vision_width"], span, stride=span)
         self.pos_embed = nn.Parameter(torch.randn(1, patches, c["vision_width"]) * 0.02)
         self.blocks = nn.ModuleList(VitBlock(c["vision_width"], c["vision_heads"], c["vision_mlp"])
                                     for _ in range(c["vision_depth"]))
@@ -109,7 +115,10 @@ class VlaModel(nn.Module):
         self.lm_head = nn.Linear(c["width"], vocab, bias=False)
 
     def forward(self, images, instruction, actions):
-        x = self.patch_embed(images).flatten(2).transpose(1, 2) + self.pos_embed
+        x = images
+        for conv in self.stem:
+            x = F.gelu(conv(x))
+        x = self.patch_embed(x).flatten(2).transpose(1, 2) + self.pos_embed
         for blk in self.blocks:
             x = blk(x)
         x = self.vnorm(x)

@@ -17,6 +17,7 @@ void Fields(PolicyConfig& c, Visit&& v) {
   v("camera", c.camera);
   v("image_size", c.image_size);
   v("patch_size", c.patch_size);
+  v("vision_stem", c.vision_stem);
   v("vision_width", c.vision_width);
   v("vision_depth", c.vision_depth);
   v("vision_heads", c.vision_heads);
@@ -51,6 +52,9 @@ void Check(const PolicyConfig& c, const std::string& origin) {
   };
   need(c.image_size > 0 && c.patch_size > 0 && c.image_size % c.patch_size == 0,
        "image_size must be a positive multiple of patch_size");
+  need(c.vision_stem >= 0 && c.vision_stem < 8 && c.patch_size % (1 << c.vision_stem) == 0 &&
+           c.vision_width % (1 << c.vision_stem) == 0,
+       "patch_size and vision_width must be multiples of 2^vision_stem");
   need(c.vision_width % c.vision_heads == 0, "vision_width must be divisible by vision_heads");
   need(c.width % c.heads == 0 && (c.width / c.heads) % 2 == 0, "width / heads must be even (rotary pairs)");
   need(c.projector_layers == 2 || c.projector_layers == 3, "projector_layers must be 2 or 3");

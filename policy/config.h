@@ -15,7 +15,13 @@ struct PolicyConfig {
   std::string camera = "image";     // the store camera the policy sees
   int image_size = 64;              // images are resized to image_size x image_size
   int patch_size = 8;
-  // Vision encoder (ViT).
+  // Vision encoder (ViT). `vision_stem` 3x3 stride-2 convolutions (GELU after each; conv i has
+  // vision_width / 2^(vision_stem - 1 - i) channels) run before the patch embedding, which then
+  // spans patch_size / 2^vision_stem of their pixels: together they still cut the image into
+  // patch_size patches. A linear patch embedding over raw pixels learns small, position-dependent
+  // details (an open or closed gripper) far more slowly than a convolutional stem does (Xiao et
+  // al. 2021, "Early convolutions help transformers see better"; see docs/policy.md).
+  int vision_stem = 0;
   int vision_width = 128, vision_depth = 4, vision_heads = 4, vision_mlp = 256;
   // Projector: `projector_layers` Linear layers (2 or 3) with GELU between.
   int projector_layers = 2, projector_hidden = 256;

@@ -47,8 +47,16 @@ Tensor VitBlockImpl::forward(const Tensor& x) {
 }
 
 VisionEncoderImpl::VisionEncoderImpl(const PolicyConfig& c) {
+  stem = register_module("stem", torch::nn::ModuleList());
+  int channels = 3;
+  for (int i = 0; i < c.vision_stem; ++i) {
+    const int out = c.vision_width >> (c.vision_stem - 1 - i);
+    stem->push_back(torch::nn::Conv2d(torch::nn::Conv2dOptions(channels, out, 3).stride(2).padding(1)));
+    channels = out;
+  }
+  const int span = c.patch_size >> c.vision_stem;
   patch_embed = register_module(
-      "patch_embed", torch::nn::Conv2d(torch::nn::Conv2dOptions(3, c.vision_width, c.patch_size).stride(c.patch_size)));
+      "patch_embed", torch::nn::Conv2d(torch::nn::Conv2dOptions(channels, c.vision_width, span).stride(span)));
   pos_embed = register_parameter("pos_embed", torch::randn({1, c.num_patches(), c.vision_width}) * 0.02);
   input_mean = register_buffer("input_mean", torch::zeros({1, 3, c.image_size, c.image_size}));
   input_scale = register_buffer("input_scale", torch::ones({1, 3, 1, 1}));
@@ -58,7 +66,9 @@ VisionEncoderImpl::VisionEncoderImpl(const PolicyConfig& c) {
 }
 
 Tensor VisionEncoderImpl::forward(const Tensor& images, std::vector<Tensor>* block_outputs) {
-  Tensor x = patch_embed((images - input_mean) * input_scale).flatten(2).transpose(1, 2) + pos_embed;
+  Tensor x = (images - input_mean) * input_scale;
+  for (const auto& conv : *stem) x = F::gelu(conv->as<torch::nn::Conv2d>()->forward(x));
+  x = patch_embed(x).flatten(2).transpose(1, 2) + pos_embed;
   for (const auto& block : *blocks) {
     x = block->as<VitBlock>()->forward(x);
     if (block_outputs) block_outputs->push_back(x);

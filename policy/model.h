@@ -1,8 +1,8 @@
 // The OpenVLA-style policy network in LibTorch (for policy/, triage/ and unlearn/ only: this
 // header pulls in torch).
 //
-// VlaModel = vision (a ViT over the camera image: patch embedding, learned positions, pre-norm
-// blocks) -> projector (an MLP from patch features to the backbone width) -> backbone (a
+// VlaModel = vision (a ViT over the camera image: optional convolutional stem, patch embedding,
+// learned positions, pre-norm blocks) -> projector (an MLP from patch features to the backbone width) -> backbone (a
 // Llama-style decoder: RMSNorm, rotary positions, SwiGLU, causal attention) over the sequence
 // [visual tokens; instruction tokens; action tokens], predicting each action token from the
 // ones before. Module names are stable addresses for layer selection and LoRA:
@@ -46,6 +46,7 @@ struct VisionEncoderImpl : torch::nn::Module {
   // images [B, 3, S, S] -> patch features [B, P, vision_width]. With `block_outputs`, also
   // each block's output (the "late visual features" unlearning preserves).
   torch::Tensor forward(const torch::Tensor& images, std::vector<torch::Tensor>* block_outputs = nullptr);
+  torch::nn::ModuleList stem;  // vision_stem convolutions
   torch::nn::Conv2d patch_embed{nullptr};
   torch::Tensor pos_embed;
   // Input normalisation, set from the training images (buffers, saved with the weights): the

@@ -64,6 +64,8 @@ TEST(PolicyParts, ActionTokenizerConfigAndSafetensors) {
   }
   std::ofstream(tmp.path() / "a.yaml") << "image_size: 30\npatch_size: 8\n";
   EXPECT_NE(ErrorOf([&] { policy::LoadPolicyConfig(tmp.path() / "a.yaml"); }).find("multiple of patch_size"), std::string::npos);
+  std::ofstream(tmp.path() / "s.yaml") << "patch_size: 8\nvision_stem: 4\n";
+  EXPECT_NE(ErrorOf([&] { policy::LoadPolicyConfig(tmp.path() / "s.yaml"); }).find("2^vision_stem"), std::string::npos);
   std::ofstream(tmp.path() / "b.yaml") << "widht: 64\n";
   EXPECT_NE(ErrorOf([&] { policy::LoadPolicyConfig(tmp.path() / "b.yaml"); }).find("unknown key \"widht\""), std::string::npos);
 
@@ -127,7 +129,7 @@ TEST(PolicyParts, InstructionTokenizerAndModel) {
   policy::VlaModel model(cfg, vocab, tok.pad_id());
   std::set<std::string> names;
   for (const auto& p : model->named_parameters()) names.insert(p.key());
-  for (const char* n : {"vision.patch_embed.weight", "vision.pos_embed", "vision.blocks.1.attn.qkv.weight",
+  for (const char* n : {"vision.stem.0.weight", "vision.patch_embed.weight", "vision.pos_embed", "vision.blocks.1.attn.qkv.weight",
                         "vision.blocks.1.mlp.fc2.weight", "projector.fc1.weight", "projector.fc2.bias",
                         "backbone.embed_tokens.weight", "backbone.layers.1.self_attn.q_proj.weight",
                         "backbone.layers.1.mlp.gate_proj.weight", "backbone.layers.0.input_layernorm.weight",

@@ -3,6 +3,7 @@ name: tiny
 camera: image
 image_size: 32
 patch_size: 8
+vision_stem: 1
 vision_width: 32
 vision_depth: 2
 vision_heads: 2
