@@ -29,9 +29,10 @@ int main(int argc, char** argv) {
   const auto images = torch::randn({b, 3, c.image_size, c.image_size});
   const auto instruction = torch::randint(4, vocab - c.action_bins, {b, c.max_instruction_tokens}, torch::kInt64);
   const auto actions = torch::randint(vocab - c.action_bins, vocab, {b, c.action_dim}, torch::kInt64);
+  const auto state = c.proprio_dim > 0 ? torch::rand({b, c.proprio_dim}) * 2 - 1 : torch::Tensor();
   auto step = [&] {
     opt.zero_grad();
-    auto loss = torch::nn::functional::cross_entropy(model->forward(images, instruction, actions).reshape({-1, vocab}),
+    auto loss = torch::nn::functional::cross_entropy(model->forward(images, instruction, actions, state).reshape({-1, vocab}),
                                                      actions.reshape({-1}));
     loss.backward();
     torch::nn::utils::clip_grad_norm_(model->parameters(), c.clip);

@@ -113,8 +113,9 @@ class VlaModel(nn.Module):
         self.layers = nn.ModuleList(DecoderLayer(c["width"], c["heads"], c["mlp_hidden"]) for _ in range(c["depth"]))
         self.norm = RmsNorm(c["width"])
         self.lm_head = nn.Linear(c["width"], vocab, bias=False)
+        self.proprio = nn.Linear(c["proprio_dim"], c["width"]) if c["proprio_dim"] > 0 else None
 
-    def forward(self, images, instruction, actions):
+    def forward(self, images, instruction, actions, state):
         x = images
         for conv in self.stem:
             x = F.gelu(conv(x))
@@ -124,6 +125,8 @@ class VlaModel(nn.Module):
         x = self.vnorm(x)
         for i, fc in enumerate(self.projector):
             x = fc(x) if i == 0 else fc(F.gelu(x))
+        if self.proprio is not None:
+            x = torch.cat([x, self.proprio(state).unsqueeze(1)], 1)
         b, p, l, a = x.shape[0], x.shape[1], instruction.shape[1], actions.shape[1]
         tokens = torch.cat([instruction, actions[:, :a - 1]], 1)
         h = torch.cat([x, self.embed_tokens(tokens)], 1)
@@ -151,10 +154,11 @@ def main():
     images = torch.randn(b, 3, s, s)
     instruction = torch.randint(4, vocab - c["action_bins"], (b, c["max_instruction_tokens"]))
     actions = torch.randint(vocab - c["action_bins"], vocab, (b, c["action_dim"]))
+    state = torch.rand(b, c["proprio_dim"]) * 2 - 1
 
     def step():
         opt.zero_grad()
-        loss = F.cross_entropy(model(images, instruction, actions).reshape(-1, vocab), actions.reshape(-1))
+        loss = F.cross_entropy(model(images, instruction, actions, state).reshape(-1, vocab), actions.reshape(-1))
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), c["clip"])
         opt.step()

@@ -46,7 +46,7 @@ void AddPolicyCommands(CLI::App& app) {
   eval->add_option("--splits", e->splits, "Splits directory")->required()->check(CLI::ExistingDirectory);
   eval->add_option("--store", e->store, "The store, if it moved since the splits were made");
   eval->add_option("--probes", e->probes, "Contradiction probes in closed loop")->capture_default_str();
-  eval->add_option("--max-episodes", e->max_episodes, "At most this many closed-loop episodes");
+  eval->add_option("--max-episodes", e->max_episodes, "At most this many closed-loop episodes, evenly spaced over the test split");
   eval->add_option("--threads", e->threads, "Torch threads (default: all cores)");
   eval->add_option("--traces", e->traces_dir, "Write closed-loop traces (JSON) and frame strips (PNG) here");
   eval->add_option("--trace-count", e->traces, "How many episodes to trace")->capture_default_str();

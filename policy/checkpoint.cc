@@ -58,11 +58,23 @@ void LoadModuleTensors(torch::nn::Module& module, const std::map<std::string, Sa
 
 Checkpoint LoadCheckpoint(const fs::path& dir) {
   if (!fs::is_directory(dir)) Fail("{}: not a checkpoint directory", dir.string());
-  Checkpoint c{PolicyConfig{}, InstructionTokenizer::Load(dir / "tokenizer.model"), {}, 0, json::object(), nullptr};
+  Checkpoint c{PolicyConfig{}, InstructionTokenizer::Load(dir / "tokenizer.model"), {}, {}, 0, json::object(), nullptr};
   c.config = LoadPolicyConfig(dir / "config.yaml");
   const json stats = ReadJsonFile(dir / "action_stats.json");
   for (const auto& [name, v] : stats.items()) {
     c.actions.emplace(name, ActionTokenizer::FromJson(v, (dir / "action_stats.json").c_str()));
+  }
+  if (c.config.proprio_dim > 0) {
+    const fs::path path = dir / "state_stats.json";
+    const json states = ReadJsonFile(path);
+    for (const auto& [name, v] : states.items()) {
+      StateNormalizer n = StateNormalizer::FromJson(v, path.c_str());
+      if (n.dim() != c.config.proprio_dim) Fail("{}: {} has {} dims, the config reads {}", path.string(), name, n.dim(), c.config.proprio_dim);
+      c.states.emplace(name, std::move(n));
+    }
+    for (const auto& [name, t] : c.actions) {
+      if (!c.states.count(name)) Fail("{}: no state statistics for dataset {}", path.string(), name);
+    }
   }
   const json meta = ReadJsonFile(dir / "policy.json");
   const std::string origin = (dir / "policy.json").string();
@@ -95,6 +107,11 @@ void SaveCheckpoint(const Checkpoint& c, const fs::path& dir) {
   json stats = json::object();
   for (const auto& [name, t] : c.actions) stats[name] = t.ToJson();
   WriteFileAtomic(out.path() / "action_stats.json", stats.dump(1) + "\n");
+  if (!c.states.empty()) {
+    json states = json::object();
+    for (const auto& [name, n] : c.states) states[name] = n.ToJson();
+    WriteFileAtomic(out.path() / "state_stats.json", states.dump(1) + "\n");
+  }
   WriteFileAtomic(out.path() / "policy.json",
                   json{{"vocab_size", c.model->vocab_size}, {"pad_id", c.model->pad_id}, {"horizon", c.horizon},
                        {"train", c.info}}.dump(1) + "\n");

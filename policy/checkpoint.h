@@ -2,7 +2,8 @@
 //
 // A checkpoint directory holds config.yaml (the PolicyConfig), model.safetensors (every
 // parameter by its module name, float32), tokenizer.model (sentencepiece), action_stats.json
-// (the action tokenizer of each dataset: q01, q99, bins, vocabulary size) and policy.json
+// (the action tokenizer of each dataset: q01, q99, bins, vocabulary size), with proprio input
+// state_stats.json (each dataset's state normalizer: q01, q99) and policy.json
 // (vocabulary size, pad id, closed-loop horizon, training summary). Loading it reproduces the
 // saved model's outputs exactly.
 #pragma once
@@ -18,6 +19,7 @@
 #include "policy/instruction_tokenizer.h"
 #include "policy/model.h"
 #include "policy/safetensors.h"
+#include "policy/state_normalizer.h"
 
 namespace vlaf::policy {
 
@@ -25,6 +27,7 @@ struct Checkpoint {
   PolicyConfig config;
   InstructionTokenizer instruction;
   std::map<std::string, ActionTokenizer> actions;  // by dataset name
+  std::map<std::string, StateNormalizer> states;   // by dataset name; empty without proprio input
   int horizon = 0;                                 // closed-loop steps per episode
   nlohmann::json info = nlohmann::json::object();  // training summary
   VlaModel model{nullptr};

@@ -33,6 +33,7 @@ void Fields(PolicyConfig& c, Visit&& v) {
   v("instruction_vocab", c.instruction_vocab);
   v("action_bins", c.action_bins);
   v("action_dim", c.action_dim);
+  v("proprio_dim", c.proprio_dim);
   v("epochs", c.epochs);
   v("batch_size", c.batch_size);
   v("lr", c.lr);
@@ -55,13 +56,15 @@ void Check(const PolicyConfig& c, const std::string& origin) {
   need(c.vision_stem >= 0 && c.vision_stem < 8 && c.patch_size % (1 << c.vision_stem) == 0 &&
            c.vision_width % (1 << c.vision_stem) == 0,
        "patch_size and vision_width must be multiples of 2^vision_stem");
-  need(c.vision_width % c.vision_heads == 0, "vision_width must be divisible by vision_heads");
+  need(c.vision_width % c.vision_heads == 0 && c.vision_width % 4 == 0,
+       "vision_width must be divisible by vision_heads and by 4 (the 2-D sin-cos positions)");
   need(c.width % c.heads == 0 && (c.width / c.heads) % 2 == 0, "width / heads must be even (rotary pairs)");
   need(c.projector_layers == 2 || c.projector_layers == 3, "projector_layers must be 2 or 3");
   need(c.vision_depth >= 1 && c.depth >= 1, "depths must be at least 1");
   need(c.max_instruction_tokens >= 3, "max_instruction_tokens must be at least 3");
   need(c.instruction_vocab >= 16, "instruction_vocab must be at least 16");
   need(c.action_bins >= 2 && c.action_dim >= 1, "action_bins >= 2 and action_dim >= 1");
+  need(c.proprio_dim >= 0, "proprio_dim must be non-negative");
   need(c.epochs >= 1 && c.batch_size >= 1, "epochs and batch_size must be positive");
   need(c.lr > 0 && c.clip > 0, "lr and clip must be positive");
   need(c.schedule == "cosine" || c.schedule == "constant", "schedule must be cosine or constant");

@@ -32,6 +32,11 @@ struct PolicyConfig {
   int instruction_vocab = 256;      // sentencepiece vocabulary trained on the store
   int action_bins = 256;
   int action_dim = 7;
+  // Proprioception: with proprio_dim > 0 the first proprio_dim state dimensions (normalised,
+  // policy/state_normalizer.h) enter the backbone as one token after the visual tokens, through
+  // the Linear "proprio" (OpenVLA-OFT, Octo and pi0 all read the robot state). Without it the
+  // policy must read the gripper's height and whether it holds something off a top-down image.
+  int proprio_dim = 0;
   // Training.
   int epochs = 10, batch_size = 64;
   double lr = 1e-3, weight_decay = 0.01, clip = 1.0;
@@ -45,9 +50,10 @@ struct PolicyConfig {
   int threads = 0;                  // torch intra-op threads; 0: hardware concurrency
   uint64_t seed = 0;
 
-  // The sequence length the backbone sees: patches + instruction + action tokens.
+  // The sequence the backbone sees: patches (+ the proprio token) + instruction + action tokens.
   int num_patches() const { return (image_size / patch_size) * (image_size / patch_size); }
-  int sequence_length() const { return num_patches() + max_instruction_tokens + action_dim; }
+  int prefix_tokens() const { return num_patches() + (proprio_dim > 0 ? 1 : 0); }
+  int sequence_length() const { return prefix_tokens() + max_instruction_tokens + action_dim; }
 };
 
 // Reads a config YAML. Unknown keys and invalid shapes (image not divisible by patch, widths not

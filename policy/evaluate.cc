@@ -24,8 +24,14 @@ Encoders EncodersFor(const Checkpoint& ck, const store::Store& store) {
   auto it = std::find_if(cams.begin(), cams.end(), [&](const auto& c) { return c.name == ck.config.camera; });
   if (it == cams.end()) Fail("{}: no camera named \"{}\" (the policy's)", store.dir().string(), ck.config.camera);
   enc.camera = static_cast<int>(it - cams.begin());
+  if (ck.config.proprio_dim > store.state_dim()) {
+    Fail("{}: the policy reads {} state dims, the store has {}", store.dir().string(), ck.config.proprio_dim,
+         store.state_dim());
+  }
   for (uint32_t d : DatasetsOf(ck, store)) {
-    enc.actions.emplace(d, ck.actions.at(store.manifest().datasets[d].spec.name));
+    const std::string& name = store.manifest().datasets[d].spec.name;
+    enc.actions.emplace(d, ck.actions.at(name));
+    if (ck.config.proprio_dim > 0) enc.states.emplace(d, ck.states.at(name));
   }
   return enc;
 }
@@ -41,9 +47,14 @@ std::set<uint32_t> DatasetsOf(const Checkpoint& ck, const store::Store& store) {
 
 BatchTensors AsTensors(Batch& b, const Encoders& enc, int action_dim) {
   const int64_t n = static_cast<int64_t>(b.n), s = enc.image_size;
-  return {torch::from_blob(b.images.data(), {n, 3, s, s}, torch::kFloat32),
-          torch::from_blob(b.instruction.data(), {n, enc.instruction_tokens}, torch::kInt64),
-          torch::from_blob(b.actions.data(), {n, action_dim}, torch::kInt64)};
+  BatchTensors t{torch::from_blob(b.images.data(), {n, 3, s, s}, torch::kFloat32),
+                 torch::from_blob(b.instruction.data(), {n, enc.instruction_tokens}, torch::kInt64),
+                 torch::from_blob(b.actions.data(), {n, action_dim}, torch::kInt64),
+                 {}};
+  if (!b.states.empty()) {
+    t.state = torch::from_blob(b.states.data(), {n, static_cast<int64_t>(b.states.size()) / n}, torch::kFloat32);
+  }
+  return t;
 }
 
 TokenScores ScoreFrames(VlaModel& model, const store::Store& store, const std::vector<FrameExample>& examples,
@@ -66,7 +77,7 @@ TokenScores ScoreFrames(VlaModel& model, const store::Store& store, const std::v
       },
       [&](size_t, Batch&& batch) {
         const BatchTensors t = AsTensors(batch, enc, model->config.action_dim);
-        const torch::Tensor logits = model->forward(t.images, t.instruction, t.actions);
+        const torch::Tensor logits = model->forward(t.images, t.instruction, t.actions, t.state);
         ce += torch::nn::functional::cross_entropy(logits.reshape({-1, model->vocab_size}), t.actions.reshape({-1}),
                                                    torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kSum))
                   .item<double>();
@@ -88,22 +99,33 @@ namespace {
 
 // The learned policy behind the simulator's one policy interface: each step, the render as the
 // model's image input, greedy decoding of the action tokens, de-tokenised with the tabletop
-// dataset's statistics. It has no stop signal, so an episode runs for the checkpoint's horizon.
+// dataset's statistics; the simulator's proprioception (recorded in the dataset in the same
+// layout) normalised with the dataset's state statistics. It has no stop signal, so an episode
+// runs for the checkpoint's horizon.
 class VlaSimPolicy : public sim::Policy {
  public:
-  VlaSimPolicy(Checkpoint& ck, const ActionTokenizer& actions) : ck_(ck), actions_(actions) {}
+  VlaSimPolicy(Checkpoint& ck, const ActionTokenizer& actions, const StateNormalizer* states)
+      : ck_(ck), actions_(actions), states_(states) {}
   void Reset(const sim::Simulator&, const std::string& instruction, const sim::EpisodePlan*) override {
     instruction_ = ck_.instruction.Encode(instruction, ck_.config.max_instruction_tokens);
     steps_ = 0;
   }
-  sim::Action Act(const sim::Simulator&, const cv::Mat& image) override {
+  sim::Action Act(const sim::Simulator& sim, const cv::Mat& image) override {
     torch::NoGradGuard no_grad;
     const int s = ck_.config.image_size;
     std::vector<float> pixels(3 * static_cast<size_t>(s) * s);
     ImageToInput(image, s, pixels.data());
     const torch::Tensor img = torch::from_blob(pixels.data(), {1, 3, s, s}, torch::kFloat32);
     const torch::Tensor ins = torch::from_blob(instruction_.data(), {1, static_cast<int64_t>(instruction_.size())}, torch::kInt64);
-    const torch::Tensor ids = ck_.model->Generate(img, ins, actions_.first_id()).contiguous();
+    std::vector<float> state;
+    torch::Tensor st;
+    if (states_) {
+      const auto proprio = sim.Proprio();
+      state.resize(static_cast<size_t>(states_->dim()));
+      states_->Normalize(proprio.data(), 1, proprio.size(), state.data());
+      st = torch::from_blob(state.data(), {1, states_->dim()}, torch::kFloat32);
+    }
+    const torch::Tensor ids = ck_.model->Generate(img, ins, st, actions_.first_id()).contiguous();
     sim::Action a{};
     actions_.Decode(ids.data_ptr<int64_t>(), 1, a.data());
     ++steps_;
@@ -114,6 +136,7 @@ class VlaSimPolicy : public sim::Policy {
  private:
   Checkpoint& ck_;
   const ActionTokenizer& actions_;
+  const StateNormalizer* states_;  // null without proprio input
   std::vector<int64_t> instruction_;
   int steps_ = 0;
 };
@@ -159,15 +182,21 @@ json EvaluatePolicy(const EvalOptions& opt) {
       }
     }
     if (episodes.empty()) Fail("{}: the test split has no tabletop episodes to run in closed loop", opt.splits.string());
-    if (opt.max_episodes > 0 && static_cast<int>(episodes.size()) > opt.max_episodes) episodes.resize(opt.max_episodes);
+    if (opt.max_episodes > 0 && static_cast<int>(episodes.size()) > opt.max_episodes) {
+      // Evenly spaced, so a subset still covers every role (they are listed role by role).
+      std::vector<sim::EvalEpisode> subset;
+      for (int i = 0; i < opt.max_episodes; ++i) subset.push_back(std::move(episodes[i * episodes.size() / opt.max_episodes]));
+      episodes = std::move(subset);
+    }
     sim::EvalOptions so;
     so.probes = opt.probes;
     so.max_steps = ck.horizon;
     so.traces_dir = opt.traces_dir;
     so.traces = opt.traces;
     const ActionTokenizer& tok = ck.actions.at(dataset);
+    const StateNormalizer* states = ck.config.proprio_dim > 0 ? &ck.states.at(dataset) : nullptr;
     spdlog::info("closed loop: {} episodes and {} probes, {} steps each", episodes.size(), opt.probes, ck.horizon);
-    const sim::Metrics m = sim::EvaluateEpisodes(episodes, so, [&](uint64_t) { return std::make_unique<VlaSimPolicy>(ck, tok); });
+    const sim::Metrics m = sim::EvaluateEpisodes(episodes, so, [&](uint64_t) { return std::make_unique<VlaSimPolicy>(ck, tok, states); });
     out["closed_loop"] = sim::MetricsToJson(m);
   }
   return out;

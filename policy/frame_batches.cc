@@ -65,6 +65,13 @@ Batch MakeBatch(const store::Store& store, const std::vector<FrameExample>& exam
     auto it = enc.actions.find(ex.dataset);
     if (it == enc.actions.end()) Fail("frame {}: no action tokenizer for dataset {}", ex.frame, ex.dataset);
     it->second.Encode(f.action(), 1, b.actions.data() + i * a);
+    if (!enc.states.empty()) {
+      auto st = enc.states.find(ex.dataset);
+      if (st == enc.states.end()) Fail("frame {}: no state normalizer for dataset {}", ex.frame, ex.dataset);
+      const size_t d = static_cast<size_t>(st->second.dim());
+      if (b.states.empty()) b.states.resize(n * d);
+      st->second.Normalize(f.state(), 1, static_cast<size_t>(store.state_dim()), b.states.data() + i * d);
+    }
   }
   return b;
 }

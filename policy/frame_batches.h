@@ -12,6 +12,7 @@
 
 #include "policy/action_tokenizer.h"
 #include "policy/instruction_tokenizer.h"
+#include "policy/state_normalizer.h"
 #include "store/store.h"
 
 #include <opencv2/core.hpp>
@@ -31,6 +32,7 @@ std::vector<FrameExample> EpisodeFrames(const store::Store& store, const std::ve
 struct Encoders {
   const InstructionTokenizer* instruction = nullptr;
   std::map<uint32_t, ActionTokenizer> actions;  // by store dataset index
+  std::map<uint32_t, StateNormalizer> states;   // by store dataset index; empty: no proprio input
   int camera = 0;                                // store camera index
   int image_size = 64;
   int instruction_tokens = 16;
@@ -41,9 +43,11 @@ struct Batch {
   std::vector<float> images;         // n x 3 x S x S, BGR, scaled to [-1, 1]
   std::vector<int64_t> instruction;  // n x L
   std::vector<int64_t> actions;      // n x A (action token ids)
+  std::vector<float> states;         // n x proprio_dim normalised states (empty without proprio)
 };
 
-// Requires every example's dataset to have an action tokenizer. `rng` non-null: random +-2 px
+// Requires every example's dataset to have an action tokenizer (and a state normalizer when
+// `encoders.states` is not empty). `rng` non-null: random +-2 px
 // shifts and +-10% brightness (augmentation). Throws Error naming the frame when its image is
 // missing or undecodable.
 Batch MakeBatch(const store::Store& store, const std::vector<FrameExample>& examples, const size_t* index,

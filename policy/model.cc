@@ -2,6 +2,10 @@
 
 #include <cmath>
 
+#include <fmt/ranges.h>
+
+#include "util/error.h"
+
 namespace vlaf::policy {
 
 namespace F = torch::nn::functional;
@@ -16,6 +20,23 @@ torch::nn::Linear Linear(int in, int out, bool bias = true) {
 Tensor RotateHalf(const Tensor& x) {
   const int64_t h = x.size(-1) / 2;
   return torch::cat({-x.narrow(-1, h, h), x.narrow(-1, 0, h)}, -1);
+}
+
+// 2-D sine-cosine positions [1, grid * grid, width] (MAE's): a quarter of the channels each for
+// sin and cos of the row and of the column, at geometric frequencies. They start the learned
+// positions: the policy must read *where* the instructed object is, and with the usual small
+// random start (0.02) the position signal is drowned by the patch content for thousands of steps,
+// so the action tokens learn the average reach instead.
+Tensor SinCosPositions(int grid, int width) {
+  const int64_t q = width / 4;
+  const Tensor omega = 1.0 / torch::pow(10000.0, torch::arange(q, torch::kFloat64) / static_cast<double>(q));
+  const Tensor idx = torch::arange(grid, torch::kFloat64);
+  const Tensor rows = idx.repeat_interleave(grid), cols = idx.repeat({grid});
+  auto enc = [&](const Tensor& v) {
+    const Tensor a = torch::outer(v, omega);
+    return torch::cat({a.sin(), a.cos()}, 1);
+  };
+  return torch::cat({enc(rows), enc(cols)}, 1).to(torch::kFloat32).unsqueeze(0);
 }
 
 }  // namespace
@@ -57,7 +78,7 @@ VisionEncoderImpl::VisionEncoderImpl(const PolicyConfig& c) {
   const int span = c.patch_size >> c.vision_stem;
   patch_embed = register_module(
       "patch_embed", torch::nn::Conv2d(torch::nn::Conv2dOptions(channels, c.vision_width, span).stride(span)));
-  pos_embed = register_parameter("pos_embed", torch::randn({1, c.num_patches(), c.vision_width}) * 0.02);
+  pos_embed = register_parameter("pos_embed", SinCosPositions(c.image_size / c.patch_size, c.vision_width));
   input_mean = register_buffer("input_mean", torch::zeros({1, 3, c.image_size, c.image_size}));
   input_scale = register_buffer("input_scale", torch::ones({1, 3, 1, 1}));
   blocks = register_module("blocks", torch::nn::ModuleList());
@@ -162,26 +183,38 @@ VlaModelImpl::VlaModelImpl(const PolicyConfig& c, int vocab, int pad)
   vision = register_module("vision", VisionEncoder(c));
   projector = register_module("projector", Projector(c));
   backbone = register_module("backbone", Backbone(c, vocab));
+  if (c.proprio_dim > 0) proprio = register_module("proprio", Linear(c.proprio_dim, c.width));
 }
 
-Tensor VlaModelImpl::Logits(const Tensor& visual, const Tensor& instruction, const Tensor& actions) {
-  const int64_t b = visual.size(0), p = visual.size(1), l = instruction.size(1);
+Tensor VlaModelImpl::Prefix(const Tensor& images, const Tensor& state) {
+  const Tensor visual = projector(vision(images));
+  if (!proprio) return visual;
+  if (!state.defined() || state.dim() != 2 || state.size(0) != images.size(0) || state.size(1) != config.proprio_dim) {
+    Fail("policy: the model reads a [batch, {}] state, got {}", config.proprio_dim,
+         state.defined() ? fmt::format("{}", fmt::join(state.sizes(), " x ")) : std::string("none"));
+  }
+  return torch::cat({visual, proprio(state).unsqueeze(1)}, 1);
+}
+
+Tensor VlaModelImpl::Logits(const Tensor& prefix, const Tensor& instruction, const Tensor& actions) {
+  const int64_t b = prefix.size(0), p = prefix.size(1), l = instruction.size(1);
   const Tensor tokens = torch::cat({instruction, actions}, 1);
-  const Tensor x = torch::cat({visual, backbone->embed_tokens(tokens)}, 1);
+  const Tensor x = torch::cat({prefix, backbone->embed_tokens(tokens)}, 1);
   const Tensor keep = torch::cat({torch::ones({b, p}, torch::kBool), instruction != pad_id,
                                   torch::ones({b, actions.size(1)}, torch::kBool)}, 1);
   // Position p + l - 1 (the instruction's end marker) predicts the first action token.
   return backbone(x, keep, p + l - 1, actions.size(1) + 1);
 }
 
-Tensor VlaModelImpl::forward(const Tensor& images, const Tensor& instruction, const Tensor& actions) {
-  const Tensor visual = projector(vision(images));
+Tensor VlaModelImpl::forward(const Tensor& images, const Tensor& instruction, const Tensor& actions,
+                             const Tensor& state) {
   const int64_t a = actions.size(1);
-  return Logits(visual, instruction, actions.narrow(1, 0, a - 1));
+  return Logits(Prefix(images, state), instruction, actions.narrow(1, 0, a - 1));
 }
 
-Tensor VlaModelImpl::Generate(const Tensor& images, const Tensor& instruction, int first_action_id) {
-  const Tensor visual = projector(vision(images));
+Tensor VlaModelImpl::Generate(const Tensor& images, const Tensor& instruction, const Tensor& state,
+                              int first_action_id) {
+  const Tensor visual = Prefix(images, state);
   const int64_t b = images.size(0);
   Tensor actions = torch::zeros({b, 0}, torch::kInt64);
   for (int a = 0; a < config.action_dim; ++a) {

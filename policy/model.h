@@ -4,8 +4,8 @@
 // VlaModel = vision (a ViT over the camera image: optional convolutional stem, patch embedding,
 // learned positions, pre-norm blocks) -> projector (an MLP from patch features to the backbone width) -> backbone (a
 // Llama-style decoder: RMSNorm, rotary positions, SwiGLU, causal attention) over the sequence
-// [visual tokens; instruction tokens; action tokens], predicting each action token from the
-// ones before. Module names are stable addresses for layer selection and LoRA:
+// [visual tokens; proprio token (optional); instruction tokens; action tokens], predicting each
+// action token from the ones before. Module names are stable addresses for layer selection and LoRA:
 // "vision.blocks.3.attn.qkv", "projector.fc1", "backbone.layers.5.mlp.gate_proj", ...
 #pragma once
 
@@ -118,22 +118,27 @@ TORCH_MODULE(Backbone);
 struct VlaModelImpl : torch::nn::Module {
   VlaModelImpl(const PolicyConfig& c, int vocab_size, int pad_id);
   // Teacher-forced logits for the action tokens: images [B, 3, S, S] float, instruction [B, L]
-  // int64 (left-padded), actions [B, A] int64 -> [B, A, vocab]: row a predicts actions[:, a]
-  // from the image, the instruction and actions[:, :a].
+  // int64 (left-padded), actions [B, A] int64, state [B, proprio_dim] float (normalised; an
+  // undefined tensor when config.proprio_dim is 0) -> [B, A, vocab]: row a predicts
+  // actions[:, a] from the image, the state, the instruction and actions[:, :a].
   torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& instruction,
-                        const torch::Tensor& actions);
+                        const torch::Tensor& actions, const torch::Tensor& state);
   // Greedy decoding of A action tokens, each the argmax over the action ids
   // [first_action_id, vocab) -> [B, A] int64.
-  torch::Tensor Generate(const torch::Tensor& images, const torch::Tensor& instruction, int first_action_id);
+  torch::Tensor Generate(const torch::Tensor& images, const torch::Tensor& instruction, const torch::Tensor& state,
+                         int first_action_id);
 
   PolicyConfig config;
   int vocab_size, pad_id;
   VisionEncoder vision{nullptr};
   Projector projector{nullptr};
   Backbone backbone{nullptr};
+  torch::nn::Linear proprio{nullptr};  // only with config.proprio_dim > 0
 
  private:
-  torch::Tensor Logits(const torch::Tensor& visual, const torch::Tensor& instruction, const torch::Tensor& actions);
+  // The tokens before the instruction: projected patches, then the proprio token.
+  torch::Tensor Prefix(const torch::Tensor& images, const torch::Tensor& state);
+  torch::Tensor Logits(const torch::Tensor& prefix, const torch::Tensor& instruction, const torch::Tensor& actions);
 };
 TORCH_MODULE(VlaModel);
 

@@ -42,7 +42,7 @@ struct EvalOptions {
   bool closed_loop = true;                // on the test split's tabletop episodes
   std::vector<std::string> offline_splits = {"train", "val", "test"};
   int probes = 20;                        // contradiction probes in closed loop
-  int max_episodes = 0;                   // > 0: at most this many closed-loop episodes
+  int max_episodes = 0;                   // > 0: this many closed-loop episodes, evenly spaced
   int threads = 0;
   int batch_size = 128;
   std::filesystem::path traces_dir;       // non-empty: JSON traces and PNG strips of episodes

@@ -18,7 +18,7 @@ struct TokenScores {
 };
 
 // The encoders for `store` of a checkpoint: its camera by name, its datasets' action
-// tokenizers by the store's dataset indices. Throws Error when the store lacks the camera.
+// tokenizers (and state normalizers) by the store's dataset indices. Throws Error when the store lacks the camera.
 Encoders EncodersFor(const Checkpoint& checkpoint, const store::Store& store);
 
 // The store datasets `checkpoint` has action statistics for.
@@ -31,6 +31,7 @@ TokenScores ScoreFrames(VlaModel& model, const store::Store& store, const std::v
 // The batch as tensors that borrow `batch`'s buffers (keep it alive while they are used).
 struct BatchTensors {
   torch::Tensor images, instruction, actions;
+  torch::Tensor state;  // undefined when the batch has no states
 };
 BatchTensors AsTensors(Batch& batch, const Encoders& encoders, int action_dim);
 

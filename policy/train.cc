@@ -98,13 +98,22 @@ json TrainPolicy(const TrainOptions& opt) {
   Checkpoint ck{cfg,
                 opt.tokenizer.empty() ? InstructionTokenizer::Train(texts, cfg.instruction_vocab)
                                       : InstructionTokenizer::Load(opt.tokenizer),
-                {}, static_cast<int>(std::ceil(1.25 * longest)), json::object(), nullptr};
+                {}, {}, static_cast<int>(std::ceil(1.25 * longest)), json::object(), nullptr};
   const int vocab = ck.instruction.vocab_size() + cfg.action_bins;
   for (uint32_t d : datasets) {
     const auto& st = ds[d].action_stats;
     std::vector<double> q01(st.q01.begin(), st.q01.begin() + cfg.action_dim);
     std::vector<double> q99(st.q99.begin(), st.q99.begin() + cfg.action_dim);
     ck.actions.emplace(ds[d].spec.name, ActionTokenizer(q01, q99, cfg.action_bins, vocab));
+    if (cfg.proprio_dim > 0) {
+      const auto& ss = ds[d].state_stats;
+      if (static_cast<int>(ss.q01.size()) < cfg.proprio_dim) {
+        Fail("{}: dataset {} has {} state dims, the config {} reads {}", store->dir().string(), ds[d].spec.name,
+             ss.q01.size(), opt.config.string(), cfg.proprio_dim);
+      }
+      ck.states.emplace(ds[d].spec.name, StateNormalizer({ss.q01.begin(), ss.q01.begin() + cfg.proprio_dim},
+                                                         {ss.q99.begin(), ss.q99.begin() + cfg.proprio_dim}));
+    }
   }
   ck.model = VlaModel(cfg, vocab, ck.instruction.pad_id());
   const Encoders enc = EncodersFor(ck, *store);
@@ -176,7 +185,7 @@ json TrainPolicy(const TrainOptions& opt) {
               static_cast<torch::optim::AdamWOptions&>(group.options()).lr(LearningRate(cfg, step, total));
             }
             optimizer.zero_grad();
-            const torch::Tensor logits = ck.model->forward(t.images, t.instruction, t.actions);
+            const torch::Tensor logits = ck.model->forward(t.images, t.instruction, t.actions, t.state);
             const torch::Tensor loss = ActionLoss(logits, t.actions, soft_targets);
             loss.backward();
             torch::nn::utils::clip_grad_norm_(ck.model->parameters(), cfg.clip);

@@ -133,7 +133,7 @@ TEST(PolicyParts, InstructionTokenizerAndModel) {
                         "vision.blocks.1.mlp.fc2.weight", "projector.fc1.weight", "projector.fc2.bias",
                         "backbone.embed_tokens.weight", "backbone.layers.1.self_attn.q_proj.weight",
                         "backbone.layers.1.mlp.gate_proj.weight", "backbone.layers.0.input_layernorm.weight",
-                        "backbone.norm.weight", "backbone.lm_head.weight"}) {
+                        "backbone.norm.weight", "backbone.lm_head.weight", "proprio.weight"}) {
     EXPECT_TRUE(names.count(n)) << n;
   }
   model->eval();
@@ -142,16 +142,23 @@ TEST(PolicyParts, InstructionTokenizerAndModel) {
   auto ins = torch::tensor(std::vector<int64_t>(ids.begin(), ids.end())).unsqueeze(0).repeat({2, 1});
   const int first = vocab - cfg.action_bins;
   auto actions = torch::randint(first, vocab, {2, cfg.action_dim}, torch::kInt64);
-  const auto logits = model->forward(images, ins, actions);
+  ASSERT_EQ(cfg.proprio_dim, 7);  // tiny reads the state, so the tests cover the proprio token
+  const auto state = torch::rand({2, cfg.proprio_dim}) * 2 - 1;
+  const auto logits = model->forward(images, ins, actions, state);
+  EXPECT_FALSE(torch::allclose(model->forward(images, ins, actions, state * 0.5), logits));
+  EXPECT_NE(ErrorOf([&] { model->forward(images, ins, actions, torch::Tensor()); }).find("reads a [batch, 7] state, got none"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { model->forward(images, ins, actions, torch::zeros({2, 3})); }).find("got 2 x 3"),
+            std::string::npos);
   EXPECT_EQ(logits.sizes(), (std::vector<int64_t>{2, cfg.action_dim, vocab}));
   // Causal: changing the last action token changes no prediction (it predicts nothing).
   auto changed = actions.clone();
   changed.index_put_({0, cfg.action_dim - 1}, first);
-  EXPECT_TRUE(torch::equal(model->forward(images, ins, changed), logits));
+  EXPECT_TRUE(torch::equal(model->forward(images, ins, changed, state), logits));
   // ... while changing the first changes the later rows only.
   changed = actions.clone();
   changed.index_put_({0, 0}, (actions[0][0].item<int64_t>() - first + 1) % cfg.action_bins + first);
-  const auto after = model->forward(images, ins, changed);
+  const auto after = model->forward(images, ins, changed, state);
   EXPECT_TRUE(torch::allclose(after.select(1, 0), logits.select(1, 0)));
   EXPECT_FALSE(torch::allclose(after.select(1, 1), logits.select(1, 1)));
   // Padding is masked: a pad slot's embedding does not matter.
@@ -159,8 +166,8 @@ TEST(PolicyParts, InstructionTokenizerAndModel) {
     torch::NoGradGuard g;
     model->backbone->embed_tokens->weight[tok.pad_id()].add_(1.0);
   }
-  EXPECT_TRUE(torch::allclose(model->forward(images, ins, actions), logits, 1e-5, 1e-5));
-  const auto gen = model->Generate(images, ins, first);
+  EXPECT_TRUE(torch::allclose(model->forward(images, ins, actions, state), logits, 1e-5, 1e-5));
+  const auto gen = model->Generate(images, ins, state, first);
   EXPECT_EQ(gen.sizes(), (std::vector<int64_t>{2, cfg.action_dim}));
   EXPECT_TRUE((gen >= first).all().item<bool>());
 }
@@ -183,7 +190,8 @@ TEST(PolicyTraining, TinyTrainsSavesReloadsAndEvaluates) {
   EXPECT_LT(last, first - 0.3) << summary.dump();
   EXPECT_LT(summary["history"][2]["val_ce"].get<double>(), std::log(320.0) - 0.5);
   EXPECT_EQ(summary["datasets"], json({"tabletop"}));  // the only dataset with camera "image"
-  for (const char* f : {"config.yaml", "model.safetensors", "tokenizer.model", "action_stats.json", "policy.json"}) {
+  for (const char* f : {"config.yaml", "model.safetensors", "tokenizer.model", "action_stats.json", "state_stats.json",
+                        "policy.json"}) {
     EXPECT_TRUE(fs::exists(t.out / f)) << f;
   }
 
@@ -199,8 +207,11 @@ TEST(PolicyTraining, TinyTrainsSavesReloadsAndEvaluates) {
   policy::Batch batch = policy::MakeBatch(*store, frames, idx.data(), 10, enc);
   const auto bt = policy::AsTensors(batch, enc, a.config.action_dim);
   torch::NoGradGuard no_grad;
-  EXPECT_TRUE(torch::equal(a.model->forward(bt.images, bt.instruction, bt.actions),
-                           b.model->forward(bt.images, bt.instruction, bt.actions)));
+  ASSERT_TRUE(bt.state.defined());
+  EXPECT_EQ(bt.state.sizes(), (std::vector<int64_t>{10, 7}));
+  EXPECT_LE(bt.state.abs().max().item<float>(), 1.0f);
+  EXPECT_TRUE(torch::equal(a.model->forward(bt.images, bt.instruction, bt.actions, bt.state),
+                           b.model->forward(bt.images, bt.instruction, bt.actions, bt.state)));
   const auto tensors = policy::ModuleTensors(*a.model);
   const auto file = policy::ReadSafetensors(t.out / "model.safetensors");
   EXPECT_EQ(tensors.size(), file.size());

@@ -16,6 +16,7 @@ heads: 2
 mlp_hidden: 96
 max_instruction_tokens: 12
 instruction_vocab: 64
+proprio_dim: 7
 epochs: 1
 batch_size: 16
 lr: 3.0e-3
