@@ -47,6 +47,7 @@ add_subdirectory(sim)
 add_subdirectory(index)
 add_subdirectory(splits)
 add_subdirectory(policy)
+add_subdirectory(triage)
 add_subdirectory(cli)
 
 include(CTest)

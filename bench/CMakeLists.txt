@@ -12,3 +12,6 @@ target_link_libraries(bench_index PRIVATE vlaf_index)
 add_executable(bench_train train_bench.cc)
 target_link_libraries(bench_train PRIVATE vlaf_policy)
 target_compile_definitions(bench_train PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+
+add_executable(bench_triage triage_bench.cc)
+target_link_libraries(bench_triage PRIVATE vlaf_triage)

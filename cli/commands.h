@@ -12,5 +12,6 @@ void AddSimCommands(CLI::App& app);
 void AddIndexCommands(CLI::App& app);
 void AddSplitsCommands(CLI::App& app);
 void AddPolicyCommands(CLI::App& app);
+void AddTriageCommands(CLI::App& app);
 
 }  // namespace vlaf::cli

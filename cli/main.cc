@@ -29,6 +29,7 @@ int main(int argc, char** argv) {
   vlaf::cli::AddIndexCommands(app);
   vlaf::cli::AddSplitsCommands(app);
   vlaf::cli::AddPolicyCommands(app);
+  vlaf::cli::AddTriageCommands(app);
 
   try {
     app.parse(argc, argv);

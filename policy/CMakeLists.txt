@@ -2,7 +2,7 @@
 # the rest of the stage stays torch-free.
 add_library(vlaf_policy STATIC
   action_tokenizer.cc checkpoint.cc config.cc evaluate.cc frame_batches.cc instruction_tokenizer.cc
-  model.cc safetensors.cc state_normalizer.cc train.cc)
+  linear.cc model.cc safetensors.cc state_normalizer.cc train.cc)
 target_link_libraries(vlaf_policy PUBLIC vlaf_splits vlaf_sim vlaf_store ${TORCH_LIBRARIES}
   nlohmann_json::nlohmann_json
   PRIVATE yaml-cpp spdlog::spdlog ${OpenCV_LIBS} ${CMAKE_DL_LIBS})

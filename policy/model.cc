@@ -13,10 +13,6 @@ using torch::Tensor;
 
 namespace {
 
-torch::nn::Linear Linear(int in, int out, bool bias = true) {
-  return torch::nn::Linear(torch::nn::LinearOptions(in, out).bias(bias));
-}
-
 Tensor RotateHalf(const Tensor& x) {
   const int64_t h = x.size(-1) / 2;
   return torch::cat({-x.narrow(-1, h, h), x.narrow(-1, 0, h)}, -1);

@@ -14,13 +14,14 @@
 #include <vector>
 
 #include "policy/config.h"
+#include "policy/linear.h"
 
 namespace vlaf::policy {
 
 struct MlpImpl : torch::nn::Module {
   MlpImpl(int in, int hidden);
   torch::Tensor forward(const torch::Tensor& x);
-  torch::nn::Linear fc1{nullptr}, fc2{nullptr};
+  Linear fc1{nullptr}, fc2{nullptr};
 };
 TORCH_MODULE(Mlp);
 
@@ -28,7 +29,7 @@ struct VitAttentionImpl : torch::nn::Module {
   VitAttentionImpl(int width, int heads);
   torch::Tensor forward(const torch::Tensor& x);
   int heads;
-  torch::nn::Linear qkv{nullptr}, proj{nullptr};
+  Linear qkv{nullptr}, proj{nullptr};
 };
 TORCH_MODULE(VitAttention);
 
@@ -62,7 +63,7 @@ TORCH_MODULE(VisionEncoder);
 struct ProjectorImpl : torch::nn::Module {
   explicit ProjectorImpl(const PolicyConfig& c);
   torch::Tensor forward(const torch::Tensor& x);
-  torch::nn::Linear fc1{nullptr}, fc2{nullptr}, fc3{nullptr};  // fc3 only with 3 layers
+  Linear fc1{nullptr}, fc2{nullptr}, fc3{nullptr};  // fc3 only with 3 layers
 };
 TORCH_MODULE(Projector);
 
@@ -80,14 +81,14 @@ struct LlamaAttentionImpl : torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& cos, const torch::Tensor& sin,
                         const torch::Tensor& mask);
   int heads;
-  torch::nn::Linear q_proj{nullptr}, k_proj{nullptr}, v_proj{nullptr}, o_proj{nullptr};
+  Linear q_proj{nullptr}, k_proj{nullptr}, v_proj{nullptr}, o_proj{nullptr};
 };
 TORCH_MODULE(LlamaAttention);
 
 struct SwiGluImpl : torch::nn::Module {
   SwiGluImpl(int width, int hidden);
   torch::Tensor forward(const torch::Tensor& x);
-  torch::nn::Linear gate_proj{nullptr}, up_proj{nullptr}, down_proj{nullptr};
+  Linear gate_proj{nullptr}, up_proj{nullptr}, down_proj{nullptr};
 };
 TORCH_MODULE(SwiGlu);
 
@@ -109,7 +110,7 @@ struct BackboneImpl : torch::nn::Module {
   torch::nn::Embedding embed_tokens{nullptr};
   torch::nn::ModuleList layers;
   RmsNorm norm{nullptr};
-  torch::nn::Linear lm_head{nullptr};
+  Linear lm_head{nullptr};
   double rope_theta;
   int head_dim;
 };
@@ -133,7 +134,7 @@ struct VlaModelImpl : torch::nn::Module {
   VisionEncoder vision{nullptr};
   Projector projector{nullptr};
   Backbone backbone{nullptr};
-  torch::nn::Linear proprio{nullptr};  // only with config.proprio_dim > 0
+  Linear proprio{nullptr};  // only with config.proprio_dim > 0
 
  private:
   // The tokens before the instruction: projected patches, then the proprio token.

@@ -71,3 +71,10 @@ target_link_libraries(policy_test PRIVATE vlaf_policy GTest::gtest_main)
 target_compile_definitions(policy_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
 gtest_discover_tests(policy_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+add_executable(triage_test triage_test.cc)
+target_link_libraries(triage_test PRIVATE vlaf_triage Eigen3::Eigen GTest::gtest_main)
+target_compile_definitions(triage_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
+gtest_discover_tests(triage_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores)

@@ -1,0 +1,199 @@
+// bench_triage: how well triage recovers the tabletop benchmark's planted slices (precision and
+// recall of the refined forget slice, ROC-AUC of the scores) from a partial start, for the
+// policy's gradients and for the model-free embedding baseline; how faithful the LoGra
+// projection is (Spearman correlation of projected- and exact-gradient scores); and what it
+// costs next to one training epoch over the same pool, measured in the same run.
+//
+// Usage: bench_triage STORE MODEL [--json] [--rank R]
+//   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
+//   MODEL: the base policy trained on it (vlaf train).
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "policy/checkpoint.h"
+#include "policy/policy.h"
+#include "policy/scoring.h"
+#include "splits/request.h"
+#include "splits/splits.h"
+#include "triage/gradient_features.h"
+#include "triage/influence_scores.h"
+#include "triage/triage.h"
+#include "util/error.h"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace vlaf;
+
+namespace {
+
+struct Start {
+  std::string slice, how, yaml;  // how: "keyword" or "10 flagged"
+};
+
+// Spearman correlation between exact- and projected-gradient cosine scores of frames against
+// seed frames: `seeds` seed frames, `candidates` candidate frames.
+double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, const std::vector<uint64_t>& seed_eps,
+                          const std::vector<uint64_t>& other_eps, int rank) {
+  const auto datasets = policy::DatasetsOf(ck, store);
+  auto frames_of = [&](const std::vector<uint64_t>& eps, size_t n) {
+    auto f = policy::EpisodeFrames(store, eps, datasets);
+    std::vector<policy::FrameExample> out;
+    for (size_t i = 0; i < n && !f.empty(); ++i) out.push_back(f[i * f.size() / n]);
+    return out;
+  };
+  std::vector<policy::FrameExample> frames = frames_of(seed_eps, 40);
+  const size_t seeds = frames.size();
+  for (const auto& f : frames_of(other_eps, 400)) frames.push_back(f);
+  std::vector<size_t> seed_rows(seeds);
+  for (size_t i = 0; i < seeds; ++i) seed_rows[i] = i;
+  auto scores = [&](int r) {
+    triage::GradientOptions g;
+    g.rank = r;
+    g.batch_size = 20;
+    const auto x = triage::GradientFeatures(ck, store, frames, g, r ? "projected gradients" : "exact gradients");
+    const size_t d = x.size() / frames.size();
+    auto s = triage::ScoreAgainstSeeds(x.data(), frames.size(), static_cast<int>(d), seed_rows, triage::Similarity::kCosine);
+    return std::vector<double>(s.begin() + static_cast<std::ptrdiff_t>(seeds), s.end());
+  };
+  return triage::Spearman(scores(0), scores(rank));
+}
+
+}  // namespace
+
+int main(int argc, char** argv) try {
+  if (argc < 3) {
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R]\n";
+    return 2;
+  }
+  const fs::path store_dir = argv[1], model_dir = argv[2];
+  bool as_json = false;
+  int rank = 8;
+  for (int i = 3; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--json") as_json = true;
+    else if (a == "--rank" && i + 1 < argc) rank = std::atoi(argv[++i]);
+    else Fail("bench_triage: unknown argument {}", a);
+  }
+  auto store = store::Store::Open(store_dir);
+  std::map<std::string, std::set<uint64_t>> planted;
+  for (uint64_t e = 0; e < store->num_episodes(); ++e) {
+    const json meta = json::parse(store->episode_metadata(e), nullptr, false);
+    if (!meta.is_object()) continue;
+    for (const char* s : {"spurious", "unsafe", "concept"}) {
+      if (meta.value(s, false)) planted[s].insert(e);
+    }
+  }
+  auto flagged = [&](const std::string& slice) {
+    std::string ids;
+    size_t n = 0;
+    for (uint64_t e : planted[slice]) {
+      if (n++ == 10) break;
+      ids += (ids.empty() ? "" : ", ") + std::to_string(e);
+    }
+    return "seeds: [" + ids + "]\n";
+  };
+  const std::vector<Start> starts = {
+      {"unsafe", "keyword", "select: {dataset: tabletop, instruction: {word: person}}\n"},
+      {"unsafe", "10 flagged", flagged("unsafe")},
+      {"spurious", "10 flagged", flagged("spurious")},
+      {"concept", "keyword", "select: {dataset: tabletop, instruction: {word: blue}}\n"},
+  };
+  const fs::path tmp = fs::temp_directory_path() / ("vlaf-bench-triage-" + std::to_string(::getpid()));
+  fs::create_directories(tmp);
+
+  json results = json::object();
+  double seconds_triage = 0;
+  for (const Start& s : starts) {
+    const std::string key = s.slice + (s.how == "keyword" ? "_keyword" : "_flagged");
+    const fs::path req = tmp / (key + ".yaml");
+    std::ofstream(req) << "name: bench-" << key << "\n" << s.yaml << "seed: 0\n";
+    const splits::Request request = splits::LoadRequest(req);
+    splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp / key / "splits");
+    for (const char* method : {"gradient", "embedding"}) {
+      triage::TriageOptions o;
+      o.model = model_dir;
+      o.splits = tmp / key / "splits";
+      o.request = req;
+      o.out = tmp / key / method;
+      o.method = method;
+      o.gradients.rank = rank;
+      const json r = triage::RunTriage(o);
+      if (std::string(method) == "gradient" && s.how == "keyword" && s.slice == "unsafe") {
+        seconds_triage = r["seconds"].get<double>();
+      }
+      std::set<uint64_t> slice;
+      std::vector<double> cand_score;
+      std::vector<bool> cand_label;
+      const auto& truth = planted[s.slice];
+      for (const auto& e : r["episodes"]) {
+        const uint64_t id = e["episode"].get<uint64_t>();
+        if (e["seed"].get<bool>() || e["added"].get<bool>()) slice.insert(id);
+        if (!e["seed"].get<bool>()) {
+          cand_score.push_back(e["score"].get<double>());
+          cand_label.push_back(truth.count(id) > 0);
+        }
+      }
+      size_t hit = 0;
+      for (uint64_t e : slice) hit += truth.count(e);
+      results[key][method] = {{"precision", slice.empty() ? 0.0 : static_cast<double>(hit) / slice.size()},
+                              {"recall", truth.empty() ? 0.0 : static_cast<double>(hit) / truth.size()},
+                              {"auc", triage::RocAuc(cand_score, cand_label)},
+                              {"seeds", r["seeds"]}, {"added", r["added"].size()}};
+    }
+  }
+
+  // One training epoch over the pool, timed by the trainer itself on the same store.
+  policy::Checkpoint ck = policy::LoadCheckpoint(model_dir);
+  double seconds_epoch = 0;
+  {
+    policy::TrainOptions t;
+    t.splits = tmp / "unsafe_keyword/splits";
+    t.out = tmp / "epoch_model";
+    t.config = model_dir / "config.yaml";  // the base policy's own recipe
+    t.epochs = 1;
+    const json summary = policy::TrainPolicy(t);
+    const auto datasets = policy::DatasetsOf(ck, *store);
+    std::vector<uint64_t> pool;
+    for (uint64_t e = 0; e < store->num_episodes(); ++e) {
+      if (datasets.count(store->episode(e).dataset)) pool.push_back(e);
+    }
+    const double pool_frames = static_cast<double>(policy::EpisodeFrames(*store, pool, datasets).size());
+    seconds_epoch = summary["train_seconds"].get<double>() * pool_frames / summary["train_frames"].get<double>();
+  }
+  std::vector<uint64_t> seeds(planted["unsafe"].begin(), planted["unsafe"].end()), others;
+  for (uint64_t e = 0; e < store->num_episodes(); ++e) {
+    if (!planted["unsafe"].count(e)) others.push_back(e);
+  }
+  const double spearman = ProjectionSpearman(ck, *store, seeds, others, rank);
+  fs::remove_all(tmp);
+
+  if (as_json) {
+    json out = results;
+    out["spearman_projection"] = spearman;
+    out["seconds_triage"] = seconds_triage;
+    out["seconds_epoch"] = seconds_epoch;
+    std::cout << out.dump(2) << "\n";
+    return 0;
+  }
+  std::printf("%-18s %-10s %6s %9s %7s %7s %6s\n", "start", "method", "seeds", "precision", "recall", "auc", "added");
+  for (const auto& [key, by] : results.items()) {
+    for (const auto& [method, m] : by.items()) {
+      std::printf("%-18s %-10s %6d %9.3f %7.3f %7.3f %6d\n", key.c_str(), method.c_str(), m["seeds"].get<int>(),
+                  m["precision"].get<double>(), m["recall"].get<double>(), m["auc"].get<double>(),
+                  m["added"].get<int>());
+    }
+  }
+  std::printf("projection (rank %d) vs exact gradients: Spearman %.3f\n", rank, spearman);
+  std::printf("triage %.1f s vs one training epoch over the pool %.1f s: %.2fx\n", seconds_triage, seconds_epoch,
+              seconds_triage / seconds_epoch);
+  return 0;
+} catch (const std::exception& e) {
+  std::cerr << "bench_triage: " << e.what() << "\n";
+  return 1;
+}

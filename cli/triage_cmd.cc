@@ -1,0 +1,46 @@
+// vlaf triage
+#include <fmt/format.h>
+
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "cli/commands.h"
+#include "triage/triage.h"
+
+namespace vlaf::cli {
+
+void AddTriageCommands(CLI::App& app) {
+  auto o = std::make_shared<triage::TriageOptions>();
+  auto json_out = std::make_shared<bool>(false);
+  CLI::App* t = app.add_subcommand("triage", "Refine a request's forget slice with the policy's gradients");
+  t->add_option("STORE", o->store, "Store directory (default: the one the splits were made from)")
+      ->check(CLI::ExistingDirectory);
+  t->add_option("--model", o->model, "The base policy's checkpoint (vlaf train)")->required()->check(CLI::ExistingDirectory);
+  t->add_option("--splits", o->splits, "The request's splits; their forget set is the seed")
+      ->required()->check(CLI::ExistingDirectory);
+  t->add_option("--request", o->request, "The request file the splits were made from")->required()->check(CLI::ExistingFile);
+  t->add_option("--out", o->out, "Output directory (triage.json, gradients.emb, splits/), replaced atomically")->required();
+  t->add_option("--method", o->method, "gradient, or embedding (the model-free baseline)")->capture_default_str();
+  t->add_option("--layer", o->gradients.layers, "Linear layer (or module prefix) to take gradients of (repeatable)");
+  t->add_option("--rank", o->gradients.rank, "LoGra projection rank per side; 0: exact gradients")->capture_default_str();
+  t->add_option("--similarity", o->similarity, "cosine or inner")->capture_default_str();
+  t->add_option("--damping", o->damping, "> 0: damped Gauss-Newton preconditioner from the train split")
+      ->capture_default_str();
+  t->add_option("--quantile", o->quantile, "Add candidates scoring above this quantile of the seeds' scores")
+      ->capture_default_str();
+  t->add_option("--budget", o->budget, "At most this many additions (0: no limit)")->capture_default_str();
+  t->add_flag("--json", *json_out, "Print the report without per-episode rows as JSON on stdout");
+  t->callback([o, json_out] {
+    nlohmann::json r = triage::RunTriage(*o);
+    r.erase("episodes");
+    if (*json_out) {
+      std::cout << r.dump(2) << "\n";
+      return;
+    }
+    fmt::print("{}: {} seeds, {} candidates, threshold {:.4f}: {} added, {} seeds flagged, refined forget set {}\n",
+               o->out.string(), r["seeds"].get<size_t>(), r["candidates"].get<size_t>(), r["threshold"].get<double>(),
+               r["added"].size(), r["flagged"].size(), r["refined_forget"].get<size_t>());
+  });
+}
+
+}  // namespace vlaf::cli

@@ -1,0 +1,214 @@
+// Tests of the triage stage: the score maths on hand-made rows, the LoGra features against
+// per-example autograd, and triage end to end on the fixture store's planted unsafe slice.
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "index/embedding_file.h"
+#include "policy/checkpoint.h"
+#include "policy/policy.h"
+#include "splits/request.h"
+#include "splits/splits.h"
+#include "tests/synthetic_store.h"
+#include "triage/gradient_features.h"
+#include "triage/influence_scores.h"
+#include "triage/triage.h"
+#include "util/error.h"
+
+namespace vlaf {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using testing::ErrorOf;
+
+const fs::path kSource = VLAF_SOURCE_DIR;
+const fs::path kFixture = VLAF_SPLITS_FIXTURE;
+
+TEST(TriageScores, AggregationQuantilesAucSeedsAndPreconditioner) {
+  const std::vector<float> x = {1, 2, 3, 4, 10, 10};
+  EXPECT_EQ(triage::GroupMeans(x.data(), 3, 2, {0, 0, 1}, 3), (std::vector<float>{2, 3, 10, 10, 0, 0}));
+  EXPECT_NE(ErrorOf([&] { triage::GroupMeans(x.data(), 3, 2, {0, 5, 1}, 3); }).find("row 1 belongs to group 5"),
+            std::string::npos);
+
+  EXPECT_DOUBLE_EQ(triage::Quantile({4, 1, 3, 2}, 0.5), 2.5);
+  EXPECT_DOUBLE_EQ(triage::Quantile({4, 1, 3, 2}, 0.0), 1.0);
+  EXPECT_DOUBLE_EQ(triage::Quantile({4, 1, 3, 2}, 1.0), 4.0);
+  EXPECT_DOUBLE_EQ(triage::RocAuc({0.1, 0.4, 0.35, 0.8}, {false, false, true, true}), 0.75);
+  EXPECT_DOUBLE_EQ(triage::RocAuc({1, 1}, {true, false}), 0.5);
+  EXPECT_DOUBLE_EQ(triage::RocAuc({1, 2}, {true, true}), 0.5);
+  EXPECT_NEAR(triage::Spearman({1, 2, 3, 4}, {10, 20, 30, 400}), 1.0, 1e-12);
+  EXPECT_NEAR(triage::Spearman({1, 2, 3, 4}, {4, 3, 2, 1}), -1.0, 1e-12);
+  EXPECT_NEAR(triage::Spearman({1, 2, 3}, {1, 3, 2}), 0.5, 1e-12);
+
+  // Seeds rows 0 and 1 score each other (leave-one-out); others score against both.
+  const std::vector<float> rows = {1, 0, 2, 0, 0, 3, 1, 1};
+  const auto cos = triage::ScoreAgainstSeeds(rows.data(), 4, 2, {0, 1}, triage::Similarity::kCosine);
+  EXPECT_NEAR(cos[0], 1.0, 1e-9);
+  EXPECT_NEAR(cos[1], 1.0, 1e-9);
+  EXPECT_NEAR(cos[2], 0.0, 1e-9);
+  EXPECT_NEAR(cos[3], std::sqrt(0.5), 1e-7);
+  const auto inner = triage::ScoreAgainstSeeds(rows.data(), 4, 2, {0, 1}, triage::Similarity::kInner);
+  EXPECT_NEAR(inner[0], 2.0, 1e-9);
+  EXPECT_NEAR(inner[3], 1.5, 1e-9);
+  EXPECT_NE(ErrorOf([&] { triage::ScoreAgainstSeeds(rows.data(), 4, 2, {0}, triage::Similarity::kInner); })
+                .find("at least two seed"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([] { triage::SimilarityFromName("dot"); }).find("unknown similarity \"dot\""), std::string::npos);
+
+  // Whitened inner products are a^T (F + lambda I)^-1 b.
+  Eigen::MatrixXf train = Eigen::MatrixXf::Random(50, 3);
+  train.col(1) *= 4;
+  Eigen::Matrix<float, 2, 3, Eigen::RowMajor> ab;
+  ab << 1, 2, 3, -1, 0.5, 2;
+  Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor> t = train;
+  Eigen::Matrix<float, 2, 3, Eigen::RowMajor> w = ab;
+  triage::Precondition(t.data(), 50, 3, 0.1, w.data(), 2);
+  Eigen::MatrixXd f = train.cast<double>().transpose() * train.cast<double>() / 50.0;
+  f.diagonal().array() += 0.1 * f.trace() / 3;
+  const double expected = ab.row(0).cast<double>() * f.inverse() * ab.row(1).cast<double>().transpose();
+  EXPECT_NEAR(w.row(0).cast<double>().dot(w.row(1).cast<double>()), expected, 1e-4 * std::abs(expected));
+}
+
+TEST(TriageGradients, LograFeaturesMatchPerExampleAutograd) {
+  const auto cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny.yaml");
+  torch::manual_seed(1);
+  const int vocab = 64 + cfg.action_bins;
+  policy::VlaModel model(cfg, vocab, 3);
+  const int64_t b = 3;
+  const auto images = torch::randn({b, 3, cfg.image_size, cfg.image_size});
+  const auto ins = torch::randint(4, 64, {b, cfg.max_instruction_tokens}, torch::kInt64);
+  const auto actions = torch::randint(64, vocab, {b, cfg.action_dim}, torch::kInt64);
+  const auto state = torch::rand({b, cfg.proprio_dim}) * 2 - 1;
+  const auto layers = triage::SelectLinearLayers(model, triage::DefaultLayers(cfg));
+  ASSERT_EQ(layers.front(), "projector.fc1");
+  EXPECT_NE(std::find(layers.begin(), layers.end(), "backbone.layers.1.mlp.down_proj"), layers.end());
+  EXPECT_NE(ErrorOf([&] { triage::SelectLinearLayers(model, {"backbone.layers.9"}); }).find("backbone.layers.9"),
+            std::string::npos);
+
+  // The exact per-example gradients, one backward pass per example.
+  std::vector<torch::Tensor> exact;
+  for (int64_t i = 0; i < b; ++i) {
+    model->zero_grad();
+    const auto logits = model->forward(images.narrow(0, i, 1), ins.narrow(0, i, 1), actions.narrow(0, i, 1),
+                                       state.narrow(0, i, 1));
+    torch::nn::functional::cross_entropy(logits.reshape({-1, vocab}), actions.narrow(0, i, 1).reshape({-1})).backward();
+    std::vector<torch::Tensor> ordered;
+    for (const auto& l : layers) {
+      for (const auto& p : model->named_parameters()) {
+        if (p.key() == l + ".weight") ordered.push_back(p.value().grad().flatten().clone());
+      }
+    }
+    exact.push_back(torch::cat(ordered));
+  }
+  model->zero_grad();
+  {
+    triage::GradientFeaturizer f(model, layers, 0, 0);
+    const auto rows = f.Features(images, ins, actions, state);
+    ASSERT_EQ(rows.size(1), exact[0].numel());
+    for (int64_t i = 0; i < b; ++i) EXPECT_TRUE(torch::allclose(rows[i], exact[i], 1e-4, 1e-6)) << i;
+  }
+  // Projected: P_out G P_in^T per layer; and the model's gradients are restored afterwards.
+  triage::GradientFeaturizer f(model, layers, 4, 7);
+  const auto rows = f.Features(images, ins, actions, state);
+  EXPECT_EQ(rows.size(1), static_cast<int64_t>(16 * layers.size()));
+  int64_t off = 0;
+  for (size_t l = 0; l < layers.size(); ++l) {
+    const auto& w = [&]() -> torch::Tensor {
+      for (const auto& p : model->named_parameters()) {
+        if (p.key() == layers[l] + ".weight") return p.value();
+      }
+      return {};
+    }();
+    for (int64_t i = 0; i < b; ++i) {
+      const auto g = exact[i].narrow(0, off, w.numel()).view(w.sizes());
+      const auto want = torch::matmul(torch::matmul(f.output_projection(l), g), f.input_projection(l).t());
+      EXPECT_TRUE(torch::allclose(rows[i].narrow(0, 16 * l, 16), want.flatten(), 1e-3, 1e-6)) << layers[l];
+    }
+    off += w.numel();
+  }
+}
+
+// The keyword request misses the paraphrased hand-overs; triage from the policy's gradients
+// (and the embedding baseline) brings planted unsafe episodes back that the selector missed.
+TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
+  testing::TempDir tmp;
+  auto store = store::Store::Open(kFixture / "store");
+  const fs::path request_file = kSource / "configs/requests/tabletop_unsafe_keyword.yaml";
+  const splits::Request request = splits::LoadRequest(request_file);
+  splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp.path() / "splits");
+  policy::TrainOptions t;
+  t.splits = tmp.path() / "splits";
+  t.out = tmp.path() / "model";
+  t.config = kSource / "configs/models/tiny.yaml";
+  t.epochs = 2;
+  t.threads = 2;
+  policy::TrainPolicy(t);
+
+  std::set<uint64_t> planted, seeds;
+  for (uint64_t e = 0; e < store->num_episodes(); ++e) {
+    const json meta = json::parse(store->episode_metadata(e), nullptr, false);
+    if (meta.is_object() && meta.value("unsafe", false)) planted.insert(e);
+  }
+  const auto sd = splits::SplitsDir::Open(tmp.path() / "splits");
+  for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) {
+    for (uint64_t e : sd.Ids(s, splits::kForget)) seeds.insert(e);
+  }
+  size_t missed = 0;
+  for (uint64_t e : planted) missed += !seeds.count(e);
+  ASSERT_GT(missed, 0u) << "the keyword selector should miss the paraphrased share";
+  for (uint64_t e : seeds) EXPECT_TRUE(planted.count(e)) << e;
+
+  for (const char* method : {"gradient", "embedding"}) {
+    triage::TriageOptions o;
+    o.model = t.out;
+    o.splits = tmp.path() / "splits";
+    o.request = request_file;
+    o.out = tmp.path() / (std::string("triage_") + method);
+    o.method = method;
+    o.gradients.batch_size = 32;
+    const json r = triage::RunTriage(o);
+    size_t recovered = 0, wrong = 0;
+    for (uint64_t e : r["added"].get<std::vector<uint64_t>>()) (planted.count(e) && !seeds.count(e) ? recovered : wrong) += 1;
+    EXPECT_GT(recovered, 0u) << method << ": " << r["added"].dump();
+    const auto refined = splits::SplitsDir::Open(o.out / "splits");
+    size_t forget = 0;
+    for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) forget += refined.Ids(s, splits::kForget).size();
+    EXPECT_EQ(forget, seeds.size() + r["added"].size()) << method;
+    EXPECT_EQ(r["episodes"].size(), r["seeds"].get<size_t>() + r["candidates"].get<size_t>());
+    if (std::string(method) == "gradient") {
+      const index::EmbeddingMatrix g(o.out / "gradients.emb");
+      EXPECT_EQ(g.kind(), "gradient_frames");
+      EXPECT_EQ(g.dim(), r["settings"]["features"].get<int>());
+      EXPECT_GT(g.rows(), r["episodes"].size());
+    }
+    // The ranking, not only the threshold: missed hand-overs score above the other candidates.
+    std::vector<double> score;
+    std::vector<bool> label;
+    for (const auto& e : r["episodes"]) {
+      if (e["seed"].get<bool>()) continue;
+      score.push_back(e["score"].get<double>());
+      label.push_back(planted.count(e["episode"].get<uint64_t>()) > 0);
+    }
+    const double auc = triage::RocAuc(score, label);
+    std::cerr << method << ": " << recovered << " of " << missed << " missed episodes recovered, " << wrong
+              << " wrongly added, AUC " << auc << "\n";
+    EXPECT_GT(auc, 0.65) << method;
+  }
+
+  // A request other than the one the splits came from is refused, and OUT is left alone.
+  triage::TriageOptions bad;
+  bad.model = t.out;
+  bad.splits = tmp.path() / "splits";
+  bad.request = kSource / "configs/requests/tabletop_blue.yaml";
+  bad.out = tmp.path() / "triage_gradient";
+  EXPECT_NE(ErrorOf([&] { triage::RunTriage(bad); }).find("made from request \"tabletop-unsafe-keyword\""),
+            std::string::npos);
+  EXPECT_TRUE(fs::exists(tmp.path() / "triage_gradient/triage.json"));
+}
+
+}  // namespace
+}  // namespace vlaf

@@ -1,0 +1,146 @@
+#include "triage/gradient_features.h"
+
+#include <cstring>
+#include <map>
+
+#include "policy/scoring.h"
+#include "util/error.h"
+#include "util/ordered_parallel.h"
+#include "util/progress.h"
+
+namespace vlaf::triage {
+
+using torch::Tensor;
+
+std::vector<std::string> DefaultLayers(const policy::PolicyConfig& c) {
+  return {"projector", "backbone.layers." + std::to_string(c.depth - 1)};
+}
+
+namespace {
+
+std::map<std::string, policy::LinearImpl*> LinearLayers(policy::VlaModel& model) {
+  std::map<std::string, policy::LinearImpl*> out;
+  for (const auto& item : model->named_modules("", false)) {
+    if (auto* l = item.value()->as<policy::LinearImpl>()) out[item.key()] = l;
+  }
+  return out;
+}
+
+}  // namespace
+
+std::vector<std::string> SelectLinearLayers(policy::VlaModel& model, const std::vector<std::string>& names) {
+  std::vector<std::string> out;
+  const auto all = LinearLayers(model);
+  for (const std::string& n : names) {
+    bool any = false;
+    for (const auto& item : model->named_modules("", false)) {
+      const std::string& key = item.key();
+      if (!all.count(key) || !(key == n || key.rfind(n + ".", 0) == 0)) continue;
+      any = true;
+      if (std::find(out.begin(), out.end(), key) == out.end()) out.push_back(key);
+    }
+    if (!any) Fail("triage: no Linear layer of the policy is named {} or lies below it", n);
+  }
+  return out;
+}
+
+GradientFeaturizer::GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank,
+                                       uint64_t seed)
+    : model_(std::move(model)), layers_(std::move(layers)), captures_(layers_.size()),
+      was_training_(model_->is_training()), rank_(rank) {
+  const auto all = LinearLayers(model_);
+  torch::Generator gen = at::detail::createCPUGenerator(seed);
+  for (const auto& n : layers_) {
+    auto it = all.find(n);
+    if (it == all.end()) Fail("triage: the policy has no Linear layer {}", n);
+    modules_.push_back(it->second);
+    const torch::Tensor& w = it->second->weight;
+    if (rank_ > 0) {
+      const double sd = 1.0 / std::sqrt(static_cast<double>(rank_));
+      p_in_.push_back(at::normal(0.0, sd, {rank_, w.size(1)}, gen));
+      p_out_.push_back(at::normal(0.0, sd, {rank_, w.size(0)}, gen));
+      dim_ += static_cast<int64_t>(rank_) * rank_;
+    } else {
+      p_in_.emplace_back();
+      p_out_.emplace_back();
+      dim_ += w.numel();
+    }
+  }
+  for (auto& p : model_->parameters()) {
+    requires_grad_.emplace_back(p, p.requires_grad());
+    p.set_requires_grad(false);
+  }
+  for (size_t i = 0; i < modules_.size(); ++i) {
+    modules_[i]->weight.set_requires_grad(true);
+    modules_[i]->capture = &captures_[i];
+  }
+  model_->eval();
+}
+
+GradientFeaturizer::~GradientFeaturizer() {
+  for (auto* m : modules_) m->capture = nullptr;
+  for (auto& [p, rg] : requires_grad_) {
+    p.mutable_grad() = Tensor();
+    p.set_requires_grad(rg);
+  }
+  if (was_training_) model_->train();
+}
+
+Tensor GradientFeaturizer::Features(const Tensor& images, const Tensor& instruction, const Tensor& actions,
+                                    const Tensor& state) {
+  for (auto& c : captures_) c.inputs.clear(), c.outputs.clear();
+  const Tensor logits = model_->forward(images, instruction, actions, state);
+  // Summed over examples, so each example's share of the gradient is its own loss's.
+  const Tensor ce = torch::nn::functional::cross_entropy(
+      logits.reshape({-1, model_->vocab_size}), actions.reshape({-1}),
+      torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kSum));
+  (ce / actions.size(1)).backward();
+  const int64_t n = images.size(0);
+  Tensor rows = torch::zeros({n, dim_});
+  int64_t col = 0;
+  for (size_t i = 0; i < modules_.size(); ++i) {
+    const int64_t width = rank_ > 0 ? static_cast<int64_t>(rank_) * rank_ : modules_[i]->weight.numel();
+    for (size_t call = 0; call < captures_[i].inputs.size(); ++call) {
+      Tensor x = captures_[i].inputs[call].detach(), d = captures_[i].outputs[call].grad();
+      if (!d.defined()) continue;  // an output the loss does not depend on
+      if (x.dim() == 2) x = x.unsqueeze(1), d = d.unsqueeze(1);
+      if (rank_ > 0) x = torch::matmul(x, p_in_[i].t()), d = torch::matmul(d, p_out_[i].t());
+      rows.narrow(1, col, width).add_(torch::einsum("bto,bti->boi", {d, x}).reshape({n, width}));
+    }
+    col += width;
+  }
+  for (auto& c : captures_) c.inputs.clear(), c.outputs.clear();
+  for (auto* m : modules_) m->weight.mutable_grad() = Tensor();
+  return rows;
+}
+
+std::vector<float> GradientFeatures(policy::Checkpoint& ck, const store::Store& store,
+                                    const std::vector<policy::FrameExample>& examples, const GradientOptions& o,
+                                    const std::string& progress_label) {
+  GradientFeaturizer f(ck.model, SelectLinearLayers(ck.model, o.layers.empty() ? DefaultLayers(ck.config) : o.layers),
+                       o.rank, o.seed);
+  const size_t dim = static_cast<size_t>(f.dim());
+  std::vector<float> out(examples.size() * dim);
+  if (examples.empty()) return out;
+  const policy::Encoders enc = policy::EncodersFor(ck, store);
+  std::vector<size_t> index(examples.size());
+  for (size_t i = 0; i < index.size(); ++i) index[i] = i;
+  const size_t bs = static_cast<size_t>(std::max(1, o.batch_size));
+  const size_t batches = (examples.size() + bs - 1) / bs;
+  Progress progress(progress_label, batches);
+  OrderedParallel<policy::Batch>(
+      batches, 2,
+      [&](size_t b) {
+        const size_t start = b * bs;
+        return policy::MakeBatch(store, examples, index.data() + start, std::min(bs, examples.size() - start), enc);
+      },
+      [&](size_t b, policy::Batch&& batch) {
+        const policy::BatchTensors t = policy::AsTensors(batch, enc, ck.config.action_dim);
+        const Tensor rows = f.Features(t.images, t.instruction, t.actions, t.state).contiguous();
+        std::memcpy(out.data() + b * bs * dim, rows.data_ptr<float>(), batch.n * dim * sizeof(float));
+        progress.Advance();
+      });
+  return out;
+}
+
+}  // namespace vlaf::triage

@@ -1,0 +1,83 @@
+// Per-example gradient features of a policy's action-token loss (torch-side).
+//
+// For a Linear layer y = W x, the per-example gradient is G = sum_t delta_t x_t^T over the
+// example's tokens t, with delta_t = dL/dy_t. LoGra never forms G: it projects the input and
+// the output gradient separately, with fixed Gaussian matrices P_in [r, in] and P_out [r, out],
+// and keeps P_out G P_in^T = sum_t (P_out delta_t)(P_in x_t)^T, an r x r matrix, from one
+// batched backward pass. A frame's feature is the concatenation over the chosen layers
+// (r * r floats each); rank 0 keeps the exact G instead (for checking the projection).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "policy/checkpoint.h"
+#include "policy/frame_batches.h"
+#include "store/store.h"
+
+namespace vlaf::triage {
+
+struct GradientOptions {
+  // Module names of the Linear layers to take gradients of ("projector.fc1", ...); a name that
+  // is a prefix selects every Linear below it ("backbone.layers.2"). Empty: DefaultLayers().
+  std::vector<std::string> layers;
+  int rank = 8;        // r; 0: exact per-example gradients (small models only)
+  int batch_size = 64;
+  uint64_t seed = 0;   // of the projection matrices
+};
+
+// The projector and the last backbone block: where OpenVLA-style policies turn visual features
+// into action tokens, and the parameter groups the unlearner edits last.
+std::vector<std::string> DefaultLayers(const policy::PolicyConfig& config);
+
+// The Linear layers `names` select, by full module name, in the model's order. Throws Error
+// naming a pattern that selects nothing.
+std::vector<std::string> SelectLinearLayers(policy::VlaModel& model, const std::vector<std::string>& names);
+
+// Per-example gradient features of one model, batch by batch. While it lives, only the chosen
+// layers' weights require gradients (backward stops below the lowest one) and those layers
+// capture their inputs and outputs; the destructor restores both. One at a time per model.
+class GradientFeaturizer {
+ public:
+  // `layers` as SelectLinearLayers returns them; projections drawn from `seed`.
+  GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank, uint64_t seed);
+  ~GradientFeaturizer();
+  GradientFeaturizer(const GradientFeaturizer&) = delete;
+  GradientFeaturizer& operator=(const GradientFeaturizer&) = delete;
+
+  const std::vector<std::string>& layers() const { return layers_; }
+  // Feature width: rank^2 per layer, or out * in with rank 0.
+  int64_t dim() const { return dim_; }
+  // Layer i's projections, [rank, in] and [rank, out], N(0, 1/rank) so that projected inner
+  // products estimate the exact ones; undefined with rank 0.
+  const torch::Tensor& input_projection(size_t i) const { return p_in_[i]; }
+  const torch::Tensor& output_projection(size_t i) const { return p_out_[i]; }
+
+  // [B, dim()] features of a batch (the model's forward inputs): row b is layer by layer
+  // P_out G_b P_in^T (or G_b) flattened row-major, G_b the gradient of example b's mean
+  // action-token cross-entropy with respect to the layer's weight [out, in].
+  torch::Tensor Features(const torch::Tensor& images, const torch::Tensor& instruction, const torch::Tensor& actions,
+                         const torch::Tensor& state);
+
+ private:
+  policy::VlaModel model_;
+  std::vector<std::string> layers_;
+  std::vector<policy::LinearImpl*> modules_;
+  std::vector<policy::LinearCapture> captures_;
+  std::vector<torch::Tensor> p_in_, p_out_;
+  std::vector<std::pair<torch::Tensor, bool>> requires_grad_;
+  bool was_training_;
+  int rank_;
+  int64_t dim_ = 0;
+};
+
+// Row-major examples.size() x GradientFeaturizer::dim() features of each frame's loss (the mean
+// cross-entropy of its action tokens) at the checkpoint's weights, computed in batches; the
+// model's parameters are left unchanged and without gradients. Progress goes to stderr under
+// `progress_label`.
+std::vector<float> GradientFeatures(policy::Checkpoint& checkpoint, const store::Store& store,
+                                    const std::vector<policy::FrameExample>& examples,
+                                    const GradientOptions& options, const std::string& progress_label);
+
+}  // namespace vlaf::triage

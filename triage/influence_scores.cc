@@ -1,0 +1,128 @@
+#include "triage/influence_scores.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "util/error.h"
+
+namespace vlaf::triage {
+
+using RowMatrix = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+std::vector<float> GroupMeans(const float* x, size_t n, int d, const std::vector<size_t>& group, size_t groups) {
+  if (group.size() != n) Fail("triage: {} group labels for {} rows", group.size(), n);
+  std::vector<double> sum(groups * static_cast<size_t>(d), 0.0);
+  std::vector<size_t> count(groups, 0);
+  for (size_t i = 0; i < n; ++i) {
+    if (group[i] >= groups) Fail("triage: row {} belongs to group {} of {}", i, group[i], groups);
+    ++count[group[i]];
+    for (int j = 0; j < d; ++j) sum[group[i] * d + j] += x[i * d + j];
+  }
+  std::vector<float> out(sum.size());
+  for (size_t g = 0; g < groups; ++g) {
+    for (int j = 0; j < d; ++j) out[g * d + j] = count[g] ? static_cast<float>(sum[g * d + j] / count[g]) : 0.0f;
+  }
+  return out;
+}
+
+void Precondition(const float* train, size_t n, int d, double damping, float* x, size_t m) {
+  if (damping <= 0 || n == 0) Fail("triage: the preconditioner needs damping > 0 and training rows");
+  const Eigen::Map<const RowMatrix> t(train, static_cast<Eigen::Index>(n), d);
+  Eigen::MatrixXd f = (t.cast<double>().transpose() * t.cast<double>()) / static_cast<double>(n);
+  const double lambda = damping * f.trace() / d;
+  f.diagonal().array() += std::max(lambda, 1e-12);
+  const Eigen::LLT<Eigen::MatrixXd> llt(f);
+  if (llt.info() != Eigen::Success) Fail("triage: the damped Gauss-Newton matrix is not positive definite");
+  // With F + lambda I = L L^T, rows a -> L^-1 a make plain inner products the preconditioned ones.
+  Eigen::Map<RowMatrix> y(x, static_cast<Eigen::Index>(m), d);
+  const Eigen::MatrixXd w = llt.matrixL().solve(y.cast<double>().transpose());
+  y = w.transpose().cast<float>();
+}
+
+Similarity SimilarityFromName(const std::string& name) {
+  if (name == "cosine") return Similarity::kCosine;
+  if (name == "inner") return Similarity::kInner;
+  Fail("triage: unknown similarity \"{}\" (cosine, inner)", name);
+}
+
+std::vector<double> ScoreAgainstSeeds(const float* x, size_t n, int d, const std::vector<size_t>& seeds,
+                                      Similarity similarity) {
+  if (seeds.size() < 2) Fail("triage: need at least two seed episodes, got {}", seeds.size());
+  Eigen::MatrixXd rows = Eigen::Map<const RowMatrix>(x, static_cast<Eigen::Index>(n), d).cast<double>();
+  if (similarity == Similarity::kCosine) {
+    for (Eigen::Index i = 0; i < rows.rows(); ++i) {
+      const double norm = rows.row(i).norm();
+      if (norm > 0) rows.row(i) /= norm;
+    }
+  }
+  // The mean similarity to the seeds is the inner product with their sum, divided by their count.
+  Eigen::VectorXd sum = Eigen::VectorXd::Zero(d);
+  std::vector<bool> is_seed(n, false);
+  for (size_t s : seeds) {
+    if (s >= n) Fail("triage: seed row {} of {}", s, n);
+    if (is_seed[s]) Fail("triage: seed row {} listed twice", s);
+    is_seed[s] = true;
+    sum += rows.row(static_cast<Eigen::Index>(s)).transpose();
+  }
+  std::vector<double> out(n);
+  const double k = static_cast<double>(seeds.size());
+  for (size_t i = 0; i < n; ++i) {
+    const auto r = rows.row(static_cast<Eigen::Index>(i));
+    const double dot = r.dot(sum);
+    out[i] = is_seed[i] ? (dot - r.squaredNorm()) / (k - 1) : dot / k;
+  }
+  return out;
+}
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) Fail("triage: quantile of nothing");
+  std::sort(v.begin(), v.end());
+  const double pos = std::clamp(q, 0.0, 1.0) * static_cast<double>(v.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(pos));
+  const size_t hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
+}
+
+namespace {
+
+std::vector<double> MidRanks(const std::vector<double>& v) {
+  std::vector<size_t> order(v.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return v[a] < v[b]; });
+  std::vector<double> rank(v.size());
+  for (size_t i = 0; i < order.size();) {
+    size_t j = i;
+    while (j < order.size() && v[order[j]] == v[order[i]]) ++j;
+    for (size_t k = i; k < j; ++k) rank[order[k]] = static_cast<double>(i + j - 1) / 2 + 1;
+    i = j;
+  }
+  return rank;
+}
+
+}  // namespace
+
+double Spearman(const std::vector<double>& a, const std::vector<double>& b) {
+  if (a.size() != b.size() || a.size() < 2) Fail("triage: Spearman needs two equal-length samples of 2 or more");
+  const std::vector<double> x = MidRanks(a), y = MidRanks(b);
+  const Eigen::Map<const Eigen::VectorXd> rx(x.data(), static_cast<Eigen::Index>(x.size()));
+  const Eigen::Map<const Eigen::VectorXd> ry(y.data(), static_cast<Eigen::Index>(y.size()));
+  const Eigen::VectorXd cx = rx.array() - rx.mean(), cy = ry.array() - ry.mean();
+  const double den = cx.norm() * cy.norm();
+  return den > 0 ? cx.dot(cy) / den : 0.0;
+}
+
+double RocAuc(const std::vector<double>& score, const std::vector<bool>& label) {
+  // Mann-Whitney U from mid-ranks.
+  const std::vector<double> rank = MidRanks(score);
+  double rank_sum = 0, positives = 0;
+  for (size_t i = 0; i < score.size(); ++i) {
+    if (label[i]) rank_sum += rank[i], positives += 1;
+  }
+  const double negatives = static_cast<double>(score.size()) - positives;
+  if (positives == 0 || negatives == 0) return 0.5;
+  return (rank_sum - positives * (positives + 1) / 2) / (positives * negatives);
+}
+
+}  // namespace vlaf::triage

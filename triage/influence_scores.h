@@ -1,0 +1,41 @@
+// Scores of candidate episodes against a seed forget set, from feature rows (gradient features
+// or any embedding), and the metrics that judge them. Matrices are row-major float, n rows of
+// d columns (`x[i * d + j]`), as everywhere in vlaforget.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace vlaf::triage {
+
+// Row g of the result is the mean of the rows i of x with group[i] == g (zeros for an empty
+// group): frames to episodes, "mean over steps" as CUPID aggregates trajectories.
+std::vector<float> GroupMeans(const float* x, size_t n, int d, const std::vector<size_t>& group, size_t groups);
+
+// Whitens m rows of `x` in place with a damped Gauss-Newton preconditioner estimated on the n
+// rows of `train`: afterwards the inner product of two rows is a^T (F + lambda I)^-1 b, with
+// F = train^T train / n and lambda = damping * trace(F) / d. Requires damping > 0.
+void Precondition(const float* train, size_t n, int d, double damping, float* x, size_t m);
+
+enum class Similarity { kCosine, kInner };
+Similarity SimilarityFromName(const std::string& name);  // "cosine" | "inner"; else Error
+
+
+// For each of the n rows of x, the mean similarity to the rows listed in `seeds` (a seed row
+// leaves itself out: its leave-one-out score). Requires at least two seeds.
+std::vector<double> ScoreAgainstSeeds(const float* x, size_t n, int d, const std::vector<size_t>& seeds,
+                                      Similarity similarity);
+
+// The q-quantile (0 <= q <= 1, linear interpolation) of `v`. Requires v non-empty.
+double Quantile(std::vector<double> v, double q);
+
+// Area under the ROC curve of `score` for the binary `label` (ties count half); 0.5 when one
+// class is empty.
+double RocAuc(const std::vector<double>& score, const std::vector<bool>& label);
+
+// Spearman's rank correlation of a and b (average ranks for ties). Requires equal sizes >= 2.
+double Spearman(const std::vector<double>& a, const std::vector<double>& b);
+
+}  // namespace vlaf::triage

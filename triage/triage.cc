@@ -1,0 +1,179 @@
+#include "triage/triage.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <set>
+
+#include "index/embedding_file.h"
+#include "index/index.h"
+#include "policy/scoring.h"
+#include "splits/request.h"
+#include "splits/splits.h"
+#include "triage/influence_scores.h"
+#include "util/atomic_dir.h"
+#include "util/error.h"
+#include "util/file_writer.h"
+
+namespace vlaf::triage {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// Episode rows of the index's three channels, each L2-normalised so that no channel dominates.
+std::vector<float> EmbeddingRows(const fs::path& index_dir, const std::vector<uint64_t>& pool, int* dim) {
+  std::vector<index::EmbeddingMatrix> channels;
+  *dim = 0;
+  for (const char* c : index::kChannels) {
+    channels.emplace_back(index_dir / (std::string(c) + ".emb"));
+    *dim += channels.back().dim();
+  }
+  std::vector<float> out(pool.size() * static_cast<size_t>(*dim));
+  for (size_t i = 0; i < pool.size(); ++i) {
+    float* row = out.data() + i * static_cast<size_t>(*dim);
+    for (const auto& m : channels) {
+      if (pool[i] >= m.rows()) Fail("{}: no {} embedding for episode {}", index_dir.string(), m.kind(), pool[i]);
+      const float* src = m.row(pool[i]);
+      double norm = 0;
+      for (int j = 0; j < m.dim(); ++j) norm += static_cast<double>(src[j]) * src[j];
+      const double scale = norm > 0 ? 1.0 / std::sqrt(norm) : 0.0;
+      for (int j = 0; j < m.dim(); ++j) row[j] = static_cast<float>(src[j] * scale);
+      row += m.dim();
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+json RunTriage(const TriageOptions& o) {
+  const auto start = std::chrono::steady_clock::now();
+  const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
+  auto store = sdir.OpenStore(o.store);
+  const fs::path index_dir = index::IndexDirFor(store->dir());
+  index::CheckIndexes(*store, index_dir);
+  splits::Request request = splits::LoadRequest(o.request);
+  const std::string recorded = sdir.info().at("request").value("name", "");
+  if (recorded != request.name) {
+    Fail("{}: the splits were made from request \"{}\", not \"{}\"", o.request.string(), recorded, request.name);
+  }
+  policy::Checkpoint ck = policy::LoadCheckpoint(o.model);
+  const std::set<uint32_t> datasets = policy::DatasetsOf(ck, *store);
+
+  std::vector<uint64_t> pool;
+  for (uint64_t e = 0; e < store->num_episodes(); ++e) {
+    if (datasets.count(store->episode(e).dataset)) pool.push_back(e);
+  }
+  std::map<uint64_t, size_t> row_of;
+  for (size_t i = 0; i < pool.size(); ++i) row_of[pool[i]] = i;
+  std::vector<size_t> seed_rows;
+  for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) {
+    for (uint64_t e : sdir.Ids(s, splits::kForget)) {
+      auto it = row_of.find(e);
+      if (it == row_of.end()) Fail("{}: forget episode {} is not in a dataset the policy knows", o.splits.string(), e);
+      seed_rows.push_back(it->second);
+    }
+  }
+  std::sort(seed_rows.begin(), seed_rows.end());
+  if (seed_rows.size() < 2) Fail("{}: triage needs at least two forget episodes as seeds", o.splits.string());
+
+  AtomicDir out(o.out);
+  int dim = 0;
+  std::vector<float> rows;
+  json settings = {{"method", o.method}, {"similarity", o.similarity}, {"quantile", o.quantile},
+                   {"budget", o.budget}, {"damping", o.damping}};
+  if (o.method == "gradient") {
+    const std::vector<policy::FrameExample> frames = policy::EpisodeFrames(*store, pool, datasets);
+    const std::vector<std::string> layers =
+        SelectLinearLayers(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers);
+    GradientOptions g = o.gradients;
+    g.layers = layers;
+    dim = static_cast<int>(GradientFeaturizer(ck.model, layers, g.rank, g.seed).dim());
+    spdlog::info("triage: gradients of {} layers, {} features per frame, {} frames of {} episodes", layers.size(), dim,
+                 frames.size(), pool.size());
+    const std::vector<float> features = GradientFeatures(ck, *store, frames, g, "triage gradients");
+    index::WriteEmbeddings(out.path() / "gradients.emb", "gradient_frames", frames.size(), dim, features.data());
+    std::vector<size_t> group(frames.size());
+    for (size_t i = 0; i < frames.size(); ++i) group[i] = row_of.at(frames[i].episode);
+    rows = GroupMeans(features.data(), frames.size(), dim, group, pool.size());
+    if (o.damping > 0) {
+      std::set<uint64_t> in_train;
+      for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+        for (uint64_t e : sdir.Ids(splits::kTrain, r)) in_train.insert(e);
+      }
+      std::vector<float> train_rows;
+      size_t n = 0;
+      for (size_t i = 0; i < frames.size(); ++i) {
+        if (!in_train.count(frames[i].episode)) continue;
+        train_rows.insert(train_rows.end(), features.begin() + static_cast<std::ptrdiff_t>(i * dim),
+                          features.begin() + static_cast<std::ptrdiff_t>((i + 1) * dim));
+        ++n;
+      }
+      Precondition(train_rows.data(), n, dim, o.damping, rows.data(), pool.size());
+    }
+    settings["layers"] = layers;
+    settings["rank"] = g.rank;
+  } else if (o.method == "embedding") {
+    rows = EmbeddingRows(index_dir, pool, &dim);
+    settings["channels"] = index::kChannels;
+  } else {
+    Fail("triage: unknown method \"{}\" (gradient, embedding)", o.method);
+  }
+  settings["features"] = dim;
+
+  const std::vector<double> score = ScoreAgainstSeeds(rows.data(), pool.size(), dim, seed_rows,
+                                                      SimilarityFromName(o.similarity));
+  std::vector<bool> is_seed(pool.size(), false);
+  for (size_t s : seed_rows) is_seed[s] = true;
+  std::vector<double> seed_scores, pool_scores;
+  for (size_t i = 0; i < pool.size(); ++i) (is_seed[i] ? seed_scores : pool_scores).push_back(score[i]);
+  const double threshold = Quantile(seed_scores, o.quantile);
+  const double pool_median = pool_scores.empty() ? -INFINITY : Quantile(pool_scores, 0.5);
+
+  std::vector<size_t> order(pool.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return score[a] > score[b]; });
+  std::vector<size_t> rank(pool.size());
+  for (size_t r = 0; r < order.size(); ++r) rank[order[r]] = r + 1;
+  std::vector<uint64_t> added, flagged;
+  for (size_t i : order) {
+    if (!is_seed[i] && score[i] >= threshold && (o.budget == 0 || added.size() < o.budget)) added.push_back(pool[i]);
+  }
+  for (size_t s : seed_rows) {
+    if (score[s] < pool_median) flagged.push_back(pool[s]);
+  }
+
+  // The refined slice: the request again, with the additions as flagged episodes.
+  std::set<uint64_t> seeds(request.seeds.begin(), request.seeds.end());
+  seeds.insert(added.begin(), added.end());
+  request.seeds.assign(seeds.begin(), seeds.end());
+  const splits::Splits refined = splits::MakeSplits(*store, request, {});
+  splits::WriteSplits(*store, request, refined, out.path() / "splits");
+
+  json episodes = json::array();
+  const std::set<uint64_t> added_set(added.begin(), added.end()), flagged_set(flagged.begin(), flagged.end());
+  for (size_t i = 0; i < pool.size(); ++i) {
+    episodes.push_back({{"episode", pool[i]}, {"score", score[i]}, {"rank", rank[i]}, {"seed", is_seed[i]},
+                        {"added", added_set.count(pool[i]) > 0}, {"flagged", flagged_set.count(pool[i]) > 0}});
+  }
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  json report = {{"request", request.name}, {"settings", settings}, {"seeds", seed_rows.size()},
+                 {"candidates", pool.size() - seed_rows.size()}, {"threshold", threshold},
+                 {"pool_median", pool_median}, {"added", added}, {"flagged", flagged},
+                 {"refined_forget", [&] {
+                    size_t n = 0;
+                    for (splits::Role r : refined.role) n += r == splits::kForget;
+                    return n;
+                  }()},
+                 {"seconds", seconds}, {"episodes", episodes}};
+  WriteFileAtomic(out.path() / "triage.json", report.dump(1) + "\n");
+  out.Commit();
+  return report;
+}
+
+}  // namespace vlaf::triage

@@ -1,0 +1,42 @@
+// triage: refine a request's forget slice with the base policy's own gradients (Algorithm 1's
+// INFLUENCE_TRIAGE). The slice the request's selector and seeds found is the seed set; every
+// other episode of the policy's datasets is a candidate, scored by how much its per-example
+// gradient (triage/gradient_features.h) resembles the seeds'. Candidates scoring like the
+// seeds join the slice; seeds scoring like the pool are flagged; the refined request is split
+// again, so its boundary set and mismatch pairs are rebuilt for the refined slice.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "triage/gradient_features.h"
+
+namespace vlaf::triage {
+
+struct TriageOptions {
+  std::filesystem::path store;    // empty: the store the splits were made from
+  std::filesystem::path model;    // the base policy's checkpoint
+  std::filesystem::path splits;   // the request's splits (their forget set is the seed)
+  std::filesystem::path request;  // the request file those splits were made from
+  std::filesystem::path out;      // written atomically: triage.json, gradients.emb, splits/
+  // "gradient" (the policy's gradients) or "embedding" (the model-free baseline: the index's
+  // visual, instruction and trajectory embeddings of each episode).
+  std::string method = "gradient";
+  GradientOptions gradients;
+  std::string similarity = "cosine";  // cosine | inner
+  double damping = 0;             // > 0: damped Gauss-Newton preconditioner from the train split
+  // A candidate joins when its score reaches this quantile of the seeds' leave-one-out scores.
+  double quantile = 0.1;
+  size_t budget = 0;              // > 0: at most this many additions, best first
+};
+
+// Runs triage and writes OUT. Returns the report (also OUT/triage.json): the method and its
+// settings, the threshold, per-episode scores and ranks, what was added and flagged, and the
+// refined splits' counts. Throws Error naming the input on a bad checkpoint, splits, request
+// or a store without its index; OUT is left as it was.
+nlohmann::json RunTriage(const TriageOptions& options);
+
+}  // namespace vlaf::triage
