@@ -46,7 +46,7 @@ TEST(Cli, HelpEverywhereExitsZero) {
                            "index boundary --help", "index mismatch --help",
                            "index leaks --help", "index duplicates --help",
                            "splits --help", "splits make --help", "splits stats --help",
-                           "splits report --help", "train --help", "eval --help"}) {
+                           "splits report --help", "train --help", "eval --help", "triage --help"}) {
     SCOPED_TRACE(args);
     Result r = Vlaf(args);
     EXPECT_EQ(r.code, 0) << r.err;
@@ -369,6 +369,24 @@ TEST(Cli, TrainAndEvalTiny) {
   EXPECT_EQ(typo.code, 1);
   EXPECT_NE(typo.err.find("unknown key \"widht\""), std::string::npos) << typo.err;
   EXPECT_FALSE(fs::exists(tmp.path() / "m2"));
+
+  // Triage from the planted-label request: JSON on stdout, refined splits written; a request
+  // the splits were not made from is an error that leaves OUT alone.
+  const std::string request = std::string(VLAF_SOURCE_DIR) + "/configs/requests/tabletop_unsafe.yaml";
+  Result tri = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " + request +
+                    " --out " + (tmp.path() / "triage").string() + " --method embedding --json");
+  ASSERT_EQ(tri.code, 0) << tri.err;
+  const auto t = nlohmann::json::parse(tri.out);
+  EXPECT_EQ(t["settings"]["method"], "embedding");
+  EXPECT_FALSE(t.contains("episodes"));  // per-episode rows stay in triage.json
+  EXPECT_TRUE(fs::exists(tmp.path() / "triage/splits/splits.json"));
+  EXPECT_TRUE(fs::exists(tmp.path() / "triage/triage.json"));
+  Result wrong = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " +
+                      std::string(VLAF_SOURCE_DIR) + "/configs/requests/tabletop_blue.yaml --out " +
+                      (tmp.path() / "triage").string());
+  EXPECT_EQ(wrong.code, 1);
+  EXPECT_NE(wrong.err.find("made from request \"tabletop-unsafe\""), std::string::npos) << wrong.err;
+  EXPECT_TRUE(fs::exists(tmp.path() / "triage/splits/splits.json"));
 }
 
 }  // namespace
