@@ -52,9 +52,6 @@ json TrainPolicy(const TrainOptions& opt) {
   if (opt.epochs > 0) cfg.epochs = opt.epochs;
   if (opt.threads > 0) cfg.threads = opt.threads;
   SetTorchThreads(cfg.threads);
-  // As the learning rate decays, optimiser state and small weights underflow into denormals,
-  // which x86 handles in microcode: without flushing, the second epoch ran 25% slower.
-  at::globalContext().setFlushDenormal(true);
   torch::manual_seed(cfg.seed);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(opt.splits);
   auto store = sdir.OpenStore(opt.store);

@@ -1,5 +1,8 @@
-# The quickstart default: trains on the quickstart tabletop benchmark in minutes on 2 CPU cores.
-# 16-pixel patches keep the sequence short (16 visual + 12 instruction + 7 action tokens).
+# The quickstart default: 2 epochs over a 4,000-episode tabletop benchmark (62k training
+# frames) take about 10 minutes on 2 CPU cores. 16-pixel patches keep the sequence short (16
+# visual + 1 proprio + 12 instruction + 7 action tokens). A convolutional stem (vision_stem)
+# reads the image better, but with vision_stem 2 bench_train drops from 4.29 to 2.62 steps/s in
+# C++ while the PyTorch reference goes from 2.94 to 4.33 (docs/policy.md).
 name: small
 camera: image
 image_size: 64
@@ -16,7 +19,8 @@ heads: 4
 mlp_hidden: 352
 max_instruction_tokens: 12
 instruction_vocab: 256
-epochs: 8
+proprio_dim: 7
+epochs: 2
 batch_size: 64
 lr: 1.0e-3
 schedule: cosine
