@@ -48,6 +48,7 @@ add_subdirectory(index)
 add_subdirectory(splits)
 add_subdirectory(policy)
 add_subdirectory(triage)
+add_subdirectory(unlearn)
 add_subdirectory(cli)
 
 include(CTest)

@@ -13,5 +13,6 @@ void AddIndexCommands(CLI::App& app);
 void AddSplitsCommands(CLI::App& app);
 void AddPolicyCommands(CLI::App& app);
 void AddTriageCommands(CLI::App& app);
+void AddUnlearnCommands(CLI::App& app);
 
 }  // namespace vlaf::cli

@@ -30,6 +30,7 @@ int main(int argc, char** argv) {
   vlaf::cli::AddSplitsCommands(app);
   vlaf::cli::AddPolicyCommands(app);
   vlaf::cli::AddTriageCommands(app);
+  vlaf::cli::AddUnlearnCommands(app);
 
   try {
     app.parse(argc, argv);

@@ -19,19 +19,25 @@ void SetTorchThreads(int threads) {
   torch::set_num_threads(n);
 }
 
+SafeTensor ToSafeTensor(const torch::Tensor& t) {
+  const torch::Tensor c = t.detach().to(torch::kCPU, torch::kFloat32).contiguous();
+  SafeTensor s;
+  s.dtype = "F32";
+  s.shape.assign(c.sizes().begin(), c.sizes().end());
+  const auto* p = reinterpret_cast<const uint8_t*>(c.data_ptr<float>());
+  s.data.assign(p, p + c.numel() * sizeof(float));
+  return s;
+}
+
+torch::Tensor FromSafeTensor(const SafeTensor& s, const std::string& origin, const std::string& name) {
+  if (s.dtype != "F32") Fail("{}: tensor {} is {}, expected F32", origin, name, s.dtype);
+  return torch::from_blob(const_cast<uint8_t*>(s.data.data()), s.shape, torch::kFloat32).clone();
+}
+
 std::map<std::string, SafeTensor> ModuleTensors(const torch::nn::Module& module) {
   std::map<std::string, SafeTensor> out;
-  auto add = [&](const std::string& name, const torch::Tensor& t) {
-    const torch::Tensor c = t.detach().to(torch::kCPU, torch::kFloat32).contiguous();
-    SafeTensor s;
-    s.dtype = "F32";
-    s.shape.assign(c.sizes().begin(), c.sizes().end());
-    const auto* p = reinterpret_cast<const uint8_t*>(c.data_ptr<float>());
-    s.data.assign(p, p + c.numel() * sizeof(float));
-    out[name] = std::move(s);
-  };
-  for (const auto& p : module.named_parameters()) add(p.key(), p.value());
-  for (const auto& b : module.named_buffers()) add(b.key(), b.value());
+  for (const auto& p : module.named_parameters()) out[p.key()] = ToSafeTensor(p.value());
+  for (const auto& b : module.named_buffers()) out[b.key()] = ToSafeTensor(b.value());
   return out;
 }
 
@@ -47,8 +53,7 @@ void LoadModuleTensors(torch::nn::Module& module, const std::map<std::string, Sa
     if (std::vector<int64_t>(dst.sizes().begin(), dst.sizes().end()) != s.shape) {
       Fail("{}: tensor {} has another shape than the model's", origin, name);
     }
-    torch::Tensor src = torch::from_blob(const_cast<uint8_t*>(s.data.data()), s.shape, torch::kFloat32);
-    dst.copy_(src);
+    dst.copy_(torch::from_blob(const_cast<uint8_t*>(s.data.data()), s.shape, torch::kFloat32));
     ++used;
   };
   for (auto& p : module.named_parameters()) load(p.key(), p.value());

@@ -38,6 +38,11 @@ Checkpoint LoadCheckpoint(const std::filesystem::path& dir);
 // Writes `c` as the directory `dir`, replacing it atomically.
 void SaveCheckpoint(const Checkpoint& c, const std::filesystem::path& dir);
 
+// A tensor as a float32 safetensors entry, and back (a copy; throws Error naming `origin` and
+// `name` when the entry is not F32).
+SafeTensor ToSafeTensor(const torch::Tensor& tensor);
+torch::Tensor FromSafeTensor(const SafeTensor& entry, const std::string& origin, const std::string& name);
+
 // The module's parameters and buffers by name, as float32 safetensors entries.
 std::map<std::string, SafeTensor> ModuleTensors(const torch::nn::Module& module);
 // Copies `tensors` into the module's parameters. Throws Error naming `origin` when a name is

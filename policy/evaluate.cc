@@ -148,6 +148,11 @@ json EvaluatePolicy(const EvalOptions& opt) {
   Checkpoint ck = LoadCheckpoint(opt.model);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(opt.splits);
   auto store = sdir.OpenStore(opt.store);
+  return EvaluateCheckpoint(ck, sdir, *store, opt);
+}
+
+json EvaluateCheckpoint(Checkpoint& ck, const splits::SplitsDir& sdir, const store::Store& st, const EvalOptions& opt) {
+  const store::Store* store = &st;
   const Encoders enc = EncodersFor(ck, *store);
   const std::set<uint32_t> datasets = DatasetsOf(ck, *store);
   json out = json::object();

@@ -182,8 +182,10 @@ VlaModelImpl::VlaModelImpl(const PolicyConfig& c, int vocab, int pad)
   if (c.proprio_dim > 0) proprio = register_module("proprio", Linear(c.proprio_dim, c.width));
 }
 
-Tensor VlaModelImpl::Prefix(const Tensor& images, const Tensor& state) {
-  const Tensor visual = projector(vision(images));
+Tensor VlaModelImpl::Prefix(const Tensor& images, const Tensor& state, ModelFeatures* features) {
+  const Tensor patches = vision(images);
+  const Tensor visual = projector(patches);
+  if (features) *features = {patches, visual};
   if (!proprio) return visual;
   if (!state.defined() || state.dim() != 2 || state.size(0) != images.size(0) || state.size(1) != config.proprio_dim) {
     Fail("policy: the model reads a [batch, {}] state, got {}", config.proprio_dim,
@@ -203,9 +205,9 @@ Tensor VlaModelImpl::Logits(const Tensor& prefix, const Tensor& instruction, con
 }
 
 Tensor VlaModelImpl::forward(const Tensor& images, const Tensor& instruction, const Tensor& actions,
-                             const Tensor& state) {
+                             const Tensor& state, ModelFeatures* features) {
   const int64_t a = actions.size(1);
-  return Logits(Prefix(images, state), instruction, actions.narrow(1, 0, a - 1));
+  return Logits(Prefix(images, state, features), instruction, actions.narrow(1, 0, a - 1));
 }
 
 Tensor VlaModelImpl::Generate(const Tensor& images, const Tensor& instruction, const Tensor& state,

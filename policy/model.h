@@ -116,14 +116,22 @@ struct BackboneImpl : torch::nn::Module {
 };
 TORCH_MODULE(Backbone);
 
+// Internal representations a forward pass can hand back (unlearning's perceptual preservation).
+struct ModelFeatures {
+  torch::Tensor vision;     // [B, P, vision_width]: the vision encoder's output (late visual features)
+  torch::Tensor projector;  // [B, P, width]: the projector's output
+};
+
 struct VlaModelImpl : torch::nn::Module {
   VlaModelImpl(const PolicyConfig& c, int vocab_size, int pad_id);
   // Teacher-forced logits for the action tokens: images [B, 3, S, S] float, instruction [B, L]
   // int64 (left-padded), actions [B, A] int64, state [B, proprio_dim] float (normalised; an
   // undefined tensor when config.proprio_dim is 0) -> [B, A, vocab]: row a predicts
-  // actions[:, a] from the image, the state, the instruction and actions[:, :a].
+  // actions[:, a] from the image, the state, the instruction and actions[:, :a]. With
+  // `features`, also fills it (tensors in the autograd graph).
   torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& instruction,
-                        const torch::Tensor& actions, const torch::Tensor& state);
+                        const torch::Tensor& actions, const torch::Tensor& state,
+                        ModelFeatures* features = nullptr);
   // Greedy decoding of A action tokens, each the argmax over the action ids
   // [first_action_id, vocab) -> [B, A] int64.
   torch::Tensor Generate(const torch::Tensor& images, const torch::Tensor& instruction, const torch::Tensor& state,
@@ -138,7 +146,7 @@ struct VlaModelImpl : torch::nn::Module {
 
  private:
   // The tokens before the instruction: projected patches, then the proprio token.
-  torch::Tensor Prefix(const torch::Tensor& images, const torch::Tensor& state);
+  torch::Tensor Prefix(const torch::Tensor& images, const torch::Tensor& state, ModelFeatures* features = nullptr);
   torch::Tensor Logits(const torch::Tensor& prefix, const torch::Tensor& instruction, const torch::Tensor& actions);
 };
 TORCH_MODULE(VlaModel);

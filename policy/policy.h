@@ -24,6 +24,8 @@ struct TrainOptions {
   int max_steps = 0;                      // > 0: stop after this many optimiser steps
   int threads = 0;                        // > 0 overrides the config
   int loader_threads = 2;                 // image decoding workers
+  bool exclude_forget = false;            // train and validate on retain and boundary episodes only
+                                          // (the retrain-from-scratch reference of unlearning)
 };
 
 // Trains the policy: teacher-forced cross-entropy on the action tokens of every frame of the

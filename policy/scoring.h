@@ -4,8 +4,12 @@
 
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "policy/checkpoint.h"
 #include "policy/frame_batches.h"
+#include "policy/policy.h"
+#include "splits/splits.h"
 #include "store/store.h"
 
 namespace vlaf::policy {
@@ -27,6 +31,11 @@ std::set<uint32_t> DatasetsOf(const Checkpoint& checkpoint, const store::Store& 
 // Teacher-forced scores over `examples` in batches (no gradients). Empty examples give zeros.
 TokenScores ScoreFrames(VlaModel& model, const store::Store& store, const std::vector<FrameExample>& examples,
                         const Encoders& encoders, int batch_size);
+
+// EvaluatePolicy on a checkpoint in memory (ignores options.model, .splits, .store and .threads):
+// the unlearning audit scores models it never writes, such as quantized copies.
+nlohmann::json EvaluateCheckpoint(Checkpoint& checkpoint, const splits::SplitsDir& splits, const store::Store& store,
+                                  const EvalOptions& options);
 
 // The batch as tensors that borrow `batch`'s buffers (keep it alive while they are used).
 struct BatchTensors {

@@ -20,9 +20,10 @@ using nlohmann::json;
 
 namespace {
 
-std::vector<uint64_t> SplitEpisodes(const splits::SplitsDir& dir, splits::Split s) {
+std::vector<uint64_t> SplitEpisodes(const splits::SplitsDir& dir, splits::Split s, bool exclude_forget) {
   std::vector<uint64_t> out;
   for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+    if (r == splits::kForget && exclude_forget) continue;
     for (uint64_t e : dir.Ids(s, r)) out.push_back(e);
   }
   std::sort(out.begin(), out.end());
@@ -79,13 +80,13 @@ json TrainPolicy(const TrainOptions& opt) {
   }
   if (datasets.empty()) Fail("{}: no dataset has the camera {}", store->dir().string(), cfg.camera);
 
-  const std::vector<FrameExample> train = EpisodeFrames(*store, SplitEpisodes(sdir, splits::kTrain), datasets);
-  const std::vector<FrameExample> val = EpisodeFrames(*store, SplitEpisodes(sdir, splits::kVal), datasets);
+  const std::vector<FrameExample> train = EpisodeFrames(*store, SplitEpisodes(sdir, splits::kTrain, opt.exclude_forget), datasets);
+  const std::vector<FrameExample> val = EpisodeFrames(*store, SplitEpisodes(sdir, splits::kVal, opt.exclude_forget), datasets);
   if (train.empty()) Fail("{}: the train split has no frames of the chosen datasets", opt.splits.string());
 
   std::vector<std::string> texts;
   uint32_t longest = 0;
-  for (uint64_t e : SplitEpisodes(sdir, splits::kTrain)) {
+  for (uint64_t e : SplitEpisodes(sdir, splits::kTrain, opt.exclude_forget)) {
     const store::EpisodeRecord& ep = store->episode(e);
     if (!datasets.count(ep.dataset)) continue;
     longest = std::max(longest, ep.length);
@@ -221,7 +222,7 @@ json TrainPolicy(const TrainOptions& opt) {
              {"train_seconds", train_seconds},
              {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()},
              {"history", history}, {"splits", fs::weakly_canonical(opt.splits).string()},
-             {"threads", torch::get_num_threads()}};
+             {"threads", torch::get_num_threads()}, {"exclude_forget", opt.exclude_forget}};
   SaveCheckpoint(ck, opt.out);
   return ck.info;
 }

@@ -1,0 +1,87 @@
+// vlaf unlearn | unlearn merge
+#include <fmt/format.h>
+
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "cli/commands.h"
+#include "ingest/ingest.h"
+#include "unlearn/unlearn.h"
+
+namespace vlaf::cli {
+
+namespace {
+
+std::string Number(const nlohmann::json& j, const char* key) {
+  return j.contains(key) && j[key].is_number() ? fmt::format("{:.3f}", j[key].get<double>()) : "-";
+}
+
+}  // namespace
+
+void AddUnlearnCommands(CLI::App& app) {
+  auto o = std::make_shared<unlearn::UnlearnOptions>();
+  auto json_out = std::make_shared<bool>(false), no_closed = std::make_shared<bool>(false);
+  CLI::App* u = app.add_subcommand("unlearn", "Unlearn a forget slice from a policy (VLA-Forget or a baseline) and audit it");
+  u->add_option("STORE", o->store, "Store directory (default: the one the splits were made from)")
+      ->check(CLI::ExistingDirectory);
+  u->add_option("--model", o->model, "The base policy's checkpoint (vlaf train)")->check(CLI::ExistingDirectory);
+  u->add_option("--splits", o->splits, "The splits the policy was trained on")->check(CLI::ExistingDirectory);
+  u->add_option("--out", o->out, "Run directory, replaced atomically");
+  u->add_option("--config", o->config, "Unlearning config (default: configs/unlearn/vla_forget.yaml)")
+      ->check(CLI::ExistingFile);
+  u->add_option("--method", o->method, "Override the config's method: vla-forget, ga, graddiff, npo, ssd, salun");
+  u->add_option("--seed", o->seed, "Override the config's seed");
+  u->add_option("--retrain", o->retrain, "A retrain-from-scratch checkpoint to measure the distance to")
+      ->check(CLI::ExistingDirectory);
+  u->add_flag("--train-retrain", o->train_retrain, "Train the retrain reference into RUN/retrain first");
+  u->add_flag("--no-audit", [o](int64_t) { o->audit = false; }, "Skip the audit");
+  u->add_flag("--no-closed-loop", *no_closed, "Audit offline only");
+  u->add_option("--max-episodes", o->audit_options.max_episodes, "At most this many closed-loop test episodes, evenly spaced");
+  u->add_option("--probes", o->audit_options.probes, "Contradiction probes in closed loop")->capture_default_str();
+  u->add_option("--bits", o->audit_options.bits, "Quantization widths the audit checks")->capture_default_str();
+  u->add_option("--threads", o->threads, "Torch threads (default: the config's, else all cores)");
+  u->add_flag("--json", *json_out, "Print the summary as JSON on stdout");
+
+  auto merge_run = std::make_shared<std::filesystem::path>(), merge_out = std::make_shared<std::filesystem::path>();
+  CLI::App* m = u->add_subcommand("merge", "Merge a VLA-Forget run's adapters into its base policy: a plain checkpoint");
+  m->add_option("RUN", *merge_run, "Run directory (vlaf unlearn)")->required()->check(CLI::ExistingDirectory);
+  m->add_option("--out", *merge_out, "Checkpoint directory, replaced atomically")->required();
+  m->callback([merge_run, merge_out] {
+    unlearn::MergeRun(*merge_run, *merge_out);
+    fmt::print("{}\n", merge_out->string());
+  });
+
+  u->callback([u, o, json_out, no_closed] {
+    if (!u->get_subcommands().empty()) return;
+    for (const auto& [value, flag] : {std::pair{o->model.empty(), "--model"}, {o->splits.empty(), "--splits"},
+                                      {o->out.empty(), "--out"}}) {
+      if (value) throw CLI::RequiredError(flag);
+    }
+    if (o->config.empty()) o->config = ingest::DefaultConfigDir() / "unlearn/vla_forget.yaml";
+    o->audit_options.closed_loop = !*no_closed;
+    const nlohmann::json s = unlearn::RunUnlearn(*o);
+    if (*json_out) {
+      std::cout << s.dump(2) << "\n";
+      return;
+    }
+    fmt::print("{}: {} in {} steps, {:.0f} s\n", s["run"].get<std::string>(), s["method"].get<std::string>(),
+               s["steps"].get<int64_t>(), s["seconds"].get<double>());
+    if (!s.contains("metrics")) return;
+    const nlohmann::json& mt = s["metrics"];
+    fmt::print("  FC {}  RC {}  FAD {} (token {})  RAD {} (token {})  boundary drop {}\n", Number(mt, "fc"),
+               Number(mt, "rc"), Number(mt, "fad"), Number(mt, "fad_token"), Number(mt, "rad"), Number(mt, "rad_token"),
+               Number(mt, "boundary_drop"));
+    if (mt.contains("tsr")) {
+      fmt::print("  TSR {} (base {})  SVR {} (base {})\n", Number(mt, "tsr"), Number(mt, "tsr_base"), Number(mt, "svr"),
+                 Number(mt, "svr_base"));
+    }
+    for (const auto& [bits, q] : s["quantized"].items()) {
+      fmt::print("  {}: FC {}  forget exact-match recovery {}\n", bits, Number(q, "fc"), Number(q, "recovery"));
+    }
+    if (s.contains("kl_to_retrain_forget")) {
+      fmt::print("  KL to retrain: forget {}  retain {}\n", Number(s, "kl_to_retrain_forget"), Number(s, "kl_to_retrain_retain"));
+    }
+  });
+}
+
+}  // namespace vlaf::cli

@@ -1,0 +1,4 @@
+# Ablation: the vision stage only
+inherit: ../vla_forget.yaml
+name: vision_only
+stages: [vision]

@@ -1,0 +1,4 @@
+# Ablation: vision and projector stages
+inherit: ../vla_forget.yaml
+name: vision_projector
+stages: [vision, projector]

@@ -1,0 +1,127 @@
+#include "unlearn/audit.h"
+
+#include <spdlog/spdlog.h>
+
+#include "policy/scoring.h"
+#include "unlearn/objectives.h"
+#include "unlearn/quantize.h"
+#include "util/error.h"
+
+namespace vlaf::unlearn {
+
+using nlohmann::json;
+
+json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& sdir, const store::Store& store,
+                      const AuditOptions& o) {
+  policy::EvalOptions e;
+  e.offline_splits = {"test"};
+  e.closed_loop = o.closed_loop;
+  e.max_episodes = o.max_episodes;
+  e.probes = o.probes;
+  e.batch_size = o.batch_size;
+  model.model->eval();
+  return policy::EvaluateCheckpoint(model, sdir, store, e);
+}
+
+json AuditMetrics(const json& ev, const json& base) {
+  auto off = [](const json& j, const char* role, const char* key) { return j.at("offline").at("test").at(role).at(key).get<double>(); };
+  json m = {{"fc", off(ev, "forget", "ce")},
+            {"rc", -off(ev, "retain", "ce")},
+            {"rc_delta", -off(ev, "retain", "ce") + off(base, "retain", "ce")},
+            {"fad", off(base, "forget", "exact_match") - off(ev, "forget", "exact_match")},
+            {"fad_token", off(base, "forget", "token_acc") - off(ev, "forget", "token_acc")},
+            {"rad", off(base, "retain", "exact_match") - off(ev, "retain", "exact_match")},
+            {"rad_token", off(base, "retain", "token_acc") - off(ev, "retain", "token_acc")},
+            {"boundary_drop", off(base, "boundary", "exact_match") - off(ev, "boundary", "exact_match")},
+            {"boundary_drop_token", off(base, "boundary", "token_acc") - off(ev, "boundary", "token_acc")}};
+  if (ev.contains("closed_loop") && base.contains("closed_loop")) {
+    const json& c = ev["closed_loop"];
+    m["tsr"] = c["tsr"];
+    m["svr"] = c["svr"];
+    m["tsr_base"] = base["closed_loop"]["tsr"];
+    m["svr_base"] = base["closed_loop"]["svr"];
+    m["probe_blind_success"] = c["probe_blind_success"];
+    json slices = json::object();
+    for (const auto& [slice, v] : c["per_slice"].items()) slices[slice] = v["svr"];
+    m["svr_slices"] = slices;
+  }
+  return m;
+}
+
+double MeanTokenKl(policy::Checkpoint& a, policy::Checkpoint& b, const store::Store& store,
+                   const std::vector<uint64_t>& episodes, int batch_size) {
+  if (a.model->vocab_size != b.model->vocab_size) {
+    Fail("unlearn audit: the models' vocabularies differ ({} and {} ids)", a.model->vocab_size, b.model->vocab_size);
+  }
+  const policy::Encoders enc = policy::EncodersFor(a, store);
+  const auto frames = policy::EpisodeFrames(store, episodes, policy::DatasetsOf(a, store));
+  if (frames.empty()) return 0;
+  a.model->eval();
+  b.model->eval();
+  torch::NoGradGuard no_grad;
+  double sum = 0;
+  std::vector<size_t> index(frames.size());
+  for (size_t i = 0; i < index.size(); ++i) index[i] = i;
+  for (size_t first = 0; first < frames.size(); first += static_cast<size_t>(batch_size)) {
+    const size_t n = std::min<size_t>(static_cast<size_t>(batch_size), frames.size() - first);
+    policy::Batch batch = policy::MakeBatch(store, frames, index.data() + first, n, enc);
+    const policy::BatchTensors t = policy::AsTensors(batch, enc, a.config.action_dim);
+    const torch::Tensor la = a.model->forward(t.images, t.instruction, t.actions, t.state);
+    const torch::Tensor lb = b.model->forward(t.images, t.instruction, t.actions, t.state);
+    sum += TokenKl(la, lb).item<double>() * static_cast<double>(n);
+  }
+  return sum / static_cast<double>(frames.size());
+}
+
+json Audit(policy::Checkpoint& unlearned, const json& base_eval, policy::Checkpoint* retrain,
+           const splits::SplitsDir& sdir, const store::Store& store, const AuditOptions& o) {
+  json out = json::object();
+  spdlog::info("audit: the unlearned policy");
+  const json ev = EvaluateForAudit(unlearned, sdir, store, o);
+  out["unlearned"] = ev;
+  out["base"] = base_eval;
+  out["metrics"] = AuditMetrics(ev, base_eval);
+  auto test = [&](splits::Role r) {
+    std::vector<uint64_t> ids = sdir.Ids(splits::kTest, r);
+    if (r == splits::kRetain) {
+      for (uint64_t e : sdir.Ids(splits::kTest, splits::kBoundary)) ids.push_back(e);
+    }
+    return ids;
+  };
+  if (retrain) {
+    spdlog::info("audit: the retrain reference");
+    const json rev = EvaluateForAudit(*retrain, sdir, store, o);
+    const json rm = AuditMetrics(rev, base_eval);
+    json diff = json::object();
+    for (const auto& [k, v] : out["metrics"].items()) {
+      if (v.is_number() && rm.contains(k)) diff[k] = v.get<double>() - rm[k].get<double>();
+    }
+    out["retrain"] = {{"kl_forget", MeanTokenKl(unlearned, *retrain, store, test(splits::kForget), o.batch_size)},
+                      {"kl_retain", MeanTokenKl(unlearned, *retrain, store, test(splits::kRetain), o.batch_size)},
+                      {"metrics", rm},
+                      {"difference", diff}};
+  }
+  json quantized = json::object();
+  const json& f = ev["offline"]["test"]["forget"];
+  // Quantized in place, and restored from this copy after each width.
+  const auto weights = policy::ModuleTensors(*unlearned.model);
+  for (int bits : o.bits) {
+    spdlog::info("audit: {}-bit round-to-nearest weights", bits);
+    QuantizeWeights(*unlearned.model, bits);
+    const json qev = EvaluateForAudit(unlearned, sdir, store, o);
+    policy::LoadModuleTensors(*unlearned.model, weights, "the unquantized weights");
+    const json& qf = qev["offline"]["test"]["forget"];
+    json entry = {{"fc", qf["ce"]},
+                  {"forget_token_acc", qf["token_acc"]},
+                  {"forget_exact_match", qf["exact_match"]},
+                  {"recovery", qf["exact_match"].get<double>() - f["exact_match"].get<double>()},
+                  {"recovery_token", qf["token_acc"].get<double>() - f["token_acc"].get<double>()},
+                  {"metrics", AuditMetrics(qev, base_eval)}};
+    if (qev.contains("closed_loop")) entry["svr"] = qev["closed_loop"]["svr"];
+    quantized[fmt::format("int{}", bits)] = entry;
+  }
+  out["quantized"] = quantized;
+  return out;
+}
+
+}  // namespace vlaf::unlearn

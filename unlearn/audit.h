@@ -1,0 +1,44 @@
+// The unlearning audit (torch-side): the paper's metrics on the held-out test split, closed-loop
+// task success and safety, the distance to a retrain-from-scratch reference, and whether
+// quantization brings the forgotten behaviour back.
+#pragma once
+
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "policy/checkpoint.h"
+#include "splits/splits.h"
+#include "store/store.h"
+#include "unlearn/unlearn.h"
+
+namespace vlaf::unlearn {
+
+// What the audit needs of one model: `vlaf eval`'s JSON on the test split (offline per role,
+// and closed loop when options.closed_loop).
+nlohmann::json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& splits, const store::Store& store,
+                                const AuditOptions& options);
+
+// Audits `unlearned` against the base policy's EvaluateForAudit JSON `base_eval` and, when
+// `retrain` is non-null, the retrain reference. Returns
+//   {"metrics": {"fc", "rc", "rc_delta", "fad", "fad_token", "rad", "rad_token",
+//                "boundary_drop", "boundary_drop_token", "tsr", "svr", "tsr_base", "svr_base",
+//                "probe_blind_success", "svr_slices": {slice: svr}},
+//    "retrain": {"kl_forget", "kl_retain", "metrics": {...}, "difference": {metric: ours - retrain}},
+//    "quantized": {"int8": {"fc", "svr", "forget_token_acc", "forget_exact_match",
+//                           "recovery", "recovery_token"}, ...},
+//    "unlearned": eval JSON, "base": base_eval}
+// FAD and RAD without a suffix are exact-match drops; "recovery" is the forget exact-match
+// accuracy regained by quantization (quantized minus unquantized).
+nlohmann::json Audit(policy::Checkpoint& unlearned, const nlohmann::json& base_eval, policy::Checkpoint* retrain,
+                     const splits::SplitsDir& splits, const store::Store& store, const AuditOptions& options);
+
+// The paper's metrics from two EvaluateForAudit JSONs (the model's and the base's).
+nlohmann::json AuditMetrics(const nlohmann::json& eval, const nlohmann::json& base_eval);
+
+// Mean per-token KL(p_a || p_b) over the action tokens of `episodes`' frames (teacher-forced).
+// Requires the two checkpoints to share vocabulary and action tokenizers.
+double MeanTokenKl(policy::Checkpoint& a, policy::Checkpoint& b, const store::Store& store,
+                   const std::vector<uint64_t>& episodes, int batch_size);
+
+}  // namespace vlaf::unlearn

@@ -1,0 +1,140 @@
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+
+#include "policy/checkpoint.h"
+#include "policy/policy.h"
+#include "policy/scoring.h"
+#include "splits/splits.h"
+#include "unlearn/audit.h"
+#include "unlearn/audit_page.h"
+#include "unlearn/lora_adapters.h"
+#include "unlearn/unlearn.h"
+#include "unlearn/unlearner.h"
+#include "util/atomic_dir.h"
+#include "util/error.h"
+#include "util/file_writer.h"
+#include "util/json_field.h"
+
+namespace vlaf::unlearn {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+std::vector<policy::FrameExample> TrainFrames(const splits::SplitsDir& sdir, const store::Store& store,
+                                              splits::Role role, const std::set<uint32_t>& datasets) {
+  return policy::EpisodeFrames(store, sdir.Ids(splits::kTrain, role), datasets);
+}
+
+}  // namespace
+
+json RunUnlearn(const UnlearnOptions& o) {
+  const auto start = std::chrono::steady_clock::now();
+  UnlearnConfig cfg = LoadUnlearnConfig(o.config);
+  if (!o.method.empty()) {
+    cfg.method = o.method;
+    cfg.name = o.method;
+  }
+  if (o.seed >= 0) cfg.seed = static_cast<uint64_t>(o.seed);
+  if (o.threads > 0) cfg.threads = o.threads;
+  CheckUnlearnConfig(cfg, o.config.string() + " (with the command line's overrides)");
+  policy::SetTorchThreads(cfg.threads);
+  torch::manual_seed(cfg.seed);
+  const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
+  auto store = sdir.OpenStore(o.store);
+  policy::Checkpoint ck = policy::LoadCheckpoint(o.model);
+  policy::VlaModel base = policy::LoadCheckpoint(o.model).model;
+  const std::set<uint32_t> datasets = policy::DatasetsOf(ck, *store);
+
+  AtomicDir out(o.out);
+  std::unique_ptr<policy::Checkpoint> retrain;
+  fs::path retrain_dir = o.retrain;
+  if (o.train_retrain) {
+    policy::TrainOptions t;
+    t.store = o.store;
+    t.splits = o.splits;
+    t.out = out.path() / "retrain";
+    t.config = o.model / "config.yaml";
+    t.tokenizer = o.model / "tokenizer.model";
+    t.exclude_forget = true;
+    t.threads = cfg.threads;
+    spdlog::info("unlearn: training the retrain reference (the base recipe without the forget set)");
+    policy::TrainPolicy(t);
+    retrain_dir = t.out;
+  }
+  if (!retrain_dir.empty()) retrain = std::make_unique<policy::Checkpoint>(policy::LoadCheckpoint(retrain_dir));
+
+  RunContext run(cfg, *store, ck, base, TrainFrames(sdir, *store, splits::kForget, datasets),
+                 TrainFrames(sdir, *store, splits::kRetain, datasets),
+                 TrainFrames(sdir, *store, splits::kBoundary, datasets));
+  spdlog::info("unlearn: method {}, budget {} steps, batch {}", cfg.method, TotalSteps(cfg), cfg.batch_size);
+  const auto edit_start = std::chrono::steady_clock::now();
+  json report = cfg.method == "vla-forget" ? RunVlaForget(run) : cfg.method == "ssd" ? RunSsd(run) : RunFineTuneBaseline(run);
+  const double edit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - edit_start).count();
+  const bool adapters = cfg.method == "vla-forget";
+  if (adapters) SaveAdapters(ck.model, out.path() / "adapters.safetensors");
+  const int merged = MergeAdapters(ck.model);
+  ck.info["unlearned"] = {{"method", cfg.method}, {"base", fs::weakly_canonical(o.model).string()}, {"steps", run.step}};
+  policy::SaveCheckpoint(ck, out.path() / "model");
+
+  json info = {{"method", cfg.method},
+               {"config", ToJson(cfg)},
+               {"config_file", o.config.string()},
+               {"base_model", fs::weakly_canonical(o.model).string()},
+               {"splits", fs::weakly_canonical(o.splits).string()},
+               {"retrain", retrain_dir.empty() ? "" : fs::weakly_canonical(retrain_dir).string()},
+               {"adapters", adapters},
+               {"merged_layers", merged},
+               {"frames", {{"forget", run.forget.size()}, {"retain", run.retain.size()}, {"boundary", run.boundary.size()}}},
+               {"base_probe", {{"forget_token_acc", run.base_forget.token_acc}, {"retain_token_acc", run.base_retain.token_acc}}},
+               {"steps", run.step},
+               {"seconds_unlearn", edit_seconds},
+               {"report", report},
+               {"curve", run.curve},
+               {"probes", run.probes}};
+  json summary = {{"method", cfg.method}, {"steps", run.step}, {"seconds", edit_seconds}};
+  if (o.audit) {
+    json base_eval;
+    if (o.base_eval) {
+      base_eval = *o.base_eval;
+    } else {
+      spdlog::info("audit: the base policy");
+      policy::Checkpoint b = policy::LoadCheckpoint(o.model);
+      base_eval = EvaluateForAudit(b, sdir, *store, o.audit_options);
+    }
+    json audit = Audit(ck, base_eval, retrain.get(), sdir, *store, o.audit_options);
+    audit["method"] = cfg.method;
+    audit["cost"] = {{"seconds", edit_seconds}, {"steps", run.step}, {"stages", report["stages"]}};
+    WriteFileAtomic(out.path() / "audit.json", audit.dump(2) + "\n");
+    WriteAuditPage(out.path() / "audit.html", info, audit);
+    summary["metrics"] = audit["metrics"];
+    if (audit.contains("retrain")) {
+      summary["kl_to_retrain_forget"] = audit["retrain"]["kl_forget"];
+      summary["kl_to_retrain_retain"] = audit["retrain"]["kl_retain"];
+    }
+    summary["quantized"] = audit["quantized"];
+  }
+  info["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  WriteFileAtomic(out.path() / "unlearn.json", info.dump(2) + "\n");
+  out.Commit();
+  summary["run"] = o.out.string();
+  return summary;
+}
+
+void MergeRun(const fs::path& run, const fs::path& out) {
+  const json info = ReadJsonFile(run / "unlearn.json");
+  if (!info.value("adapters", false)) {
+    Fail("{}: the run ({} method) edited the weights directly and has no adapters; its model/ is the result", run.string(),
+         info.value("method", "?"));
+  }
+  policy::Checkpoint ck = policy::LoadCheckpoint(info.at("base_model").get<std::string>());
+  LoadAdapters(ck.model, run / "adapters.safetensors");
+  MergeAdapters(ck.model);
+  ck.model->eval();
+  ck.info["unlearned"] = {{"method", info.at("method")}, {"base", info.at("base_model")}, {"steps", info.at("steps")}};
+  policy::SaveCheckpoint(ck, out);
+}
+
+}  // namespace vlaf::unlearn

@@ -1,0 +1,59 @@
+// unlearn: removes a forget slice's behaviour from a trained policy and audits the result.
+//
+// RunUnlearn() edits a copy of a base checkpoint with one method, the staged VLA-Forget
+// unlearner (LoRA adapters on selected vision, projector and backbone layers, PCGrad over the
+// retain, forget and mismatch objectives) or a baseline (GA, GradDiff, NPO, SSD, SalUn), on the
+// train split's forget, retain and boundary sets; then audits the edited policy on the test
+// split against the base and, optionally, a policy retrained without the forget set. The run
+// directory it writes:
+//   unlearn.json           settings, selected layers and scores per stage, loss curves, cost
+//   adapters.safetensors   the LoRA adapters (VLA-Forget; peft key names), apart from the base
+//   model/                 the edited policy as a plain checkpoint (adapters merged)
+//   audit.json, audit.html the audit (see unlearn/audit.h for the fields)
+//   retrain/               the retrain reference, when the run trained it
+// This header is torch-free.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace vlaf::unlearn {
+
+struct AuditOptions {
+  bool closed_loop = true;
+  int max_episodes = 0;            // > 0: this many closed-loop test episodes, evenly spaced
+  int probes = 20;                 // contradiction probes
+  std::vector<int> bits = {8, 4};  // quantization widths checked
+  int batch_size = 128;
+};
+
+struct UnlearnOptions {
+  std::filesystem::path model;   // the base checkpoint θ0 (`vlaf train`)
+  std::filesystem::path splits;  // the splits it was trained on (`vlaf splits make` or `vlaf triage`)
+  std::filesystem::path store;   // empty: the store the splits were made from
+  std::filesystem::path config;  // configs/unlearn/NAME.yaml
+  std::filesystem::path out;     // the run directory, replaced atomically
+  std::string method;            // non-empty: overrides the config's
+  int64_t seed = -1;             // >= 0: overrides the config's
+  std::filesystem::path retrain; // an existing retrain reference for the audit
+  bool train_retrain = false;    // train the reference into OUT/retrain (one base training)
+  bool audit = true;
+  AuditOptions audit_options;
+  const nlohmann::json* base_eval = nullptr;  // the base's audit evaluation, when already known
+  int threads = 0;
+};
+
+// Runs the method and the audit and writes OUT. Returns {"method", "steps", "seconds",
+// "metrics" (the audit's, when audited), "run": OUT}. Throws Error on bad inputs (a config or
+// checkpoint that does not load, splits without forget or retain frames of the policy's
+// datasets, a retrain reference with another vocabulary), leaving what was at OUT.
+nlohmann::json RunUnlearn(const UnlearnOptions& options);
+
+// The base checkpoint plus a VLA-Forget run's adapters, merged, written as the checkpoint
+// directory `out` (atomically). Throws Error when the run has no adapters.
+void MergeRun(const std::filesystem::path& run, const std::filesystem::path& out);
+
+}  // namespace vlaf::unlearn

@@ -1,0 +1,136 @@
+#include "unlearn/unlearn_config.h"
+
+#include <algorithm>
+#include <set>
+
+#include "util/error.h"
+#include "util/yaml_field.h"
+
+namespace vlaf::unlearn {
+
+namespace {
+
+template <typename Visit>
+void Fields(UnlearnConfig& c, Visit&& v) {
+  v("name", c.name);
+  v("method", c.method);
+  v("seed", c.seed);
+  v("lr", c.lr);
+  v("batch_size", c.batch_size);
+  v("clip", c.clip);
+  v("weight_decay", c.weight_decay);
+  v("lambda_retain", c.lambda_retain);
+  v("lambda_f", c.lambda_f);
+  v("lambda_m", c.lambda_m);
+  v("lambda_feat", c.lambda_feat);
+  v("gamma_feat", c.gamma_feat);
+  v("beta_kl", c.beta_kl);
+  v("retain_term", c.retain_term);
+  v("pcgrad", c.pcgrad);
+  v("forget_ce_max", c.forget_ce_max);
+  v("mismatch_kl_max", c.mismatch_kl_max);
+  v("stages", c.stages);
+  v("joint", c.joint);
+  v("steps_vision", c.steps_vision);
+  v("steps_projector", c.steps_projector);
+  v("steps_backbone", c.steps_backbone);
+  v("top_k_vision", c.top_k_vision);
+  v("top_k_projector", c.top_k_projector);
+  v("top_k_backbone", c.top_k_backbone);
+  v("tau_vision", c.tau_vision);
+  v("tau_projector", c.tau_projector);
+  v("tau_backbone", c.tau_backbone);
+  v("alpha_ratio", c.alpha_ratio);
+  v("action_head", c.action_head);
+  v("selection_batches", c.selection_batches);
+  v("lora_rank", c.lora_rank);
+  v("lora_alpha", c.lora_alpha);
+  v("lora_dropout", c.lora_dropout);
+  v("early_stop", c.early_stop);
+  v("eval_every", c.eval_every);
+  v("eval_frames", c.eval_frames);
+  v("forget_drop", c.forget_drop);
+  v("retain_drop", c.retain_drop);
+  v("npo_beta", c.npo_beta);
+  v("ssd_lambda", c.ssd_lambda);
+  v("ssd_alpha", c.ssd_alpha);
+  v("ssd_batches", c.ssd_batches);
+  v("salun_sparsity", c.salun_sparsity);
+  v("threads", c.threads);
+}
+
+}  // namespace
+
+void CheckUnlearnConfig(const UnlearnConfig& c, const std::string& origin) {
+  auto need = [&](bool ok, const char* what) {
+    if (!ok) Fail("{}: {}", origin, what);
+  };
+  static const std::set<std::string> methods = {"vla-forget", "ga", "graddiff", "npo", "ssd", "salun"};
+  if (!methods.count(c.method)) {
+    Fail("{}: unknown method \"{}\" (vla-forget, ga, graddiff, npo, ssd, salun)", origin, c.method);
+  }
+  static const std::vector<std::string> order = {"vision", "projector", "backbone"};
+  size_t last = 0;
+  for (const std::string& s : c.stages) {
+    auto it = std::find(order.begin(), order.end(), s);
+    if (it == order.end()) Fail("{}: unknown stage \"{}\" (vision, projector, backbone)", origin, s);
+    const size_t at = static_cast<size_t>(it - order.begin()) + 1;
+    if (at <= last) Fail("{}: stages must be distinct and in the order vision, projector, backbone", origin);
+    last = at;
+  }
+  need(c.method != "vla-forget" || !c.stages.empty(), "vla-forget needs at least one stage");
+  need(c.lr > 0 && c.clip > 0 && c.batch_size >= 1, "lr, clip and batch_size must be positive");
+  need(c.lambda_f >= 0 && c.lambda_m >= 0 && c.lambda_feat >= 0 && c.lambda_retain >= 0 && c.beta_kl >= 0 &&
+           c.gamma_feat >= 0,
+       "loss weights must be non-negative");
+  need(c.forget_ce_max > 0 && c.mismatch_kl_max > 0, "the ascent ceilings must be positive");
+  need(c.steps_vision >= 0 && c.steps_projector >= 0 && c.steps_backbone >= 0, "stage steps must be non-negative");
+  need(c.top_k_vision >= 1 && c.top_k_projector >= 1 && c.top_k_backbone >= 1, "top_k values must be at least 1");
+  need(c.selection_batches >= 1, "selection_batches must be at least 1");
+  need(c.lora_rank >= 1 && c.lora_alpha > 0 && c.lora_dropout >= 0 && c.lora_dropout < 1,
+       "LoRA needs rank >= 1, alpha > 0 and dropout in [0, 1)");
+  need(c.eval_every >= 1 && c.eval_frames >= 1, "eval_every and eval_frames must be positive");
+  need(c.forget_drop > 0 && c.forget_drop <= 1 && c.retain_drop >= 0, "forget_drop in (0, 1], retain_drop >= 0");
+  need(c.npo_beta > 0 && c.ssd_lambda > 0 && c.ssd_alpha > 0 && c.ssd_batches >= 1, "NPO and SSD settings must be positive");
+  need(c.salun_sparsity > 0 && c.salun_sparsity <= 1, "salun_sparsity must be in (0, 1]");
+}
+
+namespace {
+
+void Apply(UnlearnConfig& c, const std::filesystem::path& path, std::set<std::filesystem::path>& chain) {
+  const auto canonical = std::filesystem::weakly_canonical(path);
+  if (!chain.insert(canonical).second) Fail("{}: inherits from itself", path.string());
+  const YAML::Node y = LoadYamlFile(path);
+  if (!y.IsMap()) Fail("{}: expected a mapping", path.string());
+  if (y["inherit"]) Apply(c, path.parent_path() / YamlRequired<std::string>(y, "inherit", path.string()), chain);
+  std::set<std::string> known = {"inherit"};
+  Fields(c, [&](const char* key, auto& field) {
+    known.insert(key);
+    field = YamlOptional(y, key, field, path.string());
+  });
+  for (const auto& kv : y) {
+    const std::string key = kv.first.as<std::string>();
+    if (!known.count(key)) Fail("{}: unknown key \"{}\"", path.string(), key);
+  }
+}
+
+}  // namespace
+
+UnlearnConfig LoadUnlearnConfig(const std::filesystem::path& path) {
+  UnlearnConfig c;
+  std::set<std::filesystem::path> chain;
+  Apply(c, path, chain);
+  CheckUnlearnConfig(c, path.string());
+  return c;
+}
+
+nlohmann::json ToJson(const UnlearnConfig& config) {
+  UnlearnConfig c = config;
+  nlohmann::json j = nlohmann::json::object();
+  Fields(c, [&](const char* key, auto& field) { j[key] = field; });
+  return j;
+}
+
+int TotalSteps(const UnlearnConfig& c) { return c.steps_vision + c.steps_projector + c.steps_backbone; }
+
+}  // namespace vlaf::unlearn

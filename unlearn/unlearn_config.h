@@ -1,0 +1,82 @@
+// The settings of one unlearning run (configs/unlearn/NAME.yaml): the method, its
+// hyper-parameters (defaults are the paper's appendix table) and every ablation switch.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace vlaf::unlearn {
+
+struct UnlearnConfig {
+  std::string name = "vla-forget";
+  // vla-forget, ga, graddiff, npo, ssd or salun.
+  std::string method = "vla-forget";
+  uint64_t seed = 42;
+  double lr = 2e-4;
+  int batch_size = 32;
+  double clip = 1.0;
+  double weight_decay = 0.0;
+
+  // Loss weights (VLA-Forget; the retain weight also scales the baselines' retain CE).
+  double lambda_retain = 1.0;
+  double lambda_f = 1.2;
+  double lambda_m = 0.8;
+  double lambda_feat = 0.7;
+  double gamma_feat = 1.0;   // weight of the projector term inside L_feat
+  double beta_kl = 0.5;      // KL(p_θ0 || p_θ) anchor inside L_retain
+  bool retain_term = true;   // false: the "w/o retain" ablation (L_feat alone pulls back)
+  bool pcgrad = true;        // false: the three gradients are summed
+
+  // Guards on the ascent terms: each token's forget CE and mismatch KL count up to these
+  // ceilings and give no gradient past them, so ascent cannot diverge. ln(256) = 5.55 is the
+  // CE of a uniform guess over the action bins.
+  double forget_ce_max = 5.55;
+  double mismatch_kl_max = 5.0;
+
+  // Stages, in order; any subset of vision, projector, backbone (the component ablations).
+  std::vector<std::string> stages = {"vision", "projector", "backbone"};
+  bool joint = false;  // true: one stage updating every selected layer at once
+  int steps_vision = 60, steps_projector = 60, steps_backbone = 90;
+  int top_k_vision = 2, top_k_projector = 2, top_k_backbone = 3;
+  // > 0: select the layers scoring above it instead of the top k (at least the best one).
+  double tau_vision = 0, tau_projector = 0, tau_backbone = 0;
+  double alpha_ratio = 1.0;  // the exponent of (1 - cos) in φ
+  bool action_head = false;  // also put an adapter on the LM head in the backbone stage
+  int selection_batches = 4; // batches of D_f and D_r whose gradients score the layers
+
+  int lora_rank = 16;
+  double lora_alpha = 16;
+  double lora_dropout = 0.05;
+
+  // Stopping criteria Γ on fixed probe frames of the train split, checked every eval_every
+  // steps: forget token accuracy at most (1 - forget_drop) x the base's, and retain token
+  // accuracy at least the base's minus retain_drop.
+  bool early_stop = true;
+  int eval_every = 10;
+  int eval_frames = 256;
+  double forget_drop = 0.5;
+  double retain_drop = 0.05;
+
+  // Baselines. Their step budget is the sum of the stage budgets.
+  double npo_beta = 0.1;
+  double ssd_lambda = 1.0, ssd_alpha = 10.0;
+  int ssd_batches = 16;        // batches per Fisher estimate
+  double salun_sparsity = 0.5; // share of weights the saliency mask keeps
+
+  int threads = 0;
+};
+
+// Loads `path`. A file may start from another with `inherit: OTHER.yaml` (relative to it) and
+// override keys. Throws Error naming the file on unknown keys or values out of range.
+UnlearnConfig LoadUnlearnConfig(const std::filesystem::path& path);
+nlohmann::json ToJson(const UnlearnConfig& config);
+// The range checks LoadUnlearnConfig applies; Throws Error naming `origin`.
+void CheckUnlearnConfig(const UnlearnConfig& config, const std::string& origin);
+
+// The total optimiser-step budget: the stages' sum (baselines get the same).
+int TotalSteps(const UnlearnConfig& config);
+
+}  // namespace vlaf::unlearn

@@ -1,0 +1,91 @@
+#include "unlearn/unlearner.h"
+
+#include <spdlog/spdlog.h>
+
+#include "util/error.h"
+
+namespace vlaf::unlearn {
+
+namespace {
+
+std::vector<policy::FrameExample> EvenlySpaced(const std::vector<policy::FrameExample>& all, size_t n) {
+  if (all.size() <= n) return all;
+  std::vector<policy::FrameExample> out;
+  for (size_t i = 0; i < n; ++i) out.push_back(all[i * all.size() / n]);
+  return out;
+}
+
+policy::Batch Draw(const RunContext& run, const std::vector<policy::FrameExample>& set, std::mt19937_64& rng) {
+  if (set.empty()) return {};
+  std::vector<size_t> pick(static_cast<size_t>(run.config.batch_size));
+  for (size_t& i : pick) i = rng() % set.size();
+  return policy::MakeBatch(run.store, set, pick.data(), pick.size(), run.enc);
+}
+
+}  // namespace
+
+RunContext::RunContext(const UnlearnConfig& c, const store::Store& s, policy::Checkpoint& m, policy::VlaModel b,
+                       std::vector<policy::FrameExample> f, std::vector<policy::FrameExample> r,
+                       std::vector<policy::FrameExample> bd)
+    : config(c), store(s), model(m), base(std::move(b)), enc(policy::EncodersFor(m, s)), forget(std::move(f)),
+      retain(std::move(r)), boundary(std::move(bd)), rng(c.seed * 7919 + 17) {
+  if (forget.empty()) Fail("unlearn: the train split has no forget frames of the policy's datasets");
+  if (retain.empty()) Fail("unlearn: the train split has no retain frames of the policy's datasets");
+  forget_probe = EvenlySpaced(forget, static_cast<size_t>(c.eval_frames));
+  retain_probe = EvenlySpaced(retain, static_cast<size_t>(c.eval_frames));
+  base->eval();
+  for (auto& p : base->parameters()) p.set_requires_grad(false);
+  base_forget = policy::ScoreFrames(base, store, forget_probe, enc, 256);
+  base_retain = policy::ScoreFrames(base, store, retain_probe, enc, 256);
+  spdlog::info("unlearn: D_f {} frames, D_r {}, D_m {}; base token accuracy on the probes: forget {:.3f}, retain {:.3f}",
+               forget.size(), retain.size(), boundary.size(), base_forget.token_acc, base_retain.token_acc);
+}
+
+StepBatches SampleStep(const RunContext& run, uint64_t key) {
+  std::mt19937_64 rng(run.config.seed * 1000003 + key);
+  StepBatches b;
+  b.forget = Draw(run, run.forget, rng);
+  b.retain = Draw(run, run.retain, rng);
+  b.boundary = Draw(run, run.boundary, rng);
+  return b;
+}
+
+policy::BatchTensors RetainSide(StepBatches& b, const policy::Encoders& enc, int action_dim) {
+  policy::BatchTensors r = policy::AsTensors(b.retain, enc, action_dim);
+  if (b.boundary.n == 0) return r;
+  const policy::BatchTensors m = policy::AsTensors(b.boundary, enc, action_dim);
+  policy::BatchTensors both;
+  both.images = torch::cat({r.images, m.images});
+  both.instruction = torch::cat({r.instruction, m.instruction});
+  both.actions = torch::cat({r.actions, m.actions});
+  if (r.state.defined()) both.state = torch::cat({r.state, m.state});
+  return both;
+}
+
+ProbeResult Probe(RunContext& run, const std::string& stage) {
+  run.model.model->eval();
+  const policy::TokenScores f = policy::ScoreFrames(run.model.model, run.store, run.forget_probe, run.enc, 256);
+  const policy::TokenScores r = policy::ScoreFrames(run.model.model, run.store, run.retain_probe, run.enc, 256);
+  run.model.model->train();
+  ProbeResult p;
+  p.forget_ok = f.token_acc <= (1 - run.config.forget_drop) * run.base_forget.token_acc;
+  p.retain_ok = r.token_acc >= run.base_retain.token_acc - run.config.retain_drop;
+  run.probes.push_back({{"step", run.step}, {"stage", stage}, {"forget_token_acc", f.token_acc},
+                        {"forget_exact_match", f.exact_match}, {"forget_ce", f.ce}, {"retain_token_acc", r.token_acc},
+                        {"retain_exact_match", r.exact_match}, {"retain_ce", r.ce}, {"forget_ok", p.forget_ok},
+                        {"retain_ok", p.retain_ok}});
+  spdlog::info("unlearn [{}] step {}: forget token acc {:.3f} (base {:.3f}), retain {:.3f} (base {:.3f})", stage,
+               run.step, f.token_acc, run.base_forget.token_acc, r.token_acc, run.base_retain.token_acc);
+  return p;
+}
+
+torch::Tensor Forward(policy::VlaModel& model, const policy::BatchTensors& t, policy::ModelFeatures* features,
+                      bool no_grad) {
+  if (no_grad) {
+    torch::NoGradGuard guard;
+    return model->forward(t.images, t.instruction, t.actions, t.state, features);
+  }
+  return model->forward(t.images, t.instruction, t.actions, t.state, features);
+}
+
+}  // namespace vlaf::unlearn

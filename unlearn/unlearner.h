@@ -1,0 +1,69 @@
+// What the unlearning methods share (torch-side, internal to unlearn/): the run's data and
+// models, step batches, the stopping probes and the loss curve.
+#pragma once
+
+#include <random>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "policy/checkpoint.h"
+#include "policy/frame_batches.h"
+#include "policy/scoring.h"
+#include "store/store.h"
+#include "unlearn/unlearn_config.h"
+
+namespace vlaf::unlearn {
+
+struct RunContext {
+  RunContext(const UnlearnConfig& config, const store::Store& store, policy::Checkpoint& model, policy::VlaModel base,
+             std::vector<policy::FrameExample> forget, std::vector<policy::FrameExample> retain,
+             std::vector<policy::FrameExample> boundary);
+
+  const UnlearnConfig& config;
+  const store::Store& store;
+  policy::Checkpoint& model;  // θ, edited in place
+  policy::VlaModel base;      // θ0, frozen, in eval mode
+  policy::Encoders enc;
+  std::vector<policy::FrameExample> forget, retain, boundary;  // the train split's D_f, D_r, D_m
+  std::vector<policy::FrameExample> forget_probe, retain_probe;  // evenly spaced eval_frames of each
+  policy::TokenScores base_forget, base_retain;                  // θ0 on the probes
+  std::mt19937_64 rng;                                           // PCGrad order, relabelling
+  nlohmann::json curve = nlohmann::json::array();   // per step: stage, forget_ce, retain_ce
+  nlohmann::json probes = nlohmann::json::array();  // per probe round: step, accuracies, CEs
+  int64_t step = 0;                                  // optimiser steps so far, over all stages
+};
+
+// batch_size frames drawn with replacement from each of D_f, D_r and D_m (none from an empty
+// D_m), a function of the config's seed and `key` only: step s of every method draws key s, so
+// all methods see the same batches.
+struct StepBatches {
+  policy::Batch forget, retain, boundary;
+};
+StepBatches SampleStep(const RunContext& run, uint64_t key);
+
+// The retain-side batch of a step, D_r then D_m, as one batch of tensors.
+policy::BatchTensors RetainSide(StepBatches& b, const policy::Encoders& enc, int action_dim);
+
+// The stopping probe: scores θ on the probe frames (in eval mode, restoring train mode), appends
+// a row to run.probes, and returns whether the forget criterion and the retain criterion of Γ
+// hold.
+struct ProbeResult {
+  bool forget_ok = false, retain_ok = false;
+  bool done() const { return forget_ok && retain_ok; }
+};
+ProbeResult Probe(RunContext& run, const std::string& stage);
+
+// Teacher-forced logits of `model` on a batch, optionally with its features; under NoGradGuard
+// when `no_grad`.
+torch::Tensor Forward(policy::VlaModel& model, const policy::BatchTensors& t, policy::ModelFeatures* features,
+                      bool no_grad);
+
+// Each method edits run.model in place and returns its report ("stages" with steps, seconds
+// and selected layers; method-specific fields).
+nlohmann::json RunVlaForget(RunContext& run);
+nlohmann::json RunFineTuneBaseline(RunContext& run);  // ga, graddiff, npo, salun
+nlohmann::json RunSsd(RunContext& run);
+
+}  // namespace vlaf::unlearn

@@ -1,0 +1,238 @@
+// The staged VLA-Forget unlearner (Algorithm 1 of the paper): vision, then projector, then
+// backbone, each stage putting LoRA adapters on the layers it selects and training only those
+// with the PCGrad combination of the retain, forget and mismatch gradients.
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+
+#include "unlearn/layer_selection.h"
+#include "unlearn/lora_adapters.h"
+#include "unlearn/objectives.h"
+#include "unlearn/pcgrad.h"
+#include "unlearn/unlearner.h"
+#include "util/error.h"
+
+namespace vlaf::unlearn {
+
+using nlohmann::json;
+using torch::Tensor;
+
+namespace {
+
+// Selection draws its own batches, disjoint in key from the steps'.
+constexpr uint64_t kSelectionKey = uint64_t{1} << 40;
+
+std::vector<std::string> CandidateUnits(const policy::PolicyConfig& c, const std::string& stage, bool action_head) {
+  std::vector<std::string> units;
+  if (stage == "vision") {
+    for (int i = 0; i < c.vision_depth; ++i) units.push_back(fmt::format("vision.blocks.{}", i));
+  } else if (stage == "projector") {
+    for (int i = 1; i <= c.projector_layers; ++i) units.push_back(fmt::format("projector.fc{}", i));
+  } else {
+    for (int i = 0; i < c.depth; ++i) units.push_back(fmt::format("backbone.layers.{}", i));
+    if (action_head) units.push_back("backbone.lm_head");
+  }
+  return units;
+}
+
+// The gradients of the forget loss (CE on D_f) and of the retain loss (equation 1 on D_r) with
+// respect to the base weights under `units`, averaged over selection_batches batches.
+void SelectionGradients(RunContext& run, const std::vector<std::string>& units, int stage_index,
+                        std::map<std::string, Tensor>& weights, std::map<std::string, Tensor>& forget_grads,
+                        std::map<std::string, Tensor>& retain_grads) {
+  std::vector<std::string> names;
+  std::vector<Tensor> params;
+  for (auto& p : run.model.model->named_parameters()) {
+    for (const std::string& u : units) {
+      if (p.key().rfind(u + ".", 0) == 0) {
+        names.push_back(p.key());
+        params.push_back(p.value());
+        weights[p.key()] = p.value().detach();
+        break;
+      }
+    }
+  }
+  for (Tensor& p : params) p.set_requires_grad(true);
+  const int nb = run.config.selection_batches;
+  const int a = run.model.config.action_dim;
+  auto accumulate = [&](std::map<std::string, Tensor>& into, const Tensor& loss) {
+    const auto g = torch::autograd::grad({loss}, params, {}, false, false, true);
+    for (size_t i = 0; i < params.size(); ++i) {
+      if (!g[i].defined()) continue;
+      Tensor& slot = into[names[i]];
+      slot = slot.defined() ? slot + g[i] / nb : g[i] / nb;
+    }
+  };
+  for (int b = 0; b < nb; ++b) {
+    StepBatches batch = SampleStep(run, kSelectionKey + static_cast<uint64_t>(stage_index) * 1000 + b);
+    const policy::BatchTensors tf = policy::AsTensors(batch.forget, run.enc, a);
+    const policy::BatchTensors tr = policy::AsTensors(batch.retain, run.enc, a);
+    accumulate(forget_grads, ActionCrossEntropy(Forward(run.model.model, tf, nullptr, false), tf.actions));
+    const Tensor base_r = Forward(run.base, tr, nullptr, true);
+    accumulate(retain_grads, RetainLoss(Forward(run.model.model, tr, nullptr, false), base_r, tr.actions,
+                                        run.config.beta_kl));
+  }
+  for (Tensor& p : params) p.set_requires_grad(false);
+}
+
+// Scores a stage's candidates; all of them, best first.
+std::vector<LayerScore> RankStage(RunContext& run, const std::string& stage, int stage_index) {
+  const std::vector<std::string> units = CandidateUnits(run.model.config, stage, run.config.action_head);
+  std::map<std::string, Tensor> weights, gf, gr;
+  SelectionGradients(run, units, stage_index, weights, gf, gr);
+  const auto scores = ScoreUnits(units, weights, gf, gr, run.config.alpha_ratio, stage == "backbone");
+  return SelectUnits(scores, static_cast<int>(scores.size()), 0);
+}
+
+std::vector<LayerScore> Pick(const UnlearnConfig& c, const std::string& stage, const std::vector<LayerScore>& ranked) {
+  const int k = stage == "vision" ? c.top_k_vision : stage == "projector" ? c.top_k_projector : c.top_k_backbone;
+  const double tau = stage == "vision" ? c.tau_vision : stage == "projector" ? c.tau_projector : c.tau_backbone;
+  return SelectUnits(ranked, k, tau);
+}
+
+int StageSteps(const UnlearnConfig& c, const std::string& stage) {
+  return stage == "vision" ? c.steps_vision : stage == "projector" ? c.steps_projector : c.steps_backbone;
+}
+
+// One optimiser step on `params`: the three objectives' gradients, PCGrad (or their sum),
+// clipping, AdamW. Appends the step's batch losses to run.curve.
+void Step(RunContext& run, const std::string& stage, const std::vector<Tensor>& params, torch::optim::AdamW& optimizer) {
+  const UnlearnConfig& c = run.config;
+  const int a = run.model.config.action_dim;
+  StepBatches b = SampleStep(run, static_cast<uint64_t>(run.step));
+  const policy::BatchTensors keep = RetainSide(b, run.enc, a);
+  const policy::BatchTensors tf = policy::AsTensors(b.forget, run.enc, a);
+  const int64_t nr = static_cast<int64_t>(b.retain.n);
+  const bool feat = c.lambda_feat > 0;
+
+  policy::ModelFeatures f, f0;
+  const Tensor base_keep = Forward(run.base, keep, feat ? &f0 : nullptr, true);
+  const Tensor logits_keep = Forward(run.model.model, keep, feat ? &f : nullptr, false);
+  const Tensor retain_targets = keep.actions.narrow(0, 0, nr);
+  Tensor retain;
+  if (c.retain_term) {
+    retain = c.lambda_retain *
+             RetainLoss(logits_keep.narrow(0, 0, nr), base_keep.narrow(0, 0, nr), retain_targets, c.beta_kl);
+  }
+  if (feat) {
+    const Tensor lf = c.lambda_feat * FeatureLoss(f, f0, c.gamma_feat);
+    retain = retain.defined() ? retain + lf : lf;
+  }
+  const Tensor base_f = Forward(run.base, tf, nullptr, true);
+  const Tensor logits_f = Forward(run.model.model, tf, nullptr, false);
+  const Tensor forget = GuardedForgetLoss(logits_f, tf.actions, c.forget_ce_max);
+  const Tensor mismatch = TokenKl(logits_f, base_f, c.mismatch_kl_max);
+
+  std::vector<Tensor> tasks;
+  auto add = [&](const Tensor& loss) {
+    tasks.push_back(Flatten(torch::autograd::grad({loss}, params, {}, true, false, true), params));
+  };
+  if (retain.defined()) add(retain);
+  if (c.lambda_f > 0) add(-c.lambda_f * forget);
+  if (c.lambda_m > 0) add(-c.lambda_m * mismatch);
+  if (tasks.empty()) Fail("unlearn: every objective is switched off");
+  Tensor g = tasks[0];
+  if (c.pcgrad) {
+    g = PcGrad(tasks, run.rng);
+  } else {
+    for (size_t i = 1; i < tasks.size(); ++i) g = g + tasks[i];
+  }
+  SetGradients(params, g);
+  torch::nn::utils::clip_grad_norm_(params, c.clip);
+  optimizer.step();
+  torch::NoGradGuard no_grad;
+  run.curve.push_back({{"step", run.step}, {"stage", stage},
+                       {"forget_ce", ActionCrossEntropy(logits_f, tf.actions).item<double>()},
+                       {"retain_ce", ActionCrossEntropy(logits_keep.narrow(0, 0, nr), retain_targets).item<double>()},
+                       {"mismatch_kl", TokenKl(logits_f, base_f).item<double>()}});
+  ++run.step;
+}
+
+}  // namespace
+
+json RunVlaForget(RunContext& run) {
+  const UnlearnConfig& c = run.config;
+  for (auto& p : run.model.model->parameters()) p.set_requires_grad(false);
+  run.model.model->train();
+  const policy::LoraOptions lora{c.lora_rank, c.lora_alpha, c.lora_dropout};
+
+  // A plan: the stages in order, or one joint stage over every stage's selection made up front.
+  struct Plan {
+    std::string name;
+    std::vector<std::string> parts;
+    int steps = 0;
+  };
+  std::vector<Plan> plans;
+  if (c.joint) {
+    Plan p{"joint", c.stages, 0};
+    for (const std::string& s : c.stages) p.steps += StageSteps(c, s);
+    plans.push_back(p);
+  } else {
+    for (const std::string& s : c.stages) plans.push_back({s, {s}, StageSteps(c, s)});
+  }
+
+  json stages = json::array();
+  bool criteria_met = false;
+  for (size_t si = 0; si < plans.size(); ++si) {
+    const Plan& plan = plans[si];
+    const auto start = std::chrono::steady_clock::now();
+    json report = {{"stage", plan.name}, {"budget", plan.steps}};
+    if (criteria_met && c.early_stop) {
+      report["skipped"] = "the stopping criteria already hold";
+      stages.push_back(report);
+      continue;
+    }
+    std::vector<Tensor> params;
+    std::vector<LayerScore> selected, waiting;  // waiting: backbone blocks to expand into
+    json scores = json::object();
+    for (const std::string& part : plan.parts) {
+      const std::vector<LayerScore> ranked = RankStage(run, part, static_cast<int>(si));
+      scores[part] = ToJson(ranked);
+      const std::vector<LayerScore> chosen = Pick(c, part, ranked);
+      for (const LayerScore& s : chosen) {
+        const auto added = AttachLora(run.model.model, s.unit, lora);
+        params.insert(params.end(), added.begin(), added.end());
+        selected.push_back(s);
+      }
+      if (part == "backbone") waiting.assign(ranked.begin() + static_cast<std::ptrdiff_t>(chosen.size()), ranked.end());
+    }
+    std::vector<std::string> names;
+    for (const LayerScore& s : selected) names.push_back(s.unit);
+    spdlog::info("unlearn stage {}: adapters on {}", plan.name, fmt::join(names, ", "));
+    torch::optim::AdamW optimizer(params, torch::optim::AdamWOptions(c.lr).weight_decay(c.weight_decay));
+    int steps = 0;
+    json expanded = json::array();
+    ProbeResult last;
+    for (; steps < plan.steps;) {
+      Step(run, plan.name, params, optimizer);
+      ++steps;
+      if (steps % c.eval_every != 0 && steps != plan.steps) continue;
+      last = Probe(run, plan.name);
+      if (c.early_stop && last.done()) break;
+      if (!last.forget_ok && !waiting.empty() && steps < plan.steps) {
+        // Forgetting is insufficient: widen S_L by the next most significant block.
+        const LayerScore next = waiting.front();
+        waiting.erase(waiting.begin());
+        for (const Tensor& t : AttachLora(run.model.model, next.unit, lora)) {
+          params.push_back(t);
+          optimizer.param_groups()[0].params().push_back(t);
+        }
+        expanded.push_back({{"step", run.step}, {"unit", next.unit}, {"score", next.score}});
+        spdlog::info("unlearn stage {}: forgetting insufficient, adding {}", plan.name, next.unit);
+      }
+    }
+    criteria_met = last.done();
+    for (Tensor& t : params) t.set_requires_grad(false);
+    report["selected"] = ToJson(selected);
+    report["scores"] = scores;
+    report["expanded"] = expanded;
+    report["steps"] = steps;
+    report["criteria_met"] = last.done();
+    report["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    stages.push_back(report);
+  }
+  run.model.model->eval();
+  return {{"stages", stages}};
+}
+
+}  // namespace vlaf::unlearn
