@@ -78,3 +78,9 @@ target_link_libraries(triage_test PRIVATE vlaf_triage Eigen3::Eigen GTest::gtest
 target_compile_definitions(triage_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
 gtest_discover_tests(triage_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores)
+
+add_executable(unlearn_test unlearn_test.cc)
+target_link_libraries(unlearn_test PRIVATE vlaf_unlearn GTest::gtest_main)
+target_compile_definitions(unlearn_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
+gtest_discover_tests(unlearn_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores)

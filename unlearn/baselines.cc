@@ -8,6 +8,7 @@
 
 #include "unlearn/objectives.h"
 #include "unlearn/unlearner.h"
+#include "unlearn/weight_edits.h"
 #include "util/error.h"
 
 namespace vlaf::unlearn {
@@ -53,25 +54,6 @@ std::vector<Tensor> MeanGradients(RunContext& run, bool forget, bool square, int
   return sum;
 }
 
-// SalUn's mask: 1 for the `sparsity` share of weights with the largest |∇ L_forget|, over all
-// parameters together.
-std::vector<Tensor> SaliencyMask(RunContext& run, json& report) {
-  const std::vector<Tensor> g = MeanGradients(run, true, false, run.config.selection_batches);
-  std::vector<Tensor> flat;
-  for (const Tensor& t : g) flat.push_back(t.abs().reshape({-1}));
-  const Tensor all = torch::cat(flat);
-  const int64_t keep = std::max<int64_t>(1, static_cast<int64_t>(run.config.salun_sparsity * all.numel()));
-  const double threshold = std::get<0>(torch::topk(all, keep)).min().item<double>();
-  std::vector<Tensor> mask;
-  int64_t kept = 0;
-  for (const Tensor& t : g) {
-    mask.push_back((t.abs() >= threshold).to(torch::kFloat32));
-    kept += mask.back().sum().item<int64_t>();
-  }
-  report["mask"] = {{"threshold", threshold}, {"kept", kept}, {"weights", all.numel()}};
-  return mask;
-}
-
 }  // namespace
 
 json RunFineTuneBaseline(RunContext& run) {
@@ -82,7 +64,12 @@ json RunFineTuneBaseline(RunContext& run) {
   for (Tensor& p : params) p.set_requires_grad(true);
   json report = json::object();
   std::vector<Tensor> mask;
-  if (m == "salun") mask = SaliencyMask(run, report);
+  if (m == "salun") {
+    mask = SaliencyMask(MeanGradients(run, true, false, c.selection_batches), c.salun_sparsity);
+    int64_t kept = 0, weights = 0;
+    for (const Tensor& t : mask) kept += t.sum().item<int64_t>(), weights += t.numel();
+    report["mask"] = {{"kept", kept}, {"weights", weights}};
+  }
   run.model.model->train();
   torch::optim::AdamW optimizer(params, torch::optim::AdamWOptions(c.lr).weight_decay(c.weight_decay));
   const int a = run.model.config.action_dim;
@@ -146,17 +133,9 @@ json RunSsd(RunContext& run) {
   // Importances as the SSD reference code estimates them: squared mini-batch gradients, averaged.
   const std::vector<Tensor> forget = MeanGradients(run, true, true, c.ssd_batches);
   const std::vector<Tensor> full = MeanGradients(run, false, true, c.ssd_batches);
-  int64_t dampened = 0, total = 0;
-  {
-    torch::NoGradGuard no_grad;
-    for (size_t i = 0; i < params.size(); ++i) {
-      const Tensor selected = forget[i] > c.ssd_alpha * full[i];
-      const Tensor beta = (c.ssd_lambda * full[i] / forget[i].clamp_min(1e-30)).clamp_max(1.0);
-      params[i].mul_(torch::where(selected, beta, torch::ones_like(beta)));
-      dampened += selected.sum().item<int64_t>();
-      total += params[i].numel();
-    }
-  }
+  const int64_t dampened = SsdDampen(params, forget, full, c.ssd_lambda, c.ssd_alpha);
+  int64_t total = 0;
+  for (const Tensor& p : params) total += p.numel();
   for (Tensor& p : params) p.set_requires_grad(false);
   Probe(run, "ssd");
   spdlog::info("unlearn ssd: dampened {} of {} weights", dampened, total);

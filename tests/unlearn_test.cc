@@ -1,0 +1,281 @@
+// Tests of the unlearning stage: PCGrad, layer scores, LoRA, every loss against a direct
+// computation, the SSD and SalUn rules and quantization on hand-made tensors, the configs, and
+// every method end to end on the fixture store with a tiny policy.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <random>
+
+#include "policy/checkpoint.h"
+#include "policy/policy.h"
+#include "splits/request.h"
+#include "splits/splits.h"
+#include "tests/synthetic_store.h"
+#include "unlearn/layer_selection.h"
+#include "unlearn/lora_adapters.h"
+#include "unlearn/objectives.h"
+#include "unlearn/pcgrad.h"
+#include "unlearn/quantize.h"
+#include "unlearn/unlearn.h"
+#include "unlearn/unlearn_config.h"
+#include "unlearn/weight_edits.h"
+#include "util/error.h"
+#include "util/json_field.h"
+
+namespace vlaf {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using testing::ErrorOf;
+using torch::Tensor;
+
+const fs::path kSource = VLAF_SOURCE_DIR;
+const fs::path kFixture = VLAF_SPLITS_FIXTURE;
+
+std::vector<double> Values(const Tensor& t) {
+  const Tensor c = t.to(torch::kFloat64).contiguous();
+  return {c.data_ptr<double>(), c.data_ptr<double>() + c.numel()};
+}
+
+TEST(UnlearnParts, PcGradProjectsOutConflicts) {
+  std::mt19937_64 rng(1);
+  // g1 = (1, 0) and g2 = (-1, 1) conflict: g1 - <g1,g2>/|g2|² g2 = (0.5, 0.5), g2 - <g2,g1>/|g1|² g1 = (0, 1).
+  const Tensor g1 = torch::tensor({1.0f, 0.0f}), g2 = torch::tensor({-1.0f, 1.0f});
+  EXPECT_EQ(Values(unlearn::PcGrad({g1, g2}, rng)), (std::vector<double>{0.5, 1.5}));
+  // No conflict: the plain sum.
+  EXPECT_EQ(Values(unlearn::PcGrad({g1, torch::tensor({1.0f, 1.0f})}, rng)), (std::vector<double>{2, 1}));
+  // Three tasks, one conflicting pair and an orthogonal third: only the pair is projected,
+  // whatever the visiting order.
+  const Tensor h1 = torch::tensor({1.0f, 0.0f, 0.0f}), h2 = torch::tensor({-1.0f, 1.0f, 0.0f});
+  const Tensor h3 = torch::tensor({0.0f, 0.0f, 2.0f});
+  for (int trial = 0; trial < 4; ++trial) {
+    EXPECT_EQ(Values(unlearn::PcGrad({h1, h2, h3}, rng)), (std::vector<double>{0.5, 1.5, 2}));
+  }
+  EXPECT_NE(ErrorOf([&] { unlearn::PcGrad({}, rng); }).find("no task gradients"), std::string::npos);
+
+  // Flatten / SetGradients round trip, with an undefined gradient read as zeros.
+  Tensor a = torch::zeros({2, 2}, torch::requires_grad()), b = torch::zeros({3}, torch::requires_grad());
+  const Tensor flat = unlearn::Flatten({torch::ones({2, 2}), Tensor()}, {a, b});
+  EXPECT_EQ(Values(flat), (std::vector<double>{1, 1, 1, 1, 0, 0, 0}));
+  unlearn::SetGradients({a, b}, torch::arange(7, torch::kFloat32));
+  EXPECT_EQ(Values(b.grad()), (std::vector<double>{4, 5, 6}));
+}
+
+TEST(UnlearnParts, RatioAndSignificanceScores) {
+  // Unit a: |θ| = 5, g_f = (3, 4) (|g_f| = 5), g_r = (4, -3) (orthogonal): φ = 5 / 5 * (1 - 0)^1 = 1.
+  // Unit b: |θ| = 1, g_f = (1, 0), g_r = (2, 0) (parallel): φ = 1 * (1 - 1) = 0; Sig = 1 / 2.
+  std::map<std::string, Tensor> w = {{"a.weight", torch::tensor({3.0f, 4.0f})}, {"b.weight", torch::tensor({1.0f, 0.0f})}};
+  std::map<std::string, Tensor> gf = {{"a.weight", torch::tensor({3.0f, 4.0f})}, {"b.weight", torch::tensor({1.0f, 0.0f})}};
+  std::map<std::string, Tensor> gr = {{"a.weight", torch::tensor({4.0f, -3.0f})}, {"b.weight", torch::tensor({2.0f, 0.0f})}};
+  const auto phi = unlearn::ScoreUnits({"a", "b"}, w, gf, gr, 1.0, false);
+  EXPECT_NEAR(phi[0].score, 1.0, 1e-6);
+  EXPECT_NEAR(phi[0].cosine, 0.0, 1e-6);
+  EXPECT_NEAR(phi[1].score, 0.0, 1e-6);
+  const auto phi2 = unlearn::ScoreUnits({"a"}, w, gf, {{"a.weight", torch::tensor({-4.0f, 3.0f})}}, 2.0, false);
+  EXPECT_NEAR(phi2[0].score, 1.0, 1e-6);  // cos = 0 again: (1 - 0)^2
+  const auto anti = unlearn::ScoreUnits({"a"}, w, gf, {{"a.weight", torch::tensor({-3.0f, -4.0f})}}, 2.0, false);
+  EXPECT_NEAR(anti[0].score, 4.0, 1e-5);  // cos = -1: (1 + 1)^2
+  const auto sig = unlearn::ScoreUnits({"a", "b"}, w, gf, gr, 1.0, true);
+  EXPECT_NEAR(sig[0].score, 1.0, 1e-6);
+  EXPECT_NEAR(sig[1].score, 0.5, 1e-6);
+  EXPECT_NE(ErrorOf([&] { unlearn::ScoreUnits({"c"}, w, gf, gr, 1, true); }).find("no parameters under \"c\""),
+            std::string::npos);
+
+  std::vector<unlearn::LayerScore> s = {{"x", 0.2}, {"y", 0.9}, {"z", 0.5}};
+  auto names = [](const std::vector<unlearn::LayerScore>& v) {
+    std::vector<std::string> n;
+    for (const auto& l : v) n.push_back(l.unit);
+    return n;
+  };
+  EXPECT_EQ(names(unlearn::SelectUnits(s, 2, 0)), (std::vector<std::string>{"y", "z"}));
+  EXPECT_EQ(names(unlearn::SelectUnits(s, 1, 0.3)), (std::vector<std::string>{"y", "z"}));
+  EXPECT_EQ(names(unlearn::SelectUnits(s, 3, 5.0)), (std::vector<std::string>{"y"}));  // none above: the best
+}
+
+TEST(UnlearnParts, LoraForwardMergeSaveAndLoad) {
+  torch::manual_seed(3);
+  policy::Linear layer(8, 5);
+  const Tensor x = torch::randn({4, 8});
+  const Tensor before = layer(x).detach();
+  layer->AddLora({4, 8, 0.5});
+  EXPECT_TRUE(torch::equal(layer(x), before)) << "a new adapter (B = 0) must not change the output";
+  {
+    torch::NoGradGuard g;
+    layer->lora_b.normal_();
+  }
+  layer->eval();
+  const Tensor adapted = layer(x).detach();
+  const Tensor direct = before + 2.0 * torch::matmul(torch::matmul(x, layer->lora_a.t()), layer->lora_b.t());
+  EXPECT_TRUE(torch::allclose(adapted, direct, 1e-5, 1e-5));
+  layer->train();
+  EXPECT_FALSE(torch::allclose(layer(x), adapted)) << "dropout acts on the adapter input in training";
+  EXPECT_NE(ErrorOf([&] { layer->AddLora({}); }).find("already has a LoRA adapter"), std::string::npos);
+  layer->MergeLora();
+  layer->eval();
+  EXPECT_FALSE(layer->has_lora());
+  EXPECT_TRUE(torch::allclose(layer(x), adapted, 1e-5, 1e-5)) << "merged weights must give the adapter forward";
+
+  // On the policy: units, adapters saved and loaded, merge equal to the adapter forward.
+  const policy::PolicyConfig cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny.yaml");
+  const int vocab = 64 + cfg.action_bins;
+  policy::VlaModel model(cfg, vocab, 0);
+  model->eval();
+  EXPECT_EQ(unlearn::LinearsOf(model, "backbone.layers.1").size(), 7u);  // q k v o, gate up down
+  EXPECT_EQ(unlearn::LinearsOf(model, "projector.fc1").size(), 1u);
+  EXPECT_NE(ErrorOf([&] { unlearn::LinearsOf(model, "backbone.layers.9"); }).find("no Linear layer"), std::string::npos);
+  auto params = unlearn::AttachLora(model, "vision.blocks.1", {});
+  auto more = unlearn::AttachLora(model, "backbone.layers.1", {});
+  EXPECT_EQ(params.size(), 8u);  // qkv, proj, fc1, fc2: A and B each
+  {
+    torch::NoGradGuard g;
+    for (auto& t : params) t.normal_(0, 0.1);
+    for (auto& t : more) t.normal_(0, 0.1);
+  }
+  const Tensor images = torch::randn({2, 3, cfg.image_size, cfg.image_size});
+  const Tensor ins = torch::randint(1, 60, {2, cfg.max_instruction_tokens}, torch::kInt64);
+  const Tensor acts = torch::randint(64, vocab, {2, cfg.action_dim}, torch::kInt64);
+  const Tensor state = torch::zeros({2, cfg.proprio_dim});
+  const Tensor adapted_logits = model->forward(images, ins, acts, state).detach();
+  testing::TempDir tmp;
+  unlearn::SaveAdapters(model, tmp.path() / "a.safetensors");
+  policy::VlaModel other(cfg, vocab, 0);
+  policy::LoadModuleTensors(*other, policy::ModuleTensors(*model), "copy");
+  other->eval();
+  unlearn::LoadAdapters(other, tmp.path() / "a.safetensors");
+  EXPECT_TRUE(torch::equal(other->forward(images, ins, acts, state), adapted_logits));
+  EXPECT_NE(ErrorOf([&] { unlearn::LoadAdapters(other, tmp.path() / "a.safetensors"); }).find("already has an adapter"),
+            std::string::npos);
+  EXPECT_EQ(unlearn::MergeAdapters(model), 4 + 7);
+  EXPECT_TRUE(torch::allclose(model->forward(images, ins, acts, state), adapted_logits, 1e-4, 1e-4));
+  EXPECT_NE(ErrorOf([&] { unlearn::SaveAdapters(model, tmp.path() / "b.safetensors"); }).find("no adapters"),
+            std::string::npos);
+}
+
+TEST(UnlearnParts, LossesMatchDirectComputation) {
+  torch::manual_seed(5);
+  const int64_t b = 3, a = 2, v = 6;
+  const Tensor logits = torch::randn({b, a, v}, torch::requires_grad());
+  const Tensor base = torch::randn({b, a, v});
+  const Tensor y = torch::randint(0, v, {b, a}, torch::kInt64);
+  double ce = 0, kl_base = 0, kl_mis = 0, npo = 0;
+  const Tensor p = torch::softmax(logits.detach().to(torch::kFloat64), -1), q = torch::softmax(base.to(torch::kFloat64), -1);
+  for (int64_t i = 0; i < b; ++i) {
+    double lp = 0, lp0 = 0;
+    for (int64_t t = 0; t < a; ++t) {
+      const int64_t k = y[i][t].item<int64_t>();
+      ce -= std::log(p[i][t][k].item<double>());
+      lp += std::log(p[i][t][k].item<double>());
+      lp0 += std::log(q[i][t][k].item<double>());
+      for (int64_t j = 0; j < v; ++j) {
+        const double pj = p[i][t][j].item<double>(), qj = q[i][t][j].item<double>();
+        kl_base += qj * std::log(qj / pj);
+        kl_mis += pj * std::log(pj / qj);
+      }
+    }
+    npo += std::log(1 / (1 + std::exp(0.5 * (lp - lp0))));
+  }
+  const double n = static_cast<double>(b * a);
+  EXPECT_NEAR(unlearn::ActionCrossEntropy(logits, y).item<double>(), ce / n, 1e-5);
+  EXPECT_NEAR(unlearn::TokenKl(base, logits).item<double>(), kl_base / n, 1e-5);
+  EXPECT_NEAR(unlearn::TokenKl(logits, base).item<double>(), kl_mis / n, 1e-5);
+  EXPECT_NEAR(unlearn::RetainLoss(logits, base, y, 0.5).item<double>(), ce / n + 0.5 * kl_base / n, 1e-5);
+  EXPECT_NEAR(unlearn::NpoLoss(logits, base, y, 0.5).item<double>(), -(2 / 0.5) * npo / b, 1e-4);
+
+  // The guard: tokens past the ceiling count as the ceiling and give no gradient.
+  const Tensor token_ce = torch::nn::functional::cross_entropy(
+      logits.detach().reshape({-1, v}), y.reshape({-1}), torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kNone));
+  const double ceiling = token_ce.median().item<double>();
+  const Tensor guarded = unlearn::GuardedForgetLoss(logits, y, ceiling);
+  EXPECT_NEAR(guarded.item<double>(), token_ce.clamp_max(ceiling).mean().item<double>(), 1e-6);
+  guarded.backward();
+  for (int64_t i = 0; i < b * a; ++i) {
+    const double g = logits.grad().reshape({-1, v})[i].abs().sum().item<double>();
+    if (token_ce[i].item<double>() > ceiling) {
+      EXPECT_EQ(g, 0) << i;
+    } else if (token_ce[i].item<double>() < ceiling) {
+      EXPECT_GT(g, 0) << i;
+    }
+  }
+  EXPECT_NEAR(unlearn::TokenKl(logits, base, 1e-3).item<double>(), 1e-3, 1e-6);
+
+  policy::ModelFeatures f{torch::ones({2, 3, 4}), torch::zeros({2, 3, 5})};
+  policy::ModelFeatures f0{torch::zeros({2, 3, 4}), torch::full({2, 3, 5}, 2.0)};
+  EXPECT_NEAR(unlearn::FeatureLoss(f, f0, 0.5).item<double>(), 1.0 + 0.5 * 4.0, 1e-6);
+}
+
+TEST(UnlearnParts, SsdSalunAndQuantizationOnToyTensors) {
+  // SSD, α = 10, λ = 1: weight 0 has I_f = 100 > 10 * I_D = 10 → scaled by 1 * 1 / 100;
+  // weight 1 has I_f = 5 < 10 * 1 → kept; weight 2 has I_f = 50 > 10 * 0.5 = 5 → 0.5 / 50.
+  std::vector<Tensor> params = {torch::tensor({2.0f, 3.0f, 4.0f})};
+  const int64_t n = unlearn::SsdDampen(params, {torch::tensor({100.0f, 5.0f, 50.0f})}, {torch::tensor({1.0f, 1.0f, 0.5f})}, 1.0, 10.0);
+  EXPECT_EQ(n, 2);
+  const auto v = Values(params[0]);
+  EXPECT_NEAR(v[0], 0.02, 1e-6);
+  EXPECT_NEAR(v[1], 3.0, 1e-6);
+  EXPECT_NEAR(v[2], 0.04, 1e-6);
+
+  // SalUn: the top half of |g| over both tensors together.
+  const auto mask = unlearn::SaliencyMask({torch::tensor({0.1f, -5.0f, 0.2f}), torch::tensor({3.0f, -0.05f, 1.0f})}, 0.5);
+  EXPECT_EQ(Values(mask[0]), (std::vector<double>{0, 1, 0}));
+  EXPECT_EQ(Values(mask[1]), (std::vector<double>{1, 0, 1}));
+  EXPECT_NE(ErrorOf([&] { unlearn::SaliencyMask({torch::ones({2})}, 0); }).find("sparsity"), std::string::npos);
+
+  // Per-channel RTN: row 0 max 1 → 4-bit scale 1/7; row 1 is zero and stays zero.
+  const Tensor w = torch::tensor({{1.0f, 0.6f, -0.3f}, {0.0f, 0.0f, 0.0f}});
+  const auto q4 = Values(unlearn::QuantizeRtn(w, 4));
+  EXPECT_NEAR(q4[0], 1.0, 1e-6);
+  EXPECT_NEAR(q4[1], 4.0 / 7, 1e-6);
+  EXPECT_NEAR(q4[2], -2.0 / 7, 1e-6);
+  EXPECT_EQ(q4[4], 0.0);
+  const Tensor big = torch::randn({16, 32});
+  const double err8 = (unlearn::QuantizeRtn(big, 8) - big).abs().max().item<double>();
+  const double err4 = (unlearn::QuantizeRtn(big, 4) - big).abs().max().item<double>();
+  EXPECT_LE(err8, big.abs().max().item<double>() / 127 / 2 + 1e-6);
+  EXPECT_GT(err4, err8);
+  EXPECT_NE(ErrorOf([&] { unlearn::QuantizeRtn(big, 1); }).find("bits"), std::string::npos);
+  // Only weight matrices: the bias and the LoRA-free layer's shape are untouched.
+  policy::Linear layer(4, 3);
+  const Tensor bias = layer->bias.clone();
+  EXPECT_EQ(unlearn::QuantizeWeights(*layer, 4), 1);
+  EXPECT_TRUE(torch::equal(layer->bias, bias));
+}
+
+TEST(UnlearnParts, ConfigsInheritAndCheck) {
+  const unlearn::UnlearnConfig c = unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget.yaml");
+  EXPECT_EQ(c.method, "vla-forget");
+  EXPECT_DOUBLE_EQ(c.lambda_f, 1.2);
+  EXPECT_EQ(unlearn::TotalSteps(c), 210);
+  const unlearn::UnlearnConfig npo = unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/npo.yaml");
+  EXPECT_EQ(npo.method, "npo");
+  EXPECT_DOUBLE_EQ(npo.lambda_f, 1.2);
+  size_t ablations = 0;
+  for (const auto& e : fs::directory_iterator(kSource / "configs/unlearn/ablations")) {
+    EXPECT_NO_THROW(unlearn::LoadUnlearnConfig(e.path())) << e.path();
+    ++ablations;
+  }
+  EXPECT_GE(ablations, 16u);
+  EXPECT_EQ(unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/ablations/vision_only.yaml").stages,
+            std::vector<std::string>{"vision"});
+
+  testing::TempDir tmp;
+  auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(tmp.path() / name) << text;
+    return tmp.path() / name;
+  };
+  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("a.yaml", "lamda_f: 1\n")); }).find("unknown key \"lamda_f\""),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("b.yaml", "method: scrub\n")); }).find("unknown method \"scrub\""),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("c.yaml", "stages: [backbone, vision]\n")); }).find("in the order"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("d.yaml", "inherit: d.yaml\n")); }).find("inherits from itself"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("e.yaml", "lora_dropout: 1.5\n")); }).find("LoRA needs"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace vlaf
