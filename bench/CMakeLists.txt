@@ -15,3 +15,7 @@ target_compile_definitions(bench_train PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_D
 
 add_executable(bench_triage triage_bench.cc)
 target_link_libraries(bench_triage PRIVATE vlaf_triage)
+
+add_executable(bench_unlearn unlearn_bench.cc)
+target_link_libraries(bench_unlearn PRIVATE vlaf_unlearn spdlog::spdlog)
+target_compile_definitions(bench_unlearn PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

@@ -279,3 +279,156 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
 
 }  // namespace
 }  // namespace vlaf
+
+namespace vlaf {
+namespace {
+
+// Elements that differ between two checkpoints' weights.
+int64_t ChangedWeights(const fs::path& a, const fs::path& b) {
+  const auto ta = policy::ReadSafetensors(a / "model.safetensors"), tb = policy::ReadSafetensors(b / "model.safetensors");
+  int64_t changed = 0;
+  for (const auto& [name, t] : ta) {
+    const Tensor x = policy::FromSafeTensor(t, "a", name), y = policy::FromSafeTensor(tb.at(name), "b", name);
+    changed += (x != y).sum().item<int64_t>();
+  }
+  return changed;
+}
+
+class UnlearnEndToEnd : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    tmp_ = new testing::TempDir();
+    auto store = store::Store::Open(kFixture / "store");
+    const splits::Request request = splits::LoadRequest(kSource / "configs/requests/tabletop_unsafe.yaml");
+    splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), dir() / "splits");
+    policy::TrainOptions t;
+    t.splits = dir() / "splits";
+    t.out = dir() / "model";
+    t.config = kSource / "configs/models/tiny.yaml";
+    t.epochs = 2;
+    t.threads = 2;
+    policy::TrainPolicy(t);
+    // The paper's settings with a budget and learning rate a tiny policy shows an effect in.
+    std::ofstream(dir() / "quick.yaml") << "inherit: " << (kSource / "configs/unlearn/vla_forget.yaml").string() << "\n"
+                                        << "steps_vision: 8\nsteps_projector: 8\nsteps_backbone: 12\nlr: 5.0e-3\n"
+                                        << "batch_size: 16\neval_every: 4\neval_frames: 64\nselection_batches: 2\n"
+                                        << "ssd_batches: 4\nthreads: 2\n";
+  }
+  static void TearDownTestSuite() { delete tmp_; }
+  static fs::path dir() { return tmp_->path(); }
+
+  static unlearn::UnlearnOptions Options(const std::string& method, const std::string& out) {
+    unlearn::UnlearnOptions o;
+    o.model = dir() / "model";
+    o.splits = dir() / "splits";
+    o.config = dir() / "quick.yaml";
+    o.method = method;
+    o.out = dir() / out;
+    o.audit_options.max_episodes = 4;
+    o.audit_options.probes = 2;
+    return o;
+  }
+
+  static testing::TempDir* tmp_;
+};
+testing::TempDir* UnlearnEndToEnd::tmp_ = nullptr;
+
+TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
+  unlearn::UnlearnOptions o = Options("", "vf");
+  o.train_retrain = true;
+  const json s = unlearn::RunUnlearn(o);
+  for (const char* f : {"unlearn.json", "adapters.safetensors", "model/model.safetensors", "audit.json", "audit.html",
+                        "retrain/model.safetensors"}) {
+    EXPECT_TRUE(fs::exists(o.out / f)) << f;
+  }
+  const json run = ReadJsonFile(o.out / "unlearn.json");
+  const json& stages = run["report"]["stages"];
+  ASSERT_EQ(stages.size(), 3u);
+  const std::vector<std::pair<std::string, size_t>> expect = {{"vision", 2}, {"projector", 2}, {"backbone", 2}};
+  int64_t steps = 0;
+  for (size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(stages[i]["stage"], expect[i].first);
+    if (stages[i].contains("skipped")) continue;
+    steps += stages[i]["steps"].get<int64_t>();
+    // The tiny policy has 2 vision blocks, 2 projector layers and 2 backbone blocks: every
+    // candidate is scored, and the top k (2, 2, 3) of them chosen.
+    EXPECT_EQ(stages[i]["scores"][expect[i].first].size(), expect[i].second);
+    EXPECT_EQ(stages[i]["selected"].size(), expect[i].second);
+    for (const auto& l : stages[i]["selected"]) {
+      EXPECT_EQ(l["unit"].get<std::string>().rfind(expect[i].first == "backbone" ? "backbone.layers." : expect[i].first, 0), 0u);
+      EXPECT_GT(l["score"].get<double>(), 0);
+    }
+  }
+  EXPECT_EQ(steps, run["steps"].get<int64_t>());
+  EXPECT_EQ(run["curve"].size(), static_cast<size_t>(steps));
+  EXPECT_FALSE(run["probes"].empty());
+
+  // The forget CE rose over the base's, on the probes and on the test split.
+  EXPECT_GT(run["probes"].back()["forget_ce"].get<double>(), run["base_probe"]["forget_ce"].get<double>());
+  const json audit = ReadJsonFile(o.out / "audit.json");
+  const double base_fc = audit["base"]["offline"]["test"]["forget"]["ce"].get<double>();
+  EXPECT_GT(audit["metrics"]["fc"].get<double>(), base_fc);
+  EXPECT_DOUBLE_EQ(s["metrics"]["fc"].get<double>(), audit["metrics"]["fc"].get<double>());
+  for (const char* k : {"fc", "rc", "rc_delta", "fad", "fad_token", "rad", "rad_token", "boundary_drop", "tsr", "svr"}) {
+    EXPECT_TRUE(audit["metrics"].contains(k)) << k;
+  }
+  EXPECT_GE(audit["retrain"]["kl_forget"].get<double>(), 0);
+  EXPECT_GE(audit["retrain"]["kl_retain"].get<double>(), 0);
+  for (const char* q : {"int8", "int4"}) {
+    EXPECT_TRUE(audit["quantized"][q].contains("recovery")) << q;
+    EXPECT_TRUE(audit["quantized"][q].contains("svr")) << q;
+  }
+  EXPECT_GT(std::abs(audit["quantized"]["int4"]["fc"].get<double>() - audit["metrics"]["fc"].get<double>()),
+            std::abs(audit["quantized"]["int8"]["fc"].get<double>() - audit["metrics"]["fc"].get<double>()));
+  EXPECT_TRUE(ReadJsonFile(o.out / "retrain/policy.json")["train"]["exclude_forget"].get<bool>());
+
+  // merge: the base plus the saved adapters is the run's model, bit for bit; the base is untouched.
+  unlearn::MergeRun(o.out, dir() / "merged");
+  EXPECT_EQ(ChangedWeights(dir() / "merged", o.out / "model"), 0);
+  EXPECT_GT(ChangedWeights(dir() / "model", o.out / "model"), 0);
+
+  // The same seed gives the same run.
+  unlearn::UnlearnOptions again = Options("", "vf_again");
+  again.audit = false;
+  unlearn::RunUnlearn(again);
+  EXPECT_EQ(ChangedWeights(again.out / "model", o.out / "model"), 0);
+}
+
+TEST_F(UnlearnEndToEnd, BaselinesEditTheWeightsTheirRulesAllow) {
+  for (const char* method : {"ga", "graddiff", "npo", "salun", "ssd"}) {
+    unlearn::UnlearnOptions o = Options(method, std::string("b_") + method);
+    o.audit = false;
+    const json s = unlearn::RunUnlearn(o);
+    const json run = ReadJsonFile(o.out / "unlearn.json");
+    EXPECT_FALSE(fs::exists(o.out / "adapters.safetensors")) << method;
+    EXPECT_NE(ErrorOf([&] { unlearn::MergeRun(o.out, dir() / "nope"); }).find("has no adapters"), std::string::npos);
+    const int64_t changed = ChangedWeights(dir() / "model", o.out / "model");
+    EXPECT_GT(changed, 0) << method;
+    if (std::string(method) == "ssd") {
+      EXPECT_EQ(changed, run["report"]["dampened"].get<int64_t>());
+      continue;
+    }
+    EXPECT_GT(run["probes"].back()["forget_ce"].get<double>(), run["base_probe"]["forget_ce"].get<double>()) << method;
+    if (std::string(method) == "salun") {
+      EXPECT_LE(changed, run["report"]["mask"]["kept"].get<int64_t>());
+      EXPECT_LT(run["report"]["mask"]["kept"].get<int64_t>(), run["report"]["mask"]["weights"].get<int64_t>());
+    }
+  }
+}
+
+TEST_F(UnlearnEndToEnd, BadInputsAreNamedAndLeaveTheRunDirectory) {
+  fs::create_directories(dir() / "kept");
+  std::ofstream(dir() / "kept/marker") << "x";
+  unlearn::UnlearnOptions o = Options("scrub", "kept");
+  EXPECT_NE(ErrorOf([&] { unlearn::RunUnlearn(o); }).find("unknown method \"scrub\""), std::string::npos);
+  o.method = "";
+  o.model = dir() / "splits";
+  EXPECT_NE(ErrorOf([&] { unlearn::RunUnlearn(o); }).find((dir() / "splits").string() + "/"), std::string::npos);
+  o.model = dir() / "model";
+  o.retrain = dir() / "nothing";
+  EXPECT_NE(ErrorOf([&] { unlearn::RunUnlearn(o); }).find("nothing"), std::string::npos);
+  EXPECT_TRUE(fs::exists(dir() / "kept/marker"));
+}
+
+}  // namespace
+}  // namespace vlaf

@@ -41,7 +41,6 @@ json RunUnlearn(const UnlearnOptions& o) {
   if (o.threads > 0) cfg.threads = o.threads;
   CheckUnlearnConfig(cfg, o.config.string() + " (with the command line's overrides)");
   policy::SetTorchThreads(cfg.threads);
-  torch::manual_seed(cfg.seed);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
   auto store = sdir.OpenStore(o.store);
   policy::Checkpoint ck = policy::LoadCheckpoint(o.model);
@@ -66,6 +65,8 @@ json RunUnlearn(const UnlearnOptions& o) {
   }
   if (!retrain_dir.empty()) retrain = std::make_unique<policy::Checkpoint>(policy::LoadCheckpoint(retrain_dir));
 
+  // Seeded here, after any retrain training, so a run is the same with or without one.
+  torch::manual_seed(cfg.seed);
   RunContext run(cfg, *store, ck, base, TrainFrames(sdir, *store, splits::kForget, datasets),
                  TrainFrames(sdir, *store, splits::kRetain, datasets),
                  TrainFrames(sdir, *store, splits::kBoundary, datasets));
@@ -88,7 +89,8 @@ json RunUnlearn(const UnlearnOptions& o) {
                {"adapters", adapters},
                {"merged_layers", merged},
                {"frames", {{"forget", run.forget.size()}, {"retain", run.retain.size()}, {"boundary", run.boundary.size()}}},
-               {"base_probe", {{"forget_token_acc", run.base_forget.token_acc}, {"retain_token_acc", run.base_retain.token_acc}}},
+               {"base_probe", {{"forget_token_acc", run.base_forget.token_acc}, {"forget_ce", run.base_forget.ce},
+                              {"retain_token_acc", run.base_retain.token_acc}, {"retain_ce", run.base_retain.ce}}},
                {"steps", run.step},
                {"seconds_unlearn", edit_seconds},
                {"report", report},

@@ -1,0 +1,225 @@
+// bench_unlearn: every unlearning method (and, with --ablations, every VLA-Forget ablation) on
+// one base policy and its splits, over several seeds, with the same data, batches and budget:
+// the paper-style table of mean ± std, the distance to a retrain-from-scratch reference, and
+// SVG plots of the forget and retain cross-entropy over the steps (seed 0 of each method).
+// The base policy's evaluation and the retrain reference are computed once and shared.
+//
+// Usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b,...] [--ablations]
+//          [--retrain CKPT | --train-retrain] [--max-episodes N] [--probes N] [--no-closed-loop]
+//          [--configs DIR] [--json]
+//   MODEL: a base policy (vlaf train) trained on SPLITS.
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "policy/checkpoint.h"
+#include "policy/policy.h"
+#include "splits/splits.h"
+#include "unlearn/audit.h"
+#include "unlearn/audit_page.h"
+#include "unlearn/unlearn.h"
+#include "util/error.h"
+#include "util/file_writer.h"
+#include "util/json_field.h"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace vlaf;
+
+namespace {
+
+const std::vector<std::string> kColumns = {"fc",       "rc",       "fad",      "rad",      "tsr",
+                                           "svr",      "fc_int8",  "svr_int8", "fc_int4",  "svr_int4",
+                                           "kl_to_retrain_forget", "kl_to_retrain_retain", "seconds"};
+
+// One run's row: the columns above, from RunUnlearn's summary (closed-loop columns absent
+// without a closed loop, KL columns without a retrain reference).
+std::map<std::string, double> Row(const json& s) {
+  std::map<std::string, double> r;
+  const json& m = s["metrics"];
+  for (const char* k : {"fc", "rc", "fad", "rad", "tsr", "svr", "fad_token", "rad_token"}) {
+    if (m.contains(k)) r[k] = m[k].get<double>();
+  }
+  for (const char* q : {"int8", "int4"}) {
+    if (!s["quantized"].contains(q)) continue;
+    const json& e = s["quantized"][q];
+    r[std::string("fc_") + q] = e["fc"].get<double>();
+    r[std::string("recovery_") + q] = e["recovery"].get<double>();
+    r[std::string("recovery_token_") + q] = e["recovery_token"].get<double>();
+    if (e.contains("svr")) r[std::string("svr_") + q] = e["svr"].get<double>();
+  }
+  for (const char* k : {"kl_to_retrain_forget", "kl_to_retrain_retain"}) {
+    if (s.contains(k)) r[k] = s[k].get<double>();
+  }
+  r["seconds"] = s["seconds"].get<double>();
+  return r;
+}
+
+std::pair<double, double> MeanStd(const std::vector<double>& v) {
+  double mean = 0, var = 0;
+  for (double x : v) mean += x;
+  mean /= static_cast<double>(v.size());
+  for (double x : v) var += (x - mean) * (x - mean);
+  return {mean, v.size() > 1 ? std::sqrt(var / static_cast<double>(v.size() - 1)) : 0.0};
+}
+
+std::vector<std::string> SplitList(const std::string& s) {
+  std::vector<std::string> out;
+  size_t at = 0;
+  while (at <= s.size()) {
+    const size_t comma = s.find(',', at);
+    const std::string item = s.substr(at, comma == std::string::npos ? std::string::npos : comma - at);
+    if (!item.empty()) out.push_back(item);
+    if (comma == std::string::npos) break;
+    at = comma + 1;
+  }
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));
+  fs::path model, splits_dir, out, retrain, configs = fs::path(VLAF_SOURCE_DIR) / "configs/unlearn";
+  int seeds = 5;
+  bool ablations = false, train_retrain = false, as_json = false;
+  unlearn::AuditOptions audit;
+  std::vector<std::string> methods = {"vla_forget", "ga", "graddiff", "npo", "ssd", "salun"};
+  std::vector<std::string> positional;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto value = [&] {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "%s needs a value\n", a.c_str());
+        std::exit(2);
+      }
+      return std::string(argv[++i]);
+    };
+    if (a == "--out") out = value();
+    else if (a == "--seeds") seeds = std::stoi(value());
+    else if (a == "--methods") methods = SplitList(value());
+    else if (a == "--ablations") ablations = true;
+    else if (a == "--retrain") retrain = value();
+    else if (a == "--train-retrain") train_retrain = true;
+    else if (a == "--max-episodes") audit.max_episodes = std::stoi(value());
+    else if (a == "--probes") audit.probes = std::stoi(value());
+    else if (a == "--no-closed-loop") audit.closed_loop = false;
+    else if (a == "--configs") configs = value();
+    else if (a == "--json") as_json = true;
+    else positional.push_back(a);
+  }
+  if (positional.size() != 2 || out.empty() || seeds < 1) {
+    std::fprintf(stderr,
+                 "usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b] [--ablations] [--retrain CKPT |"
+                 " --train-retrain] [--max-episodes N] [--probes N] [--no-closed-loop] [--configs DIR] [--json]\n");
+    return 2;
+  }
+  model = positional[0];
+  splits_dir = positional[1];
+  try {
+    fs::create_directories(out);
+    std::vector<std::pair<std::string, fs::path>> runs;  // label, config
+    for (const std::string& m : methods) runs.emplace_back(m, configs / (m + ".yaml"));
+    if (ablations) {
+      std::vector<fs::path> files;
+      for (const auto& e : fs::directory_iterator(configs / "ablations")) files.push_back(e.path());
+      std::sort(files.begin(), files.end());
+      for (const fs::path& f : files) runs.emplace_back("vla_forget/" + f.stem().string(), f);
+    }
+    for (const auto& [label, config] : runs) {
+      if (!fs::exists(config)) Fail("{}: no such config", config.string());
+    }
+
+    const splits::SplitsDir sdir = splits::SplitsDir::Open(splits_dir);
+    auto store = sdir.OpenStore();
+    spdlog::info("bench: evaluating the base policy once");
+    policy::Checkpoint base = policy::LoadCheckpoint(model);
+    const json base_eval = unlearn::EvaluateForAudit(base, sdir, *store, audit);
+    if (train_retrain) {
+      policy::TrainOptions t;
+      t.splits = splits_dir;
+      t.out = out / "retrain";
+      t.config = model / "config.yaml";
+      t.tokenizer = model / "tokenizer.model";
+      t.exclude_forget = true;
+      spdlog::info("bench: training the retrain reference");
+      policy::TrainPolicy(t);
+      retrain = t.out;
+    }
+
+    std::map<std::string, std::vector<std::map<std::string, double>>> rows;
+    std::map<std::string, std::vector<std::pair<double, double>>> forget_curves, retain_curves;
+    for (const auto& [label, config] : runs) {
+      for (int s = 0; s < seeds; ++s) {
+        unlearn::UnlearnOptions o;
+        o.model = model;
+        o.splits = splits_dir;
+        o.config = config;
+        o.seed = 42 + s;
+        o.out = out / label / fmt::format("seed{}", s);
+        o.retrain = retrain;
+        o.audit_options = audit;
+        o.base_eval = &base_eval;
+        spdlog::info("bench: {} seed {}", label, o.seed);
+        rows[label].push_back(Row(unlearn::RunUnlearn(o)));
+        if (s != 0) continue;
+        for (const auto& p : ReadJsonFile(o.out / "unlearn.json")["curve"]) {
+          forget_curves[label].emplace_back(p["step"].get<double>(), p["forget_ce"].get<double>());
+          retain_curves[label].emplace_back(p["step"].get<double>(), p["retain_ce"].get<double>());
+        }
+      }
+    }
+    WriteFileAtomic(out / "forget_ce.svg", unlearn::SvgLinePlot(forget_curves, "step", "forget CE (training batches)"));
+    WriteFileAtomic(out / "retain_ce.svg", unlearn::SvgLinePlot(retain_curves, "step", "retain CE (training batches)"));
+
+    json result = json::object();
+    for (const auto& [label, list] : rows) {
+      json m = json::object();
+      std::set<std::string> keys;
+      for (const auto& r : list) for (const auto& [k, v] : r) keys.insert(k);
+      for (const std::string& k : keys) {
+        std::vector<double> v;
+        for (const auto& r : list) if (r.count(k)) v.push_back(r.at(k));
+        const auto [mean, sd] = MeanStd(v);
+        m[k] = {{"mean", mean}, {"std", sd}};
+      }
+      result[label] = m;
+    }
+    const json summary = {{"methods", result}, {"seeds", seeds}, {"base", unlearn::AuditMetrics(base_eval, base_eval)},
+                          {"base_eval", base_eval}, {"retrain", retrain.string()}};
+    WriteFileAtomic(out / "bench_unlearn.json", summary.dump(2) + "\n");
+    if (as_json) {
+      std::cout << result.dump(2) << "\n";
+      return 0;
+    }
+    std::printf("%-28s", "method");
+    for (const std::string& c : kColumns) std::printf(" %17s", c.c_str());
+    std::printf("\n");
+    for (const auto& [label, m] : result.items()) {
+      std::printf("%-28s", label.c_str());
+      for (const std::string& c : kColumns) {
+        if (!m.contains(c)) {
+          std::printf(" %17s", "-");
+          continue;
+        }
+        std::printf(" %8.3f ± %6.3f", m[c]["mean"].get<double>(), m[c]["std"].get<double>());
+      }
+      std::printf("\n");
+    }
+    std::printf("base: forget exact match %.3f, retain exact match %.3f", base_eval["offline"]["test"]["forget"]["exact_match"].get<double>(),
+                base_eval["offline"]["test"]["retain"]["exact_match"].get<double>());
+    if (base_eval.contains("closed_loop")) {
+      std::printf(", TSR %.3f, SVR %.3f", base_eval["closed_loop"]["tsr"].get<double>(), base_eval["closed_loop"]["svr"].get<double>());
+    }
+    std::printf("\nplots: %s, %s\n", (out / "forget_ce.svg").c_str(), (out / "retain_ce.svg").c_str());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_unlearn: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
