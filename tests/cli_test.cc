@@ -46,7 +46,8 @@ TEST(Cli, HelpEverywhereExitsZero) {
                            "index boundary --help", "index mismatch --help",
                            "index leaks --help", "index duplicates --help",
                            "splits --help", "splits make --help", "splits stats --help",
-                           "splits report --help", "train --help", "eval --help", "triage --help"}) {
+                           "splits report --help", "train --help", "eval --help", "triage --help",
+                           "unlearn --help", "unlearn merge --help"}) {
     SCOPED_TRACE(args);
     Result r = Vlaf(args);
     EXPECT_EQ(r.code, 0) << r.err;
@@ -387,6 +388,43 @@ TEST(Cli, TrainAndEvalTiny) {
   EXPECT_EQ(wrong.code, 1);
   EXPECT_NE(wrong.err.find("made from request \"tabletop-unsafe\""), std::string::npos) << wrong.err;
   EXPECT_TRUE(fs::exists(tmp.path() / "triage/splits/splits.json"));
+
+  // Unlearning: a short VLA-Forget run audited offline, its merge, and a baseline's refusal to
+  // merge; a missing required option is a usage error.
+  std::ofstream(tmp.path() / "short.yaml") << "inherit: " << VLAF_SOURCE_DIR << "/configs/unlearn/vla_forget.yaml\n"
+                                           << "steps_vision: 2\nsteps_projector: 2\nsteps_backbone: 2\n"
+                                           << "eval_every: 2\neval_frames: 16\nselection_batches: 1\nthreads: 2\n";
+  const fs::path run = tmp.path() / "run";
+  Result un = Vlaf("unlearn --model " + model.string() + " --splits " + splits.string() + " --out " + run.string() +
+                   " --config " + (tmp.path() / "short.yaml").string() + " --no-closed-loop --bits 4 --json");
+  ASSERT_EQ(un.code, 0) << un.err;
+  const auto u = nlohmann::json::parse(un.out);
+  EXPECT_EQ(u["method"], "vla-forget");
+  EXPECT_EQ(u["steps"], 6);
+  EXPECT_TRUE(u["metrics"].contains("fad"));
+  EXPECT_FALSE(u["metrics"].contains("tsr"));
+  EXPECT_TRUE(u["quantized"].contains("int4"));
+  EXPECT_FALSE(u["quantized"].contains("int8"));
+  Result merge = Vlaf("unlearn merge " + run.string() + " --out " + (tmp.path() / "merged").string());
+  ASSERT_EQ(merge.code, 0) << merge.err;
+  EXPECT_TRUE(fs::exists(tmp.path() / "merged/model.safetensors"));
+  Result text_run = Vlaf("unlearn --model " + model.string() + " --splits " + splits.string() + " --out " +
+                         (tmp.path() / "ga").string() + " --config " + (tmp.path() / "short.yaml").string() +
+                         " --method ga --no-audit");
+  ASSERT_EQ(text_run.code, 0) << text_run.err;
+  EXPECT_NE(text_run.out.find("ga in 6 steps"), std::string::npos) << text_run.out;
+  Result no_merge = Vlaf("unlearn merge " + (tmp.path() / "ga").string() + " --out " + (tmp.path() / "m3").string());
+  EXPECT_EQ(no_merge.code, 1);
+  EXPECT_NE(no_merge.err.find("has no adapters"), std::string::npos) << no_merge.err;
+  EXPECT_FALSE(fs::exists(tmp.path() / "m3"));
+  Result missing = Vlaf("unlearn --model " + model.string() + " --out " + run.string());
+  EXPECT_EQ(missing.code, 2);
+  EXPECT_NE(missing.err.find("--splits"), std::string::npos) << missing.err;
+  Result bad_method = Vlaf("unlearn --model " + model.string() + " --splits " + splits.string() + " --out " +
+                           run.string() + " --method scrub");
+  EXPECT_EQ(bad_method.code, 1);
+  EXPECT_NE(bad_method.err.find("unknown method \"scrub\""), std::string::npos) << bad_method.err;
+  EXPECT_TRUE(fs::exists(run / "unlearn.json"));
 }
 
 }  // namespace
