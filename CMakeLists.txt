@@ -49,6 +49,7 @@ add_subdirectory(splits)
 add_subdirectory(policy)
 add_subdirectory(triage)
 add_subdirectory(unlearn)
+add_subdirectory(pipeline)
 add_subdirectory(cli)
 
 include(CTest)

@@ -151,6 +151,12 @@ int main(int argc, char** argv) {
       policy::TrainPolicy(t);
       retrain = t.out;
     }
+    json retrain_eval;
+    if (!retrain.empty()) {
+      spdlog::info("bench: evaluating the retrain reference once");
+      policy::Checkpoint r = policy::LoadCheckpoint(retrain);
+      retrain_eval = unlearn::EvaluateForAudit(r, sdir, *store, audit);
+    }
 
     std::map<std::string, std::vector<std::map<std::string, double>>> rows;
     std::map<std::string, std::vector<std::pair<double, double>>> forget_curves, retain_curves;
@@ -165,6 +171,7 @@ int main(int argc, char** argv) {
         o.retrain = retrain;
         o.audit_options = audit;
         o.base_eval = &base_eval;
+        if (!retrain.empty()) o.retrain_eval = &retrain_eval;
         spdlog::info("bench: {} seed {}", label, o.seed);
         rows[label].push_back(Row(unlearn::RunUnlearn(o)));
         if (s != 0) continue;
@@ -191,7 +198,8 @@ int main(int argc, char** argv) {
       result[label] = m;
     }
     const json summary = {{"methods", result}, {"seeds", seeds}, {"base", unlearn::AuditMetrics(base_eval, base_eval)},
-                          {"base_eval", base_eval}, {"retrain", retrain.string()}};
+                          {"base_eval", base_eval}, {"retrain", retrain.string()},
+                          {"retrain_metrics", retrain.empty() ? json() : unlearn::AuditMetrics(retrain_eval, base_eval)}};
     WriteFileAtomic(out / "bench_unlearn.json", summary.dump(2) + "\n");
     if (as_json) {
       std::cout << result.dump(2) << "\n";

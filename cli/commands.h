@@ -14,5 +14,6 @@ void AddSplitsCommands(CLI::App& app);
 void AddPolicyCommands(CLI::App& app);
 void AddTriageCommands(CLI::App& app);
 void AddUnlearnCommands(CLI::App& app);
+void AddRunCommands(CLI::App& app);
 
 }  // namespace vlaf::cli

@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
   vlaf::cli::AddPolicyCommands(app);
   vlaf::cli::AddTriageCommands(app);
   vlaf::cli::AddUnlearnCommands(app);
+  vlaf::cli::AddRunCommands(app);
 
   try {
     app.parse(argc, argv);

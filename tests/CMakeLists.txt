@@ -84,3 +84,7 @@ target_link_libraries(unlearn_test PRIVATE vlaf_unlearn GTest::gtest_main)
 target_compile_definitions(unlearn_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
 gtest_discover_tests(unlearn_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores)
+
+add_test(NAME pipeline_run_resume_report
+  COMMAND ${CMAKE_SOURCE_DIR}/tests/pipeline_test.sh $<TARGET_FILE:vlaf> ${CMAKE_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/pipeline_test)
+set_tests_properties(pipeline_run_resume_report PROPERTIES TIMEOUT 900)

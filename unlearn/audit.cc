@@ -12,8 +12,10 @@ namespace vlaf::unlearn {
 using nlohmann::json;
 
 json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& sdir, const store::Store& store,
-                      const AuditOptions& o) {
+                      const AuditOptions& o, const std::filesystem::path& traces_dir) {
   policy::EvalOptions e;
+  e.traces_dir = traces_dir;
+  e.traces = traces_dir.empty() ? 0 : o.traces;
   e.offline_splits = {"test"};
   e.closed_loop = o.closed_loop;
   e.max_episodes = o.max_episodes;
@@ -74,10 +76,11 @@ double MeanTokenKl(policy::Checkpoint& a, policy::Checkpoint& b, const store::St
 }
 
 json Audit(policy::Checkpoint& unlearned, const json& base_eval, policy::Checkpoint* retrain,
-           const splits::SplitsDir& sdir, const store::Store& store, const AuditOptions& o) {
+           const splits::SplitsDir& sdir, const store::Store& store, const AuditOptions& o,
+           const json* retrain_eval, const std::filesystem::path& traces_dir) {
   json out = json::object();
   spdlog::info("audit: the unlearned policy");
-  const json ev = EvaluateForAudit(unlearned, sdir, store, o);
+  const json ev = EvaluateForAudit(unlearned, sdir, store, o, traces_dir);
   out["unlearned"] = ev;
   out["base"] = base_eval;
   out["metrics"] = AuditMetrics(ev, base_eval);
@@ -89,8 +92,13 @@ json Audit(policy::Checkpoint& unlearned, const json& base_eval, policy::Checkpo
     return ids;
   };
   if (retrain) {
-    spdlog::info("audit: the retrain reference");
-    const json rev = EvaluateForAudit(*retrain, sdir, store, o);
+    json rev;
+    if (retrain_eval) {
+      rev = *retrain_eval;
+    } else {
+      spdlog::info("audit: the retrain reference");
+      rev = EvaluateForAudit(*retrain, sdir, store, o);
+    }
     const json rm = AuditMetrics(rev, base_eval);
     json diff = json::object();
     for (const auto& [k, v] : out["metrics"].items()) {

@@ -15,9 +15,10 @@
 namespace vlaf::unlearn {
 
 // What the audit needs of one model: `vlaf eval`'s JSON on the test split (offline per role,
-// and closed loop when options.closed_loop).
+// and closed loop when options.closed_loop). With `traces_dir`, the first options.traces
+// closed-loop episodes are traced there (JSON and PNG strips).
 nlohmann::json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& splits, const store::Store& store,
-                                const AuditOptions& options);
+                                const AuditOptions& options, const std::filesystem::path& traces_dir = {});
 
 // Audits `unlearned` against the base policy's EvaluateForAudit JSON `base_eval` and, when
 // `retrain` is non-null, the retrain reference. Returns
@@ -30,8 +31,11 @@ nlohmann::json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsD
 //    "unlearned": eval JSON, "base": base_eval}
 // FAD and RAD without a suffix are exact-match drops; "recovery" is the forget exact-match
 // accuracy regained by quantization (quantized minus unquantized).
+// `retrain_eval`, when non-null, is the retrain reference's EvaluateForAudit JSON (else it is
+// evaluated here). `traces_dir` as in EvaluateForAudit, for the unlearned policy.
 nlohmann::json Audit(policy::Checkpoint& unlearned, const nlohmann::json& base_eval, policy::Checkpoint* retrain,
-                     const splits::SplitsDir& splits, const store::Store& store, const AuditOptions& options);
+                     const splits::SplitsDir& splits, const store::Store& store, const AuditOptions& options,
+                     const nlohmann::json* retrain_eval = nullptr, const std::filesystem::path& traces_dir = {});
 
 // The paper's metrics from two EvaluateForAudit JSONs (the model's and the base's).
 nlohmann::json AuditMetrics(const nlohmann::json& eval, const nlohmann::json& base_eval);

@@ -104,9 +104,11 @@ json RunUnlearn(const UnlearnOptions& o) {
     } else {
       spdlog::info("audit: the base policy");
       policy::Checkpoint b = policy::LoadCheckpoint(o.model);
-      base_eval = EvaluateForAudit(b, sdir, *store, o.audit_options);
+      base_eval = EvaluateForAudit(b, sdir, *store, o.audit_options,
+                                   o.audit_options.traces > 0 ? out.path() / "traces/base" : fs::path());
     }
-    json audit = Audit(ck, base_eval, retrain.get(), sdir, *store, o.audit_options);
+    json audit = Audit(ck, base_eval, retrain.get(), sdir, *store, o.audit_options, o.retrain_eval,
+                       o.audit_options.traces > 0 ? out.path() / "traces/unlearned" : fs::path());
     audit["method"] = cfg.method;
     audit["cost"] = {{"seconds", edit_seconds}, {"steps", run.step}, {"stages", report["stages"]}};
     WriteFileAtomic(out.path() / "audit.json", audit.dump(2) + "\n");

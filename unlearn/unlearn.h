@@ -10,6 +10,7 @@
 //   adapters.safetensors   the LoRA adapters (VLA-Forget; peft key names), apart from the base
 //   model/                 the edited policy as a plain checkpoint (adapters merged)
 //   audit.json, audit.html the audit (see unlearn/audit.h for the fields)
+//   traces/base, traces/unlearned  closed-loop traces and PNG strips (AuditOptions::traces)
 //   retrain/               the retrain reference, when the run trained it
 // This header is torch-free.
 #pragma once
@@ -28,6 +29,7 @@ struct AuditOptions {
   int probes = 20;                 // contradiction probes
   std::vector<int> bits = {8, 4};  // quantization widths checked
   int batch_size = 128;
+  int traces = 0;                  // closed-loop episodes drawn as PNG strips, before and after
 };
 
 struct UnlearnOptions {
@@ -42,7 +44,8 @@ struct UnlearnOptions {
   bool train_retrain = false;    // train the reference into OUT/retrain (one base training)
   bool audit = true;
   AuditOptions audit_options;
-  const nlohmann::json* base_eval = nullptr;  // the base's audit evaluation, when already known
+  const nlohmann::json* base_eval = nullptr;     // the base's audit evaluation, when already known
+  const nlohmann::json* retrain_eval = nullptr;  // the retrain reference's, when already known
   int threads = 0;
 };
 

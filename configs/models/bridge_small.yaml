@@ -1,0 +1,26 @@
+# The small policy on the bridge camera (image_0): the OXE bridge shard has 25 episodes, so
+# more epochs.
+name: bridge_small
+camera: image_0
+image_size: 64
+patch_size: 16
+vision_width: 128
+vision_depth: 3
+vision_heads: 4
+vision_mlp: 256
+projector_layers: 2
+projector_hidden: 256
+width: 128
+depth: 3
+heads: 4
+mlp_hidden: 352
+max_instruction_tokens: 12
+instruction_vocab: 256
+proprio_dim: 7
+epochs: 20
+batch_size: 64
+lr: 1.0e-3
+schedule: cosine
+warmup_steps: 30
+augment: true
+label_sigma_bins: 4

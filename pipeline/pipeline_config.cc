@@ -1,0 +1,116 @@
+#include "pipeline/pipeline_config.h"
+
+#include <algorithm>
+#include <set>
+
+#include "ingest/ingest.h"
+#include "util/error.h"
+#include "util/yaml_field.h"
+
+namespace vlaf::pipeline {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+void CheckKeys(const YAML::Node& node, const std::set<std::string>& known, const std::string& origin) {
+  for (const auto& kv : node) {
+    const std::string key = kv.first.as<std::string>();
+    if (!known.count(key)) Fail("{}: unknown key \"{}\"", origin, key);
+  }
+}
+
+fs::path Resolve(const std::string& p) {
+  const fs::path path(p);
+  return path.is_absolute() ? path : ProjectRoot() / path;
+}
+
+}  // namespace
+
+fs::path ProjectRoot() { return ingest::DefaultConfigDir().parent_path(); }
+
+PipelineConfig LoadPipelineConfig(const fs::path& path) {
+  const std::string origin = path.string();
+  const YAML::Node y = LoadYamlFile(path);
+  if (!y.IsMap()) Fail("{}: expected a mapping", origin);
+  CheckKeys(y, {"name", "sources", "request", "model", "triage", "unlearn", "audit", "threads"}, origin);
+  PipelineConfig c;
+  c.file = path;
+  c.name = YamlRequired<std::string>(y, "name", origin);
+  c.threads = YamlOptional(y, "threads", 0, origin);
+  if (!y["sources"] || !y["sources"].IsSequence() || y["sources"].size() == 0) Fail("{}: \"sources\" must be a non-empty list", origin);
+  for (size_t i = 0; i < y["sources"].size(); ++i) {
+    const YAML::Node s = y["sources"][i];
+    const std::string at = fmt::format("{}: sources[{}]", origin, i);
+    if (!s.IsMap()) Fail("{}: expected a mapping", at);
+    Source src;
+    if (s["synth"]) {
+      CheckKeys(s, {"synth", "config", "episodes", "seed"}, at);
+      src.kind = "synth";
+      if (YamlRequired<std::string>(s, "synth", at) != "tabletop") Fail("{}: synth must be tabletop", at);
+      if (s["config"]) src.path = Resolve(YamlRequired<std::string>(s, "config", at));
+      src.episodes = YamlRequired<int>(s, "episodes", at);
+      src.seed = YamlOptional<uint64_t>(s, "seed", 0, at);
+      if (src.episodes < 10) Fail("{}: episodes must be at least 10", at);
+    } else if (s["rlds"]) {
+      CheckKeys(s, {"rlds"}, at);
+      src.kind = "rlds";
+      src.path = Resolve(YamlRequired<std::string>(s, "rlds", at));
+    } else if (s["lerobot"]) {
+      CheckKeys(s, {"lerobot", "name", "cameras", "instruction"}, at);
+      src.kind = "lerobot";
+      src.path = Resolve(YamlRequired<std::string>(s, "lerobot", at));
+      src.name = YamlOptional<std::string>(s, "name", "", at);
+      src.cameras = YamlOptional<std::vector<std::string>>(s, "cameras", {}, at);
+      src.instruction = YamlOptional<std::string>(s, "instruction", "", at);
+    } else {
+      Fail("{}: a source is one of synth, rlds, lerobot", at);
+    }
+    if (src.kind != "synth" && !fs::is_directory(src.path)) Fail("{}: {} is not a directory", at, src.path.string());
+    if (src.kind == "synth" && std::any_of(c.sources.begin(), c.sources.end(), [](const Source& o) { return o.kind == "synth"; })) {
+      Fail("{}: at most one synth source", at);
+    }
+    c.sources.push_back(src);
+  }
+  c.request = Resolve(YamlRequired<std::string>(y, "request", origin));
+  if (!fs::is_regular_file(c.request)) Fail("{}: request {} does not exist", origin, c.request.string());
+
+  const YAML::Node m = y["model"];
+  if (!m || !m.IsMap()) Fail("{}: missing required mapping \"model\"", origin);
+  CheckKeys(m, {"config", "epochs", "max_steps", "datasets"}, origin + ": model");
+  c.model_config = Resolve(YamlRequired<std::string>(m, "config", origin + ": model"));
+  c.epochs = YamlOptional(m, "epochs", 0, origin);
+  c.max_steps = YamlOptional(m, "max_steps", 0, origin);
+  c.train_datasets = YamlOptional<std::vector<std::string>>(m, "datasets", {}, origin);
+
+  if (const YAML::Node t = y["triage"]) {
+    CheckKeys(t, {"method", "use"}, origin + ": triage");
+    c.triage_method = YamlOptional<std::string>(t, "method", "gradient", origin);
+    c.unlearn_refined = YamlOptional(t, "use", false, origin);
+    if (c.triage_method != "gradient" && c.triage_method != "embedding") {
+      Fail("{}: triage method must be gradient or embedding", origin);
+    }
+  }
+  const YAML::Node u = y["unlearn"];
+  if (!u || !u.IsMap()) Fail("{}: missing required mapping \"unlearn\"", origin);
+  CheckKeys(u, {"methods", "retrain"}, origin + ": unlearn");
+  for (const std::string& m : YamlRequired<std::vector<std::string>>(u, "methods", origin + ": unlearn")) {
+    const bool file = m.size() > 5 && m.compare(m.size() - 5, 5, ".yaml") == 0;
+    const fs::path config = file ? Resolve(m) : ingest::DefaultConfigDir() / "unlearn" / (m + ".yaml");
+    if (!fs::is_regular_file(config)) Fail("{}: no unlearning config {}", origin, config.string());
+    c.methods.push_back({file ? config.stem().string() : m, config});
+  }
+  if (c.methods.empty()) Fail("{}: unlearn.methods is empty", origin);
+  c.retrain = YamlOptional(u, "retrain", false, origin);
+  if (const YAML::Node a = y["audit"]) {
+    CheckKeys(a, {"closed_loop", "max_episodes", "probes", "bits", "traces"}, origin + ": audit");
+    c.closed_loop = YamlOptional(a, "closed_loop", true, origin);
+    c.max_episodes = YamlOptional(a, "max_episodes", 0, origin);
+    c.probes = YamlOptional(a, "probes", 20, origin);
+    c.bits = YamlOptional<std::vector<int>>(a, "bits", {8, 4}, origin);
+    c.traces = YamlOptional(a, "traces", 2, origin);
+  }
+  return c;
+}
+
+}  // namespace vlaf::pipeline

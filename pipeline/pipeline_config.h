@@ -1,0 +1,58 @@
+// A pipeline file (configs/pipelines/NAME.yaml): the sources, the request, the base policy's
+// recipe, optional triage, the unlearning methods and the audit settings of one `vlaf run`.
+// Relative paths resolve against the project root (the directory holding configs/), so a
+// pipeline names configs/... and data/... as the README does.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace vlaf::pipeline {
+
+struct Source {
+  std::string kind;              // "synth" (the tabletop benchmark), "rlds" or "lerobot"
+  std::filesystem::path path;    // rlds / lerobot: the dataset directory; synth: its YAML (may be empty)
+  int episodes = 0;              // synth
+  uint64_t seed = 0;             // synth
+  std::string name;              // lerobot: the dataset's name in the store
+  std::vector<std::string> cameras;  // lerobot
+  std::string instruction;       // lerobot: an injected instruction
+};
+
+struct PipelineConfig {
+  std::string name;
+  std::filesystem::path file;      // where it was loaded from
+  std::vector<Source> sources;
+  std::filesystem::path request;
+  std::filesystem::path model_config;
+  int epochs = 0;                  // > 0 overrides the model config's
+  int max_steps = 0;
+  std::vector<std::string> train_datasets;
+  std::string triage_method;       // empty: no triage
+  bool unlearn_refined = false;    // unlearn the triage's refined splits instead of the request's
+  struct Method {
+    std::string name;             // the run's directory under unlearn/
+    std::filesystem::path config;
+  };
+  // "NAME" is configs/unlearn/NAME.yaml; a path ending in .yaml is that file, named by its stem.
+  std::vector<Method> methods;
+  bool retrain = false;
+  bool closed_loop = true;
+  int max_episodes = 0;
+  int probes = 20;
+  std::vector<int> bits = {8, 4};
+  int traces = 2;                  // closed-loop episode strips before and after, per method
+  int threads = 0;
+};
+
+// Throws Error naming the file on unknown keys, missing required keys or values out of range.
+PipelineConfig LoadPipelineConfig(const std::filesystem::path& path);
+
+// The project root relative paths resolve against.
+std::filesystem::path ProjectRoot();
+
+}  // namespace vlaf::pipeline

@@ -1,0 +1,287 @@
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <fstream>
+#include <functional>
+
+#include "index/index.h"
+#include "ingest/ingest.h"
+#include "pipeline/pipeline.h"
+#include "pipeline/pipeline_config.h"
+#include "pipeline/run_report.h"
+#include "pipeline/stage_record.h"
+#include "policy/checkpoint.h"
+#include "policy/config.h"
+#include "policy/policy.h"
+#include "sim/tabletop.h"
+#include "splits/request.h"
+#include "splits/splits.h"
+#include "store/store.h"
+#include "triage/triage.h"
+#include "unlearn/audit.h"
+#include "unlearn/unlearn.h"
+#include "unlearn/unlearn_config.h"
+#include "util/atomic_dir.h"
+#include "util/error.h"
+#include "util/file_writer.h"
+#include "util/json_field.h"
+
+namespace vlaf::pipeline {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// Runs stages in order, skipping the finished ones.
+class Runner {
+ public:
+  Runner(fs::path run, std::vector<std::string> force) : run_(std::move(run)), force_(std::move(force)) {}
+
+  // Runs `body` (which returns the stage's summary) unless the stage is finished with this
+  // fingerprint, was not forced and nothing before it ran. Returns the stage's fingerprint.
+  std::string Stage(const std::string& name, Fingerprint fp, const std::vector<std::string>& outputs,
+                    const std::function<json()>& body) {
+    fp.Add(name);
+    for (const std::string& f : fingerprints_) fp.Add(f);
+    const std::string hex = fp.Hex();
+    const bool forced = std::find(force_.begin(), force_.end(), name) != force_.end() ||
+                        (name.rfind("unlearn/", 0) == 0 &&
+                         std::find(force_.begin(), force_.end(), "unlearn") != force_.end());
+    StageRecord record;
+    if (!forced && !upstream_ran_ && IsFinished(run_, name, hex, &record)) {
+      spdlog::info("== {}: unchanged, skipped", name);
+      stages_.push_back({{"stage", name}, {"status", "skipped"}, {"seconds", record.seconds}});
+      return hex;
+    }
+    spdlog::info("== {}", name);
+    RemoveRecord(run_, name);
+    const auto start = std::chrono::steady_clock::now();
+    json summary;
+    try {
+      summary = body();
+    } catch (const Error& e) {
+      Fail("stage {}: {}", name, e.what());
+    }
+    record = {name, hex, outputs, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
+              summary};
+    WriteRecord(run_, record);
+    upstream_ran_ = true;
+    stages_.push_back({{"stage", name}, {"status", "ran"}, {"seconds", record.seconds}});
+    return hex;
+  }
+
+  // Later stages depend on `fingerprint` (a stage they read the outputs of).
+  void DependOn(const std::string& fingerprint) { fingerprints_.push_back(fingerprint); }
+  // Whether a stage ran in this invocation (so every later stage must run too).
+  bool upstream_ran() const { return upstream_ran_; }
+  void set_upstream_ran(bool ran) { upstream_ran_ = ran; }
+  const json& stages() const { return stages_; }
+
+ private:
+  fs::path run_;
+  std::vector<std::string> force_;
+  std::vector<std::string> fingerprints_;
+  bool upstream_ran_ = false;
+  json stages_ = json::array();
+};
+
+json Ingest(const PipelineConfig& c, const fs::path& run) {
+  std::vector<fs::path> dirs;
+  json sources = json::array();
+  for (const Source& s : c.sources) {
+    if (s.kind != "synth") continue;
+    sim::TabletopOptions opt = s.path.empty() ? sim::TabletopOptions{} : sim::LoadTabletopOptions(s.path);
+    opt.episodes = s.episodes;
+    opt.seed = s.seed;
+    sim::GenerateTabletop(run / "tabletop", opt);
+  }
+  store::StoreWriter writer(run / "store", nullptr);
+  for (const Source& s : c.sources) {
+    ingest::IngestSummary sum;
+    if (s.kind == "lerobot") {
+      ingest::LerobotOptions o;
+      o.dir = s.path;
+      o.name = s.name;
+      o.cameras = s.cameras;
+      o.instruction = s.instruction;
+      sum = ingest::IngestLerobot(o, &writer);
+    } else {
+      ingest::RldsOptions o;
+      o.dir = s.kind == "synth" ? run / "tabletop/tabletop/1.0.0" : s.path;
+      o.config_dir = ingest::DefaultConfigDir() / "datasets";
+      sum = ingest::IngestRlds(o, &writer);
+    }
+    spdlog::info("ingest: {}: {} episodes, {} frames", sum.dataset, sum.episodes, sum.frames);
+    sources.push_back({{"dataset", sum.dataset}, {"episodes", sum.episodes}, {"frames", sum.frames}});
+  }
+  writer.Commit();
+  return {{"datasets", sources}};
+}
+
+unlearn::AuditOptions AuditOf(const PipelineConfig& c) {
+  unlearn::AuditOptions a;
+  a.closed_loop = c.closed_loop;
+  a.max_episodes = c.max_episodes;
+  a.probes = c.probes;
+  a.bits = c.bits;
+  a.traces = c.traces;
+  return a;
+}
+
+json AuditJson(const unlearn::AuditOptions& a) {
+  return {{"closed_loop", a.closed_loop}, {"max_episodes", a.max_episodes}, {"probes", a.probes},
+          {"bits", a.bits}, {"traces", a.traces}};
+}
+
+}  // namespace
+
+json RunPipeline(const RunOptions& o) {
+  const PipelineConfig c = LoadPipelineConfig(o.pipeline);
+  const fs::path run = o.out.empty() ? fs::path("out") / c.name : o.out;
+  fs::create_directories(run);
+  WriteFileAtomic(run / "pipeline.yaml", [&] {
+    std::ifstream in(o.pipeline);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  }());
+  spdlog::info("run {} ({}) in {}", c.name, o.pipeline.string(), run.string());
+  Runner r(run, o.force);
+  policy::SetTorchThreads(c.threads);
+
+  Fingerprint ingest_fp;
+  for (const Source& s : c.sources) {
+    ingest_fp.Add(s.kind).Add(json{{"episodes", s.episodes}, {"seed", s.seed}, {"name", s.name},
+                                   {"cameras", s.cameras}, {"instruction", s.instruction}});
+    if (!s.path.empty()) ingest_fp.AddPath(s.path);
+  }
+  const bool synth = std::any_of(c.sources.begin(), c.sources.end(), [](const Source& s) { return s.kind == "synth"; });
+  std::vector<std::string> ingest_out = {"store"};
+  if (synth) ingest_out.push_back("tabletop");
+  r.DependOn(r.Stage("ingest", ingest_fp, ingest_out, [&] { return Ingest(c, run); }));
+
+  const fs::path store_dir = run / "store";
+  const std::string index_out = index::IndexDirFor(store_dir).filename().string();
+  r.DependOn(r.Stage("index", Fingerprint().Add(json(index::EmbedOptions{}.visual_dim)).Add(json(index::EmbedOptions{}.instruction_dim)),
+                     {index_out}, [&] {
+                       auto store = store::Store::Open(store_dir);
+                       index::EmbedStore(*store, index::IndexDirFor(store_dir), {});
+                       const auto built = index::BuildIndexes(index::IndexDirFor(store_dir), "");
+                       return json{{"indexes", built.size()}};
+                     }));
+
+  r.DependOn(r.Stage("splits", Fingerprint().AddPath(c.request), {"splits", "splits_report.html"}, [&] {
+    auto store = store::Store::Open(store_dir);
+    const splits::Request request = splits::LoadRequest(c.request);
+    splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), run / "splits");
+    splits::WriteReport(splits::SplitsDir::Open(run / "splits"), *store, run / "splits_report.html", {});
+    return splits::SplitStats(splits::SplitsDir::Open(run / "splits"), *store);
+  }));
+
+  const json model_cfg = policy::ToJson(policy::LoadPolicyConfig(c.model_config));
+  const json train_settings = {{"config", model_cfg}, {"epochs", c.epochs}, {"max_steps", c.max_steps},
+                               {"datasets", c.train_datasets}, {"threads", c.threads}};
+  const std::string train_fp = r.Stage("train", Fingerprint().Add(train_settings), {"model"}, [&] {
+    policy::TrainOptions t;
+    t.splits = run / "splits";
+    t.out = run / "model";
+    t.config = c.model_config;
+    t.epochs = c.epochs;
+    t.max_steps = c.max_steps;
+    t.datasets = c.train_datasets;
+    t.threads = c.threads;
+    return policy::TrainPolicy(t);
+  });
+  r.DependOn(train_fp);
+
+  fs::path splits_used = run / "splits";
+  if (!c.triage_method.empty()) {
+    const std::string triage_fp =
+        r.Stage("triage", Fingerprint().Add(c.triage_method).AddPath(c.request), {"triage"}, [&] {
+          triage::TriageOptions t;
+          t.model = run / "model";
+          t.splits = run / "splits";
+          t.request = c.request;
+          t.out = run / "triage";
+          t.method = c.triage_method;
+          json s = triage::RunTriage(t);
+          s.erase("episodes");
+          return s;
+        });
+    if (c.unlearn_refined) {
+      r.DependOn(triage_fp);
+      splits_used = run / "triage/splits";
+    }
+  }
+
+  fs::path retrain_dir;
+  if (c.retrain) {
+    r.DependOn(r.Stage("retrain", Fingerprint().Add(splits_used.string()), {"retrain"}, [&] {
+      policy::TrainOptions t;
+      t.splits = splits_used;
+      t.out = run / "retrain";
+      t.config = run / "model/config.yaml";
+      t.tokenizer = run / "model/tokenizer.model";
+      t.exclude_forget = true;
+      t.threads = c.threads;
+      return policy::TrainPolicy(t);
+    }));
+    retrain_dir = run / "retrain";
+  }
+
+  const unlearn::AuditOptions audit = AuditOf(c);
+  r.DependOn(r.Stage("base_eval", Fingerprint().Add(AuditJson(audit)).Add(splits_used.string()), {"base_eval"}, [&] {
+    const splits::SplitsDir sdir = splits::SplitsDir::Open(splits_used);
+    auto store = sdir.OpenStore();
+    policy::Checkpoint base = policy::LoadCheckpoint(run / "model");
+    AtomicDir out(run / "base_eval");
+    const json ev = unlearn::EvaluateForAudit(base, sdir, *store, audit, audit.traces > 0 ? out.path() / "traces" : fs::path());
+    WriteFileAtomic(out.path() / "eval.json", ev.dump(2) + "\n");
+    if (!retrain_dir.empty()) {
+      policy::Checkpoint reference = policy::LoadCheckpoint(retrain_dir);
+      WriteFileAtomic(out.path() / "retrain_eval.json", unlearn::EvaluateForAudit(reference, sdir, *store, audit).dump(2) + "\n");
+    }
+    out.Commit();
+    return unlearn::AuditMetrics(ev, ev);
+  }));
+  const json base_eval = ReadJsonFile(run / "base_eval/eval.json");
+  const json retrain_eval = retrain_dir.empty() ? json() : ReadJsonFile(run / "base_eval/retrain_eval.json");
+
+  // The methods are independent of each other: each depends on the stages before them only.
+  json methods = json::object();
+  const bool ran_before = r.upstream_ran();
+  bool any_ran = ran_before;
+  std::vector<std::string> method_fps;
+  for (const PipelineConfig::Method& method : c.methods) {
+    const std::string& m = method.name;
+    const fs::path& config = method.config;
+    const json resolved = unlearn::ToJson(unlearn::LoadUnlearnConfig(config));
+    const std::string name = "unlearn/" + m;
+    r.set_upstream_ran(ran_before);
+    method_fps.push_back(r.Stage(name, Fingerprint().Add(resolved).Add(retrain_dir.string()), {name}, [&] {
+      unlearn::UnlearnOptions u;
+      u.model = run / "model";
+      u.splits = splits_used;
+      u.config = config;
+      u.out = run / name;
+      u.retrain = retrain_dir;
+      u.audit_options = audit;
+      u.base_eval = &base_eval;
+      if (!retrain_dir.empty()) u.retrain_eval = &retrain_eval;
+      u.threads = c.threads;
+      const json s = unlearn::RunUnlearn(u);
+      return json{{"metrics", s["metrics"]}, {"steps", s["steps"]}, {"seconds", s["seconds"]}};
+    }));
+    any_ran = any_ran || r.upstream_ran();
+    methods[m] = ReadJsonFile(run / name / "audit.json")["metrics"];
+  }
+  r.set_upstream_ran(any_ran);
+  for (const std::string& fp : method_fps) r.DependOn(fp);
+  r.Stage("report", Fingerprint(), {"report.html"}, [&] {
+    WriteRunReport(run, c);
+    return json::object();
+  });
+  return {{"run", run.string()}, {"report", (run / "report.html").string()}, {"stages", r.stages()},
+          {"methods", methods}, {"base", unlearn::AuditMetrics(base_eval, base_eval)}};
+}
+
+}  // namespace vlaf::pipeline
