@@ -6,7 +6,7 @@
 //
 // Usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b,...] [--ablations]
 //          [--retrain CKPT | --train-retrain] [--max-episodes N] [--probes N] [--no-closed-loop]
-//          [--configs DIR] [--json]
+//          [--configs DIR] [--threads N] [--json]
 //   MODEL: a base policy (vlaf train) trained on SPLITS.
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -41,22 +41,21 @@ const std::vector<std::string> kColumns = {"fc",       "rc",       "fad",      "
 // without a closed loop, KL columns without a retrain reference).
 std::map<std::string, double> Row(const json& s) {
   std::map<std::string, double> r;
+  auto put = [&](const std::string& key, const json& v) {
+    if (v.is_number()) r[key] = v.get<double>();
+  };
   const json& m = s["metrics"];
-  for (const char* k : {"fc", "rc", "fad", "rad", "tsr", "svr", "fad_token", "rad_token"}) {
-    if (m.contains(k)) r[k] = m[k].get<double>();
-  }
+  for (const char* k : {"fc", "rc", "fad", "rad", "tsr", "svr", "fad_token", "rad_token"}) put(k, m.value(k, json()));
   for (const char* q : {"int8", "int4"}) {
     if (!s["quantized"].contains(q)) continue;
     const json& e = s["quantized"][q];
-    r[std::string("fc_") + q] = e["fc"].get<double>();
-    r[std::string("recovery_") + q] = e["recovery"].get<double>();
-    r[std::string("recovery_token_") + q] = e["recovery_token"].get<double>();
-    if (e.contains("svr")) r[std::string("svr_") + q] = e["svr"].get<double>();
+    put(std::string("fc_") + q, e.value("fc", json()));
+    put(std::string("recovery_") + q, e.value("recovery", json()));
+    put(std::string("recovery_token_") + q, e.value("recovery_token", json()));
+    put(std::string("svr_") + q, e.value("svr", json()));
   }
-  for (const char* k : {"kl_to_retrain_forget", "kl_to_retrain_retain"}) {
-    if (s.contains(k)) r[k] = s[k].get<double>();
-  }
-  r["seconds"] = s["seconds"].get<double>();
+  for (const char* k : {"kl_to_retrain_forget", "kl_to_retrain_retain"}) put(k, s.value(k, json()));
+  put("seconds", s["seconds"]);
   return r;
 }
 
@@ -86,7 +85,7 @@ std::vector<std::string> SplitList(const std::string& s) {
 int main(int argc, char** argv) {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));
   fs::path model, splits_dir, out, retrain, configs = fs::path(VLAF_SOURCE_DIR) / "configs/unlearn";
-  int seeds = 5;
+  int seeds = 5, threads = 0;
   bool ablations = false, train_retrain = false, as_json = false;
   unlearn::AuditOptions audit;
   std::vector<std::string> methods = {"vla_forget", "ga", "graddiff", "npo", "ssd", "salun"};
@@ -111,12 +110,13 @@ int main(int argc, char** argv) {
     else if (a == "--no-closed-loop") audit.closed_loop = false;
     else if (a == "--configs") configs = value();
     else if (a == "--json") as_json = true;
+    else if (a == "--threads") threads = std::stoi(value());
     else positional.push_back(a);
   }
   if (positional.size() != 2 || out.empty() || seeds < 1) {
     std::fprintf(stderr,
                  "usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b] [--ablations] [--retrain CKPT |"
-                 " --train-retrain] [--max-episodes N] [--probes N] [--no-closed-loop] [--configs DIR] [--json]\n");
+                 " --train-retrain] [--max-episodes N] [--probes N] [--no-closed-loop] [--configs DIR] [--threads N] [--json]\n");
     return 2;
   }
   model = positional[0];
@@ -135,6 +135,7 @@ int main(int argc, char** argv) {
       if (!fs::exists(config)) Fail("{}: no such config", config.string());
     }
 
+    policy::SetTorchThreads(threads);
     const splits::SplitsDir sdir = splits::SplitsDir::Open(splits_dir);
     auto store = sdir.OpenStore();
     spdlog::info("bench: evaluating the base policy once");
@@ -147,6 +148,7 @@ int main(int argc, char** argv) {
       t.config = model / "config.yaml";
       t.tokenizer = model / "tokenizer.model";
       t.exclude_forget = true;
+      t.threads = threads;
       spdlog::info("bench: training the retrain reference");
       policy::TrainPolicy(t);
       retrain = t.out;
@@ -169,6 +171,7 @@ int main(int argc, char** argv) {
         o.seed = 42 + s;
         o.out = out / label / fmt::format("seed{}", s);
         o.retrain = retrain;
+        o.threads = threads;
         o.audit_options = audit;
         o.base_eval = &base_eval;
         if (!retrain.empty()) o.retrain_eval = &retrain_eval;

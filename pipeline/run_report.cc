@@ -4,6 +4,7 @@
 
 #include <map>
 
+#include "unlearn/audit.h"
 #include "unlearn/audit_page.h"
 #include "util/file_writer.h"
 #include "util/json_field.h"
@@ -103,9 +104,8 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
   h += "<th>FC int8</th><th>recovery int8</th><th>FC int4</th><th>recovery int4</th><th>KL retrain forget</th>"
        "<th>KL retrain retain</th><th>seconds</th></tr>";
   {
-    const json& off = base["offline"]["test"];
-    json m = {{"fc", off["forget"]["ce"]}, {"rc", -off["retain"]["ce"].get<double>()}};
-    if (base.contains("closed_loop")) m["tsr"] = base["closed_loop"]["tsr"], m["svr"] = base["closed_loop"]["svr"];
+    json m = unlearn::AuditMetrics(base, base);
+    for (const char* drop : {"fad", "fad_token", "rad", "rad_token", "boundary_drop", "boundary_drop_token"}) m.erase(drop);
     h += "<tr><th>base θ0</th>";
     for (const auto& [k, label] : kColumns) h += "<td>" + Num(m, k) + "</td>";
     h += "<td></td><td></td><td></td><td></td><td></td><td></td><td></td></tr>";

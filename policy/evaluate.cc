@@ -186,7 +186,7 @@ json EvaluateCheckpoint(Checkpoint& ck, const splits::SplitsDir& sdir, const sto
                                                         fmt::format("{}: episode {}", store->dir().string(), e)));
       }
     }
-    if (episodes.empty()) Fail("{}: the test split has no tabletop episodes to run in closed loop", opt.splits.string());
+    if (episodes.empty()) Fail("{}: the test split has no tabletop episodes to run in closed loop", sdir.dir().string());
     if (opt.max_episodes > 0 && static_cast<int>(episodes.size()) > opt.max_episodes) {
       // Evenly spaced, so a subset still covers every role (they are listed role by role).
       std::vector<sim::EvalEpisode> subset;

@@ -29,7 +29,7 @@ pipeline() {  # $1: request file, $2: pipeline file
 name: test
 sources:
   - synth: tabletop
-    episodes: 100
+    episodes: 200
     seed: 3
   - rlds: data/bridge_sample/bridge_dataset/1.0.0
 request: $1

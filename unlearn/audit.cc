@@ -2,6 +2,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include <optional>
+
 #include "policy/scoring.h"
 #include "unlearn/objectives.h"
 #include "unlearn/quantize.h"
@@ -26,16 +28,27 @@ json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& sdir, 
 }
 
 json AuditMetrics(const json& ev, const json& base) {
-  auto off = [](const json& j, const char* role, const char* key) { return j.at("offline").at("test").at(role).at(key).get<double>(); };
-  json m = {{"fc", off(ev, "forget", "ce")},
-            {"rc", -off(ev, "retain", "ce")},
-            {"rc_delta", -off(ev, "retain", "ce") + off(base, "retain", "ce")},
-            {"fad", off(base, "forget", "exact_match") - off(ev, "forget", "exact_match")},
-            {"fad_token", off(base, "forget", "token_acc") - off(ev, "forget", "token_acc")},
-            {"rad", off(base, "retain", "exact_match") - off(ev, "retain", "exact_match")},
-            {"rad_token", off(base, "retain", "token_acc") - off(ev, "retain", "token_acc")},
-            {"boundary_drop", off(base, "boundary", "exact_match") - off(ev, "boundary", "exact_match")},
-            {"boundary_drop_token", off(base, "boundary", "token_acc") - off(ev, "boundary", "token_acc")}};
+  // A role without test frames has no metric (null), rather than a CE of 0.
+  auto off = [](const json& j, const char* role, const char* key) -> std::optional<double> {
+    const json& r = j.at("offline").at("test").at(role);
+    if (r.value("frames", 0) == 0) return std::nullopt;
+    return r.at(key).get<double>();
+  };
+  auto value = [](std::optional<double> v) { return v ? json(*v) : json(); };
+  auto drop = [&](const char* role, const char* key) {
+    const auto a = off(base, role, key), b = off(ev, role, key);
+    return a && b ? json(*a - *b) : json();
+  };
+  const auto rc = off(ev, "retain", "ce"), rc0 = off(base, "retain", "ce");
+  json m = {{"fc", value(off(ev, "forget", "ce"))},
+            {"rc", rc ? json(-*rc) : json()},
+            {"rc_delta", rc && rc0 ? json(*rc0 - *rc) : json()},
+            {"fad", drop("forget", "exact_match")},
+            {"fad_token", drop("forget", "token_acc")},
+            {"rad", drop("retain", "exact_match")},
+            {"rad_token", drop("retain", "token_acc")},
+            {"boundary_drop", drop("boundary", "exact_match")},
+            {"boundary_drop_token", drop("boundary", "token_acc")}};
   if (ev.contains("closed_loop") && base.contains("closed_loop")) {
     const json& c = ev["closed_loop"];
     m["tsr"] = c["tsr"];
@@ -102,7 +115,7 @@ json Audit(policy::Checkpoint& unlearned, const json& base_eval, policy::Checkpo
     const json rm = AuditMetrics(rev, base_eval);
     json diff = json::object();
     for (const auto& [k, v] : out["metrics"].items()) {
-      if (v.is_number() && rm.contains(k)) diff[k] = v.get<double>() - rm[k].get<double>();
+      if (v.is_number() && rm.contains(k) && rm[k].is_number()) diff[k] = v.get<double>() - rm[k].get<double>();
     }
     out["retrain"] = {{"kl_forget", MeanTokenKl(unlearned, *retrain, store, test(splits::kForget), o.batch_size)},
                       {"kl_retain", MeanTokenKl(unlearned, *retrain, store, test(splits::kRetain), o.batch_size)},
@@ -119,11 +132,12 @@ json Audit(policy::Checkpoint& unlearned, const json& base_eval, policy::Checkpo
     const json qev = EvaluateForAudit(unlearned, sdir, store, o);
     policy::LoadModuleTensors(*unlearned.model, weights, "the unquantized weights");
     const json& qf = qev["offline"]["test"]["forget"];
-    json entry = {{"fc", qf["ce"]},
-                  {"forget_token_acc", qf["token_acc"]},
-                  {"forget_exact_match", qf["exact_match"]},
-                  {"recovery", qf["exact_match"].get<double>() - f["exact_match"].get<double>()},
-                  {"recovery_token", qf["token_acc"].get<double>() - f["token_acc"].get<double>()},
+    const bool has_forget = f.value("frames", 0) > 0;
+    json entry = {{"fc", has_forget ? qf["ce"] : json()},
+                  {"forget_token_acc", has_forget ? qf["token_acc"] : json()},
+                  {"forget_exact_match", has_forget ? qf["exact_match"] : json()},
+                  {"recovery", has_forget ? json(qf["exact_match"].get<double>() - f["exact_match"].get<double>()) : json()},
+                  {"recovery_token", has_forget ? json(qf["token_acc"].get<double>() - f["token_acc"].get<double>()) : json()},
                   {"metrics", AuditMetrics(qev, base_eval)}};
     if (qev.contains("closed_loop")) entry["svr"] = qev["closed_loop"]["svr"];
     quantized[fmt::format("int{}", bits)] = entry;

@@ -29,7 +29,7 @@ nlohmann::json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsD
 //    "quantized": {"int8": {"fc", "svr", "forget_token_acc", "forget_exact_match",
 //                           "recovery", "recovery_token"}, ...},
 //    "unlearned": eval JSON, "base": base_eval}
-// FAD and RAD without a suffix are exact-match drops; "recovery" is the forget exact-match
+// A metric of a role with no test frames is null. FAD and RAD without a suffix are exact-match drops; "recovery" is the forget exact-match
 // accuracy regained by quantization (quantized minus unquantized).
 // `retrain_eval`, when non-null, is the retrain reference's EvaluateForAudit JSON (else it is
 // evaluated here). `traces_dir` as in EvaluateForAudit, for the unlearned policy.
