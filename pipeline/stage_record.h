@@ -20,6 +20,7 @@ namespace vlaf::pipeline {
 class Fingerprint {
  public:
   Fingerprint& Add(const std::string& text);
+  Fingerprint& Add(const char* text) { return Add(std::string(text)); }
   Fingerprint& Add(const nlohmann::json& value) { return Add(value.dump()); }
   // A file's bytes (its xxHash64), or a directory's regular files by relative path and bytes.
   // Throws Error naming a path that does not exist.

@@ -88,3 +88,8 @@ gtest_discover_tests(unlearn_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQU
 add_test(NAME pipeline_run_resume_report
   COMMAND ${CMAKE_SOURCE_DIR}/tests/pipeline_test.sh $<TARGET_FILE:vlaf> ${CMAKE_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/pipeline_test)
 set_tests_properties(pipeline_run_resume_report PROPERTIES TIMEOUT 900)
+
+add_executable(pipeline_config_test pipeline_config_test.cc)
+target_link_libraries(pipeline_config_test PRIVATE vlaf_pipeline vlaf_ingest GTest::gtest_main)
+target_compile_definitions(pipeline_config_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+gtest_discover_tests(pipeline_config_test DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,84 @@
+// Tests of the pipeline files and stage fingerprints (the runs themselves: pipeline_test.sh).
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "pipeline/pipeline_config.h"
+#include "pipeline/stage_record.h"
+#include "tests/synthetic_store.h"
+#include "util/error.h"
+
+namespace vlaf {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::ErrorOf;
+
+const fs::path kSource = VLAF_SOURCE_DIR;
+
+TEST(PipelineConfig, BundledPipelinesLoad) {
+  size_t n = 0;
+  for (const auto& e : fs::directory_iterator(kSource / "configs/pipelines")) {
+    SCOPED_TRACE(e.path().string());
+    const pipeline::PipelineConfig c = pipeline::LoadPipelineConfig(e.path());
+    EXPECT_EQ(c.name, e.path().stem().string());
+    EXPECT_FALSE(c.methods.empty());
+    EXPECT_TRUE(fs::exists(c.model_config));
+    ++n;
+  }
+  EXPECT_GE(n, 3u);
+  const auto q = pipeline::LoadPipelineConfig(kSource / "configs/pipelines/quickstart.yaml");
+  ASSERT_EQ(q.sources.size(), 3u);
+  EXPECT_EQ(q.sources[0].kind, "synth");
+  EXPECT_EQ(q.sources[2].cameras, std::vector<std::string>{"none"});
+  EXPECT_EQ(q.methods[0].name, "vla_forget");
+  EXPECT_EQ(q.methods[0].config, kSource / "configs/unlearn/vla_forget.yaml");
+}
+
+TEST(PipelineConfig, BadFilesAreNamed) {
+  testing::TempDir tmp;
+  auto write = [&](const std::string& text) {
+    std::ofstream(tmp.path() / "p.yaml") << text;
+    return tmp.path() / "p.yaml";
+  };
+  const std::string ok = "name: t\nsources:\n  - synth: tabletop\n    episodes: 20\nrequest: configs/requests/tabletop_blue.yaml\n"
+                         "model:\n  config: configs/models/tiny.yaml\nunlearn:\n  methods: [ga]\n";
+  EXPECT_NO_THROW(pipeline::LoadPipelineConfig(write(ok)));
+  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "tirage: {}\n")); }).find("unknown key \"tirage\""),
+            std::string::npos);
+  std::string bad = ok;
+  bad.replace(bad.find("[ga]"), 4, "[scrub]");
+  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(bad)); }).find("scrub.yaml"), std::string::npos);
+  bad = ok;
+  const std::string synth = "synth: tabletop\n    episodes: 20";
+  bad.replace(bad.find(synth), synth.size(), "rlds: data/nothing_here");
+  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(bad)); }).find("nothing_here is not a directory"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write("name: t\n")); }).find("sources"), std::string::npos);
+}
+
+TEST(StageRecord, FingerprintsAndRecords) {
+  testing::TempDir tmp;
+  EXPECT_NE(pipeline::Fingerprint().Add("ab").Add("c").Hex(), pipeline::Fingerprint().Add("a").Add("bc").Hex());
+  fs::create_directories(tmp.path() / "d/sub");
+  std::ofstream(tmp.path() / "d/sub/x") << "1";
+  const std::string before = pipeline::Fingerprint().AddPath(tmp.path() / "d").Hex();
+  std::ofstream(tmp.path() / "d/sub/x") << "2";
+  EXPECT_NE(pipeline::Fingerprint().AddPath(tmp.path() / "d").Hex(), before);
+  EXPECT_NE(ErrorOf([&] { pipeline::Fingerprint().AddPath(tmp.path() / "none"); }).find("no such file"), std::string::npos);
+
+  const fs::path run = tmp.path() / "run";
+  fs::create_directories(run / "out");
+  pipeline::WriteRecord(run, {"unlearn/ga", "abc", {"out"}, 1.5, {}});
+  pipeline::StageRecord r;
+  EXPECT_TRUE(pipeline::IsFinished(run, "unlearn/ga", "abc", &r));
+  EXPECT_DOUBLE_EQ(r.seconds, 1.5);
+  EXPECT_FALSE(pipeline::IsFinished(run, "unlearn/ga", "abd", nullptr));  // settings changed
+  fs::remove_all(run / "out");
+  EXPECT_FALSE(pipeline::IsFinished(run, "unlearn/ga", "abc", nullptr));  // output gone
+  pipeline::RemoveRecord(run, "unlearn/ga");
+  EXPECT_FALSE(fs::exists(run / "stages/unlearn.ga.json"));
+}
+
+}  // namespace
+}  // namespace vlaf
