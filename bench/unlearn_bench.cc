@@ -142,16 +142,9 @@ int main(int argc, char** argv) {
     policy::Checkpoint base = policy::LoadCheckpoint(model);
     const json base_eval = unlearn::EvaluateForAudit(base, sdir, *store, audit);
     if (train_retrain) {
-      policy::TrainOptions t;
-      t.splits = splits_dir;
-      t.out = out / "retrain";
-      t.config = model / "config.yaml";
-      t.tokenizer = model / "tokenizer.model";
-      t.exclude_forget = true;
-      t.threads = threads;
       spdlog::info("bench: training the retrain reference");
-      policy::TrainPolicy(t);
-      retrain = t.out;
+      retrain = out / "retrain";
+      unlearn::TrainRetrain(model, splits_dir, retrain, threads);
     }
     json retrain_eval;
     if (!retrain.empty()) {

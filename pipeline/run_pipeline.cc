@@ -216,14 +216,7 @@ json RunPipeline(const RunOptions& o) {
   fs::path retrain_dir;
   if (c.retrain) {
     r.DependOn(r.Stage("retrain", Fingerprint().Add(splits_used.string()), {"retrain"}, [&] {
-      policy::TrainOptions t;
-      t.splits = splits_used;
-      t.out = run / "retrain";
-      t.config = run / "model/config.yaml";
-      t.tokenizer = run / "model/tokenizer.model";
-      t.exclude_forget = true;
-      t.threads = c.threads;
-      return policy::TrainPolicy(t);
+      return unlearn::TrainRetrain(run / "model", splits_used, run / "retrain", c.threads);
     }));
     retrain_dir = run / "retrain";
   }

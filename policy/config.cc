@@ -74,18 +74,8 @@ void Check(const PolicyConfig& c, const std::string& origin) {
 }  // namespace
 
 PolicyConfig LoadPolicyConfig(const std::filesystem::path& path) {
-  const YAML::Node y = LoadYamlFile(path);
-  if (!y.IsMap()) Fail("{}: expected a mapping", path.string());
   PolicyConfig c;
-  std::set<std::string> known;
-  Fields(c, [&](const char* key, auto& field) {
-    known.insert(key);
-    field = YamlOptional(y, key, field, path.string());
-  });
-  for (const auto& kv : y) {
-    const std::string key = kv.first.as<std::string>();
-    if (!known.count(key)) Fail("{}: unknown key \"{}\"", path.string(), key);
-  }
+  ReadYamlFields(LoadYamlFile(path), path.string(), [&](auto&& visit) { Fields(c, visit); });
   Check(c, path.string());
   return c;
 }

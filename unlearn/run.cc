@@ -51,17 +51,9 @@ json RunUnlearn(const UnlearnOptions& o) {
   std::unique_ptr<policy::Checkpoint> retrain;
   fs::path retrain_dir = o.retrain;
   if (o.train_retrain) {
-    policy::TrainOptions t;
-    t.store = o.store;
-    t.splits = o.splits;
-    t.out = out.path() / "retrain";
-    t.config = o.model / "config.yaml";
-    t.tokenizer = o.model / "tokenizer.model";
-    t.exclude_forget = true;
-    t.threads = cfg.threads;
     spdlog::info("unlearn: training the retrain reference (the base recipe without the forget set)");
-    policy::TrainPolicy(t);
-    retrain_dir = t.out;
+    TrainRetrain(o.model, o.splits, out.path() / "retrain", cfg.threads);
+    retrain_dir = out.path() / "retrain";
   }
   if (!retrain_dir.empty()) retrain = std::make_unique<policy::Checkpoint>(policy::LoadCheckpoint(retrain_dir));
 
@@ -125,6 +117,17 @@ json RunUnlearn(const UnlearnOptions& o) {
   out.Commit();
   summary["run"] = o.out.string();
   return summary;
+}
+
+json TrainRetrain(const fs::path& model, const fs::path& splits, const fs::path& out, int threads) {
+  policy::TrainOptions t;
+  t.splits = splits;
+  t.out = out;
+  t.config = model / "config.yaml";
+  t.tokenizer = model / "tokenizer.model";
+  t.exclude_forget = true;
+  t.threads = threads;
+  return policy::TrainPolicy(t);
 }
 
 void MergeRun(const fs::path& run, const fs::path& out) {

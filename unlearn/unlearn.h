@@ -55,6 +55,12 @@ struct UnlearnOptions {
 // datasets, a retrain reference with another vocabulary), leaving what was at OUT.
 nlohmann::json RunUnlearn(const UnlearnOptions& options);
 
+// Trains the retrain-from-scratch reference into `out`: the base's recipe (MODEL/config.yaml,
+// its tokenizer, the same action statistics) on the train split without its forget episodes,
+// validated without them too. Returns the training summary (policy::TrainPolicy's).
+nlohmann::json TrainRetrain(const std::filesystem::path& model, const std::filesystem::path& splits,
+                            const std::filesystem::path& out, int threads = 0);
+
 // The base checkpoint plus a VLA-Forget run's adapters, merged, written as the checkpoint
 // directory `out` (atomically). Throws Error when the run has no adapters.
 void MergeRun(const std::filesystem::path& run, const std::filesystem::path& out);

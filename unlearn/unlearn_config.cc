@@ -101,17 +101,10 @@ void Apply(UnlearnConfig& c, const std::filesystem::path& path, std::set<std::fi
   const auto canonical = std::filesystem::weakly_canonical(path);
   if (!chain.insert(canonical).second) Fail("{}: inherits from itself", path.string());
   const YAML::Node y = LoadYamlFile(path);
-  if (!y.IsMap()) Fail("{}: expected a mapping", path.string());
-  if (y["inherit"]) Apply(c, path.parent_path() / YamlRequired<std::string>(y, "inherit", path.string()), chain);
-  std::set<std::string> known = {"inherit"};
-  Fields(c, [&](const char* key, auto& field) {
-    known.insert(key);
-    field = YamlOptional(y, key, field, path.string());
-  });
-  for (const auto& kv : y) {
-    const std::string key = kv.first.as<std::string>();
-    if (!known.count(key)) Fail("{}: unknown key \"{}\"", path.string(), key);
+  if (y.IsMap() && y["inherit"]) {
+    Apply(c, path.parent_path() / YamlRequired<std::string>(y, "inherit", path.string()), chain);
   }
+  ReadYamlFields(y, path.string(), [&](auto&& visit) { Fields(c, visit); }, {"inherit"});
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <filesystem>
+#include <set>
 #include <string>
 
 #include "util/error.h"
@@ -35,6 +36,24 @@ template <typename T>
 T YamlOptional(const YAML::Node& node, const char* key, T fallback, const std::string& origin) {
   if (!node[key]) return fallback;
   return YamlRequired<T>(node, key, origin);
+}
+
+// Reads a config struct from the mapping `y`: `fields(visit)` calls visit(key, field) for each
+// field, and each key present overwrites its field (absent keys keep their value). A key that
+// is neither a field nor in `also_known` is an error naming `origin`.
+template <typename Fields>
+void ReadYamlFields(const YAML::Node& y, const std::string& origin, Fields&& fields,
+                    const std::set<std::string>& also_known = {}) {
+  if (!y.IsMap()) Fail("{}: expected a mapping", origin);
+  std::set<std::string> known = also_known;
+  fields([&](const char* key, auto& field) {
+    known.insert(key);
+    field = YamlOptional(y, key, field, origin);
+  });
+  for (const auto& kv : y) {
+    const std::string key = kv.first.as<std::string>();
+    if (!known.count(key)) Fail("{}: unknown key \"{}\"", origin, key);
+  }
 }
 
 }  // namespace vlaf
