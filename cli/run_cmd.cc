@@ -42,6 +42,7 @@ void AddRunCommands(CLI::App& app) {
                  Num(m, "rad_token"), Num(m, "tsr"), Num(m, "svr"));
     };
     nlohmann::json base = s["base"];
+    for (const char* drop : {"fad", "fad_token", "rad", "rad_token"}) base.erase(drop);
     if (!s["methods"].empty()) {
       const auto& first = s["methods"].begin().value();
       if (first.contains("tsr_base")) base["tsr"] = first["tsr_base"], base["svr"] = first["svr_base"];

@@ -11,3 +11,4 @@ unlearn:
 audit:
   closed_loop: false
   traces: 0
+threads: 1
