@@ -87,7 +87,6 @@ class Runner {
 };
 
 json Ingest(const PipelineConfig& c, const fs::path& run) {
-  std::vector<fs::path> dirs;
   json sources = json::array();
   for (const Source& s : c.sources) {
     if (s.kind != "synth") continue;
