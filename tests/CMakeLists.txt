@@ -59,35 +59,37 @@ gtest_discover_tests(splits_test DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES_REQUIR
 target_compile_definitions(cli_test PRIVATE VLAF_BIN="$<TARGET_FILE:vlaf>"
   VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}" VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
 add_dependencies(cli_test vlaf)
-gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES_REQUIRED splits_stores)
+gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES_REQUIRED splits_stores RESOURCE_LOCK torch)
 add_test(NAME splits_report_in_chromium
   COMMAND ${CMAKE_SOURCE_DIR}/tests/report_browser_test.sh $<TARGET_FILE:vlaf> ${SPLITS_FIXTURE}/store
           ${CMAKE_SOURCE_DIR}/configs/requests ${CMAKE_CURRENT_BINARY_DIR}/report_browser)
 set_tests_properties(splits_report_in_chromium PROPERTIES FIXTURES_REQUIRED splits_stores)
 
-# LibTorch processes start slowly: one binary, few cases.
+# LibTorch processes start slowly: one binary, few cases. Tests that run LibTorch share the
+# RESOURCE_LOCK "torch": two 2-thread OpenMP processes on 2 cores spin-wait each other to a
+# crawl (a 20 s test took minutes under ctest -j2).
 add_executable(policy_test policy_test.cc)
 target_link_libraries(policy_test PRIVATE vlaf_policy GTest::gtest_main)
 target_compile_definitions(policy_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
-gtest_discover_tests(policy_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores)
+gtest_discover_tests(policy_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores RESOURCE_LOCK torch)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 add_executable(triage_test triage_test.cc)
 target_link_libraries(triage_test PRIVATE vlaf_triage Eigen3::Eigen GTest::gtest_main)
 target_compile_definitions(triage_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
-gtest_discover_tests(triage_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores)
+gtest_discover_tests(triage_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores RESOURCE_LOCK torch)
 
 add_executable(unlearn_test unlearn_test.cc)
 target_link_libraries(unlearn_test PRIVATE vlaf_unlearn GTest::gtest_main)
 target_compile_definitions(unlearn_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
-gtest_discover_tests(unlearn_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores)
+gtest_discover_tests(unlearn_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores RESOURCE_LOCK torch)
 
 add_test(NAME pipeline_run_resume_report
   COMMAND ${CMAKE_SOURCE_DIR}/tests/pipeline_test.sh $<TARGET_FILE:vlaf> ${CMAKE_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/pipeline_test)
-set_tests_properties(pipeline_run_resume_report PROPERTIES TIMEOUT 900)
+set_tests_properties(pipeline_run_resume_report PROPERTIES TIMEOUT 900 RESOURCE_LOCK torch)
 
 add_executable(pipeline_config_test pipeline_config_test.cc)
 target_link_libraries(pipeline_config_test PRIVATE vlaf_pipeline vlaf_ingest GTest::gtest_main)
