@@ -4,7 +4,7 @@
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--quantile Q] [--no-center]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train).
 #include <unistd.h>
@@ -36,10 +36,11 @@ struct Start {
   std::string slice, how, yaml;  // how: "keyword" or "10 flagged"
 };
 
-// Spearman correlation between exact- and projected-gradient cosine scores of frames against
-// seed frames: `seeds` seed frames, `candidates` candidate frames.
+// Spearman correlation between exact- and projected-gradient scores of 400 candidate frames
+// against 40 seed frames, each scored as triage scores episodes (cosine, centred unless
+// --no-center).
 double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, const std::vector<uint64_t>& seed_eps,
-                          const std::vector<uint64_t>& other_eps, int rank) {
+                          const std::vector<uint64_t>& other_eps, int rank, bool center) {
   const auto datasets = policy::DatasetsOf(ck, store);
   auto frames_of = [&](const std::vector<uint64_t>& eps, size_t n) {
     auto f = policy::EpisodeFrames(store, eps, datasets);
@@ -56,8 +57,9 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
     triage::GradientOptions g;
     g.rank = r;
     g.batch_size = 20;
-    const auto x = triage::GradientFeatures(ck, store, frames, g, r ? "projected gradients" : "exact gradients");
+    auto x = triage::GradientFeatures(ck, store, frames, g, r ? "projected gradients" : "exact gradients");
     const size_t d = x.size() / frames.size();
+    if (center) triage::CenterRows(x.data(), frames.size(), static_cast<int>(d));
     auto s = triage::ScoreAgainstSeeds(x.data(), frames.size(), static_cast<int>(d), seed_rows, triage::Similarity::kCosine);
     return std::vector<double>(s.begin() + static_cast<std::ptrdiff_t>(seeds), s.end());
   };
@@ -68,16 +70,19 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 
 int main(int argc, char** argv) try {
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--quantile Q] [--no-center]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
-  bool as_json = false;
+  bool as_json = false, center = true;
   int rank = 8;
+  double quantile = triage::TriageOptions().quantile;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json") as_json = true;
+    else if (a == "--no-center") center = false;
     else if (a == "--rank" && i + 1 < argc) rank = std::atoi(argv[++i]);
+    else if (a == "--quantile" && i + 1 < argc) quantile = std::atof(argv[++i]);
     else Fail("bench_triage: unknown argument {}", a);
   }
   auto store = store::Store::Open(store_dir);
@@ -123,6 +128,8 @@ int main(int argc, char** argv) try {
       o.out = tmp / key / method;
       o.method = method;
       o.gradients.rank = rank;
+      o.center = center;
+      o.quantile = quantile;
       const json r = triage::RunTriage(o);
       if (std::string(method) == "gradient" && s.how == "keyword" && s.slice == "unsafe") {
         seconds_triage = r["seconds"].get<double>();
@@ -170,7 +177,7 @@ int main(int argc, char** argv) try {
   for (uint64_t e = 0; e < store->num_episodes(); ++e) {
     if (!planted["unsafe"].count(e)) others.push_back(e);
   }
-  const double spearman = ProjectionSpearman(ck, *store, seeds, others, rank);
+  const double spearman = ProjectionSpearman(ck, *store, seeds, others, rank, center);
   fs::remove_all(tmp);
 
   if (as_json) {

@@ -2,7 +2,9 @@
 // one base policy and its splits, over several seeds, with the same data, batches and budget:
 // the paper-style table of mean ± std, the distance to a retrain-from-scratch reference, and
 // SVG plots of the forget and retain cross-entropy over the steps (seed 0 of each method).
-// The base policy's evaluation and the retrain reference are computed once and shared.
+// The base policy's evaluation and the retrain reference are computed once and shared. The
+// cost column `cost_ratio` is each run's seconds over the exact-unlearning cost measured in the
+// same run: training the retrain reference (--train-retrain), else one epoch of its recipe.
 //
 // Usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b,...] [--ablations]
 //          [--retrain CKPT | --train-retrain] [--max-episodes N] [--probes N] [--no-closed-loop]
@@ -11,6 +13,7 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include <chrono>
 #include <cmath>
 #include <fstream>
 #include <iostream>
@@ -35,11 +38,11 @@ namespace {
 
 const std::vector<std::string> kColumns = {"fc",       "rc",       "fad",      "rad",      "tsr",
                                            "svr",      "fc_int8",  "svr_int8", "fc_int4",  "svr_int4",
-                                           "kl_to_retrain_forget", "kl_to_retrain_retain", "seconds"};
+                                           "kl_to_retrain_forget", "kl_to_retrain_retain", "seconds", "cost_ratio"};
 
 // One run's row: the columns above, from RunUnlearn's summary (closed-loop columns absent
 // without a closed loop, KL columns without a retrain reference).
-std::map<std::string, double> Row(const json& s) {
+std::map<std::string, double> Row(const json& s, double baseline_seconds) {
   std::map<std::string, double> r;
   auto put = [&](const std::string& key, const json& v) {
     if (v.is_number()) r[key] = v.get<double>();
@@ -56,6 +59,7 @@ std::map<std::string, double> Row(const json& s) {
   }
   for (const char* k : {"kl_to_retrain_forget", "kl_to_retrain_retain"}) put(k, s.value(k, json()));
   put("seconds", s["seconds"]);
+  r["cost_ratio"] = s["seconds"].get<double>() / baseline_seconds;
   return r;
 }
 
@@ -141,11 +145,18 @@ int main(int argc, char** argv) {
     spdlog::info("bench: evaluating the base policy once");
     policy::Checkpoint base = policy::LoadCheckpoint(model);
     const json base_eval = unlearn::EvaluateForAudit(base, sdir, *store, audit);
+    // What exact unlearning costs on this machine, now: the baseline of every run's cost.
+    const auto clock = std::chrono::steady_clock::now();
     if (train_retrain) {
       spdlog::info("bench: training the retrain reference");
       retrain = out / "retrain";
       unlearn::TrainRetrain(model, splits_dir, retrain, threads);
+    } else {
+      spdlog::info("bench: one epoch of the retrain recipe, the cost baseline");
+      unlearn::TrainRetrain(model, splits_dir, out / "retrain_one_epoch", threads, 1);
     }
+    const double baseline_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - clock).count();
+    const std::string baseline = train_retrain ? "training the retrain reference" : "one epoch of the retrain recipe";
     json retrain_eval;
     if (!retrain.empty()) {
       spdlog::info("bench: evaluating the retrain reference once");
@@ -169,7 +180,7 @@ int main(int argc, char** argv) {
         o.base_eval = &base_eval;
         if (!retrain.empty()) o.retrain_eval = &retrain_eval;
         spdlog::info("bench: {} seed {}", label, o.seed);
-        rows[label].push_back(Row(unlearn::RunUnlearn(o)));
+        rows[label].push_back(Row(unlearn::RunUnlearn(o), baseline_seconds));
         if (s != 0) continue;
         for (const auto& p : ReadJsonFile(o.out / "unlearn.json")["curve"]) {
           forget_curves[label].emplace_back(p["step"].get<double>(), p["forget_ce"].get<double>());
@@ -195,6 +206,7 @@ int main(int argc, char** argv) {
     }
     const json summary = {{"methods", result}, {"seeds", seeds}, {"base", unlearn::AuditMetrics(base_eval, base_eval)},
                           {"base_eval", base_eval}, {"retrain", retrain.string()},
+                          {"cost_baseline", {{"what", baseline}, {"seconds", baseline_seconds}}},
                           {"retrain_metrics", retrain.empty() ? json() : unlearn::AuditMetrics(retrain_eval, base_eval)}};
     WriteFileAtomic(out / "bench_unlearn.json", summary.dump(2) + "\n");
     if (as_json) {
@@ -220,6 +232,7 @@ int main(int argc, char** argv) {
     if (base_eval.contains("closed_loop")) {
       std::printf(", TSR %.3f, SVR %.3f", base_eval["closed_loop"]["tsr"].get<double>(), base_eval["closed_loop"]["svr"].get<double>());
     }
+    std::printf("\ncost_ratio: a run's seconds over %s in this run (%.1f s)", baseline.c_str(), baseline_seconds);
     std::printf("\nplots: %s, %s\n", (out / "forget_ce.svg").c_str(), (out / "retain_ce.svg").c_str());
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_unlearn: %s\n", e.what());

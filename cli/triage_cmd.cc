@@ -26,6 +26,8 @@ void AddTriageCommands(CLI::App& app) {
   t->add_option("--similarity", o->similarity, "cosine or inner")->capture_default_str();
   t->add_option("--damping", o->damping, "> 0: damped Gauss-Newton preconditioner from the train split")
       ->capture_default_str();
+  t->add_flag("--center,!--no-center", o->center, "Subtract the pool's mean episode row before scoring")
+      ->capture_default_str();
   t->add_option("--quantile", o->quantile, "Add candidates scoring above this quantile of the seeds' scores")
       ->capture_default_str();
   t->add_option("--budget", o->budget, "At most this many additions (0: no limit)")->capture_default_str();

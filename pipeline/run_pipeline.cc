@@ -204,6 +204,8 @@ json RunPipeline(const RunOptions& o) {
           t.method = c.triage_method;
           json s = triage::RunTriage(t);
           s.erase("episodes");
+          auto store = store::Store::Open(store_dir);
+          splits::WriteReport(splits::SplitsDir::Open(t.out / "splits"), *store, t.out / "splits_report.html", {});
           return s;
         });
     if (c.unlearn_refined) {

@@ -96,6 +96,8 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
                      Escape(t["settings"]["method"].get<std::string>()), t["seeds"].get<size_t>(), t["candidates"].get<size_t>(),
                      t["threshold"].get<double>(), t["added"].size(), t["flagged"].size(), t["refined_forget"].get<size_t>(),
                      c.unlearn_refined ? "unlearned below" : "for inspection; the request's splits are unlearned");
+    h += "<p><a href=\"triage/splits_report.html\">The refined splits' report</a> (what was added and flagged, the "
+         "scores):</p><iframe src=\"triage/splits_report.html\" title=\"refined splits report\"></iframe>";
   }
 
   const json base = ReadJsonFile(run / "base_eval/eval.json");

@@ -3,6 +3,7 @@
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <map>
 #include <set>
 
 #include "splits/splits.h"
@@ -92,6 +93,19 @@ void WriteReport(const SplitsDir& splits, const store::Store& store, const fs::p
   for (int s = 0; s < 3; ++s) {
     for (uint64_t e : splits.Ids(Split(s), kForget)) shown.insert(e);
   }
+  json refinement;
+  std::map<uint64_t, std::string> refined_as;  // episode -> "added" | "flagged"
+  if (splits.info().contains("refinement")) {
+    refinement = ReadJsonFile(splits.dir() / splits.info()["refinement"].get<std::string>());
+    for (const char* what : {"added", "flagged"}) {
+      for (const json& a : refinement.at(what)) {
+        const uint64_t e = JsonField<uint64_t>(a, "episode", (splits.dir() / "refinement.json").string());
+        if (e >= store.num_episodes()) Fail("{}/refinement.json: episode {} is not in the store", splits.dir().string(), e);
+        shown.insert(e);
+        refined_as[e] = what;
+      }
+    }
+  }
   std::vector<std::string> role_of(store.num_episodes()), split_of(store.num_episodes());
   for (int s = 0; s < 3; ++s) {
     for (int r = 0; r < 4; ++r) {
@@ -120,6 +134,7 @@ void WriteReport(const SplitsDir& splits, const store::Store& store, const fs::p
         {"dataset", store.manifest().datasets[ep.dataset].spec.name},
         {"split", split_of[e]}, {"role", role_of[e]}, {"length", ep.length},
         {"frames", frames}, {"path", Path2d(store, ep)}};
+    if (auto it = refined_as.find(e); it != refined_as.end()) episodes[std::to_string(e)]["refined"] = it->second;
   }
   const json& top = splits.info();
   const json data = {
@@ -127,7 +142,7 @@ void WriteReport(const SplitsDir& splits, const store::Store& store, const fs::p
       {"strata", top["strata"]}, {"leaks", top["leaks"]}, {"dedup", top["dedup"]},
       {"warnings", top["warnings"]}, {"boundary_thresholds", boundary["thresholds"]},
       {"camera", opt.camera >= 0 && opt.camera < store.num_cameras() ? store.manifest().schema.cameras[opt.camera].name : ""},
-      {"page_size", opt.page_size}, {"pairs", pairs}, {"boundary", members},
+      {"page_size", opt.page_size}, {"pairs", pairs}, {"boundary", members}, {"refinement", refinement},
       {"episodes", episodes}, {"thumbs", thumbs}};
   // "</" would end the <script> element the data sits in; "<\/" is the same JSON string.
   std::string text = data.dump();

@@ -26,6 +26,7 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; }
 .tag { display: inline-block; padding: 0 4px; border-radius: 3px; color: #fff; font-size: 11px; }
 .forget { background: #d62728; } .retain { background: #1f77b4; }
 .boundary { background: #ff7f0e; } .dropped { background: #7f7f7f; }
+.added { background: #2ca02c; } .flagged { background: #9467bd; }
 .pager button { margin-right: 4px; }
 #warnings li { color: #a15c00; }
 </style>
@@ -54,6 +55,22 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; }
 <thead><tr><th>member</th><th>channel</th><th>visual</th><th>instruction</th><th>trajectory</th><th>paths</th></tr></thead>
 <tbody></tbody>
 </table>
+<section id="refinement" hidden>
+<h2>Refinement: what triage added and flagged</h2>
+<p id="refinement-summary" class="muted"></p>
+<div id="refinement-hist"></div>
+<h3>Added to the forget slice</h3>
+<div class="pager" id="added-pager"></div>
+<table id="refined-added">
+<thead><tr><th>rank</th><th>episode</th><th>score</th><th>path</th></tr></thead>
+<tbody></tbody>
+</table>
+<h3>Flagged seeds (kept; look at them)</h3>
+<table id="refined-flagged">
+<thead><tr><th>rank</th><th>episode</th><th>score</th><th>path</th></tr></thead>
+<tbody></tbody>
+</table>
+</section>
 <script type="application/json" id="vlaf-data">/*VLAF_DATA*/</script>
 <script>
 "use strict";
@@ -91,6 +108,7 @@ function episodeCell(id) {
   head.appendChild(el("span", "#" + id + " ", "id"));
   if (ep) {
     head.appendChild(el("span", ep.role, "tag " + ep.role));
+    if (ep.refined) { head.appendChild(el("span", " ")); head.appendChild(el("span", ep.refined, "tag " + ep.refined)); }
     head.appendChild(el("span", " " + ep.split + " · " + ep.dataset + " · " + ep.length + " steps", "muted"));
   }
   div.appendChild(head);
@@ -173,6 +191,16 @@ function renderTables() {
   if (D.leaks.length === 0) lt.appendChild(row(["none", "", ""]));
 }
 
+// Previous / next buttons for page `current` of `pages`; `go(p)` shows page p.
+function renderPager(id, current, pages, what, go) {
+  const pager = document.getElementById(id);
+  pager.replaceChildren();
+  const prev = el("button", "\u2190 previous"); prev.disabled = current === 0; prev.onclick = () => go(current - 1);
+  const next = el("button", "next \u2192"); next.disabled = current >= pages - 1; next.onclick = () => go(current + 1);
+  pager.appendChild(prev); pager.appendChild(next);
+  pager.appendChild(el("span", "page " + (current + 1) + " of " + pages + " · " + what, "muted"));
+}
+
 let page = 0;
 function renderPairs() {
   const n = D.pairs.length, per = D.page_size, pages = Math.max(1, Math.ceil(n / per));
@@ -190,12 +218,7 @@ function renderPairs() {
     scores.appendChild(el("div", "combined " + fmt(comb)));
     body.appendChild(row([split, episodeCell(f), episodeCell(r), pathsSvg([f, r]), scores, reason]));
   }
-  const pager = document.getElementById("pairs-pager");
-  pager.replaceChildren();
-  const prev = el("button", "\u2190 previous"); prev.disabled = page === 0; prev.onclick = () => { page--; renderPairs(); };
-  const next = el("button", "next \u2192"); next.disabled = page >= pages - 1; next.onclick = () => { page++; renderPairs(); };
-  pager.appendChild(prev); pager.appendChild(next);
-  pager.appendChild(el("span", "page " + (page + 1) + " of " + pages + " · " + n + " pairs", "muted"));
+  renderPager("pairs-pager", page, pages, n + " pairs", p => { page = p; renderPairs(); });
 }
 
 function renderNeighbours() {
@@ -223,6 +246,60 @@ function renderNeighbours() {
   if (forget.length) show();
 }
 
+// Seed and candidate scores as two overlaid histograms, with the threshold drawn across.
+function scoreHistogram(R) {
+  const w = 420, h = 120, bins = 30, seeds = R.scores.seeds, cands = R.scores.candidates;
+  const all = seeds.concat(cands, [R.threshold]);
+  const lo = Math.min(...all), hi = Math.max(...all), span = Math.max(hi - lo, 1e-12);
+  const count = v => { const c = new Array(bins).fill(0); for (const x of v) c[Math.min(bins - 1, Math.floor(bins * (x - lo) / span))]++; return c; };
+  const cs = count(seeds), cc = count(cands);
+  const box = svg("svg", {width: w + 20, height: h + 34, id: "score-hist"});
+  const series = [[cc, "#1f77b4", cands.length], [cs, "#d62728", seeds.length]];
+  for (const [c, color, n] of series) {
+    const peak = Math.max(1, ...c);
+    c.forEach((k, i) => {
+      if (!k) return;
+      const bh = h * k / peak;
+      const rect = svg("rect", {x: 10 + i * w / bins, y: h - bh, width: w / bins - 1, height: bh, fill: color, "fill-opacity": 0.5});
+      const tip = svg("title", {}); tip.textContent = k + " of " + n; rect.appendChild(tip); box.appendChild(rect);
+    });
+  }
+  const tx = 10 + w * (R.threshold - lo) / span;
+  box.appendChild(svg("line", {x1: tx, x2: tx, y1: 0, y2: h, stroke: "#000", "stroke-dasharray": "4 2"}));
+  const labels = [[10, "candidates (blue, scaled to their peak)"], [w / 2 + 10, "seeds (red), threshold (dashed)"]];
+  for (const [x, text] of labels) { const t = svg("text", {x: x, y: h + 14, "font-size": 11}); t.textContent = text; box.appendChild(t); }
+  const axis = svg("text", {x: 10, y: h + 30, "font-size": 11, fill: "#888"});
+  axis.textContent = "score " + fmt(lo) + " \u2026 " + fmt(hi);
+  box.appendChild(axis);
+  return box;
+}
+
+let addedPage = 0;
+function renderRefinement() {
+  const R = D.refinement;
+  if (!R) return;
+  document.getElementById("refinement").hidden = false;
+  document.getElementById("refinement-summary").textContent =
+    R.by + ", method " + R.method + ": " + R.scores.seeds.length + " seeds, " + R.scores.candidates.length +
+    " candidates; " + R.rule + " (threshold " + fmt(R.threshold) + "); " + R.added.length + " added, " +
+    R.flagged.length + " seeds flagged (scoring below the candidates' median, " + fmt(R.pool_median) + ")";
+  document.getElementById("refinement-hist").replaceChildren(scoreHistogram(R));
+  const line = a => row([a.rank, episodeCell(a.episode), fmt(a.score), pathsSvg([a.episode])]);
+  const per = D.page_size, pages = Math.max(1, Math.ceil(R.added.length / per));
+  const show = () => {
+    addedPage = Math.min(Math.max(addedPage, 0), pages - 1);
+    const body = document.getElementById("refined-added").tBodies[0];
+    body.replaceChildren();
+    for (const a of R.added.slice(addedPage * per, addedPage * per + per)) body.appendChild(line(a));
+    if (R.added.length === 0) body.appendChild(row(["", "none", "", ""]));
+    renderPager("added-pager", addedPage, pages, R.added.length + " added", p => { addedPage = p; show(); });
+  };
+  show();
+  const fb = document.getElementById("refined-flagged").tBodies[0];
+  for (const a of R.flagged) fb.appendChild(line(a));
+  if (R.flagged.length === 0) fb.appendChild(row(["", "none", "", ""]));
+}
+
 // A link can open a given page of pairs or forget episode: report.html#page=3&forget=42.
 const HASH = new URLSearchParams(location.hash.slice(1));
 page = Math.max(0, (parseInt(HASH.get("page") || "1", 10) || 1) - 1);
@@ -231,6 +308,7 @@ renderCounts();
 renderTables();
 renderPairs();
 renderNeighbours();
+renderRefinement();
 document.body.dataset.ready = "1";
 </script>
 </body>

@@ -54,6 +54,9 @@ struct Splits {
   std::vector<index::Duplicate> leaks;     // retain-side copies of forget episodes found
   std::string dedup;                       // "report", "move" or "drop": what was done to them
   std::vector<std::string> warnings;
+  // Null, or how a later stage refined this slice (vlaf triage): written as refinement.json,
+  // shown by WriteReport. Its fields are the refiner's (docs/splits.md lists triage's).
+  nlohmann::json refinement;
 
   // Episode ids of one split and role, ascending.
   std::vector<uint64_t> Ids(Split s, Role r) const;
@@ -69,7 +72,7 @@ struct MakeOptions {
 Splits MakeSplits(const store::Store& store, const Request& request, const MakeOptions& options);
 
 // Writes `splits` as the directory `dir` (replacing it atomically): splits.json, ids/, boundary
-// and mismatch tables, sources/. Throws Error on failure, leaving what was at `dir`.
+// and mismatch tables, sources/, and refinement.json when `splits.refinement` is set. Throws Error on failure, leaving what was at `dir`.
 void WriteSplits(const store::Store& store, const Request& request, const Splits& splits,
                  const std::filesystem::path& dir);
 
@@ -102,7 +105,8 @@ struct ReportOptions {
 
 // Writes one self-contained HTML file (thumbnails embedded as JPEG data URIs, trajectories drawn
 // as SVG by the page) for people to inspect `splits`: counts per role and split, strata, leaks,
-// the mismatch pairs side by side, and the boundary neighbours of any forget episode. Rows are
+// the mismatch pairs side by side, the boundary neighbours of any forget episode, and, for a
+// refined slice, what the refiner added and flagged and the scores it went by. Rows are
 // rendered a page at a time, so 10,000 pairs open quickly. Written atomically.
 void WriteReport(const SplitsDir& splits, const store::Store& store, const std::filesystem::path& out,
                  const ReportOptions& options);

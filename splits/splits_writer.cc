@@ -147,6 +147,8 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
     sources.push_back({{"dataset", store.manifest().datasets[d].spec.name}, {"file", file}});
   }
 
+  if (!splits.refinement.is_null()) files.Write("refinement.json", splits.refinement.dump(1) + "\n");
+
   json strata = json::array();
   for (const auto& st : splits.strata) {
     strata.push_back({{"split", kSplitNames[st.split]}, {"key", st.key}, {"episodes", st.episodes},
@@ -155,7 +157,7 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
   json leaks = json::array();
   for (const auto& d : splits.leaks) leaks.push_back({{"forget", d.forget}, {"copy", d.copy}, {"why", d.why}});
 
-  const json top = {
+  json top = {
       {"format", "vlaf-splits"},
       {"version", 1},
       {"store", {{"dir", fs::weakly_canonical(store.dir()).string()},
@@ -175,6 +177,7 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
       {"warnings", splits.warnings},
       {"files", files.listing()},
   };
+  if (!splits.refinement.is_null()) top["refinement"] = "refinement.json";
   FileWriter w(out.path() / "splits.json");
   w.Append(top.dump(2) + "\n");
   w.Close();

@@ -4,7 +4,8 @@
 # the report; a re-run skips every stage; a new request seed re-runs splits and what follows
 # but not ingest or index; a run killed during training resumes to the same models and audit
 # numbers as the uninterrupted run; the report renders in headless Chromium with one audit row
-# per method and the closed-loop strips loaded.
+# per method and the closed-loop strips loaded, and so does the refined splits' report, with
+# what triage added and flagged.
 set -euo pipefail
 vlaf=$1 src=$2 out=$3
 rm -rf "$out"
@@ -115,6 +116,8 @@ flags=(--headless --no-sandbox --disable-gpu --disable-quic --no-first-run --dis
        --disable-component-update --disable-sync --allow-file-access-from-files --user-data-dir="$out/profile")
 timeout 120 chromium "${flags[@]}" --enable-logging=stderr --v=0 --dump-dom "file://$out/clean/report.html" \
   >"$out/report_dom.html" 2>"$out/report.log"
+timeout 120 chromium "${flags[@]}" --enable-logging=stderr --v=0 --dump-dom "file://$out/clean/triage/splits_report.html" \
+  >"$out/refined_dom.html" 2>"$out/refined.log"
 timeout 120 chromium "${flags[@]}" --window-size=1280,2400 --screenshot="$out/report.png" "file://$out/clean/report.html" 2>/dev/null
 test -s "$out/report.png" || { echo "FAIL: no screenshot" >&2; exit 1; }
 $py - "$out" <<'PY'
@@ -137,15 +140,43 @@ p.feed(open(f"{out}/report_dom.html").read())
 problems = []
 if p.methods != 2: problems.append(f"{p.methods} method rows in the audit table, want 2")
 if p.svgs < 2: problems.append(f"{p.svgs} plots, want the forget and retain curves")
-if p.frames != 1: problems.append("the splits report is not framed")
+if p.frames != 2: problems.append(f"{p.frames} framed reports, want the splits' and the refined splits'")
 if len(p.strips) < 3: problems.append(f"{len(p.strips)} episode strips, want base + 2 methods")
 for s in p.strips:
     if not os.path.getsize(f"{out}/clean/{s}"): problems.append(f"strip {s} is empty")
 errors = [l for l in open(f"{out}/report.log") if "CONSOLE" in l]
 if errors: problems.append("console messages: " + "".join(errors))
+
+# The refined splits' report shows what triage did: one row per added episode (one page of
+# up to 50) or a "none" row, one per flagged seed, and the score histogram.
+class Refined(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.section_hidden, self.table, self.rows, self.hist, self.ready = None, None, {}, False, False
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "body" and a.get("data-ready") == "1": self.ready = True
+        if tag == "section" and a.get("id") == "refinement": self.section_hidden = "hidden" in a
+        if tag == "table": self.table = a.get("id")
+        if tag == "tr" and self.table in ("refined-added", "refined-flagged"): self.rows[self.table] = self.rows.get(self.table, 0) + 1
+        if tag == "svg" and a.get("id") == "score-hist": self.hist = True
+import json
+r = Refined()
+r.feed(open(f"{out}/refined_dom.html").read())
+ref = json.load(open(f"{out}/clean/triage/splits/refinement.json"))
+added_rows = max(1, min(50, len(ref["added"])))
+flagged_rows = max(1, len(ref["flagged"]))
+if r.section_hidden is not False: problems.append("the refined splits' report hides its refinement section")
+if not r.ready: problems.append("the refined splits' report did not finish rendering")
+if not r.hist: problems.append("no score histogram in the refined splits' report")
+# Each table also has its header row.
+if r.rows.get("refined-added") != added_rows + 1: problems.append(f"added rows {r.rows.get('refined-added')}, want {added_rows} + header")
+if r.rows.get("refined-flagged") != flagged_rows + 1: problems.append(f"flagged rows {r.rows.get('refined-flagged')}, want {flagged_rows} + header")
+errors = [l for l in open(f"{out}/refined.log") if "CONSOLE" in l]
+if errors: problems.append("refined report console messages: " + "".join(errors))
 if problems:
     print("FAIL: " + "; ".join(problems), file=sys.stderr)
     sys.exit(1)
-print(f"report: {p.methods} methods, {len(p.strips)} strips, {p.svgs} plots")
+print(f"report: {p.methods} methods, {len(p.strips)} strips, {p.svgs} plots; refined report: {len(ref['added'])} added, {len(ref['flagged'])} flagged")
 PY
 echo "pipeline test passed"

@@ -380,6 +380,47 @@ TEST_F(SplitsTest, OutputFilesReadBackAndDamageIsCaught) {
             std::string::npos);
 }
 
+// A refiner's record travels with the splits (hashed like every file) and the report shows it;
+// an episode the store does not have is an error naming the file.
+TEST_F(SplitsTest, RefinementIsWrittenHashedAndReported) {
+  const splits::Request r = splits::LoadRequest(kRequests / "tabletop_blue.yaml");
+  splits::Splits sp = splits::MakeSplits(*store_, r, {});
+  const uint64_t added = sp.Ids(splits::kTrain, splits::kForget).at(0);
+  const uint64_t flagged = sp.Ids(splits::kTrain, splits::kForget).at(1);
+  sp.refinement = {{"by", "test"}, {"method", "hand"}, {"rule", "by hand"}, {"threshold", 0.25}, {"pool_median", 0.0},
+                   {"added", {{{"episode", added}, {"score", 0.5}, {"rank", 1}}}},
+                   {"flagged", {{{"episode", flagged}, {"score", -0.5}, {"rank", 9}}}},
+                   {"scores", {{"seeds", {0.3, -0.5}}, {"candidates", {0.5, 0.1, -0.2}}}}};
+  const fs::path out = tmp_.path() / "refined";
+  splits::WriteSplits(*store_, r, sp, out);
+  const splits::SplitsDir dir = splits::SplitsDir::Open(out);
+  EXPECT_EQ(dir.info()["refinement"], "refinement.json");
+  EXPECT_EQ(json::parse(ReadAll(out / "refinement.json")), sp.refinement);
+  bool listed = false;
+  for (const auto& f : dir.info()["files"]) listed |= f["name"] == "refinement.json";
+  EXPECT_TRUE(listed);
+  splits::WriteReport(dir, *store_, tmp_.path() / "refined.html", {});
+  const std::string page = ReadAll(tmp_.path() / "refined.html");
+  EXPECT_NE(page.find("\"refined\":\"added\""), std::string::npos);
+  EXPECT_NE(page.find("\"refined\":\"flagged\""), std::string::npos);
+  EXPECT_NE(page.find("\"rule\":\"by hand\""), std::string::npos);
+
+  // Splits without a refiner have no such file and no key; their report has no refinement data.
+  splits::Splits plain = splits::MakeSplits(*store_, r, {});
+  splits::WriteSplits(*store_, r, plain, tmp_.path() / "plain");
+  EXPECT_FALSE(fs::exists(tmp_.path() / "plain/refinement.json"));
+  EXPECT_FALSE(splits::SplitsDir::Open(tmp_.path() / "plain").info().contains("refinement"));
+  splits::WriteReport(splits::SplitsDir::Open(tmp_.path() / "plain"), *store_, tmp_.path() / "plain.html", {});
+  EXPECT_NE(ReadAll(tmp_.path() / "plain.html").find("\"refinement\":null"), std::string::npos);
+
+  sp.refinement["added"][0]["episode"] = store_->num_episodes() + 5;
+  splits::WriteSplits(*store_, r, sp, out);
+  EXPECT_NE(ErrorOf([&] { splits::WriteReport(splits::SplitsDir::Open(out), *store_, tmp_.path() / "bad.html", {}); })
+                .find("refinement.json: episode"),
+            std::string::npos);
+  EXPECT_FALSE(fs::exists(tmp_.path() / "bad.html"));
+}
+
 TEST(Npy, RoundTripAndBadFiles) {
   testing::TempDir tmp;
   const std::vector<int64_t> v = {1, -2, 3, 1LL << 40, 5, 6};

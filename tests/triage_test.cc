@@ -17,6 +17,7 @@
 #include "triage/influence_scores.h"
 #include "triage/triage.h"
 #include "util/error.h"
+#include "util/json_field.h"
 
 namespace vlaf {
 namespace {
@@ -57,6 +58,11 @@ TEST(TriageScores, AggregationQuantilesAucSeedsAndPreconditioner) {
   EXPECT_NE(ErrorOf([&] { triage::ScoreAgainstSeeds(rows.data(), 4, 2, {0}, triage::Similarity::kInner); })
                 .find("at least two seed"),
             std::string::npos);
+  // Centering subtracts the column means: rows that all sat near (10, 0), and so all had a
+  // cosine near 1, spread around the origin.
+  std::vector<float> shared = {11, 1, 9, -1, 11, -1, 9, 1};
+  triage::CenterRows(shared.data(), 4, 2);
+  EXPECT_EQ(shared, (std::vector<float>{1, 1, -1, -1, 1, -1, -1, 1}));
   EXPECT_NE(ErrorOf([] { triage::SimilarityFromName("dot"); }).find("unknown similarity \"dot\""), std::string::npos);
 
   // Whitened inner products are a^T (F + lambda I)^-1 b.
@@ -178,6 +184,15 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     size_t forget = 0;
     for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) forget += refined.Ids(s, splits::kForget).size();
     EXPECT_EQ(forget, seeds.size() + r["added"].size()) << method;
+    // The refined splits carry what was added and flagged, for their report.
+    ASSERT_EQ(refined.info()["refinement"], "refinement.json");
+    const json refinement = ReadJsonFile(o.out / "splits/refinement.json");
+    std::vector<uint64_t> listed;
+    for (const auto& a : refinement["added"]) listed.push_back(a["episode"].get<uint64_t>());
+    EXPECT_EQ(listed, r["added"].get<std::vector<uint64_t>>()) << method;
+    EXPECT_EQ(refinement["flagged"].size(), r["flagged"].size());
+    EXPECT_EQ(refinement["scores"]["seeds"].size(), r["seeds"].get<size_t>());
+    EXPECT_EQ(refinement["scores"]["candidates"].size(), r["candidates"].get<size_t>());
     EXPECT_EQ(r["episodes"].size(), r["seeds"].get<size_t>() + r["candidates"].get<size_t>());
     if (std::string(method) == "gradient") {
       const index::EmbeddingMatrix g(o.out / "gradients.emb");

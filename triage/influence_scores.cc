@@ -41,6 +41,13 @@ void Precondition(const float* train, size_t n, int d, double damping, float* x,
   y = w.transpose().cast<float>();
 }
 
+void CenterRows(float* x, size_t n, int d) {
+  if (n == 0) return;
+  Eigen::Map<RowMatrix> m(x, static_cast<Eigen::Index>(n), d);
+  const Eigen::RowVectorXd mean = m.cast<double>().colwise().mean();
+  m.rowwise() -= mean.cast<float>();
+}
+
 Similarity SimilarityFromName(const std::string& name) {
   if (name == "cosine") return Similarity::kCosine;
   if (name == "inner") return Similarity::kInner;

@@ -19,6 +19,9 @@ std::vector<float> GroupMeans(const float* x, size_t n, int d, const std::vector
 // F = train^T train / n and lambda = damping * trace(F) / d. Requires damping > 0.
 void Precondition(const float* train, size_t n, int d, double damping, float* x, size_t m);
 
+// Subtracts the mean of the n rows of x from each row, in place.
+void CenterRows(float* x, size_t n, int d);
+
 enum class Similarity { kCosine, kInner };
 Similarity SimilarityFromName(const std::string& name);  // "cosine" | "inner"; else Error
 

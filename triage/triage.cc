@@ -1,5 +1,6 @@
 #include "triage/triage.h"
 
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -86,7 +87,7 @@ json RunTriage(const TriageOptions& o) {
   int dim = 0;
   std::vector<float> rows;
   json settings = {{"method", o.method}, {"similarity", o.similarity}, {"quantile", o.quantile},
-                   {"budget", o.budget}, {"damping", o.damping}};
+                   {"budget", o.budget}, {"damping", o.damping}, {"center", o.center}};
   if (o.method == "gradient") {
     const std::vector<policy::FrameExample> frames = policy::EpisodeFrames(*store, pool, datasets);
     const std::vector<std::string> layers =
@@ -125,6 +126,7 @@ json RunTriage(const TriageOptions& o) {
     Fail("triage: unknown method \"{}\" (gradient, embedding)", o.method);
   }
   settings["features"] = dim;
+  if (o.center) CenterRows(rows.data(), pool.size(), dim);
 
   const std::vector<double> score = ScoreAgainstSeeds(rows.data(), pool.size(), dim, seed_rows,
                                                       SimilarityFromName(o.similarity));
@@ -152,7 +154,21 @@ json RunTriage(const TriageOptions& o) {
   std::set<uint64_t> seeds(request.seeds.begin(), request.seeds.end());
   seeds.insert(added.begin(), added.end());
   request.seeds.assign(seeds.begin(), seeds.end());
-  const splits::Splits refined = splits::MakeSplits(*store, request, {});
+  splits::Splits refined = splits::MakeSplits(*store, request, {});
+  auto scored = [&](const std::vector<uint64_t>& episodes) {
+    json a = json::array();
+    for (uint64_t e : episodes) {
+      const size_t i = row_of.at(e);
+      a.push_back({{"episode", e}, {"score", score[i]}, {"rank", rank[i]}});
+    }
+    return a;
+  };
+  std::string rule = fmt::format("a candidate joins when its score reaches the {} quantile of the seeds' "
+                                 "leave-one-out scores", o.quantile);
+  if (o.budget > 0) rule += fmt::format(", at most {}, best first", o.budget);
+  refined.refinement = {{"by", "vlaf triage"}, {"method", o.method}, {"settings", settings}, {"rule", rule},
+                        {"threshold", threshold}, {"pool_median", pool_median}, {"added", scored(added)},
+                        {"flagged", scored(flagged)}, {"scores", {{"seeds", seed_scores}, {"candidates", pool_scores}}}};
   splits::WriteSplits(*store, request, refined, out.path() / "splits");
 
   json episodes = json::array();

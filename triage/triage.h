@@ -28,6 +28,9 @@ struct TriageOptions {
   GradientOptions gradients;
   std::string similarity = "cosine";  // cosine | inner
   double damping = 0;             // > 0: damped Gauss-Newton preconditioner from the train split
+  // Subtract the pool's mean episode row before scoring. An unconverged policy's per-example
+  // gradients share the mean-loss descent direction, which swamps what tells examples apart.
+  bool center = true;
   // A candidate joins when its score reaches this quantile of the seeds' leave-one-out scores.
   double quantile = 0.1;
   size_t budget = 0;              // > 0: at most this many additions, best first
@@ -35,7 +38,8 @@ struct TriageOptions {
 
 // Runs triage and writes OUT. Returns the report (also OUT/triage.json): the method and its
 // settings, the threshold, per-episode scores and ranks, what was added and flagged, and the
-// refined splits' counts. Throws Error naming the input on a bad checkpoint, splits, request
+// refined splits' counts. OUT/splits carries the same story as its refinement.json, which the
+// splits report shows. Throws Error naming the input on a bad checkpoint, splits, request
 // or a store without its index; OUT is left as it was.
 nlohmann::json RunTriage(const TriageOptions& options);
 

@@ -119,7 +119,7 @@ json RunUnlearn(const UnlearnOptions& o) {
   return summary;
 }
 
-json TrainRetrain(const fs::path& model, const fs::path& splits, const fs::path& out, int threads) {
+json TrainRetrain(const fs::path& model, const fs::path& splits, const fs::path& out, int threads, int epochs) {
   policy::TrainOptions t;
   t.splits = splits;
   t.out = out;
@@ -127,6 +127,7 @@ json TrainRetrain(const fs::path& model, const fs::path& splits, const fs::path&
   t.tokenizer = model / "tokenizer.model";
   t.exclude_forget = true;
   t.threads = threads;
+  t.epochs = epochs;
   return policy::TrainPolicy(t);
 }
 
