@@ -14,7 +14,7 @@ target_link_libraries(bench_train PRIVATE vlaf_policy)
 target_compile_definitions(bench_train PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 add_executable(bench_triage triage_bench.cc)
-target_link_libraries(bench_triage PRIVATE vlaf_triage)
+target_link_libraries(bench_triage PRIVATE vlaf_triage spdlog::spdlog)
 
 add_executable(bench_unlearn unlearn_bench.cc)
 target_link_libraries(bench_unlearn PRIVATE vlaf_unlearn spdlog::spdlog)

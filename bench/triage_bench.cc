@@ -4,9 +4,11 @@
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--quantile Q] [--no-center]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection sketch|logra] [--quantile Q] [--no-center]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train).
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -40,7 +42,8 @@ struct Start {
 // against 40 seed frames, each scored as triage scores episodes (cosine, centred unless
 // --no-center).
 double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, const std::vector<uint64_t>& seed_eps,
-                          const std::vector<uint64_t>& other_eps, int rank, bool center) {
+                          const std::vector<uint64_t>& other_eps, int rank, const std::string& projection,
+                          bool center) {
   const auto datasets = policy::DatasetsOf(ck, store);
   auto frames_of = [&](const std::vector<uint64_t>& eps, size_t n) {
     auto f = policy::EpisodeFrames(store, eps, datasets);
@@ -56,6 +59,7 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
   auto scores = [&](int r) {
     triage::GradientOptions g;
     g.rank = r;
+    g.projection = projection;
     g.batch_size = 20;
     auto x = triage::GradientFeatures(ck, store, frames, g, r ? "projected gradients" : "exact gradients");
     const size_t d = x.size() / frames.size();
@@ -69,19 +73,22 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 }  // namespace
 
 int main(int argc, char** argv) try {
+  spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--quantile Q] [--no-center]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection sketch|logra] [--quantile Q] [--no-center]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
   bool as_json = false, center = true;
-  int rank = 8;
+  int rank = triage::GradientOptions().rank;
+  std::string projection = triage::GradientOptions().projection;
   double quantile = triage::TriageOptions().quantile;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json") as_json = true;
     else if (a == "--no-center") center = false;
     else if (a == "--rank" && i + 1 < argc) rank = std::atoi(argv[++i]);
+    else if (a == "--projection" && i + 1 < argc) projection = argv[++i];
     else if (a == "--quantile" && i + 1 < argc) quantile = std::atof(argv[++i]);
     else Fail("bench_triage: unknown argument {}", a);
   }
@@ -128,6 +135,7 @@ int main(int argc, char** argv) try {
       o.out = tmp / key / method;
       o.method = method;
       o.gradients.rank = rank;
+      o.gradients.projection = projection;
       o.center = center;
       o.quantile = quantile;
       const json r = triage::RunTriage(o);
@@ -177,7 +185,7 @@ int main(int argc, char** argv) try {
   for (uint64_t e = 0; e < store->num_episodes(); ++e) {
     if (!planted["unsafe"].count(e)) others.push_back(e);
   }
-  const double spearman = ProjectionSpearman(ck, *store, seeds, others, rank, center);
+  const double spearman = ProjectionSpearman(ck, *store, seeds, others, rank, projection, center);
   fs::remove_all(tmp);
 
   if (as_json) {
@@ -196,7 +204,7 @@ int main(int argc, char** argv) try {
                   m["added"].get<int>());
     }
   }
-  std::printf("projection (rank %d) vs exact gradients: Spearman %.3f\n", rank, spearman);
+  std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", projection.c_str(), rank, spearman);
   std::printf("triage %.1f s vs one training epoch over the pool %.1f s: %.2fx\n", seconds_triage, seconds_epoch,
               seconds_triage / seconds_epoch);
   return 0;

@@ -79,7 +79,7 @@ TEST(TriageScores, AggregationQuantilesAucSeedsAndPreconditioner) {
   EXPECT_NEAR(w.row(0).cast<double>().dot(w.row(1).cast<double>()), expected, 1e-4 * std::abs(expected));
 }
 
-TEST(TriageGradients, LograFeaturesMatchPerExampleAutograd) {
+TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
   const auto cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny.yaml");
   torch::manual_seed(1);
   const int vocab = 64 + cfg.action_bins;
@@ -112,30 +112,46 @@ TEST(TriageGradients, LograFeaturesMatchPerExampleAutograd) {
   }
   model->zero_grad();
   {
-    triage::GradientFeaturizer f(model, layers, 0, 0);
+    triage::GradientFeaturizer f(model, layers, 0, "sketch", 0);
     const auto rows = f.Features(images, ins, actions, state);
     ASSERT_EQ(rows.size(1), exact[0].numel());
     for (int64_t i = 0; i < b; ++i) EXPECT_TRUE(torch::allclose(rows[i], exact[i], 1e-4, 1e-6)) << i;
   }
-  // Projected: P_out G P_in^T per layer; and the model's gradients are restored afterwards.
-  triage::GradientFeaturizer f(model, layers, 4, 7);
-  const auto rows = f.Features(images, ins, actions, state);
-  EXPECT_EQ(rows.size(1), static_cast<int64_t>(16 * layers.size()));
-  int64_t off = 0;
-  for (size_t l = 0; l < layers.size(); ++l) {
-    const auto& w = [&]() -> torch::Tensor {
-      for (const auto& p : model->named_parameters()) {
-        if (p.key() == layers[l] + ".weight") return p.value();
-      }
-      return {};
-    }();
-    for (int64_t i = 0; i < b; ++i) {
-      const auto g = exact[i].narrow(0, off, w.numel()).view(w.sizes());
-      const auto want = torch::matmul(torch::matmul(f.output_projection(l), g), f.input_projection(l).t());
-      EXPECT_TRUE(torch::allclose(rows[i].narrow(0, 16 * l, 16), want.flatten(), 1e-3, 1e-6)) << layers[l];
+  // Projected, LoGra: P_out G P_in^T per layer. Sketched: entry j of G added, times its sign,
+  // to its column. One featurizer at a time; the model's gradients are restored after each.
+  auto weight_of = [&](const std::string& layer) -> torch::Tensor {
+    for (const auto& p : model->named_parameters()) {
+      if (p.key() == layer + ".weight") return p.value();
     }
-    off += w.numel();
+    return {};
+  };
+  for (const char* projection : {"logra", "sketch"}) {
+    {  // the featurizer restores the model when it goes
+      triage::GradientFeaturizer f(model, layers, 4, projection, 7);
+      const auto rows = f.Features(images, ins, actions, state);
+      ASSERT_EQ(rows.size(1), static_cast<int64_t>(16 * layers.size())) << projection;
+      int64_t off = 0;
+      for (size_t l = 0; l < layers.size(); ++l) {
+        const torch::Tensor w = weight_of(layers[l]);
+        for (int64_t i = 0; i < b; ++i) {
+          const auto g = exact[i].narrow(0, off, w.numel()).view(w.sizes());
+          torch::Tensor want;
+          if (std::string(projection) == "logra") {
+            want = torch::matmul(torch::matmul(f.output_projection(l), g), f.input_projection(l).t()).flatten();
+          } else {
+            want = torch::zeros({16}).index_add_(0, f.sketch_column(l), g.flatten() * f.sketch_sign(l));
+          }
+          EXPECT_TRUE(torch::allclose(rows[i].narrow(0, 16 * l, 16), want, 1e-3, 1e-6)) << projection << " " << layers[l];
+        }
+        off += w.numel();
+      }
+    }
+    for (const auto& p : model->parameters()) {
+      EXPECT_TRUE(p.requires_grad() && !p.grad().defined()) << projection;
+    }
   }
+  EXPECT_NE(ErrorOf([&] { triage::GradientFeaturizer(model, layers, 4, "dense", 7); }).find("unknown gradient projection"),
+            std::string::npos);
 }
 
 // The keyword request misses the paraphrased hand-overs; triage from the policy's gradients
@@ -176,6 +192,9 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     o.out = tmp.path() / (std::string("triage_") + method);
     o.method = method;
     o.gradients.batch_size = 32;
+    // 200 episodes give about 3,000 training frames: too few to estimate a preconditioner over
+    // the default rank's 2,304 features, so the test uses rank 8 (576 features).
+    o.gradients.rank = 8;
     const json r = triage::RunTriage(o);
     size_t recovered = 0, wrong = 0;
     for (uint64_t e : r["added"].get<std::vector<uint64_t>>()) (planted.count(e) && !seeds.count(e) ? recovered : wrong) += 1;

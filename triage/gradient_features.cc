@@ -45,25 +45,34 @@ std::vector<std::string> SelectLinearLayers(policy::VlaModel& model, const std::
 }
 
 GradientFeaturizer::GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank,
-                                       uint64_t seed)
+                                       const std::string& projection, uint64_t seed)
     : model_(std::move(model)), layers_(std::move(layers)), captures_(layers_.size()),
-      was_training_(model_->is_training()), rank_(rank) {
+      was_training_(model_->is_training()), rank_(rank), sketch_(projection == "sketch") {
+  if (projection != "sketch" && projection != "logra") {
+    Fail("triage: unknown gradient projection \"{}\" (sketch, logra)", projection);
+  }
+  if (rank_ < 0) Fail("triage: the projection rank must be >= 0, got {}", rank_);
   const auto all = LinearLayers(model_);
   torch::Generator gen = at::detail::createCPUGenerator(seed);
+  const int64_t width = static_cast<int64_t>(rank_) * rank_;
   for (const auto& n : layers_) {
     auto it = all.find(n);
     if (it == all.end()) Fail("triage: the policy has no Linear layer {}", n);
     modules_.push_back(it->second);
     const torch::Tensor& w = it->second->weight;
-    if (rank_ > 0) {
-      const double sd = 1.0 / std::sqrt(static_cast<double>(rank_));
-      p_in_.push_back(at::normal(0.0, sd, {rank_, w.size(1)}, gen));
-      p_out_.push_back(at::normal(0.0, sd, {rank_, w.size(0)}, gen));
-      dim_ += static_cast<int64_t>(rank_) * rank_;
-    } else {
-      p_in_.emplace_back();
-      p_out_.emplace_back();
+    p_in_.emplace_back(), p_out_.emplace_back(), bucket_.emplace_back(), sign_.emplace_back();
+    if (rank_ == 0) {
       dim_ += w.numel();
+      continue;
+    }
+    dim_ += width;
+    if (sketch_) {
+      bucket_.back() = at::randint(0, width, {w.numel()}, gen, torch::kLong);
+      sign_.back() = at::randint(0, 2, {w.numel()}, gen, torch::kFloat).mul_(2).sub_(1);
+    } else {
+      const double sd = 1.0 / std::sqrt(static_cast<double>(rank_));
+      p_in_.back() = at::normal(0.0, sd, {rank_, w.size(1)}, gen);
+      p_out_.back() = at::normal(0.0, sd, {rank_, w.size(0)}, gen);
     }
   }
   for (auto& p : model_->parameters()) {
@@ -104,8 +113,15 @@ Tensor GradientFeaturizer::Features(const Tensor& images, const Tensor& instruct
       Tensor x = captures_[i].inputs[call].detach(), d = captures_[i].outputs[call].grad();
       if (!d.defined()) continue;  // an output the loss does not depend on
       if (x.dim() == 2) x = x.unsqueeze(1), d = d.unsqueeze(1);
-      if (rank_ > 0) x = torch::matmul(x, p_in_[i].t()), d = torch::matmul(d, p_out_[i].t());
-      rows.narrow(1, col, width).add_(torch::einsum("bto,bti->boi", {d, x}).reshape({n, width}));
+      if (rank_ > 0 && !sketch_) x = torch::matmul(x, p_in_[i].t()), d = torch::matmul(d, p_out_[i].t());
+      const Tensor g = torch::einsum("bto,bti->boi", {d, x}).reshape({n, -1});
+      if (rank_ > 0 && sketch_) {
+        // Along dim 0 each index moves one contiguous row of n values; along dim 1, n strided ones.
+        const Tensor sketch = torch::zeros({width, n}).index_add_(0, bucket_[i], (g * sign_[i]).t().contiguous());
+        rows.narrow(1, col, width).add_(sketch.t());
+      } else {
+        rows.narrow(1, col, width).add_(g);
+      }
     }
     col += width;
   }
@@ -118,7 +134,7 @@ std::vector<float> GradientFeatures(policy::Checkpoint& ck, const store::Store& 
                                     const std::vector<policy::FrameExample>& examples, const GradientOptions& o,
                                     const std::string& progress_label) {
   GradientFeaturizer f(ck.model, SelectLinearLayers(ck.model, o.layers.empty() ? DefaultLayers(ck.config) : o.layers),
-                       o.rank, o.seed);
+                       o.rank, o.projection, o.seed);
   const size_t dim = static_cast<size_t>(f.dim());
   std::vector<float> out(examples.size() * dim);
   if (examples.empty()) return out;

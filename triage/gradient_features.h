@@ -6,6 +6,13 @@
 // and keeps P_out G P_in^T = sum_t (P_out delta_t)(P_in x_t)^T, an r x r matrix, from one
 // batched backward pass. A frame's feature is the concatenation over the chosen layers
 // (r * r floats each); rank 0 keeps the exact G instead (for checking the projection).
+//
+// The "sketch" projection trades LoGra's thrift for faithfulness: it forms each example's G
+// (out x in per layer, one batch at a time) and count-sketches it into the same r * r floats,
+// every entry of G hashed to one column with a random sign, as TRAK's random projection of
+// the full gradient would. LoGra's factored projection is only as accurate as an r-dimensional
+// projection of each side, the sketch as an r^2-dimensional one of G (docs/triage.md measures
+// both against exact gradients).
 #pragma once
 
 #include <cstdint>
@@ -22,7 +29,8 @@ struct GradientOptions {
   // Module names of the Linear layers to take gradients of ("projector.fc1", ...); a name that
   // is a prefix selects every Linear below it ("backbone.layers.2"). Empty: DefaultLayers().
   std::vector<std::string> layers;
-  int rank = 8;        // r; 0: exact per-example gradients (small models only)
+  int rank = 16;       // r; 0: exact per-example gradients (small models only)
+  std::string projection = "sketch";  // "sketch" or "logra" (see above); ignored with rank 0
   int batch_size = 64;
   uint64_t seed = 0;   // of the projection matrices
 };
@@ -40,8 +48,10 @@ std::vector<std::string> SelectLinearLayers(policy::VlaModel& model, const std::
 // capture their inputs and outputs; the destructor restores both. One at a time per model.
 class GradientFeaturizer {
  public:
-  // `layers` as SelectLinearLayers returns them; projections drawn from `seed`.
-  GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank, uint64_t seed);
+  // `layers` as SelectLinearLayers returns them; `projection` "logra" or "sketch" (else Error);
+  // projections drawn from `seed`.
+  GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank, const std::string& projection,
+                     uint64_t seed);
   ~GradientFeaturizer();
   GradientFeaturizer(const GradientFeaturizer&) = delete;
   GradientFeaturizer& operator=(const GradientFeaturizer&) = delete;
@@ -49,10 +59,13 @@ class GradientFeaturizer {
   const std::vector<std::string>& layers() const { return layers_; }
   // Feature width: rank^2 per layer, or out * in with rank 0.
   int64_t dim() const { return dim_; }
-  // Layer i's projections, [rank, in] and [rank, out], N(0, 1/rank) so that projected inner
-  // products estimate the exact ones; undefined with rank 0.
+  // LoGra: layer i's projections, [rank, in] and [rank, out], N(0, 1/rank) so that projected
+  // inner products estimate the exact ones. Sketch: the column [out * in] (int64, < rank^2)
+  // and sign (+-1 float) of each entry of the row-major G. Undefined otherwise.
   const torch::Tensor& input_projection(size_t i) const { return p_in_[i]; }
   const torch::Tensor& output_projection(size_t i) const { return p_out_[i]; }
+  const torch::Tensor& sketch_column(size_t i) const { return bucket_[i]; }
+  const torch::Tensor& sketch_sign(size_t i) const { return sign_[i]; }
 
   // [B, dim()] features of a batch (the model's forward inputs): row b is layer by layer
   // P_out G_b P_in^T (or G_b) flattened row-major, G_b the gradient of example b's mean
@@ -65,10 +78,11 @@ class GradientFeaturizer {
   std::vector<std::string> layers_;
   std::vector<policy::LinearImpl*> modules_;
   std::vector<policy::LinearCapture> captures_;
-  std::vector<torch::Tensor> p_in_, p_out_;
+  std::vector<torch::Tensor> p_in_, p_out_, bucket_, sign_;
   std::vector<std::pair<torch::Tensor, bool>> requires_grad_;
   bool was_training_;
   int rank_;
+  bool sketch_;
   int64_t dim_ = 0;
 };
 

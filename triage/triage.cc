@@ -94,7 +94,7 @@ json RunTriage(const TriageOptions& o) {
         SelectLinearLayers(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers);
     GradientOptions g = o.gradients;
     g.layers = layers;
-    dim = static_cast<int>(GradientFeaturizer(ck.model, layers, g.rank, g.seed).dim());
+    dim = static_cast<int>(GradientFeaturizer(ck.model, layers, g.rank, g.projection, g.seed).dim());
     spdlog::info("triage: gradients of {} layers, {} features per frame, {} frames of {} episodes", layers.size(), dim,
                  frames.size(), pool.size());
     const std::vector<float> features = GradientFeatures(ck, *store, frames, g, "triage gradients");
@@ -119,6 +119,7 @@ json RunTriage(const TriageOptions& o) {
     }
     settings["layers"] = layers;
     settings["rank"] = g.rank;
+    settings["projection"] = g.rank > 0 ? g.projection : "exact";
   } else if (o.method == "embedding") {
     rows = EmbeddingRows(index_dir, pool, &dim);
     settings["channels"] = index::kChannels;

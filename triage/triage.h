@@ -27,12 +27,15 @@ struct TriageOptions {
   std::string method = "gradient";
   GradientOptions gradients;
   std::string similarity = "cosine";  // cosine | inner
-  double damping = 0;             // > 0: damped Gauss-Newton preconditioner from the train split
+  // > 0: the damped Gauss-Newton preconditioner from the train split's frames (gradient
+  // method only); 0: plain similarities. Without it a few high-variance gradient directions
+  // decide every score (docs/triage.md has the measurements behind 0.3).
+  double damping = 0.3;
   // Subtract the pool's mean episode row before scoring. An unconverged policy's per-example
   // gradients share the mean-loss descent direction, which swamps what tells examples apart.
   bool center = true;
   // A candidate joins when its score reaches this quantile of the seeds' leave-one-out scores.
-  double quantile = 0.1;
+  double quantile = 0.05;
   size_t budget = 0;              // > 0: at most this many additions, best first
 };
 
