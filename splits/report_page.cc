@@ -37,6 +37,22 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; }
 <h2>Roles per split</h2>
 <div id="chart"></div>
 <table id="counts"></table>
+<section id="refinement" hidden>
+<h2>Refinement: what triage added and flagged</h2>
+<p id="refinement-summary" class="muted"></p>
+<div id="refinement-hist"></div>
+<h3>Added to the forget slice</h3>
+<div class="pager" id="added-pager"></div>
+<table id="refined-added">
+<thead><tr><th>rank</th><th>episode</th><th>score</th><th>path</th></tr></thead>
+<tbody></tbody>
+</table>
+<h3>Flagged seeds (kept; look at them)</h3>
+<table id="refined-flagged">
+<thead><tr><th>rank</th><th>episode</th><th>score</th><th>path</th></tr></thead>
+<tbody></tbody>
+</table>
+</section>
 <h2>Strata (forget fraction per split and stratum)</h2>
 <table id="strata"></table>
 <h2>Warnings</h2>
@@ -55,22 +71,6 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; }
 <thead><tr><th>member</th><th>channel</th><th>visual</th><th>instruction</th><th>trajectory</th><th>paths</th></tr></thead>
 <tbody></tbody>
 </table>
-<section id="refinement" hidden>
-<h2>Refinement: what triage added and flagged</h2>
-<p id="refinement-summary" class="muted"></p>
-<div id="refinement-hist"></div>
-<h3>Added to the forget slice</h3>
-<div class="pager" id="added-pager"></div>
-<table id="refined-added">
-<thead><tr><th>rank</th><th>episode</th><th>score</th><th>path</th></tr></thead>
-<tbody></tbody>
-</table>
-<h3>Flagged seeds (kept; look at them)</h3>
-<table id="refined-flagged">
-<thead><tr><th>rank</th><th>episode</th><th>score</th><th>path</th></tr></thead>
-<tbody></tbody>
-</table>
-</section>
 <script type="application/json" id="vlaf-data">/*VLAF_DATA*/</script>
 <script>
 "use strict";
@@ -266,8 +266,9 @@ function scoreHistogram(R) {
   }
   const tx = 10 + w * (R.threshold - lo) / span;
   box.appendChild(svg("line", {x1: tx, x2: tx, y1: 0, y2: h, stroke: "#000", "stroke-dasharray": "4 2"}));
-  const labels = [[10, "candidates (blue, scaled to their peak)"], [w / 2 + 10, "seeds (red), threshold (dashed)"]];
-  for (const [x, text] of labels) { const t = svg("text", {x: x, y: h + 14, "font-size": 11}); t.textContent = text; box.appendChild(t); }
+  const legend = svg("text", {x: 10, y: h + 14, "font-size": 11});
+  legend.textContent = "candidates (blue) and seeds (red), each scaled to its peak; threshold dashed";
+  box.appendChild(legend);
   const axis = svg("text", {x: 10, y: h + 30, "font-size": 11, fill: "#888"});
   axis.textContent = "score " + fmt(lo) + " \u2026 " + fmt(hi);
   box.appendChild(axis);
