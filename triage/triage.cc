@@ -115,6 +115,10 @@ json RunTriage(const TriageOptions& o) {
                           features.begin() + static_cast<std::ptrdiff_t>((i + 1) * dim));
         ++n;
       }
+      if (n < 5 * static_cast<size_t>(dim)) {
+        spdlog::warn("triage: {} training frames for {} features: the preconditioner is poorly estimated; "
+                     "a lower --rank (or --damping 0) may rank better", n, dim);
+      }
       Precondition(train_rows.data(), n, dim, o.damping, rows.data(), pool.size());
     }
     settings["layers"] = layers;
