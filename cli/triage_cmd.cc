@@ -24,7 +24,8 @@ void AddTriageCommands(CLI::App& app) {
   t->add_option("--layer", o->gradients.layers, "Linear layer (or module prefix) to take gradients of (repeatable)");
   t->add_option("--rank", o->gradients.rank, "LoGra projection rank per side; 0: exact gradients")->capture_default_str();
   t->add_option("--projection", o->gradients.projection, "sketch (count-sketch of each gradient) or logra (factored)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::IsMember({"sketch", "logra"}));
   t->add_option("--similarity", o->similarity, "cosine or inner")->capture_default_str();
   t->add_option("--damping", o->damping, "> 0: damped Gauss-Newton preconditioner from the train split")
       ->capture_default_str();
