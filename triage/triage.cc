@@ -87,7 +87,7 @@ json RunTriage(const TriageOptions& o) {
   int dim = 0;
   std::vector<float> rows;
   json settings = {{"method", o.method}, {"similarity", o.similarity}, {"quantile", o.quantile},
-                   {"budget", o.budget}, {"damping", o.damping}, {"center", o.center}};
+                   {"budget", o.budget}, {"center", o.center}};
   if (o.method == "gradient") {
     const std::vector<policy::FrameExample> frames = policy::EpisodeFrames(*store, pool, datasets);
     const std::vector<std::string> layers =
@@ -123,6 +123,7 @@ json RunTriage(const TriageOptions& o) {
     }
     settings["layers"] = layers;
     settings["rank"] = g.rank;
+    settings["damping"] = o.damping;
     settings["projection"] = g.rank > 0 ? g.projection : "exact";
   } else if (o.method == "embedding") {
     rows = EmbeddingRows(index_dir, pool, &dim);
