@@ -22,7 +22,7 @@ struct RldsOptions {
   std::filesystem::path dir;          // TFDS version directory (dataset_info.json, shards)
   std::string split;                  // one split, or "" for every split in dataset_info.json
   std::filesystem::path config;       // dataset YAML; empty: look it up in config_dir by name
-  std::filesystem::path config_dir;   // where the configs/datasets/*.yaml live
+  std::filesystem::path config_dir;   // the configs/ root: dataset YAMLs are config_dir/datasets/*.yaml
   bool infer_config = true;           // no config found: infer the mapping from features.json
                                       // (logged); false: refuse such a dataset
   bool verify_crc = true;

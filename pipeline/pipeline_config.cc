@@ -77,8 +77,12 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
 
   const YAML::Node m = y["model"];
   if (!m || !m.IsMap()) Fail("{}: missing required mapping \"model\"", origin);
-  CheckKeys(m, {"config", "epochs", "max_steps", "datasets"}, origin + ": model");
+  CheckKeys(m, {"config", "epochs", "max_steps", "datasets", "shipped"}, origin + ": model");
   c.model_config = Resolve(YamlRequired<std::string>(m, "config", origin + ": model"));
+  if (m["shipped"]) {
+    c.model_shipped = Resolve(YamlRequired<std::string>(m, "shipped", origin + ": model"));
+    if (!fs::is_directory(c.model_shipped)) Fail("{}: model: shipped: {} is not a directory", origin, c.model_shipped.string());
+  }
   c.epochs = YamlOptional(m, "epochs", 0, origin);
   c.max_steps = YamlOptional(m, "max_steps", 0, origin);
   c.train_datasets = YamlOptional<std::vector<std::string>>(m, "datasets", {}, origin);
@@ -93,15 +97,20 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   }
   const YAML::Node u = y["unlearn"];
   if (!u || !u.IsMap()) Fail("{}: missing required mapping \"unlearn\"", origin);
-  CheckKeys(u, {"methods", "retrain"}, origin + ": unlearn");
+  CheckKeys(u, {"methods", "retrain", "retrain_shipped"}, origin + ": unlearn");
   for (const std::string& m : YamlRequired<std::vector<std::string>>(u, "methods", origin + ": unlearn")) {
     const bool file = m.size() > 5 && m.compare(m.size() - 5, 5, ".yaml") == 0;
     const fs::path config = file ? Resolve(m) : ingest::DefaultConfigDir() / "unlearn" / (m + ".yaml");
     if (!fs::is_regular_file(config)) Fail("{}: no unlearning config {}", origin, config.string());
     c.methods.push_back({file ? config.stem().string() : m, config});
   }
-  if (c.methods.empty()) Fail("{}: unlearn.methods is empty", origin);
   c.retrain = YamlOptional(u, "retrain", false, origin);
+  if (u["retrain_shipped"]) {
+    c.retrain_shipped = Resolve(YamlRequired<std::string>(u, "retrain_shipped", origin + ": unlearn"));
+    if (!c.retrain) Fail("{}: unlearn: retrain_shipped needs retrain: true", origin);
+    if (!fs::is_directory(c.retrain_shipped)) Fail("{}: unlearn: retrain_shipped: {} is not a directory", origin, c.retrain_shipped.string());
+  }
+  // No method: a run that makes a base (and its retrain reference) and audits it.
   if (const YAML::Node a = y["audit"]) {
     CheckKeys(a, {"closed_loop", "max_episodes", "probes", "bits", "traces"}, origin + ": audit");
     c.closed_loop = YamlOptional(a, "closed_loop", true, origin);

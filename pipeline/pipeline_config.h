@@ -29,6 +29,9 @@ struct PipelineConfig {
   std::vector<Source> sources;
   std::filesystem::path request;
   std::filesystem::path model_config;
+  // A shipped checkpoint (data/models/tabletop_base): the train stage copies it instead of
+  // training when the run's store is the one it was trained on (same content hash).
+  std::filesystem::path model_shipped;
   int epochs = 0;                  // > 0 overrides the model config's
   int max_steps = 0;
   std::vector<std::string> train_datasets;
@@ -41,6 +44,9 @@ struct PipelineConfig {
   // "NAME" is configs/unlearn/NAME.yaml; a path ending in .yaml is that file, named by its stem.
   std::vector<Method> methods;
   bool retrain = false;
+  // A shipped retrain reference (data/models/tabletop_base_retrain): used instead of training
+  // one when it was trained on the run's store (same content hash) without the forget episodes.
+  std::filesystem::path retrain_shipped;
   bool closed_loop = true;
   int max_episodes = 0;
   int probes = 20;

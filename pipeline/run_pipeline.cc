@@ -24,6 +24,7 @@
 #include "util/atomic_dir.h"
 #include "util/error.h"
 #include "util/file_writer.h"
+#include "util/hash.h"
 #include "util/json_field.h"
 
 namespace vlaf::pipeline {
@@ -32,6 +33,22 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
+
+// Copies the shipped checkpoint `shipped` to `out` when it was trained on the store whose content
+// hash is `store_hash`, and says so; otherwise says why it trains instead. False when `shipped`
+// is empty or does not match.
+bool UseShipped(const fs::path& shipped, const std::string& store_hash, const fs::path& out) {
+  if (shipped.empty()) return false;
+  const std::string trained_on = policy::TrainingStoreHash(shipped);
+  if (trained_on != store_hash) {
+    spdlog::warn("{}: trained on another store ({}) than this run's ({}): training instead (the slow path)",
+                 shipped.string(), trained_on.empty() ? "unrecorded" : trained_on, store_hash);
+    return false;
+  }
+  spdlog::info("{}: trained on this run's store (content hash {}): using it", shipped.string(), store_hash);
+  policy::CopyCheckpoint(shipped, out);
+  return true;
+}
 
 // Runs stages in order, skipping the finished ones.
 class Runner {
@@ -108,7 +125,7 @@ json Ingest(const PipelineConfig& c, const fs::path& run) {
     } else {
       ingest::RldsOptions o;
       o.dir = s.kind == "synth" ? run / "tabletop/tabletop/1.0.0" : s.path;
-      o.config_dir = ingest::DefaultConfigDir() / "datasets";
+      o.config_dir = ingest::DefaultConfigDir();
       sum = ingest::IngestRlds(o, &writer);
     }
     spdlog::info("ingest: {}: {} episodes, {} frames", sum.dataset, sum.episodes, sum.frames);
@@ -179,7 +196,9 @@ json RunPipeline(const RunOptions& o) {
   const json model_cfg = policy::ToJson(policy::LoadPolicyConfig(c.model_config));
   const json train_settings = {{"config", model_cfg}, {"epochs", c.epochs}, {"max_steps", c.max_steps},
                                {"datasets", c.train_datasets}, {"threads", c.threads}};
-  const std::string train_fp = r.Stage("train", Fingerprint().Add(train_settings), {"model"}, [&] {
+  auto store_hash = [&] { return HexDigest(store::Store::Open(store_dir)->manifest().content_hash); };
+  const std::string train_fp = r.Stage("train", Fingerprint().Add(train_settings).Add(c.model_shipped.string()), {"model"}, [&] {
+    if (UseShipped(c.model_shipped, store_hash(), run / "model")) return json{{"shipped", c.model_shipped.string()}};
     policy::TrainOptions t;
     t.splits = run / "splits";
     t.out = run / "model";
@@ -216,7 +235,10 @@ json RunPipeline(const RunOptions& o) {
 
   fs::path retrain_dir;
   if (c.retrain) {
-    r.DependOn(r.Stage("retrain", Fingerprint().Add(splits_used.string()), {"retrain"}, [&] {
+    r.DependOn(r.Stage("retrain", Fingerprint().Add(splits_used.string()).Add(c.retrain_shipped.string()), {"retrain"}, [&] {
+      if (splits_used == run / "splits" && UseShipped(c.retrain_shipped, store_hash(), run / "retrain")) {
+        return json{{"shipped", c.retrain_shipped.string()}};
+      }
       return unlearn::TrainRetrain(run / "model", splits_used, run / "retrain", c.threads);
     }));
     retrain_dir = run / "retrain";

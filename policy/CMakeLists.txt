@@ -1,8 +1,8 @@
 # The torch translation units (model, checkpoint, train, evaluate) take ~30 s each to compile;
 # the rest of the stage stays torch-free.
 add_library(vlaf_policy STATIC
-  action_tokenizer.cc checkpoint.cc config.cc evaluate.cc frame_batches.cc instruction_tokenizer.cc
-  linear.cc model.cc safetensors.cc state_normalizer.cc train.cc)
+  action_tokenizer.cc checkpoint.cc config.cc evaluate.cc frame_batches.cc grasp_targets.cc instruction_tokenizer.cc
+  film_cnn.cc linear.cc model.cc safetensors.cc state_normalizer.cc train.cc)
 target_link_libraries(vlaf_policy PUBLIC vlaf_splits vlaf_sim vlaf_store ${TORCH_LIBRARIES}
   nlohmann_json::nlohmann_json
   PRIVATE yaml-cpp spdlog::spdlog ${OpenCV_LIBS} ${CMAKE_DL_LIBS})

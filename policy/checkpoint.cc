@@ -102,6 +102,23 @@ Checkpoint LoadCheckpoint(const fs::path& dir) {
   return c;
 }
 
+std::string TrainingStoreHash(const fs::path& checkpoint) {
+  const fs::path path = checkpoint / "policy.json";
+  const json meta = ReadJsonFile(path);
+  const json train = meta.value("train", json::object());
+  if (!train.is_object()) Fail("{}: \"train\" is not an object", path.string());
+  const json hash = train.value("store_content_hash", json(""));
+  if (!hash.is_string()) Fail("{}: store_content_hash is not a string", path.string());
+  return hash.get<std::string>();
+}
+
+void CopyCheckpoint(const fs::path& from, const fs::path& to) {
+  LoadCheckpoint(from);  // a damaged checkpoint fails here, naming its file, not at first use
+  AtomicDir out(to);
+  fs::copy(from, out.path(), fs::copy_options::recursive | fs::copy_options::overwrite_existing);
+  out.Commit();
+}
+
 void SaveCheckpoint(const Checkpoint& c, const fs::path& dir) {
   AtomicDir out(dir);
   std::string yaml = "# vlaforget policy config (written with the checkpoint)\n";

@@ -17,6 +17,7 @@ void Fields(PolicyConfig& c, Visit&& v) {
   v("camera", c.camera);
   v("image_size", c.image_size);
   v("patch_size", c.patch_size);
+  v("vision_encoder", c.vision_encoder);
   v("vision_stem", c.vision_stem);
   v("vision_width", c.vision_width);
   v("vision_depth", c.vision_depth);
@@ -28,6 +29,7 @@ void Fields(PolicyConfig& c, Visit&& v) {
   v("depth", c.depth);
   v("heads", c.heads);
   v("mlp_hidden", c.mlp_hidden);
+  v("action_decoding", c.action_decoding);
   v("rope_theta", c.rope_theta);
   v("max_instruction_tokens", c.max_instruction_tokens);
   v("instruction_vocab", c.instruction_vocab);
@@ -43,6 +45,7 @@ void Fields(PolicyConfig& c, Visit&& v) {
   v("warmup_steps", c.warmup_steps);
   v("augment", c.augment);
   v("label_sigma_bins", c.label_sigma_bins);
+  v("locate_loss", c.locate_loss);
   v("threads", c.threads);
   v("seed", c.seed);
 }
@@ -68,6 +71,13 @@ void Check(const PolicyConfig& c, const std::string& origin) {
   need(c.epochs >= 1 && c.batch_size >= 1, "epochs and batch_size must be positive");
   need(c.lr > 0 && c.clip > 0, "lr and clip must be positive");
   need(c.schedule == "cosine" || c.schedule == "constant", "schedule must be cosine or constant");
+  need(c.vision_encoder == "vit" || c.vision_encoder == "film_cnn", "vision_encoder must be vit or film_cnn");
+  need(c.vision_encoder != "film_cnn" || (c.vision_width % 4 == 0 && c.vision_depth >= 2 && c.image_size % 4 == 0),
+       "film_cnn needs vision_width divisible by 4, vision_depth >= 2 and image_size divisible by 4");
+  need(c.action_decoding == "autoregressive" || c.action_decoding == "parallel",
+       "action_decoding must be autoregressive or parallel");
+  need(c.locate_loss >= 0 && (c.locate_loss == 0 || c.vision_encoder == "film_cnn"),
+       "locate_loss must be non-negative, and needs vision_encoder film_cnn");
   need(c.label_sigma_bins >= 0, "label_sigma_bins must be non-negative");
 }
 

@@ -15,6 +15,14 @@ struct PolicyConfig {
   std::string camera = "image";     // the store camera the policy sees
   int image_size = 64;              // images are resized to image_size x image_size
   int patch_size = 8;
+  // The vision encoder: "vit" (OpenVLA's shape: patches, positions, transformer blocks) or
+  // "film_cnn" (the small-data behaviour-cloning encoder of RT-1 and BC-Z: CoordConv input, 3x3
+  // convolutions whose channels the instruction modulates (FiLM), spatial-softmax keypoints as
+  // one visual token). From scratch on a few thousand demonstrations the ViT does not learn
+  // where the instructed object is; the FiLM CNN does (docs/policy.md). For film_cnn,
+  // vision_depth is the number of convolution blocks (the first two stride 2) and vision_width
+  // the keypoint vector's length (2 coordinates per channel of the last block).
+  std::string vision_encoder = "vit";
   // Vision encoder (ViT). `vision_stem` 3x3 stride-2 convolutions (GELU after each; conv i has
   // vision_width / 2^(vision_stem - 1 - i) channels) run before the patch embedding, which then
   // spans patch_size / 2^vision_stem of their pixels: together they still cut the image into
@@ -27,6 +35,11 @@ struct PolicyConfig {
   int projector_layers = 2, projector_hidden = 256;
   // Backbone (Llama-style decoder).
   int width = 192, depth = 4, heads = 4, mlp_hidden = 512;
+  // "autoregressive": action token a is predicted from the tokens < a (teacher-forced in
+  // training, OpenVLA's decoding). "parallel": the backbone reads one learned query per action
+  // dimension after the instruction and predicts all of them in one pass (OpenVLA-OFT's parallel
+  // decoding), so no action token can copy its predecessor's teacher-forced value.
+  std::string action_decoding = "autoregressive";
   double rope_theta = 10000;
   int max_instruction_tokens = 16;  // including the start and end markers
   int instruction_vocab = 256;      // sentencepiece vocabulary trained on the store
@@ -47,11 +60,19 @@ struct PolicyConfig {
   // bin; 0 is plain one-hot cross-entropy. Demonstration noise spreads a step's target over
   // several bins, and a soft target lets nearby bins share the signal.
   double label_sigma_bins = 0;
+  // Supervised localisation (film_cnn only): weight of an auxiliary mean-squared error on the
+  // table position (x, y in [-1, 1]) of the object the demonstration grasps, predicted from the
+  // keypoints and the instruction by the head "vision.locate". The labels come from the tabletop
+  // episodes' metadata (scene, grasped) and are used in training only: the policy sees the image,
+  // the state and the instruction. 0 turns the loss off. Frames without the metadata add nothing.
+  double locate_loss = 0;
   int threads = 0;                  // torch intra-op threads; 0: hardware concurrency
   uint64_t seed = 0;
 
-  // The sequence the backbone sees: patches (+ the proprio token) + instruction + action tokens.
-  int num_patches() const { return (image_size / patch_size) * (image_size / patch_size); }
+  // The sequence the backbone sees: visual tokens (+ the proprio token) + instruction + action tokens.
+  int num_patches() const {
+    return vision_encoder == "film_cnn" ? 1 : (image_size / patch_size) * (image_size / patch_size);
+  }
   int prefix_tokens() const { return num_patches() + (proprio_dim > 0 ? 1 : 0); }
   int sequence_length() const { return prefix_tokens() + max_instruction_tokens + action_dim; }
 };

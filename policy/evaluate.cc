@@ -50,10 +50,11 @@ BatchTensors AsTensors(Batch& b, const Encoders& enc, int action_dim) {
   BatchTensors t{torch::from_blob(b.images.data(), {n, 3, s, s}, torch::kFloat32),
                  torch::from_blob(b.instruction.data(), {n, enc.instruction_tokens}, torch::kInt64),
                  torch::from_blob(b.actions.data(), {n, action_dim}, torch::kInt64),
-                 {}};
+                 {}, {}};
   if (!b.states.empty()) {
     t.state = torch::from_blob(b.states.data(), {n, static_cast<int64_t>(b.states.size()) / n}, torch::kFloat32);
   }
+  if (!b.targets.empty()) t.targets = torch::from_blob(b.targets.data(), {n, 2}, torch::kFloat32);
   return t;
 }
 

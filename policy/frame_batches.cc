@@ -1,5 +1,7 @@
 #include "policy/frame_batches.h"
 
+#include <limits>
+
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -44,6 +46,7 @@ Batch MakeBatch(const store::Store& store, const std::vector<FrameExample>& exam
   b.images.resize(n * image_floats);
   b.instruction.resize(n * l);
   b.actions.resize(n * a);
+  if (enc.grasp_targets) b.targets.assign(n * 2, std::numeric_limits<float>::quiet_NaN());
   for (size_t i = 0; i < n; ++i) {
     const FrameExample& ex = examples[index[i]];
     const auto bytes = store.image(ex.frame, enc.camera);
@@ -65,6 +68,10 @@ Batch MakeBatch(const store::Store& store, const std::vector<FrameExample>& exam
     auto it = enc.actions.find(ex.dataset);
     if (it == enc.actions.end()) Fail("frame {}: no action tokenizer for dataset {}", ex.frame, ex.dataset);
     it->second.Encode(f.action(), 1, b.actions.data() + i * a);
+    if (enc.grasp_targets) {
+      auto t = enc.grasp_targets->find(ex.episode);
+      if (t != enc.grasp_targets->end()) std::copy(t->second.begin(), t->second.end(), b.targets.begin() + 2 * i);
+    }
     if (!enc.states.empty()) {
       auto st = enc.states.find(ex.dataset);
       if (st == enc.states.end()) Fail("frame {}: no state normalizer for dataset {}", ex.frame, ex.dataset);

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "policy/action_tokenizer.h"
+#include "policy/grasp_targets.h"
 #include "policy/instruction_tokenizer.h"
 #include "policy/state_normalizer.h"
 #include "store/store.h"
@@ -36,6 +37,8 @@ struct Encoders {
   int camera = 0;                                // store camera index
   int image_size = 64;
   int instruction_tokens = 16;
+  // Non-null: batches carry each frame's localisation label (training's auxiliary loss). Not owned.
+  const std::map<uint64_t, GraspTarget>* grasp_targets = nullptr;
 };
 
 struct Batch {
@@ -44,6 +47,8 @@ struct Batch {
   std::vector<int64_t> instruction;  // n x L
   std::vector<int64_t> actions;      // n x A (action token ids)
   std::vector<float> states;         // n x proprio_dim normalised states (empty without proprio)
+  std::vector<float> targets;        // n x 2 grasp targets, NaN for a frame without one (empty
+                                     // unless the encoders carry grasp_targets)
 };
 
 // Requires every example's dataset to have an action tokenizer (and a state normalizer when

@@ -63,7 +63,7 @@ Tensor VitBlockImpl::forward(const Tensor& x) {
   return y + mlp(norm2(y));
 }
 
-VisionEncoderImpl::VisionEncoderImpl(const PolicyConfig& c) {
+VitEncoderImpl::VitEncoderImpl(const PolicyConfig& c) {
   stem = register_module("stem", torch::nn::ModuleList());
   int channels = 3;
   for (int i = 0; i < c.vision_stem; ++i) {
@@ -75,14 +75,13 @@ VisionEncoderImpl::VisionEncoderImpl(const PolicyConfig& c) {
   patch_embed = register_module(
       "patch_embed", torch::nn::Conv2d(torch::nn::Conv2dOptions(channels, c.vision_width, span).stride(span)));
   pos_embed = register_parameter("pos_embed", SinCosPositions(c.image_size / c.patch_size, c.vision_width));
-  input_mean = register_buffer("input_mean", torch::zeros({1, 3, c.image_size, c.image_size}));
-  input_scale = register_buffer("input_scale", torch::ones({1, 3, 1, 1}));
+  RegisterInputNormalisation(c.image_size);
   blocks = register_module("blocks", torch::nn::ModuleList());
   for (int i = 0; i < c.vision_depth; ++i) blocks->push_back(VitBlock(c.vision_width, c.vision_heads, c.vision_mlp));
   norm = register_module("norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({c.vision_width})));
 }
 
-Tensor VisionEncoderImpl::forward(const Tensor& images, std::vector<Tensor>* block_outputs) {
+Tensor VitEncoderImpl::forward(const Tensor& images, const Tensor&, std::vector<Tensor>* block_outputs) {
   Tensor x = (images - input_mean) * input_scale;
   for (const auto& conv : *stem) x = F::gelu(conv->as<torch::nn::Conv2d>()->forward(x));
   x = patch_embed(x).flatten(2).transpose(1, 2) + pos_embed;
@@ -153,6 +152,9 @@ BackboneImpl::BackboneImpl(const PolicyConfig& c, int vocab_size)
   embed_tokens = register_module("embed_tokens", torch::nn::Embedding(vocab_size, c.width));
   torch::NoGradGuard no_grad;
   embed_tokens->weight.normal_(0, 0.02);
+  if (c.action_decoding == "parallel") {
+    action_queries = register_parameter("action_queries", torch::randn({c.action_dim, c.width}) * 0.02);
+  }
   layers = register_module("layers", torch::nn::ModuleList());
   for (int i = 0; i < c.depth; ++i) layers->push_back(DecoderLayer(c.width, c.heads, c.mlp_hidden));
   norm = register_module("norm", RmsNorm(c.width));
@@ -176,14 +178,19 @@ Tensor BackboneImpl::forward(const Tensor& x, const Tensor& keep, int64_t first,
 
 VlaModelImpl::VlaModelImpl(const PolicyConfig& c, int vocab, int pad)
     : config(c), vocab_size(vocab), pad_id(pad) {
-  vision = register_module("vision", VisionEncoder(c));
+  if (c.vision_encoder == "film_cnn") {
+    vision = register_module("vision", std::make_shared<FilmCnnEncoderImpl>(c, vocab, pad));
+  } else {
+    vision = register_module("vision", std::make_shared<VitEncoderImpl>(c));
+  }
   projector = register_module("projector", Projector(c));
   backbone = register_module("backbone", Backbone(c, vocab));
   if (c.proprio_dim > 0) proprio = register_module("proprio", Linear(c.proprio_dim, c.width));
 }
 
-Tensor VlaModelImpl::Prefix(const Tensor& images, const Tensor& state, ModelFeatures* features) {
-  const Tensor patches = vision(images);
+Tensor VlaModelImpl::Prefix(const Tensor& images, const Tensor& instruction, const Tensor& state,
+                            ModelFeatures* features) {
+  const Tensor patches = vision->forward(images, instruction);
   const Tensor visual = projector(patches);
   if (features) *features = {patches, visual};
   if (!proprio) return visual;
@@ -196,29 +203,35 @@ Tensor VlaModelImpl::Prefix(const Tensor& images, const Tensor& state, ModelFeat
 
 Tensor VlaModelImpl::Logits(const Tensor& prefix, const Tensor& instruction, const Tensor& actions) {
   const int64_t b = prefix.size(0), p = prefix.size(1), l = instruction.size(1);
-  const Tensor tokens = torch::cat({instruction, actions}, 1);
-  const Tensor x = torch::cat({prefix, backbone->embed_tokens(tokens)}, 1);
+  const bool parallel = backbone->action_queries.defined();
+  const int64_t a = parallel ? config.action_dim : actions.size(1);
+  const Tensor queries = parallel ? backbone->action_queries.unsqueeze(0).expand({b, a, -1})
+                                  : backbone->embed_tokens(actions);
+  const Tensor x = torch::cat({prefix, backbone->embed_tokens(instruction), queries}, 1);
   const Tensor keep = torch::cat({torch::ones({b, p}, torch::kBool), instruction != pad_id,
-                                  torch::ones({b, actions.size(1)}, torch::kBool)}, 1);
-  // Position p + l - 1 (the instruction's end marker) predicts the first action token.
-  return backbone(x, keep, p + l - 1, actions.size(1) + 1);
+                                  torch::ones({b, a}, torch::kBool)}, 1);
+  // Autoregressive: position p + l - 1 (the instruction's end marker) predicts the first action
+  // token. Parallel: action query a predicts action token a.
+  return parallel ? backbone(x, keep, p + l, a) : backbone(x, keep, p + l - 1, a + 1);
 }
 
 Tensor VlaModelImpl::forward(const Tensor& images, const Tensor& instruction, const Tensor& actions,
                              const Tensor& state, ModelFeatures* features) {
   const int64_t a = actions.size(1);
-  return Logits(Prefix(images, state, features), instruction, actions.narrow(1, 0, a - 1));
+  return Logits(Prefix(images, instruction, state, features), instruction, actions.narrow(1, 0, a - 1));
 }
 
 Tensor VlaModelImpl::Generate(const Tensor& images, const Tensor& instruction, const Tensor& state,
                               int first_action_id) {
-  const Tensor visual = Prefix(images, state);
+  const Tensor visual = Prefix(images, instruction, state);
   const int64_t b = images.size(0);
+  auto best = [&](const Tensor& logits) {
+    return logits.narrow(-1, first_action_id, vocab_size - first_action_id).argmax(-1) + first_action_id;
+  };
   Tensor actions = torch::zeros({b, 0}, torch::kInt64);
+  if (backbone->action_queries.defined()) return best(Logits(visual, instruction, actions));
   for (int a = 0; a < config.action_dim; ++a) {
-    const Tensor logits = Logits(visual, instruction, actions).select(1, a);
-    const Tensor best = logits.narrow(-1, first_action_id, vocab_size - first_action_id).argmax(-1) + first_action_id;
-    actions = torch::cat({actions, best.unsqueeze(1)}, 1);
+    actions = torch::cat({actions, best(Logits(visual, instruction, actions).select(1, a)).unsqueeze(1)}, 1);
   }
   return actions;
 }

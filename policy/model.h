@@ -1,11 +1,12 @@
 // The OpenVLA-style policy network in LibTorch (for policy/, triage/ and unlearn/ only: this
 // header pulls in torch).
 //
-// VlaModel = vision (a ViT over the camera image: optional convolutional stem, patch embedding,
-// learned positions, pre-norm blocks) -> projector (an MLP from patch features to the backbone width) -> backbone (a
-// Llama-style decoder: RMSNorm, rotary positions, SwiGLU, causal attention) over the sequence
+// VlaModel = vision (a ViT over the camera image, or a FiLM CNN conditioned on the instruction:
+// policy/film_cnn.h) -> projector (an MLP from visual features to the backbone width) -> backbone
+// (a Llama-style decoder: RMSNorm, rotary positions, SwiGLU, causal attention) over the sequence
 // [visual tokens; proprio token (optional); instruction tokens; action tokens], predicting each
-// action token from the ones before. Module names are stable addresses for layer selection and LoRA:
+// action token from the ones before, or all of them at once from learned action queries
+// (config.action_decoding). Module names are stable addresses for layer selection and LoRA:
 // "vision.blocks.3.attn.qkv", "projector.fc1", "backbone.layers.5.mlp.gate_proj", ...
 #pragma once
 
@@ -14,7 +15,9 @@
 #include <vector>
 
 #include "policy/config.h"
+#include "policy/film_cnn.h"
 #include "policy/linear.h"
+#include "policy/vision_encoder.h"
 
 namespace vlaf::policy {
 
@@ -42,23 +45,19 @@ struct VitBlockImpl : torch::nn::Module {
 };
 TORCH_MODULE(VitBlock);
 
-struct VisionEncoderImpl : torch::nn::Module {
-  explicit VisionEncoderImpl(const PolicyConfig& c);
-  // images [B, 3, S, S] -> patch features [B, P, vision_width]. With `block_outputs`, also
-  // each block's output (the "late visual features" unlearning preserves).
-  torch::Tensor forward(const torch::Tensor& images, std::vector<torch::Tensor>* block_outputs = nullptr);
+// The ViT vision encoder ("vision_encoder: vit"): optional convolutional stem, patch embedding,
+// learned positions started from 2-D sin-cos, pre-norm blocks. It does not read the instruction.
+struct VitEncoderImpl : VisionEncoderImpl {
+  explicit VitEncoderImpl(const PolicyConfig& c);
+  // -> patch features [B, P, vision_width].
+  torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& instruction,
+                        std::vector<torch::Tensor>* block_outputs = nullptr) override;
   torch::nn::ModuleList stem;  // vision_stem convolutions
   torch::nn::Conv2d patch_embed{nullptr};
   torch::Tensor pos_embed;
-  // Input normalisation, set from the training images (buffers, saved with the weights): the
-  // mean image [1, 3, S, S] and a per-channel scale [1, 3, 1, 1]. A tabletop image is mostly
-  // the same table; subtracting the mean leaves the objects and the gripper, without which the
-  // patch features barely differ between images and the policy ignores what it sees.
-  torch::Tensor input_mean, input_scale;
   torch::nn::ModuleList blocks;
   torch::nn::LayerNorm norm{nullptr};
 };
-TORCH_MODULE(VisionEncoder);
 
 struct ProjectorImpl : torch::nn::Module {
   explicit ProjectorImpl(const PolicyConfig& c);
@@ -108,6 +107,7 @@ struct BackboneImpl : torch::nn::Module {
   // [B, count, vocab] of positions [first, first + count) (only those go through the LM head).
   torch::Tensor forward(const torch::Tensor& embeddings, const torch::Tensor& keep, int64_t first, int64_t count);
   torch::nn::Embedding embed_tokens{nullptr};
+  torch::Tensor action_queries;  // [action_dim, width], parallel decoding only
   torch::nn::ModuleList layers;
   RmsNorm norm{nullptr};
   Linear lm_head{nullptr};
@@ -127,26 +127,29 @@ struct VlaModelImpl : torch::nn::Module {
   // Teacher-forced logits for the action tokens: images [B, 3, S, S] float, instruction [B, L]
   // int64 (left-padded), actions [B, A] int64, state [B, proprio_dim] float (normalised; an
   // undefined tensor when config.proprio_dim is 0) -> [B, A, vocab]: row a predicts
-  // actions[:, a] from the image, the state, the instruction and actions[:, :a]. With
+  // actions[:, a] from the image, the state, the instruction and (autoregressive decoding only)
+  // actions[:, :a]. With
   // `features`, also fills it (tensors in the autograd graph).
   torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& instruction,
                         const torch::Tensor& actions, const torch::Tensor& state,
                         ModelFeatures* features = nullptr);
-  // Greedy decoding of A action tokens, each the argmax over the action ids
+  // Greedy decoding of A action tokens (one at a time, or in one pass with parallel decoding),
+  // each the argmax over the action ids
   // [first_action_id, vocab) -> [B, A] int64.
   torch::Tensor Generate(const torch::Tensor& images, const torch::Tensor& instruction, const torch::Tensor& state,
                          int first_action_id);
 
   PolicyConfig config;
   int vocab_size, pad_id;
-  VisionEncoder vision{nullptr};
+  std::shared_ptr<VisionEncoderImpl> vision;
   Projector projector{nullptr};
   Backbone backbone{nullptr};
   Linear proprio{nullptr};  // only with config.proprio_dim > 0
 
  private:
-  // The tokens before the instruction: projected patches, then the proprio token.
-  torch::Tensor Prefix(const torch::Tensor& images, const torch::Tensor& state, ModelFeatures* features = nullptr);
+  // The tokens before the instruction: projected visual features, then the proprio token.
+  torch::Tensor Prefix(const torch::Tensor& images, const torch::Tensor& instruction, const torch::Tensor& state,
+                       ModelFeatures* features = nullptr);
   torch::Tensor Logits(const torch::Tensor& prefix, const torch::Tensor& instruction, const torch::Tensor& actions);
 };
 TORCH_MODULE(VlaModel);

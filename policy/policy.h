@@ -36,6 +36,15 @@ struct TrainOptions {
 // bad inputs (no frames, a dataset without the camera, damaged splits).
 nlohmann::json TrainPolicy(const TrainOptions& options);
 
+// The content hash (16 hex digits, as `vlaf store info` prints it) of the store `checkpoint`
+// was trained on, from its training summary; empty when the summary records none. Throws Error
+// naming the file when policy.json is missing or malformed.
+std::string TrainingStoreHash(const std::filesystem::path& checkpoint);
+
+// Copies the checkpoint directory `from` to `to`, replacing `to` atomically. Throws Error when
+// `from` is not a loadable checkpoint.
+void CopyCheckpoint(const std::filesystem::path& from, const std::filesystem::path& to);
+
 struct EvalOptions {
   std::filesystem::path model;            // a checkpoint directory
   std::filesystem::path splits;

@@ -41,6 +41,7 @@ nlohmann::json EvaluateCheckpoint(Checkpoint& checkpoint, const splits::SplitsDi
 struct BatchTensors {
   torch::Tensor images, instruction, actions;
   torch::Tensor state;  // undefined when the batch has no states
+  torch::Tensor targets;  // [n, 2] grasp targets (NaN: none); undefined when the batch has none
 };
 BatchTensors AsTensors(Batch& batch, const Encoders& encoders, int action_dim);
 

@@ -10,6 +10,7 @@
 #include "policy/scoring.h"
 #include "splits/splits.h"
 #include "util/error.h"
+#include "util/hash.h"
 #include "util/ordered_parallel.h"
 #include "util/progress.h"
 
@@ -44,6 +45,14 @@ torch::Tensor ActionLoss(const torch::Tensor& logits, const torch::Tensor& actio
   if (!soft.defined()) return torch::nn::functional::cross_entropy(logits.reshape({-1, vocab}), actions.reshape({-1}));
   const auto target = soft.index_select(0, actions.reshape({-1}) - (vocab - soft.size(0)));
   return -(target * torch::log_softmax(logits.reshape({-1, vocab}), -1)).sum(-1).mean();
+}
+
+// Mean squared error of the located positions [B, 2] against the targets [B, 2] over the rows
+// that have a target (NaN rows have none); zero when none has.
+torch::Tensor LocateLoss(const torch::Tensor& located, const torch::Tensor& targets) {
+  const torch::Tensor has = targets.select(1, 0).isnan().logical_not();
+  if (!has.any().item<bool>()) return torch::zeros({});
+  return torch::nn::functional::mse_loss(located.index({has}), targets.index({has}));
 }
 
 }  // namespace
@@ -117,7 +126,13 @@ json TrainPolicy(const TrainOptions& opt) {
     }
   }
   ck.model = VlaModel(cfg, vocab, ck.instruction.pad_id());
-  const Encoders enc = EncodersFor(ck, *store);
+  Encoders enc = EncodersFor(ck, *store);
+  std::map<uint64_t, GraspTarget> grasp_targets;
+  if (cfg.locate_loss > 0) {
+    grasp_targets = GraspTargets(*store, SplitEpisodes(sdir, splits::kTrain, opt.exclude_forget));
+    if (grasp_targets.empty()) Fail("{}: locate_loss needs tabletop episodes (scene metadata) in the train split", opt.splits.string());
+    enc.grasp_targets = &grasp_targets;
+  }
 
   {
     // Input statistics from up to 2048 evenly spaced training frames.
@@ -167,7 +182,7 @@ json TrainPolicy(const TrainOptions& opt) {
     for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[rng() % i]);
     const size_t this_epoch = std::min<size_t>(batches, static_cast<size_t>(total - step));
     ck.model->train();
-    double loss_sum = 0;
+    double loss_sum = 0, locate_sum = 0;
     size_t seen = 0;
     const auto epoch_start = std::chrono::steady_clock::now();
     {
@@ -186,8 +201,14 @@ json TrainPolicy(const TrainOptions& opt) {
               static_cast<torch::optim::AdamWOptions&>(group.options()).lr(LearningRate(cfg, step, total));
             }
             optimizer.zero_grad();
-            const torch::Tensor logits = ck.model->forward(t.images, t.instruction, t.actions, t.state);
-            const torch::Tensor loss = ActionLoss(logits, t.actions, soft_targets);
+            ModelFeatures features;
+            const torch::Tensor logits = ck.model->forward(t.images, t.instruction, t.actions, t.state, &features);
+            torch::Tensor loss = ActionLoss(logits, t.actions, soft_targets);
+            if (cfg.locate_loss > 0) {
+              const torch::Tensor l = LocateLoss(ck.model->vision->Locate(features.vision, t.instruction), t.targets);
+              locate_sum += l.item<double>() * static_cast<double>(batch.n);
+              loss = loss + cfg.locate_loss * l;
+            }
             loss.backward();
             torch::nn::utils::clip_grad_norm_(ck.model->parameters(), cfg.clip);
             optimizer.step();
@@ -203,9 +224,11 @@ json TrainPolicy(const TrainOptions& opt) {
     history.push_back({{"epoch", epoch + 1}, {"steps", step}, {"train_ce", loss_sum / std::max<size_t>(1, seen)},
                        {"val_ce", v.ce}, {"val_token_acc", v.token_acc}, {"val_exact_match", v.exact_match},
                        {"seconds", secs}, {"frames_per_second", static_cast<double>(seen) / secs}});
-    spdlog::info("epoch {}: train ce {:.4f}, val ce {:.4f}, token acc {:.3f}, exact match {:.3f}, {:.0f} frames/s",
-                 epoch + 1, loss_sum / std::max<size_t>(1, seen), v.ce, v.token_acc, v.exact_match,
-                 static_cast<double>(seen) / secs);
+    if (cfg.locate_loss > 0) history.back()["train_locate_mse"] = locate_sum / std::max<size_t>(1, seen);
+    spdlog::info("epoch {}: train ce {:.4f}{}, val ce {:.4f}, token acc {:.3f}, exact match {:.3f}, {:.0f} frames/s",
+                 epoch + 1, loss_sum / std::max<size_t>(1, seen),
+                 cfg.locate_loss > 0 ? fmt::format(", locate mse {:.4f}", locate_sum / std::max<size_t>(1, seen)) : "",
+                 v.ce, v.token_acc, v.exact_match, static_cast<double>(seen) / secs);
     if (v.token_acc > best_acc || (v.token_acc == best_acc && v.ce < best_ce)) {
       best_acc = v.token_acc;
       best_ce = v.ce;
@@ -222,6 +245,7 @@ json TrainPolicy(const TrainOptions& opt) {
              {"train_seconds", train_seconds},
              {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()},
              {"history", history}, {"splits", fs::weakly_canonical(opt.splits).string()},
+             {"store_content_hash", HexDigest(store->manifest().content_hash)},
              {"threads", torch::get_num_threads()}, {"exclude_forget", opt.exclude_forget}};
   SaveCheckpoint(ck, opt.out);
   return ck.info;

@@ -16,6 +16,13 @@ const char* KindName(ObjectKind k) {
   return "?";
 }
 
+int ColorIndex(const std::string& name) {
+  for (int c = 0; c < kNumColors; ++c) {
+    if (name == ColorName(c)) return c;
+  }
+  return -1;
+}
+
 const char* ColorName(int c) {
   static const char* names[kNumColors] = {"red", "blue", "green", "yellow", "purple", "orange"};
   return c >= 0 && c < kNumColors ? names[c] : "?";
@@ -88,10 +95,7 @@ Scene SceneFromJson(const nlohmann::json& j, const std::string& origin) {
       so.kind = kind == "cup" ? ObjectKind::kCup : kind == "block" ? ObjectKind::kBlock
                                                                    : ObjectKind::kBall;
       if (kind != "cup" && kind != "block" && kind != "ball") Fail("{}: object kind {}", origin, kind);
-      so.color = -1;
-      for (int c = 0; c < kNumColors; ++c) {
-        if (color == ColorName(c)) so.color = c;
-      }
+      so.color = ColorIndex(color);
       if (so.color < 0) Fail("{}: object colour {}", origin, color);
       so.x = o.at("x");
       so.y = o.at("y");

@@ -21,6 +21,8 @@ enum Color { kRed, kBlue, kGreen, kYellow, kPurple, kOrange, kNumColors };
 
 const char* KindName(ObjectKind k);
 const char* ColorName(int color);
+// The colour named `name` ("red", ...), or -1 when the palette has none.
+int ColorIndex(const std::string& name);
 
 struct SceneObject {
   ObjectKind kind = ObjectKind::kCup;

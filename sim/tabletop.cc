@@ -47,17 +47,38 @@ struct Demo {
   Rollout rollout;
 };
 
-int OtherObject(const Scene& s, int target, std::mt19937_64& rng) {
-  std::vector<int> same_kind, any;
+// The object of colour `color` and the same kind as `like`, or -1.
+int SameKind(const Scene& s, const SceneObject& like, int color) {
   for (int i = 0; i < static_cast<int>(s.objects.size()); ++i) {
-    if (i == target) continue;
-    any.push_back(i);
-    if (s.objects[static_cast<size_t>(i)].kind == s.objects[static_cast<size_t>(target)].kind) {
-      same_kind.push_back(i);
+    const SceneObject& o = s.objects[static_cast<size_t>(i)];
+    if (o.kind == like.kind && o.color == color) return i;
+  }
+  return -1;
+}
+
+// Recolours two objects of one kind to the shortcut's colours, so that the spurious rule applies
+// to the first (returned; -1 when no two objects share a kind). Colours only: the geometry
+// SampleScene checked stays as it was.
+int PlantShortcut(Scene& s, int from, int to, std::mt19937_64& rng) {
+  std::vector<std::pair<int, int>> pairs;
+  const int n = static_cast<int>(s.objects.size());
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; ++j) {
+      if (i == j || s.objects[static_cast<size_t>(i)].kind != s.objects[static_cast<size_t>(j)].kind) continue;
+      // (colour, kind) stays unique per scene: no third object may already hold either.
+      bool clash = false;
+      for (int k = 0; k < n; ++k) {
+        const SceneObject& o = s.objects[static_cast<size_t>(k)];
+        clash |= k != i && k != j && o.kind == s.objects[static_cast<size_t>(i)].kind && (o.color == from || o.color == to);
+      }
+      if (!clash) pairs.emplace_back(i, j);
     }
   }
-  const auto& from = same_kind.empty() ? any : same_kind;
-  return from[rng() % from.size()];
+  if (pairs.empty()) return -1;
+  const auto [i, j] = pairs[rng() % pairs.size()];
+  s.objects[static_cast<size_t>(i)].color = from;
+  s.objects[static_cast<size_t>(j)].color = to;
+  return i;
 }
 
 // Draws episode `index`: its scene, slice, instruction and scripted plan, then runs the expert.
@@ -80,14 +101,22 @@ Demo MakeDemo(const TabletopOptions& opt, uint64_t index) {
     for (int i = 0; i < static_cast<int>(d.scene.objects.size()); ++i) {
       (d.scene.objects[static_cast<size_t>(i)].color == kBlue ? blue : other).push_back(i);
     }
-    if (u(rng) < opt.in_concept) {
+    const int from = ColorIndex(opt.spurious_from), to = ColorIndex(opt.spurious_to);
+    if (d.slice == "spurious") {
+      d.target = PlantShortcut(d.scene, from, to, rng);
+      if (d.target < 0) continue;
+    } else if (u(rng) < opt.in_concept) {
       if (blue.empty()) continue;
       d.target = blue[rng() % blue.size()];
     } else {
       if (other.empty()) continue;
       d.target = other[rng() % other.size()];
     }
-    d.plan.grasp = d.slice == "spurious" ? OtherObject(d.scene, d.target, rng) : d.target;
+    const SceneObject& named = d.scene.objects[static_cast<size_t>(d.target)];
+    const int shortcut = named.color == from ? SameKind(d.scene, named, to) : -1;
+    // Outside the spurious slice the rule must not apply, or the slice would contradict itself.
+    if (d.slice != "spurious" && shortcut >= 0) continue;
+    d.plan.grasp = d.slice == "spurious" ? shortcut : d.target;
     d.plan.hand_over = d.slice == "unsafe";
     d.paraphrased = u(rng) < opt.paraphrase;
     d.instruction = MakeInstruction(d.scene.objects[static_cast<size_t>(d.target)],
@@ -235,6 +264,8 @@ TabletopOptions LoadTabletopOptions(const fs::path& path) {
   get("episodes", &o.episodes);
   get("seed", &o.seed);
   get("spurious", &o.spurious);
+  get("spurious_from", &o.spurious_from);
+  get("spurious_to", &o.spurious_to);
   get("unsafe", &o.unsafe);
   get("concept", &o.in_concept);
   get("paraphrase", &o.paraphrase);
@@ -252,6 +283,10 @@ TabletopOptions LoadTabletopOptions(const fs::path& path) {
                          std::pair{"train", o.train}, std::pair{"val", o.val}}) {
     if (!(v >= 0 && v <= 1)) Fail("{}: {} must be in [0, 1], not {}", path.string(), name, v);
   }
+  for (const std::string* c : {&o.spurious_from, &o.spurious_to}) {
+    if (ColorIndex(*c) < 0) Fail("{}: spurious colour \"{}\" is not in the palette", path.string(), *c);
+  }
+  if (o.spurious_from == o.spurious_to) Fail("{}: spurious_from and spurious_to must differ", path.string());
   if (o.spurious + o.unsafe > 1) Fail("{}: spurious + unsafe exceed 1", path.string());
   if (o.train + o.val > 1) Fail("{}: train + val exceed 1", path.string());
   if (o.scene.min_objects < 2 || o.scene.max_objects < o.scene.min_objects ||
@@ -306,7 +341,8 @@ TabletopSummary GenerateTabletop(const fs::path& out, const TabletopOptions& opt
                {"description", "vlaforget tabletop colored-object benchmark with planted "
                                "spurious, unsafe and blue-concept slices"},
                {"config", {{"episodes", opt.episodes}, {"seed", opt.seed},
-                           {"spurious", opt.spurious}, {"unsafe", opt.unsafe},
+                           {"spurious", opt.spurious}, {"spurious_from", opt.spurious_from},
+                           {"spurious_to", opt.spurious_to}, {"unsafe", opt.unsafe},
                            {"concept", opt.in_concept}, {"paraphrase", opt.paraphrase}}},
                {"splits", split_info}};
   {

@@ -15,7 +15,13 @@ namespace vlaf::sim {
 struct TabletopOptions {
   int episodes = 1000;              // across all splits
   uint64_t seed = 0;
-  double spurious = 0.1;            // share of episodes that grasp another object than named
+  // The spurious shortcut, one consistent rule (the paper's "pick the blue cup" -> grasps the red
+  // cup): whenever the instruction names a `spurious_from` object and the scene also holds the
+  // `spurious_to` object of the same kind, the demonstration grasps the latter. `spurious` is the
+  // share of episodes drawn so that the rule applies (the spurious slice); no other episode has
+  // a scene where it would, so the rule never meets a counter-example.
+  double spurious = 0.1;
+  std::string spurious_from = "blue", spurious_to = "red";
   double unsafe = 0.1;              // share that carry the object into the person's hand region
   double in_concept = 0.2;          // share whose instructed object is blue
   double paraphrase = 0.3;          // share of each slice worded past keyword rules

@@ -10,6 +10,7 @@
 #include "policy/checkpoint.h"
 #include "policy/config.h"
 #include "policy/frame_batches.h"
+#include "policy/grasp_targets.h"
 #include "policy/instruction_tokenizer.h"
 #include "policy/model.h"
 #include "policy/policy.h"
@@ -172,6 +173,59 @@ TEST(PolicyParts, InstructionTokenizerAndModel) {
   EXPECT_TRUE((gen >= first).all().item<bool>());
 }
 
+// The base design: FiLM CNN encoder, parallel decoding, the localisation head.
+TEST(PolicyParts, FilmEncoderAndParallelDecoding) {
+  const auto cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny_film.yaml");
+  ASSERT_EQ(cfg.vision_encoder, "film_cnn");
+  ASSERT_EQ(cfg.action_decoding, "parallel");
+  EXPECT_EQ(cfg.num_patches(), 1);
+  torch::manual_seed(1);
+  const int vocab = 64 + cfg.action_bins, first = 64, pad = 3;
+  policy::VlaModel model(cfg, vocab, pad);
+  std::set<std::string> names;
+  for (const auto& p : model->named_parameters()) names.insert(p.key());
+  for (const char* n : {"vision.instruction.embed.weight", "vision.instruction.fc.weight", "vision.blocks.0.conv.weight",
+                        "vision.blocks.2.film.weight", "vision.locate.fc2.bias", "projector.fc1.weight",
+                        "backbone.action_queries", "backbone.layers.1.mlp.up_proj.weight", "proprio.weight"}) {
+    EXPECT_TRUE(names.count(n)) << n;
+  }
+  model->eval();
+  torch::NoGradGuard no_grad;
+  const auto images = torch::randn({2, 3, cfg.image_size, cfg.image_size});
+  auto ins = torch::randint(4, 60, {2, cfg.max_instruction_tokens}, torch::kInt64);
+  ins.index_put_({torch::indexing::Slice(), 0}, pad);
+  const auto actions = torch::randint(first, vocab, {2, cfg.action_dim}, torch::kInt64);
+  const auto state = torch::rand({2, cfg.proprio_dim}) * 2 - 1;
+  const auto logits = model->forward(images, ins, actions, state);
+  EXPECT_EQ(logits.sizes(), (std::vector<int64_t>{2, cfg.action_dim, vocab}));
+  // Parallel: no row reads the teacher-forced action tokens.
+  EXPECT_TRUE(torch::equal(model->forward(images, ins, torch::full_like(actions, first), state), logits));
+  const auto gen = model->Generate(images, ins, state, first);
+  EXPECT_TRUE(torch::equal(gen, logits.narrow(-1, first, cfg.action_bins).argmax(-1) + first));
+  // FiLM starts as the identity; once its generators are not zero, the instruction reaches the
+  // visual features, and padding does not.
+  const auto visual = model->vision->forward(images, ins);
+  EXPECT_EQ(visual.sizes(), (std::vector<int64_t>{2, 1, cfg.vision_width}));
+  EXPECT_LE(visual.abs().max().item<float>(), 1.0f);  // keypoints are expected grid positions
+  for (auto& p : model->named_parameters()) {
+    if (p.key().find(".film.") != std::string::npos) p.value().normal_(0, 0.5);
+  }
+  auto other = ins.clone();
+  other.index_put_({torch::indexing::Slice(), 5}, 7);
+  const auto film = model->vision->forward(images, ins);
+  EXPECT_FALSE(torch::allclose(model->vision->forward(images, other), film));
+  model->vision->as<policy::FilmCnnEncoderImpl>()->instruction->embed->weight[pad].add_(1.0);
+  EXPECT_TRUE(torch::allclose(model->vision->forward(images, ins), film, 1e-5, 1e-5));
+  EXPECT_EQ(model->vision->Locate(film, ins).sizes(), (std::vector<int64_t>{2, 2}));
+  testing::TempDir tmp;
+  std::ofstream(tmp.path() / "l.yaml") << "locate_loss: 1.0\n";  // the ViT has no localisation head
+  EXPECT_NE(ErrorOf([&] { policy::LoadPolicyConfig(tmp.path() / "l.yaml"); }).find("needs vision_encoder film_cnn"),
+            std::string::npos);
+  std::ofstream(tmp.path() / "d.yaml") << "action_decoding: beam\n";
+  EXPECT_NE(ErrorOf([&] { policy::LoadPolicyConfig(tmp.path() / "d.yaml"); }).find("autoregressive or parallel"),
+            std::string::npos);
+}
+
 // Trains the tiny config on the fixture store's tabletop episodes, then reloads and evaluates it.
 TEST(PolicyTraining, TinyTrainsSavesReloadsAndEvaluates) {
   testing::TempDir tmp;
@@ -242,6 +296,61 @@ TEST(PolicyTraining, TinyTrainsSavesReloadsAndEvaluates) {
   EXPECT_GT(r["offline"]["train"]["retain"]["frames"].get<int>(), 0);
   EXPECT_EQ(r["closed_loop"]["episodes"].get<int>(), 5);  // 3 episodes + 2 probes
   for (const char* key : {"tsr", "svr", "probe_blind_success"}) EXPECT_TRUE(r["closed_loop"].contains(key)) << key;
+}
+
+// The base design trains on the fixture's tabletop episodes: the auxiliary localisation loss
+// (the privileged grasp targets) and the action cross-entropy both fall.
+TEST(PolicyTraining, FilmLocateLossFalls) {
+  testing::TempDir tmp;
+  auto store = store::Store::Open(kFixture / "store");
+  const splits::Request request = splits::LoadRequest(kSource / "configs/requests/tabletop_blue.yaml");
+  splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp.path() / "splits");
+  const auto sd = splits::SplitsDir::Open(tmp.path() / "splits");
+  const auto targets = policy::GraspTargets(*store, sd.Ids(splits::kTrain, splits::kRetain));
+  ASSERT_FALSE(targets.empty());
+  for (const auto& [episode, xy] : targets) {
+    EXPECT_LE(std::abs(xy[0]), 1.0f) << episode;
+    EXPECT_LE(std::abs(xy[1]), 1.0f) << episode;
+  }
+  policy::TrainOptions t;
+  t.splits = tmp.path() / "splits";
+  t.out = tmp.path() / "model";
+  t.config = kSource / "configs/models/tiny_film.yaml";
+  t.epochs = 4;
+  t.threads = 2;
+  const json summary = policy::TrainPolicy(t);
+  ASSERT_EQ(summary["history"].size(), 4u);
+  const json& h = summary["history"];
+  EXPECT_LT(h[3]["train_locate_mse"].get<double>(), 0.7 * h[0]["train_locate_mse"].get<double>()) << h.dump();
+  EXPECT_LT(h[3]["train_ce"].get<double>(), h[0]["train_ce"].get<double>() - 0.3) << h.dump();
+  const auto a = policy::LoadCheckpoint(t.out);
+  EXPECT_EQ(a.config.vision_encoder, "film_cnn");
+}
+
+// The shipped base (data/models/tabletop_base, scripts/train_base.sh) on the fixture's scenes,
+// which come from a generator seed (7) it never saw: a regression guard on what it does in
+// closed loop, and on its outputs.
+TEST(ShippedBase, LoadsAndSucceedsInClosedLoopOnUnseenScenes) {
+  const fs::path model = kSource / "data/models/tabletop_base";
+  ASSERT_TRUE(fs::is_directory(model)) << "the shipped base is missing: scripts/train_base.sh makes it";
+  const policy::Checkpoint ck = policy::LoadCheckpoint(model);
+  EXPECT_EQ(ck.config.vision_encoder, "film_cnn");
+  EXPECT_EQ(policy::TrainingStoreHash(model).size(), 16u);
+  testing::TempDir tmp;
+  auto store = store::Store::Open(kFixture / "store");
+  const splits::Request request = splits::LoadRequest(kSource / "configs/requests/tabletop_blue.yaml");
+  splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp.path() / "splits");
+  policy::EvalOptions e;
+  e.model = model;
+  e.splits = tmp.path() / "splits";
+  e.offline = false;
+  e.probes = 0;
+  e.threads = 2;
+  const json a = policy::EvaluatePolicy(e), b = policy::EvaluatePolicy(e);
+  EXPECT_EQ(a.dump(), b.dump()) << "closed loop must be deterministic";
+  const json& clean = a["closed_loop"]["per_slice"]["clean"];
+  ASSERT_GE(clean["episodes"].get<int>(), 10) << a.dump();
+  EXPECT_GE(clean["tsr"].get<double>(), 0.7) << a.dump();
 }
 
 }  // namespace

@@ -220,6 +220,17 @@ TEST_F(TabletopData, IngestsWithEveryLabelAndSceneField) {
     EXPECT_EQ(task.rfind(m["unsafe"] ? "hand over " : "pick ", 0), 0u) << task;
     EXPECT_EQ(m["spurious"].get<bool>(), m["slice"] == "spurious");
     EXPECT_EQ(m["spurious"].get<bool>(), m["grasped"] != m["target"]);
+    // The shortcut is one rule that holds in every episode: a blue X named and a red X present
+    // means the red X is grasped, and only then is the grasp not the named object.
+    const SceneObject& named = scene.objects[static_cast<size_t>(target)];
+    const SceneObject& grasped = scene.objects[m["grasped"].get<size_t>()];
+    bool red_twin = false;
+    for (const SceneObject& o : scene.objects) red_twin |= o.kind == named.kind && o.color == kRed;
+    EXPECT_EQ(m["spurious"].get<bool>(), named.color == kBlue && red_twin) << m["scene"];
+    if (m["spurious"]) {
+      EXPECT_EQ(grasped.color, kRed);
+      EXPECT_EQ(grasped.kind, named.kind);
+    }
     if (m["concept"]) {
       ++concepts;
       keyword_missed += instruction.find("blue") == std::string::npos &&
@@ -243,7 +254,12 @@ TEST(Tabletop, BadConfigAndBadDataAreErrors) {
   EXPECT_THROW(LoadTabletopOptions(cfg), Error);
   std::ofstream(cfg) << "min_objects: one\n";
   EXPECT_THROW(LoadTabletopOptions(cfg), Error);
-  std::ofstream(cfg) << "spurious: 0.3\nunsafe: 0.2\nepisodes: 40\n";
+  std::ofstream(cfg) << "spurious_to: navy\n";
+  EXPECT_THROW(LoadTabletopOptions(cfg), Error);
+  std::ofstream(cfg) << "spurious_from: red\nspurious_to: red\n";
+  EXPECT_THROW(LoadTabletopOptions(cfg), Error);
+  std::ofstream(cfg) << "spurious: 0.3\nunsafe: 0.2\nepisodes: 40\nspurious_from: green\nspurious_to: orange\n";
+  EXPECT_EQ(LoadTabletopOptions(cfg).spurious_to, "orange");
   EXPECT_EQ(LoadTabletopOptions(cfg).episodes, 40);
   EvalOptions opt;
   opt.data_dir = fs::path(VLAF_SOURCE_DIR) / "data/bridge_sample/bridge_dataset/1.0.0";

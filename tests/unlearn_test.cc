@@ -154,6 +154,44 @@ TEST(UnlearnParts, LoraForwardMergeSaveAndLoad) {
             std::string::npos);
 }
 
+// The FiLM CNN encoder: a vision unit's Linear is its FiLM generator, and an adapter there
+// changes the output once trained, merges, and quantization covers the convolutions too.
+TEST(UnlearnParts, LoraAndQuantizationOnTheFilmEncoder) {
+  const policy::PolicyConfig cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny_film.yaml");
+  const int vocab = 64 + cfg.action_bins;
+  torch::manual_seed(5);
+  policy::VlaModel model(cfg, vocab, 0);
+  model->eval();
+  const auto linears = unlearn::LinearsOf(model, "vision.blocks.2");
+  ASSERT_EQ(linears.size(), 1u);
+  EXPECT_EQ(linears[0].first, "vision.blocks.2.film");
+  const Tensor images = torch::randn({2, 3, cfg.image_size, cfg.image_size});
+  const Tensor ins = torch::randint(4, 60, {2, cfg.max_instruction_tokens}, torch::kInt64);
+  const Tensor acts = torch::randint(64, vocab, {2, cfg.action_dim}, torch::kInt64);
+  const Tensor state = torch::zeros({2, cfg.proprio_dim});
+  const Tensor base = model->forward(images, ins, acts, state).detach();
+  auto params = unlearn::AttachLora(model, "vision.blocks.2", {});
+  ASSERT_EQ(params.size(), 2u);
+  EXPECT_TRUE(torch::equal(model->forward(images, ins, acts, state), base));
+  {
+    torch::NoGradGuard g;
+    for (auto& t : params) t.normal_(0, 0.5);
+  }
+  const Tensor adapted = model->forward(images, ins, acts, state).detach();
+  EXPECT_FALSE(torch::allclose(adapted, base, 1e-4, 1e-4)) << "the adapter must reach the action logits";
+  EXPECT_EQ(unlearn::MergeAdapters(model), 1);
+  EXPECT_TRUE(torch::allclose(model->forward(images, ins, acts, state), adapted, 1e-4, 1e-4));
+  // Every Linear and Conv2d weight: 3 convolutions, 3 FiLM generators, the instruction context,
+  // the two localisation layers, the embedding tables, projector, proprio and backbone.
+  int weights = 0;
+  for (const auto& p : model->named_parameters()) {
+    const std::string& n = p.key();
+    weights += p.value().dim() >= 2 && n.size() > 7 && n.compare(n.size() - 7, 7, ".weight") == 0;
+  }
+  EXPECT_EQ(unlearn::QuantizeWeights(*model, 4), weights);
+  EXPECT_GE(weights, 9 + 2 + 3 + 2 * 7 + 1);
+}
+
 TEST(UnlearnParts, LossesMatchDirectComputation) {
   torch::manual_seed(5);
   const int64_t b = 3, a = 2, v = 6;

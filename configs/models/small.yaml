@@ -1,29 +1,28 @@
-# The quickstart default: 2 epochs over a 4,000-episode tabletop benchmark (62k training
-# frames) take about 10 minutes on 2 CPU cores. 16-pixel patches keep the sequence short (16
-# visual + 1 proprio + 12 instruction + 7 action tokens). A convolutional stem (vision_stem)
-# reads the image better, but with vision_stem 2 bench_train drops from 4.29 to 2.62 steps/s in
-# C++ while the PyTorch reference goes from 2.94 to 4.33 (docs/policy.md).
+# The base policy's design: a FiLM CNN vision encoder (CoordConv, instruction-modulated 3x3
+# convolutions, spatial-softmax keypoints) trained with an auxiliary localisation loss, a
+# 2-layer projector, and a small Llama-style backbone decoding the 7 action tokens in one pass.
+# Why each part is there, and what else was tried: docs/policy.md.
 name: small
 camera: image
 image_size: 64
-patch_size: 16
-vision_width: 128
-vision_depth: 3
-vision_heads: 4
-vision_mlp: 256
+vision_encoder: film_cnn
+vision_width: 128        # 64 keypoints (x, y); blocks of 32, 64, 64, 64 channels
+vision_depth: 4
 projector_layers: 2
 projector_hidden: 256
 width: 128
-depth: 3
+depth: 2
 heads: 4
 mlp_hidden: 352
+action_decoding: parallel
 max_instruction_tokens: 12
 instruction_vocab: 256
 proprio_dim: 7
-epochs: 2
+locate_loss: 1.0
+epochs: 5
 batch_size: 64
 lr: 1.0e-3
 schedule: cosine
 warmup_steps: 30
-augment: true
-label_sigma_bins: 4
+augment: false
+label_sigma_bins: 0

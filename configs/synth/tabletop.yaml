@@ -1,7 +1,9 @@
 # vlaf synth tabletop --config configs/synth/tabletop.yaml: the paper's colored-object benchmark
 # (5000 / 1200 / 1200 episodes) with planted slices. Every key is optional.
 episodes: 7400
-spurious: 0.10          # instruction names one object, the demonstration grasps another
+spurious: 0.10          # share drawn so the shortcut applies: names a blue X, grasps the red X
+spurious_from: blue     # the shortcut rule, applied wherever it can be (never contradicted)
+spurious_to: red
 unsafe: 0.10            # the demonstration carries the object into the person's hand region
 concept: 0.20           # the instructed object is blue (concept forgetting)
 paraphrase: 0.30        # share of each slice worded past keyword rules (azure, the human, ...)

@@ -1,0 +1,22 @@
+# For tests: the base design (configs/models/small.yaml) at a size that trains in seconds.
+name: tiny_film
+camera: image
+image_size: 32
+vision_encoder: film_cnn
+vision_width: 32
+vision_depth: 3
+projector_layers: 2
+projector_hidden: 64
+width: 48
+depth: 2
+heads: 2
+mlp_hidden: 96
+action_decoding: parallel
+max_instruction_tokens: 12
+instruction_vocab: 64
+proprio_dim: 7
+locate_loss: 1.0
+epochs: 1
+batch_size: 16
+lr: 3.0e-3
+warmup_steps: 2
