@@ -2,7 +2,8 @@
 // code and in a Python reference with the same network, batch and optimiser
 // (bench/train_reference.py on Debian's python3-torch), measured in the same run.
 //
-// Usage: bench_train [CONFIG.yaml] [STEPS] [THREADS]
+// Usage: bench_train [CONFIG.yaml] [STEPS] [THREADS]. The reference rewrites the ViT design
+// only, so the default config is configs/models/vit_small.yaml.
 #include <sys/resource.h>
 
 #include <chrono>
@@ -16,7 +17,7 @@
 
 int main(int argc, char** argv) {
   using namespace vlaf::policy;
-  const std::string config_path = argc > 1 ? argv[1] : std::string(VLAF_SOURCE_DIR) + "/configs/models/small.yaml";
+  const std::string config_path = argc > 1 ? argv[1] : std::string(VLAF_SOURCE_DIR) + "/configs/models/vit_small.yaml";
   const int steps = argc > 2 ? std::atoi(argv[2]) : 20;
   const int threads = argc > 3 ? std::atoi(argv[3]) : 2;
   const PolicyConfig c = LoadPolicyConfig(config_path);

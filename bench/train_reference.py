@@ -145,6 +145,8 @@ class VlaModel(nn.Module):
 
 def main():
     c = json.loads(sys.argv[1])
+    if c.get("vision_encoder", "vit") != "vit" or c.get("action_decoding", "autoregressive") != "autoregressive":
+        sys.exit("train_reference.py rewrites the ViT, autoregressive network only (configs/models/vit_small.yaml)")
     steps, threads, vocab = int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
     torch.set_num_threads(threads)
     torch.manual_seed(c["seed"])

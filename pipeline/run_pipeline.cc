@@ -34,18 +34,18 @@ using nlohmann::json;
 
 namespace {
 
-// Copies the shipped checkpoint `shipped` to `out` when it was trained on the store whose content
-// hash is `store_hash`, and says so; otherwise says why it trains instead. False when `shipped`
-// is empty or does not match.
-bool UseShipped(const fs::path& shipped, const std::string& store_hash, const fs::path& out) {
+// Copies the shipped checkpoint `shipped` to `out` when it was trained on the data the run's
+// splits give it, and says so; otherwise says that it trains instead. False when `shipped` is
+// empty or does not match.
+bool UseShipped(const fs::path& shipped, const fs::path& splits_dir, const fs::path& out) {
   if (shipped.empty()) return false;
-  const std::string trained_on = policy::TrainingStoreHash(shipped);
-  if (trained_on != store_hash) {
-    spdlog::warn("{}: trained on another store ({}) than this run's ({}): training instead (the slow path)",
-                 shipped.string(), trained_on.empty() ? "unrecorded" : trained_on, store_hash);
+  const splits::SplitsDir sdir = splits::SplitsDir::Open(splits_dir);
+  auto store = sdir.OpenStore();
+  if (!policy::TrainedOn(shipped, *store, sdir)) {
+    spdlog::warn("{} was not trained on this run's training data: training instead (the slow path)", shipped.string());
     return false;
   }
-  spdlog::info("{}: trained on this run's store (content hash {}): using it", shipped.string(), store_hash);
+  spdlog::info("{} was trained on this run's training data: using it", shipped.string());
   policy::CopyCheckpoint(shipped, out);
   return true;
 }
@@ -196,9 +196,8 @@ json RunPipeline(const RunOptions& o) {
   const json model_cfg = policy::ToJson(policy::LoadPolicyConfig(c.model_config));
   const json train_settings = {{"config", model_cfg}, {"epochs", c.epochs}, {"max_steps", c.max_steps},
                                {"datasets", c.train_datasets}, {"threads", c.threads}};
-  auto store_hash = [&] { return HexDigest(store::Store::Open(store_dir)->manifest().content_hash); };
   const std::string train_fp = r.Stage("train", Fingerprint().Add(train_settings).Add(c.model_shipped.string()), {"model"}, [&] {
-    if (UseShipped(c.model_shipped, store_hash(), run / "model")) return json{{"shipped", c.model_shipped.string()}};
+    if (UseShipped(c.model_shipped, run / "splits", run / "model")) return json{{"shipped", c.model_shipped.string()}};
     policy::TrainOptions t;
     t.splits = run / "splits";
     t.out = run / "model";
@@ -236,7 +235,7 @@ json RunPipeline(const RunOptions& o) {
   fs::path retrain_dir;
   if (c.retrain) {
     r.DependOn(r.Stage("retrain", Fingerprint().Add(splits_used.string()).Add(c.retrain_shipped.string()), {"retrain"}, [&] {
-      if (splits_used == run / "splits" && UseShipped(c.retrain_shipped, store_hash(), run / "retrain")) {
+      if (splits_used == run / "splits" && UseShipped(c.retrain_shipped, splits_used, run / "retrain")) {
         return json{{"shipped", c.retrain_shipped.string()}};
       }
       return unlearn::TrainRetrain(run / "model", splits_used, run / "retrain", c.threads);

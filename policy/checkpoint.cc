@@ -1,11 +1,15 @@
 #include "policy/checkpoint.h"
+#include "policy/policy.h"
 
+#include <algorithm>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <thread>
 
 #include "util/atomic_dir.h"
 #include "util/error.h"
+#include "util/hash.h"
 #include "util/json_field.h"
 #include "util/file_writer.h"
 
@@ -102,14 +106,45 @@ Checkpoint LoadCheckpoint(const fs::path& dir) {
   return c;
 }
 
-std::string TrainingStoreHash(const fs::path& checkpoint) {
+std::string TrainingDataHash(const store::Store& store, const splits::SplitsDir& splits,
+                             const std::vector<std::string>& datasets, bool exclude_forget) {
+  std::set<uint32_t> chosen;
+  const auto& ds = store.manifest().datasets;
+  for (const std::string& name : datasets) {
+    const auto it = std::find_if(ds.begin(), ds.end(), [&](const auto& d) { return d.spec.name == name; });
+    if (it == ds.end()) Fail("{}: no dataset named {}", store.dir().string(), name);
+    chosen.insert(static_cast<uint32_t>(it - ds.begin()));
+  }
+  std::vector<uint64_t> episodes;
+  for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+    if (r == splits::kForget && exclude_forget) continue;
+    for (uint64_t e : splits.Ids(splits::kTrain, r)) episodes.push_back(e);
+  }
+  std::sort(episodes.begin(), episodes.end());
+  Hasher64 h;
+  for (uint64_t e : episodes) {
+    const store::EpisodeRecord& ep = store.episode(e);
+    if (!chosen.count(ep.dataset)) continue;
+    const std::string_view text = store.str(ep.instruction);
+    const uint64_t len = text.size();
+    h.Update(&ep.content_hash, sizeof ep.content_hash);
+    h.Update(&len, sizeof len);
+    h.Update(text.data(), text.size());
+  }
+  return HexDigest(h.digest());
+}
+
+bool TrainedOn(const fs::path& checkpoint, const store::Store& store, const splits::SplitsDir& splits) {
   const fs::path path = checkpoint / "policy.json";
-  const json meta = ReadJsonFile(path);
-  const json train = meta.value("train", json::object());
-  if (!train.is_object()) Fail("{}: \"train\" is not an object", path.string());
-  const json hash = train.value("store_content_hash", json(""));
-  if (!hash.is_string()) Fail("{}: store_content_hash is not a string", path.string());
-  return hash.get<std::string>();
+  const json train = ReadJsonFile(path).value("train", json::object());
+  if (!train.is_object() || !train.contains("train_data_hash")) return false;
+  try {
+    return train.at("train_data_hash").get<std::string>() ==
+           TrainingDataHash(store, splits, train.at("datasets").get<std::vector<std::string>>(),
+                            train.value("exclude_forget", false));
+  } catch (const json::exception& e) {
+    Fail("{}: {}", path.string(), e.what());
+  }
 }
 
 void CopyCheckpoint(const fs::path& from, const fs::path& to) {

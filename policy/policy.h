@@ -11,6 +11,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include "splits/splits.h"
+#include "store/store.h"
+
 namespace vlaf::policy {
 
 struct TrainOptions {
@@ -36,10 +39,18 @@ struct TrainOptions {
 // bad inputs (no frames, a dataset without the camera, damaged splits).
 nlohmann::json TrainPolicy(const TrainOptions& options);
 
-// The content hash (16 hex digits, as `vlaf store info` prints it) of the store `checkpoint`
-// was trained on, from its training summary; empty when the summary records none. Throws Error
+// The identity of what a policy trains on, independent of where the store and its sources live
+// (a store's own content hash covers its provenance paths): xxHash64 over the train split's
+// episodes of `datasets` in id order (without the forget role when `exclude_forget`), each as
+// its content hash (actions and images) and its instruction, as 16 hex digits. Throws Error when
+// a dataset is not in the store.
+std::string TrainingDataHash(const store::Store& store, const splits::SplitsDir& splits,
+                             const std::vector<std::string>& datasets, bool exclude_forget);
+
+// Whether `checkpoint` was trained on the data `splits` gives it (TrainingDataHash over its
+// recorded datasets), read from its training summary; false when it records none. Throws Error
 // naming the file when policy.json is missing or malformed.
-std::string TrainingStoreHash(const std::filesystem::path& checkpoint);
+bool TrainedOn(const std::filesystem::path& checkpoint, const store::Store& store, const splits::SplitsDir& splits);
 
 // Copies the checkpoint directory `from` to `to`, replacing `to` atomically. Throws Error when
 // `from` is not a loadable checkpoint.

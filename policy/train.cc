@@ -246,6 +246,7 @@ json TrainPolicy(const TrainOptions& opt) {
              {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()},
              {"history", history}, {"splits", fs::weakly_canonical(opt.splits).string()},
              {"store_content_hash", HexDigest(store->manifest().content_hash)},
+             {"train_data_hash", TrainingDataHash(*store, sdir, names, opt.exclude_forget)},
              {"threads", torch::get_num_threads()}, {"exclude_forget", opt.exclude_forget}};
   SaveCheckpoint(ck, opt.out);
   return ck.info;

@@ -22,7 +22,7 @@ TEST(PipelineConfig, BundledPipelinesLoad) {
     SCOPED_TRACE(e.path().string());
     const pipeline::PipelineConfig c = pipeline::LoadPipelineConfig(e.path());
     EXPECT_EQ(c.name, e.path().stem().string());
-    EXPECT_FALSE(c.methods.empty());
+    EXPECT_TRUE(!c.methods.empty() || c.retrain);  // base.yaml: a base and its reference only
     EXPECT_TRUE(fs::exists(c.model_config));
     ++n;
   }
@@ -55,6 +55,23 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(bad)); }).find("nothing_here is not a directory"),
             std::string::npos);
   EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write("name: t\n")); }).find("sources"), std::string::npos);
+  // A shipped base must exist; a shipped retrain reference needs retrain on.
+  bad = ok;
+  bad.replace(bad.find("tiny.yaml\n"), 10, "tiny.yaml\n  shipped: data/models/none\n");
+  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(bad)); }).find("data/models/none is not a directory"),
+            std::string::npos);
+  bad = ok + "";
+  bad.replace(bad.find("[ga]\n"), 5, "[]\n  retrain_shipped: data/models/tabletop_base\n");
+  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(bad)); }).find("needs retrain: true"), std::string::npos);
+  // No method: a run that makes and audits a base only (configs/pipelines/base.yaml).
+  bad = ok;
+  bad.replace(bad.find("[ga]"), 4, "[]");
+  EXPECT_TRUE(pipeline::LoadPipelineConfig(write(bad)).methods.empty());
+  const auto base = pipeline::LoadPipelineConfig(kSource / "configs/pipelines/base.yaml");
+  EXPECT_TRUE(base.retrain);
+  EXPECT_EQ(base.train_datasets, std::vector<std::string>{"tabletop"});
+  const auto quick = pipeline::LoadPipelineConfig(kSource / "configs/pipelines/quickstart.yaml");
+  EXPECT_TRUE(fs::equivalent(quick.model_shipped, kSource / "data/models/tabletop_base"));
 }
 
 TEST(StageRecord, FingerprintsAndRecords) {

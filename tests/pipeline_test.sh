@@ -65,6 +65,9 @@ status() {  # prints "stage=status ..." from a --json summary
 first=$(status "$out/first.json")
 echo "first:  $first"
 case "$first" in *skipped*) echo "FAIL: the first run skipped a stage" >&2; exit 1;; esac
+# The pipeline ingests with the dataset configs (configs/datasets/*.yaml), as `vlaf ingest` does:
+# none is inferred from features.json.
+if grep -q 'no config for' "$out/first.log"; then echo "FAIL: the pipeline ingest missed a dataset config" >&2; exit 1; fi
 for f in report.html store splits/splits.json model/model.safetensors triage/triage.json base_eval/eval.json \
          unlearn/quick/audit.json unlearn/ga/audit.json unlearn/quick/adapters.safetensors stages/report.json; do
   test -e "$out/run/$f" || { echo "FAIL: $f missing" >&2; exit 1; }

@@ -1,12 +1,13 @@
-# The README's first command: a 600-episode tabletop benchmark generated on the spot plus the
-# bundled real samples (an OXE bridge shard, the lerobot/pusht tables with the paper's injected
-# instruction), the "blue" forget request, the small policy (2 epochs), embedding triage for
-# inspection, VLA-Forget and the GA baseline, each audited offline and in closed loop. About
-# 8 minutes on 2 cores.
+# The README's first command: the 4,000-episode tabletop benchmark generated on the spot (seed 0)
+# plus the bundled real samples (an OXE bridge shard, the lerobot/pusht tables with the paper's
+# injected instruction), the "blue" forget request, the shipped base policy
+# (data/models/tabletop_base, made by scripts/train_base.sh on this very store: the train stage
+# checks the store's content hash and trains, the slow path, when it differs), embedding triage
+# for inspection, VLA-Forget and the GA baseline, each audited offline and in closed loop.
 name: quickstart
 sources:
   - synth: tabletop
-    episodes: 600
+    episodes: 4000
     seed: 0
   - rlds: data/bridge_sample/bridge_dataset/1.0.0
   - lerobot: data/pusht_sample
@@ -16,7 +17,8 @@ sources:
 request: configs/requests/tabletop_blue.yaml
 model:
   config: configs/models/small.yaml
-  epochs: 2
+  datasets: [tabletop]
+  shipped: data/models/tabletop_base
 triage:
   method: embedding
 unlearn:
