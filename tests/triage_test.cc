@@ -165,7 +165,8 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
   policy::TrainOptions t;
   t.splits = tmp.path() / "splits";
   t.out = tmp.path() / "model";
-  t.config = kSource / "configs/models/tiny.yaml";
+  // The base design (FiLM CNN, localisation loss), whose gradients see the instruction.
+  t.config = kSource / "configs/models/tiny_film.yaml";
   t.epochs = 2;
   t.threads = 2;
   policy::TrainPolicy(t);
