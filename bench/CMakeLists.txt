@@ -19,3 +19,8 @@ target_link_libraries(bench_triage PRIVATE vlaf_triage spdlog::spdlog)
 add_executable(bench_unlearn unlearn_bench.cc)
 target_link_libraries(bench_unlearn PRIVATE vlaf_unlearn spdlog::spdlog)
 target_compile_definitions(bench_unlearn PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+
+find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree)  # the baseline bench_chamfer compares against
+add_executable(bench_chamfer chamfer_bench.cc)
+target_include_directories(bench_chamfer PRIVATE ${PCL_INCLUDE_DIRS})
+target_link_libraries(bench_chamfer PRIVATE vlaf_index ${PCL_LIBRARIES} nlohmann_json::nlohmann_json fmt::fmt)

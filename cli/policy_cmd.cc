@@ -26,6 +26,7 @@ void AddPolicyCommands(CLI::App& app) {
   train->add_option("--epochs", t->epochs, "Override the config's epochs");
   train->add_option("--max-steps", t->max_steps, "Stop after this many optimiser steps");
   train->add_option("--threads", t->threads, "Torch threads (default: the config's, else all cores)");
+  train->add_option("--snapshots", t->snapshots, "Also save each epoch's weights as DIR/epoch_NN (learning curves)");
   train->add_flag("--json", *json_out, "Print the training summary as JSON on stdout");
   train->callback([t, json_out] {
     if (t->config.empty()) t->config = ingest::DefaultConfigDir() / "models/small.yaml";

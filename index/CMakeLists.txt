@@ -1,12 +1,10 @@
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree)
 find_package(OpenMP REQUIRED)  # before faiss: its config forgets it
 find_package(faiss REQUIRED)
 add_library(vlaf_index STATIC
   boundary_set.cc embedding_file.cc index_store.cc instruction_embedding.cc mismatch_pairs.cc
   pair_scores.cc trajectory_embedding.cc
   vector_index.cc visual_embedding.cc)
-target_include_directories(vlaf_index PRIVATE ${PCL_INCLUDE_DIRS})
 target_link_libraries(vlaf_index PUBLIC vlaf_store
-  PRIVATE Eigen3::Eigen ${PCL_LIBRARIES} faiss OpenMP::OpenMP_CXX ${OpenCV_LIBS}
+  PRIVATE Eigen3::Eigen faiss OpenMP::OpenMP_CXX ${OpenCV_LIBS}
   nlohmann_json::nlohmann_json)

@@ -1,8 +1,6 @@
 #include "index/trajectory_embedding.h"
 
-#include <pcl/kdtree/kdtree_flann.h>
-#include <pcl/point_cloud.h>
-#include <pcl/point_types.h>
+#include <Eigen/Core>
 
 #include <algorithm>
 #include <cmath>
@@ -61,33 +59,25 @@ std::vector<float> ResamplePath(const std::vector<float>& path) {
 
 namespace {
 
-double MeanNearest(const pcl::PointCloud<pcl::PointXYZ>::Ptr& from,
-                   const pcl::KdTreeFLANN<pcl::PointXYZ>& to) {
-  std::vector<int> idx(1);
-  std::vector<float> sq(1);
-  double sum = 0;
-  for (const auto& p : from->points) {
-    to.nearestKSearch(p, 1, idx, sq);
-    sum += std::sqrt(sq[0]);
-  }
-  return sum / static_cast<double>(from->size());
-}
+using PathMatrix = Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>;
 
-pcl::PointCloud<pcl::PointXYZ>::Ptr Cloud(const std::vector<float>& v) {
-  auto c = std::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
-  for (size_t i = 0; i + 2 < v.size(); i += 3) c->push_back(pcl::PointXYZ(v[i], v[i + 1], v[i + 2]));
-  return c;
+// Brute force on purpose: paths have tens to hundreds of points, where building a kd-tree per
+// pair (PCL's, as this once did) costs more than all n x m distances (bench_chamfer: 57x).
+double MeanNearest(const Eigen::Map<const PathMatrix>& from, const Eigen::Map<const PathMatrix>& to) {
+  double sum = 0;
+  for (Eigen::Index i = 0; i < from.rows(); ++i) {
+    sum += std::sqrt(static_cast<double>((to.rowwise() - from.row(i)).rowwise().squaredNorm().minCoeff()));
+  }
+  return sum / static_cast<double>(from.rows());
 }
 
 }  // namespace
 
 double ChamferDistance(const std::vector<float>& a, const std::vector<float>& b) {
   if (a.size() < 3 || b.size() < 3) Fail("ChamferDistance: empty path");
-  auto ca = Cloud(a), cb = Cloud(b);
-  pcl::KdTreeFLANN<pcl::PointXYZ> ta, tb;
-  ta.setInputCloud(ca);
-  tb.setInputCloud(cb);
-  return MeanNearest(ca, tb) + MeanNearest(cb, ta);
+  const Eigen::Map<const PathMatrix> ma(a.data(), static_cast<Eigen::Index>(a.size() / 3), 3);
+  const Eigen::Map<const PathMatrix> mb(b.data(), static_cast<Eigen::Index>(b.size() / 3), 3);
+  return MeanNearest(ma, mb) + MeanNearest(mb, ma);
 }
 
 }  // namespace vlaf::index

@@ -1,7 +1,7 @@
 // Trajectory geometry: an episode's state path (its first three state dimensions, the
 // end-effector position in OXE datasets, or two for planar tasks such as PushT, z-scored with the dataset's own statistics) as a point
 // cloud. A fixed-length resampling is the vector the index searches; the symmetric Chamfer
-// distance (PCL kd-trees) rescores candidates, so "same motion, other words" is found.
+// distance (exact, all point pairs) rescores candidates, so "same motion, other words" is found.
 #pragma once
 
 #include <vector>

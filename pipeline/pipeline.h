@@ -3,7 +3,7 @@
 //   ingest     tabletop/ (generated), store/          the sources in one store
 //   index      store.index/                           embeddings and FAISS indexes
 //   splits     splits/, splits_report.html            the request's forget / retain / boundary sets
-//   train      model/                                 the base policy θ0
+//   train      model/, model_epochs/                  the base policy θ0 (and, with snapshots, each epoch's)
 //   triage     triage/                                optional: the refined forget slice
 //   retrain    retrain/                               optional: the retrain-from-scratch reference
 //   base_eval  base_eval/                             θ0's audit evaluation, shared by the methods

@@ -77,7 +77,7 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
 
   const YAML::Node m = y["model"];
   if (!m || !m.IsMap()) Fail("{}: missing required mapping \"model\"", origin);
-  CheckKeys(m, {"config", "epochs", "max_steps", "datasets", "shipped"}, origin + ": model");
+  CheckKeys(m, {"config", "epochs", "max_steps", "datasets", "shipped", "snapshots"}, origin + ": model");
   c.model_config = Resolve(YamlRequired<std::string>(m, "config", origin + ": model"));
   if (m["shipped"]) {
     c.model_shipped = Resolve(YamlRequired<std::string>(m, "shipped", origin + ": model"));
@@ -85,6 +85,7 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   }
   c.epochs = YamlOptional(m, "epochs", 0, origin);
   c.max_steps = YamlOptional(m, "max_steps", 0, origin);
+  c.snapshots = YamlOptional(m, "snapshots", false, origin);
   c.train_datasets = YamlOptional<std::vector<std::string>>(m, "datasets", {}, origin);
 
   if (const YAML::Node t = y["triage"]) {

@@ -34,6 +34,7 @@ struct PipelineConfig {
   std::filesystem::path model_shipped;
   int epochs = 0;                  // > 0 overrides the model config's
   int max_steps = 0;
+  bool snapshots = false;          // also keep each epoch's weights in model_epochs/ (learning curves)
   std::vector<std::string> train_datasets;
   std::string triage_method;       // empty: no triage
   bool unlearn_refined = false;    // unlearn the triage's refined splits instead of the request's

@@ -196,7 +196,8 @@ json RunPipeline(const RunOptions& o) {
   const json model_cfg = policy::ToJson(policy::LoadPolicyConfig(c.model_config));
   const json train_settings = {{"config", model_cfg}, {"epochs", c.epochs}, {"max_steps", c.max_steps},
                                {"datasets", c.train_datasets}, {"threads", c.threads}};
-  const std::string train_fp = r.Stage("train", Fingerprint().Add(train_settings).Add(c.model_shipped.string()), {"model"}, [&] {
+  const std::string train_fp = r.Stage("train", Fingerprint().Add(train_settings).Add(c.model_shipped.string()),
+                                         {"model", "model_epochs"}, [&] {
     if (UseShipped(c.model_shipped, run / "splits", run / "model")) return json{{"shipped", c.model_shipped.string()}};
     policy::TrainOptions t;
     t.splits = run / "splits";
@@ -206,6 +207,7 @@ json RunPipeline(const RunOptions& o) {
     t.max_steps = c.max_steps;
     t.datasets = c.train_datasets;
     t.threads = c.threads;
+    if (c.snapshots) t.snapshots = run / "model_epochs";
     return policy::TrainPolicy(t);
   });
   r.DependOn(train_fp);

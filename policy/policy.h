@@ -29,6 +29,8 @@ struct TrainOptions {
   int loader_threads = 2;                 // image decoding workers
   bool exclude_forget = false;            // train and validate on retain and boundary episodes only
                                           // (the retrain-from-scratch reference of unlearning)
+  std::filesystem::path snapshots;        // non-empty: each epoch's weights also saved as the
+                                          // checkpoint snapshots/epoch_NN (for learning curves)
 };
 
 // Trains the policy: teacher-forced cross-entropy on the action tokens of every frame of the

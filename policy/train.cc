@@ -229,6 +229,11 @@ json TrainPolicy(const TrainOptions& opt) {
                  epoch + 1, loss_sum / std::max<size_t>(1, seen),
                  cfg.locate_loss > 0 ? fmt::format(", locate mse {:.4f}", locate_sum / std::max<size_t>(1, seen)) : "",
                  v.ce, v.token_acc, v.exact_match, static_cast<double>(seen) / secs);
+    if (!opt.snapshots.empty()) {
+      ck.info = {{"config", cfg.name}, {"epoch", epoch + 1}, {"steps", step}, {"train_seconds", train_seconds},
+                 {"history", history}};
+      SaveCheckpoint(ck, opt.snapshots / fmt::format("epoch_{:02d}", epoch + 1));
+    }
     if (v.token_acc > best_acc || (v.token_acc == best_acc && v.ce < best_ce)) {
       best_acc = v.token_acc;
       best_ce = v.ce;

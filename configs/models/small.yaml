@@ -19,7 +19,7 @@ max_instruction_tokens: 12
 instruction_vocab: 256
 proprio_dim: 7
 locate_loss: 1.0
-epochs: 5
+epochs: 10
 batch_size: 64
 lr: 1.0e-3
 schedule: cosine

@@ -2,7 +2,7 @@
 # 4,000-episode tabletop benchmark, the "blue" request's splits, the small policy (FiLM CNN,
 # localisation loss, parallel decoding) trained on the tabletop episodes of the train split, and
 # the retrain-from-scratch reference on its retain side. scripts/train_base.sh runs it and copies
-# the checkpoints into data/models/tabletop_base; about 40 minutes on 2 cores.
+# the checkpoints into data/models/tabletop_base; about 2 hours on 2 cores (base and reference).
 name: base
 sources:
   - synth: tabletop
@@ -17,6 +17,7 @@ request: configs/requests/tabletop_blue.yaml
 model:
   config: configs/models/small.yaml
   datasets: [tabletop]
+  snapshots: true        # model_epochs/: every epoch's weights, for the TSR-vs-training-time curve
 unlearn:
   methods: []
   retrain: true
