@@ -1,6 +1,5 @@
 // vlaf ingest rlds | lerobot
 #include <fmt/format.h>
-#include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <iostream>
@@ -39,26 +38,23 @@ void AddCommonOptions(CLI::App* cmd, CommonArgs* a, const char* what) {
   cmd->add_flag("--json", a->json, "Machine-readable summary on stdout");
 }
 
-// Runs `ingest_one` on every DIR into one store and commits it once all succeeded.
-template <typename F>
-void RunIngest(const CommonArgs& a, F&& ingest_one) {
-  std::unique_ptr<store::Store> base;
-  if (a.append && std::filesystem::exists(a.out)) base = store::Store::Open(a.out);
-  store::StoreWriter writer(a.out, base.get());
+// Ingests `sources` (one per DIR) as the shared options say and prints the result.
+void RunIngest(const CommonArgs& a, std::vector<ingest::Source> sources) {
+  ingest::IngestJob job;
+  job.sources = std::move(sources);
+  job.out = a.out;
+  job.append = a.append;
+  job.skip_bad_episodes = a.on_error == "skip";
+  job.threads = a.threads;
+  const std::vector<ingest::IngestSummary> done = ingest::IngestSources(job);
   nlohmann::json report = nlohmann::json::array();
-  for (const auto& dir : a.dirs) {
-    ingest::IngestSummary s = ingest_one(dir, &writer);
-    spdlog::info("{}: {} episodes, {} frames, {:.1f} MiB of images{}{}", s.dataset, s.episodes,
-                 s.frames, static_cast<double>(s.image_bytes) / (1 << 20),
-                 s.config.empty() ? "" : " (config " + s.config.string() + ")",
-                 s.skipped.empty() ? "" : fmt::format(", {} skipped", s.skipped.size()));
-    for (const auto& why : s.skipped) spdlog::warn("skipped: {}", why);
-    report.push_back({{"dataset", s.dataset}, {"source", dir}, {"config", s.config.string()},
+  for (size_t i = 0; i < done.size(); ++i) {
+    const ingest::IngestSummary& s = done[i];
+    report.push_back({{"dataset", s.dataset}, {"source", a.dirs[i]}, {"config", s.config.string()},
                       {"episodes", s.episodes}, {"frames", s.frames},
                       {"image_bytes", s.image_bytes}, {"files", s.files.size()},
                       {"skipped", s.skipped}});
   }
-  writer.Commit();
   auto store = store::Store::Open(a.out);
   if (a.json) {
     std::cout << nlohmann::json{{"store", a.out},
@@ -99,18 +95,18 @@ void AddIngestCommands(CLI::App& app) {
                  "key mapping from features.json (inference is logged; it keeps the gripper as "
                  "the source encodes it)");
   rlds->callback([r] {
-    RunIngest(*r, [&](const std::string& dir, store::StoreWriter* w) {
-      ingest::RldsOptions opt;
-      opt.dir = dir;
-      opt.split = r->split;
-      opt.config = r->config;
-      opt.config_dir = ingest::DefaultConfigDir();
-      opt.verify_crc = !r->no_verify_crc;
-      opt.infer_config = !r->require_config;
-      opt.skip_bad_episodes = r->on_error == "skip";
-      opt.threads = r->threads;
-      return ingest::IngestRlds(opt, w);
-    });
+    std::vector<ingest::Source> sources;
+    for (const auto& dir : r->dirs) {
+      ingest::Source s;
+      s.format = ingest::Source::Format::kRlds;
+      s.rlds.dir = dir;
+      s.rlds.split = r->split;
+      s.rlds.config = r->config;
+      s.rlds.verify_crc = !r->no_verify_crc;
+      s.rlds.infer_config = !r->require_config;
+      sources.push_back(std::move(s));
+    }
+    RunIngest(*r, std::move(sources));
   });
 
   struct LerobotArgs : CommonArgs {
@@ -135,22 +131,23 @@ void AddIngestCommands(CLI::App& app) {
     if (l->name.size() > 0 && l->dirs.size() > 1) {
       throw CLI::ValidationError("--name", "give one DIR with --name");
     }
-    RunIngest(*l, [&](const std::string& dir, store::StoreWriter* w) {
-      ingest::LerobotOptions opt;
-      opt.dir = dir;
-      opt.name = l->name;
+    std::vector<ingest::Source> sources;
+    for (const auto& dir : l->dirs) {
+      ingest::Source s;
+      s.format = ingest::Source::Format::kLerobot;
+      s.lerobot.dir = dir;
+      s.lerobot.name = l->name;
       for (size_t p = 0; !l->cameras.empty() && p != std::string::npos;) {
         size_t q = l->cameras.find(',', p);
-        opt.cameras.push_back(l->cameras.substr(p, q == std::string::npos ? q : q - p));
+        s.lerobot.cameras.push_back(l->cameras.substr(p, q == std::string::npos ? q : q - p));
         p = q == std::string::npos ? q : q + 1;
       }
-      opt.instruction = l->instruction;
-      opt.video_codec = l->video_codec;
-      opt.jpeg_quality = l->jpeg_quality;
-      opt.skip_bad_episodes = l->on_error == "skip";
-      opt.threads = l->threads;
-      return ingest::IngestLerobot(opt, w);
-    });
+      s.lerobot.instruction = l->instruction;
+      s.lerobot.video_codec = l->video_codec;
+      s.lerobot.jpeg_quality = l->jpeg_quality;
+      sources.push_back(std::move(s));
+    }
+    RunIngest(*l, std::move(sources));
   });
 }
 

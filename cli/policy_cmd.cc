@@ -5,7 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.h"
-#include "ingest/ingest.h"
+#include "util/config_dir.h"
 #include "policy/policy.h"
 #include "util/error.h"
 
@@ -29,7 +29,7 @@ void AddPolicyCommands(CLI::App& app) {
   train->add_option("--snapshots", t->snapshots, "Also save each epoch's weights as DIR/epoch_NN (learning curves)");
   train->add_flag("--json", *json_out, "Print the training summary as JSON on stdout");
   train->callback([t, json_out] {
-    if (t->config.empty()) t->config = ingest::DefaultConfigDir() / "models/small.yaml";
+    if (t->config.empty()) t->config = DefaultConfigDir() / "models/small.yaml";
     const nlohmann::json s = policy::TrainPolicy(*t);
     if (*json_out) {
       std::cout << s.dump(2) << "\n";

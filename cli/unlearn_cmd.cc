@@ -5,7 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.h"
-#include "ingest/ingest.h"
+#include "util/config_dir.h"
 #include "unlearn/unlearn.h"
 
 namespace vlaf::cli {
@@ -57,7 +57,7 @@ void AddUnlearnCommands(CLI::App& app) {
                                       {o->out.empty(), "--out"}}) {
       if (value) throw CLI::RequiredError(flag);
     }
-    if (o->config.empty()) o->config = ingest::DefaultConfigDir() / "unlearn/vla_forget.yaml";
+    if (o->config.empty()) o->config = DefaultConfigDir() / "unlearn/vla_forget.yaml";
     o->audit_options.closed_loop = !*no_closed;
     const nlohmann::json s = unlearn::RunUnlearn(*o);
     if (*json_out) {

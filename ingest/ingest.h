@@ -61,8 +61,28 @@ IngestSummary IngestRlds(const RldsOptions& options, store::StoreWriter* writer)
 // IngestRlds: file, row and reason.
 IngestSummary IngestLerobot(const LerobotOptions& options, store::StoreWriter* writer);
 
-// Where vlaf looks for configs/: $VLAF_CONFIG_DIR if set, else the source tree it was built
-// from.
-std::filesystem::path DefaultConfigDir();
+// One dataset directory to read: its format and that format's options. `threads`,
+// `skip_bad_episodes` and an empty `config_dir` are set by IngestSources from the job.
+struct Source {
+  enum class Format { kRlds, kLerobot };
+  Format format = Format::kRlds;
+  RldsOptions rlds;        // read when format is kRlds
+  LerobotOptions lerobot;  // read when format is kLerobot
+};
+
+struct IngestJob {
+  std::vector<Source> sources;
+  std::filesystem::path out;          // the store directory, replaced atomically on commit
+  bool append = false;                // keep the datasets already in `out` and add these
+  bool skip_bad_episodes = false;     // --on-error=skip for every source
+  int threads = 0;                    // files decoded at once; 0: every core
+};
+
+// The one way sources become a store (`vlaf ingest` and `vlaf run` both call it): each source
+// in order as one new dataset, RLDS dataset configs looked up under DefaultConfigDir() unless a
+// source names its own, one commit once every source succeeded. Returns one summary per
+// source. Throws Error as IngestRlds / IngestLerobot do; then nothing is committed and `out`
+// keeps what it held.
+std::vector<IngestSummary> IngestSources(const IngestJob& job);
 
 }  // namespace vlaf::ingest

@@ -28,11 +28,6 @@ namespace vlaf::ingest {
 namespace fs = std::filesystem;
 using FeatureMap = google::protobuf::Map<std::string, tf::Feature>;
 
-fs::path DefaultConfigDir() {
-  if (const char* env = std::getenv("VLAF_CONFIG_DIR")) return env;
-  return fs::path(VLAF_SOURCE_DIR) / "configs";
-}
-
 namespace {
 
 struct Shard {

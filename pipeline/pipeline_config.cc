@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <set>
 
-#include "ingest/ingest.h"
+#include "util/config_dir.h"
 #include "util/error.h"
 #include "util/yaml_field.h"
 
@@ -27,7 +27,7 @@ fs::path Resolve(const std::string& p) {
 
 }  // namespace
 
-fs::path ProjectRoot() { return ingest::DefaultConfigDir().parent_path(); }
+fs::path ProjectRoot() { return DefaultConfigDir().parent_path(); }
 
 PipelineConfig LoadPipelineConfig(const fs::path& path) {
   const std::string origin = path.string();
@@ -101,7 +101,7 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   CheckKeys(u, {"methods", "retrain", "retrain_shipped"}, origin + ": unlearn");
   for (const std::string& m : YamlRequired<std::vector<std::string>>(u, "methods", origin + ": unlearn")) {
     const bool file = m.size() > 5 && m.compare(m.size() - 5, 5, ".yaml") == 0;
-    const fs::path config = file ? Resolve(m) : ingest::DefaultConfigDir() / "unlearn" / (m + ".yaml");
+    const fs::path config = file ? Resolve(m) : DefaultConfigDir() / "unlearn" / (m + ".yaml");
     if (!fs::is_regular_file(config)) Fail("{}: no unlearning config {}", origin, config.string());
     c.methods.push_back({file ? config.stem().string() : m, config});
   }

@@ -112,26 +112,24 @@ json Ingest(const PipelineConfig& c, const fs::path& run) {
     opt.seed = s.seed;
     sim::GenerateTabletop(run / "tabletop", opt);
   }
-  store::StoreWriter writer(run / "store", nullptr);
+  ingest::IngestJob job;
+  job.out = run / "store";
   for (const Source& s : c.sources) {
-    ingest::IngestSummary sum;
+    ingest::Source src;
     if (s.kind == "lerobot") {
-      ingest::LerobotOptions o;
-      o.dir = s.path;
-      o.name = s.name;
-      o.cameras = s.cameras;
-      o.instruction = s.instruction;
-      sum = ingest::IngestLerobot(o, &writer);
+      src.format = ingest::Source::Format::kLerobot;
+      src.lerobot.dir = s.path;
+      src.lerobot.name = s.name;
+      src.lerobot.cameras = s.cameras;
+      src.lerobot.instruction = s.instruction;
     } else {
-      ingest::RldsOptions o;
-      o.dir = s.kind == "synth" ? run / "tabletop/tabletop/1.0.0" : s.path;
-      o.config_dir = ingest::DefaultConfigDir();
-      sum = ingest::IngestRlds(o, &writer);
+      src.rlds.dir = s.kind == "synth" ? run / "tabletop/tabletop/1.0.0" : s.path;
     }
-    spdlog::info("ingest: {}: {} episodes, {} frames", sum.dataset, sum.episodes, sum.frames);
+    job.sources.push_back(std::move(src));
+  }
+  for (const ingest::IngestSummary& sum : ingest::IngestSources(job)) {
     sources.push_back({{"dataset", sum.dataset}, {"episodes", sum.episodes}, {"frames", sum.frames}});
   }
-  writer.Commit();
   return {{"datasets", sources}};
 }
 

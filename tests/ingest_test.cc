@@ -394,6 +394,39 @@ TEST(IngestRlds, SameStoreWhateverTheThreadCount) {
   }
 }
 
+// The one entry point `vlaf ingest` and `vlaf run` share: with no config_dir given it finds the
+// dataset's YAML under configs/ (the pipeline once looked in configs/datasets/datasets), keeps
+// the datasets of an --append base, and commits nothing when a source fails.
+TEST(IngestSources, FindsTheDatasetConfigAppendsAndCommitsAllOrNothing) {
+  TempDir tmp;
+  const fs::path out = tmp.path() / "s";
+  ingest::IngestJob job;
+  job.out = out;
+  job.sources.resize(1);
+  job.sources[0].rlds.dir = kBridge;
+  const auto done = ingest::IngestSources(job);
+  ASSERT_EQ(done.size(), 1u);
+  EXPECT_EQ(done[0].config.filename(), "bridge.yaml");
+  {
+    auto st = store::Store::Open(out);
+    const auto& spec = st->manifest().datasets.at(0).spec;
+    EXPECT_EQ(spec.action_names, (std::vector<std::string>{"dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper"}));
+    EXPECT_FALSE(st->str(st->episode(0).task).empty());  // is_task: the instruction names the task
+  }
+  job.append = true;
+  job.sources[0].format = ingest::Source::Format::kLerobot;
+  job.sources[0].lerobot.dir = kSource / "data/pusht_sample";
+  job.sources[0].lerobot.cameras = {"none"};
+  ingest::IngestSources(job);
+  EXPECT_EQ(store::Store::Open(out)->num_episodes(), 25u + 206u);
+  // A source that fails after one that reads leaves the store as it was.
+  job.sources[0].lerobot.name = "pusht_again";
+  job.sources.push_back(job.sources[0]);
+  job.sources[1].lerobot.dir = tmp.path() / "missing";
+  EXPECT_THROW(ingest::IngestSources(job), Error);
+  EXPECT_EQ(store::Store::Open(out)->num_episodes(), 25u + 206u);
+}
+
 TEST(OrderedParallel, ConsumesInOrderAndRethrowsTheFirstError) {
   for (int threads : {1, 2, 5}) {
     std::vector<size_t> seen;

@@ -68,6 +68,14 @@ case "$first" in *skipped*) echo "FAIL: the first run skipped a stage" >&2; exit
 # The pipeline ingests with the dataset configs (configs/datasets/*.yaml), as `vlaf ingest` does:
 # none is inferred from features.json.
 if grep -q 'no config for' "$out/first.log"; then echo "FAIL: the pipeline ingest missed a dataset config" >&2; exit 1; fi
+# ... so the tabletop episodes carry their task names, which the splits stratify by (the
+# config's action names: IngestSources.* in ingest_test).
+$py - "$out/run" <<'PY' || { echo "FAIL: the pipeline store lost the tabletop dataset config" >&2; exit 1; }
+import json, sys
+run = sys.argv[1]
+keys = {s["key"] for s in json.load(open(run + "/splits/splits.json"))["strata"] if s["key"].startswith("tabletop/")}
+assert keys and keys <= {"tabletop/" + v + " " + k for v in ("pick", "hand over") for k in ("ball", "block", "cup")}, keys
+PY
 for f in report.html store splits/splits.json model/model.safetensors triage/triage.json base_eval/eval.json \
          unlearn/quick/audit.json unlearn/ga/audit.json unlearn/quick/adapters.safetensors stages/report.json; do
   test -e "$out/run/$f" || { echo "FAIL: $f missing" >&2; exit 1; }

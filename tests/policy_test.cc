@@ -19,6 +19,7 @@
 #include "splits/splits.h"
 #include "tests/synthetic_store.h"
 #include "util/error.h"
+#include "util/file_writer.h"
 #include "util/json_field.h"
 
 namespace vlaf {
@@ -323,14 +324,66 @@ TEST(PolicyTraining, FilmLocateLossFalls) {
     EXPECT_LE(std::abs(xy[0]), 1.0f) << episode;
     EXPECT_LE(std::abs(xy[1]), 1.0f) << episode;
   }
-  const policy::TrainOptions t = TinyTraining(tmp.path(), "tiny_film.yaml", 3);
+  policy::TrainOptions t = TinyTraining(tmp.path(), "tiny_film.yaml", 3);
+  t.snapshots = tmp.path() / "epochs";
   const json summary = policy::TrainPolicy(t);
   ASSERT_EQ(summary["history"].size(), 3u);
+  // Each epoch's weights, as a checkpoint of its own; the last epoch's is the best here.
+  for (int epoch = 1; epoch <= 3; ++epoch) {
+    const fs::path snap = t.snapshots / ("epoch_0" + std::to_string(epoch));
+    ASSERT_TRUE(fs::is_directory(snap)) << snap;
+    EXPECT_EQ(ReadJsonFile(snap / "policy.json")["train"]["epoch"].get<int>(), epoch);
+  }
+  EXPECT_FALSE(fs::exists(t.snapshots / "epoch_04"));
   const json& h = summary["history"];
   EXPECT_LT(h[2]["train_locate_mse"].get<double>(), 0.7 * h[0]["train_locate_mse"].get<double>()) << h.dump();
   EXPECT_LT(h[2]["train_ce"].get<double>(), h[0]["train_ce"].get<double>() - 0.3) << h.dump();
   const auto a = policy::LoadCheckpoint(t.out);
   EXPECT_EQ(a.config.vision_encoder, "film_cnn");
+}
+
+// The shipped base's outputs on fixed frames of the fixture store, against those recorded when
+// it was shipped (data/models/tabletop_base_outputs.json; re-record after retraining with
+// VLAF_RECORD_OUTPUTS=1 build/tests/policy_test --gtest_filter=ShippedBase.*). The argmax tokens
+// must match exactly; the logits to 1e-4, since another CPU's kernels may round differently.
+TEST(ShippedBase, ReproducesRecordedOutputs) {
+  const fs::path model = kSource / "data/models/tabletop_base";
+  const fs::path recorded = kSource / "data/models/tabletop_base_outputs.json";
+  policy::Checkpoint ck = policy::LoadCheckpoint(model);
+  policy::SetTorchThreads(2);
+  auto store = store::Store::Open(kFixture / "store");
+  const policy::Encoders enc = policy::EncodersFor(ck, *store);
+  std::vector<uint64_t> episodes = {0, 1, 2, 3};
+  const std::vector<policy::FrameExample> frames = policy::EpisodeFrames(*store, episodes, policy::DatasetsOf(ck, *store));
+  ASSERT_GE(frames.size(), 32u);
+  std::vector<size_t> index(32);
+  for (size_t i = 0; i < index.size(); ++i) index[i] = i * (frames.size() / index.size());
+  policy::Batch batch = policy::MakeBatch(*store, frames, index.data(), index.size(), enc);
+  const policy::BatchTensors t = policy::AsTensors(batch, enc, ck.config.action_dim);
+  torch::NoGradGuard no_grad;
+  ck.model->eval();
+  const torch::Tensor logits = ck.model->forward(t.images, t.instruction, t.actions, t.state, nullptr).contiguous();
+  const auto [best, token] = logits.max(-1);
+  const std::vector<int64_t> tokens(token.data_ptr<int64_t>(), token.data_ptr<int64_t>() + token.numel());
+  const torch::Tensor top = best.contiguous();
+  const std::vector<float> top_logits(top.data_ptr<float>(), top.data_ptr<float>() + top.numel());
+  const torch::Tensor sums = logits.sum(-1).contiguous();
+  const std::vector<float> row_sums(sums.data_ptr<float>(), sums.data_ptr<float>() + sums.numel());
+  if (std::getenv("VLAF_RECORD_OUTPUTS") != nullptr) {
+    WriteFileAtomic(recorded, json{{"store", "the splits fixture (tests/CMakeLists.txt), episodes 0-3"},
+                                   {"frames", index}, {"tokens", tokens}, {"top_logits", top_logits},
+                                   {"logit_sums", row_sums}}.dump(1) + "\n");
+    GTEST_SKIP() << "recorded " << recorded;
+  }
+  const json r = ReadJsonFile(recorded);
+  ASSERT_EQ(r["frames"].get<std::vector<size_t>>(), index) << "the fixture changed: re-record";
+  EXPECT_EQ(r["tokens"].get<std::vector<int64_t>>(), tokens);
+  const auto want_top = r["top_logits"].get<std::vector<float>>(), want_sums = r["logit_sums"].get<std::vector<float>>();
+  ASSERT_EQ(want_top.size(), top_logits.size());
+  for (size_t i = 0; i < top_logits.size(); ++i) {
+    EXPECT_NEAR(top_logits[i], want_top[i], 1e-4) << i;
+    EXPECT_NEAR(row_sums[i], want_sums[i], 1e-4 * std::max(1.0f, std::abs(want_sums[i]))) << i;
+  }
 }
 
 // The shipped base (data/models/tabletop_base, scripts/train_base.sh) on the fixture's scenes,
