@@ -13,7 +13,7 @@ target_link_libraries(cli_test PRIVATE vlaf_store GTest::gtest_main nlohmann_jso
 
 # The numpy snippet in docs/store-format.md, run verbatim against a store vlaf wrote.
 add_test(NAME store_numpy_snippet
-  COMMAND sh -c "rm -rf numpy_store && $<TARGET_FILE:make_synthetic_store> numpy_store 40 && /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/store_numpy_test.py ${CMAKE_SOURCE_DIR}/docs/store-format.md $<TARGET_FILE:vlaf> numpy_store"
+  COMMAND sh -c "rm -rf numpy_store && $<TARGET_FILE:make_synthetic_store> numpy_store 40 && /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/store_numpy_test.py ${CMAKE_SOURCE_DIR}/docs/store-format.md $<TARGET_FILE:vlaf> numpy_store && rm -rf numpy_tables && $<TARGET_FILE:vlaf> ingest lerobot ${CMAKE_SOURCE_DIR}/data/pusht_sample --cameras none --out numpy_tables && /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/store_numpy_test.py ${CMAKE_SOURCE_DIR}/docs/store-format.md $<TARGET_FILE:vlaf> numpy_tables tables"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 
 add_executable(ingest_test ingest_test.cc)

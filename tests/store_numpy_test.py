@@ -1,7 +1,8 @@
 """Runs the numpy snippet of docs/store-format.md on a store and checks it against vlaf.
 
-usage: store_numpy_test.py DOC VLAF STORE
-The actions the snippet reads must give exactly the statistics `vlaf store info --json` prints,
+usage: store_numpy_test.py DOC VLAF STORE [synthetic|tables]
+synthetic (the default): a make_synthetic_store store, whose metadata the test knows; tables: a
+store without images (`vlaf ingest lerobot --cameras none`). The actions the snippet reads must give exactly the statistics `vlaf store info --json` prints,
 and every episode's frames must point back at it.
 """
 import json
@@ -12,6 +13,7 @@ import sys
 import numpy as np
 
 doc, vlaf, store = sys.argv[1:4]
+kind = sys.argv[4] if len(sys.argv) > 4 else "synthetic"
 blocks = re.findall(r"```python\n(.*?)```", open(doc).read(), re.S)
 assert len(blocks) == 1, f"{doc}: expected one python block, found {len(blocks)}"
 namespace = {}
@@ -42,10 +44,14 @@ for i, ep in enumerate(episodes):
     steps = frames["step"][ep["first_frame"]:ep["first_frame"] + ep["length"]]
     assert (steps == np.arange(ep["length"])).all()
 assert string(0) == ""
-for i in range(len(episodes)):
-    m = metadata(i)
-    assert m["record"] == episodes[i]["source_record"], (i, m)
-    assert m["slice"] == ("clean" if m["record"] % 2 else "spurious")
-total = int(frames["image_size"].sum())
+if kind == "synthetic":
+    for i in range(len(episodes)):
+        m = metadata(i)
+        assert m["record"] == episodes[i]["source_record"], (i, m)
+        assert m["slice"] == ("clean" if m["record"] % 2 else "spurious")
+else:
+    assert len(images) == 0 and info["image_bytes"] == 0
+    assert string(episodes[0]["instruction"]), "the tables' task text is lost"
+total = int(frames["image_size"].sum()) if "image_size" in frames.dtype.names else 0
 assert total == info["image_bytes"] == len(images), (total, info["image_bytes"], len(images))
 print(f"numpy read {len(episodes)} episodes, {len(frames)} frames; stats match vlaf")
