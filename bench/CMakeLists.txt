@@ -1,13 +1,13 @@
 # Benchmarks: each prints its speed as a ratio to a baseline measured in the same run.
 add_executable(bench_store_read store_read.cc)
-target_link_libraries(bench_store_read PRIVATE vlaf_store)
+target_link_libraries(bench_store_read PRIVATE vlaf_store nlohmann_json::nlohmann_json)
 
 add_executable(bench_ingest ingest_bench.cc)
 target_link_libraries(bench_ingest PRIVATE vlaf_ingest nlohmann_json::nlohmann_json protobuf::libprotobuf)
 target_compile_definitions(bench_ingest PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 add_executable(bench_index index_bench.cc)
-target_link_libraries(bench_index PRIVATE vlaf_index)
+target_link_libraries(bench_index PRIVATE vlaf_index nlohmann_json::nlohmann_json)
 
 add_executable(bench_train train_bench.cc)
 target_link_libraries(bench_train PRIVATE vlaf_policy)

@@ -6,10 +6,56 @@
 
 #include <chrono>
 #include <cstdint>
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 namespace vlaf::bench {
+
+// A benchmark's command line: `--json` and up to `max_positional` positionals. Anything else,
+// or a positional that Number() cannot parse, prints `usage` to stderr and exits 2. With --json
+// the human-readable lines go to stderr (out()) and one JSON object to stdout (Emit()).
+class Args {
+ public:
+  Args(int argc, char** argv, const char* usage, size_t max_positional) : usage_(usage) {
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      if (a == "--json") json_ = true;
+      else if (a.rfind("-", 0) == 0 || positional_.size() == max_positional) Usage();
+      else positional_.push_back(a);
+    }
+  }
+  bool json() const { return json_; }
+  std::FILE* out() const { return json_ ? stderr : stdout; }
+  // Positional i as a number, or `fallback` when absent.
+  double Number(size_t i, double fallback) const {
+    if (i >= positional_.size()) return fallback;
+    char* end = nullptr;
+    const double v = std::strtod(positional_[i].c_str(), &end);
+    if (end == positional_[i].c_str() || *end != 0) Usage();
+    return v;
+  }
+  std::string Text(size_t i, const std::string& fallback) const {
+    return i < positional_.size() ? positional_[i] : fallback;
+  }
+  [[noreturn]] void Usage() const {
+    std::fprintf(stderr, "usage: %s\n", usage_);
+    std::exit(2);
+  }
+  // Prints `result` on stdout when --json was given.
+  void Emit(const nlohmann::json& result) const {
+    if (json_) std::printf("%s\n", result.dump(2).c_str());
+  }
+
+ private:
+  const char* usage_;
+  bool json_ = false;
+  std::vector<std::string> positional_;
+};
 
 template <typename F>
 double Seconds(F&& f) {

@@ -1,7 +1,7 @@
 // bench/index: recall@10 and queries per second of the default FAISS index against exact
 // search, on synthetic vectors at the instruction embedding's dimension, in one run.
 //
-// usage: bench_index [N] [FACTORY]   (default 1,000,000 vectors, the factory vlaf picks for N)
+// usage: bench_index [N] [FACTORY] [--json]   (default 1,000,000 vectors, the factory vlaf picks for N)
 #include <fmt/format.h>
 
 #include <cmath>
@@ -14,10 +14,12 @@
 using namespace vlaf;
 
 int main(int argc, char** argv) {
-  const size_t n = argc > 1 ? std::stoull(argv[1]) : 1000000;
+  const bench::Args args(argc, argv, "bench_index [N] [FACTORY] [--json]", 2);
+  const size_t n = static_cast<size_t>(args.Number(0, 1000000));
+  if (n < 1000) args.Usage();
   const int d = 128, k = 10;
   const size_t nq = 1000;
-  const std::string factory = argc > 2 ? argv[2] : index::DefaultFactory(n, d);
+  const std::string factory = args.Text(1, index::DefaultFactory(n, d));
   // Clustered unit vectors, like embeddings of many near-identical episodes.
   std::mt19937 rng(7);
   std::normal_distribution<float> g(0, 1);
@@ -53,9 +55,13 @@ int main(int argc, char** argv) {
     for (int j = 0; j < k; ++j) hits += t.count(got[i * k + j]);
   }
   const double recall = static_cast<double>(hits) / (nq * k);
-  fmt::print("index: {} vectors x {} dims, {} queries, k = {}\n", n, d, nq, k);
-  fmt::print("  exact (Flat)      build {:7.1f} s   {:9.0f} queries/s\n", t_exact_build, nq / t_exact);
-  fmt::print("  {:<17} build {:7.1f} s   {:9.0f} queries/s   {:.1f}x exact   recall@10 {:.4f}\n",
+  fmt::print(args.out(), "index: {} vectors x {} dims, {} queries, k = {}\n", n, d, nq, k);
+  fmt::print(args.out(), "  exact (Flat)      build {:7.1f} s   {:9.0f} queries/s\n", t_exact_build, nq / t_exact);
+  fmt::print(args.out(), "  {:<17} build {:7.1f} s   {:9.0f} queries/s   {:.1f}x exact   recall@10 {:.4f}\n",
              factory, t_build, nq / t_approx, t_exact / t_approx, recall);
+  args.Emit({{"bench", "index"}, {"vectors", n}, {"dim", d}, {"queries", nq}, {"k", k}, {"factory", factory},
+             {"exact_build_seconds", t_exact_build}, {"exact_queries_per_second", nq / t_exact},
+             {"build_seconds", t_build}, {"queries_per_second", nq / t_approx},
+             {"speedup_over_exact", t_exact / t_approx}, {"recall_at_10", recall}});
   return recall >= 0.95 ? 0 : 1;
 }

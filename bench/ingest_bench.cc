@@ -1,7 +1,7 @@
 // bench/ingest: ingest throughput against a raw sequential read of the same bytes, and the
 // Parquet decoder against peer readers, all measured in this run.
 //
-// usage: bench_ingest [GB]   (default 1: the bridge shard and the pusht data file are each
+// usage: bench_ingest [GB] [--json]   (default 1: the bridge shard and the pusht data file are each
 //                             replicated to about GB gigabytes in a temporary directory)
 // Peers: hyparquet and parquet-wasm via node, from tests/parquet_fixtures (npm ci there first);
 // skipped with a note if node or the packages are missing.
@@ -28,9 +28,15 @@ const fs::path kSource = VLAF_SOURCE_DIR;
 
 double MiB(uint64_t b) { return static_cast<double>(b) / (1 << 20); }
 
-void Row(const char* what, uint64_t bytes, double secs, double raw_secs) {
-  fmt::print("  {:<56} {:9.1f} MiB/s   {:6.2f}x raw read\n", what, MiB(bytes) / secs,
+// Where the human-readable lines go (stderr with --json) and every measured row, for --json.
+std::FILE* g_out = stdout;
+nlohmann::json g_rows = nlohmann::json::array();
+
+void Row(const std::string& what, uint64_t bytes, double secs, double raw_secs) {
+  fmt::print(g_out, "  {:<56} {:9.1f} MiB/s   {:6.2f}x raw read\n", what, MiB(bytes) / secs,
              raw_secs / secs);
+  g_rows.push_back({{"what", what}, {"bytes", bytes}, {"seconds", secs}, {"mib_per_second", MiB(bytes) / secs},
+                    {"vs_raw_read", raw_secs / secs}});
 }
 
 std::vector<fs::path> Replicate(const fs::path& src, const fs::path& dir, uint64_t target,
@@ -73,14 +79,14 @@ void BenchRlds(const fs::path& root, uint64_t target) {
     w.Commit();
   });
   fs::remove_all(root / "store");
-  fmt::print("RLDS: {} shards, {:.0f} MiB (bridge sample replicated)\n", files.size(), MiB(bytes));
-  fmt::print(" cold page cache (sources evicted before each run):\n");
-  fmt::print("  {:<56} {:9.1f} MiB/s\n", "raw read(2)", MiB(bytes) / cold_raw);
+  fmt::print(g_out, "RLDS: {} shards, {:.0f} MiB (bridge sample replicated)\n", files.size(), MiB(bytes));
+  fmt::print(g_out, " cold page cache (sources evicted before each run):\n");
+  fmt::print(g_out, "  {:<56} {:9.1f} MiB/s\n", "raw read(2)", MiB(bytes) / cold_raw);
   Row("ingest + commit, 1 thread, CRC on", bytes, cold_ingest, cold_raw);
   bench::RawRead(files, &sum);  // warm the page cache for both sides
   double raw = bench::BestSeconds(3, [&] { bytes = bench::RawRead(files, &sum); });
-  fmt::print(" warm page cache:\n");
-  fmt::print("  {:<56} {:9.1f} MiB/s\n", "raw read(2)", MiB(bytes) / raw);
+  fmt::print(g_out, " warm page cache:\n");
+  fmt::print(g_out, "  {:<56} {:9.1f} MiB/s\n", "raw read(2)", MiB(bytes) / raw);
   const int cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   double parse = bench::BestSeconds(3, [&] {
     size_t features = 0;
@@ -114,7 +120,7 @@ void BenchRlds(const fs::path& root, uint64_t target) {
     });
     Row(fmt::format("{}, {} thread{}, CRC {}",
                     run.commit ? "ingest + commit (stats, hashes, fsync)" : "decode + write, no commit",
-                    run.threads, run.threads > 1 ? "s" : "", run.crc ? "on" : "off").c_str(),
+                    run.threads, run.threads > 1 ? "s" : "", run.crc ? "on" : "off"),
         bytes, secs, raw);
     fs::remove_all(root / "store");
   }
@@ -138,9 +144,9 @@ void BenchParquet(const fs::path& root, uint64_t target) {
   uint64_t sum = 0, bytes = 0;
   bench::RawRead(files, &sum);
   double raw = bench::BestSeconds(3, [&] { bytes = bench::RawRead(files, &sum); });
-  fmt::print("Parquet: {} copies of the pusht data file, {:.0f} MiB (warm page cache)\n",
+  fmt::print(g_out, "Parquet: {} copies of the pusht data file, {:.0f} MiB (warm page cache)\n",
              files.size(), MiB(bytes));
-  fmt::print("  {:<56} {:9.1f} MiB/s\n", "raw read(2)", MiB(bytes) / raw);
+  fmt::print(g_out, "  {:<56} {:9.1f} MiB/s\n", "raw read(2)", MiB(bytes) / raw);
   Row("vlaforget: decode every column", bytes, DecodeAll(files), raw);
 
   // Peers on one file, decoded `repeat` times in one process, against ours on the same.
@@ -155,23 +161,29 @@ void BenchParquet(const fs::path& root, uint64_t target) {
   std::vector<fs::path> same(repeat, src);
   double ours = bench::BestSeconds(3, [&] { DecodeAll(same); });
   if (rc != 0 || out.empty()) {
-    fmt::print("  peers: not run (needs node and `npm ci` in tests/parquet_fixtures)\n");
+    fmt::print(g_out, "  peers: not run (needs node and `npm ci` in tests/parquet_fixtures)\n");
     return;
   }
   auto j = nlohmann::json::parse(out);
   const double file_mib = MiB(fs::file_size(src)) * repeat;
-  fmt::print("  same file x{}: vlaforget {:.1f} MiB/s, hyparquet {:.1f} MiB/s, parquet-wasm "
+  fmt::print(g_out, "  same file x{}: vlaforget {:.1f} MiB/s, hyparquet {:.1f} MiB/s, parquet-wasm "
              "{:.1f} MiB/s\n",
              repeat, file_mib / ours, file_mib / j["hyparquet"].get<double>(),
              file_mib / j["parquet_wasm"].get<double>());
-  fmt::print("  vlaforget vs hyparquet: {:.2f}x   vs parquet-wasm (arrow-rs): {:.2f}x\n",
+  fmt::print(g_out, "  vlaforget vs hyparquet: {:.2f}x   vs parquet-wasm (arrow-rs): {:.2f}x\n",
              j["hyparquet"].get<double>() / ours, j["parquet_wasm"].get<double>() / ours);
+  g_rows.push_back({{"what", fmt::format("same file x{}, against peers", repeat)}, {"vlaforget_seconds", ours},
+                    {"hyparquet_seconds", j["hyparquet"].get<double>()},
+                    {"parquet_wasm_seconds", j["parquet_wasm"].get<double>()}});
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  const double gb = argc > 1 ? std::stod(argv[1]) : 1.0;
+  const bench::Args args(argc, argv, "bench_ingest [GB] [--json]", 1);
+  const double gb = args.Number(0, 1.0);
+  if (!(gb > 0)) args.Usage();
+  g_out = args.out();
   const uint64_t target = static_cast<uint64_t>(gb * (1ull << 30));
   const fs::path root = fs::temp_directory_path() / "vlaf-bench-ingest";
   fs::remove_all(root);
@@ -179,5 +191,6 @@ int main(int argc, char** argv) {
   fs::remove_all(root / "rlds");
   BenchParquet(root, target);
   fs::remove_all(root);
+  args.Emit({{"bench", "ingest"}, {"gb", gb}, {"rows", g_rows}});
   return 0;
 }

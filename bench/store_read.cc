@@ -1,7 +1,7 @@
 // bench/store_read: how fast the store gives back actions and images, against reading the same
 // bytes from the same files with read(2) in the same run.
 //
-// usage: store_read [FRAMES]   (default 500,000 frames of a 7-D action, two cameras)
+// usage: bench_store_read [FRAMES] [--json]   (default 500,000 frames of a 7-D action, two cameras)
 #include <fmt/format.h>
 
 #include <cstring>
@@ -15,7 +15,9 @@ namespace fs = std::filesystem;
 using namespace vlaf;
 
 int main(int argc, char** argv) {
-  const uint64_t frames = argc > 1 ? std::stoull(argv[1]) : 500000;
+  const bench::Args args(argc, argv, "bench_store_read [FRAMES] [--json]", 1);
+  const uint64_t frames = static_cast<uint64_t>(args.Number(0, 500000));
+  if (frames < 100) args.Usage();
   const uint32_t steps = 100;
   fs::path dir = fs::temp_directory_path() / "vlaf-bench-store";
   {
@@ -74,19 +76,24 @@ int main(int argc, char** argv) {
     img_bytes = bytes;
     raw_sum += acc;
   });
-  fmt::print("store_read: {} frames, frames.bin {:.1f} MiB, images.bin {:.1f} MiB (warm cache, "
+  fmt::print(args.out(), "store_read: {} frames, frames.bin {:.1f} MiB, images.bin {:.1f} MiB (warm cache, "
              "best of 3)\n",
              m, raw_bytes / 1048576.0, img_bytes / 1048576.0);
-  fmt::print("  raw read(2) of frames.bin        {:8.1f} ms\n", raw_frames * 1e3);
-  fmt::print("  CopyActions, all frames          {:8.1f} ms   {:.2f}x raw read\n", copy * 1e3,
+  fmt::print(args.out(), "  raw read(2) of frames.bin        {:8.1f} ms\n", raw_frames * 1e3);
+  fmt::print(args.out(), "  CopyActions, all frames          {:8.1f} ms   {:.2f}x raw read\n", copy * 1e3,
              raw_frames / copy);
-  fmt::print("  FrameView per frame              {:8.1f} ms   {:.2f}x raw read\n", view * 1e3,
+  fmt::print(args.out(), "  FrameView per frame              {:8.1f} ms   {:.2f}x raw read\n", view * 1e3,
              raw_frames / view);
-  fmt::print("  raw read(2) of images.bin        {:8.1f} ms\n", raw_images * 1e3);
-  fmt::print("  Store::image, one byte per page   {:8.1f} ms   {:.2f}x raw read\n", images * 1e3,
+  fmt::print(args.out(), "  raw read(2) of images.bin        {:8.1f} ms\n", raw_images * 1e3);
+  fmt::print(args.out(), "  Store::image, one byte per page   {:8.1f} ms   {:.2f}x raw read\n", images * 1e3,
              raw_images / images);
-  fmt::print("(ratios > 1: the store is faster than read(2) of the same bytes; checksum {})\n",
+  fmt::print(args.out(), "(ratios > 1: the store is faster than read(2) of the same bytes; checksum {})\n",
              static_cast<uint64_t>(sum) + raw_sum % 7);
+  args.Emit({{"bench", "store_read"}, {"frames", m}, {"frames_bin_bytes", raw_bytes}, {"image_bytes", img_bytes},
+             {"raw_frames_seconds", raw_frames}, {"copy_actions_seconds", copy}, {"frame_view_seconds", view},
+             {"raw_images_seconds", raw_images}, {"images_seconds", images},
+             {"copy_actions_vs_raw", raw_frames / copy}, {"frame_view_vs_raw", raw_frames / view},
+             {"images_vs_raw", raw_images / images}});
   fs::remove_all(dir);
   return 0;
 }

@@ -2,7 +2,7 @@
 // code and in a Python reference with the same network, batch and optimiser
 // (bench/train_reference.py on Debian's python3-torch), measured in the same run.
 //
-// Usage: bench_train [CONFIG.yaml] [STEPS] [THREADS]. The reference rewrites the ViT design
+// Usage: bench_train [CONFIG.yaml] [STEPS] [THREADS] [--json]. The reference rewrites the ViT design
 // only, so the default config is configs/models/vit_small.yaml.
 #include <sys/resource.h>
 
@@ -11,15 +11,18 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
+#include "bench/bench_util.h"
 #include "policy/checkpoint.h"
 #include "policy/config.h"
 #include "policy/model.h"
 
 int main(int argc, char** argv) {
   using namespace vlaf::policy;
-  const std::string config_path = argc > 1 ? argv[1] : std::string(VLAF_SOURCE_DIR) + "/configs/models/vit_small.yaml";
-  const int steps = argc > 2 ? std::atoi(argv[2]) : 20;
-  const int threads = argc > 3 ? std::atoi(argv[3]) : 2;
+  const vlaf::bench::Args args(argc, argv, "bench_train [CONFIG.yaml] [STEPS] [THREADS] [--json]", 3);
+  const std::string config_path = args.Text(0, std::string(VLAF_SOURCE_DIR) + "/configs/models/vit_small.yaml");
+  const int steps = static_cast<int>(args.Number(1, 20));
+  const int threads = static_cast<int>(args.Number(2, 2));
+  if (steps < 1 || threads < 1) args.Usage();
   const PolicyConfig c = LoadPolicyConfig(config_path);
   const int vocab = c.instruction_vocab + c.action_bins;
   SetTorchThreads(threads);
@@ -62,13 +65,18 @@ int main(int argc, char** argv) {
     return 1;
   }
   const auto py = nlohmann::json::parse(out);
-  std::printf("config %s: batch %lld, sequence %d, %lld parameters (Python: %lld), %d threads, %d steps\n",
+  std::fprintf(args.out(), "config %s: batch %lld, sequence %d, %lld parameters (Python: %lld), %d threads, %d steps\n",
               c.name.c_str(), static_cast<long long>(b), c.sequence_length(), static_cast<long long>(params),
               py["params"].get<long long>(), threads, steps);
-  std::printf("%-28s %10s %14s\n", "", "steps/s", "peak RSS MiB");
-  std::printf("%-28s %10.2f %14.0f\n", "C++ (LibTorch 1.13.1)", cpp, ru.ru_maxrss / 1024.0);
-  std::printf("%-28s %10.2f %14.0f\n", ("Python (torch " + py["torch"].get<std::string>() + ")").c_str(),
+  std::fprintf(args.out(), "%-28s %10s %14s\n", "", "steps/s", "peak RSS MiB");
+  std::fprintf(args.out(), "%-28s %10.2f %14.0f\n", "C++ (LibTorch 1.13.1)", cpp, ru.ru_maxrss / 1024.0);
+  std::fprintf(args.out(), "%-28s %10.2f %14.0f\n", ("Python (torch " + py["torch"].get<std::string>() + ")").c_str(),
               py["steps_per_second"].get<double>(), py["peak_rss_mb"].get<double>());
-  std::printf("C++ / Python: %.2fx\n", cpp / py["steps_per_second"].get<double>());
+  std::fprintf(args.out(), "C++ / Python: %.2fx\n", cpp / py["steps_per_second"].get<double>());
+  args.Emit({{"bench", "train"}, {"config", c.name}, {"batch", b}, {"parameters", params}, {"threads", threads},
+             {"steps", steps}, {"cpp_steps_per_second", cpp}, {"cpp_peak_rss_mib", ru.ru_maxrss / 1024.0},
+             {"python_steps_per_second", py["steps_per_second"].get<double>()},
+             {"python_torch", py["torch"].get<std::string>()},
+             {"cpp_over_python", cpp / py["steps_per_second"].get<double>()}});
   return 0;
 }
