@@ -2,6 +2,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <functional>
 #include <iostream>
 #include <thread>
 #include <nlohmann/json.hpp>
@@ -38,10 +39,10 @@ void AddCommonOptions(CLI::App* cmd, CommonArgs* a, const char* what) {
   cmd->add_flag("--json", a->json, "Machine-readable summary on stdout");
 }
 
-// Ingests `sources` (one per DIR) as the shared options say and prints the result.
-void RunIngest(const CommonArgs& a, std::vector<ingest::Source> sources) {
+// Ingests every DIR, as `source_of` describes it, as the shared options say; prints the result.
+void RunIngest(const CommonArgs& a, const std::function<ingest::Source(const std::string& dir)>& source_of) {
   ingest::IngestJob job;
-  job.sources = std::move(sources);
+  for (const auto& dir : a.dirs) job.sources.push_back(source_of(dir));
   job.out = a.out;
   job.append = a.append;
   job.skip_bad_episodes = a.on_error == "skip";
@@ -95,8 +96,7 @@ void AddIngestCommands(CLI::App& app) {
                  "key mapping from features.json (inference is logged; it keeps the gripper as "
                  "the source encodes it)");
   rlds->callback([r] {
-    std::vector<ingest::Source> sources;
-    for (const auto& dir : r->dirs) {
+    RunIngest(*r, [&](const std::string& dir) {
       ingest::Source s;
       s.format = ingest::Source::Format::kRlds;
       s.rlds.dir = dir;
@@ -104,9 +104,8 @@ void AddIngestCommands(CLI::App& app) {
       s.rlds.config = r->config;
       s.rlds.verify_crc = !r->no_verify_crc;
       s.rlds.infer_config = !r->require_config;
-      sources.push_back(std::move(s));
-    }
-    RunIngest(*r, std::move(sources));
+      return s;
+    });
   });
 
   struct LerobotArgs : CommonArgs {
@@ -131,8 +130,7 @@ void AddIngestCommands(CLI::App& app) {
     if (l->name.size() > 0 && l->dirs.size() > 1) {
       throw CLI::ValidationError("--name", "give one DIR with --name");
     }
-    std::vector<ingest::Source> sources;
-    for (const auto& dir : l->dirs) {
+    RunIngest(*l, [&](const std::string& dir) {
       ingest::Source s;
       s.format = ingest::Source::Format::kLerobot;
       s.lerobot.dir = dir;
@@ -145,9 +143,8 @@ void AddIngestCommands(CLI::App& app) {
       s.lerobot.instruction = l->instruction;
       s.lerobot.video_codec = l->video_codec;
       s.lerobot.jpeg_quality = l->jpeg_quality;
-      sources.push_back(std::move(s));
-    }
-    RunIngest(*l, std::move(sources));
+      return s;
+    });
   });
 }
 
