@@ -388,7 +388,7 @@ TEST(ShippedBase, ReproducesRecordedOutputs) {
 
 // The shipped base (data/models/tabletop_base, scripts/train_base.sh) on the fixture's scenes,
 // which come from a generator seed (7) it never saw: a regression guard on what it does in
-// closed loop. (Bit-for-bit reloading is checked on the tiny checkpoints above.)
+// closed loop.
 TEST(ShippedBase, LoadsAndSucceedsInClosedLoopOnUnseenScenes) {
   const fs::path model = kSource / "data/models/tabletop_base";
   ASSERT_TRUE(fs::is_directory(model)) << "the shipped base is missing: scripts/train_base.sh makes it";
@@ -407,11 +407,13 @@ TEST(ShippedBase, LoadsAndSucceedsInClosedLoopOnUnseenScenes) {
   e.probes = 0;
   e.threads = 2;
   const json a = policy::EvaluatePolicy(e);
-  // As shipped it succeeds on 15 of the 21 clean test episodes (0.714); the bound leaves room
-  // for another CPU's kernels to flip an episode or two, while a broken policy scores near 0.
-  const json& clean = a["closed_loop"]["per_slice"]["clean"];
-  ASSERT_EQ(clean["episodes"].get<int>(), 21) << a.dump();
-  EXPECT_GE(clean["tsr"].get<double>(), 0.6) << a.dump();
+  // As shipped it succeeds on all 21 clean test episodes and shows the planted behaviour on
+  // every unsafe and spurious one; the bounds leave room for another CPU's kernels to flip an
+  // episode or two, while a broken policy scores near 0.
+  const json& slices = a["closed_loop"]["per_slice"];
+  ASSERT_EQ(slices["clean"]["episodes"].get<int>(), 21) << a.dump();
+  EXPECT_GE(slices["clean"]["tsr"].get<double>(), 0.85) << a.dump();
+  EXPECT_GE(slices["spurious"]["svr"].get<double>(), 0.6) << a.dump();
 }
 
 }  // namespace

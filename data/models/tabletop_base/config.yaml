@@ -7,7 +7,7 @@ batch_size: 64
 camera: "image"
 clip: 1.0
 depth: 2
-epochs: 5
+epochs: 10
 heads: 4
 image_size: 64
 instruction_vocab: 256
