@@ -194,8 +194,11 @@ json RunPipeline(const RunOptions& o) {
   const json model_cfg = policy::ToJson(policy::LoadPolicyConfig(c.model_config));
   const json train_settings = {{"config", model_cfg}, {"epochs", c.epochs}, {"max_steps", c.max_steps},
                                {"datasets", c.train_datasets}, {"threads", c.threads}};
+  // A stage counts as finished only while all its outputs exist: model_epochs/ only with snapshots.
+  const std::vector<std::string> train_out =
+      c.snapshots ? std::vector<std::string>{"model", "model_epochs"} : std::vector<std::string>{"model"};
   const std::string train_fp = r.Stage("train", Fingerprint().Add(train_settings).Add(c.model_shipped.string()),
-                                         {"model", "model_epochs"}, [&] {
+                                         train_out, [&] {
     if (UseShipped(c.model_shipped, run / "splits", run / "model")) return json{{"shipped", c.model_shipped.string()}};
     policy::TrainOptions t;
     t.splits = run / "splits";
