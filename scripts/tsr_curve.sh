@@ -12,8 +12,9 @@ rows=()
 for snap in "$snapshots"/epoch_*/; do
   snap=${snap%/}
   "$vlaf" eval "$snap" --splits "$splits" --no-offline --max-episodes "$episodes" --probes 20 \
-    --threads "${THREADS:-2}" --json \
-    >"$snap/eval.json" 2>/dev/null
+    --threads "${THREADS:-2}" --json >"$snap/eval.json.tmp" 2>"$snap/eval.log" ||
+    { echo "tsr_curve: vlaf eval failed on $snap (log: $snap/eval.log):" >&2; tail -3 "$snap/eval.log" >&2; exit 1; }
+  mv "$snap/eval.json.tmp" "$snap/eval.json"
   rows+=("$snap")
 done
 /usr/bin/python3 - "$snapshots" "${rows[@]}" <<'PY'
