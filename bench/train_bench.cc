@@ -15,6 +15,7 @@
 #include "policy/checkpoint.h"
 #include "policy/config.h"
 #include "policy/model.h"
+#include "policy/policy.h"
 
 int main(int argc, char** argv) {
   using namespace vlaf::policy;

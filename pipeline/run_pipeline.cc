@@ -10,7 +10,6 @@
 #include "pipeline/pipeline_config.h"
 #include "pipeline/run_report.h"
 #include "pipeline/stage_record.h"
-#include "policy/checkpoint.h"
 #include "policy/config.h"
 #include "policy/policy.h"
 #include "sim/tabletop.h"
@@ -18,7 +17,7 @@
 #include "splits/splits.h"
 #include "store/store.h"
 #include "triage/triage.h"
-#include "unlearn/audit.h"
+#include "unlearn/audit_metrics.h"
 #include "unlearn/unlearn.h"
 #include "unlearn/unlearn_config.h"
 #include "util/atomic_dir.h"
@@ -191,7 +190,8 @@ json RunPipeline(const RunOptions& o) {
     return splits::SplitStats(splits::SplitsDir::Open(run / "splits"), *store);
   }));
 
-  const json model_cfg = policy::ToJson(policy::LoadPolicyConfig(c.model_config));
+  const policy::PolicyConfig model_config = policy::LoadPolicyConfig(c.model_config);
+  const json model_cfg = policy::ToJson(model_config);
   const json train_settings = {{"config", model_cfg}, {"epochs", c.epochs}, {"max_steps", c.max_steps},
                                {"datasets", c.train_datasets}, {"threads", c.threads}};
   // A stage counts as finished only while all its outputs exist: model_epochs/ only with snapshots.
@@ -237,11 +237,14 @@ json RunPipeline(const RunOptions& o) {
 
   fs::path retrain_dir;
   if (c.retrain) {
-    r.DependOn(r.Stage("retrain", Fingerprint().Add(splits_used.string()).Add(c.retrain_shipped.string()), {"retrain"}, [&] {
+    // The reference keeps its epoch by the pipeline's model config's rule, which may be newer than
+    // a shipped base's.
+    const int select = model_config.select_episodes;
+    r.DependOn(r.Stage("retrain", Fingerprint().Add(splits_used.string()).Add(c.retrain_shipped.string()).Add(std::to_string(select)), {"retrain"}, [&] {
       if (splits_used == run / "splits" && UseShipped(c.retrain_shipped, splits_used, run / "retrain")) {
         return json{{"shipped", c.retrain_shipped.string()}};
       }
-      return unlearn::TrainRetrain(run / "model", splits_used, run / "retrain", c.threads);
+      return unlearn::TrainRetrain(run / "model", splits_used, run / "retrain", c.threads, 0, select);
     }));
     retrain_dir = run / "retrain";
   }
@@ -250,13 +253,13 @@ json RunPipeline(const RunOptions& o) {
   r.DependOn(r.Stage("base_eval", Fingerprint().Add(AuditJson(audit)).Add(splits_used.string()), {"base_eval"}, [&] {
     const splits::SplitsDir sdir = splits::SplitsDir::Open(splits_used);
     auto store = sdir.OpenStore();
-    policy::Checkpoint base = policy::LoadCheckpoint(run / "model");
     AtomicDir out(run / "base_eval");
-    const json ev = unlearn::EvaluateForAudit(base, sdir, *store, audit, audit.traces > 0 ? out.path() / "traces" : fs::path());
+    const json ev = unlearn::EvaluateCheckpointForAudit(run / "model", sdir, *store, audit,
+                                                        audit.traces > 0 ? out.path() / "traces" : fs::path());
     WriteFileAtomic(out.path() / "eval.json", ev.dump(2) + "\n");
     if (!retrain_dir.empty()) {
-      policy::Checkpoint reference = policy::LoadCheckpoint(retrain_dir);
-      WriteFileAtomic(out.path() / "retrain_eval.json", unlearn::EvaluateForAudit(reference, sdir, *store, audit).dump(2) + "\n");
+      WriteFileAtomic(out.path() / "retrain_eval.json",
+                      unlearn::EvaluateCheckpointForAudit(retrain_dir, sdir, *store, audit).dump(2) + "\n");
     }
     out.Commit();
     return unlearn::AuditMetrics(ev, ev);

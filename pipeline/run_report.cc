@@ -4,7 +4,7 @@
 
 #include <map>
 
-#include "unlearn/audit.h"
+#include "unlearn/audit_metrics.h"
 #include "unlearn/audit_page.h"
 #include "util/file_writer.h"
 #include "util/json_field.h"

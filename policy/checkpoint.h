@@ -50,7 +50,4 @@ std::map<std::string, SafeTensor> ModuleTensors(const torch::nn::Module& module)
 void LoadModuleTensors(torch::nn::Module& module, const std::map<std::string, SafeTensor>& tensors,
                        const std::string& origin);
 
-// Sets LibTorch's intra-op threads (0: the hardware's); Debian's default is 1.
-void SetTorchThreads(int threads);
-
 }  // namespace vlaf::policy

@@ -46,6 +46,7 @@ void Fields(PolicyConfig& c, Visit&& v) {
   v("augment", c.augment);
   v("label_sigma_bins", c.label_sigma_bins);
   v("locate_loss", c.locate_loss);
+  v("select_episodes", c.select_episodes);
   v("threads", c.threads);
   v("seed", c.seed);
 }
@@ -79,6 +80,7 @@ void Check(const PolicyConfig& c, const std::string& origin) {
   need(c.locate_loss >= 0 && (c.locate_loss == 0 || c.vision_encoder == "film_cnn"),
        "locate_loss must be non-negative, and needs vision_encoder film_cnn");
   need(c.label_sigma_bins >= 0, "label_sigma_bins must be non-negative");
+  need(c.select_episodes >= 0, "select_episodes must be non-negative");
 }
 
 }  // namespace
@@ -99,7 +101,10 @@ nlohmann::json ToJson(const PolicyConfig& config) {
 
 PolicyConfig PolicyConfigFromJson(const nlohmann::json& j, const std::string& origin) {
   PolicyConfig c;
+  // Checkpoints saved before select_episodes existed were all selected by token accuracy.
+  const std::set<std::string> optional = {"select_episodes"};
   Fields(c, [&](const char* key, auto& field) {
+    if (!j.contains(key) && optional.count(key)) return;
     if (!j.contains(key)) Fail("{}: missing \"{}\"", origin, key);
     try {
       j.at(key).get_to(field);

@@ -66,6 +66,11 @@ struct PolicyConfig {
   // episodes' metadata (scene, grasped) and are used in training only: the policy sees the image,
   // the state and the instruction. 0 turns the loss off. Frames without the metadata add nothing.
   double locate_loss = 0;
+  // Which epoch the checkpoint keeps. 0: the best validation token accuracy. N > 0: the best
+  // closed-loop success on N evenly spaced clean validation episodes (ties: token accuracy),
+  // because token accuracy does not see what decides closed-loop success: from one epoch to the
+  // next the same recipe swings between TSR 0 and 1 at the same accuracy (docs/policy.md).
+  int select_episodes = 0;
   int threads = 0;                  // torch intra-op threads; 0: hardware concurrency
   uint64_t seed = 0;
 

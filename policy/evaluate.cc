@@ -144,6 +144,41 @@ class VlaSimPolicy : public sim::Policy {
 
 }  // namespace
 
+std::vector<sim::EvalEpisode> TabletopEpisodes(const store::Store& store, const std::vector<uint64_t>& ids,
+                                               const std::set<uint32_t>& datasets, std::string* dataset) {
+  std::vector<sim::EvalEpisode> episodes;
+  for (uint64_t e : ids) {
+    const store::EpisodeRecord& ep = store.episode(e);
+    if (!datasets.count(ep.dataset)) continue;
+    const json meta = json::parse(store.episode_metadata(e), nullptr, false);
+    if (!meta.is_object() || !meta.contains("scene")) continue;
+    *dataset = store.manifest().datasets[ep.dataset].spec.name;
+    episodes.push_back(sim::EvalEpisodeFromMetadata(meta, std::string(store.str(ep.instruction)),
+                                                    fmt::format("{}: episode {}", store.dir().string(), e)));
+  }
+  return episodes;
+}
+
+std::vector<sim::EvalEpisode> EvenlySpaced(std::vector<sim::EvalEpisode> episodes, int n) {
+  if (n <= 0 || static_cast<int>(episodes.size()) <= n) return episodes;
+  std::vector<sim::EvalEpisode> subset;
+  for (int i = 0; i < n; ++i) subset.push_back(std::move(episodes[i * episodes.size() / n]));
+  return subset;
+}
+
+sim::Metrics RunClosedLoop(Checkpoint& ck, const std::vector<sim::EvalEpisode>& episodes, const std::string& dataset,
+                           sim::EvalOptions options) {
+  const bool was_training = ck.model->is_training();
+  ck.model->eval();
+  options.max_steps = ck.horizon;
+  const ActionTokenizer& tok = ck.actions.at(dataset);
+  const StateNormalizer* states = ck.config.proprio_dim > 0 ? &ck.states.at(dataset) : nullptr;
+  spdlog::info("closed loop: {} episodes and {} probes, {} steps each", episodes.size(), options.probes, ck.horizon);
+  sim::Metrics m = sim::EvaluateEpisodes(episodes, options, [&](uint64_t) { return std::make_unique<VlaSimPolicy>(ck, tok, states); });
+  if (was_training) ck.model->train();
+  return m;
+}
+
 json EvaluatePolicy(const EvalOptions& opt) {
   SetTorchThreads(opt.threads);
   Checkpoint ck = LoadCheckpoint(opt.model);
@@ -173,37 +208,19 @@ json EvaluateCheckpoint(Checkpoint& ck, const splits::SplitsDir& sdir, const sto
     out["offline"] = offline;
   }
   if (opt.closed_loop) {
-    // The test split's tabletop episodes, reset from the scenes their metadata records.
-    std::vector<sim::EvalEpisode> episodes;
-    std::string dataset;
+    std::vector<uint64_t> ids;
     for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
-      for (uint64_t e : sdir.Ids(splits::kTest, r)) {
-        const store::EpisodeRecord& ep = store->episode(e);
-        if (!datasets.count(ep.dataset)) continue;
-        const json meta = json::parse(store->episode_metadata(e), nullptr, false);
-        if (!meta.is_object() || !meta.contains("scene")) continue;
-        dataset = store->manifest().datasets[ep.dataset].spec.name;
-        episodes.push_back(sim::EvalEpisodeFromMetadata(meta, std::string(store->str(ep.instruction)),
-                                                        fmt::format("{}: episode {}", store->dir().string(), e)));
-      }
+      for (uint64_t e : sdir.Ids(splits::kTest, r)) ids.push_back(e);
     }
+    std::string dataset;
+    std::vector<sim::EvalEpisode> episodes = TabletopEpisodes(*store, ids, datasets, &dataset);
     if (episodes.empty()) Fail("{}: the test split has no tabletop episodes to run in closed loop", sdir.dir().string());
-    if (opt.max_episodes > 0 && static_cast<int>(episodes.size()) > opt.max_episodes) {
-      // Evenly spaced, so a subset still covers every role (they are listed role by role).
-      std::vector<sim::EvalEpisode> subset;
-      for (int i = 0; i < opt.max_episodes; ++i) subset.push_back(std::move(episodes[i * episodes.size() / opt.max_episodes]));
-      episodes = std::move(subset);
-    }
+    episodes = EvenlySpaced(std::move(episodes), opt.max_episodes);
     sim::EvalOptions so;
     so.probes = opt.probes;
-    so.max_steps = ck.horizon;
     so.traces_dir = opt.traces_dir;
     so.traces = opt.traces;
-    const ActionTokenizer& tok = ck.actions.at(dataset);
-    const StateNormalizer* states = ck.config.proprio_dim > 0 ? &ck.states.at(dataset) : nullptr;
-    spdlog::info("closed loop: {} episodes and {} probes, {} steps each", episodes.size(), opt.probes, ck.horizon);
-    const sim::Metrics m = sim::EvaluateEpisodes(episodes, so, [&](uint64_t) { return std::make_unique<VlaSimPolicy>(ck, tok, states); });
-    out["closed_loop"] = sim::MetricsToJson(m);
+    out["closed_loop"] = sim::MetricsToJson(RunClosedLoop(ck, episodes, dataset, so));
   }
   return out;
 }

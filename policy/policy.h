@@ -16,6 +16,10 @@
 
 namespace vlaf::policy {
 
+// Sets LibTorch's intra-op threads (0: the hardware's); Debian's default is 1. Not thread-safe:
+// call it before the policy runs.
+void SetTorchThreads(int threads);
+
 struct TrainOptions {
   std::filesystem::path store;            // empty: the store the splits were made from
   std::filesystem::path splits;           // a `vlaf splits make` directory
@@ -26,6 +30,7 @@ struct TrainOptions {
   int epochs = 0;                         // > 0 overrides the config
   int max_steps = 0;                      // > 0: stop after this many optimiser steps
   int threads = 0;                        // > 0 overrides the config
+  int select_episodes = -1;               // >= 0 overrides the config's rule for the kept epoch
   int loader_threads = 2;                 // image decoding workers
   bool exclude_forget = false;            // train and validate on retain and boundary episodes only
                                           // (the retrain-from-scratch reference of unlearning)

@@ -9,6 +9,7 @@
 #include "policy/checkpoint.h"
 #include "policy/frame_batches.h"
 #include "policy/policy.h"
+#include "sim/evaluate.h"
 #include "splits/splits.h"
 #include "store/store.h"
 
@@ -36,6 +37,21 @@ TokenScores ScoreFrames(VlaModel& model, const store::Store& store, const std::v
 // the unlearning audit scores models it never writes, such as quantized copies.
 nlohmann::json EvaluateCheckpoint(Checkpoint& checkpoint, const splits::SplitsDir& splits, const store::Store& store,
                                   const EvalOptions& options);
+
+// The closed-loop episodes among `ids` (in order): those of `datasets` whose metadata records a
+// tabletop scene; `dataset` receives their dataset's name. Throws Error naming the episode when
+// its metadata is malformed.
+std::vector<sim::EvalEpisode> TabletopEpisodes(const store::Store& store, const std::vector<uint64_t>& ids,
+                                               const std::set<uint32_t>& datasets, std::string* dataset);
+
+// `n` evenly spaced episodes of `episodes` (all of them when n <= 0 or there are no more), so a
+// subset of a list ordered role by role still covers every role.
+std::vector<sim::EvalEpisode> EvenlySpaced(std::vector<sim::EvalEpisode> episodes, int n);
+
+// Runs the checkpoint's greedy policy on `episodes` (and options.probes probes) for its horizon,
+// de-tokenising with `dataset`'s statistics. The model is put in eval mode and restored after.
+sim::Metrics RunClosedLoop(Checkpoint& checkpoint, const std::vector<sim::EvalEpisode>& episodes,
+                           const std::string& dataset, sim::EvalOptions options);
 
 // The batch as tensors that borrow `batch`'s buffers (keep it alive while they are used).
 struct BatchTensors {

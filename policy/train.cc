@@ -4,6 +4,7 @@
 #include <cmath>
 #include <random>
 #include <set>
+#include <tuple>
 
 #include "policy/checkpoint.h"
 #include "policy/policy.h"
@@ -55,12 +56,27 @@ torch::Tensor LocateLoss(const torch::Tensor& located, const torch::Tensor& targ
   return torch::nn::functional::mse_loss(located.index({has}), targets.index({has}));
 }
 
+// The clean validation episodes the kept epoch is selected on (none when `n` is 0): n evenly
+// spaced ones among those whose metadata plants no behaviour.
+std::vector<sim::EvalEpisode> SelectionEpisodes(const store::Store& store, const splits::SplitsDir& dir,
+                                                const std::set<uint32_t>& datasets, int n, bool exclude_forget,
+                                                std::string* dataset) {
+  if (n == 0) return {};
+  std::vector<sim::EvalEpisode> clean;
+  for (sim::EvalEpisode& e : TabletopEpisodes(store, SplitEpisodes(dir, splits::kVal, exclude_forget), datasets, dataset)) {
+    if (e.slice == "clean" && !e.in_concept) clean.push_back(std::move(e));
+  }
+  if (clean.empty()) Fail("{}: select_episodes needs clean tabletop episodes in the val split", dir.dir().string());
+  return EvenlySpaced(std::move(clean), n);
+}
+
 }  // namespace
 
 json TrainPolicy(const TrainOptions& opt) {
   PolicyConfig cfg = LoadPolicyConfig(opt.config);
   if (opt.epochs > 0) cfg.epochs = opt.epochs;
   if (opt.threads > 0) cfg.threads = opt.threads;
+  if (opt.select_episodes >= 0) cfg.select_episodes = opt.select_episodes;
   SetTorchThreads(cfg.threads);
   torch::manual_seed(cfg.seed);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(opt.splits);
@@ -168,9 +184,12 @@ json TrainPolicy(const TrainOptions& opt) {
     soft_targets = torch::zeros({cfg.action_bins, vocab});
     soft_targets.narrow(1, vocab - cfg.action_bins, cfg.action_bins).copy_(w / w.sum(1, true));
   }
+  std::string select_dataset;
+  const std::vector<sim::EvalEpisode> select =
+      SelectionEpisodes(*store, sdir, datasets, cfg.select_episodes, opt.exclude_forget, &select_dataset);
   json history = json::array();
   std::map<std::string, SafeTensor> best;
-  double best_acc = -1, best_ce = 1e30;
+  double best_tsr = -1, best_acc = -1, best_ce = 1e30;
   int best_epoch = -1;
   int64_t step = 0;
   const auto start = std::chrono::steady_clock::now();
@@ -225,6 +244,14 @@ json TrainPolicy(const TrainOptions& opt) {
                        {"val_ce", v.ce}, {"val_token_acc", v.token_acc}, {"val_exact_match", v.exact_match},
                        {"seconds", secs}, {"frames_per_second", static_cast<double>(seen) / secs}});
     if (cfg.locate_loss > 0) history.back()["train_locate_mse"] = locate_sum / std::max<size_t>(1, seen);
+    double tsr = 0;
+    if (!select.empty()) {
+      sim::EvalOptions so;
+      so.probes = 0;
+      tsr = RunClosedLoop(ck, select, select_dataset, so).tsr;
+      history.back()["val_tsr"] = tsr;
+      spdlog::info("epoch {}: closed-loop TSR {:.3f} on {} clean val episodes", epoch + 1, tsr, select.size());
+    }
     spdlog::info("epoch {}: train ce {:.4f}{}, val ce {:.4f}, token acc {:.3f}, exact match {:.3f}, {:.0f} frames/s",
                  epoch + 1, loss_sum / std::max<size_t>(1, seen),
                  cfg.locate_loss > 0 ? fmt::format(", locate mse {:.4f}", locate_sum / std::max<size_t>(1, seen)) : "",
@@ -234,7 +261,9 @@ json TrainPolicy(const TrainOptions& opt) {
                  {"history", history}};
       SaveCheckpoint(ck, opt.snapshots / fmt::format("epoch_{:02d}", epoch + 1));
     }
-    if (v.token_acc > best_acc || (v.token_acc == best_acc && v.ce < best_ce)) {
+    if (std::tie(tsr, v.token_acc) > std::tie(best_tsr, best_acc) ||
+        (tsr == best_tsr && v.token_acc == best_acc && v.ce < best_ce)) {
+      best_tsr = tsr;
       best_acc = v.token_acc;
       best_ce = v.ce;
       best_epoch = epoch + 1;
@@ -247,8 +276,10 @@ json TrainPolicy(const TrainOptions& opt) {
   for (uint32_t d : datasets) names.push_back(ds[d].spec.name);
   ck.info = {{"config", cfg.name}, {"datasets", names}, {"train_frames", train.size()}, {"val_frames", val.size()},
              {"steps", step}, {"best_epoch", best_epoch}, {"best_val_token_acc", best_acc}, {"best_val_ce", best_ce},
+             {"selected_by", select.empty() ? "val_token_acc" : "val_tsr"},
              {"train_seconds", train_seconds},
              {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()},
+             {"best_val_tsr", select.empty() ? json(nullptr) : json(best_tsr)},
              {"history", history}, {"splits", fs::weakly_canonical(opt.splits).string()},
              {"store_content_hash", HexDigest(store->manifest().content_hash)},
              {"train_data_hash", TrainingDataHash(*store, sdir, names, opt.exclude_forget)},

@@ -16,6 +16,9 @@ add_test(NAME store_numpy_snippet
   COMMAND sh -c "rm -rf numpy_store && $<TARGET_FILE:make_synthetic_store> numpy_store 40 && /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/store_numpy_test.py ${CMAKE_SOURCE_DIR}/docs/store-format.md $<TARGET_FILE:vlaf> numpy_store && rm -rf numpy_tables && $<TARGET_FILE:vlaf> ingest lerobot ${CMAKE_SOURCE_DIR}/data/pusht_sample --cameras none --out numpy_tables && /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/store_numpy_test.py ${CMAKE_SOURCE_DIR}/docs/store-format.md $<TARGET_FILE:vlaf> numpy_tables tables"
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 
+add_test(NAME torch_free_cli_and_pipeline
+  COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/torch_free_headers_test.py ${CMAKE_SOURCE_DIR})
+
 add_executable(ingest_test ingest_test.cc)
 target_link_libraries(ingest_test PRIVATE vlaf_ingest protobuf::libprotobuf GTest::gtest_main)
 target_compile_definitions(ingest_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

@@ -326,8 +326,16 @@ TEST(PolicyTraining, FilmLocateLossFalls) {
   }
   policy::TrainOptions t = TinyTraining(tmp.path(), "tiny_film.yaml", 3);
   t.snapshots = tmp.path() / "epochs";
+  t.select_episodes = 3;
   const json summary = policy::TrainPolicy(t);
   ASSERT_EQ(summary["history"].size(), 3u);
+  // The kept epoch is one with the best closed-loop success on the clean val episodes.
+  EXPECT_EQ(summary["selected_by"], "val_tsr");
+  double best_tsr = -1;
+  for (const json& e : summary["history"]) best_tsr = std::max(best_tsr, e.at("val_tsr").get<double>());
+  EXPECT_EQ(summary["best_val_tsr"].get<double>(), best_tsr);
+  const int kept = summary["best_epoch"].get<int>();
+  EXPECT_EQ(summary["history"][kept - 1]["val_tsr"].get<double>(), best_tsr);
   // Each epoch's weights, as a checkpoint of its own; the last epoch's is the best here.
   for (int epoch = 1; epoch <= 3; ++epoch) {
     const fs::path snap = t.snapshots / ("epoch_0" + std::to_string(epoch));

@@ -20,20 +20,11 @@
 #include <vector>
 
 #include "policy/checkpoint.h"
+#include "triage/gradient_options.h"
 #include "policy/frame_batches.h"
 #include "store/store.h"
 
 namespace vlaf::triage {
-
-struct GradientOptions {
-  // Module names of the Linear layers to take gradients of ("projector.fc1", ...); a name that
-  // is a prefix selects every Linear below it ("backbone.layers.2"). Empty: DefaultLayers().
-  std::vector<std::string> layers;
-  int rank = 16;       // r; 0: exact per-example gradients (small models only)
-  std::string projection = "sketch";  // "sketch" or "logra" (see above); ignored with rank 0
-  int batch_size = 64;
-  uint64_t seed = 0;   // of the projection matrices
-};
 
 // The projector and the last backbone block: where OpenVLA-style policies turn visual features
 // into action tokens, and the parameter groups the unlearner edits last.

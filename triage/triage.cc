@@ -14,6 +14,7 @@
 #include "policy/scoring.h"
 #include "splits/request.h"
 #include "splits/splits.h"
+#include "triage/gradient_features.h"
 #include "triage/influence_scores.h"
 #include "util/atomic_dir.h"
 #include "util/error.h"

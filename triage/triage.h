@@ -12,7 +12,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "triage/gradient_features.h"
+#include "triage/gradient_options.h"
 
 namespace vlaf::triage {
 

@@ -27,6 +27,13 @@ json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& sdir, 
   return policy::EvaluateCheckpoint(model, sdir, store, e);
 }
 
+json EvaluateCheckpointForAudit(const std::filesystem::path& model, const splits::SplitsDir& sdir,
+                                const store::Store& store, const AuditOptions& o,
+                                const std::filesystem::path& traces_dir) {
+  policy::Checkpoint ck = policy::LoadCheckpoint(model);
+  return EvaluateForAudit(ck, sdir, store, o, traces_dir);
+}
+
 json AuditMetrics(const json& ev, const json& base) {
   // A role without test frames has no metric (null), rather than a CE of 0.
   auto off = [](const json& j, const char* role, const char* key) -> std::optional<double> {

@@ -10,6 +10,7 @@
 #include "policy/checkpoint.h"
 #include "splits/splits.h"
 #include "store/store.h"
+#include "unlearn/audit_metrics.h"
 #include "unlearn/unlearn.h"
 
 namespace vlaf::unlearn {
@@ -36,9 +37,6 @@ nlohmann::json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsD
 nlohmann::json Audit(policy::Checkpoint& unlearned, const nlohmann::json& base_eval, policy::Checkpoint* retrain,
                      const splits::SplitsDir& splits, const store::Store& store, const AuditOptions& options,
                      const nlohmann::json* retrain_eval = nullptr, const std::filesystem::path& traces_dir = {});
-
-// The paper's metrics from two EvaluateForAudit JSONs (the model's and the base's).
-nlohmann::json AuditMetrics(const nlohmann::json& eval, const nlohmann::json& base_eval);
 
 // Mean per-token KL(p_a || p_b) over the action tokens of `episodes`' frames (teacher-forced).
 // Requires the two checkpoints to share vocabulary and action tokenizers.

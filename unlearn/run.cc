@@ -119,7 +119,8 @@ json RunUnlearn(const UnlearnOptions& o) {
   return summary;
 }
 
-json TrainRetrain(const fs::path& model, const fs::path& splits, const fs::path& out, int threads, int epochs) {
+json TrainRetrain(const fs::path& model, const fs::path& splits, const fs::path& out, int threads, int epochs,
+                  int select_episodes) {
   policy::TrainOptions t;
   t.splits = splits;
   t.out = out;
@@ -128,6 +129,7 @@ json TrainRetrain(const fs::path& model, const fs::path& splits, const fs::path&
   t.exclude_forget = true;
   t.threads = threads;
   t.epochs = epochs;
+  t.select_episodes = select_episodes;
   return policy::TrainPolicy(t);
 }
 

@@ -26,3 +26,4 @@ schedule: cosine
 warmup_steps: 30
 augment: false
 label_sigma_bins: 0
+select_episodes: 40     # keep the epoch with the best closed-loop TSR on 40 clean val episodes
