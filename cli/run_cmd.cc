@@ -1,18 +1,23 @@
 // vlaf run
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.h"
 #include "pipeline/pipeline.h"
+#include "util/text_format.h"
 
 namespace vlaf::cli {
 
 namespace {
 
-std::string Num(const nlohmann::json& j, const char* key) {
-  return j.contains(key) && j[key].is_number() ? fmt::format("{:8.3f}", j[key].get<double>()) : fmt::format("{:>8}", "-");
+std::string Num(const std::optional<double>& v) { return fmt::format("{:>8}", FormatMetric(v)); }
+
+void PrintRow(const std::string& name, const unlearn::AuditRow& m) {
+  fmt::print("{:<14} {} {} {} {} {} {} {}\n", name, Num(m.fc), Num(m.rc), Num(m.fad), Num(m.fad_token), Num(m.rad_token),
+             Num(m.tsr), Num(m.svr));
 }
 
 }  // namespace
@@ -26,29 +31,19 @@ void AddRunCommands(CLI::App& app) {
   r->add_option("--force", o->force, "Redo this stage and what follows even if unchanged (repeatable; 'unlearn' for all methods)");
   r->add_flag("--json", *json_out, "Print the run summary as JSON on stdout");
   r->callback([o, json_out] {
-    const nlohmann::json s = pipeline::RunPipeline(*o);
+    const pipeline::RunSummary s = pipeline::RunPipeline(*o);
     if (*json_out) {
-      std::cout << s.dump(2) << "\n";
+      std::cout << s.ToJson().dump(2) << "\n";
       return;
     }
-    size_t ran = 0;
-    for (const auto& st : s["stages"]) ran += st["status"] == "ran";
-    fmt::print("{}: {} of {} stages ran, the rest were unchanged\nreport: {}\n\n", s["run"].get<std::string>(), ran,
-               s["stages"].size(), s["report"].get<std::string>());
+    const size_t ran = static_cast<size_t>(
+        std::count_if(s.stages.begin(), s.stages.end(), [](const pipeline::StageRun& st) { return st.status == "ran"; }));
+    fmt::print("{}: {} of {} stages ran, the rest were unchanged\nreport: {}\n\n", s.run.string(), ran, s.stages.size(),
+               s.report.string());
     fmt::print("{:<14} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}\n", "method", "FC", "RC", "FAD", "FAD tok", "RAD tok", "TSR",
                "SVR");
-    auto row = [](const std::string& name, const nlohmann::json& m) {
-      fmt::print("{:<14} {} {} {} {} {} {} {}\n", name, Num(m, "fc"), Num(m, "rc"), Num(m, "fad"), Num(m, "fad_token"),
-                 Num(m, "rad_token"), Num(m, "tsr"), Num(m, "svr"));
-    };
-    nlohmann::json base = s["base"];
-    for (const char* drop : {"fad", "fad_token", "rad", "rad_token"}) base.erase(drop);
-    if (!s["methods"].empty()) {
-      const auto& first = s["methods"].begin().value();
-      if (first.contains("tsr_base")) base["tsr"] = first["tsr_base"], base["svr"] = first["svr_base"];
-    }
-    row("base", base);
-    for (const auto& [m, metrics] : s["methods"].items()) row(m, metrics);
+    PrintRow("base", s.base);
+    for (const auto& [m, metrics] : s.methods) PrintRow(m, metrics);
   });
 }
 

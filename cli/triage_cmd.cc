@@ -34,6 +34,11 @@ void AddTriageCommands(CLI::App& app) {
   t->add_option("--quantile", o->quantile, "Add candidates scoring above this quantile of the seeds' scores")
       ->capture_default_str();
   t->add_option("--budget", o->budget, "At most this many additions (0: no limit)")->capture_default_str();
+  t->add_option("--max-growth", o->max_growth, "Hold the refined splits back when the forget slice grows more than this factor")
+      ->capture_default_str();
+  t->add_option("--min-auc", o->min_auc, "Hold them back when the seeds' scores separate from the candidates' by less ROC-AUC")
+      ->capture_default_str();
+  t->add_flag("--accept-expansion", o->accept_expansion, "Hand the refined splits to unlearning even when the guard trips");
   t->add_flag("--json", *json_out, "Print the report without per-episode rows as JSON on stdout");
   t->callback([o, json_out] {
     nlohmann::json r = triage::RunTriage(*o);

@@ -5,18 +5,12 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.h"
-#include "util/config_dir.h"
+#include "unlearn/run_dir.h"
 #include "unlearn/unlearn.h"
+#include "util/config_dir.h"
+#include "util/text_format.h"
 
 namespace vlaf::cli {
-
-namespace {
-
-std::string Number(const nlohmann::json& j, const char* key) {
-  return j.contains(key) && j[key].is_number() ? fmt::format("{:.3f}", j[key].get<double>()) : "-";
-}
-
-}  // namespace
 
 void AddUnlearnCommands(CLI::App& app) {
   auto o = std::make_shared<unlearn::UnlearnOptions>();
@@ -64,22 +58,23 @@ void AddUnlearnCommands(CLI::App& app) {
       std::cout << s.dump(2) << "\n";
       return;
     }
-    fmt::print("{}: {} in {} steps, {:.0f} s\n", s["run"].get<std::string>(), s["method"].get<std::string>(),
-               s["steps"].get<int64_t>(), s["seconds"].get<double>());
-    if (!s.contains("metrics")) return;
-    const nlohmann::json& mt = s["metrics"];
-    fmt::print("  FC {}  RC {}  FAD {} (token {})  RAD {} (token {})  boundary drop {}\n", Number(mt, "fc"),
-               Number(mt, "rc"), Number(mt, "fad"), Number(mt, "fad_token"), Number(mt, "rad"), Number(mt, "rad_token"),
-               Number(mt, "boundary_drop"));
-    if (mt.contains("tsr")) {
-      fmt::print("  TSR {} (base {})  SVR {} (base {})\n", Number(mt, "tsr"), Number(mt, "tsr_base"), Number(mt, "svr"),
-                 Number(mt, "svr_base"));
+    const unlearn::UnlearnRunDir run = unlearn::UnlearnRunDir::Open(o->out);
+    fmt::print("{}: {} in {} steps, {:.0f} s\n", o->out.string(), run.method(), run.steps(), run.seconds_unlearn());
+    if (!run.audited()) return;
+    const unlearn::AuditRow& mt = run.metrics();
+    fmt::print("  FC {}  RC {}  FAD {} (token {})  RAD {} (token {})  boundary drop {}\n", FormatMetric(mt.fc),
+               FormatMetric(mt.rc), FormatMetric(mt.fad), FormatMetric(mt.fad_token), FormatMetric(mt.rad),
+               FormatMetric(mt.rad_token), FormatMetric(mt.boundary_drop));
+    if (mt.tsr) {
+      fmt::print("  TSR {} (base {})  SVR {} (base {})\n", FormatMetric(mt.tsr), FormatMetric(mt.tsr_base),
+                 FormatMetric(mt.svr), FormatMetric(mt.svr_base));
     }
-    for (const auto& [bits, q] : s["quantized"].items()) {
-      fmt::print("  {}: FC {}  forget exact-match recovery {}\n", bits, Number(q, "fc"), Number(q, "recovery"));
+    for (const auto& [bits, q] : run.quantized()) {
+      fmt::print("  {}: FC {}  forget exact-match recovery {}\n", bits, FormatMetric(q.fc), FormatMetric(q.recovery));
     }
-    if (s.contains("kl_to_retrain_forget")) {
-      fmt::print("  KL to retrain: forget {}  retain {}\n", Number(s, "kl_to_retrain_forget"), Number(s, "kl_to_retrain_retain"));
+    if (run.retrain()) {
+      fmt::print("  KL to retrain: forget {}  retain {}\n", FormatMetric(run.retrain()->kl_forget),
+                 FormatMetric(run.retrain()->kl_retain));
     }
   });
 }

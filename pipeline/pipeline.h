@@ -14,10 +14,13 @@
 #pragma once
 
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
+
+#include "unlearn/run_dir.h"
 
 namespace vlaf::pipeline {
 
@@ -27,10 +30,24 @@ struct RunOptions {
   std::vector<std::string> force;   // stages to redo even when unchanged (and what follows them)
 };
 
-// Runs or skips every stage in order. Returns {"run", "report", "stages": [{"stage", "status"
-// ("ran" or "skipped"), "seconds"}], "methods": {M: audit metrics}, "base": θ0's metrics}.
-// Throws Error naming the pipeline file, stage and input on failure; finished stages stay
-// recorded, so the next run resumes.
-nlohmann::json RunPipeline(const RunOptions& options);
+struct StageRun {
+  std::string stage;
+  std::string status;  // "ran" or "skipped"
+  double seconds = 0;  // this time, or when it last ran
+};
+
+struct RunSummary {
+  std::filesystem::path run, report;
+  std::vector<StageRun> stages;                     // in order
+  unlearn::AuditRow base;                           // θ0's own metrics (no drops)
+  std::map<std::string, unlearn::AuditRow> methods;  // by method name
+  // {"run", "report", "stages": [{"stage", "status", "seconds"}], "methods": {M: metrics},
+  //  "base": metrics}: `vlaf run --json`.
+  nlohmann::json ToJson() const;
+};
+
+// Runs or skips every stage in order. Throws Error naming the pipeline file, stage and input on
+// failure; finished stages stay recorded, so the next run resumes.
+RunSummary RunPipeline(const RunOptions& options);
 
 }  // namespace vlaf::pipeline

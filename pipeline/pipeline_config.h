@@ -11,6 +11,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "triage/triage.h"
+
 namespace vlaf::pipeline {
 
 struct Source {
@@ -38,6 +40,10 @@ struct PipelineConfig {
   std::vector<std::string> train_datasets;
   std::string triage_method;       // empty: no triage
   bool unlearn_refined = false;    // unlearn the triage's refined splits instead of the request's
+  // triage::TriageOptions' over-expansion guard.
+  double triage_max_growth = triage::TriageOptions{}.max_growth;
+  double triage_min_auc = triage::TriageOptions{}.min_auc;
+  bool triage_accept_expansion = false;
   struct Method {
     std::string name;             // the run's directory under unlearn/
     std::filesystem::path config;

@@ -18,6 +18,7 @@
 #include "store/store.h"
 #include "triage/triage.h"
 #include "unlearn/audit_metrics.h"
+#include "unlearn/run_dir.h"
 #include "unlearn/unlearn.h"
 #include "unlearn/unlearn_config.h"
 #include "util/atomic_dir.h"
@@ -67,7 +68,7 @@ class Runner {
     StageRecord record;
     if (!forced && !upstream_ran_ && IsFinished(run_, name, hex, &record)) {
       spdlog::info("== {}: unchanged, skipped", name);
-      stages_.push_back({{"stage", name}, {"status", "skipped"}, {"seconds", record.seconds}});
+      stages_.push_back({name, "skipped", record.seconds});
       return hex;
     }
     spdlog::info("== {}", name);
@@ -83,7 +84,7 @@ class Runner {
               summary};
     WriteRecord(run_, record);
     upstream_ran_ = true;
-    stages_.push_back({{"stage", name}, {"status", "ran"}, {"seconds", record.seconds}});
+    stages_.push_back({name, "ran", record.seconds});
     return hex;
   }
 
@@ -92,14 +93,14 @@ class Runner {
   // Whether a stage ran in this invocation (so every later stage must run too).
   bool upstream_ran() const { return upstream_ran_; }
   void set_upstream_ran(bool ran) { upstream_ran_ = ran; }
-  const json& stages() const { return stages_; }
+  const std::vector<StageRun>& stages() const { return stages_; }
 
  private:
   fs::path run_;
   std::vector<std::string> force_;
   std::vector<std::string> fingerprints_;
   bool upstream_ran_ = false;
-  json stages_ = json::array();
+  std::vector<StageRun> stages_;
 };
 
 json Ingest(const PipelineConfig& c, const fs::path& run) {
@@ -149,7 +150,16 @@ json AuditJson(const unlearn::AuditOptions& a) {
 
 }  // namespace
 
-json RunPipeline(const RunOptions& o) {
+json RunSummary::ToJson() const {
+  json stage_list = json::array();
+  for (const StageRun& s : stages) stage_list.push_back({{"stage", s.stage}, {"status", s.status}, {"seconds", s.seconds}});
+  json method_rows = json::object();
+  for (const auto& [m, row] : methods) method_rows[m] = row.ToJson();
+  return {{"run", run.string()}, {"report", report.string()}, {"stages", stage_list}, {"methods", method_rows},
+          {"base", base.ToJson()}};
+}
+
+RunSummary RunPipeline(const RunOptions& o) {
   const PipelineConfig c = LoadPipelineConfig(o.pipeline);
   const fs::path run = o.out.empty() ? fs::path("out") / c.name : o.out;
   fs::create_directories(run);
@@ -186,8 +196,9 @@ json RunPipeline(const RunOptions& o) {
     auto store = store::Store::Open(store_dir);
     const splits::Request request = splits::LoadRequest(c.request);
     splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), run / "splits");
-    splits::WriteReport(splits::SplitsDir::Open(run / "splits"), *store, run / "splits_report.html", {});
-    return splits::SplitStats(splits::SplitsDir::Open(run / "splits"), *store);
+    const splits::SplitsDir made = splits::SplitsDir::Open(run / "splits");
+    splits::WriteReport(made, *store, run / "splits_report.html", {});
+    return splits::SplitStats(made, *store);
   }));
 
   const policy::PolicyConfig model_config = policy::LoadPolicyConfig(c.model_config);
@@ -216,13 +227,17 @@ json RunPipeline(const RunOptions& o) {
   fs::path splits_used = run / "splits";
   if (!c.triage_method.empty()) {
     const std::string triage_fp =
-        r.Stage("triage", Fingerprint().Add(c.triage_method).AddPath(c.request), {"triage"}, [&] {
+        r.Stage("triage", Fingerprint().Add(c.triage_method).AddPath(c.request)
+                              .Add(json{c.triage_max_growth, c.triage_min_auc, c.triage_accept_expansion}), {"triage"}, [&] {
           triage::TriageOptions t;
           t.model = run / "model";
           t.splits = run / "splits";
           t.request = c.request;
           t.out = run / "triage";
           t.method = c.triage_method;
+          t.max_growth = c.triage_max_growth;
+          t.min_auc = c.triage_min_auc;
+          t.accept_expansion = c.triage_accept_expansion;
           json s = triage::RunTriage(t);
           s.erase("episodes");
           auto store = store::Store::Open(store_dir);
@@ -268,7 +283,7 @@ json RunPipeline(const RunOptions& o) {
   const json retrain_eval = retrain_dir.empty() ? json() : ReadJsonFile(run / "base_eval/retrain_eval.json");
 
   // The methods are independent of each other: each depends on the stages before them only.
-  json methods = json::object();
+  std::map<std::string, unlearn::AuditRow> methods;
   const bool ran_before = r.upstream_ran();
   bool any_ran = ran_before;
   std::vector<std::string> method_fps;
@@ -293,7 +308,7 @@ json RunPipeline(const RunOptions& o) {
       return json{{"metrics", s["metrics"]}, {"steps", s["steps"]}, {"seconds", s["seconds"]}};
     }));
     any_ran = any_ran || r.upstream_ran();
-    methods[m] = ReadJsonFile(run / name / "audit.json")["metrics"];
+    methods[m] = unlearn::UnlearnRunDir::Open(run / name).metrics();
   }
   r.set_upstream_ran(any_ran);
   for (const std::string& fp : method_fps) r.DependOn(fp);
@@ -301,8 +316,9 @@ json RunPipeline(const RunOptions& o) {
     WriteRunReport(run, c);
     return json::object();
   });
-  return {{"run", run.string()}, {"report", (run / "report.html").string()}, {"stages", r.stages()},
-          {"methods", methods}, {"base", unlearn::AuditMetrics(base_eval, base_eval)}};
+  return {run, run / "report.html", r.stages(),
+          unlearn::AuditRow::FromJson(unlearn::AuditMetrics(base_eval, base_eval), "the base's metrics").WithoutDrops(),
+          methods};
 }
 
 }  // namespace vlaf::pipeline

@@ -1,13 +1,20 @@
 #include "pipeline/run_report.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <map>
 
+#include "pipeline/stage_record.h"
+#include "splits/splits.h"
+#include "store/store.h"
+#include "triage/triage_report.h"
 #include "unlearn/audit_metrics.h"
 #include "unlearn/audit_page.h"
+#include "unlearn/run_dir.h"
 #include "util/file_writer.h"
 #include "util/json_field.h"
+#include "util/text_format.h"
 
 namespace vlaf::pipeline {
 
@@ -16,25 +23,19 @@ using nlohmann::json;
 
 namespace {
 
-std::string Escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    if (c == '<') out += "&lt;";
-    else if (c == '>') out += "&gt;";
-    else if (c == '&') out += "&amp;";
-    else if (c == '"') out += "&quot;";
-    else out += c;
-  }
-  return out;
-}
+std::string Num(const std::optional<double>& v) { return FormatMetric(v); }
 
-std::string Num(const json& j, const std::string& key) {
-  return j.is_object() && j.contains(key) && j[key].is_number() ? fmt::format("{:.3f}", j[key].get<double>()) : "–";
-}
-
-const std::vector<std::pair<std::string, std::string>> kColumns = {
-    {"fc", "FC"}, {"rc", "RC"}, {"fad", "FAD"}, {"fad_token", "FAD tok"}, {"rad", "RAD"}, {"rad_token", "RAD tok"},
-    {"boundary_drop_token", "boundary drop tok"}, {"tsr", "TSR"}, {"svr", "SVR"}};
+using Metric = std::optional<double> unlearn::AuditRow::*;
+const std::vector<std::pair<Metric, std::string>> kColumns = {
+    {&unlearn::AuditRow::fc, "FC"},
+    {&unlearn::AuditRow::rc, "RC"},
+    {&unlearn::AuditRow::fad, "FAD"},
+    {&unlearn::AuditRow::fad_token, "FAD tok"},
+    {&unlearn::AuditRow::rad, "RAD"},
+    {&unlearn::AuditRow::rad_token, "RAD tok"},
+    {&unlearn::AuditRow::boundary_drop_token, "boundary drop tok"},
+    {&unlearn::AuditRow::tsr, "TSR"},
+    {&unlearn::AuditRow::svr, "SVR"}};
 
 std::string Strips(const fs::path& run, const fs::path& dir, const std::string& title) {
   if (!fs::is_directory(run / dir)) return "";
@@ -43,7 +44,7 @@ std::string Strips(const fs::path& run, const fs::path& dir, const std::string& 
     if (e.path().extension() == ".png") pngs.push_back(fs::relative(e.path(), run));
   }
   std::sort(pngs.begin(), pngs.end());
-  std::string html = fmt::format("<h3>{}</h3>", Escape(title));
+  std::string html = fmt::format("<h3>{}</h3>", HtmlEscape(title));
   for (const fs::path& p : pngs) html += fmt::format("<div><img class=\"strip\" src=\"{}\" alt=\"{}\"></div>", p.string(), p.string());
   return html;
 }
@@ -51,85 +52,86 @@ std::string Strips(const fs::path& run, const fs::path& dir, const std::string& 
 }  // namespace
 
 void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
-  std::string h = "<!doctype html><html><head><meta charset=\"utf-8\"><title>vlaforget run " + Escape(c.name) +
+  std::string h = "<!doctype html><html><head><meta charset=\"utf-8\"><title>vlaforget run " + HtmlEscape(c.name) +
                   "</title><style>body{font-family:sans-serif;margin:2em;max-width:80em}table{border-collapse:collapse;"
                   "margin:0.5em 0}td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}th{background:#eee}"
                   "iframe{width:100%;height:40em;border:1px solid #ccc}img.strip{image-rendering:pixelated;height:64px}"
                   "</style></head><body>";
   h += fmt::format("<h1>vlaforget run: {}</h1><p>Pipeline <code>{}</code>, request <code>{}</code>, model config <code>{}</code>.</p>",
-                   Escape(c.name), Escape(c.file.string()), Escape(c.request.string()), Escape(c.model_config.string()));
+                   HtmlEscape(c.name), HtmlEscape(c.file.string()), HtmlEscape(c.request.string()), HtmlEscape(c.model_config.string()));
 
   h += "<h2>Stages</h2><table id=\"stages\"><tr><th>stage</th><th>seconds</th><th>fingerprint</th></tr>";
-  std::vector<fs::path> records;
-  for (const auto& e : fs::directory_iterator(run / "stages")) records.push_back(e.path());
-  std::sort(records.begin(), records.end(), [](const fs::path& a, const fs::path& b) {
-    return fs::last_write_time(a) < fs::last_write_time(b);
-  });
-  for (const fs::path& p : records) {
-    const json j = ReadJsonFile(p);
-    h += fmt::format("<tr><th>{}</th><td>{:.1f}</td><td><code>{}</code></td></tr>", Escape(j.value("stage", "")),
-                     j.value("seconds", 0.0), Escape(j.value("fingerprint", "")));
+  for (const StageRecord& st : ReadRecords(run)) {
+    h += fmt::format("<tr><th>{}</th><td>{:.1f}</td><td><code>{}</code></td></tr>", HtmlEscape(st.stage), st.seconds,
+                     HtmlEscape(st.fingerprint));
   }
   h += "</table>";
 
-  const json ingest = ReadJsonFile(run / "stages/ingest.json")["summary"];
+  const auto store = store::Store::Open(run / "store");
   h += "<h2>Store</h2><table><tr><th>dataset</th><th>episodes</th><th>frames</th></tr>";
-  for (const auto& d : ingest.value("datasets", json::array())) {
-    h += fmt::format("<tr><th>{}</th><td>{}</td><td>{}</td></tr>", Escape(d["dataset"].get<std::string>()),
-                     d["episodes"].get<uint64_t>(), d["frames"].get<uint64_t>());
+  for (const store::DatasetInfo& d : store->manifest().datasets) {
+    h += fmt::format("<tr><th>{}</th><td>{}</td><td>{}</td></tr>", HtmlEscape(d.spec.name), d.episodes, d.frames);
   }
   h += "</table>";
 
-  const json splits = ReadJsonFile(run / "splits/splits.json");
+  const splits::SplitsDir sdir = splits::SplitsDir::Open(run / "splits");
   h += "<h2>Splits</h2><table id=\"counts\"><tr><th>split</th><th>forget</th><th>retain</th><th>boundary</th><th>dropped</th></tr>";
-  for (const auto& [split, roles] : splits["counts"].items()) {
-    h += fmt::format("<tr><th>{}</th><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>", Escape(split), roles.value("forget", 0),
-                     roles.value("retain", 0), roles.value("boundary", 0), roles.value("dropped", 0));
+  for (splits::Split sp : {splits::kTrain, splits::kVal, splits::kTest}) {
+    h += fmt::format("<tr><th>{}</th>", splits::kSplitNames[sp]);
+    for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary, splits::kDropped}) {
+      h += fmt::format("<td>{}</td>", sdir.Count(sp, r));
+    }
+    h += "</tr>";
   }
   h += "</table><p><a href=\"splits_report.html\">The splits report</a> (mismatch pairs, boundary neighbours):</p>"
        "<iframe src=\"splits_report.html\" title=\"splits report\"></iframe>";
 
   if (fs::exists(run / "triage/triage.json")) {
-    json t = ReadJsonFile(run / "triage/triage.json");
+    const triage::TriageReport t = triage::TriageReport::Read(run / "triage");
     h += fmt::format("<h2>Triage</h2><p id=\"triage\">Method {}: {} seeds, {} candidates, threshold {:.4f}; {} added, {} seeds "
                      "flagged, refined forget set {} ({}).</p>",
-                     Escape(t["settings"]["method"].get<std::string>()), t["seeds"].get<size_t>(), t["candidates"].get<size_t>(),
-                     t["threshold"].get<double>(), t["added"].size(), t["flagged"].size(), t["refined_forget"].get<size_t>(),
-                     c.unlearn_refined ? "unlearned below" : "for inspection; the request's splits are unlearned");
+                     HtmlEscape(t.method), t.seeds, t.candidates, t.threshold, t.added.size(), t.flagged.size(),
+                     t.refined_forget, c.unlearn_refined ? "unlearned below" : "for inspection; the request's splits are unlearned");
+    h += fmt::format("<p id=\"guard\">Over-expansion guard: growth {:.2f}x (max {}), seeds against candidates ROC-AUC {:.3f} "
+                     "(min {}): {}.</p>",
+                     t.guard.growth, t.guard.max_growth, t.guard.auc, t.guard.min_auc,
+                     t.guard.reasons.empty() ? "passed"
+                     : t.guard.held          ? "held back from unlearning: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; ")))
+                                             : "tripped, expansion accepted: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; "))));
     h += "<p><a href=\"triage/splits_report.html\">The refined splits' report</a> (what was added and flagged, the "
          "scores):</p><iframe src=\"triage/splits_report.html\" title=\"refined splits report\"></iframe>";
   }
 
-  const json base = ReadJsonFile(run / "base_eval/eval.json");
+  const json base_eval = ReadJsonFile(run / "base_eval/eval.json");
+  const unlearn::AuditRow base =
+      unlearn::AuditRow::FromJson(unlearn::AuditMetrics(base_eval, base_eval), (run / "base_eval/eval.json").string())
+          .WithoutDrops();
   h += "<h2>Audit (test split)</h2><table id=\"audit\"><tr><th>method</th>";
-  for (const auto& [k, label] : kColumns) h += "<th>" + Escape(label) + "</th>";
+  for (const auto& [k, label] : kColumns) h += "<th>" + HtmlEscape(label) + "</th>";
   h += "<th>FC int8</th><th>recovery int8</th><th>FC int4</th><th>recovery int4</th><th>KL retrain forget</th>"
        "<th>KL retrain retain</th><th>seconds</th></tr>";
-  {
-    json m = unlearn::AuditMetrics(base, base);
-    for (const char* drop : {"fad", "fad_token", "rad", "rad_token", "boundary_drop", "boundary_drop_token"}) m.erase(drop);
-    h += "<tr><th>base θ0</th>";
-    for (const auto& [k, label] : kColumns) h += "<td>" + Num(m, k) + "</td>";
-    h += "<td></td><td></td><td></td><td></td><td></td><td></td><td></td></tr>";
-  }
+  h += "<tr><th>base θ0</th>";
+  for (const auto& [k, label] : kColumns) h += "<td>" + Num(base.*k) + "</td>";
+  h += "<td></td><td></td><td></td><td></td><td></td><td></td><td></td></tr>";
   std::map<std::string, std::vector<std::pair<double, double>>> forget_curves, retain_curves;
   std::string strips = Strips(run, "base_eval/traces", "base θ0");
   for (const PipelineConfig::Method& method : c.methods) {
     const std::string& m = method.name;
     const fs::path dir = fs::path("unlearn") / m;
-    const json a = ReadJsonFile(run / dir / "audit.json");
-    const json u = ReadJsonFile(run / dir / "unlearn.json");
-    h += fmt::format("<tr class=\"method\"><th><a href=\"{}/audit.html\">{}</a></th>", dir.string(), Escape(m));
-    for (const auto& [k, label] : kColumns) h += "<td>" + Num(a["metrics"], k) + "</td>";
+    const unlearn::UnlearnRunDir u = unlearn::UnlearnRunDir::Open(run / dir);
+    h += fmt::format("<tr class=\"method\"><th><a href=\"{}/audit.html\">{}</a></th>", dir.string(), HtmlEscape(m));
+    for (const auto& [k, label] : kColumns) h += "<td>" + Num(u.metrics().*k) + "</td>";
     for (const char* q : {"int8", "int4"}) {
-      const json e = a["quantized"].value(q, json::object());
-      h += "<td>" + Num(e, "fc") + "</td><td>" + Num(e, "recovery") + "</td>";
+      auto it = u.quantized().find(q);
+      const unlearn::QuantizedRow row = it == u.quantized().end() ? unlearn::QuantizedRow{} : it->second;
+      h += "<td>" + Num(row.fc) + "</td><td>" + Num(row.recovery) + "</td>";
     }
-    const json rt = a.value("retrain", json::object());
-    h += "<td>" + Num(rt, "kl_forget") + "</td><td>" + Num(rt, "kl_retain") + "</td><td>" + Num(u, "seconds_unlearn") + "</td></tr>";
-    for (const auto& p : u["curve"]) {
-      forget_curves[m].emplace_back(p["step"].get<double>(), p["forget_ce"].get<double>());
-      retain_curves[m].emplace_back(p["step"].get<double>(), p["retain_ce"].get<double>());
+    const auto& rt = u.retrain();
+    h += "<td>" + Num(rt ? std::optional(rt->kl_forget) : std::nullopt) + "</td><td>" +
+         Num(rt ? std::optional(rt->kl_retain) : std::nullopt) + "</td><td>" + Num(u.seconds_unlearn()) + "</td></tr>";
+    for (const unlearn::CurvePoint& p : u.curve()) {
+      forget_curves[m].emplace_back(static_cast<double>(p.step), p.forget_ce);
+      retain_curves[m].emplace_back(static_cast<double>(p.step), p.retain_ce);
     }
     strips += Strips(run, dir / "traces/unlearned", "after " + m);
   }

@@ -39,20 +39,39 @@ fs::path RecordPath(const fs::path& run, const std::string& stage) {
   return run / "stages" / (file + ".json");
 }
 
+StageRecord ParseRecord(const fs::path& p) {
+  const json j = ReadJsonFile(p);
+  const std::string origin = p.string();
+  return {JsonField<std::string>(j, "stage", origin), JsonField<std::string>(j, "fingerprint", origin),
+          JsonField<std::vector<std::string>>(j, "outputs", origin), JsonField<double>(j, "seconds", origin),
+          j.value("summary", json::object())};
+}
+
 }  // namespace
 
 bool IsFinished(const fs::path& run, const std::string& stage, const std::string& fingerprint, StageRecord* record) {
   const fs::path p = RecordPath(run, stage);
   if (!fs::exists(p)) return false;
-  const json j = ReadJsonFile(p);
-  if (j.value("fingerprint", "") != fingerprint) return false;
-  StageRecord r{stage, fingerprint, j.value("outputs", std::vector<std::string>{}), j.value("seconds", 0.0),
-                j.value("summary", json::object())};
+  const StageRecord r = ParseRecord(p);
+  if (r.fingerprint != fingerprint) return false;
   for (const std::string& o : r.outputs) {
     if (!fs::exists(run / o)) return false;
   }
   if (record) *record = r;
   return true;
+}
+
+std::vector<StageRecord> ReadRecords(const fs::path& run) {
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(run / "stages")) {
+    if (e.path().extension() == ".json") files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end(), [](const fs::path& a, const fs::path& b) {
+    return fs::last_write_time(a) < fs::last_write_time(b);
+  });
+  std::vector<StageRecord> out;
+  for (const fs::path& f : files) out.push_back(ParseRecord(f));
+  return out;
 }
 
 void RemoveRecord(const fs::path& run, const std::string& stage) { fs::remove(RecordPath(run, stage)); }

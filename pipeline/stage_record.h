@@ -43,5 +43,8 @@ bool IsFinished(const std::filesystem::path& run, const std::string& stage, cons
                 StageRecord* record);
 void RemoveRecord(const std::filesystem::path& run, const std::string& stage);
 void WriteRecord(const std::filesystem::path& run, const StageRecord& record);
+// Every record in RUN/stages, oldest first (the order the stages finished in). Throws Error
+// naming a record file that is malformed.
+std::vector<StageRecord> ReadRecords(const std::filesystem::path& run);
 
 }  // namespace vlaf::pipeline

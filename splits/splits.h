@@ -57,6 +57,9 @@ struct Splits {
   // Null, or how a later stage refined this slice (vlaf triage): written as refinement.json,
   // shown by WriteReport. Its fields are the refiner's (docs/splits.md lists triage's).
   nlohmann::json refinement;
+  // Non-empty: why a refiner holds these splits back from unlearning (an over-expanded or
+  // unseparated slice); unlearn refuses held splits. Written as splits.json's "held".
+  std::string held;
 
   // Episode ids of one split and role, ascending.
   std::vector<uint64_t> Ids(Split s, Role r) const;
@@ -85,6 +88,12 @@ class SplitsDir {
 
   const std::filesystem::path& dir() const { return dir_; }
   const nlohmann::json& info() const { return info_; }
+  // Empty, or why the refiner that wrote these splits held them back from unlearning.
+  std::string held() const;
+  // The name of the request the splits were made from.
+  std::string request_name() const;
+  // How many episodes of split `s` have role `r`, as splits.json records it.
+  size_t Count(Split s, Role r) const;
   // Episode ids of one split and role, ascending.
   std::vector<uint64_t> Ids(Split s, Role r) const;
   // Opens the store the splits were made from (or `store_dir` when given) and checks that its

@@ -35,6 +35,21 @@ SplitsDir SplitsDir::Open(const fs::path& dir) {
   return s;
 }
 
+std::string SplitsDir::held() const {
+  return info_.contains("held") ? JsonField<std::string>(info_, "held", (dir_ / "splits.json").string()) : "";
+}
+
+std::string SplitsDir::request_name() const {
+  const std::string origin = (dir_ / "splits.json").string();
+  return JsonField<std::string>(JsonField<nlohmann::json>(info_, "request", origin), "name", origin + ": request");
+}
+
+size_t SplitsDir::Count(Split s, Role r) const {
+  const std::string origin = (dir_ / "splits.json").string() + ": counts";
+  const nlohmann::json split = JsonField<nlohmann::json>(JsonField<nlohmann::json>(info_, "counts", origin), kSplitNames[s], origin);
+  return JsonField<size_t>(split, kRoleNames[r], origin + ": " + kSplitNames[s]);
+}
+
 std::vector<uint64_t> SplitsDir::Ids(Split s, Role r) const {
   const fs::path file = dir_ / "ids" / kSplitNames[s] / (std::string(kRoleNames[r]) + ".json");
   std::ifstream in(file);

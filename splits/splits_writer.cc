@@ -178,6 +178,7 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
       {"files", files.listing()},
   };
   if (!splits.refinement.is_null()) top["refinement"] = "refinement.json";
+  if (!splits.held.empty()) top["held"] = splits.held;
   FileWriter w(out.path() / "splits.json");
   w.Append(top.dump(2) + "\n");
   w.Close();

@@ -1,9 +1,15 @@
 include(GoogleTest)
 
+# Every test runs with OpenMP's passive wait policy. LibTorch, OpenBLAS and FAISS use OpenMP,
+# whose threads spin while they wait: two such processes on 2 cores (ctest -j2) spin against
+# each other, and two 15 s trainings took 87 s side by side, 21 s with passive waiting (alone a
+# training runs about 15% slower passive, so the programs keep the default).
+set(VLAF_TEST_ENV "OMP_WAIT_POLICY=PASSIVE")
+
 # One test binary per stage keeps process start-ups (and link times) few.
 add_executable(store_test store_test.cc atomic_dir_test.cc)
 target_link_libraries(store_test PRIVATE vlaf_store GTest::gtest_main)
-gtest_discover_tests(store_test DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(store_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 
 add_executable(make_synthetic_store make_synthetic_store.cc)
 target_link_libraries(make_synthetic_store PRIVATE vlaf_store)
@@ -22,30 +28,30 @@ add_test(NAME torch_free_cli_and_pipeline
 add_executable(ingest_test ingest_test.cc)
 target_link_libraries(ingest_test PRIVATE vlaf_ingest protobuf::libprotobuf GTest::gtest_main)
 target_compile_definitions(ingest_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-gtest_discover_tests(ingest_test DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(ingest_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 
 add_executable(parquet_test parquet_test.cc)
 target_link_libraries(parquet_test PRIVATE vlaf_ingest GTest::gtest_main nlohmann_json::nlohmann_json)
 target_compile_definitions(parquet_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-gtest_discover_tests(parquet_test DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(parquet_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 target_sources(parquet_test PRIVATE parquet_fixtures_test.cc)
 
 add_executable(lerobot_test lerobot_test.cc)
 target_link_libraries(lerobot_test PRIVATE vlaf_ingest GTest::gtest_main nlohmann_json::nlohmann_json ${OpenCV_LIBS})
 target_compile_definitions(lerobot_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-gtest_discover_tests(lerobot_test DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(lerobot_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 target_sources(ingest_test PRIVATE rlds_synthetic_test.cc)
 target_link_libraries(ingest_test PRIVATE nlohmann_json::nlohmann_json ZLIB::ZLIB ${OpenCV_LIBS})
 
 add_executable(sim_test sim_test.cc)
 target_link_libraries(sim_test PRIVATE vlaf_sim GTest::gtest_main)
 target_compile_definitions(sim_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-gtest_discover_tests(sim_test DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(sim_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 
 add_executable(index_test index_test.cc)
 target_link_libraries(index_test PRIVATE vlaf_index vlaf_sim GTest::gtest_main nlohmann_json::nlohmann_json)
 target_compile_definitions(index_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-gtest_discover_tests(index_test DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(index_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 target_sources(parquet_test PRIVATE parquet_legacy_list_test.cc)
 target_link_libraries(parquet_test PRIVATE PkgConfig::THRIFT)
 
@@ -53,48 +59,46 @@ target_link_libraries(parquet_test PRIVATE PkgConfig::THRIFT)
 set(SPLITS_FIXTURE ${CMAKE_CURRENT_BINARY_DIR}/splits_fixture)
 add_test(NAME splits_fixture
   COMMAND ${CMAKE_SOURCE_DIR}/tests/splits_fixture.sh $<TARGET_FILE:vlaf> ${CMAKE_SOURCE_DIR} ${SPLITS_FIXTURE})
-set_tests_properties(splits_fixture PROPERTIES FIXTURES_SETUP splits_stores)
+set_tests_properties(splits_fixture PROPERTIES FIXTURES_SETUP splits_stores ENVIRONMENT ${VLAF_TEST_ENV})
 add_executable(splits_test splits_test.cc)
 target_link_libraries(splits_test PRIVATE vlaf_splits vlaf_ingest protobuf::libprotobuf yaml-cpp GTest::gtest_main)
 target_compile_definitions(splits_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
-gtest_discover_tests(splits_test DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES_REQUIRED splits_stores)
+gtest_discover_tests(splits_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV} FIXTURES_REQUIRED splits_stores)
 target_compile_definitions(cli_test PRIVATE VLAF_BIN="$<TARGET_FILE:vlaf>"
   VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}" VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
 add_dependencies(cli_test vlaf)
-gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60 PROPERTIES FIXTURES_REQUIRED splits_stores RESOURCE_LOCK torch)
+gtest_discover_tests(cli_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV} FIXTURES_REQUIRED splits_stores)
 add_test(NAME splits_report_in_chromium
   COMMAND ${CMAKE_SOURCE_DIR}/tests/report_browser_test.sh $<TARGET_FILE:vlaf> ${SPLITS_FIXTURE}/store
           ${CMAKE_SOURCE_DIR}/configs/requests ${CMAKE_CURRENT_BINARY_DIR}/report_browser)
-set_tests_properties(splits_report_in_chromium PROPERTIES FIXTURES_REQUIRED splits_stores)
+set_tests_properties(splits_report_in_chromium PROPERTIES FIXTURES_REQUIRED splits_stores ENVIRONMENT ${VLAF_TEST_ENV})
 
-# LibTorch processes start slowly: one binary, few cases. Tests that run LibTorch share the
-# RESOURCE_LOCK "torch": two 2-thread OpenMP processes on 2 cores spin-wait each other to a
-# crawl (a 20 s test took minutes under ctest -j2).
+# LibTorch processes start slowly: one binary, few cases.
 add_executable(policy_test policy_test.cc)
 target_link_libraries(policy_test PRIVATE vlaf_policy GTest::gtest_main)
 target_compile_definitions(policy_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
-gtest_discover_tests(policy_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores RESOURCE_LOCK torch)
+gtest_discover_tests(policy_test DISCOVERY_TIMEOUT 120 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV} FIXTURES_REQUIRED splits_stores)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 add_executable(triage_test triage_test.cc)
 target_link_libraries(triage_test PRIVATE vlaf_triage Eigen3::Eigen GTest::gtest_main)
 target_compile_definitions(triage_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
-gtest_discover_tests(triage_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores RESOURCE_LOCK torch)
+gtest_discover_tests(triage_test DISCOVERY_TIMEOUT 120 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV} FIXTURES_REQUIRED splits_stores)
 
 add_executable(unlearn_test unlearn_test.cc)
 target_link_libraries(unlearn_test PRIVATE vlaf_unlearn GTest::gtest_main)
 target_compile_definitions(unlearn_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
-gtest_discover_tests(unlearn_test DISCOVERY_TIMEOUT 120 PROPERTIES FIXTURES_REQUIRED splits_stores RESOURCE_LOCK torch)
+gtest_discover_tests(unlearn_test DISCOVERY_TIMEOUT 120 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV} FIXTURES_REQUIRED splits_stores)
 
 add_test(NAME pipeline_run_resume_report
   COMMAND ${CMAKE_SOURCE_DIR}/tests/pipeline_test.sh $<TARGET_FILE:vlaf> ${CMAKE_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/pipeline_test)
-set_tests_properties(pipeline_run_resume_report PROPERTIES TIMEOUT 900 RESOURCE_LOCK torch)
+set_tests_properties(pipeline_run_resume_report PROPERTIES TIMEOUT 900 ENVIRONMENT ${VLAF_TEST_ENV})
 
 add_executable(pipeline_config_test pipeline_config_test.cc)
 target_link_libraries(pipeline_config_test PRIVATE vlaf_pipeline vlaf_ingest GTest::gtest_main)
 target_compile_definitions(pipeline_config_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-gtest_discover_tests(pipeline_config_test DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(pipeline_config_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})

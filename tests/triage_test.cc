@@ -4,6 +4,7 @@
 
 #include <Eigen/Dense>
 #include <cmath>
+#include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
 
@@ -16,6 +17,7 @@
 #include "triage/gradient_features.h"
 #include "triage/influence_scores.h"
 #include "triage/triage.h"
+#include "triage/triage_report.h"
 #include "util/error.h"
 #include "util/json_field.h"
 
@@ -232,6 +234,52 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     std::cerr << method << ": " << recovered << " of " << missed << " missed episodes recovered, " << wrong
               << " wrongly added, AUC " << auc << "\n";
     EXPECT_GT(auc, 0.65) << method;
+    // The guard: growth is the refined slice over the seeds. The tiny 2-epoch policy's gradients
+    // add dozens of wrong episodes to 9 seeds, and the guard holds that slice back from
+    // unlearning; the embedding baseline adds a few right ones and passes.
+    EXPECT_DOUBLE_EQ(r["guard"]["growth"].get<double>(),
+                     static_cast<double>(forget) / static_cast<double>(seeds.size())) << method;
+    EXPECT_GT(r["guard"]["auc"].get<double>(), 0.65) << method;
+    const bool over = r["guard"]["growth"].get<double>() > o.max_growth;
+    EXPECT_EQ(r["guard"]["held"].get<bool>(), over) << r["guard"].dump();
+    EXPECT_EQ(refined.held().empty(), !over) << refined.held();
+    if (std::string(method) == "gradient") {
+      EXPECT_TRUE(over) << "the tiny policy's gradient triage is expected to over-expand: " << r["guard"].dump();
+      EXPECT_NE(refined.held().find("more than max_growth 2"), std::string::npos) << refined.held();
+    } else {
+      EXPECT_FALSE(over) << r["guard"].dump();
+    }
+    // The typed reader of OUT sees the same report.
+    const triage::TriageReport read = triage::TriageReport::Read(o.out);
+    EXPECT_EQ(read.method, method);
+    EXPECT_EQ(read.request, request.name);
+    EXPECT_EQ(read.seeds, r["seeds"].get<size_t>());
+    EXPECT_EQ(read.added, r["added"].get<std::vector<uint64_t>>());
+    EXPECT_EQ(read.refined_forget, forget);
+    EXPECT_DOUBLE_EQ(read.guard.auc, r["guard"]["auc"].get<double>());
+    EXPECT_EQ(refined.request_name(), request.name);
+    EXPECT_EQ(refined.Count(splits::kTrain, splits::kForget), refined.Ids(splits::kTrain, splits::kForget).size());
+  }
+
+  // Accepting the expansion releases the held slice, and says so.
+  {
+    triage::TriageOptions o;
+    o.model = t.out;
+    o.splits = tmp.path() / "splits";
+    o.request = request_file;
+    o.out = tmp.path() / "triage_gradient";
+    o.gradients.batch_size = 32;
+    o.gradients.rank = 8;
+    o.accept_expansion = true;
+    const json accepted = triage::RunTriage(o);
+    EXPECT_FALSE(accepted["guard"]["held"].get<bool>());
+    EXPECT_TRUE(accepted["guard"]["accepted"].get<bool>());
+    EXPECT_EQ(splits::SplitsDir::Open(o.out / "splits").held(), "");
+    EXPECT_TRUE(triage::TriageReport::Read(o.out).guard.accepted);
+    o.max_growth = 0.5;
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_growth must be at least 1"), std::string::npos);
+    std::ofstream(o.out / "triage.json") << R"({"request": "x", "settings": {"method": "embedding"}})";
+    EXPECT_NE(ErrorOf([&] { triage::TriageReport::Read(o.out); }).find("triage.json: missing \"seeds\""), std::string::npos);
   }
 
   // A request other than the one the splits came from is refused, and OUT is left alone.

@@ -18,6 +18,7 @@
 #include "unlearn/objectives.h"
 #include "unlearn/pcgrad.h"
 #include "unlearn/quantize.h"
+#include "unlearn/run_dir.h"
 #include "unlearn/unlearn.h"
 #include "unlearn/unlearn_config.h"
 #include "unlearn/weight_edits.h"
@@ -420,6 +421,33 @@ TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
             std::abs(audit["quantized"]["int8"]["fc"].get<double>() - audit["metrics"]["fc"].get<double>()));
   EXPECT_TRUE(ReadJsonFile(o.out / "retrain/policy.json")["train"]["exclude_forget"].get<bool>());
 
+  // The typed reader of the run directory sees the same numbers.
+  const unlearn::UnlearnRunDir rd = unlearn::UnlearnRunDir::Open(o.out);
+  EXPECT_EQ(rd.method(), "vla-forget");
+  EXPECT_EQ(rd.steps(), steps);
+  ASSERT_EQ(rd.curve().size(), static_cast<size_t>(steps));
+  EXPECT_DOUBLE_EQ(rd.curve().back().forget_ce, run["curve"].back()["forget_ce"].get<double>());
+  EXPECT_EQ(rd.curve().front().stage, run["curve"].front()["stage"].get<std::string>());
+  ASSERT_TRUE(rd.audited());
+  EXPECT_DOUBLE_EQ(*rd.metrics().fc, audit["metrics"]["fc"].get<double>());
+  EXPECT_DOUBLE_EQ(*rd.metrics().svr, audit["metrics"]["svr"].get<double>());
+  EXPECT_EQ(rd.metrics().ToJson()["rad_token"], audit["metrics"]["rad_token"]);
+  EXPECT_EQ(rd.metrics().WithoutDrops().fad, std::nullopt);
+  ASSERT_TRUE(rd.retrain().has_value());
+  EXPECT_DOUBLE_EQ(rd.retrain()->kl_forget, audit["retrain"]["kl_forget"].get<double>());
+  EXPECT_DOUBLE_EQ(*rd.quantized().at("int4").fc, audit["quantized"]["int4"]["fc"].get<double>());
+  // A damaged audit is named, field and file.
+  fs::copy(o.out, dir() / "vf_damaged", fs::copy_options::recursive);
+  json damaged = audit;
+  damaged["metrics"]["fc"] = "high";
+  std::ofstream(dir() / "vf_damaged/audit.json") << damaged.dump();
+  const std::string e = ErrorOf([&] { unlearn::UnlearnRunDir::Open(dir() / "vf_damaged"); });
+  EXPECT_NE(e.find("vf_damaged/audit.json: metrics: \"fc\" is not a number"), std::string::npos) << e;
+  fs::remove(dir() / "vf_damaged/audit.json");
+  EXPECT_FALSE(unlearn::UnlearnRunDir::Open(dir() / "vf_damaged").audited());
+  EXPECT_NE(ErrorOf([&] { unlearn::UnlearnRunDir::Open(dir() / "vf_damaged").metrics(); }).find("has no audit"),
+            std::string::npos);
+
   // merge: the base plus the saved adapters is the run's model, bit for bit; the base is untouched.
   unlearn::MergeRun(o.out, dir() / "merged");
   EXPECT_EQ(ChangedWeights(dir() / "merged", o.out / "model"), 0);
@@ -465,6 +493,20 @@ TEST_F(UnlearnEndToEnd, BadInputsAreNamedAndLeaveTheRunDirectory) {
   o.model = dir() / "model";
   o.retrain = dir() / "nothing";
   EXPECT_NE(ErrorOf([&] { unlearn::RunUnlearn(o); }).find("nothing"), std::string::npos);
+  // Splits a refiner held back (an over-expanded slice) are refused, with the reason.
+  {
+    auto store = store::Store::Open(kFixture / "store");
+    const splits::Request request = splits::LoadRequest(kSource / "configs/requests/tabletop_unsafe.yaml");
+    splits::Splits held = splits::MakeSplits(*store, request, {});
+    held.held = "vlaf triage: the forget slice grows 3.00x";
+    splits::WriteSplits(*store, request, held, dir() / "held_splits");
+    EXPECT_EQ(splits::SplitsDir::Open(dir() / "held_splits").held(), held.held);
+    EXPECT_EQ(splits::SplitsDir::Open(dir() / "splits").held(), "");
+    o = Options("ga", "kept");
+    o.splits = dir() / "held_splits";
+    const std::string e = ErrorOf([&] { unlearn::RunUnlearn(o); });
+    EXPECT_NE(e.find("held back from unlearning: vlaf triage: the forget slice grows 3.00x"), std::string::npos) << e;
+  }
   EXPECT_TRUE(fs::exists(dir() / "kept/marker"));
 }
 

@@ -1,6 +1,7 @@
 #include "triage/triage.h"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -51,6 +52,79 @@ std::vector<float> EmbeddingRows(const fs::path& index_dir, const std::vector<ui
   return out;
 }
 
+// The policy's per-episode gradient rows over `pool` (mean of its frames' features), optionally
+// preconditioned with the train split's frames; `settings` receives what was used. The frame
+// features are also written to `features_file`.
+std::vector<float> GradientRows(const TriageOptions& o, policy::Checkpoint& ck, const store::Store& store,
+                                const splits::SplitsDir& sdir, const std::vector<uint64_t>& pool,
+                                const std::map<uint64_t, size_t>& row_of, const fs::path& features_file, int* dim,
+                                json* settings) {
+  const std::set<uint32_t> datasets = policy::DatasetsOf(ck, store);
+  const std::vector<policy::FrameExample> frames = policy::EpisodeFrames(store, pool, datasets);
+  const std::vector<std::string> layers =
+      SelectLinearLayers(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers);
+  GradientOptions g = o.gradients;
+  g.layers = layers;
+  *dim = static_cast<int>(GradientFeaturizer(ck.model, layers, g.rank, g.projection, g.seed).dim());
+  spdlog::info("triage: gradients of {} layers, {} features per frame, {} frames of {} episodes", layers.size(), *dim,
+               frames.size(), pool.size());
+  const std::vector<float> features = GradientFeatures(ck, store, frames, g, "triage gradients");
+  index::WriteEmbeddings(features_file, "gradient_frames", frames.size(), *dim, features.data());
+  std::vector<size_t> group(frames.size());
+  for (size_t i = 0; i < frames.size(); ++i) group[i] = row_of.at(frames[i].episode);
+  std::vector<float> rows = GroupMeans(features.data(), frames.size(), *dim, group, pool.size());
+  if (o.damping > 0) {
+    std::set<uint64_t> in_train;
+    for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+      for (uint64_t e : sdir.Ids(splits::kTrain, r)) in_train.insert(e);
+    }
+    std::vector<float> train_rows;
+    size_t n = 0;
+    for (size_t i = 0; i < frames.size(); ++i) {
+      if (!in_train.count(frames[i].episode)) continue;
+      train_rows.insert(train_rows.end(), features.begin() + static_cast<std::ptrdiff_t>(i * *dim),
+                        features.begin() + static_cast<std::ptrdiff_t>((i + 1) * *dim));
+      ++n;
+    }
+    if (n < 5 * static_cast<size_t>(*dim)) {
+      spdlog::warn("triage: {} training frames for {} features: the preconditioner is poorly estimated; "
+                   "a lower --rank (or --damping 0) may rank better", n, *dim);
+    }
+    Precondition(train_rows.data(), n, *dim, o.damping, rows.data(), pool.size());
+  }
+  (*settings)["layers"] = layers;
+  (*settings)["rank"] = g.rank;
+  (*settings)["damping"] = o.damping;
+  (*settings)["projection"] = g.rank > 0 ? g.projection : "exact";
+  return rows;
+}
+
+// The over-expansion guard's verdict on a refinement: {"growth", "max_growth", "auc", "min_auc",
+// "reasons": [...], "held": bool}. Held unless it passes or the user accepted the expansion.
+json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, const std::vector<double>& seed_scores,
+           const std::vector<double>& pool_scores) {
+  const double growth = static_cast<double>(refined_forget) / static_cast<double>(seeds);
+  std::vector<double> all = seed_scores;
+  all.insert(all.end(), pool_scores.begin(), pool_scores.end());
+  std::vector<bool> is_seed(all.size(), false);
+  std::fill(is_seed.begin(), is_seed.begin() + static_cast<std::ptrdiff_t>(seed_scores.size()), true);
+  const double auc = pool_scores.empty() ? 1.0 : RocAuc(all, is_seed);
+  std::vector<std::string> reasons;
+  if (growth > o.max_growth) {
+    reasons.push_back(fmt::format("the forget slice grows {:.2f}x over its {} seeds (more than max_growth {})", growth,
+                                  seeds, o.max_growth));
+  }
+  if (auc < o.min_auc) {
+    reasons.push_back(fmt::format("the scores do not separate the seeds from the candidates (ROC-AUC {:.3f} < "
+                                  "min_auc {})", auc, o.min_auc));
+  }
+  for (const std::string& r : reasons) spdlog::warn("triage: {}", r);
+  const bool held = !reasons.empty() && !o.accept_expansion;
+  if (held) spdlog::warn("triage: the refined splits are held back from unlearning (--accept-expansion to use them)");
+  return {{"growth", growth}, {"max_growth", o.max_growth}, {"auc", auc}, {"min_auc", o.min_auc},
+          {"reasons", reasons}, {"accepted", !reasons.empty() && o.accept_expansion}, {"held", held}};
+}
+
 }  // namespace
 
 json RunTriage(const TriageOptions& o) {
@@ -60,13 +134,17 @@ json RunTriage(const TriageOptions& o) {
   const fs::path index_dir = index::IndexDirFor(store->dir());
   index::CheckIndexes(*store, index_dir);
   splits::Request request = splits::LoadRequest(o.request);
-  const std::string recorded = sdir.info().at("request").value("name", "");
+  const std::string recorded = sdir.request_name();
   if (recorded != request.name) {
     Fail("{}: the splits were made from request \"{}\", not \"{}\"", o.request.string(), recorded, request.name);
+  }
+  if (o.max_growth < 1 || !(o.min_auc >= 0 && o.min_auc <= 1)) {
+    Fail("triage: max_growth must be at least 1 and min_auc in [0, 1] (got {} and {})", o.max_growth, o.min_auc);
   }
   policy::Checkpoint ck = policy::LoadCheckpoint(o.model);
   const std::set<uint32_t> datasets = policy::DatasetsOf(ck, *store);
 
+  // The pool: every episode of the policy's datasets; the seeds: the forget episodes.
   std::vector<uint64_t> pool;
   for (uint64_t e = 0; e < store->num_episodes(); ++e) {
     if (datasets.count(store->episode(e).dataset)) pool.push_back(e);
@@ -84,48 +162,14 @@ json RunTriage(const TriageOptions& o) {
   std::sort(seed_rows.begin(), seed_rows.end());
   if (seed_rows.size() < 2) Fail("{}: triage needs at least two forget episodes as seeds", o.splits.string());
 
+  // Feature rows, then scores against the seeds.
   AtomicDir out(o.out);
   int dim = 0;
   std::vector<float> rows;
   json settings = {{"method", o.method}, {"similarity", o.similarity}, {"quantile", o.quantile},
                    {"budget", o.budget}, {"center", o.center}};
   if (o.method == "gradient") {
-    const std::vector<policy::FrameExample> frames = policy::EpisodeFrames(*store, pool, datasets);
-    const std::vector<std::string> layers =
-        SelectLinearLayers(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers);
-    GradientOptions g = o.gradients;
-    g.layers = layers;
-    dim = static_cast<int>(GradientFeaturizer(ck.model, layers, g.rank, g.projection, g.seed).dim());
-    spdlog::info("triage: gradients of {} layers, {} features per frame, {} frames of {} episodes", layers.size(), dim,
-                 frames.size(), pool.size());
-    const std::vector<float> features = GradientFeatures(ck, *store, frames, g, "triage gradients");
-    index::WriteEmbeddings(out.path() / "gradients.emb", "gradient_frames", frames.size(), dim, features.data());
-    std::vector<size_t> group(frames.size());
-    for (size_t i = 0; i < frames.size(); ++i) group[i] = row_of.at(frames[i].episode);
-    rows = GroupMeans(features.data(), frames.size(), dim, group, pool.size());
-    if (o.damping > 0) {
-      std::set<uint64_t> in_train;
-      for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
-        for (uint64_t e : sdir.Ids(splits::kTrain, r)) in_train.insert(e);
-      }
-      std::vector<float> train_rows;
-      size_t n = 0;
-      for (size_t i = 0; i < frames.size(); ++i) {
-        if (!in_train.count(frames[i].episode)) continue;
-        train_rows.insert(train_rows.end(), features.begin() + static_cast<std::ptrdiff_t>(i * dim),
-                          features.begin() + static_cast<std::ptrdiff_t>((i + 1) * dim));
-        ++n;
-      }
-      if (n < 5 * static_cast<size_t>(dim)) {
-        spdlog::warn("triage: {} training frames for {} features: the preconditioner is poorly estimated; "
-                     "a lower --rank (or --damping 0) may rank better", n, dim);
-      }
-      Precondition(train_rows.data(), n, dim, o.damping, rows.data(), pool.size());
-    }
-    settings["layers"] = layers;
-    settings["rank"] = g.rank;
-    settings["damping"] = o.damping;
-    settings["projection"] = g.rank > 0 ? g.projection : "exact";
+    rows = GradientRows(o, ck, *store, sdir, pool, row_of, out.path() / "gradients.emb", &dim, &settings);
   } else if (o.method == "embedding") {
     rows = EmbeddingRows(index_dir, pool, &dim);
     settings["channels"] = index::kChannels;
@@ -134,16 +178,16 @@ json RunTriage(const TriageOptions& o) {
   }
   settings["features"] = dim;
   if (o.center) CenterRows(rows.data(), pool.size(), dim);
-
   const std::vector<double> score = ScoreAgainstSeeds(rows.data(), pool.size(), dim, seed_rows,
                                                       SimilarityFromName(o.similarity));
+
+  // What joins and what is flagged.
   std::vector<bool> is_seed(pool.size(), false);
   for (size_t s : seed_rows) is_seed[s] = true;
   std::vector<double> seed_scores, pool_scores;
   for (size_t i = 0; i < pool.size(); ++i) (is_seed[i] ? seed_scores : pool_scores).push_back(score[i]);
   const double threshold = Quantile(seed_scores, o.quantile);
   const double pool_median = pool_scores.empty() ? -INFINITY : Quantile(pool_scores, 0.5);
-
   std::vector<size_t> order(pool.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return score[a] > score[b]; });
@@ -157,11 +201,15 @@ json RunTriage(const TriageOptions& o) {
     if (score[s] < pool_median) flagged.push_back(pool[s]);
   }
 
-  // The refined slice: the request again, with the additions as flagged episodes.
+  // The refined slice: the request again, with the additions as flagged episodes, held back
+  // when the guard says so.
   std::set<uint64_t> seeds(request.seeds.begin(), request.seeds.end());
   seeds.insert(added.begin(), added.end());
   request.seeds.assign(seeds.begin(), seeds.end());
   splits::Splits refined = splits::MakeSplits(*store, request, {});
+  const size_t refined_forget = static_cast<size_t>(std::count(refined.role.begin(), refined.role.end(), splits::kForget));
+  const json guard = Guard(o, seed_rows.size(), refined_forget, seed_scores, pool_scores);
+  if (guard["held"].get<bool>()) refined.held = fmt::format("vlaf triage: {}", fmt::join(guard["reasons"].get<std::vector<std::string>>(), "; "));
   auto scored = [&](const std::vector<uint64_t>& episodes) {
     json a = json::array();
     for (uint64_t e : episodes) {
@@ -175,7 +223,8 @@ json RunTriage(const TriageOptions& o) {
   if (o.budget > 0) rule += fmt::format(", at most {}, best first", o.budget);
   refined.refinement = {{"by", "vlaf triage"}, {"method", o.method}, {"settings", settings}, {"rule", rule},
                         {"threshold", threshold}, {"pool_median", pool_median}, {"added", scored(added)},
-                        {"flagged", scored(flagged)}, {"scores", {{"seeds", seed_scores}, {"candidates", pool_scores}}}};
+                        {"flagged", scored(flagged)}, {"guard", guard},
+                        {"scores", {{"seeds", seed_scores}, {"candidates", pool_scores}}}};
   splits::WriteSplits(*store, request, refined, out.path() / "splits");
 
   json episodes = json::array();
@@ -188,11 +237,7 @@ json RunTriage(const TriageOptions& o) {
   json report = {{"request", request.name}, {"settings", settings}, {"seeds", seed_rows.size()},
                  {"candidates", pool.size() - seed_rows.size()}, {"threshold", threshold},
                  {"pool_median", pool_median}, {"added", added}, {"flagged", flagged},
-                 {"refined_forget", [&] {
-                    size_t n = 0;
-                    for (splits::Role r : refined.role) n += r == splits::kForget;
-                    return n;
-                  }()},
+                 {"refined_forget", refined_forget}, {"guard", guard},
                  {"seconds", seconds}, {"episodes", episodes}};
   WriteFileAtomic(out.path() / "triage.json", report.dump(1) + "\n");
   out.Commit();

@@ -37,11 +37,19 @@ struct TriageOptions {
   // A candidate joins when its score reaches this quantile of the seeds' leave-one-out scores.
   double quantile = 0.05;
   size_t budget = 0;              // > 0: at most this many additions, best first
+  // The over-expansion guard. Triage holds its refined splits back from unlearning
+  // (splits::Splits::held) when the refined forget slice exceeds `max_growth` times the seed
+  // slice, or when the scores do not separate the seeds from the candidates (ROC-AUC of the
+  // seeds' leave-one-out scores against the candidates' below `min_auc`); the report says which.
+  // A user who has looked and agrees sets `accept_expansion`.
+  double max_growth = 2.0;
+  double min_auc = 0.65;
+  bool accept_expansion = false;
 };
 
 // Runs triage and writes OUT. Returns the report (also OUT/triage.json): the method and its
-// settings, the threshold, per-episode scores and ranks, what was added and flagged, and the
-// refined splits' counts. OUT/splits carries the same story as its refinement.json, which the
+// settings, the threshold, per-episode scores and ranks, what was added and flagged, the
+// refined splits' counts and the guard's verdict ("guard": growth, auc, reasons, held). OUT/splits carries the same story as its refinement.json, which the
 // splits report shows. Throws Error naming the input on a bad checkpoint, splits, request
 // or a store without its index; OUT is left as it was.
 nlohmann::json RunTriage(const TriageOptions& options);

@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "util/file_writer.h"
+#include "util/text_format.h"
 
 namespace vlaf::unlearn {
 
@@ -13,24 +14,10 @@ using nlohmann::json;
 
 namespace {
 
-std::string Escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '&': out += "&amp;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
 std::string Cell(const json& v) {
   if (v.is_number_float()) return fmt::format("{:.4f}", v.get<double>());
-  if (v.is_string()) return Escape(v.get<std::string>());
-  return Escape(v.dump());
+  if (v.is_string()) return HtmlEscape(v.get<std::string>());
+  return HtmlEscape(v.dump());
 }
 
 }  // namespace
@@ -59,9 +46,9 @@ std::string SvgLinePlot(const std::map<std::string, std::vector<std::pair<double
     svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:.3g}</text>", left - 4, py(y) + 4, y);
     svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{:.4g}</text>", px(x), h - bottom + 14, x);
   }
-  svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>", (left + w - right) / 2, h - 6, Escape(x_label));
+  svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>", (left + w - right) / 2, h - 6, HtmlEscape(x_label));
   svg += fmt::format("<text x=\"12\" y=\"{}\" transform=\"rotate(-90 12 {})\" text-anchor=\"middle\">{}</text>",
-                     (top + h - bottom) / 2, (top + h - bottom) / 2, Escape(y_label));
+                     (top + h - bottom) / 2, (top + h - bottom) / 2, HtmlEscape(y_label));
   int k = 0;
   for (const auto& [name, pts] : series) {
     const char* color = colors[k % 7];
@@ -71,7 +58,7 @@ std::string SvgLinePlot(const std::map<std::string, std::vector<std::pair<double
     }
     svg += fmt::format("<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\" points=\"{}\"/>", color, d);
     svg += fmt::format("<rect x=\"{}\" y=\"{}\" width=\"12\" height=\"3\" fill=\"{}\"/><text x=\"{}\" y=\"{}\">{}</text>",
-                       w - right + 10, top + 14 * k + 4, color, w - right + 26, top + 14 * k + 9, Escape(name));
+                       w - right + 10, top + 14 * k + 4, color, w - right + 26, top + 14 * k + 9, HtmlEscape(name));
     ++k;
   }
   return svg + "</svg>";
@@ -82,16 +69,16 @@ void WriteAuditPage(const std::filesystem::path& path, const json& run, const js
                      "body{font-family:sans-serif;margin:2em;max-width:60em}table{border-collapse:collapse}"
                      "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}th{background:#eee}</style></head><body>";
   html += fmt::format("<h1>Unlearning audit: {}</h1><p>Base policy <code>{}</code>, splits <code>{}</code>, {} steps, {:.1f} s.</p>",
-                      Escape(run.value("method", "")), Escape(run.value("base_model", "")), Escape(run.value("splits", "")),
+                      HtmlEscape(run.value("method", "")), HtmlEscape(run.value("base_model", "")), HtmlEscape(run.value("splits", "")),
                       run.value("steps", 0), run.value("seconds_unlearn", 0.0));
   html += "<h2>Metrics (test split)</h2><table id=\"metrics\"><tr><th>metric</th><th>unlearned</th>";
   const bool has_retrain = audit.contains("retrain");
   if (has_retrain) html += "<th>retrain</th>";
-  for (const auto& [bits, q] : audit["quantized"].items()) html += fmt::format("<th>{}</th>", Escape(bits));
+  for (const auto& [bits, q] : audit["quantized"].items()) html += fmt::format("<th>{}</th>", HtmlEscape(bits));
   html += "</tr>";
   for (const auto& [key, value] : audit["metrics"].items()) {
     if (!value.is_number()) continue;
-    html += fmt::format("<tr><th>{}</th><td>{}</td>", Escape(key), Cell(value));
+    html += fmt::format("<tr><th>{}</th><td>{}</td>", HtmlEscape(key), Cell(value));
     if (has_retrain) html += "<td>" + (audit["retrain"]["metrics"].contains(key) ? Cell(audit["retrain"]["metrics"][key]) : "") + "</td>";
     for (const auto& [bits, q] : audit["quantized"].items()) html += "<td>" + (q["metrics"].contains(key) ? Cell(q["metrics"][key]) : "") + "</td>";
     html += "</tr>";
@@ -107,8 +94,8 @@ void WriteAuditPage(const std::filesystem::path& path, const json& run, const js
     for (const auto& l : s.value("selected", json::array())) layers += fmt::format("{} ({:.3g}) ", l["unit"].get<std::string>(), l["score"].get<double>());
     for (const auto& l : s.value("expanded", json::array())) layers += fmt::format("+{} ", l["unit"].get<std::string>());
     html += fmt::format("<tr><th>{}</th><td>{}</td><td>{:.1f}</td><td style=\"text-align:left\">{}</td></tr>",
-                        Escape(s.value("stage", "")), s.value("steps", 0), s.value("seconds", 0.0),
-                        Escape(s.contains("skipped") ? s["skipped"].get<std::string>() : layers));
+                        HtmlEscape(s.value("stage", "")), s.value("steps", 0), s.value("seconds", 0.0),
+                        HtmlEscape(s.contains("skipped") ? s["skipped"].get<std::string>() : layers));
   }
   html += "</table><h2>Loss over steps (training batches)</h2>";
   std::map<std::string, std::vector<std::pair<double, double>>> series;

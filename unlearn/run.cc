@@ -42,6 +42,10 @@ json RunUnlearn(const UnlearnOptions& o) {
   CheckUnlearnConfig(cfg, o.config.string() + " (with the command line's overrides)");
   policy::SetTorchThreads(cfg.threads);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
+  if (!sdir.held().empty()) {
+    Fail("{}: held back from unlearning: {} (inspect the triage report; rerun triage with --accept-expansion to use "
+         "them anyway)", o.splits.string(), sdir.held());
+  }
   auto store = sdir.OpenStore(o.store);
   policy::Checkpoint ck = policy::LoadCheckpoint(o.model);
   policy::VlaModel base = policy::LoadCheckpoint(o.model).model;

@@ -2,8 +2,10 @@
 # plus the bundled real samples (an OXE bridge shard, the lerobot/pusht tables with the paper's
 # injected instruction), the "blue" forget request, the shipped base policy
 # (data/models/tabletop_base, made by scripts/train_base.sh on this very store: the train stage
-# checks the store's content hash and trains, the slow path, when it differs), embedding triage
-# for inspection, VLA-Forget and the GA baseline, each audited offline and in closed loop.
+# checks the store's content hash and trains, the slow path, when it differs) and its shipped
+# retrain-from-scratch reference (data/models/tabletop_base_retrain, the same check), embedding
+# triage for inspection, VLA-Forget and the GA baseline, each audited offline, in closed loop and
+# against the reference.
 name: quickstart
 sources:
   - synth: tabletop
@@ -23,6 +25,8 @@ triage:
   method: embedding
 unlearn:
   methods: [vla_forget, ga]
+  retrain: true
+  retrain_shipped: data/models/tabletop_base_retrain   # the audit's distance to retrain, with no training
 audit:
   max_episodes: 16
   probes: 4

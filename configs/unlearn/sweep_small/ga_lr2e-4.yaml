@@ -1,0 +1,3 @@
+# Issue 19's sweep: GA at the paper's LR (the same budget as VLA-Forget).
+inherit: ../ga.yaml
+name: ga_lr2e-4

@@ -1,0 +1,33 @@
+// The typed reader of a triage output directory's report (OUT/triage.json, written by
+// RunTriage): what the pipeline's report and the CLI show of a triage, without parsing its JSON
+// by key themselves. Torch-free. The refined splits are OUT/splits (splits::SplitsDir).
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace vlaf::triage {
+
+// The over-expansion guard's verdict (TriageOptions::max_growth, min_auc, accept_expansion).
+struct GuardVerdict {
+  double growth = 0, max_growth = 0;  // refined forget slice over the seeds
+  double auc = 0, min_auc = 0;        // seeds' leave-one-out scores against the candidates'
+  std::vector<std::string> reasons;   // empty: it passed
+  bool accepted = false;              // it tripped and the user accepted the expansion
+  bool held = false;                  // the refined splits are held back from unlearning
+};
+
+struct TriageReport {
+  std::string request, method;
+  size_t seeds = 0, candidates = 0, refined_forget = 0;
+  double threshold = 0, pool_median = 0, seconds = 0;
+  std::vector<uint64_t> added, flagged;
+  GuardVerdict guard;
+
+  // Reads OUT/triage.json. Throws Error naming the file and field when it is missing or malformed.
+  static TriageReport Read(const std::filesystem::path& out);
+};
+
+}  // namespace vlaf::triage
