@@ -225,7 +225,11 @@ RunSummary RunPipeline(const RunOptions& o) {
   r.DependOn(train_fp);
 
   fs::path splits_used = run / "splits";
+  // A triage for inspection feeds only the report: when it runs, the stages between it and the
+  // report need not.
+  bool inspection_ran = false;
   if (!c.triage_method.empty()) {
+    const bool ran_before_triage = r.upstream_ran();
     const std::string triage_fp =
         r.Stage("triage", Fingerprint().Add(c.triage_method).AddPath(c.request)
                               .Add(json{c.triage_max_growth, c.triage_min_auc, c.triage_accept_expansion}), {"triage"}, [&] {
@@ -247,6 +251,9 @@ RunSummary RunPipeline(const RunOptions& o) {
     if (c.unlearn_refined) {
       r.DependOn(triage_fp);
       splits_used = run / "triage/splits";
+    } else {
+      inspection_ran = r.upstream_ran() && !ran_before_triage;
+      r.set_upstream_ran(ran_before_triage);
     }
   }
 
@@ -310,7 +317,7 @@ RunSummary RunPipeline(const RunOptions& o) {
     any_ran = any_ran || r.upstream_ran();
     methods[m] = unlearn::UnlearnRunDir::Open(run / name).metrics();
   }
-  r.set_upstream_ran(any_ran);
+  r.set_upstream_ran(any_ran || inspection_ran);
   for (const std::string& fp : method_fps) r.DependOn(fp);
   r.Stage("report", Fingerprint(), {"report.html"}, [&] {
     WriteRunReport(run, c);

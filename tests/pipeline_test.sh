@@ -86,6 +86,16 @@ second=$(status "$out/second.json")
 echo "second: $second"
 case "$second" in *=ran*) echo "FAIL: an unchanged re-run ran a stage" >&2; exit 1;; esac
 
+# A triage for inspection (not unlearned) feeds only the report: changing it reruns the two.
+sed 's/^  method: embedding$/  method: embedding\n  min_auc: 0.6/' "$out/p.yaml" >"$out/p_triage.yaml"
+grep -q 'min_auc: 0.6' "$out/p_triage.yaml"
+"$vlaf" run "$out/p_triage.yaml" --out "$out/run" --json >"$out/triage.json" 2>/dev/null
+retriaged=$(status "$out/triage.json")
+echo "triage: $retriaged"
+for want in splits=skipped train=skipped triage=ran base_eval=skipped unlearn/quick=skipped unlearn/ga=skipped report=ran; do
+  case " $retriaged " in *" $want "*) ;; *) echo "FAIL: after a triage setting change, want $want" >&2; exit 1;; esac
+done
+
 "$vlaf" run "$out/p_seed1.yaml" --out "$out/run" --json >"$out/third.json" 2>/dev/null
 third=$(status "$out/third.json")
 echo "seed:   $third"

@@ -245,7 +245,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(refined.held().empty(), !over) << refined.held();
     if (std::string(method) == "gradient") {
       EXPECT_TRUE(over) << "the tiny policy's gradient triage is expected to over-expand: " << r["guard"].dump();
-      EXPECT_NE(refined.held().find("more than max_growth 2"), std::string::npos) << refined.held();
+      EXPECT_NE(refined.held().find("more than max_growth 1.5"), std::string::npos) << refined.held();
     } else {
       EXPECT_FALSE(over) << r["guard"].dump();
     }

@@ -42,7 +42,7 @@ struct TriageOptions {
   // slice, or when the scores do not separate the seeds from the candidates (ROC-AUC of the
   // seeds' leave-one-out scores against the candidates' below `min_auc`); the report says which.
   // A user who has looked and agrees sets `accept_expansion`.
-  double max_growth = 2.0;
+  double max_growth = 1.5;
   double min_auc = 0.65;
   bool accept_expansion = false;
 };
