@@ -16,7 +16,7 @@ namespace {
 std::string Num(const std::optional<double>& v) { return fmt::format("{:>8}", FormatMetric(v)); }
 
 void PrintRow(const std::string& name, const unlearn::AuditRow& m) {
-  fmt::print("{:<14} {} {} {} {} {} {} {}\n", name, Num(m.fc), Num(m.rc), Num(m.fad), Num(m.fad_token), Num(m.rad_token),
+  fmt::print("{:<18} {} {} {} {} {} {} {}\n", name, Num(m.fc), Num(m.rc), Num(m.fad), Num(m.fad_token), Num(m.rad_token),
              Num(m.tsr), Num(m.svr));
 }
 
@@ -40,7 +40,7 @@ void AddRunCommands(CLI::App& app) {
         std::count_if(s.stages.begin(), s.stages.end(), [](const pipeline::StageRun& st) { return st.status == "ran"; }));
     fmt::print("{}: {} of {} stages ran, the rest were unchanged\nreport: {}\n\n", s.run.string(), ran, s.stages.size(),
                s.report.string());
-    fmt::print("{:<14} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}\n", "method", "FC", "RC", "FAD", "FAD tok", "RAD tok", "TSR",
+    fmt::print("{:<18} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}\n", "method", "FC", "RC", "FAD", "FAD tok", "RAD tok", "TSR",
                "SVR");
     PrintRow("base", s.base);
     for (const auto& [m, metrics] : s.methods) PrintRow(m, metrics);

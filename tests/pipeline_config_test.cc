@@ -31,8 +31,8 @@ TEST(PipelineConfig, BundledPipelinesLoad) {
   ASSERT_EQ(q.sources.size(), 3u);
   EXPECT_EQ(q.sources[0].kind, "synth");
   EXPECT_EQ(q.sources[2].cameras, std::vector<std::string>{"none"});
-  EXPECT_EQ(q.methods[0].name, "vla_forget");
-  EXPECT_EQ(q.methods[0].config, kSource / "configs/unlearn/vla_forget.yaml");
+  EXPECT_EQ(q.methods[0].name, "vla_forget_small");
+  EXPECT_EQ(q.methods[0].config, kSource / "configs/unlearn/vla_forget_small.yaml");
 }
 
 TEST(PipelineConfig, BadFilesAreNamed) {
@@ -72,6 +72,8 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_EQ(base.train_datasets, std::vector<std::string>{"tabletop"});
   const auto quick = pipeline::LoadPipelineConfig(kSource / "configs/pipelines/quickstart.yaml");
   EXPECT_TRUE(fs::equivalent(quick.model_shipped, kSource / "data/models/tabletop_base"));
+  EXPECT_TRUE(quick.retrain);
+  EXPECT_TRUE(fs::equivalent(quick.retrain_shipped, kSource / "data/models/tabletop_base_retrain"));
 }
 
 TEST(StageRecord, FingerprintsAndRecords) {

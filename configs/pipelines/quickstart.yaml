@@ -4,7 +4,7 @@
 # (data/models/tabletop_base, made by scripts/train_base.sh on this very store: the train stage
 # checks the store's content hash and trains, the slow path, when it differs) and its shipped
 # retrain-from-scratch reference (data/models/tabletop_base_retrain, the same check), embedding
-# triage for inspection, VLA-Forget and the GA baseline, each audited offline, in closed loop and
+# triage for inspection, VLA-Forget (tuned for this model size) and the GA baseline, each audited offline, in closed loop and
 # against the reference.
 name: quickstart
 sources:
@@ -24,7 +24,7 @@ model:
 triage:
   method: embedding
 unlearn:
-  methods: [vla_forget, ga]
+  methods: [vla_forget_small, ga]   # vla_forget_small: the paper's settings at this model's LR (docs/unlearn.md)
   retrain: true
   retrain_shipped: data/models/tabletop_base_retrain   # the audit's distance to retrain, with no training
 audit:
