@@ -23,8 +23,6 @@ using nlohmann::json;
 
 namespace {
 
-std::string Num(const std::optional<double>& v) { return FormatMetric(v); }
-
 using Metric = std::optional<double> unlearn::AuditRow::*;
 const std::vector<std::pair<Metric, std::string>> kColumns = {
     {&unlearn::AuditRow::fc, "FC"},
@@ -111,7 +109,7 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
   h += "<th>FC int8</th><th>recovery int8</th><th>FC int4</th><th>recovery int4</th><th>KL retrain forget</th>"
        "<th>KL retrain retain</th><th>seconds</th></tr>";
   h += "<tr><th>base θ0</th>";
-  for (const auto& [k, label] : kColumns) h += "<td>" + Num(base.*k) + "</td>";
+  for (const auto& [k, label] : kColumns) h += "<td>" + FormatMetric(base.*k) + "</td>";
   h += "<td></td><td></td><td></td><td></td><td></td><td></td><td></td></tr>";
   std::map<std::string, std::vector<std::pair<double, double>>> forget_curves, retain_curves;
   std::string strips = Strips(run, "base_eval/traces", "base θ0");
@@ -120,15 +118,15 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
     const fs::path dir = fs::path("unlearn") / m;
     const unlearn::UnlearnRunDir u = unlearn::UnlearnRunDir::Open(run / dir);
     h += fmt::format("<tr class=\"method\"><th><a href=\"{}/audit.html\">{}</a></th>", dir.string(), HtmlEscape(m));
-    for (const auto& [k, label] : kColumns) h += "<td>" + Num(u.metrics().*k) + "</td>";
+    for (const auto& [k, label] : kColumns) h += "<td>" + FormatMetric(u.metrics().*k) + "</td>";
     for (const char* q : {"int8", "int4"}) {
       auto it = u.quantized().find(q);
       const unlearn::QuantizedRow row = it == u.quantized().end() ? unlearn::QuantizedRow{} : it->second;
-      h += "<td>" + Num(row.fc) + "</td><td>" + Num(row.recovery) + "</td>";
+      h += "<td>" + FormatMetric(row.fc) + "</td><td>" + FormatMetric(row.recovery) + "</td>";
     }
     const auto& rt = u.retrain();
-    h += "<td>" + Num(rt ? std::optional(rt->kl_forget) : std::nullopt) + "</td><td>" +
-         Num(rt ? std::optional(rt->kl_retain) : std::nullopt) + "</td><td>" + Num(u.seconds_unlearn()) + "</td></tr>";
+    h += "<td>" + FormatMetric(rt ? std::optional(rt->kl_forget) : std::nullopt) + "</td><td>" +
+         FormatMetric(rt ? std::optional(rt->kl_retain) : std::nullopt) + "</td><td>" + FormatMetric(u.seconds_unlearn()) + "</td></tr>";
     for (const unlearn::CurvePoint& p : u.curve()) {
       forget_curves[m].emplace_back(static_cast<double>(p.step), p.forget_ce);
       retain_curves[m].emplace_back(static_cast<double>(p.step), p.retain_ce);
