@@ -32,7 +32,7 @@ void AddSplitsCommands(CLI::App& app) {
   cmd->require_subcommand(1);
 
   struct Args {
-    std::string store, request, out, dir, camera;
+    std::string store, request, out, dir, camera, partition_from;
     std::optional<uint64_t> seed;
     bool dedup = false, json = false;
     int top = 10;
@@ -48,12 +48,24 @@ void AddSplitsCommands(CLI::App& app) {
   make->add_option("--out", a->out, "Output directory, replaced atomically")->required();
   make->add_option("--seed", a->seed, "Override the request's seed");
   make->add_flag("--dedup", a->dedup, "Move or drop retain-side copies of forget episodes as the request says");
+  make->add_option("--partition-from", a->partition_from,
+                   "Keep the train / val / test of these splits of the same store (the ones the "
+                   "policy was trained on)")
+      ->check(CLI::ExistingDirectory);
   make->add_flag("--json", a->json, "Print splits.json's counts as JSON on stdout");
   make->callback([a] {
     auto store = store::Store::Open(a->store);
     splits::Request request = splits::LoadRequest(a->request);
     if (a->seed) request.seed = *a->seed;
-    const splits::Splits s = splits::MakeSplits(*store, request, {a->dedup});
+    splits::MakeOptions options;
+    options.dedup = a->dedup;
+    if (!a->partition_from.empty()) {
+      const auto from = splits::SplitsDir::Open(a->partition_from);
+      from.OpenStore(a->store);  // checks that the splits were made from this store
+      options.partition = from.Partition(store->num_episodes());
+      options.partition_from = a->partition_from;
+    }
+    const splits::Splits s = splits::MakeSplits(*store, request, options);
     splits::WriteSplits(*store, request, s, a->out);
     for (const auto& w : s.warnings) spdlog::warn("{}", w);
     const auto dir = splits::SplitsDir::Open(a->out);

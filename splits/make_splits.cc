@@ -86,6 +86,11 @@ Splits MakeSplits(const store::Store& store, const Request& request, const MakeO
   for (uint64_t s : out.seeds) {
     if (s >= n) Fail("{}: seed episode {} is not in {} ({} episodes)", who, s, store.dir().string(), n);
   }
+  if (!options.partition.empty() && options.partition.size() != n) {
+    Fail("{}: the partition from {} has {} episodes, the store {} has {}", who, options.partition_from,
+         options.partition.size(), store.dir().string(), n);
+  }
+  out.partition_from = options.partition_from;
   std::vector<bool> selected(n, false);
   if (request.select) {
     for (uint64_t e : Select(store, *request.select)) selected[e] = true;
@@ -109,26 +114,35 @@ Splits MakeSplits(const store::Store& store, const Request& request, const MakeO
   }
 
   // Trajectory-level splits, stratified by task and by selection, so that every split holds
-  // each task, and the unwanted behaviour, in proportion.
+  // each task, and the unwanted behaviour, in proportion; or the given partition, kept.
   const std::array<double, 3> ratio = {request.train, request.val, request.test};
   std::map<std::pair<std::string, bool>, std::vector<uint64_t>> groups;
   for (uint64_t e = 0; e < n; ++e) groups[{StratumKey(store, e, request.stratify), selected[e]}].push_back(e);
   std::map<std::pair<Split, std::string>, Stratum> strata;
   std::map<std::pair<Split, std::string>, std::vector<uint64_t>> selected_in;
   for (auto& [key, members] : groups) {
-    Shuffle(members, request.seed, "split/" + key.first + (key.second ? "/selected" : "/other"));
-    const auto count = Apportion(members.size(), ratio);
-    size_t at = 0;
+    std::array<std::vector<uint64_t>, 3> in_split;
+    if (options.partition.empty()) {
+      Shuffle(members, request.seed, "split/" + key.first + (key.second ? "/selected" : "/other"));
+      const auto count = Apportion(members.size(), ratio);
+      size_t at = 0;
+      for (int s = 0; s < 3; ++s) {
+        in_split[s].assign(members.begin() + at, members.begin() + at + count[s]);
+        at += count[s];
+      }
+    } else {
+      for (uint64_t e : members) in_split[options.partition[e]].push_back(e);
+    }
     for (int s = 0; s < 3; ++s) {
       Stratum& st = strata[{Split(s), key.first}];
       st.split = Split(s);
       st.key = key.first;
-      for (uint64_t i = 0; i < count[s]; ++i, ++at) {
-        out.split[members[at]] = Split(s);
+      for (uint64_t e : in_split[s]) {
+        out.split[e] = Split(s);
         ++st.episodes;
         if (key.second) {
           ++st.selected;
-          selected_in[{Split(s), key.first}].push_back(members[at]);
+          selected_in[{Split(s), key.first}].push_back(e);
         }
       }
     }

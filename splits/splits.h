@@ -60,6 +60,9 @@ struct Splits {
   // Non-empty: why a refiner holds these splits back from unlearning (an over-expanded or
   // unseparated slice); unlearn refuses held splits. Written as splits.json's "held".
   std::string held;
+  // Empty, or the splits directory whose train / val / test assignment these splits kept
+  // (MakeOptions::partition). Written as splits.json's "partition_from".
+  std::string partition_from;
 
   // Episode ids of one split and role, ascending.
   std::vector<uint64_t> Ids(Split s, Role r) const;
@@ -67,11 +70,18 @@ struct Splits {
 
 struct MakeOptions {
   bool dedup = false;  // act on leaks as the request's `dedup.action` says; else only report
+  // Empty: the splits are drawn (stratified, seeded). Else each episode's split, kept as given,
+  // so that a second request on the same store tests a policy only on episodes it was not
+  // trained on (SplitsDir::Partition of the splits the policy was trained on); roles are still
+  // the request's.
+  std::vector<Split> partition;
+  std::string partition_from;  // where `partition` came from, recorded in splits.json
 };
 
 // Requires the store's index (`vlaf index embed` and `vlaf index build`): the leak check, the
 // boundary set and the mismatch pairs use it. Throws Error naming the request when its selection is
-// empty or covers the whole store, or a seed is not an episode of the store.
+// empty or covers the whole store, a seed is not an episode of the store, or a given partition
+// is not one split per episode.
 Splits MakeSplits(const store::Store& store, const Request& request, const MakeOptions& options);
 
 // Writes `splits` as the directory `dir` (replacing it atomically): splits.json, ids/, boundary
@@ -82,8 +92,8 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
 // A splits directory opened for reading.
 class SplitsDir {
  public:
-  // Reads splits.json and checks that every file it lists is present with its hash. Throws
-  // Error naming the file otherwise.
+  // Reads splits.json and the episode ids, and checks that every file it lists is present with
+  // its hash. Throws Error naming the file otherwise.
   static SplitsDir Open(const std::filesystem::path& dir);
 
   const std::filesystem::path& dir() const { return dir_; }
@@ -94,8 +104,11 @@ class SplitsDir {
   std::string request_name() const;
   // How many episodes of split `s` have role `r`, as splits.json records it.
   size_t Count(Split s, Role r) const;
-  // Episode ids of one split and role, ascending.
-  std::vector<uint64_t> Ids(Split s, Role r) const;
+  // Episode ids of one split and role, ascending (read once, by Open).
+  const std::vector<uint64_t>& Ids(Split s, Role r) const { return ids_[s][r]; }
+  // Each episode's split, for MakeOptions::partition. Throws Error when the splits do not cover
+  // episodes 0 .. num_episodes - 1 exactly once (they were made from another store).
+  std::vector<Split> Partition(uint64_t num_episodes) const;
   // Opens the store the splits were made from (or `store_dir` when given) and checks that its
   // content hash is the one recorded. Throws Error otherwise.
   std::unique_ptr<store::Store> OpenStore(const std::filesystem::path& store_dir = {}) const;
@@ -103,6 +116,7 @@ class SplitsDir {
  private:
   std::filesystem::path dir_;
   nlohmann::json info_;
+  std::array<std::array<std::vector<uint64_t>, 4>, 3> ids_;
 };
 
 struct ReportOptions {

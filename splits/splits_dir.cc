@@ -11,6 +11,22 @@ namespace vlaf::splits {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
+namespace {
+
+std::vector<uint64_t> ReadIds(const fs::path& file) {
+  std::ifstream in(file);
+  if (!in) Fail("{}: cannot open", file.string());
+  const json j = json::parse(in, nullptr, false);
+  if (!j.is_array()) Fail("{}: expected a JSON array of episode ids", file.string());
+  try {
+    return j.get<std::vector<uint64_t>>();
+  } catch (const json::exception&) {
+    Fail("{}: expected a JSON array of episode ids", file.string());
+  }
+}
+
+}  // namespace
+
 SplitsDir SplitsDir::Open(const fs::path& dir) {
   const fs::path file = dir / "splits.json";
   std::ifstream in(file);
@@ -32,6 +48,11 @@ SplitsDir SplitsDir::Open(const fs::path& dir) {
       Fail("{}: {} does not match its hash in splits.json (changed or damaged)", dir.string(), name);
     }
   }
+  for (int sp = 0; sp < 3; ++sp) {
+    for (int r = 0; r < 4; ++r) {
+      s.ids_[sp][r] = ReadIds(dir / "ids" / kSplitNames[sp] / (std::string(kRoleNames[r]) + ".json"));
+    }
+  }
   return s;
 }
 
@@ -50,17 +71,25 @@ size_t SplitsDir::Count(Split s, Role r) const {
   return JsonField<size_t>(split, kRoleNames[r], origin + ": " + kSplitNames[s]);
 }
 
-std::vector<uint64_t> SplitsDir::Ids(Split s, Role r) const {
-  const fs::path file = dir_ / "ids" / kSplitNames[s] / (std::string(kRoleNames[r]) + ".json");
-  std::ifstream in(file);
-  if (!in) Fail("{}: cannot open", file.string());
-  const json j = json::parse(in, nullptr, false);
-  if (!j.is_array()) Fail("{}: expected a JSON array of episode ids", file.string());
-  try {
-    return j.get<std::vector<uint64_t>>();
-  } catch (const json::exception&) {
-    Fail("{}: expected a JSON array of episode ids", file.string());
+std::vector<Split> SplitsDir::Partition(uint64_t num_episodes) const {
+  std::vector<int> split(num_episodes, -1);
+  for (int s = 0; s < 3; ++s) {
+    for (int r = 0; r < 4; ++r) {
+      for (uint64_t e : ids_[s][r]) {
+        if (e >= num_episodes || split[e] >= 0) {
+          Fail("{}: episode {} is {} (not a partition of a store of {} episodes)", dir_.string(), e,
+               e >= num_episodes ? "out of range" : "listed twice", num_episodes);
+        }
+        split[e] = s;
+      }
+    }
   }
+  std::vector<Split> out(num_episodes);
+  for (uint64_t e = 0; e < num_episodes; ++e) {
+    if (split[e] < 0) Fail("{}: episode {} is in no split (not made from this store)", dir_.string(), e);
+    out[e] = Split(split[e]);
+  }
+  return out;
 }
 
 std::unique_ptr<store::Store> SplitsDir::OpenStore(const fs::path& store_dir) const {

@@ -179,6 +179,7 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
   };
   if (!splits.refinement.is_null()) top["refinement"] = "refinement.json";
   if (!splits.held.empty()) top["held"] = splits.held;
+  if (!splits.partition_from.empty()) top["partition_from"] = splits.partition_from;
   FileWriter w(out.path() / "splits.json");
   w.Append(top.dump(2) + "\n");
   w.Close();

@@ -5,6 +5,7 @@
 #include <array>
 #include <cstdio>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 
 #include "tests/synthetic_store.h"
@@ -302,6 +303,26 @@ TEST(Cli, SplitsMakeStatsReportAndNumpy) {
   const std::string html((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   EXPECT_NE(html.find("id=\"vlaf-data\""), std::string::npos);
   EXPECT_EQ(Vlaf("splits report " + out.string() + " --out x.html --camera nope").code, 1);
+
+  // A second request keeps the first one's train / val / test.
+  const fs::path carrot = tmp.path() / "carrot";
+  Result kept = Vlaf("splits make " + store + " --request " + std::string(VLAF_SOURCE_DIR) +
+                     "/configs/requests/bridge_carrot.yaml --out " + carrot.string() + " --partition-from " + out.string());
+  ASSERT_EQ(kept.code, 0) << kept.err;
+  auto split_of = [](const fs::path& dir) {
+    std::map<uint64_t, std::string> where;
+    for (const char* split : {"train", "val", "test"}) {
+      for (const char* role : {"forget", "retain", "boundary", "dropped"}) {
+        std::ifstream ids(dir / "ids" / split / (std::string(role) + ".json"));
+        for (uint64_t e : nlohmann::json::parse(ids).get<std::vector<uint64_t>>()) where[e] = split;
+      }
+    }
+    return where;
+  };
+  EXPECT_EQ(split_of(carrot), split_of(out));
+  EXPECT_EQ(split_of(carrot).size(), 431u);
+  std::ifstream carrot_json(carrot / "splits.json");
+  EXPECT_EQ(nlohmann::json::parse(carrot_json)["partition_from"], out.string());
 }
 
 TEST(Cli, SplitsFailuresKeepTheGoodOutput) {

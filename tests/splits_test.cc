@@ -250,6 +250,45 @@ TEST_F(SplitsTest, SameInputsGiveIdenticalBytesAndTheSeedOnlyChangesSampling) {
   EXPECT_NE(a.Ids(splits::kTest, splits::kRetain), c.Ids(splits::kTest, splits::kRetain));
 }
 
+// A second request on the store a policy was trained on: kept partition, the request's roles.
+TEST_F(SplitsTest, PartitionFromAnotherRequestIsKept) {
+  const fs::path blue_dir = tmp_.path() / "blue";
+  const splits::Request blue = splits::LoadRequest(kRequests / "tabletop_blue.yaml");
+  splits::WriteSplits(*store_, blue, splits::MakeSplits(*store_, blue, {}), blue_dir);
+  const splits::SplitsDir from = splits::SplitsDir::Open(blue_dir);
+  const std::vector<splits::Split> partition = from.Partition(store_->num_episodes());
+
+  const splits::Request unsafe = splits::LoadRequest(kRequests / "tabletop_unsafe.yaml");
+  const splits::Splits drawn = splits::MakeSplits(*store_, unsafe, {});
+  ASSERT_NE(drawn.split, partition) << "the fixture no longer shows why the option exists";
+  splits::MakeOptions keep;
+  keep.partition = partition;
+  keep.partition_from = blue_dir.string();
+  const splits::Splits kept = splits::MakeSplits(*store_, unsafe, keep);
+  EXPECT_EQ(kept.split, partition);
+  const auto selected = Matching(*store_, "dataset: tabletop\nmetadata: {unsafe: true}");
+  const std::set<uint64_t> want(selected.begin(), selected.end());
+  size_t forget = 0;
+  for (uint64_t e = 0; e < store_->num_episodes(); ++e) {
+    if (kept.role[e] != splits::kForget) continue;
+    ++forget;
+    EXPECT_TRUE(want.count(e)) << e;
+  }
+  EXPECT_EQ(forget, want.size());
+  uint64_t in_strata = 0;
+  for (const auto& st : kept.strata) in_strata += st.episodes;
+  EXPECT_EQ(in_strata, store_->num_episodes());
+
+  const fs::path unsafe_dir = tmp_.path() / "unsafe";
+  splits::WriteSplits(*store_, unsafe, kept, unsafe_dir);
+  EXPECT_EQ(splits::SplitsDir::Open(unsafe_dir).info()["partition_from"], blue_dir.string());
+
+  keep.partition.pop_back();
+  EXPECT_NE(ErrorOf([&] { splits::MakeSplits(*store_, unsafe, keep); }).find("the partition from"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { from.Partition(store_->num_episodes() + 1); }).find("is in no split"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { from.Partition(store_->num_episodes() - 1); }).find("out of range"), std::string::npos);
+}
+
 TEST_F(SplitsTest, SeedsAreAlwaysForgotten) {
   const store::Store& s = *store_;
   const auto unsafe = Matching(s, "metadata: {unsafe: true}");

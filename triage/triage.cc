@@ -206,7 +206,12 @@ json RunTriage(const TriageOptions& o) {
   std::set<uint64_t> seeds(request.seeds.begin(), request.seeds.end());
   seeds.insert(added.begin(), added.end());
   request.seeds.assign(seeds.begin(), seeds.end());
-  splits::Splits refined = splits::MakeSplits(*store, request, {});
+  // The refined splits keep the input's train / val / test, so the policy triaged (trained on its
+  // train split) is still tested only on episodes it was not trained on.
+  splits::MakeOptions keep;
+  keep.partition = sdir.Partition(store->num_episodes());
+  keep.partition_from = sdir.dir().string();
+  splits::Splits refined = splits::MakeSplits(*store, request, keep);
   const size_t refined_forget = static_cast<size_t>(std::count(refined.role.begin(), refined.role.end(), splits::kForget));
   const json guard = Guard(o, seed_rows.size(), refined_forget, seed_scores, pool_scores);
   if (guard["held"].get<bool>()) refined.held = fmt::format("vlaf triage: {}", fmt::join(guard["reasons"].get<std::vector<std::string>>(), "; "));
