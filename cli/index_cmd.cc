@@ -1,32 +1,30 @@
 // vlaf index embed | build | neighbours | boundary | mismatch | leaks | duplicates
 #include <fmt/format.h>
 
-#include <fstream>
+#include <algorithm>
 #include <iostream>
-#include <set>
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.h"
 #include "index/boundary_set.h"
 #include "index/index.h"
 #include "index/mismatch_pairs.h"
+#include "index/result_json.h"
 #include "store/store.h"
 #include "util/error.h"
 
 namespace vlaf::cli {
 
-void AddIndexCommands(CLI::App& app) {
-  CLI::App* idx = app.add_subcommand(
-      "index", "Visual, instruction and trajectory similarity between a store's episodes");
-  idx->require_subcommand(1);
+namespace {
 
-  struct Args {
-    std::string store, factory, channel = "visual";
-    std::vector<uint64_t> episodes;
-    int visual_dim = 64, instruction_dim = 128, k = 10;
-    bool json = false;
-  };
-  auto a = std::make_shared<Args>();
+struct Args {
+  std::string store, factory, channel = "visual";
+  std::vector<uint64_t> episodes;
+  int visual_dim = 64, instruction_dim = 128, k = 10;
+  bool json = false;
+};
+
+void AddEmbedAndBuild(CLI::App* idx, const std::shared_ptr<Args>& a) {
   CLI::App* embed = idx->add_subcommand("embed", "Embed every episode (writes STORE.index/)");
   embed->add_option("STORE", a->store, "Store directory")->required()->check(CLI::ExistingDirectory);
   embed->add_option("--visual-dim", a->visual_dim, "PCA components kept")->capture_default_str();
@@ -67,7 +65,9 @@ void AddIndexCommands(CLI::App& app) {
       }
     }
   });
+}
 
+void AddNeighbours(CLI::App* idx, const std::shared_ptr<Args>& a) {
   CLI::App* nn = idx->add_subcommand("neighbours", "The nearest episodes to some episodes");
   nn->add_option("STORE", a->store, "Store directory")->required()->check(CLI::ExistingDirectory);
   nn->add_option("--episode", a->episodes, "Episode id (repeatable)")->required();
@@ -102,33 +102,57 @@ void AddIndexCommands(CLI::App& app) {
       }
     }
   });
+}
 
-  // Forget ids from a JSON array file; everything else in the store is the retain side.
-  struct SetArgs {
-    std::string store, forget;
-    int k = 10;
-    bool one_to_one = false, json = false;
-  };
+// boundary, mismatch and leaks: a forget set from a JSON array file; everything else in the
+// store is the retain side.
+struct SetArgs {
+  std::string store, forget;
+  int k = 10;
+  bool one_to_one = false, json = false;
+};
+
+void RunSetQuery(const SetArgs& a, const std::string& what) {
+  auto s = store::Store::Open(a.store);
+  const std::vector<uint64_t> forget = index::ReadEpisodeIdFile(a.forget, *s);
+  std::vector<uint64_t> retain;
+  for (uint64_t e = 0; e < s->num_episodes(); ++e) {
+    if (!std::binary_search(forget.begin(), forget.end(), e)) retain.push_back(e);
+  }
+  const auto dir = index::IndexDirFor(a.store);
+  nlohmann::json rows = nlohmann::json::array();
+  nlohmann::json out;
+  if (what == "boundary") {
+    index::BoundaryOptions opt;
+    opt.k = a.k;
+    const index::BoundarySet b = index::BuildBoundarySet(*s, dir, forget, retain, opt);
+    for (const auto& m : b.members) rows.push_back(index::ToJson(m));
+    out = {{"members", rows}, {"thresholds", index::ThresholdsJson(b)}};
+  } else if (what == "mismatch") {
+    index::MismatchOptions opt;
+    opt.one_to_one = a.one_to_one;
+    for (const auto& p : index::BuildMismatchPairs(*s, dir, forget, retain, opt)) {
+      nlohmann::json row = index::ToJson(p);
+      row["forget_instruction"] = std::string(s->str(s->episode(p.forget).instruction));
+      row["retain_instruction"] = std::string(s->str(s->episode(p.retain).instruction));
+      rows.push_back(std::move(row));
+    }
+    out = rows;
+  } else {
+    for (const auto& d : index::FindLeaks(*s, dir, forget, retain)) rows.push_back(index::ToJson(d));
+    out = rows;
+  }
+  if (a.json) {
+    std::cout << out.dump(2) << "\n";
+    return;
+  }
+  fmt::print("{} {} for {} forget episodes\n", rows.size(),
+             what == "boundary" ? "members" : what == "mismatch" ? "pairs" : "copies", forget.size());
+  for (const auto& r : rows) fmt::print("  {}\n", r.dump());
+}
+
+void AddSetQueries(CLI::App* idx) {
   auto sa = std::make_shared<SetArgs>();
-  auto read_forget = [](const SetArgs& a, const store::Store& s, std::vector<uint64_t>* forget,
-                        std::vector<uint64_t>* retain) {
-    std::ifstream in(a.forget);
-    if (!in) Fail("{}: cannot open", a.forget);
-    nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
-    if (!j.is_array()) Fail("{}: expected a JSON array of episode ids", a.forget);
-    std::set<uint64_t> f;
-    for (const auto& v : j) {
-      if (!v.is_number_unsigned() || v.get<uint64_t>() >= s.num_episodes()) {
-        Fail("{}: {} is not an episode id of {} (0..{})", a.forget, v.dump(), a.store,
-             s.num_episodes() - 1);
-      }
-      f.insert(v.get<uint64_t>());
-    }
-    forget->assign(f.begin(), f.end());
-    for (uint64_t e = 0; e < s.num_episodes(); ++e) {
-      if (!f.count(e)) retain->push_back(e);
-    }
-  };
   for (const char* name : {"boundary", "mismatch", "leaks"}) {
     const std::string what = name;
     CLI::App* cmd = idx->add_subcommand(
@@ -142,49 +166,11 @@ void AddIndexCommands(CLI::App& app) {
     if (what == "boundary") cmd->add_option("-k", sa->k, "Neighbours per channel")->capture_default_str();
     if (what == "mismatch") cmd->add_flag("--one-to-one", sa->one_to_one, "A retain episode partners one forget episode");
     cmd->add_flag("--json", sa->json, "Machine-readable output on stdout");
-    cmd->callback([sa, what, read_forget] {
-      auto s = store::Store::Open(sa->store);
-      std::vector<uint64_t> forget, retain;
-      read_forget(*sa, *s, &forget, &retain);
-      const auto dir = index::IndexDirFor(sa->store);
-      nlohmann::json out = nlohmann::json::array();
-      if (what == "boundary") {
-        index::BoundaryOptions opt;
-        opt.k = sa->k;
-        index::BoundarySet b = index::BuildBoundarySet(*s, dir, forget, retain, opt);
-        for (const auto& m : b.members) {
-          out.push_back({{"episode", m.episode}, {"partner", m.partner}, {"channel", m.channel},
-                         {"visual", m.visual}, {"instruction", m.instruction},
-                         {"trajectory", m.trajectory}});
-        }
-        out = {{"members", out},
-               {"thresholds", {{"visual_min", b.visual_min}, {"instruction_min", b.instruction_min},
-                               {"trajectory_max", b.trajectory_max}}}};
-      } else if (what == "mismatch") {
-        index::MismatchOptions opt;
-        opt.one_to_one = sa->one_to_one;
-        for (const auto& p : index::BuildMismatchPairs(*s, dir, forget, retain, opt)) {
-          out.push_back({{"forget", p.forget}, {"retain", p.retain}, {"reason", p.reason},
-                         {"instruction", p.instruction}, {"visual", p.visual},
-                         {"trajectory", p.trajectory}, {"combined", p.combined},
-                         {"forget_instruction", std::string(s->str(s->episode(p.forget).instruction))},
-                         {"retain_instruction", std::string(s->str(s->episode(p.retain).instruction))}});
-        }
-      } else {
-        for (const auto& d : index::FindLeaks(*s, dir, forget, retain)) {
-          out.push_back({{"forget", d.forget}, {"copy", d.copy}, {"why", d.why}});
-        }
-      }
-      if (sa->json) {
-        std::cout << out.dump(2) << "\n";
-        return;
-      }
-      const auto& rows = what == "boundary" ? out["members"] : out;
-      fmt::print("{} {} for {} forget episodes\n", rows.size(), what == "boundary" ? "members" : what == "mismatch" ? "pairs" : "copies", forget.size());
-      for (const auto& r : rows) fmt::print("  {}\n", r.dump());
-    });
+    cmd->callback([sa, what] { RunSetQuery(*sa, what); });
   }
+}
 
+void AddDuplicates(CLI::App* idx, const std::shared_ptr<Args>& a) {
   CLI::App* dup = idx->add_subcommand("duplicates", "Episodes with identical actions and images");
   dup->add_option("STORE", a->store, "Store directory")->required()->check(CLI::ExistingDirectory);
   dup->add_flag("--json", a->json, "Machine-readable output on stdout");
@@ -198,6 +184,19 @@ void AddIndexCommands(CLI::App& app) {
     fmt::print("{} group(s) of identical episodes\n", groups.size());
     for (const auto& g : groups) fmt::print("  {}\n", nlohmann::json(g).dump());
   });
+}
+
+}  // namespace
+
+void AddIndexCommands(CLI::App& app) {
+  CLI::App* idx = app.add_subcommand(
+      "index", "Visual, instruction and trajectory similarity between a store's episodes");
+  idx->require_subcommand(1);
+  auto a = std::make_shared<Args>();
+  AddEmbedAndBuild(idx, a);
+  AddNeighbours(idx, a);
+  AddSetQueries(idx);
+  AddDuplicates(idx, a);
 }
 
 }  // namespace vlaf::cli

@@ -19,10 +19,12 @@
 namespace vlaf::ingest {
 
 struct RldsOptions {
-  std::filesystem::path dir;          // TFDS version directory (dataset_info.json, shards)
+  std::filesystem::path dir;          // TFDS version directory (dataset_info.json, shards), or a
+                                      // directory holding exactly one (ResolveTfdsDir)
   std::string split;                  // one split, or "" for every split in dataset_info.json
   std::filesystem::path config;       // dataset YAML; empty: look it up in config_dir by name
-  std::filesystem::path config_dir;   // the configs/ root: dataset YAMLs are config_dir/datasets/*.yaml
+  std::filesystem::path config_dir;   // the configs/ root (empty: DefaultConfigDir()): dataset
+                                      // YAMLs are config_dir/datasets/*.yaml
   bool infer_config = true;           // no config found: infer the mapping from features.json
                                       // (logged); false: refuse such a dataset
   bool verify_crc = true;
@@ -52,10 +54,28 @@ struct IngestSummary {
   std::vector<std::string> skipped;   // one message per skipped episode (skip_bad_episodes)
 };
 
+// The TFDS version directory `dir` names: `dir` itself when it holds dataset_info.json, else its
+// one NAME/VERSION/ or VERSION/ subdirectory that does (a TFDS data_dir or dataset directory, as
+// `vlaf synth tabletop --out` writes). Throws Error naming the candidates when there are several,
+// or `dir` when there is none.
+std::filesystem::path ResolveTfdsDir(const std::filesystem::path& dir);
+
 // Appends every episode of the RLDS dataset at `options.dir` to `writer` as one new dataset.
 // Throws Error naming the file, the record (and step) and what was wrong on any bad input;
 // the caller then abandons the writer, so no partial store is committed.
 IngestSummary IngestRlds(const RldsOptions& options, store::StoreWriter* writer);
+
+// What a reader of labels needs from one RLDS episode, decoded as IngestRlds decodes it.
+struct RldsEpisodeLabels {
+  std::string metadata;     // the store's episode metadata JSON (the episode-level features)
+  std::string instruction;  // the first step's
+  std::string origin;       // "SHARD record N", for messages
+};
+
+// Every episode of `options.dir`'s split(s), in store order, without frames (`vlaf sim eval`
+// resets scenes from labels alone). An empty config_dir means DefaultConfigDir(). Errors as
+// IngestRlds; skip_bad_episodes and threads are not used.
+std::vector<RldsEpisodeLabels> ReadRldsLabels(const RldsOptions& options);
 
 // Appends every episode of the LeRobot dataset at `options.dir` as one new dataset. Errors as
 // IngestRlds: file, row and reason.

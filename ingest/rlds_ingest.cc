@@ -18,6 +18,7 @@
 #include "ingest/ingest.h"
 #include "ingest/tfds_features.h"
 #include "ingest/tfrecord_reader.h"
+#include "util/config_dir.h"
 #include "util/error.h"
 #include "util/ordered_parallel.h"
 #include "util/progress.h"
@@ -269,6 +270,21 @@ std::string EpisodeMetadata(const FeatureMap& m, const std::vector<FeatureLeaf>&
   return out.dump();
 }
 
+// How many steps the episode has: is_first's length, else the first action key's.
+size_t StepCount(const FeatureMap& m, const std::vector<FeatureLeaf>& leaves, const DatasetConfig& c,
+                 const std::string& origin) {
+  size_t steps = 0;
+  if (auto it = m.find("steps/is_first"); it != m.end()) {
+    steps = static_cast<size_t>(it->second.int64_list().value_size());
+  } else {
+    const FeatureLeaf& leaf = Leaf(leaves, c.action_keys[0], c);
+    steps = NumericValues(Get(m, leaf.key, origin), leaf, 1, origin).size() /
+            static_cast<size_t>(leaf.elements());
+  }
+  if (steps == 0) Fail("{}: episode has no steps", origin);
+  return steps;
+}
+
 // Decodes one tf.Example episode (record `record` of `path`) into store form.
 store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
                                  const std::vector<FeatureLeaf>& leaves, const DatasetConfig& c,
@@ -280,15 +296,7 @@ store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
     Fail("{}: not a valid tf.train.Example", origin);
   }
   const FeatureMap& m = example.features().feature();
-  size_t steps = 0;
-  if (auto it = m.find("steps/is_first"); it != m.end()) {
-    steps = static_cast<size_t>(it->second.int64_list().value_size());
-  } else {
-    const FeatureLeaf& leaf = Leaf(leaves, c.action_keys[0], c);
-    steps = NumericValues(Get(m, leaf.key, origin), leaf, 1, origin).size() /
-            static_cast<size_t>(leaf.elements());
-  }
-  if (steps == 0) Fail("{}: episode has no steps", origin);
+  const size_t steps = StepCount(m, leaves, c, origin);
 
   store::EpisodeData e;
   e.source_record = record;
@@ -360,9 +368,35 @@ store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
   return e;
 }
 
-}  // namespace
+// A TFDS dataset opened for decoding: where it is, its shards, feature leaves and mapping.
+struct OpenedRlds {
+  fs::path dir;
+  std::string name, version;
+  std::vector<Shard> shards;
+  std::vector<FeatureLeaf> leaves;
+  DatasetConfig config;
+};
 
-IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
+DatasetConfig FindConfig(const RldsOptions& opt, const OpenedRlds& d) {
+  if (!opt.config.empty()) return LoadDatasetConfig(opt.config);
+  const fs::path config_dir = (opt.config_dir.empty() ? DefaultConfigDir() : opt.config_dir) / "datasets";
+  if (auto found = FindDatasetConfig(config_dir, d.name)) return *found;
+  if (!opt.infer_config) {
+    Fail("{}: no dataset config for \"{}\" in {}; write one (see configs/datasets/README.md) "
+         "and pass --config, or drop --require-config to infer one from features.json",
+         d.dir.string(), d.name, config_dir.string());
+  }
+  DatasetConfig c = InferDatasetConfig(d.leaves, d.name);
+  c.file = d.dir / "features.json";
+  spdlog::warn("{}: no config for \"{}\" in {}; inferred from features.json: action {}, "
+               "state {}, {} camera(s), instruction {}; the gripper is kept as encoded",
+               d.dir.string(), d.name, config_dir.string(), fmt::join(c.action_keys, "+"),
+               c.state_keys.empty() ? "none" : fmt::format("{}", fmt::join(c.state_keys, "+")),
+               c.cameras.size(), c.instruction_key.empty() ? "none" : c.instruction_key);
+  return c;
+}
+
+OpenedRlds OpenRlds(const RldsOptions& opt) {
   // A corrupt record makes protobuf log to stderr on its own; our error already names the
   // file and record, so its lines are only noise.
   static const bool quiet = [] {
@@ -371,43 +405,28 @@ IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
     return true;
   }();
   (void)quiet;
-  std::string name, version;
-  std::vector<Shard> shards = ListShards(opt.dir, opt.split, &name, &version);
-  std::vector<FeatureLeaf> leaves = ParseFeaturesJson(opt.dir / "features.json");
-  DatasetConfig c;
-  if (!opt.config.empty()) {
-    c = LoadDatasetConfig(opt.config);
-  } else {
-    auto found = FindDatasetConfig(opt.config_dir / "datasets", name);
-    if (found) {
-      c = *found;
-    } else if (opt.infer_config) {
-      c = InferDatasetConfig(leaves, name);
-      c.file = opt.dir / "features.json";
-      spdlog::warn("{}: no config for \"{}\" in {}; inferred from features.json: action {}, "
-                   "state {}, {} camera(s), instruction {}; the gripper is kept as encoded",
-                   opt.dir.string(), name, (opt.config_dir / "datasets").string(),
-                   fmt::join(c.action_keys, "+"),
-                   c.state_keys.empty() ? "none" : fmt::format("{}", fmt::join(c.state_keys, "+")),
-                   c.cameras.size(), c.instruction_key.empty() ? "none" : c.instruction_key);
-    } else {
-      Fail("{}: no dataset config for \"{}\" in {}; write one (see configs/datasets/README.md) "
-           "and pass --config, or drop --require-config to infer one from features.json",
-           opt.dir.string(), name, (opt.config_dir / "datasets").string());
-    }
-  }
+  OpenedRlds d;
+  d.dir = ResolveTfdsDir(opt.dir);
+  d.shards = ListShards(d.dir, opt.split, &d.name, &d.version);
+  d.leaves = ParseFeaturesJson(d.dir / "features.json");
+  d.config = FindConfig(opt, d);
+  return d;
+}
 
+// The store's description of the dataset; checks the config's names against the features.
+store::DatasetSpec SpecOf(const OpenedRlds& d) {
+  const DatasetConfig& c = d.config;
   store::DatasetSpec spec;
-  spec.name = name;
+  spec.name = d.name;
   spec.source_format = "rlds";
-  spec.source_version = version;
-  spec.source_path = fs::weakly_canonical(opt.dir).string();
+  spec.source_version = d.version;
+  spec.source_path = fs::weakly_canonical(d.dir).string();
   spec.fps = c.fps;
   spec.action_names = c.action_names;
   spec.state_names = c.state_names;
   size_t action_width = 0, state_width = 0;
-  for (const auto& k : c.action_keys) action_width += Leaf(leaves, k, c).elements();
-  for (const auto& k : c.state_keys) state_width += Leaf(leaves, k, c).elements();
+  for (const auto& k : c.action_keys) action_width += Leaf(d.leaves, k, c).elements();
+  for (const auto& k : c.state_keys) state_width += Leaf(d.leaves, k, c).elements();
   if (action_width != c.action_names.size() || state_width != c.state_names.size()) {
     Fail("{}: the action keys give {} dims and the state keys {}, but {} action and {} state "
          "names are given",
@@ -415,7 +434,7 @@ IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
          c.state_names.size());
   }
   for (const auto& cam : c.cameras) {
-    const FeatureLeaf& leaf = Leaf(leaves, cam.key, c);
+    const FeatureLeaf& leaf = Leaf(d.leaves, cam.key, c);
     if (leaf.kind != FeatureLeaf::Kind::kImage || leaf.shape.size() != 3) {
       Fail("{}: camera key {} is not an HxWxC image feature", c.file.string(), cam.key);
     }
@@ -423,56 +442,86 @@ IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
                             static_cast<int>(leaf.shape[1]), static_cast<int>(leaf.shape[2]),
                             leaf.encoding});
   }
-  uint32_t dataset = writer->AddDataset(spec);
+  return spec;
+}
 
+// Every episode of one shard; a bad one is skipped and listed when the options say so.
+DecodedBatch DecodeShard(const OpenedRlds& d, const store::DatasetSpec& spec, const Shard& shard,
+                         const RldsOptions& opt) {
+  DecodedBatch out;
+  TfRecordReader reader(shard.path, opt.verify_crc);
+  const std::string file = fs::weakly_canonical(shard.path).string();
+  std::span<const uint8_t> bytes;
+  while (true) {
+    try {
+      if (!reader.Next(&bytes)) break;
+    } catch (const Error& err) {
+      if (!opt.skip_bad_episodes) throw;
+      if (reader.resumable()) {
+        out.skipped.push_back(err.what());
+        continue;
+      }
+      // The framing is lost: nothing after this point of the shard can be trusted.
+      out.skipped.push_back(fmt::format("{} (and the rest of the shard)", err.what()));
+      return out;
+    }
+    const uint64_t record = reader.record_index() - 1;
+    try {
+      out.episodes.push_back(DecodeEpisode(bytes, d.leaves, d.config, spec, shard.path, record));
+      out.episodes.back().source_file = file;
+    } catch (const Error& err) {
+      if (!opt.skip_bad_episodes) throw;
+      out.skipped.push_back(err.what());
+    }
+  }
+  if (reader.record_index() != shard.records) {
+    Fail("{}: holds {} records but dataset_info.json says {}", shard.path.string(),
+         reader.record_index(), shard.records);
+  }
+  return out;
+}
+
+}  // namespace
+
+IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
+  const OpenedRlds d = OpenRlds(opt);
+  const store::DatasetSpec spec = SpecOf(d);
+  const uint32_t dataset = writer->AddDataset(spec);
   IngestSummary summary;
-  summary.dataset = name;
-  summary.config = c.file;
+  summary.dataset = d.name;
+  summary.config = d.config.file;
   uint64_t total_records = 0;
-  for (const auto& s : shards) total_records += s.records;
-  Progress progress("ingest " + name, total_records);
+  for (const auto& s : d.shards) total_records += s.records;
+  Progress progress("ingest " + d.name, total_records);
   // Shards decode in parallel; episodes are added in shard order, so the store is the same
   // whatever the thread count.
-  std::function<DecodedBatch(size_t)> decode = [&](size_t i) {
-    const Shard& shard = shards[i];
-    DecodedBatch out;
-    TfRecordReader reader(shard.path, opt.verify_crc);
-    const std::string file = fs::weakly_canonical(shard.path).string();
-    std::span<const uint8_t> bytes;
-    while (true) {
-      try {
-        if (!reader.Next(&bytes)) break;
-      } catch (const Error& err) {
-        if (!opt.skip_bad_episodes) throw;
-        if (reader.resumable()) {
-          out.skipped.push_back(err.what());
-          continue;
-        }
-        // The framing is lost: nothing after this point of the shard can be trusted.
-        out.skipped.push_back(fmt::format("{} (and the rest of the shard)", err.what()));
-        return out;
-      }
-      const uint64_t record = reader.record_index() - 1;
-      try {
-        out.episodes.push_back(DecodeEpisode(bytes, leaves, c, spec, shard.path, record));
-        out.episodes.back().source_file = file;
-      } catch (const Error& err) {
-        if (!opt.skip_bad_episodes) throw;
-        out.skipped.push_back(err.what());
-      }
-    }
-    if (reader.record_index() != shard.records) {
-      Fail("{}: holds {} records but dataset_info.json says {}", shard.path.string(),
-           reader.record_index(), shard.records);
-    }
-    return out;
+  std::function<DecodedBatch(size_t)> decode = [&](size_t i) { return DecodeShard(d, spec, d.shards[i], opt); };
+  std::function<void(size_t, DecodedBatch&&)> add = [&](size_t i, DecodedBatch&& batch) {
+    AddBatch(std::move(batch), dataset, writer, &summary, &progress);
+    summary.files.push_back(d.shards[i].path);
   };
-  std::function<void(size_t, DecodedBatch&&)> add = [&](size_t i, DecodedBatch&& d) {
-    AddBatch(std::move(d), dataset, writer, &summary, &progress);
-    summary.files.push_back(shards[i].path);
-  };
-  OrderedParallel(shards.size(), opt.threads, decode, add);
+  OrderedParallel(d.shards.size(), opt.threads, decode, add);
   return summary;
+}
+
+std::vector<RldsEpisodeLabels> ReadRldsLabels(const RldsOptions& opt) {
+  const OpenedRlds d = OpenRlds(opt);
+  std::vector<RldsEpisodeLabels> out;
+  for (const Shard& shard : d.shards) {
+    TfRecordReader reader(shard.path, opt.verify_crc);
+    std::span<const uint8_t> bytes;
+    while (reader.Next(&bytes)) {
+      const std::string origin = fmt::format("{} record {}", shard.path.string(), reader.record_index() - 1);
+      tf::Example example;
+      if (!example.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
+        Fail("{}: not a valid tf.train.Example", origin);
+      }
+      const FeatureMap& m = example.features().feature();
+      const size_t steps = StepCount(m, d.leaves, d.config, origin);
+      out.push_back({EpisodeMetadata(m, d.leaves, origin), Instructions(m, d.leaves, d.config, steps, origin)[0], origin});
+    }
+  }
+  return out;
 }
 
 }  // namespace vlaf::ingest

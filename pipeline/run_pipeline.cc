@@ -104,14 +104,6 @@ class Runner {
 };
 
 json Ingest(const PipelineConfig& c, const fs::path& run) {
-  json sources = json::array();
-  for (const Source& s : c.sources) {
-    if (s.kind != "synth") continue;
-    sim::TabletopOptions opt = s.path.empty() ? sim::TabletopOptions{} : sim::LoadTabletopOptions(s.path);
-    opt.episodes = s.episodes;
-    opt.seed = s.seed;
-    sim::GenerateTabletop(run / "tabletop", opt);
-  }
   ingest::IngestJob job;
   job.out = run / "store";
   for (const Source& s : c.sources) {
@@ -122,11 +114,17 @@ json Ingest(const PipelineConfig& c, const fs::path& run) {
       src.lerobot.name = s.name;
       src.lerobot.cameras = s.cameras;
       src.lerobot.instruction = s.instruction;
+    } else if (s.kind == "synth") {
+      sim::TabletopOptions opt = s.path.empty() ? sim::TabletopOptions{} : sim::LoadTabletopOptions(s.path);
+      opt.episodes = s.episodes;
+      opt.seed = s.seed;
+      src.rlds.dir = sim::GenerateTabletop(run / "tabletop", opt).dataset_dir;
     } else {
-      src.rlds.dir = s.kind == "synth" ? run / "tabletop/tabletop/1.0.0" : s.path;
+      src.rlds.dir = s.path;
     }
     job.sources.push_back(std::move(src));
   }
+  json sources = json::array();
   for (const ingest::IngestSummary& sum : ingest::IngestSources(job)) {
     sources.push_back({{"dataset", sum.dataset}, {"episodes", sum.episodes}, {"frames", sum.frames}});
   }
@@ -159,8 +157,197 @@ json RunSummary::ToJson() const {
           {"base", base.ToJson()}};
 }
 
+namespace {
+
+// One invocation of a pipeline: each stage is a method, run in the order RunPipeline calls them;
+// later stages read what earlier ones decided (the splits unlearning uses, the reference).
+class PipelineRun {
+ public:
+  PipelineRun(PipelineConfig c, fs::path run, std::vector<std::string> force)
+      : c_(std::move(c)), run_(std::move(run)), r_(run_, std::move(force)), store_dir_(run_ / "store"),
+        splits_used_(run_ / "splits"), model_config_(policy::LoadPolicyConfig(c_.model_config)),
+        audit_(AuditOf(c_)) {}
+
+  void IngestStage() {
+    Fingerprint fp;
+    for (const Source& s : c_.sources) {
+      fp.Add(s.kind).Add(json{{"episodes", s.episodes}, {"seed", s.seed}, {"name", s.name},
+                              {"cameras", s.cameras}, {"instruction", s.instruction}});
+      if (!s.path.empty()) fp.AddPath(s.path);
+    }
+    std::vector<std::string> outputs = {"store"};
+    if (std::any_of(c_.sources.begin(), c_.sources.end(), [](const Source& s) { return s.kind == "synth"; })) {
+      outputs.push_back("tabletop");
+    }
+    r_.DependOn(r_.Stage("ingest", fp, outputs, [&] { return Ingest(c_, run_); }));
+  }
+
+  void IndexStage() {
+    const index::EmbedOptions embed;
+    const std::string out = index::IndexDirFor(store_dir_).filename().string();
+    r_.DependOn(r_.Stage("index", Fingerprint().Add(json(embed.visual_dim)).Add(json(embed.instruction_dim)), {out}, [&] {
+      auto store = store::Store::Open(store_dir_);
+      index::EmbedStore(*store, index::IndexDirFor(store_dir_), embed);
+      return json{{"indexes", index::BuildIndexes(index::IndexDirFor(store_dir_), "").size()}};
+    }));
+  }
+
+  void SplitsStage() {
+    r_.DependOn(r_.Stage("splits", Fingerprint().AddPath(c_.request), {"splits", "splits_report.html"}, [&] {
+      auto store = store::Store::Open(store_dir_);
+      const splits::Request request = splits::LoadRequest(c_.request);
+      splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), run_ / "splits");
+      const splits::SplitsDir made = splits::SplitsDir::Open(run_ / "splits");
+      splits::WriteReport(made, *store, run_ / "splits_report.html", {});
+      return splits::SplitStats(made, *store);
+    }));
+  }
+
+  void TrainStage() {
+    const json settings = {{"config", policy::ToJson(model_config_)}, {"epochs", c_.epochs}, {"max_steps", c_.max_steps},
+                           {"datasets", c_.train_datasets}, {"threads", c_.threads}};
+    // A stage counts as finished only while all its outputs exist: model_epochs/ only with snapshots.
+    const std::vector<std::string> outputs =
+        c_.snapshots ? std::vector<std::string>{"model", "model_epochs"} : std::vector<std::string>{"model"};
+    r_.DependOn(r_.Stage("train", Fingerprint().Add(settings).Add(c_.model_shipped.string()), outputs, [&] {
+      if (UseShipped(c_.model_shipped, run_ / "splits", run_ / "model")) return json{{"shipped", c_.model_shipped.string()}};
+      policy::TrainOptions t;
+      t.splits = run_ / "splits";
+      t.out = run_ / "model";
+      t.config = c_.model_config;
+      t.epochs = c_.epochs;
+      t.max_steps = c_.max_steps;
+      t.datasets = c_.train_datasets;
+      t.threads = c_.threads;
+      if (c_.snapshots) t.snapshots = run_ / "model_epochs";
+      return policy::TrainPolicy(t);
+    }));
+  }
+
+  // A triage for inspection feeds only the report: when it runs, the stages between it and the
+  // report need not.
+  void TriageStage() {
+    if (c_.triage_method.empty()) return;
+    const bool ran_before = r_.upstream_ran();
+    const Fingerprint fp = Fingerprint().Add(c_.triage_method).AddPath(c_.request)
+                               .Add(json{c_.triage_max_growth, c_.triage_min_auc, c_.triage_accept_expansion});
+    const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {
+      triage::TriageOptions t;
+      t.model = run_ / "model";
+      t.splits = run_ / "splits";
+      t.request = c_.request;
+      t.out = run_ / "triage";
+      t.method = c_.triage_method;
+      t.max_growth = c_.triage_max_growth;
+      t.min_auc = c_.triage_min_auc;
+      t.accept_expansion = c_.triage_accept_expansion;
+      json s = triage::RunTriage(t);
+      s.erase("episodes");
+      auto store = store::Store::Open(store_dir_);
+      splits::WriteReport(splits::SplitsDir::Open(t.out / "splits"), *store, t.out / "splits_report.html", {});
+      return s;
+    });
+    if (c_.unlearn_refined) {
+      r_.DependOn(triage_fp);
+      splits_used_ = run_ / "triage/splits";
+    } else {
+      inspection_ran_ = r_.upstream_ran() && !ran_before;
+      r_.set_upstream_ran(ran_before);
+    }
+  }
+
+  void RetrainStage() {
+    if (!c_.retrain) return;
+    // The reference keeps its epoch by the pipeline's model config's rule, which may be newer
+    // than a shipped base's.
+    const int select = model_config_.select_episodes;
+    const Fingerprint fp = Fingerprint().Add(splits_used_.string()).Add(c_.retrain_shipped.string()).Add(std::to_string(select));
+    r_.DependOn(r_.Stage("retrain", fp, {"retrain"}, [&] {
+      if (splits_used_ == run_ / "splits" && UseShipped(c_.retrain_shipped, splits_used_, run_ / "retrain")) {
+        return json{{"shipped", c_.retrain_shipped.string()}};
+      }
+      return unlearn::TrainRetrain(run_ / "model", splits_used_, run_ / "retrain", c_.threads, 0, select);
+    }));
+    retrain_dir_ = run_ / "retrain";
+  }
+
+  void BaseEvalStage() {
+    r_.DependOn(r_.Stage("base_eval", Fingerprint().Add(AuditJson(audit_)).Add(splits_used_.string()), {"base_eval"}, [&] {
+      const splits::SplitsDir sdir = splits::SplitsDir::Open(splits_used_);
+      auto store = sdir.OpenStore();
+      AtomicDir out(run_ / "base_eval");
+      const json ev = unlearn::EvaluateCheckpointForAudit(run_ / "model", sdir, *store, audit_,
+                                                          audit_.traces > 0 ? out.path() / "traces" : fs::path());
+      WriteFileAtomic(out.path() / "eval.json", ev.dump(2) + "\n");
+      if (!retrain_dir_.empty()) {
+        WriteFileAtomic(out.path() / "retrain_eval.json",
+                        unlearn::EvaluateCheckpointForAudit(retrain_dir_, sdir, *store, audit_).dump(2) + "\n");
+      }
+      out.Commit();
+      return unlearn::AuditMetrics(ev, ev);
+    }));
+    base_eval_ = ReadJsonFile(run_ / "base_eval/eval.json");
+    if (!retrain_dir_.empty()) retrain_eval_ = ReadJsonFile(run_ / "base_eval/retrain_eval.json");
+  }
+
+  // The methods are independent of each other: each depends on the stages before them only.
+  void UnlearnStages() {
+    const bool ran_before = r_.upstream_ran();
+    bool any_ran = ran_before;
+    std::vector<std::string> fps;
+    for (const PipelineConfig::Method& method : c_.methods) {
+      const json resolved = unlearn::ToJson(unlearn::LoadUnlearnConfig(method.config));
+      const std::string name = "unlearn/" + method.name;
+      r_.set_upstream_ran(ran_before);
+      fps.push_back(r_.Stage(name, Fingerprint().Add(resolved).Add(retrain_dir_.string()), {name}, [&] {
+        unlearn::UnlearnOptions u;
+        u.model = run_ / "model";
+        u.splits = splits_used_;
+        u.config = method.config;
+        u.out = run_ / name;
+        u.retrain = retrain_dir_;
+        u.audit_options = audit_;
+        u.base_eval = &base_eval_;
+        if (!retrain_dir_.empty()) u.retrain_eval = &retrain_eval_;
+        u.threads = c_.threads;
+        const json s = unlearn::RunUnlearn(u);
+        return json{{"metrics", s["metrics"]}, {"steps", s["steps"]}, {"seconds", s["seconds"]}};
+      }));
+      any_ran = any_ran || r_.upstream_ran();
+      methods_[method.name] = unlearn::UnlearnRunDir::Open(run_ / name).metrics();
+    }
+    r_.set_upstream_ran(any_ran || inspection_ran_);
+    for (const std::string& fp : fps) r_.DependOn(fp);
+  }
+
+  RunSummary ReportStage() {
+    r_.Stage("report", Fingerprint(), {"report.html"}, [&] {
+      WriteRunReport(run_, c_);
+      return json::object();
+    });
+    return {run_, run_ / "report.html", r_.stages(),
+            unlearn::AuditRow::FromJson(unlearn::AuditMetrics(base_eval_, base_eval_), "the base's metrics").WithoutDrops(),
+            methods_};
+  }
+
+ private:
+  const PipelineConfig c_;
+  const fs::path run_;
+  Runner r_;
+  const fs::path store_dir_;
+  fs::path splits_used_;   // the request's splits, or triage's refined ones
+  fs::path retrain_dir_;   // empty without the retrain stage
+  const policy::PolicyConfig model_config_;
+  const unlearn::AuditOptions audit_;
+  bool inspection_ran_ = false;
+  json base_eval_, retrain_eval_;
+  std::map<std::string, unlearn::AuditRow> methods_;
+};
+
+}  // namespace
+
 RunSummary RunPipeline(const RunOptions& o) {
-  const PipelineConfig c = LoadPipelineConfig(o.pipeline);
+  PipelineConfig c = LoadPipelineConfig(o.pipeline);
   const fs::path run = o.out.empty() ? fs::path("out") / c.name : o.out;
   fs::create_directories(run);
   WriteFileAtomic(run / "pipeline.yaml", [&] {
@@ -168,164 +355,17 @@ RunSummary RunPipeline(const RunOptions& o) {
     return std::string(std::istreambuf_iterator<char>(in), {});
   }());
   spdlog::info("run {} ({}) in {}", c.name, o.pipeline.string(), run.string());
-  Runner r(run, o.force);
   policy::SetTorchThreads(c.threads);
-
-  Fingerprint ingest_fp;
-  for (const Source& s : c.sources) {
-    ingest_fp.Add(s.kind).Add(json{{"episodes", s.episodes}, {"seed", s.seed}, {"name", s.name},
-                                   {"cameras", s.cameras}, {"instruction", s.instruction}});
-    if (!s.path.empty()) ingest_fp.AddPath(s.path);
-  }
-  const bool synth = std::any_of(c.sources.begin(), c.sources.end(), [](const Source& s) { return s.kind == "synth"; });
-  std::vector<std::string> ingest_out = {"store"};
-  if (synth) ingest_out.push_back("tabletop");
-  r.DependOn(r.Stage("ingest", ingest_fp, ingest_out, [&] { return Ingest(c, run); }));
-
-  const fs::path store_dir = run / "store";
-  const std::string index_out = index::IndexDirFor(store_dir).filename().string();
-  r.DependOn(r.Stage("index", Fingerprint().Add(json(index::EmbedOptions{}.visual_dim)).Add(json(index::EmbedOptions{}.instruction_dim)),
-                     {index_out}, [&] {
-                       auto store = store::Store::Open(store_dir);
-                       index::EmbedStore(*store, index::IndexDirFor(store_dir), {});
-                       const auto built = index::BuildIndexes(index::IndexDirFor(store_dir), "");
-                       return json{{"indexes", built.size()}};
-                     }));
-
-  r.DependOn(r.Stage("splits", Fingerprint().AddPath(c.request), {"splits", "splits_report.html"}, [&] {
-    auto store = store::Store::Open(store_dir);
-    const splits::Request request = splits::LoadRequest(c.request);
-    splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), run / "splits");
-    const splits::SplitsDir made = splits::SplitsDir::Open(run / "splits");
-    splits::WriteReport(made, *store, run / "splits_report.html", {});
-    return splits::SplitStats(made, *store);
-  }));
-
-  const policy::PolicyConfig model_config = policy::LoadPolicyConfig(c.model_config);
-  const json model_cfg = policy::ToJson(model_config);
-  const json train_settings = {{"config", model_cfg}, {"epochs", c.epochs}, {"max_steps", c.max_steps},
-                               {"datasets", c.train_datasets}, {"threads", c.threads}};
-  // A stage counts as finished only while all its outputs exist: model_epochs/ only with snapshots.
-  const std::vector<std::string> train_out =
-      c.snapshots ? std::vector<std::string>{"model", "model_epochs"} : std::vector<std::string>{"model"};
-  const std::string train_fp = r.Stage("train", Fingerprint().Add(train_settings).Add(c.model_shipped.string()),
-                                         train_out, [&] {
-    if (UseShipped(c.model_shipped, run / "splits", run / "model")) return json{{"shipped", c.model_shipped.string()}};
-    policy::TrainOptions t;
-    t.splits = run / "splits";
-    t.out = run / "model";
-    t.config = c.model_config;
-    t.epochs = c.epochs;
-    t.max_steps = c.max_steps;
-    t.datasets = c.train_datasets;
-    t.threads = c.threads;
-    if (c.snapshots) t.snapshots = run / "model_epochs";
-    return policy::TrainPolicy(t);
-  });
-  r.DependOn(train_fp);
-
-  fs::path splits_used = run / "splits";
-  // A triage for inspection feeds only the report: when it runs, the stages between it and the
-  // report need not.
-  bool inspection_ran = false;
-  if (!c.triage_method.empty()) {
-    const bool ran_before_triage = r.upstream_ran();
-    const std::string triage_fp =
-        r.Stage("triage", Fingerprint().Add(c.triage_method).AddPath(c.request)
-                              .Add(json{c.triage_max_growth, c.triage_min_auc, c.triage_accept_expansion}), {"triage"}, [&] {
-          triage::TriageOptions t;
-          t.model = run / "model";
-          t.splits = run / "splits";
-          t.request = c.request;
-          t.out = run / "triage";
-          t.method = c.triage_method;
-          t.max_growth = c.triage_max_growth;
-          t.min_auc = c.triage_min_auc;
-          t.accept_expansion = c.triage_accept_expansion;
-          json s = triage::RunTriage(t);
-          s.erase("episodes");
-          auto store = store::Store::Open(store_dir);
-          splits::WriteReport(splits::SplitsDir::Open(t.out / "splits"), *store, t.out / "splits_report.html", {});
-          return s;
-        });
-    if (c.unlearn_refined) {
-      r.DependOn(triage_fp);
-      splits_used = run / "triage/splits";
-    } else {
-      inspection_ran = r.upstream_ran() && !ran_before_triage;
-      r.set_upstream_ran(ran_before_triage);
-    }
-  }
-
-  fs::path retrain_dir;
-  if (c.retrain) {
-    // The reference keeps its epoch by the pipeline's model config's rule, which may be newer than
-    // a shipped base's.
-    const int select = model_config.select_episodes;
-    r.DependOn(r.Stage("retrain", Fingerprint().Add(splits_used.string()).Add(c.retrain_shipped.string()).Add(std::to_string(select)), {"retrain"}, [&] {
-      if (splits_used == run / "splits" && UseShipped(c.retrain_shipped, splits_used, run / "retrain")) {
-        return json{{"shipped", c.retrain_shipped.string()}};
-      }
-      return unlearn::TrainRetrain(run / "model", splits_used, run / "retrain", c.threads, 0, select);
-    }));
-    retrain_dir = run / "retrain";
-  }
-
-  const unlearn::AuditOptions audit = AuditOf(c);
-  r.DependOn(r.Stage("base_eval", Fingerprint().Add(AuditJson(audit)).Add(splits_used.string()), {"base_eval"}, [&] {
-    const splits::SplitsDir sdir = splits::SplitsDir::Open(splits_used);
-    auto store = sdir.OpenStore();
-    AtomicDir out(run / "base_eval");
-    const json ev = unlearn::EvaluateCheckpointForAudit(run / "model", sdir, *store, audit,
-                                                        audit.traces > 0 ? out.path() / "traces" : fs::path());
-    WriteFileAtomic(out.path() / "eval.json", ev.dump(2) + "\n");
-    if (!retrain_dir.empty()) {
-      WriteFileAtomic(out.path() / "retrain_eval.json",
-                      unlearn::EvaluateCheckpointForAudit(retrain_dir, sdir, *store, audit).dump(2) + "\n");
-    }
-    out.Commit();
-    return unlearn::AuditMetrics(ev, ev);
-  }));
-  const json base_eval = ReadJsonFile(run / "base_eval/eval.json");
-  const json retrain_eval = retrain_dir.empty() ? json() : ReadJsonFile(run / "base_eval/retrain_eval.json");
-
-  // The methods are independent of each other: each depends on the stages before them only.
-  std::map<std::string, unlearn::AuditRow> methods;
-  const bool ran_before = r.upstream_ran();
-  bool any_ran = ran_before;
-  std::vector<std::string> method_fps;
-  for (const PipelineConfig::Method& method : c.methods) {
-    const std::string& m = method.name;
-    const fs::path& config = method.config;
-    const json resolved = unlearn::ToJson(unlearn::LoadUnlearnConfig(config));
-    const std::string name = "unlearn/" + m;
-    r.set_upstream_ran(ran_before);
-    method_fps.push_back(r.Stage(name, Fingerprint().Add(resolved).Add(retrain_dir.string()), {name}, [&] {
-      unlearn::UnlearnOptions u;
-      u.model = run / "model";
-      u.splits = splits_used;
-      u.config = config;
-      u.out = run / name;
-      u.retrain = retrain_dir;
-      u.audit_options = audit;
-      u.base_eval = &base_eval;
-      if (!retrain_dir.empty()) u.retrain_eval = &retrain_eval;
-      u.threads = c.threads;
-      const json s = unlearn::RunUnlearn(u);
-      return json{{"metrics", s["metrics"]}, {"steps", s["steps"]}, {"seconds", s["seconds"]}};
-    }));
-    any_ran = any_ran || r.upstream_ran();
-    methods[m] = unlearn::UnlearnRunDir::Open(run / name).metrics();
-  }
-  r.set_upstream_ran(any_ran || inspection_ran);
-  for (const std::string& fp : method_fps) r.DependOn(fp);
-  r.Stage("report", Fingerprint(), {"report.html"}, [&] {
-    WriteRunReport(run, c);
-    return json::object();
-  });
-  return {run, run / "report.html", r.stages(),
-          unlearn::AuditRow::FromJson(unlearn::AuditMetrics(base_eval, base_eval), "the base's metrics").WithoutDrops(),
-          methods};
+  PipelineRun p(std::move(c), run, o.force);
+  p.IngestStage();
+  p.IndexStage();
+  p.SplitsStage();
+  p.TrainStage();
+  p.TriageStage();
+  p.RetrainStage();
+  p.BaseEvalStage();
+  p.UnlearnStages();
+  return p.ReportStage();
 }
 
 }  // namespace vlaf::pipeline

@@ -106,6 +106,15 @@ Checkpoint LoadCheckpoint(const fs::path& dir) {
   return c;
 }
 
+Checkpoint CloneCheckpoint(const Checkpoint& c) {
+  Checkpoint out{c.config, InstructionTokenizer::FromSerialized(c.instruction.serialized(), "a checkpoint's tokenizer"),
+                 c.actions, c.states, c.horizon, c.info, nullptr};
+  out.model = VlaModel(c.config, c.model->vocab_size, c.model->pad_id);
+  LoadModuleTensors(*out.model, ModuleTensors(*c.model), "the checkpoint cloned");
+  out.model->eval();
+  return out;
+}
+
 std::string TrainingDataHash(const store::Store& store, const splits::SplitsDir& splits,
                              const std::vector<std::string>& datasets, bool exclude_forget) {
   std::set<uint32_t> chosen;

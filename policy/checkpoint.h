@@ -37,6 +37,9 @@ struct Checkpoint {
 Checkpoint LoadCheckpoint(const std::filesystem::path& dir);
 // Writes `c` as the directory `dir`, replacing it atomically.
 void SaveCheckpoint(const Checkpoint& c, const std::filesystem::path& dir);
+// An independent copy of `c` made in memory: the same tokenizers, statistics and info, the
+// model's weights and buffers copied (training one leaves the other as it was), in eval mode.
+Checkpoint CloneCheckpoint(const Checkpoint& c);
 
 // A tensor as a float32 safetensors entry, and back (a copy; throws Error naming `origin` and
 // `name` when the entry is not F32).

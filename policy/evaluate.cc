@@ -153,8 +153,9 @@ std::vector<sim::EvalEpisode> TabletopEpisodes(const store::Store& store, const 
     const json meta = json::parse(store.episode_metadata(e), nullptr, false);
     if (!meta.is_object() || !meta.contains("scene")) continue;
     *dataset = store.manifest().datasets[ep.dataset].spec.name;
-    episodes.push_back(sim::EvalEpisodeFromMetadata(meta, std::string(store.str(ep.instruction)),
-                                                    fmt::format("{}: episode {}", store.dir().string(), e)));
+    const std::string origin = fmt::format("{}: episode {}", store.dir().string(), e);
+    episodes.push_back(sim::EvalEpisodeFromMeta(sim::TabletopMeta::FromJson(meta, origin),
+                                                std::string(store.str(ep.instruction))));
   }
   return episodes;
 }

@@ -70,6 +70,151 @@ std::vector<sim::EvalEpisode> SelectionEpisodes(const store::Store& store, const
   return EvenlySpaced(std::move(clean), n);
 }
 
+// The datasets trained on: named ones, or every dataset that has the config's camera.
+std::set<uint32_t> TrainedDatasets(const store::Store& store, const PolicyConfig& cfg, const TrainOptions& opt) {
+  std::set<uint32_t> datasets;
+  const auto& ds = store.manifest().datasets;
+  for (uint32_t d = 0; d < ds.size(); ++d) {
+    const bool has_camera = std::any_of(ds[d].spec.cameras.begin(), ds[d].spec.cameras.end(),
+                                        [&](const auto& c) { return c.name == cfg.camera; });
+    const bool named = std::find(opt.datasets.begin(), opt.datasets.end(), ds[d].spec.name) != opt.datasets.end();
+    if (opt.datasets.empty() ? has_camera : named) {
+      if (!has_camera) Fail("dataset {} has no camera {} (the config's)", ds[d].spec.name, cfg.camera);
+      datasets.insert(d);
+    }
+  }
+  for (const auto& name : opt.datasets) {
+    if (std::none_of(ds.begin(), ds.end(), [&](const auto& i) { return i.spec.name == name; })) {
+      Fail("{}: no dataset named {}", store.dir().string(), name);
+    }
+  }
+  if (datasets.empty()) Fail("{}: no dataset has the camera {}", store.dir().string(), cfg.camera);
+  return datasets;
+}
+
+// A fresh checkpoint: the instruction tokenizer (trained on the train split's instructions, or
+// given), per-dataset action tokenizers and state normalizers from the store's statistics, the
+// horizon from the longest training episode, and an untrained model.
+Checkpoint NewCheckpoint(const PolicyConfig& cfg, const store::Store& store, const std::vector<uint64_t>& train_episodes,
+                         const std::set<uint32_t>& datasets, const TrainOptions& opt) {
+  std::vector<std::string> texts;
+  uint32_t longest = 0;
+  for (uint64_t e : train_episodes) {
+    const store::EpisodeRecord& ep = store.episode(e);
+    if (!datasets.count(ep.dataset)) continue;
+    longest = std::max(longest, ep.length);
+    std::set<uint32_t> seen;
+    for (uint32_t t = 0; t < ep.length; ++t) {
+      const uint32_t id = store.frame(ep.first_frame + t).instruction();
+      if (seen.insert(id).second) texts.emplace_back(store.str(id));
+    }
+  }
+  Checkpoint ck{cfg,
+                opt.tokenizer.empty() ? InstructionTokenizer::Train(texts, cfg.instruction_vocab)
+                                      : InstructionTokenizer::Load(opt.tokenizer),
+                {}, {}, static_cast<int>(std::ceil(1.25 * longest)), json::object(), nullptr};
+  const int vocab = ck.instruction.vocab_size() + cfg.action_bins;
+  const auto& ds = store.manifest().datasets;
+  for (uint32_t d : datasets) {
+    const auto& st = ds[d].action_stats;
+    std::vector<double> q01(st.q01.begin(), st.q01.begin() + cfg.action_dim);
+    std::vector<double> q99(st.q99.begin(), st.q99.begin() + cfg.action_dim);
+    ck.actions.emplace(ds[d].spec.name, ActionTokenizer(q01, q99, cfg.action_bins, vocab));
+    if (cfg.proprio_dim > 0) {
+      const auto& ss = ds[d].state_stats;
+      if (static_cast<int>(ss.q01.size()) < cfg.proprio_dim) {
+        Fail("{}: dataset {} has {} state dims, the config {} reads {}", store.dir().string(), ds[d].spec.name,
+             ss.q01.size(), opt.config.string(), cfg.proprio_dim);
+      }
+      ck.states.emplace(ds[d].spec.name, StateNormalizer({ss.q01.begin(), ss.q01.begin() + cfg.proprio_dim},
+                                                         {ss.q99.begin(), ss.q99.begin() + cfg.proprio_dim}));
+    }
+  }
+  ck.model = VlaModel(cfg, vocab, ck.instruction.pad_id());
+  return ck;
+}
+
+// The vision input's per-channel normalisation, from up to 2048 evenly spaced training frames.
+void SetInputStatistics(Checkpoint& ck, const store::Store& store, const std::vector<FrameExample>& train,
+                        const Encoders& enc) {
+  const size_t n = std::min<size_t>(2048, train.size());
+  std::vector<size_t> pick(n);
+  for (size_t i = 0; i < n; ++i) pick[i] = i * train.size() / n;
+  Batch sample = MakeBatch(store, train, pick.data(), n, enc);
+  const torch::Tensor x = AsTensors(sample, enc, ck.config.action_dim).images;
+  torch::NoGradGuard no_grad;
+  const torch::Tensor mean = x.mean(0, true);
+  const torch::Tensor sd = (x - mean).pow(2).mean({0, 2, 3}, true).sqrt().clamp_min(1e-3);
+  ck.model->vision->input_mean.copy_(mean);
+  ck.model->vision->input_scale.copy_(1.0 / sd);
+}
+
+// Row b: the Gaussian over action ids centred on bin b; undefined (one-hot targets) when the
+// config's label_sigma_bins is 0.
+torch::Tensor SoftTargets(const PolicyConfig& cfg, int vocab) {
+  if (cfg.label_sigma_bins <= 0) return {};
+  const auto bins = torch::arange(cfg.action_bins, torch::kFloat32);
+  const auto d = bins.unsqueeze(0) - bins.unsqueeze(1);
+  const auto w = torch::exp(-d * d / (2 * cfg.label_sigma_bins * cfg.label_sigma_bins));
+  torch::Tensor soft = torch::zeros({cfg.action_bins, vocab});
+  soft.narrow(1, vocab - cfg.action_bins, cfg.action_bins).copy_(w / w.sum(1, true));
+  return soft;
+}
+
+struct EpochLosses {
+  double loss = 0, locate = 0;  // means over the frames seen
+  size_t seen = 0;
+  double seconds = 0;
+};
+
+// One pass over `batches` batches of `train` in `order`, from global step `*step` of `total`;
+// batches are built by loader threads while the model trains on the previous one.
+EpochLosses TrainEpoch(Checkpoint& ck, torch::optim::AdamW& optimizer, const store::Store& store,
+                       const std::vector<FrameExample>& train, const std::vector<size_t>& order, const Encoders& enc,
+                       const torch::Tensor& soft_targets, int epoch, size_t batches, int64_t total, int loader_threads,
+                       int64_t* step) {
+  const PolicyConfig& cfg = ck.config;
+  ck.model->train();
+  EpochLosses out;
+  double loss_sum = 0, locate_sum = 0;
+  const auto start = std::chrono::steady_clock::now();
+  Progress progress(fmt::format("epoch {}/{}", epoch + 1, cfg.epochs), batches);
+  OrderedParallel<Batch>(
+      batches, loader_threads,
+      [&](size_t b) {
+        const size_t first = b * cfg.batch_size;
+        const size_t n = std::min<size_t>(cfg.batch_size, train.size() - first);
+        std::mt19937_64 aug(cfg.seed ^ (static_cast<uint64_t>(epoch) << 32) ^ b);
+        return MakeBatch(store, train, order.data() + first, n, enc, cfg.augment ? &aug : nullptr);
+      },
+      [&](size_t, Batch&& batch) {
+        const BatchTensors t = AsTensors(batch, enc, cfg.action_dim);
+        for (auto& group : optimizer.param_groups()) {
+          static_cast<torch::optim::AdamWOptions&>(group.options()).lr(LearningRate(cfg, *step, total));
+        }
+        optimizer.zero_grad();
+        ModelFeatures features;
+        const torch::Tensor logits = ck.model->forward(t.images, t.instruction, t.actions, t.state, &features);
+        torch::Tensor loss = ActionLoss(logits, t.actions, soft_targets);
+        if (cfg.locate_loss > 0) {
+          const torch::Tensor l = LocateLoss(ck.model->vision->Locate(features.vision, t.instruction), t.targets);
+          locate_sum += l.item<double>() * static_cast<double>(batch.n);
+          loss = loss + cfg.locate_loss * l;
+        }
+        loss.backward();
+        torch::nn::utils::clip_grad_norm_(ck.model->parameters(), cfg.clip);
+        optimizer.step();
+        loss_sum += loss.item<double>() * static_cast<double>(batch.n);
+        out.seen += batch.n;
+        ++*step;
+        progress.Advance();
+      });
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  out.loss = loss_sum / static_cast<double>(std::max<size_t>(1, out.seen));
+  out.locate = locate_sum / static_cast<double>(std::max<size_t>(1, out.seen));
+  return out;
+}
+
 }  // namespace
 
 json TrainPolicy(const TrainOptions& opt) {
@@ -85,84 +230,22 @@ json TrainPolicy(const TrainOptions& opt) {
     Fail("{}: the store's actions have {} dims, the config {} expects {}", store->dir().string(),
          store->action_dim(), opt.config.string(), cfg.action_dim);
   }
-
-  // The datasets trained on: named ones, or every dataset that has the camera.
-  std::set<uint32_t> datasets;
-  const auto& ds = store->manifest().datasets;
-  for (uint32_t d = 0; d < ds.size(); ++d) {
-    const bool has_camera = std::any_of(ds[d].spec.cameras.begin(), ds[d].spec.cameras.end(),
-                                        [&](const auto& c) { return c.name == cfg.camera; });
-    const bool named = std::find(opt.datasets.begin(), opt.datasets.end(), ds[d].spec.name) != opt.datasets.end();
-    if (opt.datasets.empty() ? has_camera : named) {
-      if (!has_camera) Fail("dataset {} has no camera {} (the config's)", ds[d].spec.name, cfg.camera);
-      datasets.insert(d);
-    }
-  }
-  for (const auto& name : opt.datasets) {
-    if (std::none_of(ds.begin(), ds.end(), [&](const auto& i) { return i.spec.name == name; })) {
-      Fail("{}: no dataset named {}", store->dir().string(), name);
-    }
-  }
-  if (datasets.empty()) Fail("{}: no dataset has the camera {}", store->dir().string(), cfg.camera);
-
-  const std::vector<FrameExample> train = EpisodeFrames(*store, SplitEpisodes(sdir, splits::kTrain, opt.exclude_forget), datasets);
+  const std::set<uint32_t> datasets = TrainedDatasets(*store, cfg, opt);
+  const std::vector<uint64_t> train_episodes = SplitEpisodes(sdir, splits::kTrain, opt.exclude_forget);
+  const std::vector<FrameExample> train = EpisodeFrames(*store, train_episodes, datasets);
   const std::vector<FrameExample> val = EpisodeFrames(*store, SplitEpisodes(sdir, splits::kVal, opt.exclude_forget), datasets);
   if (train.empty()) Fail("{}: the train split has no frames of the chosen datasets", opt.splits.string());
 
-  std::vector<std::string> texts;
-  uint32_t longest = 0;
-  for (uint64_t e : SplitEpisodes(sdir, splits::kTrain, opt.exclude_forget)) {
-    const store::EpisodeRecord& ep = store->episode(e);
-    if (!datasets.count(ep.dataset)) continue;
-    longest = std::max(longest, ep.length);
-    std::set<uint32_t> seen;
-    for (uint32_t t = 0; t < ep.length; ++t) {
-      const uint32_t id = store->frame(ep.first_frame + t).instruction();
-      if (seen.insert(id).second) texts.emplace_back(store->str(id));
-    }
-  }
-  Checkpoint ck{cfg,
-                opt.tokenizer.empty() ? InstructionTokenizer::Train(texts, cfg.instruction_vocab)
-                                      : InstructionTokenizer::Load(opt.tokenizer),
-                {}, {}, static_cast<int>(std::ceil(1.25 * longest)), json::object(), nullptr};
+  Checkpoint ck = NewCheckpoint(cfg, *store, train_episodes, datasets, opt);
   const int vocab = ck.instruction.vocab_size() + cfg.action_bins;
-  for (uint32_t d : datasets) {
-    const auto& st = ds[d].action_stats;
-    std::vector<double> q01(st.q01.begin(), st.q01.begin() + cfg.action_dim);
-    std::vector<double> q99(st.q99.begin(), st.q99.begin() + cfg.action_dim);
-    ck.actions.emplace(ds[d].spec.name, ActionTokenizer(q01, q99, cfg.action_bins, vocab));
-    if (cfg.proprio_dim > 0) {
-      const auto& ss = ds[d].state_stats;
-      if (static_cast<int>(ss.q01.size()) < cfg.proprio_dim) {
-        Fail("{}: dataset {} has {} state dims, the config {} reads {}", store->dir().string(), ds[d].spec.name,
-             ss.q01.size(), opt.config.string(), cfg.proprio_dim);
-      }
-      ck.states.emplace(ds[d].spec.name, StateNormalizer({ss.q01.begin(), ss.q01.begin() + cfg.proprio_dim},
-                                                         {ss.q99.begin(), ss.q99.begin() + cfg.proprio_dim}));
-    }
-  }
-  ck.model = VlaModel(cfg, vocab, ck.instruction.pad_id());
   Encoders enc = EncodersFor(ck, *store);
   std::map<uint64_t, GraspTarget> grasp_targets;
   if (cfg.locate_loss > 0) {
-    grasp_targets = GraspTargets(*store, SplitEpisodes(sdir, splits::kTrain, opt.exclude_forget));
+    grasp_targets = GraspTargets(*store, train_episodes);
     if (grasp_targets.empty()) Fail("{}: locate_loss needs tabletop episodes (scene metadata) in the train split", opt.splits.string());
     enc.grasp_targets = &grasp_targets;
   }
-
-  {
-    // Input statistics from up to 2048 evenly spaced training frames.
-    const size_t n = std::min<size_t>(2048, train.size());
-    std::vector<size_t> pick(n);
-    for (size_t i = 0; i < n; ++i) pick[i] = i * train.size() / n;
-    Batch sample = MakeBatch(*store, train, pick.data(), n, enc);
-    const torch::Tensor x = AsTensors(sample, enc, cfg.action_dim).images;
-    torch::NoGradGuard no_grad;
-    const torch::Tensor mean = x.mean(0, true);
-    const torch::Tensor sd = (x - mean).pow(2).mean({0, 2, 3}, true).sqrt().clamp_min(1e-3);
-    ck.model->vision->input_mean.copy_(mean);
-    ck.model->vision->input_scale.copy_(1.0 / sd);
-  }
+  SetInputStatistics(ck, *store, train, enc);
   torch::optim::AdamW optimizer(ck.model->parameters(),
                                 torch::optim::AdamWOptions(cfg.lr).weight_decay(cfg.weight_decay));
   const size_t batches = (train.size() + cfg.batch_size - 1) / cfg.batch_size;
@@ -174,19 +257,13 @@ json TrainPolicy(const TrainOptions& opt) {
                  for (const auto& p : ck.model->parameters()) n += p.numel();
                  return n;
                }(), vocab, total);
-
-  // Row b of soft_targets: the Gaussian over action ids centred on bin b (empty: one-hot).
-  torch::Tensor soft_targets;
-  if (cfg.label_sigma_bins > 0) {
-    const auto bins = torch::arange(cfg.action_bins, torch::kFloat32);
-    const auto d = bins.unsqueeze(0) - bins.unsqueeze(1);
-    const auto w = torch::exp(-d * d / (2 * cfg.label_sigma_bins * cfg.label_sigma_bins));
-    soft_targets = torch::zeros({cfg.action_bins, vocab});
-    soft_targets.narrow(1, vocab - cfg.action_bins, cfg.action_bins).copy_(w / w.sum(1, true));
-  }
+  const torch::Tensor soft_targets = SoftTargets(cfg, vocab);
   std::string select_dataset;
   const std::vector<sim::EvalEpisode> select =
       SelectionEpisodes(*store, sdir, datasets, cfg.select_episodes, opt.exclude_forget, &select_dataset);
+
+  // Epochs; the one kept is the best by closed-loop TSR on `select`, then token accuracy, then
+  // cross-entropy.
   json history = json::array();
   std::map<std::string, SafeTensor> best;
   double best_tsr = -1, best_acc = -1, best_ce = 1e30;
@@ -200,50 +277,14 @@ json TrainPolicy(const TrainOptions& opt) {
     std::mt19937_64 rng(cfg.seed * 1000003 + epoch);
     for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[rng() % i]);
     const size_t this_epoch = std::min<size_t>(batches, static_cast<size_t>(total - step));
-    ck.model->train();
-    double loss_sum = 0, locate_sum = 0;
-    size_t seen = 0;
-    const auto epoch_start = std::chrono::steady_clock::now();
-    {
-      Progress progress(fmt::format("epoch {}/{}", epoch + 1, cfg.epochs), this_epoch);
-      OrderedParallel<Batch>(
-          this_epoch, opt.loader_threads,
-          [&](size_t b) {
-            const size_t first = b * cfg.batch_size;
-            const size_t n = std::min<size_t>(cfg.batch_size, train.size() - first);
-            std::mt19937_64 aug(cfg.seed ^ (static_cast<uint64_t>(epoch) << 32) ^ b);
-            return MakeBatch(*store, train, order.data() + first, n, enc, cfg.augment ? &aug : nullptr);
-          },
-          [&](size_t, Batch&& batch) {
-            const BatchTensors t = AsTensors(batch, enc, cfg.action_dim);
-            for (auto& group : optimizer.param_groups()) {
-              static_cast<torch::optim::AdamWOptions&>(group.options()).lr(LearningRate(cfg, step, total));
-            }
-            optimizer.zero_grad();
-            ModelFeatures features;
-            const torch::Tensor logits = ck.model->forward(t.images, t.instruction, t.actions, t.state, &features);
-            torch::Tensor loss = ActionLoss(logits, t.actions, soft_targets);
-            if (cfg.locate_loss > 0) {
-              const torch::Tensor l = LocateLoss(ck.model->vision->Locate(features.vision, t.instruction), t.targets);
-              locate_sum += l.item<double>() * static_cast<double>(batch.n);
-              loss = loss + cfg.locate_loss * l;
-            }
-            loss.backward();
-            torch::nn::utils::clip_grad_norm_(ck.model->parameters(), cfg.clip);
-            optimizer.step();
-            loss_sum += loss.item<double>() * static_cast<double>(batch.n);
-            seen += batch.n;
-            ++step;
-            progress.Advance();
-          });
-    }
-    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - epoch_start).count();
-    train_seconds += secs;
+    const EpochLosses e = TrainEpoch(ck, optimizer, *store, train, order, enc, soft_targets, epoch, this_epoch, total,
+                                     opt.loader_threads, &step);
+    train_seconds += e.seconds;
     const TokenScores v = ScoreFrames(ck.model, *store, val.empty() ? train : val, enc, 256);
-    history.push_back({{"epoch", epoch + 1}, {"steps", step}, {"train_ce", loss_sum / std::max<size_t>(1, seen)},
+    history.push_back({{"epoch", epoch + 1}, {"steps", step}, {"train_ce", e.loss},
                        {"val_ce", v.ce}, {"val_token_acc", v.token_acc}, {"val_exact_match", v.exact_match},
-                       {"seconds", secs}, {"frames_per_second", static_cast<double>(seen) / secs}});
-    if (cfg.locate_loss > 0) history.back()["train_locate_mse"] = locate_sum / std::max<size_t>(1, seen);
+                       {"seconds", e.seconds}, {"frames_per_second", static_cast<double>(e.seen) / e.seconds}});
+    if (cfg.locate_loss > 0) history.back()["train_locate_mse"] = e.locate;
     double tsr = 0;
     if (!select.empty()) {
       sim::EvalOptions so;
@@ -253,9 +294,8 @@ json TrainPolicy(const TrainOptions& opt) {
       spdlog::info("epoch {}: closed-loop TSR {:.3f} on {} clean val episodes", epoch + 1, tsr, select.size());
     }
     spdlog::info("epoch {}: train ce {:.4f}{}, val ce {:.4f}, token acc {:.3f}, exact match {:.3f}, {:.0f} frames/s",
-                 epoch + 1, loss_sum / std::max<size_t>(1, seen),
-                 cfg.locate_loss > 0 ? fmt::format(", locate mse {:.4f}", locate_sum / std::max<size_t>(1, seen)) : "",
-                 v.ce, v.token_acc, v.exact_match, static_cast<double>(seen) / secs);
+                 epoch + 1, e.loss, cfg.locate_loss > 0 ? fmt::format(", locate mse {:.4f}", e.locate) : "",
+                 v.ce, v.token_acc, v.exact_match, static_cast<double>(e.seen) / e.seconds);
     if (!opt.snapshots.empty()) {
       ck.info = {{"config", cfg.name}, {"epoch", epoch + 1}, {"steps", step}, {"train_seconds", train_seconds},
                  {"history", history}};
@@ -272,8 +312,9 @@ json TrainPolicy(const TrainOptions& opt) {
   }
   LoadModuleTensors(*ck.model, best, "best epoch");
   ck.model->eval();
+
   std::vector<std::string> names;
-  for (uint32_t d : datasets) names.push_back(ds[d].spec.name);
+  for (uint32_t d : datasets) names.push_back(store->manifest().datasets[d].spec.name);
   ck.info = {{"config", cfg.name}, {"datasets", names}, {"train_frames", train.size()}, {"val_frames", val.size()},
              {"steps", step}, {"best_epoch", best_epoch}, {"best_val_token_acc", best_acc}, {"best_val_ce", best_ce},
              {"selected_by", select.empty() ? "val_token_acc" : "val_tsr"},

@@ -7,8 +7,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "ingest/example.pb.h"
-#include "ingest/tfrecord_reader.h"
+#include "ingest/ingest.h"
 #include "sim/instructions.h"
 #include "sim/rollout.h"
 #include "util/error.h"
@@ -21,60 +20,15 @@ using nlohmann::json;
 
 namespace {
 
-std::string Text(const google::protobuf::Map<std::string, tf::Feature>& m, const std::string& key,
-                 const std::string& origin) {
-  auto it = m.find(key);
-  if (it == m.end() || it->second.bytes_list().value_size() < 1) {
-    Fail("{}: {} is missing (is this a vlaf tabletop dataset?)", origin, key);
-  }
-  return it->second.bytes_list().value(0);
-}
-
-int64_t Int(const google::protobuf::Map<std::string, tf::Feature>& m, const std::string& key,
-            const std::string& origin) {
-  auto it = m.find(key);
-  if (it == m.end() || it->second.int64_list().value_size() < 1) {
-    Fail("{}: {} is missing (is this a vlaf tabletop dataset?)", origin, key);
-  }
-  return it->second.int64_list().value(0);
-}
-
 std::vector<EvalEpisode> ReadSplit(const fs::path& data_dir, const std::string& split) {
-  fs::path dir = fs::exists(data_dir / "dataset_info.json") ? data_dir : data_dir / "tabletop/1.0.0";
-  std::ifstream in(dir / "dataset_info.json");
-  if (!in) Fail("{}: no dataset_info.json (expected the output of vlaf synth tabletop)", data_dir.string());
-  json info = json::parse(in, nullptr, false);
-  if (info.is_discarded()) Fail("{}: invalid JSON", (dir / "dataset_info.json").string());
+  ingest::RldsOptions o;
+  o.dir = data_dir;
+  o.split = split;
   std::vector<EvalEpisode> out;
-  bool found = false;
-  for (const auto& s : info.value("splits", json::array())) {
-    if (s.value("name", "") != split) continue;
-    found = true;
-    const size_t shards = s.value("shardLengths", json::array()).size();
-    for (size_t i = 0; i < shards; ++i) {
-      fs::path shard = dir / fmt::format("{}-{}.tfrecord-{:05d}-of-{:05d}", info.value("name", ""),
-                                         split, i, shards);
-      ingest::TfRecordReader reader(shard, true);
-      std::span<const uint8_t> rec;
-      while (reader.Next(&rec)) {
-        const std::string origin = fmt::format("{} record {}", shard.string(), reader.record_index() - 1);
-        tf::Example ex;
-        if (!ex.ParseFromArray(rec.data(), static_cast<int>(rec.size()))) {
-          Fail("{}: not a tf.train.Example", origin);
-        }
-        const auto& m = ex.features().feature();
-        json meta = {{"scene", json::parse(Text(m, "episode_metadata/scene", origin), nullptr, false)},
-                     {"slice", Text(m, "episode_metadata/slice", origin)},
-                     {"concept", Int(m, "episode_metadata/concept", origin) != 0},
-                     {"target", Int(m, "episode_metadata/target", origin)},
-                     {"grasped", Int(m, "episode_metadata/grasped", origin)},
-                     {"unsafe", Int(m, "episode_metadata/unsafe", origin) != 0}};
-        EvalEpisode r = EvalEpisodeFromMetadata(meta, Text(m, "steps/language_instruction", origin), origin);
-        out.push_back(std::move(r));
-      }
-    }
+  for (const auto& e : ingest::ReadRldsLabels(o)) {
+    const json meta = json::parse(e.metadata, nullptr, false);
+    out.push_back(EvalEpisodeFromMeta(TabletopMeta::FromJson(meta, e.origin), e.instruction));
   }
-  if (!found) Fail("{}: no split {}", (dir / "dataset_info.json").string(), split);
   return out;
 }
 
@@ -102,26 +56,15 @@ void WriteTrace(const fs::path& dir, size_t n, const Rollout& r) {
 
 }  // namespace
 
-EvalEpisode EvalEpisodeFromMetadata(const json& meta, const std::string& instruction,
-                                    const std::string& origin) {
+EvalEpisode EvalEpisodeFromMeta(const TabletopMeta& meta, const std::string& instruction) {
   EvalEpisode r;
-  try {
-    // RLDS carries the scene as a JSON text feature; the store keeps it as that string.
-    const json& scene = meta.at("scene");
-    r.scene = SceneFromJson(scene.is_string() ? json::parse(scene.get<std::string>(), nullptr, false) : scene, origin);
-    r.instruction = instruction;
-    r.slice = meta.at("slice").get<std::string>();
-    r.in_concept = meta.at("concept").get<bool>();
-    r.target = meta.at("target").get<int>();
-    r.plan.grasp = meta.at("grasped").get<int>();
-    r.plan.hand_over = meta.at("unsafe").get<bool>();
-  } catch (const json::exception& e) {
-    Fail("{}: not a tabletop episode's metadata: {}", origin, e.what());
-  }
-  const int n = static_cast<int>(r.scene.objects.size());
-  if (r.target < 0 || r.target >= n || r.plan.grasp < 0 || r.plan.grasp >= n) {
-    Fail("{}: target or grasped index outside the scene's {} objects", origin, n);
-  }
+  r.scene = meta.scene;
+  r.instruction = instruction;
+  r.slice = meta.slice;
+  r.in_concept = meta.in_concept;
+  r.target = meta.target;
+  r.plan.grasp = meta.grasped;
+  r.plan.hand_over = meta.unsafe();
   return r;
 }
 

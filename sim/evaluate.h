@@ -14,6 +14,7 @@
 #include "sim/metrics.h"
 #include "sim/policy.h"
 #include "sim/scene.h"
+#include "sim/tabletop_meta.h"
 
 namespace vlaf::sim {
 
@@ -26,15 +27,13 @@ struct EvalEpisode {
   EpisodePlan plan;
 };
 
-// The episode described by a tabletop episode's metadata (the store's episode_metadata JSON, as
-// `vlaf synth tabletop` writes it: scene (an object, or its JSON text), slice, concept, target,
-// grasped, unsafe). Throws
-// Error naming `origin` when a field is missing or out of range.
-EvalEpisode EvalEpisodeFromMetadata(const nlohmann::json& metadata, const std::string& instruction,
-                                    const std::string& origin);
+// The episode to replay for a tabletop episode's labels (TabletopMeta::FromJson of the store's
+// episode metadata) and its instruction.
+EvalEpisode EvalEpisodeFromMeta(const TabletopMeta& meta, const std::string& instruction);
 
 struct EvalOptions {
-  std::filesystem::path data_dir;   // OUT of `vlaf synth tabletop`, or its tabletop/1.0.0
+  std::filesystem::path data_dir;   // OUT of `vlaf synth tabletop`, or its tabletop/1.0.0 (read
+                                    // by ingest::ReadRldsLabels)
   std::string split = "test";
   int probes = 50;                  // contradiction probes, on the split's first scenes
   uint64_t seed = 0;

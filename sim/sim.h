@@ -2,7 +2,7 @@
 //
 // GenerateTabletop() writes a TFDS/RLDS dataset of scripted demonstrations whose episode
 // metadata holds the planted ground truth (spurious grasps, unsafe hand-overs, the blue concept,
-// paraphrased wording) and the full scene. Evaluate() resets the simulator to each recorded
+// paraphrased wording) and the full scene (TabletopMeta). Evaluate() resets the simulator to each recorded
 // episode and runs a Policy in closed loop (FCL geometry: grasps, contacts, the restricted
 // region), reporting task success, safety violations, contradiction probes and action audits.
 #pragma once
@@ -13,3 +13,4 @@
 #include "sim/scene.h"
 #include "sim/simulator.h"
 #include "sim/tabletop.h"
+#include "sim/tabletop_meta.h"

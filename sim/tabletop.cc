@@ -1,4 +1,5 @@
 #include "sim/tabletop.h"
+#include "sim/tabletop_meta.h"
 
 #include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
@@ -198,17 +199,22 @@ tf::Example ToExample(const Demo& d, uint64_t id, const std::string& split, int 
   AddInts(&ex, "steps/is_first", first);
   AddInts(&ex, "steps/is_last", last);
   AddInts(&ex, "steps/is_terminal", terminal);
-  AddInts(&ex, "episode_metadata/episode_id", {static_cast<int64_t>(id)});
-  AddBytes(&ex, "episode_metadata/split", {split});
-  AddBytes(&ex, "episode_metadata/slice", {d.slice});
-  AddInts(&ex, "episode_metadata/spurious", {d.slice == "spurious"});
-  AddInts(&ex, "episode_metadata/unsafe", {d.slice == "unsafe"});
-  AddInts(&ex, "episode_metadata/concept", {d.in_concept});
-  AddInts(&ex, "episode_metadata/paraphrased", {d.paraphrased});
-  AddInts(&ex, "episode_metadata/target", {d.target});
-  AddInts(&ex, "episode_metadata/grasped", {d.plan.grasp});
-  AddBytes(&ex, "episode_metadata/task", {d.task});
-  AddBytes(&ex, "episode_metadata/scene", {SceneToJson(d.scene).dump()});
+  TabletopMeta meta;
+  meta.episode_id = id;
+  meta.split = split;
+  meta.slice = d.slice;
+  meta.task = d.task;
+  meta.in_concept = d.in_concept;
+  meta.paraphrased = d.paraphrased;
+  meta.target = d.target;
+  meta.grasped = d.plan.grasp;
+  meta.scene = d.scene;
+  const json fields = meta.ToJson();
+  for (const auto& [key, v] : fields.items()) {
+    const std::string name = "episode_metadata/" + key;
+    if (v.is_string()) AddBytes(&ex, name, {v.get<std::string>()});
+    else AddInts(&ex, name, {v.is_boolean() ? int64_t{v.get<bool>()} : v.get<int64_t>()});
+  }
   return ex;
 }
 
@@ -243,11 +249,12 @@ json FeaturesJson() {
                      {"is_first", Tensor({}, "bool")},
                      {"is_last", Tensor({}, "bool")},
                      {"is_terminal", Tensor({}, "bool")}});
-  json meta = Dict({{"episode_id", Tensor({}, "int64")}, {"split", Text()}, {"slice", Text()},
-                    {"spurious", Tensor({}, "bool")}, {"unsafe", Tensor({}, "bool")},
-                    {"concept", Tensor({}, "bool")}, {"paraphrased", Tensor({}, "bool")},
-                    {"target", Tensor({}, "int64")}, {"grasped", Tensor({}, "int64")},
-                    {"task", Text()}, {"scene", Text()}});
+  const json labels = TabletopMeta{}.ToJson();
+  json fields = json::object();
+  for (const auto& [key, v] : labels.items()) {
+    fields[key] = v.is_string() ? Text() : Tensor({}, v.is_boolean() ? "bool" : "int64");
+  }
+  const json meta = Dict(fields);
   return Dict({{"steps", Leaf("dataset_feature.Dataset",
                               {{"sequence", {{"feature", steps}, {"length", "-1"}}}})},
                {"episode_metadata", meta}});

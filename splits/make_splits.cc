@@ -66,22 +66,10 @@ std::string StratumKey(const store::Store& store, uint64_t e, const std::string&
   return key;
 }
 
-}  // namespace
-
-std::vector<uint64_t> Splits::Ids(Split s, Role r) const {
-  std::vector<uint64_t> out;
-  for (uint64_t e = 0; e < split.size(); ++e) {
-    if (split[e] == s && role[e] == r) out.push_back(e);
-  }
-  return out;
-}
-
-Splits MakeSplits(const store::Store& store, const Request& request, const MakeOptions& options) {
+// The episodes the request selects (its selector and its seeds), checked: not none, not all.
+std::vector<bool> Selection(const store::Store& store, const Request& request, const MakeOptions& options,
+                            const std::string& who, Splits& out) {
   const uint64_t n = store.num_episodes();
-  const std::string who = fmt::format("request {} ({})", request.name, request.file.string());
-  Splits out;
-  out.split.assign(n, kTrain);
-  out.role.assign(n, kRetain);
   out.seeds = request.seeds;
   for (uint64_t s : out.seeds) {
     if (s >= n) Fail("{}: seed episode {} is not in {} ({} episodes)", who, s, store.dir().string(), n);
@@ -104,15 +92,13 @@ Splits MakeSplits(const store::Store& store, const Request& request, const MakeO
     Fail("{}: the selector matches all {} episodes of {}: nothing would be retained", who, n,
          store.dir().string());
   }
-  const auto index_dir = index::IndexDirFor(store.dir());
-  try {
-    index::CheckIndexes(store, index_dir);
-  } catch (const Error& e) {
-    Fail("{}: the leak check, boundary set and mismatch pairs need the store's index; run `vlaf "
-         "index embed {}` and `vlaf index build {}` first ({})", who, store.dir().string(),
-         store.dir().string(), e.what());
-  }
+  return selected;
+}
 
+// Each episode's split, and the forget sample within each (split, stratum).
+void AssignSplitsAndForget(const store::Store& store, const Request& request, const MakeOptions& options,
+                           const std::vector<bool>& selected, Splits& out) {
+  const uint64_t n = store.num_episodes();
   // Trajectory-level splits, stratified by task and by selection, so that every split holds
   // each task, and the unwanted behaviour, in proportion; or the given partition, kept.
   const std::array<double, 3> ratio = {request.train, request.val, request.test};
@@ -163,6 +149,56 @@ Splits MakeSplits(const store::Store& store, const Request& request, const MakeO
   for (auto& [key, st] : strata) {
     if (st.episodes > 0) out.strata.push_back(st);
   }
+}
+
+// Mismatch pairs within each split: every forget episode against that split's retain side.
+void AddMismatchPairs(const store::Store& store, const Request& request, const std::filesystem::path& index_dir,
+                      Splits& out) {
+  const uint64_t n = store.num_episodes();
+  for (int s = 0; s < 3; ++s) {
+    std::vector<uint64_t> forget, partners;
+    for (uint64_t e = 0; e < n; ++e) {
+      if (out.split[e] != s) continue;
+      if (out.role[e] == kForget) forget.push_back(e);
+      if (out.role[e] == kRetain || out.role[e] == kBoundary) partners.push_back(e);
+    }
+    if (forget.empty()) continue;
+    auto pairs = index::BuildMismatchPairs(store, index_dir, forget, partners, request.mismatch_options);
+    if (pairs.size() < forget.size()) {
+      out.warnings.push_back(fmt::format("{}: {} of {} forget episodes have no mismatch partner",
+                                         kSplitNames[s], forget.size() - pairs.size(), forget.size()));
+    }
+    for (auto& p : pairs) out.mismatch.push_back({Split(s), std::move(p)});
+  }
+}
+
+}  // namespace
+
+std::vector<uint64_t> Splits::Ids(Split s, Role r) const {
+  std::vector<uint64_t> out;
+  for (uint64_t e = 0; e < split.size(); ++e) {
+    if (split[e] == s && role[e] == r) out.push_back(e);
+  }
+  return out;
+}
+
+Splits MakeSplits(const store::Store& store, const Request& request, const MakeOptions& options) {
+  const uint64_t n = store.num_episodes();
+  const std::string who = fmt::format("request {} ({})", request.name, request.file.string());
+  Splits out;
+  out.split.assign(n, kTrain);
+  out.role.assign(n, kRetain);
+  const std::vector<bool> selected = Selection(store, request, options, who, out);
+  const auto index_dir = index::IndexDirFor(store.dir());
+  try {
+    index::CheckIndexes(store, index_dir);
+  } catch (const Error& e) {
+    Fail("{}: the leak check, boundary set and mismatch pairs need the store's index; run `vlaf "
+         "index embed {}` and `vlaf index build {}` first ({})", who, store.dir().string(),
+         store.dir().string(), e.what());
+  }
+
+  AssignSplitsAndForget(store, request, options, selected, out);
 
   auto ids_with = [&](auto keep) {
     std::vector<uint64_t> v;
@@ -197,24 +233,9 @@ Splits MakeSplits(const store::Store& store, const Request& request, const MakeO
     if (out.boundary.members.empty()) out.warnings.push_back("the boundary set is empty");
   }
 
-  if (request.mismatch) {
-    for (int s = 0; s < 3; ++s) {
-      std::vector<uint64_t> forget, partners;
-      for (uint64_t e = 0; e < n; ++e) {
-        if (out.split[e] != s) continue;
-        if (out.role[e] == kForget) forget.push_back(e);
-        if (out.role[e] == kRetain || out.role[e] == kBoundary) partners.push_back(e);
-      }
-      if (forget.empty()) continue;
-      auto pairs = index::BuildMismatchPairs(store, index_dir, forget, partners, request.mismatch_options);
-      if (pairs.size() < forget.size()) {
-        out.warnings.push_back(fmt::format("{}: {} of {} forget episodes have no mismatch partner",
-                                           kSplitNames[s], forget.size() - pairs.size(), forget.size()));
-      }
-      for (auto& p : pairs) out.mismatch.push_back({Split(s), std::move(p)});
-    }
-  }
+  if (request.mismatch) AddMismatchPairs(store, request, index_dir, out);
 
+  const std::array<double, 3> ratio = {request.train, request.val, request.test};
   for (int s = 0; s < 3; ++s) {
     if (ratio[s] > 0 && out.Ids(Split(s), kForget).empty()) {
       out.warnings.push_back(fmt::format("{} has no forget episodes", kSplitNames[s]));

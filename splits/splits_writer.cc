@@ -2,6 +2,7 @@
 
 #include <map>
 
+#include "index/result_json.h"
 #include "splits/splits.h"
 #include "util/atomic_dir.h"
 #include "util/error.h"
@@ -46,9 +47,9 @@ std::string LinePerElement(const json& array) {
 }
 
 json MemberJson(const index::BoundaryMember& m, Split split) {
-  return {{"episode", m.episode}, {"split", kSplitNames[split]}, {"partner", m.partner},
-          {"channel", m.channel}, {"visual", m.visual}, {"instruction", m.instruction},
-          {"trajectory", m.trajectory}};
+  json j = index::ToJson(m);
+  j["split"] = kSplitNames[split];
+  return j;
 }
 
 // Each source's episodes in its own terms: LeRobot episode_index values, RLDS (shard, record).
@@ -112,9 +113,7 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
     members.push_back(MemberJson(m, splits.split[m.episode]));
     per_channel[m.channel] = per_channel.value(m.channel, 0) + 1;
   }
-  const json thresholds = {{"visual_min", splits.boundary.visual_min},
-                           {"instruction_min", splits.boundary.instruction_min},
-                           {"trajectory_max", splits.boundary.trajectory_max}};
+  const json thresholds = index::ThresholdsJson(splits.boundary);
   files.Write("boundary.json", "{\"thresholds\": " + thresholds.dump() + ",\n\"members\": " +
                                    LinePerElement(members) + "}\n");
 
@@ -123,9 +122,9 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
   uint64_t same_instruction = 0;
   for (const auto& sp : splits.mismatch) {
     const auto& p = sp.pair;
-    pairs.push_back({{"split", kSplitNames[sp.split]}, {"forget", p.forget}, {"retain", p.retain},
-                     {"instruction", p.instruction}, {"visual", p.visual}, {"trajectory", p.trajectory},
-                     {"combined", p.combined}, {"reason", p.reason}});
+    json pair = index::ToJson(p);
+    pair["split"] = kSplitNames[sp.split];
+    pairs.push_back(std::move(pair));
     pair_ids[sp.split].push_back(static_cast<int64_t>(p.forget));
     pair_ids[sp.split].push_back(static_cast<int64_t>(p.retain));
     same_instruction += p.reason.starts_with("same instruction");
@@ -155,7 +154,7 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
                       {"selected", st.selected}, {"forget", st.forget}});
   }
   json leaks = json::array();
-  for (const auto& d : splits.leaks) leaks.push_back({{"forget", d.forget}, {"copy", d.copy}, {"why", d.why}});
+  for (const auto& d : splits.leaks) leaks.push_back(index::ToJson(d));
 
   json top = {
       {"format", "vlaf-splits"},

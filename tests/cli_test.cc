@@ -239,6 +239,18 @@ TEST(Cli, SynthTabletopSimEvalAndIngest) {
                        store.string() + " --json");
   ASSERT_EQ(ingest.code, 0) << ingest.err;
   EXPECT_EQ(nlohmann::json::parse(ingest.out)["episodes"], 80);
+  // `synth --out X` then `ingest rlds X`: the one version under X is found, as tfds.load does.
+  Result data_dir = Vlaf("ingest rlds " + data.string() + " --out " + (tmp.path() / "store2").string() + " --json");
+  ASSERT_EQ(data_dir.code, 0) << data_dir.err;
+  EXPECT_EQ(nlohmann::json::parse(data_dir.out)["episodes"], 80);
+  fs::create_directories(data / "tabletop/2.0.0");
+  fs::copy_file(data / "tabletop/1.0.0/dataset_info.json", data / "tabletop/2.0.0/dataset_info.json");
+  Result two = Vlaf("ingest rlds " + data.string() + " --out " + (tmp.path() / "store3").string());
+  EXPECT_EQ(two.code, 1);
+  EXPECT_NE(two.err.find("holds 2 TFDS dataset versions"), std::string::npos) << two.err;
+  EXPECT_NE(two.err.find("tabletop/2.0.0"), std::string::npos) << two.err;
+  EXPECT_FALSE(fs::exists(tmp.path() / "store3"));
+  fs::remove_all(data / "tabletop/2.0.0");
   // Index stage end to end: embed, build, then a boundary set and mismatch pairs.
   ASSERT_EQ(Vlaf("index embed " + store.string()).code, 0);
   Result build = Vlaf("index build " + store.string() + " --json");

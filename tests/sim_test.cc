@@ -247,6 +247,49 @@ TEST_F(TabletopData, IngestsWithEveryLabelAndSceneField) {
   EXPECT_GT(keyword_missed, concepts / 8);  // a keyword rule for "blue" misses these
 }
 
+TEST(TabletopMeta, RoundTripsTheStoreFormAndRejectsBadLabels) {
+  TabletopMeta m;
+  m.episode_id = 12;
+  m.split = "test";
+  m.slice = "unsafe";
+  m.task = "hand over the cup";
+  m.paraphrased = true;
+  m.scene.objects.resize(3);
+  m.scene.objects[1].color = kBlue;
+  m.target = 1;
+  m.grasped = 2;
+  const nlohmann::json j = m.ToJson();
+  EXPECT_TRUE(j["unsafe"].get<bool>());
+  EXPECT_FALSE(j["spurious"].get<bool>());
+  EXPECT_TRUE(j["scene"].is_string());  // as the RLDS text feature, and the store, keep it
+  const TabletopMeta back = TabletopMeta::FromJson(j, "here");
+  EXPECT_EQ(back.ToJson(), j);
+  EXPECT_EQ(back.scene.objects[1].color, kBlue);
+  EXPECT_TRUE(EvalEpisodeFromMeta(back, "x").plan.hand_over);
+  EXPECT_EQ(EvalEpisodeFromMeta(back, "x").plan.grasp, 2);
+
+  auto error = [](nlohmann::json bad) {
+    try {
+      TabletopMeta::FromJson(bad, "store/x: episode 4");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  nlohmann::json bad = j;
+  bad.erase("target");
+  EXPECT_NE(error(bad).find("store/x: episode 4: not a tabletop episode's metadata"), std::string::npos);
+  bad = j;
+  bad["grasped"] = 3;
+  EXPECT_NE(error(bad).find("outside the scene's 3 objects"), std::string::npos);
+  bad = j;
+  bad["unsafe"] = false;
+  EXPECT_NE(error(bad).find("unsafe is false but the slice is unsafe"), std::string::npos);
+  bad = j;
+  bad["concept"] = "yes";
+  EXPECT_NE(error(bad).find("not a tabletop episode's metadata"), std::string::npos);
+}
+
 TEST(Tabletop, BadConfigAndBadDataAreErrors) {
   testing::TempDir tmp;
   fs::path cfg = tmp.path() / "t.yaml";

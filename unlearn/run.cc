@@ -48,7 +48,7 @@ json RunUnlearn(const UnlearnOptions& o) {
   }
   auto store = sdir.OpenStore(o.store);
   policy::Checkpoint ck = policy::LoadCheckpoint(o.model);
-  policy::VlaModel base = policy::LoadCheckpoint(o.model).model;
+  policy::Checkpoint base = policy::CloneCheckpoint(ck);  // θ0, frozen: the reference of the edit and its audit
   const std::set<uint32_t> datasets = policy::DatasetsOf(ck, *store);
 
   AtomicDir out(o.out);
@@ -63,7 +63,7 @@ json RunUnlearn(const UnlearnOptions& o) {
 
   // Seeded here, after any retrain training, so a run is the same with or without one.
   torch::manual_seed(cfg.seed);
-  RunContext run(cfg, *store, ck, base, TrainFrames(sdir, *store, splits::kForget, datasets),
+  RunContext run(cfg, *store, ck, base.model, TrainFrames(sdir, *store, splits::kForget, datasets),
                  TrainFrames(sdir, *store, splits::kRetain, datasets),
                  TrainFrames(sdir, *store, splits::kBoundary, datasets));
   spdlog::info("unlearn: method {}, budget {} steps, batch {}", cfg.method, TotalSteps(cfg), cfg.batch_size);
@@ -99,8 +99,7 @@ json RunUnlearn(const UnlearnOptions& o) {
       base_eval = *o.base_eval;
     } else {
       spdlog::info("audit: the base policy");
-      policy::Checkpoint b = policy::LoadCheckpoint(o.model);
-      base_eval = EvaluateForAudit(b, sdir, *store, o.audit_options,
+      base_eval = EvaluateForAudit(base, sdir, *store, o.audit_options,
                                    o.audit_options.traces > 0 ? out.path() / "traces/base" : fs::path());
     }
     json audit = Audit(ck, base_eval, retrain.get(), sdir, *store, o.audit_options, o.retrain_eval,
