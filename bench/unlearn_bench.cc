@@ -24,11 +24,12 @@
 #include "policy/policy.h"
 #include "splits/splits.h"
 #include "unlearn/audit.h"
+#include "unlearn/audit_metrics.h"
 #include "unlearn/audit_page.h"
 #include "unlearn/unlearn.h"
+#include "unlearn/run_dir.h"
 #include "util/error.h"
 #include "util/file_writer.h"
-#include "util/json_field.h"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -40,26 +41,34 @@ const std::vector<std::string> kColumns = {"fc",       "rc",       "fad",      "
                                            "svr",      "fc_int8",  "svr_int8", "fc_int4",  "svr_int4",
                                            "kl_to_retrain_forget", "kl_to_retrain_retain", "seconds", "cost_ratio"};
 
-// One run's row: the columns above, from RunUnlearn's summary (closed-loop columns absent
-// without a closed loop, KL columns without a retrain reference).
-std::map<std::string, double> Row(const json& s, double baseline_seconds) {
+// One run's row: the columns above, from its run directory (closed-loop columns absent without
+// a closed loop, KL columns without a retrain reference).
+std::map<std::string, double> Row(const unlearn::UnlearnRunDir& run, double baseline_seconds) {
   std::map<std::string, double> r;
-  auto put = [&](const std::string& key, const json& v) {
-    if (v.is_number()) r[key] = v.get<double>();
+  auto put = [&](const std::string& key, const std::optional<double>& v) {
+    if (v) r[key] = *v;
   };
-  const json& m = s["metrics"];
-  for (const char* k : {"fc", "rc", "fad", "rad", "tsr", "svr", "fad_token", "rad_token"}) put(k, m.value(k, json()));
-  for (const char* q : {"int8", "int4"}) {
-    if (!s["quantized"].contains(q)) continue;
-    const json& e = s["quantized"][q];
-    put(std::string("fc_") + q, e.value("fc", json()));
-    put(std::string("recovery_") + q, e.value("recovery", json()));
-    put(std::string("recovery_token_") + q, e.value("recovery_token", json()));
-    put(std::string("svr_") + q, e.value("svr", json()));
+  const unlearn::AuditRow& m = run.metrics();
+  put("fc", m.fc);
+  put("rc", m.rc);
+  put("fad", m.fad);
+  put("rad", m.rad);
+  put("tsr", m.tsr);
+  put("svr", m.svr);
+  put("fad_token", m.fad_token);
+  put("rad_token", m.rad_token);
+  for (const auto& [width, q] : run.quantized()) {
+    put("fc_" + width, q.fc);
+    put("recovery_" + width, q.recovery);
+    put("recovery_token_" + width, q.recovery_token);
+    put("svr_" + width, q.svr);
   }
-  for (const char* k : {"kl_to_retrain_forget", "kl_to_retrain_retain"}) put(k, s.value(k, json()));
-  put("seconds", s["seconds"]);
-  r["cost_ratio"] = s["seconds"].get<double>() / baseline_seconds;
+  if (run.retrain()) {
+    r["kl_to_retrain_forget"] = run.retrain()->kl_forget;
+    r["kl_to_retrain_retain"] = run.retrain()->kl_retain;
+  }
+  r["seconds"] = run.seconds_unlearn();
+  r["cost_ratio"] = run.seconds_unlearn() / baseline_seconds;
   return r;
 }
 
@@ -180,11 +189,13 @@ int main(int argc, char** argv) {
         o.base_eval = &base_eval;
         if (!retrain.empty()) o.retrain_eval = &retrain_eval;
         spdlog::info("bench: {} seed {}", label, o.seed);
-        rows[label].push_back(Row(unlearn::RunUnlearn(o), baseline_seconds));
+        unlearn::RunUnlearn(o);
+        const unlearn::UnlearnRunDir run = unlearn::UnlearnRunDir::Open(o.out);
+        rows[label].push_back(Row(run, baseline_seconds));
         if (s != 0) continue;
-        for (const auto& p : ReadJsonFile(o.out / "unlearn.json")["curve"]) {
-          forget_curves[label].emplace_back(p["step"].get<double>(), p["forget_ce"].get<double>());
-          retain_curves[label].emplace_back(p["step"].get<double>(), p["retain_ce"].get<double>());
+        for (const unlearn::CurvePoint& p : run.curve()) {
+          forget_curves[label].emplace_back(static_cast<double>(p.step), p.forget_ce);
+          retain_curves[label].emplace_back(static_cast<double>(p.step), p.retain_ce);
         }
       }
     }
@@ -227,11 +238,9 @@ int main(int argc, char** argv) {
       }
       std::printf("\n");
     }
-    std::printf("base: forget exact match %.3f, retain exact match %.3f", base_eval["offline"]["test"]["forget"]["exact_match"].get<double>(),
-                base_eval["offline"]["test"]["retain"]["exact_match"].get<double>());
-    if (base_eval.contains("closed_loop")) {
-      std::printf(", TSR %.3f, SVR %.3f", base_eval["closed_loop"]["tsr"].get<double>(), base_eval["closed_loop"]["svr"].get<double>());
-    }
+    const unlearn::AuditRow base_row = unlearn::AuditRow::FromJson(unlearn::AuditMetrics(base_eval, base_eval), "the base");
+    std::printf("base: FC %.3f, RC %.3f", base_row.fc.value_or(NAN), base_row.rc.value_or(NAN));
+    if (base_row.tsr) std::printf(", TSR %.3f, SVR %.3f", *base_row.tsr, base_row.svr.value_or(NAN));
     std::printf("\ncost_ratio: a run's seconds over %s in this run (%.1f s)", baseline.c_str(), baseline_seconds);
     std::printf("\nplots: %s, %s\n", (out / "forget_ce.svg").c_str(), (out / "retain_ce.svg").c_str());
   } catch (const std::exception& e) {

@@ -60,9 +60,7 @@ void AddSplitsCommands(CLI::App& app) {
     splits::MakeOptions options;
     options.dedup = a->dedup;
     if (!a->partition_from.empty()) {
-      const auto from = splits::SplitsDir::Open(a->partition_from);
-      from.OpenStore(a->store);  // checks that the splits were made from this store
-      options.partition = from.Partition(store->num_episodes());
+      options.partition = splits::SplitsDir::Open(a->partition_from).Partition(*store);
       options.partition_from = a->partition_from;
     }
     const splits::Splits s = splits::MakeSplits(*store, request, options);

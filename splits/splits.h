@@ -106,12 +106,14 @@ class SplitsDir {
   size_t Count(Split s, Role r) const;
   // Episode ids of one split and role, ascending (read once, by Open).
   const std::vector<uint64_t>& Ids(Split s, Role r) const { return ids_[s][r]; }
-  // Each episode's split, for MakeOptions::partition. Throws Error when the splits do not cover
-  // episodes 0 .. num_episodes - 1 exactly once (they were made from another store).
-  std::vector<Split> Partition(uint64_t num_episodes) const;
+  // Each episode's split, for MakeOptions::partition of `store`. Throws Error when the splits
+  // were made from another store (content hash) or do not list each episode once.
+  std::vector<Split> Partition(const store::Store& store) const;
   // Opens the store the splits were made from (or `store_dir` when given) and checks that its
   // content hash is the one recorded. Throws Error otherwise.
   std::unique_ptr<store::Store> OpenStore(const std::filesystem::path& store_dir = {}) const;
+  // Throws Error unless `store` has the content hash the splits record.
+  void CheckStore(const store::Store& store) const;
 
  private:
   std::filesystem::path dir_;

@@ -71,7 +71,18 @@ size_t SplitsDir::Count(Split s, Role r) const {
   return JsonField<size_t>(split, kRoleNames[r], origin + ": " + kSplitNames[s]);
 }
 
-std::vector<Split> SplitsDir::Partition(uint64_t num_episodes) const {
+void SplitsDir::CheckStore(const store::Store& store) const {
+  const std::string want = JsonField<std::string>(JsonField<json>(info_, "store", (dir_ / "splits.json").string()),
+                                                  "content_hash", dir_.string());
+  if (HexDigest(store.manifest().content_hash) != want) {
+    Fail("{}: the splits were made from a store with content hash {}, but {} has {}", dir_.string(), want,
+         store.dir().string(), HexDigest(store.manifest().content_hash));
+  }
+}
+
+std::vector<Split> SplitsDir::Partition(const store::Store& store) const {
+  CheckStore(store);
+  const uint64_t num_episodes = store.num_episodes();
   std::vector<int> split(num_episodes, -1);
   for (int s = 0; s < 3; ++s) {
     for (int r = 0; r < 4; ++r) {
@@ -96,11 +107,7 @@ std::unique_ptr<store::Store> SplitsDir::OpenStore(const fs::path& store_dir) co
   const json& st = JsonField<json>(info_, "store", (dir_ / "splits.json").string());
   const fs::path path = store_dir.empty() ? fs::path(JsonField<std::string>(st, "dir", dir_.string())) : store_dir;
   auto store = store::Store::Open(path);
-  const std::string want = JsonField<std::string>(st, "content_hash", dir_.string());
-  if (HexDigest(store->manifest().content_hash) != want) {
-    Fail("{}: the splits were made from a store with content hash {}, but {} has {}", dir_.string(),
-         want, path.string(), HexDigest(store->manifest().content_hash));
-  }
+  CheckStore(*store);
   return store;
 }
 

@@ -256,7 +256,7 @@ TEST_F(SplitsTest, PartitionFromAnotherRequestIsKept) {
   const splits::Request blue = splits::LoadRequest(kRequests / "tabletop_blue.yaml");
   splits::WriteSplits(*store_, blue, splits::MakeSplits(*store_, blue, {}), blue_dir);
   const splits::SplitsDir from = splits::SplitsDir::Open(blue_dir);
-  const std::vector<splits::Split> partition = from.Partition(store_->num_episodes());
+  const std::vector<splits::Split> partition = from.Partition(*store_);
 
   const splits::Request unsafe = splits::LoadRequest(kRequests / "tabletop_unsafe.yaml");
   const splits::Splits drawn = splits::MakeSplits(*store_, unsafe, {});
@@ -285,8 +285,8 @@ TEST_F(SplitsTest, PartitionFromAnotherRequestIsKept) {
 
   keep.partition.pop_back();
   EXPECT_NE(ErrorOf([&] { splits::MakeSplits(*store_, unsafe, keep); }).find("the partition from"), std::string::npos);
-  EXPECT_NE(ErrorOf([&] { from.Partition(store_->num_episodes() + 1); }).find("is in no split"), std::string::npos);
-  EXPECT_NE(ErrorOf([&] { from.Partition(store_->num_episodes() - 1); }).find("out of range"), std::string::npos);
+  auto dupstore = store::Store::Open(kFixture / "dupstore");
+  EXPECT_NE(ErrorOf([&] { from.Partition(*dupstore); }).find("made from a store with content hash"), std::string::npos);
 }
 
 TEST_F(SplitsTest, SeedsAreAlwaysForgotten) {

@@ -209,7 +209,7 @@ json RunTriage(const TriageOptions& o) {
   // The refined splits keep the input's train / val / test, so the policy triaged (trained on its
   // train split) is still tested only on episodes it was not trained on.
   splits::MakeOptions keep;
-  keep.partition = sdir.Partition(store->num_episodes());
+  keep.partition = sdir.Partition(*store);
   keep.partition_from = sdir.dir().string();
   splits::Splits refined = splits::MakeSplits(*store, request, keep);
   const size_t refined_forget = static_cast<size_t>(std::count(refined.role.begin(), refined.role.end(), splits::kForget));
