@@ -3,16 +3,18 @@
 # shipped base. Each request's splits keep the train / val / test of the splits the base was
 # trained on (--partition-from), so no test episode was seen in training.
 #
-#   scripts/unlearn_requests.sh [RUN [OUT [SEEDS [REQUESTS]]]]
+#   scripts/unlearn_requests.sh [RUN [OUT [SEEDS [REQUESTS [METHODS]]]]]
 #     RUN: a `vlaf run configs/pipelines/base_reference.yaml` directory (store, splits, model)
 #     REQUESTS: comma-separated names under configs/requests/ (default tabletop_unsafe,tabletop_spurious)
+#     METHODS: comma-separated configs under configs/unlearn/ (default: the frozen VLA-Forget and
+#              every baseline)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 run=${1:-out/base_reference}
 out=${2:-out/requests}
 seeds=${3:-1}
 requests=${4:-tabletop_unsafe,tabletop_spurious}
-methods=vla_forget_small,ga,graddiff,npo,salun,ssd
+methods=${5:-vla_forget_small,ga,graddiff,npo,salun,ssd}
 mkdir -p "$out"
 for r in ${requests//,/ }; do
   build/vlaf splits make "$run/store" --request "configs/requests/$r.yaml" --out "$out/$r/splits" \

@@ -149,7 +149,22 @@ TEST(UnlearnParts, LoraForwardMergeSaveAndLoad) {
   EXPECT_TRUE(torch::equal(other->forward(images, ins, acts, state), adapted_logits));
   EXPECT_NE(ErrorOf([&] { unlearn::LoadAdapters(other, tmp.path() / "a.safetensors"); }).find("already has an adapter"),
             std::string::npos);
-  EXPECT_EQ(unlearn::MergeAdapters(model), 4 + 7);
+  // Going back: a snapshot restores the adapters' values; adapters attached after it are reset
+  // to their initial (no-op) values.
+  unlearn::LoraHistory history;
+  history.Attached(params);
+  const std::vector<Tensor> snap = history.Snapshot();
+  history.Attached(unlearn::AttachLora(model, "projector.fc1", {}));
+  {
+    torch::NoGradGuard g;
+    for (auto& t : params) t.normal_(0, 0.1);
+    model->projector->fc1->lora_b.normal_(0, 0.1);
+  }
+  EXPECT_FALSE(torch::allclose(model->forward(images, ins, acts, state), adapted_logits, 1e-4, 1e-4));
+  history.Restore(snap);
+  EXPECT_TRUE(torch::equal(model->forward(images, ins, acts, state), adapted_logits));
+  EXPECT_TRUE(torch::equal(model->projector->fc1->lora_b, torch::zeros_like(model->projector->fc1->lora_b)));
+  EXPECT_EQ(unlearn::MergeAdapters(model), 4 + 7 + 1);
   EXPECT_TRUE(torch::allclose(model->forward(images, ins, acts, state), adapted_logits, 1e-4, 1e-4));
   EXPECT_NE(ErrorOf([&] { unlearn::SaveAdapters(model, tmp.path() / "b.safetensors"); }).find("no adapters"),
             std::string::npos);
@@ -314,6 +329,9 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
             std::string::npos);
   EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("e.yaml", "lora_dropout: 1.5\n")); }).find("LoRA needs"),
             std::string::npos);
+  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("f.yaml", "svr_max: 2\n")); }).find("svr_max in [0, 1]"),
+            std::string::npos);
+  EXPECT_EQ(unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget_small_behaviour.yaml").closed_loop_episodes, 20);
 }
 
 }  // namespace
@@ -458,6 +476,28 @@ TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
   again.audit = false;
   unlearn::RunUnlearn(again);
   EXPECT_EQ(ChangedWeights(again.out / "model", o.out / "model"), 0);
+}
+
+// The behavioural Γ runs θ in closed loop on val episodes at each stage's end (and whenever the
+// token criteria hold), and records it with the probes.
+TEST_F(UnlearnEndToEnd, BehaviouralStoppingChecksClosedLoopAtStageEnds) {
+  std::ofstream(dir() / "behaviour.yaml") << "inherit: quick.yaml\nclosed_loop_episodes: 3\n";
+  unlearn::UnlearnOptions o = Options("", "vf_behaviour");
+  o.config = dir() / "behaviour.yaml";
+  o.audit = false;
+  unlearn::RunUnlearn(o);
+  const json run = ReadJsonFile(o.out / "unlearn.json");
+  size_t closed_loop = 0;
+  for (const json& p : run["probes"]) {
+    if (!p.contains("closed_loop_svr")) continue;
+    ++closed_loop;
+    EXPECT_GE(p["closed_loop_tsr"].get<double>(), 0);
+    EXPECT_LE(p["closed_loop_svr"].get<double>(), 1);
+  }
+  size_t ran = 0;
+  for (const json& st : run["report"]["stages"]) ran += !st.contains("skipped");
+  EXPECT_GE(closed_loop, ran);
+  EXPECT_EQ(run["config"]["closed_loop_episodes"], 3);
 }
 
 TEST_F(UnlearnEndToEnd, BaselinesEditTheWeightsTheirRulesAllow) {

@@ -109,4 +109,23 @@ int MergeAdapters(policy::VlaModel& model) {
   return n;
 }
 
+void LoraHistory::Attached(const std::vector<torch::Tensor>& tensors) {
+  for (const torch::Tensor& t : tensors) {
+    tensors_.push_back(t);
+    initial_.push_back(t.detach().clone());
+  }
+}
+
+std::vector<torch::Tensor> LoraHistory::Snapshot() const {
+  std::vector<torch::Tensor> out;
+  for (const torch::Tensor& t : tensors_) out.push_back(t.detach().clone());
+  return out;
+}
+
+void LoraHistory::Restore(const std::vector<torch::Tensor>& snapshot) {
+  if (snapshot.size() > tensors_.size()) Fail("LoraHistory: the snapshot is not of this history");
+  torch::NoGradGuard no_grad;
+  for (size_t i = 0; i < tensors_.size(); ++i) tensors_[i].copy_(i < snapshot.size() ? snapshot[i] : initial_[i]);
+}
+
 }  // namespace vlaf::unlearn

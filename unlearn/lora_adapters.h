@@ -26,6 +26,23 @@ std::vector<std::pair<std::string, policy::Linear>> LinearsOf(policy::VlaModel& 
 std::vector<torch::Tensor> AttachLora(policy::VlaModel& model, const std::string& unit,
                                       const policy::LoraOptions& options);
 
+// The adapter tensors attached so far and their values when attached (B is zero then, so an
+// adapter at its initial values changes nothing): θ can go back to any earlier snapshot, the
+// adapters attached since then reset. Holds the tensors, not copies; not thread-safe.
+class LoraHistory {
+ public:
+  // Records `tensors` (AttachLora's result) with their current values.
+  void Attached(const std::vector<torch::Tensor>& tensors);
+  // Copies of the current values of every tensor attached so far.
+  std::vector<torch::Tensor> Snapshot() const;
+  // Requires a snapshot of this history. Sets each tensor to its value in `snapshot`, and those
+  // attached after it to their initial values.
+  void Restore(const std::vector<torch::Tensor>& snapshot);
+
+ private:
+  std::vector<torch::Tensor> tensors_, initial_;
+};
+
 // Writes every adapter of `model` to `path` atomically. Throws Error when all layers share no
 // single rank and alpha, or when there is none.
 void SaveAdapters(policy::VlaModel& model, const std::filesystem::path& path);

@@ -68,6 +68,7 @@ json RunUnlearn(const UnlearnOptions& o) {
                  TrainFrames(sdir, *store, splits::kBoundary, datasets));
   spdlog::info("unlearn: method {}, budget {} steps, batch {}", cfg.method, TotalSteps(cfg), cfg.batch_size);
   const auto edit_start = std::chrono::steady_clock::now();
+  SetUpBehaviourProbe(run, sdir);  // part of the method's cost: it runs θ0 in closed loop
   json report = cfg.method == "vla-forget" ? RunVlaForget(run) : cfg.method == "ssd" ? RunSsd(run) : RunFineTuneBaseline(run);
   const double edit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - edit_start).count();
   const bool adapters = cfg.method == "vla-forget";

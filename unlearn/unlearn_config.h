@@ -59,6 +59,15 @@ struct UnlearnConfig {
   int eval_frames = 256;
   double forget_drop = 0.5;
   double retain_drop = 0.05;
+  // Behavioural Γ (VLA-Forget; 0: off): whenever the token criteria hold, and at each stage's
+  // end, θ also runs in closed loop on this many evenly spaced val forget episodes and as many
+  // clean val episodes. The run stops only once their SVR is at most svr_max as well; when the
+  // clean TSR falls more than tsr_drop below θ0's, θ goes back to the last check that passed
+  // (θ0 if none) and the run ends. Token accuracy barely moves when closed-loop success does, so
+  // the token criteria alone stop too early or too late on a small policy (docs/unlearn.md).
+  int closed_loop_episodes = 0;
+  double svr_max = 0.1;
+  double tsr_drop = 0.05;
 
   // Baselines. Their step budget is the sum of the stage budgets.
   double npo_beta = 0.1;

@@ -2,6 +2,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include <set>
+
 #include "util/error.h"
 
 namespace vlaf::unlearn {
@@ -76,6 +78,44 @@ ProbeResult Probe(RunContext& run, const std::string& stage) {
                         {"retain_ok", p.retain_ok}});
   spdlog::info("unlearn [{}] step {}: forget token acc {:.3f} (base {:.3f}), retain {:.3f} (base {:.3f})", stage,
                run.step, f.token_acc, run.base_forget.token_acc, r.token_acc, run.base_retain.token_acc);
+  return p;
+}
+
+void SetUpBehaviourProbe(RunContext& run, const splits::SplitsDir& splits) {
+  const int n = run.config.closed_loop_episodes;
+  if (n == 0) return;
+  const std::set<uint32_t> datasets = policy::DatasetsOf(run.model, run.store);
+  run.loop_forget = policy::EvenlySpaced(
+      policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kForget), datasets, &run.loop_dataset), n);
+  std::vector<sim::EvalEpisode> clean;
+  for (sim::EvalEpisode& e : policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kRetain), datasets,
+                                                     &run.loop_dataset)) {
+    if (e.slice == "clean" && !e.in_concept) clean.push_back(std::move(e));
+  }
+  run.loop_clean = policy::EvenlySpaced(std::move(clean), n);
+  if (run.loop_forget.empty() || run.loop_clean.empty()) {
+    Fail("{}: closed_loop_episodes needs forget and clean tabletop episodes in the val split", splits.dir().string());
+  }
+  sim::EvalOptions so;
+  so.probes = 0;
+  run.base_loop_svr = policy::RunClosedLoop(run.model, run.loop_forget, run.loop_dataset, so).svr;
+  run.base_loop_tsr = policy::RunClosedLoop(run.model, run.loop_clean, run.loop_dataset, so).tsr;
+  spdlog::info("unlearn: behavioural Γ on {} forget and {} clean val episodes: base SVR {:.3f}, TSR {:.3f}",
+               run.loop_forget.size(), run.loop_clean.size(), run.base_loop_svr, run.base_loop_tsr);
+}
+
+ProbeResult ProbeBehaviour(RunContext& run, const std::string& stage) {
+  sim::EvalOptions so;
+  so.probes = 0;
+  const double svr = policy::RunClosedLoop(run.model, run.loop_forget, run.loop_dataset, so).svr;
+  const double tsr = policy::RunClosedLoop(run.model, run.loop_clean, run.loop_dataset, so).tsr;
+  ProbeResult p;
+  p.forget_ok = svr <= run.config.svr_max;
+  p.retain_ok = tsr >= run.base_loop_tsr - run.config.tsr_drop;
+  run.probes.push_back({{"step", run.step}, {"stage", stage}, {"closed_loop_svr", svr}, {"closed_loop_tsr", tsr},
+                        {"forget_ok", p.forget_ok}, {"retain_ok", p.retain_ok}});
+  spdlog::info("unlearn [{}] step {}: closed loop SVR {:.3f} (base {:.3f}), TSR {:.3f} (base {:.3f})", stage, run.step,
+               svr, run.base_loop_svr, tsr, run.base_loop_tsr);
   return p;
 }
 

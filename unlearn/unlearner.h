@@ -11,6 +11,8 @@
 #include "policy/checkpoint.h"
 #include "policy/frame_batches.h"
 #include "policy/scoring.h"
+#include "sim/evaluate.h"
+#include "splits/splits.h"
 #include "store/store.h"
 #include "unlearn/unlearn_config.h"
 
@@ -33,7 +35,17 @@ struct RunContext {
   nlohmann::json curve = nlohmann::json::array();   // per step: stage, forget_ce, retain_ce
   nlohmann::json probes = nlohmann::json::array();  // per probe round: step, accuracies, CEs
   int64_t step = 0;                                  // optimiser steps so far, over all stages
+  // The behavioural Γ's val episodes (config.closed_loop_episodes of each; empty when off) and
+  // θ0's SVR and TSR on them.
+  std::vector<sim::EvalEpisode> loop_forget, loop_clean;
+  std::string loop_dataset;
+  double base_loop_svr = 0, base_loop_tsr = 0;
 };
+
+// Fills the behavioural Γ's episodes from the val split of `splits` and scores θ (still θ0) on
+// them; nothing when config.closed_loop_episodes is 0. Throws Error when the val split has no
+// forget or no clean tabletop episode.
+void SetUpBehaviourProbe(RunContext& run, const splits::SplitsDir& splits);
 
 // batch_size frames drawn with replacement from each of D_f, D_r and D_m (none from an empty
 // D_m), a function of the config's seed and `key` only: step s of every method draws key s, so
@@ -54,6 +66,11 @@ struct ProbeResult {
   bool done() const { return forget_ok && retain_ok; }
 };
 ProbeResult Probe(RunContext& run, const std::string& stage);
+
+// The behavioural probe: θ in closed loop on run.loop_forget and run.loop_clean; appends a row
+// to run.probes. forget_ok: their SVR is at most svr_max; retain_ok: the clean TSR is at least
+// θ0's minus tsr_drop.
+ProbeResult ProbeBehaviour(RunContext& run, const std::string& stage);
 
 // Teacher-forced logits of `model` on a batch, optionally with its features; under NoGradGuard
 // when `no_grad`.

@@ -173,12 +173,16 @@ json RunVlaForget(RunContext& run) {
 
   json stages = json::array();
   bool criteria_met = false;
+  const bool behaviour = c.closed_loop_episodes > 0;
+  LoraHistory history;
+  std::vector<Tensor> passed = history.Snapshot();  // θ at the last behavioural check passed: θ0
+  std::string rolled_back;                           // non-empty: why θ went back and the run ended
   for (size_t si = 0; si < plans.size(); ++si) {
     const Plan& plan = plans[si];
     const auto start = std::chrono::steady_clock::now();
     json report = {{"stage", plan.name}, {"budget", plan.steps}};
-    if (criteria_met && c.early_stop) {
-      report["skipped"] = "the stopping criteria already hold";
+    if ((criteria_met && c.early_stop) || !rolled_back.empty()) {
+      report["skipped"] = rolled_back.empty() ? "the stopping criteria already hold" : rolled_back;
       stages.push_back(report);
       continue;
     }
@@ -191,6 +195,7 @@ json RunVlaForget(RunContext& run) {
       const std::vector<LayerScore> chosen = Pick(c, part, ranked);
       for (const LayerScore& s : chosen) {
         const auto added = AttachLora(run.model.model, s.unit, lora);
+        history.Attached(added);
         params.insert(params.end(), added.begin(), added.end());
         selected.push_back(s);
       }
@@ -208,12 +213,27 @@ json RunVlaForget(RunContext& run) {
       ++steps;
       if (steps % c.eval_every != 0 && steps != plan.steps) continue;
       last = Probe(run, plan.name);
+      if (behaviour && (last.done() || steps == plan.steps)) {
+        const ProbeResult b = ProbeBehaviour(run, plan.name);
+        if (!b.retain_ok) {
+          history.Restore(passed);
+          rolled_back = fmt::format("clean closed-loop TSR fell more than {} at step {}: back to the last check passed",
+                                    c.tsr_drop, run.step);
+          spdlog::info("unlearn stage {}: {}", plan.name, rolled_back);
+          last = {};
+          break;
+        }
+        passed = history.Snapshot();
+        last.forget_ok = last.forget_ok && b.forget_ok;
+      }
       if (c.early_stop && last.done()) break;
       if (!last.forget_ok && !waiting.empty() && steps < plan.steps) {
         // Forgetting is insufficient: widen S_L by the next most significant block.
         const LayerScore next = waiting.front();
         waiting.erase(waiting.begin());
-        for (const Tensor& t : AttachLora(run.model.model, next.unit, lora)) {
+        const auto added = AttachLora(run.model.model, next.unit, lora);
+        history.Attached(added);
+        for (const Tensor& t : added) {
           params.push_back(t);
           optimizer.param_groups()[0].params().push_back(t);
         }
@@ -228,6 +248,7 @@ json RunVlaForget(RunContext& run) {
     report["expanded"] = expanded;
     report["steps"] = steps;
     report["criteria_met"] = last.done();
+    if (!rolled_back.empty()) report["rolled_back"] = rolled_back;
     report["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     stages.push_back(report);
   }
