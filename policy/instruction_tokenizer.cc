@@ -1,8 +1,11 @@
 #include "policy/instruction_tokenizer.h"
 
 #include <dlfcn.h>
+#include <fcntl.h>
+#include <unistd.h>
 #include <fmt/format.h>
 
+#include <cstdio>
 #include <fstream>
 #include <mutex>
 #include <sstream>
@@ -78,9 +81,16 @@ InstructionTokenizer InstructionTokenizer::Train(const std::vector<std::string>&
   char* model = nullptr;
   size_t len = 0;
   char err[512] = {0};
-  if (lib.train(lines.data(), lines.size(), args.c_str(), &model, &len, err, sizeof err) != 0) {
-    Fail("instruction tokenizer: sentencepiece training failed: {}", err);
-  }
+  // sentencepiece logs its command line to stderr before it reads --minloglevel, and has no other
+  // switch: stderr is parked on /dev/null while it trains (a failure comes back in `err`).
+  std::fflush(stderr);
+  const int saved = ::dup(2), null = ::open("/dev/null", O_WRONLY);
+  if (saved >= 0 && null >= 0) ::dup2(null, 2);
+  const int rc = lib.train(lines.data(), lines.size(), args.c_str(), &model, &len, err, sizeof err);
+  if (saved >= 0 && null >= 0) ::dup2(saved, 2);
+  if (saved >= 0) ::close(saved);
+  if (null >= 0) ::close(null);
+  if (rc != 0) Fail("instruction tokenizer: sentencepiece training failed: {}", err);
   std::string bytes(model, len);
   lib.free_buffer(model);
   return FromSerialized(bytes, "trained model");

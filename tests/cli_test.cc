@@ -381,6 +381,7 @@ TEST(Cli, TrainAndEvalTiny) {
   Result train = Vlaf("train --splits " + splits.string() + " --out " + model.string() + " --config " +
                       std::string(VLAF_SOURCE_DIR) + "/configs/models/tiny.yaml --max-steps 5 --threads 2 --json");
   ASSERT_EQ(train.code, 0) << train.err;
+  EXPECT_EQ(train.err.find("sentencepiece"), std::string::npos) << train.err;  // its trainer's log is not ours
   const auto s = nlohmann::json::parse(train.out);
   EXPECT_EQ(s["steps"], 5);
   EXPECT_TRUE(fs::exists(model / "model.safetensors"));
