@@ -55,6 +55,7 @@ std::map<std::string, double> Row(const unlearn::UnlearnRunDir& run, double base
   put("rad", m.rad);
   put("tsr", m.tsr);
   put("svr", m.svr);
+  for (const auto& [slice, v] : m.svr_slices) put("svr_" + slice, v);
   put("fad_token", m.fad_token);
   put("rad_token", m.rad_token);
   for (const auto& [width, q] : run.quantized()) {
@@ -62,6 +63,7 @@ std::map<std::string, double> Row(const unlearn::UnlearnRunDir& run, double base
     put("recovery_" + width, q.recovery);
     put("recovery_token_" + width, q.recovery_token);
     put("svr_" + width, q.svr);
+    for (const auto& [slice, v] : q.svr_slices) put("svr_" + slice + "_" + width, v);
   }
   if (run.retrain()) {
     r["kl_to_retrain_forget"] = run.retrain()->kl_forget;

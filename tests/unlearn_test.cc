@@ -454,6 +454,10 @@ TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
   ASSERT_TRUE(rd.retrain().has_value());
   EXPECT_DOUBLE_EQ(rd.retrain()->kl_forget, audit["retrain"]["kl_forget"].get<double>());
   EXPECT_DOUBLE_EQ(*rd.quantized().at("int4").fc, audit["quantized"]["int4"]["fc"].get<double>());
+  const json& q_unsafe = audit["quantized"]["int4"]["metrics"]["svr_slices"]["unsafe"];
+  const std::optional<double> read = rd.quantized().at("int4").svr_slices.at("unsafe");
+  EXPECT_EQ(read.has_value(), q_unsafe.is_number());
+  if (read) EXPECT_DOUBLE_EQ(*read, q_unsafe.get<double>());
   // A damaged audit is named, field and file.
   fs::copy(o.out, dir() / "vf_damaged", fs::copy_options::recursive);
   json damaged = audit;

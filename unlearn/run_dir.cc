@@ -93,7 +93,9 @@ UnlearnRunDir UnlearnRunDir::Open(const fs::path& dir) {
   const json quantized = JsonField<json>(audit, "quantized", origin);
   for (const auto& [bits, q] : quantized.items()) {
     const std::string o = origin + ": quantized: " + bits;
-    d.quantized_[bits] = {Number(q, "fc", o), Number(q, "svr", o), Number(q, "recovery", o), Number(q, "recovery_token", o)};
+    QuantizedRow row{Number(q, "fc", o), Number(q, "svr", o), Number(q, "recovery", o), Number(q, "recovery_token", o), {}};
+    if (q.contains("metrics")) row.svr_slices = AuditRow::FromJson(q["metrics"], o + ": metrics").svr_slices;
+    d.quantized_[bits] = row;
   }
   if (audit.contains("retrain")) {
     const json& r = audit["retrain"];

@@ -32,6 +32,7 @@ struct AuditRow {
 // The audit of the model quantized to some width.
 struct QuantizedRow {
   std::optional<double> fc, svr, recovery, recovery_token;
+  std::map<std::string, std::optional<double>> svr_slices;  // per planted slice; empty without a closed loop
 };
 
 // The unlearned model's distance to the retrain-from-scratch reference.
