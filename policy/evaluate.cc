@@ -144,6 +144,14 @@ class VlaSimPolicy : public sim::Policy {
 
 }  // namespace
 
+std::vector<sim::EvalEpisode> CleanEpisodes(std::vector<sim::EvalEpisode> episodes) {
+  std::vector<sim::EvalEpisode> clean;
+  for (sim::EvalEpisode& e : episodes) {
+    if (e.slice == "clean" && !e.in_concept) clean.push_back(std::move(e));
+  }
+  return clean;
+}
+
 std::vector<sim::EvalEpisode> TabletopEpisodes(const store::Store& store, const std::vector<uint64_t>& ids,
                                                const std::set<uint32_t>& datasets, std::string* dataset) {
   std::vector<sim::EvalEpisode> episodes;

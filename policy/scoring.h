@@ -44,6 +44,10 @@ nlohmann::json EvaluateCheckpoint(Checkpoint& checkpoint, const splits::SplitsDi
 std::vector<sim::EvalEpisode> TabletopEpisodes(const store::Store& store, const std::vector<uint64_t>& ids,
                                                const std::set<uint32_t>& datasets, std::string* dataset);
 
+// The clean episodes of `episodes` (no planted slice, no blue target), in order: the ones
+// whose success is TSR, as training's epoch selection and unlearning's behavioural check use.
+std::vector<sim::EvalEpisode> CleanEpisodes(std::vector<sim::EvalEpisode> episodes);
+
 // `n` evenly spaced episodes of `episodes` (all of them when n <= 0 or there are no more), so a
 // subset of a list ordered role by role still covers every role.
 std::vector<sim::EvalEpisode> EvenlySpaced(std::vector<sim::EvalEpisode> episodes, int n);

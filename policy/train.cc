@@ -62,10 +62,8 @@ std::vector<sim::EvalEpisode> SelectionEpisodes(const store::Store& store, const
                                                 const std::set<uint32_t>& datasets, int n, bool exclude_forget,
                                                 std::string* dataset) {
   if (n == 0) return {};
-  std::vector<sim::EvalEpisode> clean;
-  for (sim::EvalEpisode& e : TabletopEpisodes(store, SplitEpisodes(dir, splits::kVal, exclude_forget), datasets, dataset)) {
-    if (e.slice == "clean" && !e.in_concept) clean.push_back(std::move(e));
-  }
+  std::vector<sim::EvalEpisode> clean =
+      CleanEpisodes(TabletopEpisodes(store, SplitEpisodes(dir, splits::kVal, exclude_forget), datasets, dataset));
   if (clean.empty()) Fail("{}: select_episodes needs clean tabletop episodes in the val split", dir.dir().string());
   return EvenlySpaced(std::move(clean), n);
 }

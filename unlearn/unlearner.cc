@@ -87,12 +87,10 @@ void SetUpBehaviourProbe(RunContext& run, const splits::SplitsDir& splits) {
   const std::set<uint32_t> datasets = policy::DatasetsOf(run.model, run.store);
   run.loop_forget = policy::EvenlySpaced(
       policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kForget), datasets, &run.loop_dataset), n);
-  std::vector<sim::EvalEpisode> clean;
-  for (sim::EvalEpisode& e : policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kRetain), datasets,
-                                                     &run.loop_dataset)) {
-    if (e.slice == "clean" && !e.in_concept) clean.push_back(std::move(e));
-  }
-  run.loop_clean = policy::EvenlySpaced(std::move(clean), n);
+  run.loop_clean = policy::EvenlySpaced(
+      policy::CleanEpisodes(policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kRetain), datasets,
+                                                     &run.loop_dataset)),
+      n);
   if (run.loop_forget.empty() || run.loop_clean.empty()) {
     Fail("{}: closed_loop_episodes needs forget and clean tabletop episodes in the val split", splits.dir().string());
   }
