@@ -25,6 +25,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 pkg_check_modules(THRIFT REQUIRED IMPORTED_TARGET thrift)
 pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
+pkg_check_modules(BLOSC REQUIRED IMPORTED_TARGET blosc)
 find_package(Snappy REQUIRED)
 find_package(zstd REQUIRED)
 find_package(Torch REQUIRED)  # imported targets are directory-scoped: found here for every stage

@@ -1,4 +1,4 @@
-// vlaf ingest rlds | lerobot
+// vlaf ingest rlds | lerobot | zarr
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -143,6 +143,35 @@ void AddIngestCommands(CLI::App& app) {
       s.lerobot.instruction = l->instruction;
       s.lerobot.video_codec = l->video_codec;
       s.lerobot.jpeg_quality = l->jpeg_quality;
+      return s;
+    });
+  });
+
+  struct ZarrArgs : CommonArgs {
+    std::string name, config, instruction;
+  };
+  auto z = std::make_shared<ZarrArgs>();
+  CLI::App* zarr = ingest->add_subcommand(
+      "zarr", "Zarr v2 replay buffers in Diffusion Policy's layout (e.g. pusht_cchi_v7_replay.zarr)");
+  AddCommonOptions(zarr, z.get(), "Zarr groups (.zgroup, data/, meta/episode_ends)");
+  zarr->add_option("--name", z->name, "Dataset name in the store (default: the directory stem)");
+  zarr->add_option("--config", z->config,
+                   "format: zarr dataset config YAML (default: the configs/datasets/ entry "
+                   "naming the directory stem)")
+      ->check(CLI::ExistingFile);
+  zarr->add_option("--instruction", z->instruction,
+                   "Use this instruction on every step instead of the config's task_text");
+  zarr->callback([z] {
+    if (z->name.size() > 0 && z->dirs.size() > 1) {
+      throw CLI::ValidationError("--name", "give one DIR with --name");
+    }
+    RunIngest(*z, [&](const std::string& dir) {
+      ingest::Source s;
+      s.format = ingest::Source::Format::kZarr;
+      s.zarr.dir = dir;
+      s.zarr.name = z->name;
+      s.zarr.config = z->config;
+      s.zarr.instruction = z->instruction;
       return s;
     });
   });

@@ -1,4 +1,4 @@
-// vlaf synth tabletop | vlaf sim eval
+// vlaf synth tabletop | vlaf sim eval | vlaf sim pusht-check
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
@@ -7,6 +7,7 @@
 
 #include "cli/commands.h"
 #include "sim/sim.h"
+#include "store/store.h"
 #include "util/error.h"
 
 namespace vlaf::cli {
@@ -108,6 +109,34 @@ void AddSimCommands(CLI::App& app) {
     }
     fmt::print("  jerk {:.2e}  gripper toggles {:.2f}  saturation {:.3f}\n", m.action_jerk,
                m.gripper_toggles, m.saturation);
+  });
+  struct PushTCheckArgs {
+    std::string zarr, rewards;
+    int k = 10, render_stride = 1;
+  };
+  auto pc = std::make_shared<PushTCheckArgs>();
+  CLI::App* check = simc->add_subcommand(
+      "pusht-check", "Check the PushT simulator and renderer against recorded demonstrations (JSON)");
+  check->add_option("ZARR", pc->zarr, "Diffusion Policy replay buffer (pusht_cchi_v7_replay.zarr)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  check->add_option("--rewards", pc->rewards,
+                    "A store of lerobot/pusht (vlaf ingest lerobot): compare its next.reward "
+                    "with the coverage of the recorded block poses");
+  check->add_option("--k", pc->k, "Steps of the k-step block-pose error")->capture_default_str()->check(CLI::PositiveNumber);
+  check->add_option("--render-stride", pc->render_stride, "Render every n-th frame (0: no render check)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  check->callback([pc] {
+    sim::PushTCheckOptions opt;
+    opt.zarr = pc->zarr;
+    opt.k = pc->k;
+    opt.render_stride = static_cast<size_t>(pc->render_stride);
+    if (!pc->rewards.empty()) {
+      auto store = store::Store::Open(pc->rewards);
+      for (uint64_t j = 0; j < store->num_frames(); ++j) opt.recorded_rewards.push_back(store->frame(j).reward());
+    }
+    std::cout << sim::CheckPushT(opt).dump(2) << "\n";
   });
 }
 

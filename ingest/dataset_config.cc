@@ -24,12 +24,41 @@ GripperEncoding ParseGripper(const std::string& s, const fs::path& file) {
        file.string(), s);
 }
 
+// The keys only a Zarr replay buffer has; in an RLDS config they are an error, not ignored.
+void LoadZarrKeys(const YAML::Node& root, const fs::path& path, DatasetConfig* c) {
+  const bool zarr = c->format == DatasetConfig::Format::kZarr;
+  for (const char* key : {"episode_ends", "task_text", "episode_fields"}) {
+    if (root[key] && !zarr) Fail("{}: key \"{}\" is for format: zarr", path.string(), key);
+  }
+  if (!zarr) {
+    if (c->state_end >= 0) Fail("{}: state.columns is for format: zarr", path.string());
+    return;
+  }
+  c->episode_ends_key = YamlRequired<std::string>(root, "episode_ends", path);
+  c->task_text = YamlOptional<std::string>(root, "task_text", "", path);
+  if (YAML::Node fields = root["episode_fields"]) {
+    for (const auto& f : fields) {
+      c->episode_fields.push_back({YamlRequired<std::string>(f, "key", path),
+                                   YamlRequired<std::string>(f, "name", path)});
+    }
+  }
+  if (!c->instruction_key.empty() || !c->reward_key.empty() || !c->task_key.empty()) {
+    Fail("{}: a zarr config takes task_text, not instruction, reward or task keys", path.string());
+  }
+  if (c->action_keys.size() != 1 || c->state_keys.size() > 1) {
+    Fail("{}: a zarr config names one action array and at most one state array", path.string());
+  }
+}
+
 }  // namespace
 
 DatasetConfig LoadDatasetConfig(const fs::path& path) {
   const YAML::Node root = LoadYamlFile(path);
   DatasetConfig c;
   c.file = path;
+  const std::string format = YamlOptional<std::string>(root, "format", "rlds", path);
+  if (format != "rlds" && format != "zarr") Fail("{}: format \"{}\" is not rlds or zarr", path.string(), format);
+  c.format = format == "zarr" ? DatasetConfig::Format::kZarr : DatasetConfig::Format::kRlds;
   c.name = YamlRequired<std::string>(root, "name", path);
   c.aliases = YamlOptional<std::vector<std::string>>(root, "aliases", {}, path);
   YAML::Node action = root["action"];
@@ -39,6 +68,18 @@ DatasetConfig LoadDatasetConfig(const fs::path& path) {
   if (YAML::Node state = root["state"]) {
     c.state_keys = YamlRequired<std::vector<std::string>>(state, "keys", path);
     c.state_names = YamlRequired<std::vector<std::string>>(state, "names", path);
+    if (state["columns"]) {
+      const auto cols = YamlRequired<std::vector<int>>(state, "columns", path);
+      if (cols.size() != 2 || cols[0] < 0 || cols[1] <= cols[0]) {
+        Fail("{}: state.columns must be [begin, end) with 0 <= begin < end", path.string());
+      }
+      c.state_begin = cols[0];
+      c.state_end = cols[1];
+      if (static_cast<size_t>(c.state_end - c.state_begin) != c.state_names.size()) {
+        Fail("{}: state.columns keeps {} columns, state.names has {}", path.string(),
+             c.state_end - c.state_begin, c.state_names.size());
+      }
+    }
   }
   if (YAML::Node cams = root["cameras"]) {
     for (const auto& cam : cams) {
@@ -65,6 +106,7 @@ DatasetConfig LoadDatasetConfig(const fs::path& path) {
     c.gripper = ParseGripper(YamlRequired<std::string>(g, "encoding", path), path);
   }
   c.fps = YamlOptional<double>(root, "fps", 0.0, path);
+  LoadZarrKeys(root, path, &c);
   if (c.gripper_dim >= static_cast<int>(c.action_names.size())) {
     Fail("{}: gripper.action_dim {} is outside the {} action names", path.string(),
          c.gripper_dim, c.action_names.size());
@@ -73,7 +115,8 @@ DatasetConfig LoadDatasetConfig(const fs::path& path) {
 }
 
 std::optional<DatasetConfig> FindDatasetConfig(const fs::path& dir,
-                                               const std::string& dataset_name) {
+                                               const std::string& dataset_name,
+                                               DatasetConfig::Format format) {
   std::error_code ec;
   std::vector<fs::path> files;
   for (const auto& e : fs::directory_iterator(dir, ec)) {
@@ -82,6 +125,7 @@ std::optional<DatasetConfig> FindDatasetConfig(const fs::path& dir,
   std::sort(files.begin(), files.end());
   for (const auto& f : files) {
     DatasetConfig c = LoadDatasetConfig(f);
+    if (c.format != format) continue;
     if (c.name == dataset_name ||
         std::find(c.aliases.begin(), c.aliases.end(), dataset_name) != c.aliases.end()) {
       return c;

@@ -23,8 +23,10 @@ enum class GripperEncoding {
 };
 
 struct DatasetConfig {
+  enum class Format { kRlds, kZarr };
   std::filesystem::path file;     // the YAML it was read from
-  std::string name;               // TFDS / LeRobot dataset name it applies to
+  Format format = Format::kRlds;  // `format:` rlds (the default) or zarr
+  std::string name;               // TFDS dataset name (or Zarr store stem) it applies to
   std::vector<std::string> aliases;
   std::vector<std::string> action_keys, action_names;  // keys are concatenated in order
   std::vector<std::string> state_keys, state_names;
@@ -41,14 +43,26 @@ struct DatasetConfig {
   double fps = 0;
   bool task_from_instruction = false;  // task name = the episode's first instruction
   std::string task_key;           // else: an episode-level text feature holding the task name
+
+  // Zarr replay buffers only (format: zarr); keys are array paths under the store root.
+  std::string episode_ends_key;   // the array of exclusive episode end rows
+  int state_begin = 0;            // state.columns [begin, end): the slice of the concatenated
+  int state_end = -1;             // state rows kept (-1: to the end)
+  std::string task_text;          // every episode's task (and instruction unless overridden)
+  struct EpisodeField {
+    std::string key;              // an array
+    std::string name;             // its first row in each episode becomes metadata[name]
+  };
+  std::vector<EpisodeField> episode_fields;
 };
 
 // Parses one YAML config. Throws Error naming the file and the key on a missing or bad value.
 DatasetConfig LoadDatasetConfig(const std::filesystem::path& path);
 
-// The config in `dir` whose name or aliases include `dataset_name`, if any.
+// The config in `dir` of `format` whose name or aliases include `dataset_name`, if any.
 std::optional<DatasetConfig> FindDatasetConfig(const std::filesystem::path& dir,
-                                               const std::string& dataset_name);
+                                               const std::string& dataset_name,
+                                               DatasetConfig::Format format = DatasetConfig::Format::kRlds);
 
 // A mapping guessed from features.json for a dataset without a config: the action is
 // steps/action (or its float members, in order), the state the 1-D float tensors under

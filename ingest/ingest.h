@@ -7,6 +7,10 @@
 // LeRobot (codebase v2.0, v2.1, v3.0): info.json, episodes and tasks metadata, Parquet data
 // files read by the project's own Parquet reader, image features from the Parquet (bytes kept),
 // video features decoded from mp4 at each frame's timestamp and stored as PNG or JPEG.
+//
+// Zarr (Diffusion Policy replay buffers, e.g. PushT's pusht_cchi_v7_replay.zarr): Zarr v2 arrays
+// with one row per frame and meta/episode_ends, blosc chunks, mapped by a format: zarr dataset
+// config; image arrays (pixel values 0..255 in any numeric dtype) are stored as PNG.
 #pragma once
 
 #include <cstdint>
@@ -42,6 +46,18 @@ struct LerobotOptions {
   int jpeg_quality = 95;
   bool skip_bad_episodes = false;
   int threads = 1;                    // data files decoded at once
+};
+
+struct ZarrOptions {
+  std::filesystem::path dir;          // the Zarr group (holding .zgroup, data/, meta/)
+  std::string name;                   // dataset name in the store; empty: the directory stem
+  std::filesystem::path config;       // format: zarr dataset YAML; empty: the config in
+                                      // config_dir/datasets/ naming the directory stem
+  std::filesystem::path config_dir;   // the configs/ root (empty: DefaultConfigDir())
+  std::string instruction;            // non-empty: every step's instruction; else the config's
+                                      // task_text
+  bool skip_bad_episodes = false;
+  int threads = 1;                    // groups of episodes decoded (PNG-encoded) at once
 };
 
 struct IngestSummary {
@@ -81,13 +97,19 @@ std::vector<RldsEpisodeLabels> ReadRldsLabels(const RldsOptions& options);
 // IngestRlds: file, row and reason.
 IngestSummary IngestLerobot(const LerobotOptions& options, store::StoreWriter* writer);
 
+// Appends every episode of the Zarr replay buffer at `options.dir` as one new dataset: actions,
+// states (the config's columns), images as PNG, the config's episode_fields' first rows as
+// episode metadata, reward 0. Errors as IngestRlds: array file, chunk or row, and reason.
+IngestSummary IngestZarr(const ZarrOptions& options, store::StoreWriter* writer);
+
 // One dataset directory to read: its format and that format's options. `threads`,
 // `skip_bad_episodes` and an empty `config_dir` are set by IngestSources from the job.
 struct Source {
-  enum class Format { kRlds, kLerobot };
+  enum class Format { kRlds, kLerobot, kZarr };
   Format format = Format::kRlds;
   RldsOptions rlds;        // read when format is kRlds
   LerobotOptions lerobot;  // read when format is kLerobot
+  ZarrOptions zarr;        // read when format is kZarr
 };
 
 struct IngestJob {

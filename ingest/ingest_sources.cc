@@ -21,6 +21,10 @@ std::vector<IngestSummary> IngestSources(const IngestJob& job) {
       s.rlds.threads = threads;
       s.rlds.skip_bad_episodes = job.skip_bad_episodes;
       sum = IngestRlds(s.rlds, &writer);
+    } else if (s.format == Source::Format::kZarr) {
+      s.zarr.threads = threads;
+      s.zarr.skip_bad_episodes = job.skip_bad_episodes;
+      sum = IngestZarr(s.zarr, &writer);
     } else {
       s.lerobot.threads = threads;
       s.lerobot.skip_bad_episodes = job.skip_bad_episodes;

@@ -378,7 +378,11 @@ struct OpenedRlds {
 };
 
 DatasetConfig FindConfig(const RldsOptions& opt, const OpenedRlds& d) {
-  if (!opt.config.empty()) return LoadDatasetConfig(opt.config);
+  if (!opt.config.empty()) {
+    DatasetConfig c = LoadDatasetConfig(opt.config);
+    if (c.format != DatasetConfig::Format::kRlds) Fail("{}: a zarr config, not an RLDS one", opt.config.string());
+    return c;
+  }
   const fs::path config_dir = (opt.config_dir.empty() ? DefaultConfigDir() : opt.config_dir) / "datasets";
   if (auto found = FindDatasetConfig(config_dir, d.name)) return *found;
   if (!opt.infer_config) {

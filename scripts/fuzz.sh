@@ -8,8 +8,8 @@ cd "$(dirname "$0")/.."
 seconds=${1:-600}
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DVLAF_FUZZ=ON \
   -DBUILD_TESTING=OFF -DVLAF_BUILD_BENCH=OFF >/dev/null
-cmake --build build-fuzz -j "$(nproc)" --target tfrecord_fuzz example_fuzz parquet_fuzz >/dev/null
-for target in tfrecord_fuzz example_fuzz parquet_fuzz; do
+cmake --build build-fuzz -j "$(nproc)" --target tfrecord_fuzz example_fuzz parquet_fuzz zarr_fuzz >/dev/null
+for target in tfrecord_fuzz example_fuzz parquet_fuzz zarr_fuzz; do
   mkdir -p "build-fuzz/corpus/$target"
   echo "== $target for ${seconds}s" >&2
   log="build-fuzz/$target.log"

@@ -9,7 +9,7 @@ packages=(
   cmake g++ pkg-config git
   libeigen3-dev libopencv-dev libpcl-dev libfcl-dev
   libtorch-dev libopenblas0-openmp libfaiss-dev libhnswlib-dev
-  libprotobuf-dev protobuf-compiler libsentencepiece-dev libchipmunk-dev
+  libprotobuf-dev protobuf-compiler libsentencepiece-dev libchipmunk-dev libblosc-dev libboost-dev
   libsnappy-dev libzstd-dev zlib1g-dev libthrift-dev thrift-compiler libxxhash-dev
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev libyaml-cpp-dev
   libgtest-dev libbenchmark-dev libopenmpi-dev openmpi-bin libturbojpeg0-dev

@@ -1,0 +1,19 @@
+# Diffusion Policy's PushT replay buffer, pusht_cchi_v7_replay.zarr: the 206 human demonstrations
+# lerobot/pusht and lerobot/pusht_image were converted from. Backed by the real file
+# (../shared/data/pusht_zarr/); `vlaf ingest zarr` on it gives the same actions, agent states and
+# episode boundaries as `vlaf ingest lerobot` on lerobot/pusht (tests/zarr_test.cc).
+format: zarr
+name: pusht_cchi_v7_replay
+aliases: [pusht_zarr, pusht]
+fps: 10
+episode_ends: meta/episode_ends
+action: {keys: [data/action], names: [x, y]}
+# data/state is agent x, agent y, block x, block y, block angle; the agent position is the
+# policy's proprio (lerobot's observation.state), the block pose stays out of the observation.
+state: {keys: [data/state], names: [x, y], columns: [0, 2]}
+cameras:
+  - {key: data/img, name: observation.image}
+task_text: Push the T-shaped block onto the T-shaped target.
+# The whole first state, so a simulator can reset to the recorded start of each episode.
+episode_fields:
+  - {key: data/state, name: initial_state}
