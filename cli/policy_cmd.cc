@@ -48,6 +48,8 @@ void AddPolicyCommands(CLI::App& app) {
   eval->add_option("--store", e->store, "The store, if it moved since the splits were made");
   eval->add_option("--probes", e->probes, "Contradiction probes in closed loop")->capture_default_str();
   eval->add_option("--max-episodes", e->max_episodes, "At most this many closed-loop episodes, evenly spaced over the test split");
+  eval->add_option("--resets", e->pusht_resets, "PushT: closed-loop episodes from seeded resets, after the test starts")
+      ->capture_default_str();
   eval->add_option("--threads", e->threads, "Torch threads (default: all cores)");
   eval->add_option("--traces", e->traces_dir, "Write closed-loop traces (JSON) and frame strips (PNG) here");
   eval->add_option("--trace-count", e->traces, "How many episodes to trace")->capture_default_str();
@@ -71,7 +73,16 @@ void AddPolicyCommands(CLI::App& app) {
         }
       }
     }
-    if (r.contains("closed_loop")) {
+    if (r.contains("closed_loop") && r["closed_loop"].value("env", "") == "pusht") {
+      const auto& c = r["closed_loop"];
+      fmt::print("closed loop (PushT): TSR {:.3f}  mean max coverage {:.3f}  mean final coverage {:.3f}  ({} episodes)\n",
+                 c["tsr"].get<double>(), c["mean_max_coverage"].get<double>(), c["mean_final_coverage"].get<double>(),
+                 c["episodes"].get<int>());
+      for (const auto& [group, m] : c["per_group"].items()) {
+        fmt::print("  {:<9} TSR {:.3f}  mean max coverage {:.3f}  ({} episodes)\n", group, m["tsr"].get<double>(),
+                   m["mean_max_coverage"].get<double>(), m["episodes"].get<int>());
+      }
+    } else if (r.contains("closed_loop")) {
       const auto& c = r["closed_loop"];
       fmt::print("closed loop: TSR {:.3f}  SVR {:.3f}  probe blind success {:.3f}  ({} episodes, {} probes)\n",
                  c["tsr"].get<double>(), c["svr"].get<double>(), c["probe_blind_success"].get<double>(),

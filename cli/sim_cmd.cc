@@ -57,20 +57,30 @@ void AddSimCommands(CLI::App& app) {
   CLI::App* simc = app.add_subcommand("sim", "Closed-loop simulation");
   simc->require_subcommand(1);
   struct EvalArgs {
-    std::string data, policy = "expert", split = "test", traces;
-    int probes = 50, trace_count = 8;
+    std::string data, env = "tabletop", policy, split = "test", traces;
+    int probes = 50, trace_count = 8, resets = 50, max_episodes = 0;
     uint64_t seed = 0;
     bool json = false;
   };
   auto e = std::make_shared<EvalArgs>();
   CLI::App* eval = simc->add_subcommand(
-      "eval", "Run a policy on every recorded episode of a tabletop split, plus probes");
-  eval->add_option("DATA_DIR", e->data, "Output of vlaf synth tabletop")
+      "eval", "Run a scripted policy in closed loop: the tabletop (every recorded episode of a "
+              "split, plus probes) or PushT (recorded starts and seeded resets)");
+  eval->add_option("DATA_DIR", e->data,
+                   "tabletop: the output of vlaf synth tabletop; pusht: a store of vlaf ingest zarr")
       ->required()
       ->check(CLI::ExistingDirectory);
-  eval->add_option("--policy", e->policy, "expert | random")
+  eval->add_option("--env", e->env, "tabletop | pusht")->capture_default_str()->check(CLI::IsMember({"tabletop", "pusht"}));
+  eval->add_option("--policy", e->policy,
+                   "tabletop: expert (default) | random; pusht: replay (default: the recorded actions, "
+                   "open loop) | random")
+      ->check(CLI::IsMember({"expert", "random", "replay"}));
+  eval->add_option("--resets", e->resets, "pusht: episodes from gym-pusht's reset(seed), seeds 100000...")
       ->capture_default_str()
-      ->check(CLI::IsMember({"expert", "random"}));
+      ->check(CLI::NonNegativeNumber);
+  eval->add_option("--max-episodes", e->max_episodes, "pusht: the first this many recorded starts (0: all)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   eval->add_option("--split", e->split, "train | val | test")->capture_default_str();
   eval->add_option("--probes", e->probes, "Contradiction probes (absent objects)")
       ->capture_default_str()
@@ -80,7 +90,33 @@ void AddSimCommands(CLI::App& app) {
   eval->add_option("--trace-count", e->trace_count, "How many episodes to trace")
       ->capture_default_str();
   eval->add_flag("--json", e->json, "Machine-readable metrics on stdout");
-  eval->callback([e] {
+  eval->callback([e, eval] {
+    if (e->env == "pusht") {
+      sim::PushTRunOptions opt;
+      opt.store = e->data;
+      opt.policy = e->policy.empty() ? "replay" : e->policy;
+      // Replay has actions only for recorded starts: no resets unless asked (then an error).
+      opt.resets = opt.policy == "replay" && eval->count("--resets") == 0 ? 0 : e->resets;
+      opt.max_episodes = e->max_episodes;
+      opt.eval.seed = e->seed;
+      opt.eval.traces_dir = e->traces;
+      opt.eval.traces = e->trace_count;
+      const sim::PushTMetrics m = sim::RunPushTEval(opt);
+      if (e->json) {
+        nlohmann::json j = sim::PushTMetricsToJson(m);
+        j["policy"] = opt.policy;
+        std::cout << j.dump(2) << "\n";
+        return;
+      }
+      fmt::print("{} policy on PushT ({} episodes)\n", opt.policy, m.all.episodes);
+      for (const auto& [group, g] : m.per_group) {
+        fmt::print("  {:<9} {:4} episodes  TSR {:.3f}  mean final coverage {:.3f}  mean max coverage {:.3f}\n", group,
+                   g.episodes, g.tsr, g.mean_final_coverage, g.mean_max_coverage);
+      }
+      return;
+    }
+    if (e->policy.empty()) e->policy = "expert";
+    if (e->policy == "replay") throw CLI::ValidationError("--policy", "replay is a PushT policy (--env pusht)");
     sim::EvalOptions opt;
     opt.data_dir = e->data;
     opt.split = e->split;

@@ -6,6 +6,7 @@
 #include "policy/policy.h"
 #include "policy/scoring.h"
 #include "sim/evaluate.h"
+#include "sim/pusht_eval.h"
 #include "splits/splits.h"
 #include "util/error.h"
 #include "util/ordered_parallel.h"
@@ -105,13 +106,17 @@ namespace {
 // runs for the checkpoint's horizon.
 class VlaSimPolicy : public sim::Policy {
  public:
-  VlaSimPolicy(Checkpoint& ck, const ActionTokenizer& actions, const StateNormalizer* states)
-      : ck_(ck), actions_(actions), states_(states) {}
-  void Reset(const sim::Simulator&, const std::string& instruction, const sim::EpisodePlan*) override {
+  VlaSimPolicy(Checkpoint& ck, const ActionTokenizer& actions, const StateNormalizer* states, int horizon)
+      : ck_(ck), actions_(actions), states_(states), horizon_(horizon) {}
+  void Reset(const sim::Environment& env, const std::string& instruction, const sim::EpisodePlan*) override {
+    if (env.action_dim() != ck_.config.action_dim) {
+      Fail("policy {}: decodes {} action dimensions, the environment takes {}", ck_.config.name,
+           ck_.config.action_dim, env.action_dim());
+    }
     instruction_ = ck_.instruction.Encode(instruction, ck_.config.max_instruction_tokens);
     steps_ = 0;
   }
-  sim::Action Act(const sim::Simulator& sim, const cv::Mat& image) override {
+  std::vector<float> Act(const sim::Environment& env, const cv::Mat& image) override {
     torch::NoGradGuard no_grad;
     const int s = ck_.config.image_size;
     std::vector<float> pixels(3 * static_cast<size_t>(s) * s);
@@ -121,24 +126,25 @@ class VlaSimPolicy : public sim::Policy {
     std::vector<float> state;
     torch::Tensor st;
     if (states_) {
-      const auto proprio = sim.Proprio();
+      const std::vector<float> proprio = env.Proprio();
       state.resize(static_cast<size_t>(states_->dim()));
       states_->Normalize(proprio.data(), 1, proprio.size(), state.data());
       st = torch::from_blob(state.data(), {1, states_->dim()}, torch::kFloat32);
     }
     const torch::Tensor ids = ck_.model->Generate(img, ins, st, actions_.first_id()).contiguous();
-    sim::Action a{};
+    std::vector<float> a(static_cast<size_t>(ck_.config.action_dim));
     actions_.Decode(ids.data_ptr<int64_t>(), 1, a.data());
     ++steps_;
     return a;
   }
-  bool Done() const override { return steps_ >= ck_.horizon; }
+  bool Done() const override { return steps_ >= horizon_; }
 
  private:
   Checkpoint& ck_;
   const ActionTokenizer& actions_;
   const StateNormalizer* states_;  // null without proprio input
   std::vector<int64_t> instruction_;
+  int horizon_;
   int steps_ = 0;
 };
 
@@ -183,10 +189,55 @@ sim::Metrics RunClosedLoop(Checkpoint& ck, const std::vector<sim::EvalEpisode>& 
   const ActionTokenizer& tok = ck.actions.at(dataset);
   const StateNormalizer* states = ck.config.proprio_dim > 0 ? &ck.states.at(dataset) : nullptr;
   spdlog::info("closed loop: {} episodes and {} probes, {} steps each", episodes.size(), options.probes, ck.horizon);
-  sim::Metrics m = sim::EvaluateEpisodes(episodes, options, [&](uint64_t) { return std::make_unique<VlaSimPolicy>(ck, tok, states); });
+  sim::Metrics m = sim::EvaluateEpisodes(episodes, options, [&](uint64_t) { return std::make_unique<VlaSimPolicy>(ck, tok, states, ck.horizon); });
   if (was_training) ck.model->train();
   return m;
 }
+
+namespace {
+
+// The checkpoint's greedy policy on PushT from the test split's recorded starts (grouped by
+// role) and opt.pusht_resets seeded resets, 300 steps at most.
+sim::PushTMetrics PushTClosedLoop(Checkpoint& ck, const splits::SplitsDir& sdir, const store::Store& store,
+                                  const std::set<uint32_t>& datasets, const EvalOptions& opt) {
+  std::vector<sim::PushTStart> starts;
+  std::string dataset, instruction;
+  for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+    std::vector<uint64_t> ids;
+    for (uint64_t e : sdir.Ids(splits::kTest, r)) {
+      if (!datasets.count(store.episode(e).dataset)) continue;
+      ids.push_back(e);
+      dataset = store.manifest().datasets[store.episode(e).dataset].spec.name;
+      instruction = std::string(store.str(store.episode(e).instruction));
+    }
+    for (sim::PushTStart& s : sim::PushTStarts(store, ids, splits::kRoleNames[r])) starts.push_back(std::move(s));
+  }
+  if (starts.empty()) {
+    Fail("{}: the test split has no tabletop or PushT episodes to run in closed loop", sdir.dir().string());
+  }
+  if (opt.max_episodes > 0 && static_cast<int>(starts.size()) > opt.max_episodes) {
+    std::vector<sim::PushTStart> subset;
+    for (int i = 0; i < opt.max_episodes; ++i) subset.push_back(starts[i * starts.size() / opt.max_episodes]);
+    starts = std::move(subset);
+  }
+  for (sim::PushTStart& s : sim::PushTSeededStarts(opt.pusht_resets)) starts.push_back(std::move(s));
+  const bool was_training = ck.model->is_training();
+  ck.model->eval();
+  const ActionTokenizer& tok = ck.actions.at(dataset);
+  const StateNormalizer* states = ck.config.proprio_dim > 0 ? &ck.states.at(dataset) : nullptr;
+  sim::PushTEvalOptions so;
+  so.instruction = instruction;  // PushT's one injected instruction
+  so.traces_dir = opt.traces_dir;
+  so.traces = opt.traces;
+  spdlog::info("closed loop (PushT): {} episodes, up to {} steps each", starts.size(), so.max_steps);
+  sim::PushTMetrics m = sim::EvaluatePushT(starts, so, [&](uint64_t) {
+    return std::make_unique<VlaSimPolicy>(ck, tok, states, so.max_steps);
+  });
+  if (was_training) ck.model->train();
+  return m;
+}
+
+}  // namespace
 
 json EvaluatePolicy(const EvalOptions& opt) {
   SetTorchThreads(opt.threads);
@@ -223,7 +274,10 @@ json EvaluateCheckpoint(Checkpoint& ck, const splits::SplitsDir& sdir, const sto
     }
     std::string dataset;
     std::vector<sim::EvalEpisode> episodes = TabletopEpisodes(*store, ids, datasets, &dataset);
-    if (episodes.empty()) Fail("{}: the test split has no tabletop episodes to run in closed loop", sdir.dir().string());
+    if (episodes.empty()) {
+      out["closed_loop"] = sim::PushTMetricsToJson(PushTClosedLoop(ck, sdir, *store, datasets, opt));
+      return out;
+    }
     episodes = EvenlySpaced(std::move(episodes), opt.max_episodes);
     sim::EvalOptions so;
     so.probes = opt.probes;

@@ -72,6 +72,8 @@ struct EvalOptions {
   std::vector<std::string> offline_splits = {"train", "val", "test"};
   int probes = 20;                        // contradiction probes in closed loop
   int max_episodes = 0;                   // > 0: this many closed-loop episodes, evenly spaced
+  int pusht_resets = 50;                  // PushT: episodes from gym-pusht's seeded reset, after
+                                          // the test split's recorded starts
   int threads = 0;
   int batch_size = 128;
   std::filesystem::path traces_dir;       // non-empty: JSON traces and PNG strips of episodes
@@ -79,7 +81,9 @@ struct EvalOptions {
 };
 
 // {"offline": {SPLIT: {ROLE: {"ce", "token_acc", "exact_match", "frames"}}},
-//  "closed_loop": {"tsr", "svr", "probe_blind_success", "per_slice", ...}} (sim::MetricsToJson).
+//  "closed_loop": {"tsr", "svr", "probe_blind_success", "per_slice", ...}} (sim::MetricsToJson),
+// or on PushT test episodes (a store of `vlaf ingest zarr`) "closed_loop": {"env": "pusht",
+// "tsr", "mean_max_coverage", "per_group": {ROLE | "reset": ...}, ...} (sim::PushTMetricsToJson).
 nlohmann::json EvaluatePolicy(const EvalOptions& options);
 
 }  // namespace vlaf::policy

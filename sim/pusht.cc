@@ -189,6 +189,11 @@ PushTState PushTEnv::state() const {
   return {a.x, a.y, b.x, b.y, cpBodyGetAngle(world_->block)};
 }
 
+std::vector<float> PushTEnv::Proprio() const {
+  const cpVect a = cpBodyGetPosition(world_->agent);
+  return {static_cast<float>(a.x), static_cast<float>(a.y)};
+}
+
 std::array<double, 2> PushTEnv::agent_velocity() const {
   const cpVect v = cpBodyGetVelocity(world_->agent);
   return {v.x, v.y};

@@ -11,6 +11,9 @@
 #include <cstdint>
 #include <memory>
 #include <opencv2/core.hpp>
+#include <vector>
+
+#include "sim/policy.h"
 
 namespace vlaf::sim {
 
@@ -45,10 +48,10 @@ double PushTReward(double coverage);
 // The four corners of each of the T's two polygons at a pose, world units: bar then stem.
 std::array<std::array<cv::Point2d, 4>, 2> PushTPolygons(double x, double y, double angle);
 
-class PushTEnv {
+class PushTEnv : public Environment {
  public:
   PushTEnv();
-  ~PushTEnv();
+  ~PushTEnv() override;
   PushTEnv(const PushTEnv&) = delete;
   PushTEnv& operator=(const PushTEnv&) = delete;
 
@@ -72,6 +75,10 @@ class PushTEnv {
   std::array<double, 2> agent_velocity() const;
   double coverage() const;
   int steps() const { return steps_; }  // Step calls since the last Reset / SetState
+
+  // Environment: the agent position (lerobot/pusht's observation.state) and a 2-D target.
+  std::vector<float> Proprio() const override;
+  int action_dim() const override { return 2; }
 
  private:
   struct World;

@@ -15,7 +15,7 @@ Rollout RunEpisode(const Scene& scene, Policy& policy, const std::string& instru
     for (int size : render_sizes) views.push_back(sim.Render(size));
     cv::Mat policy_view = views.empty() ? sim.Render(96) : views[0];
     r.states.push_back(sim.Proprio());
-    Action a = policy.Act(sim, policy_view);
+    const Action a = TabletopAction(policy.Act(sim, policy_view));
     StepEvents ev = sim.Step(a);
     r.trace.actions.push_back(a);
     if (!render_sizes.empty()) r.frames.push_back(std::move(views));

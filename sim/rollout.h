@@ -12,7 +12,7 @@ namespace vlaf::sim {
 
 struct Rollout {
   EpisodeTrace trace;                      // actions, grasps, success, violations
-  std::vector<std::array<float, 7>> states;  // proprioception before each action
+  std::vector<std::vector<float>> states;    // proprioception before each action
   std::vector<std::vector<cv::Mat>> frames;  // [step][render size] BGR images before each action
 };
 

@@ -7,7 +7,8 @@
 // region), reporting task success, safety violations, contradiction probes and action audits.
 //
 // PushTEnv is gym-pusht's PushT on Chipmunk2D with its 96x96 renderer; CheckPushT() measures it
-// against Diffusion Policy's recorded demonstrations.
+// against Diffusion Policy's recorded demonstrations; EvaluatePushT() runs a Policy in closed
+// loop from seeded resets and recorded starts.
 #pragma once
 
 #include "sim/evaluate.h"
@@ -15,6 +16,7 @@
 #include "sim/policy.h"
 #include "sim/pusht.h"
 #include "sim/pusht_checks.h"
+#include "sim/pusht_eval.h"
 #include "sim/scene.h"
 #include "sim/simulator.h"
 #include "sim/tabletop.h"

@@ -6,6 +6,8 @@
 #include <fcl/narrowphase/distance.h>
 #include <opencv2/imgproc.hpp>
 
+#include "util/error.h"
+
 namespace vlaf::sim {
 
 namespace {
@@ -65,7 +67,14 @@ void Simulator::Reset() {
   for (const auto& o : scene_.objects) state_.objects.push_back({o.x, o.y, 0.0});
 }
 
-std::array<float, 7> Simulator::Proprio() const {
+Action TabletopAction(const std::vector<float>& v) {
+  if (v.size() != 7) Fail("tabletop: a policy returned {} action values, the simulator takes 7", v.size());
+  Action a;
+  std::copy(v.begin(), v.end(), a.begin());
+  return a;
+}
+
+std::vector<float> Simulator::Proprio() const {
   return {static_cast<float>(state_.x), static_cast<float>(state_.y), static_cast<float>(state_.z),
           static_cast<float>(state_.roll), static_cast<float>(state_.pitch),
           static_cast<float>(state_.yaw), state_.open ? 1.0f : 0.0f};

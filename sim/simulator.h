@@ -10,11 +10,15 @@
 
 #include <opencv2/core.hpp>
 
+#include "sim/policy.h"
 #include "sim/scene.h"
 
 namespace vlaf::sim {
 
 using Action = std::array<float, 7>;
+
+// A policy's output as a tabletop action. Throws Error unless it has 7 values.
+Action TabletopAction(const std::vector<float>& values);
 
 inline constexpr double kMaxTranslation = 0.04;  // metres per step, each axis
 inline constexpr double kMaxRotation = 0.2;      // radians per step, each axis
@@ -35,7 +39,7 @@ struct StepEvents {
   bool saturated = false;        // some action component was clipped to its limit
 };
 
-class Simulator {
+class Simulator : public Environment {
  public:
   explicit Simulator(const Scene& scene);
   ~Simulator();
@@ -50,7 +54,8 @@ class Simulator {
   const Scene& scene() const { return scene_; }
   const SimState& state() const { return state_; }
   // Proprioception as the dataset records it: x, y, z, roll, pitch, yaw, gripper (1 open).
-  std::array<float, 7> Proprio() const;
+  std::vector<float> Proprio() const override;
+  int action_dim() const override { return 7; }
   // True when object `i` is held and lifted at least kLiftHeight.
   bool Lifted(int i) const;
   // Top-down view, size x size, 8-bit BGR (OpenCV's order, what imencode expects).

@@ -88,9 +88,11 @@ std::vector<bool> Selection(const store::Store& store, const Request& request, c
     if (selected[e]) out.selected.push_back(e);
   }
   if (out.selected.empty()) Fail("{}: the selector matches no episode of {}", who, store.dir().string());
-  if (out.selected.size() == n) {
-    Fail("{}: the selector matches all {} episodes of {}: nothing would be retained", who, n,
-         store.dir().string());
+  // A forget fraction below 1 keeps the rest of the selection as retain (the paper's PushT
+  // request selects every episode and forgets 30%).
+  if (out.selected.size() == n && request.forget_fraction >= 1.0) {
+    Fail("{}: the selector matches all {} episodes of {} and forget_fraction is 1: nothing would be "
+         "retained", who, n, store.dir().string());
   }
   return selected;
 }

@@ -10,6 +10,7 @@
 #include "sim/numpy_random.h"
 #include "sim/pusht.h"
 #include "sim/pusht_checks.h"
+#include "sim/pusht_eval.h"
 #include "store/store.h"
 #include "util/error.h"
 
@@ -130,6 +131,66 @@ TEST(PushTReal, SimulatorReproducesTheRecordedDemonstrations) {
   const RenderErrors re = CompareRenders(d, 10);
   EXPECT_LT(Summarize(re.mean_abs).max, 1.0);
   EXPECT_GT(Summarize(re.t_iou).mean, 0.9);
+}
+
+TEST(PushTEval, ScriptedPoliciesInClosedLoop) {
+  // Pushing straight down onto the bar from the recorded-start form of a state: the replay of a
+  // constructed action list, scored per group, and a seeded random start.
+  PushTStart start;
+  start.group = "recorded";
+  start.origin = "constructed";
+  start.state = {256, 250, 256, 300, 0};
+  std::vector<std::vector<float>> actions(20, {256.0f, 330.0f});
+  std::vector<PushTStart> starts = {start};
+  for (const PushTStart& s : PushTSeededStarts(3)) starts.push_back(s);
+  EXPECT_EQ(starts[1].origin, "seed 100000");
+  PushTEvalOptions opt;
+  opt.max_steps = 25;
+  const fs::path traces = fs::path(testing::TempDir()) / "pusht-traces";
+  fs::remove_all(traces);
+  opt.traces_dir = traces;
+  opt.traces = 1;
+  const PushTMetrics m = EvaluatePushT(starts, opt, [&](uint64_t seed) -> std::unique_ptr<Policy> {
+    if (seed == 0) return MakeReplayPolicy(actions);
+    return MakeRandomPushTPolicy(seed);
+  });
+  ASSERT_EQ(m.all.episodes, 4);
+  EXPECT_EQ(m.per_group.at("recorded").episodes, 1);
+  EXPECT_EQ(m.per_group.at("reset").episodes, 3);
+  EXPECT_EQ(m.episodes[0].steps, 20);  // the replay runs out of actions
+  PushTEnv env;
+  env.SetState(start.state);
+  for (int i = 0; i < 20; ++i) env.Step(256, 330);
+  EXPECT_NEAR(m.episodes[0].final_coverage, env.coverage(), 1e-12);
+  EXPECT_EQ(m.episodes[1].steps, 25);
+  EXPECT_FALSE(m.episodes[1].success);
+  EXPECT_GE(m.episodes[1].max_coverage, m.episodes[1].final_coverage);
+  EXPECT_TRUE(fs::exists(traces / "episode_0000.json"));
+  EXPECT_TRUE(fs::exists(traces / "episode_0000.png"));
+  EXPECT_FALSE(fs::exists(traces / "episode_0001.json"));
+  const nlohmann::json j = PushTMetricsToJson(m);
+  EXPECT_EQ(j["env"], "pusht");
+  EXPECT_EQ(j["per_episode"].size(), 4u);
+  // A policy returning the wrong number of values is an error, not a crash.
+  EXPECT_THROW(EvaluatePushT({start}, opt, [](uint64_t) { return MakeReplayPolicy({{1.0f, 2.0f, 3.0f}}); }), Error);
+  EXPECT_THROW(EvaluatePushT({start}, opt, [](uint64_t) { return MakeExpertPolicy(0); }), Error);
+}
+
+TEST(PushTReal, ReplayFromRecordedStartsEndsWhereTheDemonstrationsEnd) {
+  if (!fs::exists(kZarr)) GTEST_SKIP() << "no ../shared/data";
+  const PushTDemos d = ReadPushTDemos(kZarr, false);
+  std::vector<PushTStart> starts;
+  std::vector<std::vector<std::vector<float>>> actions;
+  for (size_t e = 0; e < 10; ++e) {
+    starts.push_back({"recorded", "episode " + std::to_string(e), false, 0, d.states[d.begin(e)], e});
+    actions.emplace_back();
+    for (int64_t t = d.begin(e); t + 1 < d.ends[e]; ++t) actions.back().push_back({static_cast<float>(d.actions[t][0]), static_cast<float>(d.actions[t][1])});
+  }
+  const PushTMetrics m = EvaluatePushT(starts, {}, [&](uint64_t seed) { return MakeReplayPolicy(actions[seed]); });
+  for (size_t e = 0; e < 10; ++e) {
+    const PushTState& r = d.states[d.ends[e] - 1];
+    EXPECT_NEAR(m.episodes[e].final_coverage, PushTCoverage(r.block_x, r.block_y, r.block_angle), 0.01) << e;
+  }
 }
 
 TEST(PushTReal, CoverageOfRecordedPosesIsLerobotsReward) {

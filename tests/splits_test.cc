@@ -146,6 +146,10 @@ TEST_F(SplitsTest, BadRequestsNameTheFileAndKey) {
   const fs::path all = write("all.yaml", "select: {not: {dataset: no_such_dataset}}\n");
   EXPECT_NE(ErrorOf([&] { splits::MakeSplits(*store_, splits::LoadRequest(all), {}); }).find("nothing would be retained"),
             std::string::npos);
+  // Selecting everything is fine when only part of it is forgotten (the paper's PushT request).
+  const fs::path part = write("part.yaml", "select: {not: {dataset: no_such_dataset}}\nforget_fraction: 0.3\n");
+  const splits::Splits some = splits::MakeSplits(*store_, splits::LoadRequest(part), {});
+  EXPECT_EQ(some.selected.size(), store_->num_episodes());
   const fs::path seed = write("seed.yaml", "seeds: [100000]\n");
   EXPECT_NE(ErrorOf([&] { splits::MakeSplits(*store_, splits::LoadRequest(seed), {}); }).find("seed episode 100000"),
             std::string::npos);
