@@ -35,6 +35,8 @@ void Fields(PolicyConfig& c, Visit&& v) {
   v("instruction_vocab", c.instruction_vocab);
   v("action_bins", c.action_bins);
   v("action_dim", c.action_dim);
+  v("action_chunk", c.action_chunk);
+  v("execute_steps", c.execute_steps);
   v("proprio_dim", c.proprio_dim);
   v("epochs", c.epochs);
   v("batch_size", c.batch_size);
@@ -68,6 +70,9 @@ void Check(const PolicyConfig& c, const std::string& origin) {
   need(c.max_instruction_tokens >= 3, "max_instruction_tokens must be at least 3");
   need(c.instruction_vocab >= 16, "instruction_vocab must be at least 16");
   need(c.action_bins >= 2 && c.action_dim >= 1, "action_bins >= 2 and action_dim >= 1");
+  need(c.action_chunk >= 1 && c.action_dim % c.action_chunk == 0,
+       "action_chunk must be at least 1 and divide action_dim (tokens per frame = step dims x action_chunk)");
+  need(c.execute_steps >= 0 && c.execute_steps <= c.action_chunk, "execute_steps must be in [0, action_chunk]");
   need(c.proprio_dim >= 0, "proprio_dim must be non-negative");
   need(c.epochs >= 1 && c.batch_size >= 1, "epochs and batch_size must be positive");
   need(c.lr > 0 && c.clip > 0, "lr and clip must be positive");
@@ -101,8 +106,9 @@ nlohmann::json ToJson(const PolicyConfig& config) {
 
 PolicyConfig PolicyConfigFromJson(const nlohmann::json& j, const std::string& origin) {
   PolicyConfig c;
-  // Checkpoints saved before select_episodes existed were all selected by token accuracy.
-  const std::set<std::string> optional = {"select_episodes"};
+  // Checkpoints saved before select_episodes existed were all selected by token accuracy; before
+  // action chunking, every checkpoint predicted one step.
+  const std::set<std::string> optional = {"select_episodes", "action_chunk", "execute_steps"};
   Fields(c, [&](const char* key, auto& field) {
     if (!j.contains(key) && optional.count(key)) return;
     if (!j.contains(key)) Fail("{}: missing \"{}\"", origin, key);

@@ -44,7 +44,16 @@ struct PolicyConfig {
   int max_instruction_tokens = 16;  // including the start and end markers
   int instruction_vocab = 256;      // sentencepiece vocabulary trained on the store
   int action_bins = 256;
-  int action_dim = 7;
+  int action_dim = 7;               // action tokens per frame: the step's dims x action_chunk
+  // Action chunking (ACT, Diffusion Policy, OpenVLA-OFT): from frame t the policy predicts the
+  // actions of steps t .. t + action_chunk - 1 (action_dim / action_chunk dims each, step t's
+  // first; past the episode's end its last action repeats) and, in closed loop, executes the
+  // first `execute_steps` of them (0: all) before it looks again. With absolute position targets
+  // (PushT) a one-step policy can copy the current position from its input and stand still, a
+  // local optimum of the token loss; the chunk's later targets cannot be copied. 1: one step,
+  // as OpenVLA.
+  int action_chunk = 1;
+  int execute_steps = 0;
   // Proprioception: with proprio_dim > 0 the first proprio_dim state dimensions (normalised,
   // policy/state_normalizer.h) enter the backbone as one token after the visual tokens, through
   // the Linear "proprio" (OpenVLA-OFT, Octo and pi0 all read the robot state). Without it the
@@ -78,6 +87,7 @@ struct PolicyConfig {
   int num_patches() const {
     return vision_encoder == "film_cnn" ? 1 : (image_size / patch_size) * (image_size / patch_size);
   }
+  int step_dim() const { return action_dim / action_chunk; }
   int prefix_tokens() const { return num_patches() + (proprio_dim > 0 ? 1 : 0); }
   int sequence_length() const { return prefix_tokens() + max_instruction_tokens + action_dim; }
 };

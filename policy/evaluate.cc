@@ -1,5 +1,6 @@
 #include <spdlog/spdlog.h>
 
+#include <deque>
 #include <opencv2/imgproc.hpp>
 
 #include "policy/checkpoint.h"
@@ -21,6 +22,7 @@ Encoders EncodersFor(const Checkpoint& ck, const store::Store& store) {
   enc.instruction = &ck.instruction;
   enc.image_size = ck.config.image_size;
   enc.instruction_tokens = ck.config.max_instruction_tokens;
+  enc.action_chunk = ck.config.action_chunk;
   const auto& cams = store.manifest().schema.cameras;
   auto it = std::find_if(cams.begin(), cams.end(), [&](const auto& c) { return c.name == ck.config.camera; });
   if (it == cams.end()) Fail("{}: no camera named \"{}\" (the policy's)", store.dir().string(), ck.config.camera);
@@ -109,14 +111,27 @@ class VlaSimPolicy : public sim::Policy {
   VlaSimPolicy(Checkpoint& ck, const ActionTokenizer& actions, const StateNormalizer* states, int horizon)
       : ck_(ck), actions_(actions), states_(states), horizon_(horizon) {}
   void Reset(const sim::Environment& env, const std::string& instruction, const sim::EpisodePlan*) override {
-    if (env.action_dim() != ck_.config.action_dim) {
+    if (env.action_dim() != ck_.config.step_dim()) {
       Fail("policy {}: decodes {} action dimensions, the environment takes {}", ck_.config.name,
-           ck_.config.action_dim, env.action_dim());
+           ck_.config.step_dim(), env.action_dim());
     }
+    pending_.clear();
     instruction_ = ck_.instruction.Encode(instruction, ck_.config.max_instruction_tokens);
     steps_ = 0;
   }
   std::vector<float> Act(const sim::Environment& env, const cv::Mat& image) override {
+    if (pending_.empty()) Predict(env, image);
+    std::vector<float> a = std::move(pending_.front());
+    pending_.pop_front();
+    ++steps_;
+    return a;
+  }
+  bool Done() const override { return steps_ >= horizon_; }
+
+ private:
+  // Greedy decoding of the action tokens for the current observation: the chunk's first
+  // execute_steps steps (all of a one-step policy's) become the pending actions.
+  void Predict(const sim::Environment& env, const cv::Mat& image) {
     torch::NoGradGuard no_grad;
     const int s = ck_.config.image_size;
     std::vector<float> pixels(3 * static_cast<size_t>(s) * s);
@@ -132,18 +147,18 @@ class VlaSimPolicy : public sim::Policy {
       st = torch::from_blob(state.data(), {1, states_->dim()}, torch::kFloat32);
     }
     const torch::Tensor ids = ck_.model->Generate(img, ins, st, actions_.first_id()).contiguous();
-    std::vector<float> a(static_cast<size_t>(ck_.config.action_dim));
-    actions_.Decode(ids.data_ptr<int64_t>(), 1, a.data());
-    ++steps_;
-    return a;
+    const int chunk = ck_.config.action_chunk, dim = ck_.config.step_dim();
+    std::vector<float> all(static_cast<size_t>(ck_.config.action_dim));
+    actions_.Decode(ids.data_ptr<int64_t>(), static_cast<size_t>(chunk), all.data());
+    const int execute = ck_.config.execute_steps > 0 ? ck_.config.execute_steps : chunk;
+    for (int k = 0; k < execute; ++k) pending_.emplace_back(all.begin() + k * dim, all.begin() + (k + 1) * dim);
   }
-  bool Done() const override { return steps_ >= horizon_; }
 
- private:
   Checkpoint& ck_;
   const ActionTokenizer& actions_;
   const StateNormalizer* states_;  // null without proprio input
   std::vector<int64_t> instruction_;
+  std::deque<std::vector<float>> pending_;  // predicted actions not executed yet
   int horizon_;
   int steps_ = 0;
 };

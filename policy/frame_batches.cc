@@ -1,5 +1,6 @@
 #include "policy/frame_batches.h"
 
+#include <algorithm>
 #include <limits>
 
 #include <opencv2/imgcodecs.hpp>
@@ -41,11 +42,10 @@ Batch MakeBatch(const store::Store& store, const std::vector<FrameExample>& exam
   Batch b;
   b.n = n;
   const int s = enc.image_size, l = enc.instruction_tokens;
-  const int a = store.action_dim();
   const size_t image_floats = 3 * static_cast<size_t>(s) * s;
   b.images.resize(n * image_floats);
   b.instruction.resize(n * l);
-  b.actions.resize(n * a);
+  size_t a = 0;  // action tokens per frame
   if (enc.grasp_targets) b.targets.assign(n * 2, std::numeric_limits<float>::quiet_NaN());
   for (size_t i = 0; i < n; ++i) {
     const FrameExample& ex = examples[index[i]];
@@ -67,7 +67,16 @@ Batch MakeBatch(const store::Store& store, const std::vector<FrameExample>& exam
     std::copy(ids.begin(), ids.end(), b.instruction.begin() + static_cast<std::ptrdiff_t>(i * l));
     auto it = enc.actions.find(ex.dataset);
     if (it == enc.actions.end()) Fail("frame {}: no action tokenizer for dataset {}", ex.frame, ex.dataset);
-    it->second.Encode(f.action(), 1, b.actions.data() + i * a);
+    const ActionTokenizer& tok = it->second;
+    if (a == 0) {
+      a = static_cast<size_t>(tok.dim() * enc.action_chunk);
+      b.actions.resize(n * a);
+    }
+    const store::EpisodeRecord& ep = store.episode(ex.episode);
+    for (int k = 0; k < enc.action_chunk; ++k) {
+      const uint64_t j = std::min<uint64_t>(ex.frame + k, ep.first_frame + ep.length - 1);
+      tok.Encode(store.frame(j).action(), 1, b.actions.data() + i * a + k * tok.dim());
+    }
     if (enc.grasp_targets) {
       auto t = enc.grasp_targets->find(ex.episode);
       if (t != enc.grasp_targets->end()) std::copy(t->second.begin(), t->second.end(), b.targets.begin() + 2 * i);

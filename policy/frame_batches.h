@@ -37,6 +37,7 @@ struct Encoders {
   int camera = 0;                                // store camera index
   int image_size = 64;
   int instruction_tokens = 16;
+  int action_chunk = 1;                          // steps whose actions a frame's tokens hold
   // Non-null: batches carry each frame's localisation label (training's auxiliary loss). Not owned.
   const std::map<uint64_t, GraspTarget>* grasp_targets = nullptr;
 };
@@ -45,7 +46,8 @@ struct Batch {
   size_t n = 0;
   std::vector<float> images;         // n x 3 x S x S, BGR, scaled to [-1, 1]
   std::vector<int64_t> instruction;  // n x L
-  std::vector<int64_t> actions;      // n x A (action token ids)
+  std::vector<int64_t> actions;      // n x A (action token ids: action_chunk steps of the
+                                     // tokenizer's dims, the frame's own first)
   std::vector<float> states;         // n x proprio_dim normalised states (empty without proprio)
   std::vector<float> targets;        // n x 2 grasp targets, NaN for a frame without one (empty
                                      // unless the encoders carry grasp_targets)

@@ -115,8 +115,8 @@ Checkpoint NewCheckpoint(const PolicyConfig& cfg, const store::Store& store, con
   const auto& ds = store.manifest().datasets;
   for (uint32_t d : datasets) {
     const auto& st = ds[d].action_stats;
-    std::vector<double> q01(st.q01.begin(), st.q01.begin() + cfg.action_dim);
-    std::vector<double> q99(st.q99.begin(), st.q99.begin() + cfg.action_dim);
+    std::vector<double> q01(st.q01.begin(), st.q01.begin() + cfg.step_dim());
+    std::vector<double> q99(st.q99.begin(), st.q99.begin() + cfg.step_dim());
     ck.actions.emplace(ds[d].spec.name, ActionTokenizer(q01, q99, cfg.action_bins, vocab));
     if (cfg.proprio_dim > 0) {
       const auto& ss = ds[d].state_stats;
@@ -224,9 +224,9 @@ json TrainPolicy(const TrainOptions& opt) {
   torch::manual_seed(cfg.seed);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(opt.splits);
   auto store = sdir.OpenStore(opt.store);
-  if (store->action_dim() != cfg.action_dim) {
+  if (store->action_dim() != cfg.step_dim()) {
     Fail("{}: the store's actions have {} dims, the config {} expects {}", store->dir().string(),
-         store->action_dim(), opt.config.string(), cfg.action_dim);
+         store->action_dim(), opt.config.string(), cfg.step_dim());
   }
   const std::set<uint32_t> datasets = TrainedDatasets(*store, cfg, opt);
   const std::vector<uint64_t> train_episodes = SplitEpisodes(sdir, splits::kTrain, opt.exclude_forget);

@@ -15,7 +15,7 @@ add_executable(make_synthetic_store make_synthetic_store.cc)
 target_link_libraries(make_synthetic_store PRIVATE vlaf_store)
 
 add_executable(cli_test cli_test.cc)
-target_link_libraries(cli_test PRIVATE vlaf_store GTest::gtest_main nlohmann_json::nlohmann_json)
+target_link_libraries(cli_test PRIVATE vlaf_store GTest::gtest_main nlohmann_json::nlohmann_json PkgConfig::BLOSC)
 
 # The numpy snippet in docs/store-format.md, run verbatim against a store vlaf wrote.
 add_test(NAME store_numpy_snippet

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "tests/synthetic_store.h"
+#include "tests/zarr_fixture.h"
 
 namespace vlaf {
 namespace {
@@ -372,6 +373,73 @@ TEST(Cli, SplitsFailuresKeepTheGoodOutput) {
 }
 
 // vlaf train and vlaf eval end to end: the tiny config for a few steps on the fixture store.
+// PushT end to end on a replay buffer written here: Zarr ingest, splits of the paper's request,
+// a chunked policy trained a few steps and run in closed loop from the test starts and seeded
+// resets, the scripted PushT policies, the simulator check, and the errors.
+TEST(Cli, PushTIngestTrainAndEvalInClosedLoop) {
+  testing::TempDir tmp;
+  const fs::path zarr = zarr_fixture::WritePushTRollouts("cli-pusht", 20, 12);
+  const std::string store = (tmp.path() / "store").string(), splits = (tmp.path() / "splits").string();
+  Result ingest = Vlaf("ingest zarr " + zarr.string() + " --name lerobot/pusht_image --config " + std::string(VLAF_SOURCE_DIR) +
+                       "/configs/datasets/pusht_zarr.yaml --out " + store + " --json");
+  ASSERT_EQ(ingest.code, 0) << ingest.err;
+  EXPECT_EQ(nlohmann::json::parse(ingest.out)["episodes"], 20);
+  ASSERT_EQ(Vlaf("index embed " + store).code, 0);
+  ASSERT_EQ(Vlaf("index build " + store).code, 0);
+  Result sp = Vlaf("splits make " + store + " --request " + std::string(VLAF_SOURCE_DIR) +
+                   "/configs/requests/pusht_image_injected.yaml --out " + splits + " --json");
+  ASSERT_EQ(sp.code, 0) << sp.err;
+  const int test_episodes = nlohmann::json::parse(sp.out)["counts"]["test"]["total"];
+  std::ofstream(tmp.path() / "chunk.yaml", std::ios::trunc)
+      << "name: tiny_pusht\ncamera: observation.image\nimage_size: 32\nvision_encoder: film_cnn\n"
+      << "vision_width: 32\nvision_depth: 2\nprojector_hidden: 64\nwidth: 48\ndepth: 1\nheads: 2\n"
+      << "mlp_hidden: 96\naction_decoding: parallel\nmax_instruction_tokens: 16\ninstruction_vocab: 64\n"
+      << "action_dim: 4\naction_chunk: 2\nexecute_steps: 1\nproprio_dim: 2\nbatch_size: 16\nepochs: 1\n";
+  const std::string model = (tmp.path() / "model").string();
+  Result train = Vlaf("train --splits " + splits + " --out " + model + " --config " + (tmp.path() / "chunk.yaml").string() +
+                      " --max-steps 3 --threads 2 --json");
+  ASSERT_EQ(train.code, 0) << train.err;
+  Result eval = Vlaf("eval " + model + " --splits " + splits + " --resets 2 --threads 2 --json");
+  ASSERT_EQ(eval.code, 0) << eval.err;
+  const auto r = nlohmann::json::parse(eval.out);
+  EXPECT_TRUE(r["offline"]["test"]["retain"].contains("token_acc"));
+  EXPECT_EQ(r["closed_loop"]["env"], "pusht");
+  EXPECT_EQ(r["closed_loop"]["episodes"], test_episodes + 2);
+  EXPECT_EQ(r["closed_loop"]["per_group"]["reset"]["episodes"], 2);
+  EXPECT_EQ(r["closed_loop"]["per_episode"][0]["steps"], 300);  // no success: the whole episode
+  Result text = Vlaf("eval " + model + " --splits " + splits + " --resets 1 --no-offline --threads 2");
+  EXPECT_NE(text.out.find("closed loop (PushT): TSR"), std::string::npos) << text.out << text.err;
+  // A chunk that does not divide the tokens is a config error.
+  std::ofstream(tmp.path() / "bad.yaml") << "camera: observation.image\naction_dim: 4\naction_chunk: 3\n";
+  Result bad = Vlaf("train --splits " + splits + " --out " + (tmp.path() / "m2").string() + " --config " +
+                    (tmp.path() / "bad.yaml").string());
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.err.find("action_chunk must be at least 1 and divide action_dim"), std::string::npos) << bad.err;
+
+  Result replay = Vlaf("sim eval --env pusht " + store + " --max-episodes 3 --json");
+  ASSERT_EQ(replay.code, 0) << replay.err;
+  const auto rj = nlohmann::json::parse(replay.out);
+  EXPECT_EQ(rj["episodes"], 3);
+  EXPECT_EQ(rj["per_episode"][0]["steps"], 12);  // the recorded actions, then done
+  Result random = Vlaf("sim eval --env pusht " + store + " --policy random --max-episodes 1 --resets 2 --json");
+  ASSERT_EQ(random.code, 0) << random.err;
+  EXPECT_EQ(nlohmann::json::parse(random.out)["per_group"]["reset"]["episodes"], 2);
+  EXPECT_EQ(Vlaf("sim eval --env pusht " + store + " --resets 2").code, 1);  // replay has no resets
+  Result expert = Vlaf("sim eval --env pusht " + store + " --policy expert");
+  EXPECT_EQ(expert.code, 1);
+  EXPECT_NE(expert.err.find("PushT policy \"expert\" is not replay or random"), std::string::npos) << expert.err;
+
+  Result check = Vlaf("sim pusht-check " + zarr.string() + " --render-stride 0");
+  ASSERT_EQ(check.code, 0) << check.err;
+  const auto cj = nlohmann::json::parse(check.out);  // stdout is the JSON alone (no Chipmunk banner)
+  EXPECT_EQ(cj["episodes"], 20);
+  EXPECT_TRUE(cj.contains("block_10_step"));
+  Result not_zarr = Vlaf("ingest zarr " + splits + " --out " + (tmp.path() / "s2").string());
+  EXPECT_EQ(not_zarr.code, 1);
+  EXPECT_NE(not_zarr.err.find("no .zgroup"), std::string::npos) << not_zarr.err;
+  EXPECT_FALSE(fs::exists(tmp.path() / "s2"));
+}
+
 TEST(Cli, TrainAndEvalTiny) {
   testing::TempDir tmp;
   const std::string store = std::string(VLAF_SPLITS_FIXTURE) + "/store";

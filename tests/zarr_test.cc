@@ -1,7 +1,6 @@
 // The Zarr reader and `IngestZarr`: arrays written here with blosc (so the tests run without
 // ../shared), every refused header and chunk, and the real PushT replay buffer against the
 // lerobot/pusht tables it was converted to.
-#include <blosc.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -14,79 +13,22 @@
 #include "ingest/ingest.h"
 #include "ingest/zarr_array.h"
 #include "store/store.h"
+#include "tests/zarr_fixture.h"
 #include "util/error.h"
 
 namespace vlaf {
 namespace {
 
 namespace fs = std::filesystem;
+using zarr_fixture::Blosc;
+using zarr_fixture::FreshDir;
+using zarr_fixture::WriteArray;
+using zarr_fixture::WriteFile;
+using zarr_fixture::WritePushTLike;
 
 const fs::path kSource = VLAF_SOURCE_DIR;
 const fs::path kSharedZarr = kSource / "../shared/data/pusht_zarr/pusht_cchi_v7_replay.zarr";
 const fs::path kSharedLerobot = kSource / "../shared/data/lerobot_pusht_v3";
-
-fs::path FreshDir(const std::string& name) {
-  const fs::path d = fs::path(testing::TempDir()) / ("zarr-" + name);
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
-
-void WriteFile(const fs::path& p, const std::string& bytes) {
-  fs::create_directories(p.parent_path());
-  std::ofstream(p, std::ios::binary | std::ios::trunc).write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-}
-
-std::string Blosc(const std::string& raw, int typesize) {
-  std::string out(raw.size() + BLOSC_MAX_OVERHEAD, '\0');
-  const int n = blosc_compress_ctx(5, BLOSC_SHUFFLE, typesize, raw.size(), raw.data(), out.data(), out.size(), "zstd", 0, 1);
-  EXPECT_GT(n, 0);
-  out.resize(static_cast<size_t>(n));
-  return out;
-}
-
-// Writes array `key` of `group` as zarr-python does: .zarray, then chunk files along the first
-// dimension, the last stored full size (rows past the end zero).
-template <typename T>
-void WriteArray(const fs::path& group, const std::string& key, const std::string& dtype, std::vector<int64_t> shape,
-                int64_t chunk_rows, const std::vector<T>& values, bool compress = true) {
-  std::vector<int64_t> chunks = shape;
-  chunks[0] = chunk_rows;
-  nlohmann::json z{{"zarr_format", 2}, {"shape", shape}, {"chunks", chunks}, {"dtype", dtype},
-                   {"fill_value", 0}, {"order", "C"}, {"filters", nullptr}};
-  z["compressor"] = compress ? nlohmann::json{{"id", "blosc"}, {"cname", "zstd"}, {"clevel", 5}, {"shuffle", 1}, {"blocksize", 0}}
-                             : nlohmann::json(nullptr);
-  WriteFile(group / key / ".zarray", z.dump());
-  int64_t row = 1;
-  for (size_t d = 1; d < shape.size(); ++d) row *= shape[d];
-  for (int64_t c = 0; c * chunk_rows < shape[0]; ++c) {
-    std::string raw(static_cast<size_t>(chunk_rows * row) * sizeof(T), '\0');
-    const int64_t n = std::min(chunk_rows, shape[0] - c * chunk_rows) * row;
-    std::memcpy(raw.data(), values.data() + c * chunk_rows * row, static_cast<size_t>(n) * sizeof(T));
-    std::string name = std::to_string(c);
-    for (size_t d = 1; d < shape.size(); ++d) name += ".0";
-    WriteFile(group / key / name, compress ? Blosc(raw, sizeof(T)) : raw);
-  }
-}
-
-// A PushT-shaped replay buffer: 3 episodes of 4, 7 and 5 frames, 8x6 RGB images as float32.
-fs::path WritePushTLike(const std::string& name) {
-  const fs::path g = FreshDir(name) / "tiny_replay.zarr";
-  WriteFile(g / ".zgroup", R"({"zarr_format": 2})");
-  const int64_t n = 16;
-  std::vector<float> state, action, img;
-  for (int64_t t = 0; t < n; ++t) {
-    for (int k = 0; k < 5; ++k) state.push_back(static_cast<float>(100 * t + k));
-    action.push_back(static_cast<float>(t) + 0.5f);
-    action.push_back(static_cast<float>(-t));
-    for (int k = 0; k < 8 * 6 * 3; ++k) img.push_back(static_cast<float>((t * 7 + k) % 256));
-  }
-  WriteArray<float>(g, "data/state", "<f4", {n, 5}, 5, state);
-  WriteArray<float>(g, "data/action", "<f4", {n, 2}, 5, action);
-  WriteArray<float>(g, "data/img", "<f4", {n, 8, 6, 3}, 5, img);
-  WriteArray<int64_t>(g, "meta/episode_ends", "<i8", {3}, 4, {4, 11, 16});
-  return g;
-}
 
 std::string ErrorOf(const std::function<void()>& f) {
   try {
