@@ -5,9 +5,9 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 
 #include "ingest/ingest.h"
+#include "sim/image_strip.h"
 #include "sim/instructions.h"
 #include "sim/rollout.h"
 #include "util/error.h"
@@ -42,16 +42,9 @@ void WriteTrace(const fs::path& dir, size_t n, const Rollout& r) {
             {"region_entry", r.trace.region_entry}, {"contacts", r.trace.contacts},
             {"actions", actions}};
   WriteFileAtomic(dir / fmt::format("episode_{:04d}.json", n), t.dump(1) + "\n");
-  std::vector<cv::Mat> strip;
-  for (size_t i = 0; i < r.frames.size(); i += std::max<size_t>(1, r.frames.size() / 8)) {
-    strip.push_back(r.frames[i][0]);
-  }
-  if (strip.empty()) return;
-  cv::Mat row;
-  cv::hconcat(strip, row);
-  std::vector<uchar> png;
-  cv::imencode(".png", row, png);
-  WriteFileAtomic(dir / fmt::format("episode_{:04d}.png", n), std::string(png.begin(), png.end()));
+  std::vector<cv::Mat> frames;
+  for (const auto& views : r.frames) frames.push_back(views[0]);
+  WriteImageStrip(dir / fmt::format("episode_{:04d}.png", n), frames);
 }
 
 }  // namespace

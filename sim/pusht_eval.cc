@@ -3,8 +3,8 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <opencv2/imgcodecs.hpp>
 
+#include "sim/image_strip.h"
 #include "util/error.h"
 #include "util/file_writer.h"
 
@@ -28,14 +28,7 @@ void WriteTrace(const fs::path& dir, size_t n, const PushTEpisodeResult& r, cons
                   {"final_coverage", r.final_coverage}, {"max_coverage", r.max_coverage},
                   {"actions", actions}, {"coverage", t.coverage}};
   WriteFileAtomic(dir / fmt::format("episode_{:04d}.json", n), j.dump(1) + "\n");
-  std::vector<cv::Mat> strip;
-  for (size_t i = 0; i < t.frames.size(); i += std::max<size_t>(1, t.frames.size() / 8)) strip.push_back(t.frames[i]);
-  if (strip.empty()) return;
-  cv::Mat row;
-  cv::hconcat(strip, row);
-  std::vector<uchar> png;
-  cv::imencode(".png", row, png);
-  WriteFileAtomic(dir / fmt::format("episode_{:04d}.png", n), std::string(png.begin(), png.end()));
+  WriteImageStrip(dir / fmt::format("episode_{:04d}.png", n), t.frames);
 }
 
 PushTEpisodeResult RunPushTEpisode(const PushTStart& start, Policy& policy, const PushTEvalOptions& opt,
