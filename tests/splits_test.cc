@@ -162,6 +162,12 @@ TEST_F(SplitsTest, ShippedRequestsPartitionTheStore) {
   for (const auto& entry : fs::directory_iterator(kRequests)) {
     SCOPED_TRACE(entry.path().string());
     const splits::Request r = splits::LoadRequest(entry.path());
+    if (entry.path().filename() == "pusht_image_injected.yaml") {
+      // The PushT images come from the replay buffer in ../shared (vlaf ingest zarr), which the
+      // fixture store does not hold: its selector names a dataset the store lacks.
+      EXPECT_NE(ErrorOf([&] { splits::MakeSplits(s, r, {}); }).find("matches no episode"), std::string::npos);
+      continue;
+    }
     const splits::Splits sp = splits::MakeSplits(s, r, {});
     ASSERT_EQ(sp.split.size(), s.num_episodes());
     std::vector<int> seen(s.num_episodes(), 0);
