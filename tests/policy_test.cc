@@ -6,6 +6,8 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "index/index.h"
+#include "ingest/ingest.h"
 #include "policy/action_tokenizer.h"
 #include "policy/checkpoint.h"
 #include "policy/config.h"
@@ -392,6 +394,46 @@ TEST(ShippedBase, ReproducesRecordedOutputs) {
     EXPECT_NEAR(top_logits[i], want_top[i], 1e-4) << i;
     EXPECT_NEAR(row_sums[i], want_sums[i], 1e-4 * std::max(1.0f, std::abs(want_sums[i]))) << i;
   }
+}
+
+// The shipped PushT policy (data/models/pusht_base, scripts/train_pusht.sh) from the first test
+// start of the splits it was trained with (made again here from the real replay buffer): it
+// pushes the T onto the goal in 159 steps, as data/models/pusht_base_eval.json records. Runs the
+// chunked decoding (8 steps, 4 executed) end to end.
+TEST(ShippedPushTBase, PushesTheTOntoTheGoalFromARecordedTestStart) {
+  const fs::path zarr = kSource / "../shared/data/pusht_zarr/pusht_cchi_v7_replay.zarr";
+  if (!fs::exists(zarr)) GTEST_SKIP() << "no ../shared/data";
+  testing::TempDir tmp;
+  ingest::IngestJob job;
+  ingest::Source src;
+  src.format = ingest::Source::Format::kZarr;
+  src.zarr.dir = zarr;
+  src.zarr.name = "lerobot/pusht_image";
+  job.sources.push_back(src);
+  job.out = tmp.path() / "store";
+  ingest::IngestSources(job);
+  auto store = store::Store::Open(job.out);
+  const fs::path index_dir = index::IndexDirFor(job.out);
+  index::EmbedStore(*store, index_dir, {});
+  index::BuildIndexes(index_dir, "");  // the CLI default, as scripts/train_pusht.sh built it
+  const splits::Request request = splits::LoadRequest(kSource / "configs/requests/pusht_image_injected.yaml");
+  splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp.path() / "splits");
+  const json recorded = ReadJsonFile(kSource / "data/models/pusht_base_eval.json");
+  policy::EvalOptions e;
+  e.model = kSource / "data/models/pusht_base";
+  e.splits = tmp.path() / "splits";
+  e.offline = false;
+  e.max_episodes = 1;
+  e.pusht_resets = 0;
+  e.threads = 2;
+  const json r = policy::EvaluatePolicy(e);
+  ASSERT_EQ(r["closed_loop"]["env"], "pusht");
+  ASSERT_EQ(r["closed_loop"]["episodes"], 1);
+  const json& ep = r["closed_loop"]["per_episode"][0];
+  EXPECT_EQ(ep, recorded["closed_loop"]["per_episode"][0]);
+  EXPECT_EQ(ep["origin"], "episode 2");
+  EXPECT_EQ(ep["success"], true);
+  EXPECT_EQ(ep["steps"], 159);
 }
 
 // The shipped base (data/models/tabletop_base, scripts/train_base.sh) on the fixture's scenes,
