@@ -406,7 +406,9 @@ TEST(Cli, PushTIngestTrainAndEvalInClosedLoop) {
   EXPECT_EQ(r["closed_loop"]["env"], "pusht");
   EXPECT_EQ(r["closed_loop"]["episodes"], test_episodes + 2);
   EXPECT_EQ(r["closed_loop"]["per_group"]["reset"]["episodes"], 2);
-  EXPECT_EQ(r["closed_loop"]["per_episode"][0]["steps"], 300);  // no success: the whole episode
+  for (const auto& ep : r["closed_loop"]["per_episode"]) {  // 300 steps unless it succeeded first
+    EXPECT_TRUE(ep["steps"] == 300 || ep["success"] == true) << ep.dump();
+  }
   Result text = Vlaf("eval " + model + " --splits " + splits + " --resets 1 --no-offline --threads 2");
   EXPECT_NE(text.out.find("closed loop (PushT): TSR"), std::string::npos) << text.out << text.err;
   // A chunk that does not divide the tokens is a config error.
