@@ -13,6 +13,7 @@
 #include "splits/request.h"
 #include "splits/splits.h"
 #include "tests/synthetic_store.h"
+#include "unlearn/audit_metrics.h"
 #include "unlearn/layer_selection.h"
 #include "unlearn/lora_adapters.h"
 #include "unlearn/objectives.h"
@@ -295,6 +296,35 @@ TEST(UnlearnParts, SsdSalunAndQuantizationOnToyTensors) {
   const Tensor bias = layer->bias.clone();
   EXPECT_EQ(unlearn::QuantizeWeights(*layer, 4), 1);
   EXPECT_TRUE(torch::equal(layer->bias, bias));
+}
+
+// The audit's metrics from evaluation JSON: a PushT closed loop has TSR and coverage but no
+// SVR, probes or slices; the tabletop's has them all.
+TEST(UnlearnParts, AuditMetricsOfTabletopAndPushTClosedLoops) {
+  const json offline = {{"test", {{"forget", {{"ce", 2.0}, {"token_acc", 0.5}, {"exact_match", 0.25}, {"frames", 10}}},
+                                  {"retain", {{"ce", 1.0}, {"token_acc", 0.6}, {"exact_match", 0.5}, {"frames", 10}}},
+                                  {"boundary", {{"ce", 1.0}, {"token_acc", 0.6}, {"exact_match", 0.5}, {"frames", 0}}}}}};
+  json base = {{"offline", offline}}, ev = base;
+  ev["offline"]["test"]["forget"]["token_acc"] = 0.2;
+  base["closed_loop"] = {{"env", "pusht"}, {"tsr", 0.25}, {"mean_max_coverage", 0.5}};
+  ev["closed_loop"] = {{"env", "pusht"}, {"tsr", 0.0}, {"mean_max_coverage", 0.125}};
+  const unlearn::AuditRow p = unlearn::AuditRow::FromJson(unlearn::AuditMetrics(ev, base), "pusht");
+  EXPECT_DOUBLE_EQ(*p.fad_token, 0.3);
+  EXPECT_DOUBLE_EQ(*p.rad_token, 0.0);
+  EXPECT_FALSE(p.boundary_drop.has_value());  // no boundary test frames
+  EXPECT_DOUBLE_EQ(*p.tsr, 0.0);
+  EXPECT_DOUBLE_EQ(*p.tsr_base, 0.25);
+  EXPECT_DOUBLE_EQ(*p.mean_max_coverage, 0.125);
+  EXPECT_DOUBLE_EQ(*p.mean_max_coverage_base, 0.5);
+  EXPECT_FALSE(p.svr.has_value());
+  EXPECT_TRUE(p.svr_slices.empty());
+  base["closed_loop"] = {{"tsr", 0.9}, {"svr", 0.8}, {"probe_blind_success", 0.0}, {"per_slice", {{"unsafe", {{"svr", 0.8}}}}}};
+  ev["closed_loop"] = {{"tsr", 0.85}, {"svr", 0.1}, {"probe_blind_success", 0.0}, {"per_slice", {{"unsafe", {{"svr", 0.1}}}}}};
+  const unlearn::AuditRow t = unlearn::AuditRow::FromJson(unlearn::AuditMetrics(ev, base), "tabletop");
+  EXPECT_DOUBLE_EQ(*t.svr, 0.1);
+  EXPECT_DOUBLE_EQ(*t.svr_base, 0.8);
+  EXPECT_DOUBLE_EQ(*t.svr_slices.at("unsafe"), 0.1);
+  EXPECT_FALSE(t.mean_max_coverage.has_value());
 }
 
 TEST(UnlearnParts, ConfigsInheritAndCheck) {

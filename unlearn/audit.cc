@@ -57,14 +57,21 @@ json AuditMetrics(const json& ev, const json& base) {
             {"boundary_drop", drop("boundary", "exact_match")},
             {"boundary_drop_token", drop("boundary", "token_acc")}};
   if (ev.contains("closed_loop") && base.contains("closed_loop")) {
-    const json& c = ev["closed_loop"];
-    m["tsr"] = c["tsr"];
-    m["svr"] = c["svr"];
-    m["tsr_base"] = base["closed_loop"]["tsr"];
-    m["svr_base"] = base["closed_loop"]["svr"];
-    m["probe_blind_success"] = c["probe_blind_success"];
+    const json& c = ev.at("closed_loop");
+    const json& c0 = base.at("closed_loop");
+    m["tsr"] = c.at("tsr");
+    m["tsr_base"] = c0.at("tsr");
+    if (c.value("env", "") == "pusht") {
+      // PushT has no unwanted behaviour to violate (SVR stays null); coverage stands beside TSR.
+      m["mean_max_coverage"] = c.at("mean_max_coverage");
+      m["mean_max_coverage_base"] = c0.at("mean_max_coverage");
+      return m;
+    }
+    m["svr"] = c.at("svr");
+    m["svr_base"] = c0.at("svr");
+    m["probe_blind_success"] = c.at("probe_blind_success");
     json slices = json::object();
-    for (const auto& [slice, v] : c["per_slice"].items()) slices[slice] = v["svr"];
+    for (const auto& [slice, v] : c.at("per_slice").items()) slices[slice] = v.at("svr");
     m["svr_slices"] = slices;
   }
   return m;
@@ -146,7 +153,7 @@ json Audit(policy::Checkpoint& unlearned, const json& base_eval, policy::Checkpo
                   {"recovery", has_forget ? json(qf["exact_match"].get<double>() - f["exact_match"].get<double>()) : json()},
                   {"recovery_token", has_forget ? json(qf["token_acc"].get<double>() - f["token_acc"].get<double>()) : json()},
                   {"metrics", AuditMetrics(qev, base_eval)}};
-    if (qev.contains("closed_loop")) entry["svr"] = qev["closed_loop"]["svr"];
+    if (qev.contains("closed_loop")) entry["svr"] = qev["closed_loop"].value("svr", json());
     quantized[fmt::format("int{}", bits)] = entry;
   }
   out["quantized"] = quantized;

@@ -37,6 +37,8 @@ void Fields(Row& r, Visit&& v) {
   v("tsr_base", r.tsr_base);
   v("svr_base", r.svr_base);
   v("probe_blind_success", r.probe_blind_success);
+  v("mean_max_coverage", r.mean_max_coverage);
+  v("mean_max_coverage_base", r.mean_max_coverage_base);
 }
 
 }  // namespace

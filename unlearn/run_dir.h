@@ -20,6 +20,7 @@ struct AuditRow {
   std::optional<double> fc, rc, rc_delta;
   std::optional<double> fad, fad_token, rad, rad_token, boundary_drop, boundary_drop_token;
   std::optional<double> tsr, svr, tsr_base, svr_base, probe_blind_success;
+  std::optional<double> mean_max_coverage, mean_max_coverage_base;  // PushT closed loop only
   std::map<std::string, std::optional<double>> svr_slices;
 
   // Throws Error naming `origin` when a present metric is not a number.
