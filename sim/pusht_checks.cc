@@ -73,7 +73,12 @@ PushTDemos ReadPushTDemos(const std::filesystem::path& zarr, bool with_images) {
     }
     const std::vector<float> px = img.ReadFloats(0, img.rows());
     d.images.resize(px.size());
-    for (size_t i = 0; i < px.size(); ++i) d.images[i] = static_cast<uint8_t>(std::lround(std::clamp(px[i], 0.0f, 255.0f)));
+    for (size_t i = 0; i < px.size(); ++i) {
+      if (!(px[i] >= 0.0f && px[i] <= 255.0f)) {
+        Fail("{}: data/img frame {}: pixel value {} is outside 0..255", zarr.string(), i / (96 * 96 * 3), px[i]);
+      }
+      d.images[i] = static_cast<uint8_t>(std::lround(px[i]));
+    }
   }
   return d;
 }
