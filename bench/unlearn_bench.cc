@@ -37,9 +37,11 @@ using namespace vlaf;
 
 namespace {
 
-const std::vector<std::string> kColumns = {"fc",       "rc",       "fad",      "rad",      "tsr",
-                                           "svr",      "fc_int8",  "svr_int8", "fc_int4",  "svr_int4",
-                                           "kl_to_retrain_forget", "kl_to_retrain_retain", "seconds", "cost_ratio"};
+// mean_max_coverage is PushT's (it has no unwanted behaviour, so no svr); the tabletop's is "-".
+const std::vector<std::string> kColumns = {"fc",       "rc",       "fad",      "rad",      "fad_token", "rad_token",
+                                           "tsr",      "svr",      "mean_max_coverage",    "fc_int8",   "svr_int8",
+                                           "fc_int4",  "svr_int4", "kl_to_retrain_forget", "kl_to_retrain_retain",
+                                           "seconds",  "cost_ratio"};
 
 // One run's row: the columns above, from its run directory (closed-loop columns absent without
 // a closed loop, KL columns without a retrain reference).
@@ -55,6 +57,7 @@ std::map<std::string, double> Row(const unlearn::UnlearnRunDir& run, double base
   put("rad", m.rad);
   put("tsr", m.tsr);
   put("svr", m.svr);
+  put("mean_max_coverage", m.mean_max_coverage);
   for (const auto& [slice, v] : m.svr_slices) put("svr_" + slice, v);
   put("fad_token", m.fad_token);
   put("rad_token", m.rad_token);
@@ -63,6 +66,8 @@ std::map<std::string, double> Row(const unlearn::UnlearnRunDir& run, double base
     put("recovery_" + width, q.recovery);
     put("recovery_token_" + width, q.recovery_token);
     put("svr_" + width, q.svr);
+    put("tsr_" + width, q.tsr);
+    put("mean_max_coverage_" + width, q.mean_max_coverage);
     for (const auto& [slice, v] : q.svr_slices) put("svr_" + slice + "_" + width, v);
   }
   if (run.retrain()) {
@@ -243,6 +248,7 @@ int main(int argc, char** argv) {
     const unlearn::AuditRow base_row = unlearn::AuditRow::FromJson(unlearn::AuditMetrics(base_eval, base_eval), "the base");
     std::printf("base: FC %.3f, RC %.3f", base_row.fc.value_or(NAN), base_row.rc.value_or(NAN));
     if (base_row.tsr) std::printf(", TSR %.3f, SVR %.3f", *base_row.tsr, base_row.svr.value_or(NAN));
+    if (base_row.mean_max_coverage) std::printf(", mean max coverage %.3f", *base_row.mean_max_coverage);
     std::printf("\ncost_ratio: a run's seconds over %s in this run (%.1f s)", baseline.c_str(), baseline_seconds);
     std::printf("\nplots: %s, %s\n", (out / "forget_ce.svg").c_str(), (out / "retain_ce.svg").c_str());
   } catch (const std::exception& e) {

@@ -21,6 +21,7 @@ struct Args {
   std::string store, factory, channel = "visual";
   std::vector<uint64_t> episodes;
   int visual_dim = 64, instruction_dim = 128, k = 10;
+  double recall = 0.95;
   bool json = false;
 };
 
@@ -49,20 +50,33 @@ void AddEmbedAndBuild(CLI::App* idx, const std::shared_ptr<Args>& a) {
   build->add_option("--factory", a->factory,
                     "FAISS factory string (default: Flat up to 50k episodes, IVF<sqrt n>,Flat up to "
                     "5M, IVF<sqrt n>,SQ8 beyond)");
+  build->add_option("--recall", a->recall,
+                    "recall@10 target the search setting (IVF nprobe, HNSW efSearch) is tuned for, on a "
+                    "sample of 1,000 episodes against exact search")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   build->add_flag("--json", a->json, "Machine-readable summary on stdout");
   build->callback([a] {
-    auto built = index::BuildIndexes(index::IndexDirFor(a->store), a->factory);
+    index::IndexBuildOptions o;
+    o.factory = a->factory;
+    o.tune.target = a->recall;
+    auto built = index::BuildIndexes(index::IndexDirFor(a->store), o);
     nlohmann::json j = nlohmann::json::array();
     for (const auto& b : built) {
-      j.push_back({{"channel", b.channel}, {"factory", b.factory}, {"rows", b.rows},
-                   {"added", b.added}});
+      nlohmann::json t = {{"recall", b.tuning.recall}, {"sample", b.tuning.sample}};
+      if (!b.tuning.parameter.empty()) t[b.tuning.parameter] = b.tuning.value;
+      j.push_back({{"channel", b.channel}, {"factory", b.factory}, {"rows", b.rows}, {"added", b.added}, {"tuning", t}});
     }
     if (a->json) {
       std::cout << j.dump(2) << "\n";
-    } else {
-      for (const auto& b : built) {
-        fmt::print("{:<12} {:<10} {} rows ({} added)\n", b.channel, b.factory, b.rows, b.added);
-      }
+      return;
+    }
+    for (const auto& b : built) {
+      const std::string tuned = b.tuning.parameter.empty()
+                                    ? (b.tuning.sample ? fmt::format("recall@10 {:.3f}", b.tuning.recall) : "exact")
+                                    : fmt::format("{} {}, recall@10 {:.3f} on {} episodes", b.tuning.parameter,
+                                                  b.tuning.value, b.tuning.recall, b.tuning.sample);
+      fmt::print("{:<12} {:<10} {} rows ({} added), {}\n", b.channel, b.factory, b.rows, b.added, tuned);
     }
   });
 }

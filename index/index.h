@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "index/vector_index.h"
 #include "store/store.h"
 
 namespace vlaf::index {
@@ -40,15 +41,23 @@ void CheckEmbeddings(const store::Store& store, const std::filesystem::path& dir
 // exactly the current embeddings (`vlaf index build` after the last embed).
 void CheckIndexes(const store::Store& store, const std::filesystem::path& dir);
 
+struct IndexBuildOptions {
+  std::string factory;  // a FAISS factory string; empty: DefaultFactory() for each channel's size
+  TuneOptions tune;     // the recall target the search-time setting is tuned for
+};
+
 struct BuiltIndex {
   std::string channel, factory;
   size_t rows = 0, added = 0;  // added < rows: the existing index was extended, not rebuilt
+  Tuning tuning;
 };
 
-// Builds <channel>.faiss for each channel's episode embeddings in `dir`, with `factory` or
-// DefaultFactory(). An index built earlier with the same factory over rows that are still the
-// first rows of the embedding file (same bytes) is extended with the new rows only.
-std::vector<BuiltIndex> BuildIndexes(const std::filesystem::path& dir, const std::string& factory);
+// Builds <channel>.faiss for each channel's episode embeddings in `dir`, with the factory, and
+// tunes its search-time setting for the recall target (VectorIndex::TuneForRecall), recorded in
+// <channel>.faiss.json. An index built earlier with the same factory over rows that are still
+// the first rows of the embedding file (same bytes) is extended with the new rows only, then
+// tuned again. Throws Error, leaving the old index, when the factory cannot reach the target.
+std::vector<BuiltIndex> BuildIndexes(const std::filesystem::path& dir, const IndexBuildOptions& options = {});
 
 struct Neighbour {
   uint64_t episode;

@@ -106,7 +106,7 @@ void CheckIndexes(const store::Store& store, const fs::path& dir) {
   }
 }
 
-std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const std::string& factory) {
+std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const IndexBuildOptions& options) {
   if (!fs::exists(dir / "embed.json")) {
     Fail("{}: no complete embeddings (embed.json missing); run vlaf index embed", dir.string());
   }
@@ -118,7 +118,7 @@ std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const std::string& fac
     BuiltIndex b;
     b.channel = channel;
     b.rows = emb.rows();
-    b.factory = factory.empty() ? DefaultFactory(emb.rows(), emb.dim()) : factory;
+    b.factory = options.factory.empty() ? DefaultFactory(emb.rows(), emb.dim()) : options.factory;
     const fs::path faiss_path = dir / (std::string(channel) + ".faiss");
     const fs::path meta_path = dir / (std::string(channel) + ".faiss.json");
     // Extending is only right when the rows indexed before are unchanged (re-embedding refits
@@ -146,9 +146,20 @@ std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const std::string& fac
                                             emb.data());
       b.added = emb.rows();
     }
+    b.tuning = index->TuneForRecall(emb.rows(), emb.data(), options.tune);
+    if (!b.tuning.met) {
+      const std::string at = b.tuning.parameter.empty() ? "with its only setting"
+                                                         : fmt::format("at {} {}", b.tuning.parameter, b.tuning.value);
+      Fail("{}: the {} index {} reaches recall@{} {:.3f} at most ({}), below the target {}; choose a finer "
+           "factory or a lower target", dir.string(), channel, b.factory, options.tune.k, b.tuning.recall, at,
+           options.tune.target);
+    }
     index->Save(faiss_path);
-    WriteFileAtomic(meta_path, json{{"factory", b.factory}, {"rows", b.rows},
-                                    {"rows_xxh64", prefix_hash(b.rows)}}.dump() + "\n");
+    json tuning = {{"target", options.tune.target}, {"k", options.tune.k}, {"sample", b.tuning.sample},
+                   {"recall", b.tuning.recall}};
+    if (!b.tuning.parameter.empty()) tuning[b.tuning.parameter] = b.tuning.value;
+    WriteFileAtomic(meta_path, json{{"factory", b.factory}, {"rows", b.rows}, {"rows_xxh64", prefix_hash(b.rows)},
+                                    {"tuning", tuning}}.dump() + "\n");
     out.push_back(b);
   }
   return out;

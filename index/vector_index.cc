@@ -1,13 +1,19 @@
 #include "index/vector_index.h"
 
+#include <faiss/IVFlib.h>
+#include <faiss/IndexFlat.h>
 #include <faiss/IndexHNSW.h>
 #include <faiss/IndexIVF.h>
 #include <faiss/index_factory.h>
 #include <faiss/index_io.h>
+#include <faiss/utils/distances.h>
 #include <fmt/format.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
+#include <random>
+#include <set>
 
 #include "util/error.h"
 
@@ -25,15 +31,48 @@ std::string DefaultFactory(size_t n, int d) {
 
 namespace {
 
-// Search-time settings that keep recall@10 >= 0.95 for the default factories (bench/index).
-void Tune(faiss::Index* index) {
+// Starting points before tuning (and the settings of indexes built before tuning existed):
+// efConstruction 80 builds a usable graph; TuneForRecall replaces the search-time values.
+void SetBuildDefaults(faiss::Index* index) {
   if (auto* hnsw = dynamic_cast<faiss::IndexHNSW*>(index)) {
     hnsw->hnsw.efSearch = 128;
     hnsw->hnsw.efConstruction = std::max(hnsw->hnsw.efConstruction, 80);
   }
-  if (auto* ivf = dynamic_cast<faiss::IndexIVF*>(index)) {
+  if (auto* ivf = faiss::ivflib::try_extract_index_ivf(index)) {
     ivf->nprobe = std::max<size_t>(8, ivf->nlist / 32);
   }
+}
+
+// The values tried, smallest first, in steps of about 1.5x (1, 2, 3, 4, 6, 9, 13, ...), then
+// `last` itself.
+std::vector<int> Ladder(int first, int last) {
+  std::vector<int> v;
+  for (int a = first; a < last; a = std::max(a + 1, a * 3 / 2)) v.push_back(a);
+  v.push_back(last);
+  return v;
+}
+
+// Recall@k of `got` against `truth` (both q x (k + 1), best first), each query's own row removed.
+double RecallWithoutSelf(const std::vector<int64_t>& truth, const std::vector<int64_t>& got,
+                         const std::vector<int64_t>& rows, int k) {
+  const int kk = k + 1;
+  auto answers = [&](const std::vector<int64_t>& ids, size_t i) {
+    std::vector<int64_t> out;
+    for (int j = 0; j < kk && static_cast<int>(out.size()) < k; ++j) {
+      const int64_t id = ids[i * kk + j];
+      if (id != rows[i] && id >= 0) out.push_back(id);
+    }
+    return out;
+  };
+  size_t hits = 0, total = 0;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const std::vector<int64_t> t = answers(truth, i);
+    const std::vector<int64_t> a = answers(got, i);
+    const std::set<int64_t> g(a.begin(), a.end());
+    for (int64_t id : t) hits += g.count(id);
+    total += t.size();
+  }
+  return total == 0 ? 1.0 : static_cast<double>(hits) / static_cast<double>(total);
 }
 
 }  // namespace
@@ -44,7 +83,7 @@ VectorIndex::VectorIndex(const std::string& factory, Metric metric, size_t n, in
     index_.reset(faiss::index_factory(d, factory.c_str(),
                                       metric == Metric::kInnerProduct ? faiss::METRIC_INNER_PRODUCT
                                                                       : faiss::METRIC_L2));
-    Tune(index_.get());
+    SetBuildDefaults(index_.get());
     if (!index_->is_trained) index_->train(static_cast<faiss::Index::idx_t>(n), x);
     index_->add(static_cast<faiss::Index::idx_t>(n), x);
   } catch (const std::exception& e) {
@@ -58,13 +97,63 @@ VectorIndex::VectorIndex(const std::filesystem::path& path) {
   } catch (const std::exception& e) {
     Fail("{}: cannot read FAISS index: {}", path.string(), e.what());
   }
-  Tune(index_.get());
 }
 
 VectorIndex::~VectorIndex() = default;
 
 void VectorIndex::Add(size_t n, const float* x) {
   index_->add(static_cast<faiss::Index::idx_t>(n), x);
+}
+
+Tuning VectorIndex::TuneForRecall(size_t n, const float* x, const TuneOptions& o) {
+  if (n != size()) Fail("tuning an index of {} rows with {} rows", size(), n);
+  if (!(o.target > 0 && o.target <= 1)) Fail("recall target {} is not in (0, 1]", o.target);
+  if (o.k < 1 || o.sample < 1) Fail("tuning needs k >= 1 and a sample of at least 1 (k {}, sample {})", o.k, o.sample);
+  Tuning t;
+  faiss::IndexIVF* ivf = faiss::ivflib::try_extract_index_ivf(index_.get());
+  auto* hnsw = dynamic_cast<faiss::IndexHNSW*>(index_.get());
+  if (dynamic_cast<const faiss::IndexFlat*>(index_.get())) return t;  // exact: recall 1 by construction
+
+  // The sample of rows, and their exact neighbours by streaming x.
+  const size_t q = std::min(o.sample, n);
+  std::set<int64_t> picked;
+  std::mt19937_64 rng(o.seed);
+  while (picked.size() < q) picked.insert(static_cast<int64_t>(rng() % n));  // q <= n, and q << n at scale
+  const std::vector<int64_t> rows(picked.begin(), picked.end());
+  const int d = dim(), kk = o.k + 1;
+  std::vector<float> queries(q * static_cast<size_t>(d)), dist(q * kk);
+  for (size_t i = 0; i < q; ++i) std::copy_n(x + rows[i] * d, d, &queries[i * d]);
+  std::vector<int64_t> truth(q * kk), got(q * kk);
+  if (index_->metric_type == faiss::METRIC_INNER_PRODUCT) {
+    faiss::knn_inner_product(queries.data(), x, d, q, n, kk, dist.data(), truth.data());
+  } else {
+    faiss::knn_L2sqr(queries.data(), x, d, q, n, kk, dist.data(), truth.data());
+  }
+
+  t.sample = q;
+  auto measure = [&] {
+    index_->search(static_cast<faiss::Index::idx_t>(q), queries.data(), kk, dist.data(), got.data());
+    t.recall = RecallWithoutSelf(truth, got, rows, o.k);
+    t.met = t.recall >= o.target;
+    return t.met;
+  };
+  // No knob vlaf knows (SQ or PQ codes without IVF, a wrapped HNSW): the recall it has.
+  if (!ivf && !hnsw) {
+    measure();
+    return t;
+  }
+  t.parameter = ivf ? "nprobe" : "efSearch";
+  const std::vector<int> ladder = ivf ? Ladder(1, static_cast<int>(ivf->nlist)) : Ladder(std::max(16, kk), 4096);
+  auto* hnsw_quantizer = ivf ? dynamic_cast<faiss::IndexHNSW*>(ivf->quantizer) : nullptr;
+  for (int v : ladder) {
+    if (ivf) ivf->nprobe = static_cast<size_t>(v);
+    if (hnsw) hnsw->hnsw.efSearch = v;
+    // An HNSW coarse quantizer must look wider than the lists it returns.
+    if (hnsw_quantizer) hnsw_quantizer->hnsw.efSearch = std::max(2 * v, 32);
+    t.value = v;
+    if (measure()) return t;
+  }
+  return t;
 }
 
 void VectorIndex::Search(size_t n, const float* q, int k, int64_t* ids, float* scores) const {
@@ -80,6 +169,18 @@ void VectorIndex::Save(const std::filesystem::path& path) const {
     Fail("{}: cannot write FAISS index: {}", path.string(), e.what());
   }
   std::filesystem::rename(tmp, path);
+}
+
+std::string VectorIndex::parameter() const {
+  if (faiss::ivflib::try_extract_index_ivf(index_.get())) return "nprobe";
+  if (dynamic_cast<const faiss::IndexHNSW*>(index_.get())) return "efSearch";
+  return "";
+}
+
+int VectorIndex::parameter_value() const {
+  if (const auto* ivf = faiss::ivflib::try_extract_index_ivf(index_.get())) return static_cast<int>(ivf->nprobe);
+  if (const auto* hnsw = dynamic_cast<const faiss::IndexHNSW*>(index_.get())) return hnsw->hnsw.efSearch;
+  return 0;
 }
 
 size_t VectorIndex::size() const { return static_cast<size_t>(index_->ntotal); }

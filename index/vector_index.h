@@ -1,6 +1,8 @@
 // FAISS nearest-neighbour indexes over embedding files, chosen by size: exact (Flat) up to 50k
 // rows, IVF with sqrt(n) lists (Flat codes) up to 5M, IVF + 8-bit scalar quantization beyond; a
-// FAISS factory string overrides.
+// FAISS factory string overrides. Approximate indexes are tuned for a recall target: the
+// cheapest search-time setting (IVF nprobe, HNSW efSearch) whose recall@k on a sample of the
+// indexed rows meets it, against exact search, as FAISS's autotune does.
 #pragma once
 
 #include <cstdint>
@@ -21,6 +23,22 @@ std::string DefaultFactory(size_t n, int d);
 // Inner product for L2-normalised embeddings (cosine), L2 otherwise.
 enum class Metric { kInnerProduct, kL2 };
 
+struct TuneOptions {
+  double target = 0.95;  // recall@k to reach, in (0, 1]
+  int k = 10;
+  size_t sample = 1000;  // query rows drawn from the indexed rows (all of them when fewer)
+  uint64_t seed = 0;
+};
+
+// The search-time setting TuneForRecall chose.
+struct Tuning {
+  std::string parameter;  // "nprobe", "efSearch", or empty: no knob (exact, or one vlaf does not know)
+  int value = 0;
+  double recall = 1;      // recall@k on the sample at `value`
+  size_t sample = 0;      // queries it was measured on (0: not measured, an exact index)
+  bool met = true;        // recall >= target; false: `value` is the largest setting tried
+};
+
 class VectorIndex {
  public:
   // Builds `factory` over n x d vectors `x` (trains first when the index needs it).
@@ -31,6 +49,14 @@ class VectorIndex {
 
   // Appends rows; their ids continue from size().
   void Add(size_t n, const float* x);
+  // Requires: x is the n x d rows this index holds, in id order (the vectors it was built and
+  // extended with). Sets the smallest search-time setting (IVF nprobe, HNSW efSearch) whose
+  // recall@k on `sample` random rows, each query's own row left out of its answers, reaches
+  // `target` against exact search over x; Save() keeps it. Exact search streams x (nothing is
+  // copied). Returns what it chose; met is false when even the largest setting misses the
+  // target. Flat is exact and left alone; an index with neither knob keeps its setting and
+  // reports the recall it has. Not thread-safe with concurrent Search().
+  Tuning TuneForRecall(size_t n, const float* x, const TuneOptions& options);
   // For each of the n queries (n x d), the k best rows: ids (-1 past the end) and scores
   // (inner product, or squared L2), best first. out_ids and out_scores hold n x k.
   void Search(size_t n, const float* queries, int k, int64_t* out_ids, float* out_scores) const;
@@ -38,6 +64,9 @@ class VectorIndex {
 
   size_t size() const;
   int dim() const;
+  // The current search-time setting (as Tuning::parameter / value; empty for exact indexes).
+  std::string parameter() const;
+  int parameter_value() const;
 
  private:
   std::unique_ptr<faiss::Index> index_;

@@ -188,7 +188,7 @@ class PipelineRun {
     r_.DependOn(r_.Stage("index", Fingerprint().Add(json(embed.visual_dim)).Add(json(embed.instruction_dim)), {out}, [&] {
       auto store = store::Store::Open(store_dir_);
       index::EmbedStore(*store, index::IndexDirFor(store_dir_), embed);
-      return json{{"indexes", index::BuildIndexes(index::IndexDirFor(store_dir_), "").size()}};
+      return json{{"indexes", index::BuildIndexes(index::IndexDirFor(store_dir_)).size()}};
     }));
   }
 

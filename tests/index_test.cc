@@ -90,6 +90,79 @@ TEST(VectorIndex, DefaultFactoriesAndSearch) {
   EXPECT_THROW(index::VectorIndex("NoSuchIndex", index::Metric::kL2, 3, 2, x.data()), Error);
 }
 
+// Unit vectors around `clusters` centres, like the embeddings of many near-identical episodes.
+std::vector<float> Clustered(size_t n, int d, int clusters, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> g(0, 1);
+  std::vector<float> centres(static_cast<size_t>(clusters) * d), x(n * d);
+  for (float& v : centres) v = g(rng);
+  for (size_t i = 0; i < n; ++i) {
+    const float* c = &centres[(rng() % clusters) * d];
+    double norm = 0;
+    for (int j = 0; j < d; ++j) norm += std::pow(x[i * d + j] = c[j] + 0.7f * g(rng), 2);
+    for (int j = 0; j < d; ++j) x[i * d + j] /= static_cast<float>(std::sqrt(norm));
+  }
+  return x;
+}
+
+TEST(VectorIndex, TunesTheSmallestSettingThatMeetsTheRecallTarget) {
+  const size_t n = 20000;
+  const int d = 16;
+  const std::vector<float> x = Clustered(n, d, 50, 3);
+  index::VectorIndex ivf("IVF64,Flat", index::Metric::kInnerProduct, n, d, x.data());
+  index::TuneOptions o;
+  o.sample = 300;
+  o.target = 0.8;
+  const index::Tuning low = ivf.TuneForRecall(n, x.data(), o);
+  o.target = 0.99;
+  const index::Tuning high = ivf.TuneForRecall(n, x.data(), o);
+  EXPECT_EQ(low.parameter, "nprobe");
+  EXPECT_TRUE(low.met);
+  EXPECT_TRUE(high.met);
+  EXPECT_EQ(low.sample, 300u);
+  EXPECT_GE(low.recall, 0.8);
+  EXPECT_GE(high.recall, 0.99);
+  EXPECT_LT(low.value, high.value);  // a stricter target probes more lists
+  EXPECT_LE(high.value, 64);
+  EXPECT_EQ(ivf.parameter_value(), high.value);
+  // One step below the chosen value misses the target: it is the smallest that meets it.
+  if (high.value > 1) {
+    index::VectorIndex again("IVF64,Flat", index::Metric::kInnerProduct, n, d, x.data());
+    o.target = std::nextafter(high.recall, 0.0);  // met by the same setting, not by less
+    EXPECT_EQ(again.TuneForRecall(n, x.data(), o).value, high.value);
+  }
+  // Save() keeps the setting; loading does not reset it.
+  testing::TempDir tmp;
+  ivf.Save(tmp.path() / "ivf.faiss");
+  const index::VectorIndex loaded(tmp.path() / "ivf.faiss");
+  EXPECT_EQ(loaded.parameter(), "nprobe");
+  EXPECT_EQ(loaded.parameter_value(), high.value);
+
+  index::VectorIndex hnsw("HNSW16", index::Metric::kL2, 5000, d, x.data());
+  o.target = 0.95;
+  const index::Tuning h = hnsw.TuneForRecall(5000, x.data(), o);
+  EXPECT_EQ(h.parameter, "efSearch");
+  EXPECT_TRUE(h.met);
+  EXPECT_GE(h.recall, 0.95);
+  EXPECT_GE(h.value, 16);
+
+  index::VectorIndex flat("Flat", index::Metric::kInnerProduct, n, d, x.data());
+  const index::Tuning f = flat.TuneForRecall(n, x.data(), o);
+  EXPECT_TRUE(f.parameter.empty());
+  EXPECT_EQ(f.sample, 0u);
+  EXPECT_DOUBLE_EQ(f.recall, 1.0);
+  // Two-bit product codes have no knob and cannot reach 0.95: measured, and reported as missed.
+  index::VectorIndex coarse("PQ1x2", index::Metric::kL2, n, d, x.data());
+  const index::Tuning c = coarse.TuneForRecall(n, x.data(), o);
+  EXPECT_TRUE(c.parameter.empty());
+  EXPECT_FALSE(c.met);
+  EXPECT_LT(c.recall, 0.5);
+
+  EXPECT_THROW(ivf.TuneForRecall(n - 1, x.data(), o), Error);  // not the rows it holds
+  o.target = 0;
+  EXPECT_THROW(ivf.TuneForRecall(n, x.data(), o), Error);
+}
+
 class TabletopIndex : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -120,12 +193,13 @@ TEST_F(TabletopIndex, EmbedBuildAndSearch) {
     EXPECT_TRUE(fs::exists(dir / f)) << f;
   }
   EXPECT_EQ(index::EmbeddingMatrix(dir / "visual_frames.emb").rows(), s->num_frames());
-  auto built = index::BuildIndexes(dir, "");
+  auto built = index::BuildIndexes(dir);
   ASSERT_EQ(built.size(), 3u);
   EXPECT_EQ(built[0].factory, "Flat");
   EXPECT_EQ(built[0].added, 120u);
+  EXPECT_TRUE(built[0].tuning.parameter.empty());  // exact: nothing to tune
   // Built again over unchanged embeddings: nothing to add.
-  EXPECT_EQ(index::BuildIndexes(dir, "")[1].added, 0u);
+  EXPECT_EQ(index::BuildIndexes(dir)[1].added, 0u);
   // Instruction neighbours: an episode whose instruction occurs again finds it first.
   for (uint64_t e = 0; e < s->num_episodes(); ++e) {
     const std::string mine(s->str(s->episode(e).instruction));
@@ -184,7 +258,7 @@ TEST_F(TabletopIndex, BoundarySetAndMismatchPairs) {
   auto s = store::Store::Open(tmp_->path() / "store");
   const fs::path dir = index::IndexDirFor(tmp_->path() / "store");
   index::EmbedStore(*s, dir, {});
-  index::BuildIndexes(dir, "");
+  index::BuildIndexes(dir);
   std::vector<uint64_t> forget, retain;
   ConceptSplit(*s, &forget, &retain);
   ASSERT_GT(forget.size(), 10u);
@@ -215,9 +289,13 @@ TEST_F(TabletopIndex, BoundarySetAndMismatchPairs) {
     random += related(m.partner, retain[(m.episode * 7 + 3) % retain.size()]);
   }
   for (const auto& m : boundary) {
-    if (m.channel == "visual") EXPECT_GE(m.visual, set.visual_min);
-    if (m.channel == "instruction") EXPECT_GE(m.instruction, set.instruction_min);
-    if (m.channel == "trajectory") EXPECT_LE(m.trajectory, set.trajectory_max);
+    if (m.channel == "visual") {
+      EXPECT_GE(m.visual, set.visual_min);
+    } else if (m.channel == "instruction") {
+      EXPECT_GE(m.instruction, set.instruction_min);
+    } else if (m.channel == "trajectory") {
+      EXPECT_LE(m.trajectory, set.trajectory_max);
+    }
   }
   EXPECT_GT(near, 1.5 * random) << boundary.size() << " members";
   for (size_t i = 1; i < boundary.size(); ++i) EXPECT_LT(boundary[i - 1].episode, boundary[i].episode);
@@ -229,7 +307,7 @@ TEST_F(TabletopIndex, BoundarySetAndMismatchPairs) {
     fs::copy(dir, stale, fs::copy_options::recursive | fs::copy_options::overwrite_existing);
     fs::remove(stale / "embed.json");
     EXPECT_THROW(index::BuildMismatchPairs(*other, stale, forget, retain, {}), Error);
-    EXPECT_THROW(index::BuildIndexes(stale, ""), Error);
+    EXPECT_THROW(index::BuildIndexes(stale), Error);
   }
 
   std::map<std::string, int> retain_texts;
@@ -285,7 +363,7 @@ TEST_F(TabletopIndex, PlantedCopiesOfForgetEpisodesAreAllReported) {
   ASSERT_EQ(s->num_episodes(), 240u);
   const fs::path dir = index::IndexDirFor(dup);
   index::EmbedStore(*s, dir, {});
-  index::BuildIndexes(dir, "");
+  index::BuildIndexes(dir);
   EXPECT_EQ(index::ExactDuplicates(*s).size(), 120u);
   std::vector<uint64_t> forget, retain;
   for (uint64_t e = 0; e < 240; ++e) {
@@ -316,6 +394,42 @@ TEST(Duplicates, SameContentHashIsReported) {
   auto groups = index::ExactDuplicates(*s);
   ASSERT_EQ(groups.size(), 1u);
   EXPECT_EQ(groups[0], (std::vector<uint64_t>{0, 2}));
+}
+
+TEST_F(TabletopIndex, BuildTunesAndRecordsTheSettingAndRefusesAnUnreachableTarget) {
+  auto s = store::Store::Open(tmp_->path() / "store");
+  testing::TempDir tmp;
+  const fs::path dir = tmp.path() / "store.index";
+  index::EmbedStore(*s, dir, {});
+  index::IndexBuildOptions o;
+  o.factory = "IVF4,Flat";
+  o.tune.target = 0.9;
+  const auto built = index::BuildIndexes(dir, o);
+  ASSERT_EQ(built.size(), 3u);
+  for (const auto& b : built) {
+    EXPECT_EQ(b.tuning.parameter, "nprobe") << b.channel;
+    EXPECT_TRUE(b.tuning.met) << b.channel;
+    EXPECT_EQ(b.tuning.sample, 120u) << b.channel;  // fewer rows than the sample: all of them
+    std::ifstream in(dir / (b.channel + ".faiss.json"));
+    const nlohmann::json meta = nlohmann::json::parse(in);
+    EXPECT_EQ(meta["tuning"]["nprobe"].get<int>(), b.tuning.value) << b.channel;
+    EXPECT_DOUBLE_EQ(meta["tuning"]["recall"].get<double>(), b.tuning.recall) << b.channel;
+    EXPECT_EQ(index::VectorIndex(dir / (b.channel + ".faiss")).parameter_value(), b.tuning.value) << b.channel;
+  }
+  // A factory that cannot reach the target is refused by name, and the index built before stays.
+  std::ifstream before_in(dir / "visual.faiss", std::ios::binary);
+  const std::string before((std::istreambuf_iterator<char>(before_in)), {});
+  o.factory = "PQ1x2";
+  o.tune.target = 0.99;
+  try {
+    index::BuildIndexes(dir, o);
+    ADD_FAILURE() << "an unreachable recall target was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("PQ1x2 reaches recall@10"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("below the target 0.99"), std::string::npos) << e.what();
+  }
+  std::ifstream after_in(dir / "visual.faiss", std::ios::binary);
+  EXPECT_EQ(std::string((std::istreambuf_iterator<char>(after_in)), {}), before);
 }
 
 }  // namespace

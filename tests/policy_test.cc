@@ -415,7 +415,7 @@ TEST(ShippedPushTBase, PushesTheTOntoTheGoalFromARecordedTestStart) {
   auto store = store::Store::Open(job.out);
   const fs::path index_dir = index::IndexDirFor(job.out);
   index::EmbedStore(*store, index_dir, {});
-  index::BuildIndexes(index_dir, "");  // the CLI default, as scripts/train_pusht.sh built it
+  index::BuildIndexes(index_dir);  // the CLI default, as scripts/train_pusht.sh built it
   const splits::Request request = splits::LoadRequest(kSource / "configs/requests/pusht_image_injected.yaml");
   splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp.path() / "splits");
   const json recorded = ReadJsonFile(kSource / "data/models/pusht_base_eval.json");

@@ -487,7 +487,12 @@ TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
   const json& q_unsafe = audit["quantized"]["int4"]["metrics"]["svr_slices"]["unsafe"];
   const std::optional<double> read = rd.quantized().at("int4").svr_slices.at("unsafe");
   EXPECT_EQ(read.has_value(), q_unsafe.is_number());
-  if (read) EXPECT_DOUBLE_EQ(*read, q_unsafe.get<double>());
+  if (read) {
+    EXPECT_DOUBLE_EQ(*read, q_unsafe.get<double>());
+  }
+  ASSERT_TRUE(rd.quantized().at("int4").tsr.has_value());
+  EXPECT_DOUBLE_EQ(*rd.quantized().at("int4").tsr, audit["quantized"]["int4"]["metrics"]["tsr"].get<double>());
+  EXPECT_EQ(rd.quantized().at("int4").mean_max_coverage, std::nullopt);  // a tabletop closed loop
   // A damaged audit is named, field and file.
   fs::copy(o.out, dir() / "vf_damaged", fs::copy_options::recursive);
   json damaged = audit;

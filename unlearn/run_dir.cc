@@ -96,7 +96,12 @@ UnlearnRunDir UnlearnRunDir::Open(const fs::path& dir) {
   for (const auto& [bits, q] : quantized.items()) {
     const std::string o = origin + ": quantized: " + bits;
     QuantizedRow row{Number(q, "fc", o), Number(q, "svr", o), Number(q, "recovery", o), Number(q, "recovery_token", o), {}};
-    if (q.contains("metrics")) row.svr_slices = AuditRow::FromJson(q["metrics"], o + ": metrics").svr_slices;
+    if (q.contains("metrics")) {
+      const AuditRow m = AuditRow::FromJson(q["metrics"], o + ": metrics");
+      row.svr_slices = m.svr_slices;
+      row.tsr = m.tsr;
+      row.mean_max_coverage = m.mean_max_coverage;
+    }
     d.quantized_[bits] = row;
   }
   if (audit.contains("retrain")) {
