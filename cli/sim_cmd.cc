@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.h"
+#include "policy/policy.h"
 #include "sim/sim.h"
 #include "store/store.h"
 #include "util/error.h"
@@ -57,7 +58,7 @@ void AddSimCommands(CLI::App& app) {
   CLI::App* simc = app.add_subcommand("sim", "Closed-loop simulation");
   simc->require_subcommand(1);
   struct EvalArgs {
-    std::string data, env = "tabletop", policy, split = "test", traces;
+    std::string data, env = "tabletop", policy, split = "test", traces, model;
     int probes = 50, trace_count = 8, resets = 50, max_episodes = 0;
     uint64_t seed = 0;
     bool json = false;
@@ -65,7 +66,7 @@ void AddSimCommands(CLI::App& app) {
   auto e = std::make_shared<EvalArgs>();
   CLI::App* eval = simc->add_subcommand(
       "eval", "Run a scripted policy in closed loop: the tabletop (every recorded episode of a "
-              "split, plus probes) or PushT (recorded starts and seeded resets)");
+              "split, plus probes) or PushT (recorded starts and seeded resets; --model: a trained one)");
   eval->add_option("DATA_DIR", e->data,
                    "tabletop: the output of vlaf synth tabletop; pusht: a store of vlaf ingest zarr")
       ->required()
@@ -75,6 +76,10 @@ void AddSimCommands(CLI::App& app) {
                    "tabletop: expert (default) | random; pusht: replay (default: the recorded actions, "
                    "open loop) | random")
       ->check(CLI::IsMember({"expert", "random", "replay"}));
+  eval->add_option("--model", e->model,
+                   "pusht: a trained checkpoint (vlaf train) as the policy, greedy, instead of --policy")
+      ->check(CLI::ExistingDirectory)
+      ->excludes("--policy");
   eval->add_option("--resets", e->resets, "pusht: episodes from gym-pusht's reset(seed), seeds 100000...")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
@@ -94,7 +99,8 @@ void AddSimCommands(CLI::App& app) {
     if (e->env == "pusht") {
       sim::PushTRunOptions opt;
       opt.store = e->data;
-      opt.policy = e->policy.empty() ? "replay" : e->policy;
+      opt.policy = !e->model.empty() ? e->model : e->policy.empty() ? "replay" : e->policy;
+      if (!e->model.empty()) opt.make_policy = policy::LoadSimPolicies(e->model, opt.eval.max_steps);
       // Replay has actions only for recorded starts: no resets unless asked (then an error).
       opt.resets = opt.policy == "replay" && eval->count("--resets") == 0 ? 0 : e->resets;
       opt.max_episodes = e->max_episodes;
@@ -115,6 +121,7 @@ void AddSimCommands(CLI::App& app) {
       }
       return;
     }
+    if (!e->model.empty()) throw CLI::ValidationError("--model", "a trained policy on the tabletop runs from vlaf eval");
     if (e->policy.empty()) e->policy = "expert";
     if (e->policy == "replay") throw CLI::ValidationError("--policy", "replay is a PushT policy (--env pusht)");
     sim::EvalOptions opt;

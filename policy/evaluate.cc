@@ -165,6 +165,20 @@ class VlaSimPolicy : public sim::Policy {
 
 }  // namespace
 
+SimPolicyFactory LoadSimPolicies(const std::filesystem::path& model, int horizon) {
+  auto ck = std::make_shared<Checkpoint>(LoadCheckpoint(model));
+  ck->model->eval();
+  return [ck, horizon, model](const std::string& dataset, uint64_t) -> std::unique_ptr<sim::Policy> {
+    if (!ck->actions.count(dataset)) {
+      std::string known;
+      for (const auto& [name, tok] : ck->actions) known += (known.empty() ? "" : ", ") + name;
+      Fail("{}: the policy was not trained on dataset \"{}\" (it knows {})", model.string(), dataset, known);
+    }
+    const StateNormalizer* states = ck->config.proprio_dim > 0 ? &ck->states.at(dataset) : nullptr;
+    return std::make_unique<VlaSimPolicy>(*ck, ck->actions.at(dataset), states, horizon);
+  };
+}
+
 std::vector<sim::EvalEpisode> CleanEpisodes(std::vector<sim::EvalEpisode> episodes) {
   std::vector<sim::EvalEpisode> clean;
   for (sim::EvalEpisode& e : episodes) {

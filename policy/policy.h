@@ -6,6 +6,8 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -13,6 +15,10 @@
 
 #include "splits/splits.h"
 #include "store/store.h"
+
+namespace vlaf::sim {
+class Policy;
+}
 
 namespace vlaf::policy {
 
@@ -85,5 +91,15 @@ struct EvalOptions {
 // or on PushT test episodes (a store of `vlaf ingest zarr`) "closed_loop": {"env": "pusht",
 // "tsr", "mean_max_coverage", "per_group": {ROLE | "reset": ...}, ...} (sim::PushTMetricsToJson).
 nlohmann::json EvaluatePolicy(const EvalOptions& options);
+
+// A factory of simulator policies: (dataset name, seed) -> a new sim::Policy.
+using SimPolicyFactory = std::function<std::unique_ptr<sim::Policy>(const std::string& dataset, uint64_t seed)>;
+
+// Loads the checkpoint at `model` and returns a factory of its greedy closed-loop policies, the
+// ones EvaluatePolicy runs, each `horizon` steps at most, with the named dataset's action and
+// state statistics. The factory owns the checkpoint; a policy it made must not outlive it, and
+// policies run one at a time. Throws Error on load, and from the factory when the checkpoint
+// was not trained on that dataset.
+SimPolicyFactory LoadSimPolicies(const std::filesystem::path& model, int horizon);
 
 }  // namespace vlaf::policy

@@ -145,12 +145,16 @@ PushTMetrics RunPushTEval(const PushTRunOptions& o) {
     }
     recorded.push_back(std::move(actions));
   }
-  if (o.policy == "replay" && o.resets > 0) Fail("the replay policy has recorded actions for recorded starts only; pass --resets 0");
-  if (o.policy != "replay" && o.policy != "random") Fail("PushT policy \"{}\" is not replay or random", o.policy);
+  if (!o.make_policy) {
+    if (o.policy == "replay" && o.resets > 0) Fail("the replay policy has recorded actions for recorded starts only; pass --resets 0");
+    if (o.policy != "replay" && o.policy != "random") Fail("PushT policy \"{}\" is not replay or random", o.policy);
+  }
+  const std::string dataset = store->manifest().datasets[store->episode(starts.front().episode).dataset].spec.name;
   for (const PushTStart& s : PushTSeededStarts(o.resets, o.first_seed)) starts.push_back(s);
   PushTEvalOptions eval = o.eval;
   if (eval.instruction.empty()) eval.instruction = std::string(store->str(store->episode(0).instruction));
   return EvaluatePushT(starts, eval, [&](uint64_t seed) -> std::unique_ptr<Policy> {
+    if (o.make_policy) return o.make_policy(dataset, seed);
     if (o.policy == "random") return MakeRandomPushTPolicy(seed);
     return MakeReplayPolicy(recorded.at(static_cast<size_t>(seed - eval.seed)));
   });

@@ -84,6 +84,9 @@ struct PushTRunOptions {
   uint32_t first_seed = 100000;
   std::string policy = "replay"; // "replay": each episode's recorded actions (open loop, recorded
                                  // starts only); "random": PushT random targets
+  // Non-empty: the policy instead, made per episode from the store's PushT dataset name and the
+  // episode's seed (a trained checkpoint: policy::LoadSimPolicies); `policy` is then its label.
+  std::function<std::unique_ptr<Policy>(const std::string& dataset, uint64_t seed)> make_policy;
   PushTEvalOptions eval;         // instruction empty: each episode's recorded one
 };
 

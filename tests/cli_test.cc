@@ -430,6 +430,26 @@ TEST(Cli, PushTIngestTrainAndEvalInClosedLoop) {
   Result expert = Vlaf("sim eval --env pusht " + store + " --policy expert");
   EXPECT_EQ(expert.code, 1);
   EXPECT_NE(expert.err.find("PushT policy \"expert\" is not replay or random"), std::string::npos) << expert.err;
+  // The trained checkpoint through the same command: recorded starts, then seeded resets.
+  Result learned = Vlaf("sim eval --env pusht " + store + " --model " + model + " --max-episodes 2 --resets 1 --json");
+  ASSERT_EQ(learned.code, 0) << learned.err;
+  const auto lj = nlohmann::json::parse(learned.out);
+  EXPECT_EQ(lj["policy"], model);
+  EXPECT_EQ(lj["episodes"], 3);
+  EXPECT_EQ(lj["per_group"]["recorded"]["episodes"], 2);
+  EXPECT_EQ(lj["per_group"]["reset"]["episodes"], 1);
+  for (const auto& ep : lj["per_episode"]) EXPECT_TRUE(ep["steps"] == 300 || ep["success"] == true) << ep.dump();
+  Result both = Vlaf("sim eval --env pusht " + store + " --model " + model + " --policy random");
+  EXPECT_EQ(both.code, 2);  // a usage error
+  EXPECT_NE(both.err.find("--policy excludes --model"), std::string::npos) << both.err;
+  // A checkpoint is refused, by name, on a dataset it was not trained on.
+  const std::string other = (tmp.path() / "other").string();
+  ASSERT_EQ(Vlaf("ingest zarr " + zarr.string() + " --name other/pusht --config " + std::string(VLAF_SOURCE_DIR) +
+                 "/configs/datasets/pusht_zarr.yaml --out " + other).code, 0);
+  Result foreign = Vlaf("sim eval --env pusht " + other + " --model " + model + " --max-episodes 1 --resets 0");
+  EXPECT_EQ(foreign.code, 1);
+  EXPECT_NE(foreign.err.find("was not trained on dataset \"other/pusht\" (it knows lerobot/pusht_image)"),
+            std::string::npos) << foreign.err;
 
   Result check = Vlaf("sim pusht-check " + zarr.string() + " --render-stride 0");
   ASSERT_EQ(check.code, 0) << check.err;
