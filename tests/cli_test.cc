@@ -275,6 +275,9 @@ TEST(Cli, SynthTabletopSimEvalAndIngest) {
   EXPECT_NE(bad.err.find("99999 is not an episode id"), std::string::npos) << bad.err;
   EXPECT_EQ(Vlaf("sim eval " + data.string() + " --policy nobody").code, 2);
   EXPECT_EQ(Vlaf("sim eval " + data.string() + " --split nope").code, 1);
+  Result model = Vlaf("sim eval " + data.string() + " --model " + data.string());  // a trained policy: vlaf eval
+  EXPECT_EQ(model.code, 2);
+  EXPECT_NE(model.err.find("a trained policy on the tabletop runs from vlaf eval"), std::string::npos) << model.err;
 }
 
 // The splits commands end to end on the shared fixture store (tests/splits_fixture.sh).
