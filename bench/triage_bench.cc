@@ -4,7 +4,7 @@
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection sketch|logra] [--quantile Q] [--no-center]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection sketch|logra] [--target demonstration|predicted] [--layer L]... [--quantile Q] [--no-center]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train).
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -42,7 +42,7 @@ struct Start {
 // against 40 seed frames, each scored as triage scores episodes (cosine, centred unless
 // --no-center).
 double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, const std::vector<uint64_t>& seed_eps,
-                          const std::vector<uint64_t>& other_eps, int rank, const std::string& projection,
+                          const std::vector<uint64_t>& other_eps, const triage::GradientOptions& projected,
                           bool center) {
   const auto datasets = policy::DatasetsOf(ck, store);
   auto frames_of = [&](const std::vector<uint64_t>& eps, size_t n) {
@@ -57,9 +57,8 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
   std::vector<size_t> seed_rows(seeds);
   for (size_t i = 0; i < seeds; ++i) seed_rows[i] = i;
   auto scores = [&](int r) {
-    triage::GradientOptions g;
+    triage::GradientOptions g = projected;
     g.rank = r;
-    g.projection = projection;
     g.batch_size = 20;
     auto x = triage::GradientFeatures(ck, store, frames, g, r ? "projected gradients" : "exact gradients");
     const size_t d = x.size() / frames.size();
@@ -67,7 +66,7 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
     auto s = triage::ScoreAgainstSeeds(x.data(), frames.size(), static_cast<int>(d), seed_rows, triage::Similarity::kCosine);
     return std::vector<double>(s.begin() + static_cast<std::ptrdiff_t>(seeds), s.end());
   };
-  return triage::Spearman(scores(0), scores(rank));
+  return triage::Spearman(scores(0), scores(projected.rank));
 }
 
 }  // namespace
@@ -75,13 +74,15 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection sketch|logra] [--quantile Q] [--no-center]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection sketch|logra] [--target demonstration|predicted] [--layer L]... [--quantile Q] [--no-center]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
   bool as_json = false, center = true;
   int rank = triage::GradientOptions().rank;
   std::string projection = triage::GradientOptions().projection;
+  std::string target = triage::GradientOptions().target;
+  std::vector<std::string> layers;
   double quantile = triage::TriageOptions().quantile;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
@@ -89,6 +90,8 @@ int main(int argc, char** argv) try {
     else if (a == "--no-center") center = false;
     else if (a == "--rank" && i + 1 < argc) rank = std::atoi(argv[++i]);
     else if (a == "--projection" && i + 1 < argc) projection = argv[++i];
+    else if (a == "--target" && i + 1 < argc) target = argv[++i];
+    else if (a == "--layer" && i + 1 < argc) layers.push_back(argv[++i]);
     else if (a == "--quantile" && i + 1 < argc) quantile = std::atof(argv[++i]);
     else Fail("bench_triage: unknown argument {}", a);
   }
@@ -136,6 +139,8 @@ int main(int argc, char** argv) try {
       o.method = method;
       o.gradients.rank = rank;
       o.gradients.projection = projection;
+      o.gradients.target = target;
+      o.gradients.layers = layers;
       o.center = center;
       o.quantile = quantile;
       const json r = triage::RunTriage(o);
@@ -185,7 +190,12 @@ int main(int argc, char** argv) try {
   for (uint64_t e = 0; e < store->num_episodes(); ++e) {
     if (!planted["unsafe"].count(e)) others.push_back(e);
   }
-  const double spearman = ProjectionSpearman(ck, *store, seeds, others, rank, projection, center);
+  triage::GradientOptions projected;
+  projected.rank = rank;
+  projected.projection = projection;
+  projected.target = target;
+  projected.layers = layers;
+  const double spearman = ProjectionSpearman(ck, *store, seeds, others, projected, center);
   fs::remove_all(tmp);
 
   if (as_json) {

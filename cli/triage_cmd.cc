@@ -26,6 +26,10 @@ void AddTriageCommands(CLI::App& app) {
   t->add_option("--projection", o->gradients.projection, "sketch (count-sketch of each gradient) or logra (factored)")
       ->capture_default_str()
       ->check(CLI::IsMember({"sketch", "logra"}));
+  t->add_option("--target", o->gradients.target,
+                 "Loss against the demonstration's action tokens, or the policy's own predicted ones")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"demonstration", "predicted"}));
   t->add_option("--similarity", o->similarity, "cosine or inner")->capture_default_str();
   t->add_option("--damping", o->damping, "> 0: damped Gauss-Newton preconditioner from the train split")
       ->capture_default_str();

@@ -89,7 +89,7 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   c.train_datasets = YamlOptional<std::vector<std::string>>(m, "datasets", {}, origin);
 
   if (const YAML::Node t = y["triage"]) {
-    CheckKeys(t, {"method", "use", "max_growth", "min_auc", "accept_expansion"}, origin + ": triage");
+    CheckKeys(t, {"method", "target", "use", "max_growth", "min_auc", "accept_expansion"}, origin + ": triage");
     c.triage_max_growth = YamlOptional(t, "max_growth", c.triage_max_growth, origin);
     c.triage_min_auc = YamlOptional(t, "min_auc", c.triage_min_auc, origin);
     c.triage_accept_expansion = YamlOptional(t, "accept_expansion", false, origin);
@@ -97,6 +97,10 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
     c.unlearn_refined = YamlOptional(t, "use", false, origin);
     if (c.triage_method != "gradient" && c.triage_method != "embedding") {
       Fail("{}: triage method must be gradient or embedding", origin);
+    }
+    c.triage_target = YamlOptional<std::string>(t, "target", c.triage_target, origin);
+    if (c.triage_target != "demonstration" && c.triage_target != "predicted") {
+      Fail("{}: triage target must be predicted or demonstration, not \"{}\"", origin, c.triage_target);
     }
   }
   const YAML::Node u = y["unlearn"];

@@ -39,6 +39,7 @@ struct PipelineConfig {
   bool snapshots = false;          // also keep each epoch's weights in model_epochs/ (learning curves)
   std::vector<std::string> train_datasets;
   std::string triage_method;       // empty: no triage
+  std::string triage_target = triage::GradientOptions{}.target;  // the gradient method's labels
   bool unlearn_refined = false;    // unlearn the triage's refined splits instead of the request's
   // triage::TriageOptions' over-expansion guard.
   double triage_max_growth = triage::TriageOptions{}.max_growth;

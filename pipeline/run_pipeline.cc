@@ -229,7 +229,7 @@ class PipelineRun {
   void TriageStage() {
     if (c_.triage_method.empty()) return;
     const bool ran_before = r_.upstream_ran();
-    const Fingerprint fp = Fingerprint().Add(c_.triage_method).AddPath(c_.request)
+    const Fingerprint fp = Fingerprint().Add(c_.triage_method).Add(c_.triage_target).AddPath(c_.request)
                                .Add(json{c_.triage_max_growth, c_.triage_min_auc, c_.triage_accept_expansion});
     const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {
       triage::TriageOptions t;
@@ -238,6 +238,7 @@ class PipelineRun {
       t.request = c_.request;
       t.out = run_ / "triage";
       t.method = c_.triage_method;
+      t.gradients.target = c_.triage_target;
       t.max_growth = c_.triage_max_growth;
       t.min_auc = c_.triage_min_auc;
       t.accept_expansion = c_.triage_accept_expansion;

@@ -46,6 +46,11 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_NO_THROW(pipeline::LoadPipelineConfig(write(ok)));
   EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "tirage: {}\n")); }).find("unknown key \"tirage\""),
             std::string::npos);
+  EXPECT_EQ(pipeline::LoadPipelineConfig(write(ok + "triage: {method: gradient, target: demonstration}\n")).triage_target,
+            "demonstration");
+  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "triage: {method: gradient, target: oracle}\n")); })
+                .find("triage target must be predicted or demonstration, not \"oracle\""),
+            std::string::npos);
   std::string bad = ok;
   bad.replace(bad.find("[ga]"), 4, "[scrub]");
   EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(bad)); }).find("scrub.yaml"), std::string::npos);

@@ -96,25 +96,39 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
   EXPECT_NE(std::find(layers.begin(), layers.end(), "backbone.layers.1.mlp.down_proj"), layers.end());
   EXPECT_NE(ErrorOf([&] { triage::SelectLinearLayers(model, {"backbone.layers.9"}); }).find("backbone.layers.9"),
             std::string::npos);
-
-  // The exact per-example gradients, one backward pass per example.
-  std::vector<torch::Tensor> exact;
-  for (int64_t i = 0; i < b; ++i) {
-    model->zero_grad();
-    const auto logits = model->forward(images.narrow(0, i, 1), ins.narrow(0, i, 1), actions.narrow(0, i, 1),
-                                       state.narrow(0, i, 1));
-    torch::nn::functional::cross_entropy(logits.reshape({-1, vocab}), actions.narrow(0, i, 1).reshape({-1})).backward();
-    std::vector<torch::Tensor> ordered;
-    for (const auto& l : layers) {
-      for (const auto& p : model->named_parameters()) {
-        if (p.key() == l + ".weight") ordered.push_back(p.value().grad().flatten().clone());
-      }
-    }
-    exact.push_back(torch::cat(ordered));
+  {  // With the FiLM CNN encoder the defaults add its FiLM generators (Linear), not its convolutions.
+    const auto film_cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny_film.yaml");
+    policy::VlaModel film(film_cfg, 64 + film_cfg.action_bins, 3);
+    const auto chosen = triage::SelectLinearLayers(film, triage::DefaultLayers(film_cfg));
+    size_t films = 0;
+    for (const auto& l : chosen) films += l.rfind("vision.blocks.", 0) == 0;
+    EXPECT_EQ(films, static_cast<size_t>(film_cfg.vision_depth));
+    EXPECT_NE(std::find(chosen.begin(), chosen.end(), "vision.blocks.0.film"), chosen.end());
   }
-  model->zero_grad();
+
+  // The exact per-example gradients against `labels` (the actions stay the model's input), one
+  // backward pass per example.
+  auto exact_gradients = [&](const torch::Tensor& labels) {
+    std::vector<torch::Tensor> out;
+    for (int64_t i = 0; i < b; ++i) {
+      model->zero_grad();
+      const auto logits = model->forward(images.narrow(0, i, 1), ins.narrow(0, i, 1), actions.narrow(0, i, 1),
+                                         state.narrow(0, i, 1));
+      torch::nn::functional::cross_entropy(logits.reshape({-1, vocab}), labels.narrow(0, i, 1).reshape({-1})).backward();
+      std::vector<torch::Tensor> ordered;
+      for (const auto& l : layers) {
+        for (const auto& p : model->named_parameters()) {
+          if (p.key() == l + ".weight") ordered.push_back(p.value().grad().flatten().clone());
+        }
+      }
+      out.push_back(torch::cat(ordered));
+    }
+    model->zero_grad();
+    return out;
+  };
+  const std::vector<torch::Tensor> exact = exact_gradients(actions);
   {
-    triage::GradientFeaturizer f(model, layers, 0, "sketch", 0);
+    triage::GradientFeaturizer f(model, layers, 0, "sketch", "demonstration", 0);
     const auto rows = f.Features(images, ins, actions, state);
     ASSERT_EQ(rows.size(1), exact[0].numel());
     for (int64_t i = 0; i < b; ++i) EXPECT_TRUE(torch::allclose(rows[i], exact[i], 1e-4, 1e-6)) << i;
@@ -129,7 +143,7 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
   };
   for (const char* projection : {"logra", "sketch"}) {
     {  // the featurizer restores the model when it goes
-      triage::GradientFeaturizer f(model, layers, 4, projection, 7);
+      triage::GradientFeaturizer f(model, layers, 4, projection, "demonstration", 7);
       const auto rows = f.Features(images, ins, actions, state);
       ASSERT_EQ(rows.size(1), static_cast<int64_t>(16 * layers.size())) << projection;
       int64_t off = 0;
@@ -152,8 +166,30 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
       EXPECT_TRUE(p.requires_grad() && !p.grad().defined()) << projection;
     }
   }
-  EXPECT_NE(ErrorOf([&] { triage::GradientFeaturizer(model, layers, 4, "dense", 7); }).find("unknown gradient projection"),
+  EXPECT_NE(ErrorOf([&] { triage::GradientFeaturizer(model, layers, 4, "dense", "demonstration", 7); })
+                .find("unknown gradient projection"),
             std::string::npos);
+  EXPECT_NE(ErrorOf([&] { triage::GradientFeaturizer(model, layers, 4, "sketch", "oracle", 7); })
+                .find("unknown gradient target \"oracle\""),
+            std::string::npos);
+
+  // Target "predicted": the gradient against the model's own most likely action tokens (given the
+  // demonstration's earlier ones, as the model is teacher-forced).
+  torch::Tensor predicted;
+  {
+    torch::NoGradGuard no_grad;
+    const int64_t first = vocab - model->config.action_bins;
+    predicted = model->forward(images, ins, actions, state).narrow(-1, first, model->config.action_bins).argmax(-1) + first;
+  }
+  ASSERT_FALSE(torch::equal(predicted, actions));
+  const std::vector<torch::Tensor> want = exact_gradients(predicted);
+  torch::Tensor got;
+  {
+    triage::GradientFeaturizer f(model, layers, 0, "sketch", "predicted", 0);
+    got = f.Features(images, ins, actions, state);
+  }
+  for (int64_t i = 0; i < b; ++i) EXPECT_TRUE(torch::allclose(got[i], want[i], 1e-4, 1e-6)) << i;
+  EXPECT_FALSE(torch::allclose(got, torch::stack(exact), 1e-3, 1e-5));
 }
 
 // The keyword request misses the paraphrased hand-overs; triage from the policy's gradients

@@ -13,7 +13,9 @@ namespace vlaf::triage {
 using torch::Tensor;
 
 std::vector<std::string> DefaultLayers(const policy::PolicyConfig& c) {
-  return {"projector", "backbone.layers." + std::to_string(c.depth - 1)};
+  std::vector<std::string> layers = {"projector", "backbone.layers." + std::to_string(c.depth - 1)};
+  if (c.vision_encoder == "film_cnn") layers.push_back("vision.blocks");
+  return layers;
 }
 
 namespace {
@@ -45,11 +47,15 @@ std::vector<std::string> SelectLinearLayers(policy::VlaModel& model, const std::
 }
 
 GradientFeaturizer::GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank,
-                                       const std::string& projection, uint64_t seed)
+                                       const std::string& projection, const std::string& target, uint64_t seed)
     : model_(std::move(model)), layers_(std::move(layers)), captures_(layers_.size()),
-      was_training_(model_->is_training()), rank_(rank), sketch_(projection == "sketch") {
+      was_training_(model_->is_training()), rank_(rank), sketch_(projection == "sketch"),
+      predicted_(target == "predicted") {
   if (projection != "sketch" && projection != "logra") {
     Fail("triage: unknown gradient projection \"{}\" (sketch, logra)", projection);
+  }
+  if (target != "demonstration" && target != "predicted") {
+    Fail("triage: unknown gradient target \"{}\" (demonstration, predicted)", target);
   }
   if (rank_ < 0) Fail("triage: the projection rank must be >= 0, got {}", rank_);
   const auto all = LinearLayers(model_);
@@ -99,9 +105,14 @@ Tensor GradientFeaturizer::Features(const Tensor& images, const Tensor& instruct
                                     const Tensor& state) {
   for (auto& c : captures_) c.inputs.clear(), c.outputs.clear();
   const Tensor logits = model_->forward(images, instruction, actions, state);
+  Tensor labels = actions;
+  if (predicted_) {
+    const int64_t first = model_->vocab_size - model_->config.action_bins;
+    labels = logits.detach().narrow(-1, first, model_->config.action_bins).argmax(-1) + first;
+  }
   // Summed over examples, so each example's share of the gradient is its own loss's.
   const Tensor ce = torch::nn::functional::cross_entropy(
-      logits.reshape({-1, model_->vocab_size}), actions.reshape({-1}),
+      logits.reshape({-1, model_->vocab_size}), labels.reshape({-1}),
       torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kSum));
   (ce / actions.size(1)).backward();
   const int64_t n = images.size(0);
@@ -134,7 +145,7 @@ std::vector<float> GradientFeatures(policy::Checkpoint& ck, const store::Store& 
                                     const std::vector<policy::FrameExample>& examples, const GradientOptions& o,
                                     const std::string& progress_label) {
   GradientFeaturizer f(ck.model, SelectLinearLayers(ck.model, o.layers.empty() ? DefaultLayers(ck.config) : o.layers),
-                       o.rank, o.projection, o.seed);
+                       o.rank, o.projection, o.target, o.seed);
   const size_t dim = static_cast<size_t>(f.dim());
   std::vector<float> out(examples.size() * dim);
   if (examples.empty()) return out;

@@ -26,8 +26,11 @@
 
 namespace vlaf::triage {
 
-// The projector and the last backbone block: where OpenVLA-style policies turn visual features
-// into action tokens, and the parameter groups the unlearner edits last.
+// The projector and the last backbone block, where OpenVLA-style policies turn visual features
+// into action tokens (the parameter groups the unlearner edits last), and with the FiLM CNN
+// encoder its FiLM generators ("vision.blocks"), where the instruction decides what the policy
+// looks at: a slice defined by what an instruction names (a colour, a paraphrase) shows there
+// and hardly in the action layers (docs/triage.md).
 std::vector<std::string> DefaultLayers(const policy::PolicyConfig& config);
 
 // The Linear layers `names` select, by full module name, in the model's order. Throws Error
@@ -39,10 +42,10 @@ std::vector<std::string> SelectLinearLayers(policy::VlaModel& model, const std::
 // capture their inputs and outputs; the destructor restores both. One at a time per model.
 class GradientFeaturizer {
  public:
-  // `layers` as SelectLinearLayers returns them; `projection` "logra" or "sketch" (else Error);
-  // projections drawn from `seed`.
+  // `layers` as SelectLinearLayers returns them; `projection` "logra" or "sketch", `target`
+  // "demonstration" or "predicted" (GradientOptions; else Error); projections drawn from `seed`.
   GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank, const std::string& projection,
-                     uint64_t seed);
+                     const std::string& target, uint64_t seed);
   ~GradientFeaturizer();
   GradientFeaturizer(const GradientFeaturizer&) = delete;
   GradientFeaturizer& operator=(const GradientFeaturizer&) = delete;
@@ -60,7 +63,8 @@ class GradientFeaturizer {
 
   // [B, dim()] features of a batch (the model's forward inputs): row b is layer by layer
   // P_out G_b P_in^T (or G_b) flattened row-major, G_b the gradient of example b's mean
-  // action-token cross-entropy with respect to the layer's weight [out, in].
+  // action-token cross-entropy (against `actions`, or against the model's own most likely
+  // action tokens with target "predicted") with respect to the layer's weight [out, in].
   torch::Tensor Features(const torch::Tensor& images, const torch::Tensor& instruction, const torch::Tensor& actions,
                          const torch::Tensor& state);
 
@@ -74,6 +78,7 @@ class GradientFeaturizer {
   bool was_training_;
   int rank_;
   bool sketch_;
+  bool predicted_;
   int64_t dim_ = 0;
 };
 

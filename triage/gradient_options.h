@@ -14,6 +14,15 @@ struct GradientOptions {
   std::vector<std::string> layers;
   int rank = 16;       // r; 0: exact per-example gradients (small models only)
   std::string projection = "sketch";  // "sketch" or "logra" (see above); ignored with rank 0
+  // Whose action tokens the loss is taken against. "predicted" (the default): the policy's own
+  // most likely tokens, the gradient embedding of BADGE. "demonstration": the recorded ones,
+  // TracIn's loss gradient. A policy that fits its demonstrations leaves little in (p - y) but
+  // their label noise (2 mm per step on the tabletop, several action bins), different for every
+  // frame, which drowns what a slice's frames share; the predicted tokens carry none of it
+  // (docs/triage.md). A weak policy's large, systematic residuals are what "demonstration"
+  // sees. With autoregressive decoding each predicted token is the most likely one after the
+  // demonstration's earlier tokens, as training sees them.
+  std::string target = "predicted";
   int batch_size = 64;
   uint64_t seed = 0;   // of the projection matrices
 };

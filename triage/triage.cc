@@ -65,7 +65,7 @@ std::vector<float> GradientRows(const TriageOptions& o, policy::Checkpoint& ck, 
       SelectLinearLayers(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers);
   GradientOptions g = o.gradients;
   g.layers = layers;
-  *dim = static_cast<int>(GradientFeaturizer(ck.model, layers, g.rank, g.projection, g.seed).dim());
+  *dim = static_cast<int>(GradientFeaturizer(ck.model, layers, g.rank, g.projection, g.target, g.seed).dim());
   spdlog::info("triage: gradients of {} layers, {} features per frame, {} frames of {} episodes", layers.size(), *dim,
                frames.size(), pool.size());
   const std::vector<float> features = GradientFeatures(ck, store, frames, g, "triage gradients");
@@ -96,6 +96,7 @@ std::vector<float> GradientRows(const TriageOptions& o, policy::Checkpoint& ck, 
   (*settings)["rank"] = g.rank;
   (*settings)["damping"] = o.damping;
   (*settings)["projection"] = g.rank > 0 ? g.projection : "exact";
+  (*settings)["target"] = g.target;
   return rows;
 }
 

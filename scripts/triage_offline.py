@@ -1,0 +1,86 @@
+#!/usr/bin/env python3
+"""Re-scores a triage run's saved gradient features in numpy, to try dampings and layer subsets
+without recomputing gradients (docs/triage.md, "Choosing, on the quickstart store").
+
+  scripts/triage_offline.py STORE TRIAGE_OUT SLICE [--features F[:A-B]]... [--damping L]...
+                            [--against LABEL]
+
+STORE: the tabletop store triage ran on (its episode metadata holds the planted labels).
+TRIAGE_OUT: a `vlaf triage` output; its seeds are the seeds, its gradients.emb the default features.
+SLICE: spurious, unsafe or concept, the planted label the candidates are scored against.
+--features: gradients.emb files of runs over the same pool (columns A-B of each), concatenated.
+--against LABEL: only candidates with LABEL (or SLICE) count, e.g. spurious against concept.
+Scores are as triage computes them: episode means of the frame features, whitened with
+(F + damping * tr(F) / d * I)^(-1/2), F over all frames, centred, cosine to the seeds' mean.
+Prints the candidates' ROC-AUC per damping.
+"""
+import argparse
+import json
+
+import numpy as np
+
+
+def store_table(path, manifest, name):
+    spec = manifest["tables"][name]
+    fields = spec["fields"]
+    dtype = np.dtype({"names": [f["name"] for f in fields],
+                      "formats": [(f["dtype"], tuple(f["shape"])) if f["shape"] else f["dtype"] for f in fields],
+                      "offsets": [f["offset"] for f in fields], "itemsize": spec["stride"]})
+    return np.memmap(f"{path}/{spec['file']}", dtype=dtype, mode="r", shape=(spec["rows"],))
+
+
+def auc(score, label):
+    order = np.argsort(score, kind="mergesort")
+    rank = np.empty(len(score))
+    rank[order] = np.arange(1, len(score) + 1)
+    pos = label.sum()
+    return (rank[label].sum() - pos * (pos + 1) / 2) / (pos * (len(label) - pos))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("store")
+    ap.add_argument("triage")
+    ap.add_argument("slice", choices=["spurious", "unsafe", "concept"])
+    ap.add_argument("--features", action="append")
+    ap.add_argument("--damping", action="append", type=float)
+    ap.add_argument("--against")
+    a = ap.parse_args()
+    report = json.load(open(f"{a.triage}/triage.json"))
+    pool = [e["episode"] for e in report["episodes"]]
+    seeds = np.array([e["seed"] for e in report["episodes"]])
+    manifest = json.load(open(f"{a.store}/manifest.json"))
+    episodes = store_table(a.store, manifest, "episodes")
+    lengths = np.array([int(episodes[e]["length"]) for e in pool], dtype=np.int64)
+    meta_offsets = np.fromfile(f"{a.store}/episode_meta.idx", dtype="<u8")
+    meta_blob = np.memmap(f"{a.store}/episode_meta.bin", dtype=np.uint8, mode="r")
+    meta = [json.loads(bytes(meta_blob[meta_offsets[e]:meta_offsets[e + 1]])) for e in pool]
+    label = np.array([m.get(a.slice, False) for m in meta])
+    keep = ~seeds
+    if a.against:
+        keep &= label | np.array([m.get(a.against, False) for m in meta])
+
+    columns = []
+    for spec in a.features or [f"{a.triage}/gradients.emb"]:
+        path, _, cols = spec.partition(":")
+        x = np.fromfile(path, dtype="<f4", offset=64).reshape(int(lengths.sum()), -1)
+        lo, hi = map(int, cols.split("-")) if cols else (0, x.shape[1])
+        columns.append(x[:, lo:hi].astype(np.float64))
+    frames = np.concatenate(columns, axis=1)
+    group = np.repeat(np.arange(len(pool)), lengths)
+    means = np.zeros((len(pool), frames.shape[1]))
+    np.add.at(means, group, frames)
+    means /= lengths[:, None]
+    fisher = frames.T @ frames / len(frames)
+    w, v = np.linalg.eigh(fisher)
+    for damping in a.damping or [0.3]:
+        x = means @ (v / np.sqrt(w + damping * np.trace(fisher) / len(w)))
+        x -= x.mean(0)
+        x /= np.linalg.norm(x, axis=1, keepdims=True) + 1e-12
+        score = x @ x[seeds].mean(0)
+        print(f"damping {damping}: ROC-AUC {auc(score[keep], label[keep]):.3f} "
+              f"({int(label[keep].sum())} positives, {int((~label[keep]).sum())} negatives)")
+
+
+if __name__ == "__main__":
+    main()
