@@ -12,7 +12,8 @@ SLICE: spurious, unsafe or concept, the planted label the candidates are scored 
 --against LABEL: only candidates with LABEL (or SLICE) count, e.g. spurious against concept.
 Scores are as triage computes them: episode means of the frame features, whitened with
 (F + damping * tr(F) / d * I)^(-1/2), F over all frames, centred, cosine to the seeds' mean.
-Prints the candidates' ROC-AUC per damping.
+Prints the run's own refined slice against the planted labels (precision, recall), then the
+candidates' ROC-AUC per damping.
 """
 import argparse
 import json
@@ -60,6 +61,9 @@ def main():
     if a.against:
         keep &= label | np.array([m.get(a.against, False) for m in meta])
 
+    chosen = seeds | np.array([e["added"] for e in report["episodes"]])
+    print(f"{a.triage}: refined slice {int(chosen.sum())}, precision {label[chosen].mean():.3f}, "
+          f"recall {label[chosen].sum() / label.sum():.3f} ({int(label.sum())} planted)")
     columns = []
     for spec in a.features or [f"{a.triage}/gradients.emb"]:
         path, _, cols = spec.partition(":")
