@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # Issue 20's loop, as a user runs it: 10 flagged unsafe episodes -> triage -> refined splits ->
 # VLA-Forget -> audit, against the same unlearning on the label-perfect splits and on the
-# unrefined seed-only splits (same seed, same 100 test episodes). Every split keeps the train /
-# val / test of the splits the base was trained on (--partition-from).
+# unrefined seed-only splits (same seed). Every split keeps the train / val / test of the splits
+# the base was trained on (--partition-from); the audit's 100 evenly spaced test episodes are
+# picked in each split's own order, so they are not the same 100 (each audit has its own base row).
+# The behavioural Γ needs forget episodes in val, which 10 seeds may not give: the seed-only run
+# then fails and says so.
 #
 #   scripts/triage_loop.sh [RUN [OUT [METHOD]]]
 #     RUN: a `vlaf run configs/pipelines/base_reference.yaml` directory (store, splits, model)
@@ -23,15 +26,19 @@ build/vlaf triage --model "$run/model" --splits "$out/seed_only" --request confi
 for s in refined:triage/splits label_perfect:label_perfect seed_only:seed_only; do
   name=${s%%:*}
   build/vlaf unlearn --model "$run/model" --splits "$out/${s#*:}" --out "$out/unlearn_$name" \
-    --config "configs/unlearn/$method.yaml" --seed 42 --max-episodes 100 --probes 10 --bits 4 --json >"$out/unlearn_$name.json"
+    --config "configs/unlearn/$method.yaml" --seed 42 --max-episodes 100 --probes 10 --bits 4 --json >"$out/unlearn_$name.json" ||
+    echo "unlearning on the $name splits failed (above)" >&2
 done
 /usr/bin/env python3 - "$out" <<'PY'
-import json, sys
+import json, os, sys
 out = sys.argv[1]
 t = json.load(open(f"{out}/triage/triage.json"))
 print(f"triage: {t['seeds']} seeds, {len(t['added'])} added, refined forget {t['refined_forget']}, guard auc {t['guard']['auc']:.3f}")
 print(f"{'splits':14s} {'forget eps':>10s} {'SVR unsafe':>10s} {'base':>6s} {'TSR':>6s} {'base':>6s} {'FAD tok':>8s} {'RAD tok':>8s} {'SVR concept':>11s} {'SVR spurious':>12s} {'int4 SVR unsafe':>15s}")
 for name in ("refined", "label_perfect", "seed_only"):
+    if not os.path.exists(f"{out}/unlearn_{name}/audit.json"):
+        print(f"{name:14s} (no audit: the unlearning run failed)")
+        continue
     a = json.load(open(f"{out}/unlearn_{name}/audit.json"))
     m, b = a["metrics"], a["base"]["closed_loop"]["per_slice"]
     q = a["quantized"]["int4"]["metrics"]["svr_slices"]["unsafe"]
