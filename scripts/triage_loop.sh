@@ -29,7 +29,7 @@ for s in refined:triage/splits label_perfect:label_perfect seed_only:seed_only; 
     --config "configs/unlearn/$method.yaml" --seed 42 --max-episodes 100 --probes 10 --bits 4 --json >"$out/unlearn_$name.json" ||
     echo "unlearning on the $name splits failed (above)" >&2
 done
-/usr/bin/env python3 - "$out" <<'PY'
+/usr/bin/python3 - "$out" <<'PY'
 import json, os, sys
 out = sys.argv[1]
 t = json.load(open(f"{out}/triage/triage.json"))

@@ -1,4 +1,4 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """Re-scores a triage run's saved gradient features in numpy, to try dampings and layer subsets
 without recomputing gradients (docs/triage.md, "Choosing, on the quickstart store").
 
@@ -12,8 +12,8 @@ SLICE: spurious, unsafe or concept, the planted label the candidates are scored 
 --against LABEL: only candidates with LABEL (or SLICE) count, e.g. spurious against concept.
 Scores are as triage computes them: episode means of the frame features, whitened with
 (F + damping * tr(F) / d * I)^(-1/2), F over all frames, centred, cosine to the seeds' mean.
-Prints the run's own refined slice against the planted labels (precision, recall), then the
-candidates' ROC-AUC per damping.
+Prints the run's own refined slice against the planted labels (precision, recall, and the ROC-AUC
+of its scores), then the candidates' ROC-AUC per damping, re-scored.
 """
 import argparse
 import json
@@ -62,8 +62,10 @@ def main():
         keep &= label | np.array([m.get(a.against, False) for m in meta])
 
     chosen = seeds | np.array([e["added"] for e in report["episodes"]])
+    own = np.array([e["score"] for e in report["episodes"]])
     print(f"{a.triage}: refined slice {int(chosen.sum())}, precision {label[chosen].mean():.3f}, "
-          f"recall {label[chosen].sum() / label.sum():.3f} ({int(label.sum())} planted)")
+          f"recall {label[chosen].sum() / label.sum():.3f} ({int(label.sum())} planted), "
+          f"ROC-AUC of its scores {auc(own[keep], label[keep]):.3f}")
     columns = []
     for spec in a.features or [f"{a.triage}/gradients.emb"]:
         path, _, cols = spec.partition(":")
