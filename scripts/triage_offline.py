@@ -47,7 +47,10 @@ def main():
     ap.add_argument("--damping", action="append", type=float)
     ap.add_argument("--against")
     a = ap.parse_args()
-    report = json.load(open(f"{a.triage}/triage.json"))
+    try:
+        report = json.load(open(f"{a.triage}/triage.json"))
+    except (OSError, ValueError) as e:
+        raise SystemExit(f"{a.triage}/triage.json: cannot read a triage report: {e}")
     pool = [e["episode"] for e in report["episodes"]]
     seeds = np.array([e["seed"] for e in report["episodes"]])
     manifest = json.load(open(f"{a.store}/manifest.json"))
@@ -69,7 +72,11 @@ def main():
     columns = []
     for spec in a.features or [f"{a.triage}/gradients.emb"]:
         path, _, cols = spec.partition(":")
-        x = np.fromfile(path, dtype="<f4", offset=64).reshape(int(lengths.sum()), -1)
+        x = np.fromfile(path, dtype="<f4", offset=64)
+        if x.size == 0 or x.size % int(lengths.sum()):
+            raise SystemExit(f"{path}: {x.size} floats are not rows for the {int(lengths.sum())} frames of "
+                             f"{a.triage}'s pool (features of another run or store?)")
+        x = x.reshape(int(lengths.sum()), -1)
         lo, hi = map(int, cols.split("-")) if cols else (0, x.shape[1])
         columns.append(x[:, lo:hi].astype(np.float64))
     frames = np.concatenate(columns, axis=1)
