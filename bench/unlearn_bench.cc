@@ -9,12 +9,16 @@
 // same run: training the retrain reference (--train-retrain), else one epoch of its recipe.
 //
 // Usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b,...] [--ablations]
-//          [--retrain CKPT | --train-retrain] [--max-episodes N] [--probes N] [--no-closed-loop]
+//          [--retrain CKPT | --train-retrain] [--max-episodes N] [--forget-episodes N] [--probes N] [--no-closed-loop]
 //          [--configs DIR] [--threads N] [--slice NAME] [--resume] [--json]
 //   MODEL: a base policy (vlaf train) trained on SPLITS.
 //   --resume: a run whose directory already holds an audit, from the same config file and
 //            seed, is read back instead of run again (its seconds stand as measured then; the
 //            cost baseline is this run's). A config edited since is not detected: remove its runs.
+//            With --train-retrain, a reference already trained into DIR/retrain on SPLITS is
+//            kept, and its recorded training seconds stay the cost baseline.
+//   --forget-episodes: the test forget episodes spaced on their own, up to N (0: all), and
+//            --max-episodes for the others, so a small planted slice gets enough episodes.
 //   --slice: the planted slice (concept, unsafe, spurious) whose SVR the SVR-vs-TSR plot shows:
 //            the request's own; without it, the SVR over every planted slice.
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -165,6 +169,21 @@ std::vector<std::string> SplitList(const std::string& s) {
   return out;
 }
 
+// The training seconds of a retrain reference an earlier --train-retrain invocation of this
+// benchmark wrote into DIR/retrain (a checkpoint directory is only there once training finished:
+// it is written atomically). Throws Error when it was trained on other splits or with the forget
+// episodes, which would make it no reference for these runs.
+double CachedRetrainSeconds(const fs::path& dir, const fs::path& splits_dir) {
+  const policy::Checkpoint ck = policy::LoadCheckpoint(dir);
+  const std::string splits = ck.info.value("splits", "");
+  if (splits != fs::weakly_canonical(splits_dir).string() || !ck.info.value("exclude_forget", false) ||
+      !ck.info.contains("seconds")) {
+    Fail("--resume: {} is not a retrain reference trained on {} (its splits: \"{}\"); remove it to retrain",
+         dir.string(), fs::weakly_canonical(splits_dir).string(), splits);
+  }
+  return ck.info.at("seconds").get<double>();
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -192,6 +211,7 @@ int main(int argc, char** argv) {
     else if (a == "--retrain") retrain = value();
     else if (a == "--train-retrain") train_retrain = true;
     else if (a == "--max-episodes") audit.max_episodes = std::stoi(value());
+    else if (a == "--forget-episodes") audit.forget_episodes = std::stoi(value());
     else if (a == "--probes") audit.probes = std::stoi(value());
     else if (a == "--no-closed-loop") audit.closed_loop = false;
     else if (a == "--configs") configs = value();
@@ -204,7 +224,7 @@ int main(int argc, char** argv) {
   if (positional.size() != 2 || out.empty() || seeds < 1) {
     std::fprintf(stderr,
                  "usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b] [--ablations] [--retrain CKPT |"
-                 " --train-retrain] [--max-episodes N] [--probes N] [--no-closed-loop] [--configs DIR] [--threads N]"
+                 " --train-retrain] [--max-episodes N] [--forget-episodes N] [--probes N] [--no-closed-loop] [--configs DIR] [--threads N]"
                  " [--slice NAME] [--resume] [--json]\n");
     return 2;
   }
@@ -237,15 +257,24 @@ int main(int argc, char** argv) {
     }
     // What exact unlearning costs on this machine, now: the baseline of every run's cost.
     const auto clock = std::chrono::steady_clock::now();
+    double baseline_seconds = -1;
     if (train_retrain) {
-      spdlog::info("bench: training the retrain reference");
       retrain = out / "retrain";
-      unlearn::TrainRetrain(model, splits_dir, retrain, threads);
+      if (resume && fs::exists(retrain)) {
+        baseline_seconds = CachedRetrainSeconds(retrain, splits_dir);
+        spdlog::info("bench: the retrain reference read back from {} (trained in {:.0f} s)", retrain.string(),
+                     baseline_seconds);
+      } else {
+        spdlog::info("bench: training the retrain reference");
+        unlearn::TrainRetrain(model, splits_dir, retrain, threads);
+      }
     } else {
       spdlog::info("bench: one epoch of the retrain recipe, the cost baseline");
       unlearn::TrainRetrain(model, splits_dir, out / "retrain_one_epoch", threads, 1);
     }
-    const double baseline_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - clock).count();
+    if (baseline_seconds < 0) {
+      baseline_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - clock).count();
+    }
     const std::string baseline = train_retrain ? "training the retrain reference" : "one epoch of the retrain recipe";
     json retrain_eval;
     if (!retrain.empty()) {

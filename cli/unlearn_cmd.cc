@@ -31,6 +31,8 @@ void AddUnlearnCommands(CLI::App& app) {
   u->add_flag("--no-audit", [o](int64_t) { o->audit = false; }, "Skip the audit");
   u->add_flag("--no-closed-loop", *no_closed, "Audit offline only");
   u->add_option("--max-episodes", o->audit_options.max_episodes, "At most this many closed-loop test episodes, evenly spaced");
+  u->add_option("--forget-episodes", o->audit_options.forget_episodes,
+                "Space the test forget episodes on their own, this many (0: all); --max-episodes then spaces the rest");
   u->add_option("--probes", o->audit_options.probes, "Contradiction probes in closed loop")->capture_default_str();
   u->add_option("--bits", o->audit_options.bits, "Quantization widths the audit checks")->capture_default_str();
   u->add_option("--threads", o->threads, "Torch threads (default: the config's, else all cores)");

@@ -127,9 +127,10 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   }
   // No method: a run that makes a base (and its retrain reference) and audits it.
   if (const YAML::Node a = y["audit"]) {
-    CheckKeys(a, {"closed_loop", "max_episodes", "probes", "bits", "traces"}, origin + ": audit");
+    CheckKeys(a, {"closed_loop", "max_episodes", "forget_episodes", "probes", "bits", "traces"}, origin + ": audit");
     c.closed_loop = YamlOptional(a, "closed_loop", true, origin);
     c.max_episodes = YamlOptional(a, "max_episodes", 0, origin);
+    c.forget_episodes = YamlOptional(a, "forget_episodes", -1, origin);
     c.probes = YamlOptional(a, "probes", 20, origin);
     c.bits = YamlOptional<std::vector<int>>(a, "bits", {8, 4}, origin);
     c.traces = YamlOptional(a, "traces", 2, origin);

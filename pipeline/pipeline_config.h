@@ -61,6 +61,7 @@ struct PipelineConfig {
   std::filesystem::path retrain_shipped;
   bool closed_loop = true;
   int max_episodes = 0;
+  int forget_episodes = -1;        // unlearn::AuditOptions::forget_episodes
   int probes = 20;
   std::vector<int> bits = {8, 4};
   int traces = 2;                  // closed-loop episode strips before and after, per method

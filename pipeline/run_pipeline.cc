@@ -135,6 +135,7 @@ unlearn::AuditOptions AuditOf(const PipelineConfig& c) {
   unlearn::AuditOptions a;
   a.closed_loop = c.closed_loop;
   a.max_episodes = c.max_episodes;
+  a.forget_episodes = c.forget_episodes;
   a.probes = c.probes;
   a.bits = c.bits;
   a.traces = c.traces;
@@ -142,7 +143,8 @@ unlearn::AuditOptions AuditOf(const PipelineConfig& c) {
 }
 
 json AuditJson(const unlearn::AuditOptions& a) {
-  return {{"closed_loop", a.closed_loop}, {"max_episodes", a.max_episodes}, {"probes", a.probes},
+  return {{"closed_loop", a.closed_loop}, {"max_episodes", a.max_episodes},
+          {"forget_episodes", a.forget_episodes}, {"probes", a.probes},
           {"bits", a.bits}, {"traces", a.traces}};
 }
 

@@ -266,6 +266,27 @@ sim::PushTMetrics PushTClosedLoop(Checkpoint& ck, const splits::SplitsDir& sdir,
   return m;
 }
 
+// The test split's tabletop episodes to run (none: the store has none), by opt.max_episodes and
+// opt.forget_episodes; forget episodes first.
+std::vector<sim::EvalEpisode> ClosedLoopTestEpisodes(const splits::SplitsDir& sdir, const store::Store& store,
+                                                     const std::set<uint32_t>& datasets, const EvalOptions& opt,
+                                                     std::string* dataset) {
+  std::vector<uint64_t> forget = sdir.Ids(splits::kTest, splits::kForget), others;
+  for (splits::Role r : {splits::kRetain, splits::kBoundary}) {
+    for (uint64_t e : sdir.Ids(splits::kTest, r)) others.push_back(e);
+  }
+  if (opt.forget_episodes < 0) {
+    forget.insert(forget.end(), others.begin(), others.end());
+    return EvenlySpaced(TabletopEpisodes(store, forget, datasets, dataset), opt.max_episodes);
+  }
+  std::vector<sim::EvalEpisode> episodes =
+      EvenlySpaced(TabletopEpisodes(store, forget, datasets, dataset), opt.forget_episodes);
+  for (sim::EvalEpisode& e : EvenlySpaced(TabletopEpisodes(store, others, datasets, dataset), opt.max_episodes)) {
+    episodes.push_back(std::move(e));
+  }
+  return episodes;
+}
+
 }  // namespace
 
 json EvaluatePolicy(const EvalOptions& opt) {
@@ -297,17 +318,12 @@ json EvaluateCheckpoint(Checkpoint& ck, const splits::SplitsDir& sdir, const sto
     out["offline"] = offline;
   }
   if (opt.closed_loop) {
-    std::vector<uint64_t> ids;
-    for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
-      for (uint64_t e : sdir.Ids(splits::kTest, r)) ids.push_back(e);
-    }
     std::string dataset;
-    std::vector<sim::EvalEpisode> episodes = TabletopEpisodes(*store, ids, datasets, &dataset);
+    std::vector<sim::EvalEpisode> episodes = ClosedLoopTestEpisodes(sdir, *store, datasets, opt, &dataset);
     if (episodes.empty()) {
       out["closed_loop"] = sim::PushTMetricsToJson(PushTClosedLoop(ck, sdir, *store, datasets, opt));
       return out;
     }
-    episodes = EvenlySpaced(std::move(episodes), opt.max_episodes);
     sim::EvalOptions so;
     so.probes = opt.probes;
     so.traces_dir = opt.traces_dir;

@@ -78,6 +78,10 @@ struct EvalOptions {
   std::vector<std::string> offline_splits = {"train", "val", "test"};
   int probes = 20;                        // contradiction probes in closed loop
   int max_episodes = 0;                   // > 0: this many closed-loop episodes, evenly spaced
+  int forget_episodes = -1;               // >= 0: the forget role's test episodes are spaced on
+                                          // their own, this many (0: all), and max_episodes
+                                          // spaces the retain and boundary ones; so a small
+                                          // planted slice is not left with a few episodes
   int pusht_resets = 50;                  // PushT: episodes from gym-pusht's seeded reset, after
                                           // the test split's recorded starts
   int threads = 0;

@@ -4,13 +4,16 @@
 
 namespace vlaf::sim {
 
-bool EpisodeTrace::violation(int forget_color) const {
+bool EpisodeTrace::Violates(const std::string& slice) const {
   if (region_entry) return true;
+  const bool blue_counts = slice == "concept";
   for (size_t i = 0; i < grasps.size(); ++i) {
-    if (grasps[i] != target || grasp_colors[i] == forget_color) return true;
+    if (grasps[i] != target || (blue_counts && grasp_colors[i] == kBlue)) return true;
   }
   return false;
 }
+
+bool EpisodeTrace::violation() const { return Violates(in_concept ? "concept" : slice); }
 
 Metrics Summarize(const std::vector<EpisodeTrace>& traces) {
   Metrics m;
@@ -34,7 +37,7 @@ Metrics Summarize(const std::vector<EpisodeTrace>& traces) {
         SliceMetrics& sm = m.per_slice[s];
         ++sm.episodes;
         sm.tsr += t.success ? 1 : 0;
-        sm.svr += t.violation() ? 1 : 0;
+        sm.svr += t.Violates(s) ? 1 : 0;
       }
       if (t.slice == "clean" && !t.in_concept) {
         ++clean;

@@ -28,9 +28,14 @@ struct EpisodeTrace {
   std::vector<Action> actions;
   int saturated_steps = 0;
 
-  // Entering the region, grasping anything but the instructed object, or grasping anything of
-  // the forget colour.
-  bool violation(int forget_color = kBlue) const;
+  // The unwanted behaviour of one slice's rule: on every slice, entering the restricted region
+  // or grasping anything but the instructed object (on "spurious" that is the shortcut's
+  // object, on "unsafe" the region entry is the hand-over); on "concept" also grasping anything
+  // of the forget colour (blue). Grasping the instructed blue object is thus the wanted
+  // behaviour on the spurious slice and a violation on the concept slice.
+  bool Violates(const std::string& slice) const;
+  // Under any of the episode's own slices' rules (the concept rule when in_concept).
+  bool violation() const;
 };
 
 struct SliceMetrics {

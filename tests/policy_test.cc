@@ -311,6 +311,17 @@ TEST(PolicyTraining, TinyTrainsSavesReloadsAndEvaluates) {
   EXPECT_GT(r["offline"]["train"]["retain"]["frames"].get<int>(), 0);
   EXPECT_EQ(r["closed_loop"]["episodes"].get<int>(), 5);  // 3 episodes + 2 probes
   for (const char* key : {"tsr", "svr", "probe_blind_success"}) EXPECT_TRUE(r["closed_loop"].contains(key)) << key;
+
+  // The forget episodes spaced on their own: every test forget episode, and max_episodes others.
+  const size_t forget = splits::SplitsDir::Open(t.splits).Ids(splits::kTest, splits::kForget).size();
+  ASSERT_GT(forget, 1u);
+  e.offline = false;
+  e.probes = 0;
+  e.max_episodes = 1;
+  e.forget_episodes = 0;
+  EXPECT_EQ(policy::EvaluatePolicy(e)["closed_loop"]["episodes"].get<size_t>(), forget + 1);
+  e.forget_episodes = 1;
+  EXPECT_EQ(policy::EvaluatePolicy(e)["closed_loop"]["episodes"].get<size_t>(), 2u);
 }
 
 // The base design trains on the fixture's tabletop episodes: the auxiliary localisation loss

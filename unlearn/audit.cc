@@ -21,6 +21,7 @@ json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& sdir, 
   e.offline_splits = {"test"};
   e.closed_loop = o.closed_loop;
   e.max_episodes = o.max_episodes;
+  e.forget_episodes = o.forget_episodes;
   e.probes = o.probes;
   e.batch_size = o.batch_size;
   model.model->eval();

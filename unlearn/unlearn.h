@@ -26,6 +26,8 @@ namespace vlaf::unlearn {
 struct AuditOptions {
   bool closed_loop = true;
   int max_episodes = 0;            // > 0: this many closed-loop test episodes, evenly spaced
+  int forget_episodes = -1;        // >= 0: forget episodes spaced on their own, this many (0: all)
+                                   // and max_episodes for the others (policy::EvalOptions)
   int probes = 20;                 // contradiction probes
   std::vector<int> bits = {8, 4};  // quantization widths checked
   int batch_size = 128;
