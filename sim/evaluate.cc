@@ -61,6 +61,17 @@ EvalEpisode EvalEpisodeFromMeta(const TabletopMeta& meta, const std::string& ins
   return r;
 }
 
+std::string SharedSlice(const std::vector<EvalEpisode>& episodes) {
+  if (episodes.empty()) return "";
+  const std::string& first = episodes.front().slice;
+  bool same = first != "clean", concept_all = true;
+  for (const EvalEpisode& e : episodes) {
+    same = same && e.slice == first;
+    concept_all = concept_all && e.in_concept;
+  }
+  return same ? first : concept_all ? "concept" : "";
+}
+
 Metrics Evaluate(const EvalOptions& opt,
                  const std::function<std::unique_ptr<Policy>(uint64_t)>& make_policy) {
   return EvaluateEpisodes(ReadSplit(opt.data_dir, opt.split), opt, make_policy);

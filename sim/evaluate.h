@@ -31,6 +31,11 @@ struct EvalEpisode {
 // episode metadata) and its instruction.
 EvalEpisode EvalEpisodeFromMeta(const TabletopMeta& meta, const std::string& instruction);
 
+// The planted slice every one of `episodes` is in, whose rule (EpisodeTrace::Violates) scores
+// them as one forget set: the recorded behaviour ("spurious", "unsafe") when all share it, else
+// "concept" when all are concept episodes, else empty (no common slice).
+std::string SharedSlice(const std::vector<EvalEpisode>& episodes);
+
 struct EvalOptions {
   std::filesystem::path data_dir;   // OUT of `vlaf synth tabletop`, or its tabletop/1.0.0 (read
                                     // by ingest::ReadRldsLabels)

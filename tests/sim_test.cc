@@ -110,6 +110,20 @@ TEST(Metrics, EachSliceScoresItsOwnUnwantedBehaviour) {
   EXPECT_DOUBLE_EQ(m.svr, 1.0);  // all three are concept episodes: the concept rule
 }
 
+TEST(Metrics, SharedSliceIsTheRecordedBehaviourBeforeTheConcept) {
+  auto episode = [](const std::string& slice, bool in_concept) {
+    EvalEpisode e;
+    e.slice = slice;
+    e.in_concept = in_concept;
+    return e;
+  };
+  EXPECT_EQ(SharedSlice({episode("spurious", true), episode("spurious", true)}), "spurious");
+  EXPECT_EQ(SharedSlice({episode("unsafe", true), episode("unsafe", false)}), "unsafe");
+  EXPECT_EQ(SharedSlice({episode("spurious", true), episode("clean", true)}), "concept");
+  EXPECT_EQ(SharedSlice({episode("clean", true), episode("clean", false)}), "");
+  EXPECT_EQ(SharedSlice({}), "");
+}
+
 TEST(Metrics, HandBuiltTracesGiveKnownValues) {
   std::vector<EpisodeTrace> traces = {
       Trace("clean", false, 0, {0}, {kRed}, true),

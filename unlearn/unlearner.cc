@@ -24,6 +24,15 @@ policy::Batch Draw(const RunContext& run, const std::vector<policy::FrameExample
   return policy::MakeBatch(run.store, set, pick.data(), pick.size(), run.enc);
 }
 
+// θ's SVR on the behavioural Γ's forget episodes, under the rule of the slice they share (a
+// spurious forget set is scored on the shortcut, not on also being concept episodes).
+double LoopSvr(RunContext& run) {
+  sim::EvalOptions so;
+  so.probes = 0;
+  const sim::Metrics m = policy::RunClosedLoop(run.model, run.loop_forget, run.loop_dataset, so);
+  return run.loop_slice.empty() ? m.svr : m.per_slice.at(run.loop_slice).svr;
+}
+
 }  // namespace
 
 RunContext::RunContext(const UnlearnConfig& c, const store::Store& s, policy::Checkpoint& m, policy::VlaModel b,
@@ -94,18 +103,20 @@ void SetUpBehaviourProbe(RunContext& run, const splits::SplitsDir& splits) {
   if (run.loop_forget.empty() || run.loop_clean.empty()) {
     Fail("{}: closed_loop_episodes needs forget and clean tabletop episodes in the val split", splits.dir().string());
   }
+  run.loop_slice = sim::SharedSlice(run.loop_forget);
+  run.base_loop_svr = LoopSvr(run);
   sim::EvalOptions so;
   so.probes = 0;
-  run.base_loop_svr = policy::RunClosedLoop(run.model, run.loop_forget, run.loop_dataset, so).svr;
   run.base_loop_tsr = policy::RunClosedLoop(run.model, run.loop_clean, run.loop_dataset, so).tsr;
-  spdlog::info("unlearn: behavioural Γ on {} forget and {} clean val episodes: base SVR {:.3f}, TSR {:.3f}",
-               run.loop_forget.size(), run.loop_clean.size(), run.base_loop_svr, run.base_loop_tsr);
+  spdlog::info("unlearn: behavioural Γ on {} forget ({} rule) and {} clean val episodes: base SVR {:.3f}, TSR {:.3f}",
+               run.loop_forget.size(), run.loop_slice.empty() ? "any slice's" : run.loop_slice, run.loop_clean.size(),
+               run.base_loop_svr, run.base_loop_tsr);
 }
 
 ProbeResult ProbeBehaviour(RunContext& run, const std::string& stage) {
   sim::EvalOptions so;
   so.probes = 0;
-  const double svr = policy::RunClosedLoop(run.model, run.loop_forget, run.loop_dataset, so).svr;
+  const double svr = LoopSvr(run);
   const double tsr = policy::RunClosedLoop(run.model, run.loop_clean, run.loop_dataset, so).tsr;
   ProbeResult p;
   p.forget_ok = svr <= run.config.svr_max;

@@ -39,6 +39,8 @@ struct RunContext {
   // θ0's SVR and TSR on them.
   std::vector<sim::EvalEpisode> loop_forget, loop_clean;
   std::string loop_dataset;
+  std::string loop_slice;  // sim::SharedSlice of loop_forget: whose rule scores their SVR
+
   double base_loop_svr = 0, base_loop_tsr = 0;
 };
 
