@@ -72,6 +72,7 @@ TokenScores ScoreFrames(VlaModel& model, const store::Store& store, const std::v
   for (size_t i = 0; i < index.size(); ++i) index[i] = i;
   const int first = model->vocab_size - model->config.action_bins;
   double ce = 0, correct = 0, exact = 0;
+  torch::Tensor per_dim = torch::zeros({model->config.action_dim}, torch::kFloat64);
   const size_t batches = (examples.size() + batch_size - 1) / batch_size;
   OrderedParallel<Batch>(
       batches, 2,
@@ -88,6 +89,7 @@ TokenScores ScoreFrames(VlaModel& model, const store::Store& store, const std::v
         const torch::Tensor pred = logits.narrow(-1, first, model->config.action_bins).argmax(-1) + first;
         const torch::Tensor hit = pred == t.actions;
         correct += hit.sum().item<double>();
+        per_dim += hit.sum(0).to(torch::kFloat64);
         exact += hit.all(1).sum().item<double>();
       });
   if (was_training) model->train();
@@ -96,6 +98,8 @@ TokenScores ScoreFrames(VlaModel& model, const store::Store& store, const std::v
   out.ce = ce / tokens;
   out.token_acc = correct / tokens;
   out.exact_match = exact / static_cast<double>(examples.size());
+  per_dim /= static_cast<double>(examples.size());
+  out.token_acc_per_dim.assign(per_dim.data_ptr<double>(), per_dim.data_ptr<double>() + per_dim.numel());
   return out;
 }
 
@@ -312,6 +316,7 @@ json EvaluateCheckpoint(Checkpoint& ck, const splits::SplitsDir& sdir, const sto
         const TokenScores t = ScoreFrames(ck.model, *store, EpisodeFrames(*store, sdir.Ids(s, r), datasets), enc,
                                           opt.batch_size);
         offline[split][splits::kRoleNames[r]] = {{"ce", t.ce}, {"token_acc", t.token_acc},
+                                                 {"token_acc_per_dim", t.token_acc_per_dim},
                                                  {"exact_match", t.exact_match}, {"frames", t.frames}};
       }
     }

@@ -19,6 +19,9 @@ struct TokenScores {
   double ce = 0;           // mean cross-entropy per action token (nats)
   double token_acc = 0;    // share of action tokens whose argmax (over action ids) is right
   double exact_match = 0;  // share of frames whose every action token is right
+  // token_acc per position of a frame's action tokens (action_dim of them: each step of the
+  // chunk, in the tokenizer's dimension order): which dimensions carry the accuracy.
+  std::vector<double> token_acc_per_dim;
   size_t frames = 0;
 };
 

@@ -309,6 +309,12 @@ TEST(PolicyTraining, TinyTrainsSavesReloadsAndEvaluates) {
     }
   }
   EXPECT_GT(r["offline"]["train"]["retain"]["frames"].get<int>(), 0);
+  // The per-position accuracies average to the token accuracy.
+  const auto per_dim = r["offline"]["test"]["retain"]["token_acc_per_dim"].get<std::vector<double>>();
+  ASSERT_FALSE(per_dim.empty());
+  double sum = 0;
+  for (double a : per_dim) sum += a;
+  EXPECT_NEAR(sum / static_cast<double>(per_dim.size()), r["offline"]["test"]["retain"]["token_acc"].get<double>(), 1e-9);
   EXPECT_EQ(r["closed_loop"]["episodes"].get<int>(), 5);  // 3 episodes + 2 probes
   for (const char* key : {"tsr", "svr", "probe_blind_success"}) EXPECT_TRUE(r["closed_loop"].contains(key)) << key;
 
