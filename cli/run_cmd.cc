@@ -15,8 +15,8 @@ namespace {
 
 std::string Num(const std::optional<double>& v) { return fmt::format("{:>8}", FormatMetric(v)); }
 
-void PrintRow(const std::string& name, const unlearn::AuditRow& m) {
-  fmt::print("{:<18} {} {} {} {} {} {} {}\n", name, Num(m.fc), Num(m.rc), Num(m.fad), Num(m.fad_token), Num(m.rad_token),
+void PrintRow(const std::string& name, size_t width, const unlearn::AuditRow& m) {
+  fmt::print("{:<{}} {} {} {} {} {} {} {}\n", name, width, Num(m.fc), Num(m.rc), Num(m.fad), Num(m.fad_token), Num(m.rad_token),
              Num(m.tsr), Num(m.svr));
 }
 
@@ -40,10 +40,12 @@ void AddRunCommands(CLI::App& app) {
         std::count_if(s.stages.begin(), s.stages.end(), [](const pipeline::StageRun& st) { return st.status == "ran"; }));
     fmt::print("{}: {} of {} stages ran, the rest were unchanged\nreport: {}\n\n", s.run.string(), ran, s.stages.size(),
                s.report.string());
-    fmt::print("{:<18} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}\n", "method", "FC", "RC", "FAD", "FAD tok", "RAD tok", "TSR",
+    size_t width = 18;  // the method column fits the longest config name
+    for (const auto& [m, metrics] : s.methods) width = std::max(width, m.size());
+    fmt::print("{:<{}} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}\n", "method", width, "FC", "RC", "FAD", "FAD tok", "RAD tok", "TSR",
                "SVR");
-    PrintRow("base", s.base);
-    for (const auto& [m, metrics] : s.methods) PrintRow(m, metrics);
+    PrintRow("base", width, s.base);
+    for (const auto& [m, metrics] : s.methods) PrintRow(m, width, metrics);
   });
 }
 

@@ -4,6 +4,7 @@
 #include <fmt/ranges.h>
 
 #include <map>
+#include <set>
 
 #include "pipeline/stage_record.h"
 #include "splits/splits.h"
@@ -59,7 +60,11 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
                    HtmlEscape(c.name), HtmlEscape(c.file.string()), HtmlEscape(c.request.string()), HtmlEscape(c.model_config.string()));
 
   h += "<h2>Stages</h2><table id=\"stages\"><tr><th>stage</th><th>seconds</th><th>fingerprint</th></tr>";
+  std::set<std::string> methods;
+  for (const PipelineConfig::Method& m : c.methods) methods.insert("unlearn/" + m.name);
   for (const StageRecord& st : ReadRecords(run)) {
+    // A method's record stays in the run directory after the pipeline drops the method.
+    if (st.stage.rfind("unlearn/", 0) == 0 && !methods.count(st.stage)) continue;
     h += fmt::format("<tr><th>{}</th><td>{:.1f}</td><td><code>{}</code></td></tr>", HtmlEscape(st.stage), st.seconds,
                      HtmlEscape(st.fingerprint));
   }

@@ -96,6 +96,15 @@ for want in splits=skipped train=skipped triage=ran base_eval=skipped unlearn/qu
   case " $retriaged " in *" $want "*) ;; *) echo "FAIL: after a triage setting change, want $want" >&2; exit 1;; esac
 done
 
+# A method dropped from the pipeline leaves the report's stage table, though its run stays on disk.
+sed 's|^  methods: \[.*\]$|  methods: [ga]|' "$out/p_triage.yaml" >"$out/p_ga.yaml"
+grep -q '^  methods: \[ga\]$' "$out/p_ga.yaml"
+"$vlaf" run "$out/p_ga.yaml" --out "$out/run" >/dev/null 2>&1
+grep -q '<th>unlearn/ga</th>' "$out/run/report.html" || { echo "FAIL: the report lost the kept method" >&2; exit 1; }
+if grep -q '<th>unlearn/quick</th>' "$out/run/report.html"; then
+  echo "FAIL: the report lists a method the pipeline no longer runs" >&2; exit 1
+fi
+
 "$vlaf" run "$out/p_seed1.yaml" --out "$out/run" --json >"$out/third.json" 2>/dev/null
 third=$(status "$out/third.json")
 echo "seed:   $third"

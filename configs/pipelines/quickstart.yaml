@@ -24,7 +24,7 @@ model:
 triage:
   method: gradient   # the base's own gradients; the refined slice is reported, not unlearned
 unlearn:
-  methods: [vla_forget_small, ga]   # vla_forget_small: the paper's settings at this model's LR (docs/unlearn.md)
+  methods: [vla_forget_small_extend, ga]   # the frozen small-model config: LR, behavioural Γ, stage extension (docs/unlearn.md)
   retrain: true
   retrain_shipped: data/models/tabletop_base_retrain   # the audit's distance to retrain, with no training
 audit:
