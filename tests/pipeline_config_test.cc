@@ -31,8 +31,8 @@ TEST(PipelineConfig, BundledPipelinesLoad) {
   ASSERT_EQ(q.sources.size(), 3u);
   EXPECT_EQ(q.sources[0].kind, "synth");
   EXPECT_EQ(q.sources[2].cameras, std::vector<std::string>{"none"});
-  EXPECT_EQ(q.methods[0].name, "vla_forget_small");
-  EXPECT_EQ(q.methods[0].config, kSource / "configs/unlearn/vla_forget_small.yaml");
+  EXPECT_EQ(q.methods[0].name, "vla_forget_small_extend");
+  EXPECT_EQ(q.methods[0].config, kSource / "configs/unlearn/vla_forget_small_extend.yaml");
 }
 
 TEST(PipelineConfig, BadFilesAreNamed) {
