@@ -177,7 +177,7 @@ double CachedRetrainSeconds(const fs::path& dir, const fs::path& splits_dir) {
   const policy::Checkpoint ck = policy::LoadCheckpoint(dir);
   const std::string splits = ck.info.value("splits", "");
   if (splits != fs::weakly_canonical(splits_dir).string() || !ck.info.value("exclude_forget", false) ||
-      !ck.info.contains("seconds")) {
+      !ck.info.contains("seconds") || !ck.info["seconds"].is_number()) {
     Fail("--resume: {} is not a retrain reference trained on {} (its splits: \"{}\"); remove it to retrain",
          dir.string(), fs::weakly_canonical(splits_dir).string(), splits);
   }
@@ -204,19 +204,34 @@ int main(int argc, char** argv) {
       }
       return std::string(argv[++i]);
     };
+    auto integer = [&] {
+      const std::string v = value();
+      size_t used = 0;
+      int n = 0;
+      try {
+        n = std::stoi(v, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (used == 0 || used != v.size()) {
+        std::fprintf(stderr, "%s needs an integer, not \"%s\"\n", a.c_str(), v.c_str());
+        std::exit(2);
+      }
+      return n;
+    };
     if (a == "--out") out = value();
-    else if (a == "--seeds") seeds = std::stoi(value());
+    else if (a == "--seeds") seeds = integer();
     else if (a == "--methods") methods = SplitList(value());
     else if (a == "--ablations") ablations = true;
     else if (a == "--retrain") retrain = value();
     else if (a == "--train-retrain") train_retrain = true;
-    else if (a == "--max-episodes") audit.max_episodes = std::stoi(value());
-    else if (a == "--forget-episodes") audit.forget_episodes = std::stoi(value());
-    else if (a == "--probes") audit.probes = std::stoi(value());
+    else if (a == "--max-episodes") audit.max_episodes = integer();
+    else if (a == "--forget-episodes") audit.forget_episodes = integer();
+    else if (a == "--probes") audit.probes = integer();
     else if (a == "--no-closed-loop") audit.closed_loop = false;
     else if (a == "--configs") configs = value();
     else if (a == "--json") as_json = true;
-    else if (a == "--threads") threads = std::stoi(value());
+    else if (a == "--threads") threads = integer();
     else if (a == "--slice") slice = value();
     else if (a == "--resume") resume = true;
     else positional.push_back(a);

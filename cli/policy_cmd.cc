@@ -49,7 +49,8 @@ void AddPolicyCommands(CLI::App& app) {
   eval->add_option("--probes", e->probes, "Contradiction probes in closed loop")->capture_default_str();
   eval->add_option("--max-episodes", e->max_episodes, "At most this many closed-loop episodes, evenly spaced over the test split");
   eval->add_option("--forget-episodes", e->forget_episodes,
-                   "Space the test forget episodes on their own, this many (0: all); --max-episodes then spaces the rest");
+                   "Space the test forget episodes on their own, this many (0: all); --max-episodes then spaces the rest")
+      ->check(CLI::Range(-1, 1 << 30));
   eval->add_option("--resets", e->pusht_resets, "PushT: closed-loop episodes from seeded resets, after the test starts")
       ->capture_default_str();
   eval->add_option("--threads", e->threads, "Torch threads (default: all cores)");

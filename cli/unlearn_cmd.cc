@@ -32,7 +32,8 @@ void AddUnlearnCommands(CLI::App& app) {
   u->add_flag("--no-closed-loop", *no_closed, "Audit offline only");
   u->add_option("--max-episodes", o->audit_options.max_episodes, "At most this many closed-loop test episodes, evenly spaced");
   u->add_option("--forget-episodes", o->audit_options.forget_episodes,
-                "Space the test forget episodes on their own, this many (0: all); --max-episodes then spaces the rest");
+                "Space the test forget episodes on their own, this many (0: all); --max-episodes then spaces the rest")
+      ->check(CLI::Range(-1, 1 << 30));
   u->add_option("--probes", o->audit_options.probes, "Contradiction probes in closed loop")->capture_default_str();
   u->add_option("--bits", o->audit_options.bits, "Quantization widths the audit checks")->capture_default_str();
   u->add_option("--threads", o->threads, "Torch threads (default: the config's, else all cores)");

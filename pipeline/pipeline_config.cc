@@ -131,6 +131,10 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
     c.closed_loop = YamlOptional(a, "closed_loop", true, origin);
     c.max_episodes = YamlOptional(a, "max_episodes", 0, origin);
     c.forget_episodes = YamlOptional(a, "forget_episodes", -1, origin);
+    if (c.forget_episodes < -1) {
+      Fail("{}: audit: forget_episodes must be -1 (spaced with the rest), 0 (all) or a count, not {}", origin,
+           c.forget_episodes);
+    }
     c.probes = YamlOptional(a, "probes", 20, origin);
     c.bits = YamlOptional<std::vector<int>>(a, "bits", {8, 4}, origin);
     c.traces = YamlOptional(a, "traces", 2, origin);

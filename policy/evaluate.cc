@@ -275,6 +275,9 @@ sim::PushTMetrics PushTClosedLoop(Checkpoint& ck, const splits::SplitsDir& sdir,
 std::vector<sim::EvalEpisode> ClosedLoopTestEpisodes(const splits::SplitsDir& sdir, const store::Store& store,
                                                      const std::set<uint32_t>& datasets, const EvalOptions& opt,
                                                      std::string* dataset) {
+  if (opt.forget_episodes < -1) {
+    Fail("forget_episodes {}: must be -1 (spaced with the rest), 0 (all) or a count", opt.forget_episodes);
+  }
   std::vector<uint64_t> forget = sdir.Ids(splits::kTest, splits::kForget), others;
   for (splits::Role r : {splits::kRetain, splits::kBoundary}) {
     for (uint64_t e : sdir.Ids(splits::kTest, r)) others.push_back(e);

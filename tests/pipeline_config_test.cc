@@ -60,6 +60,10 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(bad)); }).find("nothing_here is not a directory"),
             std::string::npos);
   EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write("name: t\n")); }).find("sources"), std::string::npos);
+  EXPECT_EQ(pipeline::LoadPipelineConfig(write(ok + "audit: {forget_episodes: 0}\n")).forget_episodes, 0);
+  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "audit: {forget_episodes: -2}\n")); })
+                .find("forget_episodes must be -1"),
+            std::string::npos);
   // The request whose partition the splits keep must exist.
   EXPECT_EQ(pipeline::LoadPipelineConfig(write(ok + "partition_request: configs/requests/tabletop_unsafe.yaml\n"))
                 .partition_request.filename(),

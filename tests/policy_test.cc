@@ -328,6 +328,8 @@ TEST(PolicyTraining, TinyTrainsSavesReloadsAndEvaluates) {
   EXPECT_EQ(policy::EvaluatePolicy(e)["closed_loop"]["episodes"].get<size_t>(), forget + 1);
   e.forget_episodes = 1;
   EXPECT_EQ(policy::EvaluatePolicy(e)["closed_loop"]["episodes"].get<size_t>(), 2u);
+  e.forget_episodes = -2;
+  EXPECT_NE(ErrorOf([&] { policy::EvaluatePolicy(e); }).find("forget_episodes -2"), std::string::npos);
 }
 
 // The base design trains on the fixture's tabletop episodes: the auxiliary localisation loss
