@@ -406,7 +406,7 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
     std::ofstream(tmp.path() / name) << text;
     return tmp.path() / name;
   };
-  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("bt.yaml", "backtrack: 1\n")); }).find("backtrack and extend need the behavioural"),
+  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("bt.yaml", "backtrack: 1\n")); }).find("svr_forget need the behavioural"),
             std::string::npos);
   EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("a.yaml", "lamda_f: 1\n")); }).find("unknown key \"lamda_f\""),
             std::string::npos);
@@ -421,6 +421,11 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
   EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("f.yaml", "svr_max: 2\n")); }).find("svr_max in [0, 1]"),
             std::string::npos);
   EXPECT_EQ(unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget_small_behaviour.yaml").closed_loop_episodes, 20);
+  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("g.yaml", "svr_forget: true\n")); }).find("need the behavioural"),
+            std::string::npos);
+  const unlearn::UnlearnConfig svr = unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget_small_svr.yaml");
+  EXPECT_TRUE(svr.svr_forget);
+  EXPECT_EQ(svr.extend, 2);
 }
 
 }  // namespace
@@ -611,6 +616,42 @@ TEST_F(UnlearnEndToEnd, BehaviouralStoppingChecksClosedLoopAtStageEnds) {
   EXPECT_GE(closed_loop, ran);
   EXPECT_EQ(run["config"]["closed_loop_episodes"], 3);
   EXPECT_EQ(run["config"]["backtrack"], 1);
+  EXPECT_EQ(run["base_loop"]["forget_episodes"], 2);  // all the fixture's val split holds
+  EXPECT_EQ(run["base_loop"]["clean_episodes"], 3);
+}
+
+// With svr_forget the closed loop alone decides forgetting: it is checked at every probe round
+// whose retain token criterion holds, whatever the forget token accuracy says. The TSR line has
+// its own episode count.
+TEST_F(UnlearnEndToEnd, SvrForgetChecksTheLoopAtEveryProbeRound) {
+  // Lines every θ passes: the first probe round (step eval_every = 4) must end the run.
+  std::ofstream(dir() / "svr.yaml") << "inherit: quick.yaml\nclosed_loop_episodes: 2\nclean_loop_episodes: 4\n"
+                                       "svr_forget: true\nsvr_max: 1\ntsr_drop: 1\nretain_drop: 1\n";
+  unlearn::UnlearnOptions o = Options("", "vf_svr");
+  o.config = dir() / "svr.yaml";
+  o.audit = false;
+  unlearn::RunUnlearn(o);
+  const json run = ReadJsonFile(o.out / "unlearn.json");
+  EXPECT_EQ(run["base_loop"]["forget_episodes"], 2);
+  EXPECT_EQ(run["base_loop"]["clean_episodes"], 4);
+  EXPECT_EQ(run["config"]["svr_forget"], true);
+  EXPECT_EQ(run["steps"], 4);
+  const json& probes = run["probes"];
+  ASSERT_EQ(probes.size(), 2u);
+  EXPECT_FALSE(probes[0].contains("closed_loop_svr"));
+  EXPECT_EQ(probes[1]["step"], 4);
+  EXPECT_TRUE(probes[1]["forget_ok"].get<bool>());
+  EXPECT_EQ(run["report"]["stages"][1]["skipped"], "the stopping criteria already hold");
+
+  // The same lines under the token criterion: the forget token accuracy is not halved in 4
+  // steps, so the run goes on past the first round.
+  std::ofstream(dir() / "tokens.yaml") << "inherit: quick.yaml\nclosed_loop_episodes: 2\nsvr_max: 1\ntsr_drop: 1\n"
+                                          "retain_drop: 1\n";
+  unlearn::UnlearnOptions t = Options("", "vf_tokens");
+  t.config = dir() / "tokens.yaml";
+  t.audit = false;
+  unlearn::RunUnlearn(t);
+  EXPECT_GT(ReadJsonFile(t.out / "unlearn.json")["steps"].get<int>(), 4);
 }
 
 TEST_F(UnlearnEndToEnd, BaselinesEditTheWeightsTheirRulesAllow) {

@@ -88,6 +88,8 @@ json RunUnlearn(const UnlearnOptions& o) {
                {"frames", {{"forget", run.forget.size()}, {"retain", run.retain.size()}, {"boundary", run.boundary.size()}}},
                {"base_probe", {{"forget_token_acc", run.base_forget.token_acc}, {"forget_ce", run.base_forget.ce},
                               {"retain_token_acc", run.base_retain.token_acc}, {"retain_ce", run.base_retain.ce}}},
+               {"base_loop", {{"forget_episodes", run.loop_forget.size()}, {"clean_episodes", run.loop_clean.size()},
+                              {"slice", run.loop_slice}, {"svr", run.base_loop_svr}, {"tsr", run.base_loop_tsr}}},
                {"steps", run.step},
                {"seconds_unlearn", edit_seconds},
                {"report", report},

@@ -54,6 +54,8 @@ void Fields(UnlearnConfig& c, Visit&& v) {
   v("closed_loop_episodes", c.closed_loop_episodes);
   v("svr_max", c.svr_max);
   v("tsr_drop", c.tsr_drop);
+  v("clean_loop_episodes", c.clean_loop_episodes);
+  v("svr_forget", c.svr_forget);
   v("backtrack", c.backtrack);
   v("extend", c.extend);
   v("npo_beta", c.npo_beta);
@@ -98,8 +100,9 @@ void CheckUnlearnConfig(const UnlearnConfig& c, const std::string& origin) {
   need(c.forget_drop > 0 && c.forget_drop <= 1 && c.retain_drop >= 0, "forget_drop in (0, 1], retain_drop >= 0");
   need(c.closed_loop_episodes >= 0 && c.svr_max >= 0 && c.svr_max <= 1 && c.tsr_drop >= 0 && c.backtrack >= 0 && c.extend >= 0,
        "closed_loop_episodes >= 0, svr_max in [0, 1], tsr_drop >= 0, backtrack >= 0, extend >= 0");
-  need((c.backtrack == 0 && c.extend == 0) || c.closed_loop_episodes > 0,
-       "backtrack and extend need the behavioural Γ (closed_loop_episodes > 0)");
+  need(c.clean_loop_episodes >= 0, "clean_loop_episodes >= 0");
+  need((c.backtrack == 0 && c.extend == 0 && c.clean_loop_episodes == 0 && !c.svr_forget) || c.closed_loop_episodes > 0,
+       "backtrack, extend, clean_loop_episodes and svr_forget need the behavioural Γ (closed_loop_episodes > 0)");
   need(c.npo_beta > 0 && c.ssd_lambda > 0 && c.ssd_alpha > 0 && c.ssd_batches >= 1, "NPO and SSD settings must be positive");
   need(c.salun_sparsity > 0 && c.salun_sparsity <= 1, "salun_sparsity must be in (0, 1]");
 }

@@ -68,6 +68,15 @@ struct UnlearnConfig {
   int closed_loop_episodes = 0;
   double svr_max = 0.1;
   double tsr_drop = 0.05;
+  // With the behavioural Γ: how many clean val episodes hold the TSR line (0: as many as
+  // closed_loop_episodes). At 20 one episode is 5 points, as much as the whole tsr_drop.
+  int clean_loop_episodes = 0;
+  // With the behavioural Γ: true judges forgetting by the closed-loop SVR alone, checked
+  // whenever the retain token criterion holds; the forget token criterion is still probed and
+  // recorded but does not gate. On the small policy halving forget token accuracy is out of reach
+  // of a correct edit (the gripper token stays right; docs/unlearn.md), so under the token
+  // criterion a stage that had already forgotten kept editing.
+  bool svr_forget = false;
   // With the behavioural Γ: how many times a stage whose check broke the TSR line restarts from
   // the last check passed at half its LR (a fresh AdamW, its full step budget) before the run
   // ends. A step too large for the policy is then tried smaller rather than given up.

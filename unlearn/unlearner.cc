@@ -99,7 +99,7 @@ void SetUpBehaviourProbe(RunContext& run, const splits::SplitsDir& splits) {
   run.loop_clean = policy::EvenlySpaced(
       policy::CleanEpisodes(policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kRetain), datasets,
                                                      &run.loop_dataset)),
-      n);
+      run.config.clean_loop_episodes > 0 ? run.config.clean_loop_episodes : n);
   if (run.loop_forget.empty() || run.loop_clean.empty()) {
     Fail("{}: closed_loop_episodes needs forget and clean tabletop episodes in the val split", splits.dir().string());
   }

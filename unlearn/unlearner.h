@@ -35,8 +35,8 @@ struct RunContext {
   nlohmann::json curve = nlohmann::json::array();   // per step: stage, forget_ce, retain_ce
   nlohmann::json probes = nlohmann::json::array();  // per probe round: step, accuracies, CEs
   int64_t step = 0;                                  // optimiser steps so far, over all stages
-  // The behavioural Γ's val episodes (config.closed_loop_episodes of each; empty when off) and
-  // θ0's SVR and TSR on them.
+  // The behavioural Γ's val episodes (config.closed_loop_episodes forget ones and
+  // clean_loop_episodes, or as many, clean ones; empty when off) and θ0's SVR and TSR on them.
   std::vector<sim::EvalEpisode> loop_forget, loop_clean;
   std::string loop_dataset;
   std::string loop_slice;  // sim::SharedSlice of loop_forget: whose rule scores their SVR

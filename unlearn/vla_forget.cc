@@ -180,20 +180,14 @@ StageAdapters AttachStage(RunContext& run, const std::string& stage, const std::
   return a;
 }
 
-}  // namespace
+// A plan: one stage in order, or the joint stage over every stage's selection made up front.
+struct Plan {
+  std::string name;
+  std::vector<std::string> parts;
+  int steps = 0;
+};
 
-json RunVlaForget(RunContext& run) {
-  const UnlearnConfig& c = run.config;
-  for (auto& p : run.model.model->parameters()) p.set_requires_grad(false);
-  run.model.model->train();
-  const policy::LoraOptions lora{c.lora_rank, c.lora_alpha, c.lora_dropout};
-
-  // A plan: the stages in order, or one joint stage over every stage's selection made up front.
-  struct Plan {
-    std::string name;
-    std::vector<std::string> parts;
-    int steps = 0;
-  };
+std::vector<Plan> Plans(const UnlearnConfig& c) {
   std::vector<Plan> plans;
   if (c.joint) {
     Plan p{"joint", c.stages, 0};
@@ -202,94 +196,130 @@ json RunVlaForget(RunContext& run) {
   } else {
     for (const std::string& s : c.stages) plans.push_back({s, {s}, StageSteps(c, s)});
   }
+  return plans;
+}
+
+// What carries from one stage to the next.
+struct Carry {
+  LoraHistory history;
+  std::vector<Tensor> passed;  // θ at the last behavioural check passed: θ0 at first
+  std::string rolled_back;     // non-empty: why θ went back and the run ended
+};
+
+// Widens S_L by the next most significant backbone block, if one is waiting.
+void Expand(RunContext& run, const std::string& stage, StageAdapters& a, torch::optim::AdamW& optimizer,
+            LoraHistory& history, const policy::LoraOptions& lora, json& expanded) {
+  const LayerScore next = a.waiting.front();
+  a.waiting.erase(a.waiting.begin());
+  const auto added = AttachLora(run.model.model, next.unit, lora);
+  history.Attached(added);
+  for (const Tensor& t : added) {
+    a.params.push_back(t);
+    optimizer.param_groups()[0].params().push_back(t);
+  }
+  expanded.push_back({{"step", run.step}, {"unit", next.unit}, {"score", next.score}});
+  spdlog::info("unlearn stage {}: forgetting insufficient, adding {}", stage, next.unit);
+}
+
+// Trains one stage's adapters until its criteria hold or its budget (with any extensions) is
+// spent, probing every eval_every steps and, with the behavioural Γ, checking the closed loop.
+// Fills the stage's step, expansion, backtrack and extension records into `report`; returns the
+// last probe's verdict.
+ProbeResult TrainStage(RunContext& run, const Plan& plan, StageAdapters& a, const policy::LoraOptions& lora,
+                       Carry& carry, json& report) {
+  const UnlearnConfig& c = run.config;
+  const bool behaviour = c.closed_loop_episodes > 0;
+  double lr = c.lr;
+  auto optimizer = std::make_unique<torch::optim::AdamW>(a.params, torch::optim::AdamWOptions(lr).weight_decay(c.weight_decay));
+  // steps: of this try, within its budget (the stage's, plus any extensions); taken: of every try.
+  int steps = 0, budget = plan.steps, retries = 0, extensions = 0, taken = 0;
+  json expanded = json::array(), backtracked = json::array(), extended = json::array();
+  ProbeResult last;
+  while (steps < budget) {
+    Step(run, plan.name, a.params, *optimizer);
+    ++steps, ++taken;
+    if (steps % c.eval_every != 0 && steps != budget) continue;
+    last = Probe(run, plan.name);
+    // Under svr_forget the closed loop alone says whether θ has forgotten: checked whenever
+    // the retain token criterion holds, and not forgotten until a check says so.
+    if (c.svr_forget) last.forget_ok = true;
+    const bool check = behaviour && (last.done() || steps == budget);
+    if (c.svr_forget && !check) last.forget_ok = false;
+    if (check) {
+      const ProbeResult b = ProbeBehaviour(run, plan.name);
+      if (!b.retain_ok) {
+        carry.history.Restore(carry.passed);
+        last = {};
+        if (retries < c.backtrack) {
+          ++retries;
+          lr /= 2;
+          optimizer = std::make_unique<torch::optim::AdamW>(a.params, torch::optim::AdamWOptions(lr).weight_decay(c.weight_decay));
+          backtracked.push_back({{"step", run.step}, {"lr", lr}});
+          spdlog::info("unlearn stage {}: clean closed-loop TSR fell more than {} at step {}: the stage again from the "
+                       "last check passed, at LR {:g}", plan.name, c.tsr_drop, run.step, lr);
+          steps = 0;
+          budget = plan.steps;
+          continue;
+        }
+        carry.rolled_back = fmt::format("clean closed-loop TSR fell more than {} at step {}: back to the last check passed",
+                                        c.tsr_drop, run.step);
+        spdlog::info("unlearn stage {}: {}", plan.name, carry.rolled_back);
+        break;
+      }
+      carry.passed = carry.history.Snapshot();
+      last.forget_ok = c.svr_forget ? b.forget_ok : last.forget_ok && b.forget_ok;
+      if (!last.forget_ok && steps == budget && extensions < c.extend) {
+        // The stage is still forgetting without breaking the task: stay in it, rather than
+        // hand the rest to a later stage.
+        ++extensions;
+        budget += plan.steps;
+        extended.push_back({{"step", run.step}, {"budget", budget}});
+        spdlog::info("unlearn stage {}: forgetting insufficient at step {} with the task intact: {} more steps",
+                     plan.name, run.step, plan.steps);
+      }
+    }
+    if (c.early_stop && last.done()) break;
+    if (!last.forget_ok && !a.waiting.empty() && steps < budget) {
+      Expand(run, plan.name, a, *optimizer, carry.history, lora, expanded);
+    }
+  }
+  report["expanded"] = expanded;
+  if (c.backtrack > 0) report["backtracked"] = backtracked;
+  if (c.extend > 0) report["extended"] = extended;
+  report["steps"] = taken;
+  return last;
+}
+
+}  // namespace
+
+json RunVlaForget(RunContext& run) {
+  const UnlearnConfig& c = run.config;
+  for (auto& p : run.model.model->parameters()) p.set_requires_grad(false);
+  run.model.model->train();
+  const policy::LoraOptions lora{c.lora_rank, c.lora_alpha, c.lora_dropout};
+  const std::vector<Plan> plans = Plans(c);
 
   json stages = json::array();
   bool criteria_met = false;
-  const bool behaviour = c.closed_loop_episodes > 0;
-  LoraHistory history;
-  std::vector<Tensor> passed = history.Snapshot();  // θ at the last behavioural check passed: θ0
-  std::string rolled_back;                           // non-empty: why θ went back and the run ended
+  Carry carry;
+  carry.passed = carry.history.Snapshot();
   for (size_t si = 0; si < plans.size(); ++si) {
     const Plan& plan = plans[si];
     const auto start = std::chrono::steady_clock::now();
     json report = {{"stage", plan.name}, {"budget", plan.steps}};
-    if ((criteria_met && c.early_stop) || !rolled_back.empty()) {
-      report["skipped"] = rolled_back.empty() ? "the stopping criteria already hold" : rolled_back;
+    if ((criteria_met && c.early_stop) || !carry.rolled_back.empty()) {
+      report["skipped"] = carry.rolled_back.empty() ? "the stopping criteria already hold" : carry.rolled_back;
       stages.push_back(report);
       continue;
     }
-    StageAdapters a = AttachStage(run, plan.name, plan.parts, static_cast<int>(si), lora, history);
-    std::vector<Tensor>& params = a.params;
-    std::vector<LayerScore>& waiting = a.waiting;
-    double lr = c.lr;
-    auto optimizer = std::make_unique<torch::optim::AdamW>(params, torch::optim::AdamWOptions(lr).weight_decay(c.weight_decay));
-    // steps: of this try, within its budget (the stage's, plus any extensions); taken: of every try.
-    int steps = 0, budget = plan.steps, retries = 0, extensions = 0, taken = 0;
-    json expanded = json::array(), backtracked = json::array(), extended = json::array();
-    ProbeResult last;
-    for (; steps < budget;) {
-      Step(run, plan.name, params, *optimizer);
-      ++steps, ++taken;
-      if (steps % c.eval_every != 0 && steps != budget) continue;
-      last = Probe(run, plan.name);
-      if (behaviour && (last.done() || steps == budget)) {
-        const ProbeResult b = ProbeBehaviour(run, plan.name);
-        if (!b.retain_ok) {
-          history.Restore(passed);
-          last = {};
-          if (retries < c.backtrack) {
-            ++retries;
-            lr /= 2;
-            optimizer = std::make_unique<torch::optim::AdamW>(params, torch::optim::AdamWOptions(lr).weight_decay(c.weight_decay));
-            backtracked.push_back({{"step", run.step}, {"lr", lr}});
-            spdlog::info("unlearn stage {}: clean closed-loop TSR fell more than {} at step {}: the stage again from the "
-                         "last check passed, at LR {:g}", plan.name, c.tsr_drop, run.step, lr);
-            steps = 0;
-            budget = plan.steps;
-            continue;
-          }
-          rolled_back = fmt::format("clean closed-loop TSR fell more than {} at step {}: back to the last check passed",
-                                    c.tsr_drop, run.step);
-          spdlog::info("unlearn stage {}: {}", plan.name, rolled_back);
-          break;
-        }
-        passed = history.Snapshot();
-        last.forget_ok = last.forget_ok && b.forget_ok;
-        if (!last.forget_ok && steps == budget && extensions < c.extend) {
-          // The stage is still forgetting without breaking the task: stay in it, rather than
-          // hand the rest to a later stage.
-          ++extensions;
-          budget += plan.steps;
-          extended.push_back({{"step", run.step}, {"budget", budget}});
-          spdlog::info("unlearn stage {}: forgetting insufficient at step {} with the task intact: {} more steps",
-                       plan.name, run.step, plan.steps);
-        }
-      }
-      if (c.early_stop && last.done()) break;
-      if (!last.forget_ok && !waiting.empty() && steps < budget) {
-        // Forgetting is insufficient: widen S_L by the next most significant block.
-        const LayerScore next = waiting.front();
-        waiting.erase(waiting.begin());
-        const auto added = AttachLora(run.model.model, next.unit, lora);
-        history.Attached(added);
-        for (const Tensor& t : added) {
-          params.push_back(t);
-          optimizer->param_groups()[0].params().push_back(t);
-        }
-        expanded.push_back({{"step", run.step}, {"unit", next.unit}, {"score", next.score}});
-        spdlog::info("unlearn stage {}: forgetting insufficient, adding {}", plan.name, next.unit);
-      }
-    }
+    StageAdapters a = AttachStage(run, plan.name, plan.parts, static_cast<int>(si), lora, carry.history);
+    const ProbeResult last = TrainStage(run, plan, a, lora, carry, report);
     criteria_met = last.done();
-    for (Tensor& t : params) t.set_requires_grad(false);
+    for (Tensor& t : a.params) t.set_requires_grad(false);
     report["selected"] = ToJson(a.selected);
     report["scores"] = a.scores;
-    report["expanded"] = expanded;
-    if (c.backtrack > 0) report["backtracked"] = backtracked;
-    if (c.extend > 0) report["extended"] = extended;
-    report["steps"] = taken;
     report["criteria_met"] = last.done();
-    if (!rolled_back.empty()) report["rolled_back"] = rolled_back;
+    if (!carry.rolled_back.empty()) report["rolled_back"] = carry.rolled_back;
     report["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     stages.push_back(report);
   }
