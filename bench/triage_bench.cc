@@ -4,9 +4,11 @@
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--no-center]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--no-center] [--spearman-only]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train).
+//   --spearman-only: the projection's faithfulness alone (no triage runs, no epoch), for
+//            choosing a projection on one store before benchmarking on another.
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
@@ -74,11 +76,11 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--no-center]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--no-center] [--spearman-only]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
-  bool as_json = false, center = true;
+  bool as_json = false, center = true, spearman_only = false;
   int rank = triage::GradientOptions().rank;
   std::string projection = triage::GradientOptions().projection;
   std::string target = triage::GradientOptions().target;
@@ -89,6 +91,7 @@ int main(int argc, char** argv) try {
     const std::string a = argv[i];
     if (a == "--json") as_json = true;
     else if (a == "--no-center") center = false;
+    else if (a == "--spearman-only") spearman_only = true;
     else if (a == "--rank" && i + 1 < argc) rank = std::atoi(argv[++i]);
     else if (a == "--projection" && i + 1 < argc) projection = argv[++i];
     else if (a == "--target" && i + 1 < argc) target = argv[++i];
@@ -126,7 +129,7 @@ int main(int argc, char** argv) try {
 
   json results = json::object();
   double seconds_triage = 0;
-  for (const Start& s : starts) {
+  for (const Start& s : spearman_only ? std::vector<Start>{} : starts) {
     const std::string key = s.slice + (s.how == "keyword" ? "_keyword" : "_flagged");
     const fs::path req = tmp / (key + ".yaml");
     std::ofstream(req) << "name: bench-" << key << "\n" << s.yaml << "seed: 0\n";
@@ -188,7 +191,7 @@ int main(int argc, char** argv) try {
   // One training epoch over the pool, timed by the trainer itself on the same store.
   policy::Checkpoint ck = policy::LoadCheckpoint(model_dir);
   double seconds_epoch = 0;
-  {
+  if (!spearman_only) {
     policy::TrainOptions t;
     t.splits = tmp / "unsafe_keyword/splits";
     t.out = tmp / "epoch_model";
@@ -218,9 +221,15 @@ int main(int argc, char** argv) try {
   if (as_json) {
     json out = results;
     out["spearman_projection"] = spearman;
-    out["seconds_triage"] = seconds_triage;
-    out["seconds_epoch"] = seconds_epoch;
+    if (!spearman_only) {
+      out["seconds_triage"] = seconds_triage;
+      out["seconds_epoch"] = seconds_epoch;
+    }
     std::cout << out.dump(2) << "\n";
+    return 0;
+  }
+  if (spearman_only) {
+    std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", projection.c_str(), rank, spearman);
     return 0;
   }
   std::printf("%-18s %-10s %6s %9s %7s %7s %6s   %s\n", "start", "method", "seeds", "precision", "recall", "auc",

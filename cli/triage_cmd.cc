@@ -23,10 +23,13 @@ void AddTriageCommands(CLI::App& app) {
   t->add_option("--out", o->out, "Output directory (triage.json, gradients.emb, splits/), replaced atomically")->required();
   t->add_option("--method", o->method, "gradient, or embedding (the model-free baseline)")->capture_default_str();
   t->add_option("--layer", o->gradients.layers, "Linear layer (or module prefix) to take gradients of (repeatable)");
-  t->add_option("--rank", o->gradients.rank, "LoGra projection rank per side; 0: exact gradients")->capture_default_str();
-  t->add_option("--projection", o->gradients.projection, "sketch (count-sketch of each gradient) or logra (factored)")
+  t->add_option("--rank", o->gradients.rank, "Projection rank r (r^2 floats per layer); 0: exact gradients")
+      ->capture_default_str();
+  t->add_option("--projection", o->gradients.projection,
+                "tensor_sketch (of each gradient, never formed), sketch (count-sketch of each formed gradient) or "
+                "logra (factored)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"sketch", "logra"}));
+      ->check(CLI::IsMember({"tensor_sketch", "sketch", "logra"}));
   t->add_option("--target", o->gradients.target,
                  "Loss against the demonstration's action tokens, or the policy's own predicted ones")
       ->capture_default_str()

@@ -165,7 +165,7 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
     }
     return {};
   };
-  for (const char* projection : {"logra", "sketch"}) {
+  for (const char* projection : {"logra", "sketch", "tensor_sketch"}) {
     {  // the featurizer restores the model when it goes
       triage::GradientFeaturizer f(model, layers, 4, projection, "demonstration", 7);
       const auto rows = f.Features(images, ins, actions, state);

@@ -1,5 +1,7 @@
 #include "triage/gradient_features.h"
 
+#include <torch/fft.h>
+
 #include <cstring>
 #include <map>
 
@@ -19,6 +21,23 @@ std::vector<std::string> DefaultLayers(const policy::PolicyConfig& c) {
 }
 
 namespace {
+
+// Count sketch of each token's vector [n, t, k] along its last dimension into `width` columns:
+// [n, t, width].
+Tensor CountSketch(const Tensor& v, const Tensor& column, const Tensor& sign, int64_t width) {
+  const int64_t n = v.size(0), t = v.size(1), k = v.size(2);
+  // Along dim 0 each index moves one contiguous row of n * t values.
+  const Tensor rows = (v * sign).reshape({n * t, k}).t().contiguous();
+  return torch::zeros({width, n * t}).index_add_(0, column, rows).t().reshape({n, t, width});
+}
+
+// The tensor sketch of G = sum_t d_t x_t^T for each example, [n, width], without forming G.
+Tensor TensorSketch(const Tensor& d, const Tensor& x, const Tensor& h_out, const Tensor& s_out, const Tensor& h_in,
+                    const Tensor& s_in, int64_t width) {
+  const Tensor fd = torch::fft::rfft(CountSketch(d, h_out, s_out, width), width, -1);
+  const Tensor fx = torch::fft::rfft(CountSketch(x, h_in, s_in, width), width, -1);
+  return torch::fft::irfft((fd * fx).sum(1), width, -1);
+}
 
 std::map<std::string, policy::LinearImpl*> LinearLayers(policy::VlaModel& model) {
   std::map<std::string, policy::LinearImpl*> out;
@@ -50,9 +69,10 @@ GradientFeaturizer::GradientFeaturizer(policy::VlaModel model, std::vector<std::
                                        const std::string& projection, const std::string& target, uint64_t seed)
     : model_(std::move(model)), layers_(std::move(layers)), captures_(layers_.size()),
       was_training_(model_->is_training()), rank_(rank), sketch_(projection == "sketch"),
+      tensor_(projection == "tensor_sketch"),
       predicted_(target == "predicted") {
-  if (projection != "sketch" && projection != "logra") {
-    Fail("triage: unknown gradient projection \"{}\" (sketch, logra)", projection);
+  if (projection != "tensor_sketch" && projection != "sketch" && projection != "logra") {
+    Fail("triage: unknown gradient projection \"{}\" (tensor_sketch, sketch, logra)", projection);
   }
   if (target != "demonstration" && target != "predicted") {
     Fail("triage: unknown gradient target \"{}\" (demonstration, predicted)", target);
@@ -72,7 +92,15 @@ GradientFeaturizer::GradientFeaturizer(policy::VlaModel model, std::vector<std::
       continue;
     }
     dim_ += width;
-    if (sketch_) {
+    if (tensor_) {
+      // Entry (a, b) of G goes to column (h_out[a] + h_in[b]) mod r^2 with sign s_out[a] s_in[b]:
+      // the sketch of each outer product delta x^T is then the circular convolution of the two
+      // sides' count sketches, a product of their FFTs.
+      h_out_.push_back(at::randint(0, width, {w.size(0)}, gen, torch::kLong));
+      s_out_.push_back(at::randint(0, 2, {w.size(0)}, gen, torch::kFloat).mul_(2).sub_(1));
+      h_in_.push_back(at::randint(0, width, {w.size(1)}, gen, torch::kLong));
+      s_in_.push_back(at::randint(0, 2, {w.size(1)}, gen, torch::kFloat).mul_(2).sub_(1));
+    } else if (sketch_) {
       bucket_.back() = at::randint(0, width, {w.numel()}, gen, torch::kLong);
       sign_.back() = at::randint(0, 2, {w.numel()}, gen, torch::kFloat).mul_(2).sub_(1);
     } else {
@@ -90,6 +118,16 @@ GradientFeaturizer::GradientFeaturizer(policy::VlaModel model, std::vector<std::
     modules_[i]->capture = &captures_[i];
   }
   model_->eval();
+}
+
+Tensor GradientFeaturizer::sketch_column(size_t i) const {
+  if (!tensor_) return bucket_[i];
+  return (h_out_[i].unsqueeze(1) + h_in_[i].unsqueeze(0)).remainder(static_cast<int64_t>(rank_) * rank_).flatten();
+}
+
+Tensor GradientFeaturizer::sketch_sign(size_t i) const {
+  if (!tensor_) return sign_[i];
+  return (s_out_[i].unsqueeze(1) * s_in_[i].unsqueeze(0)).flatten();
 }
 
 GradientFeaturizer::~GradientFeaturizer() {
@@ -124,6 +162,10 @@ Tensor GradientFeaturizer::Features(const Tensor& images, const Tensor& instruct
       Tensor x = captures_[i].inputs[call].detach(), d = captures_[i].outputs[call].grad();
       if (!d.defined()) continue;  // an output the loss does not depend on
       if (x.dim() == 2) x = x.unsqueeze(1), d = d.unsqueeze(1);
+      if (rank_ > 0 && tensor_) {
+        rows.narrow(1, col, width).add_(TensorSketch(d, x, h_out_[i], s_out_[i], h_in_[i], s_in_[i], width));
+        continue;
+      }
       if (rank_ > 0 && !sketch_) x = torch::matmul(x, p_in_[i].t()), d = torch::matmul(d, p_out_[i].t());
       const Tensor g = torch::einsum("bto,bti->boi", {d, x}).reshape({n, -1});
       if (rank_ > 0 && sketch_) {

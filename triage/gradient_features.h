@@ -13,6 +13,12 @@
 // the full gradient would. LoGra's factored projection is only as accurate as an r-dimensional
 // projection of each side, the sketch as an r^2-dimensional one of G (docs/triage.md measures
 // both against exact gradients).
+//
+// The "tensor_sketch" projection (the default) is a count sketch of G too, but with the hash of
+// entry (a, b) the sum of a hash of a and one of b (mod r^2) and its sign their product, so that
+// the sketch of each outer product delta_t x_t^T is the circular convolution of the count
+// sketches of delta_t and x_t (Pham and Pagh's tensor sketch), computed by FFT: G is never formed,
+// so it costs about as little as LoGra while keeping an r^2-dimensional sketch of G.
 #pragma once
 
 #include <cstdint>
@@ -42,7 +48,8 @@ std::vector<std::string> SelectLinearLayers(policy::VlaModel& model, const std::
 // capture their inputs and outputs; the destructor restores both. One at a time per model.
 class GradientFeaturizer {
  public:
-  // `layers` as SelectLinearLayers returns them; `projection` "logra" or "sketch", `target`
+  // `layers` as SelectLinearLayers returns them; `projection` "tensor_sketch", "sketch" or
+  // "logra", `target`
   // "demonstration" or "predicted" (GradientOptions; else Error); projections drawn from `seed`.
   GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank, const std::string& projection,
                      const std::string& target, uint64_t seed);
@@ -54,12 +61,12 @@ class GradientFeaturizer {
   // Feature width: rank^2 per layer, or out * in with rank 0.
   int64_t dim() const { return dim_; }
   // LoGra: layer i's projections, [rank, in] and [rank, out], N(0, 1/rank) so that projected
-  // inner products estimate the exact ones. Sketch: the column [out * in] (int64, < rank^2)
-  // and sign (+-1 float) of each entry of the row-major G. Undefined otherwise.
+  // inner products estimate the exact ones. Sketch and tensor sketch: the column [out * in]
+  // (int64, < rank^2) and sign (+-1 float) of each entry of the row-major G. Undefined otherwise.
   const torch::Tensor& input_projection(size_t i) const { return p_in_[i]; }
   const torch::Tensor& output_projection(size_t i) const { return p_out_[i]; }
-  const torch::Tensor& sketch_column(size_t i) const { return bucket_[i]; }
-  const torch::Tensor& sketch_sign(size_t i) const { return sign_[i]; }
+  torch::Tensor sketch_column(size_t i) const;
+  torch::Tensor sketch_sign(size_t i) const;
 
   // [B, dim()] features of a batch (the model's forward inputs): row b is layer by layer
   // P_out G_b P_in^T (or G_b) flattened row-major, G_b the gradient of example b's mean
@@ -74,10 +81,12 @@ class GradientFeaturizer {
   std::vector<policy::LinearImpl*> modules_;
   std::vector<policy::LinearCapture> captures_;
   std::vector<torch::Tensor> p_in_, p_out_, bucket_, sign_;
+  std::vector<torch::Tensor> h_out_, s_out_, h_in_, s_in_;  // the tensor sketch's factors
   std::vector<std::pair<torch::Tensor, bool>> requires_grad_;
   bool was_training_;
   int rank_;
   bool sketch_;
+  bool tensor_;
   bool predicted_;
   int64_t dim_ = 0;
 };

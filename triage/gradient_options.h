@@ -13,7 +13,8 @@ struct GradientOptions {
   // is a prefix selects every Linear below it ("backbone.layers.2"). Empty: DefaultLayers().
   std::vector<std::string> layers;
   int rank = 16;       // r; 0: exact per-example gradients (small models only)
-  std::string projection = "sketch";  // "sketch" or "logra" (see above); ignored with rank 0
+  // "tensor_sketch", "sketch" or "logra" (triage/gradient_features.h); ignored with rank 0
+  std::string projection = "tensor_sketch";
   // Whose action tokens the loss is taken against. "predicted" (the default): the policy's own
   // most likely tokens, the gradient embedding of BADGE. "demonstration": the recorded ones,
   // TracIn's loss gradient. A policy that fits its demonstrations leaves little in (p - y) but
