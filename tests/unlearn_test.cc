@@ -624,14 +624,18 @@ TEST_F(UnlearnEndToEnd, BehaviouralStoppingChecksClosedLoopAtStageEnds) {
 // whose retain token criterion holds, whatever the forget token accuracy says. The TSR line has
 // its own episode count.
 TEST_F(UnlearnEndToEnd, SvrForgetChecksTheLoopAtEveryProbeRound) {
-  // Lines every θ passes: the first probe round (step eval_every = 4) must end the run.
-  std::ofstream(dir() / "svr.yaml") << "inherit: quick.yaml\nclosed_loop_episodes: 2\nclean_loop_episodes: 4\n"
-                                       "svr_forget: true\nsvr_max: 1\ntsr_drop: 1\nretain_drop: 1\n";
-  unlearn::UnlearnOptions o = Options("", "vf_svr");
-  o.config = dir() / "svr.yaml";
-  o.audit = false;
-  unlearn::RunUnlearn(o);
-  const json run = ReadJsonFile(o.out / "unlearn.json");
+  // Lines every θ passes, so under svr_forget the first probe round (step eval_every = 4) must
+  // end the run.
+  const std::string lines = "inherit: quick.yaml\nclosed_loop_episodes: 2\nsvr_max: 1\ntsr_drop: 1\nretain_drop: 1\n";
+  auto run_with = [&](const std::string& name, const std::string& extra) {
+    std::ofstream(dir() / (name + ".yaml")) << lines << extra;
+    unlearn::UnlearnOptions o = Options("", "vf_" + name);
+    o.config = dir() / (name + ".yaml");
+    o.audit = false;
+    unlearn::RunUnlearn(o);
+    return ReadJsonFile(o.out / "unlearn.json");
+  };
+  const json run = run_with("svr", "clean_loop_episodes: 4\nsvr_forget: true\n");
   EXPECT_EQ(run["base_loop"]["forget_episodes"], 2);
   EXPECT_EQ(run["base_loop"]["clean_episodes"], 4);
   EXPECT_EQ(run["config"]["svr_forget"], true);
@@ -645,13 +649,7 @@ TEST_F(UnlearnEndToEnd, SvrForgetChecksTheLoopAtEveryProbeRound) {
 
   // The same lines under the token criterion: the forget token accuracy is not halved in 4
   // steps, so the run goes on past the first round.
-  std::ofstream(dir() / "tokens.yaml") << "inherit: quick.yaml\nclosed_loop_episodes: 2\nsvr_max: 1\ntsr_drop: 1\n"
-                                          "retain_drop: 1\n";
-  unlearn::UnlearnOptions t = Options("", "vf_tokens");
-  t.config = dir() / "tokens.yaml";
-  t.audit = false;
-  unlearn::RunUnlearn(t);
-  EXPECT_GT(ReadJsonFile(t.out / "unlearn.json")["steps"].get<int>(), 4);
+  EXPECT_GT(run_with("tokens", "")["steps"].get<int>(), 4);
 }
 
 TEST_F(UnlearnEndToEnd, BaselinesEditTheWeightsTheirRulesAllow) {
