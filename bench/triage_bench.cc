@@ -1,6 +1,6 @@
 // bench_triage: how well triage recovers the tabletop benchmark's planted slices (precision and
 // recall of the refined forget slice, ROC-AUC of the scores) from a partial start, for the
-// policy's gradients and for the model-free embedding baseline; how faithful the LoGra
+// policy's gradients and for the model-free embedding baseline; how faithful the gradient
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
