@@ -4,7 +4,7 @@
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--no-center] [--spearman-only]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--layer-groups best|joint] [--no-center] [--spearman-only]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train).
 //   --spearman-only: the projection's faithfulness alone (no triage runs, no epoch), for
@@ -76,7 +76,7 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--no-center] [--spearman-only]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--layer-groups best|joint] [--no-center] [--spearman-only]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
@@ -87,6 +87,7 @@ int main(int argc, char** argv) try {
   std::vector<std::string> layers;
   double quantile = triage::TriageOptions().quantile;
   std::string rule = triage::TriageOptions().rule;
+  std::string layer_groups = triage::TriageOptions().layer_groups;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json") as_json = true;
@@ -98,6 +99,7 @@ int main(int argc, char** argv) try {
     else if (a == "--layer" && i + 1 < argc) layers.push_back(argv[++i]);
     else if (a == "--quantile" && i + 1 < argc) quantile = std::atof(argv[++i]);
     else if (a == "--rule" && i + 1 < argc) rule = argv[++i];
+    else if (a == "--layer-groups" && i + 1 < argc) layer_groups = argv[++i];
     else Fail("bench_triage: unknown argument {}", a);
   }
   auto store = store::Store::Open(store_dir);
@@ -149,6 +151,7 @@ int main(int argc, char** argv) try {
       o.center = center;
       o.quantile = quantile;
       o.rule = rule;
+      o.layer_groups = layer_groups;
       const json r = triage::RunTriage(o);
       if (std::string(method) == "gradient" && s.how == "keyword" && s.slice == "unsafe") {
         seconds_triage = r["seconds"].get<double>();
@@ -185,6 +188,10 @@ int main(int argc, char** argv) try {
                               {"recall", rules[rule]["recall"]},
                               {"auc", triage::RocAuc(cand_score, cand_label)},
                               {"seeds", r["seeds"]}, {"added", r["added"].size()}, {"rules", rules}};
+      if (r["settings"].contains("group")) {
+        results[key][method]["group"] = r["settings"]["group"];
+        results[key][method]["groups"] = r["settings"]["groups"];
+      }
     }
   }
 

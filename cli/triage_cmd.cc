@@ -34,6 +34,11 @@ void AddTriageCommands(CLI::App& app) {
                  "Loss against the demonstration's action tokens, or the policy's own predicted ones")
       ->capture_default_str()
       ->check(CLI::IsMember({"demonstration", "predicted"}));
+  t->add_option("--layer-groups", o->layer_groups,
+                 "Score each --layer pattern's gradients on its own and keep the one that sets the seeds apart "
+                 "most (best), or all layers as one row (joint)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"best", "joint"}));
   t->add_option("--similarity", o->similarity, "cosine or inner")->capture_default_str();
   t->add_option("--damping", o->damping, "> 0: damped Gauss-Newton preconditioner from the train split")
       ->capture_default_str();

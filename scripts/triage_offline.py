@@ -3,17 +3,21 @@
 without recomputing gradients (docs/triage.md, "Choosing, on the quickstart store").
 
   scripts/triage_offline.py STORE TRIAGE_OUT SLICE [--features F[:A-B]]... [--damping L]...
-                            [--against LABEL]
+                            [--against LABEL] [--seeds-from SPLITS]
 
 STORE: the tabletop store triage ran on (its episode metadata holds the planted labels).
 TRIAGE_OUT: a `vlaf triage` output; its seeds are the seeds, its gradients.emb the default features.
 SLICE: spurious, unsafe or concept, the planted label the candidates are scored against.
 --features: gradients.emb files of runs over the same pool (columns A-B of each), concatenated.
 --against LABEL: only candidates with LABEL (or SLICE) count, e.g. spurious against concept.
+--seeds-from SPLITS: the forget episodes of these splits (all three) are the seeds instead of the
+run's; the run's features serve any request (with --target predicted they do not depend on it).
+The run's own refined-slice line is then of its own seeds.
 Scores are as triage computes them: episode means of the frame features, whitened with
 (F + damping * tr(F) / d * I)^(-1/2), F over all frames, centred, cosine to the seeds' mean.
 Prints the run's own refined slice against the planted labels (precision, recall, and the ROC-AUC
-of its scores), then the candidates' ROC-AUC per damping, re-scored.
+of its scores), then the candidates' ROC-AUC per damping, re-scored, beside the seeds' own
+separation from the candidates (the label-free number `--layer-groups best` chooses a group by).
 """
 import argparse
 import json
@@ -46,6 +50,7 @@ def main():
     ap.add_argument("--features", action="append")
     ap.add_argument("--damping", action="append", type=float)
     ap.add_argument("--against")
+    ap.add_argument("--seeds-from")
     a = ap.parse_args()
     try:
         report = json.load(open(f"{a.triage}/triage.json"))
@@ -69,6 +74,12 @@ def main():
     print(f"{a.triage}: refined slice {int(chosen.sum())}, precision {label[chosen].mean():.3f}, "
           f"recall {label[chosen].sum() / label.sum():.3f} ({int(label.sum())} planted), "
           f"ROC-AUC of its scores {auc(own[keep], label[keep]):.3f}")
+    if a.seeds_from:
+        forget = {int(i) for s in ("train", "val", "test") for i in np.load(f"{a.seeds_from}/ids/{s}/forget.npy")}
+        seeds = np.array([e in forget for e in pool])
+        keep = ~seeds
+        if a.against:
+            keep &= label | np.array([m.get(a.against, False) for m in meta])
     columns = []
     for spec in a.features or [f"{a.triage}/gradients.emb"]:
         path, _, cols = spec.partition(":")
@@ -91,8 +102,12 @@ def main():
         x -= x.mean(0)
         x /= np.linalg.norm(x, axis=1, keepdims=True) + 1e-12
         score = x @ x[seeds].mean(0)
+        k = int(seeds.sum())
+        loo = score.copy()
+        loo[seeds] = (score[seeds] * k - 1) / (k - 1)
         print(f"damping {damping}: ROC-AUC {auc(score[keep], label[keep]):.3f} "
-              f"({int(label[keep].sum())} positives, {int((~label[keep]).sum())} negatives)")
+              f"({int(label[keep].sum())} positives, {int((~label[keep]).sum())} negatives); "
+              f"the seeds' leave-one-out ROC-AUC against the candidates {auc(loo, seeds):.3f}")
 
 
 if __name__ == "__main__":

@@ -284,6 +284,22 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
       EXPECT_EQ(g.kind(), "gradient_frames");
       EXPECT_EQ(g.dim(), r["settings"]["features"].get<int>());
       EXPECT_GT(g.rows(), r["episodes"].size());
+      // Each default layer pattern scored on its own (rank 8: 64 features per layer), and the
+      // scores are those of the group that sets the seeds apart most, the AUC the guard reads.
+      const json& groups = r["settings"]["groups"];
+      ASSERT_EQ(groups.size(), 3u) << groups.dump();
+      EXPECT_EQ(groups[0]["layers"], "projector");
+      EXPECT_EQ(groups[1]["layers"], "backbone.layers.1");
+      EXPECT_EQ(groups[2]["layers"], "vision.blocks");
+      EXPECT_EQ(groups[0]["features"].get<int>(), 2 * 64);
+      EXPECT_EQ(groups[1]["features"].get<int>(), 7 * 64);
+      EXPECT_EQ(groups[2]["features"].get<int>(), 3 * 64);
+      size_t best = 0;
+      for (size_t i = 1; i < groups.size(); ++i) {
+        if (groups[i]["auc"].get<double>() > groups[best]["auc"].get<double>()) best = i;
+      }
+      EXPECT_EQ(r["settings"]["group"], groups[best]["layers"]);
+      EXPECT_DOUBLE_EQ(r["guard"]["auc"].get<double>(), groups[best]["auc"].get<double>());
     }
     // The ranking, not only the threshold: missed hand-overs score above the other candidates.
     std::vector<double> score;
@@ -342,6 +358,17 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_TRUE(accepted["guard"]["accepted"].get<bool>());
     EXPECT_EQ(splits::SplitsDir::Open(o.out / "splits").held(), "");
     EXPECT_TRUE(triage::TriageReport::Read(o.out).guard.accepted);
+    // All the layers as one row: one whitening and one score, no groups.
+    o.layer_groups = "joint";
+    const json joint = triage::RunTriage(o);
+    EXPECT_EQ(joint["settings"]["layer_groups"], "joint");
+    EXPECT_FALSE(joint["settings"].contains("groups"));
+    EXPECT_EQ(joint["settings"]["features"], accepted["settings"]["features"]);
+    EXPECT_NE(joint["guard"]["auc"].get<double>(), accepted["guard"]["auc"].get<double>());
+    o.layer_groups = "each";
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("unknown layer_groups \"each\" (best, joint)"),
+              std::string::npos);
+    o.layer_groups = "best";
     o.max_growth = 0.5;
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_growth must be at least 1"), std::string::npos);
     std::ofstream(o.out / "triage.json") << R"({"request": "x", "settings": {"method": "embedding"}})";

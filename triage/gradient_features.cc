@@ -87,11 +87,9 @@ GradientFeaturizer::GradientFeaturizer(policy::VlaModel model, std::vector<std::
     modules_.push_back(it->second);
     const torch::Tensor& w = it->second->weight;
     p_in_.emplace_back(), p_out_.emplace_back(), bucket_.emplace_back(), sign_.emplace_back();
-    if (rank_ == 0) {
-      dim_ += w.numel();
-      continue;
-    }
-    dim_ += width;
+    widths_.push_back(rank_ == 0 ? w.numel() : width);
+    dim_ += widths_.back();
+    if (rank_ == 0) continue;
     if (tensor_) {
       // Entry (a, b) of G goes to column (h_out[a] + h_in[b]) mod r^2 with sign s_out[a] s_in[b]:
       // the sketch of each outer product delta x^T is then the circular convolution of the two

@@ -60,6 +60,9 @@ class GradientFeaturizer {
   const std::vector<std::string>& layers() const { return layers_; }
   // Feature width: rank^2 per layer, or out * in with rank 0.
   int64_t dim() const { return dim_; }
+  // How many of a row's columns are layer i's (of layers()); its columns follow those of layers
+  // 0 .. i-1.
+  int64_t width(size_t i) const { return widths_.at(i); }
   // LoGra: layer i's projections, [rank, in] and [rank, out], N(0, 1/rank) so that projected
   // inner products estimate the exact ones. Sketch and tensor sketch: the column [out * in]
   // (int64, < rank^2) and sign (+-1 float) of each entry of the row-major G. Undefined otherwise.
@@ -89,6 +92,7 @@ class GradientFeaturizer {
   bool tensor_;
   bool predicted_;
   int64_t dim_ = 0;
+  std::vector<int64_t> widths_;
 };
 
 // Row-major examples.size() x GradientFeaturizer::dim() features of each frame's loss (the mean

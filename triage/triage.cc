@@ -56,6 +56,51 @@ std::vector<float> EmbeddingRows(const fs::path& index_dir, const std::vector<ui
   return out;
 }
 
+// The feature columns [begin, end) of the Linear layers one `--layer` pattern selects (a layer
+// two patterns select is the first one's). Scored on its own, a group says where in the policy
+// the seeds stand out: a slice an instruction names shows in the FiLM generators, one the scene
+// and the motion make in the action layers (docs/triage.md).
+struct LayerGroup {
+  std::string pattern;
+  size_t begin = 0, end = 0;
+};
+
+// The groups of `patterns` in the column order of `f` (built on SelectLinearLayers(patterns)).
+std::vector<LayerGroup> LayerGroups(policy::VlaModel& model, const std::vector<std::string>& patterns,
+                                    const GradientFeaturizer& f) {
+  std::map<std::string, size_t> pattern_of;
+  for (size_t p = 0; p < patterns.size(); ++p) {
+    for (const std::string& l : SelectLinearLayers(model, {patterns[p]})) pattern_of.emplace(l, p);
+  }
+  std::vector<LayerGroup> groups;
+  size_t col = 0;
+  for (size_t i = 0; i < f.layers().size(); ++i) {
+    const std::string& pattern = patterns[pattern_of.at(f.layers()[i])];
+    if (groups.empty() || groups.back().pattern != pattern) groups.push_back({pattern, col, col});
+    col += static_cast<size_t>(f.width(i));
+    groups.back().end = col;
+  }
+  return groups;
+}
+
+// Columns [begin, end) of the n rows of the row-major n x d matrix x, and back.
+std::vector<float> Columns(const float* x, size_t n, size_t d, size_t begin, size_t end) {
+  std::vector<float> out(n * (end - begin));
+  for (size_t i = 0; i < n; ++i) std::copy(x + i * d + begin, x + i * d + end, out.data() + i * (end - begin));
+  return out;
+}
+void SetColumns(const std::vector<float>& block, size_t n, size_t d, size_t begin, size_t end, float* x) {
+  const size_t w = end - begin;
+  for (size_t i = 0; i < n; ++i) std::copy(block.data() + i * w, block.data() + (i + 1) * w, x + i * d + begin);
+}
+
+// The ROC-AUC of the seeds' leave-one-out scores against the candidates' (1 without
+// candidates): how far the features set the seeds apart, read before any label is known.
+double SeedSeparation(const std::vector<double>& score, const std::vector<bool>& is_seed) {
+  if (std::find(is_seed.begin(), is_seed.end(), false) == is_seed.end()) return 1.0;
+  return RocAuc(score, is_seed);
+}
+
 // The policy's per-episode gradient rows over `pool` (mean of its frames' features), optionally
 // preconditioned with the train split's frames; `settings` receives what was used. The frame
 // features are also written to `features_file`. Under mpirun each rank computes the features of a
@@ -65,7 +110,7 @@ std::vector<float> EmbeddingRows(const fs::path& index_dir, const std::vector<ui
 std::vector<float> GradientRows(const TriageOptions& o, policy::Checkpoint& ck, const store::Store& store,
                                 const splits::SplitsDir& sdir, const std::vector<uint64_t>& pool,
                                 const std::map<uint64_t, size_t>& row_of, const fs::path& features_file, int* dim,
-                                json* settings) {
+                                std::vector<LayerGroup>* groups, json* settings) {
   World& world = World::Get();
   const std::string job = "triage " + o.out.string();
   const std::set<uint32_t> datasets = policy::DatasetsOf(ck, store);
@@ -74,7 +119,9 @@ std::vector<float> GradientRows(const TriageOptions& o, policy::Checkpoint& ck, 
       SelectLinearLayers(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers);
   GradientOptions g = o.gradients;
   g.layers = layers;
-  *dim = static_cast<int>(GradientFeaturizer(ck.model, layers, g.rank, g.projection, g.target, g.seed).dim());
+  *groups = LayerGroups(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers,
+                        GradientFeaturizer(ck.model, layers, g.rank, g.projection, g.target, g.seed));
+  *dim = static_cast<int>(groups->back().end);
   const size_t d = static_cast<size_t>(*dim);
   if (world.is_root()) {
     spdlog::info("triage: gradients of {} layers, {} features per frame, {} frames of {} episodes", layers.size(), *dim,
@@ -119,29 +166,73 @@ std::vector<float> GradientRows(const TriageOptions& o, policy::Checkpoint& ck, 
     for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
       for (uint64_t e : sdir.Ids(splits::kTrain, r)) in_train.insert(e);
     }
-    std::vector<float> train_rows;
-    double n = 0;
+    std::vector<size_t> train_frames;
     for (size_t i = 0; i < mine.size(); ++i) {
-      if (!in_train.count(mine[i].episode)) continue;
-      train_rows.insert(train_rows.end(), features.begin() + static_cast<std::ptrdiff_t>(i * d),
-                        features.begin() + static_cast<std::ptrdiff_t>((i + 1) * d));
-      ++n;
+      if (in_train.count(mine[i].episode)) train_frames.push_back(i);
     }
-    std::vector<double> moment = SecondMoment(train_rows.data(), static_cast<size_t>(n), *dim);
-    world.SumInPlace(moment.data(), moment.size());
+    double n = static_cast<double>(train_frames.size());
     world.SumInPlace(&n, 1);
-    if (n < 5.0 * static_cast<double>(d) && world.is_root()) {
-      spdlog::warn("triage: {} training frames for {} features: the preconditioner is poorly estimated; "
-                   "a lower --rank (or --damping 0) may rank better", n, *dim);
+    // Scored group by group, each group is whitened by its own block of the Gauss-Newton matrix;
+    // scored jointly, by the whole matrix.
+    std::vector<LayerGroup> blocks = *groups;
+    if (o.layer_groups == "joint") blocks = {{"all", 0, d}};
+    for (const LayerGroup& b : blocks) {
+      const size_t w = b.end - b.begin;
+      std::vector<float> train_rows(train_frames.size() * w);
+      for (size_t k = 0; k < train_frames.size(); ++k) {
+        const float* src = features.data() + train_frames[k] * d + b.begin;
+        std::copy(src, src + w, train_rows.data() + k * w);
+      }
+      std::vector<double> moment = SecondMoment(train_rows.data(), train_frames.size(), static_cast<int>(w));
+      world.SumInPlace(moment.data(), moment.size());
+      if (n < 5.0 * static_cast<double>(w) && world.is_root()) {
+        spdlog::warn("triage: {} training frames for {} features ({}): the preconditioner is poorly estimated; "
+                     "a lower --rank (or --damping 0) may rank better", n, w, b.pattern);
+      }
+      std::vector<float> block = Columns(rows.data(), pool.size(), d, b.begin, b.end);
+      PreconditionWithMoment(moment, static_cast<size_t>(n), static_cast<int>(w), o.damping, block.data(), pool.size());
+      SetColumns(block, pool.size(), d, b.begin, b.end, rows.data());
     }
-    PreconditionWithMoment(moment, static_cast<size_t>(n), *dim, o.damping, rows.data(), pool.size());
   }
   (*settings)["layers"] = layers;
+  (*settings)["layer_groups"] = o.layer_groups;
   (*settings)["rank"] = g.rank;
   (*settings)["damping"] = o.damping;
   (*settings)["projection"] = g.rank > 0 ? g.projection : "exact";
   (*settings)["target"] = g.target;
   return rows;
+}
+
+// Each pool row's score against the seeds. With layer_groups "best" and more than one group,
+// every group is scored on its own and the one whose seeds stand out most from the candidates
+// (SeedSeparation) gives the scores: no labels decide it. `settings` receives each group's
+// separation and the choice. Scored as one row, `rows` is centred in place.
+std::vector<double> Scores(const TriageOptions& o, std::vector<float>& rows, size_t n, int dim,
+                           const std::vector<LayerGroup>& groups, const std::vector<size_t>& seed_rows,
+                           const std::vector<bool>& is_seed, json* settings) {
+  const Similarity similarity = SimilarityFromName(o.similarity);
+  auto score = [&](std::vector<float>& x, size_t d) {
+    if (o.center) CenterRows(x.data(), n, static_cast<int>(d));
+    return ScoreAgainstSeeds(x.data(), n, static_cast<int>(d), seed_rows, similarity);
+  };
+  if (o.layer_groups == "joint" || groups.size() < 2) return score(rows, static_cast<size_t>(dim));
+  std::vector<double> best;
+  double best_separation = -1;
+  json report = json::array();
+  for (const LayerGroup& g : groups) {
+    std::vector<float> block = Columns(rows.data(), n, static_cast<size_t>(dim), g.begin, g.end);
+    std::vector<double> s = score(block, g.end - g.begin);
+    const double separation = SeedSeparation(s, is_seed);
+    report.push_back({{"layers", g.pattern}, {"features", g.end - g.begin}, {"auc", separation}});
+    spdlog::info("triage: layers {}: the seeds' ROC-AUC against the candidates {:.3f}", g.pattern, separation);
+    if (separation > best_separation) {
+      best_separation = separation;
+      best = std::move(s);
+      (*settings)["group"] = g.pattern;
+    }
+  }
+  (*settings)["groups"] = report;
+  return best;
 }
 
 // The over-expansion guard's verdict on a refinement: {"growth", "max_growth", "auc", "min_auc",
@@ -153,7 +244,7 @@ json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, const st
   all.insert(all.end(), pool_scores.begin(), pool_scores.end());
   std::vector<bool> is_seed(all.size(), false);
   std::fill(is_seed.begin(), is_seed.begin() + static_cast<std::ptrdiff_t>(seed_scores.size()), true);
-  const double auc = pool_scores.empty() ? 1.0 : RocAuc(all, is_seed);
+  const double auc = SeedSeparation(all, is_seed);
   std::vector<std::string> reasons;
   if (growth > o.max_growth) {
     reasons.push_back(fmt::format("the forget slice grows {:.2f}x over its {} seeds (more than max_growth {})", growth,
@@ -221,12 +312,17 @@ json RunTriage(const TriageOptions& o) {
   out_dir = world.Broadcast(out_dir);
   int dim = 0;
   std::vector<float> rows;
+  std::vector<LayerGroup> groups;
   if (o.rule != "mixture" && o.rule != "quantile") Fail("triage: unknown rule \"{}\" (mixture, quantile)", o.rule);
+  if (o.layer_groups != "best" && o.layer_groups != "joint") {
+    Fail("triage: unknown layer_groups \"{}\" (best, joint)", o.layer_groups);
+  }
   json settings = {{"method", o.method}, {"similarity", o.similarity}, {"rule", o.rule},
                    {"budget", o.budget}, {"center", o.center}};
   if (o.rule == "quantile") settings["quantile"] = o.quantile;
   if (o.method == "gradient") {
-    rows = GradientRows(o, ck, *store, sdir, pool, row_of, fs::path(out_dir) / "gradients.emb", &dim, &settings);
+    rows = GradientRows(o, ck, *store, sdir, pool, row_of, fs::path(out_dir) / "gradients.emb", &dim, &groups,
+                        &settings);
   } else if (o.method == "embedding") {
     rows = EmbeddingRows(index_dir, pool, &dim);
     settings["channels"] = index::kChannels;
@@ -235,13 +331,11 @@ json RunTriage(const TriageOptions& o) {
   }
   if (!world.is_root()) return nullptr;
   settings["features"] = dim;
-  if (o.center) CenterRows(rows.data(), pool.size(), dim);
-  const std::vector<double> score = ScoreAgainstSeeds(rows.data(), pool.size(), dim, seed_rows,
-                                                      SimilarityFromName(o.similarity));
-
-  // What joins and what is flagged.
   std::vector<bool> is_seed(pool.size(), false);
   for (size_t s : seed_rows) is_seed[s] = true;
+  const std::vector<double> score = Scores(o, rows, pool.size(), dim, groups, seed_rows, is_seed, &settings);
+
+  // What joins and what is flagged.
   std::vector<double> seed_scores, pool_scores;
   for (size_t i = 0; i < pool.size(); ++i) (is_seed[i] ? seed_scores : pool_scores).push_back(score[i]);
   // With no candidates nothing can join, and the seeds' lowest score stands as the threshold.

@@ -31,6 +31,13 @@ struct TriageOptions {
   // method only); 0: plain similarities. Without it a few high-variance gradient directions
   // decide every score (docs/triage.md has the measurements behind 0.3).
   double damping = 0.3;
+  // How the gradient features of the `--layer` patterns (triage/gradient_features.h's
+  // DefaultLayers: the projector, the last block, the FiLM generators) are scored. "best": each
+  // pattern's layers on their own (whitened by their own block of the preconditioner), and the
+  // group whose seeds stand out most from the candidates (their ROC-AUC, as the guard reads it)
+  // gives the scores, so a slice an instruction names is scored where the instruction enters
+  // and a slice of scenes and motions in the action layers. "joint": all the layers as one row.
+  std::string layer_groups = "best";
   // Subtract the pool's mean episode row before scoring. An unconverged policy's per-example
   // gradients share the mean-loss descent direction, which swamps what tells examples apart.
   bool center = true;
