@@ -75,7 +75,10 @@ def main():
           f"recall {label[chosen].sum() / label.sum():.3f} ({int(label.sum())} planted), "
           f"ROC-AUC of its scores {auc(own[keep], label[keep]):.3f}")
     if a.seeds_from:
-        forget = {int(i) for s in ("train", "val", "test") for i in np.load(f"{a.seeds_from}/ids/{s}/forget.npy")}
+        try:
+            forget = {int(i) for s in ("train", "val", "test") for i in np.load(f"{a.seeds_from}/ids/{s}/forget.npy")}
+        except (OSError, ValueError) as e:
+            raise SystemExit(f"{a.seeds_from}: not a `vlaf splits make` directory with ids/*/forget.npy: {e}")
         seeds = np.array([e in forget for e in pool])
         keep = ~seeds
         if a.against:
