@@ -4,7 +4,7 @@
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--layer-groups best|joint] [--no-center] [--spearman-only]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--layer-groups best|joint] [--rounds N] [--no-center] [--spearman-only]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train).
 //   --spearman-only: the projection's faithfulness alone (no triage runs, no epoch), for
@@ -76,7 +76,7 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--layer-groups best|joint] [--no-center] [--spearman-only]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--layer-groups best|joint] [--rounds N] [--no-center] [--spearman-only]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
@@ -88,6 +88,7 @@ int main(int argc, char** argv) try {
   double quantile = triage::TriageOptions().quantile;
   std::string rule = triage::TriageOptions().rule;
   std::string layer_groups = triage::TriageOptions().layer_groups;
+  int rounds = triage::TriageOptions().rounds;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json") as_json = true;
@@ -100,6 +101,7 @@ int main(int argc, char** argv) try {
     else if (a == "--quantile" && i + 1 < argc) quantile = std::atof(argv[++i]);
     else if (a == "--rule" && i + 1 < argc) rule = argv[++i];
     else if (a == "--layer-groups" && i + 1 < argc) layer_groups = argv[++i];
+    else if (a == "--rounds" && i + 1 < argc) rounds = std::atoi(argv[++i]);
     else Fail("bench_triage: unknown argument {}", a);
   }
   auto store = store::Store::Open(store_dir);
@@ -152,6 +154,7 @@ int main(int argc, char** argv) try {
       o.quantile = quantile;
       o.rule = rule;
       o.layer_groups = layer_groups;
+      o.rounds = rounds;
       const json r = triage::RunTriage(o);
       if (std::string(method) == "gradient" && s.how == "keyword" && s.slice == "unsafe") {
         seconds_triage = r["seconds"].get<double>();
@@ -167,7 +170,12 @@ int main(int argc, char** argv) try {
         (seed ? seed_ids : cand_ids).push_back(id);
         if (!seed) cand_label.push_back(truth.count(id) > 0);
       }
-      // Both join rules on the same scores: the run's own and the other one, as a baseline.
+      // The run's own refined slice, and both join rules applied once to its final scores (the
+      // other rule as a baseline; without re-seeding's rounds).
+      size_t own_hit = 0;
+      for (uint64_t e : seed_ids) own_hit += truth.count(e);
+      for (const auto& e : r["added"]) own_hit += truth.count(e.get<uint64_t>());
+      const size_t own_size = seed_ids.size() + r["added"].size();
       json rules = json::object();
       for (const char* name : {"mixture", "quantile"}) {
         const double t = std::string(name) == "quantile" ? triage::Quantile(seed_score, quantile)
@@ -184,8 +192,9 @@ int main(int argc, char** argv) try {
                        {"added", added}};
       }
       results[key][method] = {{"rule", rule},
-                              {"precision", rules[rule]["precision"]},
-                              {"recall", rules[rule]["recall"]},
+                              {"precision", static_cast<double>(own_hit) / static_cast<double>(own_size)},
+                              {"recall", truth.empty() ? 0.0 : static_cast<double>(own_hit) / truth.size()},
+                              {"reseed", r["reseed"]},
                               {"auc", triage::RocAuc(cand_score, cand_label)},
                               {"seeds", r["seeds"]}, {"added", r["added"].size()}, {"rules", rules}};
       if (r["settings"].contains("group")) {

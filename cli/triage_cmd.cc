@@ -49,6 +49,12 @@ void AddTriageCommands(CLI::App& app) {
       ->check(CLI::IsMember({"mixture", "quantile"}));
   t->add_option("--quantile", o->quantile, "With --rule quantile: add candidates scoring above this quantile of the seeds' scores")
       ->capture_default_str();
+  t->add_option("--rounds", o->rounds,
+                "Re-score against the refined slice until it stops changing, at most this many times (0: one pass)")
+      ->capture_default_str();
+  t->add_option("--max-round-growth", o->max_round_growth,
+                "Keep the first pass when re-seeding's fixed point is more than this factor larger")
+      ->capture_default_str();
   t->add_option("--budget", o->budget, "At most this many additions (0: no limit)")->capture_default_str();
   t->add_option("--max-growth", o->max_growth, "Hold the refined splits back when the forget slice grows more than this factor")
       ->capture_default_str();

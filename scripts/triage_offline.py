@@ -3,7 +3,7 @@
 without recomputing gradients (docs/triage.md, "Choosing, on the quickstart store").
 
   scripts/triage_offline.py STORE TRIAGE_OUT SLICE [--features F[:A-B]]... [--damping L]...
-                            [--against LABEL] [--seeds-from SPLITS]
+                            [--against LABEL] [--seeds-from SPLITS] [--rounds N]
 
 STORE: the tabletop store triage ran on (its episode metadata holds the planted labels).
 TRIAGE_OUT: a `vlaf triage` output; its seeds are the seeds, its gradients.emb the default features.
@@ -13,6 +13,8 @@ SLICE: spurious, unsafe or concept, the planted label the candidates are scored 
 --seeds-from SPLITS: the forget episodes of these splits (all three) are the seeds instead of the
 run's; the run's features serve any request (with --target predicted they do not depend on it).
 The run's own refined-slice line is then of its own seeds.
+--rounds N: also join by the mixture rule and re-seed with the slice, as `vlaf triage --rounds`
+does (triage/reseed.h), printing each pass's slice against the labels.
 Scores are as triage computes them: episode means of the frame features, whitened with
 (F + damping * tr(F) / d * I)^(-1/2), F over all frames, centred, cosine to the seeds' mean.
 Prints the run's own refined slice against the planted labels (precision, recall, and the ROC-AUC
@@ -39,7 +41,53 @@ def auc(score, label):
     rank = np.empty(len(score))
     rank[order] = np.arange(1, len(score) + 1)
     pos = label.sum()
+    if pos == 0 or pos == len(label):
+        return float("nan")  # one class only: no ranking to judge
     return (rank[label].sum() - pos * (pos + 1) / 2) / (pos * (len(label) - pos))
+
+
+def mixture_threshold(members, others):
+    """triage/influence_scores.cc's MixtureThreshold, in numpy."""
+    x = np.concatenate([members, others])
+    k = len(members)
+
+    def moments(v, w):
+        m = (w * v).sum() / max(w.sum(), 1e-300)
+        return m, np.sqrt((w * (v - m) ** 2).sum() / max(w.sum(), 1e-300)) + 1e-6
+
+    def weighted(v, p, m, sd):
+        return p * np.exp(-0.5 * ((v - m) / sd) ** 2) / sd
+
+    m1, s1 = moments(members, np.ones(k))
+    _, s0 = moments(others, np.ones(len(others)))
+    m0 = np.quantile(others, 0.5)
+    pi = min(0.5, 2.0 * k / len(x))
+    for _ in range(100):
+        a, b = weighted(x, pi, m1, s1), weighted(x, 1 - pi, m0, s0)
+        r = a / (a + b + 1e-300)
+        r[:k] = 1.0
+        pi = r.mean()
+        m1, s1 = moments(x, r)
+        m0, s0 = moments(x, 1 - r)
+    ok = (x > m0) & (weighted(x, pi, m1, s1) >= weighted(x, 1 - pi, m0, s0))
+    return x[ok].min() if ok.any() else np.nextafter(x.max(), np.inf)
+
+
+def reseed(x, seeds, label, rounds):
+    """Prints each pass of re-seeding: score against the slice, join by the mixture rule."""
+    current = seeds
+    for p in range(rounds + 1):
+        k = int(current.sum())
+        score = x @ x[current].sum(0) / k
+        score[current] = (score[current] * k - 1) / (k - 1)
+        joined = seeds | (score >= mixture_threshold(score[current], score[~current]))
+        print(f"  pass {p}: scored against {k}, slice {int(joined.sum())}, precision {label[joined].mean():.3f}, "
+              f"recall {label[joined].sum() / label.sum():.3f}")
+        if (joined == current).all():
+            print("  a fixed point")
+            return
+        current = joined
+    print(f"  no fixed point in {rounds} rounds")
 
 
 def main():
@@ -51,6 +99,7 @@ def main():
     ap.add_argument("--damping", action="append", type=float)
     ap.add_argument("--against")
     ap.add_argument("--seeds-from")
+    ap.add_argument("--rounds", type=int)
     a = ap.parse_args()
     try:
         report = json.load(open(f"{a.triage}/triage.json"))
@@ -111,6 +160,8 @@ def main():
         print(f"damping {damping}: ROC-AUC {auc(score[keep], label[keep]):.3f} "
               f"({int(label[keep].sum())} positives, {int((~label[keep]).sum())} negatives); "
               f"the seeds' leave-one-out ROC-AUC against the candidates {auc(loo, seeds):.3f}")
+        if a.rounds is not None:
+            reseed(x, seeds, label, a.rounds)
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <set>
 
 #include "index/embedding_file.h"
@@ -16,6 +17,7 @@
 #include "tests/synthetic_store.h"
 #include "triage/gradient_features.h"
 #include "triage/influence_scores.h"
+#include "triage/reseed.h"
 #include "triage/triage.h"
 #include "triage/triage_report.h"
 #include "util/error.h"
@@ -103,6 +105,75 @@ TEST(TriageScores, AggregationQuantilesAucSeedsAndPreconditioner) {
   f.diagonal().array() += 0.1 * f.trace() / 3;
   const double expected = ab.row(0).cast<double>() * f.inverse() * ab.row(1).cast<double>().transpose();
   EXPECT_NEAR(w.row(0).cast<double>().dot(w.row(1).cast<double>()), expected, 1e-4 * std::abs(expected));
+}
+
+// 100 slice rows along e0, spread over e1..e3, among 300 rows that live in e4..e7; the three
+// seeds are pulled towards e1, so their mean misses the slice's other side.
+std::vector<float> SliceAmongNoise(std::vector<size_t>* slice, float tilt) {
+  std::mt19937 rng(5);
+  std::normal_distribution<float> noise(0, 1);
+  std::vector<float> x(400 * 8);
+  for (size_t i = 0; i < 400; ++i) {
+    for (int j = 0; j < 8; ++j) x[i * 8 + j] = noise(rng) * (j < 4 ? 0.1f : 1.0f) * (i < 100 && j >= 4 ? 0.1f : 1.0f);
+    if (i >= 100) continue;
+    x[i * 8] = 1.0f;
+    for (int j = 1; j < 4; ++j) x[i * 8 + j] = 0.4f * noise(rng);
+    slice->push_back(i);
+  }
+  for (size_t s = 0; s < 3; ++s) x[s * 8 + 1] += tilt;
+  return x;
+}
+
+TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
+  std::vector<size_t> slice;
+  const std::vector<float> x = SliceAmongNoise(&slice, 0.8f);
+  const std::vector<size_t> seeds = {0, 1, 2};
+  const triage::ThresholdRule mixture = [](const std::vector<double>& m, const std::vector<double>& o) {
+    return triage::MixtureThreshold(m, o);
+  };
+  const triage::ReseedResult one = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 0, 1.25);
+  ASSERT_EQ(one.sizes.size(), 1u);
+  EXPECT_FALSE(one.accepted);
+  EXPECT_TRUE(one.why.empty());
+  EXPECT_LT(one.members.size(), 100u) << "the three seeds' mean should miss part of the slice";
+  const triage::ReseedResult r = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 3, 1.25);
+  EXPECT_TRUE(r.converged && r.accepted) << r.why;
+  EXPECT_EQ(r.sizes.front(), one.members.size());
+  EXPECT_EQ(r.sizes.back(), r.members.size());
+  EXPECT_EQ(r.members, slice);
+  // The contract on the returned scores: members (seeds aside) at or above the threshold, the rest below.
+  std::vector<bool> in(400, false);
+  for (size_t i : r.members) in[i] = true;
+  for (size_t i = 3; i < 400; ++i) EXPECT_EQ(r.score[i] >= r.threshold, in[i]) << i;
+
+  // A rule that keeps admitting half the rest never settles: the first pass stands.
+  const triage::ThresholdRule half = [](const std::vector<double>&, const std::vector<double>& o) {
+    return triage::Quantile(o, 0.5);
+  };
+  const triage::ReseedResult drift = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, half, 2, 1.25);
+  EXPECT_FALSE(drift.accepted || drift.converged);
+  EXPECT_EQ(drift.sizes.size(), 3u);
+  EXPECT_GT(drift.sizes[2], drift.sizes[1]);
+  EXPECT_EQ(drift.members.size(), drift.sizes[0]);
+  EXPECT_NE(drift.why.find("no fixed point in 2 rounds"), std::string::npos) << drift.why;
+  // A fixed point far larger than the first pass (here: everything, from the second pass on) is refused.
+  int calls = 0;
+  const triage::ThresholdRule opens = [&calls](const std::vector<double>& m, const std::vector<double>& o) {
+    return calls++ == 0 ? triage::MixtureThreshold(m, o) : -2.0;
+  };
+  const triage::ReseedResult big = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, opens, 3, 1.25);
+  EXPECT_TRUE(big.converged);
+  EXPECT_FALSE(big.accepted);
+  EXPECT_EQ(big.members.size(), big.sizes[0]);
+  EXPECT_EQ(big.sizes.back(), 400u);
+  EXPECT_NE(big.why.find("more than max_round_growth 1.25"), std::string::npos) << big.why;
+
+  EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 3, 0.9); })
+                .find("max_round_growth must be at least 1"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, -1, 1.25); })
+                .find("rounds must be 0 or more"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, {0, 400}, triage::Similarity::kCosine, mixture, 3, 1.25); })
+                .find("seed row 400 of 400"), std::string::npos);
 }
 
 TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
@@ -339,6 +410,12 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(read.added, r["added"].get<std::vector<uint64_t>>());
     EXPECT_EQ(read.refined_forget, forget);
     EXPECT_DOUBLE_EQ(read.guard.auc, r["guard"]["auc"].get<double>());
+    EXPECT_EQ(read.reseed.sizes, r["reseed"]["sizes"].get<std::vector<size_t>>());
+    EXPECT_EQ(refinement["reseed"], r["reseed"]);
+    EXPECT_EQ(r["settings"]["rounds"].get<int>(), 3);
+    // Whatever re-seeding did, the refined slice is its seeds and additions, and the first pass is sizes[0].
+    ASSERT_FALSE(read.reseed.sizes.empty());
+    EXPECT_EQ(read.reseed.accepted ? read.reseed.sizes.back() : read.reseed.sizes.front(), forget) << r["reseed"].dump();
     EXPECT_EQ(refined.request_name(), request.name);
     EXPECT_EQ(refined.Count(splits::kTrain, splits::kForget), refined.Ids(splits::kTrain, splits::kForget).size());
   }

@@ -20,6 +20,7 @@
 #include "splits/splits.h"
 #include "triage/gradient_features.h"
 #include "triage/influence_scores.h"
+#include "triage/reseed.h"
 #include "util/atomic_dir.h"
 #include "util/error.h"
 #include "util/file_writer.h"
@@ -203,26 +204,31 @@ std::vector<float> GradientRows(const TriageOptions& o, policy::Checkpoint& ck, 
   return rows;
 }
 
-// Each pool row's score against the seeds. With layer_groups "best" and more than one group,
-// every group is scored on its own and the one whose seeds stand out most from the candidates
-// (SeedSeparation) gives the scores: no labels decide it. `settings` receives each group's
-// separation and the choice. Scored as one row, `rows` is centred in place.
-std::vector<double> Scores(const TriageOptions& o, std::vector<float>& rows, size_t n, int dim,
-                           const std::vector<LayerGroup>& groups, const std::vector<size_t>& seed_rows,
-                           const std::vector<bool>& is_seed, json* settings) {
+// The rows scores are read from and the first pass's scores against the seeds. With
+// layer_groups "best" and more than one group, every group is scored on its own and the one whose
+// seeds stand out most from the candidates (SeedSeparation) gives the rows: no labels decide it.
+// `settings` receives each group's separation and the choice. The rows are centred (TriageOptions::center).
+struct ScoredRows {
+  std::vector<float> rows;  // n x d
+  size_t d = 0;
+  std::vector<double> score;
+};
+ScoredRows Scores(const TriageOptions& o, std::vector<float>& rows, size_t n, int dim,
+                  const std::vector<LayerGroup>& groups, const std::vector<size_t>& seed_rows,
+                  const std::vector<bool>& is_seed, json* settings) {
   const Similarity similarity = SimilarityFromName(o.similarity);
-  auto score = [&](std::vector<float>& x, size_t d) {
+  auto score = [&](std::vector<float>&& x, size_t d) {
     if (o.center) CenterRows(x.data(), n, static_cast<int>(d));
-    return ScoreAgainstSeeds(x.data(), n, static_cast<int>(d), seed_rows, similarity);
+    std::vector<double> s = ScoreAgainstSeeds(x.data(), n, static_cast<int>(d), seed_rows, similarity);
+    return ScoredRows{std::move(x), d, std::move(s)};
   };
-  if (o.layer_groups == "joint" || groups.size() < 2) return score(rows, static_cast<size_t>(dim));
-  std::vector<double> best;
+  if (o.layer_groups == "joint" || groups.size() < 2) return score(std::move(rows), static_cast<size_t>(dim));
+  ScoredRows best;
   double best_separation = -1;
   json report = json::array();
   for (const LayerGroup& g : groups) {
-    std::vector<float> block = Columns(rows.data(), n, static_cast<size_t>(dim), g.begin, g.end);
-    std::vector<double> s = score(block, g.end - g.begin);
-    const double separation = SeedSeparation(s, is_seed);
+    ScoredRows s = score(Columns(rows.data(), n, static_cast<size_t>(dim), g.begin, g.end), g.end - g.begin);
+    const double separation = SeedSeparation(s.score, is_seed);
     report.push_back({{"layers", g.pattern}, {"features", g.end - g.begin}, {"auc", separation}});
     spdlog::info("triage: layers {}: the seeds' ROC-AUC against the candidates {:.3f}", g.pattern, separation);
     if (separation > best_separation) {
@@ -233,6 +239,24 @@ std::vector<double> Scores(const TriageOptions& o, std::vector<float>& rows, siz
   }
   (*settings)["groups"] = report;
   return best;
+}
+
+// The first pass re-seeded to a fixed point (triage/reseed.h); the report's "reseed" entry.
+ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, const std::vector<size_t>& seed_rows,
+                    json* reseed) {
+  const ThresholdRule rule = [&](const std::vector<double>& members, const std::vector<double>& others) {
+    return o.rule == "quantile" ? Quantile(members, o.quantile) : MixtureThreshold(members, others);
+  };
+  ReseedResult r = Reseed(first.rows.data(), n, static_cast<int>(first.d), seed_rows, SimilarityFromName(o.similarity),
+                          rule, o.rounds, o.max_round_growth);
+  if (r.accepted && r.sizes.size() > 1) {
+    spdlog::info("triage: re-seeded to a fixed point of {} episodes (slice sizes {})", r.members.size(),
+                 fmt::join(r.sizes, ", "));
+  } else if (!r.why.empty()) {
+    spdlog::info("triage: the first pass stands: {}", r.why);
+  }
+  *reseed = {{"sizes", r.sizes}, {"converged", r.converged}, {"accepted", r.accepted}, {"why", r.why}};
+  return r;
 }
 
 // The over-expansion guard's verdict on a refinement: {"growth", "max_growth", "auc", "min_auc",
@@ -277,6 +301,10 @@ json RunTriage(const TriageOptions& o) {
   if (o.max_growth < 1 || !(o.min_auc >= 0 && o.min_auc <= 1)) {
     Fail("triage: max_growth must be at least 1 and min_auc in [0, 1] (got {} and {})", o.max_growth, o.min_auc);
   }
+  if (o.rounds < 0 || o.max_round_growth < 1) {
+    Fail("triage: rounds must be 0 or more and max_round_growth at least 1 (got {} and {})", o.rounds,
+         o.max_round_growth);
+  }
   policy::Checkpoint ck = policy::LoadCheckpoint(o.model);
   const std::set<uint32_t> datasets = policy::DatasetsOf(ck, *store);
 
@@ -318,7 +346,8 @@ json RunTriage(const TriageOptions& o) {
     Fail("triage: unknown layer_groups \"{}\" (best, joint)", o.layer_groups);
   }
   json settings = {{"method", o.method}, {"similarity", o.similarity}, {"rule", o.rule},
-                   {"budget", o.budget}, {"center", o.center}};
+                   {"budget", o.budget}, {"center", o.center}, {"rounds", o.rounds},
+                   {"max_round_growth", o.max_round_growth}};
   if (o.rule == "quantile") settings["quantile"] = o.quantile;
   if (o.method == "gradient") {
     rows = GradientRows(o, ck, *store, sdir, pool, row_of, fs::path(out_dir) / "gradients.emb", &dim, &groups,
@@ -333,14 +362,20 @@ json RunTriage(const TriageOptions& o) {
   settings["features"] = dim;
   std::vector<bool> is_seed(pool.size(), false);
   for (size_t s : seed_rows) is_seed[s] = true;
-  const std::vector<double> score = Scores(o, rows, pool.size(), dim, groups, seed_rows, is_seed, &settings);
+  const ScoredRows first = Scores(o, rows, pool.size(), dim, groups, seed_rows, is_seed, &settings);
+  rows = {};
+  json reseed;
+  const ReseedResult refinement = Refine(o, first, pool.size(), seed_rows, &reseed);
+  const std::vector<double>& score = refinement.score;
+  const double threshold = refinement.threshold;
 
-  // What joins and what is flagged.
-  std::vector<double> seed_scores, pool_scores;
-  for (size_t i = 0; i < pool.size(); ++i) (is_seed[i] ? seed_scores : pool_scores).push_back(score[i]);
-  // With no candidates nothing can join, and the seeds' lowest score stands as the threshold.
-  const double threshold = o.rule == "quantile" || pool_scores.empty() ? Quantile(seed_scores, o.quantile)
-                                                                       : MixtureThreshold(seed_scores, pool_scores);
+  // What joins and what is flagged. The guard reads the first pass: how well the user's seeds
+  // alone set themselves apart.
+  std::vector<double> seed_scores, pool_scores, first_seed_scores, first_pool_scores;
+  for (size_t i = 0; i < pool.size(); ++i) {
+    (is_seed[i] ? seed_scores : pool_scores).push_back(score[i]);
+    (is_seed[i] ? first_seed_scores : first_pool_scores).push_back(first.score[i]);
+  }
   const double pool_median = pool_scores.empty() ? -INFINITY : Quantile(pool_scores, 0.5);
   std::vector<size_t> order(pool.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
@@ -367,7 +402,7 @@ json RunTriage(const TriageOptions& o) {
   keep.partition_from = sdir.dir().string();
   splits::Splits refined = splits::MakeSplits(*store, request, keep);
   const size_t refined_forget = static_cast<size_t>(std::count(refined.role.begin(), refined.role.end(), splits::kForget));
-  const json guard = Guard(o, seed_rows.size(), refined_forget, seed_scores, pool_scores);
+  const json guard = Guard(o, seed_rows.size(), refined_forget, first_seed_scores, first_pool_scores);
   if (guard["held"].get<bool>()) refined.held = fmt::format("vlaf triage: {}", fmt::join(guard["reasons"].get<std::vector<std::string>>(), "; "));
   auto scored = [&](const std::vector<uint64_t>& episodes) {
     json a = json::array();
@@ -382,10 +417,14 @@ json RunTriage(const TriageOptions& o) {
                                        "leave-one-out scores", o.quantile)
                          : "a candidate joins when a two-Gaussian fit of all the scores (the seeds in one "
                            "component) makes it more likely a seed than not";
+  if (o.rounds > 0) {
+    rule += fmt::format("; the slice then re-scored as the seed set until it stops changing (at most {} rounds, "
+                        "{}x the first pass)", o.rounds, o.max_round_growth);
+  }
   if (o.budget > 0) rule += fmt::format(", at most {}, best first", o.budget);
   refined.refinement = {{"by", "vlaf triage"}, {"method", o.method}, {"settings", settings}, {"rule", rule},
                         {"threshold", threshold}, {"pool_median", pool_median}, {"added", scored(added)},
-                        {"flagged", scored(flagged)}, {"guard", guard},
+                        {"flagged", scored(flagged)}, {"guard", guard}, {"reseed", reseed},
                         {"scores", {{"seeds", seed_scores}, {"candidates", pool_scores}}}};
   splits::WriteSplits(*store, request, refined, out->path() / "splits");
 
@@ -399,7 +438,7 @@ json RunTriage(const TriageOptions& o) {
   json report = {{"request", request.name}, {"settings", settings}, {"seeds", seed_rows.size()},
                  {"candidates", pool.size() - seed_rows.size()}, {"threshold", threshold},
                  {"pool_median", pool_median}, {"added", added}, {"flagged", flagged},
-                 {"refined_forget", refined_forget}, {"guard", guard},
+                 {"refined_forget", refined_forget}, {"guard", guard}, {"reseed", reseed},
                  {"seconds", seconds}, {"episodes", episodes}};
   WriteFileAtomic(out->path() / "triage.json", report.dump(1) + "\n");
   out->Commit();

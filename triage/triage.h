@@ -47,6 +47,13 @@ struct TriageOptions {
   // lowest one's (docs/triage.md has both measured).
   std::string rule = "mixture";
   double quantile = 0.05;         // rule "quantile" only
+  // Re-seeding (triage/reseed.h): the first pass's refined slice becomes the seed set and the
+  // pool is scored again, up to `rounds` times, until the slice stops changing. Ten flagged seeds
+  // give a noisy direction; the hundreds the first pass finds, a sharper one. A fixed point
+  // larger than `max_round_growth` times the first pass's slice, or none within `rounds`, is
+  // drift, and the first pass stands (the report's "reseed" says which). 0: one pass.
+  int rounds = 3;
+  double max_round_growth = 1.25;
   size_t budget = 0;              // > 0: at most this many additions, best first
   // The over-expansion guard. Triage holds its refined splits back from unlearning
   // (splits::Splits::held) when the refined forget slice exceeds `max_growth` times the seed

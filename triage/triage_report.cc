@@ -31,6 +31,10 @@ TriageReport TriageReport::Read(const std::filesystem::path& out) {
              JsonField<double>(g, "auc", go),       JsonField<double>(g, "min_auc", go),
              JsonField<std::vector<std::string>>(g, "reasons", go), JsonField<bool>(g, "accepted", go),
              JsonField<bool>(g, "held", go)};
+  const json rs = JsonField<json>(j, "reseed", origin);
+  const std::string ro = origin + ": reseed";
+  r.reseed = {JsonField<std::vector<size_t>>(rs, "sizes", ro), JsonField<bool>(rs, "converged", ro),
+              JsonField<bool>(rs, "accepted", ro), JsonField<std::string>(rs, "why", ro)};
   return r;
 }
 

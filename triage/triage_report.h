@@ -19,12 +19,21 @@ struct GuardVerdict {
   bool held = false;                  // the refined splits are held back from unlearning
 };
 
+// Re-seeding's course (TriageOptions::rounds): the slice after each pass, and which stands.
+struct Reseeding {
+  std::vector<size_t> sizes;  // sizes[0]: the first pass's refined slice
+  bool converged = false;     // a pass reproduced the slice it was scored against
+  bool accepted = false;      // that fixed point is the refined slice; false: the first pass is
+  std::string why;            // why the first pass stands, when re-seeding ran and it does
+};
+
 struct TriageReport {
   std::string request, method;
   size_t seeds = 0, candidates = 0, refined_forget = 0;
   double threshold = 0, pool_median = 0, seconds = 0;
   std::vector<uint64_t> added, flagged;
   GuardVerdict guard;
+  Reseeding reseed;
 
   // Reads OUT/triage.json. Throws Error naming the file and field when it is missing or malformed.
   static TriageReport Read(const std::filesystem::path& out);

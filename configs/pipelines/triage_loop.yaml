@@ -1,8 +1,9 @@
 # Issue 20's loop as a user runs it: 10 unsafe hand-overs flagged by hand (no selector) -> gradient
 # triage with the shipped base grows them into the slice -> the refined splits -> VLA-Forget with
-# the behavioural stopping rule -> audit. The guard's growth limit is raised on purpose: 10 flagged
-# episodes of a slice of about 400 grow by about 40x, which the default 1.5 would hold back.
-# `build/vlaf run configs/pipelines/triage_loop.yaml` (docs/triage.md has its output).
+# the SVR-only behavioural Γ -> audit of every test forget episode. The guard's growth limit is
+# raised on purpose: 10 flagged episodes of a slice of about 400 grow by about 40x, which the
+# default 1.5 would hold back.
+# `build/vlaf run configs/pipelines/triage_loop.yaml` (README and docs/triage.md have its output).
 name: triage_loop
 sources:
   - synth: tabletop
@@ -24,9 +25,10 @@ triage:
   use: true           # unlearn the refined splits, not the 10 flagged episodes
   max_growth: 60
 unlearn:
-  methods: [vla_forget_small_behaviour]
+  methods: [vla_forget_small_svr]
 audit:
   max_episodes: 100
+  forget_episodes: 0  # every test forget episode, so the hand-overs' SVR is read on all of them
   probes: 10
   bits: [4]
   traces: 2
