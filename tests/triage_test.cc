@@ -448,6 +448,13 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     o.layer_groups = "best";
     o.max_growth = 0.5;
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_growth must be at least 1"), std::string::npos);
+    o.max_growth = 1.5;
+    o.rounds = -1;
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("rounds must be 0 or more"), std::string::npos);
+    o.rounds = 3;
+    o.max_round_growth = 0.8;
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_round_growth at least 1"), std::string::npos);
+    o.max_round_growth = 1.25;
     std::ofstream(o.out / "triage.json") << R"({"request": "x", "settings": {"method": "embedding"}})";
     EXPECT_NE(ErrorOf([&] { triage::TriageReport::Read(o.out); }).find("triage.json: missing \"seeds\""), std::string::npos);
   }
