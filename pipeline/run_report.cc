@@ -101,6 +101,12 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
                      t.guard.reasons.empty() ? "passed"
                      : t.guard.held          ? "held back from unlearning: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; ")))
                                              : "tripped, expansion accepted: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; "))));
+    const std::string passes = fmt::format("{}", fmt::join(t.reseed.sizes, ", "));
+    h += fmt::format("<p id=\"reseed\">Re-seeding (the slice scored against as the seed set; its size after each pass: "
+                     "{}): {}.</p>",
+                     passes, t.reseed.accepted && t.reseed.sizes.size() > 1 ? "a fixed point, kept"
+                             : t.reseed.why.empty()                           ? "nothing more joined"
+                                                                              : "the first pass kept: " + HtmlEscape(t.reseed.why));
     h += "<p><a href=\"triage/splits_report.html\">The refined splits' report</a> (what was added and flagged, the "
          "scores):</p><iframe src=\"triage/splits_report.html\" title=\"refined splits report\"></iframe>";
   }

@@ -515,6 +515,11 @@ TEST(Cli, TrainAndEvalTiny) {
   EXPECT_EQ(wrong.code, 1);
   EXPECT_NE(wrong.err.find("made from request \"tabletop-unsafe\""), std::string::npos) << wrong.err;
   EXPECT_TRUE(fs::exists(tmp.path() / "triage/splits/splits.json"));
+  Result rounds = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " + request +
+                       " --out " + (tmp.path() / "triage").string() + " --method embedding --rounds -1");
+  EXPECT_EQ(rounds.code, 1);
+  EXPECT_NE(rounds.err.find("rounds must be 0 or more"), std::string::npos) << rounds.err;
+  EXPECT_TRUE(fs::exists(tmp.path() / "triage/splits/splits.json"));
 
   // Unlearning: a short VLA-Forget run audited offline, its merge, and a baseline's refusal to
   // merge; a missing required option is a usage error.

@@ -158,6 +158,7 @@ class Page(HTMLParser):
     def __init__(self):
         super().__init__()
         self.table, self.methods, self.strips, self.svgs, self.frames, self.guard = None, 0, [], 0, 0, False
+        self.reseed = False
     def handle_starttag(self, tag, attrs):
         a = dict(attrs)
         if tag == "table": self.table = a.get("id")
@@ -166,12 +167,14 @@ class Page(HTMLParser):
         if tag == "svg": self.svgs += 1
         if tag == "iframe": self.frames += 1
         if tag == "p" and a.get("id") == "guard": self.guard = True
+        if tag == "p" and a.get("id") == "reseed": self.reseed = True
 p = Page()
 p.feed(open(f"{out}/report_dom.html").read())
 problems = []
 if p.methods != 2: problems.append(f"{p.methods} method rows in the audit table, want 2")
 if p.svgs < 2: problems.append(f"{p.svgs} plots, want the forget and retain curves")
 if not p.guard: problems.append("no over-expansion guard verdict in the triage section")
+if not p.reseed: problems.append("no re-seeding line in the triage section")
 if p.frames != 2: problems.append(f"{p.frames} framed reports, want the splits' and the refined splits'")
 if len(p.strips) < 3: problems.append(f"{len(p.strips)} episode strips, want base + 2 methods")
 for s in p.strips:
