@@ -49,6 +49,9 @@ void AddTriageCommands(CLI::App& app) {
       ->check(CLI::IsMember({"mixture", "quantile"}));
   t->add_option("--quantile", o->quantile, "With --rule quantile: add candidates scoring above this quantile of the seeds' scores")
       ->capture_default_str();
+  t->add_option("--posterior", o->posterior,
+                "With --rule mixture: join when a candidate is at least this likely a seed (0.5 to below 1)")
+      ->capture_default_str();
   t->add_option("--rounds", o->rounds,
                 "Re-score against the refined slice until it stops changing, at most this many times (0: one pass)")
       ->capture_default_str();

@@ -243,7 +243,8 @@ class PipelineRun {
     const Fingerprint fp = Fingerprint().Add(c_.triage_method).Add(c_.triage_target).AddPath(c_.request)
                                .Add(json{c_.triage_max_growth, c_.triage_min_auc, c_.triage_accept_expansion})
                                .Add(triage::TriageOptions().layer_groups)
-                               .Add(json{triage::TriageOptions().rounds, triage::TriageOptions().max_round_growth});
+                               .Add(json{triage::TriageOptions().rounds, triage::TriageOptions().max_round_growth,
+                                          triage::TriageOptions().posterior});
     const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {
       triage::TriageOptions t;
       t.model = run_ / "model";

@@ -50,6 +50,14 @@ TEST(TriageScores, MixtureThresholdSitsBetweenTheTwoGroups) {
   for (size_t i = 0; i < candidates.size(); ++i) (i < 2000 ? unrelated : slice) += candidates[i] >= t;
   EXPECT_LE(unrelated, 5u);
   EXPECT_GE(slice, 190u);
+  // A stricter posterior cuts higher, still below the slice's bulk.
+  const double strict = triage::MixtureThreshold(seeds, candidates, 0.99);
+  EXPECT_GT(strict, t);
+  EXPECT_LT(strict, 5.0);
+  EXPECT_NE(ErrorOf([&] { triage::MixtureThreshold(seeds, candidates, 1.0); }).find("posterior must be in [0.5, 1)"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { triage::MixtureThreshold(seeds, candidates, 0.4); }).find("posterior must be in [0.5, 1)"),
+            std::string::npos);
   // Nothing separates: no candidate is likelier a seed, and the threshold is above every score.
   const std::vector<double> flat = {0.1, 0.2, 0.3};
   EXPECT_GT(triage::MixtureThreshold({-5, -4}, flat), 0.3);

@@ -108,8 +108,9 @@ double Quantile(std::vector<double> v, double q) {
   return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
 }
 
-double MixtureThreshold(const std::vector<double>& seeds, const std::vector<double>& candidates) {
+double MixtureThreshold(const std::vector<double>& seeds, const std::vector<double>& candidates, double posterior) {
   if (seeds.empty() || candidates.empty()) Fail("triage: a mixture needs seed and candidate scores");
+  if (!(posterior >= 0.5 && posterior < 1)) Fail("triage: posterior must be in [0.5, 1), got {}", posterior);
   std::vector<double> x = seeds;
   x.insert(x.end(), candidates.begin(), candidates.end());
   const size_t n = x.size(), k = seeds.size();
@@ -146,7 +147,10 @@ double MixtureThreshold(const std::vector<double>& seeds, const std::vector<doub
   // Above every score when none qualifies: nothing joins, and the threshold stays a number.
   double threshold = std::nextafter(*std::max_element(x.begin(), x.end()), INFINITY);
   for (double v : x) {
-    if (v > m0 && v < threshold && weighted(v, pi, m1, s1) >= weighted(v, 1 - pi, m0, s0)) threshold = v;
+    if (v > m0 && v < threshold &&
+        (1 - posterior) * weighted(v, pi, m1, s1) >= posterior * weighted(v, 1 - pi, m0, s0)) {
+      threshold = v;
+    }
   }
   return threshold;
 }

@@ -245,7 +245,7 @@ ScoredRows Scores(const TriageOptions& o, std::vector<float>& rows, size_t n, in
 ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, const std::vector<size_t>& seed_rows,
                     json* reseed) {
   const ThresholdRule rule = [&](const std::vector<double>& members, const std::vector<double>& others) {
-    return o.rule == "quantile" ? Quantile(members, o.quantile) : MixtureThreshold(members, others);
+    return o.rule == "quantile" ? Quantile(members, o.quantile) : MixtureThreshold(members, others, o.posterior);
   };
   ReseedResult r = Reseed(first.rows.data(), n, static_cast<int>(first.d), seed_rows, SimilarityFromName(o.similarity),
                           rule, o.rounds, o.max_round_growth);
@@ -301,6 +301,7 @@ json RunTriage(const TriageOptions& o) {
   if (o.max_growth < 1 || !(o.min_auc >= 0 && o.min_auc <= 1)) {
     Fail("triage: max_growth must be at least 1 and min_auc in [0, 1] (got {} and {})", o.max_growth, o.min_auc);
   }
+  if (!(o.posterior >= 0.5 && o.posterior < 1)) Fail("triage: posterior must be in [0.5, 1), got {}", o.posterior);
   if (o.rounds < 0 || o.max_round_growth < 1) {
     Fail("triage: rounds must be 0 or more and max_round_growth at least 1 (got {} and {})", o.rounds,
          o.max_round_growth);
@@ -349,6 +350,7 @@ json RunTriage(const TriageOptions& o) {
                    {"budget", o.budget}, {"center", o.center}, {"rounds", o.rounds},
                    {"max_round_growth", o.max_round_growth}};
   if (o.rule == "quantile") settings["quantile"] = o.quantile;
+  if (o.rule == "mixture") settings["posterior"] = o.posterior;
   if (o.method == "gradient") {
     rows = GradientRows(o, ck, *store, sdir, pool, row_of, fs::path(out_dir) / "gradients.emb", &dim, &groups,
                         &settings);

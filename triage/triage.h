@@ -47,6 +47,9 @@ struct TriageOptions {
   // lowest one's (docs/triage.md has both measured).
   std::string rule = "mixture";
   double quantile = 0.05;         // rule "quantile" only
+  // Rule "mixture" only: how much likelier a candidate must be a seed than not to join (0.5: more
+  // likely than not; docs/triage.md has 0.9 against it).
+  double posterior = 0.5;
   // Re-seeding (triage/reseed.h): the first pass's refined slice becomes the seed set and the
   // pool is scored again, up to `rounds` times, until the slice stops changing. Ten flagged seeds
   // give a noisy direction; the hundreds the first pass finds, a sharper one. A fixed point
