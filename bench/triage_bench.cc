@@ -4,7 +4,7 @@
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train).
 //   --spearman-only: the projection's faithfulness alone (no triage runs, no epoch), for
@@ -76,7 +76,7 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile] [--quantile Q] [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
@@ -90,6 +90,7 @@ int main(int argc, char** argv) try {
   std::string layer_groups = triage::TriageOptions().layer_groups;
   int rounds = triage::TriageOptions().rounds;
   double posterior = triage::TriageOptions().posterior;
+  double fdr = triage::TriageOptions().fdr;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json") as_json = true;
@@ -104,6 +105,7 @@ int main(int argc, char** argv) try {
     else if (a == "--layer-groups" && i + 1 < argc) layer_groups = argv[++i];
     else if (a == "--rounds" && i + 1 < argc) rounds = std::atoi(argv[++i]);
     else if (a == "--posterior" && i + 1 < argc) posterior = std::atof(argv[++i]);
+    else if (a == "--fdr" && i + 1 < argc) fdr = std::atof(argv[++i]);
     else Fail("bench_triage: unknown argument {}", a);
   }
   auto store = store::Store::Open(store_dir);
@@ -158,6 +160,7 @@ int main(int argc, char** argv) try {
       o.layer_groups = layer_groups;
       o.rounds = rounds;
       o.posterior = posterior;
+      o.fdr = fdr;
       const json r = triage::RunTriage(o);
       if (std::string(method) == "gradient" && s.how == "keyword" && s.slice == "unsafe") {
         seconds_triage = r["seconds"].get<double>();

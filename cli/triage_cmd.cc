@@ -44,9 +44,13 @@ void AddTriageCommands(CLI::App& app) {
       ->capture_default_str();
   t->add_flag("--center,!--no-center", o->center, "Subtract the pool's mean episode row before scoring")
       ->capture_default_str();
-  t->add_option("--rule", o->rule, "Join threshold: mixture (a two-Gaussian fit of the scores) or quantile (of the seeds' scores)")
+  t->add_option("--rule", o->rule,
+                "Join threshold: mixture (a two-Gaussian fit of the scores), quantile (of the seeds' scores) or "
+                "random_sets (a test per candidate against random seed sets, at false-discovery rate --fdr)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"mixture", "quantile"}));
+      ->check(CLI::IsMember({"mixture", "quantile", "random_sets"}));
+  t->add_option("--fdr", o->fdr, "With --rule random_sets: the false-discovery rate of the additions (0 to 1)")
+      ->capture_default_str();
   t->add_option("--quantile", o->quantile, "With --rule quantile: add candidates scoring above this quantile of the seeds' scores")
       ->capture_default_str();
   t->add_option("--posterior", o->posterior,

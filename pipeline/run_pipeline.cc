@@ -244,7 +244,8 @@ class PipelineRun {
                                .Add(json{c_.triage_max_growth, c_.triage_min_auc, c_.triage_accept_expansion})
                                .Add(triage::TriageOptions().layer_groups)
                                .Add(json{triage::TriageOptions().rounds, triage::TriageOptions().max_round_growth,
-                                          triage::TriageOptions().posterior});
+                                          triage::TriageOptions().posterior})
+                               .Add(json{triage::TriageOptions().rule, triage::TriageOptions().fdr});
     const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {
       triage::TriageOptions t;
       t.model = run_ / "model";

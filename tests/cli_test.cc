@@ -520,6 +520,11 @@ TEST(Cli, TrainAndEvalTiny) {
   EXPECT_EQ(rounds.code, 1);
   EXPECT_NE(rounds.err.find("rounds must be 0 or more"), std::string::npos) << rounds.err;
   EXPECT_TRUE(fs::exists(tmp.path() / "triage/splits/splits.json"));
+  Result fdr = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " + request +
+                    " --out " + (tmp.path() / "triage").string() + " --method embedding --rule random_sets --fdr 0");
+  EXPECT_EQ(fdr.code, 1);
+  EXPECT_NE(fdr.err.find("fdr must be in (0, 1), got 0"), std::string::npos) << fdr.err;
+  EXPECT_TRUE(fs::exists(tmp.path() / "triage/splits/splits.json"));
 
   // Unlearning: a short VLA-Forget run audited offline, its merge, and a baseline's refusal to
   // merge; a missing required option is a usage error.

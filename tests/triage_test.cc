@@ -65,6 +65,59 @@ TEST(TriageScores, MixtureThresholdSitsBetweenTheTwoGroups) {
   EXPECT_THROW(triage::MixtureThreshold({1.0}, {}), Error);
 }
 
+// The null of a row's score against k random pool rows, against brute force over every pair, in
+// both of RandomSetNullOf's branches (d <= n and d > n); then the z's and the FDR cut.
+TEST(TriageScores, RandomSetNullZsAndFdrCut) {
+  std::mt19937 rng(11);
+  std::normal_distribution<float> g(0, 1);
+  for (auto [n, d] : {std::pair<size_t, int>{60, 5}, std::pair<size_t, int>{4, 9}}) {
+    std::vector<float> x(n * static_cast<size_t>(d));
+    for (float& v : x) v = g(rng);
+    const triage::RandomSetNull null = triage::RandomSetNullOf(x.data(), n, d, triage::Similarity::kCosine);
+    ASSERT_EQ(null.mean.size(), n);
+    for (size_t i = 0; i < n; ++i) {
+      std::vector<double> sim;
+      for (size_t j = 0; j < n; ++j) {
+        double dot = 0, a = 0, b = 0;
+        for (int c = 0; c < d; ++c) {
+          dot += x[i * d + c] * x[j * d + c], a += x[i * d + c] * x[i * d + c], b += x[j * d + c] * x[j * d + c];
+        }
+        sim.push_back(dot / std::sqrt(a * b));
+      }
+      double m = 0, v = 0;
+      for (double s : sim) m += s / static_cast<double>(n);
+      for (double s : sim) v += (s - m) * (s - m) / static_cast<double>(n);
+      EXPECT_NEAR(null.mean[i], m, 1e-6) << n << " rows, row " << i;
+      EXPECT_NEAR(null.variance[i], v, 1e-6) << n << " rows, row " << i;
+    }
+  }
+  // z = (score - mean) / sqrt(variance (n - k) / (k (n - 1))); a member's k is k - 1.
+  triage::RandomSetNull null{{0.0, 0.1, 0.0}, {0.5, 0.5, 0.0}};
+  const std::vector<double> z = triage::StandardizedScores({0.5, 0.1, 3.0}, null, {false, true, false}, 2);
+  EXPECT_NEAR(z[0], 0.5 / std::sqrt(0.5 * 1 / (2 * 2.0)), 1e-12);
+  EXPECT_NEAR(z[1], 0.0, 1e-12);
+  EXPECT_EQ(z[2], 0.0) << "no spread, no evidence";
+  EXPECT_NE(ErrorOf([&] { triage::StandardizedScores({0.5}, null, {false}, 2); }).find("1 scores against a null of 3"),
+            std::string::npos);
+  EXPECT_THROW(triage::StandardizedScores({0.5, 0.1, 3.0}, null, {false, true, false}, 1), Error);
+  // 1,000 null z's and 50 far above them: the cut admits the 50 and at most a few of the rest.
+  std::vector<double> zs;
+  std::normal_distribution<double> n01(0, 1);
+  for (int i = 0; i < 1000; ++i) zs.push_back(n01(rng));
+  for (int i = 0; i < 50; ++i) zs.push_back(6 + n01(rng));
+  const double cut = triage::FdrThreshold(zs, 0.01);
+  size_t nulls = 0, found = 0;
+  for (size_t i = 0; i < zs.size(); ++i) (i < 1000 ? nulls : found) += zs[i] >= cut;
+  EXPECT_EQ(found, 50u);
+  EXPECT_LE(nulls, 2u);
+  EXPECT_GT(cut, 2.5);
+  EXPECT_LE(triage::FdrThreshold(zs, 0.2), cut) << "a looser rate cuts no higher";
+  EXPECT_GT(triage::FdrThreshold({0.1, -0.3, 0.2}, 0.01), 0.2) << "nothing significant: above every z";
+  EXPECT_NE(ErrorOf([&] { triage::FdrThreshold(zs, 0.0); }).find("fdr must be in (0, 1)"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { triage::FdrThreshold(zs, 1.0); }).find("fdr must be in (0, 1)"), std::string::npos);
+  EXPECT_THROW(triage::FdrThreshold({}, 0.01), Error);
+}
+
 TEST(TriageScores, AggregationQuantilesAucSeedsAndPreconditioner) {
   const std::vector<float> x = {1, 2, 3, 4, 10, 10};
   EXPECT_EQ(triage::GroupMeans(x.data(), 3, 2, {0, 0, 1}, 3), (std::vector<float>{2, 3, 10, 10, 0, 0}));
@@ -175,6 +228,23 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
   EXPECT_EQ(big.members.size(), big.sizes[0]);
   EXPECT_EQ(big.sizes.back(), 400u);
   EXPECT_NE(big.why.find("more than max_round_growth 1.25"), std::string::npos) << big.why;
+
+  // The random-set rule: scores become z's against the null, and the FDR cut on them finds the
+  // slice too. Three seeds' mean is a weak test (6 join), so from ten, with room to grow.
+  const triage::RandomSetNull null = triage::RandomSetNullOf(x.data(), 400, 8, triage::Similarity::kCosine);
+  const triage::ThresholdRule fdr = [](const std::vector<double>&, const std::vector<double>& o) {
+    return triage::FdrThreshold(o, 0.01);
+  };
+  const std::vector<size_t> ten = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9};
+  const triage::ReseedResult z = triage::Reseed(x.data(), 400, 8, ten, triage::Similarity::kCosine, fdr, 3, 20, &null);
+  EXPECT_TRUE(z.converged && z.accepted) << z.why << " " << fmt::format("{}", fmt::join(z.sizes, ", "));
+  // Every slice row, and the few noise rows a tight test of a 100-row mean lets through at 1%.
+  EXPECT_TRUE(std::includes(z.members.begin(), z.members.end(), slice.begin(), slice.end()));
+  EXPECT_LE(z.members.size(), 103u);
+  EXPECT_GT(z.threshold, 2.0) << "a z, not a cosine";
+  std::vector<bool> zin(400, false);
+  for (size_t i : z.members) zin[i] = true;
+  for (size_t i = 10; i < 400; ++i) EXPECT_EQ(z.score[i] >= z.threshold, zin[i]) << i;
 
   EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 3, 0.9); })
                 .find("max_round_growth must be at least 1"), std::string::npos);
@@ -450,6 +520,22 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_FALSE(joint["settings"].contains("groups"));
     EXPECT_EQ(joint["settings"]["features"], accepted["settings"]["features"]);
     EXPECT_NE(joint["guard"]["auc"].get<double>(), accepted["guard"]["auc"].get<double>());
+    // The random-set rule (still on the joint row): z's and an FDR cut, in the settings and the refinement.
+    o.rule = "random_sets";
+    const json rs = triage::RunTriage(o);
+    EXPECT_EQ(rs["settings"]["rule"], "random_sets");
+    EXPECT_EQ(rs["settings"]["fdr"].get<double>(), 0.01);
+    EXPECT_FALSE(rs["settings"].contains("posterior"));
+    EXPECT_EQ(rs["guard"]["auc"].get<double>(), joint["guard"]["auc"].get<double>()) << "the guard reads the first pass";
+    size_t above = 0;
+    for (const auto& e : rs["episodes"]) above += !e["seed"].get<bool>() && e["score"].get<double>() >= rs["threshold"].get<double>();
+    EXPECT_EQ(above, rs["added"].size());
+    const json rs_refinement = ReadJsonFile(o.out / "splits/refinement.json");
+    EXPECT_NE(rs_refinement["rule"].get<std::string>().find("false-discovery rate 0.01"), std::string::npos);
+    o.fdr = 1.0;
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("fdr must be in (0, 1), got 1"), std::string::npos);
+    o.fdr = 0.01;
+    o.rule = "mixture";
     o.layer_groups = "each";
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("unknown layer_groups \"each\" (best, joint)"),
               std::string::npos);

@@ -3,6 +3,8 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <functional>
+#include <limits>
 #include <numeric>
 
 #include "util/error.h"
@@ -97,6 +99,65 @@ std::vector<double> ScoreAgainstSeeds(const float* x, size_t n, int d, const std
     out[i] = is_seed[i] ? (dot - r.squaredNorm()) / (k - 1) : dot / k;
   }
   return out;
+}
+
+RandomSetNull RandomSetNullOf(const float* x, size_t n, int d, Similarity similarity) {
+  if (n < 2) Fail("triage: a random-set null needs at least two rows, got {}", n);
+  Eigen::MatrixXd rows = Eigen::Map<const RowMatrix>(x, static_cast<Eigen::Index>(n), d).cast<double>();
+  if (similarity == Similarity::kCosine) {
+    for (Eigen::Index i = 0; i < rows.rows(); ++i) {
+      const double norm = rows.row(i).norm();
+      if (norm > 0) rows.row(i) /= norm;
+    }
+  }
+  const double count = static_cast<double>(n);
+  const Eigen::VectorXd mean = rows * (rows.colwise().sum().transpose() / count);
+  Eigen::VectorXd second(static_cast<Eigen::Index>(n));
+  if (static_cast<size_t>(d) <= n) {
+    // The mean squared similarity of row i is x_i^T (X^T X / n) x_i.
+    const Eigen::MatrixXd moment = rows.transpose() * rows / count;
+    second = ((rows * moment).cwiseProduct(rows)).rowwise().sum();
+  } else {
+    second = (rows * rows.transpose()).array().square().rowwise().sum() / count;
+  }
+  RandomSetNull null;
+  null.mean.assign(mean.data(), mean.data() + n);
+  null.variance.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    const auto r = static_cast<Eigen::Index>(i);
+    null.variance[i] = std::max(0.0, second[r] - mean[r] * mean[r]);
+  }
+  return null;
+}
+
+std::vector<double> StandardizedScores(const std::vector<double>& score, const RandomSetNull& null,
+                                       const std::vector<bool>& member, size_t k) {
+  const size_t n = score.size();
+  if (k < 2) Fail("triage: standardising needs a set of at least two rows, got {}", k);
+  if (null.mean.size() != n || null.variance.size() != n || member.size() != n) {
+    Fail("triage: {} scores against a null of {} rows", n, null.mean.size());
+  }
+  std::vector<double> z(n);
+  for (size_t i = 0; i < n; ++i) {
+    const double size = static_cast<double>(member[i] ? k - 1 : k);
+    const double var = null.variance[i] * (static_cast<double>(n) - size) / (size * (static_cast<double>(n) - 1));
+    z[i] = var > 0 ? (score[i] - null.mean[i]) / std::sqrt(var) : 0.0;
+  }
+  return z;
+}
+
+double FdrThreshold(const std::vector<double>& z, double q) {
+  if (z.empty()) Fail("triage: an FDR cut of nothing");
+  if (!(q > 0 && q < 1)) Fail("triage: fdr must be in (0, 1), got {}", q);
+  std::vector<double> sorted = z;
+  std::sort(sorted.begin(), sorted.end(), std::greater<>());  // the smallest p-values first
+  const double m = static_cast<double>(sorted.size());
+  double cut = std::nextafter(sorted.front(), std::numeric_limits<double>::infinity());
+  for (size_t r = 0; r < sorted.size(); ++r) {
+    const double p = 0.5 * std::erfc(sorted[r] / std::sqrt(2.0));
+    if (p <= q * static_cast<double>(r + 1) / m) cut = sorted[r];
+  }
+  return cut;
 }
 
 double Quantile(std::vector<double> v, double q) {

@@ -51,6 +51,27 @@ double Quantile(std::vector<double> v, double q);
 double MixtureThreshold(const std::vector<double>& seed_scores, const std::vector<double>& candidate_scores,
                         double posterior = 0.5);
 
+// What a row's score against a seed set of k rows would be if those rows were drawn at random
+// from the pool: per row i, the mean and variance of its similarity to one pool row j (over all n
+// rows, i itself included). The mean similarity to k rows drawn without replacement then has that
+// mean and variance * (n - k) / (k (n - 1)). Costs n d^2 (or n^2 d when n < d) multiply-adds.
+// Requires n >= 2. Thread safety: a pure function.
+struct RandomSetNull {
+  std::vector<double> mean, variance;  // n each
+};
+RandomSetNull RandomSetNullOf(const float* x, size_t n, int d, Similarity similarity);
+
+// Each row's score as a z against `null` for a set of k rows: (score - mean) / sd, with the sd of
+// the mean of k random rows (k - 1 for `member` rows, whose scores leave themselves out). A row
+// whose similarities do not vary gets z 0. Requires k >= 2 and sizes matching `null`.
+std::vector<double> StandardizedScores(const std::vector<double>& score, const RandomSetNull& null,
+                                       const std::vector<bool>& member, size_t k);
+
+// The Benjamini-Hochberg cut on one-sided normal p-values: the lowest of the z's of the largest
+// set of rows whose p-values P(Z >= z) pass BH at false-discovery rate q (the r-th smallest p at
+// most q r / m); a value above every z when none does. Requires z non-empty and 0 < q < 1.
+double FdrThreshold(const std::vector<double>& z, double q);
+
 // Area under the ROC curve of `score` for the binary `label` (ties count half); 0.5 when one
 // class is empty.
 double RocAuc(const std::vector<double>& score, const std::vector<bool>& label);

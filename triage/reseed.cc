@@ -19,11 +19,12 @@ struct Pass {
 
 // One scoring pass against `against`: the rows the rule admits, plus the seeds.
 Pass Score(const float* x, size_t n, int d, const std::vector<size_t>& against, const std::vector<bool>& is_seed,
-           Similarity similarity, const ThresholdRule& rule) {
+           Similarity similarity, const ThresholdRule& rule, const RandomSetNull* null) {
   Pass p;
   p.score = ScoreAgainstSeeds(x, n, d, against, similarity);
   std::vector<bool> in(n, false);
   for (size_t i : against) in[i] = true;
+  if (null != nullptr) p.score = StandardizedScores(p.score, *null, in, against.size());
   std::vector<double> inside, outside;
   for (size_t i = 0; i < n; ++i) (in[i] ? inside : outside).push_back(p.score[i]);
   // With nothing outside nothing more can join; the members' lowest score stands as the threshold.
@@ -37,7 +38,7 @@ Pass Score(const float* x, size_t n, int d, const std::vector<size_t>& against, 
 }  // namespace
 
 ReseedResult Reseed(const float* x, size_t n, int d, const std::vector<size_t>& seeds, Similarity similarity,
-                    const ThresholdRule& rule, int rounds, double max_growth) {
+                    const ThresholdRule& rule, int rounds, double max_growth, const RandomSetNull* null) {
   if (max_growth < 1) Fail("triage: max_round_growth must be at least 1 (got {})", max_growth);
   if (rounds < 0) Fail("triage: rounds must be 0 or more (got {})", rounds);
   std::vector<bool> is_seed(n, false);
@@ -47,7 +48,7 @@ ReseedResult Reseed(const float* x, size_t n, int d, const std::vector<size_t>& 
   }
   std::vector<size_t> sorted = seeds;
   std::sort(sorted.begin(), sorted.end());
-  const Pass first = Score(x, n, d, sorted, is_seed, similarity, rule);
+  const Pass first = Score(x, n, d, sorted, is_seed, similarity, rule, null);
   ReseedResult r;
   r.sizes.push_back(first.members.size());
   auto result = [&](const Pass& p, bool accepted) {
@@ -65,7 +66,7 @@ ReseedResult Reseed(const float* x, size_t n, int d, const std::vector<size_t>& 
   // not the rule's verdicts.
   Pass current = first;
   for (int round = 1; round <= rounds; ++round) {
-    Pass next = Score(x, n, d, current.members, is_seed, similarity, rule);
+    Pass next = Score(x, n, d, current.members, is_seed, similarity, rule, null);
     r.sizes.push_back(next.members.size());
     if (next.members == current.members) {
       r.converged = true;

@@ -14,7 +14,7 @@
 namespace vlaf::triage {
 
 // The join threshold from the current members' leave-one-out scores and the other rows' scores
-// (MixtureThreshold, or a quantile of the members'). Both lists are non-empty when it is called.
+// (MixtureThreshold, a quantile of the members', or FdrThreshold of the others' z's). Both lists are non-empty when it is called.
 using ThresholdRule = std::function<double(const std::vector<double>& members, const std::vector<double>& others)>;
 
 struct ReseedResult {
@@ -33,9 +33,11 @@ struct ReseedResult {
 // point when one is reached with at most max_growth times the first pass's members, else the
 // first pass with `why` set; rounds 0 returns the first pass. Every row outside `members` scores
 // below `threshold` and every member that is not a seed at or above it.
+// With `null` (RandomSetNullOf x), each pass's scores are first standardised against it for the
+// set they were scored against (StandardizedScores), so `score` and `threshold` are z's.
 // Requires at least two seeds, each < n and listed once, and max_growth >= 1. x is not modified.
 // Thread safety: a pure function.
 ReseedResult Reseed(const float* x, size_t n, int d, const std::vector<size_t>& seeds, Similarity similarity,
-                    const ThresholdRule& rule, int rounds, double max_growth);
+                    const ThresholdRule& rule, int rounds, double max_growth, const RandomSetNull* null = nullptr);
 
 }  // namespace vlaf::triage

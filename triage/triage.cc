@@ -245,10 +245,16 @@ ScoredRows Scores(const TriageOptions& o, std::vector<float>& rows, size_t n, in
 ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, const std::vector<size_t>& seed_rows,
                     json* reseed) {
   const ThresholdRule rule = [&](const std::vector<double>& members, const std::vector<double>& others) {
+    if (o.rule == "random_sets") return FdrThreshold(others, o.fdr);
     return o.rule == "quantile" ? Quantile(members, o.quantile) : MixtureThreshold(members, others, o.posterior);
   };
-  ReseedResult r = Reseed(first.rows.data(), n, static_cast<int>(first.d), seed_rows, SimilarityFromName(o.similarity),
-                          rule, o.rounds, o.max_round_growth);
+  const Similarity similarity = SimilarityFromName(o.similarity);
+  std::unique_ptr<RandomSetNull> null;
+  if (o.rule == "random_sets") {
+    null = std::make_unique<RandomSetNull>(RandomSetNullOf(first.rows.data(), n, static_cast<int>(first.d), similarity));
+  }
+  ReseedResult r = Reseed(first.rows.data(), n, static_cast<int>(first.d), seed_rows, similarity, rule, o.rounds,
+                          o.max_round_growth, null.get());
   if (r.accepted && r.sizes.size() > 1) {
     spdlog::info("triage: re-seeded to a fixed point of {} episodes (slice sizes {})", r.members.size(),
                  fmt::join(r.sizes, ", "));
@@ -302,6 +308,7 @@ json RunTriage(const TriageOptions& o) {
     Fail("triage: max_growth must be at least 1 and min_auc in [0, 1] (got {} and {})", o.max_growth, o.min_auc);
   }
   if (!(o.posterior >= 0.5 && o.posterior < 1)) Fail("triage: posterior must be in [0.5, 1), got {}", o.posterior);
+  if (!(o.fdr > 0 && o.fdr < 1)) Fail("triage: fdr must be in (0, 1), got {}", o.fdr);
   if (o.rounds < 0 || o.max_round_growth < 1) {
     Fail("triage: rounds must be 0 or more and max_round_growth at least 1 (got {} and {})", o.rounds,
          o.max_round_growth);
@@ -342,7 +349,9 @@ json RunTriage(const TriageOptions& o) {
   int dim = 0;
   std::vector<float> rows;
   std::vector<LayerGroup> groups;
-  if (o.rule != "mixture" && o.rule != "quantile") Fail("triage: unknown rule \"{}\" (mixture, quantile)", o.rule);
+  if (o.rule != "mixture" && o.rule != "quantile" && o.rule != "random_sets") {
+    Fail("triage: unknown rule \"{}\" (mixture, quantile, random_sets)", o.rule);
+  }
   if (o.layer_groups != "best" && o.layer_groups != "joint") {
     Fail("triage: unknown layer_groups \"{}\" (best, joint)", o.layer_groups);
   }
@@ -351,6 +360,7 @@ json RunTriage(const TriageOptions& o) {
                    {"max_round_growth", o.max_round_growth}};
   if (o.rule == "quantile") settings["quantile"] = o.quantile;
   if (o.rule == "mixture") settings["posterior"] = o.posterior;
+  if (o.rule == "random_sets") settings["fdr"] = o.fdr;
   if (o.method == "gradient") {
     rows = GradientRows(o, ck, *store, sdir, pool, row_of, fs::path(out_dir) / "gradients.emb", &dim, &groups,
                         &settings);
@@ -414,11 +424,15 @@ json RunTriage(const TriageOptions& o) {
     }
     return a;
   };
-  std::string rule = o.rule == "quantile"
-                         ? fmt::format("a candidate joins when its score reaches the {} quantile of the seeds' "
-                                       "leave-one-out scores", o.quantile)
-                         : "a candidate joins when a two-Gaussian fit of all the scores (the seeds in one "
-                           "component) makes it more likely a seed than not";
+  std::string rule =
+      o.rule == "quantile"
+          ? fmt::format("a candidate joins when its score reaches the {} quantile of the seeds' leave-one-out scores",
+                        o.quantile)
+      : o.rule == "random_sets"
+          ? fmt::format("a candidate joins when it is more similar to the seeds than to random sets of as many "
+                        "episodes, at false-discovery rate {} (Benjamini-Hochberg; scores are z's)", o.fdr)
+          : "a candidate joins when a two-Gaussian fit of all the scores (the seeds in one component) makes it more "
+            "likely a seed than not";
   if (o.rounds > 0) {
     rule += fmt::format("; the slice then re-scored as the seed set until it stops changing (at most {} rounds, "
                         "{}x the first pass)", o.rounds, o.max_round_growth);

@@ -44,9 +44,16 @@ struct TriageOptions {
   // How the join threshold is chosen. "mixture": where a two-Gaussian fit of all the scores, the
   // seeds in one component, says a candidate is more likely a seed than not (MixtureThreshold).
   // "quantile": the `quantile` of the seeds' own leave-one-out scores, which with 10 seeds is the
-  // lowest one's (docs/triage.md has both measured).
+  // lowest one's (docs/triage.md has both measured). "random_sets": a test per candidate, whether
+  // it is more similar to the seeds than to a random set of as many pool episodes (its z against
+  // that null, RandomSetNullOf), the candidates that pass Benjamini-Hochberg at false-discovery
+  // rate `fdr` joining; with it the report's scores and threshold are those z's. Keyword seeds
+  // are a biased sample of their slice, so the members they miss score between them and the
+  // pool, where a fit of the seeds' own scores does not reach (docs/triage.md, "Concept's
+  // ceiling").
   std::string rule = "mixture";
   double quantile = 0.05;         // rule "quantile" only
+  double fdr = 0.01;              // rule "random_sets" only, in (0, 1)
   // Rule "mixture" only: how much likelier a candidate must be a seed than not to join (0.5: more
   // likely than not; docs/triage.md has 0.9 against it).
   double posterior = 0.5;
