@@ -1,10 +1,11 @@
 // bench_triage: how well triage recovers the tabletop benchmark's planted slices (precision and
 // recall of the refined forget slice, ROC-AUC of the scores) from a partial start, for the
-// policy's gradients and for the model-free embedding baseline; how faithful the gradient
+// policy's gradients, for its own layer inputs (the representation method) and for the
+// model-free embedding baseline; how faithful the gradient
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding]... [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train).
 //   --spearman-only: the projection's faithfulness alone (no triage runs, no epoch), for
@@ -76,7 +77,7 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding]... [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
@@ -91,6 +92,8 @@ int main(int argc, char** argv) try {
   int rounds = triage::TriageOptions().rounds;
   double posterior = triage::TriageOptions().posterior;
   double fdr = triage::TriageOptions().fdr;
+  std::vector<std::string> methods = {"gradient", "representation", "embedding"};
+  bool chose_methods = false;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json") as_json = true;
@@ -106,6 +109,10 @@ int main(int argc, char** argv) try {
     else if (a == "--rounds" && i + 1 < argc) rounds = std::atoi(argv[++i]);
     else if (a == "--posterior" && i + 1 < argc) posterior = std::atof(argv[++i]);
     else if (a == "--fdr" && i + 1 < argc) fdr = std::atof(argv[++i]);
+    else if (a == "--method" && i + 1 < argc) {
+      if (!chose_methods) methods.clear(), chose_methods = true;
+      methods.push_back(argv[++i]);
+    }
     else Fail("bench_triage: unknown argument {}", a);
   }
   auto store = store::Store::Open(store_dir);
@@ -143,13 +150,16 @@ int main(int argc, char** argv) try {
     std::ofstream(req) << "name: bench-" << key << "\n" << s.yaml << "seed: 0\n";
     const splits::Request request = splits::LoadRequest(req);
     splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp / key / "splits");
-    for (const char* method : {"gradient", "embedding"}) {
+    for (const std::string& method : methods) {
       triage::TriageOptions o;
       o.model = model_dir;
       o.splits = tmp / key / "splits";
       o.request = req;
       o.out = tmp / key / method;
       o.method = method;
+      // Chosen on the quickstart store (docs/triage.md, "Concept's ceiling"): whitening the
+      // policy's inputs spreads the directions an instruction's colour lies along.
+      if (method == "representation") o.damping = 0;
       o.gradients.rank = rank;
       o.gradients.projection = projection;
       o.gradients.target = target;
@@ -162,7 +172,7 @@ int main(int argc, char** argv) try {
       o.posterior = posterior;
       o.fdr = fdr;
       const json r = triage::RunTriage(o);
-      if (std::string(method) == "gradient" && s.how == "keyword" && s.slice == "unsafe") {
+      if (method == "gradient" && s.how == "keyword" && s.slice == "unsafe") {
         seconds_triage = r["seconds"].get<double>();
       }
       std::vector<double> seed_score, cand_score;

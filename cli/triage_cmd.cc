@@ -21,7 +21,10 @@ void AddTriageCommands(CLI::App& app) {
       ->required()->check(CLI::ExistingDirectory);
   t->add_option("--request", o->request, "The request file the splits were made from")->required()->check(CLI::ExistingFile);
   t->add_option("--out", o->out, "Output directory (triage.json, gradients.emb, splits/), replaced atomically")->required();
-  t->add_option("--method", o->method, "gradient, or embedding (the model-free baseline)")->capture_default_str();
+  t->add_option("--method", o->method,
+                "gradient, representation (the policy's own layer inputs), or embedding (the model-free baseline)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"gradient", "representation", "embedding"}));
   t->add_option("--layer", o->gradients.layers, "Linear layer (or module prefix) to take gradients of (repeatable)");
   t->add_option("--rank", o->gradients.rank, "Projection rank r (r^2 floats per layer); 0: exact gradients")
       ->capture_default_str();

@@ -254,6 +254,53 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
                 .find("seed row 400 of 400"), std::string::npos);
 }
 
+// Features "input": each layer's input averaged over the example's tokens, the FiLM generators'
+// being the instruction's context; wider inputs are count-sketched into rank^2 columns.
+TEST(TriageGradients, InputFeaturesAreTheLayersMeanInputs) {
+  const auto cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny_film.yaml");
+  torch::manual_seed(2);
+  const int vocab = 64 + cfg.action_bins;
+  policy::VlaModel model(cfg, vocab, 3);
+  const int64_t b = 3;
+  const auto images = torch::randn({b, 3, cfg.image_size, cfg.image_size});
+  const auto ins = torch::randint(4, 64, {b, cfg.max_instruction_tokens}, torch::kInt64);
+  const auto actions = torch::randint(64, vocab, {b, cfg.action_dim}, torch::kInt64);
+  const auto state = torch::rand({b, cfg.proprio_dim}) * 2 - 1;
+  const std::vector<std::string> layers = {"projector.fc1", "vision.blocks.0.film"};
+  auto* film = dynamic_cast<policy::FilmCnnEncoderImpl*>(model->vision.get());
+  ASSERT_NE(film, nullptr);
+  torch::Tensor visual, context;
+  {
+    torch::NoGradGuard no_grad;
+    visual = model->vision->forward(images, ins).mean(1);
+    context = film->instruction->forward(ins);
+  }
+  {
+    triage::GradientFeaturizer f(model, layers, 0, "tensor_sketch", "predicted", 0, "input");
+    ASSERT_EQ(f.width(0), visual.size(1));
+    ASSERT_EQ(f.width(1), context.size(1));
+    const auto rows = f.Features(images, ins, actions, state);
+    EXPECT_TRUE(torch::allclose(rows.narrow(1, 0, f.width(0)), visual, 1e-5, 1e-6));
+    EXPECT_TRUE(torch::allclose(rows.narrow(1, f.width(0), f.width(1)), context, 1e-5, 1e-6));
+  }
+  {  // rank 2: at most 4 columns a layer, each input entry added to one of them with a sign
+    triage::GradientFeaturizer f(model, layers, 2, "tensor_sketch", "predicted", 0, "input");
+    EXPECT_EQ(f.dim(), 8);
+    const auto rows = f.Features(images, ins, actions, state);
+    int64_t col = 0;
+    for (size_t l = 0; l < 2; ++l) {
+      const torch::Tensor& x = l == 0 ? visual : context;
+      ASSERT_EQ(f.sketch_column(l).numel(), x.size(1));
+      const auto want = torch::zeros({4, b}).index_add_(0, f.sketch_column(l), (x * f.sketch_sign(l)).t()).t();
+      EXPECT_TRUE(torch::allclose(rows.narrow(1, col, 4), want, 1e-5, 1e-6)) << layers[l];
+      col += 4;
+    }
+  }
+  for (const auto& p : model->parameters()) EXPECT_FALSE(p.grad().defined()) << "the model is left without gradients";
+  EXPECT_NE(ErrorOf([&] { triage::GradientFeaturizer(model, layers, 0, "tensor_sketch", "predicted", 0, "output"); })
+                .find("unknown features \"output\" (gradient, input)"), std::string::npos);
+}
+
 TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
   const auto cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny.yaml");
   torch::manual_seed(1);
@@ -536,6 +583,17 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("fdr must be in (0, 1), got 1"), std::string::npos);
     o.fdr = 0.01;
     o.rule = "mixture";
+    // The representation method: the same layers' inputs, forward only, scored the same way.
+    o.method = "representation";
+    o.layer_groups = "best";
+    const json rep = triage::RunTriage(o);
+    EXPECT_EQ(rep["settings"]["method"], "representation");
+    EXPECT_EQ(rep["settings"]["features_of"], "layer inputs");
+    EXPECT_FALSE(rep["settings"].contains("target"));
+    EXPECT_EQ(rep["settings"]["groups"].size(), accepted["settings"]["groups"].size());
+    EXPECT_LT(rep["settings"]["features"].get<int>(), accepted["settings"]["features"].get<int>());
+    EXPECT_EQ(triage::TriageReport::Read(o.out).method, "representation");
+    o.method = "gradient";
     o.layer_groups = "each";
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("unknown layer_groups \"each\" (best, joint)"),
               std::string::npos);

@@ -66,11 +66,15 @@ std::vector<std::string> SelectLinearLayers(policy::VlaModel& model, const std::
 }
 
 GradientFeaturizer::GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank,
-                                       const std::string& projection, const std::string& target, uint64_t seed)
+                                       const std::string& projection, const std::string& target, uint64_t seed,
+                                       const std::string& features)
     : model_(std::move(model)), layers_(std::move(layers)), captures_(layers_.size()),
       was_training_(model_->is_training()), rank_(rank), sketch_(projection == "sketch"),
       tensor_(projection == "tensor_sketch"),
-      predicted_(target == "predicted") {
+      predicted_(target == "predicted"), inputs_(features == "input") {
+  if (features != "gradient" && features != "input") {
+    Fail("triage: unknown features \"{}\" (gradient, input)", features);
+  }
   if (projection != "tensor_sketch" && projection != "sketch" && projection != "logra") {
     Fail("triage: unknown gradient projection \"{}\" (tensor_sketch, sketch, logra)", projection);
   }
@@ -87,6 +91,17 @@ GradientFeaturizer::GradientFeaturizer(policy::VlaModel model, std::vector<std::
     modules_.push_back(it->second);
     const torch::Tensor& w = it->second->weight;
     p_in_.emplace_back(), p_out_.emplace_back(), bucket_.emplace_back(), sign_.emplace_back();
+    in_column_.emplace_back(), in_sign_.emplace_back();
+    if (inputs_) {
+      const bool wide = rank_ > 0 && w.size(1) > width;
+      widths_.push_back(wide ? width : w.size(1));
+      dim_ += widths_.back();
+      if (wide) {
+        in_column_.back() = at::randint(0, width, {w.size(1)}, gen, torch::kLong);
+        in_sign_.back() = at::randint(0, 2, {w.size(1)}, gen, torch::kFloat).mul_(2).sub_(1);
+      }
+      continue;
+    }
     widths_.push_back(rank_ == 0 ? w.numel() : width);
     dim_ += widths_.back();
     if (rank_ == 0) continue;
@@ -119,11 +134,13 @@ GradientFeaturizer::GradientFeaturizer(policy::VlaModel model, std::vector<std::
 }
 
 Tensor GradientFeaturizer::sketch_column(size_t i) const {
+  if (inputs_) return in_column_[i];
   if (!tensor_) return bucket_[i];
   return (h_out_[i].unsqueeze(1) + h_in_[i].unsqueeze(0)).remainder(static_cast<int64_t>(rank_) * rank_).flatten();
 }
 
 Tensor GradientFeaturizer::sketch_sign(size_t i) const {
+  if (inputs_) return in_sign_[i];
   if (!tensor_) return sign_[i];
   return (s_out_[i].unsqueeze(1) * s_in_[i].unsqueeze(0)).flatten();
 }
@@ -141,6 +158,7 @@ Tensor GradientFeaturizer::Features(const Tensor& images, const Tensor& instruct
                                     const Tensor& state) {
   for (auto& c : captures_) c.inputs.clear(), c.outputs.clear();
   const Tensor logits = model_->forward(images, instruction, actions, state);
+  if (inputs_) return InputFeatures(images.size(0));
   Tensor labels = actions;
   if (predicted_) {
     const int64_t first = model_->vocab_size - model_->config.action_bins;
@@ -181,11 +199,29 @@ Tensor GradientFeaturizer::Features(const Tensor& images, const Tensor& instruct
   return rows;
 }
 
+Tensor GradientFeaturizer::InputFeatures(int64_t n) {
+  Tensor rows = torch::zeros({n, dim_});
+  int64_t col = 0;
+  for (size_t i = 0; i < modules_.size(); ++i) {
+    const std::vector<Tensor>& calls = captures_[i].inputs;
+    for (const Tensor& input : calls) {
+      Tensor x = input.detach();
+      if (x.dim() == 2) x = x.unsqueeze(1);
+      x = x.reshape({n, -1, x.size(-1)});
+      if (in_column_[i].defined()) x = CountSketch(x, in_column_[i], in_sign_[i], widths_[i]);
+      rows.narrow(1, col, widths_[i]).add_(x.mean(1) / static_cast<double>(calls.size()));
+    }
+    col += widths_[i];
+  }
+  for (auto& c : captures_) c.inputs.clear(), c.outputs.clear();
+  return rows;
+}
+
 std::vector<float> GradientFeatures(policy::Checkpoint& ck, const store::Store& store,
                                     const std::vector<policy::FrameExample>& examples, const GradientOptions& o,
                                     const std::string& progress_label) {
   GradientFeaturizer f(ck.model, SelectLinearLayers(ck.model, o.layers.empty() ? DefaultLayers(ck.config) : o.layers),
-                       o.rank, o.projection, o.target, o.seed);
+                       o.rank, o.projection, o.target, o.seed, o.features);
   const size_t dim = static_cast<size_t>(f.dim());
   std::vector<float> out(examples.size() * dim);
   if (examples.empty()) return out;

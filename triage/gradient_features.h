@@ -50,22 +50,25 @@ class GradientFeaturizer {
  public:
   // `layers` as SelectLinearLayers returns them; `projection` "tensor_sketch", "sketch" or
   // "logra", `target`
-  // "demonstration" or "predicted" (GradientOptions; else Error); projections drawn from `seed`.
+  // "demonstration" or "predicted", `features` "gradient" or "input" (GradientOptions; else
+  // Error); projections drawn from `seed`.
   GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank, const std::string& projection,
-                     const std::string& target, uint64_t seed);
+                     const std::string& target, uint64_t seed, const std::string& features = "gradient");
   ~GradientFeaturizer();
   GradientFeaturizer(const GradientFeaturizer&) = delete;
   GradientFeaturizer& operator=(const GradientFeaturizer&) = delete;
 
   const std::vector<std::string>& layers() const { return layers_; }
-  // Feature width: rank^2 per layer, or out * in with rank 0.
+  // Feature width: rank^2 per layer, or out * in with rank 0; with features "input", the layer's
+  // input width, at most rank^2 (unless rank is 0).
   int64_t dim() const { return dim_; }
   // How many of a row's columns are layer i's (of layers()); its columns follow those of layers
   // 0 .. i-1.
   int64_t width(size_t i) const { return widths_.at(i); }
   // LoGra: layer i's projections, [rank, in] and [rank, out], N(0, 1/rank) so that projected
   // inner products estimate the exact ones. Sketch and tensor sketch: the column [out * in]
-  // (int64, < rank^2) and sign (+-1 float) of each entry of the row-major G. Undefined otherwise.
+  // (int64, < rank^2) and sign (+-1 float) of each entry of the row-major G; with features
+  // "input", of each entry of a sketched input [in]. Undefined otherwise.
   const torch::Tensor& input_projection(size_t i) const { return p_in_[i]; }
   const torch::Tensor& output_projection(size_t i) const { return p_out_[i]; }
   torch::Tensor sketch_column(size_t i) const;
@@ -74,11 +77,16 @@ class GradientFeaturizer {
   // [B, dim()] features of a batch (the model's forward inputs): row b is layer by layer
   // P_out G_b P_in^T (or G_b) flattened row-major, G_b the gradient of example b's mean
   // action-token cross-entropy (against `actions`, or against the model's own most likely
-  // action tokens with target "predicted") with respect to the layer's weight [out, in].
+  // action tokens with target "predicted") with respect to the layer's weight [out, in]. With
+  // features "input", layer by layer the mean over example b's tokens (and calls) of the layer's
+  // input, count-sketched into rank^2 columns when wider.
   torch::Tensor Features(const torch::Tensor& images, const torch::Tensor& instruction, const torch::Tensor& actions,
                          const torch::Tensor& state);
 
  private:
+  // Features "input": the captured inputs of the forward pass just run, [n, dim()].
+  torch::Tensor InputFeatures(int64_t n);
+
   policy::VlaModel model_;
   std::vector<std::string> layers_;
   std::vector<policy::LinearImpl*> modules_;
@@ -91,6 +99,8 @@ class GradientFeaturizer {
   bool sketch_;
   bool tensor_;
   bool predicted_;
+  bool inputs_;
+  std::vector<torch::Tensor> in_column_, in_sign_;  // features "input": the count sketch of a wide input
   int64_t dim_ = 0;
   std::vector<int64_t> widths_;
 };

@@ -24,6 +24,11 @@ struct GradientOptions {
   // sees. With autoregressive decoding each predicted token is the most likely one after the
   // demonstration's earlier tokens, as training sees them.
   std::string target = "predicted";
+  // What a frame's feature is. "gradient": the per-example gradients above. "input": each chosen
+  // layer's input, averaged over the example's tokens (count-sketched to rank^2 floats when it is
+  // wider): the input-side factor of the gradient a Linear layer's weight gets, without the loss's
+  // side; the policy's own representation (triage's "representation" method). Forward only.
+  std::string features = "gradient";
   int batch_size = 64;
   uint64_t seed = 0;   // of the projection matrices
 };

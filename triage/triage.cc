@@ -120,12 +120,14 @@ std::vector<float> GradientRows(const TriageOptions& o, policy::Checkpoint& ck, 
       SelectLinearLayers(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers);
   GradientOptions g = o.gradients;
   g.layers = layers;
+  if (o.method == "representation") g.features = "input";
   *groups = LayerGroups(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers,
-                        GradientFeaturizer(ck.model, layers, g.rank, g.projection, g.target, g.seed));
+                        GradientFeaturizer(ck.model, layers, g.rank, g.projection, g.target, g.seed, g.features));
   *dim = static_cast<int>(groups->back().end);
   const size_t d = static_cast<size_t>(*dim);
   if (world.is_root()) {
-    spdlog::info("triage: gradients of {} layers, {} features per frame, {} frames of {} episodes", layers.size(), *dim,
+    spdlog::info("triage: {} of {} layers, {} features per frame, {} frames of {} episodes",
+                 g.features == "input" ? "inputs" : "gradients", layers.size(), *dim,
                  frames.size(), pool.size());
   }
   // This rank's episodes [r0, r1) of the pool, and their frames [f0, f1).
@@ -199,8 +201,12 @@ std::vector<float> GradientRows(const TriageOptions& o, policy::Checkpoint& ck, 
   (*settings)["layer_groups"] = o.layer_groups;
   (*settings)["rank"] = g.rank;
   (*settings)["damping"] = o.damping;
-  (*settings)["projection"] = g.rank > 0 ? g.projection : "exact";
-  (*settings)["target"] = g.target;
+  if (g.features == "input") {
+    (*settings)["features_of"] = "layer inputs";  // no loss: neither projection nor target applies
+  } else {
+    (*settings)["projection"] = g.rank > 0 ? g.projection : "exact";
+    (*settings)["target"] = g.target;
+  }
   return rows;
 }
 
@@ -361,14 +367,14 @@ json RunTriage(const TriageOptions& o) {
   if (o.rule == "quantile") settings["quantile"] = o.quantile;
   if (o.rule == "mixture") settings["posterior"] = o.posterior;
   if (o.rule == "random_sets") settings["fdr"] = o.fdr;
-  if (o.method == "gradient") {
+  if (o.method == "gradient" || o.method == "representation") {
     rows = GradientRows(o, ck, *store, sdir, pool, row_of, fs::path(out_dir) / "gradients.emb", &dim, &groups,
                         &settings);
   } else if (o.method == "embedding") {
     rows = EmbeddingRows(index_dir, pool, &dim);
     settings["channels"] = index::kChannels;
   } else {
-    Fail("triage: unknown method \"{}\" (gradient, embedding)", o.method);
+    Fail("triage: unknown method \"{}\" (gradient, representation, embedding)", o.method);
   }
   if (!world.is_root()) return nullptr;
   settings["features"] = dim;

@@ -22,14 +22,17 @@ struct TriageOptions {
   std::filesystem::path splits;   // the request's splits (their forget set is the seed)
   std::filesystem::path request;  // the request file those splits were made from
   std::filesystem::path out;      // written atomically: triage.json, gradients.emb, splits/
-  // "gradient" (the policy's gradients) or "embedding" (the model-free baseline: the index's
-  // visual, instruction and trajectory embeddings of each episode).
+  // "gradient" (the policy's gradients), "representation" (the policy's own features: the inputs
+  // of the same layers, GradientOptions::features "input"; docs/triage.md measures it with
+  // damping 0) or "embedding" (the model-free baseline: the index's visual, instruction and
+  // trajectory embeddings of each episode).
   std::string method = "gradient";
   GradientOptions gradients;
   std::string similarity = "cosine";  // cosine | inner
-  // > 0: the damped Gauss-Newton preconditioner from the train split's frames (gradient
-  // method only); 0: plain similarities. Without it a few high-variance gradient directions
-  // decide every score (docs/triage.md has the measurements behind 0.3).
+  // > 0: the damped Gauss-Newton preconditioner from the train split's frames (gradient and
+  // representation methods; for the latter the second moment of the inputs); 0: plain
+  // similarities. Without it a few high-variance gradient directions decide every score
+  // (docs/triage.md has the measurements behind 0.3).
   double damping = 0.3;
   // How the gradient features of the `--layer` patterns (triage/gradient_features.h's
   // DefaultLayers: the projector, the last block, the FiLM generators) are scored. "best": each
