@@ -254,6 +254,16 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
                 .find("seed row 400 of 400"), std::string::npos);
 }
 
+// A random batch of b frames a model of `cfg` (vocabulary `vocab`) accepts.
+struct RandomFrames {
+  torch::Tensor images, ins, actions, state;
+};
+RandomFrames RandomBatch(const policy::PolicyConfig& cfg, int vocab, int64_t b) {
+  return {torch::randn({b, 3, cfg.image_size, cfg.image_size}),
+          torch::randint(4, 64, {b, cfg.max_instruction_tokens}, torch::kInt64),
+          torch::randint(64, vocab, {b, cfg.action_dim}, torch::kInt64), torch::rand({b, cfg.proprio_dim}) * 2 - 1};
+}
+
 // Features "input": each layer's input averaged over the example's tokens, the FiLM generators'
 // being the instruction's context; wider inputs are count-sketched into rank^2 columns.
 TEST(TriageGradients, InputFeaturesAreTheLayersMeanInputs) {
@@ -262,10 +272,7 @@ TEST(TriageGradients, InputFeaturesAreTheLayersMeanInputs) {
   const int vocab = 64 + cfg.action_bins;
   policy::VlaModel model(cfg, vocab, 3);
   const int64_t b = 3;
-  const auto images = torch::randn({b, 3, cfg.image_size, cfg.image_size});
-  const auto ins = torch::randint(4, 64, {b, cfg.max_instruction_tokens}, torch::kInt64);
-  const auto actions = torch::randint(64, vocab, {b, cfg.action_dim}, torch::kInt64);
-  const auto state = torch::rand({b, cfg.proprio_dim}) * 2 - 1;
+  const auto [images, ins, actions, state] = RandomBatch(cfg, vocab, b);
   const std::vector<std::string> layers = {"projector.fc1", "vision.blocks.0.film"};
   auto* film = dynamic_cast<policy::FilmCnnEncoderImpl*>(model->vision.get());
   ASSERT_NE(film, nullptr);
@@ -307,10 +314,7 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
   const int vocab = 64 + cfg.action_bins;
   policy::VlaModel model(cfg, vocab, 3);
   const int64_t b = 3;
-  const auto images = torch::randn({b, 3, cfg.image_size, cfg.image_size});
-  const auto ins = torch::randint(4, 64, {b, cfg.max_instruction_tokens}, torch::kInt64);
-  const auto actions = torch::randint(64, vocab, {b, cfg.action_dim}, torch::kInt64);
-  const auto state = torch::rand({b, cfg.proprio_dim}) * 2 - 1;
+  const auto [images, ins, actions, state] = RandomBatch(cfg, vocab, b);
   const auto layers = triage::SelectLinearLayers(model, triage::DefaultLayers(cfg));
   ASSERT_EQ(layers.front(), "projector.fc1");
   EXPECT_NE(std::find(layers.begin(), layers.end(), "backbone.layers.1.mlp.down_proj"), layers.end());
