@@ -3,7 +3,7 @@
 without recomputing gradients (docs/triage.md, "Choosing, on the quickstart store").
 
   scripts/triage_offline.py STORE TRIAGE_OUT SLICE [--features F[:A-B]]... [--damping L]...
-                            [--against LABEL] [--seeds-from SPLITS] [--rounds N]
+                            [--against LABEL] [--seeds-from SPLITS] [--rounds N] [--fdr Q]
 
 STORE: the tabletop store triage ran on (its episode metadata holds the planted labels).
 TRIAGE_OUT: a `vlaf triage` output; its seeds are the seeds, its gradients.emb the default features.
@@ -15,6 +15,8 @@ run's; the run's features serve any request (with --target predicted they do not
 The run's own refined-slice line is then of its own seeds.
 --rounds N: also join by the mixture rule and re-seed with the slice, as `vlaf triage --rounds`
 does (triage/reseed.h), printing each pass's slice against the labels.
+--fdr Q: with --rounds, join by the random-set rule at false-discovery rate Q instead
+(`vlaf triage --rule random_sets --fdr Q`).
 Scores are as triage computes them: episode means of the frame features, whitened with
 (F + damping * tr(F) / d * I)^(-1/2), F over all frames, centred, cosine to the seeds' mean.
 Prints the run's own refined slice against the planted labels (precision, recall, and the ROC-AUC
@@ -23,6 +25,7 @@ separation from the candidates (the label-free number `--layer-groups best` choo
 """
 import argparse
 import json
+import math
 
 import numpy as np
 
@@ -73,14 +76,38 @@ def mixture_threshold(members, others):
     return x[ok].min() if ok.any() else np.nextafter(x.max(), np.inf)
 
 
-def reseed(x, seeds, label, rounds):
-    """Prints each pass of re-seeding: score against the slice, join by the mixture rule."""
+def random_set_z(x, score, current):
+    """triage/influence_scores.cc's StandardizedScores against RandomSetNullOf, in numpy: each
+    row's score as a z against its score with a random set of as many rows (x unit rows)."""
+    n, k = len(x), int(current.sum())
+    mean = x @ x.mean(0)
+    var = np.maximum(np.einsum("ij,jk,ik->i", x, x.T @ x / n, x) - mean ** 2, 0)
+    size = np.where(current, k - 1, k)
+    sd = np.sqrt(var * (n - size) / (size * (n - 1)))
+    return np.where(sd > 0, (score - mean) / np.where(sd > 0, sd, 1), 0.0)
+
+
+def fdr_threshold(z, q):
+    """triage/influence_scores.cc's FdrThreshold: Benjamini-Hochberg on one-sided normal p-values."""
+    order = np.sort(z)[::-1]
+    p = 0.5 * np.array([math.erfc(v / math.sqrt(2)) for v in order])
+    ok = np.nonzero(p <= q * np.arange(1, len(p) + 1) / len(p))[0]
+    return order[ok[-1]] if len(ok) else np.nextafter(order[0], np.inf)
+
+
+def reseed(x, seeds, label, rounds, fdr=None):
+    """Prints each pass of re-seeding: score against the slice, join by the mixture rule (or,
+    with fdr, by the random-set rule at that false-discovery rate)."""
     current = seeds
     for p in range(rounds + 1):
         k = int(current.sum())
         score = x @ x[current].sum(0) / k
         score[current] = (score[current] * k - 1) / (k - 1)
-        joined = seeds | (score >= mixture_threshold(score[current], score[~current]))
+        if fdr is None:
+            joined = seeds | (score >= mixture_threshold(score[current], score[~current]))
+        else:
+            z = random_set_z(x, score, current)
+            joined = seeds | (z >= fdr_threshold(z[~current], fdr))
         print(f"  pass {p}: scored against {k}, slice {int(joined.sum())}, precision {label[joined].mean():.3f}, "
               f"recall {label[joined].sum() / label.sum():.3f}")
         if (joined == current).all():
@@ -100,6 +127,7 @@ def main():
     ap.add_argument("--against")
     ap.add_argument("--seeds-from")
     ap.add_argument("--rounds", type=int)
+    ap.add_argument("--fdr", type=float)
     a = ap.parse_args()
     try:
         report = json.load(open(f"{a.triage}/triage.json"))
@@ -150,7 +178,8 @@ def main():
     fisher = frames.T @ frames / len(frames)
     w, v = np.linalg.eigh(fisher)
     for damping in a.damping or [0.3]:
-        x = means @ (v / np.sqrt(w + damping * np.trace(fisher) / len(w)))
+        # damping 0: plain similarities, as `vlaf triage --damping 0`
+        x = means @ (v / np.sqrt(w + damping * np.trace(fisher) / len(w))) if damping > 0 else means.copy()
         x -= x.mean(0)
         x /= np.linalg.norm(x, axis=1, keepdims=True) + 1e-12
         score = x @ x[seeds].mean(0)
@@ -161,7 +190,7 @@ def main():
               f"({int(label[keep].sum())} positives, {int((~label[keep]).sum())} negatives); "
               f"the seeds' leave-one-out ROC-AUC against the candidates {auc(loo, seeds):.3f}")
         if a.rounds is not None:
-            reseed(x, seeds, label, a.rounds)
+            reseed(x, seeds, label, a.rounds, a.fdr)
 
 
 if __name__ == "__main__":
