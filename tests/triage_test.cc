@@ -254,51 +254,58 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
                 .find("seed row 400 of 400"), std::string::npos);
 }
 
-// A random batch of b frames a model of `cfg` (vocabulary `vocab`) accepts.
-struct RandomFrames {
+// A freshly initialised model of configs/models/`config` (torch seeded with `seed`) and a random
+// batch of 3 frames it accepts.
+struct TinyModel {
+  policy::PolicyConfig cfg;
+  int vocab = 0;
+  policy::VlaModel model{nullptr};
   torch::Tensor images, ins, actions, state;
 };
-RandomFrames RandomBatch(const policy::PolicyConfig& cfg, int vocab, int64_t b) {
-  return {torch::randn({b, 3, cfg.image_size, cfg.image_size}),
-          torch::randint(4, 64, {b, cfg.max_instruction_tokens}, torch::kInt64),
-          torch::randint(64, vocab, {b, cfg.action_dim}, torch::kInt64), torch::rand({b, cfg.proprio_dim}) * 2 - 1};
+TinyModel MakeTinyModel(const std::string& config, uint64_t seed) {
+  TinyModel t;
+  t.cfg = policy::LoadPolicyConfig(kSource / "configs/models" / config);
+  torch::manual_seed(seed);
+  t.vocab = 64 + t.cfg.action_bins;
+  t.model = policy::VlaModel(t.cfg, t.vocab, 3);
+  t.images = torch::randn({3, 3, t.cfg.image_size, t.cfg.image_size});
+  t.ins = torch::randint(4, 64, {3, t.cfg.max_instruction_tokens}, torch::kInt64);
+  t.actions = torch::randint(64, t.vocab, {3, t.cfg.action_dim}, torch::kInt64);
+  t.state = torch::rand({3, t.cfg.proprio_dim}) * 2 - 1;
+  return t;
 }
 
 // Features "input": each layer's input averaged over the example's tokens, the FiLM generators'
 // being the instruction's context; wider inputs are count-sketched into rank^2 columns.
 TEST(TriageGradients, InputFeaturesAreTheLayersMeanInputs) {
-  const auto cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny_film.yaml");
-  torch::manual_seed(2);
-  const int vocab = 64 + cfg.action_bins;
-  policy::VlaModel model(cfg, vocab, 3);
-  const int64_t b = 3;
-  const auto [images, ins, actions, state] = RandomBatch(cfg, vocab, b);
+  const TinyModel t = MakeTinyModel("tiny_film.yaml", 2);
+  policy::VlaModel model = t.model;
   const std::vector<std::string> layers = {"projector.fc1", "vision.blocks.0.film"};
   auto* film = dynamic_cast<policy::FilmCnnEncoderImpl*>(model->vision.get());
   ASSERT_NE(film, nullptr);
   torch::Tensor visual, context;
   {
     torch::NoGradGuard no_grad;
-    visual = model->vision->forward(images, ins).mean(1);
-    context = film->instruction->forward(ins);
+    visual = model->vision->forward(t.images, t.ins).mean(1);
+    context = film->instruction->forward(t.ins);
   }
   {
     triage::GradientFeaturizer f(model, layers, 0, "tensor_sketch", "predicted", 0, "input");
     ASSERT_EQ(f.width(0), visual.size(1));
     ASSERT_EQ(f.width(1), context.size(1));
-    const auto rows = f.Features(images, ins, actions, state);
+    const auto rows = f.Features(t.images, t.ins, t.actions, t.state);
     EXPECT_TRUE(torch::allclose(rows.narrow(1, 0, f.width(0)), visual, 1e-5, 1e-6));
     EXPECT_TRUE(torch::allclose(rows.narrow(1, f.width(0), f.width(1)), context, 1e-5, 1e-6));
   }
   {  // rank 2: at most 4 columns a layer, each input entry added to one of them with a sign
     triage::GradientFeaturizer f(model, layers, 2, "tensor_sketch", "predicted", 0, "input");
     EXPECT_EQ(f.dim(), 8);
-    const auto rows = f.Features(images, ins, actions, state);
+    const auto rows = f.Features(t.images, t.ins, t.actions, t.state);
     int64_t col = 0;
     for (size_t l = 0; l < 2; ++l) {
       const torch::Tensor& x = l == 0 ? visual : context;
       ASSERT_EQ(f.sketch_column(l).numel(), x.size(1));
-      const auto want = torch::zeros({4, b}).index_add_(0, f.sketch_column(l), (x * f.sketch_sign(l)).t()).t();
+      const auto want = torch::zeros({4, t.images.size(0)}).index_add_(0, f.sketch_column(l), (x * f.sketch_sign(l)).t()).t();
       EXPECT_TRUE(torch::allclose(rows.narrow(1, col, 4), want, 1e-5, 1e-6)) << layers[l];
       col += 4;
     }
@@ -309,12 +316,12 @@ TEST(TriageGradients, InputFeaturesAreTheLayersMeanInputs) {
 }
 
 TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
-  const auto cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny.yaml");
-  torch::manual_seed(1);
-  const int vocab = 64 + cfg.action_bins;
-  policy::VlaModel model(cfg, vocab, 3);
+  const TinyModel t = MakeTinyModel("tiny.yaml", 1);
+  const policy::PolicyConfig& cfg = t.cfg;
+  const int vocab = t.vocab;
+  policy::VlaModel model = t.model;
   const int64_t b = 3;
-  const auto [images, ins, actions, state] = RandomBatch(cfg, vocab, b);
+  const torch::Tensor &images = t.images, &ins = t.ins, &actions = t.actions, &state = t.state;
   const auto layers = triage::SelectLinearLayers(model, triage::DefaultLayers(cfg));
   ASSERT_EQ(layers.front(), "projector.fc1");
   EXPECT_NE(std::find(layers.begin(), layers.end(), "backbone.layers.1.mlp.down_proj"), layers.end());
