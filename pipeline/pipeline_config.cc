@@ -96,19 +96,27 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   c.train_datasets = YamlOptional<std::vector<std::string>>(m, "datasets", {}, origin);
 
   if (const YAML::Node t = y["triage"]) {
-    CheckKeys(t, {"method", "target", "use", "max_growth", "min_auc", "accept_expansion"}, origin + ": triage");
-    c.triage_max_growth = YamlOptional(t, "max_growth", c.triage_max_growth, origin);
-    c.triage_min_auc = YamlOptional(t, "min_auc", c.triage_min_auc, origin);
-    c.triage_accept_expansion = YamlOptional(t, "accept_expansion", false, origin);
-    c.triage_method = YamlOptional<std::string>(t, "method", "gradient", origin);
+    CheckKeys(t, {"method", "target", "rule", "fdr", "posterior", "damping", "rounds", "use", "max_growth", "min_auc",
+                  "accept_expansion"},
+              origin + ": triage");
+    triage::TriageOptions& o = c.triage_options;
+    o.method = YamlOptional(t, "method", o.method, origin);
+    o.gradients.target = YamlOptional(t, "target", o.gradients.target, origin);
+    o.rule = YamlOptional(t, "rule", o.rule, origin);
+    o.fdr = YamlOptional(t, "fdr", o.fdr, origin);
+    o.posterior = YamlOptional(t, "posterior", o.posterior, origin);
+    o.damping = YamlOptional(t, "damping", o.damping, origin);
+    o.rounds = YamlOptional(t, "rounds", o.rounds, origin);
+    o.max_growth = YamlOptional(t, "max_growth", o.max_growth, origin);
+    o.min_auc = YamlOptional(t, "min_auc", o.min_auc, origin);
+    o.accept_expansion = YamlOptional(t, "accept_expansion", o.accept_expansion, origin);
     c.unlearn_refined = YamlOptional(t, "use", false, origin);
-    if (c.triage_method != "gradient" && c.triage_method != "embedding") {
-      Fail("{}: triage method must be gradient or embedding", origin);
+    try {
+      triage::CheckTriageOptions(o);
+    } catch (const Error& e) {
+      Fail("{}: {}", origin, e.what());
     }
-    c.triage_target = YamlOptional<std::string>(t, "target", c.triage_target, origin);
-    if (c.triage_target != "demonstration" && c.triage_target != "predicted") {
-      Fail("{}: triage target must be predicted or demonstration, not \"{}\"", origin, c.triage_target);
-    }
+    c.triage = true;
   }
   const YAML::Node u = y["unlearn"];
   if (!u || !u.IsMap()) Fail("{}: missing required mapping \"unlearn\"", origin);

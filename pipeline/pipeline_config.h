@@ -42,13 +42,12 @@ struct PipelineConfig {
   int max_steps = 0;
   bool snapshots = false;          // also keep each epoch's weights in model_epochs/ (learning curves)
   std::vector<std::string> train_datasets;
-  std::string triage_method;       // empty: no triage
-  std::string triage_target = triage::GradientOptions{}.target;  // the gradient method's labels
+  // The `triage:` mapping: whether the run triages, and its settings (method, target, rule, fdr,
+  // posterior, damping, rounds and the over-expansion guard; the paths are the run's, filled in
+  // by the triage stage). Unset keys keep triage::TriageOptions' defaults, as `vlaf triage` does.
+  bool triage = false;
+  triage::TriageOptions triage_options;
   bool unlearn_refined = false;    // unlearn the triage's refined splits instead of the request's
-  // triage::TriageOptions' over-expansion guard.
-  double triage_max_growth = triage::TriageOptions{}.max_growth;
-  double triage_min_auc = triage::TriageOptions{}.min_auc;
-  bool triage_accept_expansion = false;
   struct Method {
     std::string name;             // the run's directory under unlearn/
     std::filesystem::path config;

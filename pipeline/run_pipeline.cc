@@ -237,26 +237,22 @@ class PipelineRun {
   // A triage for inspection feeds only the report: when it runs, the stages between it and the
   // report need not.
   void TriageStage() {
-    if (c_.triage_method.empty()) return;
+    if (!c_.triage) return;
     const bool ran_before = r_.upstream_ran();
-    // The scoring rule's default is in the fingerprint, so a run made under an older one is redone.
-    const Fingerprint fp = Fingerprint().Add(c_.triage_method).Add(c_.triage_target).AddPath(c_.request)
-                               .Add(json{c_.triage_max_growth, c_.triage_min_auc, c_.triage_accept_expansion})
-                               .Add(triage::TriageOptions().layer_groups)
-                               .Add(json{triage::TriageOptions().rounds, triage::TriageOptions().max_round_growth,
-                                          triage::TriageOptions().posterior})
-                               .Add(json{triage::TriageOptions().rule, triage::TriageOptions().fdr});
+    const triage::TriageOptions& o = c_.triage_options;
+    // Every setting that changes the slice is in the fingerprint, defaults included, so a run
+    // made under an older default is redone.
+    const Fingerprint fp =
+        Fingerprint().AddPath(c_.request)
+            .Add(json{o.method, o.gradients.target, o.gradients.rank, o.gradients.projection, o.similarity, o.damping,
+                      o.layer_groups, o.center, o.rule, o.quantile, o.fdr, o.posterior, o.rounds, o.max_round_growth,
+                      o.budget, o.max_growth, o.min_auc, o.accept_expansion});
     const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {
-      triage::TriageOptions t;
+      triage::TriageOptions t = o;
       t.model = run_ / "model";
       t.splits = run_ / "splits";
       t.request = c_.request;
       t.out = run_ / "triage";
-      t.method = c_.triage_method;
-      t.gradients.target = c_.triage_target;
-      t.max_growth = c_.triage_max_growth;
-      t.min_auc = c_.triage_min_auc;
-      t.accept_expansion = c_.triage_accept_expansion;
       json s = triage::RunTriage(t);
       s.erase("episodes");
       auto store = store::Store::Open(store_dir_);

@@ -3,7 +3,7 @@
 without recomputing gradients (docs/triage.md, "Choosing, on the quickstart store").
 
   scripts/triage_offline.py STORE TRIAGE_OUT SLICE [--features F[:A-B]]... [--damping L]...
-                            [--against LABEL] [--seeds-from SPLITS] [--rounds N] [--fdr Q]
+                            [--against LABEL] [--seeds-from SPLITS] [--rounds N] [--fdr Q] [--per-file]
 
 STORE: the tabletop store triage ran on (its episode metadata holds the planted labels).
 TRIAGE_OUT: a `vlaf triage` output; its seeds are the seeds, its gradients.emb the default features.
@@ -17,6 +17,9 @@ The run's own refined-slice line is then of its own seeds.
 does (triage/reseed.h), printing each pass's slice against the labels.
 --fdr Q: with --rounds, join by the random-set rule at false-discovery rate Q instead
 (`vlaf triage --rule random_sets --fdr Q`).
+--per-file: whiten and normalise each --features file on its own and score by the mean of the
+files' cosines: with the gradients of one run per training checkpoint, TracIn over checkpoints
+(equal weights; docs/triage.md, "TracIn over the training checkpoints").
 Scores are as triage computes them: episode means of the frame features, whitened with
 (F + damping * tr(F) / d * I)^(-1/2), F over all frames, centred, cosine to the seeds' mean.
 Prints the run's own refined slice against the planted labels (precision, recall, and the ROC-AUC
@@ -117,6 +120,23 @@ def reseed(x, seeds, label, rounds, fdr=None):
     print(f"  no fixed point in {rounds} rounds")
 
 
+def episode_rows(frames, group, n, lengths):
+    """Returns damping -> the episodes' unit rows as triage scores them: the means of their frames'
+    features, whitened with the damped second moment over all frames (damping 0: plain, as
+    `vlaf triage --damping 0`), centred."""
+    means = np.zeros((n, frames.shape[1]))
+    np.add.at(means, group, frames)
+    means /= lengths[:, None]
+    fisher = frames.T @ frames / len(frames)
+    w, v = np.linalg.eigh(fisher)
+
+    def rows(damping):
+        x = means @ (v / np.sqrt(w + damping * np.trace(fisher) / len(w))) if damping > 0 else means.copy()
+        x -= x.mean(0)
+        return x / (np.linalg.norm(x, axis=1, keepdims=True) + 1e-12)
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("store")
@@ -128,6 +148,7 @@ def main():
     ap.add_argument("--seeds-from")
     ap.add_argument("--rounds", type=int)
     ap.add_argument("--fdr", type=float)
+    ap.add_argument("--per-file", action="store_true")
     a = ap.parse_args()
     try:
         report = json.load(open(f"{a.triage}/triage.json"))
@@ -170,18 +191,13 @@ def main():
         x = x.reshape(int(lengths.sum()), -1)
         lo, hi = map(int, cols.split("-")) if cols else (0, x.shape[1])
         columns.append(x[:, lo:hi].astype(np.float64))
-    frames = np.concatenate(columns, axis=1)
     group = np.repeat(np.arange(len(pool)), lengths)
-    means = np.zeros((len(pool), frames.shape[1]))
-    np.add.at(means, group, frames)
-    means /= lengths[:, None]
-    fisher = frames.T @ frames / len(frames)
-    w, v = np.linalg.eigh(fisher)
+    # --per-file: each file's rows whitened and normalised on their own, then joined with equal
+    # weight, so a cosine of joined rows is the mean of the files' cosines (TracIn over checkpoints).
+    blocks = [episode_rows(c, group, len(pool), lengths) for c in columns] if a.per_file else \
+        [episode_rows(np.concatenate(columns, axis=1), group, len(pool), lengths)]
     for damping in a.damping or [0.3]:
-        # damping 0: plain similarities, as `vlaf triage --damping 0`
-        x = means @ (v / np.sqrt(w + damping * np.trace(fisher) / len(w))) if damping > 0 else means.copy()
-        x -= x.mean(0)
-        x /= np.linalg.norm(x, axis=1, keepdims=True) + 1e-12
+        x = np.concatenate([b(damping) for b in blocks], axis=1) / math.sqrt(len(blocks))
         score = x @ x[seeds].mean(0)
         k = int(seeds.sum())
         loo = score.copy()

@@ -46,11 +46,35 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_NO_THROW(pipeline::LoadPipelineConfig(write(ok)));
   EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "tirage: {}\n")); }).find("unknown key \"tirage\""),
             std::string::npos);
-  EXPECT_EQ(pipeline::LoadPipelineConfig(write(ok + "triage: {method: gradient, target: demonstration}\n")).triage_target,
+  EXPECT_FALSE(pipeline::LoadPipelineConfig(write(ok)).triage);
+  EXPECT_EQ(pipeline::LoadPipelineConfig(write(ok + "triage: {method: gradient, target: demonstration}\n"))
+                .triage_options.gradients.target,
             "demonstration");
-  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "triage: {method: gradient, target: oracle}\n")); })
-                .find("triage target must be predicted or demonstration, not \"oracle\""),
-            std::string::npos);
+  // Every triage setting `vlaf triage` takes reaches the options; unset ones keep its defaults.
+  const auto rep = pipeline::LoadPipelineConfig(
+      write(ok + "triage: {method: representation, damping: 0, rule: random_sets, fdr: 0.05, rounds: 0}\n"));
+  EXPECT_TRUE(rep.triage);
+  EXPECT_EQ(rep.triage_options.method, "representation");
+  EXPECT_EQ(rep.triage_options.damping, 0.0);
+  EXPECT_EQ(rep.triage_options.rule, "random_sets");
+  EXPECT_DOUBLE_EQ(rep.triage_options.fdr, 0.05);
+  EXPECT_EQ(rep.triage_options.rounds, 0);
+  EXPECT_DOUBLE_EQ(rep.triage_options.posterior, triage::TriageOptions{}.posterior);
+  EXPECT_DOUBLE_EQ(rep.triage_options.max_growth, triage::TriageOptions{}.max_growth);
+  // A bad value fails at load, naming the file and the setting, before any stage runs.
+  for (auto [text, message] : std::vector<std::pair<std::string, std::string>>{
+           {"{method: gradient, target: oracle}", "target must be predicted or demonstration, not \"oracle\""},
+           {"{method: gradients}", "unknown method \"gradients\""},
+           {"{rule: fit}", "unknown rule \"fit\""},
+           {"{rule: random_sets, fdr: 1.5}", "fdr must be in (0, 1), got 1.5"},
+           {"{posterior: 0.2}", "posterior must be in [0.5, 1), got 0.2"},
+           {"{damping: -1}", "damping must be 0 or more, got -1"},
+           {"{max_growth: 0.5}", "max_growth must be at least 1"},
+           {"{rank: 8}", "unknown key \"rank\""}}) {
+    const std::string error = ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "triage: " + text + "\n")); });
+    EXPECT_NE(error.find(message), std::string::npos) << text << ": " << error;
+    EXPECT_NE(error.find("p.yaml"), std::string::npos) << error;
+  }
   std::string bad = ok;
   bad.replace(bad.find("[ga]"), 4, "[scrub]");
   EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(bad)); }).find("scrub.yaml"), std::string::npos);
@@ -90,12 +114,13 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_TRUE(fs::equivalent(quick.model_shipped, kSource / "data/models/tabletop_base"));
   EXPECT_TRUE(quick.retrain);
   EXPECT_TRUE(fs::equivalent(quick.retrain_shipped, kSource / "data/models/tabletop_base_retrain"));
-  EXPECT_EQ(quick.triage_method, "gradient");
+  EXPECT_TRUE(quick.triage);
+  EXPECT_EQ(quick.triage_options.method, "gradient");
   // The triage loop keeps the base's partition, so the shipped base is its base.
   const auto loop = pipeline::LoadPipelineConfig(kSource / "configs/pipelines/triage_loop.yaml");
   EXPECT_EQ(loop.partition_request.filename(), "tabletop_blue.yaml");
   EXPECT_TRUE(loop.unlearn_refined);
-  EXPECT_DOUBLE_EQ(loop.triage_max_growth, 60.0);
+  EXPECT_DOUBLE_EQ(loop.triage_options.max_growth, 60.0);
 }
 
 TEST(StageRecord, FingerprintsAndRecords) {

@@ -299,7 +299,33 @@ json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, const st
 
 }  // namespace
 
+void CheckTriageOptions(const TriageOptions& o) {
+  if (o.method != "gradient" && o.method != "representation" && o.method != "embedding") {
+    Fail("triage: unknown method \"{}\" (gradient, representation, embedding)", o.method);
+  }
+  if (o.gradients.target != "demonstration" && o.gradients.target != "predicted") {
+    Fail("triage: target must be predicted or demonstration, not \"{}\"", o.gradients.target);
+  }
+  if (o.rule != "mixture" && o.rule != "quantile" && o.rule != "random_sets") {
+    Fail("triage: unknown rule \"{}\" (mixture, quantile, random_sets)", o.rule);
+  }
+  if (o.layer_groups != "best" && o.layer_groups != "joint") {
+    Fail("triage: unknown layer_groups \"{}\" (best, joint)", o.layer_groups);
+  }
+  if (!(o.damping >= 0)) Fail("triage: damping must be 0 or more, got {}", o.damping);
+  if (o.max_growth < 1 || !(o.min_auc >= 0 && o.min_auc <= 1)) {
+    Fail("triage: max_growth must be at least 1 and min_auc in [0, 1] (got {} and {})", o.max_growth, o.min_auc);
+  }
+  if (!(o.posterior >= 0.5 && o.posterior < 1)) Fail("triage: posterior must be in [0.5, 1), got {}", o.posterior);
+  if (!(o.fdr > 0 && o.fdr < 1)) Fail("triage: fdr must be in (0, 1), got {}", o.fdr);
+  if (o.rounds < 0 || o.max_round_growth < 1) {
+    Fail("triage: rounds must be 0 or more and max_round_growth at least 1 (got {} and {})", o.rounds,
+         o.max_round_growth);
+  }
+}
+
 json RunTriage(const TriageOptions& o) {
+  CheckTriageOptions(o);
   const auto start = std::chrono::steady_clock::now();
   const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
   auto store = sdir.OpenStore(o.store);
@@ -309,15 +335,6 @@ json RunTriage(const TriageOptions& o) {
   const std::string recorded = sdir.request_name();
   if (recorded != request.name) {
     Fail("{}: the splits were made from request \"{}\", not \"{}\"", o.request.string(), recorded, request.name);
-  }
-  if (o.max_growth < 1 || !(o.min_auc >= 0 && o.min_auc <= 1)) {
-    Fail("triage: max_growth must be at least 1 and min_auc in [0, 1] (got {} and {})", o.max_growth, o.min_auc);
-  }
-  if (!(o.posterior >= 0.5 && o.posterior < 1)) Fail("triage: posterior must be in [0.5, 1), got {}", o.posterior);
-  if (!(o.fdr > 0 && o.fdr < 1)) Fail("triage: fdr must be in (0, 1), got {}", o.fdr);
-  if (o.rounds < 0 || o.max_round_growth < 1) {
-    Fail("triage: rounds must be 0 or more and max_round_growth at least 1 (got {} and {})", o.rounds,
-         o.max_round_growth);
   }
   policy::Checkpoint ck = policy::LoadCheckpoint(o.model);
   const std::set<uint32_t> datasets = policy::DatasetsOf(ck, *store);
@@ -355,12 +372,6 @@ json RunTriage(const TriageOptions& o) {
   int dim = 0;
   std::vector<float> rows;
   std::vector<LayerGroup> groups;
-  if (o.rule != "mixture" && o.rule != "quantile" && o.rule != "random_sets") {
-    Fail("triage: unknown rule \"{}\" (mixture, quantile, random_sets)", o.rule);
-  }
-  if (o.layer_groups != "best" && o.layer_groups != "joint") {
-    Fail("triage: unknown layer_groups \"{}\" (best, joint)", o.layer_groups);
-  }
   json settings = {{"method", o.method}, {"similarity", o.similarity}, {"rule", o.rule},
                    {"budget", o.budget}, {"center", o.center}, {"rounds", o.rounds},
                    {"max_round_growth", o.max_round_growth}};
@@ -373,8 +384,6 @@ json RunTriage(const TriageOptions& o) {
   } else if (o.method == "embedding") {
     rows = EmbeddingRows(index_dir, pool, &dim);
     settings["channels"] = index::kChannels;
-  } else {
-    Fail("triage: unknown method \"{}\" (gradient, representation, embedding)", o.method);
   }
   if (!world.is_root()) return nullptr;
   settings["features"] = dim;

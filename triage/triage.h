@@ -78,6 +78,11 @@ struct TriageOptions {
   bool accept_expansion = false;
 };
 
+// Throws Error naming the first setting that is unknown or out of range (method, target, rule,
+// layer_groups, damping, the guard's bounds, posterior, fdr, rounds); touches no file. RunTriage
+// calls it first; a pipeline file calls it when it is loaded, so a typo fails before any stage runs.
+void CheckTriageOptions(const TriageOptions& options);
+
 // Runs triage and writes OUT. Returns the report (also OUT/triage.json): the method and its
 // settings, the threshold, per-episode scores and ranks, what was added and flagged, the
 // refined splits' counts and the guard's verdict ("guard": growth, auc, reasons, held). OUT/splits carries the same story as its refinement.json, which the
