@@ -1,11 +1,12 @@
 // bench_triage: how well triage recovers the tabletop benchmark's planted slices (precision and
 // recall of the refined forget slice, ROC-AUC of the scores) from a partial start, for the
-// policy's gradients, for its own layer inputs (the representation method) and for the
-// model-free embedding baseline; how faithful the gradient
+// policy's gradients, for its own layer inputs (the representation method), for the
+// model-free embedding baseline and, given --swap, for the counterfactual method (spurious only:
+// the swaps state that shortcut); how faithful the gradient
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding]... [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train).
 //   --spearman-only: the projection's faithfulness alone (no triage runs, no epoch), for
@@ -77,7 +78,7 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding]... [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
@@ -94,6 +95,7 @@ int main(int argc, char** argv) try {
   double fdr = triage::TriageOptions().fdr;
   std::vector<std::string> methods = {"gradient", "representation", "embedding"};
   bool chose_methods = false;
+  triage::WordSwaps swaps;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json") as_json = true;
@@ -109,6 +111,7 @@ int main(int argc, char** argv) try {
     else if (a == "--rounds" && i + 1 < argc) rounds = std::atoi(argv[++i]);
     else if (a == "--posterior" && i + 1 < argc) posterior = std::atof(argv[++i]);
     else if (a == "--fdr" && i + 1 < argc) fdr = std::atof(argv[++i]);
+    else if (a == "--swap" && i + 1 < argc) triage::AddWordSwap(argv[++i], &swaps);
     else if (a == "--method" && i + 1 < argc) {
       if (!chose_methods) methods.clear(), chose_methods = true;
       methods.push_back(argv[++i]);
@@ -151,7 +154,9 @@ int main(int argc, char** argv) try {
     const splits::Request request = splits::LoadRequest(req);
     splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp / key / "splits");
     for (const std::string& method : methods) {
+      if (method == "counterfactual" && s.slice != "spurious") continue;
       triage::TriageOptions o;
+      if (method == "counterfactual") o.swaps = swaps;
       o.model = model_dir;
       o.splits = tmp / key / "splits";
       o.request = req;
@@ -212,7 +217,8 @@ int main(int argc, char** argv) try {
                               {"recall", truth.empty() ? 0.0 : static_cast<double>(own_hit) / truth.size()},
                               {"reseed", r["reseed"]},
                               {"auc", triage::RocAuc(cand_score, cand_label)},
-                              {"seeds", r["seeds"]}, {"added", r["added"].size()}, {"rules", rules}};
+                              {"seeds", r["seeds"]}, {"added", r["added"].size()}, {"rules", rules},
+                              {"candidates", r["candidates"]}, {"seconds", r["seconds"]}};
       if (r["settings"].contains("group")) {
         results[key][method]["group"] = r["settings"]["group"];
         results[key][method]["groups"] = r["settings"]["groups"];

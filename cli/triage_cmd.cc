@@ -22,9 +22,14 @@ void AddTriageCommands(CLI::App& app) {
   t->add_option("--request", o->request, "The request file the splits were made from")->required()->check(CLI::ExistingFile);
   t->add_option("--out", o->out, "Output directory (triage.json, gradients.emb, splits/), replaced atomically")->required();
   t->add_option("--method", o->method,
-                "gradient, representation (the policy's own layer inputs), or embedding (the model-free baseline)")
+                "gradient, representation (the policy's own layer inputs), embedding (the model-free baseline), or "
+                "counterfactual (how little the policy's actions move under --swap)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"gradient", "representation", "embedding"}));
+      ->check(CLI::IsMember({"gradient", "representation", "embedding", "counterfactual"}));
+  auto swaps = std::make_shared<std::vector<std::string>>();
+  t->add_option("--swap", *swaps,
+                "With --method counterfactual: FROM=TO, a word of the shortcut's instructions and the one it is "
+                "swapped for (repeatable: blue=red azure=red)");
   t->add_option("--layer", o->gradients.layers, "Linear layer (or module prefix) to take gradients of (repeatable)");
   t->add_option("--rank", o->gradients.rank, "Projection rank r (r^2 floats per layer); 0: exact gradients")
       ->capture_default_str();
@@ -72,7 +77,8 @@ void AddTriageCommands(CLI::App& app) {
       ->capture_default_str();
   t->add_flag("--accept-expansion", o->accept_expansion, "Hand the refined splits to unlearning even when the guard trips");
   t->add_flag("--json", *json_out, "Print the report without per-episode rows as JSON on stdout");
-  t->callback([o, json_out] {
+  t->callback([o, json_out, swaps] {
+    for (const std::string& w : *swaps) triage::AddWordSwap(w, &o->swaps);
     nlohmann::json r = triage::RunTriage(*o);
     if (!World::Get().is_root()) return;  // under mpirun, rank 0 speaks for the job
     r.erase("episodes");

@@ -1,6 +1,7 @@
 #include "pipeline/pipeline_config.h"
 
 #include <algorithm>
+#include <map>
 #include <set>
 
 #include "util/config_dir.h"
@@ -96,8 +97,8 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   c.train_datasets = YamlOptional<std::vector<std::string>>(m, "datasets", {}, origin);
 
   if (const YAML::Node t = y["triage"]) {
-    CheckKeys(t, {"method", "target", "rule", "fdr", "posterior", "damping", "rounds", "use", "max_growth", "min_auc",
-                  "accept_expansion"},
+    CheckKeys(t, {"method", "target", "swaps", "rule", "fdr", "posterior", "damping", "rounds", "use", "max_growth",
+                  "min_auc", "accept_expansion"},
               origin + ": triage");
     triage::TriageOptions& o = c.triage_options;
     o.method = YamlOptional(t, "method", o.method, origin);
@@ -111,7 +112,9 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
     o.min_auc = YamlOptional(t, "min_auc", o.min_auc, origin);
     o.accept_expansion = YamlOptional(t, "accept_expansion", o.accept_expansion, origin);
     c.unlearn_refined = YamlOptional(t, "use", false, origin);
+    const auto swaps = YamlOptional<std::map<std::string, std::string>>(t, "swaps", {}, origin);
     try {
+      for (const auto& [from, to] : swaps) triage::AddWordSwap(from + "=" + to, &o.swaps);
       triage::CheckTriageOptions(o);
     } catch (const Error& e) {
       Fail("{}: {}", origin, e.what());

@@ -29,6 +29,7 @@ separation from the candidates (the label-free number `--layer-groups best` choo
 import argparse
 import json
 import math
+import os
 
 import numpy as np
 
@@ -181,6 +182,8 @@ def main():
         keep = ~seeds
         if a.against:
             keep &= label | np.array([m.get(a.against, False) for m in meta])
+    if not a.features and not os.path.exists(f"{a.triage}/gradients.emb"):
+        return  # a run without feature rows (the counterfactual method): its own slice is all there is
     columns = []
     for spec in a.features or [f"{a.triage}/gradients.emb"]:
         path, _, cols = spec.partition(":")

@@ -61,6 +61,8 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_EQ(rep.triage_options.rounds, 0);
   EXPECT_DOUBLE_EQ(rep.triage_options.posterior, triage::TriageOptions{}.posterior);
   EXPECT_DOUBLE_EQ(rep.triage_options.max_growth, triage::TriageOptions{}.max_growth);
+  const auto cf = pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, swaps: {Blue: red, navy: red}}\n"));
+  EXPECT_EQ(cf.triage_options.swaps, (triage::WordSwaps{{"blue", "red"}, {"navy", "red"}}));
   // A bad value fails at load, naming the file and the setting, before any stage runs.
   for (auto [text, message] : std::vector<std::pair<std::string, std::string>>{
            {"{method: gradient, target: oracle}", "target must be predicted or demonstration, not \"oracle\""},
@@ -70,7 +72,10 @@ TEST(PipelineConfig, BadFilesAreNamed) {
            {"{posterior: 0.2}", "posterior must be in [0.5, 1), got 0.2"},
            {"{damping: -1}", "damping must be 0 or more, got -1"},
            {"{max_growth: 0.5}", "max_growth must be at least 1"},
-           {"{rank: 8}", "unknown key \"rank\""}}) {
+           {"{rank: 8}", "unknown key \"rank\""},
+           {"{method: counterfactual}", "needs at least one"},
+           {"{method: counterfactual, swaps: {blue: dark red}}", "swap \"blue=dark red\""},
+           {"{swaps: {blue: red}}", "word swaps go with the counterfactual method"}}) {
     const std::string error = ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "triage: " + text + "\n")); });
     EXPECT_NE(error.find(message), std::string::npos) << text << ": " << error;
     EXPECT_NE(error.find("p.yaml"), std::string::npos) << error;

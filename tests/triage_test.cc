@@ -18,6 +18,7 @@
 #include "triage/gradient_features.h"
 #include "triage/influence_scores.h"
 #include "triage/reseed.h"
+#include "triage/swap_divergence.h"
 #include "triage/triage.h"
 #include "triage/triage_report.h"
 #include "util/error.h"
@@ -256,6 +257,24 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
 
 // A freshly initialised model of configs/models/`config` (torch seeded with `seed`) and a random
 // batch of 3 frames it accepts.
+TEST(TriageWordSwaps, WholeWordsCaseInsensitiveAndBadSwaps) {
+  triage::WordSwaps swaps;
+  triage::AddWordSwap("Blue=Red", &swaps);
+  triage::AddWordSwap("navy=red", &swaps);
+  EXPECT_EQ(swaps, (triage::WordSwaps{{"blue", "red"}, {"navy", "red"}}));
+  EXPECT_EQ(triage::SwapWords("pick up the Blue cup, then the navy ball", swaps),
+            "pick up the red cup, then the red ball");
+  EXPECT_EQ(triage::SwapWords("the bluebell by the blue-green cup", swaps), "the bluebell by the red-green cup");
+  EXPECT_EQ(triage::SwapWords("grab the green block", swaps), "grab the green block");
+  EXPECT_EQ(triage::SwapWords("", swaps), "");
+  for (const char* bad : {"blue", "=red", "blue=", "blue=dark red", "bl ue=red", "red=red", "blue=green"}) {
+    triage::WordSwaps s = swaps;
+    EXPECT_NE(ErrorOf([&] { triage::AddWordSwap(bad, &s); }).find(std::string("swap \"") + bad + "\""),
+              std::string::npos)
+        << bad;
+  }
+}
+
 struct TinyModel {
   policy::PolicyConfig cfg;
   int vocab = 0;
@@ -620,6 +639,70 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     o.max_round_growth = 1.25;
     std::ofstream(o.out / "triage.json") << R"({"request": "x", "settings": {"method": "embedding"}})";
     EXPECT_NE(ErrorOf([&] { triage::TriageReport::Read(o.out); }).find("triage.json: missing \"seeds\""), std::string::npos);
+  }
+
+  // The counterfactual method on a stated shortcut: four flagged spurious episodes, their blue
+  // words swapped for red. Its candidates are the episodes a swap speaks about; each scores minus
+  // how far the policy's actions move under the swap; one pass, no feature rows.
+  {
+    const triage::WordSwaps swaps = {{"blue", "red"}, {"azure", "red"}, {"navy", "red"}, {"cobalt", "red"},
+                                     {"sapphire", "red"}};
+    std::vector<uint64_t> spurious, swappable, plain;
+    for (uint64_t e = 0; e < store->num_episodes(); ++e) {
+      const json meta = json::parse(store->episode_metadata(e), nullptr, false);
+      if (!meta.is_object() || !meta.contains("scene")) continue;
+      const std::string instruction(store->str(store->episode(e).instruction));
+      (triage::SwapWords(instruction, swaps) != instruction ? swappable : plain).push_back(e);
+      if (meta.value("spurious", false)) spurious.push_back(e);
+    }
+    ASSERT_GE(spurious.size(), 4u);
+    ASSERT_GT(swappable.size(), 10u);
+    const fs::path req = tmp.path() / "spurious_flagged.yaml";
+    std::ofstream(req) << "name: spurious-flagged\nseeds: [" << spurious[0] << ", " << spurious[1] << ", " << spurious[2]
+                       << ", " << spurious[3] << "]\nseed: 0\n";
+    const splits::Request flagged = splits::LoadRequest(req);
+    splits::WriteSplits(*store, flagged, splits::MakeSplits(*store, flagged, {}), tmp.path() / "splits_spurious");
+    triage::TriageOptions o;
+    o.model = t.out;
+    o.splits = tmp.path() / "splits_spurious";
+    o.request = req;
+    o.out = tmp.path() / "triage_counterfactual";
+    o.method = "counterfactual";
+    o.swaps = swaps;
+    o.accept_expansion = true;
+    const json r = triage::RunTriage(o);
+    EXPECT_EQ(r["seeds"].get<size_t>(), 4u);
+    EXPECT_EQ(r["candidates"].get<size_t>(), swappable.size() - 4);
+    EXPECT_EQ(r["settings"]["swaps"], json(swaps));
+    EXPECT_EQ(r["reseed"]["sizes"].size(), 1u);
+    EXPECT_FALSE(fs::exists(o.out / "gradients.emb"));
+    // The divergence itself: zero where no swap changes the instruction, positive where one does;
+    // the scores are minus its log.
+    policy::Checkpoint ck = policy::LoadCheckpoint(t.out);
+    const std::vector<double> kl = triage::SwapDivergence(ck, *store, {plain[0], swappable[0]}, swaps, 16);
+    EXPECT_EQ(kl[0], 0.0);
+    EXPECT_GT(kl[1], 0.0);
+    size_t above = 0;
+    for (const auto& e : r["episodes"]) {
+      above += !e["seed"].get<bool>() && e["score"].get<double>() >= r["threshold"].get<double>();
+      if (e["episode"].get<uint64_t>() == swappable[0]) EXPECT_NEAR(e["score"].get<double>(), -std::log(kl[1]), 1e-5);
+    }
+    EXPECT_EQ(above, r["added"].size());
+    EXPECT_EQ(ReadJsonFile(o.out / "splits/refinement.json")["rule"].get<std::string>().find("re-scored"),
+              std::string::npos);
+    EXPECT_EQ(triage::TriageReport::Read(o.out).method, "counterfactual");
+    // Bad settings fail before anything is read or written.
+    o.rule = "random_sets";
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("rule random_sets has no null"), std::string::npos);
+    o.rule = "mixture";
+    o.swaps.clear();
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("needs at least one"), std::string::npos);
+    o.swaps = {{"person", "bowl"}};
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("has none of the swapped words"), std::string::npos);
+    o.method = "gradient";
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("word swaps go with the counterfactual method"),
+              std::string::npos);
+    EXPECT_TRUE(fs::exists(o.out / "triage.json"));
   }
 
   // A request other than the one the splits came from is refused, and OUT is left alone.

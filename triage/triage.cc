@@ -20,6 +20,7 @@
 #include "splits/splits.h"
 #include "triage/gradient_features.h"
 #include "triage/influence_scores.h"
+#include "triage/swap_divergence.h"
 #include "triage/reseed.h"
 #include "util/atomic_dir.h"
 #include "util/error.h"
@@ -271,6 +272,42 @@ ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, c
   return r;
 }
 
+// The counterfactual method's scores: minus the log of each episode's SwapDivergence, so that the
+// episodes whose actions the swaps leave alone, as the seeds' are when the shortcut is real, score
+// highest. On the log scale the two populations (KL about 0.001-0.03 and 0.03-1 on the quickstart
+// store) are near Gaussian, which the mixture rule's fit assumes (docs/triage.md has both).
+std::vector<double> CounterfactualScores(const TriageOptions& o, policy::Checkpoint& ck, const store::Store& store,
+                                         const std::vector<uint64_t>& pool, json* settings) {
+  spdlog::info("triage: {} episodes' instructions hold a swapped word; each scored by the policy's actions under "
+               "both", pool.size());
+  std::vector<double> score = SwapDivergence(ck, store, pool, o.swaps, o.gradients.batch_size);
+  for (double& s : score) s = -std::log(std::max(s, 1e-12));
+  (*settings)["swaps"] = o.swaps;
+  (*settings)["score"] = "minus the log of the mean KL divergence of the action tokens' distributions from the "
+                         "episode's instruction to the swapped one";
+  return score;
+}
+
+// One pass of the join rule over scores that do not depend on the seeds (re-seeding would
+// change nothing but the rule's fit): the report's "reseed" entry says so.
+ReseedResult OnePass(const TriageOptions& o, const std::vector<double>& score, const std::vector<bool>& is_seed,
+                     json* reseed) {
+  std::vector<double> members, others;
+  for (size_t i = 0; i < score.size(); ++i) (is_seed[i] ? members : others).push_back(score[i]);
+  ReseedResult r;
+  r.score = score;
+  r.threshold = others.empty() ? -INFINITY
+                : o.rule == "quantile" ? Quantile(members, o.quantile)
+                                       : MixtureThreshold(members, others, o.posterior);
+  for (size_t i = 0; i < score.size(); ++i) {
+    if (is_seed[i] || score[i] >= r.threshold) r.members.push_back(i);
+  }
+  r.sizes = {r.members.size()};
+  r.why = "the scores do not depend on the seeds: one pass";
+  *reseed = {{"sizes", r.sizes}, {"converged", r.converged}, {"accepted", r.accepted}, {"why", r.why}};
+  return r;
+}
+
 // The over-expansion guard's verdict on a refinement: {"growth", "max_growth", "auc", "min_auc",
 // "reasons": [...], "held": bool}. Held unless it passes or the user accepted the expansion.
 json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, const std::vector<double>& seed_scores,
@@ -300,8 +337,17 @@ json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, const st
 }  // namespace
 
 void CheckTriageOptions(const TriageOptions& o) {
-  if (o.method != "gradient" && o.method != "representation" && o.method != "embedding") {
-    Fail("triage: unknown method \"{}\" (gradient, representation, embedding)", o.method);
+  if (o.method != "gradient" && o.method != "representation" && o.method != "embedding" &&
+      o.method != "counterfactual") {
+    Fail("triage: unknown method \"{}\" (gradient, representation, embedding, counterfactual)", o.method);
+  }
+  if ((o.method == "counterfactual") != !o.swaps.empty()) {
+    Fail("triage: word swaps go with the counterfactual method, and it needs at least one (method {}, {} swaps)",
+         o.method, o.swaps.size());
+  }
+  if (o.method == "counterfactual" && o.rule == "random_sets") {
+    Fail("triage: the counterfactual method's scores are not similarities to the seeds, so rule random_sets has no "
+         "null to test against (use mixture or quantile)");
   }
   if (o.gradients.target != "demonstration" && o.gradients.target != "predicted") {
     Fail("triage: target must be predicted or demonstration, not \"{}\"", o.gradients.target);
@@ -340,9 +386,14 @@ json RunTriage(const TriageOptions& o) {
   const std::set<uint32_t> datasets = policy::DatasetsOf(ck, *store);
 
   // The pool: every episode of the policy's datasets; the seeds: the forget episodes.
+  // The counterfactual method's candidates are the episodes its swaps speak about.
+  auto swapped = [&](uint64_t e) {
+    const std::string instruction(store->str(store->episode(e).instruction));
+    return SwapWords(instruction, o.swaps) != instruction;
+  };
   std::vector<uint64_t> pool;
   for (uint64_t e = 0; e < store->num_episodes(); ++e) {
-    if (datasets.count(store->episode(e).dataset)) pool.push_back(e);
+    if (datasets.count(store->episode(e).dataset) && (o.swaps.empty() || swapped(e))) pool.push_back(e);
   }
   std::map<uint64_t, size_t> row_of;
   for (size_t i = 0; i < pool.size(); ++i) row_of[pool[i]] = i;
@@ -350,6 +401,10 @@ json RunTriage(const TriageOptions& o) {
   for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) {
     for (uint64_t e : sdir.Ids(s, splits::kForget)) {
       auto it = row_of.find(e);
+      if (it == row_of.end() && !o.swaps.empty() && datasets.count(store->episode(e).dataset)) {
+        Fail("{}: forget episode {}'s instruction \"{}\" has none of the swapped words", o.splits.string(), e,
+             store->str(store->episode(e).instruction));
+      }
       if (it == row_of.end()) Fail("{}: forget episode {} is not in a dataset the policy knows", o.splits.string(), e);
       seed_rows.push_back(it->second);
     }
@@ -389,10 +444,17 @@ json RunTriage(const TriageOptions& o) {
   settings["features"] = dim;
   std::vector<bool> is_seed(pool.size(), false);
   for (size_t s : seed_rows) is_seed[s] = true;
-  const ScoredRows first = Scores(o, rows, pool.size(), dim, groups, seed_rows, is_seed, &settings);
-  rows = {};
   json reseed;
-  const ReseedResult refinement = Refine(o, first, pool.size(), seed_rows, &reseed);
+  ScoredRows first;
+  ReseedResult refinement;
+  if (o.method == "counterfactual") {
+    first.score = CounterfactualScores(o, ck, *store, pool, &settings);
+    refinement = OnePass(o, first.score, is_seed, &reseed);
+  } else {
+    first = Scores(o, rows, pool.size(), dim, groups, seed_rows, is_seed, &settings);
+    rows = {};
+    refinement = Refine(o, first, pool.size(), seed_rows, &reseed);
+  }
   const std::vector<double>& score = refinement.score;
   const double threshold = refinement.threshold;
 
@@ -448,7 +510,7 @@ json RunTriage(const TriageOptions& o) {
                         "episodes, at false-discovery rate {} (Benjamini-Hochberg; scores are z's)", o.fdr)
           : "a candidate joins when a two-Gaussian fit of all the scores (the seeds in one component) makes it more "
             "likely a seed than not";
-  if (o.rounds > 0) {
+  if (o.rounds > 0 && o.method != "counterfactual") {
     rule += fmt::format("; the slice then re-scored as the seed set until it stops changing (at most {} rounds, "
                         "{}x the first pass)", o.rounds, o.max_round_growth);
   }

@@ -1,0 +1,26 @@
+// Counterfactual instructions: how far the policy's actions move when word swaps
+// (triage/word_swaps.h) are applied to an episode's instruction. Where the policy acts on the
+// shortcut the swap names, it acts the same under either word, so its action distribution barely
+// moves; where it grounds the word, the swap sends it elsewhere. Gradients and layer features
+// cannot tell these episodes apart once the shortcut is learnt (docs/triage.md, "Spurious: not in
+// the features"); the swap asks the policy directly.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "policy/checkpoint.h"
+#include "store/store.h"
+#include "triage/word_swaps.h"
+
+namespace vlaf::triage {
+// For each of `episodes` (all of datasets the checkpoint knows): the mean over its frames and
+// action tokens of KL(p(a | o, instruction) || p(a | o, swapped instruction)), the action tokens'
+// distributions over the action bins, teacher-forced on the demonstration as training sees it.
+// A frame whose instruction no swap changes adds 0 (callers pick the episodes with SwapWords).
+// Forward passes only; the model is in eval mode during the call and restored after.
+// Throws Error naming the frame on an unreadable image.
+std::vector<double> SwapDivergence(policy::Checkpoint& checkpoint, const store::Store& store,
+                                   const std::vector<uint64_t>& episodes, const WordSwaps& swaps, int batch_size);
+
+}  // namespace vlaf::triage
