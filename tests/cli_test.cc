@@ -525,6 +525,15 @@ TEST(Cli, TrainAndEvalTiny) {
   EXPECT_EQ(fdr.code, 1);
   EXPECT_NE(fdr.err.find("fdr must be in (0, 1), got 0"), std::string::npos) << fdr.err;
   EXPECT_TRUE(fs::exists(tmp.path() / "triage/splits/splits.json"));
+  Result swap = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " + request +
+                     " --out " + (tmp.path() / "triage").string() + " --method counterfactual --swap blue");
+  EXPECT_EQ(swap.code, 1);
+  EXPECT_NE(swap.err.find("swap \"blue\" is not FROM=TO"), std::string::npos) << swap.err;
+  Result no_swap = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " + request +
+                        " --out " + (tmp.path() / "triage").string() + " --method counterfactual");
+  EXPECT_EQ(no_swap.code, 1);
+  EXPECT_NE(no_swap.err.find("needs at least one"), std::string::npos) << no_swap.err;
+  EXPECT_TRUE(fs::exists(tmp.path() / "triage/splits/splits.json"));
 
   // Unlearning: a short VLA-Forget run audited offline, its merge, and a baseline's refusal to
   // merge; a missing required option is a usage error.

@@ -677,7 +677,8 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(r["reseed"]["sizes"].size(), 1u);
     EXPECT_FALSE(fs::exists(o.out / "gradients.emb"));
     // The divergence itself: zero where no swap changes the instruction, positive where one does;
-    // the scores are minus its log.
+    // the scores are minus its log (to 0.1% of the KL: batches of another size and thread count
+    // sum in another order).
     policy::Checkpoint ck = policy::LoadCheckpoint(t.out);
     const std::vector<double> kl = triage::SwapDivergence(ck, *store, {plain[0], swappable[0]}, swaps, 16);
     EXPECT_EQ(kl[0], 0.0);
@@ -685,7 +686,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     size_t above = 0;
     for (const auto& e : r["episodes"]) {
       above += !e["seed"].get<bool>() && e["score"].get<double>() >= r["threshold"].get<double>();
-      if (e["episode"].get<uint64_t>() == swappable[0]) EXPECT_NEAR(e["score"].get<double>(), -std::log(kl[1]), 1e-5);
+      if (e["episode"].get<uint64_t>() == swappable[0]) EXPECT_NEAR(e["score"].get<double>(), -std::log(kl[1]), 1e-3);
     }
     EXPECT_EQ(above, r["added"].size());
     EXPECT_EQ(ReadJsonFile(o.out / "splits/refinement.json")["rule"].get<std::string>().find("re-scored"),
