@@ -14,12 +14,14 @@
 #include "triage/word_swaps.h"
 
 namespace vlaf::triage {
+
 // For each of `episodes` (all of datasets the checkpoint knows): the mean over its frames and
 // action tokens of KL(p(a | o, instruction) || p(a | o, swapped instruction)), the action tokens'
 // distributions over the action bins, teacher-forced on the demonstration as training sees it.
 // A frame whose instruction no swap changes adds 0 (callers pick the episodes with SwapWords).
 // Forward passes only; the model is in eval mode during the call and restored after.
-// Throws Error naming the frame on an unreadable image.
+// Throws Error naming the frame on an unreadable image. Requires batch_size > 0. Thread safety: one
+// call per checkpoint at a time (it sets the model's mode).
 std::vector<double> SwapDivergence(policy::Checkpoint& checkpoint, const store::Store& store,
                                    const std::vector<uint64_t>& episodes, const WordSwaps& swaps, int batch_size);
 
