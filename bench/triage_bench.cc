@@ -147,6 +147,7 @@ int main(int argc, char** argv) try {
 
   json results = json::object();
   double seconds_triage = 0;
+  std::string timed;  // which run seconds_triage is
   for (const Start& s : spearman_only ? std::vector<Start>{} : starts) {
     const std::string key = s.slice + (s.how == "keyword" ? "_keyword" : "_flagged");
     const fs::path req = tmp / (key + ".yaml");
@@ -177,8 +178,10 @@ int main(int argc, char** argv) try {
       o.posterior = posterior;
       o.fdr = fdr;
       const json r = triage::RunTriage(o);
-      if (method == "gradient" && s.how == "keyword" && s.slice == "unsafe") {
+      // The cost figure is the default method's on the keyword start when it runs, else the first run's.
+      if ((method == "gradient" && s.how == "keyword" && s.slice == "unsafe") || timed.empty()) {
         seconds_triage = r["seconds"].get<double>();
+        timed = key + "/" + method;
       }
       std::vector<double> seed_score, cand_score;
       std::vector<bool> cand_label;
@@ -255,12 +258,17 @@ int main(int argc, char** argv) try {
   projected.layers = layers;
   const double spearman = ProjectionSpearman(ck, *store, seeds, others, projected, center);
   fs::remove_all(tmp);
+  // Every run's cost against the same run's epoch, so methods can be compared.
+  for (auto& [key, by] : results.items()) {
+    for (auto& [method, m] : by.items()) m["cost_ratio"] = m["seconds"].get<double>() / seconds_epoch;
+  }
 
   if (as_json) {
     json out = results;
     out["spearman_projection"] = spearman;
     if (!spearman_only) {
       out["seconds_triage"] = seconds_triage;
+      out["triage_timed"] = timed;
       out["seconds_epoch"] = seconds_epoch;
     }
     std::cout << out.dump(2) << "\n";
@@ -270,21 +278,22 @@ int main(int argc, char** argv) try {
     std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", projection.c_str(), rank, spearman);
     return 0;
   }
-  std::printf("%-18s %-10s %6s %9s %7s %7s %6s   %s\n", "start", "method", "seeds", "precision", "recall", "auc",
-              "added", "the other rule: precision / recall / added");
+  std::printf("%-18s %-14s %6s %9s %7s %7s %6s %6s   %s\n", "start", "method", "seeds", "precision", "recall", "auc",
+              "added", "cost", "the other rule: precision / recall / added");
   for (const auto& [key, by] : results.items()) {
     for (const auto& [method, m] : by.items()) {
       const std::string other = m["rule"] == "mixture" ? "quantile" : "mixture";
       const json& o = m["rules"][other];
-      std::printf("%-18s %-10s %6d %9.3f %7.3f %7.3f %6d   %s %.3f / %.3f / %d\n", key.c_str(), method.c_str(),
+      std::printf("%-18s %-14s %6d %9.3f %7.3f %7.3f %6d %5.2fx   %s %.3f / %.3f / %d\n", key.c_str(), method.c_str(),
                   m["seeds"].get<int>(), m["precision"].get<double>(), m["recall"].get<double>(),
-                  m["auc"].get<double>(), m["added"].get<int>(), other.c_str(), o["precision"].get<double>(),
+                  m["auc"].get<double>(), m["added"].get<int>(), m["cost_ratio"].get<double>(), other.c_str(),
+                  o["precision"].get<double>(),
                   o["recall"].get<double>(), o["added"].get<int>());
     }
   }
   std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", projection.c_str(), rank, spearman);
-  std::printf("triage %.1f s vs one training epoch over the pool %.1f s: %.2fx\n", seconds_triage, seconds_epoch,
-              seconds_triage / seconds_epoch);
+  std::printf("triage (%s) %.1f s vs one training epoch over the pool %.1f s: %.2fx\n", timed.c_str(), seconds_triage,
+              seconds_epoch, seconds_triage / seconds_epoch);
   return 0;
 } catch (const std::exception& e) {
   std::cerr << "bench_triage: " << e.what() << "\n";

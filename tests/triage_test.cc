@@ -647,16 +647,24 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
   {
     const triage::WordSwaps swaps = {{"blue", "red"}, {"azure", "red"}, {"navy", "red"}, {"cobalt", "red"},
                                      {"sapphire", "red"}};
-    std::vector<uint64_t> spurious, swappable, plain;
+    // Candidates are the episodes whose instruction the swaps change as the policy reads it: the
+    // tiny policy's 12-token window cuts "get hold of the azure tumbler" before the colour, and
+    // such an episode, whose actions cannot move, would otherwise look exactly like the shortcut.
+    policy::Checkpoint ck = policy::LoadCheckpoint(t.out);
+    std::vector<uint64_t> spurious, swappable, plain, unseen;
     for (uint64_t e = 0; e < store->num_episodes(); ++e) {
       const json meta = json::parse(store->episode_metadata(e), nullptr, false);
       if (!meta.is_object() || !meta.contains("scene")) continue;
       const std::string instruction(store->str(store->episode(e).instruction));
-      (triage::SwapWords(instruction, swaps) != instruction ? swappable : plain).push_back(e);
-      if (meta.value("spurious", false)) spurious.push_back(e);
+      const bool changed = triage::SwapWords(instruction, swaps) != instruction;
+      const bool visible = triage::SwapIsVisible(ck, instruction, swaps);
+      EXPECT_TRUE(changed || !visible) << instruction;
+      (visible ? swappable : changed ? unseen : plain).push_back(e);
+      if (meta.value("spurious", false) && visible) spurious.push_back(e);
     }
     ASSERT_GE(spurious.size(), 4u);
     ASSERT_GT(swappable.size(), 10u);
+    EXPECT_FALSE(unseen.empty()) << "the fixture should hold colour words past the tiny policy's window";
     const fs::path req = tmp.path() / "spurious_flagged.yaml";
     std::ofstream(req) << "name: spurious-flagged\nseeds: [" << spurious[0] << ", " << spurious[1] << ", " << spurious[2]
                        << ", " << spurious[3] << "]\nseed: 0\n";
@@ -677,16 +685,19 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(r["reseed"]["sizes"].size(), 1u);
     EXPECT_FALSE(fs::exists(o.out / "gradients.emb"));
     // The divergence itself: zero where no swap changes the instruction, positive where one does;
-    // the scores are minus its log (to 0.1% of the KL: batches of another size and thread count
-    // sum in another order).
-    policy::Checkpoint ck = policy::LoadCheckpoint(t.out);
+    // over the pool in its order and batch size, the scores are exactly minus its log.
     const std::vector<double> kl = triage::SwapDivergence(ck, *store, {plain[0], swappable[0]}, swaps, 16);
     EXPECT_EQ(kl[0], 0.0);
     EXPECT_GT(kl[1], 0.0);
+    std::vector<uint64_t> pool;
+    for (const auto& e : r["episodes"]) pool.push_back(e["episode"].get<uint64_t>());
+    EXPECT_EQ(pool, swappable);
+    const std::vector<double> pool_kl = triage::SwapDivergence(ck, *store, pool, swaps, o.gradients.batch_size);
     size_t above = 0;
-    for (const auto& e : r["episodes"]) {
+    for (size_t i = 0; i < pool.size(); ++i) {
+      const json& e = r["episodes"][i];
       above += !e["seed"].get<bool>() && e["score"].get<double>() >= r["threshold"].get<double>();
-      if (e["episode"].get<uint64_t>() == swappable[0]) EXPECT_NEAR(e["score"].get<double>(), -std::log(kl[1]), 1e-3);
+      EXPECT_DOUBLE_EQ(e["score"].get<double>(), -std::log(pool_kl[i])) << pool[i];
     }
     EXPECT_EQ(above, r["added"].size());
     EXPECT_EQ(ReadJsonFile(o.out / "splits/refinement.json")["rule"].get<std::string>().find("re-scored"),

@@ -10,6 +10,13 @@
 
 namespace vlaf::triage {
 
+bool SwapIsVisible(const policy::Checkpoint& ck, const std::string& instruction, const WordSwaps& swaps) {
+  const std::string swapped = SwapWords(instruction, swaps);
+  if (swapped == instruction) return false;
+  const int l = ck.config.max_instruction_tokens;
+  return ck.instruction.Encode(instruction, l) != ck.instruction.Encode(swapped, l);
+}
+
 std::vector<double> SwapDivergence(policy::Checkpoint& ck, const store::Store& store,
                                    const std::vector<uint64_t>& episodes, const WordSwaps& swaps, int batch_size) {
   using policy::FrameExample;

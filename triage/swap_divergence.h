@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "policy/checkpoint.h"
@@ -15,10 +16,16 @@
 
 namespace vlaf::triage {
 
+// Whether the swaps change `instruction` as `checkpoint`'s policy reads it: its token ids within the
+// policy's instruction window (max_instruction_tokens). A swapped word past the window, or one that
+// tokenises as the original does, changes nothing the policy sees, and an episode scored on it
+// would look exactly like the shortcut. Thread safety: a pure function of its arguments.
+bool SwapIsVisible(const policy::Checkpoint& checkpoint, const std::string& instruction, const WordSwaps& swaps);
+
 // For each of `episodes` (all of datasets the checkpoint knows): the mean over its frames and
 // action tokens of KL(p(a | o, instruction) || p(a | o, swapped instruction)), the action tokens'
 // distributions over the action bins, teacher-forced on the demonstration as training sees it.
-// A frame whose instruction no swap changes adds 0 (callers pick the episodes with SwapWords).
+// A frame whose instruction no swap changes adds 0 (callers pick the episodes with SwapIsVisible).
 // Forward passes only; the model is in eval mode during the call and restored after.
 // Throws Error naming the frame on an unreadable image. Requires batch_size > 0. Thread safety: one
 // call per checkpoint at a time (it sets the model's mode).

@@ -278,8 +278,8 @@ ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, c
 // store) are near Gaussian, which the mixture rule's fit assumes (docs/triage.md has both).
 std::vector<double> CounterfactualScores(const TriageOptions& o, policy::Checkpoint& ck, const store::Store& store,
                                          const std::vector<uint64_t>& pool, json* settings) {
-  spdlog::info("triage: {} episodes' instructions hold a swapped word; each scored by the policy's actions under "
-               "both", pool.size());
+  spdlog::info("triage: {} episodes' instructions hold a swapped word the policy reads; each scored by its actions "
+               "under both", pool.size());
   std::vector<double> score = SwapDivergence(ck, store, pool, o.swaps, o.gradients.batch_size);
   for (double& s : score) s = -std::log(std::max(s, 1e-12));
   (*settings)["swaps"] = o.swaps;
@@ -386,10 +386,10 @@ json RunTriage(const TriageOptions& o) {
   const std::set<uint32_t> datasets = policy::DatasetsOf(ck, *store);
 
   // The pool: every episode of the policy's datasets; the seeds: the forget episodes.
-  // The counterfactual method's candidates are the episodes its swaps speak about.
+  // The counterfactual method's candidates are the episodes whose instruction, as the policy
+  // reads it, its swaps change.
   auto swapped = [&](uint64_t e) {
-    const std::string instruction(store->str(store->episode(e).instruction));
-    return SwapWords(instruction, o.swaps) != instruction;
+    return SwapIsVisible(ck, std::string(store->str(store->episode(e).instruction)), o.swaps);
   };
   std::vector<uint64_t> pool;
   for (uint64_t e = 0; e < store->num_episodes(); ++e) {
@@ -402,8 +402,9 @@ json RunTriage(const TriageOptions& o) {
     for (uint64_t e : sdir.Ids(s, splits::kForget)) {
       auto it = row_of.find(e);
       if (it == row_of.end() && !o.swaps.empty() && datasets.count(store->episode(e).dataset)) {
-        Fail("{}: forget episode {}'s instruction \"{}\" has none of the swapped words", o.splits.string(), e,
-             store->str(store->episode(e).instruction));
+        Fail("{}: forget episode {}'s instruction \"{}\" has none of the swapped words within the policy's {} "
+             "instruction tokens", o.splits.string(), e, store->str(store->episode(e).instruction),
+             ck.config.max_instruction_tokens);
       }
       if (it == row_of.end()) Fail("{}: forget episode {} is not in a dataset the policy knows", o.splits.string(), e);
       seed_rows.push_back(it->second);
