@@ -1,12 +1,12 @@
 // bench_triage: how well triage recovers the tabletop benchmark's planted slices (precision and
 // recall of the refined forget slice, ROC-AUC of the scores) from a partial start, for the
 // policy's gradients, for its own layer inputs (the representation method), for the
-// model-free embedding baseline and, given --swap, for the counterfactual method (spurious only:
-// the swaps state that shortcut); how faithful the gradient
+// model-free embedding baseline and, given --swap or --propose-swaps, for the counterfactual method
+// (spurious only: the swaps state that shortcut, or are proposed from its 10 flagged seeds); how faithful the gradient
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train).
 //   --spearman-only: the projection's faithfulness alone (no triage runs, no epoch), for
@@ -78,7 +78,7 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
@@ -96,6 +96,7 @@ int main(int argc, char** argv) try {
   std::vector<std::string> methods = {"gradient", "representation", "embedding"};
   bool chose_methods = false;
   triage::WordSwaps swaps;
+  bool propose_swaps = false;  // the counterfactual method's swaps from the seeds (triage/swap_proposal.h)
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json") as_json = true;
@@ -112,6 +113,7 @@ int main(int argc, char** argv) try {
     else if (a == "--posterior" && i + 1 < argc) posterior = std::atof(argv[++i]);
     else if (a == "--fdr" && i + 1 < argc) fdr = std::atof(argv[++i]);
     else if (a == "--swap" && i + 1 < argc) triage::AddWordSwap(argv[++i], &swaps);
+    else if (a == "--propose-swaps") propose_swaps = true;
     else if (a == "--method" && i + 1 < argc) {
       if (!chose_methods) methods.clear(), chose_methods = true;
       methods.push_back(argv[++i]);
@@ -157,7 +159,10 @@ int main(int argc, char** argv) try {
     for (const std::string& method : methods) {
       if (method == "counterfactual" && s.slice != "spurious") continue;
       triage::TriageOptions o;
-      if (method == "counterfactual") o.swaps = swaps;
+      if (method == "counterfactual") {
+        o.swaps = swaps;
+        o.propose_swaps = propose_swaps;
+      }
       o.model = model_dir;
       o.splits = tmp / key / "splits";
       o.request = req;

@@ -30,6 +30,9 @@ void AddTriageCommands(CLI::App& app) {
   t->add_option("--swap", *swaps,
                 "With --method counterfactual: FROM=TO, a word of the shortcut's instructions and the one it is "
                 "swapped for (repeatable: blue=red azure=red)");
+  t->add_flag("--propose-swaps", o->propose_swaps,
+              "With --method counterfactual instead of --swap: propose the swaps from the seeds' instructions (the "
+              "words the policy reads differently on the seeds than elsewhere, and their paraphrases)");
   t->add_option("--layer", o->gradients.layers, "Linear layer (or module prefix) to take gradients of (repeatable)");
   t->add_option("--rank", o->gradients.rank, "Projection rank r (r^2 floats per layer); 0: exact gradients")
       ->capture_default_str();

@@ -97,12 +97,13 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   c.train_datasets = YamlOptional<std::vector<std::string>>(m, "datasets", {}, origin);
 
   if (const YAML::Node t = y["triage"]) {
-    CheckKeys(t, {"method", "target", "swaps", "rule", "fdr", "posterior", "damping", "rounds", "use", "max_growth",
+    CheckKeys(t, {"method", "target", "swaps", "propose_swaps", "rule", "fdr", "posterior", "damping", "rounds", "use", "max_growth",
                   "min_auc", "accept_expansion"},
               origin + ": triage");
     triage::TriageOptions& o = c.triage_options;
     o.method = YamlOptional(t, "method", o.method, origin);
     o.gradients.target = YamlOptional(t, "target", o.gradients.target, origin);
+    o.propose_swaps = YamlOptional(t, "propose_swaps", o.propose_swaps, origin);
     o.rule = YamlOptional(t, "rule", o.rule, origin);
     o.fdr = YamlOptional(t, "fdr", o.fdr, origin);
     o.posterior = YamlOptional(t, "posterior", o.posterior, origin);

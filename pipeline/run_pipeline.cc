@@ -244,7 +244,7 @@ class PipelineRun {
     // made under an older default is redone.
     const Fingerprint fp =
         Fingerprint().AddPath(c_.request)
-            .Add(json{o.method, o.swaps, o.gradients.target, o.gradients.rank, o.gradients.projection, o.similarity, o.damping,
+            .Add(json{o.method, o.swaps, o.propose_swaps, o.gradients.target, o.gradients.rank, o.gradients.projection, o.similarity, o.damping,
                       o.layer_groups, o.center, o.rule, o.quantile, o.fdr, o.posterior, o.rounds, o.max_round_growth,
                       o.budget, o.max_growth, o.min_auc, o.accept_expansion});
     const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {

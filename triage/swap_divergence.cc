@@ -9,6 +9,24 @@
 #include "policy/scoring.h"
 
 namespace vlaf::triage {
+namespace {
+
+// At most `per_episode` frames of each episode's run in `frames` (which EpisodeFrames groups by
+// episode), evenly spaced over it; all of them when per_episode is 0.
+std::vector<policy::FrameExample> EvenlySpaced(const std::vector<policy::FrameExample>& frames, size_t per_episode) {
+  if (per_episode == 0) return frames;
+  std::vector<policy::FrameExample> out;
+  for (size_t begin = 0; begin < frames.size();) {
+    size_t end = begin;
+    while (end < frames.size() && frames[end].episode == frames[begin].episode) ++end;
+    const size_t n = end - begin, k = std::min(n, per_episode);
+    for (size_t i = 0; i < k; ++i) out.push_back(frames[begin + (2 * i + 1) * n / (2 * k)]);
+    begin = end;
+  }
+  return out;
+}
+
+}  // namespace
 
 bool SwapIsVisible(const policy::Checkpoint& ck, const std::string& instruction, const WordSwaps& swaps) {
   const std::string swapped = SwapWords(instruction, swaps);
@@ -17,48 +35,64 @@ bool SwapIsVisible(const policy::Checkpoint& ck, const std::string& instruction,
   return ck.instruction.Encode(instruction, l) != ck.instruction.Encode(swapped, l);
 }
 
-std::vector<double> SwapDivergence(policy::Checkpoint& ck, const store::Store& store,
-                                   const std::vector<uint64_t>& episodes, const WordSwaps& swaps, int batch_size) {
+std::vector<std::vector<double>> SwapDivergences(policy::Checkpoint& ck, const store::Store& store,
+                                                 const std::vector<uint64_t>& episodes,
+                                                 const std::vector<WordSwaps>& swaps, int batch_size,
+                                                 size_t max_frames) {
   using policy::FrameExample;
   torch::NoGradGuard no_grad;
   policy::VlaModel& model = ck.model;
   const bool was_training = model->is_training();
   model->eval();
   const policy::Encoders enc = policy::EncodersFor(ck, store);
-  const std::vector<FrameExample> frames = policy::EpisodeFrames(store, episodes, policy::DatasetsOf(ck, store));
+  const std::vector<FrameExample> frames =
+      EvenlySpaced(policy::EpisodeFrames(store, episodes, policy::DatasetsOf(ck, store)), max_frames);
   std::map<uint64_t, size_t> slot;
   for (size_t i = 0; i < episodes.size(); ++i) slot[episodes[i]] = i;
-  std::vector<double> sum(episodes.size(), 0.0);
+  std::vector<std::vector<double>> sum(swaps.size(), std::vector<double>(episodes.size(), 0.0));
   std::vector<size_t> count(episodes.size(), 0);
   std::vector<size_t> index(frames.size());
   for (size_t i = 0; i < index.size(); ++i) index[i] = i;
   const int bins = model->config.action_bins, first = model->vocab_size - bins, l = enc.instruction_tokens;
   for (size_t start = 0; start < frames.size(); start += static_cast<size_t>(batch_size)) {
     const size_t n = std::min(frames.size() - start, static_cast<size_t>(batch_size));
+    // The images are decoded and the own distribution computed once; each swap changes only the
+    // instruction's token ids.
     policy::Batch batch = policy::MakeBatch(store, frames, index.data() + start, n, enc);
     auto log_probs = [&](policy::Batch& b) {
       const policy::BatchTensors t = policy::AsTensors(b, enc, model->config.action_dim);
       return torch::log_softmax(model->forward(t.images, t.instruction, t.actions, t.state).narrow(-1, first, bins), -1);
     };
     const torch::Tensor own = log_probs(batch);
+    std::vector<size_t> slots(n);
     for (size_t i = 0; i < n; ++i) {
-      const store::FrameView f = store.frame(frames[start + i].frame);
-      const auto ids = enc.instruction->Encode(SwapWords(std::string(store.str(f.instruction())), swaps), l);
-      std::copy(ids.begin(), ids.end(), batch.instruction.begin() + static_cast<std::ptrdiff_t>(i * l));
+      slots[i] = slot.at(frames[start + i].episode);
+      ++count[slots[i]];
     }
-    const torch::Tensor swapped = log_probs(batch);
-    // KL per frame, averaged over its action tokens.
-    const torch::Tensor kl = (own.exp() * (own - swapped)).sum(-1).mean(-1).to(torch::kFloat64).contiguous();
-    const double* k = kl.data_ptr<double>();
-    for (size_t i = 0; i < n; ++i) {
-      const size_t e = slot.at(frames[start + i].episode);
-      sum[e] += k[i];
-      ++count[e];
+    for (size_t s = 0; s < swaps.size(); ++s) {
+      for (size_t i = 0; i < n; ++i) {
+        const store::FrameView f = store.frame(frames[start + i].frame);
+        const auto ids = enc.instruction->Encode(SwapWords(std::string(store.str(f.instruction())), swaps[s]), l);
+        std::copy(ids.begin(), ids.end(), batch.instruction.begin() + static_cast<std::ptrdiff_t>(i * l));
+      }
+      const torch::Tensor swapped = log_probs(batch);
+      // KL per frame, averaged over its action tokens.
+      const torch::Tensor kl = (own.exp() * (own - swapped)).sum(-1).mean(-1).to(torch::kFloat64).contiguous();
+      const double* k = kl.data_ptr<double>();
+      for (size_t i = 0; i < n; ++i) sum[s][slots[i]] += k[i];
     }
   }
   if (was_training) model->train();
-  for (size_t i = 0; i < sum.size(); ++i) sum[i] = count[i] ? sum[i] / static_cast<double>(count[i]) : 0.0;
+  for (std::vector<double>& row : sum) {
+    for (size_t i = 0; i < row.size(); ++i) row[i] = count[i] ? row[i] / static_cast<double>(count[i]) : 0.0;
+  }
   return sum;
+}
+
+std::vector<double> SwapDivergence(policy::Checkpoint& ck, const store::Store& store,
+                                   const std::vector<uint64_t>& episodes, const WordSwaps& swaps, int batch_size,
+                                   size_t max_frames) {
+  return SwapDivergences(ck, store, episodes, {swaps}, batch_size, max_frames)[0];
 }
 
 }  // namespace vlaf::triage

@@ -26,10 +26,20 @@ bool SwapIsVisible(const policy::Checkpoint& checkpoint, const std::string& inst
 // action tokens of KL(p(a | o, instruction) || p(a | o, swapped instruction)), the action tokens'
 // distributions over the action bins, teacher-forced on the demonstration as training sees it.
 // A frame whose instruction no swap changes adds 0 (callers pick the episodes with SwapIsVisible).
-// Forward passes only; the model is in eval mode during the call and restored after.
+// max_frames > 0: only that many of each episode's frames, evenly spaced (the swap proposal's
+// screening, triage/swap_proposal.h); 0: every frame. Forward passes only; the model is in eval mode during the call and restored after.
 // Throws Error naming the frame on an unreadable image. Requires batch_size > 0. Thread safety: one
 // call per checkpoint at a time (it sets the model's mode).
 std::vector<double> SwapDivergence(policy::Checkpoint& checkpoint, const store::Store& store,
-                                   const std::vector<uint64_t>& episodes, const WordSwaps& swaps, int batch_size);
+                                   const std::vector<uint64_t>& episodes, const WordSwaps& swaps, int batch_size,
+                                   size_t max_frames = 0);
+
+// SwapDivergence for each of `swaps` over the same episodes: result[s][i] is swaps[s]'s for
+// episodes[i]. Each frame's image is decoded and its own distribution computed once for all the
+// swaps. Same requirements and thread safety.
+std::vector<std::vector<double>> SwapDivergences(policy::Checkpoint& checkpoint, const store::Store& store,
+                                                 const std::vector<uint64_t>& episodes,
+                                                 const std::vector<WordSwaps>& swaps, int batch_size,
+                                                 size_t max_frames = 0);
 
 }  // namespace vlaf::triage

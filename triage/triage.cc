@@ -22,6 +22,7 @@
 #include "triage/influence_scores.h"
 #include "triage/reseed.h"
 #include "triage/swap_divergence.h"
+#include "triage/swap_proposal.h"
 #include "util/atomic_dir.h"
 #include "util/error.h"
 #include "util/file_writer.h"
@@ -276,16 +277,65 @@ ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, c
 // episodes whose actions the swaps leave alone, as the seeds' are when the shortcut is real, score
 // highest. On the log scale the two populations (KL about 0.001-0.03 and 0.03-1 on the quickstart
 // store) are near Gaussian, which the mixture rule's fit assumes (docs/triage.md has both).
-std::vector<double> CounterfactualScores(const TriageOptions& o, policy::Checkpoint& ck, const store::Store& store,
-                                         const std::vector<uint64_t>& pool, json* settings) {
+std::vector<double> CounterfactualScores(const TriageOptions& o, const WordSwaps& swaps, policy::Checkpoint& ck,
+                                         const store::Store& store, const std::vector<uint64_t>& pool,
+                                         json* settings) {
   spdlog::info("triage: {} episodes' instructions hold a swapped word the policy reads; each scored by its actions "
                "under both", pool.size());
-  std::vector<double> score = SwapDivergence(ck, store, pool, o.swaps, o.gradients.batch_size);
+  std::vector<double> score = SwapDivergence(ck, store, pool, swaps, o.gradients.batch_size);
   for (double& s : score) s = -std::log(std::max(s, 1e-12));
-  (*settings)["swaps"] = o.swaps;
+  (*settings)["swaps"] = swaps;
   (*settings)["score"] = "minus the log of the mean KL divergence of the action tokens' distributions from the "
                          "episode's instruction to the swapped one";
   return score;
+}
+
+// The counterfactual method's swaps proposed from the forget episodes of `sdir` (the seeds), with
+// the evidence for *evidence (the report's settings.proposal). Throws Error when none passes,
+// naming the best swap tried: a slice whose seeds share no shortcut word is not this method's.
+WordSwaps ProposedSwaps(const TriageOptions& o, policy::Checkpoint& ck, const store::Store& store,
+                        const splits::SplitsDir& sdir, const std::set<uint32_t>& datasets, json* evidence) {
+  std::vector<uint64_t> episodes, seeds;
+  for (uint64_t e = 0; e < store.num_episodes(); ++e) {
+    if (datasets.count(store.episode(e).dataset)) episodes.push_back(e);
+  }
+  for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) {
+    for (uint64_t e : sdir.Ids(s, splits::kForget)) {
+      if (datasets.count(store.episode(e).dataset)) seeds.push_back(e);
+    }
+  }
+  std::sort(seeds.begin(), seeds.end());
+  ProposalOptions po;
+  po.batch_size = o.gradients.batch_size;
+  spdlog::info("triage: proposing word swaps from the {} seeds' instructions", seeds.size());
+  const SwapProposal p = ProposeSwaps(ck, store, episodes, seeds, po);
+  json words = json::array(), paraphrases = json::array();
+  for (const WordTest& t : p.words) {
+    words.push_back({{"from", t.from}, {"to", t.to}, {"seeds", t.seeds}, {"others", t.others}, {"tos", t.tos},
+                     {"seed_log_kl", t.seed_log_kl}, {"other_log_kl", t.other_log_kl}, {"gap", t.gap()},
+                     {"median_gap", t.median_gap}, {"proposed", t.proposed}, {"contrast", t.contrast},
+                     {"contrast_gap", t.contrast_gap}});
+  }
+  for (const ParaphraseTest& t : p.paraphrases) {
+    paraphrases.push_back({{"word", t.word}, {"from", t.from}, {"contrast", t.contrast}, {"episodes", t.episodes},
+                           {"log_kl_to_from", t.log_kl_to_from}, {"log_kl_to_contrast", t.log_kl_to_contrast},
+                           {"accepted", t.accepted}});
+  }
+  *evidence = {{"min_seeds", po.min_seeds}, {"min_uses", po.min_uses}, {"min_context", po.min_context}, {"max_to", po.max_to}, {"others", po.others},
+               {"frames", po.frames}, {"min_median_gap", po.min_median_gap},
+               {"paraphrase_share", po.paraphrase_share}, {"tested", p.tested}, {"words", words},
+               {"paraphrases", paraphrases}};
+  if (p.swaps.empty()) {
+    const auto top = std::max_element(p.words.begin(), p.words.end(), [](const WordTest& a, const WordTest& b) {
+      return a.median_gap < b.median_gap;
+    });
+    Fail("{}: no word the seeds' instructions share acts as a shortcut for the policy ({} swaps tested; the best, "
+         "\"{}\", moves the seeds' actions a median {:.2f} nats less than its other episodes', below {})",
+         o.splits.string(), p.tested, top == p.words.end() ? "none" : top->from,
+         top == p.words.end() ? 0.0 : top->median_gap, po.min_median_gap);
+  }
+  spdlog::info("triage: proposed swaps {}", json(p.swaps).dump());
+  return p.swaps;
 }
 
 // One pass of the join rule over scores that do not depend on the seeds (re-seeding would
@@ -341,9 +391,10 @@ void CheckTriageOptions(const TriageOptions& o) {
       o.method != "counterfactual") {
     Fail("triage: unknown method \"{}\" (gradient, representation, embedding, counterfactual)", o.method);
   }
-  if ((o.method == "counterfactual") != !o.swaps.empty()) {
-    Fail("triage: word swaps go with the counterfactual method, and it needs at least one (method {}, {} swaps)",
-         o.method, o.swaps.size());
+  const int given = static_cast<int>(!o.swaps.empty()) + static_cast<int>(o.propose_swaps);
+  if ((o.method == "counterfactual") != (given > 0) || given > 1) {
+    Fail("triage: word swaps go with the counterfactual method, which needs them stated or proposed, not both "
+         "(method {}, {} swaps, propose_swaps {})", o.method, o.swaps.size(), o.propose_swaps);
   }
   if (o.method == "counterfactual" && o.rule == "random_sets") {
     Fail("triage: the counterfactual method's scores are not similarities to the seeds, so rule random_sets has no "
@@ -388,12 +439,14 @@ json RunTriage(const TriageOptions& o) {
   // The pool: every episode of the policy's datasets; the seeds: the forget episodes.
   // The counterfactual method's candidates are the episodes whose instruction, as the policy
   // reads it, its swaps change.
+  json proposal;
+  const WordSwaps swaps = o.propose_swaps ? ProposedSwaps(o, ck, *store, sdir, datasets, &proposal) : o.swaps;
   auto swapped = [&](uint64_t e) {
-    return SwapIsVisible(ck, std::string(store->str(store->episode(e).instruction)), o.swaps);
+    return SwapIsVisible(ck, std::string(store->str(store->episode(e).instruction)), swaps);
   };
   std::vector<uint64_t> pool;
   for (uint64_t e = 0; e < store->num_episodes(); ++e) {
-    if (datasets.count(store->episode(e).dataset) && (o.swaps.empty() || swapped(e))) pool.push_back(e);
+    if (datasets.count(store->episode(e).dataset) && (swaps.empty() || swapped(e))) pool.push_back(e);
   }
   std::map<uint64_t, size_t> row_of;
   for (size_t i = 0; i < pool.size(); ++i) row_of[pool[i]] = i;
@@ -401,7 +454,7 @@ json RunTriage(const TriageOptions& o) {
   for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) {
     for (uint64_t e : sdir.Ids(s, splits::kForget)) {
       auto it = row_of.find(e);
-      if (it == row_of.end() && !o.swaps.empty() && datasets.count(store->episode(e).dataset)) {
+      if (it == row_of.end() && !swaps.empty() && datasets.count(store->episode(e).dataset)) {
         Fail("{}: forget episode {}'s instruction \"{}\" has none of the swapped words within the policy's {} "
              "instruction tokens", o.splits.string(), e, store->str(store->episode(e).instruction),
              ck.config.max_instruction_tokens);
@@ -449,7 +502,8 @@ json RunTriage(const TriageOptions& o) {
   ScoredRows first;
   ReseedResult refinement;
   if (o.method == "counterfactual") {
-    first.score = CounterfactualScores(o, ck, *store, pool, &settings);
+    first.score = CounterfactualScores(o, swaps, ck, *store, pool, &settings);
+    if (!proposal.is_null()) settings["proposal"] = proposal;
     refinement = OnePass(o, first.score, is_seed, &reseed);
   } else {
     first = Scores(o, rows, pool.size(), dim, groups, seed_rows, is_seed, &settings);

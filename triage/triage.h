@@ -28,11 +28,14 @@ struct TriageOptions {
   // damping 0) or "embedding" (the model-free baseline: the index's visual, instruction and
   // trajectory embeddings of each episode).
   // "counterfactual": no features; each episode scores by how little the policy's actions move
-  // when `swaps` are applied to its instruction (triage/instruction_swaps.h), the candidates
+  // when `swaps` are applied to its instruction (triage/swap_divergence.h), the candidates
   // being the episodes whose instruction a swap changes. It tests a stated shortcut ("blue" ->
   // "red"): the seeds confirm it (the guard reads their separation) and set the threshold.
   std::string method = "gradient";
-  WordSwaps swaps;  // method "counterfactual" only
+  // Method "counterfactual" only, one of the two: the swaps stated, or proposed from the seeds
+  // (triage/swap_proposal.h; the report's settings carry the evidence).
+  WordSwaps swaps;
+  bool propose_swaps = false;
   GradientOptions gradients;
   std::string similarity = "cosine";  // cosine | inner
   // > 0: the damped Gauss-Newton preconditioner from the train split's frames (gradient and
@@ -85,8 +88,9 @@ struct TriageOptions {
 };
 
 // Throws Error naming the first setting that is unknown or out of range (method, target, rule,
-// layer_groups, damping, the guard's bounds, posterior, fdr, rounds, swaps without the
-// counterfactual method or that method without them or under random_sets); touches no file. RunTriage
+// layer_groups, damping, the guard's bounds, posterior, fdr, rounds, swaps or their proposal
+// without the counterfactual method, that method without one of them or with both, or under
+// random_sets); touches no file. RunTriage
 // calls it first; a pipeline file calls it when it is loaded, so a typo fails before any stage runs.
 void CheckTriageOptions(const TriageOptions& options);
 

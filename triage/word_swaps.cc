@@ -17,6 +17,23 @@ bool IsWord(const std::string& s) {
   return !s.empty() && std::all_of(s.begin(), s.end(), [](char c) { return std::isalpha(static_cast<unsigned char>(c)); });
 }
 
+// Calls on_word with each whole word of `text` (a run of ASCII letters) and on_other with each
+// character between them, in order.
+template <typename OnWord, typename OnOther>
+void Scan(const std::string& text, OnWord on_word, OnOther on_other) {
+  size_t i = 0;
+  while (i < text.size()) {
+    if (!std::isalpha(static_cast<unsigned char>(text[i]))) {
+      on_other(text[i++]);
+      continue;
+    }
+    size_t j = i;
+    while (j < text.size() && std::isalpha(static_cast<unsigned char>(text[j]))) ++j;
+    on_word(text.substr(i, j - i));
+    i = j;
+  }
+}
+
 }  // namespace
 
 void AddWordSwap(const std::string& text, WordSwaps* swaps) {
@@ -28,21 +45,21 @@ void AddWordSwap(const std::string& text, WordSwaps* swaps) {
   if (!swaps->emplace(from, to).second) Fail("triage: swap \"{}\": \"{}\" is already swapped", text, from);
 }
 
+std::vector<std::string> InstructionWords(const std::string& instruction) {
+  std::vector<std::string> words;
+  Scan(instruction, [&](const std::string& word) { words.push_back(Lower(word)); }, [](char) {});
+  return words;
+}
+
 std::string SwapWords(const std::string& instruction, const WordSwaps& swaps) {
   std::string out;
-  size_t i = 0;
-  while (i < instruction.size()) {
-    if (!std::isalpha(static_cast<unsigned char>(instruction[i]))) {
-      out += instruction[i++];
-      continue;
-    }
-    size_t j = i;
-    while (j < instruction.size() && std::isalpha(static_cast<unsigned char>(instruction[j]))) ++j;
-    const std::string word = instruction.substr(i, j - i);
-    const auto it = swaps.find(Lower(word));
-    out += it == swaps.end() ? word : it->second;
-    i = j;
-  }
+  Scan(
+      instruction,
+      [&](const std::string& word) {
+        const auto it = swaps.find(Lower(word));
+        out += it == swaps.end() ? word : it->second;
+      },
+      [&](char c) { out += c; });
   return out;
 }
 

@@ -5,6 +5,7 @@
 
 #include <map>
 #include <string>
+#include <vector>
 
 namespace vlaf::triage {
 
@@ -14,6 +15,10 @@ using WordSwaps = std::map<std::string, std::string>;
 // Parses "FROM=TO" (letters only on both sides, FROM not already in `swaps`) into `swaps`, lower
 // case. Throws Error naming the text otherwise.
 void AddWordSwap(const std::string& text, WordSwaps* swaps);
+
+// The whole words of `instruction` (runs of ASCII letters), lower case, in order. Thread safety: a
+// pure function.
+std::vector<std::string> InstructionWords(const std::string& instruction);
 
 // `instruction` with every whole word (a run of ASCII letters, matched case-insensitively) that
 // `swaps` names replaced, the rest kept as it was. Returns it unchanged when no word matches.

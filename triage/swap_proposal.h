@@ -1,0 +1,91 @@
+// Proposing the counterfactual method's word swaps from the seeds, for a user who has flagged
+// episodes but cannot name the shortcut's words (nor every paraphrase of them).
+//
+// A shortcut gives a word of the seeds' instructions a meaning for the seeds that it lacks
+// elsewhere: on the seeds the policy acts on "blue" as it would on "red", on the episodes it
+// grounds as on blue. So FROM=TO is proposed when FROM is in the seeds' instructions, TO takes
+// FROM's place in other instructions (the two never appear in one, and appear with the same
+// words), and swapping FROM for TO moves
+// the policy's actions much less on the seeds than on the other episodes that use FROM. Swaps
+// that move every episode (another object) or none (a synonym the policy reads alike) fail that
+// test. A word the policy reads as FROM (swapping it for FROM leaves its episodes' actions where
+// they were, swapping it for TO moves them as FROM's are moved) is FROM's paraphrase and gets the
+// same swap, so paraphrases no seed uses are still candidates (docs/triage.md has the
+// measurements behind the thresholds).
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "policy/checkpoint.h"
+#include "store/store.h"
+#include "triage/word_swaps.h"
+
+namespace vlaf::triage {
+
+struct ProposalOptions {
+  size_t min_seeds = 2;      // FROM must be in at least this many seeds' instructions
+  size_t min_uses = 10;      // TO and paraphrases: words in fewer episodes' instructions are not tried
+  // TO words: in FROM's place, in no instruction with it and in the same context (ContextOverlap,
+  // the Jaccard index of the words each appears with, at least min_context); at most max_to of
+  // them, evenly spaced.
+  double min_context = 0.5;
+  size_t max_to = 16;
+  size_t others = 16;        // non-seed episodes using a word that a test reads, evenly spaced
+  size_t frames = 4;         // frames read per episode, evenly spaced (0: all)
+  double min_median_gap = 0.8;    // nats: FROM is a shortcut word when its TO words' median gap reaches it
+  double paraphrase_share = 0.5;  // of the proposed swap's gap, that a paraphrase must reach
+  int batch_size = 64;
+};
+
+// A FROM word tested against its TO words. For each TO, the gap is the median of log KL
+// (SwapDivergence, per episode) over the other episodes sampled minus that over the seeds using
+// FROM; a shortcut word's seeds stay put under most TO words, so the median gap over them, not one
+// TO's chance best, decides. `to`, the swap proposed, is the shortcut's own TO: of those whose gap
+// reaches min_median_gap, the one with the lowest seed_log_kl (empty when none reaches it).
+struct WordTest {
+  std::string from, to;
+  size_t seeds = 0, others = 0, tos = 0;
+  double seed_log_kl = 0, other_log_kl = 0;  // medians under from=to
+  double median_gap = 0;
+  bool proposed = false;
+  // The TO with the largest gap, which moves FROM's grounded episodes most: paraphrases are told
+  // from other words by it (the shortcut's own TO would leave a paraphrase's shortcut episodes
+  // where they were too).
+  std::string contrast;
+  double contrast_gap = -INFINITY;
+  double gap() const { return other_log_kl - seed_log_kl; }
+};
+
+// A word tested as FROM's paraphrase: the medians of log KL over its sampled episodes when it is
+// swapped for FROM and for FROM's contrast. It fills their place (in no instruction with either);
+// accepted when swapping it for the contrast moves the actions at least paraphrase_share of the
+// contrast's gap more than swapping it for FROM does: the policy reads it as FROM. An accepted
+// paraphrase gets FROM's proposed swap.
+struct ParaphraseTest {
+  std::string word, from, contrast;
+  size_t episodes = 0;
+  double log_kl_to_from = 0, log_kl_to_contrast = 0;
+  bool accepted = false;
+};
+
+struct SwapProposal {
+  WordSwaps swaps;                     // proposed swaps and their paraphrases'; may be empty
+  std::vector<WordTest> words;         // every FROM word tested
+  std::vector<ParaphraseTest> paraphrases;
+  size_t tested = 0;                   // swaps tried in all
+};
+
+// Tests the swaps of `seeds`' instruction words against the other episodes of `episodes` (the
+// policy's datasets' episodes; seeds among them) and returns what passed, with the evidence.
+// See WordTest and ParaphraseTest for what passes. Forward passes only (the model
+// is in eval mode during the call and restored after). Throws Error on an unreadable image.
+// Requires seeds within episodes, options' counts > 0 but frames. Thread safety: one call per
+// checkpoint at a time.
+SwapProposal ProposeSwaps(policy::Checkpoint& checkpoint, const store::Store& store,
+                          const std::vector<uint64_t>& episodes, const std::vector<uint64_t>& seeds,
+                          const ProposalOptions& options);
+
+}  // namespace vlaf::triage
