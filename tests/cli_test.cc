@@ -532,7 +532,15 @@ TEST(Cli, TrainAndEvalTiny) {
   Result no_swap = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " + request +
                         " --out " + (tmp.path() / "triage").string() + " --method counterfactual");
   EXPECT_EQ(no_swap.code, 1);
-  EXPECT_NE(no_swap.err.find("needs at least one"), std::string::npos) << no_swap.err;
+  EXPECT_NE(no_swap.err.find("needs them stated or proposed"), std::string::npos) << no_swap.err;
+  Result both = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " + request +
+                     " --out " + (tmp.path() / "triage").string() + " --method counterfactual --swap blue=red --propose-swaps");
+  EXPECT_EQ(both.code, 1);
+  EXPECT_NE(both.err.find("not both"), std::string::npos) << both.err;
+  Result propose_gradient = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " +
+                                 request + " --out " + (tmp.path() / "triage").string() + " --propose-swaps");
+  EXPECT_EQ(propose_gradient.code, 1);
+  EXPECT_NE(propose_gradient.err.find("go with the counterfactual method"), std::string::npos) << propose_gradient.err;
   EXPECT_TRUE(fs::exists(tmp.path() / "triage/splits/splits.json"));
 
   // Unlearning: a short VLA-Forget run audited offline, its merge, and a baseline's refusal to

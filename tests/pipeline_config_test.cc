@@ -63,6 +63,10 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_DOUBLE_EQ(rep.triage_options.max_growth, triage::TriageOptions{}.max_growth);
   const auto cf = pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, swaps: {Blue: red, navy: red}}\n"));
   EXPECT_EQ(cf.triage_options.swaps, (triage::WordSwaps{{"blue", "red"}, {"navy", "red"}}));
+  EXPECT_FALSE(cf.triage_options.propose_swaps);
+  const auto proposed = pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, propose_swaps: true}\n"));
+  EXPECT_TRUE(proposed.triage_options.propose_swaps);
+  EXPECT_TRUE(proposed.triage_options.swaps.empty());
   // A bad value fails at load, naming the file and the setting, before any stage runs.
   for (auto [text, message] : std::vector<std::pair<std::string, std::string>>{
            {"{method: gradient, target: oracle}", "target must be predicted or demonstration, not \"oracle\""},
@@ -73,7 +77,10 @@ TEST(PipelineConfig, BadFilesAreNamed) {
            {"{damping: -1}", "damping must be 0 or more, got -1"},
            {"{max_growth: 0.5}", "max_growth must be at least 1"},
            {"{rank: 8}", "unknown key \"rank\""},
-           {"{method: counterfactual}", "needs at least one"},
+           {"{method: counterfactual}", "needs them stated or proposed"},
+           {"{method: counterfactual, swaps: {blue: red}, propose_swaps: true}", "not both"},
+           {"{propose_swaps: true}", "word swaps go with the counterfactual method"},
+           {"{method: counterfactual, propose_swaps: maybe}", "propose_swaps"},
            {"{method: counterfactual, swaps: {blue: dark red}}", "swap \"blue=dark red\""},
            {"{swaps: {blue: red}}", "word swaps go with the counterfactual method"}}) {
     const std::string error = ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "triage: " + text + "\n")); });

@@ -3,8 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <set>
@@ -12,6 +14,7 @@
 #include "index/embedding_file.h"
 #include "policy/checkpoint.h"
 #include "policy/policy.h"
+#include "policy/scoring.h"
 #include "splits/request.h"
 #include "splits/splits.h"
 #include "tests/synthetic_store.h"
@@ -19,6 +22,7 @@
 #include "triage/influence_scores.h"
 #include "triage/reseed.h"
 #include "triage/swap_divergence.h"
+#include "triage/swap_proposal.h"
 #include "triage/triage.h"
 #include "triage/triage_report.h"
 #include "util/error.h"
@@ -255,8 +259,6 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
                 .find("seed row 400 of 400"), std::string::npos);
 }
 
-// A freshly initialised model of configs/models/`config` (torch seeded with `seed`) and a random
-// batch of 3 frames it accepts.
 TEST(TriageWordSwaps, WholeWordsCaseInsensitiveAndBadSwaps) {
   triage::WordSwaps swaps;
   triage::AddWordSwap("Blue=Red", &swaps);
@@ -267,6 +269,9 @@ TEST(TriageWordSwaps, WholeWordsCaseInsensitiveAndBadSwaps) {
   EXPECT_EQ(triage::SwapWords("the bluebell by the blue-green cup", swaps), "the bluebell by the red-green cup");
   EXPECT_EQ(triage::SwapWords("grab the green block", swaps), "grab the green block");
   EXPECT_EQ(triage::SwapWords("", swaps), "");
+  EXPECT_EQ(triage::InstructionWords("Pick up the Blue cup, then the navy-blue ball!"),
+            (std::vector<std::string>{"pick", "up", "the", "blue", "cup", "then", "the", "navy", "blue", "ball"}));
+  EXPECT_TRUE(triage::InstructionWords(" 12, ").empty());
   for (const char* bad : {"blue", "=red", "blue=", "blue=dark red", "bl ue=red", "red=red", "blue=green"}) {
     triage::WordSwaps s = swaps;
     EXPECT_NE(ErrorOf([&] { triage::AddWordSwap(bad, &s); }).find(std::string("swap \"") + bad + "\""),
@@ -275,6 +280,8 @@ TEST(TriageWordSwaps, WholeWordsCaseInsensitiveAndBadSwaps) {
   }
 }
 
+// A freshly initialised model of configs/models/`config` (torch seeded with `seed`) and a random
+// batch of 3 frames it accepts.
 struct TinyModel {
   policy::PolicyConfig cfg;
   int vocab = 0;
@@ -703,12 +710,101 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(ReadJsonFile(o.out / "splits/refinement.json")["rule"].get<std::string>().find("re-scored"),
               std::string::npos);
     EXPECT_EQ(triage::TriageReport::Read(o.out).method, "counterfactual");
+
+    // Proposing the swaps from the seeds. Every word in two seeds' instructions is tested against
+    // the TO words in its place (never in an instruction with it); each test's medians are
+    // SwapDivergence's over the same episodes; the proposed TO is, of those moving the other
+    // episodes by the threshold, the one the seeds stay with.
+    std::vector<uint64_t> scenes;  // the episodes of the datasets the policy knows, as RunTriage reads them
+    std::map<std::string, std::set<std::string>> with;
+    std::map<std::string, std::vector<uint64_t>> uses;
+    const std::set<uint32_t> known = policy::DatasetsOf(ck, *store);
+    for (uint64_t e = 0; e < store->num_episodes(); ++e) {
+      if (known.count(store->episode(e).dataset)) scenes.push_back(e);
+    }
+    for (uint64_t e : scenes) {
+      const std::vector<std::string> words = triage::InstructionWords(std::string(store->str(store->episode(e).instruction)));
+      for (const std::string& w : words) {
+        with[w].insert(words.begin(), words.end());
+        if (uses[w].empty() || uses[w].back() != e) uses[w].push_back(e);
+      }
+    }
+    const std::vector<uint64_t> seeds(spurious.begin(), spurious.begin() + 4);
+    std::map<std::string, size_t> in_seeds;
+    for (uint64_t e : seeds) {
+      const auto words = triage::InstructionWords(std::string(store->str(store->episode(e).instruction)));
+      for (const std::string& w : std::set<std::string>(words.begin(), words.end())) ++in_seeds[w];
+    }
+    triage::ProposalOptions po;
+    po.batch_size = 16;
+    po.min_uses = 2;
+    po.min_seeds = 2;
+    po.min_tos = 1;
+    po.min_context = 0;        // the fixture's few instructions: every alternative is a TO
+    po.min_median_gap = -1e9;  // every word tested is proposed
+    const triage::SwapProposal all = triage::ProposeSwaps(ck, *store, scenes, seeds, po);
+    ASSERT_FALSE(all.words.empty());
+    size_t tos = 0;
+    for (const triage::WordTest& w : all.words) {
+      EXPECT_GE(in_seeds[w.from], 2u) << w.from;
+      EXPECT_TRUE(w.proposed) << w.from;
+      EXPECT_EQ(all.swaps.at(w.from), w.to);
+      EXPECT_FALSE(with[w.from].count(w.to)) << w.from << "=" << w.to;
+      EXPECT_GE(uses[w.to].size(), po.min_uses);
+      EXPECT_GE(w.contrast_gap, w.gap());
+      EXPECT_GE(w.seeds, po.min_seeds);
+      tos += w.tos;
+      std::vector<uint64_t> own;
+      for (uint64_t e : seeds) {
+        if (triage::SwapIsVisible(ck, std::string(store->str(store->episode(e).instruction)), {{w.from, w.to}})) {
+          own.push_back(e);
+        }
+      }
+      ASSERT_EQ(own.size(), w.seeds) << w.from;
+      std::vector<double> logs;
+      for (double k : triage::SwapDivergence(ck, *store, own, {{w.from, w.to}}, po.batch_size, po.frames)) {
+        logs.push_back(std::log(std::max(k, 1e-12)));
+      }
+      std::sort(logs.begin(), logs.end());
+      const size_t n = logs.size();
+      // Within float32's batch-to-batch noise on a KL near 1e-4 (a relative 0.2%): the proposal's
+      // batches also hold the other episodes.
+      EXPECT_NEAR(w.seed_log_kl, n % 2 ? logs[n / 2] : 0.5 * (logs[n / 2 - 1] + logs[n / 2]), 2e-3) << w.from;
+    }
+    EXPECT_GE(all.tested, tos);
+    po.min_median_gap = 1e9;  // none is
+    const triage::SwapProposal none = triage::ProposeSwaps(ck, *store, scenes, seeds, po);
+    EXPECT_TRUE(none.swaps.empty());
+    EXPECT_TRUE(none.paraphrases.empty());
+    EXPECT_EQ(none.words.size(), all.words.size());
+    for (const triage::WordTest& w : none.words) EXPECT_TRUE(w.to.empty() && !w.proposed) << w.from;
+    // Through RunTriage, with the default thresholds: the same proposal, recorded in the report's
+    // settings, or, when nothing passes, an error naming the splits and OUT left alone.
+    triage::ProposalOptions defaults;
+    defaults.batch_size = o.gradients.batch_size;
+    const triage::SwapProposal p = triage::ProposeSwaps(ck, *store, scenes, seeds, defaults);
+    triage::TriageOptions po_run = o;
+    po_run.swaps.clear();
+    po_run.propose_swaps = true;
+    po_run.out = tmp.path() / "triage_proposed";
+    if (p.swaps.empty()) {
+      EXPECT_NE(ErrorOf([&] { triage::RunTriage(po_run); }).find("acts as a shortcut for the policy"),
+                std::string::npos);
+      EXPECT_FALSE(fs::exists(po_run.out));
+    } else {
+      const json proposed = triage::RunTriage(po_run);
+      EXPECT_EQ(proposed["settings"]["swaps"], json(p.swaps));
+      EXPECT_EQ(proposed["settings"]["proposal"]["words"].size(), p.words.size());
+    }
+    po_run.swaps = swaps;
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(po_run); }).find("stated or proposed, not both"), std::string::npos);
+
     // Bad settings fail before anything is read or written.
     o.rule = "random_sets";
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("rule random_sets has no null"), std::string::npos);
     o.rule = "mixture";
     o.swaps.clear();
-    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("needs at least one"), std::string::npos);
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("needs them stated or proposed"), std::string::npos);
     o.swaps = {{"person", "bowl"}};
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("has none of the swapped words"), std::string::npos);
     o.method = "gradient";

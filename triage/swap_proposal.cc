@@ -44,10 +44,12 @@ std::vector<T> EvenSample(const std::vector<T>& from, size_t n) {
   return out;
 }
 
-double Median(std::vector<double> v) {
+// The q-quantile of v (linear between order statistics); v not empty.
+double QuantileOf(std::vector<double> v, double q) {
   std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+  const double at = q * static_cast<double>(v.size() - 1);
+  const size_t lo = static_cast<size_t>(at);
+  return lo + 1 < v.size() ? v[lo] + (at - static_cast<double>(lo)) * (v[lo + 1] - v[lo]) : v[lo];
 }
 
 // The words that can take `word`'s place: never in an instruction with it (nor with any of
@@ -63,12 +65,13 @@ std::vector<std::string> Alternatives(const Vocabulary& v, const std::string& wo
   return out;
 }
 
-// The median log KL of each swap over the episodes of `groups` it is visible in, per group:
-// result[s][g]; NaN where it is visible in none of group g. One SwapDivergences call for all.
-std::vector<std::vector<double>> MedianLogKl(policy::Checkpoint& ck, const store::Store& store, const Vocabulary& v,
-                                             const std::vector<std::vector<uint64_t>>& groups,
-                                             const std::vector<WordSwaps>& swaps, const ProposalOptions& o,
-                                             std::vector<std::vector<size_t>>* seen) {
+// The quantiles[g] of log KL of each swap over the episodes of groups[g] it is visible in:
+// result[s][g]; NaN where it is visible in none of them. One SwapDivergences call for all.
+std::vector<std::vector<double>> LogKlQuantiles(policy::Checkpoint& ck, const store::Store& store,
+                                                const Vocabulary& v, const std::vector<std::vector<uint64_t>>& groups,
+                                                const std::vector<double>& quantiles,
+                                                const std::vector<WordSwaps>& swaps, const ProposalOptions& o,
+                                                std::vector<std::vector<size_t>>* seen) {
   std::vector<uint64_t> all;
   for (const auto& g : groups) all.insert(all.end(), g.begin(), g.end());
   const std::vector<std::vector<double>> kl = SwapDivergences(ck, store, all, swaps, o.batch_size, o.frames);
@@ -83,7 +86,7 @@ std::vector<std::vector<double>> MedianLogKl(policy::Checkpoint& ck, const store
         ++at;
       }
       (*seen)[s][g] = logs.size();
-      if (!logs.empty()) out[s][g] = Median(logs);
+      if (!logs.empty()) out[s][g] = QuantileOf(logs, quantiles[g]);
     }
   }
   return out;
@@ -102,12 +105,24 @@ double ContextOverlap(const Vocabulary& v, const std::string& a, const std::stri
   return either ? static_cast<double>(both) / static_cast<double>(either) : 0.0;
 }
 
+// The episodes using `word` but not in `seed_set`, at most n, evenly spaced.
+std::vector<uint64_t> OthersUsing(const Vocabulary& v, const std::string& word, const std::set<uint64_t>& seed_set,
+                                  size_t n) {
+  std::vector<uint64_t> others;
+  for (uint64_t e : v.uses.at(word)) {
+    if (!seed_set.count(e)) others.push_back(e);
+  }
+  return EvenSample(others, n);
+}
+
 // FROM against (up to max_to of) its TO words: its seeds against a sample of its other episodes.
 WordTest TestWord(policy::Checkpoint& ck, const store::Store& store, const Vocabulary& v, const std::string& from,
                   const std::set<uint64_t>& seed_set, const ProposalOptions& o, size_t* tested) {
-  std::vector<uint64_t> own, others;
-  for (uint64_t e : v.uses.at(from)) (seed_set.count(e) ? own : others).push_back(e);
-  others = EvenSample(others, o.others);
+  std::vector<uint64_t> own;
+  for (uint64_t e : v.uses.at(from)) {
+    if (seed_set.count(e)) own.push_back(e);
+  }
+  const std::vector<uint64_t> others = OthersUsing(v, from, seed_set, o.others);
   std::vector<WordSwaps> swaps;
   std::vector<std::string> tos;
   for (const std::string& to : Alternatives(v, from, o.min_uses)) {
@@ -116,7 +131,7 @@ WordTest TestWord(policy::Checkpoint& ck, const store::Store& store, const Vocab
   for (const std::string& to : EvenSample(tos, o.max_to)) swaps.push_back({{from, to}});
   *tested += swaps.size();
   std::vector<std::vector<size_t>> seen;
-  const auto median = MedianLogKl(ck, store, v, {own, others}, swaps, o, &seen);
+  const auto median = LogKlQuantiles(ck, store, v, {own, others}, {0.5, o.other_quantile}, swaps, o, &seen);
   std::vector<WordTest> tried;
   std::vector<double> gaps;
   for (size_t s = 0; s < swaps.size(); ++s) {
@@ -141,14 +156,15 @@ WordTest TestWord(policy::Checkpoint& ck, const store::Store& store, const Vocab
     if (t.gap() >= o.min_median_gap && (best.to.empty() || t.seed_log_kl < best.seed_log_kl)) best = t;
   }
   for (const WordTest& t : tried) {
-    if (t.gap() > best.contrast_gap) {
+    if (t.to != best.to && t.gap() > best.contrast_gap) {
       best.contrast = t.to;
       best.contrast_gap = t.gap();
+      best.contrast_log_kl = t.other_log_kl;
     }
   }
   best.tos = gaps.size();
-  if (!gaps.empty()) best.median_gap = Median(gaps);
-  best.proposed = !best.to.empty() && best.median_gap >= o.min_median_gap;
+  if (!gaps.empty()) best.median_gap = QuantileOf(gaps, 0.5);
+  best.proposed = !best.to.empty() && best.tos >= o.min_tos && best.median_gap >= o.min_median_gap;
   return best;
 }
 
@@ -156,21 +172,40 @@ WordTest TestWord(policy::Checkpoint& ck, const store::Store& store, const Vocab
 std::vector<ParaphraseTest> Paraphrases(policy::Checkpoint& ck, const store::Store& store, const Vocabulary& v,
                                         const WordTest& s, const ProposalOptions& o, size_t* tested) {
   std::vector<ParaphraseTest> out;
-  for (const std::string& word : Alternatives(v, s.from, o.min_uses, {s.contrast})) {
-    const std::vector<uint64_t> episodes = EvenSample(v.uses.at(word), o.others);
+  if (s.contrast.empty() || !(s.contrast_gap > 0)) return out;
+  for (const std::string& word : Alternatives(v, s.from, o.min_uses, {s.contrast, s.to})) {
     std::vector<std::vector<size_t>> seen;
-    const auto median = MedianLogKl(ck, store, v, {episodes}, {{{word, s.from}}, {{word, s.contrast}}}, o, &seen);
-    *tested += 2;
-    if (seen[0][0] == 0 || seen[1][0] == 0) continue;
+    const auto q = LogKlQuantiles(ck, store, v, {EvenSample(v.uses.at(word), o.paraphrase_episodes)}, {o.other_quantile},
+                                  {{{word, s.from}}, {{word, s.contrast}}, {{word, s.to}}}, o, &seen);
+    *tested += 3;
+    if (seen[0][0] == 0 || seen[1][0] == 0 || seen[2][0] == 0) continue;
     ParaphraseTest p;
     p.word = word;
     p.from = s.from;
     p.contrast = s.contrast;
+    p.to = s.to;
     p.episodes = seen[0][0];
-    p.log_kl_to_from = median[0][0];
-    p.log_kl_to_contrast = median[1][0];
-    p.accepted = p.log_kl_to_contrast - p.log_kl_to_from >= o.paraphrase_share * s.contrast_gap;
+    p.log_kl_to_from = q[0][0];
+    p.log_kl_to_contrast = q[1][0];
+    p.log_kl_to_to = q[2][0];
+    p.strength = (std::min(p.log_kl_to_contrast, p.log_kl_to_to) - p.log_kl_to_from) / s.contrast_gap;
+    spdlog::debug("triage: paraphrase {} of {}: log KL to it {:.2f}, to {} {:.2f}, to {} {:.2f}: strength {:.2f}", word,
+                  s.from, p.log_kl_to_from, s.contrast, p.log_kl_to_contrast, s.to, p.log_kl_to_to, p.strength);
     out.push_back(p);
+  }
+  // Strongest first; paraphrases of one word fill one place, so a word in an instruction with one
+  // already accepted, or in another context, is another slot's word (a verb or a noun of the
+  // paraphrases' template).
+  std::stable_sort(out.begin(), out.end(), [](const ParaphraseTest& a, const ParaphraseTest& b) {
+    return a.strength > b.strength;
+  });
+  std::vector<std::string> accepted;
+  for (ParaphraseTest& p : out) {
+    p.accepted = p.strength >= o.paraphrase_share;
+    for (const std::string& a : accepted) {
+      p.accepted = p.accepted && !v.with.at(a).count(p.word) && ContextOverlap(v, a, p.word) >= o.min_context;
+    }
+    if (p.accepted) accepted.push_back(p.word);
   }
   return out;
 }
@@ -187,18 +222,27 @@ SwapProposal ProposeSwaps(policy::Checkpoint& ck, const store::Store& store, con
     for (const std::string& w : std::set<std::string>(list.begin(), list.end())) ++in_seeds[w];
   }
   SwapProposal proposal;
+  std::map<std::string, size_t> evidence;  // word -> seeds behind its swap
   for (const auto& [from, count] : in_seeds) {
     if (count < o.min_seeds) continue;
     WordTest t = TestWord(ck, store, v, from, seed_set, o, &proposal.tested);
     if (t.tos == 0) continue;
-    if (t.proposed) proposal.swaps[from] = t.to;
+    if (t.proposed) {
+      proposal.swaps[from] = t.to;
+      evidence[from] = t.seeds;
+    }
     proposal.words.push_back(t);
   }
-  for (const WordTest& t : proposal.words) {
+  // A paraphrase takes the swap of the FROM with the most seeds behind it, its own included.
+  std::vector<WordTest> order = proposal.words;
+  std::stable_sort(order.begin(), order.end(), [](const WordTest& a, const WordTest& b) { return a.seeds > b.seeds; });
+  for (const WordTest& t : order) {
     if (!t.proposed) continue;
     for (ParaphraseTest& p : Paraphrases(ck, store, v, t, o, &proposal.tested)) {
-      // A word proposed as FROM in its own right keeps its own swap.
-      if (p.accepted && !proposal.swaps.count(p.word)) proposal.swaps[p.word] = t.to;
+      if (p.accepted && (!evidence.count(p.word) || evidence[p.word] < t.seeds)) {
+        proposal.swaps[p.word] = t.to;
+        evidence[p.word] = t.seeds;
+      }
       proposal.paraphrases.push_back(p);
     }
   }

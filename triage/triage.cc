@@ -317,11 +317,13 @@ WordSwaps ProposedSwaps(const TriageOptions& o, policy::Checkpoint& ck, const st
                      {"contrast_gap", t.contrast_gap}});
   }
   for (const ParaphraseTest& t : p.paraphrases) {
-    paraphrases.push_back({{"word", t.word}, {"from", t.from}, {"contrast", t.contrast}, {"episodes", t.episodes},
-                           {"log_kl_to_from", t.log_kl_to_from}, {"log_kl_to_contrast", t.log_kl_to_contrast},
-                           {"accepted", t.accepted}});
+    paraphrases.push_back({{"word", t.word}, {"from", t.from}, {"contrast", t.contrast}, {"to", t.to},
+                           {"episodes", t.episodes}, {"log_kl_to_from", t.log_kl_to_from},
+                           {"log_kl_to_contrast", t.log_kl_to_contrast}, {"log_kl_to_to", t.log_kl_to_to},
+                           {"strength", t.strength}, {"accepted", t.accepted}});
   }
-  *evidence = {{"min_seeds", po.min_seeds}, {"min_uses", po.min_uses}, {"min_context", po.min_context}, {"max_to", po.max_to}, {"others", po.others},
+  *evidence = {{"min_seeds", po.min_seeds}, {"min_tos", po.min_tos}, {"min_uses", po.min_uses}, {"min_context", po.min_context}, {"max_to", po.max_to}, {"others", po.others},
+               {"other_quantile", po.other_quantile}, {"paraphrase_episodes", po.paraphrase_episodes},
                {"frames", po.frames}, {"min_median_gap", po.min_median_gap},
                {"paraphrase_share", po.paraphrase_share}, {"tested", p.tested}, {"words", words},
                {"paraphrases", paraphrases}};
