@@ -806,7 +806,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     o.swaps.clear();
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("needs them stated or proposed"), std::string::npos);
     o.swaps = {{"person", "bowl"}};
-    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("has none of the swapped words"), std::string::npos);
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("has none of the stated swapped words {\"person\":\"bowl\"}"), std::string::npos);
     o.method = "gradient";
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("word swaps go with the counterfactual method"),
               std::string::npos);

@@ -159,7 +159,6 @@ WordTest TestWord(policy::Checkpoint& ck, const store::Store& store, const Vocab
     if (t.to != best.to && t.gap() > best.contrast_gap) {
       best.contrast = t.to;
       best.contrast_gap = t.gap();
-      best.contrast_log_kl = t.other_log_kl;
     }
   }
   best.tos = gaps.size();

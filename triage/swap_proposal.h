@@ -9,8 +9,8 @@
 // the policy's actions much less on the seeds than on the other episodes that use FROM. Swaps
 // that move every episode (another object) or none (a synonym the policy reads alike) fail that
 // test. A word the policy reads as FROM (swapping it for FROM leaves its episodes' actions where
-// they were, swapping it for TO moves them as FROM's are moved) is FROM's paraphrase and gets the
-// same swap, so paraphrases no seed uses are still candidates (docs/triage.md has the
+// they were, swapping it for TO or another word in FROM's place moves them) is FROM's paraphrase
+// and gets the same swap, so paraphrases no seed uses are still candidates (docs/triage.md has the
 // measurements behind the thresholds).
 #pragma once
 
@@ -61,7 +61,6 @@ struct WordTest {
   // were). Empty when FROM has one TO.
   std::string contrast;
   double contrast_gap = -INFINITY;
-  double contrast_log_kl = 0;  // its other_log_kl
   double gap() const { return other_log_kl - seed_log_kl; }
 };
 

@@ -290,25 +290,22 @@ std::vector<double> CounterfactualScores(const TriageOptions& o, const WordSwaps
   return score;
 }
 
-// The counterfactual method's swaps proposed from the forget episodes of `sdir` (the seeds), with
-// the evidence for *evidence (the report's settings.proposal). Throws Error when none passes,
-// naming the best swap tried: a slice whose seeds share no shortcut word is not this method's.
+// The counterfactual method's swaps proposed from the seeds (`forget`, those of `known`, the
+// episodes of the policy's datasets), with the evidence for *evidence (the report's
+// settings.proposal). Throws Error when none passes, naming the best swap tried: a slice whose
+// seeds share no shortcut word is not this method's.
 WordSwaps ProposedSwaps(const TriageOptions& o, policy::Checkpoint& ck, const store::Store& store,
-                        const splits::SplitsDir& sdir, const std::set<uint32_t>& datasets, json* evidence) {
-  std::vector<uint64_t> episodes, seeds;
-  for (uint64_t e = 0; e < store.num_episodes(); ++e) {
-    if (datasets.count(store.episode(e).dataset)) episodes.push_back(e);
-  }
-  for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) {
-    for (uint64_t e : sdir.Ids(s, splits::kForget)) {
-      if (datasets.count(store.episode(e).dataset)) seeds.push_back(e);
-    }
+                        const std::vector<uint64_t>& known, const std::vector<uint64_t>& forget, json* evidence) {
+  const std::set<uint64_t> in_known(known.begin(), known.end());
+  std::vector<uint64_t> seeds;
+  for (uint64_t e : forget) {
+    if (in_known.count(e)) seeds.push_back(e);
   }
   std::sort(seeds.begin(), seeds.end());
   ProposalOptions po;
   po.batch_size = o.gradients.batch_size;
   spdlog::info("triage: proposing word swaps from the {} seeds' instructions", seeds.size());
-  const SwapProposal p = ProposeSwaps(ck, store, episodes, seeds, po);
+  const SwapProposal p = ProposeSwaps(ck, store, known, seeds, po);
   json words = json::array(), paraphrases = json::array();
   for (const WordTest& t : p.words) {
     words.push_back({{"from", t.from}, {"to", t.to}, {"seeds", t.seeds}, {"others", t.others}, {"tos", t.tos},
@@ -441,29 +438,34 @@ json RunTriage(const TriageOptions& o) {
   // The pool: every episode of the policy's datasets; the seeds: the forget episodes.
   // The counterfactual method's candidates are the episodes whose instruction, as the policy
   // reads it, its swaps change.
+  std::vector<uint64_t> known, forget;
+  for (uint64_t e = 0; e < store->num_episodes(); ++e) {
+    if (datasets.count(store->episode(e).dataset)) known.push_back(e);
+  }
+  for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) {
+    for (uint64_t e : sdir.Ids(s, splits::kForget)) forget.push_back(e);
+  }
   json proposal;
-  const WordSwaps swaps = o.propose_swaps ? ProposedSwaps(o, ck, *store, sdir, datasets, &proposal) : o.swaps;
+  const WordSwaps swaps = o.propose_swaps ? ProposedSwaps(o, ck, *store, known, forget, &proposal) : o.swaps;
   auto swapped = [&](uint64_t e) {
     return SwapIsVisible(ck, std::string(store->str(store->episode(e).instruction)), swaps);
   };
   std::vector<uint64_t> pool;
-  for (uint64_t e = 0; e < store->num_episodes(); ++e) {
-    if (datasets.count(store->episode(e).dataset) && (swaps.empty() || swapped(e))) pool.push_back(e);
+  for (uint64_t e : known) {
+    if (swaps.empty() || swapped(e)) pool.push_back(e);
   }
   std::map<uint64_t, size_t> row_of;
   for (size_t i = 0; i < pool.size(); ++i) row_of[pool[i]] = i;
   std::vector<size_t> seed_rows;
-  for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) {
-    for (uint64_t e : sdir.Ids(s, splits::kForget)) {
-      auto it = row_of.find(e);
-      if (it == row_of.end() && !swaps.empty() && datasets.count(store->episode(e).dataset)) {
-        Fail("{}: forget episode {}'s instruction \"{}\" has none of the swapped words within the policy's {} "
-             "instruction tokens", o.splits.string(), e, store->str(store->episode(e).instruction),
-             ck.config.max_instruction_tokens);
-      }
-      if (it == row_of.end()) Fail("{}: forget episode {} is not in a dataset the policy knows", o.splits.string(), e);
-      seed_rows.push_back(it->second);
+  for (uint64_t e : forget) {
+    auto it = row_of.find(e);
+    if (it == row_of.end() && !swaps.empty() && datasets.count(store->episode(e).dataset)) {
+      Fail("{}: forget episode {}'s instruction \"{}\" has none of the {} swapped words {} within the policy's {} "
+           "instruction tokens", o.splits.string(), e, store->str(store->episode(e).instruction),
+           o.propose_swaps ? "proposed" : "stated", json(swaps).dump(), ck.config.max_instruction_tokens);
     }
+    if (it == row_of.end()) Fail("{}: forget episode {} is not in a dataset the policy knows", o.splits.string(), e);
+    seed_rows.push_back(it->second);
   }
   std::sort(seed_rows.begin(), seed_rows.end());
   if (seed_rows.size() < 2) Fail("{}: triage needs at least two forget episodes as seeds", o.splits.string());
