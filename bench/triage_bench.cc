@@ -220,7 +220,7 @@ int main(int argc, char** argv) try {
                        {"recall", truth.empty() ? 0.0 : static_cast<double>(hit) / truth.size()},
                        {"added", added}};
       }
-      results[key][method] = {{"rule", rule},
+      results[key][method] = {{"rule", r["settings"]["rule"]},
                               {"precision", static_cast<double>(own_hit) / static_cast<double>(own_size)},
                               {"recall", truth.empty() ? 0.0 : static_cast<double>(own_hit) / truth.size()},
                               {"reseed", r["reseed"]},

@@ -57,8 +57,8 @@ void AddTriageCommands(CLI::App& app) {
       ->capture_default_str();
   t->add_option("--rule", o->rule,
                 "Join threshold: mixture (a two-Gaussian fit of the scores), quantile (of the seeds' scores) or "
-                "random_sets (a test per candidate against random seed sets, at false-discovery rate --fdr)")
-      ->capture_default_str()
+                "random_sets (a test per candidate against random seed sets, at false-discovery rate --fdr); "
+                "default: random_sets, with --method counterfactual mixture")
       ->check(CLI::IsMember({"mixture", "quantile", "random_sets"}));
   t->add_option("--fdr", o->fdr, "With --rule random_sets: the false-discovery rate of the additions (0 to 1)")
       ->capture_default_str();

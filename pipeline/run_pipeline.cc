@@ -245,7 +245,7 @@ class PipelineRun {
     const Fingerprint fp =
         Fingerprint().AddPath(c_.request)
             .Add(json{o.method, o.swaps, o.propose_swaps, o.gradients.target, o.gradients.rank, o.gradients.projection, o.similarity, o.damping,
-                      o.layer_groups, o.center, o.rule, o.quantile, o.fdr, o.posterior, o.rounds, o.max_round_growth,
+                      o.layer_groups, o.center, triage::RuleOf(o), o.quantile, o.fdr, o.posterior, o.rounds, o.max_round_growth,
                       o.budget, o.max_growth, o.min_auc, o.accept_expansion});
     const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {
       triage::TriageOptions t = o;

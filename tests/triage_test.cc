@@ -123,6 +123,31 @@ TEST(TriageScores, RandomSetNullZsAndFdrCut) {
   EXPECT_THROW(triage::FdrThreshold({}, 0.01), Error);
 }
 
+// No rule stated: the random-set test for the methods that score similarity to the seeds, the
+// mixture for the counterfactual method, which has no random-set null; a stated rule stands.
+TEST(TriageOptions, DefaultRuleFollowsTheMethod) {
+  EXPECT_EQ(triage::DefaultRule("gradient"), "random_sets");
+  EXPECT_EQ(triage::DefaultRule("representation"), "random_sets");
+  EXPECT_EQ(triage::DefaultRule("embedding"), "random_sets");
+  EXPECT_EQ(triage::DefaultRule("counterfactual"), "mixture");
+  EXPECT_EQ(triage::DefaultRule("lasso"), "");
+  triage::TriageOptions o;
+  EXPECT_EQ(o.rule, "");
+  EXPECT_EQ(triage::RuleOf(o), "random_sets");
+  triage::CheckTriageOptions(o);
+  o.rule = "quantile";
+  EXPECT_EQ(triage::RuleOf(o), "quantile");
+  o.rule = "";
+  o.method = "counterfactual";
+  o.swaps = {{"blue", "red"}};
+  EXPECT_EQ(triage::RuleOf(o), "mixture");
+  triage::CheckTriageOptions(o);
+  o.rule = "random_sets";
+  EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("rule random_sets has no null"), std::string::npos);
+  o.rule = "fit";
+  EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("unknown rule \"fit\""), std::string::npos);
+}
+
 TEST(TriageScores, AggregationQuantilesAucSeedsAndPreconditioner) {
   const std::vector<float> x = {1, 2, 3, 4, 10, 10};
   EXPECT_EQ(triage::GroupMeans(x.data(), 3, 2, {0, 0, 1}, 3), (std::vector<float>{2, 3, 10, 10, 0, 0}));
@@ -492,8 +517,10 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     // the default rank's 2,304 features, so the test uses rank 8 (576 features).
     o.gradients.rank = 8;
     // The 9 seeds are about half the slice: a user who knows it allows 2x for the embeddings; the
-    // gradient run keeps the default 1.5 and is expected to trip it.
+    // gradient run keeps the default 1.5 and, under the mixture rule (the default rule, random
+    // sets, admits nothing from these gradients: below), is expected to trip it.
     if (std::string(method) == "embedding") o.max_growth = 2.0;
+    if (std::string(method) == "gradient") o.rule = "mixture";
     const json r = triage::RunTriage(o);
     size_t recovered = 0, wrong = 0;
     for (uint64_t e : r["added"].get<std::vector<uint64_t>>()) (planted.count(e) && !seeds.count(e) ? recovered : wrong) += 1;
@@ -580,6 +607,25 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(read.reseed.accepted ? read.reseed.sizes.back() : read.reseed.sizes.front(), forget) << r["reseed"].dump();
     EXPECT_EQ(refined.request_name(), request.name);
     EXPECT_EQ(refined.Count(splits::kTrain, splits::kForget), refined.Ids(splits::kTrain, splits::kForget).size());
+    // No rule stated: the similarity methods' default, the random-set test.
+    EXPECT_EQ(r["settings"]["rule"], std::string(method) == "gradient" ? "mixture" : "random_sets");
+  }
+
+  // The default rule on the tiny policy's gradients: each candidate is tested against random seed
+  // sets, and where the mixture let dozens of wrong episodes in, none passes.
+  {
+    triage::TriageOptions o;
+    o.model = t.out;
+    o.splits = tmp.path() / "splits";
+    o.request = request_file;
+    o.out = tmp.path() / "triage_gradient_default";
+    o.gradients.batch_size = 32;
+    o.gradients.rank = 8;
+    const json r = triage::RunTriage(o);
+    EXPECT_EQ(r["settings"]["rule"], "random_sets");
+    EXPECT_EQ(r["settings"]["fdr"].get<double>(), 0.01);
+    for (uint64_t e : r["added"].get<std::vector<uint64_t>>()) EXPECT_TRUE(planted.count(e)) << "wrongly added " << e;
+    EXPECT_FALSE(r["guard"]["held"].get<bool>()) << r["guard"].dump();
   }
 
   // Accepting the expansion releases the held slice, and says so.
@@ -591,6 +637,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     o.out = tmp.path() / "triage_gradient";
     o.gradients.batch_size = 32;
     o.gradients.rank = 8;
+    o.rule = "mixture";  // the rule that over-expands here
     o.accept_expansion = true;
     const json accepted = triage::RunTriage(o);
     EXPECT_FALSE(accepted["guard"]["held"].get<bool>());
@@ -690,6 +737,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(r["candidates"].get<size_t>(), swappable.size() - 4);
     EXPECT_EQ(r["settings"]["swaps"], json(swaps));
     EXPECT_EQ(r["reseed"]["sizes"].size(), 1u);
+    EXPECT_EQ(r["settings"]["rule"], "mixture") << "no rule stated: the counterfactual method's default";
     EXPECT_FALSE(fs::exists(o.out / "gradients.emb"));
     // The divergence itself: zero where no swap changes the instruction, positive where one does;
     // over the pool in its order and batch size, the scores are exactly minus its log.

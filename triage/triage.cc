@@ -385,6 +385,14 @@ json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, const st
 
 }  // namespace
 
+std::string DefaultRule(const std::string& method) {
+  if (method == "counterfactual") return "mixture";
+  if (method == "gradient" || method == "representation" || method == "embedding") return "random_sets";
+  return "";
+}
+
+std::string RuleOf(const TriageOptions& o) { return o.rule.empty() ? DefaultRule(o.method) : o.rule; }
+
 void CheckTriageOptions(const TriageOptions& o) {
   if (o.method != "gradient" && o.method != "representation" && o.method != "embedding" &&
       o.method != "counterfactual") {
@@ -395,15 +403,16 @@ void CheckTriageOptions(const TriageOptions& o) {
     Fail("triage: word swaps go with the counterfactual method, which needs them stated or proposed, not both "
          "(method {}, {} swaps, propose_swaps {})", o.method, o.swaps.size(), o.propose_swaps);
   }
-  if (o.method == "counterfactual" && o.rule == "random_sets") {
+  const std::string rule = RuleOf(o);
+  if (o.method == "counterfactual" && rule == "random_sets") {
     Fail("triage: the counterfactual method's scores are not similarities to the seeds, so rule random_sets has no "
          "null to test against (use mixture or quantile)");
   }
   if (o.gradients.target != "demonstration" && o.gradients.target != "predicted") {
     Fail("triage: target must be predicted or demonstration, not \"{}\"", o.gradients.target);
   }
-  if (o.rule != "mixture" && o.rule != "quantile" && o.rule != "random_sets") {
-    Fail("triage: unknown rule \"{}\" (mixture, quantile, random_sets)", o.rule);
+  if (rule != "mixture" && rule != "quantile" && rule != "random_sets") {
+    Fail("triage: unknown rule \"{}\" (mixture, quantile, random_sets)", rule);
   }
   if (o.layer_groups != "best" && o.layer_groups != "joint") {
     Fail("triage: unknown layer_groups \"{}\" (best, joint)", o.layer_groups);
@@ -420,8 +429,10 @@ void CheckTriageOptions(const TriageOptions& o) {
   }
 }
 
-json RunTriage(const TriageOptions& o) {
-  CheckTriageOptions(o);
+json RunTriage(const TriageOptions& options) {
+  CheckTriageOptions(options);
+  TriageOptions o = options;
+  o.rule = RuleOf(options);
   const auto start = std::chrono::steady_clock::now();
   const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
   auto store = sdir.OpenStore(o.store);

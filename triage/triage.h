@@ -53,7 +53,7 @@ struct TriageOptions {
   // Subtract the pool's mean episode row before scoring. An unconverged policy's per-example
   // gradients share the mean-loss descent direction, which swamps what tells examples apart.
   bool center = true;
-  // How the join threshold is chosen. "mixture": where a two-Gaussian fit of all the scores, the
+  // How the join threshold is chosen; empty: the method's default (DefaultRule). "mixture": where a two-Gaussian fit of all the scores, the
   // seeds in one component, says a candidate is more likely a seed than not (MixtureThreshold).
   // "quantile": the `quantile` of the seeds' own leave-one-out scores, which with 10 seeds is the
   // lowest one's (docs/triage.md has both measured). "random_sets": a test per candidate, whether
@@ -63,7 +63,7 @@ struct TriageOptions {
   // are a biased sample of their slice, so the members they miss score between them and the
   // pool, where a fit of the seeds' own scores does not reach (docs/triage.md, "Concept's
   // ceiling").
-  std::string rule = "mixture";
+  std::string rule;
   double quantile = 0.05;         // rule "quantile" only
   double fdr = 0.01;              // rule "random_sets" only, in (0, 1)
   // Rule "mixture" only: how much likelier a candidate must be a seed than not to join (0.5: more
@@ -86,6 +86,16 @@ struct TriageOptions {
   double min_auc = 0.65;
   bool accept_expansion = false;
 };
+
+// The join rule `method` uses when TriageOptions::rule is empty: "random_sets" for the methods that
+// score an episode's similarity to the seeds (gradient, representation, embedding): its first pass
+// admits only what stands out against any set of as many episodes, which re-seeding then completes
+// (docs/triage.md, "The random-set rule as the default"); "mixture" for the counterfactual method,
+// whose scores are not similarities and so have no random-set null. Returns "" for an unknown method.
+std::string DefaultRule(const std::string& method);
+
+// Returns options.rule, or DefaultRule(options.method) when it is empty: the rule RunTriage uses.
+std::string RuleOf(const TriageOptions& options);
 
 // Throws Error naming the first setting that is unknown or out of range (method, target, rule,
 // layer_groups, damping, the guard's bounds, posterior, fdr, rounds, swaps or their proposal
