@@ -505,17 +505,22 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
   ASSERT_GT(missed, 0u) << "the keyword selector should miss the paraphrased share";
   for (uint64_t e : seeds) EXPECT_TRUE(planted.count(e)) << e;
 
-  for (const char* method : {"gradient", "embedding"}) {
+  // The tiny policy's triage of the keyword seeds into tmp/OUT.
+  auto options = [&](const std::string& out) {
     triage::TriageOptions o;
     o.model = t.out;
     o.splits = tmp.path() / "splits";
     o.request = request_file;
-    o.out = tmp.path() / (std::string("triage_") + method);
-    o.method = method;
+    o.out = tmp.path() / out;
     o.gradients.batch_size = 32;
     // 200 episodes give about 3,000 training frames: too few to estimate a preconditioner over
     // the default rank's 2,304 features, so the test uses rank 8 (576 features).
     o.gradients.rank = 8;
+    return o;
+  };
+  for (const char* method : {"gradient", "embedding"}) {
+    triage::TriageOptions o = options(std::string("triage_") + method);
+    o.method = method;
     // The 9 seeds are about half the slice: a user who knows it allows 2x for the embeddings; the
     // gradient run keeps the default 1.5 and, under the mixture rule (the default rule, random
     // sets, admits nothing from these gradients: below), is expected to trip it.
@@ -614,13 +619,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
   // The default rule on the tiny policy's gradients: each candidate is tested against random seed
   // sets, and where the mixture let dozens of wrong episodes in, none passes.
   {
-    triage::TriageOptions o;
-    o.model = t.out;
-    o.splits = tmp.path() / "splits";
-    o.request = request_file;
-    o.out = tmp.path() / "triage_gradient_default";
-    o.gradients.batch_size = 32;
-    o.gradients.rank = 8;
+    const triage::TriageOptions o = options("triage_gradient_default");
     const json r = triage::RunTriage(o);
     EXPECT_EQ(r["settings"]["rule"], "random_sets");
     EXPECT_EQ(r["settings"]["fdr"].get<double>(), 0.01);
@@ -630,13 +629,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
 
   // Accepting the expansion releases the held slice, and says so.
   {
-    triage::TriageOptions o;
-    o.model = t.out;
-    o.splits = tmp.path() / "splits";
-    o.request = request_file;
-    o.out = tmp.path() / "triage_gradient";
-    o.gradients.batch_size = 32;
-    o.gradients.rank = 8;
+    triage::TriageOptions o = options("triage_gradient");
     o.rule = "mixture";  // the rule that over-expands here
     o.accept_expansion = true;
     const json accepted = triage::RunTriage(o);
