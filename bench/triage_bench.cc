@@ -168,9 +168,6 @@ int main(int argc, char** argv) try {
       o.request = req;
       o.out = tmp / key / method;
       o.method = method;
-      // Chosen on the quickstart store (docs/triage.md, "Concept's ceiling"): whitening the
-      // policy's inputs spreads the directions an instruction's colour lies along.
-      if (method == "representation") o.damping = 0;
       o.gradients.rank = rank;
       o.gradients.projection = projection;
       o.gradients.target = target;

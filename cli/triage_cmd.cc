@@ -51,8 +51,11 @@ void AddTriageCommands(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::IsMember({"best", "joint"}));
   t->add_option("--similarity", o->similarity, "cosine or inner")->capture_default_str();
-  t->add_option("--damping", o->damping, "> 0: damped Gauss-Newton preconditioner from the train split")
-      ->capture_default_str();
+  auto damping = std::make_shared<double>();
+  CLI::Option* damping_option =
+      t->add_option("--damping", *damping,
+                    "> 0: damped Gauss-Newton preconditioner from the train split; 0: none (default: 0.3, with "
+                    "--method representation 0)");
   t->add_flag("--center,!--no-center", o->center, "Subtract the pool's mean episode row before scoring")
       ->capture_default_str();
   t->add_option("--rule", o->rule,
@@ -80,8 +83,9 @@ void AddTriageCommands(CLI::App& app) {
       ->capture_default_str();
   t->add_flag("--accept-expansion", o->accept_expansion, "Hand the refined splits to unlearning even when the guard trips");
   t->add_flag("--json", *json_out, "Print the report without per-episode rows as JSON on stdout");
-  t->callback([o, json_out, swaps] {
+  t->callback([o, json_out, swaps, damping, damping_option] {
     for (const std::string& w : *swaps) triage::AddWordSwap(w, &o->swaps);
+    if (damping_option->count() > 0) o->damping = *damping;
     nlohmann::json r = triage::RunTriage(*o);
     if (!World::Get().is_root()) return;  // under mpirun, rank 0 speaks for the job
     r.erase("episodes");

@@ -107,7 +107,7 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
     o.rule = YamlOptional(t, "rule", o.rule, origin);
     o.fdr = YamlOptional(t, "fdr", o.fdr, origin);
     o.posterior = YamlOptional(t, "posterior", o.posterior, origin);
-    o.damping = YamlOptional(t, "damping", o.damping, origin);
+    if (t["damping"]) o.damping = YamlOptional(t, "damping", 0.0, origin);
     o.rounds = YamlOptional(t, "rounds", o.rounds, origin);
     o.max_growth = YamlOptional(t, "max_growth", o.max_growth, origin);
     o.min_auc = YamlOptional(t, "min_auc", o.min_auc, origin);

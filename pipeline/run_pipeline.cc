@@ -240,12 +240,13 @@ class PipelineRun {
     if (!c_.triage) return;
     const bool ran_before = r_.upstream_ran();
     const triage::TriageOptions& o = c_.triage_options;
+    const triage::TriageOptions as_run = triage::WithMethodDefaults(o);
     // Every setting that changes the slice is in the fingerprint, defaults included, so a run
     // made under an older default is redone.
     const Fingerprint fp =
         Fingerprint().AddPath(c_.request)
-            .Add(json{o.method, o.swaps, o.propose_swaps, o.gradients.target, o.gradients.rank, o.gradients.projection, o.similarity, o.damping,
-                      o.layer_groups, o.center, triage::RuleOf(o), o.quantile, o.fdr, o.posterior, o.rounds, o.max_round_growth,
+            .Add(json{o.method, o.swaps, o.propose_swaps, o.gradients.target, o.gradients.rank, o.gradients.projection, o.similarity, *as_run.damping,
+                      o.layer_groups, o.center, as_run.rule, o.quantile, o.fdr, o.posterior, o.rounds, o.max_round_growth,
                       o.budget, o.max_growth, o.min_auc, o.accept_expansion});
     const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {
       triage::TriageOptions t = o;

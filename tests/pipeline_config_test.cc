@@ -55,12 +55,18 @@ TEST(PipelineConfig, BadFilesAreNamed) {
       write(ok + "triage: {method: representation, damping: 0, rule: random_sets, fdr: 0.05, rounds: 0}\n"));
   EXPECT_TRUE(rep.triage);
   EXPECT_EQ(rep.triage_options.method, "representation");
-  EXPECT_EQ(rep.triage_options.damping, 0.0);
+  EXPECT_EQ(rep.triage_options.damping, std::optional<double>(0.0));
   EXPECT_EQ(rep.triage_options.rule, "random_sets");
   EXPECT_DOUBLE_EQ(rep.triage_options.fdr, 0.05);
   EXPECT_EQ(rep.triage_options.rounds, 0);
   EXPECT_DOUBLE_EQ(rep.triage_options.posterior, triage::TriageOptions{}.posterior);
   EXPECT_DOUBLE_EQ(rep.triage_options.max_growth, triage::TriageOptions{}.max_growth);
+  // Unset rule and damping stay unset: the method's defaults, filled in as triage runs them.
+  const auto plain = pipeline::LoadPipelineConfig(write(ok + "triage: {method: gradient}\n"));
+  EXPECT_FALSE(plain.triage_options.damping.has_value());
+  EXPECT_EQ(plain.triage_options.rule, "");
+  EXPECT_EQ(*triage::WithMethodDefaults(plain.triage_options).damping, 0.3);
+  EXPECT_EQ(triage::WithMethodDefaults(plain.triage_options).rule, "random_sets");
   const auto cf = pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, swaps: {Blue: red, navy: red}}\n"));
   EXPECT_EQ(cf.triage_options.swaps, (triage::WordSwaps{{"blue", "red"}, {"navy", "red"}}));
   EXPECT_FALSE(cf.triage_options.propose_swaps);

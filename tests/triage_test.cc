@@ -123,29 +123,42 @@ TEST(TriageScores, RandomSetNullZsAndFdrCut) {
   EXPECT_THROW(triage::FdrThreshold({}, 0.01), Error);
 }
 
-// No rule stated: the random-set test for the methods that score similarity to the seeds, the
-// mixture for the counterfactual method, which has no random-set null; a stated rule stands.
-TEST(TriageOptions, DefaultRuleFollowsTheMethod) {
-  EXPECT_EQ(triage::DefaultRule("gradient"), "random_sets");
-  EXPECT_EQ(triage::DefaultRule("representation"), "random_sets");
-  EXPECT_EQ(triage::DefaultRule("embedding"), "random_sets");
-  EXPECT_EQ(triage::DefaultRule("counterfactual"), "mixture");
-  EXPECT_EQ(triage::DefaultRule("lasso"), "");
+// Unstated settings are the method's: the random-set test for the methods that score similarity
+// to the seeds, the mixture for the counterfactual method, which has no random-set null; no
+// whitening of the policy's own layer inputs. Stated ones stand.
+TEST(TriageOptions, MethodDefaultsFillOnlyWhatIsUnset) {
+  auto filled = [](const std::string& method) {
+    triage::TriageOptions o;
+    o.method = method;
+    return triage::WithMethodDefaults(o);
+  };
+  EXPECT_EQ(filled("gradient").rule, "random_sets");
+  EXPECT_EQ(filled("representation").rule, "random_sets");
+  EXPECT_EQ(filled("embedding").rule, "random_sets");
+  EXPECT_EQ(filled("counterfactual").rule, "mixture");
+  EXPECT_EQ(filled("lasso").rule, "");
+  EXPECT_EQ(*filled("gradient").damping, 0.3);
+  EXPECT_EQ(*filled("representation").damping, 0.0);
   triage::TriageOptions o;
   EXPECT_EQ(o.rule, "");
-  EXPECT_EQ(triage::RuleOf(o), "random_sets");
+  EXPECT_FALSE(o.damping.has_value());
   triage::CheckTriageOptions(o);
   o.rule = "quantile";
-  EXPECT_EQ(triage::RuleOf(o), "quantile");
+  o.damping = 0.1;
+  o.method = "representation";
+  EXPECT_EQ(triage::WithMethodDefaults(o).rule, "quantile");
+  EXPECT_EQ(*triage::WithMethodDefaults(o).damping, 0.1);
   o.rule = "";
   o.method = "counterfactual";
   o.swaps = {{"blue", "red"}};
-  EXPECT_EQ(triage::RuleOf(o), "mixture");
   triage::CheckTriageOptions(o);
   o.rule = "random_sets";
   EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("rule random_sets has no null"), std::string::npos);
   o.rule = "fit";
   EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("unknown rule \"fit\""), std::string::npos);
+  o.rule = "";
+  o.method = "lasso";
+  EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("unknown method \"lasso\""), std::string::npos);
 }
 
 TEST(TriageScores, AggregationQuantilesAucSeedsAndPreconditioner) {
@@ -667,6 +680,8 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(rep["settings"]["method"], "representation");
     EXPECT_EQ(rep["settings"]["features_of"], "layer inputs");
     EXPECT_FALSE(rep["settings"].contains("target"));
+    EXPECT_EQ(rep["settings"]["damping"].get<double>(), 0.0) << "no damping stated: the representation's default";
+    EXPECT_EQ(accepted["settings"]["damping"].get<double>(), 0.3) << "the gradients' default";
     EXPECT_EQ(rep["settings"]["groups"].size(), accepted["settings"]["groups"].size());
     EXPECT_LT(rep["settings"]["features"].get<int>(), accepted["settings"]["features"].get<int>());
     EXPECT_EQ(triage::TriageReport::Read(o.out).method, "representation");

@@ -166,7 +166,8 @@ std::vector<float> GradientRows(const TriageOptions& o, policy::Checkpoint& ck, 
     const float* x = reinterpret_cast<const float*>(part.data());
     rows.insert(rows.end(), x, x + part.size() / sizeof(float));
   }
-  if (o.damping > 0) {
+  const double damping = *o.damping;
+  if (damping > 0) {
     std::set<uint64_t> in_train;
     for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
       for (uint64_t e : sdir.Ids(splits::kTrain, r)) in_train.insert(e);
@@ -195,14 +196,14 @@ std::vector<float> GradientRows(const TriageOptions& o, policy::Checkpoint& ck, 
                      "a lower --rank (or --damping 0) may rank better", n, w, b.pattern);
       }
       std::vector<float> block = Columns(rows.data(), pool.size(), d, b.begin, b.end);
-      PreconditionWithMoment(moment, static_cast<size_t>(n), static_cast<int>(w), o.damping, block.data(), pool.size());
+      PreconditionWithMoment(moment, static_cast<size_t>(n), static_cast<int>(w), damping, block.data(), pool.size());
       SetColumns(block, pool.size(), d, b.begin, b.end, rows.data());
     }
   }
   (*settings)["layers"] = layers;
   (*settings)["layer_groups"] = o.layer_groups;
   (*settings)["rank"] = g.rank;
-  (*settings)["damping"] = o.damping;
+  (*settings)["damping"] = damping;
   if (g.features == "input") {
     (*settings)["features_of"] = "layer inputs";  // no loss: neither projection nor target applies
   } else {
@@ -385,15 +386,16 @@ json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, const st
 
 }  // namespace
 
-std::string DefaultRule(const std::string& method) {
-  if (method == "counterfactual") return "mixture";
-  if (method == "gradient" || method == "representation" || method == "embedding") return "random_sets";
-  return "";
+TriageOptions WithMethodDefaults(const TriageOptions& options) {
+  TriageOptions o = options;
+  const bool similarity = o.method == "gradient" || o.method == "representation" || o.method == "embedding";
+  if (o.rule.empty()) o.rule = o.method == "counterfactual" ? "mixture" : similarity ? "random_sets" : "";
+  if (!o.damping) o.damping = o.method == "representation" ? 0.0 : 0.3;
+  return o;
 }
 
-std::string RuleOf(const TriageOptions& o) { return o.rule.empty() ? DefaultRule(o.method) : o.rule; }
-
-void CheckTriageOptions(const TriageOptions& o) {
+void CheckTriageOptions(const TriageOptions& options) {
+  const TriageOptions o = WithMethodDefaults(options);
   if (o.method != "gradient" && o.method != "representation" && o.method != "embedding" &&
       o.method != "counterfactual") {
     Fail("triage: unknown method \"{}\" (gradient, representation, embedding, counterfactual)", o.method);
@@ -403,21 +405,20 @@ void CheckTriageOptions(const TriageOptions& o) {
     Fail("triage: word swaps go with the counterfactual method, which needs them stated or proposed, not both "
          "(method {}, {} swaps, propose_swaps {})", o.method, o.swaps.size(), o.propose_swaps);
   }
-  const std::string rule = RuleOf(o);
-  if (o.method == "counterfactual" && rule == "random_sets") {
+  if (o.method == "counterfactual" && o.rule == "random_sets") {
     Fail("triage: the counterfactual method's scores are not similarities to the seeds, so rule random_sets has no "
          "null to test against (use mixture or quantile)");
   }
   if (o.gradients.target != "demonstration" && o.gradients.target != "predicted") {
     Fail("triage: target must be predicted or demonstration, not \"{}\"", o.gradients.target);
   }
-  if (rule != "mixture" && rule != "quantile" && rule != "random_sets") {
-    Fail("triage: unknown rule \"{}\" (mixture, quantile, random_sets)", rule);
+  if (o.rule != "mixture" && o.rule != "quantile" && o.rule != "random_sets") {
+    Fail("triage: unknown rule \"{}\" (mixture, quantile, random_sets)", o.rule);
   }
   if (o.layer_groups != "best" && o.layer_groups != "joint") {
     Fail("triage: unknown layer_groups \"{}\" (best, joint)", o.layer_groups);
   }
-  if (!(o.damping >= 0)) Fail("triage: damping must be 0 or more, got {}", o.damping);
+  if (!(*o.damping >= 0)) Fail("triage: damping must be 0 or more, got {}", *o.damping);
   if (o.max_growth < 1 || !(o.min_auc >= 0 && o.min_auc <= 1)) {
     Fail("triage: max_growth must be at least 1 and min_auc in [0, 1] (got {} and {})", o.max_growth, o.min_auc);
   }
@@ -431,8 +432,7 @@ void CheckTriageOptions(const TriageOptions& o) {
 
 json RunTriage(const TriageOptions& options) {
   CheckTriageOptions(options);
-  TriageOptions o = options;
-  o.rule = RuleOf(options);
+  const TriageOptions o = WithMethodDefaults(options);
   const auto start = std::chrono::steady_clock::now();
   const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
   auto store = sdir.OpenStore(o.store);

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -40,9 +41,11 @@ struct TriageOptions {
   std::string similarity = "cosine";  // cosine | inner
   // > 0: the damped Gauss-Newton preconditioner from the train split's frames (gradient and
   // representation methods; for the latter the second moment of the inputs); 0: plain
-  // similarities. Without it a few high-variance gradient directions decide every score
-  // (docs/triage.md has the measurements behind 0.3).
-  double damping = 0.3;
+  // similarities. Unset: the method's default (WithMethodDefaults): 0.3 for the gradients, where
+  // without it a few high-variance gradient directions decide every score, and 0 for the
+  // representation, where whitening spreads the directions an instruction's colour lies along
+  // (docs/triage.md has the measurements behind both).
+  std::optional<double> damping;
   // How the gradient features of the `--layer` patterns (triage/gradient_features.h's
   // DefaultLayers: the projector, the last block, the FiLM generators) are scored. "best": each
   // pattern's layers on their own (whitened by their own block of the preconditioner), and the
@@ -53,8 +56,8 @@ struct TriageOptions {
   // Subtract the pool's mean episode row before scoring. An unconverged policy's per-example
   // gradients share the mean-loss descent direction, which swamps what tells examples apart.
   bool center = true;
-  // How the join threshold is chosen; empty: the method's default (DefaultRule). "mixture": where a two-Gaussian fit of all the scores, the
-  // seeds in one component, says a candidate is more likely a seed than not (MixtureThreshold).
+  // How the join threshold is chosen; empty: the method's default (WithMethodDefaults).
+  // "mixture": where a two-Gaussian fit of all the scores, the seeds in one component, says a candidate is more likely a seed than not (MixtureThreshold).
   // "quantile": the `quantile` of the seeds' own leave-one-out scores, which with 10 seeds is the
   // lowest one's (docs/triage.md has both measured). "random_sets": a test per candidate, whether
   // it is more similar to the seeds than to a random set of as many pool episodes (its z against
@@ -87,15 +90,15 @@ struct TriageOptions {
   bool accept_expansion = false;
 };
 
-// The join rule `method` uses when TriageOptions::rule is empty: "random_sets" for the methods that
-// score an episode's similarity to the seeds (gradient, representation, embedding): its first pass
-// admits only what stands out against any set of as many episodes, which re-seeding then completes
-// (docs/triage.md, "The random-set rule as the default"); "mixture" for the counterfactual method,
-// whose scores are not similarities and so have no random-set null. Returns "" for an unknown method.
-std::string DefaultRule(const std::string& method);
-
-// Returns options.rule, or DefaultRule(options.method) when it is empty: the rule RunTriage uses.
-std::string RuleOf(const TriageOptions& options);
+// Returns `options` with the settings it leaves to the method filled in, as RunTriage runs them.
+// rule, when empty: "random_sets" for the methods that score an episode's similarity to the seeds
+// (gradient, representation, embedding), whose first pass then admits only what stands out
+// against any set of as many episodes and re-seeding completes it (docs/triage.md, "The random-set
+// rule as the default"); "mixture" for the counterfactual method, whose scores are not
+// similarities and so have no random-set null. damping, when unset: 0 for the representation
+// method, 0.3 otherwise. Touches nothing else; an unknown method keeps an empty rule, which
+// CheckTriageOptions refuses.
+TriageOptions WithMethodDefaults(const TriageOptions& options);
 
 // Throws Error naming the first setting that is unknown or out of range (method, target, rule,
 // layer_groups, damping, the guard's bounds, posterior, fdr, rounds, swaps or their proposal
