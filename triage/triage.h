@@ -57,7 +57,8 @@ struct TriageOptions {
   // gradients share the mean-loss descent direction, which swamps what tells examples apart.
   bool center = true;
   // How the join threshold is chosen; empty: the method's default (WithMethodDefaults).
-  // "mixture": where a two-Gaussian fit of all the scores, the seeds in one component, says a candidate is more likely a seed than not (MixtureThreshold).
+  // "mixture": where a two-Gaussian fit of all the scores, the seeds in one component, says a
+  // candidate is more likely a seed than not (MixtureThreshold).
   // "quantile": the `quantile` of the seeds' own leave-one-out scores, which with 10 seeds is the
   // lowest one's (docs/triage.md has both measured). "random_sets": a test per candidate, whether
   // it is more similar to the seeds than to a random set of as many pool episodes (its z against
