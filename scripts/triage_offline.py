@@ -13,8 +13,8 @@ SLICE: spurious, unsafe or concept, the planted label the candidates are scored 
 --seeds-from SPLITS: the forget episodes of these splits (all three) are the seeds instead of the
 run's; the run's features serve any request (with --target predicted they do not depend on it).
 The run's own refined-slice line is then of its own seeds.
---rounds N: also join by the mixture rule and re-seed with the slice, as `vlaf triage --rounds`
-does (triage/reseed.h), printing each pass's slice against the labels.
+--rounds N: also join by the mixture rule and re-seed with the slice, as `vlaf triage --rule
+mixture --rounds N` does (triage/reseed.h), printing each pass's slice against the labels.
 --fdr Q: with --rounds, join by the random-set rule at false-discovery rate Q instead
 (`vlaf triage --rule random_sets --fdr Q`).
 --per-file: whiten and normalise each --features file on its own and score by the mean of the

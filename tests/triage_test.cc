@@ -625,7 +625,8 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(read.reseed.accepted ? read.reseed.sizes.back() : read.reseed.sizes.front(), forget) << r["reseed"].dump();
     EXPECT_EQ(refined.request_name(), request.name);
     EXPECT_EQ(refined.Count(splits::kTrain, splits::kForget), refined.Ids(splits::kTrain, splits::kForget).size());
-    // No rule stated: the similarity methods' default, the random-set test.
+    // The gradient run states the mixture; the embedding run states no rule and gets the similarity
+    // methods' default, the random-set test.
     EXPECT_EQ(r["settings"]["rule"], std::string(method) == "gradient" ? "mixture" : "random_sets");
   }
 
