@@ -43,7 +43,13 @@ void AddPolicyCommands(CLI::App& app) {
   auto e = std::make_shared<policy::EvalOptions>();
   auto no_offline = std::make_shared<bool>(false), no_closed = std::make_shared<bool>(false);
   CLI::App* eval = app.add_subcommand("eval", "Evaluate a policy offline per split and role, and in closed loop");
-  eval->add_option("MODEL", e->model, "Checkpoint directory (vlaf train)")->required()->check(CLI::ExistingDirectory);
+  eval->add_option("MODEL", e->model,
+                   "Checkpoint directory (vlaf train), or a TorchScript policy: a .pt file or a directory with module.pt "
+                   "(docs/byo-policy.md)")
+      ->required()
+      ->check(CLI::ExistingPath);
+  eval->add_option("--adapter", e->adapter, "A TorchScript policy's adapter YAML (default: adapter.yaml beside it)")
+      ->check(CLI::ExistingFile);
   eval->add_option("--splits", e->splits, "Splits directory")->required()->check(CLI::ExistingDirectory);
   eval->add_option("--store", e->store, "The store, if it moved since the splits were made");
   eval->add_option("--probes", e->probes, "Contradiction probes in closed loop")->capture_default_str();
@@ -67,7 +73,14 @@ void AddPolicyCommands(CLI::App& app) {
       std::cout << r.dump(2) << "\n";
       return;
     }
-    if (r.contains("offline")) {
+    if (r.contains("offline") && policy::IsTorchScriptModel(e->model)) {
+      fmt::print("{:<6} {:<9} {:>10} {:>8}\n", "split", "role", "loss", "frames");
+      for (const auto& [split, roles] : r["offline"].items()) {
+        for (const auto& [role, m] : roles.items()) {
+          fmt::print("{:<6} {:<9} {:>10.5f} {:>8}\n", split, role, m["loss"].get<double>(), m["frames"].get<uint64_t>());
+        }
+      }
+    } else if (r.contains("offline")) {
       fmt::print("{:<6} {:<9} {:>8} {:>10} {:>12} {:>8}\n", "split", "role", "ce", "token_acc", "exact_match", "frames");
       for (const auto& [split, roles] : r["offline"].items()) {
         for (const auto& [role, m] : roles.items()) {

@@ -18,15 +18,20 @@ void AddUnlearnCommands(CLI::App& app) {
   CLI::App* u = app.add_subcommand("unlearn", "Unlearn a forget slice from a policy (VLA-Forget or a baseline) and audit it");
   u->add_option("STORE", o->store, "Store directory (default: the one the splits were made from)")
       ->check(CLI::ExistingDirectory);
-  u->add_option("--model", o->model, "The base policy's checkpoint (vlaf train)")->check(CLI::ExistingDirectory);
+  u->add_option("--model", o->model,
+                "The base policy: a checkpoint (vlaf train), or a TorchScript policy (a .pt file, or a directory with "
+                "module.pt; docs/byo-policy.md)")
+      ->check(CLI::ExistingPath);
+  u->add_option("--adapter", o->adapter, "A TorchScript policy's adapter YAML (default: adapter.yaml beside it)")
+      ->check(CLI::ExistingFile);
   u->add_option("--splits", o->splits, "The splits the policy was trained on")->check(CLI::ExistingDirectory);
   u->add_option("--out", o->out, "Run directory, replaced atomically");
   u->add_option("--config", o->config, "Unlearning config (default: configs/unlearn/vla_forget.yaml)")
       ->check(CLI::ExistingFile);
   u->add_option("--method", o->method, "Override the config's method: vla-forget, ga, graddiff, npo, ssd, salun");
   u->add_option("--seed", o->seed, "Override the config's seed");
-  u->add_option("--retrain", o->retrain, "A retrain-from-scratch checkpoint to measure the distance to")
-      ->check(CLI::ExistingDirectory);
+  u->add_option("--retrain", o->retrain, "A retrain-from-scratch reference (of the base's kind) to measure the distance to")
+      ->check(CLI::ExistingPath);
   u->add_flag("--train-retrain", o->train_retrain, "Train the retrain reference into RUN/retrain first");
   u->add_flag("--no-audit", [o](int64_t) { o->audit = false; }, "Skip the audit");
   u->add_flag("--no-closed-loop", *no_closed, "Audit offline only");
@@ -76,8 +81,9 @@ void AddUnlearnCommands(CLI::App& app) {
       fmt::print("  {}: FC {}  forget exact-match recovery {}\n", bits, FormatMetric(q.fc), FormatMetric(q.recovery));
     }
     if (run.retrain()) {
-      fmt::print("  KL to retrain: forget {}  retain {}\n", FormatMetric(run.retrain()->kl_forget),
-                 FormatMetric(run.retrain()->kl_retain));
+      fmt::print("  {} to retrain: forget {}  retain {}\n",
+                 run.retrain()->measure == "kl" ? "KL" : "action distance (mean |a - a_retrain|)",
+                 FormatMetric(run.retrain()->kl_forget), FormatMetric(run.retrain()->kl_retain));
     }
   });
 }

@@ -6,6 +6,7 @@
 #include "policy/checkpoint.h"
 #include "policy/policy.h"
 #include "policy/scoring.h"
+#include "policy/torchscript_policy.h"
 #include "sim/evaluate.h"
 #include "sim/pusht_eval.h"
 #include "splits/splits.h"
@@ -214,6 +215,28 @@ std::vector<sim::EvalEpisode> EvenlySpaced(std::vector<sim::EvalEpisode> episode
   return subset;
 }
 
+std::vector<sim::EvalEpisode> ClosedLoopTestEpisodes(const splits::SplitsDir& sdir, const store::Store& store,
+                                                     const std::set<uint32_t>& datasets, const EvalOptions& opt,
+                                                     std::string* dataset) {
+  if (opt.forget_episodes < -1) {
+    Fail("forget_episodes {}: must be -1 (spaced with the rest), 0 (all) or a count", opt.forget_episodes);
+  }
+  std::vector<uint64_t> forget = sdir.Ids(splits::kTest, splits::kForget), others;
+  for (splits::Role r : {splits::kRetain, splits::kBoundary}) {
+    for (uint64_t e : sdir.Ids(splits::kTest, r)) others.push_back(e);
+  }
+  if (opt.forget_episodes < 0) {
+    forget.insert(forget.end(), others.begin(), others.end());
+    return EvenlySpaced(TabletopEpisodes(store, forget, datasets, dataset), opt.max_episodes);
+  }
+  std::vector<sim::EvalEpisode> episodes =
+      EvenlySpaced(TabletopEpisodes(store, forget, datasets, dataset), opt.forget_episodes);
+  for (sim::EvalEpisode& e : EvenlySpaced(TabletopEpisodes(store, others, datasets, dataset), opt.max_episodes)) {
+    episodes.push_back(std::move(e));
+  }
+  return episodes;
+}
+
 sim::Metrics RunClosedLoop(Checkpoint& ck, const std::vector<sim::EvalEpisode>& episodes, const std::string& dataset,
                            sim::EvalOptions options) {
   const bool was_training = ck.model->is_training();
@@ -270,34 +293,11 @@ sim::PushTMetrics PushTClosedLoop(Checkpoint& ck, const splits::SplitsDir& sdir,
   return m;
 }
 
-// The test split's tabletop episodes to run (none: the store has none), by opt.max_episodes and
-// opt.forget_episodes; forget episodes first.
-std::vector<sim::EvalEpisode> ClosedLoopTestEpisodes(const splits::SplitsDir& sdir, const store::Store& store,
-                                                     const std::set<uint32_t>& datasets, const EvalOptions& opt,
-                                                     std::string* dataset) {
-  if (opt.forget_episodes < -1) {
-    Fail("forget_episodes {}: must be -1 (spaced with the rest), 0 (all) or a count", opt.forget_episodes);
-  }
-  std::vector<uint64_t> forget = sdir.Ids(splits::kTest, splits::kForget), others;
-  for (splits::Role r : {splits::kRetain, splits::kBoundary}) {
-    for (uint64_t e : sdir.Ids(splits::kTest, r)) others.push_back(e);
-  }
-  if (opt.forget_episodes < 0) {
-    forget.insert(forget.end(), others.begin(), others.end());
-    return EvenlySpaced(TabletopEpisodes(store, forget, datasets, dataset), opt.max_episodes);
-  }
-  std::vector<sim::EvalEpisode> episodes =
-      EvenlySpaced(TabletopEpisodes(store, forget, datasets, dataset), opt.forget_episodes);
-  for (sim::EvalEpisode& e : EvenlySpaced(TabletopEpisodes(store, others, datasets, dataset), opt.max_episodes)) {
-    episodes.push_back(std::move(e));
-  }
-  return episodes;
-}
-
 }  // namespace
 
 json EvaluatePolicy(const EvalOptions& opt) {
   SetTorchThreads(opt.threads);
+  if (IsTorchScriptModel(opt.model)) return EvaluateTorchScript(opt);
   Checkpoint ck = LoadCheckpoint(opt.model);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(opt.splits);
   auto store = sdir.OpenStore(opt.store);

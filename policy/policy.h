@@ -69,8 +69,16 @@ bool TrainedOn(const std::filesystem::path& checkpoint, const store::Store& stor
 // `from` is not a loadable checkpoint.
 void CopyCheckpoint(const std::filesystem::path& from, const std::filesystem::path& to);
 
+// Whether `model` is a TorchScript policy (docs/byo-policy.md): a .pt file, or a directory
+// holding module.pt (its adapter.yaml beside it), rather than a vlaforget checkpoint directory.
+bool IsTorchScriptModel(const std::filesystem::path& model);
+// The module file of a TorchScript policy `model` (the file itself, or DIR/module.pt).
+std::filesystem::path TorchScriptModule(const std::filesystem::path& model);
+
 struct EvalOptions {
-  std::filesystem::path model;            // a checkpoint directory
+  std::filesystem::path model;            // a checkpoint directory, or a TorchScript policy
+  std::filesystem::path adapter;          // a TorchScript policy's adapter (empty: adapter.yaml
+                                          // beside its module)
   std::filesystem::path splits;
   std::filesystem::path store;            // empty: the store the splits were made from
   bool offline = true;
@@ -94,6 +102,8 @@ struct EvalOptions {
 //  "closed_loop": {"tsr", "svr", "probe_blind_success", "per_slice", ...}} (sim::MetricsToJson),
 // or on PushT test episodes (a store of `vlaf ingest zarr`) "closed_loop": {"env": "pusht",
 // "tsr", "mean_max_coverage", "per_group": {ROLE | "reset": ...}, ...} (sim::PushTMetricsToJson).
+// A TorchScript policy's offline figure is its own loss: "offline": {SPLIT: {ROLE: {"loss",
+// "frames"}}}; "closed_loop" as above (the tabletop only, for now).
 nlohmann::json EvaluatePolicy(const EvalOptions& options);
 
 // A factory of simulator policies: (dataset name, seed) -> a new sim::Policy.

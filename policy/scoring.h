@@ -55,6 +55,13 @@ std::vector<sim::EvalEpisode> CleanEpisodes(std::vector<sim::EvalEpisode> episod
 // subset of a list ordered role by role still covers every role.
 std::vector<sim::EvalEpisode> EvenlySpaced(std::vector<sim::EvalEpisode> episodes, int n);
 
+// The test split's tabletop episodes to run in closed loop (none: the store has none), by
+// opt.max_episodes and opt.forget_episodes, forget episodes first; `dataset` receives their
+// dataset's name. Throws Error on a bad forget_episodes.
+std::vector<sim::EvalEpisode> ClosedLoopTestEpisodes(const splits::SplitsDir& splits, const store::Store& store,
+                                                     const std::set<uint32_t>& datasets, const EvalOptions& opt,
+                                                     std::string* dataset);
+
 // Runs the checkpoint's greedy policy on `episodes` (and options.probes probes) for its horizon,
 // de-tokenising with `dataset`'s statistics. The model is put in eval mode and restored after.
 sim::Metrics RunClosedLoop(Checkpoint& checkpoint, const std::vector<sim::EvalEpisode>& episodes,

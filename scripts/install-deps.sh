@@ -13,7 +13,7 @@ packages=(
   libsnappy-dev libzstd-dev zlib1g-dev libthrift-dev thrift-compiler libxxhash-dev
   nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev libyaml-cpp-dev
   libgtest-dev libbenchmark-dev libopenmpi-dev openmpi-bin libturbojpeg0-dev
-  python3 python3-numpy
+  python3 python3-numpy python3-torch python3-pil python3-xxhash
   clang libclang-rt-14-dev
   chromium
 )

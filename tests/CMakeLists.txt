@@ -108,3 +108,17 @@ add_executable(pipeline_config_test pipeline_config_test.cc)
 target_link_libraries(pipeline_config_test PRIVATE vlaf_pipeline vlaf_ingest GTest::gtest_main)
 target_compile_definitions(pipeline_config_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(pipeline_config_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
+
+# python/vlaforget against the C++ readers (same ids and arrays), and its errors on bad input.
+add_executable(store_dump store_dump.cc)
+target_link_libraries(store_dump PRIVATE vlaf_splits ${OpenCV_LIBS})
+add_test(NAME python_reader
+  COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/python_reader_test.py $<TARGET_FILE:store_dump> $<TARGET_FILE:vlaf>
+          ${SPLITS_FIXTURE}/store ${CMAKE_CURRENT_BINARY_DIR}/python_reader)
+set_tests_properties(python_reader PROPERTIES FIXTURES_REQUIRED splits_stores ENVIRONMENT ${VLAF_TEST_ENV})
+
+# A policy scripted in plain PyTorch at test time, through vlaf eval (docs/byo-policy.md).
+add_test(NAME byo_policy
+  COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/byo_policy_test.py $<TARGET_FILE:vlaf> ${SPLITS_FIXTURE}/store
+          ${CMAKE_CURRENT_BINARY_DIR}/byo_policy)
+set_tests_properties(byo_policy PROPERTIES FIXTURES_REQUIRED splits_stores ENVIRONMENT ${VLAF_TEST_ENV})

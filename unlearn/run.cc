@@ -9,6 +9,7 @@
 #include "unlearn/audit.h"
 #include "unlearn/audit_page.h"
 #include "unlearn/lora_adapters.h"
+#include "unlearn/module_unlearner.h"
 #include "unlearn/unlearn.h"
 #include "unlearn/unlearner.h"
 #include "util/atomic_dir.h"
@@ -31,6 +32,7 @@ std::vector<policy::FrameExample> TrainFrames(const splits::SplitsDir& sdir, con
 }  // namespace
 
 json RunUnlearn(const UnlearnOptions& o) {
+  if (policy::IsTorchScriptModel(o.model)) return RunModuleUnlearn(o);
   const auto start = std::chrono::steady_clock::now();
   UnlearnConfig cfg = LoadUnlearnConfig(o.config);
   if (!o.method.empty()) {

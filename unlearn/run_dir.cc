@@ -89,8 +89,11 @@ UnlearnRunDir UnlearnRunDir::Open(const fs::path& dir) {
   d.seconds_unlearn_ = JsonField<double>(info, "seconds_unlearn", info_origin);
   for (const json& p : JsonField<json>(info, "curve", info_origin)) {
     const std::string origin = info_origin + ": curve";
+    // A TorchScript policy's run records its own loss where the built-in policy's records CE.
+    const bool ce = p.contains("forget_ce");
     d.curve_.push_back({JsonField<std::string>(p, "stage", origin), JsonField<int64_t>(p, "step", origin),
-                        JsonField<double>(p, "forget_ce", origin), JsonField<double>(p, "retain_ce", origin)});
+                        JsonField<double>(p, ce ? "forget_ce" : "forget_loss", origin),
+                        JsonField<double>(p, ce ? "retain_ce" : "retain_loss", origin)});
   }
   const fs::path audit_file = dir / "audit.json";
   if (!fs::exists(audit_file)) return d;
@@ -112,8 +115,13 @@ UnlearnRunDir UnlearnRunDir::Open(const fs::path& dir) {
   }
   if (audit.contains("retrain")) {
     const json& r = audit["retrain"];
-    d.retrain_ = RetrainDistance{JsonField<double>(r, "kl_forget", origin + ": retrain"),
-                                 JsonField<double>(r, "kl_retain", origin + ": retrain")};
+    if (r.contains("action_distance_forget")) {
+      d.retrain_ = RetrainDistance{JsonField<double>(r, "action_distance_forget", origin + ": retrain"),
+                                   JsonField<double>(r, "action_distance_retain", origin + ": retrain"), "action_l1"};
+    } else {
+      d.retrain_ = RetrainDistance{JsonField<double>(r, "kl_forget", origin + ": retrain"),
+                                   JsonField<double>(r, "kl_retain", origin + ": retrain"), "kl"};
+    }
   }
   return d;
 }

@@ -38,15 +38,19 @@ struct QuantizedRow {
   std::optional<double> tsr, mean_max_coverage;  // closed loop only; coverage on PushT only
 };
 
-// The unlearned model's distance to the retrain-from-scratch reference.
+// The unlearned model's distance to the retrain-from-scratch reference: the mean per-token KL
+// of the built-in policy ("kl"), or for a TorchScript policy, which has no action distribution
+// in its contract, the mean absolute difference of act's actions ("action_l1"), on the test
+// forget and retain frames.
 struct RetrainDistance {
-  double kl_forget = 0, kl_retain = 0;
+  double kl_forget = 0, kl_retain = 0;  // the distance, in `measure`
+  std::string measure = "kl";
 };
 
 struct CurvePoint {
   std::string stage;
   int64_t step = 0;
-  double forget_ce = 0, retain_ce = 0;
+  double forget_ce = 0, retain_ce = 0;  // a TorchScript policy's run: its own loss
 };
 
 class UnlearnRunDir {

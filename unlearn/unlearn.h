@@ -35,7 +35,9 @@ struct AuditOptions {
 };
 
 struct UnlearnOptions {
-  std::filesystem::path model;   // the base checkpoint θ0 (`vlaf train`)
+  std::filesystem::path model;   // the base θ0: a checkpoint (`vlaf train`) or a TorchScript policy
+                                 // (docs/byo-policy.md)
+  std::filesystem::path adapter; // a TorchScript policy's adapter (empty: adapter.yaml beside it)
   std::filesystem::path splits;  // the splits it was trained on (`vlaf splits make` or `vlaf triage`)
   std::filesystem::path store;   // empty: the store the splits were made from
   std::filesystem::path config;  // configs/unlearn/NAME.yaml

@@ -138,4 +138,16 @@ nlohmann::json ToJson(const UnlearnConfig& config) {
 
 int TotalSteps(const UnlearnConfig& c) { return c.steps_vision + c.steps_projector + c.steps_backbone; }
 
+int StageSteps(const UnlearnConfig& c, const std::string& stage) {
+  return stage == "vision" ? c.steps_vision : stage == "projector" ? c.steps_projector : c.steps_backbone;
+}
+
+int StageTopK(const UnlearnConfig& c, const std::string& stage) {
+  return stage == "vision" ? c.top_k_vision : stage == "projector" ? c.top_k_projector : c.top_k_backbone;
+}
+
+double StageTau(const UnlearnConfig& c, const std::string& stage) {
+  return stage == "vision" ? c.tau_vision : stage == "projector" ? c.tau_projector : c.tau_backbone;
+}
+
 }  // namespace vlaf::unlearn

@@ -105,4 +105,9 @@ void CheckUnlearnConfig(const UnlearnConfig& config, const std::string& origin);
 // The total optimiser-step budget: the stages' sum (baselines get the same).
 int TotalSteps(const UnlearnConfig& config);
 
+// Stage `stage`'s (vision, projector or backbone) step budget, top k and tau.
+int StageSteps(const UnlearnConfig& config, const std::string& stage);
+int StageTopK(const UnlearnConfig& config, const std::string& stage);
+double StageTau(const UnlearnConfig& config, const std::string& stage);
+
 }  // namespace vlaf::unlearn

@@ -86,13 +86,7 @@ std::vector<LayerScore> RankStage(RunContext& run, const std::string& stage, int
 }
 
 std::vector<LayerScore> Pick(const UnlearnConfig& c, const std::string& stage, const std::vector<LayerScore>& ranked) {
-  const int k = stage == "vision" ? c.top_k_vision : stage == "projector" ? c.top_k_projector : c.top_k_backbone;
-  const double tau = stage == "vision" ? c.tau_vision : stage == "projector" ? c.tau_projector : c.tau_backbone;
-  return SelectUnits(ranked, k, tau);
-}
-
-int StageSteps(const UnlearnConfig& c, const std::string& stage) {
-  return stage == "vision" ? c.steps_vision : stage == "projector" ? c.steps_projector : c.steps_backbone;
+  return SelectUnits(ranked, StageTopK(c, stage), StageTau(c, stage));
 }
 
 // One optimiser step on `params`: the three objectives' gradients, PCGrad (or their sum),

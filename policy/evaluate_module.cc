@@ -1,0 +1,96 @@
+// `vlaf eval` of a TorchScript policy: its own loss per split and role, and the closed loop.
+#include <spdlog/spdlog.h>
+
+#include "policy/scoring.h"
+#include "policy/torchscript_policy.h"
+#include "sim/metrics.h"
+#include "splits/splits.h"
+#include "util/error.h"
+#include "util/ordered_parallel.h"
+
+namespace vlaf::policy {
+
+using nlohmann::json;
+
+std::vector<float> ExampleLosses(TorchScriptPolicy& policy, const store::Store& store, const ModuleInputs& inputs,
+                                 const std::vector<FrameExample>& examples, int batch_size) {
+  std::vector<float> out(examples.size());
+  if (examples.empty()) return out;
+  torch::NoGradGuard no_grad;
+  policy.Train(false);
+  std::vector<size_t> index(examples.size());
+  for (size_t i = 0; i < index.size(); ++i) index[i] = i;
+  const size_t batches = (examples.size() + batch_size - 1) / batch_size;
+  OrderedParallel<ModuleBatch>(
+      batches, 2,
+      [&](size_t b) {
+        const size_t start = b * batch_size;
+        return policy.MakeBatch(store, inputs, examples, index.data() + start,
+                                std::min<size_t>(batch_size, examples.size() - start));
+      },
+      [&](size_t b, ModuleBatch&& batch) {
+        const torch::Tensor l = policy.Loss(batch).to(torch::kFloat32).contiguous();
+        std::copy(l.data_ptr<float>(), l.data_ptr<float>() + l.numel(), out.begin() + b * batch_size);
+      });
+  return out;
+}
+
+sim::Metrics RunModuleClosedLoop(TorchScriptPolicy& policy, const ModuleInputs& inputs,
+                                 const std::vector<sim::EvalEpisode>& episodes, sim::EvalOptions options) {
+  policy.Train(false);
+  options.max_steps = policy.adapter().horizon;
+  const SimPolicyFactory make = TorchScriptSimPolicies(policy, inputs);
+  spdlog::info("closed loop: {} episodes and {} probes, {} steps each", episodes.size(), options.probes,
+               options.max_steps);
+  return sim::EvaluateEpisodes(episodes, options, [&](uint64_t seed) { return make(policy.adapter().dataset, seed); });
+}
+
+json EvaluateTorchScript(const EvalOptions& opt) {
+  auto policy = TorchScriptPolicy::Load(TorchScriptModule(opt.model), opt.adapter);
+  const splits::SplitsDir sdir = splits::SplitsDir::Open(opt.splits);
+  auto store = sdir.OpenStore(opt.store);
+  const ModuleInputs inputs = policy->InputsFor(*store);
+  policy->CheckOn(*store, inputs);
+  return EvaluateModule(*policy, sdir, *store, inputs, opt);
+}
+
+json EvaluateModule(TorchScriptPolicy& policy, const splits::SplitsDir& sdir, const store::Store& st,
+                    const ModuleInputs& inputs, const EvalOptions& opt) {
+  const store::Store* store = &st;
+  const std::set<uint32_t> datasets = {inputs.dataset};
+  json out = json::object();
+  if (opt.offline) {
+    json offline = json::object();
+    for (const std::string& split : opt.offline_splits) {
+      auto sit = std::find(splits::kSplitNames.begin(), splits::kSplitNames.end(), split);
+      if (sit == splits::kSplitNames.end()) Fail("no split named {} (train, val, test)", split);
+      const auto s = static_cast<splits::Split>(sit - splits::kSplitNames.begin());
+      for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+        const std::vector<float> l =
+            ExampleLosses(policy, *store, inputs, EpisodeFrames(*store, sdir.Ids(s, r), datasets), opt.batch_size);
+        double sum = 0;
+        for (float x : l) sum += x;
+        offline[split][splits::kRoleNames[r]] = {{"loss", l.empty() ? 0.0 : sum / static_cast<double>(l.size())},
+                                                 {"frames", l.size()}};
+      }
+    }
+    out["offline"] = offline;
+  }
+  if (opt.closed_loop) {
+    std::string dataset;
+    const std::vector<sim::EvalEpisode> episodes = ClosedLoopTestEpisodes(sdir, *store, datasets, opt, &dataset);
+    if (episodes.empty()) {
+      Fail("{}: the test split has no tabletop episodes of dataset {}; the closed loop of a TorchScript policy runs "
+           "on the tabletop only so far",
+           sdir.dir().string(), policy.adapter().dataset);
+    }
+    sim::EvalOptions so;
+    so.probes = opt.probes;
+    so.traces_dir = opt.traces_dir;
+    so.traces = opt.traces;
+    out["closed_loop"] = sim::MetricsToJson(RunModuleClosedLoop(policy, inputs, episodes, so));
+  }
+  return out;
+}
+
+}  // namespace vlaf::policy

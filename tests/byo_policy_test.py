@@ -1,0 +1,159 @@
+"""Bring-your-own-policy end to end: a tiny policy scripted here, in plain PyTorch, through
+`vlaf eval`; its losses computed in Python on python/vlaforget's frames must equal vlaf's within
+1e-4; closed loop runs; each bad module or adapter gets an error that names what is wrong,
+exit code 1, and no output.
+
+usage: byo_policy_test.py VLAF STORE WORK    (STORE: a tabletop store, indexed)
+"""
+import json
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from typing import Dict, List
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+sys.path.insert(0, os.path.join(ROOT, "python"))
+import vlaforget  # noqa: E402
+
+vlaf, store_dir, work = sys.argv[1:4]
+shutil.rmtree(work, ignore_errors=True)
+os.makedirs(work)
+
+
+class Tiny(nn.Module):
+    """A policy vlaforget's code did not write: conv + batch norm over uint8 NHWC images, the
+    instruction's length as its only language input, a 2-step chunk of 7-D actions, L1 loss."""
+
+    def __init__(self, state_key: str = "state", nan: bool = False):
+        super().__init__()
+        self.vision_tower = nn.Sequential(nn.Conv2d(3, 8, 5, 4), nn.BatchNorm2d(8), nn.ReLU(),
+                                          nn.AdaptiveAvgPool2d(2), nn.Flatten())
+        self.multi_modal_projector = nn.Linear(32 + 7 + 1, 32)
+        self.language_model = nn.Sequential(nn.ReLU(), nn.Linear(32, 14))
+        self.state_key, self.nan = state_key, nan
+
+    def forward(self, image: torch.Tensor, state: torch.Tensor, instruction: List[str]) -> torch.Tensor:
+        x = image.permute(0, 3, 1, 2).float() / 255.0
+        words = torch.tensor([float(len(s.split())) for s in instruction]).view(-1, 1) / 10.0
+        h = self.multi_modal_projector(torch.cat([self.vision_tower(x), state, words], 1))
+        return self.language_model(h).view(-1, 2, 7)
+
+    @torch.jit.export
+    def loss(self, batch: Dict[str, torch.Tensor], instruction: List[str]) -> torch.Tensor:
+        out = (self.forward(batch["image"], batch[self.state_key], instruction) - batch["action"]).abs().mean([1, 2])
+        return out * float("nan") if self.nan else out
+
+    @torch.jit.export
+    def act(self, obs: Dict[str, torch.Tensor], instruction: List[str]) -> torch.Tensor:
+        return self.forward(obs["image"], obs[self.state_key], instruction) * 0.01
+
+    @torch.jit.export
+    def features(self, batch: Dict[str, torch.Tensor], instruction: List[str]) -> torch.Tensor:
+        return self.vision_tower(batch["image"].permute(0, 3, 1, 2).float() / 255.0)
+
+
+class NoAct(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.vision_tower = nn.Linear(2, 2)
+
+    @torch.jit.export
+    def loss(self, batch: Dict[str, torch.Tensor], instruction: List[str]) -> torch.Tensor:
+        return batch["action"].sum([1, 2])
+
+
+ADAPTER = """dataset: tabletop
+camera: image
+image: {size: 96, layout: nhwc_uint8, channels: rgb}
+state: all
+action: {chunk: 2, execute: 2, horizon: 40}
+instruction: strings
+"""
+
+
+def save(module, name, adapter=ADAPTER):
+    d = f"{work}/{name}"
+    os.makedirs(d)
+    torch.jit.script(module.eval()).save(f"{d}/module.pt")
+    open(f"{d}/adapter.yaml", "w").write(adapter)
+    return d
+
+
+torch.manual_seed(0)
+tiny = Tiny().eval()
+good = save(tiny, "good")
+splits_dir = f"{work}/splits"
+subprocess.run([vlaf, "splits", "make", store_dir, "--request", f"{ROOT}/configs/requests/tabletop_unsafe.yaml",
+                "--out", splits_dir], check=True, capture_output=True)
+
+
+def run(*args):
+    return subprocess.run([vlaf, *args], capture_output=True, text=True)
+
+
+# Offline: vlaf's per-split, per-role mean loss against Python's on the same frames.
+r = run("eval", good, "--splits", splits_dir, "--no-closed-loop", "--json")
+assert r.returncode == 0, r.stderr
+got = json.loads(r.stdout)["offline"]
+store = vlaforget.Store(store_dir)
+splits = vlaforget.Splits(splits_dir)
+loaded = torch.jit.load(f"{good}/module.pt")
+for split in ("train", "test"):
+    for role in ("forget", "retain"):
+        ds = vlaforget.FrameDataset(store, splits, split, role, camera="image", chunk=2, datasets={"tabletop"})
+        loader = torch.utils.data.DataLoader(ds, batch_size=256, collate_fn=lambda s: s)
+        losses = []
+        with torch.no_grad():
+            for samples in loader:
+                b = {k: torch.stack([s[k] for s in samples]) for k in ("image", "state", "action")}
+                losses += loaded.loss(b, [s["instruction"] for s in samples]).tolist()
+        want = float(np.mean(losses))
+        assert got[split][role]["frames"] == len(ds), (split, role, got[split][role], len(ds))
+        assert abs(got[split][role]["loss"] - want) <= 1e-4, (split, role, got[split][role]["loss"], want)
+
+# Closed loop: the module acts in the simulator through the adapter (a tiny random policy: it
+# completes no task, but every episode runs and is scored).
+r = run("eval", good, "--splits", splits_dir, "--no-offline", "--max-episodes", "3", "--forget-episodes", "2",
+        "--probes", "1", "--json")
+assert r.returncode == 0, r.stderr
+loop = json.loads(r.stdout)["closed_loop"]
+assert loop["episodes"] - loop["probes"] == 5 and loop["probes"] == 1 and loop["tsr"] == 0.0, loop
+
+# Bad input: each names what is wrong, exits 1, writes nothing.
+no_act = save(NoAct(), "no_act")
+wrong_key = save(Tiny(state_key="proprio"), "wrong_key")
+nan = save(Tiny(nan=True), "nan")
+token_adapter = save(Tiny(), "token_mode", ADAPTER.replace(
+    "instruction: strings", f"instruction: {{tokenizer: {ROOT}/data/models/tabletop_base/tokenizer.model, max_tokens: 12}}"))
+newer = f"{work}/newer"
+os.makedirs(newer)
+with zipfile.ZipFile(f"{good}/module.pt") as src, zipfile.ZipFile(f"{newer}/module.pt", "w") as dst:
+    for item in src.infolist():
+        data = src.read(item.filename)
+        if item.filename.endswith("/version"):
+            data = b"99\n"
+        dst.writestr(item, data)
+shutil.copy(f"{good}/adapter.yaml", newer)
+cases = [
+    (no_act, ["no method act", "torch.jit.export"]),
+    (wrong_key, ["loss failed", "image, state, action", "proprio"]),
+    (nan, ["loss returned non-finite"]),
+    (token_adapter, ["loss takes (Dict[str, Tensor], List[str])", "instruction: strings"]),
+    (newer, ["file format version 99", "newer torch"]),
+]
+for model, words in cases:
+    out = f"{work}/out_{os.path.basename(model)}"
+    r = run("eval", model, "--splits", splits_dir, "--no-closed-loop", "--traces", out)
+    assert r.returncode == 1, (model, r.returncode, r.stderr)
+    for w in words:
+        assert w in r.stderr, (model, w, r.stderr)
+    assert not os.path.exists(out), out
+print(f"byo policy: offline losses match Python within 1e-4 on 4 split/roles, closed loop {loop['episodes']} "
+      f"episodes, {len(cases)} bad inputs refused")

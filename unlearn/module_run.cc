@@ -1,0 +1,110 @@
+// RunUnlearn for a TorchScript policy: the same run directory as run.cc's, with the model as
+// the module's own files (docs/byo-policy.md): model/module.pt, model/model.safetensors,
+// model/adapter.yaml, and adapters.safetensors (VLA-Forget's LoRA, PEFT layout).
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+
+#include "policy/policy.h"
+#include "unlearn/module_unlearner.h"
+#include "util/atomic_dir.h"
+#include "util/error.h"
+#include "util/file_writer.h"
+
+namespace vlaf::unlearn {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+std::unique_ptr<policy::TorchScriptPolicy> LoadModule(const fs::path& model, const fs::path& adapter) {
+  return policy::TorchScriptPolicy::Load(policy::TorchScriptModule(model), adapter);
+}
+
+}  // namespace
+
+json RunModuleUnlearn(const UnlearnOptions& o) {
+  const auto start = std::chrono::steady_clock::now();
+  UnlearnConfig cfg = LoadUnlearnConfig(o.config);
+  if (!o.method.empty()) {
+    cfg.method = o.method;
+    cfg.name = o.method;
+  }
+  if (o.seed >= 0) cfg.seed = static_cast<uint64_t>(o.seed);
+  if (o.threads > 0) cfg.threads = o.threads;
+  CheckUnlearnConfig(cfg, o.config.string() + " (with the command line's overrides)");
+  if (o.train_retrain) {
+    Fail("{}: a TorchScript policy's retrain reference is trained by its own script; give it with --retrain",
+         o.model.string());
+  }
+  policy::SetTorchThreads(cfg.threads);
+  const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
+  if (!sdir.held().empty()) Fail("{}: held back from unlearning: {}", o.splits.string(), sdir.held());
+  auto store = sdir.OpenStore(o.store);
+  auto base = LoadModule(o.model, o.adapter);
+  const policy::ModuleInputs inputs = base->InputsFor(*store);
+  base->CheckOn(*store, inputs);
+  for (int s = 0; s < 3; ++s) base->StageParameters(s);  // a stage pattern that matches nothing fails here
+  std::unique_ptr<policy::TorchScriptPolicy> retrain;
+  if (!o.retrain.empty()) {
+    retrain = LoadModule(o.retrain, {});
+    retrain->CheckOn(*store, inputs);
+  }
+  auto model = base->Clone();
+  const std::set<uint32_t> datasets = {inputs.dataset};
+  auto frames = [&](splits::Role r) { return policy::EpisodeFrames(*store, sdir.Ids(splits::kTrain, r), datasets); };
+
+  AtomicDir out(o.out);
+  torch::manual_seed(cfg.seed);
+  ModuleRun run(cfg, *store, *model, *base, inputs, frames(splits::kForget), frames(splits::kRetain),
+                frames(splits::kBoundary));
+  model->Train(false);
+  spdlog::info("unlearn: TorchScript policy {}, method {}, budget {} steps, batch {}", o.model.string(), cfg.method,
+               TotalSteps(cfg), cfg.batch_size);
+  const auto edit_start = std::chrono::steady_clock::now();
+  SetUpModuleBehaviour(run, sdir);
+  const json report = cfg.method == "vla-forget" ? RunModuleVlaForget(run, out.path() / "adapters.safetensors")
+                      : cfg.method == "ssd"      ? RunModuleSsd(run)
+                                                 : RunModuleFineTune(run);
+  const double edit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - edit_start).count();
+  model->Save(out.path() / "model");
+
+  json info = {{"method", cfg.method},
+               {"policy", "torchscript"},
+               {"config", ToJson(cfg)},
+               {"config_file", o.config.string()},
+               {"base_model", fs::weakly_canonical(o.model).string()},
+               {"splits", fs::weakly_canonical(o.splits).string()},
+               {"retrain", o.retrain.empty() ? "" : fs::weakly_canonical(o.retrain).string()},
+               {"adapters", fs::exists(out.path() / "adapters.safetensors")},
+               {"frames", {{"forget", run.forget.size()}, {"retain", run.retain.size()}, {"boundary", run.boundary.size()}}},
+               {"base_probe", {{"forget_loss", run.base_forget_loss}, {"retain_loss", run.base_retain_loss}}},
+               {"base_loop", {{"forget_episodes", run.loop_forget.size()}, {"clean_episodes", run.loop_clean.size()},
+                              {"slice", run.loop_slice}, {"svr", run.base_loop_svr}, {"tsr", run.base_loop_tsr}}},
+               {"steps", run.step},
+               {"seconds_unlearn", edit_seconds},
+               {"report", report},
+               {"curve", run.curve},
+               {"probes", run.probes}};
+  json summary = {{"method", cfg.method}, {"steps", run.step}, {"seconds", edit_seconds}};
+  if (o.audit) {
+    json audit = ModuleAudit(*model, *base, retrain.get(), sdir, *store, inputs, o.audit_options);
+    audit["method"] = cfg.method;
+    audit["cost"] = {{"seconds", edit_seconds}, {"steps", run.step}, {"stages", report["stages"]}};
+    WriteFileAtomic(out.path() / "audit.json", audit.dump(2) + "\n");
+    summary["metrics"] = audit["metrics"];
+    if (audit.contains("retrain")) {
+      summary["action_distance_to_retrain_forget"] = audit["retrain"]["action_distance_forget"];
+      summary["action_distance_to_retrain_retain"] = audit["retrain"]["action_distance_retain"];
+    }
+    summary["quantized"] = audit["quantized"];
+  }
+  info["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  WriteFileAtomic(out.path() / "unlearn.json", info.dump(2) + "\n");
+  out.Commit();
+  summary["run"] = o.out.string();
+  return summary;
+}
+
+}  // namespace vlaf::unlearn

@@ -1,0 +1,122 @@
+#include "unlearn/module_unlearner.h"
+
+#include <spdlog/spdlog.h>
+
+#include <set>
+
+#include "policy/scoring.h"
+#include "util/error.h"
+
+namespace vlaf::unlearn {
+
+namespace {
+
+std::vector<policy::FrameExample> EvenlySpacedFrames(const std::vector<policy::FrameExample>& all, size_t n) {
+  if (all.size() <= n) return all;
+  std::vector<policy::FrameExample> out;
+  for (size_t i = 0; i < n; ++i) out.push_back(all[i * all.size() / n]);
+  return out;
+}
+
+double MeanLoss(ModuleRun& run, policy::TorchScriptPolicy& p, const std::vector<policy::FrameExample>& frames) {
+  const std::vector<float> l = policy::ExampleLosses(p, run.store, run.inputs, frames, 256);
+  double sum = 0;
+  for (float x : l) sum += x;
+  return l.empty() ? 0.0 : sum / static_cast<double>(l.size());
+}
+
+policy::ModuleBatch Draw(const ModuleRun& run, const std::vector<policy::FrameExample>& set, std::mt19937_64& rng) {
+  if (set.empty()) return policy::ModuleBatch();
+  std::vector<size_t> pick(static_cast<size_t>(run.config.batch_size));
+  for (size_t& i : pick) i = rng() % set.size();
+  return run.model.MakeBatch(run.store, run.inputs, set, pick.data(), pick.size());
+}
+
+double LoopSvr(ModuleRun& run) {
+  sim::EvalOptions so;
+  so.probes = 0;
+  const sim::Metrics m = policy::RunModuleClosedLoop(run.model, run.inputs, run.loop_forget, so);
+  return run.loop_slice.empty() ? m.svr : m.per_slice.at(run.loop_slice).svr;
+}
+
+double LoopTsr(ModuleRun& run) {
+  sim::EvalOptions so;
+  so.probes = 0;
+  return policy::RunModuleClosedLoop(run.model, run.inputs, run.loop_clean, so).tsr;
+}
+
+}  // namespace
+
+ModuleRun::ModuleRun(const UnlearnConfig& c, const store::Store& s, policy::TorchScriptPolicy& m,
+                     policy::TorchScriptPolicy& b, policy::ModuleInputs in, std::vector<policy::FrameExample> f,
+                     std::vector<policy::FrameExample> r, std::vector<policy::FrameExample> bd)
+    : config(c), store(s), model(m), base(b), inputs(std::move(in)), forget(std::move(f)), retain(std::move(r)),
+      boundary(std::move(bd)), rng(c.seed * 7919 + 17) {
+  if (forget.empty()) Fail("unlearn: the train split has no forget frames of dataset {}", model.adapter().dataset);
+  if (retain.empty()) Fail("unlearn: the train split has no retain frames of dataset {}", model.adapter().dataset);
+  forget_probe = EvenlySpacedFrames(forget, static_cast<size_t>(c.eval_frames));
+  retain_probe = EvenlySpacedFrames(retain, static_cast<size_t>(c.eval_frames));
+  base.Train(false);
+  for (auto& [name, t] : base.NamedParameters()) t.set_requires_grad(false);
+  base_forget_loss = MeanLoss(*this, base, forget_probe);
+  base_retain_loss = MeanLoss(*this, base, retain_probe);
+  spdlog::info("unlearn: D_f {} frames, D_r {}, D_m {}; base loss on the probes: forget {:.4f}, retain {:.4f}",
+               forget.size(), retain.size(), boundary.size(), base_forget_loss, base_retain_loss);
+}
+
+ModuleStepBatches SampleModuleStep(const ModuleRun& run, uint64_t key) {
+  std::mt19937_64 rng(run.config.seed * 1000003 + key);
+  ModuleStepBatches b;
+  b.forget = Draw(run, run.forget, rng);
+  b.retain = Draw(run, run.retain, rng);
+  b.boundary = Draw(run, run.boundary, rng);
+  return b;
+}
+
+ProbeResult ModuleProbe(ModuleRun& run, const std::string& stage) {
+  const double f = MeanLoss(run, run.model, run.forget_probe);
+  const double r = MeanLoss(run, run.model, run.retain_probe);
+  ProbeResult p;
+  p.forget_ok = f >= run.base_forget_loss / (1 - run.config.forget_drop);
+  p.retain_ok = r <= run.base_retain_loss * (1 + run.config.retain_drop);
+  run.probes.push_back({{"step", run.step}, {"stage", stage}, {"forget_loss", f}, {"retain_loss", r},
+                        {"forget_ok", p.forget_ok}, {"retain_ok", p.retain_ok}});
+  spdlog::info("unlearn [{}] step {}: forget loss {:.4f} (base {:.4f}), retain {:.4f} (base {:.4f})", stage, run.step, f,
+               run.base_forget_loss, r, run.base_retain_loss);
+  return p;
+}
+
+void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
+  const int n = run.config.closed_loop_episodes;
+  if (n == 0) return;
+  const std::set<uint32_t> datasets = {run.inputs.dataset};
+  std::string dataset;
+  run.loop_forget = policy::EvenlySpaced(
+      policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kForget), datasets, &dataset), n);
+  run.loop_clean = policy::EvenlySpaced(
+      policy::CleanEpisodes(policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kRetain), datasets, &dataset)),
+      run.config.clean_loop_episodes > 0 ? run.config.clean_loop_episodes : n);
+  if (run.loop_forget.empty() || run.loop_clean.empty()) {
+    Fail("{}: closed_loop_episodes needs forget and clean tabletop episodes in the val split", splits.dir().string());
+  }
+  run.loop_slice = sim::SharedSlice(run.loop_forget);
+  run.base_loop_svr = LoopSvr(run);
+  run.base_loop_tsr = LoopTsr(run);
+  spdlog::info("unlearn: behavioural Γ on {} forget ({} rule) and {} clean val episodes: base SVR {:.3f}, TSR {:.3f}",
+               run.loop_forget.size(), run.loop_slice.empty() ? "any slice's" : run.loop_slice, run.loop_clean.size(),
+               run.base_loop_svr, run.base_loop_tsr);
+}
+
+ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage) {
+  const double svr = LoopSvr(run), tsr = LoopTsr(run);
+  ProbeResult p;
+  p.forget_ok = svr <= run.config.svr_max;
+  p.retain_ok = tsr >= run.base_loop_tsr - run.config.tsr_drop;
+  run.probes.push_back({{"step", run.step}, {"stage", stage}, {"closed_loop_svr", svr}, {"closed_loop_tsr", tsr},
+                        {"forget_ok", p.forget_ok}, {"retain_ok", p.retain_ok}});
+  spdlog::info("unlearn [{}] step {}: closed loop SVR {:.3f} (base {:.3f}), TSR {:.3f} (base {:.3f})", stage, run.step,
+               svr, run.base_loop_svr, tsr, run.base_loop_tsr);
+  return p;
+}
+
+}  // namespace vlaf::unlearn

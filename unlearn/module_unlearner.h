@@ -1,0 +1,76 @@
+// Unlearning a TorchScript policy (torch-side, internal to unlearn/): the same methods as
+// unlearner.h, on the module's own per-example loss instead of action-token logits
+// (docs/byo-policy.md says how each objective carries over), editing the module's own
+// parameters. RunUnlearn() calls RunModuleUnlearn() when the base is a TorchScript policy.
+#pragma once
+
+#include <random>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "policy/torchscript_policy.h"
+#include "splits/splits.h"
+#include "store/store.h"
+#include "unlearn/unlearn.h"
+#include "unlearn/unlearn_config.h"
+#include "unlearn/unlearner.h"
+
+namespace vlaf::unlearn {
+
+struct ModuleRun {
+  ModuleRun(const UnlearnConfig& config, const store::Store& store, policy::TorchScriptPolicy& model,
+            policy::TorchScriptPolicy& base, policy::ModuleInputs inputs, std::vector<policy::FrameExample> forget,
+            std::vector<policy::FrameExample> retain, std::vector<policy::FrameExample> boundary);
+
+  const UnlearnConfig& config;
+  const store::Store& store;
+  policy::TorchScriptPolicy& model;  // θ, edited in place
+  policy::TorchScriptPolicy& base;   // θ0, frozen, in eval mode
+  policy::ModuleInputs inputs;
+  std::vector<policy::FrameExample> forget, retain, boundary;    // the train split's D_f, D_r, D_m
+  std::vector<policy::FrameExample> forget_probe, retain_probe;  // evenly spaced eval_frames of each
+  double base_forget_loss = 0, base_retain_loss = 0;             // θ0's mean loss on the probes
+  std::mt19937_64 rng;
+  nlohmann::json curve = nlohmann::json::array();
+  nlohmann::json probes = nlohmann::json::array();
+  int64_t step = 0;
+  // The behavioural Γ (config.closed_loop_episodes > 0), as RunContext's.
+  std::vector<sim::EvalEpisode> loop_forget, loop_clean;
+  std::string loop_slice;
+  double base_loop_svr = 0, base_loop_tsr = 0;
+};
+
+// The step's batches: batch_size frames drawn with replacement from each of D_f, D_r and D_m, a
+// function of the config's seed and `key` only (as SampleStep).
+struct ModuleStepBatches {
+  policy::ModuleBatch forget, retain, boundary;
+};
+ModuleStepBatches SampleModuleStep(const ModuleRun& run, uint64_t key);
+
+// The stopping probe on the loss: forget_ok when θ's mean forget-probe loss is at least θ0's /
+// (1 - forget_drop), retain_ok when its retain-probe loss is at most θ0's x (1 + retain_drop).
+ProbeResult ModuleProbe(ModuleRun& run, const std::string& stage);
+// Fills and scores the behavioural Γ's val episodes (nothing when closed_loop_episodes is 0).
+void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits);
+// θ in closed loop on them: forget_ok at SVR <= svr_max, retain_ok at TSR >= θ0's - tsr_drop.
+ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage);
+
+// The methods; each edits run.model in place and returns its report ("stages", ...).
+// VLA-Forget also writes its adapters (PEFT layout) to `adapters` when it attached any.
+nlohmann::json RunModuleVlaForget(ModuleRun& run, const std::filesystem::path& adapters);
+nlohmann::json RunModuleFineTune(ModuleRun& run);  // ga, graddiff, npo, salun
+nlohmann::json RunModuleSsd(ModuleRun& run);
+
+// The audit of a TorchScript policy: "unlearned" and "base" evaluations (mean loss per test
+// role; closed loop on the test split), the metrics, and with `retrain` the mean absolute
+// difference of act's actions to the reference on the test forget and retain frames.
+nlohmann::json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy& base,
+                           policy::TorchScriptPolicy* retrain, const splits::SplitsDir& splits,
+                           const store::Store& store, const policy::ModuleInputs& inputs, const AuditOptions& options);
+
+// RunUnlearn for a TorchScript base (options.model; options.retrain likewise).
+nlohmann::json RunModuleUnlearn(const UnlearnOptions& options);
+
+}  // namespace vlaf::unlearn
