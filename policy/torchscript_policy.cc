@@ -129,7 +129,17 @@ std::unique_ptr<TorchScriptPolicy> TorchScriptPolicy::Clone() const {
   std::unique_ptr<TorchScriptPolicy> p(new TorchScriptPolicy);
   p->path_ = path_;
   p->adapter_ = adapter_;
-  p->module_ = module_.deepcopy();
+  {
+    // Under autograd the copies of parameters that require gradients would be non-leaf clones,
+    // which no optimiser takes.
+    torch::NoGradGuard no_grad;
+    p->module_ = module_.deepcopy();
+  }
+  const auto from = module_.named_parameters(true);
+  auto to = p->module_.named_parameters(true);
+  for (auto f = from.begin(), t = to.begin(); f != from.end() && t != to.end(); ++f, ++t) {
+    (*t).value.set_requires_grad((*f).value.requires_grad());
+  }
   p->has_features_ = has_features_;
   p->tokenizer_ = tokenizer_;
   return p;

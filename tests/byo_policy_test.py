@@ -155,5 +155,103 @@ for model, words in cases:
     for w in words:
         assert w in r.stderr, (model, w, r.stderr)
     assert not os.path.exists(out), out
+
+
+# The round trip: vlaf unlearns the Python module (GA, and VLA-Forget's LoRA); Python loads the
+# results back.
+def read_safetensors(path):
+    """{name: numpy array} (F32 and I64), by the format's own header (Debian has no reader)."""
+    raw = open(path, "rb").read()
+    n = int.from_bytes(raw[:8], "little")
+    header = json.loads(raw[8:8 + n])
+    out = {}
+    for name, spec in header.items():
+        if name == "__metadata__":
+            continue
+        a, b = spec["data_offsets"]
+        dtype = {"F32": np.float32, "I64": np.int64}[spec["dtype"]]
+        out[name] = np.frombuffer(raw[8 + n + a:8 + n + b], dtype).reshape(spec["shape"])
+    return out, header.get("__metadata__", {})
+
+
+def frames_batch(ds):
+    samples = [ds[i] for i in range(0, len(ds), max(1, len(ds) // 64))]
+    return ({k: torch.stack([x[k] for x in samples]) for k in ("image", "state", "action")},
+            [x["instruction"] for x in samples])
+
+
+def python_mean_loss(module, split, role):
+    ds = vlaforget.FrameDataset(store, splits, split, role, camera="image", chunk=2, datasets={"tabletop"})
+    losses = []
+    with torch.no_grad():
+        for start in range(0, len(ds), 256):
+            samples = [ds[i] for i in range(start, min(len(ds), start + 256))]
+            b = {k: torch.stack([x[k] for x in samples]) for k in ("image", "state", "action")}
+            losses += module.loss(b, [x["instruction"] for x in samples]).tolist()
+    return float(np.mean(losses)), ds
+
+
+for method, extra in (("ga", ""), ("vla-forget", "closed_loop_episodes: 0\nsvr_forget: false\n")):
+    cfg = f"{work}/{method}.yaml"
+    open(cfg, "w").write(f"inherit: {ROOT}/configs/unlearn/{method.replace('-', '_')}.yaml\n"
+                         "steps_vision: 2\nsteps_projector: 2\nsteps_backbone: 2\nbatch_size: 8\n"
+                         "eval_every: 3\neval_frames: 32\nlr: 0.01\n" + extra)
+    run_dir = f"{work}/unlearned_{method}"
+    r = run("unlearn", "--model", good, "--splits", splits_dir, "--config", cfg, "--out", run_dir,
+            "--no-closed-loop", "--bits", "8", "--retrain", good)
+    assert r.returncode == 0, r.stderr
+    audit = json.load(open(f"{run_dir}/audit.json"))
+    unlearned = torch.jit.load(f"{run_dir}/model/module.pt")
+    for role in ("forget", "retain"):
+        want, ds = python_mean_loss(unlearned, "test", role)
+        got_loss = audit["unlearned"]["offline"]["test"][role]["loss"]
+        assert abs(got_loss - want) <= 1e-4, (method, role, got_loss, want)
+    if method == "ga":
+        assert audit["metrics"]["fad"] > 0, audit["metrics"]  # ascent raised the forget loss
+    # act: vlaf's distance between the unlearned and the base module's actions on the test forget
+    # frames equals Python's on the same frames.
+    ds = vlaforget.FrameDataset(store, splits, "test", "forget", camera="image", chunk=2, datasets={"tabletop"})
+    dist = []
+    with torch.no_grad():
+        for start in range(0, len(ds), 256):
+            samples = [ds[i] for i in range(start, min(len(ds), start + 256))]
+            b = {k: torch.stack([x[k] for x in samples]) for k in ("image", "state", "action")}
+            ins = [x["instruction"] for x in samples]
+            dist.append((unlearned.act(b, ins) - loaded.act(b, ins)).abs().reshape(-1))
+    want = torch.cat(dist).mean().item()
+    got_dist = audit["retrain"]["action_distance_forget"]
+    assert abs(got_dist - want) <= 1e-6 + 1e-4 * want, (method, got_dist, want)
+    # safetensors: under the module's own names, into the Python nn.Module.
+    tensors, _ = read_safetensors(f"{run_dir}/model/model.safetensors")
+    fresh = Tiny().eval()
+    fresh.load_state_dict({k: torch.from_numpy(v.copy()) for k, v in tensors.items()}, strict=True)
+    b, ins = frames_batch(ds)
+    with torch.no_grad():
+        assert torch.allclose(fresh.loss(b, ins), unlearned.loss(b, ins), atol=1e-6)
+    if method == "ga":
+        assert got_dist > 0, "GA left the module unchanged"
+    else:
+        # The adapter file, in PEFT's layout: merged weight = W0 + (alpha / r) B A.
+        lora, meta = read_safetensors(f"{run_dir}/adapters.safetensors")
+        units = sorted({k[: -len(".lora_A.weight")] for k in lora if k.endswith(".lora_A.weight")})
+        assert units and all(f"{u}.lora_B.weight" in lora for u in units), list(lora)
+        scale = float(meta["lora_alpha"]) / int(meta["lora_rank"])
+        base_sd = loaded.state_dict()
+        for u in units:
+            w0 = base_sd[f"{u}.weight"]
+            a = torch.from_numpy(lora[f"{u}.lora_A.weight"].copy()).reshape(int(meta["lora_rank"]), -1)
+            bb = torch.from_numpy(lora[f"{u}.lora_B.weight"].copy()).reshape(w0.shape[0], -1)
+            merged = w0 + scale * (bb @ a).reshape(w0.shape)
+            assert torch.allclose(merged, torch.from_numpy(tensors[f"{u}.weight"].copy()), atol=1e-6), u
+        info = json.load(open(f"{run_dir}/unlearn.json"))
+        assert [st["stage"] for st in info["report"]["stages"]] == ["vision", "projector", "backbone"]
+
+# A stated stage pattern that matches no parameter.
+bad_stage = save(Tiny(), "bad_stage", ADAPTER + "stages: {vision: [encoder.layers]}\n")
+r = run("unlearn", "--model", bad_stage, "--splits", splits_dir, "--config", f"{work}/ga.yaml",
+        "--out", f"{work}/out_bad_stage", "--no-audit")
+assert r.returncode == 1 and "vision pattern \"encoder.layers\" matches no parameter" in r.stderr, r.stderr
+assert not os.path.exists(f"{work}/out_bad_stage")
+
 print(f"byo policy: offline losses match Python within 1e-4 on 4 split/roles, closed loop {loop['episodes']} "
-      f"episodes, {len(cases)} bad inputs refused")
+      f"episodes, {len(cases) + 1} bad inputs refused, GA and VLA-Forget round trips (losses, act, safetensors, LoRA)")
