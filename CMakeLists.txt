@@ -29,6 +29,8 @@ pkg_check_modules(BLOSC REQUIRED IMPORTED_TARGET blosc)
 find_package(Snappy REQUIRED)
 find_package(zstd REQUIRED)
 find_package(Torch REQUIRED)  # imported targets are directory-scoped: found here for every stage
+# Which LibTorch decides which TorchScript files load (docs/byo-policy.md): say it.
+message(STATUS "LibTorch ${Torch_VERSION} (${Torch_DIR})")
 pkg_check_modules(SENTENCEPIECE REQUIRED IMPORTED_TARGET sentencepiece)
 # Open MPI: the same binaries run as one process or as the ranks of an mpirun / srun job.
 set(MPI_CXX_SKIP_MPICXX ON)  # the C API from C++; not the deprecated C++ bindings

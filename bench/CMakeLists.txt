@@ -28,3 +28,8 @@ target_link_libraries(bench_chamfer PRIVATE vlaf_index ${PCL_LIBRARIES} nlohmann
 # A generated store of any size for the scale measurements (bench/scale_pipeline.sh).
 add_executable(make_scale_store make_scale_store.cc)
 target_link_libraries(make_scale_store PRIVATE vlaf_store fmt::fmt ${OpenCV_LIBS})
+
+# A TorchScript policy's unlearning step in LibTorch against eager PyTorch (bench/module_step_reference.py).
+add_executable(bench_module_step module_step_bench.cc)
+target_link_libraries(bench_module_step PRIVATE vlaf_policy)
+target_compile_definitions(bench_module_step PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
