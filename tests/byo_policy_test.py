@@ -126,6 +126,22 @@ assert r.returncode == 0, r.stderr
 loop = json.loads(r.stdout)["closed_loop"]
 assert loop["episodes"] - loop["probes"] == 5 and loop["probes"] == 1 and loop["tsr"] == 0.0, loop
 
+# The shipped example's policy (examples/pytorch_policy) exports under the contract its adapter
+# states: untrained, it still loads, and its losses and actions run through vlaf.
+sys.path.insert(0, os.path.join(ROOT, "examples", "pytorch_policy"))
+import policy as example  # noqa: E402
+import train as example_train  # noqa: E402
+
+words = example_train.vocabulary([store.instruction(e) for e in range(store.num_episodes)])
+d = store.manifest["datasets"][store.datasets.index("tabletop")]["stats"]
+ex = example.Policy(words, d["action"]["q01"], d["action"]["q99"], d["state"]["q01"], d["state"]["q99"], chunk=4)
+ex_dir = save(ex, "example", example_train.ADAPTER.format(dataset="tabletop", camera="image", size=example.IMAGE,
+                                                            chunk=4))
+r = run("eval", ex_dir, "--splits", splits_dir, "--no-offline", "--max-episodes", "2", "--forget-episodes", "1",
+        "--probes", "0", "--json")
+assert r.returncode == 0, r.stderr
+assert json.loads(r.stdout)["closed_loop"]["episodes"] == 3
+
 # Bad input: each names what is wrong, exits 1, writes nothing.
 no_act = save(NoAct(), "no_act")
 wrong_key = save(Tiny(state_key="proprio"), "wrong_key")
@@ -141,7 +157,15 @@ with zipfile.ZipFile(f"{good}/module.pt") as src, zipfile.ZipFile(f"{newer}/modu
             data = b"99\n"
         dst.writestr(item, data)
 shutil.copy(f"{good}/adapter.yaml", newer)
+bad_layout = save(Tiny(), "bad_layout", ADAPTER.replace("layout: nhwc_uint8", "layout: nhwc_float"))
+unknown_key = save(Tiny(), "unknown_key", ADAPTER + "colour: rgb\n")
+missing_camera = save(Tiny(), "missing_camera", ADAPTER.replace("camera: image", "camera: wrist"))
+wrong_state = save(Tiny(), "wrong_state", ADAPTER.replace("state: all", "state: [joint_7]"))
 cases = [
+    (bad_layout, ["adapter.yaml", "layout \"nhwc_float\""]),
+    (unknown_key, ["adapter.yaml", "unknown key \"colour\""]),
+    (missing_camera, ["no camera \"wrist\""]),
+    (wrong_state, ["state \"joint_7\" is not a state of dataset tabletop"]),
     (no_act, ["no method act", "torch.jit.export"]),
     (wrong_key, ["loss failed", "image, state, action", "proprio"]),
     (nan, ["loss returned non-finite"]),
