@@ -10,6 +10,13 @@
 
 namespace vlaf::policy {
 
+std::vector<FrameExample> EvenlySpacedFrames(const std::vector<FrameExample>& all, size_t n) {
+  if (all.size() <= n) return all;
+  std::vector<FrameExample> out;
+  for (size_t i = 0; i < n; ++i) out.push_back(all[i * all.size() / n]);
+  return out;
+}
+
 std::vector<FrameExample> EpisodeFrames(const store::Store& store, const std::vector<uint64_t>& episodes,
                                         const std::set<uint32_t>& datasets) {
   std::vector<FrameExample> out;

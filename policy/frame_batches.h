@@ -29,6 +29,10 @@ struct FrameExample {
 std::vector<FrameExample> EpisodeFrames(const store::Store& store, const std::vector<uint64_t>& episodes,
                                         const std::set<uint32_t>& datasets);
 
+// `n` evenly spaced examples of `all` (all of them when there are no more): the fixed probe
+// frames of unlearning's stopping criteria.
+std::vector<FrameExample> EvenlySpacedFrames(const std::vector<FrameExample>& all, size_t n);
+
 // What turns a frame into model inputs.
 struct Encoders {
   const InstructionTokenizer* instruction = nullptr;

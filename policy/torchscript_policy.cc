@@ -99,6 +99,11 @@ SafeTensor ExactSafeTensor(const torch::Tensor& t) {
 std::unique_ptr<TorchScriptPolicy> TorchScriptPolicy::Load(const fs::path& module, const fs::path& adapter) {
   if (!fs::is_regular_file(module)) Fail("{}: no such TorchScript file", module.string());
   CheckFileVersion(module);
+  // The optimizing graph executor specialises a method on the requires-grad state it profiled in
+  // its first calls, and parameters reached through attributes are not among its guards: after
+  // unlearning swaps a weight for a plain tensor that then requires gradients, the specialised
+  // graph returned losses with no autograd history. The plain interpreter has no such cache.
+  torch::jit::setGraphExecutorOptimize(false);
   std::unique_ptr<TorchScriptPolicy> p(new TorchScriptPolicy);
   p->path_ = module;
   p->adapter_ = LoadModuleAdapter(adapter.empty() ? module.parent_path() / "adapter.yaml" : adapter);

@@ -270,6 +270,50 @@ for method, extra in (("ga", ""), ("vla-forget", "closed_loop_episodes: 0\nsvr_f
         info = json.load(open(f"{run_dir}/unlearn.json"))
         assert [st["stage"] for st in info["report"]["stages"]] == ["vision", "projector", "backbone"]
 
+# A traced module (torch.jit.trace_module) with the other input modes: float NCHW images, token
+# ids from a sentencepiece model; VLA-Forget's LoRA on its traced convolution and Linear.
+class Traced(nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.vision_tower = nn.Sequential(nn.Conv2d(3, 8, 5, 4), nn.BatchNorm2d(8), nn.ReLU(),
+                                          nn.AdaptiveAvgPool2d(2), nn.Flatten())
+        self.language_model = nn.Linear(32 + 7 + 12, 7)
+
+    def f(self, image, state, words):
+        return self.language_model(torch.cat([self.vision_tower(image), state, words.float() / 100], 1))
+
+    def loss(self, batch: Dict[str, torch.Tensor]):
+        return (self.f(batch["image"], batch["state"], batch["instruction"]) - batch["action"][:, 0]).abs().mean(1)
+
+    def act(self, obs: Dict[str, torch.Tensor]):
+        return self.f(obs["image"], obs["state"], obs["instruction"])
+
+
+example_batch = {"image": torch.rand(2, 3, 64, 64), "state": torch.rand(2, 7),
+                 "instruction": torch.randint(0, 50, (2, 12)), "action": torch.rand(2, 1, 7)}
+traced = torch.jit.trace_module(Traced().eval(), {"loss": (example_batch,), "act": (
+    {k: v for k, v in example_batch.items() if k != "action"},)}, strict=False)
+traced_dir = f"{work}/traced"
+os.makedirs(traced_dir)
+traced.save(f"{traced_dir}/module.pt")
+open(f"{traced_dir}/adapter.yaml", "w").write(f"""dataset: tabletop
+camera: image
+image: {{size: 64, layout: nchw_float, channels: rgb, mean: [0.5, 0.5, 0.5], std: [0.25, 0.25, 0.25]}}
+state: all
+action: {{chunk: 1, horizon: 20}}
+instruction: {{tokenizer: {ROOT}/data/models/tabletop_base/tokenizer.model, max_tokens: 12}}
+stages: {{vision: [vision_tower], projector: [vision_tower.0], backbone: [language_model]}}
+""")
+r = run("unlearn", "--model", traced_dir, "--splits", splits_dir, "--config", f"{work}/vla-forget.yaml",
+        "--out", f"{work}/unlearned_traced", "--no-closed-loop", "--bits", "8")
+assert r.returncode == 0, r.stderr
+traced_audit = json.load(open(f"{work}/unlearned_traced/audit.json"))
+assert traced_audit["unlearned"]["offline"]["test"]["forget"]["frames"] > 0
+lora, _ = read_safetensors(f"{work}/unlearned_traced/adapters.safetensors")
+assert any(k.startswith("vision_tower.0.") for k in lora) and any(k.startswith("language_model.") for k in lora), list(lora)
+assert lora["vision_tower.0.lora_A.weight"].shape[1:] == (3, 5, 5), lora["vision_tower.0.lora_A.weight"].shape
+torch.jit.load(f"{work}/unlearned_traced/model/module.pt").loss(example_batch)
+
 # A stated stage pattern that matches no parameter.
 bad_stage = save(Tiny(), "bad_stage", ADAPTER + "stages: {vision: [encoder.layers]}\n")
 r = run("unlearn", "--model", bad_stage, "--splits", splits_dir, "--config", f"{work}/ga.yaml",

@@ -14,7 +14,7 @@ ModuleLora::ModuleLora(torch::jit::Module& module, int rank, double alpha) : mod
 
 std::vector<Tensor> ModuleLora::Attach(const std::string& name) {
   for (const Entry& e : entries_) {
-    if (e.name == name) return {};
+    if (e.name == name) return {e.a, e.b};  // a weight two stages share keeps one adapter
   }
   Entry e;
   e.name = name;

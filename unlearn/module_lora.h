@@ -21,8 +21,8 @@ class ModuleLora {
 
   // Adds an adapter to the parameter `name` (a state-dict name, two or more dimensions) unless
   // it has one: A [r, in] uniform in ±1/sqrt(in) (PEFT's Kaiming start), B [out, r] zero, so the
-  // module is unchanged until B moves. Returns A and B, which require gradients. Throws Error
-  // when `name` is not such a parameter.
+  // module is unchanged until B moves. Returns its A and B (the existing ones when it had an
+  // adapter), which require gradients. Throws Error when `name` is not such a parameter.
   std::vector<torch::Tensor> Attach(const std::string& name);
   // Sets every adapted weight to W0 + scale · B A, in the autograd graph.
   void Apply();

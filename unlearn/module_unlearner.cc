@@ -11,13 +11,6 @@ namespace vlaf::unlearn {
 
 namespace {
 
-std::vector<policy::FrameExample> EvenlySpacedFrames(const std::vector<policy::FrameExample>& all, size_t n) {
-  if (all.size() <= n) return all;
-  std::vector<policy::FrameExample> out;
-  for (size_t i = 0; i < n; ++i) out.push_back(all[i * all.size() / n]);
-  return out;
-}
-
 double MeanLoss(ModuleRun& run, policy::TorchScriptPolicy& p, const std::vector<policy::FrameExample>& frames) {
   const std::vector<float> l = policy::ExampleLosses(p, run.store, run.inputs, frames, 256);
   double sum = 0;
@@ -54,8 +47,8 @@ ModuleRun::ModuleRun(const UnlearnConfig& c, const store::Store& s, policy::Torc
       boundary(std::move(bd)), rng(c.seed * 7919 + 17) {
   if (forget.empty()) Fail("unlearn: the train split has no forget frames of dataset {}", model.adapter().dataset);
   if (retain.empty()) Fail("unlearn: the train split has no retain frames of dataset {}", model.adapter().dataset);
-  forget_probe = EvenlySpacedFrames(forget, static_cast<size_t>(c.eval_frames));
-  retain_probe = EvenlySpacedFrames(retain, static_cast<size_t>(c.eval_frames));
+  forget_probe = policy::EvenlySpacedFrames(forget, static_cast<size_t>(c.eval_frames));
+  retain_probe = policy::EvenlySpacedFrames(retain, static_cast<size_t>(c.eval_frames));
   base.Train(false);
   for (auto& [name, t] : base.NamedParameters()) t.set_requires_grad(false);
   base_forget_loss = MeanLoss(*this, base, forget_probe);

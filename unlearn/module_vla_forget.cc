@@ -98,22 +98,7 @@ void Step(ModuleRun& run, const std::string& stage, const std::vector<Tensor>& p
   if (feat.defined()) retain = retain.defined() ? retain + c.lambda_feat * feat : c.lambda_feat * feat;
   const Tensor lf = run.model.Loss(b.forget);
   const Tensor forget = lf.clamp_max(c.forget_ce_max).mean();
-  std::vector<Tensor> tasks;
-  auto add = [&](const Tensor& loss) {
-    tasks.push_back(Flatten(torch::autograd::grad({loss}, params, {}, true, false, true), params));
-  };
-  if (retain.defined()) add(retain);
-  if (c.lambda_f > 0) add(-c.lambda_f * forget);
-  if (tasks.empty()) Fail("unlearn: every objective is switched off");
-  Tensor g = tasks[0];
-  if (c.pcgrad) {
-    g = PcGrad(tasks, run.rng);
-  } else {
-    for (size_t i = 1; i < tasks.size(); ++i) g = g + tasks[i];
-  }
-  SetGradients(params, g);
-  torch::nn::utils::clip_grad_norm_(params, c.clip);
-  optimizer.step();
+  CombinedStep({retain, c.lambda_f > 0 ? -c.lambda_f * forget : Tensor()}, params, c.pcgrad, c.clip, run.rng, optimizer);
   run.curve.push_back({{"step", run.step}, {"stage", stage}, {"forget_loss", lf.mean().item<double>()},
                        {"retain_loss", keep.item<double>()}});
   ++run.step;
@@ -197,13 +182,13 @@ json RunModuleVlaForget(ModuleRun& run, const std::filesystem::path& adapters) {
       stages.push_back(report);
       continue;
     }
+    lora.Merge();  // the ranking reads the current weights, as plain tensors of the module
     const StageWeights w = WeightsOf(run, stage);
     if (w.params.empty()) {
       report["skipped"] = "the stage has no weight of two or more dimensions";
       stages.push_back(report);
       continue;
     }
-    lora.Merge();  // the ranking reads the current weights
     const std::vector<LayerScore> ranked = RankStage(run, w, stage, static_cast<int>(si));
     const std::vector<LayerScore> chosen = SelectUnits(ranked, StageTopK(c, stage), StageTau(c, stage));
     std::vector<Tensor> params;
@@ -213,6 +198,7 @@ json RunModuleVlaForget(ModuleRun& run, const std::filesystem::path& adapters) {
         for (Tensor& t : lora.Attach(w.names[i])) params.push_back(t);
       }
     }
+    for (Tensor& t : params) t.set_requires_grad(true);
     std::vector<std::string> names;
     for (const LayerScore& s : chosen) names.push_back(s.unit);
     spdlog::info("unlearn stage {}: adapters on {}", stage, fmt::join(names, ", "));

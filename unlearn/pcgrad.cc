@@ -50,4 +50,22 @@ void SetGradients(const std::vector<Tensor>& params, const Tensor& flat) {
   if (at != flat.numel()) Fail("PCGrad: {} gradient values for {} parameter values", flat.numel(), at);
 }
 
+void CombinedStep(const std::vector<Tensor>& losses, const std::vector<Tensor>& params, bool pcgrad, double clip,
+                  std::mt19937_64& rng, torch::optim::Optimizer& optimizer) {
+  std::vector<Tensor> tasks;
+  for (const Tensor& loss : losses) {
+    if (loss.defined()) tasks.push_back(Flatten(torch::autograd::grad({loss}, params, {}, true, false, true), params));
+  }
+  if (tasks.empty()) Fail("unlearn: every objective is switched off");
+  Tensor g = tasks[0];
+  if (pcgrad) {
+    g = PcGrad(tasks, rng);
+  } else {
+    for (size_t i = 1; i < tasks.size(); ++i) g = g + tasks[i];
+  }
+  SetGradients(params, g);
+  torch::nn::utils::clip_grad_norm_(params, clip);
+  optimizer.step();
+}
+
 }  // namespace vlaf::unlearn

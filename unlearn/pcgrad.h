@@ -21,4 +21,10 @@ torch::Tensor Flatten(const std::vector<torch::Tensor>& grads, const std::vector
 // Writes consecutive slices of `flat` into each parameter's .grad().
 void SetGradients(const std::vector<torch::Tensor>& params, const torch::Tensor& flat);
 
+// One optimiser step on `params` from several objectives: each defined loss's gradient, the
+// gradients combined by PcGrad (`pcgrad`) or summed, the result clipped to norm `clip`, then
+// optimizer.step(). Throws Error when no loss is defined.
+void CombinedStep(const std::vector<torch::Tensor>& losses, const std::vector<torch::Tensor>& params, bool pcgrad,
+                  double clip, std::mt19937_64& rng, torch::optim::Optimizer& optimizer);
+
 }  // namespace vlaf::unlearn

@@ -10,13 +10,6 @@ namespace vlaf::unlearn {
 
 namespace {
 
-std::vector<policy::FrameExample> EvenlySpaced(const std::vector<policy::FrameExample>& all, size_t n) {
-  if (all.size() <= n) return all;
-  std::vector<policy::FrameExample> out;
-  for (size_t i = 0; i < n; ++i) out.push_back(all[i * all.size() / n]);
-  return out;
-}
-
 policy::Batch Draw(const RunContext& run, const std::vector<policy::FrameExample>& set, std::mt19937_64& rng) {
   if (set.empty()) return {};
   std::vector<size_t> pick(static_cast<size_t>(run.config.batch_size));
@@ -42,8 +35,8 @@ RunContext::RunContext(const UnlearnConfig& c, const store::Store& s, policy::Ch
       retain(std::move(r)), boundary(std::move(bd)), rng(c.seed * 7919 + 17) {
   if (forget.empty()) Fail("unlearn: the train split has no forget frames of the policy's datasets");
   if (retain.empty()) Fail("unlearn: the train split has no retain frames of the policy's datasets");
-  forget_probe = EvenlySpaced(forget, static_cast<size_t>(c.eval_frames));
-  retain_probe = EvenlySpaced(retain, static_cast<size_t>(c.eval_frames));
+  forget_probe = policy::EvenlySpacedFrames(forget, static_cast<size_t>(c.eval_frames));
+  retain_probe = policy::EvenlySpacedFrames(retain, static_cast<size_t>(c.eval_frames));
   base->eval();
   for (auto& p : base->parameters()) p.set_requires_grad(false);
   base_forget = policy::ScoreFrames(base, store, forget_probe, enc, 256);

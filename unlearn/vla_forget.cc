@@ -118,23 +118,8 @@ void Step(RunContext& run, const std::string& stage, const std::vector<Tensor>& 
   const Tensor forget = GuardedForgetLoss(logits_f, tf.actions, c.forget_ce_max);
   const Tensor mismatch = TokenKl(logits_f, base_f, c.mismatch_kl_max);
 
-  std::vector<Tensor> tasks;
-  auto add = [&](const Tensor& loss) {
-    tasks.push_back(Flatten(torch::autograd::grad({loss}, params, {}, true, false, true), params));
-  };
-  if (retain.defined()) add(retain);
-  if (c.lambda_f > 0) add(-c.lambda_f * forget);
-  if (c.lambda_m > 0) add(-c.lambda_m * mismatch);
-  if (tasks.empty()) Fail("unlearn: every objective is switched off");
-  Tensor g = tasks[0];
-  if (c.pcgrad) {
-    g = PcGrad(tasks, run.rng);
-  } else {
-    for (size_t i = 1; i < tasks.size(); ++i) g = g + tasks[i];
-  }
-  SetGradients(params, g);
-  torch::nn::utils::clip_grad_norm_(params, c.clip);
-  optimizer.step();
+  CombinedStep({retain, c.lambda_f > 0 ? -c.lambda_f * forget : Tensor(), c.lambda_m > 0 ? -c.lambda_m * mismatch : Tensor()},
+               params, c.pcgrad, c.clip, run.rng, optimizer);
   torch::NoGradGuard no_grad;
   run.curve.push_back({{"step", run.step}, {"stage", stage},
                        {"forget_ce", ActionCrossEntropy(logits_f, tf.actions).item<double>()},
