@@ -167,7 +167,7 @@ dataset: {dataset}
 camera: {camera}
 image: {{size: {size}, layout: nhwc_uint8, channels: rgb}}
 state: all
-action: {{chunk: {chunk}, execute: 1, horizon: 60}}
+action: {{chunk: {chunk}, execute: 2, horizon: 60}}
 instruction: strings
 """
 
