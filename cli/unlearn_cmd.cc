@@ -78,7 +78,10 @@ void AddUnlearnCommands(CLI::App& app) {
                  FormatMetric(mt.svr), FormatMetric(mt.svr_base));
     }
     for (const auto& [bits, q] : run.quantized()) {
-      fmt::print("  {}: FC {}  forget exact-match recovery {}\n", bits, FormatMetric(q.fc), FormatMetric(q.recovery));
+      // The built-in policy's recovery is forget exact match (with its token twin); a TorchScript
+      // policy's, which has no tokens, is the SVR regained.
+      fmt::print("  {}: FC {}  {} recovery {}\n", bits, FormatMetric(q.fc),
+                 q.recovery_token ? "forget exact-match" : "SVR", FormatMetric(q.recovery));
     }
     if (run.retrain()) {
       fmt::print("  {} to retrain: forget {}  retain {}\n",
