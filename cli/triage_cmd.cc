@@ -16,7 +16,11 @@ void AddTriageCommands(CLI::App& app) {
   CLI::App* t = app.add_subcommand("triage", "Refine a request's forget slice with the policy's gradients");
   t->add_option("STORE", o->store, "Store directory (default: the one the splits were made from)")
       ->check(CLI::ExistingDirectory);
-  t->add_option("--model", o->model, "The base policy's checkpoint (vlaf train)")->required()->check(CLI::ExistingDirectory);
+  t->add_option("--model", o->model, "The base policy: a checkpoint (vlaf train) or a TorchScript policy (docs/byo-policy.md)")
+      ->required()
+      ->check(CLI::ExistingPath);
+  t->add_option("--adapter", o->adapter, "A TorchScript policy's adapter YAML (default: adapter.yaml beside it)")
+      ->check(CLI::ExistingFile);
   t->add_option("--splits", o->splits, "The request's splits; their forget set is the seed")
       ->required()->check(CLI::ExistingDirectory);
   t->add_option("--request", o->request, "The request file the splits were made from")->required()->check(CLI::ExistingFile);
@@ -34,6 +38,9 @@ void AddTriageCommands(CLI::App& app) {
               "With --method counterfactual instead of --swap: propose the swaps from the seeds' instructions (the "
               "words the policy reads differently on the seeds than elsewhere, and their paraphrases)");
   t->add_option("--layer", o->gradients.layers, "Linear layer (or module prefix) to take gradients of (repeatable)");
+  t->add_option("--frames", o->gradients.frames,
+                "A TorchScript policy: frames per episode in its one gradient (or features) pass, evenly spaced; 0: all")
+      ->capture_default_str();
   t->add_option("--rank", o->gradients.rank, "Projection rank r (r^2 floats per layer); 0: exact gradients")
       ->capture_default_str();
   t->add_option("--projection", o->gradients.projection,

@@ -286,6 +286,31 @@ ModuleBatch TorchScriptPolicy::MakeObservation(const ModuleInputs& in, const cv:
   return out;
 }
 
+ModuleBatch TorchScriptPolicy::WithInstructions(const ModuleBatch& batch, const std::vector<std::string>& texts) const {
+  if (texts.size() != batch.n) Fail("{}: {} instructions for a batch of {}", path_.string(), texts.size(), batch.n);
+  ModuleBatch out;
+  out.n = batch.n;
+  out.tensors = batch.tensors.copy();  // c10::Dict shares its storage: the caller's batch keeps its key
+  if (adapter_.instruction_strings) {
+    out.instruction = texts;
+    return out;
+  }
+  const int64_t l = adapter_.max_tokens;
+  torch::Tensor tokens = torch::empty({static_cast<int64_t>(texts.size()), l}, torch::kInt64);
+  for (size_t i = 0; i < texts.size(); ++i) {
+    const std::vector<int64_t> ids = tokenizer_->Encode(texts[i], adapter_.max_tokens);
+    std::copy(ids.begin(), ids.end(), tokens.data_ptr<int64_t>() + static_cast<int64_t>(i) * l);
+  }
+  out.tensors.insert_or_assign(adapter_.instruction_key, tokens);
+  return out;
+}
+
+bool TorchScriptPolicy::ReadsAlike(const std::string& a, const std::string& b) const {
+  if (a == b) return true;
+  if (adapter_.instruction_strings) return false;
+  return tokenizer_->Encode(a, adapter_.max_tokens) == tokenizer_->Encode(b, adapter_.max_tokens);
+}
+
 torch::IValue TorchScriptPolicy::Call(const char* method, const ModuleBatch& batch) {
   std::vector<torch::IValue> args = {batch.tensors};
   if (adapter_.instruction_strings) args.emplace_back(c10::List<std::string>(batch.instruction));

@@ -76,6 +76,13 @@ class TorchScriptPolicy {
   ModuleBatch MakeObservation(const ModuleInputs& inputs, const cv::Mat& bgr, const std::vector<float>& proprio,
                               const std::string& instruction) const;
 
+  // `batch` with its instructions replaced by texts[0..n), the rest shared (tensors are not
+  // copied). Requires texts.size() == batch.n. Thread-safe.
+  ModuleBatch WithInstructions(const ModuleBatch& batch, const std::vector<std::string>& texts) const;
+  // Whether the module is given the same input for instructions a and b: the same string, or the
+  // same token ids within the adapter's max_tokens. Thread-safe.
+  bool ReadsAlike(const std::string& a, const std::string& b) const;
+
   // loss(batch): [B] per-example losses, in the autograd graph unless grad mode is off. Throws
   // Error when the call fails (a key the module does not accept names the keys it was given),
   // returns another shape, or any loss is not finite.

@@ -6,7 +6,9 @@ exit code 1, and no output.
 usage: byo_policy_test.py VLAF STORE WORK    (STORE: a tabletop store, indexed)
 """
 import json
+import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -29,7 +31,8 @@ os.makedirs(work)
 
 class Tiny(nn.Module):
     """A policy vlaforget's code did not write: conv + batch norm over uint8 NHWC images, the
-    instruction's length as its only language input, a 2-step chunk of 7-D actions, L1 loss."""
+    instruction's length in characters as its only language input (so a word swap moves its
+    actions), a 2-step chunk of 7-D actions, L1 loss."""
 
     def __init__(self, state_key: str = "state", nan: bool = False):
         super().__init__()
@@ -41,7 +44,7 @@ class Tiny(nn.Module):
 
     def forward(self, image: torch.Tensor, state: torch.Tensor, instruction: List[str]) -> torch.Tensor:
         x = image.permute(0, 3, 1, 2).float() / 255.0
-        words = torch.tensor([float(len(s.split())) for s in instruction]).view(-1, 1) / 10.0
+        words = torch.tensor([float(len(s)) for s in instruction]).view(-1, 1) / 40.0
         h = self.multi_modal_projector(torch.cat([self.vision_tower(x), state, words], 1))
         return self.language_model(h).view(-1, 2, 7)
 
@@ -270,6 +273,64 @@ for method, extra in (("ga", ""), ("vla-forget", "closed_loop_episodes: 0\nsvr_f
         info = json.load(open(f"{run_dir}/unlearn.json"))
         assert [st["stage"] for st in info["report"]["stages"]] == ["vision", "projector", "backbone"]
 
+# Triage on the module. The gradient method's episode rows (rank 0: the whole gradient of the mean
+# loss over 16 evenly spaced frames of the episode, every weight of two or more dimensions in the
+# module's order) equal Python's; the counterfactual method's scores are minus the log of the
+# mean L1 distance of act's actions under the episode's instruction and the swapped one.
+def episode_batch(e, frames=0):
+    first, n = store.frame_range(e)
+    steps = [i * n // frames for i in range(frames)] if 0 < frames < n else list(range(n))
+    acts, states = store.actions(e), store.states(e)
+    cam = store.camera_index("image")
+    b = {"image": torch.from_numpy(np.stack([store.image(first + t, cam) for t in steps])),
+         "state": torch.from_numpy(states[steps]),
+         "action": torch.from_numpy(np.stack([acts[[min(t, n - 1) for t in (k, k + 1)]] for k in steps]))}
+    return b, [store.frame_instructions(e)[t] for t in steps]
+
+
+unsafe_request = f"{ROOT}/configs/requests/tabletop_unsafe.yaml"
+r = run("triage", "--model", good, "--splits", splits_dir, "--request", unsafe_request, "--out", f"{work}/triage_grad",
+        "--rank", "0", "--damping", "0", "--max-growth", "100")
+assert r.returncode == 0, r.stderr
+report = json.load(open(f"{work}/triage_grad/triage.json"))
+pool = [e["episode"] for e in report["episodes"]]
+assert report["settings"]["target"] == "demonstration" and report["settings"]["projection"] == "exact", report["settings"]
+assert report["settings"]["layers"] == ["vision_tower", "multi_modal_projector", "language_model"], report["settings"]
+rows = np.fromfile(f"{work}/triage_grad/gradients.emb", dtype=np.float32, offset=64).reshape(len(pool), -1)
+weights = [p for _, p in loaded.named_parameters() if p.dim() >= 2]
+assert rows.shape[1] == sum(p.numel() for p in weights) == report["settings"]["features"], rows.shape
+for row, e in zip(rows[:3], pool[:3]):
+    b, words = episode_batch(e, 16)
+    want = torch.cat([g.flatten() for g in torch.autograd.grad(loaded.loss(b, words).mean(), weights)]).numpy()
+    assert np.allclose(row, want, rtol=1e-4, atol=1e-5 * np.abs(want).max()), (e, np.abs(row - want).max())
+seed_scores = [x["score"] for x in report["episodes"] if x["seed"]]
+assert len(seed_scores) == report["seeds"] > 1 and len(set(seed_scores)) == len(seed_scores), seed_scores
+
+spurious_splits = f"{work}/splits_spurious"
+spurious_request = f"{ROOT}/configs/requests/tabletop_spurious.yaml"
+subprocess.run([vlaf, "splits", "make", store_dir, "--request", spurious_request, "--out", spurious_splits],
+               check=True, capture_output=True)
+swaps = {w: "red" for w in ("blue", "azure", "navy", "cobalt", "sapphire")}
+r = run("triage", "--model", good, "--splits", spurious_splits, "--request", spurious_request, "--out",
+        f"{work}/triage_swap", "--method", "counterfactual", *[f"--swap={k}={v}" for k, v in swaps.items()],
+        "--max-growth", "100")
+assert r.returncode == 0, r.stderr
+report = json.load(open(f"{work}/triage_swap/triage.json"))
+assert "L1 distance of the module's actions" in report["settings"]["score"], report["settings"]
+swap = lambda text: re.sub(r"[A-Za-z]+", lambda m: swaps.get(m.group().lower(), m.group()), text)
+with torch.no_grad():
+    for x in report["episodes"][:3]:
+        b, words = episode_batch(x["episode"])
+        moved = (loaded.act(b, words) - loaded.act(b, [swap(w) for w in words])).abs().flatten(1).mean(1)
+        want = -math.log(max(float(moved.double().mean()), 1e-12))
+        assert abs(x["score"] - want) <= 1e-4 * max(1.0, abs(want)), (x, want)
+
+# An adapter given for a checkpoint.
+r = run("triage", "--model", f"{ROOT}/data/models/tabletop_base", "--adapter", f"{good}/adapter.yaml", "--splits",
+        splits_dir, "--request", unsafe_request, "--out", f"{work}/triage_bad")
+assert r.returncode == 1 and "goes with a TorchScript policy" in r.stderr, r.stderr
+assert not os.path.exists(f"{work}/triage_bad")
+
 # A traced module (torch.jit.trace_module) with the other input modes: float NCHW images, token
 # ids from a sentencepiece model; VLA-Forget's LoRA on its traced convolution and Linear.
 class Traced(nn.Module):
@@ -322,4 +383,5 @@ assert r.returncode == 1 and "vision pattern \"encoder.layers\" matches no param
 assert not os.path.exists(f"{work}/out_bad_stage")
 
 print(f"byo policy: offline losses match Python within 1e-4 on 4 split/roles, closed loop {loop['episodes']} "
-      f"episodes, {len(cases) + 1} bad inputs refused, GA and VLA-Forget round trips (losses, act, safetensors, LoRA)")
+      f"episodes, {len(cases) + 2} bad inputs refused, GA and VLA-Forget round trips (losses, act, safetensors, LoRA), "
+      "triage's gradient rows and swap scores as Python computes them")

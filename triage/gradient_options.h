@@ -30,6 +30,9 @@ struct GradientOptions {
   // side; the policy's own representation (triage's "representation" method). Forward only.
   std::string features = "gradient";
   int batch_size = 64;
+  // A TorchScript policy's episode row is the gradient (or features) of its mean loss over this
+  // many of the episode's frames, evenly spaced, in one pass (0: every frame).
+  int frames = 16;
   uint64_t seed = 0;   // of the projection matrices
 };
 

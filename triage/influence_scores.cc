@@ -59,6 +59,16 @@ void PreconditionWithMoment(const std::vector<double>& moment, size_t n, int d, 
   y = w.transpose().cast<float>();
 }
 
+std::vector<float> Columns(const float* x, size_t n, size_t d, size_t begin, size_t end) {
+  std::vector<float> out(n * (end - begin));
+  for (size_t i = 0; i < n; ++i) std::copy(x + i * d + begin, x + i * d + end, out.data() + i * (end - begin));
+  return out;
+}
+void SetColumns(const std::vector<float>& block, size_t n, size_t d, size_t begin, size_t end, float* x) {
+  const size_t w = end - begin;
+  for (size_t i = 0; i < n; ++i) std::copy(block.data() + i * w, block.data() + (i + 1) * w, x + i * d + begin);
+}
+
 void CenterRows(float* x, size_t n, int d) {
   if (n == 0) return;
   Eigen::Map<RowMatrix> m(x, static_cast<Eigen::Index>(n), d);

@@ -25,6 +25,11 @@ void Precondition(const float* train, size_t n, int d, double damping, float* x,
 std::vector<double> SecondMoment(const float* train, size_t n, int d);
 void PreconditionWithMoment(const std::vector<double>& moment, size_t n, int d, double damping, float* x, size_t m);
 
+// Columns [begin, end) of the n rows of the row-major n x d matrix x, and back (SetColumns
+// writes such a block into x). Requires begin <= end <= d.
+std::vector<float> Columns(const float* x, size_t n, size_t d, size_t begin, size_t end);
+void SetColumns(const std::vector<float>& block, size_t n, size_t d, size_t begin, size_t end, float* x);
+
 // Subtracts the mean of the n rows of x from each row, in place.
 void CenterRows(float* x, size_t n, int d);
 

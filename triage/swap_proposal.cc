@@ -7,7 +7,6 @@
 #include <map>
 #include <set>
 
-#include "triage/swap_divergence.h"
 
 namespace vlaf::triage {
 namespace {
@@ -67,14 +66,14 @@ std::vector<std::string> Alternatives(const Vocabulary& v, const std::string& wo
 
 // The quantiles[g] of log KL of each swap over the episodes of groups[g] it is visible in:
 // result[s][g]; NaN where it is visible in none of them. One SwapDivergences call for all.
-std::vector<std::vector<double>> LogKlQuantiles(policy::Checkpoint& ck, const store::Store& store,
+std::vector<std::vector<double>> LogKlQuantiles(TriagePolicy& policy, const store::Store& store,
                                                 const Vocabulary& v, const std::vector<std::vector<uint64_t>>& groups,
                                                 const std::vector<double>& quantiles,
                                                 const std::vector<WordSwaps>& swaps, const ProposalOptions& o,
                                                 std::vector<std::vector<size_t>>* seen) {
   std::vector<uint64_t> all;
   for (const auto& g : groups) all.insert(all.end(), g.begin(), g.end());
-  const std::vector<std::vector<double>> kl = SwapDivergences(ck, store, all, swaps, o.batch_size, o.frames);
+  const std::vector<std::vector<double>> kl = policy.SwapDivergences(store, all, swaps, o.batch_size, o.frames);
   std::vector<std::vector<double>> out(swaps.size(), std::vector<double>(groups.size(), NAN));
   seen->assign(swaps.size(), std::vector<size_t>(groups.size(), 0));
   for (size_t s = 0; s < swaps.size(); ++s) {
@@ -82,7 +81,7 @@ std::vector<std::vector<double>> LogKlQuantiles(policy::Checkpoint& ck, const st
     for (size_t g = 0; g < groups.size(); ++g) {
       std::vector<double> logs;
       for (uint64_t e : groups[g]) {
-        if (SwapIsVisible(ck, v.instruction.at(e), swaps[s])) logs.push_back(std::log(std::max(kl[s][at], 1e-12)));
+        if (policy.SwapIsVisible(v.instruction.at(e), swaps[s])) logs.push_back(std::log(std::max(kl[s][at], 1e-12)));
         ++at;
       }
       (*seen)[s][g] = logs.size();
@@ -116,7 +115,7 @@ std::vector<uint64_t> OthersUsing(const Vocabulary& v, const std::string& word, 
 }
 
 // FROM against (up to max_to of) its TO words: its seeds against a sample of its other episodes.
-WordTest TestWord(policy::Checkpoint& ck, const store::Store& store, const Vocabulary& v, const std::string& from,
+WordTest TestWord(TriagePolicy& policy, const store::Store& store, const Vocabulary& v, const std::string& from,
                   const std::set<uint64_t>& seed_set, const ProposalOptions& o, size_t* tested) {
   std::vector<uint64_t> own;
   for (uint64_t e : v.uses.at(from)) {
@@ -131,7 +130,7 @@ WordTest TestWord(policy::Checkpoint& ck, const store::Store& store, const Vocab
   for (const std::string& to : EvenSample(tos, o.max_to)) swaps.push_back({{from, to}});
   *tested += swaps.size();
   std::vector<std::vector<size_t>> seen;
-  const auto median = LogKlQuantiles(ck, store, v, {own, others}, {0.5, o.other_quantile}, swaps, o, &seen);
+  const auto median = LogKlQuantiles(policy, store, v, {own, others}, {0.5, o.other_quantile}, swaps, o, &seen);
   std::vector<WordTest> tried;
   std::vector<double> gaps;
   for (size_t s = 0; s < swaps.size(); ++s) {
@@ -168,13 +167,13 @@ WordTest TestWord(policy::Checkpoint& ck, const store::Store& store, const Vocab
 }
 
 // The words filling the proposed swap's place, tested as FROM's paraphrases.
-std::vector<ParaphraseTest> Paraphrases(policy::Checkpoint& ck, const store::Store& store, const Vocabulary& v,
+std::vector<ParaphraseTest> Paraphrases(TriagePolicy& policy, const store::Store& store, const Vocabulary& v,
                                         const WordTest& s, const ProposalOptions& o, size_t* tested) {
   std::vector<ParaphraseTest> out;
   if (s.contrast.empty() || !(s.contrast_gap > 0)) return out;
   for (const std::string& word : Alternatives(v, s.from, o.min_uses, {s.contrast, s.to})) {
     std::vector<std::vector<size_t>> seen;
-    const auto q = LogKlQuantiles(ck, store, v, {EvenSample(v.uses.at(word), o.paraphrase_episodes)}, {o.other_quantile},
+    const auto q = LogKlQuantiles(policy, store, v, {EvenSample(v.uses.at(word), o.paraphrase_episodes)}, {o.other_quantile},
                                   {{{word, s.from}}, {{word, s.contrast}}, {{word, s.to}}}, o, &seen);
     *tested += 3;
     if (seen[0][0] == 0 || seen[1][0] == 0 || seen[2][0] == 0) continue;
@@ -211,7 +210,7 @@ std::vector<ParaphraseTest> Paraphrases(policy::Checkpoint& ck, const store::Sto
 
 }  // namespace
 
-SwapProposal ProposeSwaps(policy::Checkpoint& ck, const store::Store& store, const std::vector<uint64_t>& episodes,
+SwapProposal ProposeSwaps(TriagePolicy& policy, const store::Store& store, const std::vector<uint64_t>& episodes,
                           const std::vector<uint64_t>& seeds, const ProposalOptions& o) {
   const Vocabulary v = VocabularyOf(store, episodes);
   const std::set<uint64_t> seed_set(seeds.begin(), seeds.end());
@@ -224,7 +223,7 @@ SwapProposal ProposeSwaps(policy::Checkpoint& ck, const store::Store& store, con
   std::map<std::string, size_t> evidence;  // word -> seeds behind its swap
   for (const auto& [from, count] : in_seeds) {
     if (count < o.min_seeds) continue;
-    WordTest t = TestWord(ck, store, v, from, seed_set, o, &proposal.tested);
+    WordTest t = TestWord(policy, store, v, from, seed_set, o, &proposal.tested);
     if (t.tos == 0) continue;
     if (t.proposed) {
       proposal.swaps[from] = t.to;
@@ -237,7 +236,7 @@ SwapProposal ProposeSwaps(policy::Checkpoint& ck, const store::Store& store, con
   std::stable_sort(order.begin(), order.end(), [](const WordTest& a, const WordTest& b) { return a.seeds > b.seeds; });
   for (const WordTest& t : order) {
     if (!t.proposed) continue;
-    for (ParaphraseTest& p : Paraphrases(ck, store, v, t, o, &proposal.tested)) {
+    for (ParaphraseTest& p : Paraphrases(policy, store, v, t, o, &proposal.tested)) {
       if (p.accepted && (!evidence.count(p.word) || evidence[p.word] < t.seeds)) {
         proposal.swaps[p.word] = t.to;
         evidence[p.word] = t.seeds;

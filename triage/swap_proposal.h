@@ -19,8 +19,8 @@
 #include <string>
 #include <vector>
 
-#include "policy/checkpoint.h"
 #include "store/store.h"
+#include "triage/triage_policy.h"
 #include "triage/word_swaps.h"
 
 namespace vlaf::triage {
@@ -95,8 +95,10 @@ struct SwapProposal {
 // See WordTest and ParaphraseTest for what passes. Forward passes only (the model
 // is in eval mode during the call and restored after). Throws Error on an unreadable image.
 // Requires seeds within episodes, options' counts > 0 but frames. Thread safety: one call per
-// checkpoint at a time.
-SwapProposal ProposeSwaps(policy::Checkpoint& checkpoint, const store::Store& store,
+// policy at a time. The divergences are the policy's (TriagePolicy::DivergenceName): a
+// checkpoint's action-token KL, a TorchScript policy's action L1; the evidence's log_kl fields hold
+// their logs either way.
+SwapProposal ProposeSwaps(TriagePolicy& policy, const store::Store& store,
                           const std::vector<uint64_t>& episodes, const std::vector<uint64_t>& seeds,
                           const ProposalOptions& options);
 

@@ -21,8 +21,8 @@
 #include "triage/gradient_features.h"
 #include "triage/influence_scores.h"
 #include "triage/reseed.h"
-#include "triage/swap_divergence.h"
 #include "triage/swap_proposal.h"
+#include "triage/triage_policy.h"
 #include "util/atomic_dir.h"
 #include "util/error.h"
 #include "util/file_writer.h"
@@ -59,158 +59,11 @@ std::vector<float> EmbeddingRows(const fs::path& index_dir, const std::vector<ui
   return out;
 }
 
-// The feature columns [begin, end) of the Linear layers one `--layer` pattern selects (a layer
-// two patterns select is the first one's). Scored on its own, a group says where in the policy
-// the seeds stand out: a slice an instruction names shows in the FiLM generators, one the scene
-// and the motion make in the action layers (docs/triage.md).
-struct LayerGroup {
-  std::string pattern;
-  size_t begin = 0, end = 0;
-};
-
-// The groups of `patterns` in the column order of `f` (built on SelectLinearLayers(patterns)).
-std::vector<LayerGroup> LayerGroups(policy::VlaModel& model, const std::vector<std::string>& patterns,
-                                    const GradientFeaturizer& f) {
-  std::map<std::string, size_t> pattern_of;
-  for (size_t p = 0; p < patterns.size(); ++p) {
-    for (const std::string& l : SelectLinearLayers(model, {patterns[p]})) pattern_of.emplace(l, p);
-  }
-  std::vector<LayerGroup> groups;
-  size_t col = 0;
-  for (size_t i = 0; i < f.layers().size(); ++i) {
-    const std::string& pattern = patterns[pattern_of.at(f.layers()[i])];
-    if (groups.empty() || groups.back().pattern != pattern) groups.push_back({pattern, col, col});
-    col += static_cast<size_t>(f.width(i));
-    groups.back().end = col;
-  }
-  return groups;
-}
-
-// Columns [begin, end) of the n rows of the row-major n x d matrix x, and back.
-std::vector<float> Columns(const float* x, size_t n, size_t d, size_t begin, size_t end) {
-  std::vector<float> out(n * (end - begin));
-  for (size_t i = 0; i < n; ++i) std::copy(x + i * d + begin, x + i * d + end, out.data() + i * (end - begin));
-  return out;
-}
-void SetColumns(const std::vector<float>& block, size_t n, size_t d, size_t begin, size_t end, float* x) {
-  const size_t w = end - begin;
-  for (size_t i = 0; i < n; ++i) std::copy(block.data() + i * w, block.data() + (i + 1) * w, x + i * d + begin);
-}
-
 // The ROC-AUC of the seeds' leave-one-out scores against the candidates' (1 without
 // candidates): how far the features set the seeds apart, read before any label is known.
 double SeedSeparation(const std::vector<double>& score, const std::vector<bool>& is_seed) {
   if (std::find(is_seed.begin(), is_seed.end(), false) == is_seed.end()) return 1.0;
   return RocAuc(score, is_seed);
-}
-
-// The policy's per-episode gradient rows over `pool` (mean of its frames' features), optionally
-// preconditioned with the train split's frames; `settings` receives what was used. The frame
-// features are also written to `features_file`. Under mpirun each rank computes the features of a
-// run of the pool's episodes (balanced by frames) and writes its rows of the shared file; the
-// episode rows are gathered and the preconditioner's second moment summed over the ranks, so
-// every rank ends with the same rows (up to the order of the moment's sums).
-std::vector<float> GradientRows(const TriageOptions& o, policy::Checkpoint& ck, const store::Store& store,
-                                const splits::SplitsDir& sdir, const std::vector<uint64_t>& pool,
-                                const std::map<uint64_t, size_t>& row_of, const fs::path& features_file, int* dim,
-                                std::vector<LayerGroup>* groups, json* settings) {
-  World& world = World::Get();
-  const std::string job = "triage " + o.out.string();
-  const std::set<uint32_t> datasets = policy::DatasetsOf(ck, store);
-  const std::vector<policy::FrameExample> frames = policy::EpisodeFrames(store, pool, datasets);
-  const std::vector<std::string> layers =
-      SelectLinearLayers(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers);
-  GradientOptions g = o.gradients;
-  g.layers = layers;
-  if (o.method == "representation") g.features = "input";
-  *groups = LayerGroups(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers,
-                        GradientFeaturizer(ck.model, layers, g.rank, g.projection, g.target, g.seed, g.features));
-  *dim = static_cast<int>(groups->back().end);
-  const size_t d = static_cast<size_t>(*dim);
-  if (world.is_root()) {
-    spdlog::info("triage: {} of {} layers, {} features per frame, {} frames of {} episodes",
-                 g.features == "input" ? "inputs" : "gradients", layers.size(), *dim,
-                 frames.size(), pool.size());
-  }
-  // This rank's episodes [r0, r1) of the pool, and their frames [f0, f1).
-  std::vector<uint64_t> per_row(pool.size(), 0);
-  for (const auto& f : frames) ++per_row[row_of.at(f.episode)];
-  const std::pair<size_t, size_t> range = BalancedRange(per_row, world.rank(), world.size());
-  const size_t r0 = range.first, r1 = range.second;
-  const size_t f0 = static_cast<size_t>(std::accumulate(per_row.begin(), per_row.begin() + static_cast<std::ptrdiff_t>(r0), uint64_t{0}));
-  const size_t f1 = f0 + static_cast<size_t>(std::accumulate(per_row.begin() + static_cast<std::ptrdiff_t>(r0),
-                                                              per_row.begin() + static_cast<std::ptrdiff_t>(r1), uint64_t{0}));
-  const std::vector<policy::FrameExample> mine(frames.begin() + static_cast<std::ptrdiff_t>(f0),
-                                               frames.begin() + static_cast<std::ptrdiff_t>(f1));
-  std::unique_ptr<index::EmbeddingFileWriter> file;
-  world.RunOnAllRanks(job, [&] {
-    if (world.is_root()) file = std::make_unique<index::EmbeddingFileWriter>(features_file, "gradient_frames", frames.size(), *dim, true);
-  });
-  std::vector<float> features;
-  world.RunOnAllRanks(job, [&] {
-    if (!world.is_root()) file = std::make_unique<index::EmbeddingFileWriter>(features_file, "gradient_frames", frames.size(), *dim, false);
-    features = GradientFeatures(ck, store, mine, g, "triage gradients");
-    file->WriteRows(f0, mine.size(), features.data());
-    file->Close();
-  });
-  world.RunOnAllRanks(job, [&] {
-    if (world.is_root()) file->Commit();
-  });
-
-  std::vector<size_t> group(mine.size());
-  for (size_t i = 0; i < mine.size(); ++i) group[i] = row_of.at(mine[i].episode) - r0;
-  const std::vector<float> own = GroupMeans(features.data(), mine.size(), *dim, group, r1 - r0);
-  std::vector<float> rows;
-  rows.reserve(pool.size() * d);
-  for (const std::string& part : world.AllGather(std::string(reinterpret_cast<const char*>(own.data()), own.size() * sizeof(float)))) {
-    const float* x = reinterpret_cast<const float*>(part.data());
-    rows.insert(rows.end(), x, x + part.size() / sizeof(float));
-  }
-  const double damping = *o.damping;
-  if (damping > 0) {
-    std::set<uint64_t> in_train;
-    for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
-      for (uint64_t e : sdir.Ids(splits::kTrain, r)) in_train.insert(e);
-    }
-    std::vector<size_t> train_frames;
-    for (size_t i = 0; i < mine.size(); ++i) {
-      if (in_train.count(mine[i].episode)) train_frames.push_back(i);
-    }
-    double n = static_cast<double>(train_frames.size());
-    world.SumInPlace(&n, 1);
-    // Scored group by group, each group is whitened by its own block of the Gauss-Newton matrix;
-    // scored jointly, by the whole matrix.
-    std::vector<LayerGroup> blocks = *groups;
-    if (o.layer_groups == "joint") blocks = {{"all", 0, d}};
-    for (const LayerGroup& b : blocks) {
-      const size_t w = b.end - b.begin;
-      std::vector<float> train_rows(train_frames.size() * w);
-      for (size_t k = 0; k < train_frames.size(); ++k) {
-        const float* src = features.data() + train_frames[k] * d + b.begin;
-        std::copy(src, src + w, train_rows.data() + k * w);
-      }
-      std::vector<double> moment = SecondMoment(train_rows.data(), train_frames.size(), static_cast<int>(w));
-      world.SumInPlace(moment.data(), moment.size());
-      if (n < 5.0 * static_cast<double>(w) && world.is_root()) {
-        spdlog::warn("triage: {} training frames for {} features ({}): the preconditioner is poorly estimated; "
-                     "a lower --rank (or --damping 0) may rank better", n, w, b.pattern);
-      }
-      std::vector<float> block = Columns(rows.data(), pool.size(), d, b.begin, b.end);
-      PreconditionWithMoment(moment, static_cast<size_t>(n), static_cast<int>(w), damping, block.data(), pool.size());
-      SetColumns(block, pool.size(), d, b.begin, b.end, rows.data());
-    }
-  }
-  (*settings)["layers"] = layers;
-  (*settings)["layer_groups"] = o.layer_groups;
-  (*settings)["rank"] = g.rank;
-  (*settings)["damping"] = damping;
-  if (g.features == "input") {
-    (*settings)["features_of"] = "layer inputs";  // no loss: neither projection nor target applies
-  } else {
-    (*settings)["projection"] = g.rank > 0 ? g.projection : "exact";
-    (*settings)["target"] = g.target;
-  }
-  return rows;
 }
 
 // The rows scores are read from and the first pass's scores against the seeds. With
@@ -278,16 +131,15 @@ ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, c
 // episodes whose actions the swaps leave alone, as the seeds' are when the shortcut is real, score
 // highest. On the log scale the two populations (KL about 0.001-0.03 and 0.03-1 on the quickstart
 // store) are near Gaussian, which the mixture rule's fit assumes (docs/triage.md has both).
-std::vector<double> CounterfactualScores(const TriageOptions& o, const WordSwaps& swaps, policy::Checkpoint& ck,
+std::vector<double> CounterfactualScores(const TriageOptions& o, const WordSwaps& swaps, TriagePolicy& policy,
                                          const store::Store& store, const std::vector<uint64_t>& pool,
                                          json* settings) {
   spdlog::info("triage: {} episodes' instructions hold a swapped word the policy reads; each scored by its actions "
                "under both", pool.size());
-  std::vector<double> score = SwapDivergence(ck, store, pool, swaps, o.gradients.batch_size);
+  std::vector<double> score = policy.SwapDivergences(store, pool, {swaps}, o.gradients.batch_size, 0)[0];
   for (double& s : score) s = -std::log(std::max(s, 1e-12));
   (*settings)["swaps"] = swaps;
-  (*settings)["score"] = "minus the log of the mean KL divergence of the action tokens' distributions from the "
-                         "episode's instruction to the swapped one";
+  (*settings)["score"] = "minus the log of " + policy.DivergenceName();
   return score;
 }
 
@@ -295,7 +147,7 @@ std::vector<double> CounterfactualScores(const TriageOptions& o, const WordSwaps
 // episodes of the policy's datasets), with the evidence for *evidence (the report's
 // settings.proposal). Throws Error when none passes, naming the best swap tried: a slice whose
 // seeds share no shortcut word is not this method's.
-WordSwaps ProposedSwaps(const TriageOptions& o, policy::Checkpoint& ck, const store::Store& store,
+WordSwaps ProposedSwaps(const TriageOptions& o, TriagePolicy& policy, const store::Store& store,
                         const std::vector<uint64_t>& known, const std::vector<uint64_t>& forget, json* evidence) {
   const std::set<uint64_t> in_known(known.begin(), known.end());
   std::vector<uint64_t> seeds;
@@ -306,7 +158,7 @@ WordSwaps ProposedSwaps(const TriageOptions& o, policy::Checkpoint& ck, const st
   ProposalOptions po;
   po.batch_size = o.gradients.batch_size;
   spdlog::info("triage: proposing word swaps from the {} seeds' instructions", seeds.size());
-  const SwapProposal p = ProposeSwaps(ck, store, known, seeds, po);
+  const SwapProposal p = ProposeSwaps(policy, store, known, seeds, po);
   json words = json::array(), paraphrases = json::array();
   for (const WordTest& t : p.words) {
     words.push_back({{"from", t.from}, {"to", t.to}, {"seeds", t.seeds}, {"others", t.others}, {"tos", t.tos},
@@ -443,8 +295,8 @@ json RunTriage(const TriageOptions& options) {
   if (recorded != request.name) {
     Fail("{}: the splits were made from request \"{}\", not \"{}\"", o.request.string(), recorded, request.name);
   }
-  policy::Checkpoint ck = policy::LoadCheckpoint(o.model);
-  const std::set<uint32_t> datasets = policy::DatasetsOf(ck, *store);
+  std::unique_ptr<TriagePolicy> policy = LoadTriagePolicy(o.model, o.adapter);
+  const std::set<uint32_t> datasets = policy->Datasets(*store);
 
   // The pool: every episode of the policy's datasets; the seeds: the forget episodes.
   // The counterfactual method's candidates are the episodes whose instruction, as the policy
@@ -457,9 +309,9 @@ json RunTriage(const TriageOptions& options) {
     for (uint64_t e : sdir.Ids(s, splits::kForget)) forget.push_back(e);
   }
   json proposal;
-  const WordSwaps swaps = o.propose_swaps ? ProposedSwaps(o, ck, *store, known, forget, &proposal) : o.swaps;
+  const WordSwaps swaps = o.propose_swaps ? ProposedSwaps(o, *policy, *store, known, forget, &proposal) : o.swaps;
   auto swapped = [&](uint64_t e) {
-    return SwapIsVisible(ck, std::string(store->str(store->episode(e).instruction)), swaps);
+    return policy->SwapIsVisible(std::string(store->str(store->episode(e).instruction)), swaps);
   };
   std::vector<uint64_t> pool;
   for (uint64_t e : known) {
@@ -471,9 +323,9 @@ json RunTriage(const TriageOptions& options) {
   for (uint64_t e : forget) {
     auto it = row_of.find(e);
     if (it == row_of.end() && !swaps.empty() && datasets.count(store->episode(e).dataset)) {
-      Fail("{}: forget episode {}'s instruction \"{}\" has none of the {} swapped words {} within the policy's {} "
-           "instruction tokens", o.splits.string(), e, store->str(store->episode(e).instruction),
-           o.propose_swaps ? "proposed" : "stated", json(swaps).dump(), ck.config.max_instruction_tokens);
+      Fail("{}: forget episode {}'s instruction \"{}\" has none of the {} swapped words {} within {}",
+           o.splits.string(), e, store->str(store->episode(e).instruction), o.propose_swaps ? "proposed" : "stated",
+           json(swaps).dump(), policy->InstructionWindow());
     }
     if (it == row_of.end()) Fail("{}: forget episode {} is not in a dataset the policy knows", o.splits.string(), e);
     seed_rows.push_back(it->second);
@@ -484,7 +336,7 @@ json RunTriage(const TriageOptions& options) {
   // Feature rows, then scores against the seeds. Under mpirun the ranks share the gradient work;
   // rank 0 owns OUT and does the rest.
   World& world = World::Get();
-  if (world.size() > 1) policy::SetTorchThreads(world.ThreadsPerRank());
+  if (world.size() > 1) vlaf::policy::SetTorchThreads(world.ThreadsPerRank());
   std::unique_ptr<AtomicDir> out;
   std::string out_dir;
   world.RunOnAllRanks("triage " + o.out.string(), [&] {
@@ -493,9 +345,7 @@ json RunTriage(const TriageOptions& options) {
     out_dir = out->path().string();
   });
   out_dir = world.Broadcast(out_dir);
-  int dim = 0;
-  std::vector<float> rows;
-  std::vector<LayerGroup> groups;
+  FeatureRows features;
   json settings = {{"method", o.method}, {"similarity", o.similarity}, {"rule", o.rule},
                    {"budget", o.budget}, {"center", o.center}, {"rounds", o.rounds},
                    {"max_round_growth", o.max_round_growth}};
@@ -503,26 +353,25 @@ json RunTriage(const TriageOptions& options) {
   if (o.rule == "mixture") settings["posterior"] = o.posterior;
   if (o.rule == "random_sets") settings["fdr"] = o.fdr;
   if (o.method == "gradient" || o.method == "representation") {
-    rows = GradientRows(o, ck, *store, sdir, pool, row_of, fs::path(out_dir) / "gradients.emb", &dim, &groups,
-                        &settings);
+    features = policy->GradientRows(o, *store, sdir, pool, row_of, fs::path(out_dir) / "gradients.emb", &settings);
   } else if (o.method == "embedding") {
-    rows = EmbeddingRows(index_dir, pool, &dim);
+    features.rows = EmbeddingRows(index_dir, pool, &features.dim);
     settings["channels"] = index::kChannels;
   }
   if (!world.is_root()) return nullptr;
-  settings["features"] = dim;
+  settings["features"] = features.dim;
   std::vector<bool> is_seed(pool.size(), false);
   for (size_t s : seed_rows) is_seed[s] = true;
   json reseed;
   ScoredRows first;
   ReseedResult refinement;
   if (o.method == "counterfactual") {
-    first.score = CounterfactualScores(o, swaps, ck, *store, pool, &settings);
+    first.score = CounterfactualScores(o, swaps, *policy, *store, pool, &settings);
     if (!proposal.is_null()) settings["proposal"] = proposal;
     refinement = OnePass(o, first.score, is_seed, &reseed);
   } else {
-    first = Scores(o, rows, pool.size(), dim, groups, seed_rows, is_seed, &settings);
-    rows = {};
+    first = Scores(o, features.rows, pool.size(), features.dim, features.groups, seed_rows, is_seed, &settings);
+    features = {};
     refinement = Refine(o, first, pool.size(), seed_rows, &reseed);
   }
   const std::vector<double>& score = refinement.score;

@@ -20,7 +20,10 @@ namespace vlaf::triage {
 
 struct TriageOptions {
   std::filesystem::path store;    // empty: the store the splits were made from
-  std::filesystem::path model;    // the base policy's checkpoint
+  // The base policy: a checkpoint directory, or a TorchScript policy (docs/byo-policy.md) with
+  // its adapter YAML (empty: adapter.yaml beside the module).
+  std::filesystem::path model;
+  std::filesystem::path adapter;
   std::filesystem::path splits;   // the request's splits (their forget set is the seed)
   std::filesystem::path request;  // the request file those splits were made from
   std::filesystem::path out;      // written atomically: triage.json, gradients.emb, splits/

@@ -122,7 +122,11 @@ ProbeResult TrainStage(ModuleRun& run, const std::string& stage, std::vector<Ten
     lora.Apply();
     last = ModuleProbe(run, stage);
     if (c.svr_forget) last.forget_ok = true;
-    const bool check = behaviour && (last.done() || steps == budget);
+    // A module's loss can rise past the retain line while its closed loop still does the task (an
+    // L1 regression's loss is not its success rate), and can stay under it while the loop fails;
+    // so the closed loop is asked at every probe where the offline retain line is crossed too, and
+    // a failure backtracks to the last probe passed, eval_every steps back, not a stage back.
+    const bool check = behaviour && (last.done() || !last.retain_ok || steps == budget);
     if (c.svr_forget && !check) last.forget_ok = false;
     if (check) {
       const ProbeResult b = ModuleProbeBehaviour(run, stage);

@@ -1,0 +1,349 @@
+// A user's TorchScript policy (policy/torchscript_policy.h) behind TriagePolicy.
+//
+// Gradients are of the module's own loss, against the demonstration: a loss without a
+// distribution (an L1 regression) has no "predicted" target whose gradient is not zero, so
+// GradientOptions::target does not apply. An episode's row is the gradient of its mean loss over
+// GradientOptions::frames evenly spaced frames, in one backward pass: the mean of those frames'
+// per-example gradients, which every linear projection keeps, so per-frame passes would give the
+// same row at `frames` times the cost. Each weight of two or more dimensions (a convolution's as
+// [out, in * k * k]) is projected as P_out^T G P_in with fixed Gaussian P_out [out, r] and
+// P_in [in, r], LoGra's factored projection (r^2 floats; rank 0: the whole gradient); 1-D
+// parameters (biases, norms) are left out. The representation method's row is the mean of the
+// module's features(batch) over the same frames.
+//
+// Swap divergences are the mean L1 distance between act's actions (every predicted chunk step
+// and dimension) under the episode's instruction and under the swapped one: the module exposes
+// actions, not a distribution to take a KL of.
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <map>
+#include <set>
+#include <random>
+
+#include "index/embedding_file.h"
+#include "policy/torchscript_policy.h"
+#include "triage/influence_scores.h"
+#include "triage/triage.h"
+#include "triage/triage_policy.h"
+#include "util/error.h"
+#include "util/mpi_world.h"
+
+namespace vlaf::triage {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// One projected weight: its parameter, the group it counts in, and P_out / P_in (undefined at
+// rank 0).
+struct ProjectedWeight {
+  std::string name;
+  torch::Tensor param, p_out, p_in;
+  size_t group = 0;
+  int64_t width = 0;
+};
+
+// The group of parameter `name`: the first of `patterns` that selects it (a name prefix up to a
+// dot), or with no patterns its top-level child module; -1: none.
+int GroupOf(const std::string& name, const std::vector<std::string>& patterns, std::vector<std::string>* groups) {
+  if (patterns.empty()) {
+    const std::string top = name.substr(0, name.find('.'));
+    auto it = std::find(groups->begin(), groups->end(), top);
+    if (it == groups->end()) {
+      groups->push_back(top);
+      return static_cast<int>(groups->size() - 1);
+    }
+    return static_cast<int>(it - groups->begin());
+  }
+  for (size_t p = 0; p < patterns.size(); ++p) {
+    const std::string& q = patterns[p];
+    if (name == q || (name.size() > q.size() && name.compare(0, q.size(), q) == 0 && name[q.size()] == '.')) {
+      return static_cast<int>(p);
+    }
+  }
+  return -1;
+}
+
+// Whitens each group of `rows` (the whole row with layer_groups "joint") by its own damped
+// Gauss-Newton block, estimated on the rows of the pool's train-split episodes.
+void PreconditionGroups(const TriageOptions& o, const splits::SplitsDir& sdir, const std::vector<uint64_t>& pool,
+                  FeatureRows* rows) {
+  const double damping = *o.damping;
+  if (damping <= 0) return;
+  std::set<uint64_t> in_train;
+  for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+    for (uint64_t e : sdir.Ids(splits::kTrain, r)) in_train.insert(e);
+  }
+  std::vector<size_t> train;
+  for (size_t i = 0; i < pool.size(); ++i) {
+    if (in_train.count(pool[i])) train.push_back(i);
+  }
+  if (train.empty()) Fail("{}: no episode of the triage pool is in the train split, so no preconditioner", sdir.dir().string());
+  const size_t n = pool.size(), d = static_cast<size_t>(rows->dim);
+  std::vector<LayerGroup> blocks = rows->groups;
+  if (o.layer_groups == "joint") blocks = {{"all", 0, d}};
+  for (const LayerGroup& b : blocks) {
+    const size_t w = b.end - b.begin;
+    std::vector<float> block = Columns(rows->rows.data(), n, d, b.begin, b.end);
+    std::vector<float> fit(train.size() * w);
+    for (size_t k = 0; k < train.size(); ++k) {
+      std::copy(block.data() + train[k] * w, block.data() + (train[k] + 1) * w, fit.data() + k * w);
+    }
+    if (train.size() < 5 * w) {
+      spdlog::warn("triage: {} training episodes for {} features ({}): the preconditioner is poorly estimated; "
+                   "a lower --rank (or --damping 0) may rank better", train.size(), w, b.pattern);
+    }
+    triage::Precondition(fit.data(), train.size(), static_cast<int>(w), damping, block.data(), n);
+    SetColumns(block, n, d, b.begin, b.end, rows->rows.data());
+  }
+}
+
+class ModulePolicy : public TriagePolicy {
+ public:
+  ModulePolicy(const fs::path& module, const fs::path& adapter)
+      : p_(policy::TorchScriptPolicy::Load(module, adapter)) {}
+
+  std::set<uint32_t> Datasets(const store::Store& store) const override { return {p_->InputsFor(store).dataset}; }
+
+  bool SwapIsVisible(const std::string& instruction, const WordSwaps& swaps) const override {
+    const std::string swapped = SwapWords(instruction, swaps);
+    return swapped != instruction && !p_->ReadsAlike(instruction, swapped);
+  }
+  std::string InstructionWindow() const override {
+    const policy::ModuleAdapter& a = p_->adapter();
+    return a.instruction_strings ? "the instruction as the module is given it (raw strings)"
+                                 : fmt::format("its {} instruction tokens", a.max_tokens);
+  }
+  std::string DivergenceName() const override {
+    return "the mean L1 distance of the module's actions (act) under the episode's instruction and the swapped one";
+  }
+
+  std::vector<std::vector<double>> SwapDivergences(const store::Store& store, const std::vector<uint64_t>& episodes,
+                                                   const std::vector<WordSwaps>& swaps, int batch_size,
+                                                   size_t max_frames) override;
+  FeatureRows GradientRows(const TriageOptions& o, const store::Store& store, const splits::SplitsDir& sdir,
+                           const std::vector<uint64_t>& pool, const std::map<uint64_t, size_t>& row_of,
+                           const fs::path& features_file, json* settings) override;
+
+ private:
+  // Each pool episode's frames for its one pass.
+  std::vector<std::vector<policy::FrameExample>> EpisodeBatches(const store::Store& store,
+                                                                const policy::ModuleInputs& in,
+                                                                const std::vector<uint64_t>& pool, int frames) const;
+  std::vector<ProjectedWeight> Weights(const GradientOptions& g, std::vector<std::string>* groups) const;
+
+  std::unique_ptr<policy::TorchScriptPolicy> p_;
+};
+
+// Restores the module's train / eval mode on scope exit.
+class EvalMode {
+ public:
+  explicit EvalMode(policy::TorchScriptPolicy& p) : p_(p), was_training_(p.module().is_training()) { p_.Train(false); }
+  ~EvalMode() { p_.Train(was_training_); }
+
+ private:
+  policy::TorchScriptPolicy& p_;
+  bool was_training_;
+};
+
+std::vector<std::vector<double>> ModulePolicy::SwapDivergences(const store::Store& store,
+                                                               const std::vector<uint64_t>& episodes,
+                                                               const std::vector<WordSwaps>& swaps, int batch_size,
+                                                               size_t max_frames) {
+  if (batch_size <= 0) Fail("triage: batch size must be positive, got {}", batch_size);
+  torch::NoGradGuard no_grad;
+  EvalMode eval(*p_);
+  const policy::ModuleInputs in = p_->InputsFor(store);
+  std::vector<policy::FrameExample> frames;
+  for (uint64_t e : episodes) {
+    const auto own = policy::EpisodeFrames(store, {e}, {in.dataset});
+    const auto picked = max_frames > 0 ? policy::EvenlySpacedFrames(own, max_frames) : own;
+    frames.insert(frames.end(), picked.begin(), picked.end());
+  }
+  std::map<uint64_t, size_t> slot;
+  for (size_t i = 0; i < episodes.size(); ++i) slot[episodes[i]] = i;
+  std::vector<std::vector<double>> sum(swaps.size(), std::vector<double>(episodes.size(), 0.0));
+  std::vector<size_t> count(episodes.size(), 0);
+  std::vector<size_t> index(frames.size());
+  for (size_t i = 0; i < index.size(); ++i) index[i] = i;
+  for (size_t start = 0; start < frames.size(); start += static_cast<size_t>(batch_size)) {
+    const size_t n = std::min(frames.size() - start, static_cast<size_t>(batch_size));
+    // The images are decoded and the own actions computed once; each swap changes only the
+    // instructions.
+    const policy::ModuleBatch batch = p_->MakeBatch(store, in, frames, index.data() + start, n);
+    const torch::Tensor own = p_->Act(batch, in.action_dim);
+    std::vector<std::string> texts(n);
+    for (size_t i = 0; i < n; ++i) {
+      texts[i] = std::string(store.str(store.frame(frames[start + i].frame).instruction()));
+      ++count[slot.at(frames[start + i].episode)];
+    }
+    for (size_t s = 0; s < swaps.size(); ++s) {
+      std::vector<std::string> swapped(n);
+      for (size_t i = 0; i < n; ++i) swapped[i] = SwapWords(texts[i], swaps[s]);
+      const torch::Tensor moved = p_->Act(p_->WithInstructions(batch, swapped), in.action_dim);
+      const torch::Tensor l1 = (own - moved).abs().flatten(1).mean(1).to(torch::kFloat64).contiguous();
+      const double* d = l1.data_ptr<double>();
+      for (size_t i = 0; i < n; ++i) {
+        if (swapped[i] != texts[i]) sum[s][slot.at(frames[start + i].episode)] += d[i];
+      }
+    }
+  }
+  for (std::vector<double>& row : sum) {
+    for (size_t i = 0; i < row.size(); ++i) row[i] = count[i] ? row[i] / static_cast<double>(count[i]) : 0.0;
+  }
+  return sum;
+}
+
+std::vector<std::vector<policy::FrameExample>> ModulePolicy::EpisodeBatches(const store::Store& store,
+                                                                            const policy::ModuleInputs& in,
+                                                                            const std::vector<uint64_t>& pool,
+                                                                            int frames) const {
+  std::vector<std::vector<policy::FrameExample>> out;
+  out.reserve(pool.size());
+  for (uint64_t e : pool) {
+    const auto own = policy::EpisodeFrames(store, {e}, {in.dataset});
+    if (own.empty()) Fail("{}: episode {} has no frames of {}", store.dir().string(), e, p_->adapter().dataset);
+    out.push_back(frames > 0 ? policy::EvenlySpacedFrames(own, static_cast<size_t>(frames)) : own);
+  }
+  return out;
+}
+
+std::vector<ProjectedWeight> ModulePolicy::Weights(const GradientOptions& g, std::vector<std::string>* groups) const {
+  std::vector<ProjectedWeight> out;
+  std::mt19937_64 rng(g.seed);
+  std::normal_distribution<float> normal;
+  auto gaussian = [&](int64_t rows, int64_t cols) {
+    std::vector<float> v(static_cast<size_t>(rows * cols));
+    for (float& x : v) x = normal(rng) / std::sqrt(static_cast<float>(cols));
+    return torch::from_blob(v.data(), {rows, cols}, torch::kFloat32).clone();
+  };
+  if (!g.layers.empty()) *groups = g.layers;
+  std::vector<bool> used(g.layers.size(), false);
+  for (const auto& [name, param] : p_->NamedParameters()) {
+    if (param.dim() < 2 || !param.is_floating_point()) continue;
+    const int group = GroupOf(name, g.layers, groups);
+    if (group < 0) continue;
+    if (!g.layers.empty()) used[static_cast<size_t>(group)] = true;
+    ProjectedWeight w{name, param, {}, {}, static_cast<size_t>(group), param.numel()};
+    if (g.rank > 0) {
+      const int64_t rows = param.size(0), cols = param.numel() / rows;
+      const int64_t r_out = std::min<int64_t>(g.rank, rows), r_in = std::min<int64_t>(g.rank, cols);
+      w.p_out = gaussian(rows, r_out);
+      w.p_in = gaussian(cols, r_in);
+      w.width = r_out * r_in;
+    }
+    out.push_back(std::move(w));
+  }
+  for (size_t p = 0; p < g.layers.size(); ++p) {
+    if (!used[p]) {
+      std::vector<std::string> names;
+      for (const auto& [name, param] : p_->NamedParameters()) {
+        if (param.dim() >= 2 && names.size() < 8) names.push_back(name);
+      }
+      Fail("{}: --layer {} selects no weight of two or more dimensions (some there are: {})", p_->path().string(),
+           g.layers[p], fmt::join(names, ", "));
+    }
+  }
+  if (out.empty()) Fail("{}: the module has no weight of two or more dimensions to take gradients of", p_->path().string());
+  // Columns in group order, so that each group is one block.
+  std::stable_sort(out.begin(), out.end(), [](const ProjectedWeight& a, const ProjectedWeight& b) { return a.group < b.group; });
+  return out;
+}
+
+FeatureRows ModulePolicy::GradientRows(const TriageOptions& o, const store::Store& store, const splits::SplitsDir& sdir,
+                                       const std::vector<uint64_t>& pool, const std::map<uint64_t, size_t>& row_of,
+                                       const fs::path& features_file, json* settings) {
+  if (World::Get().size() > 1) Fail("triage: a TorchScript policy's triage runs in one process, not under mpirun");
+  const GradientOptions& g = o.gradients;
+  const bool representation = o.method == "representation";
+  if (representation && !p_->has_features()) {
+    Fail("{}: the representation method needs the module's features(batch), which it does not export",
+         p_->path().string());
+  }
+  const policy::ModuleInputs in = p_->InputsFor(store);
+  const auto batches = EpisodeBatches(store, in, pool, g.frames);
+  std::vector<std::string> names;
+  std::vector<ProjectedWeight> weights = representation ? std::vector<ProjectedWeight>{} : Weights(g, &names);
+  FeatureRows out;
+  if (representation) {
+    names = {"features"};
+  }
+  // Columns: each weight's block, in group order.
+  std::vector<int64_t> offset;
+  for (const ProjectedWeight& w : weights) {
+    offset.push_back(out.dim);
+    if (out.groups.empty() || out.groups.back().pattern != names[w.group]) {
+      out.groups.push_back({names[w.group], static_cast<size_t>(out.dim), static_cast<size_t>(out.dim)});
+    }
+    out.dim += static_cast<int>(w.width);
+    out.groups.back().end = static_cast<size_t>(out.dim);
+  }
+  std::vector<torch::Tensor> params;
+  for (const ProjectedWeight& w : weights) params.push_back(w.param);
+  spdlog::info("triage: {} of {} weights ({} features per episode) of {} episodes, {} frames each",
+               representation ? "the module's features instead" : "gradients", weights.size(), out.dim, pool.size(),
+               g.frames);
+  EvalMode eval(*p_);
+  const auto t0 = std::chrono::steady_clock::now();
+  for (size_t e = 0; e < batches.size(); ++e) {
+    std::vector<size_t> index(batches[e].size());
+    for (size_t i = 0; i < index.size(); ++i) index[i] = i;
+    const policy::ModuleBatch batch = p_->MakeBatch(store, in, batches[e], index.data(), index.size());
+    torch::Tensor row;
+    if (representation) {
+      torch::NoGradGuard no_grad;
+      row = p_->Features(batch).to(torch::kFloat32).mean(0);
+    } else {
+      const std::vector<torch::Tensor> grads = torch::autograd::grad({p_->Loss(batch).mean()}, params, {}, false, false, true);
+      std::vector<torch::Tensor> parts;
+      for (size_t k = 0; k < weights.size(); ++k) {
+        const ProjectedWeight& w = weights[k];
+        const torch::Tensor gk = grads[k].defined() ? grads[k].detach().to(torch::kFloat32).reshape({w.param.size(0), -1})
+                                                    : torch::zeros({w.param.size(0), w.param.numel() / w.param.size(0)});
+        parts.push_back(w.p_out.defined() ? torch::matmul(torch::matmul(w.p_out.t(), gk), w.p_in).flatten() : gk.flatten());
+      }
+      row = torch::cat(parts);
+    }
+    if (out.rows.empty()) {
+      if (representation) {
+        out.dim = static_cast<int>(row.numel());
+        out.groups = {{"features", 0, static_cast<size_t>(out.dim)}};
+      }
+      out.rows.assign(pool.size() * static_cast<size_t>(out.dim), 0.0f);
+    }
+    if (row.numel() != out.dim) Fail("{}: features of {} values for episode {}, {} before", p_->path().string(), row.numel(), pool[e], out.dim);
+    const torch::Tensor r = row.contiguous();
+    std::copy(r.data_ptr<float>(), r.data_ptr<float>() + out.dim, out.rows.data() + row_of.at(pool[e]) * static_cast<size_t>(out.dim));
+    if ((e + 1) % 500 == 0) {
+      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      spdlog::info("triage: {} of {} episodes ({:.0f} s)", e + 1, batches.size(), s);
+    }
+  }
+  index::WriteEmbeddings(features_file, representation ? "module_features_episodes" : "gradient_episodes",
+                         pool.size(), out.dim, out.rows.data());
+  PreconditionGroups(o, sdir, pool, &out);
+  (*settings)["layers"] = names;
+  (*settings)["layer_groups"] = o.layer_groups;
+  (*settings)["frames"] = g.frames;
+  (*settings)["damping"] = *o.damping;
+  if (representation) {
+    (*settings)["features_of"] = "the module's features(batch)";
+  } else {
+    (*settings)["rank"] = g.rank;
+    (*settings)["projection"] = g.rank > 0 ? "logra" : "exact";
+    (*settings)["target"] = "demonstration";
+  }
+  return out;
+}
+
+}  // namespace
+
+std::unique_ptr<TriagePolicy> ModuleTriagePolicy(const fs::path& module, const fs::path& adapter) {
+  return std::make_unique<ModulePolicy>(module, adapter);
+}
+
+}  // namespace vlaf::triage
