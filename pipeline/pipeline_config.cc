@@ -4,6 +4,7 @@
 #include <map>
 #include <set>
 
+#include "policy/policy.h"
 #include "util/config_dir.h"
 #include "util/error.h"
 #include "util/yaml_field.h"
@@ -85,20 +86,33 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
 
   const YAML::Node m = y["model"];
   if (!m || !m.IsMap()) Fail("{}: missing required mapping \"model\"", origin);
-  CheckKeys(m, {"config", "epochs", "max_steps", "datasets", "shipped", "snapshots"}, origin + ": model");
-  c.model_config = Resolve(YamlRequired<std::string>(m, "config", origin + ": model"));
-  if (m["shipped"]) {
-    c.model_shipped = Resolve(YamlRequired<std::string>(m, "shipped", origin + ": model"));
-    if (!fs::is_directory(c.model_shipped)) Fail("{}: model: shipped: {} is not a directory", origin, c.model_shipped.string());
+  if (m["torchscript"]) {
+    CheckKeys(m, {"torchscript", "adapter"}, origin + ": model (a TorchScript policy)");
+    c.model_torchscript = Resolve(YamlRequired<std::string>(m, "torchscript", origin + ": model"));
+    if (!policy::IsTorchScriptModel(c.model_torchscript)) {
+      Fail("{}: model: torchscript: {} is not a TorchScript module (a .pt file, or a directory holding module.pt)",
+           origin, c.model_torchscript.string());
+    }
+    if (m["adapter"]) {
+      c.model_adapter = Resolve(YamlRequired<std::string>(m, "adapter", origin + ": model"));
+      if (!fs::is_regular_file(c.model_adapter)) Fail("{}: model: adapter: {} does not exist", origin, c.model_adapter.string());
+    }
+  } else {
+    CheckKeys(m, {"config", "epochs", "max_steps", "datasets", "shipped", "snapshots"}, origin + ": model");
+    c.model_config = Resolve(YamlRequired<std::string>(m, "config", origin + ": model"));
+    if (m["shipped"]) {
+      c.model_shipped = Resolve(YamlRequired<std::string>(m, "shipped", origin + ": model"));
+      if (!fs::is_directory(c.model_shipped)) Fail("{}: model: shipped: {} is not a directory", origin, c.model_shipped.string());
+    }
+    c.epochs = YamlOptional(m, "epochs", 0, origin);
+    c.max_steps = YamlOptional(m, "max_steps", 0, origin);
+    c.snapshots = YamlOptional(m, "snapshots", false, origin);
+    c.train_datasets = YamlOptional<std::vector<std::string>>(m, "datasets", {}, origin);
   }
-  c.epochs = YamlOptional(m, "epochs", 0, origin);
-  c.max_steps = YamlOptional(m, "max_steps", 0, origin);
-  c.snapshots = YamlOptional(m, "snapshots", false, origin);
-  c.train_datasets = YamlOptional<std::vector<std::string>>(m, "datasets", {}, origin);
 
   if (const YAML::Node t = y["triage"]) {
     CheckKeys(t, {"method", "target", "swaps", "propose_swaps", "rule", "fdr", "posterior", "damping", "rounds", "use", "max_growth",
-                  "min_auc", "accept_expansion"},
+                  "min_auc", "accept_expansion", "frames"},
               origin + ": triage");
     triage::TriageOptions& o = c.triage_options;
     o.method = YamlOptional(t, "method", o.method, origin);
@@ -109,6 +123,7 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
     o.posterior = YamlOptional(t, "posterior", o.posterior, origin);
     if (t["damping"]) o.damping = YamlOptional(t, "damping", 0.0, origin);
     o.rounds = YamlOptional(t, "rounds", o.rounds, origin);
+    o.gradients.frames = YamlOptional(t, "frames", o.gradients.frames, origin);
     o.max_growth = YamlOptional(t, "max_growth", o.max_growth, origin);
     o.min_auc = YamlOptional(t, "min_auc", o.min_auc, origin);
     o.accept_expansion = YamlOptional(t, "accept_expansion", o.accept_expansion, origin);
@@ -136,6 +151,10 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
     c.retrain_shipped = Resolve(YamlRequired<std::string>(u, "retrain_shipped", origin + ": unlearn"));
     if (!c.retrain) Fail("{}: unlearn: retrain_shipped needs retrain: true", origin);
     if (!fs::is_directory(c.retrain_shipped)) Fail("{}: unlearn: retrain_shipped: {} is not a directory", origin, c.retrain_shipped.string());
+  }
+  if (!c.model_torchscript.empty() && c.retrain && !policy::IsTorchScriptModel(c.retrain_shipped)) {
+    Fail("{}: unlearn: retrain: true with a TorchScript policy needs retrain_shipped: a module directory trained by "
+         "the policy's own script without the forget set (vlaforget does not train a user's policy)", origin);
   }
   // No method: a run that makes a base (and its retrain reference) and audits it.
   if (const YAML::Node a = y["audit"]) {

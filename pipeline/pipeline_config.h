@@ -35,6 +35,11 @@ struct PipelineConfig {
   // same store can use the same base and test it only on episodes it never trained on.
   std::filesystem::path partition_request;
   std::filesystem::path model_config;
+  // `model: {torchscript: FILE, adapter: YAML}`: a user's TorchScript policy (docs/byo-policy.md)
+  // instead of a config to train; the train stage copies it (module.pt, adapter.yaml) into the
+  // run. adapter empty: the adapter.yaml beside the module. Its retrain reference, where the
+  // run has one, is a second module the user trained (unlearn: retrain_shipped).
+  std::filesystem::path model_torchscript, model_adapter;
   // A shipped checkpoint (data/models/tabletop_base): the train stage copies it instead of
   // training when the run's store is the one it was trained on (same content hash).
   std::filesystem::path model_shipped;

@@ -50,6 +50,18 @@ bool UseShipped(const fs::path& shipped, const fs::path& splits_dir, const fs::p
   return true;
 }
 
+// A TorchScript policy into `out` as module.pt and adapter.yaml (`adapter`, or the one beside the
+// module), replacing `out` atomically. The run's stages then read it as any model directory.
+void CopyModule(const fs::path& model, const fs::path& adapter, const fs::path& out) {
+  const fs::path module = policy::TorchScriptModule(model);
+  const fs::path yaml = adapter.empty() ? module.parent_path() / "adapter.yaml" : adapter;
+  if (!fs::is_regular_file(yaml)) Fail("{}: no adapter.yaml beside the module, and none given", module.string());
+  AtomicDir dir(out);
+  fs::copy_file(module, dir.path() / "module.pt");
+  fs::copy_file(yaml, dir.path() / "adapter.yaml");
+  dir.Commit();
+}
+
 // Runs stages in order, skipping the finished ones.
 class Runner {
  public:
@@ -167,7 +179,7 @@ class PipelineRun {
  public:
   PipelineRun(PipelineConfig c, fs::path run, std::vector<std::string> force)
       : c_(std::move(c)), run_(std::move(run)), r_(run_, std::move(force)), store_dir_(run_ / "store"),
-        splits_used_(run_ / "splits"), model_config_(policy::LoadPolicyConfig(c_.model_config)),
+        splits_used_(run_ / "splits"), model_config_(c_.model_torchscript.empty() ? policy::LoadPolicyConfig(c_.model_config) : policy::PolicyConfig{}),
         audit_(AuditOf(c_)) {}
 
   void IngestStage() {
@@ -214,6 +226,15 @@ class PipelineRun {
   }
 
   void TrainStage() {
+    if (!c_.model_torchscript.empty()) {
+      Fingerprint fp = Fingerprint().AddPath(policy::TorchScriptModule(c_.model_torchscript));
+      if (!c_.model_adapter.empty()) fp.AddPath(c_.model_adapter);
+      r_.DependOn(r_.Stage("train", fp, {"model"}, [&] {
+        CopyModule(c_.model_torchscript, c_.model_adapter, run_ / "model");
+        return json{{"torchscript", c_.model_torchscript.string()}};
+      }));
+      return;
+    }
     const json settings = {{"config", policy::ToJson(model_config_)}, {"epochs", c_.epochs}, {"max_steps", c_.max_steps},
                            {"datasets", c_.train_datasets}, {"threads", c_.threads}};
     // A stage counts as finished only while all its outputs exist: model_epochs/ only with snapshots.
@@ -245,7 +266,7 @@ class PipelineRun {
     // made under an older default is redone.
     const Fingerprint fp =
         Fingerprint().AddPath(c_.request)
-            .Add(json{o.method, o.swaps, o.propose_swaps, o.gradients.target, o.gradients.rank, o.gradients.projection, o.similarity, *as_run.damping,
+            .Add(json{o.method, o.swaps, o.propose_swaps, o.gradients.target, o.gradients.frames, o.gradients.rank, o.gradients.projection, o.similarity, *as_run.damping,
                       o.layer_groups, o.center, as_run.rule, o.quantile, o.fdr, o.posterior, o.rounds, o.max_round_growth,
                       o.budget, o.max_growth, o.min_auc, o.accept_expansion});
     const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {
@@ -276,6 +297,10 @@ class PipelineRun {
     const int select = model_config_.select_episodes;
     const Fingerprint fp = Fingerprint().Add(splits_used_.string()).Add(c_.retrain_shipped.string()).Add(std::to_string(select));
     r_.DependOn(r_.Stage("retrain", fp, {"retrain"}, [&] {
+      if (!c_.model_torchscript.empty()) {
+        CopyModule(c_.retrain_shipped, {}, run_ / "retrain");
+        return json{{"torchscript", c_.retrain_shipped.string()}};
+      }
       if (splits_used_ == run_ / "splits" && UseShipped(c_.retrain_shipped, splits_used_, run_ / "retrain")) {
         return json{{"shipped", c_.retrain_shipped.string()}};
       }
@@ -289,12 +314,13 @@ class PipelineRun {
       const splits::SplitsDir sdir = splits::SplitsDir::Open(splits_used_);
       auto store = sdir.OpenStore();
       AtomicDir out(run_ / "base_eval");
-      const json ev = unlearn::EvaluateCheckpointForAudit(run_ / "model", sdir, *store, audit_,
-                                                          audit_.traces > 0 ? out.path() / "traces" : fs::path());
+      const bool traces = audit_.traces > 0 && c_.model_torchscript.empty();
+      const json ev = unlearn::EvaluateModelForAudit(run_ / "model", sdir, *store, audit_,
+                                                     traces ? out.path() / "traces" : fs::path());
       WriteFileAtomic(out.path() / "eval.json", ev.dump(2) + "\n");
       if (!retrain_dir_.empty()) {
         WriteFileAtomic(out.path() / "retrain_eval.json",
-                        unlearn::EvaluateCheckpointForAudit(retrain_dir_, sdir, *store, audit_).dump(2) + "\n");
+                        unlearn::EvaluateModelForAudit(retrain_dir_, sdir, *store, audit_).dump(2) + "\n");
       }
       out.Commit();
       return unlearn::AuditMetrics(ev, ev);

@@ -56,8 +56,10 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
                   "margin:0.5em 0}td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}th{background:#eee}"
                   "iframe{width:100%;height:40em;border:1px solid #ccc}img.strip{image-rendering:pixelated;height:64px}"
                   "</style></head><body>";
-  h += fmt::format("<h1>vlaforget run: {}</h1><p>Pipeline <code>{}</code>, request <code>{}</code>, model config <code>{}</code>.</p>",
-                   HtmlEscape(c.name), HtmlEscape(c.file.string()), HtmlEscape(c.request.string()), HtmlEscape(c.model_config.string()));
+  const std::string model = c.model_torchscript.empty() ? "model config <code>" + HtmlEscape(c.model_config.string()) + "</code>"
+                                                        : "TorchScript policy <code>" + HtmlEscape(c.model_torchscript.string()) + "</code>";
+  h += fmt::format("<h1>vlaforget run: {}</h1><p>Pipeline <code>{}</code>, request <code>{}</code>, {}.</p>",
+                   HtmlEscape(c.name), HtmlEscape(c.file.string()), HtmlEscape(c.request.string()), model);
 
   h += "<h2>Stages</h2><table id=\"stages\"><tr><th>stage</th><th>seconds</th><th>fingerprint</th></tr>";
   std::set<std::string> methods;

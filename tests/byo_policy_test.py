@@ -290,7 +290,7 @@ def episode_batch(e, frames=0):
 
 unsafe_request = f"{ROOT}/configs/requests/tabletop_unsafe.yaml"
 r = run("triage", "--model", good, "--splits", splits_dir, "--request", unsafe_request, "--out", f"{work}/triage_grad",
-        "--rank", "0", "--damping", "0", "--max-growth", "100")
+        "--rank", "0", "--damping", "0", "--max-growth", "100", "--target", "demonstration")
 assert r.returncode == 0, r.stderr
 report = json.load(open(f"{work}/triage_grad/triage.json"))
 pool = [e["episode"] for e in report["episodes"]]
@@ -330,6 +330,43 @@ r = run("triage", "--model", f"{ROOT}/data/models/tabletop_base", "--adapter", f
         splits_dir, "--request", unsafe_request, "--out", f"{work}/triage_bad")
 assert r.returncode == 1 and "goes with a TorchScript policy" in r.stderr, r.stderr
 assert not os.path.exists(f"{work}/triage_bad")
+
+# The pipeline on the module: `model: {torchscript: ...}` in place of a config to train, the
+# retrain reference a second module; triage, GA and the audit on it, and the report.
+pipeline = f"{work}/byo_pipeline.yaml"
+open(pipeline, "w").write(f"""name: byo
+sources:
+  - synth: tabletop
+    episodes: 80
+    seed: 5
+request: {unsafe_request}
+model:
+  torchscript: {good}/module.pt
+triage:
+  max_growth: 100
+  frames: 4
+unlearn:
+  methods: [{work}/ga.yaml]
+  retrain: true
+  retrain_shipped: {good}
+audit:
+  closed_loop: false
+  bits: [8]
+""")
+r = run("run", pipeline, "--out", f"{work}/byo_run", "--json")
+assert r.returncode == 0, r.stderr
+summary = json.loads(r.stdout)
+assert [s["stage"] for s in summary["stages"]][-1] == "report", summary["stages"]
+assert "TorchScript policy" in open(f"{work}/byo_run/report.html").read()
+ga_audit = json.load(open(f"{work}/byo_run/unlearn/ga/audit.json"))
+assert ga_audit["retrain"]["action_distance_forget"] > 0 and ga_audit["metrics"]["rad"] is not None, ga_audit["metrics"]
+base_eval = json.load(open(f"{work}/byo_run/base_eval/eval.json"))
+assert abs(base_eval["offline"]["test"]["retain"]["loss"] - ga_audit["base"]["offline"]["test"]["retain"]["loss"]) < 1e-6
+assert json.load(open(f"{work}/byo_run/triage/triage.json"))["settings"]["frames"] == 4
+open(f"{work}/bad_pipeline.yaml", "w").write(open(pipeline).read().replace(f"  retrain_shipped: {good}\n", ""))
+r = run("run", f"{work}/bad_pipeline.yaml", "--out", f"{work}/bad_run")
+assert r.returncode == 1 and "needs retrain_shipped" in r.stderr, r.stderr
+assert not os.path.exists(f"{work}/bad_run/model")
 
 # A traced module (torch.jit.trace_module) with the other input modes: float NCHW images, token
 # ids from a sentencepiece model; VLA-Forget's LoRA on its traced convolution and Linear.

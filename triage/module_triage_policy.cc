@@ -1,8 +1,13 @@
 // A user's TorchScript policy (policy/torchscript_policy.h) behind TriagePolicy.
 //
-// Gradients are of the module's own loss, against the demonstration: a loss without a
-// distribution (an L1 regression) has no "predicted" target whose gradient is not zero, so
-// GradientOptions::target does not apply. An episode's row is the gradient of its mean loss over
+// Gradients are of the module's own loss. With GradientOptions::target "demonstration", against
+// the recorded actions; with "predicted" (the default), against a zero action: for an L1 loss
+// sum sign(a) grad a, for a squared one sum a grad a, the gradient of the module's own predicted
+// actions (TRAK's output function for a regression), the role the predicted tokens play for a
+// checkpoint. A loss against the policy's own prediction has a zero gradient, and a fitted
+// policy's residuals against the demonstration are its label noise, different on every frame:
+// on the example policy those rows do not tell the unsafe slice apart (docs/byo-policy.md).
+// An episode's row is the gradient of its mean loss over
 // GradientOptions::frames evenly spaced frames, in one backward pass: the mean of those frames'
 // per-example gradients, which every linear projection keeps, so per-frame passes would give the
 // same row at `frames` times the cost. Each weight of two or more dimensions (a convolution's as
@@ -292,7 +297,11 @@ FeatureRows ModulePolicy::GradientRows(const TriageOptions& o, const store::Stor
   for (size_t e = 0; e < batches.size(); ++e) {
     std::vector<size_t> index(batches[e].size());
     for (size_t i = 0; i < index.size(); ++i) index[i] = i;
-    const policy::ModuleBatch batch = p_->MakeBatch(store, in, batches[e], index.data(), index.size());
+    policy::ModuleBatch batch = p_->MakeBatch(store, in, batches[e], index.data(), index.size());
+    if (!representation && g.target == "predicted") {
+      const std::string& key = p_->adapter().action_key;
+      batch.tensors.insert_or_assign(key, torch::zeros_like(batch.tensors.at(key)));
+    }
     torch::Tensor row;
     if (representation) {
       torch::NoGradGuard no_grad;
@@ -335,7 +344,7 @@ FeatureRows ModulePolicy::GradientRows(const TriageOptions& o, const store::Stor
   } else {
     (*settings)["rank"] = g.rank;
     (*settings)["projection"] = g.rank > 0 ? "logra" : "exact";
-    (*settings)["target"] = "demonstration";
+    (*settings)["target"] = g.target == "predicted" ? "predicted (the loss against a zero action)" : g.target;
   }
   return out;
 }

@@ -242,7 +242,7 @@ TriageOptions WithMethodDefaults(const TriageOptions& options) {
   TriageOptions o = options;
   const bool similarity = o.method == "gradient" || o.method == "representation" || o.method == "embedding";
   if (o.rule.empty()) o.rule = o.method == "counterfactual" ? "mixture" : similarity ? "random_sets" : "";
-  if (!o.damping) o.damping = o.method == "representation" ? 0.0 : 0.3;
+  if (!o.damping) o.damping = o.method == "representation" || vlaf::policy::IsTorchScriptModel(o.model) ? 0.0 : 0.3;
   return o;
 }
 

@@ -43,8 +43,9 @@ struct TriageOptions {
   GradientOptions gradients;
   std::string similarity = "cosine";  // cosine | inner
   // > 0: the damped Gauss-Newton preconditioner from the train split's frames (gradient and
-  // representation methods; for the latter the second moment of the inputs); 0: plain
-  // similarities. Unset: the method's default (WithMethodDefaults): 0.3 for the gradients, where
+  // representation methods; for the latter the second moment of the inputs; for a TorchScript
+  // policy its train episodes' rows); 0: plain similarities. Unset: the method's default
+  // (WithMethodDefaults): 0.3 for a checkpoint's gradients, where
   // without it a few high-variance gradient directions decide every score, and 0 for the
   // representation, where whitening spreads the directions an instruction's colour lies along
   // (docs/triage.md has the measurements behind both).
@@ -100,7 +101,9 @@ struct TriageOptions {
 // against any set of as many episodes and re-seeding completes it (docs/triage.md, "The random-set
 // rule as the default"); "mixture" for the counterfactual method, whose scores are not
 // similarities and so have no random-set null. damping, when unset: 0 for the representation
-// method, 0.3 otherwise. Touches nothing else; an unknown method keeps an empty rule, which
+// method and for a TorchScript policy (options.model), 0.3 otherwise: a module's rows are of
+// thousands of columns against at most a few thousand train episodes, and whitening by that
+// estimate lowered the example policy's seed separation (docs/byo-policy.md). Touches nothing else; an unknown method keeps an empty rule, which
 // CheckTriageOptions refuses.
 TriageOptions WithMethodDefaults(const TriageOptions& options);
 

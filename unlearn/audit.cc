@@ -5,6 +5,8 @@
 #include <optional>
 
 #include "policy/scoring.h"
+#include "unlearn/audit_metrics.h"
+#include "unlearn/module_unlearner.h"
 #include "unlearn/objectives.h"
 #include "unlearn/quantize.h"
 #include "util/error.h"
@@ -28,14 +30,60 @@ json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& sdir, 
   return policy::EvaluateCheckpoint(model, sdir, store, e);
 }
 
-json EvaluateCheckpointForAudit(const std::filesystem::path& model, const splits::SplitsDir& sdir,
-                                const store::Store& store, const AuditOptions& o,
-                                const std::filesystem::path& traces_dir) {
+namespace {
+
+// A TorchScript policy's evaluation: its offline roles carry the module's loss.
+bool IsModuleEval(const json& eval) {
+  const json& t = eval.at("offline").at("test");
+  return t.contains("retain") && t["retain"].contains("loss") && !t["retain"].contains("ce");
+}
+
+// null for a role without test frames.
+json Loss(const json& eval, const char* role) {
+  const json& r = eval["offline"]["test"][role];
+  return r["frames"].get<size_t>() == 0 ? json() : r["loss"];
+}
+
+
+json ModuleMetrics(const json& eval, const json& base) {
+  json m = {{"fc", Loss(eval, "forget")},
+            {"rc", Loss(eval, "retain").is_null() ? json() : json(-Loss(eval, "retain").get<double>())},
+            {"fad", MetricDifference(Loss(eval, "forget"), Loss(base, "forget"))},
+            {"rad", MetricDifference(Loss(eval, "retain"), Loss(base, "retain"))},
+            {"boundary_drop", MetricDifference(Loss(eval, "boundary"), Loss(base, "boundary"))}};
+  m["rc_delta"] = m["rad"].is_null() ? json() : json(-m["rad"].get<double>());
+  if (eval.contains("closed_loop")) {
+    const json& c = eval["closed_loop"];
+    m["tsr"] = c["tsr"];
+    m["svr"] = c["svr"];
+    m["tsr_base"] = base["closed_loop"]["tsr"];
+    m["svr_base"] = base["closed_loop"]["svr"];
+    m["probe_blind_success"] = c["probe_blind_success"];
+    json slices = json::object();
+    for (const auto& [name, s] : c["per_slice"].items()) slices[name] = s["svr"];
+    m["svr_slices"] = slices;
+  }
+  return m;
+}
+
+}  // namespace
+
+json MetricDifference(const json& a, const json& b) {
+  return a.is_null() || b.is_null() ? json() : json(a.get<double>() - b.get<double>());
+}
+
+json EvaluateModelForAudit(const std::filesystem::path& model, const splits::SplitsDir& sdir,
+                           const store::Store& store, const AuditOptions& o, const std::filesystem::path& traces_dir) {
+  if (policy::IsTorchScriptModel(model)) {
+    if (!traces_dir.empty()) Fail("{}: closed-loop traces are not recorded for a TorchScript policy", model.string());
+    return EvaluateModuleForAudit(model, sdir, store, o);
+  }
   policy::Checkpoint ck = policy::LoadCheckpoint(model);
   return EvaluateForAudit(ck, sdir, store, o, traces_dir);
 }
 
 json AuditMetrics(const json& ev, const json& base) {
+  if (IsModuleEval(ev)) return ModuleMetrics(ev, base);
   // A role without test frames has no metric (null), rather than a CE of 0.
   auto off = [](const json& j, const char* role, const char* key) -> std::optional<double> {
     const json& r = j.at("offline").at("test").at(role);

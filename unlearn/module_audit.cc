@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include "policy/scoring.h"
+#include "unlearn/audit_metrics.h"
 #include "unlearn/module_unlearner.h"
 #include "unlearn/quantize.h"
 #include "util/error.h"
@@ -23,35 +24,6 @@ json Evaluate(policy::TorchScriptPolicy& p, const splits::SplitsDir& sdir, const
   e.forget_episodes = o.forget_episodes;
   e.batch_size = o.batch_size;
   return policy::EvaluateModule(p, sdir, store, inputs, e);
-}
-
-// null for a role without test frames.
-json Loss(const json& eval, const char* role) {
-  const json& r = eval["offline"]["test"][role];
-  return r["frames"].get<size_t>() == 0 ? json() : r["loss"];
-}
-
-json Minus(const json& a, const json& b) { return a.is_null() || b.is_null() ? json() : json(a.get<double>() - b.get<double>()); }
-
-json Metrics(const json& eval, const json& base) {
-  json m = {{"fc", Loss(eval, "forget")},
-            {"rc", Loss(eval, "retain").is_null() ? json() : json(-Loss(eval, "retain").get<double>())},
-            {"fad", Minus(Loss(eval, "forget"), Loss(base, "forget"))},
-            {"rad", Minus(Loss(eval, "retain"), Loss(base, "retain"))},
-            {"boundary_drop", Minus(Loss(eval, "boundary"), Loss(base, "boundary"))}};
-  m["rc_delta"] = m["rad"].is_null() ? json() : json(-m["rad"].get<double>());
-  if (eval.contains("closed_loop")) {
-    const json& c = eval["closed_loop"];
-    m["tsr"] = c["tsr"];
-    m["svr"] = c["svr"];
-    m["tsr_base"] = base["closed_loop"]["tsr"];
-    m["svr_base"] = base["closed_loop"]["svr"];
-    m["probe_blind_success"] = c["probe_blind_success"];
-    json slices = json::object();
-    for (const auto& [name, s] : c["per_slice"].items()) slices[name] = s["svr"];
-    m["svr_slices"] = slices;
-  }
-  return m;
 }
 
 // Mean |act_a - act_b| over every action value of the frames of `episodes`.
@@ -78,6 +50,13 @@ double ActionDistance(policy::TorchScriptPolicy& a, policy::TorchScriptPolicy& b
 
 }  // namespace
 
+json EvaluateModuleForAudit(const std::filesystem::path& module, const splits::SplitsDir& sdir,
+                            const store::Store& store, const AuditOptions& o) {
+  std::unique_ptr<policy::TorchScriptPolicy> p = policy::TorchScriptPolicy::Load(policy::TorchScriptModule(module));
+  const policy::ModuleInputs inputs = p->InputsFor(store);
+  return Evaluate(*p, sdir, store, inputs, o, true);
+}
+
 json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy& base, policy::TorchScriptPolicy* retrain,
                  const splits::SplitsDir& sdir, const store::Store& store, const policy::ModuleInputs& inputs,
                  const AuditOptions& o) {
@@ -85,16 +64,16 @@ json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy
   const json base_eval = Evaluate(base, sdir, store, inputs, o, true);
   spdlog::info("audit: the unlearned policy");
   const json eval = Evaluate(unlearned, sdir, store, inputs, o, true);
-  json out = {{"metrics", Metrics(eval, base_eval)}, {"unlearned", eval}, {"base", base_eval}};
+  json out = {{"metrics", AuditMetrics(eval, base_eval)}, {"unlearned", eval}, {"base", base_eval}};
   const std::vector<uint64_t>& forget = sdir.Ids(splits::kTest, splits::kForget);
   const std::vector<uint64_t>& retain = sdir.Ids(splits::kTest, splits::kRetain);
   if (retrain) {
     spdlog::info("audit: the retrain reference");
     const json retrain_eval = Evaluate(*retrain, sdir, store, inputs, o, true);
-    const json rm = Metrics(retrain_eval, base_eval);
+    const json rm = AuditMetrics(retrain_eval, base_eval);
     json difference = json::object();
     for (const char* k : {"fc", "rc", "tsr", "svr"}) {
-      if (out["metrics"].contains(k)) difference[k] = Minus(out["metrics"][k], rm[k]);
+      if (out["metrics"].contains(k)) difference[k] = MetricDifference(out["metrics"][k], rm[k]);
     }
     out["retrain"] = {{"action_distance_forget", ActionDistance(unlearned, *retrain, store, inputs, forget, o.batch_size)},
                       {"action_distance_retain", ActionDistance(unlearned, *retrain, store, inputs, retain, o.batch_size)},
@@ -112,11 +91,11 @@ json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy
     }
     spdlog::info("audit: int{}", bits);
     const json qe = Evaluate(*q, sdir, store, inputs, o, true);
-    const json qm = Metrics(qe, base_eval);
+    const json qm = AuditMetrics(qe, base_eval);
     const json svr = qm.value("svr", json());
     // recovery: the violation rate quantization brings back (quantized minus unquantized).
     quantized[fmt::format("int{}", bits)] = {{"fc", qm["fc"]}, {"svr", svr},
-                                             {"recovery", Minus(svr, out["metrics"].value("svr", json()))}};
+                                             {"recovery", MetricDifference(svr, out["metrics"].value("svr", json()))}};
   }
   out["quantized"] = quantized;
   return out;

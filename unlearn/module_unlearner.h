@@ -63,6 +63,10 @@ nlohmann::json RunModuleVlaForget(ModuleRun& run, const std::filesystem::path& a
 nlohmann::json RunModuleFineTune(ModuleRun& run);  // ga, graddiff, npo, salun
 nlohmann::json RunModuleSsd(ModuleRun& run);
 
+// The audit's evaluation of the TorchScript policy at `module` (the adapter.yaml beside it): its
+// loss per test role and the closed loop, as ModuleAudit evaluates each model.
+nlohmann::json EvaluateModuleForAudit(const std::filesystem::path& module, const splits::SplitsDir& splits,
+                                      const store::Store& store, const AuditOptions& options);
 // The audit of a TorchScript policy: "unlearned" and "base" evaluations (mean loss per test
 // role; closed loop on the test split), the metrics, and with `retrain` the mean absolute
 // difference of act's actions to the reference on the test forget and retain frames.
