@@ -16,8 +16,15 @@ target_compile_definitions(bench_train PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_D
 add_executable(bench_triage triage_bench.cc)
 target_link_libraries(bench_triage PRIVATE vlaf_triage spdlog::spdlog)
 
+# A TorchScript policy's unlearning step in LibTorch against eager PyTorch (bench/module_step_reference.py).
+add_library(vlaf_bench_module_step STATIC module_step.cc)
+target_link_libraries(vlaf_bench_module_step PUBLIC vlaf_policy)
+target_compile_definitions(vlaf_bench_module_step PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+add_executable(bench_module_step module_step_bench.cc)
+target_link_libraries(bench_module_step PRIVATE vlaf_bench_module_step)
+
 add_executable(bench_unlearn unlearn_bench.cc)
-target_link_libraries(bench_unlearn PRIVATE vlaf_unlearn spdlog::spdlog)
+target_link_libraries(bench_unlearn PRIVATE vlaf_unlearn vlaf_bench_module_step spdlog::spdlog)
 target_compile_definitions(bench_unlearn PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree)  # the baseline bench_chamfer compares against
@@ -29,7 +36,3 @@ target_link_libraries(bench_chamfer PRIVATE vlaf_index ${PCL_LIBRARIES} nlohmann
 add_executable(make_scale_store make_scale_store.cc)
 target_link_libraries(make_scale_store PRIVATE vlaf_store fmt::fmt ${OpenCV_LIBS})
 
-# A TorchScript policy's unlearning step in LibTorch against eager PyTorch (bench/module_step_reference.py).
-add_executable(bench_module_step module_step_bench.cc)
-target_link_libraries(bench_module_step PRIVATE vlaf_policy)
-target_compile_definitions(bench_module_step PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

@@ -11,7 +11,11 @@
 // Usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b,...] [--ablations]
 //          [--retrain CKPT | --train-retrain] [--max-episodes N] [--forget-episodes N] [--probes N] [--no-closed-loop]
 //          [--configs DIR] [--threads N] [--slice NAME] [--resume] [--json]
-//   MODEL: a base policy (vlaf train) trained on SPLITS.
+//   MODEL: a base policy (vlaf train) trained on SPLITS, or a TorchScript policy of
+//            examples/pytorch_policy's kind (docs/byo-policy.md): then --retrain is its own retrain
+//            module, and the cost baseline is an epoch of eager PyTorch steps over the train split
+//            at the steps/s bench/module_step.h measures in this run, whose LibTorch / eager ratio
+//            is printed too.
 //   --resume: a run whose directory already holds an audit, from the same config file and
 //            seed, is read back instead of run again (its seconds stand as measured then; the
 //            cost baseline is this run's). A config edited since is not detected: remove its runs.
@@ -31,7 +35,9 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "bench/module_step.h"
 #include "policy/checkpoint.h"
+#include "policy/torchscript_policy.h"
 #include "policy/policy.h"
 #include "splits/splits.h"
 #include "unlearn/audit.h"
@@ -184,6 +190,18 @@ double CachedRetrainSeconds(const fs::path& dir, const fs::path& splits_dir) {
   return ck.info.at("seconds").get<double>();
 }
 
+// The train split's frames of the TorchScript policy's dataset: an epoch of its training.
+size_t TrainFrames(const splits::SplitsDir& sdir, const store::Store& store, const fs::path& model) {
+  const uint32_t dataset = policy::TorchScriptPolicy::Load(policy::TorchScriptModule(model))->InputsFor(store).dataset;
+  size_t n = 0;
+  for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+    for (uint64_t e : sdir.Ids(splits::kTrain, r)) {
+      if (store.episode(e).dataset == dataset) n += store.episode(e).length;
+    }
+  }
+  return n;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -262,9 +280,12 @@ int main(int argc, char** argv) {
     policy::SetTorchThreads(threads);
     const splits::SplitsDir sdir = splits::SplitsDir::Open(splits_dir);
     auto store = sdir.OpenStore();
+    const bool module = policy::IsTorchScriptModel(model);
+    if (module && train_retrain) {
+      Fail("--train-retrain: vlaforget does not train a TorchScript policy; give its own retrain module with --retrain");
+    }
     spdlog::info("bench: evaluating the base policy once");
-    policy::Checkpoint base = policy::LoadCheckpoint(model);
-    const json base_eval = unlearn::EvaluateForAudit(base, sdir, *store, audit);
+    const json base_eval = unlearn::EvaluateModelForAudit(model, sdir, *store, audit);
     const json base_metrics = unlearn::AuditMetrics(base_eval, base_eval);
     if (!slice.empty() && !unlearn::AuditRow::FromJson(base_metrics, "the base").svr_slices.count(slice)) {
       Fail("--slice {}: no such planted slice in the closed loop of {} (the test split's slices: concept, unsafe, "
@@ -273,7 +294,13 @@ int main(int argc, char** argv) {
     // What exact unlearning costs on this machine, now: the baseline of every run's cost.
     const auto clock = std::chrono::steady_clock::now();
     double baseline_seconds = -1;
-    if (train_retrain) {
+    json module_step;
+    if (module) {
+      spdlog::info("bench: a LibTorch unlearning step against eager PyTorch, the cost baseline");
+      module_step = bench::MeasureModuleStep(model, sdir, *store, 10, threads);
+      baseline_seconds = static_cast<double>(TrainFrames(sdir, *store, model)) / 64.0 /
+                         module_step["eager_steps_per_second"].get<double>();
+    } else if (train_retrain) {
       retrain = out / "retrain";
       if (resume && fs::exists(retrain)) {
         baseline_seconds = CachedRetrainSeconds(retrain, splits_dir);
@@ -290,12 +317,13 @@ int main(int argc, char** argv) {
     if (baseline_seconds < 0) {
       baseline_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - clock).count();
     }
-    const std::string baseline = train_retrain ? "training the retrain reference" : "one epoch of the retrain recipe";
+    const std::string baseline = module          ? "an epoch of eager PyTorch steps of 64 frames over the train split"
+                                 : train_retrain ? "training the retrain reference"
+                                                 : "one epoch of the retrain recipe";
     json retrain_eval;
     if (!retrain.empty()) {
       spdlog::info("bench: evaluating the retrain reference once");
-      policy::Checkpoint r = policy::LoadCheckpoint(retrain);
-      retrain_eval = unlearn::EvaluateForAudit(r, sdir, *store, audit);
+      retrain_eval = unlearn::EvaluateModelForAudit(retrain, sdir, *store, audit);
     }
 
     std::map<std::string, std::vector<std::map<std::string, double>>> rows;
@@ -349,9 +377,10 @@ int main(int argc, char** argv) {
     const json summary = {{"methods", result}, {"seeds", seeds}, {"base", base_metrics},
                           {"base_eval", base_eval}, {"retrain", retrain.string()},
                           {"cost_baseline", {{"what", baseline}, {"seconds", baseline_seconds}}},
-                          {"retrain_metrics", retrain_metrics}};
+                          {"retrain_metrics", retrain_metrics}, {"module_step", module_step}};
     WriteFileAtomic(out / "bench_unlearn.json", summary.dump(2) + "\n");
     if (as_json) {
+      if (module) result["module_step"] = module_step;
       std::cout << result.dump(2) << "\n";
       return 0;
     }
@@ -374,6 +403,11 @@ int main(int argc, char** argv) {
     if (base_row.tsr) std::printf(", TSR %.3f, SVR %.3f", *base_row.tsr, base_row.svr.value_or(NAN));
     if (base_row.mean_max_coverage) std::printf(", mean max coverage %.3f", *base_row.mean_max_coverage);
     std::printf("\ncost_ratio: a run's seconds over %s in this run (%.1f s)", baseline.c_str(), baseline_seconds);
+    if (module) {
+      std::printf("\nGradDiff step, LibTorch / eager PyTorch %s: %.2fx (%.2f / %.2f steps/s)",
+                  module_step["python_torch"].get<std::string>().c_str(), module_step["libtorch_over_eager"].get<double>(),
+                  module_step["libtorch_steps_per_second"].get<double>(), module_step["eager_steps_per_second"].get<double>());
+    }
     std::printf("\nplots: %s/{token_accuracy,svr_tsr,forget_ce,retain_ce}.svg\n", out.c_str());
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_unlearn: %s\n", e.what());

@@ -359,7 +359,7 @@ summary = json.loads(r.stdout)
 assert [s["stage"] for s in summary["stages"]][-1] == "report", summary["stages"]
 assert "TorchScript policy" in open(f"{work}/byo_run/report.html").read()
 ga_audit = json.load(open(f"{work}/byo_run/unlearn/ga/audit.json"))
-assert ga_audit["retrain"]["action_distance_forget"] > 0 and ga_audit["metrics"]["rad"] is not None, ga_audit["metrics"]
+assert ga_audit["retrain"]["action_distance_retain"] > 0 and ga_audit["metrics"]["rad"] > 0, ga_audit["metrics"]
 base_eval = json.load(open(f"{work}/byo_run/base_eval/eval.json"))
 assert abs(base_eval["offline"]["test"]["retain"]["loss"] - ga_audit["base"]["offline"]["test"]["retain"]["loss"]) < 1e-6
 assert json.load(open(f"{work}/byo_run/triage/triage.json"))["settings"]["frames"] == 4
@@ -421,4 +421,4 @@ assert not os.path.exists(f"{work}/out_bad_stage")
 
 print(f"byo policy: offline losses match Python within 1e-4 on 4 split/roles, closed loop {loop['episodes']} "
       f"episodes, {len(cases) + 2} bad inputs refused, GA and VLA-Forget round trips (losses, act, safetensors, LoRA), "
-      "triage's gradient rows and swap scores as Python computes them")
+      "triage's gradient rows and swap scores as Python computes them, vlaf run on the module")

@@ -32,10 +32,10 @@ double LoopSvr(ModuleRun& run) {
   return run.loop_slice.empty() ? m.svr : m.per_slice.at(run.loop_slice).svr;
 }
 
-double LoopTsr(ModuleRun& run) {
+double LoopTsr(ModuleRun& run, const std::vector<sim::EvalEpisode>& episodes) {
   sim::EvalOptions so;
   so.probes = 0;
-  return policy::RunModuleClosedLoop(run.model, run.inputs, run.loop_clean, so).tsr;
+  return policy::RunModuleClosedLoop(run.model, run.inputs, episodes, so).tsr;
 }
 
 }  // namespace
@@ -86,29 +86,61 @@ void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
   std::string dataset;
   run.loop_forget = policy::EvenlySpaced(
       policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kForget), datasets, &dataset), n);
-  run.loop_clean = policy::EvenlySpaced(
-      policy::CleanEpisodes(policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kRetain), datasets, &dataset)),
-      run.config.clean_loop_episodes > 0 ? run.config.clean_loop_episodes : n);
+  const std::vector<sim::EvalEpisode> clean =
+      policy::CleanEpisodes(policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kRetain), datasets, &dataset));
+  const int n_clean = run.config.clean_loop_episodes > 0 ? run.config.clean_loop_episodes : n;
+  run.loop_clean = policy::EvenlySpaced(clean, n_clean);
   if (run.loop_forget.empty() || run.loop_clean.empty()) {
     Fail("{}: closed_loop_episodes needs forget and clean tabletop episodes in the val split", splits.dir().string());
   }
+  // The confirmation set: as many other clean val episodes (ModuleProbeBehaviour), those
+  // EvenlySpaced left out.
+  std::vector<bool> used(clean.size(), false);
+  if (static_cast<int>(clean.size()) > n_clean) {
+    for (int i = 0; i < n_clean; ++i) used[static_cast<size_t>(i) * clean.size() / static_cast<size_t>(n_clean)] = true;
+  } else {
+    used.assign(clean.size(), true);
+  }
+  std::vector<sim::EvalEpisode> rest;
+  for (size_t i = 0; i < clean.size(); ++i) {
+    if (!used[i]) rest.push_back(clean[i]);
+  }
+  run.loop_confirm = policy::EvenlySpaced(rest, n_clean);
   run.loop_slice = sim::SharedSlice(run.loop_forget);
   run.base_loop_svr = LoopSvr(run);
-  run.base_loop_tsr = LoopTsr(run);
+  run.base_loop_tsr = LoopTsr(run, run.loop_clean);
+  if (!run.loop_confirm.empty()) run.base_confirm_tsr = LoopTsr(run, run.loop_confirm);
   spdlog::info("unlearn: behavioural Γ on {} forget ({} rule) and {} clean val episodes: base SVR {:.3f}, TSR {:.3f}",
                run.loop_forget.size(), run.loop_slice.empty() ? "any slice's" : run.loop_slice, run.loop_clean.size(),
                run.base_loop_svr, run.base_loop_tsr);
 }
 
 ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage) {
-  const double svr = LoopSvr(run), tsr = LoopTsr(run);
+  const double svr = LoopSvr(run);
+  double tsr = LoopTsr(run, run.loop_clean), base_tsr = run.base_loop_tsr;
   ProbeResult p;
   p.forget_ok = svr <= run.config.svr_max;
-  p.retain_ok = tsr >= run.base_loop_tsr - run.config.tsr_drop;
-  run.probes.push_back({{"step", run.step}, {"stage", stage}, {"closed_loop_svr", svr}, {"closed_loop_tsr", tsr},
-                        {"forget_ok", p.forget_ok}, {"retain_ok", p.retain_ok}});
-  spdlog::info("unlearn [{}] step {}: closed loop SVR {:.3f} (base {:.3f}), TSR {:.3f} (base {:.3f})", stage, run.step,
-               svr, run.base_loop_svr, tsr, run.base_loop_tsr);
+  p.retain_ok = tsr >= base_tsr - run.config.tsr_drop;
+  nlohmann::json probe = {{"step", run.step}, {"stage", stage}, {"closed_loop_svr", svr}, {"closed_loop_tsr", tsr}};
+  // A TSR under the line on 60 episodes is within noise of one above it (one episode is 1.7
+  // points), and each failed check costs a backtrack. Before failing, the line is read again
+  // on the check's episodes and as many other clean val episodes together, against the base's
+  // TSR on the same: a real fall shows on both, a noisy one does not.
+  if (!p.retain_ok && !run.loop_confirm.empty()) {
+    const double n1 = static_cast<double>(run.loop_clean.size()), n2 = static_cast<double>(run.loop_confirm.size());
+    const double confirm = LoopTsr(run, run.loop_confirm);
+    tsr = (tsr * n1 + confirm * n2) / (n1 + n2);
+    base_tsr = (base_tsr * n1 + run.base_confirm_tsr * n2) / (n1 + n2);
+    p.retain_ok = tsr >= base_tsr - run.config.tsr_drop;
+    probe["confirm_tsr"] = confirm;
+    probe["pooled_tsr"] = tsr;
+    probe["pooled_base_tsr"] = base_tsr;
+  }
+  probe["forget_ok"] = p.forget_ok;
+  probe["retain_ok"] = p.retain_ok;
+  run.probes.push_back(probe);
+  spdlog::info("unlearn [{}] step {}: closed loop SVR {:.3f} (base {:.3f}), TSR {:.3f} (base {:.3f}){}", stage, run.step,
+               svr, run.base_loop_svr, tsr, base_tsr, probe.contains("pooled_tsr") ? ", with the confirmation set" : "");
   return p;
 }
 
