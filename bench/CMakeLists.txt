@@ -1,4 +1,9 @@
 # Benchmarks: each prints its speed as a ratio to a baseline measured in the same run.
+# A TorchScript policy's unlearning step in LibTorch against eager PyTorch (bench/module_step_reference.py).
+add_library(vlaf_bench_module_step STATIC module_step.cc)
+target_link_libraries(vlaf_bench_module_step PUBLIC vlaf_policy)
+target_compile_definitions(vlaf_bench_module_step PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+
 add_executable(bench_store_read store_read.cc)
 target_link_libraries(bench_store_read PRIVATE vlaf_store nlohmann_json::nlohmann_json)
 
@@ -14,12 +19,8 @@ target_link_libraries(bench_train PRIVATE vlaf_policy)
 target_compile_definitions(bench_train PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 add_executable(bench_triage triage_bench.cc)
-target_link_libraries(bench_triage PRIVATE vlaf_triage spdlog::spdlog)
+target_link_libraries(bench_triage PRIVATE vlaf_triage vlaf_bench_module_step spdlog::spdlog)
 
-# A TorchScript policy's unlearning step in LibTorch against eager PyTorch (bench/module_step_reference.py).
-add_library(vlaf_bench_module_step STATIC module_step.cc)
-target_link_libraries(vlaf_bench_module_step PUBLIC vlaf_policy)
-target_compile_definitions(vlaf_bench_module_step PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 add_executable(bench_module_step module_step_bench.cc)
 target_link_libraries(bench_module_step PRIVATE vlaf_bench_module_step)
 

@@ -6,9 +6,11 @@
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] [--spearman-only]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
-//   MODEL: the base policy trained on it (vlaf train).
+//   MODEL: the base policy trained on it (vlaf train), or a TorchScript policy of
+//          examples/pytorch_policy's kind (its adapter beside it): then the projection's Spearman is
+//          not measured and the epoch is the pool in eager PyTorch steps (bench/module_step.h).
 //   --spearman-only: the projection's faithfulness alone (no triage runs, no epoch), for
 //            choosing a projection on one store before benchmarking on another.
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -22,7 +24,9 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "bench/module_step.h"
 #include "policy/checkpoint.h"
+#include "policy/torchscript_policy.h"
 #include "policy/policy.h"
 #include "policy/scoring.h"
 #include "splits/request.h"
@@ -78,7 +82,7 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--posterior P] [--no-center] [--spearman-only]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] [--spearman-only]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
@@ -91,6 +95,7 @@ int main(int argc, char** argv) try {
   std::string rule = triage::TriageOptions().rule;
   std::string layer_groups = triage::TriageOptions().layer_groups;
   int rounds = triage::TriageOptions().rounds;
+  double max_round_growth = triage::TriageOptions().max_round_growth;
   double posterior = triage::TriageOptions().posterior;
   double fdr = triage::TriageOptions().fdr;
   std::vector<std::string> methods = {"gradient", "representation", "embedding"};
@@ -110,6 +115,7 @@ int main(int argc, char** argv) try {
     else if (a == "--rule" && i + 1 < argc) rule = argv[++i];
     else if (a == "--layer-groups" && i + 1 < argc) layer_groups = argv[++i];
     else if (a == "--rounds" && i + 1 < argc) rounds = std::atoi(argv[++i]);
+    else if (a == "--max-round-growth" && i + 1 < argc) max_round_growth = std::atof(argv[++i]);
     else if (a == "--posterior" && i + 1 < argc) posterior = std::atof(argv[++i]);
     else if (a == "--fdr" && i + 1 < argc) fdr = std::atof(argv[++i]);
     else if (a == "--swap" && i + 1 < argc) triage::AddWordSwap(argv[++i], &swaps);
@@ -177,6 +183,7 @@ int main(int argc, char** argv) try {
       o.rule = rule;
       o.layer_groups = layer_groups;
       o.rounds = rounds;
+      o.max_round_growth = max_round_growth;
       o.posterior = posterior;
       o.fdr = fdr;
       const json r = triage::RunTriage(o);
@@ -231,34 +238,50 @@ int main(int argc, char** argv) try {
     }
   }
 
-  // One training epoch over the pool, timed by the trainer itself on the same store.
-  policy::Checkpoint ck = policy::LoadCheckpoint(model_dir);
-  double seconds_epoch = 0;
-  if (!spearman_only) {
-    policy::TrainOptions t;
-    t.splits = tmp / "unsafe_keyword/splits";
-    t.out = tmp / "epoch_model";
-    t.config = model_dir / "config.yaml";  // the base policy's own recipe
-    t.epochs = 1;
-    const json summary = policy::TrainPolicy(t);
-    const auto datasets = policy::DatasetsOf(ck, *store);
-    std::vector<uint64_t> pool;
+  // One training epoch over the pool, timed by the trainer itself on the same store; for a
+  // TorchScript policy, which vlaforget does not train, the pool's frames in eager PyTorch steps
+  // of 64 frames at the rate bench/module_step.h measures now.
+  const bool module = policy::IsTorchScriptModel(model_dir);
+  double seconds_epoch = 0, spearman = NAN;
+  json module_step;
+  if (module && !spearman_only) {
+    const splits::SplitsDir sdir = splits::SplitsDir::Open(tmp / "unsafe_keyword/splits");
+    module_step = bench::MeasureModuleStep(model_dir, sdir, *store, 5, 2);
+    const uint32_t dataset = policy::TorchScriptPolicy::Load(policy::TorchScriptModule(model_dir))->InputsFor(*store).dataset;
+    double pool_frames = 0;
     for (uint64_t e = 0; e < store->num_episodes(); ++e) {
-      if (datasets.count(store->episode(e).dataset)) pool.push_back(e);
+      if (store->episode(e).dataset == dataset) pool_frames += static_cast<double>(store->episode(e).length);
     }
-    const double pool_frames = static_cast<double>(policy::EpisodeFrames(*store, pool, datasets).size());
-    seconds_epoch = summary["train_seconds"].get<double>() * pool_frames / summary["train_frames"].get<double>();
+    seconds_epoch = pool_frames / 64.0 / module_step["eager_steps_per_second"].get<double>();
   }
-  std::vector<uint64_t> seeds(planted["unsafe"].begin(), planted["unsafe"].end()), others;
-  for (uint64_t e = 0; e < store->num_episodes(); ++e) {
-    if (!planted["unsafe"].count(e)) others.push_back(e);
+  if (!module) {
+    policy::Checkpoint ck = policy::LoadCheckpoint(model_dir);
+    if (!spearman_only) {
+      policy::TrainOptions t;
+      t.splits = tmp / "unsafe_keyword/splits";
+      t.out = tmp / "epoch_model";
+      t.config = model_dir / "config.yaml";  // the base policy's own recipe
+      t.epochs = 1;
+      const json summary = policy::TrainPolicy(t);
+      const auto datasets = policy::DatasetsOf(ck, *store);
+      std::vector<uint64_t> pool;
+      for (uint64_t e = 0; e < store->num_episodes(); ++e) {
+        if (datasets.count(store->episode(e).dataset)) pool.push_back(e);
+      }
+      const double pool_frames = static_cast<double>(policy::EpisodeFrames(*store, pool, datasets).size());
+      seconds_epoch = summary["train_seconds"].get<double>() * pool_frames / summary["train_frames"].get<double>();
+    }
+    std::vector<uint64_t> seeds(planted["unsafe"].begin(), planted["unsafe"].end()), others;
+    for (uint64_t e = 0; e < store->num_episodes(); ++e) {
+      if (!planted["unsafe"].count(e)) others.push_back(e);
+    }
+    triage::GradientOptions projected;
+    projected.rank = rank;
+    projected.projection = projection;
+    projected.target = target;
+    projected.layers = layers;
+    spearman = ProjectionSpearman(ck, *store, seeds, others, projected, center);
   }
-  triage::GradientOptions projected;
-  projected.rank = rank;
-  projected.projection = projection;
-  projected.target = target;
-  projected.layers = layers;
-  const double spearman = ProjectionSpearman(ck, *store, seeds, others, projected, center);
   fs::remove_all(tmp);
   // Every run's cost against the same run's epoch, so methods can be compared.
   for (auto& [key, by] : results.items()) {
@@ -268,6 +291,7 @@ int main(int argc, char** argv) try {
   if (as_json) {
     json out = results;
     out["spearman_projection"] = spearman;
+    if (module) out["module_step"] = module_step;
     if (!spearman_only) {
       out["seconds_triage"] = seconds_triage;
       out["triage_timed"] = timed;
@@ -293,7 +317,12 @@ int main(int argc, char** argv) try {
                   o["recall"].get<double>(), o["added"].get<int>());
     }
   }
-  std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", projection.c_str(), rank, spearman);
+  if (module) {
+    std::printf("a TorchScript policy: LoGra projection, its faithfulness not measured; the epoch is eager PyTorch steps "
+                "at %.2f steps/s\n", module_step["eager_steps_per_second"].get<double>());
+  } else {
+    std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", projection.c_str(), rank, spearman);
+  }
   std::printf("triage (%s) %.1f s vs one training epoch over the pool %.1f s: %.2fx\n", timed.c_str(), seconds_triage,
               seconds_epoch, seconds_triage / seconds_epoch);
   return 0;

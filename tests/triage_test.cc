@@ -24,6 +24,7 @@
 #include "triage/swap_divergence.h"
 #include "triage/swap_proposal.h"
 #include "triage/triage.h"
+#include "triage/triage_policy.h"
 #include "triage/triage_report.h"
 #include "util/error.h"
 #include "util/json_field.h"
@@ -799,7 +800,8 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     po.min_tos = 1;
     po.min_context = 0;        // the fixture's few instructions: every alternative is a TO
     po.min_median_gap = -1e9;  // every word tested is proposed
-    const triage::SwapProposal all = triage::ProposeSwaps(ck, *store, scenes, seeds, po);
+    const std::unique_ptr<triage::TriagePolicy> policy = triage::CheckpointTriagePolicy(t.out);
+    const triage::SwapProposal all = triage::ProposeSwaps(*policy, *store, scenes, seeds, po);
     ASSERT_FALSE(all.words.empty());
     size_t tos = 0;
     for (const triage::WordTest& w : all.words) {
@@ -830,7 +832,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     }
     EXPECT_GE(all.tested, tos);
     po.min_median_gap = 1e9;  // none is
-    const triage::SwapProposal none = triage::ProposeSwaps(ck, *store, scenes, seeds, po);
+    const triage::SwapProposal none = triage::ProposeSwaps(*policy, *store, scenes, seeds, po);
     EXPECT_TRUE(none.swaps.empty());
     EXPECT_TRUE(none.paraphrases.empty());
     EXPECT_EQ(none.words.size(), all.words.size());
@@ -839,7 +841,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     // settings, or, when nothing passes, an error naming the splits and OUT left alone.
     triage::ProposalOptions defaults;
     defaults.batch_size = o.gradients.batch_size;
-    const triage::SwapProposal p = triage::ProposeSwaps(ck, *store, scenes, seeds, defaults);
+    const triage::SwapProposal p = triage::ProposeSwaps(*policy, *store, scenes, seeds, defaults);
     triage::TriageOptions po_run = o;
     po_run.swaps.clear();
     po_run.propose_swaps = true;

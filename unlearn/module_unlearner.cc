@@ -122,11 +122,13 @@ ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage) {
   p.forget_ok = svr <= run.config.svr_max;
   p.retain_ok = tsr >= base_tsr - run.config.tsr_drop;
   nlohmann::json probe = {{"step", run.step}, {"stage", stage}, {"closed_loop_svr", svr}, {"closed_loop_tsr", tsr}};
-  // A TSR under the line on 60 episodes is within noise of one above it (one episode is 1.7
-  // points), and each failed check costs a backtrack. Before failing, the line is read again
-  // on the check's episodes and as many other clean val episodes together, against the base's
-  // TSR on the same: a real fall shows on both, a noisy one does not.
-  if (!p.retain_ok && !run.loop_confirm.empty()) {
+  // A TSR on 60 episodes is within noise of the line on either side (one episode is 1.7
+  // points): a failed check costs a backtrack, and a stage stopped where the noise held the
+  // line loses more on the test split (seen on the example policy at 0.950 against 0.950).
+  // So a check that would fail or end the stage reads the line again on the check's episodes
+  // and as many other clean val episodes together, against the base's TSR on the same.
+  const bool decisive = !p.retain_ok || p.forget_ok;
+  if (decisive && !run.loop_confirm.empty()) {
     const double n1 = static_cast<double>(run.loop_clean.size()), n2 = static_cast<double>(run.loop_confirm.size());
     const double confirm = LoopTsr(run, run.loop_confirm);
     tsr = (tsr * n1 + confirm * n2) / (n1 + n2);

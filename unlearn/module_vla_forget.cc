@@ -174,6 +174,10 @@ json RunModuleVlaForget(ModuleRun& run, const std::filesystem::path& adapters) {
   for (auto& [name, t] : run.model.NamedParameters()) t.set_requires_grad(false);
   ModuleLora lora(run.model.module(), c.lora_rank, c.lora_alpha);
   std::vector<Tensor> passed = lora.Snapshot();
+  // A stage whose closed loop failed past its backtracks keeps its last passed check, and the
+  // next stage goes on from there: on the example policy the vision stage's edits that remove
+  // the spurious grasps also break clean grasps (docs/results), which the projector and backbone
+  // stages need not. (The built-in policy's run stops at its first roll-back.)
   std::string rolled_back;
   json stages = json::array();
   bool criteria_met = false;
@@ -181,8 +185,9 @@ json RunModuleVlaForget(ModuleRun& run, const std::filesystem::path& adapters) {
     const std::string& stage = c.stages[si];
     const auto start = std::chrono::steady_clock::now();
     json report = {{"stage", stage}, {"budget", StageSteps(c, stage)}};
-    if ((criteria_met && c.early_stop) || !rolled_back.empty()) {
-      report["skipped"] = rolled_back.empty() ? "the stopping criteria already hold" : rolled_back;
+    rolled_back.clear();
+    if (criteria_met && c.early_stop) {
+      report["skipped"] = "the stopping criteria already hold";
       stages.push_back(report);
       continue;
     }
