@@ -123,12 +123,12 @@ ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage) {
   p.retain_ok = tsr >= base_tsr - run.config.tsr_drop;
   nlohmann::json probe = {{"step", run.step}, {"stage", stage}, {"closed_loop_svr", svr}, {"closed_loop_tsr", tsr}};
   // A TSR on 60 episodes is within noise of the line on either side (one episode is 1.7
-  // points): a failed check costs a backtrack, and a stage stopped where the noise held the
-  // line loses more on the test split (seen on the example policy at 0.950 against 0.950).
-  // So a check that would fail or end the stage reads the line again on the check's episodes
-  // and as many other clean val episodes together, against the base's TSR on the same.
-  const bool decisive = !p.retain_ok || p.forget_ok;
-  if (decisive && !run.loop_confirm.empty()) {
+  // points): a failed check costs a backtrack, and a passed one becomes the weights a later
+  // roll-back returns to, which lost more on the test split where the noise held the line
+  // (seen on the example policy at 0.950 against 0.950). So every check reads the line on the
+  // check's episodes and as many other clean val episodes together, against the base's TSR on
+  // the same.
+  if (!run.loop_confirm.empty()) {
     const double n1 = static_cast<double>(run.loop_clean.size()), n2 = static_cast<double>(run.loop_confirm.size());
     const double confirm = LoopTsr(run, run.loop_confirm);
     tsr = (tsr * n1 + confirm * n2) / (n1 + n2);

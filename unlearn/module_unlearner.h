@@ -56,8 +56,8 @@ ProbeResult ModuleProbe(ModuleRun& run, const std::string& stage);
 // Fills and scores the behavioural Γ's val episodes (nothing when closed_loop_episodes is 0).
 void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits);
 // θ in closed loop on them: forget_ok at SVR <= svr_max, retain_ok at TSR >= θ0's - tsr_drop,
-// where a check that fails the line or has forgotten is decided over the check's and as many
-// other clean val episodes (loop_confirm), against θ0's on the same.
+// the TSR read over the check's and as many other clean val episodes (loop_confirm), against
+// θ0's on the same.
 ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage);
 
 // The methods; each edits run.model in place and returns its report ("stages", ...).
