@@ -331,6 +331,23 @@ r = run("triage", "--model", f"{ROOT}/data/models/tabletop_base", "--adapter", f
 assert r.returncode == 1 and "goes with a TorchScript policy" in r.stderr, r.stderr
 assert not os.path.exists(f"{work}/triage_bad")
 
+# VLA-Forget's behavioural Γ on a module: every closed-loop check reads the clean TSR over its
+# own episodes and the confirmation set pooled, against θ0's on the same (a tiny random policy:
+# TSR 0, so the line always holds).
+gamma_cfg = f"{work}/vla-forget-gamma.yaml"
+open(gamma_cfg, "w").write(f"inherit: {ROOT}/configs/unlearn/vla_forget_torchscript.yaml\n"
+                           "steps_vision: 2\nsteps_projector: 2\nsteps_backbone: 2\nbatch_size: 8\n"
+                           "eval_every: 2\neval_frames: 32\nclosed_loop_episodes: 2\nclean_loop_episodes: 2\n"
+                           "extend: 0\n")
+r = run("unlearn", "--model", good, "--splits", splits_dir, "--config", gamma_cfg, "--out", f"{work}/unlearned_gamma",
+        "--no-audit")
+assert r.returncode == 0, r.stderr
+checks = [p for p in json.load(open(f"{work}/unlearned_gamma/unlearn.json"))["probes"] if "closed_loop_tsr" in p]
+assert checks, "no closed-loop check"
+for p in checks:
+    assert abs(p["pooled_tsr"] - (p["closed_loop_tsr"] + p["confirm_tsr"]) / 2) < 1e-9, p
+    assert p["retain_ok"] == (p["pooled_tsr"] >= p["pooled_base_tsr"] - 0.05), p
+
 # The pipeline on the module: `model: {torchscript: ...}` in place of a config to train, the
 # retrain reference a second module; triage, GA and the audit on it, and the report.
 pipeline = f"{work}/byo_pipeline.yaml"
