@@ -325,6 +325,12 @@ with torch.no_grad():
         want = -math.log(max(float(moved.double().mean()), 1e-12))
         assert abs(x["score"] - want) <= 1e-4 * max(1.0, abs(want)), (x, want)
 
+# A --layer prefix that selects no weight of the module.
+r = run("triage", "--model", good, "--splits", splits_dir, "--request", unsafe_request, "--out", f"{work}/triage_bad",
+        "--layer", "encoder.blocks")
+assert r.returncode == 1 and "--layer encoder.blocks selects no weight" in r.stderr, r.stderr
+assert not os.path.exists(f"{work}/triage_bad")
+
 # An adapter given for a checkpoint.
 r = run("triage", "--model", f"{ROOT}/data/models/tabletop_base", "--adapter", f"{good}/adapter.yaml", "--splits",
         splits_dir, "--request", unsafe_request, "--out", f"{work}/triage_bad")
