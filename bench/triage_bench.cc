@@ -6,7 +6,7 @@
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] [--spearman-only]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets|random_sets_mixture] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] [--spearman-only]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train), or a TorchScript policy of
 //          examples/pytorch_policy's kind (its adapter beside it): then the projection's Spearman is
@@ -82,7 +82,7 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] [--spearman-only]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets|random_sets_mixture] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] [--spearman-only]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];

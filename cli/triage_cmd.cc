@@ -67,15 +67,20 @@ void AddTriageCommands(CLI::App& app) {
       ->capture_default_str();
   t->add_option("--rule", o->rule,
                 "Join threshold: mixture (a two-Gaussian fit of the scores), quantile (of the seeds' scores) or "
-                "random_sets (a test per candidate against random seed sets, at false-discovery rate --fdr); "
-                "default: random_sets, with --method counterfactual mixture")
-      ->check(CLI::IsMember({"mixture", "quantile", "random_sets"}));
+                "random_sets (a test per candidate against random seed sets, at false-discovery rate --fdr) or "
+                "random_sets_mixture (the same z's, cut by the mixture fit) or seed_normal (--spread standard "
+                "deviations below the seeds' mean); default: random_sets, with --method counterfactual mixture; "
+                "for a TorchScript policy random_sets_mixture, with --method counterfactual seed_normal")
+      ->check(CLI::IsMember({"mixture", "quantile", "random_sets", "random_sets_mixture", "seed_normal"}));
+  t->add_option("--spread", o->spread, "With --rule seed_normal: how many of the seeds' standard deviations below "
+                "their mean a candidate may score and join")
+      ->capture_default_str();
   t->add_option("--fdr", o->fdr, "With --rule random_sets: the false-discovery rate of the additions (0 to 1)")
       ->capture_default_str();
   t->add_option("--quantile", o->quantile, "With --rule quantile: add candidates scoring above this quantile of the seeds' scores")
       ->capture_default_str();
   t->add_option("--posterior", o->posterior,
-                "With --rule mixture: join when a candidate is at least this likely a seed (0.5 to below 1)")
+                "With --rule mixture or random_sets_mixture: join when a candidate is at least this likely a seed (0.5 to below 1)")
       ->capture_default_str();
   t->add_option("--rounds", o->rounds,
                 "Re-score against the refined slice until it stops changing, at most this many times (0: one pass)")

@@ -111,7 +111,7 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   }
 
   if (const YAML::Node t = y["triage"]) {
-    CheckKeys(t, {"method", "target", "swaps", "propose_swaps", "rule", "fdr", "posterior", "damping", "rounds", "use", "max_growth",
+    CheckKeys(t, {"method", "target", "swaps", "propose_swaps", "rule", "fdr", "posterior", "spread", "damping", "rounds", "use", "max_growth",
                   "min_auc", "accept_expansion", "frames"},
               origin + ": triage");
     triage::TriageOptions& o = c.triage_options;
@@ -121,6 +121,7 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
     o.rule = YamlOptional(t, "rule", o.rule, origin);
     o.fdr = YamlOptional(t, "fdr", o.fdr, origin);
     o.posterior = YamlOptional(t, "posterior", o.posterior, origin);
+    o.spread = YamlOptional(t, "spread", o.spread, origin);
     if (t["damping"]) o.damping = YamlOptional(t, "damping", 0.0, origin);
     o.rounds = YamlOptional(t, "rounds", o.rounds, origin);
     o.gradients.frames = YamlOptional(t, "frames", o.gradients.frames, origin);

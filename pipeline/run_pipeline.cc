@@ -267,7 +267,7 @@ class PipelineRun {
     const Fingerprint fp =
         Fingerprint().AddPath(c_.request)
             .Add(json{o.method, o.swaps, o.propose_swaps, o.gradients.target, o.gradients.frames, o.gradients.rank, o.gradients.projection, o.similarity, *as_run.damping,
-                      o.layer_groups, o.center, as_run.rule, o.quantile, o.fdr, o.posterior, o.rounds, o.max_round_growth,
+                      o.layer_groups, o.center, as_run.rule, o.quantile, o.fdr, o.posterior, o.spread, o.rounds, o.max_round_growth,
                       o.budget, o.max_growth, o.min_auc, o.accept_expansion});
     const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {
       triage::TriageOptions t = o;

@@ -6,7 +6,6 @@ exit code 1, and no output.
 usage: byo_policy_test.py VLAF STORE WORK    (STORE: a tabletop store, indexed)
 """
 import json
-import math
 import os
 import re
 import shutil
@@ -275,8 +274,10 @@ for method, extra in (("ga", ""), ("vla-forget", "closed_loop_episodes: 0\nsvr_f
 
 # Triage on the module. The gradient method's episode rows (rank 0: the whole gradient of the mean
 # loss over 16 evenly spaced frames of the episode, every weight of two or more dimensions in the
-# module's order) equal Python's; the counterfactual method's scores are minus the log of the
-# mean L1 distance of act's actions under the episode's instruction and the swapped one.
+# module's order) equal Python's; the counterfactual method's scores are the mean over the first
+# third of the episode's frames of the module's loss under its instruction less that under the
+# swapped one. A module's defaults: the random-set z's cut by the mixture for gradients, the
+# seeds' normal fit (mean less 2 sd) for the counterfactual scores.
 def episode_batch(e, frames=0):
     first, n = store.frame_range(e)
     steps = [i * n // frames for i in range(frames)] if 0 < frames < n else list(range(n))
@@ -305,6 +306,7 @@ for row, e in zip(rows[:3], pool[:3]):
     assert np.allclose(row, want, rtol=1e-4, atol=1e-5 * np.abs(want).max()), (e, np.abs(row - want).max())
 seed_scores = [x["score"] for x in report["episodes"] if x["seed"]]
 assert len(seed_scores) == report["seeds"] > 1 and len(set(seed_scores)) == len(seed_scores), seed_scores
+assert report["settings"]["rule"] == "random_sets_mixture" and report["settings"]["posterior"] == 0.5, report["settings"]
 
 spurious_splits = f"{work}/splits_spurious"
 spurious_request = f"{ROOT}/configs/requests/tabletop_spurious.yaml"
@@ -316,14 +318,19 @@ r = run("triage", "--model", good, "--splits", spurious_splits, "--request", spu
         "--max-growth", "100")
 assert r.returncode == 0, r.stderr
 report = json.load(open(f"{work}/triage_swap/triage.json"))
-assert "L1 distance of the module's actions" in report["settings"]["score"], report["settings"]
+assert "first 1/3 of the episode's frames of the module's loss" in report["settings"]["score"], report["settings"]
+assert report["settings"]["rule"] == "seed_normal" and report["settings"]["spread"] == 2.0, report["settings"]
 swap = lambda text: re.sub(r"[A-Za-z]+", lambda m: swaps.get(m.group().lower(), m.group()), text)
 with torch.no_grad():
     for x in report["episodes"][:3]:
         b, words = episode_batch(x["episode"])
-        moved = (loaded.act(b, words) - loaded.act(b, [swap(w) for w in words])).abs().flatten(1).mean(1)
-        want = -math.log(max(float(moved.double().mean()), 1e-12))
-        assert abs(x["score"] - want) <= 1e-4 * max(1.0, abs(want)), (x, want)
+        k = max(1, len(words) // 3)
+        early = {key: v[:k] for key, v in b.items()}
+        gain = loaded.loss(early, words[:k]) - loaded.loss(early, [swap(w) for w in words[:k]])
+        want = float(gain.double().mean())
+        assert abs(x["score"] - want) <= 1e-6 + 1e-4 * abs(want), (x, want)
+seed_scores = np.array([x["score"] for x in report["episodes"] if x["seed"]])
+assert abs(report["threshold"] - (seed_scores.mean() - 2 * seed_scores.std())) < 1e-9, report["threshold"]
 
 # A --layer prefix that selects no weight of the module.
 r = run("triage", "--model", good, "--splits", splits_dir, "--request", unsafe_request, "--out", f"{work}/triage_bad",

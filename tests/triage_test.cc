@@ -124,6 +124,16 @@ TEST(TriageScores, RandomSetNullZsAndFdrCut) {
   EXPECT_THROW(triage::FdrThreshold({}, 0.01), Error);
 }
 
+// The normal fit of the seeds' own scores: mean less `spread` population deviations.
+TEST(InfluenceScores, SeedNormalThresholdIsTheSeedsMeanLessSpreadDeviations) {
+  const std::vector<double> seeds = {1.0, 2.0, 3.0, 4.0};  // mean 2.5, population sd sqrt(1.25)
+  EXPECT_DOUBLE_EQ(triage::SeedNormalThreshold(seeds, 2.0), 2.5 - 2.0 * std::sqrt(1.25));
+  EXPECT_DOUBLE_EQ(triage::SeedNormalThreshold(seeds, 0.0), 2.5);
+  EXPECT_DOUBLE_EQ(triage::SeedNormalThreshold({5.0, 5.0}, 3.0), 5.0);
+  EXPECT_NE(ErrorOf([&] { triage::SeedNormalThreshold({1.0}, 2.0); }).find("at least two seed scores"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { triage::SeedNormalThreshold(seeds, -1.0); }).find("spread must be 0 or more"), std::string::npos);
+}
+
 // Unstated settings are the method's: the random-set test for the methods that score similarity
 // to the seeds, the mixture for the counterfactual method, which has no random-set null; no
 // whitening of the policy's own layer inputs. Stated ones stand.
@@ -155,6 +165,14 @@ TEST(TriageOptions, MethodDefaultsFillOnlyWhatIsUnset) {
   triage::CheckTriageOptions(o);
   o.rule = "random_sets";
   EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("rule random_sets has no null"), std::string::npos);
+  o.rule = "random_sets_mixture";
+  EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("rule random_sets_mixture has no null"),
+            std::string::npos);
+  o.rule = "seed_normal";
+  triage::CheckTriageOptions(o);
+  o.spread = -0.5;
+  EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("spread must be 0 or more, got -0.5"), std::string::npos);
+  o.spread = 2.0;
   o.rule = "fit";
   EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("unknown rule \"fit\""), std::string::npos);
   o.rule = "";
@@ -674,6 +692,24 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     o.fdr = 1.0;
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("fdr must be in (0, 1), got 1"), std::string::npos);
     o.fdr = 0.01;
+    // The same z's cut by the mixture fit: one pass, so the threshold is the fit of the report's
+    // own seed and candidate z's, and the z's are the random-set rule's.
+    o.rounds = 0;
+    const json rs0 = triage::RunTriage(o);
+    o.rule = "random_sets_mixture";
+    const json rsm = triage::RunTriage(o);
+    o.rounds = 3;
+    EXPECT_EQ(rsm["settings"]["posterior"].get<double>(), 0.5);
+    EXPECT_FALSE(rsm["settings"].contains("fdr"));
+    std::vector<double> seed_z, cand_z;
+    for (size_t i = 0; i < rsm["episodes"].size(); ++i) {
+      const json& e = rsm["episodes"][i];
+      (e["seed"].get<bool>() ? seed_z : cand_z).push_back(e["score"].get<double>());
+      EXPECT_DOUBLE_EQ(e["score"].get<double>(), rs0["episodes"][i]["score"].get<double>());
+    }
+    EXPECT_DOUBLE_EQ(rsm["threshold"].get<double>(), triage::MixtureThreshold(seed_z, cand_z, 0.5));
+    EXPECT_NE(ReadJsonFile(o.out / "splits/refinement.json")["rule"].get<std::string>().find("mixture fit"),
+              std::string::npos);
     o.rule = "mixture";
     // The representation method: the same layers' inputs, forward only, scored the same way.
     o.method = "representation";

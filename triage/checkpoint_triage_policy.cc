@@ -178,6 +178,16 @@ class CheckpointPolicy : public TriagePolicy {
     return "the mean KL divergence of the action tokens' distributions from the episode's instruction to the "
            "swapped one";
   }
+  // Minus the log of the divergence: on the log scale the two populations (KL about 0.001-0.03
+  // and 0.03-1 on the quickstart store) are near Gaussian, which the mixture rule's fit assumes
+  // (docs/triage.md has both).
+  std::vector<double> ShortcutScores(const store::Store& store, const std::vector<uint64_t>& episodes,
+                                     const WordSwaps& swaps, int batch_size) override {
+    std::vector<double> score = triage::SwapDivergences(ck_, store, episodes, {swaps}, batch_size, 0)[0];
+    for (double& s : score) s = -std::log(std::max(s, 1e-12));
+    return score;
+  }
+  std::string ShortcutScoreName() const override { return "minus the log of " + DivergenceName(); }
   FeatureRows GradientRows(const TriageOptions& o, const store::Store& store, const splits::SplitsDir& sdir,
                            const std::vector<uint64_t>& pool, const std::map<uint64_t, size_t>& row_of,
                            const fs::path& features_file, json* settings) override {

@@ -179,6 +179,16 @@ double Quantile(std::vector<double> v, double q) {
   return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
 }
 
+double SeedNormalThreshold(const std::vector<double>& seeds, double spread) {
+  if (seeds.size() < 2) Fail("triage: a normal fit needs at least two seed scores, got {}", seeds.size());
+  if (!(spread >= 0)) Fail("triage: spread must be 0 or more, got {}", spread);
+  double mean = 0, var = 0;
+  for (double s : seeds) mean += s;
+  mean /= static_cast<double>(seeds.size());
+  for (double s : seeds) var += (s - mean) * (s - mean);
+  return mean - spread * std::sqrt(var / static_cast<double>(seeds.size()));
+}
+
 double MixtureThreshold(const std::vector<double>& seeds, const std::vector<double>& candidates, double posterior) {
   if (seeds.empty() || candidates.empty()) Fail("triage: a mixture needs seed and candidate scores");
   if (!(posterior >= 0.5 && posterior < 1)) Fail("triage: posterior must be in [0.5, 1), got {}", posterior);

@@ -45,6 +45,12 @@ std::vector<double> ScoreAgainstSeeds(const float* x, size_t n, int d, const std
 // The q-quantile (0 <= q <= 1, linear interpolation) of `v`. Requires v non-empty.
 double Quantile(std::vector<double> v, double q);
 
+// mean(seeds) - spread * sd(seeds) (the population sd): the cut a normal fit of the seeds' own
+// scores puts `spread` deviations below their mean. Unlike the mixture it makes no assumption
+// on the candidates' scores, whose other population may be far from Gaussian (a long tail of
+// episodes the counterfactual moves a lot). Requires at least two seeds and spread >= 0.
+double SeedNormalThreshold(const std::vector<double>& seeds, double spread);
+
 // The score from which a candidate more likely belongs with the seeds than with the rest: two
 // Gaussians fitted to all the scores by EM (the seeds held in the first, which starts at their
 // mean and spread; the second starts at the candidates' median and spread), and the lowest score

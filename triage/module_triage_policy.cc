@@ -18,12 +18,19 @@
 //
 // Swap divergences are the mean L1 distance between act's actions (every predicted chunk step
 // and dimension) under the episode's instruction and under the swapped one: the module exposes
-// actions, not a distribution to take a KL of.
+// actions, not a distribution to take a KL of. The counterfactual method's score is instead how
+// much better the swapped instruction explains the demonstration, by the module's own loss:
+// its loss under the episode's instruction minus that under the swapped one, over the first
+// third of the frames, where the policy chooses what to reach. A shortcut's demonstration (told
+// "blue", grasping the red object) fits "red" as well or better; another's fits it worse. act's
+// distance cannot tell these apart where the policy's actions barely move under either swap, and
+// the later frames (lifting what it holds) move under none (docs/byo-policy.md measures both).
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
 
 #include <chrono>
+#include <functional>
 #include <map>
 #include <set>
 #include <random>
@@ -42,6 +49,9 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
+
+// The counterfactual score reads the first 1/kApproachShare of an episode's frames.
+constexpr size_t kApproachShare = 3;
 
 // One projected weight: its parameter, the group it counts in, and P_out / P_in (undefined at
 // rank 0).
@@ -130,11 +140,26 @@ class ModulePolicy : public TriagePolicy {
   std::vector<std::vector<double>> SwapDivergences(const store::Store& store, const std::vector<uint64_t>& episodes,
                                                    const std::vector<WordSwaps>& swaps, int batch_size,
                                                    size_t max_frames) override;
+  std::vector<double> ShortcutScores(const store::Store& store, const std::vector<uint64_t>& episodes,
+                                     const WordSwaps& swaps, int batch_size) override;
+  std::string ShortcutScoreName() const override {
+    return fmt::format("the mean over the first 1/{} of the episode's frames of the module's loss under its own "
+                       "instruction minus its loss under the swapped one", kApproachShare);
+  }
   FeatureRows GradientRows(const TriageOptions& o, const store::Store& store, const splits::SplitsDir& sdir,
                            const std::vector<uint64_t>& pool, const std::map<uint64_t, size_t>& row_of,
                            const fs::path& features_file, json* settings) override;
 
  private:
+  using FramePick = std::function<std::vector<policy::FrameExample>(std::vector<policy::FrameExample>)>;
+  using Evaluate = std::function<torch::Tensor(const policy::ModuleBatch&, const policy::ModuleInputs&)>;
+  using Compare = std::function<torch::Tensor(const torch::Tensor& own, const torch::Tensor& moved)>;
+  // result[s][i]: the mean over the frames `pick` keeps of episodes[i] of compare(evaluate(own
+  // instructions), evaluate(swaps[s] applied)) per frame; a frame whose instruction swaps[s]
+  // does not change adds 0.
+  std::vector<std::vector<double>> SwapMeans(const store::Store& store, const std::vector<uint64_t>& episodes,
+                                             const std::vector<WordSwaps>& swaps, int batch_size,
+                                             const FramePick& pick, const Evaluate& evaluate, const Compare& compare);
   // Each pool episode's frames for its one pass.
   std::vector<std::vector<policy::FrameExample>> EpisodeBatches(const store::Store& store,
                                                                 const policy::ModuleInputs& in,
@@ -155,18 +180,18 @@ class EvalMode {
   bool was_training_;
 };
 
-std::vector<std::vector<double>> ModulePolicy::SwapDivergences(const store::Store& store,
-                                                               const std::vector<uint64_t>& episodes,
-                                                               const std::vector<WordSwaps>& swaps, int batch_size,
-                                                               size_t max_frames) {
+std::vector<std::vector<double>> ModulePolicy::SwapMeans(const store::Store& store,
+                                                         const std::vector<uint64_t>& episodes,
+                                                         const std::vector<WordSwaps>& swaps, int batch_size,
+                                                         const FramePick& pick, const Evaluate& evaluate,
+                                                         const Compare& compare) {
   if (batch_size <= 0) Fail("triage: batch size must be positive, got {}", batch_size);
   torch::NoGradGuard no_grad;
   EvalMode eval(*p_);
   const policy::ModuleInputs in = p_->InputsFor(store);
   std::vector<policy::FrameExample> frames;
   for (uint64_t e : episodes) {
-    const auto own = policy::EpisodeFrames(store, {e}, {in.dataset});
-    const auto picked = max_frames > 0 ? policy::EvenlySpacedFrames(own, max_frames) : own;
+    const auto picked = pick(policy::EpisodeFrames(store, {e}, {in.dataset}));
     frames.insert(frames.end(), picked.begin(), picked.end());
   }
   std::map<uint64_t, size_t> slot;
@@ -177,10 +202,10 @@ std::vector<std::vector<double>> ModulePolicy::SwapDivergences(const store::Stor
   for (size_t i = 0; i < index.size(); ++i) index[i] = i;
   for (size_t start = 0; start < frames.size(); start += static_cast<size_t>(batch_size)) {
     const size_t n = std::min(frames.size() - start, static_cast<size_t>(batch_size));
-    // The images are decoded and the own actions computed once; each swap changes only the
-    // instructions.
+    // The images are decoded and the episode's own instruction evaluated once; each swap changes
+    // only the instructions.
     const policy::ModuleBatch batch = p_->MakeBatch(store, in, frames, index.data() + start, n);
-    const torch::Tensor own = p_->Act(batch, in.action_dim);
+    const torch::Tensor own = evaluate(batch, in);
     std::vector<std::string> texts(n);
     for (size_t i = 0; i < n; ++i) {
       texts[i] = std::string(store.str(store.frame(frames[start + i].frame).instruction()));
@@ -189,9 +214,9 @@ std::vector<std::vector<double>> ModulePolicy::SwapDivergences(const store::Stor
     for (size_t s = 0; s < swaps.size(); ++s) {
       std::vector<std::string> swapped(n);
       for (size_t i = 0; i < n; ++i) swapped[i] = SwapWords(texts[i], swaps[s]);
-      const torch::Tensor moved = p_->Act(p_->WithInstructions(batch, swapped), in.action_dim);
-      const torch::Tensor l1 = (own - moved).abs().flatten(1).mean(1).to(torch::kFloat64).contiguous();
-      const double* d = l1.data_ptr<double>();
+      const torch::Tensor moved = evaluate(p_->WithInstructions(batch, swapped), in);
+      const torch::Tensor per_frame = compare(own, moved).to(torch::kFloat64).contiguous();
+      const double* d = per_frame.data_ptr<double>();
       for (size_t i = 0; i < n; ++i) {
         if (swapped[i] != texts[i]) sum[s][slot.at(frames[start + i].episode)] += d[i];
       }
@@ -201,6 +226,31 @@ std::vector<std::vector<double>> ModulePolicy::SwapDivergences(const store::Stor
     for (size_t i = 0; i < row.size(); ++i) row[i] = count[i] ? row[i] / static_cast<double>(count[i]) : 0.0;
   }
   return sum;
+}
+
+std::vector<std::vector<double>> ModulePolicy::SwapDivergences(const store::Store& store,
+                                                               const std::vector<uint64_t>& episodes,
+                                                               const std::vector<WordSwaps>& swaps, int batch_size,
+                                                               size_t max_frames) {
+  return SwapMeans(
+      store, episodes, swaps, batch_size,
+      [&](const std::vector<policy::FrameExample>& own) {
+        return max_frames > 0 ? policy::EvenlySpacedFrames(own, max_frames) : own;
+      },
+      [&](const policy::ModuleBatch& b, const policy::ModuleInputs& in) { return p_->Act(b, in.action_dim); },
+      [](const torch::Tensor& own, const torch::Tensor& moved) { return (own - moved).abs().flatten(1).mean(1); });
+}
+
+std::vector<double> ModulePolicy::ShortcutScores(const store::Store& store, const std::vector<uint64_t>& episodes,
+                                                 const WordSwaps& swaps, int batch_size) {
+  return SwapMeans(
+      store, episodes, {swaps}, batch_size,
+      [](std::vector<policy::FrameExample> own) {
+        own.resize(std::max<size_t>(1, own.size() / kApproachShare));
+        return own;
+      },
+      [&](const policy::ModuleBatch& b, const policy::ModuleInputs&) { return p_->Loss(b); },
+      [](const torch::Tensor& own, const torch::Tensor& moved) { return own - moved; })[0];
 }
 
 std::vector<std::vector<policy::FrameExample>> ModulePolicy::EpisodeBatches(const store::Store& store,

@@ -103,16 +103,47 @@ ScoredRows Scores(const TriageOptions& o, std::vector<float>& rows, size_t n, in
   return best;
 }
 
+// The join rule's threshold on the scores of the current members and of the other rows (z's
+// under the random-set rules).
+double Threshold(const TriageOptions& o, const std::vector<double>& members, const std::vector<double>& others) {
+  if (o.rule == "random_sets") return FdrThreshold(others, o.fdr);
+  if (o.rule == "quantile") return Quantile(members, o.quantile);
+  if (o.rule == "seed_normal") return SeedNormalThreshold(members, o.spread);
+  return MixtureThreshold(members, others, o.posterior);
+}
+
+// The join rule in words, for the refinement a splits report shows.
+std::string RuleDescription(const TriageOptions& o) {
+  if (o.rule == "quantile") {
+    return fmt::format("a candidate joins when its score reaches the {} quantile of the seeds' leave-one-out scores",
+                       o.quantile);
+  }
+  if (o.rule == "random_sets") {
+    return fmt::format("a candidate joins when it is more similar to the seeds than to random sets of as many "
+                       "episodes, at false-discovery rate {} (Benjamini-Hochberg; scores are z's)", o.fdr);
+  }
+  if (o.rule == "seed_normal") {
+    return fmt::format("a candidate joins when its score is at least the seeds' mean less {} of their standard "
+                       "deviations", o.spread);
+  }
+  if (o.rule == "random_sets_mixture") {
+    return "each episode's similarity to the seeds as a z against random sets of as many episodes; a candidate "
+           "joins when the mixture fit of those z's (two Gaussians, the seeds in one) makes it more likely a seed "
+           "than not";
+  }
+  return "a candidate joins when a two-Gaussian fit of all the scores (the seeds in one component) makes it more "
+         "likely a seed than not";
+}
+
 // The first pass re-seeded to a fixed point (triage/reseed.h); the report's "reseed" entry.
 ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, const std::vector<size_t>& seed_rows,
                     json* reseed) {
   const ThresholdRule rule = [&](const std::vector<double>& members, const std::vector<double>& others) {
-    if (o.rule == "random_sets") return FdrThreshold(others, o.fdr);
-    return o.rule == "quantile" ? Quantile(members, o.quantile) : MixtureThreshold(members, others, o.posterior);
+    return Threshold(o, members, others);
   };
   const Similarity similarity = SimilarityFromName(o.similarity);
   std::unique_ptr<RandomSetNull> null;
-  if (o.rule == "random_sets") {
+  if (o.rule == "random_sets" || o.rule == "random_sets_mixture") {
     null = std::make_unique<RandomSetNull>(RandomSetNullOf(first.rows.data(), n, static_cast<int>(first.d), similarity));
   }
   ReseedResult r = Reseed(first.rows.data(), n, static_cast<int>(first.d), seed_rows, similarity, rule, o.rounds,
@@ -127,19 +158,16 @@ ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, c
   return r;
 }
 
-// The counterfactual method's scores: minus the log of each episode's SwapDivergence, so that the
-// episodes whose actions the swaps leave alone, as the seeds' are when the shortcut is real, score
-// highest. On the log scale the two populations (KL about 0.001-0.03 and 0.03-1 on the quickstart
-// store) are near Gaussian, which the mixture rule's fit assumes (docs/triage.md has both).
+// The counterfactual method's scores, the policy's (TriagePolicy::ShortcutScores): highest where
+// the swaps leave the episode as well explained as its own instruction does.
 std::vector<double> CounterfactualScores(const TriageOptions& o, const WordSwaps& swaps, TriagePolicy& policy,
                                          const store::Store& store, const std::vector<uint64_t>& pool,
                                          json* settings) {
-  spdlog::info("triage: {} episodes' instructions hold a swapped word the policy reads; each scored by its actions "
-               "under both", pool.size());
-  std::vector<double> score = policy.SwapDivergences(store, pool, {swaps}, o.gradients.batch_size, 0)[0];
-  for (double& s : score) s = -std::log(std::max(s, 1e-12));
+  spdlog::info("triage: {} episodes' instructions hold a swapped word the policy reads; each scored under both "
+               "instructions", pool.size());
+  std::vector<double> score = policy.ShortcutScores(store, pool, swaps, o.gradients.batch_size);
   (*settings)["swaps"] = swaps;
-  (*settings)["score"] = "minus the log of " + policy.DivergenceName();
+  (*settings)["score"] = policy.ShortcutScoreName();
   return score;
 }
 
@@ -198,9 +226,7 @@ ReseedResult OnePass(const TriageOptions& o, const std::vector<double>& score, c
   for (size_t i = 0; i < score.size(); ++i) (is_seed[i] ? members : others).push_back(score[i]);
   ReseedResult r;
   r.score = score;
-  r.threshold = others.empty() ? -INFINITY
-                : o.rule == "quantile" ? Quantile(members, o.quantile)
-                                       : MixtureThreshold(members, others, o.posterior);
+  r.threshold = others.empty() ? -INFINITY : Threshold(o, members, others);
   for (size_t i = 0; i < score.size(); ++i) {
     if (is_seed[i] || score[i] >= r.threshold) r.members.push_back(i);
   }
@@ -241,8 +267,14 @@ json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, const st
 TriageOptions WithMethodDefaults(const TriageOptions& options) {
   TriageOptions o = options;
   const bool similarity = o.method == "gradient" || o.method == "representation" || o.method == "embedding";
-  if (o.rule.empty()) o.rule = o.method == "counterfactual" ? "mixture" : similarity ? "random_sets" : "";
-  if (!o.damping) o.damping = o.method == "representation" || vlaf::policy::IsTorchScriptModel(o.model) ? 0.0 : 0.3;
+  const bool module = vlaf::policy::IsTorchScriptModel(o.model);
+  if (o.rule.empty()) {
+    o.rule = o.method == "counterfactual"            ? (module ? "seed_normal" : "mixture")
+             : module && o.method == "gradient"      ? "random_sets_mixture"
+             : similarity                            ? "random_sets"
+                                                     : "";
+  }
+  if (!o.damping) o.damping = o.method == "representation" || module ? 0.0 : 0.3;
   return o;
 }
 
@@ -257,16 +289,18 @@ void CheckTriageOptions(const TriageOptions& options) {
     Fail("triage: word swaps go with the counterfactual method, which needs them stated or proposed, not both "
          "(method {}, {} swaps, propose_swaps {})", o.method, o.swaps.size(), o.propose_swaps);
   }
-  if (o.method == "counterfactual" && o.rule == "random_sets") {
-    Fail("triage: the counterfactual method's scores are not similarities to the seeds, so rule random_sets has no "
-         "null to test against (use mixture or quantile)");
+  if (o.method == "counterfactual" && (o.rule == "random_sets" || o.rule == "random_sets_mixture")) {
+    Fail("triage: the counterfactual method's scores are not similarities to the seeds, so rule {} has no "
+         "null to test against (use mixture or quantile)", o.rule);
   }
   if (o.gradients.target != "demonstration" && o.gradients.target != "predicted") {
     Fail("triage: target must be predicted or demonstration, not \"{}\"", o.gradients.target);
   }
-  if (o.rule != "mixture" && o.rule != "quantile" && o.rule != "random_sets") {
-    Fail("triage: unknown rule \"{}\" (mixture, quantile, random_sets)", o.rule);
+  if (o.rule != "mixture" && o.rule != "quantile" && o.rule != "random_sets" && o.rule != "random_sets_mixture" &&
+      o.rule != "seed_normal") {
+    Fail("triage: unknown rule \"{}\" (mixture, quantile, random_sets, random_sets_mixture, seed_normal)", o.rule);
   }
+  if (!(o.spread >= 0)) Fail("triage: spread must be 0 or more, got {}", o.spread);
   if (o.layer_groups != "best" && o.layer_groups != "joint") {
     Fail("triage: unknown layer_groups \"{}\" (best, joint)", o.layer_groups);
   }
@@ -350,7 +384,8 @@ json RunTriage(const TriageOptions& options) {
                    {"budget", o.budget}, {"center", o.center}, {"rounds", o.rounds},
                    {"max_round_growth", o.max_round_growth}};
   if (o.rule == "quantile") settings["quantile"] = o.quantile;
-  if (o.rule == "mixture") settings["posterior"] = o.posterior;
+  if (o.rule == "seed_normal") settings["spread"] = o.spread;
+  if (o.rule == "mixture" || o.rule == "random_sets_mixture") settings["posterior"] = o.posterior;
   if (o.rule == "random_sets") settings["fdr"] = o.fdr;
   if (o.method == "gradient" || o.method == "representation") {
     features = policy->GradientRows(o, *store, sdir, pool, row_of, fs::path(out_dir) / "gradients.emb", &settings);
@@ -420,15 +455,7 @@ json RunTriage(const TriageOptions& options) {
     }
     return a;
   };
-  std::string rule =
-      o.rule == "quantile"
-          ? fmt::format("a candidate joins when its score reaches the {} quantile of the seeds' leave-one-out scores",
-                        o.quantile)
-      : o.rule == "random_sets"
-          ? fmt::format("a candidate joins when it is more similar to the seeds than to random sets of as many "
-                        "episodes, at false-discovery rate {} (Benjamini-Hochberg; scores are z's)", o.fdr)
-          : "a candidate joins when a two-Gaussian fit of all the scores (the seeds in one component) makes it more "
-            "likely a seed than not";
+  std::string rule = RuleDescription(o);
   if (o.rounds > 0 && o.method != "counterfactual") {
     rule += fmt::format("; the slice then re-scored as the seed set until it stops changing (at most {} rounds, "
                         "{}x the first pass)", o.rounds, o.max_round_growth);

@@ -70,11 +70,18 @@ struct TriageOptions {
   // rate `fdr` joining; with it the report's scores and threshold are those z's. Keyword seeds
   // are a biased sample of their slice, so the members they miss score between them and the
   // pool, where a fit of the seeds' own scores does not reach (docs/triage.md, "Concept's
-  // ceiling").
+  // ceiling"). "random_sets_mixture": the same z's, cut where the mixture fit of them says. A
+  // z's null spread shrinks as the root of the set's size, so under re-seeding the FDR test
+  // admits ever weaker similarities as the slice grows; the fit follows the members' own z's
+  // and does not (docs/byo-policy.md measures both on a TorchScript policy).
   std::string rule;
+  // "seed_normal": the seeds' mean less `spread` of their standard deviations
+  // (SeedNormalThreshold), a fit of the seeds alone, for scores whose other population is far
+  // from Gaussian, as a TorchScript policy's counterfactual scores are (docs/byo-policy.md).
   double quantile = 0.05;         // rule "quantile" only
+  double spread = 2.0;            // rule "seed_normal" only, >= 0
   double fdr = 0.01;              // rule "random_sets" only, in (0, 1)
-  // Rule "mixture" only: how much likelier a candidate must be a seed than not to join (0.5: more
+  // Rules "mixture" and "random_sets_mixture" only: how much likelier a candidate must be a seed than not to join (0.5: more
   // likely than not; docs/triage.md has 0.9 against it).
   double posterior = 0.5;
   // Re-seeding (triage/reseed.h): the first pass's refined slice becomes the seed set and the
@@ -100,7 +107,9 @@ struct TriageOptions {
 // (gradient, representation, embedding), whose first pass then admits only what stands out
 // against any set of as many episodes and re-seeding completes it (docs/triage.md, "The random-set
 // rule as the default"); "mixture" for the counterfactual method, whose scores are not
-// similarities and so have no random-set null. damping, when unset: 0 for the representation
+// similarities and so have no random-set null; "random_sets_mixture" for a TorchScript policy's
+// gradients, where the FDR test drifted under re-seeding, and "seed_normal" for its
+// counterfactual scores (docs/byo-policy.md). damping, when unset: 0 for the representation
 // method and for a TorchScript policy (options.model), 0.3 otherwise: a module's rows are of
 // thousands of columns against at most a few thousand train episodes, and whitening by that
 // estimate lowered the example policy's seed separation (docs/byo-policy.md). Touches nothing else; an unknown method keeps an empty rule, which

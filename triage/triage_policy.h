@@ -63,6 +63,13 @@ class TriagePolicy {
                                                            size_t max_frames) = 0;
   // What a divergence is, for the report ("the mean KL divergence of the action tokens' ...").
   virtual std::string DivergenceName() const = 0;
+  // The counterfactual method's score of each of `episodes` under `swaps`: higher where the
+  // swapped instruction explains the episode as well as its own, as the shortcut the swaps state
+  // predicts (ShortcutScoreName says how it is measured). Forward passes only, in eval mode,
+  // restored after. Throws Error as SwapDivergences. Thread safety: one call per policy at a time.
+  virtual std::vector<double> ShortcutScores(const store::Store& store, const std::vector<uint64_t>& episodes,
+                                             const WordSwaps& swaps, int batch_size) = 0;
+  virtual std::string ShortcutScoreName() const = 0;
 
   // The gradient or representation method's rows of `pool` (row_of: pool episode -> row),
   // preconditioned as `options` say (options.damping set) with the train split of `splits`;
