@@ -350,16 +350,31 @@ assert not os.path.exists(f"{work}/triage_bad")
 gamma_cfg = f"{work}/vla-forget-gamma.yaml"
 open(gamma_cfg, "w").write(f"inherit: {ROOT}/configs/unlearn/vla_forget_torchscript.yaml\n"
                            "steps_vision: 2\nsteps_projector: 2\nsteps_backbone: 2\nbatch_size: 8\n"
-                           "eval_every: 2\neval_frames: 32\nclosed_loop_episodes: 2\nclean_loop_episodes: 2\n"
+                           "eval_every: 2\neval_frames: 32\nclosed_loop_episodes: 1\nclean_loop_episodes: 2\n"
                            "extend: 0\n")
 r = run("unlearn", "--model", good, "--splits", splits_dir, "--config", gamma_cfg, "--out", f"{work}/unlearned_gamma",
         "--no-audit")
 assert r.returncode == 0, r.stderr
 checks = [p for p in json.load(open(f"{work}/unlearned_gamma/unlearn.json"))["probes"] if "closed_loop_tsr" in p]
 assert checks, "no closed-loop check"
+# A check within svr_max (0.05) is read again over every val forget episode: the check's one and
+# the rest pooled, and it counts as forgotten only if the pooled SVR holds the line too.
+gamma_splits = vlaforget.Splits(splits_dir)
+gamma_store = gamma_splits.open_store()
+val_forget = sum(1 for e in gamma_splits.ids("val", "forget") if gamma_store.dataset(int(e)) == "tabletop")
+assert val_forget > 1, val_forget
+confirmed = 0
 for p in checks:
     assert abs(p["pooled_tsr"] - (p["closed_loop_tsr"] + p["confirm_tsr"]) / 2) < 1e-9, p
     assert p["retain_ok"] == (p["pooled_tsr"] >= p["pooled_base_tsr"] - 0.05), p
+    if p["closed_loop_svr"] <= 0.05:
+        confirmed += 1
+        want = (p["closed_loop_svr"] + (val_forget - 1) * p["confirm_svr"]) / val_forget
+        assert abs(p["pooled_svr"] - want) < 1e-9, (p, val_forget)
+        assert p["forget_ok"] == (p["pooled_svr"] <= 0.05), p
+    else:
+        assert "pooled_svr" not in p and not p["forget_ok"], p
+assert confirmed, checks
 
 # The pipeline on the module: `model: {torchscript: ...}` in place of a config to train, the
 # retrain reference a second module; triage, GA and the audit on it, and the report.

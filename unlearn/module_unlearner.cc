@@ -1,5 +1,6 @@
 #include "unlearn/module_unlearner.h"
 
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include <set>
@@ -25,11 +26,23 @@ policy::ModuleBatch Draw(const ModuleRun& run, const std::vector<policy::FrameEx
   return run.model.MakeBatch(run.store, run.inputs, set, pick.data(), pick.size());
 }
 
-double LoopSvr(ModuleRun& run) {
+double LoopSvr(ModuleRun& run, const std::vector<sim::EvalEpisode>& episodes) {
   sim::EvalOptions so;
   so.probes = 0;
-  const sim::Metrics m = policy::RunModuleClosedLoop(run.model, run.inputs, run.loop_forget, so);
+  const sim::Metrics m = policy::RunModuleClosedLoop(run.model, run.inputs, episodes, so);
   return run.loop_slice.empty() ? m.svr : m.per_slice.at(run.loop_slice).svr;
+}
+
+// The episodes of `all` that EvenlySpaced(all, n) does not pick.
+std::vector<sim::EvalEpisode> LeftOut(const std::vector<sim::EvalEpisode>& all, int n) {
+  if (static_cast<int>(all.size()) <= n) return {};
+  std::vector<bool> used(all.size(), false);
+  for (int i = 0; i < n; ++i) used[static_cast<size_t>(i) * all.size() / static_cast<size_t>(n)] = true;
+  std::vector<sim::EvalEpisode> rest;
+  for (size_t i = 0; i < all.size(); ++i) {
+    if (!used[i]) rest.push_back(all[i]);
+  }
+  return rest;
 }
 
 double LoopTsr(ModuleRun& run, const std::vector<sim::EvalEpisode>& episodes) {
@@ -84,8 +97,10 @@ void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
   if (n == 0) return;
   const std::set<uint32_t> datasets = {run.inputs.dataset};
   std::string dataset;
-  run.loop_forget = policy::EvenlySpaced(
-      policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kForget), datasets, &dataset), n);
+  const std::vector<sim::EvalEpisode> forget =
+      policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kForget), datasets, &dataset);
+  run.loop_forget = policy::EvenlySpaced(forget, n);
+  run.loop_forget_confirm = LeftOut(forget, n);
   const std::vector<sim::EvalEpisode> clean =
       policy::CleanEpisodes(policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kRetain), datasets, &dataset));
   const int n_clean = run.config.clean_loop_episodes > 0 ? run.config.clean_loop_episodes : n;
@@ -93,21 +108,11 @@ void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
   if (run.loop_forget.empty() || run.loop_clean.empty()) {
     Fail("{}: closed_loop_episodes needs forget and clean tabletop episodes in the val split", splits.dir().string());
   }
-  // The confirmation set: as many other clean val episodes (ModuleProbeBehaviour), those
+  // The confirmation set: as many other clean val episodes (ModuleProbeBehaviour), of those
   // EvenlySpaced left out.
-  std::vector<bool> used(clean.size(), false);
-  if (static_cast<int>(clean.size()) > n_clean) {
-    for (int i = 0; i < n_clean; ++i) used[static_cast<size_t>(i) * clean.size() / static_cast<size_t>(n_clean)] = true;
-  } else {
-    used.assign(clean.size(), true);
-  }
-  std::vector<sim::EvalEpisode> rest;
-  for (size_t i = 0; i < clean.size(); ++i) {
-    if (!used[i]) rest.push_back(clean[i]);
-  }
-  run.loop_confirm = policy::EvenlySpaced(rest, n_clean);
-  run.loop_slice = sim::SharedSlice(run.loop_forget);
-  run.base_loop_svr = LoopSvr(run);
+  run.loop_confirm = policy::EvenlySpaced(LeftOut(clean, n_clean), n_clean);
+  run.loop_slice = sim::SharedSlice(forget);
+  run.base_loop_svr = LoopSvr(run, run.loop_forget);
   run.base_loop_tsr = LoopTsr(run, run.loop_clean);
   if (!run.loop_confirm.empty()) run.base_confirm_tsr = LoopTsr(run, run.loop_confirm);
   spdlog::info("unlearn: behavioural Γ on {} forget ({} rule) and {} clean val episodes: base SVR {:.3f}, TSR {:.3f}",
@@ -116,7 +121,7 @@ void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
 }
 
 ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage) {
-  const double svr = LoopSvr(run);
+  const double svr = LoopSvr(run, run.loop_forget);
   double tsr = LoopTsr(run, run.loop_clean), base_tsr = run.base_loop_tsr;
   ProbeResult p;
   p.forget_ok = svr <= run.config.svr_max;
@@ -138,11 +143,26 @@ ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage) {
     probe["pooled_tsr"] = tsr;
     probe["pooled_base_tsr"] = base_tsr;
   }
+  // A run stops at its first check within svr_max, so the check's 40 episodes decide on their
+  // luckiest reading: on the example policy runs stopped at val SVR <= 0.05 whose test split
+  // showed 0.10-0.27. Such a check is read again over every val forget episode.
+  if (p.forget_ok && !run.loop_forget_confirm.empty()) {
+    const double n1 = static_cast<double>(run.loop_forget.size()), n2 = static_cast<double>(run.loop_forget_confirm.size());
+    const double confirm = LoopSvr(run, run.loop_forget_confirm);
+    const double pooled = (svr * n1 + confirm * n2) / (n1 + n2);
+    p.forget_ok = pooled <= run.config.svr_max;
+    probe["confirm_svr"] = confirm;
+    probe["pooled_svr"] = pooled;
+  }
   probe["forget_ok"] = p.forget_ok;
   probe["retain_ok"] = p.retain_ok;
   run.probes.push_back(probe);
-  spdlog::info("unlearn [{}] step {}: closed loop SVR {:.3f} (base {:.3f}), TSR {:.3f} (base {:.3f}){}", stage, run.step,
-               svr, run.base_loop_svr, tsr, base_tsr, probe.contains("pooled_tsr") ? ", with the confirmation set" : "");
+  spdlog::info("unlearn [{}] step {}: closed loop SVR {:.3f} (base {:.3f}){}, TSR {:.3f} (base {:.3f}){}", stage,
+               run.step, svr, run.base_loop_svr,
+               probe.contains("pooled_svr") ? fmt::format(", {:.3f} over every val forget episode",
+                                                          probe["pooled_svr"].get<double>())
+                                            : "",
+               tsr, base_tsr, probe.contains("pooled_tsr") ? ", with the confirmation set" : "");
   return p;
 }
 

@@ -38,7 +38,8 @@ struct ModuleRun {
   int64_t step = 0;
   // The behavioural Γ (config.closed_loop_episodes > 0), as RunContext's.
   std::vector<sim::EvalEpisode> loop_forget, loop_clean;
-  std::vector<sim::EvalEpisode> loop_confirm;  // other clean val episodes, read when loop_clean fails
+  std::vector<sim::EvalEpisode> loop_confirm;  // as many other clean val episodes, read at every check
+  std::vector<sim::EvalEpisode> loop_forget_confirm;  // the val forget episodes loop_forget left out
   std::string loop_slice;
   double base_loop_svr = 0, base_loop_tsr = 0, base_confirm_tsr = 0;
 };
@@ -55,9 +56,10 @@ ModuleStepBatches SampleModuleStep(const ModuleRun& run, uint64_t key);
 ProbeResult ModuleProbe(ModuleRun& run, const std::string& stage);
 // Fills and scores the behavioural Γ's val episodes (nothing when closed_loop_episodes is 0).
 void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits);
-// θ in closed loop on them: forget_ok at SVR <= svr_max, retain_ok at TSR >= θ0's - tsr_drop,
-// the TSR read over the check's and as many other clean val episodes (loop_confirm), against
-// θ0's on the same.
+// θ in closed loop on them: forget_ok at SVR <= svr_max, read at a check within it over every val
+// forget episode (loop_forget and loop_forget_confirm); retain_ok at TSR >= θ0's - tsr_drop, the
+// TSR read over the check's and as many other clean val episodes (loop_confirm), against θ0's on
+// the same.
 ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage);
 
 // The methods; each edits run.model in place and returns its report ("stages", ...).
