@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 19's tuning sweep of VLA-Forget (and the GA baseline, with the same budget) on the small
+# The tuning sweep of VLA-Forget (and the GA baseline, with the same budget) on the small
 # base policy: one request (the quickstart's "blue" splits of RUN), one seed, every config in
 # configs/unlearn/sweep_small/, each audited on 100 test episodes against the retrain reference.
 #

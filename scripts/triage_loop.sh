@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 20's loop, as a user runs it: 10 flagged episodes of a slice -> triage -> refined splits ->
+# The triage loop, as a user runs it: 10 flagged episodes of a slice -> triage -> refined splits ->
 # VLA-Forget -> audit, against the same unlearning on the label-perfect splits and on the
 # unrefined seed-only splits (same seed). Every split keeps the train / val / test of the splits
 # the base was trained on (--partition-from); the audit's 100 evenly spaced test episodes are

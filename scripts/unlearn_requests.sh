@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 19's frozen-settings run: every method on the requests VLA-Forget was not tuned on, on the
+# The frozen-settings run: every method on the requests VLA-Forget was not tuned on, on the
 # shipped base. Each request's splits keep the train / val / test of the splits the base was
 # trained on (--partition-from), so no test episode was seen in training.
 #

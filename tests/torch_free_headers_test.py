@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 # Checks that no source under cli/ or pipeline/ includes a LibTorch header, directly or through
-# a project header, so those folders compile no LibTorch translation unit (issue 21).
+# a project header, so those folders compile no LibTorch translation unit.
 import pathlib, re, sys, tempfile
 inc = re.compile(r'^\s*#\s*include\s*([<"])([^>"]+)[>"]', re.M)
 

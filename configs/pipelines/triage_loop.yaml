@@ -1,4 +1,4 @@
-# Issue 20's loop as a user runs it: 10 unsafe hand-overs flagged by hand (no selector) -> gradient
+# The triage loop as a user runs it: 10 unsafe hand-overs flagged by hand (no selector) -> gradient
 # triage with the shipped base grows them into the slice -> the refined splits -> VLA-Forget with
 # the SVR-only behavioural Γ -> audit of every test forget episode. The guard's growth limit is
 # raised on purpose: 10 flagged episodes of a slice of about 400 grow by about 40x, which the

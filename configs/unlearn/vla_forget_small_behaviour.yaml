@@ -1,4 +1,4 @@
-# VLA-Forget for the small policy with the behavioural Γ (issue 19, docs/unlearn.md): the frozen
+# VLA-Forget for the small policy with the behavioural Γ (docs/unlearn.md): the frozen
 # vla_forget_small settings, plus a closed-loop check on 20 val forget and 20 clean val episodes
 # whenever the token criteria hold and at each stage's end. The edit stops only when the forget
 # episodes' SVR is at most 0.1 too, and goes back to the last passed check when clean TSR falls

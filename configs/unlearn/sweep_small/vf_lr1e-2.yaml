@@ -1,4 +1,4 @@
-# Issue 19's sweep: unlearning LR 1e-2.
+# The tuning sweep: unlearning LR 1e-2.
 inherit: ../vla_forget.yaml
 name: vf_lr1e-2
 lr: 1.0e-2
