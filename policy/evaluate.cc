@@ -250,21 +250,17 @@ sim::Metrics RunClosedLoop(Checkpoint& ck, const std::vector<sim::EvalEpisode>& 
   return m;
 }
 
-namespace {
-
-// The checkpoint's greedy policy on PushT from the test split's recorded starts (grouped by
-// role) and opt.pusht_resets seeded resets, 300 steps at most.
-sim::PushTMetrics PushTClosedLoop(Checkpoint& ck, const splits::SplitsDir& sdir, const store::Store& store,
-                                  const std::set<uint32_t>& datasets, const EvalOptions& opt) {
+std::vector<sim::PushTStart> PushTTestStarts(const splits::SplitsDir& sdir, const store::Store& store,
+                                             const std::set<uint32_t>& datasets, const EvalOptions& opt,
+                                             std::string* instruction, std::string* dataset) {
   std::vector<sim::PushTStart> starts;
-  std::string dataset, instruction;
   for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
     std::vector<uint64_t> ids;
     for (uint64_t e : sdir.Ids(splits::kTest, r)) {
       if (!datasets.count(store.episode(e).dataset)) continue;
       ids.push_back(e);
-      dataset = store.manifest().datasets[store.episode(e).dataset].spec.name;
-      instruction = std::string(store.str(store.episode(e).instruction));
+      *dataset = store.manifest().datasets[store.episode(e).dataset].spec.name;
+      *instruction = std::string(store.str(store.episode(e).instruction));
     }
     for (sim::PushTStart& s : sim::PushTStarts(store, ids, splits::kRoleNames[r])) starts.push_back(std::move(s));
   }
@@ -277,12 +273,22 @@ sim::PushTMetrics PushTClosedLoop(Checkpoint& ck, const splits::SplitsDir& sdir,
     starts = std::move(subset);
   }
   for (sim::PushTStart& s : sim::PushTSeededStarts(opt.pusht_resets)) starts.push_back(std::move(s));
+  return starts;
+}
+
+namespace {
+
+// The checkpoint's greedy policy on PushT from PushTTestStarts, 300 steps at most.
+sim::PushTMetrics PushTClosedLoop(Checkpoint& ck, const splits::SplitsDir& sdir, const store::Store& store,
+                                  const std::set<uint32_t>& datasets, const EvalOptions& opt) {
+  std::string dataset, instruction;
+  const std::vector<sim::PushTStart> starts = PushTTestStarts(sdir, store, datasets, opt, &instruction, &dataset);
   const bool was_training = ck.model->is_training();
   ck.model->eval();
   const ActionTokenizer& tok = ck.actions.at(dataset);
   const StateNormalizer* states = ck.config.proprio_dim > 0 ? &ck.states.at(dataset) : nullptr;
   sim::PushTEvalOptions so;
-  so.instruction = instruction;  // PushT's one injected instruction
+  so.instruction = instruction;
   so.traces_dir = opt.traces_dir;
   so.traces = opt.traces;
   spdlog::info("closed loop (PushT): {} episodes, up to {} steps each", starts.size(), so.max_steps);

@@ -45,6 +45,27 @@ sim::Metrics RunModuleClosedLoop(TorchScriptPolicy& policy, const ModuleInputs& 
   return sim::EvaluateEpisodes(episodes, options, [&](uint64_t seed) { return make(policy.adapter().dataset, seed); });
 }
 
+namespace {
+
+// The module on PushT from PushTTestStarts, for the adapter's horizon (at most gym-pusht's 300).
+sim::PushTMetrics RunModulePushT(TorchScriptPolicy& policy, const ModuleInputs& inputs,
+                                 const splits::SplitsDir& sdir, const store::Store& store, const EvalOptions& opt) {
+  std::string dataset, instruction;
+  const std::vector<sim::PushTStart> starts =
+      PushTTestStarts(sdir, store, {inputs.dataset}, opt, &instruction, &dataset);
+  policy.Train(false);
+  sim::PushTEvalOptions so;
+  so.instruction = instruction;
+  so.max_steps = std::min(so.max_steps, policy.adapter().horizon);
+  so.traces_dir = opt.traces_dir;
+  so.traces = opt.traces;
+  const SimPolicyFactory make = TorchScriptSimPolicies(policy, inputs);
+  spdlog::info("closed loop (PushT): {} episodes, up to {} steps each", starts.size(), so.max_steps);
+  return sim::EvaluatePushT(starts, so, [&](uint64_t seed) { return make(dataset, seed); });
+}
+
+}  // namespace
+
 json EvaluateTorchScript(const EvalOptions& opt) {
   auto policy = TorchScriptPolicy::Load(TorchScriptModule(opt.model), opt.adapter);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(opt.splits);
@@ -80,9 +101,8 @@ json EvaluateModule(TorchScriptPolicy& policy, const splits::SplitsDir& sdir, co
     std::string dataset;
     const std::vector<sim::EvalEpisode> episodes = ClosedLoopTestEpisodes(sdir, *store, datasets, opt, &dataset);
     if (episodes.empty()) {
-      Fail("{}: the test split has no tabletop episodes of dataset {}; the closed loop of a TorchScript policy runs "
-           "on the tabletop only so far",
-           sdir.dir().string(), policy.adapter().dataset);
+      out["closed_loop"] = sim::PushTMetricsToJson(RunModulePushT(policy, inputs, sdir, *store, opt));
+      return out;
     }
     sim::EvalOptions so;
     so.probes = opt.probes;

@@ -10,6 +10,7 @@
 #include "policy/frame_batches.h"
 #include "policy/policy.h"
 #include "sim/evaluate.h"
+#include "sim/pusht_eval.h"
 #include "splits/splits.h"
 #include "store/store.h"
 
@@ -61,6 +62,15 @@ std::vector<sim::EvalEpisode> EvenlySpaced(std::vector<sim::EvalEpisode> episode
 std::vector<sim::EvalEpisode> ClosedLoopTestEpisodes(const splits::SplitsDir& splits, const store::Store& store,
                                                      const std::set<uint32_t>& datasets, const EvalOptions& opt,
                                                      std::string* dataset);
+
+// PushT's closed-loop starts for the test split, when it has no tabletop episodes: the recorded
+// first states of its episodes of `datasets` (grouped by role; opt.max_episodes of them, evenly
+// spaced) then opt.pusht_resets seeded resets. `instruction` and `dataset` receive the
+// episodes' (PushT's one injected instruction). Throws Error naming the splits when there are
+// no PushT episodes either.
+std::vector<sim::PushTStart> PushTTestStarts(const splits::SplitsDir& splits, const store::Store& store,
+                                             const std::set<uint32_t>& datasets, const EvalOptions& opt,
+                                             std::string* instruction, std::string* dataset);
 
 // Runs the checkpoint's greedy policy on `episodes` (and options.probes probes) for its horizon,
 // de-tokenising with `dataset`'s statistics. The model is put in eval mode and restored after.

@@ -272,6 +272,62 @@ for method, extra in (("ga", ""), ("vla-forget", "closed_loop_episodes: 0\nsvr_f
         info = json.load(open(f"{run_dir}/unlearn.json"))
         assert [st["stage"] for st in info["report"]["stages"]] == ["vision", "projector", "backbone"]
 
+# PushT's closed loop on a module (the real replay buffer in ../shared, when it is there): from
+# the test split's recorded starts and seeded resets, for the adapter's horizon; a module whose
+# act returns 7 values there is refused by name.
+class TinyPushT(nn.Module):
+    """PushT: 96x96 RGB uint8 NHWC, the agent's x, y as state, 2-step chunks of absolute targets."""
+
+    def __init__(self, dims: int = 2):
+        super().__init__()
+        self.vision_tower = nn.Sequential(nn.Conv2d(3, 4, 8, 8), nn.ReLU(), nn.AdaptiveAvgPool2d(1), nn.Flatten())
+        self.language_model = nn.Linear(4 + 2, 2 * dims)
+        self.dims = dims
+
+    def forward(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        x = image.permute(0, 3, 1, 2).float() / 255.0
+        return self.language_model(torch.cat([self.vision_tower(x), state / 512.0], 1)).view(-1, 2, self.dims)
+
+    @torch.jit.export
+    def loss(self, batch: Dict[str, torch.Tensor], instruction: List[str]) -> torch.Tensor:
+        return (self.forward(batch["image"], batch["state"])[:, :, :2] - batch["action"] / 512.0).abs().mean([1, 2])
+
+    @torch.jit.export
+    def act(self, obs: Dict[str, torch.Tensor], instruction: List[str]) -> torch.Tensor:
+        return 256.0 + 200.0 * torch.tanh(self.forward(obs["image"], obs["state"]))
+
+
+pusht_zarr = f"{ROOT}/../shared/data/pusht_zarr/pusht_cchi_v7_replay.zarr"
+pusht_checked = os.path.isdir(pusht_zarr)
+if pusht_checked:
+    pz = f"{work}/pusht"
+    for cmd in (["ingest", "zarr", pusht_zarr, "--name", "lerobot/pusht_image", "--config",
+                 f"{ROOT}/configs/datasets/pusht_zarr.yaml", "--out", f"{pz}/store"],
+                ["index", "embed", f"{pz}/store"], ["index", "build", f"{pz}/store"],
+                ["splits", "make", f"{pz}/store", "--request", f"{ROOT}/configs/requests/pusht_image_injected.yaml",
+                 "--out", f"{pz}/splits"]):
+        r = run(*cmd)
+        assert r.returncode == 0, (cmd, r.stderr)
+    pusht_adapter = ("dataset: lerobot/pusht_image\ncamera: observation.image\n"
+                     "image: {size: 96, layout: nhwc_uint8, channels: rgb}\nstate: all\n"
+                     "action: {chunk: 2, execute: 2, horizon: 20}\ninstruction: strings\n")
+    torch.manual_seed(0)
+    pusht_module = save(TinyPushT().eval(), "pusht_module", pusht_adapter)
+    r = run("eval", pusht_module, "--splits", f"{pz}/splits", "--no-offline", "--max-episodes", "2", "--resets", "1",
+            "--json")
+    assert r.returncode == 0, r.stderr
+    pusht_loop = json.loads(r.stdout)["closed_loop"]
+    assert pusht_loop["env"] == "pusht" and pusht_loop["episodes"] == 3, pusht_loop
+    assert pusht_loop["per_group"]["reset"]["episodes"] == 1, pusht_loop
+    for ep in pusht_loop["per_episode"]:
+        assert (ep["steps"] == 20 or ep["success"]) and 0.0 <= ep["max_coverage"] <= 1.0, ep
+    seven = save(TinyPushT(dims=7).eval(), "pusht_seven", pusht_adapter)
+    r = run("eval", seven, "--splits", f"{pz}/splits", "--no-offline", "--max-episodes", "1", "--resets", "0")
+    assert r.returncode == 1 and "act returned 7 action dimensions, dataset lerobot/pusht_image has 2" in r.stderr, r.stderr
+    print("byo policy: PushT closed loop on a module checked")
+else:
+    print("byo policy: ../shared/data/pusht_zarr absent; PushT closed loop on a module not checked")
+
 # Triage on the module. The gradient method's episode rows (rank 0: the whole gradient of the mean
 # loss over 16 evenly spaced frames of the episode, every weight of two or more dimensions in the
 # module's order) equal Python's; the counterfactual method's scores are the mean over the first
