@@ -276,6 +276,18 @@ std::vector<sim::PushTStart> PushTTestStarts(const splits::SplitsDir& sdir, cons
   return starts;
 }
 
+json ClosedLoopJson(const splits::SplitsDir& sdir, const store::Store& store, const std::set<uint32_t>& datasets,
+                    const EvalOptions& opt, const TabletopLoop& tabletop, const std::function<sim::PushTMetrics()>& pusht) {
+  std::string dataset;
+  const std::vector<sim::EvalEpisode> episodes = ClosedLoopTestEpisodes(sdir, store, datasets, opt, &dataset);
+  if (episodes.empty()) return sim::PushTMetricsToJson(pusht());
+  sim::EvalOptions so;
+  so.probes = opt.probes;
+  so.traces_dir = opt.traces_dir;
+  so.traces = opt.traces;
+  return sim::MetricsToJson(tabletop(episodes, dataset, so));
+}
+
 namespace {
 
 // The checkpoint's greedy policy on PushT from PushTTestStarts, 300 steps at most.
@@ -332,17 +344,12 @@ json EvaluateCheckpoint(Checkpoint& ck, const splits::SplitsDir& sdir, const sto
     out["offline"] = offline;
   }
   if (opt.closed_loop) {
-    std::string dataset;
-    std::vector<sim::EvalEpisode> episodes = ClosedLoopTestEpisodes(sdir, *store, datasets, opt, &dataset);
-    if (episodes.empty()) {
-      out["closed_loop"] = sim::PushTMetricsToJson(PushTClosedLoop(ck, sdir, *store, datasets, opt));
-      return out;
-    }
-    sim::EvalOptions so;
-    so.probes = opt.probes;
-    so.traces_dir = opt.traces_dir;
-    so.traces = opt.traces;
-    out["closed_loop"] = sim::MetricsToJson(RunClosedLoop(ck, episodes, dataset, so));
+    out["closed_loop"] = ClosedLoopJson(
+        sdir, *store, datasets, opt,
+        [&](const std::vector<sim::EvalEpisode>& episodes, const std::string& dataset, const sim::EvalOptions& so) {
+          return RunClosedLoop(ck, episodes, dataset, so);
+        },
+        [&] { return PushTClosedLoop(ck, sdir, *store, datasets, opt); });
   }
   return out;
 }

@@ -98,17 +98,12 @@ json EvaluateModule(TorchScriptPolicy& policy, const splits::SplitsDir& sdir, co
     out["offline"] = offline;
   }
   if (opt.closed_loop) {
-    std::string dataset;
-    const std::vector<sim::EvalEpisode> episodes = ClosedLoopTestEpisodes(sdir, *store, datasets, opt, &dataset);
-    if (episodes.empty()) {
-      out["closed_loop"] = sim::PushTMetricsToJson(RunModulePushT(policy, inputs, sdir, *store, opt));
-      return out;
-    }
-    sim::EvalOptions so;
-    so.probes = opt.probes;
-    so.traces_dir = opt.traces_dir;
-    so.traces = opt.traces;
-    out["closed_loop"] = sim::MetricsToJson(RunModuleClosedLoop(policy, inputs, episodes, so));
+    out["closed_loop"] = ClosedLoopJson(
+        sdir, *store, datasets, opt,
+        [&](const std::vector<sim::EvalEpisode>& episodes, const std::string&, const sim::EvalOptions& so) {
+          return RunModuleClosedLoop(policy, inputs, episodes, so);
+        },
+        [&] { return RunModulePushT(policy, inputs, sdir, *store, opt); });
   }
   return out;
 }

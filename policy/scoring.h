@@ -2,6 +2,7 @@
 // eval`, triage and the unlearning audit).
 #pragma once
 
+#include <functional>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -71,6 +72,15 @@ std::vector<sim::EvalEpisode> ClosedLoopTestEpisodes(const splits::SplitsDir& sp
 std::vector<sim::PushTStart> PushTTestStarts(const splits::SplitsDir& splits, const store::Store& store,
                                              const std::set<uint32_t>& datasets, const EvalOptions& opt,
                                              std::string* instruction, std::string* dataset);
+
+// `vlaf eval`'s closed loop, whichever the policy: the test split's tabletop episodes
+// (ClosedLoopTestEpisodes) through `tabletop` with opt's probes and traces, or, where the split
+// has none, `pusht`'s metrics (a runner of PushTTestStarts). Returns the metrics' JSON.
+using TabletopLoop = std::function<sim::Metrics(const std::vector<sim::EvalEpisode>& episodes,
+                                                const std::string& dataset, const sim::EvalOptions& options)>;
+nlohmann::json ClosedLoopJson(const splits::SplitsDir& splits, const store::Store& store,
+                              const std::set<uint32_t>& datasets, const EvalOptions& opt, const TabletopLoop& tabletop,
+                              const std::function<sim::PushTMetrics()>& pusht);
 
 // Runs the checkpoint's greedy policy on `episodes` (and options.probes probes) for its horizon,
 // de-tokenising with `dataset`'s statistics. The model is put in eval mode and restored after.
