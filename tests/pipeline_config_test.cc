@@ -70,6 +70,10 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   const auto cf = pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, swaps: {Blue: red, navy: red}}\n"));
   EXPECT_EQ(cf.triage_options.swaps, (triage::WordSwaps{{"blue", "red"}, {"navy", "red"}}));
   EXPECT_FALSE(cf.triage_options.propose_swaps);
+  const auto normal = pipeline::LoadPipelineConfig(
+      write(ok + "triage: {method: counterfactual, swaps: {blue: red}, rule: seed_normal, spread: 1.5}\n"));
+  EXPECT_EQ(normal.triage_options.rule, "seed_normal");
+  EXPECT_DOUBLE_EQ(normal.triage_options.spread, 1.5);
   const auto proposed = pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, propose_swaps: true}\n"));
   EXPECT_TRUE(proposed.triage_options.propose_swaps);
   EXPECT_TRUE(proposed.triage_options.swaps.empty());
@@ -80,6 +84,7 @@ TEST(PipelineConfig, BadFilesAreNamed) {
            {"{rule: fit}", "unknown rule \"fit\""},
            {"{rule: random_sets, fdr: 1.5}", "fdr must be in (0, 1), got 1.5"},
            {"{posterior: 0.2}", "posterior must be in [0.5, 1), got 0.2"},
+           {"{rule: seed_normal, spread: -1}", "spread must be 0 or more, got -1"},
            {"{damping: -1}", "damping must be 0 or more, got -1"},
            {"{max_growth: 0.5}", "max_growth must be at least 1"},
            {"{rank: 8}", "unknown key \"rank\""},
