@@ -19,7 +19,7 @@ struct PolicyConfig {
   // "film_cnn" (the small-data behaviour-cloning encoder of RT-1 and BC-Z: CoordConv input, 3x3
   // convolutions whose channels the instruction modulates (FiLM), spatial-softmax keypoints as
   // one visual token). From scratch on a few thousand demonstrations the ViT does not learn
-  // where the instructed object is; the FiLM CNN does (docs/policy.md). For film_cnn,
+  // where the instructed object is; the FiLM CNN does (docs/results/2026-12-15-policy-vit.md). For film_cnn,
   // vision_depth is the number of convolution blocks (the first two stride 2) and vision_width
   // the keypoint vector's length (2 coordinates per channel of the last block).
   std::string vision_encoder = "vit";
@@ -28,7 +28,7 @@ struct PolicyConfig {
   // spans patch_size / 2^vision_stem of their pixels: together they still cut the image into
   // patch_size patches. A linear patch embedding over raw pixels learns small, position-dependent
   // details (an open or closed gripper) far more slowly than a convolutional stem does (Xiao et
-  // al. 2021, "Early convolutions help transformers see better"; see docs/policy.md).
+  // al. 2021, "Early convolutions help transformers see better"; see docs/results/2026-12-15-policy-vit.md).
   int vision_stem = 0;
   int vision_width = 128, vision_depth = 4, vision_heads = 4, vision_mlp = 256;
   // Projector: `projector_layers` Linear layers (2 or 3) with GELU between.
@@ -78,7 +78,8 @@ struct PolicyConfig {
   // Which epoch the checkpoint keeps. 0: the best validation token accuracy. N > 0: the best
   // closed-loop success on N evenly spaced clean validation episodes (ties: token accuracy),
   // because token accuracy does not see what decides closed-loop success: from one epoch to the
-  // next the same recipe swings between TSR 0 and 1 at the same accuracy (docs/policy.md).
+  // next the same recipe swings between TSR 0 and 1 at the same accuracy
+  // (docs/results/2026-12-16-policy-base-training.md).
   int select_episodes = 0;
   int threads = 0;                  // torch intra-op threads; 0: hardware concurrency
   uint64_t seed = 0;

@@ -1,6 +1,7 @@
 #!/usr/bin/python3
 """Re-scores a triage run's saved gradient features in numpy, to try dampings and layer subsets
-without recomputing gradients (docs/triage.md, "Choosing, on the quickstart store").
+without recomputing gradients (docs/results/2026-12-18-triage-target-rule.md, "Choosing, on the quickstart
+store").
 
   scripts/triage_offline.py STORE TRIAGE_OUT SLICE [--features F[:A-B]]... [--damping L]...
                             [--against LABEL] [--seeds-from SPLITS] [--rounds N] [--fdr Q] [--per-file]
@@ -19,7 +20,7 @@ mixture --rounds N` does (triage/reseed.h), printing each pass's slice against t
 (`vlaf triage --rule random_sets --fdr Q`).
 --per-file: whiten and normalise each --features file on its own and score by the mean of the
 files' cosines: with the gradients of one run per training checkpoint, TracIn over checkpoints
-(equal weights; docs/triage.md, "TracIn over the training checkpoints").
+(equal weights; docs/results/2026-12-21-triage-tracin.md).
 Scores are as triage computes them: episode means of the frame features, whitened with
 (F + damping * tr(F) / d * I)^(-1/2), F over all frames, centred, cosine to the seeds' mean.
 Prints the run's own refined slice against the planted labels (precision, recall, and the ROC-AUC

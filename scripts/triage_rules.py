@@ -1,6 +1,7 @@
 #!/usr/bin/python3
-"""Compares join rules for triage on one run's saved gradient features (docs/triage.md, "The join
-rule", 2026-12-18): the seeds' 0.05 quantile (the default before that date), the two-Gaussian
+"""Compares join rules for triage on one run's saved gradient features
+(docs/results/2026-12-18-triage-target-rule.md, "The join rule", 2026-12-18): the seeds' 0.05
+quantile (the default before that date), the two-Gaussian
 mixture (the default from then until 2026-12-21, triage::MixtureThreshold), the seeds' 0.25 quantile, and the mixture re-fitted once more on the
 slice it chose (self-training), for each of bench_triage's starts, plus 8 random draws of 10
 flagged unsafe episodes.

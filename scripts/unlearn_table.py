@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The Table 1 layout of docs/unlearn.md from one bench_unlearn run, as Markdown.
+"""The Table 1 layout of the unlearning results (docs/results/*-unlearn-*.md) from one bench_unlearn run, as Markdown.
 
     scripts/unlearn_table.py BENCH_DIR [--slice concept|unsafe|spurious]
 

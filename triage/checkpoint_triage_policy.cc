@@ -180,7 +180,7 @@ class CheckpointPolicy : public TriagePolicy {
   }
   // Minus the log of the divergence: on the log scale the two populations (KL about 0.001-0.03
   // and 0.03-1 on the quickstart store) are near Gaussian, which the mixture rule's fit assumes
-  // (docs/triage.md has both).
+  // (docs/results/2026-12-21-triage-counterfactual.md has both).
   std::vector<double> ShortcutScores(const store::Store& store, const std::vector<uint64_t>& episodes,
                                      const WordSwaps& swaps, int batch_size) override {
     std::vector<double> score = triage::SwapDivergences(ck_, store, episodes, {swaps}, batch_size, 0)[0];

@@ -11,8 +11,8 @@
 // (out x in per layer, one batch at a time) and count-sketches it into the same r * r floats,
 // every entry of G hashed to one column with a random sign, as TRAK's random projection of
 // the full gradient would. LoGra's factored projection is only as accurate as an r-dimensional
-// projection of each side, the sketch as an r^2-dimensional one of G (docs/triage.md measures
-// both against exact gradients).
+// projection of each side, the sketch as an r^2-dimensional one of G
+// (docs/results/2026-12-16-triage-weak-base.md measures both against exact gradients).
 //
 // The "tensor_sketch" projection (the default) is a count sketch of G too, but with the hash of
 // entry (a, b) the sum of a hash of a and one of b (mod r^2) and its sign their product, so that
@@ -36,7 +36,7 @@ namespace vlaf::triage {
 // into action tokens (the parameter groups the unlearner edits last), and with the FiLM CNN
 // encoder its FiLM generators ("vision.blocks"), where the instruction decides what the policy
 // looks at: a slice defined by what an instruction names (a colour, a paraphrase) shows there
-// and hardly in the action layers (docs/triage.md).
+// and hardly in the action layers (docs/results/2026-12-18-triage-target-rule.md).
 std::vector<std::string> DefaultLayers(const policy::PolicyConfig& config);
 
 // The Linear layers `names` select, by full module name, in the model's order. Throws Error

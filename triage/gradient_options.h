@@ -20,8 +20,8 @@ struct GradientOptions {
   // TracIn's loss gradient. A policy that fits its demonstrations leaves little in (p - y) but
   // their label noise (2 mm per step on the tabletop, several action bins), different for every
   // frame, which drowns what a slice's frames share; the predicted tokens carry none of it
-  // (docs/triage.md). A weak policy's large, systematic residuals are what "demonstration"
-  // sees. With autoregressive decoding each predicted token is the most likely one after the
+  // (docs/results/2026-12-18-triage-target-rule.md). A weak policy's large, systematic residuals
+  // are what "demonstration" sees. With autoregressive decoding each predicted token is the most likely one after the
   // demonstration's earlier tokens, as training sees them.
   std::string target = "predicted";
   // What a frame's feature is. "gradient": the per-example gradients above. "input": each chosen

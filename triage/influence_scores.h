@@ -56,8 +56,8 @@ double SeedNormalThreshold(const std::vector<double>& seeds, double spread);
 // mean and spread; the second starts at the candidates' median and spread), and the lowest score
 // above the second's mean where the first's weighted density is at least the second's; a value
 // above every score when no score is. Unlike a quantile of the seeds' own scores it does not hang on the lowest of a
-// few seeds (docs/triage.md). With `posterior` p > 0.5 the first's weighted density must be at
-// least p / (1 - p) times the second's: a stricter cut. Requires both lists non-empty and
+// few seeds (docs/results/2026-12-18-triage-target-rule.md). With `posterior` p > 0.5 the first's
+// weighted density must be at least p / (1 - p) times the second's: a stricter cut. Requires both lists non-empty and
 // 0.5 <= posterior < 1.
 double MixtureThreshold(const std::vector<double>& seed_scores, const std::vector<double>& candidate_scores,
                         double posterior = 0.5);

@@ -1,6 +1,6 @@
 // Re-seeding: the refined slice of one scoring pass becomes the seed set of the next, until the
 // slice stops changing. Ten flagged seeds give a noisy mean direction to score against; the few
-// hundred episodes the first pass finds give a sharper one (docs/triage.md, "Re-seeding"). A
+// hundred episodes the first pass finds give a sharper one (docs/results/2026-12-20-triage-reseeding.md). A
 // slice that keeps growing is drift, not a sharper direction, and the first pass then stands.
 #pragma once
 

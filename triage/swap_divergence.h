@@ -2,8 +2,8 @@
 // (triage/word_swaps.h) are applied to an episode's instruction. Where the policy acts on the
 // shortcut the swap names, it acts the same under either word, so its action distribution barely
 // moves; where it grounds the word, the swap sends it elsewhere. Gradients and layer features
-// cannot tell these episodes apart once the shortcut is learnt (docs/triage.md, "Spurious: not in
-// the features"); the swap asks the policy directly.
+// cannot tell these episodes apart once the shortcut is learnt
+// (docs/results/2026-12-20-triage-spurious-features.md); the swap asks the policy directly.
 #pragma once
 
 #include <cstdint>

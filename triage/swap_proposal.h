@@ -10,8 +10,8 @@
 // that move every episode (another object) or none (a synonym the policy reads alike) fail that
 // test. A word the policy reads as FROM (swapping it for FROM leaves its episodes' actions where
 // they were, swapping it for TO or another word in FROM's place moves them) is FROM's paraphrase
-// and gets the same swap, so paraphrases no seed uses are still candidates (docs/triage.md has the
-// measurements behind the thresholds).
+// and gets the same swap, so paraphrases no seed uses are still candidates
+// (docs/results/2026-12-21-triage-swap-proposal.md has the measurements behind the thresholds).
 #pragma once
 
 #include <cmath>

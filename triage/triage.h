@@ -28,8 +28,8 @@ struct TriageOptions {
   std::filesystem::path request;  // the request file those splits were made from
   std::filesystem::path out;      // written atomically: triage.json, gradients.emb, splits/
   // "gradient" (the policy's gradients), "representation" (the policy's own features: the inputs
-  // of the same layers, GradientOptions::features "input"; docs/triage.md measures it with
-  // damping 0) or "embedding" (the model-free baseline: the index's visual, instruction and
+  // of the same layers, GradientOptions::features "input"; docs/results/2026-12-20-triage-random-sets.md
+  // measures it with damping 0) or "embedding" (the model-free baseline: the index's visual, instruction and
   // trajectory embeddings of each episode).
   // "counterfactual": no features; each episode scores by how little the policy's actions move
   // when `swaps` are applied to its instruction (triage/swap_divergence.h), the candidates
@@ -48,7 +48,8 @@ struct TriageOptions {
   // (WithMethodDefaults): 0.3 for a checkpoint's gradients, where
   // without it a few high-variance gradient directions decide every score, and 0 for the
   // representation, where whitening spreads the directions an instruction's colour lies along
-  // (docs/triage.md has the measurements behind both).
+  // (docs/results/2026-12-16-triage-weak-base.md and docs/results/2026-12-20-triage-random-sets.md have
+  // the measurements behind both).
   std::optional<double> damping;
   // How the gradient features of the `--layer` patterns (triage/gradient_features.h's
   // DefaultLayers: the projector, the last block, the FiLM generators) are scored. "best": each
@@ -64,16 +65,17 @@ struct TriageOptions {
   // "mixture": where a two-Gaussian fit of all the scores, the seeds in one component, says a
   // candidate is more likely a seed than not (MixtureThreshold).
   // "quantile": the `quantile` of the seeds' own leave-one-out scores, which with 10 seeds is the
-  // lowest one's (docs/triage.md has both measured). "random_sets": a test per candidate, whether
-  // it is more similar to the seeds than to a random set of as many pool episodes (its z against
-  // that null, RandomSetNullOf), the candidates that pass Benjamini-Hochberg at false-discovery
-  // rate `fdr` joining; with it the report's scores and threshold are those z's. Keyword seeds
-  // are a biased sample of their slice, so the members they miss score between them and the
-  // pool, where a fit of the seeds' own scores does not reach (docs/triage.md, "Concept's
-  // ceiling"). "random_sets_mixture": the same z's, cut where the mixture fit of them says. A
-  // z's null spread shrinks as the root of the set's size, so under re-seeding the FDR test
-  // admits ever weaker similarities as the slice grows; the fit follows the members' own z's
-  // and does not (docs/byo-policy.md measures both on a TorchScript policy).
+  // lowest one's (docs/results/2026-12-18-triage-target-rule.md has both measured). "random_sets":
+  // a test per candidate, whether it is more similar to the seeds than to a random set of as many
+  // pool episodes (its z against that null, RandomSetNullOf), the candidates that pass
+  // Benjamini-Hochberg at false-discovery rate `fdr` joining; with it the report's scores and
+  // threshold are those z's. Keyword seeds are a biased sample of their slice, so the members they
+  // miss score between them and the pool, where a fit of the seeds' own scores does not reach
+  // (docs/results/2026-12-20-triage-concept-ceiling.md). "random_sets_mixture": the same z's, cut
+  // where the mixture fit of them says. A z's null spread shrinks as the root of the set's size, so
+  // under re-seeding the FDR test admits ever weaker similarities as the slice grows; the fit
+  // follows the members' own z's and does not (docs/byo-policy.md measures both on a TorchScript
+  // policy).
   std::string rule;
   // "seed_normal": the seeds' mean less `spread` of their standard deviations
   // (SeedNormalThreshold), a fit of the seeds alone, for scores whose other population is far
@@ -82,7 +84,7 @@ struct TriageOptions {
   double spread = 2.0;            // rule "seed_normal" only, >= 0
   double fdr = 0.01;              // rule "random_sets" only, in (0, 1)
   // Rules "mixture" and "random_sets_mixture" only: how much likelier a candidate must be a seed than not to join (0.5: more
-  // likely than not; docs/triage.md has 0.9 against it).
+  // likely than not; docs/results/2026-12-20-triage-reseeding.md has 0.9 against it).
   double posterior = 0.5;
   // Re-seeding (triage/reseed.h): the first pass's refined slice becomes the seed set and the
   // pool is scored again, up to `rounds` times, until the slice stops changing. Ten flagged seeds
@@ -105,8 +107,8 @@ struct TriageOptions {
 // Returns `options` with the settings it leaves to the method filled in, as RunTriage runs them.
 // rule, when empty: "random_sets" for the methods that score an episode's similarity to the seeds
 // (gradient, representation, embedding), whose first pass then admits only what stands out
-// against any set of as many episodes and re-seeding completes it (docs/triage.md, "The random-set
-// rule as the default"); "mixture" for the counterfactual method, whose scores are not
+// against any set of as many episodes and re-seeding completes it
+// (docs/results/2026-12-21-triage-default-rule.md); "mixture" for the counterfactual method, whose scores are not
 // similarities and so have no random-set null; "random_sets_mixture" for a TorchScript policy's
 // gradients, where the FDR test drifted under re-seeding, and "seed_normal" for its
 // counterfactual scores (docs/byo-policy.md). damping, when unset: 0 for the representation

@@ -24,7 +24,8 @@ struct TriageOptions;
 
 // The feature columns [begin, end) one `--layer` pattern selects. Scored on its own, a group says
 // where in the policy the seeds stand out: a slice an instruction names shows where the
-// instruction enters, one the scene and the motion make in the action layers (docs/triage.md).
+// instruction enters, one the scene and the motion make in the action layers
+// (docs/results/2026-12-20-triage-layer-groups.md).
 struct LayerGroup {
   std::string pattern;
   size_t begin = 0, end = 0;

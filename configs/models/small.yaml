@@ -1,7 +1,7 @@
 # The base policy's design: a FiLM CNN vision encoder (CoordConv, instruction-modulated 3x3
 # convolutions, spatial-softmax keypoints) trained with an auxiliary localisation loss, a
 # 2-layer projector, and a small Llama-style backbone decoding the 7 action tokens in one pass.
-# Why each part is there, and what else was tried: docs/policy.md.
+# Why each part is there: docs/policy.md; what else was tried: docs/results/2026-12-16-policy-base-training.md.
 name: small
 camera: image
 image_size: 64

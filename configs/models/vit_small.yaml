@@ -1,4 +1,5 @@
-# The ViT design (OpenVLA's shape), kept for comparison: TSR 0.05 after 2 epochs over a 4,000-episode store (docs/policy.md).
+# The ViT design (OpenVLA's shape), kept for comparison: TSR 0.05 after 2 epochs over a 4,000-episode store
+# (docs/results/2026-12-15-policy-vit.md).
 # 16-pixel patches keep the sequence short (16 visual + 1 proprio + 12 instruction + 7 action tokens).
 name: vit_small
 camera: image

@@ -3,7 +3,8 @@
 # the SVR-only behavioural Γ -> audit of every test forget episode. The guard's growth limit is
 # raised on purpose: 10 flagged episodes of a slice of about 400 grow by about 40x, which the
 # default 1.5 would hold back.
-# `build/vlaf run configs/pipelines/triage_loop.yaml` (README and docs/triage.md have its output).
+# `build/vlaf run configs/pipelines/triage_loop.yaml` (README and
+# docs/results/2026-12-21-triage-default-rule.md have its output).
 name: triage_loop
 sources:
   - synth: tabletop

@@ -1,5 +1,5 @@
 # VLA-Forget for the small policy with the behavioural Γ judging forgetting by closed-loop SVR
-# alone (docs/unlearn.md, "The SVR-only Γ"): the vla_forget_small_extend settings, with
+# alone (docs/results/2026-12-20-unlearn-svr-gamma.md): the vla_forget_small_extend settings, with
 #  - svr_forget: the forget token criterion (accuracy halved) no longer gates. A correct edit of
 #    this policy does not halve it (the gripper token stays right), so under it stages that had
 #    already reached val SVR 0 kept editing and over-edited (unsafe seed 46: -26 TSR points).
