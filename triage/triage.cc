@@ -291,7 +291,7 @@ void CheckTriageOptions(const TriageOptions& options) {
   }
   if (o.method == "counterfactual" && (o.rule == "random_sets" || o.rule == "random_sets_mixture")) {
     Fail("triage: the counterfactual method's scores are not similarities to the seeds, so rule {} has no "
-         "null to test against (use mixture or quantile)", o.rule);
+         "null to test against (use mixture, quantile or seed_normal)", o.rule);
   }
   if (o.gradients.target != "demonstration" && o.gradients.target != "predicted") {
     Fail("triage: target must be predicted or demonstration, not \"{}\"", o.gradients.target);
