@@ -6,7 +6,7 @@
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets|random_sets_mixture] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] [--spearman-only]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets|random_sets_mixture|seed_normal] [--spread S] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] [--spearman-only]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train), or a TorchScript policy of
 //          examples/pytorch_policy's kind (its adapter beside it): then the projection's Spearman is
@@ -82,7 +82,7 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets|random_sets_mixture] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] [--spearman-only]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets|random_sets_mixture|seed_normal] [--spread S] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] [--spearman-only]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
@@ -98,6 +98,7 @@ int main(int argc, char** argv) try {
   double max_round_growth = triage::TriageOptions().max_round_growth;
   double posterior = triage::TriageOptions().posterior;
   double fdr = triage::TriageOptions().fdr;
+  double spread = triage::TriageOptions().spread;
   std::vector<std::string> methods = {"gradient", "representation", "embedding"};
   bool chose_methods = false;
   triage::WordSwaps swaps;
@@ -118,6 +119,7 @@ int main(int argc, char** argv) try {
     else if (a == "--max-round-growth" && i + 1 < argc) max_round_growth = std::atof(argv[++i]);
     else if (a == "--posterior" && i + 1 < argc) posterior = std::atof(argv[++i]);
     else if (a == "--fdr" && i + 1 < argc) fdr = std::atof(argv[++i]);
+    else if (a == "--spread" && i + 1 < argc) spread = std::atof(argv[++i]);
     else if (a == "--swap" && i + 1 < argc) triage::AddWordSwap(argv[++i], &swaps);
     else if (a == "--propose-swaps") propose_swaps = true;
     else if (a == "--method" && i + 1 < argc) {
@@ -185,6 +187,7 @@ int main(int argc, char** argv) try {
       o.rounds = rounds;
       o.max_round_growth = max_round_growth;
       o.posterior = posterior;
+      o.spread = spread;
       o.fdr = fdr;
       const json r = triage::RunTriage(o);
       // The cost figure is the default method's on the keyword start when it runs, else the first run's.
