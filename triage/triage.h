@@ -31,9 +31,10 @@ struct TriageOptions {
   // of the same layers, GradientOptions::features "input"; docs/results/2026-12-20-triage-random-sets.md
   // measures it with damping 0) or "embedding" (the model-free baseline: the index's visual, instruction and
   // trajectory embeddings of each episode).
-  // "counterfactual": no features; each episode scores by how little the policy's actions move
-  // when `swaps` are applied to its instruction (triage/swap_divergence.h), the candidates
-  // being the episodes whose instruction a swap changes. It tests a stated shortcut ("blue" ->
+  // "counterfactual": no features; each episode scores by how well the swapped instruction
+  // explains it against its own (TriagePolicy::ShortcutScores: for a checkpoint how little its
+  // action tokens' distribution moves, triage/swap_divergence.h; for a module its loss gain), the
+  // candidates being the episodes whose instruction a swap changes. It tests a stated shortcut ("blue" ->
   // "red"): the seeds confirm it (the guard reads their separation) and set the threshold.
   std::string method = "gradient";
   // Method "counterfactual" only, one of the two: the swaps stated, or proposed from the seeds
