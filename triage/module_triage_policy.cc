@@ -30,6 +30,7 @@
 #include <spdlog/spdlog.h>
 
 #include <chrono>
+#include <cmath>
 #include <functional>
 #include <map>
 #include <set>
@@ -243,7 +244,7 @@ std::vector<std::vector<double>> ModulePolicy::SwapDivergences(const store::Stor
 
 std::vector<double> ModulePolicy::ShortcutScores(const store::Store& store, const std::vector<uint64_t>& episodes,
                                                  const WordSwaps& swaps, int batch_size) {
-  return SwapMeans(
+  const std::vector<double> score = SwapMeans(
       store, episodes, {swaps}, batch_size,
       [](std::vector<policy::FrameExample> own) {
         own.resize(std::max<size_t>(1, own.size() / kApproachShare));
@@ -251,6 +252,13 @@ std::vector<double> ModulePolicy::ShortcutScores(const store::Store& store, cons
       },
       [&](const policy::ModuleBatch& b, const policy::ModuleInputs&) { return p_->Loss(b); },
       [](const torch::Tensor& own, const torch::Tensor& moved) { return own - moved; })[0];
+  for (size_t i = 0; i < score.size(); ++i) {
+    if (!std::isfinite(score[i])) {
+      Fail("{}: the loss of episode {} under its instruction or the swapped one is not finite", p_->path().string(),
+           episodes[i]);
+    }
+  }
+  return score;
 }
 
 std::vector<std::vector<policy::FrameExample>> ModulePolicy::EpisodeBatches(const store::Store& store,
