@@ -3,21 +3,26 @@
 # (boundary set, mismatch pairs and leak check for the 10% whose instruction says "blue"), on
 # one machine, with the wall time and peak memory of each stage (from /proc, see stage()).
 #
-# usage: bench/scale_pipeline.sh OUT [EPISODES] [FRAMES] [IMAGES] [--json] [--keep]
+# usage: bench/scale_pipeline.sh OUT [EPISODES] [FRAMES] [IMAGES] [--json] [--keep] [--baseline FILE]
 #   defaults: 1000000 episodes, 10 frames, 1 (one 16x16 JPEG per frame; 0: no images)
+#   --baseline FILE: a --json result of an earlier run (another commit, another index); each
+#   stage is printed beside it with the ratio, and the JSON gains "baseline" and "speedup".
 # Needs the build (build/vlaf, build/bench/make_scale_store) and about 4 GB of disk per 10^6
 # episodes with images. Prints a table; --json prints it as JSON on stdout instead.
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
-json=0 keep=0
+json=0 keep=0 baseline=
 args=()
-for a in "$@"; do
-  case $a in
+while [ $# -gt 0 ]; do
+  case $1 in
     --json) json=1 ;;
     --keep) keep=1 ;;  # keep OUT and skip the stages that finished there (after a failed stage)
-    *) args+=("$a") ;;
+    --baseline) baseline=$(realpath "$2"); shift ;;
+    *) args+=("$1") ;;
   esac
+  shift
 done
+[ -z "$baseline" ] || [ -r "$baseline" ] || { echo "$0: cannot read the baseline $baseline" >&2; exit 2; }
 [ "${#args[@]}" -ge 1 ] || { echo "usage: $0 OUT [EPISODES] [FRAMES] [IMAGES] [--json]" >&2; exit 2; }
 out=${args[0]} episodes=${args[1]:-1000000} frames=${args[2]:-10} images=${args[3]:-1}
 vlaf=$here/build/vlaf
@@ -61,9 +66,10 @@ stage embed "$vlaf" index embed "$out/store"
 stage index_build "$vlaf" index build "$out/store"
 stage splits "$vlaf" splits make "$out/store" --request "$out/request.yaml" --out "$out/splits"
 
-/usr/bin/python3 - "$out" "$episodes" "$frames" "$images" "$json" <<'PY'
+/usr/bin/python3 - "$out" "$episodes" "$frames" "$images" "$json" "$baseline" <<'PY'
 import json, os, sys
 out, episodes, frames, images, as_json = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1", sys.argv[5] == "1"
+baseline = json.load(open(sys.argv[6])) if sys.argv[6] else None
 rows = []
 for stage in ("generate", "embed", "index_build", "splits"):
     secs, hwm, anon = open(f"{out}/time.{stage}").read().split()
@@ -75,14 +81,23 @@ disk = {name: sum(os.path.getsize(os.path.join(d, f)) for d, _, fs in os.walk(f"
 result = {"bench": "scale_pipeline", "episodes": episodes, "frames_per_episode": frames, "images": images,
           "cores": os.cpu_count(), "stages": rows, "disk_bytes": disk,
           "selected": splits.get("selected"), "counts": splits.get("counts")}
+before = {r["stage"]: r for r in baseline["stages"]} if baseline else {}
+if baseline:
+    result["baseline"] = baseline
+    result["speedup"] = {r["stage"]: before[r["stage"]]["seconds"] / r["seconds"] for r in rows if r["stage"] in before}
 if as_json:
     print(json.dumps(result, indent=1))
 else:
     print(f"scale pipeline: {episodes} episodes x {frames} frames, images {'16x16 JPEG' if images else 'none'}, "
           f"{os.cpu_count()} cores")
     for r in rows:
+        beside = ""
+        if r["stage"] in before:
+            b = before[r["stage"]]
+            beside = (f"   baseline {b['seconds']:9.1f} s ({b['seconds'] / r['seconds']:.2f}x), "
+                      f"peak RSS {b['peak_rss_mib']:8.0f} MiB")
         print(f"  {r['stage']:<12} {r['seconds']:9.1f} s   peak RSS {r['peak_rss_mib']:8.0f} MiB, "
-              f"of it anonymous {r['peak_anon_mib']:8.0f} MiB")
+              f"of it anonymous {r['peak_anon_mib']:8.0f} MiB{beside}")
     print("  disk: " + ", ".join(f"{k} {v / 2**20:.0f} MiB" for k, v in disk.items()))
     print(f"  selected {result['selected']}; counts {json.dumps(result['counts'])}")
 PY

@@ -45,11 +45,13 @@ void AddEmbedAndBuild(CLI::App* idx, const std::shared_ptr<Args>& a) {
     }
   });
 
-  CLI::App* build = idx->add_subcommand("build", "Build (or extend) the FAISS index per channel");
+  CLI::App* build = idx->add_subcommand("build", "Build (or extend) the nearest-neighbour index per channel");
   build->add_option("STORE", a->store, "Store directory")->required()->check(CLI::ExistingDirectory);
   build->add_option("--factory", a->factory,
-                    "FAISS factory string (default: Flat up to 50k episodes, IVF<sqrt n>,Flat up to "
-                    "5M, IVF<sqrt n>,SQ8 beyond)");
+                    "FAISS factory string or hnswlib:M, or several separated by | to choose from (default: "
+                    "exact search up to 50k episodes; beyond, "
+                    "the faster at the recall target of IVF<sqrt n>,Flat (SQ8 beyond 5M) and hnswlib:16, "
+                    "measured per channel)");
   build->add_option("--recall", a->recall,
                     "recall@10 target the search setting (IVF nprobe, HNSW efSearch) is tuned for, on a "
                     "sample of 1,000 episodes against exact search")
@@ -63,9 +65,16 @@ void AddEmbedAndBuild(CLI::App* idx, const std::shared_ptr<Args>& a) {
     auto built = index::BuildIndexes(index::IndexDirFor(a->store), o);
     nlohmann::json j = nlohmann::json::array();
     for (const auto& b : built) {
-      nlohmann::json t = {{"recall", b.tuning.recall}, {"sample", b.tuning.sample}};
+      nlohmann::json t = {{"recall", b.tuning.recall}, {"sample", b.tuning.sample},
+                          {"queries_per_second", b.tuning.queries_per_second}};
       if (!b.tuning.parameter.empty()) t[b.tuning.parameter] = b.tuning.value;
-      j.push_back({{"channel", b.channel}, {"factory", b.factory}, {"rows", b.rows}, {"added", b.added}, {"tuning", t}});
+      nlohmann::json candidates = nlohmann::json::array();
+      for (const auto& c : b.candidates) {
+        candidates.push_back({{"factory", c.factory}, {"build_seconds", c.build_seconds}, {"met", c.tuning.met},
+                              {"recall", c.tuning.recall}, {"queries_per_second", c.tuning.queries_per_second}});
+      }
+      j.push_back({{"channel", b.channel}, {"factory", b.factory}, {"rows", b.rows}, {"added", b.added}, {"tuning", t},
+                   {"candidates", candidates}});
     }
     if (a->json) {
       std::cout << j.dump(2) << "\n";
@@ -76,7 +85,13 @@ void AddEmbedAndBuild(CLI::App* idx, const std::shared_ptr<Args>& a) {
                                     ? (b.tuning.sample ? fmt::format("recall@10 {:.3f}", b.tuning.recall) : "exact")
                                     : fmt::format("{} {}, recall@10 {:.3f} on {} episodes", b.tuning.parameter,
                                                   b.tuning.value, b.tuning.recall, b.tuning.sample);
-      fmt::print("{:<12} {:<10} {} rows ({} added), {}\n", b.channel, b.factory, b.rows, b.added, tuned);
+      std::string measured;
+      for (const auto& c : b.candidates) {
+        if (c.tuning.sample == 0) continue;  // exact, chosen from another candidate's measurement
+        measured += fmt::format("{}{} {:.0f} q/s{}", measured.empty() ? "; measured: " : ", ", c.factory,
+                                c.tuning.queries_per_second, c.tuning.met ? "" : " (target missed)");
+      }
+      fmt::print("{:<12} {:<12} {} rows ({} added), {}{}\n", b.channel, b.factory, b.rows, b.added, tuned, measured);
     }
   });
 }

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <random>
 #include <set>
 #include <unordered_set>
@@ -26,11 +27,11 @@ std::unordered_set<uint64_t> Disjoint(const std::vector<uint64_t>& forget,
 
 }  // namespace
 
-BoundarySet BuildBoundarySet(const store::Store& store,
-                                             const std::filesystem::path& dir,
-                                             const std::vector<uint64_t>& forget,
-                                             const std::vector<uint64_t>& retain,
-                                             const BoundaryOptions& opt) {
+BoundarySet BuildBoundarySet(const store::Store& store, const std::filesystem::path& dir,
+                             const std::vector<uint64_t>& forget, const std::vector<uint64_t>& retain,
+                             const BoundaryOptions& opt, NeighbourSearch* search) {
+  std::optional<NeighbourSearch> own;
+  if (search == nullptr) search = &own.emplace(dir);
   const std::unordered_set<uint64_t> forget_set = Disjoint(forget, retain);
   const std::unordered_set<uint64_t> retain_set(retain.begin(), retain.end());
   PairScores scores(store, dir);
@@ -67,7 +68,7 @@ BoundarySet BuildBoundarySet(const store::Store& store,
   // The search runs among the retain episodes only, so k neighbours are k retain ones.
   const int ask = static_cast<int>(std::min<size_t>(store.num_episodes(), static_cast<size_t>(opt.k)));
   for (const std::string& channel : opt.channels) {
-    auto nn = Neighbours(dir, channel, forget, ask, &retain);
+    auto nn = search->Find(channel, forget, ask, &retain);
     for (size_t i = 0; i < forget.size(); ++i) {
       int kept = 0;
       for (const Neighbour& n : nn[i]) {

@@ -12,6 +12,8 @@
 
 namespace vlaf::index {
 
+class NeighbourSearch;
+
 // A candidate joins when it is among the k nearest of a forget episode on a channel and closer
 // than that channel's threshold. Thresholds default to the `quantile` of the channel's score
 // over random reference pairs (a forget episode and a retain episode of one of the forget set's
@@ -48,11 +50,9 @@ struct BoundarySet {
 };
 
 // Requires forget and retain disjoint (Error otherwise). Every member is in `retain`, never in
-// `forget`.
-BoundarySet BuildBoundarySet(const store::Store& store,
-                                             const std::filesystem::path& index_dir,
-                                             const std::vector<uint64_t>& forget,
-                                             const std::vector<uint64_t>& retain,
-                                             const BoundaryOptions& options);
+// `forget`. `search`: the run's NeighbourSearch over index_dir (null: one of its own).
+BoundarySet BuildBoundarySet(const store::Store& store, const std::filesystem::path& index_dir,
+                             const std::vector<uint64_t>& forget, const std::vector<uint64_t>& retain,
+                             const BoundaryOptions& options, NeighbourSearch* search = nullptr);
 
 }  // namespace vlaf::index

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "index/neighbour_search.h"
 #include "index/vector_index.h"
 #include "store/store.h"
 
@@ -25,6 +26,9 @@ std::filesystem::path IndexDirFor(const std::filesystem::path& store_dir);
 struct EmbedOptions {
   int visual_dim = 64;
   int instruction_dim = 128;
+  // Threads embedding blocks of episodes; 0: every core for a single process, 1 per rank under
+  // mpirun (its ranks already share the cores). The files are the same for any count.
+  int threads = 0;
 };
 
 // Writes visual.emb (episodes), visual_frames.emb (frames), instruction.emb, trajectory.emb
@@ -42,30 +46,40 @@ void CheckEmbeddings(const store::Store& store, const std::filesystem::path& dir
 void CheckIndexes(const store::Store& store, const std::filesystem::path& dir);
 
 struct IndexBuildOptions {
-  std::string factory;  // a FAISS factory string; empty: DefaultFactory() for each channel's size
+  // A FAISS factory string or "hnswlib:M", or several separated by '|' to choose from; empty:
+  // CandidateFactories() for each channel's size. The fastest at the target is kept.
+  std::string factory;
   TuneOptions tune;     // the recall target the search-time setting is tuned for
 };
 
-struct BuiltIndex {
-  std::string channel, factory;
-  size_t rows = 0, added = 0;  // added < rows: the existing index was extended, not rebuilt
+// One index measured while choosing: its build time and what tuning found.
+struct CandidateIndex {
+  std::string factory;
+  double build_seconds = 0;
   Tuning tuning;
 };
 
-// Builds <channel>.faiss for each channel's episode embeddings in `dir`, with the factory, and
-// tunes its search-time setting for the recall target (VectorIndex::TuneForRecall), recorded in
-// <channel>.faiss.json. An index built earlier with the same factory over rows that are still
-// the first rows of the embedding file (same bytes) is extended with the new rows only, then
-// tuned again. Throws Error, leaving the old index, when the factory cannot reach the target.
-std::vector<BuiltIndex> BuildIndexes(const std::filesystem::path& dir, const IndexBuildOptions& options = {});
-
-struct Neighbour {
-  uint64_t episode;
-  float score;  // cosine (visual, instruction) or -squared distance (trajectory): higher is closer
+struct BuiltIndex {
+  std::string channel, factory;  // factory: the one chosen
+  size_t rows = 0, added = 0;  // added < rows: the existing index was extended, not rebuilt
+  Tuning tuning;
+  std::vector<CandidateIndex> candidates;  // empty when an existing index was extended
 };
 
+// Builds <channel>.faiss for each channel's episode embeddings in `dir`. Each candidate factory
+// (options.factory, or CandidateFactories) is built and tuned for the recall target
+// (VectorIndex::TuneForRecall); the channel keeps the one that answered the tuning sample
+// fastest at the target, or, with the default candidates, exact search when that was faster
+// still. <channel>.faiss.json
+// records the choice, its tuning and every candidate's measurements. An index built earlier
+// with one of the candidate factories, over rows that are still the first rows of the embedding
+// file (same bytes), is extended with the new rows and tuned again instead, while it reaches
+// the target. Throws Error, leaving the old index, when no candidate reaches the target.
+std::vector<BuiltIndex> BuildIndexes(const std::filesystem::path& dir, const IndexBuildOptions& options = {});
+
 // The k nearest episodes to each of `episodes` in `channel`, excluding the episode itself; with
-// `among`, only episodes listed there are candidates (the retain side of a split).
+// `among`, only episodes listed there are candidates (the retain side of a split). One search;
+// a run of several uses one NeighbourSearch.
 std::vector<std::vector<Neighbour>> Neighbours(const std::filesystem::path& dir,
                                                const std::string& channel,
                                                const std::vector<uint64_t>& episodes, int k,
@@ -79,11 +93,17 @@ struct Duplicate {
   std::string why;  // "same content hash" or "visual and instruction cosine >= threshold"
 };
 
-// Copies of forget episodes among `retain`: the same content hash, or visual and instruction
-// embeddings both within `cosine` of each other (re-encoded or re-recorded copies). Unlearning
-// one copy while training keeps the other is a leak. Ascending by (forget, copy).
+// The visual neighbours the leak check looks through per forget episode.
+inline constexpr int kLeakNeighbours = 20;
+
+// Copies of forget episodes among `retain`: the same content hash, or, among a forget
+// episode's kLeakNeighbours nearest retain episodes on the visual channel, visual and
+// instruction embeddings both within `cosine` of each other (re-encoded or re-recorded copies).
+// Unlearning one copy while training keeps the other is a leak. Ascending by (forget, copy).
+// `search`: the run's NeighbourSearch over `dir` (null: one of its own).
 std::vector<Duplicate> FindLeaks(const store::Store& store, const std::filesystem::path& dir,
                                  const std::vector<uint64_t>& forget,
-                                 const std::vector<uint64_t>& retain, float cosine = 0.98f);
+                                 const std::vector<uint64_t>& retain, float cosine = 0.98f,
+                                 NeighbourSearch* search = nullptr);
 
 }  // namespace vlaf::index

@@ -3,9 +3,14 @@
 #include <cstring>
 #include <fstream>
 #include <algorithm>
+#include <chrono>
+#include <fmt/ranges.h>
 #include <map>
+#include <optional>
 #include <set>
+#include <thread>
 #include <tuple>
+#include <unordered_map>
 #include <nlohmann/json.hpp>
 
 #include "index/embedding_file.h"
@@ -18,6 +23,7 @@
 #include "util/file_writer.h"
 #include "util/hash.h"
 #include "util/mpi_world.h"
+#include "util/ordered_parallel.h"
 #include "util/progress.h"
 
 namespace vlaf::index {
@@ -80,51 +86,79 @@ struct SampleDescriptorsOf {
   }
 };
 
-// Embeds episodes [begin, end) into `files`: each frame, each episode's pooled frames, its
-// instruction and its path.
+// One block of episodes' rows, embedded off the calling thread.
+struct EmbeddedBlock {
+  uint64_t first_episode = 0, episodes_in_block = 0, first_frame = 0, frames_in_block = 0;
+  std::vector<float> frames, episodes, instr, traj;
+};
+
+// Embeds episodes [b, e_end): each frame, each episode's pooled frames, its instruction (once
+// per distinct instruction string: a store repeats a few hundred of them across millions of
+// episodes) and its path. Reads the store and the fitted models only, so blocks run in parallel.
+EmbeddedBlock EmbedBlock(const store::Store& store, uint64_t b, uint64_t e_end, const VisualProjection* visual,
+                         const SampleDescriptorsOf& sample, int visual_dim, const InstructionModel& words,
+                         int instruction_dim) {
+  const size_t vd = static_cast<size_t>(visual_dim);
+  EmbeddedBlock out;
+  out.first_episode = b;
+  out.episodes_in_block = e_end - b;
+  out.first_frame = store.episode(b).first_frame;
+  out.frames_in_block = store.episode(e_end - 1).first_frame + store.episode(e_end - 1).length - out.first_frame;
+  out.frames.assign(out.frames_in_block * vd, 0.0f);
+  out.episodes.assign(out.episodes_in_block * vd, 0.0f);
+  std::vector<float> pooled(kRawVisualDim);
+  std::unordered_map<uint32_t, std::vector<float>> dense_of;
+  for (uint64_t e = b; e < e_end; ++e) {
+    const store::EpisodeRecord& rec = store.episode(e);
+    std::fill(pooled.begin(), pooled.end(), 0.0f);
+    int count = 0;
+    for (uint64_t j = rec.first_frame; visual != nullptr && j < rec.first_frame + rec.length; ++j) {
+      const float* known = sample.Find(j);
+      const std::vector<float> computed = known ? std::vector<float>{} : FrameDescriptor(store, j);
+      if (!known && computed.empty()) continue;
+      const float* d = known ? known : computed.data();
+      visual->Project(d, &out.frames[(j - out.first_frame) * vd]);
+      for (int c = 0; c < kRawVisualDim; ++c) pooled[static_cast<size_t>(c)] += d[c];
+      ++count;
+    }
+    if (count > 0) {
+      for (float& v : pooled) v /= static_cast<float>(count);
+      visual->Project(pooled.data(), &out.episodes[(e - b) * vd]);
+    }
+    auto dense = dense_of.find(rec.instruction);
+    if (dense == dense_of.end()) {
+      dense = dense_of.emplace(rec.instruction, words.Dense(store.str(rec.instruction), instruction_dim)).first;
+    }
+    out.instr.insert(out.instr.end(), dense->second.begin(), dense->second.end());
+    const std::vector<float> path = ResamplePath(EpisodePath(store, e));
+    out.traj.insert(out.traj.end(), path.begin(), path.end());
+  }
+  return out;
+}
+
+// Embeds episodes [begin, end) into `files`, blocks on `threads` threads, each block's rows
+// written in order by the calling thread (the files are the same for any thread count).
 void EmbedEpisodes(const store::Store& store, uint64_t begin, uint64_t end, const VisualProjection* visual,
                    const SampleDescriptorsOf& sample, int visual_dim, const InstructionModel& words,
-                   int instruction_dim, const EmbedFiles& files) {
+                   int instruction_dim, const EmbedFiles& files, int threads) {
   const size_t vd = static_cast<size_t>(visual_dim);
   const store::EpisodeRecord* first = begin < end ? &store.episode(begin) : nullptr;
   Progress progress("embed", first ? store.episode(end - 1).first_frame + store.episode(end - 1).length - first->first_frame : 0);
-  std::vector<float> frames, episodes, instr, traj, pooled(kRawVisualDim);
-  for (uint64_t b = begin; b < end; b += kEmbedBlock) {
-    const uint64_t e_end = std::min(end, b + kEmbedBlock);
-    const uint64_t f_first = store.episode(b).first_frame;
-    frames.assign((store.episode(e_end - 1).first_frame + store.episode(e_end - 1).length - f_first) * vd, 0.0f);
-    episodes.assign((e_end - b) * vd, 0.0f);
-    instr.clear();
-    traj.clear();
-    for (uint64_t e = b; e < e_end; ++e) {
-      const store::EpisodeRecord& rec = store.episode(e);
-      std::fill(pooled.begin(), pooled.end(), 0.0f);
-      int count = 0;
-      for (uint64_t j = rec.first_frame; j < rec.first_frame + rec.length; ++j) {
-        progress.Advance();
-        if (visual == nullptr) continue;
-        const float* known = sample.Find(j);
-        const std::vector<float> computed = known ? std::vector<float>{} : FrameDescriptor(store, j);
-        if (!known && computed.empty()) continue;
-        const float* d = known ? known : computed.data();
-        visual->Project(d, &frames[(j - f_first) * vd]);
-        for (int c = 0; c < kRawVisualDim; ++c) pooled[static_cast<size_t>(c)] += d[c];
-        ++count;
-      }
-      if (count > 0) {
-        for (float& v : pooled) v /= static_cast<float>(count);
-        visual->Project(pooled.data(), &episodes[(e - b) * vd]);
-      }
-      const std::vector<float> dense = words.Dense(store.str(rec.instruction), instruction_dim);
-      instr.insert(instr.end(), dense.begin(), dense.end());
-      const std::vector<float> path = ResamplePath(EpisodePath(store, e));
-      traj.insert(traj.end(), path.begin(), path.end());
-    }
-    files.frames->WriteRows(f_first, frames.size() / vd, frames.data());
-    files.visual->WriteRows(b, e_end - b, episodes.data());
-    files.instruction->WriteRows(b, e_end - b, instr.data());
-    files.trajectory->WriteRows(b, e_end - b, traj.data());
-  }
+  const size_t blocks = static_cast<size_t>((end - begin + kEmbedBlock - 1) / kEmbedBlock);
+  OrderedParallel<EmbeddedBlock>(
+      blocks, threads,
+      [&](size_t i) {
+        const uint64_t b = begin + i * kEmbedBlock;
+        return EmbedBlock(store, b, std::min(end, b + kEmbedBlock), visual, sample, visual_dim, words,
+                          instruction_dim);
+      },
+      [&](size_t, EmbeddedBlock&& block) {
+        files.frames->WriteRows(block.first_frame, block.frames.size() / vd, block.frames.data());
+        files.visual->WriteRows(block.first_episode, block.episodes_in_block, block.episodes.data());
+        files.instruction->WriteRows(block.first_episode, block.episodes_in_block, block.instr.data());
+        files.trajectory->WriteRows(block.first_episode, block.episodes_in_block, block.traj.data());
+        progress.Advance(block.frames_in_block);
+      });
 }
 
 }  // namespace
@@ -170,8 +204,12 @@ void EmbedStore(const store::Store& store, const fs::path& dir, const EmbedOptio
   });
   world.RunOnAllRanks(job, [&] {
     if (!world.is_root()) files = OpenEmbedFiles(store, dir, visual_dim, opt.instruction_dim, false);
+    // Ranks launched together share the machine's cores already; a single process uses them all.
+    const int threads = opt.threads > 0 ? opt.threads
+                        : world.size() > 1 ? 1
+                                           : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     EmbedEpisodes(store, begin, end, visual.get(), SampleDescriptorsOf{sample, x}, visual_dim, words,
-                  opt.instruction_dim, files);
+                  opt.instruction_dim, files, threads);
     for (auto* f : {files.visual.get(), files.frames.get(), files.instruction.get(), files.trajectory.get()}) f->Close();
   });
   world.RunOnAllRanks(job, [&] {
@@ -225,6 +263,90 @@ void CheckIndexes(const store::Store& store, const fs::path& dir) {
   }
 }
 
+namespace {
+
+std::string HashOfRows(const EmbeddingMatrix& emb, size_t rows) {
+  return HexDigest(Hash64(emb.data(), rows * static_cast<size_t>(emb.dim()) * sizeof(float)));
+}
+
+// The index built earlier for this channel, when it can be extended: the same factory, over
+// rows that are still the first rows of the embedding file (re-embedding refits PCA and IDF,
+// which moves every row, so the meta file keeps a hash of them). Null otherwise.
+std::unique_ptr<VectorIndex> Extendable(const fs::path& faiss_path, const fs::path& meta_path,
+                                        const EmbeddingMatrix& emb, const std::vector<std::string>& factories,
+                                        std::string* factory, size_t* old_rows_out) {
+  if (!fs::exists(faiss_path) || !fs::exists(meta_path)) return nullptr;
+  std::ifstream in(meta_path);
+  const json meta = json::parse(in, nullptr, false);
+  if (meta.is_discarded() || !meta.is_object()) return nullptr;
+  const size_t old_rows = meta.value("rows", size_t{0});
+  *factory = meta.value("factory", "");
+  if (std::find(factories.begin(), factories.end(), *factory) == factories.end() || old_rows > emb.rows() ||
+      meta.value("rows_xxh64", "") != HashOfRows(emb, old_rows)) {
+    return nullptr;
+  }
+  auto old = std::make_unique<VectorIndex>(faiss_path);
+  if (old->dim() != emb.dim() || old->size() != old_rows) return nullptr;
+  old->Add(emb.rows() - old_rows, emb.row(old_rows));
+  *old_rows_out = old_rows;
+  return old;
+}
+
+std::string Setting(const Tuning& t) {
+  return t.parameter.empty() ? "its only setting" : fmt::format("{} {}", t.parameter, t.value);
+}
+
+// Builds and tunes each candidate; keeps the one that answers the tuning sample fastest at the
+// target. With `or_exact`, exact search competes too, at the speed TuneForRecall measured for it.
+std::unique_ptr<VectorIndex> Choose(const fs::path& dir, const std::string& channel, const EmbeddingMatrix& emb,
+                                    const std::vector<std::string>& factories, const TuneOptions& tune,
+                                    bool or_exact, BuiltIndex& b) {
+  std::unique_ptr<VectorIndex> best;
+  std::vector<std::string> missed;
+  for (const std::string& factory : factories) {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto index = std::make_unique<VectorIndex>(factory, MetricOf(channel), emb.rows(), emb.dim(), emb.data());
+    const double build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const Tuning t = index->TuneForRecall(emb.rows(), emb.data(), tune);
+    b.candidates.push_back({factory, build_seconds, t});
+    if (!t.met) {
+      missed.push_back(fmt::format("{} reaches recall@{} {:.3f} at most ({})", factory, tune.k, t.recall, Setting(t)));
+      continue;
+    }
+    if (!best || t.queries_per_second > b.tuning.queries_per_second) {
+      best = std::move(index);
+      b.factory = factory;
+      b.tuning = t;
+    }
+  }
+  if (!best) {
+    Fail("{}: the {} index: {}, below the target {}; choose a finer factory or a lower target", dir.string(), channel,
+         fmt::join(missed, "; "), tune.target);
+  }
+  const double exact = b.candidates.front().tuning.exact_queries_per_second;
+  if (or_exact && b.factory != "Flat" && exact > b.tuning.queries_per_second) {
+    best = std::make_unique<VectorIndex>("Flat", MetricOf(channel), emb.rows(), emb.dim(), emb.data());
+    b.candidates.push_back({"Flat", 0, Tuning{}});
+    b.candidates.back().tuning.queries_per_second = exact;
+    b.factory = "Flat";
+    b.tuning = b.candidates.back().tuning;
+  }
+  return best;
+}
+
+json CandidatesJson(const BuiltIndex& b) {
+  json out = json::array();
+  for (const auto& c : b.candidates) {
+    json j = {{"factory", c.factory}, {"build_seconds", c.build_seconds}, {"recall", c.tuning.recall},
+              {"met", c.tuning.met}, {"queries_per_second", c.tuning.queries_per_second}};
+    if (!c.tuning.parameter.empty()) j[c.tuning.parameter] = c.tuning.value;
+    out.push_back(j);
+  }
+  return out;
+}
+
+}  // namespace
+
 std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const IndexBuildOptions& options) {
   if (!fs::exists(dir / "embed.json")) {
     Fail("{}: no complete embeddings (embed.json missing); run vlaf index embed", dir.string());
@@ -237,48 +359,29 @@ std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const IndexBuildOption
     BuiltIndex b;
     b.channel = channel;
     b.rows = emb.rows();
-    b.factory = options.factory.empty() ? DefaultFactory(emb.rows(), emb.dim()) : options.factory;
+    const std::vector<std::string> factories =
+        options.factory.empty() ? CandidateFactories(emb.rows(), emb.dim()) : SplitFactories(options.factory);
     const fs::path faiss_path = dir / (std::string(channel) + ".faiss");
     const fs::path meta_path = dir / (std::string(channel) + ".faiss.json");
-    // Extending is only right when the rows indexed before are unchanged (re-embedding refits
-    // PCA and IDF, which moves every row): the meta file keeps a hash of them.
-    auto prefix_hash = [&](size_t rows) {
-      return HexDigest(Hash64(emb.data(), rows * static_cast<size_t>(emb.dim()) * sizeof(float)));
-    };
-    std::unique_ptr<VectorIndex> index;
-    if (fs::exists(faiss_path) && fs::exists(meta_path)) {
-      std::ifstream in(meta_path);
-      json meta = json::parse(in, nullptr, false);
-      const size_t old_rows = meta.is_discarded() ? 0 : meta.value("rows", size_t{0});
-      if (!meta.is_discarded() && meta.value("factory", "") == b.factory &&
-          old_rows <= emb.rows() && meta.value("rows_xxh64", "") == prefix_hash(old_rows)) {
-        auto old = std::make_unique<VectorIndex>(faiss_path);
-        if (old->dim() == emb.dim() && old->size() == old_rows) index = std::move(old);
-      }
-    }
+    std::string old_factory;
+    size_t old_rows = 0;
+    std::unique_ptr<VectorIndex> index = Extendable(faiss_path, meta_path, emb, factories, &old_factory, &old_rows);
     if (index) {
-      const size_t have = index->size();
-      index->Add(emb.rows() - have, emb.row(have));
-      b.added = emb.rows() - have;
-    } else {
-      index = std::make_unique<VectorIndex>(b.factory, MetricOf(channel), emb.rows(), emb.dim(),
-                                            emb.data());
-      b.added = emb.rows();
+      b.added = emb.rows() - old_rows;
+      b.factory = old_factory;
+      b.tuning = index->TuneForRecall(emb.rows(), emb.data(), options.tune);
+      if (!b.tuning.met) index.reset();  // grown past what the old choice can do: choose again
     }
-    b.tuning = index->TuneForRecall(emb.rows(), emb.data(), options.tune);
-    if (!b.tuning.met) {
-      const std::string at = b.tuning.parameter.empty() ? "with its only setting"
-                                                         : fmt::format("at {} {}", b.tuning.parameter, b.tuning.value);
-      Fail("{}: the {} index {} reaches recall@{} {:.3f} at most ({}), below the target {}; choose a finer "
-           "factory or a lower target", dir.string(), channel, b.factory, options.tune.k, b.tuning.recall, at,
-           options.tune.target);
+    if (!index) {
+      b.added = emb.rows();
+      index = Choose(dir, channel, emb, factories, options.tune, options.factory.empty(), b);
     }
     index->Save(faiss_path);
     json tuning = {{"target", options.tune.target}, {"k", options.tune.k}, {"sample", b.tuning.sample},
-                   {"recall", b.tuning.recall}};
+                   {"recall", b.tuning.recall}, {"queries_per_second", b.tuning.queries_per_second}};
     if (!b.tuning.parameter.empty()) tuning[b.tuning.parameter] = b.tuning.value;
-    WriteFileAtomic(meta_path, json{{"factory", b.factory}, {"rows", b.rows}, {"rows_xxh64", prefix_hash(b.rows)},
-                                    {"tuning", tuning}}.dump() + "\n");
+    WriteFileAtomic(meta_path, json{{"factory", b.factory}, {"rows", b.rows}, {"rows_xxh64", HashOfRows(emb, b.rows)},
+                                    {"tuning", tuning}, {"candidates", CandidatesJson(b)}}.dump() + "\n");
     out.push_back(b);
   }
   return out;
@@ -287,40 +390,7 @@ std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const IndexBuildOption
 std::vector<std::vector<Neighbour>> Neighbours(const fs::path& dir, const std::string& channel,
                                                const std::vector<uint64_t>& episodes, int k,
                                                const std::vector<uint64_t>* among) {
-  EmbeddingMatrix emb(dir / (channel + ".emb"));
-  VectorIndex index(dir / (channel + ".faiss"));
-  if (index.size() != emb.rows()) {
-    Fail("{}: index holds {} rows, embeddings {}; run vlaf index build", dir.string(),
-         index.size(), emb.rows());
-  }
-  std::vector<float> q;
-  for (uint64_t e : episodes) {
-    if (e >= emb.rows()) Fail("{}: episode {} is not embedded", dir.string(), e);
-    q.insert(q.end(), emb.row(e), emb.row(e) + emb.dim());
-  }
-  const int kk = k + 1;
-  std::vector<int64_t> ids(episodes.size() * static_cast<size_t>(kk));
-  std::vector<float> scores(ids.size());
-  if (among == nullptr) {
-    index.Search(episodes.size(), q.data(), kk, ids.data(), scores.data());
-  } else {
-    std::vector<uint8_t> allowed((emb.rows() + 7) / 8, 0);
-    for (uint64_t e : *among) {
-      if (e >= emb.rows()) Fail("{}: episode {} is not embedded", dir.string(), e);
-      allowed[e / 8] |= static_cast<uint8_t>(1u << (e % 8));
-    }
-    index.SearchAmong(episodes.size(), q.data(), kk, allowed, ids.data(), scores.data());
-  }
-  std::vector<std::vector<Neighbour>> out(episodes.size());
-  for (size_t i = 0; i < episodes.size(); ++i) {
-    for (int j = 0; j < kk && static_cast<int>(out[i].size()) < k; ++j) {
-      const int64_t id = ids[i * static_cast<size_t>(kk) + static_cast<size_t>(j)];
-      if (id < 0 || static_cast<uint64_t>(id) == episodes[i]) continue;
-      float s = scores[i * static_cast<size_t>(kk) + static_cast<size_t>(j)];
-      out[i].push_back({static_cast<uint64_t>(id), MetricOf(channel) == Metric::kL2 ? -s : s});
-    }
-  }
-  return out;
+  return NeighbourSearch(dir).Find(channel, episodes, k, among);
 }
 
 std::vector<std::vector<uint64_t>> ExactDuplicates(const store::Store& store) {
@@ -337,7 +407,7 @@ std::vector<std::vector<uint64_t>> ExactDuplicates(const store::Store& store) {
 
 std::vector<Duplicate> FindLeaks(const store::Store& store, const fs::path& dir,
                                  const std::vector<uint64_t>& forget,
-                                 const std::vector<uint64_t>& retain, float cosine) {
+                                 const std::vector<uint64_t>& retain, float cosine, NeighbourSearch* search) {
   std::set<uint64_t> retain_set(retain.begin(), retain.end());
   std::map<uint64_t, std::vector<uint64_t>> retain_by_hash;
   for (uint64_t r : retain) retain_by_hash[store.episode(r).content_hash].push_back(r);
@@ -357,7 +427,11 @@ std::vector<Duplicate> FindLeaks(const store::Store& store, const fs::path& dir,
     for (int j = 0; j < m.dim(); ++j) s += static_cast<double>(m.row(a)[j]) * m.row(b)[j];
     return s;
   };
-  auto near = Neighbours(dir, "visual", forget, 20);
+  std::optional<NeighbourSearch> own;
+  if (search == nullptr) search = &own.emplace(dir);
+  // Among the retain side: only retain episodes can be leaks, and the boundary set asks the
+  // same search next (NeighbourSearch answers it from this one).
+  auto near = search->Find("visual", forget, kLeakNeighbours, &retain);
   for (size_t i = 0; i < forget.size(); ++i) {
     for (const Neighbour& n : near[i]) {
       if (!retain_set.count(n.episode) || n.score < cosine) continue;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <map>
 #include <optional>
+#include <optional>
 #include <set>
 #include <unordered_set>
 
@@ -18,7 +19,9 @@ std::vector<MismatchPair> BuildMismatchPairs(const store::Store& store,
                                              const std::filesystem::path& dir,
                                              const std::vector<uint64_t>& forget,
                                              const std::vector<uint64_t>& retain,
-                                             const MismatchOptions& opt) {
+                                             const MismatchOptions& opt, NeighbourSearch* search) {
+  std::optional<NeighbourSearch> own;
+  if (search == nullptr) search = &own.emplace(dir);
   const std::unordered_set<uint64_t> forget_set(forget.begin(), forget.end());
   const std::unordered_set<uint64_t> retain_set(retain.begin(), retain.end());
   for (uint64_t r : retain) {
@@ -46,8 +49,8 @@ std::vector<MismatchPair> BuildMismatchPairs(const store::Store& store,
   std::vector<std::vector<MismatchPair>> ranked(forget.size());
   // The nearest `candidates` retain episodes on each channel, searched among the retain side only.
   const int ask = static_cast<int>(std::min<uint64_t>(retain.size(), static_cast<uint64_t>(opt.candidates)));
-  auto by_instruction = Neighbours(dir, "instruction", forget, ask, &retain);
-  auto by_visual = Neighbours(dir, "visual", forget, ask, &retain);
+  auto by_instruction = search->Find("instruction", forget, ask, &retain);
+  auto by_visual = search->Find("visual", forget, ask, &retain);
   for (size_t i = 0; i < forget.size(); ++i) {
     const uint64_t f = forget[i];
     auto same = retain_by_text.find(NormalizeInstruction(store.str(store.episode(f).instruction)));

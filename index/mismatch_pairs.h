@@ -12,6 +12,8 @@
 
 namespace vlaf::index {
 
+class NeighbourSearch;
+
 struct MismatchOptions {
   float w_instruction = 0.5f, w_visual = 0.3f, w_trajectory = 0.2f;
   int candidates = 50;    // neighbours per channel considered when no same-instruction match
@@ -27,10 +29,10 @@ struct MismatchPair {
 
 // One pair per forget episode (fewer only when retain runs out under one_to_one), in the order
 // of `forget`. Requires forget and retain disjoint.
-std::vector<MismatchPair> BuildMismatchPairs(const store::Store& store,
-                                             const std::filesystem::path& index_dir,
+// `search`: the run's NeighbourSearch over index_dir (null: one of its own).
+std::vector<MismatchPair> BuildMismatchPairs(const store::Store& store, const std::filesystem::path& index_dir,
                                              const std::vector<uint64_t>& forget,
-                                             const std::vector<uint64_t>& retain,
-                                             const MismatchOptions& options);
+                                             const std::vector<uint64_t>& retain, const MismatchOptions& options,
+                                             NeighbourSearch* search = nullptr);
 
 }  // namespace vlaf::index

@@ -12,22 +12,42 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <random>
 #include <set>
 
+#include "index/hnswlib_index.h"
 #include "util/error.h"
 
 namespace vlaf::index {
 
-std::string DefaultFactory(size_t n, int d) {
+std::string IvfFactory(size_t n, int d) {
   (void)d;
-  if (n <= 50000) return "Flat";
-  // sqrt(n) lists keep k-means training to seconds; HNSW builds took 47 s per 100k vectors on
-  // two cores (bench/index), too slow for a default.
-  const int lists = static_cast<int>(std::sqrt(static_cast<double>(n)));
+  // sqrt(n) lists keep k-means training to seconds.
+  const int lists = std::max(1, static_cast<int>(std::sqrt(static_cast<double>(n))));
   if (n <= 5000000) return fmt::format("IVF{},Flat", lists);
   return fmt::format("IVF{},SQ8", lists);  // 1 byte per dimension beyond 5M vectors
+}
+
+std::vector<std::string> CandidateFactories(size_t n, int d) {
+  if (n <= 50000) return {"Flat"};
+  // FAISS's own HNSW32 is left out: on store-shaped vectors hnswlib built 2x faster and
+  // answered 2x more queries at the same recall (docs/scale.md).
+  return {IvfFactory(n, d), "hnswlib:16"};
+}
+
+std::vector<std::string> SplitFactories(const std::string& list) {
+  std::vector<std::string> out;
+  size_t start = 0;
+  for (size_t bar; (bar = list.find('|', start)) != std::string::npos; start = bar + 1) {
+    out.push_back(list.substr(start, bar - start));
+  }
+  out.push_back(list.substr(start));
+  for (const auto& f : out) {
+    if (f.empty()) Fail("factory list \"{}\": an empty candidate", list);
+  }
+  return out;
 }
 
 namespace {
@@ -35,12 +55,42 @@ namespace {
 // Starting points before tuning (and the settings of indexes built before tuning existed):
 // efConstruction 80 builds a usable graph; TuneForRecall replaces the search-time values.
 void SetBuildDefaults(faiss::Index* index) {
+  if (auto* hl = dynamic_cast<HnswlibIndex*>(index)) hl->efSearch = 128;
   if (auto* hnsw = dynamic_cast<faiss::IndexHNSW*>(index)) {
     hnsw->hnsw.efSearch = 128;
     hnsw->hnsw.efConstruction = std::max(hnsw->hnsw.efConstruction, 80);
   }
   if (auto* ivf = faiss::ivflib::try_extract_index_ivf(index)) {
     ivf->nprobe = std::max<size_t>(8, ivf->nlist / 32);
+  }
+}
+
+// The search-time setting vlaf tunes: IVF's nprobe, or an HNSW graph's efSearch (FAISS's or
+// hnswlib's); empty for an index without one.
+std::string KnobName(const faiss::Index* index) {
+  if (faiss::ivflib::try_extract_index_ivf(const_cast<faiss::Index*>(index))) return "nprobe";
+  if (dynamic_cast<const faiss::IndexHNSW*>(index) || dynamic_cast<const HnswlibIndex*>(index)) return "efSearch";
+  return "";
+}
+
+int KnobValue(const faiss::Index* index) {
+  if (const auto* ivf = faiss::ivflib::try_extract_index_ivf(const_cast<faiss::Index*>(index))) {
+    return static_cast<int>(ivf->nprobe);
+  }
+  if (const auto* hnsw = dynamic_cast<const faiss::IndexHNSW*>(index)) return hnsw->hnsw.efSearch;
+  if (const auto* hl = dynamic_cast<const HnswlibIndex*>(index)) return hl->efSearch;
+  return 0;
+}
+
+void SetKnob(faiss::Index* index, int v) {
+  if (auto* ivf = faiss::ivflib::try_extract_index_ivf(index)) {
+    ivf->nprobe = static_cast<size_t>(v);
+    // An HNSW coarse quantizer must look wider than the lists it returns.
+    if (auto* q = dynamic_cast<faiss::IndexHNSW*>(ivf->quantizer)) q->hnsw.efSearch = std::max(2 * v, 32);
+  } else if (auto* hnsw = dynamic_cast<faiss::IndexHNSW*>(index)) {
+    hnsw->hnsw.efSearch = v;
+  } else if (auto* hl = dynamic_cast<HnswlibIndex*>(index)) {
+    hl->efSearch = v;
   }
 }
 
@@ -91,19 +141,29 @@ double RecallWithoutSelf(const std::vector<int64_t>& truth, const std::vector<fl
 
 VectorIndex::VectorIndex(const std::string& factory, Metric metric, size_t n, int d,
                          const float* x) {
+  const faiss::MetricType faiss_metric =
+      metric == Metric::kInnerProduct ? faiss::METRIC_INNER_PRODUCT : faiss::METRIC_L2;
   try {
-    index_.reset(faiss::index_factory(d, factory.c_str(),
-                                      metric == Metric::kInnerProduct ? faiss::METRIC_INNER_PRODUCT
-                                                                      : faiss::METRIC_L2));
+    if (const int links = HnswlibLinks(factory)) {
+      index_ = std::make_unique<HnswlibIndex>(d, faiss_metric, links);
+    } else {
+      index_.reset(faiss::index_factory(d, factory.c_str(), faiss_metric));
+    }
     SetBuildDefaults(index_.get());
     if (!index_->is_trained) index_->train(static_cast<faiss::Index::idx_t>(n), x);
     index_->add(static_cast<faiss::Index::idx_t>(n), x);
+  } catch (const Error&) {
+    throw;
   } catch (const std::exception& e) {
     Fail("FAISS index \"{}\" over {} x {} vectors: {}", factory, n, d, e.what());
   }
 }
 
 VectorIndex::VectorIndex(const std::filesystem::path& path) {
+  if (HnswlibIndex::IsHnswlibFile(path)) {
+    index_ = HnswlibIndex::Read(path);
+    return;
+  }
   try {
     index_.reset(faiss::read_index(path.c_str()));
   } catch (const std::exception& e) {
@@ -122,9 +182,8 @@ Tuning VectorIndex::TuneForRecall(size_t n, const float* x, const TuneOptions& o
   if (!(o.target > 0 && o.target <= 1)) Fail("recall target {} is not in (0, 1]", o.target);
   if (o.k < 1 || o.sample < 1) Fail("tuning needs k >= 1 and a sample of at least 1 (k {}, sample {})", o.k, o.sample);
   Tuning t;
-  faiss::IndexIVF* ivf = faiss::ivflib::try_extract_index_ivf(index_.get());
-  auto* hnsw = dynamic_cast<faiss::IndexHNSW*>(index_.get());
   if (dynamic_cast<const faiss::IndexFlat*>(index_.get())) return t;  // exact: recall 1 by construction
+  faiss::IndexIVF* ivf = faiss::ivflib::try_extract_index_ivf(index_.get());
 
   // The sample of rows, and their exact neighbours by streaming x.
   const size_t q = std::min(o.sample, n);
@@ -137,32 +196,32 @@ Tuning VectorIndex::TuneForRecall(size_t n, const float* x, const TuneOptions& o
   for (size_t i = 0; i < q; ++i) std::copy_n(x + rows[i] * d, d, &queries[i * d]);
   std::vector<int64_t> truth(q * kk), got(q * kk);
   const bool inner = index_->metric_type == faiss::METRIC_INNER_PRODUCT;
+  const auto t0 = std::chrono::steady_clock::now();
   if (inner) {
     faiss::knn_inner_product(queries.data(), x, d, q, n, kk, truth_dist.data(), truth.data());
   } else {
     faiss::knn_L2sqr(queries.data(), x, d, q, n, kk, truth_dist.data(), truth.data());
   }
+  t.exact_queries_per_second = q / std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
   t.sample = q;
   auto measure = [&] {
+    const auto start = std::chrono::steady_clock::now();
     index_->search(static_cast<faiss::Index::idx_t>(q), queries.data(), kk, dist.data(), got.data());
+    t.queries_per_second = q / std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     t.recall = RecallWithoutSelf(truth, truth_dist, got, dist, rows, o.k, inner);
     t.met = t.recall >= o.target;
     return t.met;
   };
   // No knob vlaf knows (SQ or PQ codes without IVF, a wrapped HNSW): the recall it has.
-  if (!ivf && !hnsw) {
+  t.parameter = KnobName(index_.get());
+  if (t.parameter.empty()) {
     measure();
     return t;
   }
-  t.parameter = ivf ? "nprobe" : "efSearch";
   const std::vector<int> ladder = ivf ? Ladder(1, static_cast<int>(ivf->nlist)) : Ladder(std::max(16, kk), 4096);
-  auto* hnsw_quantizer = ivf ? dynamic_cast<faiss::IndexHNSW*>(ivf->quantizer) : nullptr;
   for (int v : ladder) {
-    if (ivf) ivf->nprobe = static_cast<size_t>(v);
-    if (hnsw) hnsw->hnsw.efSearch = v;
-    // An HNSW coarse quantizer must look wider than the lists it returns.
-    if (hnsw_quantizer) hnsw_quantizer->hnsw.efSearch = std::max(2 * v, 32);
+    SetKnob(index_.get(), v);
     t.value = v;
     if (measure()) return t;
   }
@@ -182,11 +241,12 @@ void VectorIndex::SearchAmong(size_t n, const float* q, int k, const std::vector
   faiss::SearchParametersHNSW hnsw_params;
   faiss::SearchParameters flat_params;
   faiss::SearchParameters* params = &flat_params;
-  if (const faiss::IndexIVF* ivf = faiss::ivflib::try_extract_index_ivf(index_.get())) {
-    ivf_params.nprobe = ivf->nprobe;
+  const std::string knob = KnobName(index_.get());
+  if (knob == "nprobe") {
+    ivf_params.nprobe = static_cast<size_t>(KnobValue(index_.get()));
     params = &ivf_params;
-  } else if (const auto* hnsw = dynamic_cast<const faiss::IndexHNSW*>(index_.get())) {
-    hnsw_params.efSearch = hnsw->hnsw.efSearch;
+  } else if (knob == "efSearch") {
+    hnsw_params.efSearch = KnobValue(index_.get());
     params = &hnsw_params;
   }
   params->sel = &selector;
@@ -200,6 +260,14 @@ void VectorIndex::SearchAmong(size_t n, const float* q, int k, const std::vector
 void VectorIndex::Save(const std::filesystem::path& path) const {
   std::filesystem::path tmp = path;
   tmp += ".tmp-" + std::to_string(::getpid());
+  if (const auto* hl = dynamic_cast<const HnswlibIndex*>(index_.get())) {
+    // The graph first: a header left from before names the old graph's size, so a reader that
+    // finds the new graph under the old header refuses it.
+    hl->Write(tmp);
+    std::filesystem::rename(HnswlibIndex::GraphPath(tmp), HnswlibIndex::GraphPath(path));
+    std::filesystem::rename(tmp, path);
+    return;
+  }
   try {
     faiss::write_index(index_.get(), tmp.c_str());
   } catch (const std::exception& e) {
@@ -208,19 +276,14 @@ void VectorIndex::Save(const std::filesystem::path& path) const {
   std::filesystem::rename(tmp, path);
 }
 
-std::string VectorIndex::parameter() const {
-  if (faiss::ivflib::try_extract_index_ivf(index_.get())) return "nprobe";
-  if (dynamic_cast<const faiss::IndexHNSW*>(index_.get())) return "efSearch";
-  return "";
-}
+std::string VectorIndex::parameter() const { return KnobName(index_.get()); }
 
-int VectorIndex::parameter_value() const {
-  if (const auto* ivf = faiss::ivflib::try_extract_index_ivf(index_.get())) return static_cast<int>(ivf->nprobe);
-  if (const auto* hnsw = dynamic_cast<const faiss::IndexHNSW*>(index_.get())) return hnsw->hnsw.efSearch;
-  return 0;
-}
+int VectorIndex::parameter_value() const { return KnobValue(index_.get()); }
 
 size_t VectorIndex::size() const { return static_cast<size_t>(index_->ntotal); }
 int VectorIndex::dim() const { return index_->d; }
+Metric VectorIndex::metric() const {
+  return index_->metric_type == faiss::METRIC_INNER_PRODUCT ? Metric::kInnerProduct : Metric::kL2;
+}
 
 }  // namespace vlaf::index

@@ -1,8 +1,8 @@
-// FAISS nearest-neighbour indexes over embedding files, chosen by size: exact (Flat) up to 50k
-// rows, IVF with sqrt(n) lists (Flat codes) up to 5M, IVF + 8-bit scalar quantization beyond; a
-// FAISS factory string overrides. Approximate indexes are tuned for a recall target: the
-// cheapest search-time setting (IVF nprobe, HNSW efSearch) whose recall@k on a sample of the
-// indexed rows meets it, against exact search, as FAISS's autotune does.
+// Nearest-neighbour indexes over embedding files: FAISS's (any factory string) and hnswlib's
+// HNSW graph ("hnswlib:M", hnswlib_index.h). Approximate indexes are tuned for a recall target:
+// the cheapest search-time setting (IVF nprobe, HNSW efSearch) whose recall@k on a sample of the
+// indexed rows meets it, against exact search, as FAISS's autotune does. Which index a channel
+// gets is chosen by measuring the candidates (CandidateFactories, index.h's BuildIndexes).
 #pragma once
 
 #include <cstdint>
@@ -17,8 +17,16 @@ struct Index;
 
 namespace vlaf::index {
 
-// The factory string vlaf picks for n vectors of dimension d.
-std::string DefaultFactory(size_t n, int d);
+// The IVF factory for n vectors of dimension d: sqrt(n) lists of Flat codes up to 5M vectors,
+// 8-bit scalar quantization beyond.
+std::string IvfFactory(size_t n, int d);
+
+// The indexes `vlaf index build` measures for n vectors: exact search alone up to 50k rows
+// (exact, and fast enough), else IvfFactory's IVF and hnswlib's graph with 16 links.
+std::vector<std::string> CandidateFactories(size_t n, int d);
+
+// "A|B|C" as its candidates (a FAISS factory string never holds '|'). Throws Error on an empty one.
+std::vector<std::string> SplitFactories(const std::string& list);
 
 // Inner product for L2-normalised embeddings (cosine), L2 otherwise.
 enum class Metric { kInnerProduct, kL2 };
@@ -37,6 +45,8 @@ struct Tuning {
   double recall = 1;      // recall@k on the sample at `value`
   size_t sample = 0;      // queries it was measured on (0: not measured, an exact index)
   bool met = true;        // recall >= target; false: `value` is the largest setting tried
+  double queries_per_second = 0;        // the sample's search at `value` (0: not measured)
+  double exact_queries_per_second = 0;  // the same queries by exhaustive search (0: not measured)
 };
 
 class VectorIndex {
@@ -71,6 +81,7 @@ class VectorIndex {
 
   size_t size() const;
   int dim() const;
+  Metric metric() const;
   // The current search-time setting (as Tuning::parameter / value; empty for exact indexes).
   std::string parameter() const;
   int parameter_value() const;

@@ -154,7 +154,7 @@ void AssignSplitsAndForget(const store::Store& store, const Request& request, co
 }
 
 // Mismatch pairs within each split: every forget episode against that split's retain side.
-void AddMismatchPairs(const store::Store& store, const Request& request, const std::filesystem::path& index_dir,
+void AddMismatchPairs(const store::Store& store, const Request& request, index::NeighbourSearch& search,
                       Splits& out) {
   const uint64_t n = store.num_episodes();
   for (int s = 0; s < 3; ++s) {
@@ -165,7 +165,7 @@ void AddMismatchPairs(const store::Store& store, const Request& request, const s
       if (out.role[e] == kRetain || out.role[e] == kBoundary) partners.push_back(e);
     }
     if (forget.empty()) continue;
-    auto pairs = index::BuildMismatchPairs(store, index_dir, forget, partners, request.mismatch_options);
+    auto pairs = index::BuildMismatchPairs(store, search.dir(), forget, partners, request.mismatch_options, &search);
     if (pairs.size() < forget.size()) {
       out.warnings.push_back(fmt::format("{}: {} of {} forget episodes have no mismatch partner",
                                          kSplitNames[s], forget.size() - pairs.size(), forget.size()));
@@ -212,8 +212,11 @@ Splits MakeSplits(const store::Store& store, const Request& request, const MakeO
   auto forget_all = [&] { return ids_with([&](uint64_t e) { return out.role[e] == kForget; }); };
   auto retain_all = [&] { return ids_with([&](uint64_t e) { return out.role[e] == kRetain; }); };
 
+  // One search for the run: each channel's index is loaded once, and the boundary set's visual
+  // search is the leak check's when the dedup leaves the retain side as it was.
+  index::NeighbourSearch search(index_dir);
   // A copy of a forget episode kept for training is a leak: the edit would be trained back.
-  out.leaks = index::FindLeaks(store, index_dir, forget_all(), retain_all(), request.dedup_cosine);
+  out.leaks = index::FindLeaks(store, index_dir, forget_all(), retain_all(), request.dedup_cosine, &search);
   out.dedup = options.dedup ? request.dedup : "report";
   if (!out.leaks.empty()) {
     if (options.dedup) {
@@ -230,12 +233,12 @@ Splits MakeSplits(const store::Store& store, const Request& request, const MakeO
   if (request.boundary) {
     index::BoundaryOptions bo = request.boundary_options;
     bo.seed = request.seed;
-    out.boundary = index::BuildBoundarySet(store, index_dir, forget_all(), retain_all(), bo);
+    out.boundary = index::BuildBoundarySet(store, index_dir, forget_all(), retain_all(), bo, &search);
     for (const auto& m : out.boundary.members) out.role[m.episode] = kBoundary;
     if (out.boundary.members.empty()) out.warnings.push_back("the boundary set is empty");
   }
 
-  if (request.mismatch) AddMismatchPairs(store, request, index_dir, out);
+  if (request.mismatch) AddMismatchPairs(store, request, search, out);
 
   const std::array<double, 3> ratio = {request.train, request.val, request.test};
   for (int s = 0; s < 3; ++s) {

@@ -92,9 +92,9 @@ TEST(Trajectory, ChamferAndResampling) {
 }
 
 TEST(VectorIndex, DefaultFactoriesAndSearch) {
-  EXPECT_EQ(index::DefaultFactory(1000, 64), "Flat");
-  EXPECT_EQ(index::DefaultFactory(1000000, 64), "IVF1000,Flat");
-  EXPECT_EQ(index::DefaultFactory(10000000, 64), "IVF3162,SQ8");
+  EXPECT_EQ(index::IvfFactory(1000, 64), "IVF31,Flat");
+  EXPECT_EQ(index::IvfFactory(1000000, 64), "IVF1000,Flat");
+  EXPECT_EQ(index::IvfFactory(10000000, 64), "IVF3162,SQ8");
   std::vector<float> x = {1, 0, 0, 1, 0.8f, 0.6f};
   index::VectorIndex flat("Flat", index::Metric::kInnerProduct, 3, 2, x.data());
   int64_t ids[2];
@@ -217,12 +217,12 @@ TEST(VectorIndex, SearchAmongReturnsOnlyAllowedRows) {
     allowed[i / 8] |= static_cast<uint8_t>(1u << (i % 8));
     kept.push_back(i);
   }
-  for (const char* factory : {"Flat", "IVF16,Flat"}) {
+  for (const char* factory : {"Flat", "IVF16,Flat", "hnswlib:16"}) {
     index::VectorIndex idx(factory, index::Metric::kL2, n, d, x.data());
     if (std::string(factory) != "Flat") {
       index::TuneOptions o;
       o.target = 1.0;
-      idx.TuneForRecall(n, x.data(), o);  // every list probed: exact
+      idx.TuneForRecall(n, x.data(), o);  // every list probed, or the graph searched as wide: exact
     }
     std::vector<int64_t> ids(3 * k);
     std::vector<float> dist(3 * k);
@@ -242,6 +242,80 @@ TEST(VectorIndex, SearchAmongReturnsOnlyAllowedRows) {
     }
     EXPECT_THROW(idx.SearchAmong(1, x.data(), k, std::vector<uint8_t>(10), ids.data(), dist.data()), Error);
   }
+}
+
+// hnswlib's graph behind VectorIndex: tuned on efSearch, both metrics as FAISS scores them,
+// saved and read back with its setting, and a damaged or mismatched file refused by name.
+TEST(VectorIndex, HnswlibIndexTunesSavesAndRefusesDamage) {
+  const int d = 16, k = 10;
+  const size_t n = 3000;
+  std::mt19937 rng(5);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  std::vector<float> x(n * d);
+  for (float& v : x) v = g(rng);
+  for (size_t i = 0; i < n; ++i) {
+    float norm = 0;
+    for (int j = 0; j < d; ++j) norm += x[i * d + j] * x[i * d + j];
+    for (int j = 0; j < d; ++j) x[i * d + j] /= std::sqrt(norm);
+  }
+  testing::TempDir tmp;
+  for (auto metric : {index::Metric::kInnerProduct, index::Metric::kL2}) {
+    index::VectorIndex exact("Flat", metric, n, d, x.data());
+    index::VectorIndex graph("hnswlib:16", metric, n, d, x.data());
+    index::TuneOptions o;
+    o.target = 0.99;
+    o.sample = 300;
+    const index::Tuning t = graph.TuneForRecall(n, x.data(), o);
+    EXPECT_EQ(t.parameter, "efSearch");
+    EXPECT_TRUE(t.met) << t.recall;
+    EXPECT_GE(t.recall, 0.99);
+    EXPECT_GT(t.queries_per_second, 0);
+    EXPECT_GT(t.exact_queries_per_second, 0);
+    EXPECT_EQ(graph.parameter_value(), t.value);
+    // Scores as FAISS gives them: the product itself, or the squared distance; best first.
+    std::vector<int64_t> ids(k), want(k);
+    std::vector<float> got(k), want_s(k);
+    graph.Search(1, x.data(), k, ids.data(), got.data());
+    exact.Search(1, x.data(), k, want.data(), want_s.data());
+    EXPECT_EQ(ids[0], 0);
+    EXPECT_NEAR(got[0], metric == index::Metric::kInnerProduct ? 1.0f : 0.0f, 1e-5);
+    for (int j = 0; j < k; ++j) EXPECT_NEAR(got[j], want_s[j], 1e-4) << j;
+    const fs::path path = tmp.path() / (metric == index::Metric::kL2 ? "l2.faiss" : "ip.faiss");
+    graph.Save(path);
+    EXPECT_TRUE(fs::exists(fs::path(path.string() + ".graph")));
+    index::VectorIndex back(path);
+    EXPECT_EQ(back.size(), n);
+    EXPECT_EQ(back.metric(), metric);
+    EXPECT_EQ(back.parameter(), "efSearch");
+    EXPECT_EQ(back.parameter_value(), t.value);
+    std::vector<int64_t> ids2(k);
+    std::vector<float> got2(k);
+    back.Search(1, x.data(), k, ids2.data(), got2.data());
+    EXPECT_EQ(ids2, ids);
+  }
+  // A graph cut short, and a header without its graph, are refused naming the file.
+  const fs::path path = tmp.path() / "ip.faiss";
+  fs::resize_file(path.string() + ".graph", fs::file_size(path.string() + ".graph") - 100);
+  try {
+    index::VectorIndex damaged(path);
+    ADD_FAILURE() << "a truncated graph was read";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("ip.faiss.graph"), std::string::npos) << e.what();
+  }
+  fs::remove(path.string() + ".graph");
+  EXPECT_THROW(index::VectorIndex{path}, Error);
+  for (const char* bad : {"hnswlib:", "hnswlib:x", "hnswlib:2", "hnswlib:16x"}) {
+    try {
+      index::VectorIndex v(bad, index::Metric::kL2, n, d, x.data());
+      ADD_FAILURE() << bad << " was accepted";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(bad), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_EQ(index::SplitFactories("IVF4,Flat|hnswlib:16"), (std::vector<std::string>{"IVF4,Flat", "hnswlib:16"}));
+  EXPECT_THROW(index::SplitFactories("IVF4,Flat||hnswlib:16"), Error);
+  EXPECT_EQ(index::CandidateFactories(50000, 64), (std::vector<std::string>{"Flat"}));
+  EXPECT_EQ(index::CandidateFactories(1000000, 64), (std::vector<std::string>{"IVF1000,Flat", "hnswlib:16"}));
 }
 
 class TabletopIndex : public ::testing::Test {
@@ -511,6 +585,72 @@ TEST_F(TabletopIndex, BuildTunesAndRecordsTheSettingAndRefusesAnUnreachableTarge
   }
   std::ifstream after_in(dir / "visual.faiss", std::ios::binary);
   EXPECT_EQ(std::string((std::istreambuf_iterator<char>(after_in)), {}), before);
+}
+
+// Several candidates: each is built and tuned, the fastest at the target is kept and recorded
+// beside the others' measurements; a second build over the same rows extends the kept one.
+TEST_F(TabletopIndex, BuildChoosesTheFastestCandidateAtTheTarget) {
+  auto s = store::Store::Open(tmp_->path() / "store");
+  testing::TempDir tmp;
+  const fs::path dir = tmp.path() / "store.index";
+  index::EmbedStore(*s, dir, {});
+  index::IndexBuildOptions o;
+  o.factory = "IVF4,Flat|hnswlib:8";
+  o.tune.target = 0.9;
+  const auto built = index::BuildIndexes(dir, o);
+  ASSERT_EQ(built.size(), 3u);
+  for (const auto& b : built) {
+    ASSERT_GE(b.candidates.size(), 2u) << b.channel;
+    EXPECT_EQ(b.candidates[0].factory, "IVF4,Flat");
+    EXPECT_EQ(b.candidates[1].factory, "hnswlib:8");
+    double best = 0;
+    for (const auto& c : b.candidates) {
+      if (c.tuning.met) best = std::max(best, c.tuning.queries_per_second);
+    }
+    EXPECT_DOUBLE_EQ(b.tuning.queries_per_second, best) << b.channel;
+    std::ifstream in(dir / (b.channel + ".faiss.json"));
+    const nlohmann::json meta = nlohmann::json::parse(in);
+    EXPECT_EQ(meta["factory"], b.factory);
+    EXPECT_EQ(meta["candidates"].size(), b.candidates.size());
+    EXPECT_EQ(index::VectorIndex(dir / (b.channel + ".faiss")).size(), 120u);
+  }
+  const auto again = index::BuildIndexes(dir, o);
+  for (size_t i = 0; i < again.size(); ++i) {
+    EXPECT_EQ(again[i].added, 0u);
+    EXPECT_EQ(again[i].factory, built[i].factory);
+    EXPECT_TRUE(again[i].candidates.empty());
+  }
+}
+
+// One search per batch: the same forget set among the same retain side asked again, with a k
+// no larger, is answered from the first answer (its first k); another retain side searches.
+TEST_F(TabletopIndex, NeighbourSearchReusesABatchAskedAgain) {
+  auto s = store::Store::Open(tmp_->path() / "store");
+  testing::TempDir tmp;
+  const fs::path dir = tmp.path() / "store.index";
+  index::EmbedStore(*s, dir, {});
+  index::BuildIndexes(dir);
+  std::vector<uint64_t> forget, retain;
+  for (uint64_t e = 0; e < 120; ++e) (e % 6 == 0 ? forget : retain).push_back(e);
+  index::NeighbourSearch search(dir);
+  const auto wide = search.Find("visual", forget, 20, &retain);
+  const auto narrow = search.Find("visual", forget, 10, &retain);
+  EXPECT_EQ(search.searches(), 1);
+  EXPECT_EQ(search.reused(), 1);
+  const auto fresh = index::Neighbours(dir, "visual", forget, 10, &retain);
+  ASSERT_EQ(narrow.size(), forget.size());
+  for (size_t i = 0; i < forget.size(); ++i) {
+    ASSERT_EQ(narrow[i].size(), 10u);
+    for (size_t j = 0; j < 10; ++j) {
+      EXPECT_EQ(narrow[i][j].episode, wide[i][j].episode);
+      EXPECT_EQ(narrow[i][j].episode, fresh[i][j].episode);
+    }
+  }
+  retain.pop_back();
+  search.Find("visual", forget, 10, &retain);
+  search.Find("visual", forget, 30, &retain);  // wider than the last: searched again
+  EXPECT_EQ(search.searches(), 3);
+  EXPECT_THROW(search.Find("visual", {100000}, 5), Error);
 }
 
 }  // namespace
