@@ -8,8 +8,8 @@
 //   N           vectors (default 1,000,000)
 //   RECALL      the recall@10 target (default 0.99)
 //   SOURCE      "clusters": 2,000 Gaussian clusters of unit vectors x 128 (the old bench's);
-//               or an embedding file (STORE.index/instruction.emb, ...): its rows replicated
-//               with noise to N (default clusters)
+//               or an embedding file (STORE.index/instruction.emb, ...): its first N rows, or
+//               its rows replicated to N along the store's own neighbours (FromEmbeddings)
 //   CANDIDATES  factories separated by '|' (default "IVF<sqrt N>,Flat|HNSW32,Flat|hnswlib:16|hnswlib:32");
 //               "hnswlib:M" is hnswlib's HierarchicalNSW with M links, FAISS's otherwise
 #include <fmt/format.h>
@@ -34,7 +34,7 @@ struct Vectors {
   int d = 128;
   index::Metric metric = index::Metric::kInnerProduct;
   std::vector<float> x;
-  double noise = 0;  // the replication noise's norm (embedding sources)
+  double noise = 0;  // the replication noise's norm (0: the rows as they are)
 };
 
 void Normalize(float* v, int d) {
@@ -62,37 +62,59 @@ Vectors Clusters(size_t n) {
   return v;
 }
 
-// A store's embedding rows replicated to n: copy i is row i % rows plus Gaussian noise whose
-// norm is the median distance from a row to its nearest other distinct row, so each row's
-// copies spread as far as its neighbours lie and the copies of near rows overlap (a store ten
-// or a hundred times larger holds more episodes of the same scenes and instructions, not new
-// isotropic directions). Unit-norm channels are renormalised; trajectory keeps L2.
-Vectors Replicated(const std::string& path, size_t n) {
+// A store's embedding rows as the bench's vectors: the first n rows as they are when the file
+// has that many (a generated million-episode store's own embeddings), else replicated to n.
+// Copy i starts from row a = i % rows and moves a random share in [0, 0.5) of the way towards
+// one of a's 10 nearest distinct rows, plus Gaussian noise of a tenth of the median distance
+// between a row and its nearest distinct row; unit-norm channels are renormalised, trajectory
+// keeps L2. So a store a hundred times larger holds more episodes between the scenes and
+// instructions it has (re-recordings, paraphrases), on the same low-dimensional surface. Noise
+// alone would not do: isotropic noise as wide as the rows' spacing turns each row into a
+// 128-dimensional Gaussian cloud, the isotropic clusters this bench is meant to leave behind
+// (measured: recall 0.99 then needs efSearch 913, docs/results/2026-12-24-scale-index.md).
+Vectors FromEmbeddings(const std::string& path, size_t n) {
   index::EmbeddingMatrix emb(path);
   Vectors v;
   v.source = path;
   v.d = emb.dim();
   v.metric = emb.kind() == "trajectory" ? index::Metric::kL2 : index::Metric::kInnerProduct;
-  const size_t m = emb.rows();
+  const size_t m = emb.rows(), d = static_cast<size_t>(v.d);
+  v.x.resize(n * d);
+  if (n <= m) {
+    std::copy_n(emb.data(), n * d, v.x.data());
+    return v;
+  }
+  auto dist2 = [&](size_t a, size_t b) {
+    double s = 0;
+    for (size_t j = 0; j < d; ++j) s += std::pow(emb.row(a)[j] - emb.row(b)[j], 2);
+    return s;
+  };
+  // Each row's 10 nearest distinct rows (exhaustively: the source is a small store).
+  std::vector<std::vector<size_t>> near(m);
   std::vector<double> nearest;
-  for (size_t i = 0; i < std::min<size_t>(m, 1000); ++i) {
-    double best = 1e300;
-    for (size_t r = 0; r < m; ++r) {
-      double s = 0;
-      for (int j = 0; j < v.d; ++j) s += std::pow(emb.row(i)[j] - emb.row(r)[j], 2);
-      if (s > 1e-10 && s < best) best = s;
+  for (size_t a = 0; a < m; ++a) {
+    std::vector<std::pair<double, size_t>> all;
+    for (size_t b = 0; b < m; ++b) {
+      const double s = dist2(a, b);
+      if (s > 1e-10) all.push_back({s, b});
     }
-    if (best < 1e300) nearest.push_back(std::sqrt(best));
+    const size_t keep = std::min<size_t>(10, all.size());
+    std::partial_sort(all.begin(), all.begin() + static_cast<std::ptrdiff_t>(keep), all.end());
+    for (size_t j = 0; j < keep; ++j) near[a].push_back(all[j].second);
+    if (keep > 0) nearest.push_back(std::sqrt(all[0].first));
   }
   std::sort(nearest.begin(), nearest.end());
-  v.noise = nearest.empty() ? 0.01 : nearest[nearest.size() / 2];
+  v.noise = 0.1 * (nearest.empty() ? 0.1 : nearest[nearest.size() / 2]);
   std::mt19937 rng(11);
   std::normal_distribution<float> g(0, static_cast<float>(v.noise / std::sqrt(v.d)));
-  v.x.resize(n * v.d);
+  std::uniform_real_distribution<float> share(0.0f, 0.5f);
   for (size_t i = 0; i < n; ++i) {
-    const float* src = emb.row(i % m);
-    float* out = &v.x[i * v.d];
-    for (int j = 0; j < v.d; ++j) out[j] = src[j] + g(rng);
+    const size_t a = i % m;
+    const float* from = emb.row(a);
+    const float* to = near[a].empty() ? from : emb.row(near[a][rng() % near[a].size()]);
+    const float t = share(rng);
+    float* out = &v.x[i * d];
+    for (size_t j = 0; j < d; ++j) out[j] = from[j] + t * (to[j] - from[j]) + g(rng);
     if (v.metric == index::Metric::kInnerProduct) Normalize(out, v.d);
   }
   return v;
@@ -133,7 +155,7 @@ int main(int argc, char** argv) {
   index::TuneOptions tune;
   tune.target = args.Number(1, 0.99);
   const std::string source = args.Text(2, "clusters");
-  Vectors v = source == "clusters" ? Clusters(n) : Replicated(source, n);
+  Vectors v = source == "clusters" ? Clusters(n) : FromEmbeddings(source, n);
   const int d = v.d, k = 10, kk = k + 1;
   const bool ip = v.metric == index::Metric::kInnerProduct;
   const std::vector<std::string> candidates =

@@ -50,7 +50,8 @@ void AddEmbedAndBuild(CLI::App* idx, const std::shared_ptr<Args>& a) {
   build->add_option("--factory", a->factory,
                     "FAISS factory string or hnswlib:M, or several separated by | to choose from (default: "
                     "exact search up to 50k episodes; beyond, "
-                    "the faster at the recall target of IVF<sqrt n>,Flat (SQ8 beyond 5M) and hnswlib:16, "
+                    "the faster at the recall target of IVF<sqrt n>,Flat (SQ8 beyond 5M) and hnswlib:16 "
+                    "(hnswlib:32 for a target of 0.99 or more), "
                     "measured per channel)");
   build->add_option("--recall", a->recall,
                     "recall@10 target the search setting (IVF nprobe, HNSW efSearch) is tuned for, on a "

@@ -360,7 +360,7 @@ std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const IndexBuildOption
     b.channel = channel;
     b.rows = emb.rows();
     const std::vector<std::string> factories =
-        options.factory.empty() ? CandidateFactories(emb.rows(), emb.dim()) : SplitFactories(options.factory);
+        options.factory.empty() ? CandidateFactories(emb.rows(), emb.dim(), options.tune.target) : SplitFactories(options.factory);
     const fs::path faiss_path = dir / (std::string(channel) + ".faiss");
     const fs::path meta_path = dir / (std::string(channel) + ".faiss.json");
     std::string old_factory;

@@ -30,11 +30,12 @@ std::string IvfFactory(size_t n, int d) {
   return fmt::format("IVF{},SQ8", lists);  // 1 byte per dimension beyond 5M vectors
 }
 
-std::vector<std::string> CandidateFactories(size_t n, int d) {
+std::vector<std::string> CandidateFactories(size_t n, int d, double target) {
   if (n <= 50000) return {"Flat"};
-  // FAISS's own HNSW32 is left out: on store-shaped vectors hnswlib built 2x faster and
-  // answered 2x more queries at the same recall (docs/scale.md).
-  return {IvfFactory(n, d), "hnswlib:16"};
+  // FAISS's own HNSW32 is left out: hnswlib built 3.5x faster and answered more queries at
+  // the same recall. At recall 0.99 32 links beat 16 on every set measured (2x on the
+  // generated store's visual channel), at 1.6x the build time (docs/scale.md).
+  return {IvfFactory(n, d), target >= 0.99 ? "hnswlib:32" : "hnswlib:16"};
 }
 
 std::vector<std::string> SplitFactories(const std::string& list) {

@@ -21,9 +21,10 @@ namespace vlaf::index {
 // 8-bit scalar quantization beyond.
 std::string IvfFactory(size_t n, int d);
 
-// The indexes `vlaf index build` measures for n vectors: exact search alone up to 50k rows
-// (exact, and fast enough), else IvfFactory's IVF and hnswlib's graph with 16 links.
-std::vector<std::string> CandidateFactories(size_t n, int d);
+// The indexes `vlaf index build` measures for n vectors and a recall target: exact search alone
+// up to 50k rows (exact, and fast enough), else IvfFactory's IVF and hnswlib's graph, with 32
+// links per node for a target of 0.99 or more and 16 below.
+std::vector<std::string> CandidateFactories(size_t n, int d, double target);
 
 // "A|B|C" as its candidates (a FAISS factory string never holds '|'). Throws Error on an empty one.
 std::vector<std::string> SplitFactories(const std::string& list);

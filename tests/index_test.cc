@@ -314,8 +314,9 @@ TEST(VectorIndex, HnswlibIndexTunesSavesAndRefusesDamage) {
   }
   EXPECT_EQ(index::SplitFactories("IVF4,Flat|hnswlib:16"), (std::vector<std::string>{"IVF4,Flat", "hnswlib:16"}));
   EXPECT_THROW(index::SplitFactories("IVF4,Flat||hnswlib:16"), Error);
-  EXPECT_EQ(index::CandidateFactories(50000, 64), (std::vector<std::string>{"Flat"}));
-  EXPECT_EQ(index::CandidateFactories(1000000, 64), (std::vector<std::string>{"IVF1000,Flat", "hnswlib:16"}));
+  EXPECT_EQ(index::CandidateFactories(50000, 64, 0.95), (std::vector<std::string>{"Flat"}));
+  EXPECT_EQ(index::CandidateFactories(1000000, 64, 0.95), (std::vector<std::string>{"IVF1000,Flat", "hnswlib:16"}));
+  EXPECT_EQ(index::CandidateFactories(1000000, 64, 0.99), (std::vector<std::string>{"IVF1000,Flat", "hnswlib:32"}));
 }
 
 class TabletopIndex : public ::testing::Test {

@@ -138,7 +138,7 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_TRUE(quick.retrain);
   EXPECT_TRUE(fs::equivalent(quick.retrain_shipped, kSource / "data/models/tabletop_base_retrain"));
   EXPECT_TRUE(quick.triage);
-  EXPECT_EQ(quick.triage_options.method, "gradient");
+  EXPECT_EQ(quick.triage_options.method, "representation");
   // The triage loop keeps the base's partition, so the shipped base is its base.
   const auto loop = pipeline::LoadPipelineConfig(kSource / "configs/pipelines/triage_loop.yaml");
   EXPECT_EQ(loop.partition_request.filename(), "tabletop_blue.yaml");

@@ -3,8 +3,9 @@
 # injected instruction), the "blue" forget request, the shipped base policy
 # (data/models/tabletop_base, made by scripts/train_base.sh on this very store: the train stage
 # checks the store's content hash and trains, the slow path, when it differs) and its shipped
-# retrain-from-scratch reference (data/models/tabletop_base_retrain, the same check), gradient
-# triage of the keyword slice for inspection (docs/triage.md), VLA-Forget (tuned for this model size) and the GA baseline, each audited offline, in closed loop and
+# retrain-from-scratch reference (data/models/tabletop_base_retrain, the same check), triage of
+# the keyword slice for inspection by the policy's own representation (forward passes only, the
+# cheap method; docs/triage.md), VLA-Forget (tuned for this model size) and the GA baseline, each audited offline, in closed loop and
 # against the reference.
 name: quickstart
 sources:
@@ -22,7 +23,7 @@ model:
   datasets: [tabletop]
   shipped: data/models/tabletop_base
 triage:
-  method: gradient   # the base's own gradients; the refined slice is reported, not unlearned
+  method: representation   # the base's own features, forward only; the refined slice is reported, not unlearned
 unlearn:
   methods: [vla_forget_small_extend, ga]   # the frozen small-model config: LR, behavioural Γ, stage extension (docs/unlearn.md)
   retrain: true
