@@ -38,10 +38,6 @@ find_package(MPI REQUIRED COMPONENTS CXX)
 
 include_directories(${CMAKE_SOURCE_DIR})
 
-# LibTorch's headers are most of each torch translation unit's compile time; a precompiled
-# header per torch library (policy, triage, unlearn) parses them once per library instead of
-# once per file (docs/results/2026-12-24-scale-index.md has the build times with and without).
-option(VLAF_TORCH_PCH "Precompile LibTorch's headers for the torch libraries" ON)
 option(VLAF_FUZZ "Build the libFuzzer targets in fuzz/ (clang)" OFF)
 if(VLAF_FUZZ)
   # Instrument the libraries too, so the fuzzer sees coverage and sanitizers see the readers.

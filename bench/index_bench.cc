@@ -120,32 +120,6 @@ Vectors FromEmbeddings(const std::string& path, size_t n) {
   return v;
 }
 
-// Recall@k of `got` against `truth` (both nq x (k + 1) with scores), each query's own row
-// left out, a returned row counting when it is as close as the k-th true one (ties are hits).
-double Recall(const std::vector<int64_t>& rows, const std::vector<int64_t>& truth, const std::vector<float>& ts,
-              const std::vector<int64_t>& got, const std::vector<float>& gs, int k, bool ip) {
-  const int kk = k + 1;
-  size_t hits = 0, total = 0;
-  for (size_t i = 0; i < rows.size(); ++i) {
-    float kth = 0;
-    int found = 0;
-    for (int j = 0; j < kk && found < k; ++j) {
-      if (truth[i * kk + j] == rows[i] || truth[i * kk + j] < 0) continue;
-      kth = ts[i * kk + j];
-      ++found;
-    }
-    const float slack = 1e-5f * std::max(1.0f, std::abs(kth));
-    int answered = 0;
-    for (int j = 0; j < kk && answered < found; ++j) {
-      if (got[i * kk + j] == rows[i] || got[i * kk + j] < 0) continue;
-      ++answered;
-      if (ip ? gs[i * kk + j] >= kth - slack : gs[i * kk + j] <= kth + slack) ++hits;
-    }
-    total += static_cast<size_t>(found);
-  }
-  return total == 0 ? 1.0 : static_cast<double>(hits) / static_cast<double>(total);
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -198,7 +172,7 @@ int main(int argc, char** argv) {
     std::vector<int64_t> got(nq * kk);
     std::vector<float> gs(nq * kk);
     const double t = bench::BestSeconds(3, [&] { approx->Search(nq, q.data(), kk, got.data(), gs.data()); });
-    const double recall = Recall(rows, truth, ts, got, gs, k, ip);
+    const double recall = index::RecallWithoutSelf(truth, ts, got, gs, rows, k, ip);
     const std::string setting = tuning.parameter.empty() ? "-" : fmt::format("{} {}", tuning.parameter, tuning.value);
     fmt::print(args.out(),
                "  {:<18} build {:7.1f} s   tune {:5.1f} s ({}{}, sample recall {:.4f})   {:9.0f} queries/s   {:6.1f}x "

@@ -104,11 +104,8 @@ std::vector<int> Ladder(int first, int last) {
   return v;
 }
 
-// Recall@k of `got` against `truth` (ids and scores, both q x (k + 1), best first), each query's
-// own row removed. A returned neighbour counts when it is as close as the k-th true one (the
-// distance-based recall of ann-benchmarks), not only when it is the same id: with many equal
-// vectors (a million episodes share a few hundred instructions) the exact search picks 10 of
-// the tied ids arbitrarily, and counting ids scored an exhaustive search at recall 0.76.
+}  // namespace
+
 double RecallWithoutSelf(const std::vector<int64_t>& truth, const std::vector<float>& truth_score,
                          const std::vector<int64_t>& got, const std::vector<float>& got_score,
                          const std::vector<int64_t>& rows, int k, bool higher_is_closer) {
@@ -137,8 +134,6 @@ double RecallWithoutSelf(const std::vector<int64_t>& truth, const std::vector<fl
   }
   return total == 0 ? 1.0 : static_cast<double>(hits) / static_cast<double>(total);
 }
-
-}  // namespace
 
 VectorIndex::VectorIndex(const std::string& factory, Metric metric, size_t n, int d,
                          const float* x) {

@@ -50,6 +50,16 @@ struct Tuning {
   double exact_queries_per_second = 0;  // the same queries by exhaustive search (0: not measured)
 };
 
+// Recall@k of `got` against `truth`: both q x (k + 1) ids and scores, best first, for the q
+// queries that are the indexed rows `rows`; each query's own row is left out of both. A returned
+// row counts when it is as close as the k-th true neighbour (ann-benchmarks' distance-based
+// recall), not only when it is the same id: with many equal vectors (a million episodes share
+// a few hundred instructions) the exact search picks k of the tied ids arbitrarily, and counting
+// ids scored an exhaustive search at recall 0.76. higher_is_closer: inner product (else L2).
+double RecallWithoutSelf(const std::vector<int64_t>& truth, const std::vector<float>& truth_score,
+                         const std::vector<int64_t>& got, const std::vector<float>& got_score,
+                         const std::vector<int64_t>& rows, int k, bool higher_is_closer);
+
 class VectorIndex {
  public:
   // Builds `factory` over n x d vectors `x` (trains first when the index needs it).

@@ -5,6 +5,3 @@ add_library(vlaf_unlearn STATIC
   module_audit.cc module_baselines.cc module_lora.cc module_run.cc module_unlearner.cc module_vla_forget.cc)
 target_link_libraries(vlaf_unlearn PUBLIC vlaf_policy vlaf_splits vlaf_store nlohmann_json::nlohmann_json
   PRIVATE yaml-cpp spdlog::spdlog)
-if(VLAF_TORCH_PCH)
-  target_precompile_headers(vlaf_unlearn PRIVATE <torch/torch.h> <torch/script.h>)
-endif()

@@ -31,5 +31,5 @@ unlearn:
 audit:
   max_episodes: 16
   probes: 4
-  bits: [8, 4]
+  bits: []        # no quantization audit here (it adds about 75 s); [8, 4] turns it on
   traces: 2
