@@ -122,7 +122,7 @@ Vectors FromEmbeddings(const std::string& path, size_t n) {
 
 }  // namespace
 
-int main(int argc, char** argv) {
+int Run(int argc, char** argv) {
   const bench::Args args(argc, argv, "bench_index [N] [RECALL] [SOURCE] [CANDIDATES] [--json]", 4);
   const size_t n = static_cast<size_t>(args.Number(0, 1000000));
   if (n < 2000) args.Usage();
@@ -194,4 +194,13 @@ int main(int argc, char** argv) {
              {"threads", std::thread::hardware_concurrency()}, {"candidates", results},
              {"peak_rss_mib", peak_rss_mib}});
   return 0;
+}
+
+int main(int argc, char** argv) {
+  try {
+    return Run(argc, argv);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_index: %s\n", e.what());
+    return 1;
+  }
 }

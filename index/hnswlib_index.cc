@@ -97,31 +97,48 @@ std::unique_ptr<HnswlibIndex> HnswlibIndex::Read(const fs::path& path) {
   if (!in || !std::getline(in, magic) || magic != kMagic || !std::getline(in, line)) {
     Fail("{}: not an hnswlib index header (expected \"{}\")", path.string(), kMagic);
   }
-  const nlohmann::json h = nlohmann::json::parse(line, nullptr, false);
   const fs::path graph = GraphPath(path);
-  if (!h.is_object() || !h.contains("dim") || !h.contains("rows") || !h.contains("graph_bytes")) {
-    Fail("{}: the hnswlib header is incomplete", path.string());
+  // The header's fields, each checked for presence and type (a field of the wrong type names
+  // the file, not only nlohmann's message).
+  int dim = 0, links = 0, ef_construction = 0, ef_search = 0;
+  idx_t rows = 0;
+  uint64_t graph_bytes = 0;
+  faiss::MetricType metric = faiss::METRIC_INNER_PRODUCT;
+  try {
+    const nlohmann::json h = nlohmann::json::parse(line);
+    dim = h.at("dim").get<int>();
+    rows = h.at("rows").get<idx_t>();
+    graph_bytes = h.at("graph_bytes").get<uint64_t>();
+    links = h.at("links").get<int>();
+    ef_construction = h.at("ef_construction").get<int>();
+    ef_search = h.at("efSearch").get<int>();
+    const std::string m = h.at("metric").get<std::string>();
+    if (m != "inner_product" && m != "l2") Fail("metric \"{}\" is neither inner_product nor l2", m);
+    metric = m == "l2" ? faiss::METRIC_L2 : faiss::METRIC_INNER_PRODUCT;
+  } catch (const std::exception& e) {
+    Fail("{}: the hnswlib header (line 2) is not valid: {}", path.string(), e.what());
+  }
+  if (dim < 1 || rows < 0 || links < 4 || links > 128 || ef_search < 1) {
+    Fail("{}: the hnswlib header (line 2) holds an impossible value (dim {}, rows {}, links {}, efSearch {})",
+         path.string(), dim, rows, links, ef_search);
   }
   std::error_code ec;
   const auto size = fs::file_size(graph, ec);
-  if (ec || size != h["graph_bytes"].get<uint64_t>()) {
+  if (ec || size != graph_bytes) {
     Fail("{}: the graph is missing or not the one its header {} describes ({} bytes expected)", graph.string(),
-         path.string(), h["graph_bytes"].get<uint64_t>());
+         path.string(), graph_bytes);
   }
-  const faiss::MetricType metric = h.value("metric", "") == "l2" ? faiss::METRIC_L2 : faiss::METRIC_INNER_PRODUCT;
-  auto index = std::make_unique<HnswlibIndex>(h["dim"].get<int>(), metric, h.value("links", 16),
-                                              h.value("ef_construction", 100));
+  auto index = std::make_unique<HnswlibIndex>(dim, metric, links, ef_construction);
   try {
     index->graph_->hnsw = std::make_unique<hnswlib::HierarchicalNSW<float>>(index->graph_->space.get(), graph.string());
   } catch (const std::exception& e) {
     Fail("{}: cannot read the hnswlib graph: {}", graph.string(), e.what());
   }
   index->ntotal = static_cast<idx_t>(index->graph_->hnsw->cur_element_count);
-  if (index->ntotal != h["rows"].get<idx_t>()) {
-    Fail("{}: holds {} rows, its header {} says {}", graph.string(), index->ntotal, path.string(),
-         h["rows"].get<idx_t>());
+  if (index->ntotal != rows) {
+    Fail("{}: holds {} rows, its header {} says {}", graph.string(), index->ntotal, path.string(), rows);
   }
-  index->efSearch = h.value("efSearch", 16);
+  index->efSearch = ef_search;
   return index;
 }
 

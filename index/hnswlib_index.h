@@ -1,9 +1,9 @@
 // hnswlib's HNSW graph (Malkov & Yashunin 2018) as a faiss::Index, so that VectorIndex builds,
 // tunes, searches, filters and saves it as it does FAISS's own indexes. Why beside FAISS's
 // IndexHNSW: Debian's FAISS computes distances in its portable loop, while hnswlib's kernels are
-// compiled here for the CPU's vector units; on the same 200k store-shaped vectors and the same
-// recall, hnswlib built 3x faster and answered 2-3x more queries per second (bench/index_bench.cc,
-// docs/scale.md). Factory string "hnswlib:M" (M links per node, 16 or 32).
+// compiled here for the CPU's vector units; on 10^6 vectors at recall 0.99, hnswlib:32 built in
+// 114 s against HNSW32's 398 s and answered 3,860 queries/s against 1,179 (bench_index,
+// docs/results/2026-12-24-scale-index.md). Factory string "hnswlib:M" (M links per node, 4-128).
 #pragma once
 
 #include <faiss/Index.h>

@@ -34,7 +34,7 @@ std::vector<std::string> CandidateFactories(size_t n, int d, double target) {
   if (n <= 50000) return {"Flat"};
   // FAISS's own HNSW32 is left out: hnswlib built 3.5x faster and answered more queries at
   // the same recall. At recall 0.99 32 links beat 16 on every set measured (2x on the
-  // generated store's visual channel), at 1.6x the build time (docs/scale.md).
+  // generated store's visual channel), at 1.6x the build time (docs/results/2026-12-24-scale-index.md).
   return {IvfFactory(n, d), target >= 0.99 ? "hnswlib:32" : "hnswlib:16"};
 }
 
@@ -257,9 +257,15 @@ void VectorIndex::Save(const std::filesystem::path& path) const {
   std::filesystem::path tmp = path;
   tmp += ".tmp-" + std::to_string(::getpid());
   if (const auto* hl = dynamic_cast<const HnswlibIndex*>(index_.get())) {
+    try {
+      hl->Write(tmp);
+    } catch (...) {
+      std::filesystem::remove(tmp);
+      std::filesystem::remove(HnswlibIndex::GraphPath(tmp));
+      throw;
+    }
     // The graph first: a header left from before names the old graph's size, so a reader that
     // finds the new graph under the old header refuses it.
-    hl->Write(tmp);
     std::filesystem::rename(HnswlibIndex::GraphPath(tmp), HnswlibIndex::GraphPath(path));
     std::filesystem::rename(tmp, path);
     return;

@@ -304,6 +304,18 @@ TEST(VectorIndex, HnswlibIndexTunesSavesAndRefusesDamage) {
   }
   fs::remove(path.string() + ".graph");
   EXPECT_THROW(index::VectorIndex{path}, Error);
+  // A header whose JSON is cut, or holds a field of the wrong type, is refused naming the file.
+  for (const char* line : {"{\"dim\": 16, \"rows\"", "{\"dim\": \"sixteen\", \"rows\": 3000}",
+                           "{\"dim\": 16, \"rows\": 3000, \"graph_bytes\": 1, \"links\": 16, "
+                           "\"ef_construction\": 100, \"efSearch\": 16, \"metric\": \"cosine\"}"}) {
+    std::ofstream(path, std::ios::trunc) << "VLAF-HNSWLIB 1\n" << line << "\n";
+    try {
+      index::VectorIndex bad(path);
+      ADD_FAILURE() << "header " << line << " was read";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("ip.faiss: the hnswlib header (line 2)"), std::string::npos) << e.what();
+    }
+  }
   for (const char* bad : {"hnswlib:", "hnswlib:x", "hnswlib:2", "hnswlib:16x"}) {
     try {
       index::VectorIndex v(bad, index::Metric::kL2, n, d, x.data());
