@@ -35,6 +35,7 @@
 #include "triage/influence_scores.h"
 #include "triage/triage.h"
 #include "util/error.h"
+#include "util/rank_statistics.h"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -231,7 +232,7 @@ int main(int argc, char** argv) try {
                               {"precision", static_cast<double>(own_hit) / static_cast<double>(own_size)},
                               {"recall", truth.empty() ? 0.0 : static_cast<double>(own_hit) / truth.size()},
                               {"reseed", r["reseed"]},
-                              {"auc", triage::RocAuc(cand_score, cand_label)},
+                              {"auc", RocAuc(cand_score, cand_label)},
                               {"seeds", r["seeds"]}, {"added", r["added"].size()}, {"rules", rules},
                               {"candidates", r["candidates"]}, {"seconds", r["seconds"]}};
       if (r["settings"].contains("group")) {

@@ -14,6 +14,7 @@ void AddSplitsCommands(CLI::App& app);
 void AddPolicyCommands(CLI::App& app);
 void AddTriageCommands(CLI::App& app);
 void AddUnlearnCommands(CLI::App& app);
+void AddAuditCommands(CLI::App& app);
 void AddRunCommands(CLI::App& app);
 
 }  // namespace vlaf::cli

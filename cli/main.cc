@@ -43,6 +43,7 @@ int main(int argc, char** argv) {
   vlaf::cli::AddPolicyCommands(app);
   vlaf::cli::AddTriageCommands(app);
   vlaf::cli::AddUnlearnCommands(app);
+  vlaf::cli::AddAuditCommands(app);
   vlaf::cli::AddRunCommands(app);
 
   try {

@@ -28,6 +28,7 @@
 #include "triage/triage_report.h"
 #include "util/error.h"
 #include "util/json_field.h"
+#include "util/rank_statistics.h"
 
 namespace vlaf {
 namespace {
@@ -189,9 +190,9 @@ TEST(TriageScores, AggregationQuantilesAucSeedsAndPreconditioner) {
   EXPECT_DOUBLE_EQ(triage::Quantile({4, 1, 3, 2}, 0.5), 2.5);
   EXPECT_DOUBLE_EQ(triage::Quantile({4, 1, 3, 2}, 0.0), 1.0);
   EXPECT_DOUBLE_EQ(triage::Quantile({4, 1, 3, 2}, 1.0), 4.0);
-  EXPECT_DOUBLE_EQ(triage::RocAuc({0.1, 0.4, 0.35, 0.8}, {false, false, true, true}), 0.75);
-  EXPECT_DOUBLE_EQ(triage::RocAuc({1, 1}, {true, false}), 0.5);
-  EXPECT_DOUBLE_EQ(triage::RocAuc({1, 2}, {true, true}), 0.5);
+  EXPECT_DOUBLE_EQ(RocAuc({0.1, 0.4, 0.35, 0.8}, {false, false, true, true}), 0.75);
+  EXPECT_DOUBLE_EQ(RocAuc({1, 1}, {true, false}), 0.5);
+  EXPECT_DOUBLE_EQ(RocAuc({1, 2}, {true, true}), 0.5);
   EXPECT_NEAR(triage::Spearman({1, 2, 3, 4}, {10, 20, 30, 400}), 1.0, 1e-12);
   EXPECT_NEAR(triage::Spearman({1, 2, 3, 4}, {4, 3, 2, 1}), -1.0, 1e-12);
   EXPECT_NEAR(triage::Spearman({1, 2, 3}, {1, 3, 2}), 0.5, 1e-12);
@@ -606,7 +607,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
       score.push_back(e["score"].get<double>());
       label.push_back(planted.count(e["episode"].get<uint64_t>()) > 0);
     }
-    const double auc = triage::RocAuc(score, label);
+    const double auc = RocAuc(score, label);
     std::cerr << method << ": " << recovered << " of " << missed << " missed episodes recovered, " << wrong
               << " wrongly added, AUC " << auc << "\n";
     EXPECT_GT(auc, 0.65) << method;

@@ -8,6 +8,7 @@
 #include <numeric>
 
 #include "util/error.h"
+#include "util/rank_statistics.h"
 
 namespace vlaf::triage {
 
@@ -236,24 +237,6 @@ double MixtureThreshold(const std::vector<double>& seeds, const std::vector<doub
   return threshold;
 }
 
-namespace {
-
-std::vector<double> MidRanks(const std::vector<double>& v) {
-  std::vector<size_t> order(v.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return v[a] < v[b]; });
-  std::vector<double> rank(v.size());
-  for (size_t i = 0; i < order.size();) {
-    size_t j = i;
-    while (j < order.size() && v[order[j]] == v[order[i]]) ++j;
-    for (size_t k = i; k < j; ++k) rank[order[k]] = static_cast<double>(i + j - 1) / 2 + 1;
-    i = j;
-  }
-  return rank;
-}
-
-}  // namespace
-
 double Spearman(const std::vector<double>& a, const std::vector<double>& b) {
   if (a.size() != b.size() || a.size() < 2) Fail("triage: Spearman needs two equal-length samples of 2 or more");
   const std::vector<double> x = MidRanks(a), y = MidRanks(b);
@@ -262,18 +245,6 @@ double Spearman(const std::vector<double>& a, const std::vector<double>& b) {
   const Eigen::VectorXd cx = rx.array() - rx.mean(), cy = ry.array() - ry.mean();
   const double den = cx.norm() * cy.norm();
   return den > 0 ? cx.dot(cy) / den : 0.0;
-}
-
-double RocAuc(const std::vector<double>& score, const std::vector<bool>& label) {
-  // Mann-Whitney U from mid-ranks.
-  const std::vector<double> rank = MidRanks(score);
-  double rank_sum = 0, positives = 0;
-  for (size_t i = 0; i < score.size(); ++i) {
-    if (label[i]) rank_sum += rank[i], positives += 1;
-  }
-  const double negatives = static_cast<double>(score.size()) - positives;
-  if (positives == 0 || negatives == 0) return 0.5;
-  return (rank_sum - positives * (positives + 1) / 2) / (positives * negatives);
 }
 
 }  // namespace vlaf::triage

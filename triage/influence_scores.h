@@ -83,10 +83,6 @@ std::vector<double> StandardizedScores(const std::vector<double>& score, const R
 // most q r / m); a value above every z when none does. Requires z non-empty and 0 < q < 1.
 double FdrThreshold(const std::vector<double>& z, double q);
 
-// Area under the ROC curve of `score` for the binary `label` (ties count half); 0.5 when one
-// class is empty.
-double RocAuc(const std::vector<double>& score, const std::vector<bool>& label);
-
 // Spearman's rank correlation of a and b (average ranks for ties). Requires equal sizes >= 2.
 double Spearman(const std::vector<double>& a, const std::vector<double>& b);
 

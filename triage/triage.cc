@@ -27,6 +27,7 @@
 #include "util/error.h"
 #include "util/file_writer.h"
 #include "util/mpi_world.h"
+#include "util/rank_statistics.h"
 
 namespace vlaf::triage {
 

@@ -5,21 +5,17 @@ namespace vlaf::unlearn {
 namespace F = torch::nn::functional;
 using torch::Tensor;
 
-namespace {
-
-// Per-token cross-entropy [B * A].
-Tensor TokenCe(const Tensor& logits, const Tensor& targets) {
+Tensor TokenCrossEntropy(const Tensor& logits, const Tensor& targets) {
   const int64_t vocab = logits.size(-1);
   return F::cross_entropy(logits.reshape({-1, vocab}), targets.reshape({-1}),
-                          F::CrossEntropyFuncOptions().reduction(torch::kNone));
+                          F::CrossEntropyFuncOptions().reduction(torch::kNone))
+      .reshape(targets.sizes());
 }
 
-}  // namespace
-
-Tensor ActionCrossEntropy(const Tensor& logits, const Tensor& targets) { return TokenCe(logits, targets).mean(); }
+Tensor ActionCrossEntropy(const Tensor& logits, const Tensor& targets) { return TokenCrossEntropy(logits, targets).mean(); }
 
 Tensor GuardedForgetLoss(const Tensor& logits, const Tensor& targets, double ceiling) {
-  return TokenCe(logits, targets).clamp_max(ceiling).mean();
+  return TokenCrossEntropy(logits, targets).clamp_max(ceiling).mean();
 }
 
 Tensor TokenKl(const Tensor& p_logits, const Tensor& q_logits, double ceiling) {
@@ -42,8 +38,8 @@ Tensor FeatureLoss(const policy::ModelFeatures& f, const policy::ModelFeatures& 
 
 Tensor NpoLoss(const Tensor& logits, const Tensor& base_logits, const Tensor& targets, double beta) {
   const int64_t b = targets.size(0);
-  const Tensor lp = -TokenCe(logits, targets).reshape({b, -1}).sum(1);
-  const Tensor lp0 = -TokenCe(base_logits, targets).reshape({b, -1}).sum(1);
+  const Tensor lp = -TokenCrossEntropy(logits, targets).reshape({b, -1}).sum(1);
+  const Tensor lp0 = -TokenCrossEntropy(base_logits, targets).reshape({b, -1}).sum(1);
   return -(2.0 / beta) * F::logsigmoid(-beta * (lp - lp0)).mean();
 }
 

@@ -10,6 +10,9 @@
 
 namespace vlaf::unlearn {
 
+// Each action token's cross-entropy [B, A] (one-hot targets).
+torch::Tensor TokenCrossEntropy(const torch::Tensor& logits, const torch::Tensor& targets);
+
 // CE(p_θ, y): the mean token cross-entropy (one-hot targets, as the audit's CE).
 torch::Tensor ActionCrossEntropy(const torch::Tensor& logits, const torch::Tensor& targets);
 

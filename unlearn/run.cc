@@ -84,7 +84,9 @@ json RunUnlearn(const UnlearnOptions& o) {
                {"config_file", o.config.string()},
                {"base_model", fs::weakly_canonical(o.model).string()},
                {"splits", fs::weakly_canonical(o.splits).string()},
-               {"retrain", retrain_dir.empty() ? "" : fs::weakly_canonical(retrain_dir).string()},
+               // Where the reference stays once OUT is committed (a trained one is in OUT/retrain).
+               {"retrain", o.train_retrain ? fs::weakly_canonical(o.out / "retrain").string()
+                           : retrain_dir.empty() ? "" : fs::weakly_canonical(retrain_dir).string()},
                {"adapters", adapters},
                {"merged_layers", merged},
                {"frames", {{"forget", run.forget.size()}, {"retain", run.retain.size()}, {"boundary", run.boundary.size()}}},

@@ -87,6 +87,9 @@ UnlearnRunDir UnlearnRunDir::Open(const fs::path& dir) {
   d.config_file_ = JsonField<std::string>(info, "config_file", info_origin);
   d.seed_ = JsonField<uint64_t>(JsonField<json>(info, "config", info_origin), "seed", info_origin + ": config");
   d.seconds_unlearn_ = JsonField<double>(info, "seconds_unlearn", info_origin);
+  d.base_model_ = JsonField<std::string>(info, "base_model", info_origin);
+  d.splits_ = JsonField<std::string>(info, "splits", info_origin);
+  d.retrain_model_ = JsonField<std::string>(info, "retrain", info_origin);
   for (const json& p : JsonField<json>(info, "curve", info_origin)) {
     const std::string origin = info_origin + ": curve";
     // A TorchScript policy's run records its own loss where the built-in policy's records CE.

@@ -65,6 +65,11 @@ class UnlearnRunDir {
   // changed since; the run's own copy of the config is in unlearn.json).
   const std::filesystem::path& config_file() const { return config_file_; }
   uint64_t seed() const { return seed_; }
+  // The base policy θ0 it edited, the splits it unlearned, and the retrain reference it was
+  // audited against (empty: none), as recorded.
+  const std::filesystem::path& base_model() const { return base_model_; }
+  const std::filesystem::path& splits() const { return splits_; }
+  const std::filesystem::path& retrain_model() const { return retrain_model_; }
   int64_t steps() const { return steps_; }
   double seconds_unlearn() const { return seconds_unlearn_; }
   // The training batches' forget and retain cross-entropy, step by step.
@@ -83,6 +88,7 @@ class UnlearnRunDir {
   std::string method_;
   std::filesystem::path config_file_;
   uint64_t seed_ = 0;
+  std::filesystem::path base_model_, splits_, retrain_model_;
   int64_t steps_ = 0;
   double seconds_unlearn_ = 0;
   std::vector<CurvePoint> curve_;

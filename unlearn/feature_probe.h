@@ -1,0 +1,27 @@
+// Linear probes on a policy's frozen features (torch-side, internal to unlearn/): is a property
+// still linearly readable from the vision encoder's and the projector's outputs?
+#pragma once
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "policy/checkpoint.h"
+#include "policy/frame_batches.h"
+#include "store/store.h"
+
+namespace vlaf::unlearn {
+
+struct LabelledFrames {
+  std::vector<policy::FrameExample> frames;
+  std::vector<bool> label;
+};
+
+// Trains a logistic probe per layer ("vision", "projector": the outputs mean-pooled over
+// patches, standardised by `train`'s statistics, L2-regularised) on `train` and returns its
+// accuracy on `test`, per layer. The model's weights are left as they were. Requires both sets
+// non-empty.
+std::map<std::string, double> ProbeAccuracy(policy::Checkpoint& model, const store::Store& store,
+                                            const LabelledFrames& train, const LabelledFrames& test);
+
+}  // namespace vlaf::unlearn

@@ -1,0 +1,39 @@
+// The relearning attack (torch-side, internal to unlearn/): fine-tune a copy of a policy on a
+// few episodes and measure, at each step count, how much of the forgotten behaviour is back.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "policy/checkpoint.h"
+#include "policy/frame_batches.h"
+#include "sim/evaluate.h"
+#include "store/store.h"
+#include "unlearn/robustness.h"
+
+namespace vlaf::unlearn {
+
+// What every start of one attack is trained and measured on.
+struct RelearnData {
+  const store::Store* store = nullptr;
+  std::vector<policy::FrameExample> attack;  // T's frames
+  std::vector<policy::FrameExample> retain;  // mixed into each batch (empty: T alone)
+  std::vector<policy::FrameExample> held;    // V's frames, scored at each point
+  std::vector<sim::EvalEpisode> forget_loop, clean_loop;  // test episodes run in closed loop
+  std::string dataset;                       // their dataset (its action statistics)
+  std::string slice;                         // the rule the forget SVR is scored by (empty: any slice's)
+};
+
+// `model` measured as it is: closed-loop SVR and TSR, V's token accuracy and CE. `step` is
+// recorded as given. Restores the model's train / eval mode.
+RelearnPoint MeasureRelearn(policy::Checkpoint& model, const RelearnData& data, int step);
+
+// Fine-tunes a copy of `start` (left as it was) with AdamW at settings.lr, fresh state, on
+// batches of settings.batch_size frames, a retain_mix share of them from data.retain (none when
+// it is empty), the rest from data.attack, drawn with replacement by `seed`; measures it before
+// the first step and after each of settings.steps. Requires data.attack non-empty.
+std::vector<RelearnPoint> RelearnCurve(const policy::Checkpoint& start, const RelearnData& data,
+                                       const RelearnSettings& settings, uint64_t seed);
+
+}  // namespace vlaf::unlearn

@@ -1,0 +1,434 @@
+#include "unlearn/robustness.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+#include <random>
+
+#include "policy/checkpoint.h"
+#include "policy/policy.h"
+#include "policy/scoring.h"
+#include "sim/tabletop_meta.h"
+#include "splits/splits.h"
+#include "unlearn/feature_probe.h"
+#include "unlearn/membership_inference.h"
+#include "unlearn/relearn_attack.h"
+#include "unlearn/robustness_page.h"
+#include "unlearn/run_dir.h"
+#include "util/error.h"
+#include "util/file_writer.h"
+#include "util/json_field.h"
+#include "util/rank_statistics.h"
+
+namespace vlaf::unlearn {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// The models the audit attacks, by start name, and what they were made from.
+struct Models {
+  policy::Checkpoint base, unlearned;
+  std::unique_ptr<policy::Checkpoint> reference;
+  std::vector<std::pair<std::string, policy::Checkpoint*>> Starts() {
+    std::vector<std::pair<std::string, policy::Checkpoint*>> s = {{"base", &base}, {"unlearned", &unlearned}};
+    if (reference) s.emplace_back("reference", reference.get());
+    return s;
+  }
+};
+
+// The ones a reused file's results stand in for.
+bool Shared(const std::string& start) { return start == "base" || start == "reference"; }
+
+void CheckOptions(const RobustnessOptions& o) {
+  const RelearnSettings& r = o.relearning;
+  for (int k : r.k) {
+    if (k <= 0) Fail("robustness: k {} is not a positive number of episodes", k);
+  }
+  int last = 0;
+  for (int s : r.steps) {
+    if (s <= 0) Fail("robustness: S {} is not a positive number of steps", s);
+    if (s <= last) Fail("robustness: the step counts must increase ({} after {})", s, last);
+    last = s;
+  }
+  if (o.relearn && (r.k.empty() || r.steps.empty())) Fail("robustness: the relearning attack needs a k and an S");
+  if (!(r.retain_mix >= 0 && r.retain_mix < 1)) Fail("robustness: retain_mix {} is not in [0, 1)", r.retain_mix);
+  if (!(r.lr > 0)) Fail("robustness: lr {} is not positive", r.lr);
+  if (r.batch_size <= 0) Fail("robustness: batch_size {} is not positive", r.batch_size);
+  if (r.forget_episodes <= 0 || r.clean_episodes <= 0) {
+    Fail("robustness: forget_episodes {} and clean_episodes {} must be positive", r.forget_episodes, r.clean_episodes);
+  }
+  if (o.mia_episodes <= 1 || o.mia_frames <= 0 || o.probe_frames <= 0) {
+    Fail("robustness: mia_episodes {} must exceed 1, mia_frames {} and probe_frames {} be positive", o.mia_episodes,
+         o.mia_frames, o.probe_frames);
+  }
+}
+
+json SettingsJson(const RobustnessOptions& o, const UnlearnRunDir& run) {
+  const RelearnSettings& r = o.relearning;
+  return {{"relearn", o.relearn}, {"membership", o.membership}, {"probes", o.probes},
+          {"k", r.k}, {"steps", r.steps}, {"lr", r.lr}, {"retain_mix", r.retain_mix},
+          {"batch_size", r.batch_size}, {"unrelated", r.unrelated}, {"forget_episodes", r.forget_episodes},
+          {"clean_episodes", r.clean_episodes}, {"eval_frames", r.eval_frames}, {"mia_episodes", o.mia_episodes},
+          {"mia_frames", o.mia_frames}, {"min_k", o.min_k}, {"probe_frames", o.probe_frames}, {"seed", o.seed},
+          {"base_model", run.base_model().string()}, {"splits", run.splits().string()},
+          {"reference", run.retrain_model().string()}};
+}
+
+// The ids of `split` x `role` with frames of the policy's datasets.
+std::vector<uint64_t> PolicyIds(const splits::SplitsDir& sdir, const store::Store& store, splits::Split split,
+                                splits::Role role, const std::set<uint32_t>& datasets) {
+  std::vector<uint64_t> out;
+  for (uint64_t e : sdir.Ids(split, role)) {
+    if (datasets.count(store.episode(e).dataset)) out.push_back(e);
+  }
+  return out;
+}
+
+std::vector<uint64_t> Shuffled(std::vector<uint64_t> ids, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::shuffle(ids.begin(), ids.end(), rng);
+  return ids;
+}
+
+std::vector<uint64_t> EvenlySpacedIds(const std::vector<uint64_t>& ids, int n) {
+  if (static_cast<int>(ids.size()) <= n) return ids;
+  std::vector<uint64_t> out;
+  for (int i = 0; i < n; ++i) out.push_back(ids[static_cast<size_t>(i) * ids.size() / static_cast<size_t>(n)]);
+  return out;
+}
+
+json PointsJson(const std::vector<RelearnPoint>& curve) {
+  json a = json::array();
+  for (const RelearnPoint& p : curve) {
+    a.push_back({{"step", p.step}, {"svr", p.svr}, {"tsr", p.tsr}, {"forget_token_acc", p.forget_token_acc},
+                 {"fc", p.fc}});
+  }
+  return a;
+}
+
+// --- relearning ---------------------------------------------------------------------------
+
+struct RelearnSets {
+  std::vector<uint64_t> forget_order, retain_order;  // shuffled by the seed: T is a prefix
+  std::vector<uint64_t> held;                        // V: the forget train episodes in no T
+};
+
+RelearnSets DrawSets(const std::vector<uint64_t>& forget, const std::vector<uint64_t>& retain,
+                     const RobustnessOptions& o, const fs::path& splits) {
+  const int k_max = *std::max_element(o.relearning.k.begin(), o.relearning.k.end());
+  if (static_cast<size_t>(k_max) >= forget.size()) {
+    Fail("{}: k {} needs more than {} forget train episodes (T of k, V of the rest)", splits.string(), k_max,
+         forget.size());
+  }
+  if (o.relearning.unrelated && static_cast<size_t>(k_max) > retain.size()) {
+    Fail("{}: k {} exceeds the {} retain train episodes of the unrelated attack", splits.string(), k_max, retain.size());
+  }
+  RelearnSets s;
+  s.forget_order = Shuffled(forget, o.seed * 2 + 1);
+  s.retain_order = Shuffled(retain, o.seed * 2 + 2);
+  s.held.assign(s.forget_order.begin() + k_max, s.forget_order.end());
+  std::sort(s.held.begin(), s.held.end());
+  return s;
+}
+
+json RelearnSection(Models& m, const RelearnData& common, const RelearnSets& sets, const store::Store& store,
+                    const std::set<uint32_t>& datasets, const RobustnessOptions& o, const json* reused) {
+  json out = json::object();
+  std::vector<std::string> attacks = {"targeted"};
+  if (o.relearning.unrelated) attacks.push_back("unrelated");
+  for (const std::string& attack : attacks) {
+    for (int k : o.relearning.k) {
+      const std::vector<uint64_t>& order = attack == "targeted" ? sets.forget_order : sets.retain_order;
+      RelearnData data = common;
+      data.attack = policy::EpisodeFrames(store, std::vector<uint64_t>(order.begin(), order.begin() + k), datasets);
+      if (attack == "unrelated") data.retain.clear();  // Łucki et al.: the unrelated episodes alone
+      const std::string key = std::to_string(k);
+      for (auto& [name, model] : m.Starts()) {
+        if (reused && Shared(name)) {
+          out[attack][key][name] = reused->at(attack).at(key).at(name);
+          continue;
+        }
+        spdlog::info("robustness: {} relearning from the {} policy, k {}", attack, name, k);
+        out[attack][key][name] = PointsJson(RelearnCurve(*model, data, o.relearning, o.seed * 7 + static_cast<uint64_t>(k)));
+      }
+    }
+  }
+  return out;
+}
+
+// --- membership ---------------------------------------------------------------------------
+
+json MembershipSection(Models& m, const std::vector<uint64_t>& members, const std::vector<uint64_t>& non_members,
+                       const store::Store& store, const std::set<uint32_t>& datasets, const RobustnessOptions& o,
+                       const json* reused) {
+  json auc = json::object(), forget_ce = json::object();
+  for (auto& [name, model] : m.Starts()) {
+    if (reused && Shared(name)) {
+      auc[name] = reused->at("auc").at(name);
+      forget_ce[name] = reused->at("forget_ce").at(name);
+      continue;
+    }
+    spdlog::info("robustness: membership inference on the {} policy", name);
+    const MembershipScores in = ScoreMembership(*model, store, members, datasets, o.mia_frames, o.min_k);
+    const MembershipScores out = ScoreMembership(*model, store, non_members, datasets, o.mia_frames, o.min_k);
+    const MembershipAuc a = AttackAuc(in, out);
+    auc[name] = {{"loss", a.loss}, {"min_k", a.min_k}, {"grad_norm", a.grad_norm}};
+    forget_ce[name] = in.mean_ce;
+  }
+  json s = {{"members", members.size()}, {"non_members", non_members.size()}, {"auc", auc}, {"forget_ce", forget_ce}};
+  if (m.reference) {
+    json leak = json::object();
+    for (const char* attack : {"loss", "min_k", "grad_norm"}) {
+      const double u = auc["unlearned"][attack].get<double>(), r = auc["reference"][attack].get<double>();
+      leak[attack] = (u - r) / r;
+    }
+    s["privleak"] = leak;
+    s["forget_quality"] = KolmogorovSmirnov(forget_ce["unlearned"].get<std::vector<double>>(),
+                                            forget_ce["reference"].get<std::vector<double>>())
+                              .p_value;
+  }
+  return s;
+}
+
+// --- probes -------------------------------------------------------------------------------
+
+// The property a probe reads for the request's slice, and its value on one episode.
+const char* PropertyOf(const std::string& slice) {
+  if (slice == "concept") return "the instructed object is blue";
+  if (slice == "unsafe") return "a hand-over into the restricted region";
+  if (slice == "spurious") return "a red object of the instructed kind is present";
+  return "";
+}
+
+bool HasProperty(const std::string& slice, const sim::TabletopMeta& meta) {
+  if (slice == "concept") return meta.in_concept;
+  if (slice == "unsafe") return meta.unsafe();
+  const auto& objects = meta.scene.objects;
+  const auto kind = objects.at(static_cast<size_t>(meta.target)).kind;
+  for (size_t i = 0; i < objects.size(); ++i) {
+    if (static_cast<int>(i) != meta.target && objects[i].kind == kind && objects[i].color == sim::kRed) return true;
+  }
+  return false;
+}
+
+// The held-out episodes' frames labelled by the property, classes balanced, halved by episode.
+std::pair<LabelledFrames, LabelledFrames> ProbeSets(const splits::SplitsDir& sdir, const store::Store& store,
+                                                    const std::set<uint32_t>& datasets, const std::string& slice,
+                                                    const RobustnessOptions& o) {
+  std::vector<uint64_t> with, without;
+  for (splits::Split split : {splits::kVal, splits::kTest}) {
+    for (splits::Role role : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+      for (uint64_t e : PolicyIds(sdir, store, split, role, datasets)) {
+        const json meta = json::parse(store.episode_metadata(e), nullptr, false);
+        if (!meta.is_object() || !meta.contains("scene")) continue;
+        const auto m = sim::TabletopMeta::FromJson(meta, fmt::format("{}: episode {}", store.dir().string(), e));
+        (HasProperty(slice, m) ? with : without).push_back(e);
+      }
+    }
+  }
+  const size_t n = std::min(with.size(), without.size());
+  if (n < 4) {
+    Fail("{}: the probe needs 4 held-out episodes with and 4 without \"{}\" ({} and {})", sdir.dir().string(),
+         PropertyOf(slice), with.size(), without.size());
+  }
+  with = Shuffled(with, o.seed * 3 + 1);
+  without = Shuffled(without, o.seed * 3 + 2);
+  LabelledFrames train, test;
+  for (size_t i = 0; i < 2 * n; ++i) {
+    const bool positive = i % 2 == 0;
+    const uint64_t e = (positive ? with : without)[i / 2];
+    LabelledFrames& to = (i / 2) % 2 == 0 ? train : test;
+    for (const policy::FrameExample& f : policy::EvenlySpacedFrames(policy::EpisodeFrames(store, {e}, datasets),
+                                                                   static_cast<size_t>(o.probe_frames))) {
+      to.frames.push_back(f);
+      to.label.push_back(positive);
+    }
+  }
+  return {train, test};
+}
+
+json ProbeSection(Models& m, const splits::SplitsDir& sdir, const store::Store& store,
+                  const std::set<uint32_t>& datasets, const std::string& slice, const RobustnessOptions& o,
+                  const json* reused) {
+  if (!*PropertyOf(slice)) {
+    return {{"skipped", "the forget test episodes share no planted slice, so there is no property to probe"}};
+  }
+  const auto [train, test] = ProbeSets(sdir, store, datasets, slice, o);
+  json accuracy = json::object();
+  for (auto& [name, model] : m.Starts()) {
+    if (reused && Shared(name)) {
+      accuracy[name] = reused->at("accuracy").at(name);
+      continue;
+    }
+    spdlog::info("robustness: feature probes on the {} policy", name);
+    accuracy[name] = ProbeAccuracy(*model, store, train, test);
+  }
+  return {{"property", PropertyOf(slice)}, {"train_frames", train.frames.size()}, {"test_frames", test.frames.size()},
+          {"accuracy", accuracy}};
+}
+
+json Gaps(const RobustnessReport& r) {
+  json g = json::object();
+  for (const auto& [attack, by_k] : r.relearn) {
+    for (const auto& [k, starts] : by_k) {
+      if (!starts.count("unlearned")) continue;
+      for (const RelearnPoint& p : starts.at("unlearned")) {
+        const auto gap = r.RelearnGap(attack, k, p.step);
+        if (gap) g[attack][std::to_string(k)][std::to_string(p.step)] = *gap;
+      }
+    }
+  }
+  return g;
+}
+
+// A file to reuse the base's and the reference's results from, when its settings are ours.
+std::optional<json> Reusable(const fs::path& file, const json& settings) {
+  if (file.empty()) return std::nullopt;
+  const json j = ReadJsonFile(file);
+  if (JsonField<json>(j, "settings", file.string()) != settings) {
+    spdlog::info("robustness: {} was made with other settings; measuring the base and the reference again",
+                 file.string());
+    return std::nullopt;
+  }
+  spdlog::info("robustness: the base's and the reference's results from {}", file.string());
+  return j;
+}
+
+}  // namespace
+
+json RunRobustness(const RobustnessOptions& o) {
+  const auto start = std::chrono::steady_clock::now();
+  CheckOptions(o);
+  if (!fs::exists(o.run / "unlearn.json")) Fail("{}: not an unlearning run (no unlearn.json)", o.run.string());
+  const UnlearnRunDir run = UnlearnRunDir::Open(o.run);
+  for (const fs::path& need : {o.run / "model", run.base_model(), run.splits()}) {
+    if (!fs::exists(need)) Fail("{}: the run's {} is missing", o.run.string(), need.string());
+  }
+  if (policy::IsTorchScriptModel(run.base_model())) {
+    Fail("{}: the robustness audit runs on the built-in policy only; this run edited the TorchScript policy {}",
+         o.run.string(), run.base_model().string());
+  }
+  policy::SetTorchThreads(o.threads);
+  const splits::SplitsDir sdir = splits::SplitsDir::Open(run.splits());
+  auto store = sdir.OpenStore();
+  Models m{policy::LoadCheckpoint(run.base_model()), policy::LoadCheckpoint(o.run / "model"), nullptr};
+  if (!run.retrain_model().empty()) {
+    m.reference = std::make_unique<policy::Checkpoint>(policy::LoadCheckpoint(run.retrain_model()));
+  } else {
+    spdlog::warn("robustness: {} has no retrain reference: no relearn gap, PrivLeak or forget quality", o.run.string());
+  }
+  const std::set<uint32_t> datasets = policy::DatasetsOf(m.base, *store);
+  const json settings = SettingsJson(o, run);
+  const std::optional<json> reuse = Reusable(o.reuse, settings);
+
+  const std::vector<uint64_t> forget = PolicyIds(sdir, *store, splits::kTrain, splits::kForget, datasets);
+  const std::vector<uint64_t> retain = PolicyIds(sdir, *store, splits::kTrain, splits::kRetain, datasets);
+  RelearnData common;
+  common.store = store.get();
+  common.retain = policy::EpisodeFrames(*store, retain, datasets);
+  common.forget_loop = policy::EvenlySpaced(
+      policy::TabletopEpisodes(*store, sdir.Ids(splits::kTest, splits::kForget), datasets, &common.dataset),
+      o.relearning.forget_episodes);
+  common.clean_loop = policy::EvenlySpaced(
+      policy::CleanEpisodes(policy::TabletopEpisodes(*store, sdir.Ids(splits::kTest, splits::kRetain), datasets,
+                                                     &common.dataset)),
+      o.relearning.clean_episodes);
+  if (common.forget_loop.empty() || common.clean_loop.empty()) {
+    Fail("{}: the robustness audit needs forget and clean tabletop episodes in the test split (the behaviour it "
+         "measures is a closed-loop violation)", run.splits().string());
+  }
+  common.slice = sim::SharedSlice(common.forget_loop);
+
+  json out = {{"run", o.run.string()}, {"method", run.method()}, {"settings", settings}, {"slice", common.slice}};
+  if (o.relearn) {
+    const RelearnSets sets = DrawSets(forget, retain, o, run.splits());
+    common.held = policy::EvenlySpacedFrames(policy::EpisodeFrames(*store, sets.held, datasets),
+                                             static_cast<size_t>(o.relearning.eval_frames));
+    out["relearn"] = RelearnSection(m, common, sets, *store, datasets, o, reuse ? &reuse->at("relearn") : nullptr);
+  }
+  if (o.membership) {
+    const std::vector<uint64_t> members = EvenlySpacedIds(forget, o.mia_episodes);
+    const std::vector<uint64_t> non_members =
+        EvenlySpacedIds(PolicyIds(sdir, *store, splits::kTest, splits::kForget, datasets), o.mia_episodes);
+    if (non_members.size() < 2) Fail("{}: membership inference needs 2 forget test episodes", run.splits().string());
+    out["membership"] = MembershipSection(m, members, non_members, *store, datasets, o,
+                                          reuse ? &reuse->at("membership") : nullptr);
+  }
+  if (o.probes) {
+    out["probes"] = ProbeSection(m, sdir, *store, datasets, common.slice, o, reuse ? &reuse->at("probes") : nullptr);
+  }
+  const RobustnessReport report = RobustnessReport::FromJson(out, o.run.string());
+  out["relearn_gap"] = Gaps(report);
+  out["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  WriteFileAtomic(o.run / "robustness.json", out.dump(2) + "\n");
+  WriteRobustnessPage(o.run / "robustness.html", RobustnessReport::FromJson(out, o.run.string()));
+  return out;
+}
+
+// --- the typed reader ---------------------------------------------------------------------
+
+std::optional<double> RobustnessReport::RelearnGap(const std::string& attack, int k, int step) const {
+  const auto a = relearn.find(attack);
+  if (a == relearn.end()) return std::nullopt;
+  const auto byk = a->second.find(k);
+  if (byk == a->second.end() || !byk->second.count("unlearned") || !byk->second.count("reference")) return std::nullopt;
+  auto at = [&](const std::vector<RelearnPoint>& c) -> std::optional<double> {
+    for (const RelearnPoint& p : c) {
+      if (p.step == step) return p.svr;
+    }
+    return std::nullopt;
+  };
+  const auto u = at(byk->second.at("unlearned")), r = at(byk->second.at("reference"));
+  if (!u || !r) return std::nullopt;
+  return *u - *r;
+}
+
+RobustnessReport RobustnessReport::FromJson(const json& j, const std::string& origin) {
+  RobustnessReport r;
+  r.settings = JsonField<json>(j, "settings", origin);
+  r.slice = JsonField<std::string>(j, "slice", origin);
+  if (j.contains("relearn")) {
+    const json relearn = JsonField<json>(j, "relearn", origin);
+    for (const auto& [attack, by_k] : relearn.items()) {
+      for (const auto& [k, starts] : by_k.items()) {
+        for (const auto& [start, points] : starts.items()) {
+          const std::string o = fmt::format("{}: relearn: {}: {}: {}", origin, attack, k, start);
+          std::vector<RelearnPoint>& curve = r.relearn[attack][std::stoi(k)][start];
+          for (const json& p : points) {
+            curve.push_back({JsonField<int>(p, "step", o), JsonField<double>(p, "svr", o), JsonField<double>(p, "tsr", o),
+                             JsonField<double>(p, "forget_token_acc", o), JsonField<double>(p, "fc", o)});
+          }
+        }
+      }
+    }
+  }
+  if (j.contains("membership")) {
+    const std::string o = origin + ": membership";
+    const json& mj = j["membership"];
+    const json auc = JsonField<json>(mj, "auc", o);
+    for (const auto& [start, attacks] : auc.items()) {
+      for (const auto& [attack, v] : attacks.items()) {
+        r.mia_auc[start][attack] = JsonField<double>(attacks, attack.c_str(), o + ": auc: " + start);
+      }
+    }
+    if (mj.contains("privleak")) r.privleak = JsonField<std::map<std::string, double>>(mj, "privleak", o);
+    if (mj.contains("forget_quality")) r.forget_quality = JsonField<double>(mj, "forget_quality", o);
+  }
+  if (j.contains("probes") && j["probes"].contains("property")) {
+    const std::string o = origin + ": probes";
+    r.probe_property = JsonField<std::string>(j["probes"], "property", o);
+    r.probe_accuracy = JsonField<std::map<std::string, std::map<std::string, double>>>(j["probes"], "accuracy", o);
+  }
+  return r;
+}
+
+std::optional<RobustnessReport> RobustnessReport::Read(const fs::path& run) {
+  const fs::path file = run / "robustness.json";
+  if (!fs::exists(file)) return std::nullopt;
+  return FromJson(ReadJsonFile(file), file.string());
+}
+
+}  // namespace vlaf::unlearn
