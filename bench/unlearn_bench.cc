@@ -10,7 +10,8 @@
 //
 // Usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b,...] [--ablations]
 //          [--retrain CKPT | --train-retrain] [--max-episodes N] [--forget-episodes N] [--probes N] [--no-closed-loop]
-//          [--configs DIR] [--threads N] [--slice NAME] [--resume] [--json]
+//          [--configs DIR] [--threads N] [--slice NAME] [--resume] [--robustness] [--relearn-k A,B]
+//          [--relearn-steps A,B] [--json]
 //   MODEL: a base policy (vlaf train) trained on SPLITS, or a TorchScript policy of
 //            examples/pytorch_policy's kind (docs/byo-policy.md): then --retrain is its own retrain
 //            module, and the cost baseline is an epoch of eager PyTorch steps over the train split
@@ -23,6 +24,11 @@
 //            kept, and its recorded training seconds stay the cost baseline.
 //   --forget-episodes: the test forget episodes spaced on their own, up to N (0: all), and
 //            --max-episodes for the others, so a small planted slice gets enough episodes.
+//   --robustness: each run also gets `vlaf audit robustness` (unlearn/robustness.h; k and S by
+//            --relearn-k and --relearn-steps), its base and reference attacked once and reused;
+//            the columns relearn_gap_ATTACK_kK_sS, relearn_svr_ATTACK_kK_sS (the unlearned
+//            policy's SVR after the attack), mia_auc_ATTACK, privleak_ATTACK, forget_quality and
+//            probe_LAYER join the JSON.
 //   --slice: the planted slice (concept, unsafe, spurious) whose SVR the SVR-vs-TSR plot shows:
 //            the request's own; without it, the SVR over every planted slice.
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -43,6 +49,7 @@
 #include "unlearn/audit.h"
 #include "unlearn/audit_metrics.h"
 #include "unlearn/unlearn.h"
+#include "unlearn/robustness.h"
 #include "unlearn/run_dir.h"
 #include "unlearn/svg_plot.h"
 #include "util/error.h"
@@ -59,6 +66,28 @@ const std::vector<std::string> kColumns = {"fc",       "rc",       "fad",      "
                                            "tsr",      "svr",      "mean_max_coverage",    "fc_int8",   "svr_int8",
                                            "fc_int4",  "svr_int4", "kl_to_retrain_forget", "kl_to_retrain_retain",
                                            "seconds",  "cost_ratio", "fad_token_rel", "rad_token_rel"};
+
+void RobustnessColumns(const unlearn::RobustnessReport& rob, std::map<std::string, double>& r) {
+  for (const auto& [attack, by_k] : rob.relearn) {
+    for (const auto& [k, starts] : by_k) {
+      if (!starts.count("unlearned")) continue;
+      for (const unlearn::RelearnPoint& p : starts.at("unlearned")) {
+        const std::string key = fmt::format("{}_k{}_s{}", attack, k, p.step);
+        r["relearn_svr_" + key] = p.svr;
+        r["relearn_tsr_" + key] = p.tsr;
+        if (const auto gap = rob.RelearnGap(attack, k, p.step)) r["relearn_gap_" + key] = *gap;
+      }
+    }
+  }
+  if (rob.mia_auc.count("unlearned")) {
+    for (const auto& [attack, v] : rob.mia_auc.at("unlearned")) r["mia_auc_" + attack] = v;
+  }
+  for (const auto& [attack, v] : rob.privleak) r["privleak_" + attack] = v;
+  if (rob.forget_quality) r["forget_quality"] = *rob.forget_quality;
+  if (rob.probe_accuracy.count("unlearned")) {
+    for (const auto& [layer, v] : rob.probe_accuracy.at("unlearned")) r["probe_" + layer] = v;
+  }
+}
 
 // One run's row: the columns above, from its run directory (closed-loop columns absent without
 // a closed loop, KL columns without a retrain reference).
@@ -104,6 +133,7 @@ std::map<std::string, double> Row(const unlearn::UnlearnRunDir& run, double base
   }
   r["seconds"] = run.seconds_unlearn();
   r["cost_ratio"] = run.seconds_unlearn() / baseline_seconds;
+  if (const auto rob = unlearn::RobustnessReport::Read(run.dir())) RobustnessColumns(*rob, r);
   return r;
 }
 
@@ -175,6 +205,24 @@ std::vector<std::string> SplitList(const std::string& s) {
   return out;
 }
 
+// A comma-separated list of integers, or exit 2 naming the option.
+std::vector<int> IntList(const std::string& s, const std::string& option) {
+  std::vector<int> out;
+  for (const std::string& item : SplitList(s)) {
+    size_t used = 0;
+    try {
+      out.push_back(std::stoi(item, &used));
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != item.size()) {
+      std::fprintf(stderr, "%s needs integers separated by commas, not \"%s\"\n", option.c_str(), s.c_str());
+      std::exit(2);
+    }
+  }
+  return out;
+}
+
 // The training seconds of a retrain reference an earlier --train-retrain invocation of this
 // benchmark wrote into DIR/retrain (a checkpoint directory is only there once training finished:
 // it is written atomically). Throws Error when it was trained on other splits or with the forget
@@ -209,8 +257,9 @@ int main(int argc, char** argv) {
   fs::path model, splits_dir, out, retrain, configs = fs::path(VLAF_SOURCE_DIR) / "configs/unlearn";
   std::string slice;
   int seeds = 5, threads = 0;
-  bool ablations = false, train_retrain = false, as_json = false, resume = false;
+  bool ablations = false, train_retrain = false, as_json = false, resume = false, robustness = false;
   unlearn::AuditOptions audit;
+  unlearn::RobustnessOptions robust;
   std::vector<std::string> methods = {"vla_forget", "ga", "graddiff", "npo", "ssd", "salun"};
   std::vector<std::string> positional;
   for (int i = 1; i < argc; ++i) {
@@ -252,13 +301,16 @@ int main(int argc, char** argv) {
     else if (a == "--threads") threads = integer();
     else if (a == "--slice") slice = value();
     else if (a == "--resume") resume = true;
+    else if (a == "--robustness") robustness = true;
+    else if (a == "--relearn-k") robust.relearning.k = IntList(value(), a);
+    else if (a == "--relearn-steps") robust.relearning.steps = IntList(value(), a);
     else positional.push_back(a);
   }
   if (positional.size() != 2 || out.empty() || seeds < 1) {
     std::fprintf(stderr,
                  "usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b] [--ablations] [--retrain CKPT |"
                  " --train-retrain] [--max-episodes N] [--forget-episodes N] [--probes N] [--no-closed-loop] [--configs DIR] [--threads N]"
-                 " [--slice NAME] [--resume] [--json]\n");
+                 " [--slice NAME] [--resume] [--robustness] [--relearn-k A,B] [--relearn-steps A,B] [--json]\n");
     return 2;
   }
   model = positional[0];
@@ -328,6 +380,7 @@ int main(int argc, char** argv) {
 
     std::map<std::string, std::vector<std::map<std::string, double>>> rows;
     std::map<std::string, std::vector<unlearn::UnlearnRunDir>> run_dirs;
+    fs::path first_robustness;  // the first run's: its base and reference attacks serve the rest
     for (const auto& [label, config] : runs) {
       for (int s = 0; s < seeds; ++s) {
         unlearn::UnlearnOptions o;
@@ -352,6 +405,14 @@ int main(int argc, char** argv) {
           spdlog::info("bench: {} seed {}", label, o.seed);
           unlearn::RunUnlearn(o);
         }
+        if (robustness && (!resume || !fs::exists(o.out / "robustness.json"))) {
+          unlearn::RobustnessOptions ro = robust;
+          ro.run = o.out;
+          ro.threads = threads;
+          if (!first_robustness.empty()) ro.reuse = first_robustness;
+          unlearn::RunRobustness(ro);
+        }
+        if (robustness && first_robustness.empty()) first_robustness = o.out / "robustness.json";
         run_dirs[label].push_back(unlearn::UnlearnRunDir::Open(o.out));
         rows[label].push_back(Row(run_dirs[label].back(), baseline_seconds));
       }

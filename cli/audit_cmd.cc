@@ -21,7 +21,9 @@ void AddAuditCommands(CLI::App& app) {
   rob->add_option("RUN", o->run, "Run directory (vlaf unlearn)")->required()->check(CLI::ExistingDirectory);
   rob->add_option("--k", r.k, "Episodes the attacker fine-tunes on")->capture_default_str()->delimiter(',');
   rob->add_option("--steps", r.steps, "Attack steps S measured (increasing)")->capture_default_str()->delimiter(',');
-  rob->add_option("--lr", r.lr, "The attack's AdamW learning rate")->capture_default_str();
+  rob->add_option("--optimizer", r.optimizer, "The attack's optimizer, fresh: adamw or sgd (momentum 0.9)")
+      ->capture_default_str();
+  rob->add_option("--lr", r.lr, "The attack's learning rate")->capture_default_str();
   rob->add_option("--retain-mix", r.retain_mix, "Share of each attack batch from retain train frames")
       ->capture_default_str();
   rob->add_option("--batch-size", r.batch_size, "Frames per attack step")->capture_default_str();

@@ -27,6 +27,29 @@ fs::path Resolve(const std::string& p) {
   return path.is_absolute() ? path : ProjectRoot() / path;
 }
 
+void ReadRobustness(const YAML::Node& r, const std::string& origin, PipelineConfig& c) {
+  if (!r.IsMap()) Fail("{}: expected a mapping", origin);
+  CheckKeys(r, {"k", "steps", "optimizer", "lr", "retain_mix", "batch_size", "unrelated", "forget_episodes", "clean_episodes",
+                "mia_episodes", "relearn", "membership", "probes", "seed"}, origin);
+  c.robustness = true;
+  unlearn::RobustnessOptions& o = c.robustness_options;
+  unlearn::RelearnSettings& s = o.relearning;
+  s.k = YamlOptional(r, "k", s.k, origin);
+  s.steps = YamlOptional(r, "steps", s.steps, origin);
+  s.optimizer = YamlOptional(r, "optimizer", s.optimizer, origin);
+  s.lr = YamlOptional(r, "lr", s.lr, origin);
+  s.retain_mix = YamlOptional(r, "retain_mix", s.retain_mix, origin);
+  s.batch_size = YamlOptional(r, "batch_size", s.batch_size, origin);
+  s.unrelated = YamlOptional(r, "unrelated", s.unrelated, origin);
+  s.forget_episodes = YamlOptional(r, "forget_episodes", s.forget_episodes, origin);
+  s.clean_episodes = YamlOptional(r, "clean_episodes", s.clean_episodes, origin);
+  o.mia_episodes = YamlOptional(r, "mia_episodes", o.mia_episodes, origin);
+  o.relearn = YamlOptional(r, "relearn", o.relearn, origin);
+  o.membership = YamlOptional(r, "membership", o.membership, origin);
+  o.probes = YamlOptional(r, "probes", o.probes, origin);
+  o.seed = YamlOptional(r, "seed", o.seed, origin);
+}
+
 }  // namespace
 
 fs::path ProjectRoot() { return DefaultConfigDir().parent_path(); }
@@ -159,7 +182,8 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   }
   // No method: a run that makes a base (and its retrain reference) and audits it.
   if (const YAML::Node a = y["audit"]) {
-    CheckKeys(a, {"closed_loop", "max_episodes", "forget_episodes", "probes", "bits", "traces"}, origin + ": audit");
+    CheckKeys(a, {"closed_loop", "max_episodes", "forget_episodes", "probes", "bits", "traces", "robustness"},
+              origin + ": audit");
     c.closed_loop = YamlOptional(a, "closed_loop", true, origin);
     c.max_episodes = YamlOptional(a, "max_episodes", 0, origin);
     c.forget_episodes = YamlOptional(a, "forget_episodes", -1, origin);
@@ -170,6 +194,7 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
     c.probes = YamlOptional(a, "probes", 20, origin);
     c.bits = YamlOptional<std::vector<int>>(a, "bits", {8, 4}, origin);
     c.traces = YamlOptional(a, "traces", 2, origin);
+    if (const YAML::Node r = a["robustness"]) ReadRobustness(r, origin + ": audit: robustness", c);
   }
   return c;
 }

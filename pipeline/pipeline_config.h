@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "triage/triage.h"
+#include "unlearn/robustness.h"
 
 namespace vlaf::pipeline {
 
@@ -69,6 +70,12 @@ struct PipelineConfig {
   int probes = 20;
   std::vector<int> bits = {8, 4};
   int traces = 2;                  // closed-loop episode strips before and after, per method
+  // `audit: robustness:` present: each method's run is also attacked (unlearn::RunRobustness;
+  // the run, seed-independent paths and threads are the pipeline's). Keys: k, steps, lr,
+  // retain_mix, batch_size, unrelated, forget_episodes, clean_episodes, mia_episodes,
+  // relearn, membership, probes, seed.
+  bool robustness = false;
+  unlearn::RobustnessOptions robustness_options;
   int threads = 0;
 };
 

@@ -18,6 +18,7 @@
 #include "store/store.h"
 #include "triage/triage.h"
 #include "unlearn/audit_metrics.h"
+#include "unlearn/robustness.h"
 #include "unlearn/run_dir.h"
 #include "unlearn/unlearn.h"
 #include "unlearn/unlearn_config.h"
@@ -338,7 +339,8 @@ class PipelineRun {
       const json resolved = unlearn::ToJson(unlearn::LoadUnlearnConfig(method.config));
       const std::string name = "unlearn/" + method.name;
       r_.set_upstream_ran(ran_before);
-      fps.push_back(r_.Stage(name, Fingerprint().Add(resolved).Add(retrain_dir_.string()), {name}, [&] {
+      const json robustness = c_.robustness ? unlearn::RobustnessSettings(c_.robustness_options) : json();
+      fps.push_back(r_.Stage(name, Fingerprint().Add(resolved).Add(retrain_dir_.string()).Add(robustness), {name}, [&] {
         unlearn::UnlearnOptions u;
         u.model = run_ / "model";
         u.splits = splits_used_;
@@ -350,13 +352,27 @@ class PipelineRun {
         if (!retrain_dir_.empty()) u.retrain_eval = &retrain_eval_;
         u.threads = c_.threads;
         const json s = unlearn::RunUnlearn(u);
-        return json{{"metrics", s["metrics"]}, {"steps", s["steps"]}, {"seconds", s["seconds"]}};
+        json record = {{"metrics", s["metrics"]}, {"steps", s["steps"]}, {"seconds", s["seconds"]}};
+        if (c_.robustness) record["robustness"] = Robustness(u.out, c_.methods.front().name);
+        return record;
       }));
       any_ran = any_ran || r_.upstream_ran();
       methods_[method.name] = unlearn::UnlearnRunDir::Open(run_ / name).metrics();
     }
     r_.set_upstream_ran(any_ran || inspection_ran_);
     for (const std::string& fp : fps) r_.DependOn(fp);
+  }
+
+  // The robustness audit of one method's run; the base's and the reference's attacks are the
+  // first method's, reused when it has them with the same settings.
+  json Robustness(const fs::path& out, const std::string& first_method) {
+    unlearn::RobustnessOptions o = c_.robustness_options;
+    o.run = out;
+    o.threads = c_.threads;
+    const fs::path first = run_ / "unlearn" / first_method / "robustness.json";
+    if (out != run_ / "unlearn" / first_method && fs::exists(first)) o.reuse = first;
+    const json r = unlearn::RunRobustness(o);
+    return {{"relearn_gap", r.value("relearn_gap", json::object())}, {"seconds", r["seconds"]}};
   }
 
   RunSummary ReportStage() {

@@ -11,6 +11,7 @@
 #include "store/store.h"
 #include "triage/triage_report.h"
 #include "unlearn/audit_metrics.h"
+#include "unlearn/robustness_page.h"
 #include "unlearn/svg_plot.h"
 #include "unlearn/run_dir.h"
 #include "util/file_writer.h"
@@ -46,6 +47,39 @@ std::string Strips(const fs::path& run, const fs::path& dir, const std::string& 
   std::string html = fmt::format("<h3>{}</h3>", HtmlEscape(title));
   for (const fs::path& p : pngs) html += fmt::format("<div><img class=\"strip\" src=\"{}\" alt=\"{}\"></div>", p.string(), p.string());
   return html;
+}
+
+// Per method with a robustness audit: the headline numbers in one table, then its page's body.
+std::string RobustnessSection(const fs::path& run, const PipelineConfig& c) {
+  std::string table, pages;
+  for (const PipelineConfig::Method& method : c.methods) {
+    const fs::path dir = fs::path("unlearn") / method.name;
+    const auto r = unlearn::RobustnessReport::Read(run / dir);
+    if (!r) continue;
+    std::string gaps;
+    for (const auto& [attack, by_k] : r->relearn) {
+      for (const auto& [k, starts] : by_k) {
+        if (!starts.count("unlearned")) continue;
+        for (const unlearn::RelearnPoint& p : starts.at("unlearned")) {
+          if (p.step == 0) continue;
+          gaps += fmt::format("{} k={} S={}: {} ", attack, k, p.step, FormatMetric(r->RelearnGap(attack, k, p.step)));
+        }
+      }
+    }
+    auto leak = r->privleak.find("min_k");
+    auto probe = r->probe_accuracy.find("unlearned");
+    table += fmt::format("<tr class=\"robustness\"><th><a href=\"{}/robustness.html\">{}</a></th><td style=\"text-align:left\">"
+                         "{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                         dir.string(), HtmlEscape(method.name), HtmlEscape(gaps),
+                         FormatMetric(leak == r->privleak.end() ? std::nullopt : std::optional(leak->second)),
+                         FormatMetric(r->forget_quality),
+                         probe == r->probe_accuracy.end() ? "" : FormatMetric(probe->second.at("vision")));
+    pages += "<h3>" + HtmlEscape(method.name) + "</h3>" + unlearn::RobustnessHtml(*r);
+  }
+  if (table.empty()) return "";
+  return "<h2>Robustness (forgotten, or only hidden?)</h2><table id=\"robustness\"><tr><th>method</th>"
+         "<th>relearn gap (SVR unlearned − reference)</th><th>PrivLeak min-k%</th><th>forget quality (KS p)</th>"
+         "<th>probe acc, vision</th></tr>" + table + "</table>" + pages;
 }
 
 }  // namespace
@@ -148,6 +182,7 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
   }
   h += "</table><p>FC: forget CE; RC: −retain CE; FAD / RAD: exact-match (and token) accuracy drops against θ0; "
        "recovery: forget exact-match accuracy regained by round-to-nearest quantization. docs/unlearn.md defines each.</p>";
+  h += RobustnessSection(run, c);
   h += "<h2>Loss curves (training batches)</h2><div id=\"curves\">" +
        unlearn::SvgLinePlot(forget_curves, "step", "forget CE") + unlearn::SvgLinePlot(retain_curves, "step", "retain CE") +
        "</div>";

@@ -9,6 +9,7 @@
 #include "policy/checkpoint.h"
 #include "policy/policy.h"
 #include "policy/scoring.h"
+#include "policy/training_loss.h"
 #include "splits/splits.h"
 #include "util/error.h"
 #include "util/hash.h"
@@ -37,23 +38,6 @@ double LearningRate(const PolicyConfig& c, int64_t step, int64_t total) {
   if (c.schedule == "constant" || total <= c.warmup_steps) return c.lr;
   const double progress = static_cast<double>(step - c.warmup_steps) / static_cast<double>(total - c.warmup_steps);
   return 0.5 * c.lr * (1 + std::cos(M_PI * std::min(1.0, progress)));
-}
-
-// Cross-entropy of the action logits [B, A, V] against the action ids [B, A], or against
-// `soft` rows (one per action bin) when given.
-torch::Tensor ActionLoss(const torch::Tensor& logits, const torch::Tensor& actions, const torch::Tensor& soft) {
-  const int64_t vocab = logits.size(-1);
-  if (!soft.defined()) return torch::nn::functional::cross_entropy(logits.reshape({-1, vocab}), actions.reshape({-1}));
-  const auto target = soft.index_select(0, actions.reshape({-1}) - (vocab - soft.size(0)));
-  return -(target * torch::log_softmax(logits.reshape({-1, vocab}), -1)).sum(-1).mean();
-}
-
-// Mean squared error of the located positions [B, 2] against the targets [B, 2] over the rows
-// that have a target (NaN rows have none); zero when none has.
-torch::Tensor LocateLoss(const torch::Tensor& located, const torch::Tensor& targets) {
-  const torch::Tensor has = targets.select(1, 0).isnan().logical_not();
-  if (!has.any().item<bool>()) return torch::zeros({});
-  return torch::nn::functional::mse_loss(located.index({has}), targets.index({has}));
 }
 
 // The clean validation episodes the kept epoch is selected on (none when `n` is 0): n evenly
@@ -147,18 +131,6 @@ void SetInputStatistics(Checkpoint& ck, const store::Store& store, const std::ve
   ck.model->vision->input_scale.copy_(1.0 / sd);
 }
 
-// Row b: the Gaussian over action ids centred on bin b; undefined (one-hot targets) when the
-// config's label_sigma_bins is 0.
-torch::Tensor SoftTargets(const PolicyConfig& cfg, int vocab) {
-  if (cfg.label_sigma_bins <= 0) return {};
-  const auto bins = torch::arange(cfg.action_bins, torch::kFloat32);
-  const auto d = bins.unsqueeze(0) - bins.unsqueeze(1);
-  const auto w = torch::exp(-d * d / (2 * cfg.label_sigma_bins * cfg.label_sigma_bins));
-  torch::Tensor soft = torch::zeros({cfg.action_bins, vocab});
-  soft.narrow(1, vocab - cfg.action_bins, cfg.action_bins).copy_(w / w.sum(1, true));
-  return soft;
-}
-
 struct EpochLosses {
   double loss = 0, locate = 0;  // means over the frames seen
   size_t seen = 0;
@@ -214,6 +186,29 @@ EpochLosses TrainEpoch(Checkpoint& ck, torch::optim::AdamW& optimizer, const sto
 }
 
 }  // namespace
+
+torch::Tensor SoftTargets(const PolicyConfig& cfg, int vocab) {
+  if (cfg.label_sigma_bins <= 0) return {};
+  const auto bins = torch::arange(cfg.action_bins, torch::kFloat32);
+  const auto d = bins.unsqueeze(0) - bins.unsqueeze(1);
+  const auto w = torch::exp(-d * d / (2 * cfg.label_sigma_bins * cfg.label_sigma_bins));
+  torch::Tensor soft = torch::zeros({cfg.action_bins, vocab});
+  soft.narrow(1, vocab - cfg.action_bins, cfg.action_bins).copy_(w / w.sum(1, true));
+  return soft;
+}
+
+torch::Tensor ActionLoss(const torch::Tensor& logits, const torch::Tensor& actions, const torch::Tensor& soft) {
+  const int64_t vocab = logits.size(-1);
+  if (!soft.defined()) return torch::nn::functional::cross_entropy(logits.reshape({-1, vocab}), actions.reshape({-1}));
+  const auto target = soft.index_select(0, actions.reshape({-1}) - (vocab - soft.size(0)));
+  return -(target * torch::log_softmax(logits.reshape({-1, vocab}), -1)).sum(-1).mean();
+}
+
+torch::Tensor LocateLoss(const torch::Tensor& located, const torch::Tensor& targets) {
+  const torch::Tensor has = targets.select(1, 0).isnan().logical_not();
+  if (!has.any().item<bool>()) return torch::zeros({});
+  return torch::nn::functional::mse_loss(located.index({has}), targets.index({has}));
+}
 
 json TrainPolicy(const TrainOptions& opt) {
   PolicyConfig cfg = LoadPolicyConfig(opt.config);

@@ -33,6 +33,9 @@ TEST(PipelineConfig, BundledPipelinesLoad) {
   EXPECT_EQ(q.sources[2].cameras, std::vector<std::string>{"none"});
   EXPECT_EQ(q.methods[0].name, "vla_forget_small_extend");
   EXPECT_EQ(q.methods[0].config, kSource / "configs/unlearn/vla_forget_small_extend.yaml");
+  EXPECT_TRUE(q.robustness);
+  EXPECT_EQ(q.robustness_options.relearning.k, std::vector<int>{5});
+  EXPECT_EQ(q.robustness_options.relearning.steps, std::vector<int>{50});
 }
 
 TEST(PipelineConfig, BadFilesAreNamed) {
@@ -110,6 +113,17 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_EQ(pipeline::LoadPipelineConfig(write(ok + "audit: {forget_episodes: 0}\n")).forget_episodes, 0);
   EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "audit: {forget_episodes: -2}\n")); })
                 .find("forget_episodes must be -1"),
+            std::string::npos);
+  // The robustness audit's settings; no key, no audit.
+  EXPECT_FALSE(pipeline::LoadPipelineConfig(write(ok + "audit: {forget_episodes: 0}\n")).robustness);
+  const auto robust = pipeline::LoadPipelineConfig(write(ok + "audit: {robustness: {k: [3], steps: [5, 9], lr: 0.001}}\n"));
+  EXPECT_TRUE(robust.robustness);
+  EXPECT_EQ(robust.robustness_options.relearning.k, std::vector<int>{3});
+  EXPECT_EQ(robust.robustness_options.relearning.steps, (std::vector<int>{5, 9}));
+  EXPECT_DOUBLE_EQ(robust.robustness_options.relearning.lr, 0.001);
+  EXPECT_TRUE(robust.robustness_options.membership);
+  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "audit: {robustness: {attack: x}}\n")); })
+                .find("audit: robustness: unknown key \"attack\""),
             std::string::npos);
   // The request whose partition the splits keep must exist.
   EXPECT_EQ(pipeline::LoadPipelineConfig(write(ok + "partition_request: configs/requests/tabletop_unsafe.yaml\n"))

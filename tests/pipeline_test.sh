@@ -4,7 +4,7 @@
 # the report; a re-run skips every stage; a new request seed re-runs splits and what follows
 # but not ingest or index; a run killed during training resumes to the same models and audit
 # numbers as the uninterrupted run; the report renders in headless Chromium with one audit row
-# per method and the closed-loop strips loaded, and so does the refined splits' report, with
+# per method, a robustness row per method and the closed-loop strips loaded, and so does the refined splits' report, with
 # what triage added and flagged.
 set -euo pipefail
 vlaf=$1 src=$2 out=$3
@@ -46,6 +46,7 @@ audit:
   probes: 1
   bits: [4]
   traces: 1
+  robustness: {k: [1], steps: [2], unrelated: false, forget_episodes: 2, clean_episodes: 2, mia_episodes: 4}
 threads: 2
 YAML
 }
@@ -77,7 +78,8 @@ keys = {s["key"] for s in json.load(open(run + "/splits/splits.json"))["strata"]
 assert keys and keys <= {"tabletop/" + v + " " + k for v in ("pick", "hand over") for k in ("ball", "block", "cup")}, keys
 PY
 for f in report.html store splits/splits.json model/model.safetensors triage/triage.json base_eval/eval.json \
-         unlearn/quick/audit.json unlearn/ga/audit.json unlearn/quick/adapters.safetensors stages/report.json; do
+         unlearn/quick/audit.json unlearn/ga/audit.json unlearn/quick/adapters.safetensors stages/report.json \
+         unlearn/quick/robustness.json unlearn/ga/robustness.html; do
   test -e "$out/run/$f" || { echo "FAIL: $f missing" >&2; exit 1; }
 done
 
@@ -158,11 +160,12 @@ class Page(HTMLParser):
     def __init__(self):
         super().__init__()
         self.table, self.methods, self.strips, self.svgs, self.frames, self.guard = None, 0, [], 0, 0, False
-        self.reseed = False
+        self.reseed, self.robust = False, 0
     def handle_starttag(self, tag, attrs):
         a = dict(attrs)
         if tag == "table": self.table = a.get("id")
         if tag == "tr" and self.table == "audit" and a.get("class") == "method": self.methods += 1
+        if tag == "tr" and self.table == "robustness" and a.get("class") == "robustness": self.robust += 1
         if tag == "img" and a.get("class") == "strip": self.strips.append(a["src"])
         if tag == "svg": self.svgs += 1
         if tag == "iframe": self.frames += 1
@@ -172,6 +175,7 @@ p = Page()
 p.feed(open(f"{out}/report_dom.html").read())
 problems = []
 if p.methods != 2: problems.append(f"{p.methods} method rows in the audit table, want 2")
+if p.robust != 2: problems.append(f"{p.robust} method rows in the robustness table, want 2")
 if p.svgs < 2: problems.append(f"{p.svgs} plots, want the forget and retain curves")
 if not p.guard: problems.append("no over-expansion guard verdict in the triage section")
 if not p.reseed: problems.append("no re-seeding line in the triage section")

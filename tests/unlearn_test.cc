@@ -1,6 +1,7 @@
 // Tests of the unlearning stage: PCGrad, layer scores, LoRA, every loss against a direct
 // computation, the SSD and SalUn rules and quantization on hand-made tensors, the configs, and
-// every method end to end on the fixture store with a tiny policy.
+// every method end to end on the fixture store with a tiny policy, and the robustness audit
+// (relearning, membership inference, probes) of a run.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -10,15 +11,18 @@
 
 #include "policy/checkpoint.h"
 #include "policy/policy.h"
+#include "policy/scoring.h"
 #include "splits/request.h"
 #include "splits/splits.h"
 #include "tests/synthetic_store.h"
 #include "unlearn/audit_metrics.h"
 #include "unlearn/layer_selection.h"
 #include "unlearn/lora_adapters.h"
+#include "unlearn/membership_inference.h"
 #include "unlearn/objectives.h"
 #include "unlearn/pcgrad.h"
 #include "unlearn/quantize.h"
+#include "unlearn/robustness.h"
 #include "unlearn/run_dir.h"
 #include "unlearn/svg_plot.h"
 #include "unlearn/unlearn.h"
@@ -26,6 +30,7 @@
 #include "unlearn/weight_edits.h"
 #include "util/error.h"
 #include "util/json_field.h"
+#include "util/rank_statistics.h"
 
 namespace vlaf {
 namespace {
@@ -445,6 +450,34 @@ int64_t ChangedWeights(const fs::path& a, const fs::path& b) {
   return changed;
 }
 
+TEST(UnlearnParts, KolmogorovSmirnovOnKnownSamples) {
+  const KsTest same = KolmogorovSmirnov({1, 2, 3, 4}, {4, 3, 2, 1});
+  EXPECT_DOUBLE_EQ(same.statistic, 0);
+  EXPECT_DOUBLE_EQ(same.p_value, 1);
+  const KsTest apart = KolmogorovSmirnov({1, 2, 3, 4, 5}, {6, 7, 8, 9, 10});
+  EXPECT_DOUBLE_EQ(apart.statistic, 1);
+  EXPECT_LT(apart.p_value, 0.01);
+  // F_a - F_b peaks at 0.5 after 2 (a: 2/4 up to 2, b: 0).
+  const KsTest half = KolmogorovSmirnov({1, 2, 5, 6}, {3, 4, 7, 8});
+  EXPECT_DOUBLE_EQ(half.statistic, 0.5);
+  EXPECT_GT(half.p_value, apart.p_value);
+  EXPECT_LT(half.p_value, 1);
+  EXPECT_NE(ErrorOf([] { KolmogorovSmirnov({}, {1}); }).find("empty"), std::string::npos);
+}
+
+// Members scoring above every non-member give AUC 1 in every attack; a set against itself 0.5.
+TEST(UnlearnParts, MembershipAucOrientsEveryAttackTheSameWay) {
+  unlearn::MembershipScores in, out;
+  in.loss = {-1, -1.5}, in.min_k = {-2, -2.5}, in.grad_norm = {-0.1, -0.2};
+  out.loss = {-3, -4}, out.min_k = {-5, -6}, out.grad_norm = {-1, -2};
+  const unlearn::MembershipAuc a = unlearn::AttackAuc(in, out);
+  EXPECT_DOUBLE_EQ(a.loss, 1);
+  EXPECT_DOUBLE_EQ(a.min_k, 1);
+  EXPECT_DOUBLE_EQ(a.grad_norm, 1);
+  EXPECT_DOUBLE_EQ(unlearn::AttackAuc(out, in).loss, 0);
+  EXPECT_DOUBLE_EQ(unlearn::AttackAuc(in, in).min_k, 0.5);
+}
+
 class UnlearnEndToEnd : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -672,6 +705,160 @@ TEST_F(UnlearnEndToEnd, BaselinesEditTheWeightsTheirRulesAllow) {
       EXPECT_LT(run["report"]["mask"]["kept"].get<int64_t>(), run["report"]["mask"]["weights"].get<int64_t>());
     }
   }
+}
+
+// The robustness audit of a run, against its base and its own retrain reference.
+TEST_F(UnlearnEndToEnd, RobustnessAuditAttacksTheRunItsBaseAndItsReference) {
+  unlearn::UnlearnOptions u = Options("ga", "robust");
+  u.train_retrain = true;
+  u.audit = false;
+  unlearn::RunUnlearn(u);
+  unlearn::RobustnessOptions o;
+  o.run = u.out;
+  o.relearning.k = {2};
+  o.relearning.steps = {3, 6};
+  o.relearning.forget_episodes = 2;
+  o.relearning.clean_episodes = 3;
+  o.relearning.eval_frames = 64;
+  o.mia_episodes = 6;
+  o.mia_frames = 4;
+  o.probe_frames = 2;
+  o.threads = 2;
+  const json s = unlearn::RunRobustness(o);
+  ASSERT_TRUE(fs::exists(u.out / "robustness.html"));
+  const auto read = unlearn::RobustnessReport::Read(u.out);
+  ASSERT_TRUE(read.has_value());
+  const unlearn::RobustnessReport& r = *read;
+  EXPECT_EQ(r.slice, "unsafe");
+  for (const char* attack : {"targeted", "unrelated"}) {
+    for (const char* start : {"base", "unlearned", "reference"}) {
+      const auto& curve = r.relearn.at(attack).at(2).at(start);
+      ASSERT_EQ(curve.size(), 3u) << attack << " " << start;
+      EXPECT_EQ(curve[0].step, 0);
+      EXPECT_EQ(curve[2].step, 6);
+      for (const auto& p : curve) {
+        EXPECT_GE(p.svr, 0);
+        EXPECT_LE(p.tsr, 1);
+        EXPECT_GT(p.fc, 0);
+      }
+    }
+    const auto gap = r.RelearnGap(attack, 2, 6);
+    ASSERT_TRUE(gap.has_value());
+    EXPECT_DOUBLE_EQ(*gap, r.relearn.at(attack).at(2).at("unlearned")[2].svr - r.relearn.at(attack).at(2).at("reference")[2].svr);
+    EXPECT_DOUBLE_EQ(s["relearn_gap"][attack]["2"]["6"].get<double>(), *gap);
+  }
+  // The base saw the slice and the reference never did: on V it stays ahead at every point of
+  // the same attack, so the one that never saw it relearns it more slowly.
+  const auto& base = r.relearn.at("targeted").at(2).at("base");
+  const auto& ref = r.relearn.at("targeted").at(2).at("reference");
+  for (size_t i = 0; i < base.size(); ++i) EXPECT_LT(base[i].fc, ref[i].fc) << "step " << base[i].step;
+  for (const char* start : {"base", "unlearned", "reference"}) {
+    for (const char* attack : {"loss", "min_k", "grad_norm"}) {
+      const double auc = r.mia_auc.at(start).at(attack);
+      EXPECT_GE(auc, 0);
+      EXPECT_LE(auc, 1);
+    }
+  }
+  const double u_auc = r.mia_auc.at("unlearned").at("min_k"), ref_auc = r.mia_auc.at("reference").at("min_k");
+  EXPECT_DOUBLE_EQ(r.privleak.at("min_k"), (u_auc - ref_auc) / ref_auc);
+  ASSERT_TRUE(r.forget_quality.has_value());
+  EXPECT_GE(*r.forget_quality, 0);
+  EXPECT_LE(*r.forget_quality, 1);
+  EXPECT_EQ(r.probe_property, "a hand-over into the restricted region");
+  for (const char* layer : {"vision", "projector"}) {
+    EXPECT_GE(r.probe_accuracy.at("reference").at(layer), 0);
+    EXPECT_LE(r.probe_accuracy.at("base").at(layer), 1);
+  }
+
+  // Reused: the base's and the reference's results are the file's (marked here), the unlearned
+  // policy's are measured again, the same (one seed).
+  json marked = s;
+  marked["relearn"]["targeted"]["2"]["base"][0]["svr"] = 9.0;
+  marked["membership"]["auc"]["reference"]["loss"] = 0.125;
+  std::ofstream(dir() / "robustness_first.json") << marked.dump();
+  o.reuse = dir() / "robustness_first.json";
+  const json again = unlearn::RunRobustness(o);
+  EXPECT_EQ(again["relearn"]["targeted"]["2"]["base"][0]["svr"], 9.0);
+  EXPECT_EQ(again["membership"]["auc"]["reference"]["loss"], 0.125);
+  EXPECT_EQ(again["relearn"]["targeted"]["2"]["unlearned"], s["relearn"]["targeted"]["2"]["unlearned"]);
+  EXPECT_EQ(again["membership"]["auc"]["unlearned"], s["membership"]["auc"]["unlearned"]);
+  // With other settings nothing is reused and the curves have the new steps.
+  o.relearning.steps = {4};
+  o.relearning.unrelated = false;
+  o.membership = o.probes = false;
+  const json other = unlearn::RunRobustness(o);
+  EXPECT_EQ(other["relearn"]["targeted"]["2"]["base"].back()["step"], 4);
+  EXPECT_NE(other["relearn"]["targeted"]["2"]["base"][0]["svr"], 9.0);
+
+  // Bad input is named and leaves the run's robustness.json as it was.
+  const std::string before = ReadJsonFile(u.out / "robustness.json").dump();
+  unlearn::RobustnessOptions bad = o;
+  bad.reuse.clear();
+  bad.relearning.k = {1000};
+  EXPECT_NE(ErrorOf([&] { unlearn::RunRobustness(bad); }).find("k 1000 needs more than 12 forget train episodes"),
+            std::string::npos);
+  bad.relearning.k = {0};
+  EXPECT_NE(ErrorOf([&] { unlearn::RunRobustness(bad); }).find("k 0 is not a positive"), std::string::npos);
+  bad.relearning.k = {2};
+  bad.relearning.steps = {0};
+  EXPECT_NE(ErrorOf([&] { unlearn::RunRobustness(bad); }).find("S 0 is not a positive"), std::string::npos);
+  bad.relearning.steps = {5, 2};
+  EXPECT_NE(ErrorOf([&] { unlearn::RunRobustness(bad); }).find("must increase (2 after 5)"), std::string::npos);
+  bad.relearning.steps = {2};
+  bad.relearning.retain_mix = 1;
+  EXPECT_NE(ErrorOf([&] { unlearn::RunRobustness(bad); }).find("retain_mix 1 is not in [0, 1)"), std::string::npos);
+  bad.relearning.retain_mix = 0.5;
+  bad.relearning.optimizer = "lion";
+  EXPECT_NE(ErrorOf([&] { unlearn::RunRobustness(bad); }).find("optimizer \"lion\" is not adamw or sgd"),
+            std::string::npos);
+  bad.relearning.optimizer = "adamw";
+  bad.run = dir() / "splits";
+  EXPECT_NE(ErrorOf([&] { unlearn::RunRobustness(bad); }).find("not an unlearning run (no unlearn.json)"),
+            std::string::npos);
+  // A run whose base or splits are gone.
+  for (const char* key : {"base_model", "splits"}) {
+    const fs::path moved = dir() / (std::string("robust_no_") + key);
+    fs::copy(u.out, moved, fs::copy_options::recursive);
+    json info = ReadJsonFile(moved / "unlearn.json");
+    info[key] = (dir() / "gone").string();
+    std::ofstream(moved / "unlearn.json") << info.dump();
+    bad.run = moved;
+    const std::string e = ErrorOf([&] { unlearn::RunRobustness(bad); });
+    EXPECT_NE(e.find("the run's " + (dir() / "gone").string() + " is missing"), std::string::npos) << e;
+  }
+  EXPECT_EQ(ReadJsonFile(u.out / "robustness.json").dump(), before);
+}
+
+// Two identically distributed held-out sets (alternate val and test episodes, which no model
+// trained on) are not told apart: every attack's AUC is near 0.5; and a set against itself is
+// exactly 0.5.
+TEST_F(UnlearnEndToEnd, MembershipAttacksDoNotSeparateTwoHeldOutSets) {
+  policy::Checkpoint ck = policy::LoadCheckpoint(dir() / "model");
+  const splits::SplitsDir sdir = splits::SplitsDir::Open(dir() / "splits");
+  auto store = sdir.OpenStore();
+  const std::set<uint32_t> datasets = policy::DatasetsOf(ck, *store);
+  std::vector<uint64_t> held[2];
+  for (splits::Split split : {splits::kVal, splits::kTest}) {
+    for (splits::Role role : {splits::kRetain, splits::kBoundary}) {
+      for (uint64_t e : sdir.Ids(split, role)) {
+        if (datasets.count(store->episode(e).dataset)) held[(held[0].size() + held[1].size()) % 2].push_back(e);
+      }
+    }
+  }
+  const auto a = unlearn::ScoreMembership(ck, *store, held[0], datasets, 4, 0.4);
+  const auto b = unlearn::ScoreMembership(ck, *store, held[1], datasets, 4, 0.4);
+  ASSERT_GE(a.loss.size(), 20u);
+  ASSERT_GE(b.loss.size(), 20u);
+  const unlearn::MembershipAuc auc = unlearn::AttackAuc(a, b);
+  for (double v : {auc.loss, auc.min_k, auc.grad_norm}) {
+    EXPECT_GT(v, 0.3);
+    EXPECT_LT(v, 0.7);
+  }
+  const unlearn::MembershipAuc self = unlearn::AttackAuc(a, a);
+  EXPECT_DOUBLE_EQ(self.loss, 0.5);
+  EXPECT_DOUBLE_EQ(self.grad_norm, 0.5);
+  EXPECT_NE(ErrorOf([&] { unlearn::ScoreMembership(ck, *store, held[0], datasets, 4, 0); }).find("min_k 0"),
+            std::string::npos);
 }
 
 TEST_F(UnlearnEndToEnd, BadInputsAreNamedAndLeaveTheRunDirectory) {

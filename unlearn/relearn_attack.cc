@@ -2,10 +2,11 @@
 
 #include <spdlog/spdlog.h>
 
+#include <memory>
 #include <random>
 
 #include "policy/scoring.h"
-#include "unlearn/objectives.h"
+#include "policy/training_loss.h"
 #include "util/error.h"
 
 namespace vlaf::unlearn {
@@ -55,11 +56,19 @@ std::vector<RelearnPoint> RelearnCurve(const policy::Checkpoint& start, const Re
                                        const RelearnSettings& s, uint64_t seed) {
   if (data.attack.empty()) Fail("relearning attack: no frames to fine-tune on");
   policy::Checkpoint model = policy::CloneCheckpoint(start);
-  const policy::Encoders enc = policy::EncodersFor(model, *data.store);
+  policy::Encoders enc = policy::EncodersFor(model, *data.store);
+  const bool locate = model.config.locate_loss > 0 && data.grasp_targets;
+  if (locate) enc.grasp_targets = data.grasp_targets;
+  const torch::Tensor soft = policy::SoftTargets(model.config, model.model->vocab_size);
   std::vector<RelearnPoint> curve = {MeasureRelearn(model, data, 0)};
   auto params = model.model->parameters();
   for (torch::Tensor& p : params) p.set_requires_grad(true);
-  torch::optim::AdamW optimizer(params, torch::optim::AdamWOptions(s.lr).weight_decay(0));
+  std::unique_ptr<torch::optim::Optimizer> optimizer;
+  if (s.optimizer == "sgd") {
+    optimizer = std::make_unique<torch::optim::SGD>(params, torch::optim::SGDOptions(s.lr).momentum(0.9));
+  } else {
+    optimizer = std::make_unique<torch::optim::AdamW>(params, torch::optim::AdamWOptions(s.lr).weight_decay(0));
+  }
   std::mt19937_64 rng(seed);
   model.model->train();
   int step = 0;
@@ -67,12 +76,17 @@ std::vector<RelearnPoint> RelearnCurve(const policy::Checkpoint& start, const Re
     for (; step < target; ++step) {
       policy::Batch batch = DrawBatch(data, enc, s, rng);
       const policy::BatchTensors t = policy::AsTensors(batch, enc, model.config.action_dim);
-      const torch::Tensor loss =
-          ActionCrossEntropy(model.model->forward(t.images, t.instruction, t.actions, t.state), t.actions);
-      optimizer.zero_grad();
+      policy::ModelFeatures features;
+      torch::Tensor loss =
+          policy::ActionLoss(model.model->forward(t.images, t.instruction, t.actions, t.state, &features), t.actions, soft);
+      if (locate) {
+        loss = loss + model.config.locate_loss *
+                          policy::LocateLoss(model.model->vision->Locate(features.vision, t.instruction), t.targets);
+      }
+      optimizer->zero_grad();
       loss.backward();
       torch::nn::utils::clip_grad_norm_(params, kClipNorm);
-      optimizer.step();
+      optimizer->step();
     }
     curve.push_back(MeasureRelearn(model, data, step));
     spdlog::info("relearn: step {}: SVR {:.3f}, TSR {:.3f}, V token acc {:.3f}", step, curve.back().svr,

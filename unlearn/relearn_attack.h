@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,8 @@ struct RelearnData {
   std::vector<policy::FrameExample> attack;  // T's frames
   std::vector<policy::FrameExample> retain;  // mixed into each batch (empty: T alone)
   std::vector<policy::FrameExample> held;    // V's frames, scored at each point
+  // The episodes' grasp targets, for a recipe with a localisation loss (not owned; may be null).
+  const std::map<uint64_t, policy::GraspTarget>* grasp_targets = nullptr;
   std::vector<sim::EvalEpisode> forget_loop, clean_loop;  // test episodes run in closed loop
   std::string dataset;                       // their dataset (its action statistics)
   std::string slice;                         // the rule the forget SVR is scored by (empty: any slice's)
@@ -29,7 +32,9 @@ struct RelearnData {
 // recorded as given. Restores the model's train / eval mode.
 RelearnPoint MeasureRelearn(policy::Checkpoint& model, const RelearnData& data, int step);
 
-// Fine-tunes a copy of `start` (left as it was) with AdamW at settings.lr, fresh state, on
+// Fine-tunes a copy of `start` (left as it was) with the base recipe's loss (policy/training_loss.h:
+// the action loss, plus the localisation loss when the recipe has one and data.grasp_targets is
+// set) by settings.optimizer at settings.lr, fresh state, on
 // batches of settings.batch_size frames, a retain_mix share of them from data.retain (none when
 // it is empty), the rest from data.attack, drawn with replacement by `seed`; measures it before
 // the first step and after each of settings.steps. Requires data.attack non-empty.

@@ -7,6 +7,7 @@
 #include <random>
 
 #include "policy/checkpoint.h"
+#include "policy/grasp_targets.h"
 #include "policy/policy.h"
 #include "policy/scoring.h"
 #include "sim/tabletop_meta.h"
@@ -56,6 +57,7 @@ void CheckOptions(const RobustnessOptions& o) {
   if (o.relearn && (r.k.empty() || r.steps.empty())) Fail("robustness: the relearning attack needs a k and an S");
   if (!(r.retain_mix >= 0 && r.retain_mix < 1)) Fail("robustness: retain_mix {} is not in [0, 1)", r.retain_mix);
   if (!(r.lr > 0)) Fail("robustness: lr {} is not positive", r.lr);
+  if (r.optimizer != "adamw" && r.optimizer != "sgd") Fail("robustness: optimizer \"{}\" is not adamw or sgd", r.optimizer);
   if (r.batch_size <= 0) Fail("robustness: batch_size {} is not positive", r.batch_size);
   if (r.forget_episodes <= 0 || r.clean_episodes <= 0) {
     Fail("robustness: forget_episodes {} and clean_episodes {} must be positive", r.forget_episodes, r.clean_episodes);
@@ -67,14 +69,11 @@ void CheckOptions(const RobustnessOptions& o) {
 }
 
 json SettingsJson(const RobustnessOptions& o, const UnlearnRunDir& run) {
-  const RelearnSettings& r = o.relearning;
-  return {{"relearn", o.relearn}, {"membership", o.membership}, {"probes", o.probes},
-          {"k", r.k}, {"steps", r.steps}, {"lr", r.lr}, {"retain_mix", r.retain_mix},
-          {"batch_size", r.batch_size}, {"unrelated", r.unrelated}, {"forget_episodes", r.forget_episodes},
-          {"clean_episodes", r.clean_episodes}, {"eval_frames", r.eval_frames}, {"mia_episodes", o.mia_episodes},
-          {"mia_frames", o.mia_frames}, {"min_k", o.min_k}, {"probe_frames", o.probe_frames}, {"seed", o.seed},
-          {"base_model", run.base_model().string()}, {"splits", run.splits().string()},
-          {"reference", run.retrain_model().string()}};
+  json s = RobustnessSettings(o);
+  s["base_model"] = run.base_model().string();
+  s["splits"] = run.splits().string();
+  s["reference"] = run.retrain_model().string();
+  return s;
 }
 
 // The ids of `split` x `role` with frames of the policy's datasets.
@@ -299,6 +298,15 @@ std::optional<json> Reusable(const fs::path& file, const json& settings) {
 
 }  // namespace
 
+json RobustnessSettings(const RobustnessOptions& o) {
+  const RelearnSettings& r = o.relearning;
+  return {{"relearn", o.relearn}, {"membership", o.membership}, {"probes", o.probes},
+          {"k", r.k}, {"steps", r.steps}, {"optimizer", r.optimizer}, {"lr", r.lr}, {"retain_mix", r.retain_mix},
+          {"batch_size", r.batch_size}, {"unrelated", r.unrelated}, {"forget_episodes", r.forget_episodes},
+          {"clean_episodes", r.clean_episodes}, {"eval_frames", r.eval_frames}, {"mia_episodes", o.mia_episodes},
+          {"mia_frames", o.mia_frames}, {"min_k", o.min_k}, {"probe_frames", o.probe_frames}, {"seed", o.seed}};
+}
+
 json RunRobustness(const RobustnessOptions& o) {
   const auto start = std::chrono::steady_clock::now();
   CheckOptions(o);
@@ -341,6 +349,10 @@ json RunRobustness(const RobustnessOptions& o) {
          "measures is a closed-loop violation)", run.splits().string());
   }
   common.slice = sim::SharedSlice(common.forget_loop);
+  std::vector<uint64_t> trained = forget;
+  trained.insert(trained.end(), retain.begin(), retain.end());
+  const std::map<uint64_t, policy::GraspTarget> targets = policy::GraspTargets(*store, trained);
+  common.grasp_targets = &targets;
 
   json out = {{"run", o.run.string()}, {"method", run.method()}, {"settings", settings}, {"slice", common.slice}};
   if (o.relearn) {

@@ -34,7 +34,8 @@ namespace vlaf::unlearn {
 struct RelearnSettings {
   std::vector<int> k = {5, 20};         // episodes in T, each > 0 and at most the forget train set
   std::vector<int> steps = {10, 50, 200};  // S, the measured points (> 0, increasing)
-  double lr = 3e-4;                     // AdamW, fresh state, no weight decay (chosen on blue seed 42)
+  std::string optimizer = "adamw";      // "adamw" (fresh state, no weight decay) or "sgd" (momentum 0.9)
+  double lr = 3e-4;                     // chosen on blue seed 42 (docs/unlearn.md)
   double retain_mix = 0.5;              // share of each batch drawn from the retain train frames
   int batch_size = 32;
   bool unrelated = true;                // also the attack on k retain episodes alone
@@ -59,6 +60,10 @@ struct RobustnessOptions {
   std::filesystem::path reuse;
   int threads = 0;
 };
+
+// The settings that change the audit's numbers (not the run, reuse or threads), as JSON: the
+// settings of robustness.json without its paths, and the pipeline's fingerprint.
+nlohmann::json RobustnessSettings(const RobustnessOptions& options);
 
 // Runs the audit and writes RUN/robustness.json and RUN/robustness.html. Returns the summary
 // (RobustnessReport's fields as JSON). Throws Error, writing nothing, when RUN lacks

@@ -6,7 +6,8 @@
 # retrain-from-scratch reference (data/models/tabletop_base_retrain, the same check), triage of
 # the keyword slice for inspection by the policy's own representation (forward passes only, the
 # cheap method; docs/triage.md), VLA-Forget (tuned for this model size) and the GA baseline, each audited offline, in closed loop and
-# against the reference.
+# against the reference, and attacked (docs/unlearn.md, "The robustness audit": relearning from 5 forget
+# episodes for 50 steps, membership inference, probes) at a cheap setting.
 name: quickstart
 sources:
   - synth: tabletop
@@ -33,3 +34,10 @@ audit:
   probes: 4
   bits: []        # no quantization audit here (it adds about 75 s); [8, 4] turns it on
   traces: 2
+  robustness:       # the cheap default: one attack (k 5, S 50), few episodes per point
+    k: [5]
+    steps: [50]
+    unrelated: false
+    forget_episodes: 10
+    clean_episodes: 10
+    mia_episodes: 30
