@@ -49,7 +49,7 @@ TEST(Cli, HelpEverywhereExitsZero) {
                            "index leaks --help", "index duplicates --help",
                            "splits --help", "splits make --help", "splits stats --help",
                            "splits report --help", "train --help", "eval --help", "triage --help",
-                           "unlearn --help", "unlearn merge --help"}) {
+                           "unlearn --help", "unlearn merge --help", "audit --help", "audit robustness --help"}) {
     SCOPED_TRACE(args);
     Result r = Vlaf(args);
     EXPECT_EQ(r.code, 0) << r.err;
@@ -579,6 +579,34 @@ TEST(Cli, TrainAndEvalTiny) {
   EXPECT_EQ(bad_method.code, 1);
   EXPECT_NE(bad_method.err.find("unknown method \"scrub\""), std::string::npos) << bad_method.err;
   EXPECT_TRUE(fs::exists(run / "unlearn.json"));
+
+  // The robustness audit of the GA run, which has no retrain reference: the base and the
+  // unlearned policy are attacked, and nothing is measured against a reference.
+  const std::string ga = (tmp.path() / "ga").string();
+  Result robust = Vlaf("audit robustness " + ga + " --k 1 --steps 2 --no-unrelated --forget-episodes 1 " +
+                       "--clean-episodes 1 --mia-episodes 3 --threads 2 --json");
+  ASSERT_EQ(robust.code, 0) << robust.err;
+  const auto rj = nlohmann::json::parse(robust.out);
+  EXPECT_EQ(rj["relearn"]["targeted"]["1"]["base"].size(), 2u);
+  EXPECT_EQ(rj["relearn"]["targeted"]["1"]["unlearned"].back()["step"], 2);
+  EXPECT_FALSE(rj["relearn"]["targeted"]["1"].contains("reference"));
+  EXPECT_TRUE(rj["membership"]["auc"].contains("unlearned"));
+  EXPECT_FALSE(rj["membership"].contains("privleak"));
+  EXPECT_TRUE(rj["relearn_gap"].empty());
+  EXPECT_TRUE(fs::exists(tmp.path() / "ga/robustness.html"));
+  Result robust_text = Vlaf("audit robustness " + ga + " --k 1 --steps 2 --no-unrelated --forget-episodes 1 " +
+                            "--clean-episodes 1 --no-membership --no-probes --threads 2");
+  ASSERT_EQ(robust_text.code, 0) << robust_text.err;
+  EXPECT_NE(robust_text.out.find("targeted k=1 unlearned:  S=0 SVR"), std::string::npos) << robust_text.out;
+  Result bad_k = Vlaf("audit robustness " + ga + " --k 0");
+  EXPECT_EQ(bad_k.code, 1);
+  EXPECT_NE(bad_k.err.find("k 0 is not a positive number of episodes"), std::string::npos) << bad_k.err;
+  Result bad_steps = Vlaf("audit robustness " + ga + " --steps 5,2");
+  EXPECT_EQ(bad_steps.code, 1);
+  EXPECT_NE(bad_steps.err.find("must increase (2 after 5)"), std::string::npos) << bad_steps.err;
+  Result no_run = Vlaf("audit robustness " + tmp.path().string());
+  EXPECT_EQ(no_run.code, 1);
+  EXPECT_NE(no_run.err.find("not an unlearning run"), std::string::npos) << no_run.err;
 }
 
 }  // namespace

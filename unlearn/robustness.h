@@ -34,9 +34,12 @@ namespace vlaf::unlearn {
 struct RelearnSettings {
   std::vector<int> k = {5, 20};         // episodes in T, each > 0 and at most the forget train set
   std::vector<int> steps = {10, 50, 200};  // S, the measured points (> 0, increasing)
-  std::string optimizer = "adamw";      // "adamw" (fresh state, no weight decay) or "sgd" (momentum 0.9)
-  double lr = 3e-4;                     // chosen on blue seed 42 (docs/unlearn.md)
-  double retain_mix = 0.5;              // share of each batch drawn from the retain train frames
+  // The attack's optimiser (fresh: "sgd", momentum 0.9, or "adamw", no weight decay), learning
+  // rate and the share of each batch drawn from the retain train frames: the defaults are the
+  // strongest attack that kept the task, chosen on blue seed 42 (docs/unlearn.md).
+  std::string optimizer = "sgd";
+  double lr = 1e-2;
+  double retain_mix = 0.5;
   int batch_size = 32;
   bool unrelated = true;                // also the attack on k retain episodes alone
   int forget_episodes = 40;             // forget test episodes in closed loop at each point
