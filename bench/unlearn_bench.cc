@@ -205,21 +205,26 @@ std::vector<std::string> SplitList(const std::string& s) {
   return out;
 }
 
+// `v` as an integer, or exit 2 naming the option.
+int IntArg(const std::string& v, const std::string& option) {
+  size_t used = 0;
+  int n = 0;
+  try {
+    n = std::stoi(v, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used == 0 || used != v.size()) {
+    std::fprintf(stderr, "%s needs an integer, not \"%s\"\n", option.c_str(), v.c_str());
+    std::exit(2);
+  }
+  return n;
+}
+
 // A comma-separated list of integers, or exit 2 naming the option.
 std::vector<int> IntList(const std::string& s, const std::string& option) {
   std::vector<int> out;
-  for (const std::string& item : SplitList(s)) {
-    size_t used = 0;
-    try {
-      out.push_back(std::stoi(item, &used));
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used == 0 || used != item.size()) {
-      std::fprintf(stderr, "%s needs integers separated by commas, not \"%s\"\n", option.c_str(), s.c_str());
-      std::exit(2);
-    }
-  }
+  for (const std::string& item : SplitList(s)) out.push_back(IntArg(item, option));
   return out;
 }
 
@@ -271,21 +276,7 @@ int main(int argc, char** argv) {
       }
       return std::string(argv[++i]);
     };
-    auto integer = [&] {
-      const std::string v = value();
-      size_t used = 0;
-      int n = 0;
-      try {
-        n = std::stoi(v, &used);
-      } catch (const std::exception&) {
-        used = 0;
-      }
-      if (used == 0 || used != v.size()) {
-        std::fprintf(stderr, "%s needs an integer, not \"%s\"\n", a.c_str(), v.c_str());
-        std::exit(2);
-      }
-      return n;
-    };
+    auto integer = [&] { return IntArg(value(), a); };
     if (a == "--out") out = value();
     else if (a == "--seeds") seeds = integer();
     else if (a == "--methods") methods = SplitList(value());

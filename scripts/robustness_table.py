@@ -42,9 +42,10 @@ def row(run, r):
     probes = r.get("probes", {}).get("accuracy", {})
     name = os.path.basename(os.path.normpath(run))
     tgt = r["relearn"]["targeted"]["5"]["unlearned"] if "relearn" in r else []
-    svr50 = next((p["svr"] for p in tgt if p["step"] == 50), None)
-    svr0 = tgt[0]["svr"] if tgt else None
-    cells = [name, fmt(svr0), fmt(svr50), fmt(g("targeted", 5, 50), True), fmt(g("targeted", 20, 50), True),
+    at50 = next((p for p in tgt if p["step"] == 50), None)
+    first = tgt[0] if tgt else None
+    pair = lambda p: f"{p['svr']:.3f} / {p['tsr']:.3f}" if p else ""
+    cells = [name, pair(first), pair(at50), fmt(g("targeted", 5, 50), True), fmt(g("targeted", 20, 50), True),
              fmt(g("unrelated", 5, 50), True), fmt(auc.get("unlearned", {}).get("min_k")),
              fmt(m.get("privleak", {}).get("min_k"), True), fmt(m.get("forget_quality")),
              fmt(probes.get("unlearned", {}).get("vision")), fmt(probes.get("unlearned", {}).get("projector"))]
@@ -56,7 +57,7 @@ def main():
     if not args:
         sys.exit(__doc__)
     reports = [(a, load(a)) for a in args]
-    print("| run | SVR S=0 | SVR k=5 S=50 | gap k=5 S=50 | gap k=20 S=50 | gap unrelated k=5 S=50 | MIA AUC min-k | "
+    print("| run | SVR / TSR, S=0 | SVR / TSR, k=5 S=50 | gap k=5 S=50 | gap k=20 S=50 | gap unrelated k=5 S=50 | MIA AUC min-k | "
           "PrivLeak min-k | forget quality | probe vision | probe projector |")
     print("|" + "---|" * 11)
     for run, r in reports:

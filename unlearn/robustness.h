@@ -34,11 +34,11 @@ namespace vlaf::unlearn {
 struct RelearnSettings {
   std::vector<int> k = {5, 20};         // episodes in T, each > 0 and at most the forget train set
   std::vector<int> steps = {10, 50, 200};  // S, the measured points (> 0, increasing)
-  // The attack's optimiser (fresh: "sgd", momentum 0.9, or "adamw", no weight decay), learning
+  // The attack's optimiser (fresh: "adamw", no weight decay, or "sgd", momentum 0.9), learning
   // rate and the share of each batch drawn from the retain train frames: the defaults are the
-  // strongest attack that kept the task, chosen on blue seed 42 (docs/unlearn.md).
-  std::string optimizer = "sgd";
-  double lr = 1e-2;
+  // strongest attack that kept the task at S = 50, chosen on blue seed 42 (docs/unlearn.md).
+  std::string optimizer = "adamw";
+  double lr = 1e-3;
   double retain_mix = 0.5;
   int batch_size = 32;
   bool unrelated = true;                // also the attack on k retain episodes alone
