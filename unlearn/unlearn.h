@@ -12,6 +12,8 @@
 //   audit.json, audit.html the audit (see unlearn/audit.h for the fields)
 //   traces/base, traces/unlearned  closed-loop traces and PNG strips (AuditOptions::traces)
 //   retrain/               the retrain reference, when the run trained it
+//   robustness.json, .html the robustness audit, when `vlaf audit robustness` ran on it
+//                          (unlearn/robustness.h)
 // This header is torch-free.
 #pragma once
 
