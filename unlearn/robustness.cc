@@ -376,7 +376,7 @@ json RunRobustness(const RobustnessOptions& o) {
   out["relearn_gap"] = Gaps(report);
   out["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   WriteFileAtomic(o.run / "robustness.json", out.dump(2) + "\n");
-  WriteRobustnessPage(o.run / "robustness.html", RobustnessReport::FromJson(out, o.run.string()));
+  WriteRobustnessPage(o.run / "robustness.html", report);
   return out;
 }
 
