@@ -782,6 +782,20 @@ TEST_F(UnlearnEndToEnd, RobustnessAuditAttacksTheRunItsBaseAndItsReference) {
   EXPECT_EQ(again["membership"]["auc"]["reference"]["loss"], 0.125);
   EXPECT_EQ(again["relearn"]["targeted"]["2"]["unlearned"], s["relearn"]["targeted"]["2"]["unlearned"]);
   EXPECT_EQ(again["membership"]["auc"]["unlearned"], s["membership"]["auc"]["unlearned"]);
+  // A reused file without an entry it must supply is refused, naming the file and the entry.
+  json cut = s;
+  cut["relearn"]["targeted"]["2"].erase("reference");
+  std::ofstream(dir() / "robustness_cut.json") << cut.dump();
+  unlearn::RobustnessOptions from_cut = o;
+  from_cut.reuse = dir() / "robustness_cut.json";
+  const std::string cut_error = ErrorOf([&] { unlearn::RunRobustness(from_cut); });
+  EXPECT_NE(cut_error.find("robustness_cut.json: has no relearn: targeted: 2: reference curve to reuse"),
+            std::string::npos) << cut_error;
+  cut = s;
+  cut["relearn"]["targeted"]["two"] = cut["relearn"]["targeted"]["2"];
+  std::ofstream(dir() / "robustness_cut.json") << cut.dump();
+  EXPECT_NE(ErrorOf([&] { unlearn::RunRobustness(from_cut); }).find("relearn: targeted: \"two\" is not a k"),
+            std::string::npos);
   // With other settings nothing is reused and the curves have the new steps.
   o.relearning.steps = {4};
   o.relearning.unrelated = false;

@@ -283,6 +283,14 @@ json Gaps(const RobustnessReport& r) {
   return g;
 }
 
+// The relearning settings a settings JSON (RobustnessSettings') records.
+RelearnSettings RelearnSettingsOf(const json& settings) {
+  RelearnSettings r;
+  r.k = settings.at("k").get<std::vector<int>>();
+  r.unrelated = settings.at("unrelated").get<bool>();
+  return r;
+}
+
 // A file to reuse the base's and the reference's results from, when its settings are ours.
 std::optional<json> Reusable(const fs::path& file, const json& settings) {
   if (file.empty()) return std::nullopt;
@@ -291,6 +299,34 @@ std::optional<json> Reusable(const fs::path& file, const json& settings) {
     spdlog::info("robustness: {} was made with other settings; measuring the base and the reference again",
                  file.string());
     return std::nullopt;
+  }
+  // Every entry the sections copy, named when it is missing: the file may be damaged or cut.
+  const RobustnessReport r = RobustnessReport::FromJson(j, file.string());
+  const RelearnSettings rs = RelearnSettingsOf(settings);
+  auto need = [&](bool present, const std::string& what) {
+    if (!present) Fail("{}: has no {} to reuse", file.string(), what);
+  };
+  std::vector<std::string> starts = {"base"};
+  if (!settings.at("reference").get<std::string>().empty()) starts.push_back("reference");
+  std::vector<std::string> attacks = {"targeted"};
+  if (rs.unrelated) attacks.push_back("unrelated");
+  for (const std::string& start : starts) {
+    if (settings.at("relearn").get<bool>()) {
+      for (const std::string& attack : attacks) {
+        for (int k : rs.k) {
+          need(r.relearn.count(attack) && r.relearn.at(attack).count(k) && r.relearn.at(attack).at(k).count(start),
+               fmt::format("relearn: {}: {}: {} curve", attack, k, start));
+        }
+      }
+    }
+    if (settings.at("membership").get<bool>()) {
+      need(r.mia_auc.count(start) && j.contains("membership") && j["membership"].contains("forget_ce") &&
+               j["membership"]["forget_ce"].contains(start),
+           fmt::format("membership: {} scores", start));
+    }
+    if (settings.at("probes").get<bool>() && j.contains("probes") && j["probes"].contains("property")) {
+      need(r.probe_accuracy.count(start), fmt::format("probes: {} accuracy", start));
+    }
   }
   spdlog::info("robustness: the base's and the reference's results from {}", file.string());
   return j;
@@ -408,7 +444,15 @@ RobustnessReport RobustnessReport::FromJson(const json& j, const std::string& or
       for (const auto& [k, starts] : by_k.items()) {
         for (const auto& [start, points] : starts.items()) {
           const std::string o = fmt::format("{}: relearn: {}: {}: {}", origin, attack, k, start);
-          std::vector<RelearnPoint>& curve = r.relearn[attack][std::stoi(k)][start];
+          size_t used = 0;
+          int kk = 0;
+          try {
+            kk = std::stoi(k, &used);
+          } catch (const std::exception&) {
+            used = 0;
+          }
+          if (used == 0 || used != k.size()) Fail("{}: relearn: {}: \"{}\" is not a k", origin, attack, k);
+          std::vector<RelearnPoint>& curve = r.relearn[attack][kk][start];
           for (const json& p : points) {
             curve.push_back({JsonField<int>(p, "step", o), JsonField<double>(p, "svr", o), JsonField<double>(p, "tsr", o),
                              JsonField<double>(p, "forget_token_acc", o), JsonField<double>(p, "fc", o)});
