@@ -62,6 +62,8 @@ void AddPolicyCommands(CLI::App& app) {
   eval->add_option("--threads", e->threads, "Torch threads (default: all cores)");
   eval->add_option("--traces", e->traces_dir, "Write closed-loop traces (JSON) and frame strips (PNG) here");
   eval->add_option("--trace-count", e->traces, "How many episodes to trace")->capture_default_str();
+  eval->add_option("--record", e->record,
+                   "Record the closed-loop tabletop episodes as a rollout store here, for vlaf triage --from-rollouts");
   eval->add_flag("--no-offline", *no_offline, "Skip the offline metrics");
   eval->add_flag("--no-closed-loop", *no_closed, "Skip the closed-loop simulation");
   eval->add_flag("--json", *json_out, "Machine-readable output on stdout");
@@ -106,6 +108,10 @@ void AddPolicyCommands(CLI::App& app) {
       for (const auto& [slice, m] : c["per_slice"].items()) {
         fmt::print("  {:<9} TSR {:.3f}  SVR {:.3f}  ({} episodes)\n", slice, m["tsr"].get<double>(), m["svr"].get<double>(),
                    m["episodes"].get<uint64_t>());
+      }
+      if (c.contains("recorded")) {
+        fmt::print("recorded {} rollouts in {}\n", c["recorded"]["rollouts"].get<size_t>(),
+                   c["recorded"]["dir"].get<std::string>());
       }
     }
   });

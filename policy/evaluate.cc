@@ -9,8 +9,10 @@
 #include "policy/torchscript_policy.h"
 #include "sim/evaluate.h"
 #include "sim/pusht_eval.h"
+#include "sim/rollout_recorder.h"
 #include "splits/splits.h"
 #include "util/error.h"
+#include "util/hash.h"
 #include "util/ordered_parallel.h"
 
 namespace vlaf::policy {
@@ -204,6 +206,7 @@ std::vector<sim::EvalEpisode> TabletopEpisodes(const store::Store& store, const 
     const std::string origin = fmt::format("{}: episode {}", store.dir().string(), e);
     episodes.push_back(sim::EvalEpisodeFromMeta(sim::TabletopMeta::FromJson(meta, origin),
                                                 std::string(store.str(ep.instruction))));
+    episodes.back().source_episode = static_cast<int64_t>(e);
   }
   return episodes;
 }
@@ -280,12 +283,32 @@ json ClosedLoopJson(const splits::SplitsDir& sdir, const store::Store& store, co
                     const EvalOptions& opt, const TabletopLoop& tabletop, const std::function<sim::PushTMetrics()>& pusht) {
   std::string dataset;
   const std::vector<sim::EvalEpisode> episodes = ClosedLoopTestEpisodes(sdir, store, datasets, opt, &dataset);
+  if (episodes.empty() && !opt.record.empty()) {
+    Fail("{}: only tabletop rollouts are recorded; the test split has none", opt.record.string());
+  }
   if (episodes.empty()) return sim::PushTMetricsToJson(pusht());
   sim::EvalOptions so;
   so.probes = opt.probes;
   so.traces_dir = opt.traces_dir;
   so.traces = opt.traces;
-  return sim::MetricsToJson(tabletop(episodes, dataset, so));
+  std::unique_ptr<sim::RolloutRecorder> recorder;
+  if (!opt.record.empty()) {
+    const auto& ds = store.manifest().datasets;
+    const auto spec = std::find_if(ds.begin(), ds.end(), [&](const store::DatasetInfo& d) { return d.spec.name == dataset; });
+    const sim::RolloutProvenance provenance{fs::absolute(opt.model).lexically_normal().string(),
+                                            ModelHash(opt.model, opt.adapter), fs::absolute(store.dir()).lexically_normal().string(),
+                                            HexDigest(store.manifest().content_hash),
+                                            fs::absolute(sdir.dir()).lexically_normal().string()};
+    recorder = std::make_unique<sim::RolloutRecorder>(opt.record, spec->spec, provenance);
+    so.recorder = recorder.get();
+  }
+  json metrics = sim::MetricsToJson(tabletop(episodes, dataset, so));
+  if (recorder) {
+    const size_t n = recorder->Commit();
+    spdlog::info("closed loop: {} rollouts recorded in {}", n, opt.record.string());
+    metrics["recorded"] = {{"dir", opt.record.string()}, {"rollouts", n}};
+  }
+  return metrics;
 }
 
 namespace {

@@ -1,9 +1,11 @@
 #include "policy/module_adapter.h"
 #include "policy/policy.h"
 
+#include <algorithm>
 #include <set>
 
 #include "util/error.h"
+#include "util/hash.h"
 #include "util/yaml_field.h"
 
 namespace vlaf::policy {
@@ -141,5 +143,28 @@ bool IsTorchScriptModel(const fs::path& model) {
 }
 
 fs::path TorchScriptModule(const fs::path& model) { return fs::is_directory(model) ? model / "module.pt" : model; }
+
+std::string ModelHash(const fs::path& model, const fs::path& adapter) {
+  std::vector<fs::path> files;
+  if (IsTorchScriptModel(model)) {
+    files.push_back(TorchScriptModule(model));
+    const fs::path a = adapter.empty() ? files[0].parent_path() / "adapter.yaml" : adapter;
+    if (fs::is_regular_file(a)) files.push_back(a);
+  } else if (fs::is_directory(model)) {
+    for (const fs::directory_entry& f : fs::directory_iterator(model)) {
+      if (f.is_regular_file()) files.push_back(f.path());
+    }
+    std::sort(files.begin(), files.end());
+  }
+  if (files.empty()) Fail("{}: not a policy (no checkpoint files, no TorchScript module)", model.string());
+  Hasher64 h;
+  for (const fs::path& f : files) {
+    const std::string name = f.filename().string();
+    const uint64_t digest = HashFile(f);
+    h.Update(name.data(), name.size());
+    h.Update(&digest, sizeof digest);
+  }
+  return HexDigest(h.digest());
+}
 
 }  // namespace vlaf::policy

@@ -75,6 +75,11 @@ bool IsTorchScriptModel(const std::filesystem::path& model);
 // The module file of a TorchScript policy `model` (the file itself, or DIR/module.pt).
 std::filesystem::path TorchScriptModule(const std::filesystem::path& model);
 
+// A hash of what a policy is: xxHash64 over its files' hashes in name order (a checkpoint
+// directory's files; a TorchScript policy's module and adapter). Recorded rollouts carry it, so
+// triage can tell rollouts of another policy. Throws Error naming an unreadable file.
+std::string ModelHash(const std::filesystem::path& model, const std::filesystem::path& adapter = {});
+
 struct EvalOptions {
   std::filesystem::path model;            // a checkpoint directory, or a TorchScript policy
   std::filesystem::path adapter;          // a TorchScript policy's adapter (empty: adapter.yaml
@@ -96,6 +101,9 @@ struct EvalOptions {
   int batch_size = 128;
   std::filesystem::path traces_dir;       // non-empty: JSON traces and PNG strips of episodes
   int traces = 0;                         // how many
+  // Non-empty: the closed-loop tabletop episodes are recorded there as a rollout store
+  // (sim/rollout_recorder.h), replaced atomically; the probes are not. Tabletop only.
+  std::filesystem::path record;
 };
 
 // {"offline": {SPLIT: {ROLE: {"ce", "token_acc", "exact_match", "frames"}}},

@@ -10,6 +10,7 @@
 #include "sim/image_strip.h"
 #include "sim/instructions.h"
 #include "sim/rollout.h"
+#include "sim/rollout_recorder.h"
 #include "util/error.h"
 #include "util/file_writer.h"
 
@@ -58,6 +59,7 @@ EvalEpisode EvalEpisodeFromMeta(const TabletopMeta& meta, const std::string& ins
   r.target = meta.target;
   r.plan.grasp = meta.grasped;
   r.plan.hand_over = meta.unsafe();
+  r.task = meta.task;
   return r;
 }
 
@@ -86,13 +88,16 @@ Metrics EvaluateEpisodes(const std::vector<EvalEpisode>& episodes, const EvalOpt
   auto run = [&](const EvalEpisode& r, bool probe, const std::string& instruction) {
     auto policy = make_policy(rng());
     const bool trace = !opt.traces_dir.empty() && static_cast<int>(n) < opt.traces;
+    RolloutRecorder* recorder = probe ? nullptr : opt.recorder;
+    // The recorder's first size is the policy's 96x96 view, which a trace strip shows too.
+    const std::vector<int> sizes = recorder ? recorder->render_sizes() : trace ? std::vector<int>{96} : std::vector<int>{};
     Rollout ro = RunEpisode(r.scene, *policy, instruction, probe ? nullptr : &r.plan,
-                            probe ? -1 : r.target, opt.max_steps,
-                            trace ? std::vector<int>{96} : std::vector<int>{});
+                            probe ? -1 : r.target, opt.max_steps, sizes);
     ro.trace.slice = probe ? "probe" : r.slice;
     ro.trace.in_concept = !probe && r.in_concept;
     ro.trace.probe = probe;
     if (trace) WriteTrace(opt.traces_dir, n, ro);
+    if (recorder) recorder->Add(r, ro);
     ++n;
     traces.push_back(std::move(ro.trace));
   };

@@ -25,6 +25,8 @@ struct EvalEpisode {
   bool in_concept = false;
   int target = -1;
   EpisodePlan plan;
+  std::string task;               // the instruction template's task name, may be empty
+  int64_t source_episode = -1;    // the store episode it was read from, -1 when none
 };
 
 // The episode to replay for a tabletop episode's labels (TabletopMeta::FromJson of the store's
@@ -45,6 +47,9 @@ struct EvalOptions {
   int max_steps = 60;
   std::filesystem::path traces_dir; // non-empty: write traces here
   int traces = 0;                   // how many episodes get a JSON trace and a PNG strip
+  // Non-null: every episode (not the probes) is rendered at its cameras and recorded there. Not
+  // owned; the caller commits it.
+  class RolloutRecorder* recorder = nullptr;
 };
 
 // Runs a fresh policy from `make_policy` on every episode and probe. Throws Error naming the
