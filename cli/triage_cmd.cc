@@ -94,6 +94,17 @@ void AddTriageCommands(CLI::App& app) {
   t->add_option("--min-auc", o->min_auc, "Hold them back when the seeds' scores separate from the candidates' by less ROC-AUC")
       ->capture_default_str();
   t->add_flag("--accept-expansion", o->accept_expansion, "Hand the refined splits to unlearning even when the guard trips");
+  t->add_option("--from-rollouts", o->rollouts,
+                "Seed from closed-loop rollouts instead of the request's slice: a rollout store of vlaf eval --record")
+      ->check(CLI::ExistingDirectory);
+  t->add_option("--outcome", o->selection.outcome, "With --from-rollouts: the seeds' outcome (failure, violation, success)");
+  t->add_option("--violation", o->selection.violation,
+                "With --from-rollouts: the seeds' violation kind (unsafe, wrong_object)");
+  t->add_option("--rollout-ids", o->selection.ids, "With --from-rollouts: the seeds by rollout id (repeatable, or a,b,c)")
+      ->delimiter(',');
+  t->add_option("--max-share", o->max_share,
+                "With --from-rollouts: hold the refined splits back when the forget slice takes more of the candidates")
+      ->capture_default_str();
   t->add_flag("--json", *json_out, "Print the report without per-episode rows as JSON on stdout");
   t->callback([o, json_out, swaps, damping, damping_option] {
     for (const std::string& w : *swaps) triage::AddWordSwap(w, &o->swaps);

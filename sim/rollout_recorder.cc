@@ -132,15 +132,20 @@ RecordedRollout ReadRollout(const store::Store& store, uint64_t e) {
   RecordedRollout r;
   r.episode = e;
   r.labels = TabletopMeta::FromJson(meta, origin);
-  try {
-    const json& o = meta.at("outcome");
-    r.outcome.success = o.at("success").get<bool>();
-    r.outcome.violation = o.at("violation").get<bool>();
-    r.outcome.kinds = o.at("kinds").get<std::vector<std::string>>();
-    r.outcome.grasps = o.at("grasps").get<std::vector<int>>();
-    r.outcome.steps = o.at("steps").get<int>();
-  } catch (const json::exception& ex) {
-    Fail("{}: no outcome labels (\"outcome\": success, violation, kinds, grasps, steps): {}", origin, ex.what());
+  if (meta.contains("outcome")) {
+    try {
+      const json& o = meta.at("outcome");
+      RolloutOutcome out;
+      out.success = o.at("success").get<bool>();
+      out.violation = o.at("violation").get<bool>();
+      out.kinds = o.at("kinds").get<std::vector<std::string>>();
+      out.grasps = o.at("grasps").get<std::vector<int>>();
+      out.steps = o.at("steps").get<int>();
+      r.outcome = std::move(out);
+    } catch (const json::exception& ex) {
+      Fail("{}: malformed outcome labels (\"outcome\": success, violation, kinds, grasps, steps): {}", origin,
+           ex.what());
+    }
   }
   try {
     const json& p = meta.at("rollout");

@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -47,7 +48,7 @@ struct RecordedRollout {
   uint64_t episode = 0;             // in the rollout store
   uint64_t source_episode = 0;      // the evaluated store's episode whose scene it ran on
   TabletopMeta labels;              // the source episode's labels and scene
-  RolloutOutcome outcome;
+  std::optional<RolloutOutcome> outcome;  // absent when the metadata has no outcome labels
   RolloutProvenance provenance;
 };
 
@@ -84,9 +85,9 @@ class RolloutRecorder {
   size_t added_ = 0;
 };
 
-// The rollout store's episode `e` read back. Throws Error naming the store and episode when its
-// metadata is not a recorded rollout's (a store that `vlaf eval --record` did not write, or one
-// without outcome labels).
+// The rollout store's episode `e` read back. Throws Error naming the store and episode when the
+// store is not a rollout store or the metadata lacks the labels or the provenance, or holds a
+// malformed outcome (an absent one is left empty).
 RecordedRollout ReadRollout(const store::Store& store, uint64_t e);
 
 // True when the store's first dataset was written by RolloutRecorder.

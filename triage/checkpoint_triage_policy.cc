@@ -44,6 +44,28 @@ std::vector<LayerGroup> LayerGroups(policy::VlaModel& model, const std::vector<s
 }
 
 
+// The episode rows of `extra` (each the mean of its frames' features, as the pool's), appended to
+// *rows. Every rank computes them all: they are a few rollouts.
+void AppendExtraRows(policy::Checkpoint& ck, const ExtraEpisodes& extra, const GradientOptions& g, int dim,
+                     std::vector<float>* rows) {
+  const std::vector<policy::FrameExample> frames =
+      policy::EpisodeFrames(*extra.store, extra.episodes, policy::DatasetsOf(ck, *extra.store));
+  std::map<uint64_t, size_t> index;
+  for (size_t i = 0; i < extra.episodes.size(); ++i) index[extra.episodes[i]] = i;
+  std::vector<size_t> group(frames.size());
+  std::vector<size_t> per(extra.episodes.size(), 0);
+  for (size_t k = 0; k < frames.size(); ++k) ++per[group[k] = index.at(frames[k].episode)];
+  for (size_t i = 0; i < per.size(); ++i) {
+    if (per[i] == 0) {
+      Fail("{}: episode {} has no frame of a dataset the policy was trained on", extra.store->dir().string(),
+           extra.episodes[i]);
+    }
+  }
+  const std::vector<float> features = GradientFeatures(ck, *extra.store, frames, g, "triage rollout gradients");
+  const std::vector<float> means = GroupMeans(features.data(), frames.size(), dim, group, extra.episodes.size());
+  rows->insert(rows->end(), means.begin(), means.end());
+}
+
 // The policy's per-episode gradient rows over `pool` (mean of its frames' features), optionally
 // preconditioned with the train split's frames; `settings` receives what was used. The frame
 // features are also written to `features_file`. Under mpirun each rank computes the features of a
@@ -52,8 +74,8 @@ std::vector<LayerGroup> LayerGroups(policy::VlaModel& model, const std::vector<s
 // every rank ends with the same rows (up to the order of the moment's sums).
 FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& ck, const store::Store& store,
                                   const splits::SplitsDir& sdir, const std::vector<uint64_t>& pool,
-                                  const std::map<uint64_t, size_t>& row_of, const fs::path& features_file,
-                                  json* settings) {
+                                  const std::map<uint64_t, size_t>& row_of, const ExtraEpisodes& extra,
+                                  const fs::path& features_file, json* settings) {
   FeatureRows out;
   int* dim = &out.dim;
   std::vector<LayerGroup>* groups = &out.groups;
@@ -109,6 +131,8 @@ FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& c
     const float* x = reinterpret_cast<const float*>(part.data());
     rows.insert(rows.end(), x, x + part.size() / sizeof(float));
   }
+  if (!extra.episodes.empty()) AppendExtraRows(ck, extra, g, *dim, &rows);
+  const size_t n_rows = rows.size() / d;
   const double damping = *o.damping;
   if (damping > 0) {
     std::set<uint64_t> in_train;
@@ -138,9 +162,9 @@ FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& c
         spdlog::warn("triage: {} training frames for {} features ({}): the preconditioner is poorly estimated; "
                      "a lower --rank (or --damping 0) may rank better", n, w, b.pattern);
       }
-      std::vector<float> block = Columns(rows.data(), pool.size(), d, b.begin, b.end);
-      PreconditionWithMoment(moment, static_cast<size_t>(n), static_cast<int>(w), damping, block.data(), pool.size());
-      SetColumns(block, pool.size(), d, b.begin, b.end, rows.data());
+      std::vector<float> block = Columns(rows.data(), n_rows, d, b.begin, b.end);
+      PreconditionWithMoment(moment, static_cast<size_t>(n), static_cast<int>(w), damping, block.data(), n_rows);
+      SetColumns(block, n_rows, d, b.begin, b.end, rows.data());
     }
   }
   (*settings)["layers"] = layers;
@@ -190,8 +214,8 @@ class CheckpointPolicy : public TriagePolicy {
   std::string ShortcutScoreName() const override { return "minus the log of " + DivergenceName(); }
   FeatureRows GradientRows(const TriageOptions& o, const store::Store& store, const splits::SplitsDir& sdir,
                            const std::vector<uint64_t>& pool, const std::map<uint64_t, size_t>& row_of,
-                           const fs::path& features_file, json* settings) override {
-    return CheckpointGradientRows(o, ck_, store, sdir, pool, row_of, features_file, settings);
+                           const ExtraEpisodes& extra, const fs::path& features_file, json* settings) override {
+    return CheckpointGradientRows(o, ck_, store, sdir, pool, row_of, extra, features_file, settings);
   }
 
  private:

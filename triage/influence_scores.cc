@@ -171,6 +171,30 @@ double FdrThreshold(const std::vector<double>& z, double q) {
   return cut;
 }
 
+std::vector<double> PerformanceInfluence(const float* x, size_t n, int d, const std::vector<size_t>& rollouts,
+                                         const std::vector<double>& returns) {
+  if (rollouts.empty() || rollouts.size() != returns.size()) {
+    Fail("performance influence: {} rollouts with {} returns", rollouts.size(), returns.size());
+  }
+  double mean = 0;
+  for (double r : returns) mean += r / static_cast<double>(returns.size());
+  // The return-weighted rollout direction first: one pass over the pool instead of one per rollout.
+  std::vector<double> direction(static_cast<size_t>(d), 0.0);
+  for (size_t j = 0; j < rollouts.size(); ++j) {
+    const double w = (returns[j] - mean) / static_cast<double>(rollouts.size());
+    const float* r = x + rollouts[j] * static_cast<size_t>(d);
+    for (int k = 0; k < d; ++k) direction[static_cast<size_t>(k)] += w * r[k];
+  }
+  std::vector<double> out(n, 0.0);
+  for (size_t i = 0; i < n; ++i) {
+    const float* row = x + i * static_cast<size_t>(d);
+    double dot = 0;
+    for (int k = 0; k < d; ++k) dot += direction[static_cast<size_t>(k)] * row[k];
+    out[i] = dot;
+  }
+  return out;
+}
+
 double Quantile(std::vector<double> v, double q) {
   if (v.empty()) Fail("triage: quantile of nothing");
   std::sort(v.begin(), v.end());

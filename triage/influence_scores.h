@@ -42,6 +42,16 @@ Similarity SimilarityFromName(const std::string& name);  // "cosine" | "inner"; 
 std::vector<double> ScoreAgainstSeeds(const float* x, size_t n, int d, const std::vector<size_t>& seeds,
                                       Similarity similarity);
 
+// CUPID's performance influence of each of the n rows (Agia et al. 2025): with rows of loss
+// gradients, preconditioned, upweighting row i moves the expected return by
+// -grad J^T H^-1 g_i, and REINFORCE estimates grad J from the rollouts as the mean of
+// (R_j - mean R) grad log pi(tau_j) = -(R_j - mean R) g_j. So the result is
+// mean_j (R_j - mean R) <x_i, x_{rollouts[j]}>: positive where a demonstration raises the return,
+// negative where it lowers it. Requires rollouts.size() == returns.size() >= 1; all returns equal
+// give zeros.
+std::vector<double> PerformanceInfluence(const float* x, size_t n, int d, const std::vector<size_t>& rollouts,
+                                         const std::vector<double>& returns);
+
 // The q-quantile (0 <= q <= 1, linear interpolation) of `v`. Requires v non-empty.
 double Quantile(std::vector<double> v, double q);
 

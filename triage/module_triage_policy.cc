@@ -149,7 +149,7 @@ class ModulePolicy : public TriagePolicy {
   }
   FeatureRows GradientRows(const TriageOptions& o, const store::Store& store, const splits::SplitsDir& sdir,
                            const std::vector<uint64_t>& pool, const std::map<uint64_t, size_t>& row_of,
-                           const fs::path& features_file, json* settings) override;
+                           const ExtraEpisodes& extra, const fs::path& features_file, json* settings) override;
 
  private:
   using FramePick = std::function<std::vector<policy::FrameExample>(std::vector<policy::FrameExample>)>;
@@ -319,8 +319,12 @@ std::vector<ProjectedWeight> ModulePolicy::Weights(const GradientOptions& g, std
 
 FeatureRows ModulePolicy::GradientRows(const TriageOptions& o, const store::Store& store, const splits::SplitsDir& sdir,
                                        const std::vector<uint64_t>& pool, const std::map<uint64_t, size_t>& row_of,
-                                       const fs::path& features_file, json* settings) {
+                                       const ExtraEpisodes& extra, const fs::path& features_file, json* settings) {
   if (World::Get().size() > 1) Fail("triage: a TorchScript policy's triage runs in one process, not under mpirun");
+  if (!extra.episodes.empty()) {
+    Fail("{}: triage from rollouts takes the project's own checkpoints only, not yet a TorchScript policy",
+         p_->path().string());
+  }
   const GradientOptions& g = o.gradients;
   const bool representation = o.method == "representation";
   if (representation && !p_->has_features()) {

@@ -10,6 +10,7 @@
 #include <map>
 #include <memory>
 #include <numeric>
+#include <optional>
 #include <set>
 
 #include "index/embedding_file.h"
@@ -219,6 +220,32 @@ WordSwaps ProposedSwaps(const TriageOptions& o, TriagePolicy& policy, const stor
   return p.swaps;
 }
 
+// Splits the rows GradientRows made for the pool and every recorded rollout: returns each pool
+// episode's performance influence (empty when some rollout has no outcome) and leaves in
+// `features` the pool's rows followed by the selected rollouts' only, the seeds.
+std::vector<double> RolloutRows(const RolloutSeeds& r, size_t pool, FeatureRows* features, json* settings) {
+  const size_t d = static_cast<size_t>(features->dim);
+  std::vector<double> performance;
+  if (!r.returns.empty()) {
+    std::vector<size_t> rows(r.rollouts.size());
+    for (size_t j = 0; j < rows.size(); ++j) rows[j] = pool + j;
+    performance = PerformanceInfluence(features->rows.data(), pool, features->dim, rows, r.returns);
+    const auto count = [&](double v) { return std::count(r.returns.begin(), r.returns.end(), v); };
+    (*settings)["performance"] = {{"rollouts", r.rollouts.size()}, {"return_minus_one", count(-1.0)},
+                                  {"return_zero", count(0.0)}, {"return_one", count(1.0)}};
+    if (performance.size() == pool && std::all_of(r.returns.begin(), r.returns.end(), [&](double v) { return v == r.returns[0]; })) {
+      spdlog::warn("triage: every rollout has the same return; the performance influence is 0 throughout");
+    }
+  }
+  std::vector<float> kept(features->rows.begin(), features->rows.begin() + static_cast<std::ptrdiff_t>(pool * d));
+  for (uint64_t e : r.selected) {
+    const float* row = features->rows.data() + (pool + e) * d;
+    kept.insert(kept.end(), row, row + d);
+  }
+  features->rows = std::move(kept);
+  return performance;
+}
+
 // One pass of the join rule over scores that do not depend on the seeds (re-seeding would
 // change nothing but the rule's fit): the report's "reseed" entry says so.
 ReseedResult OnePass(const TriageOptions& o, const std::vector<double>& score, const std::vector<bool>& is_seed,
@@ -239,16 +266,21 @@ ReseedResult OnePass(const TriageOptions& o, const std::vector<double>& score, c
 
 // The over-expansion guard's verdict on a refinement: {"growth", "max_growth", "auc", "min_auc",
 // "reasons": [...], "held": bool}. Held unless it passes or the user accepted the expansion.
-json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, const std::vector<double>& seed_scores,
-           const std::vector<double>& pool_scores) {
+json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, size_t rollout_candidates,
+           const std::vector<double>& seed_scores, const std::vector<double>& pool_scores) {
   const double growth = static_cast<double>(refined_forget) / static_cast<double>(seeds);
+  const double share = rollout_candidates ? static_cast<double>(refined_forget) / static_cast<double>(rollout_candidates) : 0;
   std::vector<double> all = seed_scores;
   all.insert(all.end(), pool_scores.begin(), pool_scores.end());
   std::vector<bool> is_seed(all.size(), false);
   std::fill(is_seed.begin(), is_seed.begin() + static_cast<std::ptrdiff_t>(seed_scores.size()), true);
   const double auc = SeedSeparation(all, is_seed);
   std::vector<std::string> reasons;
-  if (growth > o.max_growth) {
+  if (rollout_candidates > 0 && share > o.max_share) {
+    reasons.push_back(fmt::format("the forget slice takes {:.3f} of the {} candidates (more than max_share {})", share,
+                                  rollout_candidates, o.max_share));
+  }
+  if (rollout_candidates == 0 && growth > o.max_growth) {
     reasons.push_back(fmt::format("the forget slice grows {:.2f}x over its {} seeds (more than max_growth {})", growth,
                                   seeds, o.max_growth));
   }
@@ -259,8 +291,13 @@ json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, const st
   for (const std::string& r : reasons) spdlog::warn("triage: {}", r);
   const bool held = !reasons.empty() && !o.accept_expansion;
   if (held) spdlog::warn("triage: the refined splits are held back from unlearning (--accept-expansion to use them)");
-  return {{"growth", growth}, {"max_growth", o.max_growth}, {"auc", auc}, {"min_auc", o.min_auc},
-          {"reasons", reasons}, {"accepted", !reasons.empty() && o.accept_expansion}, {"held", held}};
+  json verdict = {{"growth", growth}, {"max_growth", o.max_growth}, {"auc", auc}, {"min_auc", o.min_auc},
+                  {"reasons", reasons}, {"accepted", !reasons.empty() && o.accept_expansion}, {"held", held}};
+  if (rollout_candidates > 0) {
+    verdict["share"] = share;
+    verdict["max_share"] = o.max_share;
+  }
+  return verdict;
 }
 
 }  // namespace
@@ -294,6 +331,15 @@ void CheckTriageOptions(const TriageOptions& options) {
     Fail("triage: the counterfactual method's scores are not similarities to the seeds, so rule {} has no "
          "null to test against (use mixture, quantile or seed_normal)", o.rule);
   }
+  if (!o.rollouts.empty() && (o.method == "embedding" || o.propose_swaps)) {
+    Fail("triage: from rollouts, the {} takes seeds of the triaged store only (gradient, representation, or "
+         "counterfactual with stated swaps)", o.method == "embedding" ? "embedding method" : "swap proposal");
+  }
+  if (o.rollouts.empty() && !o.selection.empty()) {
+    Fail("triage: a rollout selection ({}) needs rollouts to select from", o.selection.Describe());
+  }
+  if (!o.rollouts.empty()) CheckRolloutSelection(o.selection);
+  if (!(o.max_share > 0 && o.max_share <= 1)) Fail("triage: max_share must be in (0, 1], got {}", o.max_share);
   if (o.gradients.target != "demonstration" && o.gradients.target != "predicted") {
     Fail("triage: target must be predicted or demonstration, not \"{}\"", o.gradients.target);
   }
@@ -332,6 +378,12 @@ json RunTriage(const TriageOptions& options) {
   }
   std::unique_ptr<TriagePolicy> policy = LoadTriagePolicy(o.model, o.adapter);
   const std::set<uint32_t> datasets = policy->Datasets(*store);
+  std::optional<RolloutSeeds> rollouts;
+  if (!o.rollouts.empty()) {
+    rollouts = LoadRolloutSeeds(o.rollouts, o.selection, vlaf::policy::ModelHash(o.model, o.adapter), *store);
+    spdlog::info("triage: {} of {} rollouts are the seeds ({})", rollouts->selected.size(), rollouts->rollouts.size(),
+                 o.selection.Describe());
+  }
 
   // The pool: every episode of the policy's datasets; the seeds: the forget episodes.
   // The counterfactual method's candidates are the episodes whose instruction, as the policy
@@ -341,6 +393,7 @@ json RunTriage(const TriageOptions& options) {
     if (datasets.count(store->episode(e).dataset)) known.push_back(e);
   }
   for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) {
+    if (rollouts) break;  // the rollouts are the seeds; the request's slice gives way
     for (uint64_t e : sdir.Ids(s, splits::kForget)) forget.push_back(e);
   }
   json proposal;
@@ -366,7 +419,11 @@ json RunTriage(const TriageOptions& options) {
     seed_rows.push_back(it->second);
   }
   std::sort(seed_rows.begin(), seed_rows.end());
+  if (rollouts) {
+    for (size_t k = 0; k < rollouts->selected.size(); ++k) seed_rows.push_back(pool.size() + k);
+  }
   if (seed_rows.size() < 2) Fail("{}: triage needs at least two forget episodes as seeds", o.splits.string());
+  const size_t n_rows = pool.size() + (rollouts ? rollouts->selected.size() : 0);
 
   // Feature rows, then scores against the seeds. Under mpirun the ranks share the gradient work;
   // rank 0 owns OUT and does the rest.
@@ -388,27 +445,40 @@ json RunTriage(const TriageOptions& options) {
   if (o.rule == "seed_normal") settings["spread"] = o.spread;
   if (o.rule == "mixture" || o.rule == "random_sets_mixture") settings["posterior"] = o.posterior;
   if (o.rule == "random_sets") settings["fdr"] = o.fdr;
+  std::vector<double> performance;
   if (o.method == "gradient" || o.method == "representation") {
-    features = policy->GradientRows(o, *store, sdir, pool, row_of, fs::path(out_dir) / "gradients.emb", &settings);
+    ExtraEpisodes extra;
+    if (rollouts) {
+      extra.store = rollouts->store.get();
+      for (const sim::RecordedRollout& r : rollouts->rollouts) extra.episodes.push_back(r.episode);
+    }
+    features = policy->GradientRows(o, *store, sdir, pool, row_of, extra, fs::path(out_dir) / "gradients.emb",
+                                    &settings);
+    if (rollouts) performance = RolloutRows(*rollouts, pool.size(), &features, &settings);
   } else if (o.method == "embedding") {
     features.rows = EmbeddingRows(index_dir, pool, &features.dim);
     settings["channels"] = index::kChannels;
   }
   if (!world.is_root()) return nullptr;
   settings["features"] = features.dim;
-  std::vector<bool> is_seed(pool.size(), false);
+  std::vector<bool> is_seed(n_rows, false);
   for (size_t s : seed_rows) is_seed[s] = true;
   json reseed;
   ScoredRows first;
   ReseedResult refinement;
   if (o.method == "counterfactual") {
     first.score = CounterfactualScores(o, swaps, *policy, *store, pool, &settings);
+    if (rollouts) {
+      for (double v : policy->ShortcutScores(*rollouts->store, rollouts->selected, swaps, o.gradients.batch_size)) {
+        first.score.push_back(v);
+      }
+    }
     if (!proposal.is_null()) settings["proposal"] = proposal;
     refinement = OnePass(o, first.score, is_seed, &reseed);
   } else {
-    first = Scores(o, features.rows, pool.size(), features.dim, features.groups, seed_rows, is_seed, &settings);
+    first = Scores(o, features.rows, n_rows, features.dim, features.groups, seed_rows, is_seed, &settings);
     features = {};
-    refinement = Refine(o, first, pool.size(), seed_rows, &reseed);
+    refinement = Refine(o, first, n_rows, seed_rows, &reseed);
   }
   const std::vector<double>& score = refinement.score;
   const double threshold = refinement.threshold;
@@ -416,28 +486,37 @@ json RunTriage(const TriageOptions& options) {
   // What joins and what is flagged. The guard reads the first pass: how well the user's seeds
   // alone set themselves apart.
   std::vector<double> seed_scores, pool_scores, first_seed_scores, first_pool_scores;
-  for (size_t i = 0; i < pool.size(); ++i) {
+  for (size_t i = 0; i < n_rows; ++i) {
     (is_seed[i] ? seed_scores : pool_scores).push_back(score[i]);
     (is_seed[i] ? first_seed_scores : first_pool_scores).push_back(first.score[i]);
   }
   const double pool_median = pool_scores.empty() ? -INFINITY : Quantile(pool_scores, 0.5);
-  std::vector<size_t> order(pool.size());
+  std::vector<size_t> order(n_rows);
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
   std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return score[a] > score[b]; });
-  std::vector<size_t> rank(pool.size());
+  std::vector<size_t> rank(n_rows);
   for (size_t r = 0; r < order.size(); ++r) rank[order[r]] = r + 1;
-  std::vector<uint64_t> added, flagged;
+  std::vector<uint64_t> added, flagged, flagged_rollouts;
   for (size_t i : order) {
     if (!is_seed[i] && score[i] >= threshold && (o.budget == 0 || added.size() < o.budget)) added.push_back(pool[i]);
   }
   for (size_t s : seed_rows) {
-    if (score[s] < pool_median) flagged.push_back(pool[s]);
+    if (score[s] >= pool_median) continue;
+    if (s < pool.size()) flagged.push_back(pool[s]);
+    else flagged_rollouts.push_back(rollouts->selected[s - pool.size()]);
   }
 
   // The refined slice: the request again, with the additions as flagged episodes, held back
   // when the guard says so.
   std::set<uint64_t> seeds(request.seeds.begin(), request.seeds.end());
+  if (rollouts) {
+    seeds.clear();
+    request.select.reset();
+    request.description = fmt::format("the demonstrations behind rollouts of {} ({}), by vlaf triage",
+                                      o.rollouts.string(), o.selection.Describe());
+  }
   seeds.insert(added.begin(), added.end());
+  if (seeds.empty()) Fail("{}: no candidate joins the rollouts' slice (threshold {:.4g})", o.rollouts.string(), threshold);
   request.seeds.assign(seeds.begin(), seeds.end());
   // The refined splits keep the input's train / val / test, so the policy triaged (trained on its
   // train split) is still tested only on episodes it was not trained on.
@@ -446,7 +525,8 @@ json RunTriage(const TriageOptions& options) {
   keep.partition_from = sdir.dir().string();
   splits::Splits refined = splits::MakeSplits(*store, request, keep);
   const size_t refined_forget = static_cast<size_t>(std::count(refined.role.begin(), refined.role.end(), splits::kForget));
-  const json guard = Guard(o, seed_rows.size(), refined_forget, first_seed_scores, first_pool_scores);
+  const json guard = Guard(o, seed_rows.size(), refined_forget, rollouts ? pool.size() : 0, first_seed_scores,
+                           first_pool_scores);
   if (guard["held"].get<bool>()) refined.held = fmt::format("vlaf triage: {}", fmt::join(guard["reasons"].get<std::vector<std::string>>(), "; "));
   auto scored = [&](const std::vector<uint64_t>& episodes) {
     json a = json::array();
@@ -464,7 +544,8 @@ json RunTriage(const TriageOptions& options) {
   if (o.budget > 0) rule += fmt::format(", at most {}, best first", o.budget);
   refined.refinement = {{"by", "vlaf triage"}, {"method", o.method}, {"settings", settings}, {"rule", rule},
                         {"threshold", threshold}, {"pool_median", pool_median}, {"added", scored(added)},
-                        {"flagged", scored(flagged)}, {"guard", guard}, {"reseed", reseed},
+                        {"flagged", scored(flagged)}, {"flagged_rollouts", flagged_rollouts}, {"guard", guard},
+                        {"reseed", reseed},
                         {"scores", {{"seeds", seed_scores}, {"candidates", pool_scores}}}};
   splits::WriteSplits(*store, request, refined, out->path() / "splits");
 
@@ -473,13 +554,24 @@ json RunTriage(const TriageOptions& options) {
   for (size_t i = 0; i < pool.size(); ++i) {
     episodes.push_back({{"episode", pool[i]}, {"score", score[i]}, {"rank", rank[i]}, {"seed", is_seed[i]},
                         {"added", added_set.count(pool[i]) > 0}, {"flagged", flagged_set.count(pool[i]) > 0}});
+    if (!performance.empty()) episodes.back()["performance"] = performance[i];
+  }
+  json seed_rollouts = json::array();
+  for (size_t k = 0; rollouts && k < rollouts->selected.size(); ++k) {
+    seed_rollouts.push_back({{"rollout", rollouts->selected[k]}, {"score", score[pool.size() + k]},
+                             {"rank", rank[pool.size() + k]}});
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   json report = {{"request", request.name}, {"settings", settings}, {"seeds", seed_rows.size()},
-                 {"candidates", pool.size() - seed_rows.size()}, {"threshold", threshold},
+                 {"candidates", n_rows - seed_rows.size()}, {"threshold", threshold},
                  {"pool_median", pool_median}, {"added", added}, {"flagged", flagged},
                  {"refined_forget", refined_forget}, {"guard", guard}, {"reseed", reseed},
                  {"seconds", seconds}, {"episodes", episodes}};
+  if (rollouts) {
+    report["rollouts"] = {{"dir", o.rollouts.string()}, {"selection", o.selection.Describe()},
+                          {"recorded", rollouts->rollouts.size()}, {"seeds", seed_rollouts},
+                          {"flagged", flagged_rollouts}};
+  }
   WriteFileAtomic(out->path() / "triage.json", report.dump(1) + "\n");
   out->Commit();
   return report;

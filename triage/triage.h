@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "triage/gradient_options.h"
+#include "triage/rollout_seeds.h"
 #include "triage/word_swaps.h"
 
 namespace vlaf::triage {
@@ -103,6 +104,19 @@ struct TriageOptions {
   double max_growth = 1.5;
   double min_auc = 0.65;
   bool accept_expansion = false;
+
+  // Seeds from closed-loop rollouts (triage/rollout_seeds.h): a rollout store `vlaf eval
+  // --record` wrote with `model` on this store. The selected rollouts are the seed set instead of
+  // the request's forget slice, every episode of the policy's datasets is a candidate, and the
+  // refined request's forget slice is what joins (the request's selector and seeds give way).
+  // Every recorded rollout with its outcome's return also gives each candidate CUPID's
+  // performance influence (PerformanceInfluence), reported beside the scores. Gradient,
+  // representation and counterfactual (stated swaps) methods.
+  std::filesystem::path rollouts;
+  RolloutSelection selection;
+  // With rollout seeds the guard's growth is over a handful of rollouts and says nothing; the
+  // slice is held when it takes more than this share of the candidates instead.
+  double max_share = 0.3;
 };
 
 // Returns `options` with the settings it leaves to the method filled in, as RunTriage runs them.

@@ -38,6 +38,13 @@ struct FeatureRows {
   std::vector<LayerGroup> groups;
 };
 
+// Episodes of another store (recorded rollouts, triage/rollout_seeds.h) whose rows are made with
+// the pool's: the same features, centring and preconditioner. Their rows follow the pool's.
+struct ExtraEpisodes {
+  const store::Store* store = nullptr;  // not owned; null when there are none
+  std::vector<uint64_t> episodes;
+};
+
 class TriagePolicy {
  public:
   virtual ~TriagePolicy() = default;
@@ -72,14 +79,15 @@ class TriagePolicy {
                                              const WordSwaps& swaps, int batch_size) = 0;
   virtual std::string ShortcutScoreName() const = 0;
 
-  // The gradient or representation method's rows of `pool` (row_of: pool episode -> row),
-  // preconditioned as `options` say (options.damping set) with the train split of `splits`;
-  // `settings` receives what was used. Frame or episode features are written to
-  // `features_file` (docs/triage.md says which). Under mpirun every rank calls it and every
-  // rank gets the same rows. Throws Error on a bad option for this policy or an unreadable frame.
+  // The gradient or representation method's rows of `pool` (row_of: pool episode -> row), then
+  // of `extra`'s episodes, preconditioned as `options` say (options.damping set) with the train
+  // split of `splits`; `settings` receives what was used. Frame or episode features of the pool
+  // are written to `features_file` (docs/triage.md says which). Under mpirun every rank calls it
+  // and every rank gets the same rows. Throws Error on a bad option for this policy, an
+  // unreadable frame, or extra episodes the policy has no frames of or cannot take.
   virtual FeatureRows GradientRows(const TriageOptions& options, const store::Store& store,
                                    const splits::SplitsDir& splits, const std::vector<uint64_t>& pool,
-                                   const std::map<uint64_t, size_t>& row_of,
+                                   const std::map<uint64_t, size_t>& row_of, const ExtraEpisodes& extra,
                                    const std::filesystem::path& features_file, nlohmann::json* settings) = 0;
 };
 
