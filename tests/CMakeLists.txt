@@ -49,7 +49,7 @@ target_sources(ingest_test PRIVATE rlds_synthetic_test.cc zarr_test.cc)
 target_link_libraries(ingest_test PRIVATE PkgConfig::BLOSC)
 target_link_libraries(ingest_test PRIVATE nlohmann_json::nlohmann_json ZLIB::ZLIB ${OpenCV_LIBS})
 
-add_executable(sim_test sim_test.cc pusht_test.cc)
+add_executable(sim_test sim_test.cc pusht_test.cc rollout_recorder_test.cc)
 target_link_libraries(sim_test PRIVATE vlaf_sim GTest::gtest_main)
 target_compile_definitions(sim_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(sim_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
