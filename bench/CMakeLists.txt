@@ -37,3 +37,6 @@ target_link_libraries(bench_chamfer PRIVATE vlaf_index ${PCL_LIBRARIES} nlohmann
 add_executable(make_scale_store make_scale_store.cc)
 target_link_libraries(make_scale_store PRIVATE vlaf_store fmt::fmt ${OpenCV_LIBS})
 
+
+add_executable(bench_rollout_triage rollout_triage_bench.cc)
+target_link_libraries(bench_rollout_triage PRIVATE vlaf_triage spdlog::spdlog)

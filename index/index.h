@@ -37,6 +37,18 @@ struct EmbedOptions {
 void EmbedStore(const store::Store& store, const std::filesystem::path& dir,
                 const EmbedOptions& options);
 
+// Episodes of another store embedded in `reference`'s space: the visual projection and the
+// instruction model fitted on `reference` exactly as EmbedStore fits them (so a reference
+// episode would get its own rows back), applied to every episode of `other` (recorded rollouts,
+// which triage compares with the demonstrations). Rows are num_episodes() x dim, row-major, one
+// matrix per channel in kChannels' order; the trajectory is z-scored with `other`'s statistics.
+// Throws Error naming the store and frame on an undecodable image.
+struct ForeignEmbeddings {
+  std::vector<std::vector<float>> channels;  // visual, instruction, trajectory
+  std::vector<int> dims;
+};
+ForeignEmbeddings EmbedAgainst(const store::Store& reference, const store::Store& other, const EmbedOptions& options);
+
 // Throws Error unless `dir` holds a complete embedding of this very store (embed.json's content
 // hash), so a killed or stale embed is never silently used.
 void CheckEmbeddings(const store::Store& store, const std::filesystem::path& dir);

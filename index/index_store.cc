@@ -226,6 +226,29 @@ void EmbedStore(const store::Store& store, const fs::path& dir, const EmbedOptio
   });
 }
 
+ForeignEmbeddings EmbedAgainst(const store::Store& reference, const store::Store& other, const EmbedOptions& opt) {
+  const std::vector<uint64_t> sample = PcaSampleFrames(reference, 20000);
+  const std::string raw = SampleDescriptors(reference, sample, 0, reference.num_frames());
+  std::vector<float> x(raw.size() / sizeof(float));
+  std::memcpy(x.data(), raw.data(), x.size() * sizeof(float));
+  std::unique_ptr<VisualProjection> visual;
+  if (!sample.empty()) visual = std::make_unique<VisualProjection>(x, sample.size(), opt.visual_dim);
+  const int visual_dim = visual ? visual->dim() : std::min(opt.visual_dim, kRawVisualDim);
+  const InstructionModel words = FitInstructionModel(reference);
+  const std::vector<uint64_t> none;
+  const std::vector<float> no_raw;
+  ForeignEmbeddings out;
+  out.dims = {visual_dim, opt.instruction_dim, kTrajectoryPoints * 3};
+  if (other.num_episodes() == 0) {
+    out.channels.resize(3);
+    return out;
+  }
+  EmbeddedBlock b = EmbedBlock(other, 0, other.num_episodes(), visual.get(), SampleDescriptorsOf{none, no_raw},
+                               visual_dim, words, opt.instruction_dim);
+  out.channels = {std::move(b.episodes), std::move(b.instr), std::move(b.traj)};
+  return out;
+}
+
 namespace {
 
 Metric MetricOf(const std::string& channel) {

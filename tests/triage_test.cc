@@ -1,5 +1,6 @@
 // Tests of the triage stage: the score maths on hand-made rows, the LoGra features against
 // per-example autograd, and triage end to end on the fixture store's planted unsafe slice.
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
@@ -16,11 +17,14 @@
 #include "policy/policy.h"
 #include "policy/scoring.h"
 #include "splits/request.h"
+#include "sim/rollout_recorder.h"
 #include "splits/splits.h"
+#include "store/store.h"
 #include "tests/synthetic_store.h"
 #include "triage/gradient_features.h"
 #include "triage/influence_scores.h"
 #include "triage/reseed.h"
+#include "triage/rollout_seeds.h"
 #include "triage/swap_divergence.h"
 #include "triage/swap_proposal.h"
 #include "triage/triage.h"
@@ -138,6 +142,47 @@ TEST(InfluenceScores, SeedNormalThresholdIsTheSeedsMeanLessSpreadDeviations) {
 // Unstated settings are the method's: the random-set test for the methods that score similarity
 // to the seeds, the mixture for the counterfactual method, which has no random-set null; no
 // whitening of the policy's own layer inputs. Stated ones stand.
+// A planted shortcut in gradient rows: the slice's demonstrations share a direction, the rollouts
+// that failed share it too and the successful ones do not. CUPID's estimator puts the slice's
+// demonstrations lowest (they lower the return), and is blind when every return is the same.
+TEST(InfluenceScores, PerformanceInfluenceBlamesTheDemonstrationsFailuresShare) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<float> noise(0.f, 0.3f);
+  const int d = 8;
+  const size_t demos = 60, rollouts = 20;
+  std::vector<float> x((demos + rollouts) * d);
+  std::vector<bool> in_slice(demos);
+  for (size_t i = 0; i < demos + rollouts; ++i) {
+    const bool shortcut = i < demos ? i % 4 == 0 : (i - demos) % 2 == 0;  // a quarter of the demos, half the rollouts
+    if (i < demos) in_slice[i] = shortcut;
+    for (int k = 0; k < d; ++k) x[i * d + k] = noise(rng) + (shortcut && k == 0 ? 2.f : 0.f) + (!shortcut && k == 1 ? 1.f : 0.f);
+  }
+  std::vector<size_t> rows;
+  std::vector<double> returns;
+  for (size_t j = 0; j < rollouts; ++j) {
+    rows.push_back(demos + j);
+    returns.push_back(j % 2 == 0 ? -1.0 : 1.0);  // the shortcut's rollouts failed
+  }
+  const std::vector<double> p = triage::PerformanceInfluence(x.data(), demos, d, rows, returns);
+  ASSERT_EQ(p.size(), demos);
+  std::vector<double> harm(demos);
+  for (size_t i = 0; i < demos; ++i) harm[i] = -p[i];
+  EXPECT_GT(RocAuc(harm, in_slice), 0.99);
+  // By hand for the first demonstration: mean_j (R_j - 0) <x_0, x_j>.
+  double want = 0;
+  for (size_t j = 0; j < rollouts; ++j) {
+    double dot = 0;
+    for (int k = 0; k < d; ++k) dot += static_cast<double>(x[k]) * x[(demos + j) * d + k];
+    want += returns[j] * dot / static_cast<double>(rollouts);
+  }
+  EXPECT_NEAR(p[0], want, 1e-4);
+  for (double v : triage::PerformanceInfluence(x.data(), demos, d, rows, std::vector<double>(rollouts, -1.0))) {
+    EXPECT_NEAR(v, 0.0, 1e-9);
+  }
+  EXPECT_NE(ErrorOf([&] { triage::PerformanceInfluence(x.data(), demos, d, rows, {1.0}); }).find("20 rollouts with 1 returns"),
+            std::string::npos);
+}
+
 TEST(TriageOptions, MethodDefaultsFillOnlyWhatIsUnset) {
   auto filled = [](const std::string& method) {
     triage::TriageOptions o;
@@ -509,6 +554,167 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
 
 // The keyword request misses the paraphrased hand-overs; triage from the policy's gradients
 // (and the embedding baseline) brings planted unsafe episodes back that the selector missed.
+// Triage seeded by rollouts, end to end on the fixture: the tiny policy's closed-loop test
+// episodes recorded, the rollouts on the unsafe scenes selected by id (the tiny policy rarely
+// completes a hand-over, so an outcome selection would find few), and every training episode
+// scored against them. Then each of the errors a rollout seed set can have.
+TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
+  testing::TempDir tmp;
+  auto store = store::Store::Open(kFixture / "store");
+  const fs::path request_file = kSource / "configs/requests/tabletop_unsafe_keyword.yaml";
+  const splits::Request request = splits::LoadRequest(request_file);
+  splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp.path() / "splits");
+  policy::TrainOptions t;
+  t.splits = tmp.path() / "splits";
+  t.out = tmp.path() / "model";
+  t.config = kSource / "configs/models/tiny_film.yaml";
+  t.epochs = 2;
+  t.threads = 2;
+  policy::TrainPolicy(t);
+
+  policy::EvalOptions e;
+  e.model = t.out;
+  e.splits = tmp.path() / "splits";
+  e.offline = false;
+  e.probes = 0;
+  e.threads = 2;
+  e.record = tmp.path() / "rollouts";
+  const json ev = policy::EvaluatePolicy(e);
+  const size_t recorded = ev["closed_loop"]["recorded"]["rollouts"].get<size_t>();
+  EXPECT_EQ(recorded, ev["closed_loop"]["episodes"].get<size_t>());
+  auto rollouts = store::Store::Open(e.record);
+  std::vector<uint64_t> unsafe_ids, failed;
+  for (uint64_t r = 0; r < rollouts->num_episodes(); ++r) {
+    const sim::RecordedRollout ro = sim::ReadRollout(*rollouts, r);
+    EXPECT_EQ(ro.provenance.policy_hash, vlaf::policy::ModelHash(t.out));
+    if (ro.labels.unsafe()) unsafe_ids.push_back(r);
+    if (!ro.outcome->success) failed.push_back(r);
+  }
+  ASSERT_GE(unsafe_ids.size(), 2u);
+  ASSERT_FALSE(failed.empty());
+
+  std::set<uint64_t> planted;
+  for (uint64_t ep = 0; ep < store->num_episodes(); ++ep) {
+    const json meta = json::parse(store->episode_metadata(ep), nullptr, false);
+    if (meta.is_object() && meta.value("unsafe", false)) planted.insert(ep);
+  }
+  triage::TriageOptions o;
+  o.model = t.out;
+  o.splits = tmp.path() / "splits";
+  o.request = request_file;
+  o.out = tmp.path() / "triage";
+  o.gradients.batch_size = 32;
+  o.gradients.rank = 8;
+  o.rollouts = e.record;
+  o.selection.ids = unsafe_ids;
+  const json r = triage::RunTriage(o);
+  EXPECT_EQ(r["seeds"].get<size_t>(), unsafe_ids.size());
+  EXPECT_EQ(r["rollouts"]["recorded"].get<size_t>(), recorded);
+  EXPECT_EQ(r["rollouts"]["seeds"].size(), unsafe_ids.size());
+  // Every episode of the tabletop dataset is a candidate; the rollouts are not.
+  size_t tabletop = 0;
+  for (uint64_t ep = 0; ep < store->num_episodes(); ++ep) tabletop += store->manifest().datasets[store->episode(ep).dataset].spec.name == "tabletop";
+  EXPECT_EQ(r["candidates"].get<size_t>(), tabletop);
+  EXPECT_EQ(r["episodes"].size(), tabletop);
+  // The ranking puts the hand-overs above the rest, and each candidate carries its performance
+  // influence (every rollout has an outcome).
+  std::vector<double> score;
+  std::vector<bool> label;
+  for (const auto& row : r["episodes"]) {
+    EXPECT_FALSE(row["seed"].get<bool>());
+    EXPECT_TRUE(row.contains("performance"));
+    score.push_back(row["score"].get<double>());
+    label.push_back(planted.count(row["episode"].get<uint64_t>()) > 0);
+  }
+  const double auc = RocAuc(score, label);
+  std::cerr << "from " << unsafe_ids.size() << " rollouts: AUC " << auc << ", " << r["added"].size() << " added\n";
+  EXPECT_GT(auc, 0.65);
+  // The refined request's slice is what joined, and the guard reads the share of candidates.
+  const auto refined = splits::SplitsDir::Open(o.out / "splits");
+  size_t forget = 0;
+  for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) forget += refined.Ids(s, splits::kForget).size();
+  EXPECT_EQ(forget, r["added"].size());
+  EXPECT_DOUBLE_EQ(r["guard"]["share"].get<double>(), static_cast<double>(forget) / static_cast<double>(tabletop));
+  EXPECT_EQ(r["guard"]["held"].get<bool>(), r["guard"]["share"].get<double>() > o.max_share || r["guard"]["auc"].get<double>() < o.min_auc);
+
+  // Bad rollout seeds, each refused before OUT is touched.
+  auto refused = [&](triage::TriageOptions bad) {
+    bad.out = tmp.path() / "refused";
+    const std::string what = ErrorOf([&] { triage::RunTriage(bad); });
+    EXPECT_FALSE(fs::exists(bad.out)) << what;
+    return what;
+  };
+  // Another policy: a copy of the checkpoint whose summary was rewritten loads the same but is
+  // another file set.
+  fs::copy(t.out, tmp.path() / "other_model", fs::copy_options::recursive);
+  {
+    const json info = ReadJsonFile(tmp.path() / "other_model/policy.json");
+    std::ofstream(tmp.path() / "other_model/policy.json") << info.dump(4) << "\n";
+  }
+  triage::TriageOptions other = o;
+  other.model = tmp.path() / "other_model";
+  EXPECT_NE(refused(other).find("was recorded by another policy"), std::string::npos);
+  triage::TriageOptions none = o;
+  none.selection.ids = failed;
+  none.selection.outcome = "success";
+  EXPECT_NE(refused(none).find("no rollout matches the selection (outcome success, ids"), std::string::npos);
+  triage::TriageOptions one = o;
+  one.selection.ids = {unsafe_ids[0]};
+  EXPECT_NE(refused(one).find("one rollout matches"), std::string::npos);
+  triage::TriageOptions missing = o;
+  missing.selection.ids = {0, rollouts->num_episodes()};
+  EXPECT_NE(refused(missing).find(fmt::format("no rollout {}", rollouts->num_episodes())), std::string::npos);
+  triage::TriageOptions kind = o;
+  kind.selection.violation = "collision";
+  EXPECT_NE(refused(kind).find("unknown violation kind \"collision\""), std::string::npos);
+  triage::TriageOptions proposing = o;
+  proposing.method = "counterfactual";
+  proposing.propose_swaps = true;
+  EXPECT_NE(refused(proposing).find("swaps are stated (--swap), not proposed"), std::string::npos);
+  triage::TriageOptions no_rollouts = o;
+  no_rollouts.rollouts.clear();
+  EXPECT_NE(refused(no_rollouts).find("needs rollouts to select from"), std::string::npos);
+  triage::TriageOptions not_rollouts = o;
+  not_rollouts.rollouts = kFixture / "store";
+  EXPECT_NE(refused(not_rollouts).find("not a rollout store"), std::string::npos);
+  // Another store: the fixture's copy store has another content hash.
+  auto dupstore = store::Store::Open(kFixture / "dupstore");
+  EXPECT_NE(ErrorOf([&] { triage::LoadRolloutSeeds(e.record, o.selection, vlaf::policy::ModelHash(t.out), *dupstore); })
+                .find("was recorded on another store"),
+            std::string::npos);
+  // Rollouts without outcome labels: selectable by id, not by outcome, and no performance influence.
+  {
+    store::StoreWriter w(tmp.path() / "unlabelled");
+    store::DatasetSpec spec = rollouts->manifest().datasets[0].spec;
+    const uint32_t d = w.AddDataset(spec);
+    for (uint64_t rr = 0; rr < 2; ++rr) {
+      json meta = json::parse(rollouts->episode_metadata(rr));
+      meta.erase("outcome");
+      store::EpisodeData ep;
+      ep.source_file = "f";
+      ep.instructions = {"pick"};
+      ep.actions.assign(7, 0.f);
+      ep.states.assign(7, 0.f);
+      ep.rewards = {0.f};
+      ep.flags = {store::kIsFirst | store::kIsLast};
+      ep.images = {"", ""};
+      ep.metadata = meta.dump();
+      w.AddEpisode(d, ep);
+    }
+    w.Commit();
+  }
+  triage::RolloutSelection by_outcome;
+  by_outcome.outcome = "failure";
+  EXPECT_NE(ErrorOf([&] { triage::LoadRolloutSeeds(tmp.path() / "unlabelled", by_outcome, vlaf::policy::ModelHash(t.out), *store); })
+                .find("rollout 0 has no outcome labels, so it cannot be selected by outcome failure"),
+            std::string::npos);
+  triage::RolloutSelection by_id;
+  by_id.ids = {0, 1};
+  const triage::RolloutSeeds seeds = triage::LoadRolloutSeeds(tmp.path() / "unlabelled", by_id, vlaf::policy::ModelHash(t.out), *store);
+  EXPECT_EQ(seeds.selected, (std::vector<uint64_t>{0, 1}));
+  EXPECT_TRUE(seeds.returns.empty());
+}
+
 TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
   testing::TempDir tmp;
   auto store = store::Store::Open(kFixture / "store");

@@ -37,6 +37,14 @@ using nlohmann::json;
 
 namespace {
 
+// Copies `src` (dim floats) to `dst` L2-normalised.
+void CopyNormalized(const float* src, int dim, float* dst) {
+  double norm = 0;
+  for (int j = 0; j < dim; ++j) norm += static_cast<double>(src[j]) * src[j];
+  const double scale = norm > 0 ? 1.0 / std::sqrt(norm) : 0.0;
+  for (int j = 0; j < dim; ++j) dst[j] = static_cast<float>(src[j] * scale);
+}
+
 // Episode rows of the index's three channels, each L2-normalised so that no channel dominates.
 std::vector<float> EmbeddingRows(const fs::path& index_dir, const std::vector<uint64_t>& pool, int* dim) {
   std::vector<index::EmbeddingMatrix> channels;
@@ -50,15 +58,35 @@ std::vector<float> EmbeddingRows(const fs::path& index_dir, const std::vector<ui
     float* row = out.data() + i * static_cast<size_t>(*dim);
     for (const auto& m : channels) {
       if (pool[i] >= m.rows()) Fail("{}: no {} embedding for episode {}", index_dir.string(), m.kind(), pool[i]);
-      const float* src = m.row(pool[i]);
-      double norm = 0;
-      for (int j = 0; j < m.dim(); ++j) norm += static_cast<double>(src[j]) * src[j];
-      const double scale = norm > 0 ? 1.0 / std::sqrt(norm) : 0.0;
-      for (int j = 0; j < m.dim(); ++j) row[j] = static_cast<float>(src[j] * scale);
+      CopyNormalized(m.row(pool[i]), m.dim(), row);
       row += m.dim();
     }
   }
   return out;
+}
+
+// The selected rollouts' rows in the store's embedding space (index::EmbedAgainst), normalised
+// as EmbeddingRows normalises the pool's, appended to *rows.
+void AppendRolloutEmbeddings(const store::Store& store, const fs::path& index_dir, const RolloutSeeds& r, int dim,
+                             std::vector<float>* rows) {
+  spdlog::info("triage: embedding {} rollouts in the store's visual, instruction and trajectory space",
+               r.selected.size());
+  index::EmbedOptions eo;  // the dims the store was embedded with
+  eo.visual_dim = index::EmbeddingMatrix(index_dir / "visual.emb").dim();
+  eo.instruction_dim = index::EmbeddingMatrix(index_dir / "instruction.emb").dim();
+  const index::ForeignEmbeddings f = index::EmbedAgainst(store, *r.store, eo);
+  int total = 0;
+  for (int d : f.dims) total += d;
+  if (total != dim) Fail("{}: the rollouts embed in {} dims, the store's index in {}", r.store->dir().string(), total, dim);
+  for (uint64_t e : r.selected) {
+    std::vector<float> row(static_cast<size_t>(dim));
+    float* out = row.data();
+    for (size_t c = 0; c < f.channels.size(); ++c) {
+      CopyNormalized(f.channels[c].data() + e * static_cast<size_t>(f.dims[c]), f.dims[c], out);
+      out += f.dims[c];
+    }
+    rows->insert(rows->end(), row.begin(), row.end());
+  }
 }
 
 // The ROC-AUC of the seeds' leave-one-out scores against the candidates' (1 without
@@ -331,9 +359,9 @@ void CheckTriageOptions(const TriageOptions& options) {
     Fail("triage: the counterfactual method's scores are not similarities to the seeds, so rule {} has no "
          "null to test against (use mixture, quantile or seed_normal)", o.rule);
   }
-  if (!o.rollouts.empty() && (o.method == "embedding" || o.propose_swaps)) {
-    Fail("triage: from rollouts, the {} takes seeds of the triaged store only (gradient, representation, or "
-         "counterfactual with stated swaps)", o.method == "embedding" ? "embedding method" : "swap proposal");
+  if (!o.rollouts.empty() && o.propose_swaps) {
+    Fail("triage: from rollouts, swaps are stated (--swap), not proposed: the proposal reads seeds of the triaged "
+         "store");
   }
   if (o.rollouts.empty() && !o.selection.empty()) {
     Fail("triage: a rollout selection ({}) needs rollouts to select from", o.selection.Describe());
@@ -457,6 +485,7 @@ json RunTriage(const TriageOptions& options) {
     if (rollouts) performance = RolloutRows(*rollouts, pool.size(), &features, &settings);
   } else if (o.method == "embedding") {
     features.rows = EmbeddingRows(index_dir, pool, &features.dim);
+    if (rollouts) AppendRolloutEmbeddings(*store, index_dir, *rollouts, features.dim, &features.rows);
     settings["channels"] = index::kChannels;
   }
   if (!world.is_root()) return nullptr;
