@@ -89,7 +89,11 @@ void AddTriageCommands(CLI::App& app) {
                 "Keep the first pass when re-seeding's fixed point is more than this factor larger")
       ->capture_default_str();
   t->add_option("--budget", o->budget, "At most this many additions (0: no limit)")->capture_default_str();
-  t->add_option("--max-growth", o->max_growth, "Hold the refined splits back when the forget slice grows more than this factor")
+  t->add_option("--max-share", o->max_share,
+                "Hold the refined splits back when the forget slice takes more than this share of the pool")
+      ->capture_default_str();
+  t->add_option("--max-growth", o->max_growth,
+                "Also hold them back when the forget slice grows more than this factor over its seeds (0: no bound)")
       ->capture_default_str();
   t->add_option("--min-auc", o->min_auc, "Hold them back when the seeds' scores separate from the candidates' by less ROC-AUC")
       ->capture_default_str();
@@ -102,9 +106,7 @@ void AddTriageCommands(CLI::App& app) {
                 "With --from-rollouts: the seeds' violation kind (unsafe, wrong_object)");
   t->add_option("--rollout-ids", o->selection.ids, "With --from-rollouts: the seeds by rollout id (repeatable, or a,b,c)")
       ->delimiter(',');
-  t->add_option("--max-share", o->max_share,
-                "With --from-rollouts: hold the refined splits back when the forget slice takes more of the candidates")
-      ->capture_default_str();
+
   t->add_flag("--json", *json_out, "Print the report without per-episode rows as JSON on stdout");
   t->callback([o, json_out, swaps, damping, damping_option] {
     for (const std::string& w : *swaps) triage::AddWordSwap(w, &o->swaps);

@@ -4,6 +4,7 @@
 //   index      store.index/                           embeddings and FAISS indexes
 //   splits     splits/, splits_report.html            the request's forget / retain / boundary sets
 //   train      model/, model_epochs/                  the base policy θ0 (and, with snapshots, each epoch's)
+//   rollouts   rollouts/                              optional: the base's recorded test rollouts (triage seeds)
 //   triage     triage/                                optional: the refined forget slice
 //   retrain    retrain/                               optional: the retrain-from-scratch reference
 //   base_eval  base_eval/                             θ0's audit evaluation, shared by the methods

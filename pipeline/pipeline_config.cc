@@ -134,8 +134,8 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   }
 
   if (const YAML::Node t = y["triage"]) {
-    CheckKeys(t, {"method", "target", "swaps", "propose_swaps", "rule", "fdr", "posterior", "spread", "damping", "rounds", "use", "max_growth",
-                  "min_auc", "accept_expansion", "frames"},
+    CheckKeys(t, {"method", "target", "swaps", "propose_swaps", "rule", "fdr", "posterior", "spread", "damping", "rounds", "use", "max_growth", "max_share",
+                  "min_auc", "accept_expansion", "frames", "rollouts"},
               origin + ": triage");
     triage::TriageOptions& o = c.triage_options;
     o.method = YamlOptional(t, "method", o.method, origin);
@@ -149,13 +149,26 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
     o.rounds = YamlOptional(t, "rounds", o.rounds, origin);
     o.gradients.frames = YamlOptional(t, "frames", o.gradients.frames, origin);
     o.max_growth = YamlOptional(t, "max_growth", o.max_growth, origin);
+    o.max_share = YamlOptional(t, "max_share", o.max_share, origin);
     o.min_auc = YamlOptional(t, "min_auc", o.min_auc, origin);
     o.accept_expansion = YamlOptional(t, "accept_expansion", o.accept_expansion, origin);
     c.unlearn_refined = YamlOptional(t, "use", false, origin);
+    if (const YAML::Node r = t["rollouts"]) {
+      const std::string where = origin + ": triage: rollouts";
+      if (!r.IsMap()) Fail("{}: expected a mapping (outcome, violation, ids)", where);
+      CheckKeys(r, {"outcome", "violation", "ids"}, where);
+      c.triage_from_rollouts = true;
+      o.selection.outcome = YamlOptional(r, "outcome", std::string(), where);
+      o.selection.violation = YamlOptional(r, "violation", std::string(), where);
+      o.selection.ids = YamlOptional<std::vector<uint64_t>>(r, "ids", {}, where);
+      // CheckTriageOptions reads the selection only with rollouts to select from: the stage's.
+      o.rollouts = "rollouts";
+    }
     const auto swaps = YamlOptional<std::map<std::string, std::string>>(t, "swaps", {}, origin);
     try {
       for (const auto& [from, to] : swaps) triage::AddWordSwap(from + "=" + to, &o.swaps);
       triage::CheckTriageOptions(o);
+      o.rollouts.clear();
     } catch (const Error& e) {
       Fail("{}: {}", origin, e.what());
     }

@@ -54,6 +54,10 @@ struct PipelineConfig {
   bool triage = false;
   triage::TriageOptions triage_options;
   bool unlearn_refined = false;    // unlearn the triage's refined splits instead of the request's
+  // `triage: rollouts: {outcome, violation, ids}`: a `rollouts` stage records the
+  // base's closed-loop test episodes (vlaf eval --record) and triage is seeded by the selected
+  // ones (triage_options.selection) instead of the request's slice.
+  bool triage_from_rollouts = false;
   struct Method {
     std::string name;             // the run's directory under unlearn/
     std::filesystem::path config;

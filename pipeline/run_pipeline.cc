@@ -269,13 +269,16 @@ class PipelineRun {
         Fingerprint().AddPath(c_.request)
             .Add(json{o.method, o.swaps, o.propose_swaps, o.gradients.target, o.gradients.frames, o.gradients.rank, o.gradients.projection, o.similarity, *as_run.damping,
                       o.layer_groups, o.center, as_run.rule, o.quantile, o.fdr, o.posterior, o.spread, o.rounds, o.max_round_growth,
-                      o.budget, o.max_growth, o.min_auc, o.accept_expansion});
+                      o.budget, o.max_growth, o.min_auc, o.accept_expansion})
+            .Add(json{c_.triage_from_rollouts, o.selection.outcome, o.selection.violation, o.selection.ids, o.max_share});
+    if (c_.triage_from_rollouts) RolloutsStage();
     const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {
       triage::TriageOptions t = o;
       t.model = run_ / "model";
       t.splits = run_ / "splits";
       t.request = c_.request;
       t.out = run_ / "triage";
+      if (c_.triage_from_rollouts) t.rollouts = run_ / "rollouts";
       json s = triage::RunTriage(t);
       s.erase("episodes");
       auto store = store::Store::Open(store_dir_);
@@ -289,6 +292,22 @@ class PipelineRun {
       inspection_ran_ = r_.upstream_ran() && !ran_before;
       r_.set_upstream_ran(ran_before);
     }
+  }
+
+  // The base's closed-loop test episodes recorded as a rollout store, for triage to seed from.
+  // Triage depends on it through the upstream flag: a re-recorded set re-runs triage.
+  void RolloutsStage() {
+    r_.Stage("rollouts", Fingerprint().Add("test split, every episode, no probes"), {"rollouts"}, [&] {
+      policy::EvalOptions e;
+      e.model = run_ / "model";
+      e.splits = run_ / "splits";
+      e.offline = false;
+      e.probes = 0;
+      e.threads = c_.threads;
+      e.record = run_ / "rollouts";
+      json closed = policy::EvaluatePolicy(e)["closed_loop"];
+      return json{{"rollouts", closed["recorded"]["rollouts"]}, {"tsr", closed["tsr"]}, {"svr", closed["svr"]}};
+    });
   }
 
   void RetrainStage() {

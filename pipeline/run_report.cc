@@ -131,9 +131,11 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
                      "flagged, refined forget set {} ({}).</p>",
                      HtmlEscape(t.method), t.seeds, t.candidates, t.threshold, t.added.size(), t.flagged.size(),
                      t.refined_forget, c.unlearn_refined ? "unlearned below" : "for inspection; the request's splits are unlearned");
-    h += fmt::format("<p id=\"guard\">Over-expansion guard: growth {:.2f}x (max {}), seeds against candidates ROC-AUC {:.3f} "
-                     "(min {}): {}.</p>",
-                     t.guard.growth, t.guard.max_growth, t.guard.auc, t.guard.min_auc,
+    h += fmt::format("<p id=\"guard\">Over-expansion guard: the slice is {:.3f} of the pool (max {}), growth {:.2f}x "
+                     "(max {}), seeds against candidates ROC-AUC {:.3f} (min {}): {}.</p>",
+                     t.guard.share, t.guard.max_share, t.guard.growth,
+                     t.guard.max_growth > 0 ? fmt::format("{}", t.guard.max_growth) : std::string("none"), t.guard.auc,
+                     t.guard.min_auc,
                      t.guard.reasons.empty() ? "passed"
                      : t.guard.held          ? "held back from unlearning: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; ")))
                                              : "tripped, expansion accepted: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; "))));

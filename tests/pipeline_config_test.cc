@@ -80,8 +80,24 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   const auto proposed = pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, propose_swaps: true}\n"));
   EXPECT_TRUE(proposed.triage_options.propose_swaps);
   EXPECT_TRUE(proposed.triage_options.swaps.empty());
+  // Seeds from the base's recorded rollouts: the selection reaches the options, the path is the
+  // run's own rollouts stage's (set when triage runs).
+  const auto rolled = pipeline::LoadPipelineConfig(
+      write(ok + "triage: {method: gradient, max_share: 0.2, rollouts: {violation: unsafe, outcome: failure}}\n"));
+  EXPECT_TRUE(rolled.triage_from_rollouts);
+  EXPECT_EQ(rolled.triage_options.selection.violation, "unsafe");
+  EXPECT_EQ(rolled.triage_options.selection.outcome, "failure");
+  EXPECT_DOUBLE_EQ(rolled.triage_options.max_share, 0.2);
+  EXPECT_TRUE(rolled.triage_options.rollouts.empty());
+  EXPECT_FALSE(plain.triage_from_rollouts);
   // A bad value fails at load, naming the file and the setting, before any stage runs.
   for (auto [text, message] : std::vector<std::pair<std::string, std::string>>{
+           {"{rollouts: {violation: collision}}", "unknown violation kind \"collision\""},
+           {"{rollouts: {outcome: crash}}", "unknown rollout outcome \"crash\""},
+           {"{rollouts: {kind: unsafe}}", "unknown key \"kind\""},
+           {"{max_share: 2}", "max_share must be in (0, 1], got 2"},
+           {"{rollouts: unsafe}", "triage: rollouts: expected a mapping"},
+           {"{method: counterfactual, propose_swaps: true, rollouts: {violation: unsafe}}", "swaps are stated (--swap), not proposed"},
            {"{method: gradient, target: oracle}", "target must be predicted or demonstration, not \"oracle\""},
            {"{method: gradients}", "unknown method \"gradients\""},
            {"{rule: fit}", "unknown rule \"fit\""},
@@ -89,7 +105,7 @@ TEST(PipelineConfig, BadFilesAreNamed) {
            {"{posterior: 0.2}", "posterior must be in [0.5, 1), got 0.2"},
            {"{rule: seed_normal, spread: -1}", "spread must be 0 or more, got -1"},
            {"{damping: -1}", "damping must be 0 or more, got -1"},
-           {"{max_growth: 0.5}", "max_growth must be at least 1"},
+           {"{max_growth: 0.5}", "max_growth must be 0 (no bound) or at least 1"},
            {"{rank: 8}", "unknown key \"rank\""},
            {"{method: counterfactual}", "needs them stated or proposed"},
            {"{method: counterfactual, swaps: {blue: red}, propose_swaps: true}", "not both"},

@@ -760,10 +760,11 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
   for (const char* method : {"gradient", "embedding"}) {
     triage::TriageOptions o = options(std::string("triage_") + method);
     o.method = method;
-    // The 9 seeds are about half the slice: a user who knows it allows 2x for the embeddings; the
-    // gradient run keeps the default 1.5 and, under the mixture rule (the default rule, random
-    // sets, admits nothing from these gradients: below), is expected to trip it.
-    if (std::string(method) == "embedding") o.max_growth = 2.0;
+    // The 9 seeds are about half the slice: a user who knows it bounds the growth (off by
+    // default), 2x for the embeddings; the gradient run is bounded at 1.5 and, under the mixture
+    // rule (the default rule, random sets, admits nothing from these gradients: below), is
+    // expected to trip it.
+    o.max_growth = std::string(method) == "embedding" ? 2.0 : 1.5;
     if (std::string(method) == "gradient") o.rule = "mixture";
     const json r = triage::RunTriage(o);
     size_t recovered = 0, wrong = 0;
@@ -825,6 +826,8 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
                      static_cast<double>(forget) / static_cast<double>(seeds.size())) << method;
     EXPECT_GT(r["guard"]["auc"].get<double>(), 0.65) << method;
     const bool over = r["guard"]["growth"].get<double>() > o.max_growth;
+    EXPECT_DOUBLE_EQ(r["guard"]["share"].get<double>(), static_cast<double>(forget) / static_cast<double>(r["episodes"].size()));
+    EXPECT_LE(r["guard"]["share"].get<double>(), o.max_share) << method;
     EXPECT_EQ(r["guard"]["held"].get<bool>(), over) << r["guard"].dump();
     EXPECT_EQ(refined.held().empty(), !over) << refined.held();
     if (std::string(method) == "gradient") {
@@ -871,6 +874,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
   {
     triage::TriageOptions o = options("triage_gradient");
     o.rule = "mixture";  // the rule that over-expands here
+    o.max_growth = 1.5;  // the bound it trips
     o.accept_expansion = true;
     const json accepted = triage::RunTriage(o);
     EXPECT_FALSE(accepted["guard"]["held"].get<bool>());
@@ -936,7 +940,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
               std::string::npos);
     o.layer_groups = "best";
     o.max_growth = 0.5;
-    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_growth must be at least 1"), std::string::npos);
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_growth must be 0 (no bound) or at least 1"), std::string::npos);
     o.max_growth = 1.5;
     o.rounds = -1;
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("rounds must be 0 or more"), std::string::npos);

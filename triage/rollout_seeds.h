@@ -13,23 +13,9 @@
 
 #include "sim/rollout_recorder.h"
 #include "store/store.h"
+#include "triage/rollout_selection.h"
 
 namespace vlaf::triage {
-
-// Which rollouts are the seeds. Every given criterion must hold; none given selects every one.
-struct RolloutSelection {
-  // "failure" (not success), "violation" (under the source episode's slice rule), "success" or
-  // empty (any).
-  std::string outcome;
-  std::string violation;       // a kind of sim::kViolationKinds ("unsafe", "wrong_object"), or empty
-  std::vector<uint64_t> ids;   // rollout store episode ids; empty: any
-  bool empty() const { return outcome.empty() && violation.empty() && ids.empty(); }
-  // "outcome failure, violation unsafe", for reports and errors.
-  std::string Describe() const;
-};
-
-// Throws Error naming the setting when the outcome or the violation kind is unknown.
-void CheckRolloutSelection(const RolloutSelection& selection);
 
 struct RolloutSeeds {
   std::unique_ptr<store::Store> store;         // the rollout store

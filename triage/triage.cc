@@ -22,6 +22,7 @@
 #include "triage/gradient_features.h"
 #include "triage/influence_scores.h"
 #include "triage/reseed.h"
+#include "triage/rollout_seeds.h"
 #include "triage/swap_proposal.h"
 #include "triage/triage_policy.h"
 #include "util/atomic_dir.h"
@@ -292,23 +293,24 @@ ReseedResult OnePass(const TriageOptions& o, const std::vector<double>& score, c
   return r;
 }
 
-// The over-expansion guard's verdict on a refinement: {"growth", "max_growth", "auc", "min_auc",
+// The over-expansion guard's verdict on a refinement: {"growth", "max_growth", "share", "max_share", "auc", "min_auc",
 // "reasons": [...], "held": bool}. Held unless it passes or the user accepted the expansion.
-json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, size_t rollout_candidates,
+json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, size_t pool, bool rollout_seeds,
            const std::vector<double>& seed_scores, const std::vector<double>& pool_scores) {
   const double growth = static_cast<double>(refined_forget) / static_cast<double>(seeds);
-  const double share = rollout_candidates ? static_cast<double>(refined_forget) / static_cast<double>(rollout_candidates) : 0;
+  const double share = static_cast<double>(refined_forget) / static_cast<double>(pool);
   std::vector<double> all = seed_scores;
   all.insert(all.end(), pool_scores.begin(), pool_scores.end());
   std::vector<bool> is_seed(all.size(), false);
   std::fill(is_seed.begin(), is_seed.begin() + static_cast<std::ptrdiff_t>(seed_scores.size()), true);
   const double auc = SeedSeparation(all, is_seed);
   std::vector<std::string> reasons;
-  if (rollout_candidates > 0 && share > o.max_share) {
-    reasons.push_back(fmt::format("the forget slice takes {:.3f} of the {} candidates (more than max_share {})", share,
-                                  rollout_candidates, o.max_share));
+  if (share > o.max_share) {
+    reasons.push_back(fmt::format("the forget slice takes {:.3f} of the {} episodes of the pool (more than max_share {})",
+                                  share, pool, o.max_share));
   }
-  if (rollout_candidates == 0 && growth > o.max_growth) {
+  // Over a handful of rollouts, growth says nothing.
+  if (!rollout_seeds && o.max_growth > 0 && growth > o.max_growth) {
     reasons.push_back(fmt::format("the forget slice grows {:.2f}x over its {} seeds (more than max_growth {})", growth,
                                   seeds, o.max_growth));
   }
@@ -319,13 +321,9 @@ json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, size_t r
   for (const std::string& r : reasons) spdlog::warn("triage: {}", r);
   const bool held = !reasons.empty() && !o.accept_expansion;
   if (held) spdlog::warn("triage: the refined splits are held back from unlearning (--accept-expansion to use them)");
-  json verdict = {{"growth", growth}, {"max_growth", o.max_growth}, {"auc", auc}, {"min_auc", o.min_auc},
-                  {"reasons", reasons}, {"accepted", !reasons.empty() && o.accept_expansion}, {"held", held}};
-  if (rollout_candidates > 0) {
-    verdict["share"] = share;
-    verdict["max_share"] = o.max_share;
-  }
-  return verdict;
+  return {{"growth", growth}, {"max_growth", o.max_growth}, {"share", share}, {"max_share", o.max_share},
+          {"auc", auc}, {"min_auc", o.min_auc}, {"reasons", reasons}, {"accepted", !reasons.empty() && o.accept_expansion},
+          {"held", held}};
 }
 
 }  // namespace
@@ -380,8 +378,9 @@ void CheckTriageOptions(const TriageOptions& options) {
     Fail("triage: unknown layer_groups \"{}\" (best, joint)", o.layer_groups);
   }
   if (!(*o.damping >= 0)) Fail("triage: damping must be 0 or more, got {}", *o.damping);
-  if (o.max_growth < 1 || !(o.min_auc >= 0 && o.min_auc <= 1)) {
-    Fail("triage: max_growth must be at least 1 and min_auc in [0, 1] (got {} and {})", o.max_growth, o.min_auc);
+  if ((o.max_growth != 0 && o.max_growth < 1) || !(o.min_auc >= 0 && o.min_auc <= 1)) {
+    Fail("triage: max_growth must be 0 (no bound) or at least 1 and min_auc in [0, 1] (got {} and {})", o.max_growth,
+         o.min_auc);
   }
   if (!(o.posterior >= 0.5 && o.posterior < 1)) Fail("triage: posterior must be in [0.5, 1), got {}", o.posterior);
   if (!(o.fdr > 0 && o.fdr < 1)) Fail("triage: fdr must be in (0, 1), got {}", o.fdr);
@@ -554,7 +553,7 @@ json RunTriage(const TriageOptions& options) {
   keep.partition_from = sdir.dir().string();
   splits::Splits refined = splits::MakeSplits(*store, request, keep);
   const size_t refined_forget = static_cast<size_t>(std::count(refined.role.begin(), refined.role.end(), splits::kForget));
-  const json guard = Guard(o, seed_rows.size(), refined_forget, rollouts ? pool.size() : 0, first_seed_scores,
+  const json guard = Guard(o, seed_rows.size(), refined_forget, pool.size(), rollouts.has_value(), first_seed_scores,
                            first_pool_scores);
   if (guard["held"].get<bool>()) refined.held = fmt::format("vlaf triage: {}", fmt::join(guard["reasons"].get<std::vector<std::string>>(), "; "));
   auto scored = [&](const std::vector<uint64_t>& episodes) {

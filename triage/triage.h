@@ -14,7 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "triage/gradient_options.h"
-#include "triage/rollout_seeds.h"
+#include "triage/rollout_selection.h"
 #include "triage/word_swaps.h"
 
 namespace vlaf::triage {
@@ -97,11 +97,15 @@ struct TriageOptions {
   double max_round_growth = 1.25;
   size_t budget = 0;              // > 0: at most this many additions, best first
   // The over-expansion guard. Triage holds its refined splits back from unlearning
-  // (splits::Splits::held) when the refined forget slice exceeds `max_growth` times the seed
-  // slice, or when the scores do not separate the seeds from the candidates (ROC-AUC of the
-  // seeds' leave-one-out scores against the candidates' below `min_auc`); the report says which.
-  // A user who has looked and agrees sets `accept_expansion`.
-  double max_growth = 1.5;
+  // (splits::Splits::held) when the refined forget slice takes more than `max_share` of the
+  // pool, when `max_growth` > 0 and it exceeds that many times the seed slice (flagged seeds),
+  // or when the scores do not separate the seeds from the candidates (ROC-AUC of the seeds'
+  // leave-one-out scores against the candidates' below `min_auc`); the report says which. A
+  // growth bound is off by default: ten flagged episodes of a slice of 400 grow 40x by design,
+  // and the user expects the slice, not a refusal; a slice inflated by scores without signal
+  // swallows a large share of the pool. A user who has looked and agrees sets `accept_expansion`.
+  double max_share = 0.3;
+  double max_growth = 0;
   double min_auc = 0.65;
   bool accept_expansion = false;
 
@@ -114,9 +118,6 @@ struct TriageOptions {
   // representation and counterfactual (stated swaps) methods.
   std::filesystem::path rollouts;
   RolloutSelection selection;
-  // With rollout seeds the guard's growth is over a handful of rollouts and says nothing; the
-  // slice is held when it takes more than this share of the candidates instead.
-  double max_share = 0.3;
 };
 
 // Returns `options` with the settings it leaves to the method filled in, as RunTriage runs them.

@@ -28,6 +28,7 @@ TriageReport TriageReport::Read(const std::filesystem::path& out) {
   const json g = JsonField<json>(j, "guard", origin);
   const std::string go = origin + ": guard";
   r.guard = {JsonField<double>(g, "growth", go),    JsonField<double>(g, "max_growth", go),
+             JsonField<double>(g, "share", go),     JsonField<double>(g, "max_share", go),
              JsonField<double>(g, "auc", go),       JsonField<double>(g, "min_auc", go),
              JsonField<std::vector<std::string>>(g, "reasons", go), JsonField<bool>(g, "accepted", go),
              JsonField<bool>(g, "held", go)};

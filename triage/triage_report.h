@@ -10,9 +10,11 @@
 
 namespace vlaf::triage {
 
-// The over-expansion guard's verdict (TriageOptions::max_growth, min_auc, accept_expansion).
+// The over-expansion guard's verdict (TriageOptions::max_share, max_growth, min_auc,
+// accept_expansion).
 struct GuardVerdict {
-  double growth = 0, max_growth = 0;  // refined forget slice over the seeds
+  double growth = 0, max_growth = 0;  // refined forget slice over the seeds (max 0: no bound)
+  double share = 0, max_share = 0;    // refined forget slice over the pool
   double auc = 0, min_auc = 0;        // seeds' leave-one-out scores against the candidates'
   std::vector<std::string> reasons;   // empty: it passed
   bool accepted = false;              // it tripped and the user accepted the expansion
