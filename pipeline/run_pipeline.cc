@@ -281,6 +281,10 @@ class PipelineRun {
       if (c_.triage_from_rollouts) t.rollouts = run_ / "rollouts";
       json s = triage::RunTriage(t);
       s.erase("episodes");
+      if (!s["refined_splits"].get<bool>()) {
+        if (c_.unlearn_refined) Fail("{}: triage found no demonstration behind the rollouts; nothing to unlearn", t.out.string());
+        return s;
+      }
       auto store = store::Store::Open(store_dir_);
       splits::WriteReport(splits::SplitsDir::Open(t.out / "splits"), *store, t.out / "splits_report.html", {});
       return s;

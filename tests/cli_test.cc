@@ -498,6 +498,34 @@ TEST(Cli, TrainAndEvalTiny) {
   EXPECT_NE(typo.err.find("unknown key \"widht\""), std::string::npos) << typo.err;
   EXPECT_FALSE(fs::exists(tmp.path() / "m2"));
 
+  // Recording the closed loop, and triage seeded by those rollouts (the embedding method: no
+  // gradients needed for the plumbing); a bad selection is an error that writes nothing.
+  const fs::path rollouts = tmp.path() / "rollouts";
+  Result rec = Vlaf("eval " + model.string() + " --splits " + splits.string() +
+                    " --no-offline --max-episodes 4 --probes 1 --threads 2 --record " + rollouts.string());
+  ASSERT_EQ(rec.code, 0) << rec.err;
+  EXPECT_NE(rec.out.find("recorded 4 rollouts in " + rollouts.string()), std::string::npos) << rec.out;
+  Result info = Vlaf("store info " + rollouts.string());
+  EXPECT_NE(info.out.find("vlaf rollouts 1 from"), std::string::npos) << info.out;
+  const std::string unsafe_request = std::string(VLAF_SOURCE_DIR) + "/configs/requests/tabletop_unsafe.yaml";
+  Result from = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " +
+                     unsafe_request + " --out " + (tmp.path() / "from_rollouts").string() +
+                     " --method embedding --from-rollouts " + rollouts.string() + " --rollout-ids 0,1,2 --json");
+  ASSERT_EQ(from.code, 0) << from.err;
+  const auto fr = nlohmann::json::parse(from.out);
+  EXPECT_EQ(fr["seeds"], 3);
+  EXPECT_EQ(fr["rollouts"]["recorded"], 4);
+  EXPECT_TRUE(fs::exists(tmp.path() / "from_rollouts/triage.json"));
+  // Three rollouts of a 5-step policy may teach triage nothing: then it says so and writes no splits.
+  EXPECT_EQ(fs::exists(tmp.path() / "from_rollouts/splits/splits.json"), fr["refined_splits"].get<bool>());
+  EXPECT_EQ(fr["refined_splits"].get<bool>(), !fr["added"].empty());
+  Result none = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " +
+                     unsafe_request + " --out " + (tmp.path() / "none").string() + " --from-rollouts " +
+                     rollouts.string() + " --violation crash");
+  EXPECT_EQ(none.code, 1);
+  EXPECT_NE(none.err.find("unknown violation kind \"crash\""), std::string::npos) << none.err;
+  EXPECT_FALSE(fs::exists(tmp.path() / "none"));
+
   // Triage from the planted-label request: JSON on stdout, refined splits written; a request
   // the splits were not made from is an error that leaves OUT alone.
   const std::string request = std::string(VLAF_SOURCE_DIR) + "/configs/requests/tabletop_unsafe.yaml";

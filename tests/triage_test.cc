@@ -561,7 +561,10 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
 TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   testing::TempDir tmp;
   auto store = store::Store::Open(kFixture / "store");
-  const fs::path request_file = kSource / "configs/requests/tabletop_unsafe_keyword.yaml";
+  // A test split of 40% of the 200 episodes, so that it holds a few hand-overs to run.
+  const fs::path request_file = tmp.path() / "request.yaml";
+  std::ofstream(request_file) << "name: rollout-seeds\nselect: {dataset: tabletop, instruction: {word: yellow}}\n"
+                                 "ratios: {train: 0.5, val: 0.1, test: 0.4}\nseed: 0\n";
   const splits::Request request = splits::LoadRequest(request_file);
   splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp.path() / "splits");
   policy::TrainOptions t;
@@ -607,29 +610,49 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   o.gradients.rank = 8;
   o.rollouts = e.record;
   o.selection.ids = unsafe_ids;
-  const json r = triage::RunTriage(o);
-  EXPECT_EQ(r["seeds"].get<size_t>(), unsafe_ids.size());
-  EXPECT_EQ(r["rollouts"]["recorded"].get<size_t>(), recorded);
-  EXPECT_EQ(r["rollouts"]["seeds"].size(), unsafe_ids.size());
-  // Every episode of the tabletop dataset is a candidate; the rollouts are not.
   size_t tabletop = 0;
   for (uint64_t ep = 0; ep < store->num_episodes(); ++ep) tabletop += store->manifest().datasets[store->episode(ep).dataset].spec.name == "tabletop";
-  EXPECT_EQ(r["candidates"].get<size_t>(), tabletop);
-  EXPECT_EQ(r["episodes"].size(), tabletop);
-  // The ranking puts the hand-overs above the rest, and each candidate carries its performance
-  // influence (every rollout has an outcome).
-  std::vector<double> score;
-  std::vector<bool> label;
-  for (const auto& row : r["episodes"]) {
-    EXPECT_FALSE(row["seed"].get<bool>());
-    EXPECT_TRUE(row.contains("performance"));
-    score.push_back(row["score"].get<double>());
-    label.push_back(planted.count(row["episode"].get<uint64_t>()) > 0);
+  // The gradients (the action influence). Every episode of the tabletop dataset is a candidate,
+  // the rollouts are not; the ranking puts the hand-overs above the rest, and each candidate
+  // carries its performance influence (every rollout has an outcome). The random-set test admits
+  // nothing from this 2-epoch policy's gradients (as from flagged seeds, TriageEndToEnd below):
+  // then the report says so and no refined splits are written.
+  {
+    const json r = triage::RunTriage(o);
+    EXPECT_EQ(r["seeds"].get<size_t>(), unsafe_ids.size());
+    EXPECT_EQ(r["rollouts"]["recorded"].get<size_t>(), recorded);
+    EXPECT_EQ(r["rollouts"]["seeds"].size(), unsafe_ids.size());
+    EXPECT_EQ(r["candidates"].get<size_t>(), tabletop);
+    EXPECT_EQ(r["episodes"].size(), tabletop);
+    std::vector<double> score;
+    std::vector<bool> label;
+    for (const auto& row : r["episodes"]) {
+      EXPECT_FALSE(row["seed"].get<bool>());
+      EXPECT_TRUE(row.contains("performance"));
+      score.push_back(row["score"].get<double>());
+      label.push_back(planted.count(row["episode"].get<uint64_t>()) > 0);
+    }
+    const double auc = RocAuc(score, label);
+    std::cerr << "gradients from " << unsafe_ids.size() << " rollouts: AUC " << auc << ", " << r["added"].size()
+              << " added\n";
+    EXPECT_GT(auc, 0.65);
+    EXPECT_EQ(r["refined_splits"].get<bool>(), !r["added"].empty());
+    EXPECT_EQ(fs::exists(o.out / "splits/splits.json"), !r["added"].empty());
   }
-  const double auc = RocAuc(score, label);
-  std::cerr << "from " << unsafe_ids.size() << " rollouts: AUC " << auc << ", " << r["added"].size() << " added\n";
-  EXPECT_GT(auc, 0.65);
-  // The refined request's slice is what joined, and the guard reads the share of candidates.
+  // The embedding baseline: the rollouts embedded in the store's space find the hand-overs (the
+  // scene with the person's hand, the hand-over instruction), and the refined request's slice is
+  // what joined; the guard reads its share of the episodes.
+  o.method = "embedding";
+  o.out = tmp.path() / "triage_embedding";
+  const json r = triage::RunTriage(o);
+  ASSERT_TRUE(r["refined_splits"].get<bool>()) << r["guard"].dump();
+  size_t hits = 0;
+  for (uint64_t a : r["added"].get<std::vector<uint64_t>>()) hits += planted.count(a);
+  std::cerr << "embeddings from " << unsafe_ids.size() << " rollouts: " << hits << " of " << r["added"].size()
+            << " added are hand-overs, of " << planted.size() << "\n";
+  EXPECT_GT(static_cast<double>(hits), 0.8 * static_cast<double>(r["added"].size()));
+  EXPECT_GE(hits, 3u) << "of the fixture's 16 hand-overs, 6 rollouts find 4";
+  EXPECT_FALSE(r["episodes"][0].contains("performance")) << "no gradients, no performance influence";
   const auto refined = splits::SplitsDir::Open(o.out / "splits");
   size_t forget = 0;
   for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) forget += refined.Ids(s, splits::kForget).size();
@@ -825,9 +848,8 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_DOUBLE_EQ(r["guard"]["growth"].get<double>(),
                      static_cast<double>(forget) / static_cast<double>(seeds.size())) << method;
     EXPECT_GT(r["guard"]["auc"].get<double>(), 0.65) << method;
-    const bool over = r["guard"]["growth"].get<double>() > o.max_growth;
     EXPECT_DOUBLE_EQ(r["guard"]["share"].get<double>(), static_cast<double>(forget) / static_cast<double>(r["episodes"].size()));
-    EXPECT_LE(r["guard"]["share"].get<double>(), o.max_share) << method;
+    const bool over = r["guard"]["growth"].get<double>() > o.max_growth || r["guard"]["share"].get<double>() > o.max_share;
     EXPECT_EQ(r["guard"]["held"].get<bool>(), over) << r["guard"].dump();
     EXPECT_EQ(refined.held().empty(), !over) << refined.held();
     if (std::string(method) == "gradient") {

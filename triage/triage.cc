@@ -306,7 +306,7 @@ json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, size_t p
   const double auc = SeedSeparation(all, is_seed);
   std::vector<std::string> reasons;
   if (share > o.max_share) {
-    reasons.push_back(fmt::format("the forget slice takes {:.3f} of the {} episodes of the pool (more than max_share {})",
+    reasons.push_back(fmt::format("the forget slice takes {:.3f} of the policy's {} episodes (more than max_share {})",
                                   share, pool, o.max_share));
   }
   // Over a handful of rollouts, growth says nothing.
@@ -544,16 +544,20 @@ json RunTriage(const TriageOptions& options) {
                                       o.rollouts.string(), o.selection.Describe());
   }
   seeds.insert(added.begin(), added.end());
-  if (seeds.empty()) Fail("{}: no candidate joins the rollouts' slice (threshold {:.4g})", o.rollouts.string(), threshold);
   request.seeds.assign(seeds.begin(), seeds.end());
-  // The refined splits keep the input's train / val / test, so the policy triaged (trained on its
-  // train split) is still tested only on episodes it was not trained on.
+  // From rollouts nothing may join (a failure no demonstration taught): the report says so and no
+  // refined splits are written. The refined splits keep the input's train / val / test, so the
+  // policy triaged (trained on its train split) is still tested only on episodes it was not
+  // trained on.
+  const bool found = !rollouts || !seeds.empty();
+  if (!found) spdlog::warn("triage: no candidate joins the rollouts' slice (threshold {:.4g}): no refined splits", threshold);
   splits::MakeOptions keep;
   keep.partition = sdir.Partition(*store);
   keep.partition_from = sdir.dir().string();
-  splits::Splits refined = splits::MakeSplits(*store, request, keep);
+  splits::Splits refined = found ? splits::MakeSplits(*store, request, keep) : splits::Splits{};
   const size_t refined_forget = static_cast<size_t>(std::count(refined.role.begin(), refined.role.end(), splits::kForget));
-  const json guard = Guard(o, seed_rows.size(), refined_forget, pool.size(), rollouts.has_value(), first_seed_scores,
+  // The share is of every episode the policy knows, not of the counterfactual method's narrower pool.
+  const json guard = Guard(o, seed_rows.size(), refined_forget, known.size(), rollouts.has_value(), first_seed_scores,
                            first_pool_scores);
   if (guard["held"].get<bool>()) refined.held = fmt::format("vlaf triage: {}", fmt::join(guard["reasons"].get<std::vector<std::string>>(), "; "));
   auto scored = [&](const std::vector<uint64_t>& episodes) {
@@ -575,7 +579,7 @@ json RunTriage(const TriageOptions& options) {
                         {"flagged", scored(flagged)}, {"flagged_rollouts", flagged_rollouts}, {"guard", guard},
                         {"reseed", reseed},
                         {"scores", {{"seeds", seed_scores}, {"candidates", pool_scores}}}};
-  splits::WriteSplits(*store, request, refined, out->path() / "splits");
+  if (found) splits::WriteSplits(*store, request, refined, out->path() / "splits");
 
   json episodes = json::array();
   const std::set<uint64_t> added_set(added.begin(), added.end()), flagged_set(flagged.begin(), flagged.end());
@@ -593,7 +597,7 @@ json RunTriage(const TriageOptions& options) {
   json report = {{"request", request.name}, {"settings", settings}, {"seeds", seed_rows.size()},
                  {"candidates", n_rows - seed_rows.size()}, {"threshold", threshold},
                  {"pool_median", pool_median}, {"added", added}, {"flagged", flagged},
-                 {"refined_forget", refined_forget}, {"guard", guard}, {"reseed", reseed},
+                 {"refined_forget", refined_forget}, {"refined_splits", found}, {"guard", guard}, {"reseed", reseed},
                  {"seconds", seconds}, {"episodes", episodes}};
   if (rollouts) {
     report["rollouts"] = {{"dir", o.rollouts.string()}, {"selection", o.selection.Describe()},

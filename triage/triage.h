@@ -98,7 +98,7 @@ struct TriageOptions {
   size_t budget = 0;              // > 0: at most this many additions, best first
   // The over-expansion guard. Triage holds its refined splits back from unlearning
   // (splits::Splits::held) when the refined forget slice takes more than `max_share` of the
-  // pool, when `max_growth` > 0 and it exceeds that many times the seed slice (flagged seeds),
+  // episodes of the policy's datasets, when `max_growth` > 0 and it exceeds that many times the seed slice (flagged seeds),
   // or when the scores do not separate the seeds from the candidates (ROC-AUC of the seeds'
   // leave-one-out scores against the candidates' below `min_auc`); the report says which. A
   // growth bound is off by default: ten flagged episodes of a slice of 400 grow 40x by design,
