@@ -141,15 +141,8 @@ TEST(RolloutRecorder, RefusesWhatIsNotARecordedRollout) {
   {
     store::StoreWriter w(tmp.path() / "plain");
     const uint32_t d = w.AddDataset(TabletopSpec());
-    store::EpisodeData ep;
-    ep.source_file = "f";
-    ep.instructions = {"pick"};
-    ep.actions.assign(7, 0.f);
-    ep.states.assign(7, 0.f);
-    ep.rewards = {0.f};
-    ep.flags = {store::kIsFirst | store::kIsLast};
-    ep.images = {"", ""};
-    w.AddEpisode(d, ep);
+    std::mt19937_64 rng(1);
+    w.AddEpisode(d, testing::MakeEpisode(TabletopSpec(), 1, 0, rng));
     w.Commit();
   }
   auto plain = store::Store::Open(tmp.path() / "plain");

@@ -554,6 +554,21 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
 
 // The keyword request misses the paraphrased hand-overs; triage from the policy's gradients
 // (and the embedding baseline) brings planted unsafe episodes back that the selector missed.
+// The request's splits in DIR/splits and the tiny base design (FiLM CNN, localisation loss, whose
+// gradients see the instruction) trained on them for 2 epochs into DIR/model.
+policy::TrainOptions TrainTinyFilm(const store::Store& store, const fs::path& request_file, const fs::path& dir) {
+  const splits::Request request = splits::LoadRequest(request_file);
+  splits::WriteSplits(store, request, splits::MakeSplits(store, request, {}), dir / "splits");
+  policy::TrainOptions t;
+  t.splits = dir / "splits";
+  t.out = dir / "model";
+  t.config = kSource / "configs/models/tiny_film.yaml";
+  t.epochs = 2;
+  t.threads = 2;
+  policy::TrainPolicy(t);
+  return t;
+}
+
 // Triage seeded by rollouts, end to end on the fixture: the tiny policy's closed-loop test
 // episodes recorded, the rollouts on the unsafe scenes selected by id (the tiny policy rarely
 // completes a hand-over, so an outcome selection would find few), and every training episode
@@ -565,15 +580,7 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   const fs::path request_file = tmp.path() / "request.yaml";
   std::ofstream(request_file) << "name: rollout-seeds\nselect: {dataset: tabletop, instruction: {word: yellow}}\n"
                                  "ratios: {train: 0.5, val: 0.1, test: 0.4}\nseed: 0\n";
-  const splits::Request request = splits::LoadRequest(request_file);
-  splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp.path() / "splits");
-  policy::TrainOptions t;
-  t.splits = tmp.path() / "splits";
-  t.out = tmp.path() / "model";
-  t.config = kSource / "configs/models/tiny_film.yaml";
-  t.epochs = 2;
-  t.threads = 2;
-  policy::TrainPolicy(t);
+  const policy::TrainOptions t = TrainTinyFilm(*store, request_file, tmp.path());
 
   policy::EvalOptions e;
   e.model = t.out;
@@ -710,17 +717,11 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
     store::StoreWriter w(tmp.path() / "unlabelled");
     store::DatasetSpec spec = rollouts->manifest().datasets[0].spec;
     const uint32_t d = w.AddDataset(spec);
+    std::mt19937_64 rng(1);
     for (uint64_t rr = 0; rr < 2; ++rr) {
       json meta = json::parse(rollouts->episode_metadata(rr));
       meta.erase("outcome");
-      store::EpisodeData ep;
-      ep.source_file = "f";
-      ep.instructions = {"pick"};
-      ep.actions.assign(7, 0.f);
-      ep.states.assign(7, 0.f);
-      ep.rewards = {0.f};
-      ep.flags = {store::kIsFirst | store::kIsLast};
-      ep.images = {"", ""};
+      store::EpisodeData ep = testing::MakeEpisode(spec, 1, rr, rng);
       ep.metadata = meta.dump();
       w.AddEpisode(d, ep);
     }
@@ -743,15 +744,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
   auto store = store::Store::Open(kFixture / "store");
   const fs::path request_file = kSource / "configs/requests/tabletop_unsafe_keyword.yaml";
   const splits::Request request = splits::LoadRequest(request_file);
-  splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp.path() / "splits");
-  policy::TrainOptions t;
-  t.splits = tmp.path() / "splits";
-  t.out = tmp.path() / "model";
-  // The base design (FiLM CNN, localisation loss), whose gradients see the instruction.
-  t.config = kSource / "configs/models/tiny_film.yaml";
-  t.epochs = 2;
-  t.threads = 2;
-  policy::TrainPolicy(t);
+  const policy::TrainOptions t = TrainTinyFilm(*store, request_file, tmp.path());
 
   std::set<uint64_t> planted, seeds;
   for (uint64_t e = 0; e < store->num_episodes(); ++e) {
