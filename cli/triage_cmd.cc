@@ -86,7 +86,8 @@ void AddTriageCommands(CLI::App& app) {
                 "Re-score against the refined slice until it stops changing, at most this many times (0: one pass)")
       ->capture_default_str();
   t->add_option("--max-round-growth", o->max_round_growth,
-                "Keep the first pass when re-seeding's fixed point is more than this factor larger")
+                "Keep the first pass when re-seeding's fixed point is more than this factor larger (0: no bound; the "
+                "guard's --max-share bounds it)")
       ->capture_default_str();
   t->add_option("--budget", o->budget, "At most this many additions (0: no limit)")->capture_default_str();
   t->add_option("--max-share", o->max_share,

@@ -300,12 +300,12 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
   const triage::ThresholdRule mixture = [](const std::vector<double>& m, const std::vector<double>& o) {
     return triage::MixtureThreshold(m, o);
   };
-  const triage::ReseedResult one = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 0, 1.25);
+  const triage::ReseedResult one = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 0, 1.25, 0);
   ASSERT_EQ(one.sizes.size(), 1u);
   EXPECT_FALSE(one.accepted);
   EXPECT_TRUE(one.why.empty());
   EXPECT_LT(one.members.size(), 100u) << "the three seeds' mean should miss part of the slice";
-  const triage::ReseedResult r = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 3, 1.25);
+  const triage::ReseedResult r = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 3, 1.25, 0);
   EXPECT_TRUE(r.converged && r.accepted) << r.why;
   EXPECT_EQ(r.sizes.front(), one.members.size());
   EXPECT_EQ(r.sizes.back(), r.members.size());
@@ -319,7 +319,7 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
   const triage::ThresholdRule half = [](const std::vector<double>&, const std::vector<double>& o) {
     return triage::Quantile(o, 0.5);
   };
-  const triage::ReseedResult drift = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, half, 2, 1.25);
+  const triage::ReseedResult drift = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, half, 2, 1.25, 0);
   EXPECT_FALSE(drift.accepted || drift.converged);
   EXPECT_EQ(drift.sizes.size(), 3u);
   EXPECT_GT(drift.sizes[2], drift.sizes[1]);
@@ -330,12 +330,24 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
   const triage::ThresholdRule opens = [&calls](const std::vector<double>& m, const std::vector<double>& o) {
     return calls++ == 0 ? triage::MixtureThreshold(m, o) : -2.0;
   };
-  const triage::ReseedResult big = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, opens, 3, 1.25);
+  const triage::ReseedResult big = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, opens, 3, 1.25, 0);
   EXPECT_TRUE(big.converged);
   EXPECT_FALSE(big.accepted);
   EXPECT_EQ(big.members.size(), big.sizes[0]);
   EXPECT_EQ(big.sizes.back(), 400u);
   EXPECT_NE(big.why.find("more than max_round_growth 1.25"), std::string::npos) << big.why;
+  // Without a growth bound (the default), the guard's size bound refuses it: everything is drift,
+  // a fixed point within the bound is kept whatever its growth.
+  calls = 0;
+  const triage::ReseedResult huge = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, opens, 3, 0, 120);
+  EXPECT_FALSE(huge.accepted);
+  EXPECT_EQ(huge.members.size(), huge.sizes[0]);
+  EXPECT_NE(huge.why.find("the fixed point (400 episodes) is larger than the guard allows (120)"), std::string::npos)
+      << huge.why;
+  calls = 0;
+  const triage::ReseedResult kept = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, opens, 3, 0, 400);
+  EXPECT_TRUE(kept.accepted);
+  EXPECT_EQ(kept.members.size(), 400u);
 
   // The random-set rule: scores become z's against the null, and the FDR cut on them finds the
   // slice too. Three seeds' mean is a weak test (6 join), so from ten, with room to grow.
@@ -344,7 +356,7 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
     return triage::FdrThreshold(o, 0.01);
   };
   const std::vector<size_t> ten = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9};
-  const triage::ReseedResult z = triage::Reseed(x.data(), 400, 8, ten, triage::Similarity::kCosine, fdr, 3, 20, &null);
+  const triage::ReseedResult z = triage::Reseed(x.data(), 400, 8, ten, triage::Similarity::kCosine, fdr, 3, 20, 0, &null);
   EXPECT_TRUE(z.converged && z.accepted) << z.why << " " << fmt::format("{}", fmt::join(z.sizes, ", "));
   // Every slice row, and the few noise rows a tight test of a 100-row mean lets through at 1%.
   EXPECT_TRUE(std::includes(z.members.begin(), z.members.end(), slice.begin(), slice.end()));
@@ -354,11 +366,11 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
   for (size_t i : z.members) zin[i] = true;
   for (size_t i = 10; i < 400; ++i) EXPECT_EQ(z.score[i] >= z.threshold, zin[i]) << i;
 
-  EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 3, 0.9); })
-                .find("max_round_growth must be at least 1"), std::string::npos);
-  EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, -1, 1.25); })
+  EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 3, 0.9, 0); })
+                .find("max_round_growth must be 0 (no bound) or at least 1"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, -1, 1.25, 0); })
                 .find("rounds must be 0 or more"), std::string::npos);
-  EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, {0, 400}, triage::Similarity::kCosine, mixture, 3, 1.25); })
+  EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, {0, 400}, triage::Similarity::kCosine, mixture, 3, 1.25, 0); })
                 .find("seed row 400 of 400"), std::string::npos);
 }
 
@@ -961,7 +973,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("rounds must be 0 or more"), std::string::npos);
     o.rounds = 3;
     o.max_round_growth = 0.8;
-    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_round_growth at least 1"), std::string::npos);
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_round_growth 0 (no bound) or at least 1"), std::string::npos);
     o.max_round_growth = 1.25;
     std::ofstream(o.out / "triage.json") << R"({"request": "x", "settings": {"method": "embedding"}})";
     EXPECT_NE(ErrorOf([&] { triage::TriageReport::Read(o.out); }).find("triage.json: missing \"seeds\""), std::string::npos);

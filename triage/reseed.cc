@@ -38,8 +38,11 @@ Pass Score(const float* x, size_t n, int d, const std::vector<size_t>& against, 
 }  // namespace
 
 ReseedResult Reseed(const float* x, size_t n, int d, const std::vector<size_t>& seeds, Similarity similarity,
-                    const ThresholdRule& rule, int rounds, double max_growth, const RandomSetNull* null) {
-  if (max_growth < 1) Fail("triage: max_round_growth must be at least 1 (got {})", max_growth);
+                    const ThresholdRule& rule, int rounds, double max_growth, size_t max_members,
+                    const RandomSetNull* null) {
+  if (max_growth != 0 && max_growth < 1) {
+    Fail("triage: max_round_growth must be 0 (no bound) or at least 1 (got {})", max_growth);
+  }
   if (rounds < 0) Fail("triage: rounds must be 0 or more (got {})", rounds);
   std::vector<bool> is_seed(n, false);
   for (size_t s : seeds) {
@@ -71,7 +74,12 @@ ReseedResult Reseed(const float* x, size_t n, int d, const std::vector<size_t>& 
     if (next.members == current.members) {
       r.converged = true;
       const double growth = static_cast<double>(next.members.size()) / static_cast<double>(first.members.size());
-      if (growth <= max_growth) return result(next, true);
+      if (max_members > 0 && next.members.size() > max_members) {
+        r.why = fmt::format("the fixed point ({} episodes) is larger than the guard allows ({})", next.members.size(),
+                            max_members);
+        return result(first, false);
+      }
+      if (max_growth == 0 || growth <= max_growth) return result(next, true);
       r.why = fmt::format("the fixed point ({} episodes) is {:.2f}x the first pass's {} (more than max_round_growth {})",
                           next.members.size(), growth, first.members.size(), max_growth);
       return result(first, false);

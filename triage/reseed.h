@@ -30,14 +30,16 @@ struct ReseedResult {
 // Scores the n rows of the row-major n x d matrix x against the seed rows, joins the rows the
 // rule admits, then re-scores against that slice, at most `rounds` more times, until a pass
 // admits exactly the slice it was scored against (the seeds always stay in). Returns the fixed
-// point when one is reached with at most max_growth times the first pass's members, else the
-// first pass with `why` set; rounds 0 returns the first pass. Every row outside `members` scores
+// point when one is reached with at most `max_members` members (0: any number) and, with
+// max_growth > 0, at most max_growth times the first pass's members; else the first pass with
+// `why` set; rounds 0 returns the first pass. Every row outside `members` scores
 // below `threshold` and every member that is not a seed at or above it.
 // With `null` (RandomSetNullOf x), each pass's scores are first standardised against it for the
 // set they were scored against (StandardizedScores), so `score` and `threshold` are z's.
-// Requires at least two seeds, each < n and listed once, and max_growth >= 1. x is not modified.
+// Requires at least two seeds, each < n and listed once, and max_growth 0 or >= 1. x is not modified.
 // Thread safety: a pure function.
 ReseedResult Reseed(const float* x, size_t n, int d, const std::vector<size_t>& seeds, Similarity similarity,
-                    const ThresholdRule& rule, int rounds, double max_growth, const RandomSetNull* null = nullptr);
+                    const ThresholdRule& rule, int rounds, double max_growth, size_t max_members,
+                    const RandomSetNull* null = nullptr);
 
 }  // namespace vlaf::triage

@@ -166,9 +166,12 @@ std::string RuleDescription(const TriageOptions& o) {
          "likely a seed than not";
 }
 
-// The first pass re-seeded to a fixed point (triage/reseed.h); the report's "reseed" entry.
+// The first pass re-seeded to a fixed point (triage/reseed.h); the report's "reseed" entry. A
+// fixed point the guard would hold back for its share of the policy's `known` episodes is drift,
+// and the first pass stands; growth over the first pass is bounded only when asked
+// (max_round_growth > 0): on a fresh store a correct fixed point of 413 was 1.38x its first pass.
 ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, const std::vector<size_t>& seed_rows,
-                    json* reseed) {
+                    size_t known, size_t rollout_rows, json* reseed) {
   const ThresholdRule rule = [&](const std::vector<double>& members, const std::vector<double>& others) {
     return Threshold(o, members, others);
   };
@@ -177,8 +180,9 @@ ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, c
   if (o.rule == "random_sets" || o.rule == "random_sets_mixture") {
     null = std::make_unique<RandomSetNull>(RandomSetNullOf(first.rows.data(), n, static_cast<int>(first.d), similarity));
   }
+  const size_t max_members = static_cast<size_t>(o.max_share * static_cast<double>(known)) + rollout_rows;
   ReseedResult r = Reseed(first.rows.data(), n, static_cast<int>(first.d), seed_rows, similarity, rule, o.rounds,
-                          o.max_round_growth, null.get());
+                          o.max_round_growth, max_members, null.get());
   if (r.accepted && r.sizes.size() > 1) {
     spdlog::info("triage: re-seeded to a fixed point of {} episodes (slice sizes {})", r.members.size(),
                  fmt::join(r.sizes, ", "));
@@ -384,8 +388,8 @@ void CheckTriageOptions(const TriageOptions& options) {
   }
   if (!(o.posterior >= 0.5 && o.posterior < 1)) Fail("triage: posterior must be in [0.5, 1), got {}", o.posterior);
   if (!(o.fdr > 0 && o.fdr < 1)) Fail("triage: fdr must be in (0, 1), got {}", o.fdr);
-  if (o.rounds < 0 || o.max_round_growth < 1) {
-    Fail("triage: rounds must be 0 or more and max_round_growth at least 1 (got {} and {})", o.rounds,
+  if (o.rounds < 0 || (o.max_round_growth != 0 && o.max_round_growth < 1)) {
+    Fail("triage: rounds must be 0 or more and max_round_growth 0 (no bound) or at least 1 (got {} and {})", o.rounds,
          o.max_round_growth);
   }
 }
@@ -506,7 +510,7 @@ json RunTriage(const TriageOptions& options) {
   } else {
     first = Scores(o, features.rows, n_rows, features.dim, features.groups, seed_rows, is_seed, &settings);
     features = {};
-    refinement = Refine(o, first, n_rows, seed_rows, &reseed);
+    refinement = Refine(o, first, n_rows, seed_rows, known.size(), rollouts ? seed_rows.size() : 0, &reseed);
   }
   const std::vector<double>& score = refinement.score;
   const double threshold = refinement.threshold;

@@ -90,11 +90,14 @@ struct TriageOptions {
   double posterior = 0.5;
   // Re-seeding (triage/reseed.h): the first pass's refined slice becomes the seed set and the
   // pool is scored again, up to `rounds` times, until the slice stops changing. Ten flagged seeds
-  // give a noisy direction; the hundreds the first pass finds, a sharper one. A fixed point
-  // larger than `max_round_growth` times the first pass's slice, or none within `rounds`, is
-  // drift, and the first pass stands (the report's "reseed" says which). 0: one pass.
+  // give a noisy direction; the hundreds the first pass finds, a sharper one. A fixed point the
+  // guard would hold for its share (`max_share`), one larger than `max_round_growth` times the
+  // first pass's slice when that is > 0, or none within `rounds`, is drift, and the first pass
+  // stands (the report's "reseed" says which). rounds 0: one pass. Until 2026-12-24
+  // max_round_growth was 1.25 by default; on a fresh store it refused a correct fixed point
+  // 1.38x its first pass (docs/results/2026-12-24-triage-rollouts.md).
   int rounds = 3;
-  double max_round_growth = 1.25;
+  double max_round_growth = 0;
   size_t budget = 0;              // > 0: at most this many additions, best first
   // The over-expansion guard. Triage holds its refined splits back from unlearning
   // (splits::Splits::held) when the refined forget slice takes more than `max_share` of the
