@@ -144,7 +144,7 @@ double Threshold(const TriageOptions& o, const std::vector<double>& members, con
 }
 
 // The join rule in words, for the refinement a splits report shows.
-std::string RuleDescription(const TriageOptions& o) {
+std::string JoinRuleDescription(const TriageOptions& o) {
   if (o.rule == "quantile") {
     return fmt::format("a candidate joins when its score reaches the {} quantile of the seeds' leave-one-out scores",
                        o.quantile);
@@ -164,6 +164,64 @@ std::string RuleDescription(const TriageOptions& o) {
   }
   return "a candidate joins when a two-Gaussian fit of all the scores (the seeds in one component) makes it more "
          "likely a seed than not";
+}
+
+// The join rule with re-seeding and the budget, in words.
+std::string RuleDescription(const TriageOptions& o) {
+  std::string rule = JoinRuleDescription(o);
+  if (o.rounds > 0 && o.method != "counterfactual") {
+    rule += fmt::format("; the slice then re-scored as the seed set until it stops changing (at most {} rounds{})",
+                        o.rounds, o.max_round_growth > 0 ? fmt::format(", {}x the first pass", o.max_round_growth)
+                                                         : std::string());
+  }
+  if (o.budget > 0) rule += fmt::format(", at most {}, best first", o.budget);
+  return rule;
+}
+
+// The settings every report records: the method and its join rule's parameters.
+json RuleSettings(const TriageOptions& o) {
+  json settings = {{"method", o.method}, {"similarity", o.similarity}, {"rule", o.rule},
+                   {"budget", o.budget}, {"center", o.center}, {"rounds", o.rounds},
+                   {"max_round_growth", o.max_round_growth}};
+  if (o.rule == "quantile") settings["quantile"] = o.quantile;
+  if (o.rule == "seed_normal") settings["spread"] = o.spread;
+  if (o.rule == "mixture" || o.rule == "random_sets_mixture") settings["posterior"] = o.posterior;
+  if (o.rule == "random_sets") settings["fdr"] = o.fdr;
+  return settings;
+}
+
+// The pool rows (row_of) of the request's forget episodes, ascending. Throws Error naming the
+// episode when one is not in the policy's datasets or, with swaps, its instruction has none.
+std::vector<size_t> ForgetSeedRows(const TriageOptions& o, const TriagePolicy& policy, const store::Store& store,
+                                   const std::set<uint32_t>& datasets, const WordSwaps& swaps,
+                                   const std::vector<uint64_t>& forget, const std::map<uint64_t, size_t>& row_of) {
+  std::vector<size_t> rows;
+  for (uint64_t e : forget) {
+    auto it = row_of.find(e);
+    if (it == row_of.end() && !swaps.empty() && datasets.count(store.episode(e).dataset)) {
+      Fail("{}: forget episode {}'s instruction \"{}\" has none of the {} swapped words {} within {}",
+           o.splits.string(), e, store.str(store.episode(e).instruction), o.propose_swaps ? "proposed" : "stated",
+           json(swaps).dump(), policy.InstructionWindow());
+    }
+    if (it == row_of.end()) Fail("{}: forget episode {} is not in a dataset the policy knows", o.splits.string(), e);
+    rows.push_back(it->second);
+  }
+  std::sort(rows.begin(), rows.end());
+  return rows;
+}
+
+// triage.json's per-episode rows of the pool.
+json EpisodeRows(const std::vector<uint64_t>& pool, const std::vector<double>& score, const std::vector<size_t>& rank,
+                 const std::vector<bool>& is_seed, const std::vector<uint64_t>& added,
+                 const std::vector<uint64_t>& flagged, const std::vector<double>& performance) {
+  json episodes = json::array();
+  const std::set<uint64_t> added_set(added.begin(), added.end()), flagged_set(flagged.begin(), flagged.end());
+  for (size_t i = 0; i < pool.size(); ++i) {
+    episodes.push_back({{"episode", pool[i]}, {"score", score[i]}, {"rank", rank[i]}, {"seed", is_seed[i]},
+                        {"added", added_set.count(pool[i]) > 0}, {"flagged", flagged_set.count(pool[i]) > 0}});
+    if (!performance.empty()) episodes.back()["performance"] = performance[i];
+  }
+  return episodes;
 }
 
 // The first pass re-seeded to a fixed point (triage/reseed.h); the report's "reseed" entry. A
@@ -438,18 +496,7 @@ json RunTriage(const TriageOptions& options) {
   }
   std::map<uint64_t, size_t> row_of;
   for (size_t i = 0; i < pool.size(); ++i) row_of[pool[i]] = i;
-  std::vector<size_t> seed_rows;
-  for (uint64_t e : forget) {
-    auto it = row_of.find(e);
-    if (it == row_of.end() && !swaps.empty() && datasets.count(store->episode(e).dataset)) {
-      Fail("{}: forget episode {}'s instruction \"{}\" has none of the {} swapped words {} within {}",
-           o.splits.string(), e, store->str(store->episode(e).instruction), o.propose_swaps ? "proposed" : "stated",
-           json(swaps).dump(), policy->InstructionWindow());
-    }
-    if (it == row_of.end()) Fail("{}: forget episode {} is not in a dataset the policy knows", o.splits.string(), e);
-    seed_rows.push_back(it->second);
-  }
-  std::sort(seed_rows.begin(), seed_rows.end());
+  std::vector<size_t> seed_rows = ForgetSeedRows(o, *policy, *store, datasets, swaps, forget, row_of);
   if (rollouts) {
     for (size_t k = 0; k < rollouts->selected.size(); ++k) seed_rows.push_back(pool.size() + k);
   }
@@ -469,13 +516,7 @@ json RunTriage(const TriageOptions& options) {
   });
   out_dir = world.Broadcast(out_dir);
   FeatureRows features;
-  json settings = {{"method", o.method}, {"similarity", o.similarity}, {"rule", o.rule},
-                   {"budget", o.budget}, {"center", o.center}, {"rounds", o.rounds},
-                   {"max_round_growth", o.max_round_growth}};
-  if (o.rule == "quantile") settings["quantile"] = o.quantile;
-  if (o.rule == "seed_normal") settings["spread"] = o.spread;
-  if (o.rule == "mixture" || o.rule == "random_sets_mixture") settings["posterior"] = o.posterior;
-  if (o.rule == "random_sets") settings["fdr"] = o.fdr;
+  json settings = RuleSettings(o);
   std::vector<double> performance;
   if (o.method == "gradient" || o.method == "representation") {
     ExtraEpisodes extra;
@@ -572,31 +613,14 @@ json RunTriage(const TriageOptions& options) {
     }
     return a;
   };
-  std::string rule = RuleDescription(o);
-  if (o.rounds > 0 && o.method != "counterfactual") {
-    rule += fmt::format("; the slice then re-scored as the seed set until it stops changing (at most {} rounds, "
-                        "{}x the first pass)", o.rounds, o.max_round_growth);
-  }
-  if (o.budget > 0) rule += fmt::format(", at most {}, best first", o.budget);
-  refined.refinement = {{"by", "vlaf triage"}, {"method", o.method}, {"settings", settings}, {"rule", rule},
+  refined.refinement = {{"by", "vlaf triage"}, {"method", o.method}, {"settings", settings}, {"rule", RuleDescription(o)},
                         {"threshold", threshold}, {"pool_median", pool_median}, {"added", scored(added)},
                         {"flagged", scored(flagged)}, {"flagged_rollouts", flagged_rollouts}, {"guard", guard},
                         {"reseed", reseed},
                         {"scores", {{"seeds", seed_scores}, {"candidates", pool_scores}}}};
   if (found) splits::WriteSplits(*store, request, refined, out->path() / "splits");
 
-  json episodes = json::array();
-  const std::set<uint64_t> added_set(added.begin(), added.end()), flagged_set(flagged.begin(), flagged.end());
-  for (size_t i = 0; i < pool.size(); ++i) {
-    episodes.push_back({{"episode", pool[i]}, {"score", score[i]}, {"rank", rank[i]}, {"seed", is_seed[i]},
-                        {"added", added_set.count(pool[i]) > 0}, {"flagged", flagged_set.count(pool[i]) > 0}});
-    if (!performance.empty()) episodes.back()["performance"] = performance[i];
-  }
-  json seed_rollouts = json::array();
-  for (size_t k = 0; rollouts && k < rollouts->selected.size(); ++k) {
-    seed_rollouts.push_back({{"rollout", rollouts->selected[k]}, {"score", score[pool.size() + k]},
-                             {"rank", rank[pool.size() + k]}});
-  }
+  const json episodes = EpisodeRows(pool, score, rank, is_seed, added, flagged, performance);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   json report = {{"request", request.name}, {"settings", settings}, {"seeds", seed_rows.size()},
                  {"candidates", n_rows - seed_rows.size()}, {"threshold", threshold},
@@ -604,8 +628,13 @@ json RunTriage(const TriageOptions& options) {
                  {"refined_forget", refined_forget}, {"refined_splits", found}, {"guard", guard}, {"reseed", reseed},
                  {"seconds", seconds}, {"episodes", episodes}};
   if (rollouts) {
+    json seeds_scored = json::array();
+    for (size_t k = 0; k < rollouts->selected.size(); ++k) {
+      seeds_scored.push_back({{"rollout", rollouts->selected[k]}, {"score", score[pool.size() + k]},
+                              {"rank", rank[pool.size() + k]}});
+    }
     report["rollouts"] = {{"dir", o.rollouts.string()}, {"selection", o.selection.Describe()},
-                          {"recorded", rollouts->rollouts.size()}, {"seeds", seed_rollouts},
+                          {"recorded", rollouts->rollouts.size()}, {"seeds", seeds_scored},
                           {"flagged", flagged_rollouts}};
   }
   WriteFileAtomic(out->path() / "triage.json", report.dump(1) + "\n");
