@@ -18,6 +18,7 @@ namespace {
 constexpr const char* kRolloutFormat = "vlaf rollouts";
 constexpr const char* kRolloutVersion = "1";
 constexpr int kJpegQuality = 95;  // the generator's (sim/tabletop.h)
+constexpr int kPolicyView = 96;   // what RunEpisode renders for the policy
 
 std::string Encode(const cv::Mat& image, const std::string& codec) {
   std::vector<uchar> buf;
@@ -59,6 +60,11 @@ RolloutRecorder::RolloutRecorder(const fs::path& dir, const store::DatasetSpec& 
            c.width);
     }
     render_sizes_.push_back(c.height);
+  }
+  // The first view is what the policy acts on (RunEpisode), so recording must not change it.
+  if (render_sizes_[0] != kPolicyView) {
+    Fail("rollouts: the policy sees the first camera, {}, at {}x{}; the simulator's policy view is {}x{}",
+         spec_.cameras[0].name, render_sizes_[0], render_sizes_[0], kPolicyView, kPolicyView);
   }
   spec_.source_format = kRolloutFormat;
   spec_.source_version = kRolloutVersion;

@@ -59,7 +59,8 @@ class RolloutRecorder {
  public:
   // Starts a rollout store at `dir` (written to a temporary sibling, replaced on Commit) with one
   // dataset declared as `source` (the evaluated store's dataset) is, its format "vlaf rollouts".
-  // Throws Error when `source` has no camera to render.
+  // Throws Error when `source` has no camera, a camera that is not square, or a first camera
+  // other than the 96x96 view the policy acts on.
   RolloutRecorder(const std::filesystem::path& dir, const store::DatasetSpec& source, RolloutProvenance provenance);
   ~RolloutRecorder();
   RolloutRecorder(const RolloutRecorder&) = delete;
