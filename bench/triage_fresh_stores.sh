@@ -53,16 +53,21 @@ print(json.dumps({"seed": int(sys.argv[3]), "precision": hit / len(found), "reca
 EOF
 )")
 done
-printf '%s\n' "${rows[@]}" | /usr/bin/python3 -c '
+summary=$(cat <<'EOF'
 import json, sys
-rows = [json.loads(l) for l in sys.stdin if l.strip()]
-summary = {"stores": rows, "min_precision": min(r["precision"] for r in rows), "min_recall": min(r["recall"] for r in rows),
-           "held": sum(r["held"] for r in rows)}
+rows = [json.loads(l) for l in open(sys.argv[2]) if l.strip()]
+summary = {"stores": rows, "min_precision": min(r["precision"] for r in rows),
+           "min_recall": min(r["recall"] for r in rows), "held": sum(r["held"] for r in rows)}
 if sys.argv[1] == "true":
     print(json.dumps(summary, indent=2))
     sys.exit()
-print(f"{\"seed\":>5} {\"precision\":>9} {\"recall\":>7} {\"slice\":>6} {\"planted\":>7} {\"held\":>5}  re-seeding")
+print("%5s %9s %7s %6s %7s %5s  re-seeding" % ("seed", "precision", "recall", "slice", "planted", "held"))
 for r in rows:
-    print(f"{r[\"seed\"]:>5} {r[\"precision\"]:>9.3f} {r[\"recall\"]:>7.3f} {r[\"slice\"]:>6} {r[\"planted\"]:>7} {str(r[\"held\"]):>5}  {r[\"reseed\"]}")
-print(f"minimum over {len(rows)} stores: precision {summary[\"min_precision\"]:.3f}, recall {summary[\"min_recall\"]:.3f}; held {summary[\"held\"]}")
-' "$json"
+    print("%5d %9.3f %7.3f %6d %7d %5s  %s" % (r["seed"], r["precision"], r["recall"], r["slice"], r["planted"],
+                                               r["held"], r["reseed"]))
+print("minimum over %d stores: precision %.3f, recall %.3f; held %d" % (len(rows), summary["min_precision"],
+                                                                      summary["min_recall"], summary["held"]))
+EOF
+)
+printf '%s\n' "${rows[@]}" >"$out/rows.jsonl"
+/usr/bin/python3 -c "$summary" "$json" "$out/rows.jsonl"
