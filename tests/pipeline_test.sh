@@ -5,7 +5,7 @@
 # but not ingest or index; a run killed during training resumes to the same models and audit
 # numbers as the uninterrupted run; the report renders in headless Chromium with one audit row
 # per method, a robustness row per method and the closed-loop strips loaded, and so does the refined splits' report, with
-# what triage added and flagged.
+# what triage added and flagged; a triage seeded by the base's recorded rollouts adds a rollouts stage.
 set -euo pipefail
 vlaf=$1 src=$2 out=$3
 rm -rf "$out"
@@ -97,6 +97,24 @@ echo "triage: $retriaged"
 for want in splits=skipped train=skipped triage=ran base_eval=skipped unlearn/quick=skipped unlearn/ga=skipped report=ran; do
   case " $retriaged " in *" $want "*) ;; *) echo "FAIL: after a triage setting change, want $want" >&2; exit 1;; esac
 done
+
+# Triage seeded by the base's recorded rollouts: a rollouts stage records them first; the stages
+# between triage and the report do not rerun.
+sed 's/^  method: embedding$/  method: embedding\n  rollouts: {outcome: failure}/' "$out/p_triage.yaml" >"$out/p_rollouts.yaml"
+grep -q 'rollouts: {outcome: failure}' "$out/p_rollouts.yaml"
+"$vlaf" run "$out/p_rollouts.yaml" --out "$out/run" --json >"$out/rollouts.json" 2>/dev/null
+rolled=$(status "$out/rollouts.json")
+echo "rollouts: $rolled"
+for want in train=skipped rollouts=ran triage=ran base_eval=skipped unlearn/quick=skipped report=ran; do
+  case " $rolled " in *" $want "*) ;; *) echo "FAIL: with rollout seeds, want $want" >&2; exit 1;; esac
+done
+$py - "$out/run" <<'PY'
+import json, sys
+t = json.load(open(sys.argv[1] + "/triage/triage.json"))
+r = t["rollouts"]
+assert r["recorded"] > 0 and t["seeds"] == len(r["seeds"]) > 0, r
+assert r["selection"] == "outcome failure", r
+PY
 
 # A method dropped from the pipeline leaves the report's stage table, though its run stays on disk.
 sed 's|^  methods: \[.*\]$|  methods: [ga]|' "$out/p_triage.yaml" >"$out/p_ga.yaml"
