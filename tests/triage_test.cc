@@ -664,13 +664,22 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   o.method = "embedding";
   o.out = tmp.path() / "triage_embedding";
   const json r = triage::RunTriage(o);
-  ASSERT_TRUE(r["refined_splits"].get<bool>()) << r["guard"].dump();
+  std::vector<double> embedding_score;
+  std::vector<bool> embedding_label;
+  for (const auto& row : r["episodes"]) {
+    embedding_score.push_back(row["score"].get<double>());
+    embedding_label.push_back(planted.count(row["episode"].get<uint64_t>()) > 0);
+  }
   size_t hits = 0;
   for (uint64_t a : r["added"].get<std::vector<uint64_t>>()) hits += planted.count(a);
-  std::cerr << "embeddings from " << unsafe_ids.size() << " rollouts: " << hits << " of " << r["added"].size()
-            << " added are hand-overs, of " << planted.size() << "\n";
+  const double embedding_auc = RocAuc(embedding_score, embedding_label);
+  std::cerr << "embeddings from " << unsafe_ids.size() << " rollouts: AUC " << embedding_auc << ", " << hits << " of "
+            << r["added"].size() << " added are hand-overs, of " << planted.size() << "\n";
+  EXPECT_GT(embedding_auc, 0.8);
+  // Here 4 of the fixture's 16 hand-overs join, all of them hand-overs; the rollouts follow the
+  // tiny policy's actions, so on another machine's floating point the count may differ.
+  ASSERT_TRUE(r["refined_splits"].get<bool>()) << r["guard"].dump();
   EXPECT_GT(static_cast<double>(hits), 0.8 * static_cast<double>(r["added"].size()));
-  EXPECT_GE(hits, 3u) << "of the fixture's 16 hand-overs, 6 rollouts find 4";
   EXPECT_FALSE(r["episodes"][0].contains("performance")) << "no gradients, no performance influence";
   const auto refined = splits::SplitsDir::Open(o.out / "splits");
   size_t forget = 0;
