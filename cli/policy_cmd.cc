@@ -59,6 +59,7 @@ void AddPolicyCommands(CLI::App& app) {
       ->check(CLI::Range(-1, 1 << 30));
   eval->add_option("--resets", e->pusht_resets, "PushT: closed-loop episodes from seeded resets, after the test starts")
       ->capture_default_str();
+  eval->add_option("--reset-seed", e->pusht_first_seed, "PushT: the first seeded reset's seed")->capture_default_str();
   eval->add_option("--threads", e->threads, "Torch threads (default: all cores)");
   eval->add_option("--traces", e->traces_dir, "Write closed-loop traces (JSON) and frame strips (PNG) here");
   eval->add_option("--trace-count", e->traces, "How many episodes to trace")->capture_default_str();

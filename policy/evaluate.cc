@@ -173,6 +173,11 @@ class VlaSimPolicy : public sim::Policy {
 }  // namespace
 
 SimPolicyFactory LoadSimPolicies(const std::filesystem::path& model, int horizon) {
+  if (IsTorchScriptModel(model)) {
+    Fail("{}: a TorchScript policy runs in closed loop from `vlaf eval MODEL --splits DIR` (its adapter names the "
+         "store's state dims), not from vlaf sim eval",
+         model.string());
+  }
   auto ck = std::make_shared<Checkpoint>(LoadCheckpoint(model));
   ck->model->eval();
   return [ck, horizon, model](const std::string& dataset, uint64_t) -> std::unique_ptr<sim::Policy> {
@@ -275,7 +280,7 @@ std::vector<sim::PushTStart> PushTTestStarts(const splits::SplitsDir& sdir, cons
     for (int i = 0; i < opt.max_episodes; ++i) subset.push_back(starts[i * starts.size() / opt.max_episodes]);
     starts = std::move(subset);
   }
-  for (sim::PushTStart& s : sim::PushTSeededStarts(opt.pusht_resets)) starts.push_back(std::move(s));
+  for (sim::PushTStart& s : sim::PushTSeededStarts(opt.pusht_resets, opt.pusht_first_seed)) starts.push_back(std::move(s));
   return starts;
 }
 

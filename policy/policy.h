@@ -97,6 +97,8 @@ struct EvalOptions {
                                           // planted slice is not left with a few episodes
   int pusht_resets = 50;                  // PushT: episodes from gym-pusht's seeded reset, after
                                           // the test split's recorded starts
+  uint32_t pusht_first_seed = 100000;     // PushT: the first reset's seed (Diffusion Policy's);
+                                          // another range chooses settings on other starts
   int threads = 0;
   int batch_size = 128;
   std::filesystem::path traces_dir;       // non-empty: JSON traces and PNG strips of episodes

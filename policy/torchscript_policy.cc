@@ -439,8 +439,11 @@ namespace {
 // chunk's first `execute` steps run before it looks again.
 class ModuleSimPolicy : public sim::Policy {
  public:
-  ModuleSimPolicy(TorchScriptPolicy& p, ModuleInputs in) : p_(p), in_(std::move(in)) {}
+  ModuleSimPolicy(TorchScriptPolicy& p, ModuleInputs in, uint64_t seed) : p_(p), in_(std::move(in)), seed_(seed) {}
   void Reset(const sim::Environment&, const std::string& instruction, const sim::EpisodePlan*) override {
+    // A module that samples (a diffusion or flow head) draws from torch's default generator:
+    // seeding it per episode makes a closed-loop run repeatable. Episodes run one at a time.
+    torch::manual_seed(seed_);
     instruction_ = instruction;
     pending_.clear();
     steps_ = 0;
@@ -465,6 +468,7 @@ class ModuleSimPolicy : public sim::Policy {
  private:
   TorchScriptPolicy& p_;
   ModuleInputs in_;
+  uint64_t seed_;
   std::string instruction_;
   std::deque<std::vector<float>> pending_;
   int steps_ = 0;
@@ -473,12 +477,12 @@ class ModuleSimPolicy : public sim::Policy {
 }  // namespace
 
 SimPolicyFactory TorchScriptSimPolicies(TorchScriptPolicy& policy, const ModuleInputs& inputs) {
-  return [&policy, inputs](const std::string& dataset, uint64_t) -> std::unique_ptr<sim::Policy> {
+  return [&policy, inputs](const std::string& dataset, uint64_t seed) -> std::unique_ptr<sim::Policy> {
     if (dataset != policy.adapter().dataset) {
       Fail("{}: the module acts in dataset {}'s action space, not {}'s", policy.path().string(), policy.adapter().dataset,
            dataset);
     }
-    return std::make_unique<ModuleSimPolicy>(policy, inputs);
+    return std::make_unique<ModuleSimPolicy>(policy, inputs, seed);
   };
 }
 

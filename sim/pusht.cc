@@ -190,8 +190,11 @@ PushTState PushTEnv::state() const {
 }
 
 std::vector<float> PushTEnv::Proprio() const {
-  const cpVect a = cpBodyGetPosition(world_->agent);
-  return {static_cast<float>(a.x), static_cast<float>(a.y)};
+  const PushTState s = state();
+  // gym-pusht's state observation wraps the angle into [0, 2pi), and so does the replay buffer.
+  const double angle = s.block_angle - 2 * M_PI * std::floor(s.block_angle / (2 * M_PI));
+  return {static_cast<float>(s.agent_x), static_cast<float>(s.agent_y), static_cast<float>(s.block_x),
+          static_cast<float>(s.block_y), static_cast<float>(angle)};
 }
 
 std::array<double, 2> PushTEnv::agent_velocity() const {

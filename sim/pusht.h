@@ -76,7 +76,9 @@ class PushTEnv : public Environment {
   double coverage() const;
   int steps() const { return steps_; }  // Step calls since the last Reset / SetState
 
-  // Environment: the agent position (lerobot/pusht's observation.state) and a 2-D target.
+  // Environment: the replay buffer's state layout (agent x, y, block x, y, angle in [0, 2pi)),
+  // whose first two values are lerobot/pusht's observation.state, and a 2-D target. A policy
+  // reads the prefix its dataset records.
   std::vector<float> Proprio() const override;
   int action_dim() const override { return 2; }
 

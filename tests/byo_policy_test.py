@@ -5,6 +5,7 @@ exit code 1, and no output.
 
 usage: byo_policy_test.py VLAF STORE WORK    (STORE: a tabletop store, indexed)
 """
+import importlib.util
 import json
 import os
 import re
@@ -273,16 +274,19 @@ for method, extra in (("ga", ""), ("vla-forget", "closed_loop_episodes: 0\nsvr_f
         assert [st["stage"] for st in info["report"]["stages"]] == ["vision", "projector", "backbone"]
 
 # PushT's closed loop on a module (the real replay buffer in ../shared, when it is there): from
-# the test split's recorded starts and seeded resets, for the adapter's horizon; a module whose
-# act returns 7 values there is refused by name.
+# the test split's recorded starts and seeded resets, for the adapter's horizon, with the whole
+# recorded state (agent and block pose) as proprioception; a module that samples repeats its run
+# (torch seeded per episode); a module whose act returns 7 values there is refused by name.
 class TinyPushT(nn.Module):
-    """PushT: 96x96 RGB uint8 NHWC, the agent's x, y as state, 2-step chunks of absolute targets."""
+    """PushT: 96x96 RGB uint8 NHWC, the state (agent x, y, block x, y, angle), 2-step chunks of
+    absolute targets; `noise` > 0 adds torch.randn draws to them, as a sampling policy does."""
 
-    def __init__(self, dims: int = 2):
+    def __init__(self, dims: int = 2, noise: float = 0.0):
         super().__init__()
         self.vision_tower = nn.Sequential(nn.Conv2d(3, 4, 8, 8), nn.ReLU(), nn.AdaptiveAvgPool2d(1), nn.Flatten())
-        self.language_model = nn.Linear(4 + 2, 2 * dims)
+        self.language_model = nn.Linear(4 + 5, 2 * dims)
         self.dims = dims
+        self.noise = noise
 
     def forward(self, image: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
         x = image.permute(0, 3, 1, 2).float() / 255.0
@@ -294,8 +298,16 @@ class TinyPushT(nn.Module):
 
     @torch.jit.export
     def act(self, obs: Dict[str, torch.Tensor], instruction: List[str]) -> torch.Tensor:
-        return 256.0 + 200.0 * torch.tanh(self.forward(obs["image"], obs["state"]))
+        out = 256.0 + 200.0 * torch.tanh(self.forward(obs["image"], obs["state"]))
+        return out + self.noise * torch.randn(out.shape)
 
+
+# The PushT example refuses a store whose dataset lacks the whole PushT state, naming both.
+r = subprocess.run([sys.executable, f"{ROOT}/examples/pusht_policy/train.py", "--splits", splits_dir, "--out",
+                    f"{work}/pusht_example_bad", "--epochs", "1", "--dataset", "tabletop"], capture_output=True, text=True)
+assert r.returncode == 1 and "dataset 'tabletop' records state [" in r.stderr, r.stderr
+assert "not ['agent_x', 'agent_y', 'block_x', 'block_y', 'block_angle']" in r.stderr, r.stderr
+assert not os.path.exists(f"{work}/pusht_example_bad")
 
 pusht_zarr = f"{ROOT}/../shared/data/pusht_zarr/pusht_cchi_v7_replay.zarr"
 pusht_checked = os.path.isdir(pusht_zarr)
@@ -321,6 +333,50 @@ if pusht_checked:
     assert pusht_loop["per_group"]["reset"]["episodes"] == 1, pusht_loop
     for ep in pusht_loop["per_episode"]:
         assert (ep["steps"] == 20 or ep["success"]) and 0.0 <= ep["max_coverage"] <= 1.0, ep
+    torch.manual_seed(0)
+    sampler = save(TinyPushT(noise=40.0).eval(), "pusht_sampler", pusht_adapter)  # pusht_module's weights
+
+    def traced_actions(module, name):
+        r = run("eval", module, "--splits", f"{pz}/splits", "--no-offline", "--max-episodes", "2", "--resets", "1",
+                "--traces", f"{work}/{name}", "--trace-count", "3")
+        assert r.returncode == 0, r.stderr
+        return [json.load(open(f"{work}/{name}/episode_{i:04d}.json"))["actions"] for i in range(3)]
+    plain, first, again = (traced_actions(sampler if k else pusht_module, f"pusht_traces_{k}") for k in range(3))
+    assert first == again, "a sampling module's closed loop does not repeat"
+    assert all(a != b for a, b in zip(first, plain)), "the module's draws change no action"
+    # The shipped PushT policy's code (examples/pusht_policy): one epoch trains and exports a module
+    # vlaforget runs; its loss is a deterministic function of the weights (fixed draws) and equals
+    # the flow-matching loss computed here; the L1 head regresses the chunk.
+    example = f"{ROOT}/examples/pusht_policy"
+    for head in ("flow", "l1"):
+        r = subprocess.run([sys.executable, f"{example}/train.py", "--splits", f"{pz}/splits", "--out",
+                            f"{work}/pusht_example_{head}", "--epochs", "1", "--threads", "1", "--head", head],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        r = run("eval", f"{work}/pusht_example_{head}", "--splits", f"{pz}/splits", "--max-episodes", "1",
+                "--resets", "1", "--json")
+        assert r.returncode == 0, r.stderr
+        out = json.loads(r.stdout)
+        assert out["closed_loop"]["episodes"] == 2 and out["offline"]["test"]["retain"]["loss"] > 0, out
+    spec = importlib.util.spec_from_file_location("pusht_policy", f"{example}/policy.py")
+    pusht_policy = importlib.util.module_from_spec(spec)  # not `import policy`: the tabletop example's is loaded
+    spec.loader.exec_module(pusht_policy)
+    m = torch.jit.load(f"{work}/pusht_example_flow/module.pt")
+    ps = vlaforget.Store(f"{pz}/store")
+    st = torch.from_numpy(np.asarray(ps.states(3)[:4], np.float32))
+    acts = np.asarray(ps.actions(3), np.float32)
+    rows = np.minimum(np.arange(4)[:, None] + np.arange(pusht_policy.CHUNK)[None, :], len(acts) - 1)
+    b = {"state": st, "action": torch.from_numpy(acts[rows])}
+    l1, l2 = m.loss(b, [""] * 4), m.loss(b, [""] * 4)
+    assert torch.equal(l1, l2), (l1, l2)
+    f = m.features(b, [""] * 4)
+    y = ((b["action"] - st[:, None, :2]) / pusht_policy.SCALE).flatten(1)
+    want = torch.zeros(4)
+    for k in range(pusht_policy.LOSS_DRAWS):
+        t, x0 = m.loss_t[k].expand(4, 1), m.loss_x0[k].expand_as(y)
+        v = m.action_head(f, (1 - t) * x0 + t * y, t)
+        want += ((v - (y - x0)) ** 2).mean(1) / pusht_policy.LOSS_DRAWS
+    assert torch.allclose(l1, want, atol=1e-6), (l1, want)
     seven = save(TinyPushT(dims=7).eval(), "pusht_seven", pusht_adapter)
     r = run("eval", seven, "--splits", f"{pz}/splits", "--no-offline", "--max-episodes", "1", "--resets", "0")
     assert r.returncode == 1 and "act returned 7 action dimensions, dataset lerobot/pusht_image has 2" in r.stderr, r.stderr

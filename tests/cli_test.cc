@@ -445,6 +445,11 @@ TEST(Cli, PushTIngestTrainAndEvalInClosedLoop) {
   Result both = Vlaf("sim eval --env pusht " + store + " --model " + model + " --policy random");
   EXPECT_EQ(both.code, 2);  // a usage error
   EXPECT_NE(both.err.find("--policy excludes --model"), std::string::npos) << both.err;
+  // A TorchScript policy (the shipped PushT base is one) is sent to vlaf eval, by name.
+  Result module = Vlaf("sim eval --env pusht " + store + " --model " + std::string(VLAF_SOURCE_DIR) + "/data/models/pusht_base");
+  EXPECT_EQ(module.code, 1);
+  EXPECT_NE(module.err.find("a TorchScript policy runs in closed loop from `vlaf eval MODEL --splits DIR`"),
+            std::string::npos) << module.err;
   // A checkpoint is refused, by name, on a dataset it was not trained on.
   const std::string other = (tmp.path() / "other").string();
   ASSERT_EQ(Vlaf("ingest zarr " + zarr.string() + " --name other/pusht --config " + std::string(VLAF_SOURCE_DIR) +

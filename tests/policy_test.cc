@@ -415,11 +415,16 @@ TEST(ShippedBase, ReproducesRecordedOutputs) {
   }
 }
 
-// The shipped PushT policy (data/models/pusht_base, scripts/train_pusht.sh) from the first test
-// start of the splits it was trained with (made again here from the real replay buffer): it
-// pushes the T onto the goal (in 159 steps, as data/models/pusht_base_eval.json records). Runs
-// the chunked decoding (8 steps, 4 executed) end to end.
-TEST(ShippedPushTBase, PushesTheTOntoTheGoalFromARecordedTestStart) {
+// The shipped PushT policy (data/models/pusht_base, scripts/train_pusht.sh: a TorchScript flow
+// policy on the recorded state) in closed loop from a fixed set of starts: the 31 test starts of
+// the splits it was trained with (made again here from the real replay buffer) and 50 seeded
+// resets, with torch seeded per episode. On the machine that trained it this run succeeds on
+// kShippedSuccesses of the 81 episodes at a mean max coverage of kShippedCoverage
+// (data/models/pusht_base_eval.json is the same policy on 100 resets). Another CPU's float rounding
+// moves single trajectories of a contact simulation, so the bounds leave a margin below both.
+TEST(ShippedPushTBase, SucceedsFromAFixedSetOfHeldOutStarts) {
+  constexpr int kShippedSuccesses = 38;
+  constexpr double kShippedCoverage = 0.844;
   const fs::path zarr = kSource / "../shared/data/pusht_zarr/pusht_cchi_v7_replay.zarr";
   if (!fs::exists(zarr)) GTEST_SKIP() << "no ../shared/data";
   testing::TempDir tmp;
@@ -437,24 +442,20 @@ TEST(ShippedPushTBase, PushesTheTOntoTheGoalFromARecordedTestStart) {
   index::BuildIndexes(index_dir);  // the CLI default, as scripts/train_pusht.sh built it
   const splits::Request request = splits::LoadRequest(kSource / "configs/requests/pusht_image_injected.yaml");
   splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp.path() / "splits");
-  const json recorded = ReadJsonFile(kSource / "data/models/pusht_base_eval.json");
   policy::EvalOptions e;
   e.model = kSource / "data/models/pusht_base";
   e.splits = tmp.path() / "splits";
   e.offline = false;
-  e.max_episodes = 1;
-  e.pusht_resets = 0;
+  e.pusht_resets = 50;
   e.threads = 2;
   const json r = policy::EvaluatePolicy(e);
-  ASSERT_EQ(r["closed_loop"]["env"], "pusht");
-  ASSERT_EQ(r["closed_loop"]["episodes"], 1);
-  // On the machine that recorded it the episode repeats step for step; elsewhere another CPU's
-  // float rounding may flip an argmax somewhere in 40 decodings, so only the outcome is asserted.
-  const json& ep = r["closed_loop"]["per_episode"][0];
-  EXPECT_EQ(ep["origin"], recorded["closed_loop"]["per_episode"][0]["origin"]);
-  EXPECT_EQ(ep["origin"], "episode 2");
-  EXPECT_EQ(ep["success"], true) << ep.dump();
-  EXPECT_GT(ep["max_coverage"].get<double>(), 0.95);
+  const json& c = r["closed_loop"];
+  ASSERT_EQ(c["env"], "pusht");
+  ASSERT_EQ(c["episodes"], 81);
+  int successes = 0;
+  for (const json& ep : c["per_episode"]) successes += ep["success"].get<bool>() ? 1 : 0;
+  EXPECT_GE(successes, kShippedSuccesses - 8) << c["per_group"].dump();
+  EXPECT_GT(c["mean_max_coverage"].get<double>(), kShippedCoverage - 0.05) << c["per_group"].dump();
 }
 
 // The shipped base (data/models/tabletop_base, scripts/train_base.sh) on the fixture's scenes,

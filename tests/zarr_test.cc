@@ -140,15 +140,27 @@ TEST(IngestZarr, PushTLayoutBecomesOneDatasetWithPngImages) {
   ASSERT_EQ(s->num_frames(), 16u);
   EXPECT_EQ(s->manifest().datasets[0].spec.name, "tiny_replay");
   EXPECT_EQ(s->manifest().datasets[0].spec.source_format, "zarr");
-  EXPECT_EQ(s->state_dim(), 2);
+  EXPECT_EQ(s->state_dim(), 5);  // the whole data/state row: agent and block pose
   EXPECT_EQ(s->episode(1).first_frame, 4u);
   EXPECT_EQ(s->episode(1).length, 7u);
   EXPECT_EQ(s->episode(2).source_record, 11u);
   const store::FrameView f = s->frame(5);
   EXPECT_FLOAT_EQ(f.action()[0], 5.5f);
   EXPECT_FLOAT_EQ(f.action()[1], -5.0f);
-  EXPECT_FLOAT_EQ(f.state()[0], 500.0f);  // columns [0, 2) of data/state
-  EXPECT_FLOAT_EQ(f.state()[1], 501.0f);
+  for (int k = 0; k < 5; ++k) EXPECT_FLOAT_EQ(f.state()[k], 500.0f + k);
+  {  // a column range keeps part of the row: lerobot's observation.state, the agent position
+    const fs::path agent_only = g.parent_path() / "agent_only.yaml";
+    WriteFile(agent_only,
+              "format: zarr\nname: tiny_agent\nfps: 10\nepisode_ends: meta/episode_ends\n"
+              "action: {keys: [data/action], names: [x, y]}\n"
+              "state: {keys: [data/state], names: [x, y], columns: [0, 2]}\n"
+              "cameras:\n  - {key: data/img, name: observation.image}\n");
+    ingest::ZarrOptions o2 = opt;
+    o2.config = agent_only;
+    auto s2 = IngestTo(g.parent_path() / "store_agent", o2);
+    ASSERT_EQ(s2->state_dim(), 2);
+    EXPECT_FLOAT_EQ(s2->frame(5).state()[1], 501.0f);
+  }
   EXPECT_EQ(s->str(f.instruction()), "push it");
   EXPECT_EQ(s->str(s->episode(0).task), "Push the T-shaped block onto the T-shaped target.");
   EXPECT_TRUE(s->frame(4).is_first());
@@ -255,13 +267,17 @@ TEST(IngestZarr, RealPushTEqualsTheLerobotTables) {
     ASSERT_EQ(zs->episode(e).first_frame, ls->episode(e).first_frame) << e;
     ASSERT_EQ(zs->episode(e).length, ls->episode(e).length) << e;
   }
-  std::vector<float> za(2 * 25650), la(2 * 25650), zst(2 * 25650), lst(2 * 25650);
+  ASSERT_EQ(zs->state_dim(), 5);
+  ASSERT_EQ(ls->state_dim(), 2);
+  std::vector<float> za(2 * 25650), la(2 * 25650), zst(5 * 25650), lst(2 * 25650), agent;
   zs->CopyActions(0, 25650, za.data());
   ls->CopyActions(0, 25650, la.data());
   zs->CopyStates(0, 25650, zst.data());
   ls->CopyStates(0, 25650, lst.data());
   EXPECT_EQ(za, la);
-  EXPECT_EQ(zst, lst);
+  // lerobot's observation.state is the agent position: the replay buffer's first two columns.
+  for (size_t j = 0; j < 25650; ++j) agent.insert(agent.end(), zst.begin() + 5 * j, zst.begin() + 5 * j + 2);
+  EXPECT_EQ(agent, lst);
   EXPECT_EQ(zs->str(zs->episode(0).task), ls->str(ls->episode(0).task));
   // Frame 0 as SOURCE.md states it, and its image a valid 96 x 96 PNG.
   const nlohmann::json meta = nlohmann::json::parse(zs->episode_metadata(0));

@@ -8,9 +8,10 @@ aliases: [pusht_zarr, pusht]
 fps: 10
 episode_ends: meta/episode_ends
 action: {keys: [data/action], names: [x, y]}
-# data/state is agent x, agent y, block x, block y, block angle; the agent position is the
-# policy's proprio (lerobot's observation.state), the block pose stays out of the observation.
-state: {keys: [data/state], names: [x, y], columns: [0, 2]}
+# data/state is agent x, agent y, block x, block y, block angle (wrapped to [0, 2pi)): gym-pusht's
+# `state` observation, which the shipped PushT policy reads. Its first two columns are lerobot's
+# observation.state; a policy with proprio_dim 2 reads only those.
+state: {keys: [data/state], names: [agent_x, agent_y, block_x, block_y, block_angle]}
 cameras:
   - {key: data/img, name: observation.image}
 task_text: Push the T-shaped block onto the T-shaped target.
