@@ -12,7 +12,6 @@ of the trained ones (decay EMA_DECAY), as Diffusion Policy evaluates.
 """
 import argparse
 import copy
-import json
 import math
 import os
 import sys
@@ -85,22 +84,12 @@ stages:
 
 
 def export(model, args, store, history, out):
-    """module.pt (scripted, eval mode), adapter.yaml and train.json into `out`, each written to a
-    temporary name and renamed, so a killed run leaves the previous files whole."""
+    """The EMA weights, scripted in eval mode, with the adapter and train.json, into `out`."""
     model.eval()
-    scripted = torch.jit.script(model)
-    os.makedirs(out, exist_ok=True)
-
-    def place(name, write):
-        tmp = os.path.join(out, f".{name}.tmp-{os.getpid()}")
-        write(tmp)
-        os.replace(tmp, os.path.join(out, name))
-    place("module.pt", scripted.save)
     adapter = ADAPTER.format(dataset=args.dataset, chunk=CHUNK, execute=args.execute)
-    place("adapter.yaml", lambda p: open(p, "w").write(adapter))
     info = {"store": store.content_hash, "splits": os.path.abspath(args.splits), "all": args.all,
             "exclude_forget": args.exclude_forget, "args": vars(args), "history": history}
-    place("train.json", lambda p: open(p, "w").write(json.dumps(info, indent=1) + "\n"))
+    vlaforget.save_policy_dir(torch.jit.script(model), adapter, info, out)
 
 
 def main():

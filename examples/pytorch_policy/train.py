@@ -173,22 +173,14 @@ instruction: strings
 
 
 def export(model, args, store, splits, history, out):
-    """module.pt (scripted, eval mode), adapter.yaml and train.json into `out`, each written to a
-    temporary name and renamed, so a killed run leaves the previous files whole."""
+    """The module, scripted in eval mode, with the adapter and train.json, into `out`."""
     model.eval()
     scripted = torch.jit.script(model)
     model.train()
-    os.makedirs(out, exist_ok=True)
-    def place(name, write):
-        tmp = os.path.join(out, f".{name}.tmp-{os.getpid()}")
-        write(tmp)
-        os.replace(tmp, os.path.join(out, name))
-    place("module.pt", scripted.save)
     adapter = ADAPTER.format(dataset=args.dataset, camera=args.camera, size=IMAGE, chunk=args.chunk)
-    place("adapter.yaml", lambda p: open(p, "w").write(adapter))
     info = {"store": store.content_hash, "splits": os.path.abspath(args.splits),
             "exclude_forget": args.exclude_forget, "args": vars(args), "history": history}
-    place("train.json", lambda p: open(p, "w").write(json.dumps(info, indent=1) + "\n"))
+    vlaforget.save_policy_dir(scripted, adapter, info, out)
 
 
 if __name__ == "__main__":

@@ -9,5 +9,6 @@ from .errors import Error
 from .store import Store
 from .splits import Splits, SPLITS, ROLES
 from .dataset import FrameDataset
+from .export import save_policy_dir
 
-__all__ = ["Error", "Store", "Splits", "SPLITS", "ROLES", "FrameDataset"]
+__all__ = ["Error", "Store", "Splits", "SPLITS", "ROLES", "FrameDataset", "save_policy_dir"]
