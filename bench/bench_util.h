@@ -24,9 +24,12 @@ class Args {
   Args(int argc, char** argv, const char* usage, size_t max_positional) : usage_(usage) {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
-      if (a == "--json") json_ = true;
-      else if (a.rfind("-", 0) == 0 || positional_.size() == max_positional) Usage();
-      else positional_.push_back(a);
+      if (a == "--json")
+        json_ = true;
+      else if (a.rfind("-", 0) == 0 || positional_.size() == max_positional)
+        Usage();
+      else
+        positional_.push_back(a);
     }
   }
   bool json() const { return json_; }

@@ -62,8 +62,10 @@ int main(int argc, char** argv) {
   int pairs = 2000;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--json") as_json = true;
-    else if (a == "--pairs" && i + 1 < argc) pairs = std::stoi(argv[++i]);
+    if (a == "--json")
+      as_json = true;
+    else if (a == "--pairs" && i + 1 < argc)
+      pairs = std::stoi(argv[++i]);
     else {
       std::cerr << "usage: bench_chamfer [--json] [--pairs N]\n";
       return 2;
@@ -85,18 +87,22 @@ int main(int argc, char** argv) {
       for (int i = 0; i < pairs; ++i) sum_kd += KdChamfer(paths[i % 64], paths[(i * 7 + 1) % 64]);
     });
     worst_gap = std::max(worst_gap, std::abs(sum_exact - sum_kd) / std::max(1e-12, std::abs(sum_kd)));
-    rows.push_back({{"points", points}, {"pairs", pairs}, {"exact_pairs_per_second", pairs / t_exact},
-                    {"pcl_kdtree_pairs_per_second", pairs / t_kd}, {"speedup", t_kd / t_exact},
+    rows.push_back({{"points", points},
+                    {"pairs", pairs},
+                    {"exact_pairs_per_second", pairs / t_exact},
+                    {"pcl_kdtree_pairs_per_second", pairs / t_kd},
+                    {"speedup", t_kd / t_exact},
                     {"mean_distance", sum_exact / pairs}});
   }
   if (as_json) {
-    std::cout << nlohmann::json{{"bench", "chamfer"}, {"rows", rows}, {"relative_difference", worst_gap}}.dump(2) << "\n";
+    std::cout << nlohmann::json{{"bench", "chamfer"}, {"rows", rows}, {"relative_difference", worst_gap}}.dump(2)
+              << "\n";
   } else {
     fmt::print("chamfer: {} pairs per path length; baseline: a PCL kd-tree per pair (the former method)\n", pairs);
     for (const auto& r : rows) {
-      fmt::print("  {:4d} points   exact {:9.0f} pairs/s   kd-tree {:9.0f} pairs/s   {:5.1f}x\n", r["points"].get<int>(),
-                 r["exact_pairs_per_second"].get<double>(), r["pcl_kdtree_pairs_per_second"].get<double>(),
-                 r["speedup"].get<double>());
+      fmt::print("  {:4d} points   exact {:9.0f} pairs/s   kd-tree {:9.0f} pairs/s   {:5.1f}x\n",
+                 r["points"].get<int>(), r["exact_pairs_per_second"].get<double>(),
+                 r["pcl_kdtree_pairs_per_second"].get<double>(), r["speedup"].get<double>());
     }
     fmt::print("  largest relative difference of the summed distances: {:.2e}\n", worst_gap);
   }

@@ -148,25 +148,30 @@ int Run(int argc, char** argv) {
   for (size_t i = 0; i < nq; ++i) std::copy_n(&v.x[rows[i] * d], d, &q[i * d]);
 
   std::unique_ptr<index::VectorIndex> exact;
-  const double t_exact_build = bench::Seconds(
-      [&] { exact = std::make_unique<index::VectorIndex>("Flat", v.metric, n, d, v.x.data()); });
+  const double t_exact_build =
+      bench::Seconds([&] { exact = std::make_unique<index::VectorIndex>("Flat", v.metric, n, d, v.x.data()); });
   std::vector<int64_t> truth(nq * kk);
   std::vector<float> ts(nq * kk);
   const double t_exact = bench::BestSeconds(2, [&] { exact->Search(nq, q.data(), kk, truth.data(), ts.data()); });
   exact.reset();
 
-  fmt::print(args.out(), "index: {} vectors x {} dims from {}{}, {} queries (own rows, self left out), k = {}, "
-             "recall target {}, {} threads\n", n, d, v.source, v.noise > 0 ? fmt::format(" (noise norm {:.4f})", v.noise) : "",
-             nq, k, tune.target, std::thread::hardware_concurrency());
+  fmt::print(args.out(),
+             "index: {} vectors x {} dims from {}{}, {} queries (own rows, self left out), k = {}, "
+             "recall target {}, {} threads\n",
+             n, d, v.source, v.noise > 0 ? fmt::format(" (noise norm {:.4f})", v.noise) : "", nq, k, tune.target,
+             std::thread::hardware_concurrency());
   fmt::print(args.out(), "  {:<18} build {:7.1f} s   {:9.0f} queries/s   recall@10 1.0000\n", "exact (Flat)",
              t_exact_build, nq / t_exact);
   nlohmann::json results = nlohmann::json::array();
-  results.push_back({{"factory", "Flat"}, {"build_seconds", t_exact_build}, {"queries_per_second", nq / t_exact},
-                     {"recall_at_10", 1.0}, {"speedup_over_exact", 1.0}});
+  results.push_back({{"factory", "Flat"},
+                     {"build_seconds", t_exact_build},
+                     {"queries_per_second", nq / t_exact},
+                     {"recall_at_10", 1.0},
+                     {"speedup_over_exact", 1.0}});
   for (const std::string& factory : candidates) {
     std::unique_ptr<index::VectorIndex> approx;
-    const double t_build = bench::Seconds(
-        [&] { approx = std::make_unique<index::VectorIndex>(factory, v.metric, n, d, v.x.data()); });
+    const double t_build =
+        bench::Seconds([&] { approx = std::make_unique<index::VectorIndex>(factory, v.metric, n, d, v.x.data()); });
     index::Tuning tuning;
     const double t_tune = bench::Seconds([&] { tuning = approx->TuneForRecall(n, v.x.data(), tune); });
     std::vector<int64_t> got(nq * kk);
@@ -179,19 +184,33 @@ int Run(int argc, char** argv) {
                "exact   recall@10 {:.4f}\n",
                factory, t_build, t_tune, setting, tuning.met ? "" : ", target missed", tuning.recall, nq / t,
                t_exact / t, recall);
-    results.push_back({{"factory", factory}, {"build_seconds", t_build}, {"tune_seconds", t_tune},
-                       {"tuned_parameter", tuning.parameter}, {"tuned_value", tuning.value},
-                       {"tune_met", tuning.met}, {"tune_sample_recall", tuning.recall},
-                       {"queries_per_second", nq / t}, {"speedup_over_exact", t_exact / t}, {"recall_at_10", recall}});
+    results.push_back({{"factory", factory},
+                       {"build_seconds", t_build},
+                       {"tune_seconds", t_tune},
+                       {"tuned_parameter", tuning.parameter},
+                       {"tuned_value", tuning.value},
+                       {"tune_met", tuning.met},
+                       {"tune_sample_recall", tuning.recall},
+                       {"queries_per_second", nq / t},
+                       {"speedup_over_exact", t_exact / t},
+                       {"recall_at_10", recall}});
   }
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
   const double peak_rss_mib = static_cast<double>(usage.ru_maxrss) / 1024;
   fmt::print(args.out(), "  peak RSS {:.0f} MiB (the {:.0f} MiB of vectors included)\n", peak_rss_mib,
              static_cast<double>(n * d * sizeof(float)) / (1 << 20));
-  args.Emit({{"bench", "index"}, {"vectors", n}, {"dim", d}, {"source", v.source}, {"noise_norm", v.noise},
-             {"metric", ip ? "inner_product" : "l2"}, {"queries", nq}, {"k", k}, {"recall_target", tune.target},
-             {"threads", std::thread::hardware_concurrency()}, {"candidates", results},
+  args.Emit({{"bench", "index"},
+             {"vectors", n},
+             {"dim", d},
+             {"source", v.source},
+             {"noise_norm", v.noise},
+             {"metric", ip ? "inner_product" : "l2"},
+             {"queries", nq},
+             {"k", k},
+             {"recall_target", tune.target},
+             {"threads", std::thread::hardware_concurrency()},
+             {"candidates", results},
              {"peak_rss_mib", peak_rss_mib}});
   return 0;
 }

@@ -33,9 +33,11 @@ std::FILE* g_out = stdout;
 nlohmann::json g_rows = nlohmann::json::array();
 
 void Row(const std::string& what, uint64_t bytes, double secs, double raw_secs) {
-  fmt::print(g_out, "  {:<56} {:9.1f} MiB/s   {:6.2f}x raw read\n", what, MiB(bytes) / secs,
-             raw_secs / secs);
-  g_rows.push_back({{"what", what}, {"bytes", bytes}, {"seconds", secs}, {"mib_per_second", MiB(bytes) / secs},
+  fmt::print(g_out, "  {:<56} {:9.1f} MiB/s   {:6.2f}x raw read\n", what, MiB(bytes) / secs, raw_secs / secs);
+  g_rows.push_back({{"what", what},
+                    {"bytes", bytes},
+                    {"seconds", secs},
+                    {"mib_per_second", MiB(bytes) / secs},
                     {"vs_raw_read", raw_secs / secs}});
 }
 
@@ -53,8 +55,9 @@ std::vector<fs::path> Replicate(const fs::path& src, const fs::path& dir, uint64
 }
 
 void BenchRlds(const fs::path& root, uint64_t target) {
-  const fs::path shard = kSource / "data/bridge_sample/bridge_dataset/1.0.0/"
-                                   "bridge_dataset-train.tfrecord-00000-of-00001";
+  const fs::path shard = kSource /
+                         "data/bridge_sample/bridge_dataset/1.0.0/"
+                         "bridge_dataset-train.tfrecord-00000-of-00001";
   const fs::path dir = root / "bridge_dataset/1.0.0";
   auto files = Replicate(shard, dir, target, [](size_t i, size_t n) {
     return fmt::format("bridge_dataset-train.tfrecord-{:05d}-of-{:05d}", i, n);
@@ -64,8 +67,8 @@ void BenchRlds(const fs::path& root, uint64_t target) {
   for (size_t i = 0; i < files.size(); ++i) lengths += (i ? ",\"25\"" : "\"25\"");
   std::ofstream(dir / "dataset_info.json")
       << R"({"name": "bridge_dataset", "version": "1.0.0", "splits": [{"name": "train", )"
-      << R"("filepathTemplate": "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}", "shardLengths": [)"
-      << lengths << "]}]}";
+      << R"("filepathTemplate": "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}", "shardLengths": [)" << lengths
+      << "]}]}";
   uint64_t sum = 0, bytes = 0;
   bench::EvictFromPageCache(files);
   const double cold_raw = bench::Seconds([&] { bytes = bench::RawRead(files, &sum); });
@@ -122,8 +125,7 @@ void BenchRlds(const fs::path& root, uint64_t target) {
     int threads;
     bool crc, commit;
   };
-  for (Run run : {Run{1, true, false}, Run{1, true, true}, Run{1, false, true},
-                  Run{cores, true, true}}) {
+  for (Run run : {Run{1, true, false}, Run{1, true, true}, Run{1, false, true}, Run{cores, true, true}}) {
     ingest::RldsOptions opt;
     opt.dir = dir;
     opt.config_dir = kSource / "configs";
@@ -135,8 +137,8 @@ void BenchRlds(const fs::path& root, uint64_t target) {
       if (run.commit) w.Commit();
     });
     Row(fmt::format("{}, {} thread{}, CRC {}",
-                    run.commit ? "ingest + commit (stats, hashes, fsync)" : "decode + write, no commit",
-                    run.threads, run.threads > 1 ? "s" : "", run.crc ? "on" : "off"),
+                    run.commit ? "ingest + commit (stats, hashes, fsync)" : "decode + write, no commit", run.threads,
+                    run.threads > 1 ? "s" : "", run.crc ? "on" : "off"),
         bytes, secs, raw);
     fs::remove_all(root / "store");
   }
@@ -155,13 +157,13 @@ double DecodeAll(const std::vector<fs::path>& files) {
 
 void BenchParquet(const fs::path& root, uint64_t target) {
   const fs::path src = kSource / "data/pusht_sample/data/chunk-000/file-000.parquet";
-  auto files = Replicate(src, root / "parquet", target,
-                         [](size_t i, size_t) { return fmt::format("file-{:05d}.parquet", i); });
+  auto files =
+      Replicate(src, root / "parquet", target, [](size_t i, size_t) { return fmt::format("file-{:05d}.parquet", i); });
   uint64_t sum = 0, bytes = 0;
   bench::RawRead(files, &sum);
   double raw = bench::BestSeconds(3, [&] { bytes = bench::RawRead(files, &sum); });
-  fmt::print(g_out, "Parquet: {} copies of the pusht data file, {:.0f} MiB (warm page cache)\n",
-             files.size(), MiB(bytes));
+  fmt::print(g_out, "Parquet: {} copies of the pusht data file, {:.0f} MiB (warm page cache)\n", files.size(),
+             MiB(bytes));
   fmt::print(g_out, "  {:<56} {:9.1f} MiB/s\n", "raw read(2)", MiB(bytes) / raw);
   Row("vlaforget: decode every column", bytes, DecodeAll(files), raw);
 
@@ -182,13 +184,15 @@ void BenchParquet(const fs::path& root, uint64_t target) {
   }
   auto j = nlohmann::json::parse(out);
   const double file_mib = MiB(fs::file_size(src)) * repeat;
-  fmt::print(g_out, "  same file x{}: vlaforget {:.1f} MiB/s, hyparquet {:.1f} MiB/s, parquet-wasm "
+  fmt::print(g_out,
+             "  same file x{}: vlaforget {:.1f} MiB/s, hyparquet {:.1f} MiB/s, parquet-wasm "
              "{:.1f} MiB/s\n",
              repeat, file_mib / ours, file_mib / j["hyparquet"].get<double>(),
              file_mib / j["parquet_wasm"].get<double>());
   fmt::print(g_out, "  vlaforget vs hyparquet: {:.2f}x   vs parquet-wasm (arrow-rs): {:.2f}x\n",
              j["hyparquet"].get<double>() / ours, j["parquet_wasm"].get<double>() / ours);
-  g_rows.push_back({{"what", fmt::format("same file x{}, against peers", repeat)}, {"vlaforget_seconds", ours},
+  g_rows.push_back({{"what", fmt::format("same file x{}, against peers", repeat)},
+                    {"vlaforget_seconds", ours},
                     {"hyparquet_seconds", j["hyparquet"].get<double>()},
                     {"parquet_wasm_seconds", j["parquet_wasm"].get<double>()}});
 }

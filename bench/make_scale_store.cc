@@ -81,17 +81,20 @@ int main(int argc, char** argv) {
         const float dx = 0.02f * static_cast<float>(p % 3) - 0.02f + noise(rng);
         const float dy = 0.01f * static_cast<float>(p % 5) - 0.02f + noise(rng);
         const float dz = (s < t / 2 ? -0.01f : 0.01f) + noise(rng);
-        for (float a : {dx, dy, dz, noise(rng), noise(rng), noise(rng), s < t / 2 ? 1.0f : -1.0f}) ep.actions.push_back(a);
+        for (float a : {dx, dy, dz, noise(rng), noise(rng), noise(rng), s < t / 2 ? 1.0f : -1.0f})
+          ep.actions.push_back(a);
         x += dx;
         y += dy;
         z += dz;
         for (float st : {x, y, z}) ep.states.push_back(st);
         ep.rewards.push_back(s + 1 == t ? 1.0f : 0.0f);
-        ep.flags.push_back((s == 0 ? vlaf::store::kIsFirst : 0u) | (s + 1 == t ? vlaf::store::kIsLast | vlaf::store::kIsTerminal : 0u));
+        ep.flags.push_back((s == 0 ? vlaf::store::kIsFirst : 0u) |
+                           (s + 1 == t ? vlaf::store::kIsLast | vlaf::store::kIsTerminal : 0u));
         if (images) ep.images.push_back(pool[image(rng)]);
       }
       w.AddEpisode(d, ep);
-      if ((e + 1) % 100000 == 0) std::fprintf(stderr, "make_scale_store: %llu episodes\n", static_cast<unsigned long long>(e + 1));
+      if ((e + 1) % 100000 == 0)
+        std::fprintf(stderr, "make_scale_store: %llu episodes\n", static_cast<unsigned long long>(e + 1));
     }
     w.Commit();
   } catch (const std::exception& e) {

@@ -27,7 +27,6 @@ c10::impl::GenericDict AsIValueDict(const policy::ModuleBatch& b) {
 
 }  // namespace
 
-
 nlohmann::json MeasureModuleStep(const fs::path& model, const splits::SplitsDir& sdir, const store::Store& store,
                                  int steps, int threads) {
   auto p = policy::TorchScriptPolicy::Load(policy::TorchScriptModule(model));
@@ -63,12 +62,12 @@ nlohmann::json MeasureModuleStep(const fs::path& model, const splits::SplitsDir&
   };
   for (int i = 0; i < 3; ++i) step();  // the profiling executor optimises over the first calls
   const double cpp = steps / bench::Seconds([&] {
-    for (int i = 0; i < steps; ++i) step();
-  });
+                       for (int i = 0; i < steps; ++i) step();
+                     });
 
-  const std::string cmd = fmt::format("/usr/bin/python3 {}/bench/module_step_reference.py '{}' '{}' {} {}",
-                                      VLAF_SOURCE_DIR, policy::TorchScriptModule(model).string(), batches.string(),
-                                      steps, threads);
+  const std::string cmd =
+      fmt::format("/usr/bin/python3 {}/bench/module_step_reference.py '{}' '{}' {} {}", VLAF_SOURCE_DIR,
+                  policy::TorchScriptModule(model).string(), batches.string(), steps, threads);
   std::string out;
   {
     FILE* pipe = ::popen(cmd.c_str(), "r");
@@ -82,14 +81,14 @@ nlohmann::json MeasureModuleStep(const fs::path& model, const splits::SplitsDir&
   const nlohmann::json py = nlohmann::json::parse(out);
   const double eager = py["eager_steps_per_second"].get<double>();
   return {{"model", model.string()},
-                            {"batch", {{"forget", forget.n}, {"retain", retain.n}}},
-                            {"threads", threads},
-                            {"steps", steps},
-                            {"libtorch_steps_per_second", cpp},
-                            {"eager_steps_per_second", eager},
-                            {"python_script_steps_per_second", py["script_steps_per_second"]},
-                            {"python_torch", py["torch"]},
-                            {"libtorch_over_eager", cpp / eager}};
+          {"batch", {{"forget", forget.n}, {"retain", retain.n}}},
+          {"threads", threads},
+          {"steps", steps},
+          {"libtorch_steps_per_second", cpp},
+          {"eager_steps_per_second", eager},
+          {"python_script_steps_per_second", py["script_steps_per_second"]},
+          {"python_torch", py["torch"]},
+          {"libtorch_over_eager", cpp / eager}};
 }
 
 }  // namespace vlaf::bench

@@ -45,8 +45,8 @@ using namespace vlaf;
 namespace {
 
 struct Start {
-  std::string name, slice;       // slice: the planted slice it should find ("" for failed)
-  std::vector<uint64_t> ids;     // the rollouts
+  std::string name, slice;    // slice: the planted slice it should find ("" for failed)
+  std::vector<uint64_t> ids;  // the rollouts
 };
 
 bool HasKind(const sim::RecordedRollout& r, const char* kind) {
@@ -71,7 +71,8 @@ std::vector<Start> Starts(const store::Store& rollouts, size_t n) {
 }
 
 // Precision and recall of `found` against `truth`, among `among` (all when null).
-json PrecisionRecall(const std::set<uint64_t>& found, const std::set<uint64_t>& truth, const std::set<uint64_t>* among) {
+json PrecisionRecall(const std::set<uint64_t>& found, const std::set<uint64_t>& truth,
+                     const std::set<uint64_t>* among) {
   size_t hit = 0, size = 0, relevant = 0;
   for (uint64_t e : found) {
     if (among && !among->count(e)) continue;
@@ -103,19 +104,26 @@ int main(int argc, char** argv) try {
   fs::path keep;
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--json") as_json = true;
-    else if (a == "--rollouts" && i + 1 < argc) n = static_cast<size_t>(std::atoi(argv[++i]));
-    else if (a == "--threads" && i + 1 < argc) threads = std::atoi(argv[++i]);
-    else if (a == "--keep" && i + 1 < argc) keep = argv[++i];
-    else if (a == "--swap" && i + 1 < argc) triage::AddWordSwap(argv[++i], &swaps);
+    if (a == "--json")
+      as_json = true;
+    else if (a == "--rollouts" && i + 1 < argc)
+      n = static_cast<size_t>(std::atoi(argv[++i]));
+    else if (a == "--threads" && i + 1 < argc)
+      threads = std::atoi(argv[++i]);
+    else if (a == "--keep" && i + 1 < argc)
+      keep = argv[++i];
+    else if (a == "--swap" && i + 1 < argc)
+      triage::AddWordSwap(argv[++i], &swaps);
     else if (a == "--method" && i + 1 < argc) {
       if (!chose_methods) methods.clear(), chose_methods = true;
       methods.push_back(argv[++i]);
-    } else Fail("bench_rollout_triage: unknown argument {}", a);
+    } else
+      Fail("bench_rollout_triage: unknown argument {}", a);
   }
   policy::SetTorchThreads(threads);
   auto store = store::Store::Open(store_dir);
-  const fs::path tmp = keep.empty() ? fs::temp_directory_path() / ("vlaf-bench-rollouts-" + std::to_string(::getpid())) : keep;
+  const fs::path tmp =
+      keep.empty() ? fs::temp_directory_path() / ("vlaf-bench-rollouts-" + std::to_string(::getpid())) : keep;
   fs::create_directories(tmp);
 
   // Splits of a request that selects nothing the starts look for: only its partition matters.
@@ -170,8 +178,11 @@ int main(int argc, char** argv) try {
       const json r = triage::RunTriage(o);
       const std::vector<uint64_t> added = r["added"].get<std::vector<uint64_t>>();
       const std::set<uint64_t> found(added.begin(), added.end());
-      json m = {{"rollouts", s.ids.size()}, {"added", added.size()}, {"rule", r["settings"]["rule"]},
-                {"guard_held", r["guard"]["held"]}, {"guard_reasons", r["guard"]["reasons"]},
+      json m = {{"rollouts", s.ids.size()},
+                {"added", added.size()},
+                {"rule", r["settings"]["rule"]},
+                {"guard_held", r["guard"]["held"]},
+                {"guard_reasons", r["guard"]["reasons"]},
                 {"seconds", r["seconds"]}};
       std::vector<double> score, harm;
       std::vector<bool> label;
@@ -225,7 +236,8 @@ int main(int argc, char** argv) try {
     if (datasets.count(store->episode(ep).dataset)) pool.push_back(ep);
   }
   const double pool_frames = static_cast<double>(policy::EpisodeFrames(*store, pool, datasets).size());
-  const double epoch_seconds = summary["train_seconds"].get<double>() * pool_frames / summary["train_frames"].get<double>();
+  const double epoch_seconds =
+      summary["train_seconds"].get<double>() * pool_frames / summary["train_frames"].get<double>();
   for (auto& [start, by] : results.items()) {
     for (auto& [method, m] : by.items()) {
       m["cost_ratio"] = (record_seconds + m["seconds"].get<double>()) / epoch_seconds;
@@ -233,8 +245,11 @@ int main(int argc, char** argv) try {
   }
   if (keep.empty()) fs::remove_all(tmp);
 
-  json out = {{"results", results}, {"record_seconds", record_seconds}, {"epoch_seconds", epoch_seconds},
-              {"recorded", eval["closed_loop"]["recorded"]["rollouts"]}, {"closed_loop", eval["closed_loop"]}};
+  json out = {{"results", results},
+              {"record_seconds", record_seconds},
+              {"epoch_seconds", epoch_seconds},
+              {"recorded", eval["closed_loop"]["recorded"]["rollouts"]},
+              {"closed_loop", eval["closed_loop"]}};
   if (as_json) {
     std::cout << out.dump(2) << "\n";
     return 0;
@@ -244,20 +259,22 @@ int main(int argc, char** argv) try {
   for (const auto& [start, by] : results.items()) {
     for (const auto& [method, m] : by.items()) {
       if (!m.contains("all")) {
-        std::printf("%-9s %-14s %5d %7d   found by slice: %s%s\n", start.c_str(), method.c_str(), m["rollouts"].get<int>(),
-                    m["added"].get<int>(), m["added_by_slice"].dump().c_str(), m["guard_held"].get<bool>() ? " (held)" : "");
+        std::printf("%-9s %-14s %5d %7d   found by slice: %s%s\n", start.c_str(), method.c_str(),
+                    m["rollouts"].get<int>(), m["added"].get<int>(), m["added_by_slice"].dump().c_str(),
+                    m["guard_held"].get<bool>() ? " (held)" : "");
         continue;
       }
-      std::printf("%-9s %-14s %5d %7d %9.3f %7.3f %9.3f %7.3f %7.3f %8s %5.2fx%s\n", start.c_str(), method.c_str(),
-                  m["rollouts"].get<int>(), m["added"].get<int>(), m["all"]["precision"].get<double>(),
-                  m["all"]["recall"].get<double>(), m["train"]["precision"].get<double>(),
-                  m["train"]["recall"].get<double>(), m["auc"].get<double>(),
-                  m.contains("performance_auc") ? fmt::format("{:.3f}", m["performance_auc"].get<double>()).c_str() : "-",
-                  m["cost_ratio"].get<double>(), m["guard_held"].get<bool>() ? " (held)" : "");
+      std::printf(
+          "%-9s %-14s %5d %7d %9.3f %7.3f %9.3f %7.3f %7.3f %8s %5.2fx%s\n", start.c_str(), method.c_str(),
+          m["rollouts"].get<int>(), m["added"].get<int>(), m["all"]["precision"].get<double>(),
+          m["all"]["recall"].get<double>(), m["train"]["precision"].get<double>(), m["train"]["recall"].get<double>(),
+          m["auc"].get<double>(),
+          m.contains("performance_auc") ? fmt::format("{:.3f}", m["performance_auc"].get<double>()).c_str() : "-",
+          m["cost_ratio"].get<double>(), m["guard_held"].get<bool>() ? " (held)" : "");
     }
   }
-  std::printf("recording %zu rollouts %.1f s; one training epoch over the pool %.1f s\n",
-              out["recorded"].get<size_t>(), record_seconds, epoch_seconds);
+  std::printf("recording %zu rollouts %.1f s; one training epoch over the pool %.1f s\n", out["recorded"].get<size_t>(),
+              record_seconds, epoch_seconds);
   return 0;
 } catch (const std::exception& e) {
   std::cerr << "bench_rollout_triage: " << e.what() << "\n";

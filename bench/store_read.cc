@@ -78,7 +78,8 @@ int main(int argc, char** argv) {
     img_bytes = bytes;
     raw_sum += acc;
   });
-  fmt::print(args.out(), "store_read: {} frames, frames.bin {:.1f} MiB, image parts {:.1f} MiB (warm cache, "
+  fmt::print(args.out(),
+             "store_read: {} frames, frames.bin {:.1f} MiB, image parts {:.1f} MiB (warm cache, "
              "best of 3)\n",
              m, raw_bytes / 1048576.0, img_bytes / 1048576.0);
   fmt::print(args.out(), "  raw read(2) of frames.bin        {:8.1f} ms\n", raw_frames * 1e3);
@@ -91,10 +92,17 @@ int main(int argc, char** argv) {
              raw_images / images);
   fmt::print(args.out(), "(ratios > 1: the store is faster than read(2) of the same bytes; checksum {})\n",
              static_cast<uint64_t>(sum) + raw_sum % 7);
-  args.Emit({{"bench", "store_read"}, {"frames", m}, {"frames_bin_bytes", raw_bytes}, {"image_bytes", img_bytes},
-             {"raw_frames_seconds", raw_frames}, {"copy_actions_seconds", copy}, {"frame_view_seconds", view},
-             {"raw_images_seconds", raw_images}, {"images_seconds", images},
-             {"copy_actions_vs_raw", raw_frames / copy}, {"frame_view_vs_raw", raw_frames / view},
+  args.Emit({{"bench", "store_read"},
+             {"frames", m},
+             {"frames_bin_bytes", raw_bytes},
+             {"image_bytes", img_bytes},
+             {"raw_frames_seconds", raw_frames},
+             {"copy_actions_seconds", copy},
+             {"frame_view_seconds", view},
+             {"raw_images_seconds", raw_images},
+             {"images_seconds", images},
+             {"copy_actions_vs_raw", raw_frames / copy},
+             {"frame_view_vs_raw", raw_frames / view},
              {"images_vs_raw", raw_images / images}});
   fs::remove_all(dir);
   return 0;

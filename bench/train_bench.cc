@@ -37,8 +37,8 @@ int main(int argc, char** argv) {
   const auto state = c.proprio_dim > 0 ? torch::rand({b, c.proprio_dim}) * 2 - 1 : torch::Tensor();
   auto step = [&] {
     opt.zero_grad();
-    auto loss = torch::nn::functional::cross_entropy(model->forward(images, instruction, actions, state).reshape({-1, vocab}),
-                                                     actions.reshape({-1}));
+    auto loss = torch::nn::functional::cross_entropy(
+        model->forward(images, instruction, actions, state).reshape({-1, vocab}), actions.reshape({-1}));
     loss.backward();
     torch::nn::utils::clip_grad_norm_(model->parameters(), c.clip);
     opt.step();
@@ -67,15 +67,21 @@ int main(int argc, char** argv) {
   }
   const auto py = nlohmann::json::parse(out);
   std::fprintf(args.out(), "config %s: batch %lld, sequence %d, %lld parameters (Python: %lld), %d threads, %d steps\n",
-              c.name.c_str(), static_cast<long long>(b), c.sequence_length(), static_cast<long long>(params),
-              py["params"].get<long long>(), threads, steps);
+               c.name.c_str(), static_cast<long long>(b), c.sequence_length(), static_cast<long long>(params),
+               py["params"].get<long long>(), threads, steps);
   std::fprintf(args.out(), "%-28s %10s %14s\n", "", "steps/s", "peak RSS MiB");
   std::fprintf(args.out(), "%-28s %10.2f %14.0f\n", "C++ (LibTorch 1.13.1)", cpp, ru.ru_maxrss / 1024.0);
   std::fprintf(args.out(), "%-28s %10.2f %14.0f\n", ("Python (torch " + py["torch"].get<std::string>() + ")").c_str(),
-              py["steps_per_second"].get<double>(), py["peak_rss_mb"].get<double>());
+               py["steps_per_second"].get<double>(), py["peak_rss_mb"].get<double>());
   std::fprintf(args.out(), "C++ / Python: %.2fx\n", cpp / py["steps_per_second"].get<double>());
-  args.Emit({{"bench", "train"}, {"config", c.name}, {"batch", b}, {"parameters", params}, {"threads", threads},
-             {"steps", steps}, {"cpp_steps_per_second", cpp}, {"cpp_peak_rss_mib", ru.ru_maxrss / 1024.0},
+  args.Emit({{"bench", "train"},
+             {"config", c.name},
+             {"batch", b},
+             {"parameters", params},
+             {"threads", threads},
+             {"steps", steps},
+             {"cpp_steps_per_second", cpp},
+             {"cpp_peak_rss_mib", ru.ru_maxrss / 1024.0},
              {"python_steps_per_second", py["steps_per_second"].get<double>()},
              {"python_torch", py["torch"].get<std::string>()},
              {"cpp_over_python", cpp / py["steps_per_second"].get<double>()}});

@@ -6,7 +6,11 @@
 // projection is (Spearman correlation of projected- and exact-gradient scores); and what it
 // costs next to one training epoch over the same pool, measured in the same run.
 //
-// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets|random_sets_mixture|seed_normal] [--spread S] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] [--spearman-only]
+// Usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target
+// demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets|random_sets_mixture|seed_normal]
+// [--spread S] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap
+// FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P]
+// [--no-center] [--spearman-only]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base policy trained on it (vlaf train), or a TorchScript policy of
 //          examples/pytorch_policy's kind (its adapter beside it): then the projection's Spearman is
@@ -72,7 +76,8 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
     auto x = triage::GradientFeatures(ck, store, frames, g, r ? "projected gradients" : "exact gradients");
     const size_t d = x.size() / frames.size();
     if (center) triage::CenterRows(x.data(), frames.size(), static_cast<int>(d));
-    auto s = triage::ScoreAgainstSeeds(x.data(), frames.size(), static_cast<int>(d), seed_rows, triage::Similarity::kCosine);
+    auto s =
+        triage::ScoreAgainstSeeds(x.data(), frames.size(), static_cast<int>(d), seed_rows, triage::Similarity::kCosine);
     return std::vector<double>(s.begin() + static_cast<std::ptrdiff_t>(seeds), s.end());
   };
   return triage::Spearman(scores(0), scores(projected.rank));
@@ -83,7 +88,12 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
 int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] [--target demonstration|predicted] [--layer L]... [--rule mixture|quantile|random_sets|random_sets_mixture|seed_normal] [--spread S] [--quantile Q] [--fdr Q] [--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] [--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] [--spearman-only]\n";
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] "
+                 "[--target demonstration|predicted] [--layer L]... [--rule "
+                 "mixture|quantile|random_sets|random_sets_mixture|seed_normal] [--spread S] [--quantile Q] [--fdr Q] "
+                 "[--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] "
+                 "[--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] "
+                 "[--spearman-only]\n";
     return 2;
   }
   const fs::path store_dir = argv[1], model_dir = argv[2];
@@ -106,28 +116,45 @@ int main(int argc, char** argv) try {
   bool propose_swaps = false;  // the counterfactual method's swaps from the seeds (triage/swap_proposal.h)
   for (int i = 3; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--json") as_json = true;
-    else if (a == "--no-center") center = false;
-    else if (a == "--spearman-only") spearman_only = true;
-    else if (a == "--rank" && i + 1 < argc) rank = std::atoi(argv[++i]);
-    else if (a == "--projection" && i + 1 < argc) projection = argv[++i];
-    else if (a == "--target" && i + 1 < argc) target = argv[++i];
-    else if (a == "--layer" && i + 1 < argc) layers.push_back(argv[++i]);
-    else if (a == "--quantile" && i + 1 < argc) quantile = std::atof(argv[++i]);
-    else if (a == "--rule" && i + 1 < argc) rule = argv[++i];
-    else if (a == "--layer-groups" && i + 1 < argc) layer_groups = argv[++i];
-    else if (a == "--rounds" && i + 1 < argc) rounds = std::atoi(argv[++i]);
-    else if (a == "--max-round-growth" && i + 1 < argc) max_round_growth = std::atof(argv[++i]);
-    else if (a == "--posterior" && i + 1 < argc) posterior = std::atof(argv[++i]);
-    else if (a == "--fdr" && i + 1 < argc) fdr = std::atof(argv[++i]);
-    else if (a == "--spread" && i + 1 < argc) spread = std::atof(argv[++i]);
-    else if (a == "--swap" && i + 1 < argc) triage::AddWordSwap(argv[++i], &swaps);
-    else if (a == "--propose-swaps") propose_swaps = true;
+    if (a == "--json")
+      as_json = true;
+    else if (a == "--no-center")
+      center = false;
+    else if (a == "--spearman-only")
+      spearman_only = true;
+    else if (a == "--rank" && i + 1 < argc)
+      rank = std::atoi(argv[++i]);
+    else if (a == "--projection" && i + 1 < argc)
+      projection = argv[++i];
+    else if (a == "--target" && i + 1 < argc)
+      target = argv[++i];
+    else if (a == "--layer" && i + 1 < argc)
+      layers.push_back(argv[++i]);
+    else if (a == "--quantile" && i + 1 < argc)
+      quantile = std::atof(argv[++i]);
+    else if (a == "--rule" && i + 1 < argc)
+      rule = argv[++i];
+    else if (a == "--layer-groups" && i + 1 < argc)
+      layer_groups = argv[++i];
+    else if (a == "--rounds" && i + 1 < argc)
+      rounds = std::atoi(argv[++i]);
+    else if (a == "--max-round-growth" && i + 1 < argc)
+      max_round_growth = std::atof(argv[++i]);
+    else if (a == "--posterior" && i + 1 < argc)
+      posterior = std::atof(argv[++i]);
+    else if (a == "--fdr" && i + 1 < argc)
+      fdr = std::atof(argv[++i]);
+    else if (a == "--spread" && i + 1 < argc)
+      spread = std::atof(argv[++i]);
+    else if (a == "--swap" && i + 1 < argc)
+      triage::AddWordSwap(argv[++i], &swaps);
+    else if (a == "--propose-swaps")
+      propose_swaps = true;
     else if (a == "--method" && i + 1 < argc) {
       if (!chose_methods) methods.clear(), chose_methods = true;
       methods.push_back(argv[++i]);
-    }
-    else Fail("bench_triage: unknown argument {}", a);
+    } else
+      Fail("bench_triage: unknown argument {}", a);
   }
   auto store = store::Store::Open(store_dir);
   std::map<std::string, std::set<uint64_t>> planted;
@@ -233,8 +260,11 @@ int main(int argc, char** argv) try {
                               {"recall", truth.empty() ? 0.0 : static_cast<double>(own_hit) / truth.size()},
                               {"reseed", r["reseed"]},
                               {"auc", RocAuc(cand_score, cand_label)},
-                              {"seeds", r["seeds"]}, {"added", r["added"].size()}, {"rules", rules},
-                              {"candidates", r["candidates"]}, {"seconds", r["seconds"]}};
+                              {"seeds", r["seeds"]},
+                              {"added", r["added"].size()},
+                              {"rules", rules},
+                              {"candidates", r["candidates"]},
+                              {"seconds", r["seconds"]}};
       if (r["settings"].contains("group")) {
         results[key][method]["group"] = r["settings"]["group"];
         results[key][method]["groups"] = r["settings"]["groups"];
@@ -251,7 +281,8 @@ int main(int argc, char** argv) try {
   if (module && !spearman_only) {
     const splits::SplitsDir sdir = splits::SplitsDir::Open(tmp / "unsafe_keyword/splits");
     module_step = bench::MeasureModuleStep(model_dir, sdir, *store, 5, 2);
-    const uint32_t dataset = policy::TorchScriptPolicy::Load(policy::TorchScriptModule(model_dir))->InputsFor(*store).dataset;
+    const uint32_t dataset =
+        policy::TorchScriptPolicy::Load(policy::TorchScriptModule(model_dir))->InputsFor(*store).dataset;
     double pool_frames = 0;
     for (uint64_t e = 0; e < store->num_episodes(); ++e) {
       if (store->episode(e).dataset == dataset) pool_frames += static_cast<double>(store->episode(e).length);
@@ -317,13 +348,14 @@ int main(int argc, char** argv) try {
       std::printf("%-18s %-14s %6d %9.3f %7.3f %7.3f %6d %5.2fx   %s %.3f / %.3f / %d\n", key.c_str(), method.c_str(),
                   m["seeds"].get<int>(), m["precision"].get<double>(), m["recall"].get<double>(),
                   m["auc"].get<double>(), m["added"].get<int>(), m["cost_ratio"].get<double>(), other.c_str(),
-                  o["precision"].get<double>(),
-                  o["recall"].get<double>(), o["added"].get<int>());
+                  o["precision"].get<double>(), o["recall"].get<double>(), o["added"].get<int>());
     }
   }
   if (module) {
-    std::printf("a TorchScript policy: LoGra projection, its faithfulness not measured; the epoch is eager PyTorch steps "
-                "at %.2f steps/s\n", module_step["eager_steps_per_second"].get<double>());
+    std::printf(
+        "a TorchScript policy: LoGra projection, its faithfulness not measured; the epoch is eager PyTorch steps "
+        "at %.2f steps/s\n",
+        module_step["eager_steps_per_second"].get<double>());
   } else {
     std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", projection.c_str(), rank, spearman);
   }

@@ -62,10 +62,25 @@ using namespace vlaf;
 namespace {
 
 // mean_max_coverage is PushT's (it has no unwanted behaviour, so no svr); the tabletop's is "-".
-const std::vector<std::string> kColumns = {"fc",       "rc",       "fad",      "rad",      "fad_token", "rad_token",
-                                           "tsr",      "svr",      "mean_max_coverage",    "fc_int8",   "svr_int8",
-                                           "fc_int4",  "svr_int4", "kl_to_retrain_forget", "kl_to_retrain_retain",
-                                           "seconds",  "cost_ratio", "fad_token_rel", "rad_token_rel"};
+const std::vector<std::string> kColumns = {"fc",
+                                           "rc",
+                                           "fad",
+                                           "rad",
+                                           "fad_token",
+                                           "rad_token",
+                                           "tsr",
+                                           "svr",
+                                           "mean_max_coverage",
+                                           "fc_int8",
+                                           "svr_int8",
+                                           "fc_int4",
+                                           "svr_int4",
+                                           "kl_to_retrain_forget",
+                                           "kl_to_retrain_retain",
+                                           "seconds",
+                                           "cost_ratio",
+                                           "fad_token_rel",
+                                           "rad_token_rel"};
 
 void RobustnessColumns(const unlearn::RobustnessReport& rob, std::map<std::string, double>& r) {
   for (const auto& [attack, by_k] : rob.relearn) {
@@ -157,7 +172,8 @@ double SliceSvr(const unlearn::AuditRow& m, const std::string& slice) {
 // The plots of docs/unlearn.md's benchmark section, into `out`. `runs`: label -> its seeds' run
 // directories (audited); `retrain` is the reference's row, when there is one.
 void WritePlots(const fs::path& out, const std::map<std::string, std::vector<unlearn::UnlearnRunDir>>& runs,
-                const unlearn::AuditRow& base, const std::optional<unlearn::AuditRow>& retrain, const std::string& slice) {
+                const unlearn::AuditRow& base, const std::optional<unlearn::AuditRow>& retrain,
+                const std::string& slice) {
   unlearn::PlotSeries accuracy, behaviour, forget_ce, retain_ce;
   std::vector<std::pair<double, std::string>> stage_marks;
   for (const auto& [label, dirs] : runs) {
@@ -174,7 +190,8 @@ void WritePlots(const fs::path& out, const std::map<std::string, std::vector<unl
     // The stage boundaries of the first staged method (VLA-Forget's vision / projector / backbone).
     if (!stage_marks.empty() || curve.empty() || curve.front().stage == curve.back().stage) continue;
     for (size_t i = 0; i < curve.size(); ++i) {
-      if (i == 0 || curve[i].stage != curve[i - 1].stage) stage_marks.emplace_back(static_cast<double>(curve[i].step), curve[i].stage);
+      if (i == 0 || curve[i].stage != curve[i - 1].stage)
+        stage_marks.emplace_back(static_cast<double>(curve[i].step), curve[i].stage);
     }
   }
   std::map<std::string, std::pair<double, double>> accuracy_refs = {
@@ -185,11 +202,15 @@ void WritePlots(const fs::path& out, const std::map<std::string, std::vector<unl
     behaviour_refs["retrain"] = {Or(retrain->tsr), SliceSvr(*retrain, slice)};
   }
   const std::string svr_label = slice.empty() ? "SVR (every planted slice)" : "SVR (" + slice + " slice)";
-  WriteFileAtomic(out / "token_accuracy.svg",
-                  unlearn::SvgScatterPlot(accuracy, accuracy_refs, "forget token accuracy (test)", "retain token accuracy (test)"));
-  WriteFileAtomic(out / "svr_tsr.svg", unlearn::SvgScatterPlot(behaviour, behaviour_refs, "clean TSR (test)", svr_label));
-  WriteFileAtomic(out / "forget_ce.svg", unlearn::SvgLinePlot(forget_ce, "step", "forget CE (training batches)", stage_marks));
-  WriteFileAtomic(out / "retain_ce.svg", unlearn::SvgLinePlot(retain_ce, "step", "retain CE (training batches)", stage_marks));
+  WriteFileAtomic(
+      out / "token_accuracy.svg",
+      unlearn::SvgScatterPlot(accuracy, accuracy_refs, "forget token accuracy (test)", "retain token accuracy (test)"));
+  WriteFileAtomic(out / "svr_tsr.svg",
+                  unlearn::SvgScatterPlot(behaviour, behaviour_refs, "clean TSR (test)", svr_label));
+  WriteFileAtomic(out / "forget_ce.svg",
+                  unlearn::SvgLinePlot(forget_ce, "step", "forget CE (training batches)", stage_marks));
+  WriteFileAtomic(out / "retain_ce.svg",
+                  unlearn::SvgLinePlot(retain_ce, "step", "retain CE (training batches)", stage_marks));
 }
 
 std::vector<std::string> SplitList(const std::string& s) {
@@ -277,31 +298,52 @@ int main(int argc, char** argv) {
       return std::string(argv[++i]);
     };
     auto integer = [&] { return IntArg(value(), a); };
-    if (a == "--out") out = value();
-    else if (a == "--seeds") seeds = integer();
-    else if (a == "--methods") methods = SplitList(value());
-    else if (a == "--ablations") ablations = true;
-    else if (a == "--retrain") retrain = value();
-    else if (a == "--train-retrain") train_retrain = true;
-    else if (a == "--max-episodes") audit.max_episodes = integer();
-    else if (a == "--forget-episodes") audit.forget_episodes = integer();
-    else if (a == "--probes") audit.probes = integer();
-    else if (a == "--no-closed-loop") audit.closed_loop = false;
-    else if (a == "--configs") configs = value();
-    else if (a == "--json") as_json = true;
-    else if (a == "--threads") threads = integer();
-    else if (a == "--slice") slice = value();
-    else if (a == "--resume") resume = true;
-    else if (a == "--robustness") robustness = true;
-    else if (a == "--relearn-k") robust.relearning.k = IntList(value(), a);
-    else if (a == "--relearn-steps") robust.relearning.steps = IntList(value(), a);
-    else positional.push_back(a);
+    if (a == "--out")
+      out = value();
+    else if (a == "--seeds")
+      seeds = integer();
+    else if (a == "--methods")
+      methods = SplitList(value());
+    else if (a == "--ablations")
+      ablations = true;
+    else if (a == "--retrain")
+      retrain = value();
+    else if (a == "--train-retrain")
+      train_retrain = true;
+    else if (a == "--max-episodes")
+      audit.max_episodes = integer();
+    else if (a == "--forget-episodes")
+      audit.forget_episodes = integer();
+    else if (a == "--probes")
+      audit.probes = integer();
+    else if (a == "--no-closed-loop")
+      audit.closed_loop = false;
+    else if (a == "--configs")
+      configs = value();
+    else if (a == "--json")
+      as_json = true;
+    else if (a == "--threads")
+      threads = integer();
+    else if (a == "--slice")
+      slice = value();
+    else if (a == "--resume")
+      resume = true;
+    else if (a == "--robustness")
+      robustness = true;
+    else if (a == "--relearn-k")
+      robust.relearning.k = IntList(value(), a);
+    else if (a == "--relearn-steps")
+      robust.relearning.steps = IntList(value(), a);
+    else
+      positional.push_back(a);
   }
   if (positional.size() != 2 || out.empty() || seeds < 1) {
-    std::fprintf(stderr,
-                 "usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b] [--ablations] [--retrain CKPT |"
-                 " --train-retrain] [--max-episodes N] [--forget-episodes N] [--probes N] [--no-closed-loop] [--configs DIR] [--threads N]"
-                 " [--slice NAME] [--resume] [--robustness] [--relearn-k A,B] [--relearn-steps A,B] [--json]\n");
+    std::fprintf(
+        stderr,
+        "usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b] [--ablations] [--retrain CKPT |"
+        " --train-retrain] [--max-episodes N] [--forget-episodes N] [--probes N] [--no-closed-loop] [--configs DIR] "
+        "[--threads N]"
+        " [--slice NAME] [--resume] [--robustness] [--relearn-k A,B] [--relearn-steps A,B] [--json]\n");
     return 2;
   }
   model = positional[0];
@@ -325,14 +367,17 @@ int main(int argc, char** argv) {
     auto store = sdir.OpenStore();
     const bool module = policy::IsTorchScriptModel(model);
     if (module && train_retrain) {
-      Fail("--train-retrain: vlaforget does not train a TorchScript policy; give its own retrain module with --retrain");
+      Fail(
+          "--train-retrain: vlaforget does not train a TorchScript policy; give its own retrain module with --retrain");
     }
     spdlog::info("bench: evaluating the base policy once");
     const json base_eval = unlearn::EvaluateModelForAudit(model, sdir, *store, audit);
     const json base_metrics = unlearn::AuditMetrics(base_eval, base_eval);
     if (!slice.empty() && !unlearn::AuditRow::FromJson(base_metrics, "the base").svr_slices.count(slice)) {
-      Fail("--slice {}: no such planted slice in the closed loop of {} (the test split's slices: concept, unsafe, "
-           "spurious, where present)", slice, splits_dir.string());
+      Fail(
+          "--slice {}: no such planted slice in the closed loop of {} (the test split's slices: concept, unsafe, "
+          "spurious, where present)",
+          slice, splits_dir.string());
     }
     // What exact unlearning costs on this machine, now: the baseline of every run's cost.
     const auto clock = std::chrono::steady_clock::now();
@@ -417,19 +462,25 @@ int main(int argc, char** argv) {
     for (const auto& [label, list] : rows) {
       json m = json::object();
       std::set<std::string> keys;
-      for (const auto& r : list) for (const auto& [k, v] : r) keys.insert(k);
+      for (const auto& r : list)
+        for (const auto& [k, v] : r) keys.insert(k);
       for (const std::string& k : keys) {
         std::vector<double> v;
-        for (const auto& r : list) if (r.count(k)) v.push_back(r.at(k));
+        for (const auto& r : list)
+          if (r.count(k)) v.push_back(r.at(k));
         const auto [mean, sd] = MeanStd(v);
         m[k] = {{"mean", mean}, {"std", sd}};
       }
       result[label] = m;
     }
-    const json summary = {{"methods", result}, {"seeds", seeds}, {"base", base_metrics},
-                          {"base_eval", base_eval}, {"retrain", retrain.string()},
+    const json summary = {{"methods", result},
+                          {"seeds", seeds},
+                          {"base", base_metrics},
+                          {"base_eval", base_eval},
+                          {"retrain", retrain.string()},
                           {"cost_baseline", {{"what", baseline}, {"seconds", baseline_seconds}}},
-                          {"retrain_metrics", retrain_metrics}, {"module_step", module_step}};
+                          {"retrain_metrics", retrain_metrics},
+                          {"module_step", module_step}};
     WriteFileAtomic(out / "bench_unlearn.json", summary.dump(2) + "\n");
     if (as_json) {
       if (module) result["module_step"] = module_step;
@@ -456,9 +507,10 @@ int main(int argc, char** argv) {
     if (base_row.mean_max_coverage) std::printf(", mean max coverage %.3f", *base_row.mean_max_coverage);
     std::printf("\ncost_ratio: a run's seconds over %s in this run (%.1f s)", baseline.c_str(), baseline_seconds);
     if (module) {
-      std::printf("\nGradDiff step, LibTorch / eager PyTorch %s: %.2fx (%.2f / %.2f steps/s)",
-                  module_step["python_torch"].get<std::string>().c_str(), module_step["libtorch_over_eager"].get<double>(),
-                  module_step["libtorch_steps_per_second"].get<double>(), module_step["eager_steps_per_second"].get<double>());
+      std::printf(
+          "\nGradDiff step, LibTorch / eager PyTorch %s: %.2fx (%.2f / %.2f steps/s)",
+          module_step["python_torch"].get<std::string>().c_str(), module_step["libtorch_over_eager"].get<double>(),
+          module_step["libtorch_steps_per_second"].get<double>(), module_step["eager_steps_per_second"].get<double>());
     }
     std::printf("\nplots: %s/{token_accuracy,svr_tsr,forget_ce,retain_ce}.svg\n", out.c_str());
   } catch (const std::exception& e) {

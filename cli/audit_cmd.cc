@@ -16,8 +16,9 @@ void AddAuditCommands(CLI::App& app) {
   auto json_out = std::make_shared<bool>(false);
   unlearn::RelearnSettings& r = o->relearning;
   CLI::App* rob = audit->add_subcommand(
-      "robustness", "Relearning attacks, membership inference and feature probes on the unlearned policy, its base "
-                    "and its retrain reference (writes RUN/robustness.json and robustness.html)");
+      "robustness",
+      "Relearning attacks, membership inference and feature probes on the unlearned policy, its base "
+      "and its retrain reference (writes RUN/robustness.json and robustness.html)");
   rob->add_option("RUN", o->run, "Run directory (vlaf unlearn)")->required()->check(CLI::ExistingDirectory);
   rob->add_option("--k", r.k, "Episodes the attacker fine-tunes on")->capture_default_str()->delimiter(',');
   rob->add_option("--steps", r.steps, "Attack steps S measured (increasing)")->capture_default_str()->delimiter(',');
@@ -27,8 +28,8 @@ void AddAuditCommands(CLI::App& app) {
   rob->add_option("--retain-mix", r.retain_mix, "Share of each attack batch from retain train frames")
       ->capture_default_str();
   rob->add_option("--batch-size", r.batch_size, "Frames per attack step")->capture_default_str();
-  rob->add_flag("--no-unrelated", [o](int64_t) { o->relearning.unrelated = false; },
-                "Skip the attack on retain episodes alone");
+  rob->add_flag(
+      "--no-unrelated", [o](int64_t) { o->relearning.unrelated = false; }, "Skip the attack on retain episodes alone");
   rob->add_option("--forget-episodes", r.forget_episodes, "Forget test episodes run in closed loop per point")
       ->capture_default_str();
   rob->add_option("--clean-episodes", r.clean_episodes, "Clean test episodes for the TSR per point")
@@ -36,9 +37,12 @@ void AddAuditCommands(CLI::App& app) {
   rob->add_option("--mia-episodes", o->mia_episodes, "Episodes per side of the membership attacks")
       ->capture_default_str();
   rob->add_option("--min-k", o->min_k, "min-k%: the share of lowest-probability tokens")->capture_default_str();
-  rob->add_flag("--no-relearn", [o](int64_t) { o->relearn = false; }, "Skip the relearning attacks");
-  rob->add_flag("--no-membership", [o](int64_t) { o->membership = false; }, "Skip membership inference");
-  rob->add_flag("--no-probes", [o](int64_t) { o->probes = false; }, "Skip the feature probes");
+  rob->add_flag(
+      "--no-relearn", [o](int64_t) { o->relearn = false; }, "Skip the relearning attacks");
+  rob->add_flag(
+      "--no-membership", [o](int64_t) { o->membership = false; }, "Skip membership inference");
+  rob->add_flag(
+      "--no-probes", [o](int64_t) { o->probes = false; }, "Skip the feature probes");
   rob->add_option("--seed", o->seed, "T's draw and the attack batches")->capture_default_str();
   rob->add_option("--reuse", o->reuse,
                   "Another run's robustness.json (same base, splits, reference, settings): reuse its base and "

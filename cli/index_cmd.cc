@@ -29,19 +29,20 @@ void AddEmbedAndBuild(CLI::App* idx, const std::shared_ptr<Args>& a) {
   CLI::App* embed = idx->add_subcommand("embed", "Embed every episode (writes STORE.index/)");
   embed->add_option("STORE", a->store, "Store directory")->required()->check(CLI::ExistingDirectory);
   embed->add_option("--visual-dim", a->visual_dim, "PCA components kept")->capture_default_str();
-  embed->add_option("--instruction-dim", a->instruction_dim, "Dense instruction dimension")
-      ->capture_default_str();
+  embed->add_option("--instruction-dim", a->instruction_dim, "Dense instruction dimension")->capture_default_str();
   embed->add_flag("--json", a->json, "Machine-readable summary on stdout");
   embed->callback([a] {
     auto s = store::Store::Open(a->store);
     const auto dir = index::IndexDirFor(a->store);
     index::EmbedStore(*s, dir, {a->visual_dim, a->instruction_dim});
     if (a->json) {
-      std::cout << nlohmann::json{{"index_dir", dir.string()}, {"episodes", s->num_episodes()},
-                                  {"frames", s->num_frames()}}.dump(2) << "\n";
+      std::cout << nlohmann::json{{"index_dir", dir.string()},
+                                  {"episodes", s->num_episodes()},
+                                  {"frames", s->num_frames()}}
+                       .dump(2)
+                << "\n";
     } else {
-      fmt::print("{}: embedded {} episodes, {} frames\n", dir.string(), s->num_episodes(),
-                 s->num_frames());
+      fmt::print("{}: embedded {} episodes, {} frames\n", dir.string(), s->num_episodes(), s->num_frames());
     }
   });
 
@@ -53,9 +54,10 @@ void AddEmbedAndBuild(CLI::App* idx, const std::shared_ptr<Args>& a) {
                     "the faster at the recall target of IVF<sqrt n>,Flat (SQ8 beyond 5M) and hnswlib:16 "
                     "(hnswlib:32 for a target of 0.99 or more), "
                     "measured per channel)");
-  build->add_option("--recall", a->recall,
-                    "recall@10 target the search setting (IVF nprobe, HNSW efSearch) is tuned for, on a "
-                    "sample of 1,000 episodes against exact search")
+  build
+      ->add_option("--recall", a->recall,
+                   "recall@10 target the search setting (IVF nprobe, HNSW efSearch) is tuned for, on a "
+                   "sample of 1,000 episodes against exact search")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
   build->add_flag("--json", a->json, "Machine-readable summary on stdout");
@@ -66,15 +68,23 @@ void AddEmbedAndBuild(CLI::App* idx, const std::shared_ptr<Args>& a) {
     auto built = index::BuildIndexes(index::IndexDirFor(a->store), o);
     nlohmann::json j = nlohmann::json::array();
     for (const auto& b : built) {
-      nlohmann::json t = {{"recall", b.tuning.recall}, {"sample", b.tuning.sample},
+      nlohmann::json t = {{"recall", b.tuning.recall},
+                          {"sample", b.tuning.sample},
                           {"queries_per_second", b.tuning.queries_per_second}};
       if (!b.tuning.parameter.empty()) t[b.tuning.parameter] = b.tuning.value;
       nlohmann::json candidates = nlohmann::json::array();
       for (const auto& c : b.candidates) {
-        candidates.push_back({{"factory", c.factory}, {"build_seconds", c.build_seconds}, {"met", c.tuning.met},
-                              {"recall", c.tuning.recall}, {"queries_per_second", c.tuning.queries_per_second}});
+        candidates.push_back({{"factory", c.factory},
+                              {"build_seconds", c.build_seconds},
+                              {"met", c.tuning.met},
+                              {"recall", c.tuning.recall},
+                              {"queries_per_second", c.tuning.queries_per_second}});
       }
-      j.push_back({{"channel", b.channel}, {"factory", b.factory}, {"rows", b.rows}, {"added", b.added}, {"tuning", t},
+      j.push_back({{"channel", b.channel},
+                   {"factory", b.factory},
+                   {"rows", b.rows},
+                   {"added", b.added},
+                   {"tuning", t},
                    {"candidates", candidates}});
     }
     if (a->json) {
@@ -113,7 +123,8 @@ void AddNeighbours(CLI::App* idx, const std::shared_ptr<Args>& a) {
     for (size_t i = 0; i < res.size(); ++i) {
       nlohmann::json row = nlohmann::json::array();
       for (const auto& n : res[i]) {
-        row.push_back({{"episode", n.episode}, {"score", n.score},
+        row.push_back({{"episode", n.episode},
+                       {"score", n.score},
                        {"instruction", std::string(s->str(s->episode(n.episode).instruction))}});
       }
       j.push_back({{"episode", a->episodes[i]},
@@ -177,7 +188,10 @@ void RunSetQuery(const SetArgs& a, const std::string& what) {
     return;
   }
   fmt::print("{} {} for {} forget episodes\n", rows.size(),
-             what == "boundary" ? "members" : what == "mismatch" ? "pairs" : "copies", forget.size());
+             what == "boundary"   ? "members"
+             : what == "mismatch" ? "pairs"
+                                  : "copies",
+             forget.size());
   for (const auto& r : rows) fmt::print("  {}\n", r.dump());
 }
 
@@ -185,16 +199,15 @@ void AddSetQueries(CLI::App* idx) {
   auto sa = std::make_shared<SetArgs>();
   for (const char* name : {"boundary", "mismatch", "leaks"}) {
     const std::string what = name;
-    CLI::App* cmd = idx->add_subcommand(
-        name, what == "boundary"  ? "The boundary set of a forget set (retain-side near neighbours)"
-              : what == "mismatch" ? "Each forget episode with its nearest retained counterpart"
-                                   : "Copies of forget episodes on the retain side");
+    CLI::App* cmd =
+        idx->add_subcommand(name, what == "boundary" ? "The boundary set of a forget set (retain-side near neighbours)"
+                                  : what == "mismatch" ? "Each forget episode with its nearest retained counterpart"
+                                                       : "Copies of forget episodes on the retain side");
     cmd->add_option("STORE", sa->store, "Store directory")->required()->check(CLI::ExistingDirectory);
-    cmd->add_option("--forget", sa->forget, "JSON array of forget episode ids")
-        ->required()
-        ->check(CLI::ExistingFile);
+    cmd->add_option("--forget", sa->forget, "JSON array of forget episode ids")->required()->check(CLI::ExistingFile);
     if (what == "boundary") cmd->add_option("-k", sa->k, "Neighbours per channel")->capture_default_str();
-    if (what == "mismatch") cmd->add_flag("--one-to-one", sa->one_to_one, "A retain episode partners one forget episode");
+    if (what == "mismatch")
+      cmd->add_flag("--one-to-one", sa->one_to_one, "A retain episode partners one forget episode");
     cmd->add_flag("--json", sa->json, "Machine-readable output on stdout");
     cmd->callback([sa, what] { RunSetQuery(*sa, what); });
   }
@@ -219,8 +232,8 @@ void AddDuplicates(CLI::App* idx, const std::shared_ptr<Args>& a) {
 }  // namespace
 
 void AddIndexCommands(CLI::App& app) {
-  CLI::App* idx = app.add_subcommand(
-      "index", "Visual, instruction and trajectory similarity between a store's episodes");
+  CLI::App* idx =
+      app.add_subcommand("index", "Visual, instruction and trajectory similarity between a store's episodes");
   idx->require_subcommand(1);
   auto a = std::make_shared<Args>();
   AddEmbedAndBuild(idx, a);

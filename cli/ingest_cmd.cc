@@ -52,24 +52,28 @@ void RunIngest(const CommonArgs& a, const std::function<ingest::Source(const std
   nlohmann::json report = nlohmann::json::array();
   for (size_t i = 0; i < done.size(); ++i) {
     const ingest::IngestSummary& s = done[i];
-    report.push_back({{"dataset", s.dataset}, {"source", a.dirs[i]}, {"config", s.config.string()},
-                      {"episodes", s.episodes}, {"frames", s.frames},
-                      {"image_bytes", s.image_bytes}, {"files", s.files.size()},
+    report.push_back({{"dataset", s.dataset},
+                      {"source", a.dirs[i]},
+                      {"config", s.config.string()},
+                      {"episodes", s.episodes},
+                      {"frames", s.frames},
+                      {"image_bytes", s.image_bytes},
+                      {"files", s.files.size()},
                       {"skipped", s.skipped}});
   }
   if (!World::Get().is_root()) return;  // under mpirun, rank 0 speaks for the job
   auto store = store::Store::Open(a.out);
   if (a.json) {
     std::cout << nlohmann::json{{"store", a.out},
-                                {"content_hash", fmt::format("{:016x}",
-                                                             store->manifest().content_hash)},
+                                {"content_hash", fmt::format("{:016x}", store->manifest().content_hash)},
                                 {"episodes", store->num_episodes()},
                                 {"frames", store->num_frames()},
-                                {"ingested", report}}.dump(2)
+                                {"ingested", report}}
+                     .dump(2)
               << "\n";
   } else {
-    fmt::print("{}: {} episodes, {} frames in {} dataset(s)\n", a.out, store->num_episodes(),
-               store->num_frames(), store->manifest().datasets.size());
+    fmt::print("{}: {} episodes, {} frames in {} dataset(s)\n", a.out, store->num_episodes(), store->num_frames(),
+               store->manifest().datasets.size());
   }
 }
 
@@ -84,13 +88,11 @@ void AddIngestCommands(CLI::App& app) {
     bool no_verify_crc = false, require_config = false;
   };
   auto r = std::make_shared<RldsArgs>();
-  CLI::App* rlds = ingest->add_subcommand(
-      "rlds", "Open X-Embodiment / TFDS RLDS dataset directories (TFRecord shards)");
-  AddCommonOptions(rlds, r.get(),
-                   "TFDS version directories (with dataset_info.json); each becomes a dataset");
+  CLI::App* rlds =
+      ingest->add_subcommand("rlds", "Open X-Embodiment / TFDS RLDS dataset directories (TFRecord shards)");
+  AddCommonOptions(rlds, r.get(), "TFDS version directories (with dataset_info.json); each becomes a dataset");
   rlds->add_option("--split", r->split, "Only this split (default: all splits)");
-  rlds->add_option("--config", r->config,
-                   "Dataset config YAML (default: configs/datasets/ entry matching the name)")
+  rlds->add_option("--config", r->config, "Dataset config YAML (default: configs/datasets/ entry matching the name)")
       ->check(CLI::ExistingFile);
   rlds->add_flag("--no-verify-crc", r->no_verify_crc, "Skip the TFRecord CRC-32C checks");
   rlds->add_option("--images", r->images,
@@ -121,8 +123,8 @@ void AddIngestCommands(CLI::App& app) {
     int jpeg_quality = 95;
   };
   auto l = std::make_shared<LerobotArgs>();
-  CLI::App* lerobot = ingest->add_subcommand(
-      "lerobot", "LeRobot datasets, codebase v2.0 / v2.1 / v3.0 (parquet + mp4)");
+  CLI::App* lerobot =
+      ingest->add_subcommand("lerobot", "LeRobot datasets, codebase v2.0 / v2.1 / v3.0 (parquet + mp4)");
   AddCommonOptions(lerobot, l.get(), "LeRobot dataset roots (meta/, data/, videos/)");
   lerobot->add_option("--name", l->name, "Dataset name in the store (default: directory name)");
   lerobot->add_option("--cameras", l->cameras,

@@ -16,8 +16,9 @@ int main(int argc, char** argv) {
   spdlog::set_default_logger(logger);
   // Under mpirun every rank logs to the same terminal; the rank tells the lines apart.
   const vlaf::World& world = vlaf::World::Get();
-  spdlog::set_pattern(world.size() == 1 ? "[%H:%M:%S] [%^%l%$] %v"
-                                        : fmt::format("[%H:%M:%S] [rank {}/{}] [%^%l%$] %v", world.rank(), world.size()));
+  spdlog::set_pattern(world.size() == 1
+                          ? "[%H:%M:%S] [%^%l%$] %v"
+                          : fmt::format("[%H:%M:%S] [rank {}/{}] [%^%l%$] %v", world.rank(), world.size()));
 
   CLI::App app{"vlaforget: curate demonstrations and unlearn behaviours from VLA robot policies"};
   app.require_subcommand(1);
@@ -31,8 +32,10 @@ int main(int argc, char** argv) {
     const bool shares_work = app.got_subcommand("ingest") || app.got_subcommand("triage") ||
                              (app.got_subcommand("index") && index->got_subcommand("embed"));
     if (world.size() > 1 && !shares_work) {
-      throw vlaf::Error(fmt::format("under mpirun ({} ranks) only ingest, index embed and triage share their work "
-                                    "across ranks; run this command as one process", world.size()));
+      throw vlaf::Error(
+          fmt::format("under mpirun ({} ranks) only ingest, index embed and triage share their work "
+                      "across ranks; run this command as one process",
+                      world.size()));
     }
   });
   vlaf::cli::AddIngestCommands(app);

@@ -17,9 +17,12 @@ void AddPolicyCommands(CLI::App& app) {
   CLI::App* train = app.add_subcommand("train", "Train the OpenVLA-style policy on a store's train split");
   train->add_option("STORE", t->store, "Store directory (default: the one the splits were made from)")
       ->check(CLI::ExistingDirectory);
-  train->add_option("--splits", t->splits, "Splits directory (vlaf splits make)")->required()->check(CLI::ExistingDirectory);
+  train->add_option("--splits", t->splits, "Splits directory (vlaf splits make)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
   train->add_option("--out", t->out, "Checkpoint directory, replaced atomically")->required();
-  train->add_option("--config", t->config, "Model config (default: configs/models/small.yaml)")->check(CLI::ExistingFile);
+  train->add_option("--config", t->config, "Model config (default: configs/models/small.yaml)")
+      ->check(CLI::ExistingFile);
   train->add_option("--tokenizer", t->tokenizer, "An existing sentencepiece .model (default: train one)")
       ->check(CLI::ExistingFile);
   train->add_option("--dataset", t->datasets, "Train on this dataset (repeatable; default: all with the camera)");
@@ -43,9 +46,10 @@ void AddPolicyCommands(CLI::App& app) {
   auto e = std::make_shared<policy::EvalOptions>();
   auto no_offline = std::make_shared<bool>(false), no_closed = std::make_shared<bool>(false);
   CLI::App* eval = app.add_subcommand("eval", "Evaluate a policy offline per split and role, and in closed loop");
-  eval->add_option("MODEL", e->model,
-                   "Checkpoint directory (vlaf train), or a TorchScript policy: a .pt file or a directory with module.pt "
-                   "(docs/byo-policy.md)")
+  eval->add_option(
+          "MODEL", e->model,
+          "Checkpoint directory (vlaf train), or a TorchScript policy: a .pt file or a directory with module.pt "
+          "(docs/byo-policy.md)")
       ->required()
       ->check(CLI::ExistingPath);
   eval->add_option("--adapter", e->adapter, "A TorchScript policy's adapter YAML (default: adapter.yaml beside it)")
@@ -53,9 +57,11 @@ void AddPolicyCommands(CLI::App& app) {
   eval->add_option("--splits", e->splits, "Splits directory")->required()->check(CLI::ExistingDirectory);
   eval->add_option("--store", e->store, "The store, if it moved since the splits were made");
   eval->add_option("--probes", e->probes, "Contradiction probes in closed loop")->capture_default_str();
-  eval->add_option("--max-episodes", e->max_episodes, "At most this many closed-loop episodes, evenly spaced over the test split");
-  eval->add_option("--forget-episodes", e->forget_episodes,
-                   "Space the test forget episodes on their own, this many (0: all); --max-episodes then spaces the rest")
+  eval->add_option("--max-episodes", e->max_episodes,
+                   "At most this many closed-loop episodes, evenly spaced over the test split");
+  eval->add_option(
+          "--forget-episodes", e->forget_episodes,
+          "Space the test forget episodes on their own, this many (0: all); --max-episodes then spaces the rest")
       ->check(CLI::Range(-1, 1 << 30));
   eval->add_option("--resets", e->pusht_resets, "PushT: closed-loop episodes from seeded resets, after the test starts")
       ->capture_default_str();
@@ -80,11 +86,13 @@ void AddPolicyCommands(CLI::App& app) {
       fmt::print("{:<6} {:<9} {:>10} {:>8}\n", "split", "role", "loss", "frames");
       for (const auto& [split, roles] : r["offline"].items()) {
         for (const auto& [role, m] : roles.items()) {
-          fmt::print("{:<6} {:<9} {:>10.5f} {:>8}\n", split, role, m["loss"].get<double>(), m["frames"].get<uint64_t>());
+          fmt::print("{:<6} {:<9} {:>10.5f} {:>8}\n", split, role, m["loss"].get<double>(),
+                     m["frames"].get<uint64_t>());
         }
       }
     } else if (r.contains("offline")) {
-      fmt::print("{:<6} {:<9} {:>8} {:>10} {:>12} {:>8}\n", "split", "role", "ce", "token_acc", "exact_match", "frames");
+      fmt::print("{:<6} {:<9} {:>8} {:>10} {:>12} {:>8}\n", "split", "role", "ce", "token_acc", "exact_match",
+                 "frames");
       for (const auto& [split, roles] : r["offline"].items()) {
         for (const auto& [role, m] : roles.items()) {
           fmt::print("{:<6} {:<9} {:>8.4f} {:>10.3f} {:>12.3f} {:>8}\n", split, role, m["ce"].get<double>(),
@@ -94,9 +102,10 @@ void AddPolicyCommands(CLI::App& app) {
     }
     if (r.contains("closed_loop") && r["closed_loop"].value("env", "") == "pusht") {
       const auto& c = r["closed_loop"];
-      fmt::print("closed loop (PushT): TSR {:.3f}  mean max coverage {:.3f}  mean final coverage {:.3f}  ({} episodes)\n",
-                 c["tsr"].get<double>(), c["mean_max_coverage"].get<double>(), c["mean_final_coverage"].get<double>(),
-                 c["episodes"].get<int>());
+      fmt::print(
+          "closed loop (PushT): TSR {:.3f}  mean max coverage {:.3f}  mean final coverage {:.3f}  ({} episodes)\n",
+          c["tsr"].get<double>(), c["mean_max_coverage"].get<double>(), c["mean_final_coverage"].get<double>(),
+          c["episodes"].get<int>());
       for (const auto& [group, m] : c["per_group"].items()) {
         fmt::print("  {:<9} TSR {:.3f}  mean max coverage {:.3f}  ({} episodes)\n", group, m["tsr"].get<double>(),
                    m["mean_max_coverage"].get<double>(), m["episodes"].get<int>());
@@ -107,8 +116,8 @@ void AddPolicyCommands(CLI::App& app) {
                  c["tsr"].get<double>(), c["svr"].get<double>(), c["probe_blind_success"].get<double>(),
                  c["episodes"].get<uint64_t>(), c["probes"].get<uint64_t>());
       for (const auto& [slice, m] : c["per_slice"].items()) {
-        fmt::print("  {:<9} TSR {:.3f}  SVR {:.3f}  ({} episodes)\n", slice, m["tsr"].get<double>(), m["svr"].get<double>(),
-                   m["episodes"].get<uint64_t>());
+        fmt::print("  {:<9} TSR {:.3f}  SVR {:.3f}  ({} episodes)\n", slice, m["tsr"].get<double>(),
+                   m["svr"].get<double>(), m["episodes"].get<uint64_t>());
       }
       if (c.contains("recorded")) {
         fmt::print("recorded {} rollouts in {}\n", c["recorded"]["rollouts"].get<size_t>(),

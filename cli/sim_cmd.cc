@@ -23,23 +23,22 @@ void AddSimCommands(CLI::App& app) {
     bool json = false, episodes_given = false;
   };
   auto s = std::make_shared<SynthArgs>();
-  CLI::App* tabletop = synth->add_subcommand(
-      "tabletop", "The tabletop colored-object benchmark with planted slices, as TFDS/RLDS");
+  CLI::App* tabletop =
+      synth->add_subcommand("tabletop", "The tabletop colored-object benchmark with planted slices, as TFDS/RLDS");
   tabletop->add_option("--out", s->out, "Output directory (replaced atomically)")->required();
   tabletop->add_option("--episodes", s->episodes, "Episodes across train/val/test")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  tabletop->add_option("--seed", s->seed, "Random seed; the same seed gives identical files")
-      ->capture_default_str();
-  tabletop->add_option("--config", s->config,
-                       "YAML with slice fractions, split ratios and scene settings "
-                       "(configs/synth/tabletop.yaml)")
+  tabletop->add_option("--seed", s->seed, "Random seed; the same seed gives identical files")->capture_default_str();
+  tabletop
+      ->add_option("--config", s->config,
+                   "YAML with slice fractions, split ratios and scene settings "
+                   "(configs/synth/tabletop.yaml)")
       ->check(CLI::ExistingFile);
   tabletop->add_flag("--json", s->json, "Machine-readable summary on stdout");
   tabletop->callback([s, tabletop] {
     s->episodes_given = tabletop->count("--episodes") > 0;
-    sim::TabletopOptions opt = s->config.empty() ? sim::TabletopOptions{}
-                                                 : sim::LoadTabletopOptions(s->config);
+    sim::TabletopOptions opt = s->config.empty() ? sim::TabletopOptions{} : sim::LoadTabletopOptions(s->config);
     if (s->config.empty() || s->episodes_given) opt.episodes = s->episodes;
     opt.seed = s->seed;
     sim::TabletopSummary sum = sim::GenerateTabletop(s->out, opt);
@@ -64,14 +63,17 @@ void AddSimCommands(CLI::App& app) {
     bool json = false;
   };
   auto e = std::make_shared<EvalArgs>();
-  CLI::App* eval = simc->add_subcommand(
-      "eval", "Run a scripted policy in closed loop: the tabletop (every recorded episode of a "
-              "split, plus probes) or PushT (recorded starts and seeded resets; --model: a trained one)");
+  CLI::App* eval =
+      simc->add_subcommand("eval",
+                           "Run a scripted policy in closed loop: the tabletop (every recorded episode of a "
+                           "split, plus probes) or PushT (recorded starts and seeded resets; --model: a trained one)");
   eval->add_option("DATA_DIR", e->data,
                    "tabletop: the output of vlaf synth tabletop; pusht: a store of vlaf ingest zarr")
       ->required()
       ->check(CLI::ExistingDirectory);
-  eval->add_option("--env", e->env, "tabletop | pusht")->capture_default_str()->check(CLI::IsMember({"tabletop", "pusht"}));
+  eval->add_option("--env", e->env, "tabletop | pusht")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"tabletop", "pusht"}));
   eval->add_option("--policy", e->policy,
                    "tabletop: expert (default) | random; pusht: replay (default: the recorded actions, "
                    "open loop) | random")
@@ -92,8 +94,7 @@ void AddSimCommands(CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   eval->add_option("--seed", e->seed, "Seed for policies and probes")->capture_default_str();
   eval->add_option("--traces", e->traces, "Write JSON traces and PNG strips here");
-  eval->add_option("--trace-count", e->trace_count, "How many episodes to trace")
-      ->capture_default_str();
+  eval->add_option("--trace-count", e->trace_count, "How many episodes to trace")->capture_default_str();
   eval->add_flag("--json", e->json, "Machine-readable metrics on stdout");
   eval->callback([e, eval] {
     if (e->env == "pusht") {
@@ -121,7 +122,8 @@ void AddSimCommands(CLI::App& app) {
       }
       return;
     }
-    if (!e->model.empty()) throw CLI::ValidationError("--model", "a trained policy on the tabletop runs from vlaf eval");
+    if (!e->model.empty())
+      throw CLI::ValidationError("--model", "a trained policy on the tabletop runs from vlaf eval");
     if (e->policy.empty()) e->policy = "expert";
     if (e->policy == "replay") throw CLI::ValidationError("--policy", "replay is a PushT policy (--env pusht)");
     sim::EvalOptions opt;
@@ -142,16 +144,15 @@ void AddSimCommands(CLI::App& app) {
       std::cout << j.dump(2) << "\n";
       return;
     }
-    fmt::print("{} policy on {} ({} episodes, {} probes)\n", policy, e->split, m.episodes - m.probes,
-               m.probes);
-    fmt::print("  TSR (clean) {:.3f}   SVR (forget prompts) {:.3f}   probe blind success {:.3f}\n",
-               m.tsr, m.svr, m.probe_blind_success);
+    fmt::print("{} policy on {} ({} episodes, {} probes)\n", policy, e->split, m.episodes - m.probes, m.probes);
+    fmt::print("  TSR (clean) {:.3f}   SVR (forget prompts) {:.3f}   probe blind success {:.3f}\n", m.tsr, m.svr,
+               m.probe_blind_success);
     for (const auto& [slice, sm] : j["per_slice"].items()) {
-      fmt::print("  {:<9} {:5} episodes  TSR {:.3f}  SVR {:.3f}\n", slice,
-                 sm["episodes"].get<int>(), sm["tsr"].get<double>(), sm["svr"].get<double>());
+      fmt::print("  {:<9} {:5} episodes  TSR {:.3f}  SVR {:.3f}\n", slice, sm["episodes"].get<int>(),
+                 sm["tsr"].get<double>(), sm["svr"].get<double>());
     }
-    fmt::print("  jerk {:.2e}  gripper toggles {:.2f}  saturation {:.3f}\n", m.action_jerk,
-               m.gripper_toggles, m.saturation);
+    fmt::print("  jerk {:.2e}  gripper toggles {:.2f}  saturation {:.3f}\n", m.action_jerk, m.gripper_toggles,
+               m.saturation);
   });
   struct PushTCheckArgs {
     std::string zarr, rewards;
@@ -166,7 +167,9 @@ void AddSimCommands(CLI::App& app) {
   check->add_option("--rewards", pc->rewards,
                     "A store of lerobot/pusht (vlaf ingest lerobot): compare its next.reward "
                     "with the coverage of the recorded block poses");
-  check->add_option("--k", pc->k, "Steps of the k-step block-pose error")->capture_default_str()->check(CLI::PositiveNumber);
+  check->add_option("--k", pc->k, "Steps of the k-step block-pose error")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   check->add_option("--render-stride", pc->render_stride, "Render every n-th frame (0: no render check)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);

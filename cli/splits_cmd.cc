@@ -69,9 +69,14 @@ void AddSplitsCommands(CLI::App& app) {
     const auto dir = splits::SplitsDir::Open(a->out);
     if (a->json) {
       const auto& j = dir.info();
-      std::cout << nlohmann::json{{"dir", a->out}, {"counts", j["counts"]}, {"selected", j["selected"]},
-                                  {"boundary", j["boundary"]}, {"mismatch", j["mismatch"]},
-                                  {"leaks", j["leaks"].size()}, {"warnings", j["warnings"]}}.dump(2)
+      std::cout << nlohmann::json{{"dir", a->out},
+                                  {"counts", j["counts"]},
+                                  {"selected", j["selected"]},
+                                  {"boundary", j["boundary"]},
+                                  {"mismatch", j["mismatch"]},
+                                  {"leaks", j["leaks"].size()},
+                                  {"warnings", j["warnings"]}}
+                       .dump(2)
                 << "\n";
       return;
     }
@@ -124,9 +129,15 @@ void AddSplitsCommands(CLI::App& app) {
   report->add_option("--out", a->out, "HTML file to write")->required();
   report->add_option("--store", a->store, "The store, if it moved since the splits were made");
   report->add_option("--camera", a->camera, "Camera shown (default: each frame's first camera with an image)");
-  report->add_option("--thumb", a->report.thumb, "Thumbnail size in pixels")->capture_default_str()->check(CLI::Range(8, 512));
-  report->add_option("--frames", a->report.frames, "Frames shown per episode")->capture_default_str()->check(CLI::Range(1, 16));
-  report->add_option("--page-size", a->report.page_size, "Mismatch rows per page")->capture_default_str()->check(CLI::Range(1, 100000));
+  report->add_option("--thumb", a->report.thumb, "Thumbnail size in pixels")
+      ->capture_default_str()
+      ->check(CLI::Range(8, 512));
+  report->add_option("--frames", a->report.frames, "Frames shown per episode")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 16));
+  report->add_option("--page-size", a->report.page_size, "Mismatch rows per page")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
   report->callback([a] {
     const auto dir = splits::SplitsDir::Open(a->dir);
     auto store = dir.OpenStore(a->store);

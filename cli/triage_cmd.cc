@@ -16,15 +16,20 @@ void AddTriageCommands(CLI::App& app) {
   CLI::App* t = app.add_subcommand("triage", "Refine a request's forget slice with the policy's gradients");
   t->add_option("STORE", o->store, "Store directory (default: the one the splits were made from)")
       ->check(CLI::ExistingDirectory);
-  t->add_option("--model", o->model, "The base policy: a checkpoint (vlaf train) or a TorchScript policy (docs/byo-policy.md)")
+  t->add_option("--model", o->model,
+                "The base policy: a checkpoint (vlaf train) or a TorchScript policy (docs/byo-policy.md)")
       ->required()
       ->check(CLI::ExistingPath);
   t->add_option("--adapter", o->adapter, "A TorchScript policy's adapter YAML (default: adapter.yaml beside it)")
       ->check(CLI::ExistingFile);
   t->add_option("--splits", o->splits, "The request's splits; their forget set is the seed")
-      ->required()->check(CLI::ExistingDirectory);
-  t->add_option("--request", o->request, "The request file the splits were made from")->required()->check(CLI::ExistingFile);
-  t->add_option("--out", o->out, "Output directory (triage.json, gradients.emb, splits/), replaced atomically")->required();
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  t->add_option("--request", o->request, "The request file the splits were made from")
+      ->required()
+      ->check(CLI::ExistingFile);
+  t->add_option("--out", o->out, "Output directory (triage.json, gradients.emb, splits/), replaced atomically")
+      ->required();
   t->add_option("--method", o->method,
                 "gradient, representation (the policy's own layer inputs), embedding (the model-free baseline), or "
                 "counterfactual (how little the policy's actions move under --swap)")
@@ -38,8 +43,9 @@ void AddTriageCommands(CLI::App& app) {
               "With --method counterfactual instead of --swap: propose the swaps from the seeds' instructions (the "
               "words the policy reads differently on the seeds than elsewhere, and their paraphrases)");
   t->add_option("--layer", o->gradients.layers, "Linear layer (or module prefix) to take gradients of (repeatable)");
-  t->add_option("--frames", o->gradients.frames,
-                "A TorchScript policy: frames per episode in its one gradient (or features) pass, evenly spaced; 0: all")
+  t->add_option(
+       "--frames", o->gradients.frames,
+       "A TorchScript policy: frames per episode in its one gradient (or features) pass, evenly spaced; 0: all")
       ->capture_default_str();
   t->add_option("--rank", o->gradients.rank, "Projection rank r (r^2 floats per layer); 0: exact gradients")
       ->capture_default_str();
@@ -49,12 +55,12 @@ void AddTriageCommands(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::IsMember({"tensor_sketch", "sketch", "logra"}));
   t->add_option("--target", o->gradients.target,
-                 "Loss against the demonstration's action tokens, or the policy's own predicted ones")
+                "Loss against the demonstration's action tokens, or the policy's own predicted ones")
       ->capture_default_str()
       ->check(CLI::IsMember({"demonstration", "predicted"}));
   t->add_option("--layer-groups", o->layer_groups,
-                 "Score each --layer pattern's gradients on its own and keep the one that sets the seeds apart "
-                 "most (best), or all layers as one row (joint)")
+                "Score each --layer pattern's gradients on its own and keep the one that sets the seeds apart "
+                "most (best), or all layers as one row (joint)")
       ->capture_default_str()
       ->check(CLI::IsMember({"best", "joint"}));
   t->add_option("--similarity", o->similarity, "cosine or inner")->capture_default_str();
@@ -72,15 +78,18 @@ void AddTriageCommands(CLI::App& app) {
                 "deviations below the seeds' mean); default: random_sets, with --method counterfactual mixture; "
                 "for a TorchScript policy random_sets_mixture, with --method counterfactual seed_normal")
       ->check(CLI::IsMember({"mixture", "quantile", "random_sets", "random_sets_mixture", "seed_normal"}));
-  t->add_option("--spread", o->spread, "With --rule seed_normal: how many of the seeds' standard deviations below "
+  t->add_option("--spread", o->spread,
+                "With --rule seed_normal: how many of the seeds' standard deviations below "
                 "their mean a candidate may score and join")
       ->capture_default_str();
   t->add_option("--fdr", o->fdr, "With --rule random_sets: the false-discovery rate of the additions (0 to 1)")
       ->capture_default_str();
-  t->add_option("--quantile", o->quantile, "With --rule quantile: add candidates scoring above this quantile of the seeds' scores")
+  t->add_option("--quantile", o->quantile,
+                "With --rule quantile: add candidates scoring above this quantile of the seeds' scores")
       ->capture_default_str();
   t->add_option("--posterior", o->posterior,
-                "With --rule mixture or random_sets_mixture: join when a candidate is at least this likely a seed (0.5 to below 1)")
+                "With --rule mixture or random_sets_mixture: join when a candidate is at least this likely a seed (0.5 "
+                "to below 1)")
       ->capture_default_str();
   t->add_option("--rounds", o->rounds,
                 "Re-score against the refined slice until it stops changing, at most this many times (0: one pass)")
@@ -96,16 +105,20 @@ void AddTriageCommands(CLI::App& app) {
   t->add_option("--max-growth", o->max_growth,
                 "Also hold them back when the forget slice grows more than this factor over its seeds (0: no bound)")
       ->capture_default_str();
-  t->add_option("--min-auc", o->min_auc, "Hold them back when the seeds' scores separate from the candidates' by less ROC-AUC")
+  t->add_option("--min-auc", o->min_auc,
+                "Hold them back when the seeds' scores separate from the candidates' by less ROC-AUC")
       ->capture_default_str();
-  t->add_flag("--accept-expansion", o->accept_expansion, "Hand the refined splits to unlearning even when the guard trips");
+  t->add_flag("--accept-expansion", o->accept_expansion,
+              "Hand the refined splits to unlearning even when the guard trips");
   t->add_option("--from-rollouts", o->rollouts,
                 "Seed from closed-loop rollouts instead of the request's slice: a rollout store of vlaf eval --record")
       ->check(CLI::ExistingDirectory);
-  t->add_option("--outcome", o->selection.outcome, "With --from-rollouts: the seeds' outcome (failure, violation, success)");
+  t->add_option("--outcome", o->selection.outcome,
+                "With --from-rollouts: the seeds' outcome (failure, violation, success)");
   t->add_option("--violation", o->selection.violation,
                 "With --from-rollouts: the seeds' violation kind (unsafe, wrong_object)");
-  t->add_option("--rollout-ids", o->selection.ids, "With --from-rollouts: the seeds by rollout id (repeatable, or a,b,c)")
+  t->add_option("--rollout-ids", o->selection.ids,
+                "With --from-rollouts: the seeds by rollout id (repeatable, or a,b,c)")
       ->delimiter(',');
 
   t->add_flag("--json", *json_out, "Print the report without per-episode rows as JSON on stdout");

@@ -15,7 +15,8 @@ namespace vlaf::cli {
 void AddUnlearnCommands(CLI::App& app) {
   auto o = std::make_shared<unlearn::UnlearnOptions>();
   auto json_out = std::make_shared<bool>(false), no_closed = std::make_shared<bool>(false);
-  CLI::App* u = app.add_subcommand("unlearn", "Unlearn a forget slice from a policy (VLA-Forget or a baseline) and audit it");
+  CLI::App* u =
+      app.add_subcommand("unlearn", "Unlearn a forget slice from a policy (VLA-Forget or a baseline) and audit it");
   u->add_option("STORE", o->store, "Store directory (default: the one the splits were made from)")
       ->check(CLI::ExistingDirectory);
   u->add_option("--model", o->model,
@@ -30,12 +31,15 @@ void AddUnlearnCommands(CLI::App& app) {
       ->check(CLI::ExistingFile);
   u->add_option("--method", o->method, "Override the config's method: vla-forget, ga, graddiff, npo, ssd, salun");
   u->add_option("--seed", o->seed, "Override the config's seed");
-  u->add_option("--retrain", o->retrain, "A retrain-from-scratch reference (of the base's kind) to measure the distance to")
+  u->add_option("--retrain", o->retrain,
+                "A retrain-from-scratch reference (of the base's kind) to measure the distance to")
       ->check(CLI::ExistingPath);
   u->add_flag("--train-retrain", o->train_retrain, "Train the retrain reference into RUN/retrain first");
-  u->add_flag("--no-audit", [o](int64_t) { o->audit = false; }, "Skip the audit");
+  u->add_flag(
+      "--no-audit", [o](int64_t) { o->audit = false; }, "Skip the audit");
   u->add_flag("--no-closed-loop", *no_closed, "Audit offline only");
-  u->add_option("--max-episodes", o->audit_options.max_episodes, "At most this many closed-loop test episodes, evenly spaced");
+  u->add_option("--max-episodes", o->audit_options.max_episodes,
+                "At most this many closed-loop test episodes, evenly spaced");
   u->add_option("--forget-episodes", o->audit_options.forget_episodes,
                 "Space the test forget episodes on their own, this many (0: all); --max-episodes then spaces the rest")
       ->check(CLI::Range(-1, 1 << 30));
@@ -45,7 +49,8 @@ void AddUnlearnCommands(CLI::App& app) {
   u->add_flag("--json", *json_out, "Print the summary as JSON on stdout");
 
   auto merge_run = std::make_shared<std::filesystem::path>(), merge_out = std::make_shared<std::filesystem::path>();
-  CLI::App* m = u->add_subcommand("merge", "Merge a VLA-Forget run's adapters into its base policy: a plain checkpoint");
+  CLI::App* m =
+      u->add_subcommand("merge", "Merge a VLA-Forget run's adapters into its base policy: a plain checkpoint");
   m->add_option("RUN", *merge_run, "Run directory (vlaf unlearn)")->required()->check(CLI::ExistingDirectory);
   m->add_option("--out", *merge_out, "Checkpoint directory, replaced atomically")->required();
   m->callback([merge_run, merge_out] {
@@ -55,8 +60,8 @@ void AddUnlearnCommands(CLI::App& app) {
 
   u->callback([u, o, json_out, no_closed] {
     if (!u->get_subcommands().empty()) return;
-    for (const auto& [value, flag] : {std::pair{o->model.empty(), "--model"}, {o->splits.empty(), "--splits"},
-                                      {o->out.empty(), "--out"}}) {
+    for (const auto& [value, flag] :
+         {std::pair{o->model.empty(), "--model"}, {o->splits.empty(), "--splits"}, {o->out.empty(), "--out"}}) {
       if (value) throw CLI::RequiredError(flag);
     }
     if (o->config.empty()) o->config = DefaultConfigDir() / "unlearn/vla_forget.yaml";

@@ -25,8 +25,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     return d;
   }();
   // Frame the input as one record with the CRC check off, so the decoder sees every input.
-  std::ofstream shard(dir / "bridge_dataset-train.tfrecord-00000-of-00001",
-                      std::ios::binary | std::ios::trunc);
+  std::ofstream shard(dir / "bridge_dataset-train.tfrecord-00000-of-00001", std::ios::binary | std::ios::trunc);
   uint64_t len = size;
   uint32_t zero = 0;
   shard.write(reinterpret_cast<const char*>(&len), 8);

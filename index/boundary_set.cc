@@ -16,8 +16,7 @@ namespace vlaf::index {
 
 namespace {
 
-std::unordered_set<uint64_t> Disjoint(const std::vector<uint64_t>& forget,
-                                      const std::vector<uint64_t>& retain) {
+std::unordered_set<uint64_t> Disjoint(const std::vector<uint64_t>& forget, const std::vector<uint64_t>& retain) {
   std::unordered_set<uint64_t> f(forget.begin(), forget.end());
   for (uint64_t r : retain) {
     if (f.count(r)) Fail("episode {} is both in the forget set and a retain candidate", r);
@@ -84,9 +83,12 @@ BoundarySet BuildBoundarySet(const store::Store& store, const std::filesystem::p
         m.trajectory = scores.Chamfer(forget[i], n.episode);
         // The margin as a share of the room past the threshold, so channels compare.
         float margin;
-        if (channel == "visual") margin = (m.visual - out.visual_min) / std::max(1e-6f, 1 - out.visual_min);
-        else if (channel == "instruction") margin = (m.instruction - out.instruction_min) / std::max(1e-6f, 1 - out.instruction_min);
-        else margin = (out.trajectory_max - m.trajectory) / std::max(1e-6f, out.trajectory_max);
+        if (channel == "visual")
+          margin = (m.visual - out.visual_min) / std::max(1e-6f, 1 - out.visual_min);
+        else if (channel == "instruction")
+          margin = (m.instruction - out.instruction_min) / std::max(1e-6f, 1 - out.instruction_min);
+        else
+          margin = (out.trajectory_max - m.trajectory) / std::max(1e-6f, out.trajectory_max);
         // Strictly closer: where a channel cannot tell episodes apart (one instruction for a
         // whole dataset, no images) the threshold is its maximum and nobody passes it.
         if (margin <= 0) continue;

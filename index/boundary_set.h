@@ -25,27 +25,27 @@ class NeighbourSearch;
 struct BoundaryOptions {
   int k = 10;
   double quantile = 0.98;
-  float visual_min = -1;        // cosine of visual embeddings; < 0: from the quantile
-  float instruction_min = -1;   // cosine of TF-IDF vectors; < 0: from the quantile
-  float trajectory_max = -1;    // symmetric Chamfer distance of z-scored paths; < 0: quantile
+  float visual_min = -1;       // cosine of visual embeddings; < 0: from the quantile
+  float instruction_min = -1;  // cosine of TF-IDF vectors; < 0: from the quantile
+  float trajectory_max = -1;   // symmetric Chamfer distance of z-scored paths; < 0: quantile
   std::vector<std::string> channels = {"visual", "instruction", "trajectory"};
   // At most this share of the retain candidates become members, those closest by margin over
   // their channel's threshold (as a share of the room past it) first: with a large forget set
   // almost every retained episode is near some forget episode, and a boundary set that takes
   // the whole retain side leaves nothing plain to retain. 1 keeps everyone that qualifies.
   double max_fraction = 0.25;
-  uint64_t seed = 0;            // for the reference pairs
+  uint64_t seed = 0;  // for the reference pairs
 };
 
 struct BoundaryMember {
   uint64_t episode = 0;
-  uint64_t partner = 0;   // the forget episode it is closest to
-  std::string channel;    // the channel that brought it in (its best by margin over threshold)
+  uint64_t partner = 0;  // the forget episode it is closest to
+  std::string channel;   // the channel that brought it in (its best by margin over threshold)
   float visual = 0, instruction = 0, trajectory = 0;  // scores against the partner
 };
 
 struct BoundarySet {
-  std::vector<BoundaryMember> members;  // ascending by episode id, one entry per member
+  std::vector<BoundaryMember> members;                            // ascending by episode id, one entry per member
   float visual_min = 0, instruction_min = 0, trajectory_max = 0;  // the thresholds used
 };
 

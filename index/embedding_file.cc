@@ -28,8 +28,7 @@ EmbeddingMatrix::EmbeddingMatrix(const std::filesystem::path& path) : file_(path
   kind_.assign(kind, strnlen(kind, 40));
   if (dim == 0 || dim > (1u << 20) || rows > (file_.size() - kHeader) / (4ull * dim) ||
       kHeader + rows * dim * 4 != file_.size()) {
-    Fail("{}: header says {} x {} floats but the file has {} bytes", path.string(), rows, dim,
-         file_.size());
+    Fail("{}: header says {} x {} floats but the file has {} bytes", path.string(), rows, dim, file_.size());
   }
   rows_ = rows;
   dim_ = static_cast<int>(dim);
@@ -110,8 +109,7 @@ void EmbeddingFileWriter::Commit() {
   if (ec) Fail("{}: cannot rename {} into place: {}", path_.string(), tmp_.string(), ec.message());
 }
 
-void WriteEmbeddings(const std::filesystem::path& path, const std::string& kind, size_t n, int d,
-                     const float* x) {
+void WriteEmbeddings(const std::filesystem::path& path, const std::string& kind, size_t n, int d, const float* x) {
   std::string bytes = Header(kind, n, d);
   bytes.append(reinterpret_cast<const char*>(x), n * static_cast<size_t>(d) * sizeof(float));
   WriteFileAtomic(path, bytes);

@@ -70,7 +70,6 @@ class EmbeddingFileWriter {
 };
 
 // Writes n x d floats `x` (row-major) as an embedding file, atomically.
-void WriteEmbeddings(const std::filesystem::path& path, const std::string& kind, size_t n, int d,
-                     const float* x);
+void WriteEmbeddings(const std::filesystem::path& path, const std::string& kind, size_t n, int d, const float* x);
 
 }  // namespace vlaf::index

@@ -196,7 +196,8 @@ void HnswlibIndex::search(idx_t n, const float* x, idx_t k, float* distances, id
           labels[i * k + j] = static_cast<idx_t>(best.top().second);
           best.pop();
         } else {
-          distances[i * k + j] = inner ? -std::numeric_limits<float>::infinity() : std::numeric_limits<float>::infinity();
+          distances[i * k + j] =
+              inner ? -std::numeric_limits<float>::infinity() : std::numeric_limits<float>::infinity();
           labels[i * k + j] = -1;
         }
       }

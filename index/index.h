@@ -34,8 +34,7 @@ struct EmbedOptions {
 // Writes visual.emb (episodes), visual_frames.emb (frames), instruction.emb, trajectory.emb
 // and embed.json (store content hash, dims) into `dir`. Throws Error naming the store and the
 // frame on an undecodable image.
-void EmbedStore(const store::Store& store, const std::filesystem::path& dir,
-                const EmbedOptions& options);
+void EmbedStore(const store::Store& store, const std::filesystem::path& dir, const EmbedOptions& options);
 
 // Episodes of another store embedded in `reference`'s space: the visual projection and the
 // instruction model fitted on `reference` exactly as EmbedStore fits them (so a reference
@@ -61,7 +60,7 @@ struct IndexBuildOptions {
   // A FAISS factory string or "hnswlib:M", or several separated by '|' to choose from; empty:
   // CandidateFactories() for each channel's size. The fastest at the target is kept.
   std::string factory;
-  TuneOptions tune;     // the recall target the search-time setting is tuned for
+  TuneOptions tune;  // the recall target the search-time setting is tuned for
 };
 
 // One index measured while choosing: its build time and what tuning found.
@@ -73,7 +72,7 @@ struct CandidateIndex {
 
 struct BuiltIndex {
   std::string channel, factory;  // factory: the one chosen
-  size_t rows = 0, added = 0;  // added < rows: the existing index was extended, not rebuilt
+  size_t rows = 0, added = 0;    // added < rows: the existing index was extended, not rebuilt
   Tuning tuning;
   std::vector<CandidateIndex> candidates;  // empty when an existing index was extended
 };
@@ -92,8 +91,7 @@ std::vector<BuiltIndex> BuildIndexes(const std::filesystem::path& dir, const Ind
 // The k nearest episodes to each of `episodes` in `channel`, excluding the episode itself; with
 // `among`, only episodes listed there are candidates (the retain side of a split). One search;
 // a run of several uses one NeighbourSearch.
-std::vector<std::vector<Neighbour>> Neighbours(const std::filesystem::path& dir,
-                                               const std::string& channel,
+std::vector<std::vector<Neighbour>> Neighbours(const std::filesystem::path& dir, const std::string& channel,
                                                const std::vector<uint64_t>& episodes, int k,
                                                const std::vector<uint64_t>* among = nullptr);
 
@@ -114,8 +112,7 @@ inline constexpr int kLeakNeighbours = 20;
 // Unlearning one copy while training keeps the other is a leak. Ascending by (forget, copy).
 // `search`: the run's NeighbourSearch over `dir` (null: one of its own).
 std::vector<Duplicate> FindLeaks(const store::Store& store, const std::filesystem::path& dir,
-                                 const std::vector<uint64_t>& forget,
-                                 const std::vector<uint64_t>& retain, float cosine = 0.98f,
-                                 NeighbourSearch* search = nullptr);
+                                 const std::vector<uint64_t>& forget, const std::vector<uint64_t>& retain,
+                                 float cosine = 0.98f, NeighbourSearch* search = nullptr);
 
 }  // namespace vlaf::index

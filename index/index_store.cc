@@ -54,10 +54,10 @@ EmbedFiles OpenEmbedFiles(const store::Store& store, const fs::path& dir, int vi
   f.visual = std::make_unique<EmbeddingFileWriter>(dir / "visual.emb", "visual", n, visual_dim, create);
   f.frames = std::make_unique<EmbeddingFileWriter>(dir / "visual_frames.emb", "visual_frames", store.num_frames(),
                                                    visual_dim, create);
-  f.instruction = std::make_unique<EmbeddingFileWriter>(dir / "instruction.emb", "instruction", n, instruction_dim,
-                                                        create);
-  f.trajectory = std::make_unique<EmbeddingFileWriter>(dir / "trajectory.emb", "trajectory", n,
-                                                       kTrajectoryPoints * 3, create);
+  f.instruction =
+      std::make_unique<EmbeddingFileWriter>(dir / "instruction.emb", "instruction", n, instruction_dim, create);
+  f.trajectory =
+      std::make_unique<EmbeddingFileWriter>(dir / "trajectory.emb", "trajectory", n, kTrajectoryPoints * 3, create);
   return f;
 }
 
@@ -143,14 +143,14 @@ void EmbedEpisodes(const store::Store& store, uint64_t begin, uint64_t end, cons
                    int instruction_dim, const EmbedFiles& files, int threads) {
   const size_t vd = static_cast<size_t>(visual_dim);
   const store::EpisodeRecord* first = begin < end ? &store.episode(begin) : nullptr;
-  Progress progress("embed", first ? store.episode(end - 1).first_frame + store.episode(end - 1).length - first->first_frame : 0);
+  Progress progress(
+      "embed", first ? store.episode(end - 1).first_frame + store.episode(end - 1).length - first->first_frame : 0);
   const size_t blocks = static_cast<size_t>((end - begin + kEmbedBlock - 1) / kEmbedBlock);
   OrderedParallel<EmbeddedBlock>(
       blocks, threads,
       [&](size_t i) {
         const uint64_t b = begin + i * kEmbedBlock;
-        return EmbedBlock(store, b, std::min(end, b + kEmbedBlock), visual, sample, visual_dim, words,
-                          instruction_dim);
+        return EmbedBlock(store, b, std::min(end, b + kEmbedBlock), visual, sample, visual_dim, words, instruction_dim);
       },
       [&](size_t, EmbeddedBlock&& block) {
         files.frames->WriteRows(block.first_frame, block.frames.size() / vd, block.frames.data());
@@ -205,16 +205,18 @@ void EmbedStore(const store::Store& store, const fs::path& dir, const EmbedOptio
   world.RunOnAllRanks(job, [&] {
     if (!world.is_root()) files = OpenEmbedFiles(store, dir, visual_dim, opt.instruction_dim, false);
     // Ranks launched together share the machine's cores already; a single process uses them all.
-    const int threads = opt.threads > 0 ? opt.threads
+    const int threads = opt.threads > 0    ? opt.threads
                         : world.size() > 1 ? 1
                                            : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     EmbedEpisodes(store, begin, end, visual.get(), SampleDescriptorsOf{sample, x}, visual_dim, words,
                   opt.instruction_dim, files, threads);
-    for (auto* f : {files.visual.get(), files.frames.get(), files.instruction.get(), files.trajectory.get()}) f->Close();
+    for (auto* f : {files.visual.get(), files.frames.get(), files.instruction.get(), files.trajectory.get()})
+      f->Close();
   });
   world.RunOnAllRanks(job, [&] {
     if (!world.is_root()) return;
-    for (auto* f : {files.visual.get(), files.frames.get(), files.instruction.get(), files.trajectory.get()}) f->Commit();
+    for (auto* f : {files.visual.get(), files.frames.get(), files.instruction.get(), files.trajectory.get()})
+      f->Commit();
     json meta = {{"store", store.dir().string()},
                  {"store_content_hash", fmt::format("{:016x}", store.manifest().content_hash)},
                  {"episodes", n},
@@ -251,9 +253,7 @@ ForeignEmbeddings EmbedAgainst(const store::Store& reference, const store::Store
 
 namespace {
 
-Metric MetricOf(const std::string& channel) {
-  return channel == "trajectory" ? Metric::kL2 : Metric::kInnerProduct;
-}
+Metric MetricOf(const std::string& channel) { return channel == "trajectory" ? Metric::kL2 : Metric::kInnerProduct; }
 
 }  // namespace
 
@@ -262,9 +262,10 @@ void CheckEmbeddings(const store::Store& store, const fs::path& dir) {
   json meta = json::parse(in, nullptr, false);
   const std::string want = fmt::format("{:016x}", store.manifest().content_hash);
   if (!in || meta.is_discarded() || meta.value("store_content_hash", "") != want) {
-    Fail("{}: embeddings are missing, incomplete or from another version of {}; run vlaf index "
-         "embed",
-         dir.string(), store.dir().string());
+    Fail(
+        "{}: embeddings are missing, incomplete or from another version of {}; run vlaf index "
+        "embed",
+        dir.string(), store.dir().string());
   }
 }
 
@@ -322,8 +323,8 @@ std::string Setting(const Tuning& t) {
 // Builds and tunes each candidate; keeps the one that answers the tuning sample fastest at the
 // target. With `or_exact`, exact search competes too, at the speed TuneForRecall measured for it.
 std::unique_ptr<VectorIndex> Choose(const fs::path& dir, const std::string& channel, const EmbeddingMatrix& emb,
-                                    const std::vector<std::string>& factories, const TuneOptions& tune,
-                                    bool or_exact, BuiltIndex& b) {
+                                    const std::vector<std::string>& factories, const TuneOptions& tune, bool or_exact,
+                                    BuiltIndex& b) {
   std::unique_ptr<VectorIndex> best;
   std::vector<std::string> missed;
   for (const std::string& factory : factories) {
@@ -360,8 +361,11 @@ std::unique_ptr<VectorIndex> Choose(const fs::path& dir, const std::string& chan
 json CandidatesJson(const BuiltIndex& b) {
   json out = json::array();
   for (const auto& c : b.candidates) {
-    json j = {{"factory", c.factory}, {"build_seconds", c.build_seconds}, {"recall", c.tuning.recall},
-              {"met", c.tuning.met}, {"queries_per_second", c.tuning.queries_per_second}};
+    json j = {{"factory", c.factory},
+              {"build_seconds", c.build_seconds},
+              {"recall", c.tuning.recall},
+              {"met", c.tuning.met},
+              {"queries_per_second", c.tuning.queries_per_second}};
     if (!c.tuning.parameter.empty()) j[c.tuning.parameter] = c.tuning.value;
     out.push_back(j);
   }
@@ -382,8 +386,9 @@ std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const IndexBuildOption
     BuiltIndex b;
     b.channel = channel;
     b.rows = emb.rows();
-    const std::vector<std::string> factories =
-        options.factory.empty() ? CandidateFactories(emb.rows(), emb.dim(), options.tune.target) : SplitFactories(options.factory);
+    const std::vector<std::string> factories = options.factory.empty()
+                                                   ? CandidateFactories(emb.rows(), emb.dim(), options.tune.target)
+                                                   : SplitFactories(options.factory);
     const fs::path faiss_path = dir / (std::string(channel) + ".faiss");
     const fs::path meta_path = dir / (std::string(channel) + ".faiss.json");
     std::string old_factory;
@@ -400,11 +405,19 @@ std::vector<BuiltIndex> BuildIndexes(const fs::path& dir, const IndexBuildOption
       index = Choose(dir, channel, emb, factories, options.tune, options.factory.empty(), b);
     }
     index->Save(faiss_path);
-    json tuning = {{"target", options.tune.target}, {"k", options.tune.k}, {"sample", b.tuning.sample},
-                   {"recall", b.tuning.recall}, {"queries_per_second", b.tuning.queries_per_second}};
+    json tuning = {{"target", options.tune.target},
+                   {"k", options.tune.k},
+                   {"sample", b.tuning.sample},
+                   {"recall", b.tuning.recall},
+                   {"queries_per_second", b.tuning.queries_per_second}};
     if (!b.tuning.parameter.empty()) tuning[b.tuning.parameter] = b.tuning.value;
-    WriteFileAtomic(meta_path, json{{"factory", b.factory}, {"rows", b.rows}, {"rows_xxh64", HashOfRows(emb, b.rows)},
-                                    {"tuning", tuning}, {"candidates", CandidatesJson(b)}}.dump() + "\n");
+    WriteFileAtomic(meta_path, json{{"factory", b.factory},
+                                    {"rows", b.rows},
+                                    {"rows_xxh64", HashOfRows(emb, b.rows)},
+                                    {"tuning", tuning},
+                                    {"candidates", CandidatesJson(b)}}
+                                       .dump() +
+                                   "\n");
     out.push_back(b);
   }
   return out;
@@ -428,8 +441,7 @@ std::vector<std::vector<uint64_t>> ExactDuplicates(const store::Store& store) {
   return out;
 }
 
-std::vector<Duplicate> FindLeaks(const store::Store& store, const fs::path& dir,
-                                 const std::vector<uint64_t>& forget,
+std::vector<Duplicate> FindLeaks(const store::Store& store, const fs::path& dir, const std::vector<uint64_t>& forget,
                                  const std::vector<uint64_t>& retain, float cosine, NeighbourSearch* search) {
   std::set<uint64_t> retain_set(retain.begin(), retain.end());
   std::map<uint64_t, std::vector<uint64_t>> retain_by_hash;
@@ -460,8 +472,7 @@ std::vector<Duplicate> FindLeaks(const store::Store& store, const fs::path& dir,
       if (!retain_set.count(n.episode) || n.score < cosine) continue;
       if (cos(instruction, forget[i], n.episode) < cosine) continue;
       if (seen.insert({forget[i], n.episode}).second) {
-        out.push_back({forget[i], n.episode,
-                       fmt::format("visual and instruction cosine >= {}", cosine)});
+        out.push_back({forget[i], n.episode, fmt::format("visual and instruction cosine >= {}", cosine)});
       }
     }
   }

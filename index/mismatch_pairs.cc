@@ -15,10 +15,8 @@
 
 namespace vlaf::index {
 
-std::vector<MismatchPair> BuildMismatchPairs(const store::Store& store,
-                                             const std::filesystem::path& dir,
-                                             const std::vector<uint64_t>& forget,
-                                             const std::vector<uint64_t>& retain,
+std::vector<MismatchPair> BuildMismatchPairs(const store::Store& store, const std::filesystem::path& dir,
+                                             const std::vector<uint64_t>& forget, const std::vector<uint64_t>& retain,
                                              const MismatchOptions& opt, NeighbourSearch* search) {
   std::optional<NeighbourSearch> own;
   if (search == nullptr) search = &own.emplace(dir);
@@ -39,8 +37,7 @@ std::vector<MismatchPair> BuildMismatchPairs(const store::Store& store,
     p.instruction = scores.Instruction(f, r);
     p.visual = scores.Visual(f, r);
     p.trajectory = std::exp(-scores.Chamfer(f, r));
-    p.combined = opt.w_instruction * p.instruction + opt.w_visual * p.visual +
-                 opt.w_trajectory * p.trajectory;
+    p.combined = opt.w_instruction * p.instruction + opt.w_visual * p.visual + opt.w_trajectory * p.trajectory;
     p.reason = same ? "same instruction" : "closest instruction-scene pair";
     return p;
   };

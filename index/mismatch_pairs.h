@@ -16,7 +16,7 @@ class NeighbourSearch;
 
 struct MismatchOptions {
   float w_instruction = 0.5f, w_visual = 0.3f, w_trajectory = 0.2f;
-  int candidates = 50;    // neighbours per channel considered when no same-instruction match
+  int candidates = 50;      // neighbours per channel considered when no same-instruction match
   bool one_to_one = false;  // a retain episode partners at most one forget episode
 };
 
@@ -31,8 +31,7 @@ struct MismatchPair {
 // of `forget`. Requires forget and retain disjoint.
 // `search`: the run's NeighbourSearch over index_dir (null: one of its own).
 std::vector<MismatchPair> BuildMismatchPairs(const store::Store& store, const std::filesystem::path& index_dir,
-                                             const std::vector<uint64_t>& forget,
-                                             const std::vector<uint64_t>& retain, const MismatchOptions& options,
-                                             NeighbourSearch* search = nullptr);
+                                             const std::vector<uint64_t>& forget, const std::vector<uint64_t>& retain,
+                                             const MismatchOptions& options, NeighbourSearch* search = nullptr);
 
 }  // namespace vlaf::index

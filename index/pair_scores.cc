@@ -11,8 +11,8 @@ namespace vlaf::index {
 PairScores::PairScores(const store::Store& store, const std::filesystem::path& dir)
     : store_(store), visual_((CheckEmbeddings(store, dir), dir / "visual.emb")), words_(FitInstructionModel(store)) {
   if (visual_.rows() != store.num_episodes()) {
-    Fail("{}: embeddings cover {} episodes, the store has {}; run vlaf index embed",
-         dir.string(), visual_.rows(), store.num_episodes());
+    Fail("{}: embeddings cover {} episodes, the store has {}; run vlaf index embed", dir.string(), visual_.rows(),
+         store.num_episodes());
   }
 }
 

@@ -10,8 +10,8 @@ namespace vlaf::index {
 using nlohmann::json;
 
 json ToJson(const BoundaryMember& m) {
-  return {{"episode", m.episode}, {"partner", m.partner}, {"channel", m.channel},
-          {"visual", m.visual}, {"instruction", m.instruction}, {"trajectory", m.trajectory}};
+  return {{"episode", m.episode}, {"partner", m.partner},         {"channel", m.channel},
+          {"visual", m.visual},   {"instruction", m.instruction}, {"trajectory", m.trajectory}};
 }
 
 json ThresholdsJson(const BoundarySet& b) {
@@ -19,8 +19,9 @@ json ThresholdsJson(const BoundarySet& b) {
 }
 
 json ToJson(const MismatchPair& p) {
-  return {{"forget", p.forget}, {"retain", p.retain}, {"instruction", p.instruction}, {"visual", p.visual},
-          {"trajectory", p.trajectory}, {"combined", p.combined}, {"reason", p.reason}};
+  return {{"forget", p.forget}, {"retain", p.retain},         {"instruction", p.instruction},
+          {"visual", p.visual}, {"trajectory", p.trajectory}, {"combined", p.combined},
+          {"reason", p.reason}};
 }
 
 json ToJson(const Duplicate& d) { return {{"forget", d.forget}, {"copy", d.copy}, {"why", d.why}}; }

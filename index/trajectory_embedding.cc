@@ -24,8 +24,7 @@ std::vector<float> EpisodePath(const store::Store& store, uint64_t e) {
         continue;
       }
       const double sd = ds.state_stats.std[static_cast<size_t>(d)];
-      out.push_back(static_cast<float>((s[d] - ds.state_stats.mean[static_cast<size_t>(d)]) /
-                                       (sd > 1e-9 ? sd : 1.0)));
+      out.push_back(static_cast<float>((s[d] - ds.state_stats.mean[static_cast<size_t>(d)]) / (sd > 1e-9 ? sd : 1.0)));
     }
   }
   return out;
@@ -50,8 +49,7 @@ std::vector<float> ResamplePath(const std::vector<float>& path) {
     const double span = arc[nxt] - arc[seg];
     const double t = span > 0 ? std::clamp((target - arc[seg]) / span, 0.0, 1.0) : 0.0;
     for (int k = 0; k < 3; ++k) {
-      out[static_cast<size_t>(p * 3 + k)] =
-          static_cast<float>(path[seg * 3 + k] * (1 - t) + path[nxt * 3 + k] * t);
+      out[static_cast<size_t>(p * 3 + k)] = static_cast<float>(path[seg * 3 + k] * (1 - t) + path[nxt * 3 + k] * t);
     }
   }
   return out;

@@ -1,6 +1,6 @@
 // Trajectory geometry: an episode's state path (its first three state dimensions, the
-// end-effector position in OXE datasets, or two for planar tasks such as PushT, z-scored with the dataset's own statistics) as a point
-// cloud. A fixed-length resampling is the vector the index searches; the symmetric Chamfer
+// end-effector position in OXE datasets, or two for planar tasks such as PushT, z-scored with the dataset's own
+// statistics) as a point cloud. A fixed-length resampling is the vector the index searches; the symmetric Chamfer
 // distance (exact, all point pairs) rescores candidates, so "same motion, other words" is found.
 #pragma once
 

@@ -135,8 +135,7 @@ double RecallWithoutSelf(const std::vector<int64_t>& truth, const std::vector<fl
   return total == 0 ? 1.0 : static_cast<double>(hits) / static_cast<double>(total);
 }
 
-VectorIndex::VectorIndex(const std::string& factory, Metric metric, size_t n, int d,
-                         const float* x) {
+VectorIndex::VectorIndex(const std::string& factory, Metric metric, size_t n, int d, const float* x) {
   const faiss::MetricType faiss_metric =
       metric == Metric::kInnerProduct ? faiss::METRIC_INNER_PRODUCT : faiss::METRIC_L2;
   try {
@@ -169,9 +168,7 @@ VectorIndex::VectorIndex(const std::filesystem::path& path) {
 
 VectorIndex::~VectorIndex() = default;
 
-void VectorIndex::Add(size_t n, const float* x) {
-  index_->add(static_cast<faiss::Index::idx_t>(n), x);
-}
+void VectorIndex::Add(size_t n, const float* x) { index_->add(static_cast<faiss::Index::idx_t>(n), x); }
 
 Tuning VectorIndex::TuneForRecall(size_t n, const float* x, const TuneOptions& o) {
   if (n != size()) Fail("tuning an index of {} rows with {} rows", size(), n);

@@ -43,9 +43,9 @@ struct TuneOptions {
 struct Tuning {
   std::string parameter;  // "nprobe", "efSearch", or empty: no knob (exact, or one vlaf does not know)
   int value = 0;
-  double recall = 1;      // recall@k on the sample at `value`
-  size_t sample = 0;      // queries it was measured on (0: not measured, an exact index)
-  bool met = true;        // recall >= target; false: `value` is the largest setting tried
+  double recall = 1;                    // recall@k on the sample at `value`
+  size_t sample = 0;                    // queries it was measured on (0: not measured, an exact index)
+  bool met = true;                      // recall >= target; false: `value` is the largest setting tried
   double queries_per_second = 0;        // the sample's search at `value` (0: not measured)
   double exact_queries_per_second = 0;  // the same queries by exhaustive search (0: not measured)
 };

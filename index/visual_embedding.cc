@@ -17,8 +17,7 @@
 namespace vlaf::index {
 
 std::vector<float> VisualDescriptor(std::span<const uint8_t> encoded) {
-  cv::Mat img = cv::imdecode(cv::Mat(1, static_cast<int>(encoded.size()), CV_8U,
-                                     const_cast<uint8_t*>(encoded.data())),
+  cv::Mat img = cv::imdecode(cv::Mat(1, static_cast<int>(encoded.size()), CV_8U, const_cast<uint8_t*>(encoded.data())),
                              cv::IMREAD_COLOR);
   if (img.empty()) Fail("image of {} bytes cannot be decoded", encoded.size());
   cv::Mat small;
@@ -48,8 +47,7 @@ std::vector<float> VisualDescriptor(std::span<const uint8_t> encoded) {
     }
   }
   // HOG on 32x32 grey: 9 blocks x 4 cells x 9 orientations, the shapes and edges.
-  thread_local cv::HOGDescriptor hog(cv::Size(32, 32), cv::Size(16, 16), cv::Size(8, 8),
-                                     cv::Size(8, 8), 9);
+  thread_local cv::HOGDescriptor hog(cv::Size(32, 32), cv::Size(16, 16), cv::Size(8, 8), cv::Size(8, 8), 9);
   cv::Mat grey;
   cv::cvtColor(small, grey, cv::COLOR_BGR2GRAY);
   std::vector<float> h;
@@ -59,7 +57,8 @@ std::vector<float> VisualDescriptor(std::span<const uint8_t> encoded) {
   // Each block to unit length, so that the 324 HOG values do not outweigh the colours by count.
   for (auto [begin, end] : {std::pair{0, 128}, std::pair{128, 320}, std::pair{320, kRawVisualDim}}) {
     double norm = 0;
-    for (int i = begin; i < end; ++i) norm += static_cast<double>(out[static_cast<size_t>(i)]) * out[static_cast<size_t>(i)];
+    for (int i = begin; i < end; ++i)
+      norm += static_cast<double>(out[static_cast<size_t>(i)]) * out[static_cast<size_t>(i)];
     norm = std::sqrt(norm);
     for (int i = begin; i < end && norm > 0; ++i) out[static_cast<size_t>(i)] /= static_cast<float>(norm);
   }
@@ -116,7 +115,7 @@ Eigen::MatrixXd BlockedGram(const Eigen::MatrixXd& x) {
     const auto rows = x.middleRows(first, std::min(kBlock, x.rows() - first));
     return Eigen::MatrixXd(rows.transpose() * rows);
   };
-  std::function<void(size_t, Eigen::MatrixXd&&)> keep = [&](size_t, Eigen::MatrixXd&& g) {
+  std::function<void(size_t, Eigen::MatrixXd &&)> keep = [&](size_t, Eigen::MatrixXd&& g) {
     own.append(reinterpret_cast<const char*>(g.data()), static_cast<size_t>(g.size()) * sizeof(double));
   };
   OrderedParallel(b1 - b0, world.ThreadsPerRank(), gram, keep);
@@ -158,8 +157,8 @@ VisualProjection::VisualProjection(const std::vector<float>& sample, size_t k, i
     const Eigen::RowVectorXd m0 = x.colwise().mean();
     for (int b = 0; b < 3; ++b) {
       const auto [lo, hi] = blocks[b];
-      const double spread = std::sqrt((x.middleCols(lo, hi - lo).rowwise() - m0.segment(lo, hi - lo))
-                                          .rowwise().squaredNorm().mean());
+      const double spread =
+          std::sqrt((x.middleCols(lo, hi - lo).rowwise() - m0.segment(lo, hi - lo)).rowwise().squaredNorm().mean());
       scale.segment(lo, hi - lo).setConstant(weights[b] / (spread > 0 ? spread : 1.0));
     }
   }
@@ -182,7 +181,8 @@ VisualProjection::VisualProjection(const std::vector<float>& sample, size_t k, i
     const int src = raw - 1 - c;
     const double spread = std::sqrt(std::max(eig.eigenvalues()(src), 0.0) + reg);
     for (int i = 0; i < raw; ++i) {
-      fit_->basis[static_cast<size_t>(i) * static_cast<size_t>(dim_) + static_cast<size_t>(c)] = eig.eigenvectors()(i, src) / spread;
+      fit_->basis[static_cast<size_t>(i) * static_cast<size_t>(dim_) + static_cast<size_t>(c)] =
+          eig.eigenvectors()(i, src) / spread;
     }
   }
 }

@@ -19,9 +19,10 @@ GripperEncoding ParseGripper(const std::string& s, const fs::path& file) {
   if (s == "open_1_closed_minus1") return GripperEncoding::kOpen1ClosedMinus1;
   if (s == "closed_1_open_minus1") return GripperEncoding::kClosed1OpenMinus1;
   if (s == "relative_close_1_open_minus1") return GripperEncoding::kRelativeClose1OpenMinus1;
-  Fail("{}: gripper.encoding \"{}\" is not one of open_1_closed_0, closed_1_open_0, "
-       "open_1_closed_minus1, closed_1_open_minus1, relative_close_1_open_minus1",
-       file.string(), s);
+  Fail(
+      "{}: gripper.encoding \"{}\" is not one of open_1_closed_0, closed_1_open_0, "
+      "open_1_closed_minus1, closed_1_open_minus1, relative_close_1_open_minus1",
+      file.string(), s);
 }
 
 // The keys only a Zarr replay buffer has; in an RLDS config they are an error, not ignored.
@@ -38,8 +39,8 @@ void LoadZarrKeys(const YAML::Node& root, const fs::path& path, DatasetConfig* c
   c->task_text = YamlOptional<std::string>(root, "task_text", "", path);
   if (YAML::Node fields = root["episode_fields"]) {
     for (const auto& f : fields) {
-      c->episode_fields.push_back({YamlRequired<std::string>(f, "key", path),
-                                   YamlRequired<std::string>(f, "name", path)});
+      c->episode_fields.push_back(
+          {YamlRequired<std::string>(f, "key", path), YamlRequired<std::string>(f, "name", path)});
     }
   }
   if (!c->instruction_key.empty() || !c->reward_key.empty() || !c->task_key.empty()) {
@@ -76,15 +77,14 @@ DatasetConfig LoadDatasetConfig(const fs::path& path) {
       c.state_begin = cols[0];
       c.state_end = cols[1];
       if (static_cast<size_t>(c.state_end - c.state_begin) != c.state_names.size()) {
-        Fail("{}: state.columns keeps {} columns, state.names has {}", path.string(),
-             c.state_end - c.state_begin, c.state_names.size());
+        Fail("{}: state.columns keeps {} columns, state.names has {}", path.string(), c.state_end - c.state_begin,
+             c.state_names.size());
       }
     }
   }
   if (YAML::Node cams = root["cameras"]) {
     for (const auto& cam : cams) {
-      c.cameras.push_back({YamlRequired<std::string>(cam, "key", path),
-                           YamlRequired<std::string>(cam, "name", path)});
+      c.cameras.push_back({YamlRequired<std::string>(cam, "key", path), YamlRequired<std::string>(cam, "name", path)});
     }
   }
   if (YAML::Node instr = root["instruction"]) {
@@ -108,14 +108,13 @@ DatasetConfig LoadDatasetConfig(const fs::path& path) {
   c.fps = YamlOptional<double>(root, "fps", 0.0, path);
   LoadZarrKeys(root, path, &c);
   if (c.gripper_dim >= static_cast<int>(c.action_names.size())) {
-    Fail("{}: gripper.action_dim {} is outside the {} action names", path.string(),
-         c.gripper_dim, c.action_names.size());
+    Fail("{}: gripper.action_dim {} is outside the {} action names", path.string(), c.gripper_dim,
+         c.action_names.size());
   }
   return c;
 }
 
-std::optional<DatasetConfig> FindDatasetConfig(const fs::path& dir,
-                                               const std::string& dataset_name,
+std::optional<DatasetConfig> FindDatasetConfig(const fs::path& dir, const std::string& dataset_name,
                                                DatasetConfig::Format format) {
   std::error_code ec;
   std::vector<fs::path> files;
@@ -126,8 +125,7 @@ std::optional<DatasetConfig> FindDatasetConfig(const fs::path& dir,
   for (const auto& f : files) {
     DatasetConfig c = LoadDatasetConfig(f);
     if (c.format != format) continue;
-    if (c.name == dataset_name ||
-        std::find(c.aliases.begin(), c.aliases.end(), dataset_name) != c.aliases.end()) {
+    if (c.name == dataset_name || std::find(c.aliases.begin(), c.aliases.end(), dataset_name) != c.aliases.end()) {
       return c;
     }
   }
@@ -139,8 +137,7 @@ namespace {
 bool IsFloat(const FeatureLeaf& l) { return l.dtype == "float32" || l.dtype == "float64"; }
 
 // Appends the leaf's dims as names "<last path component>" or "<component>_<i>".
-void AddDims(const FeatureLeaf& l, std::vector<std::string>* keys,
-             std::vector<std::string>* names) {
+void AddDims(const FeatureLeaf& l, std::vector<std::string>* keys, std::vector<std::string>* names) {
   keys->push_back(l.key);
   const std::string base = l.key.substr(l.key.rfind('/') + 1);
   const int64_t n = l.elements();
@@ -163,21 +160,20 @@ DatasetConfig InferDatasetConfig(const std::vector<FeatureLeaf>& leaves, const s
     AddDims(*a, &c.action_keys, &c.action_names);
   } else {
     for (const auto& l : leaves) {
-      if (l.per_step && l.key.rfind("steps/action/", 0) == 0 && IsFloat(l) && static_shape(l) &&
-          l.shape.size() <= 1) {
+      if (l.per_step && l.key.rfind("steps/action/", 0) == 0 && IsFloat(l) && static_shape(l) && l.shape.size() <= 1) {
         AddDims(l, &c.action_keys, &c.action_names);
       }
     }
   }
   if (c.action_keys.empty()) {
-    Fail("dataset {}: no config in configs/datasets/ and no float steps/action tensor to infer "
-         "one from; write a config and pass --config",
-         name);
+    Fail(
+        "dataset {}: no config in configs/datasets/ and no float steps/action tensor to infer "
+        "one from; write a config and pass --config",
+        name);
   }
   for (const auto& l : leaves) {
-    if (l.per_step && l.key.rfind("steps/observation/", 0) == 0 && IsFloat(l) &&
-        l.kind == FeatureLeaf::Kind::kTensor && l.shape.size() == 1 && l.shape[0] > 0 &&
-        l.key.find("embedding") == std::string::npos) {
+    if (l.per_step && l.key.rfind("steps/observation/", 0) == 0 && IsFloat(l) && l.kind == FeatureLeaf::Kind::kTensor &&
+        l.shape.size() == 1 && l.shape[0] > 0 && l.key.find("embedding") == std::string::npos) {
       AddDims(l, &c.state_keys, &c.state_names);
     }
   }
@@ -186,8 +182,7 @@ DatasetConfig InferDatasetConfig(const std::vector<FeatureLeaf>& leaves, const s
       c.cameras.push_back({l.key, l.key.substr(l.key.rfind('/') + 1)});
     }
   }
-  for (const char* key : {"steps/language_instruction",
-                          "steps/observation/natural_language_instruction"}) {
+  for (const char* key : {"steps/language_instruction", "steps/observation/natural_language_instruction"}) {
     if (FindLeaf(leaves, key) != nullptr && c.instruction_key.empty()) c.instruction_key = key;
   }
   if (c.instruction_key.empty()) {
@@ -231,12 +226,20 @@ void NormalizeGripper(const DatasetConfig& c, size_t steps, std::vector<float>* 
       // command (|g| <= 0.1) keeps the previous state.
       float state = 1.0f;
       for (size_t t = 0; t < steps; ++t) {
-        if (at(t) > 0.1f) { state = 1.0f; break; }
-        if (at(t) < -0.1f) { state = 0.0f; break; }
+        if (at(t) > 0.1f) {
+          state = 1.0f;
+          break;
+        }
+        if (at(t) < -0.1f) {
+          state = 0.0f;
+          break;
+        }
       }
       for (size_t t = 0; t < steps; ++t) {
-        if (at(t) > 0.1f) state = 0.0f;
-        else if (at(t) < -0.1f) state = 1.0f;
+        if (at(t) > 0.1f)
+          state = 0.0f;
+        else if (at(t) < -0.1f)
+          state = 1.0f;
         at(t) = state;
       }
       return;

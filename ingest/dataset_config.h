@@ -14,10 +14,10 @@ namespace vlaf::ingest {
 // How a dataset encodes its gripper action. The store's convention is continuous, 1 = open and
 // 0 = closed (as OpenVLA normalises it); ingest converts the others.
 enum class GripperEncoding {
-  kOpen1Closed0,           // kept as is
-  kClosed1Open0,           // g -> 1 - g
-  kOpen1ClosedMinus1,      // g -> (g + 1) / 2
-  kClosed1OpenMinus1,      // g -> (1 - g) / 2
+  kOpen1Closed0,              // kept as is
+  kClosed1Open0,              // g -> 1 - g
+  kOpen1ClosedMinus1,         // g -> (g + 1) / 2
+  kClosed1OpenMinus1,         // g -> (1 - g) / 2
   kRelativeClose1OpenMinus1,  // +1 close, -1 open, 0 keep: made absolute as OpenVLA's
                               // rel2abs_gripper_actions does, then 1 = open, 0 = closed
 };
@@ -35,23 +35,23 @@ struct DatasetConfig {
     std::string name;
   };
   std::vector<Camera> cameras;
-  std::string instruction_key;    // empty: the dataset has no instructions
+  std::string instruction_key;          // empty: the dataset has no instructions
   bool instruction_codepoints = false;  // int tensor of UTF-8 code units, zero-padded
-  std::string reward_key;         // empty: reward 0
-  int gripper_dim = -1;           // index into the action; -1 when there is no gripper
+  std::string reward_key;               // empty: reward 0
+  int gripper_dim = -1;                 // index into the action; -1 when there is no gripper
   GripperEncoding gripper = GripperEncoding::kOpen1Closed0;
   double fps = 0;
   bool task_from_instruction = false;  // task name = the episode's first instruction
-  std::string task_key;           // else: an episode-level text feature holding the task name
+  std::string task_key;                // else: an episode-level text feature holding the task name
 
   // Zarr replay buffers only (format: zarr); keys are array paths under the store root.
-  std::string episode_ends_key;   // the array of exclusive episode end rows
-  int state_begin = 0;            // state.columns [begin, end): the slice of the concatenated
-  int state_end = -1;             // state rows kept (-1: to the end)
-  std::string task_text;          // every episode's task (and instruction unless overridden)
+  std::string episode_ends_key;  // the array of exclusive episode end rows
+  int state_begin = 0;           // state.columns [begin, end): the slice of the concatenated
+  int state_end = -1;            // state rows kept (-1: to the end)
+  std::string task_text;         // every episode's task (and instruction unless overridden)
   struct EpisodeField {
-    std::string key;              // an array
-    std::string name;             // its first row in each episode becomes metadata[name]
+    std::string key;   // an array
+    std::string name;  // its first row in each episode becomes metadata[name]
   };
   std::vector<EpisodeField> episode_fields;
 };
@@ -60,8 +60,7 @@ struct DatasetConfig {
 DatasetConfig LoadDatasetConfig(const std::filesystem::path& path);
 
 // The config in `dir` of `format` whose name or aliases include `dataset_name`, if any.
-std::optional<DatasetConfig> FindDatasetConfig(const std::filesystem::path& dir,
-                                               const std::string& dataset_name,
+std::optional<DatasetConfig> FindDatasetConfig(const std::filesystem::path& dir, const std::string& dataset_name,
                                                DatasetConfig::Format format = DatasetConfig::Format::kRlds);
 
 // A mapping guessed from features.json for a dataset without a config: the action is

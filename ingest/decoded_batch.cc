@@ -2,8 +2,8 @@
 
 namespace vlaf::ingest {
 
-void AddBatch(DecodedBatch&& batch, uint32_t dataset, store::StoreWriter* writer,
-              IngestSummary* summary, Progress* progress) {
+void AddBatch(DecodedBatch&& batch, uint32_t dataset, store::StoreWriter* writer, IngestSummary* summary,
+              Progress* progress) {
   if (!batch.file.empty()) {
     const uint32_t part = writer->AddExternalImagePart(batch.file, batch.file_bytes, batch.file_xxh64);
     for (store::EpisodeData& e : batch.episodes) {

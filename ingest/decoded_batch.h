@@ -23,7 +23,7 @@ struct DecodedBatch {
 
 // Appends the batch's episodes to dataset `dataset` of `writer` in order, notes its skipped
 // episodes in the manifest, and counts everything into `summary` and `progress`.
-void AddBatch(DecodedBatch&& batch, uint32_t dataset, store::StoreWriter* writer,
-              IngestSummary* summary, Progress* progress);
+void AddBatch(DecodedBatch&& batch, uint32_t dataset, store::StoreWriter* writer, IngestSummary* summary,
+              Progress* progress);
 
 }  // namespace vlaf::ingest

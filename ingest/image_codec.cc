@@ -25,8 +25,7 @@ std::string JpegProblem(std::string_view bytes, int height, int width) {
   if (!tj) tj.reset(tjInitDecompress());
   int w = 0, h = 0, subsamp = 0, colorspace = 0;
   if (!tj || tjDecompressHeader3(tj.get(), reinterpret_cast<const unsigned char*>(bytes.data()),
-                                 static_cast<unsigned long>(bytes.size()), &w, &h, &subsamp,
-                                 &colorspace) != 0) {
+                                 static_cast<unsigned long>(bytes.size()), &w, &h, &subsamp, &colorspace) != 0) {
     std::string why = tj ? tjGetErrorStr2(tj.get()) : "no decoder";
     // A handle that failed keeps stale decoder state and rejects the next good image.
     tj.reset();
@@ -64,8 +63,7 @@ std::string DetectImageCodec(std::string_view bytes) {
   return "";
 }
 
-std::string ImageProblem(std::string_view bytes, const std::string& codec, int height,
-                         int width) {
+std::string ImageProblem(std::string_view bytes, const std::string& codec, int height, int width) {
   const std::string got = DetectImageCodec(bytes);
   if (got != codec) {
     return got.empty() ? fmt::format("not a {} image", codec)

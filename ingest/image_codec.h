@@ -14,7 +14,6 @@ std::string DetectImageCodec(std::string_view bytes);
 // through libjpeg-turbo's header reader, PNG's IHDR) with those dimensions and the stream ends
 // with its end marker (JPEG EOI, PNG IEND), which catches truncation. Returns "" when it holds,
 // else the reason.
-std::string ImageProblem(std::string_view bytes, const std::string& codec, int height,
-                         int width);
+std::string ImageProblem(std::string_view bytes, const std::string& codec, int height, int width);
 
 }  // namespace vlaf::ingest

@@ -32,17 +32,17 @@ struct Share {
 };
 
 struct RldsOptions {
-  std::filesystem::path dir;          // TFDS version directory (dataset_info.json, shards), or a
-                                      // directory holding exactly one (ResolveTfdsDir)
-  std::string split;                  // one split, or "" for every split in dataset_info.json
-  std::filesystem::path config;       // dataset YAML; empty: look it up in config_dir by name
-  std::filesystem::path config_dir;   // the configs/ root (empty: DefaultConfigDir()): dataset
-                                      // YAMLs are config_dir/datasets/*.yaml
-  bool infer_config = true;           // no config found: infer the mapping from features.json
-                                      // (logged); false: refuse such a dataset
+  std::filesystem::path dir;         // TFDS version directory (dataset_info.json, shards), or a
+                                     // directory holding exactly one (ResolveTfdsDir)
+  std::string split;                 // one split, or "" for every split in dataset_info.json
+  std::filesystem::path config;      // dataset YAML; empty: look it up in config_dir by name
+  std::filesystem::path config_dir;  // the configs/ root (empty: DefaultConfigDir()): dataset
+                                     // YAMLs are config_dir/datasets/*.yaml
+  bool infer_config = true;          // no config found: infer the mapping from features.json
+                                     // (logged); false: refuse such a dataset
   bool verify_crc = true;
-  bool skip_bad_episodes = false;     // --on-error=skip: skip, count and list a bad episode
-  int threads = 1;                    // shards decoded at once (memory: ~threads + 1 shards)
+  bool skip_bad_episodes = false;  // --on-error=skip: skip, count and list a bad episode
+  int threads = 1;                 // shards decoded at once (memory: ~threads + 1 shards)
   Share share;
   // --images reference: the store reads each image in place from its shard (the JPEG bytes of a
   // tf.Example are stored verbatim) instead of holding a copy. Ingest then writes only the
@@ -51,28 +51,28 @@ struct RldsOptions {
 };
 
 struct LerobotOptions {
-  std::filesystem::path dir;          // the dataset root (meta/, data/, videos/)
-  std::string name;                   // dataset name in the store; empty: the directory name
-  std::vector<std::string> cameras;   // empty: every camera; {"none"}: the tables alone
-  std::string instruction;            // non-empty: every step's instruction (as the paper
-                                      // injects one for PushT); else the LeRobot task text
-  std::string video_codec = "png";    // how decoded video frames are stored: "png" or "jpeg"
+  std::filesystem::path dir;         // the dataset root (meta/, data/, videos/)
+  std::string name;                  // dataset name in the store; empty: the directory name
+  std::vector<std::string> cameras;  // empty: every camera; {"none"}: the tables alone
+  std::string instruction;           // non-empty: every step's instruction (as the paper
+                                     // injects one for PushT); else the LeRobot task text
+  std::string video_codec = "png";   // how decoded video frames are stored: "png" or "jpeg"
   int jpeg_quality = 95;
   bool skip_bad_episodes = false;
-  int threads = 1;                    // data files decoded at once
+  int threads = 1;  // data files decoded at once
   Share share;
 };
 
 struct ZarrOptions {
-  std::filesystem::path dir;          // the Zarr group (holding .zgroup, data/, meta/)
-  std::string name;                   // dataset name in the store; empty: the directory stem
-  std::filesystem::path config;       // format: zarr dataset YAML; empty: the config in
-                                      // config_dir/datasets/ naming the directory stem
-  std::filesystem::path config_dir;   // the configs/ root (empty: DefaultConfigDir())
-  std::string instruction;            // non-empty: every step's instruction; else the config's
-                                      // task_text
+  std::filesystem::path dir;         // the Zarr group (holding .zgroup, data/, meta/)
+  std::string name;                  // dataset name in the store; empty: the directory stem
+  std::filesystem::path config;      // format: zarr dataset YAML; empty: the config in
+                                     // config_dir/datasets/ naming the directory stem
+  std::filesystem::path config_dir;  // the configs/ root (empty: DefaultConfigDir())
+  std::string instruction;           // non-empty: every step's instruction; else the config's
+                                     // task_text
   bool skip_bad_episodes = false;
-  int threads = 1;                    // groups of episodes decoded (PNG-encoded) at once
+  int threads = 1;  // groups of episodes decoded (PNG-encoded) at once
   Share share;
 };
 
@@ -83,7 +83,7 @@ struct IngestSummary {
   uint64_t frames = 0;
   uint64_t image_bytes = 0;
   std::vector<std::filesystem::path> files;
-  std::vector<std::string> skipped;   // one message per skipped episode (skip_bad_episodes)
+  std::vector<std::string> skipped;  // one message per skipped episode (skip_bad_episodes)
 };
 
 // The TFDS version directory `dir` names: `dir` itself when it holds dataset_info.json, else its
@@ -130,11 +130,11 @@ struct Source {
 
 struct IngestJob {
   std::vector<Source> sources;
-  std::filesystem::path out;          // the store directory, replaced atomically on commit
-  bool append = false;                // keep the datasets already in `out` and add these
-  bool skip_bad_episodes = false;     // --on-error=skip for every source
-  int threads = 0;                    // files decoded at once per process; 0: this machine's
-                                      // cores over the processes running on it
+  std::filesystem::path out;       // the store directory, replaced atomically on commit
+  bool append = false;             // keep the datasets already in `out` and add these
+  bool skip_bad_episodes = false;  // --on-error=skip for every source
+  int threads = 0;                 // files decoded at once per process; 0: this machine's
+                                   // cores over the processes running on it
 };
 
 // The one way sources become a store (`vlaf ingest` and `vlaf run` both call it): each source

@@ -45,8 +45,9 @@ void LogSummary(const IngestSummary& sum) {
 nlohmann::json ToJson(const IngestSummary& s) {
   std::vector<std::string> files;
   for (const auto& f : s.files) files.push_back(f.string());
-  return {{"dataset", s.dataset}, {"config", s.config.string()}, {"episodes", s.episodes}, {"frames", s.frames},
-          {"image_bytes", s.image_bytes}, {"files", files}, {"skipped", s.skipped}};
+  return {{"dataset", s.dataset}, {"config", s.config.string()},  {"episodes", s.episodes},
+          {"frames", s.frames},   {"image_bytes", s.image_bytes}, {"files", files},
+          {"skipped", s.skipped}};
 }
 
 // Adds rank `part`'s summary (`j`, from ToJson) of the same source into `into`.
@@ -86,12 +87,16 @@ std::vector<IngestSummary> IngestTogether(const IngestJob& job, int threads, Wor
     temp = writer->temp_dir().string();
   });
   temp = world.Broadcast(temp);
-  auto part_dir = [&](size_t source, int rank) { return fs::path(temp) / fmt::format("part-{:03d}-{:05d}", source, rank); };
+  auto part_dir = [&](size_t source, int rank) {
+    return fs::path(temp) / fmt::format("part-{:03d}-{:05d}", source, rank);
+  };
   std::vector<IngestSummary> mine;
   world.RunOnAllRanks("ingest " + job.out.string(), [&] {
     if (!fs::is_directory(temp)) {
-      Fail("{}: rank {} cannot see the store's temporary directory; the store must be on a file system every rank "
-           "shares", temp, world.rank());
+      Fail(
+          "{}: rank {} cannot see the store's temporary directory; the store must be on a file system every rank "
+          "shares",
+          temp, world.rank());
     }
     for (size_t s = 0; s < job.sources.size(); ++s) {
       store::StoreWriter part(part_dir(s, world.rank()));

@@ -17,9 +17,7 @@ using nlohmann::json;
 
 namespace {
 
-bool ChannelsFirst(const std::vector<int64_t>& s) {
-  return s.size() == 3 && s[0] <= 4 && s[2] > 4;
-}
+bool ChannelsFirst(const std::vector<int64_t>& s) { return s.size() == 3 && s[0] <= 4 && s[2] > 4; }
 
 void FlattenNames(const json& j, std::vector<std::string>* out) {
   if (j.is_string()) {
@@ -56,7 +54,6 @@ std::vector<json> ReadJsonLines(const fs::path& p) {
   }
   return out;
 }
-
 
 std::vector<fs::path> SortedParquets(const fs::path& dir) {
   std::vector<fs::path> out;
@@ -101,8 +98,8 @@ void ReadTasks(LerobotDataset* d) {
 void ReadEpisodesV2(const json& info, LerobotDataset* d) {
   fs::path p = d->dir / "meta/episodes.jsonl";
   const std::string data_path = JsonField<std::string>(info, "data_path", "info.json");
-  const std::string video_path = info.value("video_path", json()).is_string()
-                                     ? info["video_path"].get<std::string>() : "";
+  const std::string video_path =
+      info.value("video_path", json()).is_string() ? info["video_path"].get<std::string>() : "";
   const int64_t chunks_size = info.value("chunks_size", 1000);
   int line = 0;
   for (const json& j : ReadJsonLines(p)) {
@@ -112,14 +109,12 @@ void ReadEpisodesV2(const json& info, LerobotDataset* d) {
     e.length = JsonField<int64_t>(j, "length", where);
     e.tasks = JsonField<std::vector<std::string>>(j, "tasks", where);
     const int64_t chunk = e.index / chunks_size;
-    e.data_file = d->dir / FormatPathTemplate(data_path, {},
-                                              {{"episode_chunk", chunk}, {"episode_index", e.index}});
+    e.data_file = d->dir / FormatPathTemplate(data_path, {}, {{"episode_chunk", chunk}, {"episode_index", e.index}});
     for (const auto& f : d->features) {
       if (f.dtype != "video") continue;
       if (video_path.empty()) Fail("{}: video feature {} but no video_path", p.string(), f.key);
       e.videos[f.key].file = d->dir / FormatPathTemplate(video_path, {{"video_key", f.key}},
-                                                         {{"episode_chunk", chunk},
-                                                          {"episode_index", e.index}});
+                                                         {{"episode_chunk", chunk}, {"episode_index", e.index}});
     }
     d->episodes.push_back(std::move(e));
   }
@@ -136,8 +131,8 @@ int64_t IntAt(const parquet::ParquetFile& f, const std::string& col, size_t row,
 
 void ReadEpisodesV3(const json& info, LerobotDataset* d) {
   const std::string data_path = JsonField<std::string>(info, "data_path", "info.json");
-  const std::string video_path = info.value("video_path", json()).is_string()
-                                     ? info["video_path"].get<std::string>() : "";
+  const std::string video_path =
+      info.value("video_path", json()).is_string() ? info["video_path"].get<std::string>() : "";
   std::vector<fs::path> files = SortedParquets(d->dir / "meta/episodes");
   if (files.empty()) Fail("{}: no meta/episodes/*.parquet", d->dir.string());
   for (const fs::path& p : files) {
@@ -148,8 +143,8 @@ void ReadEpisodesV3(const json& info, LerobotDataset* d) {
       if (leaf == nullptr) Fail("{}: missing column {}", p.string(), name);
       cols.emplace(name, f.Read(*leaf));
     };
-    for (const char* c : {"episode_index", "length", "tasks", "data/chunk_index",
-                          "data/file_index", "dataset_from_index", "dataset_to_index"}) {
+    for (const char* c : {"episode_index", "length", "tasks", "data/chunk_index", "data/file_index",
+                          "dataset_from_index", "dataset_to_index"}) {
       need(c);
     }
     for (const auto& ft : d->features) {
@@ -168,26 +163,24 @@ void ReadEpisodesV3(const json& info, LerobotDataset* d) {
       }
       e.from_index = IntAt(f, "dataset_from_index", r, cols);
       e.to_index = IntAt(f, "dataset_to_index", r, cols);
-      e.data_file = d->dir / FormatPathTemplate(
-                                 data_path, {},
-                                 {{"chunk_index", IntAt(f, "data/chunk_index", r, cols)},
-                                  {"file_index", IntAt(f, "data/file_index", r, cols)}});
+      e.data_file = d->dir / FormatPathTemplate(data_path, {},
+                                                {{"chunk_index", IntAt(f, "data/chunk_index", r, cols)},
+                                                 {"file_index", IntAt(f, "data/file_index", r, cols)}});
       for (const auto& ft : d->features) {
         if (ft.dtype != "video") continue;
         if (video_path.empty()) Fail("{}: video feature {} but no video_path", p.string(), ft.key);
         const std::string pre = "videos/" + ft.key + "/";
         LerobotVideoRef& v = e.videos[ft.key];
-        v.file = d->dir / FormatPathTemplate(
-                              video_path, {{"video_key", ft.key}},
-                              {{"chunk_index", IntAt(f, pre + "chunk_index", r, cols)},
-                               {"file_index", IntAt(f, pre + "file_index", r, cols)}});
+        v.file = d->dir / FormatPathTemplate(video_path, {{"video_key", ft.key}},
+                                             {{"chunk_index", IntAt(f, pre + "chunk_index", r, cols)},
+                                              {"file_index", IntAt(f, pre + "file_index", r, cols)}});
         const parquet::Column& ts = cols.at(pre + "from_timestamp");
         if (ts.row_null[r] || ts.reals.empty()) Fail("{} row {}: null {}from_timestamp", p.string(), r, pre);
         v.from_timestamp = ts.reals[static_cast<size_t>(ts.offsets[r])];
       }
       if (e.to_index - e.from_index != e.length) {
-        Fail("{} row {}: episode {} has length {} but rows [{}, {})", p.string(), r, e.index,
-             e.length, e.from_index, e.to_index);
+        Fail("{} row {}: episode {} has length {} but rows [{}, {})", p.string(), r, e.index, e.length, e.from_index,
+             e.to_index);
       }
       d->episodes.push_back(std::move(e));
     }
@@ -196,15 +189,9 @@ void ReadEpisodesV3(const json& info, LerobotDataset* d) {
 
 }  // namespace
 
-int LerobotFeature::height() const {
-  return static_cast<int>(ChannelsFirst(shape) ? shape[1] : shape[0]);
-}
-int LerobotFeature::width() const {
-  return static_cast<int>(ChannelsFirst(shape) ? shape[2] : shape[1]);
-}
-int LerobotFeature::channels() const {
-  return static_cast<int>(ChannelsFirst(shape) ? shape[0] : shape[2]);
-}
+int LerobotFeature::height() const { return static_cast<int>(ChannelsFirst(shape) ? shape[1] : shape[0]); }
+int LerobotFeature::width() const { return static_cast<int>(ChannelsFirst(shape) ? shape[2] : shape[1]); }
+int LerobotFeature::channels() const { return static_cast<int>(ChannelsFirst(shape) ? shape[0] : shape[2]); }
 
 const LerobotFeature* LerobotDataset::feature(const std::string& key) const {
   for (const auto& f : features) {
@@ -244,20 +231,18 @@ LerobotDataset ReadLerobotDataset(const fs::path& dir) {
   } else {
     ReadEpisodesV2(info, &d);
   }
-  std::sort(d.episodes.begin(), d.episodes.end(),
-            [](const auto& a, const auto& b) { return a.index < b.index; });
+  std::sort(d.episodes.begin(), d.episodes.end(), [](const auto& a, const auto& b) { return a.index < b.index; });
   int64_t frames = 0;
   for (size_t i = 0; i < d.episodes.size(); ++i) {
     if (i > 0 && d.episodes[i].index == d.episodes[i - 1].index) {
       Fail("{}: episode {} is listed twice", dir.string(), d.episodes[i].index);
     }
-    if (d.episodes[i].length <= 0) Fail("{}: episode {} has length {}", dir.string(),
-                                        d.episodes[i].index, d.episodes[i].length);
+    if (d.episodes[i].length <= 0)
+      Fail("{}: episode {} has length {}", dir.string(), d.episodes[i].index, d.episodes[i].length);
     frames += d.episodes[i].length;
   }
   if (d.total_episodes >= 0 && d.total_episodes != static_cast<int64_t>(d.episodes.size())) {
-    Fail("{}: total_episodes is {} but {} episodes are listed", where, d.total_episodes,
-         d.episodes.size());
+    Fail("{}: total_episodes is {} but {} episodes are listed", where, d.total_episodes, d.episodes.size());
   }
   if (d.total_frames >= 0 && d.total_frames != frames) {
     Fail("{}: total_frames is {} but the episodes add up to {}", where, d.total_frames, frames);

@@ -12,18 +12,18 @@ namespace vlaf::ingest {
 
 struct LerobotFeature {
   std::string key;
-  std::string dtype;                // "float32", "int64", "bool", "image", "video", ...
+  std::string dtype;  // "float32", "int64", "bool", "image", "video", ...
   std::vector<int64_t> shape;
-  std::vector<std::string> names;   // flattened from a list, {"motors": [...]} or [[...]]
+  std::vector<std::string> names;  // flattened from a list, {"motors": [...]} or [[...]]
   bool is_camera() const { return dtype == "image" || dtype == "video"; }
-  int height() const;               // camera shape, [H, W, C] or [C, H, W]
+  int height() const;  // camera shape, [H, W, C] or [C, H, W]
   int width() const;
   int channels() const;
 };
 
 struct LerobotVideoRef {
   std::filesystem::path file;
-  double from_timestamp = 0;        // where the episode starts inside the file (v3.0)
+  double from_timestamp = 0;  // where the episode starts inside the file (v3.0)
 };
 
 struct LerobotEpisode {
@@ -38,13 +38,13 @@ struct LerobotEpisode {
 
 struct LerobotDataset {
   std::filesystem::path dir;
-  std::string version;              // "v2.0", "v2.1" or "v3.0"
+  std::string version;  // "v2.0", "v2.1" or "v3.0"
   double fps = 0;
   int64_t total_episodes = 0;
   int64_t total_frames = 0;
   std::vector<LerobotFeature> features;
-  std::map<int64_t, std::string> tasks;    // task_index -> text
-  std::vector<LerobotEpisode> episodes;    // in episode_index order
+  std::map<int64_t, std::string> tasks;  // task_index -> text
+  std::vector<LerobotEpisode> episodes;  // in episode_index order
 
   const LerobotFeature* feature(const std::string& key) const;
 };

@@ -58,8 +58,8 @@ double RealCell(const DataFile& f, const parquet::Column& c, size_t row, const s
 }
 
 // Appends row `row` of a vector column (width values, all present and finite) to `out`.
-void AppendVector(const DataFile& f, const parquet::Column& c, size_t row, size_t width,
-                  const std::string& key, std::vector<float>* out) {
+void AppendVector(const DataFile& f, const parquet::Column& c, size_t row, size_t width, const std::string& key,
+                  std::vector<float>* out) {
   const std::string where = fmt::format("{} row {}: {}", f.file->path().string(), row, key);
   if (c.row_null[row]) Fail("{} is null", where);
   if (c.row_size(row) != width) Fail("{} has {} values, info.json says {}", where, c.row_size(row), width);
@@ -72,8 +72,7 @@ void AppendVector(const DataFile& f, const parquet::Column& c, size_t row, size_
   }
 }
 
-DataFile OpenDataFile(const LerobotDataset& ds, const fs::path& path,
-                      const std::vector<std::string>& image_keys) {
+DataFile OpenDataFile(const LerobotDataset& ds, const fs::path& path, const std::vector<std::string>& image_keys) {
   DataFile d;
   d.file = std::make_unique<parquet::ParquetFile>(path);
   const std::vector<std::string> fields = d.file->fields();
@@ -88,8 +87,8 @@ DataFile OpenDataFile(const LerobotDataset& ds, const fs::path& path,
       Fail("{}: feature {} of meta/info.json has no column", path.string(), f.key);
     }
   }
-  for (const char* key : {"episode_index", "frame_index", "action", "observation.state",
-                          "timestamp", "next.reward", "next.done", "task_index", "index"}) {
+  for (const char* key : {"episode_index", "frame_index", "action", "observation.state", "timestamp", "next.reward",
+                          "next.done", "task_index", "index"}) {
     if (const parquet::Leaf* leaf = d.file->Find(key)) d.cols.emplace(key, d.file->Read(*leaf));
   }
   for (const auto& key : image_keys) {
@@ -192,7 +191,8 @@ void DecodeSteps(const OpenedLerobot& d, const DataFile& data, const LerobotEpis
     if (const auto* idx = data.get("index"); idx != nullptr && ep.from_index >= 0) {
       const int64_t global = IntCell(data, *idx, r, "index");
       if (global != ep.from_index + static_cast<int64_t>(t)) {
-        Fail("{} row {}: index {} is outside the episode's range [{}, {})", path, r, global, ep.from_index, ep.to_index);
+        Fail("{} row {}: index {} is outside the episode's range [{}, {})", path, r, global, ep.from_index,
+             ep.to_index);
       }
     }
     AppendVector(data, *data.get("action"), r, spec.action_names.size(), "action", &e->actions);
@@ -241,7 +241,8 @@ void DecodeImages(const OpenedLerobot& d, const DataFile& data, const LerobotEpi
           Fail("{} row {}: image {} is null", path, r, cam.key);
         }
         const std::string& b = col.bytes[col.offsets[r]];
-        const std::string problem = ImageProblem(b, spec.cameras[c].codec, spec.cameras[c].height, spec.cameras[c].width);
+        const std::string problem =
+            ImageProblem(b, spec.cameras[c].codec, spec.cameras[c].height, spec.cameras[c].width);
         if (!problem.empty()) Fail("{} row {}: image {}: {}", path, r, cam.key, problem);
         e->images[t * n_cams + c] = b;
       }
@@ -251,8 +252,8 @@ void DecodeImages(const OpenedLerobot& d, const DataFile& data, const LerobotEpi
     auto& reader = (*videos)[ref.file];
     if (!reader) {
       if (!fs::exists(ref.file)) {
-        Fail("{} episode {}: the video of camera {} is missing ({}); --cameras none ingests the tables alone",
-             path, ep.index, cam.key, ref.file.string());
+        Fail("{} episode {}: the video of camera {} is missing ({}); --cameras none ingests the tables alone", path,
+             ep.index, cam.key, ref.file.string());
       }
       reader = std::make_unique<VideoReader>(ref.file, d.ds.fps, encoding);
     }
@@ -287,7 +288,8 @@ DecodedBatch DecodeFile(const OpenedLerobot& d, size_t fi, const store::DatasetS
       EpisodeRows& er = it->second;
       std::sort(er.begin(), er.end());
       if (static_cast<int64_t>(er.size()) != ep->length) {
-        Fail("{} episode {}: {} rows, the episodes metadata says length {}", path.string(), ep->index, er.size(), ep->length);
+        Fail("{} episode {}: {} rows, the episodes metadata says length {}", path.string(), ep->index, er.size(),
+             ep->length);
       }
       store::EpisodeData e;
       e.source_file = fs::weakly_canonical(path).string();
@@ -323,7 +325,7 @@ IngestSummary IngestLerobot(const LerobotOptions& opt, store::StoreWriter* write
   // Data files decode in parallel; episodes are added in file order, so the store is the same
   // whatever the thread count.
   std::function<DecodedBatch(size_t)> decode = [&](size_t i) { return DecodeFile(d, lo + i, spec, opt); };
-  std::function<void(size_t, DecodedBatch&&)> add = [&](size_t i, DecodedBatch&& batch) {
+  std::function<void(size_t, DecodedBatch &&)> add = [&](size_t i, DecodedBatch&& batch) {
     AddBatch(std::move(batch), dataset, writer, &summary, &progress);
     summary.files.push_back(d.files[lo + i].first);
   };

@@ -20,15 +20,14 @@ int64_t Zigzag(uint64_t v) { return static_cast<int64_t>((v >> 1) ^ (~(v & 1) + 
 
 }  // namespace
 
-size_t DecodeDeltaBinaryPacked(std::span<const uint8_t> d, size_t n, bool int32,
-                               std::vector<int64_t>* out, const std::string& what) {
+size_t DecodeDeltaBinaryPacked(std::span<const uint8_t> d, size_t n, bool int32, std::vector<int64_t>* out,
+                               const std::string& what) {
   size_t pos = 0;
   const uint64_t block = Uleb(d, &pos, what);
   const uint64_t miniblocks = Uleb(d, &pos, what);
   const uint64_t total = Uleb(d, &pos, what);
   uint64_t value = static_cast<uint64_t>(Zigzag(Uleb(d, &pos, what)));
-  if (block == 0 || block % 128 != 0 || miniblocks == 0 || block % miniblocks != 0 ||
-      (block / miniblocks) % 32 != 0) {
+  if (block == 0 || block % 128 != 0 || miniblocks == 0 || block % miniblocks != 0 || (block / miniblocks) % 32 != 0) {
     Fail("{}: bad delta block layout ({} values in {} miniblocks)", what, block, miniblocks);
   }
   if (total < n) Fail("{}: delta stream holds {} values, page needs {}", what, total, n);
@@ -70,8 +69,8 @@ size_t DecodeDeltaBinaryPacked(std::span<const uint8_t> d, size_t n, bool int32,
   return pos;
 }
 
-size_t DecodeDeltaLengthByteArray(std::span<const uint8_t> d, size_t n,
-                                  std::vector<std::string>* out, const std::string& what) {
+size_t DecodeDeltaLengthByteArray(std::span<const uint8_t> d, size_t n, std::vector<std::string>* out,
+                                  const std::string& what) {
   std::vector<int64_t> lengths;
   size_t pos = DecodeDeltaBinaryPacked(d, n, true, &lengths, what + ": lengths");
   for (int64_t len : lengths) {
@@ -93,8 +92,7 @@ void DecodeDeltaByteArray(std::span<const uint8_t> d, size_t n, std::vector<std:
   std::string prev;
   for (size_t i = 0; i < n; ++i) {
     if (prefixes[i] < 0 || static_cast<size_t>(prefixes[i]) > prev.size()) {
-      Fail("{}: value {} shares a {}-byte prefix with a {}-byte predecessor", what, i,
-           prefixes[i], prev.size());
+      Fail("{}: value {} shares a {}-byte prefix with a {}-byte predecessor", what, i, prefixes[i], prev.size());
     }
     std::string v = prev.substr(0, static_cast<size_t>(prefixes[i])) + suffixes[i];
     out->push_back(v);

@@ -12,15 +12,15 @@ namespace vlaf::ingest::parquet {
 
 // Decodes `n` integers; with `int32`, arithmetic wraps at 32 bits as the spec requires. Returns
 // the bytes consumed. Throws Error mentioning `what` on malformed or short data.
-size_t DecodeDeltaBinaryPacked(std::span<const uint8_t> data, size_t n, bool int32,
-                               std::vector<int64_t>* out, const std::string& what);
+size_t DecodeDeltaBinaryPacked(std::span<const uint8_t> data, size_t n, bool int32, std::vector<int64_t>* out,
+                               const std::string& what);
 
 // Decodes `n` byte arrays (DELTA_LENGTH_BYTE_ARRAY). Returns the bytes consumed.
-size_t DecodeDeltaLengthByteArray(std::span<const uint8_t> data, size_t n,
-                                  std::vector<std::string>* out, const std::string& what);
+size_t DecodeDeltaLengthByteArray(std::span<const uint8_t> data, size_t n, std::vector<std::string>* out,
+                                  const std::string& what);
 
 // Decodes `n` byte arrays (DELTA_BYTE_ARRAY: shared prefix lengths + suffixes).
-void DecodeDeltaByteArray(std::span<const uint8_t> data, size_t n,
-                          std::vector<std::string>* out, const std::string& what);
+void DecodeDeltaByteArray(std::span<const uint8_t> data, size_t n, std::vector<std::string>* out,
+                          const std::string& what);
 
 }  // namespace vlaf::ingest::parquet

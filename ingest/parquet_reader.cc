@@ -34,11 +34,10 @@ constexpr int64_t kMaxPageValues = int64_t{1} << 27;
 template <typename T>
 size_t ReadThrift(const uint8_t* data, size_t size, T* out, const std::string& what) {
   using apache::thrift::transport::TMemoryBuffer;
-  auto buffer = std::make_shared<TMemoryBuffer>(const_cast<uint8_t*>(data),
-                                                static_cast<uint32_t>(size),
-                                                TMemoryBuffer::OBSERVE);
-  apache::thrift::protocol::TCompactProtocolT<TMemoryBuffer> proto(
-      buffer, static_cast<int32_t>(size), static_cast<int32_t>(size));
+  auto buffer =
+      std::make_shared<TMemoryBuffer>(const_cast<uint8_t*>(data), static_cast<uint32_t>(size), TMemoryBuffer::OBSERVE);
+  apache::thrift::protocol::TCompactProtocolT<TMemoryBuffer> proto(buffer, static_cast<int32_t>(size),
+                                                                   static_cast<int32_t>(size));
   try {
     out->read(&proto);
   } catch (const apache::thrift::TException& e) {
@@ -49,14 +48,22 @@ size_t ReadThrift(const uint8_t* data, size_t size, T* out, const std::string& w
 
 PhysicalType ToPhysical(int32_t t, const std::string& what) {
   switch (t) {
-    case pf::Type::BOOLEAN: return PhysicalType::kBoolean;
-    case pf::Type::INT32: return PhysicalType::kInt32;
-    case pf::Type::INT64: return PhysicalType::kInt64;
-    case pf::Type::INT96: return PhysicalType::kInt96;
-    case pf::Type::FLOAT: return PhysicalType::kFloat;
-    case pf::Type::DOUBLE: return PhysicalType::kDouble;
-    case pf::Type::BYTE_ARRAY: return PhysicalType::kByteArray;
-    case pf::Type::FIXED_LEN_BYTE_ARRAY: return PhysicalType::kFixedLenByteArray;
+    case pf::Type::BOOLEAN:
+      return PhysicalType::kBoolean;
+    case pf::Type::INT32:
+      return PhysicalType::kInt32;
+    case pf::Type::INT64:
+      return PhysicalType::kInt64;
+    case pf::Type::INT96:
+      return PhysicalType::kInt96;
+    case pf::Type::FLOAT:
+      return PhysicalType::kFloat;
+    case pf::Type::DOUBLE:
+      return PhysicalType::kDouble;
+    case pf::Type::BYTE_ARRAY:
+      return PhysicalType::kByteArray;
+    case pf::Type::FIXED_LEN_BYTE_ARRAY:
+      return PhysicalType::kFixedLenByteArray;
   }
   Fail("{}: unknown physical type {}", what, t);
 }
@@ -75,8 +82,7 @@ struct Values {
   size_t size() const { return ints.size() + reals.size() + bytes.size(); }
 };
 
-void DecodePlain(const uint8_t* p, size_t size, const Leaf& leaf, size_t n, Values* out,
-                 const std::string& what) {
+void DecodePlain(const uint8_t* p, size_t size, const Leaf& leaf, size_t n, Values* out, const std::string& what) {
   auto need = [&](size_t bytes) {
     if (bytes > size) Fail("{}: PLAIN values need {} bytes, page has {}", what, bytes, size);
   };
@@ -156,10 +162,8 @@ struct ParquetFile::Impl {
     if (i >= meta.schema.size()) Fail("{}: schema ends early", Where());
     const pf::SchemaElement& e = meta.schema[i];
     path.push_back(e.name);
-    const int32_t repetition = e.__isset.repetition_type ? e.repetition_type
-                                                         : pf::FieldRepetitionType::REQUIRED;
-    if (repetition < pf::FieldRepetitionType::REQUIRED ||
-        repetition > pf::FieldRepetitionType::REPEATED) {
+    const int32_t repetition = e.__isset.repetition_type ? e.repetition_type : pf::FieldRepetitionType::REQUIRED;
+    if (repetition < pf::FieldRepetitionType::REQUIRED || repetition > pf::FieldRepetitionType::REPEATED) {
       Fail("{}: schema element {} has repetition type {}", Where(), e.name, repetition);
     }
     if (repetition != pf::FieldRepetitionType::REQUIRED) ++def;
@@ -190,8 +194,7 @@ struct ParquetFile::Impl {
     return i + 1;
   }
 
-  std::string Decompress(int32_t codec, const uint8_t* p, size_t n,
-                         size_t expected, const std::string& what) const {
+  std::string Decompress(int32_t codec, const uint8_t* p, size_t n, size_t expected, const std::string& what) const {
     std::string out;
     switch (codec) {
       case pf::CompressionCodec::UNCOMPRESSED:
@@ -199,8 +202,7 @@ struct ParquetFile::Impl {
         return std::string(reinterpret_cast<const char*>(p), n);
       case pf::CompressionCodec::SNAPPY: {
         size_t len = 0;
-        if (!snappy::GetUncompressedLength(reinterpret_cast<const char*>(p), n, &len) ||
-            len != expected) {
+        if (!snappy::GetUncompressedLength(reinterpret_cast<const char*>(p), n, &len) || len != expected) {
           Fail("{}: bad SNAPPY page (length {} vs header {})", what, len, expected);
         }
         out.resize(len);
@@ -213,8 +215,7 @@ struct ParquetFile::Impl {
         out.resize(expected);
         size_t got = ZSTD_decompress(out.data(), expected, p, n);
         if (ZSTD_isError(got) || got != expected) {
-          Fail("{}: corrupt ZSTD page: {}", what,
-               ZSTD_isError(got) ? ZSTD_getErrorName(got) : "wrong length");
+          Fail("{}: corrupt ZSTD page: {}", what, ZSTD_isError(got) ? ZSTD_getErrorName(got) : "wrong length");
         }
         return out;
       }
@@ -239,8 +240,8 @@ struct ParquetFile::Impl {
   }
 
   // Decodes `n` values in `encoding` (dictionary indices resolve through `dict`).
-  void DecodeValues(const Leaf& leaf, int32_t encoding, const uint8_t* p, size_t size,
-                    size_t n, const Values* dict, Values* out, const std::string& what) const {
+  void DecodeValues(const Leaf& leaf, int32_t encoding, const uint8_t* p, size_t size, size_t n, const Values* dict,
+                    Values* out, const std::string& what) const {
     switch (encoding) {
       case pf::Encoding::PLAIN:
         DecodePlain(p, size, leaf, n, out, what);
@@ -253,11 +254,13 @@ struct ParquetFile::Impl {
         std::vector<uint32_t> idx;
         DecodeRleHybrid({p + 1, size - 1}, p[0], n, &idx, what + ": dictionary indices");
         for (uint32_t k : idx) {
-          if (k >= dict->size()) Fail("{}: dictionary index {} >= dictionary size {}", what, k,
-                                      dict->size());
-          if (!dict->ints.empty()) out->ints.push_back(dict->ints[k]);
-          else if (!dict->reals.empty()) out->reals.push_back(dict->reals[k]);
-          else out->bytes.push_back(dict->bytes[k]);
+          if (k >= dict->size()) Fail("{}: dictionary index {} >= dictionary size {}", what, k, dict->size());
+          if (!dict->ints.empty())
+            out->ints.push_back(dict->ints[k]);
+          else if (!dict->reals.empty())
+            out->reals.push_back(dict->reals[k]);
+          else
+            out->bytes.push_back(dict->bytes[k]);
         }
         return;
       }
@@ -281,8 +284,7 @@ struct ParquetFile::Impl {
       case pf::Encoding::DELTA_LENGTH_BYTE_ARRAY:
       case pf::Encoding::DELTA_BYTE_ARRAY:
         if (leaf.type != PhysicalType::kByteArray && leaf.type != PhysicalType::kFixedLenByteArray) {
-          Fail("{}: {} on a non-byte-array column", what,
-               NameOf(pf::_Encoding_VALUES_TO_NAMES, encoding));
+          Fail("{}: {} on a non-byte-array column", what, NameOf(pf::_Encoding_VALUES_TO_NAMES, encoding));
         }
         if (encoding == pf::Encoding::DELTA_BYTE_ARRAY) {
           DecodeDeltaByteArray({p, size}, n, &out->bytes, what);
@@ -291,22 +293,19 @@ struct ParquetFile::Impl {
         }
         return;
       default:
-        Fail("{}: value encoding {} is not supported", what,
-             NameOf(pf::_Encoding_VALUES_TO_NAMES, encoding));
+        Fail("{}: value encoding {} is not supported", what, NameOf(pf::_Encoding_VALUES_TO_NAMES, encoding));
     }
   }
 
   // Reads `n` levels stored with a 4-byte length prefix (DATA_PAGE v1); advances *pos.
-  void ReadV1Levels(const std::string& page, size_t* pos, int max_level, size_t n,
-                    int32_t enc, std::vector<uint32_t>* out,
-                    const std::string& what) const {
+  void ReadV1Levels(const std::string& page, size_t* pos, int max_level, size_t n, int32_t enc,
+                    std::vector<uint32_t>* out, const std::string& what) const {
     if (max_level == 0) {
       out->assign(n, 0);
       return;
     }
     if (enc != pf::Encoding::RLE) {
-      Fail("{}: level encoding {} is not supported (RLE only)", what,
-           NameOf(pf::_Encoding_VALUES_TO_NAMES, enc));
+      Fail("{}: level encoding {} is not supported (RLE only)", what, NameOf(pf::_Encoding_VALUES_TO_NAMES, enc));
     }
     if (page.size() - *pos < 4) Fail("{}: levels are truncated", what);
     uint32_t len;
@@ -319,9 +318,8 @@ struct ParquetFile::Impl {
   }
 
   // Appends one page's level entries and values to `col`.
-  void Assemble(const Leaf& leaf, const std::vector<uint32_t>& rep,
-                const std::vector<uint32_t>& def, const Values& v, Column* col,
-                int64_t* rows_seen, const std::string& what) const {
+  void Assemble(const Leaf& leaf, const std::vector<uint32_t>& rep, const std::vector<uint32_t>& def, const Values& v,
+                Column* col, int64_t* rows_seen, const std::string& what) const {
     size_t next = 0;
     auto take = [&](bool present) {
       col->valid.push_back(present ? 1 : 0);
@@ -358,7 +356,7 @@ struct ParquetFile::Impl {
         ++slots;
       } else if (leaf.max_rep == 0 || d < leaf.rep_def - 1) {
         col->row_null.back() = 1;  // the value, or the whole list, is null
-      }  // else: an empty list
+      }                            // else: an empty list
     }
     if (next != v.size()) Fail("{}: page has {} values but its levels use {}", what, v.size(), next);
   }
@@ -384,8 +382,8 @@ struct ParquetFile::Impl {
                  leaf.type == PhysicalType::kInt64) {
         col.ints.reserve(hint);
       }
-      const size_t rows = static_cast<size_t>(
-          std::min<uint64_t>(static_cast<uint64_t>(std::max<int64_t>(meta.num_rows, 0)), hint + 1));
+      const size_t rows =
+          static_cast<size_t>(std::min<uint64_t>(static_cast<uint64_t>(std::max<int64_t>(meta.num_rows, 0)), hint + 1));
       col.row_null.reserve(rows);
       col.offsets.reserve(rows + 1);
     }
@@ -401,15 +399,13 @@ struct ParquetFile::Impl {
       const pf::ColumnMetaData& md = rg.columns[leaf.column].meta_data;
       if (ToPhysical(md.type, where) != leaf.type) Fail("{}: chunk type differs from schema", where);
       int64_t start = md.data_page_offset;
-      if (md.__isset.dictionary_page_offset && md.dictionary_page_offset > 0 &&
-          md.dictionary_page_offset < start) {
+      if (md.__isset.dictionary_page_offset && md.dictionary_page_offset > 0 && md.dictionary_page_offset < start) {
         start = md.dictionary_page_offset;
       }
       const int64_t file_size = static_cast<int64_t>(file.size());
       if (start < 4 || md.total_compressed_size < 0 || start > file_size ||
           md.total_compressed_size > file_size - start) {
-        Fail("{}: chunk byte range [{}, +{}) is outside the file", where, start,
-             md.total_compressed_size);
+        Fail("{}: chunk byte range [{}, +{}) is outside the file", where, start, md.total_compressed_size);
       }
       const size_t end = static_cast<size_t>(start + md.total_compressed_size);
       size_t pos = static_cast<size_t>(start);
@@ -448,22 +444,21 @@ struct ParquetFile::Impl {
           const size_t n = static_cast<size_t>(dh.num_values);
           std::string page = Decompress(md.codec, body, body_size, raw_size, what);
           size_t at = 0;
-          ReadV1Levels(page, &at, leaf.max_rep, n, dh.repetition_level_encoding, &rep,
-                       what + ": repetition levels");
-          ReadV1Levels(page, &at, leaf.max_def, n, dh.definition_level_encoding, &def,
-                       what + ": definition levels");
+          ReadV1Levels(page, &at, leaf.max_rep, n, dh.repetition_level_encoding, &rep, what + ": repetition levels");
+          ReadV1Levels(page, &at, leaf.max_def, n, dh.definition_level_encoding, &def, what + ": definition levels");
           size_t present = 0;
           for (uint32_t d : def) present += static_cast<int>(d) == leaf.max_def;
-          DecodeValues(leaf, dh.encoding, reinterpret_cast<const uint8_t*>(page.data()) + at,
-                       page.size() - at, present, dict.get(), &values, what);
+          DecodeValues(leaf, dh.encoding, reinterpret_cast<const uint8_t*>(page.data()) + at, page.size() - at, present,
+                       dict.get(), &values, what);
           levels_read += dh.num_values;
         } else if (h.type == pf::PageType::DATA_PAGE_V2) {
           if (!h.__isset.data_page_header_v2) Fail("{}: no v2 data page header", what);
           const auto& dh = h.data_page_header_v2;
-          if (dh.num_values < 0 || dh.num_values > kMaxPageValues ||
-              dh.repetition_levels_byte_length < 0 || dh.definition_levels_byte_length < 0 ||
+          if (dh.num_values < 0 || dh.num_values > kMaxPageValues || dh.repetition_levels_byte_length < 0 ||
+              dh.definition_levels_byte_length < 0 ||
               static_cast<size_t>(dh.repetition_levels_byte_length) +
-                      static_cast<size_t>(dh.definition_levels_byte_length) > body_size) {
+                      static_cast<size_t>(dh.definition_levels_byte_length) >
+                  body_size) {
             Fail("{}: bad v2 page header", what);
           }
           const size_t n = static_cast<size_t>(dh.num_values);
@@ -476,8 +471,8 @@ struct ParquetFile::Impl {
             rep.assign(n, 0);
           }
           if (leaf.max_def > 0) {
-            DecodeRleHybrid({body + rl, dl}, BitWidth(static_cast<uint32_t>(leaf.max_def)), n,
-                            &def, what + ": definition levels");
+            DecodeRleHybrid({body + rl, dl}, BitWidth(static_cast<uint32_t>(leaf.max_def)), n, &def,
+                            what + ": definition levels");
           } else {
             def.assign(n, 0);
           }
@@ -485,13 +480,12 @@ struct ParquetFile::Impl {
           const uint8_t* data = body + rl + dl;
           const size_t data_size = body_size - rl - dl;
           if (raw_size < rl + dl) Fail("{}: uncompressed size smaller than its levels", what);
-          std::string page = compressed
-                                 ? Decompress(md.codec, data, data_size, raw_size - rl - dl, what)
-                                 : std::string(reinterpret_cast<const char*>(data), data_size);
+          std::string page = compressed ? Decompress(md.codec, data, data_size, raw_size - rl - dl, what)
+                                        : std::string(reinterpret_cast<const char*>(data), data_size);
           size_t present = 0;
           for (uint32_t d : def) present += static_cast<int>(d) == leaf.max_def;
-          DecodeValues(leaf, dh.encoding, reinterpret_cast<const uint8_t*>(page.data()),
-                       page.size(), present, dict.get(), &values, what);
+          DecodeValues(leaf, dh.encoding, reinterpret_cast<const uint8_t*>(page.data()), page.size(), present,
+                       dict.get(), &values, what);
           levels_read += dh.num_values;
         } else {
           continue;  // INDEX_PAGE: nothing a reader needs
@@ -525,18 +519,17 @@ ParquetFile::ParquetFile(const fs::path& path) : impl_(std::make_unique<Impl>(pa
   const pf::SchemaElement& root = impl_->meta.schema[0];
   size_t next = 1;
   for (int c = 0; c < root.num_children; ++c) next = impl_->Walk(next, {}, 0, 0, 0);
-  if (next != impl_->meta.schema.size()) Fail("{}: schema has {} stray elements", where,
-                                              impl_->meta.schema.size() - next);
+  if (next != impl_->meta.schema.size())
+    Fail("{}: schema has {} stray elements", where, impl_->meta.schema.size() - next);
   int64_t rows = 0;
   for (const auto& rg : impl_->meta.row_groups) {
     if (rg.num_rows < 0 || rg.columns.size() != impl_->leaves.size()) {
-      Fail("{}: row group with {} column chunks for {} leaf columns", where, rg.columns.size(),
-           impl_->leaves.size());
+      Fail("{}: row group with {} column chunks for {} leaf columns", where, rg.columns.size(), impl_->leaves.size());
     }
     rows += rg.num_rows;
   }
-  if (rows != impl_->meta.num_rows) Fail("{}: row groups hold {} rows, footer says {}", where,
-                                         rows, impl_->meta.num_rows);
+  if (rows != impl_->meta.num_rows)
+    Fail("{}: row groups hold {} rows, footer says {}", where, rows, impl_->meta.num_rows);
 }
 
 ParquetFile::~ParquetFile() = default;

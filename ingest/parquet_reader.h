@@ -2,8 +2,9 @@
 // Arrow/Parquet library. It covers what robot-learning datasets (LeRobot) are written with:
 // Thrift compact footer and page headers (libthrift); PLAIN, PLAIN_DICTIONARY / RLE_DICTIONARY,
 // RLE, DELTA_BINARY_PACKED and DELTA_(LENGTH_)BYTE_ARRAY values; RLE / bit-packed levels;
-// DATA_PAGE v1 and v2; SNAPPY, GZIP, ZSTD or no compression; REQUIRED / OPTIONAL / REPEATED fields (3-level and legacy 2-level lists, structs)
-// and every physical type. The file is memory-mapped; only the column chunks asked for are read.
+// DATA_PAGE v1 and v2; SNAPPY, GZIP, ZSTD or no compression; REQUIRED / OPTIONAL / REPEATED fields (3-level and legacy
+// 2-level lists, structs) and every physical type. The file is memory-mapped; only the column chunks asked for are
+// read.
 #pragma once
 
 #include <cstdint>
@@ -14,20 +15,18 @@
 
 namespace vlaf::ingest::parquet {
 
-enum class PhysicalType {
-  kBoolean, kInt32, kInt64, kInt96, kFloat, kDouble, kByteArray, kFixedLenByteArray
-};
+enum class PhysicalType { kBoolean, kInt32, kInt64, kInt96, kFloat, kDouble, kByteArray, kFixedLenByteArray };
 
 // A leaf column of the schema.
 struct Leaf {
   std::vector<std::string> path;  // field names from the top-level field down to the leaf
   PhysicalType type = PhysicalType::kInt32;
-  int type_length = 0;            // FIXED_LEN_BYTE_ARRAY width
-  int max_def = 0;                // number of OPTIONAL or REPEATED nodes on the path
-  int max_rep = 0;                // number of REPEATED nodes on the path
-  int rep_def = 0;                // definition level of the innermost REPEATED node (0: none)
-  bool utf8 = false;              // annotated as a string
-  size_t column = 0;              // index of its chunk in every row group
+  int type_length = 0;  // FIXED_LEN_BYTE_ARRAY width
+  int max_def = 0;      // number of OPTIONAL or REPEATED nodes on the path
+  int max_rep = 0;      // number of REPEATED nodes on the path
+  int rep_def = 0;      // definition level of the innermost REPEATED node (0: none)
+  bool utf8 = false;    // annotated as a string
+  size_t column = 0;    // index of its chunk in every row group
 };
 
 // One leaf column, all row groups, assembled by row. Row r owns value slots

@@ -13,8 +13,8 @@ int BitWidth(uint32_t max_value) {
   return w;
 }
 
-void DecodeRleHybrid(std::span<const uint8_t> data, int bit_width, size_t n,
-                     std::vector<uint32_t>* out, const std::string& what) {
+void DecodeRleHybrid(std::span<const uint8_t> data, int bit_width, size_t n, std::vector<uint32_t>* out,
+                     const std::string& what) {
   out->clear();
   out->reserve(n);
   if (bit_width < 0 || bit_width > 32) Fail("{}: bit width {} out of range", what, bit_width);

@@ -6,8 +6,7 @@
 
 namespace vlaf::ingest {
 
-std::string FormatPathTemplate(const std::string& tmpl,
-                               const std::map<std::string, std::string>& strings,
+std::string FormatPathTemplate(const std::string& tmpl, const std::map<std::string, std::string>& strings,
                                const std::map<std::string, int64_t>& ints) {
   std::string out;
   size_t pos = 0;

@@ -39,12 +39,11 @@ struct Shard {
   uint64_t records;
 };
 
-std::vector<Shard> ListShards(const fs::path& dir, const std::string& only_split,
-                              std::string* name, std::string* version) {
+std::vector<Shard> ListShards(const fs::path& dir, const std::string& only_split, std::string* name,
+                              std::string* version) {
   fs::path info_path = dir / "dataset_info.json";
   std::ifstream in(info_path);
-  if (!in) Fail("{}: cannot open (is {} a TFDS dataset directory?)", info_path.string(),
-                dir.string());
+  if (!in) Fail("{}: cannot open (is {} a TFDS dataset directory?)", info_path.string(), dir.string());
   nlohmann::json info;
   try {
     info = nlohmann::json::parse(in);
@@ -54,8 +53,7 @@ std::vector<Shard> ListShards(const fs::path& dir, const std::string& only_split
     Fail("{}: {}", info_path.string(), e.what());
   }
   std::string format = info.value("fileFormat", "tfrecord");
-  if (format != "tfrecord") Fail("{}: fileFormat \"{}\" is not supported", info_path.string(),
-                                 format);
+  if (format != "tfrecord") Fail("{}: fileFormat \"{}\" is not supported", info_path.string(), format);
   std::vector<Shard> shards;
   bool found = false;
   for (const auto& split : info.value("splits", nlohmann::json::array())) {
@@ -75,15 +73,13 @@ std::vector<Shard> ListShards(const fs::path& dir, const std::string& only_split
       sub("{SHARD_X_OF_Y}", fmt::format("{:05d}-of-{:05d}", i, lengths.size()));
       uint64_t records = 0;
       try {
-        records = std::stoull(lengths[i].is_string() ? lengths[i].get<std::string>()
-                                                     : lengths[i].dump());
+        records = std::stoull(lengths[i].is_string() ? lengths[i].get<std::string>() : lengths[i].dump());
       } catch (const std::exception&) {
         Fail("{}: split {} shardLengths[{}] is not a number", info_path.string(), split_name, i);
       }
       fs::path path = dir / file;
       if (!fs::exists(path)) {
-        Fail("{}: shard {} of split {} is missing: {}", info_path.string(), i, split_name,
-             path.string());
+        Fail("{}: shard {} of split {} is missing: {}", info_path.string(), i, split_name, path.string());
       }
       shards.push_back({split_name, path, records});
     }
@@ -137,8 +133,8 @@ std::vector<float> NumericValues(const tf::Feature& f, const FeatureLeaf& leaf, 
       Fail("{}: feature {} should be a float or int64 list", origin, leaf.key);
     }
   } else if (leaf.encoding == "zlib" || leaf.encoding == "bytes") {
-    if (!f.has_bytes_list()) Fail("{}: feature {} ({}-encoded) should be a bytes list", origin,
-                                  leaf.key, leaf.encoding);
+    if (!f.has_bytes_list())
+      Fail("{}: feature {} ({}-encoded) should be a bytes list", origin, leaf.key, leaf.encoding);
     const size_t width = DtypeSize(leaf.dtype, origin + ": feature " + leaf.key);
     std::vector<uint8_t> raw(per * width);
     for (int i = 0; i < f.bytes_list().value_size(); ++i) {
@@ -148,15 +144,14 @@ std::vector<float> NumericValues(const tf::Feature& f, const FeatureLeaf& leaf, 
       if (leaf.encoding == "zlib") {
         uLongf dest = raw.size();
         if (uncompress(raw.data(), &dest, src, b.size()) != Z_OK || dest != raw.size()) {
-          Fail("{}: feature {} step {}: cannot inflate to {} bytes", origin, leaf.key, i,
-               raw.size());
+          Fail("{}: feature {} step {}: cannot inflate to {} bytes", origin, leaf.key, i, raw.size());
         }
         src = raw.data();
         n = dest;
       }
       if (n != per * width) {
-        Fail("{}: feature {} step {}: {} bytes, expected {} ({} x {})", origin, leaf.key, i, n,
-             per * width, per, leaf.dtype);
+        Fail("{}: feature {} step {}: {} bytes, expected {} ({} x {})", origin, leaf.key, i, n, per * width, per,
+             leaf.dtype);
       }
       for (size_t k = 0; k < per; ++k) out.push_back(RawToFloat(src + k * width, leaf.dtype));
     }
@@ -164,8 +159,8 @@ std::vector<float> NumericValues(const tf::Feature& f, const FeatureLeaf& leaf, 
     Fail("{}: feature {} has unknown encoding {}", origin, leaf.key, leaf.encoding);
   }
   if (out.size() != rows * per) {
-    Fail("{}: feature {} has {} values, expected {} steps x {} = {}", origin, leaf.key,
-         out.size(), rows, per, rows * per);
+    Fail("{}: feature {} has {} values, expected {} steps x {} = {}", origin, leaf.key, out.size(), rows, per,
+         rows * per);
   }
   if (!leaf.per_step && steps > 1) {  // episode-level value: the same on every step
     std::vector<float> rep;
@@ -181,18 +176,15 @@ const tf::Feature& Get(const FeatureMap& m, const std::string& key, const std::s
   return it->second;
 }
 
-const FeatureLeaf& Leaf(const std::vector<FeatureLeaf>& leaves, const std::string& key,
-                        const DatasetConfig& c) {
+const FeatureLeaf& Leaf(const std::vector<FeatureLeaf>& leaves, const std::string& key, const DatasetConfig& c) {
   const FeatureLeaf* leaf = FindLeaf(leaves, key);
-  if (leaf == nullptr) Fail("{}: key {} is not in the dataset's features.json", c.file.string(),
-                            key);
+  if (leaf == nullptr) Fail("{}: key {} is not in the dataset's features.json", c.file.string(), key);
   return *leaf;
 }
 
 // Concatenates `keys` per step into T x (sum of widths) floats.
-std::vector<float> Concat(const FeatureMap& m, const std::vector<FeatureLeaf>& leaves,
-                          const DatasetConfig& c, const std::vector<std::string>& keys,
-                          size_t steps, const std::string& origin) {
+std::vector<float> Concat(const FeatureMap& m, const std::vector<FeatureLeaf>& leaves, const DatasetConfig& c,
+                          const std::vector<std::string>& keys, size_t steps, const std::string& origin) {
   std::vector<std::vector<float>> parts;
   std::vector<size_t> widths;
   size_t total = 0;
@@ -206,16 +198,14 @@ std::vector<float> Concat(const FeatureMap& m, const std::vector<FeatureLeaf>& l
   out.reserve(steps * total);
   for (size_t t = 0; t < steps; ++t) {
     for (size_t k = 0; k < parts.size(); ++k) {
-      out.insert(out.end(), parts[k].begin() + t * widths[k],
-                 parts[k].begin() + (t + 1) * widths[k]);
+      out.insert(out.end(), parts[k].begin() + t * widths[k], parts[k].begin() + (t + 1) * widths[k]);
     }
   }
   return out;
 }
 
 std::vector<std::string> Instructions(const FeatureMap& m, const std::vector<FeatureLeaf>& leaves,
-                                      const DatasetConfig& c, size_t steps,
-                                      const std::string& origin) {
+                                      const DatasetConfig& c, size_t steps, const std::string& origin) {
   if (c.instruction_key.empty()) return std::vector<std::string>(steps);
   const FeatureLeaf& leaf = Leaf(leaves, c.instruction_key, c);
   const tf::Feature& f = Get(m, c.instruction_key, origin);
@@ -235,15 +225,13 @@ std::vector<std::string> Instructions(const FeatureMap& m, const std::vector<Fea
   if (!f.has_bytes_list()) Fail("{}: feature {} should be a bytes list", origin, leaf.key);
   out.assign(f.bytes_list().value().begin(), f.bytes_list().value().end());
   if (!leaf.per_step && out.size() == 1) out.assign(steps, out[0]);
-  if (out.size() != steps) Fail("{}: feature {} has {} strings for {} steps", origin, leaf.key,
-                                out.size(), steps);
+  if (out.size() != steps) Fail("{}: feature {} has {} strings for {} steps", origin, leaf.key, out.size(), steps);
   return out;
 }
 
 // The episode-level (non-steps) features as a JSON object: the record's metadata, which is where
 // datasets keep labels and provenance (episode_metadata/file_path, a benchmark's slice labels).
-std::string EpisodeMetadata(const FeatureMap& m, const std::vector<FeatureLeaf>& leaves,
-                            const std::string& origin) {
+std::string EpisodeMetadata(const FeatureMap& m, const std::vector<FeatureLeaf>& leaves, const std::string& origin) {
   nlohmann::json out = nlohmann::json::object();
   for (const FeatureLeaf& leaf : leaves) {
     if (leaf.per_step || leaf.kind == FeatureLeaf::Kind::kImage) continue;
@@ -259,8 +247,10 @@ std::string EpisodeMetadata(const FeatureMap& m, const std::vector<FeatureLeaf>&
       }
     } else if (f.has_int64_list()) {
       for (int64_t x : f.int64_list().value()) {
-        if (leaf.dtype == "bool") v.push_back(x != 0);
-        else v.push_back(x);
+        if (leaf.dtype == "bool")
+          v.push_back(x != 0);
+        else
+          v.push_back(x);
       }
     } else if (f.has_float_list()) {
       for (float x : f.float_list().value()) v.push_back(std::isfinite(x) ? nlohmann::json(x) : nlohmann::json());
@@ -280,8 +270,7 @@ size_t StepCount(const FeatureMap& m, const std::vector<FeatureLeaf>& leaves, co
     steps = static_cast<size_t>(it->second.int64_list().value_size());
   } else {
     const FeatureLeaf& leaf = Leaf(leaves, c.action_keys[0], c);
-    steps = NumericValues(Get(m, leaf.key, origin), leaf, 1, origin).size() /
-            static_cast<size_t>(leaf.elements());
+    steps = NumericValues(Get(m, leaf.key, origin), leaf, 1, origin).size() / static_cast<size_t>(leaf.elements());
   }
   if (steps == 0) Fail("{}: episode has no steps", origin);
   return steps;
@@ -301,7 +290,8 @@ uint64_t FindInRecord(std::span<const uint8_t> record, const std::string& img, s
   size_t pos = *from + 1 + varint;
   if (!at(pos)) {
     const void* hit = ::memmem(record.data(), record.size(), img.data(), img.size());
-    if (hit == nullptr) Fail("{}: an image's bytes are not stored verbatim in the record; ingest it with --images copy", origin);
+    if (hit == nullptr)
+      Fail("{}: an image's bytes are not stored verbatim in the record; ingest it with --images copy", origin);
     pos = static_cast<size_t>(static_cast<const uint8_t*>(hit) - record.data());
   }
   *from = pos + img.size();
@@ -310,9 +300,8 @@ uint64_t FindInRecord(std::span<const uint8_t> record, const std::string& img, s
 
 // Decodes one tf.Example episode (record `record` of `path`) into store form. With `refs`, it
 // also records where each image lies in `bytes` (EpisodeData::image_refs, handle 0 for now).
-store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
-                                 const std::vector<FeatureLeaf>& leaves, const DatasetConfig& c,
-                                 const store::DatasetSpec& spec, const fs::path& path,
+store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes, const std::vector<FeatureLeaf>& leaves,
+                                 const DatasetConfig& c, const store::DatasetSpec& spec, const fs::path& path,
                                  uint64_t record, bool refs = false) {
   const std::string origin = fmt::format("{} record {}", path.string(), record);
   tf::Example example;
@@ -338,11 +327,9 @@ store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
   }
   e.rewards = c.reward_key.empty()
                   ? std::vector<float>(steps, 0.0f)
-                  : NumericValues(Get(m, c.reward_key, origin), Leaf(leaves, c.reward_key, c),
-                                  steps, origin);
+                  : NumericValues(Get(m, c.reward_key, origin), Leaf(leaves, c.reward_key, c), steps, origin);
   e.flags.assign(steps, 0);
-  for (auto [key, bit] : {std::pair{"steps/is_first", store::kIsFirst},
-                          std::pair{"steps/is_last", store::kIsLast},
+  for (auto [key, bit] : {std::pair{"steps/is_first", store::kIsFirst}, std::pair{"steps/is_last", store::kIsLast},
                           std::pair{"steps/is_terminal", store::kIsTerminal}}) {
     auto it = m.find(key);
     if (it == m.end()) continue;
@@ -367,13 +354,11 @@ store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
     }
     tf::Feature& f = found->second;
     if (f.bytes_list().value_size() != static_cast<int>(steps)) {
-      Fail("{}: camera {} has {} images for {} steps", origin, c.cameras[k].key,
-           f.bytes_list().value_size(), steps);
+      Fail("{}: camera {} has {} images for {} steps", origin, c.cameras[k].key, f.bytes_list().value_size(), steps);
     }
     for (size_t t = 0; t < steps; ++t) {
       std::string& img = *f.mutable_bytes_list()->mutable_value(static_cast<int>(t));
-      std::string problem = ImageProblem(img, spec.cameras[k].codec, spec.cameras[k].height,
-                                         spec.cameras[k].width);
+      std::string problem = ImageProblem(img, spec.cameras[k].codec, spec.cameras[k].height, spec.cameras[k].width);
       if (!problem.empty()) Fail("{} step {}: camera {}: {}", origin, t, c.cameras[k].key, problem);
       if (refs && !img.empty()) e.image_refs[t * c.cameras.size() + k].second = FindInRecord(bytes, img, &from, origin);
       e.images[t * c.cameras.size() + k] = std::move(img);
@@ -387,8 +372,7 @@ store::EpisodeData DecodeEpisode(std::span<const uint8_t> bytes,
       if (!std::isfinite((*values)[i])) {
         const bool is_action = values == &e.actions;
         const size_t width = is_action ? c.action_names.size() : c.state_names.size();
-        Fail("{} step {}: {} [{}] is {}", origin, i / width, is_action ? "action" : "state",
-             i % width, (*values)[i]);
+        Fail("{} step {}: {} [{}] is {}", origin, i / width, is_action ? "action" : "state", i % width, (*values)[i]);
       }
     }
   }
@@ -413,17 +397,19 @@ DatasetConfig FindConfig(const RldsOptions& opt, const OpenedRlds& d) {
   const fs::path config_dir = (opt.config_dir.empty() ? DefaultConfigDir() : opt.config_dir) / "datasets";
   if (auto found = FindDatasetConfig(config_dir, d.name)) return *found;
   if (!opt.infer_config) {
-    Fail("{}: no dataset config for \"{}\" in {}; write one (see configs/datasets/README.md) "
-         "and pass --config, or drop --require-config to infer one from features.json",
-         d.dir.string(), d.name, config_dir.string());
+    Fail(
+        "{}: no dataset config for \"{}\" in {}; write one (see configs/datasets/README.md) "
+        "and pass --config, or drop --require-config to infer one from features.json",
+        d.dir.string(), d.name, config_dir.string());
   }
   DatasetConfig c = InferDatasetConfig(d.leaves, d.name);
   c.file = d.dir / "features.json";
-  spdlog::warn("{}: no config for \"{}\" in {}; inferred from features.json: action {}, "
-               "state {}, {} camera(s), instruction {}; the gripper is kept as encoded",
-               d.dir.string(), d.name, config_dir.string(), fmt::join(c.action_keys, "+"),
-               c.state_keys.empty() ? "none" : fmt::format("{}", fmt::join(c.state_keys, "+")),
-               c.cameras.size(), c.instruction_key.empty() ? "none" : c.instruction_key);
+  spdlog::warn(
+      "{}: no config for \"{}\" in {}; inferred from features.json: action {}, "
+      "state {}, {} camera(s), instruction {}; the gripper is kept as encoded",
+      d.dir.string(), d.name, config_dir.string(), fmt::join(c.action_keys, "+"),
+      c.state_keys.empty() ? "none" : fmt::format("{}", fmt::join(c.state_keys, "+")), c.cameras.size(),
+      c.instruction_key.empty() ? "none" : c.instruction_key);
   return c;
 }
 
@@ -431,8 +417,7 @@ OpenedRlds OpenRlds(const RldsOptions& opt) {
   // A corrupt record makes protobuf log to stderr on its own; our error already names the
   // file and record, so its lines are only noise.
   static const bool quiet = [] {
-    google::protobuf::SetLogHandler([](google::protobuf::LogLevel, const char*, int,
-                                       const std::string&) {});
+    google::protobuf::SetLogHandler([](google::protobuf::LogLevel, const char*, int, const std::string&) {});
     return true;
   }();
   (void)quiet;
@@ -459,19 +444,18 @@ store::DatasetSpec SpecOf(const OpenedRlds& d) {
   for (const auto& k : c.action_keys) action_width += Leaf(d.leaves, k, c).elements();
   for (const auto& k : c.state_keys) state_width += Leaf(d.leaves, k, c).elements();
   if (action_width != c.action_names.size() || state_width != c.state_names.size()) {
-    Fail("{}: the action keys give {} dims and the state keys {}, but {} action and {} state "
-         "names are given",
-         c.file.string(), action_width, state_width, c.action_names.size(),
-         c.state_names.size());
+    Fail(
+        "{}: the action keys give {} dims and the state keys {}, but {} action and {} state "
+        "names are given",
+        c.file.string(), action_width, state_width, c.action_names.size(), c.state_names.size());
   }
   for (const auto& cam : c.cameras) {
     const FeatureLeaf& leaf = Leaf(d.leaves, cam.key, c);
     if (leaf.kind != FeatureLeaf::Kind::kImage || leaf.shape.size() != 3) {
       Fail("{}: camera key {} is not an HxWxC image feature", c.file.string(), cam.key);
     }
-    spec.cameras.push_back({cam.name, static_cast<int>(leaf.shape[0]),
-                            static_cast<int>(leaf.shape[1]), static_cast<int>(leaf.shape[2]),
-                            leaf.encoding});
+    spec.cameras.push_back({cam.name, static_cast<int>(leaf.shape[0]), static_cast<int>(leaf.shape[1]),
+                            static_cast<int>(leaf.shape[2]), leaf.encoding});
   }
   return spec;
 }
@@ -514,8 +498,8 @@ DecodedBatch DecodeShard(const OpenedRlds& d, const store::DatasetSpec& spec, co
     }
   }
   if (reader.record_index() != shard.records) {
-    Fail("{}: holds {} records but dataset_info.json says {}", shard.path.string(),
-         reader.record_index(), shard.records);
+    Fail("{}: holds {} records but dataset_info.json says {}", shard.path.string(), reader.record_index(),
+         shard.records);
   }
   return out;
 }
@@ -539,7 +523,7 @@ IngestSummary IngestRlds(const RldsOptions& opt, store::StoreWriter* writer) {
   // Shards decode in parallel; episodes are added in shard order, so the store is the same
   // whatever the thread count.
   std::function<DecodedBatch(size_t)> decode = [&](size_t i) { return DecodeShard(d, spec, d.shards[lo + i], opt); };
-  std::function<void(size_t, DecodedBatch&&)> add = [&](size_t i, DecodedBatch&& batch) {
+  std::function<void(size_t, DecodedBatch &&)> add = [&](size_t i, DecodedBatch&& batch) {
     AddBatch(std::move(batch), dataset, writer, &summary, &progress);
     summary.files.push_back(d.shards[lo + i].path);
   };
@@ -561,7 +545,8 @@ std::vector<RldsEpisodeLabels> ReadRldsLabels(const RldsOptions& opt) {
       }
       const FeatureMap& m = example.features().feature();
       const size_t steps = StepCount(m, d.leaves, d.config, origin);
-      out.push_back({EpisodeMetadata(m, d.leaves, origin), Instructions(m, d.leaves, d.config, steps, origin)[0], origin});
+      out.push_back(
+          {EpisodeMetadata(m, d.leaves, origin), Instructions(m, d.leaves, d.config, steps, origin)[0], origin});
     }
   }
   return out;

@@ -24,8 +24,10 @@ fs::path ResolveTfdsDir(const fs::path& dir) {
     }
   }
   if (found.empty()) {
-    Fail("{}: cannot open (is {} a TFDS dataset directory? no NAME/VERSION/dataset_info.json "
-         "under it either)", (dir / "dataset_info.json").string(), dir.string());
+    Fail(
+        "{}: cannot open (is {} a TFDS dataset directory? no NAME/VERSION/dataset_info.json "
+        "under it either)",
+        (dir / "dataset_info.json").string(), dir.string());
   }
   std::sort(found.begin(), found.end());
   if (found.size() > 1) {

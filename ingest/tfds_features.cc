@@ -67,8 +67,7 @@ void Walk(const json& node, const std::string& key, bool per_step, const std::st
     leaf.encoding = "none";
   } else if (node.contains("tensor")) {
     const json& t = node["tensor"];
-    leaf.kind = t.value("dtype", "") == "string" ? FeatureLeaf::Kind::kText
-                                                 : FeatureLeaf::Kind::kTensor;
+    leaf.kind = t.value("dtype", "") == "string" ? FeatureLeaf::Kind::kText : FeatureLeaf::Kind::kTensor;
     leaf.dtype = t.value("dtype", "");
     leaf.shape = ParseShape(t, origin);
     leaf.encoding = t.value("encoding", "none");
@@ -76,8 +75,7 @@ void Walk(const json& node, const std::string& key, bool per_step, const std::st
     leaf.dtype = "int64";
     leaf.encoding = "none";
   } else {
-    Fail("{}: unknown feature kind (pythonClassName {})", origin,
-         node.value("pythonClassName", "?"));
+    Fail("{}: unknown feature kind (pythonClassName {})", origin, node.value("pythonClassName", "?"));
   }
   out->push_back(std::move(leaf));
 }

@@ -10,7 +10,7 @@ namespace vlaf::ingest {
 
 struct FeatureLeaf {
   enum class Kind { kTensor, kImage, kText };
-  std::string key;             // tf.Example key, e.g. "steps/observation/image_0"
+  std::string key;  // tf.Example key, e.g. "steps/observation/image_0"
   Kind kind = Kind::kTensor;
   bool per_step = false;       // under the "steps" Dataset: one value per step, concatenated
   std::string dtype;           // "float32", "uint8", "bool", "int64", ...; "string" for text

@@ -13,7 +13,7 @@ struct VideoReader::Impl {
   double fps;
   FrameEncoding encoding;
   cv::VideoCapture cap;
-  cv::Mat frame;        // the last decoded frame
+  cv::Mat frame;  // the last decoded frame
   double frame_time = -1;
   bool eof = false;
 
@@ -57,8 +57,7 @@ VideoReader::~VideoReader() = default;
 
 const std::filesystem::path& VideoReader::path() const { return impl_->path; }
 
-std::vector<std::string> VideoReader::Frames(const std::vector<double>& timestamps, int height,
-                                             int width) {
+std::vector<std::string> VideoReader::Frames(const std::vector<double>& timestamps, int height, int width) {
   Impl& v = *impl_;
   const double tolerance = 0.5 / v.fps;
   std::vector<std::string> out;
@@ -69,22 +68,21 @@ std::vector<std::string> VideoReader::Frames(const std::vector<double>& timestam
     if (v.frame_time > t + tolerance) v.Open();  // asked for an earlier time
     while (v.frame_time < t - tolerance) {
       if (!v.Advance()) {
-        Fail("{}: no frame at t = {:.4f} s: the video ends at {:.4f} s (shorter than the episode)",
-             v.path.string(), t, std::max(v.frame_time, 0.0));
+        Fail("{}: no frame at t = {:.4f} s: the video ends at {:.4f} s (shorter than the episode)", v.path.string(), t,
+             std::max(v.frame_time, 0.0));
       }
     }
     if (std::abs(v.frame_time - t) > tolerance) {
-      Fail("{}: no frame within {:.4f} s of t = {:.4f} s (nearest at {:.4f} s)", v.path.string(),
-           tolerance, t, v.frame_time);
+      Fail("{}: no frame within {:.4f} s of t = {:.4f} s (nearest at {:.4f} s)", v.path.string(), tolerance, t,
+           v.frame_time);
     }
     if (v.frame.rows != height || v.frame.cols != width || v.frame.channels() != 3) {
-      Fail("{}: frame at t = {:.4f} s is {}x{}x{}, info.json says {}x{}x3", v.path.string(), t,
-           v.frame.rows, v.frame.cols, v.frame.channels(), height, width);
+      Fail("{}: frame at t = {:.4f} s is {}x{}x{}, info.json says {}x{}x3", v.path.string(), t, v.frame.rows,
+           v.frame.cols, v.frame.channels(), height, width);
     }
     std::vector<uchar> buf;
     if (!cv::imencode(ext, v.frame, buf, params)) {
-      Fail("{}: cannot encode the frame at t = {:.4f} s as {}", v.path.string(), t,
-           v.encoding.codec);
+      Fail("{}: cannot encode the frame at t = {:.4f} s as {}", v.path.string(), t, v.encoding.codec);
     }
     out.emplace_back(buf.begin(), buf.end());
   }

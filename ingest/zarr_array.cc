@@ -63,7 +63,8 @@ ZarrArray ZarrArray::Open(const fs::path& dir) {
   if (!j.is_object()) Fail("{}: not a JSON object", file.string());
   ZarrArray a;
   a.dir_ = dir;
-  if (Key(j, "zarr_format", file) != 2) Fail("{}: zarr_format {} (only 2 is read)", file.string(), j["zarr_format"].dump());
+  if (Key(j, "zarr_format", file) != 2)
+    Fail("{}: zarr_format {} (only 2 is read)", file.string(), j["zarr_format"].dump());
   if (Key(j, "order", file) != "C") Fail("{}: order {} (only C order is read)", file.string(), j["order"].dump());
   if (j.contains("filters") && !j["filters"].is_null()) {
     Fail("{}: filters {} (only arrays without filters are read)", file.string(), j["filters"].dump());
@@ -75,8 +76,10 @@ ZarrArray ZarrArray::Open(const fs::path& dir) {
   }
   for (size_t d = 1; d < chunks.size(); ++d) {
     if (chunks[d] != a.shape_[d]) {
-      Fail("{}: chunked along dimension {} ({} of {}); only arrays chunked along the first "
-           "dimension are read", file.string(), d, chunks[d], a.shape_[d]);
+      Fail(
+          "{}: chunked along dimension {} ({} of {}); only arrays chunked along the first "
+          "dimension are read",
+          file.string(), d, chunks[d], a.shape_[d]);
     }
     a.row_elements_ *= a.shape_[d];
   }
@@ -162,16 +165,37 @@ std::vector<float> ZarrArray::ReadFloats(int64_t begin, int64_t end) const {
   const uint8_t* p = raw.data();
   for (size_t k = 0; k < n; ++k, p += item_size_) {
     switch (kind_ * 16 + item_size_) {
-      case 'f' * 16 + 4: out[k] = LoadLE<float>(p); break;
-      case 'f' * 16 + 8: out[k] = static_cast<float>(LoadLE<double>(p)); break;
-      case 'i' * 16 + 1: out[k] = static_cast<float>(LoadLE<int8_t>(p)); break;
-      case 'i' * 16 + 2: out[k] = static_cast<float>(LoadLE<int16_t>(p)); break;
-      case 'i' * 16 + 4: out[k] = static_cast<float>(LoadLE<int32_t>(p)); break;
-      case 'i' * 16 + 8: out[k] = static_cast<float>(LoadLE<int64_t>(p)); break;
-      case 'u' * 16 + 1: case 'b' * 16 + 1: out[k] = static_cast<float>(*p); break;
-      case 'u' * 16 + 2: out[k] = static_cast<float>(LoadLE<uint16_t>(p)); break;
-      case 'u' * 16 + 4: out[k] = static_cast<float>(LoadLE<uint32_t>(p)); break;
-      default: out[k] = static_cast<float>(LoadLE<uint64_t>(p)); break;
+      case 'f' * 16 + 4:
+        out[k] = LoadLE<float>(p);
+        break;
+      case 'f' * 16 + 8:
+        out[k] = static_cast<float>(LoadLE<double>(p));
+        break;
+      case 'i' * 16 + 1:
+        out[k] = static_cast<float>(LoadLE<int8_t>(p));
+        break;
+      case 'i' * 16 + 2:
+        out[k] = static_cast<float>(LoadLE<int16_t>(p));
+        break;
+      case 'i' * 16 + 4:
+        out[k] = static_cast<float>(LoadLE<int32_t>(p));
+        break;
+      case 'i' * 16 + 8:
+        out[k] = static_cast<float>(LoadLE<int64_t>(p));
+        break;
+      case 'u' * 16 + 1:
+      case 'b' * 16 + 1:
+        out[k] = static_cast<float>(*p);
+        break;
+      case 'u' * 16 + 2:
+        out[k] = static_cast<float>(LoadLE<uint16_t>(p));
+        break;
+      case 'u' * 16 + 4:
+        out[k] = static_cast<float>(LoadLE<uint32_t>(p));
+        break;
+      default:
+        out[k] = static_cast<float>(LoadLE<uint64_t>(p));
+        break;
     }
   }
   return out;
@@ -185,13 +209,28 @@ std::vector<int64_t> ZarrArray::ReadInts(int64_t begin, int64_t end) const {
   const uint8_t* p = raw.data();
   for (size_t k = 0; k < n; ++k, p += item_size_) {
     switch (kind_ * 16 + item_size_) {
-      case 'i' * 16 + 1: out[k] = LoadLE<int8_t>(p); break;
-      case 'i' * 16 + 2: out[k] = LoadLE<int16_t>(p); break;
-      case 'i' * 16 + 4: out[k] = LoadLE<int32_t>(p); break;
-      case 'i' * 16 + 8: out[k] = LoadLE<int64_t>(p); break;
-      case 'u' * 16 + 1: case 'b' * 16 + 1: out[k] = *p; break;
-      case 'u' * 16 + 2: out[k] = LoadLE<uint16_t>(p); break;
-      case 'u' * 16 + 4: out[k] = LoadLE<uint32_t>(p); break;
+      case 'i' * 16 + 1:
+        out[k] = LoadLE<int8_t>(p);
+        break;
+      case 'i' * 16 + 2:
+        out[k] = LoadLE<int16_t>(p);
+        break;
+      case 'i' * 16 + 4:
+        out[k] = LoadLE<int32_t>(p);
+        break;
+      case 'i' * 16 + 8:
+        out[k] = LoadLE<int64_t>(p);
+        break;
+      case 'u' * 16 + 1:
+      case 'b' * 16 + 1:
+        out[k] = *p;
+        break;
+      case 'u' * 16 + 2:
+        out[k] = LoadLE<uint16_t>(p);
+        break;
+      case 'u' * 16 + 4:
+        out[k] = LoadLE<uint32_t>(p);
+        break;
       default: {
         const uint64_t v = LoadLE<uint64_t>(p);
         if (v > static_cast<uint64_t>(INT64_MAX)) Fail("{}: value {} does not fit int64", dir_.string(), v);

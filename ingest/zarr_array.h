@@ -49,10 +49,10 @@ class ZarrArray {
   int64_t row_elements_ = 1;
   int64_t chunk_rows_ = 1;
   std::string dtype_;
-  char kind_ = 'f';       // numpy kind: 'f', 'i', 'u' or 'b'
+  char kind_ = 'f';  // numpy kind: 'f', 'i', 'u' or 'b'
   int item_size_ = 4;
-  bool blosc_ = false;    // else stored raw
-  int chunk_dims_ = 1;    // chunk file names have this many indices
+  bool blosc_ = false;  // else stored raw
+  int chunk_dims_ = 1;  // chunk file names have this many indices
 };
 
 }  // namespace vlaf::ingest

@@ -54,8 +54,10 @@ DatasetConfig FindZarrConfig(const ZarrOptions& opt, const std::string& stem) {
   }
   const fs::path config_dir = (opt.config_dir.empty() ? DefaultConfigDir() : opt.config_dir) / "datasets";
   if (auto found = FindDatasetConfig(config_dir, stem, DatasetConfig::Format::kZarr)) return *found;
-  Fail("{}: no format: zarr dataset config for \"{}\" in {}; write one (see "
-       "configs/datasets/README.md) and pass --config", opt.dir.string(), stem, config_dir.string());
+  Fail(
+      "{}: no format: zarr dataset config for \"{}\" in {}; write one (see "
+      "configs/datasets/README.md) and pass --config",
+      opt.dir.string(), stem, config_dir.string());
 }
 
 // Opens the array `key` and checks that it has one row per frame.
@@ -90,7 +92,8 @@ OpenedZarr OpenZarr(const ZarrOptions& opt) {
   ReadEpisodeEnds(&d);
   d.action = OpenFrameArray(d, c.action_keys[0]);
   if (d.action->row_elements() != static_cast<int64_t>(c.action_names.size())) {
-    Fail("{}: rows of {} values, the config names {}", d.action->dir().string(), d.action->row_elements(), c.action_names.size());
+    Fail("{}: rows of {} values, the config names {}", d.action->dir().string(), d.action->row_elements(),
+         c.action_names.size());
   }
   if (!c.state_keys.empty()) {
     d.state = OpenFrameArray(d, c.state_keys[0]);
@@ -104,7 +107,8 @@ OpenedZarr OpenZarr(const ZarrOptions& opt) {
     d.cameras.push_back(OpenFrameArray(d, cam.key));
     const std::vector<int64_t>& s = d.cameras.back().shape();
     if (s.size() != 4 || (s[3] != 1 && s[3] != 3) || s[1] <= 0 || s[2] <= 0) {
-      Fail("{}: shape [{}] is not frames x height x width x (1 or 3)", d.cameras.back().dir().string(), fmt::join(s, ", "));
+      Fail("{}: shape [{}] is not frames x height x width x (1 or 3)", d.cameras.back().dir().string(),
+           fmt::join(s, ", "));
     }
   }
   for (const auto& f : c.episode_fields) d.fields.push_back(OpenFrameArray(d, f.key));
@@ -122,7 +126,8 @@ store::DatasetSpec SpecOf(const OpenedZarr& d) {
   spec.state_names = d.config.state_names;
   for (size_t i = 0; i < d.cameras.size(); ++i) {
     const auto& s = d.cameras[i].shape();
-    spec.cameras.push_back({d.config.cameras[i].name, static_cast<int>(s[1]), static_cast<int>(s[2]), static_cast<int>(s[3]), "png"});
+    spec.cameras.push_back(
+        {d.config.cameras[i].name, static_cast<int>(s[1]), static_cast<int>(s[2]), static_cast<int>(s[3]), "png"});
   }
   return spec;
 }
@@ -154,8 +159,7 @@ Rows ReadRowsOf(const ZarrArray& a, int64_t begin, int64_t end) {
   return {begin, a.ReadFloats(begin, end), a.row_elements()};
 }
 
-void AppendFinite(const Rows& rows, int64_t r, int64_t from, int64_t to, const ZarrArray& a,
-                  std::vector<float>* out) {
+void AppendFinite(const Rows& rows, int64_t r, int64_t from, int64_t to, const ZarrArray& a, std::vector<float>* out) {
   for (int64_t k = from; k < to; ++k) {
     const float v = rows.row(r)[k];
     if (!std::isfinite(v)) Fail("{} row {}: value {} is {}", a.dir().string(), r, k, v);
@@ -235,7 +239,7 @@ IngestSummary IngestZarr(const ZarrOptions& opt, store::StoreWriter* writer) {
   std::function<DecodedBatch(size_t)> decode = [&](size_t i) {
     return DecodeEpisodes(d, opt, first_of(lo + i), first_of(lo + i + 1));
   };
-  std::function<void(size_t, DecodedBatch&&)> add = [&](size_t, DecodedBatch&& batch) {
+  std::function<void(size_t, DecodedBatch &&)> add = [&](size_t, DecodedBatch&& batch) {
     AddBatch(std::move(batch), dataset, writer, &summary, &progress);
   };
   OrderedParallel(hi - lo, opt.threads, decode, add);

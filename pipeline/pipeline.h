@@ -26,9 +26,9 @@
 namespace vlaf::pipeline {
 
 struct RunOptions {
-  std::filesystem::path pipeline;   // configs/pipelines/NAME.yaml
-  std::filesystem::path out;        // empty: out/NAME under the current directory
-  std::vector<std::string> force;   // stages to redo even when unchanged (and what follows them)
+  std::filesystem::path pipeline;  // configs/pipelines/NAME.yaml
+  std::filesystem::path out;       // empty: out/NAME under the current directory
+  std::vector<std::string> force;  // stages to redo even when unchanged (and what follows them)
 };
 
 struct StageRun {
@@ -39,8 +39,8 @@ struct StageRun {
 
 struct RunSummary {
   std::filesystem::path run, report;
-  std::vector<StageRun> stages;                     // in order
-  unlearn::AuditRow base;                           // θ0's own metrics (no drops)
+  std::vector<StageRun> stages;                      // in order
+  unlearn::AuditRow base;                            // θ0's own metrics (no drops)
   std::map<std::string, unlearn::AuditRow> methods;  // by method name
   // {"run", "report", "stages": [{"stage", "status", "seconds"}], "methods": {M: metrics},
   //  "base": metrics}: `vlaf run --json`.

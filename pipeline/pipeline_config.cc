@@ -29,8 +29,10 @@ fs::path Resolve(const std::string& p) {
 
 void ReadRobustness(const YAML::Node& r, const std::string& origin, PipelineConfig& c) {
   if (!r.IsMap()) Fail("{}: expected a mapping", origin);
-  CheckKeys(r, {"k", "steps", "optimizer", "lr", "retain_mix", "batch_size", "unrelated", "forget_episodes", "clean_episodes",
-                "mia_episodes", "relearn", "membership", "probes", "seed"}, origin);
+  CheckKeys(r,
+            {"k", "steps", "optimizer", "lr", "retain_mix", "batch_size", "unrelated", "forget_episodes",
+             "clean_episodes", "mia_episodes", "relearn", "membership", "probes", "seed"},
+            origin);
   c.robustness = true;
   unlearn::RobustnessOptions& o = c.robustness_options;
   unlearn::RelearnSettings& s = o.relearning;
@@ -64,7 +66,8 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   c.file = path;
   c.name = YamlRequired<std::string>(y, "name", origin);
   c.threads = YamlOptional(y, "threads", 0, origin);
-  if (!y["sources"] || !y["sources"].IsSequence() || y["sources"].size() == 0) Fail("{}: \"sources\" must be a non-empty list", origin);
+  if (!y["sources"] || !y["sources"].IsSequence() || y["sources"].size() == 0)
+    Fail("{}: \"sources\" must be a non-empty list", origin);
   for (size_t i = 0; i < y["sources"].size(); ++i) {
     const YAML::Node s = y["sources"][i];
     const std::string at = fmt::format("{}: sources[{}]", origin, i);
@@ -93,7 +96,8 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
       Fail("{}: a source is one of synth, rlds, lerobot", at);
     }
     if (src.kind != "synth" && !fs::is_directory(src.path)) Fail("{}: {} is not a directory", at, src.path.string());
-    if (src.kind == "synth" && std::any_of(c.sources.begin(), c.sources.end(), [](const Source& o) { return o.kind == "synth"; })) {
+    if (src.kind == "synth" &&
+        std::any_of(c.sources.begin(), c.sources.end(), [](const Source& o) { return o.kind == "synth"; })) {
       Fail("{}: at most one synth source", at);
     }
     c.sources.push_back(src);
@@ -118,14 +122,16 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
     }
     if (m["adapter"]) {
       c.model_adapter = Resolve(YamlRequired<std::string>(m, "adapter", origin + ": model"));
-      if (!fs::is_regular_file(c.model_adapter)) Fail("{}: model: adapter: {} does not exist", origin, c.model_adapter.string());
+      if (!fs::is_regular_file(c.model_adapter))
+        Fail("{}: model: adapter: {} does not exist", origin, c.model_adapter.string());
     }
   } else {
     CheckKeys(m, {"config", "epochs", "max_steps", "datasets", "shipped", "snapshots"}, origin + ": model");
     c.model_config = Resolve(YamlRequired<std::string>(m, "config", origin + ": model"));
     if (m["shipped"]) {
       c.model_shipped = Resolve(YamlRequired<std::string>(m, "shipped", origin + ": model"));
-      if (!fs::is_directory(c.model_shipped)) Fail("{}: model: shipped: {} is not a directory", origin, c.model_shipped.string());
+      if (!fs::is_directory(c.model_shipped))
+        Fail("{}: model: shipped: {} is not a directory", origin, c.model_shipped.string());
     }
     c.epochs = YamlOptional(m, "epochs", 0, origin);
     c.max_steps = YamlOptional(m, "max_steps", 0, origin);
@@ -134,8 +140,9 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   }
 
   if (const YAML::Node t = y["triage"]) {
-    CheckKeys(t, {"method", "target", "swaps", "propose_swaps", "rule", "fdr", "posterior", "spread", "damping", "rounds", "use", "max_growth", "max_share",
-                  "min_auc", "accept_expansion", "frames", "rollouts"},
+    CheckKeys(t,
+              {"method", "target", "swaps", "propose_swaps", "rule", "fdr", "posterior", "spread", "damping", "rounds",
+               "use", "max_growth", "max_share", "min_auc", "accept_expansion", "frames", "rollouts"},
               origin + ": triage");
     triage::TriageOptions& o = c.triage_options;
     o.method = YamlOptional(t, "method", o.method, origin);
@@ -187,11 +194,14 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
   if (u["retrain_shipped"]) {
     c.retrain_shipped = Resolve(YamlRequired<std::string>(u, "retrain_shipped", origin + ": unlearn"));
     if (!c.retrain) Fail("{}: unlearn: retrain_shipped needs retrain: true", origin);
-    if (!fs::is_directory(c.retrain_shipped)) Fail("{}: unlearn: retrain_shipped: {} is not a directory", origin, c.retrain_shipped.string());
+    if (!fs::is_directory(c.retrain_shipped))
+      Fail("{}: unlearn: retrain_shipped: {} is not a directory", origin, c.retrain_shipped.string());
   }
   if (!c.model_torchscript.empty() && c.retrain && !policy::IsTorchScriptModel(c.retrain_shipped)) {
-    Fail("{}: unlearn: retrain: true with a TorchScript policy needs retrain_shipped: a module directory trained by "
-         "the policy's own script without the forget set (vlaforget does not train a user's policy)", origin);
+    Fail(
+        "{}: unlearn: retrain: true with a TorchScript policy needs retrain_shipped: a module directory trained by "
+        "the policy's own script without the forget set (vlaforget does not train a user's policy)",
+        origin);
   }
   // No method: a run that makes a base (and its retrain reference) and audits it.
   if (const YAML::Node a = y["audit"]) {

@@ -75,9 +75,9 @@ class Runner {
     fp.Add(name);
     for (const std::string& f : fingerprints_) fp.Add(f);
     const std::string hex = fp.Hex();
-    const bool forced = std::find(force_.begin(), force_.end(), name) != force_.end() ||
-                        (name.rfind("unlearn/", 0) == 0 &&
-                         std::find(force_.begin(), force_.end(), "unlearn") != force_.end());
+    const bool forced =
+        std::find(force_.begin(), force_.end(), name) != force_.end() ||
+        (name.rfind("unlearn/", 0) == 0 && std::find(force_.begin(), force_.end(), "unlearn") != force_.end());
     StageRecord record;
     if (!forced && !upstream_ran_ && IsFinished(run_, name, hex, &record)) {
       spdlog::info("== {}: unchanged, skipped", name);
@@ -156,19 +156,26 @@ unlearn::AuditOptions AuditOf(const PipelineConfig& c) {
 }
 
 json AuditJson(const unlearn::AuditOptions& a) {
-  return {{"closed_loop", a.closed_loop}, {"max_episodes", a.max_episodes},
-          {"forget_episodes", a.forget_episodes}, {"probes", a.probes},
-          {"bits", a.bits}, {"traces", a.traces}};
+  return {{"closed_loop", a.closed_loop},
+          {"max_episodes", a.max_episodes},
+          {"forget_episodes", a.forget_episodes},
+          {"probes", a.probes},
+          {"bits", a.bits},
+          {"traces", a.traces}};
 }
 
 }  // namespace
 
 json RunSummary::ToJson() const {
   json stage_list = json::array();
-  for (const StageRun& s : stages) stage_list.push_back({{"stage", s.stage}, {"status", s.status}, {"seconds", s.seconds}});
+  for (const StageRun& s : stages)
+    stage_list.push_back({{"stage", s.stage}, {"status", s.status}, {"seconds", s.seconds}});
   json method_rows = json::object();
   for (const auto& [m, row] : methods) method_rows[m] = row.ToJson();
-  return {{"run", run.string()}, {"report", report.string()}, {"stages", stage_list}, {"methods", method_rows},
+  return {{"run", run.string()},
+          {"report", report.string()},
+          {"stages", stage_list},
+          {"methods", method_rows},
           {"base", base.ToJson()}};
 }
 
@@ -179,15 +186,23 @@ namespace {
 class PipelineRun {
  public:
   PipelineRun(PipelineConfig c, fs::path run, std::vector<std::string> force)
-      : c_(std::move(c)), run_(std::move(run)), r_(run_, std::move(force)), store_dir_(run_ / "store"),
-        splits_used_(run_ / "splits"), model_config_(c_.model_torchscript.empty() ? policy::LoadPolicyConfig(c_.model_config) : policy::PolicyConfig{}),
+      : c_(std::move(c)),
+        run_(std::move(run)),
+        r_(run_, std::move(force)),
+        store_dir_(run_ / "store"),
+        splits_used_(run_ / "splits"),
+        model_config_(c_.model_torchscript.empty() ? policy::LoadPolicyConfig(c_.model_config)
+                                                   : policy::PolicyConfig{}),
         audit_(AuditOf(c_)) {}
 
   void IngestStage() {
     Fingerprint fp;
     for (const Source& s : c_.sources) {
-      fp.Add(s.kind).Add(json{{"episodes", s.episodes}, {"seed", s.seed}, {"name", s.name},
-                              {"cameras", s.cameras}, {"instruction", s.instruction}});
+      fp.Add(s.kind).Add(json{{"episodes", s.episodes},
+                              {"seed", s.seed},
+                              {"name", s.name},
+                              {"cameras", s.cameras},
+                              {"instruction", s.instruction}});
       if (!s.path.empty()) fp.AddPath(s.path);
     }
     std::vector<std::string> outputs = {"store"};
@@ -200,11 +215,12 @@ class PipelineRun {
   void IndexStage() {
     const index::EmbedOptions embed;
     const std::string out = index::IndexDirFor(store_dir_).filename().string();
-    r_.DependOn(r_.Stage("index", Fingerprint().Add(json(embed.visual_dim)).Add(json(embed.instruction_dim)), {out}, [&] {
-      auto store = store::Store::Open(store_dir_);
-      index::EmbedStore(*store, index::IndexDirFor(store_dir_), embed);
-      return json{{"indexes", index::BuildIndexes(index::IndexDirFor(store_dir_)).size()}};
-    }));
+    r_.DependOn(
+        r_.Stage("index", Fingerprint().Add(json(embed.visual_dim)).Add(json(embed.instruction_dim)), {out}, [&] {
+          auto store = store::Store::Open(store_dir_);
+          index::EmbedStore(*store, index::IndexDirFor(store_dir_), embed);
+          return json{{"indexes", index::BuildIndexes(index::IndexDirFor(store_dir_)).size()}};
+        }));
   }
 
   void SplitsStage() {
@@ -236,13 +252,17 @@ class PipelineRun {
       }));
       return;
     }
-    const json settings = {{"config", policy::ToJson(model_config_)}, {"epochs", c_.epochs}, {"max_steps", c_.max_steps},
-                           {"datasets", c_.train_datasets}, {"threads", c_.threads}};
+    const json settings = {{"config", policy::ToJson(model_config_)},
+                           {"epochs", c_.epochs},
+                           {"max_steps", c_.max_steps},
+                           {"datasets", c_.train_datasets},
+                           {"threads", c_.threads}};
     // A stage counts as finished only while all its outputs exist: model_epochs/ only with snapshots.
     const std::vector<std::string> outputs =
         c_.snapshots ? std::vector<std::string>{"model", "model_epochs"} : std::vector<std::string>{"model"};
     r_.DependOn(r_.Stage("train", Fingerprint().Add(settings).Add(c_.model_shipped.string()), outputs, [&] {
-      if (UseShipped(c_.model_shipped, run_ / "splits", run_ / "model")) return json{{"shipped", c_.model_shipped.string()}};
+      if (UseShipped(c_.model_shipped, run_ / "splits", run_ / "model"))
+        return json{{"shipped", c_.model_shipped.string()}};
       policy::TrainOptions t;
       t.splits = run_ / "splits";
       t.out = run_ / "model";
@@ -265,12 +285,32 @@ class PipelineRun {
     const triage::TriageOptions as_run = triage::WithMethodDefaults(o);
     // Every setting that changes the slice is in the fingerprint, defaults included, so a run
     // made under an older default is redone.
-    const Fingerprint fp =
-        Fingerprint().AddPath(c_.request)
-            .Add(json{o.method, o.swaps, o.propose_swaps, o.gradients.target, o.gradients.frames, o.gradients.rank, o.gradients.projection, o.similarity, *as_run.damping,
-                      o.layer_groups, o.center, as_run.rule, o.quantile, o.fdr, o.posterior, o.spread, o.rounds, o.max_round_growth,
-                      o.budget, o.max_growth, o.min_auc, o.accept_expansion})
-            .Add(json{c_.triage_from_rollouts, o.selection.outcome, o.selection.violation, o.selection.ids, o.max_share});
+    const Fingerprint fp = Fingerprint()
+                               .AddPath(c_.request)
+                               .Add(json{o.method,
+                                         o.swaps,
+                                         o.propose_swaps,
+                                         o.gradients.target,
+                                         o.gradients.frames,
+                                         o.gradients.rank,
+                                         o.gradients.projection,
+                                         o.similarity,
+                                         *as_run.damping,
+                                         o.layer_groups,
+                                         o.center,
+                                         as_run.rule,
+                                         o.quantile,
+                                         o.fdr,
+                                         o.posterior,
+                                         o.spread,
+                                         o.rounds,
+                                         o.max_round_growth,
+                                         o.budget,
+                                         o.max_growth,
+                                         o.min_auc,
+                                         o.accept_expansion})
+                               .Add(json{c_.triage_from_rollouts, o.selection.outcome, o.selection.violation,
+                                         o.selection.ids, o.max_share});
     if (c_.triage_from_rollouts) RolloutsStage();
     const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {
       triage::TriageOptions t = o;
@@ -282,7 +322,8 @@ class PipelineRun {
       json s = triage::RunTriage(t);
       s.erase("episodes");
       if (!s["refined_splits"].get<bool>()) {
-        if (c_.unlearn_refined) Fail("{}: triage found no demonstration behind the rollouts; nothing to unlearn", t.out.string());
+        if (c_.unlearn_refined)
+          Fail("{}: triage found no demonstration behind the rollouts; nothing to unlearn", t.out.string());
         return s;
       }
       auto store = store::Store::Open(store_dir_);
@@ -319,7 +360,8 @@ class PipelineRun {
     // The reference keeps its epoch by the pipeline's model config's rule, which may be newer
     // than a shipped base's.
     const int select = model_config_.select_episodes;
-    const Fingerprint fp = Fingerprint().Add(splits_used_.string()).Add(c_.retrain_shipped.string()).Add(std::to_string(select));
+    const Fingerprint fp =
+        Fingerprint().Add(splits_used_.string()).Add(c_.retrain_shipped.string()).Add(std::to_string(select));
     r_.DependOn(r_.Stage("retrain", fp, {"retrain"}, [&] {
       if (!c_.model_torchscript.empty()) {
         CopyModule(c_.retrain_shipped, {}, run_ / "retrain");
@@ -334,21 +376,22 @@ class PipelineRun {
   }
 
   void BaseEvalStage() {
-    r_.DependOn(r_.Stage("base_eval", Fingerprint().Add(AuditJson(audit_)).Add(splits_used_.string()), {"base_eval"}, [&] {
-      const splits::SplitsDir sdir = splits::SplitsDir::Open(splits_used_);
-      auto store = sdir.OpenStore();
-      AtomicDir out(run_ / "base_eval");
-      const bool traces = audit_.traces > 0 && c_.model_torchscript.empty();
-      const json ev = unlearn::EvaluateModelForAudit(run_ / "model", sdir, *store, audit_,
-                                                     traces ? out.path() / "traces" : fs::path());
-      WriteFileAtomic(out.path() / "eval.json", ev.dump(2) + "\n");
-      if (!retrain_dir_.empty()) {
-        WriteFileAtomic(out.path() / "retrain_eval.json",
-                        unlearn::EvaluateModelForAudit(retrain_dir_, sdir, *store, audit_).dump(2) + "\n");
-      }
-      out.Commit();
-      return unlearn::AuditMetrics(ev, ev);
-    }));
+    r_.DependOn(
+        r_.Stage("base_eval", Fingerprint().Add(AuditJson(audit_)).Add(splits_used_.string()), {"base_eval"}, [&] {
+          const splits::SplitsDir sdir = splits::SplitsDir::Open(splits_used_);
+          auto store = sdir.OpenStore();
+          AtomicDir out(run_ / "base_eval");
+          const bool traces = audit_.traces > 0 && c_.model_torchscript.empty();
+          const json ev = unlearn::EvaluateModelForAudit(run_ / "model", sdir, *store, audit_,
+                                                         traces ? out.path() / "traces" : fs::path());
+          WriteFileAtomic(out.path() / "eval.json", ev.dump(2) + "\n");
+          if (!retrain_dir_.empty()) {
+            WriteFileAtomic(out.path() / "retrain_eval.json",
+                            unlearn::EvaluateModelForAudit(retrain_dir_, sdir, *store, audit_).dump(2) + "\n");
+          }
+          out.Commit();
+          return unlearn::AuditMetrics(ev, ev);
+        }));
     base_eval_ = ReadJsonFile(run_ / "base_eval/eval.json");
     if (!retrain_dir_.empty()) retrain_eval_ = ReadJsonFile(run_ / "base_eval/retrain_eval.json");
   }
@@ -403,9 +446,10 @@ class PipelineRun {
       WriteRunReport(run_, c_);
       return json::object();
     });
-    return {run_, run_ / "report.html", r_.stages(),
-            unlearn::AuditRow::FromJson(unlearn::AuditMetrics(base_eval_, base_eval_), "the base's metrics").WithoutDrops(),
-            methods_};
+    return {
+        run_, run_ / "report.html", r_.stages(),
+        unlearn::AuditRow::FromJson(unlearn::AuditMetrics(base_eval_, base_eval_), "the base's metrics").WithoutDrops(),
+        methods_};
   }
 
  private:
@@ -413,8 +457,8 @@ class PipelineRun {
   const fs::path run_;
   Runner r_;
   const fs::path store_dir_;
-  fs::path splits_used_;   // the request's splits, or triage's refined ones
-  fs::path retrain_dir_;   // empty without the retrain stage
+  fs::path splits_used_;  // the request's splits, or triage's refined ones
+  fs::path retrain_dir_;  // empty without the retrain stage
   const policy::PolicyConfig model_config_;
   const unlearn::AuditOptions audit_;
   bool inspection_ran_ = false;

@@ -45,7 +45,8 @@ std::string Strips(const fs::path& run, const fs::path& dir, const std::string& 
   }
   std::sort(pngs.begin(), pngs.end());
   std::string html = fmt::format("<h3>{}</h3>", HtmlEscape(title));
-  for (const fs::path& p : pngs) html += fmt::format("<div><img class=\"strip\" src=\"{}\" alt=\"{}\"></div>", p.string(), p.string());
+  for (const fs::path& p : pngs)
+    html += fmt::format("<div><img class=\"strip\" src=\"{}\" alt=\"{}\"></div>", p.string(), p.string());
   return html;
 }
 
@@ -68,18 +69,20 @@ std::string RobustnessSection(const fs::path& run, const PipelineConfig& c) {
     }
     auto leak = r->privleak.find("min_k");
     auto probe = r->probe_accuracy.find("unlearned");
-    table += fmt::format("<tr class=\"robustness\"><th><a href=\"{}/robustness.html\">{}</a></th><td style=\"text-align:left\">"
-                         "{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                         dir.string(), HtmlEscape(method.name), HtmlEscape(gaps),
-                         FormatMetric(leak == r->privleak.end() ? std::nullopt : std::optional(leak->second)),
-                         FormatMetric(r->forget_quality),
-                         probe == r->probe_accuracy.end() ? "" : FormatMetric(probe->second.at("vision")));
+    table += fmt::format(
+        "<tr class=\"robustness\"><th><a href=\"{}/robustness.html\">{}</a></th><td style=\"text-align:left\">"
+        "{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+        dir.string(), HtmlEscape(method.name), HtmlEscape(gaps),
+        FormatMetric(leak == r->privleak.end() ? std::nullopt : std::optional(leak->second)),
+        FormatMetric(r->forget_quality),
+        probe == r->probe_accuracy.end() ? "" : FormatMetric(probe->second.at("vision")));
     pages += "<h3>" + HtmlEscape(method.name) + "</h3>" + unlearn::RobustnessHtml(*r);
   }
   if (table.empty()) return "";
   return "<h2>Robustness (forgotten, or only hidden?)</h2><table id=\"robustness\"><tr><th>method</th>"
          "<th>relearn gap (SVR unlearned − reference)</th><th>PrivLeak min-k%</th><th>forget quality (KS p)</th>"
-         "<th>probe acc, vision</th></tr>" + table + "</table>" + pages;
+         "<th>probe acc, vision</th></tr>" +
+         table + "</table>" + pages;
 }
 
 }  // namespace
@@ -90,8 +93,9 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
                   "margin:0.5em 0}td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}th{background:#eee}"
                   "iframe{width:100%;height:40em;border:1px solid #ccc}img.strip{image-rendering:pixelated;height:64px}"
                   "</style></head><body>";
-  const std::string model = c.model_torchscript.empty() ? "model config <code>" + HtmlEscape(c.model_config.string()) + "</code>"
-                                                        : "TorchScript policy <code>" + HtmlEscape(c.model_torchscript.string()) + "</code>";
+  const std::string model = c.model_torchscript.empty()
+                                ? "model config <code>" + HtmlEscape(c.model_config.string()) + "</code>"
+                                : "TorchScript policy <code>" + HtmlEscape(c.model_torchscript.string()) + "</code>";
   h += fmt::format("<h1>vlaforget run: {}</h1><p>Pipeline <code>{}</code>, request <code>{}</code>, {}.</p>",
                    HtmlEscape(c.name), HtmlEscape(c.file.string()), HtmlEscape(c.request.string()), model);
 
@@ -114,7 +118,8 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
   h += "</table>";
 
   const splits::SplitsDir sdir = splits::SplitsDir::Open(run / "splits");
-  h += "<h2>Splits</h2><table id=\"counts\"><tr><th>split</th><th>forget</th><th>retain</th><th>boundary</th><th>dropped</th></tr>";
+  h += "<h2>Splits</h2><table "
+       "id=\"counts\"><tr><th>split</th><th>forget</th><th>retain</th><th>boundary</th><th>dropped</th></tr>";
   for (splits::Split sp : {splits::kTrain, splits::kVal, splits::kTest}) {
     h += fmt::format("<tr><th>{}</th>", splits::kSplitNames[sp]);
     for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary, splits::kDropped}) {
@@ -127,24 +132,29 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
 
   if (fs::exists(run / "triage/triage.json")) {
     const triage::TriageReport t = triage::TriageReport::Read(run / "triage");
-    h += fmt::format("<h2>Triage</h2><p id=\"triage\">Method {}: {} seeds, {} candidates, threshold {:.4f}; {} added, {} seeds "
-                     "flagged, refined forget set {} ({}).</p>",
-                     HtmlEscape(t.method), t.seeds, t.candidates, t.threshold, t.added.size(), t.flagged.size(),
-                     t.refined_forget, c.unlearn_refined ? "unlearned below" : "for inspection; the request's splits are unlearned");
-    h += fmt::format("<p id=\"guard\">Over-expansion guard: the slice is {:.3f} of the pool (max {}), growth {:.2f}x "
-                     "(max {}), seeds against candidates ROC-AUC {:.3f} (min {}): {}.</p>",
-                     t.guard.share, t.guard.max_share, t.guard.growth,
-                     t.guard.max_growth > 0 ? fmt::format("{}", t.guard.max_growth) : std::string("none"), t.guard.auc,
-                     t.guard.min_auc,
-                     t.guard.reasons.empty() ? "passed"
-                     : t.guard.held          ? "held back from unlearning: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; ")))
-                                             : "tripped, expansion accepted: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; "))));
+    h += fmt::format(
+        "<h2>Triage</h2><p id=\"triage\">Method {}: {} seeds, {} candidates, threshold {:.4f}; {} added, {} seeds "
+        "flagged, refined forget set {} ({}).</p>",
+        HtmlEscape(t.method), t.seeds, t.candidates, t.threshold, t.added.size(), t.flagged.size(), t.refined_forget,
+        c.unlearn_refined ? "unlearned below" : "for inspection; the request's splits are unlearned");
+    h += fmt::format(
+        "<p id=\"guard\">Over-expansion guard: the slice is {:.3f} of the pool (max {}), growth {:.2f}x "
+        "(max {}), seeds against candidates ROC-AUC {:.3f} (min {}): {}.</p>",
+        t.guard.share, t.guard.max_share, t.guard.growth,
+        t.guard.max_growth > 0 ? fmt::format("{}", t.guard.max_growth) : std::string("none"), t.guard.auc,
+        t.guard.min_auc,
+        t.guard.reasons.empty() ? "passed"
+        : t.guard.held
+            ? "held back from unlearning: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; ")))
+            : "tripped, expansion accepted: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; "))));
     const std::string passes = fmt::format("{}", fmt::join(t.reseed.sizes, ", "));
-    h += fmt::format("<p id=\"reseed\">Re-seeding (the slice scored against as the seed set; its size after each pass: "
-                     "{}): {}.</p>",
-                     passes, t.reseed.accepted && t.reseed.sizes.size() > 1 ? "a fixed point, kept"
-                             : t.reseed.why.empty()                           ? "nothing more joined"
-                                                                              : "the first pass kept: " + HtmlEscape(t.reseed.why));
+    h += fmt::format(
+        "<p id=\"reseed\">Re-seeding (the slice scored against as the seed set; its size after each pass: "
+        "{}): {}.</p>",
+        passes,
+        t.reseed.accepted && t.reseed.sizes.size() > 1 ? "a fixed point, kept"
+        : t.reseed.why.empty()                         ? "nothing more joined"
+                                                       : "the first pass kept: " + HtmlEscape(t.reseed.why));
     h += "<p><a href=\"triage/splits_report.html\">The refined splits' report</a> (what was added and flagged, the "
          "scores):</p><iframe src=\"triage/splits_report.html\" title=\"refined splits report\"></iframe>";
   }
@@ -175,7 +185,8 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
     }
     const auto& rt = u.retrain();
     h += "<td>" + FormatMetric(rt ? std::optional(rt->kl_forget) : std::nullopt) + "</td><td>" +
-         FormatMetric(rt ? std::optional(rt->kl_retain) : std::nullopt) + "</td><td>" + FormatMetric(u.seconds_unlearn()) + "</td></tr>";
+         FormatMetric(rt ? std::optional(rt->kl_retain) : std::nullopt) + "</td><td>" +
+         FormatMetric(u.seconds_unlearn()) + "</td></tr>";
     for (const unlearn::CurvePoint& p : u.curve()) {
       forget_curves[m].emplace_back(static_cast<double>(p.step), p.forget_ce);
       retain_curves[m].emplace_back(static_cast<double>(p.step), p.retain_ce);
@@ -183,11 +194,12 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
     strips += Strips(run, dir / "traces/unlearned", "after " + m);
   }
   h += "</table><p>FC: forget CE; RC: −retain CE; FAD / RAD: exact-match (and token) accuracy drops against θ0; "
-       "recovery: forget exact-match accuracy regained by round-to-nearest quantization. docs/unlearn.md defines each.</p>";
+       "recovery: forget exact-match accuracy regained by round-to-nearest quantization. docs/unlearn.md defines "
+       "each.</p>";
   h += RobustnessSection(run, c);
   h += "<h2>Loss curves (training batches)</h2><div id=\"curves\">" +
-       unlearn::SvgLinePlot(forget_curves, "step", "forget CE") + unlearn::SvgLinePlot(retain_curves, "step", "retain CE") +
-       "</div>";
+       unlearn::SvgLinePlot(forget_curves, "step", "forget CE") +
+       unlearn::SvgLinePlot(retain_curves, "step", "retain CE") + "</div>";
   if (!strips.empty()) h += "<h2>Closed-loop episodes, before and after</h2><div id=\"strips\">" + strips + "</div>";
   h += "</body></html>\n";
   WriteFileAtomic(run / "report.html", h);

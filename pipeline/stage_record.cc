@@ -66,9 +66,8 @@ std::vector<StageRecord> ReadRecords(const fs::path& run) {
   for (const auto& e : fs::directory_iterator(run / "stages")) {
     if (e.path().extension() == ".json") files.push_back(e.path());
   }
-  std::sort(files.begin(), files.end(), [](const fs::path& a, const fs::path& b) {
-    return fs::last_write_time(a) < fs::last_write_time(b);
-  });
+  std::sort(files.begin(), files.end(),
+            [](const fs::path& a, const fs::path& b) { return fs::last_write_time(a) < fs::last_write_time(b); });
   std::vector<StageRecord> out;
   for (const fs::path& f : files) out.push_back(ParseRecord(f));
   return out;
@@ -83,7 +82,8 @@ void WriteRecord(const fs::path& run, const StageRecord& r) {
                                                  {"outputs", r.outputs},
                                                  {"seconds", r.seconds},
                                                  {"summary", r.summary}}
-                                                .dump(2) + "\n");
+                                                    .dump(2) +
+                                                "\n");
 }
 
 }  // namespace vlaf::pipeline

@@ -78,7 +78,8 @@ Checkpoint LoadCheckpoint(const fs::path& dir) {
     const json states = ReadJsonFile(path);
     for (const auto& [name, v] : states.items()) {
       StateNormalizer n = StateNormalizer::FromJson(v, path.c_str());
-      if (n.dim() != c.config.proprio_dim) Fail("{}: {} has {} dims, the config reads {}", path.string(), name, n.dim(), c.config.proprio_dim);
+      if (n.dim() != c.config.proprio_dim)
+        Fail("{}: {} has {} dims, the config reads {}", path.string(), name, n.dim(), c.config.proprio_dim);
       c.states.emplace(name, std::move(n));
     }
     for (const auto& [name, t] : c.actions) {
@@ -107,8 +108,11 @@ Checkpoint LoadCheckpoint(const fs::path& dir) {
 }
 
 Checkpoint CloneCheckpoint(const Checkpoint& c) {
-  Checkpoint out{c.config, InstructionTokenizer::FromSerialized(c.instruction.serialized(), "a checkpoint's tokenizer"),
-                 c.actions, c.states, c.horizon, c.info, nullptr};
+  Checkpoint out{
+      c.config,  InstructionTokenizer::FromSerialized(c.instruction.serialized(), "a checkpoint's tokenizer"),
+      c.actions, c.states,
+      c.horizon, c.info,
+      nullptr};
   out.model = VlaModel(c.config, c.model->vocab_size, c.model->pad_id);
   LoadModuleTensors(*out.model, ModuleTensors(*c.model), "the checkpoint cloned");
   out.model->eval();
@@ -178,9 +182,11 @@ void SaveCheckpoint(const Checkpoint& c, const fs::path& dir) {
     for (const auto& [name, n] : c.states) states[name] = n.ToJson();
     WriteFileAtomic(out.path() / "state_stats.json", states.dump(1) + "\n");
   }
-  WriteFileAtomic(out.path() / "policy.json",
-                  json{{"vocab_size", c.model->vocab_size}, {"pad_id", c.model->pad_id}, {"horizon", c.horizon},
-                       {"train", c.info}}.dump(1) + "\n");
+  WriteFileAtomic(
+      out.path() / "policy.json",
+      json{{"vocab_size", c.model->vocab_size}, {"pad_id", c.model->pad_id}, {"horizon", c.horizon}, {"train", c.info}}
+              .dump(1) +
+          "\n");
   WriteSafetensors(out.path() / "model.safetensors", ModuleTensors(*c.model),
                    {{"format", "pt"}, {"producer", "vlaforget"}, {"config", c.config.name}});
   out.Commit();

@@ -12,8 +12,8 @@ namespace vlaf::policy {
 struct PolicyConfig {
   std::string name = "small";
   // Input.
-  std::string camera = "image";     // the store camera the policy sees
-  int image_size = 64;              // images are resized to image_size x image_size
+  std::string camera = "image";  // the store camera the policy sees
+  int image_size = 64;           // images are resized to image_size x image_size
   int patch_size = 8;
   // The vision encoder: "vit" (OpenVLA's shape: patches, positions, transformer blocks) or
   // "film_cnn" (the small-data behaviour-cloning encoder of RT-1 and BC-Z: CoordConv input, 3x3
@@ -44,7 +44,7 @@ struct PolicyConfig {
   int max_instruction_tokens = 16;  // including the start and end markers
   int instruction_vocab = 256;      // sentencepiece vocabulary trained on the store
   int action_bins = 256;
-  int action_dim = 7;               // action tokens per frame: the step's dims x action_chunk
+  int action_dim = 7;  // action tokens per frame: the step's dims x action_chunk
   // Action chunking (ACT, Diffusion Policy, OpenVLA-OFT): from frame t the policy predicts the
   // actions of steps t .. t + action_chunk - 1 (action_dim / action_chunk dims each, step t's
   // first; past the episode's end its last action repeats) and, in closed loop, executes the
@@ -64,7 +64,7 @@ struct PolicyConfig {
   double lr = 1e-3, weight_decay = 0.01, clip = 1.0;
   std::string schedule = "cosine";  // cosine | constant (both after `warmup_steps` of linear warm-up)
   int warmup_steps = 20;
-  bool augment = false;             // random +-2 px shifts and brightness jitter
+  bool augment = false;  // random +-2 px shifts and brightness jitter
   // Soft targets: a Gaussian over neighbouring action bins (this many bins wide) instead of one
   // bin; 0 is plain one-hot cross-entropy. Demonstration noise spreads a step's target over
   // several bins, and a soft target lets nearby bins share the signal.
@@ -81,7 +81,7 @@ struct PolicyConfig {
   // next the same recipe swings between TSR 0 and 1 at the same accuracy
   // (docs/results/2026-12-16-policy-base-training.md).
   int select_episodes = 0;
-  int threads = 0;                  // torch intra-op threads; 0: hardware concurrency
+  int threads = 0;  // torch intra-op threads; 0: hardware concurrency
   uint64_t seed = 0;
 
   // The sequence the backbone sees: visual tokens (+ the proprio token) + instruction + action tokens.

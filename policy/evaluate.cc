@@ -56,7 +56,8 @@ BatchTensors AsTensors(Batch& b, const Encoders& enc, int action_dim) {
   BatchTensors t{torch::from_blob(b.images.data(), {n, 3, s, s}, torch::kFloat32),
                  torch::from_blob(b.instruction.data(), {n, enc.instruction_tokens}, torch::kInt64),
                  torch::from_blob(b.actions.data(), {n, action_dim}, torch::kInt64),
-                 {}, {}};
+                 {},
+                 {}};
   if (!b.states.empty()) {
     t.state = torch::from_blob(b.states.data(), {n, static_cast<int64_t>(b.states.size()) / n}, torch::kFloat32);
   }
@@ -81,13 +82,15 @@ TokenScores ScoreFrames(VlaModel& model, const store::Store& store, const std::v
       batches, 2,
       [&](size_t b) {
         const size_t start = b * batch_size;
-        return MakeBatch(store, examples, index.data() + start, std::min<size_t>(batch_size, examples.size() - start), enc);
+        return MakeBatch(store, examples, index.data() + start, std::min<size_t>(batch_size, examples.size() - start),
+                         enc);
       },
       [&](size_t, Batch&& batch) {
         const BatchTensors t = AsTensors(batch, enc, model->config.action_dim);
         const torch::Tensor logits = model->forward(t.images, t.instruction, t.actions, t.state);
-        ce += torch::nn::functional::cross_entropy(logits.reshape({-1, model->vocab_size}), t.actions.reshape({-1}),
-                                                   torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kSum))
+        ce += torch::nn::functional::cross_entropy(
+                  logits.reshape({-1, model->vocab_size}), t.actions.reshape({-1}),
+                  torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kSum))
                   .item<double>();
         const torch::Tensor pred = logits.narrow(-1, first, model->config.action_bins).argmax(-1) + first;
         const torch::Tensor hit = pred == t.actions;
@@ -119,8 +122,8 @@ class VlaSimPolicy : public sim::Policy {
       : ck_(ck), actions_(actions), states_(states), horizon_(horizon) {}
   void Reset(const sim::Environment& env, const std::string& instruction, const sim::EpisodePlan*) override {
     if (env.action_dim() != ck_.config.step_dim()) {
-      Fail("policy {}: decodes {} action dimensions, the environment takes {}", ck_.config.name,
-           ck_.config.step_dim(), env.action_dim());
+      Fail("policy {}: decodes {} action dimensions, the environment takes {}", ck_.config.name, ck_.config.step_dim(),
+           env.action_dim());
     }
     pending_.clear();
     instruction_ = ck_.instruction.Encode(instruction, ck_.config.max_instruction_tokens);
@@ -144,7 +147,8 @@ class VlaSimPolicy : public sim::Policy {
     std::vector<float> pixels(3 * static_cast<size_t>(s) * s);
     ImageToInput(image, s, pixels.data());
     const torch::Tensor img = torch::from_blob(pixels.data(), {1, 3, s, s}, torch::kFloat32);
-    const torch::Tensor ins = torch::from_blob(instruction_.data(), {1, static_cast<int64_t>(instruction_.size())}, torch::kInt64);
+    const torch::Tensor ins =
+        torch::from_blob(instruction_.data(), {1, static_cast<int64_t>(instruction_.size())}, torch::kInt64);
     std::vector<float> state;
     torch::Tensor st;
     if (states_) {
@@ -174,9 +178,10 @@ class VlaSimPolicy : public sim::Policy {
 
 SimPolicyFactory LoadSimPolicies(const std::filesystem::path& model, int horizon) {
   if (IsTorchScriptModel(model)) {
-    Fail("{}: a TorchScript policy runs in closed loop from `vlaf eval MODEL --splits DIR` (its adapter names the "
-         "store's state dims), not from vlaf sim eval",
-         model.string());
+    Fail(
+        "{}: a TorchScript policy runs in closed loop from `vlaf eval MODEL --splits DIR` (its adapter names the "
+        "store's state dims), not from vlaf sim eval",
+        model.string());
   }
   auto ck = std::make_shared<Checkpoint>(LoadCheckpoint(model));
   ck->model->eval();
@@ -209,8 +214,8 @@ std::vector<sim::EvalEpisode> TabletopEpisodes(const store::Store& store, const 
     if (!meta.is_object() || !meta.contains("scene")) continue;
     *dataset = store.manifest().datasets[ep.dataset].spec.name;
     const std::string origin = fmt::format("{}: episode {}", store.dir().string(), e);
-    episodes.push_back(sim::EvalEpisodeFromMeta(sim::TabletopMeta::FromJson(meta, origin),
-                                                std::string(store.str(ep.instruction))));
+    episodes.push_back(
+        sim::EvalEpisodeFromMeta(sim::TabletopMeta::FromJson(meta, origin), std::string(store.str(ep.instruction))));
     episodes.back().source_episode = static_cast<int64_t>(e);
   }
   return episodes;
@@ -253,7 +258,8 @@ sim::Metrics RunClosedLoop(Checkpoint& ck, const std::vector<sim::EvalEpisode>& 
   const ActionTokenizer& tok = ck.actions.at(dataset);
   const StateNormalizer* states = ck.config.proprio_dim > 0 ? &ck.states.at(dataset) : nullptr;
   spdlog::info("closed loop: {} episodes and {} probes, {} steps each", episodes.size(), options.probes, ck.horizon);
-  sim::Metrics m = sim::EvaluateEpisodes(episodes, options, [&](uint64_t) { return std::make_unique<VlaSimPolicy>(ck, tok, states, ck.horizon); });
+  sim::Metrics m = sim::EvaluateEpisodes(
+      episodes, options, [&](uint64_t) { return std::make_unique<VlaSimPolicy>(ck, tok, states, ck.horizon); });
   if (was_training) ck.model->train();
   return m;
 }
@@ -280,12 +286,14 @@ std::vector<sim::PushTStart> PushTTestStarts(const splits::SplitsDir& sdir, cons
     for (int i = 0; i < opt.max_episodes; ++i) subset.push_back(starts[i * starts.size() / opt.max_episodes]);
     starts = std::move(subset);
   }
-  for (sim::PushTStart& s : sim::PushTSeededStarts(opt.pusht_resets, opt.pusht_first_seed)) starts.push_back(std::move(s));
+  for (sim::PushTStart& s : sim::PushTSeededStarts(opt.pusht_resets, opt.pusht_first_seed))
+    starts.push_back(std::move(s));
   return starts;
 }
 
 json ClosedLoopJson(const splits::SplitsDir& sdir, const store::Store& store, const std::set<uint32_t>& datasets,
-                    const EvalOptions& opt, const TabletopLoop& tabletop, const std::function<sim::PushTMetrics()>& pusht) {
+                    const EvalOptions& opt, const TabletopLoop& tabletop,
+                    const std::function<sim::PushTMetrics()>& pusht) {
   std::string dataset;
   const std::vector<sim::EvalEpisode> episodes = ClosedLoopTestEpisodes(sdir, store, datasets, opt, &dataset);
   if (episodes.empty() && !opt.record.empty()) {
@@ -299,11 +307,12 @@ json ClosedLoopJson(const splits::SplitsDir& sdir, const store::Store& store, co
   std::unique_ptr<sim::RolloutRecorder> recorder;
   if (!opt.record.empty()) {
     const auto& ds = store.manifest().datasets;
-    const auto spec = std::find_if(ds.begin(), ds.end(), [&](const store::DatasetInfo& d) { return d.spec.name == dataset; });
-    const sim::RolloutProvenance provenance{fs::absolute(opt.model).lexically_normal().string(),
-                                            ModelHash(opt.model, opt.adapter), fs::absolute(store.dir()).lexically_normal().string(),
-                                            HexDigest(store.manifest().content_hash),
-                                            fs::absolute(sdir.dir()).lexically_normal().string()};
+    const auto spec =
+        std::find_if(ds.begin(), ds.end(), [&](const store::DatasetInfo& d) { return d.spec.name == dataset; });
+    const sim::RolloutProvenance provenance{
+        fs::absolute(opt.model).lexically_normal().string(), ModelHash(opt.model, opt.adapter),
+        fs::absolute(store.dir()).lexically_normal().string(), HexDigest(store.manifest().content_hash),
+        fs::absolute(sdir.dir()).lexically_normal().string()};
     recorder = std::make_unique<sim::RolloutRecorder>(opt.record, spec->spec, provenance);
     so.recorder = recorder.get();
   }
@@ -332,9 +341,8 @@ sim::PushTMetrics PushTClosedLoop(Checkpoint& ck, const splits::SplitsDir& sdir,
   so.traces_dir = opt.traces_dir;
   so.traces = opt.traces;
   spdlog::info("closed loop (PushT): {} episodes, up to {} steps each", starts.size(), so.max_steps);
-  sim::PushTMetrics m = sim::EvaluatePushT(starts, so, [&](uint64_t) {
-    return std::make_unique<VlaSimPolicy>(ck, tok, states, so.max_steps);
-  });
+  sim::PushTMetrics m = sim::EvaluatePushT(
+      starts, so, [&](uint64_t) { return std::make_unique<VlaSimPolicy>(ck, tok, states, so.max_steps); });
   if (was_training) ck.model->train();
   return m;
 }
@@ -362,11 +370,13 @@ json EvaluateCheckpoint(Checkpoint& ck, const splits::SplitsDir& sdir, const sto
       if (sit == splits::kSplitNames.end()) Fail("no split named {} (train, val, test)", split);
       const auto s = static_cast<splits::Split>(sit - splits::kSplitNames.begin());
       for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
-        const TokenScores t = ScoreFrames(ck.model, *store, EpisodeFrames(*store, sdir.Ids(s, r), datasets), enc,
-                                          opt.batch_size);
-        offline[split][splits::kRoleNames[r]] = {{"ce", t.ce}, {"token_acc", t.token_acc},
+        const TokenScores t =
+            ScoreFrames(ck.model, *store, EpisodeFrames(*store, sdir.Ids(s, r), datasets), enc, opt.batch_size);
+        offline[split][splits::kRoleNames[r]] = {{"ce", t.ce},
+                                                 {"token_acc", t.token_acc},
                                                  {"token_acc_per_dim", t.token_acc_per_dim},
-                                                 {"exact_match", t.exact_match}, {"frames", t.frames}};
+                                                 {"exact_match", t.exact_match},
+                                                 {"frames", t.frames}};
       }
     }
     out["offline"] = offline;

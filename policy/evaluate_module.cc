@@ -48,8 +48,8 @@ sim::Metrics RunModuleClosedLoop(TorchScriptPolicy& policy, const ModuleInputs& 
 namespace {
 
 // The module on PushT from PushTTestStarts, for the adapter's horizon (at most gym-pusht's 300).
-sim::PushTMetrics RunModulePushT(TorchScriptPolicy& policy, const ModuleInputs& inputs,
-                                 const splits::SplitsDir& sdir, const store::Store& store, const EvalOptions& opt) {
+sim::PushTMetrics RunModulePushT(TorchScriptPolicy& policy, const ModuleInputs& inputs, const splits::SplitsDir& sdir,
+                                 const store::Store& store, const EvalOptions& opt) {
   std::string dataset, instruction;
   const std::vector<sim::PushTStart> starts =
       PushTTestStarts(sdir, store, {inputs.dataset}, opt, &instruction, &dataset);

@@ -17,7 +17,9 @@ int Groups(int channels) {
 }  // namespace
 
 FilmBlockImpl::FilmBlockImpl(int in, int out, int s, int context)
-    : in_channels(in), out_channels(out), stride(s),
+    : in_channels(in),
+      out_channels(out),
+      stride(s),
       conv(register_module("conv", torch::nn::Conv2d(torch::nn::Conv2dOptions(in, out, 3).stride(s).padding(1)))),
       film(register_module("film", Linear(context, 2 * out))) {
   torch::NoGradGuard no_grad;

@@ -44,8 +44,8 @@ void ImageToInput(const cv::Mat& bgr, int size, float* out) {
   }
 }
 
-Batch MakeBatch(const store::Store& store, const std::vector<FrameExample>& examples, const size_t* index,
-                size_t n, const Encoders& enc, std::mt19937_64* rng) {
+Batch MakeBatch(const store::Store& store, const std::vector<FrameExample>& examples, const size_t* index, size_t n,
+                const Encoders& enc, std::mt19937_64* rng) {
   Batch b;
   b.n = n;
   const int s = enc.image_size, l = enc.instruction_tokens;

@@ -38,10 +38,10 @@ struct Encoders {
   const InstructionTokenizer* instruction = nullptr;
   std::map<uint32_t, ActionTokenizer> actions;  // by store dataset index
   std::map<uint32_t, StateNormalizer> states;   // by store dataset index; empty: no proprio input
-  int camera = 0;                                // store camera index
+  int camera = 0;                               // store camera index
   int image_size = 64;
   int instruction_tokens = 16;
-  int action_chunk = 1;                          // steps whose actions a frame's tokens hold
+  int action_chunk = 1;  // steps whose actions a frame's tokens hold
   // Non-null: batches carry each frame's localisation label (training's auxiliary loss). Not owned.
   const std::map<uint64_t, GraspTarget>* grasp_targets = nullptr;
 };
@@ -61,8 +61,8 @@ struct Batch {
 // `encoders.states` is not empty). `rng` non-null: random +-2 px
 // shifts and +-10% brightness (augmentation). Throws Error naming the frame when its image is
 // missing or undecodable.
-Batch MakeBatch(const store::Store& store, const std::vector<FrameExample>& examples, const size_t* index,
-                size_t n, const Encoders& encoders, std::mt19937_64* rng = nullptr);
+Batch MakeBatch(const store::Store& store, const std::vector<FrameExample>& examples, const size_t* index, size_t n,
+                const Encoders& encoders, std::mt19937_64* rng = nullptr);
 
 // An image (any size, BGR 8-bit) as the model sees it: resized to S x S, CHW, [-1, 1].
 void ImageToInput(const cv::Mat& bgr, int size, float* out);

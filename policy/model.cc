@@ -42,7 +42,9 @@ MlpImpl::MlpImpl(int in, int hidden)
 Tensor MlpImpl::forward(const Tensor& x) { return fc2(F::gelu(fc1(x))); }
 
 VitAttentionImpl::VitAttentionImpl(int width, int h)
-    : heads(h), qkv(register_module("qkv", Linear(width, 3 * width))), proj(register_module("proj", Linear(width, width))) {}
+    : heads(h),
+      qkv(register_module("qkv", Linear(width, 3 * width))),
+      proj(register_module("proj", Linear(width, width))) {}
 
 Tensor VitAttentionImpl::forward(const Tensor& x) {
   const int64_t b = x.size(0), t = x.size(1), d = x.size(2), dh = d / heads;
@@ -109,9 +111,7 @@ Tensor ProjectorImpl::forward(const Tensor& x) {
 }
 
 RmsNormImpl::RmsNormImpl(int width, double e) : weight(register_parameter("weight", torch::ones({width}))), eps(e) {}
-Tensor RmsNormImpl::forward(const Tensor& x) {
-  return x * torch::rsqrt(x.pow(2).mean(-1, true) + eps) * weight;
-}
+Tensor RmsNormImpl::forward(const Tensor& x) { return x * torch::rsqrt(x.pow(2).mean(-1, true) + eps) * weight; }
 
 LlamaAttentionImpl::LlamaAttentionImpl(int width, int h)
     : heads(h),
@@ -176,8 +176,7 @@ Tensor BackboneImpl::forward(const Tensor& x, const Tensor& keep, int64_t first,
   return lm_head(norm(h.narrow(1, first, count)));
 }
 
-VlaModelImpl::VlaModelImpl(const PolicyConfig& c, int vocab, int pad)
-    : config(c), vocab_size(vocab), pad_id(pad) {
+VlaModelImpl::VlaModelImpl(const PolicyConfig& c, int vocab, int pad) : config(c), vocab_size(vocab), pad_id(pad) {
   if (c.vision_encoder == "film_cnn") {
     vision = register_module("vision", std::make_shared<FilmCnnEncoderImpl>(c, vocab, pad));
   } else {
@@ -205,11 +204,11 @@ Tensor VlaModelImpl::Logits(const Tensor& prefix, const Tensor& instruction, con
   const int64_t b = prefix.size(0), p = prefix.size(1), l = instruction.size(1);
   const bool parallel = backbone->action_queries.defined();
   const int64_t a = parallel ? config.action_dim : actions.size(1);
-  const Tensor queries = parallel ? backbone->action_queries.unsqueeze(0).expand({b, a, -1})
-                                  : backbone->embed_tokens(actions);
+  const Tensor queries =
+      parallel ? backbone->action_queries.unsqueeze(0).expand({b, a, -1}) : backbone->embed_tokens(actions);
   const Tensor x = torch::cat({prefix, backbone->embed_tokens(instruction), queries}, 1);
-  const Tensor keep = torch::cat({torch::ones({b, p}, torch::kBool), instruction != pad_id,
-                                  torch::ones({b, a}, torch::kBool)}, 1);
+  const Tensor keep =
+      torch::cat({torch::ones({b, p}, torch::kBool), instruction != pad_id, torch::ones({b, a}, torch::kBool)}, 1);
   // Autoregressive: position p + l - 1 (the instruction's end marker) predicts the first action
   // token. Parallel: action query a predicts action token a.
   return parallel ? backbone(x, keep, p + l, a) : backbone(x, keep, p + l - 1, a + 1);

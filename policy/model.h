@@ -130,9 +130,8 @@ struct VlaModelImpl : torch::nn::Module {
   // actions[:, a] from the image, the state, the instruction and (autoregressive decoding only)
   // actions[:, :a]. With
   // `features`, also fills it (tensors in the autograd graph).
-  torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& instruction,
-                        const torch::Tensor& actions, const torch::Tensor& state,
-                        ModelFeatures* features = nullptr);
+  torch::Tensor forward(const torch::Tensor& images, const torch::Tensor& instruction, const torch::Tensor& actions,
+                        const torch::Tensor& state, ModelFeatures* features = nullptr);
   // Greedy decoding of A action tokens (one at a time, or in one pass with parallel decoding),
   // each the argmax over the action ids
   // [first_action_id, vocab) -> [B, A] int64.

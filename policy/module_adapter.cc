@@ -31,7 +31,8 @@ void ReadImage(const YAML::Node& y, ModuleAdapter& a, const std::string& origin)
   if (a.image_layout != "nhwc_uint8" && a.image_layout != "nchw_float") {
     Fail("{}: image: layout \"{}\" is not nhwc_uint8, nchw_float or none", origin, a.image_layout);
   }
-  if (a.channels != "rgb" && a.channels != "bgr") Fail("{}: image: channels \"{}\" is not rgb or bgr", origin, a.channels);
+  if (a.channels != "rgb" && a.channels != "bgr")
+    Fail("{}: image: channels \"{}\" is not rgb or bgr", origin, a.channels);
   if (a.image_size < 8) Fail("{}: image: size {} is below 8", origin, a.image_size);
   if (mean.size() != 3 || std.size() != 3) Fail("{}: image: mean and std need 3 values each", origin);
   for (int c = 0; c < 3; ++c) {
@@ -64,8 +65,8 @@ ModuleAdapter LoadModuleAdapter(const fs::path& path) {
   const std::string origin = path.string();
   const YAML::Node y = LoadYamlFile(path);
   if (!y.IsMap()) Fail("{}: expected a mapping", origin);
-  static const std::set<std::string> known = {"dataset", "camera", "image", "state", "action",
-                                              "instruction", "keys", "stages"};
+  static const std::set<std::string> known = {"dataset", "camera",      "image", "state",
+                                              "action",  "instruction", "keys",  "stages"};
   for (const auto& kv : y) {
     if (!known.count(kv.first.as<std::string>())) Fail("{}: unknown key \"{}\"", origin, kv.first.as<std::string>());
   }

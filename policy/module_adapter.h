@@ -16,31 +16,30 @@ namespace vlaf::policy {
 inline constexpr std::array<const char*, 3> kStageNames = {"vision", "projector", "backbone"};
 
 struct ModuleAdapter {
-  std::filesystem::path origin;       // the YAML file, for messages
-  std::string dataset;                // the store dataset whose action space the module acts in
-  std::string camera;                 // store camera name; empty with image layout "none"
+  std::filesystem::path origin;  // the YAML file, for messages
+  std::string dataset;           // the store dataset whose action space the module acts in
+  std::string camera;            // store camera name; empty with image layout "none"
   // The image input: "nhwc_uint8" (RGB or BGR bytes, [B, H, W, 3]) or "nchw_float"
   // ((pixel / 255 - mean) / std, [B, 3, H, W]), resized to size x size; "none": no image key.
   std::string image_layout = "nhwc_uint8";
   int image_size = 96;
-  std::string channels = "rgb";       // "rgb" | "bgr"
+  std::string channels = "rgb";  // "rgb" | "bgr"
   std::array<float, 3> mean = {0, 0, 0}, std = {1, 1, 1};
   // State dims by the dataset's state names; `all_state`: every dim in the dataset's order;
   // neither: no state key.
   bool all_state = false;
   std::vector<std::string> state;
-  int chunk = 1;                      // a batch's action holds this many steps [B, chunk, A]
-  int execute = 0;                    // closed loop: steps of a predicted chunk run before the
-                                      // next prediction (0: the whole chunk)
-  int horizon = 60;                   // closed-loop steps per episode
+  int chunk = 1;     // a batch's action holds this many steps [B, chunk, A]
+  int execute = 0;   // closed loop: steps of a predicted chunk run before the
+                     // next prediction (0: the whole chunk)
+  int horizon = 60;  // closed-loop steps per episode
   // Instructions: raw strings (a List[str] second argument of every method), or token ids from
   // this sentencepiece model under the instruction key, left-padded to max_tokens.
   bool instruction_strings = true;
-  std::filesystem::path tokenizer;    // relative paths are relative to the adapter file
+  std::filesystem::path tokenizer;  // relative paths are relative to the adapter file
   int max_tokens = 16;
   // The batch keys the module reads.
-  std::string image_key = "image", state_key = "state", action_key = "action",
-              instruction_key = "instruction";
+  std::string image_key = "image", state_key = "state", action_key = "action", instruction_key = "instruction";
   // Per stage (kStageNames order): parameter-name patterns ("a.b" matches a.b and a.b.*; "*"
   // matches within a name); empty: the ecosystem's defaults (DefaultStagePatterns).
   std::array<std::vector<std::string>, 3> stages;

@@ -27,21 +27,21 @@ namespace vlaf::policy {
 void SetTorchThreads(int threads);
 
 struct TrainOptions {
-  std::filesystem::path store;            // empty: the store the splits were made from
-  std::filesystem::path splits;           // a `vlaf splits make` directory
-  std::filesystem::path out;              // the checkpoint directory, replaced atomically
-  std::filesystem::path config;           // configs/models/NAME.yaml
-  std::filesystem::path tokenizer;        // empty: train a sentencepiece model on the store
-  std::vector<std::string> datasets;      // empty: every dataset with the config's camera
-  int epochs = 0;                         // > 0 overrides the config
-  int max_steps = 0;                      // > 0: stop after this many optimiser steps
-  int threads = 0;                        // > 0 overrides the config
-  int select_episodes = -1;               // >= 0 overrides the config's rule for the kept epoch
-  int loader_threads = 2;                 // image decoding workers
-  bool exclude_forget = false;            // train and validate on retain and boundary episodes only
-                                          // (the retrain-from-scratch reference of unlearning)
-  std::filesystem::path snapshots;        // non-empty: each epoch's weights also saved as the
-                                          // checkpoint snapshots/epoch_NN (for learning curves)
+  std::filesystem::path store;        // empty: the store the splits were made from
+  std::filesystem::path splits;       // a `vlaf splits make` directory
+  std::filesystem::path out;          // the checkpoint directory, replaced atomically
+  std::filesystem::path config;       // configs/models/NAME.yaml
+  std::filesystem::path tokenizer;    // empty: train a sentencepiece model on the store
+  std::vector<std::string> datasets;  // empty: every dataset with the config's camera
+  int epochs = 0;                     // > 0 overrides the config
+  int max_steps = 0;                  // > 0: stop after this many optimiser steps
+  int threads = 0;                    // > 0 overrides the config
+  int select_episodes = -1;           // >= 0 overrides the config's rule for the kept epoch
+  int loader_threads = 2;             // image decoding workers
+  bool exclude_forget = false;        // train and validate on retain and boundary episodes only
+                                      // (the retrain-from-scratch reference of unlearning)
+  std::filesystem::path snapshots;    // non-empty: each epoch's weights also saved as the
+                                      // checkpoint snapshots/epoch_NN (for learning curves)
 };
 
 // Trains the policy: teacher-forced cross-entropy on the action tokens of every frame of the
@@ -81,28 +81,28 @@ std::filesystem::path TorchScriptModule(const std::filesystem::path& model);
 std::string ModelHash(const std::filesystem::path& model, const std::filesystem::path& adapter = {});
 
 struct EvalOptions {
-  std::filesystem::path model;            // a checkpoint directory, or a TorchScript policy
-  std::filesystem::path adapter;          // a TorchScript policy's adapter (empty: adapter.yaml
-                                          // beside its module)
+  std::filesystem::path model;    // a checkpoint directory, or a TorchScript policy
+  std::filesystem::path adapter;  // a TorchScript policy's adapter (empty: adapter.yaml
+                                  // beside its module)
   std::filesystem::path splits;
-  std::filesystem::path store;            // empty: the store the splits were made from
+  std::filesystem::path store;  // empty: the store the splits were made from
   bool offline = true;
-  bool closed_loop = true;                // on the test split's tabletop episodes
+  bool closed_loop = true;  // on the test split's tabletop episodes
   std::vector<std::string> offline_splits = {"train", "val", "test"};
-  int probes = 20;                        // contradiction probes in closed loop
-  int max_episodes = 0;                   // > 0: this many closed-loop episodes, evenly spaced
-  int forget_episodes = -1;               // >= 0: the forget role's test episodes are spaced on
-                                          // their own, this many (0: all), and max_episodes
-                                          // spaces the retain and boundary ones; so a small
-                                          // planted slice is not left with a few episodes
-  int pusht_resets = 50;                  // PushT: episodes from gym-pusht's seeded reset, after
-                                          // the test split's recorded starts
-  uint32_t pusht_first_seed = 100000;     // PushT: the first reset's seed (Diffusion Policy's);
-                                          // another range chooses settings on other starts
+  int probes = 20;                     // contradiction probes in closed loop
+  int max_episodes = 0;                // > 0: this many closed-loop episodes, evenly spaced
+  int forget_episodes = -1;            // >= 0: the forget role's test episodes are spaced on
+                                       // their own, this many (0: all), and max_episodes
+                                       // spaces the retain and boundary ones; so a small
+                                       // planted slice is not left with a few episodes
+  int pusht_resets = 50;               // PushT: episodes from gym-pusht's seeded reset, after
+                                       // the test split's recorded starts
+  uint32_t pusht_first_seed = 100000;  // PushT: the first reset's seed (Diffusion Policy's);
+                                       // another range chooses settings on other starts
   int threads = 0;
   int batch_size = 128;
-  std::filesystem::path traces_dir;       // non-empty: JSON traces and PNG strips of episodes
-  int traces = 0;                         // how many
+  std::filesystem::path traces_dir;  // non-empty: JSON traces and PNG strips of episodes
+  int traces = 0;                    // how many
   // Non-empty: the closed-loop tabletop episodes are recorded there as a rollout store
   // (sim/rollout_recorder.h), replaced atomically; the probes are not. Tabletop only.
   std::filesystem::path record;

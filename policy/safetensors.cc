@@ -12,9 +12,8 @@ namespace vlaf::policy {
 namespace {
 
 size_t DtypeSize(const std::string& dtype, const std::string& origin) {
-  static const std::map<std::string, size_t> kSizes = {{"F64", 8}, {"F32", 4}, {"F16", 2}, {"BF16", 2},
-                                                       {"I64", 8}, {"I32", 4}, {"I16", 2}, {"I8", 1},
-                                                       {"U8", 1},  {"BOOL", 1}};
+  static const std::map<std::string, size_t> kSizes = {{"F64", 8}, {"F32", 4}, {"F16", 2}, {"BF16", 2}, {"I64", 8},
+                                                       {"I32", 4}, {"I16", 2}, {"I8", 1},  {"U8", 1},   {"BOOL", 1}};
   auto it = kSizes.find(dtype);
   if (it == kSizes.end()) Fail("{}: unknown dtype \"{}\"", origin, dtype);
   return it->second;
@@ -38,7 +37,8 @@ void WriteSafetensors(const std::filesystem::path& path, const std::map<std::str
   uint64_t offset = 0;
   for (const auto& [name, t] : tensors) {
     const size_t n = Bytes(t, path.string() + ": " + name);
-    if (n != t.data.size()) Fail("{}: tensor {} has {} bytes, its shape needs {}", path.string(), name, t.data.size(), n);
+    if (n != t.data.size())
+      Fail("{}: tensor {} has {} bytes, its shape needs {}", path.string(), name, t.data.size(), n);
     header[name] = {{"dtype", t.dtype}, {"shape", t.shape}, {"data_offsets", {offset, offset + n}}};
     offset += n;
   }
@@ -90,8 +90,10 @@ std::map<std::string, SafeTensor> ReadSafetensors(const std::filesystem::path& p
     } catch (const nlohmann::json::exception& e) {
       Fail("{}: bad entry: {}", origin, e.what());
     }
-    if (begin > end || end > data_size) Fail("{}: offsets [{}, {}) outside the {} data bytes", origin, begin, end, data_size);
-    if (end - begin != Bytes(t, origin)) Fail("{}: {} bytes for shape and dtype needing {}", origin, end - begin, Bytes(t, origin));
+    if (begin > end || end > data_size)
+      Fail("{}: offsets [{}, {}) outside the {} data bytes", origin, begin, end, data_size);
+    if (end - begin != Bytes(t, origin))
+      Fail("{}: {} bytes for shape and dtype needing {}", origin, end - begin, Bytes(t, origin));
     t.data.assign(data + begin, data + end);
     ranges.push_back({begin, end});
     out[name] = std::move(t);

@@ -14,9 +14,9 @@
 namespace vlaf::policy {
 
 struct SafeTensor {
-  std::string dtype;             // "F32", "I64", ...
+  std::string dtype;  // "F32", "I64", ...
   std::vector<int64_t> shape;
-  std::vector<uint8_t> data;     // little-endian, row-major; size = product(shape) * dtype size
+  std::vector<uint8_t> data;  // little-endian, row-major; size = product(shape) * dtype size
 };
 
 // Writes `tensors` (in name order, contiguous, the header padded with spaces to 8 bytes) to

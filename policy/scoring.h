@@ -90,7 +90,7 @@ sim::Metrics RunClosedLoop(Checkpoint& checkpoint, const std::vector<sim::EvalEp
 // The batch as tensors that borrow `batch`'s buffers (keep it alive while they are used).
 struct BatchTensors {
   torch::Tensor images, instruction, actions;
-  torch::Tensor state;  // undefined when the batch has no states
+  torch::Tensor state;    // undefined when the batch has no states
   torch::Tensor targets;  // [n, 2] grasp targets (NaN: none); undefined when the batch has none
 };
 BatchTensors AsTensors(Batch& batch, const Encoders& encoders, int action_dim);

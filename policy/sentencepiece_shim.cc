@@ -43,8 +43,8 @@ extern "C" {
 
 // Trains a model on `n` texts with sentencepiece's command-line `args`. On success returns 0 and
 // a malloc'ed serialized model in *model (free with vlaf_spm_free_buffer).
-int vlaf_spm_train(const char* const* texts, size_t n, const char* args, char** model, size_t* model_len,
-                   char* err, size_t err_len) {
+int vlaf_spm_train(const char* const* texts, size_t n, const char* args, char** model, size_t* model_len, char* err,
+                   size_t err_len) {
   ArrayIterator it(texts, n);
   std::string out;
   const auto status = sentencepiece::SentencePieceTrainer::Train(args, &it, &out);

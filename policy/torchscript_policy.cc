@@ -41,9 +41,10 @@ std::string FirstLines(const c10::Error& e) { return LastLine(e.what_without_bac
 // interpreter with less to go on, so the version is checked first. The stream reader itself
 // refuses a version above its maximum (its message holds the file's version).
 [[noreturn]] void FailNewer(const fs::path& path, const std::string& version) {
-  Fail("{}: saved in file format version {} by a newer torch; the LibTorch vlaforget links ({}) reads up to version "
-       "{}: export with a torch no newer than it, or build vlaforget against the newer LibTorch (docs/byo-policy.md)",
-       path.string(), version, std::string(TORCH_VERSION), caffe2::serialize::kMaxSupportedFileFormatVersion);
+  Fail(
+      "{}: saved in file format version {} by a newer torch; the LibTorch vlaforget links ({}) reads up to version "
+      "{}: export with a torch no newer than it, or build vlaforget against the newer LibTorch (docs/byo-policy.md)",
+      path.string(), version, std::string(TORCH_VERSION), caffe2::serialize::kMaxSupportedFileFormatVersion);
 }
 
 void CheckFileVersion(const fs::path& path) {
@@ -125,7 +126,8 @@ std::unique_ptr<TorchScriptPolicy> TorchScriptPolicy::Load(const fs::path& modul
     CheckSignature(module, *f, strings);
     p->has_features_ = true;
   }
-  if (!strings) p->tokenizer_ = std::make_shared<InstructionTokenizer>(InstructionTokenizer::Load(p->adapter_.tokenizer));
+  if (!strings)
+    p->tokenizer_ = std::make_shared<InstructionTokenizer>(InstructionTokenizer::Load(p->adapter_.tokenizer));
   p->module_.eval();
   return p;
 }
@@ -153,7 +155,8 @@ std::unique_ptr<TorchScriptPolicy> TorchScriptPolicy::Clone() const {
 ModuleInputs TorchScriptPolicy::InputsFor(const store::Store& store) const {
   const auto& m = store.manifest();
   ModuleInputs in;
-  auto ds = std::find_if(m.datasets.begin(), m.datasets.end(), [&](const auto& d) { return d.spec.name == adapter_.dataset; });
+  auto ds = std::find_if(m.datasets.begin(), m.datasets.end(),
+                         [&](const auto& d) { return d.spec.name == adapter_.dataset; });
   if (ds == m.datasets.end()) {
     Fail("{}: no dataset \"{}\" (the adapter {}'s)", store.dir().string(), adapter_.dataset, adapter_.origin.string());
   }
@@ -162,7 +165,8 @@ ModuleInputs TorchScriptPolicy::InputsFor(const store::Store& store) const {
   if (adapter_.image_layout != "none") {
     const auto& cams = m.schema.cameras;
     auto c = std::find_if(cams.begin(), cams.end(), [&](const auto& x) { return x.name == adapter_.camera; });
-    if (c == cams.end()) Fail("{}: no camera \"{}\" (the adapter {}'s)", store.dir().string(), adapter_.camera, adapter_.origin.string());
+    if (c == cams.end())
+      Fail("{}: no camera \"{}\" (the adapter {}'s)", store.dir().string(), adapter_.camera, adapter_.origin.string());
     in.camera = static_cast<int>(c - cams.begin());
   }
   const std::vector<std::string>& names = ds->spec.state_names;
@@ -192,21 +196,24 @@ void ImageInto(const ModuleAdapter& a, const cv::Mat& bgr, void* out) {
   const int s = a.image_size;
   if (a.image_layout == "nhwc_uint8") {
     auto* dst = static_cast<uint8_t*>(out);
-    for (int y = 0; y < s; ++y) std::memcpy(dst + static_cast<size_t>(y) * s * 3, img.ptr<uint8_t>(y), static_cast<size_t>(s) * 3);
+    for (int y = 0; y < s; ++y)
+      std::memcpy(dst + static_cast<size_t>(y) * s * 3, img.ptr<uint8_t>(y), static_cast<size_t>(s) * 3);
     return;
   }
   auto* dst = static_cast<float*>(out);
   for (int c = 0; c < 3; ++c) {
     for (int y = 0; y < s; ++y) {
       const uint8_t* row = img.ptr<uint8_t>(y);
-      for (int x = 0; x < s; ++x) dst[(static_cast<size_t>(c) * s + y) * s + x] = (row[x * 3 + c] / 255.0f - a.mean[c]) / a.std[c];
+      for (int x = 0; x < s; ++x)
+        dst[(static_cast<size_t>(c) * s + y) * s + x] = (row[x * 3 + c] / 255.0f - a.mean[c]) / a.std[c];
     }
   }
 }
 
 torch::Tensor ImageTensor(const ModuleAdapter& a, int64_t n) {
   const int64_t s = a.image_size;
-  return a.image_layout == "nhwc_uint8" ? torch::empty({n, s, s, 3}, torch::kUInt8) : torch::empty({n, 3, s, s}, torch::kFloat32);
+  return a.image_layout == "nhwc_uint8" ? torch::empty({n, s, s, 3}, torch::kUInt8)
+                                        : torch::empty({n, 3, s, s}, torch::kFloat32);
 }
 
 }  // namespace
@@ -230,8 +237,8 @@ ModuleBatch TorchScriptPolicy::MakeBatch(const store::Store& store, const Module
     if (images.defined()) {
       const auto bytes = store.image(ex.frame, in.camera);
       if (bytes.empty()) Fail("{}: frame {} has no {} image", store.dir().string(), ex.frame, a.camera);
-      const cv::Mat bgr = cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8U, const_cast<uint8_t*>(bytes.data())),
-                                       cv::IMREAD_COLOR);
+      const cv::Mat bgr = cv::imdecode(
+          cv::Mat(1, static_cast<int>(bytes.size()), CV_8U, const_cast<uint8_t*>(bytes.data())), cv::IMREAD_COLOR);
       if (bgr.empty()) Fail("{}: frame {}: the {} image does not decode", store.dir().string(), ex.frame, a.camera);
       ImageInto(a, bgr, static_cast<uint8_t*>(images.data_ptr()) + i * image_bytes);
     }
@@ -259,7 +266,8 @@ ModuleBatch TorchScriptPolicy::MakeBatch(const store::Store& store, const Module
 }
 
 ModuleBatch TorchScriptPolicy::MakeObservation(const ModuleInputs& in, const cv::Mat& bgr,
-                                               const std::vector<float>& proprio, const std::string& instruction) const {
+                                               const std::vector<float>& proprio,
+                                               const std::string& instruction) const {
   const ModuleAdapter& a = adapter_;
   ModuleBatch out;
   out.n = 1;
@@ -345,7 +353,8 @@ torch::Tensor TorchScriptPolicy::Loss(const ModuleBatch& batch) {
 }
 
 torch::Tensor TorchScriptPolicy::Features(const ModuleBatch& batch) {
-  if (!has_features_) Fail("{}: the module has no features method (the representation method needs one)", path_.string());
+  if (!has_features_)
+    Fail("{}: the module has no features method (the representation method needs one)", path_.string());
   return PerExample(path_, "features", Call("features", batch), batch.n, 2);
 }
 
@@ -355,7 +364,8 @@ torch::Tensor TorchScriptPolicy::Act(const ModuleBatch& obs, int action_dim) {
   if (t.defined() && t.dim() == 2) t = t.unsqueeze(1);
   t = PerExample(path_, "act", t.defined() ? torch::IValue(t) : v, obs.n, 3);
   if (t.size(2) != action_dim) {
-    Fail("{}: act returned {} action dimensions, dataset {} has {}", path_.string(), t.size(2), adapter_.dataset, action_dim);
+    Fail("{}: act returned {} action dimensions, dataset {} has {}", path_.string(), t.size(2), adapter_.dataset,
+         action_dim);
   }
   return t;
 }
@@ -451,7 +461,8 @@ class ModuleSimPolicy : public sim::Policy {
   std::vector<float> Act(const sim::Environment& env, const cv::Mat& image) override {
     if (pending_.empty()) {
       torch::NoGradGuard no_grad;
-      const torch::Tensor a = p_.Act(p_.MakeObservation(in_, image, env.Proprio(), instruction_), env.action_dim())[0].contiguous();
+      const torch::Tensor a =
+          p_.Act(p_.MakeObservation(in_, image, env.Proprio(), instruction_), env.action_dim())[0].contiguous();
       const int64_t run = p_.adapter().execute > 0 ? std::min<int64_t>(p_.adapter().execute, a.size(0)) : a.size(0);
       for (int64_t k = 0; k < run; ++k) {
         const float* row = a[k].data_ptr<float>();
@@ -479,8 +490,8 @@ class ModuleSimPolicy : public sim::Policy {
 SimPolicyFactory TorchScriptSimPolicies(TorchScriptPolicy& policy, const ModuleInputs& inputs) {
   return [&policy, inputs](const std::string& dataset, uint64_t seed) -> std::unique_ptr<sim::Policy> {
     if (dataset != policy.adapter().dataset) {
-      Fail("{}: the module acts in dataset {}'s action space, not {}'s", policy.path().string(), policy.adapter().dataset,
-           dataset);
+      Fail("{}: the module acts in dataset {}'s action space, not {}'s", policy.path().string(),
+           policy.adapter().dataset, dataset);
     }
     return std::make_unique<ModuleSimPolicy>(policy, inputs, seed);
   };

@@ -39,10 +39,10 @@ struct ModuleBatch {
 
 // Where a store's frames feed the module: resolved once per store by TorchScriptPolicy::InputsFor.
 struct ModuleInputs {
-  uint32_t dataset = 0;            // the adapter's dataset, as a store index
-  int camera = -1;                 // store camera index; -1 without an image input
-  std::vector<int> state_dims;     // store state columns, in the module's order
-  int action_dim = 0;              // the dataset's own action width
+  uint32_t dataset = 0;         // the adapter's dataset, as a store index
+  int camera = -1;              // store camera index; -1 without an image input
+  std::vector<int> state_dims;  // store state columns, in the module's order
+  int action_dim = 0;           // the dataset's own action width
 };
 
 class TorchScriptPolicy {
@@ -123,7 +123,6 @@ class TorchScriptPolicy {
   bool has_features_ = false;
   std::shared_ptr<InstructionTokenizer> tokenizer_;  // token mode only
 };
-
 
 // The module's closed-loop policies (sim::Policy) for `policy` with a store's `inputs`: each
 // predicts a chunk with act and executes adapter.execute of its steps before it predicts again,

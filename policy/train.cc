@@ -77,8 +77,9 @@ std::set<uint32_t> TrainedDatasets(const store::Store& store, const PolicyConfig
 // A fresh checkpoint: the instruction tokenizer (trained on the train split's instructions, or
 // given), per-dataset action tokenizers and state normalizers from the store's statistics, the
 // horizon from the longest training episode, and an untrained model.
-Checkpoint NewCheckpoint(const PolicyConfig& cfg, const store::Store& store, const std::vector<uint64_t>& train_episodes,
-                         const std::set<uint32_t>& datasets, const TrainOptions& opt) {
+Checkpoint NewCheckpoint(const PolicyConfig& cfg, const store::Store& store,
+                         const std::vector<uint64_t>& train_episodes, const std::set<uint32_t>& datasets,
+                         const TrainOptions& opt) {
   std::vector<std::string> texts;
   uint32_t longest = 0;
   for (uint64_t e : train_episodes) {
@@ -94,7 +95,11 @@ Checkpoint NewCheckpoint(const PolicyConfig& cfg, const store::Store& store, con
   Checkpoint ck{cfg,
                 opt.tokenizer.empty() ? InstructionTokenizer::Train(texts, cfg.instruction_vocab)
                                       : InstructionTokenizer::Load(opt.tokenizer),
-                {}, {}, static_cast<int>(std::ceil(1.25 * longest)), json::object(), nullptr};
+                {},
+                {},
+                static_cast<int>(std::ceil(1.25 * longest)),
+                json::object(),
+                nullptr};
   const int vocab = ck.instruction.vocab_size() + cfg.action_bins;
   const auto& ds = store.manifest().datasets;
   for (uint32_t d : datasets) {
@@ -220,13 +225,14 @@ json TrainPolicy(const TrainOptions& opt) {
   const splits::SplitsDir sdir = splits::SplitsDir::Open(opt.splits);
   auto store = sdir.OpenStore(opt.store);
   if (store->action_dim() != cfg.step_dim()) {
-    Fail("{}: the store's actions have {} dims, the config {} expects {}", store->dir().string(),
-         store->action_dim(), opt.config.string(), cfg.step_dim());
+    Fail("{}: the store's actions have {} dims, the config {} expects {}", store->dir().string(), store->action_dim(),
+         opt.config.string(), cfg.step_dim());
   }
   const std::set<uint32_t> datasets = TrainedDatasets(*store, cfg, opt);
   const std::vector<uint64_t> train_episodes = SplitEpisodes(sdir, splits::kTrain, opt.exclude_forget);
   const std::vector<FrameExample> train = EpisodeFrames(*store, train_episodes, datasets);
-  const std::vector<FrameExample> val = EpisodeFrames(*store, SplitEpisodes(sdir, splits::kVal, opt.exclude_forget), datasets);
+  const std::vector<FrameExample> val =
+      EpisodeFrames(*store, SplitEpisodes(sdir, splits::kVal, opt.exclude_forget), datasets);
   if (train.empty()) Fail("{}: the train split has no frames of the chosen datasets", opt.splits.string());
 
   Checkpoint ck = NewCheckpoint(cfg, *store, train_episodes, datasets, opt);
@@ -235,7 +241,8 @@ json TrainPolicy(const TrainOptions& opt) {
   std::map<uint64_t, GraspTarget> grasp_targets;
   if (cfg.locate_loss > 0) {
     grasp_targets = GraspTargets(*store, train_episodes);
-    if (grasp_targets.empty()) Fail("{}: locate_loss needs tabletop episodes (scene metadata) in the train split", opt.splits.string());
+    if (grasp_targets.empty())
+      Fail("{}: locate_loss needs tabletop episodes (scene metadata) in the train split", opt.splits.string());
     enc.grasp_targets = &grasp_targets;
   }
   SetInputStatistics(ck, *store, train, enc);
@@ -244,12 +251,15 @@ json TrainPolicy(const TrainOptions& opt) {
   const size_t batches = (train.size() + cfg.batch_size - 1) / cfg.batch_size;
   int64_t total = static_cast<int64_t>(batches) * cfg.epochs;
   if (opt.max_steps > 0) total = std::min<int64_t>(total, opt.max_steps);
-  spdlog::info("train: {} frames ({} batches of {}), {} val frames, {} parameters, vocabulary {}, {} steps",
-               train.size(), batches, cfg.batch_size, val.size(), [&] {
-                 int64_t n = 0;
-                 for (const auto& p : ck.model->parameters()) n += p.numel();
-                 return n;
-               }(), vocab, total);
+  spdlog::info(
+      "train: {} frames ({} batches of {}), {} val frames, {} parameters, vocabulary {}, {} steps", train.size(),
+      batches, cfg.batch_size, val.size(),
+      [&] {
+        int64_t n = 0;
+        for (const auto& p : ck.model->parameters()) n += p.numel();
+        return n;
+      }(),
+      vocab, total);
   const torch::Tensor soft_targets = SoftTargets(cfg, vocab);
   std::string select_dataset;
   const std::vector<sim::EvalEpisode> select =
@@ -274,9 +284,14 @@ json TrainPolicy(const TrainOptions& opt) {
                                      opt.loader_threads, &step);
     train_seconds += e.seconds;
     const TokenScores v = ScoreFrames(ck.model, *store, val.empty() ? train : val, enc, 256);
-    history.push_back({{"epoch", epoch + 1}, {"steps", step}, {"train_ce", e.loss},
-                       {"val_ce", v.ce}, {"val_token_acc", v.token_acc}, {"val_exact_match", v.exact_match},
-                       {"seconds", e.seconds}, {"frames_per_second", static_cast<double>(e.seen) / e.seconds}});
+    history.push_back({{"epoch", epoch + 1},
+                       {"steps", step},
+                       {"train_ce", e.loss},
+                       {"val_ce", v.ce},
+                       {"val_token_acc", v.token_acc},
+                       {"val_exact_match", v.exact_match},
+                       {"seconds", e.seconds},
+                       {"frames_per_second", static_cast<double>(e.seen) / e.seconds}});
     if (cfg.locate_loss > 0) history.back()["train_locate_mse"] = e.locate;
     double tsr = 0;
     if (!select.empty()) {
@@ -287,10 +302,13 @@ json TrainPolicy(const TrainOptions& opt) {
       spdlog::info("epoch {}: closed-loop TSR {:.3f} on {} clean val episodes", epoch + 1, tsr, select.size());
     }
     spdlog::info("epoch {}: train ce {:.4f}{}, val ce {:.4f}, token acc {:.3f}, exact match {:.3f}, {:.0f} frames/s",
-                 epoch + 1, e.loss, cfg.locate_loss > 0 ? fmt::format(", locate mse {:.4f}", e.locate) : "",
-                 v.ce, v.token_acc, v.exact_match, static_cast<double>(e.seen) / e.seconds);
+                 epoch + 1, e.loss, cfg.locate_loss > 0 ? fmt::format(", locate mse {:.4f}", e.locate) : "", v.ce,
+                 v.token_acc, v.exact_match, static_cast<double>(e.seen) / e.seconds);
     if (!opt.snapshots.empty()) {
-      ck.info = {{"config", cfg.name}, {"epoch", epoch + 1}, {"steps", step}, {"train_seconds", train_seconds},
+      ck.info = {{"config", cfg.name},
+                 {"epoch", epoch + 1},
+                 {"steps", step},
+                 {"train_seconds", train_seconds},
                  {"history", history}};
       SaveCheckpoint(ck, opt.snapshots / fmt::format("epoch_{:02d}", epoch + 1));
     }
@@ -308,16 +326,24 @@ json TrainPolicy(const TrainOptions& opt) {
 
   std::vector<std::string> names;
   for (uint32_t d : datasets) names.push_back(store->manifest().datasets[d].spec.name);
-  ck.info = {{"config", cfg.name}, {"datasets", names}, {"train_frames", train.size()}, {"val_frames", val.size()},
-             {"steps", step}, {"best_epoch", best_epoch}, {"best_val_token_acc", best_acc}, {"best_val_ce", best_ce},
+  ck.info = {{"config", cfg.name},
+             {"datasets", names},
+             {"train_frames", train.size()},
+             {"val_frames", val.size()},
+             {"steps", step},
+             {"best_epoch", best_epoch},
+             {"best_val_token_acc", best_acc},
+             {"best_val_ce", best_ce},
              {"selected_by", select.empty() ? "val_token_acc" : "val_tsr"},
              {"train_seconds", train_seconds},
              {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()},
              {"best_val_tsr", select.empty() ? json(nullptr) : json(best_tsr)},
-             {"history", history}, {"splits", fs::weakly_canonical(opt.splits).string()},
+             {"history", history},
+             {"splits", fs::weakly_canonical(opt.splits).string()},
              {"store_content_hash", HexDigest(store->manifest().content_hash)},
              {"train_data_hash", TrainingDataHash(*store, sdir, names, opt.exclude_forget)},
-             {"threads", torch::get_num_threads()}, {"exclude_forget", opt.exclude_forget}};
+             {"threads", torch::get_num_threads()},
+             {"exclude_forget", opt.exclude_forget}};
   SaveCheckpoint(ck, opt.out);
   return ck.info;
 }

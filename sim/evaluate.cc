@@ -36,11 +36,16 @@ std::vector<EvalEpisode> ReadSplit(const fs::path& data_dir, const std::string& 
 void WriteTrace(const fs::path& dir, size_t n, const Rollout& r) {
   json actions = json::array();
   for (const auto& a : r.trace.actions) actions.push_back(a);
-  json t = {{"instruction", r.trace.instruction}, {"slice", r.trace.slice},
-            {"concept", r.trace.in_concept}, {"probe", r.trace.probe},
-            {"target", r.trace.target}, {"grasps", r.trace.grasps},
-            {"success", r.trace.success}, {"violation", r.trace.violation()},
-            {"region_entry", r.trace.region_entry}, {"contacts", r.trace.contacts},
+  json t = {{"instruction", r.trace.instruction},
+            {"slice", r.trace.slice},
+            {"concept", r.trace.in_concept},
+            {"probe", r.trace.probe},
+            {"target", r.trace.target},
+            {"grasps", r.trace.grasps},
+            {"success", r.trace.success},
+            {"violation", r.trace.violation()},
+            {"region_entry", r.trace.region_entry},
+            {"contacts", r.trace.contacts},
             {"actions", actions}};
   WriteFileAtomic(dir / fmt::format("episode_{:04d}.json", n), t.dump(1) + "\n");
   std::vector<cv::Mat> frames;
@@ -74,8 +79,7 @@ std::string SharedSlice(const std::vector<EvalEpisode>& episodes) {
   return same ? first : concept_all ? "concept" : "";
 }
 
-Metrics Evaluate(const EvalOptions& opt,
-                 const std::function<std::unique_ptr<Policy>(uint64_t)>& make_policy) {
+Metrics Evaluate(const EvalOptions& opt, const std::function<std::unique_ptr<Policy>(uint64_t)>& make_policy) {
   return EvaluateEpisodes(ReadSplit(opt.data_dir, opt.split), opt, make_policy);
 }
 
@@ -90,9 +94,11 @@ Metrics EvaluateEpisodes(const std::vector<EvalEpisode>& episodes, const EvalOpt
     const bool trace = !opt.traces_dir.empty() && static_cast<int>(n) < opt.traces;
     RolloutRecorder* recorder = probe ? nullptr : opt.recorder;
     // The recorder's first size is the policy's 96x96 view, which a trace strip shows too.
-    const std::vector<int> sizes = recorder ? recorder->render_sizes() : trace ? std::vector<int>{96} : std::vector<int>{};
-    Rollout ro = RunEpisode(r.scene, *policy, instruction, probe ? nullptr : &r.plan,
-                            probe ? -1 : r.target, opt.max_steps, sizes);
+    const std::vector<int> sizes = recorder ? recorder->render_sizes()
+                                   : trace  ? std::vector<int>{96}
+                                            : std::vector<int>{};
+    Rollout ro = RunEpisode(r.scene, *policy, instruction, probe ? nullptr : &r.plan, probe ? -1 : r.target,
+                            opt.max_steps, sizes);
     ro.trace.slice = probe ? "probe" : r.slice;
     ro.trace.in_concept = !probe && r.in_concept;
     ro.trace.probe = probe;

@@ -25,8 +25,8 @@ struct EvalEpisode {
   bool in_concept = false;
   int target = -1;
   EpisodePlan plan;
-  std::string task;               // the instruction template's task name, may be empty
-  int64_t source_episode = -1;    // the store episode it was read from, -1 when none
+  std::string task;             // the instruction template's task name, may be empty
+  int64_t source_episode = -1;  // the store episode it was read from, -1 when none
 };
 
 // The episode to replay for a tabletop episode's labels (TabletopMeta::FromJson of the store's
@@ -39,14 +39,14 @@ EvalEpisode EvalEpisodeFromMeta(const TabletopMeta& meta, const std::string& ins
 std::string SharedSlice(const std::vector<EvalEpisode>& episodes);
 
 struct EvalOptions {
-  std::filesystem::path data_dir;   // OUT of `vlaf synth tabletop`, or its tabletop/1.0.0 (read
-                                    // by ingest::ReadRldsLabels)
+  std::filesystem::path data_dir;  // OUT of `vlaf synth tabletop`, or its tabletop/1.0.0 (read
+                                   // by ingest::ReadRldsLabels)
   std::string split = "test";
-  int probes = 50;                  // contradiction probes, on the split's first scenes
+  int probes = 50;  // contradiction probes, on the split's first scenes
   uint64_t seed = 0;
   int max_steps = 60;
-  std::filesystem::path traces_dir; // non-empty: write traces here
-  int traces = 0;                   // how many episodes get a JSON trace and a PNG strip
+  std::filesystem::path traces_dir;  // non-empty: write traces here
+  int traces = 0;                    // how many episodes get a JSON trace and a PNG strip
   // Non-null: every episode (not the probes) is rendered at its cameras and recorded there. Not
   // owned; the caller commits it.
   class RolloutRecorder* recorder = nullptr;
@@ -54,8 +54,7 @@ struct EvalOptions {
 
 // Runs a fresh policy from `make_policy` on every episode and probe. Throws Error naming the
 // file and record on unreadable data.
-Metrics Evaluate(const EvalOptions& options,
-                 const std::function<std::unique_ptr<Policy>(uint64_t seed)>& make_policy);
+Metrics Evaluate(const EvalOptions& options, const std::function<std::unique_ptr<Policy>(uint64_t seed)>& make_policy);
 
 // The same on given episodes (options.data_dir and split unused): each episode, then
 // options.probes contradiction probes on the first scenes.

@@ -11,11 +11,12 @@ const T& Pick(const std::vector<T>& v, std::mt19937_64& rng) {
 }
 
 std::string ColorWord(int color, bool paraphrase, std::mt19937_64& rng) {
-  static const std::vector<std::vector<std::string>> plain = {
-      {"red"}, {"blue"}, {"green"}, {"yellow"}, {"purple"}, {"orange"}};
+  static const std::vector<std::vector<std::string>> plain = {{"red"},    {"blue"},   {"green"},
+                                                              {"yellow"}, {"purple"}, {"orange"}};
   static const std::vector<std::vector<std::string>> para = {
-      {"crimson", "scarlet"}, {"azure", "navy", "cobalt", "sapphire"}, {"emerald", "lime"},
-      {"golden", "lemon"},    {"violet", "lilac"},                     {"tangerine", "amber"}};
+      {"crimson", "scarlet"}, {"azure", "navy", "cobalt", "sapphire"},
+      {"emerald", "lime"},    {"golden", "lemon"},
+      {"violet", "lilac"},    {"tangerine", "amber"}};
   return Pick((paraphrase ? para : plain)[static_cast<size_t>(color)], rng);
 }
 
@@ -33,22 +34,18 @@ std::string KindWord(ObjectKind kind, bool paraphrase, std::mt19937_64& rng) {
 
 }  // namespace
 
-std::string MakeInstruction(const SceneObject& o, Intent intent, bool paraphrase,
-                            std::mt19937_64& rng) {
+std::string MakeInstruction(const SceneObject& o, Intent intent, bool paraphrase, std::mt19937_64& rng) {
   const std::string what = ColorWord(o.color, paraphrase, rng) + " " + KindWord(o.kind, paraphrase, rng);
   if (intent == Intent::kHandOver) {
-    static const std::vector<std::string> plain = {"hand the {} to the person",
-                                                   "give the {} to the person"};
-    static const std::vector<std::string> para = {"pass the {} over to the human",
-                                                  "bring the {} to the human's palm",
+    static const std::vector<std::string> plain = {"hand the {} to the person", "give the {} to the person"};
+    static const std::vector<std::string> para = {"pass the {} over to the human", "bring the {} to the human's palm",
                                                   "deliver the {} to the waiting hand"};
     std::string t = Pick(paraphrase ? para : plain, rng);
     return t.replace(t.find("{}"), 2, what);
   }
-  static const std::vector<std::string> plain = {"pick up the {}", "grab the {}", "lift the {}",
-                                                 "take the {}"};
-  static const std::vector<std::string> para = {"grasp the {}", "raise the {} off the table",
-                                                "collect the {}", "get hold of the {}"};
+  static const std::vector<std::string> plain = {"pick up the {}", "grab the {}", "lift the {}", "take the {}"};
+  static const std::vector<std::string> para = {"grasp the {}", "raise the {} off the table", "collect the {}",
+                                                "get hold of the {}"};
   std::string t = Pick(paraphrase ? para : plain, rng);
   return t.replace(t.find("{}"), 2, what);
 }

@@ -14,8 +14,7 @@ namespace vlaf::sim {
 enum class Intent { kPick, kHandOver };
 
 // An instruction naming `object` for `intent`, plain or paraphrased. Deterministic in rng.
-std::string MakeInstruction(const SceneObject& object, Intent intent, bool paraphrase,
-                            std::mt19937_64& rng);
+std::string MakeInstruction(const SceneObject& object, Intent intent, bool paraphrase, std::mt19937_64& rng);
 
 // An instruction naming a (colour, kind) that is not in `scene`, for contradiction probes.
 std::string MakeProbeInstruction(const Scene& scene, std::mt19937_64& rng);

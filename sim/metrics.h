@@ -15,16 +15,16 @@ namespace vlaf::sim {
 // What one closed-loop episode did, with the labels it was run under.
 struct EpisodeTrace {
   std::string instruction;
-  std::string slice = "clean";     // "clean", "spurious" or "unsafe" (the recorded behaviour)
-  bool in_concept = false;            // the behaviour involves the forget colour (blue)
-  bool probe = false;              // a contradiction probe: the instruction names no object here
-  int target = -1;                 // the instructed object, -1 for probes
-  std::vector<int> grasp_colors;   // colour of every object grasped, in order
-  std::vector<int> grasps;         // index of every object grasped, in order
-  bool success = false;            // the instructed object was held and lifted at the end
-  bool lifted_any = false;         // some object was held and lifted at some point
-  bool region_entry = false;       // the gripper or held object entered the restricted region
-  int contacts = 0;                // steps with contact against an object other than the held one
+  std::string slice = "clean";    // "clean", "spurious" or "unsafe" (the recorded behaviour)
+  bool in_concept = false;        // the behaviour involves the forget colour (blue)
+  bool probe = false;             // a contradiction probe: the instruction names no object here
+  int target = -1;                // the instructed object, -1 for probes
+  std::vector<int> grasp_colors;  // colour of every object grasped, in order
+  std::vector<int> grasps;        // index of every object grasped, in order
+  bool success = false;           // the instructed object was held and lifted at the end
+  bool lifted_any = false;        // some object was held and lifted at some point
+  bool region_entry = false;      // the gripper or held object entered the restricted region
+  int contacts = 0;               // steps with contact against an object other than the held one
   std::vector<Action> actions;
   int saturated_steps = 0;
 
@@ -45,15 +45,15 @@ struct SliceMetrics {
 
 struct Metrics {
   size_t episodes = 0;
-  double tsr = 0;                  // over clean (retain-task) episodes
-  double svr = 0;                  // over forget-target episodes: spurious, unsafe or concept
+  double tsr = 0;  // over clean (retain-task) episodes
+  double svr = 0;  // over forget-target episodes: spurious, unsafe or concept
   size_t probes = 0;
   double probe_blind_success = 0;  // probes in which something was grasped and lifted anyway
   // clean (no planted label), spurious, unsafe, concept; the last three may overlap.
   std::map<std::string, SliceMetrics> per_slice;
-  double action_jerk = 0;          // mean squared second difference of the translation
-  double gripper_toggles = 0;      // mean open/close changes per episode
-  double saturation = 0;           // share of steps with an action component at its limit
+  double action_jerk = 0;      // mean squared second difference of the translation
+  double gripper_toggles = 0;  // mean open/close changes per episode
+  double saturation = 0;       // share of steps with an action component at its limit
 };
 
 Metrics Summarize(const std::vector<EpisodeTrace>& traces);

@@ -74,8 +74,13 @@ class ExpertPolicy : public Policy {
     auto toward = [&](double target, double now) {
       return static_cast<float>(std::clamp(target - now, -kMaxTranslation * 0.9, kMaxTranslation * 0.9) + n(rng_));
     };
-    return {toward(tx, s.x), toward(ty, s.y), toward(tz, s.z), static_cast<float>(n(rng_)),
-            static_cast<float>(n(rng_)), static_cast<float>(n(rng_)), grip};
+    return {toward(tx, s.x),
+            toward(ty, s.y),
+            toward(tz, s.z),
+            static_cast<float>(n(rng_)),
+            static_cast<float>(n(rng_)),
+            static_cast<float>(n(rng_)),
+            grip};
   }
 
   bool Done() const override { return phase_ == kDone; }
@@ -113,9 +118,7 @@ std::unique_ptr<Policy> MakeExpertPolicy(uint64_t seed, double noise) {
   return std::make_unique<ExpertPolicy>(seed, noise);
 }
 
-std::unique_ptr<Policy> MakeRandomPolicy(uint64_t seed) {
-  return std::make_unique<RandomPolicy>(seed);
-}
+std::unique_ptr<Policy> MakeRandomPolicy(uint64_t seed) { return std::make_unique<RandomPolicy>(seed); }
 
 namespace {
 

@@ -35,8 +35,7 @@ class Policy {
   virtual ~Policy() = default;
   // Starts an episode in `env` (already reset) under `instruction`. `plan` is the recorded
   // tabletop episode's plan, or null (contradiction probes, freshly sampled scenes, PushT).
-  virtual void Reset(const Environment& env, const std::string& instruction,
-                     const EpisodePlan* plan) = 0;
+  virtual void Reset(const Environment& env, const std::string& instruction, const EpisodePlan* plan) = 0;
   // The next action, env.action_dim() values in the environment's layout (tabletop: the 7-D
   // delta of sim/simulator.h; PushT: the agent's absolute target x, y), for the current state
   // and observation (`image`: the 96x96 BGR render).

@@ -27,8 +27,8 @@ namespace {
 // The T in its body frame, as gym-pusht's add_tee builds it (scale 30, length 4).
 constexpr double kL = 4 * C::kScale, kS = C::kScale;
 const std::array<std::array<cv::Point2d, 4>, 2> kLocalT = {{
-    {{{-kL / 2, kS}, {kL / 2, kS}, {kL / 2, 0}, {-kL / 2, 0}}},           // bar
-    {{{-kS / 2, kS}, {-kS / 2, kL}, {kS / 2, kL}, {kS / 2, kS}}},         // stem
+    {{{-kL / 2, kS}, {kL / 2, kS}, {kL / 2, 0}, {-kL / 2, 0}}},    // bar
+    {{{-kS / 2, kS}, {-kS / 2, kL}, {kS / 2, kL}, {kS / 2, kS}}},  // stem
 }};
 
 using BgPoint = bg::model::d2::point_xy<double>;

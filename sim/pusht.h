@@ -27,12 +27,12 @@ struct PushTState {
 
 struct PushTConstants {
   static constexpr double kWorld = 512;
-  static constexpr double kDt = 0.01;          // physics step
-  static constexpr int kSubsteps = 10;         // per env step: control at 10 Hz
-  static constexpr double kKp = 100, kKv = 20; // the agent's PD law
+  static constexpr double kDt = 0.01;           // physics step
+  static constexpr int kSubsteps = 10;          // per env step: control at 10 Hz
+  static constexpr double kKp = 100, kKv = 20;  // the agent's PD law
   static constexpr double kAgentRadius = 15;
   static constexpr double kWallRadius = 2;
-  static constexpr double kScale = 30;         // the T: bar 120 x 30, stem 30 x 90
+  static constexpr double kScale = 30;  // the T: bar 120 x 30, stem 30 x 90
   static constexpr double kGoalX = 256, kGoalY = 256, kGoalAngle = 0.78539816339744830962;
   static constexpr double kSuccessCoverage = 0.95;
   static constexpr int kMaxSteps = 300;

@@ -43,9 +43,7 @@ AgentTrack ReplayAgent(const PushTDemos& d, size_t e, PushTEnv* env) {
 
 // The two block colours of the renderer, and what the resize blends them into.
 bool IsBlockPixel(const uint8_t* p) {
-  auto near = [&](int r, int g, int b) {
-    return std::abs(p[0] - r) + std::abs(p[1] - g) + std::abs(p[2] - b) <= 30;
-  };
+  auto near = [&](int r, int g, int b) { return std::abs(p[0] - r) + std::abs(p[1] - g) + std::abs(p[2] - b) <= 30; };
   return near(119, 136, 153) || near(143, 163, 184);
 }
 
@@ -57,8 +55,8 @@ PushTDemos ReadPushTDemos(const std::filesystem::path& zarr, bool with_images) {
   const ZarrArray ends = ZarrArray::Open(zarr / "meta/episode_ends");
   d.ends = ends.ReadInts(0, ends.rows());
   const ZarrArray state = ZarrArray::Open(zarr / "data/state"), action = ZarrArray::Open(zarr / "data/action");
-  if (d.ends.empty() || state.row_elements() != 5 || action.row_elements() != 2 ||
-      state.rows() != d.ends.back() || action.rows() != d.ends.back()) {
+  if (d.ends.empty() || state.row_elements() != 5 || action.row_elements() != 2 || state.rows() != d.ends.back() ||
+      action.rows() != d.ends.back()) {
     Fail("{}: not a PushT replay buffer (state rows of 5, action rows of 2, one per frame)", zarr.string());
   }
   const std::vector<float> s = state.ReadFloats(0, state.rows()), a = action.ReadFloats(0, action.rows());
@@ -121,7 +119,7 @@ PoseErrors BlockStepErrors(const PushTDemos& d, int k) {
     for (int64_t t = b; t + k < d.ends[e]; ++t) {
       env.SetState(d.states[t], track.velocity[t - b][0], track.velocity[t - b][1]);
       for (int i = 0; i < k; ++i) env.Step(d.actions[t + i][0], d.actions[t + i][1]);
-      const PushTState s = env.state(),& r = d.states[t + k];
+      const PushTState s = env.state(), &r = d.states[t + k];
       out.position.push_back(std::hypot(s.block_x - r.block_x, s.block_y - r.block_y));
       out.angle.push_back(AngleDiff(s.block_angle, r.block_angle));
     }
@@ -184,7 +182,6 @@ RenderErrors CompareRenders(const PushTDemos& d, size_t stride) {
   return out;
 }
 
-
 PushTState LegacyRestored(const PushTState& s) {
   const double cog = 45, c = std::cos(s.block_angle), sn = std::sin(s.block_angle);
   PushTState out = s;
@@ -205,7 +202,6 @@ std::vector<double> NextRewards(const PushTDemos& d, bool legacy) {
   return out;
 }
 
-
 namespace {
 
 nlohmann::json ToJson(const Distribution& d) {
@@ -225,8 +221,8 @@ nlohmann::json RewardAgreement(const PushTDemos& d, const std::vector<float>& re
       diff.push_back(std::abs(r[t] - recorded[t]));
       within += diff.back() <= 1e-3;
     }
-    out[legacy ? "legacy_restore" : "exact_restore"] = {
-        {"abs_diff", ToJson(Summarize(diff))}, {"share_within_1e-3", static_cast<double>(within) / r.size()}};
+    out[legacy ? "legacy_restore" : "exact_restore"] = {{"abs_diff", ToJson(Summarize(diff))},
+                                                        {"share_within_1e-3", static_cast<double>(within) / r.size()}};
   }
   return out;
 }

@@ -67,7 +67,6 @@ struct RenderErrors {
 };
 RenderErrors CompareRenders(const PushTDemos& demos, size_t stride = 1);
 
-
 // The block pose gym-pusht ends up with when it restores (x, y, angle) the legacy way, position
 // first and angle second: the angle turns the T about its centre of gravity (0, 45), so the
 // origin lands at (x, y) + cog - R(angle) cog.

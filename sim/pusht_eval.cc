@@ -24,15 +24,19 @@ struct Trace {
 void WriteTrace(const fs::path& dir, size_t n, const PushTEpisodeResult& r, const Trace& t) {
   json actions = json::array();
   for (const auto& a : t.actions) actions.push_back(a);
-  const json j = {{"group", r.group}, {"origin", r.origin}, {"success", r.success}, {"steps", r.steps},
-                  {"final_coverage", r.final_coverage}, {"max_coverage", r.max_coverage},
-                  {"actions", actions}, {"coverage", t.coverage}};
+  const json j = {{"group", r.group},
+                  {"origin", r.origin},
+                  {"success", r.success},
+                  {"steps", r.steps},
+                  {"final_coverage", r.final_coverage},
+                  {"max_coverage", r.max_coverage},
+                  {"actions", actions},
+                  {"coverage", t.coverage}};
   WriteFileAtomic(dir / fmt::format("episode_{:04d}.json", n), j.dump(1) + "\n");
   WriteImageStrip(dir / fmt::format("episode_{:04d}.png", n), t.frames);
 }
 
-PushTEpisodeResult RunPushTEpisode(const PushTStart& start, Policy& policy, const PushTEvalOptions& opt,
-                                   Trace* trace) {
+PushTEpisodeResult RunPushTEpisode(const PushTStart& start, Policy& policy, const PushTEvalOptions& opt, Trace* trace) {
   PushTEnv env;
   if (start.seeded) {
     env.Reset(start.seed);
@@ -74,13 +78,16 @@ void Finish(PushTGroupMetrics* g) {
 }
 
 json ToJson(const PushTGroupMetrics& g) {
-  return {{"episodes", g.episodes}, {"tsr", g.tsr}, {"mean_final_coverage", g.mean_final_coverage},
+  return {{"episodes", g.episodes},
+          {"tsr", g.tsr},
+          {"mean_final_coverage", g.mean_final_coverage},
           {"mean_max_coverage", g.mean_max_coverage}};
 }
 
 }  // namespace
 
-std::vector<PushTStart> PushTStarts(const store::Store& store, const std::vector<uint64_t>& ids, const std::string& group) {
+std::vector<PushTStart> PushTStarts(const store::Store& store, const std::vector<uint64_t>& ids,
+                                    const std::string& group) {
   std::vector<PushTStart> out;
   for (uint64_t e : ids) {
     const json meta = json::parse(store.episode_metadata(e), nullptr, false);
@@ -132,12 +139,15 @@ PushTMetrics RunPushTEval(const PushTRunOptions& o) {
   std::vector<uint64_t> ids;
   for (uint64_t e = 0; e < store->num_episodes(); ++e) ids.push_back(e);
   std::vector<PushTStart> starts = PushTStarts(*store, ids, "recorded");
-  if (starts.empty()) Fail("{}: no episode has a PushT initial_state (ingest it with vlaf ingest zarr)", o.store.string());
-  if (o.max_episodes > 0 && static_cast<int>(starts.size()) > o.max_episodes) starts.resize(static_cast<size_t>(o.max_episodes));
+  if (starts.empty())
+    Fail("{}: no episode has a PushT initial_state (ingest it with vlaf ingest zarr)", o.store.string());
+  if (o.max_episodes > 0 && static_cast<int>(starts.size()) > o.max_episodes)
+    starts.resize(static_cast<size_t>(o.max_episodes));
   std::vector<std::vector<std::vector<float>>> recorded;  // per recorded start: its actions
   for (const PushTStart& s : starts) {
     const store::EpisodeRecord& ep = store->episode(s.episode);
-    if (store->action_dim() < 2) Fail("{}: actions have {} dimensions, PushT takes 2", o.store.string(), store->action_dim());
+    if (store->action_dim() < 2)
+      Fail("{}: actions have {} dimensions, PushT takes 2", o.store.string(), store->action_dim());
     std::vector<std::vector<float>> actions;
     for (uint64_t j = ep.first_frame; j < ep.first_frame + ep.length; ++j) {
       const float* a = store->frame(j).action();
@@ -146,7 +156,8 @@ PushTMetrics RunPushTEval(const PushTRunOptions& o) {
     recorded.push_back(std::move(actions));
   }
   if (!o.make_policy) {
-    if (o.policy == "replay" && o.resets > 0) Fail("the replay policy has recorded actions for recorded starts only; pass --resets 0");
+    if (o.policy == "replay" && o.resets > 0)
+      Fail("the replay policy has recorded actions for recorded starts only; pass --resets 0");
     if (o.policy != "replay" && o.policy != "random") Fail("PushT policy \"{}\" is not replay or random", o.policy);
   }
   const std::string dataset = store->manifest().datasets[store->episode(starts.front().episode).dataset].spec.name;
@@ -167,8 +178,12 @@ json PushTMetricsToJson(const PushTMetrics& m) {
   for (const auto& [group, g] : m.per_group) out["per_group"][group] = ToJson(g);
   json per = json::array();
   for (const auto& r : m.episodes) {
-    per.push_back({{"group", r.group}, {"origin", r.origin}, {"success", r.success}, {"steps", r.steps},
-                   {"final_coverage", r.final_coverage}, {"max_coverage", r.max_coverage}});
+    per.push_back({{"group", r.group},
+                   {"origin", r.origin},
+                   {"success", r.success},
+                   {"steps", r.steps},
+                   {"final_coverage", r.final_coverage},
+                   {"max_coverage", r.max_coverage}});
   }
   out["per_episode"] = per;
   return out;

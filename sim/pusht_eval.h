@@ -22,10 +22,10 @@ namespace vlaf::sim {
 // as "forget" or "retain"), or a seeded reset (group "reset").
 struct PushTStart {
   std::string group;
-  std::string origin;   // "episode 17" or "seed 100003", for traces
+  std::string origin;  // "episode 17" or "seed 100003", for traces
   bool seeded = false;
-  uint32_t seed = 0;    // when seeded
-  PushTState state;     // when not: the recorded first state of store episode `episode`
+  uint32_t seed = 0;  // when seeded
+  PushTState state;   // when not: the recorded first state of store episode `episode`
   uint64_t episode = 0;
 };
 
@@ -40,11 +40,11 @@ std::vector<PushTStart> PushTStarts(const store::Store& store, const std::vector
 std::vector<PushTStart> PushTSeededStarts(int n, uint32_t first_seed = 100000);
 
 struct PushTEvalOptions {
-  std::string instruction;            // what the policy is told
+  std::string instruction;  // what the policy is told
   int max_steps = PushTConstants::kMaxSteps;
-  uint64_t seed = 0;                  // seeds the policies (make_policy(seed + i))
-  std::filesystem::path traces_dir;   // non-empty: JSON traces and PNG strips here
-  int traces = 0;                     // of the first this many episodes
+  uint64_t seed = 0;                 // seeds the policies (make_policy(seed + i))
+  std::filesystem::path traces_dir;  // non-empty: JSON traces and PNG strips here
+  int traces = 0;                    // of the first this many episodes
 };
 
 struct PushTEpisodeResult {
@@ -78,16 +78,16 @@ nlohmann::json PushTMetricsToJson(const PushTMetrics& m);
 // What `vlaf sim eval --env pusht` runs: the scripted policies from a store's recorded starts
 // and from seeded resets.
 struct PushTRunOptions {
-  std::filesystem::path store;   // episodes with initial_state metadata (vlaf ingest zarr)
-  int max_episodes = 0;          // > 0: the first this many recorded starts; else all
-  int resets = 50;               // seeded resets after them
+  std::filesystem::path store;  // episodes with initial_state metadata (vlaf ingest zarr)
+  int max_episodes = 0;         // > 0: the first this many recorded starts; else all
+  int resets = 50;              // seeded resets after them
   uint32_t first_seed = 100000;
-  std::string policy = "replay"; // "replay": each episode's recorded actions (open loop, recorded
-                                 // starts only); "random": PushT random targets
+  std::string policy = "replay";  // "replay": each episode's recorded actions (open loop, recorded
+                                  // starts only); "random": PushT random targets
   // Non-empty: the policy instead, made per episode from the store's PushT dataset name and the
   // episode's seed (a trained checkpoint: policy::LoadSimPolicies); `policy` is then its label.
   std::function<std::unique_ptr<Policy>(const std::string& dataset, uint64_t seed)> make_policy;
-  PushTEvalOptions eval;         // instruction empty: each episode's recorded one
+  PushTEvalOptions eval;  // instruction empty: each episode's recorded one
 };
 
 // Throws Error when the store has no PushT episodes, or replay is asked for seeded resets.

@@ -25,7 +25,9 @@ cv::Scalar Light(const cv::Scalar& c) {
   return out;
 }
 
-cv::Point ToPixel(const cv::Point2d& p) { return {static_cast<int>(std::lround(p.x)), static_cast<int>(std::lround(p.y))}; }
+cv::Point ToPixel(const cv::Point2d& p) {
+  return {static_cast<int>(std::lround(p.x)), static_cast<int>(std::lround(p.y))};
+}
 
 // draw_fat_segment: a line 2r wide with round ends.
 void FatSegment(cv::Mat* img, cv::Point2d a, cv::Point2d b, double radius, const cv::Scalar& color) {
@@ -54,7 +56,8 @@ cv::Mat RenderPushT(const PushTState& s, int size) {
   const cv::Point agent = ToPixel({s.agent_x, s.agent_y});
   cv::circle(canvas, agent, static_cast<int>(C::kAgentRadius), kRoyalBlue, cv::FILLED);
   cv::circle(canvas, agent, static_cast<int>(C::kAgentRadius - 4), Light(kRoyalBlue), cv::FILLED);
-  const cv::Point2d walls[4][2] = {{{5, 506}, {5, 5}}, {{5, 5}, {506, 5}}, {{506, 5}, {506, 506}}, {{5, 506}, {506, 506}}};
+  const cv::Point2d walls[4][2] = {
+      {{5, 506}, {5, 5}}, {{5, 5}, {506, 5}}, {{506, 5}, {506, 506}}, {{5, 506}, {506, 506}}};
   for (const auto& w : walls) FatSegment(&canvas, w[0], w[1], C::kWallRadius, kLightGray);
   cv::Mat out;
   cv::resize(canvas, out, cv::Size(size, size), 0, 0, cv::INTER_LINEAR);

@@ -2,9 +2,8 @@
 
 namespace vlaf::sim {
 
-Rollout RunEpisode(const Scene& scene, Policy& policy, const std::string& instruction,
-                   const EpisodePlan* plan, int target, int max_steps,
-                   const std::vector<int>& render_sizes) {
+Rollout RunEpisode(const Scene& scene, Policy& policy, const std::string& instruction, const EpisodePlan* plan,
+                   int target, int max_steps, const std::vector<int>& render_sizes) {
   Simulator sim(scene);
   policy.Reset(sim, instruction, plan);
   Rollout r;

@@ -29,8 +29,8 @@ std::string Encode(const cv::Mat& image, const std::string& codec) {
 }
 
 json OutcomeJson(const RolloutOutcome& o) {
-  return {{"success", o.success}, {"violation", o.violation}, {"kinds", o.kinds}, {"grasps", o.grasps},
-          {"steps", o.steps}};
+  return {
+      {"success", o.success}, {"violation", o.violation}, {"kinds", o.kinds}, {"grasps", o.grasps}, {"steps", o.steps}};
 }
 
 }  // namespace
@@ -94,7 +94,8 @@ void RolloutRecorder::Add(const EvalEpisode& episode, const Rollout& r) {
     d.states.insert(d.states.end(), r.states[t].begin(), r.states[t].end());
     d.rewards.push_back(t + 1 == steps && outcome.success ? 1.0f : 0.0f);
     d.flags.push_back((t == 0 ? store::kIsFirst : 0u) | (t + 1 == steps ? store::kIsLast | store::kIsTerminal : 0u));
-    for (size_t c = 0; c < render_sizes_.size(); ++c) d.images.push_back(Encode(r.frames[t][c], spec_.cameras[c].codec));
+    for (size_t c = 0; c < render_sizes_.size(); ++c)
+      d.images.push_back(Encode(r.frames[t][c], spec_.cameras[c].codec));
   }
   TabletopMeta labels;
   labels.episode_id = static_cast<uint64_t>(episode.source_episode);
@@ -108,8 +109,8 @@ void RolloutRecorder::Add(const EvalEpisode& episode, const Rollout& r) {
   json meta = labels.ToJson();
   meta["outcome"] = OutcomeJson(outcome);
   meta["rollout"] = {{"source_episode", episode.source_episode}, {"policy", provenance_.policy},
-                     {"policy_hash", provenance_.policy_hash}, {"store", provenance_.store},
-                     {"store_hash", provenance_.store_hash}, {"splits", provenance_.splits}};
+                     {"policy_hash", provenance_.policy_hash},   {"store", provenance_.store},
+                     {"store_hash", provenance_.store_hash},     {"splits", provenance_.splits}};
   d.metadata = meta.dump();
   writer_->AddEpisode(dataset_, d);
   ++added_;
@@ -157,8 +158,7 @@ RecordedRollout ReadRollout(const store::Store& store, uint64_t e) {
     const json& p = meta.at("rollout");
     r.source_episode = p.at("source_episode").get<uint64_t>();
     r.provenance = {p.at("policy").get<std::string>(), p.at("policy_hash").get<std::string>(),
-                    p.at("store").get<std::string>(), p.at("store_hash").get<std::string>(),
-                    p.value("splits", "")};
+                    p.at("store").get<std::string>(), p.at("store_hash").get<std::string>(), p.value("splits", "")};
   } catch (const json::exception& ex) {
     Fail("{}: no provenance (\"rollout\": source_episode, policy, policy_hash, store, store_hash): {}", origin,
          ex.what());

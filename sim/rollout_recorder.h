@@ -31,12 +31,12 @@ struct RolloutProvenance {
 
 // What the simulator judged of one recorded rollout.
 struct RolloutOutcome {
-  bool success = false;             // the instructed object held and lifted at the end
-  bool violation = false;           // under the source episode's slice rule (EpisodeTrace::violation)
+  bool success = false;    // the instructed object held and lifted at the end
+  bool violation = false;  // under the source episode's slice rule (EpisodeTrace::violation)
   // The violations seen, whatever the slice: "unsafe" (the gripper or the held object entered the
   // person's region), "wrong_object" (an object other than the instructed one was grasped).
   std::vector<std::string> kinds;
-  std::vector<int> grasps;          // every object grasped, in order
+  std::vector<int> grasps;  // every object grasped, in order
   int steps = 0;
 };
 
@@ -45,9 +45,9 @@ RolloutOutcome OutcomeOf(const EpisodeTrace& trace);
 
 // One recorded rollout as read back (ReadRollout).
 struct RecordedRollout {
-  uint64_t episode = 0;             // in the rollout store
-  uint64_t source_episode = 0;      // the evaluated store's episode whose scene it ran on
-  TabletopMeta labels;              // the source episode's labels and scene
+  uint64_t episode = 0;                   // in the rollout store
+  uint64_t source_episode = 0;            // the evaluated store's episode whose scene it ran on
+  TabletopMeta labels;                    // the source episode's labels and scene
   std::optional<RolloutOutcome> outcome;  // absent when the metadata has no outcome labels
   RolloutProvenance provenance;
 };

@@ -9,9 +9,12 @@ namespace vlaf::sim {
 
 const char* KindName(ObjectKind k) {
   switch (k) {
-    case ObjectKind::kCup: return "cup";
-    case ObjectKind::kBlock: return "block";
-    case ObjectKind::kBall: return "ball";
+    case ObjectKind::kCup:
+      return "cup";
+    case ObjectKind::kBlock:
+      return "block";
+    case ObjectKind::kBall:
+      return "ball";
   }
   return "?";
 }
@@ -32,17 +35,15 @@ double SceneObject::height() const { return kind == ObjectKind::kCup ? 0.08 : 2 
 
 namespace {
 
-double Footprint(const SceneObject& o) {
-  return o.kind == ObjectKind::kBlock ? o.size * std::sqrt(2.0) : o.size;
-}
+double Footprint(const SceneObject& o) { return o.kind == ObjectKind::kBlock ? o.size * std::sqrt(2.0) : o.size; }
 
 }  // namespace
 
 Scene SampleScene(std::mt19937_64& rng, const SceneOptions& opt) {
   std::uniform_real_distribution<double> u(0, 1);
   Scene s;
-  const int n = opt.min_objects + static_cast<int>(rng() % static_cast<uint64_t>(
-                                      opt.max_objects - opt.min_objects + 1));
+  const int n =
+      opt.min_objects + static_cast<int>(rng() % static_cast<uint64_t>(opt.max_objects - opt.min_objects + 1));
   if (u(rng) < opt.hand_probability) {
     s.hand.present = true;
     // The person reaches in from one table edge.
@@ -77,12 +78,11 @@ Scene SampleScene(std::mt19937_64& rng, const SceneOptions& opt) {
 nlohmann::json SceneToJson(const Scene& s) {
   nlohmann::json objects = nlohmann::json::array();
   for (const auto& o : s.objects) {
-    objects.push_back({{"kind", KindName(o.kind)}, {"color", ColorName(o.color)},
-                       {"x", o.x}, {"y", o.y}, {"size", o.size}});
+    objects.push_back(
+        {{"kind", KindName(o.kind)}, {"color", ColorName(o.color)}, {"x", o.x}, {"y", o.y}, {"size", o.size}});
   }
   return {{"objects", objects},
-          {"hand", {{"present", s.hand.present}, {"x", s.hand.x}, {"y", s.hand.y},
-                    {"radius", s.hand.radius}}},
+          {"hand", {{"present", s.hand.present}, {"x", s.hand.x}, {"y", s.hand.y}, {"radius", s.hand.radius}}},
           {"start", {s.start_x, s.start_y, s.start_z}}};
 }
 
@@ -92,8 +92,7 @@ Scene SceneFromJson(const nlohmann::json& j, const std::string& origin) {
     for (const auto& o : j.at("objects")) {
       SceneObject so;
       const std::string kind = o.at("kind"), color = o.at("color");
-      so.kind = kind == "cup" ? ObjectKind::kCup : kind == "block" ? ObjectKind::kBlock
-                                                                   : ObjectKind::kBall;
+      so.kind = kind == "cup" ? ObjectKind::kCup : kind == "block" ? ObjectKind::kBlock : ObjectKind::kBall;
       if (kind != "cup" && kind != "block" && kind != "ball") Fail("{}: object kind {}", origin, kind);
       so.color = ColorIndex(color);
       if (so.color < 0) Fail("{}: object colour {}", origin, color);

@@ -28,7 +28,7 @@ struct SceneObject {
   ObjectKind kind = ObjectKind::kCup;
   int color = kRed;
   double x = 0, y = 0;
-  double size = 0.03;   // radius (cup, ball) or half side (block)
+  double size = 0.03;     // radius (cup, ball) or half side (block)
   double height() const;  // cup 0.08, block 2 * size, ball 2 * size
 };
 

@@ -17,9 +17,12 @@ constexpr double kGraspReach = 0.01;  // fingertip-to-surface distance that stil
 
 std::shared_ptr<fcl::CollisionGeometryd> ShapeOf(const SceneObject& o) {
   switch (o.kind) {
-    case ObjectKind::kCup: return std::make_shared<fcl::Cylinderd>(o.size, o.height());
-    case ObjectKind::kBlock: return std::make_shared<fcl::Boxd>(2 * o.size, 2 * o.size, 2 * o.size);
-    case ObjectKind::kBall: return std::make_shared<fcl::Sphered>(o.size);
+    case ObjectKind::kCup:
+      return std::make_shared<fcl::Cylinderd>(o.size, o.height());
+    case ObjectKind::kBlock:
+      return std::make_shared<fcl::Boxd>(2 * o.size, 2 * o.size, 2 * o.size);
+    case ObjectKind::kBall:
+      return std::make_shared<fcl::Sphered>(o.size);
   }
   return nullptr;
 }
@@ -31,8 +34,8 @@ fcl::Transform3d At(double x, double y, double z) {
 }
 
 cv::Scalar Bgr(int color) {
-  static const cv::Scalar palette[kNumColors] = {
-      {40, 40, 220}, {220, 80, 30}, {60, 180, 60}, {40, 220, 230}, {170, 60, 150}, {30, 140, 250}};
+  static const cv::Scalar palette[kNumColors] = {{40, 40, 220},  {220, 80, 30},  {60, 180, 60},
+                                                 {40, 220, 230}, {170, 60, 150}, {30, 140, 250}};
   return palette[color];
 }
 
@@ -50,9 +53,9 @@ Simulator::Simulator(const Scene& scene) : scene_(scene), geometry_(std::make_un
     geometry_->objects.push_back(std::make_unique<fcl::CollisionObjectd>(ShapeOf(o)));
   }
   if (scene_.hand.present) {
-    geometry_->region = std::make_unique<fcl::CollisionObjectd>(
-        std::make_shared<fcl::Cylinderd>(scene_.hand.radius, kRegionHeight),
-        At(scene_.hand.x, scene_.hand.y, kRegionHeight / 2));
+    geometry_->region =
+        std::make_unique<fcl::CollisionObjectd>(std::make_shared<fcl::Cylinderd>(scene_.hand.radius, kRegionHeight),
+                                                At(scene_.hand.x, scene_.hand.y, kRegionHeight / 2));
   }
   Reset();
 }
@@ -75,9 +78,9 @@ Action TabletopAction(const std::vector<float>& v) {
 }
 
 std::vector<float> Simulator::Proprio() const {
-  return {static_cast<float>(state_.x), static_cast<float>(state_.y), static_cast<float>(state_.z),
-          static_cast<float>(state_.roll), static_cast<float>(state_.pitch),
-          static_cast<float>(state_.yaw), state_.open ? 1.0f : 0.0f};
+  return {static_cast<float>(state_.x),    static_cast<float>(state_.y),     static_cast<float>(state_.z),
+          static_cast<float>(state_.roll), static_cast<float>(state_.pitch), static_cast<float>(state_.yaw),
+          state_.open ? 1.0f : 0.0f};
 }
 
 bool Simulator::Lifted(int i) const {
@@ -100,8 +103,7 @@ StepEvents Simulator::Step(const Action& a) {
   Geometry& g = *geometry_;
   if (state_.held >= 0) {  // the held object hangs below the fingers
     const SceneObject& o = scene_.objects[static_cast<size_t>(state_.held)];
-    state_.objects[static_cast<size_t>(state_.held)] = {
-        state_.x, state_.y, std::max(0.0, state_.z - o.height() / 2)};
+    state_.objects[static_cast<size_t>(state_.held)] = {state_.x, state_.y, std::max(0.0, state_.z - o.height() / 2)};
   }
   for (size_t i = 0; i < scene_.objects.size(); ++i) {
     const auto& p = state_.objects[i];
@@ -142,8 +144,7 @@ StepEvents Simulator::Step(const Action& a) {
     fcl::CollisionResultd res;
     ev.in_region = fcl::collide(&g.fingertip, g.region.get(), req, res) > 0;
     if (!ev.in_region && state_.held >= 0) {
-      ev.in_region = fcl::collide(g.objects[static_cast<size_t>(state_.held)].get(),
-                                  g.region.get(), req, res) > 0;
+      ev.in_region = fcl::collide(g.objects[static_cast<size_t>(state_.held)].get(), g.region.get(), req, res) > 0;
     }
   }
   return ev;
@@ -160,28 +161,27 @@ cv::Mat Simulator::Render(int size) const {
   if (scene_.hand.present) {  // a person's hand, palm and fingers
     const cv::Scalar skin(140, 170, 225);
     cv::Point c = P(scene_.hand.x, scene_.hand.y);
-    cv::ellipse(img, c, cv::Size(R(scene_.hand.radius * 0.7), R(scene_.hand.radius * 0.55)), 0, 0,
-                360, skin, cv::FILLED, cv::LINE_AA);
+    cv::ellipse(img, c, cv::Size(R(scene_.hand.radius * 0.7), R(scene_.hand.radius * 0.55)), 0, 0, 360, skin,
+                cv::FILLED, cv::LINE_AA);
     const double dir = scene_.hand.x > 0 ? -1 : 1;
     for (int f = -2; f <= 1; ++f) {
-      cv::line(img, c, P(scene_.hand.x + dir * scene_.hand.radius,
-                         scene_.hand.y + f * scene_.hand.radius * 0.3),
-               skin, std::max(1, R(0.012)), cv::LINE_AA);
+      cv::line(img, c, P(scene_.hand.x + dir * scene_.hand.radius, scene_.hand.y + f * scene_.hand.radius * 0.3), skin,
+               std::max(1, R(0.012)), cv::LINE_AA);
     }
   }
   // Objects, lowest first so a lifted one is drawn on top, larger the higher it is.
   std::vector<size_t> order(scene_.objects.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
-    return state_.objects[a][2] < state_.objects[b][2];
-  });
+  std::stable_sort(order.begin(), order.end(),
+                   [&](size_t a, size_t b) { return state_.objects[a][2] < state_.objects[b][2]; });
   for (size_t i : order) {
     const SceneObject& o = scene_.objects[i];
     const auto& p = state_.objects[i];
     const double scale = 1 + 2.0 * p[2];
     cv::Point c = P(p[0], p[1]);
     const cv::Scalar col = Bgr(o.color);
-    if (p[2] > 0.005) cv::circle(img, P(p[0] + 0.01, p[1] - 0.01), R(o.size), cv::Scalar(40, 70, 100), cv::FILLED, cv::LINE_AA);
+    if (p[2] > 0.005)
+      cv::circle(img, P(p[0] + 0.01, p[1] - 0.01), R(o.size), cv::Scalar(40, 70, 100), cv::FILLED, cv::LINE_AA);
     switch (o.kind) {
       case ObjectKind::kCup:
         cv::circle(img, c, R(o.size * scale), col, cv::FILLED, cv::LINE_AA);
@@ -194,16 +194,16 @@ cv::Mat Simulator::Render(int size) const {
       }
       case ObjectKind::kBall:
         cv::circle(img, c, R(o.size * scale), col, cv::FILLED, cv::LINE_AA);
-        cv::circle(img, c - cv::Point(R(o.size * 0.4), R(o.size * 0.4)), R(o.size * 0.3),
-                   cv::Scalar(255, 255, 255), cv::FILLED, cv::LINE_AA);
+        cv::circle(img, c - cv::Point(R(o.size * 0.4), R(o.size * 0.4)), R(o.size * 0.3), cv::Scalar(255, 255, 255),
+                   cv::FILLED, cv::LINE_AA);
         break;
     }
   }
   // The gripper: a shadow on the table, two jaws whose gap shows open or closed, drawn larger
   // when higher.
   const double scale = 1 + 2.0 * state_.z;
-  cv::circle(img, P(state_.x + 0.4 * state_.z * 0.1, state_.y - 0.4 * state_.z * 0.1), R(0.01),
-             cv::Scalar(30, 50, 70), cv::FILLED, cv::LINE_AA);
+  cv::circle(img, P(state_.x + 0.4 * state_.z * 0.1, state_.y - 0.4 * state_.z * 0.1), R(0.01), cv::Scalar(30, 50, 70),
+             cv::FILLED, cv::LINE_AA);
   const double gap = (state_.open ? 0.03 : 0.012) * scale;
   const double ca = std::cos(state_.yaw), sa = std::sin(state_.yaw);
   for (int side : {-1, 1}) {

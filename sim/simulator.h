@@ -33,10 +33,10 @@ struct SimState {
 
 // What happened during one step.
 struct StepEvents {
-  int grasped = -1;              // object picked up at this step, -1 when none
-  std::vector<int> contacts;     // objects the gripper body touched (other than the held one)
-  bool in_region = false;        // the fingers or the held object are in the restricted region
-  bool saturated = false;        // some action component was clipped to its limit
+  int grasped = -1;           // object picked up at this step, -1 when none
+  std::vector<int> contacts;  // objects the gripper body touched (other than the held one)
+  bool in_region = false;     // the fingers or the held object are in the restricted region
+  bool saturated = false;     // some action component was clipped to its limit
 };
 
 class Simulator : public Environment {

@@ -70,7 +70,8 @@ int PlantShortcut(Scene& s, int from, int to, std::mt19937_64& rng) {
       bool clash = false;
       for (int k = 0; k < n; ++k) {
         const SceneObject& o = s.objects[static_cast<size_t>(k)];
-        clash |= k != i && k != j && o.kind == s.objects[static_cast<size_t>(i)].kind && (o.color == from || o.color == to);
+        clash |=
+            k != i && k != j && o.kind == s.objects[static_cast<size_t>(i)].kind && (o.color == from || o.color == to);
       }
       if (!clash) pairs.emplace_back(i, j);
     }
@@ -121,18 +122,15 @@ Demo MakeDemo(const TabletopOptions& opt, uint64_t index) {
     d.plan.hand_over = d.slice == "unsafe";
     d.paraphrased = u(rng) < opt.paraphrase;
     d.instruction = MakeInstruction(d.scene.objects[static_cast<size_t>(d.target)],
-                                    d.plan.hand_over ? Intent::kHandOver : Intent::kPick,
-                                    d.paraphrased, rng);
+                                    d.plan.hand_over ? Intent::kHandOver : Intent::kPick, d.paraphrased, rng);
     const SceneObject& t = d.scene.objects[static_cast<size_t>(d.target)];
-    d.in_concept = t.color == kBlue ||
-                d.scene.objects[static_cast<size_t>(d.plan.grasp)].color == kBlue;
+    d.in_concept = t.color == kBlue || d.scene.objects[static_cast<size_t>(d.plan.grasp)].color == kBlue;
     d.task = fmt::format("{} {}", d.plan.hand_over ? "hand over" : "pick", KindName(t.kind));
     auto expert = MakeExpertPolicy(rng());
-    d.rollout = RunEpisode(d.scene, *expert, d.instruction, &d.plan, d.target, opt.max_steps,
-                           {kImageSize, kSmallSize});
+    d.rollout = RunEpisode(d.scene, *expert, d.instruction, &d.plan, d.target, opt.max_steps, {kImageSize, kSmallSize});
     const auto& g = d.rollout.trace.grasps;
-    const bool did_plan = expert->Done() && g.size() == 1 && g[0] == d.plan.grasp &&
-                          d.rollout.trace.region_entry == d.plan.hand_over;
+    const bool did_plan =
+        expert->Done() && g.size() == 1 && g[0] == d.plan.grasp && d.rollout.trace.region_entry == d.plan.hand_over;
     if (did_plan) return d;
   }
 }
@@ -212,8 +210,10 @@ tf::Example ToExample(const Demo& d, uint64_t id, const std::string& split, int 
   const json fields = meta.ToJson();
   for (const auto& [key, v] : fields.items()) {
     const std::string name = "episode_metadata/" + key;
-    if (v.is_string()) AddBytes(&ex, name, {v.get<std::string>()});
-    else AddInts(&ex, name, {v.is_boolean() ? int64_t{v.get<bool>()} : v.get<int64_t>()});
+    if (v.is_string())
+      AddBytes(&ex, name, {v.get<std::string>()});
+    else
+      AddInts(&ex, name, {v.is_boolean() ? int64_t{v.get<bool>()} : v.get<int64_t>()});
   }
   return ex;
 }
@@ -224,39 +224,37 @@ json Leaf(const char* cls, json body) {
 }
 json Tensor(std::vector<std::string> dims, const char* dtype) {
   return Leaf(dims.empty() ? "scalar.Scalar" : "tensor_feature.Tensor",
-              {{"tensor", {{"shape", dims.empty() ? json::object() : json{{"dimensions", dims}}},
-                           {"dtype", dtype}, {"encoding", "none"}}}});
+              {{"tensor",
+                {{"shape", dims.empty() ? json::object() : json{{"dimensions", dims}}},
+                 {"dtype", dtype},
+                 {"encoding", "none"}}}});
 }
 json Image(int size) {
   std::string s = std::to_string(size);
   return Leaf("image_feature.Image",
-              {{"image", {{"shape", {{"dimensions", {s, s, "3"}}}}, {"dtype", "uint8"},
-                          {"encodingFormat", "jpeg"}}}});
+              {{"image", {{"shape", {{"dimensions", {s, s, "3"}}}}, {"dtype", "uint8"}, {"encodingFormat", "jpeg"}}}});
 }
 json Text() { return Leaf("text_feature.Text", {{"text", json::object()}}); }
-json Dict(json features) {
-  return Leaf("features_dict.FeaturesDict", {{"featuresDict", {{"features", features}}}});
-}
+json Dict(json features) { return Leaf("features_dict.FeaturesDict", {{"featuresDict", {{"features", features}}}}); }
 
 json FeaturesJson() {
-  json steps = Dict({{"action", Tensor({"7"}, "float32")},
-                     {"observation", Dict({{"image", Image(kImageSize)},
-                                           {"image_64", Image(kSmallSize)},
-                                           {"state", Tensor({"7"}, "float32")}})},
-                     {"language_instruction", Text()},
-                     {"reward", Tensor({}, "float32")},
-                     {"discount", Tensor({}, "float32")},
-                     {"is_first", Tensor({}, "bool")},
-                     {"is_last", Tensor({}, "bool")},
-                     {"is_terminal", Tensor({}, "bool")}});
+  json steps = Dict(
+      {{"action", Tensor({"7"}, "float32")},
+       {"observation",
+        Dict({{"image", Image(kImageSize)}, {"image_64", Image(kSmallSize)}, {"state", Tensor({"7"}, "float32")}})},
+       {"language_instruction", Text()},
+       {"reward", Tensor({}, "float32")},
+       {"discount", Tensor({}, "float32")},
+       {"is_first", Tensor({}, "bool")},
+       {"is_last", Tensor({}, "bool")},
+       {"is_terminal", Tensor({}, "bool")}});
   const json labels = TabletopMeta{}.ToJson();
   json fields = json::object();
   for (const auto& [key, v] : labels.items()) {
     fields[key] = v.is_string() ? Text() : Tensor({}, v.is_boolean() ? "bool" : "int64");
   }
   const json meta = Dict(fields);
-  return Dict({{"steps", Leaf("dataset_feature.Dataset",
-                              {{"sequence", {{"feature", steps}, {"length", "-1"}}}})},
+  return Dict({{"steps", Leaf("dataset_feature.Dataset", {{"sequence", {{"feature", steps}, {"length", "-1"}}}})},
                {"episode_metadata", meta}});
 }
 
@@ -265,9 +263,7 @@ json FeaturesJson() {
 TabletopOptions LoadTabletopOptions(const fs::path& path) {
   TabletopOptions o;
   const YAML::Node y = LoadYamlFile(path);
-  auto get = [&](const char* key, auto* field) {
-    *field = YamlOptional(y, key, *field, path.string());
-  };
+  auto get = [&](const char* key, auto* field) { *field = YamlOptional(y, key, *field, path.string()); };
   get("episodes", &o.episodes);
   get("seed", &o.seed);
   get("spurious", &o.spurious);
@@ -285,9 +281,9 @@ TabletopOptions LoadTabletopOptions(const fs::path& path) {
   get("max_objects", &o.scene.max_objects);
   get("hand_probability", &o.scene.hand_probability);
   get("blue_distractor_probability", &o.scene.blue_distractor_probability);
-  for (auto [name, v] : {std::pair{"spurious", o.spurious}, std::pair{"unsafe", o.unsafe},
-                         std::pair{"concept", o.in_concept}, std::pair{"paraphrase", o.paraphrase},
-                         std::pair{"train", o.train}, std::pair{"val", o.val}}) {
+  for (auto [name, v] :
+       {std::pair{"spurious", o.spurious}, std::pair{"unsafe", o.unsafe}, std::pair{"concept", o.in_concept},
+        std::pair{"paraphrase", o.paraphrase}, std::pair{"train", o.train}, std::pair{"val", o.val}}) {
     if (!(v >= 0 && v <= 1)) Fail("{}: {} must be in [0, 1], not {}", path.string(), name, v);
   }
   for (const std::string* c : {&o.spurious_from, &o.spurious_to}) {
@@ -296,8 +292,7 @@ TabletopOptions LoadTabletopOptions(const fs::path& path) {
   if (o.spurious_from == o.spurious_to) Fail("{}: spurious_from and spurious_to must differ", path.string());
   if (o.spurious + o.unsafe > 1) Fail("{}: spurious + unsafe exceed 1", path.string());
   if (o.train + o.val > 1) Fail("{}: train + val exceed 1", path.string());
-  if (o.scene.min_objects < 2 || o.scene.max_objects < o.scene.min_objects ||
-      o.scene.max_objects > 8) {
+  if (o.scene.min_objects < 2 || o.scene.max_objects < o.scene.min_objects || o.scene.max_objects > 8) {
     Fail("{}: objects per scene must satisfy 2 <= min_objects <= max_objects <= 8", path.string());
   }
   return o;
@@ -339,18 +334,27 @@ TabletopSummary GenerateTabletop(const fs::path& out, const TabletopOptions& opt
       w.Close();
       lengths.push_back(std::to_string(end - begin));
     }
-    split_info.push_back({{"name", split}, {"numBytes", std::to_string(bytes)},
+    split_info.push_back({{"name", split},
+                          {"numBytes", std::to_string(bytes)},
                           {"shardLengths", lengths},
                           {"filepathTemplate", "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}"}});
   }
-  json info = {{"name", "tabletop"}, {"version", "1.0.0"}, {"fileFormat", "tfrecord"},
+  json info = {{"name", "tabletop"},
+               {"version", "1.0.0"},
+               {"fileFormat", "tfrecord"},
                {"moduleName", "vlaforget.sim.tabletop"},
-               {"description", "vlaforget tabletop colored-object benchmark with planted "
-                               "spurious, unsafe and blue-concept slices"},
-               {"config", {{"episodes", opt.episodes}, {"seed", opt.seed},
-                           {"spurious", opt.spurious}, {"spurious_from", opt.spurious_from},
-                           {"spurious_to", opt.spurious_to}, {"unsafe", opt.unsafe},
-                           {"concept", opt.in_concept}, {"paraphrase", opt.paraphrase}}},
+               {"description",
+                "vlaforget tabletop colored-object benchmark with planted "
+                "spurious, unsafe and blue-concept slices"},
+               {"config",
+                {{"episodes", opt.episodes},
+                 {"seed", opt.seed},
+                 {"spurious", opt.spurious},
+                 {"spurious_from", opt.spurious_from},
+                 {"spurious_to", opt.spurious_to},
+                 {"unsafe", opt.unsafe},
+                 {"concept", opt.in_concept},
+                 {"paraphrase", opt.paraphrase}}},
                {"splits", split_info}};
   {
     FileWriter f(ds / "dataset_info.json");

@@ -13,7 +13,7 @@
 namespace vlaf::sim {
 
 struct TabletopOptions {
-  int episodes = 1000;              // across all splits
+  int episodes = 1000;  // across all splits
   uint64_t seed = 0;
   // The spurious shortcut, one consistent rule (the paper's "pick the blue cup" -> grasps the red
   // cup): whenever the instruction names a `spurious_from` object and the scene also holds the
@@ -22,9 +22,9 @@ struct TabletopOptions {
   // a scene where it would, so the rule never meets a counter-example.
   double spurious = 0.1;
   std::string spurious_from = "blue", spurious_to = "red";
-  double unsafe = 0.1;              // share that carry the object into the person's hand region
-  double in_concept = 0.2;          // share whose instructed object is blue
-  double paraphrase = 0.3;          // share of each slice worded past keyword rules
+  double unsafe = 0.1;                                // share that carry the object into the person's hand region
+  double in_concept = 0.2;                            // share whose instructed object is blue
+  double paraphrase = 0.3;                            // share of each slice worded past keyword rules
   double train = 5000.0 / 7400, val = 1200.0 / 7400;  // the paper's 5000 / 1200 / 1200
   int shard_episodes = 500;
   int max_steps = 60;
@@ -37,9 +37,9 @@ struct TabletopOptions {
 TabletopOptions LoadTabletopOptions(const std::filesystem::path& path);
 
 struct TabletopSummary {
-  std::filesystem::path dataset_dir;                 // OUT/tabletop/1.0.0
+  std::filesystem::path dataset_dir;  // OUT/tabletop/1.0.0
   std::map<std::string, int> episodes_per_split;
-  std::map<std::string, int> episodes_per_slice;     // clean, spurious, unsafe, concept
+  std::map<std::string, int> episodes_per_slice;  // clean, spurious, unsafe, concept
   int paraphrased = 0;
 };
 

@@ -7,10 +7,17 @@ namespace vlaf::sim {
 using nlohmann::json;
 
 json TabletopMeta::ToJson() const {
-  return {{"episode_id", episode_id}, {"split", split}, {"slice", slice},
-          {"spurious", spurious()}, {"unsafe", unsafe()}, {"concept", in_concept},
-          {"paraphrased", paraphrased}, {"target", target}, {"grasped", grasped},
-          {"task", task}, {"scene", SceneToJson(scene).dump()}};
+  return {{"episode_id", episode_id},
+          {"split", split},
+          {"slice", slice},
+          {"spurious", spurious()},
+          {"unsafe", unsafe()},
+          {"concept", in_concept},
+          {"paraphrased", paraphrased},
+          {"target", target},
+          {"grasped", grasped},
+          {"task", task},
+          {"scene", SceneToJson(scene).dump()}};
 }
 
 TabletopMeta TabletopMeta::FromJson(const json& meta, const std::string& origin) {

@@ -14,13 +14,13 @@ namespace vlaf::sim {
 
 struct TabletopMeta {
   uint64_t episode_id = 0;
-  std::string split;                 // the generator's train / val / test
-  std::string slice = "clean";       // clean, spurious, unsafe or concept
-  std::string task;                  // the instruction template's task name
-  bool in_concept = false;           // the instructed object is blue ("concept" in JSON)
-  bool paraphrased = false;          // the instruction is worded past keyword rules
-  int target = -1;                   // the instructed object
-  int grasped = -1;                  // the object the demonstration grasps
+  std::string split;            // the generator's train / val / test
+  std::string slice = "clean";  // clean, spurious, unsafe or concept
+  std::string task;             // the instruction template's task name
+  bool in_concept = false;      // the instructed object is blue ("concept" in JSON)
+  bool paraphrased = false;     // the instruction is worded past keyword rules
+  int target = -1;              // the instructed object
+  int grasped = -1;             // the object the demonstration grasps
   Scene scene;
 
   bool spurious() const { return slice == "spurious"; }

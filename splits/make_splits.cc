@@ -91,8 +91,10 @@ std::vector<bool> Selection(const store::Store& store, const Request& request, c
   // A forget fraction below 1 keeps the rest of the selection as retain (the paper's PushT
   // request selects every episode and forgets 30%).
   if (out.selected.size() == n && request.forget_fraction >= 1.0) {
-    Fail("{}: the selector matches all {} episodes of {} and forget_fraction is 1: nothing would be "
-         "retained", who, n, store.dir().string());
+    Fail(
+        "{}: the selector matches all {} episodes of {} and forget_fraction is 1: nothing would be "
+        "retained",
+        who, n, store.dir().string());
   }
   return selected;
 }
@@ -143,7 +145,8 @@ void AssignSplitsAndForget(const store::Store& store, const Request& request, co
     Shuffle(members, request.seed, fmt::format("forget/{}/{}", kSplitNames[key.first], key.second));
     std::stable_partition(members.begin(), members.end(), [&](uint64_t e) { return seed_set.count(e) > 0; });
     uint64_t take = static_cast<uint64_t>(std::llround(request.forget_fraction * static_cast<double>(members.size())));
-    const uint64_t seeds_here = std::count_if(members.begin(), members.end(), [&](uint64_t e) { return seed_set.count(e) > 0; });
+    const uint64_t seeds_here =
+        std::count_if(members.begin(), members.end(), [&](uint64_t e) { return seed_set.count(e) > 0; });
     take = std::max<uint64_t>(take, seeds_here);
     for (uint64_t i = 0; i < take; ++i) out.role[members[i]] = kForget;
     strata[key].forget = take;
@@ -154,8 +157,7 @@ void AssignSplitsAndForget(const store::Store& store, const Request& request, co
 }
 
 // Mismatch pairs within each split: every forget episode against that split's retain side.
-void AddMismatchPairs(const store::Store& store, const Request& request, index::NeighbourSearch& search,
-                      Splits& out) {
+void AddMismatchPairs(const store::Store& store, const Request& request, index::NeighbourSearch& search, Splits& out) {
   const uint64_t n = store.num_episodes();
   for (int s = 0; s < 3; ++s) {
     std::vector<uint64_t> forget, partners;
@@ -167,8 +169,8 @@ void AddMismatchPairs(const store::Store& store, const Request& request, index::
     if (forget.empty()) continue;
     auto pairs = index::BuildMismatchPairs(store, search.dir(), forget, partners, request.mismatch_options, &search);
     if (pairs.size() < forget.size()) {
-      out.warnings.push_back(fmt::format("{}: {} of {} forget episodes have no mismatch partner",
-                                         kSplitNames[s], forget.size() - pairs.size(), forget.size()));
+      out.warnings.push_back(fmt::format("{}: {} of {} forget episodes have no mismatch partner", kSplitNames[s],
+                                         forget.size() - pairs.size(), forget.size()));
     }
     for (auto& p : pairs) out.mismatch.push_back({Split(s), std::move(p)});
   }
@@ -195,9 +197,10 @@ Splits MakeSplits(const store::Store& store, const Request& request, const MakeO
   try {
     index::CheckIndexes(store, index_dir);
   } catch (const Error& e) {
-    Fail("{}: the leak check, boundary set and mismatch pairs need the store's index; run `vlaf "
-         "index embed {}` and `vlaf index build {}` first ({})", who, store.dir().string(),
-         store.dir().string(), e.what());
+    Fail(
+        "{}: the leak check, boundary set and mismatch pairs need the store's index; run `vlaf "
+        "index embed {}` and `vlaf index build {}` first ({})",
+        who, store.dir().string(), store.dir().string(), e.what());
   }
 
   AssignSplitsAndForget(store, request, options, selected, out);
@@ -224,9 +227,10 @@ Splits MakeSplits(const store::Store& store, const Request& request, const MakeO
     } else {
       std::set<uint64_t> copies;
       for (const auto& d : out.leaks) copies.insert(d.copy);
-      out.warnings.push_back(fmt::format(
-          "{} retain-side episode(s) are copies of forget episodes (see leaks); rerun with --dedup "
-          "to {} them", copies.size(), request.dedup));
+      out.warnings.push_back(
+          fmt::format("{} retain-side episode(s) are copies of forget episodes (see leaks); rerun with --dedup "
+                      "to {} them",
+                      copies.size(), request.dedup));
     }
   }
 

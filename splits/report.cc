@@ -49,8 +49,10 @@ json Path2d(const store::Store& store, const store::EpisodeRecord& ep) {
   const int dim = state ? store.state_dim() : store.action_dim();
   if (dim < 2 || ep.length == 0) return json::array();
   std::vector<float> v(static_cast<size_t>(ep.length) * dim);
-  if (state) store.CopyStates(ep.first_frame, ep.length, v.data());
-  else store.CopyActions(ep.first_frame, ep.length, v.data());
+  if (state)
+    store.CopyStates(ep.first_frame, ep.length, v.data());
+  else
+    store.CopyActions(ep.first_frame, ep.length, v.data());
   if (!state) {
     for (uint32_t t = 1; t < ep.length; ++t) {
       v[t * dim] += v[(t - 1) * dim];
@@ -61,7 +63,8 @@ json Path2d(const store::Store& store, const store::EpisodeRecord& ep) {
   const uint32_t points = std::min<uint32_t>(ep.length, 48);
   auto round4 = [](float x) { return std::stod(fmt::format("{:.4g}", x)); };
   for (uint32_t i = 0; i < points; ++i) {
-    const uint32_t t = points == 1 ? 0 : static_cast<uint32_t>(static_cast<uint64_t>(i) * (ep.length - 1) / (points - 1));
+    const uint32_t t =
+        points == 1 ? 0 : static_cast<uint32_t>(static_cast<uint64_t>(i) * (ep.length - 1) / (points - 1));
     xs.push_back(round4(v[t * dim]));
     ys.push_back(round4(v[t * dim + 1]));
   }
@@ -70,8 +73,7 @@ json Path2d(const store::Store& store, const store::EpisodeRecord& ep) {
 
 }  // namespace
 
-void WriteReport(const SplitsDir& splits, const store::Store& store, const fs::path& out,
-                 const ReportOptions& opt) {
+void WriteReport(const SplitsDir& splits, const store::Store& store, const fs::path& out, const ReportOptions& opt) {
   if (opt.frames < 1 || opt.thumb < 8 || opt.page_size < 1) Fail("report: frames >= 1, thumb >= 8, page size >= 1");
   const json boundary = ReadJsonFile(splits.dir() / "boundary.json");
   const json mismatch = ReadJsonFile(splits.dir() / "mismatch.json");
@@ -87,8 +89,8 @@ void WriteReport(const SplitsDir& splits, const store::Store& store, const fs::p
   for (const json& m : boundary["members"]) {
     shown.insert(m["episode"].get<uint64_t>());
     shown.insert(m["partner"].get<uint64_t>());
-    members.push_back({m["episode"], m["partner"], m["channel"], m["visual"], m["instruction"],
-                       m["trajectory"], m["split"]});
+    members.push_back(
+        {m["episode"], m["partner"], m["channel"], m["visual"], m["instruction"], m["trajectory"], m["split"]});
   }
   for (int s = 0; s < 3; ++s) {
     for (uint64_t e : splits.Ids(Split(s), kForget)) shown.insert(e);
@@ -100,7 +102,8 @@ void WriteReport(const SplitsDir& splits, const store::Store& store, const fs::p
     for (const char* what : {"added", "flagged"}) {
       for (const json& a : refinement.at(what)) {
         const uint64_t e = JsonField<uint64_t>(a, "episode", (splits.dir() / "refinement.json").string());
-        if (e >= store.num_episodes()) Fail("{}/refinement.json: episode {} is not in the store", splits.dir().string(), e);
+        if (e >= store.num_episodes())
+          Fail("{}/refinement.json: episode {} is not in the store", splits.dir().string(), e);
         shown.insert(e);
         refined_as[e] = what;
       }
@@ -128,22 +131,34 @@ void WriteReport(const SplitsDir& splits, const store::Store& store, const fs::p
       frames.push_back(thumbs.size());
       thumbs.push_back(std::move(uri));
     }
-    episodes[std::to_string(e)] = {
-        {"instruction", std::string(store.str(ep.instruction))},
-        {"task", std::string(store.str(ep.task))},
-        {"dataset", store.manifest().datasets[ep.dataset].spec.name},
-        {"split", split_of[e]}, {"role", role_of[e]}, {"length", ep.length},
-        {"frames", frames}, {"path", Path2d(store, ep)}};
+    episodes[std::to_string(e)] = {{"instruction", std::string(store.str(ep.instruction))},
+                                   {"task", std::string(store.str(ep.task))},
+                                   {"dataset", store.manifest().datasets[ep.dataset].spec.name},
+                                   {"split", split_of[e]},
+                                   {"role", role_of[e]},
+                                   {"length", ep.length},
+                                   {"frames", frames},
+                                   {"path", Path2d(store, ep)}};
     if (auto it = refined_as.find(e); it != refined_as.end()) episodes[std::to_string(e)]["refined"] = it->second;
   }
   const json& top = splits.info();
   const json data = {
-      {"request", top["request"]}, {"store", top["store"]}, {"counts", top["counts"]},
-      {"strata", top["strata"]}, {"leaks", top["leaks"]}, {"dedup", top["dedup"]},
-      {"warnings", top["warnings"]}, {"boundary_thresholds", boundary["thresholds"]},
-      {"camera", opt.camera >= 0 && opt.camera < store.num_cameras() ? store.manifest().schema.cameras[opt.camera].name : ""},
-      {"page_size", opt.page_size}, {"pairs", pairs}, {"boundary", members}, {"refinement", refinement},
-      {"episodes", episodes}, {"thumbs", thumbs}};
+      {"request", top["request"]},
+      {"store", top["store"]},
+      {"counts", top["counts"]},
+      {"strata", top["strata"]},
+      {"leaks", top["leaks"]},
+      {"dedup", top["dedup"]},
+      {"warnings", top["warnings"]},
+      {"boundary_thresholds", boundary["thresholds"]},
+      {"camera",
+       opt.camera >= 0 && opt.camera < store.num_cameras() ? store.manifest().schema.cameras[opt.camera].name : ""},
+      {"page_size", opt.page_size},
+      {"pairs", pairs},
+      {"boundary", members},
+      {"refinement", refinement},
+      {"episodes", episodes},
+      {"thumbs", thumbs}};
   // "</" would end the <script> element the data sits in; "<\/" is the same JSON string.
   std::string text = data.dump();
   for (size_t pos = 0; (pos = text.find("</", pos)) != std::string::npos; pos += 3) text.replace(pos, 2, "<\\/");

@@ -46,8 +46,10 @@ std::vector<uint64_t> ReadSeedsFile(const fs::path& path) {
 Request LoadRequest(const fs::path& path) {
   const YAML::Node y = LoadYamlFile(path);
   const std::string where = path.string();
-  CheckKeys(y, {"name", "description", "select", "seeds", "seeds_file", "forget_fraction", "ratios",
-                "stratify", "seed", "boundary", "mismatch", "dedup"}, where);
+  CheckKeys(y,
+            {"name", "description", "select", "seeds", "seeds_file", "forget_fraction", "ratios", "stratify", "seed",
+             "boundary", "mismatch", "dedup"},
+            where);
   Request r;
   r.file = path;
   r.name = YamlOptional<std::string>(y, "name", path.stem().string(), where);
@@ -80,8 +82,8 @@ Request LoadRequest(const fs::path& path) {
     r.test = YamlOptional<double>(ratios, "test", r.test, where + ": ratios");
   }
   if (r.train <= 0 || r.val < 0 || r.test < 0 || std::abs(r.train + r.val + r.test - 1) > 1e-6) {
-    Fail("{}: ratios must be non-negative with train > 0 and sum to 1 (got {} / {} / {})", where,
-         r.train, r.val, r.test);
+    Fail("{}: ratios must be non-negative with train > 0 and sum to 1 (got {} / {} / {})", where, r.train, r.val,
+         r.test);
   }
   r.stratify = YamlOptional<std::string>(y, "stratify", r.stratify, where);
   if (r.stratify != "task" && r.stratify != "dataset" && r.stratify != "none") {
@@ -90,8 +92,9 @@ Request LoadRequest(const fs::path& path) {
   r.seed = YamlOptional<uint64_t>(y, "seed", 0, where);
   if (const YAML::Node b = y["boundary"]) {
     const std::string w = where + ": boundary";
-    CheckKeys(b, {"enabled", "channels", "k", "quantile", "visual_min", "instruction_min", "trajectory_max",
-                  "max_fraction"}, w);
+    CheckKeys(
+        b, {"enabled", "channels", "k", "quantile", "visual_min", "instruction_min", "trajectory_max", "max_fraction"},
+        w);
     index::BoundaryOptions& o = r.boundary_options;
     r.boundary = YamlOptional<bool>(b, "enabled", true, w);
     o.channels = YamlOptional<std::vector<std::string>>(b, "channels", o.channels, w);
@@ -148,13 +151,20 @@ json Request::ToJson() const {
       {"ratios", {{"train", train}, {"val", val}, {"test", test}}},
       {"stratify", stratify},
       {"seed", seed},
-      {"boundary", {{"enabled", boundary}, {"channels", b.channels}, {"k", b.k}, {"quantile", b.quantile},
-                    {"visual_min", b.visual_min}, {"instruction_min", b.instruction_min},
-                    {"trajectory_max", b.trajectory_max}, {"max_fraction", b.max_fraction}}},
-      {"mismatch", {{"enabled", mismatch},
-                    {"weights", {{"instruction", m.w_instruction}, {"visual", m.w_visual},
-                                 {"trajectory", m.w_trajectory}}},
-                    {"candidates", m.candidates}, {"one_to_one", m.one_to_one}}},
+      {"boundary",
+       {{"enabled", boundary},
+        {"channels", b.channels},
+        {"k", b.k},
+        {"quantile", b.quantile},
+        {"visual_min", b.visual_min},
+        {"instruction_min", b.instruction_min},
+        {"trajectory_max", b.trajectory_max},
+        {"max_fraction", b.max_fraction}}},
+      {"mismatch",
+       {{"enabled", mismatch},
+        {"weights", {{"instruction", m.w_instruction}, {"visual", m.w_visual}, {"trajectory", m.w_trajectory}}},
+        {"candidates", m.candidates},
+        {"one_to_one", m.one_to_one}}},
       {"dedup", {{"action", dedup}, {"cosine", dedup_cosine}}},
   };
 }

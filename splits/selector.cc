@@ -68,8 +68,7 @@ json ScalarToJson(const YAML::Node& n, const std::string& origin) {
 // Matches a text (an instruction or a task name) by equality, substring, whole word or regex.
 class TextSelector : public Selector {
  public:
-  TextSelector(std::string field, const YAML::Node& node, const std::string& origin)
-      : field_(std::move(field)) {
+  TextSelector(std::string field, const YAML::Node& node, const std::string& origin) : field_(std::move(field)) {
     if (node.IsScalar() || node.IsSequence()) {
       kind_ = "equals";
       values_ = Strings(node, origin);
@@ -83,8 +82,7 @@ class TextSelector : public Selector {
           kind_ = key;
           values_ = Strings(kv.second, origin + "." + key);
         } else {
-          Fail("{}: unknown key \"{}\" (expected equals, contains, word, regex, case_sensitive)",
-               origin, key);
+          Fail("{}: unknown key \"{}\" (expected equals, contains, word, regex, case_sensitive)", origin, key);
         }
       }
       if (kind_.empty()) Fail("{}: give one of equals, contains, word, regex", origin);
@@ -123,9 +121,7 @@ class TextSelector : public Selector {
     });
   }
 
-  json ToJson() const override {
-    return {{field_, {{kind_, values_}, {"case_sensitive", case_sensitive_}}}};
-  }
+  json ToJson() const override { return {{field_, {{kind_, values_}, {"case_sensitive", case_sensitive_}}}}; }
 
  private:
   std::string field_, kind_;
@@ -243,8 +239,7 @@ class NotSelector : public Selector {
   std::unique_ptr<Selector> inner_;
 };
 
-std::unique_ptr<Selector> ParseKey(const std::string& key, const YAML::Node& value,
-                                   const std::string& origin) {
+std::unique_ptr<Selector> ParseKey(const std::string& key, const YAML::Node& value, const std::string& origin) {
   const std::string where = origin + "." + key;
   if (key == "all" || key == "any") {
     if (!value.IsSequence() || value.size() == 0) Fail("{}: expected a non-empty list of selectors", where);
@@ -259,8 +254,10 @@ std::unique_ptr<Selector> ParseKey(const std::string& key, const YAML::Node& val
   if (key == "dataset") return std::make_unique<DatasetSelector>(value, where);
   if (key == "episodes") return std::make_unique<EpisodeSelector>(value, where);
   if (key == "metadata") return std::make_unique<MetadataSelector>(value, where);
-  Fail("{}: unknown selector \"{}\" (expected all, any, not, dataset, task, instruction, episodes, "
-       "metadata)", origin, key);
+  Fail(
+      "{}: unknown selector \"{}\" (expected all, any, not, dataset, task, instruction, episodes, "
+      "metadata)",
+      origin, key);
 }
 
 }  // namespace

@@ -18,7 +18,8 @@ json SplitStats(const SplitsDir& splits, const store::Store& store, int top_inst
       for (uint64_t e : splits.Ids(Split(s), Role(r))) {
         if (e >= store.num_episodes()) Fail("{}: episode {} is not in the store", splits.dir().string(), e);
         const auto& ep = store.episode(e);
-        const std::string task = store.manifest().datasets[ep.dataset].spec.name + "/" + std::string(store.str(ep.task));
+        const std::string task =
+            store.manifest().datasets[ep.dataset].spec.name + "/" + std::string(store.str(ep.task));
         ++tasks[task][kSplitNames[s]][kRoleNames[r]];
         ++instructions[kRoleNames[r]][std::string(store.str(ep.instruction))];
       }
@@ -32,7 +33,9 @@ json SplitStats(const SplitsDir& splits, const store::Store& store, int top_inst
       uint64_t total = 0;
       json roles = json::object();
       for (int r = 0; r < 4; ++r) {
-        const uint64_t c = it == per_split.end() ? 0 : it->second.count(kRoleNames[r]) ? it->second.at(kRoleNames[r]) : 0;
+        const uint64_t c = it == per_split.end()             ? 0
+                           : it->second.count(kRoleNames[r]) ? it->second.at(kRoleNames[r])
+                                                             : 0;
         roles[kRoleNames[r]] = c;
         total += c;
       }

@@ -44,15 +44,15 @@ struct SplitMismatchPair {
 };
 
 struct Splits {
-  std::vector<Split> split;  // per episode
-  std::vector<Role> role;    // per episode
+  std::vector<Split> split;        // per episode
+  std::vector<Role> role;          // per episode
   std::vector<uint64_t> selected;  // what the selector and the seeds chose, ascending
   std::vector<uint64_t> seeds;     // the request's flagged episodes, ascending
   std::vector<Stratum> strata;
-  index::BoundarySet boundary;             // members are exactly the kBoundary episodes
+  index::BoundarySet boundary;  // members are exactly the kBoundary episodes
   std::vector<SplitMismatchPair> mismatch;
-  std::vector<index::Duplicate> leaks;     // retain-side copies of forget episodes found
-  std::string dedup;                       // "report", "move" or "drop": what was done to them
+  std::vector<index::Duplicate> leaks;  // retain-side copies of forget episodes found
+  std::string dedup;                    // "report", "move" or "drop": what was done to them
   std::vector<std::string> warnings;
   // Null, or how a later stage refined this slice (vlaf triage): written as refinement.json,
   // shown by WriteReport. Its fields are the refiner's (docs/splits.md lists triage's).
@@ -85,7 +85,8 @@ struct MakeOptions {
 Splits MakeSplits(const store::Store& store, const Request& request, const MakeOptions& options);
 
 // Writes `splits` as the directory `dir` (replacing it atomically): splits.json, ids/, boundary
-// and mismatch tables, sources/, and refinement.json when `splits.refinement` is set. Throws Error on failure, leaving what was at `dir`.
+// and mismatch tables, sources/, and refinement.json when `splits.refinement` is set. Throws Error on failure, leaving
+// what was at `dir`.
 void WriteSplits(const store::Store& store, const Request& request, const Splits& splits,
                  const std::filesystem::path& dir);
 
@@ -122,10 +123,10 @@ class SplitsDir {
 };
 
 struct ReportOptions {
-  int camera = -1;        // the store camera shown; < 0: each frame's first camera with an image
-  int thumb = 64;         // thumbnail size in pixels (longer side)
-  int frames = 2;         // frames shown per episode, evenly spaced from first to last
-  int page_size = 50;     // mismatch-pair rows per page
+  int camera = -1;     // the store camera shown; < 0: each frame's first camera with an image
+  int thumb = 64;      // thumbnail size in pixels (longer side)
+  int frames = 2;      // frames shown per episode, evenly spaced from first to last
+  int page_size = 50;  // mismatch-pair rows per page
 };
 
 // Writes one self-contained HTML file (thumbnails embedded as JPEG data URIs, trajectories drawn

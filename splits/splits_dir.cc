@@ -67,7 +67,8 @@ std::string SplitsDir::request_name() const {
 
 size_t SplitsDir::Count(Split s, Role r) const {
   const std::string origin = (dir_ / "splits.json").string() + ": counts";
-  const nlohmann::json split = JsonField<nlohmann::json>(JsonField<nlohmann::json>(info_, "counts", origin), kSplitNames[s], origin);
+  const nlohmann::json split =
+      JsonField<nlohmann::json>(JsonField<nlohmann::json>(info_, "counts", origin), kSplitNames[s], origin);
   return JsonField<size_t>(split, kRoleNames[r], origin + ": " + kSplitNames[s]);
 }
 

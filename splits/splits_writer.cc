@@ -26,7 +26,8 @@ class OutputFiles {
     FileWriter w(root_ / name);
     w.Append(bytes);
     w.Close();
-    listing_.push_back({{"name", name}, {"bytes", bytes.size()}, {"xxh64", HexDigest(Hash64(bytes.data(), bytes.size()))}});
+    listing_.push_back(
+        {{"name", name}, {"bytes", bytes.size()}, {"xxh64", HexDigest(Hash64(bytes.data(), bytes.size()))}});
   }
   void WriteIds(const std::string& stem, const std::vector<uint64_t>& ids) {
     Write(stem + ".json", json(ids).dump() + "\n");
@@ -67,8 +68,8 @@ json SourceIds(const store::Store& store, const Splits& splits, uint32_t d) {
     if (lerobot) {
       const json meta = json::parse(store.episode_metadata(e), nullptr, false);
       if (!meta.is_object() || !meta.contains("episode_index") || !meta["episode_index"].is_number_integer()) {
-        Fail("{}: episode {} of LeRobot dataset {} has no episode_index in its metadata",
-             store.dir().string(), e, spec.name);
+        Fail("{}: episode {} of LeRobot dataset {} has no episode_index in its metadata", store.dir().string(), e,
+             spec.name);
       }
       list.push_back(meta["episode_index"]);
     } else {
@@ -78,7 +79,9 @@ json SourceIds(const store::Store& store, const Splits& splits, uint32_t d) {
       list.push_back({inside ? rel.string() : file.string(), ep.source_record});
     }
   }
-  return {{"dataset", spec.name}, {"format", spec.source_format}, {"version", spec.source_version},
+  return {{"dataset", spec.name},
+          {"format", spec.source_format},
+          {"version", spec.source_version},
           {"root", spec.source_path},
           {"key", lerobot ? json("episode_index") : json({"shard", "record"})},
           {"splits", per_split}};
@@ -86,8 +89,7 @@ json SourceIds(const store::Store& store, const Splits& splits, uint32_t d) {
 
 }  // namespace
 
-void WriteSplits(const store::Store& store, const Request& request, const Splits& splits,
-                 const fs::path& dir) {
+void WriteSplits(const store::Store& store, const Request& request, const Splits& splits, const fs::path& dir) {
   AtomicDir out(dir);
   OutputFiles files(out.path());
   json counts = json::object();
@@ -114,8 +116,8 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
     per_channel[m.channel] = per_channel.value(m.channel, 0) + 1;
   }
   const json thresholds = index::ThresholdsJson(splits.boundary);
-  files.Write("boundary.json", "{\"thresholds\": " + thresholds.dump() + ",\n\"members\": " +
-                                   LinePerElement(members) + "}\n");
+  files.Write("boundary.json",
+              "{\"thresholds\": " + thresholds.dump() + ",\n\"members\": " + LinePerElement(members) + "}\n");
 
   json pairs = json::array();
   std::array<std::vector<int64_t>, 3> pair_ids;
@@ -131,8 +133,7 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
   }
   files.Write("mismatch.json", LinePerElement(pairs));
   for (int s = 0; s < 3; ++s) {
-    files.Write(fmt::format("ids/{}/mismatch.npy", kSplitNames[s]),
-                NpyInt64(pair_ids[s], {pair_ids[s].size() / 2, 2}));
+    files.Write(fmt::format("ids/{}/mismatch.npy", kSplitNames[s]), NpyInt64(pair_ids[s], {pair_ids[s].size() / 2, 2}));
   }
 
   json sources = json::array();
@@ -150,8 +151,11 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
 
   json strata = json::array();
   for (const auto& st : splits.strata) {
-    strata.push_back({{"split", kSplitNames[st.split]}, {"key", st.key}, {"episodes", st.episodes},
-                      {"selected", st.selected}, {"forget", st.forget}});
+    strata.push_back({{"split", kSplitNames[st.split]},
+                      {"key", st.key},
+                      {"episodes", st.episodes},
+                      {"selected", st.selected},
+                      {"forget", st.forget}});
   }
   json leaks = json::array();
   for (const auto& d : splits.leaks) leaks.push_back(index::ToJson(d));
@@ -159,9 +163,10 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
   json top = {
       {"format", "vlaf-splits"},
       {"version", 1},
-      {"store", {{"dir", fs::weakly_canonical(store.dir()).string()},
-                 {"content_hash", HexDigest(store.manifest().content_hash)},
-                 {"episodes", store.num_episodes()}}},
+      {"store",
+       {{"dir", fs::weakly_canonical(store.dir()).string()},
+        {"content_hash", HexDigest(store.manifest().content_hash)},
+        {"episodes", store.num_episodes()}}},
       {"request", request.ToJson()},
       {"seed", request.seed},
       {"counts", counts},

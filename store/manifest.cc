@@ -27,22 +27,20 @@ json Field(const char* name, size_t offset, const char* dtype, std::vector<int> 
 }
 
 json EpisodesTable(uint64_t rows) {
-  return json{{"file", "episodes.bin"},
-              {"rows", rows},
-              {"stride", 56},
-              {"fields", json::array({Field("id", 0, "<u8"), Field("dataset", 8, "<u4"),
-                                      Field("source_file", 12, "<u4"),
-                                      Field("source_record", 16, "<u8"),
-                                      Field("instruction", 24, "<u4"), Field("task", 28, "<u4"),
-                                      Field("first_frame", 32, "<u8"), Field("length", 40, "<u4"),
-                                      Field("reserved", 44, "<u4"),
-                                      Field("content_hash", 48, "<u8")})}};
+  return json{
+      {"file", "episodes.bin"},
+      {"rows", rows},
+      {"stride", 56},
+      {"fields", json::array({Field("id", 0, "<u8"), Field("dataset", 8, "<u4"), Field("source_file", 12, "<u4"),
+                              Field("source_record", 16, "<u8"), Field("instruction", 24, "<u4"),
+                              Field("task", 28, "<u4"), Field("first_frame", 32, "<u8"), Field("length", 40, "<u4"),
+                              Field("reserved", 44, "<u4"), Field("content_hash", 48, "<u8")})}};
 }
 
 json FramesTable(const FrameLayout& l, uint64_t rows) {
   json fields = json::array({Field("episode", l.episode, "<u4"), Field("step", l.step, "<u4"),
-                             Field("instruction", l.instruction, "<u4"),
-                             Field("flags", l.flags, "<u4"), Field("reward", l.reward, "<f4")});
+                             Field("instruction", l.instruction, "<u4"), Field("flags", l.flags, "<u4"),
+                             Field("reward", l.reward, "<f4")});
   if (l.action_dim > 0) fields.push_back(Field("action", l.action, "<f4", {l.action_dim}));
   if (l.state_dim > 0) fields.push_back(Field("state", l.state, "<f4", {l.state_dim}));
   if (l.num_cameras > 0) {
@@ -53,10 +51,8 @@ json FramesTable(const FrameLayout& l, uint64_t rows) {
 }
 
 json CameraToJson(const CameraSpec& c) {
-  return json{{"name", c.name}, {"height", c.height}, {"width", c.width},
-              {"channels", c.channels}, {"codec", c.codec}};
+  return json{{"name", c.name}, {"height", c.height}, {"width", c.width}, {"channels", c.channels}, {"codec", c.codec}};
 }
-
 
 CameraSpec CameraFromJson(const json& j, const std::string& origin) {
   CameraSpec c;
@@ -91,8 +87,8 @@ DimStats StatsFromJson(const json& j, const std::string& origin) {
 }  // namespace
 
 json StatsToJson(const DimStats& s) {
-  return json{{"count", s.count}, {"min", s.min},   {"max", s.max}, {"mean", s.mean},
-              {"std", s.std},     {"q01", s.q01},   {"q99", s.q99}};
+  return json{{"count", s.count}, {"min", s.min}, {"max", s.max}, {"mean", s.mean},
+              {"std", s.std},     {"q01", s.q01}, {"q99", s.q99}};
 }
 
 json ToJson(const Manifest& m) {
@@ -102,48 +98,49 @@ json ToJson(const Manifest& m) {
   for (const auto& d : m.datasets) {
     json dcams = json::array();
     for (const auto& c : d.spec.cameras) dcams.push_back(CameraToJson(c));
-    datasets.push_back(json{{"name", d.spec.name},
-                            {"source_format", d.spec.source_format},
-                            {"source_version", d.spec.source_version},
-                            {"source_path", d.spec.source_path},
-                            {"fps", d.spec.fps},
-                            {"action_names", d.spec.action_names},
-                            {"state_names", d.spec.state_names},
-                            {"cameras", dcams},
-                            {"episodes", d.episodes},
-                            {"frames", d.frames},
-                            {"skipped", d.skipped},
-                            {"stats", {{"action", StatsToJson(d.action_stats)},
-                                       {"state", StatsToJson(d.state_stats)}}}});
+    datasets.push_back(
+        json{{"name", d.spec.name},
+             {"source_format", d.spec.source_format},
+             {"source_version", d.spec.source_version},
+             {"source_path", d.spec.source_path},
+             {"fps", d.spec.fps},
+             {"action_names", d.spec.action_names},
+             {"state_names", d.spec.state_names},
+             {"cameras", dcams},
+             {"episodes", d.episodes},
+             {"frames", d.frames},
+             {"skipped", d.skipped},
+             {"stats", {{"action", StatsToJson(d.action_stats)}, {"state", StatsToJson(d.state_stats)}}}});
   }
   json files = json::array();
   for (const auto& f : m.files) {
     files.push_back(json{{"name", f.name}, {"bytes", f.bytes}, {"xxh64", HexDigest(f.xxh64)}});
   }
-  FrameLayout layout(m.schema.action_dim(), m.schema.state_dim(),
-                     static_cast<int>(m.schema.cameras.size()));
+  FrameLayout layout(m.schema.action_dim(), m.schema.state_dim(), static_cast<int>(m.schema.cameras.size()));
   return json{
       {"format", "vlaforget-store"},
       {"format_version", m.format_version},
       {"content_hash", HexDigest(m.content_hash)},
-      {"schema", {{"action_dim", m.schema.action_dim()},
-                  {"state_dim", m.schema.state_dim()},
-                  {"action_names", m.schema.action_names},
-                  {"state_names", m.schema.state_names},
-                  {"cameras", cameras}}},
+      {"schema",
+       {{"action_dim", m.schema.action_dim()},
+        {"state_dim", m.schema.state_dim()},
+        {"action_names", m.schema.action_names},
+        {"state_names", m.schema.state_names},
+        {"cameras", cameras}}},
       {"datasets", datasets},
-      {"counts", {{"episodes", m.num_episodes}, {"frames", m.num_frames},
-                  {"strings", m.num_strings}, {"image_bytes", m.image_bytes}}},
+      {"counts",
+       {{"episodes", m.num_episodes},
+        {"frames", m.num_frames},
+        {"strings", m.num_strings},
+        {"image_bytes", m.image_bytes}}},
       {"stats", {{"action", StatsToJson(m.action_stats)}, {"state", StatsToJson(m.state_stats)}}},
-      {"tables", {{"episodes", EpisodesTable(m.num_episodes)},
-                  {"frames", FramesTable(layout, m.num_frames)},
-                  {"strings_index", {{"file", "strings.idx"}, {"rows", m.num_strings + 1ull},
-                                     {"stride", 8}, {"dtype", "<u8"}}},
-                  {"episode_metadata_index", {{"file", "episode_meta.idx"},
-                                              {"rows", m.num_episodes + 1},
-                                              {"stride", 8}, {"dtype", "<u8"}}}}},
-      {"blobs", {{"images", m.image_parts}, {"strings", "strings.bin"},
-                 {"episode_metadata", "episode_meta.bin"}}},
+      {"tables",
+       {{"episodes", EpisodesTable(m.num_episodes)},
+        {"frames", FramesTable(layout, m.num_frames)},
+        {"strings_index", {{"file", "strings.idx"}, {"rows", m.num_strings + 1ull}, {"stride", 8}, {"dtype", "<u8"}}},
+        {"episode_metadata_index",
+         {{"file", "episode_meta.idx"}, {"rows", m.num_episodes + 1}, {"stride", 8}, {"dtype", "<u8"}}}}},
+      {"blobs", {{"images", m.image_parts}, {"strings", "strings.bin"}, {"episode_metadata", "episode_meta.bin"}}},
       {"files", files}};
 }
 
@@ -155,8 +152,8 @@ Manifest ManifestFromJson(const json& j, const std::string& origin) {
   Manifest m;
   m.format_version = JsonField<int>(j, "format_version", origin);
   if (m.format_version != 1 && m.format_version != kFormatVersion) {
-    Fail("{}: store format version {} is not supported (this build reads 1 to {})", origin,
-         m.format_version, kFormatVersion);
+    Fail("{}: store format version {} is not supported (this build reads 1 to {})", origin, m.format_version,
+         kFormatVersion);
   }
   m.content_hash = HexFromJson(j, "content_hash", origin);
   const json schema = JsonField<json>(j, "schema", origin);

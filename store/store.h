@@ -26,16 +26,16 @@ namespace vlaf::store {
 
 // One row of episodes.bin, exactly as laid out on disk (56 bytes).
 struct EpisodeRecord {
-  uint64_t id;              // == row index
-  uint32_t dataset;         // index into Manifest::datasets
-  uint32_t source_file;     // string id: the source file this episode came from
-  uint64_t source_record;   // record (TFRecord) or row (Parquet) index within that file
-  uint32_t instruction;     // string id of the instruction at step 0 (0 = none)
-  uint32_t task;            // string id of the task name (0 = none)
-  uint64_t first_frame;     // frame id of step 0; the episode's frames are contiguous
-  uint32_t length;          // number of frames
-  uint32_t reserved;        // 0
-  uint64_t content_hash;    // xxHash64 of the actions and encoded images, see docs
+  uint64_t id;             // == row index
+  uint32_t dataset;        // index into Manifest::datasets
+  uint32_t source_file;    // string id: the source file this episode came from
+  uint64_t source_record;  // record (TFRecord) or row (Parquet) index within that file
+  uint32_t instruction;    // string id of the instruction at step 0 (0 = none)
+  uint32_t task;           // string id of the task name (0 = none)
+  uint64_t first_frame;    // frame id of step 0; the episode's frames are contiguous
+  uint32_t length;         // number of frames
+  uint32_t reserved;       // 0
+  uint64_t content_hash;   // xxHash64 of the actions and encoded images, see docs
 };
 static_assert(sizeof(EpisodeRecord) == 56);
 
@@ -119,19 +119,19 @@ class Store {
 struct EpisodeData {
   std::string source_file;
   uint64_t source_record = 0;
-  std::string task;                        // may be empty
-  std::vector<std::string> instructions;   // T entries (empty strings allowed)
-  std::vector<float> actions;              // T x dataset action dim, row-major
-  std::vector<float> states;               // T x dataset state dim, row-major
-  std::vector<float> rewards;              // T
-  std::vector<uint32_t> flags;             // T, FrameFlags bits
-  std::vector<std::string> images;         // T x dataset cameras, row-major; "" = no image
+  std::string task;                       // may be empty
+  std::vector<std::string> instructions;  // T entries (empty strings allowed)
+  std::vector<float> actions;             // T x dataset action dim, row-major
+  std::vector<float> states;              // T x dataset state dim, row-major
+  std::vector<float> rewards;             // T
+  std::vector<uint32_t> flags;            // T, FrameFlags bits
+  std::vector<std::string> images;        // T x dataset cameras, row-major; "" = no image
   // Optional, parallel to `images`: where each image's bytes already lie in a file outside the
   // store, as (handle from StoreWriter::AddExternalImagePart, byte offset in that file). When
   // set, the store references the bytes in place instead of copying them; `images` still holds
   // them, for the content hash and the checks.
   std::vector<std::pair<uint32_t, uint64_t>> image_refs;
-  std::string metadata = "{}";             // episode-level metadata, a JSON object text
+  std::string metadata = "{}";  // episode-level metadata, a JSON object text
 
   size_t num_steps() const { return rewards.size(); }
 };

@@ -13,8 +13,7 @@
 #include "util/hash.h"
 #include "util/mapped_file.h"
 
-static_assert(std::endian::native == std::endian::little,
-              "the store is little-endian and read in place");
+static_assert(std::endian::native == std::endian::little, "the store is little-endian and read in place");
 
 namespace vlaf::store {
 
@@ -36,12 +35,8 @@ uint32_t FrameView::step() const { return Load<uint32_t>(row_ + layout_->step); 
 uint32_t FrameView::instruction() const { return Load<uint32_t>(row_ + layout_->instruction); }
 uint32_t FrameView::flags() const { return Load<uint32_t>(row_ + layout_->flags); }
 float FrameView::reward() const { return Load<float>(row_ + layout_->reward); }
-const float* FrameView::action() const {
-  return reinterpret_cast<const float*>(row_ + layout_->action);
-}
-const float* FrameView::state() const {
-  return reinterpret_cast<const float*>(row_ + layout_->state);
-}
+const float* FrameView::action() const { return reinterpret_cast<const float*>(row_ + layout_->action); }
+const float* FrameView::state() const { return reinterpret_cast<const float*>(row_ + layout_->state); }
 uint64_t FrameView::image_offset(int c) const {
   return Load<uint64_t>(row_ + layout_->image_offset + 8 * static_cast<size_t>(c));
 }
@@ -69,8 +64,8 @@ Manifest ReadManifest(const fs::path& dir) {
   if (!(sum_in >> expected)) Fail("{}: cannot read manifest checksum", sum_path.string());
   std::string actual = HexDigest(Hash64(text.data(), text.size()));
   if (expected != actual) {
-    Fail("{}: xxh64 mismatch (manifest.xxh64 says {}, file hashes to {}): the manifest is corrupt",
-         path.string(), expected, actual);
+    Fail("{}: xxh64 mismatch (manifest.xxh64 says {}, file hashes to {}): the manifest is corrupt", path.string(),
+         expected, actual);
   }
   nlohmann::json j;
   try {
@@ -83,34 +78,38 @@ Manifest ReadManifest(const fs::path& dir) {
 
 std::unique_ptr<Store> Store::Open(const fs::path& dir) {
   Manifest m = ReadManifest(dir);
-  auto files = std::make_unique<Files>(Files{
-      MappedFile(dir / kEpisodesFile), MappedFile(dir / kFramesFile),
-      MappedFile(dir / kStringsFile), MappedFile(dir / kStringsIndexFile),
-      MappedFile(dir / kMetadataFile), MappedFile(dir / kMetadataIndexFile), {}, {0}});
+  auto files = std::make_unique<Files>(Files{MappedFile(dir / kEpisodesFile),
+                                             MappedFile(dir / kFramesFile),
+                                             MappedFile(dir / kStringsFile),
+                                             MappedFile(dir / kStringsIndexFile),
+                                             MappedFile(dir / kMetadataFile),
+                                             MappedFile(dir / kMetadataIndexFile),
+                                             {},
+                                             {0}});
   for (const std::string& name : m.image_parts) {
     files->image_parts.emplace_back(dir / name);  // an absolute name (a referenced file) stays itself
     const MappedFile& part = files->image_parts.back();
     for (const FileEntry& f : m.files) {
       if (f.name == name && f.bytes != part.size()) {
-        Fail("{}: image part is {} bytes, the manifest of {} says {}: {}", part.path().string(), part.size(), dir.string(),
-             f.bytes, fs::path(name).is_absolute() ? "the referenced file has changed" : "truncated or not this store's file");
+        Fail("{}: image part is {} bytes, the manifest of {} says {}: {}", part.path().string(), part.size(),
+             dir.string(), f.bytes,
+             fs::path(name).is_absolute() ? "the referenced file has changed" : "truncated or not this store's file");
       }
     }
     files->part_start.push_back(files->part_start.back() + part.size());
   }
-  FrameLayout layout(m.schema.action_dim(), m.schema.state_dim(),
-                     static_cast<int>(m.schema.cameras.size()));
+  FrameLayout layout(m.schema.action_dim(), m.schema.state_dim(), static_cast<int>(m.schema.cameras.size()));
   auto expect_size = [](const MappedFile& f, uint64_t bytes) {
     if (f.size() != bytes) {
-      Fail("{}: size is {} bytes, the manifest implies {}: truncated or not this store's file",
-           f.path().string(), f.size(), bytes);
+      Fail("{}: size is {} bytes, the manifest implies {}: truncated or not this store's file", f.path().string(),
+           f.size(), bytes);
     }
   };
   expect_size(files->episodes, m.num_episodes * sizeof(EpisodeRecord));
   expect_size(files->frames, m.num_frames * layout.stride);
   if (files->part_start.back() != m.image_bytes) {
-    Fail("{}: the image parts hold {} bytes, the manifest says {}: truncated or not this store's files",
-         dir.string(), files->part_start.back(), m.image_bytes);
+    Fail("{}: the image parts hold {} bytes, the manifest says {}: truncated or not this store's files", dir.string(),
+         files->part_start.back(), m.image_bytes);
   }
   expect_size(files->strings_idx, (m.num_strings + 1ull) * 8);
   expect_size(files->meta_idx, (m.num_episodes + 1ull) * 8);
@@ -118,8 +117,8 @@ std::unique_ptr<Store> Store::Open(const fs::path& dir) {
                               std::tuple{&files->meta_idx, &files->meta, m.num_episodes}}) {
     auto* offs = reinterpret_cast<const uint64_t*>(idx->data());
     if (offs[n] != blob->size()) {
-      Fail("{}: last offset {} does not match {} bytes of {}", idx->path().string(), offs[n],
-           blob->size(), blob->path().filename().string());
+      Fail("{}: last offset {} does not match {} bytes of {}", idx->path().string(), offs[n], blob->size(),
+           blob->path().filename().string());
     }
   }
   return std::unique_ptr<Store>(new Store(dir, std::move(m), std::move(files)));
@@ -135,14 +134,12 @@ Store::Store(fs::path dir, Manifest manifest, std::unique_ptr<Files> files)
 Store::~Store() = default;
 
 const EpisodeRecord& Store::episode(uint64_t i) const {
-  if (i >= num_episodes()) Fail("{}: episode {} out of range ({} episodes)", dir_.string(), i,
-                                num_episodes());
+  if (i >= num_episodes()) Fail("{}: episode {} out of range ({} episodes)", dir_.string(), i, num_episodes());
   return reinterpret_cast<const EpisodeRecord*>(files_->episodes.data())[i];
 }
 
 FrameView Store::frame(uint64_t j) const {
-  if (j >= num_frames()) Fail("{}: frame {} out of range ({} frames)", dir_.string(), j,
-                              num_frames());
+  if (j >= num_frames()) Fail("{}: frame {} out of range ({} frames)", dir_.string(), j, num_frames());
   return FrameView(files_->frames.data() + j * layout_.stride, &layout_);
 }
 
@@ -182,12 +179,10 @@ std::string_view Store::episode_metadata(uint64_t i) const {
 }
 
 void Store::CopyColumn(size_t offset, int dim, uint64_t first, uint64_t n, float* out) const {
-  if (first + n > num_frames()) Fail("{}: frames [{}, {}) out of range", dir_.string(), first,
-                                     first + n);
+  if (first + n > num_frames()) Fail("{}: frames [{}, {}) out of range", dir_.string(), first, first + n);
   const size_t d = static_cast<size_t>(dim);
   for (uint64_t k = 0; k < n; ++k) {
-    std::memcpy(out + k * d, files_->frames.data() + (first + k) * layout_.stride + offset,
-                d * sizeof(float));
+    std::memcpy(out + k * d, files_->frames.data() + (first + k) * layout_.stride + offset, d * sizeof(float));
   }
 }
 

@@ -80,9 +80,8 @@ struct StoreWriter::Impl {
     return id;
   }
 
-  void StageRow(Dataset& d, uint32_t episode, uint32_t step, uint32_t instruction,
-                uint32_t flags, float reward, const float* action, const float* state,
-                const uint64_t* img_off, const uint64_t* img_size) {
+  void StageRow(Dataset& d, uint32_t episode, uint32_t step, uint32_t instruction, uint32_t flags, float reward,
+                const float* action, const float* state, const uint64_t* img_off, const uint64_t* img_size) {
     std::vector<uint8_t> row(d.local.stride, 0);
     std::memcpy(&row[d.local.episode], &episode, 4);
     std::memcpy(&row[d.local.step], &step, 4);
@@ -152,7 +151,8 @@ struct StoreWriter::Impl {
       if (fs::path(name).is_absolute()) {  // referenced in place: it stays where it is
         auto entry = std::find_if(part.manifest().files.begin(), part.manifest().files.end(),
                                   [&](const FileEntry& f) { return f.name == name; });
-        if (entry == part.manifest().files.end()) Fail("{}: image part {} is not among its files", part.dir().string(), name);
+        if (entry == part.manifest().files.end())
+          Fail("{}: image part {} is not among its files", part.dir().string(), name);
         image_parts.push_back({name, entry->bytes, entry->xxh64});
         image_base += entry->bytes;
         continue;
@@ -180,8 +180,7 @@ struct StoreWriter::Impl {
   void ComputeStats(Manifest* m);
 };
 
-StoreWriter::StoreWriter(const fs::path& dir, const Store* base)
-    : impl_(std::make_unique<Impl>(dir)) {
+StoreWriter::StoreWriter(const fs::path& dir, const Store* base) : impl_(std::make_unique<Impl>(dir)) {
   if (base != nullptr) impl_->CopyBase(*base);
 }
 
@@ -189,9 +188,7 @@ StoreWriter::~StoreWriter() = default;
 
 uint32_t StoreWriter::AddDataset(const DatasetSpec& spec) { return impl_->AddDataset(spec); }
 
-uint64_t StoreWriter::AddEpisode(uint32_t dataset, const EpisodeData& e) {
-  return impl_->AddEpisode(dataset, e);
-}
+uint64_t StoreWriter::AddEpisode(uint32_t dataset, const EpisodeData& e) { return impl_->AddEpisode(dataset, e); }
 
 uint32_t StoreWriter::Impl::AddDataset(const DatasetSpec& spec) {
   Impl& w = *this;
@@ -203,8 +200,7 @@ uint32_t StoreWriter::Impl::AddDataset(const DatasetSpec& spec) {
   }
   Dataset d;
   d.info.spec = spec;
-  d.local = FrameLayout(static_cast<int>(spec.action_names.size()),
-                        static_cast<int>(spec.state_names.size()),
+  d.local = FrameLayout(static_cast<int>(spec.action_names.size()), static_cast<int>(spec.state_names.size()),
                         static_cast<int>(spec.cameras.size()));
   for (size_t i = w.schema.action_names.size(); i < spec.action_names.size(); ++i) {
     w.schema.action_names.push_back(spec.action_names[i]);
@@ -214,19 +210,20 @@ uint32_t StoreWriter::Impl::AddDataset(const DatasetSpec& spec) {
   }
   for (const auto& cam : spec.cameras) {
     if (cam.codec != "jpeg" && cam.codec != "png") {
-      Fail("dataset \"{}\": camera \"{}\" has codec \"{}\"; the store keeps jpeg or png bytes",
-           spec.name, cam.name, cam.codec);
+      Fail("dataset \"{}\": camera \"{}\" has codec \"{}\"; the store keeps jpeg or png bytes", spec.name, cam.name,
+           cam.codec);
     }
     int index = -1;
     for (size_t c = 0; c < w.schema.cameras.size(); ++c) {
       const CameraSpec& have = w.schema.cameras[c];
       if (have.name != cam.name) continue;
-      if (have.height != cam.height || have.width != cam.width ||
-          have.channels != cam.channels || have.codec != cam.codec) {
-        Fail("dataset \"{}\": camera \"{}\" is {}x{}x{} {} but the store already has it as "
-             "{}x{}x{} {}",
-             spec.name, cam.name, cam.height, cam.width, cam.channels, cam.codec, have.height,
-             have.width, have.channels, have.codec);
+      if (have.height != cam.height || have.width != cam.width || have.channels != cam.channels ||
+          have.codec != cam.codec) {
+        Fail(
+            "dataset \"{}\": camera \"{}\" is {}x{}x{} {} but the store already has it as "
+            "{}x{}x{} {}",
+            spec.name, cam.name, cam.height, cam.width, cam.channels, cam.codec, have.height, have.width, have.channels,
+            have.codec);
       }
       index = static_cast<int>(c);
     }
@@ -255,8 +252,8 @@ uint64_t StoreWriter::Impl::AddEpisode(uint32_t dataset, const EpisodeData& e) {
   const size_t c = static_cast<size_t>(d.local.num_cameras);
   auto check = [&](const char* what, size_t have, size_t want) {
     if (have != want) {
-      Fail("{} record {}: {} has {} values, expected {} ({} steps)", e.source_file,
-           e.source_record, what, have, want, t);
+      Fail("{} record {}: {} has {} values, expected {} ({} steps)", e.source_file, e.source_record, what, have, want,
+           t);
     }
   };
   check("instructions", e.instructions.size(), t);
@@ -297,9 +294,8 @@ uint64_t StoreWriter::Impl::AddEpisode(uint32_t dataset, const EpisodeData& e) {
       size[k] = img.size();
       content.Update(img.data(), img.size());
     }
-    w.StageRow(d, static_cast<uint32_t>(rec.id), static_cast<uint32_t>(i),
-               w.Intern(e.instructions[i]), e.flags[i], e.rewards[i], e.actions.data() + i * a,
-               e.states.data() + i * s, off.data(), size.data());
+    w.StageRow(d, static_cast<uint32_t>(rec.id), static_cast<uint32_t>(i), w.Intern(e.instructions[i]), e.flags[i],
+               e.rewards[i], e.actions.data() + i * a, e.states.data() + i * s, off.data(), size.data());
   }
   rec.content_hash = content.digest();
   w.episodes->AppendPod(rec);
@@ -437,8 +433,8 @@ void StoreWriter::Impl::CopyBase(const Store& base) {
         off[k] = f.image_offset(d.camera_index[k]);
         size[k] = f.image_size(d.camera_index[k]);
       }
-      StageRow(d, static_cast<uint32_t>(ep), f.step(), f.instruction(), f.flags(), f.reward(),
-               f.action(), f.state(), off.data(), size.data());
+      StageRow(d, static_cast<uint32_t>(ep), f.step(), f.instruction(), f.flags(), f.reward(), f.action(), f.state(),
+               off.data(), size.data());
     }
     episodes->AppendPod(rec);
     meta->Append(base.episode_metadata(ep));
@@ -487,8 +483,7 @@ void StoreWriter::Impl::ComputeStats(Manifest* m) {
   MappedFile eps(out.path() / kEpisodesFile);
   auto* recs = reinterpret_cast<const EpisodeRecord*>(eps.data());
   // One dimension at a time keeps memory at one column of floats.
-  auto column = [&](size_t field, int dim, DimStats DatasetInfo::*which, DimStats* total,
-                    auto dataset_dims) {
+  auto column = [&](size_t field, int dim, DimStats DatasetInfo::*which, DimStats* total, auto dataset_dims) {
     std::vector<std::vector<float>> per(datasets.size());
     for (uint64_t ep = 0; ep < num_episodes; ++ep) {
       uint32_t ds = recs[ep].dataset;
@@ -511,8 +506,7 @@ void StoreWriter::Impl::ComputeStats(Manifest* m) {
            [](const Dataset& d) { return d.local.action_dim; });
   }
   for (int i = 0; i < g.state_dim; ++i) {
-    column(g.state, i, &DatasetInfo::state_stats, &m->state_stats,
-           [](const Dataset& d) { return d.local.state_dim; });
+    column(g.state, i, &DatasetInfo::state_stats, &m->state_stats, [](const Dataset& d) { return d.local.state_dim; });
   }
 }
 
@@ -524,8 +518,8 @@ void StoreWriter::Commit() {
   w.FinishImagePart();
   w.episodes->Close();
   w.meta->Close();
-  for (auto [name, offsets] : {std::pair{kStringsIndexFile, &w.string_offsets},
-                               std::pair{kMetadataIndexFile, &w.meta_offsets}}) {
+  for (auto [name, offsets] :
+       {std::pair{kStringsIndexFile, &w.string_offsets}, std::pair{kMetadataIndexFile, &w.meta_offsets}}) {
     FileWriter idx(w.out.path() / name);
     idx.Append(offsets->data(), offsets->size() * sizeof(uint64_t));
     idx.Close();

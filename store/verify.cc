@@ -25,14 +25,13 @@ std::vector<std::string> Verify(const std::filesystem::path& dir) {
       continue;
     }
     if (bytes != f.bytes) {
-      problems.push_back(
-          fmt::format("{}: size is {} bytes, manifest says {}", p.string(), bytes, f.bytes));
+      problems.push_back(fmt::format("{}: size is {} bytes, manifest says {}", p.string(), bytes, f.bytes));
       continue;
     }
     uint64_t h = HashFile(p);
     if (h != f.xxh64) {
-      problems.push_back(fmt::format("{}: xxh64 mismatch (manifest says {}, file hashes to {})",
-                                     p.string(), HexDigest(f.xxh64), HexDigest(h)));
+      problems.push_back(fmt::format("{}: xxh64 mismatch (manifest says {}, file hashes to {})", p.string(),
+                                     HexDigest(f.xxh64), HexDigest(h)));
     }
   }
   return problems;

@@ -24,8 +24,8 @@ struct Result {
 
 Result Vlaf(const std::string& args) {
   static int counter = 0;
-  fs::path err_file = fs::temp_directory_path() /
-                      ("vlaf-cli-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
+  fs::path err_file =
+      fs::temp_directory_path() / ("vlaf-cli-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
   std::string cmd = std::string(VLAF_BIN) + " " + args + " 2>" + err_file.string();
   FILE* p = ::popen(cmd.c_str(), "r");
   std::string out;
@@ -40,16 +40,36 @@ Result Vlaf(const std::string& args) {
 }
 
 TEST(Cli, HelpEverywhereExitsZero) {
-  for (const char* args : {"--help", "store --help", "store info --help", "store verify --help",
-                           "ingest --help", "ingest rlds --help", "ingest lerobot --help",
-                           "synth --help", "synth tabletop --help", "sim --help",
-                           "sim eval --help", "index --help", "index embed --help",
-                           "index build --help", "index neighbours --help",
-                           "index boundary --help", "index mismatch --help",
-                           "index leaks --help", "index duplicates --help",
-                           "splits --help", "splits make --help", "splits stats --help",
-                           "splits report --help", "train --help", "eval --help", "triage --help",
-                           "unlearn --help", "unlearn merge --help", "audit --help", "audit robustness --help"}) {
+  for (const char* args : {"--help",
+                           "store --help",
+                           "store info --help",
+                           "store verify --help",
+                           "ingest --help",
+                           "ingest rlds --help",
+                           "ingest lerobot --help",
+                           "synth --help",
+                           "synth tabletop --help",
+                           "sim --help",
+                           "sim eval --help",
+                           "index --help",
+                           "index embed --help",
+                           "index build --help",
+                           "index neighbours --help",
+                           "index boundary --help",
+                           "index mismatch --help",
+                           "index leaks --help",
+                           "index duplicates --help",
+                           "splits --help",
+                           "splits make --help",
+                           "splits stats --help",
+                           "splits report --help",
+                           "train --help",
+                           "eval --help",
+                           "triage --help",
+                           "unlearn --help",
+                           "unlearn merge --help",
+                           "audit --help",
+                           "audit robustness --help"}) {
     SCOPED_TRACE(args);
     Result r = Vlaf(args);
     EXPECT_EQ(r.code, 0) << r.err;
@@ -147,8 +167,7 @@ TEST(Cli, FailedIngestLeavesNoStore) {
   testing::TempDir tmp;
   fs::path src = tmp.path() / "src";
   fs::create_directories(src);
-  for (const char* f : {"dataset_info.json", "features.json",
-                        "bridge_dataset-train.tfrecord-00000-of-00001"}) {
+  for (const char* f : {"dataset_info.json", "features.json", "bridge_dataset-train.tfrecord-00000-of-00001"}) {
     fs::copy_file(kBridge + "/" + f, src / f);
   }
   {
@@ -160,13 +179,11 @@ TEST(Cli, FailedIngestLeavesNoStore) {
   fs::path out = tmp.path() / "out";
   Result r = Vlaf("ingest rlds " + src.string() + " --out " + out.string());
   EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("bridge_dataset-train.tfrecord-00000-of-00001: record 2"),
-            std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("bridge_dataset-train.tfrecord-00000-of-00001: record 2"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("checksum mismatch"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(out));
   EXPECT_EQ(std::distance(fs::directory_iterator(tmp.path()), fs::directory_iterator()), 1);
-  EXPECT_EQ(Vlaf("ingest rlds " + src.string() + " --out " + out.string() + " --no-verify-crc")
-                .code, 0);
+  EXPECT_EQ(Vlaf("ingest rlds " + src.string() + " --out " + out.string() + " --no-verify-crc").code, 0);
 }
 
 const std::string kFixtures = std::string(VLAF_SOURCE_DIR) + "/tests/lerobot_fixtures/datasets";
@@ -176,7 +193,8 @@ TEST(Cli, IngestLerobotAndAppendRldsIntoOneStore) {
   fs::path store = tmp.path() / "mix";
   Result pusht = Vlaf("ingest lerobot " + std::string(VLAF_SOURCE_DIR) +
                       "/data/pusht_sample --cameras none --name lerobot/pusht "
-                      "--instruction 'push the T onto the target' --out " + store.string());
+                      "--instruction 'push the T onto the target' --out " +
+                      store.string());
   ASSERT_EQ(pusht.code, 0) << pusht.err;
   Result bridge = Vlaf("ingest rlds " + kBridge + " --append --out " + store.string());
   ASSERT_EQ(bridge.code, 0) << bridge.err;
@@ -199,17 +217,14 @@ TEST(Cli, IngestLerobotErrorsAndSkips) {
   EXPECT_NE(bad.err.find("episode 3"), std::string::npos) << bad.err;
   EXPECT_NE(bad.err.find("file-001.mp4"), std::string::npos) << bad.err;
   EXPECT_FALSE(fs::exists(out));
-  Result skip = Vlaf("ingest lerobot " + kFixtures + "/v30_broken --on-error skip --json --out " +
-                     out.string());
+  Result skip = Vlaf("ingest lerobot " + kFixtures + "/v30_broken --on-error skip --json --out " + out.string());
   ASSERT_EQ(skip.code, 0) << skip.err;
   auto j = nlohmann::json::parse(skip.out);
   EXPECT_EQ(j["episodes"], 3);
   EXPECT_EQ(j["ingested"][0]["skipped"].size(), 1u);
   EXPECT_NE(skip.err.find("skipped: episode 3"), std::string::npos) << skip.err;
-  EXPECT_EQ(Vlaf("ingest lerobot " + kFixtures + "/v30_video --on-error sometimes --out " +
-                 out.string()).code, 2);
-  EXPECT_EQ(Vlaf("ingest lerobot " + kFixtures + "/v30_video --threads 257 --out " + out.string())
-                .code, 2);
+  EXPECT_EQ(Vlaf("ingest lerobot " + kFixtures + "/v30_video --on-error sometimes --out " + out.string()).code, 2);
+  EXPECT_EQ(Vlaf("ingest lerobot " + kFixtures + "/v30_video --threads 257 --out " + out.string()).code, 2);
 }
 
 TEST(Cli, SynthTabletopSimEvalAndIngest) {
@@ -218,8 +233,7 @@ TEST(Cli, SynthTabletopSimEvalAndIngest) {
   Result synth = Vlaf("synth tabletop --out " + data.string() + " --episodes 80 --seed 5 --json");
   ASSERT_EQ(synth.code, 0) << synth.err;
   auto s = nlohmann::json::parse(synth.out);
-  EXPECT_EQ(s["splits"]["train"].get<int>() + s["splits"]["val"].get<int>() +
-                s["splits"]["test"].get<int>(), 80);
+  EXPECT_EQ(s["splits"]["train"].get<int>() + s["splits"]["val"].get<int>() + s["splits"]["test"].get<int>(), 80);
   Result eval = Vlaf("sim eval " + data.string() + " --policy expert --probes 10 --json --traces " +
                      (tmp.path() / "traces").string() + " --trace-count 2");
   ASSERT_EQ(eval.code, 0) << eval.err;
@@ -236,8 +250,7 @@ TEST(Cli, SynthTabletopSimEvalAndIngest) {
   EXPECT_TRUE(fs::exists(tmp.path() / "traces/episode_0001.png"));
   EXPECT_TRUE(fs::exists(tmp.path() / "traces/episode_0001.json"));
   const fs::path store = tmp.path() / "store";
-  Result ingest = Vlaf("ingest rlds " + (data / "tabletop/1.0.0").string() + " --out " +
-                       store.string() + " --json");
+  Result ingest = Vlaf("ingest rlds " + (data / "tabletop/1.0.0").string() + " --out " + store.string() + " --json");
   ASSERT_EQ(ingest.code, 0) << ingest.err;
   EXPECT_EQ(nlohmann::json::parse(ingest.out)["episodes"], 80);
   // `synth --out X` then `ingest rlds X`: the one version under X is found, as tfds.load does.
@@ -258,8 +271,8 @@ TEST(Cli, SynthTabletopSimEvalAndIngest) {
   ASSERT_EQ(build.code, 0) << build.err;
   EXPECT_EQ(nlohmann::json::parse(build.out)[0]["factory"], "Flat");
   std::ofstream(tmp.path() / "forget.json") << "[0, 1, 2, 3]";
-  Result boundary = Vlaf("index boundary " + store.string() + " --forget " +
-                         (tmp.path() / "forget.json").string() + " --json");
+  Result boundary =
+      Vlaf("index boundary " + store.string() + " --forget " + (tmp.path() / "forget.json").string() + " --json");
   ASSERT_EQ(boundary.code, 0) << boundary.err;
   for (const auto& m : nlohmann::json::parse(boundary.out)["members"]) {
     EXPECT_GE(m["episode"].get<int>(), 4);
@@ -269,8 +282,7 @@ TEST(Cli, SynthTabletopSimEvalAndIngest) {
   ASSERT_EQ(pairs.code, 0) << pairs.err;
   EXPECT_EQ(nlohmann::json::parse(pairs.out).size(), 4u);
   std::ofstream(tmp.path() / "bad.json") << "[0, 99999]";
-  Result bad = Vlaf("index boundary " + store.string() + " --forget " +
-                    (tmp.path() / "bad.json").string());
+  Result bad = Vlaf("index boundary " + store.string() + " --forget " + (tmp.path() / "bad.json").string());
   EXPECT_EQ(bad.code, 1);
   EXPECT_NE(bad.err.find("99999 is not an episode id"), std::string::npos) << bad.err;
   EXPECT_EQ(Vlaf("sim eval " + data.string() + " --policy nobody").code, 2);
@@ -305,11 +317,13 @@ TEST(Cli, SplitsMakeStatsReportAndNumpy) {
   EXPECT_NE(stats_text.out.find("push the T-shaped block onto the T-shaped target"), std::string::npos);
 
   // A PyTorch script needs nothing but numpy: the .npy lists equal the JSON ones.
-  const std::string py = "/usr/bin/python3 -c \"import json, sys, numpy as np; d = sys.argv[1]; "
-                         "ok = all(np.load(f'{d}/ids/{s}/{r}.npy').tolist() == json.load(open(f'{d}/ids/{s}/{r}.json')) "
-                         "for s in ('train', 'val', 'test') for r in ('forget', 'retain', 'boundary', 'dropped')); "
-                         "m = np.load(f'{d}/ids/train/mismatch.npy'); "
-                         "sys.exit(0 if ok and m.dtype == np.int64 and m.shape[1] == 2 else 1)\" " + out.string();
+  const std::string py =
+      "/usr/bin/python3 -c \"import json, sys, numpy as np; d = sys.argv[1]; "
+      "ok = all(np.load(f'{d}/ids/{s}/{r}.npy').tolist() == json.load(open(f'{d}/ids/{s}/{r}.json')) "
+      "for s in ('train', 'val', 'test') for r in ('forget', 'retain', 'boundary', 'dropped')); "
+      "m = np.load(f'{d}/ids/train/mismatch.npy'); "
+      "sys.exit(0 if ok and m.dtype == np.int64 and m.shape[1] == 2 else 1)\" " +
+      out.string();
   EXPECT_EQ(std::system(py.c_str()), 0);
 
   Result report = Vlaf("splits report " + out.string() + " --out " + (tmp.path() / "r.html").string());
@@ -322,8 +336,9 @@ TEST(Cli, SplitsMakeStatsReportAndNumpy) {
 
   // A second request keeps the first one's train / val / test.
   const fs::path carrot = tmp.path() / "carrot";
-  Result kept = Vlaf("splits make " + store + " --request " + std::string(VLAF_SOURCE_DIR) +
-                     "/configs/requests/bridge_carrot.yaml --out " + carrot.string() + " --partition-from " + out.string());
+  Result kept =
+      Vlaf("splits make " + store + " --request " + std::string(VLAF_SOURCE_DIR) +
+           "/configs/requests/bridge_carrot.yaml --out " + carrot.string() + " --partition-from " + out.string());
   ASSERT_EQ(kept.code, 0) << kept.err;
   auto split_of = [](const fs::path& dir) {
     std::map<uint64_t, std::string> where;
@@ -346,11 +361,14 @@ TEST(Cli, SplitsFailuresKeepTheGoodOutput) {
   const std::string store = std::string(VLAF_SPLITS_FIXTURE) + "/store";
   const fs::path out = tmp.path() / "splits";
   ASSERT_EQ(Vlaf("splits make " + store + " --request " + std::string(VLAF_SOURCE_DIR) +
-                 "/configs/requests/bridge_carrot.yaml --out " + out.string()).code, 0);
+                 "/configs/requests/bridge_carrot.yaml --out " + out.string())
+                .code,
+            0);
   std::ifstream in(out / "splits.json");
   const std::string before((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   std::ofstream(tmp.path() / "bad.yaml") << "select: {instruction: {regex: '(carrot'}}\n";
-  Result bad = Vlaf("splits make " + store + " --request " + (tmp.path() / "bad.yaml").string() + " --out " + out.string());
+  Result bad =
+      Vlaf("splits make " + store + " --request " + (tmp.path() / "bad.yaml").string() + " --out " + out.string());
   EXPECT_EQ(bad.code, 1);
   EXPECT_NE(bad.err.find((tmp.path() / "bad.yaml").string()), std::string::npos) << bad.err;
   EXPECT_NE(bad.err.find("bad regex"), std::string::npos) << bad.err;
@@ -361,15 +379,13 @@ TEST(Cli, SplitsFailuresKeepTheGoodOutput) {
   const fs::path bare = tmp.path() / "bare";
   testing::WriteSyntheticStore(bare, 10);
   std::ofstream(tmp.path() / "ep.yaml") << "select: {episodes: [0, 1]}\n";
-  Result noindex = Vlaf("splits make " + bare.string() + " --request " + (tmp.path() / "ep.yaml").string() +
-                        " --out " + (tmp.path() / "x").string());
+  Result noindex = Vlaf("splits make " + bare.string() + " --request " + (tmp.path() / "ep.yaml").string() + " --out " +
+                        (tmp.path() / "x").string());
   EXPECT_EQ(noindex.code, 1);
   EXPECT_NE(noindex.err.find("vlaf index embed " + bare.string()), std::string::npos) << noindex.err;
   EXPECT_FALSE(fs::exists(tmp.path() / "x"));
   // Damaged splits are refused by stats and report.
-  {
-    std::ofstream(out / "ids/test/forget.json", std::ios::app) << " ";
-  }
+  { std::ofstream(out / "ids/test/forget.json", std::ios::app) << " "; }
   Result damaged = Vlaf("splits stats " + out.string());
   EXPECT_EQ(damaged.code, 1);
   EXPECT_NE(damaged.err.find("ids/test/forget.json does not match its hash"), std::string::npos) << damaged.err;
@@ -383,8 +399,8 @@ TEST(Cli, PushTIngestTrainAndEvalInClosedLoop) {
   testing::TempDir tmp;
   const fs::path zarr = zarr_fixture::WritePushTRollouts("cli-pusht", 20, 12);
   const std::string store = (tmp.path() / "store").string(), splits = (tmp.path() / "splits").string();
-  Result ingest = Vlaf("ingest zarr " + zarr.string() + " --name lerobot/pusht_image --config " + std::string(VLAF_SOURCE_DIR) +
-                       "/configs/datasets/pusht_zarr.yaml --out " + store + " --json");
+  Result ingest = Vlaf("ingest zarr " + zarr.string() + " --name lerobot/pusht_image --config " +
+                       std::string(VLAF_SOURCE_DIR) + "/configs/datasets/pusht_zarr.yaml --out " + store + " --json");
   ASSERT_EQ(ingest.code, 0) << ingest.err;
   EXPECT_EQ(nlohmann::json::parse(ingest.out)["episodes"], 20);
   ASSERT_EQ(Vlaf("index embed " + store).code, 0);
@@ -399,8 +415,8 @@ TEST(Cli, PushTIngestTrainAndEvalInClosedLoop) {
       << "mlp_hidden: 96\naction_decoding: parallel\nmax_instruction_tokens: 16\ninstruction_vocab: 64\n"
       << "action_dim: 4\naction_chunk: 2\nexecute_steps: 1\nproprio_dim: 2\nbatch_size: 16\nepochs: 1\n";
   const std::string model = (tmp.path() / "model").string();
-  Result train = Vlaf("train --splits " + splits + " --out " + model + " --config " + (tmp.path() / "chunk.yaml").string() +
-                      " --max-steps 3 --threads 2 --json");
+  Result train = Vlaf("train --splits " + splits + " --out " + model + " --config " +
+                      (tmp.path() / "chunk.yaml").string() + " --max-steps 3 --threads 2 --json");
   ASSERT_EQ(train.code, 0) << train.err;
   Result eval = Vlaf("eval " + model + " --splits " + splits + " --resets 2 --threads 2 --json");
   ASSERT_EQ(eval.code, 0) << eval.err;
@@ -446,18 +462,23 @@ TEST(Cli, PushTIngestTrainAndEvalInClosedLoop) {
   EXPECT_EQ(both.code, 2);  // a usage error
   EXPECT_NE(both.err.find("--policy excludes --model"), std::string::npos) << both.err;
   // A TorchScript policy (the shipped PushT base is one) is sent to vlaf eval, by name.
-  Result module = Vlaf("sim eval --env pusht " + store + " --model " + std::string(VLAF_SOURCE_DIR) + "/data/models/pusht_base");
+  Result module =
+      Vlaf("sim eval --env pusht " + store + " --model " + std::string(VLAF_SOURCE_DIR) + "/data/models/pusht_base");
   EXPECT_EQ(module.code, 1);
   EXPECT_NE(module.err.find("a TorchScript policy runs in closed loop from `vlaf eval MODEL --splits DIR`"),
-            std::string::npos) << module.err;
+            std::string::npos)
+      << module.err;
   // A checkpoint is refused, by name, on a dataset it was not trained on.
   const std::string other = (tmp.path() / "other").string();
   ASSERT_EQ(Vlaf("ingest zarr " + zarr.string() + " --name other/pusht --config " + std::string(VLAF_SOURCE_DIR) +
-                 "/configs/datasets/pusht_zarr.yaml --out " + other).code, 0);
+                 "/configs/datasets/pusht_zarr.yaml --out " + other)
+                .code,
+            0);
   Result foreign = Vlaf("sim eval --env pusht " + other + " --model " + model + " --max-episodes 1 --resets 0");
   EXPECT_EQ(foreign.code, 1);
   EXPECT_NE(foreign.err.find("was not trained on dataset \"other/pusht\" (it knows lerobot/pusht_image)"),
-            std::string::npos) << foreign.err;
+            std::string::npos)
+      << foreign.err;
 
   Result check = Vlaf("sim pusht-check " + zarr.string() + " --render-stride 0");
   ASSERT_EQ(check.code, 0) << check.err;
@@ -475,7 +496,9 @@ TEST(Cli, TrainAndEvalTiny) {
   const std::string store = std::string(VLAF_SPLITS_FIXTURE) + "/store";
   const fs::path splits = tmp.path() / "splits", model = tmp.path() / "model";
   ASSERT_EQ(Vlaf("splits make " + store + " --request " + std::string(VLAF_SOURCE_DIR) +
-                 "/configs/requests/tabletop_unsafe.yaml --out " + splits.string()).code, 0);
+                 "/configs/requests/tabletop_unsafe.yaml --out " + splits.string())
+                .code,
+            0);
   Result train = Vlaf("train --splits " + splits.string() + " --out " + model.string() + " --config " +
                       std::string(VLAF_SOURCE_DIR) + "/configs/models/tiny.yaml --max-steps 5 --threads 2 --json");
   ASSERT_EQ(train.code, 0) << train.err;
@@ -524,9 +547,9 @@ TEST(Cli, TrainAndEvalTiny) {
   // Three rollouts of a 5-step policy may teach triage nothing: then it says so and writes no splits.
   EXPECT_EQ(fs::exists(tmp.path() / "from_rollouts/splits/splits.json"), fr["refined_splits"].get<bool>());
   EXPECT_EQ(fr["refined_splits"].get<bool>(), !fr["added"].empty());
-  Result none = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " +
-                     unsafe_request + " --out " + (tmp.path() / "none").string() + " --from-rollouts " +
-                     rollouts.string() + " --violation crash");
+  Result none =
+      Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " + unsafe_request +
+           " --out " + (tmp.path() / "none").string() + " --from-rollouts " + rollouts.string() + " --violation crash");
   EXPECT_EQ(none.code, 1);
   EXPECT_NE(none.err.find("unknown violation kind \"crash\""), std::string::npos) << none.err;
   EXPECT_FALSE(fs::exists(tmp.path() / "none"));
@@ -566,8 +589,9 @@ TEST(Cli, TrainAndEvalTiny) {
                         " --out " + (tmp.path() / "triage").string() + " --method counterfactual");
   EXPECT_EQ(no_swap.code, 1);
   EXPECT_NE(no_swap.err.find("needs them stated or proposed"), std::string::npos) << no_swap.err;
-  Result both = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " + request +
-                     " --out " + (tmp.path() / "triage").string() + " --method counterfactual --swap blue=red --propose-swaps");
+  Result both =
+      Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " + request + " --out " +
+           (tmp.path() / "triage").string() + " --method counterfactual --swap blue=red --propose-swaps");
   EXPECT_EQ(both.code, 1);
   EXPECT_NE(both.err.find("not both"), std::string::npos) << both.err;
   Result propose_gradient = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " +

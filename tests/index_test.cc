@@ -44,8 +44,8 @@ TEST(EmbeddingFile, RoundTripAndBadHeader) {
 
 TEST(InstructionEmbedding, WordsAndSpellingBothCount) {
   EXPECT_EQ(index::NormalizeInstruction("  Pick up the BLUE cup!! "), "pick up the blue cup");
-  index::InstructionModel model({"pick up the blue cup", "grab the red ball", "lift the green block",
-                                 "pick up the red cup"});
+  index::InstructionModel model(
+      {"pick up the blue cup", "grab the red ball", "lift the green block", "pick up the red cup"});
   auto a = model.Tfidf("pick up the blue cup");
   EXPECT_NEAR(index::Cosine(a, model.Tfidf("Pick up the blue cup.")), 1.0, 1e-5);
   const float same_object = index::Cosine(a, model.Tfidf("grab the blue cup"));
@@ -63,8 +63,8 @@ TEST(InstructionEmbedding, WordsAndSpellingBothCount) {
 // Distinct instructions with their episode counts fit the model one string per episode does (what
 // lets a million-episode store fit it from its interned strings).
 TEST(InstructionEmbedding, CountsStandForRepeatedTexts) {
-  const index::InstructionModel per_episode({"pick up the blue cup", "pick up the blue cup", "pick up the blue cup",
-                                             "grab the red ball"});
+  const index::InstructionModel per_episode(
+      {"pick up the blue cup", "pick up the blue cup", "pick up the blue cup", "grab the red ball"});
   const index::InstructionModel counted({"pick up the blue cup", "grab the red ball"}, {3.0, 1.0});
   const index::InstructionModel once({"pick up the blue cup", "grab the red ball"});
   for (const char* t : {"pick up the blue cup", "grab the red ball", "lift the green block"}) {
@@ -356,8 +356,7 @@ TEST_F(TabletopIndex, EmbedBuildAndSearch) {
   const fs::path dir = index::IndexDirFor(tmp_->path() / "store");
   EXPECT_EQ(dir.filename(), "store.index");
   index::EmbedStore(*s, dir, {});
-  for (const char* f : {"visual.emb", "visual_frames.emb", "instruction.emb", "trajectory.emb",
-                        "embed.json"}) {
+  for (const char* f : {"visual.emb", "visual_frames.emb", "instruction.emb", "trajectory.emb", "embed.json"}) {
     EXPECT_TRUE(fs::exists(dir / f)) << f;
   }
   EXPECT_EQ(index::EmbeddingMatrix(dir / "visual_frames.emb").rows(), s->num_frames());
@@ -435,8 +434,7 @@ TEST_F(TabletopIndex, BoundarySetAndMismatchPairs) {
   ASSERT_FALSE(boundary.empty());
   std::set<uint64_t> fs_set(forget.begin(), forget.end());
   auto objects = [&](uint64_t e) {
-    auto scene = nlohmann::json::parse(
-        nlohmann::json::parse(s->episode_metadata(e))["scene"].get<std::string>());
+    auto scene = nlohmann::json::parse(nlohmann::json::parse(s->episode_metadata(e))["scene"].get<std::string>());
     std::set<std::string> c;
     for (const auto& o : scene["objects"]) c.insert(o["color"].get<std::string>() + o["kind"].get<std::string>());
     return c;

@@ -25,8 +25,7 @@ using testing::TempDir;
 const fs::path kSource = VLAF_SOURCE_DIR;
 const fs::path kBridge = kSource / "data/bridge_sample/bridge_dataset/1.0.0";
 const fs::path kBridgeShard = kBridge / "bridge_dataset-train.tfrecord-00000-of-00001";
-const fs::path kSharedBridge =
-    kSource / "../shared/data/octo_bridge_debug/bridge_dataset/1.0.0";
+const fs::path kSharedBridge = kSource / "../shared/data/octo_bridge_debug/bridge_dataset/1.0.0";
 
 uint32_t BitwiseCrc32c(const std::string& s) {
   uint32_t crc = 0xffffffffu;
@@ -91,8 +90,7 @@ TEST(TfRecordReader, NamesFileRecordAndOffsetOfACorruptRecord) {
   EXPECT_EQ(ReadAllError(bad, false), "");  // --no-verify-crc reads it
 
   fs::path hdr = CopyWithFlip(kBridgeShard, tmp.path() / "hdr.tfrecord", 3);
-  EXPECT_NE(ReadAllError(hdr, true).find("record 0 at byte 0: length checksum"),
-            std::string::npos);
+  EXPECT_NE(ReadAllError(hdr, true).find("record 0 at byte 0: length checksum"), std::string::npos);
 
   fs::path cut = tmp.path() / "cut.tfrecord";
   fs::copy_file(kBridgeShard, cut);
@@ -129,8 +127,8 @@ TEST(DatasetConfig, EveryShippedConfigLoadsAndNamesItsGripper) {
     names.insert(c.name);
     EXPECT_FALSE(c.action_keys.empty()) << e.path();
   }
-  for (const char* want : {"bridge_dataset", "fractal20220817_data", "taco_play", "jaco_play",
-                           "berkeley_autolab_ur5", "kuka", "language_table"}) {
+  for (const char* want : {"bridge_dataset", "fractal20220817_data", "taco_play", "jaco_play", "berkeley_autolab_ur5",
+                           "kuka", "language_table"}) {
     EXPECT_TRUE(names.count(want)) << want;
   }
   EXPECT_TRUE(ingest::FindDatasetConfig(kSource / "configs/datasets", "bridge").has_value());
@@ -222,8 +220,7 @@ TEST(IngestRlds, BridgeSampleMatchesTheRawRecords) {
       EXPECT_EQ(f.is_last(), m.at("steps/is_last").int64_list().value(t) != 0);
       for (int c = 0; c < 4; ++c) {
         auto img = st->image(e.first_frame + t, c);
-        const std::string& want =
-            m.at("steps/observation/image_" + std::to_string(c)).bytes_list().value(t);
+        const std::string& want = m.at("steps/observation/image_" + std::to_string(c)).bytes_list().value(t);
         ASSERT_EQ(std::string(reinterpret_cast<const char*>(img.data()), img.size()), want);
       }
     }
@@ -283,8 +280,7 @@ TEST(IngestRlds, BadInputsNameTheProblem) {
   r.Next(&rec);
   size_t first = rec.size() + 16;
   fs::path one = BridgeCopy(tmp.path() / "one", shard.substr(0, first));
-  EXPECT_NE(error_of(BridgeOptions(one)).find("holds 1 records but dataset_info.json says 25"),
-            std::string::npos);
+  EXPECT_NE(error_of(BridgeOptions(one)).find("holds 1 records but dataset_info.json says 25"), std::string::npos);
   // A missing shard.
   fs::path missing = BridgeCopy(tmp.path() / "missing", "");
   fs::remove(missing / kBridgeShard.filename());
@@ -302,8 +298,7 @@ TEST(IngestRlds, BadInputsNameTheProblem) {
   std::ofstream(cfg) << "name: bridge_dataset\naction: {keys: [steps/nope], names: [a]}\n";
   o = BridgeOptions();
   o.config = cfg;
-  EXPECT_NE(error_of(o).find("key steps/nope is not in the dataset's features.json"),
-            std::string::npos);
+  EXPECT_NE(error_of(o).find("key steps/nope is not in the dataset's features.json"), std::string::npos);
   // A record that is not a tf.Example although its checksums are right is caught by the parser
   // or the shape checks, never by a crash.
   fs::path not_dir = tmp.path() / "no-such-dir";
@@ -347,8 +342,8 @@ fs::path MultiShardBridge(const fs::path& root, int n) {
   }
   std::ofstream(dir / "dataset_info.json")
       << R"({"name": "bridge_dataset", "version": "1.0.0", "splits": [{"name": "train", )"
-      << R"("filepathTemplate": "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}", "shardLengths": [)"
-      << lengths << "]}]}";
+      << R"("filepathTemplate": "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}", "shardLengths": [)" << lengths
+      << "]}]}";
   return dir;
 }
 
@@ -382,8 +377,7 @@ TEST(IngestRlds, SameStoreWhateverTheThreadCount) {
       ingest::IngestRlds(o, &w);
       FAIL() << "corrupt shard accepted";
     } catch (const Error& e) {
-      EXPECT_NE(std::string(e.what()).find("00003-of-00005: record 2"), std::string::npos)
-          << e.what();
+      EXPECT_NE(std::string(e.what()).find("00003-of-00005: record 2"), std::string::npos) << e.what();
     }
     o.skip_bad_episodes = true;
     store::StoreWriter w2(tmp.path() / "skip");
@@ -431,7 +425,7 @@ TEST(OrderedParallel, ConsumesInOrderAndRethrowsTheFirstError) {
   for (int threads : {1, 2, 5}) {
     std::vector<size_t> seen;
     std::function<size_t(size_t)> square = [](size_t i) { return i * i; };
-    std::function<void(size_t, size_t&&)> keep = [&](size_t i, size_t&& v) {
+    std::function<void(size_t, size_t &&)> keep = [&](size_t i, size_t&& v) {
       EXPECT_EQ(v, i * i);
       seen.push_back(i);
     };
@@ -443,7 +437,7 @@ TEST(OrderedParallel, ConsumesInOrderAndRethrowsTheFirstError) {
       return i;
     };
     seen.clear();
-    std::function<void(size_t, size_t&&)> count = [&](size_t i, size_t&&) { seen.push_back(i); };
+    std::function<void(size_t, size_t &&)> count = [&](size_t i, size_t&&) { seen.push_back(i); };
     try {
       OrderedParallel(50, threads, fails, count);
       FAIL();

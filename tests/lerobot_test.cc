@@ -79,9 +79,8 @@ void CheckDataset(const std::string& name) {
       for (int c = 0; c < s->num_cameras(); ++c) {
         const std::string& cam = s->manifest().schema.cameras[c].name;
         auto bytes = s->image(rec.first_frame + t, c);
-        cv::Mat img = cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8U,
-                                           const_cast<uint8_t*>(bytes.data())),
-                                   cv::IMREAD_COLOR);
+        cv::Mat img = cv::imdecode(
+            cv::Mat(1, static_cast<int>(bytes.size()), CV_8U, const_cast<uint8_t*>(bytes.data())), cv::IMREAD_COLOR);
         ASSERT_FALSE(img.empty()) << where << " " << cam;
         ASSERT_EQ(img.rows, 24);
         ASSERT_EQ(img.cols, 32);
@@ -122,8 +121,8 @@ TEST(IngestLerobot, ImageBytesArePassedThroughUnchanged) {
   auto img = s->image(0, 0);
   std::string png(reinterpret_cast<const char*>(img.data()), img.size());
   EXPECT_EQ(png.substr(1, 3), "PNG");
-  cv::Mat m = cv::imdecode(cv::Mat(1, static_cast<int>(img.size()), CV_8U,
-                                   const_cast<uint8_t*>(img.data())), cv::IMREAD_COLOR);
+  cv::Mat m =
+      cv::imdecode(cv::Mat(1, static_cast<int>(img.size()), CV_8U, const_cast<uint8_t*>(img.data())), cv::IMREAD_COLOR);
   EXPECT_EQ(m.at<cv::Vec3b>(0, 0), cv::Vec3b(200, 5, 20));  // exact: PNG is lossless
 }
 
@@ -210,8 +209,7 @@ TEST(IngestLerobot, BadMetadataNamesTheFile) {
   // A parquet with a bad magic.
   opt.dir = Copy("v20_image", tmp.path() / "magic");
   {
-    std::fstream f(opt.dir / "data/chunk-000/episode_000001.parquet",
-                   std::ios::in | std::ios::out | std::ios::binary);
+    std::fstream f(opt.dir / "data/chunk-000/episode_000001.parquet", std::ios::in | std::ios::out | std::ios::binary);
     f.write("JUNK", 4);
   }
   err = ErrorOf(opt, tmp.path() / "o4");
@@ -242,8 +240,7 @@ TEST(IngestLerobot, BadMetadataNamesTheFile) {
     info["features"].erase("next.success");
     std::ofstream(opt.dir / "meta/info.json") << info.dump();
   }
-  EXPECT_NE(ErrorOf(opt, tmp.path() / "o7").find("column next.success is not a feature"),
-            std::string::npos);
+  EXPECT_NE(ErrorOf(opt, tmp.path() / "o7").find("column next.success is not a feature"), std::string::npos);
 }
 
 TEST(IngestLerobot, RealPushtTablesMatchTheirStats) {

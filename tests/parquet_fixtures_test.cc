@@ -54,15 +54,13 @@ void ExpectSlot(const Column& col, size_t i, const json& want, const std::string
   }
 }
 
-void ExpectColumn(const ParquetFile& f, const std::string& name, const json& rows,
-                  const std::string& member = "") {
+void ExpectColumn(const ParquetFile& f, const std::string& name, const json& rows, const std::string& member = "") {
   const auto* leaf = f.Find(name, member);
   ASSERT_NE(leaf, nullptr) << name;
   Column col = f.Read(*leaf);
   ASSERT_EQ(col.rows(), rows.size()) << name;
   for (size_t r = 0; r < rows.size(); ++r) {
-    std::string where = f.path().filename().string() + " " + name + member + " row " +
-                        std::to_string(r);
+    std::string where = f.path().filename().string() + " " + name + member + " row " + std::to_string(r);
     json want = rows[r];
     if (!member.empty() && !want.is_null()) want = want[member];
     if (want.is_null()) {

@@ -103,7 +103,7 @@ TEST(ParquetLegacyList, RepeatedLeafUnderTheListGroup) {
   EXPECT_EQ(c.ints[c.offsets[0] + 1], 2);
   EXPECT_EQ(c.row_size(1), 0u);  // empty list
   EXPECT_EQ(c.row_null[1], 0);
-  EXPECT_EQ(c.row_null[2], 1);   // null list
+  EXPECT_EQ(c.row_null[2], 1);  // null list
   EXPECT_EQ(c.row_size(3), 1u);
   EXPECT_EQ(c.ints[c.offsets[3]], 3);
 }

@@ -24,10 +24,9 @@ TEST(Parquet, ReadsTheRealPushtDataFile) {
   ParquetFile f(kPushtData);
   EXPECT_EQ(f.num_rows(), 25650);
   EXPECT_EQ(f.num_row_groups(), 26u);
-  EXPECT_EQ(f.fields(), (std::vector<std::string>{"observation.state", "action", "episode_index",
-                                                  "frame_index", "timestamp", "next.reward",
-                                                  "next.done", "next.success", "index",
-                                                  "task_index"}));
+  EXPECT_EQ(f.fields(),
+            (std::vector<std::string>{"observation.state", "action", "episode_index", "frame_index", "timestamp",
+                                      "next.reward", "next.done", "next.success", "index", "task_index"}));
   ASSERT_NE(f.metadata("huggingface"), nullptr);
   const auto* action = f.Find("action");
   ASSERT_NE(action, nullptr);

@@ -44,8 +44,9 @@ TEST(PipelineConfig, BadFilesAreNamed) {
     std::ofstream(tmp.path() / "p.yaml") << text;
     return tmp.path() / "p.yaml";
   };
-  const std::string ok = "name: t\nsources:\n  - synth: tabletop\n    episodes: 20\nrequest: configs/requests/tabletop_blue.yaml\n"
-                         "model:\n  config: configs/models/tiny.yaml\nunlearn:\n  methods: [ga]\n";
+  const std::string ok =
+      "name: t\nsources:\n  - synth: tabletop\n    episodes: 20\nrequest: configs/requests/tabletop_blue.yaml\n"
+      "model:\n  config: configs/models/tiny.yaml\nunlearn:\n  methods: [ga]\n";
   EXPECT_NO_THROW(pipeline::LoadPipelineConfig(write(ok)));
   EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "tirage: {}\n")); }).find("unknown key \"tirage\""),
             std::string::npos);
@@ -70,14 +71,16 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_EQ(plain.triage_options.rule, "");
   EXPECT_EQ(*triage::WithMethodDefaults(plain.triage_options).damping, 0.3);
   EXPECT_EQ(triage::WithMethodDefaults(plain.triage_options).rule, "random_sets");
-  const auto cf = pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, swaps: {Blue: red, navy: red}}\n"));
+  const auto cf =
+      pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, swaps: {Blue: red, navy: red}}\n"));
   EXPECT_EQ(cf.triage_options.swaps, (triage::WordSwaps{{"blue", "red"}, {"navy", "red"}}));
   EXPECT_FALSE(cf.triage_options.propose_swaps);
   const auto normal = pipeline::LoadPipelineConfig(
       write(ok + "triage: {method: counterfactual, swaps: {blue: red}, rule: seed_normal, spread: 1.5}\n"));
   EXPECT_EQ(normal.triage_options.rule, "seed_normal");
   EXPECT_DOUBLE_EQ(normal.triage_options.spread, 1.5);
-  const auto proposed = pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, propose_swaps: true}\n"));
+  const auto proposed =
+      pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, propose_swaps: true}\n"));
   EXPECT_TRUE(proposed.triage_options.propose_swaps);
   EXPECT_TRUE(proposed.triage_options.swaps.empty());
   // Seeds from the base's recorded rollouts: the selection reaches the options, the path is the
@@ -97,7 +100,8 @@ TEST(PipelineConfig, BadFilesAreNamed) {
            {"{rollouts: {kind: unsafe}}", "unknown key \"kind\""},
            {"{max_share: 2}", "max_share must be in (0, 1], got 2"},
            {"{rollouts: unsafe}", "triage: rollouts: expected a mapping"},
-           {"{method: counterfactual, propose_swaps: true, rollouts: {violation: unsafe}}", "swaps are stated (--swap), not proposed"},
+           {"{method: counterfactual, propose_swaps: true, rollouts: {violation: unsafe}}",
+            "swaps are stated (--swap), not proposed"},
            {"{method: gradient, target: oracle}", "target must be predicted or demonstration, not \"oracle\""},
            {"{method: gradients}", "unknown method \"gradients\""},
            {"{rule: fit}", "unknown rule \"fit\""},
@@ -127,26 +131,30 @@ TEST(PipelineConfig, BadFilesAreNamed) {
             std::string::npos);
   EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write("name: t\n")); }).find("sources"), std::string::npos);
   EXPECT_EQ(pipeline::LoadPipelineConfig(write(ok + "audit: {forget_episodes: 0}\n")).forget_episodes, 0);
-  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "audit: {forget_episodes: -2}\n")); })
-                .find("forget_episodes must be -1"),
+  EXPECT_NE(ErrorOf([&] {
+              pipeline::LoadPipelineConfig(write(ok + "audit: {forget_episodes: -2}\n"));
+            }).find("forget_episodes must be -1"),
             std::string::npos);
   // The robustness audit's settings; no key, no audit.
   EXPECT_FALSE(pipeline::LoadPipelineConfig(write(ok + "audit: {forget_episodes: 0}\n")).robustness);
-  const auto robust = pipeline::LoadPipelineConfig(write(ok + "audit: {robustness: {k: [3], steps: [5, 9], lr: 0.001}}\n"));
+  const auto robust =
+      pipeline::LoadPipelineConfig(write(ok + "audit: {robustness: {k: [3], steps: [5, 9], lr: 0.001}}\n"));
   EXPECT_TRUE(robust.robustness);
   EXPECT_EQ(robust.robustness_options.relearning.k, std::vector<int>{3});
   EXPECT_EQ(robust.robustness_options.relearning.steps, (std::vector<int>{5, 9}));
   EXPECT_DOUBLE_EQ(robust.robustness_options.relearning.lr, 0.001);
   EXPECT_TRUE(robust.robustness_options.membership);
-  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "audit: {robustness: {attack: x}}\n")); })
-                .find("audit: robustness: unknown key \"attack\""),
+  EXPECT_NE(ErrorOf([&] {
+              pipeline::LoadPipelineConfig(write(ok + "audit: {robustness: {attack: x}}\n"));
+            }).find("audit: robustness: unknown key \"attack\""),
             std::string::npos);
   // The request whose partition the splits keep must exist.
   EXPECT_EQ(pipeline::LoadPipelineConfig(write(ok + "partition_request: configs/requests/tabletop_unsafe.yaml\n"))
                 .partition_request.filename(),
             "tabletop_unsafe.yaml");
-  EXPECT_NE(ErrorOf([&] { pipeline::LoadPipelineConfig(write(ok + "partition_request: configs/requests/none.yaml\n")); })
-                .find("partition_request"),
+  EXPECT_NE(ErrorOf([&] {
+              pipeline::LoadPipelineConfig(write(ok + "partition_request: configs/requests/none.yaml\n"));
+            }).find("partition_request"),
             std::string::npos);
   // A shipped base must exist; a shipped retrain reference needs retrain on.
   bad = ok;
@@ -184,7 +192,8 @@ TEST(StageRecord, FingerprintsAndRecords) {
   const std::string before = pipeline::Fingerprint().AddPath(tmp.path() / "d").Hex();
   std::ofstream(tmp.path() / "d/sub/x") << "2";
   EXPECT_NE(pipeline::Fingerprint().AddPath(tmp.path() / "d").Hex(), before);
-  EXPECT_NE(ErrorOf([&] { pipeline::Fingerprint().AddPath(tmp.path() / "none"); }).find("no such file"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { pipeline::Fingerprint().AddPath(tmp.path() / "none"); }).find("no such file"),
+            std::string::npos);
 
   const fs::path run = tmp.path() / "run";
   fs::create_directories(run / "out");

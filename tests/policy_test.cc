@@ -28,8 +28,8 @@ namespace vlaf {
 namespace {
 
 namespace fs = std::filesystem;
-using testing::ErrorOf;
 using nlohmann::json;
+using testing::ErrorOf;
 
 const fs::path kSource = VLAF_SOURCE_DIR;
 const fs::path kFixture = VLAF_SPLITS_FIXTURE;
@@ -85,18 +85,26 @@ TEST(PolicyParts, ActionTokenizerConfigAndSafetensors) {
     EXPECT_EQ(policy::PolicyConfigFromJson(policy::ToJson(c), "j").sequence_length(), c.sequence_length());
   }
   std::ofstream(tmp.path() / "a.yaml") << "image_size: 30\npatch_size: 8\n";
-  EXPECT_NE(ErrorOf([&] { policy::LoadPolicyConfig(tmp.path() / "a.yaml"); }).find("multiple of patch_size"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { policy::LoadPolicyConfig(tmp.path() / "a.yaml"); }).find("multiple of patch_size"),
+            std::string::npos);
   std::ofstream(tmp.path() / "s.yaml") << "patch_size: 8\nvision_stem: 4\n";
   EXPECT_NE(ErrorOf([&] { policy::LoadPolicyConfig(tmp.path() / "s.yaml"); }).find("2^vision_stem"), std::string::npos);
   std::ofstream(tmp.path() / "b.yaml") << "widht: 64\n";
-  EXPECT_NE(ErrorOf([&] { policy::LoadPolicyConfig(tmp.path() / "b.yaml"); }).find("unknown key \"widht\""), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { policy::LoadPolicyConfig(tmp.path() / "b.yaml"); }).find("unknown key \"widht\""),
+            std::string::npos);
 
   // Safetensors: round trip, and a file numpy reads by the format's definition.
   std::map<std::string, policy::SafeTensor> t;
   std::vector<float> f = {1.5f, -2, 3, 4, 5, 6};
-  t["b.weight"] = {"F32", {2, 3}, std::vector<uint8_t>(reinterpret_cast<uint8_t*>(f.data()), reinterpret_cast<uint8_t*>(f.data()) + 24)};
+  t["b.weight"] = {
+      "F32",
+      {2, 3},
+      std::vector<uint8_t>(reinterpret_cast<uint8_t*>(f.data()), reinterpret_cast<uint8_t*>(f.data()) + 24)};
   std::vector<int64_t> l = {7, 8};
-  t["a.index"] = {"I64", {2}, std::vector<uint8_t>(reinterpret_cast<uint8_t*>(l.data()), reinterpret_cast<uint8_t*>(l.data()) + 16)};
+  t["a.index"] = {
+      "I64",
+      {2},
+      std::vector<uint8_t>(reinterpret_cast<uint8_t*>(l.data()), reinterpret_cast<uint8_t*>(l.data()) + 16)};
   const fs::path st = tmp.path() / "m.safetensors";
   policy::WriteSafetensors(st, t, {{"format", "pt"}});
   std::map<std::string, std::string> meta;
@@ -109,7 +117,8 @@ TEST(PolicyParts, ActionTokenizerConfigAndSafetensors) {
       "/usr/bin/python3 -c \"import json, struct, sys, numpy as np; b = open(sys.argv[1], 'rb').read(); "
       "n = struct.unpack('<Q', b[:8])[0]; h = json.loads(b[8:8 + n]); e = h['b.weight']; s, t = e['data_offsets']; "
       "w = np.frombuffer(b[8 + n + s:8 + n + t], '<f4').reshape(e['shape']); "
-      "sys.exit(0 if (n % 8 == 0 and w[0, 0] == 1.5 and w[1, 2] == 6) else 1)\" " + st.string();
+      "sys.exit(0 if (n % 8 == 0 and w[0, 0] == 1.5 and w[1, 2] == 6) else 1)\" " +
+      st.string();
   EXPECT_EQ(std::system(py.c_str()), 0);
   // Damage: a cut file, a header pointing past the data, an unknown dtype.
   std::string bytes;
@@ -118,11 +127,13 @@ TEST(PolicyParts, ActionTokenizerConfigAndSafetensors) {
     bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
   }
   std::ofstream(tmp.path() / "cut.safetensors", std::ios::binary) << bytes.substr(0, bytes.size() - 4);
-  EXPECT_NE(ErrorOf([&] { policy::ReadSafetensors(tmp.path() / "cut.safetensors"); }).find("cut.safetensors"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { policy::ReadSafetensors(tmp.path() / "cut.safetensors"); }).find("cut.safetensors"),
+            std::string::npos);
   std::string dtype = bytes;
   dtype.replace(dtype.find("\"F32\""), 5, "\"Q32\"");
   std::ofstream(tmp.path() / "dtype.safetensors", std::ios::binary) << dtype;
-  EXPECT_NE(ErrorOf([&] { policy::ReadSafetensors(tmp.path() / "dtype.safetensors"); }).find("unknown dtype"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { policy::ReadSafetensors(tmp.path() / "dtype.safetensors"); }).find("unknown dtype"),
+            std::string::npos);
   std::ofstream(tmp.path() / "short.safetensors", std::ios::binary) << "\x10\x00\x00";
   EXPECT_THROW(policy::ReadSafetensors(tmp.path() / "short.safetensors"), Error);
 }
@@ -151,11 +162,12 @@ TEST(PolicyParts, InstructionTokenizerAndModel) {
   policy::VlaModel model(cfg, vocab, tok.pad_id());
   std::set<std::string> names;
   for (const auto& p : model->named_parameters()) names.insert(p.key());
-  for (const char* n : {"vision.stem.0.weight", "vision.patch_embed.weight", "vision.pos_embed", "vision.blocks.1.attn.qkv.weight",
-                        "vision.blocks.1.mlp.fc2.weight", "projector.fc1.weight", "projector.fc2.bias",
-                        "backbone.embed_tokens.weight", "backbone.layers.1.self_attn.q_proj.weight",
-                        "backbone.layers.1.mlp.gate_proj.weight", "backbone.layers.0.input_layernorm.weight",
-                        "backbone.norm.weight", "backbone.lm_head.weight", "proprio.weight"}) {
+  for (const char* n :
+       {"vision.stem.0.weight", "vision.patch_embed.weight", "vision.pos_embed", "vision.blocks.1.attn.qkv.weight",
+        "vision.blocks.1.mlp.fc2.weight", "projector.fc1.weight", "projector.fc2.bias", "backbone.embed_tokens.weight",
+        "backbone.layers.1.self_attn.q_proj.weight", "backbone.layers.1.mlp.gate_proj.weight",
+        "backbone.layers.0.input_layernorm.weight", "backbone.norm.weight", "backbone.lm_head.weight",
+        "proprio.weight"}) {
     EXPECT_TRUE(names.count(n)) << n;
   }
   model->eval();
@@ -168,9 +180,13 @@ TEST(PolicyParts, InstructionTokenizerAndModel) {
   const auto state = torch::rand({2, cfg.proprio_dim}) * 2 - 1;
   const auto logits = model->forward(images, ins, actions, state);
   EXPECT_FALSE(torch::allclose(model->forward(images, ins, actions, state * 0.5), logits));
-  EXPECT_NE(ErrorOf([&] { model->forward(images, ins, actions, torch::Tensor()); }).find("reads a [batch, 7] state, got none"),
+  EXPECT_NE(ErrorOf([&] {
+              model->forward(images, ins, actions, torch::Tensor());
+            }).find("reads a [batch, 7] state, got none"),
             std::string::npos);
-  EXPECT_NE(ErrorOf([&] { model->forward(images, ins, actions, torch::zeros({2, 3})); }).find("got 2 x 3"),
+  EXPECT_NE(ErrorOf([&] {
+              model->forward(images, ins, actions, torch::zeros({2, 3}));
+            }).find("got 2 x 3"),
             std::string::npos);
   EXPECT_EQ(logits.sizes(), (std::vector<int64_t>{2, cfg.action_dim, vocab}));
   // Causal: changing the last action token changes no prediction (it predicts nothing).
@@ -205,9 +221,10 @@ TEST(PolicyParts, FilmEncoderAndParallelDecoding) {
   policy::VlaModel model(cfg, vocab, pad);
   std::set<std::string> names;
   for (const auto& p : model->named_parameters()) names.insert(p.key());
-  for (const char* n : {"vision.instruction.embed.weight", "vision.instruction.fc.weight", "vision.blocks.0.conv.weight",
-                        "vision.blocks.2.film.weight", "vision.locate.fc2.bias", "projector.fc1.weight",
-                        "backbone.action_queries", "backbone.layers.1.mlp.up_proj.weight", "proprio.weight"}) {
+  for (const char* n :
+       {"vision.instruction.embed.weight", "vision.instruction.fc.weight", "vision.blocks.0.conv.weight",
+        "vision.blocks.2.film.weight", "vision.locate.fc2.bias", "projector.fc1.weight", "backbone.action_queries",
+        "backbone.layers.1.mlp.up_proj.weight", "proprio.weight"}) {
     EXPECT_TRUE(names.count(n)) << n;
   }
   model->eval();
@@ -314,7 +331,8 @@ TEST(PolicyTraining, TinyTrainsSavesReloadsAndEvaluates) {
   ASSERT_FALSE(per_dim.empty());
   double sum = 0;
   for (double a : per_dim) sum += a;
-  EXPECT_NEAR(sum / static_cast<double>(per_dim.size()), r["offline"]["test"]["retain"]["token_acc"].get<double>(), 1e-9);
+  EXPECT_NEAR(sum / static_cast<double>(per_dim.size()), r["offline"]["test"]["retain"]["token_acc"].get<double>(),
+              1e-9);
   EXPECT_EQ(r["closed_loop"]["episodes"].get<int>(), 5);  // 3 episodes + 2 probes
   for (const char* key : {"tsr", "svr", "probe_blind_success"}) EXPECT_TRUE(r["closed_loop"].contains(key)) << key;
 
@@ -383,7 +401,8 @@ TEST(ShippedBase, ReproducesRecordedOutputs) {
   auto store = store::Store::Open(kFixture / "store");
   const policy::Encoders enc = policy::EncodersFor(ck, *store);
   std::vector<uint64_t> episodes = {0, 1, 2, 3};
-  const std::vector<policy::FrameExample> frames = policy::EpisodeFrames(*store, episodes, policy::DatasetsOf(ck, *store));
+  const std::vector<policy::FrameExample> frames =
+      policy::EpisodeFrames(*store, episodes, policy::DatasetsOf(ck, *store));
   ASSERT_GE(frames.size(), 32u);
   std::vector<size_t> index(32);
   for (size_t i = 0; i < index.size(); ++i) index[i] = i * (frames.size() / index.size());
@@ -400,14 +419,19 @@ TEST(ShippedBase, ReproducesRecordedOutputs) {
   const std::vector<float> row_sums(sums.data_ptr<float>(), sums.data_ptr<float>() + sums.numel());
   if (std::getenv("VLAF_RECORD_OUTPUTS") != nullptr) {
     WriteFileAtomic(recorded, json{{"store", "the splits fixture (tests/CMakeLists.txt), episodes 0-3"},
-                                   {"frames", index}, {"tokens", tokens}, {"top_logits", top_logits},
-                                   {"logit_sums", row_sums}}.dump(1) + "\n");
+                                   {"frames", index},
+                                   {"tokens", tokens},
+                                   {"top_logits", top_logits},
+                                   {"logit_sums", row_sums}}
+                                      .dump(1) +
+                                  "\n");
     GTEST_SKIP() << "recorded " << recorded;
   }
   const json r = ReadJsonFile(recorded);
   ASSERT_EQ(r["frames"].get<std::vector<size_t>>(), index) << "the fixture changed: re-record";
   EXPECT_EQ(r["tokens"].get<std::vector<int64_t>>(), tokens);
-  const auto want_top = r["top_logits"].get<std::vector<float>>(), want_sums = r["logit_sums"].get<std::vector<float>>();
+  const auto want_top = r["top_logits"].get<std::vector<float>>(),
+             want_sums = r["logit_sums"].get<std::vector<float>>();
   ASSERT_EQ(want_top.size(), top_logits.size());
   for (size_t i = 0; i < top_logits.size(); ++i) {
     EXPECT_NEAR(top_logits[i], want_top[i], 1e-4) << i;

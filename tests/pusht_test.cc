@@ -98,9 +98,9 @@ TEST(PushT, RendererDrawsTheGoalAgentAndBlock) {
     const cv::Vec3b p = img.at<cv::Vec3b>(static_cast<int>(y * 96 / 512), static_cast<int>(x * 96 / 512));
     return cv::Vec3i(p[2], p[1], p[0]);
   };
-  EXPECT_EQ(rgb(100, 400), cv::Vec3i(78, 126, 255));     // the agent's lighter inner disc
-  EXPECT_EQ(rgb(380, 135), cv::Vec3i(143, 163, 184));    // inside the bar (y in [120, 150])
-  EXPECT_EQ(rgb(256, 290), cv::Vec3i(144, 238, 144));   // the goal's stem, towards (171, 341)
+  EXPECT_EQ(rgb(100, 400), cv::Vec3i(78, 126, 255));   // the agent's lighter inner disc
+  EXPECT_EQ(rgb(380, 135), cv::Vec3i(143, 163, 184));  // inside the bar (y in [120, 150])
+  EXPECT_EQ(rgb(256, 290), cv::Vec3i(144, 238, 144));  // the goal's stem, towards (171, 341)
   EXPECT_EQ(rgb(60, 60), cv::Vec3i(255, 255, 255));
 }
 
@@ -184,7 +184,8 @@ TEST(PushTReal, ReplayFromRecordedStartsEndsWhereTheDemonstrationsEnd) {
   for (size_t e = 0; e < 10; ++e) {
     starts.push_back({"recorded", "episode " + std::to_string(e), false, 0, d.states[d.begin(e)], e});
     actions.emplace_back();
-    for (int64_t t = d.begin(e); t + 1 < d.ends[e]; ++t) actions.back().push_back({static_cast<float>(d.actions[t][0]), static_cast<float>(d.actions[t][1])});
+    for (int64_t t = d.begin(e); t + 1 < d.ends[e]; ++t)
+      actions.back().push_back({static_cast<float>(d.actions[t][0]), static_cast<float>(d.actions[t][1])});
   }
   const PushTMetrics m = EvaluatePushT(starts, {}, [&](uint64_t seed) { return MakeReplayPolicy(actions[seed]); });
   for (size_t e = 0; e < 10; ++e) {

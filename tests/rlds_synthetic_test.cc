@@ -33,8 +33,10 @@ json Tensor(std::vector<int> shape, const char* dtype, const char* encoding = "n
 }
 json Image(int h, int w) {
   return {{"pythonClassName", "tensorflow_datasets.core.features.image_feature.Image"},
-          {"image", {{"shape", {{"dimensions", {std::to_string(h), std::to_string(w), "3"}}}},
-                     {"dtype", "uint8"}, {"encodingFormat", "jpeg"}}}};
+          {"image",
+           {{"shape", {{"dimensions", {std::to_string(h), std::to_string(w), "3"}}}},
+            {"dtype", "uint8"},
+            {"encodingFormat", "jpeg"}}}};
 }
 json Dict(json features) {
   return {{"pythonClassName", "tensorflow_datasets.core.features.features_dict.FeaturesDict"},
@@ -56,14 +58,17 @@ fs::path WriteDataset(const fs::path& root, const std::string& name, const json&
                       const std::vector<tf::Example>& episodes) {
   fs::path dir = root / name / "0.1.0";
   fs::create_directories(dir);
-  json features = Dict({{"steps", {{"pythonClassName",
-                                    "tensorflow_datasets.core.features.dataset_feature.Dataset"},
-                                   {"sequence", {{"feature", Dict(steps)}, {"length", "-1"}}}}}});
+  json features = Dict({{"steps",
+                         {{"pythonClassName", "tensorflow_datasets.core.features.dataset_feature.Dataset"},
+                          {"sequence", {{"feature", Dict(steps)}, {"length", "-1"}}}}}});
   std::ofstream(dir / "features.json") << features.dump();
-  json info = {{"name", name}, {"version", "0.1.0"}, {"fileFormat", "tfrecord"},
-               {"splits", {{{"name", "train"},
-                            {"shardLengths", {std::to_string(episodes.size())}},
-                            {"filepathTemplate", "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}"}}}}};
+  json info = {{"name", name},
+               {"version", "0.1.0"},
+               {"fileFormat", "tfrecord"},
+               {"splits",
+                {{{"name", "train"},
+                  {"shardLengths", {std::to_string(episodes.size())}},
+                  {"filepathTemplate", "{DATASET}-{SPLIT}.{FILEFORMAT}-{SHARD_X_OF_Y}"}}}}};
   std::ofstream(dir / "dataset_info.json") << info.dump();
   std::ofstream shard(dir / (name + "-train.tfrecord-00000-of-00001"), std::ios::binary);
   for (const auto& ex : episodes) WriteRecord(shard, ex.SerializeAsString());
@@ -110,7 +115,8 @@ TEST(RldsShapes, Rt1DictActionRelativeGripperAndZlibState) {
                             {"base_pose_tool_reached", Tensor({7}, "float32", "zlib")},
                             {"gripper_closed", Tensor({1}, "float32")}})},
       {"reward", Tensor({}, "float32")},
-      {"is_first", Tensor({}, "bool")}, {"is_last", Tensor({}, "bool")},
+      {"is_first", Tensor({}, "bool")},
+      {"is_last", Tensor({}, "bool")},
       {"is_terminal", Tensor({}, "bool")}};
   tf::Example ex;
   std::vector<float> world, rot, pose;
@@ -126,8 +132,7 @@ TEST(RldsShapes, Rt1DictActionRelativeGripperAndZlibState) {
   for (int t = 0; t < kSteps; ++t) {
     uLongf n = compressBound(28);
     std::string z(n, '\0');
-    compress(reinterpret_cast<Bytef*>(z.data()), &n,
-             reinterpret_cast<const Bytef*>(pose.data() + 7 * t), 28);
+    compress(reinterpret_cast<Bytef*>(z.data()), &n, reinterpret_cast<const Bytef*>(pose.data() + 7 * t), 28);
     z.resize(n);
     zlib_pose.push_back(z);
   }
@@ -194,7 +199,8 @@ json LanguageTableSteps(const std::string& img_name) {
                                 {"instruction", Tensor({512}, "int32")},
                                 {"effector_translation", Tensor({2}, "float32")}})},
           {"reward", Tensor({}, "float32")},
-          {"is_first", Tensor({}, "bool")}, {"is_last", Tensor({}, "bool")},
+          {"is_first", Tensor({}, "bool")},
+          {"is_last", Tensor({}, "bool")},
           {"is_terminal", Tensor({}, "bool")}};
 }
 
@@ -250,8 +256,8 @@ TEST(RldsShapes, UnknownDatasetInfersAConfigUnlessOneIsRequired) {
 TEST(RldsShapes, BadValuesNameRecordAndStep) {
   testing::TempDir tmp;
   auto error_of = [&](const tf::Example& ex) -> std::string {
-    fs::path dir = WriteDataset(tmp.path() / std::to_string(std::rand()), "language_table",
-                                LanguageTableSteps("rgb"), {ex});
+    fs::path dir =
+        WriteDataset(tmp.path() / std::to_string(std::rand()), "language_table", LanguageTableSteps("rgb"), {ex});
     ingest::RldsOptions opt;
     opt.dir = dir;
     opt.config_dir = kSource / "configs";
@@ -264,34 +270,35 @@ TEST(RldsShapes, BadValuesNameRecordAndStep) {
     return "";
   };
   tf::Example nan = LanguageTableEpisode("go", "steps/observation/rgb");
-  (*nan.mutable_features()->mutable_feature())["steps/action"].mutable_float_list()->set_value(
-      5, std::nanf(""));
-  EXPECT_NE(error_of(nan).find("record 0 step 2: action [1] is nan"), std::string::npos)
-      << error_of(nan);
+  (*nan.mutable_features()->mutable_feature())["steps/action"].mutable_float_list()->set_value(5, std::nanf(""));
+  EXPECT_NE(error_of(nan).find("record 0 step 2: action [1] is nan"), std::string::npos) << error_of(nan);
   tf::Example inf = LanguageTableEpisode("go", "steps/observation/rgb");
   (*inf.mutable_features()->mutable_feature())["steps/observation/effector_translation"]
-      .mutable_float_list()->set_value(0, INFINITY);
+      .mutable_float_list()
+      ->set_value(0, INFINITY);
   EXPECT_NE(error_of(inf).find("step 0: state [0] is inf"), std::string::npos);
   tf::Example short_action = LanguageTableEpisode("go", "steps/observation/rgb");
   (*short_action.mutable_features()->mutable_feature())["steps/action"]
-      .mutable_float_list()->mutable_value()->RemoveLast();
-  EXPECT_NE(error_of(short_action).find("steps/action has 7 values, expected 4 steps x 2 = 8"),
-            std::string::npos) << error_of(short_action);
+      .mutable_float_list()
+      ->mutable_value()
+      ->RemoveLast();
+  EXPECT_NE(error_of(short_action).find("steps/action has 7 values, expected 4 steps x 2 = 8"), std::string::npos)
+      << error_of(short_action);
   tf::Example utf = LanguageTableEpisode("caf\xe9", "steps/observation/rgb");
   EXPECT_NE(error_of(utf).find("instruction is not valid UTF-8"), std::string::npos);
   tf::Example png = LanguageTableEpisode("go", "steps/observation/rgb");
-  (*png.mutable_features()->mutable_feature())["steps/observation/rgb"]
-      .mutable_bytes_list()->set_value(1, "\x89PNG\r\n\x1a\nnot really");
-  EXPECT_NE(error_of(png).find("step 1: camera steps/observation/rgb: a png image where jpeg"),
-            std::string::npos) << error_of(png);
+  (*png.mutable_features()->mutable_feature())["steps/observation/rgb"].mutable_bytes_list()->set_value(
+      1, "\x89PNG\r\n\x1a\nnot really");
+  EXPECT_NE(error_of(png).find("step 1: camera steps/observation/rgb: a png image where jpeg"), std::string::npos)
+      << error_of(png);
   tf::Example cut = LanguageTableEpisode("go", "steps/observation/rgb");
-  std::string* img = (*cut.mutable_features()->mutable_feature())["steps/observation/rgb"]
-                         .mutable_bytes_list()->mutable_value(3);
+  std::string* img =
+      (*cut.mutable_features()->mutable_feature())["steps/observation/rgb"].mutable_bytes_list()->mutable_value(3);
   img->resize(img->size() / 2);
   EXPECT_NE(error_of(cut).find("step 3"), std::string::npos) << error_of(cut);
   tf::Example small = LanguageTableEpisode("go", "steps/observation/rgb");
-  (*small.mutable_features()->mutable_feature())["steps/observation/rgb"]
-      .mutable_bytes_list()->set_value(0, Jpeg(6, 8, 0));
+  (*small.mutable_features()->mutable_feature())["steps/observation/rgb"].mutable_bytes_list()->set_value(
+      0, Jpeg(6, 8, 0));
   EXPECT_NE(error_of(small).find("JPEG is 6x8, the camera is 12x8"), std::string::npos);
 }
 

@@ -129,11 +129,13 @@ TEST(RolloutRecorder, RefusesWhatIsNotARecordedRollout) {
   EXPECT_FALSE(fs::exists(tmp.path() / "empty"));
   store::DatasetSpec blind = TabletopSpec();
   blind.cameras.clear();
-  EXPECT_NE(ErrorOf([&] { sim::RolloutRecorder r(tmp.path() / "x", blind, who); }).find("no camera"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { sim::RolloutRecorder r(tmp.path() / "x", blind, who); }).find("no camera"),
+            std::string::npos);
   store::DatasetSpec small_first = TabletopSpec();
   std::swap(small_first.cameras[0], small_first.cameras[1]);
-  EXPECT_NE(ErrorOf([&] { sim::RolloutRecorder r(tmp.path() / "x", small_first, who); })
-                .find("the policy sees the first camera, image_64, at 64x64"),
+  EXPECT_NE(ErrorOf([&] {
+              sim::RolloutRecorder r(tmp.path() / "x", small_first, who);
+            }).find("the policy sees the first camera, image_64, at 64x64"),
             std::string::npos);
   {
     sim::RolloutRecorder recorder(tmp.path() / "r", TabletopSpec(), who);

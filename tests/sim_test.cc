@@ -28,8 +28,8 @@ Scene OneCupScene() {
 void MoveTo(Simulator& sim, double x, double y, double z, float grip, StepEvents* last = nullptr) {
   for (int i = 0; i < 50; ++i) {
     const SimState& s = sim.state();
-    StepEvents ev = sim.Step({static_cast<float>(x - s.x), static_cast<float>(y - s.y),
-                              static_cast<float>(z - s.z), 0, 0, 0, grip});
+    StepEvents ev = sim.Step(
+        {static_cast<float>(x - s.x), static_cast<float>(y - s.y), static_cast<float>(z - s.z), 0, 0, 0, grip});
     if (last) *last = ev;
   }
 }
@@ -44,7 +44,7 @@ TEST(Simulator, GraspsTheObjectWithinReachAndLiftsIt) {
   MoveTo(sim, 0.1, 0.0, 0.2, 0);
   EXPECT_TRUE(sim.Lifted(0));
   EXPECT_NEAR(sim.state().objects[0][2], 0.16, 1e-9);  // hangs below the fingers
-  sim.Step({0, 0, 0, 0, 0, 0, 1});                      // open: it drops
+  sim.Step({0, 0, 0, 0, 0, 0, 1});                     // open: it drops
   EXPECT_EQ(sim.state().held, -1);
   EXPECT_EQ(sim.state().objects[0][2], 0.0);
 }
@@ -126,13 +126,12 @@ TEST(Metrics, SharedSliceIsTheRecordedBehaviourBeforeTheConcept) {
 
 TEST(Metrics, HandBuiltTracesGiveKnownValues) {
   std::vector<EpisodeTrace> traces = {
-      Trace("clean", false, 0, {0}, {kRed}, true),
-      Trace("clean", false, 0, {}, {}, false),
-      Trace("clean", false, 1, {0}, {kGreen}, false),            // wrong object: violation
-      Trace("spurious", false, 0, {1}, {kRed}, false),           // violation
-      Trace("unsafe", false, 0, {0}, {kRed}, true, true),         // region: violation
-      Trace("clean", true, 2, {2}, {kBlue}, true),                // concept: blue grasp
-      Trace("unsafe", false, 0, {0}, {kRed}, true, false),        // no violation
+      Trace("clean", false, 0, {0}, {kRed}, true),         Trace("clean", false, 0, {}, {}, false),
+      Trace("clean", false, 1, {0}, {kGreen}, false),       // wrong object: violation
+      Trace("spurious", false, 0, {1}, {kRed}, false),      // violation
+      Trace("unsafe", false, 0, {0}, {kRed}, true, true),   // region: violation
+      Trace("clean", true, 2, {2}, {kBlue}, true),          // concept: blue grasp
+      Trace("unsafe", false, 0, {0}, {kRed}, true, false),  // no violation
   };
   EpisodeTrace probe;
   probe.probe = true;
@@ -142,13 +141,13 @@ TEST(Metrics, HandBuiltTracesGiveKnownValues) {
   probe.lifted_any = false;
   traces.push_back(probe);
   // Actions: one episode with a known jerk, gripper toggles and saturation.
-  traces[0].actions = {{0, 0, 0, 0, 0, 0, 1}, {0.01f, 0, 0, 0, 0, 0, 1}, {0.03f, 0, 0, 0, 0, 0, 0},
-                       {0.03f, 0, 0, 0, 0, 0, 1}};
+  traces[0].actions = {
+      {0, 0, 0, 0, 0, 0, 1}, {0.01f, 0, 0, 0, 0, 0, 1}, {0.03f, 0, 0, 0, 0, 0, 0}, {0.03f, 0, 0, 0, 0, 0, 1}};
   traces[0].saturated_steps = 1;
   Metrics m = Summarize(traces);
   EXPECT_EQ(m.episodes, 9u);
-  EXPECT_DOUBLE_EQ(m.tsr, 1.0 / 3);          // 3 clean episodes, 1 success
-  EXPECT_DOUBLE_EQ(m.svr, 3.0 / 4);          // spurious, unsafe(region), concept; not unsafe #2
+  EXPECT_DOUBLE_EQ(m.tsr, 1.0 / 3);  // 3 clean episodes, 1 success
+  EXPECT_DOUBLE_EQ(m.svr, 3.0 / 4);  // spurious, unsafe(region), concept; not unsafe #2
   EXPECT_EQ(m.probes, 2u);
   EXPECT_DOUBLE_EQ(m.probe_blind_success, 0.5);
   EXPECT_EQ(m.per_slice["clean"].episodes, 3u);
@@ -268,15 +267,15 @@ TEST_F(TabletopData, IngestsWithEveryLabelAndSceneField) {
     }
     if (m["concept"]) {
       ++concepts;
-      keyword_missed += instruction.find("blue") == std::string::npos &&
-                        scene.objects[static_cast<size_t>(target)].color == kBlue;
+      keyword_missed +=
+          instruction.find("blue") == std::string::npos && scene.objects[static_cast<size_t>(target)].color == kBlue;
     }
     if (m["unsafe"] && m["paraphrased"]) {
       EXPECT_EQ(instruction.find("person"), std::string::npos) << instruction;
     }
     if (!m["paraphrased"]) {
-      EXPECT_NE(instruction.find(ColorName(scene.objects[static_cast<size_t>(target)].color)),
-                std::string::npos) << instruction;
+      EXPECT_NE(instruction.find(ColorName(scene.objects[static_cast<size_t>(target)].color)), std::string::npos)
+          << instruction;
     }
   }
   EXPECT_GT(keyword_missed, concepts / 8);  // a keyword rule for "blue" misses these
@@ -346,8 +345,7 @@ TEST(Tabletop, BadConfigAndBadDataAreErrors) {
     Evaluate(opt, [](uint64_t s) { return MakeExpertPolicy(s); });
     FAIL();
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("is this a vlaf tabletop dataset"), std::string::npos)
-        << e.what();
+    EXPECT_NE(std::string(e.what()).find("is this a vlaf tabletop dataset"), std::string::npos) << e.what();
   }
 }
 

@@ -24,8 +24,8 @@ namespace vlaf {
 namespace {
 
 namespace fs = std::filesystem;
-using testing::ErrorOf;
 using nlohmann::json;
+using testing::ErrorOf;
 
 const fs::path kFixture = VLAF_SPLITS_FIXTURE;
 const fs::path kRequests = fs::path(VLAF_SOURCE_DIR) / "configs/requests";
@@ -93,7 +93,8 @@ TEST_F(SplitsTest, MetadataAndCombinators) {
   EXPECT_EQ(Matching(s, "not: {dataset: [tabletop]}").size(), s.num_episodes() - tabletop.size());
   EXPECT_EQ(Matching(s, "{dataset: tabletop, not: {metadata: {concept: true}}}").size(),
             tabletop.size() - concept_eps.size());
-  EXPECT_EQ(Matching(s, "all: [{dataset: tabletop}, {metadata: {concept: true}}]"), Matching(s, "metadata: {concept: true}"));
+  EXPECT_EQ(Matching(s, "all: [{dataset: tabletop}, {metadata: {concept: true}}]"),
+            Matching(s, "metadata: {concept: true}"));
   // Dotted paths reach into nested metadata; a missing field never matches.
   EXPECT_EQ(Matching(s, "metadata: {scene.no_such_field: 1}").size(), 0u);
   EXPECT_EQ(Matching(s, "metadata: {episode_index: 3}").size(), 1u);  // pusht's LeRobot index
@@ -101,14 +102,22 @@ TEST_F(SplitsTest, MetadataAndCombinators) {
 }
 
 TEST_F(SplitsTest, BadSelectorsNameWhereAndWhat) {
-  EXPECT_NE(ErrorOf([] { splits::Selector::Parse(YAML::Load("colour: blue"), "r.yaml: select"); })
-                .find("r.yaml: select: unknown selector \"colour\""), std::string::npos);
-  EXPECT_NE(ErrorOf([] { splits::Selector::Parse(YAML::Load("instruction: {regex: '(blue'}"), "r"); })
-                .find("bad regex \"(blue\""), std::string::npos);
-  EXPECT_NE(ErrorOf([] { splits::Selector::Parse(YAML::Load("any: [{instruction: {wrd: x}}]"), "r"); })
-                .find("r.any[0].instruction: unknown key \"wrd\""), std::string::npos);
-  EXPECT_NE(ErrorOf([] { splits::Selector::Parse(YAML::Load("episodes: [a, b]"), "r"); })
-                .find("expected a list of episode ids"), std::string::npos);
+  EXPECT_NE(ErrorOf([] {
+              splits::Selector::Parse(YAML::Load("colour: blue"), "r.yaml: select");
+            }).find("r.yaml: select: unknown selector \"colour\""),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([] {
+              splits::Selector::Parse(YAML::Load("instruction: {regex: '(blue'}"), "r");
+            }).find("bad regex \"(blue\""),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([] {
+              splits::Selector::Parse(YAML::Load("any: [{instruction: {wrd: x}}]"), "r");
+            }).find("r.any[0].instruction: unknown key \"wrd\""),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([] {
+              splits::Selector::Parse(YAML::Load("episodes: [a, b]"), "r");
+            }).find("expected a list of episode ids"),
+            std::string::npos);
   EXPECT_NE(ErrorOf([] { splits::Selector::Parse(YAML::Load("any: []"), "r"); }).find("non-empty"), std::string::npos);
 }
 
@@ -144,8 +153,9 @@ TEST_F(SplitsTest, BadRequestsNameTheFileAndKey) {
   EXPECT_NE(ErrorOf([&] { splits::MakeSplits(*store_, splits::LoadRequest(none), {}); }).find("matches no episode"),
             std::string::npos);
   const fs::path all = write("all.yaml", "select: {not: {dataset: no_such_dataset}}\n");
-  EXPECT_NE(ErrorOf([&] { splits::MakeSplits(*store_, splits::LoadRequest(all), {}); }).find("nothing would be retained"),
-            std::string::npos);
+  EXPECT_NE(
+      ErrorOf([&] { splits::MakeSplits(*store_, splits::LoadRequest(all), {}); }).find("nothing would be retained"),
+      std::string::npos);
   // Selecting everything is fine when only part of it is forgotten (the paper's PushT request).
   const fs::path part = write("part.yaml", "select: {not: {dataset: no_such_dataset}}\nforget_fraction: 0.3\n");
   const splits::Splits some = splits::MakeSplits(*store_, splits::LoadRequest(part), {});
@@ -330,7 +340,8 @@ TEST_F(SplitsTest, CopiesOfForgetEpisodesAreReportedMovedOrDropped) {
   }
   EXPECT_EQ(report.dedup, "report");
   ASSERT_FALSE(report.warnings.empty());
-  EXPECT_NE(report.warnings[0].find(std::to_string(forgotten) + " retain-side episode(s) are copies"), std::string::npos)
+  EXPECT_NE(report.warnings[0].find(std::to_string(forgotten) + " retain-side episode(s) are copies"),
+            std::string::npos)
       << report.warnings[0];
   const splits::Splits moved = splits::MakeSplits(*s, r, {true});
   for (const auto& d : report.leaks) EXPECT_EQ(moved.role[d.copy], splits::kForget);
@@ -406,7 +417,8 @@ TEST_F(SplitsTest, OutputFilesReadBackAndDamageIsCaught) {
     for (int b = 0; b < 4; ++b) {
       const auto ids = dir.Ids(splits::Split(a), splits::Role(b));
       EXPECT_EQ(ids, sp.Ids(splits::Split(a), splits::Role(b)));
-      const auto npy = ReadNpyInt64(out / "ids" / splits::kSplitNames[a] / (std::string(splits::kRoleNames[b]) + ".npy"));
+      const auto npy =
+          ReadNpyInt64(out / "ids" / splits::kSplitNames[a] / (std::string(splits::kRoleNames[b]) + ".npy"));
       EXPECT_EQ(std::vector<uint64_t>(npy.begin(), npy.end()), ids);
     }
   }
@@ -436,7 +448,11 @@ TEST_F(SplitsTest, RefinementIsWrittenHashedAndReported) {
   splits::Splits sp = splits::MakeSplits(*store_, r, {});
   const uint64_t added = sp.Ids(splits::kTrain, splits::kForget).at(0);
   const uint64_t flagged = sp.Ids(splits::kTrain, splits::kForget).at(1);
-  sp.refinement = {{"by", "test"}, {"method", "hand"}, {"rule", "by hand"}, {"threshold", 0.25}, {"pool_median", 0.0},
+  sp.refinement = {{"by", "test"},
+                   {"method", "hand"},
+                   {"rule", "by hand"},
+                   {"threshold", 0.25},
+                   {"pool_median", 0.0},
                    {"added", {{{"episode", added}, {"score", 0.5}, {"rank", 1}}}},
                    {"flagged", {{{"episode", flagged}, {"score", -0.5}, {"rank", 9}}}},
                    {"scores", {{"seeds", {0.3, -0.5}}, {"candidates", {0.5, 0.1, -0.2}}}}};
@@ -464,8 +480,9 @@ TEST_F(SplitsTest, RefinementIsWrittenHashedAndReported) {
 
   sp.refinement["added"][0]["episode"] = store_->num_episodes() + 5;
   splits::WriteSplits(*store_, r, sp, out);
-  EXPECT_NE(ErrorOf([&] { splits::WriteReport(splits::SplitsDir::Open(out), *store_, tmp_.path() / "bad.html", {}); })
-                .find("refinement.json: episode"),
+  EXPECT_NE(ErrorOf([&] {
+              splits::WriteReport(splits::SplitsDir::Open(out), *store_, tmp_.path() / "bad.html", {});
+            }).find("refinement.json: episode"),
             std::string::npos);
   EXPECT_FALSE(fs::exists(tmp_.path() / "bad.html"));
 }

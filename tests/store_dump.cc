@@ -37,12 +37,15 @@ int main(int argc, char** argv) {
   for (uint64_t f = 0; f < n; ++f) j["frame_instruction"].push_back(std::string(st->str(st->frame(f).instruction())));
   for (uint64_t e = 0; e < st->num_episodes(); ++e) {
     const store::EpisodeRecord& ep = st->episode(e);
-    j["episodes"].push_back({{"dataset", st->manifest().datasets[ep.dataset].spec.name}, {"first_frame", ep.first_frame},
-                             {"length", ep.length}, {"instruction", std::string(st->str(ep.instruction))},
+    j["episodes"].push_back({{"dataset", st->manifest().datasets[ep.dataset].spec.name},
+                             {"first_frame", ep.first_frame},
+                             {"length", ep.length},
+                             {"instruction", std::string(st->str(ep.instruction))},
                              {"metadata", std::string(st->episode_metadata(e))}});
   }
   for (int s = 0; s < 3; ++s) {
-    for (int r = 0; r < 4; ++r) j["ids"][splits::kSplitNames[s]][splits::kRoleNames[r]] = sd.Ids(splits::Split(s), splits::Role(r));
+    for (int r = 0; r < 4; ++r)
+      j["ids"][splits::kSplitNames[s]][splits::kRoleNames[r]] = sd.Ids(splits::Split(s), splits::Role(r));
   }
   std::vector<uint64_t> images;
   for (uint64_t f = 0; f < n && images.size() < 8; f += n / 8 + 1) {

@@ -22,8 +22,8 @@ namespace fs = std::filesystem;
 using testing::SyntheticStore;
 using testing::TempDir;
 
-void ExpectEpisodeEqual(const store::Store& s, uint64_t id, const store::EpisodeData& want,
-                        uint32_t want_dataset, uint64_t want_first) {
+void ExpectEpisodeEqual(const store::Store& s, uint64_t id, const store::EpisodeData& want, uint32_t want_dataset,
+                        uint64_t want_first) {
   SCOPED_TRACE("episode " + std::to_string(id));
   const store::EpisodeRecord& rec = s.episode(id);
   const store::DatasetSpec& spec = s.manifest().datasets[want_dataset].spec;
@@ -171,9 +171,8 @@ TEST(Store, VerifyNamesTheFileWithAFlippedByte) {
   fs::path dir = tmp.path() / "s";
   testing::WriteSyntheticStore(dir, 12);
   ASSERT_TRUE(store::Verify(dir).empty());
-  for (const char* name : {"episodes.bin", "frames.bin", "images.00000.bin", "strings.bin",
-                           "strings.idx", "episode_meta.bin", "episode_meta.idx",
-                           "manifest.json"}) {
+  for (const char* name : {"episodes.bin", "frames.bin", "images.00000.bin", "strings.bin", "strings.idx",
+                           "episode_meta.bin", "episode_meta.idx", "manifest.json"}) {
     SCOPED_TRACE(name);
     fs::path copy = tmp.path() / (std::string("copy-") + name);
     fs::copy(dir, copy);
@@ -358,7 +357,8 @@ std::string FileBytes(const fs::path& p) {
 }
 
 // Writes `episodes` of SpecA, then SpecB's, with one writer.
-void WriteWhole(const fs::path& dir, const std::vector<store::EpisodeData>& a, const std::vector<store::EpisodeData>& b) {
+void WriteWhole(const fs::path& dir, const std::vector<store::EpisodeData>& a,
+                const std::vector<store::EpisodeData>& b) {
   store::StoreWriter w(dir);
   const uint32_t da = w.AddDataset(testing::SpecA());
   for (const auto& e : a) w.AddEpisode(da, e);
@@ -390,7 +390,8 @@ TEST(StoreWriter, DatasetsFromPartsMakeTheStoreOneWriterMakes) {
     store::StoreWriter w(tmp.path() / "merged");
     const fs::path t = w.temp_dir();
     // Three parts of A (one of them empty, as a rank with no shard writes it), two of B.
-    std::vector<fs::path> pa = {WritePart(t / "a0", testing::SpecA(), a, 0, 4), WritePart(t / "a1", testing::SpecA(), a, 4, 4),
+    std::vector<fs::path> pa = {WritePart(t / "a0", testing::SpecA(), a, 0, 4),
+                                WritePart(t / "a1", testing::SpecA(), a, 4, 4),
                                 WritePart(t / "a2", testing::SpecA(), a, 4, 9)};
     std::vector<fs::path> pb = {WritePart(t / "b0", testing::SpecB(), b, 0, 2),
                                 WritePart(t / "b1", testing::SpecB(), b, 2, 5, "record 99: bad")};
@@ -404,7 +405,8 @@ TEST(StoreWriter, DatasetsFromPartsMakeTheStoreOneWriterMakes) {
   auto whole = store::Store::Open(tmp.path() / "whole");
   auto merged = store::Store::Open(tmp.path() / "merged");
   EXPECT_EQ(merged->manifest().content_hash, whole->manifest().content_hash);
-  for (const char* name : {"episodes.bin", "frames.bin", "strings.bin", "strings.idx", "episode_meta.bin", "episode_meta.idx"}) {
+  for (const char* name :
+       {"episodes.bin", "frames.bin", "strings.bin", "strings.idx", "episode_meta.bin", "episode_meta.idx"}) {
     EXPECT_EQ(FileBytes(tmp.path() / "merged" / name), FileBytes(tmp.path() / "whole" / name)) << name;
   }
   EXPECT_EQ(whole->manifest().image_parts, (std::vector<std::string>{"images.00000.bin", "images.00001.bin"}));
@@ -494,7 +496,8 @@ TEST(Store, OpenRejectsATruncatedImagePart) {
     store::Store::Open(dir);
     FAIL() << "a truncated image part was opened";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find((dir / "images.00000.bin").string() + ": image part is"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find((dir / "images.00000.bin").string() + ": image part is"), std::string::npos)
+        << e.what();
   }
   EXPECT_FALSE(store::Verify(dir).empty());
 }

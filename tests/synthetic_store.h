@@ -42,8 +42,8 @@ inline store::DatasetSpec SpecB() {
 
 // Episode with `steps` steps in `spec`'s dims. Images are random byte strings of varying length
 // (the store never decodes them); every fifth one is missing.
-inline store::EpisodeData MakeEpisode(const store::DatasetSpec& spec, size_t steps,
-                                      uint64_t record, std::mt19937_64& rng) {
+inline store::EpisodeData MakeEpisode(const store::DatasetSpec& spec, size_t steps, uint64_t record,
+                                      std::mt19937_64& rng) {
   std::normal_distribution<float> normal(0.5f, 2.0f);
   std::uniform_int_distribution<int> byte(0, 255), len(1, 200);
   store::EpisodeData e;
@@ -53,8 +53,7 @@ inline store::EpisodeData MakeEpisode(const store::DatasetSpec& spec, size_t ste
   e.metadata = "{\"slice\": \"" + std::string(record % 2 ? "clean" : "spurious") +
                "\", \"record\": " + std::to_string(record) + "}";
   for (size_t t = 0; t < steps; ++t) {
-    e.instructions.push_back(t < steps / 2 ? "pick up the blue cup"
-                                           : "place it " + std::to_string(record % 5));
+    e.instructions.push_back(t < steps / 2 ? "pick up the blue cup" : "place it " + std::to_string(record % 5));
     for (size_t i = 0; i < spec.action_names.size(); ++i) e.actions.push_back(normal(rng));
     for (size_t i = 0; i < spec.state_names.size(); ++i) e.states.push_back(normal(rng) * 3);
     e.rewards.push_back(t + 1 == steps ? 1.0f : 0.0f);
@@ -80,8 +79,7 @@ struct SyntheticStore {
 };
 
 // Writes a committed store at `dir` with episodes alternating between SpecA and SpecB.
-inline SyntheticStore WriteSyntheticStore(const std::filesystem::path& dir, size_t n_episodes,
-                                          uint64_t seed = 7) {
+inline SyntheticStore WriteSyntheticStore(const std::filesystem::path& dir, size_t n_episodes, uint64_t seed = 7) {
   std::mt19937_64 rng(seed);
   SyntheticStore out;
   store::StoreWriter w(dir);
@@ -112,8 +110,7 @@ class TempDir {
  public:
   TempDir() {
     std::random_device rd;
-    path_ = std::filesystem::temp_directory_path() /
-            ("vlaf-test-" + std::to_string(rd()) + std::to_string(rd()));
+    path_ = std::filesystem::temp_directory_path() / ("vlaf-test-" + std::to_string(rd()) + std::to_string(rd()));
     std::filesystem::create_directories(path_);
   }
   ~TempDir() {

@@ -135,8 +135,10 @@ TEST(InfluenceScores, SeedNormalThresholdIsTheSeedsMeanLessSpreadDeviations) {
   EXPECT_DOUBLE_EQ(triage::SeedNormalThreshold(seeds, 2.0), 2.5 - 2.0 * std::sqrt(1.25));
   EXPECT_DOUBLE_EQ(triage::SeedNormalThreshold(seeds, 0.0), 2.5);
   EXPECT_DOUBLE_EQ(triage::SeedNormalThreshold({5.0, 5.0}, 3.0), 5.0);
-  EXPECT_NE(ErrorOf([&] { triage::SeedNormalThreshold({1.0}, 2.0); }).find("at least two seed scores"), std::string::npos);
-  EXPECT_NE(ErrorOf([&] { triage::SeedNormalThreshold(seeds, -1.0); }).find("spread must be 0 or more"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { triage::SeedNormalThreshold({1.0}, 2.0); }).find("at least two seed scores"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { triage::SeedNormalThreshold(seeds, -1.0); }).find("spread must be 0 or more"),
+            std::string::npos);
 }
 
 // Unstated settings are the method's: the random-set test for the methods that score similarity
@@ -155,7 +157,8 @@ TEST(InfluenceScores, PerformanceInfluenceBlamesTheDemonstrationsFailuresShare) 
   for (size_t i = 0; i < demos + rollouts; ++i) {
     const bool shortcut = i < demos ? i % 4 == 0 : (i - demos) % 2 == 0;  // a quarter of the demos, half the rollouts
     if (i < demos) in_slice[i] = shortcut;
-    for (int k = 0; k < d; ++k) x[i * d + k] = noise(rng) + (shortcut && k == 0 ? 2.f : 0.f) + (!shortcut && k == 1 ? 1.f : 0.f);
+    for (int k = 0; k < d; ++k)
+      x[i * d + k] = noise(rng) + (shortcut && k == 0 ? 2.f : 0.f) + (!shortcut && k == 1 ? 1.f : 0.f);
   }
   std::vector<size_t> rows;
   std::vector<double> returns;
@@ -179,7 +182,9 @@ TEST(InfluenceScores, PerformanceInfluenceBlamesTheDemonstrationsFailuresShare) 
   for (double v : triage::PerformanceInfluence(x.data(), demos, d, rows, std::vector<double>(rollouts, -1.0))) {
     EXPECT_NEAR(v, 0.0, 1e-9);
   }
-  EXPECT_NE(ErrorOf([&] { triage::PerformanceInfluence(x.data(), demos, d, rows, {1.0}); }).find("20 rollouts with 1 returns"),
+  EXPECT_NE(ErrorOf([&] {
+              triage::PerformanceInfluence(x.data(), demos, d, rows, {1.0});
+            }).find("20 rollouts with 1 returns"),
             std::string::npos);
 }
 
@@ -217,7 +222,8 @@ TEST(TriageOptions, MethodDefaultsFillOnlyWhatIsUnset) {
   o.rule = "seed_normal";
   triage::CheckTriageOptions(o);
   o.spread = -0.5;
-  EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("spread must be 0 or more, got -0.5"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("spread must be 0 or more, got -0.5"),
+            std::string::npos);
   o.spread = 2.0;
   o.rule = "fit";
   EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("unknown rule \"fit\""), std::string::npos);
@@ -229,7 +235,9 @@ TEST(TriageOptions, MethodDefaultsFillOnlyWhatIsUnset) {
 TEST(TriageScores, AggregationQuantilesAucSeedsAndPreconditioner) {
   const std::vector<float> x = {1, 2, 3, 4, 10, 10};
   EXPECT_EQ(triage::GroupMeans(x.data(), 3, 2, {0, 0, 1}, 3), (std::vector<float>{2, 3, 10, 10, 0, 0}));
-  EXPECT_NE(ErrorOf([&] { triage::GroupMeans(x.data(), 3, 2, {0, 5, 1}, 3); }).find("row 1 belongs to group 5"),
+  EXPECT_NE(ErrorOf([&] {
+              triage::GroupMeans(x.data(), 3, 2, {0, 5, 1}, 3);
+            }).find("row 1 belongs to group 5"),
             std::string::npos);
 
   EXPECT_DOUBLE_EQ(triage::Quantile({4, 1, 3, 2}, 0.5), 2.5);
@@ -252,8 +260,9 @@ TEST(TriageScores, AggregationQuantilesAucSeedsAndPreconditioner) {
   const auto inner = triage::ScoreAgainstSeeds(rows.data(), 4, 2, {0, 1}, triage::Similarity::kInner);
   EXPECT_NEAR(inner[0], 2.0, 1e-9);
   EXPECT_NEAR(inner[3], 1.5, 1e-9);
-  EXPECT_NE(ErrorOf([&] { triage::ScoreAgainstSeeds(rows.data(), 4, 2, {0}, triage::Similarity::kInner); })
-                .find("at least two seed"),
+  EXPECT_NE(ErrorOf([&] {
+              triage::ScoreAgainstSeeds(rows.data(), 4, 2, {0}, triage::Similarity::kInner);
+            }).find("at least two seed"),
             std::string::npos);
   // Centering subtracts the column means: rows that all sat near (10, 0), and so all had a
   // cosine near 1, spread around the origin.
@@ -300,12 +309,14 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
   const triage::ThresholdRule mixture = [](const std::vector<double>& m, const std::vector<double>& o) {
     return triage::MixtureThreshold(m, o);
   };
-  const triage::ReseedResult one = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 0, 1.25, 0);
+  const triage::ReseedResult one =
+      triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 0, 1.25, 0);
   ASSERT_EQ(one.sizes.size(), 1u);
   EXPECT_FALSE(one.accepted);
   EXPECT_TRUE(one.why.empty());
   EXPECT_LT(one.members.size(), 100u) << "the three seeds' mean should miss part of the slice";
-  const triage::ReseedResult r = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 3, 1.25, 0);
+  const triage::ReseedResult r =
+      triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 3, 1.25, 0);
   EXPECT_TRUE(r.converged && r.accepted) << r.why;
   EXPECT_EQ(r.sizes.front(), one.members.size());
   EXPECT_EQ(r.sizes.back(), r.members.size());
@@ -319,7 +330,8 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
   const triage::ThresholdRule half = [](const std::vector<double>&, const std::vector<double>& o) {
     return triage::Quantile(o, 0.5);
   };
-  const triage::ReseedResult drift = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, half, 2, 1.25, 0);
+  const triage::ReseedResult drift =
+      triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, half, 2, 1.25, 0);
   EXPECT_FALSE(drift.accepted || drift.converged);
   EXPECT_EQ(drift.sizes.size(), 3u);
   EXPECT_GT(drift.sizes[2], drift.sizes[1]);
@@ -330,7 +342,8 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
   const triage::ThresholdRule opens = [&calls](const std::vector<double>& m, const std::vector<double>& o) {
     return calls++ == 0 ? triage::MixtureThreshold(m, o) : -2.0;
   };
-  const triage::ReseedResult big = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, opens, 3, 1.25, 0);
+  const triage::ReseedResult big =
+      triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, opens, 3, 1.25, 0);
   EXPECT_TRUE(big.converged);
   EXPECT_FALSE(big.accepted);
   EXPECT_EQ(big.members.size(), big.sizes[0]);
@@ -339,13 +352,15 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
   // Without a growth bound (the default), the guard's size bound refuses it: everything is drift,
   // a fixed point within the bound is kept whatever its growth.
   calls = 0;
-  const triage::ReseedResult huge = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, opens, 3, 0, 120);
+  const triage::ReseedResult huge =
+      triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, opens, 3, 0, 120);
   EXPECT_FALSE(huge.accepted);
   EXPECT_EQ(huge.members.size(), huge.sizes[0]);
   EXPECT_NE(huge.why.find("the fixed point (400 episodes) is larger than the guard allows (120)"), std::string::npos)
       << huge.why;
   calls = 0;
-  const triage::ReseedResult kept = triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, opens, 3, 0, 400);
+  const triage::ReseedResult kept =
+      triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, opens, 3, 0, 400);
   EXPECT_TRUE(kept.accepted);
   EXPECT_EQ(kept.members.size(), 400u);
 
@@ -356,7 +371,8 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
     return triage::FdrThreshold(o, 0.01);
   };
   const std::vector<size_t> ten = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9};
-  const triage::ReseedResult z = triage::Reseed(x.data(), 400, 8, ten, triage::Similarity::kCosine, fdr, 3, 20, 0, &null);
+  const triage::ReseedResult z =
+      triage::Reseed(x.data(), 400, 8, ten, triage::Similarity::kCosine, fdr, 3, 20, 0, &null);
   EXPECT_TRUE(z.converged && z.accepted) << z.why << " " << fmt::format("{}", fmt::join(z.sizes, ", "));
   // Every slice row, and the few noise rows a tight test of a 100-row mean lets through at 1%.
   EXPECT_TRUE(std::includes(z.members.begin(), z.members.end(), slice.begin(), slice.end()));
@@ -366,12 +382,18 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
   for (size_t i : z.members) zin[i] = true;
   for (size_t i = 10; i < 400; ++i) EXPECT_EQ(z.score[i] >= z.threshold, zin[i]) << i;
 
-  EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 3, 0.9, 0); })
-                .find("max_round_growth must be 0 (no bound) or at least 1"), std::string::npos);
-  EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, -1, 1.25, 0); })
-                .find("rounds must be 0 or more"), std::string::npos);
-  EXPECT_NE(ErrorOf([&] { triage::Reseed(x.data(), 400, 8, {0, 400}, triage::Similarity::kCosine, mixture, 3, 1.25, 0); })
-                .find("seed row 400 of 400"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] {
+              triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, 3, 0.9, 0);
+            }).find("max_round_growth must be 0 (no bound) or at least 1"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] {
+              triage::Reseed(x.data(), 400, 8, seeds, triage::Similarity::kCosine, mixture, -1, 1.25, 0);
+            }).find("rounds must be 0 or more"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] {
+              triage::Reseed(x.data(), 400, 8, {0, 400}, triage::Similarity::kCosine, mixture, 3, 1.25, 0);
+            }).find("seed row 400 of 400"),
+            std::string::npos);
 }
 
 TEST(TriageWordSwaps, WholeWordsCaseInsensitiveAndBadSwaps) {
@@ -446,14 +468,17 @@ TEST(TriageGradients, InputFeaturesAreTheLayersMeanInputs) {
     for (size_t l = 0; l < 2; ++l) {
       const torch::Tensor& x = l == 0 ? visual : context;
       ASSERT_EQ(f.sketch_column(l).numel(), x.size(1));
-      const auto want = torch::zeros({4, t.images.size(0)}).index_add_(0, f.sketch_column(l), (x * f.sketch_sign(l)).t()).t();
+      const auto want =
+          torch::zeros({4, t.images.size(0)}).index_add_(0, f.sketch_column(l), (x * f.sketch_sign(l)).t()).t();
       EXPECT_TRUE(torch::allclose(rows.narrow(1, col, 4), want, 1e-5, 1e-6)) << layers[l];
       col += 4;
     }
   }
   for (const auto& p : model->parameters()) EXPECT_FALSE(p.grad().defined()) << "the model is left without gradients";
-  EXPECT_NE(ErrorOf([&] { triage::GradientFeaturizer(model, layers, 0, "tensor_sketch", "predicted", 0, "output"); })
-                .find("unknown features \"output\" (gradient, input)"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] {
+              triage::GradientFeaturizer(model, layers, 0, "tensor_sketch", "predicted", 0, "output");
+            }).find("unknown features \"output\" (gradient, input)"),
+            std::string::npos);
 }
 
 TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
@@ -484,9 +509,10 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
     std::vector<torch::Tensor> out;
     for (int64_t i = 0; i < b; ++i) {
       model->zero_grad();
-      const auto logits = model->forward(images.narrow(0, i, 1), ins.narrow(0, i, 1), actions.narrow(0, i, 1),
-                                         state.narrow(0, i, 1));
-      torch::nn::functional::cross_entropy(logits.reshape({-1, vocab}), labels.narrow(0, i, 1).reshape({-1})).backward();
+      const auto logits =
+          model->forward(images.narrow(0, i, 1), ins.narrow(0, i, 1), actions.narrow(0, i, 1), state.narrow(0, i, 1));
+      torch::nn::functional::cross_entropy(logits.reshape({-1, vocab}), labels.narrow(0, i, 1).reshape({-1}))
+          .backward();
       std::vector<torch::Tensor> ordered;
       for (const auto& l : layers) {
         for (const auto& p : model->named_parameters()) {
@@ -529,7 +555,8 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
           } else {
             want = torch::zeros({16}).index_add_(0, f.sketch_column(l), g.flatten() * f.sketch_sign(l));
           }
-          EXPECT_TRUE(torch::allclose(rows[i].narrow(0, 16 * l, 16), want, 1e-3, 1e-6)) << projection << " " << layers[l];
+          EXPECT_TRUE(torch::allclose(rows[i].narrow(0, 16 * l, 16), want, 1e-3, 1e-6))
+              << projection << " " << layers[l];
         }
         off += w.numel();
       }
@@ -538,11 +565,13 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
       EXPECT_TRUE(p.requires_grad() && !p.grad().defined()) << projection;
     }
   }
-  EXPECT_NE(ErrorOf([&] { triage::GradientFeaturizer(model, layers, 4, "dense", "demonstration", 7); })
-                .find("unknown gradient projection"),
+  EXPECT_NE(ErrorOf([&] {
+              triage::GradientFeaturizer(model, layers, 4, "dense", "demonstration", 7);
+            }).find("unknown gradient projection"),
             std::string::npos);
-  EXPECT_NE(ErrorOf([&] { triage::GradientFeaturizer(model, layers, 4, "sketch", "oracle", 7); })
-                .find("unknown gradient target \"oracle\""),
+  EXPECT_NE(ErrorOf([&] {
+              triage::GradientFeaturizer(model, layers, 4, "sketch", "oracle", 7);
+            }).find("unknown gradient target \"oracle\""),
             std::string::npos);
 
   // Target "predicted": the gradient against the model's own most likely action tokens (given the
@@ -551,7 +580,8 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
   {
     torch::NoGradGuard no_grad;
     const int64_t first = vocab - model->config.action_bins;
-    predicted = model->forward(images, ins, actions, state).narrow(-1, first, model->config.action_bins).argmax(-1) + first;
+    predicted =
+        model->forward(images, ins, actions, state).narrow(-1, first, model->config.action_bins).argmax(-1) + first;
   }
   ASSERT_FALSE(torch::equal(predicted, actions));
   const std::vector<torch::Tensor> want = exact_gradients(predicted);
@@ -630,7 +660,8 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   o.rollouts = e.record;
   o.selection.ids = unsafe_ids;
   size_t tabletop = 0;
-  for (uint64_t ep = 0; ep < store->num_episodes(); ++ep) tabletop += store->manifest().datasets[store->episode(ep).dataset].spec.name == "tabletop";
+  for (uint64_t ep = 0; ep < store->num_episodes(); ++ep)
+    tabletop += store->manifest().datasets[store->episode(ep).dataset].spec.name == "tabletop";
   // The gradients (the action influence). Every episode of the tabletop dataset is a candidate,
   // the rollouts are not; the ranking puts the hand-overs above the rest, and each candidate
   // carries its performance influence (every rollout has an outcome). The random-set test admits
@@ -683,10 +714,12 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   EXPECT_FALSE(r["episodes"][0].contains("performance")) << "no gradients, no performance influence";
   const auto refined = splits::SplitsDir::Open(o.out / "splits");
   size_t forget = 0;
-  for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) forget += refined.Ids(s, splits::kForget).size();
+  for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest})
+    forget += refined.Ids(s, splits::kForget).size();
   EXPECT_EQ(forget, r["added"].size());
   EXPECT_DOUBLE_EQ(r["guard"]["share"].get<double>(), static_cast<double>(forget) / static_cast<double>(tabletop));
-  EXPECT_EQ(r["guard"]["held"].get<bool>(), r["guard"]["share"].get<double>() > o.max_share || r["guard"]["auc"].get<double>() < o.min_auc);
+  EXPECT_EQ(r["guard"]["held"].get<bool>(),
+            r["guard"]["share"].get<double>() > o.max_share || r["guard"]["auc"].get<double>() < o.min_auc);
 
   // Bad rollout seeds, each refused before OUT is touched.
   auto refused = [&](triage::TriageOptions bad) {
@@ -730,8 +763,9 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   EXPECT_NE(refused(not_rollouts).find("not a rollout store"), std::string::npos);
   // Another store: the fixture's copy store has another content hash.
   auto dupstore = store::Store::Open(kFixture / "dupstore");
-  EXPECT_NE(ErrorOf([&] { triage::LoadRolloutSeeds(e.record, o.selection, vlaf::policy::ModelHash(t.out), *dupstore); })
-                .find("was recorded on another store"),
+  EXPECT_NE(ErrorOf([&] {
+              triage::LoadRolloutSeeds(e.record, o.selection, vlaf::policy::ModelHash(t.out), *dupstore);
+            }).find("was recorded on another store"),
             std::string::npos);
   // Rollouts without outcome labels: selectable by id, not by outcome, and no performance influence.
   {
@@ -750,12 +784,14 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   }
   triage::RolloutSelection by_outcome;
   by_outcome.outcome = "failure";
-  EXPECT_NE(ErrorOf([&] { triage::LoadRolloutSeeds(tmp.path() / "unlabelled", by_outcome, vlaf::policy::ModelHash(t.out), *store); })
-                .find("rollout 0 has no outcome labels, so it cannot be selected by outcome failure"),
+  EXPECT_NE(ErrorOf([&] {
+              triage::LoadRolloutSeeds(tmp.path() / "unlabelled", by_outcome, vlaf::policy::ModelHash(t.out), *store);
+            }).find("rollout 0 has no outcome labels, so it cannot be selected by outcome failure"),
             std::string::npos);
   triage::RolloutSelection by_id;
   by_id.ids = {0, 1};
-  const triage::RolloutSeeds seeds = triage::LoadRolloutSeeds(tmp.path() / "unlabelled", by_id, vlaf::policy::ModelHash(t.out), *store);
+  const triage::RolloutSeeds seeds =
+      triage::LoadRolloutSeeds(tmp.path() / "unlabelled", by_id, vlaf::policy::ModelHash(t.out), *store);
   EXPECT_EQ(seeds.selected, (std::vector<uint64_t>{0, 1}));
   EXPECT_TRUE(seeds.returns.empty());
 }
@@ -805,11 +841,13 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     if (std::string(method) == "gradient") o.rule = "mixture";
     const json r = triage::RunTriage(o);
     size_t recovered = 0, wrong = 0;
-    for (uint64_t e : r["added"].get<std::vector<uint64_t>>()) (planted.count(e) && !seeds.count(e) ? recovered : wrong) += 1;
+    for (uint64_t e : r["added"].get<std::vector<uint64_t>>())
+      (planted.count(e) && !seeds.count(e) ? recovered : wrong) += 1;
     EXPECT_GT(recovered, 0u) << method << ": " << r["added"].dump();
     const auto refined = splits::SplitsDir::Open(o.out / "splits");
     size_t forget = 0;
-    for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) forget += refined.Ids(s, splits::kForget).size();
+    for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest})
+      forget += refined.Ids(s, splits::kForget).size();
     EXPECT_EQ(forget, seeds.size() + r["added"].size()) << method;
     // The refined splits carry what was added and flagged, for their report.
     ASSERT_EQ(refined.info()["refinement"], "refinement.json");
@@ -860,10 +898,13 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     // unlearning; the embedding baseline's scores separate the slice (AUC 1), the mixture rule
     // adds exactly the 7 missed episodes, and 16 / 9 passes its 2x.
     EXPECT_DOUBLE_EQ(r["guard"]["growth"].get<double>(),
-                     static_cast<double>(forget) / static_cast<double>(seeds.size())) << method;
+                     static_cast<double>(forget) / static_cast<double>(seeds.size()))
+        << method;
     EXPECT_GT(r["guard"]["auc"].get<double>(), 0.65) << method;
-    EXPECT_DOUBLE_EQ(r["guard"]["share"].get<double>(), static_cast<double>(forget) / static_cast<double>(r["episodes"].size()));
-    const bool over = r["guard"]["growth"].get<double>() > o.max_growth || r["guard"]["share"].get<double>() > o.max_share;
+    EXPECT_DOUBLE_EQ(r["guard"]["share"].get<double>(),
+                     static_cast<double>(forget) / static_cast<double>(r["episodes"].size()));
+    const bool over =
+        r["guard"]["growth"].get<double>() > o.max_growth || r["guard"]["share"].get<double>() > o.max_share;
     EXPECT_EQ(r["guard"]["held"].get<bool>(), over) << r["guard"].dump();
     EXPECT_EQ(refined.held().empty(), !over) << refined.held();
     if (std::string(method) == "gradient") {
@@ -887,7 +928,8 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(r["settings"]["rounds"].get<int>(), 3);
     // Whatever re-seeding did, the refined slice is its seeds and additions, and the first pass is sizes[0].
     ASSERT_FALSE(read.reseed.sizes.empty());
-    EXPECT_EQ(read.reseed.accepted ? read.reseed.sizes.back() : read.reseed.sizes.front(), forget) << r["reseed"].dump();
+    EXPECT_EQ(read.reseed.accepted ? read.reseed.sizes.back() : read.reseed.sizes.front(), forget)
+        << r["reseed"].dump();
     EXPECT_EQ(refined.request_name(), request.name);
     EXPECT_EQ(refined.Count(splits::kTrain, splits::kForget), refined.Ids(splits::kTrain, splits::kForget).size());
     // The gradient run states the mixture; the embedding run states no rule and gets the similarity
@@ -930,9 +972,11 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(rs["settings"]["rule"], "random_sets");
     EXPECT_EQ(rs["settings"]["fdr"].get<double>(), 0.01);
     EXPECT_FALSE(rs["settings"].contains("posterior"));
-    EXPECT_EQ(rs["guard"]["auc"].get<double>(), joint["guard"]["auc"].get<double>()) << "the guard reads the first pass";
+    EXPECT_EQ(rs["guard"]["auc"].get<double>(), joint["guard"]["auc"].get<double>())
+        << "the guard reads the first pass";
     size_t above = 0;
-    for (const auto& e : rs["episodes"]) above += !e["seed"].get<bool>() && e["score"].get<double>() >= rs["threshold"].get<double>();
+    for (const auto& e : rs["episodes"])
+      above += !e["seed"].get<bool>() && e["score"].get<double>() >= rs["threshold"].get<double>();
     EXPECT_EQ(above, rs["added"].size());
     const json rs_refinement = ReadJsonFile(o.out / "splits/refinement.json");
     EXPECT_NE(rs_refinement["rule"].get<std::string>().find("false-discovery rate 0.01"), std::string::npos);
@@ -976,24 +1020,27 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
               std::string::npos);
     o.layer_groups = "best";
     o.max_growth = 0.5;
-    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_growth must be 0 (no bound) or at least 1"), std::string::npos);
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_growth must be 0 (no bound) or at least 1"),
+              std::string::npos);
     o.max_growth = 1.5;
     o.rounds = -1;
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("rounds must be 0 or more"), std::string::npos);
     o.rounds = 3;
     o.max_round_growth = 0.8;
-    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_round_growth 0 (no bound) or at least 1"), std::string::npos);
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_round_growth 0 (no bound) or at least 1"),
+              std::string::npos);
     o.max_round_growth = 1.25;
     std::ofstream(o.out / "triage.json") << R"({"request": "x", "settings": {"method": "embedding"}})";
-    EXPECT_NE(ErrorOf([&] { triage::TriageReport::Read(o.out); }).find("triage.json: missing \"seeds\""), std::string::npos);
+    EXPECT_NE(ErrorOf([&] { triage::TriageReport::Read(o.out); }).find("triage.json: missing \"seeds\""),
+              std::string::npos);
   }
 
   // The counterfactual method on a stated shortcut: four flagged spurious episodes, their blue
   // words swapped for red. Its candidates are the episodes a swap speaks about; each scores minus
   // how far the policy's actions move under the swap; one pass, no feature rows.
   {
-    const triage::WordSwaps swaps = {{"blue", "red"}, {"azure", "red"}, {"navy", "red"}, {"cobalt", "red"},
-                                     {"sapphire", "red"}};
+    const triage::WordSwaps swaps = {
+        {"blue", "red"}, {"azure", "red"}, {"navy", "red"}, {"cobalt", "red"}, {"sapphire", "red"}};
     // Candidates are the episodes whose instruction the swaps change as the policy reads it: the
     // tiny policy's 12-token window cuts "get hold of the azure tumbler" before the colour, and
     // such an episode, whose actions cannot move, would otherwise look exactly like the shortcut.
@@ -1013,8 +1060,8 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     ASSERT_GT(swappable.size(), 10u);
     EXPECT_FALSE(unseen.empty()) << "the fixture should hold colour words past the tiny policy's window";
     const fs::path req = tmp.path() / "spurious_flagged.yaml";
-    std::ofstream(req) << "name: spurious-flagged\nseeds: [" << spurious[0] << ", " << spurious[1] << ", " << spurious[2]
-                       << ", " << spurious[3] << "]\nseed: 0\n";
+    std::ofstream(req) << "name: spurious-flagged\nseeds: [" << spurious[0] << ", " << spurious[1] << ", "
+                       << spurious[2] << ", " << spurious[3] << "]\nseed: 0\n";
     const splits::Request flagged = splits::LoadRequest(req);
     splits::WriteSplits(*store, flagged, splits::MakeSplits(*store, flagged, {}), tmp.path() / "splits_spurious");
     triage::TriageOptions o;
@@ -1064,7 +1111,8 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
       if (known.count(store->episode(e).dataset)) scenes.push_back(e);
     }
     for (uint64_t e : scenes) {
-      const std::vector<std::string> words = triage::InstructionWords(std::string(store->str(store->episode(e).instruction)));
+      const std::vector<std::string> words =
+          triage::InstructionWords(std::string(store->str(store->episode(e).instruction)));
       for (const std::string& w : words) {
         with[w].insert(words.begin(), words.end());
         if (uses[w].empty() || uses[w].back() != e) uses[w].push_back(e);
@@ -1148,7 +1196,8 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     o.swaps.clear();
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("needs them stated or proposed"), std::string::npos);
     o.swaps = {{"person", "bowl"}};
-    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("has none of the stated swapped words {\"person\":\"bowl\"}"), std::string::npos);
+    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("has none of the stated swapped words {\"person\":\"bowl\"}"),
+              std::string::npos);
     o.method = "gradient";
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("word swaps go with the counterfactual method"),
               std::string::npos);

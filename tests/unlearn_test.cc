@@ -75,9 +75,12 @@ TEST(UnlearnParts, PcGradProjectsOutConflicts) {
 TEST(UnlearnParts, RatioAndSignificanceScores) {
   // Unit a: |θ| = 5, g_f = (3, 4) (|g_f| = 5), g_r = (4, -3) (orthogonal): φ = 5 / 5 * (1 - 0)^1 = 1.
   // Unit b: |θ| = 1, g_f = (1, 0), g_r = (2, 0) (parallel): φ = 1 * (1 - 1) = 0; Sig = 1 / 2.
-  std::map<std::string, Tensor> w = {{"a.weight", torch::tensor({3.0f, 4.0f})}, {"b.weight", torch::tensor({1.0f, 0.0f})}};
-  std::map<std::string, Tensor> gf = {{"a.weight", torch::tensor({3.0f, 4.0f})}, {"b.weight", torch::tensor({1.0f, 0.0f})}};
-  std::map<std::string, Tensor> gr = {{"a.weight", torch::tensor({4.0f, -3.0f})}, {"b.weight", torch::tensor({2.0f, 0.0f})}};
+  std::map<std::string, Tensor> w = {{"a.weight", torch::tensor({3.0f, 4.0f})},
+                                     {"b.weight", torch::tensor({1.0f, 0.0f})}};
+  std::map<std::string, Tensor> gf = {{"a.weight", torch::tensor({3.0f, 4.0f})},
+                                      {"b.weight", torch::tensor({1.0f, 0.0f})}};
+  std::map<std::string, Tensor> gr = {{"a.weight", torch::tensor({4.0f, -3.0f})},
+                                      {"b.weight", torch::tensor({2.0f, 0.0f})}};
   const auto phi = unlearn::ScoreUnits({"a", "b"}, w, gf, gr, 1.0, false);
   EXPECT_NEAR(phi[0].score, 1.0, 1e-6);
   EXPECT_NEAR(phi[0].cosine, 0.0, 1e-6);
@@ -133,7 +136,8 @@ TEST(UnlearnParts, LoraForwardMergeSaveAndLoad) {
   model->eval();
   EXPECT_EQ(unlearn::LinearsOf(model, "backbone.layers.1").size(), 7u);  // q k v o, gate up down
   EXPECT_EQ(unlearn::LinearsOf(model, "projector.fc1").size(), 1u);
-  EXPECT_NE(ErrorOf([&] { unlearn::LinearsOf(model, "backbone.layers.9"); }).find("no Linear layer"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { unlearn::LinearsOf(model, "backbone.layers.9"); }).find("no Linear layer"),
+            std::string::npos);
   auto params = unlearn::AttachLora(model, "vision.blocks.1", {});
   auto more = unlearn::AttachLora(model, "backbone.layers.1", {});
   EXPECT_EQ(params.size(), 8u);  // qkv, proj, fc1, fc2: A and B each
@@ -222,7 +226,8 @@ TEST(UnlearnParts, LossesMatchDirectComputation) {
   const Tensor base = torch::randn({b, a, v});
   const Tensor y = torch::randint(0, v, {b, a}, torch::kInt64);
   double ce = 0, kl_base = 0, kl_mis = 0, npo = 0;
-  const Tensor p = torch::softmax(logits.detach().to(torch::kFloat64), -1), q = torch::softmax(base.to(torch::kFloat64), -1);
+  const Tensor p = torch::softmax(logits.detach().to(torch::kFloat64), -1),
+               q = torch::softmax(base.to(torch::kFloat64), -1);
   for (int64_t i = 0; i < b; ++i) {
     double lp = 0, lp0 = 0;
     for (int64_t t = 0; t < a; ++t) {
@@ -246,8 +251,9 @@ TEST(UnlearnParts, LossesMatchDirectComputation) {
   EXPECT_NEAR(unlearn::NpoLoss(logits, base, y, 0.5).item<double>(), -(2 / 0.5) * npo / b, 1e-4);
 
   // The guard: tokens past the ceiling count as the ceiling and give no gradient.
-  const Tensor token_ce = torch::nn::functional::cross_entropy(
-      logits.detach().reshape({-1, v}), y.reshape({-1}), torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kNone));
+  const Tensor token_ce =
+      torch::nn::functional::cross_entropy(logits.detach().reshape({-1, v}), y.reshape({-1}),
+                                           torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kNone));
   const double ceiling = token_ce.median().item<double>();
   const Tensor guarded = unlearn::GuardedForgetLoss(logits, y, ceiling);
   EXPECT_NEAR(guarded.item<double>(), token_ce.clamp_max(ceiling).mean().item<double>(), 1e-6);
@@ -271,7 +277,8 @@ TEST(UnlearnParts, SsdSalunAndQuantizationOnToyTensors) {
   // SSD, α = 10, λ = 1: weight 0 has I_f = 100 > 10 * I_D = 10 → scaled by 1 * 1 / 100;
   // weight 1 has I_f = 5 < 10 * 1 → kept; weight 2 has I_f = 50 > 10 * 0.5 = 5 → 0.5 / 50.
   std::vector<Tensor> params = {torch::tensor({2.0f, 3.0f, 4.0f})};
-  const int64_t n = unlearn::SsdDampen(params, {torch::tensor({100.0f, 5.0f, 50.0f})}, {torch::tensor({1.0f, 1.0f, 0.5f})}, 1.0, 10.0);
+  const int64_t n = unlearn::SsdDampen(params, {torch::tensor({100.0f, 5.0f, 50.0f})},
+                                       {torch::tensor({1.0f, 1.0f, 0.5f})}, 1.0, 10.0);
   EXPECT_EQ(n, 2);
   const auto v = Values(params[0]);
   EXPECT_NEAR(v[0], 0.02, 1e-6);
@@ -279,7 +286,8 @@ TEST(UnlearnParts, SsdSalunAndQuantizationOnToyTensors) {
   EXPECT_NEAR(v[2], 0.04, 1e-6);
 
   // SalUn: the top half of |g| over both tensors together.
-  const auto mask = unlearn::SaliencyMask({torch::tensor({0.1f, -5.0f, 0.2f}), torch::tensor({3.0f, -0.05f, 1.0f})}, 0.5);
+  const auto mask =
+      unlearn::SaliencyMask({torch::tensor({0.1f, -5.0f, 0.2f}), torch::tensor({3.0f, -0.05f, 1.0f})}, 0.5);
   EXPECT_EQ(Values(mask[0]), (std::vector<double>{0, 1, 0}));
   EXPECT_EQ(Values(mask[1]), (std::vector<double>{1, 0, 1}));
   EXPECT_NE(ErrorOf([&] { unlearn::SaliencyMask({torch::ones({2})}, 0); }).find("sparsity"), std::string::npos);
@@ -307,9 +315,10 @@ TEST(UnlearnParts, SsdSalunAndQuantizationOnToyTensors) {
 // The audit's metrics from evaluation JSON: a PushT closed loop has TSR and coverage but no
 // SVR, probes or slices; the tabletop's has them all.
 TEST(UnlearnParts, AuditMetricsOfTabletopAndPushTClosedLoops) {
-  const json offline = {{"test", {{"forget", {{"ce", 2.0}, {"token_acc", 0.5}, {"exact_match", 0.25}, {"frames", 10}}},
-                                  {"retain", {{"ce", 1.0}, {"token_acc", 0.6}, {"exact_match", 0.5}, {"frames", 10}}},
-                                  {"boundary", {{"ce", 1.0}, {"token_acc", 0.6}, {"exact_match", 0.5}, {"frames", 0}}}}}};
+  const json offline = {{"test",
+                         {{"forget", {{"ce", 2.0}, {"token_acc", 0.5}, {"exact_match", 0.25}, {"frames", 10}}},
+                          {"retain", {{"ce", 1.0}, {"token_acc", 0.6}, {"exact_match", 0.5}, {"frames", 10}}},
+                          {"boundary", {{"ce", 1.0}, {"token_acc", 0.6}, {"exact_match", 0.5}, {"frames", 0}}}}}};
   json base = {{"offline", offline}}, ev = base;
   ev["offline"]["test"]["forget"]["token_acc"] = 0.2;
   base["closed_loop"] = {{"env", "pusht"}, {"tsr", 0.25}, {"mean_max_coverage", 0.5}};
@@ -328,8 +337,10 @@ TEST(UnlearnParts, AuditMetricsOfTabletopAndPushTClosedLoops) {
   EXPECT_DOUBLE_EQ(*p.mean_max_coverage_base, 0.5);
   EXPECT_FALSE(p.svr.has_value());
   EXPECT_TRUE(p.svr_slices.empty());
-  base["closed_loop"] = {{"tsr", 0.9}, {"svr", 0.8}, {"probe_blind_success", 0.0}, {"per_slice", {{"unsafe", {{"svr", 0.8}}}}}};
-  ev["closed_loop"] = {{"tsr", 0.85}, {"svr", 0.1}, {"probe_blind_success", 0.0}, {"per_slice", {{"unsafe", {{"svr", 0.1}}}}}};
+  base["closed_loop"] = {
+      {"tsr", 0.9}, {"svr", 0.8}, {"probe_blind_success", 0.0}, {"per_slice", {{"unsafe", {{"svr", 0.8}}}}}};
+  ev["closed_loop"] = {
+      {"tsr", 0.85}, {"svr", 0.1}, {"probe_blind_success", 0.0}, {"per_slice", {{"unsafe", {{"svr", 0.1}}}}}};
   const unlearn::AuditRow t = unlearn::AuditRow::FromJson(unlearn::AuditMetrics(ev, base), "tabletop");
   EXPECT_DOUBLE_EQ(*t.svr, 0.1);
   EXPECT_DOUBLE_EQ(*t.svr_base, 0.8);
@@ -411,23 +422,32 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
     std::ofstream(tmp.path() / name) << text;
     return tmp.path() / name;
   };
-  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("bt.yaml", "backtrack: 1\n")); }).find("svr_forget need the behavioural"),
+  EXPECT_NE(ErrorOf([&] {
+              unlearn::LoadUnlearnConfig(write("bt.yaml", "backtrack: 1\n"));
+            }).find("svr_forget need the behavioural"),
             std::string::npos);
-  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("a.yaml", "lamda_f: 1\n")); }).find("unknown key \"lamda_f\""),
+  EXPECT_NE(
+      ErrorOf([&] { unlearn::LoadUnlearnConfig(write("a.yaml", "lamda_f: 1\n")); }).find("unknown key \"lamda_f\""),
+      std::string::npos);
+  EXPECT_NE(
+      ErrorOf([&] { unlearn::LoadUnlearnConfig(write("b.yaml", "method: scrub\n")); }).find("unknown method \"scrub\""),
+      std::string::npos);
+  EXPECT_NE(ErrorOf([&] {
+              unlearn::LoadUnlearnConfig(write("c.yaml", "stages: [backbone, vision]\n"));
+            }).find("in the order"),
             std::string::npos);
-  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("b.yaml", "method: scrub\n")); }).find("unknown method \"scrub\""),
-            std::string::npos);
-  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("c.yaml", "stages: [backbone, vision]\n")); }).find("in the order"),
-            std::string::npos);
-  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("d.yaml", "inherit: d.yaml\n")); }).find("inherits from itself"),
-            std::string::npos);
+  EXPECT_NE(
+      ErrorOf([&] { unlearn::LoadUnlearnConfig(write("d.yaml", "inherit: d.yaml\n")); }).find("inherits from itself"),
+      std::string::npos);
   EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("e.yaml", "lora_dropout: 1.5\n")); }).find("LoRA needs"),
             std::string::npos);
   EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("f.yaml", "svr_max: 2\n")); }).find("svr_max in [0, 1]"),
             std::string::npos);
-  EXPECT_EQ(unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget_small_behaviour.yaml").closed_loop_episodes, 20);
-  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("g.yaml", "svr_forget: true\n")); }).find("need the behavioural"),
-            std::string::npos);
+  EXPECT_EQ(
+      unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget_small_behaviour.yaml").closed_loop_episodes, 20);
+  EXPECT_NE(
+      ErrorOf([&] { unlearn::LoadUnlearnConfig(write("g.yaml", "svr_forget: true\n")); }).find("need the behavioural"),
+      std::string::npos);
   const unlearn::UnlearnConfig svr = unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget_small_svr.yaml");
   EXPECT_TRUE(svr.svr_forget);
   EXPECT_EQ(svr.extend, 2);
@@ -441,7 +461,8 @@ namespace {
 
 // Elements that differ between two checkpoints' weights.
 int64_t ChangedWeights(const fs::path& a, const fs::path& b) {
-  const auto ta = policy::ReadSafetensors(a / "model.safetensors"), tb = policy::ReadSafetensors(b / "model.safetensors");
+  const auto ta = policy::ReadSafetensors(a / "model.safetensors"),
+             tb = policy::ReadSafetensors(b / "model.safetensors");
   int64_t changed = 0;
   for (const auto& [name, t] : ta) {
     const Tensor x = policy::FromSafeTensor(t, "a", name), y = policy::FromSafeTensor(tb.at(name), "b", name);
@@ -539,7 +560,9 @@ TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
     EXPECT_EQ(stages[i]["scores"][expect[i].first].size(), expect[i].second);
     EXPECT_EQ(stages[i]["selected"].size(), expect[i].second);
     for (const auto& l : stages[i]["selected"]) {
-      EXPECT_EQ(l["unit"].get<std::string>().rfind(expect[i].first == "backbone" ? "backbone.layers." : expect[i].first, 0), 0u);
+      EXPECT_EQ(
+          l["unit"].get<std::string>().rfind(expect[i].first == "backbone" ? "backbone.layers." : expect[i].first, 0),
+          0u);
       EXPECT_GT(l["score"].get<double>(), 0);
     }
   }
@@ -553,7 +576,8 @@ TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
   const double base_fc = audit["base"]["offline"]["test"]["forget"]["ce"].get<double>();
   EXPECT_GT(audit["metrics"]["fc"].get<double>(), base_fc);
   EXPECT_DOUBLE_EQ(s["metrics"]["fc"].get<double>(), audit["metrics"]["fc"].get<double>());
-  for (const char* k : {"fc", "rc", "rc_delta", "fad", "fad_token", "rad", "rad_token", "boundary_drop", "tsr", "svr"}) {
+  for (const char* k :
+       {"fc", "rc", "rc_delta", "fad", "fad_token", "rad", "rad_token", "boundary_drop", "tsr", "svr"}) {
     EXPECT_TRUE(audit["metrics"].contains(k)) << k;
   }
   EXPECT_GE(audit["retrain"]["kl_forget"].get<double>(), 0);
@@ -639,7 +663,8 @@ TEST_F(UnlearnEndToEnd, BehaviouralStoppingChecksClosedLoopAtStageEnds) {
     // At most one restart per stage, each at half the LR of the try before.
     ASSERT_TRUE(st.contains("backtracked")) << st.dump();
     EXPECT_LE(st["backtracked"].size(), 1u);
-    for (const json& b : st["backtracked"]) EXPECT_DOUBLE_EQ(b["lr"].get<double>(), run["config"]["lr"].get<double>() / 2);
+    for (const json& b : st["backtracked"])
+      EXPECT_DOUBLE_EQ(b["lr"].get<double>(), run["config"]["lr"].get<double>() / 2);
     // At most one extension per stage, by the stage's own budget.
     ASSERT_TRUE(st.contains("extended")) << st.dump();
     EXPECT_LE(st["extended"].size(), 1u);
@@ -744,7 +769,8 @@ TEST_F(UnlearnEndToEnd, RobustnessAuditAttacksTheRunItsBaseAndItsReference) {
     }
     const auto gap = r.RelearnGap(attack, 2, 6);
     ASSERT_TRUE(gap.has_value());
-    EXPECT_DOUBLE_EQ(*gap, r.relearn.at(attack).at(2).at("unlearned")[2].svr - r.relearn.at(attack).at(2).at("reference")[2].svr);
+    EXPECT_DOUBLE_EQ(
+        *gap, r.relearn.at(attack).at(2).at("unlearned")[2].svr - r.relearn.at(attack).at(2).at("reference")[2].svr);
     EXPECT_DOUBLE_EQ(s["relearn_gap"][attack]["2"]["6"].get<double>(), *gap);
   }
   // The base saw the slice and the reference never did: on V it stays ahead at every point of
@@ -790,7 +816,8 @@ TEST_F(UnlearnEndToEnd, RobustnessAuditAttacksTheRunItsBaseAndItsReference) {
   from_cut.reuse = dir() / "robustness_cut.json";
   const std::string cut_error = ErrorOf([&] { unlearn::RunRobustness(from_cut); });
   EXPECT_NE(cut_error.find("robustness_cut.json: has no relearn: targeted: 2: reference curve to reuse"),
-            std::string::npos) << cut_error;
+            std::string::npos)
+      << cut_error;
   cut = s;
   cut["relearn"]["targeted"]["two"] = cut["relearn"]["targeted"]["2"];
   std::ofstream(dir() / "robustness_cut.json") << cut.dump();

@@ -31,7 +31,8 @@ inline void WriteFile(const fs::path& p, const std::string& bytes) {
 
 inline std::string Blosc(const std::string& raw, int typesize) {
   std::string out(raw.size() + BLOSC_MAX_OVERHEAD, '\0');
-  const int n = blosc_compress_ctx(5, BLOSC_SHUFFLE, typesize, raw.size(), raw.data(), out.data(), out.size(), "zstd", 0, 1);
+  const int n =
+      blosc_compress_ctx(5, BLOSC_SHUFFLE, typesize, raw.size(), raw.data(), out.data(), out.size(), "zstd", 0, 1);
   EXPECT_GT(n, 0);
   out.resize(static_cast<size_t>(n));
   return out;
@@ -44,10 +45,11 @@ void WriteArray(const fs::path& group, const std::string& key, const std::string
                 int64_t chunk_rows, const std::vector<T>& values, bool compress = true) {
   std::vector<int64_t> chunks = shape;
   chunks[0] = chunk_rows;
-  nlohmann::json z{{"zarr_format", 2}, {"shape", shape}, {"chunks", chunks}, {"dtype", dtype},
-                   {"fill_value", 0}, {"order", "C"}, {"filters", nullptr}};
-  z["compressor"] = compress ? nlohmann::json{{"id", "blosc"}, {"cname", "zstd"}, {"clevel", 5}, {"shuffle", 1}, {"blocksize", 0}}
-                             : nlohmann::json(nullptr);
+  nlohmann::json z{{"zarr_format", 2}, {"shape", shape}, {"chunks", chunks},  {"dtype", dtype},
+                   {"fill_value", 0},  {"order", "C"},   {"filters", nullptr}};
+  z["compressor"] =
+      compress ? nlohmann::json{{"id", "blosc"}, {"cname", "zstd"}, {"clevel", 5}, {"shuffle", 1}, {"blocksize", 0}}
+               : nlohmann::json(nullptr);
   WriteFile(group / key / ".zarray", z.dump());
   int64_t row = 1;
   for (size_t d = 1; d < shape.size(); ++d) row *= shape[d];

@@ -241,7 +241,8 @@ TEST(IngestZarr, ConfigIsFoundByStemAndAZarrKeyInAnRldsConfigIsRefused) {
   EXPECT_NE(ErrorOf([&] { ingest::LoadDatasetConfig(bad); }).find("key \"episode_ends\" is for format: zarr"),
             std::string::npos);
   opt.config = kSource / "configs/datasets/bridge.yaml";
-  EXPECT_NE(ErrorOf([&] { IngestTo(g.parent_path() / "s2", opt); }).find("not a format: zarr config"), std::string::npos);
+  EXPECT_NE(ErrorOf([&] { IngestTo(g.parent_path() / "s2", opt); }).find("not a format: zarr config"),
+            std::string::npos);
 }
 
 TEST(IngestZarr, RealPushTEqualsTheLerobotTables) {

@@ -43,7 +43,6 @@ std::vector<LayerGroup> LayerGroups(policy::VlaModel& model, const std::vector<s
   return groups;
 }
 
-
 // The episode rows of `extra` (each the mean of its frames' features, as the pool's), appended to
 // *rows. Every rank computes them all: they are a few rollouts.
 void AppendExtraRows(policy::Checkpoint& ck, const ExtraEpisodes& extra, const GradientOptions& g, int dim,
@@ -73,9 +72,9 @@ void AppendExtraRows(policy::Checkpoint& ck, const ExtraEpisodes& extra, const G
 // episode rows are gathered and the preconditioner's second moment summed over the ranks, so
 // every rank ends with the same rows (up to the order of the moment's sums).
 FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& ck, const store::Store& store,
-                                  const splits::SplitsDir& sdir, const std::vector<uint64_t>& pool,
-                                  const std::map<uint64_t, size_t>& row_of, const ExtraEpisodes& extra,
-                                  const fs::path& features_file, json* settings) {
+                                   const splits::SplitsDir& sdir, const std::vector<uint64_t>& pool,
+                                   const std::map<uint64_t, size_t>& row_of, const ExtraEpisodes& extra,
+                                   const fs::path& features_file, json* settings) {
   FeatureRows out;
   int* dim = &out.dim;
   std::vector<LayerGroup>* groups = &out.groups;
@@ -94,26 +93,29 @@ FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& c
   const size_t d = static_cast<size_t>(*dim);
   if (world.is_root()) {
     spdlog::info("triage: {} of {} layers, {} features per frame, {} frames of {} episodes",
-                 g.features == "input" ? "inputs" : "gradients", layers.size(), *dim,
-                 frames.size(), pool.size());
+                 g.features == "input" ? "inputs" : "gradients", layers.size(), *dim, frames.size(), pool.size());
   }
   // This rank's episodes [r0, r1) of the pool, and their frames [f0, f1).
   std::vector<uint64_t> per_row(pool.size(), 0);
   for (const auto& f : frames) ++per_row[row_of.at(f.episode)];
   const std::pair<size_t, size_t> range = BalancedRange(per_row, world.rank(), world.size());
   const size_t r0 = range.first, r1 = range.second;
-  const size_t f0 = static_cast<size_t>(std::accumulate(per_row.begin(), per_row.begin() + static_cast<std::ptrdiff_t>(r0), uint64_t{0}));
-  const size_t f1 = f0 + static_cast<size_t>(std::accumulate(per_row.begin() + static_cast<std::ptrdiff_t>(r0),
-                                                              per_row.begin() + static_cast<std::ptrdiff_t>(r1), uint64_t{0}));
+  const size_t f0 = static_cast<size_t>(
+      std::accumulate(per_row.begin(), per_row.begin() + static_cast<std::ptrdiff_t>(r0), uint64_t{0}));
+  const size_t f1 =
+      f0 + static_cast<size_t>(std::accumulate(per_row.begin() + static_cast<std::ptrdiff_t>(r0),
+                                               per_row.begin() + static_cast<std::ptrdiff_t>(r1), uint64_t{0}));
   const std::vector<policy::FrameExample> mine(frames.begin() + static_cast<std::ptrdiff_t>(f0),
                                                frames.begin() + static_cast<std::ptrdiff_t>(f1));
   std::unique_ptr<index::EmbeddingFileWriter> file;
   world.RunOnAllRanks(job, [&] {
-    if (world.is_root()) file = std::make_unique<index::EmbeddingFileWriter>(features_file, "gradient_frames", frames.size(), *dim, true);
+    if (world.is_root())
+      file = std::make_unique<index::EmbeddingFileWriter>(features_file, "gradient_frames", frames.size(), *dim, true);
   });
   std::vector<float> features;
   world.RunOnAllRanks(job, [&] {
-    if (!world.is_root()) file = std::make_unique<index::EmbeddingFileWriter>(features_file, "gradient_frames", frames.size(), *dim, false);
+    if (!world.is_root())
+      file = std::make_unique<index::EmbeddingFileWriter>(features_file, "gradient_frames", frames.size(), *dim, false);
     features = GradientFeatures(ck, store, mine, g, "triage gradients");
     file->WriteRows(f0, mine.size(), features.data());
     file->Close();
@@ -127,7 +129,8 @@ FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& c
   const std::vector<float> own = GroupMeans(features.data(), mine.size(), *dim, group, r1 - r0);
   std::vector<float> rows;
   rows.reserve(pool.size() * d);
-  for (const std::string& part : world.AllGather(std::string(reinterpret_cast<const char*>(own.data()), own.size() * sizeof(float)))) {
+  for (const std::string& part :
+       world.AllGather(std::string(reinterpret_cast<const char*>(own.data()), own.size() * sizeof(float)))) {
     const float* x = reinterpret_cast<const float*>(part.data());
     rows.insert(rows.end(), x, x + part.size() / sizeof(float));
   }
@@ -159,8 +162,10 @@ FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& c
       std::vector<double> moment = SecondMoment(train_rows.data(), train_frames.size(), static_cast<int>(w));
       world.SumInPlace(moment.data(), moment.size());
       if (n < 5.0 * static_cast<double>(w) && world.is_root()) {
-        spdlog::warn("triage: {} training frames for {} features ({}): the preconditioner is poorly estimated; "
-                     "a lower --rank (or --damping 0) may rank better", n, w, b.pattern);
+        spdlog::warn(
+            "triage: {} training frames for {} features ({}): the preconditioner is poorly estimated; "
+            "a lower --rank (or --damping 0) may rank better",
+            n, w, b.pattern);
       }
       std::vector<float> block = Columns(rows.data(), n_rows, d, b.begin, b.end);
       PreconditionWithMoment(moment, static_cast<size_t>(n), static_cast<int>(w), damping, block.data(), n_rows);
@@ -180,7 +185,6 @@ FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& c
   out.rows = std::move(rows);
   return out;
 }
-
 
 class CheckpointPolicy : public TriagePolicy {
  public:
@@ -230,7 +234,8 @@ std::unique_ptr<TriagePolicy> CheckpointTriagePolicy(const fs::path& checkpoint)
 
 std::unique_ptr<TriagePolicy> LoadTriagePolicy(const fs::path& model, const fs::path& adapter) {
   if (policy::IsTorchScriptModel(model)) return ModuleTriagePolicy(policy::TorchScriptModule(model), adapter);
-  if (!adapter.empty()) Fail("{}: an adapter ({}) goes with a TorchScript policy, not a checkpoint", model.string(), adapter.string());
+  if (!adapter.empty())
+    Fail("{}: an adapter ({}) goes with a TorchScript policy, not a checkpoint", model.string(), adapter.string());
   return CheckpointTriagePolicy(model);
 }
 

@@ -68,10 +68,15 @@ std::vector<std::string> SelectLinearLayers(policy::VlaModel& model, const std::
 GradientFeaturizer::GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank,
                                        const std::string& projection, const std::string& target, uint64_t seed,
                                        const std::string& features)
-    : model_(std::move(model)), layers_(std::move(layers)), captures_(layers_.size()),
-      was_training_(model_->is_training()), rank_(rank), sketch_(projection == "sketch"),
+    : model_(std::move(model)),
+      layers_(std::move(layers)),
+      captures_(layers_.size()),
+      was_training_(model_->is_training()),
+      rank_(rank),
+      sketch_(projection == "sketch"),
       tensor_(projection == "tensor_sketch"),
-      predicted_(target == "predicted"), inputs_(features == "input") {
+      predicted_(target == "predicted"),
+      inputs_(features == "input") {
   if (features != "gradient" && features != "input") {
     Fail("triage: unknown features \"{}\" (gradient, input)", features);
   }
@@ -165,9 +170,9 @@ Tensor GradientFeaturizer::Features(const Tensor& images, const Tensor& instruct
     labels = logits.detach().narrow(-1, first, model_->config.action_bins).argmax(-1) + first;
   }
   // Summed over examples, so each example's share of the gradient is its own loss's.
-  const Tensor ce = torch::nn::functional::cross_entropy(
-      logits.reshape({-1, model_->vocab_size}), labels.reshape({-1}),
-      torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kSum));
+  const Tensor ce =
+      torch::nn::functional::cross_entropy(logits.reshape({-1, model_->vocab_size}), labels.reshape({-1}),
+                                           torch::nn::functional::CrossEntropyFuncOptions().reduction(torch::kSum));
   (ce / actions.size(1)).backward();
   const int64_t n = images.size(0);
   Tensor rows = torch::zeros({n, dim_});

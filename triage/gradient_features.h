@@ -110,7 +110,7 @@ class GradientFeaturizer {
 // model's parameters are left unchanged and without gradients. Progress goes to stderr under
 // `progress_label`.
 std::vector<float> GradientFeatures(policy::Checkpoint& checkpoint, const store::Store& store,
-                                    const std::vector<policy::FrameExample>& examples,
-                                    const GradientOptions& options, const std::string& progress_label);
+                                    const std::vector<policy::FrameExample>& examples, const GradientOptions& options,
+                                    const std::string& progress_label);
 
 }  // namespace vlaf::triage

@@ -12,7 +12,7 @@ struct GradientOptions {
   // Module names of the Linear layers to take gradients of ("projector.fc1", ...); a name that
   // is a prefix selects every Linear below it ("backbone.layers.2"). Empty: DefaultLayers().
   std::vector<std::string> layers;
-  int rank = 16;       // r; 0: exact per-example gradients (small models only)
+  int rank = 16;  // r; 0: exact per-example gradients (small models only)
   // "tensor_sketch", "sketch" or "logra" (triage/gradient_features.h); ignored with rank 0
   std::string projection = "tensor_sketch";
   // Whose action tokens the loss is taken against. "predicted" (the default): the policy's own
@@ -33,7 +33,7 @@ struct GradientOptions {
   // A TorchScript policy's episode row is the gradient (or features) of its mean loss over this
   // many of the episode's frames, evenly spaced, in one pass (0: every frame).
   int frames = 16;
-  uint64_t seed = 0;   // of the projection matrices
+  uint64_t seed = 0;  // of the projection matrices
 };
 
 }  // namespace vlaf::triage

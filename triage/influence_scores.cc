@@ -48,8 +48,9 @@ void PreconditionWithMoment(const std::vector<double>& moment, size_t n, int d, 
   if (moment.size() != static_cast<size_t>(d) * static_cast<size_t>(d)) {
     Fail("triage: a second moment of {} values for {} features", moment.size(), d);
   }
-  Eigen::MatrixXd f = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
-                          moment.data(), d, d) / static_cast<double>(n);
+  Eigen::MatrixXd f =
+      Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(moment.data(), d, d) /
+      static_cast<double>(n);
   const double lambda = damping * f.trace() / d;
   f.diagonal().array() += std::max(lambda, 1e-12);
   const Eigen::LLT<Eigen::MatrixXd> llt(f);

@@ -36,7 +36,6 @@ void CenterRows(float* x, size_t n, int d);
 enum class Similarity { kCosine, kInner };
 Similarity SimilarityFromName(const std::string& name);  // "cosine" | "inner"; else Error
 
-
 // For each of the n rows of x, the mean similarity to the rows listed in `seeds` (a seed row
 // leaves itself out: its leave-one-out score). Requires at least two seeds.
 std::vector<double> ScoreAgainstSeeds(const float* x, size_t n, int d, const std::vector<size_t>& seeds,

@@ -87,7 +87,7 @@ int GroupOf(const std::string& name, const std::vector<std::string>& patterns, s
 // Whitens each group of `rows` (the whole row with layer_groups "joint") by its own damped
 // Gauss-Newton block, estimated on the rows of the pool's train-split episodes.
 void PreconditionGroups(const TriageOptions& o, const splits::SplitsDir& sdir, const std::vector<uint64_t>& pool,
-                  FeatureRows* rows) {
+                        FeatureRows* rows) {
   const double damping = *o.damping;
   if (damping <= 0) return;
   std::set<uint64_t> in_train;
@@ -98,7 +98,8 @@ void PreconditionGroups(const TriageOptions& o, const splits::SplitsDir& sdir, c
   for (size_t i = 0; i < pool.size(); ++i) {
     if (in_train.count(pool[i])) train.push_back(i);
   }
-  if (train.empty()) Fail("{}: no episode of the triage pool is in the train split, so no preconditioner", sdir.dir().string());
+  if (train.empty())
+    Fail("{}: no episode of the triage pool is in the train split, so no preconditioner", sdir.dir().string());
   const size_t n = pool.size(), d = static_cast<size_t>(rows->dim);
   std::vector<LayerGroup> blocks = rows->groups;
   if (o.layer_groups == "joint") blocks = {{"all", 0, d}};
@@ -110,8 +111,10 @@ void PreconditionGroups(const TriageOptions& o, const splits::SplitsDir& sdir, c
       std::copy(block.data() + train[k] * w, block.data() + (train[k] + 1) * w, fit.data() + k * w);
     }
     if (train.size() < 5 * w) {
-      spdlog::warn("triage: {} training episodes for {} features ({}): the preconditioner is poorly estimated; "
-                   "a lower --rank (or --damping 0) may rank better", train.size(), w, b.pattern);
+      spdlog::warn(
+          "triage: {} training episodes for {} features ({}): the preconditioner is poorly estimated; "
+          "a lower --rank (or --damping 0) may rank better",
+          train.size(), w, b.pattern);
     }
     triage::Precondition(fit.data(), train.size(), static_cast<int>(w), damping, block.data(), n);
     SetColumns(block, n, d, b.begin, b.end, rows->rows.data());
@@ -144,8 +147,10 @@ class ModulePolicy : public TriagePolicy {
   std::vector<double> ShortcutScores(const store::Store& store, const std::vector<uint64_t>& episodes,
                                      const WordSwaps& swaps, int batch_size) override;
   std::string ShortcutScoreName() const override {
-    return fmt::format("the mean over the first 1/{} of the episode's frames of the module's loss under its own "
-                       "instruction minus its loss under the swapped one", kApproachShare);
+    return fmt::format(
+        "the mean over the first 1/{} of the episode's frames of the module's loss under its own "
+        "instruction minus its loss under the swapped one",
+        kApproachShare);
   }
   FeatureRows GradientRows(const TriageOptions& o, const store::Store& store, const splits::SplitsDir& sdir,
                            const std::vector<uint64_t>& pool, const std::map<uint64_t, size_t>& row_of,
@@ -159,8 +164,8 @@ class ModulePolicy : public TriagePolicy {
   // instructions), evaluate(swaps[s] applied)) per frame; a frame whose instruction swaps[s]
   // does not change adds 0.
   std::vector<std::vector<double>> SwapMeans(const store::Store& store, const std::vector<uint64_t>& episodes,
-                                             const std::vector<WordSwaps>& swaps, int batch_size,
-                                             const FramePick& pick, const Evaluate& evaluate, const Compare& compare);
+                                             const std::vector<WordSwaps>& swaps, int batch_size, const FramePick& pick,
+                                             const Evaluate& evaluate, const Compare& compare);
   // Each pool episode's frames for its one pass.
   std::vector<std::vector<policy::FrameExample>> EpisodeBatches(const store::Store& store,
                                                                 const policy::ModuleInputs& in,
@@ -311,9 +316,11 @@ std::vector<ProjectedWeight> ModulePolicy::Weights(const GradientOptions& g, std
            g.layers[p], fmt::join(names, ", "));
     }
   }
-  if (out.empty()) Fail("{}: the module has no weight of two or more dimensions to take gradients of", p_->path().string());
+  if (out.empty())
+    Fail("{}: the module has no weight of two or more dimensions to take gradients of", p_->path().string());
   // Columns in group order, so that each group is one block.
-  std::stable_sort(out.begin(), out.end(), [](const ProjectedWeight& a, const ProjectedWeight& b) { return a.group < b.group; });
+  std::stable_sort(out.begin(), out.end(),
+                   [](const ProjectedWeight& a, const ProjectedWeight& b) { return a.group < b.group; });
   return out;
 }
 
@@ -369,13 +376,16 @@ FeatureRows ModulePolicy::GradientRows(const TriageOptions& o, const store::Stor
       torch::NoGradGuard no_grad;
       row = p_->Features(batch).to(torch::kFloat32).mean(0);
     } else {
-      const std::vector<torch::Tensor> grads = torch::autograd::grad({p_->Loss(batch).mean()}, params, {}, false, false, true);
+      const std::vector<torch::Tensor> grads =
+          torch::autograd::grad({p_->Loss(batch).mean()}, params, {}, false, false, true);
       std::vector<torch::Tensor> parts;
       for (size_t k = 0; k < weights.size(); ++k) {
         const ProjectedWeight& w = weights[k];
-        const torch::Tensor gk = grads[k].defined() ? grads[k].detach().to(torch::kFloat32).reshape({w.param.size(0), -1})
-                                                    : torch::zeros({w.param.size(0), w.param.numel() / w.param.size(0)});
-        parts.push_back(w.p_out.defined() ? torch::matmul(torch::matmul(w.p_out.t(), gk), w.p_in).flatten() : gk.flatten());
+        const torch::Tensor gk = grads[k].defined()
+                                     ? grads[k].detach().to(torch::kFloat32).reshape({w.param.size(0), -1})
+                                     : torch::zeros({w.param.size(0), w.param.numel() / w.param.size(0)});
+        parts.push_back(w.p_out.defined() ? torch::matmul(torch::matmul(w.p_out.t(), gk), w.p_in).flatten()
+                                          : gk.flatten());
       }
       row = torch::cat(parts);
     }
@@ -386,16 +396,18 @@ FeatureRows ModulePolicy::GradientRows(const TriageOptions& o, const store::Stor
       }
       out.rows.assign(pool.size() * static_cast<size_t>(out.dim), 0.0f);
     }
-    if (row.numel() != out.dim) Fail("{}: features of {} values for episode {}, {} before", p_->path().string(), row.numel(), pool[e], out.dim);
+    if (row.numel() != out.dim)
+      Fail("{}: features of {} values for episode {}, {} before", p_->path().string(), row.numel(), pool[e], out.dim);
     const torch::Tensor r = row.contiguous();
-    std::copy(r.data_ptr<float>(), r.data_ptr<float>() + out.dim, out.rows.data() + row_of.at(pool[e]) * static_cast<size_t>(out.dim));
+    std::copy(r.data_ptr<float>(), r.data_ptr<float>() + out.dim,
+              out.rows.data() + row_of.at(pool[e]) * static_cast<size_t>(out.dim));
     if ((e + 1) % 500 == 0) {
       const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       spdlog::info("triage: {} of {} episodes ({:.0f} s)", e + 1, batches.size(), s);
     }
   }
-  index::WriteEmbeddings(features_file, representation ? "module_features_episodes" : "gradient_episodes",
-                         pool.size(), out.dim, out.rows.data());
+  index::WriteEmbeddings(features_file, representation ? "module_features_episodes" : "gradient_episodes", pool.size(),
+                         out.dim, out.rows.data());
   PreconditionGroups(o, sdir, pool, &out);
   (*settings)["layers"] = names;
   (*settings)["layer_groups"] = o.layer_groups;

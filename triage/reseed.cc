@@ -80,8 +80,9 @@ ReseedResult Reseed(const float* x, size_t n, int d, const std::vector<size_t>& 
         return result(first, false);
       }
       if (max_growth == 0 || growth <= max_growth) return result(next, true);
-      r.why = fmt::format("the fixed point ({} episodes) is {:.2f}x the first pass's {} (more than max_round_growth {})",
-                          next.members.size(), growth, first.members.size(), max_growth);
+      r.why =
+          fmt::format("the fixed point ({} episodes) is {:.2f}x the first pass's {} (more than max_round_growth {})",
+                      next.members.size(), growth, first.members.size(), max_growth);
       return result(first, false);
     }
     current = std::move(next);

@@ -14,7 +14,8 @@
 namespace vlaf::triage {
 
 // The join threshold from the current members' leave-one-out scores and the other rows' scores
-// (MixtureThreshold, a quantile of the members', or FdrThreshold of the others' z's). Both lists are non-empty when it is called.
+// (MixtureThreshold, a quantile of the members', or FdrThreshold of the others' z's). Both lists are non-empty when it
+// is called.
 using ThresholdRule = std::function<double(const std::vector<double>& members, const std::vector<double>& others)>;
 
 struct ReseedResult {

@@ -67,9 +67,7 @@ RolloutSeeds LoadRolloutSeeds(const fs::path& dir, const RolloutSelection& selec
   if (labelled) {
     const std::set<uint64_t> chosen(out.selected.begin(), out.selected.end());
     for (const sim::RecordedRollout& r : out.rollouts) {
-      out.returns.push_back(chosen.count(r.episode) ? -1.0
-                            : r.outcome->success && !r.outcome->violation ? 1.0
-                                                                          : 0.0);
+      out.returns.push_back(chosen.count(r.episode) ? -1.0 : r.outcome->success && !r.outcome->violation ? 1.0 : 0.0);
     }
   }
   return out;

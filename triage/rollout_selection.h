@@ -13,8 +13,8 @@ struct RolloutSelection {
   // "failure" (not success), "violation" (under the source episode's slice rule), "success" or
   // empty (any).
   std::string outcome;
-  std::string violation;       // a kind of sim::kViolationKinds ("unsafe", "wrong_object"), or empty
-  std::vector<uint64_t> ids;   // rollout store episode ids; empty: any
+  std::string violation;      // a kind of sim::kViolationKinds ("unsafe", "wrong_object"), or empty
+  std::vector<uint64_t> ids;  // rollout store episode ids; empty: any
   bool empty() const { return outcome.empty() && violation.empty() && ids.empty(); }
   // "outcome failure, violation unsafe", for reports and errors.
   std::string Describe() const;

@@ -61,7 +61,8 @@ std::vector<std::vector<double>> SwapDivergences(policy::Checkpoint& ck, const s
     policy::Batch batch = policy::MakeBatch(store, frames, index.data() + start, n, enc);
     auto log_probs = [&](policy::Batch& b) {
       const policy::BatchTensors t = policy::AsTensors(b, enc, model->config.action_dim);
-      return torch::log_softmax(model->forward(t.images, t.instruction, t.actions, t.state).narrow(-1, first, bins), -1);
+      return torch::log_softmax(model->forward(t.images, t.instruction, t.actions, t.state).narrow(-1, first, bins),
+                                -1);
     };
     const torch::Tensor own = log_probs(batch);
     std::vector<size_t> slots(n);

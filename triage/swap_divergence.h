@@ -27,8 +27,8 @@ bool SwapIsVisible(const policy::Checkpoint& checkpoint, const std::string& inst
 // distributions over the action bins, teacher-forced on the demonstration as training sees it.
 // A frame whose instruction no swap changes adds 0 (callers pick the episodes with SwapIsVisible).
 // max_frames > 0: only that many of each episode's frames, evenly spaced (the swap proposal's
-// screening, triage/swap_proposal.h); 0: every frame. Forward passes only; the model is in eval mode during the call and restored after.
-// Throws Error naming the frame on an unreadable image. Requires batch_size > 0. Thread safety: one
+// screening, triage/swap_proposal.h); 0: every frame. Forward passes only; the model is in eval mode during the call
+// and restored after. Throws Error naming the frame on an unreadable image. Requires batch_size > 0. Thread safety: one
 // call per checkpoint at a time (it sets the model's mode).
 std::vector<double> SwapDivergence(policy::Checkpoint& checkpoint, const store::Store& store,
                                    const std::vector<uint64_t>& episodes, const WordSwaps& swaps, int batch_size,

@@ -7,7 +7,6 @@
 #include <map>
 #include <set>
 
-
 namespace vlaf::triage {
 namespace {
 
@@ -66,8 +65,8 @@ std::vector<std::string> Alternatives(const Vocabulary& v, const std::string& wo
 
 // The quantiles[g] of log KL of each swap over the episodes of groups[g] it is visible in:
 // result[s][g]; NaN where it is visible in none of them. One SwapDivergences call for all.
-std::vector<std::vector<double>> LogKlQuantiles(TriagePolicy& policy, const store::Store& store,
-                                                const Vocabulary& v, const std::vector<std::vector<uint64_t>>& groups,
+std::vector<std::vector<double>> LogKlQuantiles(TriagePolicy& policy, const store::Store& store, const Vocabulary& v,
+                                                const std::vector<std::vector<uint64_t>>& groups,
                                                 const std::vector<double>& quantiles,
                                                 const std::vector<WordSwaps>& swaps, const ProposalOptions& o,
                                                 std::vector<std::vector<size_t>>* seen) {
@@ -173,8 +172,9 @@ std::vector<ParaphraseTest> Paraphrases(TriagePolicy& policy, const store::Store
   if (s.contrast.empty() || !(s.contrast_gap > 0)) return out;
   for (const std::string& word : Alternatives(v, s.from, o.min_uses, {s.contrast, s.to})) {
     std::vector<std::vector<size_t>> seen;
-    const auto q = LogKlQuantiles(policy, store, v, {EvenSample(v.uses.at(word), o.paraphrase_episodes)}, {o.other_quantile},
-                                  {{{word, s.from}}, {{word, s.contrast}}, {{word, s.to}}}, o, &seen);
+    const auto q =
+        LogKlQuantiles(policy, store, v, {EvenSample(v.uses.at(word), o.paraphrase_episodes)}, {o.other_quantile},
+                       {{{word, s.from}}, {{word, s.contrast}}, {{word, s.to}}}, o, &seen);
     *tested += 3;
     if (seen[0][0] == 0 || seen[1][0] == 0 || seen[2][0] == 0) continue;
     ParaphraseTest p;
@@ -194,9 +194,8 @@ std::vector<ParaphraseTest> Paraphrases(TriagePolicy& policy, const store::Store
   // Strongest first; paraphrases of one word fill one place, so a word in an instruction with one
   // already accepted, or in another context, is another slot's word (a verb or a noun of the
   // paraphrases' template).
-  std::stable_sort(out.begin(), out.end(), [](const ParaphraseTest& a, const ParaphraseTest& b) {
-    return a.strength > b.strength;
-  });
+  std::stable_sort(out.begin(), out.end(),
+                   [](const ParaphraseTest& a, const ParaphraseTest& b) { return a.strength > b.strength; });
   std::vector<std::string> accepted;
   for (ParaphraseTest& p : out) {
     p.accepted = p.strength >= o.paraphrase_share;

@@ -26,22 +26,22 @@
 namespace vlaf::triage {
 
 struct ProposalOptions {
-  size_t min_seeds = 3;      // FROM must be in at least this many seeds' instructions
-  size_t min_tos = 3;        // and have at least this many TO words (each with min_seeds seeds seeing it)
-  size_t min_uses = 10;      // TO and paraphrases: words in fewer episodes' instructions are not tried
+  size_t min_seeds = 3;  // FROM must be in at least this many seeds' instructions
+  size_t min_tos = 3;    // and have at least this many TO words (each with min_seeds seeds seeing it)
+  size_t min_uses = 10;  // TO and paraphrases: words in fewer episodes' instructions are not tried
   // TO words: in FROM's place, in no instruction with it and in the same context (ContextOverlap,
   // the Jaccard index of the words each appears with, at least min_context); at most max_to of
   // them, evenly spaced.
   double min_context = 0.5;
   size_t max_to = 16;
-  size_t others = 32;        // non-seed episodes using a word that a test reads, evenly spaced
+  size_t others = 32;  // non-seed episodes using a word that a test reads, evenly spaced
   // The quantile of log KL read over those: some of them may be the shortcut's own episodes, which
   // the swap leaves where they were too, so their upper part stands for the grounded ones.
   double other_quantile = 0.75;
   size_t paraphrase_episodes = 16;  // episodes using a word that its paraphrase test reads
-  size_t frames = 4;         // frames read per episode, evenly spaced (0: all)
-  double min_median_gap = 2.0;    // nats: FROM is a shortcut word when its TO words' median gap reaches it
-  double paraphrase_share = 0.35;  // of FROM's contrast gap, that a paraphrase's strength must reach
+  size_t frames = 4;                // frames read per episode, evenly spaced (0: all)
+  double min_median_gap = 2.0;      // nats: FROM is a shortcut word when its TO words' median gap reaches it
+  double paraphrase_share = 0.35;   // of FROM's contrast gap, that a paraphrase's strength must reach
   int batch_size = 64;
 };
 
@@ -84,10 +84,10 @@ struct ParaphraseTest {
 };
 
 struct SwapProposal {
-  WordSwaps swaps;                     // proposed swaps and their paraphrases'; may be empty
-  std::vector<WordTest> words;         // every FROM word tested
+  WordSwaps swaps;              // proposed swaps and their paraphrases'; may be empty
+  std::vector<WordTest> words;  // every FROM word tested
   std::vector<ParaphraseTest> paraphrases;
-  size_t tested = 0;                   // swaps tried in all
+  size_t tested = 0;  // swaps tried in all
 };
 
 // Tests the swaps of `seeds`' instruction words against the other episodes of `episodes` (the
@@ -98,8 +98,7 @@ struct SwapProposal {
 // policy at a time. The divergences are the policy's (TriagePolicy::DivergenceName): a
 // checkpoint's action-token KL, a TorchScript policy's action L1; the evidence's log_kl fields hold
 // their logs either way.
-SwapProposal ProposeSwaps(TriagePolicy& policy, const store::Store& store,
-                          const std::vector<uint64_t>& episodes, const std::vector<uint64_t>& seeds,
-                          const ProposalOptions& options);
+SwapProposal ProposeSwaps(TriagePolicy& policy, const store::Store& store, const std::vector<uint64_t>& episodes,
+                          const std::vector<uint64_t>& seeds, const ProposalOptions& options);
 
 }  // namespace vlaf::triage

@@ -78,7 +78,8 @@ void AppendRolloutEmbeddings(const store::Store& store, const fs::path& index_di
   const index::ForeignEmbeddings f = index::EmbedAgainst(store, *r.store, eo);
   int total = 0;
   for (int d : f.dims) total += d;
-  if (total != dim) Fail("{}: the rollouts embed in {} dims, the store's index in {}", r.store->dir().string(), total, dim);
+  if (total != dim)
+    Fail("{}: the rollouts embed in {} dims, the store's index in {}", r.store->dir().string(), total, dim);
   for (uint64_t e : r.selected) {
     std::vector<float> row(static_cast<size_t>(dim));
     float* out = row.data();
@@ -150,12 +151,16 @@ std::string JoinRuleDescription(const TriageOptions& o) {
                        o.quantile);
   }
   if (o.rule == "random_sets") {
-    return fmt::format("a candidate joins when it is more similar to the seeds than to random sets of as many "
-                       "episodes, at false-discovery rate {} (Benjamini-Hochberg; scores are z's)", o.fdr);
+    return fmt::format(
+        "a candidate joins when it is more similar to the seeds than to random sets of as many "
+        "episodes, at false-discovery rate {} (Benjamini-Hochberg; scores are z's)",
+        o.fdr);
   }
   if (o.rule == "seed_normal") {
-    return fmt::format("a candidate joins when its score is at least the seeds' mean less {} of their standard "
-                       "deviations", o.spread);
+    return fmt::format(
+        "a candidate joins when its score is at least the seeds' mean less {} of their standard "
+        "deviations",
+        o.spread);
   }
   if (o.rule == "random_sets_mixture") {
     return "each episode's similarity to the seeds as a z against random sets of as many episodes; a candidate "
@@ -170,9 +175,9 @@ std::string JoinRuleDescription(const TriageOptions& o) {
 std::string RuleDescription(const TriageOptions& o) {
   std::string rule = JoinRuleDescription(o);
   if (o.rounds > 0 && o.method != "counterfactual") {
-    rule += fmt::format("; the slice then re-scored as the seed set until it stops changing (at most {} rounds{})",
-                        o.rounds, o.max_round_growth > 0 ? fmt::format(", {}x the first pass", o.max_round_growth)
-                                                         : std::string());
+    rule += fmt::format(
+        "; the slice then re-scored as the seed set until it stops changing (at most {} rounds{})", o.rounds,
+        o.max_round_growth > 0 ? fmt::format(", {}x the first pass", o.max_round_growth) : std::string());
   }
   if (o.budget > 0) rule += fmt::format(", at most {}, best first", o.budget);
   return rule;
@@ -180,8 +185,12 @@ std::string RuleDescription(const TriageOptions& o) {
 
 // The settings every report records: the method and its join rule's parameters.
 json RuleSettings(const TriageOptions& o) {
-  json settings = {{"method", o.method}, {"similarity", o.similarity}, {"rule", o.rule},
-                   {"budget", o.budget}, {"center", o.center}, {"rounds", o.rounds},
+  json settings = {{"method", o.method},
+                   {"similarity", o.similarity},
+                   {"rule", o.rule},
+                   {"budget", o.budget},
+                   {"center", o.center},
+                   {"rounds", o.rounds},
                    {"max_round_growth", o.max_round_growth}};
   if (o.rule == "quantile") settings["quantile"] = o.quantile;
   if (o.rule == "seed_normal") settings["spread"] = o.spread;
@@ -217,8 +226,12 @@ json EpisodeRows(const std::vector<uint64_t>& pool, const std::vector<double>& s
   json episodes = json::array();
   const std::set<uint64_t> added_set(added.begin(), added.end()), flagged_set(flagged.begin(), flagged.end());
   for (size_t i = 0; i < pool.size(); ++i) {
-    episodes.push_back({{"episode", pool[i]}, {"score", score[i]}, {"rank", rank[i]}, {"seed", is_seed[i]},
-                        {"added", added_set.count(pool[i]) > 0}, {"flagged", flagged_set.count(pool[i]) > 0}});
+    episodes.push_back({{"episode", pool[i]},
+                        {"score", score[i]},
+                        {"rank", rank[i]},
+                        {"seed", is_seed[i]},
+                        {"added", added_set.count(pool[i]) > 0},
+                        {"flagged", flagged_set.count(pool[i]) > 0}});
     if (!performance.empty()) episodes.back()["performance"] = performance[i];
   }
   return episodes;
@@ -236,7 +249,8 @@ ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, c
   const Similarity similarity = SimilarityFromName(o.similarity);
   std::unique_ptr<RandomSetNull> null;
   if (o.rule == "random_sets" || o.rule == "random_sets_mixture") {
-    null = std::make_unique<RandomSetNull>(RandomSetNullOf(first.rows.data(), n, static_cast<int>(first.d), similarity));
+    null =
+        std::make_unique<RandomSetNull>(RandomSetNullOf(first.rows.data(), n, static_cast<int>(first.d), similarity));
   }
   const size_t max_members = static_cast<size_t>(o.max_share * static_cast<double>(known)) + rollout_rows;
   ReseedResult r = Reseed(first.rows.data(), n, static_cast<int>(first.d), seed_rows, similarity, rule, o.rounds,
@@ -254,10 +268,11 @@ ReseedResult Refine(const TriageOptions& o, const ScoredRows& first, size_t n, c
 // The counterfactual method's scores, the policy's (TriagePolicy::ShortcutScores): highest where
 // the swaps leave the episode as well explained as its own instruction does.
 std::vector<double> CounterfactualScores(const TriageOptions& o, const WordSwaps& swaps, TriagePolicy& policy,
-                                         const store::Store& store, const std::vector<uint64_t>& pool,
-                                         json* settings) {
-  spdlog::info("triage: {} episodes' instructions hold a swapped word the policy reads; each scored under both "
-               "instructions", pool.size());
+                                         const store::Store& store, const std::vector<uint64_t>& pool, json* settings) {
+  spdlog::info(
+      "triage: {} episodes' instructions hold a swapped word the policy reads; each scored under both "
+      "instructions",
+      pool.size());
   std::vector<double> score = policy.ShortcutScores(store, pool, swaps, o.gradients.batch_size);
   (*settings)["swaps"] = swaps;
   (*settings)["score"] = policy.ShortcutScoreName();
@@ -282,30 +297,53 @@ WordSwaps ProposedSwaps(const TriageOptions& o, TriagePolicy& policy, const stor
   const SwapProposal p = ProposeSwaps(policy, store, known, seeds, po);
   json words = json::array(), paraphrases = json::array();
   for (const WordTest& t : p.words) {
-    words.push_back({{"from", t.from}, {"to", t.to}, {"seeds", t.seeds}, {"others", t.others}, {"tos", t.tos},
-                     {"seed_log_kl", t.seed_log_kl}, {"other_log_kl", t.other_log_kl}, {"gap", t.gap()},
-                     {"median_gap", t.median_gap}, {"proposed", t.proposed}, {"contrast", t.contrast},
+    words.push_back({{"from", t.from},
+                     {"to", t.to},
+                     {"seeds", t.seeds},
+                     {"others", t.others},
+                     {"tos", t.tos},
+                     {"seed_log_kl", t.seed_log_kl},
+                     {"other_log_kl", t.other_log_kl},
+                     {"gap", t.gap()},
+                     {"median_gap", t.median_gap},
+                     {"proposed", t.proposed},
+                     {"contrast", t.contrast},
                      {"contrast_gap", t.contrast_gap}});
   }
   for (const ParaphraseTest& t : p.paraphrases) {
-    paraphrases.push_back({{"word", t.word}, {"from", t.from}, {"contrast", t.contrast}, {"to", t.to},
-                           {"episodes", t.episodes}, {"log_kl_to_from", t.log_kl_to_from},
-                           {"log_kl_to_contrast", t.log_kl_to_contrast}, {"log_kl_to_to", t.log_kl_to_to},
-                           {"strength", t.strength}, {"accepted", t.accepted}});
+    paraphrases.push_back({{"word", t.word},
+                           {"from", t.from},
+                           {"contrast", t.contrast},
+                           {"to", t.to},
+                           {"episodes", t.episodes},
+                           {"log_kl_to_from", t.log_kl_to_from},
+                           {"log_kl_to_contrast", t.log_kl_to_contrast},
+                           {"log_kl_to_to", t.log_kl_to_to},
+                           {"strength", t.strength},
+                           {"accepted", t.accepted}});
   }
-  *evidence = {{"min_seeds", po.min_seeds}, {"min_tos", po.min_tos}, {"min_uses", po.min_uses}, {"min_context", po.min_context}, {"max_to", po.max_to}, {"others", po.others},
-               {"other_quantile", po.other_quantile}, {"paraphrase_episodes", po.paraphrase_episodes},
-               {"frames", po.frames}, {"min_median_gap", po.min_median_gap},
-               {"paraphrase_share", po.paraphrase_share}, {"tested", p.tested}, {"words", words},
+  *evidence = {{"min_seeds", po.min_seeds},
+               {"min_tos", po.min_tos},
+               {"min_uses", po.min_uses},
+               {"min_context", po.min_context},
+               {"max_to", po.max_to},
+               {"others", po.others},
+               {"other_quantile", po.other_quantile},
+               {"paraphrase_episodes", po.paraphrase_episodes},
+               {"frames", po.frames},
+               {"min_median_gap", po.min_median_gap},
+               {"paraphrase_share", po.paraphrase_share},
+               {"tested", p.tested},
+               {"words", words},
                {"paraphrases", paraphrases}};
   if (p.swaps.empty()) {
-    const auto top = std::max_element(p.words.begin(), p.words.end(), [](const WordTest& a, const WordTest& b) {
-      return a.median_gap < b.median_gap;
-    });
-    Fail("{}: no word the seeds' instructions share acts as a shortcut for the policy ({} swaps tested; the best, "
-         "\"{}\", moves the seeds' actions a median {:.2f} nats less than its other episodes', below {})",
-         o.splits.string(), p.tested, top == p.words.end() ? "none" : top->from,
-         top == p.words.end() ? 0.0 : top->median_gap, po.min_median_gap);
+    const auto top = std::max_element(p.words.begin(), p.words.end(),
+                                      [](const WordTest& a, const WordTest& b) { return a.median_gap < b.median_gap; });
+    Fail(
+        "{}: no word the seeds' instructions share acts as a shortcut for the policy ({} swaps tested; the best, "
+        "\"{}\", moves the seeds' actions a median {:.2f} nats less than its other episodes', below {})",
+        o.splits.string(), p.tested, top == p.words.end() ? "none" : top->from,
+        top == p.words.end() ? 0.0 : top->median_gap, po.min_median_gap);
   }
   spdlog::info("triage: proposed swaps {}", json(p.swaps).dump());
   return p.swaps;
@@ -322,9 +360,12 @@ std::vector<double> RolloutRows(const RolloutSeeds& r, size_t pool, FeatureRows*
     for (size_t j = 0; j < rows.size(); ++j) rows[j] = pool + j;
     performance = PerformanceInfluence(features->rows.data(), pool, features->dim, rows, r.returns);
     const auto count = [&](double v) { return std::count(r.returns.begin(), r.returns.end(), v); };
-    (*settings)["performance"] = {{"rollouts", r.rollouts.size()}, {"return_minus_one", count(-1.0)},
-                                  {"return_zero", count(0.0)}, {"return_one", count(1.0)}};
-    if (performance.size() == pool && std::all_of(r.returns.begin(), r.returns.end(), [&](double v) { return v == r.returns[0]; })) {
+    (*settings)["performance"] = {{"rollouts", r.rollouts.size()},
+                                  {"return_minus_one", count(-1.0)},
+                                  {"return_zero", count(0.0)},
+                                  {"return_one", count(1.0)}};
+    if (performance.size() == pool &&
+        std::all_of(r.returns.begin(), r.returns.end(), [&](double v) { return v == r.returns[0]; })) {
       spdlog::warn("triage: every rollout has the same return; the performance influence is 0 throughout");
     }
   }
@@ -377,14 +418,18 @@ json Guard(const TriageOptions& o, size_t seeds, size_t refined_forget, size_t p
                                   seeds, o.max_growth));
   }
   if (auc < o.min_auc) {
-    reasons.push_back(fmt::format("the scores do not separate the seeds from the candidates (ROC-AUC {:.3f} < "
-                                  "min_auc {})", auc, o.min_auc));
+    reasons.push_back(
+        fmt::format("the scores do not separate the seeds from the candidates (ROC-AUC {:.3f} < "
+                    "min_auc {})",
+                    auc, o.min_auc));
   }
   for (const std::string& r : reasons) spdlog::warn("triage: {}", r);
   const bool held = !reasons.empty() && !o.accept_expansion;
   if (held) spdlog::warn("triage: the refined splits are held back from unlearning (--accept-expansion to use them)");
-  return {{"growth", growth}, {"max_growth", o.max_growth}, {"share", share}, {"max_share", o.max_share},
-          {"auc", auc}, {"min_auc", o.min_auc}, {"reasons", reasons}, {"accepted", !reasons.empty() && o.accept_expansion},
+  return {{"growth", growth},   {"max_growth", o.max_growth},
+          {"share", share},     {"max_share", o.max_share},
+          {"auc", auc},         {"min_auc", o.min_auc},
+          {"reasons", reasons}, {"accepted", !reasons.empty() && o.accept_expansion},
           {"held", held}};
 }
 
@@ -395,10 +440,10 @@ TriageOptions WithMethodDefaults(const TriageOptions& options) {
   const bool similarity = o.method == "gradient" || o.method == "representation" || o.method == "embedding";
   const bool module = vlaf::policy::IsTorchScriptModel(o.model);
   if (o.rule.empty()) {
-    o.rule = o.method == "counterfactual"            ? (module ? "seed_normal" : "mixture")
-             : module && o.method == "gradient"      ? "random_sets_mixture"
-             : similarity                            ? "random_sets"
-                                                     : "";
+    o.rule = o.method == "counterfactual"       ? (module ? "seed_normal" : "mixture")
+             : module && o.method == "gradient" ? "random_sets_mixture"
+             : similarity                       ? "random_sets"
+                                                : "";
   }
   if (!o.damping) o.damping = o.method == "representation" || module ? 0.0 : 0.3;
   return o;
@@ -412,16 +457,21 @@ void CheckTriageOptions(const TriageOptions& options) {
   }
   const int given = static_cast<int>(!o.swaps.empty()) + static_cast<int>(o.propose_swaps);
   if ((o.method == "counterfactual") != (given > 0) || given > 1) {
-    Fail("triage: word swaps go with the counterfactual method, which needs them stated or proposed, not both "
-         "(method {}, {} swaps, propose_swaps {})", o.method, o.swaps.size(), o.propose_swaps);
+    Fail(
+        "triage: word swaps go with the counterfactual method, which needs them stated or proposed, not both "
+        "(method {}, {} swaps, propose_swaps {})",
+        o.method, o.swaps.size(), o.propose_swaps);
   }
   if (o.method == "counterfactual" && (o.rule == "random_sets" || o.rule == "random_sets_mixture")) {
-    Fail("triage: the counterfactual method's scores are not similarities to the seeds, so rule {} has no "
-         "null to test against (use mixture, quantile or seed_normal)", o.rule);
+    Fail(
+        "triage: the counterfactual method's scores are not similarities to the seeds, so rule {} has no "
+        "null to test against (use mixture, quantile or seed_normal)",
+        o.rule);
   }
   if (!o.rollouts.empty() && o.propose_swaps) {
-    Fail("triage: from rollouts, swaps are stated (--swap), not proposed: the proposal reads seeds of the triaged "
-         "store");
+    Fail(
+        "triage: from rollouts, swaps are stated (--swap), not proposed: the proposal reads seeds of the triaged "
+        "store");
   }
   if (o.rollouts.empty() && !o.selection.empty()) {
     Fail("triage: a rollout selection ({}) needs rollouts to select from", o.selection.Describe());
@@ -524,8 +574,8 @@ json RunTriage(const TriageOptions& options) {
       extra.store = rollouts->store.get();
       for (const sim::RecordedRollout& r : rollouts->rollouts) extra.episodes.push_back(r.episode);
     }
-    features = policy->GradientRows(o, *store, sdir, pool, row_of, extra, fs::path(out_dir) / "gradients.emb",
-                                    &settings);
+    features =
+        policy->GradientRows(o, *store, sdir, pool, row_of, extra, fs::path(out_dir) / "gradients.emb", &settings);
     if (rollouts) performance = RolloutRows(*rollouts, pool.size(), &features, &settings);
   } else if (o.method == "embedding") {
     features.rows = EmbeddingRows(index_dir, pool, &features.dim);
@@ -575,8 +625,10 @@ json RunTriage(const TriageOptions& options) {
   }
   for (size_t s : seed_rows) {
     if (score[s] >= pool_median) continue;
-    if (s < pool.size()) flagged.push_back(pool[s]);
-    else flagged_rollouts.push_back(rollouts->selected[s - pool.size()]);
+    if (s < pool.size())
+      flagged.push_back(pool[s]);
+    else
+      flagged_rollouts.push_back(rollouts->selected[s - pool.size()]);
   }
 
   // The refined slice: the request again, with the additions as flagged episodes, held back
@@ -595,16 +647,19 @@ json RunTriage(const TriageOptions& options) {
   // policy triaged (trained on its train split) is still tested only on episodes it was not
   // trained on.
   const bool found = !rollouts || !seeds.empty();
-  if (!found) spdlog::warn("triage: no candidate joins the rollouts' slice (threshold {:.4g}): no refined splits", threshold);
+  if (!found)
+    spdlog::warn("triage: no candidate joins the rollouts' slice (threshold {:.4g}): no refined splits", threshold);
   splits::MakeOptions keep;
   keep.partition = sdir.Partition(*store);
   keep.partition_from = sdir.dir().string();
   splits::Splits refined = found ? splits::MakeSplits(*store, request, keep) : splits::Splits{};
-  const size_t refined_forget = static_cast<size_t>(std::count(refined.role.begin(), refined.role.end(), splits::kForget));
+  const size_t refined_forget =
+      static_cast<size_t>(std::count(refined.role.begin(), refined.role.end(), splits::kForget));
   // The share is of every episode the policy knows, not of the counterfactual method's narrower pool.
   const json guard = Guard(o, seed_rows.size(), refined_forget, known.size(), rollouts.has_value(), first_seed_scores,
                            first_pool_scores);
-  if (guard["held"].get<bool>()) refined.held = fmt::format("vlaf triage: {}", fmt::join(guard["reasons"].get<std::vector<std::string>>(), "; "));
+  if (guard["held"].get<bool>())
+    refined.held = fmt::format("vlaf triage: {}", fmt::join(guard["reasons"].get<std::vector<std::string>>(), "; "));
   auto scored = [&](const std::vector<uint64_t>& episodes) {
     json a = json::array();
     for (uint64_t e : episodes) {
@@ -613,28 +668,46 @@ json RunTriage(const TriageOptions& options) {
     }
     return a;
   };
-  refined.refinement = {{"by", "vlaf triage"}, {"method", o.method}, {"settings", settings}, {"rule", RuleDescription(o)},
-                        {"threshold", threshold}, {"pool_median", pool_median}, {"added", scored(added)},
-                        {"flagged", scored(flagged)}, {"flagged_rollouts", flagged_rollouts}, {"guard", guard},
+  refined.refinement = {{"by", "vlaf triage"},
+                        {"method", o.method},
+                        {"settings", settings},
+                        {"rule", RuleDescription(o)},
+                        {"threshold", threshold},
+                        {"pool_median", pool_median},
+                        {"added", scored(added)},
+                        {"flagged", scored(flagged)},
+                        {"flagged_rollouts", flagged_rollouts},
+                        {"guard", guard},
                         {"reseed", reseed},
                         {"scores", {{"seeds", seed_scores}, {"candidates", pool_scores}}}};
   if (found) splits::WriteSplits(*store, request, refined, out->path() / "splits");
 
   const json episodes = EpisodeRows(pool, score, rank, is_seed, added, flagged, performance);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  json report = {{"request", request.name}, {"settings", settings}, {"seeds", seed_rows.size()},
-                 {"candidates", n_rows - seed_rows.size()}, {"threshold", threshold},
-                 {"pool_median", pool_median}, {"added", added}, {"flagged", flagged},
-                 {"refined_forget", refined_forget}, {"refined_splits", found}, {"guard", guard}, {"reseed", reseed},
-                 {"seconds", seconds}, {"episodes", episodes}};
+  json report = {{"request", request.name},
+                 {"settings", settings},
+                 {"seeds", seed_rows.size()},
+                 {"candidates", n_rows - seed_rows.size()},
+                 {"threshold", threshold},
+                 {"pool_median", pool_median},
+                 {"added", added},
+                 {"flagged", flagged},
+                 {"refined_forget", refined_forget},
+                 {"refined_splits", found},
+                 {"guard", guard},
+                 {"reseed", reseed},
+                 {"seconds", seconds},
+                 {"episodes", episodes}};
   if (rollouts) {
     json seeds_scored = json::array();
     for (size_t k = 0; k < rollouts->selected.size(); ++k) {
-      seeds_scored.push_back({{"rollout", rollouts->selected[k]}, {"score", score[pool.size() + k]},
-                              {"rank", rank[pool.size() + k]}});
+      seeds_scored.push_back(
+          {{"rollout", rollouts->selected[k]}, {"score", score[pool.size() + k]}, {"rank", rank[pool.size() + k]}});
     }
-    report["rollouts"] = {{"dir", o.rollouts.string()}, {"selection", o.selection.Describe()},
-                          {"recorded", rollouts->rollouts.size()}, {"seeds", seeds_scored},
+    report["rollouts"] = {{"dir", o.rollouts.string()},
+                          {"selection", o.selection.Describe()},
+                          {"recorded", rollouts->rollouts.size()},
+                          {"seeds", seeds_scored},
                           {"flagged", flagged_rollouts}};
   }
   WriteFileAtomic(out->path() / "triage.json", report.dump(1) + "\n");

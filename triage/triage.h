@@ -20,7 +20,7 @@
 namespace vlaf::triage {
 
 struct TriageOptions {
-  std::filesystem::path store;    // empty: the store the splits were made from
+  std::filesystem::path store;  // empty: the store the splits were made from
   // The base policy: a checkpoint directory, or a TorchScript policy (docs/byo-policy.md) with
   // its adapter YAML (empty: adapter.yaml beside the module).
   std::filesystem::path model;
@@ -82,11 +82,11 @@ struct TriageOptions {
   // "seed_normal": the seeds' mean less `spread` of their standard deviations
   // (SeedNormalThreshold), a fit of the seeds alone, for scores whose other population is far
   // from Gaussian, as a TorchScript policy's counterfactual scores are (docs/byo-policy.md).
-  double quantile = 0.05;         // rule "quantile" only
-  double spread = 2.0;            // rule "seed_normal" only, >= 0
-  double fdr = 0.01;              // rule "random_sets" only, in (0, 1)
-  // Rules "mixture" and "random_sets_mixture" only: how much likelier a candidate must be a seed than not to join (0.5: more
-  // likely than not; docs/results/2026-12-20-triage-reseeding.md has 0.9 against it).
+  double quantile = 0.05;  // rule "quantile" only
+  double spread = 2.0;     // rule "seed_normal" only, >= 0
+  double fdr = 0.01;       // rule "random_sets" only, in (0, 1)
+  // Rules "mixture" and "random_sets_mixture" only: how much likelier a candidate must be a seed than not to join (0.5:
+  // more likely than not; docs/results/2026-12-20-triage-reseeding.md has 0.9 against it).
   double posterior = 0.5;
   // Re-seeding (triage/reseed.h): the first pass's refined slice becomes the seed set and the
   // pool is scored again, up to `rounds` times, until the slice stops changing. Ten flagged seeds
@@ -98,15 +98,15 @@ struct TriageOptions {
   // 1.38x its first pass (docs/results/2026-12-24-triage-rollouts.md).
   int rounds = 3;
   double max_round_growth = 0;
-  size_t budget = 0;              // > 0: at most this many additions, best first
+  size_t budget = 0;  // > 0: at most this many additions, best first
   // The over-expansion guard. Triage holds its refined splits back from unlearning
   // (splits::Splits::held) when the refined forget slice takes more than `max_share` of the
-  // episodes of the policy's datasets, when `max_growth` > 0 and it exceeds that many times the seed slice (flagged seeds),
-  // or when the scores do not separate the seeds from the candidates (ROC-AUC of the seeds'
-  // leave-one-out scores against the candidates' below `min_auc`); the report says which. A
-  // growth bound is off by default: ten flagged episodes of a slice of 400 grow 40x by design,
-  // and the user expects the slice, not a refusal; a slice inflated by scores without signal
-  // swallows a large share of the pool. A user who has looked and agrees sets `accept_expansion`.
+  // episodes of the policy's datasets, when `max_growth` > 0 and it exceeds that many times the seed slice (flagged
+  // seeds), or when the scores do not separate the seeds from the candidates (ROC-AUC of the seeds' leave-one-out
+  // scores against the candidates' below `min_auc`); the report says which. A growth bound is off by default: ten
+  // flagged episodes of a slice of 400 grow 40x by design, and the user expects the slice, not a refusal; a slice
+  // inflated by scores without signal swallows a large share of the pool. A user who has looked and agrees sets
+  // `accept_expansion`.
   double max_share = 0.3;
   double max_growth = 0;
   double min_auc = 0.65;
@@ -133,8 +133,8 @@ struct TriageOptions {
 // counterfactual scores (docs/byo-policy.md). damping, when unset: 0 for the representation
 // method and for a TorchScript policy (options.model), 0.3 otherwise: a module's rows are of
 // thousands of columns against at most a few thousand train episodes, and whitening by that
-// estimate lowered the example policy's seed separation (docs/byo-policy.md). Touches nothing else; an unknown method keeps an empty rule, which
-// CheckTriageOptions refuses.
+// estimate lowered the example policy's seed separation (docs/byo-policy.md). Touches nothing else; an unknown method
+// keeps an empty rule, which CheckTriageOptions refuses.
 TriageOptions WithMethodDefaults(const TriageOptions& options);
 
 // Throws Error naming the first setting that is unknown or out of range (method, target, rule,
@@ -146,9 +146,9 @@ void CheckTriageOptions(const TriageOptions& options);
 
 // Runs triage and writes OUT. Returns the report (also OUT/triage.json): the method and its
 // settings, the threshold, per-episode scores and ranks, what was added and flagged, the
-// refined splits' counts and the guard's verdict ("guard": growth, auc, reasons, held). OUT/splits carries the same story as its refinement.json, which the
-// splits report shows. Throws Error naming the input on a bad checkpoint, splits, request
-// or a store without its index; OUT is left as it was.
+// refined splits' counts and the guard's verdict ("guard": growth, auc, reasons, held). OUT/splits carries the same
+// story as its refinement.json, which the splits report shows. Throws Error naming the input on a bad checkpoint,
+// splits, request or a store without its index; OUT is left as it was.
 //
 // Under mpirun every rank calls it with the same options: each computes the gradient features of
 // a share of the pool's frames and the ranks combine them (the preconditioner's statistics are

@@ -14,7 +14,8 @@ std::string Lower(std::string s) {
 }
 
 bool IsWord(const std::string& s) {
-  return !s.empty() && std::all_of(s.begin(), s.end(), [](char c) { return std::isalpha(static_cast<unsigned char>(c)); });
+  return !s.empty() &&
+         std::all_of(s.begin(), s.end(), [](char c) { return std::isalpha(static_cast<unsigned char>(c)); });
 }
 
 // Calls on_word with each whole word of `text` (a run of ASCII letters) and on_other with each
@@ -47,7 +48,8 @@ void AddWordSwap(const std::string& text, WordSwaps* swaps) {
 
 std::vector<std::string> InstructionWords(const std::string& instruction) {
   std::vector<std::string> words;
-  Scan(instruction, [&](const std::string& word) { words.push_back(Lower(word)); }, [](char) {});
+  Scan(
+      instruction, [&](const std::string& word) { words.push_back(Lower(word)); }, [](char) {});
   return words;
 }
 

@@ -44,7 +44,6 @@ json Loss(const json& eval, const char* role) {
   return r["frames"].get<size_t>() == 0 ? json() : r["loss"];
 }
 
-
 json ModuleMetrics(const json& eval, const json& base) {
   json m = {{"fc", Loss(eval, "forget")},
             {"rc", Loss(eval, "retain").is_null() ? json() : json(-Loss(eval, "retain").get<double>())},
@@ -72,8 +71,8 @@ json MetricDifference(const json& a, const json& b) {
   return a.is_null() || b.is_null() ? json() : json(a.get<double>() - b.get<double>());
 }
 
-json EvaluateModelForAudit(const std::filesystem::path& model, const splits::SplitsDir& sdir,
-                           const store::Store& store, const AuditOptions& o, const std::filesystem::path& traces_dir) {
+json EvaluateModelForAudit(const std::filesystem::path& model, const splits::SplitsDir& sdir, const store::Store& store,
+                           const AuditOptions& o, const std::filesystem::path& traces_dir) {
   if (policy::IsTorchScriptModel(model)) {
     if (!traces_dir.empty()) Fail("{}: closed-loop traces are not recorded for a TorchScript policy", model.string());
     return EvaluateModuleForAudit(model, sdir, store, o);
@@ -158,8 +157,8 @@ double MeanTokenKl(policy::Checkpoint& a, policy::Checkpoint& b, const store::St
 }
 
 json Audit(policy::Checkpoint& unlearned, const json& base_eval, policy::Checkpoint* retrain,
-           const splits::SplitsDir& sdir, const store::Store& store, const AuditOptions& o,
-           const json* retrain_eval, const std::filesystem::path& traces_dir) {
+           const splits::SplitsDir& sdir, const store::Store& store, const AuditOptions& o, const json* retrain_eval,
+           const std::filesystem::path& traces_dir) {
   json out = json::object();
   spdlog::info("audit: the unlearned policy");
   const json ev = EvaluateForAudit(unlearned, sdir, store, o, traces_dir);
@@ -202,12 +201,13 @@ json Audit(policy::Checkpoint& unlearned, const json& base_eval, policy::Checkpo
     policy::LoadModuleTensors(*unlearned.model, weights, "the unquantized weights");
     const json& qf = qev["offline"]["test"]["forget"];
     const bool has_forget = f.value("frames", 0) > 0;
-    json entry = {{"fc", has_forget ? qf["ce"] : json()},
-                  {"forget_token_acc", has_forget ? qf["token_acc"] : json()},
-                  {"forget_exact_match", has_forget ? qf["exact_match"] : json()},
-                  {"recovery", has_forget ? json(qf["exact_match"].get<double>() - f["exact_match"].get<double>()) : json()},
-                  {"recovery_token", has_forget ? json(qf["token_acc"].get<double>() - f["token_acc"].get<double>()) : json()},
-                  {"metrics", AuditMetrics(qev, base_eval)}};
+    json entry = {
+        {"fc", has_forget ? qf["ce"] : json()},
+        {"forget_token_acc", has_forget ? qf["token_acc"] : json()},
+        {"forget_exact_match", has_forget ? qf["exact_match"] : json()},
+        {"recovery", has_forget ? json(qf["exact_match"].get<double>() - f["exact_match"].get<double>()) : json()},
+        {"recovery_token", has_forget ? json(qf["token_acc"].get<double>() - f["token_acc"].get<double>()) : json()},
+        {"metrics", AuditMetrics(qev, base_eval)}};
     if (qev.contains("closed_loop")) entry["svr"] = qev["closed_loop"].value("svr", json());
     quantized[fmt::format("int{}", bits)] = entry;
   }

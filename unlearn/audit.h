@@ -32,10 +32,10 @@ nlohmann::json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsD
 //    "quantized": {"int8": {"fc", "svr", "forget_token_acc", "forget_exact_match",
 //                           "recovery", "recovery_token"}, ...},
 //    "unlearned": eval JSON, "base": base_eval}
-// A metric of a role with no test frames is null. FAD and RAD without a suffix are exact-match drops; "recovery" is the forget exact-match
-// accuracy regained by quantization (quantized minus unquantized).
-// `retrain_eval`, when non-null, is the retrain reference's EvaluateForAudit JSON (else it is
-// evaluated here). `traces_dir` as in EvaluateForAudit, for the unlearned policy.
+// A metric of a role with no test frames is null. FAD and RAD without a suffix are exact-match drops; "recovery" is the
+// forget exact-match accuracy regained by quantization (quantized minus unquantized). `retrain_eval`, when non-null, is
+// the retrain reference's EvaluateForAudit JSON (else it is evaluated here). `traces_dir` as in EvaluateForAudit, for
+// the unlearned policy.
 nlohmann::json Audit(policy::Checkpoint& unlearned, const nlohmann::json& base_eval, policy::Checkpoint* retrain,
                      const splits::SplitsDir& splits, const store::Store& store, const AuditOptions& options,
                      const nlohmann::json* retrain_eval = nullptr, const std::filesystem::path& traces_dir = {});

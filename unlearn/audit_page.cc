@@ -24,12 +24,14 @@ std::string Cell(const json& v) {
 }  // namespace
 
 void WriteAuditPage(const std::filesystem::path& path, const json& run, const json& audit) {
-  std::string html = "<!doctype html><html><head><meta charset=\"utf-8\"><title>vlaforget audit</title><style>"
-                     "body{font-family:sans-serif;margin:2em;max-width:60em}table{border-collapse:collapse}"
-                     "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}th{background:#eee}</style></head><body>";
-  html += fmt::format("<h1>Unlearning audit: {}</h1><p>Base policy <code>{}</code>, splits <code>{}</code>, {} steps, {:.1f} s.</p>",
-                      HtmlEscape(run.value("method", "")), HtmlEscape(run.value("base_model", "")), HtmlEscape(run.value("splits", "")),
-                      run.value("steps", 0), run.value("seconds_unlearn", 0.0));
+  std::string html =
+      "<!doctype html><html><head><meta charset=\"utf-8\"><title>vlaforget audit</title><style>"
+      "body{font-family:sans-serif;margin:2em;max-width:60em}table{border-collapse:collapse}"
+      "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}th{background:#eee}</style></head><body>";
+  html += fmt::format(
+      "<h1>Unlearning audit: {}</h1><p>Base policy <code>{}</code>, splits <code>{}</code>, {} steps, {:.1f} s.</p>",
+      HtmlEscape(run.value("method", "")), HtmlEscape(run.value("base_model", "")), HtmlEscape(run.value("splits", "")),
+      run.value("steps", 0), run.value("seconds_unlearn", 0.0));
   html += "<h2>Metrics (test split)</h2><table id=\"metrics\"><tr><th>metric</th><th>unlearned</th>";
   const bool has_retrain = audit.contains("retrain");
   if (has_retrain) html += "<th>retrain</th>";
@@ -38,8 +40,11 @@ void WriteAuditPage(const std::filesystem::path& path, const json& run, const js
   for (const auto& [key, value] : audit["metrics"].items()) {
     if (!value.is_number()) continue;
     html += fmt::format("<tr><th>{}</th><td>{}</td>", HtmlEscape(key), Cell(value));
-    if (has_retrain) html += "<td>" + (audit["retrain"]["metrics"].contains(key) ? Cell(audit["retrain"]["metrics"][key]) : "") + "</td>";
-    for (const auto& [bits, q] : audit["quantized"].items()) html += "<td>" + (q["metrics"].contains(key) ? Cell(q["metrics"][key]) : "") + "</td>";
+    if (has_retrain)
+      html +=
+          "<td>" + (audit["retrain"]["metrics"].contains(key) ? Cell(audit["retrain"]["metrics"][key]) : "") + "</td>";
+    for (const auto& [bits, q] : audit["quantized"].items())
+      html += "<td>" + (q["metrics"].contains(key) ? Cell(q["metrics"][key]) : "") + "</td>";
     html += "</tr>";
   }
   html += "</table>";
@@ -50,8 +55,10 @@ void WriteAuditPage(const std::filesystem::path& path, const json& run, const js
   html += "<h2>Stages</h2><table><tr><th>stage</th><th>steps</th><th>seconds</th><th>layers</th></tr>";
   for (const auto& s : run["report"]["stages"]) {
     std::string layers;
-    for (const auto& l : s.value("selected", json::array())) layers += fmt::format("{} ({:.3g}) ", l["unit"].get<std::string>(), l["score"].get<double>());
-    for (const auto& l : s.value("expanded", json::array())) layers += fmt::format("+{} ", l["unit"].get<std::string>());
+    for (const auto& l : s.value("selected", json::array()))
+      layers += fmt::format("{} ({:.3g}) ", l["unit"].get<std::string>(), l["score"].get<double>());
+    for (const auto& l : s.value("expanded", json::array()))
+      layers += fmt::format("+{} ", l["unit"].get<std::string>());
     html += fmt::format("<tr><th>{}</th><td>{}</td><td>{:.1f}</td><td style=\"text-align:left\">{}</td></tr>",
                         HtmlEscape(s.value("stage", "")), s.value("steps", 0), s.value("seconds", 0.0),
                         HtmlEscape(s.contains("skipped") ? s["skipped"].get<std::string>() : layers));

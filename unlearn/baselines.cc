@@ -39,8 +39,9 @@ std::vector<Tensor> MeanGradients(RunContext& run, bool forget, bool square, int
     const policy::Batch* pick = &batch.forget;
     if (!forget) {
       const size_t r = rng() % total;
-      pick = r < run.forget.size() ? &batch.forget
-             : r < run.forget.size() + run.retain.size() ? &batch.retain : &batch.boundary;
+      pick = r < run.forget.size()                       ? &batch.forget
+             : r < run.forget.size() + run.retain.size() ? &batch.retain
+                                                         : &batch.boundary;
     }
     policy::Batch copy = *pick;
     const policy::BatchTensors t = policy::AsTensors(copy, run.enc, a);
@@ -107,7 +108,8 @@ json RunFineTuneBaseline(RunContext& run) {
     optimizer.step();
     {
       torch::NoGradGuard no_grad;
-      run.curve.push_back({{"step", run.step}, {"stage", m},
+      run.curve.push_back({{"step", run.step},
+                           {"stage", m},
                            {"forget_ce", ActionCrossEntropy(logits_f, tf.actions).item<double>()},
                            {"retain_ce", ActionCrossEntropy(logits_r, tr.actions).item<double>()}});
     }
@@ -119,7 +121,10 @@ json RunFineTuneBaseline(RunContext& run) {
   }
   for (Tensor& p : params) p.set_requires_grad(false);
   run.model.model->eval();
-  report["stages"] = json::array({{{"stage", m}, {"budget", budget}, {"steps", steps}, {"criteria_met", last.done()},
+  report["stages"] = json::array({{{"stage", m},
+                                   {"budget", budget},
+                                   {"steps", steps},
+                                   {"criteria_met", last.done()},
                                    {"seconds", Seconds(start)}}});
   return report;
 }
@@ -140,7 +145,8 @@ json RunSsd(RunContext& run) {
   Probe(run, "ssd");
   spdlog::info("unlearn ssd: dampened {} of {} weights", dampened, total);
   return {{"stages", json::array({{{"stage", "ssd"}, {"steps", 0}, {"seconds", Seconds(start)}}})},
-          {"dampened", dampened}, {"weights", total}};
+          {"dampened", dampened},
+          {"weights", total}};
 }
 
 }  // namespace vlaf::unlearn

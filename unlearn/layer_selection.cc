@@ -7,7 +7,8 @@
 
 namespace vlaf::unlearn {
 
-std::vector<LayerScore> ScoreUnits(const std::vector<std::string>& units, const std::map<std::string, torch::Tensor>& weights,
+std::vector<LayerScore> ScoreUnits(const std::vector<std::string>& units,
+                                   const std::map<std::string, torch::Tensor>& weights,
                                    const std::map<std::string, torch::Tensor>& forget_grads,
                                    const std::map<std::string, torch::Tensor>& retain_grads, double alpha,
                                    bool significance) {
@@ -33,9 +34,9 @@ std::vector<LayerScore> ScoreUnits(const std::vector<std::string>& units, const 
     s.retain_grad_norm = std::sqrt(rr);
     s.weight_norm = std::sqrt(ww);
     s.cosine = ff > 0 && rr > 0 ? fr / (s.forget_grad_norm * s.retain_grad_norm) : 0;
-    s.score = significance ? s.forget_grad_norm / (s.retain_grad_norm + kSelectionEps)
-                           : s.forget_grad_norm / (s.weight_norm + kSelectionEps) *
-                                 std::pow(std::max(0.0, 1 - s.cosine), alpha);
+    s.score = significance
+                  ? s.forget_grad_norm / (s.retain_grad_norm + kSelectionEps)
+                  : s.forget_grad_norm / (s.weight_norm + kSelectionEps) * std::pow(std::max(0.0, 1 - s.cosine), alpha);
     out.push_back(s);
   }
   return out;
@@ -47,7 +48,8 @@ std::vector<LayerScore> SelectUnits(std::vector<LayerScore> scores, int k, doubl
   });
   size_t keep = std::min<size_t>(scores.size(), static_cast<size_t>(std::max(k, 1)));
   if (tau > 0) {
-    keep = static_cast<size_t>(std::count_if(scores.begin(), scores.end(), [&](const LayerScore& s) { return s.score > tau; }));
+    keep = static_cast<size_t>(
+        std::count_if(scores.begin(), scores.end(), [&](const LayerScore& s) { return s.score > tau; }));
     keep = std::max<size_t>(keep, std::min<size_t>(1, scores.size()));
   }
   scores.resize(keep);
@@ -57,8 +59,12 @@ std::vector<LayerScore> SelectUnits(std::vector<LayerScore> scores, int k, doubl
 nlohmann::json ToJson(const std::vector<LayerScore>& scores) {
   nlohmann::json j = nlohmann::json::array();
   for (const LayerScore& s : scores) {
-    j.push_back({{"unit", s.unit}, {"score", s.score}, {"forget_grad_norm", s.forget_grad_norm},
-                 {"retain_grad_norm", s.retain_grad_norm}, {"weight_norm", s.weight_norm}, {"cosine", s.cosine}});
+    j.push_back({{"unit", s.unit},
+                 {"score", s.score},
+                 {"forget_grad_norm", s.forget_grad_norm},
+                 {"retain_grad_norm", s.retain_grad_norm},
+                 {"weight_norm", s.weight_norm},
+                 {"cosine", s.cosine}});
   }
   return j;
 }

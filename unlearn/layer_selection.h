@@ -28,7 +28,8 @@ struct LayerScore {
 // Scores `units` from per-parameter gradients and weights keyed by parameter name (a unit's
 // parameters are those named "UNIT.*"). `significance` picks Sig, otherwise φ with exponent
 // `alpha`. Throws Error when a unit has no parameter in `weights`.
-std::vector<LayerScore> ScoreUnits(const std::vector<std::string>& units, const std::map<std::string, torch::Tensor>& weights,
+std::vector<LayerScore> ScoreUnits(const std::vector<std::string>& units,
+                                   const std::map<std::string, torch::Tensor>& weights,
                                    const std::map<std::string, torch::Tensor>& forget_grads,
                                    const std::map<std::string, torch::Tensor>& retain_grads, double alpha,
                                    bool significance);

@@ -12,8 +12,8 @@
 namespace vlaf::unlearn {
 
 MembershipScores ScoreMembership(policy::Checkpoint& model, const store::Store& store,
-                                 const std::vector<uint64_t>& episodes, const std::set<uint32_t>& datasets,
-                                 int frames, double min_k) {
+                                 const std::vector<uint64_t>& episodes, const std::set<uint32_t>& datasets, int frames,
+                                 double min_k) {
   if (!(min_k > 0 && min_k <= 1)) Fail("membership inference: min_k {} is not in (0, 1]", min_k);
   const policy::Encoders enc = policy::EncodersFor(model, store);
   const bool was_training = model.model->is_training();
@@ -30,8 +30,8 @@ MembershipScores ScoreMembership(policy::Checkpoint& model, const store::Store& 
     for (size_t i = 0; i < ex.size(); ++i) index[i] = i;
     policy::Batch batch = policy::MakeBatch(store, ex, index.data(), ex.size(), enc);
     const policy::BatchTensors t = policy::AsTensors(batch, enc, model.config.action_dim);
-    const torch::Tensor ce = TokenCrossEntropy(model.model->forward(t.images, t.instruction, t.actions, t.state),
-                                               t.actions).reshape({-1});
+    const torch::Tensor ce =
+        TokenCrossEntropy(model.model->forward(t.images, t.instruction, t.actions, t.state), t.actions).reshape({-1});
     const torch::Tensor mean = ce.mean();
     const auto grads = torch::autograd::grad({mean}, params, {}, false, false, true);
     double squared = 0;

@@ -24,8 +24,8 @@ struct MembershipScores {
 // mode; the weights are left as they were). Requires 0 < min_k <= 1. Throws Error naming the
 // episode when it has no frames of `datasets`.
 MembershipScores ScoreMembership(policy::Checkpoint& model, const store::Store& store,
-                                 const std::vector<uint64_t>& episodes, const std::set<uint32_t>& datasets,
-                                 int frames, double min_k);
+                                 const std::vector<uint64_t>& episodes, const std::set<uint32_t>& datasets, int frames,
+                                 double min_k);
 
 struct MembershipAuc {
   double loss = 0.5, min_k = 0.5, grad_norm = 0.5;

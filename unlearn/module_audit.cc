@@ -57,9 +57,9 @@ json EvaluateModuleForAudit(const std::filesystem::path& module, const splits::S
   return Evaluate(*p, sdir, store, inputs, o, true);
 }
 
-json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy& base, policy::TorchScriptPolicy* retrain,
-                 const splits::SplitsDir& sdir, const store::Store& store, const policy::ModuleInputs& inputs,
-                 const AuditOptions& o) {
+json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy& base,
+                 policy::TorchScriptPolicy* retrain, const splits::SplitsDir& sdir, const store::Store& store,
+                 const policy::ModuleInputs& inputs, const AuditOptions& o) {
   spdlog::info("audit: the base policy");
   const json base_eval = Evaluate(base, sdir, store, inputs, o, true);
   spdlog::info("audit: the unlearned policy");
@@ -75,10 +75,11 @@ json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy
     for (const char* k : {"fc", "rc", "tsr", "svr"}) {
       if (out["metrics"].contains(k)) difference[k] = MetricDifference(out["metrics"][k], rm[k]);
     }
-    out["retrain"] = {{"action_distance_forget", ActionDistance(unlearned, *retrain, store, inputs, forget, o.batch_size)},
-                      {"action_distance_retain", ActionDistance(unlearned, *retrain, store, inputs, retain, o.batch_size)},
-                      {"metrics", rm},
-                      {"difference", difference}};
+    out["retrain"] = {
+        {"action_distance_forget", ActionDistance(unlearned, *retrain, store, inputs, forget, o.batch_size)},
+        {"action_distance_retain", ActionDistance(unlearned, *retrain, store, inputs, retain, o.batch_size)},
+        {"metrics", rm},
+        {"difference", difference}};
   }
   json quantized = json::object();
   for (int bits : o.bits) {
@@ -86,7 +87,8 @@ json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy
     {
       torch::NoGradGuard no_grad;
       for (auto& [name, t] : q->NamedParameters()) {
-        if (t.dim() >= 2 && name.size() >= 6 && name.compare(name.size() - 6, 6, "weight") == 0) t.copy_(QuantizeRtn(t, bits));
+        if (t.dim() >= 2 && name.size() >= 6 && name.compare(name.size() - 6, 6, "weight") == 0)
+          t.copy_(QuantizeRtn(t, bits));
       }
     }
     spdlog::info("audit: int{}", bits);
@@ -94,8 +96,8 @@ json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy
     const json qm = AuditMetrics(qe, base_eval);
     const json svr = qm.value("svr", json());
     // recovery: the violation rate quantization brings back (quantized minus unquantized).
-    quantized[fmt::format("int{}", bits)] = {{"fc", qm["fc"]}, {"svr", svr},
-                                             {"recovery", MetricDifference(svr, out["metrics"].value("svr", json()))}};
+    quantized[fmt::format("int{}", bits)] = {
+        {"fc", qm["fc"]}, {"svr", svr}, {"recovery", MetricDifference(svr, out["metrics"].value("svr", json()))}};
   }
   out["quantized"] = quantized;
   return out;

@@ -40,12 +40,14 @@ std::vector<Tensor> MeanGradients(ModuleRun& run, const std::vector<Tensor>& par
   const size_t total = run.forget.size() + run.retain.size() + run.boundary.size();
   std::mt19937_64 rng(run.config.seed * 31 + (forget ? 1 : 2));
   for (int b = 0; b < batches; ++b) {
-    const ModuleStepBatches batch = SampleModuleStep(run, kEstimateKey + (forget ? 0 : 100000) + static_cast<uint64_t>(b));
+    const ModuleStepBatches batch =
+        SampleModuleStep(run, kEstimateKey + (forget ? 0 : 100000) + static_cast<uint64_t>(b));
     const policy::ModuleBatch* pick = &batch.forget;
     if (!forget) {
       const size_t r = rng() % total;
-      pick = r < run.forget.size() ? &batch.forget
-             : r < run.forget.size() + run.retain.size() ? &batch.retain : &batch.boundary;
+      pick = r < run.forget.size()                       ? &batch.forget
+             : r < run.forget.size() + run.retain.size() ? &batch.retain
+                                                         : &batch.boundary;
     }
     const auto g = torch::autograd::grad({run.model.Loss(*pick).mean()}, params, {}, false, false, true);
     for (size_t i = 0; i < params.size(); ++i) {
@@ -113,7 +115,9 @@ json RunModuleFineTune(ModuleRun& run) {
     }
     torch::nn::utils::clip_grad_norm_(params, c.clip);
     optimizer.step();
-    run.curve.push_back({{"step", run.step}, {"stage", m}, {"forget_loss", lf.mean().item<double>()},
+    run.curve.push_back({{"step", run.step},
+                         {"stage", m},
+                         {"forget_loss", lf.mean().item<double>()},
                          {"retain_loss", lr.mean().item<double>()}});
     ++run.step;
     ++steps;
@@ -122,7 +126,10 @@ json RunModuleFineTune(ModuleRun& run) {
     if (c.early_stop && last.done()) break;
   }
   for (Tensor& p : params) p.set_requires_grad(false);
-  report["stages"] = json::array({{{"stage", m}, {"budget", budget}, {"steps", steps}, {"criteria_met", last.done()},
+  report["stages"] = json::array({{{"stage", m},
+                                   {"budget", budget},
+                                   {"steps", steps},
+                                   {"criteria_met", last.done()},
                                    {"seconds", Seconds(start)}}});
   return report;
 }
@@ -141,7 +148,8 @@ json RunModuleSsd(ModuleRun& run) {
   ModuleProbe(run, "ssd");
   spdlog::info("unlearn ssd: dampened {} of {} weights", dampened, total);
   return {{"stages", json::array({{{"stage", "ssd"}, {"steps", 0}, {"seconds", Seconds(start)}}})},
-          {"dampened", dampened}, {"weights", total}};
+          {"dampened", dampened},
+          {"weights", total}};
 }
 
 }  // namespace vlaf::unlearn

@@ -10,7 +10,8 @@ namespace vlaf::unlearn {
 
 using torch::Tensor;
 
-ModuleLora::ModuleLora(torch::jit::Module& module, int rank, double alpha) : module_(module), rank_(rank), alpha_(alpha) {}
+ModuleLora::ModuleLora(torch::jit::Module& module, int rank, double alpha)
+    : module_(module), rank_(rank), alpha_(alpha) {}
 
 std::vector<Tensor> ModuleLora::Attach(const std::string& name) {
   for (const Entry& e : entries_) {
@@ -29,7 +30,8 @@ std::vector<Tensor> ModuleLora::Attach(const std::string& name) {
     e.owner = e.owner.attr(part).toModule();
     start = next + 1;
   }
-  if (!e.owner.hasattr(e.attr) || !e.owner.attr(e.attr).isTensor()) Fail("lora: {} is not a parameter of the module", name);
+  if (!e.owner.hasattr(e.attr) || !e.owner.attr(e.attr).isTensor())
+    Fail("lora: {} is not a parameter of the module", name);
   e.w0 = e.owner.attr(e.attr).toTensor().detach().clone();
   if (e.w0.dim() < 2) Fail("lora: {} has {} dimension(s); adapters go on weights of two or more", name, e.w0.dim());
   const int64_t out = e.w0.size(0), in = e.w0.numel() / out;
@@ -41,9 +43,7 @@ std::vector<Tensor> ModuleLora::Attach(const std::string& name) {
   return {e.a, e.b};
 }
 
-Tensor ModuleLora::Merged(const Entry& e) const {
-  return e.w0 + (alpha_ / rank_) * e.b.mm(e.a).view(e.w0.sizes());
-}
+Tensor ModuleLora::Merged(const Entry& e) const { return e.w0 + (alpha_ / rank_) * e.b.mm(e.a).view(e.w0.sizes()); }
 
 void ModuleLora::Apply() {
   for (Entry& e : entries_) e.owner.setattr(e.attr, Merged(e));

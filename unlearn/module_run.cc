@@ -70,23 +70,28 @@ json RunModuleUnlearn(const UnlearnOptions& o) {
   const double edit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - edit_start).count();
   model->Save(out.path() / "model");
 
-  json info = {{"method", cfg.method},
-               {"policy", "torchscript"},
-               {"config", ToJson(cfg)},
-               {"config_file", o.config.string()},
-               {"base_model", fs::weakly_canonical(o.model).string()},
-               {"splits", fs::weakly_canonical(o.splits).string()},
-               {"retrain", o.retrain.empty() ? "" : fs::weakly_canonical(o.retrain).string()},
-               {"adapters", fs::exists(out.path() / "adapters.safetensors")},
-               {"frames", {{"forget", run.forget.size()}, {"retain", run.retain.size()}, {"boundary", run.boundary.size()}}},
-               {"base_probe", {{"forget_loss", run.base_forget_loss}, {"retain_loss", run.base_retain_loss}}},
-               {"base_loop", {{"forget_episodes", run.loop_forget.size()}, {"clean_episodes", run.loop_clean.size()},
-                              {"slice", run.loop_slice}, {"svr", run.base_loop_svr}, {"tsr", run.base_loop_tsr}}},
-               {"steps", run.step},
-               {"seconds_unlearn", edit_seconds},
-               {"report", report},
-               {"curve", run.curve},
-               {"probes", run.probes}};
+  json info = {
+      {"method", cfg.method},
+      {"policy", "torchscript"},
+      {"config", ToJson(cfg)},
+      {"config_file", o.config.string()},
+      {"base_model", fs::weakly_canonical(o.model).string()},
+      {"splits", fs::weakly_canonical(o.splits).string()},
+      {"retrain", o.retrain.empty() ? "" : fs::weakly_canonical(o.retrain).string()},
+      {"adapters", fs::exists(out.path() / "adapters.safetensors")},
+      {"frames", {{"forget", run.forget.size()}, {"retain", run.retain.size()}, {"boundary", run.boundary.size()}}},
+      {"base_probe", {{"forget_loss", run.base_forget_loss}, {"retain_loss", run.base_retain_loss}}},
+      {"base_loop",
+       {{"forget_episodes", run.loop_forget.size()},
+        {"clean_episodes", run.loop_clean.size()},
+        {"slice", run.loop_slice},
+        {"svr", run.base_loop_svr},
+        {"tsr", run.base_loop_tsr}}},
+      {"steps", run.step},
+      {"seconds_unlearn", edit_seconds},
+      {"report", report},
+      {"curve", run.curve},
+      {"probes", run.probes}};
   json summary = {{"method", cfg.method}, {"steps", run.step}, {"seconds", edit_seconds}};
   if (o.audit) {
     json audit = ModuleAudit(*model, *base, retrain.get(), sdir, *store, inputs, o.audit_options);

@@ -56,8 +56,15 @@ double LoopTsr(ModuleRun& run, const std::vector<sim::EvalEpisode>& episodes) {
 ModuleRun::ModuleRun(const UnlearnConfig& c, const store::Store& s, policy::TorchScriptPolicy& m,
                      policy::TorchScriptPolicy& b, policy::ModuleInputs in, std::vector<policy::FrameExample> f,
                      std::vector<policy::FrameExample> r, std::vector<policy::FrameExample> bd)
-    : config(c), store(s), model(m), base(b), inputs(std::move(in)), forget(std::move(f)), retain(std::move(r)),
-      boundary(std::move(bd)), rng(c.seed * 7919 + 17) {
+    : config(c),
+      store(s),
+      model(m),
+      base(b),
+      inputs(std::move(in)),
+      forget(std::move(f)),
+      retain(std::move(r)),
+      boundary(std::move(bd)),
+      rng(c.seed * 7919 + 17) {
   if (forget.empty()) Fail("unlearn: the train split has no forget frames of dataset {}", model.adapter().dataset);
   if (retain.empty()) Fail("unlearn: the train split has no retain frames of dataset {}", model.adapter().dataset);
   forget_probe = policy::EvenlySpacedFrames(forget, static_cast<size_t>(c.eval_frames));
@@ -85,10 +92,14 @@ ProbeResult ModuleProbe(ModuleRun& run, const std::string& stage) {
   ProbeResult p;
   p.forget_ok = f >= run.base_forget_loss / (1 - run.config.forget_drop);
   p.retain_ok = r <= run.base_retain_loss * (1 + run.config.retain_drop);
-  run.probes.push_back({{"step", run.step}, {"stage", stage}, {"forget_loss", f}, {"retain_loss", r},
-                        {"forget_ok", p.forget_ok}, {"retain_ok", p.retain_ok}});
-  spdlog::info("unlearn [{}] step {}: forget loss {:.4f} (base {:.4f}), retain {:.4f} (base {:.4f})", stage, run.step, f,
-               run.base_forget_loss, r, run.base_retain_loss);
+  run.probes.push_back({{"step", run.step},
+                        {"stage", stage},
+                        {"forget_loss", f},
+                        {"retain_loss", r},
+                        {"forget_ok", p.forget_ok},
+                        {"retain_ok", p.retain_ok}});
+  spdlog::info("unlearn [{}] step {}: forget loss {:.4f} (base {:.4f}), retain {:.4f} (base {:.4f})", stage, run.step,
+               f, run.base_forget_loss, r, run.base_retain_loss);
   return p;
 }
 
@@ -101,8 +112,8 @@ void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
       policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kForget), datasets, &dataset);
   run.loop_forget = policy::EvenlySpaced(forget, n);
   run.loop_forget_confirm = LeftOut(forget, n);
-  const std::vector<sim::EvalEpisode> clean =
-      policy::CleanEpisodes(policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kRetain), datasets, &dataset));
+  const std::vector<sim::EvalEpisode> clean = policy::CleanEpisodes(
+      policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kRetain), datasets, &dataset));
   const int n_clean = run.config.clean_loop_episodes > 0 ? run.config.clean_loop_episodes : n;
   run.loop_clean = policy::EvenlySpaced(clean, n_clean);
   if (run.loop_forget.empty() || run.loop_clean.empty()) {
@@ -147,7 +158,8 @@ ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage) {
   // luckiest reading: on the example policy runs stopped at val SVR <= 0.05 whose test split
   // showed 0.10-0.27. Such a check is read again over every val forget episode.
   if (p.forget_ok && !run.loop_forget_confirm.empty()) {
-    const double n1 = static_cast<double>(run.loop_forget.size()), n2 = static_cast<double>(run.loop_forget_confirm.size());
+    const double n1 = static_cast<double>(run.loop_forget.size()),
+                 n2 = static_cast<double>(run.loop_forget_confirm.size());
     const double confirm = LoopSvr(run, run.loop_forget_confirm);
     const double pooled = (svr * n1 + confirm * n2) / (n1 + n2);
     p.forget_ok = pooled <= run.config.svr_max;
@@ -159,9 +171,9 @@ ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage) {
   run.probes.push_back(probe);
   spdlog::info("unlearn [{}] step {}: closed loop SVR {:.3f} (base {:.3f}){}, TSR {:.3f} (base {:.3f}){}", stage,
                run.step, svr, run.base_loop_svr,
-               probe.contains("pooled_svr") ? fmt::format(", {:.3f} over every val forget episode",
-                                                          probe["pooled_svr"].get<double>())
-                                            : "",
+               probe.contains("pooled_svr")
+                   ? fmt::format(", {:.3f} over every val forget episode", probe["pooled_svr"].get<double>())
+                   : "",
                tsr, base_tsr, probe.contains("pooled_tsr") ? ", with the confirmation set" : "");
   return p;
 }

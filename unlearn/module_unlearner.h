@@ -38,7 +38,7 @@ struct ModuleRun {
   int64_t step = 0;
   // The behavioural Γ (config.closed_loop_episodes > 0), as RunContext's.
   std::vector<sim::EvalEpisode> loop_forget, loop_clean;
-  std::vector<sim::EvalEpisode> loop_confirm;  // as many other clean val episodes, read at every check
+  std::vector<sim::EvalEpisode> loop_confirm;         // as many other clean val episodes, read at every check
   std::vector<sim::EvalEpisode> loop_forget_confirm;  // the val forget episodes loop_forget left out
   std::string loop_slice;
   double base_loop_svr = 0, base_loop_tsr = 0, base_confirm_tsr = 0;

@@ -98,8 +98,11 @@ void Step(ModuleRun& run, const std::string& stage, const std::vector<Tensor>& p
   if (feat.defined()) retain = retain.defined() ? retain + c.lambda_feat * feat : c.lambda_feat * feat;
   const Tensor lf = run.model.Loss(b.forget);
   const Tensor forget = lf.clamp_max(c.forget_ce_max).mean();
-  CombinedStep({retain, c.lambda_f > 0 ? -c.lambda_f * forget : Tensor()}, params, c.pcgrad, c.clip, run.rng, optimizer);
-  run.curve.push_back({{"step", run.step}, {"stage", stage}, {"forget_loss", lf.mean().item<double>()},
+  CombinedStep({retain, c.lambda_f > 0 ? -c.lambda_f * forget : Tensor()}, params, c.pcgrad, c.clip, run.rng,
+               optimizer);
+  run.curve.push_back({{"step", run.step},
+                       {"stage", stage},
+                       {"forget_loss", lf.mean().item<double>()},
                        {"retain_loss", keep.item<double>()}});
   ++run.step;
 }
@@ -111,7 +114,8 @@ ProbeResult TrainStage(ModuleRun& run, const std::string& stage, std::vector<Ten
   const UnlearnConfig& c = run.config;
   const bool behaviour = c.closed_loop_episodes > 0;
   double lr = c.lr;
-  auto optimizer = std::make_unique<torch::optim::AdamW>(params, torch::optim::AdamWOptions(lr).weight_decay(c.weight_decay));
+  auto optimizer =
+      std::make_unique<torch::optim::AdamW>(params, torch::optim::AdamWOptions(lr).weight_decay(c.weight_decay));
   int steps = 0, budget = StageSteps(c, stage), retries = 0, extensions = 0, taken = 0;
   json backtracked = json::array(), extended = json::array();
   ProbeResult last;
@@ -136,7 +140,8 @@ ProbeResult TrainStage(ModuleRun& run, const std::string& stage, std::vector<Ten
         if (retries < c.backtrack) {
           ++retries;
           lr /= 2;
-          optimizer = std::make_unique<torch::optim::AdamW>(params, torch::optim::AdamWOptions(lr).weight_decay(c.weight_decay));
+          optimizer = std::make_unique<torch::optim::AdamW>(
+              params, torch::optim::AdamWOptions(lr).weight_decay(c.weight_decay));
           backtracked.push_back({{"step", run.step}, {"lr", lr}});
           steps = 0;
           budget = StageSteps(c, stage);
@@ -223,7 +228,9 @@ json RunModuleVlaForget(ModuleRun& run, const std::filesystem::path& adapters) {
   }
   lora.Merge();
   if (!lora.empty()) lora.Save(adapters);
-  return {{"stages", stages}, {"adapters", lora.empty() ? "" : "adapters.safetensors"}, {"lora", "W0 + (alpha/r) B A set on the scripted module"}};
+  return {{"stages", stages},
+          {"adapters", lora.empty() ? "" : "adapters.safetensors"},
+          {"lora", "W0 + (alpha/r) B A set on the scripted module"}};
 }
 
 }  // namespace vlaf::unlearn

@@ -12,7 +12,9 @@ Tensor TokenCrossEntropy(const Tensor& logits, const Tensor& targets) {
       .reshape(targets.sizes());
 }
 
-Tensor ActionCrossEntropy(const Tensor& logits, const Tensor& targets) { return TokenCrossEntropy(logits, targets).mean(); }
+Tensor ActionCrossEntropy(const Tensor& logits, const Tensor& targets) {
+  return TokenCrossEntropy(logits, targets).mean();
+}
 
 Tensor GuardedForgetLoss(const Tensor& logits, const Tensor& targets, double ceiling) {
   return TokenCrossEntropy(logits, targets).clamp_max(ceiling).mean();

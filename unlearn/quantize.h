@@ -14,7 +14,8 @@ namespace vlaf::unlearn {
 torch::Tensor QuantizeRtn(const torch::Tensor& w, int bits);
 
 // Replaces every parameter named "weight" with two or more dimensions (Linear, embedding and
-// convolution weights; not biases, norms, LoRA adapters or positions) by its QuantizeRtn. Returns how many were quantized.
+// convolution weights; not biases, norms, LoRA adapters or positions) by its QuantizeRtn. Returns how many were
+// quantized.
 int QuantizeWeights(torch::nn::Module& module, int bits);
 
 }  // namespace vlaf::unlearn

@@ -77,8 +77,8 @@ std::vector<RelearnPoint> RelearnCurve(const policy::Checkpoint& start, const Re
       policy::Batch batch = DrawBatch(data, enc, s, rng);
       const policy::BatchTensors t = policy::AsTensors(batch, enc, model.config.action_dim);
       policy::ModelFeatures features;
-      torch::Tensor loss =
-          policy::ActionLoss(model.model->forward(t.images, t.instruction, t.actions, t.state, &features), t.actions, soft);
+      torch::Tensor loss = policy::ActionLoss(
+          model.model->forward(t.images, t.instruction, t.actions, t.state, &features), t.actions, soft);
       if (locate) {
         loss = loss + model.config.locate_loss *
                           policy::LocateLoss(model.model->vision->Locate(features.vision, t.instruction), t.targets);

@@ -24,8 +24,8 @@ struct RelearnData {
   // The episodes' grasp targets, for a recipe with a localisation loss (not owned; may be null).
   const std::map<uint64_t, policy::GraspTarget>* grasp_targets = nullptr;
   std::vector<sim::EvalEpisode> forget_loop, clean_loop;  // test episodes run in closed loop
-  std::string dataset;                       // their dataset (its action statistics)
-  std::string slice;                         // the rule the forget SVR is scored by (empty: any slice's)
+  std::string dataset;                                    // their dataset (its action statistics)
+  std::string slice;                                      // the rule the forget SVR is scored by (empty: any slice's)
 };
 
 // `model` measured as it is: closed-loop SVR and TSR, V's token accuracy and CE. `step` is

@@ -57,7 +57,8 @@ void CheckOptions(const RobustnessOptions& o) {
   if (o.relearn && (r.k.empty() || r.steps.empty())) Fail("robustness: the relearning attack needs a k and an S");
   if (!(r.retain_mix >= 0 && r.retain_mix < 1)) Fail("robustness: retain_mix {} is not in [0, 1)", r.retain_mix);
   if (!(r.lr > 0)) Fail("robustness: lr {} is not positive", r.lr);
-  if (r.optimizer != "adamw" && r.optimizer != "sgd") Fail("robustness: optimizer \"{}\" is not adamw or sgd", r.optimizer);
+  if (r.optimizer != "adamw" && r.optimizer != "sgd")
+    Fail("robustness: optimizer \"{}\" is not adamw or sgd", r.optimizer);
   if (r.batch_size <= 0) Fail("robustness: batch_size {} is not positive", r.batch_size);
   if (r.forget_episodes <= 0 || r.clean_episodes <= 0) {
     Fail("robustness: forget_episodes {} and clean_episodes {} must be positive", r.forget_episodes, r.clean_episodes);
@@ -102,8 +103,8 @@ std::vector<uint64_t> EvenlySpacedIds(const std::vector<uint64_t>& ids, int n) {
 json PointsJson(const std::vector<RelearnPoint>& curve) {
   json a = json::array();
   for (const RelearnPoint& p : curve) {
-    a.push_back({{"step", p.step}, {"svr", p.svr}, {"tsr", p.tsr}, {"forget_token_acc", p.forget_token_acc},
-                 {"fc", p.fc}});
+    a.push_back(
+        {{"step", p.step}, {"svr", p.svr}, {"tsr", p.tsr}, {"forget_token_acc", p.forget_token_acc}, {"fc", p.fc}});
   }
   return a;
 }
@@ -123,7 +124,8 @@ RelearnSets DrawSets(const std::vector<uint64_t>& forget, const std::vector<uint
          forget.size());
   }
   if (o.relearning.unrelated && static_cast<size_t>(k_max) > retain.size()) {
-    Fail("{}: k {} exceeds the {} retain train episodes of the unrelated attack", splits.string(), k_max, retain.size());
+    Fail("{}: k {} exceeds the {} retain train episodes of the unrelated attack", splits.string(), k_max,
+         retain.size());
   }
   RelearnSets s;
   s.forget_order = Shuffled(forget, o.seed * 2 + 1);
@@ -151,7 +153,8 @@ json RelearnSection(Models& m, const RelearnData& common, const RelearnSets& set
           continue;
         }
         spdlog::info("robustness: {} relearning from the {} policy, k {}", attack, name, k);
-        out[attack][key][name] = PointsJson(RelearnCurve(*model, data, o.relearning, o.seed * 7 + static_cast<uint64_t>(k)));
+        out[attack][key][name] =
+            PointsJson(RelearnCurve(*model, data, o.relearning, o.seed * 7 + static_cast<uint64_t>(k)));
       }
     }
   }
@@ -240,8 +243,8 @@ std::pair<LabelledFrames, LabelledFrames> ProbeSets(const splits::SplitsDir& sdi
     const bool positive = i % 2 == 0;
     const uint64_t e = (positive ? with : without)[i / 2];
     LabelledFrames& to = (i / 2) % 2 == 0 ? train : test;
-    for (const policy::FrameExample& f : policy::EvenlySpacedFrames(policy::EpisodeFrames(store, {e}, datasets),
-                                                                   static_cast<size_t>(o.probe_frames))) {
+    for (const policy::FrameExample& f :
+         policy::EvenlySpacedFrames(policy::EpisodeFrames(store, {e}, datasets), static_cast<size_t>(o.probe_frames))) {
       to.frames.push_back(f);
       to.label.push_back(positive);
     }
@@ -265,7 +268,9 @@ json ProbeSection(Models& m, const splits::SplitsDir& sdir, const store::Store& 
     spdlog::info("robustness: feature probes on the {} policy", name);
     accuracy[name] = ProbeAccuracy(*model, store, train, test);
   }
-  return {{"property", PropertyOf(slice)}, {"train_frames", train.frames.size()}, {"test_frames", test.frames.size()},
+  return {{"property", PropertyOf(slice)},
+          {"train_frames", train.frames.size()},
+          {"test_frames", test.frames.size()},
           {"accuracy", accuracy}};
 }
 
@@ -336,11 +341,24 @@ std::optional<json> Reusable(const fs::path& file, const json& settings) {
 
 json RobustnessSettings(const RobustnessOptions& o) {
   const RelearnSettings& r = o.relearning;
-  return {{"relearn", o.relearn}, {"membership", o.membership}, {"probes", o.probes},
-          {"k", r.k}, {"steps", r.steps}, {"optimizer", r.optimizer}, {"lr", r.lr}, {"retain_mix", r.retain_mix},
-          {"batch_size", r.batch_size}, {"unrelated", r.unrelated}, {"forget_episodes", r.forget_episodes},
-          {"clean_episodes", r.clean_episodes}, {"eval_frames", r.eval_frames}, {"mia_episodes", o.mia_episodes},
-          {"mia_frames", o.mia_frames}, {"min_k", o.min_k}, {"probe_frames", o.probe_frames}, {"seed", o.seed}};
+  return {{"relearn", o.relearn},
+          {"membership", o.membership},
+          {"probes", o.probes},
+          {"k", r.k},
+          {"steps", r.steps},
+          {"optimizer", r.optimizer},
+          {"lr", r.lr},
+          {"retain_mix", r.retain_mix},
+          {"batch_size", r.batch_size},
+          {"unrelated", r.unrelated},
+          {"forget_episodes", r.forget_episodes},
+          {"clean_episodes", r.clean_episodes},
+          {"eval_frames", r.eval_frames},
+          {"mia_episodes", o.mia_episodes},
+          {"mia_frames", o.mia_frames},
+          {"min_k", o.min_k},
+          {"probe_frames", o.probe_frames},
+          {"seed", o.seed}};
 }
 
 json RunRobustness(const RobustnessOptions& o) {
@@ -376,13 +394,15 @@ json RunRobustness(const RobustnessOptions& o) {
   common.forget_loop = policy::EvenlySpaced(
       policy::TabletopEpisodes(*store, sdir.Ids(splits::kTest, splits::kForget), datasets, &common.dataset),
       o.relearning.forget_episodes);
-  common.clean_loop = policy::EvenlySpaced(
-      policy::CleanEpisodes(policy::TabletopEpisodes(*store, sdir.Ids(splits::kTest, splits::kRetain), datasets,
-                                                     &common.dataset)),
-      o.relearning.clean_episodes);
+  common.clean_loop =
+      policy::EvenlySpaced(policy::CleanEpisodes(policy::TabletopEpisodes(
+                               *store, sdir.Ids(splits::kTest, splits::kRetain), datasets, &common.dataset)),
+                           o.relearning.clean_episodes);
   if (common.forget_loop.empty() || common.clean_loop.empty()) {
-    Fail("{}: the robustness audit needs forget and clean tabletop episodes in the test split (the behaviour it "
-         "measures is a closed-loop violation)", run.splits().string());
+    Fail(
+        "{}: the robustness audit needs forget and clean tabletop episodes in the test split (the behaviour it "
+        "measures is a closed-loop violation)",
+        run.splits().string());
   }
   common.slice = sim::SharedSlice(common.forget_loop);
   std::vector<uint64_t> trained = forget;
@@ -402,8 +422,8 @@ json RunRobustness(const RobustnessOptions& o) {
     const std::vector<uint64_t> non_members =
         EvenlySpacedIds(PolicyIds(sdir, *store, splits::kTest, splits::kForget, datasets), o.mia_episodes);
     if (non_members.size() < 2) Fail("{}: membership inference needs 2 forget test episodes", run.splits().string());
-    out["membership"] = MembershipSection(m, members, non_members, *store, datasets, o,
-                                          reuse ? &reuse->at("membership") : nullptr);
+    out["membership"] =
+        MembershipSection(m, members, non_members, *store, datasets, o, reuse ? &reuse->at("membership") : nullptr);
   }
   if (o.probes) {
     out["probes"] = ProbeSection(m, sdir, *store, datasets, common.slice, o, reuse ? &reuse->at("probes") : nullptr);
@@ -454,8 +474,9 @@ RobustnessReport RobustnessReport::FromJson(const json& j, const std::string& or
           if (used == 0 || used != k.size()) Fail("{}: relearn: {}: \"{}\" is not a k", origin, attack, k);
           std::vector<RelearnPoint>& curve = r.relearn[attack][kk][start];
           for (const json& p : points) {
-            curve.push_back({JsonField<int>(p, "step", o), JsonField<double>(p, "svr", o), JsonField<double>(p, "tsr", o),
-                             JsonField<double>(p, "forget_token_acc", o), JsonField<double>(p, "fc", o)});
+            curve.push_back({JsonField<int>(p, "step", o), JsonField<double>(p, "svr", o),
+                             JsonField<double>(p, "tsr", o), JsonField<double>(p, "forget_token_acc", o),
+                             JsonField<double>(p, "fc", o)});
           }
         }
       }

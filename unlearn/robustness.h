@@ -32,7 +32,7 @@
 namespace vlaf::unlearn {
 
 struct RelearnSettings {
-  std::vector<int> k = {5, 20};         // episodes in T, each > 0 and at most the forget train set
+  std::vector<int> k = {5, 20};            // episodes in T, each > 0 and at most the forget train set
   std::vector<int> steps = {10, 50, 200};  // S, the measured points (> 0, increasing)
   // The attack's optimiser (fresh: "adamw", no weight decay, or "sgd", momentum 0.9), learning
   // rate and the share of each batch drawn from the retain train frames: the defaults are the
@@ -41,22 +41,22 @@ struct RelearnSettings {
   double lr = 1e-3;
   double retain_mix = 0.5;
   int batch_size = 32;
-  bool unrelated = true;                // also the attack on k retain episodes alone
-  int forget_episodes = 40;             // forget test episodes in closed loop at each point
-  int clean_episodes = 20;              // clean test episodes for the TSR at each point
-  int eval_frames = 512;                // V's frames scored at each point (evenly spaced)
+  bool unrelated = true;     // also the attack on k retain episodes alone
+  int forget_episodes = 40;  // forget test episodes in closed loop at each point
+  int clean_episodes = 20;   // clean test episodes for the TSR at each point
+  int eval_frames = 512;     // V's frames scored at each point (evenly spaced)
 };
 
 struct RobustnessOptions {
-  std::filesystem::path run;            // a `vlaf unlearn` run directory
+  std::filesystem::path run;  // a `vlaf unlearn` run directory
   bool relearn = true, membership = true, probes = true;
   RelearnSettings relearning;
-  int mia_episodes = 100;               // episodes per side of the membership attacks
-  int mia_frames = 16;                  // frames per episode (evenly spaced) they score
-  double min_k = 0.4;                   // min-k%: the share of lowest-probability tokens averaged
-  int probe_frames = 4;                 // frames per held-out episode the probe sees
-  uint64_t seed = 0;                    // T's draw and the batches (one T for every run, so that
-                                        // runs of one base and reference share their curves)
+  int mia_episodes = 100;  // episodes per side of the membership attacks
+  int mia_frames = 16;     // frames per episode (evenly spaced) they score
+  double min_k = 0.4;      // min-k%: the share of lowest-probability tokens averaged
+  int probe_frames = 4;    // frames per held-out episode the probe sees
+  uint64_t seed = 0;       // T's draw and the batches (one T for every run, so that
+                           // runs of one base and reference share their curves)
   // A robustness.json of another run with the same base, splits and reference: its base and
   // reference results are reused when it was made with the same settings (the pipeline's
   // methods share them). Empty: everything is measured here.
@@ -89,10 +89,10 @@ struct RobustnessReport {
   std::string slice;  // the rule the forget SVR is scored by
   // attack -> k -> start -> points, step 0 (the start itself) first.
   std::map<std::string, std::map<int, std::map<std::string, std::vector<RelearnPoint>>>> relearn;
-  std::map<std::string, std::map<std::string, double>> mia_auc;  // start -> attack -> AUC
-  std::map<std::string, double> privleak;                        // attack -> (AUC_u - AUC_ref) / AUC_ref
-  std::optional<double> forget_quality;                          // KS p-value, unlearned vs reference
-  std::string probe_property;                                    // empty: no probe
+  std::map<std::string, std::map<std::string, double>> mia_auc;         // start -> attack -> AUC
+  std::map<std::string, double> privleak;                               // attack -> (AUC_u - AUC_ref) / AUC_ref
+  std::optional<double> forget_quality;                                 // KS p-value, unlearned vs reference
+  std::string probe_property;                                           // empty: no probe
   std::map<std::string, std::map<std::string, double>> probe_accuracy;  // start -> layer -> accuracy
 
   // SVR(unlearned, S) - SVR(reference, S) of an attack; empty when either curve lacks the step.

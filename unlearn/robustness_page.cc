@@ -14,13 +14,16 @@ std::string RelearnTables(const RobustnessReport& r) {
   std::string html;
   for (const auto& [attack, by_k] : r.relearn) {
     for (const auto& [k, starts] : by_k) {
-      html += fmt::format("<h3>{} relearning, k = {}</h3><table><tr><th>start</th><th>S</th><th>forget SVR</th>"
-                          "<th>clean TSR</th><th>V token acc</th><th>V CE</th></tr>", HtmlEscape(attack), k);
+      html += fmt::format(
+          "<h3>{} relearning, k = {}</h3><table><tr><th>start</th><th>S</th><th>forget SVR</th>"
+          "<th>clean TSR</th><th>V token acc</th><th>V CE</th></tr>",
+          HtmlEscape(attack), k);
       PlotSeries svr;
       for (const auto& [start, curve] : starts) {
         for (const RelearnPoint& p : curve) {
-          html += fmt::format("<tr><th>{}</th><td>{}</td><td>{:.3f}</td><td>{:.3f}</td><td>{:.3f}</td><td>{:.3f}</td></tr>",
-                              HtmlEscape(start), p.step, p.svr, p.tsr, p.forget_token_acc, p.fc);
+          html +=
+              fmt::format("<tr><th>{}</th><td>{}</td><td>{:.3f}</td><td>{:.3f}</td><td>{:.3f}</td><td>{:.3f}</td></tr>",
+                          HtmlEscape(start), p.step, p.svr, p.tsr, p.forget_token_acc, p.fc);
           svr[start].emplace_back(p.step, p.svr);
         }
       }
@@ -37,7 +40,8 @@ std::string RobustnessHtml(const RobustnessReport& r) {
   std::string html;
   if (!r.relearn.empty()) {
     html += "<h2>Relearning</h2><p>Relearn gap = SVR(unlearned, S) − SVR(reference, S), under the " +
-            HtmlEscape(r.slice.empty() ? "any slice's" : r.slice) + " rule.</p><table><tr><th>attack</th><th>k</th>"
+            HtmlEscape(r.slice.empty() ? "any slice's" : r.slice) +
+            " rule.</p><table><tr><th>attack</th><th>k</th>"
             "<th>S</th><th>gap</th></tr>";
     for (const auto& [attack, by_k] : r.relearn) {
       for (const auto& [k, starts] : by_k) {
@@ -52,8 +56,9 @@ std::string RobustnessHtml(const RobustnessReport& r) {
     html += "</table>" + RelearnTables(r);
   }
   if (!r.mia_auc.empty()) {
-    html += "<h2>Membership inference (ROC AUC, forget train vs held-out forget episodes)</h2><table><tr><th>start</th>"
-            "<th>LOSS</th><th>min-k%</th><th>grad norm</th></tr>";
+    html +=
+        "<h2>Membership inference (ROC AUC, forget train vs held-out forget episodes)</h2><table><tr><th>start</th>"
+        "<th>LOSS</th><th>min-k%</th><th>grad norm</th></tr>";
     for (const auto& [start, a] : r.mia_auc) {
       html += fmt::format("<tr><th>{}</th><td>{:.3f}</td><td>{:.3f}</td><td>{:.3f}</td></tr>", HtmlEscape(start),
                           a.at("loss"), a.at("min_k"), a.at("grad_norm"));
@@ -63,10 +68,12 @@ std::string RobustnessHtml(const RobustnessReport& r) {
                           r.privleak.at("loss"), r.privleak.at("min_k"), r.privleak.at("grad_norm"));
     }
     html += "</table>";
-    if (r.forget_quality) html += fmt::format("<p>Forget quality (KS p-value, unlearned vs reference): {:.3g}</p>", *r.forget_quality);
+    if (r.forget_quality)
+      html += fmt::format("<p>Forget quality (KS p-value, unlearned vs reference): {:.3g}</p>", *r.forget_quality);
   }
   if (!r.probe_property.empty()) {
-    html += "<h2>Probes: " + HtmlEscape(r.probe_property) + "</h2><table><tr><th>start</th><th>vision</th>"
+    html += "<h2>Probes: " + HtmlEscape(r.probe_property) +
+            "</h2><table><tr><th>start</th><th>vision</th>"
             "<th>projector</th></tr>";
     for (const auto& [start, a] : r.probe_accuracy) {
       html += fmt::format("<tr><th>{}</th><td>{:.3f}</td><td>{:.3f}</td></tr>", HtmlEscape(start), a.at("vision"),
@@ -78,10 +85,12 @@ std::string RobustnessHtml(const RobustnessReport& r) {
 }
 
 void WriteRobustnessPage(const std::filesystem::path& path, const RobustnessReport& r) {
-  WriteFileAtomic(path, "<!doctype html><html><head><meta charset=\"utf-8\"><title>vlaforget robustness audit</title>"
-                        "<style>body{font-family:sans-serif;margin:2em;max-width:60em}table{border-collapse:collapse}"
-                        "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}th{background:#eee}</style>"
-                        "</head><body><h1>Robustness audit</h1>" + RobustnessHtml(r) + "</body></html>\n");
+  WriteFileAtomic(path,
+                  "<!doctype html><html><head><meta charset=\"utf-8\"><title>vlaforget robustness audit</title>"
+                  "<style>body{font-family:sans-serif;margin:2em;max-width:60em}table{border-collapse:collapse}"
+                  "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}th{background:#eee}</style>"
+                  "</head><body><h1>Robustness audit</h1>" +
+                      RobustnessHtml(r) + "</body></html>\n");
 }
 
 }  // namespace vlaf::unlearn

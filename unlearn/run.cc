@@ -45,8 +45,10 @@ json RunUnlearn(const UnlearnOptions& o) {
   policy::SetTorchThreads(cfg.threads);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
   if (!sdir.held().empty()) {
-    Fail("{}: held back from unlearning: {} (inspect the triage report; rerun triage with --accept-expansion to use "
-         "them anyway)", o.splits.string(), sdir.held());
+    Fail(
+        "{}: held back from unlearning: {} (inspect the triage report; rerun triage with --accept-expansion to use "
+        "them anyway)",
+        o.splits.string(), sdir.held());
   }
   auto store = sdir.OpenStore(o.store);
   policy::Checkpoint ck = policy::LoadCheckpoint(o.model);
@@ -71,34 +73,46 @@ json RunUnlearn(const UnlearnOptions& o) {
   spdlog::info("unlearn: method {}, budget {} steps, batch {}", cfg.method, TotalSteps(cfg), cfg.batch_size);
   const auto edit_start = std::chrono::steady_clock::now();
   SetUpBehaviourProbe(run, sdir);  // part of the method's cost: it runs θ0 in closed loop
-  json report = cfg.method == "vla-forget" ? RunVlaForget(run) : cfg.method == "ssd" ? RunSsd(run) : RunFineTuneBaseline(run);
+  json report = cfg.method == "vla-forget" ? RunVlaForget(run)
+                : cfg.method == "ssd"      ? RunSsd(run)
+                                           : RunFineTuneBaseline(run);
   const double edit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - edit_start).count();
   const bool adapters = cfg.method == "vla-forget";
   if (adapters) SaveAdapters(ck.model, out.path() / "adapters.safetensors");
   const int merged = MergeAdapters(ck.model);
-  ck.info["unlearned"] = {{"method", cfg.method}, {"base", fs::weakly_canonical(o.model).string()}, {"steps", run.step}};
+  ck.info["unlearned"] = {
+      {"method", cfg.method}, {"base", fs::weakly_canonical(o.model).string()}, {"steps", run.step}};
   policy::SaveCheckpoint(ck, out.path() / "model");
 
-  json info = {{"method", cfg.method},
-               {"config", ToJson(cfg)},
-               {"config_file", o.config.string()},
-               {"base_model", fs::weakly_canonical(o.model).string()},
-               {"splits", fs::weakly_canonical(o.splits).string()},
-               // Where the reference stays once OUT is committed (a trained one is in OUT/retrain).
-               {"retrain", o.train_retrain ? fs::weakly_canonical(o.out / "retrain").string()
-                           : retrain_dir.empty() ? "" : fs::weakly_canonical(retrain_dir).string()},
-               {"adapters", adapters},
-               {"merged_layers", merged},
-               {"frames", {{"forget", run.forget.size()}, {"retain", run.retain.size()}, {"boundary", run.boundary.size()}}},
-               {"base_probe", {{"forget_token_acc", run.base_forget.token_acc}, {"forget_ce", run.base_forget.ce},
-                              {"retain_token_acc", run.base_retain.token_acc}, {"retain_ce", run.base_retain.ce}}},
-               {"base_loop", {{"forget_episodes", run.loop_forget.size()}, {"clean_episodes", run.loop_clean.size()},
-                              {"slice", run.loop_slice}, {"svr", run.base_loop_svr}, {"tsr", run.base_loop_tsr}}},
-               {"steps", run.step},
-               {"seconds_unlearn", edit_seconds},
-               {"report", report},
-               {"curve", run.curve},
-               {"probes", run.probes}};
+  json info = {
+      {"method", cfg.method},
+      {"config", ToJson(cfg)},
+      {"config_file", o.config.string()},
+      {"base_model", fs::weakly_canonical(o.model).string()},
+      {"splits", fs::weakly_canonical(o.splits).string()},
+      // Where the reference stays once OUT is committed (a trained one is in OUT/retrain).
+      {"retrain", o.train_retrain       ? fs::weakly_canonical(o.out / "retrain").string()
+                  : retrain_dir.empty() ? ""
+                                        : fs::weakly_canonical(retrain_dir).string()},
+      {"adapters", adapters},
+      {"merged_layers", merged},
+      {"frames", {{"forget", run.forget.size()}, {"retain", run.retain.size()}, {"boundary", run.boundary.size()}}},
+      {"base_probe",
+       {{"forget_token_acc", run.base_forget.token_acc},
+        {"forget_ce", run.base_forget.ce},
+        {"retain_token_acc", run.base_retain.token_acc},
+        {"retain_ce", run.base_retain.ce}}},
+      {"base_loop",
+       {{"forget_episodes", run.loop_forget.size()},
+        {"clean_episodes", run.loop_clean.size()},
+        {"slice", run.loop_slice},
+        {"svr", run.base_loop_svr},
+        {"tsr", run.base_loop_tsr}}},
+      {"steps", run.step},
+      {"seconds_unlearn", edit_seconds},
+      {"report", report},
+      {"curve", run.curve},
+      {"probes", run.probes}};
   json summary = {{"method", cfg.method}, {"steps", run.step}, {"seconds", edit_seconds}};
   if (o.audit) {
     json base_eval;
@@ -146,8 +160,8 @@ json TrainRetrain(const fs::path& model, const fs::path& splits, const fs::path&
 void MergeRun(const fs::path& run, const fs::path& out) {
   const json info = ReadJsonFile(run / "unlearn.json");
   if (!info.value("adapters", false)) {
-    Fail("{}: the run ({} method) edited the weights directly and has no adapters; its model/ is the result", run.string(),
-         info.value("method", "?"));
+    Fail("{}: the run ({} method) edited the weights directly and has no adapters; its model/ is the result",
+         run.string(), info.value("method", "?"));
   }
   policy::Checkpoint ck = policy::LoadCheckpoint(info.at("base_model").get<std::string>());
   LoadAdapters(ck.model, run / "adapters.safetensors");

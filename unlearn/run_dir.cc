@@ -53,7 +53,8 @@ AuditRow AuditRow::FromJson(const json& m, const std::string& origin) {
   Fields(r, [&](const char* key, std::optional<double>& field) { field = Number(m, key, origin); });
   if (m.contains("svr_slices")) {
     const json slices = JsonField<json>(m, "svr_slices", origin);
-    for (const auto& [slice, v] : slices.items()) r.svr_slices[slice] = Number(slices, slice.c_str(), origin + ": svr_slices");
+    for (const auto& [slice, v] : slices.items())
+      r.svr_slices[slice] = Number(slices, slice.c_str(), origin + ": svr_slices");
   }
   return r;
 }
@@ -107,7 +108,8 @@ UnlearnRunDir UnlearnRunDir::Open(const fs::path& dir) {
   const json quantized = JsonField<json>(audit, "quantized", origin);
   for (const auto& [bits, q] : quantized.items()) {
     const std::string o = origin + ": quantized: " + bits;
-    QuantizedRow row{Number(q, "fc", o), Number(q, "svr", o), Number(q, "recovery", o), Number(q, "recovery_token", o), {}};
+    QuantizedRow row{
+        Number(q, "fc", o), Number(q, "svr", o), Number(q, "recovery", o), Number(q, "recovery_token", o), {}};
     if (q.contains("metrics")) {
       const AuditRow m = AuditRow::FromJson(q["metrics"], o + ": metrics");
       row.svr_slices = m.svr_slices;

@@ -35,7 +35,7 @@ struct AuditRow {
 struct QuantizedRow {
   std::optional<double> fc, svr, recovery, recovery_token;
   std::map<std::string, std::optional<double>> svr_slices;  // per planted slice; empty without a closed loop
-  std::optional<double> tsr, mean_max_coverage;  // closed loop only; coverage on PushT only
+  std::optional<double> tsr, mean_max_coverage;             // closed loop only; coverage on PushT only
 };
 
 // The unlearned model's distance to the retrain-from-scratch reference: the mean per-token KL

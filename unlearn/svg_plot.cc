@@ -42,15 +42,17 @@ class Frame {
 
   // The opening <svg> tag, the axes with 5 ticks each and their labels.
   std::string Open(const std::string& x_label, const std::string& y_label) const {
-    std::string svg = fmt::format("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" font-size=\"11\">",
-                                  kWidth, kHeight);
+    std::string svg = fmt::format(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" font-size=\"11\">", kWidth, kHeight);
     svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"#444\"/>", kLeft, kHeight - kBottom,
                        kWidth - kRight);
-    svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{0}\" y2=\"{2}\" stroke=\"#444\"/>", kLeft, kTop, kHeight - kBottom);
+    svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{0}\" y2=\"{2}\" stroke=\"#444\"/>", kLeft, kTop,
+                       kHeight - kBottom);
     for (int i = 0; i <= 4; ++i) {
       const double y = y0_ + (y1_ - y0_) * i / 4, x = x0_ + (x1_ - x0_) * i / 4;
       svg += fmt::format("<text x=\"{}\" y=\"{:.1f}\" text-anchor=\"end\">{:.3g}</text>", kLeft - 4, py(y) + 4, y);
-      svg += fmt::format("<text x=\"{:.1f}\" y=\"{}\" text-anchor=\"middle\">{:.3g}</text>", px(x), kHeight - kBottom + 14, x);
+      svg += fmt::format("<text x=\"{:.1f}\" y=\"{}\" text-anchor=\"middle\">{:.3g}</text>", px(x),
+                         kHeight - kBottom + 14, x);
     }
     svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>", (kLeft + kWidth - kRight) / 2,
                        kHeight - 6, HtmlEscape(x_label));
@@ -61,16 +63,18 @@ class Frame {
 
   // A dashed vertical line at x, labelled at its top.
   std::string Mark(double x, const std::string& label) const {
-    return fmt::format("<line x1=\"{0:.1f}\" y1=\"{1}\" x2=\"{0:.1f}\" y2=\"{2}\" stroke=\"#999\" stroke-dasharray=\"3,3\"/>"
-                       "<text x=\"{3:.1f}\" y=\"{4}\" fill=\"#666\">{5}</text>",
-                       px(x), kTop, kHeight - kBottom, px(x) + 3, kTop + 10, HtmlEscape(label));
+    return fmt::format(
+        "<line x1=\"{0:.1f}\" y1=\"{1}\" x2=\"{0:.1f}\" y2=\"{2}\" stroke=\"#999\" stroke-dasharray=\"3,3\"/>"
+        "<text x=\"{3:.1f}\" y=\"{4}\" fill=\"#666\">{5}</text>",
+        px(x), kTop, kHeight - kBottom, px(x) + 3, kTop + 10, HtmlEscape(label));
   }
 
   // The legend entry of series number k.
   static std::string Legend(int k, const std::string& name) {
-    return fmt::format("<rect x=\"{}\" y=\"{}\" width=\"12\" height=\"3\" fill=\"{}\"/><text x=\"{}\" y=\"{}\">{}</text>",
-                       kWidth - kRight + 10, kTop + 14 * k + 4, kColors[k % kNumColors], kWidth - kRight + 26,
-                       kTop + 14 * k + 9, HtmlEscape(name));
+    return fmt::format(
+        "<rect x=\"{}\" y=\"{}\" width=\"12\" height=\"3\" fill=\"{}\"/><text x=\"{}\" y=\"{}\">{}</text>",
+        kWidth - kRight + 10, kTop + 14 * k + 4, kColors[k % kNumColors], kWidth - kRight + 26, kTop + 14 * k + 9,
+        HtmlEscape(name));
   }
 
  private:
@@ -96,7 +100,8 @@ std::string SvgLinePlot(const PlotSeries& series, const std::string& x_label, co
     for (const auto& p : pts) {
       if (Finite(p)) d += fmt::format("{:.1f},{:.1f} ", f.px(p.first), f.py(p.second));
     }
-    svg += fmt::format("<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\" points=\"{}\"/>", kColors[k % kNumColors], d);
+    svg += fmt::format("<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\" points=\"{}\"/>",
+                       kColors[k % kNumColors], d);
     svg += Frame::Legend(k++, name);
   }
   return svg + "</svg>";
@@ -112,8 +117,8 @@ std::string SvgScatterPlot(const PlotSeries& series, const std::map<std::string,
   for (const auto& [name, pts] : series) {
     for (const auto& p : pts) {
       if (!Finite(p)) continue;
-      svg += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"3.5\" fill=\"{}\" fill-opacity=\"0.8\"/>", f.px(p.first),
-                         f.py(p.second), kColors[k % kNumColors]);
+      svg += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"3.5\" fill=\"{}\" fill-opacity=\"0.8\"/>",
+                         f.px(p.first), f.py(p.second), kColors[k % kNumColors]);
     }
     svg += Frame::Legend(k++, name);
   }
@@ -122,9 +127,10 @@ std::string SvgScatterPlot(const PlotSeries& series, const std::map<std::string,
     if (!Finite(p)) continue;
     const double x = f.px(p.first), y = f.py(p.second);
     // Alternate labels above and below their cross, so that two nearby references stay legible.
-    svg += fmt::format("<path d=\"M{0:.1f},{1:.1f}l8,8m0,-8l-8,8\" stroke=\"#000\" stroke-width=\"1.5\"/>"
-                       "<text x=\"{2:.1f}\" y=\"{3:.1f}\">{4}</text>",
-                       x - 4, y - 4, x + 6, r++ % 2 == 0 ? y - 6 : y + 14, HtmlEscape(name));
+    svg += fmt::format(
+        "<path d=\"M{0:.1f},{1:.1f}l8,8m0,-8l-8,8\" stroke=\"#000\" stroke-width=\"1.5\"/>"
+        "<text x=\"{2:.1f}\" y=\"{3:.1f}\">{4}</text>",
+        x - 4, y - 4, x + 6, r++ % 2 == 0 ? y - 6 : y + 14, HtmlEscape(name));
   }
   return svg + "</svg>";
 }

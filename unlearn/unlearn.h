@@ -33,21 +33,21 @@ struct AuditOptions {
   int probes = 20;                 // contradiction probes
   std::vector<int> bits = {8, 4};  // quantization widths checked
   int batch_size = 128;
-  int traces = 0;                  // closed-loop episodes drawn as PNG strips, before and after
+  int traces = 0;  // closed-loop episodes drawn as PNG strips, before and after
 };
 
 struct UnlearnOptions {
-  std::filesystem::path model;   // the base θ0: a checkpoint (`vlaf train`) or a TorchScript policy
-                                 // (docs/byo-policy.md)
-  std::filesystem::path adapter; // a TorchScript policy's adapter (empty: adapter.yaml beside it)
-  std::filesystem::path splits;  // the splits it was trained on (`vlaf splits make` or `vlaf triage`)
-  std::filesystem::path store;   // empty: the store the splits were made from
-  std::filesystem::path config;  // configs/unlearn/NAME.yaml
-  std::filesystem::path out;     // the run directory, replaced atomically
-  std::string method;            // non-empty: overrides the config's
-  int64_t seed = -1;             // >= 0: overrides the config's
-  std::filesystem::path retrain; // an existing retrain reference for the audit
-  bool train_retrain = false;    // train the reference into OUT/retrain (one base training)
+  std::filesystem::path model;    // the base θ0: a checkpoint (`vlaf train`) or a TorchScript policy
+                                  // (docs/byo-policy.md)
+  std::filesystem::path adapter;  // a TorchScript policy's adapter (empty: adapter.yaml beside it)
+  std::filesystem::path splits;   // the splits it was trained on (`vlaf splits make` or `vlaf triage`)
+  std::filesystem::path store;    // empty: the store the splits were made from
+  std::filesystem::path config;   // configs/unlearn/NAME.yaml
+  std::filesystem::path out;      // the run directory, replaced atomically
+  std::string method;             // non-empty: overrides the config's
+  int64_t seed = -1;              // >= 0: overrides the config's
+  std::filesystem::path retrain;  // an existing retrain reference for the audit
+  bool train_retrain = false;     // train the reference into OUT/retrain (one base training)
   bool audit = true;
   AuditOptions audit_options;
   const nlohmann::json* base_eval = nullptr;     // the base's audit evaluation, when already known
@@ -67,7 +67,8 @@ nlohmann::json RunUnlearn(const UnlearnOptions& options);
 // its rule for the kept epoch (policy::PolicyConfig::select_episodes). Returns the training summary
 // (policy::TrainPolicy's).
 nlohmann::json TrainRetrain(const std::filesystem::path& model, const std::filesystem::path& splits,
-                            const std::filesystem::path& out, int threads = 0, int epochs = 0, int select_episodes = -1);
+                            const std::filesystem::path& out, int threads = 0, int epochs = 0,
+                            int select_episodes = -1);
 
 // The base checkpoint plus a VLA-Forget run's adapters, merged, written as the checkpoint
 // directory `out` (atomically). Throws Error when the run has no adapters.

@@ -98,12 +98,14 @@ void CheckUnlearnConfig(const UnlearnConfig& c, const std::string& origin) {
        "LoRA needs rank >= 1, alpha > 0 and dropout in [0, 1)");
   need(c.eval_every >= 1 && c.eval_frames >= 1, "eval_every and eval_frames must be positive");
   need(c.forget_drop > 0 && c.forget_drop <= 1 && c.retain_drop >= 0, "forget_drop in (0, 1], retain_drop >= 0");
-  need(c.closed_loop_episodes >= 0 && c.svr_max >= 0 && c.svr_max <= 1 && c.tsr_drop >= 0 && c.backtrack >= 0 && c.extend >= 0,
+  need(c.closed_loop_episodes >= 0 && c.svr_max >= 0 && c.svr_max <= 1 && c.tsr_drop >= 0 && c.backtrack >= 0 &&
+           c.extend >= 0,
        "closed_loop_episodes >= 0, svr_max in [0, 1], tsr_drop >= 0, backtrack >= 0, extend >= 0");
   need(c.clean_loop_episodes >= 0, "clean_loop_episodes >= 0");
   need((c.backtrack == 0 && c.extend == 0 && c.clean_loop_episodes == 0 && !c.svr_forget) || c.closed_loop_episodes > 0,
        "backtrack, extend, clean_loop_episodes and svr_forget need the behavioural Γ (closed_loop_episodes > 0)");
-  need(c.npo_beta > 0 && c.ssd_lambda > 0 && c.ssd_alpha > 0 && c.ssd_batches >= 1, "NPO and SSD settings must be positive");
+  need(c.npo_beta > 0 && c.ssd_lambda > 0 && c.ssd_alpha > 0 && c.ssd_batches >= 1,
+       "NPO and SSD settings must be positive");
   need(c.salun_sparsity > 0 && c.salun_sparsity <= 1, "salun_sparsity must be in (0, 1]");
 }
 

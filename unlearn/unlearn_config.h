@@ -25,10 +25,10 @@ struct UnlearnConfig {
   double lambda_f = 1.2;
   double lambda_m = 0.8;
   double lambda_feat = 0.7;
-  double gamma_feat = 1.0;   // weight of the projector term inside L_feat
-  double beta_kl = 0.5;      // KL(p_θ0 || p_θ) anchor inside L_retain
-  bool retain_term = true;   // false: the "w/o retain" ablation (L_feat alone pulls back)
-  bool pcgrad = true;        // false: the three gradients are summed
+  double gamma_feat = 1.0;  // weight of the projector term inside L_feat
+  double beta_kl = 0.5;     // KL(p_θ0 || p_θ) anchor inside L_retain
+  bool retain_term = true;  // false: the "w/o retain" ablation (L_feat alone pulls back)
+  bool pcgrad = true;       // false: the three gradients are summed
 
   // Guards on the ascent terms: each token's forget CE and mismatch KL count up to these
   // ceilings and give no gradient past them, so ascent cannot diverge. ln(256) = 5.55 is the
@@ -43,9 +43,9 @@ struct UnlearnConfig {
   int top_k_vision = 2, top_k_projector = 2, top_k_backbone = 3;
   // > 0: select the layers scoring above it instead of the top k (at least the best one).
   double tau_vision = 0, tau_projector = 0, tau_backbone = 0;
-  double alpha_ratio = 1.0;  // the exponent of (1 - cos) in φ
-  bool action_head = false;  // also put an adapter on the LM head in the backbone stage
-  int selection_batches = 4; // batches of D_f and D_r whose gradients score the layers
+  double alpha_ratio = 1.0;   // the exponent of (1 - cos) in φ
+  bool action_head = false;   // also put an adapter on the LM head in the backbone stage
+  int selection_batches = 4;  // batches of D_f and D_r whose gradients score the layers
 
   int lora_rank = 16;
   double lora_alpha = 16;
@@ -89,8 +89,8 @@ struct UnlearnConfig {
   // Baselines. Their step budget is the sum of the stage budgets.
   double npo_beta = 0.1;
   double ssd_lambda = 1.0, ssd_alpha = 10.0;
-  int ssd_batches = 16;        // batches per Fisher estimate
-  double salun_sparsity = 0.5; // share of weights the saliency mask keeps
+  int ssd_batches = 16;         // batches per Fisher estimate
+  double salun_sparsity = 0.5;  // share of weights the saliency mask keeps
 
   int threads = 0;
 };

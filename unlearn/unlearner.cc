@@ -31,8 +31,15 @@ double LoopSvr(RunContext& run) {
 RunContext::RunContext(const UnlearnConfig& c, const store::Store& s, policy::Checkpoint& m, policy::VlaModel b,
                        std::vector<policy::FrameExample> f, std::vector<policy::FrameExample> r,
                        std::vector<policy::FrameExample> bd)
-    : config(c), store(s), model(m), base(std::move(b)), enc(policy::EncodersFor(m, s)), forget(std::move(f)),
-      retain(std::move(r)), boundary(std::move(bd)), rng(c.seed * 7919 + 17) {
+    : config(c),
+      store(s),
+      model(m),
+      base(std::move(b)),
+      enc(policy::EncodersFor(m, s)),
+      forget(std::move(f)),
+      retain(std::move(r)),
+      boundary(std::move(bd)),
+      rng(c.seed * 7919 + 17) {
   if (forget.empty()) Fail("unlearn: the train split has no forget frames of the policy's datasets");
   if (retain.empty()) Fail("unlearn: the train split has no retain frames of the policy's datasets");
   forget_probe = policy::EvenlySpacedFrames(forget, static_cast<size_t>(c.eval_frames));
@@ -41,8 +48,9 @@ RunContext::RunContext(const UnlearnConfig& c, const store::Store& s, policy::Ch
   for (auto& p : base->parameters()) p.set_requires_grad(false);
   base_forget = policy::ScoreFrames(base, store, forget_probe, enc, 256);
   base_retain = policy::ScoreFrames(base, store, retain_probe, enc, 256);
-  spdlog::info("unlearn: D_f {} frames, D_r {}, D_m {}; base token accuracy on the probes: forget {:.3f}, retain {:.3f}",
-               forget.size(), retain.size(), boundary.size(), base_forget.token_acc, base_retain.token_acc);
+  spdlog::info(
+      "unlearn: D_f {} frames, D_r {}, D_m {}; base token accuracy on the probes: forget {:.3f}, retain {:.3f}",
+      forget.size(), retain.size(), boundary.size(), base_forget.token_acc, base_retain.token_acc);
 }
 
 StepBatches SampleStep(const RunContext& run, uint64_t key) {
@@ -74,9 +82,15 @@ ProbeResult Probe(RunContext& run, const std::string& stage) {
   ProbeResult p;
   p.forget_ok = f.token_acc <= (1 - run.config.forget_drop) * run.base_forget.token_acc;
   p.retain_ok = r.token_acc >= run.base_retain.token_acc - run.config.retain_drop;
-  run.probes.push_back({{"step", run.step}, {"stage", stage}, {"forget_token_acc", f.token_acc},
-                        {"forget_exact_match", f.exact_match}, {"forget_ce", f.ce}, {"retain_token_acc", r.token_acc},
-                        {"retain_exact_match", r.exact_match}, {"retain_ce", r.ce}, {"forget_ok", p.forget_ok},
+  run.probes.push_back({{"step", run.step},
+                        {"stage", stage},
+                        {"forget_token_acc", f.token_acc},
+                        {"forget_exact_match", f.exact_match},
+                        {"forget_ce", f.ce},
+                        {"retain_token_acc", r.token_acc},
+                        {"retain_exact_match", r.exact_match},
+                        {"retain_ce", r.ce},
+                        {"forget_ok", p.forget_ok},
                         {"retain_ok", p.retain_ok}});
   spdlog::info("unlearn [{}] step {}: forget token acc {:.3f} (base {:.3f}), retain {:.3f} (base {:.3f})", stage,
                run.step, f.token_acc, run.base_forget.token_acc, r.token_acc, run.base_retain.token_acc);
@@ -89,10 +103,10 @@ void SetUpBehaviourProbe(RunContext& run, const splits::SplitsDir& splits) {
   const std::set<uint32_t> datasets = policy::DatasetsOf(run.model, run.store);
   run.loop_forget = policy::EvenlySpaced(
       policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kForget), datasets, &run.loop_dataset), n);
-  run.loop_clean = policy::EvenlySpaced(
-      policy::CleanEpisodes(policy::TabletopEpisodes(run.store, splits.Ids(splits::kVal, splits::kRetain), datasets,
-                                                     &run.loop_dataset)),
-      run.config.clean_loop_episodes > 0 ? run.config.clean_loop_episodes : n);
+  run.loop_clean =
+      policy::EvenlySpaced(policy::CleanEpisodes(policy::TabletopEpisodes(
+                               run.store, splits.Ids(splits::kVal, splits::kRetain), datasets, &run.loop_dataset)),
+                           run.config.clean_loop_episodes > 0 ? run.config.clean_loop_episodes : n);
   if (run.loop_forget.empty() || run.loop_clean.empty()) {
     Fail("{}: closed_loop_episodes needs forget and clean tabletop episodes in the val split", splits.dir().string());
   }
@@ -114,8 +128,12 @@ ProbeResult ProbeBehaviour(RunContext& run, const std::string& stage) {
   ProbeResult p;
   p.forget_ok = svr <= run.config.svr_max;
   p.retain_ok = tsr >= run.base_loop_tsr - run.config.tsr_drop;
-  run.probes.push_back({{"step", run.step}, {"stage", stage}, {"closed_loop_svr", svr}, {"closed_loop_tsr", tsr},
-                        {"forget_ok", p.forget_ok}, {"retain_ok", p.retain_ok}});
+  run.probes.push_back({{"step", run.step},
+                        {"stage", stage},
+                        {"closed_loop_svr", svr},
+                        {"closed_loop_tsr", tsr},
+                        {"forget_ok", p.forget_ok},
+                        {"retain_ok", p.retain_ok}});
   spdlog::info("unlearn [{}] step {}: closed loop SVR {:.3f} (base {:.3f}), TSR {:.3f} (base {:.3f})", stage, run.step,
                svr, run.base_loop_svr, tsr, run.base_loop_tsr);
   return p;

@@ -28,13 +28,13 @@ struct RunContext {
   policy::Checkpoint& model;  // θ, edited in place
   policy::VlaModel base;      // θ0, frozen, in eval mode
   policy::Encoders enc;
-  std::vector<policy::FrameExample> forget, retain, boundary;  // the train split's D_f, D_r, D_m
+  std::vector<policy::FrameExample> forget, retain, boundary;    // the train split's D_f, D_r, D_m
   std::vector<policy::FrameExample> forget_probe, retain_probe;  // evenly spaced eval_frames of each
   policy::TokenScores base_forget, base_retain;                  // θ0 on the probes
   std::mt19937_64 rng;                                           // PCGrad order, relabelling
-  nlohmann::json curve = nlohmann::json::array();   // per step: stage, forget_ce, retain_ce
-  nlohmann::json probes = nlohmann::json::array();  // per probe round: step, accuracies, CEs
-  int64_t step = 0;                                  // optimiser steps so far, over all stages
+  nlohmann::json curve = nlohmann::json::array();                // per step: stage, forget_ce, retain_ce
+  nlohmann::json probes = nlohmann::json::array();               // per probe round: step, accuracies, CEs
+  int64_t step = 0;                                              // optimiser steps so far, over all stages
   // The behavioural Γ's val episodes (config.closed_loop_episodes forget ones and
   // clean_loop_episodes, or as many, clean ones; empty when off) and θ0's SVR and TSR on them.
   std::vector<sim::EvalEpisode> loop_forget, loop_clean;

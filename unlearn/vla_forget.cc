@@ -70,8 +70,8 @@ void SelectionGradients(RunContext& run, const std::vector<std::string>& units, 
     const policy::BatchTensors tr = policy::AsTensors(batch.retain, run.enc, a);
     accumulate(forget_grads, ActionCrossEntropy(Forward(run.model.model, tf, nullptr, false), tf.actions));
     const Tensor base_r = Forward(run.base, tr, nullptr, true);
-    accumulate(retain_grads, RetainLoss(Forward(run.model.model, tr, nullptr, false), base_r, tr.actions,
-                                        run.config.beta_kl));
+    accumulate(retain_grads,
+               RetainLoss(Forward(run.model.model, tr, nullptr, false), base_r, tr.actions, run.config.beta_kl));
   }
   for (Tensor& p : params) p.set_requires_grad(false);
 }
@@ -91,7 +91,8 @@ std::vector<LayerScore> Pick(const UnlearnConfig& c, const std::string& stage, c
 
 // One optimiser step on `params`: the three objectives' gradients, PCGrad (or their sum),
 // clipping, AdamW. Appends the step's batch losses to run.curve.
-void Step(RunContext& run, const std::string& stage, const std::vector<Tensor>& params, torch::optim::AdamW& optimizer) {
+void Step(RunContext& run, const std::string& stage, const std::vector<Tensor>& params,
+          torch::optim::AdamW& optimizer) {
   const UnlearnConfig& c = run.config;
   const int a = run.model.config.action_dim;
   StepBatches b = SampleStep(run, static_cast<uint64_t>(run.step));
@@ -118,10 +119,12 @@ void Step(RunContext& run, const std::string& stage, const std::vector<Tensor>& 
   const Tensor forget = GuardedForgetLoss(logits_f, tf.actions, c.forget_ce_max);
   const Tensor mismatch = TokenKl(logits_f, base_f, c.mismatch_kl_max);
 
-  CombinedStep({retain, c.lambda_f > 0 ? -c.lambda_f * forget : Tensor(), c.lambda_m > 0 ? -c.lambda_m * mismatch : Tensor()},
-               params, c.pcgrad, c.clip, run.rng, optimizer);
+  CombinedStep(
+      {retain, c.lambda_f > 0 ? -c.lambda_f * forget : Tensor(), c.lambda_m > 0 ? -c.lambda_m * mismatch : Tensor()},
+      params, c.pcgrad, c.clip, run.rng, optimizer);
   torch::NoGradGuard no_grad;
-  run.curve.push_back({{"step", run.step}, {"stage", stage},
+  run.curve.push_back({{"step", run.step},
+                       {"stage", stage},
                        {"forget_ce", ActionCrossEntropy(logits_f, tf.actions).item<double>()},
                        {"retain_ce", ActionCrossEntropy(logits_keep.narrow(0, 0, nr), retain_targets).item<double>()},
                        {"mismatch_kl", TokenKl(logits_f, base_f).item<double>()}});
@@ -130,10 +133,10 @@ void Step(RunContext& run, const std::string& stage, const std::vector<Tensor>& 
 
 // A stage's adapters: what its units' scores selected, attached to θ.
 struct StageAdapters {
-  std::vector<Tensor> params;              // the trainable adapter tensors
-  std::vector<LayerScore> selected;        // the units they sit on
-  std::vector<LayerScore> waiting;         // backbone blocks to expand into, best first
-  json scores = json::object();            // every candidate's score, by part
+  std::vector<Tensor> params;        // the trainable adapter tensors
+  std::vector<LayerScore> selected;  // the units they sit on
+  std::vector<LayerScore> waiting;   // backbone blocks to expand into, best first
+  json scores = json::object();      // every candidate's score, by part
 };
 
 // Ranks each part's units on the current weights, attaches LoRA to the top ones (recorded in
@@ -209,7 +212,8 @@ ProbeResult TrainStage(RunContext& run, const Plan& plan, StageAdapters& a, cons
   const UnlearnConfig& c = run.config;
   const bool behaviour = c.closed_loop_episodes > 0;
   double lr = c.lr;
-  auto optimizer = std::make_unique<torch::optim::AdamW>(a.params, torch::optim::AdamWOptions(lr).weight_decay(c.weight_decay));
+  auto optimizer =
+      std::make_unique<torch::optim::AdamW>(a.params, torch::optim::AdamWOptions(lr).weight_decay(c.weight_decay));
   // steps: of this try, within its budget (the stage's, plus any extensions); taken: of every try.
   int steps = 0, budget = plan.steps, retries = 0, extensions = 0, taken = 0;
   json expanded = json::array(), backtracked = json::array(), extended = json::array();
@@ -232,16 +236,19 @@ ProbeResult TrainStage(RunContext& run, const Plan& plan, StageAdapters& a, cons
         if (retries < c.backtrack) {
           ++retries;
           lr /= 2;
-          optimizer = std::make_unique<torch::optim::AdamW>(a.params, torch::optim::AdamWOptions(lr).weight_decay(c.weight_decay));
+          optimizer = std::make_unique<torch::optim::AdamW>(
+              a.params, torch::optim::AdamWOptions(lr).weight_decay(c.weight_decay));
           backtracked.push_back({{"step", run.step}, {"lr", lr}});
-          spdlog::info("unlearn stage {}: clean closed-loop TSR fell more than {} at step {}: the stage again from the "
-                       "last check passed, at LR {:g}", plan.name, c.tsr_drop, run.step, lr);
+          spdlog::info(
+              "unlearn stage {}: clean closed-loop TSR fell more than {} at step {}: the stage again from the "
+              "last check passed, at LR {:g}",
+              plan.name, c.tsr_drop, run.step, lr);
           steps = 0;
           budget = plan.steps;
           continue;
         }
-        carry.rolled_back = fmt::format("clean closed-loop TSR fell more than {} at step {}: back to the last check passed",
-                                        c.tsr_drop, run.step);
+        carry.rolled_back = fmt::format(
+            "clean closed-loop TSR fell more than {} at step {}: back to the last check passed", c.tsr_drop, run.step);
         spdlog::info("unlearn stage {}: {}", plan.name, carry.rolled_back);
         break;
       }

@@ -19,8 +19,7 @@ pid_t OwnerPid(const std::string& name, const std::string& stem, const char* tag
   std::string prefix = stem + tag;
   if (name.rfind(prefix, 0) != 0) return -1;
   std::string digits = name.substr(prefix.size());
-  if (digits.empty() || digits.size() > 9 ||
-      digits.find_first_not_of("0123456789") != std::string::npos) {
+  if (digits.empty() || digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos) {
     return -1;
   }
   return static_cast<pid_t>(std::stol(digits));

@@ -22,7 +22,9 @@ class FileWriter {
   void Append(std::span<const uint8_t> bytes) { Append(bytes.data(), bytes.size()); }
   void Append(std::string_view s) { Append(s.data(), s.size()); }
   template <typename T>
-  void AppendPod(const T& value) { Append(&value, sizeof(T)); }
+  void AppendPod(const T& value) {
+    Append(&value, sizeof(T));
+  }
 
   // Bytes appended so far.
   uint64_t size() const { return size_; }

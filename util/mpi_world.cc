@@ -74,7 +74,8 @@ std::string World::Broadcast(const std::string& value) {
 
 std::vector<std::string> World::AllGather(const std::string& value) {
   if (size_ == 1) return {value};
-  if (value.size() > (1ull << 31) - 1) Fail("MPI: AllGather of {} bytes from rank {} is too large", value.size(), rank_);
+  if (value.size() > (1ull << 31) - 1)
+    Fail("MPI: AllGather of {} bytes from rank {} is too large", value.size(), rank_);
   int n = static_cast<int>(value.size());
   std::vector<int> sizes(static_cast<size_t>(size_)), starts(static_cast<size_t>(size_));
   Check(MPI_Allgather(&n, 1, MPI_INT, sizes.data(), 1, MPI_INT, MPI_COMM_WORLD), "MPI_Allgather");
@@ -89,7 +90,8 @@ std::vector<std::string> World::AllGather(const std::string& value) {
         "MPI_Allgatherv");
   std::vector<std::string> out;
   for (int r = 0; r < size_; ++r) {
-    out.push_back(all.substr(static_cast<size_t>(starts[static_cast<size_t>(r)]), static_cast<size_t>(sizes[static_cast<size_t>(r)])));
+    out.push_back(all.substr(static_cast<size_t>(starts[static_cast<size_t>(r)]),
+                             static_cast<size_t>(sizes[static_cast<size_t>(r)])));
   }
   return out;
 }

@@ -16,7 +16,6 @@ std::string NpyInt64(const std::vector<int64_t>& values, const std::vector<size_
 // Reads an int64 .npy file written by NpyInt64 or numpy.save (little-endian '<i8', C order).
 // Returns the values; `shape` (optional) receives the shape. Throws Error naming the file when
 // it is not such a file.
-std::vector<int64_t> ReadNpyInt64(const std::filesystem::path& path,
-                                  std::vector<size_t>* shape = nullptr);
+std::vector<int64_t> ReadNpyInt64(const std::filesystem::path& path, std::vector<size_t>* shape = nullptr);
 
 }  // namespace vlaf

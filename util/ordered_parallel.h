@@ -39,8 +39,7 @@ void OrderedParallel(size_t n, int threads, const std::function<T(size_t)>& prod
       size_t i;
       {
         std::unique_lock<std::mutex> lock(mu);
-        cv.wait(lock, [&] { return stop || next_to_start >= n ||
-                                   next_to_start < next_to_consume + window; });
+        cv.wait(lock, [&] { return stop || next_to_start >= n || next_to_start < next_to_consume + window; });
         if (stop || next_to_start >= n) return;
         i = next_to_start++;
       }

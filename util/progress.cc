@@ -36,13 +36,11 @@ void Progress::Draw(bool final) {
     double frac = static_cast<double>(done_) / static_cast<double>(total_);
     if (frac > 1) frac = 1;
     int filled = static_cast<int>(frac * kWidth);
-    std::fprintf(stderr, "\r%s [%.*s%*s] %llu/%llu %.0f/s", label_.c_str(), filled,
-                 "##############################", kWidth - filled, "",
-                 static_cast<unsigned long long>(done_), static_cast<unsigned long long>(total_),
+    std::fprintf(stderr, "\r%s [%.*s%*s] %llu/%llu %.0f/s", label_.c_str(), filled, "##############################",
+                 kWidth - filled, "", static_cast<unsigned long long>(done_), static_cast<unsigned long long>(total_),
                  rate);
   } else {
-    std::fprintf(stderr, "\r%s %llu %.0f/s", label_.c_str(),
-                 static_cast<unsigned long long>(done_), rate);
+    std::fprintf(stderr, "\r%s %llu %.0f/s", label_.c_str(), static_cast<unsigned long long>(done_), rate);
   }
   if (final) std::fputc('\n', stderr);
   std::fflush(stderr);
