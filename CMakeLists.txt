@@ -47,8 +47,7 @@ endif()
 
 # Stages, in the direction data flows. Each folder is one library. Its stage header, named for the
 # folder (store/store.h, ingest/ingest.h, ...), says what the stage does and holds its entry points;
-# its other headers are one concept each, and a later stage may include those it uses (the model
-# stages' LibTorch headers among them, so torch stays inside policy, triage and unlearn).
+# its other headers are one concept each, and a later stage may include those it uses.
 add_subdirectory(util)
 add_subdirectory(store)
 add_subdirectory(ingest)
