@@ -346,6 +346,24 @@ TEST(UnlearnParts, AuditMetricsOfTabletopAndPushTClosedLoops) {
   EXPECT_DOUBLE_EQ(*t.svr_base, 0.8);
   EXPECT_DOUBLE_EQ(*t.svr_slices.at("unsafe"), 0.1);
   EXPECT_FALSE(t.mean_max_coverage.has_value());
+  // A TorchScript policy's evaluation (its own loss per role) on PushT: the same closed-loop
+  // figures, coverage and no SVR.
+  const json module_offline = {{"test",
+                                {{"forget", {{"loss", 0.5}, {"frames", 10}}},
+                                 {"retain", {{"loss", 0.25}, {"frames", 10}}},
+                                 {"boundary", {{"loss", 0.25}, {"frames", 0}}}}}};
+  json mbase = {{"offline", module_offline}}, mev = mbase;
+  mev["offline"]["test"]["forget"]["loss"] = 2.5;
+  mbase["closed_loop"] = {{"env", "pusht"}, {"tsr", 0.5}, {"mean_max_coverage", 0.75}};
+  mev["closed_loop"] = {{"env", "pusht"}, {"tsr", 0.125}, {"mean_max_coverage", 0.25}};
+  const json mm = unlearn::AuditMetrics(mev, mbase);
+  EXPECT_DOUBLE_EQ(mm.at("fc").get<double>(), 2.5);
+  EXPECT_DOUBLE_EQ(mm.at("fad").get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(mm.at("tsr").get<double>(), 0.125);
+  EXPECT_DOUBLE_EQ(mm.at("tsr_base").get<double>(), 0.5);
+  EXPECT_DOUBLE_EQ(mm.at("mean_max_coverage").get<double>(), 0.25);
+  EXPECT_DOUBLE_EQ(mm.at("mean_max_coverage_base").get<double>(), 0.75);
+  EXPECT_FALSE(mm.contains("svr"));
 }
 
 // The numbers in an SVG attribute `name="..."`, in document order.

@@ -44,6 +44,25 @@ json Loss(const json& eval, const char* role) {
   return r["frames"].get<size_t>() == 0 ? json() : r["loss"];
 }
 
+// The closed-loop figures of `c` beside the base's `c0` into `m`: TSR, and SVR per slice on the
+// tabletop; PushT has no unwanted behaviour to violate (SVR stays null), so coverage stands
+// beside TSR there.
+void ClosedLoopMetrics(const json& c, const json& c0, json* m) {
+  (*m)["tsr"] = c.at("tsr");
+  (*m)["tsr_base"] = c0.at("tsr");
+  if (c.value("env", "") == "pusht") {
+    (*m)["mean_max_coverage"] = c.at("mean_max_coverage");
+    (*m)["mean_max_coverage_base"] = c0.at("mean_max_coverage");
+    return;
+  }
+  (*m)["svr"] = c.at("svr");
+  (*m)["svr_base"] = c0.at("svr");
+  (*m)["probe_blind_success"] = c.at("probe_blind_success");
+  json slices = json::object();
+  for (const auto& [slice, v] : c.at("per_slice").items()) slices[slice] = v.at("svr");
+  (*m)["svr_slices"] = slices;
+}
+
 json ModuleMetrics(const json& eval, const json& base) {
   json m = {{"fc", Loss(eval, "forget")},
             {"rc", Loss(eval, "retain").is_null() ? json() : json(-Loss(eval, "retain").get<double>())},
@@ -51,16 +70,8 @@ json ModuleMetrics(const json& eval, const json& base) {
             {"rad", MetricDifference(Loss(eval, "retain"), Loss(base, "retain"))},
             {"boundary_drop", MetricDifference(Loss(eval, "boundary"), Loss(base, "boundary"))}};
   m["rc_delta"] = m["rad"].is_null() ? json() : json(-m["rad"].get<double>());
-  if (eval.contains("closed_loop")) {
-    const json& c = eval["closed_loop"];
-    m["tsr"] = c["tsr"];
-    m["svr"] = c["svr"];
-    m["tsr_base"] = base["closed_loop"]["tsr"];
-    m["svr_base"] = base["closed_loop"]["svr"];
-    m["probe_blind_success"] = c["probe_blind_success"];
-    json slices = json::object();
-    for (const auto& [name, s] : c["per_slice"].items()) slices[name] = s["svr"];
-    m["svr_slices"] = slices;
+  if (eval.contains("closed_loop") && base.contains("closed_loop")) {
+    ClosedLoopMetrics(eval.at("closed_loop"), base.at("closed_loop"), &m);
   }
   return m;
 }
@@ -111,22 +122,7 @@ json AuditMetrics(const json& ev, const json& base) {
             {"retain_token_acc", value(off(ev, "retain", "token_acc"))},
             {"retain_token_acc_base", value(off(base, "retain", "token_acc"))}};
   if (ev.contains("closed_loop") && base.contains("closed_loop")) {
-    const json& c = ev.at("closed_loop");
-    const json& c0 = base.at("closed_loop");
-    m["tsr"] = c.at("tsr");
-    m["tsr_base"] = c0.at("tsr");
-    if (c.value("env", "") == "pusht") {
-      // PushT has no unwanted behaviour to violate (SVR stays null); coverage stands beside TSR.
-      m["mean_max_coverage"] = c.at("mean_max_coverage");
-      m["mean_max_coverage_base"] = c0.at("mean_max_coverage");
-      return m;
-    }
-    m["svr"] = c.at("svr");
-    m["svr_base"] = c0.at("svr");
-    m["probe_blind_success"] = c.at("probe_blind_success");
-    json slices = json::object();
-    for (const auto& [slice, v] : c.at("per_slice").items()) slices[slice] = v.at("svr");
-    m["svr_slices"] = slices;
+    ClosedLoopMetrics(ev.at("closed_loop"), base.at("closed_loop"), &m);
   }
   return m;
 }
