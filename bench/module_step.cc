@@ -29,6 +29,8 @@ c10::impl::GenericDict AsIValueDict(const policy::ModuleBatch& b) {
 
 nlohmann::json MeasureModuleStep(const fs::path& model, const splits::SplitsDir& sdir, const store::Store& store,
                                  int steps, int threads) {
+  // 0 means "torch's default" here as elsewhere; the Python reference needs the number itself.
+  if (threads <= 0) threads = torch::get_num_threads();
   auto p = policy::TorchScriptPolicy::Load(policy::TorchScriptModule(model));
   const policy::ModuleInputs in = p->InputsFor(store);
   auto batch = [&](splits::Role r) {
