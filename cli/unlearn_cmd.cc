@@ -78,7 +78,11 @@ void AddUnlearnCommands(CLI::App& app) {
     fmt::print("  FC {}  RC {}  FAD {} (token {})  RAD {} (token {})  boundary drop {}\n", FormatMetric(mt.fc),
                FormatMetric(mt.rc), FormatMetric(mt.fad), FormatMetric(mt.fad_token), FormatMetric(mt.rad),
                FormatMetric(mt.rad_token), FormatMetric(mt.boundary_drop));
-    if (mt.tsr) {
+    if (mt.tsr && mt.mean_max_coverage) {  // PushT: no unwanted behaviour, coverage beside TSR
+      fmt::print("  TSR {} (base {})  mean max coverage {} (base {})\n", FormatMetric(mt.tsr),
+                 FormatMetric(mt.tsr_base), FormatMetric(mt.mean_max_coverage),
+                 FormatMetric(mt.mean_max_coverage_base));
+    } else if (mt.tsr) {
       fmt::print("  TSR {} (base {})  SVR {} (base {})\n", FormatMetric(mt.tsr), FormatMetric(mt.tsr_base),
                  FormatMetric(mt.svr), FormatMetric(mt.svr_base));
     }

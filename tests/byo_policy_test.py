@@ -358,6 +358,19 @@ if pusht_checked:
         assert r.returncode == 0, r.stderr
         out = json.loads(r.stdout)
         assert out["closed_loop"]["episodes"] == 2 and out["offline"]["test"]["retain"]["loss"] > 0, out
+    # Unlearning and its audit on the PushT module: the closed loop's coverage stands beside TSR
+    # (PushT has no SVR), in audit.json and in the command's summary.
+    pcfg = f"{work}/pusht_ga.yaml"
+    open(pcfg, "w").write(f"inherit: {ROOT}/configs/unlearn/ga.yaml\n"
+                          "steps_vision: 2\nsteps_projector: 2\nsteps_backbone: 2\nbatch_size: 8\n"
+                          "eval_every: 3\neval_frames: 32\n")
+    r = run("unlearn", "--model", f"{work}/pusht_example_flow", "--splits", f"{pz}/splits", "--config", pcfg,
+            "--out", f"{work}/pusht_unlearned", "--max-episodes", "1", "--bits", "8")
+    assert r.returncode == 0, r.stderr
+    pm = json.load(open(f"{work}/pusht_unlearned/audit.json"))["metrics"]
+    assert 0.0 <= pm["mean_max_coverage"] <= 1.0 and 0.0 <= pm["mean_max_coverage_base"] <= 1.0, pm
+    assert "svr" not in pm, pm
+    assert re.search(r"TSR [0-9.]+ \(base [0-9.]+\)  mean max coverage [0-9.]+ \(base [0-9.]+\)", r.stdout), r.stdout
     spec = importlib.util.spec_from_file_location("pusht_policy", f"{example}/policy.py")
     pusht_policy = importlib.util.module_from_spec(spec)  # not `import policy`: the tabletop example's is loaded
     spec.loader.exec_module(pusht_policy)
