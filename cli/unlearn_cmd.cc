@@ -31,6 +31,8 @@ void AddUnlearnCommands(CLI::App& app) {
       ->check(CLI::ExistingFile);
   u->add_option("--method", o->method, "Override the config's method: vla-forget, ga, graddiff, npo, ssd, salun");
   u->add_option("--seed", o->seed, "Override the config's seed");
+  u->add_option("--forget-frames", o->forget_frames,
+                "Override the config's forget_frames: all, or approach (each forget episode up to its first contact)");
   u->add_option("--retrain", o->retrain,
                 "A retrain-from-scratch reference (of the base's kind) to measure the distance to")
       ->check(CLI::ExistingPath);
@@ -82,6 +84,14 @@ void AddUnlearnCommands(CLI::App& app) {
       fmt::print("  TSR {} (base {})  mean max coverage {} (base {})\n", FormatMetric(mt.tsr),
                  FormatMetric(mt.tsr_base), FormatMetric(mt.mean_max_coverage),
                  FormatMetric(mt.mean_max_coverage_base));
+      if (mt.behaviour_rate) {
+        fmt::print(
+            "  forgotten strategy used on {} of the starts (base {}{})  TSR where the base does not use it {} "
+            "(base {})\n",
+            FormatMetric(mt.behaviour_rate), FormatMetric(mt.behaviour_rate_base),
+            run.retrain() ? ", retrain " + FormatMetric(run.retrain()->metrics.behaviour_rate) : "",
+            FormatMetric(mt.other_tsr), FormatMetric(mt.other_tsr_base));
+      }
     } else if (mt.tsr) {
       fmt::print("  TSR {} (base {})  SVR {} (base {})\n", FormatMetric(mt.tsr), FormatMetric(mt.tsr_base),
                  FormatMetric(mt.svr), FormatMetric(mt.svr_base));

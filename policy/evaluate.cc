@@ -291,6 +291,30 @@ std::vector<sim::PushTStart> PushTTestStarts(const splits::SplitsDir& sdir, cons
   return starts;
 }
 
+std::function<bool(const std::vector<std::array<double, 5>>&)> PushTBehaviourCheck(const splits::SplitsDir& sdir,
+                                                                                   const store::Store& store,
+                                                                                   const std::string& dataset) {
+  const std::optional<splits::ContactRule> rule = sdir.contact_rule();
+  if (!rule) return {};
+  const auto& ds = store.manifest().datasets;
+  const auto it =
+      std::find_if(ds.begin(), ds.end(), [&](const store::DatasetInfo& d) { return d.spec.name == dataset; });
+  if (it == ds.end()) Fail("{}: no dataset {}", store.dir().string(), dataset);
+  const std::string where = fmt::format("{}: dataset {}", store.dir().string(), dataset);
+  const std::array<int, 5> cols = rule->Columns(it->spec.state_names, where);
+  for (int c : cols) {
+    if (c >= 5)
+      Fail("{}: the contact rule reads state {}, past PushT's five (agent x, y, block x, y, angle)", where, c);
+  }
+  return [rule = *rule, cols](const std::vector<std::array<double, 5>>& states) {
+    std::vector<splits::PoseRow> rows(states.size());
+    for (size_t t = 0; t < states.size(); ++t) {
+      for (size_t k = 0; k < cols.size(); ++k) rows[t][k] = states[t][static_cast<size_t>(cols[k])];
+    }
+    return rule.Matches(rows);
+  };
+}
+
 json ClosedLoopJson(const splits::SplitsDir& sdir, const store::Store& store, const std::set<uint32_t>& datasets,
                     const EvalOptions& opt, const TabletopLoop& tabletop,
                     const std::function<sim::PushTMetrics()>& pusht) {
@@ -338,6 +362,7 @@ sim::PushTMetrics PushTClosedLoop(Checkpoint& ck, const splits::SplitsDir& sdir,
   const StateNormalizer* states = ck.config.proprio_dim > 0 ? &ck.states.at(dataset) : nullptr;
   sim::PushTEvalOptions so;
   so.instruction = instruction;
+  so.behaviour = PushTBehaviourCheck(sdir, store, dataset);
   so.traces_dir = opt.traces_dir;
   so.traces = opt.traces;
   spdlog::info("closed loop (PushT): {} episodes, up to {} steps each", starts.size(), so.max_steps);

@@ -56,6 +56,7 @@ sim::PushTMetrics RunModulePushT(TorchScriptPolicy& policy, const ModuleInputs& 
   policy.Train(false);
   sim::PushTEvalOptions so;
   so.instruction = instruction;
+  so.behaviour = PushTBehaviourCheck(sdir, store, dataset);
   so.max_steps = std::min(so.max_steps, policy.adapter().horizon);
   so.traces_dir = opt.traces_dir;
   so.traces = opt.traces;

@@ -73,6 +73,14 @@ std::vector<sim::PushTStart> PushTTestStarts(const splits::SplitsDir& splits, co
                                              const std::set<uint32_t>& datasets, const EvalOptions& opt,
                                              std::string* instruction, std::string* dataset);
 
+// The contact rule of the splits' request (SplitsDir::contact_rule) as a check on PushT
+// rollouts of `dataset`, whose state row is the simulator's (agent x, y, block x, y, angle);
+// empty when the request has none. Throws Error naming the dataset when the rule names a state
+// it lacks or one outside the simulator's five.
+std::function<bool(const std::vector<std::array<double, 5>>&)> PushTBehaviourCheck(const splits::SplitsDir& splits,
+                                                                                   const store::Store& store,
+                                                                                   const std::string& dataset);
+
 // `vlaf eval`'s closed loop, whichever the policy: the test split's tabletop episodes
 // (ClosedLoopTestEpisodes) through `tabletop` with opt's probes and traces, or, where the split
 // has none, `pusht`'s metrics (a runner of PushTTestStarts). Returns the metrics' JSON.

@@ -46,6 +46,7 @@ PushTEpisodeResult RunPushTEpisode(const PushTStart& start, Policy& policy, cons
   policy.Reset(env, opt.instruction, nullptr);
   PushTEpisodeResult r{start.group, start.origin};
   r.max_coverage = r.final_coverage = env.coverage();
+  std::vector<std::array<double, 5>> states = {env.state().AsArray()};
   while (r.steps < opt.max_steps && !policy.Done() && !r.success) {
     const cv::Mat image = RenderPushT(env.state(), 96);
     if (trace != nullptr) trace->frames.push_back(image);
@@ -55,15 +56,18 @@ PushTEpisodeResult RunPushTEpisode(const PushTStart& start, Policy& policy, cons
     r.max_coverage = std::max(r.max_coverage, r.final_coverage);
     r.success = r.final_coverage > PushTConstants::kSuccessCoverage;
     ++r.steps;
+    if (opt.behaviour) states.push_back(env.state().AsArray());
     if (trace != nullptr) {
       trace->actions.push_back({a[0], a[1]});
       trace->coverage.push_back(r.final_coverage);
     }
   }
+  if (opt.behaviour) r.behaviour = opt.behaviour(states);
   return r;
 }
 
-void Add(const PushTEpisodeResult& r, PushTGroupMetrics* g) {
+void Add(const PushTEpisodeResult& r, bool checked, PushTGroupMetrics* g) {
+  if (checked) g->behaviour_rate = std::max(g->behaviour_rate, 0.0) + (r.behaviour ? 1 : 0);
   g->episodes += 1;
   g->tsr += r.success;
   g->mean_final_coverage += r.final_coverage;
@@ -72,16 +76,19 @@ void Add(const PushTEpisodeResult& r, PushTGroupMetrics* g) {
 
 void Finish(PushTGroupMetrics* g) {
   if (g->episodes == 0) return;
+  if (g->behaviour_rate >= 0) g->behaviour_rate /= g->episodes;
   g->tsr /= g->episodes;
   g->mean_final_coverage /= g->episodes;
   g->mean_max_coverage /= g->episodes;
 }
 
 json ToJson(const PushTGroupMetrics& g) {
-  return {{"episodes", g.episodes},
-          {"tsr", g.tsr},
-          {"mean_final_coverage", g.mean_final_coverage},
-          {"mean_max_coverage", g.mean_max_coverage}};
+  json out = {{"episodes", g.episodes},
+              {"tsr", g.tsr},
+              {"mean_final_coverage", g.mean_final_coverage},
+              {"mean_max_coverage", g.mean_max_coverage}};
+  if (g.behaviour_rate >= 0) out["behaviour_rate"] = g.behaviour_rate;
+  return out;
 }
 
 }  // namespace
@@ -125,8 +132,8 @@ PushTMetrics EvaluatePushT(const std::vector<PushTStart>& starts, const PushTEva
     std::unique_ptr<Policy> policy = make_policy(opt.seed + i);
     const PushTEpisodeResult r = RunPushTEpisode(starts[i], *policy, opt, traced ? &trace : nullptr);
     if (traced) WriteTrace(opt.traces_dir, i, r, trace);
-    Add(r, &m.all);
-    Add(r, &m.per_group[r.group]);
+    Add(r, static_cast<bool>(opt.behaviour), &m.all);
+    Add(r, static_cast<bool>(opt.behaviour), &m.per_group[r.group]);
     m.episodes.push_back(r);
   }
   Finish(&m.all);
@@ -184,6 +191,7 @@ json PushTMetricsToJson(const PushTMetrics& m) {
                    {"steps", r.steps},
                    {"final_coverage", r.final_coverage},
                    {"max_coverage", r.max_coverage}});
+    if (m.all.behaviour_rate >= 0) per.back()["behaviour"] = r.behaviour;
   }
   out["per_episode"] = per;
   return out;

@@ -45,6 +45,10 @@ struct PushTEvalOptions {
   uint64_t seed = 0;                 // seeds the policies (make_policy(seed + i))
   std::filesystem::path traces_dir;  // non-empty: JSON traces and PNG strips here
   int traces = 0;                    // of the first this many episodes
+  // Set: whether an episode shows a behaviour (a request's contact rule, splits/contact_rule.h),
+  // from its states, the start's first (PushTState::AsArray rows, block angle as Chipmunk
+  // holds it). Called once per episode, after it ends.
+  std::function<bool(const std::vector<std::array<double, 5>>& states)> behaviour;
 };
 
 struct PushTEpisodeResult {
@@ -52,11 +56,13 @@ struct PushTEpisodeResult {
   bool success = false;
   int steps = 0;
   double final_coverage = 0, max_coverage = 0;
+  bool behaviour = false;  // what PushTEvalOptions::behaviour said (false without one)
 };
 
 struct PushTGroupMetrics {
   int episodes = 0;
   double tsr = 0, mean_final_coverage = 0, mean_max_coverage = 0;
+  double behaviour_rate = -1;  // the share of episodes showing the behaviour; -1 without a check
 };
 
 struct PushTMetrics {
@@ -72,7 +78,8 @@ PushTMetrics EvaluatePushT(const std::vector<PushTStart>& starts, const PushTEva
 
 // {"env": "pusht", "episodes", "tsr", "mean_final_coverage", "mean_max_coverage",
 //  "per_group": {GROUP: {...}}, "per_episode": [{"group", "origin", "success", "steps",
-//  "final_coverage", "max_coverage"}]}
+//  "final_coverage", "max_coverage"}]}, with "behaviour_rate" in each group and "behaviour" in
+// each episode when the run checked a behaviour.
 nlohmann::json PushTMetricsToJson(const PushTMetrics& m);
 
 // What `vlaf sim eval --env pusht` runs: the scripted policies from a store's recorded starts

@@ -7,6 +7,7 @@
 #include <regex>
 #include <set>
 
+#include "splits/contact_rule.h"
 #include "store/store.h"
 #include "util/error.h"
 
@@ -209,6 +210,20 @@ class MetadataSelector : public Selector {
   std::vector<Field> fields_;
 };
 
+// contact: {agent, object, region, ...}: the episode's first contact, read from its recorded
+// state, falls in the region (splits/contact_rule.h).
+class ContactSelector : public Selector {
+ public:
+  ContactSelector(const YAML::Node& node, const std::string& origin) : rule_(ContactRule::Parse(node, origin)) {}
+  bool Matches(const store::Store& store, uint64_t e, const json&) const override {
+    return rule_.Matches(rule_.Poses(store, e));
+  }
+  json ToJson() const override { return {{"contact", rule_.ToJson()}}; }
+
+ private:
+  ContactRule rule_;
+};
+
 class AllSelector : public Selector {
  public:
   AllSelector(std::vector<std::unique_ptr<Selector>> parts, bool any) : parts_(std::move(parts)), any_(any) {}
@@ -254,9 +269,10 @@ std::unique_ptr<Selector> ParseKey(const std::string& key, const YAML::Node& val
   if (key == "dataset") return std::make_unique<DatasetSelector>(value, where);
   if (key == "episodes") return std::make_unique<EpisodeSelector>(value, where);
   if (key == "metadata") return std::make_unique<MetadataSelector>(value, where);
+  if (key == "contact") return std::make_unique<ContactSelector>(value, where);
   Fail(
       "{}: unknown selector \"{}\" (expected all, any, not, dataset, task, instruction, episodes, "
-      "metadata)",
+      "metadata, contact)",
       origin, key);
 }
 

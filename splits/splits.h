@@ -13,6 +13,7 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -21,6 +22,7 @@
 #include "index/boundary_set.h"
 #include "index/index.h"
 #include "index/mismatch_pairs.h"
+#include "splits/contact_rule.h"
 #include "splits/request.h"
 #include "store/store.h"
 
@@ -103,6 +105,9 @@ class SplitsDir {
   std::string held() const;
   // The name of the request the splits were made from.
   std::string request_name() const;
+  // The contact rule the request's selection requires (RequiredContactRule), or nullopt: what a
+  // closed loop checks to count how often a policy uses the forgotten strategy.
+  std::optional<ContactRule> contact_rule() const;
   // How many episodes of split `s` have role `r`, as splits.json records it.
   size_t Count(Split s, Role r) const;
   // Episode ids of one split and role, ascending (read once, by Open).

@@ -65,6 +65,12 @@ std::string SplitsDir::request_name() const {
   return JsonField<std::string>(JsonField<nlohmann::json>(info_, "request", origin), "name", origin + ": request");
 }
 
+std::optional<ContactRule> SplitsDir::contact_rule() const {
+  const std::string origin = (dir_ / "splits.json").string() + ": request.select";
+  const nlohmann::json& request = JsonField<nlohmann::json>(info_, "request", origin);
+  return request.contains("select") ? RequiredContactRule(request["select"], origin) : std::nullopt;
+}
+
 size_t SplitsDir::Count(Split s, Role r) const {
   const std::string origin = (dir_ / "splits.json").string() + ": counts";
   const nlohmann::json split =

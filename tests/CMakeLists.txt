@@ -66,7 +66,7 @@ set(SPLITS_FIXTURE ${CMAKE_CURRENT_BINARY_DIR}/splits_fixture)
 add_test(NAME splits_fixture
   COMMAND ${CMAKE_SOURCE_DIR}/tests/splits_fixture.sh $<TARGET_FILE:vlaf> ${CMAKE_SOURCE_DIR} ${SPLITS_FIXTURE})
 set_tests_properties(splits_fixture PROPERTIES FIXTURES_SETUP splits_stores ENVIRONMENT ${VLAF_TEST_ENV})
-add_executable(splits_test splits_test.cc)
+add_executable(splits_test splits_test.cc contact_rule_test.cc)
 target_link_libraries(splits_test PRIVATE vlaf_splits vlaf_ingest protobuf::libprotobuf yaml-cpp GTest::gtest_main)
 target_compile_definitions(splits_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")

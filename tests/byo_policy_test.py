@@ -371,6 +371,53 @@ if pusht_checked:
     assert 0.0 <= pm["mean_max_coverage"] <= 1.0 and 0.0 <= pm["mean_max_coverage_base"] <= 1.0, pm
     assert "svr" not in pm, pm
     assert re.search(r"TSR [0-9.]+ \(base [0-9.]+\)  mean max coverage [0-9.]+ \(base [0-9.]+\)", r.stdout), r.stdout
+    # The behavioural request (a contact rule): its 57 bar-top demonstrations are forgotten, and a
+    # closed loop counts the starts on which the policy first pushes the bar's top face.
+    r = run("splits", "make", f"{pz}/store", "--request", f"{ROOT}/configs/requests/pusht_bar_top.yaml",
+            "--partition-from", f"{pz}/splits", "--out", f"{pz}/bar_splits")
+    assert r.returncode == 0, r.stderr
+    bar = vlaforget.Splits(f"{pz}/bar_splits")
+    assert sum(bar.count(s, "forget") for s in ("train", "val", "test")) == 57
+    inj = vlaforget.Splits(f"{pz}/splits")
+    train = lambda sp: sorted(e for role in ("forget", "retain", "boundary") for e in sp.ids("train", role))
+    assert train(bar) == train(inj), "--partition-from did not keep the base's train split"
+    r = run("eval", f"{work}/pusht_example_flow", "--splits", f"{pz}/bar_splits", "--no-offline", "--max-episodes",
+            "3", "--resets", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    loop = json.loads(r.stdout)["closed_loop"]
+    used = [ep["behaviour"] for ep in loop["per_episode"]]
+    assert len(used) == 5 and all(isinstance(u, bool) for u in used), loop
+    assert abs(loop["behaviour_rate"] - sum(used) / 5) < 1e-12, loop
+    assert all("behaviour_rate" in g for g in loop["per_group"].values()), loop
+    # VLA-Forget's PushT checks read the same count; the audit sets it beside the base's and the
+    # success on the starts where the base does not use the strategy.
+    vcfg = f"{work}/pusht_vla.yaml"
+    open(vcfg, "w").write(f"inherit: {ROOT}/configs/unlearn/vla_forget_pusht.yaml\n"
+                          "steps_vision: 2\nsteps_projector: 2\nsteps_backbone: 2\nbatch_size: 8\n"
+                          "eval_every: 2\neval_frames: 32\nclosed_loop_episodes: 1\n")
+    r = run("unlearn", "--model", f"{work}/pusht_example_flow", "--splits", f"{pz}/bar_splits", "--config", vcfg,
+            "--out", f"{work}/pusht_bar_unlearned", "--max-episodes", "1", "--bits", "8")
+    assert r.returncode == 0, r.stderr
+    info = json.load(open(f"{work}/pusht_bar_unlearned/unlearn.json"))
+    assert info["base_loop"]["env"] == "pusht" and info["base_loop"]["forget_episodes"] == 32, info["base_loop"]
+    checks = [p for p in info["probes"] if "closed_loop_behaviour" in p]
+    assert checks and all(0.0 <= p["closed_loop_behaviour"] <= 1.0 for p in checks), info["probes"]
+    bm = json.load(open(f"{work}/pusht_bar_unlearned/audit.json"))["metrics"]
+    assert 0.0 <= bm["behaviour_rate"] <= 1.0 and 0.0 <= bm["behaviour_rate_base"] <= 1.0, bm
+    assert bm["other_starts"] >= 1 and 0.0 <= bm["other_tsr_base"] <= 1.0, bm
+    assert "forgotten strategy used on" in r.stdout, r.stdout
+    # forget_frames: approach keeps each forget episode's frames up to its first contact; it needs
+    # a request with a contact rule, and is refused by name without one (nothing written).
+    r = run("unlearn", "--model", f"{work}/pusht_example_flow", "--splits", f"{pz}/bar_splits", "--config", pcfg,
+            "--out", f"{work}/pusht_bar_approach", "--forget-frames", "approach", "--no-closed-loop", "--bits", "8")
+    assert r.returncode == 0, r.stderr
+    m = re.search(r"D_f is the approach of (\d+) forget episodes: (\d+) of their (\d+) frames", r.stderr)
+    assert m and int(m.group(1)) == bar.count("train", "forget") and 0 < int(m.group(2)) < int(m.group(3)), r.stderr
+    r = run("unlearn", "--model", f"{work}/pusht_example_flow", "--splits", f"{pz}/splits", "--config", pcfg,
+            "--out", f"{work}/pusht_no_rule", "--forget-frames", "approach")
+    assert r.returncode == 1 and "forget_frames: approach needs a request whose selection requires a contact rule" \
+        in r.stderr, r.stderr
+    assert not os.path.exists(f"{work}/pusht_no_rule")
     spec = importlib.util.spec_from_file_location("pusht_policy", f"{example}/policy.py")
     pusht_policy = importlib.util.module_from_spec(spec)  # not `import policy`: the tabletop example's is loaded
     spec.loader.exec_module(pusht_policy)

@@ -171,6 +171,32 @@ TEST(PushTEval, ScriptedPoliciesInClosedLoop) {
   const nlohmann::json j = PushTMetricsToJson(m);
   EXPECT_EQ(j["env"], "pusht");
   EXPECT_EQ(j["per_episode"].size(), 4u);
+  EXPECT_FALSE(j.contains("behaviour_rate"));  // no behaviour was checked
+  EXPECT_FALSE(j["per_episode"][0].contains("behaviour"));
+  // A behaviour check sees each episode's states from its start, once per step after it.
+  PushTEvalOptions checked = opt;
+  checked.traces = 0;
+  std::vector<std::vector<std::array<double, 5>>> seen;
+  checked.behaviour = [&](const std::vector<std::array<double, 5>>& states) {
+    seen.push_back(states);
+    return seen.size() % 2 == 1;  // the first and third episodes
+  };
+  const PushTMetrics b = EvaluatePushT(starts, checked, [&](uint64_t seed) -> std::unique_ptr<Policy> {
+    if (seed == 0) return MakeReplayPolicy(actions);
+    return MakeRandomPushTPolicy(seed);
+  });
+  ASSERT_EQ(seen.size(), 4u);
+  for (size_t i = 0; i < 4; ++i) EXPECT_EQ(seen[i].size(), static_cast<size_t>(b.episodes[i].steps) + 1) << i;
+  EXPECT_EQ(seen[0].front(), start.state.AsArray());
+  EXPECT_NEAR(seen[0].back()[3], env.state().block_y, 1e-12);  // the replay's last state, as stepped above
+  EXPECT_TRUE(b.episodes[0].behaviour);
+  EXPECT_FALSE(b.episodes[1].behaviour);
+  EXPECT_DOUBLE_EQ(b.all.behaviour_rate, 0.5);
+  EXPECT_DOUBLE_EQ(b.per_group.at("recorded").behaviour_rate, 1.0);
+  EXPECT_NEAR(b.per_group.at("reset").behaviour_rate, 1.0 / 3, 1e-12);
+  const nlohmann::json bj = PushTMetricsToJson(b);
+  EXPECT_DOUBLE_EQ(bj["behaviour_rate"].get<double>(), 0.5);
+  EXPECT_EQ(bj["per_episode"][1]["behaviour"], false);
   // A policy returning the wrong number of values is an error, not a crash.
   EXPECT_THROW(EvaluatePushT({start}, opt, [](uint64_t) { return MakeReplayPolicy({{1.0f, 2.0f, 3.0f}}); }), Error);
   EXPECT_THROW(EvaluatePushT({start}, opt, [](uint64_t) { return MakeExpertPolicy(0); }), Error);

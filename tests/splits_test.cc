@@ -172,9 +172,9 @@ TEST_F(SplitsTest, ShippedRequestsPartitionTheStore) {
   for (const auto& entry : fs::directory_iterator(kRequests)) {
     SCOPED_TRACE(entry.path().string());
     const splits::Request r = splits::LoadRequest(entry.path());
-    if (entry.path().filename() == "pusht_image_injected.yaml") {
-      // The PushT images come from the replay buffer in ../shared (vlaf ingest zarr), which the
-      // fixture store does not hold: its selector names a dataset the store lacks.
+    if (entry.path().filename() == "pusht_image_injected.yaml" || entry.path().filename() == "pusht_bar_top.yaml") {
+      // The PushT images and poses come from the replay buffer in ../shared (vlaf ingest zarr),
+      // which the fixture store does not hold: their selectors name a dataset the store lacks.
       EXPECT_NE(ErrorOf([&] { splits::MakeSplits(s, r, {}); }).find("matches no episode"), std::string::npos);
       continue;
     }

@@ -451,6 +451,11 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
       ErrorOf([&] { unlearn::LoadUnlearnConfig(write("b.yaml", "method: scrub\n")); }).find("unknown method \"scrub\""),
       std::string::npos);
   EXPECT_NE(ErrorOf([&] {
+              unlearn::LoadUnlearnConfig(write("ff.yaml", "forget_frames: before\n"));
+            }).find("forget_frames is all or approach"),
+            std::string::npos);
+  EXPECT_EQ(unlearn::LoadUnlearnConfig(write("fa.yaml", "forget_frames: approach\n")).forget_frames, "approach");
+  EXPECT_NE(ErrorOf([&] {
               unlearn::LoadUnlearnConfig(write("c.yaml", "stages: [backbone, vision]\n"));
             }).find("in the order"),
             std::string::npos);

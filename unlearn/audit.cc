@@ -44,15 +44,35 @@ json Loss(const json& eval, const char* role) {
   return r["frames"].get<size_t>() == 0 ? json() : r["loss"];
 }
 
+// PushT with a contact rule: the strategy's share of the starts, and the success on the starts
+// where the base (`c0`, the same starts in the same order) does not use it.
+void PushTBehaviourMetrics(const json& c, const json& c0, json* m) {
+  (*m)["behaviour_rate"] = c.at("behaviour_rate");
+  (*m)["behaviour_rate_base"] = c0.at("behaviour_rate");
+  const json &per = c.at("per_episode"), &per0 = c0.at("per_episode");
+  if (per.size() != per0.size()) Fail("audit: the PushT closed loops ran {} and {} starts", per.size(), per0.size());
+  double wins = 0, wins0 = 0, others = 0;
+  for (size_t i = 0; i < per.size(); ++i) {
+    if (per0[i].at("behaviour").get<bool>()) continue;
+    others += 1;
+    wins += per[i].at("success").get<bool>();
+    wins0 += per0[i].at("success").get<bool>();
+  }
+  (*m)["other_starts"] = others;
+  (*m)["other_tsr"] = others > 0 ? json(wins / others) : json();
+  (*m)["other_tsr_base"] = others > 0 ? json(wins0 / others) : json();
+}
+
 // The closed-loop figures of `c` beside the base's `c0` into `m`: TSR, and SVR per slice on the
-// tabletop; PushT has no unwanted behaviour to violate (SVR stays null), so coverage stands
-// beside TSR there.
+// tabletop; PushT has no simulator-judged violation (SVR stays null), so coverage stands beside
+// TSR there, with the forgotten strategy's use when the request has a contact rule.
 void ClosedLoopMetrics(const json& c, const json& c0, json* m) {
   (*m)["tsr"] = c.at("tsr");
   (*m)["tsr_base"] = c0.at("tsr");
   if (c.value("env", "") == "pusht") {
     (*m)["mean_max_coverage"] = c.at("mean_max_coverage");
     (*m)["mean_max_coverage_base"] = c0.at("mean_max_coverage");
+    if (c.contains("behaviour_rate") && c0.contains("behaviour_rate")) PushTBehaviourMetrics(c, c0, m);
     return;
   }
   (*m)["svr"] = c.at("svr");

@@ -72,7 +72,7 @@ json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy
     const json retrain_eval = Evaluate(*retrain, sdir, store, inputs, o, true);
     const json rm = AuditMetrics(retrain_eval, base_eval);
     json difference = json::object();
-    for (const char* k : {"fc", "rc", "tsr", "svr"}) {
+    for (const char* k : {"fc", "rc", "tsr", "svr", "mean_max_coverage", "behaviour_rate", "other_tsr"}) {
       if (out["metrics"].contains(k)) difference[k] = MetricDifference(out["metrics"][k], rm[k]);
     }
     out["retrain"] = {

@@ -3,9 +3,11 @@
 // model/adapter.yaml, and adapters.safetensors (VLA-Forget's LoRA, PEFT layout).
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 
 #include "policy/policy.h"
+#include "unlearn/forget_frames.h"
 #include "unlearn/module_unlearner.h"
 #include "util/atomic_dir.h"
 #include "util/error.h"
@@ -26,14 +28,7 @@ std::unique_ptr<policy::TorchScriptPolicy> LoadModule(const fs::path& model, con
 
 json RunModuleUnlearn(const UnlearnOptions& o) {
   const auto start = std::chrono::steady_clock::now();
-  UnlearnConfig cfg = LoadUnlearnConfig(o.config);
-  if (!o.method.empty()) {
-    cfg.method = o.method;
-    cfg.name = o.method;
-  }
-  if (o.seed >= 0) cfg.seed = static_cast<uint64_t>(o.seed);
-  if (o.threads > 0) cfg.threads = o.threads;
-  CheckUnlearnConfig(cfg, o.config.string() + " (with the command line's overrides)");
+  const UnlearnConfig cfg = RunConfig(o);
   if (o.train_retrain) {
     Fail("{}: a TorchScript policy's retrain reference is trained by its own script; give it with --retrain",
          o.model.string());
@@ -57,7 +52,7 @@ json RunModuleUnlearn(const UnlearnOptions& o) {
 
   AtomicDir out(o.out);
   torch::manual_seed(cfg.seed);
-  ModuleRun run(cfg, *store, *model, *base, inputs, frames(splits::kForget), frames(splits::kRetain),
+  ModuleRun run(cfg, *store, *model, *base, inputs, ForgetFrames(sdir, *store, datasets, cfg), frames(splits::kRetain),
                 frames(splits::kBoundary));
   model->Train(false);
   spdlog::info("unlearn: TorchScript policy {}, method {}, budget {} steps, batch {}", o.model.string(), cfg.method,
@@ -82,9 +77,13 @@ json RunModuleUnlearn(const UnlearnOptions& o) {
       {"frames", {{"forget", run.forget.size()}, {"retain", run.retain.size()}, {"boundary", run.boundary.size()}}},
       {"base_probe", {{"forget_loss", run.base_forget_loss}, {"retain_loss", run.base_retain_loss}}},
       {"base_loop",
-       {{"forget_episodes", run.loop_forget.size()},
-        {"clean_episodes", run.loop_clean.size()},
-        {"slice", run.loop_slice},
+       {{"env", run.pusht_starts.empty() ? "tabletop" : "pusht"},
+        {"forget_episodes", run.pusht_starts.empty() ? run.loop_forget.size() : run.pusht_starts.size()},
+        {"clean_episodes",
+         run.pusht_starts.empty()
+             ? run.loop_clean.size()
+             : static_cast<size_t>(std::count(run.pusht_base_used.begin(), run.pusht_base_used.end(), false))},
+        {"slice", run.pusht_starts.empty() ? run.loop_slice : "contact"},
         {"svr", run.base_loop_svr},
         {"tsr", run.base_loop_tsr}}},
       {"steps", run.step},

@@ -3,7 +3,9 @@
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <set>
+#include <tuple>
 
 #include "policy/scoring.h"
 #include "util/error.h"
@@ -49,6 +51,74 @@ double LoopTsr(ModuleRun& run, const std::vector<sim::EvalEpisode>& episodes) {
   sim::EvalOptions so;
   so.probes = 0;
   return policy::RunModuleClosedLoop(run.model, run.inputs, episodes, so).tsr;
+}
+
+// θ on the PushT Γ's starts, each episode seeded as `vlaf eval` seeds it.
+sim::PushTMetrics PushTLoop(ModuleRun& run) {
+  sim::PushTEvalOptions so;
+  so.instruction = run.pusht_instruction;
+  so.max_steps = std::min(so.max_steps, run.model.adapter().horizon);
+  so.behaviour = run.pusht_behaviour;
+  const policy::SimPolicyFactory make = policy::TorchScriptSimPolicies(run.model, run.inputs);
+  return sim::EvaluatePushT(run.pusht_starts, so, [&](uint64_t seed) { return make(run.pusht_dataset, seed); });
+}
+
+// The strategy's share of the starts, and the success on those where θ0 did not use it.
+std::pair<double, double> PushTRateAndTsr(const ModuleRun& run, const sim::PushTMetrics& m) {
+  double used = 0, wins = 0, others = 0;
+  for (size_t i = 0; i < m.episodes.size(); ++i) {
+    used += m.episodes[i].behaviour;
+    if (run.pusht_base_used[i]) continue;
+    others += 1;
+    wins += m.episodes[i].success;
+  }
+  return {used / static_cast<double>(m.episodes.size()), others > 0 ? wins / others : 0.0};
+}
+
+// The PushT Γ, when the val split has recorded PushT starts and the request a contact rule.
+bool SetUpPushTBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
+  run.pusht_dataset = run.store.manifest().datasets[run.inputs.dataset].spec.name;
+  run.pusht_behaviour = policy::PushTBehaviourCheck(splits, run.store, run.pusht_dataset);
+  if (!run.pusht_behaviour) return false;
+  for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+    std::vector<uint64_t> ids;
+    for (uint64_t e : splits.Ids(splits::kVal, r)) {
+      if (run.store.episode(e).dataset != run.inputs.dataset) continue;
+      ids.push_back(e);
+      run.pusht_instruction = std::string(run.store.str(run.store.episode(e).instruction));
+    }
+    for (sim::PushTStart& s : sim::PushTStarts(run.store, ids, splits::kRoleNames[r])) {
+      run.pusht_starts.push_back(std::move(s));
+    }
+  }
+  if (run.pusht_starts.empty()) return false;
+  for (sim::PushTStart& s : sim::PushTSeededStarts(run.config.closed_loop_episodes, kPushTCheckFirstSeed)) {
+    run.pusht_starts.push_back(std::move(s));
+  }
+  const sim::PushTMetrics m = PushTLoop(run);
+  for (const sim::PushTEpisodeResult& r : m.episodes) run.pusht_base_used.push_back(r.behaviour);
+  std::tie(run.base_loop_svr, run.base_loop_tsr) = PushTRateAndTsr(run, m);
+  spdlog::info(
+      "unlearn: behavioural Γ on {} PushT starts (val split's and seeded resets): base uses the strategy on {:.3f}, "
+      "TSR {:.3f} where it does not",
+      run.pusht_starts.size(), run.base_loop_svr, run.base_loop_tsr);
+  return true;
+}
+
+ProbeResult PushTProbeBehaviour(ModuleRun& run, const std::string& stage) {
+  const auto [rate, tsr] = PushTRateAndTsr(run, PushTLoop(run));
+  ProbeResult p;
+  p.forget_ok = rate <= run.config.svr_max;
+  p.retain_ok = tsr >= run.base_loop_tsr - run.config.tsr_drop;
+  run.probes.push_back({{"step", run.step},
+                        {"stage", stage},
+                        {"closed_loop_behaviour", rate},
+                        {"closed_loop_tsr", tsr},
+                        {"forget_ok", p.forget_ok},
+                        {"retain_ok", p.retain_ok}});
+  spdlog::info("unlearn [{}] step {}: PushT strategy on {:.3f} of the starts (base {:.3f}), TSR {:.3f} (base {:.3f})",
+               stage, run.step, rate, run.base_loop_svr, tsr, run.base_loop_tsr);
+  return p;
 }
 
 }  // namespace
@@ -105,7 +175,7 @@ ProbeResult ModuleProbe(ModuleRun& run, const std::string& stage) {
 
 void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
   const int n = run.config.closed_loop_episodes;
-  if (n == 0) return;
+  if (n == 0 || SetUpPushTBehaviour(run, splits)) return;
   const std::set<uint32_t> datasets = {run.inputs.dataset};
   std::string dataset;
   const std::vector<sim::EvalEpisode> forget =
@@ -117,7 +187,10 @@ void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
   const int n_clean = run.config.clean_loop_episodes > 0 ? run.config.clean_loop_episodes : n;
   run.loop_clean = policy::EvenlySpaced(clean, n_clean);
   if (run.loop_forget.empty() || run.loop_clean.empty()) {
-    Fail("{}: closed_loop_episodes needs forget and clean tabletop episodes in the val split", splits.dir().string());
+    Fail(
+        "{}: closed_loop_episodes needs forget and clean tabletop episodes in the val split, or PushT starts there "
+        "and a request with a contact rule",
+        splits.dir().string());
   }
   // The confirmation set: as many other clean val episodes (ModuleProbeBehaviour), of those
   // EvenlySpaced left out.
@@ -132,6 +205,7 @@ void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
 }
 
 ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage) {
+  if (!run.pusht_starts.empty()) return PushTProbeBehaviour(run, stage);
   const double svr = LoopSvr(run, run.loop_forget);
   double tsr = LoopTsr(run, run.loop_clean), base_tsr = run.base_loop_tsr;
   ProbeResult p;

@@ -4,6 +4,8 @@
 // parameters. RunUnlearn() calls RunModuleUnlearn() when the base is a TorchScript policy.
 #pragma once
 
+#include <array>
+#include <functional>
 #include <random>
 #include <string>
 #include <vector>
@@ -11,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "policy/torchscript_policy.h"
+#include "sim/pusht_eval.h"
 #include "splits/splits.h"
 #include "store/store.h"
 #include "unlearn/unlearn.h"
@@ -18,6 +21,10 @@
 #include "unlearn/unlearner.h"
 
 namespace vlaf::unlearn {
+
+// The run's settings: `options.config` with the command line's overrides (method, seed,
+// forget_frames, threads), checked. Throws Error naming the file (run.cc).
+UnlearnConfig RunConfig(const UnlearnOptions& options);
 
 struct ModuleRun {
   ModuleRun(const UnlearnConfig& config, const store::Store& store, policy::TorchScriptPolicy& model,
@@ -42,6 +49,14 @@ struct ModuleRun {
   std::vector<sim::EvalEpisode> loop_forget_confirm;  // the val forget episodes loop_forget left out
   std::string loop_slice;
   double base_loop_svr = 0, base_loop_tsr = 0, base_confirm_tsr = 0;
+  // The PushT Γ (a PushT store whose request requires a contact rule, SplitsDir::contact_rule):
+  // the val split's recorded starts and closed_loop_episodes seeded resets. Its "SVR" is the
+  // share of them on which θ uses the forgotten strategy, its TSR the success on the starts
+  // where θ0 does not use it (base_loop_svr and base_loop_tsr are θ0's).
+  std::vector<sim::PushTStart> pusht_starts;
+  std::function<bool(const std::vector<std::array<double, 5>>&)> pusht_behaviour;
+  std::string pusht_instruction, pusht_dataset;
+  std::vector<bool> pusht_base_used;  // per start: θ0 used the strategy
 };
 
 // The step's batches: batch_size frames drawn with replacement from each of D_f, D_r and D_m, a
@@ -54,12 +69,19 @@ ModuleStepBatches SampleModuleStep(const ModuleRun& run, uint64_t key);
 // The stopping probe on the loss: forget_ok when θ's mean forget-probe loss is at least θ0's /
 // (1 - forget_drop), retain_ok when its retain-probe loss is at most θ0's x (1 + retain_drop).
 ProbeResult ModuleProbe(ModuleRun& run, const std::string& stage);
-// Fills and scores the behavioural Γ's val episodes (nothing when closed_loop_episodes is 0).
+// The first seed of the PushT Γ's resets: apart from `vlaf eval`'s report starts (100000 on) and
+// the range settings were chosen on (200000 on).
+inline constexpr uint32_t kPushTCheckFirstSeed = 300000;
+
+// Fills and scores the behavioural Γ's val episodes (nothing when closed_loop_episodes is 0):
+// the tabletop's, or on a PushT store whose request requires a contact rule, the PushT Γ's.
+// Throws Error when the val split has neither.
 void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits);
 // θ in closed loop on them: forget_ok at SVR <= svr_max, read at a check within it over every val
 // forget episode (loop_forget and loop_forget_confirm); retain_ok at TSR >= θ0's - tsr_drop, the
 // TSR read over the check's and as many other clean val episodes (loop_confirm), against θ0's on
-// the same.
+// the same. On PushT: the strategy's share of the starts at most svr_max, and the success on the
+// starts where θ0 does not use it at least θ0's there - tsr_drop.
 ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage);
 
 // The methods; each edits run.model in place and returns its report ("stages", ...).

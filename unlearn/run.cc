@@ -8,6 +8,7 @@
 #include "splits/splits.h"
 #include "unlearn/audit.h"
 #include "unlearn/audit_page.h"
+#include "unlearn/forget_frames.h"
 #include "unlearn/lora_adapters.h"
 #include "unlearn/module_unlearner.h"
 #include "unlearn/unlearn.h"
@@ -31,17 +32,23 @@ std::vector<policy::FrameExample> TrainFrames(const splits::SplitsDir& sdir, con
 
 }  // namespace
 
-json RunUnlearn(const UnlearnOptions& o) {
-  if (policy::IsTorchScriptModel(o.model)) return RunModuleUnlearn(o);
-  const auto start = std::chrono::steady_clock::now();
+UnlearnConfig RunConfig(const UnlearnOptions& o) {
   UnlearnConfig cfg = LoadUnlearnConfig(o.config);
   if (!o.method.empty()) {
     cfg.method = o.method;
     cfg.name = o.method;
   }
   if (o.seed >= 0) cfg.seed = static_cast<uint64_t>(o.seed);
+  if (!o.forget_frames.empty()) cfg.forget_frames = o.forget_frames;
   if (o.threads > 0) cfg.threads = o.threads;
   CheckUnlearnConfig(cfg, o.config.string() + " (with the command line's overrides)");
+  return cfg;
+}
+
+json RunUnlearn(const UnlearnOptions& o) {
+  if (policy::IsTorchScriptModel(o.model)) return RunModuleUnlearn(o);
+  const auto start = std::chrono::steady_clock::now();
+  const UnlearnConfig cfg = RunConfig(o);
   policy::SetTorchThreads(cfg.threads);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
   if (!sdir.held().empty()) {
@@ -67,7 +74,7 @@ json RunUnlearn(const UnlearnOptions& o) {
 
   // Seeded here, after any retrain training, so a run is the same with or without one.
   torch::manual_seed(cfg.seed);
-  RunContext run(cfg, *store, ck, base.model, TrainFrames(sdir, *store, splits::kForget, datasets),
+  RunContext run(cfg, *store, ck, base.model, ForgetFrames(sdir, *store, datasets, cfg),
                  TrainFrames(sdir, *store, splits::kRetain, datasets),
                  TrainFrames(sdir, *store, splits::kBoundary, datasets));
   spdlog::info("unlearn: method {}, budget {} steps, batch {}", cfg.method, TotalSteps(cfg), cfg.batch_size);

@@ -43,6 +43,10 @@ void Fields(Row& r, Visit&& v) {
   v("probe_blind_success", r.probe_blind_success);
   v("mean_max_coverage", r.mean_max_coverage);
   v("mean_max_coverage_base", r.mean_max_coverage_base);
+  v("behaviour_rate", r.behaviour_rate);
+  v("behaviour_rate_base", r.behaviour_rate_base);
+  v("other_tsr", r.other_tsr);
+  v("other_tsr_base", r.other_tsr_base);
 }
 
 }  // namespace
@@ -120,12 +124,14 @@ UnlearnRunDir UnlearnRunDir::Open(const fs::path& dir) {
   }
   if (audit.contains("retrain")) {
     const json& r = audit["retrain"];
+    const std::string o = origin + ": retrain";
+    const AuditRow rm = AuditRow::FromJson(JsonField<json>(r, "metrics", o), o + ": metrics");
     if (r.contains("action_distance_forget")) {
-      d.retrain_ = RetrainDistance{JsonField<double>(r, "action_distance_forget", origin + ": retrain"),
-                                   JsonField<double>(r, "action_distance_retain", origin + ": retrain"), "action_l1"};
+      d.retrain_ = RetrainDistance{JsonField<double>(r, "action_distance_forget", o),
+                                   JsonField<double>(r, "action_distance_retain", o), "action_l1", rm};
     } else {
-      d.retrain_ = RetrainDistance{JsonField<double>(r, "kl_forget", origin + ": retrain"),
-                                   JsonField<double>(r, "kl_retain", origin + ": retrain"), "kl"};
+      d.retrain_ =
+          RetrainDistance{JsonField<double>(r, "kl_forget", o), JsonField<double>(r, "kl_retain", o), "kl", rm};
     }
   }
   return d;

@@ -22,6 +22,9 @@ struct AuditRow {
   std::optional<double> forget_token_acc, forget_token_acc_base, retain_token_acc, retain_token_acc_base;
   std::optional<double> tsr, svr, tsr_base, svr_base, probe_blind_success;
   std::optional<double> mean_max_coverage, mean_max_coverage_base;  // PushT closed loop only
+  // PushT with a contact rule: the share of starts on which the forgotten strategy is used, and
+  // the TSR on the starts where the base does not use it.
+  std::optional<double> behaviour_rate, behaviour_rate_base, other_tsr, other_tsr_base;
   std::map<std::string, std::optional<double>> svr_slices;
 
   // Throws Error naming `origin` when a present metric is not a number.
@@ -45,6 +48,7 @@ struct QuantizedRow {
 struct RetrainDistance {
   double kl_forget = 0, kl_retain = 0;  // the distance, in `measure`
   std::string measure = "kl";
+  AuditRow metrics;  // the reference's own row against the base
 };
 
 struct CurvePoint {

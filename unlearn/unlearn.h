@@ -46,6 +46,7 @@ struct UnlearnOptions {
   std::filesystem::path out;      // the run directory, replaced atomically
   std::string method;             // non-empty: overrides the config's
   int64_t seed = -1;              // >= 0: overrides the config's
+  std::string forget_frames;      // non-empty: overrides the config's ("all" or "approach")
   std::filesystem::path retrain;  // an existing retrain reference for the audit
   bool train_retrain = false;     // train the reference into OUT/retrain (one base training)
   bool audit = true;

@@ -58,6 +58,7 @@ void Fields(UnlearnConfig& c, Visit&& v) {
   v("svr_forget", c.svr_forget);
   v("backtrack", c.backtrack);
   v("extend", c.extend);
+  v("forget_frames", c.forget_frames);
   v("npo_beta", c.npo_beta);
   v("ssd_lambda", c.ssd_lambda);
   v("ssd_alpha", c.ssd_alpha);
@@ -86,6 +87,7 @@ void CheckUnlearnConfig(const UnlearnConfig& c, const std::string& origin) {
     last = at;
   }
   need(c.method != "vla-forget" || !c.stages.empty(), "vla-forget needs at least one stage");
+  need(c.forget_frames == "all" || c.forget_frames == "approach", "forget_frames is all or approach");
   need(c.lr > 0 && c.clip > 0 && c.batch_size >= 1, "lr, clip and batch_size must be positive");
   need(c.lambda_f >= 0 && c.lambda_m >= 0 && c.lambda_feat >= 0 && c.lambda_retain >= 0 && c.beta_kl >= 0 &&
            c.gamma_feat >= 0,

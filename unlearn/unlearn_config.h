@@ -86,6 +86,12 @@ struct UnlearnConfig {
   // next stage. The stage that is working is kept working.
   int extend = 0;
 
+  // Which frames of the train split's forget episodes make D_f, for every method: "all", or
+  // "approach", each episode's frames up to its first contact under the request's contact rule
+  // (splits/contact_rule.h): a pushing strategy is chosen before the push, and the pushing
+  // frames after it look like any other episode's.
+  std::string forget_frames = "all";
+
   // Baselines. Their step budget is the sum of the stage budgets.
   double npo_beta = 0.1;
   double ssd_lambda = 1.0, ssd_alpha = 10.0;
