@@ -107,15 +107,8 @@ bool SetUpPushTBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
 
 ProbeResult PushTProbeBehaviour(ModuleRun& run, const std::string& stage) {
   const auto [rate, tsr] = PushTRateAndTsr(run, PushTLoop(run));
-  ProbeResult p;
-  p.forget_ok = rate <= run.config.svr_max;
-  p.retain_ok = tsr >= run.base_loop_tsr - run.config.tsr_drop;
-  run.probes.push_back({{"step", run.step},
-                        {"stage", stage},
-                        {"closed_loop_behaviour", rate},
-                        {"closed_loop_tsr", tsr},
-                        {"forget_ok", p.forget_ok},
-                        {"retain_ok", p.retain_ok}});
+  const ProbeResult p = BehaviourVerdict(run.config, rate, tsr, run.base_loop_tsr);
+  run.probes.push_back(BehaviourProbeRow(run.step, stage, "closed_loop_behaviour", rate, tsr, p));
   spdlog::info("unlearn [{}] step {}: PushT strategy on {:.3f} of the starts (base {:.3f}), TSR {:.3f} (base {:.3f})",
                stage, run.step, rate, run.base_loop_svr, tsr, run.base_loop_tsr);
   return p;

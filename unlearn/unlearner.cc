@@ -120,20 +120,30 @@ void SetUpBehaviourProbe(RunContext& run, const splits::SplitsDir& splits) {
                run.base_loop_svr, run.base_loop_tsr);
 }
 
+ProbeResult BehaviourVerdict(const UnlearnConfig& config, double forgotten, double tsr, double base_tsr) {
+  ProbeResult p;
+  p.forget_ok = forgotten <= config.svr_max;
+  p.retain_ok = tsr >= base_tsr - config.tsr_drop;
+  return p;
+}
+
+nlohmann::json BehaviourProbeRow(int64_t step, const std::string& stage, const char* measure, double forgotten,
+                                 double tsr, const ProbeResult& verdict) {
+  return {{"step", step},
+          {"stage", stage},
+          {measure, forgotten},
+          {"closed_loop_tsr", tsr},
+          {"forget_ok", verdict.forget_ok},
+          {"retain_ok", verdict.retain_ok}};
+}
+
 ProbeResult ProbeBehaviour(RunContext& run, const std::string& stage) {
   sim::EvalOptions so;
   so.probes = 0;
   const double svr = LoopSvr(run);
   const double tsr = policy::RunClosedLoop(run.model, run.loop_clean, run.loop_dataset, so).tsr;
-  ProbeResult p;
-  p.forget_ok = svr <= run.config.svr_max;
-  p.retain_ok = tsr >= run.base_loop_tsr - run.config.tsr_drop;
-  run.probes.push_back({{"step", run.step},
-                        {"stage", stage},
-                        {"closed_loop_svr", svr},
-                        {"closed_loop_tsr", tsr},
-                        {"forget_ok", p.forget_ok},
-                        {"retain_ok", p.retain_ok}});
+  const ProbeResult p = BehaviourVerdict(run.config, svr, tsr, run.base_loop_tsr);
+  run.probes.push_back(BehaviourProbeRow(run.step, stage, "closed_loop_svr", svr, tsr, p));
   spdlog::info("unlearn [{}] step {}: closed loop SVR {:.3f} (base {:.3f}), TSR {:.3f} (base {:.3f})", stage, run.step,
                svr, run.base_loop_svr, tsr, run.base_loop_tsr);
   return p;

@@ -67,6 +67,12 @@ struct ProbeResult {
   bool forget_ok = false, retain_ok = false;
   bool done() const { return forget_ok && retain_ok; }
 };
+// A behavioural check's verdict read against the config's lines (forget_ok: `forgotten` at most
+// svr_max; retain_ok: `tsr` at least `base_tsr` - tsr_drop) and its row of unlearn.json's probes,
+// {"step", "stage", MEASURE: forgotten, "closed_loop_tsr", "forget_ok", "retain_ok"}.
+ProbeResult BehaviourVerdict(const UnlearnConfig& config, double forgotten, double tsr, double base_tsr);
+nlohmann::json BehaviourProbeRow(int64_t step, const std::string& stage, const char* measure, double forgotten,
+                                 double tsr, const ProbeResult& verdict);
 ProbeResult Probe(RunContext& run, const std::string& stage);
 
 // The behavioural probe: θ in closed loop on run.loop_forget and run.loop_clean; appends a row
