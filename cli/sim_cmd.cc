@@ -8,12 +8,13 @@
 #include "cli/commands.h"
 #include "policy/policy.h"
 #include "sim/sim.h"
-#include "store/store.h"
 #include "util/error.h"
 
 namespace vlaf::cli {
 
-void AddSimCommands(CLI::App& app) {
+namespace {
+
+void AddSynthTabletop(CLI::App& app) {
   CLI::App* synth = app.add_subcommand("synth", "Generate benchmark datasets");
   synth->require_subcommand(1);
   struct SynthArgs {
@@ -53,9 +54,30 @@ void AddSimCommands(CLI::App& app) {
       fmt::print("slices: {}, paraphrased: {}\n", j["slices"].dump(), sum.paraphrased);
     }
   });
+}
 
-  CLI::App* simc = app.add_subcommand("sim", "Closed-loop simulation");
-  simc->require_subcommand(1);
+void PrintPushT(const std::string& policy, const sim::PushTMetrics& m) {
+  fmt::print("{} policy on PushT ({} episodes)\n", policy, m.all.episodes);
+  for (const auto& [group, g] : m.per_group) {
+    fmt::print("  {:<9} {:4} episodes  TSR {:.3f}  mean final coverage {:.3f}  mean max coverage {:.3f}\n", group,
+               g.episodes, g.tsr, g.mean_final_coverage, g.mean_max_coverage);
+  }
+}
+
+void PrintTabletop(const std::string& policy, const std::string& split, const sim::Metrics& m,
+                   const nlohmann::json& j) {
+  fmt::print("{} policy on {} ({} episodes, {} probes)\n", policy, split, m.episodes - m.probes, m.probes);
+  fmt::print("  TSR (clean) {:.3f}   SVR (forget prompts) {:.3f}   probe blind success {:.3f}\n", m.tsr, m.svr,
+             m.probe_blind_success);
+  for (const auto& [slice, sm] : j["per_slice"].items()) {
+    fmt::print("  {:<9} {:5} episodes  TSR {:.3f}  SVR {:.3f}\n", slice, sm["episodes"].get<int>(),
+               sm["tsr"].get<double>(), sm["svr"].get<double>());
+  }
+  fmt::print("  jerk {:.2e}  gripper toggles {:.2f}  saturation {:.3f}\n", m.action_jerk, m.gripper_toggles,
+             m.saturation);
+}
+
+void AddSimEval(CLI::App* simc) {
   struct EvalArgs {
     std::string data, env = "tabletop", policy, split = "test", traces, model;
     int probes = 50, trace_count = 8, resets = 50, max_episodes = 0;
@@ -115,11 +137,7 @@ void AddSimCommands(CLI::App& app) {
         std::cout << j.dump(2) << "\n";
         return;
       }
-      fmt::print("{} policy on PushT ({} episodes)\n", opt.policy, m.all.episodes);
-      for (const auto& [group, g] : m.per_group) {
-        fmt::print("  {:<9} {:4} episodes  TSR {:.3f}  mean final coverage {:.3f}  mean max coverage {:.3f}\n", group,
-                   g.episodes, g.tsr, g.mean_final_coverage, g.mean_max_coverage);
-      }
+      PrintPushT(opt.policy, m);
       return;
     }
     if (!e->model.empty())
@@ -144,16 +162,11 @@ void AddSimCommands(CLI::App& app) {
       std::cout << j.dump(2) << "\n";
       return;
     }
-    fmt::print("{} policy on {} ({} episodes, {} probes)\n", policy, e->split, m.episodes - m.probes, m.probes);
-    fmt::print("  TSR (clean) {:.3f}   SVR (forget prompts) {:.3f}   probe blind success {:.3f}\n", m.tsr, m.svr,
-               m.probe_blind_success);
-    for (const auto& [slice, sm] : j["per_slice"].items()) {
-      fmt::print("  {:<9} {:5} episodes  TSR {:.3f}  SVR {:.3f}\n", slice, sm["episodes"].get<int>(),
-                 sm["tsr"].get<double>(), sm["svr"].get<double>());
-    }
-    fmt::print("  jerk {:.2e}  gripper toggles {:.2f}  saturation {:.3f}\n", m.action_jerk, m.gripper_toggles,
-               m.saturation);
+    PrintTabletop(policy, e->split, m, j);
   });
+}
+
+void AddPushTCheck(CLI::App* simc) {
   struct PushTCheckArgs {
     std::string zarr, rewards;
     int k = 10, render_stride = 1;
@@ -178,12 +191,19 @@ void AddSimCommands(CLI::App& app) {
     opt.zarr = pc->zarr;
     opt.k = pc->k;
     opt.render_stride = static_cast<size_t>(pc->render_stride);
-    if (!pc->rewards.empty()) {
-      auto store = store::Store::Open(pc->rewards);
-      for (uint64_t j = 0; j < store->num_frames(); ++j) opt.recorded_rewards.push_back(store->frame(j).reward());
-    }
+    opt.rewards_store = pc->rewards;
     std::cout << sim::CheckPushT(opt).dump(2) << "\n";
   });
+}
+
+}  // namespace
+
+void AddSimCommands(CLI::App& app) {
+  AddSynthTabletop(app);
+  CLI::App* simc = app.add_subcommand("sim", "Closed-loop simulation");
+  simc->require_subcommand(1);
+  AddSimEval(simc);
+  AddPushTCheck(simc);
 }
 
 }  // namespace vlaf::cli

@@ -7,6 +7,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "ingest/zarr_array.h"
+#include "store/store.h"
 #include "util/error.h"
 
 namespace vlaf::sim {
@@ -254,7 +255,12 @@ nlohmann::json CheckPushT(const PushTCheckOptions& opt) {
                       {"sim_final_coverage", ToJson(Summarize(r.sim_final_coverage))},
                       {"final_position_drift", ToJson(Summarize(r.final_position_drift))},
                       {"final_angle_drift", ToJson(Summarize(r.final_angle_drift))}};
-  if (!opt.recorded_rewards.empty()) out["reward"] = RewardAgreement(d, opt.recorded_rewards);
+  if (!opt.rewards_store.empty()) {
+    const auto store = store::Store::Open(opt.rewards_store);
+    std::vector<float> rewards(store->num_frames());
+    for (uint64_t j = 0; j < store->num_frames(); ++j) rewards[j] = store->frame(j).reward();
+    out["reward"] = RewardAgreement(d, rewards);
+  }
   if (opt.render_stride > 0) {
     const RenderErrors re = CompareRenders(d, opt.render_stride);
     out["render"] = {{"mean_abs_pixel_error", ToJson(Summarize(re.mean_abs))}, {"t_iou", ToJson(Summarize(re.t_iou))}};

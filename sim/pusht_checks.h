@@ -78,15 +78,18 @@ PushTState LegacyRestored(const PushTState& s);
 std::vector<double> NextRewards(const PushTDemos& demos, bool legacy);
 
 struct PushTCheckOptions {
-  std::filesystem::path zarr;           // the replay buffer (pusht_cchi_v7_replay.zarr)
-  std::vector<float> recorded_rewards;  // lerobot/pusht's next.reward per frame, or empty
-  int k = 10;                           // the k of the k-step block-pose errors
-  size_t render_stride = 1;             // every n-th frame rendered
+  std::filesystem::path zarr;  // the replay buffer (pusht_cchi_v7_replay.zarr)
+  // Empty, or a store of lerobot/pusht (vlaf ingest lerobot) whose next.reward per frame is
+  // compared with the coverage of the recorded block poses.
+  std::filesystem::path rewards_store;
+  int k = 10;                // the k of the k-step block-pose errors
+  size_t render_stride = 1;  // every n-th frame rendered
 };
 
 // Every check above on one replay buffer, as `vlaf sim pusht-check` prints it: distributions of
 // each error, the share of episodes whose open-loop replay ends above 0.9 coverage, and (with
-// recorded rewards) the largest reward difference under both restore orders.
+// a rewards store) the largest reward difference under both restore orders. Throws Error naming
+// a store that does not open.
 nlohmann::json CheckPushT(const PushTCheckOptions& options);
 
 }  // namespace vlaf::sim

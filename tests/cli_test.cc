@@ -485,6 +485,15 @@ TEST(Cli, PushTIngestTrainAndEvalInClosedLoop) {
   const auto cj = nlohmann::json::parse(check.out);  // stdout is the JSON alone (no Chipmunk banner)
   EXPECT_EQ(cj["episodes"], 20);
   EXPECT_TRUE(cj.contains("block_10_step"));
+  EXPECT_FALSE(cj.contains("reward"));
+  // --rewards compares a store's per-frame rewards with the coverage of the recorded poses.
+  Result rewards = Vlaf("sim pusht-check " + zarr.string() + " --render-stride 0 --rewards " + other);
+  ASSERT_EQ(rewards.code, 0) << rewards.err;
+  EXPECT_TRUE(nlohmann::json::parse(rewards.out).contains("reward"));
+  Result no_store =
+      Vlaf("sim pusht-check " + zarr.string() + " --render-stride 0 --rewards " + (tmp.path() / "none").string());
+  EXPECT_EQ(no_store.code, 1);
+  EXPECT_NE(no_store.err.find((tmp.path() / "none").string()), std::string::npos) << no_store.err;
   Result not_zarr = Vlaf("ingest zarr " + splits + " --out " + (tmp.path() / "s2").string());
   EXPECT_EQ(not_zarr.code, 1);
   EXPECT_NE(not_zarr.err.find("no .zgroup"), std::string::npos) << not_zarr.err;
