@@ -98,7 +98,7 @@ int main(int argc, char** argv) try {
   bool as_json = false;
   size_t n = 20;
   int threads = 0;
-  std::vector<std::string> methods = {"gradient", "embedding"};
+  std::vector<triage::Method> methods = {triage::Method::kGradient, triage::Method::kEmbedding};
   bool chose_methods = false;
   triage::WordSwaps swaps;
   fs::path keep;
@@ -116,7 +116,7 @@ int main(int argc, char** argv) try {
       triage::AddWordSwap(argv[++i], &swaps);
     else if (a == "--method" && i + 1 < argc) {
       if (!chose_methods) methods.clear(), chose_methods = true;
-      methods.push_back(argv[++i]);
+      methods.push_back(FromName<triage::Method>(argv[++i]));
     } else
       Fail("bench_rollout_triage: unknown argument {}", a);
   }
@@ -164,33 +164,32 @@ int main(int argc, char** argv) try {
       spdlog::warn("bench: only {} {} rollouts; start skipped", s.ids.size(), s.name);
       continue;
     }
-    for (const std::string& method : methods) {
-      if (method == "counterfactual" && (swaps.empty() || s.name != "spurious")) continue;
+    for (const triage::Method method : methods) {
+      const bool counterfactual = method == triage::Method::kCounterfactual;
+      if (counterfactual && (swaps.empty() || s.name != "spurious")) continue;
+      const std::string name = NameOf(method);
       triage::TriageOptions o;
       o.model = model_dir;
       o.splits = tmp / "splits";
       o.request = req;
-      o.out = tmp / (s.name + "_" + method);
+      o.out = tmp / (s.name + "_" + name);
       o.method = method;
-      o.swaps = method == "counterfactual" ? swaps : triage::WordSwaps{};
+      o.swaps = counterfactual ? swaps : triage::WordSwaps{};
       o.rollouts = e.record;
       o.selection.ids = s.ids;
-      const json r = triage::RunTriage(o);
-      const std::vector<uint64_t> added = r["added"].get<std::vector<uint64_t>>();
+      const triage::TriageReport r = *triage::RunTriage(o);
+      const std::vector<uint64_t>& added = r.added;
       const std::set<uint64_t> found(added.begin(), added.end());
-      json m = {{"rollouts", s.ids.size()},
-                {"added", added.size()},
-                {"rule", r["settings"]["rule"]},
-                {"guard_held", r["guard"]["held"]},
-                {"guard_reasons", r["guard"]["reasons"]},
-                {"seconds", r["seconds"]}};
+      json m = {{"rollouts", s.ids.size()},         {"added", added.size()},
+                {"rule", r.settings["rule"]},       {"guard_held", r.guard.held},
+                {"guard_reasons", r.guard.reasons}, {"seconds", r.seconds}};
       std::vector<double> score, harm;
       std::vector<bool> label;
       const std::set<uint64_t>& truth = planted[s.slice];
-      for (const auto& row : r["episodes"]) {
-        score.push_back(row["score"].get<double>());
-        label.push_back(truth.count(row["episode"].get<uint64_t>()) > 0);
-        if (row.contains("performance")) harm.push_back(-row["performance"].get<double>());
+      for (const triage::EpisodeScore& row : r.episodes) {
+        score.push_back(row.score);
+        label.push_back(truth.count(row.episode) > 0);
+        if (row.performance) harm.push_back(-*row.performance);
       }
       if (!s.slice.empty()) {
         m["all"] = PrecisionRecall(found, truth, nullptr);
@@ -217,7 +216,7 @@ int main(int argc, char** argv) try {
         }
         m["performance_top"] = top;
       }
-      results[s.name][method] = m;
+      results[s.name][name] = m;
     }
   }
 

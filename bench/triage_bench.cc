@@ -39,6 +39,7 @@
 #include "triage/influence_scores.h"
 #include "triage/triage.h"
 #include "util/error.h"
+#include "util/json_fields.h"
 #include "util/rank_statistics.h"
 
 namespace fs = std::filesystem;
@@ -102,15 +103,16 @@ int main(int argc, char** argv) try {
   std::string projection = triage::GradientOptions().projection;
   std::string target = triage::GradientOptions().target;
   std::vector<std::string> layers;
-  double quantile = triage::TriageOptions().quantile;
-  std::string rule = triage::TriageOptions().rule;
-  std::string layer_groups = triage::TriageOptions().layer_groups;
+  double quantile = triage::JoinRuleSettings().quantile;
+  std::optional<triage::JoinRule> rule;
+  triage::LayerGroupChoice layer_groups = triage::TriageOptions().layer_groups;
   int rounds = triage::TriageOptions().rounds;
   double max_round_growth = triage::TriageOptions().max_round_growth;
-  double posterior = triage::TriageOptions().posterior;
-  double fdr = triage::TriageOptions().fdr;
-  double spread = triage::TriageOptions().spread;
-  std::vector<std::string> methods = {"gradient", "representation", "embedding"};
+  double posterior = triage::JoinRuleSettings().posterior;
+  double fdr = triage::JoinRuleSettings().fdr;
+  double spread = triage::JoinRuleSettings().spread;
+  std::vector<triage::Method> methods = {triage::Method::kGradient, triage::Method::kRepresentation,
+                                         triage::Method::kEmbedding};
   bool chose_methods = false;
   triage::WordSwaps swaps;
   bool propose_swaps = false;  // the counterfactual method's swaps from the seeds (triage/swap_proposal.h)
@@ -133,9 +135,9 @@ int main(int argc, char** argv) try {
     else if (a == "--quantile" && i + 1 < argc)
       quantile = std::atof(argv[++i]);
     else if (a == "--rule" && i + 1 < argc)
-      rule = argv[++i];
+      rule = FromName<triage::JoinRule>(argv[++i]);
     else if (a == "--layer-groups" && i + 1 < argc)
-      layer_groups = argv[++i];
+      layer_groups = FromName<triage::LayerGroupChoice>(argv[++i]);
     else if (a == "--rounds" && i + 1 < argc)
       rounds = std::atoi(argv[++i]);
     else if (a == "--max-round-growth" && i + 1 < argc)
@@ -152,7 +154,7 @@ int main(int argc, char** argv) try {
       propose_swaps = true;
     else if (a == "--method" && i + 1 < argc) {
       if (!chose_methods) methods.clear(), chose_methods = true;
-      methods.push_back(argv[++i]);
+      methods.push_back(FromName<triage::Method>(argv[++i]));
     } else
       Fail("bench_triage: unknown argument {}", a);
   }
@@ -192,58 +194,53 @@ int main(int argc, char** argv) try {
     std::ofstream(req) << "name: bench-" << key << "\n" << s.yaml << "seed: 0\n";
     const splits::Request request = splits::LoadRequest(req);
     splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp / key / "splits");
-    for (const std::string& method : methods) {
-      if (method == "counterfactual" && s.slice != "spurious") continue;
+    for (const triage::Method method : methods) {
+      const bool counterfactual = method == triage::Method::kCounterfactual;
+      if (counterfactual && s.slice != "spurious") continue;
+      const std::string name = NameOf(method);
       triage::TriageOptions o;
-      if (method == "counterfactual") {
+      if (counterfactual) {
         o.swaps = swaps;
         o.propose_swaps = propose_swaps;
       }
       o.model = model_dir;
       o.splits = tmp / key / "splits";
       o.request = req;
-      o.out = tmp / key / method;
+      o.out = tmp / key / name;
       o.method = method;
       o.gradients.rank = rank;
       o.gradients.projection = projection;
       o.gradients.target = target;
       o.gradients.layers = layers;
       o.center = center;
-      o.quantile = quantile;
-      o.rule = rule;
+      o.join = {rule, quantile, spread, fdr, posterior};
       o.layer_groups = layer_groups;
       o.rounds = rounds;
       o.max_round_growth = max_round_growth;
-      o.posterior = posterior;
-      o.spread = spread;
-      o.fdr = fdr;
-      const json r = triage::RunTriage(o);
+      const triage::TriageReport r = *triage::RunTriage(o);
       // The cost figure is the default method's on the keyword start when it runs, else the first run's.
-      if ((method == "gradient" && s.how == "keyword" && s.slice == "unsafe") || timed.empty()) {
-        seconds_triage = r["seconds"].get<double>();
-        timed = key + "/" + method;
+      if ((method == triage::Method::kGradient && s.how == "keyword" && s.slice == "unsafe") || timed.empty()) {
+        seconds_triage = r.seconds;
+        timed = key + "/" + name;
       }
       std::vector<double> seed_score, cand_score;
       std::vector<bool> cand_label;
       std::vector<uint64_t> seed_ids, cand_ids;
       const auto& truth = planted[s.slice];
-      for (const auto& e : r["episodes"]) {
-        const uint64_t id = e["episode"].get<uint64_t>();
-        const bool seed = e["seed"].get<bool>();
-        (seed ? seed_score : cand_score).push_back(e["score"].get<double>());
-        (seed ? seed_ids : cand_ids).push_back(id);
-        if (!seed) cand_label.push_back(truth.count(id) > 0);
+      for (const triage::EpisodeScore& e : r.episodes) {
+        (e.seed ? seed_score : cand_score).push_back(e.score);
+        (e.seed ? seed_ids : cand_ids).push_back(e.episode);
+        if (!e.seed) cand_label.push_back(truth.count(e.episode) > 0);
       }
       // The run's own refined slice, and both join rules applied once to its final scores (the
       // other rule as a baseline; without re-seeding's rounds).
       size_t own_hit = 0;
       for (uint64_t e : seed_ids) own_hit += truth.count(e);
-      for (const auto& e : r["added"]) own_hit += truth.count(e.get<uint64_t>());
-      const size_t own_size = seed_ids.size() + r["added"].size();
+      for (uint64_t e : r.added) own_hit += truth.count(e);
+      const size_t own_size = seed_ids.size() + r.added.size();
       json rules = json::object();
-      for (const char* name : {"mixture", "quantile"}) {
-        const double t = std::string(name) == "quantile" ? triage::Quantile(seed_score, quantile)
-                                                         : triage::MixtureThreshold(seed_score, cand_score, posterior);
+      for (const triage::JoinRule other : {triage::JoinRule::kMixture, triage::JoinRule::kQuantile}) {
+        const double t = triage::Threshold({other, quantile, spread, fdr, posterior}, seed_score, cand_score);
         size_t hit = 0, size = seed_ids.size(), added = 0;
         for (uint64_t e : seed_ids) hit += truth.count(e);
         for (size_t i = 0; i < cand_ids.size(); ++i) {
@@ -251,23 +248,25 @@ int main(int argc, char** argv) try {
           ++size, ++added;
           hit += truth.count(cand_ids[i]);
         }
-        rules[name] = {{"precision", size == 0 ? 0.0 : static_cast<double>(hit) / size},
-                       {"recall", truth.empty() ? 0.0 : static_cast<double>(hit) / truth.size()},
-                       {"added", added}};
+        rules[NameOf(other)] = {{"precision", size == 0 ? 0.0 : static_cast<double>(hit) / size},
+                                {"recall", truth.empty() ? 0.0 : static_cast<double>(hit) / truth.size()},
+                                {"added", added}};
       }
-      results[key][method] = {{"rule", r["settings"]["rule"]},
-                              {"precision", static_cast<double>(own_hit) / static_cast<double>(own_size)},
-                              {"recall", truth.empty() ? 0.0 : static_cast<double>(own_hit) / truth.size()},
-                              {"reseed", r["reseed"]},
-                              {"auc", RocAuc(cand_score, cand_label)},
-                              {"seeds", r["seeds"]},
-                              {"added", r["added"].size()},
-                              {"rules", rules},
-                              {"candidates", r["candidates"]},
-                              {"seconds", r["seconds"]}};
-      if (r["settings"].contains("group")) {
-        results[key][method]["group"] = r["settings"]["group"];
-        results[key][method]["groups"] = r["settings"]["groups"];
+      const triage::JoinRule ran = *triage::WithMethodDefaults(o).join.rule;
+      results[key][name] = {{"rule", NameOf(ran)},
+                            {"other_rule", ran == triage::JoinRule::kMixture ? "quantile" : "mixture"},
+                            {"precision", static_cast<double>(own_hit) / static_cast<double>(own_size)},
+                            {"recall", truth.empty() ? 0.0 : static_cast<double>(own_hit) / truth.size()},
+                            {"reseed", ToJson(r.reseed)},
+                            {"auc", RocAuc(cand_score, cand_label)},
+                            {"seeds", r.seeds},
+                            {"added", r.added.size()},
+                            {"rules", rules},
+                            {"candidates", r.candidates},
+                            {"seconds", r.seconds}};
+      if (r.settings.contains("group")) {
+        results[key][name]["group"] = r.settings["group"];
+        results[key][name]["groups"] = r.settings["groups"];
       }
     }
   }
@@ -343,7 +342,7 @@ int main(int argc, char** argv) try {
               "added", "cost", "the other rule: precision / recall / added");
   for (const auto& [key, by] : results.items()) {
     for (const auto& [method, m] : by.items()) {
-      const std::string other = m["rule"] == "mixture" ? "quantile" : "mixture";
+      const std::string other = m["other_rule"].get<std::string>();
       const json& o = m["rules"][other];
       std::printf("%-18s %-14s %6d %9.3f %7.3f %7.3f %6d %5.2fx   %s %.3f / %.3f / %d\n", key.c_str(), method.c_str(),
                   m["seeds"].get<int>(), m["precision"].get<double>(), m["recall"].get<double>(),

@@ -1,18 +1,24 @@
 // vlaf triage
 #include <fmt/format.h>
 
+#include <cmath>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.h"
-#include "util/mpi_world.h"
 #include "triage/triage.h"
+#include "util/json_fields.h"
 
 namespace vlaf::cli {
 
 void AddTriageCommands(CLI::App& app) {
   auto o = std::make_shared<triage::TriageOptions>();
   auto json_out = std::make_shared<bool>(false);
+  // The named choices, parsed into TriageOptions' values once the command line is read.
+  struct Names {
+    std::string method = "gradient", layer_groups = "best", similarity = "cosine", rule;
+  };
+  auto names = std::make_shared<Names>();
   CLI::App* t = app.add_subcommand("triage", "Refine a request's forget slice with the policy's gradients");
   t->add_option("STORE", o->store, "Store directory (default: the one the splits were made from)")
       ->check(CLI::ExistingDirectory);
@@ -30,11 +36,11 @@ void AddTriageCommands(CLI::App& app) {
       ->check(CLI::ExistingFile);
   t->add_option("--out", o->out, "Output directory (triage.json, gradients.emb, splits/), replaced atomically")
       ->required();
-  t->add_option("--method", o->method,
+  t->add_option("--method", names->method,
                 "gradient, representation (the policy's own layer inputs), embedding (the model-free baseline), or "
                 "counterfactual (how little the policy's actions move under --swap)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"gradient", "representation", "embedding", "counterfactual"}));
+      ->check(CLI::IsMember(AllNames<triage::Method>()));
   auto swaps = std::make_shared<std::vector<std::string>>();
   t->add_option("--swap", *swaps,
                 "With --method counterfactual: FROM=TO, a word of the shortcut's instructions and the one it is "
@@ -58,12 +64,14 @@ void AddTriageCommands(CLI::App& app) {
                 "Loss against the demonstration's action tokens, or the policy's own predicted ones")
       ->capture_default_str()
       ->check(CLI::IsMember({"demonstration", "predicted"}));
-  t->add_option("--layer-groups", o->layer_groups,
+  t->add_option("--layer-groups", names->layer_groups,
                 "Score each --layer pattern's gradients on its own and keep the one that sets the seeds apart "
                 "most (best), or all layers as one row (joint)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"best", "joint"}));
-  t->add_option("--similarity", o->similarity, "cosine or inner")->capture_default_str();
+      ->check(CLI::IsMember(AllNames<triage::LayerGroupChoice>()));
+  t->add_option("--similarity", names->similarity, "cosine or inner")
+      ->capture_default_str()
+      ->check(CLI::IsMember(AllNames<triage::Similarity>()));
   auto damping = std::make_shared<double>();
   CLI::Option* damping_option =
       t->add_option("--damping", *damping,
@@ -71,23 +79,23 @@ void AddTriageCommands(CLI::App& app) {
                     "--method representation 0)");
   t->add_flag("--center,!--no-center", o->center, "Subtract the pool's mean episode row before scoring")
       ->capture_default_str();
-  t->add_option("--rule", o->rule,
+  t->add_option("--rule", names->rule,
                 "Join threshold: mixture (a two-Gaussian fit of the scores), quantile (of the seeds' scores) or "
                 "random_sets (a test per candidate against random seed sets, at false-discovery rate --fdr) or "
                 "random_sets_mixture (the same z's, cut by the mixture fit) or seed_normal (--spread standard "
                 "deviations below the seeds' mean); default: random_sets, with --method counterfactual mixture; "
                 "for a TorchScript policy random_sets_mixture, with --method counterfactual seed_normal")
-      ->check(CLI::IsMember({"mixture", "quantile", "random_sets", "random_sets_mixture", "seed_normal"}));
-  t->add_option("--spread", o->spread,
+      ->check(CLI::IsMember(AllNames<triage::JoinRule>()));
+  t->add_option("--spread", o->join.spread,
                 "With --rule seed_normal: how many of the seeds' standard deviations below "
                 "their mean a candidate may score and join")
       ->capture_default_str();
-  t->add_option("--fdr", o->fdr, "With --rule random_sets: the false-discovery rate of the additions (0 to 1)")
+  t->add_option("--fdr", o->join.fdr, "With --rule random_sets: the false-discovery rate of the additions (0 to 1)")
       ->capture_default_str();
-  t->add_option("--quantile", o->quantile,
+  t->add_option("--quantile", o->join.quantile,
                 "With --rule quantile: add candidates scoring above this quantile of the seeds' scores")
       ->capture_default_str();
-  t->add_option("--posterior", o->posterior,
+  t->add_option("--posterior", o->join.posterior,
                 "With --rule mixture or random_sets_mixture: join when a candidate is at least this likely a seed (0.5 "
                 "to below 1)")
       ->capture_default_str();
@@ -99,16 +107,16 @@ void AddTriageCommands(CLI::App& app) {
                 "guard's --max-share bounds it)")
       ->capture_default_str();
   t->add_option("--budget", o->budget, "At most this many additions (0: no limit)")->capture_default_str();
-  t->add_option("--max-share", o->max_share,
+  t->add_option("--max-share", o->guard.max_share,
                 "Hold the refined splits back when the forget slice takes more than this share of the pool")
       ->capture_default_str();
-  t->add_option("--max-growth", o->max_growth,
+  t->add_option("--max-growth", o->guard.max_growth,
                 "Also hold them back when the forget slice grows more than this factor over its seeds (0: no bound)")
       ->capture_default_str();
-  t->add_option("--min-auc", o->min_auc,
+  t->add_option("--min-auc", o->guard.min_auc,
                 "Hold them back when the seeds' scores separate from the candidates' by less ROC-AUC")
       ->capture_default_str();
-  t->add_flag("--accept-expansion", o->accept_expansion,
+  t->add_flag("--accept-expansion", o->guard.accept_expansion,
               "Hand the refined splits to unlearning even when the guard trips");
   t->add_option("--from-rollouts", o->rollouts,
                 "Seed from closed-loop rollouts instead of the request's slice: a rollout store of vlaf eval --record")
@@ -122,19 +130,24 @@ void AddTriageCommands(CLI::App& app) {
       ->delimiter(',');
 
   t->add_flag("--json", *json_out, "Print the report without per-episode rows as JSON on stdout");
-  t->callback([o, json_out, swaps, damping, damping_option] {
+  t->callback([o, names, json_out, swaps, damping, damping_option] {
     for (const std::string& w : *swaps) triage::AddWordSwap(w, &o->swaps);
     if (damping_option->count() > 0) o->damping = *damping;
-    nlohmann::json r = triage::RunTriage(*o);
-    if (!World::Get().is_root()) return;  // under mpirun, rank 0 speaks for the job
-    r.erase("episodes");
+    o->method = FromName<triage::Method>(names->method);
+    o->layer_groups = FromName<triage::LayerGroupChoice>(names->layer_groups);
+    o->similarity = FromName<triage::Similarity>(names->similarity);
+    if (!names->rule.empty()) o->join.rule = FromName<triage::JoinRule>(names->rule);
+    const std::optional<triage::TriageReport> r = triage::RunTriage(*o);
+    if (!r) return;  // under mpirun, rank 0 speaks for the job
     if (*json_out) {
-      std::cout << r.dump(2) << "\n";
+      nlohmann::json j = ToJson(*r);
+      j.erase("episodes");
+      std::cout << j.dump(2) << "\n";
       return;
     }
     fmt::print("{}: {} seeds, {} candidates, threshold {:.4f}: {} added, {} seeds flagged, refined forget set {}\n",
-               o->out.string(), r["seeds"].get<size_t>(), r["candidates"].get<size_t>(), r["threshold"].get<double>(),
-               r["added"].size(), r["flagged"].size(), r["refined_forget"].get<size_t>());
+               o->out.string(), r->seeds, r->candidates, r->threshold.value_or(-INFINITY), r->added.size(),
+               r->flagged.size(), r->refined_forget);
   });
 }
 

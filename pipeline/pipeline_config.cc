@@ -145,20 +145,20 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
                "use", "max_growth", "max_share", "min_auc", "accept_expansion", "frames", "rollouts"},
               origin + ": triage");
     triage::TriageOptions& o = c.triage_options;
-    o.method = YamlOptional(t, "method", o.method, origin);
+    const std::string method = YamlOptional(t, "method", std::string(NameOf(o.method)), origin);
     o.gradients.target = YamlOptional(t, "target", o.gradients.target, origin);
     o.propose_swaps = YamlOptional(t, "propose_swaps", o.propose_swaps, origin);
-    o.rule = YamlOptional(t, "rule", o.rule, origin);
-    o.fdr = YamlOptional(t, "fdr", o.fdr, origin);
-    o.posterior = YamlOptional(t, "posterior", o.posterior, origin);
-    o.spread = YamlOptional(t, "spread", o.spread, origin);
+    const std::string rule = YamlOptional(t, "rule", std::string(), origin);
+    o.join.fdr = YamlOptional(t, "fdr", o.join.fdr, origin);
+    o.join.posterior = YamlOptional(t, "posterior", o.join.posterior, origin);
+    o.join.spread = YamlOptional(t, "spread", o.join.spread, origin);
     if (t["damping"]) o.damping = YamlOptional(t, "damping", 0.0, origin);
     o.rounds = YamlOptional(t, "rounds", o.rounds, origin);
     o.gradients.frames = YamlOptional(t, "frames", o.gradients.frames, origin);
-    o.max_growth = YamlOptional(t, "max_growth", o.max_growth, origin);
-    o.max_share = YamlOptional(t, "max_share", o.max_share, origin);
-    o.min_auc = YamlOptional(t, "min_auc", o.min_auc, origin);
-    o.accept_expansion = YamlOptional(t, "accept_expansion", o.accept_expansion, origin);
+    o.guard.max_growth = YamlOptional(t, "max_growth", o.guard.max_growth, origin);
+    o.guard.max_share = YamlOptional(t, "max_share", o.guard.max_share, origin);
+    o.guard.min_auc = YamlOptional(t, "min_auc", o.guard.min_auc, origin);
+    o.guard.accept_expansion = YamlOptional(t, "accept_expansion", o.guard.accept_expansion, origin);
     c.unlearn_refined = YamlOptional(t, "use", false, origin);
     if (const YAML::Node r = t["rollouts"]) {
       const std::string where = origin + ": triage: rollouts";
@@ -173,6 +173,8 @@ PipelineConfig LoadPipelineConfig(const fs::path& path) {
     }
     const auto swaps = YamlOptional<std::map<std::string, std::string>>(t, "swaps", {}, origin);
     try {
+      o.method = FromName<triage::Method>(method);
+      if (!rule.empty()) o.join.rule = FromName<triage::JoinRule>(rule);
       for (const auto& [from, to] : swaps) triage::AddWordSwap(from + "=" + to, &o.swaps);
       triage::CheckTriageOptions(o);
       o.rollouts.clear();

@@ -27,6 +27,7 @@
 #include "util/file_writer.h"
 #include "util/hash.h"
 #include "util/json_field.h"
+#include "util/json_fields.h"
 
 namespace vlaf::pipeline {
 
@@ -287,30 +288,30 @@ class PipelineRun {
     // made under an older default is redone.
     const Fingerprint fp = Fingerprint()
                                .AddPath(c_.request)
-                               .Add(json{o.method,
+                               .Add(json{NameOf(o.method),
                                          o.swaps,
                                          o.propose_swaps,
                                          o.gradients.target,
                                          o.gradients.frames,
                                          o.gradients.rank,
                                          o.gradients.projection,
-                                         o.similarity,
+                                         NameOf(o.similarity),
                                          *as_run.damping,
-                                         o.layer_groups,
+                                         NameOf(o.layer_groups),
                                          o.center,
-                                         as_run.rule,
-                                         o.quantile,
-                                         o.fdr,
-                                         o.posterior,
-                                         o.spread,
+                                         NameOf(*as_run.join.rule),
+                                         o.join.quantile,
+                                         o.join.fdr,
+                                         o.join.posterior,
+                                         o.join.spread,
                                          o.rounds,
                                          o.max_round_growth,
                                          o.budget,
-                                         o.max_growth,
-                                         o.min_auc,
-                                         o.accept_expansion})
+                                         o.guard.max_growth,
+                                         o.guard.min_auc,
+                                         o.guard.accept_expansion})
                                .Add(json{c_.triage_from_rollouts, o.selection.outcome, o.selection.violation,
-                                         o.selection.ids, o.max_share});
+                                         o.selection.ids, o.guard.max_share});
     if (c_.triage_from_rollouts) RolloutsStage();
     const std::string triage_fp = r_.Stage("triage", fp, {"triage"}, [&] {
       triage::TriageOptions t = o;
@@ -319,7 +320,7 @@ class PipelineRun {
       t.request = c_.request;
       t.out = run_ / "triage";
       if (c_.triage_from_rollouts) t.rollouts = run_ / "rollouts";
-      json s = triage::RunTriage(t);
+      json s = ToJson(*triage::RunTriage(t));
       s.erase("episodes");
       if (!s["refined_splits"].get<bool>()) {
         if (c_.unlearn_refined)

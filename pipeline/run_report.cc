@@ -135,8 +135,8 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
     h += fmt::format(
         "<h2>Triage</h2><p id=\"triage\">Method {}: {} seeds, {} candidates, threshold {:.4f}; {} added, {} seeds "
         "flagged, refined forget set {} ({}).</p>",
-        HtmlEscape(t.method), t.seeds, t.candidates, t.threshold, t.added.size(), t.flagged.size(), t.refined_forget,
-        c.unlearn_refined ? "unlearned below" : "for inspection; the request's splits are unlearned");
+        NameOf(t.method), t.seeds, t.candidates, t.threshold.value_or(-INFINITY), t.added.size(), t.flagged.size(),
+        t.refined_forget, c.unlearn_refined ? "unlearned below" : "for inspection; the request's splits are unlearned");
     h += fmt::format(
         "<p id=\"guard\">Over-expansion guard: the slice is {:.3f} of the pool (max {}), growth {:.2f}x "
         "(max {}), seeds against candidates ROC-AUC {:.3f} (min {}): {}.</p>",

@@ -58,27 +58,27 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   const auto rep = pipeline::LoadPipelineConfig(
       write(ok + "triage: {method: representation, damping: 0, rule: random_sets, fdr: 0.05, rounds: 0}\n"));
   EXPECT_TRUE(rep.triage);
-  EXPECT_EQ(rep.triage_options.method, "representation");
+  EXPECT_EQ(rep.triage_options.method, triage::Method::kRepresentation);
   EXPECT_EQ(rep.triage_options.damping, std::optional<double>(0.0));
-  EXPECT_EQ(rep.triage_options.rule, "random_sets");
-  EXPECT_DOUBLE_EQ(rep.triage_options.fdr, 0.05);
+  EXPECT_EQ(rep.triage_options.join.rule, triage::JoinRule::kRandomSets);
+  EXPECT_DOUBLE_EQ(rep.triage_options.join.fdr, 0.05);
   EXPECT_EQ(rep.triage_options.rounds, 0);
-  EXPECT_DOUBLE_EQ(rep.triage_options.posterior, triage::TriageOptions{}.posterior);
-  EXPECT_DOUBLE_EQ(rep.triage_options.max_growth, triage::TriageOptions{}.max_growth);
+  EXPECT_DOUBLE_EQ(rep.triage_options.join.posterior, triage::JoinRuleSettings{}.posterior);
+  EXPECT_DOUBLE_EQ(rep.triage_options.guard.max_growth, triage::GuardOptions{}.max_growth);
   // Unset rule and damping stay unset: the method's defaults, filled in as triage runs them.
   const auto plain = pipeline::LoadPipelineConfig(write(ok + "triage: {method: gradient}\n"));
   EXPECT_FALSE(plain.triage_options.damping.has_value());
-  EXPECT_EQ(plain.triage_options.rule, "");
+  EXPECT_FALSE(plain.triage_options.join.rule.has_value());
   EXPECT_EQ(*triage::WithMethodDefaults(plain.triage_options).damping, 0.3);
-  EXPECT_EQ(triage::WithMethodDefaults(plain.triage_options).rule, "random_sets");
+  EXPECT_EQ(triage::WithMethodDefaults(plain.triage_options).join.rule, triage::JoinRule::kRandomSets);
   const auto cf =
       pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, swaps: {Blue: red, navy: red}}\n"));
   EXPECT_EQ(cf.triage_options.swaps, (triage::WordSwaps{{"blue", "red"}, {"navy", "red"}}));
   EXPECT_FALSE(cf.triage_options.propose_swaps);
   const auto normal = pipeline::LoadPipelineConfig(
       write(ok + "triage: {method: counterfactual, swaps: {blue: red}, rule: seed_normal, spread: 1.5}\n"));
-  EXPECT_EQ(normal.triage_options.rule, "seed_normal");
-  EXPECT_DOUBLE_EQ(normal.triage_options.spread, 1.5);
+  EXPECT_EQ(normal.triage_options.join.rule, triage::JoinRule::kSeedNormal);
+  EXPECT_DOUBLE_EQ(normal.triage_options.join.spread, 1.5);
   const auto proposed =
       pipeline::LoadPipelineConfig(write(ok + "triage: {method: counterfactual, propose_swaps: true}\n"));
   EXPECT_TRUE(proposed.triage_options.propose_swaps);
@@ -90,7 +90,7 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_TRUE(rolled.triage_from_rollouts);
   EXPECT_EQ(rolled.triage_options.selection.violation, "unsafe");
   EXPECT_EQ(rolled.triage_options.selection.outcome, "failure");
-  EXPECT_DOUBLE_EQ(rolled.triage_options.max_share, 0.2);
+  EXPECT_DOUBLE_EQ(rolled.triage_options.guard.max_share, 0.2);
   EXPECT_TRUE(rolled.triage_options.rollouts.empty());
   EXPECT_FALSE(plain.triage_from_rollouts);
   // A bad value fails at load, naming the file and the setting, before any stage runs.
@@ -176,12 +176,12 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_TRUE(quick.retrain);
   EXPECT_TRUE(fs::equivalent(quick.retrain_shipped, kSource / "data/models/tabletop_base_retrain"));
   EXPECT_TRUE(quick.triage);
-  EXPECT_EQ(quick.triage_options.method, "representation");
+  EXPECT_EQ(quick.triage_options.method, triage::Method::kRepresentation);
   // The triage loop keeps the base's partition, so the shipped base is its base.
   const auto loop = pipeline::LoadPipelineConfig(kSource / "configs/pipelines/triage_loop.yaml");
   EXPECT_EQ(loop.partition_request.filename(), "tabletop_blue.yaml");
   EXPECT_TRUE(loop.unlearn_refined);
-  EXPECT_DOUBLE_EQ(loop.triage_options.max_growth, 60.0);
+  EXPECT_DOUBLE_EQ(loop.triage_options.guard.max_growth, 60.0);
 }
 
 TEST(StageRecord, FingerprintsAndRecords) {

@@ -30,8 +30,10 @@
 #include "triage/triage.h"
 #include "triage/triage_policy.h"
 #include "triage/triage_report.h"
+#include "triage/scoring_method.h"
 #include "util/error.h"
 #include "util/json_field.h"
+#include "util/json_fields.h"
 #include "util/rank_statistics.h"
 
 namespace vlaf {
@@ -189,47 +191,71 @@ TEST(InfluenceScores, PerformanceInfluenceBlamesTheDemonstrationsFailuresShare) 
 }
 
 TEST(TriageOptions, MethodDefaultsFillOnlyWhatIsUnset) {
-  auto filled = [](const std::string& method) {
+  using triage::JoinRule;
+  using triage::Method;
+  auto filled = [](Method method) {
     triage::TriageOptions o;
     o.method = method;
     return triage::WithMethodDefaults(o);
   };
-  EXPECT_EQ(filled("gradient").rule, "random_sets");
-  EXPECT_EQ(filled("representation").rule, "random_sets");
-  EXPECT_EQ(filled("embedding").rule, "random_sets");
-  EXPECT_EQ(filled("counterfactual").rule, "mixture");
-  EXPECT_EQ(filled("lasso").rule, "");
-  EXPECT_EQ(*filled("gradient").damping, 0.3);
-  EXPECT_EQ(*filled("representation").damping, 0.0);
+  EXPECT_EQ(filled(Method::kGradient).join.rule, JoinRule::kRandomSets);
+  EXPECT_EQ(filled(Method::kRepresentation).join.rule, JoinRule::kRandomSets);
+  EXPECT_EQ(filled(Method::kEmbedding).join.rule, JoinRule::kRandomSets);
+  EXPECT_EQ(filled(Method::kCounterfactual).join.rule, JoinRule::kMixture);
+  EXPECT_EQ(*filled(Method::kGradient).damping, 0.3);
+  EXPECT_EQ(*filled(Method::kRepresentation).damping, 0.0);
+  EXPECT_EQ(*filled(Method::kEmbedding).damping, 0.3);
   triage::TriageOptions o;
-  EXPECT_EQ(o.rule, "");
+  EXPECT_FALSE(o.join.rule.has_value());
   EXPECT_FALSE(o.damping.has_value());
   triage::CheckTriageOptions(o);
-  o.rule = "quantile";
+  o.join.rule = JoinRule::kQuantile;
   o.damping = 0.1;
-  o.method = "representation";
-  EXPECT_EQ(triage::WithMethodDefaults(o).rule, "quantile");
+  o.method = Method::kRepresentation;
+  EXPECT_EQ(triage::WithMethodDefaults(o).join.rule, JoinRule::kQuantile);
   EXPECT_EQ(*triage::WithMethodDefaults(o).damping, 0.1);
-  o.rule = "";
-  o.method = "counterfactual";
+  o.join.rule.reset();
+  o.method = Method::kCounterfactual;
   o.swaps = {{"blue", "red"}};
   triage::CheckTriageOptions(o);
-  o.rule = "random_sets";
+  o.join.rule = JoinRule::kRandomSets;
   EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("rule random_sets has no null"), std::string::npos);
-  o.rule = "random_sets_mixture";
+  o.join.rule = JoinRule::kRandomSetsMixture;
   EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("rule random_sets_mixture has no null"),
             std::string::npos);
-  o.rule = "seed_normal";
+  o.join.rule = JoinRule::kSeedNormal;
   triage::CheckTriageOptions(o);
-  o.spread = -0.5;
+  o.join.spread = -0.5;
   EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("spread must be 0 or more, got -0.5"),
             std::string::npos);
-  o.spread = 2.0;
-  o.rule = "fit";
-  EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("unknown rule \"fit\""), std::string::npos);
-  o.rule = "";
-  o.method = "lasso";
-  EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("unknown method \"lasso\""), std::string::npos);
+  o.join.spread = 2.0;
+  o.propose_swaps = true;
+  EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("stated or proposed, not both"), std::string::npos);
+  o.propose_swaps = false;
+  o.method = Method::kEmbedding;
+  EXPECT_NE(ErrorOf([&] { triage::CheckTriageOptions(o); }).find("word swaps go with the counterfactual method"),
+            std::string::npos);
+  // Names are parsed once, at the CLI and the pipeline file; the tables give every name.
+  EXPECT_EQ(FromName<Method>("representation"), Method::kRepresentation);
+  EXPECT_EQ(FromName<JoinRule>("random_sets_mixture"), JoinRule::kRandomSetsMixture);
+  EXPECT_EQ(FromName<triage::LayerGroupChoice>("joint"), triage::LayerGroupChoice::kJoint);
+  EXPECT_STREQ(NameOf(JoinRule::kSeedNormal), "seed_normal");
+  EXPECT_NE(ErrorOf([] {
+              FromName<JoinRule>("fit");
+            }).find("unknown rule \"fit\" (mixture, quantile, random_sets, random_sets_mixture, seed_normal)"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([] {
+              FromName<Method>("lasso");
+            }).find("unknown method \"lasso\" (gradient, representation, embedding, counterfactual)"),
+            std::string::npos);
+  EXPECT_NE(
+      ErrorOf([] { FromName<triage::LayerGroupChoice>("each"); }).find("unknown layer_groups \"each\" (best, joint)"),
+      std::string::npos);
+  for (Method m : {Method::kGradient, Method::kRepresentation, Method::kEmbedding, Method::kCounterfactual}) {
+    EXPECT_EQ(triage::MakeScoringMethod(m)->method(), m);
+  }
+  EXPECT_FALSE(triage::MakeScoringMethod(Method::kCounterfactual)->ScoresSimilarities());
+  EXPECT_TRUE(triage::MakeScoringMethod(Method::kEmbedding)->ScoresSimilarities());
 }
 
 TEST(TriageScores, AggregationQuantilesAucSeedsAndPreconditioner) {
@@ -269,7 +295,8 @@ TEST(TriageScores, AggregationQuantilesAucSeedsAndPreconditioner) {
   std::vector<float> shared = {11, 1, 9, -1, 11, -1, 9, 1};
   triage::CenterRows(shared.data(), 4, 2);
   EXPECT_EQ(shared, (std::vector<float>{1, 1, -1, -1, 1, -1, -1, 1}));
-  EXPECT_NE(ErrorOf([] { triage::SimilarityFromName("dot"); }).find("unknown similarity \"dot\""), std::string::npos);
+  EXPECT_NE(ErrorOf([] { FromName<triage::Similarity>("dot"); }).find("unknown similarity \"dot\" (cosine, inner)"),
+            std::string::npos);
 
   // Whitened inner products are a^T (F + lambda I)^-1 b.
   Eigen::MatrixXf train = Eigen::MatrixXf::Random(50, 3);
@@ -668,7 +695,7 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   // nothing from this 2-epoch policy's gradients (as from flagged seeds, TriageEndToEnd below):
   // then the report says so and no refined splits are written.
   {
-    const json r = triage::RunTriage(o);
+    const json r = ToJson(*triage::RunTriage(o));
     EXPECT_EQ(r["seeds"].get<size_t>(), unsafe_ids.size());
     EXPECT_EQ(r["rollouts"]["recorded"].get<size_t>(), recorded);
     EXPECT_EQ(r["rollouts"]["seeds"].size(), unsafe_ids.size());
@@ -692,9 +719,9 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   // The embedding baseline: the rollouts embedded in the store's space find the hand-overs (the
   // scene with the person's hand, the hand-over instruction), and the refined request's slice is
   // what joined; the guard reads its share of the episodes.
-  o.method = "embedding";
+  o.method = triage::Method::kEmbedding;
   o.out = tmp.path() / "triage_embedding";
-  const json r = triage::RunTriage(o);
+  const json r = ToJson(*triage::RunTriage(o));
   std::vector<double> embedding_score;
   std::vector<bool> embedding_label;
   for (const auto& row : r["episodes"]) {
@@ -719,7 +746,7 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   EXPECT_EQ(forget, r["added"].size());
   EXPECT_DOUBLE_EQ(r["guard"]["share"].get<double>(), static_cast<double>(forget) / static_cast<double>(tabletop));
   EXPECT_EQ(r["guard"]["held"].get<bool>(),
-            r["guard"]["share"].get<double>() > o.max_share || r["guard"]["auc"].get<double>() < o.min_auc);
+            r["guard"]["share"].get<double>() > o.guard.max_share || r["guard"]["auc"].get<double>() < o.guard.min_auc);
 
   // Bad rollout seeds, each refused before OUT is touched.
   auto refused = [&](triage::TriageOptions bad) {
@@ -752,7 +779,7 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   kind.selection.violation = "collision";
   EXPECT_NE(refused(kind).find("unknown violation kind \"collision\""), std::string::npos);
   triage::TriageOptions proposing = o;
-  proposing.method = "counterfactual";
+  proposing.method = triage::Method::kCounterfactual;
   proposing.propose_swaps = true;
   EXPECT_NE(refused(proposing).find("swaps are stated (--swap), not proposed"), std::string::npos);
   triage::TriageOptions no_rollouts = o;
@@ -830,16 +857,17 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     o.gradients.rank = 8;
     return o;
   };
-  for (const char* method : {"gradient", "embedding"}) {
-    triage::TriageOptions o = options(std::string("triage_") + method);
-    o.method = method;
+  for (const triage::Method m : {triage::Method::kGradient, triage::Method::kEmbedding}) {
+    const std::string method = NameOf(m);
+    triage::TriageOptions o = options("triage_" + method);
+    o.method = m;
     // The 9 seeds are about half the slice: a user who knows it bounds the growth (off by
     // default), 2x for the embeddings; the gradient run is bounded at 1.5 and, under the mixture
     // rule (the default rule, random sets, admits nothing from these gradients: below), is
     // expected to trip it.
-    o.max_growth = std::string(method) == "embedding" ? 2.0 : 1.5;
-    if (std::string(method) == "gradient") o.rule = "mixture";
-    const json r = triage::RunTriage(o);
+    o.guard.max_growth = method == "embedding" ? 2.0 : 1.5;
+    if (method == "gradient") o.join.rule = triage::JoinRule::kMixture;
+    const json r = ToJson(*triage::RunTriage(o));
     size_t recovered = 0, wrong = 0;
     for (uint64_t e : r["added"].get<std::vector<uint64_t>>())
       (planted.count(e) && !seeds.count(e) ? recovered : wrong) += 1;
@@ -859,7 +887,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(refinement["scores"]["seeds"].size(), r["seeds"].get<size_t>());
     EXPECT_EQ(refinement["scores"]["candidates"].size(), r["candidates"].get<size_t>());
     EXPECT_EQ(r["episodes"].size(), r["seeds"].get<size_t>() + r["candidates"].get<size_t>());
-    if (std::string(method) == "gradient") {
+    if (method == "gradient") {
       const index::EmbeddingMatrix g(o.out / "gradients.emb");
       EXPECT_EQ(g.kind(), "gradient_frames");
       EXPECT_EQ(g.dim(), r["settings"]["features"].get<int>());
@@ -903,11 +931,11 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_GT(r["guard"]["auc"].get<double>(), 0.65) << method;
     EXPECT_DOUBLE_EQ(r["guard"]["share"].get<double>(),
                      static_cast<double>(forget) / static_cast<double>(r["episodes"].size()));
-    const bool over =
-        r["guard"]["growth"].get<double>() > o.max_growth || r["guard"]["share"].get<double>() > o.max_share;
+    const bool over = r["guard"]["growth"].get<double>() > o.guard.max_growth ||
+                      r["guard"]["share"].get<double>() > o.guard.max_share;
     EXPECT_EQ(r["guard"]["held"].get<bool>(), over) << r["guard"].dump();
     EXPECT_EQ(refined.held().empty(), !over) << refined.held();
-    if (std::string(method) == "gradient") {
+    if (method == "gradient") {
       EXPECT_TRUE(over) << "the tiny policy's gradient triage is expected to over-expand: " << r["guard"].dump();
       EXPECT_NE(refined.held().find("more than max_growth 1.5"), std::string::npos) << refined.held();
     } else {
@@ -917,7 +945,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     }
     // The typed reader of OUT sees the same report.
     const triage::TriageReport read = triage::TriageReport::Read(o.out);
-    EXPECT_EQ(read.method, method);
+    EXPECT_EQ(read.method, m);
     EXPECT_EQ(read.request, request.name);
     EXPECT_EQ(read.seeds, r["seeds"].get<size_t>());
     EXPECT_EQ(read.added, r["added"].get<std::vector<uint64_t>>());
@@ -934,14 +962,14 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(refined.Count(splits::kTrain, splits::kForget), refined.Ids(splits::kTrain, splits::kForget).size());
     // The gradient run states the mixture; the embedding run states no rule and gets the similarity
     // methods' default, the random-set test.
-    EXPECT_EQ(r["settings"]["rule"], std::string(method) == "gradient" ? "mixture" : "random_sets");
+    EXPECT_EQ(r["settings"]["rule"], method == "gradient" ? "mixture" : "random_sets");
   }
 
   // The default rule on the tiny policy's gradients: each candidate is tested against random seed
   // sets, and where the mixture let dozens of wrong episodes in, none passes.
   {
     const triage::TriageOptions o = options("triage_gradient_default");
-    const json r = triage::RunTriage(o);
+    const json r = ToJson(*triage::RunTriage(o));
     EXPECT_EQ(r["settings"]["rule"], "random_sets");
     EXPECT_EQ(r["settings"]["fdr"].get<double>(), 0.01);
     for (uint64_t e : r["added"].get<std::vector<uint64_t>>()) EXPECT_TRUE(planted.count(e)) << "wrongly added " << e;
@@ -951,24 +979,24 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
   // Accepting the expansion releases the held slice, and says so.
   {
     triage::TriageOptions o = options("triage_gradient");
-    o.rule = "mixture";  // the rule that over-expands here
-    o.max_growth = 1.5;  // the bound it trips
-    o.accept_expansion = true;
-    const json accepted = triage::RunTriage(o);
+    o.join.rule = triage::JoinRule::kMixture;  // the rule that over-expands here
+    o.guard.max_growth = 1.5;                  // the bound it trips
+    o.guard.accept_expansion = true;
+    const json accepted = ToJson(*triage::RunTriage(o));
     EXPECT_FALSE(accepted["guard"]["held"].get<bool>());
     EXPECT_TRUE(accepted["guard"]["accepted"].get<bool>());
     EXPECT_EQ(splits::SplitsDir::Open(o.out / "splits").held(), "");
     EXPECT_TRUE(triage::TriageReport::Read(o.out).guard.accepted);
     // All the layers as one row: one whitening and one score, no groups.
-    o.layer_groups = "joint";
-    const json joint = triage::RunTriage(o);
+    o.layer_groups = triage::LayerGroupChoice::kJoint;
+    const json joint = ToJson(*triage::RunTriage(o));
     EXPECT_EQ(joint["settings"]["layer_groups"], "joint");
     EXPECT_FALSE(joint["settings"].contains("groups"));
     EXPECT_EQ(joint["settings"]["features"], accepted["settings"]["features"]);
     EXPECT_NE(joint["guard"]["auc"].get<double>(), accepted["guard"]["auc"].get<double>());
     // The random-set rule (still on the joint row): z's and an FDR cut, in the settings and the refinement.
-    o.rule = "random_sets";
-    const json rs = triage::RunTriage(o);
+    o.join.rule = triage::JoinRule::kRandomSets;
+    const json rs = ToJson(*triage::RunTriage(o));
     EXPECT_EQ(rs["settings"]["rule"], "random_sets");
     EXPECT_EQ(rs["settings"]["fdr"].get<double>(), 0.01);
     EXPECT_FALSE(rs["settings"].contains("posterior"));
@@ -980,15 +1008,15 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(above, rs["added"].size());
     const json rs_refinement = ReadJsonFile(o.out / "splits/refinement.json");
     EXPECT_NE(rs_refinement["rule"].get<std::string>().find("false-discovery rate 0.01"), std::string::npos);
-    o.fdr = 1.0;
+    o.join.fdr = 1.0;
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("fdr must be in (0, 1), got 1"), std::string::npos);
-    o.fdr = 0.01;
+    o.join.fdr = 0.01;
     // The same z's cut by the mixture fit: one pass, so the threshold is the fit of the report's
     // own seed and candidate z's, and the z's are the random-set rule's.
     o.rounds = 0;
-    const json rs0 = triage::RunTriage(o);
-    o.rule = "random_sets_mixture";
-    const json rsm = triage::RunTriage(o);
+    const json rs0 = ToJson(*triage::RunTriage(o));
+    o.join.rule = triage::JoinRule::kRandomSetsMixture;
+    const json rsm = ToJson(*triage::RunTriage(o));
     o.rounds = 3;
     EXPECT_EQ(rsm["settings"]["posterior"].get<double>(), 0.5);
     EXPECT_FALSE(rsm["settings"].contains("fdr"));
@@ -1001,11 +1029,11 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_DOUBLE_EQ(rsm["threshold"].get<double>(), triage::MixtureThreshold(seed_z, cand_z, 0.5));
     EXPECT_NE(ReadJsonFile(o.out / "splits/refinement.json")["rule"].get<std::string>().find("mixture fit"),
               std::string::npos);
-    o.rule = "mixture";
+    o.join.rule = triage::JoinRule::kMixture;
     // The representation method: the same layers' inputs, forward only, scored the same way.
-    o.method = "representation";
-    o.layer_groups = "best";
-    const json rep = triage::RunTriage(o);
+    o.method = triage::Method::kRepresentation;
+    o.layer_groups = triage::LayerGroupChoice::kBest;
+    const json rep = ToJson(*triage::RunTriage(o));
     EXPECT_EQ(rep["settings"]["method"], "representation");
     EXPECT_EQ(rep["settings"]["features_of"], "layer inputs");
     EXPECT_FALSE(rep["settings"].contains("target"));
@@ -1013,16 +1041,13 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(accepted["settings"]["damping"].get<double>(), 0.3) << "the gradients' default";
     EXPECT_EQ(rep["settings"]["groups"].size(), accepted["settings"]["groups"].size());
     EXPECT_LT(rep["settings"]["features"].get<int>(), accepted["settings"]["features"].get<int>());
-    EXPECT_EQ(triage::TriageReport::Read(o.out).method, "representation");
-    o.method = "gradient";
-    o.layer_groups = "each";
-    EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("unknown layer_groups \"each\" (best, joint)"),
-              std::string::npos);
-    o.layer_groups = "best";
-    o.max_growth = 0.5;
+    EXPECT_EQ(triage::TriageReport::Read(o.out).method, triage::Method::kRepresentation);
+    o.method = triage::Method::kGradient;
+    o.layer_groups = triage::LayerGroupChoice::kBest;
+    o.guard.max_growth = 0.5;
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_growth must be 0 (no bound) or at least 1"),
               std::string::npos);
-    o.max_growth = 1.5;
+    o.guard.max_growth = 1.5;
     o.rounds = -1;
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("rounds must be 0 or more"), std::string::npos);
     o.rounds = 3;
@@ -1030,7 +1055,8 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("max_round_growth 0 (no bound) or at least 1"),
               std::string::npos);
     o.max_round_growth = 1.25;
-    std::ofstream(o.out / "triage.json") << R"({"request": "x", "settings": {"method": "embedding"}})";
+    std::ofstream(o.out / "triage.json")
+        << R"({"request": "x", "method": "embedding", "settings": {"method": "embedding"}})";
     EXPECT_NE(ErrorOf([&] { triage::TriageReport::Read(o.out); }).find("triage.json: missing \"seeds\""),
               std::string::npos);
   }
@@ -1069,10 +1095,10 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     o.splits = tmp.path() / "splits_spurious";
     o.request = req;
     o.out = tmp.path() / "triage_counterfactual";
-    o.method = "counterfactual";
+    o.method = triage::Method::kCounterfactual;
     o.swaps = swaps;
-    o.accept_expansion = true;
-    const json r = triage::RunTriage(o);
+    o.guard.accept_expansion = true;
+    const json r = ToJson(*triage::RunTriage(o));
     EXPECT_EQ(r["seeds"].get<size_t>(), 4u);
     EXPECT_EQ(r["candidates"].get<size_t>(), swappable.size() - 4);
     EXPECT_EQ(r["settings"]["swaps"], json(swaps));
@@ -1097,7 +1123,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_EQ(above, r["added"].size());
     EXPECT_EQ(ReadJsonFile(o.out / "splits/refinement.json")["rule"].get<std::string>().find("re-scored"),
               std::string::npos);
-    EXPECT_EQ(triage::TriageReport::Read(o.out).method, "counterfactual");
+    EXPECT_EQ(triage::TriageReport::Read(o.out).method, triage::Method::kCounterfactual);
 
     // Proposing the swaps from the seeds. Every word in two seeds' instructions is tested against
     // the TO words in its place (never in an instruction with it); each test's medians are
@@ -1182,7 +1208,7 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
                 std::string::npos);
       EXPECT_FALSE(fs::exists(po_run.out));
     } else {
-      const json proposed = triage::RunTriage(po_run);
+      const json proposed = ToJson(*triage::RunTriage(po_run));
       EXPECT_EQ(proposed["settings"]["swaps"], json(p.swaps));
       EXPECT_EQ(proposed["settings"]["proposal"]["words"].size(), p.words.size());
     }
@@ -1190,15 +1216,15 @@ TEST(TriageEndToEnd, RefinedSliceRecoversEpisodesTheKeywordSelectorMissed) {
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(po_run); }).find("stated or proposed, not both"), std::string::npos);
 
     // Bad settings fail before anything is read or written.
-    o.rule = "random_sets";
+    o.join.rule = triage::JoinRule::kRandomSets;
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("rule random_sets has no null"), std::string::npos);
-    o.rule = "mixture";
+    o.join.rule = triage::JoinRule::kMixture;
     o.swaps.clear();
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("needs them stated or proposed"), std::string::npos);
     o.swaps = {{"person", "bowl"}};
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("has none of the stated swapped words {\"person\":\"bowl\"}"),
               std::string::npos);
-    o.method = "gradient";
+    o.method = triage::Method::kGradient;
     EXPECT_NE(ErrorOf([&] { triage::RunTriage(o); }).find("word swaps go with the counterfactual method"),
               std::string::npos);
     EXPECT_TRUE(fs::exists(o.out / "triage.json"));

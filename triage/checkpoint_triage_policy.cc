@@ -86,7 +86,7 @@ FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& c
       SelectLinearLayers(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers);
   GradientOptions g = o.gradients;
   g.layers = layers;
-  if (o.method == "representation") g.features = "input";
+  if (o.method == Method::kRepresentation) g.features = "input";
   *groups = LayerGroups(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers,
                         GradientFeaturizer(ck.model, layers, g.rank, g.projection, g.target, g.seed, g.features));
   *dim = static_cast<int>(groups->back().end);
@@ -151,7 +151,7 @@ FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& c
     // Scored group by group, each group is whitened by its own block of the Gauss-Newton matrix;
     // scored jointly, by the whole matrix.
     std::vector<LayerGroup> blocks = *groups;
-    if (o.layer_groups == "joint") blocks = {{"all", 0, d}};
+    if (o.layer_groups == LayerGroupChoice::kJoint) blocks = {{"all", 0, d}};
     for (const LayerGroup& b : blocks) {
       const size_t w = b.end - b.begin;
       std::vector<float> train_rows(train_frames.size() * w);
@@ -173,7 +173,7 @@ FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& c
     }
   }
   (*settings)["layers"] = layers;
-  (*settings)["layer_groups"] = o.layer_groups;
+  (*settings)["layer_groups"] = NameOf(o.layer_groups);
   (*settings)["rank"] = g.rank;
   (*settings)["damping"] = damping;
   if (g.features == "input") {

@@ -78,12 +78,6 @@ void CenterRows(float* x, size_t n, int d) {
   m.rowwise() -= mean.cast<float>();
 }
 
-Similarity SimilarityFromName(const std::string& name) {
-  if (name == "cosine") return Similarity::kCosine;
-  if (name == "inner") return Similarity::kInner;
-  Fail("triage: unknown similarity \"{}\" (cosine, inner)", name);
-}
-
 std::vector<double> ScoreAgainstSeeds(const float* x, size_t n, int d, const std::vector<size_t>& seeds,
                                       Similarity similarity) {
   if (seeds.size() < 2) Fail("triage: need at least two seed episodes, got {}", seeds.size());

@@ -4,9 +4,13 @@
 #pragma once
 
 #include <cstddef>
+#include <array>
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
+
+#include "util/enum_names.h"
 
 namespace vlaf::triage {
 
@@ -34,7 +38,6 @@ void SetColumns(const std::vector<float>& block, size_t n, size_t d, size_t begi
 void CenterRows(float* x, size_t n, int d);
 
 enum class Similarity { kCosine, kInner };
-Similarity SimilarityFromName(const std::string& name);  // "cosine" | "inner"; else Error
 
 // For each of the n rows of x, the mean similarity to the rows listed in `seeds` (a seed row
 // leaves itself out: its leave-one-out score). Requires at least two seeds.
@@ -96,3 +99,14 @@ double FdrThreshold(const std::vector<double>& z, double q);
 double Spearman(const std::vector<double>& a, const std::vector<double>& b);
 
 }  // namespace vlaf::triage
+
+namespace vlaf {
+template <>
+struct EnumNames<triage::Similarity> {
+  static constexpr const char* kWhat = "similarity";
+  static constexpr std::array<std::pair<triage::Similarity, const char*>, 2> kTable{{
+      {triage::Similarity::kCosine, "cosine"},
+      {triage::Similarity::kInner, "inner"},
+  }};
+};
+}  // namespace vlaf

@@ -102,7 +102,7 @@ void PreconditionGroups(const TriageOptions& o, const splits::SplitsDir& sdir, c
     Fail("{}: no episode of the triage pool is in the train split, so no preconditioner", sdir.dir().string());
   const size_t n = pool.size(), d = static_cast<size_t>(rows->dim);
   std::vector<LayerGroup> blocks = rows->groups;
-  if (o.layer_groups == "joint") blocks = {{"all", 0, d}};
+  if (o.layer_groups == LayerGroupChoice::kJoint) blocks = {{"all", 0, d}};
   for (const LayerGroup& b : blocks) {
     const size_t w = b.end - b.begin;
     std::vector<float> block = Columns(rows->rows.data(), n, d, b.begin, b.end);
@@ -333,7 +333,7 @@ FeatureRows ModulePolicy::GradientRows(const TriageOptions& o, const store::Stor
          p_->path().string());
   }
   const GradientOptions& g = o.gradients;
-  const bool representation = o.method == "representation";
+  const bool representation = o.method == Method::kRepresentation;
   if (representation && !p_->has_features()) {
     Fail("{}: the representation method needs the module's features(batch), which it does not export",
          p_->path().string());
@@ -410,7 +410,7 @@ FeatureRows ModulePolicy::GradientRows(const TriageOptions& o, const store::Stor
                          out.dim, out.rows.data());
   PreconditionGroups(o, sdir, pool, &out);
   (*settings)["layers"] = names;
-  (*settings)["layer_groups"] = o.layer_groups;
+  (*settings)["layer_groups"] = NameOf(o.layer_groups);
   (*settings)["frames"] = g.frames;
   (*settings)["damping"] = *o.damping;
   if (representation) {

@@ -18,14 +18,25 @@ namespace vlaf::triage {
 // is called.
 using ThresholdRule = std::function<double(const std::vector<double>& members, const std::vector<double>& others)>;
 
-struct ReseedResult {
+// Re-seeding's course (triage.json's "reseed"): the slice after each pass, and which stands.
+struct Reseeding {
+  std::vector<size_t> sizes;  // the slice after each pass; sizes[0] is the first pass's
+  bool converged = false;     // a pass reproduced the slice it was scored against
+  bool accepted = false;      // the fixed point is the result; false: the first pass is
+  std::string why;            // why the first pass stands, when it does after re-seeding
+};
+template <typename Visit>
+void Fields(Reseeding& r, Visit&& v) {
+  v("sizes", r.sizes);
+  v("converged", r.converged);
+  v("accepted", r.accepted);
+  v("why", r.why);
+}
+
+struct ReseedResult : Reseeding {
   std::vector<double> score;    // every row's score against `members` (a member's: leave-one-out)
   double threshold = 0;         // the rule's threshold on `score`
   std::vector<size_t> members;  // the refined slice's rows, seeds included, ascending
-  std::vector<size_t> sizes;    // the slice after each pass; sizes[0] is the first pass's
-  bool converged = false;       // a pass reproduced the slice it was scored against
-  bool accepted = false;        // the fixed point is the result; false: the first pass is
-  std::string why;              // why the first pass stands, when it does after re-seeding
 };
 
 // Scores the n rows of the row-major n x d matrix x against the seed rows, joins the rows the
