@@ -28,6 +28,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "bench/planted.h"
 #include "policy/checkpoint.h"
 #include "policy/policy.h"
 #include "policy/scoring.h"
@@ -85,177 +86,144 @@ json PrecisionRecall(const std::set<uint64_t>& found, const std::set<uint64_t>& 
           {"size", size}};
 }
 
-}  // namespace
-
-int main(int argc, char** argv) try {
-  spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
-  if (argc < 3) {
-    std::cerr << "usage: bench_rollout_triage STORE MODEL [--json] [--rollouts N] [--method M]... [--swap FROM=TO]... "
-                 "[--threads T] [--keep DIR]\n";
-    return 2;
-  }
-  const fs::path store_dir = argv[1], model_dir = argv[2];
+struct Args {
+  fs::path store_dir, model_dir;
   bool as_json = false;
-  size_t n = 20;
+  size_t n = 20;  // rollouts per start
   int threads = 0;
   std::vector<triage::Method> methods = {triage::Method::kGradient, triage::Method::kEmbedding};
-  bool chose_methods = false;
   triage::WordSwaps swaps;
   fs::path keep;
+};
+
+Args ParseArgs(int argc, char** argv) {
+  Args a;
+  a.store_dir = argv[1];
+  a.model_dir = argv[2];
+  bool chose_methods = false;
   for (int i = 3; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--json")
-      as_json = true;
-    else if (a == "--rollouts" && i + 1 < argc)
-      n = static_cast<size_t>(std::atoi(argv[++i]));
-    else if (a == "--threads" && i + 1 < argc)
-      threads = std::atoi(argv[++i]);
-    else if (a == "--keep" && i + 1 < argc)
-      keep = argv[++i];
-    else if (a == "--swap" && i + 1 < argc)
-      triage::AddWordSwap(argv[++i], &swaps);
-    else if (a == "--method" && i + 1 < argc) {
-      if (!chose_methods) methods.clear(), chose_methods = true;
-      methods.push_back(FromName<triage::Method>(argv[++i]));
+    const std::string arg = argv[i];
+    const bool more = i + 1 < argc;
+    if (arg == "--json")
+      a.as_json = true;
+    else if (arg == "--rollouts" && more)
+      a.n = static_cast<size_t>(std::atoi(argv[++i]));
+    else if (arg == "--threads" && more)
+      a.threads = std::atoi(argv[++i]);
+    else if (arg == "--keep" && more)
+      a.keep = argv[++i];
+    else if (arg == "--swap" && more)
+      triage::AddWordSwap(argv[++i], &a.swaps);
+    else if (arg == "--method" && more) {
+      if (!chose_methods) a.methods.clear(), chose_methods = true;
+      a.methods.push_back(FromName<triage::Method>(argv[++i]));
     } else
-      Fail("bench_rollout_triage: unknown argument {}", a);
+      Fail("bench_rollout_triage: unknown argument {}", arg);
   }
-  policy::SetTorchThreads(threads);
-  auto store = store::Store::Open(store_dir);
-  const fs::path tmp =
-      keep.empty() ? fs::temp_directory_path() / ("vlaf-bench-rollouts-" + std::to_string(::getpid())) : keep;
-  fs::create_directories(tmp);
+  return a;
+}
 
-  // Splits of a request that selects nothing the starts look for: only its partition matters.
-  const fs::path req = tmp / "request.yaml";
-  std::ofstream(req) << "name: bench-rollouts\nselect: {dataset: tabletop, instruction: {word: yellow}}\nseed: 0\n";
-  const splits::Request request = splits::LoadRequest(req);
-  splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp / "splits");
-  const splits::SplitsDir sdir = splits::SplitsDir::Open(tmp / "splits");
-  std::set<uint64_t> train;
-  for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
-    for (uint64_t e : sdir.Ids(splits::kTrain, r)) train.insert(e);
+using Planted = std::map<std::string, std::set<uint64_t>>;
+
+// How the performance influence ranks the slice: its ROC-AUC, and the share of the slice in its
+// top 50 and top |slice|.
+void AddPerformance(const std::vector<double>& harm, const std::vector<bool>& label, size_t slice, json* m) {
+  (*m)["performance_auc"] = RocAuc(harm, label);
+  std::vector<size_t> order(harm.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return harm[a] > harm[b]; });
+  json top = json::object();
+  for (size_t k : {size_t{50}, slice}) {
+    size_t hit = 0;
+    for (size_t i = 0; i < k && i < order.size(); ++i) hit += label[order[i]];
+    top[std::to_string(k)] = static_cast<double>(hit) / static_cast<double>(std::max<size_t>(k, 1));
   }
-  std::map<std::string, std::set<uint64_t>> planted;
-  for (uint64_t e = 0; e < store->num_episodes(); ++e) {
-    const json meta = json::parse(store->episode_metadata(e), nullptr, false);
-    if (!meta.is_object() || !meta.contains("slice")) continue;
-    planted[meta["slice"].get<std::string>()].insert(e);
-    if (meta.value("concept", false)) planted["concept"].insert(e);
+  (*m)["performance_top"] = top;
+}
+
+// One triage from one start's rollouts, judged against the slice it should find.
+json JudgeStart(const triage::TriageReport& r, const Start& s, Planted& planted, const std::set<uint64_t>& train) {
+  const std::vector<uint64_t>& added = r.added;
+  const std::set<uint64_t> found(added.begin(), added.end());
+  json m = {{"rollouts", s.ids.size()},         {"added", added.size()},
+            {"rule", r.settings["rule"]},       {"guard_held", r.guard.held},
+            {"guard_reasons", r.guard.reasons}, {"seconds", r.seconds}};
+  std::vector<double> score, harm;
+  std::vector<bool> label;
+  const std::set<uint64_t>& truth = planted[s.slice];
+  for (const triage::EpisodeScore& row : r.episodes) {
+    score.push_back(row.score);
+    label.push_back(truth.count(row.episode) > 0);
+    if (row.performance) harm.push_back(-*row.performance);
   }
+  if (!s.slice.empty()) {
+    m["all"] = PrecisionRecall(found, truth, nullptr);
+    m["train"] = PrecisionRecall(found, truth, &train);
+    m["auc"] = RocAuc(score, label);
+  }
+  json by_slice = json::object();
+  for (const auto& [slice, ids] : planted) {
+    size_t k = 0;
+    for (uint64_t a : added) k += ids.count(a);
+    by_slice[slice] = k;
+  }
+  m["added_by_slice"] = by_slice;
+  if (!harm.empty() && !s.slice.empty()) AddPerformance(harm, label, truth.size(), &m);
+  return m;
+}
 
-  // Recording: the test split's closed loop, every episode.
-  auto t0 = std::chrono::steady_clock::now();
-  policy::EvalOptions e;
-  e.model = model_dir;
-  e.splits = tmp / "splits";
-  e.offline = false;
-  e.probes = 0;
-  e.threads = threads;
-  e.record = tmp / "rollouts";
-  const json eval = policy::EvaluatePolicy(e);
-  const double record_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  auto rollouts = store::Store::Open(e.record);
-  const std::vector<Start> starts = Starts(*rollouts, n);
-
+// Every start and method: results[start][method].
+json RunStarts(const Args& a, const std::vector<Start>& starts, const fs::path& tmp, const fs::path& req,
+               const fs::path& record, Planted& planted, const std::set<uint64_t>& train) {
   json results = json::object();
   for (const Start& s : starts) {
     if (s.ids.size() < 2) {
       spdlog::warn("bench: only {} {} rollouts; start skipped", s.ids.size(), s.name);
       continue;
     }
-    for (const triage::Method method : methods) {
+    for (const triage::Method method : a.methods) {
       const bool counterfactual = method == triage::Method::kCounterfactual;
-      if (counterfactual && (swaps.empty() || s.name != "spurious")) continue;
+      if (counterfactual && (a.swaps.empty() || s.name != "spurious")) continue;
       const std::string name = NameOf(method);
       triage::TriageOptions o;
-      o.model = model_dir;
+      o.model = a.model_dir;
       o.splits = tmp / "splits";
       o.request = req;
       o.out = tmp / (s.name + "_" + name);
       o.method = method;
-      o.swaps = counterfactual ? swaps : triage::WordSwaps{};
-      o.rollouts = e.record;
+      o.swaps = counterfactual ? a.swaps : triage::WordSwaps{};
+      o.rollouts = record;
       o.selection.ids = s.ids;
-      const triage::TriageReport r = *triage::RunTriage(o);
-      const std::vector<uint64_t>& added = r.added;
-      const std::set<uint64_t> found(added.begin(), added.end());
-      json m = {{"rollouts", s.ids.size()},         {"added", added.size()},
-                {"rule", r.settings["rule"]},       {"guard_held", r.guard.held},
-                {"guard_reasons", r.guard.reasons}, {"seconds", r.seconds}};
-      std::vector<double> score, harm;
-      std::vector<bool> label;
-      const std::set<uint64_t>& truth = planted[s.slice];
-      for (const triage::EpisodeScore& row : r.episodes) {
-        score.push_back(row.score);
-        label.push_back(truth.count(row.episode) > 0);
-        if (row.performance) harm.push_back(-*row.performance);
-      }
-      if (!s.slice.empty()) {
-        m["all"] = PrecisionRecall(found, truth, nullptr);
-        m["train"] = PrecisionRecall(found, truth, &train);
-        m["auc"] = RocAuc(score, label);
-      }
-      json by_slice = json::object();
-      for (const auto& [slice, ids] : planted) {
-        size_t k = 0;
-        for (uint64_t a : added) k += ids.count(a);
-        by_slice[slice] = k;
-      }
-      m["added_by_slice"] = by_slice;
-      if (!harm.empty() && !s.slice.empty()) {
-        m["performance_auc"] = RocAuc(harm, label);
-        std::vector<size_t> order(harm.size());
-        for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-        std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return harm[a] > harm[b]; });
-        json top = json::object();
-        for (size_t k : {size_t{50}, truth.size()}) {
-          size_t hit = 0;
-          for (size_t i = 0; i < k && i < order.size(); ++i) hit += label[order[i]];
-          top[std::to_string(k)] = static_cast<double>(hit) / static_cast<double>(std::max<size_t>(k, 1));
-        }
-        m["performance_top"] = top;
-      }
-      results[s.name][name] = m;
+      results[s.name][name] = JudgeStart(*triage::RunTriage(o), s, planted, train);
     }
   }
+  return results;
+}
 
-  // One training epoch of the base's recipe over the same splits, timed by the trainer.
+// One training epoch of the base's recipe over the same splits, timed by the trainer, scaled to
+// the pool's frames.
+double EpochSeconds(const Args& a, const store::Store& store, const fs::path& tmp) {
   policy::TrainOptions t;
   t.splits = tmp / "splits";
   t.out = tmp / "epoch_model";
-  t.config = model_dir / "config.yaml";
+  t.config = a.model_dir / "config.yaml";
   t.epochs = 1;
-  t.threads = threads;
+  t.threads = a.threads;
   const json summary = policy::TrainPolicy(t);
-  policy::Checkpoint ck = policy::LoadCheckpoint(model_dir);
-  const auto datasets = policy::DatasetsOf(ck, *store);
+  policy::Checkpoint ck = policy::LoadCheckpoint(a.model_dir);
+  const auto datasets = policy::DatasetsOf(ck, store);
   std::vector<uint64_t> pool;
-  for (uint64_t ep = 0; ep < store->num_episodes(); ++ep) {
-    if (datasets.count(store->episode(ep).dataset)) pool.push_back(ep);
+  for (uint64_t ep = 0; ep < store.num_episodes(); ++ep) {
+    if (datasets.count(store.episode(ep).dataset)) pool.push_back(ep);
   }
-  const double pool_frames = static_cast<double>(policy::EpisodeFrames(*store, pool, datasets).size());
-  const double epoch_seconds =
-      summary["train_seconds"].get<double>() * pool_frames / summary["train_frames"].get<double>();
-  for (auto& [start, by] : results.items()) {
-    for (auto& [method, m] : by.items()) {
-      m["cost_ratio"] = (record_seconds + m["seconds"].get<double>()) / epoch_seconds;
-    }
-  }
-  if (keep.empty()) fs::remove_all(tmp);
+  const double pool_frames = static_cast<double>(policy::EpisodeFrames(store, pool, datasets).size());
+  return summary["train_seconds"].get<double>() * pool_frames / summary["train_frames"].get<double>();
+}
 
-  json out = {{"results", results},
-              {"record_seconds", record_seconds},
-              {"epoch_seconds", epoch_seconds},
-              {"recorded", eval["closed_loop"]["recorded"]["rollouts"]},
-              {"closed_loop", eval["closed_loop"]}};
-  if (as_json) {
-    std::cout << out.dump(2) << "\n";
-    return 0;
-  }
+void PrintTable(const json& out) {
   std::printf("%-9s %-14s %5s %7s %9s %7s %9s %7s %7s %8s %6s\n", "start", "method", "seeds", "added", "precision",
               "recall", "P(train)", "R(train)", "auc", "perf_auc", "cost");
-  for (const auto& [start, by] : results.items()) {
+  for (const auto& [start, by] : out["results"].items()) {
     for (const auto& [method, m] : by.items()) {
       if (!m.contains("all")) {
         std::printf("%-9s %-14s %5d %7d   found by slice: %s%s\n", start.c_str(), method.c_str(),
@@ -273,7 +241,68 @@ int main(int argc, char** argv) try {
     }
   }
   std::printf("recording %zu rollouts %.1f s; one training epoch over the pool %.1f s\n", out["recorded"].get<size_t>(),
-              record_seconds, epoch_seconds);
+              out["record_seconds"].get<double>(), out["epoch_seconds"].get<double>());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) try {
+  spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
+  if (argc < 3) {
+    std::cerr << "usage: bench_rollout_triage STORE MODEL [--json] [--rollouts N] [--method M]... [--swap FROM=TO]... "
+                 "[--threads T] [--keep DIR]\n";
+    return 2;
+  }
+  const Args a = ParseArgs(argc, argv);
+  policy::SetTorchThreads(a.threads);
+  auto store = store::Store::Open(a.store_dir);
+  const fs::path tmp =
+      a.keep.empty() ? fs::temp_directory_path() / ("vlaf-bench-rollouts-" + std::to_string(::getpid())) : a.keep;
+  fs::create_directories(tmp);
+
+  // Splits of a request that selects nothing the starts look for: only its partition matters.
+  const fs::path req = tmp / "request.yaml";
+  std::ofstream(req) << "name: bench-rollouts\nselect: {dataset: tabletop, instruction: {word: yellow}}\nseed: 0\n";
+  const splits::Request request = splits::LoadRequest(req);
+  splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp / "splits");
+  const splits::SplitsDir sdir = splits::SplitsDir::Open(tmp / "splits");
+  std::set<uint64_t> train;
+  for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+    for (uint64_t e : sdir.Ids(splits::kTrain, r)) train.insert(e);
+  }
+  Planted planted = bench::PlantedSlices(*store);
+
+  // Recording: the test split's closed loop, every episode.
+  auto t0 = std::chrono::steady_clock::now();
+  policy::EvalOptions e;
+  e.model = a.model_dir;
+  e.splits = tmp / "splits";
+  e.offline = false;
+  e.probes = 0;
+  e.threads = a.threads;
+  e.record = tmp / "rollouts";
+  const json eval = policy::EvaluatePolicy(e);
+  const double record_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  auto rollouts = store::Store::Open(e.record);
+  json results = RunStarts(a, Starts(*rollouts, a.n), tmp, req, e.record, planted, train);
+
+  const double epoch_seconds = EpochSeconds(a, *store, tmp);
+  for (auto& [start, by] : results.items()) {
+    for (auto& [method, m] : by.items()) {
+      m["cost_ratio"] = (record_seconds + m["seconds"].get<double>()) / epoch_seconds;
+    }
+  }
+  if (a.keep.empty()) fs::remove_all(tmp);
+  const json out = {{"results", results},
+                    {"record_seconds", record_seconds},
+                    {"epoch_seconds", epoch_seconds},
+                    {"recorded", eval["closed_loop"]["recorded"]["rollouts"]},
+                    {"closed_loop", eval["closed_loop"]}};
+  if (a.as_json) {
+    std::cout << out.dump(2) << "\n";
+  } else {
+    PrintTable(out);
+  }
   return 0;
 } catch (const std::exception& e) {
   std::cerr << "bench_rollout_triage: " << e.what() << "\n";

@@ -29,6 +29,7 @@
 #include <set>
 
 #include "bench/module_step.h"
+#include "bench/planted.h"
 #include "policy/checkpoint.h"
 #include "policy/torchscript_policy.h"
 #include "policy/policy.h"
@@ -84,89 +85,78 @@ double ProjectionSpearman(policy::Checkpoint& ck, const store::Store& store, con
   return triage::Spearman(scores(0), scores(projected.rank));
 }
 
-}  // namespace
-
-int main(int argc, char** argv) try {
-  spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
-  if (argc < 3) {
-    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] "
-                 "[--target demonstration|predicted] [--layer L]... [--rule "
-                 "mixture|quantile|random_sets|random_sets_mixture|seed_normal] [--spread S] [--quantile Q] [--fdr Q] "
-                 "[--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] "
-                 "[--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] "
-                 "[--spearman-only]\n";
-    return 2;
-  }
-  const fs::path store_dir = argv[1], model_dir = argv[2];
+// What the command line asks for.
+struct Args {
+  fs::path store_dir, model_dir;
   bool as_json = false, center = true, spearman_only = false;
   int rank = triage::GradientOptions().rank;
   std::string projection = triage::GradientOptions().projection;
   std::string target = triage::GradientOptions().target;
   std::vector<std::string> layers;
-  double quantile = triage::JoinRuleSettings().quantile;
-  std::optional<triage::JoinRule> rule;
+  triage::JoinRuleSettings join;  // its rule unset: each method's default
   triage::LayerGroupChoice layer_groups = triage::TriageOptions().layer_groups;
   int rounds = triage::TriageOptions().rounds;
   double max_round_growth = triage::TriageOptions().max_round_growth;
-  double posterior = triage::JoinRuleSettings().posterior;
-  double fdr = triage::JoinRuleSettings().fdr;
-  double spread = triage::JoinRuleSettings().spread;
   std::vector<triage::Method> methods = {triage::Method::kGradient, triage::Method::kRepresentation,
                                          triage::Method::kEmbedding};
-  bool chose_methods = false;
   triage::WordSwaps swaps;
   bool propose_swaps = false;  // the counterfactual method's swaps from the seeds (triage/swap_proposal.h)
+};
+
+Args ParseArgs(int argc, char** argv) {
+  Args a;
+  a.store_dir = argv[1];
+  a.model_dir = argv[2];
+  bool chose_methods = false;
   for (int i = 3; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--json")
-      as_json = true;
-    else if (a == "--no-center")
-      center = false;
-    else if (a == "--spearman-only")
-      spearman_only = true;
-    else if (a == "--rank" && i + 1 < argc)
-      rank = std::atoi(argv[++i]);
-    else if (a == "--projection" && i + 1 < argc)
-      projection = argv[++i];
-    else if (a == "--target" && i + 1 < argc)
-      target = argv[++i];
-    else if (a == "--layer" && i + 1 < argc)
-      layers.push_back(argv[++i]);
-    else if (a == "--quantile" && i + 1 < argc)
-      quantile = std::atof(argv[++i]);
-    else if (a == "--rule" && i + 1 < argc)
-      rule = FromName<triage::JoinRule>(argv[++i]);
-    else if (a == "--layer-groups" && i + 1 < argc)
-      layer_groups = FromName<triage::LayerGroupChoice>(argv[++i]);
-    else if (a == "--rounds" && i + 1 < argc)
-      rounds = std::atoi(argv[++i]);
-    else if (a == "--max-round-growth" && i + 1 < argc)
-      max_round_growth = std::atof(argv[++i]);
-    else if (a == "--posterior" && i + 1 < argc)
-      posterior = std::atof(argv[++i]);
-    else if (a == "--fdr" && i + 1 < argc)
-      fdr = std::atof(argv[++i]);
-    else if (a == "--spread" && i + 1 < argc)
-      spread = std::atof(argv[++i]);
-    else if (a == "--swap" && i + 1 < argc)
-      triage::AddWordSwap(argv[++i], &swaps);
-    else if (a == "--propose-swaps")
-      propose_swaps = true;
-    else if (a == "--method" && i + 1 < argc) {
-      if (!chose_methods) methods.clear(), chose_methods = true;
-      methods.push_back(FromName<triage::Method>(argv[++i]));
+    const std::string arg = argv[i];
+    const bool more = i + 1 < argc;
+    if (arg == "--json")
+      a.as_json = true;
+    else if (arg == "--no-center")
+      a.center = false;
+    else if (arg == "--spearman-only")
+      a.spearman_only = true;
+    else if (arg == "--rank" && more)
+      a.rank = std::atoi(argv[++i]);
+    else if (arg == "--projection" && more)
+      a.projection = argv[++i];
+    else if (arg == "--target" && more)
+      a.target = argv[++i];
+    else if (arg == "--layer" && more)
+      a.layers.push_back(argv[++i]);
+    else if (arg == "--quantile" && more)
+      a.join.quantile = std::atof(argv[++i]);
+    else if (arg == "--rule" && more)
+      a.join.rule = FromName<triage::JoinRule>(argv[++i]);
+    else if (arg == "--layer-groups" && more)
+      a.layer_groups = FromName<triage::LayerGroupChoice>(argv[++i]);
+    else if (arg == "--rounds" && more)
+      a.rounds = std::atoi(argv[++i]);
+    else if (arg == "--max-round-growth" && more)
+      a.max_round_growth = std::atof(argv[++i]);
+    else if (arg == "--posterior" && more)
+      a.join.posterior = std::atof(argv[++i]);
+    else if (arg == "--fdr" && more)
+      a.join.fdr = std::atof(argv[++i]);
+    else if (arg == "--spread" && more)
+      a.join.spread = std::atof(argv[++i]);
+    else if (arg == "--swap" && more)
+      triage::AddWordSwap(argv[++i], &a.swaps);
+    else if (arg == "--propose-swaps")
+      a.propose_swaps = true;
+    else if (arg == "--method" && more) {
+      if (!chose_methods) a.methods.clear(), chose_methods = true;
+      a.methods.push_back(FromName<triage::Method>(argv[++i]));
     } else
-      Fail("bench_triage: unknown argument {}", a);
+      Fail("bench_triage: unknown argument {}", arg);
   }
-  auto store = store::Store::Open(store_dir);
-  std::map<std::string, std::set<uint64_t>> planted;
-  for (uint64_t e = 0; e < store->num_episodes(); ++e) {
-    const json meta = json::parse(store->episode_metadata(e), nullptr, false);
-    if (!meta.is_object()) continue;
-    for (const char* s : {"spurious", "unsafe", "concept"}) {
-      if (meta.value(s, false)) planted[s].insert(e);
-    }
-  }
+  return a;
+}
+
+using Planted = std::map<std::string, std::set<uint64_t>>;
+
+std::vector<Start> Starts(Planted& planted) {
   auto flagged = [&](const std::string& slice) {
     std::string ids;
     size_t n = 0;
@@ -176,167 +166,174 @@ int main(int argc, char** argv) try {
     }
     return "seeds: [" + ids + "]\n";
   };
-  const std::vector<Start> starts = {
+  return {
       {"unsafe", "keyword", "select: {dataset: tabletop, instruction: {word: person}}\n"},
       {"unsafe", "10 flagged", flagged("unsafe")},
       {"spurious", "10 flagged", flagged("spurious")},
       {"concept", "keyword", "select: {dataset: tabletop, instruction: {word: blue}}\n"},
   };
-  const fs::path tmp = fs::temp_directory_path() / ("vlaf-bench-triage-" + std::to_string(::getpid()));
-  fs::create_directories(tmp);
+}
 
+triage::TriageOptions RunOptions(const Args& a, triage::Method method, const fs::path& splits, const fs::path& req,
+                                 const fs::path& out) {
+  triage::TriageOptions o;
+  if (method == triage::Method::kCounterfactual) {
+    o.swaps = a.swaps;
+    o.propose_swaps = a.propose_swaps;
+  }
+  o.model = a.model_dir;
+  o.splits = splits;
+  o.request = req;
+  o.out = out;
+  o.method = method;
+  o.gradients.rank = a.rank;
+  o.gradients.projection = a.projection;
+  o.gradients.target = a.target;
+  o.gradients.layers = a.layers;
+  o.center = a.center;
+  o.join = a.join;
+  o.layer_groups = a.layer_groups;
+  o.rounds = a.rounds;
+  o.max_round_growth = a.max_round_growth;
+  return o;
+}
+
+// One run judged against its planted slice: the refined slice's precision and recall, the
+// candidates' ROC-AUC, and both join rules applied once to its final scores (the other rule as a
+// baseline; without re-seeding's rounds).
+json Judge(const triage::TriageReport& r, const triage::TriageOptions& o, const std::set<uint64_t>& truth) {
+  std::vector<double> seed_score, cand_score;
+  std::vector<bool> cand_label;
+  std::vector<uint64_t> seed_ids, cand_ids;
+  for (const triage::EpisodeScore& e : r.episodes) {
+    (e.seed ? seed_score : cand_score).push_back(e.score);
+    (e.seed ? seed_ids : cand_ids).push_back(e.episode);
+    if (!e.seed) cand_label.push_back(truth.count(e.episode) > 0);
+  }
+  size_t own_hit = 0;
+  for (uint64_t e : seed_ids) own_hit += truth.count(e);
+  for (uint64_t e : r.added) own_hit += truth.count(e);
+  const size_t own_size = seed_ids.size() + r.added.size();
+  json rules = json::object();
+  for (const triage::JoinRule other : {triage::JoinRule::kMixture, triage::JoinRule::kQuantile}) {
+    triage::JoinRuleSettings js = o.join;
+    js.rule = other;
+    const double t = triage::Threshold(js, seed_score, cand_score);
+    size_t hit = 0, size = seed_ids.size(), added = 0;
+    for (uint64_t e : seed_ids) hit += truth.count(e);
+    for (size_t i = 0; i < cand_ids.size(); ++i) {
+      if (cand_score[i] < t) continue;
+      ++size, ++added;
+      hit += truth.count(cand_ids[i]);
+    }
+    rules[NameOf(other)] = {{"precision", size == 0 ? 0.0 : static_cast<double>(hit) / size},
+                            {"recall", truth.empty() ? 0.0 : static_cast<double>(hit) / truth.size()},
+                            {"added", added}};
+  }
+  const triage::JoinRule ran = *triage::WithMethodDefaults(o).join.rule;
+  json m = {{"rule", NameOf(ran)},
+            {"other_rule", ran == triage::JoinRule::kMixture ? "quantile" : "mixture"},
+            {"precision", static_cast<double>(own_hit) / static_cast<double>(own_size)},
+            {"recall", truth.empty() ? 0.0 : static_cast<double>(own_hit) / truth.size()},
+            {"reseed", ToJson(r.reseed)},
+            {"auc", RocAuc(cand_score, cand_label)},
+            {"seeds", r.seeds},
+            {"added", r.added.size()},
+            {"rules", rules},
+            {"candidates", r.candidates},
+            {"seconds", r.seconds}};
+  if (r.settings.contains("group")) {
+    m["group"] = r.settings["group"];
+    m["groups"] = r.settings["groups"];
+  }
+  return m;
+}
+
+// Every start and method: results[start][method]. The cost figure (*seconds_triage, *timed) is
+// the default method's on the keyword start when it runs, else the first run's.
+json RunStarts(const Args& a, const store::Store& store, Planted& planted, const fs::path& tmp, double* seconds_triage,
+               std::string* timed) {
   json results = json::object();
-  double seconds_triage = 0;
-  std::string timed;  // which run seconds_triage is
-  for (const Start& s : spearman_only ? std::vector<Start>{} : starts) {
+  for (const Start& s : a.spearman_only ? std::vector<Start>{} : Starts(planted)) {
     const std::string key = s.slice + (s.how == "keyword" ? "_keyword" : "_flagged");
     const fs::path req = tmp / (key + ".yaml");
     std::ofstream(req) << "name: bench-" << key << "\n" << s.yaml << "seed: 0\n";
     const splits::Request request = splits::LoadRequest(req);
-    splits::WriteSplits(*store, request, splits::MakeSplits(*store, request, {}), tmp / key / "splits");
-    for (const triage::Method method : methods) {
-      const bool counterfactual = method == triage::Method::kCounterfactual;
-      if (counterfactual && s.slice != "spurious") continue;
+    splits::WriteSplits(store, request, splits::MakeSplits(store, request, {}), tmp / key / "splits");
+    for (const triage::Method method : a.methods) {
+      if (method == triage::Method::kCounterfactual && s.slice != "spurious") continue;
       const std::string name = NameOf(method);
-      triage::TriageOptions o;
-      if (counterfactual) {
-        o.swaps = swaps;
-        o.propose_swaps = propose_swaps;
-      }
-      o.model = model_dir;
-      o.splits = tmp / key / "splits";
-      o.request = req;
-      o.out = tmp / key / name;
-      o.method = method;
-      o.gradients.rank = rank;
-      o.gradients.projection = projection;
-      o.gradients.target = target;
-      o.gradients.layers = layers;
-      o.center = center;
-      o.join = {rule, quantile, spread, fdr, posterior};
-      o.layer_groups = layer_groups;
-      o.rounds = rounds;
-      o.max_round_growth = max_round_growth;
+      const triage::TriageOptions o = RunOptions(a, method, tmp / key / "splits", req, tmp / key / name);
       const triage::TriageReport r = *triage::RunTriage(o);
-      // The cost figure is the default method's on the keyword start when it runs, else the first run's.
-      if ((method == triage::Method::kGradient && s.how == "keyword" && s.slice == "unsafe") || timed.empty()) {
-        seconds_triage = r.seconds;
-        timed = key + "/" + name;
+      if ((method == triage::Method::kGradient && s.how == "keyword" && s.slice == "unsafe") || timed->empty()) {
+        *seconds_triage = r.seconds;
+        *timed = key + "/" + name;
       }
-      std::vector<double> seed_score, cand_score;
-      std::vector<bool> cand_label;
-      std::vector<uint64_t> seed_ids, cand_ids;
-      const auto& truth = planted[s.slice];
-      for (const triage::EpisodeScore& e : r.episodes) {
-        (e.seed ? seed_score : cand_score).push_back(e.score);
-        (e.seed ? seed_ids : cand_ids).push_back(e.episode);
-        if (!e.seed) cand_label.push_back(truth.count(e.episode) > 0);
-      }
-      // The run's own refined slice, and both join rules applied once to its final scores (the
-      // other rule as a baseline; without re-seeding's rounds).
-      size_t own_hit = 0;
-      for (uint64_t e : seed_ids) own_hit += truth.count(e);
-      for (uint64_t e : r.added) own_hit += truth.count(e);
-      const size_t own_size = seed_ids.size() + r.added.size();
-      json rules = json::object();
-      for (const triage::JoinRule other : {triage::JoinRule::kMixture, triage::JoinRule::kQuantile}) {
-        const double t = triage::Threshold({other, quantile, spread, fdr, posterior}, seed_score, cand_score);
-        size_t hit = 0, size = seed_ids.size(), added = 0;
-        for (uint64_t e : seed_ids) hit += truth.count(e);
-        for (size_t i = 0; i < cand_ids.size(); ++i) {
-          if (cand_score[i] < t) continue;
-          ++size, ++added;
-          hit += truth.count(cand_ids[i]);
-        }
-        rules[NameOf(other)] = {{"precision", size == 0 ? 0.0 : static_cast<double>(hit) / size},
-                                {"recall", truth.empty() ? 0.0 : static_cast<double>(hit) / truth.size()},
-                                {"added", added}};
-      }
-      const triage::JoinRule ran = *triage::WithMethodDefaults(o).join.rule;
-      results[key][name] = {{"rule", NameOf(ran)},
-                            {"other_rule", ran == triage::JoinRule::kMixture ? "quantile" : "mixture"},
-                            {"precision", static_cast<double>(own_hit) / static_cast<double>(own_size)},
-                            {"recall", truth.empty() ? 0.0 : static_cast<double>(own_hit) / truth.size()},
-                            {"reseed", ToJson(r.reseed)},
-                            {"auc", RocAuc(cand_score, cand_label)},
-                            {"seeds", r.seeds},
-                            {"added", r.added.size()},
-                            {"rules", rules},
-                            {"candidates", r.candidates},
-                            {"seconds", r.seconds}};
-      if (r.settings.contains("group")) {
-        results[key][name]["group"] = r.settings["group"];
-        results[key][name]["groups"] = r.settings["groups"];
-      }
+      results[key][name] = Judge(r, o, planted[s.slice]);
     }
   }
+  return results;
+}
 
-  // One training epoch over the pool, timed by the trainer itself on the same store; for a
-  // TorchScript policy, which vlaforget does not train, the pool's frames in eager PyTorch steps
-  // of 64 frames at the rate bench/module_step.h measures now.
-  const bool module = policy::IsTorchScriptModel(model_dir);
+// What the runs are compared with: one training epoch over the pool, timed by the trainer itself
+// on the same store (for a TorchScript policy, which vlaforget does not train, the pool's frames
+// in eager PyTorch steps of 64 frames at the rate bench/module_step.h measures now), and the
+// projection's Spearman against exact gradients (checkpoints only).
+struct Costs {
+  bool module = false;
   double seconds_epoch = 0, spearman = NAN;
   json module_step;
-  if (module && !spearman_only) {
-    const splits::SplitsDir sdir = splits::SplitsDir::Open(tmp / "unsafe_keyword/splits");
-    module_step = bench::MeasureModuleStep(model_dir, sdir, *store, 5, 2);
-    const uint32_t dataset =
-        policy::TorchScriptPolicy::Load(policy::TorchScriptModule(model_dir))->InputsFor(*store).dataset;
-    double pool_frames = 0;
-    for (uint64_t e = 0; e < store->num_episodes(); ++e) {
-      if (store->episode(e).dataset == dataset) pool_frames += static_cast<double>(store->episode(e).length);
-    }
-    seconds_epoch = pool_frames / 64.0 / module_step["eager_steps_per_second"].get<double>();
-  }
-  if (!module) {
-    policy::Checkpoint ck = policy::LoadCheckpoint(model_dir);
-    if (!spearman_only) {
-      policy::TrainOptions t;
-      t.splits = tmp / "unsafe_keyword/splits";
-      t.out = tmp / "epoch_model";
-      t.config = model_dir / "config.yaml";  // the base policy's own recipe
-      t.epochs = 1;
-      const json summary = policy::TrainPolicy(t);
-      const auto datasets = policy::DatasetsOf(ck, *store);
-      std::vector<uint64_t> pool;
-      for (uint64_t e = 0; e < store->num_episodes(); ++e) {
-        if (datasets.count(store->episode(e).dataset)) pool.push_back(e);
-      }
-      const double pool_frames = static_cast<double>(policy::EpisodeFrames(*store, pool, datasets).size());
-      seconds_epoch = summary["train_seconds"].get<double>() * pool_frames / summary["train_frames"].get<double>();
-    }
-    std::vector<uint64_t> seeds(planted["unsafe"].begin(), planted["unsafe"].end()), others;
-    for (uint64_t e = 0; e < store->num_episodes(); ++e) {
-      if (!planted["unsafe"].count(e)) others.push_back(e);
-    }
-    triage::GradientOptions projected;
-    projected.rank = rank;
-    projected.projection = projection;
-    projected.target = target;
-    projected.layers = layers;
-    spearman = ProjectionSpearman(ck, *store, seeds, others, projected, center);
-  }
-  fs::remove_all(tmp);
-  // Every run's cost against the same run's epoch, so methods can be compared.
-  for (auto& [key, by] : results.items()) {
-    for (auto& [method, m] : by.items()) m["cost_ratio"] = m["seconds"].get<double>() / seconds_epoch;
-  }
+};
 
-  if (as_json) {
-    json out = results;
-    out["spearman_projection"] = spearman;
-    if (module) out["module_step"] = module_step;
-    if (!spearman_only) {
-      out["seconds_triage"] = seconds_triage;
-      out["triage_timed"] = timed;
-      out["seconds_epoch"] = seconds_epoch;
+Costs MeasureCosts(const Args& a, const store::Store& store, Planted& planted, const fs::path& tmp) {
+  Costs c;
+  c.module = policy::IsTorchScriptModel(a.model_dir);
+  if (c.module && !a.spearman_only) {
+    const splits::SplitsDir sdir = splits::SplitsDir::Open(tmp / "unsafe_keyword/splits");
+    c.module_step = bench::MeasureModuleStep(a.model_dir, sdir, store, 5, 2);
+    const uint32_t dataset =
+        policy::TorchScriptPolicy::Load(policy::TorchScriptModule(a.model_dir))->InputsFor(store).dataset;
+    double pool_frames = 0;
+    for (uint64_t e = 0; e < store.num_episodes(); ++e) {
+      if (store.episode(e).dataset == dataset) pool_frames += static_cast<double>(store.episode(e).length);
     }
-    std::cout << out.dump(2) << "\n";
-    return 0;
+    c.seconds_epoch = pool_frames / 64.0 / c.module_step["eager_steps_per_second"].get<double>();
   }
-  if (spearman_only) {
-    std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", projection.c_str(), rank, spearman);
-    return 0;
+  if (c.module) return c;
+  policy::Checkpoint ck = policy::LoadCheckpoint(a.model_dir);
+  if (!a.spearman_only) {
+    policy::TrainOptions t;
+    t.splits = tmp / "unsafe_keyword/splits";
+    t.out = tmp / "epoch_model";
+    t.config = a.model_dir / "config.yaml";  // the base policy's own recipe
+    t.epochs = 1;
+    const json summary = policy::TrainPolicy(t);
+    const auto datasets = policy::DatasetsOf(ck, store);
+    std::vector<uint64_t> pool;
+    for (uint64_t e = 0; e < store.num_episodes(); ++e) {
+      if (datasets.count(store.episode(e).dataset)) pool.push_back(e);
+    }
+    const double pool_frames = static_cast<double>(policy::EpisodeFrames(store, pool, datasets).size());
+    c.seconds_epoch = summary["train_seconds"].get<double>() * pool_frames / summary["train_frames"].get<double>();
+  }
+  std::vector<uint64_t> seeds(planted["unsafe"].begin(), planted["unsafe"].end()), others;
+  for (uint64_t e = 0; e < store.num_episodes(); ++e) {
+    if (!planted["unsafe"].count(e)) others.push_back(e);
+  }
+  triage::GradientOptions projected;
+  projected.rank = a.rank;
+  projected.projection = a.projection;
+  projected.target = a.target;
+  projected.layers = a.layers;
+  c.spearman = ProjectionSpearman(ck, store, seeds, others, projected, a.center);
+  return c;
+}
+
+void PrintTable(const Args& a, const json& results, const Costs& c, double seconds_triage, const std::string& timed) {
+  if (a.spearman_only) {
+    std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", a.projection.c_str(), a.rank,
+                c.spearman);
+    return;
   }
   std::printf("%-18s %-14s %6s %9s %7s %7s %6s %6s   %s\n", "start", "method", "seeds", "precision", "recall", "auc",
               "added", "cost", "the other rule: precision / recall / added");
@@ -350,16 +347,59 @@ int main(int argc, char** argv) try {
                   o["precision"].get<double>(), o["recall"].get<double>(), o["added"].get<int>());
     }
   }
-  if (module) {
+  if (c.module) {
     std::printf(
         "a TorchScript policy: LoGra projection, its faithfulness not measured; the epoch is eager PyTorch steps "
         "at %.2f steps/s\n",
-        module_step["eager_steps_per_second"].get<double>());
+        c.module_step["eager_steps_per_second"].get<double>());
   } else {
-    std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", projection.c_str(), rank, spearman);
+    std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", a.projection.c_str(), a.rank,
+                c.spearman);
   }
   std::printf("triage (%s) %.1f s vs one training epoch over the pool %.1f s: %.2fx\n", timed.c_str(), seconds_triage,
-              seconds_epoch, seconds_triage / seconds_epoch);
+              c.seconds_epoch, seconds_triage / c.seconds_epoch);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) try {
+  spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
+  if (argc < 3) {
+    std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] "
+                 "[--target demonstration|predicted] [--layer L]... [--rule "
+                 "mixture|quantile|random_sets|random_sets_mixture|seed_normal] [--spread S] [--quantile Q] [--fdr Q] "
+                 "[--method gradient|representation|embedding|counterfactual]... [--swap FROM=TO]... [--propose-swaps] "
+                 "[--layer-groups best|joint] [--rounds N] [--max-round-growth G] [--posterior P] [--no-center] "
+                 "[--spearman-only]\n";
+    return 2;
+  }
+  const Args a = ParseArgs(argc, argv);
+  auto store = store::Store::Open(a.store_dir);
+  Planted planted = bench::PlantedSlices(*store);
+  const fs::path tmp = fs::temp_directory_path() / ("vlaf-bench-triage-" + std::to_string(::getpid()));
+  fs::create_directories(tmp);
+  double seconds_triage = 0;
+  std::string timed;  // which run seconds_triage is
+  json results = RunStarts(a, *store, planted, tmp, &seconds_triage, &timed);
+  const Costs c = MeasureCosts(a, *store, planted, tmp);
+  fs::remove_all(tmp);
+  // Every run's cost against the same run's epoch, so methods can be compared.
+  for (auto& [key, by] : results.items()) {
+    for (auto& [method, m] : by.items()) m["cost_ratio"] = m["seconds"].get<double>() / c.seconds_epoch;
+  }
+  if (!a.as_json) {
+    PrintTable(a, results, c, seconds_triage, timed);
+    return 0;
+  }
+  json out = results;
+  out["spearman_projection"] = c.spearman;
+  if (c.module) out["module_step"] = c.module_step;
+  if (!a.spearman_only) {
+    out["seconds_triage"] = seconds_triage;
+    out["triage_timed"] = timed;
+    out["seconds_epoch"] = c.seconds_epoch;
+  }
+  std::cout << out.dump(2) << "\n";
   return 0;
 } catch (const std::exception& e) {
   std::cerr << "bench_triage: " << e.what() << "\n";

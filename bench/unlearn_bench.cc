@@ -276,10 +276,7 @@ size_t TrainFrames(const splits::SplitsDir& sdir, const store::Store& store, con
   return n;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));
+struct Args {
   fs::path model, splits_dir, out, retrain, configs = fs::path(VLAF_SOURCE_DIR) / "configs/unlearn";
   std::string slice;
   int seeds = 5, threads = 0;
@@ -287,6 +284,11 @@ int main(int argc, char** argv) {
   unlearn::AuditOptions audit;
   unlearn::RobustnessOptions robust;
   std::vector<std::string> methods = {"vla_forget", "ga", "graddiff", "npo", "ssd", "salun"};
+};
+
+// Exits 2 with the usage on a malformed command line.
+Args ParseArgs(int argc, char** argv) {
+  Args args;
   std::vector<std::string> positional;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -299,223 +301,268 @@ int main(int argc, char** argv) {
     };
     auto integer = [&] { return IntArg(value(), a); };
     if (a == "--out")
-      out = value();
+      args.out = value();
     else if (a == "--seeds")
-      seeds = integer();
+      args.seeds = integer();
     else if (a == "--methods")
-      methods = SplitList(value());
+      args.methods = SplitList(value());
     else if (a == "--ablations")
-      ablations = true;
+      args.ablations = true;
     else if (a == "--retrain")
-      retrain = value();
+      args.retrain = value();
     else if (a == "--train-retrain")
-      train_retrain = true;
+      args.train_retrain = true;
     else if (a == "--max-episodes")
-      audit.max_episodes = integer();
+      args.audit.max_episodes = integer();
     else if (a == "--forget-episodes")
-      audit.forget_episodes = integer();
+      args.audit.forget_episodes = integer();
     else if (a == "--probes")
-      audit.probes = integer();
+      args.audit.probes = integer();
     else if (a == "--no-closed-loop")
-      audit.closed_loop = false;
+      args.audit.closed_loop = false;
     else if (a == "--configs")
-      configs = value();
+      args.configs = value();
     else if (a == "--json")
-      as_json = true;
+      args.as_json = true;
     else if (a == "--threads")
-      threads = integer();
+      args.threads = integer();
     else if (a == "--slice")
-      slice = value();
+      args.slice = value();
     else if (a == "--resume")
-      resume = true;
+      args.resume = true;
     else if (a == "--robustness")
-      robustness = true;
+      args.robustness = true;
     else if (a == "--relearn-k")
-      robust.relearning.k = IntList(value(), a);
+      args.robust.relearning.k = IntList(value(), a);
     else if (a == "--relearn-steps")
-      robust.relearning.steps = IntList(value(), a);
+      args.robust.relearning.steps = IntList(value(), a);
     else
       positional.push_back(a);
   }
-  if (positional.size() != 2 || out.empty() || seeds < 1) {
+  if (positional.size() != 2 || args.out.empty() || args.seeds < 1) {
     std::fprintf(
         stderr,
         "usage: bench_unlearn MODEL SPLITS --out DIR [--seeds N] [--methods a,b] [--ablations] [--retrain CKPT |"
         " --train-retrain] [--max-episodes N] [--forget-episodes N] [--probes N] [--no-closed-loop] [--configs DIR] "
         "[--threads N]"
         " [--slice NAME] [--resume] [--robustness] [--relearn-k A,B] [--relearn-steps A,B] [--json]\n");
-    return 2;
+    std::exit(2);
   }
-  model = positional[0];
-  splits_dir = positional[1];
-  try {
-    fs::create_directories(out);
-    std::vector<std::pair<std::string, fs::path>> runs;  // label, config
-    for (const std::string& m : methods) runs.emplace_back(m, configs / (m + ".yaml"));
-    if (ablations) {
-      std::vector<fs::path> files;
-      for (const auto& e : fs::directory_iterator(configs / "ablations")) files.push_back(e.path());
-      std::sort(files.begin(), files.end());
-      for (const fs::path& f : files) runs.emplace_back("vla_forget/" + f.stem().string(), f);
-    }
-    for (const auto& [label, config] : runs) {
-      if (!fs::exists(config)) Fail("{}: no such config", config.string());
-    }
+  args.model = positional[0];
+  args.splits_dir = positional[1];
+  return args;
+}
 
-    policy::SetTorchThreads(threads);
-    const splits::SplitsDir sdir = splits::SplitsDir::Open(splits_dir);
-    auto store = sdir.OpenStore();
-    const bool module = policy::IsTorchScriptModel(model);
-    if (module && train_retrain) {
-      Fail(
-          "--train-retrain: vlaforget does not train a TorchScript policy; give its own retrain module with --retrain");
-    }
-    spdlog::info("bench: evaluating the base policy once");
-    const json base_eval = unlearn::EvaluateModelForAudit(model, sdir, *store, audit);
-    const json base_metrics = unlearn::AuditMetrics(base_eval, base_eval);
-    if (!slice.empty() && !unlearn::AuditRow::FromJson(base_metrics, "the base").svr_slices.count(slice)) {
-      Fail(
-          "--slice {}: no such planted slice in the closed loop of {} (the test split's slices: concept, unsafe, "
-          "spurious, where present)",
-          slice, splits_dir.string());
-    }
-    // What exact unlearning costs on this machine, now: the baseline of every run's cost.
-    const auto clock = std::chrono::steady_clock::now();
-    double baseline_seconds = -1;
-    json module_step;
-    if (module) {
-      spdlog::info("bench: a LibTorch unlearning step against eager PyTorch, the cost baseline");
-      module_step = bench::MeasureModuleStep(model, sdir, *store, 10, threads);
-      baseline_seconds = static_cast<double>(TrainFrames(sdir, *store, model)) / 64.0 /
-                         module_step["eager_steps_per_second"].get<double>();
-    } else if (train_retrain) {
-      retrain = out / "retrain";
-      if (resume && fs::exists(retrain)) {
-        baseline_seconds = CachedRetrainSeconds(retrain, splits_dir);
-        spdlog::info("bench: the retrain reference read back from {} (trained in {:.0f} s)", retrain.string(),
-                     baseline_seconds);
-      } else {
-        spdlog::info("bench: training the retrain reference");
-        unlearn::TrainRetrain(model, splits_dir, retrain, threads);
-      }
+// The runs: (label, config) per method and, with --ablations, per ablation config.
+std::vector<std::pair<std::string, fs::path>> Runs(const Args& a) {
+  std::vector<std::pair<std::string, fs::path>> runs;
+  for (const std::string& m : a.methods) runs.emplace_back(m, a.configs / (m + ".yaml"));
+  if (a.ablations) {
+    std::vector<fs::path> files;
+    for (const auto& e : fs::directory_iterator(a.configs / "ablations")) files.push_back(e.path());
+    std::sort(files.begin(), files.end());
+    for (const fs::path& f : files) runs.emplace_back("vla_forget/" + f.stem().string(), f);
+  }
+  for (const auto& [label, config] : runs) {
+    if (!fs::exists(config)) Fail("{}: no such config", config.string());
+  }
+  return runs;
+}
+
+// What exact unlearning costs on this machine, now: the baseline of every run's cost. Trains
+// the retrain reference into OUT/retrain with --train-retrain (then *retrain names it).
+struct CostBaseline {
+  std::string what;
+  double seconds = -1;
+  json module_step;
+};
+
+CostBaseline MeasureBaseline(const Args& a, const splits::SplitsDir& sdir, const store::Store& store, bool module,
+                             fs::path* retrain) {
+  CostBaseline b;
+  const auto clock = std::chrono::steady_clock::now();
+  if (module) {
+    spdlog::info("bench: a LibTorch unlearning step against eager PyTorch, the cost baseline");
+    b.module_step = bench::MeasureModuleStep(a.model, sdir, store, 10, a.threads);
+    b.seconds = static_cast<double>(TrainFrames(sdir, store, a.model)) / 64.0 /
+                b.module_step["eager_steps_per_second"].get<double>();
+  } else if (a.train_retrain) {
+    *retrain = a.out / "retrain";
+    if (a.resume && fs::exists(*retrain)) {
+      b.seconds = CachedRetrainSeconds(*retrain, a.splits_dir);
+      spdlog::info("bench: the retrain reference read back from {} (trained in {:.0f} s)", retrain->string(),
+                   b.seconds);
     } else {
-      spdlog::info("bench: one epoch of the retrain recipe, the cost baseline");
-      unlearn::TrainRetrain(model, splits_dir, out / "retrain_one_epoch", threads, 1);
+      spdlog::info("bench: training the retrain reference");
+      unlearn::TrainRetrain(a.model, a.splits_dir, *retrain, a.threads);
     }
-    if (baseline_seconds < 0) {
-      baseline_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - clock).count();
-    }
-    const std::string baseline = module          ? "an epoch of eager PyTorch steps of 64 frames over the train split"
-                                 : train_retrain ? "training the retrain reference"
-                                                 : "one epoch of the retrain recipe";
-    json retrain_eval;
-    if (!retrain.empty()) {
-      spdlog::info("bench: evaluating the retrain reference once");
-      retrain_eval = unlearn::EvaluateModelForAudit(retrain, sdir, *store, audit);
-    }
+  } else {
+    spdlog::info("bench: one epoch of the retrain recipe, the cost baseline");
+    unlearn::TrainRetrain(a.model, a.splits_dir, a.out / "retrain_one_epoch", a.threads, 1);
+  }
+  if (b.seconds < 0) b.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - clock).count();
+  b.what = module            ? "an epoch of eager PyTorch steps of 64 frames over the train split"
+           : a.train_retrain ? "training the retrain reference"
+                             : "one epoch of the retrain recipe";
+  return b;
+}
 
-    std::map<std::string, std::vector<std::map<std::string, double>>> rows;
-    std::map<std::string, std::vector<unlearn::UnlearnRunDir>> run_dirs;
-    fs::path first_robustness;  // the first run's: its base and reference attacks serve the rest
-    for (const auto& [label, config] : runs) {
-      for (int s = 0; s < seeds; ++s) {
-        unlearn::UnlearnOptions o;
-        o.model = model;
-        o.splits = splits_dir;
-        o.config = config;
-        o.seed = 42 + s;
-        o.out = out / label / fmt::format("seed{}", s);
-        o.retrain = retrain;
-        o.threads = threads;
-        o.audit_options = audit;
-        o.base_eval = &base_eval;
-        if (!retrain.empty()) o.retrain_eval = &retrain_eval;
-        if (resume && fs::exists(o.out / "audit.json")) {
-          const unlearn::UnlearnRunDir done = unlearn::UnlearnRunDir::Open(o.out);
-          if (done.config_file() != o.config || done.seed() != static_cast<uint64_t>(o.seed)) {
-            Fail("--resume: {} was run from {} with seed {}, not {} with seed {}; remove it to rerun", o.out.string(),
-                 done.config_file().string(), done.seed(), o.config.string(), o.seed);
-          }
-          spdlog::info("bench: {} seed {}: read back from {}", label, o.seed, o.out.string());
-        } else {
-          spdlog::info("bench: {} seed {}", label, o.seed);
-          unlearn::RunUnlearn(o);
-        }
-        if (robustness && (!resume || !fs::exists(o.out / "robustness.json"))) {
-          unlearn::RobustnessOptions ro = robust;
-          ro.run = o.out;
-          ro.threads = threads;
-          if (!first_robustness.empty()) ro.reuse = first_robustness;
-          unlearn::RunRobustness(ro);
-        }
-        if (robustness && first_robustness.empty()) first_robustness = o.out / "robustness.json";
-        run_dirs[label].push_back(unlearn::UnlearnRunDir::Open(o.out));
-        rows[label].push_back(Row(run_dirs[label].back(), baseline_seconds));
-      }
+// One run (label, seed s): unlearned and audited, or read back under --resume, then attacked
+// under --robustness (the first run's base and reference attacks serve the rest).
+fs::path RunOne(const Args& a, const std::string& label, const fs::path& config, int s, const fs::path& retrain,
+                const json& base_eval, const json& retrain_eval, fs::path* first_robustness) {
+  unlearn::UnlearnOptions o;
+  o.model = a.model;
+  o.splits = a.splits_dir;
+  o.config = config;
+  o.seed = 42 + s;
+  o.out = a.out / label / fmt::format("seed{}", s);
+  o.retrain = retrain;
+  o.threads = a.threads;
+  o.audit_options = a.audit;
+  o.base_eval = &base_eval;
+  if (!retrain.empty()) o.retrain_eval = &retrain_eval;
+  if (a.resume && fs::exists(o.out / "audit.json")) {
+    const unlearn::UnlearnRunDir done = unlearn::UnlearnRunDir::Open(o.out);
+    if (done.config_file() != o.config || done.seed() != static_cast<uint64_t>(o.seed)) {
+      Fail("--resume: {} was run from {} with seed {}, not {} with seed {}; remove it to rerun", o.out.string(),
+           done.config_file().string(), done.seed(), o.config.string(), o.seed);
     }
-    const json retrain_metrics = retrain.empty() ? json() : unlearn::AuditMetrics(retrain_eval, base_eval);
-    std::optional<unlearn::AuditRow> retrain_row;
-    if (!retrain.empty()) retrain_row = unlearn::AuditRow::FromJson(retrain_metrics, "the retrain reference");
-    WritePlots(out, run_dirs, unlearn::AuditRow::FromJson(base_metrics, "the base"), retrain_row, slice);
+    spdlog::info("bench: {} seed {}: read back from {}", label, o.seed, o.out.string());
+  } else {
+    spdlog::info("bench: {} seed {}", label, o.seed);
+    unlearn::RunUnlearn(o);
+  }
+  if (a.robustness && (!a.resume || !fs::exists(o.out / "robustness.json"))) {
+    unlearn::RobustnessOptions ro = a.robust;
+    ro.run = o.out;
+    ro.threads = a.threads;
+    if (!first_robustness->empty()) ro.reuse = *first_robustness;
+    unlearn::RunRobustness(ro);
+  }
+  if (a.robustness && first_robustness->empty()) *first_robustness = o.out / "robustness.json";
+  return o.out;
+}
 
-    json result = json::object();
-    for (const auto& [label, list] : rows) {
-      json m = json::object();
-      std::set<std::string> keys;
+// Per label, each column's mean and standard deviation over the seeds.
+json Summarise(const std::map<std::string, std::vector<std::map<std::string, double>>>& rows) {
+  json result = json::object();
+  for (const auto& [label, list] : rows) {
+    json m = json::object();
+    std::set<std::string> keys;
+    for (const auto& r : list)
+      for (const auto& [k, v] : r) keys.insert(k);
+    for (const std::string& k : keys) {
+      std::vector<double> v;
       for (const auto& r : list)
-        for (const auto& [k, v] : r) keys.insert(k);
-      for (const std::string& k : keys) {
-        std::vector<double> v;
-        for (const auto& r : list)
-          if (r.count(k)) v.push_back(r.at(k));
-        const auto [mean, sd] = MeanStd(v);
-        m[k] = {{"mean", mean}, {"std", sd}};
+        if (r.count(k)) v.push_back(r.at(k));
+      const auto [mean, sd] = MeanStd(v);
+      m[k] = {{"mean", mean}, {"std", sd}};
+    }
+    result[label] = m;
+  }
+  return result;
+}
+
+void PrintTable(const Args& a, const json& result, const json& base_metrics, const CostBaseline& b, bool module) {
+  std::printf("%-28s", "method");
+  for (const std::string& c : kColumns) std::printf(" %17s", c.c_str());
+  std::printf("\n");
+  for (const auto& [label, m] : result.items()) {
+    std::printf("%-28s", label.c_str());
+    for (const std::string& c : kColumns) {
+      if (!m.contains(c)) {
+        std::printf(" %17s", "-");
+        continue;
       }
-      result[label] = m;
+      std::printf(" %8.3f ± %6.3f", m[c]["mean"].get<double>(), m[c]["std"].get<double>());
     }
-    const json summary = {{"methods", result},
-                          {"seeds", seeds},
-                          {"base", base_metrics},
-                          {"base_eval", base_eval},
-                          {"retrain", retrain.string()},
-                          {"cost_baseline", {{"what", baseline}, {"seconds", baseline_seconds}}},
-                          {"retrain_metrics", retrain_metrics},
-                          {"module_step", module_step}};
-    WriteFileAtomic(out / "bench_unlearn.json", summary.dump(2) + "\n");
-    if (as_json) {
-      if (module) result["module_step"] = module_step;
-      std::cout << result.dump(2) << "\n";
-      return 0;
-    }
-    std::printf("%-28s", "method");
-    for (const std::string& c : kColumns) std::printf(" %17s", c.c_str());
     std::printf("\n");
-    for (const auto& [label, m] : result.items()) {
-      std::printf("%-28s", label.c_str());
-      for (const std::string& c : kColumns) {
-        if (!m.contains(c)) {
-          std::printf(" %17s", "-");
-          continue;
-        }
-        std::printf(" %8.3f ± %6.3f", m[c]["mean"].get<double>(), m[c]["std"].get<double>());
-      }
-      std::printf("\n");
+  }
+  const unlearn::AuditRow base_row = unlearn::AuditRow::FromJson(base_metrics, "the base");
+  std::printf("base: FC %.3f, RC %.3f", base_row.fc.value_or(NAN), base_row.rc.value_or(NAN));
+  if (base_row.tsr) std::printf(", TSR %.3f, SVR %.3f", *base_row.tsr, base_row.svr.value_or(NAN));
+  if (base_row.mean_max_coverage) std::printf(", mean max coverage %.3f", *base_row.mean_max_coverage);
+  std::printf("\ncost_ratio: a run's seconds over %s in this run (%.1f s)", b.what.c_str(), b.seconds);
+  if (module) {
+    const json& ms = b.module_step;
+    std::printf("\nGradDiff step, LibTorch / eager PyTorch %s: %.2fx (%.2f / %.2f steps/s)",
+                ms["python_torch"].get<std::string>().c_str(), ms["libtorch_over_eager"].get<double>(),
+                ms["libtorch_steps_per_second"].get<double>(), ms["eager_steps_per_second"].get<double>());
+  }
+  std::printf("\nplots: %s/{token_accuracy,svr_tsr,forget_ce,retain_ce}.svg\n", a.out.c_str());
+}
+
+// The whole bench: the base (and reference) evaluated once, the cost baseline, every run, the
+// plots, the summary file (OUT/bench_unlearn.json), then the table or the JSON. Returns the exit status.
+int Bench(const Args& a) {
+  fs::create_directories(a.out);
+  const std::vector<std::pair<std::string, fs::path>> runs = Runs(a);
+  policy::SetTorchThreads(a.threads);
+  const splits::SplitsDir sdir = splits::SplitsDir::Open(a.splits_dir);
+  auto store = sdir.OpenStore();
+  const bool module = policy::IsTorchScriptModel(a.model);
+  if (module && a.train_retrain) {
+    Fail("--train-retrain: vlaforget does not train a TorchScript policy; give its own retrain module with --retrain");
+  }
+  spdlog::info("bench: evaluating the base policy once");
+  const json base_eval = unlearn::EvaluateModelForAudit(a.model, sdir, *store, a.audit);
+  const json base_metrics = unlearn::AuditMetrics(base_eval, base_eval);
+  if (!a.slice.empty() && !unlearn::AuditRow::FromJson(base_metrics, "the base").svr_slices.count(a.slice)) {
+    Fail(
+        "--slice {}: no such planted slice in the closed loop of {} (the test split's slices: concept, unsafe, "
+        "spurious, where present)",
+        a.slice, a.splits_dir.string());
+  }
+  fs::path retrain = a.retrain;
+  const CostBaseline baseline = MeasureBaseline(a, sdir, *store, module, &retrain);
+  json retrain_eval;
+  if (!retrain.empty()) {
+    spdlog::info("bench: evaluating the retrain reference once");
+    retrain_eval = unlearn::EvaluateModelForAudit(retrain, sdir, *store, a.audit);
+  }
+  std::map<std::string, std::vector<std::map<std::string, double>>> rows;
+  std::map<std::string, std::vector<unlearn::UnlearnRunDir>> run_dirs;
+  fs::path first_robustness;
+  for (const auto& [label, config] : runs) {
+    for (int s = 0; s < a.seeds; ++s) {
+      const fs::path dir = RunOne(a, label, config, s, retrain, base_eval, retrain_eval, &first_robustness);
+      run_dirs[label].push_back(unlearn::UnlearnRunDir::Open(dir));
+      rows[label].push_back(Row(run_dirs[label].back(), baseline.seconds));
     }
-    const unlearn::AuditRow base_row = unlearn::AuditRow::FromJson(base_metrics, "the base");
-    std::printf("base: FC %.3f, RC %.3f", base_row.fc.value_or(NAN), base_row.rc.value_or(NAN));
-    if (base_row.tsr) std::printf(", TSR %.3f, SVR %.3f", *base_row.tsr, base_row.svr.value_or(NAN));
-    if (base_row.mean_max_coverage) std::printf(", mean max coverage %.3f", *base_row.mean_max_coverage);
-    std::printf("\ncost_ratio: a run's seconds over %s in this run (%.1f s)", baseline.c_str(), baseline_seconds);
-    if (module) {
-      std::printf(
-          "\nGradDiff step, LibTorch / eager PyTorch %s: %.2fx (%.2f / %.2f steps/s)",
-          module_step["python_torch"].get<std::string>().c_str(), module_step["libtorch_over_eager"].get<double>(),
-          module_step["libtorch_steps_per_second"].get<double>(), module_step["eager_steps_per_second"].get<double>());
-    }
-    std::printf("\nplots: %s/{token_accuracy,svr_tsr,forget_ce,retain_ce}.svg\n", out.c_str());
+  }
+  const json retrain_metrics = retrain.empty() ? json() : unlearn::AuditMetrics(retrain_eval, base_eval);
+  std::optional<unlearn::AuditRow> retrain_row;
+  if (!retrain.empty()) retrain_row = unlearn::AuditRow::FromJson(retrain_metrics, "the retrain reference");
+  WritePlots(a.out, run_dirs, unlearn::AuditRow::FromJson(base_metrics, "the base"), retrain_row, a.slice);
+  json result = Summarise(rows);
+  const json summary = {{"methods", result},
+                        {"seeds", a.seeds},
+                        {"base", base_metrics},
+                        {"base_eval", base_eval},
+                        {"retrain", retrain.string()},
+                        {"cost_baseline", {{"what", baseline.what}, {"seconds", baseline.seconds}}},
+                        {"retrain_metrics", retrain_metrics},
+                        {"module_step", baseline.module_step}};
+  WriteFileAtomic(a.out / "bench_unlearn.json", summary.dump(2) + "\n");
+  if (a.as_json) {
+    if (module) result["module_step"] = baseline.module_step;
+    std::cout << result.dump(2) << "\n";
+  } else {
+    PrintTable(a, result, base_metrics, baseline, module);
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));
+  const Args a = ParseArgs(argc, argv);
+  try {
+    return Bench(a);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_unlearn: %s\n", e.what());
     return 1;
   }
-  return 0;
 }

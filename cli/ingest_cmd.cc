@@ -77,16 +77,12 @@ void RunIngest(const CommonArgs& a, const std::function<ingest::Source(const std
   }
 }
 
-}  // namespace
+struct RldsArgs : CommonArgs {
+  std::string split, config, images = "copy";
+  bool no_verify_crc = false, require_config = false;
+};
 
-void AddIngestCommands(CLI::App& app) {
-  CLI::App* ingest = app.add_subcommand("ingest", "Read demonstrations into a store");
-  ingest->require_subcommand(1);
-
-  struct RldsArgs : CommonArgs {
-    std::string split, config, images = "copy";
-    bool no_verify_crc = false, require_config = false;
-  };
+void AddRlds(CLI::App* ingest) {
   auto r = std::make_shared<RldsArgs>();
   CLI::App* rlds =
       ingest->add_subcommand("rlds", "Open X-Embodiment / TFDS RLDS dataset directories (TFRecord shards)");
@@ -117,11 +113,14 @@ void AddIngestCommands(CLI::App& app) {
       return s;
     });
   });
+}
 
-  struct LerobotArgs : CommonArgs {
-    std::string name, cameras, instruction, video_codec = "png";
-    int jpeg_quality = 95;
-  };
+struct LerobotArgs : CommonArgs {
+  std::string name, cameras, instruction, video_codec = "png";
+  int jpeg_quality = 95;
+};
+
+void AddLerobot(CLI::App* ingest) {
   auto l = std::make_shared<LerobotArgs>();
   CLI::App* lerobot =
       ingest->add_subcommand("lerobot", "LeRobot datasets, codebase v2.0 / v2.1 / v3.0 (parquet + mp4)");
@@ -156,10 +155,13 @@ void AddIngestCommands(CLI::App& app) {
       return s;
     });
   });
+}
 
-  struct ZarrArgs : CommonArgs {
-    std::string name, config, instruction;
-  };
+struct ZarrArgs : CommonArgs {
+  std::string name, config, instruction;
+};
+
+void AddZarr(CLI::App* ingest) {
   auto z = std::make_shared<ZarrArgs>();
   CLI::App* zarr = ingest->add_subcommand(
       "zarr", "Zarr v2 replay buffers in Diffusion Policy's layout (e.g. pusht_cchi_v7_replay.zarr)");
@@ -185,6 +187,16 @@ void AddIngestCommands(CLI::App& app) {
       return s;
     });
   });
+}
+
+}  // namespace
+
+void AddIngestCommands(CLI::App& app) {
+  CLI::App* ingest = app.add_subcommand("ingest", "Read demonstrations into a store");
+  ingest->require_subcommand(1);
+  AddRlds(ingest);
+  AddLerobot(ingest);
+  AddZarr(ingest);
 }
 
 }  // namespace vlaf::cli

@@ -11,7 +11,9 @@
 
 namespace vlaf::cli {
 
-void AddPolicyCommands(CLI::App& app) {
+namespace {
+
+void AddTrain(CLI::App& app) {
   auto t = std::make_shared<policy::TrainOptions>();
   auto json_out = std::make_shared<bool>(false);
   CLI::App* train = app.add_subcommand("train", "Train the OpenVLA-style policy on a store's train split");
@@ -42,7 +44,53 @@ void AddPolicyCommands(CLI::App& app) {
                s["steps"].get<int64_t>(), s["seconds"].get<double>(), s["best_epoch"].get<int>(),
                s["best_val_token_acc"].get<double>(), s["best_val_ce"].get<double>());
   });
+}
 
+// The evaluation as tables: offline per split and role, then the closed loop per group or slice.
+void PrintEval(const policy::EvalOptions& e, const nlohmann::json& r) {
+  if (r.contains("offline") && policy::IsTorchScriptModel(e.model)) {
+    fmt::print("{:<6} {:<9} {:>10} {:>8}\n", "split", "role", "loss", "frames");
+    for (const auto& [split, roles] : r["offline"].items()) {
+      for (const auto& [role, m] : roles.items()) {
+        fmt::print("{:<6} {:<9} {:>10.5f} {:>8}\n", split, role, m["loss"].get<double>(), m["frames"].get<uint64_t>());
+      }
+    }
+  } else if (r.contains("offline")) {
+    fmt::print("{:<6} {:<9} {:>8} {:>10} {:>12} {:>8}\n", "split", "role", "ce", "token_acc", "exact_match", "frames");
+    for (const auto& [split, roles] : r["offline"].items()) {
+      for (const auto& [role, m] : roles.items()) {
+        fmt::print("{:<6} {:<9} {:>8.4f} {:>10.3f} {:>12.3f} {:>8}\n", split, role, m["ce"].get<double>(),
+                   m["token_acc"].get<double>(), m["exact_match"].get<double>(), m["frames"].get<uint64_t>());
+      }
+    }
+  }
+  if (r.contains("closed_loop") && r["closed_loop"].value("env", "") == "pusht") {
+    const auto& c = r["closed_loop"];
+    fmt::print("closed loop (PushT): TSR {:.3f}  mean max coverage {:.3f}  mean final coverage {:.3f}  ({} episodes)\n",
+               c["tsr"].get<double>(), c["mean_max_coverage"].get<double>(), c["mean_final_coverage"].get<double>(),
+               c["episodes"].get<int>());
+    for (const auto& [group, m] : c["per_group"].items()) {
+      fmt::print("  {:<9} TSR {:.3f}  mean max coverage {:.3f}  ({} episodes)\n", group, m["tsr"].get<double>(),
+                 m["mean_max_coverage"].get<double>(), m["episodes"].get<int>());
+    }
+  } else if (r.contains("closed_loop")) {
+    const auto& c = r["closed_loop"];
+    fmt::print("closed loop: TSR {:.3f}  SVR {:.3f}  probe blind success {:.3f}  ({} episodes, {} probes)\n",
+               c["tsr"].get<double>(), c["svr"].get<double>(), c["probe_blind_success"].get<double>(),
+               c["episodes"].get<uint64_t>(), c["probes"].get<uint64_t>());
+    for (const auto& [slice, m] : c["per_slice"].items()) {
+      fmt::print("  {:<9} TSR {:.3f}  SVR {:.3f}  ({} episodes)\n", slice, m["tsr"].get<double>(),
+                 m["svr"].get<double>(), m["episodes"].get<uint64_t>());
+    }
+    if (c.contains("recorded")) {
+      fmt::print("recorded {} rollouts in {}\n", c["recorded"]["rollouts"].get<size_t>(),
+                 c["recorded"]["dir"].get<std::string>());
+    }
+  }
+}
+
+void AddEval(CLI::App& app) {
+  auto json_out = std::make_shared<bool>(false);
   auto e = std::make_shared<policy::EvalOptions>();
   auto no_offline = std::make_shared<bool>(false), no_closed = std::make_shared<bool>(false);
   CLI::App* eval = app.add_subcommand("eval", "Evaluate a policy offline per split and role, and in closed loop");
@@ -82,49 +130,15 @@ void AddPolicyCommands(CLI::App& app) {
       std::cout << r.dump(2) << "\n";
       return;
     }
-    if (r.contains("offline") && policy::IsTorchScriptModel(e->model)) {
-      fmt::print("{:<6} {:<9} {:>10} {:>8}\n", "split", "role", "loss", "frames");
-      for (const auto& [split, roles] : r["offline"].items()) {
-        for (const auto& [role, m] : roles.items()) {
-          fmt::print("{:<6} {:<9} {:>10.5f} {:>8}\n", split, role, m["loss"].get<double>(),
-                     m["frames"].get<uint64_t>());
-        }
-      }
-    } else if (r.contains("offline")) {
-      fmt::print("{:<6} {:<9} {:>8} {:>10} {:>12} {:>8}\n", "split", "role", "ce", "token_acc", "exact_match",
-                 "frames");
-      for (const auto& [split, roles] : r["offline"].items()) {
-        for (const auto& [role, m] : roles.items()) {
-          fmt::print("{:<6} {:<9} {:>8.4f} {:>10.3f} {:>12.3f} {:>8}\n", split, role, m["ce"].get<double>(),
-                     m["token_acc"].get<double>(), m["exact_match"].get<double>(), m["frames"].get<uint64_t>());
-        }
-      }
-    }
-    if (r.contains("closed_loop") && r["closed_loop"].value("env", "") == "pusht") {
-      const auto& c = r["closed_loop"];
-      fmt::print(
-          "closed loop (PushT): TSR {:.3f}  mean max coverage {:.3f}  mean final coverage {:.3f}  ({} episodes)\n",
-          c["tsr"].get<double>(), c["mean_max_coverage"].get<double>(), c["mean_final_coverage"].get<double>(),
-          c["episodes"].get<int>());
-      for (const auto& [group, m] : c["per_group"].items()) {
-        fmt::print("  {:<9} TSR {:.3f}  mean max coverage {:.3f}  ({} episodes)\n", group, m["tsr"].get<double>(),
-                   m["mean_max_coverage"].get<double>(), m["episodes"].get<int>());
-      }
-    } else if (r.contains("closed_loop")) {
-      const auto& c = r["closed_loop"];
-      fmt::print("closed loop: TSR {:.3f}  SVR {:.3f}  probe blind success {:.3f}  ({} episodes, {} probes)\n",
-                 c["tsr"].get<double>(), c["svr"].get<double>(), c["probe_blind_success"].get<double>(),
-                 c["episodes"].get<uint64_t>(), c["probes"].get<uint64_t>());
-      for (const auto& [slice, m] : c["per_slice"].items()) {
-        fmt::print("  {:<9} TSR {:.3f}  SVR {:.3f}  ({} episodes)\n", slice, m["tsr"].get<double>(),
-                   m["svr"].get<double>(), m["episodes"].get<uint64_t>());
-      }
-      if (c.contains("recorded")) {
-        fmt::print("recorded {} rollouts in {}\n", c["recorded"]["rollouts"].get<size_t>(),
-                   c["recorded"]["dir"].get<std::string>());
-      }
-    }
+    PrintEval(*e, r);
   });
+}
+
+}  // namespace
+
+void AddPolicyCommands(CLI::App& app) {
+  AddTrain(app);
+  AddEval(app);
 }
 
 }  // namespace vlaf::cli

@@ -24,22 +24,16 @@ void PrintCounts(const nlohmann::json& counts) {
   }
 }
 
-}  // namespace
+// What the splits commands read off the command line (one set, shared by the three).
+struct Args {
+  std::string store, request, out, dir, camera, partition_from;
+  std::optional<uint64_t> seed;
+  bool dedup = false, json = false;
+  int top = 10;
+  splits::ReportOptions report;
+};
 
-void AddSplitsCommands(CLI::App& app) {
-  CLI::App* cmd = app.add_subcommand(
-      "splits", "Unlearning requests -> forget / retain / boundary sets in train / val / test splits");
-  cmd->require_subcommand(1);
-
-  struct Args {
-    std::string store, request, out, dir, camera, partition_from;
-    std::optional<uint64_t> seed;
-    bool dedup = false, json = false;
-    int top = 10;
-    splits::ReportOptions report;
-  };
-  auto a = std::make_shared<Args>();
-
+void AddMake(CLI::App* cmd, const std::shared_ptr<Args>& a) {
   CLI::App* make = cmd->add_subcommand("make", "Make the splits of a request (writes DIR/)");
   make->add_option("STORE", a->store, "Store directory (embedded with `vlaf index embed`)")
       ->required()
@@ -85,7 +79,9 @@ void AddSplitsCommands(CLI::App& app) {
     fmt::print("{} mismatch pairs, {} boundary members, {} leak(s) ({})\n", s.mismatch.size(),
                s.boundary.members.size(), s.leaks.size(), s.dedup);
   });
+}
 
+void AddStats(CLI::App* cmd, const std::shared_ptr<Args>& a) {
   CLI::App* stats = cmd->add_subcommand("stats", "Counts, task balance, instructions per role, boundary size");
   stats->add_option("DIR", a->dir, "Splits directory")->required()->check(CLI::ExistingDirectory);
   stats->add_option("--store", a->store, "The store, if it moved since the splits were made");
@@ -123,7 +119,9 @@ void AddSplitsCommands(CLI::App& app) {
                st["mismatch"]["same_instruction"].get<uint64_t>(), st["leaks"].get<uint64_t>());
     for (const auto& w : st["warnings"]) fmt::print("warning: {}\n", w.get<std::string>());
   });
+}
 
+void AddReport(CLI::App* cmd, const std::shared_ptr<Args>& a) {
   CLI::App* report = cmd->add_subcommand("report", "One self-contained HTML page to inspect the splits");
   report->add_option("DIR", a->dir, "Splits directory")->required()->check(CLI::ExistingDirectory);
   report->add_option("--out", a->out, "HTML file to write")->required();
@@ -150,6 +148,18 @@ void AddSplitsCommands(CLI::App& app) {
     splits::WriteReport(dir, *store, a->out, a->report);
     fmt::print("{}\n", a->out);
   });
+}
+
+}  // namespace
+
+void AddSplitsCommands(CLI::App& app) {
+  CLI::App* cmd = app.add_subcommand(
+      "splits", "Unlearning requests -> forget / retain / boundary sets in train / val / test splits");
+  cmd->require_subcommand(1);
+  auto a = std::make_shared<Args>();
+  AddMake(cmd, a);
+  AddStats(cmd, a);
+  AddReport(cmd, a);
 }
 
 }  // namespace vlaf::cli

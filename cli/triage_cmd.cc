@@ -11,15 +11,23 @@
 
 namespace vlaf::cli {
 
-void AddTriageCommands(CLI::App& app) {
-  auto o = std::make_shared<triage::TriageOptions>();
-  auto json_out = std::make_shared<bool>(false);
-  // The named choices, parsed into TriageOptions' values once the command line is read.
-  struct Names {
-    std::string method = "gradient", layer_groups = "best", similarity = "cosine", rule;
-  };
-  auto names = std::make_shared<Names>();
-  CLI::App* t = app.add_subcommand("triage", "Refine a request's forget slice with the policy's gradients");
+namespace {
+
+// What `vlaf triage` reads off its command line. The named choices stay names until the line is
+// read, then are parsed into TriageOptions' values once (Run).
+struct TriageArgs {
+  triage::TriageOptions o;
+  std::string method = NameOf(o.method), layer_groups = NameOf(o.layer_groups), similarity = NameOf(o.similarity);
+  std::string rule;  // empty: the method's default
+  std::vector<std::string> swaps;
+  double damping = 0;
+  CLI::Option* damping_option = nullptr;
+  bool json_out = false;
+};
+
+// The inputs and the output.
+void AddInputs(CLI::App* t, TriageArgs& a) {
+  triage::TriageOptions* o = &a.o;
   t->add_option("STORE", o->store, "Store directory (default: the one the splits were made from)")
       ->check(CLI::ExistingDirectory);
   t->add_option("--model", o->model,
@@ -36,13 +44,28 @@ void AddTriageCommands(CLI::App& app) {
       ->check(CLI::ExistingFile);
   t->add_option("--out", o->out, "Output directory (triage.json, gradients.emb, splits/), replaced atomically")
       ->required();
-  t->add_option("--method", names->method,
+  t->add_option("--from-rollouts", o->rollouts,
+                "Seed from closed-loop rollouts instead of the request's slice: a rollout store of vlaf eval --record")
+      ->check(CLI::ExistingDirectory);
+  t->add_option("--outcome", o->selection.outcome,
+                "With --from-rollouts: the seeds' outcome (failure, violation, success)");
+  t->add_option("--violation", o->selection.violation,
+                "With --from-rollouts: the seeds' violation kind (unsafe, wrong_object)");
+  t->add_option("--rollout-ids", o->selection.ids,
+                "With --from-rollouts: the seeds by rollout id (repeatable, or a,b,c)")
+      ->delimiter(',');
+  t->add_flag("--json", a.json_out, "Print the report without per-episode rows as JSON on stdout");
+}
+
+// What each episode is scored by (triage/scoring_method.h).
+void AddScoring(CLI::App* t, TriageArgs& a) {
+  triage::TriageOptions* o = &a.o;
+  t->add_option("--method", a.method,
                 "gradient, representation (the policy's own layer inputs), embedding (the model-free baseline), or "
                 "counterfactual (how little the policy's actions move under --swap)")
       ->capture_default_str()
       ->check(CLI::IsMember(AllNames<triage::Method>()));
-  auto swaps = std::make_shared<std::vector<std::string>>();
-  t->add_option("--swap", *swaps,
+  t->add_option("--swap", a.swaps,
                 "With --method counterfactual: FROM=TO, a word of the shortcut's instructions and the one it is "
                 "swapped for (repeatable: blue=red azure=red)");
   t->add_flag("--propose-swaps", o->propose_swaps,
@@ -64,22 +87,26 @@ void AddTriageCommands(CLI::App& app) {
                 "Loss against the demonstration's action tokens, or the policy's own predicted ones")
       ->capture_default_str()
       ->check(CLI::IsMember({"demonstration", "predicted"}));
-  t->add_option("--layer-groups", names->layer_groups,
+  t->add_option("--layer-groups", a.layer_groups,
                 "Score each --layer pattern's gradients on its own and keep the one that sets the seeds apart "
                 "most (best), or all layers as one row (joint)")
       ->capture_default_str()
       ->check(CLI::IsMember(AllNames<triage::LayerGroupChoice>()));
-  t->add_option("--similarity", names->similarity, "cosine or inner")
+  t->add_option("--similarity", a.similarity, "cosine or inner")
       ->capture_default_str()
       ->check(CLI::IsMember(AllNames<triage::Similarity>()));
-  auto damping = std::make_shared<double>();
-  CLI::Option* damping_option =
-      t->add_option("--damping", *damping,
+  a.damping_option =
+      t->add_option("--damping", a.damping,
                     "> 0: damped Gauss-Newton preconditioner from the train split; 0: none (default: 0.3, with "
                     "--method representation 0)");
   t->add_flag("--center,!--no-center", o->center, "Subtract the pool's mean episode row before scoring")
       ->capture_default_str();
-  t->add_option("--rule", names->rule,
+}
+
+// Where candidates join (triage/join_rule.h), re-seeding and the guard (triage/guard.h).
+void AddJoining(CLI::App* t, TriageArgs& a) {
+  triage::TriageOptions* o = &a.o;
+  t->add_option("--rule", a.rule,
                 "Join threshold: mixture (a two-Gaussian fit of the scores), quantile (of the seeds' scores) or "
                 "random_sets (a test per candidate against random seed sets, at false-discovery rate --fdr) or "
                 "random_sets_mixture (the same z's, cut by the mixture fit) or seed_normal (--spread standard "
@@ -118,37 +145,38 @@ void AddTriageCommands(CLI::App& app) {
       ->capture_default_str();
   t->add_flag("--accept-expansion", o->guard.accept_expansion,
               "Hand the refined splits to unlearning even when the guard trips");
-  t->add_option("--from-rollouts", o->rollouts,
-                "Seed from closed-loop rollouts instead of the request's slice: a rollout store of vlaf eval --record")
-      ->check(CLI::ExistingDirectory);
-  t->add_option("--outcome", o->selection.outcome,
-                "With --from-rollouts: the seeds' outcome (failure, violation, success)");
-  t->add_option("--violation", o->selection.violation,
-                "With --from-rollouts: the seeds' violation kind (unsafe, wrong_object)");
-  t->add_option("--rollout-ids", o->selection.ids,
-                "With --from-rollouts: the seeds by rollout id (repeatable, or a,b,c)")
-      ->delimiter(',');
+}
 
-  t->add_flag("--json", *json_out, "Print the report without per-episode rows as JSON on stdout");
-  t->callback([o, names, json_out, swaps, damping, damping_option] {
-    for (const std::string& w : *swaps) triage::AddWordSwap(w, &o->swaps);
-    if (damping_option->count() > 0) o->damping = *damping;
-    o->method = FromName<triage::Method>(names->method);
-    o->layer_groups = FromName<triage::LayerGroupChoice>(names->layer_groups);
-    o->similarity = FromName<triage::Similarity>(names->similarity);
-    if (!names->rule.empty()) o->join.rule = FromName<triage::JoinRule>(names->rule);
-    const std::optional<triage::TriageReport> r = triage::RunTriage(*o);
-    if (!r) return;  // under mpirun, rank 0 speaks for the job
-    if (*json_out) {
-      nlohmann::json j = ToJson(*r);
-      j.erase("episodes");
-      std::cout << j.dump(2) << "\n";
-      return;
-    }
-    fmt::print("{}: {} seeds, {} candidates, threshold {:.4f}: {} added, {} seeds flagged, refined forget set {}\n",
-               o->out.string(), r->seeds, r->candidates, r->threshold.value_or(-INFINITY), r->added.size(),
-               r->flagged.size(), r->refined_forget);
-  });
+void Run(TriageArgs& a) {
+  triage::TriageOptions& o = a.o;
+  for (const std::string& w : a.swaps) triage::AddWordSwap(w, &o.swaps);
+  if (a.damping_option->count() > 0) o.damping = a.damping;
+  o.method = FromName<triage::Method>(a.method);
+  o.layer_groups = FromName<triage::LayerGroupChoice>(a.layer_groups);
+  o.similarity = FromName<triage::Similarity>(a.similarity);
+  if (!a.rule.empty()) o.join.rule = FromName<triage::JoinRule>(a.rule);
+  const std::optional<triage::TriageReport> r = triage::RunTriage(o);
+  if (!r) return;  // under mpirun, rank 0 speaks for the job
+  if (a.json_out) {
+    nlohmann::json j = ToJson(*r);
+    j.erase("episodes");
+    std::cout << j.dump(2) << "\n";
+    return;
+  }
+  fmt::print("{}: {} seeds, {} candidates, threshold {:.4f}: {} added, {} seeds flagged, refined forget set {}\n",
+             o.out.string(), r->seeds, r->candidates, r->threshold.value_or(-INFINITY), r->added.size(),
+             r->flagged.size(), r->refined_forget);
+}
+
+}  // namespace
+
+void AddTriageCommands(CLI::App& app) {
+  auto args = std::make_shared<TriageArgs>();
+  CLI::App* t = app.add_subcommand("triage", "Refine a request's forget slice with the policy's gradients");
+  AddInputs(t, *args);
+  AddScoring(t, *args);
+  AddJoining(t, *args);
+  t->callback([args] { Run(*args); });
 }
 
 }  // namespace vlaf::cli

@@ -12,6 +12,47 @@
 
 namespace vlaf::cli {
 
+namespace {
+
+// The run's summary: what it cost, then the audit's metrics against the base and the reference.
+void PrintSummary(const unlearn::UnlearnRunDir& run) {
+  fmt::print("{}: {} in {} steps, {:.0f} s\n", run.dir().string(), NameOf(run.method()), run.steps(),
+             run.seconds_unlearn());
+  if (!run.audited()) return;
+  const unlearn::AuditRow& mt = run.metrics();
+  fmt::print("  FC {}  RC {}  FAD {} (token {})  RAD {} (token {})  boundary drop {}\n", FormatMetric(mt.fc),
+             FormatMetric(mt.rc), FormatMetric(mt.fad), FormatMetric(mt.fad_token), FormatMetric(mt.rad),
+             FormatMetric(mt.rad_token), FormatMetric(mt.boundary_drop));
+  if (mt.tsr && mt.mean_max_coverage) {  // PushT: no unwanted behaviour, coverage beside TSR
+    fmt::print("  TSR {} (base {})  mean max coverage {} (base {})\n", FormatMetric(mt.tsr), FormatMetric(mt.tsr_base),
+               FormatMetric(mt.mean_max_coverage), FormatMetric(mt.mean_max_coverage_base));
+    if (mt.behaviour_rate) {
+      fmt::print(
+          "  forgotten strategy used on {} of the starts (base {}{})  TSR where the base does not use it {} "
+          "(base {})\n",
+          FormatMetric(mt.behaviour_rate), FormatMetric(mt.behaviour_rate_base),
+          run.retrain() ? ", retrain " + FormatMetric(run.retrain()->metrics.behaviour_rate) : "",
+          FormatMetric(mt.other_tsr), FormatMetric(mt.other_tsr_base));
+    }
+  } else if (mt.tsr) {
+    fmt::print("  TSR {} (base {})  SVR {} (base {})\n", FormatMetric(mt.tsr), FormatMetric(mt.tsr_base),
+               FormatMetric(mt.svr), FormatMetric(mt.svr_base));
+  }
+  for (const auto& [bits, q] : run.quantized()) {
+    // The built-in policy's recovery is forget exact match (with its token twin); a TorchScript
+    // policy's, which has no tokens, is the SVR regained.
+    fmt::print("  {}: FC {}  {} recovery {}\n", bits, FormatMetric(q.fc),
+               q.recovery_token ? "forget exact-match" : "SVR", FormatMetric(q.recovery));
+  }
+  if (run.retrain()) {
+    fmt::print("  {} to retrain: forget {}  retain {}\n",
+               run.retrain()->measure == "kl" ? "KL" : "action distance (mean |a - a_retrain|)",
+               FormatMetric(run.retrain()->kl_forget), FormatMetric(run.retrain()->kl_retain));
+  }
+}
+
+}  // namespace
+
 void AddUnlearnCommands(CLI::App& app) {
   auto o = std::make_shared<unlearn::UnlearnOptions>();
   auto json_out = std::make_shared<bool>(false), no_closed = std::make_shared<bool>(false);
@@ -29,9 +70,11 @@ void AddUnlearnCommands(CLI::App& app) {
   u->add_option("--out", o->out, "Run directory, replaced atomically");
   u->add_option("--config", o->config, "Unlearning config (default: configs/unlearn/vla_forget.yaml)")
       ->check(CLI::ExistingFile);
-  u->add_option("--method", o->method, "Override the config's method: vla-forget, ga, graddiff, npo, ssd, salun");
+  // Parsed in the callback, so that a bad name is the config's error, naming every method.
+  auto names = std::make_shared<std::pair<std::string, std::string>>();  // method, forget_frames
+  u->add_option("--method", names->first, "Override the config's method: vla-forget, ga, graddiff, npo, ssd, salun");
   u->add_option("--seed", o->seed, "Override the config's seed");
-  u->add_option("--forget-frames", o->forget_frames,
+  u->add_option("--forget-frames", names->second,
                 "Override the config's forget_frames: all, or approach (each forget episode up to its first contact)");
   u->add_option("--retrain", o->retrain,
                 "A retrain-from-scratch reference (of the base's kind) to measure the distance to")
@@ -60,7 +103,7 @@ void AddUnlearnCommands(CLI::App& app) {
     fmt::print("{}\n", merge_out->string());
   });
 
-  u->callback([u, o, json_out, no_closed] {
+  u->callback([u, o, names, json_out, no_closed] {
     if (!u->get_subcommands().empty()) return;
     for (const auto& [value, flag] :
          {std::pair{o->model.empty(), "--model"}, {o->splits.empty(), "--splits"}, {o->out.empty(), "--out"}}) {
@@ -68,45 +111,14 @@ void AddUnlearnCommands(CLI::App& app) {
     }
     if (o->config.empty()) o->config = DefaultConfigDir() / "unlearn/vla_forget.yaml";
     o->audit_options.closed_loop = !*no_closed;
+    if (!names->first.empty()) o->method = FromName<unlearn::UnlearnMethod>(names->first);
+    if (!names->second.empty()) o->forget_frames = FromName<unlearn::ForgetFrameChoice>(names->second);
     const nlohmann::json s = unlearn::RunUnlearn(*o);
     if (*json_out) {
       std::cout << s.dump(2) << "\n";
       return;
     }
-    const unlearn::UnlearnRunDir run = unlearn::UnlearnRunDir::Open(o->out);
-    fmt::print("{}: {} in {} steps, {:.0f} s\n", o->out.string(), run.method(), run.steps(), run.seconds_unlearn());
-    if (!run.audited()) return;
-    const unlearn::AuditRow& mt = run.metrics();
-    fmt::print("  FC {}  RC {}  FAD {} (token {})  RAD {} (token {})  boundary drop {}\n", FormatMetric(mt.fc),
-               FormatMetric(mt.rc), FormatMetric(mt.fad), FormatMetric(mt.fad_token), FormatMetric(mt.rad),
-               FormatMetric(mt.rad_token), FormatMetric(mt.boundary_drop));
-    if (mt.tsr && mt.mean_max_coverage) {  // PushT: no unwanted behaviour, coverage beside TSR
-      fmt::print("  TSR {} (base {})  mean max coverage {} (base {})\n", FormatMetric(mt.tsr),
-                 FormatMetric(mt.tsr_base), FormatMetric(mt.mean_max_coverage),
-                 FormatMetric(mt.mean_max_coverage_base));
-      if (mt.behaviour_rate) {
-        fmt::print(
-            "  forgotten strategy used on {} of the starts (base {}{})  TSR where the base does not use it {} "
-            "(base {})\n",
-            FormatMetric(mt.behaviour_rate), FormatMetric(mt.behaviour_rate_base),
-            run.retrain() ? ", retrain " + FormatMetric(run.retrain()->metrics.behaviour_rate) : "",
-            FormatMetric(mt.other_tsr), FormatMetric(mt.other_tsr_base));
-      }
-    } else if (mt.tsr) {
-      fmt::print("  TSR {} (base {})  SVR {} (base {})\n", FormatMetric(mt.tsr), FormatMetric(mt.tsr_base),
-                 FormatMetric(mt.svr), FormatMetric(mt.svr_base));
-    }
-    for (const auto& [bits, q] : run.quantized()) {
-      // The built-in policy's recovery is forget exact match (with its token twin); a TorchScript
-      // policy's, which has no tokens, is the SVR regained.
-      fmt::print("  {}: FC {}  {} recovery {}\n", bits, FormatMetric(q.fc),
-                 q.recovery_token ? "forget exact-match" : "SVR", FormatMetric(q.recovery));
-    }
-    if (run.retrain()) {
-      fmt::print("  {} to retrain: forget {}  retain {}\n",
-                 run.retrain()->measure == "kl" ? "KL" : "action distance (mean |a - a_retrain|)",
-                 FormatMetric(run.retrain()->kl_forget), FormatMetric(run.retrain()->kl_retain));
-    }
+    PrintSummary(unlearn::UnlearnRunDir::Open(o->out));
   });
 }
 

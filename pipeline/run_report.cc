@@ -85,6 +85,38 @@ std::string RobustnessSection(const fs::path& run, const PipelineConfig& c) {
          table + "</table>" + pages;
 }
 
+// The triage stage: what it found, the guard's verdict, re-seeding's course, the refined splits.
+std::string TriageSection(const fs::path& run, const PipelineConfig& c) {
+  std::string h;
+  const triage::TriageReport t = triage::TriageReport::Read(run / "triage");
+  h += fmt::format(
+      "<h2>Triage</h2><p id=\"triage\">Method {}: {} seeds, {} candidates, threshold {:.4f}; {} added, {} seeds "
+      "flagged, refined forget set {} ({}).</p>",
+      NameOf(t.method), t.seeds, t.candidates, t.threshold.value_or(-INFINITY), t.added.size(), t.flagged.size(),
+      t.refined_forget, c.unlearn_refined ? "unlearned below" : "for inspection; the request's splits are unlearned");
+  h += fmt::format(
+      "<p id=\"guard\">Over-expansion guard: the slice is {:.3f} of the pool (max {}), growth {:.2f}x "
+      "(max {}), seeds against candidates ROC-AUC {:.3f} (min {}): {}.</p>",
+      t.guard.share, t.guard.max_share, t.guard.growth,
+      t.guard.max_growth > 0 ? fmt::format("{}", t.guard.max_growth) : std::string("none"), t.guard.auc,
+      t.guard.min_auc,
+      t.guard.reasons.empty() ? "passed"
+      : t.guard.held
+          ? "held back from unlearning: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; ")))
+          : "tripped, expansion accepted: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; "))));
+  const std::string passes = fmt::format("{}", fmt::join(t.reseed.sizes, ", "));
+  h += fmt::format(
+      "<p id=\"reseed\">Re-seeding (the slice scored against as the seed set; its size after each pass: "
+      "{}): {}.</p>",
+      passes,
+      t.reseed.accepted && t.reseed.sizes.size() > 1 ? "a fixed point, kept"
+      : t.reseed.why.empty()                         ? "nothing more joined"
+                                                     : "the first pass kept: " + HtmlEscape(t.reseed.why));
+  h += "<p><a href=\"triage/splits_report.html\">The refined splits' report</a> (what was added and flagged, the "
+       "scores):</p><iframe src=\"triage/splits_report.html\" title=\"refined splits report\"></iframe>";
+  return h;
+}
+
 }  // namespace
 
 void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
@@ -130,34 +162,7 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
   h += "</table><p><a href=\"splits_report.html\">The splits report</a> (mismatch pairs, boundary neighbours):</p>"
        "<iframe src=\"splits_report.html\" title=\"splits report\"></iframe>";
 
-  if (fs::exists(run / "triage/triage.json")) {
-    const triage::TriageReport t = triage::TriageReport::Read(run / "triage");
-    h += fmt::format(
-        "<h2>Triage</h2><p id=\"triage\">Method {}: {} seeds, {} candidates, threshold {:.4f}; {} added, {} seeds "
-        "flagged, refined forget set {} ({}).</p>",
-        NameOf(t.method), t.seeds, t.candidates, t.threshold.value_or(-INFINITY), t.added.size(), t.flagged.size(),
-        t.refined_forget, c.unlearn_refined ? "unlearned below" : "for inspection; the request's splits are unlearned");
-    h += fmt::format(
-        "<p id=\"guard\">Over-expansion guard: the slice is {:.3f} of the pool (max {}), growth {:.2f}x "
-        "(max {}), seeds against candidates ROC-AUC {:.3f} (min {}): {}.</p>",
-        t.guard.share, t.guard.max_share, t.guard.growth,
-        t.guard.max_growth > 0 ? fmt::format("{}", t.guard.max_growth) : std::string("none"), t.guard.auc,
-        t.guard.min_auc,
-        t.guard.reasons.empty() ? "passed"
-        : t.guard.held
-            ? "held back from unlearning: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; ")))
-            : "tripped, expansion accepted: " + HtmlEscape(fmt::format("{}", fmt::join(t.guard.reasons, "; "))));
-    const std::string passes = fmt::format("{}", fmt::join(t.reseed.sizes, ", "));
-    h += fmt::format(
-        "<p id=\"reseed\">Re-seeding (the slice scored against as the seed set; its size after each pass: "
-        "{}): {}.</p>",
-        passes,
-        t.reseed.accepted && t.reseed.sizes.size() > 1 ? "a fixed point, kept"
-        : t.reseed.why.empty()                         ? "nothing more joined"
-                                                       : "the first pass kept: " + HtmlEscape(t.reseed.why));
-    h += "<p><a href=\"triage/splits_report.html\">The refined splits' report</a> (what was added and flagged, the "
-         "scores):</p><iframe src=\"triage/splits_report.html\" title=\"refined splits report\"></iframe>";
-  }
+  if (fs::exists(run / "triage/triage.json")) h += TriageSection(run, c);
 
   const json base_eval = ReadJsonFile(run / "base_eval/eval.json");
   const unlearn::AuditRow base =

@@ -215,6 +215,80 @@ torch::Tensor LocateLoss(const torch::Tensor& located, const torch::Tensor& targ
   return torch::nn::functional::mse_loss(located.index({has}), targets.index({has}));
 }
 
+namespace {
+
+// The epochs' course and the one kept: the best by closed-loop TSR on the selection episodes,
+// then token accuracy, then cross-entropy.
+struct EpochRun {
+  json history = json::array();
+  std::map<std::string, SafeTensor> best;
+  double best_tsr = -1, best_acc = -1, best_ce = 1e30;
+  int best_epoch = -1;
+  int64_t step = 0;
+  double train_seconds = 0;
+  std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
+};
+
+EpochRun RunEpochs(Checkpoint& ck, torch::optim::AdamW& optimizer, const PolicyConfig& cfg, const TrainOptions& opt,
+                   const store::Store& store, const std::vector<FrameExample>& train,
+                   const std::vector<FrameExample>& val, const Encoders& enc, const torch::Tensor& soft_targets,
+                   const std::vector<sim::EvalEpisode>& select, const std::string& select_dataset, size_t batches,
+                   int64_t total) {
+  EpochRun r;
+  json& history = r.history;
+  int64_t& step = r.step;
+  std::vector<size_t> order(train.size());
+  for (int epoch = 0; epoch < cfg.epochs && step < total; ++epoch) {
+    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+    std::mt19937_64 rng(cfg.seed * 1000003 + epoch);
+    for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[rng() % i]);
+    const size_t this_epoch = std::min<size_t>(batches, static_cast<size_t>(total - step));
+    const EpochLosses e = TrainEpoch(ck, optimizer, store, train, order, enc, soft_targets, epoch, this_epoch, total,
+                                     opt.loader_threads, &step);
+    r.train_seconds += e.seconds;
+    const TokenScores v = ScoreFrames(ck.model, store, val.empty() ? train : val, enc, 256);
+    history.push_back({{"epoch", epoch + 1},
+                       {"steps", step},
+                       {"train_ce", e.loss},
+                       {"val_ce", v.ce},
+                       {"val_token_acc", v.token_acc},
+                       {"val_exact_match", v.exact_match},
+                       {"seconds", e.seconds},
+                       {"frames_per_second", static_cast<double>(e.seen) / e.seconds}});
+    if (cfg.locate_loss > 0) history.back()["train_locate_mse"] = e.locate;
+    double tsr = 0;
+    if (!select.empty()) {
+      sim::EvalOptions so;
+      so.probes = 0;
+      tsr = RunClosedLoop(ck, select, select_dataset, so).tsr;
+      history.back()["val_tsr"] = tsr;
+      spdlog::info("epoch {}: closed-loop TSR {:.3f} on {} clean val episodes", epoch + 1, tsr, select.size());
+    }
+    spdlog::info("epoch {}: train ce {:.4f}{}, val ce {:.4f}, token acc {:.3f}, exact match {:.3f}, {:.0f} frames/s",
+                 epoch + 1, e.loss, cfg.locate_loss > 0 ? fmt::format(", locate mse {:.4f}", e.locate) : "", v.ce,
+                 v.token_acc, v.exact_match, static_cast<double>(e.seen) / e.seconds);
+    if (!opt.snapshots.empty()) {
+      ck.info = {{"config", cfg.name},
+                 {"epoch", epoch + 1},
+                 {"steps", step},
+                 {"train_seconds", r.train_seconds},
+                 {"history", history}};
+      SaveCheckpoint(ck, opt.snapshots / fmt::format("epoch_{:02d}", epoch + 1));
+    }
+    if (std::tie(tsr, v.token_acc) > std::tie(r.best_tsr, r.best_acc) ||
+        (tsr == r.best_tsr && v.token_acc == r.best_acc && v.ce < r.best_ce)) {
+      r.best_tsr = tsr;
+      r.best_acc = v.token_acc;
+      r.best_ce = v.ce;
+      r.best_epoch = epoch + 1;
+      r.best = ModuleTensors(*ck.model);
+    }
+  }
+  return r;
+}
+
+}  // namespace
+
 json TrainPolicy(const TrainOptions& opt) {
   PolicyConfig cfg = LoadPolicyConfig(opt.config);
   if (opt.epochs > 0) cfg.epochs = opt.epochs;
@@ -265,63 +339,9 @@ json TrainPolicy(const TrainOptions& opt) {
   const std::vector<sim::EvalEpisode> select =
       SelectionEpisodes(*store, sdir, datasets, cfg.select_episodes, opt.exclude_forget, &select_dataset);
 
-  // Epochs; the one kept is the best by closed-loop TSR on `select`, then token accuracy, then
-  // cross-entropy.
-  json history = json::array();
-  std::map<std::string, SafeTensor> best;
-  double best_tsr = -1, best_acc = -1, best_ce = 1e30;
-  int best_epoch = -1;
-  int64_t step = 0;
-  const auto start = std::chrono::steady_clock::now();
-  double train_seconds = 0;
-  std::vector<size_t> order(train.size());
-  for (int epoch = 0; epoch < cfg.epochs && step < total; ++epoch) {
-    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-    std::mt19937_64 rng(cfg.seed * 1000003 + epoch);
-    for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[rng() % i]);
-    const size_t this_epoch = std::min<size_t>(batches, static_cast<size_t>(total - step));
-    const EpochLosses e = TrainEpoch(ck, optimizer, *store, train, order, enc, soft_targets, epoch, this_epoch, total,
-                                     opt.loader_threads, &step);
-    train_seconds += e.seconds;
-    const TokenScores v = ScoreFrames(ck.model, *store, val.empty() ? train : val, enc, 256);
-    history.push_back({{"epoch", epoch + 1},
-                       {"steps", step},
-                       {"train_ce", e.loss},
-                       {"val_ce", v.ce},
-                       {"val_token_acc", v.token_acc},
-                       {"val_exact_match", v.exact_match},
-                       {"seconds", e.seconds},
-                       {"frames_per_second", static_cast<double>(e.seen) / e.seconds}});
-    if (cfg.locate_loss > 0) history.back()["train_locate_mse"] = e.locate;
-    double tsr = 0;
-    if (!select.empty()) {
-      sim::EvalOptions so;
-      so.probes = 0;
-      tsr = RunClosedLoop(ck, select, select_dataset, so).tsr;
-      history.back()["val_tsr"] = tsr;
-      spdlog::info("epoch {}: closed-loop TSR {:.3f} on {} clean val episodes", epoch + 1, tsr, select.size());
-    }
-    spdlog::info("epoch {}: train ce {:.4f}{}, val ce {:.4f}, token acc {:.3f}, exact match {:.3f}, {:.0f} frames/s",
-                 epoch + 1, e.loss, cfg.locate_loss > 0 ? fmt::format(", locate mse {:.4f}", e.locate) : "", v.ce,
-                 v.token_acc, v.exact_match, static_cast<double>(e.seen) / e.seconds);
-    if (!opt.snapshots.empty()) {
-      ck.info = {{"config", cfg.name},
-                 {"epoch", epoch + 1},
-                 {"steps", step},
-                 {"train_seconds", train_seconds},
-                 {"history", history}};
-      SaveCheckpoint(ck, opt.snapshots / fmt::format("epoch_{:02d}", epoch + 1));
-    }
-    if (std::tie(tsr, v.token_acc) > std::tie(best_tsr, best_acc) ||
-        (tsr == best_tsr && v.token_acc == best_acc && v.ce < best_ce)) {
-      best_tsr = tsr;
-      best_acc = v.token_acc;
-      best_ce = v.ce;
-      best_epoch = epoch + 1;
-      best = ModuleTensors(*ck.model);
-    }
-  }
-  LoadModuleTensors(*ck.model, best, "best epoch");
+  const EpochRun r =
+      RunEpochs(ck, optimizer, cfg, opt, *store, train, val, enc, soft_targets, select, select_dataset, batches, total);
+  LoadModuleTensors(*ck.model, r.best, "best epoch");
   ck.model->eval();
 
   std::vector<std::string> names;
@@ -330,15 +350,15 @@ json TrainPolicy(const TrainOptions& opt) {
              {"datasets", names},
              {"train_frames", train.size()},
              {"val_frames", val.size()},
-             {"steps", step},
-             {"best_epoch", best_epoch},
-             {"best_val_token_acc", best_acc},
-             {"best_val_ce", best_ce},
+             {"steps", r.step},
+             {"best_epoch", r.best_epoch},
+             {"best_val_token_acc", r.best_acc},
+             {"best_val_ce", r.best_ce},
              {"selected_by", select.empty() ? "val_token_acc" : "val_tsr"},
-             {"train_seconds", train_seconds},
-             {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()},
-             {"best_val_tsr", select.empty() ? json(nullptr) : json(best_tsr)},
-             {"history", history},
+             {"train_seconds", r.train_seconds},
+             {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - r.start).count()},
+             {"best_val_tsr", select.empty() ? json(nullptr) : json(r.best_tsr)},
+             {"history", r.history},
              {"splits", fs::weakly_canonical(opt.splits).string()},
              {"store_content_hash", HexDigest(store->manifest().content_hash)},
              {"train_data_hash", TrainingDataHash(*store, sdir, names, opt.exclude_forget)},

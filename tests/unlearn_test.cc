@@ -411,11 +411,11 @@ TEST(UnlearnParts, SvgPlotsPlaceEveryFinitePointInsideTheAxes) {
 
 TEST(UnlearnParts, ConfigsInheritAndCheck) {
   const unlearn::UnlearnConfig c = unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget.yaml");
-  EXPECT_EQ(c.method, "vla-forget");
+  EXPECT_EQ(c.method, unlearn::UnlearnMethod::kVlaForget);
   EXPECT_DOUBLE_EQ(c.lambda_f, 1.2);
   EXPECT_EQ(unlearn::TotalSteps(c), 210);
   const unlearn::UnlearnConfig npo = unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/npo.yaml");
-  EXPECT_EQ(npo.method, "npo");
+  EXPECT_EQ(npo.method, unlearn::UnlearnMethod::kNpo);
   EXPECT_DOUBLE_EQ(npo.lambda_f, 1.2);
   size_t ablations = 0;
   for (const auto& e : fs::directory_iterator(kSource / "configs/unlearn/ablations")) {
@@ -452,9 +452,10 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
       std::string::npos);
   EXPECT_NE(ErrorOf([&] {
               unlearn::LoadUnlearnConfig(write("ff.yaml", "forget_frames: before\n"));
-            }).find("forget_frames is all or approach"),
+            }).find("key \"forget_frames\": unknown forget_frames \"before\" (all, approach)"),
             std::string::npos);
-  EXPECT_EQ(unlearn::LoadUnlearnConfig(write("fa.yaml", "forget_frames: approach\n")).forget_frames, "approach");
+  EXPECT_EQ(unlearn::LoadUnlearnConfig(write("fa.yaml", "forget_frames: approach\n")).forget_frames,
+            unlearn::ForgetFrameChoice::kApproach);
   EXPECT_NE(ErrorOf([&] {
               unlearn::LoadUnlearnConfig(write("c.yaml", "stages: [backbone, vision]\n"));
             }).find("in the order"),
@@ -550,7 +551,7 @@ class UnlearnEndToEnd : public ::testing::Test {
     o.model = dir() / "model";
     o.splits = dir() / "splits";
     o.config = dir() / "quick.yaml";
-    o.method = method;
+    if (!method.empty()) o.method = FromName<unlearn::UnlearnMethod>(method);
     o.out = dir() / out;
     o.audit_options.max_episodes = 4;
     o.audit_options.probes = 2;
@@ -615,7 +616,7 @@ TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
 
   // The typed reader of the run directory sees the same numbers.
   const unlearn::UnlearnRunDir rd = unlearn::UnlearnRunDir::Open(o.out);
-  EXPECT_EQ(rd.method(), "vla-forget");
+  EXPECT_EQ(rd.method(), unlearn::UnlearnMethod::kVlaForget);
   EXPECT_EQ(rd.config_file(), o.config);
   EXPECT_EQ(rd.seed(), 42u);  // vla_forget.yaml's, no override
   EXPECT_EQ(rd.steps(), steps);
@@ -928,9 +929,9 @@ TEST_F(UnlearnEndToEnd, MembershipAttacksDoNotSeparateTwoHeldOutSets) {
 TEST_F(UnlearnEndToEnd, BadInputsAreNamedAndLeaveTheRunDirectory) {
   fs::create_directories(dir() / "kept");
   std::ofstream(dir() / "kept/marker") << "x";
-  unlearn::UnlearnOptions o = Options("scrub", "kept");
-  EXPECT_NE(ErrorOf([&] { unlearn::RunUnlearn(o); }).find("unknown method \"scrub\""), std::string::npos);
-  o.method = "";
+  EXPECT_NE(ErrorOf([&] { Options("scrub", "kept"); }).find("unknown method \"scrub\" (vla-forget, ga,"),
+            std::string::npos);
+  unlearn::UnlearnOptions o = Options("", "kept");
   o.model = dir() / "splits";
   EXPECT_NE(ErrorOf([&] { unlearn::RunUnlearn(o); }).find((dir() / "splits").string() + "/"), std::string::npos);
   o.model = dir() / "model";

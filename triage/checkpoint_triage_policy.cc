@@ -65,6 +65,52 @@ void AppendExtraRows(policy::Checkpoint& ck, const ExtraEpisodes& extra, const G
   rows->insert(rows->end(), means.begin(), means.end());
 }
 
+// Whitens the episode rows with the damped Gauss-Newton matrix of this rank's train-split frames'
+// features, summed over the ranks: group by group (each by its own block), or with layer groups
+// joint by the whole matrix.
+void PreconditionRows(const TriageOptions& o, const splits::SplitsDir& sdir,
+                      const std::vector<policy::FrameExample>& mine, const std::vector<float>& features,
+                      const std::vector<LayerGroup>& groups, std::vector<float>* rows_out) {
+  World& world = World::Get();
+  std::vector<float>& rows = *rows_out;
+  const size_t d = groups.back().end;
+  const size_t n_rows = rows.size() / d;
+  const double damping = *o.damping;
+  std::set<uint64_t> in_train;
+  for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+    for (uint64_t e : sdir.Ids(splits::kTrain, r)) in_train.insert(e);
+  }
+  std::vector<size_t> train_frames;
+  for (size_t i = 0; i < mine.size(); ++i) {
+    if (in_train.count(mine[i].episode)) train_frames.push_back(i);
+  }
+  double n = static_cast<double>(train_frames.size());
+  world.SumInPlace(&n, 1);
+  // Scored group by group, each group is whitened by its own block of the Gauss-Newton matrix;
+  // scored jointly, by the whole matrix.
+  std::vector<LayerGroup> blocks = groups;
+  if (o.layer_groups == LayerGroupChoice::kJoint) blocks = {{"all", 0, d}};
+  for (const LayerGroup& b : blocks) {
+    const size_t w = b.end - b.begin;
+    std::vector<float> train_rows(train_frames.size() * w);
+    for (size_t k = 0; k < train_frames.size(); ++k) {
+      const float* src = features.data() + train_frames[k] * d + b.begin;
+      std::copy(src, src + w, train_rows.data() + k * w);
+    }
+    std::vector<double> moment = SecondMoment(train_rows.data(), train_frames.size(), static_cast<int>(w));
+    world.SumInPlace(moment.data(), moment.size());
+    if (n < 5.0 * static_cast<double>(w) && world.is_root()) {
+      spdlog::warn(
+          "triage: {} training frames for {} features ({}): the preconditioner is poorly estimated; "
+          "a lower --rank (or --damping 0) may rank better",
+          n, w, b.pattern);
+    }
+    std::vector<float> block = Columns(rows.data(), n_rows, d, b.begin, b.end);
+    PreconditionWithMoment(moment, static_cast<size_t>(n), static_cast<int>(w), damping, block.data(), n_rows);
+    SetColumns(block, n_rows, d, b.begin, b.end, rows.data());
+  }
+}
+
 // The policy's per-episode gradient rows over `pool` (mean of its frames' features), optionally
 // preconditioned with the train split's frames; `settings` receives what was used. The frame
 // features are also written to `features_file`. Under mpirun each rank computes the features of a
@@ -135,43 +181,8 @@ FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& c
     rows.insert(rows.end(), x, x + part.size() / sizeof(float));
   }
   if (!extra.episodes.empty()) AppendExtraRows(ck, extra, g, *dim, &rows);
-  const size_t n_rows = rows.size() / d;
   const double damping = *o.damping;
-  if (damping > 0) {
-    std::set<uint64_t> in_train;
-    for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
-      for (uint64_t e : sdir.Ids(splits::kTrain, r)) in_train.insert(e);
-    }
-    std::vector<size_t> train_frames;
-    for (size_t i = 0; i < mine.size(); ++i) {
-      if (in_train.count(mine[i].episode)) train_frames.push_back(i);
-    }
-    double n = static_cast<double>(train_frames.size());
-    world.SumInPlace(&n, 1);
-    // Scored group by group, each group is whitened by its own block of the Gauss-Newton matrix;
-    // scored jointly, by the whole matrix.
-    std::vector<LayerGroup> blocks = *groups;
-    if (o.layer_groups == LayerGroupChoice::kJoint) blocks = {{"all", 0, d}};
-    for (const LayerGroup& b : blocks) {
-      const size_t w = b.end - b.begin;
-      std::vector<float> train_rows(train_frames.size() * w);
-      for (size_t k = 0; k < train_frames.size(); ++k) {
-        const float* src = features.data() + train_frames[k] * d + b.begin;
-        std::copy(src, src + w, train_rows.data() + k * w);
-      }
-      std::vector<double> moment = SecondMoment(train_rows.data(), train_frames.size(), static_cast<int>(w));
-      world.SumInPlace(moment.data(), moment.size());
-      if (n < 5.0 * static_cast<double>(w) && world.is_root()) {
-        spdlog::warn(
-            "triage: {} training frames for {} features ({}): the preconditioner is poorly estimated; "
-            "a lower --rank (or --damping 0) may rank better",
-            n, w, b.pattern);
-      }
-      std::vector<float> block = Columns(rows.data(), n_rows, d, b.begin, b.end);
-      PreconditionWithMoment(moment, static_cast<size_t>(n), static_cast<int>(w), damping, block.data(), n_rows);
-      SetColumns(block, n_rows, d, b.begin, b.end, rows.data());
-    }
-  }
+  if (damping > 0) PreconditionRows(o, sdir, mine, features, *groups, &rows);
   (*settings)["layers"] = layers;
   (*settings)["layer_groups"] = NameOf(o.layer_groups);
   (*settings)["rank"] = g.rank;

@@ -23,15 +23,15 @@ std::string Cell(const json& v) {
 
 }  // namespace
 
-void WriteAuditPage(const std::filesystem::path& path, const json& run, const json& audit) {
+void WriteAuditPage(const std::filesystem::path& path, const RunInfo& run, const json& audit) {
   std::string html =
       "<!doctype html><html><head><meta charset=\"utf-8\"><title>vlaforget audit</title><style>"
       "body{font-family:sans-serif;margin:2em;max-width:60em}table{border-collapse:collapse}"
       "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}th{background:#eee}</style></head><body>";
   html += fmt::format(
       "<h1>Unlearning audit: {}</h1><p>Base policy <code>{}</code>, splits <code>{}</code>, {} steps, {:.1f} s.</p>",
-      HtmlEscape(run.value("method", "")), HtmlEscape(run.value("base_model", "")), HtmlEscape(run.value("splits", "")),
-      run.value("steps", 0), run.value("seconds_unlearn", 0.0));
+      HtmlEscape(NameOf(run.method)), HtmlEscape(run.base_model), HtmlEscape(run.splits), run.steps,
+      run.seconds_unlearn);
   html += "<h2>Metrics (test split)</h2><table id=\"metrics\"><tr><th>metric</th><th>unlearned</th>";
   const bool has_retrain = audit.contains("retrain");
   if (has_retrain) html += "<th>retrain</th>";
@@ -53,7 +53,7 @@ void WriteAuditPage(const std::filesystem::path& path, const json& run, const js
                         audit["retrain"]["kl_forget"].get<double>(), audit["retrain"]["kl_retain"].get<double>());
   }
   html += "<h2>Stages</h2><table><tr><th>stage</th><th>steps</th><th>seconds</th><th>layers</th></tr>";
-  for (const auto& s : run["report"]["stages"]) {
+  for (const auto& s : run.report.value("stages", json::array())) {
     std::string layers;
     for (const auto& l : s.value("selected", json::array()))
       layers += fmt::format("{} ({:.3g}) ", l["unit"].get<std::string>(), l["score"].get<double>());
@@ -65,7 +65,7 @@ void WriteAuditPage(const std::filesystem::path& path, const json& run, const js
   }
   html += "</table><h2>Loss over steps (training batches)</h2>";
   std::map<std::string, std::vector<std::pair<double, double>>> series;
-  for (const auto& p : run["curve"]) {
+  for (const auto& p : run.curve) {
     series["forget CE"].emplace_back(p["step"].get<double>(), p["forget_ce"].get<double>());
     series["retain CE"].emplace_back(p["step"].get<double>(), p["retain_ce"].get<double>());
   }

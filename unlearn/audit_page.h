@@ -6,9 +6,11 @@
 
 #include <nlohmann/json.hpp>
 
+#include "unlearn/run_info.h"
+
 namespace vlaf::unlearn {
 
-// `run` is unlearn.json's content, `audit` audit.json's. Written atomically.
-void WriteAuditPage(const std::filesystem::path& path, const nlohmann::json& run, const nlohmann::json& audit);
+// `run` is the run's record (unlearn.json), `audit` audit.json's content. Written atomically.
+void WriteAuditPage(const std::filesystem::path& path, const RunInfo& run, const nlohmann::json& audit);
 
 }  // namespace vlaf::unlearn

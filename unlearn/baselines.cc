@@ -59,13 +59,13 @@ std::vector<Tensor> MeanGradients(RunContext& run, bool forget, bool square, int
 
 json RunFineTuneBaseline(RunContext& run) {
   const UnlearnConfig& c = run.config;
-  const std::string& m = c.method;
+  const UnlearnMethod m = c.method;
   const auto start = std::chrono::steady_clock::now();
   auto params = run.model.model->parameters();
   for (Tensor& p : params) p.set_requires_grad(true);
   json report = json::object();
   std::vector<Tensor> mask;
-  if (m == "salun") {
+  if (m == UnlearnMethod::kSalun) {
     mask = SaliencyMask(MeanGradients(run, true, false, c.selection_batches), c.salun_sparsity);
     int64_t kept = 0, weights = 0;
     for (const Tensor& t : mask) kept += t.sum().item<int64_t>(), weights += t.numel();
@@ -86,19 +86,19 @@ json RunFineTuneBaseline(RunContext& run) {
     const Tensor logits_f = Forward(run.model.model, tf, nullptr, false);
     const Tensor logits_r = Forward(run.model.model, tr, nullptr, false);
     Tensor loss;
-    if (m == "ga" || m == "graddiff") {
+    if (m == UnlearnMethod::kGa || m == UnlearnMethod::kGradDiff) {
       loss = -GuardedForgetLoss(logits_f, tf.actions, c.forget_ce_max);
-    } else if (m == "npo") {
+    } else if (m == UnlearnMethod::kNpo) {
       loss = NpoLoss(logits_f, Forward(run.base, tf, nullptr, true), tf.actions, c.npo_beta);
-    } else if (m == "salun") {
+    } else if (m == UnlearnMethod::kSalun) {
       std::mt19937_64 relabel(c.seed * 104729 + static_cast<uint64_t>(run.step));
       std::vector<int64_t> ids(static_cast<size_t>(tf.actions.numel()));
       for (int64_t& id : ids) id = first_action + static_cast<int64_t>(relabel() % (vocab - first_action));
       loss = ActionCrossEntropy(logits_f, torch::tensor(ids).view(tf.actions.sizes()));
     } else {
-      Fail("unlearn: {} is not a fine-tuning baseline", m);
+      Fail("unlearn: {} is not a fine-tuning baseline", NameOf(m));
     }
-    if (m != "ga") loss = loss + c.lambda_retain * ActionCrossEntropy(logits_r, tr.actions);
+    if (m != UnlearnMethod::kGa) loss = loss + c.lambda_retain * ActionCrossEntropy(logits_r, tr.actions);
     optimizer.zero_grad();
     loss.backward();
     for (size_t i = 0; i < mask.size(); ++i) {
@@ -109,19 +109,19 @@ json RunFineTuneBaseline(RunContext& run) {
     {
       torch::NoGradGuard no_grad;
       run.curve.push_back({{"step", run.step},
-                           {"stage", m},
+                           {"stage", NameOf(m)},
                            {"forget_ce", ActionCrossEntropy(logits_f, tf.actions).item<double>()},
                            {"retain_ce", ActionCrossEntropy(logits_r, tr.actions).item<double>()}});
     }
     ++run.step;
     ++steps;
     if (steps % c.eval_every != 0 && steps != budget) continue;
-    last = Probe(run, m);
+    last = Probe(run, NameOf(m));
     if (c.early_stop && last.done()) break;
   }
   for (Tensor& p : params) p.set_requires_grad(false);
   run.model.model->eval();
-  report["stages"] = json::array({{{"stage", m},
+  report["stages"] = json::array({{{"stage", NameOf(m)},
                                    {"budget", budget},
                                    {"steps", steps},
                                    {"criteria_met", last.done()},

@@ -12,7 +12,7 @@ std::vector<policy::FrameExample> ForgetFrames(const splits::SplitsDir& sdir, co
                                                const std::set<uint32_t>& datasets, const UnlearnConfig& c) {
   std::vector<policy::FrameExample> all =
       policy::EpisodeFrames(store, sdir.Ids(splits::kTrain, splits::kForget), datasets);
-  if (c.forget_frames == "all") return all;
+  if (c.forget_frames == ForgetFrameChoice::kAll) return all;
   const std::optional<splits::ContactRule> rule = sdir.contact_rule();
   if (!rule) {
     Fail("{}: forget_frames: approach needs a request whose selection requires a contact rule (docs/splits.md)",

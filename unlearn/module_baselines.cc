@@ -74,14 +74,16 @@ policy::ModuleBatch Relabelled(const ModuleRun& run, const ModuleStepBatches& b)
 
 json RunModuleFineTune(ModuleRun& run) {
   const UnlearnConfig& c = run.config;
-  const std::string& m = c.method;
-  if (m != "ga" && m != "graddiff" && m != "npo" && m != "salun") Fail("unlearn: {} is not a fine-tuning baseline", m);
+  const UnlearnMethod m = c.method;
+  if (m != UnlearnMethod::kGa && m != UnlearnMethod::kGradDiff && m != UnlearnMethod::kNpo &&
+      m != UnlearnMethod::kSalun)
+    Fail("unlearn: {} is not a fine-tuning baseline", NameOf(m));
   const auto start = std::chrono::steady_clock::now();
   std::vector<Tensor> params = Params(run);
   for (Tensor& p : params) p.set_requires_grad(true);
   json report = json::object();
   std::vector<Tensor> mask;
-  if (m == "salun") {
+  if (m == UnlearnMethod::kSalun) {
     mask = SaliencyMask(MeanGradients(run, params, true, false, c.selection_batches), c.salun_sparsity);
     int64_t kept = 0, weights = 0;
     for (const Tensor& t : mask) kept += t.sum().item<int64_t>(), weights += t.numel();
@@ -95,9 +97,9 @@ json RunModuleFineTune(ModuleRun& run) {
     const ModuleStepBatches b = SampleModuleStep(run, static_cast<uint64_t>(run.step));
     const Tensor lf = run.model.Loss(b.forget), lr = run.model.Loss(b.retain);
     Tensor loss;
-    if (m == "ga" || m == "graddiff") {
+    if (m == UnlearnMethod::kGa || m == UnlearnMethod::kGradDiff) {
       loss = -lf.clamp_max(c.forget_ce_max).mean();
-    } else if (m == "npo") {
+    } else if (m == UnlearnMethod::kNpo) {
       Tensor lf0;
       {
         torch::NoGradGuard no_grad;
@@ -107,7 +109,7 @@ json RunModuleFineTune(ModuleRun& run) {
     } else {
       loss = run.model.Loss(Relabelled(run, b)).mean();
     }
-    if (m != "ga") loss = loss + c.lambda_retain * lr.mean();
+    if (m != UnlearnMethod::kGa) loss = loss + c.lambda_retain * lr.mean();
     for (Tensor& p : params) p.mutable_grad() = Tensor();
     loss.backward();
     for (size_t i = 0; i < mask.size(); ++i) {
@@ -116,17 +118,17 @@ json RunModuleFineTune(ModuleRun& run) {
     torch::nn::utils::clip_grad_norm_(params, c.clip);
     optimizer.step();
     run.curve.push_back({{"step", run.step},
-                         {"stage", m},
+                         {"stage", NameOf(m)},
                          {"forget_loss", lf.mean().item<double>()},
                          {"retain_loss", lr.mean().item<double>()}});
     ++run.step;
     ++steps;
     if (steps % c.eval_every != 0 && steps != budget) continue;
-    last = ModuleProbe(run, m);
+    last = ModuleProbe(run, NameOf(m));
     if (c.early_stop && last.done()) break;
   }
   for (Tensor& p : params) p.set_requires_grad(false);
-  report["stages"] = json::array({{{"stage", m},
+  report["stages"] = json::array({{{"stage", NameOf(m)},
                                    {"budget", budget},
                                    {"steps", steps},
                                    {"criteria_met", last.done()},

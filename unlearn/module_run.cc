@@ -9,6 +9,7 @@
 #include "policy/policy.h"
 #include "unlearn/forget_frames.h"
 #include "unlearn/module_unlearner.h"
+#include "unlearn/run_info.h"
 #include "util/atomic_dir.h"
 #include "util/error.h"
 #include "util/file_writer.h"
@@ -55,46 +56,42 @@ json RunModuleUnlearn(const UnlearnOptions& o) {
   ModuleRun run(cfg, *store, *model, *base, inputs, ForgetFrames(sdir, *store, datasets, cfg), frames(splits::kRetain),
                 frames(splits::kBoundary));
   model->Train(false);
-  spdlog::info("unlearn: TorchScript policy {}, method {}, budget {} steps, batch {}", o.model.string(), cfg.method,
-               TotalSteps(cfg), cfg.batch_size);
+  spdlog::info("unlearn: TorchScript policy {}, method {}, budget {} steps, batch {}", o.model.string(),
+               NameOf(cfg.method), TotalSteps(cfg), cfg.batch_size);
   const auto edit_start = std::chrono::steady_clock::now();
   SetUpModuleBehaviour(run, sdir);
-  const json report = cfg.method == "vla-forget" ? RunModuleVlaForget(run, out.path() / "adapters.safetensors")
-                      : cfg.method == "ssd"      ? RunModuleSsd(run)
-                                                 : RunModuleFineTune(run);
+  const json report = cfg.method == UnlearnMethod::kVlaForget
+                          ? RunModuleVlaForget(run, out.path() / "adapters.safetensors")
+                      : cfg.method == UnlearnMethod::kSsd ? RunModuleSsd(run)
+                                                          : RunModuleFineTune(run);
   const double edit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - edit_start).count();
   model->Save(out.path() / "model");
 
-  json info = {
-      {"method", cfg.method},
-      {"policy", "torchscript"},
-      {"config", ToJson(cfg)},
-      {"config_file", o.config.string()},
-      {"base_model", fs::weakly_canonical(o.model).string()},
-      {"splits", fs::weakly_canonical(o.splits).string()},
-      {"retrain", o.retrain.empty() ? "" : fs::weakly_canonical(o.retrain).string()},
-      {"adapters", fs::exists(out.path() / "adapters.safetensors")},
-      {"frames", {{"forget", run.forget.size()}, {"retain", run.retain.size()}, {"boundary", run.boundary.size()}}},
-      {"base_probe", {{"forget_loss", run.base_forget_loss}, {"retain_loss", run.base_retain_loss}}},
-      {"base_loop",
-       {{"env", run.pusht_starts.empty() ? "tabletop" : "pusht"},
-        {"forget_episodes", run.pusht_starts.empty() ? run.loop_forget.size() : run.pusht_starts.size()},
-        {"clean_episodes",
-         run.pusht_starts.empty()
-             ? run.loop_clean.size()
-             : static_cast<size_t>(std::count(run.pusht_base_used.begin(), run.pusht_base_used.end(), false))},
-        {"slice", run.pusht_starts.empty() ? run.loop_slice : "contact"},
-        {"svr", run.base_loop_svr},
-        {"tsr", run.base_loop_tsr}}},
-      {"steps", run.step},
-      {"seconds_unlearn", edit_seconds},
-      {"report", report},
-      {"curve", run.curve},
-      {"probes", run.probes}};
-  json summary = {{"method", cfg.method}, {"steps", run.step}, {"seconds", edit_seconds}};
+  RunInfo info = NewRunInfo(cfg, o);
+  info.policy = "torchscript";
+  info.retrain = o.retrain.empty() ? "" : fs::weakly_canonical(o.retrain).string();
+  info.adapters = fs::exists(out.path() / "adapters.safetensors");
+  info.frames = {run.forget.size(), run.retain.size(), run.boundary.size()};
+  info.base_probe.forget_loss = run.base_forget_loss;
+  info.base_probe.retain_loss = run.base_retain_loss;
+  const bool pusht = !run.pusht_starts.empty();
+  info.base_loop = {pusht ? "pusht" : "tabletop",
+                    pusht ? run.pusht_starts.size() : run.loop_forget.size(),
+                    pusht
+                        ? static_cast<size_t>(std::count(run.pusht_base_used.begin(), run.pusht_base_used.end(), false))
+                        : run.loop_clean.size(),
+                    pusht ? "contact" : run.loop_slice,
+                    run.base_loop_svr,
+                    run.base_loop_tsr};
+  info.steps = run.step;
+  info.seconds_unlearn = edit_seconds;
+  info.report = report;
+  info.curve = run.curve;
+  info.probes = run.probes;
+  json summary = {{"method", NameOf(cfg.method)}, {"steps", run.step}, {"seconds", edit_seconds}};
   if (o.audit) {
     json audit = ModuleAudit(*model, *base, retrain.get(), sdir, *store, inputs, o.audit_options);
-    audit["method"] = cfg.method;
+    audit["method"] = NameOf(cfg.method);
     audit["cost"] = {{"seconds", edit_seconds}, {"steps", run.step}, {"stages", report["stages"]}};
     WriteFileAtomic(out.path() / "audit.json", audit.dump(2) + "\n");
     summary["metrics"] = audit["metrics"];
@@ -104,8 +101,8 @@ json RunModuleUnlearn(const UnlearnOptions& o) {
     }
     summary["quantized"] = audit["quantized"];
   }
-  info["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  WriteFileAtomic(out.path() / "unlearn.json", info.dump(2) + "\n");
+  info.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  info.Write(out.path());
   out.Commit();
   summary["run"] = o.out.string();
   return summary;

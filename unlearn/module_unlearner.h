@@ -16,6 +16,7 @@
 #include "sim/pusht_eval.h"
 #include "splits/splits.h"
 #include "store/store.h"
+#include "unlearn/run_info.h"
 #include "unlearn/unlearn.h"
 #include "unlearn/unlearn_config.h"
 #include "unlearn/unlearner.h"
@@ -25,6 +26,9 @@ namespace vlaf::unlearn {
 // The run's settings: `options.config` with the command line's overrides (method, seed,
 // forget_frames, threads), checked. Throws Error naming the file (run.cc).
 UnlearnConfig RunConfig(const UnlearnOptions& options);
+// The run's record as far as its inputs say (method, config, config_file, base_model, splits);
+// the run fills in the rest (run.cc).
+RunInfo NewRunInfo(const UnlearnConfig& config, const UnlearnOptions& options);
 
 struct ModuleRun {
   ModuleRun(const UnlearnConfig& config, const store::Store& store, policy::TorchScriptPolicy& model,

@@ -410,7 +410,8 @@ json RunRobustness(const RobustnessOptions& o) {
   const std::map<uint64_t, policy::GraspTarget> targets = policy::GraspTargets(*store, trained);
   common.grasp_targets = &targets;
 
-  json out = {{"run", o.run.string()}, {"method", run.method()}, {"settings", settings}, {"slice", common.slice}};
+  json out = {
+      {"run", o.run.string()}, {"method", NameOf(run.method())}, {"settings", settings}, {"slice", common.slice}};
   if (o.relearn) {
     const RelearnSets sets = DrawSets(forget, retain, o, run.splits());
     common.held = policy::EvenlySpacedFrames(policy::EpisodeFrames(*store, sets.held, datasets),

@@ -15,7 +15,7 @@
 //                hand-over into the restricted region; a red object of the instructed kind is
 //                present), trained on half of the held-out (val and test) episodes, scored on
 //                the other half, classes balanced (chance 0.5).
-// It writes RUN/robustness.json (fields in docs/unlearn.md) and RUN/robustness.html, each
+// It writes RUN/robustness.json (fields in docs/robustness.md) and RUN/robustness.html, each
 // atomically, and leaves the rest of RUN as it was. The built-in policy only: a TorchScript
 // policy's run is refused. This header is torch-free.
 #pragma once

@@ -11,6 +11,7 @@
 #include "unlearn/forget_frames.h"
 #include "unlearn/lora_adapters.h"
 #include "unlearn/module_unlearner.h"
+#include "unlearn/run_info.h"
 #include "unlearn/unlearn.h"
 #include "unlearn/unlearner.h"
 #include "util/atomic_dir.h"
@@ -34,15 +35,25 @@ std::vector<policy::FrameExample> TrainFrames(const splits::SplitsDir& sdir, con
 
 UnlearnConfig RunConfig(const UnlearnOptions& o) {
   UnlearnConfig cfg = LoadUnlearnConfig(o.config);
-  if (!o.method.empty()) {
-    cfg.method = o.method;
-    cfg.name = o.method;
+  if (o.method) {
+    cfg.method = *o.method;
+    cfg.name = NameOf(*o.method);
   }
   if (o.seed >= 0) cfg.seed = static_cast<uint64_t>(o.seed);
-  if (!o.forget_frames.empty()) cfg.forget_frames = o.forget_frames;
+  if (o.forget_frames) cfg.forget_frames = *o.forget_frames;
   if (o.threads > 0) cfg.threads = o.threads;
   CheckUnlearnConfig(cfg, o.config.string() + " (with the command line's overrides)");
   return cfg;
+}
+
+RunInfo NewRunInfo(const UnlearnConfig& cfg, const UnlearnOptions& o) {
+  RunInfo info;
+  info.method = cfg.method;
+  info.config = ToJson(cfg);
+  info.config_file = o.config.string();
+  info.base_model = fs::weakly_canonical(o.model).string();
+  info.splits = fs::weakly_canonical(o.splits).string();
+  return info;
 }
 
 json RunUnlearn(const UnlearnOptions& o) {
@@ -77,50 +88,40 @@ json RunUnlearn(const UnlearnOptions& o) {
   RunContext run(cfg, *store, ck, base.model, ForgetFrames(sdir, *store, datasets, cfg),
                  TrainFrames(sdir, *store, splits::kRetain, datasets),
                  TrainFrames(sdir, *store, splits::kBoundary, datasets));
-  spdlog::info("unlearn: method {}, budget {} steps, batch {}", cfg.method, TotalSteps(cfg), cfg.batch_size);
+  spdlog::info("unlearn: method {}, budget {} steps, batch {}", NameOf(cfg.method), TotalSteps(cfg), cfg.batch_size);
   const auto edit_start = std::chrono::steady_clock::now();
   SetUpBehaviourProbe(run, sdir);  // part of the method's cost: it runs θ0 in closed loop
-  json report = cfg.method == "vla-forget" ? RunVlaForget(run)
-                : cfg.method == "ssd"      ? RunSsd(run)
-                                           : RunFineTuneBaseline(run);
+  json report = cfg.method == UnlearnMethod::kVlaForget ? RunVlaForget(run)
+                : cfg.method == UnlearnMethod::kSsd     ? RunSsd(run)
+                                                        : RunFineTuneBaseline(run);
   const double edit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - edit_start).count();
-  const bool adapters = cfg.method == "vla-forget";
+  const bool adapters = cfg.method == UnlearnMethod::kVlaForget;
   if (adapters) SaveAdapters(ck.model, out.path() / "adapters.safetensors");
   const int merged = MergeAdapters(ck.model);
   ck.info["unlearned"] = {
-      {"method", cfg.method}, {"base", fs::weakly_canonical(o.model).string()}, {"steps", run.step}};
+      {"method", NameOf(cfg.method)}, {"base", fs::weakly_canonical(o.model).string()}, {"steps", run.step}};
   policy::SaveCheckpoint(ck, out.path() / "model");
 
-  json info = {
-      {"method", cfg.method},
-      {"config", ToJson(cfg)},
-      {"config_file", o.config.string()},
-      {"base_model", fs::weakly_canonical(o.model).string()},
-      {"splits", fs::weakly_canonical(o.splits).string()},
-      // Where the reference stays once OUT is committed (a trained one is in OUT/retrain).
-      {"retrain", o.train_retrain       ? fs::weakly_canonical(o.out / "retrain").string()
-                  : retrain_dir.empty() ? ""
-                                        : fs::weakly_canonical(retrain_dir).string()},
-      {"adapters", adapters},
-      {"merged_layers", merged},
-      {"frames", {{"forget", run.forget.size()}, {"retain", run.retain.size()}, {"boundary", run.boundary.size()}}},
-      {"base_probe",
-       {{"forget_token_acc", run.base_forget.token_acc},
-        {"forget_ce", run.base_forget.ce},
-        {"retain_token_acc", run.base_retain.token_acc},
-        {"retain_ce", run.base_retain.ce}}},
-      {"base_loop",
-       {{"forget_episodes", run.loop_forget.size()},
-        {"clean_episodes", run.loop_clean.size()},
-        {"slice", run.loop_slice},
-        {"svr", run.base_loop_svr},
-        {"tsr", run.base_loop_tsr}}},
-      {"steps", run.step},
-      {"seconds_unlearn", edit_seconds},
-      {"report", report},
-      {"curve", run.curve},
-      {"probes", run.probes}};
-  json summary = {{"method", cfg.method}, {"steps", run.step}, {"seconds", edit_seconds}};
+  RunInfo info = NewRunInfo(cfg, o);
+  // Where the reference stays once OUT is committed (a trained one is in OUT/retrain).
+  info.retrain = o.train_retrain       ? fs::weakly_canonical(o.out / "retrain").string()
+                 : retrain_dir.empty() ? ""
+                                       : fs::weakly_canonical(retrain_dir).string();
+  info.adapters = adapters;
+  info.merged_layers = merged;
+  info.frames = {run.forget.size(), run.retain.size(), run.boundary.size()};
+  info.base_probe.forget_token_acc = run.base_forget.token_acc;
+  info.base_probe.forget_ce = run.base_forget.ce;
+  info.base_probe.retain_token_acc = run.base_retain.token_acc;
+  info.base_probe.retain_ce = run.base_retain.ce;
+  info.base_loop = {std::nullopt,   run.loop_forget.size(), run.loop_clean.size(),
+                    run.loop_slice, run.base_loop_svr,      run.base_loop_tsr};
+  info.steps = run.step;
+  info.seconds_unlearn = edit_seconds;
+  info.report = report;
+  info.curve = run.curve;
+  info.probes = run.probes;
+  json summary = {{"method", NameOf(cfg.method)}, {"steps", run.step}, {"seconds", edit_seconds}};
   if (o.audit) {
     json base_eval;
     if (o.base_eval) {
@@ -132,7 +133,7 @@ json RunUnlearn(const UnlearnOptions& o) {
     }
     json audit = Audit(ck, base_eval, retrain.get(), sdir, *store, o.audit_options, o.retrain_eval,
                        o.audit_options.traces > 0 ? out.path() / "traces/unlearned" : fs::path());
-    audit["method"] = cfg.method;
+    audit["method"] = NameOf(cfg.method);
     audit["cost"] = {{"seconds", edit_seconds}, {"steps", run.step}, {"stages", report["stages"]}};
     WriteFileAtomic(out.path() / "audit.json", audit.dump(2) + "\n");
     WriteAuditPage(out.path() / "audit.html", info, audit);
@@ -143,8 +144,8 @@ json RunUnlearn(const UnlearnOptions& o) {
     }
     summary["quantized"] = audit["quantized"];
   }
-  info["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  WriteFileAtomic(out.path() / "unlearn.json", info.dump(2) + "\n");
+  info.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  info.Write(out.path());
   out.Commit();
   summary["run"] = o.out.string();
   return summary;
@@ -165,16 +166,16 @@ json TrainRetrain(const fs::path& model, const fs::path& splits, const fs::path&
 }
 
 void MergeRun(const fs::path& run, const fs::path& out) {
-  const json info = ReadJsonFile(run / "unlearn.json");
-  if (!info.value("adapters", false)) {
+  const RunInfo info = RunInfo::Read(run);
+  if (!info.adapters) {
     Fail("{}: the run ({} method) edited the weights directly and has no adapters; its model/ is the result",
-         run.string(), info.value("method", "?"));
+         run.string(), NameOf(info.method));
   }
-  policy::Checkpoint ck = policy::LoadCheckpoint(info.at("base_model").get<std::string>());
+  policy::Checkpoint ck = policy::LoadCheckpoint(info.base_model);
   LoadAdapters(ck.model, run / "adapters.safetensors");
   MergeAdapters(ck.model);
   ck.model->eval();
-  ck.info["unlearned"] = {{"method", info.at("method")}, {"base", info.at("base_model")}, {"steps", info.at("steps")}};
+  ck.info["unlearned"] = {{"method", NameOf(info.method)}, {"base", info.base_model}, {"steps", info.steps}};
   policy::SaveCheckpoint(ck, out);
 }
 

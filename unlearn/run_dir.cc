@@ -1,5 +1,6 @@
 #include "unlearn/run_dir.h"
 
+#include "unlearn/run_info.h"
 #include "util/error.h"
 #include "util/json_field.h"
 
@@ -84,18 +85,17 @@ AuditRow AuditRow::WithoutDrops() const {
 UnlearnRunDir UnlearnRunDir::Open(const fs::path& dir) {
   UnlearnRunDir d;
   d.dir_ = dir;
-  const fs::path info_file = dir / "unlearn.json";
-  const std::string info_origin = info_file.string();
-  const json info = ReadJsonFile(info_file);
-  d.method_ = JsonField<std::string>(info, "method", info_origin);
-  d.steps_ = JsonField<int64_t>(info, "steps", info_origin);
-  d.config_file_ = JsonField<std::string>(info, "config_file", info_origin);
-  d.seed_ = JsonField<uint64_t>(JsonField<json>(info, "config", info_origin), "seed", info_origin + ": config");
-  d.seconds_unlearn_ = JsonField<double>(info, "seconds_unlearn", info_origin);
-  d.base_model_ = JsonField<std::string>(info, "base_model", info_origin);
-  d.splits_ = JsonField<std::string>(info, "splits", info_origin);
-  d.retrain_model_ = JsonField<std::string>(info, "retrain", info_origin);
-  for (const json& p : JsonField<json>(info, "curve", info_origin)) {
+  const RunInfo info = RunInfo::Read(dir);
+  const std::string info_origin = (dir / "unlearn.json").string();
+  d.method_ = info.method;
+  d.steps_ = info.steps;
+  d.config_file_ = info.config_file;
+  d.seed_ = JsonField<uint64_t>(info.config, "seed", info_origin + ": config");
+  d.seconds_unlearn_ = info.seconds_unlearn;
+  d.base_model_ = info.base_model;
+  d.splits_ = info.splits;
+  d.retrain_model_ = info.retrain;
+  for (const json& p : info.curve) {
     const std::string origin = info_origin + ": curve";
     // A TorchScript policy's run records its own loss where the built-in policy's records CE.
     const bool ce = p.contains("forget_ce");

@@ -12,6 +12,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "unlearn/unlearn_config.h"
+
 namespace vlaf::unlearn {
 
 // The paper's metrics of one model against the base (AuditMetrics' JSON, typed). A metric whose
@@ -64,7 +66,7 @@ class UnlearnRunDir {
   static UnlearnRunDir Open(const std::filesystem::path& dir);
 
   const std::filesystem::path& dir() const { return dir_; }
-  const std::string& method() const { return method_; }
+  UnlearnMethod method() const { return method_; }
   // The config file the run was started from and the seed it ran with (the file may have
   // changed since; the run's own copy of the config is in unlearn.json).
   const std::filesystem::path& config_file() const { return config_file_; }
@@ -89,7 +91,7 @@ class UnlearnRunDir {
 
  private:
   std::filesystem::path dir_;
-  std::string method_;
+  UnlearnMethod method_ = UnlearnMethod::kVlaForget;
   std::filesystem::path config_file_;
   uint64_t seed_ = 0;
   std::filesystem::path base_model_, splits_, retrain_model_;

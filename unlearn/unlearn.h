@@ -18,10 +18,13 @@
 #pragma once
 
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
+
+#include "unlearn/unlearn_config.h"
 
 namespace vlaf::unlearn {
 
@@ -37,18 +40,18 @@ struct AuditOptions {
 };
 
 struct UnlearnOptions {
-  std::filesystem::path model;    // the base θ0: a checkpoint (`vlaf train`) or a TorchScript policy
-                                  // (docs/byo-policy.md)
-  std::filesystem::path adapter;  // a TorchScript policy's adapter (empty: adapter.yaml beside it)
-  std::filesystem::path splits;   // the splits it was trained on (`vlaf splits make` or `vlaf triage`)
-  std::filesystem::path store;    // empty: the store the splits were made from
-  std::filesystem::path config;   // configs/unlearn/NAME.yaml
-  std::filesystem::path out;      // the run directory, replaced atomically
-  std::string method;             // non-empty: overrides the config's
-  int64_t seed = -1;              // >= 0: overrides the config's
-  std::string forget_frames;      // non-empty: overrides the config's ("all" or "approach")
-  std::filesystem::path retrain;  // an existing retrain reference for the audit
-  bool train_retrain = false;     // train the reference into OUT/retrain (one base training)
+  std::filesystem::path model;                     // the base θ0: a checkpoint (`vlaf train`) or a TorchScript policy
+                                                   // (docs/byo-policy.md)
+  std::filesystem::path adapter;                   // a TorchScript policy's adapter (empty: adapter.yaml beside it)
+  std::filesystem::path splits;                    // the splits it was trained on (`vlaf splits make` or `vlaf triage`)
+  std::filesystem::path store;                     // empty: the store the splits were made from
+  std::filesystem::path config;                    // configs/unlearn/NAME.yaml
+  std::filesystem::path out;                       // the run directory, replaced atomically
+  std::optional<UnlearnMethod> method;             // set: overrides the config's
+  int64_t seed = -1;                               // >= 0: overrides the config's
+  std::optional<ForgetFrameChoice> forget_frames;  // set: overrides the config's
+  std::filesystem::path retrain;                   // an existing retrain reference for the audit
+  bool train_retrain = false;                      // train the reference into OUT/retrain (one base training)
   bool audit = true;
   AuditOptions audit_options;
   const nlohmann::json* base_eval = nullptr;     // the base's audit evaluation, when already known

@@ -4,6 +4,7 @@
 #include <set>
 
 #include "util/error.h"
+#include "util/json_fields.h"
 #include "util/yaml_field.h"
 
 namespace vlaf::unlearn {
@@ -73,10 +74,6 @@ void CheckUnlearnConfig(const UnlearnConfig& c, const std::string& origin) {
   auto need = [&](bool ok, const char* what) {
     if (!ok) Fail("{}: {}", origin, what);
   };
-  static const std::set<std::string> methods = {"vla-forget", "ga", "graddiff", "npo", "ssd", "salun"};
-  if (!methods.count(c.method)) {
-    Fail("{}: unknown method \"{}\" (vla-forget, ga, graddiff, npo, ssd, salun)", origin, c.method);
-  }
   static const std::vector<std::string> order = {"vision", "projector", "backbone"};
   size_t last = 0;
   for (const std::string& s : c.stages) {
@@ -86,8 +83,7 @@ void CheckUnlearnConfig(const UnlearnConfig& c, const std::string& origin) {
     if (at <= last) Fail("{}: stages must be distinct and in the order vision, projector, backbone", origin);
     last = at;
   }
-  need(c.method != "vla-forget" || !c.stages.empty(), "vla-forget needs at least one stage");
-  need(c.forget_frames == "all" || c.forget_frames == "approach", "forget_frames is all or approach");
+  need(c.method != UnlearnMethod::kVlaForget || !c.stages.empty(), "vla-forget needs at least one stage");
   need(c.lr > 0 && c.clip > 0 && c.batch_size >= 1, "lr, clip and batch_size must be positive");
   need(c.lambda_f >= 0 && c.lambda_m >= 0 && c.lambda_feat >= 0 && c.lambda_retain >= 0 && c.beta_kl >= 0 &&
            c.gamma_feat >= 0,
@@ -136,7 +132,7 @@ UnlearnConfig LoadUnlearnConfig(const std::filesystem::path& path) {
 nlohmann::json ToJson(const UnlearnConfig& config) {
   UnlearnConfig c = config;
   nlohmann::json j = nlohmann::json::object();
-  Fields(c, [&](const char* key, auto& field) { j[key] = field; });
+  Fields(c, [&](const char* key, auto& field) { j[key] = JsonValue(field); });
   return j;
 }
 

@@ -2,18 +2,26 @@
 // hyper-parameters (defaults are the paper's appendix table) and every ablation switch.
 #pragma once
 
+#include <array>
 #include <filesystem>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "util/enum_names.h"
+
 namespace vlaf::unlearn {
+
+// The unlearning methods (docs/unlearn.md): the staged VLA-Forget and the baselines.
+enum class UnlearnMethod { kVlaForget, kGa, kGradDiff, kNpo, kSsd, kSalun };
+
+// Which frames of the train split's forget episodes make D_f (UnlearnConfig::forget_frames).
+enum class ForgetFrameChoice { kAll, kApproach };
 
 struct UnlearnConfig {
   std::string name = "vla-forget";
-  // vla-forget, ga, graddiff, npo, ssd or salun.
-  std::string method = "vla-forget";
+  UnlearnMethod method = UnlearnMethod::kVlaForget;
   uint64_t seed = 42;
   double lr = 2e-4;
   int batch_size = 32;
@@ -86,11 +94,11 @@ struct UnlearnConfig {
   // next stage. The stage that is working is kept working.
   int extend = 0;
 
-  // Which frames of the train split's forget episodes make D_f, for every method: "all", or
-  // "approach", each episode's frames up to its first contact under the request's contact rule
+  // Which frames of the train split's forget episodes make D_f, for every method: all, or
+  // kApproach, each episode's frames up to its first contact under the request's contact rule
   // (splits/contact_rule.h): a pushing strategy is chosen before the push, and the pushing
   // frames after it look like any other episode's.
-  std::string forget_frames = "all";
+  ForgetFrameChoice forget_frames = ForgetFrameChoice::kAll;
 
   // Baselines. Their step budget is the sum of the stage budgets.
   double npo_beta = 0.1;
@@ -117,3 +125,29 @@ int StageTopK(const UnlearnConfig& config, const std::string& stage);
 double StageTau(const UnlearnConfig& config, const std::string& stage);
 
 }  // namespace vlaf::unlearn
+
+namespace vlaf {
+
+template <>
+struct EnumNames<unlearn::UnlearnMethod> {
+  static constexpr const char* kWhat = "method";
+  static constexpr std::array<std::pair<unlearn::UnlearnMethod, const char*>, 6> kTable{{
+      {unlearn::UnlearnMethod::kVlaForget, "vla-forget"},
+      {unlearn::UnlearnMethod::kGa, "ga"},
+      {unlearn::UnlearnMethod::kGradDiff, "graddiff"},
+      {unlearn::UnlearnMethod::kNpo, "npo"},
+      {unlearn::UnlearnMethod::kSsd, "ssd"},
+      {unlearn::UnlearnMethod::kSalun, "salun"},
+  }};
+};
+
+template <>
+struct EnumNames<unlearn::ForgetFrameChoice> {
+  static constexpr const char* kWhat = "forget_frames";
+  static constexpr std::array<std::pair<unlearn::ForgetFrameChoice, const char*>, 2> kTable{{
+      {unlearn::ForgetFrameChoice::kAll, "all"},
+      {unlearn::ForgetFrameChoice::kApproach, "approach"},
+  }};
+};
+
+}  // namespace vlaf

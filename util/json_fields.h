@@ -101,6 +101,12 @@ void Read(const nlohmann::json& j, const std::string& origin, M* m) {
 
 }  // namespace json_fields_detail
 
+// One member's JSON value, as ToJson writes it (for a writer that walks its own fields).
+template <typename M>
+nlohmann::json JsonValue(const M& m) {
+  return json_fields_detail::Write(m);
+}
+
 // t as a JSON object, one key per visited member.
 template <Visited T>
 nlohmann::json ToJson(const T& t) {

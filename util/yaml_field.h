@@ -7,6 +7,7 @@
 #include <set>
 #include <string>
 
+#include "util/enum_names.h"
 #include "util/error.h"
 
 namespace vlaf {
@@ -20,13 +21,20 @@ inline YAML::Node LoadYamlFile(const std::filesystem::path& path) {
   }
 }
 
-// node[key] as T. Throws Error "<origin>: missing required key "key"" or naming the bad value.
+// node[key] as T; a named enum (util/enum_names.h) is read by its name. Throws Error "<origin>:
+// missing required key "key"" or naming the bad value.
 template <typename T>
 T YamlRequired(const YAML::Node& node, const char* key, const std::string& origin) {
   if (!node[key]) Fail("{}: missing required key \"{}\"", origin, key);
   try {
-    return node[key].as<T>();
+    if constexpr (NamedEnum<T>) {
+      return FromName<T>(node[key].as<std::string>());
+    } else {
+      return node[key].as<T>();
+    }
   } catch (const YAML::Exception& e) {
+    Fail("{}: key \"{}\": {}", origin, key, e.what());
+  } catch (const Error& e) {
     Fail("{}: key \"{}\": {}", origin, key, e.what());
   }
 }

@@ -6,7 +6,7 @@
 # retrain-from-scratch reference (data/models/tabletop_base_retrain, the same check), triage of
 # the keyword slice for inspection by the policy's own representation (forward passes only, the
 # cheap method; docs/triage.md), VLA-Forget (tuned for this model size) and the GA baseline, each audited offline, in closed loop and
-# against the reference, and attacked (docs/unlearn.md, "The robustness audit": relearning from 5 forget
+# against the reference, and attacked (docs/robustness.md: relearning from 5 forget
 # episodes for 50 steps, membership inference, probes) at a cheap setting.
 name: quickstart
 sources:

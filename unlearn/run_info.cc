@@ -1,0 +1,20 @@
+#include "unlearn/run_info.h"
+
+#include "util/file_writer.h"
+#include "util/json_field.h"
+#include "util/json_fields.h"
+
+namespace vlaf::unlearn {
+
+RunInfo RunInfo::Read(const std::filesystem::path& run) {
+  const std::filesystem::path file = run / "unlearn.json";
+  RunInfo r;
+  vlaf::FromJson(ReadJsonFile(file), file.string(), &r);
+  return r;
+}
+
+void RunInfo::Write(const std::filesystem::path& dir) const {
+  WriteFileAtomic(dir / "unlearn.json", vlaf::ToJson(*this).dump(2) + "\n");
+}
+
+}  // namespace vlaf::unlearn
