@@ -90,8 +90,8 @@ struct Args {
   fs::path store_dir, model_dir;
   bool as_json = false, center = true, spearman_only = false;
   int rank = triage::GradientOptions().rank;
-  std::string projection = triage::GradientOptions().projection;
-  std::string target = triage::GradientOptions().target;
+  triage::Projection projection = triage::GradientOptions().projection;
+  triage::LossTarget target = triage::GradientOptions().target;
   std::vector<std::string> layers;
   triage::JoinRuleSettings join;  // its rule unset: each method's default
   triage::LayerGroupChoice layer_groups = triage::TriageOptions().layer_groups;
@@ -120,9 +120,9 @@ Args ParseArgs(int argc, char** argv) {
     else if (arg == "--rank" && more)
       a.rank = std::atoi(argv[++i]);
     else if (arg == "--projection" && more)
-      a.projection = argv[++i];
+      a.projection = FromName<triage::Projection>(argv[++i]);
     else if (arg == "--target" && more)
-      a.target = argv[++i];
+      a.target = FromName<triage::LossTarget>(argv[++i]);
     else if (arg == "--layer" && more)
       a.layers.push_back(argv[++i]);
     else if (arg == "--quantile" && more)
@@ -331,7 +331,7 @@ Costs MeasureCosts(const Args& a, const store::Store& store, Planted& planted, c
 
 void PrintTable(const Args& a, const json& results, const Costs& c, double seconds_triage, const std::string& timed) {
   if (a.spearman_only) {
-    std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", a.projection.c_str(), a.rank,
+    std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", NameOf(a.projection), a.rank,
                 c.spearman);
     return;
   }
@@ -353,7 +353,7 @@ void PrintTable(const Args& a, const json& results, const Costs& c, double secon
         "at %.2f steps/s\n",
         c.module_step["eager_steps_per_second"].get<double>());
   } else {
-    std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", a.projection.c_str(), a.rank,
+    std::printf("%s projection (rank %d) vs exact gradients: Spearman %.3f\n", NameOf(a.projection), a.rank,
                 c.spearman);
   }
   std::printf("triage (%s) %.1f s vs one training epoch over the pool %.1f s: %.2fx\n", timed.c_str(), seconds_triage,

@@ -18,6 +18,7 @@ namespace {
 struct TriageArgs {
   triage::TriageOptions o;
   std::string method = NameOf(o.method), layer_groups = NameOf(o.layer_groups), similarity = NameOf(o.similarity);
+  std::string projection = NameOf(o.gradients.projection), target = NameOf(o.gradients.target);
   std::string rule;  // empty: the method's default
   std::vector<std::string> swaps;
   double damping = 0;
@@ -78,15 +79,15 @@ void AddScoring(CLI::App* t, TriageArgs& a) {
       ->capture_default_str();
   t->add_option("--rank", o->gradients.rank, "Projection rank r (r^2 floats per layer); 0: exact gradients")
       ->capture_default_str();
-  t->add_option("--projection", o->gradients.projection,
+  t->add_option("--projection", a.projection,
                 "tensor_sketch (of each gradient, never formed), sketch (count-sketch of each formed gradient) or "
                 "logra (factored)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"tensor_sketch", "sketch", "logra"}));
-  t->add_option("--target", o->gradients.target,
+      ->check(CLI::IsMember(AllNames<triage::Projection>()));
+  t->add_option("--target", a.target,
                 "Loss against the demonstration's action tokens, or the policy's own predicted ones")
       ->capture_default_str()
-      ->check(CLI::IsMember({"demonstration", "predicted"}));
+      ->check(CLI::IsMember(AllNames<triage::LossTarget>()));
   t->add_option("--layer-groups", a.layer_groups,
                 "Score each --layer pattern's gradients on its own and keep the one that sets the seeds apart "
                 "most (best), or all layers as one row (joint)")
@@ -154,6 +155,8 @@ void Run(TriageArgs& a) {
   o.method = FromName<triage::Method>(a.method);
   o.layer_groups = FromName<triage::LayerGroupChoice>(a.layer_groups);
   o.similarity = FromName<triage::Similarity>(a.similarity);
+  o.gradients.projection = FromName<triage::Projection>(a.projection);
+  o.gradients.target = FromName<triage::LossTarget>(a.target);
   if (!a.rule.empty()) o.join.rule = FromName<triage::JoinRule>(a.rule);
   const std::optional<triage::TriageReport> r = triage::RunTriage(o);
   if (!r) return;  // under mpirun, rank 0 speaks for the job

@@ -53,7 +53,7 @@ TEST(PipelineConfig, BadFilesAreNamed) {
   EXPECT_FALSE(pipeline::LoadPipelineConfig(write(ok)).triage);
   EXPECT_EQ(pipeline::LoadPipelineConfig(write(ok + "triage: {method: gradient, target: demonstration}\n"))
                 .triage_options.gradients.target,
-            "demonstration");
+            triage::LossTarget::kDemonstration);
   // Every triage setting `vlaf triage` takes reaches the options; unset ones keep its defaults.
   const auto rep = pipeline::LoadPipelineConfig(
       write(ok + "triage: {method: representation, damping: 0, rule: random_sets, fdr: 0.05, rounds: 0}\n"));
@@ -102,7 +102,8 @@ TEST(PipelineConfig, BadFilesAreNamed) {
            {"{rollouts: unsafe}", "triage: rollouts: expected a mapping"},
            {"{method: counterfactual, propose_swaps: true, rollouts: {violation: unsafe}}",
             "swaps are stated (--swap), not proposed"},
-           {"{method: gradient, target: oracle}", "target must be predicted or demonstration, not \"oracle\""},
+           {"{method: gradient, target: oracle}",
+            "key \"target\": unknown target \"oracle\" (predicted, demonstration)"},
            {"{method: gradients}", "unknown method \"gradients\""},
            {"{rule: fit}", "unknown rule \"fit\""},
            {"{rule: random_sets, fdr: 1.5}", "fdr must be in (0, 1), got 1.5"},

@@ -480,7 +480,8 @@ TEST(TriageGradients, InputFeaturesAreTheLayersMeanInputs) {
     context = film->instruction->forward(t.ins);
   }
   {
-    triage::GradientFeaturizer f(model, layers, 0, "tensor_sketch", "predicted", 0, "input");
+    triage::GradientFeaturizer f(model, layers, 0, triage::Projection::kTensorSketch, triage::LossTarget::kPredicted, 0,
+                                 triage::FeatureKind::kInput);
     ASSERT_EQ(f.width(0), visual.size(1));
     ASSERT_EQ(f.width(1), context.size(1));
     const auto rows = f.Features(t.images, t.ins, t.actions, t.state);
@@ -488,7 +489,8 @@ TEST(TriageGradients, InputFeaturesAreTheLayersMeanInputs) {
     EXPECT_TRUE(torch::allclose(rows.narrow(1, f.width(0), f.width(1)), context, 1e-5, 1e-6));
   }
   {  // rank 2: at most 4 columns a layer, each input entry added to one of them with a sign
-    triage::GradientFeaturizer f(model, layers, 2, "tensor_sketch", "predicted", 0, "input");
+    triage::GradientFeaturizer f(model, layers, 2, triage::Projection::kTensorSketch, triage::LossTarget::kPredicted, 0,
+                                 triage::FeatureKind::kInput);
     EXPECT_EQ(f.dim(), 8);
     const auto rows = f.Features(t.images, t.ins, t.actions, t.state);
     int64_t col = 0;
@@ -502,10 +504,9 @@ TEST(TriageGradients, InputFeaturesAreTheLayersMeanInputs) {
     }
   }
   for (const auto& p : model->parameters()) EXPECT_FALSE(p.grad().defined()) << "the model is left without gradients";
-  EXPECT_NE(ErrorOf([&] {
-              triage::GradientFeaturizer(model, layers, 0, "tensor_sketch", "predicted", 0, "output");
-            }).find("unknown features \"output\" (gradient, input)"),
-            std::string::npos);
+  EXPECT_NE(
+      ErrorOf([&] { FromName<triage::FeatureKind>("output"); }).find("unknown features \"output\" (gradient, input)"),
+      std::string::npos);
 }
 
 TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
@@ -553,7 +554,7 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
   };
   const std::vector<torch::Tensor> exact = exact_gradients(actions);
   {
-    triage::GradientFeaturizer f(model, layers, 0, "sketch", "demonstration", 0);
+    triage::GradientFeaturizer f(model, layers, 0, triage::Projection::kSketch, triage::LossTarget::kDemonstration, 0);
     const auto rows = f.Features(images, ins, actions, state);
     ASSERT_EQ(rows.size(1), exact[0].numel());
     for (int64_t i = 0; i < b; ++i) EXPECT_TRUE(torch::allclose(rows[i], exact[i], 1e-4, 1e-6)) << i;
@@ -566,39 +567,38 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
     }
     return {};
   };
-  for (const char* projection : {"logra", "sketch", "tensor_sketch"}) {
+  for (const triage::Projection projection :
+       {triage::Projection::kLogra, triage::Projection::kSketch, triage::Projection::kTensorSketch}) {
     {  // the featurizer restores the model when it goes
-      triage::GradientFeaturizer f(model, layers, 4, projection, "demonstration", 7);
+      triage::GradientFeaturizer f(model, layers, 4, projection, triage::LossTarget::kDemonstration, 7);
       const auto rows = f.Features(images, ins, actions, state);
-      ASSERT_EQ(rows.size(1), static_cast<int64_t>(16 * layers.size())) << projection;
+      ASSERT_EQ(rows.size(1), static_cast<int64_t>(16 * layers.size())) << NameOf(projection);
       int64_t off = 0;
       for (size_t l = 0; l < layers.size(); ++l) {
         const torch::Tensor w = weight_of(layers[l]);
         for (int64_t i = 0; i < b; ++i) {
           const auto g = exact[i].narrow(0, off, w.numel()).view(w.sizes());
           torch::Tensor want;
-          if (std::string(projection) == "logra") {
+          if (projection == triage::Projection::kLogra) {
             want = torch::matmul(torch::matmul(f.output_projection(l), g), f.input_projection(l).t()).flatten();
           } else {
             want = torch::zeros({16}).index_add_(0, f.sketch_column(l), g.flatten() * f.sketch_sign(l));
           }
           EXPECT_TRUE(torch::allclose(rows[i].narrow(0, 16 * l, 16), want, 1e-3, 1e-6))
-              << projection << " " << layers[l];
+              << NameOf(projection) << " " << layers[l];
         }
         off += w.numel();
       }
     }
     for (const auto& p : model->parameters()) {
-      EXPECT_TRUE(p.requires_grad() && !p.grad().defined()) << projection;
+      EXPECT_TRUE(p.requires_grad() && !p.grad().defined()) << NameOf(projection);
     }
   }
   EXPECT_NE(ErrorOf([&] {
-              triage::GradientFeaturizer(model, layers, 4, "dense", "demonstration", 7);
-            }).find("unknown gradient projection"),
+              FromName<triage::Projection>("dense");
+            }).find("unknown gradient projection \"dense\" (tensor_sketch, sketch, logra)"),
             std::string::npos);
-  EXPECT_NE(ErrorOf([&] {
-              triage::GradientFeaturizer(model, layers, 4, "sketch", "oracle", 7);
-            }).find("unknown gradient target \"oracle\""),
+  EXPECT_NE(ErrorOf([&] { FromName<triage::LossTarget>("oracle"); }).find("unknown target \"oracle\""),
             std::string::npos);
 
   // Target "predicted": the gradient against the model's own most likely action tokens (given the
@@ -614,7 +614,7 @@ TEST(TriageGradients, ProjectedFeaturesMatchPerExampleAutograd) {
   const std::vector<torch::Tensor> want = exact_gradients(predicted);
   torch::Tensor got;
   {
-    triage::GradientFeaturizer f(model, layers, 0, "sketch", "predicted", 0);
+    triage::GradientFeaturizer f(model, layers, 0, triage::Projection::kSketch, triage::LossTarget::kPredicted, 0);
     got = f.Features(images, ins, actions, state);
   }
   for (int64_t i = 0; i < b; ++i) EXPECT_TRUE(torch::allclose(got[i], want[i], 1e-4, 1e-6)) << i;

@@ -132,14 +132,15 @@ FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& c
       SelectLinearLayers(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers);
   GradientOptions g = o.gradients;
   g.layers = layers;
-  if (o.method == Method::kRepresentation) g.features = "input";
+  if (o.method == Method::kRepresentation) g.features = FeatureKind::kInput;
   *groups = LayerGroups(ck.model, o.gradients.layers.empty() ? DefaultLayers(ck.config) : o.gradients.layers,
                         GradientFeaturizer(ck.model, layers, g.rank, g.projection, g.target, g.seed, g.features));
   *dim = static_cast<int>(groups->back().end);
   const size_t d = static_cast<size_t>(*dim);
   if (world.is_root()) {
     spdlog::info("triage: {} of {} layers, {} features per frame, {} frames of {} episodes",
-                 g.features == "input" ? "inputs" : "gradients", layers.size(), *dim, frames.size(), pool.size());
+                 g.features == FeatureKind::kInput ? "inputs" : "gradients", layers.size(), *dim, frames.size(),
+                 pool.size());
   }
   // This rank's episodes [r0, r1) of the pool, and their frames [f0, f1).
   std::vector<uint64_t> per_row(pool.size(), 0);
@@ -187,11 +188,11 @@ FeatureRows CheckpointGradientRows(const TriageOptions& o, policy::Checkpoint& c
   (*settings)["layer_groups"] = NameOf(o.layer_groups);
   (*settings)["rank"] = g.rank;
   (*settings)["damping"] = damping;
-  if (g.features == "input") {
+  if (g.features == FeatureKind::kInput) {
     (*settings)["features_of"] = "layer inputs";  // no loss: neither projection nor target applies
   } else {
-    (*settings)["projection"] = g.rank > 0 ? g.projection : "exact";
-    (*settings)["target"] = g.target;
+    (*settings)["projection"] = g.rank > 0 ? NameOf(g.projection) : "exact";
+    (*settings)["target"] = NameOf(g.target);
   }
   out.rows = std::move(rows);
   return out;

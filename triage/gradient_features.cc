@@ -66,26 +66,16 @@ std::vector<std::string> SelectLinearLayers(policy::VlaModel& model, const std::
 }
 
 GradientFeaturizer::GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank,
-                                       const std::string& projection, const std::string& target, uint64_t seed,
-                                       const std::string& features)
+                                       Projection projection, LossTarget target, uint64_t seed, FeatureKind features)
     : model_(std::move(model)),
       layers_(std::move(layers)),
       captures_(layers_.size()),
       was_training_(model_->is_training()),
       rank_(rank),
-      sketch_(projection == "sketch"),
-      tensor_(projection == "tensor_sketch"),
-      predicted_(target == "predicted"),
-      inputs_(features == "input") {
-  if (features != "gradient" && features != "input") {
-    Fail("triage: unknown features \"{}\" (gradient, input)", features);
-  }
-  if (projection != "tensor_sketch" && projection != "sketch" && projection != "logra") {
-    Fail("triage: unknown gradient projection \"{}\" (tensor_sketch, sketch, logra)", projection);
-  }
-  if (target != "demonstration" && target != "predicted") {
-    Fail("triage: unknown gradient target \"{}\" (demonstration, predicted)", target);
-  }
+      sketch_(projection == Projection::kSketch),
+      tensor_(projection == Projection::kTensorSketch),
+      predicted_(target == LossTarget::kPredicted),
+      inputs_(features == FeatureKind::kInput) {
   if (rank_ < 0) Fail("triage: the projection rank must be >= 0, got {}", rank_);
   const auto all = LinearLayers(model_);
   torch::Generator gen = at::detail::createCPUGenerator(seed);

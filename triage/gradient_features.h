@@ -52,8 +52,8 @@ class GradientFeaturizer {
   // "logra", `target`
   // "demonstration" or "predicted", `features` "gradient" or "input" (GradientOptions; else
   // Error); projections drawn from `seed`.
-  GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank, const std::string& projection,
-                     const std::string& target, uint64_t seed, const std::string& features = "gradient");
+  GradientFeaturizer(policy::VlaModel model, std::vector<std::string> layers, int rank, Projection projection,
+                     LossTarget target, uint64_t seed, FeatureKind features = FeatureKind::kGradient);
   ~GradientFeaturizer();
   GradientFeaturizer(const GradientFeaturizer&) = delete;
   GradientFeaturizer& operator=(const GradientFeaturizer&) = delete;

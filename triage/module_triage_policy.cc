@@ -367,7 +367,7 @@ FeatureRows ModulePolicy::GradientRows(const TriageOptions& o, const store::Stor
     std::vector<size_t> index(batches[e].size());
     for (size_t i = 0; i < index.size(); ++i) index[i] = i;
     policy::ModuleBatch batch = p_->MakeBatch(store, in, batches[e], index.data(), index.size());
-    if (!representation && g.target == "predicted") {
+    if (!representation && g.target == LossTarget::kPredicted) {
       const std::string& key = p_->adapter().action_key;
       batch.tensors.insert_or_assign(key, torch::zeros_like(batch.tensors.at(key)));
     }
@@ -418,7 +418,8 @@ FeatureRows ModulePolicy::GradientRows(const TriageOptions& o, const store::Stor
   } else {
     (*settings)["rank"] = g.rank;
     (*settings)["projection"] = g.rank > 0 ? "logra" : "exact";
-    (*settings)["target"] = g.target == "predicted" ? "predicted (the loss against a zero action)" : g.target;
+    (*settings)["target"] =
+        g.target == LossTarget::kPredicted ? "predicted (the loss against a zero action)" : NameOf(g.target);
   }
   return out;
 }

@@ -31,9 +31,6 @@ void CheckTriageOptions(const TriageOptions& options) {
   }
   if (!o.rollouts.empty()) CheckRolloutSelection(o.selection);
   CheckGuard(o.guard);
-  if (o.gradients.target != "demonstration" && o.gradients.target != "predicted") {
-    Fail("triage: target must be predicted or demonstration, not \"{}\"", o.gradients.target);
-  }
   CheckJoinRule(o.join);
   if (!(*o.damping >= 0)) Fail("triage: damping must be 0 or more, got {}", *o.damping);
   if (o.rounds < 0 || (o.max_round_growth != 0 && o.max_round_growth < 1)) {
