@@ -7,6 +7,7 @@
 #include <set>
 
 #include "splits/splits.h"
+#include "util/json_fields.h"
 #include "util/base64.h"
 #include "util/error.h"
 #include "util/json_field.h"
@@ -98,16 +99,16 @@ void WriteReport(const SplitsDir& splits, const store::Store& store, const fs::p
   json refinement;
   std::map<uint64_t, std::string> refined_as;  // episode -> "added" | "flagged"
   if (splits.info().contains("refinement")) {
-    refinement = ReadJsonFile(splits.dir() / splits.info()["refinement"].get<std::string>());
-    for (const char* what : {"added", "flagged"}) {
-      for (const json& a : refinement.at(what)) {
-        const uint64_t e = JsonField<uint64_t>(a, "episode", (splits.dir() / "refinement.json").string());
-        if (e >= store.num_episodes())
-          Fail("{}/refinement.json: episode {} is not in the store", splits.dir().string(), e);
-        shown.insert(e);
-        refined_as[e] = what;
+    const Refinement r = Refinement::Read(splits.dir() / splits.info()["refinement"].get<std::string>());
+    for (const auto& [what, episodes] : {std::pair{"added", &r.added}, std::pair{"flagged", &r.flagged}}) {
+      for (const RefinedEpisode& a : *episodes) {
+        if (a.episode >= store.num_episodes())
+          Fail("{}/refinement.json: episode {} is not in the store", splits.dir().string(), a.episode);
+        shown.insert(a.episode);
+        refined_as[a.episode] = what;
       }
     }
+    refinement = ToJson(r);
   }
   std::vector<std::string> role_of(store.num_episodes()), split_of(store.num_episodes());
   for (int s = 0; s < 3; ++s) {

@@ -22,6 +22,7 @@
 #include "index/boundary_set.h"
 #include "index/index.h"
 #include "index/mismatch_pairs.h"
+#include "splits/refinement.h"
 #include "splits/contact_rule.h"
 #include "splits/request.h"
 #include "store/store.h"
@@ -56,9 +57,9 @@ struct Splits {
   std::vector<index::Duplicate> leaks;  // retain-side copies of forget episodes found
   std::string dedup;                    // "report", "move" or "drop": what was done to them
   std::vector<std::string> warnings;
-  // Null, or how a later stage refined this slice (vlaf triage): written as refinement.json,
-  // shown by WriteReport. Its fields are the refiner's (docs/splits.md lists triage's).
-  nlohmann::json refinement;
+  // Unset, or how a later stage refined this slice (vlaf triage): written as refinement.json,
+  // shown by WriteReport.
+  std::optional<Refinement> refinement;
   // Non-empty: why a refiner holds these splits back from unlearning (an over-expanded or
   // unseparated slice); unlearn refuses held splits. Written as splits.json's "held".
   std::string held;

@@ -4,6 +4,7 @@
 
 #include "index/result_json.h"
 #include "splits/splits.h"
+#include "util/json_fields.h"
 #include "util/atomic_dir.h"
 #include "util/error.h"
 #include "util/file_writer.h"
@@ -147,7 +148,7 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
     sources.push_back({{"dataset", store.manifest().datasets[d].spec.name}, {"file", file}});
   }
 
-  if (!splits.refinement.is_null()) files.Write("refinement.json", splits.refinement.dump(1) + "\n");
+  if (splits.refinement) files.Write("refinement.json", ToJson(*splits.refinement).dump(1) + "\n");
 
   json strata = json::array();
   for (const auto& st : splits.strata) {
@@ -181,7 +182,7 @@ void WriteSplits(const store::Store& store, const Request& request, const Splits
       {"warnings", splits.warnings},
       {"files", files.listing()},
   };
-  if (!splits.refinement.is_null()) top["refinement"] = "refinement.json";
+  if (splits.refinement) top["refinement"] = "refinement.json";
   if (!splits.held.empty()) top["held"] = splits.held;
   if (!splits.partition_from.empty()) top["partition_from"] = splits.partition_from;
   FileWriter w(out.path() / "splits.json");

@@ -7,7 +7,7 @@ include(GoogleTest)
 set(VLAF_TEST_ENV "OMP_WAIT_POLICY=PASSIVE")
 
 # One test binary per stage keeps process start-ups (and link times) few.
-add_executable(store_test store_test.cc atomic_dir_test.cc mpi_world_test.cc json_fields_test.cc)
+add_executable(store_test store_test.cc atomic_dir_test.cc mpi_world_test.cc json_fields_test.cc shared_data_test.cc)
 target_link_libraries(store_test PRIVATE vlaf_store GTest::gtest_main)
 gtest_discover_tests(store_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 

@@ -441,6 +441,8 @@ if pusht_checked:
     r = run("eval", seven, "--splits", f"{pz}/splits", "--no-offline", "--max-episodes", "1", "--resets", "0")
     assert r.returncode == 1 and "act returned 7 action dimensions, dataset lerobot/pusht_image has 2" in r.stderr, r.stderr
     print("byo policy: PushT closed loop on a module checked")
+elif os.environ.get("CI") == "true":
+    sys.exit(f"byo policy: CI=true, and the shared sample {pusht_zarr} is missing")
 else:
     print("byo policy: ../shared/data/pusht_zarr absent; PushT closed loop on a module not checked (skipped)")
 

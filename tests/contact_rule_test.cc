@@ -14,6 +14,7 @@
 #include "splits/selector.h"
 #include "store/store.h"
 #include "tests/synthetic_store.h"
+#include "tests/shared_data.h"
 
 namespace vlaf {
 namespace {
@@ -159,7 +160,7 @@ TEST(ContactSelector, SelectsTheEpisodesWhoseFirstContactIsInTheRegion) {
 }
 
 TEST(ContactRule, TheShippedBarTopRequestHolds57OfTheRealDemonstrations) {
-  if (!fs::exists(kSharedZarr)) GTEST_SKIP() << "no ../shared/data";
+  VLAF_NEED_SHARED_DATA(kSharedZarr);
   const splits::Request r = splits::LoadRequest(kSource / "configs/requests/pusht_bar_top.yaml");
   const auto rule = splits::RequiredContactRule(r.select->ToJson(), "pusht_bar_top.yaml");
   ASSERT_TRUE(rule.has_value());

@@ -15,6 +15,7 @@
 #include "tests/synthetic_store.h"
 #include "util/error.h"
 #include "util/ordered_parallel.h"
+#include "tests/shared_data.h"
 
 namespace vlaf {
 namespace {
@@ -236,7 +237,7 @@ TEST(IngestRlds, BridgeSampleMatchesTheRawRecords) {
 }
 
 TEST(IngestRlds, SharedSampleBothSplits) {
-  if (!fs::exists(kSharedBridge)) GTEST_SKIP() << "no ../shared/data";
+  VLAF_NEED_SHARED_DATA(kSharedBridge);
   store::StoreWriter w(fs::temp_directory_path() / "vlaf-shared-bridge");
   ingest::IngestSummary s = ingest::IngestRlds(BridgeOptions(kSharedBridge), &w);
   EXPECT_EQ(s.episodes, 50u);

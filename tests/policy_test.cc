@@ -23,6 +23,7 @@
 #include "util/error.h"
 #include "util/file_writer.h"
 #include "util/json_field.h"
+#include "tests/shared_data.h"
 
 namespace vlaf {
 namespace {
@@ -450,7 +451,7 @@ TEST(ShippedPushTBase, SucceedsFromAFixedSetOfHeldOutStarts) {
   constexpr int kShippedSuccesses = 38;
   constexpr double kShippedCoverage = 0.844;
   const fs::path zarr = kSource / "../shared/data/pusht_zarr/pusht_cchi_v7_replay.zarr";
-  if (!fs::exists(zarr)) GTEST_SKIP() << "no ../shared/data";
+  VLAF_NEED_SHARED_DATA(zarr);
   testing::TempDir tmp;
   ingest::IngestJob job;
   ingest::Source src;

@@ -13,6 +13,7 @@
 #include "sim/pusht_eval.h"
 #include "store/store.h"
 #include "util/error.h"
+#include "tests/shared_data.h"
 
 namespace vlaf::sim {
 namespace {
@@ -105,7 +106,7 @@ TEST(PushT, RendererDrawsTheGoalAgentAndBlock) {
 }
 
 TEST(PushTReal, SimulatorReproducesTheRecordedDemonstrations) {
-  if (!fs::exists(kZarr)) GTEST_SKIP() << "no ../shared/data";
+  VLAF_NEED_SHARED_DATA(kZarr);
   const PushTDemos d = ReadPushTDemos(kZarr, /*with_images=*/true);
   ASSERT_EQ(d.ends.size(), 206u);
   ASSERT_EQ(d.states.size(), 25650u);
@@ -203,7 +204,7 @@ TEST(PushTEval, ScriptedPoliciesInClosedLoop) {
 }
 
 TEST(PushTReal, ReplayFromRecordedStartsEndsWhereTheDemonstrationsEnd) {
-  if (!fs::exists(kZarr)) GTEST_SKIP() << "no ../shared/data";
+  VLAF_NEED_SHARED_DATA(kZarr);
   const PushTDemos d = ReadPushTDemos(kZarr, false);
   std::vector<PushTStart> starts;
   std::vector<std::vector<std::vector<float>>> actions;
@@ -221,7 +222,7 @@ TEST(PushTReal, ReplayFromRecordedStartsEndsWhereTheDemonstrationsEnd) {
 }
 
 TEST(PushTReal, CoverageOfRecordedPosesIsLerobotsReward) {
-  if (!fs::exists(kZarr) || !fs::exists(kLerobot)) GTEST_SKIP() << "no ../shared/data";
+  VLAF_NEED_SHARED_DATA(kZarr, kLerobot);
   ingest::IngestJob job;
   ingest::Source l;
   l.format = ingest::Source::Format::kLerobot;

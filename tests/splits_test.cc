@@ -16,6 +16,7 @@
 #include "splits/splits.h"
 #include "store/store.h"
 #include "tests/synthetic_store.h"
+#include "util/json_fields.h"
 #include "util/error.h"
 #include "util/hash.h"
 #include "util/npy.h"
@@ -448,19 +449,33 @@ TEST_F(SplitsTest, RefinementIsWrittenHashedAndReported) {
   splits::Splits sp = splits::MakeSplits(*store_, r, {});
   const uint64_t added = sp.Ids(splits::kTrain, splits::kForget).at(0);
   const uint64_t flagged = sp.Ids(splits::kTrain, splits::kForget).at(1);
-  sp.refinement = {{"by", "test"},
-                   {"method", "hand"},
-                   {"rule", "by hand"},
-                   {"threshold", 0.25},
-                   {"pool_median", 0.0},
-                   {"added", {{{"episode", added}, {"score", 0.5}, {"rank", 1}}}},
-                   {"flagged", {{{"episode", flagged}, {"score", -0.5}, {"rank", 9}}}},
-                   {"scores", {{"seeds", {0.3, -0.5}}, {"candidates", {0.5, 0.1, -0.2}}}}};
+  splits::Refinement refinement;
+  refinement.by = "test";
+  refinement.method = "hand";
+  refinement.rule = "by hand";
+  refinement.threshold = 0.25;
+  refinement.pool_median = 0.0;
+  refinement.added = {{added, 0.5, 1}};
+  refinement.flagged = {{flagged, -0.5, 9}};
+  refinement.scores = {{0.3, -0.5}, {0.5, 0.1, -0.2}};
+  sp.refinement = refinement;
   const fs::path out = tmp_.path() / "refined";
   splits::WriteSplits(*store_, r, sp, out);
   const splits::SplitsDir dir = splits::SplitsDir::Open(out);
   EXPECT_EQ(dir.info()["refinement"], "refinement.json");
-  EXPECT_EQ(json::parse(ReadAll(out / "refinement.json")), sp.refinement);
+  const json written = json::parse(ReadAll(out / "refinement.json"));
+  EXPECT_EQ(written, ToJson(refinement));
+  EXPECT_EQ(written["added"][0]["episode"], added);
+  EXPECT_EQ(written["scores"]["candidates"].size(), 3u);
+  // The typed reader reads what the writer wrote, and names the file and field of a bad one.
+  const splits::Refinement back = splits::Refinement::Read(out / "refinement.json");
+  EXPECT_EQ(back.flagged.at(0).rank, 9u);
+  EXPECT_EQ(back.threshold, std::optional<double>(0.25));
+  std::ofstream(tmp_.path() / "bad_refinement.json") << R"({"by": "test", "method": "hand"})";
+  EXPECT_NE(ErrorOf([&] {
+              splits::Refinement::Read(tmp_.path() / "bad_refinement.json");
+            }).find("bad_refinement.json: missing \"settings\""),
+            std::string::npos);
   bool listed = false;
   for (const auto& f : dir.info()["files"]) listed |= f["name"] == "refinement.json";
   EXPECT_TRUE(listed);
@@ -478,7 +493,7 @@ TEST_F(SplitsTest, RefinementIsWrittenHashedAndReported) {
   splits::WriteReport(splits::SplitsDir::Open(tmp_.path() / "plain"), *store_, tmp_.path() / "plain.html", {});
   EXPECT_NE(ReadAll(tmp_.path() / "plain.html").find("\"refinement\":null"), std::string::npos);
 
-  sp.refinement["added"][0]["episode"] = store_->num_episodes() + 5;
+  sp.refinement->added[0].episode = store_->num_episodes() + 5;
   splits::WriteSplits(*store_, r, sp, out);
   EXPECT_NE(ErrorOf([&] {
               splits::WriteReport(splits::SplitsDir::Open(out), *store_, tmp_.path() / "bad.html", {});

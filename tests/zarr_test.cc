@@ -15,6 +15,7 @@
 #include "store/store.h"
 #include "tests/zarr_fixture.h"
 #include "util/error.h"
+#include "tests/shared_data.h"
 
 namespace vlaf {
 namespace {
@@ -246,7 +247,7 @@ TEST(IngestZarr, ConfigIsFoundByStemAndAZarrKeyInAnRldsConfigIsRefused) {
 }
 
 TEST(IngestZarr, RealPushTEqualsTheLerobotTables) {
-  if (!fs::exists(kSharedZarr) || !fs::exists(kSharedLerobot)) GTEST_SKIP() << "no ../shared/data";
+  VLAF_NEED_SHARED_DATA(kSharedZarr, kSharedLerobot);
   const fs::path dir = FreshDir("real");
   ingest::ZarrOptions z;
   z.dir = kSharedZarr;

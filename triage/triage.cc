@@ -252,26 +252,26 @@ RefinedSplits WriteRefinedSplits(const TriageOptions& o, const Inputs& in, split
   if (guard.held) split.held = fmt::format("vlaf triage: {}", fmt::join(guard.reasons, "; "));
   const auto [seed_scores, pool_scores] = SeedAndPoolScores(refined.score, rows.is_seed);
   auto scored = [&](const std::vector<uint64_t>& episodes) {
-    json a = json::array();
+    std::vector<splits::RefinedEpisode> a;
     for (uint64_t e : episodes) {
       const size_t i = rows.row_of.at(e);
-      a.push_back({{"episode", e}, {"score", refined.score[i]}, {"rank", v.rank[i]}});
+      a.push_back({e, refined.score[i], v.rank[i]});
     }
     return a;
   };
   const Reseeding& reseed = refined;
-  split.refinement = {{"by", "vlaf triage"},
-                      {"method", NameOf(o.method)},
-                      {"settings", settings},
-                      {"rule", RuleDescription(o, method.ScoresSimilarities())},
-                      {"threshold", refined.threshold},
-                      {"pool_median", v.pool_median},
-                      {"added", scored(v.added)},
-                      {"flagged", scored(v.flagged)},
-                      {"flagged_rollouts", v.flagged_rollouts},
-                      {"guard", ToJson(guard)},
-                      {"reseed", ToJson(reseed)},
-                      {"scores", {{"seeds", seed_scores}, {"candidates", pool_scores}}}};
+  split.refinement = splits::Refinement{"vlaf triage",
+                                        NameOf(o.method),
+                                        settings,
+                                        RuleDescription(o, method.ScoresSimilarities()),
+                                        Finite(refined.threshold),
+                                        Finite(v.pool_median),
+                                        scored(v.added),
+                                        scored(v.flagged),
+                                        v.flagged_rollouts,
+                                        ToJson(guard),
+                                        ToJson(reseed),
+                                        {seed_scores, pool_scores}};
   if (found) splits::WriteSplits(*in.store, request, split, dir);
   return {refined_forget, found, guard};
 }
