@@ -9,6 +9,7 @@
 #include <utility>
 #include <vector>
 
+#include "tests/synthetic_store.h"
 #include "util/enum_names.h"
 #include "util/error.h"
 #include "util/json_fields.h"
@@ -47,14 +48,7 @@ void Fields(Shape& s, Visit&& v) {
   v("extra", s.extra);
 }
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 }  // namespace
 

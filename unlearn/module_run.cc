@@ -83,11 +83,7 @@ json RunModuleUnlearn(const UnlearnOptions& o) {
                     pusht ? "contact" : run.loop_slice,
                     run.base_loop_svr,
                     run.base_loop_tsr};
-  info.steps = run.step;
-  info.seconds_unlearn = edit_seconds;
-  info.report = report;
-  info.curve = run.curve;
-  info.probes = run.probes;
+  info.SetEdit(run.step, edit_seconds, report, run.curve, run.probes);
   json summary = {{"method", NameOf(cfg.method)}, {"steps", run.step}, {"seconds", edit_seconds}};
   if (o.audit) {
     json audit = ModuleAudit(*model, *base, retrain.get(), sdir, *store, inputs, o.audit_options);

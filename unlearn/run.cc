@@ -116,11 +116,7 @@ json RunUnlearn(const UnlearnOptions& o) {
   info.base_probe.retain_ce = run.base_retain.ce;
   info.base_loop = {std::nullopt,   run.loop_forget.size(), run.loop_clean.size(),
                     run.loop_slice, run.base_loop_svr,      run.base_loop_tsr};
-  info.steps = run.step;
-  info.seconds_unlearn = edit_seconds;
-  info.report = report;
-  info.curve = run.curve;
-  info.probes = run.probes;
+  info.SetEdit(run.step, edit_seconds, report, run.curve, run.probes);
   json summary = {{"method", NameOf(cfg.method)}, {"steps", run.step}, {"seconds", edit_seconds}};
   if (o.audit) {
     json base_eval;

@@ -78,6 +78,10 @@ struct RunInfo {
   nlohmann::json probes;       // each stopping check
   double seconds = 0;          // the whole run, the audit included
 
+  // Records the edit: its steps, seconds, the method's report, the loss curve and the stopping
+  // checks.
+  void SetEdit(int64_t edit_steps, double edit_seconds, nlohmann::json method_report, nlohmann::json loss_curve,
+               nlohmann::json checks);
   // Reads RUN/unlearn.json. Throws Error naming the file and field when it is missing or
   // malformed.
   static RunInfo Read(const std::filesystem::path& run);
