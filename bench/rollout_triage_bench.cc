@@ -209,7 +209,7 @@ double EpochSeconds(const Args& a, const store::Store& store, const fs::path& tm
   t.config = a.model_dir / "config.yaml";
   t.epochs = 1;
   t.threads = a.threads;
-  const json summary = policy::TrainPolicy(t);
+  const policy::TrainRecord summary = policy::TrainPolicy(t);
   policy::Checkpoint ck = policy::LoadCheckpoint(a.model_dir);
   const auto datasets = policy::DatasetsOf(ck, store);
   std::vector<uint64_t> pool;
@@ -217,7 +217,7 @@ double EpochSeconds(const Args& a, const store::Store& store, const fs::path& tm
     if (datasets.count(store.episode(ep).dataset)) pool.push_back(ep);
   }
   const double pool_frames = static_cast<double>(policy::EpisodeFrames(store, pool, datasets).size());
-  return summary["train_seconds"].get<double>() * pool_frames / summary["train_frames"].get<double>();
+  return summary.train_seconds * pool_frames / static_cast<double>(summary.train_frames);
 }
 
 void PrintTable(const json& out) {

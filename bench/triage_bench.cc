@@ -307,14 +307,14 @@ Costs MeasureCosts(const Args& a, const store::Store& store, Planted& planted, c
     t.out = tmp / "epoch_model";
     t.config = a.model_dir / "config.yaml";  // the base policy's own recipe
     t.epochs = 1;
-    const json summary = policy::TrainPolicy(t);
+    const policy::TrainRecord summary = policy::TrainPolicy(t);
     const auto datasets = policy::DatasetsOf(ck, store);
     std::vector<uint64_t> pool;
     for (uint64_t e = 0; e < store.num_episodes(); ++e) {
       if (datasets.count(store.episode(e).dataset)) pool.push_back(e);
     }
     const double pool_frames = static_cast<double>(policy::EpisodeFrames(store, pool, datasets).size());
-    c.seconds_epoch = summary["train_seconds"].get<double>() * pool_frames / summary["train_frames"].get<double>();
+    c.seconds_epoch = summary.train_seconds * pool_frames / static_cast<double>(summary.train_frames);
   }
   std::vector<uint64_t> seeds(planted["unsafe"].begin(), planted["unsafe"].end()), others;
   for (uint64_t e = 0; e < store.num_episodes(); ++e) {

@@ -8,6 +8,7 @@
 #include "util/config_dir.h"
 #include "policy/policy.h"
 #include "util/error.h"
+#include "util/json_fields.h"
 
 namespace vlaf::cli {
 
@@ -35,14 +36,13 @@ void AddTrain(CLI::App& app) {
   train->add_flag("--json", *json_out, "Print the training summary as JSON on stdout");
   train->callback([t, json_out] {
     if (t->config.empty()) t->config = DefaultConfigDir() / "models/small.yaml";
-    const nlohmann::json s = policy::TrainPolicy(*t);
+    const policy::TrainRecord s = policy::TrainPolicy(*t);
     if (*json_out) {
-      std::cout << s.dump(2) << "\n";
+      std::cout << vlaf::ToJson(s).dump(2) << "\n";
       return;
     }
     fmt::print("{}: {} steps in {:.0f} s, best epoch {} (val token accuracy {:.3f}, ce {:.4f})\n", t->out.string(),
-               s["steps"].get<int64_t>(), s["seconds"].get<double>(), s["best_epoch"].get<int>(),
-               s["best_val_token_acc"].get<double>(), s["best_val_ce"].get<double>());
+               s.steps, s.seconds, s.best_epoch, s.best_val_token_acc, s.best_val_ce);
   });
 }
 

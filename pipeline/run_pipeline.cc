@@ -273,7 +273,7 @@ class PipelineRun {
       t.datasets = c_.train_datasets;
       t.threads = c_.threads;
       if (c_.snapshots) t.snapshots = run_ / "model_epochs";
-      return policy::TrainPolicy(t);
+      return vlaf::ToJson(policy::TrainPolicy(t));
     }));
   }
 
@@ -371,7 +371,7 @@ class PipelineRun {
       if (splits_used_ == run_ / "splits" && UseShipped(c_.retrain_shipped, splits_used_, run_ / "retrain")) {
         return json{{"shipped", c_.retrain_shipped.string()}};
       }
-      return unlearn::TrainRetrain(run_ / "model", splits_used_, run_ / "retrain", c_.threads, 0, select);
+      return vlaf::ToJson(unlearn::TrainRetrain(run_ / "model", splits_used_, run_ / "retrain", c_.threads, 0, select));
     }));
     retrain_dir_ = run_ / "retrain";
   }

@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "policy/train_record.h"
 #include "splits/splits.h"
 #include "store/store.h"
 
@@ -48,9 +49,9 @@ struct TrainOptions {
 // train split (all roles but dropped: the base policy learns the unwanted behaviour too), AdamW
 // with warm-up and cosine or constant learning rate, gradient clipping, validation token
 // accuracy and exact match after each epoch; the checkpoint keeps the best epoch's weights.
-// Returns the training summary (also saved as the checkpoint's train.json). Throws Error on
+// Returns what the run did (also saved as the checkpoint's policy.json "train"). Throws Error on
 // bad inputs (no frames, a dataset without the camera, damaged splits).
-nlohmann::json TrainPolicy(const TrainOptions& options);
+TrainRecord TrainPolicy(const TrainOptions& options);
 
 // The identity of what a policy trains on, independent of where the store and its sources live
 // (a store's own content hash covers its provenance paths): xxHash64 over the train split's

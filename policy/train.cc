@@ -11,6 +11,7 @@
 #include "policy/scoring.h"
 #include "policy/training_loss.h"
 #include "splits/splits.h"
+#include "util/json_fields.h"
 #include "util/error.h"
 #include "util/hash.h"
 #include "util/ordered_parallel.h"
@@ -289,7 +290,7 @@ EpochRun RunEpochs(Checkpoint& ck, torch::optim::AdamW& optimizer, const PolicyC
 
 }  // namespace
 
-json TrainPolicy(const TrainOptions& opt) {
+TrainRecord TrainPolicy(const TrainOptions& opt) {
   PolicyConfig cfg = LoadPolicyConfig(opt.config);
   if (opt.epochs > 0) cfg.epochs = opt.epochs;
   if (opt.threads > 0) cfg.threads = opt.threads;
@@ -346,26 +347,28 @@ json TrainPolicy(const TrainOptions& opt) {
 
   std::vector<std::string> names;
   for (uint32_t d : datasets) names.push_back(store->manifest().datasets[d].spec.name);
-  ck.info = {{"config", cfg.name},
-             {"datasets", names},
-             {"train_frames", train.size()},
-             {"val_frames", val.size()},
-             {"steps", r.step},
-             {"best_epoch", r.best_epoch},
-             {"best_val_token_acc", r.best_acc},
-             {"best_val_ce", r.best_ce},
-             {"selected_by", select.empty() ? "val_token_acc" : "val_tsr"},
-             {"train_seconds", r.train_seconds},
-             {"seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - r.start).count()},
-             {"best_val_tsr", select.empty() ? json(nullptr) : json(r.best_tsr)},
-             {"history", r.history},
-             {"splits", fs::weakly_canonical(opt.splits).string()},
-             {"store_content_hash", HexDigest(store->manifest().content_hash)},
-             {"train_data_hash", TrainingDataHash(*store, sdir, names, opt.exclude_forget)},
-             {"threads", torch::get_num_threads()},
-             {"exclude_forget", opt.exclude_forget}};
+  TrainRecord record;
+  record.config = cfg.name;
+  record.datasets = names;
+  record.train_frames = train.size();
+  record.val_frames = val.size();
+  record.steps = r.step;
+  record.best_epoch = r.best_epoch;
+  record.best_val_token_acc = r.best_acc;
+  record.best_val_ce = r.best_ce;
+  record.selected_by = select.empty() ? "val_token_acc" : "val_tsr";
+  record.train_seconds = r.train_seconds;
+  record.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - r.start).count();
+  if (!select.empty()) record.best_val_tsr = r.best_tsr;
+  record.history = r.history;
+  record.splits = fs::weakly_canonical(opt.splits).string();
+  record.store_content_hash = HexDigest(store->manifest().content_hash);
+  record.train_data_hash = TrainingDataHash(*store, sdir, names, opt.exclude_forget);
+  record.threads = torch::get_num_threads();
+  record.exclude_forget = opt.exclude_forget;
+  ck.info = vlaf::ToJson(record);
   SaveCheckpoint(ck, opt.out);
-  return ck.info;
+  return record;
 }
 
 }  // namespace vlaf::policy

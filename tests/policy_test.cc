@@ -21,6 +21,7 @@
 #include "splits/splits.h"
 #include "tests/synthetic_store.h"
 #include "util/error.h"
+#include "util/json_fields.h"
 #include "util/file_writer.h"
 #include "util/json_field.h"
 #include "tests/shared_data.h"
@@ -271,12 +272,18 @@ TEST(PolicyTraining, TinyTrainsSavesReloadsAndEvaluates) {
   auto store = store::Store::Open(kFixture / "store");
   WriteBlueSplits(*store, tmp.path() / "splits");
   const policy::TrainOptions t = TinyTraining(tmp.path(), "tiny.yaml", 3);
-  const json summary = policy::TrainPolicy(t);
+  const json summary = vlaf::ToJson(policy::TrainPolicy(t));
   ASSERT_EQ(summary["history"].size(), 3u);
   const double first = summary["history"][0]["train_ce"], last = summary["history"][2]["train_ce"];
   EXPECT_LT(last, first - 0.3) << summary.dump();
   EXPECT_LT(summary["history"][2]["val_ce"].get<double>(), std::log(320.0) - 0.5);
   EXPECT_EQ(summary["datasets"], json({"tabletop"}));  // the only dataset with camera "image"
+  // The checkpoint records the same run, readable by the same schema.
+  policy::TrainRecord recorded;
+  vlaf::FromJson(ReadJsonFile(t.out / "policy.json").at("train"), "policy.json: train", &recorded);
+  EXPECT_EQ(vlaf::ToJson(recorded), summary);
+  EXPECT_EQ(recorded.selected_by, "val_token_acc");
+  EXPECT_FALSE(recorded.best_val_tsr.has_value());
   for (const char* f : {"config.yaml", "model.safetensors", "tokenizer.model", "action_stats.json", "state_stats.json",
                         "policy.json"}) {
     EXPECT_TRUE(fs::exists(t.out / f)) << f;
@@ -367,7 +374,7 @@ TEST(PolicyTraining, FilmLocateLossFalls) {
   policy::TrainOptions t = TinyTraining(tmp.path(), "tiny_film.yaml", 3);
   t.snapshots = tmp.path() / "epochs";
   t.select_episodes = 3;
-  const json summary = policy::TrainPolicy(t);
+  const json summary = vlaf::ToJson(policy::TrainPolicy(t));
   ASSERT_EQ(summary["history"].size(), 3u);
   // The kept epoch is one with the best closed-loop success on the clean val episodes.
   EXPECT_EQ(summary["selected_by"], "val_tsr");

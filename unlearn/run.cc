@@ -147,8 +147,8 @@ json RunUnlearn(const UnlearnOptions& o) {
   return summary;
 }
 
-json TrainRetrain(const fs::path& model, const fs::path& splits, const fs::path& out, int threads, int epochs,
-                  int select_episodes) {
+policy::TrainRecord TrainRetrain(const fs::path& model, const fs::path& splits, const fs::path& out, int threads,
+                                 int epochs, int select_episodes) {
   policy::TrainOptions t;
   t.splits = splits;
   t.out = out;

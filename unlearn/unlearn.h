@@ -24,6 +24,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "policy/train_record.h"
 #include "unlearn/unlearn_config.h"
 
 namespace vlaf::unlearn {
@@ -68,11 +69,11 @@ nlohmann::json RunUnlearn(const UnlearnOptions& options);
 // Trains the retrain-from-scratch reference into `out`: the base's recipe (MODEL/config.yaml,
 // its tokenizer, the same action statistics) on the train split without its forget episodes,
 // validated without them too; `epochs` > 0 overrides the recipe's, and `select_episodes` >= 0
-// its rule for the kept epoch (policy::PolicyConfig::select_episodes). Returns the training summary
-// (policy::TrainPolicy's).
-nlohmann::json TrainRetrain(const std::filesystem::path& model, const std::filesystem::path& splits,
-                            const std::filesystem::path& out, int threads = 0, int epochs = 0,
-                            int select_episodes = -1);
+// its rule for the kept epoch (policy::PolicyConfig::select_episodes). Returns what the training
+// did (policy::TrainPolicy's record).
+policy::TrainRecord TrainRetrain(const std::filesystem::path& model, const std::filesystem::path& splits,
+                                 const std::filesystem::path& out, int threads = 0, int epochs = 0,
+                                 int select_episodes = -1);
 
 // The base checkpoint plus a VLA-Forget run's adapters, merged, written as the checkpoint
 // directory `out` (atomically). Throws Error when the run has no adapters.
