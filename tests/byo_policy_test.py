@@ -218,11 +218,16 @@ def python_mean_loss(module, split, role):
     return float(np.mean(losses)), ds
 
 
+def tiny_config(name: str, base: str, extra: str) -> str:
+    """An unlearning config of configs/unlearn/BASE.yaml cut to two steps a stage, for speed."""
+    path = f"{work}/{name}.yaml"
+    open(path, "w").write(f"inherit: {ROOT}/configs/unlearn/{base}.yaml\n"
+                          "steps_vision: 2\nsteps_projector: 2\nsteps_backbone: 2\nbatch_size: 8\n" + extra)
+    return path
+
+
 for method, extra in (("ga", ""), ("vla-forget", "closed_loop_episodes: 0\nsvr_forget: false\n")):
-    cfg = f"{work}/{method}.yaml"
-    open(cfg, "w").write(f"inherit: {ROOT}/configs/unlearn/{method.replace('-', '_')}.yaml\n"
-                         "steps_vision: 2\nsteps_projector: 2\nsteps_backbone: 2\nbatch_size: 8\n"
-                         "eval_every: 3\neval_frames: 32\nlr: 0.01\n" + extra)
+    cfg = tiny_config(method, method.replace("-", "_"), "eval_every: 3\neval_frames: 32\nlr: 0.01\n" + extra)
     run_dir = f"{work}/unlearned_{method}"
     r = run("unlearn", "--model", good, "--splits", splits_dir, "--config", cfg, "--out", run_dir,
             "--no-closed-loop", "--bits", "8", "--retrain", good)
@@ -360,10 +365,7 @@ if pusht_checked:
         assert out["closed_loop"]["episodes"] == 2 and out["offline"]["test"]["retain"]["loss"] > 0, out
     # Unlearning and its audit on the PushT module: the closed loop's coverage stands beside TSR
     # (PushT has no SVR), in audit.json and in the command's summary.
-    pcfg = f"{work}/pusht_ga.yaml"
-    open(pcfg, "w").write(f"inherit: {ROOT}/configs/unlearn/ga.yaml\n"
-                          "steps_vision: 2\nsteps_projector: 2\nsteps_backbone: 2\nbatch_size: 8\n"
-                          "eval_every: 3\neval_frames: 32\n")
+    pcfg = tiny_config("pusht_ga", "ga", "eval_every: 3\neval_frames: 32\n")
     r = run("unlearn", "--model", f"{work}/pusht_example_flow", "--splits", f"{pz}/splits", "--config", pcfg,
             "--out", f"{work}/pusht_unlearned", "--max-episodes", "1", "--bits", "8")
     assert r.returncode == 0, r.stderr
@@ -391,10 +393,7 @@ if pusht_checked:
     assert all("behaviour_rate" in g for g in loop["per_group"].values()), loop
     # VLA-Forget's PushT checks read the same count; the audit sets it beside the base's and the
     # success on the starts where the base does not use the strategy.
-    vcfg = f"{work}/pusht_vla.yaml"
-    open(vcfg, "w").write(f"inherit: {ROOT}/configs/unlearn/vla_forget_pusht.yaml\n"
-                          "steps_vision: 2\nsteps_projector: 2\nsteps_backbone: 2\nbatch_size: 8\n"
-                          "eval_every: 2\neval_frames: 32\nclosed_loop_episodes: 1\n")
+    vcfg = tiny_config("pusht_vla", "vla_forget_pusht", "eval_every: 2\neval_frames: 32\nclosed_loop_episodes: 1\n")
     r = run("unlearn", "--model", f"{work}/pusht_example_flow", "--splits", f"{pz}/bar_splits", "--config", vcfg,
             "--out", f"{work}/pusht_bar_unlearned", "--max-episodes", "1", "--bits", "8")
     assert r.returncode == 0, r.stderr
@@ -521,11 +520,8 @@ assert not os.path.exists(f"{work}/triage_bad")
 # VLA-Forget's behavioural Γ on a module: every closed-loop check reads the clean TSR over its
 # own episodes and the confirmation set pooled, against θ0's on the same (a tiny random policy:
 # TSR 0, so the line always holds).
-gamma_cfg = f"{work}/vla-forget-gamma.yaml"
-open(gamma_cfg, "w").write(f"inherit: {ROOT}/configs/unlearn/vla_forget_torchscript.yaml\n"
-                           "steps_vision: 2\nsteps_projector: 2\nsteps_backbone: 2\nbatch_size: 8\n"
-                           "eval_every: 2\neval_frames: 32\nclosed_loop_episodes: 1\nclean_loop_episodes: 2\n"
-                           "extend: 0\n")
+gamma_cfg = tiny_config("vla-forget-gamma", "vla_forget_torchscript",
+                        "eval_every: 2\neval_frames: 32\nclosed_loop_episodes: 1\nclean_loop_episodes: 2\nextend: 0\n")
 r = run("unlearn", "--model", good, "--splits", splits_dir, "--config", gamma_cfg, "--out", f"{work}/unlearned_gamma",
         "--no-audit")
 assert r.returncode == 0, r.stderr

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <random>
 
@@ -24,12 +25,14 @@
 #include "unlearn/quantize.h"
 #include "unlearn/robustness.h"
 #include "unlearn/run_dir.h"
+#include "unlearn/run_info.h"
 #include "unlearn/svg_plot.h"
 #include "unlearn/unlearn.h"
 #include "unlearn/unlearn_config.h"
 #include "unlearn/weight_edits.h"
 #include "util/error.h"
 #include "util/json_field.h"
+#include "util/json_fields.h"
 #include "util/rank_statistics.h"
 
 namespace vlaf {
@@ -651,6 +654,22 @@ TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
   EXPECT_FALSE(unlearn::UnlearnRunDir::Open(dir() / "vf_damaged").audited());
   EXPECT_NE(ErrorOf([&] { unlearn::UnlearnRunDir::Open(dir() / "vf_damaged").metrics(); }).find("has no audit"),
             std::string::npos);
+  // The run's record reads back as it was written (one schema), and a damaged one is named,
+  // field and file: a missing field, a field of the wrong type, a method no one knows.
+  const unlearn::RunInfo info = unlearn::RunInfo::Read(o.out);
+  EXPECT_EQ(info.method, unlearn::UnlearnMethod::kVlaForget);
+  EXPECT_EQ(vlaf::ToJson(info), ReadJsonFile(o.out / "unlearn.json"));
+  EXPECT_EQ(info.frames.forget, ReadJsonFile(o.out / "unlearn.json")["frames"]["forget"].get<size_t>());
+  for (const auto& [change, message] : std::vector<std::pair<std::function<void(json&)>, std::string>>{
+           {[](json& j) { j.erase("steps"); }, "vf_damaged/unlearn.json: missing \"steps\""},
+           {[](json& j) { j["frames"]["retain"] = "many"; }, "vf_damaged/unlearn.json: frames: retain: wrong type"},
+           {[](json& j) { j["method"] = "scrub"; }, "vf_damaged/unlearn.json: method: unknown method \"scrub\""}}) {
+    json record = ReadJsonFile(o.out / "unlearn.json");
+    change(record);
+    std::ofstream(dir() / "vf_damaged/unlearn.json") << record.dump();
+    const std::string why = ErrorOf([&] { unlearn::UnlearnRunDir::Open(dir() / "vf_damaged"); });
+    EXPECT_NE(why.find(message), std::string::npos) << why;
+  }
 
   // merge: the base plus the saved adapters is the run's model, bit for bit; the base is untouched.
   unlearn::MergeRun(o.out, dir() / "merged");
