@@ -2,7 +2,7 @@
 //
 // A selector is a tree read from a request's YAML: leaves test one property of an episode, and
 // `all` / `any` / `not` combine them (a mapping with several keys means all of them). See
-// docs/requests.md for the syntax.
+// docs/splits.md for the syntax.
 #pragma once
 
 #include <cstdint>
