@@ -1,6 +1,6 @@
 // An unlearning request: which behaviour to forget (a selector), how much of it, and how the
 // forget / retain / boundary sets and the train / val / test splits are to be made. Requests are
-// YAML files (configs/requests/, syntax in docs/requests.md).
+// YAML files (configs/requests/, syntax in docs/splits.md).
 #pragma once
 
 #include <cstdint>
