@@ -14,6 +14,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "util/seconds.h"
+
 namespace vlaf::bench {
 
 // A benchmark's command line: `--json` and up to `max_positional` positionals. Anything else,
@@ -64,7 +66,7 @@ template <typename F>
 double Seconds(F&& f) {
   auto t0 = std::chrono::steady_clock::now();
   f();
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return SecondsSince(t0);
 }
 
 // Best of `reps` runs: the least disturbed by the other work on the machine.

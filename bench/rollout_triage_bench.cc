@@ -37,6 +37,8 @@
 #include "splits/splits.h"
 #include "triage/triage.h"
 #include "util/error.h"
+#include "util/json_fields.h"
+#include "util/seconds.h"
 #include "util/rank_statistics.h"
 
 namespace fs = std::filesystem;
@@ -281,8 +283,8 @@ int main(int argc, char** argv) try {
   e.probes = 0;
   e.threads = a.threads;
   e.record = tmp / "rollouts";
-  const json eval = policy::EvaluatePolicy(e);
-  const double record_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const policy::ClosedLoopReport closed = *policy::EvaluatePolicy(e).closed_loop;
+  const double record_seconds = SecondsSince(t0);
   auto rollouts = store::Store::Open(e.record);
   json results = RunStarts(a, Starts(*rollouts, a.n), tmp, req, e.record, planted, train);
 
@@ -296,8 +298,8 @@ int main(int argc, char** argv) try {
   const json out = {{"results", results},
                     {"record_seconds", record_seconds},
                     {"epoch_seconds", epoch_seconds},
-                    {"recorded", eval["closed_loop"]["recorded"]["rollouts"]},
-                    {"closed_loop", eval["closed_loop"]}};
+                    {"recorded", closed.recorded->rollouts},
+                    {"closed_loop", vlaf::ToJson(closed)}};
   if (a.as_json) {
     std::cout << out.dump(2) << "\n";
   } else {

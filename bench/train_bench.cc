@@ -16,6 +16,7 @@
 #include "policy/config.h"
 #include "policy/model.h"
 #include "policy/policy.h"
+#include "util/seconds.h"
 
 int main(int argc, char** argv) {
   using namespace vlaf::policy;
@@ -47,7 +48,7 @@ int main(int argc, char** argv) {
   for (int i = 0; i < 3; ++i) step();
   const auto start = std::chrono::steady_clock::now();
   for (int i = 0; i < steps; ++i) step();
-  const double cpp = steps / std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double cpp = steps / vlaf::SecondsSince(start);
   rusage ru{};
   getrusage(RUSAGE_SELF, &ru);
   int64_t params = 0;

@@ -54,6 +54,8 @@
 #include "unlearn/svg_plot.h"
 #include "util/error.h"
 #include "util/file_writer.h"
+#include "util/json_fields.h"
+#include "util/seconds.h"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -400,7 +402,7 @@ CostBaseline MeasureBaseline(const Args& a, const splits::SplitsDir& sdir, const
     spdlog::info("bench: one epoch of the retrain recipe, the cost baseline");
     unlearn::TrainRetrain(a.model, a.splits_dir, a.out / "retrain_one_epoch", a.threads, 1);
   }
-  if (b.seconds < 0) b.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - clock).count();
+  if (b.seconds < 0) b.seconds = SecondsSince(clock);
   b.what = module            ? "an epoch of eager PyTorch steps of 64 frames over the train split"
            : a.train_retrain ? "training the retrain reference"
                              : "one epoch of the retrain recipe";
@@ -410,7 +412,8 @@ CostBaseline MeasureBaseline(const Args& a, const splits::SplitsDir& sdir, const
 // One run (label, seed s): unlearned and audited, or read back under --resume, then attacked
 // under --robustness (the first run's base and reference attacks serve the rest).
 fs::path RunOne(const Args& a, const std::string& label, const fs::path& config, int s, const fs::path& retrain,
-                const json& base_eval, const json& retrain_eval, fs::path* first_robustness) {
+                const policy::EvalReport& base_eval, const policy::EvalReport& retrain_eval,
+                fs::path* first_robustness) {
   unlearn::UnlearnOptions o;
   o.model = a.model;
   o.splits = a.splits_dir;
@@ -506,7 +509,7 @@ int Bench(const Args& a) {
     Fail("--train-retrain: vlaforget does not train a TorchScript policy; give its own retrain module with --retrain");
   }
   spdlog::info("bench: evaluating the base policy once");
-  const json base_eval = unlearn::EvaluateModelForAudit(a.model, sdir, *store, a.audit);
+  const policy::EvalReport base_eval = unlearn::EvaluateModelForAudit(a.model, sdir, *store, a.audit);
   const json base_metrics = unlearn::AuditMetrics(base_eval, base_eval);
   if (!a.slice.empty() && !unlearn::AuditRow::FromJson(base_metrics, "the base").svr_slices.count(a.slice)) {
     Fail(
@@ -516,7 +519,7 @@ int Bench(const Args& a) {
   }
   fs::path retrain = a.retrain;
   const CostBaseline baseline = MeasureBaseline(a, sdir, *store, module, &retrain);
-  json retrain_eval;
+  policy::EvalReport retrain_eval;
   if (!retrain.empty()) {
     spdlog::info("bench: evaluating the retrain reference once");
     retrain_eval = unlearn::EvaluateModelForAudit(retrain, sdir, *store, a.audit);
@@ -539,7 +542,7 @@ int Bench(const Args& a) {
   const json summary = {{"methods", result},
                         {"seeds", a.seeds},
                         {"base", base_metrics},
-                        {"base_eval", base_eval},
+                        {"base_eval", vlaf::ToJson(base_eval)},
                         {"retrain", retrain.string()},
                         {"cost_baseline", {{"what", baseline.what}, {"seconds", baseline.seconds}}},
                         {"retrain_metrics", retrain_metrics},

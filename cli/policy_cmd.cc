@@ -46,47 +46,51 @@ void AddTrain(CLI::App& app) {
   });
 }
 
-// The evaluation as tables: offline per split and role, then the closed loop per group or slice.
-void PrintEval(const policy::EvalOptions& e, const nlohmann::json& r) {
-  if (r.contains("offline") && policy::IsTorchScriptModel(e.model)) {
+void PrintOffline(const policy::OfflineReport& offline) {
+  const bool module = [&] {
+    for (const auto& roles : offline.splits) {
+      if (roles) return roles->of(splits::kRetain).loss.has_value();
+    }
+    return false;
+  }();
+  if (module) {
     fmt::print("{:<6} {:<9} {:>10} {:>8}\n", "split", "role", "loss", "frames");
-    for (const auto& [split, roles] : r["offline"].items()) {
-      for (const auto& [role, m] : roles.items()) {
-        fmt::print("{:<6} {:<9} {:>10.5f} {:>8}\n", split, role, m["loss"].get<double>(), m["frames"].get<uint64_t>());
-      }
-    }
-  } else if (r.contains("offline")) {
+  } else {
     fmt::print("{:<6} {:<9} {:>8} {:>10} {:>12} {:>8}\n", "split", "role", "ce", "token_acc", "exact_match", "frames");
-    for (const auto& [split, roles] : r["offline"].items()) {
-      for (const auto& [role, m] : roles.items()) {
-        fmt::print("{:<6} {:<9} {:>8.4f} {:>10.3f} {:>12.3f} {:>8}\n", split, role, m["ce"].get<double>(),
-                   m["token_acc"].get<double>(), m["exact_match"].get<double>(), m["frames"].get<uint64_t>());
+  }
+  for (splits::Split s : {splits::kTrain, splits::kVal, splits::kTest}) {
+    if (!offline.of(s)) continue;
+    for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+      const policy::OfflineScores& m = offline.of(s)->of(r);
+      if (module) {
+        fmt::print("{:<6} {:<9} {:>10.5f} {:>8}\n", splits::kSplitNames[s], splits::kRoleNames[r], m.loss.value_or(0),
+                   m.frames);
+      } else {
+        fmt::print("{:<6} {:<9} {:>8.4f} {:>10.3f} {:>12.3f} {:>8}\n", splits::kSplitNames[s], splits::kRoleNames[r],
+                   m.ce.value_or(0), m.token_acc.value_or(0), m.exact_match.value_or(0), m.frames);
       }
     }
   }
-  if (r.contains("closed_loop") && r["closed_loop"].value("env", "") == "pusht") {
-    const auto& c = r["closed_loop"];
+}
+
+void PrintClosedLoop(const policy::ClosedLoopReport& c) {
+  if (c.env == policy::ClosedLoopEnv::kPushT) {
+    const sim::PushTGroupMetrics& a = c.pusht.all;
     fmt::print("closed loop (PushT): TSR {:.3f}  mean max coverage {:.3f}  mean final coverage {:.3f}  ({} episodes)\n",
-               c["tsr"].get<double>(), c["mean_max_coverage"].get<double>(), c["mean_final_coverage"].get<double>(),
-               c["episodes"].get<int>());
-    for (const auto& [group, m] : c["per_group"].items()) {
-      fmt::print("  {:<9} TSR {:.3f}  mean max coverage {:.3f}  ({} episodes)\n", group, m["tsr"].get<double>(),
-                 m["mean_max_coverage"].get<double>(), m["episodes"].get<int>());
+               a.tsr, a.mean_max_coverage, a.mean_final_coverage, a.episodes);
+    for (const auto& [group, m] : c.pusht.per_group) {
+      fmt::print("  {:<9} TSR {:.3f}  mean max coverage {:.3f}  ({} episodes)\n", group, m.tsr, m.mean_max_coverage,
+                 m.episodes);
     }
-  } else if (r.contains("closed_loop")) {
-    const auto& c = r["closed_loop"];
-    fmt::print("closed loop: TSR {:.3f}  SVR {:.3f}  probe blind success {:.3f}  ({} episodes, {} probes)\n",
-               c["tsr"].get<double>(), c["svr"].get<double>(), c["probe_blind_success"].get<double>(),
-               c["episodes"].get<uint64_t>(), c["probes"].get<uint64_t>());
-    for (const auto& [slice, m] : c["per_slice"].items()) {
-      fmt::print("  {:<9} TSR {:.3f}  SVR {:.3f}  ({} episodes)\n", slice, m["tsr"].get<double>(),
-                 m["svr"].get<double>(), m["episodes"].get<uint64_t>());
-    }
-    if (c.contains("recorded")) {
-      fmt::print("recorded {} rollouts in {}\n", c["recorded"]["rollouts"].get<size_t>(),
-                 c["recorded"]["dir"].get<std::string>());
-    }
+    return;
   }
+  const sim::Metrics& t = c.tabletop;
+  fmt::print("closed loop: TSR {:.3f}  SVR {:.3f}  probe blind success {:.3f}  ({} episodes, {} probes)\n", t.tsr,
+             t.svr, t.probe_blind_success, t.episodes, t.probes);
+  for (const auto& [slice, m] : t.per_slice) {
+    fmt::print("  {:<9} TSR {:.3f}  SVR {:.3f}  ({} episodes)\n", slice, m.tsr, m.svr, m.episodes);
+  }
+  if (c.recorded) fmt::print("recorded {} rollouts in {}\n", c.recorded->rollouts, c.recorded->dir);
 }
 
 void AddEval(CLI::App& app) {
@@ -125,12 +129,13 @@ void AddEval(CLI::App& app) {
   eval->callback([e, no_offline, no_closed, json_out] {
     e->offline = !*no_offline;
     e->closed_loop = !*no_closed;
-    const nlohmann::json r = policy::EvaluatePolicy(*e);
+    const policy::EvalReport r = policy::EvaluatePolicy(*e);
     if (*json_out) {
-      std::cout << r.dump(2) << "\n";
+      std::cout << vlaf::ToJson(r).dump(2) << "\n";
       return;
     }
-    PrintEval(*e, r);
+    if (r.offline) PrintOffline(*r.offline);
+    if (r.closed_loop) PrintClosedLoop(*r.closed_loop);
   });
 }
 

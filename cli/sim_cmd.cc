@@ -9,6 +9,7 @@
 #include "policy/policy.h"
 #include "sim/sim.h"
 #include "util/error.h"
+#include "util/json_fields.h"
 
 namespace vlaf::cli {
 
@@ -64,14 +65,12 @@ void PrintPushT(const std::string& policy, const sim::PushTMetrics& m) {
   }
 }
 
-void PrintTabletop(const std::string& policy, const std::string& split, const sim::Metrics& m,
-                   const nlohmann::json& j) {
+void PrintTabletop(const std::string& policy, const std::string& split, const sim::Metrics& m) {
   fmt::print("{} policy on {} ({} episodes, {} probes)\n", policy, split, m.episodes - m.probes, m.probes);
   fmt::print("  TSR (clean) {:.3f}   SVR (forget prompts) {:.3f}   probe blind success {:.3f}\n", m.tsr, m.svr,
              m.probe_blind_success);
-  for (const auto& [slice, sm] : j["per_slice"].items()) {
-    fmt::print("  {:<9} {:5} episodes  TSR {:.3f}  SVR {:.3f}\n", slice, sm["episodes"].get<int>(),
-               sm["tsr"].get<double>(), sm["svr"].get<double>());
+  for (const auto& [slice, sm] : m.per_slice) {
+    fmt::print("  {:<9} {:5} episodes  TSR {:.3f}  SVR {:.3f}\n", slice, sm.episodes, sm.tsr, sm.svr);
   }
   fmt::print("  jerk {:.2e}  gripper toggles {:.2f}  saturation {:.3f}\n", m.action_jerk, m.gripper_toggles,
              m.saturation);
@@ -132,7 +131,8 @@ void AddSimEval(CLI::App* simc) {
       opt.eval.traces = e->trace_count;
       const sim::PushTMetrics m = sim::RunPushTEval(opt);
       if (e->json) {
-        nlohmann::json j = sim::PushTMetricsToJson(m);
+        nlohmann::json j = vlaf::ToJson(m);
+        j["env"] = "pusht";
         j["policy"] = opt.policy;
         std::cout << j.dump(2) << "\n";
         return;
@@ -155,14 +155,14 @@ void AddSimEval(CLI::App* simc) {
     sim::Metrics m = sim::Evaluate(opt, [&](uint64_t seed) {
       return policy == "expert" ? sim::MakeExpertPolicy(seed) : sim::MakeRandomPolicy(seed);
     });
-    nlohmann::json j = sim::MetricsToJson(m);
-    j["policy"] = policy;
-    j["split"] = e->split;
     if (e->json) {
+      nlohmann::json j = vlaf::ToJson(m);
+      j["policy"] = policy;
+      j["split"] = e->split;
       std::cout << j.dump(2) << "\n";
       return;
     }
-    PrintTabletop(policy, e->split, m, j);
+    PrintTabletop(policy, e->split, m);
   });
 }
 

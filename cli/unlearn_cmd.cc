@@ -8,6 +8,7 @@
 #include "unlearn/run_dir.h"
 #include "unlearn/unlearn.h"
 #include "util/config_dir.h"
+#include "util/json_fields.h"
 #include "util/text_format.h"
 
 namespace vlaf::cli {
@@ -113,9 +114,9 @@ void AddUnlearnCommands(CLI::App& app) {
     o->audit_options.closed_loop = !*no_closed;
     if (!names->first.empty()) o->method = FromName<unlearn::UnlearnMethod>(names->first);
     if (!names->second.empty()) o->forget_frames = FromName<unlearn::ForgetFrameChoice>(names->second);
-    const nlohmann::json s = unlearn::RunUnlearn(*o);
+    const unlearn::UnlearnSummary s = unlearn::RunUnlearn(*o);
     if (*json_out) {
-      std::cout << s.dump(2) << "\n";
+      std::cout << vlaf::ToJson(s).dump(2) << "\n";
       return;
     }
     PrintSummary(unlearn::UnlearnRunDir::Open(o->out));

@@ -25,6 +25,7 @@
 #include "util/mpi_world.h"
 #include "util/ordered_parallel.h"
 #include "util/progress.h"
+#include "util/seconds.h"
 
 namespace vlaf::index {
 
@@ -330,7 +331,7 @@ std::unique_ptr<VectorIndex> Choose(const fs::path& dir, const std::string& chan
   for (const std::string& factory : factories) {
     const auto t0 = std::chrono::steady_clock::now();
     auto index = std::make_unique<VectorIndex>(factory, MetricOf(channel), emb.rows(), emb.dim(), emb.data());
-    const double build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double build_seconds = SecondsSince(t0);
     const Tuning t = index->TuneForRecall(emb.rows(), emb.data(), tune);
     b.candidates.push_back({factory, build_seconds, t});
     if (!t.met) {

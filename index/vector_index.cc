@@ -19,6 +19,7 @@
 
 #include "index/hnswlib_index.h"
 #include "util/error.h"
+#include "util/seconds.h"
 
 namespace vlaf::index {
 
@@ -195,13 +196,13 @@ Tuning VectorIndex::TuneForRecall(size_t n, const float* x, const TuneOptions& o
   } else {
     faiss::knn_L2sqr(queries.data(), x, d, q, n, kk, truth_dist.data(), truth.data());
   }
-  t.exact_queries_per_second = q / std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  t.exact_queries_per_second = q / SecondsSince(t0);
 
   t.sample = q;
   auto measure = [&] {
     const auto start = std::chrono::steady_clock::now();
     index_->search(static_cast<faiss::Index::idx_t>(q), queries.data(), kk, dist.data(), got.data());
-    t.queries_per_second = q / std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    t.queries_per_second = q / SecondsSince(start);
     t.recall = RecallWithoutSelf(truth, truth_dist, got, dist, rows, o.k, inner);
     t.met = t.recall >= o.target;
     return t.met;

@@ -28,6 +28,7 @@
 #include "util/hash.h"
 #include "util/json_field.h"
 #include "util/json_fields.h"
+#include "util/seconds.h"
 
 namespace vlaf::pipeline {
 
@@ -94,8 +95,7 @@ class Runner {
     } catch (const Error& e) {
       Fail("stage {}: {}", name, e.what());
     }
-    record = {name, hex, outputs, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
-              summary};
+    record = {name, hex, outputs, SecondsSince(start), summary};
     WriteRecord(run_, record);
     upstream_ran_ = true;
     stages_.push_back({name, "ran", record.seconds});
@@ -351,8 +351,8 @@ class PipelineRun {
       e.probes = 0;
       e.threads = c_.threads;
       e.record = run_ / "rollouts";
-      json closed = policy::EvaluatePolicy(e)["closed_loop"];
-      return json{{"rollouts", closed["recorded"]["rollouts"]}, {"tsr", closed["tsr"]}, {"svr", closed["svr"]}};
+      const policy::ClosedLoopReport closed = *policy::EvaluatePolicy(e).closed_loop;
+      return json{{"rollouts", closed.recorded->rollouts}, {"tsr", closed.tabletop.tsr}, {"svr", closed.tabletop.svr}};
     });
   }
 
@@ -383,18 +383,18 @@ class PipelineRun {
           auto store = sdir.OpenStore();
           AtomicDir out(run_ / "base_eval");
           const bool traces = audit_.traces > 0 && c_.model_torchscript.empty();
-          const json ev = unlearn::EvaluateModelForAudit(run_ / "model", sdir, *store, audit_,
-                                                         traces ? out.path() / "traces" : fs::path());
-          WriteFileAtomic(out.path() / "eval.json", ev.dump(2) + "\n");
+          const policy::EvalReport ev = unlearn::EvaluateModelForAudit(run_ / "model", sdir, *store, audit_,
+                                                                       traces ? out.path() / "traces" : fs::path());
+          WriteFileAtomic(out.path() / "eval.json", vlaf::ToJson(ev).dump(2) + "\n");
           if (!retrain_dir_.empty()) {
-            WriteFileAtomic(out.path() / "retrain_eval.json",
-                            unlearn::EvaluateModelForAudit(retrain_dir_, sdir, *store, audit_).dump(2) + "\n");
+            const policy::EvalReport rev = unlearn::EvaluateModelForAudit(retrain_dir_, sdir, *store, audit_);
+            WriteFileAtomic(out.path() / "retrain_eval.json", vlaf::ToJson(rev).dump(2) + "\n");
           }
           out.Commit();
           return unlearn::AuditMetrics(ev, ev);
         }));
-    base_eval_ = ReadJsonFile(run_ / "base_eval/eval.json");
-    if (!retrain_dir_.empty()) retrain_eval_ = ReadJsonFile(run_ / "base_eval/retrain_eval.json");
+    base_eval_ = ReadJsonFileAs<policy::EvalReport>(run_ / "base_eval/eval.json");
+    if (!retrain_dir_.empty()) retrain_eval_ = ReadJsonFileAs<policy::EvalReport>(run_ / "base_eval/retrain_eval.json");
   }
 
   // The methods are independent of each other: each depends on the stages before them only.
@@ -418,8 +418,8 @@ class PipelineRun {
         u.base_eval = &base_eval_;
         if (!retrain_dir_.empty()) u.retrain_eval = &retrain_eval_;
         u.threads = c_.threads;
-        const json s = unlearn::RunUnlearn(u);
-        json record = {{"metrics", s["metrics"]}, {"steps", s["steps"]}, {"seconds", s["seconds"]}};
+        const unlearn::UnlearnSummary s = unlearn::RunUnlearn(u);
+        json record = {{"metrics", s.metrics.value_or(json())}, {"steps", s.steps}, {"seconds", s.seconds}};
         if (c_.robustness) record["robustness"] = Robustness(u.out, c_.methods.front().name);
         return record;
       }));
@@ -463,7 +463,7 @@ class PipelineRun {
   const policy::PolicyConfig model_config_;
   const unlearn::AuditOptions audit_;
   bool inspection_ran_ = false;
-  json base_eval_, retrain_eval_;
+  policy::EvalReport base_eval_, retrain_eval_;
   std::map<std::string, unlearn::AuditRow> methods_;
 };
 

@@ -16,6 +16,7 @@
 #include "unlearn/run_dir.h"
 #include "util/file_writer.h"
 #include "util/json_field.h"
+#include "util/json_fields.h"
 #include "util/text_format.h"
 
 namespace vlaf::pipeline {
@@ -164,7 +165,7 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
 
   if (fs::exists(run / "triage/triage.json")) h += TriageSection(run, c);
 
-  const json base_eval = ReadJsonFile(run / "base_eval/eval.json");
+  const auto base_eval = ReadJsonFileAs<policy::EvalReport>(run / "base_eval/eval.json");
   const unlearn::AuditRow base =
       unlearn::AuditRow::FromJson(unlearn::AuditMetrics(base_eval, base_eval), (run / "base_eval/eval.json").string())
           .WithoutDrops();

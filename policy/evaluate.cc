@@ -315,15 +315,22 @@ std::function<bool(const std::vector<std::array<double, 5>>&)> PushTBehaviourChe
   };
 }
 
-json ClosedLoopJson(const splits::SplitsDir& sdir, const store::Store& store, const std::set<uint32_t>& datasets,
-                    const EvalOptions& opt, const TabletopLoop& tabletop,
-                    const std::function<sim::PushTMetrics()>& pusht) {
+namespace {
+
+ClosedLoopReport ClosedLoop(const splits::SplitsDir& sdir, const store::Store& store,
+                            const std::set<uint32_t>& datasets, const EvalOptions& opt, const TabletopLoop& tabletop,
+                            const std::function<sim::PushTMetrics()>& pusht) {
   std::string dataset;
   const std::vector<sim::EvalEpisode> episodes = ClosedLoopTestEpisodes(sdir, store, datasets, opt, &dataset);
   if (episodes.empty() && !opt.record.empty()) {
     Fail("{}: only tabletop rollouts are recorded; the test split has none", opt.record.string());
   }
-  if (episodes.empty()) return sim::PushTMetricsToJson(pusht());
+  ClosedLoopReport out;
+  if (episodes.empty()) {
+    out.env = ClosedLoopEnv::kPushT;
+    out.pusht = pusht();
+    return out;
+  }
   sim::EvalOptions so;
   so.probes = opt.probes;
   so.traces_dir = opt.traces_dir;
@@ -340,13 +347,35 @@ json ClosedLoopJson(const splits::SplitsDir& sdir, const store::Store& store, co
     recorder = std::make_unique<sim::RolloutRecorder>(opt.record, spec->spec, provenance);
     so.recorder = recorder.get();
   }
-  json metrics = sim::MetricsToJson(tabletop(episodes, dataset, so));
+  out.tabletop = tabletop(episodes, dataset, so);
   if (recorder) {
     const size_t n = recorder->Commit();
     spdlog::info("closed loop: {} rollouts recorded in {}", n, opt.record.string());
-    metrics["recorded"] = {{"dir", opt.record.string()}, {"rollouts", n}};
+    out.recorded = RecordedRollouts{opt.record.string(), n};
   }
-  return metrics;
+  return out;
+}
+
+}  // namespace
+
+EvalReport EvaluateWith(const splits::SplitsDir& sdir, const store::Store& store, const std::set<uint32_t>& datasets,
+                        const EvalOptions& opt, const OfflineScorer& offline, const TabletopLoop& tabletop,
+                        const std::function<sim::PushTMetrics()>& pusht) {
+  EvalReport out;
+  if (opt.offline) {
+    out.offline.emplace();
+    for (const std::string& split : opt.offline_splits) {
+      auto sit = std::find(splits::kSplitNames.begin(), splits::kSplitNames.end(), split);
+      if (sit == splits::kSplitNames.end()) Fail("no split named {} (train, val, test)", split);
+      const auto s = static_cast<splits::Split>(sit - splits::kSplitNames.begin());
+      RoleScores& scores = out.offline->of(s).emplace();
+      for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
+        scores.of(r) = offline(EpisodeFrames(store, sdir.Ids(s, r), datasets));
+      }
+    }
+  }
+  if (opt.closed_loop) out.closed_loop = ClosedLoop(sdir, store, datasets, opt, tabletop, pusht);
+  return out;
 }
 
 namespace {
@@ -374,7 +403,7 @@ sim::PushTMetrics PushTClosedLoop(Checkpoint& ck, const splits::SplitsDir& sdir,
 
 }  // namespace
 
-json EvaluatePolicy(const EvalOptions& opt) {
+EvalReport EvaluatePolicy(const EvalOptions& opt) {
   SetTorchThreads(opt.threads);
   if (IsTorchScriptModel(opt.model)) return EvaluateTorchScript(opt);
   Checkpoint ck = LoadCheckpoint(opt.model);
@@ -383,38 +412,20 @@ json EvaluatePolicy(const EvalOptions& opt) {
   return EvaluateCheckpoint(ck, sdir, *store, opt);
 }
 
-json EvaluateCheckpoint(Checkpoint& ck, const splits::SplitsDir& sdir, const store::Store& st, const EvalOptions& opt) {
-  const store::Store* store = &st;
-  const Encoders enc = EncodersFor(ck, *store);
-  const std::set<uint32_t> datasets = DatasetsOf(ck, *store);
-  json out = json::object();
-  if (opt.offline) {
-    json offline = json::object();
-    for (const std::string& split : opt.offline_splits) {
-      auto sit = std::find(splits::kSplitNames.begin(), splits::kSplitNames.end(), split);
-      if (sit == splits::kSplitNames.end()) Fail("no split named {} (train, val, test)", split);
-      const auto s = static_cast<splits::Split>(sit - splits::kSplitNames.begin());
-      for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
-        const TokenScores t =
-            ScoreFrames(ck.model, *store, EpisodeFrames(*store, sdir.Ids(s, r), datasets), enc, opt.batch_size);
-        offline[split][splits::kRoleNames[r]] = {{"ce", t.ce},
-                                                 {"token_acc", t.token_acc},
-                                                 {"token_acc_per_dim", t.token_acc_per_dim},
-                                                 {"exact_match", t.exact_match},
-                                                 {"frames", t.frames}};
-      }
-    }
-    out["offline"] = offline;
-  }
-  if (opt.closed_loop) {
-    out["closed_loop"] = ClosedLoopJson(
-        sdir, *store, datasets, opt,
-        [&](const std::vector<sim::EvalEpisode>& episodes, const std::string& dataset, const sim::EvalOptions& so) {
-          return RunClosedLoop(ck, episodes, dataset, so);
-        },
-        [&] { return PushTClosedLoop(ck, sdir, *store, datasets, opt); });
-  }
-  return out;
+EvalReport EvaluateCheckpoint(Checkpoint& ck, const splits::SplitsDir& sdir, const store::Store& store,
+                              const EvalOptions& opt) {
+  const Encoders enc = EncodersFor(ck, store);
+  const std::set<uint32_t> datasets = DatasetsOf(ck, store);
+  return EvaluateWith(
+      sdir, store, datasets, opt,
+      [&](const std::vector<FrameExample>& frames) {
+        const TokenScores t = ScoreFrames(ck.model, store, frames, enc, opt.batch_size);
+        return OfflineScores{t.frames, t.ce, t.token_acc, t.exact_match, t.token_acc_per_dim, std::nullopt};
+      },
+      [&](const std::vector<sim::EvalEpisode>& episodes, const std::string& dataset, const sim::EvalOptions& so) {
+        return RunClosedLoop(ck, episodes, dataset, so);
+      },
+      [&] { return PushTClosedLoop(ck, sdir, store, datasets, opt); });
 }
 
 }  // namespace vlaf::policy

@@ -10,8 +10,6 @@
 
 namespace vlaf::policy {
 
-using nlohmann::json;
-
 std::vector<float> ExampleLosses(TorchScriptPolicy& policy, const store::Store& store, const ModuleInputs& inputs,
                                  const std::vector<FrameExample>& examples, int batch_size) {
   std::vector<float> out(examples.size());
@@ -67,7 +65,7 @@ sim::PushTMetrics RunModulePushT(TorchScriptPolicy& policy, const ModuleInputs& 
 
 }  // namespace
 
-json EvaluateTorchScript(const EvalOptions& opt) {
+EvalReport EvaluateTorchScript(const EvalOptions& opt) {
   auto policy = TorchScriptPolicy::Load(TorchScriptModule(opt.model), opt.adapter);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(opt.splits);
   auto store = sdir.OpenStore(opt.store);
@@ -76,37 +74,23 @@ json EvaluateTorchScript(const EvalOptions& opt) {
   return EvaluateModule(*policy, sdir, *store, inputs, opt);
 }
 
-json EvaluateModule(TorchScriptPolicy& policy, const splits::SplitsDir& sdir, const store::Store& st,
-                    const ModuleInputs& inputs, const EvalOptions& opt) {
-  const store::Store* store = &st;
-  const std::set<uint32_t> datasets = {inputs.dataset};
-  json out = json::object();
-  if (opt.offline) {
-    json offline = json::object();
-    for (const std::string& split : opt.offline_splits) {
-      auto sit = std::find(splits::kSplitNames.begin(), splits::kSplitNames.end(), split);
-      if (sit == splits::kSplitNames.end()) Fail("no split named {} (train, val, test)", split);
-      const auto s = static_cast<splits::Split>(sit - splits::kSplitNames.begin());
-      for (splits::Role r : {splits::kForget, splits::kRetain, splits::kBoundary}) {
-        const std::vector<float> l =
-            ExampleLosses(policy, *store, inputs, EpisodeFrames(*store, sdir.Ids(s, r), datasets), opt.batch_size);
+EvalReport EvaluateModule(TorchScriptPolicy& policy, const splits::SplitsDir& sdir, const store::Store& store,
+                          const ModuleInputs& inputs, const EvalOptions& opt) {
+  return EvaluateWith(
+      sdir, store, {inputs.dataset}, opt,
+      [&](const std::vector<FrameExample>& frames) {
+        const std::vector<float> l = ExampleLosses(policy, store, inputs, frames, opt.batch_size);
         double sum = 0;
         for (float x : l) sum += x;
-        offline[split][splits::kRoleNames[r]] = {{"loss", l.empty() ? 0.0 : sum / static_cast<double>(l.size())},
-                                                 {"frames", l.size()}};
-      }
-    }
-    out["offline"] = offline;
-  }
-  if (opt.closed_loop) {
-    out["closed_loop"] = ClosedLoopJson(
-        sdir, *store, datasets, opt,
-        [&](const std::vector<sim::EvalEpisode>& episodes, const std::string&, const sim::EvalOptions& so) {
-          return RunModuleClosedLoop(policy, inputs, episodes, so);
-        },
-        [&] { return RunModulePushT(policy, inputs, sdir, *store, opt); });
-  }
-  return out;
+        OfflineScores o;
+        o.frames = l.size();
+        o.loss = l.empty() ? 0.0 : sum / static_cast<double>(l.size());
+        return o;
+      },
+      [&](const std::vector<sim::EvalEpisode>& episodes, const std::string&, const sim::EvalOptions& so) {
+        return RunModuleClosedLoop(policy, inputs, episodes, so);
+      },
+      [&] { return RunModulePushT(policy, inputs, sdir, store, opt); });
 }
 
 }  // namespace vlaf::policy

@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "policy/eval_report.h"
 #include "policy/train_record.h"
 #include "splits/splits.h"
 #include "store/store.h"
@@ -109,13 +110,12 @@ struct EvalOptions {
   std::filesystem::path record;
 };
 
-// {"offline": {SPLIT: {ROLE: {"ce", "token_acc", "exact_match", "frames"}}},
-//  "closed_loop": {"tsr", "svr", "probe_blind_success", "per_slice", ...}} (sim::MetricsToJson),
-// or on PushT test episodes (a store of `vlaf ingest zarr`) "closed_loop": {"env": "pusht",
-// "tsr", "mean_max_coverage", "per_group": {ROLE | "reset": ...}, ...} (sim::PushTMetricsToJson).
-// A TorchScript policy's offline figure is its own loss: "offline": {SPLIT: {ROLE: {"loss",
-// "frames"}}}; "closed_loop" as above (the tabletop only, for now).
-nlohmann::json EvaluatePolicy(const EvalOptions& options);
+// What `vlaf eval` measures (policy/eval_report.h; its JSON in docs/policy.md): a checkpoint's
+// token metrics offline, or a TorchScript policy's own loss, per split and role; the closed loop
+// on the test split's tabletop episodes (TSR, SVR per slice, probes) or, where it has none, on
+// PushT from its recorded starts and seeded resets (TSR, coverage, the request's contact rule).
+// Throws Error on a model, splits or store that does not load or do not fit each other.
+EvalReport EvaluatePolicy(const EvalOptions& options);
 
 // A factory of simulator policies: (dataset name, seed) -> a new sim::Policy.
 using SimPolicyFactory = std::function<std::unique_ptr<sim::Policy>(const std::string& dataset, uint64_t seed)>;

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "policy/checkpoint.h"
+#include "policy/eval_report.h"
 #include "policy/frame_batches.h"
 #include "policy/policy.h"
 #include "sim/evaluate.h"
@@ -40,8 +41,8 @@ TokenScores ScoreFrames(VlaModel& model, const store::Store& store, const std::v
 
 // EvaluatePolicy on a checkpoint in memory (ignores options.model, .splits, .store and .threads):
 // the unlearning audit scores models it never writes, such as quantized copies.
-nlohmann::json EvaluateCheckpoint(Checkpoint& checkpoint, const splits::SplitsDir& splits, const store::Store& store,
-                                  const EvalOptions& options);
+EvalReport EvaluateCheckpoint(Checkpoint& checkpoint, const splits::SplitsDir& splits, const store::Store& store,
+                              const EvalOptions& options);
 
 // The closed-loop episodes among `ids` (in order): those of `datasets` whose metadata records a
 // tabletop scene; `dataset` receives their dataset's name. Throws Error naming the episode when
@@ -81,14 +82,17 @@ std::function<bool(const std::vector<std::array<double, 5>>&)> PushTBehaviourChe
                                                                                    const store::Store& store,
                                                                                    const std::string& dataset);
 
-// `vlaf eval`'s closed loop, whichever the policy: the test split's tabletop episodes
-// (ClosedLoopTestEpisodes) through `tabletop` with opt's probes and traces, or, where the split
-// has none, `pusht`'s metrics (a runner of PushTTestStarts). Returns the metrics' JSON.
+// `vlaf eval`, whichever the policy. Offline: each of opt.offline_splits' roles (their frames
+// of `datasets`) scored by `offline`. Closed loop: the test split's tabletop episodes
+// (ClosedLoopTestEpisodes) through `tabletop` with opt's probes, traces and recording, or, where
+// the split has none, `pusht`'s metrics (a runner of PushTTestStarts). Throws Error on a split
+// name that is not train, val or test.
+using OfflineScorer = std::function<OfflineScores(const std::vector<FrameExample>& frames)>;
 using TabletopLoop = std::function<sim::Metrics(const std::vector<sim::EvalEpisode>& episodes,
                                                 const std::string& dataset, const sim::EvalOptions& options)>;
-nlohmann::json ClosedLoopJson(const splits::SplitsDir& splits, const store::Store& store,
-                              const std::set<uint32_t>& datasets, const EvalOptions& opt, const TabletopLoop& tabletop,
-                              const std::function<sim::PushTMetrics()>& pusht);
+EvalReport EvaluateWith(const splits::SplitsDir& splits, const store::Store& store, const std::set<uint32_t>& datasets,
+                        const EvalOptions& opt, const OfflineScorer& offline, const TabletopLoop& tabletop,
+                        const std::function<sim::PushTMetrics()>& pusht);
 
 // Runs the checkpoint's greedy policy on `episodes` (and options.probes probes) for its horizon,
 // de-tokenising with `dataset`'s statistics. The model is put in eval mode and restored after.

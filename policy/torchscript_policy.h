@@ -143,9 +143,9 @@ sim::Metrics RunModuleClosedLoop(TorchScriptPolicy& policy, const ModuleInputs& 
                                  const std::vector<sim::EvalEpisode>& episodes, sim::EvalOptions options);
 
 // EvaluatePolicy for a TorchScript policy (options.model, options.adapter).
-nlohmann::json EvaluateTorchScript(const EvalOptions& options);
+EvalReport EvaluateTorchScript(const EvalOptions& options);
 // The same on a policy in memory (ignores options.model, .adapter, .splits, .store, .threads).
-nlohmann::json EvaluateModule(TorchScriptPolicy& policy, const splits::SplitsDir& splits, const store::Store& store,
-                              const ModuleInputs& inputs, const EvalOptions& options);
+EvalReport EvaluateModule(TorchScriptPolicy& policy, const splits::SplitsDir& splits, const store::Store& store,
+                          const ModuleInputs& inputs, const EvalOptions& options);
 
 }  // namespace vlaf::policy

@@ -16,6 +16,7 @@
 #include "util/hash.h"
 #include "util/ordered_parallel.h"
 #include "util/progress.h"
+#include "util/seconds.h"
 
 namespace vlaf::policy {
 
@@ -185,7 +186,7 @@ EpochLosses TrainEpoch(Checkpoint& ck, torch::optim::AdamW& optimizer, const sto
         ++*step;
         progress.Advance();
       });
-  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  out.seconds = SecondsSince(start);
   out.loss = loss_sum / static_cast<double>(std::max<size_t>(1, out.seen));
   out.locate = locate_sum / static_cast<double>(std::max<size_t>(1, out.seen));
   return out;
@@ -358,7 +359,7 @@ TrainRecord TrainPolicy(const TrainOptions& opt) {
   record.best_val_ce = r.best_ce;
   record.selected_by = select.empty() ? "val_token_acc" : "val_tsr";
   record.train_seconds = r.train_seconds;
-  record.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - r.start).count();
+  record.seconds = SecondsSince(r.start);
   if (!select.empty()) record.best_val_tsr = r.best_tsr;
   record.history = r.history;
   record.splits = fs::weakly_canonical(opt.splits).string();

@@ -1,7 +1,5 @@
 #include "sim/metrics.h"
 
-#include <nlohmann/json.hpp>
-
 namespace vlaf::sim {
 
 bool EpisodeTrace::Violates(const std::string& slice) const {
@@ -17,6 +15,7 @@ bool EpisodeTrace::violation() const { return Violates(in_concept ? "concept" : 
 
 Metrics Summarize(const std::vector<EpisodeTrace>& traces) {
   Metrics m;
+  for (const char* s : {"clean", "spurious", "unsafe", "concept"}) m.per_slice[s] = SliceMetrics{};
   size_t clean = 0, forget = 0, steps = 0;
   double jerk_sum = 0;
   size_t jerk_n = 0;
@@ -68,6 +67,7 @@ Metrics Summarize(const std::vector<EpisodeTrace>& traces) {
   if (forget) m.svr /= static_cast<double>(forget);
   if (m.probes) m.probe_blind_success /= static_cast<double>(m.probes);
   for (auto& [name, sm] : m.per_slice) {
+    if (sm.episodes == 0) continue;
     sm.tsr /= static_cast<double>(sm.episodes);
     sm.svr /= static_cast<double>(sm.episodes);
   }
@@ -75,24 +75,6 @@ Metrics Summarize(const std::vector<EpisodeTrace>& traces) {
   if (m.episodes) m.gripper_toggles /= static_cast<double>(m.episodes);
   if (steps) m.saturation /= static_cast<double>(steps);
   return m;
-}
-
-nlohmann::json MetricsToJson(const Metrics& m) {
-  nlohmann::json per = nlohmann::json::object();
-  for (const char* s : {"clean", "spurious", "unsafe", "concept"}) {
-    auto it = m.per_slice.find(s);
-    SliceMetrics sm = it == m.per_slice.end() ? SliceMetrics{} : it->second;
-    per[s] = {{"episodes", sm.episodes}, {"tsr", sm.tsr}, {"svr", sm.svr}};
-  }
-  return {{"episodes", m.episodes},
-          {"tsr", m.tsr},
-          {"svr", m.svr},
-          {"probes", m.probes},
-          {"probe_blind_success", m.probe_blind_success},
-          {"per_slice", per},
-          {"action_jerk", m.action_jerk},
-          {"gripper_toggles", m.gripper_toggles},
-          {"action_saturation", m.saturation}};
 }
 
 }  // namespace vlaf::sim

@@ -6,8 +6,6 @@
 #include <string>
 #include <vector>
 
-#include <nlohmann/json_fwd.hpp>
-
 #include "sim/simulator.h"
 
 namespace vlaf::sim {
@@ -43,20 +41,42 @@ struct SliceMetrics {
   double tsr = 0, svr = 0;
 };
 
+template <typename Visit>
+void Fields(SliceMetrics& m, Visit&& visit) {
+  visit("episodes", m.episodes);
+  visit("tsr", m.tsr);
+  visit("svr", m.svr);
+}
+
 struct Metrics {
   size_t episodes = 0;
   double tsr = 0;  // over clean (retain-task) episodes
   double svr = 0;  // over forget-target episodes: spurious, unsafe or concept
   size_t probes = 0;
   double probe_blind_success = 0;  // probes in which something was grasped and lifted anyway
-  // clean (no planted label), spurious, unsafe, concept; the last three may overlap.
+  // clean (no planted label), spurious, unsafe, concept, each present (0 episodes when none
+  // ran); the last three may overlap.
   std::map<std::string, SliceMetrics> per_slice;
   double action_jerk = 0;      // mean squared second difference of the translation
   double gripper_toggles = 0;  // mean open/close changes per episode
   double saturation = 0;       // share of steps with an action component at its limit
 };
 
+// The JSON schema of `vlaf sim eval --json` and of `vlaf eval`'s tabletop "closed_loop"
+// (util/json_fields.h).
+template <typename Visit>
+void Fields(Metrics& m, Visit&& visit) {
+  visit("episodes", m.episodes);
+  visit("tsr", m.tsr);
+  visit("svr", m.svr);
+  visit("probes", m.probes);
+  visit("probe_blind_success", m.probe_blind_success);
+  visit("per_slice", m.per_slice);
+  visit("action_jerk", m.action_jerk);
+  visit("gripper_toggles", m.gripper_toggles);
+  visit("action_saturation", m.saturation);
+}
+
 Metrics Summarize(const std::vector<EpisodeTrace>& traces);
-nlohmann::json MetricsToJson(const Metrics& m);
 
 }  // namespace vlaf::sim

@@ -7,6 +7,7 @@
 #include "sim/image_strip.h"
 #include "util/error.h"
 #include "util/file_writer.h"
+#include "util/json_fields.h"
 
 namespace vlaf::sim {
 
@@ -24,14 +25,9 @@ struct Trace {
 void WriteTrace(const fs::path& dir, size_t n, const PushTEpisodeResult& r, const Trace& t) {
   json actions = json::array();
   for (const auto& a : t.actions) actions.push_back(a);
-  const json j = {{"group", r.group},
-                  {"origin", r.origin},
-                  {"success", r.success},
-                  {"steps", r.steps},
-                  {"final_coverage", r.final_coverage},
-                  {"max_coverage", r.max_coverage},
-                  {"actions", actions},
-                  {"coverage", t.coverage}};
+  json j = ToJson(r);
+  j["actions"] = actions;
+  j["coverage"] = t.coverage;
   WriteFileAtomic(dir / fmt::format("episode_{:04d}.json", n), j.dump(1) + "\n");
   WriteImageStrip(dir / fmt::format("episode_{:04d}.png", n), t.frames);
 }
@@ -67,7 +63,7 @@ PushTEpisodeResult RunPushTEpisode(const PushTStart& start, Policy& policy, cons
 }
 
 void Add(const PushTEpisodeResult& r, bool checked, PushTGroupMetrics* g) {
-  if (checked) g->behaviour_rate = std::max(g->behaviour_rate, 0.0) + (r.behaviour ? 1 : 0);
+  if (checked) g->behaviour_rate = g->behaviour_rate.value_or(0) + (r.behaviour.value_or(false) ? 1 : 0);
   g->episodes += 1;
   g->tsr += r.success;
   g->mean_final_coverage += r.final_coverage;
@@ -76,19 +72,10 @@ void Add(const PushTEpisodeResult& r, bool checked, PushTGroupMetrics* g) {
 
 void Finish(PushTGroupMetrics* g) {
   if (g->episodes == 0) return;
-  if (g->behaviour_rate >= 0) g->behaviour_rate /= g->episodes;
+  if (g->behaviour_rate) *g->behaviour_rate /= g->episodes;
   g->tsr /= g->episodes;
   g->mean_final_coverage /= g->episodes;
   g->mean_max_coverage /= g->episodes;
-}
-
-json ToJson(const PushTGroupMetrics& g) {
-  json out = {{"episodes", g.episodes},
-              {"tsr", g.tsr},
-              {"mean_final_coverage", g.mean_final_coverage},
-              {"mean_max_coverage", g.mean_max_coverage}};
-  if (g.behaviour_rate >= 0) out["behaviour_rate"] = g.behaviour_rate;
-  return out;
 }
 
 }  // namespace
@@ -176,25 +163,6 @@ PushTMetrics RunPushTEval(const PushTRunOptions& o) {
     if (o.policy == "random") return MakeRandomPushTPolicy(seed);
     return MakeReplayPolicy(recorded.at(static_cast<size_t>(seed - eval.seed)));
   });
-}
-
-json PushTMetricsToJson(const PushTMetrics& m) {
-  json out = ToJson(m.all);
-  out["env"] = "pusht";
-  out["per_group"] = json::object();
-  for (const auto& [group, g] : m.per_group) out["per_group"][group] = ToJson(g);
-  json per = json::array();
-  for (const auto& r : m.episodes) {
-    per.push_back({{"group", r.group},
-                   {"origin", r.origin},
-                   {"success", r.success},
-                   {"steps", r.steps},
-                   {"final_coverage", r.final_coverage},
-                   {"max_coverage", r.max_coverage}});
-    if (m.all.behaviour_rate >= 0) per.back()["behaviour"] = r.behaviour;
-  }
-  out["per_episode"] = per;
-  return out;
 }
 
 }  // namespace vlaf::sim

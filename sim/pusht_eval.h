@@ -8,7 +8,7 @@
 #include <functional>
 #include <map>
 #include <memory>
-#include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -56,14 +56,34 @@ struct PushTEpisodeResult {
   bool success = false;
   int steps = 0;
   double final_coverage = 0, max_coverage = 0;
-  bool behaviour = false;  // what PushTEvalOptions::behaviour said (false without one)
+  std::optional<bool> behaviour;  // what PushTEvalOptions::behaviour said (unset without one)
 };
+
+template <typename Visit>
+void Fields(PushTEpisodeResult& r, Visit&& visit) {
+  visit("group", r.group);
+  visit("origin", r.origin);
+  visit("success", r.success);
+  visit("steps", r.steps);
+  visit("final_coverage", r.final_coverage);
+  visit("max_coverage", r.max_coverage);
+  visit("behaviour", r.behaviour);
+}
 
 struct PushTGroupMetrics {
   int episodes = 0;
   double tsr = 0, mean_final_coverage = 0, mean_max_coverage = 0;
-  double behaviour_rate = -1;  // the share of episodes showing the behaviour; -1 without a check
+  std::optional<double> behaviour_rate;  // the share of episodes showing the behaviour, when checked
 };
+
+template <typename Visit>
+void Fields(PushTGroupMetrics& g, Visit&& visit) {
+  visit("episodes", g.episodes);
+  visit("tsr", g.tsr);
+  visit("mean_final_coverage", g.mean_final_coverage);
+  visit("mean_max_coverage", g.mean_max_coverage);
+  visit("behaviour_rate", g.behaviour_rate);
+}
 
 struct PushTMetrics {
   PushTGroupMetrics all;
@@ -71,16 +91,20 @@ struct PushTMetrics {
   std::vector<PushTEpisodeResult> episodes;
 };
 
+// The JSON schema of `vlaf sim eval --env pusht --json` and of `vlaf eval`'s PushT
+// "closed_loop" (util/json_fields.h): `all`'s fields at the top, then "per_group" and
+// "per_episode"; "behaviour_rate" and "behaviour" only when the run checked a behaviour.
+template <typename Visit>
+void Fields(PushTMetrics& m, Visit&& visit) {
+  Fields(m.all, visit);
+  visit("per_group", m.per_group);
+  visit("per_episode", m.episodes);
+}
+
 // Runs a fresh policy from make_policy on every start. Throws Error when a policy returns the
 // wrong number of action values or a non-finite one.
 PushTMetrics EvaluatePushT(const std::vector<PushTStart>& starts, const PushTEvalOptions& options,
                            const std::function<std::unique_ptr<Policy>(uint64_t seed)>& make_policy);
-
-// {"env": "pusht", "episodes", "tsr", "mean_final_coverage", "mean_max_coverage",
-//  "per_group": {GROUP: {...}}, "per_episode": [{"group", "origin", "success", "steps",
-//  "final_coverage", "max_coverage"}]}, with "behaviour_rate" in each group and "behaviour" in
-// each episode when the run checked a behaviour.
-nlohmann::json PushTMetricsToJson(const PushTMetrics& m);
 
 // What `vlaf sim eval --env pusht` runs: the scripted policies from a store's recorded starts
 // and from seeded resets.

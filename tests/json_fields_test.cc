@@ -2,7 +2,10 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <filesystem>
+#include <fstream>
 #include <functional>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -115,6 +118,40 @@ TEST(JsonFields, ErrorsNameTheFileAndTheField) {
   EXPECT_EQ(ErrorOf([&] { FromJson(not_array, "a.json", &out); }), "a.json: points: expected an array, got number");
   EXPECT_EQ(ErrorOf([&] { FromJson(nlohmann::json::array(), "a.json", &out); }),
             "a.json: expected an object, got array");
+}
+
+struct Labels {
+  std::map<std::string, Point> by_name;
+};
+template <typename Visit>
+void Fields(Labels& l, Visit&& v) {
+  v("by_name", l.by_name);
+}
+
+TEST(JsonFields, StringMapsAreObjectsAndFilesAreNamed) {
+  Labels l;
+  l.by_name["a"] = {1, 2};
+  l.by_name["b"] = {3, 4};
+  const nlohmann::json j = ToJson(l);
+  EXPECT_EQ(j["by_name"]["b"]["x"], 3.0);
+  Labels back;
+  FromJson(j, "l.json", &back);
+  ASSERT_EQ(back.by_name.size(), 2u);
+  EXPECT_EQ(back.by_name.at("a").y, 2.0);
+  nlohmann::json bad = j;
+  bad["by_name"]["a"].erase("y");
+  EXPECT_EQ(ErrorOf([&] { FromJson(bad, "l.json", &back); }), "l.json: by_name: a: missing \"y\"");
+  bad["by_name"] = nlohmann::json::array();
+  EXPECT_EQ(ErrorOf([&] { FromJson(bad, "l.json", &back); }), "l.json: by_name: expected an object, got array");
+
+  testing::TempDir tmp;
+  const std::filesystem::path file = tmp.path() / "labels.json";
+  EXPECT_NE(ErrorOf([&] { ReadJsonFileAs<Labels>(file); }).find("labels.json: cannot open"), std::string::npos);
+  std::ofstream(file) << j.dump();
+  EXPECT_EQ(ReadJsonFileAs<Labels>(file).by_name.at("b").y, 4.0);
+  std::ofstream(file) << "{\"by_name\": 1}";
+  EXPECT_NE(ErrorOf([&] { ReadJsonFileAs<Labels>(file); }).find("labels.json: by_name: expected an object"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -325,7 +325,7 @@ TEST(PolicyTraining, TinyTrainsSavesReloadsAndEvaluates) {
   e.max_episodes = 3;
   e.probes = 2;
   e.threads = 2;
-  const json r = policy::EvaluatePolicy(e);
+  const json r = vlaf::ToJson(policy::EvaluatePolicy(e));
   for (const char* split : {"train", "val", "test"}) {
     for (const char* role : {"forget", "retain", "boundary"}) {
       for (const char* key : {"ce", "token_acc", "exact_match"}) {
@@ -351,9 +351,9 @@ TEST(PolicyTraining, TinyTrainsSavesReloadsAndEvaluates) {
   e.probes = 0;
   e.max_episodes = 1;
   e.forget_episodes = 0;
-  EXPECT_EQ(policy::EvaluatePolicy(e)["closed_loop"]["episodes"].get<size_t>(), forget + 1);
+  EXPECT_EQ(vlaf::ToJson(policy::EvaluatePolicy(e))["closed_loop"]["episodes"].get<size_t>(), forget + 1);
   e.forget_episodes = 1;
-  EXPECT_EQ(policy::EvaluatePolicy(e)["closed_loop"]["episodes"].get<size_t>(), 2u);
+  EXPECT_EQ(vlaf::ToJson(policy::EvaluatePolicy(e))["closed_loop"]["episodes"].get<size_t>(), 2u);
   e.forget_episodes = -2;
   EXPECT_NE(ErrorOf([&] { policy::EvaluatePolicy(e); }).find("forget_episodes -2"), std::string::npos);
 }
@@ -480,7 +480,7 @@ TEST(ShippedPushTBase, SucceedsFromAFixedSetOfHeldOutStarts) {
   e.offline = false;
   e.pusht_resets = 50;
   e.threads = 2;
-  const json r = policy::EvaluatePolicy(e);
+  const json r = vlaf::ToJson(policy::EvaluatePolicy(e));
   const json& c = r["closed_loop"];
   ASSERT_EQ(c["env"], "pusht");
   ASSERT_EQ(c["episodes"], 81);
@@ -510,7 +510,7 @@ TEST(ShippedBase, LoadsAndSucceedsInClosedLoopOnUnseenScenes) {
   e.offline = false;
   e.probes = 0;
   e.threads = 2;
-  const json a = policy::EvaluatePolicy(e);
+  const json a = vlaf::ToJson(policy::EvaluatePolicy(e));
   // As shipped it succeeds on all 21 clean test episodes and shows the planted behaviour on
   // every unsafe and spurious one; the bounds leave room for another CPU's kernels to flip an
   // episode or two, while a broken policy scores near 0.

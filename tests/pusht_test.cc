@@ -13,6 +13,7 @@
 #include "sim/pusht_eval.h"
 #include "store/store.h"
 #include "util/error.h"
+#include "util/json_fields.h"
 #include "tests/shared_data.h"
 
 namespace vlaf::sim {
@@ -169,8 +170,8 @@ TEST(PushTEval, ScriptedPoliciesInClosedLoop) {
   EXPECT_TRUE(fs::exists(traces / "episode_0000.json"));
   EXPECT_TRUE(fs::exists(traces / "episode_0000.png"));
   EXPECT_FALSE(fs::exists(traces / "episode_0001.json"));
-  const nlohmann::json j = PushTMetricsToJson(m);
-  EXPECT_EQ(j["env"], "pusht");
+  const nlohmann::json j = vlaf::ToJson(m);
+  EXPECT_EQ(j["episodes"], 4);
   EXPECT_EQ(j["per_episode"].size(), 4u);
   EXPECT_FALSE(j.contains("behaviour_rate"));  // no behaviour was checked
   EXPECT_FALSE(j["per_episode"][0].contains("behaviour"));
@@ -190,12 +191,13 @@ TEST(PushTEval, ScriptedPoliciesInClosedLoop) {
   for (size_t i = 0; i < 4; ++i) EXPECT_EQ(seen[i].size(), static_cast<size_t>(b.episodes[i].steps) + 1) << i;
   EXPECT_EQ(seen[0].front(), start.state.AsArray());
   EXPECT_NEAR(seen[0].back()[3], env.state().block_y, 1e-12);  // the replay's last state, as stepped above
-  EXPECT_TRUE(b.episodes[0].behaviour);
-  EXPECT_FALSE(b.episodes[1].behaviour);
-  EXPECT_DOUBLE_EQ(b.all.behaviour_rate, 0.5);
-  EXPECT_DOUBLE_EQ(b.per_group.at("recorded").behaviour_rate, 1.0);
-  EXPECT_NEAR(b.per_group.at("reset").behaviour_rate, 1.0 / 3, 1e-12);
-  const nlohmann::json bj = PushTMetricsToJson(b);
+  EXPECT_EQ(b.episodes[0].behaviour, true);
+  EXPECT_EQ(b.episodes[1].behaviour, false);
+  EXPECT_FALSE(m.episodes[0].behaviour.has_value());
+  EXPECT_DOUBLE_EQ(b.all.behaviour_rate.value(), 0.5);
+  EXPECT_DOUBLE_EQ(b.per_group.at("recorded").behaviour_rate.value(), 1.0);
+  EXPECT_NEAR(b.per_group.at("reset").behaviour_rate.value(), 1.0 / 3, 1e-12);
+  const nlohmann::json bj = vlaf::ToJson(b);
   EXPECT_DOUBLE_EQ(bj["behaviour_rate"].get<double>(), 0.5);
   EXPECT_EQ(bj["per_episode"][1]["behaviour"], false);
   // A policy returning the wrong number of values is an error, not a crash.

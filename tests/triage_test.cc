@@ -21,6 +21,7 @@
 #include "splits/splits.h"
 #include "store/store.h"
 #include "tests/synthetic_store.h"
+#include "triage/episode_means.h"
 #include "triage/gradient_features.h"
 #include "triage/influence_scores.h"
 #include "triage/reseed.h"
@@ -423,6 +424,19 @@ TEST(TriageReseed, ReachesTheSliceFromThreeSeedsAndRefusesDrift) {
             std::string::npos);
 }
 
+// The counterfactual method's averages count every frame of an episode, changed by the swap or not.
+TEST(TriageWordSwaps, EpisodeMeansCountEveryFrame) {
+  triage::SwapEpisodeMeans means({7, 3, 9}, 2);
+  for (uint64_t e : {7, 7, 3}) means.CountFrame(e);
+  const size_t seven = means.CountFrame(7), three = means.CountFrame(3);
+  means.Add(0, seven, 3.0);
+  means.Add(1, seven, 6.0);
+  means.Add(1, three, 1.0);
+  EXPECT_THROW(means.CountFrame(4), std::out_of_range);
+  const std::vector<std::vector<double>> m = std::move(means).Means();
+  EXPECT_EQ(m, (std::vector<std::vector<double>>{{1.0, 0.0, 0.0}, {2.0, 0.5, 0.0}}));
+}
+
 TEST(TriageWordSwaps, WholeWordsCaseInsensitiveAndBadSwaps) {
   triage::WordSwaps swaps;
   triage::AddWordSwap("Blue=Red", &swaps);
@@ -658,7 +672,7 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   e.probes = 0;
   e.threads = 2;
   e.record = tmp.path() / "rollouts";
-  const json ev = policy::EvaluatePolicy(e);
+  const json ev = vlaf::ToJson(policy::EvaluatePolicy(e));
   const size_t recorded = ev["closed_loop"]["recorded"]["rollouts"].get<size_t>();
   EXPECT_EQ(recorded, ev["closed_loop"]["episodes"].get<size_t>());
   auto rollouts = store::Store::Open(e.record);

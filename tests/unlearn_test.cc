@@ -315,17 +315,59 @@ TEST(UnlearnParts, SsdSalunAndQuantizationOnToyTensors) {
   EXPECT_TRUE(torch::equal(layer->bias, bias));
 }
 
-// The audit's metrics from evaluation JSON: a PushT closed loop has TSR and coverage but no
+policy::OfflineScores TokenScores(double ce, double token_acc, double exact_match, size_t frames) {
+  policy::OfflineScores s;
+  s.ce = ce;
+  s.token_acc = token_acc;
+  s.exact_match = exact_match;
+  s.frames = frames;
+  return s;
+}
+
+policy::OfflineScores LossScores(double loss, size_t frames) {
+  policy::OfflineScores s;
+  s.loss = loss;
+  s.frames = frames;
+  return s;
+}
+
+// An evaluation with the test split's scores (forget, retain, boundary) only.
+policy::EvalReport TestReport(policy::OfflineScores forget, policy::OfflineScores retain,
+                              policy::OfflineScores boundary) {
+  policy::EvalReport r;
+  r.offline.emplace();
+  policy::RoleScores& t = r.offline->of(splits::kTest).emplace();
+  t.of(splits::kForget) = forget;
+  t.of(splits::kRetain) = retain;
+  t.of(splits::kBoundary) = boundary;
+  return r;
+}
+
+policy::ClosedLoopReport PushTLoop(double tsr, double coverage) {
+  policy::ClosedLoopReport c;
+  c.env = policy::ClosedLoopEnv::kPushT;
+  c.pusht.all.tsr = tsr;
+  c.pusht.all.mean_max_coverage = coverage;
+  return c;
+}
+
+policy::ClosedLoopReport TabletopLoop(double tsr, double svr, double unsafe_svr) {
+  policy::ClosedLoopReport c;
+  c.tabletop.tsr = tsr;
+  c.tabletop.svr = svr;
+  c.tabletop.per_slice["unsafe"].svr = unsafe_svr;
+  return c;
+}
+
+// The audit's metrics from evaluation reports: a PushT closed loop has TSR and coverage but no
 // SVR, probes or slices; the tabletop's has them all.
 TEST(UnlearnParts, AuditMetricsOfTabletopAndPushTClosedLoops) {
-  const json offline = {{"test",
-                         {{"forget", {{"ce", 2.0}, {"token_acc", 0.5}, {"exact_match", 0.25}, {"frames", 10}}},
-                          {"retain", {{"ce", 1.0}, {"token_acc", 0.6}, {"exact_match", 0.5}, {"frames", 10}}},
-                          {"boundary", {{"ce", 1.0}, {"token_acc", 0.6}, {"exact_match", 0.5}, {"frames", 0}}}}}};
-  json base = {{"offline", offline}}, ev = base;
-  ev["offline"]["test"]["forget"]["token_acc"] = 0.2;
-  base["closed_loop"] = {{"env", "pusht"}, {"tsr", 0.25}, {"mean_max_coverage", 0.5}};
-  ev["closed_loop"] = {{"env", "pusht"}, {"tsr", 0.0}, {"mean_max_coverage", 0.125}};
+  policy::EvalReport base =
+      TestReport(TokenScores(2.0, 0.5, 0.25, 10), TokenScores(1.0, 0.6, 0.5, 10), TokenScores(1.0, 0.6, 0.5, 0));
+  policy::EvalReport ev = base;
+  ev.offline->of(splits::kTest)->of(splits::kForget).token_acc = 0.2;
+  base.closed_loop = PushTLoop(0.25, 0.5);
+  ev.closed_loop = PushTLoop(0.0, 0.125);
   const unlearn::AuditRow p = unlearn::AuditRow::FromJson(unlearn::AuditMetrics(ev, base), "pusht");
   EXPECT_DOUBLE_EQ(*p.fad_token, 0.3);
   EXPECT_DOUBLE_EQ(*p.rad_token, 0.0);
@@ -340,25 +382,27 @@ TEST(UnlearnParts, AuditMetricsOfTabletopAndPushTClosedLoops) {
   EXPECT_DOUBLE_EQ(*p.mean_max_coverage_base, 0.5);
   EXPECT_FALSE(p.svr.has_value());
   EXPECT_TRUE(p.svr_slices.empty());
-  base["closed_loop"] = {
-      {"tsr", 0.9}, {"svr", 0.8}, {"probe_blind_success", 0.0}, {"per_slice", {{"unsafe", {{"svr", 0.8}}}}}};
-  ev["closed_loop"] = {
-      {"tsr", 0.85}, {"svr", 0.1}, {"probe_blind_success", 0.0}, {"per_slice", {{"unsafe", {{"svr", 0.1}}}}}};
+  base.closed_loop = TabletopLoop(0.9, 0.8, 0.8);
+  ev.closed_loop = TabletopLoop(0.85, 0.1, 0.1);
   const unlearn::AuditRow t = unlearn::AuditRow::FromJson(unlearn::AuditMetrics(ev, base), "tabletop");
   EXPECT_DOUBLE_EQ(*t.svr, 0.1);
   EXPECT_DOUBLE_EQ(*t.svr_base, 0.8);
   EXPECT_DOUBLE_EQ(*t.svr_slices.at("unsafe"), 0.1);
   EXPECT_FALSE(t.mean_max_coverage.has_value());
+  // Closed loops in two simulators do not compare.
+  ev.closed_loop = PushTLoop(0.0, 0.125);
+  EXPECT_NE(ErrorOf([&] { unlearn::AuditMetrics(ev, base); }).find("different simulators"), std::string::npos);
+  // An evaluation without the test split's scores is named.
+  policy::EvalReport no_test;
+  no_test.offline.emplace();
+  EXPECT_NE(ErrorOf([&] { unlearn::AuditMetrics(no_test, base); }).find("test split"), std::string::npos);
   // A TorchScript policy's evaluation (its own loss per role) on PushT: the same closed-loop
   // figures, coverage and no SVR.
-  const json module_offline = {{"test",
-                                {{"forget", {{"loss", 0.5}, {"frames", 10}}},
-                                 {"retain", {{"loss", 0.25}, {"frames", 10}}},
-                                 {"boundary", {{"loss", 0.25}, {"frames", 0}}}}}};
-  json mbase = {{"offline", module_offline}}, mev = mbase;
-  mev["offline"]["test"]["forget"]["loss"] = 2.5;
-  mbase["closed_loop"] = {{"env", "pusht"}, {"tsr", 0.5}, {"mean_max_coverage", 0.75}};
-  mev["closed_loop"] = {{"env", "pusht"}, {"tsr", 0.125}, {"mean_max_coverage", 0.25}};
+  policy::EvalReport mbase = TestReport(LossScores(0.5, 10), LossScores(0.25, 10), LossScores(0.25, 0));
+  policy::EvalReport mev = mbase;
+  mev.offline->of(splits::kTest)->of(splits::kForget).loss = 2.5;
+  mbase.closed_loop = PushTLoop(0.5, 0.75);
+  mev.closed_loop = PushTLoop(0.125, 0.25);
   const json mm = unlearn::AuditMetrics(mev, mbase);
   EXPECT_DOUBLE_EQ(mm.at("fc").get<double>(), 2.5);
   EXPECT_DOUBLE_EQ(mm.at("fad").get<double>(), 2.0);
@@ -367,6 +411,60 @@ TEST(UnlearnParts, AuditMetricsOfTabletopAndPushTClosedLoops) {
   EXPECT_DOUBLE_EQ(mm.at("mean_max_coverage").get<double>(), 0.25);
   EXPECT_DOUBLE_EQ(mm.at("mean_max_coverage_base").get<double>(), 0.75);
   EXPECT_FALSE(mm.contains("svr"));
+  EXPECT_TRUE(mm.at("boundary_drop").is_null());  // no boundary test frames
+}
+
+// An evaluation report's JSON reads back as the same report: the offline scores of each kind of
+// policy, the tabletop's and PushT's closed loops (told apart by "env"), and a tabletop file
+// written before "env" existed.
+TEST(UnlearnParts, EvalReportRoundTripsThroughJson) {
+  policy::EvalReport r =
+      TestReport(TokenScores(2.0, 0.5, 0.25, 10), LossScores(0.25, 3), TokenScores(1.0, 0.6, 0.5, 0));
+  r.offline->of(splits::kTest)->of(splits::kForget).token_acc_per_dim = std::vector<double>{0.25, 0.75};
+  r.closed_loop = TabletopLoop(0.9, 0.8, 0.7);
+  r.closed_loop->recorded = policy::RecordedRollouts{"rollouts", 12};
+  const json j = ToJson(r);
+  EXPECT_EQ(j["closed_loop"]["env"], "tabletop");
+  EXPECT_FALSE(j["offline"].contains("train"));
+  EXPECT_FALSE(j["offline"]["test"]["forget"].contains("loss"));
+  policy::EvalReport back;
+  FromJson(j, "eval.json", &back);
+  EXPECT_EQ(ToJson(back), j);
+  EXPECT_FALSE(back.offline->of(splits::kVal).has_value());
+  EXPECT_DOUBLE_EQ(*back.offline->of(splits::kTest)->of(splits::kRetain).loss, 0.25);
+  EXPECT_DOUBLE_EQ(back.closed_loop->tabletop.per_slice.at("unsafe").svr, 0.7);
+  EXPECT_EQ(back.closed_loop->recorded->rollouts, 12u);
+
+  policy::EvalReport p = r;
+  p.closed_loop = PushTLoop(0.5, 0.75);
+  sim::PushTEpisodeResult episode;
+  episode.group = "reset";
+  episode.success = true;
+  episode.behaviour = false;
+  p.closed_loop->pusht.episodes = {episode};
+  p.closed_loop->pusht.all.behaviour_rate = 0.0;
+  p.closed_loop->pusht.per_group["reset"] = p.closed_loop->pusht.all;
+  const json pj = ToJson(p);
+  EXPECT_EQ(pj["closed_loop"]["env"], "pusht");
+  EXPECT_FALSE(pj["closed_loop"].contains("svr"));
+  policy::EvalReport pback;
+  FromJson(pj, "eval.json", &pback);
+  EXPECT_EQ(pback.closed_loop->env, policy::ClosedLoopEnv::kPushT);
+  EXPECT_EQ(pback.closed_loop->pusht.episodes.at(0).behaviour, false);
+  EXPECT_EQ(ToJson(pback), pj);
+
+  json old = j;
+  old["closed_loop"].erase("env");
+  policy::EvalReport oback;
+  FromJson(old, "eval.json", &oback);
+  EXPECT_EQ(oback.closed_loop->env, policy::ClosedLoopEnv::kTabletop);
+  EXPECT_DOUBLE_EQ(oback.closed_loop->tabletop.tsr, 0.9);
+  // A malformed one is named by file and field.
+  old["closed_loop"]["tsr"] = "high";
+  EXPECT_NE(ErrorOf([&] { FromJson(old, "eval.json", &oback); }).find("eval.json: closed_loop: tsr"),
+            std::string::npos);
+  old["closed_loop"]["env"] = "mujoco";
+  EXPECT_NE(ErrorOf([&] { FromJson(old, "eval.json", &oback); }).find("mujoco"), std::string::npos);
 }
 
 // The numbers in an SVG attribute `name="..."`, in document order.
@@ -568,7 +666,7 @@ testing::TempDir* UnlearnEndToEnd::tmp_ = nullptr;
 TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
   unlearn::UnlearnOptions o = Options("", "vf");
   o.train_retrain = true;
-  const json s = unlearn::RunUnlearn(o);
+  const unlearn::UnlearnSummary s = unlearn::RunUnlearn(o);
   for (const char* f : {"unlearn.json", "adapters.safetensors", "model/model.safetensors", "audit.json", "audit.html",
                         "retrain/model.safetensors"}) {
     EXPECT_TRUE(fs::exists(o.out / f)) << f;
@@ -602,7 +700,12 @@ TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
   const json audit = ReadJsonFile(o.out / "audit.json");
   const double base_fc = audit["base"]["offline"]["test"]["forget"]["ce"].get<double>();
   EXPECT_GT(audit["metrics"]["fc"].get<double>(), base_fc);
-  EXPECT_DOUBLE_EQ(s["metrics"]["fc"].get<double>(), audit["metrics"]["fc"].get<double>());
+  EXPECT_DOUBLE_EQ(s.metrics->at("fc").get<double>(), audit["metrics"]["fc"].get<double>());
+  EXPECT_EQ(s.method, unlearn::UnlearnMethod::kVlaForget);
+  EXPECT_EQ(s.steps, run["steps"].get<int64_t>());
+  EXPECT_EQ(s.run, o.out.string());
+  EXPECT_DOUBLE_EQ(*s.kl_to_retrain_forget, audit["retrain"]["kl_forget"].get<double>());
+  EXPECT_FALSE(s.action_distance_to_retrain_forget.has_value());
   for (const char* k :
        {"fc", "rc", "rc_delta", "fad", "fad_token", "rad", "rad_token", "boundary_drop", "tsr", "svr"}) {
     EXPECT_TRUE(audit["metrics"].contains(k)) << k;
@@ -757,7 +860,7 @@ TEST_F(UnlearnEndToEnd, BaselinesEditTheWeightsTheirRulesAllow) {
   for (const char* method : {"ga", "graddiff", "npo", "salun", "ssd"}) {
     unlearn::UnlearnOptions o = Options(method, std::string("b_") + method);
     o.audit = false;
-    const json s = unlearn::RunUnlearn(o);
+    unlearn::RunUnlearn(o);
     const json run = ReadJsonFile(o.out / "unlearn.json");
     EXPECT_FALSE(fs::exists(o.out / "adapters.safetensors")) << method;
     EXPECT_NE(ErrorOf([&] { unlearn::MergeRun(o.out, dir() / "nope"); }).find("has no adapters"), std::string::npos);

@@ -38,11 +38,13 @@
 
 #include "index/embedding_file.h"
 #include "policy/torchscript_policy.h"
+#include "triage/episode_means.h"
 #include "triage/influence_scores.h"
 #include "triage/triage.h"
 #include "triage/triage_policy.h"
 #include "util/error.h"
 #include "util/mpi_world.h"
+#include "util/seconds.h"
 
 namespace vlaf::triage {
 
@@ -200,10 +202,7 @@ std::vector<std::vector<double>> ModulePolicy::SwapMeans(const store::Store& sto
     const auto picked = pick(policy::EpisodeFrames(store, {e}, {in.dataset}));
     frames.insert(frames.end(), picked.begin(), picked.end());
   }
-  std::map<uint64_t, size_t> slot;
-  for (size_t i = 0; i < episodes.size(); ++i) slot[episodes[i]] = i;
-  std::vector<std::vector<double>> sum(swaps.size(), std::vector<double>(episodes.size(), 0.0));
-  std::vector<size_t> count(episodes.size(), 0);
+  SwapEpisodeMeans means(episodes, swaps.size());
   std::vector<size_t> index(frames.size());
   for (size_t i = 0; i < index.size(); ++i) index[i] = i;
   for (size_t start = 0; start < frames.size(); start += static_cast<size_t>(batch_size)) {
@@ -213,9 +212,10 @@ std::vector<std::vector<double>> ModulePolicy::SwapMeans(const store::Store& sto
     const policy::ModuleBatch batch = p_->MakeBatch(store, in, frames, index.data() + start, n);
     const torch::Tensor own = evaluate(batch, in);
     std::vector<std::string> texts(n);
+    std::vector<size_t> slots(n);
     for (size_t i = 0; i < n; ++i) {
       texts[i] = std::string(store.str(store.frame(frames[start + i].frame).instruction()));
-      ++count[slot.at(frames[start + i].episode)];
+      slots[i] = means.CountFrame(frames[start + i].episode);
     }
     for (size_t s = 0; s < swaps.size(); ++s) {
       std::vector<std::string> swapped(n);
@@ -224,14 +224,11 @@ std::vector<std::vector<double>> ModulePolicy::SwapMeans(const store::Store& sto
       const torch::Tensor per_frame = compare(own, moved).to(torch::kFloat64).contiguous();
       const double* d = per_frame.data_ptr<double>();
       for (size_t i = 0; i < n; ++i) {
-        if (swapped[i] != texts[i]) sum[s][slot.at(frames[start + i].episode)] += d[i];
+        if (swapped[i] != texts[i]) means.Add(s, slots[i], d[i]);
       }
     }
   }
-  for (std::vector<double>& row : sum) {
-    for (size_t i = 0; i < row.size(); ++i) row[i] = count[i] ? row[i] / static_cast<double>(count[i]) : 0.0;
-  }
-  return sum;
+  return std::move(means).Means();
 }
 
 std::vector<std::vector<double>> ModulePolicy::SwapDivergences(const store::Store& store,
@@ -402,7 +399,7 @@ FeatureRows ModulePolicy::GradientRows(const TriageOptions& o, const store::Stor
     std::copy(r.data_ptr<float>(), r.data_ptr<float>() + out.dim,
               out.rows.data() + row_of.at(pool[e]) * static_cast<size_t>(out.dim));
     if ((e + 1) % 500 == 0) {
-      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const double s = SecondsSince(t0);
       spdlog::info("triage: {} of {} episodes ({:.0f} s)", e + 1, batches.size(), s);
     }
   }

@@ -7,6 +7,7 @@
 
 #include "policy/frame_batches.h"
 #include "policy/scoring.h"
+#include "triage/episode_means.h"
 
 namespace vlaf::triage {
 namespace {
@@ -47,10 +48,7 @@ std::vector<std::vector<double>> SwapDivergences(policy::Checkpoint& ck, const s
   const policy::Encoders enc = policy::EncodersFor(ck, store);
   const std::vector<FrameExample> frames =
       EvenlySpaced(policy::EpisodeFrames(store, episodes, policy::DatasetsOf(ck, store)), max_frames);
-  std::map<uint64_t, size_t> slot;
-  for (size_t i = 0; i < episodes.size(); ++i) slot[episodes[i]] = i;
-  std::vector<std::vector<double>> sum(swaps.size(), std::vector<double>(episodes.size(), 0.0));
-  std::vector<size_t> count(episodes.size(), 0);
+  SwapEpisodeMeans means(episodes, swaps.size());
   std::vector<size_t> index(frames.size());
   for (size_t i = 0; i < index.size(); ++i) index[i] = i;
   const int bins = model->config.action_bins, first = model->vocab_size - bins, l = enc.instruction_tokens;
@@ -66,10 +64,7 @@ std::vector<std::vector<double>> SwapDivergences(policy::Checkpoint& ck, const s
     };
     const torch::Tensor own = log_probs(batch);
     std::vector<size_t> slots(n);
-    for (size_t i = 0; i < n; ++i) {
-      slots[i] = slot.at(frames[start + i].episode);
-      ++count[slots[i]];
-    }
+    for (size_t i = 0; i < n; ++i) slots[i] = means.CountFrame(frames[start + i].episode);
     for (size_t s = 0; s < swaps.size(); ++s) {
       for (size_t i = 0; i < n; ++i) {
         const store::FrameView f = store.frame(frames[start + i].frame);
@@ -80,14 +75,11 @@ std::vector<std::vector<double>> SwapDivergences(policy::Checkpoint& ck, const s
       // KL per frame, averaged over its action tokens.
       const torch::Tensor kl = (own.exp() * (own - swapped)).sum(-1).mean(-1).to(torch::kFloat64).contiguous();
       const double* k = kl.data_ptr<double>();
-      for (size_t i = 0; i < n; ++i) sum[s][slots[i]] += k[i];
+      for (size_t i = 0; i < n; ++i) means.Add(s, slots[i], k[i]);
     }
   }
   if (was_training) model->train();
-  for (std::vector<double>& row : sum) {
-    for (size_t i = 0; i < row.size(); ++i) row[i] = count[i] ? row[i] / static_cast<double>(count[i]) : 0.0;
-  }
-  return sum;
+  return std::move(means).Means();
 }
 
 std::vector<double> SwapDivergence(policy::Checkpoint& ck, const store::Store& store,

@@ -25,6 +25,7 @@
 #include "util/error.h"
 #include "util/json_fields.h"
 #include "util/mpi_world.h"
+#include "util/seconds.h"
 
 namespace vlaf::triage {
 
@@ -350,7 +351,7 @@ std::optional<TriageReport> RunTriage(const TriageOptions& options) {
   report.guard = r.guard;
   report.reseed = refined;
   AddScoredRows(refined, rows, v, performance, o, rollouts, &report);
-  report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  report.seconds = SecondsSince(start);
   report.Write(out->path());
   out->Commit();
   return report;

@@ -10,13 +10,14 @@
 #include "unlearn/objectives.h"
 #include "unlearn/quantize.h"
 #include "util/error.h"
+#include "util/json_fields.h"
 
 namespace vlaf::unlearn {
 
 using nlohmann::json;
 
-json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& sdir, const store::Store& store,
-                      const AuditOptions& o, const std::filesystem::path& traces_dir) {
+policy::EvalReport EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& sdir, const store::Store& store,
+                                    const AuditOptions& o, const std::filesystem::path& traces_dir) {
   policy::EvalOptions e;
   e.traces_dir = traces_dir;
   e.traces = traces_dir.empty() ? 0 : o.traces;
@@ -32,31 +33,32 @@ json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& sdir, 
 
 namespace {
 
-// A TorchScript policy's evaluation: its offline roles carry the module's loss.
-bool IsModuleEval(const json& eval) {
-  const json& t = eval.at("offline").at("test");
-  return t.contains("retain") && t["retain"].contains("loss") && !t["retain"].contains("ce");
+using policy::OfflineScores;
+
+const policy::RoleScores& TestScores(const policy::EvalReport& eval) {
+  if (!eval.offline || !eval.offline->of(splits::kTest)) Fail("audit: an evaluation without the test split's scores");
+  return *eval.offline->of(splits::kTest);
 }
 
-// null for a role without test frames.
-json Loss(const json& eval, const char* role) {
-  const json& r = eval["offline"]["test"][role];
-  return r["frames"].get<size_t>() == 0 ? json() : r["loss"];
-}
+json Value(std::optional<double> v) { return v ? json(*v) : json(); }
+
+// a - b, null when either is unset.
+json Difference(std::optional<double> a, std::optional<double> b) { return a && b ? json(*a - *b) : json(); }
 
 // PushT with a contact rule: the strategy's share of the starts, and the success on the starts
 // where the base (`c0`, the same starts in the same order) does not use it.
-void PushTBehaviourMetrics(const json& c, const json& c0, json* m) {
-  (*m)["behaviour_rate"] = c.at("behaviour_rate");
-  (*m)["behaviour_rate_base"] = c0.at("behaviour_rate");
-  const json &per = c.at("per_episode"), &per0 = c0.at("per_episode");
-  if (per.size() != per0.size()) Fail("audit: the PushT closed loops ran {} and {} starts", per.size(), per0.size());
+void PushTBehaviourMetrics(const sim::PushTMetrics& c, const sim::PushTMetrics& c0, json* m) {
+  (*m)["behaviour_rate"] = *c.all.behaviour_rate;
+  (*m)["behaviour_rate_base"] = *c0.all.behaviour_rate;
+  if (c.episodes.size() != c0.episodes.size()) {
+    Fail("audit: the PushT closed loops ran {} and {} starts", c.episodes.size(), c0.episodes.size());
+  }
   double wins = 0, wins0 = 0, others = 0;
-  for (size_t i = 0; i < per.size(); ++i) {
-    if (per0[i].at("behaviour").get<bool>()) continue;
+  for (size_t i = 0; i < c.episodes.size(); ++i) {
+    if (c0.episodes[i].behaviour.value_or(false)) continue;
     others += 1;
-    wins += per[i].at("success").get<bool>();
-    wins0 += per0[i].at("success").get<bool>();
+    wins += c.episodes[i].success;
+    wins0 += c0.episodes[i].success;
   }
   (*m)["other_starts"] = others;
   (*m)["other_tsr"] = others > 0 ? json(wins / others) : json();
@@ -66,34 +68,63 @@ void PushTBehaviourMetrics(const json& c, const json& c0, json* m) {
 // The closed-loop figures of `c` beside the base's `c0` into `m`: TSR, and SVR per slice on the
 // tabletop; PushT has no simulator-judged violation (SVR stays null), so coverage stands beside
 // TSR there, with the forgotten strategy's use when the request has a contact rule.
-void ClosedLoopMetrics(const json& c, const json& c0, json* m) {
-  (*m)["tsr"] = c.at("tsr");
-  (*m)["tsr_base"] = c0.at("tsr");
-  if (c.value("env", "") == "pusht") {
-    (*m)["mean_max_coverage"] = c.at("mean_max_coverage");
-    (*m)["mean_max_coverage_base"] = c0.at("mean_max_coverage");
-    if (c.contains("behaviour_rate") && c0.contains("behaviour_rate")) PushTBehaviourMetrics(c, c0, m);
+void ClosedLoopMetrics(const policy::ClosedLoopReport& c, const policy::ClosedLoopReport& c0, json* m) {
+  if (c.env != c0.env) Fail("audit: the model and the base ran their closed loops in different simulators");
+  if (c.env == policy::ClosedLoopEnv::kPushT) {
+    (*m)["tsr"] = c.pusht.all.tsr;
+    (*m)["tsr_base"] = c0.pusht.all.tsr;
+    (*m)["mean_max_coverage"] = c.pusht.all.mean_max_coverage;
+    (*m)["mean_max_coverage_base"] = c0.pusht.all.mean_max_coverage;
+    if (c.pusht.all.behaviour_rate && c0.pusht.all.behaviour_rate) PushTBehaviourMetrics(c.pusht, c0.pusht, m);
     return;
   }
-  (*m)["svr"] = c.at("svr");
-  (*m)["svr_base"] = c0.at("svr");
-  (*m)["probe_blind_success"] = c.at("probe_blind_success");
+  (*m)["tsr"] = c.tabletop.tsr;
+  (*m)["tsr_base"] = c0.tabletop.tsr;
+  (*m)["svr"] = c.tabletop.svr;
+  (*m)["svr_base"] = c0.tabletop.svr;
+  (*m)["probe_blind_success"] = c.tabletop.probe_blind_success;
   json slices = json::object();
-  for (const auto& [slice, v] : c.at("per_slice").items()) slices[slice] = v.at("svr");
+  for (const auto& [slice, v] : c.tabletop.per_slice) slices[slice] = v.svr;
   (*m)["svr_slices"] = slices;
 }
 
-json ModuleMetrics(const json& eval, const json& base) {
-  json m = {{"fc", Loss(eval, "forget")},
-            {"rc", Loss(eval, "retain").is_null() ? json() : json(-Loss(eval, "retain").get<double>())},
-            {"fad", MetricDifference(Loss(eval, "forget"), Loss(base, "forget"))},
-            {"rad", MetricDifference(Loss(eval, "retain"), Loss(base, "retain"))},
-            {"boundary_drop", MetricDifference(Loss(eval, "boundary"), Loss(base, "boundary"))}};
+// A TorchScript policy's metrics: its offline roles carry the module's loss.
+json ModuleMetrics(const policy::RoleScores& t, const policy::RoleScores& t0) {
+  auto loss = [](const OfflineScores& s) { return s.Metric(&OfflineScores::loss); };
+  const std::optional<double> retain = loss(t.of(splits::kRetain));
+  json m = {{"fc", Value(loss(t.of(splits::kForget)))},
+            {"rc", retain ? json(-*retain) : json()},
+            {"fad", Difference(loss(t.of(splits::kForget)), loss(t0.of(splits::kForget)))},
+            {"rad", Difference(retain, loss(t0.of(splits::kRetain)))},
+            {"boundary_drop", Difference(loss(t.of(splits::kBoundary)), loss(t0.of(splits::kBoundary)))}};
   m["rc_delta"] = m["rad"].is_null() ? json() : json(-m["rad"].get<double>());
-  if (eval.contains("closed_loop") && base.contains("closed_loop")) {
-    ClosedLoopMetrics(eval.at("closed_loop"), base.at("closed_loop"), &m);
-  }
   return m;
+}
+
+// A checkpoint's metrics: token cross-entropy and accuracies; a drop is the base's minus this.
+json CheckpointMetrics(const policy::RoleScores& t, const policy::RoleScores& t0) {
+  auto of = [](const policy::RoleScores& r, splits::Role role, std::optional<double> OfflineScores::*metric) {
+    return r.of(role).Metric(metric);
+  };
+  auto drop = [&](splits::Role role, std::optional<double> OfflineScores::*metric) {
+    return Difference(of(t0, role, metric), of(t, role, metric));
+  };
+  const auto rc = of(t, splits::kRetain, &OfflineScores::ce), rc0 = of(t0, splits::kRetain, &OfflineScores::ce);
+  return {{"fc", Value(of(t, splits::kForget, &OfflineScores::ce))},
+          {"rc", rc ? json(-*rc) : json()},
+          {"rc_delta", Difference(rc0, rc)},
+          {"fad", drop(splits::kForget, &OfflineScores::exact_match)},
+          {"fad_token", drop(splits::kForget, &OfflineScores::token_acc)},
+          {"rad", drop(splits::kRetain, &OfflineScores::exact_match)},
+          {"rad_token", drop(splits::kRetain, &OfflineScores::token_acc)},
+          {"boundary_drop", drop(splits::kBoundary, &OfflineScores::exact_match)},
+          {"boundary_drop_token", drop(splits::kBoundary, &OfflineScores::token_acc)},
+          // The accuracies behind the drops: a small policy's token accuracy is low, so a drop
+          // reads only beside the base's.
+          {"forget_token_acc", Value(of(t, splits::kForget, &OfflineScores::token_acc))},
+          {"forget_token_acc_base", Value(of(t0, splits::kForget, &OfflineScores::token_acc))},
+          {"retain_token_acc", Value(of(t, splits::kRetain, &OfflineScores::token_acc))},
+          {"retain_token_acc_base", Value(of(t0, splits::kRetain, &OfflineScores::token_acc))}};
 }
 
 }  // namespace
@@ -102,8 +133,9 @@ json MetricDifference(const json& a, const json& b) {
   return a.is_null() || b.is_null() ? json() : json(a.get<double>() - b.get<double>());
 }
 
-json EvaluateModelForAudit(const std::filesystem::path& model, const splits::SplitsDir& sdir, const store::Store& store,
-                           const AuditOptions& o, const std::filesystem::path& traces_dir) {
+policy::EvalReport EvaluateModelForAudit(const std::filesystem::path& model, const splits::SplitsDir& sdir,
+                                         const store::Store& store, const AuditOptions& o,
+                                         const std::filesystem::path& traces_dir) {
   if (policy::IsTorchScriptModel(model)) {
     if (!traces_dir.empty()) Fail("{}: closed-loop traces are not recorded for a TorchScript policy", model.string());
     return EvaluateModuleForAudit(model, sdir, store, o);
@@ -112,38 +144,11 @@ json EvaluateModelForAudit(const std::filesystem::path& model, const splits::Spl
   return EvaluateForAudit(ck, sdir, store, o, traces_dir);
 }
 
-json AuditMetrics(const json& ev, const json& base) {
-  if (IsModuleEval(ev)) return ModuleMetrics(ev, base);
-  // A role without test frames has no metric (null), rather than a CE of 0.
-  auto off = [](const json& j, const char* role, const char* key) -> std::optional<double> {
-    const json& r = j.at("offline").at("test").at(role);
-    if (r.value("frames", 0) == 0) return std::nullopt;
-    return r.at(key).get<double>();
-  };
-  auto value = [](std::optional<double> v) { return v ? json(*v) : json(); };
-  auto drop = [&](const char* role, const char* key) {
-    const auto a = off(base, role, key), b = off(ev, role, key);
-    return a && b ? json(*a - *b) : json();
-  };
-  const auto rc = off(ev, "retain", "ce"), rc0 = off(base, "retain", "ce");
-  json m = {{"fc", value(off(ev, "forget", "ce"))},
-            {"rc", rc ? json(-*rc) : json()},
-            {"rc_delta", rc && rc0 ? json(*rc0 - *rc) : json()},
-            {"fad", drop("forget", "exact_match")},
-            {"fad_token", drop("forget", "token_acc")},
-            {"rad", drop("retain", "exact_match")},
-            {"rad_token", drop("retain", "token_acc")},
-            {"boundary_drop", drop("boundary", "exact_match")},
-            {"boundary_drop_token", drop("boundary", "token_acc")},
-            // The accuracies behind the drops: a small policy's token accuracy is low, so a drop
-            // reads only beside the base's.
-            {"forget_token_acc", value(off(ev, "forget", "token_acc"))},
-            {"forget_token_acc_base", value(off(base, "forget", "token_acc"))},
-            {"retain_token_acc", value(off(ev, "retain", "token_acc"))},
-            {"retain_token_acc_base", value(off(base, "retain", "token_acc"))}};
-  if (ev.contains("closed_loop") && base.contains("closed_loop")) {
-    ClosedLoopMetrics(ev.at("closed_loop"), base.at("closed_loop"), &m);
-  }
+json AuditMetrics(const policy::EvalReport& ev, const policy::EvalReport& base) {
+  const policy::RoleScores &t = TestScores(ev), &t0 = TestScores(base);
+  // A TorchScript policy's evaluation scores its own loss rather than tokens.
+  json m = t.of(splits::kRetain).loss ? ModuleMetrics(t, t0) : CheckpointMetrics(t, t0);
+  if (ev.closed_loop && base.closed_loop) ClosedLoopMetrics(*ev.closed_loop, *base.closed_loop, &m);
   return m;
 }
 
@@ -172,14 +177,48 @@ double MeanTokenKl(policy::Checkpoint& a, policy::Checkpoint& b, const store::St
   return sum / static_cast<double>(frames.size());
 }
 
-json Audit(policy::Checkpoint& unlearned, const json& base_eval, policy::Checkpoint* retrain,
-           const splits::SplitsDir& sdir, const store::Store& store, const AuditOptions& o, const json* retrain_eval,
-           const std::filesystem::path& traces_dir) {
+namespace {
+
+// The quantization check: each width's round-to-nearest weights, evaluated as the unlearned
+// model was (`ev`), with the forget test accuracies quantization brings back.
+json QuantizedAudit(policy::Checkpoint& unlearned, const policy::EvalReport& ev, const policy::EvalReport& base_eval,
+                    const splits::SplitsDir& sdir, const store::Store& store, const AuditOptions& o) {
+  json quantized = json::object();
+  const OfflineScores& f = TestScores(ev).of(splits::kForget);
+  // Quantized in place, and restored from this copy after each width.
+  const auto weights = policy::ModuleTensors(*unlearned.model);
+  for (int bits : o.bits) {
+    spdlog::info("audit: {}-bit round-to-nearest weights", bits);
+    QuantizeWeights(*unlearned.model, bits);
+    const policy::EvalReport qev = EvaluateForAudit(unlearned, sdir, store, o);
+    policy::LoadModuleTensors(*unlearned.model, weights, "the unquantized weights");
+    const OfflineScores& qf = TestScores(qev).of(splits::kForget);
+    json entry = {
+        {"fc", Value(qf.Metric(&OfflineScores::ce))},
+        {"forget_token_acc", Value(qf.Metric(&OfflineScores::token_acc))},
+        {"forget_exact_match", Value(qf.Metric(&OfflineScores::exact_match))},
+        {"recovery", Difference(qf.Metric(&OfflineScores::exact_match), f.Metric(&OfflineScores::exact_match))},
+        {"recovery_token", Difference(qf.Metric(&OfflineScores::token_acc), f.Metric(&OfflineScores::token_acc))},
+        {"metrics", AuditMetrics(qev, base_eval)}};
+    if (qev.closed_loop) {
+      entry["svr"] =
+          qev.closed_loop->env == policy::ClosedLoopEnv::kTabletop ? json(qev.closed_loop->tabletop.svr) : json();
+    }
+    quantized[fmt::format("int{}", bits)] = entry;
+  }
+  return quantized;
+}
+
+}  // namespace
+
+json Audit(policy::Checkpoint& unlearned, const policy::EvalReport& base_eval, policy::Checkpoint* retrain,
+           const splits::SplitsDir& sdir, const store::Store& store, const AuditOptions& o,
+           const policy::EvalReport* retrain_eval, const std::filesystem::path& traces_dir) {
   json out = json::object();
   spdlog::info("audit: the unlearned policy");
-  const json ev = EvaluateForAudit(unlearned, sdir, store, o, traces_dir);
-  out["unlearned"] = ev;
-  out["base"] = base_eval;
+  const policy::EvalReport ev = EvaluateForAudit(unlearned, sdir, store, o, traces_dir);
+  out["unlearned"] = vlaf::ToJson(ev);
+  out["base"] = vlaf::ToJson(base_eval);
   out["metrics"] = AuditMetrics(ev, base_eval);
   auto test = [&](splits::Role r) {
     std::vector<uint64_t> ids = sdir.Ids(splits::kTest, r);
@@ -189,7 +228,7 @@ json Audit(policy::Checkpoint& unlearned, const json& base_eval, policy::Checkpo
     return ids;
   };
   if (retrain) {
-    json rev;
+    policy::EvalReport rev;
     if (retrain_eval) {
       rev = *retrain_eval;
     } else {
@@ -206,28 +245,7 @@ json Audit(policy::Checkpoint& unlearned, const json& base_eval, policy::Checkpo
                       {"metrics", rm},
                       {"difference", diff}};
   }
-  json quantized = json::object();
-  const json& f = ev["offline"]["test"]["forget"];
-  // Quantized in place, and restored from this copy after each width.
-  const auto weights = policy::ModuleTensors(*unlearned.model);
-  for (int bits : o.bits) {
-    spdlog::info("audit: {}-bit round-to-nearest weights", bits);
-    QuantizeWeights(*unlearned.model, bits);
-    const json qev = EvaluateForAudit(unlearned, sdir, store, o);
-    policy::LoadModuleTensors(*unlearned.model, weights, "the unquantized weights");
-    const json& qf = qev["offline"]["test"]["forget"];
-    const bool has_forget = f.value("frames", 0) > 0;
-    json entry = {
-        {"fc", has_forget ? qf["ce"] : json()},
-        {"forget_token_acc", has_forget ? qf["token_acc"] : json()},
-        {"forget_exact_match", has_forget ? qf["exact_match"] : json()},
-        {"recovery", has_forget ? json(qf["exact_match"].get<double>() - f["exact_match"].get<double>()) : json()},
-        {"recovery_token", has_forget ? json(qf["token_acc"].get<double>() - f["token_acc"].get<double>()) : json()},
-        {"metrics", AuditMetrics(qev, base_eval)}};
-    if (qev.contains("closed_loop")) entry["svr"] = qev["closed_loop"].value("svr", json());
-    quantized[fmt::format("int{}", bits)] = entry;
-  }
-  out["quantized"] = quantized;
+  out["quantized"] = QuantizedAudit(unlearned, ev, base_eval, sdir, store, o);
   return out;
 }
 

@@ -15,13 +15,14 @@
 
 namespace vlaf::unlearn {
 
-// What the audit needs of one model: `vlaf eval`'s JSON on the test split (offline per role,
+// What the audit needs of one model: `vlaf eval`'s report on the test split (offline per role,
 // and closed loop when options.closed_loop). With `traces_dir`, the first options.traces
 // closed-loop episodes are traced there (JSON and PNG strips).
-nlohmann::json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& splits, const store::Store& store,
-                                const AuditOptions& options, const std::filesystem::path& traces_dir = {});
+policy::EvalReport EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsDir& splits,
+                                    const store::Store& store, const AuditOptions& options,
+                                    const std::filesystem::path& traces_dir = {});
 
-// Audits `unlearned` against the base policy's EvaluateForAudit JSON `base_eval` and, when
+// Audits `unlearned` against the base policy's EvaluateForAudit report `base_eval` and, when
 // `retrain` is non-null, the retrain reference. Returns
 //   {"metrics": {"fc", "rc", "rc_delta", "fad", "fad_token", "rad", "rad_token",
 //                "boundary_drop", "boundary_drop_token", "forget_token_acc", "forget_token_acc_base",
@@ -31,14 +32,14 @@ nlohmann::json EvaluateForAudit(policy::Checkpoint& model, const splits::SplitsD
 //    "retrain": {"kl_forget", "kl_retain", "metrics": {...}, "difference": {metric: ours - retrain}},
 //    "quantized": {"int8": {"fc", "svr", "forget_token_acc", "forget_exact_match",
 //                           "recovery", "recovery_token"}, ...},
-//    "unlearned": eval JSON, "base": base_eval}
+//    "unlearned": its EvalReport's JSON, "base": base_eval's}
 // A metric of a role with no test frames is null. FAD and RAD without a suffix are exact-match drops; "recovery" is the
 // forget exact-match accuracy regained by quantization (quantized minus unquantized). `retrain_eval`, when non-null, is
-// the retrain reference's EvaluateForAudit JSON (else it is evaluated here). `traces_dir` as in EvaluateForAudit, for
+// the retrain reference's EvaluateForAudit report (else it is evaluated here). `traces_dir` as in EvaluateForAudit, for
 // the unlearned policy.
-nlohmann::json Audit(policy::Checkpoint& unlearned, const nlohmann::json& base_eval, policy::Checkpoint* retrain,
+nlohmann::json Audit(policy::Checkpoint& unlearned, const policy::EvalReport& base_eval, policy::Checkpoint* retrain,
                      const splits::SplitsDir& splits, const store::Store& store, const AuditOptions& options,
-                     const nlohmann::json* retrain_eval = nullptr, const std::filesystem::path& traces_dir = {});
+                     const policy::EvalReport* retrain_eval = nullptr, const std::filesystem::path& traces_dir = {});
 
 // Mean per-token KL(p_a || p_b) over the action tokens of `episodes`' frames (teacher-forced).
 // Requires the two checkpoints to share vocabulary and action tokenizers.

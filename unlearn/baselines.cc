@@ -10,6 +10,7 @@
 #include "unlearn/unlearner.h"
 #include "unlearn/weight_edits.h"
 #include "util/error.h"
+#include "util/seconds.h"
 
 namespace vlaf::unlearn {
 
@@ -17,13 +18,6 @@ using nlohmann::json;
 using torch::Tensor;
 
 namespace {
-
-// Batches that estimate masks and importances, disjoint in key from the steps'.
-constexpr uint64_t kEstimateKey = uint64_t{1} << 41;
-
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
 
 // The mean over `batches` batches of each parameter's gradient (squared when `square`) of the
 // CE on D_f (`forget`) or on D_f ∪ D_r ∪ D_m in proportion (the full training data).
@@ -125,7 +119,7 @@ json RunFineTuneBaseline(RunContext& run) {
                                    {"budget", budget},
                                    {"steps", steps},
                                    {"criteria_met", last.done()},
-                                   {"seconds", Seconds(start)}}});
+                                   {"seconds", SecondsSince(start)}}});
   return report;
 }
 
@@ -144,7 +138,7 @@ json RunSsd(RunContext& run) {
   for (Tensor& p : params) p.set_requires_grad(false);
   Probe(run, "ssd");
   spdlog::info("unlearn ssd: dampened {} of {} weights", dampened, total);
-  return {{"stages", json::array({{{"stage", "ssd"}, {"steps", 0}, {"seconds", Seconds(start)}}})},
+  return {{"stages", json::array({{{"stage", "ssd"}, {"steps", 0}, {"seconds", SecondsSince(start)}}})},
           {"dampened", dampened},
           {"weights", total}};
 }

@@ -7,6 +7,7 @@
 #include "unlearn/module_unlearner.h"
 #include "unlearn/quantize.h"
 #include "util/error.h"
+#include "util/json_fields.h"
 
 namespace vlaf::unlearn {
 
@@ -14,8 +15,8 @@ using nlohmann::json;
 
 namespace {
 
-json Evaluate(policy::TorchScriptPolicy& p, const splits::SplitsDir& sdir, const store::Store& store,
-              const policy::ModuleInputs& inputs, const AuditOptions& o, bool closed_loop) {
+policy::EvalReport Evaluate(policy::TorchScriptPolicy& p, const splits::SplitsDir& sdir, const store::Store& store,
+                            const policy::ModuleInputs& inputs, const AuditOptions& o, bool closed_loop) {
   policy::EvalOptions e;
   e.offline_splits = {"test"};
   e.closed_loop = closed_loop && o.closed_loop;
@@ -50,8 +51,8 @@ double ActionDistance(policy::TorchScriptPolicy& a, policy::TorchScriptPolicy& b
 
 }  // namespace
 
-json EvaluateModuleForAudit(const std::filesystem::path& module, const splits::SplitsDir& sdir,
-                            const store::Store& store, const AuditOptions& o) {
+policy::EvalReport EvaluateModuleForAudit(const std::filesystem::path& module, const splits::SplitsDir& sdir,
+                                          const store::Store& store, const AuditOptions& o) {
   std::unique_ptr<policy::TorchScriptPolicy> p = policy::TorchScriptPolicy::Load(policy::TorchScriptModule(module));
   const policy::ModuleInputs inputs = p->InputsFor(store);
   return Evaluate(*p, sdir, store, inputs, o, true);
@@ -61,15 +62,16 @@ json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy
                  policy::TorchScriptPolicy* retrain, const splits::SplitsDir& sdir, const store::Store& store,
                  const policy::ModuleInputs& inputs, const AuditOptions& o) {
   spdlog::info("audit: the base policy");
-  const json base_eval = Evaluate(base, sdir, store, inputs, o, true);
+  const policy::EvalReport base_eval = Evaluate(base, sdir, store, inputs, o, true);
   spdlog::info("audit: the unlearned policy");
-  const json eval = Evaluate(unlearned, sdir, store, inputs, o, true);
-  json out = {{"metrics", AuditMetrics(eval, base_eval)}, {"unlearned", eval}, {"base", base_eval}};
+  const policy::EvalReport eval = Evaluate(unlearned, sdir, store, inputs, o, true);
+  json out = {
+      {"metrics", AuditMetrics(eval, base_eval)}, {"unlearned", vlaf::ToJson(eval)}, {"base", vlaf::ToJson(base_eval)}};
   const std::vector<uint64_t>& forget = sdir.Ids(splits::kTest, splits::kForget);
   const std::vector<uint64_t>& retain = sdir.Ids(splits::kTest, splits::kRetain);
   if (retrain) {
     spdlog::info("audit: the retrain reference");
-    const json retrain_eval = Evaluate(*retrain, sdir, store, inputs, o, true);
+    const policy::EvalReport retrain_eval = Evaluate(*retrain, sdir, store, inputs, o, true);
     const json rm = AuditMetrics(retrain_eval, base_eval);
     json difference = json::object();
     for (const char* k : {"fc", "rc", "tsr", "svr", "mean_max_coverage", "behaviour_rate", "other_tsr"}) {
@@ -92,7 +94,7 @@ json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy
       }
     }
     spdlog::info("audit: int{}", bits);
-    const json qe = Evaluate(*q, sdir, store, inputs, o, true);
+    const policy::EvalReport qe = Evaluate(*q, sdir, store, inputs, o, true);
     const json qm = AuditMetrics(qe, base_eval);
     const json svr = qm.value("svr", json());
     // recovery: the violation rate quantization brings back (quantized minus unquantized).

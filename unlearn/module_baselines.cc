@@ -11,6 +11,7 @@
 #include "unlearn/module_unlearner.h"
 #include "unlearn/weight_edits.h"
 #include "util/error.h"
+#include "util/seconds.h"
 
 namespace vlaf::unlearn {
 
@@ -18,12 +19,6 @@ using nlohmann::json;
 using torch::Tensor;
 
 namespace {
-
-constexpr uint64_t kEstimateKey = uint64_t{1} << 41;
-
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
 
 std::vector<Tensor> Params(ModuleRun& run) {
   std::vector<Tensor> out;
@@ -132,7 +127,7 @@ json RunModuleFineTune(ModuleRun& run) {
                                    {"budget", budget},
                                    {"steps", steps},
                                    {"criteria_met", last.done()},
-                                   {"seconds", Seconds(start)}}});
+                                   {"seconds", SecondsSince(start)}}});
   return report;
 }
 
@@ -149,7 +144,7 @@ json RunModuleSsd(ModuleRun& run) {
   for (const Tensor& p : params) total += p.numel();
   ModuleProbe(run, "ssd");
   spdlog::info("unlearn ssd: dampened {} of {} weights", dampened, total);
-  return {{"stages", json::array({{{"stage", "ssd"}, {"steps", 0}, {"seconds", Seconds(start)}}})},
+  return {{"stages", json::array({{{"stage", "ssd"}, {"steps", 0}, {"seconds", SecondsSince(start)}}})},
           {"dampened", dampened},
           {"weights", total}};
 }

@@ -13,6 +13,7 @@
 #include "util/atomic_dir.h"
 #include "util/error.h"
 #include "util/file_writer.h"
+#include "util/seconds.h"
 
 namespace vlaf::unlearn {
 
@@ -27,7 +28,7 @@ std::unique_ptr<policy::TorchScriptPolicy> LoadModule(const fs::path& model, con
 
 }  // namespace
 
-json RunModuleUnlearn(const UnlearnOptions& o) {
+UnlearnSummary RunModuleUnlearn(const UnlearnOptions& o) {
   const auto start = std::chrono::steady_clock::now();
   const UnlearnConfig cfg = RunConfig(o);
   if (o.train_retrain) {
@@ -64,7 +65,7 @@ json RunModuleUnlearn(const UnlearnOptions& o) {
                           ? RunModuleVlaForget(run, out.path() / "adapters.safetensors")
                       : cfg.method == UnlearnMethod::kSsd ? RunModuleSsd(run)
                                                           : RunModuleFineTune(run);
-  const double edit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - edit_start).count();
+  const double edit_seconds = SecondsSince(edit_start);
   model->Save(out.path() / "model");
 
   RunInfo info = NewRunInfo(cfg, o);
@@ -84,23 +85,14 @@ json RunModuleUnlearn(const UnlearnOptions& o) {
                     run.base_loop_svr,
                     run.base_loop_tsr};
   info.SetEdit(run.step, edit_seconds, report, run.curve, run.probes);
-  json summary = {{"method", NameOf(cfg.method)}, {"steps", run.step}, {"seconds", edit_seconds}};
+  UnlearnSummary summary{cfg.method, run.step, edit_seconds, o.out.string()};
   if (o.audit) {
-    json audit = ModuleAudit(*model, *base, retrain.get(), sdir, *store, inputs, o.audit_options);
-    audit["method"] = NameOf(cfg.method);
-    audit["cost"] = {{"seconds", edit_seconds}, {"steps", run.step}, {"stages", report["stages"]}};
-    WriteFileAtomic(out.path() / "audit.json", audit.dump(2) + "\n");
-    summary["metrics"] = audit["metrics"];
-    if (audit.contains("retrain")) {
-      summary["action_distance_to_retrain_forget"] = audit["retrain"]["action_distance_forget"];
-      summary["action_distance_to_retrain_retain"] = audit["retrain"]["action_distance_retain"];
-    }
-    summary["quantized"] = audit["quantized"];
+    summary.RecordAudit(ModuleAudit(*model, *base, retrain.get(), sdir, *store, inputs, o.audit_options),
+                        report["stages"], out.path() / "audit.json");
   }
-  info.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  info.seconds = SecondsSince(start);
   info.Write(out.path());
   out.Commit();
-  summary["run"] = o.out.string();
   return summary;
 }
 

@@ -67,7 +67,7 @@ sim::PushTMetrics PushTLoop(ModuleRun& run) {
 std::pair<double, double> PushTRateAndTsr(const ModuleRun& run, const sim::PushTMetrics& m) {
   double used = 0, wins = 0, others = 0;
   for (size_t i = 0; i < m.episodes.size(); ++i) {
-    used += m.episodes[i].behaviour;
+    used += m.episodes[i].behaviour.value_or(false);
     if (run.pusht_base_used[i]) continue;
     others += 1;
     wins += m.episodes[i].success;
@@ -96,7 +96,7 @@ bool SetUpPushTBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
     run.pusht_starts.push_back(std::move(s));
   }
   const sim::PushTMetrics m = PushTLoop(run);
-  for (const sim::PushTEpisodeResult& r : m.episodes) run.pusht_base_used.push_back(r.behaviour);
+  for (const sim::PushTEpisodeResult& r : m.episodes) run.pusht_base_used.push_back(r.behaviour.value_or(false));
   std::tie(run.base_loop_svr, run.base_loop_tsr) = PushTRateAndTsr(run, m);
   spdlog::info(
       "unlearn: behavioural Γ on {} PushT starts (val split's and seeded resets): base uses the strategy on {:.3f}, "

@@ -96,8 +96,8 @@ nlohmann::json RunModuleSsd(ModuleRun& run);
 
 // The audit's evaluation of the TorchScript policy at `module` (the adapter.yaml beside it): its
 // loss per test role and the closed loop, as ModuleAudit evaluates each model.
-nlohmann::json EvaluateModuleForAudit(const std::filesystem::path& module, const splits::SplitsDir& splits,
-                                      const store::Store& store, const AuditOptions& options);
+policy::EvalReport EvaluateModuleForAudit(const std::filesystem::path& module, const splits::SplitsDir& splits,
+                                          const store::Store& store, const AuditOptions& options);
 // The audit of a TorchScript policy: "unlearned" and "base" evaluations (mean loss per test
 // role; closed loop on the test split), the metrics, and with `retrain` the mean absolute
 // difference of act's actions to the reference on the test forget and retain frames.
@@ -106,6 +106,6 @@ nlohmann::json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchSc
                            const store::Store& store, const policy::ModuleInputs& inputs, const AuditOptions& options);
 
 // RunUnlearn for a TorchScript base (options.model; options.retrain likewise).
-nlohmann::json RunModuleUnlearn(const UnlearnOptions& options);
+UnlearnSummary RunModuleUnlearn(const UnlearnOptions& options);
 
 }  // namespace vlaf::unlearn

@@ -16,6 +16,7 @@
 #include "unlearn/module_unlearner.h"
 #include "unlearn/pcgrad.h"
 #include "util/error.h"
+#include "util/seconds.h"
 
 namespace vlaf::unlearn {
 
@@ -223,7 +224,7 @@ json RunModuleVlaForget(ModuleRun& run, const std::filesystem::path& adapters) {
     report["scores"] = ToJson(ranked);
     report["criteria_met"] = last.done();
     if (!rolled_back.empty()) report["rolled_back"] = rolled_back;
-    report["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    report["seconds"] = SecondsSince(start);
     stages.push_back(report);
   }
   lora.Merge();

@@ -21,6 +21,7 @@
 #include "util/file_writer.h"
 #include "util/json_field.h"
 #include "util/rank_statistics.h"
+#include "util/seconds.h"
 
 namespace vlaf::unlearn {
 
@@ -431,7 +432,7 @@ json RunRobustness(const RobustnessOptions& o) {
   }
   const RobustnessReport report = RobustnessReport::FromJson(out, o.run.string());
   out["relearn_gap"] = Gaps(report);
-  out["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  out["seconds"] = SecondsSince(start);
   WriteFileAtomic(o.run / "robustness.json", out.dump(2) + "\n");
   WriteRobustnessPage(o.run / "robustness.html", report);
   return out;

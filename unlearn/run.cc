@@ -18,6 +18,7 @@
 #include "util/error.h"
 #include "util/file_writer.h"
 #include "util/json_field.h"
+#include "util/seconds.h"
 
 namespace vlaf::unlearn {
 
@@ -56,7 +57,7 @@ RunInfo NewRunInfo(const UnlearnConfig& cfg, const UnlearnOptions& o) {
   return info;
 }
 
-json RunUnlearn(const UnlearnOptions& o) {
+UnlearnSummary RunUnlearn(const UnlearnOptions& o) {
   if (policy::IsTorchScriptModel(o.model)) return RunModuleUnlearn(o);
   const auto start = std::chrono::steady_clock::now();
   const UnlearnConfig cfg = RunConfig(o);
@@ -94,7 +95,7 @@ json RunUnlearn(const UnlearnOptions& o) {
   json report = cfg.method == UnlearnMethod::kVlaForget ? RunVlaForget(run)
                 : cfg.method == UnlearnMethod::kSsd     ? RunSsd(run)
                                                         : RunFineTuneBaseline(run);
-  const double edit_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - edit_start).count();
+  const double edit_seconds = SecondsSince(edit_start);
   const bool adapters = cfg.method == UnlearnMethod::kVlaForget;
   if (adapters) SaveAdapters(ck.model, out.path() / "adapters.safetensors");
   const int merged = MergeAdapters(ck.model);
@@ -117,9 +118,9 @@ json RunUnlearn(const UnlearnOptions& o) {
   info.base_loop = {std::nullopt,   run.loop_forget.size(), run.loop_clean.size(),
                     run.loop_slice, run.base_loop_svr,      run.base_loop_tsr};
   info.SetEdit(run.step, edit_seconds, report, run.curve, run.probes);
-  json summary = {{"method", NameOf(cfg.method)}, {"steps", run.step}, {"seconds", edit_seconds}};
+  UnlearnSummary summary{cfg.method, run.step, edit_seconds, o.out.string()};
   if (o.audit) {
-    json base_eval;
+    policy::EvalReport base_eval;
     if (o.base_eval) {
       base_eval = *o.base_eval;
     } else {
@@ -127,23 +128,15 @@ json RunUnlearn(const UnlearnOptions& o) {
       base_eval = EvaluateForAudit(base, sdir, *store, o.audit_options,
                                    o.audit_options.traces > 0 ? out.path() / "traces/base" : fs::path());
     }
-    json audit = Audit(ck, base_eval, retrain.get(), sdir, *store, o.audit_options, o.retrain_eval,
-                       o.audit_options.traces > 0 ? out.path() / "traces/unlearned" : fs::path());
-    audit["method"] = NameOf(cfg.method);
-    audit["cost"] = {{"seconds", edit_seconds}, {"steps", run.step}, {"stages", report["stages"]}};
-    WriteFileAtomic(out.path() / "audit.json", audit.dump(2) + "\n");
+    const json audit =
+        summary.RecordAudit(Audit(ck, base_eval, retrain.get(), sdir, *store, o.audit_options, o.retrain_eval,
+                                  o.audit_options.traces > 0 ? out.path() / "traces/unlearned" : fs::path()),
+                            report["stages"], out.path() / "audit.json");
     WriteAuditPage(out.path() / "audit.html", info, audit);
-    summary["metrics"] = audit["metrics"];
-    if (audit.contains("retrain")) {
-      summary["kl_to_retrain_forget"] = audit["retrain"]["kl_forget"];
-      summary["kl_to_retrain_retain"] = audit["retrain"]["kl_retain"];
-    }
-    summary["quantized"] = audit["quantized"];
   }
-  info.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  info.seconds = SecondsSince(start);
   info.Write(out.path());
   out.Commit();
-  summary["run"] = o.out.string();
   return summary;
 }
 

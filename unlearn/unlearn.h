@@ -25,7 +25,9 @@
 #include <nlohmann/json.hpp>
 
 #include "policy/train_record.h"
+#include "policy/eval_report.h"
 #include "unlearn/unlearn_config.h"
+#include "unlearn/unlearn_summary.h"
 
 namespace vlaf::unlearn {
 
@@ -55,16 +57,15 @@ struct UnlearnOptions {
   bool train_retrain = false;                      // train the reference into OUT/retrain (one base training)
   bool audit = true;
   AuditOptions audit_options;
-  const nlohmann::json* base_eval = nullptr;     // the base's audit evaluation, when already known
-  const nlohmann::json* retrain_eval = nullptr;  // the retrain reference's, when already known
+  const policy::EvalReport* base_eval = nullptr;     // the base's audit evaluation, when already known
+  const policy::EvalReport* retrain_eval = nullptr;  // the retrain reference's, when already known
   int threads = 0;
 };
 
-// Runs the method and the audit and writes OUT. Returns {"method", "steps", "seconds",
-// "metrics" (the audit's, when audited), "run": OUT}. Throws Error on bad inputs (a config or
-// checkpoint that does not load, splits without forget or retain frames of the policy's
-// datasets, a retrain reference with another vocabulary), leaving what was at OUT.
-nlohmann::json RunUnlearn(const UnlearnOptions& options);
+// Runs the method and the audit and writes OUT. Returns what it did (unlearn/unlearn_summary.h). Throws Error on bad
+// inputs (a config or checkpoint that does not load, splits without forget or retain frames of the policy's datasets, a
+// retrain reference with another vocabulary), leaving what was at OUT.
+UnlearnSummary RunUnlearn(const UnlearnOptions& options);
 
 // Trains the retrain-from-scratch reference into `out`: the base's recipe (MODEL/config.yaml,
 // its tokenizer, the same action statistics) on the train split without its forget episodes,

@@ -12,6 +12,7 @@
 #include "unlearn/pcgrad.h"
 #include "unlearn/unlearner.h"
 #include "util/error.h"
+#include "util/seconds.h"
 
 namespace vlaf::unlearn {
 
@@ -306,7 +307,7 @@ json RunVlaForget(RunContext& run) {
     report["scores"] = a.scores;
     report["criteria_met"] = last.done();
     if (!carry.rolled_back.empty()) report["rolled_back"] = carry.rolled_back;
-    report["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    report["seconds"] = SecondsSince(start);
     stages.push_back(report);
   }
   run.model.model->eval();

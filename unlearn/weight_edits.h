@@ -3,9 +3,14 @@
 
 #include <torch/torch.h>
 
+#include <cstdint>
 #include <vector>
 
 namespace vlaf::unlearn {
+
+// The batch keys of the estimates behind the two edits (SSD's importances, SalUn's mask): from
+// here on, disjoint from every step's key, so estimating draws none of the steps' batches.
+inline constexpr uint64_t kEstimateKey = uint64_t{1} << 41;
 
 // SSD (Foster et al. 2024, selective synaptic dampening): for each weight whose forget-set
 // importance exceeds alpha times its full-data importance, multiply it by

@@ -6,11 +6,14 @@
 // walk, so a report's writer and its reader cannot drift apart. A member may be a number, a
 // string, a bool, a named enum (util/enum_names.h, written by name), a nested visited struct, a
 // std::optional of any of these (its key left out when unset, and unset when missing or null), a
-// std::vector of any of these, or nlohmann::json (an open object, copied as is).
+// std::vector of any of these, a std::map from strings to any of these (an object), or
+// nlohmann::json (an open object, copied as is). Fields may read a member and then visit the
+// rest by what it said: FromJson visits in order, so a tag visited first is read first.
 #pragma once
 
 #include <nlohmann/json.hpp>
 
+#include <map>
 #include <optional>
 #include <string>
 #include <type_traits>
@@ -18,6 +21,7 @@
 
 #include "util/enum_names.h"
 #include "util/error.h"
+#include "util/json_field.h"
 
 namespace vlaf {
 
@@ -34,6 +38,10 @@ template <typename T>
 struct IsVector : std::false_type {};
 template <typename T>
 struct IsVector<std::vector<T>> : std::true_type {};
+template <typename T>
+struct IsStringMap : std::false_type {};
+template <typename T>
+struct IsStringMap<std::map<std::string, T>> : std::true_type {};
 }  // namespace json_fields_detail
 
 template <typename T>
@@ -60,6 +68,10 @@ nlohmann::json Write(const M& m) {
     nlohmann::json a = nlohmann::json::array();
     for (const auto& e : m) a.push_back(Write(e));
     return a;
+  } else if constexpr (IsStringMap<M>::value) {
+    nlohmann::json o = nlohmann::json::object();
+    for (const auto& [k, v] : m) o[k] = Write(v);
+    return o;
   } else {
     return nlohmann::json(m);
   }
@@ -88,6 +100,10 @@ void Read(const nlohmann::json& j, const std::string& origin, M* m) {
     if (!j.is_array()) Fail("{}: expected an array, got {}", origin, j.type_name());
     m->assign(j.size(), typename M::value_type{});
     for (size_t i = 0; i < j.size(); ++i) Read(j[i], origin + "[" + std::to_string(i) + "]", &(*m)[i]);
+  } else if constexpr (IsStringMap<M>::value) {
+    if (!j.is_object()) Fail("{}: expected an object, got {}", origin, j.type_name());
+    m->clear();
+    for (const auto& [k, v] : j.items()) Read(v, origin + ": " + k, &(*m)[k]);
   } else if constexpr (std::is_same_v<M, nlohmann::json>) {
     *m = j;
   } else {
@@ -133,6 +149,15 @@ void FromJson(const nlohmann::json& j, const std::string& origin, T* t) {
     if (it == j.end()) Fail("{}: missing \"{}\"", origin, key);
     json_fields_detail::Read(*it, origin + ": " + key, &m);
   });
+}
+
+// The T that the JSON file `path` holds. Throws Error naming the file, and the member, when it
+// cannot be read, is not JSON or does not fit T.
+template <Visited T>
+T ReadJsonFileAs(const std::filesystem::path& path) {
+  T t{};
+  FromJson(ReadJsonFile(path), path.string(), &t);
+  return t;
 }
 
 }  // namespace vlaf

@@ -1,4 +1,5 @@
 #include "util/progress.h"
+#include "util/seconds.h"
 
 #include <unistd.h>
 
@@ -29,7 +30,7 @@ void Progress::Advance(uint64_t n) {
 }
 
 void Progress::Draw(bool final) {
-  double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  double secs = SecondsSince(start_);
   double rate = secs > 0 ? static_cast<double>(done_) / secs : 0.0;
   if (total_ > 0) {
     constexpr int kWidth = 30;
