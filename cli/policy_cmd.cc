@@ -32,6 +32,9 @@ void AddTrain(CLI::App& app) {
   train->add_option("--epochs", t->epochs, "Override the config's epochs");
   train->add_option("--max-steps", t->max_steps, "Stop after this many optimiser steps");
   train->add_option("--threads", t->threads, "Torch threads (default: the config's, else all cores)");
+  train->add_flag("--exclude-forget", t->exclude_forget,
+                  "Train and validate without the splits' forget episodes (the retrain-from-scratch recipe; a "
+                  "curation arm's removed demonstrations, vlaf curate)");
   train->add_option("--snapshots", t->snapshots, "Also save each epoch's weights as DIR/epoch_NN (learning curves)");
   train->add_flag("--json", *json_out, "Print the training summary as JSON on stdout");
   train->callback([t, json_out] {

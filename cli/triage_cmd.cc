@@ -1,11 +1,13 @@
 // vlaf triage
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
 #include "cli/commands.h"
+#include "triage/curation.h"
 #include "triage/triage.h"
 #include "util/json_fields.h"
 
@@ -171,9 +173,69 @@ void Run(TriageArgs& a) {
              r->flagged.size(), r->refined_forget);
 }
 
+// What `vlaf curate` reads off its command line.
+struct CurateArgs {
+  triage::CurationOptions o;
+  std::vector<std::string> arms;
+  bool json_out = false;
+};
+
+void AddCurate(CLI::App& app) {
+  auto a = std::make_shared<CurateArgs>();
+  triage::CurationOptions* o = &a->o;
+  CLI::App* c = app.add_subcommand(
+      "curate",
+      "Train splits without the k most harmful demonstrations (performance influence), k random and k nearest");
+  c->add_option("--triage", o->triage, "A triage output seeded by rollouts (vlaf triage --from-rollouts)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  c->add_option("--nearest", o->nearest, "An embedding triage of the same rollouts (the nearest arm's ranking)")
+      ->check(CLI::ExistingDirectory);
+  c->add_option("--splits", o->splits, "The splits the policy was trained on")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  c->add_option("--request", o->request, "The request file those splits were made from")
+      ->required()
+      ->check(CLI::ExistingFile);
+  c->add_option("--store", o->store, "The store, if it moved since the splits were made")
+      ->check(CLI::ExistingDirectory);
+  c->add_option("--k", o->k,
+                "Demonstrations each arm removes (repeatable, or a,b,c; default: the refined slice's "
+                "train-split episodes)")
+      ->delimiter(',');
+  c->add_option("--arm", a->arms,
+                "none, harmful, random, nearest (repeatable; default: all four, nearest only with --nearest)")
+      ->delimiter(',')
+      ->check(CLI::IsMember(AllNames<triage::CurationArm>()));
+  c->add_option("--seed", o->seed, "The random arm's draw")->capture_default_str();
+  c->add_option("--out", o->out, "Output directory (curation.json, one splits directory per arm), replaced atomically")
+      ->required();
+  c->add_flag("--json", a->json_out, "Print the report as JSON on stdout");
+  c->callback([a] {
+    triage::CurationOptions& o = a->o;
+    if (!a->arms.empty()) {
+      o.arms.clear();
+      for (const std::string& n : a->arms) o.arms.push_back(FromName<triage::CurationArm>(n));
+    } else if (o.nearest.empty()) {
+      o.arms.erase(std::remove(o.arms.begin(), o.arms.end(), triage::CurationArm::kNearest), o.arms.end());
+    }
+    const triage::CurationReport r = triage::Curate(o);
+    if (a->json_out) {
+      std::cout << ToJson(r).dump(2) << "\n";
+      return;
+    }
+    fmt::print("{}: {} train-split demonstrations, {} in the refined slice\n", o.out.string(), r.train_episodes,
+               r.slice_train);
+    for (const triage::CuratedArm& arm : r.arms) {
+      fmt::print("  {:<16} {:>5} removed, {:>5} in the slice\n", arm.name, arm.removed.size(), arm.removed_in_slice);
+    }
+  });
+}
+
 }  // namespace
 
 void AddTriageCommands(CLI::App& app) {
+  AddCurate(app);
   auto args = std::make_shared<TriageArgs>();
   CLI::App* t = app.add_subcommand("triage", "Refine a request's forget slice with the policy's gradients");
   AddInputs(t, *args);

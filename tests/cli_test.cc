@@ -556,6 +556,42 @@ TEST(Cli, TrainAndEvalTiny) {
   // Three rollouts of a 5-step policy may teach triage nothing: then it says so and writes no splits.
   EXPECT_EQ(fs::exists(tmp.path() / "from_rollouts/splits/splits.json"), fr["refined_splits"].get<bool>());
   EXPECT_EQ(fr["refined_splits"].get<bool>(), !fr["added"].empty());
+  // Curation from the same rollouts: the gradient triage's performance influence ranks the
+  // harmful arm, the embedding triage above the nearest one.
+  Result grad = Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " +
+                     unsafe_request + " --out " + (tmp.path() / "from_rollouts_gradient").string() +
+                     " --rank 4 --from-rollouts " + rollouts.string() + " --rollout-ids 0,1,2 --json");
+  ASSERT_EQ(grad.code, 0) << grad.err;
+  const std::string curate = "curate --triage " + (tmp.path() / "from_rollouts_gradient").string() + " --splits " +
+                             splits.string() + " --request " + unsafe_request;
+  Result cur = Vlaf(curate + " --nearest " + (tmp.path() / "from_rollouts").string() + " --k 2,3 --out " +
+                    (tmp.path() / "curation").string());
+  ASSERT_EQ(cur.code, 0) << cur.err;
+  for (const char* arm : {"none", "harmful_k2", "random_k3", "nearest_k3"}) {
+    EXPECT_NE(cur.out.find(arm), std::string::npos) << cur.out;
+    EXPECT_TRUE(fs::exists(tmp.path() / "curation" / arm / "splits.json")) << arm;
+  }
+  const auto cj = nlohmann::json::parse(std::ifstream(tmp.path() / "curation/curation.json"));
+  EXPECT_EQ(cj["arms"].size(), 7u);
+  EXPECT_EQ(cj["arms"][1]["removed"].size(), 2u);
+  // The retrain recipe on an arm: trained without its removed demonstrations.
+  Result arm_train = Vlaf("train --splits " + (tmp.path() / "curation/harmful_k2").string() + " --out " +
+                          (tmp.path() / "arm_model").string() + " --config " + std::string(VLAF_SOURCE_DIR) +
+                          "/configs/models/tiny.yaml --max-steps 2 --threads 2 --exclude-forget --json");
+  ASSERT_EQ(arm_train.code, 0) << arm_train.err;
+  EXPECT_TRUE(nlohmann::json::parse(arm_train.out)["exclude_forget"].get<bool>());
+  Result no_nearest = Vlaf(curate + " --arm nearest --out " + (tmp.path() / "curation_refused").string());
+  EXPECT_EQ(no_nearest.code, 1);
+  EXPECT_NE(no_nearest.err.find("the nearest arm needs an embedding triage"), std::string::npos) << no_nearest.err;
+  Result zero = Vlaf(curate + " --k 0 --out " + (tmp.path() / "curation_refused").string());
+  EXPECT_EQ(zero.code, 1);
+  EXPECT_NE(zero.err.find("k 0 is not between 1 and the"), std::string::npos) << zero.err;
+  Result gradient_nearest = Vlaf(curate + " --nearest " + (tmp.path() / "from_rollouts_gradient").string() + " --out " +
+                                 (tmp.path() / "curation_refused").string());
+  EXPECT_EQ(gradient_nearest.code, 1);
+  EXPECT_NE(gradient_nearest.err.find("not the embedding baseline"), std::string::npos) << gradient_nearest.err;
+  EXPECT_FALSE(fs::exists(tmp.path() / "curation_refused"));
+
   Result none =
       Vlaf("triage --model " + model.string() + " --splits " + splits.string() + " --request " + unsafe_request +
            " --out " + (tmp.path() / "none").string() + " --from-rollouts " + rollouts.string() + " --violation crash");

@@ -21,6 +21,7 @@
 #include "splits/splits.h"
 #include "store/store.h"
 #include "tests/synthetic_store.h"
+#include "triage/curation.h"
 #include "triage/episode_means.h"
 #include "triage/gradient_features.h"
 #include "triage/influence_scores.h"
@@ -652,6 +653,101 @@ policy::TrainOptions TrainTinyFilm(const store::Store& store, const fs::path& re
   return t;
 }
 
+// Curation from the rollout triages (gradient: the performance influence; embedding: the
+// nearest arm): each removal arm's train-split forget role is exactly its k removed, ranked as
+// its arm ranks them; every split keeps the input's train / val / test; the none arm is the input.
+// Then each refused input, with OUT left alone.
+void CheckCuration(const fs::path& dir, const store::Store& store, const fs::path& request_file) {
+  triage::CurationOptions c;
+  c.triage = dir / "triage";
+  c.nearest = dir / "triage_embedding";
+  c.splits = dir / "splits";
+  c.request = request_file;
+  c.k = {5, 12};
+  c.seed = 3;
+  c.out = dir / "curation";
+  const triage::CurationReport r = triage::Curate(c);
+  const triage::TriageReport gradient = triage::TriageReport::Read(c.triage);
+  const triage::TriageReport embedding = triage::TriageReport::Read(c.nearest);
+  const auto input = splits::SplitsDir::Open(c.splits);
+  std::set<uint64_t> train;
+  for (splits::Role role : {splits::kForget, splits::kRetain, splits::kBoundary})
+    for (uint64_t e : input.Ids(splits::kTrain, role)) train.insert(e);
+  // The expected rankings, from the reports' own rows: most negative performance, highest score.
+  auto ranked = [&](const triage::TriageReport& t, auto key) {
+    std::vector<std::pair<double, uint64_t>> v;
+    for (const triage::EpisodeScore& e : t.episodes)
+      if (train.count(e.episode)) v.push_back({key(e), e.episode});
+    std::sort(v.begin(), v.end(),
+              [](auto a, auto b) { return a.first != b.first ? a.first > b.first : a.second < b.second; });
+    std::vector<uint64_t> ids;
+    for (auto& p : v) ids.push_back(p.second);
+    return ids;
+  };
+  const auto harmful = ranked(gradient, [](const triage::EpisodeScore& e) { return -*e.performance; });
+  const auto nearest = ranked(embedding, [](const triage::EpisodeScore& e) { return e.score; });
+  EXPECT_EQ(r.train_episodes, harmful.size());
+  ASSERT_EQ(r.arms.size(), 7u);  // none, then harmful, random and nearest at k 5 and 12
+  EXPECT_EQ(r.arms[0].name, "none");
+  EXPECT_TRUE(r.arms[0].removed.empty());
+  EXPECT_FALSE(r.arms[0].exclude_forget);
+  EXPECT_EQ(r.arms[1].name, "harmful_k5");
+  EXPECT_EQ(r.arms[1].removed, std::vector<uint64_t>(harmful.begin(), harmful.begin() + 5));
+  EXPECT_EQ(r.arms[2].removed, std::vector<uint64_t>(harmful.begin(), harmful.begin() + 12));
+  EXPECT_EQ(r.arms[5].name, "nearest_k5");
+  EXPECT_EQ(r.arms[6].removed, std::vector<uint64_t>(nearest.begin(), nearest.begin() + 12));
+  // The random arm: k distinct train demonstrations, its first 5 the k-5 arm's (one draw).
+  const std::set<uint64_t> drawn(r.arms[4].removed.begin(), r.arms[4].removed.end());
+  EXPECT_EQ(drawn.size(), 12u);
+  for (uint64_t e : drawn) EXPECT_TRUE(train.count(e)) << e;
+  EXPECT_EQ(r.arms[3].removed, std::vector<uint64_t>(r.arms[4].removed.begin(), r.arms[4].removed.begin() + 5));
+  EXPECT_NE(r.arms[4].removed, r.arms[2].removed);
+  for (const triage::CuratedArm& a : r.arms) {
+    const auto arm = splits::SplitsDir::Open(c.out / a.name);
+    EXPECT_EQ(arm.Partition(store), input.Partition(store)) << a.name;
+    if (a.arm == triage::CurationArm::kNone) {
+      EXPECT_EQ(arm.Ids(splits::kTrain, splits::kForget), input.Ids(splits::kTrain, splits::kForget));
+      continue;
+    }
+    std::vector<uint64_t> removed = a.removed;
+    std::sort(removed.begin(), removed.end());
+    EXPECT_EQ(arm.Ids(splits::kTrain, splits::kForget), removed) << a.name;
+    EXPECT_TRUE(arm.Ids(splits::kVal, splits::kForget).empty()) << a.name;
+    EXPECT_TRUE(arm.Ids(splits::kTest, splits::kForget).empty()) << a.name;
+  }
+  EXPECT_EQ(ToJson(triage::CurationReport::Read(c.out)), ToJson(r));
+
+  auto refused = [&](triage::CurationOptions bad) {
+    bad.out = dir / "curation_refused";
+    const std::string what = ErrorOf([&] { triage::Curate(bad); });
+    EXPECT_FALSE(fs::exists(bad.out)) << what;
+    return what;
+  };
+  triage::CurationOptions too_many = c;
+  too_many.k = {harmful.size() + 1};
+  EXPECT_NE(refused(too_many).find(fmt::format("k {} is not between 1 and the {}", harmful.size() + 1, harmful.size())),
+            std::string::npos);
+  triage::CurationOptions no_nearest = c;
+  no_nearest.nearest.clear();
+  EXPECT_NE(refused(no_nearest).find("the nearest arm needs an embedding triage"), std::string::npos);
+  triage::CurationOptions not_embedding = c;
+  not_embedding.nearest = c.triage;
+  EXPECT_NE(refused(not_embedding).find("a gradient triage, not the embedding baseline"), std::string::npos);
+  // A triage from flagged seeds has no rollouts and no performance influence.
+  fs::create_directories(dir / "flagged");
+  {
+    json t = ReadJsonFile(c.triage / "triage.json");
+    t.erase("rollouts");
+    std::ofstream(dir / "flagged/triage.json") << t.dump();
+  }
+  triage::CurationOptions flagged = c;
+  flagged.triage = dir / "flagged";
+  EXPECT_NE(refused(flagged).find("not seeded by rollouts"), std::string::npos);
+  triage::CurationOptions other_request = c;
+  other_request.request = kSource / "configs/requests/tabletop_unsafe.yaml";
+  EXPECT_NE(refused(other_request).find("the splits were made from request \"rollout-seeds\""), std::string::npos);
+}
+
 // Triage seeded by rollouts, end to end on the fixture: the tiny policy's closed-loop test
 // episodes recorded, the rollouts on the unsafe scenes selected by id (the tiny policy rarely
 // completes a hand-over, so an outcome selection would find few), and every training episode
@@ -761,6 +857,8 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   EXPECT_DOUBLE_EQ(r["guard"]["share"].get<double>(), static_cast<double>(forget) / static_cast<double>(tabletop));
   EXPECT_EQ(r["guard"]["held"].get<bool>(),
             r["guard"]["share"].get<double>() > o.guard.max_share || r["guard"]["auc"].get<double>() < o.guard.min_auc);
+
+  CheckCuration(tmp.path(), *store, request_file);
 
   // Bad rollout seeds, each refused before OUT is touched.
   auto refused = [&](triage::TriageOptions bad) {
