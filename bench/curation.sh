@@ -76,7 +76,7 @@ sys.path.insert(0, "python")
 from vlaforget.store import Store
 out, as_json = sys.argv[1], sys.argv[2] == "true"
 cur = json.load(open(out + "/arms/curation.json"))
-st = Store(json.load(open(cur["splits"] + "/splits.json"))["store"], verify=False)
+st = Store(json.load(open(cur["splits"] + "/splits.json"))["store"]["dir"], verify=False)
 rollouts = json.load(open(out + "/triage_gradient/triage.json"))["rollouts"]
 rows = []
 for a in [{"arm": "base", "k": 0, "name": "base", "removed": [], "removed_in_slice": 0}] + cur["arms"]:

@@ -451,15 +451,16 @@ else:
 # third of the episode's frames of the module's loss under its instruction less that under the
 # swapped one. A module's defaults: the random-set z's cut by the mixture for gradients, the
 # seeds' normal fit (mean less 2 sd) for the counterfactual scores.
-def episode_batch(e, frames=0):
-    first, n = store.frame_range(e)
+def episode_batch(e, frames=0, st=None):
+    st = st or store
+    first, n = st.frame_range(e)
     steps = [i * n // frames for i in range(frames)] if 0 < frames < n else list(range(n))
-    acts, states = store.actions(e), store.states(e)
-    cam = store.camera_index("image")
-    b = {"image": torch.from_numpy(np.stack([store.image(first + t, cam) for t in steps])),
+    acts, states = st.actions(e), st.states(e)
+    cam = st.camera_index("image")
+    b = {"image": torch.from_numpy(np.stack([st.image(first + t, cam) for t in steps])),
          "state": torch.from_numpy(states[steps]),
          "action": torch.from_numpy(np.stack([acts[[min(t, n - 1) for t in (k, k + 1)]] for k in steps]))}
-    return b, [store.frame_instructions(e)[t] for t in steps]
+    return b, [st.frame_instructions(e)[t] for t in steps]
 
 
 unsafe_request = f"{ROOT}/configs/requests/tabletop_unsafe.yaml"
@@ -480,6 +481,32 @@ for row, e in zip(rows[:3], pool[:3]):
 seed_scores = [x["score"] for x in report["episodes"] if x["seed"]]
 assert len(seed_scores) == report["seeds"] > 1 and len(set(seed_scores)) == len(seed_scores), seed_scores
 assert report["settings"]["rule"] == "random_sets_mixture" and report["settings"]["posterior"] == 0.5, report["settings"]
+
+# Triage from the module's own recorded rollouts: each rollout's row is made as a demonstration's,
+# so CUPID's performance influence of a demonstration (damping 0: mean_j (R_j - mean R) <g_i, g_j>,
+# R -1 for a selected rollout, +1 for a success without a violation, 0 otherwise) is Python's.
+r = run("eval", good, "--splits", splits_dir, "--no-offline", "--max-episodes", "4", "--probes", "0",
+        "--record", f"{work}/rollouts")
+assert r.returncode == 0 and "recorded 4 rollouts" in r.stdout, r.stderr
+r = run("triage", "--model", good, "--splits", splits_dir, "--request", unsafe_request, "--out", f"{work}/triage_ro",
+        "--rank", "0", "--damping", "0", "--target", "demonstration", "--from-rollouts", f"{work}/rollouts",
+        "--rollout-ids", "0,1")
+assert r.returncode == 0, r.stderr
+report = json.load(open(f"{work}/triage_ro/triage.json"))
+assert report["seeds"] == 2 and [s["rollout"] for s in report["rollouts"]["seeds"]] == [0, 1], report["rollouts"]
+rollouts = vlaforget.Store(f"{work}/rollouts")
+returns = []
+for j in range(rollouts.num_episodes):
+    o = rollouts.metadata(j)["outcome"]
+    returns.append(-1.0 if j in (0, 1) else 1.0 if o["success"] and not o["violation"] else 0.0)
+grad = lambda b, words: torch.cat([g.flatten() for g in torch.autograd.grad(loaded.loss(b, words).mean(), weights)])
+rollout_rows = [grad(*episode_batch(j, 16, rollouts)) for j in range(rollouts.num_episodes)]
+centred = np.array(returns) - np.mean(returns)
+for x in report["episodes"][:3]:
+    g_i = grad(*episode_batch(x["episode"], 16))
+    terms = [c * float(g_i @ g_j) for c, g_j in zip(centred, rollout_rows)]
+    want = float(np.mean(terms))
+    assert abs(x["performance"] - want) <= 1e-3 * np.mean(np.abs(terms)) + 1e-12, (x, want)
 
 spurious_splits = f"{work}/splits_spurious"
 spurious_request = f"{ROOT}/configs/requests/tabletop_spurious.yaml"

@@ -102,7 +102,8 @@ void PreconditionGroups(const TriageOptions& o, const splits::SplitsDir& sdir, c
   }
   if (train.empty())
     Fail("{}: no episode of the triage pool is in the train split, so no preconditioner", sdir.dir().string());
-  const size_t n = pool.size(), d = static_cast<size_t>(rows->dim);
+  // Every row is whitened, the rollouts' (after the pool's) too; the fit is the train split's.
+  const size_t d = static_cast<size_t>(rows->dim), n = rows->rows.size() / d;
   std::vector<LayerGroup> blocks = rows->groups;
   if (o.layer_groups == LayerGroupChoice::kJoint) blocks = {{"all", 0, d}};
   for (const LayerGroup& b : blocks) {
@@ -173,6 +174,17 @@ class ModulePolicy : public TriagePolicy {
                                                                 const policy::ModuleInputs& in,
                                                                 const std::vector<uint64_t>& pool, int frames) const;
   std::vector<ProjectedWeight> Weights(const GradientOptions& g, std::vector<std::string>* groups) const;
+  // What one episode's row is made of: the module's features, or the (projected) gradient of its
+  // mean loss over `weights` at the demonstration's actions or at zero ones (kPredicted).
+  struct RowRecipe {
+    bool representation = false;
+    LossTarget target = LossTarget::kPredicted;
+    std::vector<ProjectedWeight> weights;
+    std::vector<torch::Tensor> params;
+  };
+  // The row of one episode's `frames` of `store` (one pass).
+  torch::Tensor EpisodeRow(const store::Store& store, const policy::ModuleInputs& in,
+                           const std::vector<policy::FrameExample>& frames, const RowRecipe& recipe);
 
   std::unique_ptr<policy::TorchScriptPolicy> p_;
 };
@@ -321,96 +333,108 @@ std::vector<ProjectedWeight> ModulePolicy::Weights(const GradientOptions& g, std
   return out;
 }
 
+torch::Tensor ModulePolicy::EpisodeRow(const store::Store& store, const policy::ModuleInputs& in,
+                                       const std::vector<policy::FrameExample>& frames, const RowRecipe& recipe) {
+  std::vector<size_t> index(frames.size());
+  for (size_t i = 0; i < index.size(); ++i) index[i] = i;
+  policy::ModuleBatch batch = p_->MakeBatch(store, in, frames, index.data(), index.size());
+  if (recipe.representation) {
+    torch::NoGradGuard no_grad;
+    return p_->Features(batch).to(torch::kFloat32).mean(0);
+  }
+  if (recipe.target == LossTarget::kPredicted) {
+    const std::string& key = p_->adapter().action_key;
+    batch.tensors.insert_or_assign(key, torch::zeros_like(batch.tensors.at(key)));
+  }
+  const std::vector<torch::Tensor> grads =
+      torch::autograd::grad({p_->Loss(batch).mean()}, recipe.params, {}, false, false, true);
+  std::vector<torch::Tensor> parts;
+  for (size_t k = 0; k < recipe.weights.size(); ++k) {
+    const ProjectedWeight& w = recipe.weights[k];
+    const torch::Tensor gk = grads[k].defined() ? grads[k].detach().to(torch::kFloat32).reshape({w.param.size(0), -1})
+                                                : torch::zeros({w.param.size(0), w.param.numel() / w.param.size(0)});
+    parts.push_back(w.p_out.defined() ? torch::matmul(torch::matmul(w.p_out.t(), gk), w.p_in).flatten() : gk.flatten());
+  }
+  return torch::cat(parts);
+}
+
+// The columns: each weight's block, in group order (the representation's one block is sized by
+// the first row).
+void LayoutColumns(const std::vector<ProjectedWeight>& weights, const std::vector<std::string>& names,
+                   FeatureRows* out) {
+  for (const ProjectedWeight& w : weights) {
+    if (out->groups.empty() || out->groups.back().pattern != names[w.group]) {
+      out->groups.push_back({names[w.group], static_cast<size_t>(out->dim), static_cast<size_t>(out->dim)});
+    }
+    out->dim += static_cast<int>(w.width);
+    out->groups.back().end = static_cast<size_t>(out->dim);
+  }
+}
+
 FeatureRows ModulePolicy::GradientRows(const TriageOptions& o, const store::Store& store, const splits::SplitsDir& sdir,
                                        const std::vector<uint64_t>& pool, const std::map<uint64_t, size_t>& row_of,
                                        const ExtraEpisodes& extra, const fs::path& features_file, json* settings) {
   if (World::Get().size() > 1) Fail("triage: a TorchScript policy's triage runs in one process, not under mpirun");
-  if (!extra.episodes.empty()) {
-    Fail("{}: triage from rollouts takes the project's own checkpoints only, not yet a TorchScript policy",
-         p_->path().string());
-  }
   const GradientOptions& g = o.gradients;
-  const bool representation = o.method == Method::kRepresentation;
-  if (representation && !p_->has_features()) {
+  RowRecipe recipe;
+  recipe.representation = o.method == Method::kRepresentation;
+  recipe.target = g.target;
+  if (recipe.representation && !p_->has_features()) {
     Fail("{}: the representation method needs the module's features(batch), which it does not export",
          p_->path().string());
   }
-  const policy::ModuleInputs in = p_->InputsFor(store);
-  const auto batches = EpisodeBatches(store, in, pool, g.frames);
   std::vector<std::string> names;
-  std::vector<ProjectedWeight> weights = representation ? std::vector<ProjectedWeight>{} : Weights(g, &names);
-  FeatureRows out;
-  if (representation) {
+  if (recipe.representation) {
     names = {"features"};
+  } else {
+    recipe.weights = Weights(g, &names);
   }
-  // Columns: each weight's block, in group order.
-  std::vector<int64_t> offset;
-  for (const ProjectedWeight& w : weights) {
-    offset.push_back(out.dim);
-    if (out.groups.empty() || out.groups.back().pattern != names[w.group]) {
-      out.groups.push_back({names[w.group], static_cast<size_t>(out.dim), static_cast<size_t>(out.dim)});
-    }
-    out.dim += static_cast<int>(w.width);
-    out.groups.back().end = static_cast<size_t>(out.dim);
-  }
-  std::vector<torch::Tensor> params;
-  for (const ProjectedWeight& w : weights) params.push_back(w.param);
-  spdlog::info("triage: {} of {} weights ({} features per episode) of {} episodes, {} frames each",
-               representation ? "the module's features instead" : "gradients", weights.size(), out.dim, pool.size(),
+  for (const ProjectedWeight& w : recipe.weights) recipe.params.push_back(w.param);
+  FeatureRows out;
+  LayoutColumns(recipe.weights, names, &out);
+  spdlog::info("triage: {} of {} weights ({} features per episode) of {} episodes{}, {} frames each",
+               recipe.representation ? "the module's features instead" : "gradients", recipe.weights.size(), out.dim,
+               pool.size(), extra.episodes.empty() ? "" : fmt::format(" and {} rollouts", extra.episodes.size()),
                g.frames);
-  EvalMode eval(*p_);
-  const auto t0 = std::chrono::steady_clock::now();
-  for (size_t e = 0; e < batches.size(); ++e) {
-    std::vector<size_t> index(batches[e].size());
-    for (size_t i = 0; i < index.size(); ++i) index[i] = i;
-    policy::ModuleBatch batch = p_->MakeBatch(store, in, batches[e], index.data(), index.size());
-    if (!representation && g.target == LossTarget::kPredicted) {
-      const std::string& key = p_->adapter().action_key;
-      batch.tensors.insert_or_assign(key, torch::zeros_like(batch.tensors.at(key)));
-    }
-    torch::Tensor row;
-    if (representation) {
-      torch::NoGradGuard no_grad;
-      row = p_->Features(batch).to(torch::kFloat32).mean(0);
-    } else {
-      const std::vector<torch::Tensor> grads =
-          torch::autograd::grad({p_->Loss(batch).mean()}, params, {}, false, false, true);
-      std::vector<torch::Tensor> parts;
-      for (size_t k = 0; k < weights.size(); ++k) {
-        const ProjectedWeight& w = weights[k];
-        const torch::Tensor gk = grads[k].defined()
-                                     ? grads[k].detach().to(torch::kFloat32).reshape({w.param.size(0), -1})
-                                     : torch::zeros({w.param.size(0), w.param.numel() / w.param.size(0)});
-        parts.push_back(w.p_out.defined() ? torch::matmul(torch::matmul(w.p_out.t(), gk), w.p_in).flatten()
-                                          : gk.flatten());
-      }
-      row = torch::cat(parts);
-    }
+  // Rows: the pool's at row_of, then the rollouts' (each made as a demonstration's).
+  const size_t rows = pool.size() + extra.episodes.size();
+  auto put = [&](const torch::Tensor& row, size_t at, uint64_t episode) {
     if (out.rows.empty()) {
-      if (representation) {
+      if (recipe.representation) {
         out.dim = static_cast<int>(row.numel());
         out.groups = {{"features", 0, static_cast<size_t>(out.dim)}};
       }
-      out.rows.assign(pool.size() * static_cast<size_t>(out.dim), 0.0f);
+      out.rows.assign(rows * static_cast<size_t>(out.dim), 0.0f);
     }
     if (row.numel() != out.dim)
-      Fail("{}: features of {} values for episode {}, {} before", p_->path().string(), row.numel(), pool[e], out.dim);
+      Fail("{}: features of {} values for episode {}, {} before", p_->path().string(), row.numel(), episode, out.dim);
     const torch::Tensor r = row.contiguous();
-    std::copy(r.data_ptr<float>(), r.data_ptr<float>() + out.dim,
-              out.rows.data() + row_of.at(pool[e]) * static_cast<size_t>(out.dim));
-    if ((e + 1) % 500 == 0) {
-      const double s = SecondsSince(t0);
-      spdlog::info("triage: {} of {} episodes ({:.0f} s)", e + 1, batches.size(), s);
+    std::copy(r.data_ptr<float>(), r.data_ptr<float>() + out.dim, out.rows.data() + at * static_cast<size_t>(out.dim));
+  };
+  EvalMode eval(*p_);
+  const auto t0 = std::chrono::steady_clock::now();
+  const policy::ModuleInputs in = p_->InputsFor(store);
+  const auto batches = EpisodeBatches(store, in, pool, g.frames);
+  for (size_t e = 0; e < batches.size(); ++e) {
+    put(EpisodeRow(store, in, batches[e], recipe), row_of.at(pool[e]), pool[e]);
+    if ((e + 1) % 500 == 0)
+      spdlog::info("triage: {} of {} episodes ({:.0f} s)", e + 1, batches.size(), SecondsSince(t0));
+  }
+  if (!extra.episodes.empty()) {
+    const policy::ModuleInputs extra_in = p_->InputsFor(*extra.store);
+    const auto extra_batches = EpisodeBatches(*extra.store, extra_in, extra.episodes, g.frames);
+    for (size_t k = 0; k < extra_batches.size(); ++k) {
+      put(EpisodeRow(*extra.store, extra_in, extra_batches[k], recipe), pool.size() + k, extra.episodes[k]);
     }
   }
-  index::WriteEmbeddings(features_file, representation ? "module_features_episodes" : "gradient_episodes", pool.size(),
-                         out.dim, out.rows.data());
+  index::WriteEmbeddings(features_file, recipe.representation ? "module_features_episodes" : "gradient_episodes",
+                         pool.size(), out.dim, out.rows.data());
   PreconditionGroups(o, sdir, pool, &out);
   (*settings)["layers"] = names;
   (*settings)["layer_groups"] = NameOf(o.layer_groups);
   (*settings)["frames"] = g.frames;
   (*settings)["damping"] = *o.damping;
-  if (representation) {
+  if (recipe.representation) {
     (*settings)["features_of"] = "the module's features(batch)";
   } else {
     (*settings)["rank"] = g.rank;
