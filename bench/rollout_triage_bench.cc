@@ -5,14 +5,15 @@
 //   failed:   N rollouts that simply failed on clean prompts (no planted slice: what is found is
 //             reported by slice, and may be nothing).
 // For each start and method (gradient: the action influence, the default; embedding: the
-// model-free baseline; counterfactual with --swap), the refined slice's precision and recall
+// model-free baseline; counterfactual with --swap, or with --propose-swaps from the rollouts' scenes),
+// the refined slice's precision and recall
 // against the planted slice, over every candidate and over the train split's (the
 // demonstrations that taught the policy), the scores' ROC-AUC, and CUPID's performance influence
 // as a ranking (ROC-AUC of minus it, the share of the slice among the k most harmful). The cost
 // is recording plus scoring against one training epoch over the pool, measured in the same run.
 //
 // Usage: bench_rollout_triage STORE MODEL [--json] [--rollouts N] [--method M]... [--swap FROM=TO]...
-//                             [--threads T] [--keep DIR]
+//                             [--propose-swaps] [--threads T] [--keep DIR]
 //   STORE: a tabletop store with its index (vlaf synth tabletop, ingest, index embed/build).
 //   MODEL: the base checkpoint (the shipped data/models/tabletop_base, or vlaf train's).
 //   --keep DIR: leave the splits, the rollouts and each triage's output there.
@@ -95,6 +96,7 @@ struct Args {
   int threads = 0;
   std::vector<triage::Method> methods = {triage::Method::kGradient, triage::Method::kEmbedding};
   triage::WordSwaps swaps;
+  bool propose_swaps = false;  // the counterfactual method's swaps proposed instead of stated
   fs::path keep;
 };
 
@@ -116,6 +118,8 @@ Args ParseArgs(int argc, char** argv) {
       a.keep = argv[++i];
     else if (arg == "--swap" && more)
       triage::AddWordSwap(argv[++i], &a.swaps);
+    else if (arg == "--propose-swaps")
+      a.propose_swaps = true;
     else if (arg == "--method" && more) {
       if (!chose_methods) a.methods.clear(), chose_methods = true;
       a.methods.push_back(FromName<triage::Method>(argv[++i]));
@@ -185,7 +189,7 @@ json RunStarts(const Args& a, const std::vector<Start>& starts, const fs::path& 
     }
     for (const triage::Method method : a.methods) {
       const bool counterfactual = method == triage::Method::kCounterfactual;
-      if (counterfactual && (a.swaps.empty() || s.name != "spurious")) continue;
+      if (counterfactual && ((a.swaps.empty() && !a.propose_swaps) || s.name != "spurious")) continue;
       const std::string name = NameOf(method);
       triage::TriageOptions o;
       o.model = a.model_dir;
@@ -194,6 +198,7 @@ json RunStarts(const Args& a, const std::vector<Start>& starts, const fs::path& 
       o.out = tmp / (s.name + "_" + name);
       o.method = method;
       o.swaps = counterfactual ? a.swaps : triage::WordSwaps{};
+      o.propose_swaps = counterfactual && a.propose_swaps;
       o.rollouts = record;
       o.selection.ids = s.ids;
       results[s.name][name] = JudgeStart(*triage::RunTriage(o), s, planted, train);
@@ -252,7 +257,7 @@ int main(int argc, char** argv) try {
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
     std::cerr << "usage: bench_rollout_triage STORE MODEL [--json] [--rollouts N] [--method M]... [--swap FROM=TO]... "
-                 "[--threads T] [--keep DIR]\n";
+                 "[--propose-swaps] [--threads T] [--keep DIR]\n";
     return 2;
   }
   const Args a = ParseArgs(argc, argv);

@@ -100,8 +100,6 @@ TEST(PipelineConfig, BadFilesAreNamed) {
            {"{rollouts: {kind: unsafe}}", "unknown key \"kind\""},
            {"{max_share: 2}", "max_share must be in (0, 1], got 2"},
            {"{rollouts: unsafe}", "triage: rollouts: expected a mapping"},
-           {"{method: counterfactual, propose_swaps: true, rollouts: {violation: unsafe}}",
-            "swaps are stated (--swap), not proposed"},
            {"{method: gradient, target: oracle}",
             "key \"target\": unknown target \"oracle\" (predicted, demonstration)"},
            {"{method: gradients}", "unknown method \"gradients\""},

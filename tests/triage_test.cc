@@ -32,6 +32,7 @@
 #include "triage/triage.h"
 #include "triage/triage_policy.h"
 #include "triage/triage_report.h"
+#include "triage/word_swaps.h"
 #include "triage/scoring_method.h"
 #include "util/error.h"
 #include "util/json_field.h"
@@ -890,10 +891,41 @@ TEST(TriageFromRollouts, RecordedRolloutsSeedTheSliceAndBadRolloutsAreRefused) {
   triage::TriageOptions kind = o;
   kind.selection.violation = "collision";
   EXPECT_NE(refused(kind).find("unknown violation kind \"collision\""), std::string::npos);
-  triage::TriageOptions proposing = o;
-  proposing.method = triage::Method::kCounterfactual;
-  proposing.propose_swaps = true;
-  EXPECT_NE(refused(proposing).find("swaps are stated (--swap), not proposed"), std::string::npos);
+  // Swaps proposed from rollouts read the scenes they ran on: every word tested is one of the
+  // selected rollouts' source episodes' instructions. The tiny policy has no shortcut, so the
+  // proposal may find none; then it says so, naming the best word it tried, and writes nothing.
+  {
+    std::set<std::string> source_words;
+    std::set<uint64_t> sources;
+    for (uint64_t id : unsafe_ids) {
+      const uint64_t source = sim::ReadRollout(*rollouts, id).source_episode;
+      sources.insert(source);
+      for (const std::string& w : triage::InstructionWords(std::string(store->str(store->episode(source).instruction))))
+        source_words.insert(w);
+    }
+    triage::TriageOptions proposing = o;
+    proposing.method = triage::Method::kCounterfactual;
+    proposing.propose_swaps = true;
+    proposing.out = tmp.path() / "proposed";
+    std::vector<std::string> tried;
+    try {
+      const json pr = ToJson(*triage::RunTriage(proposing));
+      for (const auto& w : pr["settings"]["proposal"]["words"]) tried.push_back(w["from"].get<std::string>());
+    } catch (const Error& e) {
+      const std::string what = e.what();
+      const std::string best = "the best, \"";
+      const size_t at = what.find(best);
+      ASSERT_NE(what.find(fmt::format("no word the {} rollouts' source episodes' instructions share acts as a shortcut",
+                                      sources.size())),
+                std::string::npos)
+          << what;
+      ASSERT_NE(at, std::string::npos) << what;
+      const std::string word = what.substr(at + best.size(), what.find('"', at + best.size()) - at - best.size());
+      if (word != "none") tried.push_back(word);  // "none": no word had a TO to test
+      EXPECT_FALSE(fs::exists(proposing.out)) << what;
+    }
+    for (const std::string& w : tried) EXPECT_TRUE(source_words.count(w)) << w;
+  }
   triage::TriageOptions no_rollouts = o;
   no_rollouts.rollouts.clear();
   EXPECT_NE(refused(no_rollouts).find("needs rollouts to select from"), std::string::npos);

@@ -67,28 +67,36 @@ json ProposalEvidence(const ProposalOptions& po, const SwapProposal& p) {
 }
 
 // The swaps proposed from the seeds (`forget`, those of `known`, the episodes of the policy's
-// datasets), with the evidence for *evidence. Throws Error when none passes, naming the best swap
-// tried: a slice whose seeds share no shortcut word is not this method's.
+// datasets), with the evidence for *evidence. Seeded by rollouts, the proposal reads the scenes
+// they ran on instead: each selected rollout's source episode, whose instruction it was given;
+// the policy's reading of a word is tested on those episodes' frames as on any seed's. Throws
+// Error when none passes, naming the best swap tried: a slice whose seeds share no shortcut word
+// is not this method's.
 WordSwaps ProposedSwaps(const ScoringInputs& in, const std::vector<uint64_t>& known,
                         const std::vector<uint64_t>& forget, json* evidence) {
   const std::set<uint64_t> in_known(known.begin(), known.end());
+  std::set<uint64_t> from = {forget.begin(), forget.end()};
+  if (in.rollouts) {
+    for (uint64_t r : in.rollouts->selected) from.insert(in.rollouts->rollouts.at(r).source_episode);
+  }
   std::vector<uint64_t> seeds;
-  for (uint64_t e : forget) {
+  for (uint64_t e : from) {
     if (in_known.count(e)) seeds.push_back(e);
   }
-  std::sort(seeds.begin(), seeds.end());
   ProposalOptions po;
   po.batch_size = in.options.gradients.batch_size;
-  spdlog::info("triage: proposing word swaps from the {} seeds' instructions", seeds.size());
+  const std::string whose =
+      in.rollouts ? fmt::format("{} rollouts' source episodes'", seeds.size()) : fmt::format("{} seeds'", seeds.size());
+  spdlog::info("triage: proposing word swaps from the {} instructions", whose);
   const SwapProposal p = ProposeSwaps(in.policy, in.store, known, seeds, po);
   *evidence = ProposalEvidence(po, p);
   if (p.swaps.empty()) {
     const auto top = std::max_element(p.words.begin(), p.words.end(),
                                       [](const WordTest& a, const WordTest& b) { return a.median_gap < b.median_gap; });
     Fail(
-        "{}: no word the seeds' instructions share acts as a shortcut for the policy ({} swaps tested; the best, "
+        "{}: no word the {} instructions share acts as a shortcut for the policy ({} swaps tested; the best, "
         "\"{}\", moves the seeds' actions a median {:.2f} nats less than its other episodes', below {})",
-        in.options.splits.string(), p.tested, top == p.words.end() ? "none" : top->from,
+        in.options.splits.string(), whose, p.tested, top == p.words.end() ? "none" : top->from,
         top == p.words.end() ? 0.0 : top->median_gap, po.min_median_gap);
   }
   spdlog::info("triage: proposed swaps {}", json(p.swaps).dump());
@@ -112,11 +120,6 @@ class CounterfactualMethod : public ScoringMethod {
           "triage: the counterfactual method's scores are not similarities to the seeds, so rule {} has no "
           "null to test against (use mixture, quantile or seed_normal)",
           NameOf(*o.join.rule));
-    }
-    if (!o.rollouts.empty() && o.propose_swaps) {
-      Fail(
-          "triage: from rollouts, swaps are stated (--swap), not proposed: the proposal reads seeds of the triaged "
-          "store");
     }
   }
 
