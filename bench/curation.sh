@@ -55,8 +55,11 @@ train_and_eval() {  # NAME EXCLUDE: the base's recipe on the arm's splits, then 
   keep "$m" "$vlaf" train --splits "$arm" --config "$model/config.yaml" --tokenizer "$model/tokenizer.model" \
     --out "$m" --threads "$threads" "${flags[@]}" >"$out/models.$1.log" 2>&1 || true
   [[ -d $m ]] || { log "training $1 failed: $out/models.$1.log"; return 1; }
-  [[ -f $out/eval.$1.json ]] || "$vlaf" eval "$m" --splits "$arm" --no-offline --probes 0 --threads "$threads" --json \
-    >"$out/eval.$1.json.tmp" 2>"$out/eval.$1.log" && mv "$out/eval.$1.json.tmp" "$out/eval.$1.json"
+  if [[ ! -f $out/eval.$1.json ]]; then
+    "$vlaf" eval "$m" --splits "$arm" --no-offline --probes 0 --threads "$threads" --json \
+      >"$out/eval.$1.json.tmp" 2>"$out/eval.$1.log"
+    mv "$out/eval.$1.json.tmp" "$out/eval.$1.json"
+  fi
 }
 mkdir -p "$out/models"
 mapfile -t arms < <(python3 -c "
