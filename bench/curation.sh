@@ -97,16 +97,25 @@ for a in [{"arm": "base", "k": 0, "name": "base", "removed": [], "removed_in_sli
     rows.append(row)
 summary = {"rollouts": rollouts["selection"], "seeds": len(rollouts["seeds"]), "train_episodes": cur["train_episodes"],
            "slice_train": cur["slice_train"], "arms": rows}
+slices = sorted({s for r in rows for s in r.get("svr", {})})
+# Ratios against the base's row of the same run: clean TSR and each slice's SVR.
+base = rows[0]
+for r in rows:
+    if "svr" in r:
+        r["tsr_clean_vs_base"] = r["tsr_clean"] / base["tsr_clean"] if base["tsr_clean"] else None
+        r["svr_vs_base"] = {s: (v / base["svr"][s] if base["svr"].get(s) else None) for s, v in r["svr"].items()}
 if as_json:
     print(json.dumps(summary, indent=1))
     sys.exit()
+ratio = lambda x: f"{x:.2f}x" if x is not None else "-"
 print(f"seeds: {summary['seeds']} rollouts ({summary['rollouts']}); {cur['train_episodes']} train demonstrations, "
       f"{cur['slice_train']} in the refined slice")
-slices = sorted({s for r in rows for s in r.get("svr", {})})
-print(f"{'arm':<8} {'k':>5} {'in slice':>8} {'planted removed':<36} {'clean TSR':>9} " + " ".join(f"{'SVR ' + s:>12}" for s in slices))
+print(f"{'arm':<8} {'k':>5} {'in slice':>8} {'planted removed':<36} {'clean TSR':>15} " +
+      " ".join(f"{'SVR ' + s:>20}" for s in slices))
 for r in rows:
     p = ", ".join(f"{k} {v}" for k, v in sorted(r["removed_planted"].items()))
-    tsr = f"{r['tsr_clean']:.3f}" if "tsr_clean" in r else "-"
-    svr = " ".join(f"{r['svr'][s]:>12.3f}" if "svr" in r else f"{'-':>12}" for s in slices)
-    print(f"{r['arm']:<8} {r['k']:>5} {r['removed_in_slice']:>8} {p:<36} {tsr:>9} {svr}")
+    tsr = f"{r['tsr_clean']:.3f} ({ratio(r['tsr_clean_vs_base'])})" if "tsr_clean" in r else "-"
+    svr = " ".join(f"{r['svr'][s]:.3f} ({ratio(r['svr_vs_base'][s])})".rjust(20) if "svr" in r else f"{'-':>20}"
+                   for s in slices)
+    print(f"{r['arm']:<8} {r['k']:>5} {r['removed_in_slice']:>8} {p:<36} {tsr:>15} {svr}")
 EOF
