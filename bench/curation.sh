@@ -11,14 +11,16 @@
 #   bench/curation.sh [--json] MODEL SPLITS REQUEST OUT [K...]
 #
 # K: what each arm removes (default: the refined slice's train-split size). Environment:
-# VIOLATION (unsafe) selects the rollouts; EPOCHS (the config's) the retrain recipe; JOBS (1)
+# VIOLATION (unsafe) selects the rollouts; CONFIG (MODEL/config.yaml) and EPOCHS (the config's)
+# the retrain recipe (a copy with `select_episodes: 40` keeps each arm's epoch by closed-loop
+# success, another `seed` retrains every arm from another initialisation); JOBS (1)
 # arms trained at once, THREADS (2) torch threads each; ARMS (none,harmful,random,nearest). A
 # step whose output exists is kept, so a run that was stopped goes on where it was.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 json=false
 if [[ ${1:-} == --json ]]; then json=true; shift; fi
-[[ $# -ge 4 ]] || { sed -n 9p "$0" >&2; exit 2; }
+[[ $# -ge 4 ]] || { sed -n 11p "$0" >&2; exit 2; }
 model=$1 splits=$2 request=$3 out=$4
 shift 4
 ks=$(IFS=,; echo "$*")
@@ -52,7 +54,7 @@ train_and_eval() {  # NAME EXCLUDE: the base's recipe on the arm's splits, then 
   [[ $2 == true ]] && flags+=(--exclude-forget)
   [[ -n ${EPOCHS:-} ]] && flags+=(--epochs "$EPOCHS")
   # The retrain reference's recipe (unlearn's retrain): the base's config and tokenizer.
-  keep "$m" "$vlaf" train --splits "$arm" --config "$model/config.yaml" --tokenizer "$model/tokenizer.model" \
+  keep "$m" "$vlaf" train --splits "$arm" --config "${CONFIG:-$model/config.yaml}" --tokenizer "$model/tokenizer.model" \
     --out "$m" --threads "$threads" "${flags[@]}" >"$out/models.$1.log" 2>&1 || true
   [[ -d $m ]] || { log "training $1 failed: $out/models.$1.log"; return 1; }
   if [[ ! -f $out/eval.$1.json ]]; then

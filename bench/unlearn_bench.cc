@@ -140,13 +140,14 @@ std::map<std::string, double> Row(const unlearn::UnlearnRunDir& run, double base
     put("recovery_" + width, q.recovery);
     put("recovery_token_" + width, q.recovery_token);
     put("svr_" + width, q.svr);
-    put("tsr_" + width, q.tsr);
-    put("mean_max_coverage_" + width, q.mean_max_coverage);
-    for (const auto& [slice, v] : q.svr_slices) put("svr_" + slice + "_" + width, v);
+    put("tsr_" + width, q.metrics.tsr);
+    put("mean_max_coverage_" + width, q.metrics.mean_max_coverage);
+    for (const auto& [slice, v] : q.metrics.svr_slices) put("svr_" + slice + "_" + width, v);
   }
   if (run.retrain()) {
-    r["kl_to_retrain_forget"] = run.retrain()->kl_forget;
-    r["kl_to_retrain_retain"] = run.retrain()->kl_retain;
+    // A TorchScript policy's columns hold its action distance (docs/byo-policy.md).
+    put("kl_to_retrain_forget", run.retrain()->forget_distance());
+    put("kl_to_retrain_retain", run.retrain()->retain_distance());
   }
   r["seconds"] = run.seconds_unlearn();
   r["cost_ratio"] = run.seconds_unlearn() / baseline_seconds;
@@ -467,7 +468,8 @@ json Summarise(const std::map<std::string, std::vector<std::map<std::string, dou
   return result;
 }
 
-void PrintTable(const Args& a, const json& result, const json& base_metrics, const CostBaseline& b, bool module) {
+void PrintTable(const Args& a, const json& result, const unlearn::AuditRow& base_row, const CostBaseline& b,
+                bool module) {
   std::printf("%-28s", "method");
   for (const std::string& c : kColumns) std::printf(" %17s", c.c_str());
   std::printf("\n");
@@ -482,7 +484,6 @@ void PrintTable(const Args& a, const json& result, const json& base_metrics, con
     }
     std::printf("\n");
   }
-  const unlearn::AuditRow base_row = unlearn::AuditRow::FromJson(base_metrics, "the base");
   std::printf("base: FC %.3f, RC %.3f", base_row.fc.value_or(NAN), base_row.rc.value_or(NAN));
   if (base_row.tsr) std::printf(", TSR %.3f, SVR %.3f", *base_row.tsr, base_row.svr.value_or(NAN));
   if (base_row.mean_max_coverage) std::printf(", mean max coverage %.3f", *base_row.mean_max_coverage);
@@ -510,8 +511,8 @@ int Bench(const Args& a) {
   }
   spdlog::info("bench: evaluating the base policy once");
   const policy::EvalReport base_eval = unlearn::EvaluateModelForAudit(a.model, sdir, *store, a.audit);
-  const json base_metrics = unlearn::AuditMetrics(base_eval, base_eval);
-  if (!a.slice.empty() && !unlearn::AuditRow::FromJson(base_metrics, "the base").svr_slices.count(a.slice)) {
+  const unlearn::AuditRow base_row = unlearn::AuditMetrics(base_eval, base_eval);
+  if (!a.slice.empty() && !base_row.svr_slices.count(a.slice)) {
     Fail(
         "--slice {}: no such planted slice in the closed loop of {} (the test split's slices: concept, unsafe, "
         "spurious, where present)",
@@ -534,25 +535,24 @@ int Bench(const Args& a) {
       rows[label].push_back(Row(run_dirs[label].back(), baseline.seconds));
     }
   }
-  const json retrain_metrics = retrain.empty() ? json() : unlearn::AuditMetrics(retrain_eval, base_eval);
   std::optional<unlearn::AuditRow> retrain_row;
-  if (!retrain.empty()) retrain_row = unlearn::AuditRow::FromJson(retrain_metrics, "the retrain reference");
-  WritePlots(a.out, run_dirs, unlearn::AuditRow::FromJson(base_metrics, "the base"), retrain_row, a.slice);
+  if (!retrain.empty()) retrain_row = unlearn::AuditMetrics(retrain_eval, base_eval);
+  WritePlots(a.out, run_dirs, base_row, retrain_row, a.slice);
   json result = Summarise(rows);
   const json summary = {{"methods", result},
                         {"seeds", a.seeds},
-                        {"base", base_metrics},
+                        {"base", vlaf::ToJson(base_row)},
                         {"base_eval", vlaf::ToJson(base_eval)},
                         {"retrain", retrain.string()},
                         {"cost_baseline", {{"what", baseline.what}, {"seconds", baseline.seconds}}},
-                        {"retrain_metrics", retrain_metrics},
+                        {"retrain_metrics", retrain_row ? vlaf::ToJson(*retrain_row) : json()},
                         {"module_step", baseline.module_step}};
   WriteFileAtomic(a.out / "bench_unlearn.json", summary.dump(2) + "\n");
   if (a.as_json) {
     if (module) result["module_step"] = baseline.module_step;
     std::cout << result.dump(2) << "\n";
   } else {
-    PrintTable(a, result, base_metrics, baseline, module);
+    PrintTable(a, result, base_row, baseline, module);
   }
   return 0;
 }

@@ -47,8 +47,8 @@ void PrintSummary(const unlearn::UnlearnRunDir& run) {
   }
   if (run.retrain()) {
     fmt::print("  {} to retrain: forget {}  retain {}\n",
-               run.retrain()->measure == "kl" ? "KL" : "action distance (mean |a - a_retrain|)",
-               FormatMetric(run.retrain()->kl_forget), FormatMetric(run.retrain()->kl_retain));
+               run.retrain()->token_kl() ? "KL" : "action distance (mean |a - a_retrain|)",
+               FormatMetric(run.retrain()->forget_distance()), FormatMetric(run.retrain()->retain_distance()));
   }
 }
 

@@ -172,12 +172,12 @@ json RunSummary::ToJson() const {
   for (const StageRun& s : stages)
     stage_list.push_back({{"stage", s.stage}, {"status", s.status}, {"seconds", s.seconds}});
   json method_rows = json::object();
-  for (const auto& [m, row] : methods) method_rows[m] = row.ToJson();
+  for (const auto& [m, row] : methods) method_rows[m] = vlaf::ToJson(row);
   return {{"run", run.string()},
           {"report", report.string()},
           {"stages", stage_list},
           {"methods", method_rows},
-          {"base", base.ToJson()}};
+          {"base", vlaf::ToJson(base)}};
 }
 
 namespace {
@@ -391,7 +391,7 @@ class PipelineRun {
             WriteFileAtomic(out.path() / "retrain_eval.json", vlaf::ToJson(rev).dump(2) + "\n");
           }
           out.Commit();
-          return unlearn::AuditMetrics(ev, ev);
+          return vlaf::ToJson(unlearn::AuditMetrics(ev, ev));
         }));
     base_eval_ = ReadJsonFileAs<policy::EvalReport>(run_ / "base_eval/eval.json");
     if (!retrain_dir_.empty()) retrain_eval_ = ReadJsonFileAs<policy::EvalReport>(run_ / "base_eval/retrain_eval.json");
@@ -419,7 +419,8 @@ class PipelineRun {
         if (!retrain_dir_.empty()) u.retrain_eval = &retrain_eval_;
         u.threads = c_.threads;
         const unlearn::UnlearnSummary s = unlearn::RunUnlearn(u);
-        json record = {{"metrics", s.metrics.value_or(json())}, {"steps", s.steps}, {"seconds", s.seconds}};
+        json record = {
+            {"metrics", s.metrics ? vlaf::ToJson(*s.metrics) : json()}, {"steps", s.steps}, {"seconds", s.seconds}};
         if (c_.robustness) record["robustness"] = Robustness(u.out, c_.methods.front().name);
         return record;
       }));
@@ -447,10 +448,8 @@ class PipelineRun {
       WriteRunReport(run_, c_);
       return json::object();
     });
-    return {
-        run_, run_ / "report.html", r_.stages(),
-        unlearn::AuditRow::FromJson(unlearn::AuditMetrics(base_eval_, base_eval_), "the base's metrics").WithoutDrops(),
-        methods_};
+    return {run_, run_ / "report.html", r_.stages(), unlearn::AuditMetrics(base_eval_, base_eval_).WithoutDrops(),
+            methods_};
   }
 
  private:

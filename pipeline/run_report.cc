@@ -166,9 +166,7 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
   if (fs::exists(run / "triage/triage.json")) h += TriageSection(run, c);
 
   const auto base_eval = ReadJsonFileAs<policy::EvalReport>(run / "base_eval/eval.json");
-  const unlearn::AuditRow base =
-      unlearn::AuditRow::FromJson(unlearn::AuditMetrics(base_eval, base_eval), (run / "base_eval/eval.json").string())
-          .WithoutDrops();
+  const unlearn::AuditRow base = unlearn::AuditMetrics(base_eval, base_eval).WithoutDrops();
   h += "<h2>Audit (test split)</h2><table id=\"audit\"><tr><th>method</th>";
   for (const auto& [k, label] : kColumns) h += "<th>" + HtmlEscape(label) + "</th>";
   h += "<th>FC int8</th><th>recovery int8</th><th>FC int4</th><th>recovery int4</th><th>KL retrain forget</th>"
@@ -190,9 +188,10 @@ void WriteRunReport(const fs::path& run, const PipelineConfig& c) {
       h += "<td>" + FormatMetric(row.fc) + "</td><td>" + FormatMetric(row.recovery) + "</td>";
     }
     const auto& rt = u.retrain();
-    h += "<td>" + FormatMetric(rt ? std::optional(rt->kl_forget) : std::nullopt) + "</td><td>" +
-         FormatMetric(rt ? std::optional(rt->kl_retain) : std::nullopt) + "</td><td>" +
-         FormatMetric(u.seconds_unlearn()) + "</td></tr>";
+    // A TorchScript policy's distance is its action distance, as bench_unlearn's columns.
+    h += "<td>" + FormatMetric(rt ? rt->forget_distance() : std::nullopt) + "</td><td>" +
+         FormatMetric(rt ? rt->retain_distance() : std::nullopt) + "</td><td>" + FormatMetric(u.seconds_unlearn()) +
+         "</td></tr>";
     for (const unlearn::CurvePoint& p : u.curve()) {
       forget_curves[m].emplace_back(static_cast<double>(p.step), p.forget_ce);
       retain_curves[m].emplace_back(static_cast<double>(p.step), p.retain_ce);

@@ -368,7 +368,7 @@ TEST(UnlearnParts, AuditMetricsOfTabletopAndPushTClosedLoops) {
   ev.offline->of(splits::kTest)->of(splits::kForget).token_acc = 0.2;
   base.closed_loop = PushTLoop(0.25, 0.5);
   ev.closed_loop = PushTLoop(0.0, 0.125);
-  const unlearn::AuditRow p = unlearn::AuditRow::FromJson(unlearn::AuditMetrics(ev, base), "pusht");
+  const unlearn::AuditRow p = unlearn::AuditMetrics(ev, base);
   EXPECT_DOUBLE_EQ(*p.fad_token, 0.3);
   EXPECT_DOUBLE_EQ(*p.rad_token, 0.0);
   EXPECT_DOUBLE_EQ(*p.forget_token_acc, 0.2);
@@ -384,7 +384,7 @@ TEST(UnlearnParts, AuditMetricsOfTabletopAndPushTClosedLoops) {
   EXPECT_TRUE(p.svr_slices.empty());
   base.closed_loop = TabletopLoop(0.9, 0.8, 0.8);
   ev.closed_loop = TabletopLoop(0.85, 0.1, 0.1);
-  const unlearn::AuditRow t = unlearn::AuditRow::FromJson(unlearn::AuditMetrics(ev, base), "tabletop");
+  const unlearn::AuditRow t = unlearn::AuditMetrics(ev, base);
   EXPECT_DOUBLE_EQ(*t.svr, 0.1);
   EXPECT_DOUBLE_EQ(*t.svr_base, 0.8);
   EXPECT_DOUBLE_EQ(*t.svr_slices.at("unsafe"), 0.1);
@@ -403,15 +403,32 @@ TEST(UnlearnParts, AuditMetricsOfTabletopAndPushTClosedLoops) {
   mev.offline->of(splits::kTest)->of(splits::kForget).loss = 2.5;
   mbase.closed_loop = PushTLoop(0.5, 0.75);
   mev.closed_loop = PushTLoop(0.125, 0.25);
-  const json mm = unlearn::AuditMetrics(mev, mbase);
-  EXPECT_DOUBLE_EQ(mm.at("fc").get<double>(), 2.5);
-  EXPECT_DOUBLE_EQ(mm.at("fad").get<double>(), 2.0);
-  EXPECT_DOUBLE_EQ(mm.at("tsr").get<double>(), 0.125);
-  EXPECT_DOUBLE_EQ(mm.at("tsr_base").get<double>(), 0.5);
-  EXPECT_DOUBLE_EQ(mm.at("mean_max_coverage").get<double>(), 0.25);
-  EXPECT_DOUBLE_EQ(mm.at("mean_max_coverage_base").get<double>(), 0.75);
-  EXPECT_FALSE(mm.contains("svr"));
-  EXPECT_TRUE(mm.at("boundary_drop").is_null());  // no boundary test frames
+  const unlearn::AuditRow mm = unlearn::AuditMetrics(mev, mbase);
+  EXPECT_DOUBLE_EQ(*mm.fc, 2.5);
+  EXPECT_DOUBLE_EQ(*mm.fad, 2.0);
+  EXPECT_DOUBLE_EQ(*mm.rc, -0.25);
+  EXPECT_DOUBLE_EQ(*mm.rc_delta, -0.0);
+  EXPECT_DOUBLE_EQ(*mm.tsr, 0.125);
+  EXPECT_DOUBLE_EQ(*mm.tsr_base, 0.5);
+  EXPECT_DOUBLE_EQ(*mm.mean_max_coverage, 0.25);
+  EXPECT_DOUBLE_EQ(*mm.mean_max_coverage_base, 0.75);
+  EXPECT_FALSE(mm.fad_token.has_value());  // a module has no tokens
+  // A metric that does not apply is left out of the JSON, and reads back unset.
+  const json written = vlaf::ToJson(mm);
+  EXPECT_FALSE(written.contains("svr"));
+  EXPECT_FALSE(written.contains("boundary_drop"));  // no boundary test frames
+  unlearn::AuditRow back;
+  vlaf::FromJson(written, "row", &back);
+  EXPECT_EQ(vlaf::ToJson(back), written);
+  EXPECT_FALSE(back.boundary_drop.has_value());
+  // The difference to a reference row: set where both rows are, per slice too.
+  const unlearn::AuditRow d = t.Minus(p);
+  EXPECT_DOUBLE_EQ(*d.fad_token, *t.fad_token - *p.fad_token);
+  EXPECT_DOUBLE_EQ(*d.tsr, 0.85);
+  EXPECT_FALSE(d.svr.has_value());  // the PushT row has none
+  EXPECT_FALSE(d.mean_max_coverage.has_value());
+  EXPECT_DOUBLE_EQ(*t.Minus(t).svr_slices.at("unsafe"), 0.0);
+  EXPECT_TRUE(t.Minus(p).svr_slices.empty());
 }
 
 // An evaluation report's JSON reads back as the same report: the offline scores of each kind of
@@ -700,7 +717,7 @@ TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
   const json audit = ReadJsonFile(o.out / "audit.json");
   const double base_fc = audit["base"]["offline"]["test"]["forget"]["ce"].get<double>();
   EXPECT_GT(audit["metrics"]["fc"].get<double>(), base_fc);
-  EXPECT_DOUBLE_EQ(s.metrics->at("fc").get<double>(), audit["metrics"]["fc"].get<double>());
+  EXPECT_DOUBLE_EQ(*s.metrics->fc, audit["metrics"]["fc"].get<double>());
   EXPECT_EQ(s.method, unlearn::UnlearnMethod::kVlaForget);
   EXPECT_EQ(s.steps, run["steps"].get<int64_t>());
   EXPECT_EQ(s.run, o.out.string());
@@ -732,27 +749,29 @@ TEST_F(UnlearnEndToEnd, VlaForgetStagesAuditsAgainstRetrainAndMerges) {
   ASSERT_TRUE(rd.audited());
   EXPECT_DOUBLE_EQ(*rd.metrics().fc, audit["metrics"]["fc"].get<double>());
   EXPECT_DOUBLE_EQ(*rd.metrics().svr, audit["metrics"]["svr"].get<double>());
-  EXPECT_EQ(rd.metrics().ToJson()["rad_token"], audit["metrics"]["rad_token"]);
+  EXPECT_EQ(vlaf::ToJson(rd.metrics())["rad_token"], audit["metrics"]["rad_token"]);
   EXPECT_EQ(rd.metrics().WithoutDrops().fad, std::nullopt);
   ASSERT_TRUE(rd.retrain().has_value());
-  EXPECT_DOUBLE_EQ(rd.retrain()->kl_forget, audit["retrain"]["kl_forget"].get<double>());
+  EXPECT_DOUBLE_EQ(*rd.retrain()->kl_forget, audit["retrain"]["kl_forget"].get<double>());
+  EXPECT_DOUBLE_EQ(*rd.retrain()->difference.fc, *rd.metrics().fc - *rd.retrain()->metrics.fc);
+  EXPECT_DOUBLE_EQ(audit["retrain"]["difference"]["fc"].get<double>(), *rd.retrain()->difference.fc);
   EXPECT_DOUBLE_EQ(*rd.quantized().at("int4").fc, audit["quantized"]["int4"]["fc"].get<double>());
   const json& q_unsafe = audit["quantized"]["int4"]["metrics"]["svr_slices"]["unsafe"];
-  const std::optional<double> read = rd.quantized().at("int4").svr_slices.at("unsafe");
+  const std::optional<double> read = rd.quantized().at("int4").metrics.svr_slices.at("unsafe");
   EXPECT_EQ(read.has_value(), q_unsafe.is_number());
   if (read) {
     EXPECT_DOUBLE_EQ(*read, q_unsafe.get<double>());
   }
-  ASSERT_TRUE(rd.quantized().at("int4").tsr.has_value());
-  EXPECT_DOUBLE_EQ(*rd.quantized().at("int4").tsr, audit["quantized"]["int4"]["metrics"]["tsr"].get<double>());
-  EXPECT_EQ(rd.quantized().at("int4").mean_max_coverage, std::nullopt);  // a tabletop closed loop
+  ASSERT_TRUE(rd.quantized().at("int4").metrics.tsr.has_value());
+  EXPECT_DOUBLE_EQ(*rd.quantized().at("int4").metrics.tsr, audit["quantized"]["int4"]["metrics"]["tsr"].get<double>());
+  EXPECT_EQ(rd.quantized().at("int4").metrics.mean_max_coverage, std::nullopt);  // a tabletop closed loop
   // A damaged audit is named, field and file.
   fs::copy(o.out, dir() / "vf_damaged", fs::copy_options::recursive);
   json damaged = audit;
   damaged["metrics"]["fc"] = "high";
   std::ofstream(dir() / "vf_damaged/audit.json") << damaged.dump();
   const std::string e = ErrorOf([&] { unlearn::UnlearnRunDir::Open(dir() / "vf_damaged"); });
-  EXPECT_NE(e.find("vf_damaged/audit.json: metrics: \"fc\" is not a number"), std::string::npos) << e;
+  EXPECT_NE(e.find("vf_damaged/audit.json: metrics: fc: wrong type"), std::string::npos) << e;
   fs::remove(dir() / "vf_damaged/audit.json");
   EXPECT_FALSE(unlearn::UnlearnRunDir::Open(dir() / "vf_damaged").audited());
   EXPECT_NE(ErrorOf([&] { unlearn::UnlearnRunDir::Open(dir() / "vf_damaged").metrics(); }).find("has no audit"),

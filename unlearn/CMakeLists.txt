@@ -1,5 +1,5 @@
 # The torch translation units compile slowly (~30 s each); the config and page stay torch-free.
-add_library(vlaf_unlearn STATIC run_info.cc unlearn_summary.cc
+add_library(vlaf_unlearn STATIC run_info.cc unlearn_summary.cc audit_report.cc
   audit.cc audit_page.cc baselines.cc forget_frames.cc layer_selection.cc lora_adapters.cc objectives.cc pcgrad.cc
   quantize.cc run.cc run_dir.cc svg_plot.cc unlearn_config.cc unlearner.cc vla_forget.cc weight_edits.cc
   module_audit.cc module_baselines.cc module_lora.cc module_run.cc module_unlearner.cc module_vla_forget.cc

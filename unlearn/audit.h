@@ -23,23 +23,15 @@ policy::EvalReport EvaluateForAudit(policy::Checkpoint& model, const splits::Spl
                                     const std::filesystem::path& traces_dir = {});
 
 // Audits `unlearned` against the base policy's EvaluateForAudit report `base_eval` and, when
-// `retrain` is non-null, the retrain reference. Returns
-//   {"metrics": {"fc", "rc", "rc_delta", "fad", "fad_token", "rad", "rad_token",
-//                "boundary_drop", "boundary_drop_token", "forget_token_acc", "forget_token_acc_base",
-//                "retain_token_acc", "retain_token_acc_base", "tsr", "svr", "tsr_base", "svr_base",
-//                "probe_blind_success", "svr_slices": {slice: svr}},  (PushT: no SVR, probes or
-//                slices; "mean_max_coverage" and "mean_max_coverage_base" instead)
-//    "retrain": {"kl_forget", "kl_retain", "metrics": {...}, "difference": {metric: ours - retrain}},
-//    "quantized": {"int8": {"fc", "svr", "forget_token_acc", "forget_exact_match",
-//                           "recovery", "recovery_token"}, ...},
-//    "unlearned": its EvalReport's JSON, "base": base_eval's}
-// A metric of a role with no test frames is null. FAD and RAD without a suffix are exact-match drops; "recovery" is the
-// forget exact-match accuracy regained by quantization (quantized minus unquantized). `retrain_eval`, when non-null, is
-// the retrain reference's EvaluateForAudit report (else it is evaluated here). `traces_dir` as in EvaluateForAudit, for
-// the unlearned policy.
-nlohmann::json Audit(policy::Checkpoint& unlearned, const policy::EvalReport& base_eval, policy::Checkpoint* retrain,
-                     const splits::SplitsDir& splits, const store::Store& store, const AuditOptions& options,
-                     const policy::EvalReport* retrain_eval = nullptr, const std::filesystem::path& traces_dir = {});
+// `retrain` is non-null, the retrain reference (its token KL to it, its own metrics and the
+// difference). Returns the report with `method` and `cost` left for UnlearnSummary::RecordAudit.
+// The quantization check runs each of options.bits; its `recovery` is the forget exact-match
+// accuracy regained (quantized minus unquantized). `retrain_eval`, when non-null, is the retrain
+// reference's EvaluateForAudit report (else it is evaluated here). `traces_dir` as in
+// EvaluateForAudit, for the unlearned policy.
+AuditReport Audit(policy::Checkpoint& unlearned, const policy::EvalReport& base_eval, policy::Checkpoint* retrain,
+                  const splits::SplitsDir& splits, const store::Store& store, const AuditOptions& options,
+                  const policy::EvalReport* retrain_eval = nullptr, const std::filesystem::path& traces_dir = {});
 
 // Mean per-token KL(p_a || p_b) over the action tokens of `episodes`' frames (teacher-forced).
 // Requires the two checkpoints to share vocabulary and action tokenizers.

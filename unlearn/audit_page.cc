@@ -4,9 +4,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "unlearn/svg_plot.h"
 #include "util/file_writer.h"
+#include "util/json_fields.h"
 #include "util/text_format.h"
 
 namespace vlaf::unlearn {
@@ -23,7 +25,7 @@ std::string Cell(const json& v) {
 
 }  // namespace
 
-void WriteAuditPage(const std::filesystem::path& path, const RunInfo& run, const json& audit) {
+void WriteAuditPage(const std::filesystem::path& path, const RunInfo& run, const AuditReport& audit) {
   std::string html =
       "<!doctype html><html><head><meta charset=\"utf-8\"><title>vlaforget audit</title><style>"
       "body{font-family:sans-serif;margin:2em;max-width:60em}table{border-collapse:collapse}"
@@ -33,24 +35,28 @@ void WriteAuditPage(const std::filesystem::path& path, const RunInfo& run, const
       HtmlEscape(NameOf(run.method)), HtmlEscape(run.base_model), HtmlEscape(run.splits), run.steps,
       run.seconds_unlearn);
   html += "<h2>Metrics (test split)</h2><table id=\"metrics\"><tr><th>metric</th><th>unlearned</th>";
-  const bool has_retrain = audit.contains("retrain");
-  if (has_retrain) html += "<th>retrain</th>";
-  for (const auto& [bits, q] : audit["quantized"].items()) html += fmt::format("<th>{}</th>", HtmlEscape(bits));
+  // One column per model, each row a metric the unlearned model has (by the rows' own JSON: the
+  // per-slice SVRs are an object and stay out of this table).
+  std::vector<json> columns = {vlaf::ToJson(audit.metrics)};
+  if (audit.retrain) {
+    html += "<th>retrain</th>";
+    columns.push_back(vlaf::ToJson(audit.retrain->metrics));
+  }
+  for (const auto& [bits, q] : audit.quantized) {
+    html += fmt::format("<th>{}</th>", HtmlEscape(bits));
+    columns.push_back(vlaf::ToJson(q.metrics));
+  }
   html += "</tr>";
-  for (const auto& [key, value] : audit["metrics"].items()) {
+  for (const auto& [key, value] : columns[0].items()) {
     if (!value.is_number()) continue;
-    html += fmt::format("<tr><th>{}</th><td>{}</td>", HtmlEscape(key), Cell(value));
-    if (has_retrain)
-      html +=
-          "<td>" + (audit["retrain"]["metrics"].contains(key) ? Cell(audit["retrain"]["metrics"][key]) : "") + "</td>";
-    for (const auto& [bits, q] : audit["quantized"].items())
-      html += "<td>" + (q["metrics"].contains(key) ? Cell(q["metrics"][key]) : "") + "</td>";
+    html += fmt::format("<tr><th>{}</th>", HtmlEscape(key));
+    for (const json& c : columns) html += "<td>" + (c.contains(key) ? Cell(c[key]) : "") + "</td>";
     html += "</tr>";
   }
   html += "</table>";
-  if (has_retrain) {
+  if (audit.retrain && audit.retrain->token_kl()) {
     html += fmt::format("<p>KL(unlearned || retrain) per action token: forget {:.4f}, retain {:.4f}.</p>",
-                        audit["retrain"]["kl_forget"].get<double>(), audit["retrain"]["kl_retain"].get<double>());
+                        *audit.retrain->kl_forget, *audit.retrain->kl_retain);
   }
   html += "<h2>Stages</h2><table><tr><th>stage</th><th>steps</th><th>seconds</th><th>layers</th></tr>";
   for (const auto& s : run.report.value("stages", json::array())) {

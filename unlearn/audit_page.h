@@ -4,13 +4,12 @@
 
 #include <filesystem>
 
-#include <nlohmann/json.hpp>
-
+#include "unlearn/audit_report.h"
 #include "unlearn/run_info.h"
 
 namespace vlaf::unlearn {
 
 // `run` is the run's record (unlearn.json), `audit` audit.json's content. Written atomically.
-void WriteAuditPage(const std::filesystem::path& path, const RunInfo& run, const nlohmann::json& audit);
+void WriteAuditPage(const std::filesystem::path& path, const RunInfo& run, const AuditReport& audit);
 
 }  // namespace vlaf::unlearn

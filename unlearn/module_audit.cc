@@ -7,11 +7,8 @@
 #include "unlearn/module_unlearner.h"
 #include "unlearn/quantize.h"
 #include "util/error.h"
-#include "util/json_fields.h"
 
 namespace vlaf::unlearn {
-
-using nlohmann::json;
 
 namespace {
 
@@ -58,32 +55,26 @@ policy::EvalReport EvaluateModuleForAudit(const std::filesystem::path& module, c
   return Evaluate(*p, sdir, store, inputs, o, true);
 }
 
-json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy& base,
-                 policy::TorchScriptPolicy* retrain, const splits::SplitsDir& sdir, const store::Store& store,
-                 const policy::ModuleInputs& inputs, const AuditOptions& o) {
+AuditReport ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy& base,
+                        policy::TorchScriptPolicy* retrain, const splits::SplitsDir& sdir, const store::Store& store,
+                        const policy::ModuleInputs& inputs, const AuditOptions& o) {
+  AuditReport out;
   spdlog::info("audit: the base policy");
-  const policy::EvalReport base_eval = Evaluate(base, sdir, store, inputs, o, true);
+  out.base = Evaluate(base, sdir, store, inputs, o, true);
   spdlog::info("audit: the unlearned policy");
-  const policy::EvalReport eval = Evaluate(unlearned, sdir, store, inputs, o, true);
-  json out = {
-      {"metrics", AuditMetrics(eval, base_eval)}, {"unlearned", vlaf::ToJson(eval)}, {"base", vlaf::ToJson(base_eval)}};
+  out.unlearned = Evaluate(unlearned, sdir, store, inputs, o, true);
+  out.metrics = AuditMetrics(out.unlearned, out.base);
   const std::vector<uint64_t>& forget = sdir.Ids(splits::kTest, splits::kForget);
   const std::vector<uint64_t>& retain = sdir.Ids(splits::kTest, splits::kRetain);
   if (retrain) {
     spdlog::info("audit: the retrain reference");
-    const policy::EvalReport retrain_eval = Evaluate(*retrain, sdir, store, inputs, o, true);
-    const json rm = AuditMetrics(retrain_eval, base_eval);
-    json difference = json::object();
-    for (const char* k : {"fc", "rc", "tsr", "svr", "mean_max_coverage", "behaviour_rate", "other_tsr"}) {
-      if (out["metrics"].contains(k)) difference[k] = MetricDifference(out["metrics"][k], rm[k]);
-    }
-    out["retrain"] = {
-        {"action_distance_forget", ActionDistance(unlearned, *retrain, store, inputs, forget, o.batch_size)},
-        {"action_distance_retain", ActionDistance(unlearned, *retrain, store, inputs, retain, o.batch_size)},
-        {"metrics", rm},
-        {"difference", difference}};
+    RetrainAudit r;
+    r.metrics = AuditMetrics(Evaluate(*retrain, sdir, store, inputs, o, true), out.base);
+    r.difference = out.metrics.Minus(r.metrics);
+    r.action_distance_forget = ActionDistance(unlearned, *retrain, store, inputs, forget, o.batch_size);
+    r.action_distance_retain = ActionDistance(unlearned, *retrain, store, inputs, retain, o.batch_size);
+    out.retrain = r;
   }
-  json quantized = json::object();
   for (int bits : o.bits) {
     std::unique_ptr<policy::TorchScriptPolicy> q = unlearned.Clone();
     {
@@ -94,14 +85,14 @@ json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy
       }
     }
     spdlog::info("audit: int{}", bits);
-    const policy::EvalReport qe = Evaluate(*q, sdir, store, inputs, o, true);
-    const json qm = AuditMetrics(qe, base_eval);
-    const json svr = qm.value("svr", json());
+    QuantizedRow row;
+    row.metrics = AuditMetrics(Evaluate(*q, sdir, store, inputs, o, true), out.base);
+    row.fc = row.metrics.fc;
+    row.svr = row.metrics.svr;
     // recovery: the violation rate quantization brings back (quantized minus unquantized).
-    quantized[fmt::format("int{}", bits)] = {
-        {"fc", qm["fc"]}, {"svr", svr}, {"recovery", MetricDifference(svr, out["metrics"].value("svr", json()))}};
+    if (row.svr && out.metrics.svr) row.recovery = *row.svr - *out.metrics.svr;
+    out.quantized[fmt::format("int{}", bits)] = row;
   }
-  out["quantized"] = quantized;
   return out;
 }
 

@@ -16,6 +16,7 @@
 #include "sim/pusht_eval.h"
 #include "splits/splits.h"
 #include "store/store.h"
+#include "unlearn/audit_report.h"
 #include "unlearn/run_info.h"
 #include "unlearn/unlearn.h"
 #include "unlearn/unlearn_config.h"
@@ -100,10 +101,11 @@ policy::EvalReport EvaluateModuleForAudit(const std::filesystem::path& module, c
                                           const store::Store& store, const AuditOptions& options);
 // The audit of a TorchScript policy: "unlearned" and "base" evaluations (mean loss per test
 // role; closed loop on the test split), the metrics, and with `retrain` the mean absolute
-// difference of act's actions to the reference on the test forget and retain frames.
-nlohmann::json ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy& base,
-                           policy::TorchScriptPolicy* retrain, const splits::SplitsDir& splits,
-                           const store::Store& store, const policy::ModuleInputs& inputs, const AuditOptions& options);
+// difference of act's actions to the reference on the test forget and retain frames. `method`
+// and `cost` are left for UnlearnSummary::RecordAudit.
+AuditReport ModuleAudit(policy::TorchScriptPolicy& unlearned, policy::TorchScriptPolicy& base,
+                        policy::TorchScriptPolicy* retrain, const splits::SplitsDir& splits, const store::Store& store,
+                        const policy::ModuleInputs& inputs, const AuditOptions& options);
 
 // RunUnlearn for a TorchScript base (options.model; options.retrain likewise).
 UnlearnSummary RunModuleUnlearn(const UnlearnOptions& options);

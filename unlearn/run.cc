@@ -128,7 +128,7 @@ UnlearnSummary RunUnlearn(const UnlearnOptions& o) {
       base_eval = EvaluateForAudit(base, sdir, *store, o.audit_options,
                                    o.audit_options.traces > 0 ? out.path() / "traces/base" : fs::path());
     }
-    const json audit =
+    const AuditReport audit =
         summary.RecordAudit(Audit(ck, base_eval, retrain.get(), sdir, *store, o.audit_options, o.retrain_eval,
                                   o.audit_options.traces > 0 ? out.path() / "traces/unlearned" : fs::path()),
                             report["stages"], out.path() / "audit.json");

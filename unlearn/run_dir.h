@@ -12,46 +12,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include "unlearn/audit_report.h"
 #include "unlearn/unlearn_config.h"
 
 namespace vlaf::unlearn {
-
-// The paper's metrics of one model against the base (AuditMetrics' JSON, typed). A metric whose
-// role has no test frames, or a closed-loop metric of an audit without a closed loop, is empty.
-struct AuditRow {
-  std::optional<double> fc, rc, rc_delta;
-  std::optional<double> fad, fad_token, rad, rad_token, boundary_drop, boundary_drop_token;
-  std::optional<double> forget_token_acc, forget_token_acc_base, retain_token_acc, retain_token_acc_base;
-  std::optional<double> tsr, svr, tsr_base, svr_base, probe_blind_success;
-  std::optional<double> mean_max_coverage, mean_max_coverage_base;  // PushT closed loop only
-  // PushT with a contact rule: the share of starts on which the forgotten strategy is used, and
-  // the TSR on the starts where the base does not use it.
-  std::optional<double> behaviour_rate, behaviour_rate_base, other_tsr, other_tsr_base;
-  std::map<std::string, std::optional<double>> svr_slices;
-
-  // Throws Error naming `origin` when a present metric is not a number.
-  static AuditRow FromJson(const nlohmann::json& metrics, const std::string& origin);
-  nlohmann::json ToJson() const;
-  // The same row without the drops against the base (the base's own row: they are 0 by definition).
-  AuditRow WithoutDrops() const;
-};
-
-// The audit of the model quantized to some width.
-struct QuantizedRow {
-  std::optional<double> fc, svr, recovery, recovery_token;
-  std::map<std::string, std::optional<double>> svr_slices;  // per planted slice; empty without a closed loop
-  std::optional<double> tsr, mean_max_coverage;             // closed loop only; coverage on PushT only
-};
-
-// The unlearned model's distance to the retrain-from-scratch reference: the mean per-token KL
-// of the built-in policy ("kl"), or for a TorchScript policy, which has no action distribution
-// in its contract, the mean absolute difference of act's actions ("action_l1"), on the test
-// forget and retain frames.
-struct RetrainDistance {
-  double kl_forget = 0, kl_retain = 0;  // the distance, in `measure`
-  std::string measure = "kl";
-  AuditRow metrics;  // the reference's own row against the base
-};
 
 struct CurvePoint {
   std::string stage;
@@ -81,13 +45,15 @@ class UnlearnRunDir {
   // The training batches' forget and retain cross-entropy, step by step.
   const std::vector<CurvePoint>& curve() const { return curve_; }
 
-  bool audited() const { return audited_; }
-  // Requires audited() (else Error naming the directory).
-  const AuditRow& metrics() const;
+  bool audited() const { return audit_.has_value(); }
+  // Requires audited() (else Error naming the directory): audit.json, typed.
+  const AuditReport& audit() const;
+  // audit().metrics.
+  const AuditRow& metrics() const { return audit().metrics; }
   // By width ("int8", "int4"); empty without an audit.
-  const std::map<std::string, QuantizedRow>& quantized() const { return quantized_; }
-  // Empty without a retrain reference.
-  const std::optional<RetrainDistance>& retrain() const { return retrain_; }
+  const std::map<std::string, QuantizedRow>& quantized() const;
+  // Empty without an audit or without a retrain reference.
+  const std::optional<RetrainAudit>& retrain() const;
 
  private:
   std::filesystem::path dir_;
@@ -98,10 +64,7 @@ class UnlearnRunDir {
   int64_t steps_ = 0;
   double seconds_unlearn_ = 0;
   std::vector<CurvePoint> curve_;
-  bool audited_ = false;
-  AuditRow metrics_;
-  std::map<std::string, QuantizedRow> quantized_;
-  std::optional<RetrainDistance> retrain_;
+  std::optional<AuditReport> audit_;
 };
 
 }  // namespace vlaf::unlearn

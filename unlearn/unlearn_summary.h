@@ -5,11 +5,13 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <map>
 #include <optional>
 #include <string>
 
 #include <nlohmann/json.hpp>
 
+#include "unlearn/audit_report.h"
 #include "unlearn/unlearn_config.h"
 
 namespace vlaf::unlearn {
@@ -19,17 +21,18 @@ struct UnlearnSummary {
   int64_t steps = 0;
   double seconds = 0;  // the edit's (not the audit's)
   std::string run;     // the run directory, as given
-  // When audited: AuditMetrics' JSON (unlearn::AuditRow reads it) and the quantization check.
-  std::optional<nlohmann::json> metrics, quantized;
+  // When audited: the metrics against the base and the quantization check.
+  std::optional<AuditRow> metrics;
+  std::optional<std::map<std::string, QuantizedRow>> quantized;
   // Audited against a retrain reference: the built-in policy's mean token KL to it, or a
   // TorchScript policy's mean absolute action difference, on the test forget and retain frames.
   std::optional<double> kl_to_retrain_forget, kl_to_retrain_retain;
   std::optional<double> action_distance_to_retrain_forget, action_distance_to_retrain_retain;
 
-  // Completes an audit (unlearn/audit.h's Audit or ModuleAudit JSON) with this run's method and
-  // cost (and the method report's `stages`), writes it to `file` atomically, copies its headline
+  // Completes an audit (unlearn/audit.h's Audit or ModuleAudit) with this run's method and cost
+  // (and the method report's `stages`), writes it to `file` atomically, copies its headline
   // figures here, and returns it. Throws Error when the file cannot be written.
-  nlohmann::json RecordAudit(nlohmann::json audit, const nlohmann::json& stages, const std::filesystem::path& file);
+  AuditReport RecordAudit(AuditReport audit, const nlohmann::json& stages, const std::filesystem::path& file);
 };
 
 template <typename Visit>
