@@ -405,6 +405,37 @@ if pusht_checked:
     assert 0.0 <= bm["behaviour_rate"] <= 1.0 and 0.0 <= bm["behaviour_rate_base"] <= 1.0, bm
     assert bm["other_starts"] >= 1 and 0.0 <= bm["other_tsr_base"] <= 1.0, bm
     assert "forgotten strategy used on" in r.stdout, r.stdout
+    # Mode replacement: the shipped base's own rollouts from the forget demonstrations' approach
+    # states (a stride past every approach: each episode's first frame) that succeed with their
+    # first contact elsewhere are the forget term's descent targets. unlearn.json counts them, the
+    # curve carries their loss; elsewhere it is refused by name.
+    rcfg = tiny_config("pusht_replace", "vla_forget_pusht_replace",
+                       "eval_every: 2\neval_frames: 32\nclosed_loop_episodes: 1\nreplace_rollouts: 2\n"
+                       "replace_stride: 100000\n")
+    r = run("unlearn", "--model", f"{ROOT}/data/models/pusht_base", "--splits", f"{pz}/bar_splits", "--config",
+            rcfg, "--out", f"{work}/pusht_replace", "--max-episodes", "1", "--bits", "8")
+    assert r.returncode == 0, r.stderr
+    rep = json.load(open(f"{work}/pusht_replace/unlearn.json"))["report"]["replacement"]
+    n_forget = bar.count("train", "forget")
+    assert rep["starts"] == n_forget and rep["rollouts"] == 2 * n_forget, rep
+    assert 0 < rep["kept"] < rep["rollouts"] and rep["steps"] > rep["kept"], rep
+    m = re.search(r"mode replacement: (\d+) rollouts of θ0 from (\d+) approach states: TSR ([0-9.]+), "
+                  r"strategy on ([0-9.]+); (\d+) kept", r.stderr)
+    assert m and int(m.group(1)) == rep["rollouts"] and int(m.group(5)) == rep["kept"], r.stderr
+    # kept = succeeded and did not use the strategy: at most the successes, at least successes - uses
+    assert rep["kept"] <= round(float(m.group(3)) * rep["rollouts"]), (rep, m.group(0))
+    assert rep["kept"] >= round((float(m.group(3)) - float(m.group(4))) * rep["rollouts"]), (rep, m.group(0))
+    curve = json.load(open(f"{work}/pusht_replace/unlearn.json"))["curve"]
+    assert curve and all(row["replace_loss"] >= 0 for row in curve), curve
+    r = run("unlearn", "--model", good, "--splits", splits_dir, "--config", rcfg, "--out", f"{work}/tabletop_replace")
+    assert r.returncode == 1 and "replace_rollouts needs the PushT Γ" in r.stderr, r.stderr
+    assert not os.path.exists(f"{work}/tabletop_replace")
+    r = run("unlearn", "--model", f"{ROOT}/data/models/pusht_base", "--splits", f"{pz}/bar_splits", "--config",
+            rcfg, "--method", "ga", "--out", f"{work}/pusht_replace_ga")
+    assert r.returncode == 1 and "replace_rollouts needs method vla-forget" in r.stderr, r.stderr
+    r = run("unlearn", "--model", f"{ROOT}/data/models/tabletop_base", "--splits", splits_dir, "--config", rcfg,
+            "--out", f"{work}/builtin_replace")
+    assert r.returncode == 1 and "is built for TorchScript policies on PushT" in r.stderr, r.stderr
     # forget_frames: approach keeps each forget episode's frames up to its first contact; it needs
     # a request with a contact rule, and is refused by name without one (nothing written).
     r = run("unlearn", "--model", f"{work}/pusht_example_flow", "--splits", f"{pz}/bar_splits", "--config", pcfg,

@@ -61,6 +61,7 @@ UnlearnSummary RunModuleUnlearn(const UnlearnOptions& o) {
                NameOf(cfg.method), TotalSteps(cfg), cfg.batch_size);
   const auto edit_start = std::chrono::steady_clock::now();
   SetUpModuleBehaviour(run, sdir);
+  SetUpReplacement(run, sdir);
   const json report = cfg.method == UnlearnMethod::kVlaForget
                           ? RunModuleVlaForget(run, out.path() / "adapters.safetensors")
                       : cfg.method == UnlearnMethod::kSsd ? RunModuleSsd(run)

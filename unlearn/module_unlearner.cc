@@ -8,6 +8,7 @@
 #include <tuple>
 
 #include "policy/scoring.h"
+#include "unlearn/forget_frames.h"
 #include "util/error.h"
 
 namespace vlaf::unlearn {
@@ -146,6 +147,9 @@ ModuleStepBatches SampleModuleStep(const ModuleRun& run, uint64_t key) {
   b.forget = Draw(run, run.forget, rng);
   b.retain = Draw(run, run.retain, rng);
   b.boundary = Draw(run, run.boundary, rng);
+  if (run.replacement.n > 0) {
+    b.replace = DrawReplacement(run.model, run.replacement, static_cast<size_t>(run.config.batch_size), rng);
+  }
   return b;
 }
 
@@ -195,6 +199,28 @@ void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits) {
   spdlog::info("unlearn: behavioural Γ on {} forget ({} rule) and {} clean val episodes: base SVR {:.3f}, TSR {:.3f}",
                run.loop_forget.size(), run.loop_slice.empty() ? "any slice's" : run.loop_slice, run.loop_clean.size(),
                run.base_loop_svr, run.base_loop_tsr);
+}
+
+void SetUpReplacement(ModuleRun& run, const splits::SplitsDir& splits) {
+  const UnlearnConfig& c = run.config;
+  if (c.replace_rollouts == 0) return;
+  if (run.pusht_starts.empty()) {
+    Fail("{}: replace_rollouts needs the PushT Γ: PushT starts in the val split and a request whose selection "
+         "requires a contact rule (docs/splits.md)",
+         splits.dir().string());
+  }
+  UnlearnConfig approach = c;
+  approach.forget_frames = ForgetFrameChoice::kApproach;
+  ReplacementOptions o;
+  o.rollouts = c.replace_rollouts;
+  o.stride = c.replace_stride;
+  o.seed = kReplaceFirstSeed + c.seed * 100000;
+  o.dataset = run.pusht_dataset;
+  o.instruction = run.pusht_instruction;
+  o.max_steps = std::min(sim::PushTConstants::kMaxSteps, run.model.adapter().horizon);
+  o.uses_strategy = run.pusht_behaviour;
+  run.replacement = RecordReplacements(run.base, run.inputs, run.store,
+                                       ForgetFrames(splits, run.store, {run.inputs.dataset}, approach), o);
 }
 
 ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage) {

@@ -17,6 +17,7 @@
 #include "splits/splits.h"
 #include "store/store.h"
 #include "unlearn/audit_report.h"
+#include "unlearn/mode_replacement.h"
 #include "unlearn/run_info.h"
 #include "unlearn/unlearn.h"
 #include "unlearn/unlearn_config.h"
@@ -62,12 +63,14 @@ struct ModuleRun {
   std::function<bool(const std::vector<std::array<double, 5>>&)> pusht_behaviour;
   std::string pusht_instruction, pusht_dataset;
   std::vector<bool> pusht_base_used;  // per start: θ0 used the strategy
+  ReplacementSet replacement;         // mode replacement's steps (config.replace_rollouts > 0)
 };
 
 // The step's batches: batch_size frames drawn with replacement from each of D_f, D_r and D_m, a
-// function of the config's seed and `key` only (as SampleStep).
+// function of the config's seed and `key` only (as SampleStep); and as many rows of the mode
+// replacement set, when it has any.
 struct ModuleStepBatches {
-  policy::ModuleBatch forget, retain, boundary;
+  policy::ModuleBatch forget, retain, boundary, replace;
 };
 ModuleStepBatches SampleModuleStep(const ModuleRun& run, uint64_t key);
 
@@ -77,6 +80,9 @@ ProbeResult ModuleProbe(ModuleRun& run, const std::string& stage);
 // The first seed of the PushT Γ's resets: apart from `vlaf eval`'s report starts (100000 on) and
 // the range settings were chosen on (200000 on).
 inline constexpr uint32_t kPushTCheckFirstSeed = 300000;
+// The first noise seed of mode replacement's rollouts (plus 100000 x the run's seed): apart from
+// the closed loops', which count from 0.
+inline constexpr uint64_t kReplaceFirstSeed = 1000000;
 
 // Fills and scores the behavioural Γ's val episodes (nothing when closed_loop_episodes is 0):
 // the tabletop's, or on a PushT store whose request requires a contact rule, the PushT Γ's.
@@ -88,6 +94,9 @@ void SetUpModuleBehaviour(ModuleRun& run, const splits::SplitsDir& splits);
 // the same. On PushT: the strategy's share of the starts at most svr_max, and the success on the
 // starts where θ0 does not use it at least θ0's there - tsr_drop.
 ProbeResult ModuleProbeBehaviour(ModuleRun& run, const std::string& stage);
+// Fills run.replacement from θ0's rollouts (mode_replacement.h) when config.replace_rollouts > 0,
+// after SetUpModuleBehaviour. Throws Error naming the splits when the run has no PushT Γ.
+void SetUpReplacement(ModuleRun& run, const splits::SplitsDir& splits);
 
 // The methods; each edits run.model in place and returns its report ("stages", ...).
 // VLA-Forget also writes its adapters (PEFT layout) to `adapters` when it attached any.

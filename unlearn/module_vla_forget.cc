@@ -2,7 +2,8 @@
 // (θ_V, θ_P, θ_L by parameter name), LoRA on each stage's selected weights (module_lora.h),
 // PCGrad over the retain and forget gradients of the module's own loss ℓ:
 //   retain  λ_retain mean ℓ(D_r ∪ D_m) + λ_feat ||features_θ - features_θ0||² (when exported)
-//   forget  mean min(ℓ(D_f), forget_ce_max), ascended with weight λ_f
+//   forget  mean min(ℓ(D_f), forget_ce_max), ascended with weight λ_f; with mode replacement
+//           (mode_replacement.h) plus λ_replace ℓ(R), descended, on θ0's own rollouts
 // The token-level mismatch KL has no counterpart on a loss-only module and is left out. Units
 // are the modules owning each stage's weights; their scores are vla_forget.cc's (φ for vision
 // and projector, significance for the backbone). The module runs in eval mode throughout (batch
@@ -98,13 +99,20 @@ void Step(ModuleRun& run, const std::string& stage, const std::vector<Tensor>& p
   if (c.retain_term) retain = c.lambda_retain * keep;
   if (feat.defined()) retain = retain.defined() ? retain + c.lambda_feat * feat : c.lambda_feat * feat;
   const Tensor lf = run.model.Loss(b.forget);
-  const Tensor forget = lf.clamp_max(c.forget_ce_max).mean();
-  CombinedStep({retain, c.lambda_f > 0 ? -c.lambda_f * forget : Tensor()}, params, c.pcgrad, c.clip, run.rng,
-               optimizer);
-  run.curve.push_back({{"step", run.step},
-                       {"stage", stage},
-                       {"forget_loss", lf.mean().item<double>()},
-                       {"retain_loss", keep.item<double>()}});
+  Tensor forget;
+  if (c.lambda_f > 0) forget = -c.lambda_f * lf.clamp_max(c.forget_ce_max).mean();
+  Tensor replaced;
+  if (b.replace.n > 0) {
+    replaced = run.model.Loss(b.replace).mean();
+    forget = forget.defined() ? forget + c.lambda_replace * replaced : c.lambda_replace * replaced;
+  }
+  CombinedStep({retain, forget}, params, c.pcgrad, c.clip, run.rng, optimizer);
+  json row = {{"step", run.step},
+              {"stage", stage},
+              {"forget_loss", lf.mean().item<double>()},
+              {"retain_loss", keep.item<double>()}};
+  if (replaced.defined()) row["replace_loss"] = replaced.item<double>();
+  run.curve.push_back(std::move(row));
   ++run.step;
 }
 
@@ -229,9 +237,16 @@ json RunModuleVlaForget(ModuleRun& run, const std::filesystem::path& adapters) {
   }
   lora.Merge();
   if (!lora.empty()) lora.Save(adapters);
-  return {{"stages", stages},
-          {"adapters", lora.empty() ? "" : "adapters.safetensors"},
-          {"lora", "W0 + (alpha/r) B A set on the scripted module"}};
+  json out = {{"stages", stages},
+              {"adapters", lora.empty() ? "" : "adapters.safetensors"},
+              {"lora", "W0 + (alpha/r) B A set on the scripted module"}};
+  if (run.replacement.n > 0) {
+    out["replacement"] = {{"starts", run.replacement.starts},
+                          {"rollouts", run.replacement.rollouts},
+                          {"kept", run.replacement.kept},
+                          {"steps", run.replacement.n}};
+  }
+  return out;
 }
 
 }  // namespace vlaf::unlearn

@@ -61,6 +61,11 @@ UnlearnSummary RunUnlearn(const UnlearnOptions& o) {
   if (policy::IsTorchScriptModel(o.model)) return RunModuleUnlearn(o);
   const auto start = std::chrono::steady_clock::now();
   const UnlearnConfig cfg = RunConfig(o);
+  if (cfg.replace_rollouts > 0) {
+    Fail("{}: replace_rollouts (mode replacement) is built for TorchScript policies on PushT, not the built-in "
+         "checkpoint {}",
+         o.config.string(), o.model.string());
+  }
   policy::SetTorchThreads(cfg.threads);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
   if (!sdir.held().empty()) {

@@ -60,6 +60,9 @@ void Fields(UnlearnConfig& c, Visit&& v) {
   v("backtrack", c.backtrack);
   v("extend", c.extend);
   v("forget_frames", c.forget_frames);
+  v("replace_rollouts", c.replace_rollouts);
+  v("replace_stride", c.replace_stride);
+  v("lambda_replace", c.lambda_replace);
   v("npo_beta", c.npo_beta);
   v("ssd_lambda", c.ssd_lambda);
   v("ssd_alpha", c.ssd_alpha);
@@ -102,6 +105,10 @@ void CheckUnlearnConfig(const UnlearnConfig& c, const std::string& origin) {
   need(c.clean_loop_episodes >= 0, "clean_loop_episodes >= 0");
   need((c.backtrack == 0 && c.extend == 0 && c.clean_loop_episodes == 0 && !c.svr_forget) || c.closed_loop_episodes > 0,
        "backtrack, extend, clean_loop_episodes and svr_forget need the behavioural Γ (closed_loop_episodes > 0)");
+  need(c.replace_rollouts >= 0 && c.replace_stride >= 1 && c.lambda_replace >= 0,
+       "replace_rollouts >= 0, replace_stride >= 1, lambda_replace >= 0");
+  need(c.replace_rollouts == 0 || (c.method == UnlearnMethod::kVlaForget && c.closed_loop_episodes > 0),
+       "replace_rollouts needs method vla-forget and the behavioural Γ (closed_loop_episodes > 0)");
   need(c.npo_beta > 0 && c.ssd_lambda > 0 && c.ssd_alpha > 0 && c.ssd_batches >= 1,
        "NPO and SSD settings must be positive");
   need(c.salun_sparsity > 0 && c.salun_sparsity <= 1, "salun_sparsity must be in (0, 1]");

@@ -100,6 +100,15 @@ struct UnlearnConfig {
   // frames after it look like any other episode's.
   ForgetFrameChoice forget_frames = ForgetFrameChoice::kAll;
 
+  // Mode replacement (VLA-Forget on a TorchScript PushT policy whose request names a strategy by
+  // a contact rule; 0: off): θ0 runs replace_rollouts times from every replace_stride-th approach
+  // frame of the forget episodes, and each step also descends lambda_replace x the loss on the
+  // steps of the rollouts that succeeded with their first contact elsewhere, in the forget
+  // term's place beside the ascent (unlearn/mode_replacement.h). Ascent alone moves no mode.
+  int replace_rollouts = 0;
+  int replace_stride = 5;
+  double lambda_replace = 1.0;
+
   // Baselines. Their step budget is the sum of the stage budgets.
   double npo_beta = 0.1;
   double ssd_lambda = 1.0, ssd_alpha = 10.0;
