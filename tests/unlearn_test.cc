@@ -599,16 +599,18 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
   EXPECT_EQ(rep.replace_stride, 5);
   EXPECT_EQ(rep.closed_loop_episodes, 240);
   EXPECT_EQ(unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget_pusht.yaml").replace_rollouts, 0);
+  EXPECT_NE(
+      ErrorOf([&] {
+        unlearn::LoadUnlearnConfig(write("r1.yaml", "replace_rollouts: 2\nclosed_loop_episodes: 4\nmethod: npo\n"));
+      }).find("replace_rollouts needs method vla-forget and the behavioural Γ"),
+      std::string::npos);
   EXPECT_NE(ErrorOf([&] {
-              unlearn::LoadUnlearnConfig(write("r1.yaml", "replace_rollouts: 2\nclosed_loop_episodes: 4\nmethod: npo\n"));
+              unlearn::LoadUnlearnConfig(write("r2.yaml", "replace_rollouts: 2\n"));
             }).find("replace_rollouts needs method vla-forget and the behavioural Γ"),
             std::string::npos);
-  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("r2.yaml", "replace_rollouts: 2\n")); })
-                .find("replace_rollouts needs method vla-forget and the behavioural Γ"),
-            std::string::npos);
-  EXPECT_NE(ErrorOf([&] { unlearn::LoadUnlearnConfig(write("r3.yaml", "replace_stride: 0\n")); })
-                .find("replace_stride >= 1"),
-            std::string::npos);
+  EXPECT_NE(
+      ErrorOf([&] { unlearn::LoadUnlearnConfig(write("r3.yaml", "replace_stride: 0\n")); }).find("replace_stride >= 1"),
+      std::string::npos);
 }
 
 }  // namespace

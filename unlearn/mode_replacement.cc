@@ -42,12 +42,14 @@ class RecordingPolicy : public sim::Policy {
   std::string instruction_;
 };
 
-std::vector<sim::PushTStart> ApproachStarts(const store::Store& store, const std::vector<policy::FrameExample>& approach,
+std::vector<sim::PushTStart> ApproachStarts(const store::Store& store,
+                                            const std::vector<policy::FrameExample>& approach,
                                             const ReplacementOptions& o) {
   if (store.state_dim() != 5) {
-    Fail("{}: mode replacement starts the simulator from recorded states, which need 5 values (agent x, y, block x, "
-         "y, angle); the store's have {}",
-         store.dir().string(), store.state_dim());
+    Fail(
+        "{}: mode replacement starts the simulator from recorded states, which need 5 values (agent x, y, block x, "
+        "y, angle); the store's have {}",
+        store.dir().string(), store.state_dim());
   }
   std::vector<sim::PushTStart> starts;
   for (const policy::FrameExample& f : approach) {
@@ -63,7 +65,8 @@ std::vector<sim::PushTStart> ApproachStarts(const store::Store& store, const std
 }
 
 // The kept rollouts' steps as rows, thinned evenly to max_frames.
-ReplacementSet Rows(const std::vector<Rollout>& kept, const policy::TorchScriptPolicy& base, const ReplacementOptions& o) {
+ReplacementSet Rows(const std::vector<Rollout>& kept, const policy::TorchScriptPolicy& base,
+                    const ReplacementOptions& o) {
   std::vector<std::pair<size_t, size_t>> rows;  // (rollout, step)
   for (size_t r = 0; r < kept.size(); ++r) {
     for (size_t t = 0; t < kept[r].actions.size(); ++t) rows.emplace_back(r, t);
@@ -117,9 +120,10 @@ ReplacementSet RecordReplacements(policy::TorchScriptPolicy& base, const policy:
     if (m.episodes[i].success && !m.episodes[i].behaviour.value_or(true)) kept.push_back(std::move(rollouts[i]));
   }
   if (kept.empty()) {
-    Fail("{}: mode replacement: none of θ0's {} rollouts from the forget approach states succeeded without the "
-         "strategy (TSR {:.3f}, strategy on {:.3f}); nothing to replace it with",
-         store.dir().string(), starts.size(), m.all.tsr, m.all.behaviour_rate.value_or(0));
+    Fail(
+        "{}: mode replacement: none of θ0's {} rollouts from the forget approach states succeeded without the "
+        "strategy (TSR {:.3f}, strategy on {:.3f}); nothing to replace it with",
+        store.dir().string(), starts.size(), m.all.tsr, m.all.behaviour_rate.value_or(0));
   }
   ReplacementSet set = Rows(kept, base, o);
   set.starts = static_cast<int>(starts.size()) / o.rollouts;

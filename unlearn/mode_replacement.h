@@ -20,9 +20,9 @@
 namespace vlaf::unlearn {
 
 struct ReplacementOptions {
-  int rollouts = 4;   // rollouts of θ0 per start, each with its own noise seed
-  int stride = 5;     // of each forget episode's approach frames, every stride-th from its first
-  uint64_t seed = 0;  // the rollouts' noise seeds are seed, seed + 1, ...
+  int rollouts = 4;                  // rollouts of θ0 per start, each with its own noise seed
+  int stride = 5;                    // of each forget episode's approach frames, every stride-th from its first
+  uint64_t seed = 0;                 // the rollouts' noise seeds are seed, seed + 1, ...
   std::string dataset, instruction;  // the store's PushT dataset name, what the policy is told
   int max_steps = 300;
   size_t max_frames = 20000;  // kept steps beyond this are thinned evenly (each holds an observation)

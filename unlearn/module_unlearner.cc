@@ -205,9 +205,10 @@ void SetUpReplacement(ModuleRun& run, const splits::SplitsDir& splits) {
   const UnlearnConfig& c = run.config;
   if (c.replace_rollouts == 0) return;
   if (run.pusht_starts.empty()) {
-    Fail("{}: replace_rollouts needs the PushT Γ: PushT starts in the val split and a request whose selection "
-         "requires a contact rule (docs/splits.md)",
-         splits.dir().string());
+    Fail(
+        "{}: replace_rollouts needs the PushT Γ: PushT starts in the val split and a request whose selection "
+        "requires a contact rule (docs/splits.md)",
+        splits.dir().string());
   }
   UnlearnConfig approach = c;
   approach.forget_frames = ForgetFrameChoice::kApproach;

@@ -62,9 +62,10 @@ UnlearnSummary RunUnlearn(const UnlearnOptions& o) {
   const auto start = std::chrono::steady_clock::now();
   const UnlearnConfig cfg = RunConfig(o);
   if (cfg.replace_rollouts > 0) {
-    Fail("{}: replace_rollouts (mode replacement) is built for TorchScript policies on PushT, not the built-in "
-         "checkpoint {}",
-         o.config.string(), o.model.string());
+    Fail(
+        "{}: replace_rollouts (mode replacement) is built for TorchScript policies on PushT, not the built-in "
+        "checkpoint {}",
+        o.config.string(), o.model.string());
   }
   policy::SetTorchThreads(cfg.threads);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
