@@ -126,10 +126,6 @@ std::unique_ptr<TorchScriptPolicy> TorchScriptPolicy::Load(const fs::path& modul
     CheckSignature(module, *f, strings);
     p->has_features_ = true;
   }
-  if (const auto f = p->module_.find_method("sample_loss")) {
-    CheckSignature(module, *f, strings);
-    p->has_sample_loss_ = true;
-  }
   if (!strings)
     p->tokenizer_ = std::make_shared<InstructionTokenizer>(InstructionTokenizer::Load(p->adapter_.tokenizer));
   p->module_.eval();
@@ -152,7 +148,6 @@ std::unique_ptr<TorchScriptPolicy> TorchScriptPolicy::Clone() const {
     (*t).value.set_requires_grad((*f).value.requires_grad());
   }
   p->has_features_ = has_features_;
-  p->has_sample_loss_ = has_sample_loss_;
   p->tokenizer_ = tokenizer_;
   return p;
 }
@@ -357,11 +352,6 @@ torch::Tensor TorchScriptPolicy::Loss(const ModuleBatch& batch) {
   return PerExample(path_, "loss", Call("loss", batch), batch.n, 1);
 }
 
-torch::Tensor TorchScriptPolicy::TrainingLoss(const ModuleBatch& batch) {
-  if (!has_sample_loss_) return Loss(batch);
-  return PerExample(path_, "sample_loss", Call("sample_loss", batch), batch.n, 1);
-}
-
 torch::Tensor TorchScriptPolicy::Features(const ModuleBatch& batch) {
   if (!has_features_)
     Fail("{}: the module has no features method (the representation method needs one)", path_.string());
@@ -393,7 +383,6 @@ void TorchScriptPolicy::CheckOn(const store::Store& store, const ModuleInputs& i
   Loss(batch);
   Act(batch, in.action_dim);
   if (has_features_) Features(batch);
-  if (has_sample_loss_) TrainingLoss(batch);
 }
 
 std::vector<std::pair<std::string, torch::Tensor>> TorchScriptPolicy::NamedParameters() const {

@@ -60,7 +60,6 @@ class TorchScriptPolicy {
   const ModuleAdapter& adapter() const { return adapter_; }
   const std::filesystem::path& path() const { return path_; }
   bool has_features() const { return has_features_; }
-  bool has_sample_loss() const { return has_sample_loss_; }
 
   // The store's indices for the adapter's dataset, camera and state names. Throws Error naming
   // the store when one is missing.
@@ -88,11 +87,6 @@ class TorchScriptPolicy {
   // Error when the call fails (a key the module does not accept names the keys it was given),
   // returns another shape, or any loss is not finite.
   torch::Tensor Loss(const ModuleBatch& batch);
-  // The loss to descend or ascend when editing the module: sample_loss(batch) when the module
-  // exports one (a diffusion or flow-matching objective with fresh noise from torch's default
-  // generator, which the caller seeds), else loss(batch). A loss estimated at fixed draws is a
-  // measurement; descending it fits the draws (docs/byo-policy.md). Throws Error as Loss.
-  torch::Tensor TrainingLoss(const ModuleBatch& batch);
   // features(batch): [B, d]. Throws Error as Loss, and when the module has no features method.
   torch::Tensor Features(const ModuleBatch& batch);
   // act(obs) as [B, steps, action_dim] (a [B, A] result is one step). Throws Error as Loss, and
@@ -127,7 +121,6 @@ class TorchScriptPolicy {
   ModuleAdapter adapter_;
   torch::jit::Module module_;
   bool has_features_ = false;
-  bool has_sample_loss_ = false;
   std::shared_ptr<InstructionTokenizer> tokenizer_;  // token mode only
 };
 

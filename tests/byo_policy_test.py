@@ -278,42 +278,6 @@ for method, extra in (("ga", ""), ("vla-forget", "closed_loop_episodes: 0\nsvr_f
         info = json.load(open(f"{run_dir}/unlearn.json"))
         assert [st["stage"] for st in info["report"]["stages"]] == ["vision", "projector", "backbone"]
 
-
-# sample_loss, when a module exports it, is what VLA-Forget's terms descend and ascend (here 3 x
-# loss, so that it shows): the curve's retain loss is its mean on the step's batches, the probes
-# read the deterministic loss. A sample_loss of the wrong shape is refused by name at load.
-class Sampled(Tiny):
-    def __init__(self, shape_ok: bool = True):
-        super().__init__()
-        self.shape_ok = shape_ok
-
-    @torch.jit.export
-    def sample_loss(self, batch: Dict[str, torch.Tensor], instruction: List[str]) -> torch.Tensor:
-        out = self.loss(batch, instruction) * 3.0
-        return out if self.shape_ok else out.view(-1, 1)
-
-
-def first_retain_ratio(module_dir, name):
-    cfg = tiny_config(f"{name}_cfg", "vla_forget", "eval_every: 2\neval_frames: 32\nlr: 1.0e-6\n"
-                      "closed_loop_episodes: 0\nsvr_forget: false\nstages: [backbone]\n")
-    r = run("unlearn", "--model", module_dir, "--splits", splits_dir, "--config", cfg, "--out", f"{work}/{name}",
-            "--no-audit")
-    assert r.returncode == 0, r.stderr
-    info = json.load(open(f"{work}/{name}/unlearn.json"))
-    return info["curve"][0]["retain_loss"] / info["base_probe"]["retain_loss"]
-
-
-torch.manual_seed(0)
-sampled = save(Sampled().eval(), "sampled")  # tiny's weights (the same seed)
-plain_ratio, sampled_ratio = first_retain_ratio(good, "ratio_plain"), first_retain_ratio(sampled, "ratio_sampled")
-# the same batches and base probe (config seed, same weights): exactly sample_loss's factor
-assert 0.3 < plain_ratio < 3.0 and abs(sampled_ratio / plain_ratio - 3.0) < 1e-3, (plain_ratio, sampled_ratio)
-torch.manual_seed(0)
-bad_sampled = save(Sampled(shape_ok=False).eval(), "bad_sampled")
-r = run("unlearn", "--model", bad_sampled, "--splits", splits_dir, "--out", f"{work}/bad_sampled_run")
-assert r.returncode == 1 and "sample_loss returned shape" in r.stderr, r.stderr
-assert not os.path.exists(f"{work}/bad_sampled_run")
-
 # PushT's closed loop on a module (the real replay buffer in ../shared, when it is there): from
 # the test split's recorded starts and seeded resets, for the adapter's horizon, with the whole
 # recorded state (agent and block pose) as proprioception; a module that samples repeats its run
@@ -441,19 +405,19 @@ if pusht_checked:
     assert 0.0 <= bm["behaviour_rate"] <= 1.0 and 0.0 <= bm["behaviour_rate_base"] <= 1.0, bm
     assert bm["other_starts"] >= 1 and 0.0 <= bm["other_tsr_base"] <= 1.0, bm
     assert "forgotten strategy used on" in r.stdout, r.stdout
-    # Mode replacement: the shipped base's own rollouts from the forget demonstrations' approach
-    # states (a stride past every approach: each episode's first frame) that succeed with their
+    # Mode replacement: the shipped base's own rollouts (6 each) from the forget demonstrations'
+    # approach states (a stride past every approach: each episode's first frame) that succeed with their
     # first contact elsewhere are the forget term's descent targets. unlearn.json counts them, the
     # curve carries their loss; elsewhere it is refused by name.
     rcfg = tiny_config("pusht_replace", "vla_forget_pusht_replace",
-                       "eval_every: 2\neval_frames: 32\nclosed_loop_episodes: 1\nreplace_rollouts: 2\n"
+                       "eval_every: 2\neval_frames: 32\nclosed_loop_episodes: 1\nreplace_rollouts: 6\n"
                        "replace_stride: 100000\n")
     r = run("unlearn", "--model", f"{ROOT}/data/models/pusht_base", "--splits", f"{pz}/bar_splits", "--config",
             rcfg, "--out", f"{work}/pusht_replace", "--max-episodes", "1", "--bits", "8")
     assert r.returncode == 0, r.stderr
     rep = json.load(open(f"{work}/pusht_replace/unlearn.json"))["report"]["replacement"]
     n_forget = bar.count("train", "forget")
-    assert rep["starts"] == n_forget and rep["rollouts"] == 2 * n_forget, rep
+    assert rep["starts"] == n_forget and rep["rollouts"] == 6 * n_forget, rep
     assert 0 < rep["kept"] < rep["rollouts"] and rep["steps"] > rep["kept"], rep
     m = re.search(r"mode replacement: (\d+) rollouts of θ0 from (\d+) approach states: TSR ([0-9.]+), "
                   r"strategy on ([0-9.]+); (\d+) kept", r.stderr)

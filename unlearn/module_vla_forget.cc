@@ -1,7 +1,6 @@
 // VLA-Forget on a TorchScript policy: the stages of vla_forget.cc in the adapter's stage map
 // (θ_V, θ_P, θ_L by parameter name), LoRA on each stage's selected weights (module_lora.h),
-// PCGrad over the retain and forget gradients of the module's own training loss ℓ (sample_loss
-// when exported, else loss: TorchScriptPolicy::TrainingLoss):
+// PCGrad over the retain and forget gradients of the module's own loss ℓ:
 //   retain  λ_retain mean ℓ(D_r ∪ D_m) + λ_feat ||features_θ - features_θ0||² (when exported)
 //   forget  mean min(ℓ(D_f), forget_ce_max), ascended with weight λ_f; with mode replacement
 //           (mode_replacement.h) plus λ_replace ℓ(R), descended, on θ0's own rollouts
@@ -50,8 +49,8 @@ StageWeights WeightsOf(ModuleRun& run, const std::string& stage) {
 }
 
 Tensor KeepLoss(ModuleRun& run, const ModuleStepBatches& b, Tensor* features) {
-  Tensor l = run.model.TrainingLoss(b.retain);
-  if (b.boundary.n > 0) l = torch::cat({l, run.model.TrainingLoss(b.boundary)});
+  Tensor l = run.model.Loss(b.retain);
+  if (b.boundary.n > 0) l = torch::cat({l, run.model.Loss(b.boundary)});
   if (features && run.config.lambda_feat > 0 && run.model.has_features()) {
     Tensor f = run.model.Features(b.retain), f0;
     {
@@ -94,19 +93,17 @@ void Step(ModuleRun& run, const std::string& stage, const std::vector<Tensor>& p
   const UnlearnConfig& c = run.config;
   lora.Apply();
   const ModuleStepBatches b = SampleModuleStep(run, static_cast<uint64_t>(run.step));
-  // A sample_loss's noise: a function of the seed and the step, not of the closed loops between.
-  torch::manual_seed(c.seed * 1000003 + static_cast<uint64_t>(run.step));
   Tensor feat;
   const Tensor keep = KeepLoss(run, b, &feat);
   Tensor retain;
   if (c.retain_term) retain = c.lambda_retain * keep;
   if (feat.defined()) retain = retain.defined() ? retain + c.lambda_feat * feat : c.lambda_feat * feat;
-  const Tensor lf = run.model.TrainingLoss(b.forget);
+  const Tensor lf = run.model.Loss(b.forget);
   Tensor forget;
   if (c.lambda_f > 0) forget = -c.lambda_f * lf.clamp_max(c.forget_ce_max).mean();
   Tensor replaced;
   if (b.replace.n > 0) {
-    replaced = run.model.TrainingLoss(b.replace).mean();
+    replaced = run.model.Loss(b.replace).mean();
     forget = forget.defined() ? forget + c.lambda_replace * replaced : c.lambda_replace * replaced;
   }
   CombinedStep({retain, forget}, params, c.pcgrad, c.clip, run.rng, optimizer);

@@ -19,8 +19,7 @@ Flow matching samples one of the ways around the T where a regression head avera
 L1 head's row). The exported methods (docs/byo-policy.md):
   loss(batch, instruction) -> [B]   the flow-matching loss, estimated at LOSS_DRAWS fixed
                                     (t, x_0) pairs held as buffers, so it is a deterministic
-                                    function of the weights, as triage and the audit need
-  sample_loss(batch, instruction) -> [B]  the same with fresh draws: what unlearning edits by
+                                    function of the weights, as triage and unlearning need
   act(obs, instruction) -> [B, CHUNK, 2]  absolute targets; x_0 from torch's default generator,
                                     which vlaforget seeds per closed-loop episode
   features(batch, instruction) -> [B, WIDTH]
@@ -117,18 +116,6 @@ class Policy(nn.Module):
             t = self.loss_t[k].expand(y.size(0), 1)
             total = total + self.flow_loss(f, y, self.loss_x0[k].expand_as(y), t)
         return total / self.loss_t.size(0)
-
-    @torch.jit.export
-    def sample_loss(self, batch: Dict[str, torch.Tensor], instruction: List[str]) -> torch.Tensor:
-        """[B]: the training objective with fresh draws of t and x_0 from torch's default
-        generator (vlaforget seeds it per unlearning step). Descending `loss`, whose draws are
-        fixed, fits those draws and breaks the closed loop (docs/byo-policy.md)."""
-        f, y = self.encode(batch["state"]), self.target(batch)
-        if self.head == "l1":
-            return (self.regress(f) - y).abs().mean(1)
-        t = torch.rand([y.size(0), 1])
-        x0 = torch.randn(y.shape)
-        return self.flow_loss(f, y, x0, t)
 
     @torch.jit.export
     def act(self, obs: Dict[str, torch.Tensor], instruction: List[str]) -> torch.Tensor:
