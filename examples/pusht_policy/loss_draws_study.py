@@ -60,4 +60,8 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (vlaforget.Error, OSError, ValueError, subprocess.CalledProcessError) as e:
+        print(f"error: {e}{': ' + e.stderr.strip() if getattr(e, 'stderr', None) else ''}", file=sys.stderr)
+        sys.exit(1)
