@@ -14,6 +14,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "util/error.h"
+#include "util/malloc_tuning.h"
 #include "util/seconds.h"
 
 namespace vlaf::bench {
@@ -105,6 +107,26 @@ inline void EvictFromPageCache(const std::vector<std::filesystem::path>& files) 
     ::fdatasync(fd);
     ::posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED);
     ::close(fd);
+  }
+}
+
+// Runs a Python reference, `command` (a shell command line whose stdout is one JSON object), and
+// returns that object. With same_malloc it runs under the malloc thresholds this process set
+// (util/malloc_tuning.h); without, as a user's own python3 runs. Throws Error with the command's
+// output when it exits non-zero or prints no JSON.
+inline nlohmann::json RunPythonReference(const std::string& command, bool same_malloc) {
+  const std::string cmd = same_malloc ? MallocTunablesAssignment() + " " + command : command;
+  FILE* pipe = ::popen(cmd.c_str(), "r");
+  if (!pipe) Fail("cannot run {}", cmd);
+  std::string out;
+  char buf[4096];
+  size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, pipe)) > 0) out.append(buf, n);
+  if (::pclose(pipe) != 0) Fail("the Python reference failed (python3-torch installed?): {}\n{}", cmd, out);
+  try {
+    return nlohmann::json::parse(out);
+  } catch (const nlohmann::json::exception&) {
+    Fail("the Python reference printed no JSON: {}\n{}", cmd, out);
   }
 }
 

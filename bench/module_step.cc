@@ -3,7 +3,6 @@
 #include <torch/serialize.h>
 #include <unistd.h>
 
-#include <cstdio>
 #include <fstream>
 
 #include "bench/bench_util.h"
@@ -70,27 +69,29 @@ nlohmann::json MeasureModuleStep(const fs::path& model, const splits::SplitsDir&
   const std::string cmd =
       fmt::format("/usr/bin/python3 {}/bench/module_step_reference.py '{}' '{}' {} {}", VLAF_SOURCE_DIR,
                   policy::TorchScriptModule(model).string(), batches.string(), steps, threads);
-  std::string out;
-  {
-    FILE* pipe = ::popen(cmd.c_str(), "r");
-    if (!pipe) Fail("module step: cannot run {}", cmd);
-    char buf[4096];
-    size_t n;
-    while ((n = std::fread(buf, 1, sizeof buf, pipe)) > 0) out.append(buf, n);
-    if (::pclose(pipe) != 0) Fail("module step: the Python reference failed (python3-torch installed?): {}", out);
+  // As a user's python3 runs, and under the malloc thresholds this process runs with.
+  nlohmann::json py, py_same;
+  try {
+    py = RunPythonReference(cmd, false);
+    py_same = RunPythonReference(cmd, true);
+  } catch (const Error&) {
+    fs::remove(batches);
+    throw;
   }
   fs::remove(batches);
-  const nlohmann::json py = nlohmann::json::parse(out);
   const double eager = py["eager_steps_per_second"].get<double>();
+  const double eager_same = py_same["eager_steps_per_second"].get<double>();
   return {{"model", model.string()},
           {"batch", {{"forget", forget.n}, {"retain", retain.n}}},
           {"threads", threads},
           {"steps", steps},
           {"libtorch_steps_per_second", cpp},
           {"eager_steps_per_second", eager},
+          {"eager_same_malloc_steps_per_second", eager_same},
           {"python_script_steps_per_second", py["script_steps_per_second"]},
           {"python_torch", py["torch"]},
-          {"libtorch_over_eager", cpp / eager}};
+          {"libtorch_over_eager", cpp / eager},
+          {"libtorch_over_eager_same_malloc", cpp / eager_same}};
 }
 
 }  // namespace vlaf::bench

@@ -14,9 +14,12 @@
 
 namespace vlaf::bench {
 
+// Requires: the caller's main ran TuneMallocForTensors (util/malloc_tuning.h), as vlaf's does.
 // Returns {model, batch, threads, steps, libtorch_steps_per_second, eager_steps_per_second,
-// python_script_steps_per_second, python_torch, libtorch_over_eager}. Throws Error when the
-// Python reference fails (no python3-torch, a module that is not the example's).
+// eager_same_malloc_steps_per_second, python_script_steps_per_second, python_torch,
+// libtorch_over_eager, libtorch_over_eager_same_malloc}: the eager step as a user's python3 runs
+// it, and again under this process's malloc thresholds. Throws Error when the Python reference
+// fails (no python3-torch, a module that is not the example's).
 nlohmann::json MeasureModuleStep(const std::filesystem::path& model, const splits::SplitsDir& splits,
                                  const store::Store& store, int steps, int threads);
 

@@ -41,6 +41,7 @@
 #include "util/json_fields.h"
 #include "util/seconds.h"
 #include "util/rank_statistics.h"
+#include "util/malloc_tuning.h"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -254,6 +255,7 @@ void PrintTable(const json& out) {
 }  // namespace
 
 int main(int argc, char** argv) try {
+  TuneMallocForTensors();  // as vlaf does, so the figures are the ones a vlaf run sees
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
     std::cerr << "usage: bench_rollout_triage STORE MODEL [--json] [--rollouts N] [--method M]... [--swap FROM=TO]... "

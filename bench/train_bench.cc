@@ -1,6 +1,8 @@
 // bench_train: training steps per second of the policy network (policy/model.cc) in this C++
 // code and in a Python reference with the same network, batch and optimiser
-// (bench/train_reference.py on Debian's python3-torch), measured in the same run.
+// (bench/train_reference.py on Debian's python3-torch), measured in the same run. The reference
+// runs twice: as a user's python3 runs it, and under the malloc thresholds this process sets
+// (util/malloc_tuning.h), which speed both sides alike.
 //
 // Usage: bench_train [CONFIG.yaml] [STEPS] [THREADS] [--json]. The reference rewrites the ViT design
 // only, so the default config is configs/models/vit_small.yaml.
@@ -18,8 +20,9 @@
 #include "policy/policy.h"
 #include "util/seconds.h"
 
-int main(int argc, char** argv) {
+int main(int argc, char** argv) try {
   using namespace vlaf::policy;
+  vlaf::TuneMallocForTensors();
   const vlaf::bench::Args args(argc, argv, "bench_train [CONFIG.yaml] [STEPS] [THREADS] [--json]", 3);
   const std::string config_path = args.Text(0, std::string(VLAF_SOURCE_DIR) + "/configs/models/vit_small.yaml");
   const int steps = static_cast<int>(args.Number(1, 20));
@@ -57,24 +60,20 @@ int main(int argc, char** argv) {
   const std::string cmd = "/usr/bin/python3 " + std::string(VLAF_SOURCE_DIR) + "/bench/train_reference.py '" +
                           ToJson(c).dump() + "' " + std::to_string(steps) + " " + std::to_string(threads) + " " +
                           std::to_string(vocab);
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  char buf[4096];
-  size_t n;
-  while (p && (n = fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  if (!p || pclose(p) != 0) {
-    std::cerr << "bench_train: the Python reference failed (is python3-torch installed?)\n" << out;
-    return 1;
-  }
-  const auto py = nlohmann::json::parse(out);
+  // As a user's python3 runs, and under the malloc thresholds this process runs with.
+  const nlohmann::json py = vlaf::bench::RunPythonReference(cmd, false);
+  const nlohmann::json py_same = vlaf::bench::RunPythonReference(cmd, true);
+  const double py_rate = py["steps_per_second"].get<double>(), py_same_rate = py_same["steps_per_second"].get<double>();
   std::fprintf(args.out(), "config %s: batch %lld, sequence %d, %lld parameters (Python: %lld), %d threads, %d steps\n",
                c.name.c_str(), static_cast<long long>(b), c.sequence_length(), static_cast<long long>(params),
                py["params"].get<long long>(), threads, steps);
-  std::fprintf(args.out(), "%-28s %10s %14s\n", "", "steps/s", "peak RSS MiB");
-  std::fprintf(args.out(), "%-28s %10.2f %14.0f\n", "C++ (LibTorch 1.13.1)", cpp, ru.ru_maxrss / 1024.0);
-  std::fprintf(args.out(), "%-28s %10.2f %14.0f\n", ("Python (torch " + py["torch"].get<std::string>() + ")").c_str(),
-               py["steps_per_second"].get<double>(), py["peak_rss_mb"].get<double>());
-  std::fprintf(args.out(), "C++ / Python: %.2fx\n", cpp / py["steps_per_second"].get<double>());
+  std::fprintf(args.out(), "%-40s %10s %14s\n", "", "steps/s", "peak RSS MiB");
+  std::fprintf(args.out(), "%-40s %10.2f %14.0f\n", "C++ (LibTorch 1.13.1)", cpp, ru.ru_maxrss / 1024.0);
+  const std::string torch_name = "Python (torch " + py["torch"].get<std::string>() + ")";
+  std::fprintf(args.out(), "%-40s %10.2f %14.0f\n", torch_name.c_str(), py_rate, py["peak_rss_mb"].get<double>());
+  std::fprintf(args.out(), "%-40s %10.2f %14.0f\n", (torch_name + ", same malloc").c_str(), py_same_rate,
+               py_same["peak_rss_mb"].get<double>());
+  std::fprintf(args.out(), "C++ / Python: %.2fx (same malloc: %.2fx)\n", cpp / py_rate, cpp / py_same_rate);
   args.Emit({{"bench", "train"},
              {"config", c.name},
              {"batch", b},
@@ -83,8 +82,13 @@ int main(int argc, char** argv) {
              {"steps", steps},
              {"cpp_steps_per_second", cpp},
              {"cpp_peak_rss_mib", ru.ru_maxrss / 1024.0},
-             {"python_steps_per_second", py["steps_per_second"].get<double>()},
+             {"python_steps_per_second", py_rate},
+             {"python_same_malloc_steps_per_second", py_same_rate},
              {"python_torch", py["torch"].get<std::string>()},
-             {"cpp_over_python", cpp / py["steps_per_second"].get<double>()}});
+             {"cpp_over_python", cpp / py_rate},
+             {"cpp_over_python_same_malloc", cpp / py_same_rate}});
   return 0;
+} catch (const std::exception& e) {
+  std::cerr << "bench_train: " << e.what() << "\n";
+  return 1;
 }

@@ -42,6 +42,7 @@
 #include "util/error.h"
 #include "util/json_fields.h"
 #include "util/rank_statistics.h"
+#include "util/malloc_tuning.h"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -363,6 +364,7 @@ void PrintTable(const Args& a, const json& results, const Costs& c, double secon
 }  // namespace
 
 int main(int argc, char** argv) try {
+  TuneMallocForTensors();  // as vlaf does, so the figures are the ones a vlaf run sees
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));  // stdout is the table or the JSON
   if (argc < 3) {
     std::cerr << "usage: bench_triage STORE MODEL [--json] [--rank R] [--projection tensor_sketch|sketch|logra] "

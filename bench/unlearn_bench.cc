@@ -56,6 +56,7 @@
 #include "util/file_writer.h"
 #include "util/json_fields.h"
 #include "util/seconds.h"
+#include "util/malloc_tuning.h"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -490,9 +491,10 @@ void PrintTable(const Args& a, const json& result, const unlearn::AuditRow& base
   std::printf("\ncost_ratio: a run's seconds over %s in this run (%.1f s)", b.what.c_str(), b.seconds);
   if (module) {
     const json& ms = b.module_step;
-    std::printf("\nGradDiff step, LibTorch / eager PyTorch %s: %.2fx (%.2f / %.2f steps/s)",
+    std::printf("\nGradDiff step, LibTorch / eager PyTorch %s: %.2fx (%.2f / %.2f steps/s; same malloc: %.2fx)",
                 ms["python_torch"].get<std::string>().c_str(), ms["libtorch_over_eager"].get<double>(),
-                ms["libtorch_steps_per_second"].get<double>(), ms["eager_steps_per_second"].get<double>());
+                ms["libtorch_steps_per_second"].get<double>(), ms["eager_steps_per_second"].get<double>(),
+                ms["libtorch_over_eager_same_malloc"].get<double>());
   }
   std::printf("\nplots: %s/{token_accuracy,svr_tsr,forget_ce,retain_ce}.svg\n", a.out.c_str());
 }
@@ -560,6 +562,7 @@ int Bench(const Args& a) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  TuneMallocForTensors();  // as vlaf does, so the figures are the ones a vlaf run sees
   spdlog::set_default_logger(spdlog::stderr_color_mt("bench"));
   const Args a = ParseArgs(argc, argv);
   try {

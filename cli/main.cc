@@ -9,9 +9,11 @@
 
 #include "cli/commands.h"
 #include "util/error.h"
+#include "util/malloc_tuning.h"
 #include "util/mpi_world.h"
 
 int main(int argc, char** argv) {
+  vlaf::TuneMallocForTensors();  // a speed setting only: where it cannot be made, nothing else differs
   auto logger = spdlog::stderr_color_mt("vlaf");
   spdlog::set_default_logger(logger);
   // Under mpirun every rank logs to the same terminal; the rank tells the lines apart.

@@ -6,16 +6,21 @@ include(GoogleTest)
 # training runs about 15% slower passive, so the programs keep the default).
 set(VLAF_TEST_ENV "OMP_WAIT_POLICY=PASSIVE")
 
+# Every test binary's main (test_main.cc): GoogleTest's, after vlaf's malloc setting.
+add_library(vlaf_test_main STATIC test_main.cc)
+target_link_libraries(vlaf_test_main PUBLIC vlaf_util GTest::gtest)
+
 # One test binary per stage keeps process start-ups (and link times) few.
-add_executable(store_test store_test.cc atomic_dir_test.cc mpi_world_test.cc json_fields_test.cc shared_data_test.cc)
-target_link_libraries(store_test PRIVATE vlaf_store GTest::gtest_main)
+add_executable(store_test store_test.cc atomic_dir_test.cc mpi_world_test.cc json_fields_test.cc malloc_tuning_test.cc
+  shared_data_test.cc)
+target_link_libraries(store_test PRIVATE vlaf_store vlaf_test_main)
 gtest_discover_tests(store_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 
 add_executable(make_synthetic_store make_synthetic_store.cc)
 target_link_libraries(make_synthetic_store PRIVATE vlaf_store)
 
 add_executable(cli_test cli_test.cc)
-target_link_libraries(cli_test PRIVATE vlaf_store GTest::gtest_main nlohmann_json::nlohmann_json PkgConfig::BLOSC)
+target_link_libraries(cli_test PRIVATE vlaf_store vlaf_test_main nlohmann_json::nlohmann_json PkgConfig::BLOSC)
 
 # The numpy snippet in docs/store-format.md, run verbatim against a store vlaf wrote.
 add_test(NAME store_numpy_snippet
@@ -31,18 +36,18 @@ add_test(NAME torch_free_cli_and_pipeline
   COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/torch_free_headers_test.py ${CMAKE_SOURCE_DIR})
 
 add_executable(ingest_test ingest_test.cc)
-target_link_libraries(ingest_test PRIVATE vlaf_ingest protobuf::libprotobuf GTest::gtest_main)
+target_link_libraries(ingest_test PRIVATE vlaf_ingest protobuf::libprotobuf vlaf_test_main)
 target_compile_definitions(ingest_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(ingest_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 
 add_executable(parquet_test parquet_test.cc)
-target_link_libraries(parquet_test PRIVATE vlaf_ingest GTest::gtest_main nlohmann_json::nlohmann_json)
+target_link_libraries(parquet_test PRIVATE vlaf_ingest vlaf_test_main nlohmann_json::nlohmann_json)
 target_compile_definitions(parquet_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(parquet_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 target_sources(parquet_test PRIVATE parquet_fixtures_test.cc)
 
 add_executable(lerobot_test lerobot_test.cc)
-target_link_libraries(lerobot_test PRIVATE vlaf_ingest GTest::gtest_main nlohmann_json::nlohmann_json ${OpenCV_LIBS})
+target_link_libraries(lerobot_test PRIVATE vlaf_ingest vlaf_test_main nlohmann_json::nlohmann_json ${OpenCV_LIBS})
 target_compile_definitions(lerobot_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(lerobot_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 target_sources(ingest_test PRIVATE rlds_synthetic_test.cc zarr_test.cc)
@@ -50,12 +55,12 @@ target_link_libraries(ingest_test PRIVATE PkgConfig::BLOSC)
 target_link_libraries(ingest_test PRIVATE nlohmann_json::nlohmann_json ZLIB::ZLIB ${OpenCV_LIBS})
 
 add_executable(sim_test sim_test.cc pusht_test.cc rollout_recorder_test.cc)
-target_link_libraries(sim_test PRIVATE vlaf_sim GTest::gtest_main)
+target_link_libraries(sim_test PRIVATE vlaf_sim vlaf_test_main)
 target_compile_definitions(sim_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(sim_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 
 add_executable(index_test index_test.cc)
-target_link_libraries(index_test PRIVATE vlaf_index vlaf_sim GTest::gtest_main nlohmann_json::nlohmann_json)
+target_link_libraries(index_test PRIVATE vlaf_index vlaf_sim vlaf_test_main nlohmann_json::nlohmann_json)
 target_compile_definitions(index_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(index_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 target_sources(parquet_test PRIVATE parquet_legacy_list_test.cc)
@@ -67,7 +72,7 @@ add_test(NAME splits_fixture
   COMMAND ${CMAKE_SOURCE_DIR}/tests/splits_fixture.sh $<TARGET_FILE:vlaf> ${CMAKE_SOURCE_DIR} ${SPLITS_FIXTURE})
 set_tests_properties(splits_fixture PROPERTIES FIXTURES_SETUP splits_stores ENVIRONMENT ${VLAF_TEST_ENV})
 add_executable(splits_test splits_test.cc contact_rule_test.cc)
-target_link_libraries(splits_test PRIVATE vlaf_splits vlaf_ingest protobuf::libprotobuf yaml-cpp GTest::gtest_main)
+target_link_libraries(splits_test PRIVATE vlaf_splits vlaf_ingest protobuf::libprotobuf yaml-cpp vlaf_test_main)
 target_compile_definitions(splits_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
 gtest_discover_tests(splits_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV} FIXTURES_REQUIRED splits_stores)
@@ -82,20 +87,20 @@ set_tests_properties(splits_report_in_chromium PROPERTIES FIXTURES_REQUIRED spli
 
 # LibTorch processes start slowly: one binary, few cases.
 add_executable(policy_test policy_test.cc)
-target_link_libraries(policy_test PRIVATE vlaf_policy GTest::gtest_main)
+target_link_libraries(policy_test PRIVATE vlaf_policy vlaf_test_main)
 target_compile_definitions(policy_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
 gtest_discover_tests(policy_test DISCOVERY_TIMEOUT 120 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV} FIXTURES_REQUIRED splits_stores)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 add_executable(triage_test triage_test.cc)
-target_link_libraries(triage_test PRIVATE vlaf_triage Eigen3::Eigen GTest::gtest_main)
+target_link_libraries(triage_test PRIVATE vlaf_triage Eigen3::Eigen vlaf_test_main)
 target_compile_definitions(triage_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
 gtest_discover_tests(triage_test DISCOVERY_TIMEOUT 120 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV} FIXTURES_REQUIRED splits_stores)
 
 add_executable(unlearn_test unlearn_test.cc)
-target_link_libraries(unlearn_test PRIVATE vlaf_unlearn GTest::gtest_main)
+target_link_libraries(unlearn_test PRIVATE vlaf_unlearn vlaf_test_main)
 target_compile_definitions(unlearn_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   VLAF_SPLITS_FIXTURE="${SPLITS_FIXTURE}")
 gtest_discover_tests(unlearn_test DISCOVERY_TIMEOUT 120 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV} FIXTURES_REQUIRED splits_stores)
@@ -105,7 +110,7 @@ add_test(NAME pipeline_run_resume_report
 set_tests_properties(pipeline_run_resume_report PROPERTIES TIMEOUT 900 ENVIRONMENT ${VLAF_TEST_ENV})
 
 add_executable(pipeline_config_test pipeline_config_test.cc)
-target_link_libraries(pipeline_config_test PRIVATE vlaf_pipeline vlaf_ingest GTest::gtest_main)
+target_link_libraries(pipeline_config_test PRIVATE vlaf_pipeline vlaf_ingest vlaf_test_main)
 target_compile_definitions(pipeline_config_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(pipeline_config_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 
