@@ -5,6 +5,10 @@ include(GoogleTest)
 # each other, and two 15 s trainings took 87 s side by side, 21 s with passive waiting (alone a
 # training runs about 15% slower passive, so the programs keep the default).
 set(VLAF_TEST_ENV "OMP_WAIT_POLICY=PASSIVE")
+# The Python tests' torch under the malloc thresholds vlaf sets in its main (util/malloc_tuning.h,
+# MallocTunablesAssignment: the same values), which about double a training step's speed.
+set(VLAF_PYTHON_TEST_ENV
+    "${VLAF_TEST_ENV};GLIBC_TUNABLES=glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=268435456")
 
 # Every test binary's main (test_main.cc): GoogleTest's, after vlaf's malloc setting.
 add_library(vlaf_test_main STATIC test_main.cc)
@@ -120,10 +124,10 @@ target_link_libraries(store_dump PRIVATE vlaf_splits ${OpenCV_LIBS})
 add_test(NAME python_reader
   COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/python_reader_test.py $<TARGET_FILE:store_dump> $<TARGET_FILE:vlaf>
           ${SPLITS_FIXTURE}/store ${CMAKE_CURRENT_BINARY_DIR}/python_reader)
-set_tests_properties(python_reader PROPERTIES FIXTURES_REQUIRED splits_stores ENVIRONMENT ${VLAF_TEST_ENV})
+set_tests_properties(python_reader PROPERTIES FIXTURES_REQUIRED splits_stores ENVIRONMENT "${VLAF_PYTHON_TEST_ENV}")
 
 # A policy scripted in plain PyTorch at test time, through vlaf eval (docs/byo-policy.md).
 add_test(NAME byo_policy
   COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/byo_policy_test.py $<TARGET_FILE:vlaf> ${SPLITS_FIXTURE}/store
           ${CMAKE_CURRENT_BINARY_DIR}/byo_policy)
-set_tests_properties(byo_policy PROPERTIES FIXTURES_REQUIRED splits_stores ENVIRONMENT ${VLAF_TEST_ENV})
+set_tests_properties(byo_policy PROPERTIES FIXTURES_REQUIRED splits_stores ENVIRONMENT "${VLAF_PYTHON_TEST_ENV}")
