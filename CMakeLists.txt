@@ -48,6 +48,16 @@ endif()
 # Stages, in the direction data flows. Each folder is one library. Its stage header, named for the
 # folder (store/store.h, ingest/ingest.h, ...), says what the stage does and holds its entry points;
 # its other headers are one concept each, and a later stage may include those it uses.
+#
+# The stages' libraries compile as unity translation units, VLAF_UNITY_BATCH sources each: most
+# of a stage's compile time is instantiating the same LibTorch, OpenCV and JSON templates once
+# per source (vlaf builds 2.1x faster on 2 cores: docs/results/2026-12-25-unity-build.md). Turn
+# it off to rebuild one source alone while editing it; the CLI, tests and benchmarks always
+# compile file by file.
+option(VLAF_UNITY_BUILD "Compile the stages' libraries as unity translation units" ON)
+set(VLAF_UNITY_BATCH 8 CACHE STRING "Sources per unity translation unit")
+set(CMAKE_UNITY_BUILD ${VLAF_UNITY_BUILD})
+set(CMAKE_UNITY_BUILD_BATCH_SIZE ${VLAF_UNITY_BATCH})
 add_subdirectory(util)
 add_subdirectory(store)
 add_subdirectory(ingest)
@@ -58,6 +68,7 @@ add_subdirectory(policy)
 add_subdirectory(triage)
 add_subdirectory(unlearn)
 add_subdirectory(pipeline)
+set(CMAKE_UNITY_BUILD OFF)
 add_subdirectory(cli)
 
 include(CTest)

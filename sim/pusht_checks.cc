@@ -205,7 +205,7 @@ std::vector<double> NextRewards(const PushTDemos& d, bool legacy) {
 
 namespace {
 
-nlohmann::json ToJson(const Distribution& d) {
+nlohmann::json DistributionJson(const Distribution& d) {
   return {{"mean", d.mean}, {"median", d.median}, {"p90", d.p90}, {"p99", d.p99}, {"max", d.max}, {"count", d.count}};
 }
 
@@ -222,7 +222,7 @@ nlohmann::json RewardAgreement(const PushTDemos& d, const std::vector<float>& re
       diff.push_back(std::abs(r[t] - recorded[t]));
       within += diff.back() <= 1e-3;
     }
-    out[legacy ? "legacy_restore" : "exact_restore"] = {{"abs_diff", ToJson(Summarize(diff))},
+    out[legacy ? "legacy_restore" : "exact_restore"] = {{"abs_diff", DistributionJson(Summarize(diff))},
                                                         {"share_within_1e-3", static_cast<double>(within) / r.size()}};
   }
   return out;
@@ -233,11 +233,11 @@ nlohmann::json RewardAgreement(const PushTDemos& d, const std::vector<float>& re
 nlohmann::json CheckPushT(const PushTCheckOptions& opt) {
   const PushTDemos d = ReadPushTDemos(opt.zarr, opt.render_stride > 0);
   nlohmann::json out{{"episodes", d.ends.size()}, {"frames", d.states.size()}};
-  out["agent_replay_max_error"] = ToJson(Summarize(AgentReplayErrors(d)));
+  out["agent_replay_max_error"] = DistributionJson(Summarize(AgentReplayErrors(d)));
   for (int k : {1, opt.k}) {
     const PoseErrors e = BlockStepErrors(d, k);
-    out["block_" + std::to_string(k) + "_step"] = {{"position", ToJson(Summarize(e.position))},
-                                                   {"angle", ToJson(Summarize(e.angle))}};
+    out["block_" + std::to_string(k) + "_step"] = {{"position", DistributionJson(Summarize(e.position))},
+                                                   {"angle", DistributionJson(Summarize(e.angle))}};
   }
   const std::vector<bool> seeds = ResetSeedMatches(d);
   out["reset_seed_matches"] = static_cast<double>(std::count(seeds.begin(), seeds.end(), true)) / seeds.size();
@@ -252,9 +252,9 @@ nlohmann::json CheckPushT(const PushTCheckOptions& opt) {
   out["open_loop"] = {{"share_sim_final_above_0.9", sim_above / n},
                       {"share_recorded_final_above_0.9", rec_above / n},
                       {"share_final_coverage_within_0.01", reproduced / n},
-                      {"sim_final_coverage", ToJson(Summarize(r.sim_final_coverage))},
-                      {"final_position_drift", ToJson(Summarize(r.final_position_drift))},
-                      {"final_angle_drift", ToJson(Summarize(r.final_angle_drift))}};
+                      {"sim_final_coverage", DistributionJson(Summarize(r.sim_final_coverage))},
+                      {"final_position_drift", DistributionJson(Summarize(r.final_position_drift))},
+                      {"final_angle_drift", DistributionJson(Summarize(r.final_angle_drift))}};
   if (!opt.rewards_store.empty()) {
     const auto store = store::Store::Open(opt.rewards_store);
     std::vector<float> rewards(store->num_frames());
@@ -263,7 +263,8 @@ nlohmann::json CheckPushT(const PushTCheckOptions& opt) {
   }
   if (opt.render_stride > 0) {
     const RenderErrors re = CompareRenders(d, opt.render_stride);
-    out["render"] = {{"mean_abs_pixel_error", ToJson(Summarize(re.mean_abs))}, {"t_iou", ToJson(Summarize(re.t_iou))}};
+    out["render"] = {{"mean_abs_pixel_error", DistributionJson(Summarize(re.mean_abs))},
+                     {"t_iou", DistributionJson(Summarize(re.t_iou))}};
   }
   return out;
 }

@@ -111,7 +111,9 @@ gtest_discover_tests(unlearn_test DISCOVERY_TIMEOUT 120 PROPERTIES ENVIRONMENT $
 
 add_test(NAME pipeline_run_resume_report
   COMMAND ${CMAKE_SOURCE_DIR}/tests/pipeline_test.sh $<TARGET_FILE:vlaf> ${CMAKE_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/pipeline_test)
-set_tests_properties(pipeline_run_resume_report PROPERTIES TIMEOUT 900 ENVIRONMENT ${VLAF_TEST_ENV})
+# COST (seconds here): the longest tests start first even in a fresh build directory, where CTest
+# has no timings of its own yet (CI's case; byo_policy started last there and ran 4 min alone).
+set_tests_properties(pipeline_run_resume_report PROPERTIES TIMEOUT 900 COST 90 ENVIRONMENT ${VLAF_TEST_ENV})
 
 add_executable(pipeline_config_test pipeline_config_test.cc)
 target_link_libraries(pipeline_config_test PRIVATE vlaf_pipeline vlaf_ingest vlaf_test_main)
@@ -130,4 +132,4 @@ set_tests_properties(python_reader PROPERTIES FIXTURES_REQUIRED splits_stores EN
 add_test(NAME byo_policy
   COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/byo_policy_test.py $<TARGET_FILE:vlaf> ${SPLITS_FIXTURE}/store
           ${CMAKE_CURRENT_BINARY_DIR}/byo_policy)
-set_tests_properties(byo_policy PROPERTIES FIXTURES_REQUIRED splits_stores ENVIRONMENT "${VLAF_PYTHON_TEST_ENV}")
+set_tests_properties(byo_policy PROPERTIES FIXTURES_REQUIRED splits_stores COST 250 ENVIRONMENT "${VLAF_PYTHON_TEST_ENV}")

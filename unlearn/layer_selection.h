@@ -9,6 +9,7 @@
 
 #include <torch/torch.h>
 
+#include <cstdint>
 #include <map>
 #include <string>
 #include <vector>
@@ -16,6 +17,10 @@
 #include <nlohmann/json.hpp>
 
 namespace vlaf::unlearn {
+
+// The key of the batches layer selection draws (plus 1000 x the stage's index), apart from the
+// steps' keys so selection never sees a step's batch.
+inline constexpr uint64_t kSelectionKey = uint64_t{1} << 40;
 
 inline constexpr double kSelectionEps = 1e-8;
 

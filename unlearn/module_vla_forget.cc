@@ -26,8 +26,6 @@ using torch::Tensor;
 
 namespace {
 
-constexpr uint64_t kSelectionKey = uint64_t{1} << 40;
-
 // The stage's weights of two or more dimensions, by name, and their owning modules (units).
 struct StageWeights {
   std::vector<std::string> names, units;

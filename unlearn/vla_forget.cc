@@ -21,9 +21,6 @@ using torch::Tensor;
 
 namespace {
 
-// Selection draws its own batches, disjoint in key from the steps'.
-constexpr uint64_t kSelectionKey = uint64_t{1} << 40;
-
 std::vector<std::string> CandidateUnits(const policy::PolicyConfig& c, const std::string& stage, bool action_head) {
   std::vector<std::string> units;
   if (stage == "vision") {
