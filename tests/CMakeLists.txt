@@ -5,10 +5,10 @@ include(GoogleTest)
 # each other, and two 15 s trainings took 87 s side by side, 21 s with passive waiting (alone a
 # training runs about 15% slower passive, so the programs keep the default).
 set(VLAF_TEST_ENV "OMP_WAIT_POLICY=PASSIVE")
-# The Python tests' torch under the malloc thresholds vlaf sets in its main (util/malloc_tuning.h,
-# MallocTunablesAssignment: the same values), which about double a training step's speed.
-set(VLAF_PYTHON_TEST_ENV
-    "${VLAF_TEST_ENV};GLIBC_TUNABLES=glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=268435456")
+# The Python tests' torch under the malloc thresholds vlaf sets in its main (util/malloc_tuning.h),
+# which about double a training step's speed; MallocTuning's test checks this is its setting.
+set(VLAF_MALLOC_TUNABLES "GLIBC_TUNABLES=glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=268435456")
+set(VLAF_PYTHON_TEST_ENV "${VLAF_TEST_ENV};${VLAF_MALLOC_TUNABLES}")
 
 # Every test binary's main (test_main.cc): GoogleTest's, after vlaf's malloc setting.
 add_library(vlaf_test_main STATIC test_main.cc)
@@ -18,6 +18,7 @@ target_link_libraries(vlaf_test_main PUBLIC vlaf_util GTest::gtest)
 add_executable(store_test store_test.cc atomic_dir_test.cc mpi_world_test.cc json_fields_test.cc malloc_tuning_test.cc
   shared_data_test.cc)
 target_link_libraries(store_test PRIVATE vlaf_store vlaf_test_main)
+target_compile_definitions(store_test PRIVATE VLAF_MALLOC_TUNABLES="${VLAF_MALLOC_TUNABLES}")
 gtest_discover_tests(store_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 
 add_executable(make_synthetic_store make_synthetic_store.cc)

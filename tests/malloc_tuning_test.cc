@@ -34,6 +34,8 @@ TEST(MallocTuning, BlocksUpToTheThresholdComeFromTheHeap) {
 TEST(MallocTuning, TheChildProcessSettingNamesTheSameThresholds) {
   EXPECT_EQ(MallocTunablesAssignment(),
             "GLIBC_TUNABLES=glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=268435456");
+  // The setting tests/CMakeLists.txt gives the Python tests.
+  EXPECT_EQ(MallocTunablesAssignment(), VLAF_MALLOC_TUNABLES);
 }
 
 }  // namespace
