@@ -611,6 +611,26 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
   EXPECT_NE(
       ErrorOf([&] { unlearn::LoadUnlearnConfig(write("r3.yaml", "replace_stride: 0\n")); }).find("replace_stride >= 1"),
       std::string::npos);
+  const unlearn::UnlearnConfig harden =
+      unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget_small_harden.yaml");
+  EXPECT_TRUE(harden.svr_forget);
+  EXPECT_EQ(harden.relearn_check_steps, 50);
+  EXPECT_EQ(harden.relearn_check_k, 5);
+  EXPECT_DOUBLE_EQ(harden.relearn_check_lr, 1e-3);
+  EXPECT_DOUBLE_EQ(harden.relearn_svr_max, 0.25);
+  EXPECT_EQ(svr.relearn_check_steps, 0);
+  for (const auto& [text, message] : std::vector<std::pair<std::string, std::string>>{
+           {"closed_loop_episodes: 4\nrelearn_check_steps: 10\n",
+            "relearn_check_steps needs method vla-forget and svr_forget"},
+           {"closed_loop_episodes: 4\nsvr_forget: true\nrelearn_check_steps: 10\nmethod: ga\n",
+            "relearn_check_steps needs method vla-forget and svr_forget"},
+           {"relearn_check_steps: -1\n", "relearn_check_steps >= 0"},
+           {"relearn_check_k: 0\n", "relearn_check_k >= 1"},
+           {"relearn_svr_max: 1.5\n", "relearn_svr_max in [0, 1]"}}) {
+    const std::string why = ErrorOf([&] { unlearn::LoadUnlearnConfig(write("h.yaml", text)); });
+    EXPECT_NE(why.find(message), std::string::npos) << text << ": " << why;
+    EXPECT_NE(why.find("h.yaml"), std::string::npos) << why;
+  }
 }
 
 }  // namespace
@@ -891,6 +911,76 @@ TEST_F(UnlearnEndToEnd, SvrForgetChecksTheLoopAtEveryProbeRound) {
   // The same lines under the token criterion: the forget token accuracy is not halved in 4
   // steps, so the run goes on past the first round.
   EXPECT_GT(run_with("tokens", "")["steps"].get<int>(), 4);
+}
+
+// The relearn check attacks a merged copy of θ from forget train episodes and lets the run stop
+// only when the attacked copy's SVR on the Γ's val episodes is within relearn_svr_max.
+TEST_F(UnlearnEndToEnd, RelearnCheckAttacksBeforeTheRunMayStop) {
+  // What it attacks: a copy with the adapters folded in, acting as θ does; θ keeps its adapters.
+  policy::Checkpoint ck = policy::LoadCheckpoint(dir() / "model");
+  ck.model->eval();
+  auto params = unlearn::AttachLora(ck.model, "vision.blocks.0", {});
+  {
+    torch::NoGradGuard g;
+    for (auto& t : params) t.normal_(0, 0.1);
+  }
+  const policy::PolicyConfig& cfg = ck.config;
+  torch::manual_seed(5);
+  const Tensor images = torch::randn({2, 3, cfg.image_size, cfg.image_size});
+  const Tensor ins = torch::randint(1, 10, {2, cfg.max_instruction_tokens}, torch::kInt64);
+  const Tensor acts =
+      torch::randint(ck.model->vocab_size - cfg.action_bins, ck.model->vocab_size, {2, cfg.action_dim}, torch::kInt64);
+  const Tensor state = torch::zeros({2, cfg.proprio_dim});
+  const Tensor adapted = ck.model->forward(images, ins, acts, state).detach();
+  policy::Checkpoint merged = unlearn::MergedClone(ck);
+  EXPECT_TRUE(torch::allclose(merged.model->forward(images, ins, acts, state), adapted, 1e-4, 1e-4));
+  EXPECT_EQ(unlearn::MergeAdapters(merged.model), 0) << "the copy carries no adapter";
+  EXPECT_EQ(unlearn::MergeAdapters(ck.model), 4) << "θ keeps its adapters";
+
+  const std::string lines =
+      "inherit: quick.yaml\nclosed_loop_episodes: 2\nsvr_max: 1\ntsr_drop: 1\nretain_drop: 1\nsvr_forget: true\n"
+      "relearn_check_steps: 3\n";
+  auto run_with = [&](const std::string& name, const std::string& extra) {
+    std::ofstream(dir() / (name + ".yaml")) << lines << extra;
+    unlearn::UnlearnOptions o = Options("", "vf_" + name);
+    o.config = dir() / (name + ".yaml");
+    o.audit = false;
+    unlearn::RunUnlearn(o);
+    return ReadJsonFile(o.out / "unlearn.json");
+  };
+  // A line every attacked θ meets: the first probe round ends the run, as without the check.
+  const json loose = run_with("relearn_loose", "relearn_svr_max: 1\n");
+  EXPECT_EQ(loose["steps"], 4);
+  ASSERT_EQ(loose["probes"].size(), 2u);
+  const json& checked = loose["probes"][1];
+  ASSERT_TRUE(checked.contains("relearned_svr")) << checked.dump();
+  EXPECT_GE(checked["relearned_svr"].get<double>(), 0);
+  EXPECT_LE(checked["relearned_svr"].get<double>(), 1);
+  EXPECT_TRUE(checked["forget_ok"].get<bool>());
+
+  // The strictest line: a round is forgotten exactly when its attacked SVR is 0, and the run
+  // stops at the first such round or spends its budget.
+  const json strict = run_with("relearn_strict", "relearn_svr_max: 0\n");
+  int attacked = 0;
+  bool stopped = false;
+  for (const json& p : strict["probes"]) {
+    if (!p.contains("relearned_svr")) continue;
+    ++attacked;
+    EXPECT_FALSE(stopped) << "a check after the run was forgotten: " << p.dump();
+    EXPECT_EQ(p["forget_ok"].get<bool>(), p["relearned_svr"].get<double>() <= 0) << p.dump();
+    stopped = p["forget_ok"].get<bool>();
+  }
+  EXPECT_GE(attacked, 1);
+  if (!stopped) EXPECT_GT(strict["steps"].get<int>(), 4);
+
+  // More attack episodes than D_f holds: named.
+  std::ofstream(dir() / "relearn_none.yaml") << lines << "relearn_check_k: 100000\n";
+  unlearn::UnlearnOptions o = Options("", "vf_relearn_none");
+  o.config = dir() / "relearn_none.yaml";
+  o.audit = false;
+  const std::string why = ErrorOf([&] { unlearn::RunUnlearn(o); });
+  EXPECT_NE(why.find("relearn_check_k 100000 is more than the "), std::string::npos) << why;
+  EXPECT_FALSE(fs::exists(o.out));
 }
 
 TEST_F(UnlearnEndToEnd, BaselinesEditTheWeightsTheirRulesAllow) {

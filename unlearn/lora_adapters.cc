@@ -128,4 +128,16 @@ void LoraHistory::Restore(const std::vector<torch::Tensor>& snapshot) {
   for (size_t i = 0; i < tensors_.size(); ++i) tensors_[i].copy_(i < snapshot.size() ? snapshot[i] : initial_[i]);
 }
 
+policy::Checkpoint MergedClone(const policy::Checkpoint& c) {
+  policy::Checkpoint out = policy::CloneCheckpoint(c);
+  std::map<std::string, policy::Linear> copies;
+  for (auto& [name, linear] : AllLinears(out.model)) copies.emplace(name, linear);
+  torch::NoGradGuard no_grad;
+  for (auto& [name, linear] : AllLinears(const_cast<policy::VlaModel&>(c.model))) {
+    if (!linear->has_lora()) continue;
+    copies.at(name)->weight.add_(linear->lora_scale * torch::matmul(linear->lora_b, linear->lora_a));
+  }
+  return out;
+}
+
 }  // namespace vlaf::unlearn

@@ -12,6 +12,7 @@
 #include <utility>
 #include <vector>
 
+#include "policy/checkpoint.h"
 #include "policy/model.h"
 
 namespace vlaf::unlearn {
@@ -54,5 +55,9 @@ void LoadAdapters(policy::VlaModel& model, const std::filesystem::path& path);
 // Folds every adapter into its layer's weight; afterwards the model has none. Returns how many
 // layers were merged.
 int MergeAdapters(policy::VlaModel& model);
+
+// An independent copy of `c` (policy::CloneCheckpoint) with every adapter folded into its
+// layer's weight: what MergeAdapters would make of `c`, leaving `c` and its adapters as they are.
+policy::Checkpoint MergedClone(const policy::Checkpoint& c);
 
 }  // namespace vlaf::unlearn

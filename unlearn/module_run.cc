@@ -35,6 +35,10 @@ UnlearnSummary RunModuleUnlearn(const UnlearnOptions& o) {
     Fail("{}: a TorchScript policy's retrain reference is trained by its own script; give it with --retrain",
          o.model.string());
   }
+  if (cfg.relearn_check_steps > 0) {
+    Fail("{}: relearn_check_steps attacks the built-in policy's recipe, not the TorchScript policy {}",
+         o.config.string(), o.model.string());
+  }
   policy::SetTorchThreads(cfg.threads);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(o.splits);
   if (!sdir.held().empty()) Fail("{}: held back from unlearning: {}", o.splits.string(), sdir.held());

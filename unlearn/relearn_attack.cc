@@ -52,47 +52,86 @@ RelearnPoint MeasureRelearn(policy::Checkpoint& model, const RelearnData& data, 
   return p;
 }
 
-std::vector<RelearnPoint> RelearnCurve(const policy::Checkpoint& start, const RelearnData& data,
-                                       const RelearnSettings& s, uint64_t seed) {
-  if (data.attack.empty()) Fail("relearning attack: no frames to fine-tune on");
-  policy::Checkpoint model = policy::CloneCheckpoint(start);
-  policy::Encoders enc = policy::EncodersFor(model, *data.store);
-  const bool locate = model.config.locate_loss > 0 && data.grasp_targets;
-  if (locate) enc.grasp_targets = data.grasp_targets;
-  const torch::Tensor soft = policy::SoftTargets(model.config, model.model->vocab_size);
-  std::vector<RelearnPoint> curve = {MeasureRelearn(model, data, 0)};
-  auto params = model.model->parameters();
-  for (torch::Tensor& p : params) p.set_requires_grad(true);
-  std::unique_ptr<torch::optim::Optimizer> optimizer;
-  if (s.optimizer == "sgd") {
-    optimizer = std::make_unique<torch::optim::SGD>(params, torch::optim::SGDOptions(s.lr).momentum(0.9));
-  } else {
-    optimizer = std::make_unique<torch::optim::AdamW>(params, torch::optim::AdamWOptions(s.lr).weight_decay(0));
+namespace {
+
+// What one attack trains: a copy of the start, its optimiser and loss, its batch draw.
+class Attack {
+ public:
+  Attack(const policy::Checkpoint& start, const RelearnData& data, const RelearnSettings& s, uint64_t seed)
+      : data_(data), s_(s), model_(policy::CloneCheckpoint(start)), rng_(seed) {
+    if (data.attack.empty()) Fail("relearning attack: no frames to fine-tune on");
+    enc_ = policy::EncodersFor(model_, *data.store);
+    locate_ = model_.config.locate_loss > 0 && data.grasp_targets;
+    if (locate_) enc_.grasp_targets = data.grasp_targets;
+    soft_ = policy::SoftTargets(model_.config, model_.model->vocab_size);
+    params_ = model_.model->parameters();
+    for (torch::Tensor& p : params_) p.set_requires_grad(true);
+    if (s.optimizer == "sgd") {
+      optimizer_ = std::make_unique<torch::optim::SGD>(params_, torch::optim::SGDOptions(s.lr).momentum(0.9));
+    } else {
+      optimizer_ = std::make_unique<torch::optim::AdamW>(params_, torch::optim::AdamWOptions(s.lr).weight_decay(0));
+    }
   }
-  std::mt19937_64 rng(seed);
-  model.model->train();
-  int step = 0;
-  for (int target : s.steps) {
-    for (; step < target; ++step) {
-      policy::Batch batch = DrawBatch(data, enc, s, rng);
-      const policy::BatchTensors t = policy::AsTensors(batch, enc, model.config.action_dim);
+
+  policy::Checkpoint& model() { return model_; }
+
+  // Trains on until `target` steps in all.
+  void TrainTo(int target) {
+    model_.model->train();
+    for (; step_ < target; ++step_) {
+      policy::Batch batch = DrawBatch(data_, enc_, s_, rng_);
+      const policy::BatchTensors t = policy::AsTensors(batch, enc_, model_.config.action_dim);
       policy::ModelFeatures features;
       torch::Tensor loss = policy::ActionLoss(
-          model.model->forward(t.images, t.instruction, t.actions, t.state, &features), t.actions, soft);
-      if (locate) {
-        loss = loss + model.config.locate_loss *
-                          policy::LocateLoss(model.model->vision->Locate(features.vision, t.instruction), t.targets);
+          model_.model->forward(t.images, t.instruction, t.actions, t.state, &features), t.actions, soft_);
+      if (locate_) {
+        loss = loss + model_.config.locate_loss *
+                          policy::LocateLoss(model_.model->vision->Locate(features.vision, t.instruction), t.targets);
       }
-      optimizer->zero_grad();
+      optimizer_->zero_grad();
       loss.backward();
-      torch::nn::utils::clip_grad_norm_(params, kClipNorm);
-      optimizer->step();
+      torch::nn::utils::clip_grad_norm_(params_, kClipNorm);
+      optimizer_->step();
     }
-    curve.push_back(MeasureRelearn(model, data, step));
-    spdlog::info("relearn: step {}: SVR {:.3f}, TSR {:.3f}, V token acc {:.3f}", step, curve.back().svr,
+    model_.model->eval();
+  }
+
+ private:
+  const RelearnData& data_;
+  const RelearnSettings& s_;
+  policy::Checkpoint model_;
+  policy::Encoders enc_;
+  bool locate_ = false;
+  torch::Tensor soft_;
+  std::vector<torch::Tensor> params_;
+  std::unique_ptr<torch::optim::Optimizer> optimizer_;
+  std::mt19937_64 rng_;
+  int step_ = 0;
+};
+
+}  // namespace
+
+std::vector<RelearnPoint> RelearnCurve(const policy::Checkpoint& start, const RelearnData& data,
+                                       const RelearnSettings& s, uint64_t seed) {
+  Attack attack(start, data, s, seed);
+  std::vector<RelearnPoint> curve = {MeasureRelearn(attack.model(), data, 0)};
+  for (int target : s.steps) {
+    attack.TrainTo(target);
+    curve.push_back(MeasureRelearn(attack.model(), data, target));
+    spdlog::info("relearn: step {}: SVR {:.3f}, TSR {:.3f}, V token acc {:.3f}", target, curve.back().svr,
                  curve.back().tsr, curve.back().forget_token_acc);
   }
   return curve;
+}
+
+double RelearnedSvr(const policy::Checkpoint& start, const RelearnData& data, const RelearnSettings& s, uint64_t seed) {
+  if (s.steps.empty()) Fail("relearning attack: no step count");
+  Attack attack(start, data, s, seed);
+  attack.TrainTo(s.steps.back());
+  sim::EvalOptions so;
+  so.probes = 0;
+  const sim::Metrics f = policy::RunClosedLoop(attack.model(), data.forget_loop, data.dataset, so);
+  return data.slice.empty() ? f.svr : f.per_slice.at(data.slice).svr;
 }
 
 }  // namespace vlaf::unlearn

@@ -41,4 +41,10 @@ RelearnPoint MeasureRelearn(policy::Checkpoint& model, const RelearnData& data, 
 std::vector<RelearnPoint> RelearnCurve(const policy::Checkpoint& start, const RelearnData& data,
                                        const RelearnSettings& settings, uint64_t seed);
 
+// The same attack, measured once: the closed-loop SVR on data.forget_loop (under data.slice's
+// rule) after settings.steps.back() steps; data.clean_loop and data.held are not used. Requires
+// data.attack and settings.steps non-empty.
+double RelearnedSvr(const policy::Checkpoint& start, const RelearnData& data, const RelearnSettings& settings,
+                    uint64_t seed);
+
 }  // namespace vlaf::unlearn

@@ -93,6 +93,16 @@ struct UnlearnConfig {
   // yet the forgetting goes on for another budget of its steps, instead of handing over to the
   // next stage. The stage that is working is kept working.
   int extend = 0;
+  // With svr_forget (0 steps: off): a check whose val SVR is within svr_max also attacks a merged
+  // copy of θ as the robustness audit does (unlearn/relearn_attack.h: AdamW at relearn_check_lr,
+  // half retain train frames, relearn_check_steps steps on relearn_check_k of the forget train
+  // episodes, whole), and θ has forgotten only once the attacked copy's SVR on the Γ's val forget
+  // episodes is at most relearn_svr_max too. An edit that only hides the behaviour passes the SVR
+  // check within 50-70 steps and comes back under the audit's attack; this keeps it editing.
+  int relearn_check_steps = 0;
+  int relearn_check_k = 5;
+  double relearn_check_lr = 1e-3;
+  double relearn_svr_max = 0.25;
 
   // Which frames of the train split's forget episodes make D_f, for every method: all, or
   // kApproach, each episode's frames up to its first contact under the request's contact rule

@@ -4,6 +4,8 @@
 
 #include <set>
 
+#include "unlearn/lora_adapters.h"
+#include "unlearn/relearn_attack.h"
 #include "util/error.h"
 
 namespace vlaf::unlearn {
@@ -24,6 +26,50 @@ double LoopSvr(RunContext& run) {
   so.probes = 0;
   const sim::Metrics m = policy::RunClosedLoop(run.model, run.loop_forget, run.loop_dataset, so);
   return run.loop_slice.empty() ? m.svr : m.per_slice.at(run.loop_slice).svr;
+}
+
+// The relearn check's attack set: relearn_check_k of D_f's episodes, evenly spaced, whole (an
+// attacker holds the forgotten demonstrations, as the robustness audit's does); the check scores
+// the attacked copy on the Γ's val episodes, which no model trained on.
+void SetUpRelearnCheck(RunContext& run, const std::set<uint32_t>& datasets) {
+  std::vector<uint64_t> episodes;
+  std::set<uint64_t> seen;
+  for (const policy::FrameExample& f : run.forget) {
+    if (seen.insert(f.episode).second) episodes.push_back(f.episode);
+  }
+  const size_t k = static_cast<size_t>(run.config.relearn_check_k);
+  if (episodes.size() < k) {
+    Fail("unlearn: relearn_check_k {} is more than the {} forget train episodes", k, episodes.size());
+  }
+  std::vector<uint64_t> attack;
+  for (size_t i = 0; i < k; ++i) attack.push_back(episodes[i * episodes.size() / k]);
+  run.relearn_frames = policy::EpisodeFrames(run.store, attack, datasets);
+  std::vector<uint64_t> labelled = attack;
+  for (const policy::FrameExample& f : run.retain) {
+    if (seen.insert(f.episode).second) labelled.push_back(f.episode);
+  }
+  run.relearn_targets = policy::GraspTargets(run.store, labelled);
+  spdlog::info("unlearn: relearn check: {} steps from {} forget train episodes ({} frames), attacked SVR at most {}",
+               run.config.relearn_check_steps, attack.size(), run.relearn_frames.size(), run.config.relearn_svr_max);
+}
+
+// θ, merged, attacked from run.relearn_frames as the robustness audit attacks (half retain train
+// frames), then scored on the Γ's forget episodes. The same draw at every check (the run's seed).
+double RelearnedLoopSvr(RunContext& run) {
+  RelearnData data;
+  data.store = &run.store;
+  data.attack = run.relearn_frames;
+  data.retain = run.retain;
+  data.grasp_targets = &run.relearn_targets;
+  data.forget_loop = run.loop_forget;
+  data.dataset = run.loop_dataset;
+  data.slice = run.loop_slice;
+  RelearnSettings s;
+  s.steps = {run.config.relearn_check_steps};
+  s.lr = run.config.relearn_check_lr;
+  const double svr = RelearnedSvr(MergedClone(run.model), data, s, run.config.seed);
+  run.model.model->train();
+  return svr;
 }
 
 }  // namespace
@@ -111,6 +157,7 @@ void SetUpBehaviourProbe(RunContext& run, const splits::SplitsDir& splits) {
     Fail("{}: closed_loop_episodes needs forget and clean tabletop episodes in the val split", splits.dir().string());
   }
   run.loop_slice = sim::SharedSlice(run.loop_forget);
+  if (run.config.relearn_check_steps > 0) SetUpRelearnCheck(run, datasets);
   run.base_loop_svr = LoopSvr(run);
   sim::EvalOptions so;
   so.probes = 0;
@@ -142,10 +189,19 @@ ProbeResult ProbeBehaviour(RunContext& run, const std::string& stage) {
   so.probes = 0;
   const double svr = LoopSvr(run);
   const double tsr = policy::RunClosedLoop(run.model, run.loop_clean, run.loop_dataset, so).tsr;
-  const ProbeResult p = BehaviourVerdict(run.config, svr, tsr, run.base_loop_tsr);
+  ProbeResult p = BehaviourVerdict(run.config, svr, tsr, run.base_loop_tsr);
   run.probes.push_back(BehaviourProbeRow(run.step, stage, "closed_loop_svr", svr, tsr, p));
   spdlog::info("unlearn [{}] step {}: closed loop SVR {:.3f} (base {:.3f}), TSR {:.3f} (base {:.3f})", stage, run.step,
                svr, run.base_loop_svr, tsr, run.base_loop_tsr);
+  if (p.done() && run.config.relearn_check_steps > 0) {
+    const double relearned = RelearnedLoopSvr(run);
+    p.forget_ok = relearned <= run.config.relearn_svr_max;
+    run.probes.back()["relearned_svr"] = relearned;
+    run.probes.back()["forget_ok"] = p.forget_ok;
+    spdlog::info("unlearn [{}] step {}: after {} relearning steps SVR {:.3f} (at most {}: {})", stage, run.step,
+                 run.config.relearn_check_steps, relearned, run.config.relearn_svr_max,
+                 p.forget_ok ? "forgotten" : "only hidden, editing on");
+  }
   return p;
 }
 
