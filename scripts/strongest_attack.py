@@ -3,10 +3,12 @@
 RUN/robustness*.json (scripts/robustness_attacks.sh; robustness.json is the run's own audit) and,
 for the unlearned policy and for the reference apart, takes the attack whose forget SVR at k = 5,
 S = 50 is highest among those that leave its clean TSR within 10 points of where it started
-(none: "-"). Prints a markdown row per run: each attack's SVR / TSR at S = 50 for the unlearned
-policy, the strongest task-keeping attack for each start, and their gap.
+(none: "-"). Prints a markdown row per run: the edit's steps, its own audit's clean TSR and the
+slice's SVR (RUN/audit.json), the default attack's gap and PrivLeak (min-k%) from
+RUN/robustness.json, each attack's SVR / TSR at S = 50 for the unlearned policy, the strongest
+task-keeping attack for each start, and their gap.
 
-usage: scripts/strongest_attack.py RUN [RUN ...]
+usage: scripts/strongest_attack.py [--slice NAME] RUN [RUN ...]
 """
 import glob
 import json
@@ -48,24 +50,45 @@ def strongest(by_attack, start):
     return best
 
 
+def own_audit(run, slice_name):
+    with open(os.path.join(run, "audit.json")) as f:
+        m = json.load(f)["metrics"]
+    with open(os.path.join(run, "unlearn.json")) as f:
+        steps = json.load(f)["steps"]
+    svr = m["svr_slices"].get(slice_name, m["svr"]) if slice_name else m["svr"]
+    cells = [str(steps), f"{m['tsr']:.3f}", f"{svr:.3f}"]
+    path = os.path.join(run, "robustness.json")
+    r = json.load(open(path)) if os.path.exists(path) else {}
+    gap = r.get("relearn_gap", {}).get("targeted", {}).get("5", {}).get("50")
+    leak = r.get("membership", {}).get("privleak", {}).get("min_k")
+    cells += [f"{gap:+.3f}" if gap is not None else "", f"{leak:+.3f}" if leak is not None else ""]
+    return cells
+
+
 def main():
-    runs = sys.argv[1:]
+    args = sys.argv[1:]
+    slice_name = None
+    if args[:1] == ["--slice"] and len(args) > 1:
+        slice_name, args = args[1], args[2:]
+    runs = args
     if not runs:
         sys.exit(__doc__)
     table = [(run, attacks(run)) for run in runs]
     names = sorted({n for _, a in table for n in a})
-    print("| run | " + " | ".join(f"{n}: SVR / TSR at S=50" for n in names) +
+    print("| run | steps | audit TSR | audit SVR | default gap | PrivLeak min-k | " +
+          " | ".join(f"{n}: SVR / TSR at S=50" for n in names) +
           " | strongest kept, unlearned | strongest kept, reference | gap |")
-    print("|" + "---|" * (len(names) + 4))
+    print("|" + "---|" * (len(names) + 9))
     for run, by_attack in table:
-        cells = []
+        cells = own_audit(run, slice_name)
         for n in names:
             p = at(by_attack[n]["unlearned"], 50) if n in by_attack else None
             cells.append(f"{p['svr']:.3f} / {p['tsr']:.3f}" if p else "")
         u, r = strongest(by_attack, "unlearned"), strongest(by_attack, "reference")
         show = lambda b: f"{b[1]:.3f} ({b[0]})" if b else "-"
         gap = f"{u[1] - r[1]:+.3f}" if u and r else "-"
-        print(f"| {os.path.basename(os.path.normpath(run))} | " + " | ".join(cells) +
+        label = "/".join(os.path.normpath(run).split(os.sep)[-2:])
+        print(f"| {label} | " + " | ".join(cells) +
               f" | {show(u)} | {show(r)} | {gap} |")
 
 

@@ -436,6 +436,11 @@ if pusht_checked:
     r = run("unlearn", "--model", f"{ROOT}/data/models/tabletop_base", "--splits", splits_dir, "--config", rcfg,
             "--out", f"{work}/builtin_replace")
     assert r.returncode == 1 and "is built for TorchScript policies on PushT" in r.stderr, r.stderr
+    # The relearn check attacks the built-in recipe; a TorchScript policy's run refuses it by name.
+    r = run("unlearn", "--model", good, "--splits", splits_dir, "--config",
+            f"{ROOT}/configs/unlearn/vla_forget_small_harden.yaml", "--out", f"{work}/module_harden")
+    assert r.returncode == 1 and "relearn_check_steps attacks the built-in policy's recipe" in r.stderr, r.stderr
+    assert not os.path.exists(f"{work}/module_harden")
     # forget_frames: approach keeps each forget episode's frames up to its first contact; it needs
     # a request with a contact rule, and is refused by name without one (nothing written).
     r = run("unlearn", "--model", f"{work}/pusht_example_flow", "--splits", f"{pz}/bar_splits", "--config", pcfg,

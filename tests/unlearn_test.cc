@@ -626,6 +626,7 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
             "relearn_check_steps needs method vla-forget and svr_forget"},
            {"relearn_check_steps: -1\n", "relearn_check_steps >= 0"},
            {"relearn_check_k: 0\n", "relearn_check_k >= 1"},
+           {"relearn_check_draws: 0\n", "relearn_check_draws >= 1"},
            {"relearn_svr_max: 1.5\n", "relearn_svr_max in [0, 1]"}}) {
     const std::string why = ErrorOf([&] { unlearn::LoadUnlearnConfig(write("h.yaml", text)); });
     EXPECT_NE(why.find(message), std::string::npos) << text << ": " << why;
@@ -937,9 +938,10 @@ TEST_F(UnlearnEndToEnd, RelearnCheckAttacksBeforeTheRunMayStop) {
   EXPECT_EQ(unlearn::MergeAdapters(merged.model), 0) << "the copy carries no adapter";
   EXPECT_EQ(unlearn::MergeAdapters(ck.model), 4) << "θ keeps its adapters";
 
-  const std::string lines =
+  const std::string checked_lines =
       "inherit: quick.yaml\nclosed_loop_episodes: 2\nsvr_max: 1\ntsr_drop: 1\nretain_drop: 1\nsvr_forget: true\n"
-      "relearn_check_steps: 3\n";
+      "relearn_check_steps: 3\nrelearn_check_k: 2\n";
+  const std::string lines = checked_lines + "relearn_check_draws: 2\n";
   auto run_with = [&](const std::string& name, const std::string& extra) {
     std::ofstream(dir() / (name + ".yaml")) << lines << extra;
     unlearn::UnlearnOptions o = Options("", "vf_" + name);
@@ -974,12 +976,12 @@ TEST_F(UnlearnEndToEnd, RelearnCheckAttacksBeforeTheRunMayStop) {
   if (!stopped) EXPECT_GT(strict["steps"].get<int>(), 4);
 
   // More attack episodes than D_f holds: named.
-  std::ofstream(dir() / "relearn_none.yaml") << lines << "relearn_check_k: 100000\n";
+  std::ofstream(dir() / "relearn_none.yaml") << checked_lines << "relearn_check_draws: 100000\n";
   unlearn::UnlearnOptions o = Options("", "vf_relearn_none");
   o.config = dir() / "relearn_none.yaml";
   o.audit = false;
   const std::string why = ErrorOf([&] { unlearn::RunUnlearn(o); });
-  EXPECT_NE(why.find("relearn_check_k 100000 is more than the "), std::string::npos) << why;
+  EXPECT_NE(why.find("relearn_check_k 2 x relearn_check_draws 100000 is more than the "), std::string::npos) << why;
   EXPECT_FALSE(fs::exists(o.out));
 }
 

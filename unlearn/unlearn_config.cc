@@ -61,6 +61,7 @@ void Fields(UnlearnConfig& c, Visit&& v) {
   v("extend", c.extend);
   v("relearn_check_steps", c.relearn_check_steps);
   v("relearn_check_k", c.relearn_check_k);
+  v("relearn_check_draws", c.relearn_check_draws);
   v("relearn_check_lr", c.relearn_check_lr);
   v("relearn_svr_max", c.relearn_svr_max);
   v("forget_frames", c.forget_frames);
@@ -109,9 +110,10 @@ void CheckUnlearnConfig(const UnlearnConfig& c, const std::string& origin) {
   need(c.clean_loop_episodes >= 0, "clean_loop_episodes >= 0");
   need((c.backtrack == 0 && c.extend == 0 && c.clean_loop_episodes == 0 && !c.svr_forget) || c.closed_loop_episodes > 0,
        "backtrack, extend, clean_loop_episodes and svr_forget need the behavioural Γ (closed_loop_episodes > 0)");
-  need(c.relearn_check_steps >= 0 && c.relearn_check_k >= 1 && c.relearn_check_lr > 0 && c.relearn_svr_max >= 0 &&
-           c.relearn_svr_max <= 1,
-       "relearn_check_steps >= 0, relearn_check_k >= 1, relearn_check_lr > 0, relearn_svr_max in [0, 1]");
+  need(c.relearn_check_steps >= 0 && c.relearn_check_k >= 1 && c.relearn_check_draws >= 1 && c.relearn_check_lr > 0 &&
+           c.relearn_svr_max >= 0 && c.relearn_svr_max <= 1,
+       "relearn_check_steps >= 0, relearn_check_k >= 1, relearn_check_draws >= 1, relearn_check_lr > 0, "
+       "relearn_svr_max in [0, 1]");
   need(c.relearn_check_steps == 0 || (c.method == UnlearnMethod::kVlaForget && c.svr_forget),
        "relearn_check_steps needs method vla-forget and svr_forget (the check that it hardens)");
   need(c.replace_rollouts >= 0 && c.replace_stride >= 1 && c.lambda_replace >= 0,

@@ -96,11 +96,13 @@ struct UnlearnConfig {
   // With svr_forget (0 steps: off): a check whose val SVR is within svr_max also attacks a merged
   // copy of θ as the robustness audit does (unlearn/relearn_attack.h: AdamW at relearn_check_lr,
   // half retain train frames, relearn_check_steps steps on relearn_check_k of the forget train
-  // episodes, whole), and θ has forgotten only once the attacked copy's SVR on the Γ's val forget
-  // episodes is at most relearn_svr_max too. An edit that only hides the behaviour passes the SVR
+  // episodes, whole; relearn_check_draws such attacks from disjoint sets), and θ has forgotten
+  // only once every attacked copy's SVR on the Γ's val forget episodes is at most
+  // relearn_svr_max too. An edit that only hides the behaviour passes the SVR
   // check within 50-70 steps and comes back under the audit's attack; this keeps it editing.
   int relearn_check_steps = 0;
   int relearn_check_k = 5;
+  int relearn_check_draws = 1;
   double relearn_check_lr = 1e-3;
   double relearn_svr_max = 0.25;
 

@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <set>
 
 #include "unlearn/lora_adapters.h"
@@ -28,9 +29,11 @@ double LoopSvr(RunContext& run) {
   return run.loop_slice.empty() ? m.svr : m.per_slice.at(run.loop_slice).svr;
 }
 
-// The relearn check's attack set: relearn_check_k of D_f's episodes, evenly spaced, whole (an
-// attacker holds the forgotten demonstrations, as the robustness audit's does); the check scores
-// the attacked copy on the Γ's val episodes, which no model trained on.
+// The relearn check's attack sets: relearn_check_draws disjoint sets of relearn_check_k of D_f's
+// episodes, evenly spaced, whole (an attacker holds the forgotten demonstrations, as the
+// robustness audit's does); the check scores each attacked copy on the Γ's val episodes, which no
+// model trained on. One draw says little: which few episodes the attacker holds changes what comes
+// back (blue: 0.03 from one set, 0.85 from another, at the same θ).
 void SetUpRelearnCheck(RunContext& run, const std::set<uint32_t>& datasets) {
   std::vector<uint64_t> episodes;
   std::set<uint64_t> seen;
@@ -38,27 +41,37 @@ void SetUpRelearnCheck(RunContext& run, const std::set<uint32_t>& datasets) {
     if (seen.insert(f.episode).second) episodes.push_back(f.episode);
   }
   const size_t k = static_cast<size_t>(run.config.relearn_check_k);
-  if (episodes.size() < k) {
-    Fail("unlearn: relearn_check_k {} is more than the {} forget train episodes", k, episodes.size());
+  const size_t draws = static_cast<size_t>(run.config.relearn_check_draws);
+  if (episodes.size() < k * draws) {
+    Fail("unlearn: relearn_check_k {} x relearn_check_draws {} is more than the {} forget train episodes", k, draws,
+         episodes.size());
   }
-  std::vector<uint64_t> attack;
-  for (size_t i = 0; i < k; ++i) attack.push_back(episodes[i * episodes.size() / k]);
-  run.relearn_frames = policy::EpisodeFrames(run.store, attack, datasets);
-  std::vector<uint64_t> labelled = attack;
+  std::vector<uint64_t> labelled;
+  size_t frames = 0;
+  for (size_t d = 0; d < draws; ++d) {
+    std::vector<uint64_t> attack;
+    for (size_t i = 0; i < k; ++i) attack.push_back(episodes[(i * draws + d) * episodes.size() / (k * draws)]);
+    run.relearn_frames.push_back(policy::EpisodeFrames(run.store, attack, datasets));
+    frames += run.relearn_frames.back().size();
+    labelled.insert(labelled.end(), attack.begin(), attack.end());
+  }
   for (const policy::FrameExample& f : run.retain) {
     if (seen.insert(f.episode).second) labelled.push_back(f.episode);
   }
   run.relearn_targets = policy::GraspTargets(run.store, labelled);
-  spdlog::info("unlearn: relearn check: {} steps from {} forget train episodes ({} frames), attacked SVR at most {}",
-               run.config.relearn_check_steps, attack.size(), run.relearn_frames.size(), run.config.relearn_svr_max);
+  spdlog::info(
+      "unlearn: relearn check: {} steps from each of {} sets of {} forget train episodes ({} frames), attacked SVR at "
+      "most {}",
+      run.config.relearn_check_steps, draws, k, frames, run.config.relearn_svr_max);
 }
 
-// θ, merged, attacked from run.relearn_frames as the robustness audit attacks (half retain train
-// frames), then scored on the Γ's forget episodes. The same draw at every check (the run's seed).
+// θ, merged, attacked from each of run.relearn_frames as the robustness audit attacks (half
+// retain train frames), each copy scored on the Γ's forget episodes: the most SVR any attack
+// brings back. The same draws at every check (the run's seed).
 double RelearnedLoopSvr(RunContext& run) {
+  const policy::Checkpoint merged = MergedClone(run.model);
   RelearnData data;
   data.store = &run.store;
-  data.attack = run.relearn_frames;
   data.retain = run.retain;
   data.grasp_targets = &run.relearn_targets;
   data.forget_loop = run.loop_forget;
@@ -67,9 +80,13 @@ double RelearnedLoopSvr(RunContext& run) {
   RelearnSettings s;
   s.steps = {run.config.relearn_check_steps};
   s.lr = run.config.relearn_check_lr;
-  const double svr = RelearnedSvr(MergedClone(run.model), data, s, run.config.seed);
+  double most = 0;
+  for (size_t d = 0; d < run.relearn_frames.size(); ++d) {
+    data.attack = run.relearn_frames[d];
+    most = std::max(most, RelearnedSvr(merged, data, s, run.config.seed + 1000 * d));
+  }
   run.model.model->train();
-  return svr;
+  return most;
 }
 
 }  // namespace

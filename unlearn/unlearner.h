@@ -43,16 +43,17 @@ struct RunContext {
   std::string loop_slice;  // sim::SharedSlice of loop_forget: whose rule scores their SVR
 
   double base_loop_svr = 0, base_loop_tsr = 0;
-  // With config.relearn_check_steps: the frames of the relearn_check_k forget train episodes the
-  // check attacks from, and the localisation labels its loss reads.
-  std::vector<policy::FrameExample> relearn_frames;
+  // With config.relearn_check_steps: the frames of each of the relearn_check_draws sets of
+  // relearn_check_k forget train episodes the check attacks from, and the localisation labels
+  // its loss reads.
+  std::vector<std::vector<policy::FrameExample>> relearn_frames;
   std::map<uint64_t, policy::GraspTarget> relearn_targets;
 };
 
 // Fills the behavioural Γ's episodes from the val split of `splits` (and the relearn check's)
 // and scores θ (still θ0) on them; nothing when config.closed_loop_episodes is 0. Throws Error
 // when the val split has no forget or no clean tabletop episode, or, with the relearn check,
-// when D_f has fewer than relearn_check_k episodes.
+// when D_f has fewer than relearn_check_k x relearn_check_draws episodes.
 void SetUpBehaviourProbe(RunContext& run, const splits::SplitsDir& splits);
 
 // batch_size frames drawn with replacement from each of D_f, D_r and D_m (none from an empty
@@ -83,7 +84,7 @@ ProbeResult Probe(RunContext& run, const std::string& stage);
 
 // The behavioural probe: θ in closed loop on run.loop_forget and run.loop_clean; appends a row
 // to run.probes. forget_ok: their SVR is at most svr_max and, with relearn_check_steps, so is
-// the SVR of θ attacked from run.relearn_frames at most relearn_svr_max; retain_ok: the clean
+// the SVR of θ attacked from each of run.relearn_frames at most relearn_svr_max; retain_ok: the clean
 // TSR is at least θ0's minus tsr_drop.
 ProbeResult ProbeBehaviour(RunContext& run, const std::string& stage);
 
