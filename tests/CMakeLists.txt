@@ -121,6 +121,10 @@ target_link_libraries(pipeline_config_test PRIVATE vlaf_pipeline vlaf_ingest vla
 target_compile_definitions(pipeline_config_test PRIVATE VLAF_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 gtest_discover_tests(pipeline_config_test DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT ${VLAF_TEST_ENV})
 
+# scripts/strongest_attack.py's choice of the strongest task-keeping attack, on hand-made robustness files.
+add_test(NAME strongest_attack
+  COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/tests/strongest_attack_test.py ${CMAKE_SOURCE_DIR}/scripts/strongest_attack.py)
+
 # python/vlaforget against the C++ readers (same ids and arrays), and its errors on bad input.
 add_executable(store_dump store_dump.cc)
 target_link_libraries(store_dump PRIVATE vlaf_splits ${OpenCV_LIBS})

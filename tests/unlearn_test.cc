@@ -715,6 +715,16 @@ class UnlearnEndToEnd : public ::testing::Test {
     return o;
   }
 
+  // Writes `config` as NAME.yaml, unlearns into vf_NAME without the audit, returns its unlearn.json.
+  static json UnlearnWith(const std::string& name, const std::string& config) {
+    std::ofstream(dir() / (name + ".yaml")) << config;
+    unlearn::UnlearnOptions o = Options("", "vf_" + name);
+    o.config = dir() / (name + ".yaml");
+    o.audit = false;
+    unlearn::RunUnlearn(o);
+    return ReadJsonFile(o.out / "unlearn.json");
+  }
+
   static testing::TempDir* tmp_;
 };
 testing::TempDir* UnlearnEndToEnd::tmp_ = nullptr;
@@ -889,14 +899,7 @@ TEST_F(UnlearnEndToEnd, SvrForgetChecksTheLoopAtEveryProbeRound) {
   // Lines every θ passes, so under svr_forget the first probe round (step eval_every = 4) must
   // end the run.
   const std::string lines = "inherit: quick.yaml\nclosed_loop_episodes: 2\nsvr_max: 1\ntsr_drop: 1\nretain_drop: 1\n";
-  auto run_with = [&](const std::string& name, const std::string& extra) {
-    std::ofstream(dir() / (name + ".yaml")) << lines << extra;
-    unlearn::UnlearnOptions o = Options("", "vf_" + name);
-    o.config = dir() / (name + ".yaml");
-    o.audit = false;
-    unlearn::RunUnlearn(o);
-    return ReadJsonFile(o.out / "unlearn.json");
-  };
+  auto run_with = [&](const std::string& name, const std::string& extra) { return UnlearnWith(name, lines + extra); };
   const json run = run_with("svr", "clean_loop_episodes: 4\nsvr_forget: true\n");
   EXPECT_EQ(run["base_loop"]["forget_episodes"], 2);
   EXPECT_EQ(run["base_loop"]["clean_episodes"], 4);
@@ -942,14 +945,7 @@ TEST_F(UnlearnEndToEnd, RelearnCheckAttacksBeforeTheRunMayStop) {
       "inherit: quick.yaml\nclosed_loop_episodes: 2\nsvr_max: 1\ntsr_drop: 1\nretain_drop: 1\nsvr_forget: true\n"
       "relearn_check_steps: 3\nrelearn_check_k: 2\n";
   const std::string lines = checked_lines + "relearn_check_draws: 2\n";
-  auto run_with = [&](const std::string& name, const std::string& extra) {
-    std::ofstream(dir() / (name + ".yaml")) << lines << extra;
-    unlearn::UnlearnOptions o = Options("", "vf_" + name);
-    o.config = dir() / (name + ".yaml");
-    o.audit = false;
-    unlearn::RunUnlearn(o);
-    return ReadJsonFile(o.out / "unlearn.json");
-  };
+  auto run_with = [&](const std::string& name, const std::string& extra) { return UnlearnWith(name, lines + extra); };
   // A line every attacked θ meets: the first probe round ends the run, as without the check.
   const json loose = run_with("relearn_loose", "relearn_svr_max: 1\n");
   EXPECT_EQ(loose["steps"], 4);
