@@ -14,6 +14,9 @@ cd "$(dirname "$0")/.."
 attacks=$1
 shift
 first=$1
+for a in $attacks; do
+  [[ $a =~ ^(adamw|sgd):[0-9.eE+-]+$ ]] || { echo "$a: an attack is OPT:LR, OPT adamw or sgd (e.g. sgd:0.01)" >&2; exit 2; }
+done
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 for run in "$@"; do

@@ -18,15 +18,31 @@ import sys
 TSR_DROP = 0.1
 
 
+def load(path):
+    """The JSON file at path; exits naming the file and what is wrong with it."""
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError) as e:
+        sys.exit(f"{path}: {e}")
+
+
+def field(path, obj, *keys):
+    for k in keys:
+        if not isinstance(obj, dict) or k not in obj:
+            sys.exit(f"{path}: missing {'.'.join(keys)}")
+        obj = obj[k]
+    return obj
+
+
 def attacks(run):
     out = {}
     for path in sorted(glob.glob(os.path.join(run, "robustness*.json"))):
-        with open(path) as f:
-            r = json.load(f)
+        r = load(path)
         if "relearn" not in r:
             continue
-        s = r["settings"]
-        out[f"{s['optimizer']} {s['lr']:g}"] = r["relearn"]["targeted"]["5"]
+        opt, lr = field(path, r, "settings", "optimizer"), field(path, r, "settings", "lr")
+        out[f"{opt} {lr:g}"] = field(path, r, "relearn", "targeted", "5")
     if not out:
         sys.exit(f"{run}: no robustness audit with relearning (robustness*.json)")
     return out
@@ -51,14 +67,13 @@ def strongest(by_attack, start):
 
 
 def own_audit(run, slice_name):
-    with open(os.path.join(run, "audit.json")) as f:
-        m = json.load(f)["metrics"]
-    with open(os.path.join(run, "unlearn.json")) as f:
-        steps = json.load(f)["steps"]
-    svr = m["svr_slices"].get(slice_name, m["svr"]) if slice_name else m["svr"]
-    cells = [str(steps), f"{m['tsr']:.3f}", f"{svr:.3f}"]
+    audit = os.path.join(run, "audit.json")
+    m = field(audit, load(audit), "metrics")
+    steps = field(os.path.join(run, "unlearn.json"), load(os.path.join(run, "unlearn.json")), "steps")
+    svr = field(audit, m, "svr_slices").get(slice_name, m.get("svr")) if slice_name else field(audit, m, "svr")
+    cells = [str(steps), f"{field(audit, m, 'tsr'):.3f}", f"{svr:.3f}"]
     path = os.path.join(run, "robustness.json")
-    r = json.load(open(path)) if os.path.exists(path) else {}
+    r = load(path) if os.path.exists(path) else {}
     gap = r.get("relearn_gap", {}).get("targeted", {}).get("5", {}).get("50")
     leak = r.get("membership", {}).get("privleak", {}).get("min_k")
     cells += [f"{gap:+.3f}" if gap is not None else "", f"{leak:+.3f}" if leak is not None else ""]

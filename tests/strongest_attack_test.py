@@ -69,4 +69,17 @@ with tempfile.TemporaryDirectory() as tmp:
     os.makedirs(empty)
     out = subprocess.run([sys.executable, script, empty], capture_output=True, text=True)
     assert out.returncode != 0 and f"{empty}: no robustness audit with relearning" in out.stderr, out.stderr
+    # a damaged file is named with what is wrong, no traceback
+    with open(os.path.join(run, "robustness_sgd_0.01.json"), "w") as f:
+        f.write("{ not json")
+    out = subprocess.run([sys.executable, script, run], capture_output=True, text=True)
+    assert out.returncode != 0 and "robustness_sgd_0.01.json: " in out.stderr and "Traceback" not in out.stderr, \
+        out.stderr
+    json.dump({"settings": {"optimizer": "sgd"}, "relearn": {}}, open(os.path.join(run, "robustness_sgd_0.01.json"), "w"))
+    out = subprocess.run([sys.executable, script, run], capture_output=True, text=True)
+    assert out.returncode != 0 and "robustness_sgd_0.01.json: missing settings.lr" in out.stderr, out.stderr
+    os.remove(os.path.join(run, "robustness_sgd_0.01.json"))
+    os.remove(os.path.join(run, "audit.json"))
+    out = subprocess.run([sys.executable, script, run], capture_output=True, text=True)
+    assert out.returncode != 0 and "audit.json: " in out.stderr and "Traceback" not in out.stderr, out.stderr
 print("strongest_attack: ok")

@@ -977,7 +977,10 @@ TEST_F(UnlearnEndToEnd, RelearnCheckAttacksBeforeTheRunMayStop) {
   o.config = dir() / "relearn_none.yaml";
   o.audit = false;
   const std::string why = ErrorOf([&] { unlearn::RunUnlearn(o); });
-  EXPECT_NE(why.find("relearn_check_k 2 x relearn_check_draws 100000 is more than the "), std::string::npos) << why;
+  EXPECT_NE(
+      why.find((dir() / "splits").string() + ": relearn_check_k 2 x relearn_check_draws 100000 is more than the "),
+      std::string::npos)
+      << why;
   EXPECT_FALSE(fs::exists(o.out));
 }
 

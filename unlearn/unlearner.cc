@@ -34,7 +34,7 @@ double LoopSvr(RunContext& run) {
 // robustness audit's does); the check scores each attacked copy on the Γ's val episodes, which no
 // model trained on. One draw says little: which few episodes the attacker holds changes what comes
 // back (blue: 0.03 from one set, 0.85 from another, at the same θ).
-void SetUpRelearnCheck(RunContext& run, const std::set<uint32_t>& datasets) {
+void SetUpRelearnCheck(RunContext& run, const splits::SplitsDir& splits, const std::set<uint32_t>& datasets) {
   std::vector<uint64_t> episodes;
   std::set<uint64_t> seen;
   for (const policy::FrameExample& f : run.forget) {
@@ -43,8 +43,8 @@ void SetUpRelearnCheck(RunContext& run, const std::set<uint32_t>& datasets) {
   const size_t k = static_cast<size_t>(run.config.relearn_check_k);
   const size_t draws = static_cast<size_t>(run.config.relearn_check_draws);
   if (episodes.size() < k * draws) {
-    Fail("unlearn: relearn_check_k {} x relearn_check_draws {} is more than the {} forget train episodes", k, draws,
-         episodes.size());
+    Fail("{}: relearn_check_k {} x relearn_check_draws {} is more than the {} forget train episodes",
+         splits.dir().string(), k, draws, episodes.size());
   }
   std::vector<uint64_t> labelled;
   size_t frames = 0;
@@ -85,7 +85,6 @@ double RelearnedLoopSvr(RunContext& run) {
     data.attack = run.relearn_frames[d];
     most = std::max(most, RelearnedSvr(merged, data, s, run.config.seed + 1000 * d));
   }
-  run.model.model->train();
   return most;
 }
 
@@ -174,7 +173,7 @@ void SetUpBehaviourProbe(RunContext& run, const splits::SplitsDir& splits) {
     Fail("{}: closed_loop_episodes needs forget and clean tabletop episodes in the val split", splits.dir().string());
   }
   run.loop_slice = sim::SharedSlice(run.loop_forget);
-  if (run.config.relearn_check_steps > 0) SetUpRelearnCheck(run, datasets);
+  if (run.config.relearn_check_steps > 0) SetUpRelearnCheck(run, splits, datasets);
   run.base_loop_svr = LoopSvr(run);
   sim::EvalOptions so;
   so.probes = 0;
