@@ -441,6 +441,12 @@ if pusht_checked:
             f"{ROOT}/configs/unlearn/vla_forget_small_harden.yaml", "--out", f"{work}/module_harden")
     assert r.returncode == 1 and "relearn_check_steps attacks the built-in policy's recipe" in r.stderr, r.stderr
     assert not os.path.exists(f"{work}/module_harden")
+    sam = f"{work}/module_sam.yaml"
+    with open(sam, "w") as f:
+        f.write(f"inherit: {ROOT}/configs/unlearn/vla_forget_torchscript.yaml\nsam_rho: 0.5\n")
+    r = run("unlearn", "--model", good, "--splits", splits_dir, "--config", sam, "--out", f"{work}/module_sam")
+    assert r.returncode == 1 and "sam_rho shifts the built-in policy's weights" in r.stderr, r.stderr
+    assert not os.path.exists(f"{work}/module_sam")
     # forget_frames: approach keeps each forget episode's frames up to its first contact; it needs
     # a request with a contact rule, and is refused by name without one (nothing written).
     r = run("unlearn", "--model", f"{work}/pusht_example_flow", "--splits", f"{pz}/bar_splits", "--config", pcfg,

@@ -26,6 +26,7 @@
 #include "unlearn/robustness.h"
 #include "unlearn/run_dir.h"
 #include "unlearn/run_info.h"
+#include "unlearn/sharpness.h"
 #include "unlearn/svg_plot.h"
 #include "unlearn/unlearn.h"
 #include "unlearn/unlearn_config.h"
@@ -186,6 +187,47 @@ TEST(UnlearnParts, LoraForwardMergeSaveAndLoad) {
 
 // The FiLM CNN encoder: a vision unit's Linear is its FiLM generator, and an adapter there
 // changes the output once trained, merges, and quantization covers the convolutions too.
+TEST(UnlearnParts, RelearnShiftStepsDownTheRelearnLossAndPutsThetaBack) {
+  policy::SetTorchThreads(1);  // one pass: threads only add their start-up
+  const policy::PolicyConfig cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny.yaml");
+  torch::manual_seed(11);
+  policy::VlaModel model(cfg, 64 + cfg.action_bins, 0);
+  model->eval();
+  unlearn::AttachLora(model, "vision.blocks.0", {});  // frozen weights beside trainable adapters
+  std::vector<Tensor> params = model->parameters();
+  std::vector<bool> trainable;
+  std::vector<Tensor> before;
+  for (Tensor& p : params) {
+    if (p.requires_grad() && p.dim() == 2 && p.size(0) > 8) p.requires_grad_(false);
+    trainable.push_back(p.requires_grad());
+    before.push_back(p.detach().clone());
+  }
+  ASSERT_NE(std::count(trainable.begin(), trainable.end(), false), 0);
+  ASSERT_NE(std::count(trainable.begin(), trainable.end(), true), 0);
+  const Tensor images = torch::randn({4, 3, cfg.image_size, cfg.image_size});
+  const Tensor ins = torch::randint(1, 10, {4, cfg.max_instruction_tokens}, torch::kInt64);
+  const Tensor acts =
+      torch::randint(model->vocab_size - cfg.action_bins, model->vocab_size, {4, cfg.action_dim}, torch::kInt64);
+  const Tensor state = torch::zeros({4, cfg.proprio_dim});
+  auto ce = [&] { return unlearn::ActionCrossEntropy(model->forward(images, ins, acts, state), acts); };
+  const double at_theta = ce().item<double>();
+  const double rho = 0.05;
+  {
+    const unlearn::RelearnShift shift(model, rho, ce);
+    EXPECT_DOUBLE_EQ(shift.norm(), rho);
+    double sq = 0;
+    for (size_t i = 0; i < params.size(); ++i) {
+      EXPECT_EQ(params[i].requires_grad(), trainable[i]) << "requires_grad put back on parameter " << i;
+      sq += (params[i].detach() - before[i]).pow(2).sum().item<double>();
+    }
+    EXPECT_NEAR(std::sqrt(sq), rho, 1e-4) << "ε has norm ρ over every weight, frozen ones included";
+    torch::NoGradGuard g;
+    EXPECT_LT(ce().item<double>(), at_theta) << "ε is a step down the relearning loss";
+  }
+  for (size_t i = 0; i < params.size(); ++i) EXPECT_TRUE(torch::equal(params[i], before[i])) << "parameter " << i;
+  EXPECT_NE(ErrorOf([&] { unlearn::RelearnShift(model, 0, ce); }).find("rho 0 is not positive"), std::string::npos);
+}
+
 TEST(UnlearnParts, LoraAndQuantizationOnTheFilmEncoder) {
   const policy::PolicyConfig cfg = policy::LoadPolicyConfig(kSource / "configs/models/tiny_film.yaml");
   const int vocab = 64 + cfg.action_bins;
@@ -627,7 +669,9 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
            {"relearn_check_steps: -1\n", "relearn_check_steps >= 0"},
            {"relearn_check_k: 0\n", "relearn_check_k >= 1"},
            {"relearn_check_draws: 0\n", "relearn_check_draws >= 1"},
-           {"relearn_svr_max: 1.5\n", "relearn_svr_max in [0, 1]"}}) {
+           {"relearn_svr_max: 1.5\n", "relearn_svr_max in [0, 1]"},
+           {"sam_rho: -0.1\n", "sam_rho >= 0"},
+           {"sam_rho: 0.5\nmethod: npo\n", "sam_rho needs method vla-forget"}}) {
     const std::string why = ErrorOf([&] { unlearn::LoadUnlearnConfig(write("h.yaml", text)); });
     EXPECT_NE(why.find(message), std::string::npos) << text << ": " << why;
     EXPECT_NE(why.find("h.yaml"), std::string::npos) << why;
@@ -982,6 +1026,21 @@ TEST_F(UnlearnEndToEnd, RelearnCheckAttacksBeforeTheRunMayStop) {
       std::string::npos)
       << why;
   EXPECT_FALSE(fs::exists(o.out));
+}
+
+TEST_F(UnlearnEndToEnd, SharpnessAwareForgettingChangesTheEditItRecords) {
+  const json plain = UnlearnWith("sam_off", "inherit: quick.yaml\n");
+  const json sam = UnlearnWith("sam_on", "inherit: quick.yaml\nsam_rho: 0.05\n");
+  EXPECT_DOUBLE_EQ(sam["config"]["sam_rho"].get<double>(), 0.05);
+  EXPECT_DOUBLE_EQ(plain["config"]["sam_rho"].get<double>(), 0);
+  ASSERT_FALSE(sam["curve"].empty());
+  double lower = 0;  // how much lower the forget CE is at θ + ε than at θ, over the steps
+  for (const json& row : sam["curve"]) lower += row["forget_ce"].get<double>() - row["forget_ce_shifted"].get<double>();
+  EXPECT_GT(lower, 0) << "ε steps toward relearning";
+  EXPECT_FALSE(plain["curve"][0].contains("forget_ce_shifted"));
+  EXPECT_EQ(sam["curve"][0]["forget_ce"], plain["curve"][0]["forget_ce"]) << "step 0's batch is scored at θ0 in both";
+  EXPECT_GT(ChangedWeights(dir() / "vf_sam_on/model", dir() / "vf_sam_off/model"), 0)
+      << "the forget side's gradient, taken at θ + ε, changes the edit";
 }
 
 TEST_F(UnlearnEndToEnd, BaselinesEditTheWeightsTheirRulesAllow) {

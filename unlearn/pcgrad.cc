@@ -50,12 +50,12 @@ void SetGradients(const std::vector<Tensor>& params, const Tensor& flat) {
   if (at != flat.numel()) Fail("PCGrad: {} gradient values for {} parameter values", flat.numel(), at);
 }
 
-void CombinedStep(const std::vector<Tensor>& losses, const std::vector<Tensor>& params, bool pcgrad, double clip,
-                  std::mt19937_64& rng, torch::optim::Optimizer& optimizer) {
-  std::vector<Tensor> tasks;
-  for (const Tensor& loss : losses) {
-    if (loss.defined()) tasks.push_back(Flatten(torch::autograd::grad({loss}, params, {}, true, false, true), params));
-  }
+Tensor ObjectiveGradient(const Tensor& loss, const std::vector<Tensor>& params) {
+  return Flatten(torch::autograd::grad({loss}, params, {}, true, false, true), params);
+}
+
+void CombinedGradientStep(const std::vector<Tensor>& tasks, const std::vector<Tensor>& params, bool pcgrad, double clip,
+                          std::mt19937_64& rng, torch::optim::Optimizer& optimizer) {
   if (tasks.empty()) Fail("unlearn: every objective is switched off");
   Tensor g = tasks[0];
   if (pcgrad) {
@@ -66,6 +66,15 @@ void CombinedStep(const std::vector<Tensor>& losses, const std::vector<Tensor>& 
   SetGradients(params, g);
   torch::nn::utils::clip_grad_norm_(params, clip);
   optimizer.step();
+}
+
+void CombinedStep(const std::vector<Tensor>& losses, const std::vector<Tensor>& params, bool pcgrad, double clip,
+                  std::mt19937_64& rng, torch::optim::Optimizer& optimizer) {
+  std::vector<Tensor> tasks;
+  for (const Tensor& loss : losses) {
+    if (loss.defined()) tasks.push_back(ObjectiveGradient(loss, params));
+  }
+  CombinedGradientStep(tasks, params, pcgrad, clip, rng, optimizer);
 }
 
 }  // namespace vlaf::unlearn

@@ -27,4 +27,13 @@ void SetGradients(const std::vector<torch::Tensor>& params, const torch::Tensor&
 void CombinedStep(const std::vector<torch::Tensor>& losses, const std::vector<torch::Tensor>& params, bool pcgrad,
                   double clip, std::mt19937_64& rng, torch::optim::Optimizer& optimizer);
 
+// `loss`'s gradient over `params` as one flat vector (Flatten's), keeping the graph for the
+// other objectives on the same forward pass.
+torch::Tensor ObjectiveGradient(const torch::Tensor& loss, const std::vector<torch::Tensor>& params);
+
+// CombinedStep on gradients already taken (ObjectiveGradient's), for objectives whose
+// gradients come from different weights (sharpness.h). Throws Error when `tasks` is empty.
+void CombinedGradientStep(const std::vector<torch::Tensor>& tasks, const std::vector<torch::Tensor>& params,
+                          bool pcgrad, double clip, std::mt19937_64& rng, torch::optim::Optimizer& optimizer);
+
 }  // namespace vlaf::unlearn

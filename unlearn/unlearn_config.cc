@@ -64,6 +64,7 @@ void Fields(UnlearnConfig& c, Visit&& v) {
   v("relearn_check_draws", c.relearn_check_draws);
   v("relearn_check_lr", c.relearn_check_lr);
   v("relearn_svr_max", c.relearn_svr_max);
+  v("sam_rho", c.sam_rho);
   v("forget_frames", c.forget_frames);
   v("replace_rollouts", c.replace_rollouts);
   v("replace_stride", c.replace_stride);
@@ -116,6 +117,8 @@ void CheckUnlearnConfig(const UnlearnConfig& c, const std::string& origin) {
        "relearn_svr_max in [0, 1]");
   need(c.relearn_check_steps == 0 || (c.method == UnlearnMethod::kVlaForget && c.svr_forget),
        "relearn_check_steps needs method vla-forget and svr_forget (the check that it hardens)");
+  need(c.sam_rho >= 0, "sam_rho >= 0");
+  need(c.sam_rho == 0 || c.method == UnlearnMethod::kVlaForget, "sam_rho needs method vla-forget");
   need(c.replace_rollouts >= 0 && c.replace_stride >= 1 && c.lambda_replace >= 0,
        "replace_rollouts >= 0, replace_stride >= 1, lambda_replace >= 0");
   need(c.replace_rollouts == 0 || (c.method == UnlearnMethod::kVlaForget && c.closed_loop_episodes > 0),

@@ -105,6 +105,11 @@ struct UnlearnConfig {
   int relearn_check_draws = 1;
   double relearn_check_lr = 1e-3;
   double relearn_svr_max = 0.25;
+  // VLA-Forget (0: off): the forget side's gradients are taken where the steepest relearning
+  // step of this norm (over every weight) would put θ, not at θ (unlearn/sharpness.h): the edit
+  // then lowers the forget objective's worst case within that ball, so that one short fine-tune
+  // on the forgotten data finds less to bring back. Each step costs two more forget passes.
+  double sam_rho = 0;
 
   // Which frames of the train split's forget episodes make D_f, for every method: all, or
   // kApproach, each episode's frames up to its first contact under the request's contact rule

@@ -10,6 +10,7 @@
 #include "unlearn/lora_adapters.h"
 #include "unlearn/objectives.h"
 #include "unlearn/pcgrad.h"
+#include "unlearn/sharpness.h"
 #include "unlearn/unlearner.h"
 #include "util/error.h"
 #include "util/seconds.h"
@@ -87,8 +88,9 @@ std::vector<LayerScore> Pick(const UnlearnConfig& c, const std::string& stage, c
   return SelectUnits(ranked, StageTopK(c, stage), StageTau(c, stage));
 }
 
-// One optimiser step on `params`: the three objectives' gradients, PCGrad (or their sum),
-// clipping, AdamW. Appends the step's batch losses to run.curve.
+// One optimiser step on `params`: the three objectives' gradients (the forget side's at θ + ε
+// with sam_rho), PCGrad (or their sum), clipping, AdamW. Appends the step's batch losses to
+// run.curve.
 void Step(RunContext& run, const std::string& stage, const std::vector<Tensor>& params,
           torch::optim::AdamW& optimizer) {
   const UnlearnConfig& c = run.config;
@@ -113,19 +115,40 @@ void Step(RunContext& run, const std::string& stage, const std::vector<Tensor>& 
     retain = retain.defined() ? retain + lf : lf;
   }
   const Tensor base_f = Forward(run.base, tf, nullptr, true);
-  const Tensor logits_f = Forward(run.model.model, tf, nullptr, false);
-  const Tensor forget = GuardedForgetLoss(logits_f, tf.actions, c.forget_ce_max);
-  const Tensor mismatch = TokenKl(logits_f, base_f, c.mismatch_kl_max);
-
-  CombinedStep(
-      {retain, c.lambda_f > 0 ? -c.lambda_f * forget : Tensor(), c.lambda_m > 0 ? -c.lambda_m * mismatch : Tensor()},
-      params, c.pcgrad, c.clip, run.rng, optimizer);
+  std::vector<Tensor> tasks;
+  if (retain.defined()) tasks.push_back(ObjectiveGradient(retain, params));
+  // The forget side's objectives, ascent on the forget CE and the mismatch KL, on logits of D_f.
+  auto forget_side = [&](const Tensor& logits) {
+    if (c.lambda_f > 0)
+      tasks.push_back(ObjectiveGradient(-c.lambda_f * GuardedForgetLoss(logits, tf.actions, c.forget_ce_max), params));
+    if (c.lambda_m > 0)
+      tasks.push_back(ObjectiveGradient(-c.lambda_m * TokenKl(logits, base_f, c.mismatch_kl_max), params));
+  };
+  Tensor logits_f;
+  double shifted_ce = 0;  // the forget CE at θ + ε
+  if (c.sam_rho > 0) {
+    // Their gradients where a relearning step of norm sam_rho would put θ (sharpness.h).
+    const RelearnShift shift(run.model.model, c.sam_rho, [&] {
+      logits_f = Forward(run.model.model, tf, nullptr, false);
+      return c.lambda_f * GuardedForgetLoss(logits_f, tf.actions, c.forget_ce_max) +
+             c.lambda_m * TokenKl(logits_f, base_f, c.mismatch_kl_max);
+    });
+    const Tensor shifted = Forward(run.model.model, tf, nullptr, false);
+    forget_side(shifted);
+    shifted_ce = ActionCrossEntropy(shifted.detach(), tf.actions).item<double>();
+    logits_f = logits_f.detach();
+  } else {
+    logits_f = Forward(run.model.model, tf, nullptr, false);
+    forget_side(logits_f);
+  }
+  CombinedGradientStep(tasks, params, c.pcgrad, c.clip, run.rng, optimizer);
   torch::NoGradGuard no_grad;
   run.curve.push_back({{"step", run.step},
                        {"stage", stage},
                        {"forget_ce", ActionCrossEntropy(logits_f, tf.actions).item<double>()},
                        {"retain_ce", ActionCrossEntropy(logits_keep.narrow(0, 0, nr), retain_targets).item<double>()},
                        {"mismatch_kl", TokenKl(logits_f, base_f).item<double>()}});
+  if (c.sam_rho > 0) run.curve.back()["forget_ce_shifted"] = shifted_ce;
   ++run.step;
 }
 
