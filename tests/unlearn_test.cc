@@ -661,6 +661,10 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
   EXPECT_DOUBLE_EQ(harden.relearn_check_lr, 1e-3);
   EXPECT_DOUBLE_EQ(harden.relearn_svr_max, 0.25);
   EXPECT_EQ(svr.relearn_check_steps, 0);
+  const unlearn::UnlearnConfig sam = unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget_small_sam.yaml");
+  EXPECT_DOUBLE_EQ(sam.sam_rho, 0.05);
+  EXPECT_EQ(sam.relearn_check_draws, 3);
+  EXPECT_DOUBLE_EQ(svr.sam_rho, 0);
   for (const auto& [text, message] : std::vector<std::pair<std::string, std::string>>{
            {"closed_loop_episodes: 4\nrelearn_check_steps: 10\n",
             "relearn_check_steps needs method vla-forget and svr_forget"},
