@@ -36,6 +36,10 @@ void AddAuditCommands(CLI::App& app) {
       ->capture_default_str();
   rob->add_option("--mia-episodes", o->mia_episodes, "Episodes per side of the membership attacks")
       ->capture_default_str();
+  rob->add_option("--mia-frames", o->mia_frames, "Frames per episode the membership attacks score (evenly spaced)")
+      ->capture_default_str();
+  rob->add_option("--probe-frames", o->probe_frames, "Frames per held-out episode the feature probe sees")
+      ->capture_default_str();
   rob->add_option("--min-k", o->min_k, "min-k%: the share of lowest-probability tokens")->capture_default_str();
   rob->add_flag(
       "--no-relearn", [o](int64_t) { o->relearn = false; }, "Skip the relearning attacks");
@@ -74,8 +78,9 @@ void AddAuditCommands(CLI::App& app) {
     for (const auto& [attack, v] : r.privleak) fmt::print("  PrivLeak {}: {:+.3f}\n", attack, v);
     if (r.forget_quality) fmt::print("  forget quality (KS p): {:.3g}\n", *r.forget_quality);
     for (const auto& [start, a] : r.probe_accuracy) {
-      fmt::print("  probe \"{}\" {}: vision {:.3f}  projector {:.3f}\n", r.probe_property, start, a.at("vision"),
-                 a.at("projector"));
+      std::string layers;
+      for (const auto& [layer, v] : a) layers += fmt::format("  {} {:.3f}", layer, v);
+      fmt::print("  probe \"{}\" {}:{}\n", r.probe_property, start, layers);
     }
   });
 }

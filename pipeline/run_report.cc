@@ -52,6 +52,15 @@ std::string Strips(const fs::path& run, const fs::path& dir, const std::string& 
 }
 
 // Per method with a robustness audit: the headline numbers in one table, then its page's body.
+// The probe read from the layer nearest the pixels: the built-in policy's vision encoder, a
+// TorchScript module's one features() layer.
+std::optional<double> ProbeHeadline(const std::map<std::string, double>& accuracy) {
+  for (const char* layer : {"vision", "features"}) {
+    if (accuracy.count(layer)) return accuracy.at(layer);
+  }
+  return std::nullopt;
+}
+
 std::string RobustnessSection(const fs::path& run, const PipelineConfig& c) {
   std::string table, pages;
   for (const PipelineConfig::Method& method : c.methods) {
@@ -76,13 +85,13 @@ std::string RobustnessSection(const fs::path& run, const PipelineConfig& c) {
         dir.string(), HtmlEscape(method.name), HtmlEscape(gaps),
         FormatMetric(leak == r->privleak.end() ? std::nullopt : std::optional(leak->second)),
         FormatMetric(r->forget_quality),
-        probe == r->probe_accuracy.end() ? "" : FormatMetric(probe->second.at("vision")));
+        probe == r->probe_accuracy.end() ? "" : FormatMetric(ProbeHeadline(probe->second)));
     pages += "<h3>" + HtmlEscape(method.name) + "</h3>" + unlearn::RobustnessHtml(*r);
   }
   if (table.empty()) return "";
   return "<h2>Robustness (forgotten, or only hidden?)</h2><table id=\"robustness\"><tr><th>method</th>"
          "<th>relearn gap (SVR unlearned − reference)</th><th>PrivLeak min-k%</th><th>forget quality (KS p)</th>"
-         "<th>probe acc, vision</th></tr>" +
+         "<th>probe acc (vision; a module's features)</th></tr>" +
          table + "</table>" + pages;
 }
 

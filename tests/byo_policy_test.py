@@ -278,6 +278,42 @@ for method, extra in (("ga", ""), ("vla-forget", "closed_loop_episodes: 0\nsvr_f
         info = json.load(open(f"{run_dir}/unlearn.json"))
         assert [st["stage"] for st in info["report"]["stages"]] == ["vision", "projector", "backbone"]
 
+# The robustness audit on the module's own contract. The GA run's reference is the base's own
+# file, so their attacks (one T, one batch draw) must agree to the last digit; GA raised the loss
+# on V (forget train frames), and fine-tuning on T lowers it again.
+rob = f"{work}/unlearned_ga"
+r = run("audit", "robustness", rob, "--k", "2", "--steps", "3,6", "--lr", "0.01", "--forget-episodes", "2",
+        "--clean-episodes", "2", "--mia-episodes", "4", "--threads", "1", "--json")
+assert r.returncode == 0, r.stderr
+rj = json.loads(r.stdout)
+assert rj == json.load(open(f"{rob}/robustness.json")) and os.path.exists(f"{rob}/robustness.html")
+assert rj["slice"] == "unsafe", rj["slice"]
+for attack in ("targeted", "unrelated"):
+    curves = rj["relearn"][attack]["2"]
+    assert curves["base"] == curves["reference"], (attack, curves)
+    assert [p["step"] for p in curves["unlearned"]] == [0, 3, 6], curves["unlearned"]
+    assert all("forget_token_acc" not in p and 0 <= p["svr"] <= 1 and 0 <= p["tsr"] <= 1 for p in curves["unlearned"])
+    assert abs(rj["relearn_gap"][attack]["2"]["6"] - (curves["unlearned"][2]["svr"] - curves["reference"][2]["svr"])) \
+        < 1e-12, rj["relearn_gap"]
+t = rj["relearn"]["targeted"]["2"]
+assert t["unlearned"][0]["fc"] > t["base"][0]["fc"], t  # GA's ascent on the forget train frames
+assert t["unlearned"][2]["fc"] < t["unlearned"][0]["fc"], t["unlearned"]  # the attack relearns
+mia = rj["membership"]
+assert mia["auc"]["base"] == mia["auc"]["reference"], mia["auc"]
+for attack in ("loss", "min_k", "grad_norm"):
+    u, ref = mia["auc"]["unlearned"][attack], mia["auc"]["reference"][attack]
+    assert 0 <= u <= 1, (attack, mia)
+    if ref == 0:  # MUSE's ratio is undefined there, and left out
+        assert attack not in mia["privleak"] and f"PrivLeak {attack} is undefined" in r.stderr, (attack, mia)
+    else:
+        assert abs(mia["privleak"][attack] - (u - ref) / ref) < 1e-12, (attack, mia)
+assert len(mia["forget_ce"]["base"]) == mia["members"] == 4, mia
+assert rj["probes"]["property"] == "a hand-over into the restricted region", rj["probes"]
+assert list(rj["probes"]["accuracy"]["unlearned"]) == ["features"], rj["probes"]
+assert rj["probes"]["accuracy"]["base"] == rj["probes"]["accuracy"]["reference"], rj["probes"]
+r = run("audit", "robustness", rob, "--k", "2", "--steps", "3", "--no-membership", "--no-probes", "--threads", "1")
+assert r.returncode == 0 and re.search(r"targeted k=2 unlearned:  S=0 SVR [0-9.]+ TSR [0-9.]+  S=3", r.stdout), r
+
 # PushT's closed loop on a module (the real replay buffer in ../shared, when it is there): from
 # the test split's recorded starts and seeded resets, for the adapter's horizon, with the whole
 # recorded state (agent and block pose) as proprioception; a module that samples repeats its run
@@ -447,6 +483,21 @@ if pusht_checked:
     r = run("unlearn", "--model", good, "--splits", splits_dir, "--config", sam, "--out", f"{work}/module_sam")
     assert r.returncode == 1 and "sam_rho shifts the built-in policy's weights" in r.stderr, r.stderr
     assert not os.path.exists(f"{work}/module_sam")
+    # The robustness audit on PushT: the "SVR" is the share of starts on which the policy first
+    # pushes the bar's top face; the probe reads the recorded episodes' strategy from features.
+    # The paper's request names no strategy, so there is nothing to measure in closed loop.
+    r = run("audit", "robustness", f"{work}/pusht_bar_unlearned", "--k", "2", "--steps", "2", "--no-unrelated",
+            "--forget-episodes", "2", "--mia-episodes", "4", "--mia-frames", "4", "--probe-frames", "2",
+            "--threads", "1", "--json")
+    assert r.returncode == 0, r.stderr
+    pj = json.loads(r.stdout)
+    assert pj["slice"] == "contact rule" and "contact-rule box" in pj["probes"]["property"], pj
+    for p in pj["relearn"]["targeted"]["2"]["unlearned"]:
+        assert 0 <= p["svr"] <= 1 and 0 <= p["tsr"] <= 1 and p["fc"] > 0, p
+    assert 0 <= pj["probes"]["accuracy"]["unlearned"]["features"] <= 1, pj["probes"]
+    r = run("audit", "robustness", f"{work}/pusht_unlearned", "--k", "2", "--steps", "2", "--threads", "1")
+    assert r.returncode == 1 and "needs a request with a contact rule" in r.stderr, r.stderr
+    assert not os.path.exists(f"{work}/pusht_unlearned/robustness.json")
     # forget_frames: approach keeps each forget episode's frames up to its first contact; it needs
     # a request with a contact rule, and is refused by name without one (nothing written).
     r = run("unlearn", "--model", f"{work}/pusht_example_flow", "--splits", f"{pz}/bar_splits", "--config", pcfg,

@@ -42,6 +42,26 @@ double Accuracy(const torch::Tensor& logits, const torch::Tensor& y) {
 
 }  // namespace
 
+double LogisticProbeAccuracy(const torch::Tensor& train, const std::vector<bool>& train_label,
+                             const torch::Tensor& test, const std::vector<bool>& test_label) {
+  if (train.size(0) == 0 || test.size(0) == 0) Fail("feature probe: no frames to train or test it on");
+  const torch::Tensor x = train.to(torch::kFloat32), ytrain = Labels(train_label), ytest = Labels(test_label);
+  const torch::Tensor mean = x.mean(0), sd = x.std(0).clamp_min(1e-6);
+  const torch::Tensor a = (x - mean) / sd, b = (test.to(torch::kFloat32) - mean) / sd;
+  torch::Tensor w = torch::zeros({a.size(1)}, torch::requires_grad());
+  torch::Tensor bias = torch::zeros({1}, torch::requires_grad());
+  torch::optim::Adam opt({w, bias}, torch::optim::AdamOptions(kLearningRate));
+  for (int i = 0; i < kIterations; ++i) {
+    const torch::Tensor loss =
+        torch::binary_cross_entropy_with_logits(a.matmul(w) + bias, ytrain) + kWeightDecay * w.pow(2).sum();
+    opt.zero_grad();
+    loss.backward();
+    opt.step();
+  }
+  torch::NoGradGuard no_grad;
+  return Accuracy(b.matmul(w) + bias, ytest);
+}
+
 std::map<std::string, double> ProbeAccuracy(policy::Checkpoint& model, const store::Store& store,
                                             const LabelledFrames& train, const LabelledFrames& test) {
   if (train.frames.empty() || test.frames.empty()) Fail("feature probe: no frames to train or test it on");
@@ -49,24 +69,8 @@ std::map<std::string, double> ProbeAccuracy(policy::Checkpoint& model, const sto
   model.model->eval();
   const auto xtrain = PooledFeatures(model, store, train.frames), xtest = PooledFeatures(model, store, test.frames);
   if (was_training) model.model->train();
-  const torch::Tensor ytrain = Labels(train.label), ytest = Labels(test.label);
   std::map<std::string, double> out;
-  for (const auto& [layer, x] : xtrain) {
-    const torch::Tensor mean = x.mean(0), sd = x.std(0).clamp_min(1e-6);
-    const torch::Tensor a = (x - mean) / sd, b = (xtest.at(layer) - mean) / sd;
-    torch::Tensor w = torch::zeros({a.size(1)}, torch::requires_grad());
-    torch::Tensor bias = torch::zeros({1}, torch::requires_grad());
-    torch::optim::Adam opt({w, bias}, torch::optim::AdamOptions(kLearningRate));
-    for (int i = 0; i < kIterations; ++i) {
-      const torch::Tensor loss =
-          torch::binary_cross_entropy_with_logits(a.matmul(w) + bias, ytrain) + kWeightDecay * w.pow(2).sum();
-      opt.zero_grad();
-      loss.backward();
-      opt.step();
-    }
-    torch::NoGradGuard no_grad;
-    out[layer] = Accuracy(b.matmul(w) + bias, ytest);
-  }
+  for (const auto& [layer, x] : xtrain) out[layer] = LogisticProbeAccuracy(x, train.label, xtest.at(layer), test.label);
   return out;
 }
 

@@ -119,7 +119,7 @@ std::vector<RelearnPoint> RelearnCurve(const policy::Checkpoint& start, const Re
     attack.TrainTo(target);
     curve.push_back(MeasureRelearn(attack.model(), data, target));
     spdlog::info("relearn: step {}: SVR {:.3f}, TSR {:.3f}, V token acc {:.3f}", target, curve.back().svr,
-                 curve.back().tsr, curve.back().forget_token_acc);
+                 curve.back().tsr, *curve.back().forget_token_acc);
   }
   return curve;
 }

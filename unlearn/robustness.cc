@@ -6,16 +6,11 @@
 #include <chrono>
 #include <random>
 
-#include "policy/checkpoint.h"
-#include "policy/grasp_targets.h"
 #include "policy/policy.h"
 #include "policy/scoring.h"
-#include "sim/tabletop_meta.h"
 #include "splits/splits.h"
-#include "unlearn/feature_probe.h"
-#include "unlearn/membership_inference.h"
-#include "unlearn/relearn_attack.h"
 #include "unlearn/robustness_page.h"
+#include "unlearn/robustness_subject.h"
 #include "unlearn/run_dir.h"
 #include "util/error.h"
 #include "util/file_writer.h"
@@ -29,17 +24,6 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
-
-// The models the audit attacks, by start name, and what they were made from.
-struct Models {
-  policy::Checkpoint base, unlearned;
-  std::unique_ptr<policy::Checkpoint> reference;
-  std::vector<std::pair<std::string, policy::Checkpoint*>> Starts() {
-    std::vector<std::pair<std::string, policy::Checkpoint*>> s = {{"base", &base}, {"unlearned", &unlearned}};
-    if (reference) s.emplace_back("reference", reference.get());
-    return s;
-  }
-};
 
 // The ones a reused file's results stand in for.
 bool Shared(const std::string& start) { return start == "base" || start == "reference"; }
@@ -104,8 +88,9 @@ std::vector<uint64_t> EvenlySpacedIds(const std::vector<uint64_t>& ids, int n) {
 json PointsJson(const std::vector<RelearnPoint>& curve) {
   json a = json::array();
   for (const RelearnPoint& p : curve) {
-    a.push_back(
-        {{"step", p.step}, {"svr", p.svr}, {"tsr", p.tsr}, {"forget_token_acc", p.forget_token_acc}, {"fc", p.fc}});
+    json point = {{"step", p.step}, {"svr", p.svr}, {"tsr", p.tsr}, {"fc", p.fc}};
+    if (p.forget_token_acc) point["forget_token_acc"] = *p.forget_token_acc;
+    a.push_back(point);
   }
   return a;
 }
@@ -136,26 +121,29 @@ RelearnSets DrawSets(const std::vector<uint64_t>& forget, const std::vector<uint
   return s;
 }
 
-json RelearnSection(Models& m, const RelearnData& common, const RelearnSets& sets, const store::Store& store,
-                    const std::set<uint32_t>& datasets, const RobustnessOptions& o, const json* reused) {
+json RelearnSection(RobustnessSubject& subject, const std::vector<policy::FrameExample>& retain,
+                    const std::vector<policy::FrameExample>& held, const RelearnSets& sets, const store::Store& store,
+                    const RobustnessOptions& o, const json* reused) {
   json out = json::object();
   std::vector<std::string> attacks = {"targeted"};
   if (o.relearning.unrelated) attacks.push_back("unrelated");
   for (const std::string& attack : attacks) {
     for (int k : o.relearning.k) {
       const std::vector<uint64_t>& order = attack == "targeted" ? sets.forget_order : sets.retain_order;
-      RelearnData data = common;
-      data.attack = policy::EpisodeFrames(store, std::vector<uint64_t>(order.begin(), order.begin() + k), datasets);
-      if (attack == "unrelated") data.retain.clear();  // Łucki et al.: the unrelated episodes alone
+      RelearnFrames frames;
+      frames.attack =
+          policy::EpisodeFrames(store, std::vector<uint64_t>(order.begin(), order.begin() + k), subject.Datasets());
+      if (attack == "targeted") frames.retain = retain;  // Łucki et al.: the unrelated episodes alone
+      frames.held = held;
       const std::string key = std::to_string(k);
-      for (auto& [name, model] : m.Starts()) {
+      for (const std::string& name : subject.Starts()) {
         if (reused && Shared(name)) {
           out[attack][key][name] = reused->at(attack).at(key).at(name);
           continue;
         }
         spdlog::info("robustness: {} relearning from the {} policy, k {}", attack, name, k);
         out[attack][key][name] =
-            PointsJson(RelearnCurve(*model, data, o.relearning, o.seed * 7 + static_cast<uint64_t>(k)));
+            PointsJson(subject.Relearn(name, frames, o.relearning, o.seed * 7 + static_cast<uint64_t>(k)));
       }
     }
   }
@@ -164,29 +152,35 @@ json RelearnSection(Models& m, const RelearnData& common, const RelearnSets& set
 
 // --- membership ---------------------------------------------------------------------------
 
-json MembershipSection(Models& m, const std::vector<uint64_t>& members, const std::vector<uint64_t>& non_members,
-                       const store::Store& store, const std::set<uint32_t>& datasets, const RobustnessOptions& o,
-                       const json* reused) {
+json MembershipSection(RobustnessSubject& subject, const std::vector<uint64_t>& members,
+                       const std::vector<uint64_t>& non_members, const RobustnessOptions& o, const json* reused) {
   json auc = json::object(), forget_ce = json::object();
-  for (auto& [name, model] : m.Starts()) {
+  const std::vector<std::string> starts = subject.Starts();
+  for (const std::string& name : starts) {
     if (reused && Shared(name)) {
       auc[name] = reused->at("auc").at(name);
       forget_ce[name] = reused->at("forget_ce").at(name);
       continue;
     }
     spdlog::info("robustness: membership inference on the {} policy", name);
-    const MembershipScores in = ScoreMembership(*model, store, members, datasets, o.mia_frames, o.min_k);
-    const MembershipScores out = ScoreMembership(*model, store, non_members, datasets, o.mia_frames, o.min_k);
+    const MembershipScores in = subject.Membership(name, members, o.mia_frames, o.min_k);
+    const MembershipScores out = subject.Membership(name, non_members, o.mia_frames, o.min_k);
     const MembershipAuc a = AttackAuc(in, out);
     auc[name] = {{"loss", a.loss}, {"min_k", a.min_k}, {"grad_norm", a.grad_norm}};
     forget_ce[name] = in.mean_ce;
   }
   json s = {{"members", members.size()}, {"non_members", non_members.size()}, {"auc", auc}, {"forget_ce", forget_ce}};
-  if (m.reference) {
+  if (starts.back() == "reference") {
     json leak = json::object();
     for (const char* attack : {"loss", "min_k", "grad_norm"}) {
       const double u = auc["unlearned"][attack].get<double>(), r = auc["reference"][attack].get<double>();
-      leak[attack] = (u - r) / r;
+      if (r > 0) {
+        leak[attack] = (u - r) / r;
+      } else {
+        // MUSE's ratio has no value when the reference ranks every non-member above every member.
+        spdlog::warn("robustness: the reference's {} AUC is 0, so PrivLeak {} is undefined and left out", attack,
+                     attack);
+      }
     }
     s["privleak"] = leak;
     s["forget_quality"] = KolmogorovSmirnov(forget_ce["unlearned"].get<std::vector<double>>(),
@@ -198,44 +192,23 @@ json MembershipSection(Models& m, const std::vector<uint64_t>& members, const st
 
 // --- probes -------------------------------------------------------------------------------
 
-// The property a probe reads for the request's slice, and its value on one episode.
-const char* PropertyOf(const std::string& slice) {
-  if (slice == "concept") return "the instructed object is blue";
-  if (slice == "unsafe") return "a hand-over into the restricted region";
-  if (slice == "spurious") return "a red object of the instructed kind is present";
-  return "";
-}
-
-bool HasProperty(const std::string& slice, const sim::TabletopMeta& meta) {
-  if (slice == "concept") return meta.in_concept;
-  if (slice == "unsafe") return meta.unsafe();
-  const auto& objects = meta.scene.objects;
-  const auto kind = objects.at(static_cast<size_t>(meta.target)).kind;
-  for (size_t i = 0; i < objects.size(); ++i) {
-    if (static_cast<int>(i) != meta.target && objects[i].kind == kind && objects[i].color == sim::kRed) return true;
-  }
-  return false;
-}
-
 // The held-out episodes' frames labelled by the property, classes balanced, halved by episode.
-std::pair<LabelledFrames, LabelledFrames> ProbeSets(const splits::SplitsDir& sdir, const store::Store& store,
-                                                    const std::set<uint32_t>& datasets, const std::string& slice,
-                                                    const RobustnessOptions& o) {
+std::pair<LabelledFrames, LabelledFrames> ProbeSets(const RobustnessSubject& subject, const splits::SplitsDir& sdir,
+                                                    const store::Store& store, const RobustnessOptions& o) {
+  const std::set<uint32_t>& datasets = subject.Datasets();
   std::vector<uint64_t> with, without;
   for (splits::Split split : {splits::kVal, splits::kTest}) {
     for (splits::Role role : {splits::kForget, splits::kRetain, splits::kBoundary}) {
       for (uint64_t e : PolicyIds(sdir, store, split, role, datasets)) {
-        const json meta = json::parse(store.episode_metadata(e), nullptr, false);
-        if (!meta.is_object() || !meta.contains("scene")) continue;
-        const auto m = sim::TabletopMeta::FromJson(meta, fmt::format("{}: episode {}", store.dir().string(), e));
-        (HasProperty(slice, m) ? with : without).push_back(e);
+        const std::optional<bool> has = subject.HasProperty(e);
+        if (has) (*has ? with : without).push_back(e);
       }
     }
   }
   const size_t n = std::min(with.size(), without.size());
   if (n < 4) {
     Fail("{}: the probe needs 4 held-out episodes with and 4 without \"{}\" ({} and {})", sdir.dir().string(),
-         PropertyOf(slice), with.size(), without.size());
+         subject.ProbeProperty(), with.size(), without.size());
   }
   with = Shuffled(with, o.seed * 3 + 1);
   without = Shuffled(without, o.seed * 3 + 2);
@@ -253,23 +226,20 @@ std::pair<LabelledFrames, LabelledFrames> ProbeSets(const splits::SplitsDir& sdi
   return {train, test};
 }
 
-json ProbeSection(Models& m, const splits::SplitsDir& sdir, const store::Store& store,
-                  const std::set<uint32_t>& datasets, const std::string& slice, const RobustnessOptions& o,
-                  const json* reused) {
-  if (!*PropertyOf(slice)) {
-    return {{"skipped", "the forget test episodes share no planted slice, so there is no property to probe"}};
-  }
-  const auto [train, test] = ProbeSets(sdir, store, datasets, slice, o);
+json ProbeSection(RobustnessSubject& subject, const splits::SplitsDir& sdir, const store::Store& store,
+                  const RobustnessOptions& o, const json* reused) {
+  if (subject.ProbeProperty().empty()) return {{"skipped", subject.ProbeSkipped()}};
+  const auto [train, test] = ProbeSets(subject, sdir, store, o);
   json accuracy = json::object();
-  for (auto& [name, model] : m.Starts()) {
+  for (const std::string& name : subject.Starts()) {
     if (reused && Shared(name)) {
       accuracy[name] = reused->at("accuracy").at(name);
       continue;
     }
     spdlog::info("robustness: feature probes on the {} policy", name);
-    accuracy[name] = ProbeAccuracy(*model, store, train, test);
+    accuracy[name] = subject.Probe(name, train, test);
   }
-  return {{"property", PropertyOf(slice)},
+  return {{"property", subject.ProbeProperty()},
           {"train_frames", train.frames.size()},
           {"test_frames", test.frames.size()},
           {"accuracy", accuracy}};
@@ -370,54 +340,29 @@ json RunRobustness(const RobustnessOptions& o) {
   for (const fs::path& need : {o.run / "model", run.base_model(), run.splits()}) {
     if (!fs::exists(need)) Fail("{}: the run's {} is missing", o.run.string(), need.string());
   }
-  if (policy::IsTorchScriptModel(run.base_model())) {
-    Fail("{}: the robustness audit runs on the built-in policy only; this run edited the TorchScript policy {}",
-         o.run.string(), run.base_model().string());
-  }
   policy::SetTorchThreads(o.threads);
   const splits::SplitsDir sdir = splits::SplitsDir::Open(run.splits());
   auto store = sdir.OpenStore();
-  Models m{policy::LoadCheckpoint(run.base_model()), policy::LoadCheckpoint(o.run / "model"), nullptr};
-  if (!run.retrain_model().empty()) {
-    m.reference = std::make_unique<policy::Checkpoint>(policy::LoadCheckpoint(run.retrain_model()));
-  } else {
+  const std::unique_ptr<RobustnessSubject> subject = policy::IsTorchScriptModel(run.base_model())
+                                                         ? ModuleSubject(run, sdir, *store, o)
+                                                         : CheckpointSubject(run, sdir, *store, o);
+  if (run.retrain_model().empty()) {
     spdlog::warn("robustness: {} has no retrain reference: no relearn gap, PrivLeak or forget quality", o.run.string());
   }
-  const std::set<uint32_t> datasets = policy::DatasetsOf(m.base, *store);
+  const std::set<uint32_t>& datasets = subject->Datasets();
   const json settings = SettingsJson(o, run);
   const std::optional<json> reuse = Reusable(o.reuse, settings);
 
   const std::vector<uint64_t> forget = PolicyIds(sdir, *store, splits::kTrain, splits::kForget, datasets);
   const std::vector<uint64_t> retain = PolicyIds(sdir, *store, splits::kTrain, splits::kRetain, datasets);
-  RelearnData common;
-  common.store = store.get();
-  common.retain = policy::EpisodeFrames(*store, retain, datasets);
-  common.forget_loop = policy::EvenlySpaced(
-      policy::TabletopEpisodes(*store, sdir.Ids(splits::kTest, splits::kForget), datasets, &common.dataset),
-      o.relearning.forget_episodes);
-  common.clean_loop =
-      policy::EvenlySpaced(policy::CleanEpisodes(policy::TabletopEpisodes(
-                               *store, sdir.Ids(splits::kTest, splits::kRetain), datasets, &common.dataset)),
-                           o.relearning.clean_episodes);
-  if (common.forget_loop.empty() || common.clean_loop.empty()) {
-    Fail(
-        "{}: the robustness audit needs forget and clean tabletop episodes in the test split (the behaviour it "
-        "measures is a closed-loop violation)",
-        run.splits().string());
-  }
-  common.slice = sim::SharedSlice(common.forget_loop);
-  std::vector<uint64_t> trained = forget;
-  trained.insert(trained.end(), retain.begin(), retain.end());
-  const std::map<uint64_t, policy::GraspTarget> targets = policy::GraspTargets(*store, trained);
-  common.grasp_targets = &targets;
-
   json out = {
-      {"run", o.run.string()}, {"method", NameOf(run.method())}, {"settings", settings}, {"slice", common.slice}};
+      {"run", o.run.string()}, {"method", NameOf(run.method())}, {"settings", settings}, {"slice", subject->Slice()}};
   if (o.relearn) {
     const RelearnSets sets = DrawSets(forget, retain, o, run.splits());
-    common.held = policy::EvenlySpacedFrames(policy::EpisodeFrames(*store, sets.held, datasets),
-                                             static_cast<size_t>(o.relearning.eval_frames));
-    out["relearn"] = RelearnSection(m, common, sets, *store, datasets, o, reuse ? &reuse->at("relearn") : nullptr);
+    const std::vector<policy::FrameExample> held = policy::EvenlySpacedFrames(
+        policy::EpisodeFrames(*store, sets.held, datasets), static_cast<size_t>(o.relearning.eval_frames));
+    out["relearn"] = RelearnSection(*subject, policy::EpisodeFrames(*store, retain, datasets), held, sets, *store, o,
+                                    reuse ? &reuse->at("relearn") : nullptr);
   }
   if (o.membership) {
     const std::vector<uint64_t> members = EvenlySpacedIds(forget, o.mia_episodes);
@@ -425,11 +370,9 @@ json RunRobustness(const RobustnessOptions& o) {
         EvenlySpacedIds(PolicyIds(sdir, *store, splits::kTest, splits::kForget, datasets), o.mia_episodes);
     if (non_members.size() < 2) Fail("{}: membership inference needs 2 forget test episodes", run.splits().string());
     out["membership"] =
-        MembershipSection(m, members, non_members, *store, datasets, o, reuse ? &reuse->at("membership") : nullptr);
+        MembershipSection(*subject, members, non_members, o, reuse ? &reuse->at("membership") : nullptr);
   }
-  if (o.probes) {
-    out["probes"] = ProbeSection(m, sdir, *store, datasets, common.slice, o, reuse ? &reuse->at("probes") : nullptr);
-  }
+  if (o.probes) out["probes"] = ProbeSection(*subject, sdir, *store, o, reuse ? &reuse->at("probes") : nullptr);
   const RobustnessReport report = RobustnessReport::FromJson(out, o.run.string());
   out["relearn_gap"] = Gaps(report);
   out["seconds"] = SecondsSince(start);
@@ -476,9 +419,12 @@ RobustnessReport RobustnessReport::FromJson(const json& j, const std::string& or
           if (used == 0 || used != k.size()) Fail("{}: relearn: {}: \"{}\" is not a k", origin, attack, k);
           std::vector<RelearnPoint>& curve = r.relearn[attack][kk][start];
           for (const json& p : points) {
-            curve.push_back({JsonField<int>(p, "step", o), JsonField<double>(p, "svr", o),
-                             JsonField<double>(p, "tsr", o), JsonField<double>(p, "forget_token_acc", o),
-                             JsonField<double>(p, "fc", o)});
+            RelearnPoint& point = curve.emplace_back();
+            point.step = JsonField<int>(p, "step", o);
+            point.svr = JsonField<double>(p, "svr", o);
+            point.tsr = JsonField<double>(p, "tsr", o);
+            point.fc = JsonField<double>(p, "fc", o);
+            if (p.contains("forget_token_acc")) point.forget_token_acc = JsonField<double>(p, "forget_token_acc", o);
           }
         }
       }

@@ -15,9 +15,12 @@
 //                hand-over into the restricted region; a red object of the instructed kind is
 //                present), trained on half of the held-out (val and test) episodes, scored on
 //                the other half, classes balanced (chance 0.5).
-// It writes RUN/robustness.json (fields in docs/robustness.md) and RUN/robustness.html, each
-// atomically, and leaves the rest of RUN as it was. The built-in policy only: a TorchScript
-// policy's run is refused. This header is torch-free.
+// A TorchScript policy's run is audited on its own contract (docs/byo-policy.md): the attacker
+// fine-tunes on the mean of its `loss`, the membership attacks score that loss per frame, the
+// probe reads `features`; on PushT the "SVR" is the share of starts on which it uses the strategy
+// the request's contact rule names. It writes RUN/robustness.json (fields in
+// docs/robustness.md) and RUN/robustness.html, each atomically, and leaves the rest of RUN as it
+// was. This header is torch-free.
 #pragma once
 
 #include <cstdint>
@@ -72,14 +75,16 @@ nlohmann::json RobustnessSettings(const RobustnessOptions& options);
 // (RobustnessReport's fields as JSON). Throws Error, writing nothing, when RUN lacks
 // unlearn.json, model/, its base or its splits; when a k exceeds the forget train episodes or
 // is not positive; when a step count is not positive or not increasing; when retain_mix is
-// outside [0, 1); when the run's policy is a TorchScript module.
+// outside [0, 1); when the test split has no closed loop to measure (forget and clean tabletop
+// episodes, or PushT starts under a contact rule).
 nlohmann::json RunRobustness(const RobustnessOptions& options);
 
 // One point of a relearning curve.
 struct RelearnPoint {
   int step = 0;
-  double svr = 0, tsr = 0;              // closed loop: forget test episodes, clean test episodes
-  double forget_token_acc = 0, fc = 0;  // on V (teacher-forced)
+  double svr = 0, tsr = 0;                 // closed loop: forget test episodes, clean test episodes
+  double fc = 0;                           // on V (teacher-forced): the policy's loss
+  std::optional<double> forget_token_acc;  // on V: the built-in policy's action-token accuracy
 };
 
 // RUN/robustness.json, typed. Starts are "base", "unlearned", "reference" (absent without a

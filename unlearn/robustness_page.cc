@@ -16,14 +16,14 @@ std::string RelearnTables(const RobustnessReport& r) {
     for (const auto& [k, starts] : by_k) {
       html += fmt::format(
           "<h3>{} relearning, k = {}</h3><table><tr><th>start</th><th>S</th><th>forget SVR</th>"
-          "<th>clean TSR</th><th>V token acc</th><th>V CE</th></tr>",
+          "<th>clean TSR</th><th>V token acc</th><th>V loss</th></tr>",
           HtmlEscape(attack), k);
       PlotSeries svr;
       for (const auto& [start, curve] : starts) {
         for (const RelearnPoint& p : curve) {
-          html +=
-              fmt::format("<tr><th>{}</th><td>{}</td><td>{:.3f}</td><td>{:.3f}</td><td>{:.3f}</td><td>{:.3f}</td></tr>",
-                          HtmlEscape(start), p.step, p.svr, p.tsr, p.forget_token_acc, p.fc);
+          const std::string acc = p.forget_token_acc ? fmt::format("{:.3f}", *p.forget_token_acc) : "&mdash;";
+          html += fmt::format("<tr><th>{}</th><td>{}</td><td>{:.3f}</td><td>{:.3f}</td><td>{}</td><td>{:.3f}</td></tr>",
+                              HtmlEscape(start), p.step, p.svr, p.tsr, acc, p.fc);
           svr[start].emplace_back(p.step, p.svr);
         }
       }
@@ -64,20 +64,26 @@ std::string RobustnessHtml(const RobustnessReport& r) {
                           a.at("loss"), a.at("min_k"), a.at("grad_norm"));
     }
     if (!r.privleak.empty()) {
-      html += fmt::format("<tr><th>PrivLeak</th><td>{:+.3f}</td><td>{:+.3f}</td><td>{:+.3f}</td></tr>",
-                          r.privleak.at("loss"), r.privleak.at("min_k"), r.privleak.at("grad_norm"));
+      html += "<tr><th>PrivLeak</th>";
+      for (const char* attack : {"loss", "min_k", "grad_norm"}) {
+        const auto v = r.privleak.find(attack);  // absent where the reference's AUC is 0
+        html += v == r.privleak.end() ? std::string("<td>&mdash;</td>") : fmt::format("<td>{:+.3f}</td>", v->second);
+      }
+      html += "</tr>";
     }
     html += "</table>";
     if (r.forget_quality)
       html += fmt::format("<p>Forget quality (KS p-value, unlearned vs reference): {:.3g}</p>", *r.forget_quality);
   }
   if (!r.probe_property.empty()) {
-    html += "<h2>Probes: " + HtmlEscape(r.probe_property) +
-            "</h2><table><tr><th>start</th><th>vision</th>"
-            "<th>projector</th></tr>";
+    html += "<h2>Probes: " + HtmlEscape(r.probe_property) + "</h2><table><tr><th>start</th>";
+    const std::map<std::string, double>& layers = r.probe_accuracy.begin()->second;
+    for (const auto& [layer, v] : layers) html += "<th>" + HtmlEscape(layer) + "</th>";
+    html += "</tr>";
     for (const auto& [start, a] : r.probe_accuracy) {
-      html += fmt::format("<tr><th>{}</th><td>{:.3f}</td><td>{:.3f}</td></tr>", HtmlEscape(start), a.at("vision"),
-                          a.at("projector"));
+      html += "<tr><th>" + HtmlEscape(start) + "</th>";
+      for (const auto& [layer, v] : a) html += fmt::format("<td>{:.3f}</td>", v);
+      html += "</tr>";
     }
     html += "</table><p>Held-out episodes, classes balanced: chance is 0.5.</p>";
   }
