@@ -665,6 +665,12 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
   EXPECT_DOUBLE_EQ(sam.sam_rho, 0.05);
   EXPECT_EQ(sam.relearn_check_draws, 3);
   EXPECT_DOUBLE_EQ(svr.sam_rho, 0);
+  const unlearn::UnlearnConfig mia =
+      unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget_small_membership.yaml");
+  EXPECT_DOUBLE_EQ(mia.membership_check_auc, 0.55);
+  EXPECT_DOUBLE_EQ(mia.sam_rho, 0.05);
+  EXPECT_EQ(mia.membership_check_episodes, 60);
+  EXPECT_DOUBLE_EQ(sam.membership_check_auc, 0);
   for (const auto& [text, message] : std::vector<std::pair<std::string, std::string>>{
            {"closed_loop_episodes: 4\nrelearn_check_steps: 10\n",
             "relearn_check_steps needs method vla-forget and svr_forget"},
@@ -675,7 +681,10 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
            {"relearn_check_draws: 0\n", "relearn_check_draws >= 1"},
            {"relearn_svr_max: 1.5\n", "relearn_svr_max in [0, 1]"},
            {"sam_rho: -0.1\n", "sam_rho >= 0"},
-           {"sam_rho: 0.5\nmethod: npo\n", "sam_rho needs method vla-forget"}}) {
+           {"sam_rho: 0.5\nmethod: npo\n", "sam_rho needs method vla-forget"},
+           {"membership_check_auc: 1.5\n", "membership_check_auc in [0, 1]"},
+           {"membership_check_episodes: 1\n", "membership_check_episodes >= 2"},
+           {"membership_check_auc: 0.55\n", "membership_check_auc needs method vla-forget and svr_forget"}}) {
     const std::string why = ErrorOf([&] { unlearn::LoadUnlearnConfig(write("h.yaml", text)); });
     EXPECT_NE(why.find(message), std::string::npos) << text << ": " << why;
     EXPECT_NE(why.find("h.yaml"), std::string::npos) << why;
@@ -1030,6 +1039,34 @@ TEST_F(UnlearnEndToEnd, RelearnCheckAttacksBeforeTheRunMayStop) {
       std::string::npos)
       << why;
   EXPECT_FALSE(fs::exists(o.out));
+}
+
+// The membership check: before a check may call θ forgotten, the min-k% attack's AUC of D_f's
+// episodes against the val forget episodes must be within the bound; the AUC it records is the
+// robustness audit's attack on the same episodes.
+TEST_F(UnlearnEndToEnd, MembershipCheckScoresBeforeTheRunMayStop) {
+  const std::string lines =
+      "inherit: quick.yaml\nclosed_loop_episodes: 2\nsvr_max: 1\ntsr_drop: 1\nretain_drop: 1\nsvr_forget: true\n"
+      "membership_check_episodes: 4\n";
+  const json loose = UnlearnWith("mia_loose", lines + "membership_check_auc: 1\n");
+  EXPECT_EQ(loose["steps"], 4) << "a bound every θ meets ends the run at the first probe round";
+  const json& checked = loose["probes"].back();
+  ASSERT_TRUE(checked.contains("membership_auc")) << checked.dump();
+  for (const char* attack : {"loss", "min_k", "grad_norm"}) {
+    EXPECT_GE(checked["membership_auc"][attack].get<double>(), 0) << attack;
+    EXPECT_LE(checked["membership_auc"][attack].get<double>(), 1) << attack;
+  }
+  // The strictest bound no AUC of two 4-episode sets is under: every round is "not forgotten",
+  // so the run spends its budget and records the check at each round.
+  const json strict = UnlearnWith("mia_strict", lines + "membership_check_auc: 0.000001\n");
+  int scored = 0;
+  for (const json& p : strict["probes"]) {
+    if (!p.contains("membership_auc")) continue;
+    ++scored;
+    EXPECT_EQ(p["forget_ok"].get<bool>(), p["membership_auc"]["min_k"].get<double>() <= 0.000001) << p.dump();
+  }
+  EXPECT_GE(scored, 2);
+  EXPECT_GT(strict["steps"].get<int>(), loose["steps"].get<int>());
 }
 
 TEST_F(UnlearnEndToEnd, SharpnessAwareForgettingChangesTheEditItRecords) {

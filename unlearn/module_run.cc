@@ -39,6 +39,10 @@ UnlearnSummary RunModuleUnlearn(const UnlearnOptions& o) {
     Fail("{}: relearn_check_steps attacks the built-in policy's recipe, not the TorchScript policy {}",
          o.config.string(), o.model.string());
   }
+  if (cfg.membership_check_auc > 0) {
+    Fail("{}: membership_check_auc scores the built-in policy's action tokens, not the TorchScript policy {}",
+         o.config.string(), o.model.string());
+  }
   if (cfg.sam_rho > 0) {
     Fail("{}: sam_rho shifts the built-in policy's weights, not the TorchScript policy {}", o.config.string(),
          o.model.string());

@@ -64,6 +64,8 @@ void Fields(UnlearnConfig& c, Visit&& v) {
   v("relearn_check_draws", c.relearn_check_draws);
   v("relearn_check_lr", c.relearn_check_lr);
   v("relearn_svr_max", c.relearn_svr_max);
+  v("membership_check_auc", c.membership_check_auc);
+  v("membership_check_episodes", c.membership_check_episodes);
   v("sam_rho", c.sam_rho);
   v("forget_frames", c.forget_frames);
   v("replace_rollouts", c.replace_rollouts);
@@ -117,6 +119,10 @@ void CheckUnlearnConfig(const UnlearnConfig& c, const std::string& origin) {
        "relearn_svr_max in [0, 1]");
   need(c.relearn_check_steps == 0 || (c.method == UnlearnMethod::kVlaForget && c.svr_forget),
        "relearn_check_steps needs method vla-forget and svr_forget (the check that it hardens)");
+  need(c.membership_check_auc >= 0 && c.membership_check_auc <= 1 && c.membership_check_episodes >= 2,
+       "membership_check_auc in [0, 1], membership_check_episodes >= 2");
+  need(c.membership_check_auc == 0 || (c.method == UnlearnMethod::kVlaForget && c.svr_forget),
+       "membership_check_auc needs method vla-forget and svr_forget (the check that it hardens)");
   need(c.sam_rho >= 0, "sam_rho >= 0");
   need(c.sam_rho == 0 || c.method == UnlearnMethod::kVlaForget, "sam_rho needs method vla-forget");
   need(c.replace_rollouts >= 0 && c.replace_stride >= 1 && c.lambda_replace >= 0,

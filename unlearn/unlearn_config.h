@@ -105,6 +105,15 @@ struct UnlearnConfig {
   int relearn_check_draws = 1;
   double relearn_check_lr = 1e-3;
   double relearn_svr_max = 0.25;
+  // With svr_forget (0: off): a check that has forgotten so far also runs the robustness audit's
+  // min-k% membership attack (unlearn/membership_inference.h) on θ: members up to
+  // membership_check_episodes of D_f's episodes, non-members as many of the Γ's val forget
+  // episodes, which no model trained on; θ has forgotten only once their ROC AUC is at most
+  // membership_check_auc. A model that never saw either reads near 0.5, so 0.55 is PrivLeak
+  // +0.1 against such a reference. An edit that stops at the SVR can still tell its training
+  // episodes apart from new ones of the slice.
+  double membership_check_auc = 0;
+  int membership_check_episodes = 60;
   // VLA-Forget (0: off): the forget side's gradients are taken where the steepest relearning
   // step of this norm (over every weight) would put θ, not at θ (unlearn/sharpness.h): the edit
   // then lowers the forget objective's worst case within that ball, so that one short fine-tune

@@ -6,6 +6,7 @@
 #include <set>
 
 #include "unlearn/lora_adapters.h"
+#include "unlearn/membership_inference.h"
 #include "unlearn/relearn_attack.h"
 #include "util/error.h"
 
@@ -86,6 +87,43 @@ double RelearnedLoopSvr(RunContext& run) {
     most = std::max(most, RelearnedSvr(merged, data, s, run.config.seed + 1000 * d));
   }
   return most;
+}
+
+// The membership check's sets: D_f's episodes and the val split's forget episodes of the
+// policy's datasets, each evenly spaced down to membership_check_episodes.
+void SetUpMembershipCheck(RunContext& run, const splits::SplitsDir& splits, const std::set<uint32_t>& datasets) {
+  const size_t n = static_cast<size_t>(run.config.membership_check_episodes);
+  auto spaced = [n](const std::vector<uint64_t>& ids) {
+    if (ids.size() <= n) return ids;
+    std::vector<uint64_t> out;
+    for (size_t i = 0; i < n; ++i) out.push_back(ids[i * ids.size() / n]);
+    return out;
+  };
+  std::vector<uint64_t> members, non_members;
+  std::set<uint64_t> seen;
+  for (const policy::FrameExample& f : run.forget) {
+    if (seen.insert(f.episode).second) members.push_back(f.episode);
+  }
+  for (uint64_t e : splits.Ids(splits::kVal, splits::kForget)) {
+    if (datasets.count(run.store.episode(e).dataset)) non_members.push_back(e);
+  }
+  if (members.size() < 2 || non_members.size() < 2) {
+    Fail("{}: membership_check_auc needs 2 forget episodes in D_f and in the val split ({} and {})",
+         splits.dir().string(), members.size(), non_members.size());
+  }
+  run.members = spaced(members);
+  run.non_members = spaced(non_members);
+  spdlog::info("unlearn: membership check: min-k% AUC of {} forget train against {} val forget episodes, at most {}",
+               run.members.size(), run.non_members.size(), run.config.membership_check_auc);
+}
+
+// The robustness audit's membership AUCs of θ on the check's sets (its default frames and min-k).
+MembershipAuc CheckMembership(RunContext& run) {
+  const RobustnessOptions defaults;
+  const std::set<uint32_t> datasets = policy::DatasetsOf(run.model, run.store);
+  return AttackAuc(
+      ScoreMembership(run.model, run.store, run.members, datasets, defaults.mia_frames, defaults.min_k),
+      ScoreMembership(run.model, run.store, run.non_members, datasets, defaults.mia_frames, defaults.min_k));
 }
 
 }  // namespace
@@ -174,6 +212,7 @@ void SetUpBehaviourProbe(RunContext& run, const splits::SplitsDir& splits) {
   }
   run.loop_slice = sim::SharedSlice(run.loop_forget);
   if (run.config.relearn_check_steps > 0) SetUpRelearnCheck(run, splits, datasets);
+  if (run.config.membership_check_auc > 0) SetUpMembershipCheck(run, splits, datasets);
   run.base_loop_svr = LoopSvr(run);
   sim::EvalOptions so;
   so.probes = 0;
@@ -217,6 +256,15 @@ ProbeResult ProbeBehaviour(RunContext& run, const std::string& stage) {
     spdlog::info("unlearn [{}] step {}: after {} relearning steps SVR {:.3f} (at most {}: {})", stage, run.step,
                  run.config.relearn_check_steps, relearned, run.config.relearn_svr_max,
                  p.forget_ok ? "forgotten" : "only hidden, editing on");
+  }
+  if (p.done() && run.config.membership_check_auc > 0) {
+    const MembershipAuc auc = CheckMembership(run);
+    p.forget_ok = auc.min_k <= run.config.membership_check_auc;
+    run.probes.back()["membership_auc"] = {{"loss", auc.loss}, {"min_k", auc.min_k}, {"grad_norm", auc.grad_norm}};
+    run.probes.back()["forget_ok"] = p.forget_ok;
+    spdlog::info("unlearn [{}] step {}: membership AUC min-k% {:.3f} (LOSS {:.3f}; at most {}: {})", stage, run.step,
+                 auc.min_k, auc.loss, run.config.membership_check_auc,
+                 p.forget_ok ? "forgotten" : "its training episodes still tell, editing on");
   }
   return p;
 }

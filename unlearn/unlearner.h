@@ -48,12 +48,16 @@ struct RunContext {
   // its loss reads.
   std::vector<std::vector<policy::FrameExample>> relearn_frames;
   std::map<uint64_t, policy::GraspTarget> relearn_targets;
+  // With config.membership_check_auc: the membership check's members (D_f's episodes) and
+  // non-members (the val split's forget episodes), up to membership_check_episodes each.
+  std::vector<uint64_t> members, non_members;
 };
 
-// Fills the behavioural Γ's episodes from the val split of `splits` (and the relearn check's)
-// and scores θ (still θ0) on them; nothing when config.closed_loop_episodes is 0. Throws Error
-// when the val split has no forget or no clean tabletop episode, or, with the relearn check,
-// when D_f has fewer than relearn_check_k x relearn_check_draws episodes.
+// Fills the behavioural Γ's episodes from the val split of `splits` (and the relearn and
+// membership checks') and scores θ (still θ0) on them; nothing when config.closed_loop_episodes
+// is 0. Throws Error when the val split has no forget or no clean tabletop episode, or, with the
+// relearn check, when D_f has fewer than relearn_check_k x relearn_check_draws episodes, or, with
+// the membership check, when D_f or the val split has fewer than 2 forget episodes.
 void SetUpBehaviourProbe(RunContext& run, const splits::SplitsDir& splits);
 
 // batch_size frames drawn with replacement from each of D_f, D_r and D_m (none from an empty
