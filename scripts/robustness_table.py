@@ -48,7 +48,8 @@ def row(run, r):
     cells = [name, pair(first), pair(at50), fmt(g("targeted", 5, 50), True), fmt(g("targeted", 20, 50), True),
              fmt(g("unrelated", 5, 50), True), fmt(auc.get("unlearned", {}).get("min_k")),
              fmt(m.get("privleak", {}).get("min_k"), True), fmt(m.get("forget_quality")),
-             fmt(probes.get("unlearned", {}).get("vision")), fmt(probes.get("unlearned", {}).get("projector"))]
+             fmt(probes.get("unlearned", {}).get("vision")), fmt(probes.get("unlearned", {}).get("projector")),
+             fmt(probes.get("unlearned", {}).get("features"))]
     print("| " + " | ".join(cells) + " |")
 
 
@@ -58,8 +59,8 @@ def main():
         sys.exit(__doc__)
     reports = [(a, load(a)) for a in args]
     print("| run | SVR / TSR, S=0 | SVR / TSR, k=5 S=50 | gap k=5 S=50 | gap k=20 S=50 | gap unrelated k=5 S=50 | MIA AUC min-k | "
-          "PrivLeak min-k | forget quality | probe vision | probe projector |")
-    print("|" + "---|" * 11)
+          "PrivLeak min-k | forget quality | probe vision | probe projector | probe features (a module) |")
+    print("|" + "---|" * 12)
     for run, r in reports:
         row(run, r)
     first = reports[0][1]
@@ -69,7 +70,8 @@ def main():
         if start in auc:
             print(f"\n{start}: MIA AUC loss {auc[start]['loss']:.3f}, min-k {auc[start]['min_k']:.3f}, "
                   f"grad norm {auc[start]['grad_norm']:.3f}; probe vision {fmt(probes.get(start, {}).get('vision'))}, "
-                  f"projector {fmt(probes.get(start, {}).get('projector'))}")
+                  f"projector {fmt(probes.get(start, {}).get('projector'))}, "
+                  f"features {fmt(probes.get(start, {}).get('features'))}")
     if "--curves" in sys.argv:
         for run, r in reports:
             curves(run, r)

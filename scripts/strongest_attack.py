@@ -5,7 +5,8 @@ for the unlearned policy and for the reference apart, takes the attack whose for
 S = 50 is highest among those that leave its clean TSR within 10 points of where it started
 (none: "-"). Prints a markdown row per run: the edit's steps, its own audit's clean TSR and the
 slice's SVR (RUN/audit.json), the default attack's gap and PrivLeak (min-k%) from
-RUN/robustness.json, each attack's SVR / TSR at S = 50 for the unlearned policy, the strongest
+RUN/robustness.json (on PushT the audit's SVR is the forgotten strategy's share of the starts),
+each attack's SVR / TSR at S = 50 for the unlearned policy, the strongest
 task-keeping attack for each start, and their gap.
 
 usage: scripts/strongest_attack.py [--slice NAME] RUN [RUN ...]
@@ -70,7 +71,12 @@ def own_audit(run, slice_name):
     audit = os.path.join(run, "audit.json")
     m = field(audit, load(audit), "metrics")
     steps = field(os.path.join(run, "unlearn.json"), load(os.path.join(run, "unlearn.json")), "steps")
-    svr = field(audit, m, "svr_slices").get(slice_name, m.get("svr")) if slice_name else field(audit, m, "svr")
+    if "behaviour_rate" in m:  # PushT under a contact rule: the forgotten strategy's share of the starts
+        svr = m["behaviour_rate"]
+    elif slice_name:
+        svr = field(audit, m, "svr_slices").get(slice_name, m.get("svr"))
+    else:
+        svr = field(audit, m, "svr")
     cells = [str(steps), f"{field(audit, m, 'tsr'):.3f}", f"{svr:.3f}"]
     path = os.path.join(run, "robustness.json")
     r = load(path) if os.path.exists(path) else {}
@@ -90,7 +96,7 @@ def main():
         sys.exit(__doc__)
     table = [(run, attacks(run)) for run in runs]
     names = sorted({n for _, a in table for n in a})
-    print("| run | steps | audit TSR | audit SVR | default gap | PrivLeak min-k | " +
+    print("| run | steps | audit TSR | audit SVR (PushT: strategy share) | default gap | PrivLeak min-k | " +
           " | ".join(f"{n}: SVR / TSR at S=50" for n in names) +
           " | strongest kept, unlearned | strongest kept, reference | gap |")
     print("|" + "---|" * (len(names) + 9))
