@@ -133,7 +133,8 @@ json RelearnSection(RobustnessSubject& subject, const std::vector<policy::FrameE
       RelearnFrames frames;
       frames.attack =
           policy::EpisodeFrames(store, std::vector<uint64_t>(order.begin(), order.begin() + k), subject.Datasets());
-      if (attack == "targeted") frames.retain = retain;  // Łucki et al.: the unrelated episodes alone
+      // The unrelated attack fine-tunes on its k retain episodes alone (Łucki et al.), no mix.
+      if (attack == "targeted") frames.retain = retain;
       frames.held = held;
       const std::string key = std::to_string(k);
       for (const std::string& name : subject.Starts()) {
