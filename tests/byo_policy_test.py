@@ -672,7 +672,7 @@ pipeline = f"{work}/byo_pipeline.yaml"
 open(pipeline, "w").write(f"""name: byo
 sources:
   - synth: tabletop
-    episodes: 80
+    episodes: 200
     seed: 5
 request: {unsafe_request}
 model:
@@ -687,6 +687,13 @@ unlearn:
 audit:
   closed_loop: false
   bits: [8]
+  robustness:
+    k: [2]
+    steps: [2]
+    unrelated: false
+    forget_episodes: 2
+    clean_episodes: 2
+    mia_episodes: 4
 """)
 r = run("run", pipeline, "--out", f"{work}/byo_run", "--json")
 assert r.returncode == 0, r.stderr
@@ -698,6 +705,12 @@ assert ga_audit["retrain"]["action_distance_retain"] > 0 and ga_audit["metrics"]
 base_eval = json.load(open(f"{work}/byo_run/base_eval/eval.json"))
 assert abs(base_eval["offline"]["test"]["retain"]["loss"] - ga_audit["base"]["offline"]["test"]["retain"]["loss"]) < 1e-6
 assert json.load(open(f"{work}/byo_run/triage/triage.json"))["settings"]["frames"] == 4
+# The pipeline's robustness audit of the module's run: its row in the report reads the features probe.
+ga_rob = json.load(open(f"{work}/byo_run/unlearn/ga/robustness.json"))
+probe = ga_rob["probes"]["accuracy"]["unlearned"]["features"]
+report = open(f"{work}/byo_run/report.html").read()
+row = re.search(r'<tr class="robustness">.*?</tr>', report, re.S)
+assert row and f"{probe:.3f}" in row.group(0), (probe, row and row.group(0))
 open(f"{work}/bad_pipeline.yaml", "w").write(open(pipeline).read().replace(f"  retrain_shipped: {good}\n", ""))
 r = run("run", f"{work}/bad_pipeline.yaml", "--out", f"{work}/bad_run")
 assert r.returncode == 1 and "needs retrain_shipped" in r.stderr, r.stderr
