@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <tuple>
 #include <functional>
 #include <nlohmann/json.hpp>
 #include <random>
@@ -665,12 +666,12 @@ TEST(UnlearnParts, ConfigsInheritAndCheck) {
   EXPECT_DOUBLE_EQ(sam.sam_rho, 0.05);
   EXPECT_EQ(sam.relearn_check_draws, 3);
   EXPECT_DOUBLE_EQ(svr.sam_rho, 0);
+  // The membership config: its bound, what it inherits from _sam, and off in _sam itself.
   const unlearn::UnlearnConfig mia =
       unlearn::LoadUnlearnConfig(kSource / "configs/unlearn/vla_forget_small_membership.yaml");
-  EXPECT_DOUBLE_EQ(mia.membership_check_auc, 0.55);
-  EXPECT_DOUBLE_EQ(mia.sam_rho, 0.05);
-  EXPECT_EQ(mia.membership_check_episodes, 60);
-  EXPECT_DOUBLE_EQ(sam.membership_check_auc, 0);
+  EXPECT_EQ(std::make_tuple(mia.membership_check_auc, mia.membership_check_episodes, mia.sam_rho,
+                            mia.relearn_check_draws, sam.membership_check_auc),
+            std::make_tuple(0.55, 60, 0.05, 3, 0.0));
   for (const auto& [text, message] : std::vector<std::pair<std::string, std::string>>{
            {"closed_loop_episodes: 4\nrelearn_check_steps: 10\n",
             "relearn_check_steps needs method vla-forget and svr_forget"},
