@@ -483,6 +483,13 @@ if pusht_checked:
     r = run("unlearn", "--model", good, "--splits", splits_dir, "--config", sam, "--out", f"{work}/module_sam")
     assert r.returncode == 1 and "sam_rho shifts the built-in policy's weights" in r.stderr, r.stderr
     assert not os.path.exists(f"{work}/module_sam")
+    mia_cfg = f"{work}/module_mia.yaml"
+    with open(mia_cfg, "w") as f:
+        f.write(f"inherit: {ROOT}/configs/unlearn/vla_forget_torchscript.yaml\nsvr_forget: true\n"
+                "closed_loop_episodes: 4\nmembership_check_auc: 0.55\n")
+    r = run("unlearn", "--model", good, "--splits", splits_dir, "--config", mia_cfg, "--out", f"{work}/module_mia")
+    assert r.returncode == 1 and "membership_check_auc scores the built-in policy's action tokens" in r.stderr, r.stderr
+    assert not os.path.exists(f"{work}/module_mia")
     # The robustness audit on PushT: the "SVR" is the share of starts on which the policy first
     # pushes the bar's top face; the probe reads the recorded episodes' strategy from features.
     # The paper's request names no strategy, so there is nothing to measure in closed loop.
